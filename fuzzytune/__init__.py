@@ -1,0 +1,34 @@
+"""fuzzytune: design, tune and deploy fuzzy controllers from recorded data.
+
+The public API is the names in ``__all__``; they are imported lazily, so that
+``import fuzzytune`` stays cheap and the frozen runtime never pulls in scikit-fuzzy.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__version__ = "0.1.0"
+
+# public name -> "module:attribute"
+_LAZY = {
+    "RuleBase": "fuzzytune.spec.model:RuleBase",
+    "errors": "fuzzytune.errors:",
+}
+
+__all__ = sorted(_LAZY) + ["__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        target = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'fuzzytune' has no attribute {name!r}") from None
+    module_name, _, attr = target.partition(":")
+    module = importlib.import_module(module_name)
+    return getattr(module, attr) if attr else module
+
+
+def __dir__() -> list[str]:
+    return __all__

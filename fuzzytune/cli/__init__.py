@@ -1,0 +1,1 @@
+"""The ``fuzzytune`` command line: the only place that prints or exits."""

@@ -1,0 +1,1 @@
+"""Closed-loop replay, metrics, method sweeps and tuning."""

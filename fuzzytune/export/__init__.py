@@ -1,0 +1,1 @@
+"""Frozen controller artifacts: writer (freeze) and numpy-only runtime."""

@@ -1,0 +1,1 @@
+"""The robot head: driver interface, CANopen backend, simulated drives, safety guard."""

@@ -1,0 +1,1 @@
+"""Matplotlib figures (Agg backend): MFs, control surfaces, rule grids, sweeps."""

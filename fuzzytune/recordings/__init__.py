@@ -1,0 +1,1 @@
+"""Recorded encoder-and-image logs of the head: format, reader, writer, catalog."""

@@ -1,0 +1,1 @@
+"""The virtual binocular head: image rendering, sensor and servo models."""

@@ -1,0 +1,1 @@
+"""The rule-base data model, membership-function kinds and validation."""

@@ -1,0 +1,246 @@
+"""The rule-base data model: frozen dataclasses, no file I/O, no scikit-fuzzy.
+
+A :class:`RuleBase` is what a rule file declares: system settings (:class:`Methods`), input
+and output :class:`Variable` objects with named :class:`Term` membership functions, and
+:class:`Rule` objects whose antecedents are small expression trees (:class:`Is`, :class:`Not`,
+:class:`And`, :class:`Or`). Formats (``fuzzytune.formats``) build it; engines
+(``fuzzytune.engines``) evaluate it; :func:`fuzzytune.spec.validate.check` checks it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from typing import Union
+
+__all__ = [
+    "AND_METHODS",
+    "OR_METHODS",
+    "IMPLICATION_METHODS",
+    "AGGREGATION_METHODS",
+    "DEFUZZIFICATION_METHODS",
+    "OUT_OF_RANGE_POLICIES",
+    "Methods",
+    "Term",
+    "Variable",
+    "Is",
+    "Not",
+    "And",
+    "Or",
+    "Expr",
+    "Rule",
+    "RuleBase",
+]
+
+AND_METHODS = ("min", "prod")
+OR_METHODS = ("max", "probor")
+IMPLICATION_METHODS = ("min", "prod")
+AGGREGATION_METHODS = ("max", "sum", "min", "probor")
+DEFUZZIFICATION_METHODS = ("centroid", "bisector", "mom", "som", "lom")
+OUT_OF_RANGE_POLICIES = ("clip", "error")
+
+
+@dataclass(frozen=True)
+class Methods:
+    """System settings of a Mamdani rule base.
+
+    Attributes
+    ----------
+    and_ : {"min", "prod"}
+        T-norm for ``and``.
+    or_ : {"max", "probor"}
+        S-norm for ``or``.
+    implication : {"min", "prod"}
+        Clip (min) or scale (prod) each rule's consequent set by its firing strength.
+    aggregation : {"max", "sum", "min", "probor"}
+        How the implied sets of ALL rules are merged into one output set (MATLAB/fuzzylite
+        semantics). ``sum`` is the plain (unbounded) sum of the implied sets.
+    defuzzification : {"centroid", "bisector", "mom", "som", "lom"}
+        How the aggregated set becomes a number.
+    resolution : int
+        Number of samples of each output universe for the discretised reference evaluation.
+    out_of_range : {"clip", "error"}
+        Policy for inputs outside their declared range.
+    """
+
+    and_: str = "min"
+    or_: str = "max"
+    implication: str = "min"
+    aggregation: str = "max"
+    defuzzification: str = "centroid"
+    resolution: int = 1001
+    out_of_range: str = "clip"
+
+    def replace(self, **changes: object) -> Methods:
+        """Return a copy with some settings changed."""
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class Term:
+    """A named linguistic term: a membership function of one kind with named parameters."""
+
+    name: str
+    kind: str
+    params: Mapping[str, float]
+
+    def __hash__(self) -> int:
+        return hash((self.name, self.kind, tuple(sorted(self.params.items()))))
+
+
+@dataclass(frozen=True)
+class Variable:
+    """An input or output variable.
+
+    Attributes
+    ----------
+    name : str
+        Identifier used in rules (``zncc``, ``depth``, ``step``).
+    range : tuple of float
+        ``(low, high)`` of the universe of discourse, in ``unit``.
+    unit : str
+        Unit of the values (``"1"`` for dimensionless, ``"m"``, ``"deg"``).
+    terms : tuple of Term
+        The variable's terms, in declaration order.
+    description : str
+        Free text.
+    default : float or None
+        Outputs only: the value returned when no rule fires. ``None`` means that case is an
+        :class:`~fuzzytune.errors.EngineError`.
+    """
+
+    name: str
+    range: tuple[float, float]
+    unit: str = ""
+    terms: tuple[Term, ...] = ()
+    description: str = ""
+    default: float | None = None
+
+    def term(self, name: str) -> Term:
+        """Return the term called ``name`` (KeyError if absent)."""
+        for t in self.terms:
+            if t.name == name:
+                return t
+        raise KeyError(name)
+
+    @property
+    def term_names(self) -> tuple[str, ...]:
+        return tuple(t.name for t in self.terms)
+
+
+@dataclass(frozen=True)
+class Is:
+    """``variable is term`` (the atom of an antecedent)."""
+
+    variable: str
+    term: str
+
+
+@dataclass(frozen=True)
+class Not:
+    """``not expr``: 1 - membership."""
+
+    expr: Expr
+
+
+@dataclass(frozen=True)
+class And:
+    """Conjunction of two or more expressions (the rule base's AND method)."""
+
+    items: tuple[Expr, ...]
+
+
+@dataclass(frozen=True)
+class Or:
+    """Disjunction of two or more expressions (the rule base's OR method)."""
+
+    items: tuple[Expr, ...]
+
+
+Expr = Union[Is, Not, And, Or]  # noqa: UP007 - a runtime alias used in isinstance checks
+
+
+def atoms(expr: Expr) -> Iterator[Is]:
+    """Yield every :class:`Is` atom of an expression, left to right."""
+    if isinstance(expr, Is):
+        yield expr
+    elif isinstance(expr, Not):
+        yield from atoms(expr.expr)
+    else:
+        for item in expr.items:
+            yield from atoms(item)
+
+
+@dataclass(frozen=True)
+class Rule:
+    """``if antecedent then out1 is t1 [and out2 is t2 ...] [with weight]``.
+
+    Attributes
+    ----------
+    antecedent : Expr
+        Expression tree over input terms.
+    consequents : tuple of (str, str)
+        ``(output variable, term)`` pairs.
+    weight : float
+        Multiplies the firing strength, in [0, 1].
+    label : str
+        Where the rule came from (``rules.table[2][3]`` or ``rules.list[4]``), for messages.
+    """
+
+    antecedent: Expr
+    consequents: tuple[tuple[str, str], ...]
+    weight: float = 1.0
+    label: str = field(default="", compare=False)
+
+
+@dataclass(frozen=True)
+class RuleBase:
+    """A complete Mamdani rule base.
+
+    ``source`` (the file it was read from) and ``locations`` (TOML key path -> 1-based line)
+    are kept for messages only and do not take part in equality.
+    """
+
+    name: str
+    inputs: tuple[Variable, ...]
+    outputs: tuple[Variable, ...]
+    rules: tuple[Rule, ...]
+    methods: Methods = Methods()
+    description: str = ""
+    source: str = field(default="", compare=False)
+    locations: Mapping[str, int] = field(default_factory=dict, compare=False)
+
+    def __hash__(self) -> int:
+        return hash((self.name, self.inputs, self.outputs, self.rules, self.methods))
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(v.name for v in self.inputs)
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return tuple(v.name for v in self.outputs)
+
+    def variable(self, name: str) -> Variable:
+        """Return the input or output variable called ``name`` (KeyError if absent)."""
+        for v in self.inputs + self.outputs:
+            if v.name == name:
+                return v
+        raise KeyError(name)
+
+    def with_methods(self, **changes: object) -> RuleBase:
+        """Return a copy whose :class:`Methods` has some settings changed."""
+        return dataclasses.replace(self, methods=self.methods.replace(**changes))
+
+    def replace(self, **changes: object) -> RuleBase:
+        """Return a copy with some fields changed."""
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+    def line_of(self, path: str) -> int | None:
+        """Best-known line for a key path: the path itself or its nearest known parent."""
+        while path:
+            if path in self.locations:
+                return self.locations[path]
+            path = path.rpartition(".")[0]
+        return None

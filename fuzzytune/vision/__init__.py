@@ -1,0 +1,1 @@
+"""Image measurements of the stereo head: ZNCC fusion index, depth, disparity."""
