@@ -15,6 +15,14 @@ __version__ = "0.1.0"
 _LAZY = {
     "RuleBase": "fuzzytune.spec.model:RuleBase",
     "errors": "fuzzytune.errors:",
+    "evaluate": "fuzzytune.engines.fast:evaluate",
+    "freeze": "fuzzytune.export.freeze:freeze",
+    "load_rulebase": "fuzzytune.formats.toml:load_rulebase",
+    "loads_rulebase": "fuzzytune.formats.toml:loads_rulebase",
+    "save_rulebase": "fuzzytune.formats.toml:save_rulebase",
+    "summarize": "fuzzytune.evaluation.sweep:summarize",
+    "sweep": "fuzzytune.evaluation.sweep:sweep",
+    "tune": "fuzzytune.evaluation.tune:tune",
 }
 
 __all__ = sorted(_LAZY) + ["__version__"]

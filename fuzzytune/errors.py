@@ -9,6 +9,8 @@
      ├─ DatasetError(ValueError)     a recording is malformed (file, row, what was expected)
      ├─ ExportError                  a frozen artifact is tampered with, or of an unknown version
      ├─ TuneError                    a tuning spec or run cannot proceed
+ ├─ VisionError(ValueError)      an image measurement got bad input (shape, NaN, window off image)
+ ├─ SimError(ValueError)         the virtual head got a bad scene, option or geometry
      └─ HeadError                    the robot head (CAN, drives, cameras)
          ├─ HeadInitError            bring-up failed (NMT, power state machine, PDO mapping)
          ├─ HeadFaultError           a drive reported a fault (EMCY); .code, .text
@@ -32,6 +34,8 @@ __all__ = [
     "DatasetError",
     "ExportError",
     "TuneError",
+    "VisionError",
+    "SimError",
     "HeadError",
     "HeadInitError",
     "HeadFaultError",
@@ -113,6 +117,14 @@ class ExportError(FuzzytuneError):
 
 class TuneError(FuzzytuneError, ValueError):
     """A tuning specification or run is invalid."""
+
+
+class VisionError(FuzzytuneError, ValueError):
+    """An image measurement (ZNCC, depth, disparity) got input it cannot use."""
+
+
+class SimError(FuzzytuneError, ValueError):
+    """The virtual head cannot be built or rendered as asked (scene, option, geometry)."""
 
 
 class HeadError(FuzzytuneError):

@@ -1,0 +1,262 @@
+"""``fuzzytune validate | eval | plot``: check, evaluate and draw rule files."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import difflib
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fuzzytune.errors import DatasetError, SpecError
+from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS, RuleBase
+
+EXIT_OK = 0
+EXIT_ERRORS = 1
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "validate",
+        help="check rule files: every problem, one line each",
+        description="Check rule files and print every problem as 'file:line: key.path: "
+        "message'. Exit 1 when any file has errors, 0 otherwise (warnings do not fail "
+        "unless --strict).",
+    )
+    p.add_argument("files", nargs="+", metavar="FILE", help="rule files (.toml)")
+    p.add_argument("--strict", action="store_true", help="treat warnings as errors")
+    p.add_argument("-q", "--quiet", action="store_true", help="do not print warnings")
+    p.set_defaults(func=run_validate)
+
+    p = sub.add_parser(
+        "eval",
+        help="evaluate a rule file at given inputs",
+        description="Evaluate a rule file at one point (--set NAME=VALUE for every input) or "
+        "at every row of a CSV file (--csv; --set then fixes inputs the CSV lacks).",
+    )
+    p.add_argument("file", metavar="FILE", help="rule file (.toml)")
+    p.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="an input value (repeat for each input)",
+    )
+    p.add_argument("--csv", metavar="POINTS.csv", help="CSV with one column per input")
+    p.add_argument("--explain", action="store_true", help="print each rule's firing strength")
+    p.add_argument("--aggregation", choices=AGGREGATION_METHODS, help="override the file's")
+    p.add_argument("--defuzzification", choices=DEFUZZIFICATION_METHODS, help="override the file's")
+    p.add_argument("--json", action="store_true", help="print JSON instead of text")
+    p.set_defaults(func=run_eval)
+
+    p = sub.add_parser(
+        "plot",
+        help="write PNGs of a rule file: terms, control surface, rule table",
+    )
+    p.add_argument("file", metavar="FILE", help="rule file (.toml)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.set_defaults(func=run_plot)
+
+
+# ---------------------------------------------------------------------------------------------
+# validate
+# ---------------------------------------------------------------------------------------------
+
+
+def run_validate(args: argparse.Namespace) -> int:
+    from fuzzytune.formats.toml import check_file
+
+    n_err = n_warn = 0
+    failed = 0
+    for name in args.files:
+        _, issues = check_file(name)
+        errors = [i for i in issues if i.severity == "error"]
+        warnings = [i for i in issues if i.severity != "error"]
+        n_err += len(errors)
+        n_warn += len(warnings)
+        for issue in issues:
+            if issue.severity == "error" or not args.quiet:
+                print(issue)
+        if errors or (args.strict and warnings):
+            failed += 1
+        elif not issues:
+            print(f"{name}: ok")
+    summary = (
+        f"{len(args.files)} file(s): {n_err} error(s), {n_warn} warning(s)"
+        f"{f', {failed} failed' if failed else ''}"
+    )
+    print(summary, file=sys.stderr)
+    return EXIT_ERRORS if failed else EXIT_OK
+
+
+# ---------------------------------------------------------------------------------------------
+# eval
+# ---------------------------------------------------------------------------------------------
+
+
+def _parse_sets(rb: RuleBase, sets: list[str]) -> dict[str, float]:
+    values: dict[str, float] = {}
+    for item in sets:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep:
+            raise SpecError(f"--set {item!r}: expected NAME=VALUE, e.g. --set zncc=0.4")
+        if name not in rb.input_names:
+            close = difflib.get_close_matches(name, rb.input_names, n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            raise SpecError(
+                f"--set {item!r}: '{name}' is not an input{hint}; "
+                f"inputs: {', '.join(rb.input_names)}",
+                source=rb.source,
+            )
+        try:
+            values[name] = float(text)
+        except ValueError:
+            raise SpecError(f"--set {item!r}: expected a number after '=', got {text!r}") from None
+    return values
+
+
+def _read_points(path: str, rb: RuleBase, fixed: dict[str, float]) -> dict[str, np.ndarray]:
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            reader = csv.DictReader(fh)
+            header = reader.fieldnames or []
+            missing = [n for n in rb.input_names if n not in header and n not in fixed]
+            if missing:
+                raise DatasetError(
+                    f"{path}: line 1: missing column(s) {', '.join(missing)} "
+                    f"(inputs of {rb.name}: {', '.join(rb.input_names)}; or give --set)"
+                )
+            columns: dict[str, list[float]] = {n: [] for n in rb.input_names}
+            for row in reader:
+                line = reader.line_num
+                for n in rb.input_names:
+                    if n in header:
+                        text = (row.get(n) or "").strip()
+                        try:
+                            columns[n].append(float(text))
+                        except ValueError:
+                            raise DatasetError(
+                                f"{path}: line {line}: column '{n}': expected a number, "
+                                f"got {text!r}"
+                            ) from None
+                    else:
+                        columns[n].append(fixed[n])
+    except OSError as err:
+        raise DatasetError(f"{path}: cannot read: {err.strerror or err}") from None
+    if not columns[rb.input_names[0]]:
+        raise DatasetError(f"{path}: no data rows after the header")
+    return {n: np.asarray(v, dtype=np.float64) for n, v in columns.items()}
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.6g}" if math.isfinite(x) else str(x)
+
+
+def _explain_rows(rb: RuleBase, firing: np.ndarray, point: int) -> list[tuple[int, float, str]]:
+    from fuzzytune.spec.grammar import format_rule
+
+    return [(i, float(firing[point, i]), format_rule(r)) for i, r in enumerate(rb.rules)]
+
+
+def run_eval(args: argparse.Namespace) -> int:
+    from fuzzytune.engines.fast import FastEngine
+    from fuzzytune.formats.toml import load_rulebase
+
+    rb = load_rulebase(args.file)
+    fixed = _parse_sets(rb, args.sets)
+    if args.csv:
+        inputs: dict[str, Any] = _read_points(args.csv, rb, fixed)
+    else:
+        missing = [n for n in rb.input_names if n not in fixed]
+        if missing:
+            raise SpecError(
+                f"give a value for every input: missing {', '.join(missing)} "
+                f"(e.g. --set {missing[0]}=...), or use --csv"
+            )
+        inputs = {n: np.asarray([fixed[n]]) for n in rb.input_names}
+    engine = FastEngine(rb, aggregation=args.aggregation, defuzzification=args.defuzzification)
+    explanation = None
+    if args.explain:
+        outputs, explanation = engine.evaluate(inputs, explain=True)
+    else:
+        outputs = engine.evaluate(inputs)
+    out = {k: np.atleast_1d(np.asarray(v, dtype=np.float64)) for k, v in outputs.items()}
+    n = len(next(iter(inputs.values())))
+    firing = None
+    if explanation is not None:
+        firing = np.atleast_2d(np.asarray(explanation.firing, dtype=np.float64))
+    if args.json:
+        points = []
+        for p in range(n):
+            rec: dict[str, Any] = {
+                "inputs": {k: float(v[p]) for k, v in inputs.items()},
+                "outputs": {k: float(v[p]) for k, v in out.items()},
+            }
+            if firing is not None:
+                rec["firing"] = [
+                    {"rule": i, "label": rb.rules[i].label, "strength": s, "text": t}
+                    for i, s, t in _explain_rows(rb, firing, p)
+                ]
+                nrf = getattr(explanation, "no_rule_fired", None)
+                if nrf is not None:
+                    rec["no_rule_fired"] = bool(np.atleast_1d(nrf)[p])
+            points.append(rec)
+        print(json.dumps(points[0] if not args.csv else points, indent=2))
+        return EXIT_OK
+    if args.csv:
+        writer = csv.writer(sys.stdout, lineterminator="\n")
+        writer.writerow([*rb.input_names, *rb.output_names])
+        for p in range(n):
+            writer.writerow(
+                [_fmt(float(inputs[k][p])) for k in rb.input_names]
+                + [_fmt(float(out[k][p])) for k in rb.output_names]
+            )
+    else:
+        for name in rb.output_names:
+            unit = rb.variable(name).unit
+            print(f"{name} = {_fmt(float(out[name][0]))}" + (f" {unit}" if unit else ""))
+    if firing is not None:
+        for p in range(n):
+            where = ", ".join(f"{k}={_fmt(float(v[p]))}" for k, v in inputs.items())
+            stream = sys.stderr if args.csv else sys.stdout
+            print(f"\nfiring strengths at {where}:", file=stream)
+            print(f"{'#':>3}  {'strength':>8}  rule", file=stream)
+            for i, s, text in _explain_rows(rb, firing, p):
+                print(f"{i:>3}  {s:8.4f}  {text}", file=stream)
+            nrf = getattr(explanation, "no_rule_fired", None)
+            if nrf is not None and bool(np.atleast_1d(nrf)[p]):
+                print("no rule fired: the declared default was returned", file=stream)
+        clipped = getattr(explanation, "clipped", None)
+        if clipped:
+            items = clipped.items() if hasattr(clipped, "items") else []
+            counts = {k: int(np.sum(v)) for k, v in items}
+            if any(counts.values()):
+                stream = sys.stderr if args.csv else sys.stdout
+                print(
+                    "clipped to the range: "
+                    + ", ".join(f"{k} {c}x" for k, c in counts.items() if c),
+                    file=stream,
+                )
+    return EXIT_OK
+
+
+# ---------------------------------------------------------------------------------------------
+# plot
+# ---------------------------------------------------------------------------------------------
+
+
+def run_plot(args: argparse.Namespace) -> int:
+    from fuzzytune.formats.toml import load_rulebase
+    from fuzzytune.plots.rulebase import save_rulebase_plots
+
+    rb = load_rulebase(args.file)
+    for path in save_rulebase_plots(rb, Path(args.out)):
+        print(path)
+    return EXIT_OK

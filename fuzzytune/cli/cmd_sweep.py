@@ -1,0 +1,155 @@
+"""``fuzzytune sweep``: every method combination and the baselines against sweep recordings."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from fuzzytune.errors import FuzzytuneError
+from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
+
+SHOWN = [
+    "rank",
+    "label",
+    "episodes",
+    "success_rate",
+    "iters_1px_median",
+    "iters_1px_p95",
+    "iters_2px_median",
+    "final_error_px_median",
+    "false_fixation_rate",
+    "zncc_ratio_median",
+]
+
+
+def _names(values: list[str] | None, known: tuple[str, ...], what: str) -> list[str]:
+    if not values:
+        return list(known)
+    out = [v.strip() for item in values for v in item.split(",") if v.strip()]
+    bad = [v for v in out if v not in known]
+    if bad:
+        raise FuzzytuneError(
+            f"unknown {what} {', '.join(map(repr, bad))}; known: {', '.join(known)}"
+        )
+    return out
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="compare method combinations and baselines on sweep recordings",
+        description=(
+            "Replay RULEFILE with every aggregation x defuzzification combination and the "
+            "baselines (ref. [5] hill climb, disparity search, oracle) in closed loop against "
+            "sweep recordings; write a row per episode, print the ranking, draw the plots."
+        ),
+    )
+    p.add_argument("rulefile", metavar="RULEFILE", help="rule file (TOML)")
+    p.add_argument(
+        "--recordings",
+        nargs="+",
+        metavar="DIR",
+        help="recording folders or folders of recordings (default: the bundled dataset)",
+    )
+    p.add_argument("--aggregation", nargs="+", metavar="M", help="default: all")
+    p.add_argument("--defuzzification", nargs="+", metavar="M", help="default: all")
+    p.add_argument("--starts", type=int, default=100, help="random starts per recording")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--split", choices=("train", "test"), help="only recordings of this split")
+    p.add_argument("--max-steps", type=int, default=40, help="step budget per episode")
+    p.add_argument("--no-baselines", action="store_true", help="fuzzy combinations only")
+    p.add_argument("--out", default="sweep-results", metavar="DIR", help="output folder")
+    p.add_argument("--format", choices=("csv", "parquet"), default="csv")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="'serial', 'processes' (default) or a Dask scheduler address (tcp://host:8786)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=run)
+
+
+def _default_recordings() -> list[str]:
+    from fuzzytune.recordings.catalog import bundled_dataset_dir
+
+    return [str(bundled_dataset_dir())]
+
+
+def _jsonable(v: object) -> object:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if hasattr(v, "item"):
+        return _jsonable(v.item())  # numpy scalar
+    return v
+
+
+def run(args: argparse.Namespace) -> int:
+    from fuzzytune.evaluation.replay import ReplayConfig
+    from fuzzytune.evaluation.sweep import load_tables, summarize, sweep
+
+    aggs = _names(args.aggregation, AGGREGATION_METHODS, "aggregation")
+    defs = _names(args.defuzzification, DEFUZZIFICATION_METHODS, "defuzzification")
+    if args.starts < 1:
+        raise FuzzytuneError(f"--starts must be >= 1, got {args.starts}")
+    recordings = args.recordings or _default_recordings()
+    tables = load_tables(recordings, split=args.split, with_disparity=not args.no_baselines)
+    df = sweep(
+        args.rulefile,
+        tables,
+        aggregations=aggs,
+        defuzzifications=defs,
+        baselines=not args.no_baselines,
+        starts=args.starts,
+        seed=args.seed,
+        scheduler=args.scheduler,
+        progress=not args.quiet and not args.json,
+        config=ReplayConfig(max_steps=args.max_steps),
+    )
+    ranking = summarize(df)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    table_path = out / f"episodes.{args.format}"
+    if args.format == "parquet":
+        df.to_parquet(table_path, index=False)
+    else:
+        df.to_csv(table_path, index=False)
+    ranking_path = out / "ranking.csv"
+    ranking.to_csv(ranking_path, index=False)
+    plots: list[str] = []
+    if not args.no_plots:
+        from fuzzytune.plots.sweep import save_sweep_plots
+
+        curves = {t.recording_id: (t.theta_deg, t.zncc) for t in tables}
+        gts = {t.recording_id: t.ground_truth_deg for t in tables}
+        plots = [str(p) for p in save_sweep_plots(df, curves, out, ground_truth_deg=gts)]
+    if args.json:
+        doc = {
+            "episodes": len(df),
+            "recordings": sorted(df["recording"].unique().tolist()),
+            "table": str(table_path),
+            "ranking_file": str(ranking_path),
+            "plots": plots,
+            "ranking": [
+                {k: _jsonable(v) for k, v in row.items()}
+                for row in ranking.to_dict(orient="records")
+            ],
+        }
+        json.dump(doc, sys.stdout, indent=2)
+        print()
+        return 0
+    n_rec = df["recording"].nunique()
+    print(f"{len(df)} episodes on {n_rec} recording(s), {args.starts} starts each")
+    with pd.option_context("display.width", 160, "display.max_columns", 20):
+        print(ranking[SHOWN].to_string(index=False, float_format=lambda x: f"{x:.3g}"))
+    print(f"table: {table_path}")
+    print(f"ranking: {ranking_path}")
+    for p in plots:
+        print(f"plot: {p}")
+    return 0

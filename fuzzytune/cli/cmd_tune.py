@@ -1,0 +1,101 @@
+"""``fuzzytune tune``: fit a rule base to recordings, write the tuned file and a report."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+
+__all__ = ["register"]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``tune`` sub-command."""
+    p = subparsers.add_parser(
+        "tune",
+        help="tune a rule base on the train split of recordings",
+        description=(
+            "Tune MF parameters (and optionally rule consequents and methods) of RULEFILE with "
+            "differential evolution on the TRAIN recordings, then report train and held-out "
+            "test metrics next to the untuned rule base and the baselines. What may change is "
+            "read from --spec, else from RULEFILE's sibling NAME.tune.toml, else every MF "
+            "parameter."
+        ),
+    )
+    p.add_argument("rulefile", metavar="RULEFILE", help="rule file (TOML)")
+    p.add_argument(
+        "--recordings",
+        nargs="+",
+        required=True,
+        metavar="DIR",
+        help="recording folders or dataset folders (train split used for tuning)",
+    )
+    p.add_argument("--out", required=True, metavar="TUNED.toml", help="tuned rule file to write")
+    p.add_argument("--spec", metavar="X.tune.toml", help="tuning spec")
+    p.add_argument("--objective", choices=("closed-loop", "imitation", "mixed"))
+    p.add_argument("--maxiter", type=int, help="generations of differential evolution")
+    p.add_argument("--popsize", type=int, help="population multiplier (population = N x params)")
+    p.add_argument("--workers", type=int, default=1, help="local processes (-1: all cores)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="dask.distributed scheduler address")
+    p.add_argument("--seed", type=int, help="random seed (default: the spec's, else 0)")
+    p.add_argument("--starts", type=int, help="closed-loop start angles per sweep")
+    p.add_argument("--polish", choices=("L-BFGS-B", "Powell", "Nelder-Mead", "none"))
+    p.add_argument("--patience", type=int, help="early stop after N generations w/o gain")
+    p.add_argument("--checkpoint", metavar="F.json", help="checkpoint file (JSON)")
+    p.add_argument("--resume", action="store_true", help="continue from --checkpoint")
+    p.add_argument("--report", metavar="DIR", help="write report.md and plots here")
+    p.add_argument("--no-baselines", action="store_true", help="leave baselines out of the table")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from fuzzytune.errors import TuneError
+    from fuzzytune.evaluation.report import markdown_table
+    from fuzzytune.evaluation.tune import tune
+
+    if args.resume and not args.checkpoint:
+        raise TuneError("--resume needs --checkpoint FILE")
+    if not args.quiet:
+        logging.basicConfig(level=logging.WARNING, format="fuzzytune: %(levelname)s: %(message)s")
+    result = tune(
+        args.rulefile,
+        args.recordings,
+        spec=args.spec,
+        objective=args.objective,
+        maxiter=args.maxiter,
+        popsize=args.popsize,
+        seed=args.seed,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        polish=args.polish,
+        patience=args.patience,
+        checkpoint=args.checkpoint,
+        resume=args.resume,
+        out=args.out,
+        report=args.report,
+        progress=not args.quiet,
+        starts=args.starts,
+        baselines=not args.no_baselines,
+    )
+    if args.json:
+        summary = result.summary()
+        if result.table is not None:
+            summary["table"] = json.loads(result.table.to_json(orient="records"))
+        print(json.dumps(summary, indent=1, allow_nan=True))
+        return 0
+    print(
+        f"objective {result.fun_initial:.4g} -> {result.fun:.4g}  "
+        f"({result.nit} generations, {result.nfev} evaluations, {result.elapsed_s:.1f} s; "
+        f"{result.message})"
+    )
+    print(f"tuned rule file: {result.paths.get('rulefile')}")
+    if result.paths.get("report"):
+        print(f"report: {result.paths['report']}")
+    if result.table is not None and len(result.table):
+        print(markdown_table(result.table))
+    for w in result.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    return 0

@@ -1,0 +1,213 @@
+"""The controller protocol: an observation in, a vergence step out, state between steps.
+
+Conventions (``docs/architecture.md``): per-camera angle ``theta_deg``, positive = inward; the
+controller returns ``step_deg`` with the paper's sign, **minus = verge, plus = diverge**, so the
+head moves to ``theta_next_deg = theta_deg - step_deg``.
+
+Two forms of the same protocol:
+
+* :class:`Controller` — one episode: ``reset()``, then ``step(obs) -> float`` once per image.
+* :class:`BatchController` — many independent episodes in lockstep (the replay's hot path):
+  ``reset_batch(context)``, then ``step_batch(batch) -> (n,) array``. Every controller in
+  :mod:`fuzzytune.control` implements both; the scalar form is the batch form with ``n = 1``,
+  so both give identical numbers.
+
+Per-episode facts that are not measurements (focal length, baseline, the sweep's best angle for
+the oracle) travel in an :class:`EpisodeContext`, handed over once per reset.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from fuzzytune._typing import FloatArray
+from fuzzytune.errors import FuzzytuneError
+
+__all__ = [
+    "Observation",
+    "ObservationBatch",
+    "EpisodeContext",
+    "Controller",
+    "BatchController",
+    "BatchMixin",
+    "next_theta_deg",
+]
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What the head measures at one control step.
+
+    Attributes
+    ----------
+    theta_left_deg, theta_right_deg : float
+        Encoder angles of each camera, deg, positive = inward.
+    zncc : float
+        Fusion index ``(1 + r) / 2`` in [0, 1] of the central windows.
+    zncc_raw : float
+        Raw zero-mean normalised cross-correlation ``r`` in [-1, 1].
+    depth_m : float
+        Depth from the encoders, ``b / (2 tan theta)``; ``inf`` at ``theta = 0``.
+    disparity_px : float or None
+        Signed disparity of the central window (``fuzzytune.vision.disparity``), px, when
+        measured: positive means the cameras must verge (see :mod:`fuzzytune.control.disparity`).
+    textureless : bool
+        The windows had no texture (ZNCC index 0.5 by convention).
+    time_s : float
+        Time stamp, s.
+    left_window, right_strip : ndarray or None
+        Optional image data for controllers that measure themselves.
+    """
+
+    theta_left_deg: float
+    theta_right_deg: float
+    zncc: float
+    zncc_raw: float = math.nan
+    depth_m: float = math.inf
+    disparity_px: float | None = None
+    textureless: bool = False
+    time_s: float = 0.0
+    left_window: np.ndarray | None = field(default=None, repr=False, compare=False)
+    right_strip: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def theta_deg(self) -> float:
+        """Symmetric per-camera angle: the mean of both encoders, deg."""
+        return 0.5 * (self.theta_left_deg + self.theta_right_deg)
+
+
+@dataclass
+class ObservationBatch:
+    """Observations of ``n`` episodes at the same step index (arrays of shape ``(n,)``).
+
+    ``disparity_px`` is all-NaN when not measured. ``active`` marks episodes still running;
+    controllers must still return a value (any finite number) for inactive ones.
+    """
+
+    theta_deg: FloatArray
+    zncc: FloatArray
+    zncc_raw: FloatArray
+    depth_m: FloatArray
+    disparity_px: FloatArray
+    textureless: np.ndarray
+    active: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.theta_deg.shape[0])
+
+    @classmethod
+    def from_observation(cls, obs: Observation) -> ObservationBatch:
+        """A batch of one from a scalar :class:`Observation`."""
+        d = math.nan if obs.disparity_px is None else float(obs.disparity_px)
+        return cls(
+            theta_deg=np.array([obs.theta_deg], dtype=float),
+            zncc=np.array([obs.zncc], dtype=float),
+            zncc_raw=np.array([obs.zncc_raw], dtype=float),
+            depth_m=np.array([obs.depth_m], dtype=float),
+            disparity_px=np.array([d], dtype=float),
+            textureless=np.array([bool(obs.textureless)]),
+            active=np.array([True]),
+        )
+
+
+@dataclass
+class EpisodeContext:
+    """Facts about each of ``n`` episodes that a controller may need (arrays ``(n,)``).
+
+    Attributes
+    ----------
+    f_px : ndarray
+        Focal length, px (NaN when unknown).
+    baseline_m : ndarray
+        Stereo baseline, m (NaN when unknown).
+    sweep_best_deg : ndarray
+        Angle of the sweep's highest ZNCC (for the oracle; NaN outside sweep replay).
+    """
+
+    f_px: FloatArray
+    baseline_m: FloatArray
+    sweep_best_deg: FloatArray
+
+    @property
+    def n(self) -> int:
+        return int(self.f_px.shape[0])
+
+    @classmethod
+    def empty(cls, n: int = 1) -> EpisodeContext:
+        """``n`` episodes about which nothing is known."""
+        nan = np.full(n, np.nan)
+        return cls(f_px=nan.copy(), baseline_m=nan.copy(), sweep_best_deg=nan.copy())
+
+    @classmethod
+    def single(
+        cls,
+        *,
+        f_px: float = math.nan,
+        baseline_m: float = math.nan,
+        sweep_best_deg: float = math.nan,
+    ) -> EpisodeContext:
+        """The context of one episode."""
+        return cls(
+            f_px=np.array([f_px], dtype=float),
+            baseline_m=np.array([baseline_m], dtype=float),
+            sweep_best_deg=np.array([sweep_best_deg], dtype=float),
+        )
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """One episode at a time: ``reset()``, then ``step(obs)`` per image."""
+
+    name: str
+
+    def reset(self) -> None: ...
+
+    def step(self, obs: Observation) -> float: ...
+
+
+@runtime_checkable
+class BatchController(Protocol):
+    """Many episodes in lockstep."""
+
+    name: str
+
+    def reset_batch(self, context: EpisodeContext) -> None: ...
+
+    def step_batch(self, batch: ObservationBatch) -> FloatArray: ...
+
+
+class BatchMixin:
+    """Gives a batch controller the scalar :class:`Controller` form (a batch of one).
+
+    Subclasses implement ``reset_batch`` and ``step_batch``; ``context`` passed to
+    :meth:`reset` (or set by ``set_context``) is used for the scalar form.
+    """
+
+    _scalar_context: EpisodeContext | None = None
+
+    def set_context(self, context: EpisodeContext) -> None:
+        """Context (``n = 1``) used by the scalar :meth:`reset`."""
+        if context.n != 1:
+            raise FuzzytuneError(
+                f"the scalar controller needs a context of one episode, got {context.n}"
+            )
+        self._scalar_context = context
+
+    def reset(self) -> None:
+        """Start a new scalar episode."""
+        self.reset_batch(self._scalar_context or EpisodeContext.empty(1))  # type: ignore[attr-defined]
+
+    def step(self, obs: Observation) -> float:
+        """One step of the scalar episode: ``step_deg`` (minus = verge)."""
+        out = self.step_batch(ObservationBatch.from_observation(obs))  # type: ignore[attr-defined]
+        return float(out[0])
+
+
+def next_theta_deg(theta_deg: float | FloatArray, step_deg: float | FloatArray) -> FloatArray:
+    """Where a step leads, before any servo limit: ``theta - step`` (deg)."""
+    return np.asarray(theta_deg, dtype=float) - np.asarray(step_deg, dtype=float)

@@ -1,0 +1,1242 @@
+"""Vectorized Mamdani engine: N points at once, MATLAB/fuzzylite semantics, exact where it can be.
+
+Semantics (the paper's vocabulary; MATLAB Fuzzy Logic Toolbox and fuzzylite agree on them):
+
+1. every input term's membership is evaluated once per point (per term, not per rule);
+2. each rule's firing strength: ``and`` min|prod, ``or`` max|probor, ``not`` 1 - x, times the
+   rule's weight;
+3. each rule's implied output set: its consequent term clipped (implication ``min``) or scaled
+   (``prod``) by the firing strength;
+4. aggregation over ALL rules' implied sets of an output, point by point on the output
+   universe: ``max``, ``sum`` (plain, unbounded sum), ``min`` or ``probor``;
+5. defuzzification of the aggregated set restricted to the output range: ``centroid``,
+   ``bisector``, ``mom``, ``som``, ``lom``.
+
+How the aggregated set is integrated (``docs/engine.md`` has the proofs and measured errors):
+
+* **additive** - ``sum`` + ``centroid``: the moments of a sum are the sums of the moments, so
+  each implied set is integrated on its own, in closed form (trap/tri terms with ``min``, any
+  kind with ``prod``, whose per-term area and moment are computed once). Exact to round-off.
+* **exact** - ``max``/``min``/``sum`` with trap/tri output terms: the aggregated set is
+  piecewise linear; its breakpoints are the term corners, the clip points
+  ``a + h (b - a)``, ``d - h (d - c)`` and, for max/min, every crossing of two implied sets'
+  pieces. Between consecutive breakpoints the set is linear, so two Gauss-Legendre nodes per
+  segment recover it exactly; centroid, bisector (a quadratic solve) and the maxima are then
+  exact to round-off.
+* **maxima** - ``probor`` with trap/tri outputs and mom/som/lom: ``1 - probor`` is a product
+  of positive linear functions between breakpoints, log-concave, so the maximum lies on a
+  breakpoint (corner or clip point): exact.
+* **sampled** - everything else (``probor``; gauss, bell, sigmoid... outputs under ``min``
+  implication or a non-centroid defuzzifier): the aggregated set is sampled on
+  ``rb.methods.resolution`` evenly spaced points of the output range and read as piecewise
+  linear between samples (as scikit-fuzzy does).
+
+Definitions that need one (``MAX_RTOL`` below):
+
+* "maximal" means ``mu >= (1 - MAX_RTOL) * max(mu)`` (``MAX_RTOL = 1e-12``, above round-off); ``som``/``lom`` are the smallest/largest
+  maximal abscissa; ``mom`` is the mean of the maximal set weighted by length (the limit of
+  MATLAB's and scikit-fuzzy's mean of maximal samples); when the maximal set has no length
+  (isolated peaks), ``mom = (som + lom) / 2``.
+* ``bisector``: the abscissa splitting the area in two halves; when a zero-membership gap makes
+  a whole interval qualify, its midpoint.
+* an **empty aggregate** (zero area, or zero maximum) has no defuzzified value: the output's
+  declared ``default`` is returned and counted, or :class:`~fuzzytune.errors.EngineError` is
+  raised when none is declared. Under ``min`` aggregation the aggregate is the minimum over
+  ALL rules of that output, so it is empty as soon as one rule has zero strength or two
+  consequent terms do not overlap.
+
+Shapes:
+
+=================  ============  =================================================
+name               shape         meaning
+=================  ============  =================================================
+``X``              (n, k)        inputs in ``rb.input_names`` order, float64
+``Y``              (n, m)        outputs in ``rb.output_names`` order, float64
+``firing``         (n, n_rules)  firing strengths times weights, in [0, 1]
+``universe[o]``    (r,)          ``r = rb.methods.resolution`` output samples
+``aggregate[o]``   (n, r)        the aggregated set of output ``o`` on that universe
+=================  ============  =================================================
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import sys
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from fuzzytune._typing import FloatArray
+from fuzzytune.errors import EngineError
+from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf
+from fuzzytune.spec.model import (
+    AGGREGATION_METHODS,
+    AND_METHODS,
+    DEFUZZIFICATION_METHODS,
+    IMPLICATION_METHODS,
+    OR_METHODS,
+    OUT_OF_RANGE_POLICIES,
+    And,
+    Expr,
+    Is,
+    Not,
+    Or,
+    RuleBase,
+    Term,
+    Variable,
+)
+
+__all__ = ["FastEngine", "Explanation", "evaluate", "MAX_RTOL", "PIECEWISE_LINEAR_KINDS"]
+
+logger = logging.getLogger(__name__)
+
+#: Relative tolerance of "maximal" for mom/som/lom: mu >= (1 - MAX_RTOL) * max(mu).
+MAX_RTOL = 1e-12
+#: Output-term kinds integrated exactly (their implied sets are piecewise linear).
+PIECEWISE_LINEAR_KINDS = ("trap", "tri")
+# Largest temporary array (elements) per chunk of points; keeps memory flat for huge batches.
+_CHUNK_ELEMENTS = 1 << 20
+# Rows per chunk of the whole pipeline (firing + defuzzification) for large batches.
+_CHUNK_ROWS = 4096
+# Samples used once per term to integrate a non-piecewise-linear term (prod + sum + centroid).
+_QUADRATURE_POINTS = 20001
+_SQRT3_2 = math.sqrt(3.0) / 2.0
+_INV_2SQRT3 = 1.0 / (2.0 * math.sqrt(3.0))
+
+
+# --------------------------------------------------------------------------------------
+# result types
+# --------------------------------------------------------------------------------------
+@dataclass
+class Explanation:
+    """What happened inside one ``evaluate(..., explain=True)`` call.
+
+    Attributes
+    ----------
+    rule_labels : tuple of str
+        One label per rule (``rules.table[2][3]``, or ``rule 4`` when the rule has none).
+    firing : ndarray, shape (n, n_rules)
+        Firing strength of each rule at each point (already multiplied by the rule weight).
+    universe : dict of str to ndarray, shape (r,)
+        Output samples used to show the aggregated set (``rb.methods.resolution`` points).
+    aggregate : dict of str to ndarray, shape (n, r)
+        The aggregated output set at those samples.
+    no_rule_fired : ndarray of bool, shape (n,)
+        Points where every rule has zero strength.
+    defaulted : dict of str to ndarray of bool, shape (n,)
+        Points where the output's declared default was returned (no rule of that output fired,
+        or its aggregate was empty).
+    clipped : dict of str to int
+        How many values of each input were outside its range and clipped.
+    """
+
+    rule_labels: tuple[str, ...]
+    firing: FloatArray
+    universe: dict[str, FloatArray]
+    aggregate: dict[str, FloatArray]
+    no_rule_fired: np.ndarray
+    defaulted: dict[str, np.ndarray]
+    clipped: dict[str, int]
+
+    def fired(self, row: int = 0, *, threshold: float = 0.0) -> list[tuple[str, float]]:
+        """Rules with strength above ``threshold`` at ``row``, strongest first."""
+        strengths = self.firing[row]
+        order = np.argsort(-strengths, kind="stable")
+        return [
+            (self.rule_labels[i], float(strengths[i])) for i in order if strengths[i] > threshold
+        ]
+
+
+@dataclass
+class EngineStats:
+    """Counters accumulated over the life of one engine (reset with :meth:`reset`)."""
+
+    points: int = 0
+    clipped: dict[str, int] = field(default_factory=dict)
+    defaulted: dict[str, int] = field(default_factory=dict)
+
+    def reset(self) -> None:
+        """Zero every counter."""
+        self.points = 0
+        self.clipped = dict.fromkeys(self.clipped, 0)
+        self.defaulted = dict.fromkeys(self.defaulted, 0)
+
+
+# --------------------------------------------------------------------------------------
+# input membership blocks
+# --------------------------------------------------------------------------------------
+def _trap_eval(
+    x: FloatArray,
+    a: FloatArray,
+    b: FloatArray,
+    c: FloatArray,
+    d: FloatArray,
+    inv_up: FloatArray,
+    inv_down: FloatArray,
+) -> FloatArray:
+    """Trapezoid memberships with ``mf_kinds`` conventions; parameters broadcast against x.
+
+    ``inv_up = 1 / (b - a)`` (0 for a vertical edge), ``inv_down = 1 / (d - c)`` likewise;
+    the plateau ``[b, c]`` is closed, as in :mod:`fuzzytune.spec.mf_kinds`.
+    """
+    up = np.where(x >= b, 1.0, (x - a) * inv_up)
+    down = np.where(x <= c, 1.0, (d - x) * inv_down)
+    return np.clip(np.minimum(up, down), 0.0, 1.0)
+
+
+def _corners(term: Term) -> tuple[float, float, float, float]:
+    p = term.params
+    if term.kind == "tri":
+        return float(p["a"]), float(p["b"]), float(p["b"]), float(p["c"])
+    return float(p["a"]), float(p["b"]), float(p["c"]), float(p["d"])
+
+
+def _inverse_widths(
+    a: FloatArray, b: FloatArray, c: FloatArray, d: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    with np.errstate(divide="ignore"):
+        inv_up = np.where(b > a, 1.0 / np.where(b > a, b - a, 1.0), 0.0)
+        inv_down = np.where(d > c, 1.0 / np.where(d > c, d - c, 1.0), 0.0)
+    return inv_up, inv_down
+
+
+class _MembershipBlocks:
+    """All input terms of a rule base as a few vectorized blocks: X (n, k) -> M (n, T)."""
+
+    def __init__(self, inputs: tuple[Variable, ...]) -> None:
+        gauss: list[tuple[int, Term]] = []
+        trap: list[tuple[int, Term]] = []
+        other: list[tuple[int, Term]] = []
+        for i, var in enumerate(inputs):
+            for term in var.terms:
+                if term.kind not in MF_KINDS:
+                    raise EngineError(
+                        f"input {var.name!r}, term {term.name!r}: unknown membership kind "
+                        f"{term.kind!r}; known: {', '.join(sorted(MF_KINDS))}"
+                    )
+                if term.kind == "gauss":
+                    gauss.append((i, term))
+                elif term.kind in PIECEWISE_LINEAR_KINDS:
+                    trap.append((i, term))
+                else:
+                    other.append((i, term))
+        self.column: dict[tuple[str, str], int] = {}
+        col = 0
+        for i, term in gauss + trap + other:
+            self.column[(inputs[i].name, term.name)] = col
+            col += 1
+        self.n_terms = col
+        self._blocks: list[Callable[[FloatArray], FloatArray]] = []
+        if gauss:
+            gi = np.array([i for i, _ in gauss], dtype=np.intp)
+            mean = np.array([float(t.params["mean"]) for _, t in gauss])
+            inv_sigma = np.array([1.0 / float(t.params["sigma"]) for _, t in gauss])
+
+            def gauss_block(x: FloatArray) -> FloatArray:
+                z = (x[:, gi] - mean) * inv_sigma
+                return np.exp(-0.5 * z * z)
+
+            self._blocks.append(gauss_block)
+        if trap:
+            ti = np.array([i for i, _ in trap], dtype=np.intp)
+            a, b, c, d = (np.array(v) for v in zip(*(_corners(t) for _, t in trap)))
+            inv_up, inv_down = _inverse_widths(a, b, c, d)
+
+            def trap_block(x: FloatArray) -> FloatArray:
+                return _trap_eval(x[:, ti], a, b, c, d, inv_up, inv_down)
+
+            self._blocks.append(trap_block)
+        for i, term in other:
+
+            def other_block(x: FloatArray, i: int = i, term: Term = term) -> FloatArray:
+                return evaluate_mf(term.kind, term.params, x[:, i])[:, None]
+
+            self._blocks.append(other_block)
+
+    def __call__(self, x: FloatArray) -> FloatArray:
+        if len(self._blocks) == 1:
+            return self._blocks[0](x)
+        return np.concatenate([blk(x) for blk in self._blocks], axis=1)
+
+
+# --------------------------------------------------------------------------------------
+# rule antecedents
+# --------------------------------------------------------------------------------------
+def _literal(expr: Expr) -> tuple[Is, bool] | None:
+    if isinstance(expr, Is):
+        return expr, False
+    if isinstance(expr, Not) and isinstance(expr.expr, Is):
+        return expr.expr, True
+    return None
+
+
+class _Antecedents:
+    """Firing strengths of all rules: M (n, T) -> F (n, n_rules).
+
+    Rules that are a literal or a flat conjunction/disjunction of literals (the whole of a
+    rule table) are evaluated in groups by one gather and one reduction; other shapes by a
+    small recursive evaluator.
+    """
+
+    def __init__(self, rb: RuleBase, columns: dict[tuple[str, str], int], n_terms: int) -> None:
+        self.and_prod = rb.methods.and_ == "prod"
+        self.or_probor = rb.methods.or_ == "probor"
+        self.n_terms = n_terms
+        self.n_rules = len(rb.rules)
+        self.uses_not = False
+        groups: dict[tuple[str, int], tuple[list[int], list[list[int]]]] = {}
+        self._general: list[tuple[int, Expr]] = []
+        for r, rule in enumerate(rb.rules):
+            where = rule.label or f"rule {r}"
+            for atom in _atoms(rule.antecedent):
+                if (atom.variable, atom.term) not in columns:
+                    raise EngineError(
+                        f"{where}: unknown input term {atom.variable}.{atom.term} "
+                        f"in rule base {rb.name!r}"
+                    )
+            flat = self._flatten(rule.antecedent, columns)
+            if flat is None:
+                self._general.append((r, rule.antecedent))
+                continue
+            op, lits = flat
+            rules, idx = groups.setdefault((op, len(lits)), ([], []))
+            rules.append(r)
+            idx.append(lits)
+        self._groups = [
+            (op, np.array(rules, dtype=np.intp), np.array(idx, dtype=np.intp))
+            for (op, _), (rules, idx) in groups.items()
+        ]
+        self._columns = columns
+        self.weights = np.array([float(rule.weight) for rule in rb.rules])
+        self.unit_weights = bool(np.all(self.weights == 1.0))
+        self._single = (
+            len(self._groups) == 1
+            and not self._general
+            and np.array_equal(self._groups[0][1], np.arange(self.n_rules))
+        )
+
+    def _flatten(self, expr: Expr, columns: dict[tuple[str, str], int]) -> Any:
+        lit = _literal(expr)
+        if lit is not None:
+            return "and", [self._lit_index(lit, columns)]
+        if isinstance(expr, And | Or):
+            lits = [_literal(item) for item in expr.items]
+            if all(lit is not None for lit in lits):
+                op = "and" if isinstance(expr, And) else "or"
+                return op, [self._lit_index(lit, columns) for lit in lits]  # type: ignore[arg-type]
+        return None
+
+    def _lit_index(self, lit: tuple[Is, bool], columns: dict[tuple[str, str], int]) -> int:
+        atom, negated = lit
+        col = columns[(atom.variable, atom.term)]
+        if negated:
+            self.uses_not = True
+            return col + self.n_terms
+        return col
+
+    def _reduce(self, op: str, v: FloatArray) -> FloatArray:
+        """Reduce (n, R, k) literal values over k with the rule base's AND / OR."""
+        k = v.shape[2]
+        if k == 1:
+            return v[:, :, 0]
+        if op == "and":
+            if self.and_prod:
+                return np.prod(v, axis=2)
+            if k == 2:
+                return np.minimum(v[:, :, 0], v[:, :, 1])
+            return np.min(v, axis=2)
+        if self.or_probor:
+            return 1.0 - np.prod(1.0 - v, axis=2)
+        if k == 2:
+            return np.maximum(v[:, :, 0], v[:, :, 1])
+        return np.max(v, axis=2)
+
+    def _eval_expr(self, expr: Expr, m: FloatArray) -> FloatArray:
+        if isinstance(expr, Is):
+            return m[:, self._columns[(expr.variable, expr.term)]]
+        if isinstance(expr, Not):
+            return 1.0 - self._eval_expr(expr.expr, m)
+        values = [self._eval_expr(item, m) for item in expr.items]
+        out = values[0]
+        for v in values[1:]:
+            if isinstance(expr, And):
+                out = out * v if self.and_prod else np.minimum(out, v)
+            else:
+                out = out + v - out * v if self.or_probor else np.maximum(out, v)
+        return out
+
+    def __call__(self, m: FloatArray) -> FloatArray:
+        ext = np.concatenate([m, 1.0 - m], axis=1) if self.uses_not else m
+        if self._single:
+            op, _, idx = self._groups[0]
+            firing = self._reduce(op, ext[:, idx])
+        else:
+            firing = np.empty((m.shape[0], self.n_rules))
+            for op, rules, idx in self._groups:
+                firing[:, rules] = self._reduce(op, ext[:, idx])
+            for r, expr in self._general:
+                firing[:, r] = self._eval_expr(expr, m)
+        if not self.unit_weights:
+            firing = firing * self.weights
+        return firing
+
+
+def _atoms(expr: Expr) -> list[Is]:
+    if isinstance(expr, Is):
+        return [expr]
+    if isinstance(expr, Not):
+        return _atoms(expr.expr)
+    return [a for item in expr.items for a in _atoms(item)]
+
+
+# --------------------------------------------------------------------------------------
+# defuzzification of piecewise-linear aggregated sets
+# --------------------------------------------------------------------------------------
+def _segment_solve(p0: FloatArray, p1: FloatArray, length: FloatArray, rem: FloatArray) -> FloatArray:
+    """Distance t from a segment's start where the area under the line p0 -> p1 reaches rem."""
+    safe = np.where(length > 0, length, 1.0)
+    disc = np.maximum(p0 * p0 + 2.0 * (p1 - p0) * rem / safe, 0.0)
+    den = p0 + np.sqrt(disc)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(den > 0, 2.0 * rem / np.where(den > 0, den, 1.0), 0.0)
+    return np.clip(t, 0.0, np.maximum(length, 0.0))
+
+
+def _defuzz_segments(
+    method: str, u: FloatArray, v: FloatArray, yu: FloatArray, yv: FloatArray
+) -> tuple[FloatArray, np.ndarray]:
+    """Defuzzify a piecewise-linear set given segment ends.
+
+    Parameters
+    ----------
+    method : str
+        One of ``DEFUZZIFICATION_METHODS``.
+    u, v : ndarray, shape (n, G) or (G,)
+        Segment starts and ends (sorted, contiguous), in output units.
+    yu, yv : ndarray, shape (n, G)
+        The set's value just right of ``u`` and just left of ``v``.
+
+    Returns
+    -------
+    value : ndarray, shape (n,)
+        The defuzzified value (NaN where empty).
+    empty : ndarray of bool, shape (n,)
+        Where the set has no area (centroid, bisector) or no positive maximum (others).
+    """
+    u = np.broadcast_to(u, yu.shape)
+    v = np.broadcast_to(v, yu.shape)
+    length = v - u
+    n = yu.shape[0]
+    rows = np.arange(n)
+    if method in ("centroid", "bisector"):
+        area = 0.5 * length * (yu + yv)
+        total = area.sum(axis=1)
+        empty = ~(total > 0)
+        if method == "centroid":
+            moment = length * (u * (2.0 * yu + yv) + v * (yu + 2.0 * yv)) / 6.0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                value = moment.sum(axis=1) / total
+            return np.where(empty, np.nan, value), empty
+        half = 0.5 * total
+        cum = np.cumsum(area, axis=1)
+        jl = np.argmax(cum >= half[:, None], axis=1)
+        rem = half - (cum[rows, jl] - area[rows, jl])
+        xl = u[rows, jl] + _segment_solve(yu[rows, jl], yv[rows, jl], length[rows, jl], rem)
+        cum_r = np.cumsum(area[:, ::-1], axis=1)
+        jr = area.shape[1] - 1 - np.argmax(cum_r >= half[:, None], axis=1)
+        rem_r = half - (cum_r[rows, area.shape[1] - 1 - jr] - area[rows, jr])
+        xr = v[rows, jr] - _segment_solve(yv[rows, jr], yu[rows, jr], length[rows, jr], rem_r)
+        value = 0.5 * (xl + xr)
+        return np.where(empty, np.nan, value), empty
+    top = np.maximum(yu.max(axis=1), yv.max(axis=1))
+    empty = ~(top > 0)
+    threshold = (top * (1.0 - MAX_RTOL))[:, None]
+    at_u = yu >= threshold
+    at_v = yv >= threshold
+    inf = np.inf
+    som = np.minimum(np.where(at_u, u, inf).min(axis=1), np.where(at_v, v, inf).min(axis=1))
+    lom = np.maximum(np.where(at_u, u, -inf).max(axis=1), np.where(at_v, v, -inf).max(axis=1))
+    if method == "som":
+        value = som
+    elif method == "lom":
+        value = lom
+    else:
+        plateau = at_u & at_v & (length > 0)
+        width = np.where(plateau, length, 0.0)
+        total = width.sum(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mean = (width * 0.5 * (u + v)).sum(axis=1) / total
+        value = np.where(total > 0, mean, 0.5 * (som + lom))
+    return np.where(empty, np.nan, value), empty
+
+
+# --------------------------------------------------------------------------------------
+# outputs
+# --------------------------------------------------------------------------------------
+_REDUCEAT = {"max": np.maximum, "min": np.minimum, "sum": np.add}
+
+
+def _level_set_pieces(
+    a: float, b: float, c: float, d: float, lo: float, hi: float
+) -> list[tuple[float, ...]]:
+    """Pieces in s in [0, 1] on which the clamped level set [L(s), R(s)] of trap(a, b, c, d)
+    is linear: ``L = clip(a + s (b - a), lo, hi)``, ``R = clip(d - s (d - c), lo, hi)``.
+
+    Returns ``[(s0, A(s0), M(s0), l0, l1, r0, r1), ...]`` (``L = l0 + l1 s`` on the piece) and a
+    last entry ``(1, A(1), M(1))``; ``A``/``M`` are the area/moment of ``min(s, trap)``.
+    """
+    wl, wr = b - a, d - c
+    cuts = {0.0, 1.0}
+    for w, start, sign in ((wl, a, 1.0), (wr, d, -1.0)):
+        if w > 0:
+            for bound in (lo, hi):
+                s = (bound - start) / (sign * w)
+                if 0.0 < s < 1.0:
+                    cuts.add(s)
+    edges = sorted(cuts)
+
+    def line(start: float, w: float, sign: float, s0: float, s1: float) -> tuple[float, float]:
+        mid = 0.5 * (s0 + s1)
+        raw = start + sign * w * mid
+        if raw <= lo:
+            return lo, 0.0
+        if raw >= hi:
+            return hi, 0.0
+        return start, sign * w
+
+    pieces: list[tuple[float, ...]] = []
+    area = moment = 0.0
+    for s0, s1 in zip(edges[:-1], edges[1:]):
+        l0, l1 = line(a, wl, 1.0, s0, s1)
+        r0, r1 = line(d, wr, -1.0, s0, s1)
+        pieces.append((s0, area, moment, l0, l1, r0, r1))
+        e0, e1 = r0 - l0, r1 - l1
+        area += e0 * (s1 - s0) + 0.5 * e1 * (s1 * s1 - s0 * s0)
+        q0 = 0.5 * (r0 * r0 - l0 * l0)
+        q1 = r0 * r1 - l0 * l1
+        q2 = 0.5 * (r1 * r1 - l1 * l1)
+        moment += q0 * (s1 - s0) + 0.5 * q1 * (s1 * s1 - s0 * s0) + q2 * (s1**3 - s0**3) / 3.0
+    pieces.append((1.0, area, moment))
+    return pieces
+
+
+class _Output:
+    """Everything precomputed for one output variable."""
+
+    def __init__(
+        self,
+        rb: RuleBase,
+        var: Variable,
+        index: int,
+        aggregation: str,
+        defuzzification: str,
+    ) -> None:
+        self.name = var.name
+        self.index = index
+        self.lo, self.hi = float(var.range[0]), float(var.range[1])
+        self.default = None if var.default is None else float(var.default)
+        self.aggregation = aggregation
+        self.defuzzification = defuzzification
+        self.prod = rb.methods.implication == "prod"
+        self.resolution = int(rb.methods.resolution)
+        self.terms = var.terms
+        term_index = {t.name: j for j, t in enumerate(var.terms)}
+        pair_rule: list[int] = []
+        pair_term: list[int] = []
+        for r, rule in enumerate(rb.rules):
+            for out, term in rule.consequents:
+                if out != var.name:
+                    continue
+                if term not in term_index:
+                    raise EngineError(
+                        f"{rule.label or f'rule {r}'}: output {var.name!r} has no term "
+                        f"{term!r}; terms: {', '.join(var.term_names)}"
+                    )
+                pair_rule.append(r)
+                pair_term.append(term_index[term])
+        for t in var.terms:
+            if t.kind not in MF_KINDS:
+                raise EngineError(
+                    f"output {var.name!r}, term {t.name!r}: unknown membership kind "
+                    f"{t.kind!r}; known: {', '.join(sorted(MF_KINDS))}"
+                )
+        self.pair_rule = np.array(pair_rule, dtype=np.intp)
+        self.pair_term = np.array(pair_term, dtype=np.intp)
+        self.n_pairs = len(pair_rule)
+        used = sorted(set(pair_term))
+        self.piecewise_linear = all(var.terms[j].kind in PIECEWISE_LINEAR_KINDS for j in used)
+        # merged sets: max_r min(h_r, mu) = min(max_r h_r, mu), and likewise for min, and
+        # sum_r h_r mu = (sum_r h_r) mu; so those aggregate per term, not per rule.
+        self.merge = aggregation in ("max", "min") or (aggregation == "sum" and self.prod)
+        if self.merge and self.n_pairs:
+            order = np.argsort(self.pair_term, kind="stable")
+            self._order = order
+            sorted_terms = self.pair_term[order]
+            self._starts = np.flatnonzero(np.r_[True, sorted_terms[1:] != sorted_terms[:-1]])
+            self.set_term = sorted_terms[self._starts]
+        else:
+            self.set_term = self.pair_term
+        self.n_sets = len(self.set_term)
+        if self.n_pairs == 0:
+            self.mode = "none"
+        elif aggregation == "sum" and defuzzification == "centroid" and (
+            self.prod or self.piecewise_linear
+        ):
+            self.mode = "additive"
+        elif self.piecewise_linear and aggregation in ("max", "min", "sum"):
+            self.mode = "exact"
+        elif self.piecewise_linear and defuzzification in ("mom", "som", "lom"):
+            self.mode = "maxima"  # probor: maxima sit on breakpoints (see _maxima)
+        else:
+            self.mode = "sampled"
+        if self.piecewise_linear and self.n_pairs:
+            corners = np.array([_corners(var.terms[j]) for j in self.set_term]).reshape(-1, 4)
+            self.a, self.b, self.c, self.d = corners.T.copy()
+            self.inv_up, self.inv_down = _inverse_widths(self.a, self.b, self.c, self.d)
+            self.inside = bool(np.all(self.a >= self.lo) and np.all(self.d <= self.hi))
+        self._universe: FloatArray | None = None
+        self._mu_universe: FloatArray | None = None
+        self._term_moments: tuple[FloatArray, FloatArray] | None = None
+        self._static_moments: tuple[FloatArray, FloatArray] | None = None
+        if self.mode in ("exact", "maxima"):
+            self._prepare_exact()
+        elif self.mode == "additive" and not self.prod:
+            self._layer_cake_table()
+
+    # -- set strengths ----------------------------------------------------------------
+    def set_strengths(self, firing: FloatArray) -> FloatArray:
+        """(n, n_rules) firing -> (n, n_sets) strengths of the implied sets."""
+        h = firing[:, self.pair_rule]
+        if self.merge:
+            if len(self._starts) == self.n_pairs:
+                return h[:, self._order]
+            return _REDUCEAT[self.aggregation].reduceat(h[:, self._order], self._starts, axis=1)
+        return h
+
+    # -- universe and sampled evaluation ----------------------------------------------
+    @property
+    def universe(self) -> FloatArray:
+        if self._universe is None:
+            self._universe = np.linspace(self.lo, self.hi, self.resolution)
+        return self._universe
+
+    def _set_mu_universe(self) -> FloatArray:
+        if self._mu_universe is None:
+            u = self.universe
+            cols = [evaluate_mf(self.terms[j].kind, self.terms[j].params, u) for j in self.set_term]
+            self._mu_universe = np.stack(cols, axis=1) if cols else np.zeros((len(u), 0))
+        return self._mu_universe
+
+    def _combine(self, mu: FloatArray, h: FloatArray) -> FloatArray:
+        """Implied sets (mu (.., q, S) with h (n, 1, S)) aggregated over S -> (n, q)."""
+        implied = mu * h if self.prod else np.minimum(mu, h)
+        agg = self.aggregation
+        if agg == "max":
+            return implied.max(axis=-1)
+        if agg == "min":
+            return implied.min(axis=-1)
+        if agg == "sum":
+            return implied.sum(axis=-1)
+        return 1.0 - np.prod(1.0 - implied, axis=-1)
+
+    def aggregate_on_universe(self, h: FloatArray) -> FloatArray:
+        """The aggregated set on ``universe`` for set strengths h (n, S) -> (n, r)."""
+        n = h.shape[0]
+        if self.n_sets == 0:
+            return np.zeros((n, self.resolution))
+        mu = self._set_mu_universe()[None, :, :]
+        out = np.empty((n, self.resolution))
+        step = max(1, _CHUNK_ELEMENTS // (self.resolution * self.n_sets))
+        for s in range(0, n, step):
+            out[s : s + step] = self._combine(mu, h[s : s + step, None, :])
+        return out
+
+    # -- additive mode (sum + centroid) -----------------------------------------------
+    def _moments_per_term(self) -> tuple[FloatArray, FloatArray]:
+        """Area and first moment of each set's term on [lo, hi] (for prod implication)."""
+        if self._static_moments is None:
+            if self.piecewise_linear:
+                ends = [
+                    _level_set_pieces(a, b, c, d, self.lo, self.hi)[-1]
+                    for a, b, c, d in zip(self.a, self.b, self.c, self.d)
+                ]
+                self._static_moments = (
+                    np.array([e[1] for e in ends]),
+                    np.array([e[2] for e in ends]),
+                )
+            else:
+                x = np.linspace(self.lo, self.hi, _QUADRATURE_POINTS)
+                dx = np.diff(x)
+                areas, moments = [], []
+                for j in self.set_term:
+                    y = evaluate_mf(self.terms[j].kind, self.terms[j].params, x)
+                    areas.append(float(np.sum(0.5 * dx * (y[:-1] + y[1:]))))
+                    m = dx * (x[:-1] * (2 * y[:-1] + y[1:]) + x[1:] * (y[:-1] + 2 * y[1:]))
+                    moments.append(float(np.sum(m)) / 6.0)
+                self._static_moments = np.array(areas), np.array(moments)
+        return self._static_moments
+
+    def _pl_moments(self, h: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Area and moment over [lo, hi] of each implied trap set, h (n, S) -> 2 x (n, S).
+
+        Implication ``min``, by the layer-cake formula ``A(h) = int_0^h len{mu >= s} ds`` and ``M(h) = int_0^h (R(s)^2 - L(s)^2) / 2 ds``,
+        where the level set ``[L(s), R(s)]`` (clamped to the range) is linear in s between
+        static breakpoints, so A and M are exact piecewise polynomials in h (deg 2 and 3).
+        """
+        table = self._layer_cake_table()
+        hk = np.minimum(h, 1.0)
+        breaks, coef = table
+        if breaks.shape[1]:
+            piece = (hk[:, :, None] > breaks).sum(axis=2) + self._piece_offset
+            c = coef[piece]
+        else:
+            c = coef[:, 0, :]
+        area = c[..., 0] + hk * (c[..., 1] + hk * c[..., 2])
+        moment = c[..., 3] + hk * (c[..., 4] + hk * (c[..., 5] + hk * c[..., 6]))
+        return area, moment
+
+    def _layer_cake_table(self) -> tuple[FloatArray, FloatArray]:
+        """Static tables for :meth:`_pl_moments` (computed once, in O(n_sets))."""
+        if self._term_moments is not None:
+            return self._term_moments
+        lo, hi = self.lo, self.hi
+        all_pieces = [
+            _level_set_pieces(a, b, c, d, lo, hi)
+            for a, b, c, d in zip(self.a, self.b, self.c, self.d)
+        ]
+        n_breaks = max(len(p) for p in all_pieces) - 2
+        breaks = np.full((self.n_sets, n_breaks), np.inf)
+        coef = np.zeros((self.n_sets, n_breaks + 1, 7))
+        for k, pieces in enumerate(all_pieces):
+            # pieces: [(s_start, A(s_start), M(s_start), l0, l1, r0, r1), ..., (1, A1, M1)]
+            for j, (s0, a0, m0, l0, l1, r0, r1) in enumerate(pieces[:-1]):
+                if j:
+                    breaks[k, j - 1] = s0
+                e0, e1 = r0 - l0, r1 - l1
+                q0 = 0.5 * (r0 * r0 - l0 * l0)
+                q1 = r0 * r1 - l0 * l1
+                q2 = 0.5 * (r1 * r1 - l1 * l1)
+                coef[k, j] = (
+                    a0 - e0 * s0 - 0.5 * e1 * s0 * s0,
+                    e0,
+                    0.5 * e1,
+                    m0 - q0 * s0 - 0.5 * q1 * s0 * s0 - q2 * s0**3 / 3.0,
+                    q0,
+                    0.5 * q1,
+                    q2 / 3.0,
+                )
+        self._piece_offset = np.arange(self.n_sets) * (n_breaks + 1)
+        self._term_moments = breaks, coef.reshape(-1, 7)
+        if not n_breaks:
+            self._term_moments = breaks, coef
+        return self._term_moments
+
+    # -- exact mode -------------------------------------------------------------------
+    def _prepare_exact(self) -> None:
+        knots = np.concatenate([[self.lo, self.hi], self.a, self.b, self.c, self.d])
+        self._static_knots = np.unique(np.clip(knots, self.lo, self.hi))
+        self._cross_i = np.zeros(0, dtype=np.intp)
+        self._cross_j = np.zeros(0, dtype=np.intp)
+        if self.aggregation in ("max", "min"):
+            ii, jj = [], []
+            s = self.n_sets
+            for i in range(s):
+                for j in range(i + 1, s):
+                    if max(self.a[i], self.a[j]) < min(self.d[i], self.d[j]):
+                        for p in range(3):
+                            for q in range(3):
+                                if p == 1 and q == 1:
+                                    continue
+                                ii.append(3 * i + p)
+                                jj.append(3 * j + q)
+            self._cross_i = np.array(ii, dtype=np.intp)
+            self._cross_j = np.array(jj, dtype=np.intp)
+            # lines y = alpha x + beta of (rise, flat, fall) per set, for min implication
+            self._alpha = np.stack([self.inv_up, np.zeros(s), -self.inv_down], axis=1).ravel()
+            self._beta_rise = -self.a * self.inv_up
+            self._beta_fall = self.d * self.inv_down
+        # Candidates per point: static + clip points + crossings.
+        dyn = 0 if self.prod else 2 * self.n_sets
+        self._n_candidates = len(self._static_knots) + dyn + len(self._cross_i)
+
+    def _candidates(self, h: FloatArray) -> FloatArray:
+        n = h.shape[0]
+        parts = [np.broadcast_to(self._static_knots, (n, len(self._static_knots)))]
+        if not self.prod:
+            hk = np.minimum(h, 1.0)
+            parts.append(self.a + hk * (self.b - self.a))
+            parts.append(self.d - hk * (self.d - self.c))
+        if len(self._cross_i):
+            s = self.n_sets
+            if self.prod:
+                alpha = np.stack(
+                    [h * self.inv_up, np.zeros_like(h), -h * self.inv_down], axis=2
+                ).reshape(n, 3 * s)
+                beta = np.stack([h * self._beta_rise, h, h * self._beta_fall], axis=2)
+            else:
+                alpha = np.broadcast_to(self._alpha, (n, 3 * s))
+                beta = np.stack(
+                    [
+                        np.broadcast_to(self._beta_rise, h.shape),
+                        h,
+                        np.broadcast_to(self._beta_fall, h.shape),
+                    ],
+                    axis=2,
+                )
+            beta = beta.reshape(n, 3 * s)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                x = (beta[:, self._cross_j] - beta[:, self._cross_i]) / (
+                    alpha[:, self._cross_i] - alpha[:, self._cross_j]
+                )
+            parts.append(np.where(np.isfinite(x), x, self.lo))
+        cand = np.concatenate(parts, axis=1)
+        np.clip(cand, self.lo, self.hi, out=cand)
+        cand.sort(axis=1)
+        return cand
+
+    def _exact(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        cand = self._candidates(h)
+        u, v = cand[:, :-1], cand[:, 1:]
+        mid = 0.5 * (u + v)
+        off = (v - u) * _INV_2SQRT3
+        g = u.shape[1]
+        nodes = np.concatenate([mid - off, mid + off], axis=1)[:, :, None]
+        mu = _trap_eval(nodes, self.a, self.b, self.c, self.d, self.inv_up, self.inv_down)
+        y = self._combine(mu, h[:, None, :])
+        y1, y2 = y[:, :g], y[:, g:]
+        ym = 0.5 * (y1 + y2)
+        dy = _SQRT3_2 * (y2 - y1)
+        return _defuzz_segments(self.defuzzification, u, v, ym - dy, ym + dy)
+
+    def _maxima(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        """mom/som/lom of a probor aggregate of trap/tri sets, exactly.
+
+        Between breakpoints (corners, clip points) every implied set is linear, so
+        ``1 - probor = prod(1 - f_i)`` is a product of positive linear functions: log-concave,
+        hence its minimum over a segment - the aggregate's maximum - is at an end. A segment
+        is a plateau when both ends and its midpoint are maximal (log-concavity again).
+        """
+        cand = self._candidates(h)
+        k = cand.shape[1]
+        mids = 0.5 * (cand[:, :-1] + cand[:, 1:])
+        pts = np.concatenate([cand, mids], axis=1)[:, :, None]
+        mu = _trap_eval(pts, self.a, self.b, self.c, self.d, self.inv_up, self.inv_down)
+        f = self._combine(mu, h[:, None, :])
+        fc, fm = f[:, :k], f[:, k:]
+        top = np.maximum(fc.max(axis=1), fm.max(axis=1))
+        empty = ~(top > 0)
+        thr = (top * (1.0 - MAX_RTOL))[:, None]
+        at = fc >= thr
+        som = np.where(at, cand, np.inf).min(axis=1)
+        lom = np.where(at, cand, -np.inf).max(axis=1)
+        if self.defuzzification == "som":
+            value = som
+        elif self.defuzzification == "lom":
+            value = lom
+        else:
+            length = cand[:, 1:] - cand[:, :-1]
+            plateau = at[:, :-1] & at[:, 1:] & (fm >= thr) & (length > 0)
+            width = np.where(plateau, length, 0.0)
+            total = width.sum(axis=1)
+            mean = (width * mids).sum(axis=1) / np.where(total > 0, total, 1.0)
+            value = np.where(total > 0, mean, 0.5 * (som + lom))
+        return np.where(empty, np.nan, value), empty
+
+    # -- dispatch ---------------------------------------------------------------------
+    def none_fired(self, firing: FloatArray) -> np.ndarray:
+        """(n, n_rules) firing -> (n,) True where no rule of this output fired."""
+        if self.n_pairs == 0:
+            return np.ones(firing.shape[0], dtype=bool)
+        return ~(firing[:, self.pair_rule] > 0).any(axis=1)
+
+    def defuzzify(self, firing: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        """Firing (n, n_rules) -> value (n,) (NaN where empty) and empty (n,) bool."""
+        n = firing.shape[0]
+        if self.mode == "none":
+            return np.full(n, np.nan), np.ones(n, dtype=bool)
+        h = self.set_strengths(firing)
+        if self.mode == "additive":
+            if self.prod:
+                area_t, moment_t = self._moments_per_term()
+                area, moment = h @ area_t, h @ moment_t
+            else:
+                area_s, moment_s = self._pl_moments(h)
+                area, moment = area_s.sum(axis=1), moment_s.sum(axis=1)
+            empty = ~(area > 0)
+            value = moment / np.where(empty, 1.0, area)
+            value[empty] = np.nan
+            return value, empty
+        if self.mode == "exact":
+            per_point = 2 * self._n_candidates * max(self.n_sets, 1)
+            return self._chunked(self._exact, h, per_point)
+        if self.mode == "maxima":
+            per_point = 2 * self._n_candidates * max(self.n_sets, 1)
+            return self._chunked(self._maxima, h, per_point)
+        per_point = self.resolution * max(self.n_sets, 1)
+        return self._chunked(self._sampled, h, per_point)
+
+    def _sampled(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        y = self._combine(self._set_mu_universe()[None, :, :], h[:, None, :])
+        u = self.universe
+        return _defuzz_segments(self.defuzzification, u[:-1], u[1:], y[:, :-1], y[:, 1:])
+
+    @staticmethod
+    def _chunked(
+        fn: Callable[[FloatArray], tuple[FloatArray, np.ndarray]], h: FloatArray, per_point: int
+    ) -> tuple[FloatArray, np.ndarray]:
+        n = h.shape[0]
+        step = max(1, _CHUNK_ELEMENTS // per_point)
+        if n <= step:
+            return fn(h)
+        values, empties = [], []
+        for s in range(0, n, step):
+            val, emp = fn(h[s : s + step])
+            values.append(val)
+            empties.append(emp)
+        return np.concatenate(values), np.concatenate(empties)
+
+
+# --------------------------------------------------------------------------------------
+# the engine
+# --------------------------------------------------------------------------------------
+def _check_choice(what: str, value: str, known: tuple[str, ...]) -> str:
+    if value not in known:
+        raise EngineError(f"unknown {what} {value!r}; known: {', '.join(sorted(known))}")
+    return value
+
+
+class FastEngine:
+    """Vectorized Mamdani evaluator of a :class:`~fuzzytune.spec.model.RuleBase`.
+
+    Parameters
+    ----------
+    rb : RuleBase
+        The rule base (its ``methods`` give AND, OR, implication, aggregation,
+        defuzzification, resolution and the out-of-range policy).
+    aggregation, defuzzification : str, optional
+        Overrides of ``rb.methods`` (for method sweeps).
+
+    Notes
+    -----
+    Construction is linear in the number of rules and does no sampling unless a sampled
+    mode needs it (then once, lazily). The engine holds no per-call state except the
+    counters in :attr:`stats`.
+
+    Examples
+    --------
+    >>> from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
+    >>> x = Variable("x", (0.0, 1.0), terms=(Term("lo", "tri", {"a": 0, "b": 0, "c": 1}),
+    ...                                    Term("hi", "tri", {"a": 0, "b": 1, "c": 1})))
+    >>> y = Variable("y", (0.0, 10.0), terms=(Term("s", "tri", {"a": 0, "b": 0, "c": 10}),
+    ...                                     Term("b", "tri", {"a": 0, "b": 10, "c": 10})))
+    >>> rb = RuleBase("demo", (x,), (y,), (Rule(Is("x", "lo"), (("y", "s"),)),
+    ...                                   Rule(Is("x", "hi"), (("y", "b"),))))
+    >>> round(FastEngine(rb).evaluate({"x": 1.0})["y"], 6)
+    6.666667
+    """
+
+    def __init__(
+        self,
+        rb: RuleBase,
+        *,
+        aggregation: str | None = None,
+        defuzzification: str | None = None,
+    ) -> None:
+        m = rb.methods
+        _check_choice("AND method", m.and_, AND_METHODS)
+        _check_choice("OR method", m.or_, OR_METHODS)
+        _check_choice("implication", m.implication, IMPLICATION_METHODS)
+        _check_choice("out_of_range policy", m.out_of_range, OUT_OF_RANGE_POLICIES)
+        self.aggregation = _check_choice(
+            "aggregation", aggregation or m.aggregation, AGGREGATION_METHODS
+        )
+        self.defuzzification = _check_choice(
+            "defuzzification", defuzzification or m.defuzzification, DEFUZZIFICATION_METHODS
+        )
+        if not rb.inputs:
+            raise EngineError(f"rule base {rb.name!r} has no inputs")
+        if not rb.outputs:
+            raise EngineError(f"rule base {rb.name!r} has no outputs")
+        if m.resolution < 2:
+            raise EngineError(f"resolution must be >= 2, got {m.resolution}")
+        self.rb = rb
+        self.input_names = rb.input_names
+        self.output_names = rb.output_names
+        self._lo = np.array([float(v.range[0]) for v in rb.inputs])
+        self._hi = np.array([float(v.range[1]) for v in rb.inputs])
+        self._raise_out_of_range = m.out_of_range == "error"
+        self._memberships = _MembershipBlocks(rb.inputs)
+        self._antecedents = _Antecedents(rb, self._memberships.column, self._memberships.n_terms)
+        self._outputs = [
+            _Output(rb, var, o, self.aggregation, self.defuzzification)
+            for o, var in enumerate(rb.outputs)
+        ]
+        self.rule_labels = tuple(rule.label or f"rule {r}" for r, rule in enumerate(rb.rules))
+        self.stats = EngineStats(
+            clipped=dict.fromkeys(self.input_names, 0),
+            defaulted=dict.fromkeys(self.output_names, 0),
+        )
+
+    @property
+    def modes(self) -> dict[str, str]:
+        """How each output is defuzzified: ``additive``, ``exact``, ``maxima``, ``sampled``
+        or ``none`` (no rule reaches it)."""
+        return {o.name: o.mode for o in self._outputs}
+
+    # -- inputs -----------------------------------------------------------------------
+    def _where(self) -> str:
+        src = f" ({self.rb.source})" if self.rb.source else ""
+        return f"rule base {self.rb.name!r}{src}"
+
+    def _to_matrix(self, inputs: object) -> tuple[FloatArray, str, Any]:
+        """Inputs in any accepted form -> (X (n, k) float64, output form, DataFrame index)."""
+        names = self.input_names
+        pd = sys.modules.get("pandas")
+        if pd is not None and isinstance(inputs, pd.DataFrame):
+            missing = [c for c in names if c not in inputs.columns]
+            if missing:
+                raise EngineError(
+                    f"DataFrame lacks input column(s) {', '.join(missing)} needed by "
+                    f"{self._where()} (inputs: {', '.join(names)})"
+                )
+            try:
+                x = inputs.loc[:, list(names)].to_numpy(dtype=np.float64)
+            except (TypeError, ValueError):
+                raise EngineError(
+                    f"DataFrame input columns {', '.join(names)} must be numeric"
+                ) from None
+            return x, "frame", inputs.index
+        if isinstance(inputs, Mapping):
+            unknown = [str(key) for key in inputs if key not in names]
+            missing = [c for c in names if c not in inputs]
+            if unknown or missing:
+                parts = []
+                if missing:
+                    parts.append(f"missing input(s) {', '.join(missing)}")
+                if unknown:
+                    parts.append(f"unknown input(s) {', '.join(unknown)}")
+                raise EngineError(
+                    f"{'; '.join(parts)} for {self._where()}; inputs: {', '.join(names)}"
+                )
+            values = [inputs[c] for c in names]
+            if all(type(val) in (float, int) for val in values):
+                return np.array([values], dtype=np.float64), "scalar", None
+            arrays = []
+            for c, val in zip(names, values):
+                try:
+                    arr = np.asarray(val, dtype=np.float64)
+                except (TypeError, ValueError):
+                    raise EngineError(f"input {c!r} must be numeric, got {val!r:.60}") from None
+                if arr.ndim > 1:
+                    raise EngineError(
+                        f"input {c!r} must be a scalar or 1-D array, got shape {arr.shape}"
+                    )
+                arrays.append(arr)
+            scalar = all(arr.ndim == 0 for arr in arrays)
+            try:
+                cols = np.broadcast_arrays(*(np.atleast_1d(arr) for arr in arrays))
+            except ValueError:
+                shapes = ", ".join(f"{c}: {arr.shape}" for c, arr in zip(names, arrays))
+                raise EngineError(f"input arrays have different lengths ({shapes})") from None
+            return np.stack(cols, axis=1), "scalar" if scalar else "dict", None
+        try:
+            x = np.asarray(inputs, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise EngineError(
+                f"inputs must be a mapping, a 2-D array or a DataFrame, got {type(inputs).__name__}"
+            ) from None
+        if x.ndim != 2 or x.shape[1] != len(names):
+            raise EngineError(
+                f"array input must have shape (n, {len(names)}) with columns "
+                f"{', '.join(names)}; got shape {x.shape}"
+            )
+        return x, "dict", None
+
+    def _apply_policies(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Refuse NaN/inf, clip or refuse out-of-range values; return (X, clipped count (k,))."""
+        if not math.isfinite(float(x.sum())) and not np.isfinite(x).all():
+            bad = ~np.isfinite(x)
+            row, col = (int(i) for i in np.argwhere(bad)[0])
+            total = int(bad.sum())
+            more = f" ({total - 1} more non-finite values)" if total > 1 else ""
+            raise EngineError(
+                f"input {self.input_names[col]!r} is {x[row, col]} at row {row}{more}; "
+                f"{self._where()} needs finite inputs"
+            )
+        clipped = np.minimum(np.maximum(x, self._lo), self._hi)
+        out = clipped != x
+        if not out.any():
+            return x, np.zeros(x.shape[1], dtype=np.int64)
+        if self._raise_out_of_range:
+            row, col = (int(i) for i in np.argwhere(out)[0])
+            total = int(out.sum())
+            more = f" ({total - 1} more out-of-range values)" if total > 1 else ""
+            raise EngineError(
+                f"input {self.input_names[col]!r} = {x[row, col]:g} at row {row} is outside "
+                f"its range [{self._lo[col]:g}, {self._hi[col]:g}]{more}; "
+                f"{self._where()} has out_of_range = 'error'"
+            )
+        return clipped, out.sum(axis=0)
+
+    # -- evaluation -------------------------------------------------------------------
+    def firing(self, x: FloatArray) -> FloatArray:
+        """Firing strengths, X (n, k) already checked -> (n, n_rules)."""
+        return self._antecedents(self._memberships(x))
+
+    def memberships(self, x: FloatArray) -> dict[tuple[str, str], FloatArray]:
+        """Input-term memberships, X (n, k) -> {(input, term): (n,)}, each in [0, 1]."""
+        m = self._memberships(np.asarray(x, dtype=np.float64))
+        return {key: m[:, col] for key, col in self._memberships.column.items()}
+
+    def _run(
+        self, x: FloatArray, keep_firing: bool = False
+    ) -> tuple[FloatArray, FloatArray | None, FloatArray, np.ndarray]:
+        x, clipped = self._apply_policies(x)
+        n = x.shape[0]
+        n_out = len(self._outputs)
+        if n <= _CHUNK_ROWS:
+            firing = self.firing(x)
+            results = [out.defuzzify(firing) for out in self._outputs]
+            values = [r[0] for r in results]
+            empties = [r[1] for r in results]
+        else:
+            parts: list[FloatArray] = []
+            chunks = []
+            for s in range(0, n, _CHUNK_ROWS):
+                f = self.firing(x[s : s + _CHUNK_ROWS])
+                chunks.append([out.defuzzify(f) for out in self._outputs])
+                if keep_firing:
+                    parts.append(f)
+            firing = np.concatenate(parts) if keep_firing else None  # type: ignore[assignment]
+            values = [np.concatenate([c[o][0] for c in chunks]) for o in range(n_out)]
+            empties = [np.concatenate([c[o][1] for c in chunks]) for o in range(n_out)]
+        y = np.empty((n, n_out))
+        defaulted = np.zeros((n, n_out), dtype=bool)
+        for out in self._outputs:
+            value, empty = values[out.index], empties[out.index]
+            if empty.any():
+                rows = np.flatnonzero(empty)
+                none_fired = out.none_fired(self.firing(x[rows]))
+                rows_none = int(none_fired.sum())
+                if out.default is None:
+                    row = int(rows[0])
+                    more = f" (and {len(rows) - 1} more rows)" if len(rows) > 1 else ""
+                    why = (
+                        "no rule fired"
+                        if none_fired[0]
+                        else f"the {out.aggregation}-aggregated set is empty"
+                    )
+                    raise EngineError(
+                        f"output {out.name!r}: {why} at row {row}{more} and no default is "
+                        f"declared in {self._where()} (set outputs.{out.name}.default)"
+                    )
+                value[rows] = out.default
+                defaulted[:, out.index] = empty
+                self.stats.defaulted[out.name] += len(rows)
+                logger.warning(
+                    "output %r: %d of %d points had an empty aggregate (%d with no rule fired);"
+                    " returned the declared default %g",
+                    out.name,
+                    len(rows),
+                    n,
+                    rows_none,
+                    out.default,
+                )
+            y[:, out.index] = value
+        self.stats.points += n
+        if clipped.any():
+            for name, count in zip(self.input_names, clipped):
+                self.stats.clipped[name] += int(count)
+            logger.debug("clipped out-of-range inputs: %s", dict(zip(self.input_names, clipped)))
+        return y, firing, clipped, defaulted
+
+    def evaluate_array(self, x: FloatArray) -> FloatArray:
+        """Hot path: ``X (n, k)`` float64 in ``rb.input_names`` order -> ``Y (n, m)``.
+
+        Policies (NaN/inf, out of range, empty aggregate) apply as in :meth:`evaluate`.
+        """
+        arr = np.asarray(x, dtype=np.float64)
+        if arr.ndim != 2 or arr.shape[1] != len(self.input_names):
+            raise EngineError(
+                f"evaluate_array needs shape (n, {len(self.input_names)}), got {arr.shape}"
+            )
+        return self._run(arr)[0]
+
+    def evaluate(self, inputs: object, *, explain: bool = False) -> Any:
+        """Evaluate the rule base.
+
+        Parameters
+        ----------
+        inputs : mapping, ndarray or DataFrame
+            ``{name: scalar or (n,) array}`` (scalars broadcast), an ``(n, k)`` array in
+            ``rb.input_names`` order, or a DataFrame with those columns (others ignored).
+        explain : bool
+            Also return an :class:`Explanation`.
+
+        Returns
+        -------
+        dict or DataFrame, or (that, Explanation)
+            ``{output: float}`` for all-scalar mapping input, ``{output: (n,) array}`` for
+            arrays, a DataFrame (same index) for a DataFrame.
+
+        Raises
+        ------
+        EngineError
+            Non-finite input (names the input and row), out-of-range input under
+            ``out_of_range = "error"``, or an empty aggregate with no declared default.
+        """
+        x, form, index = self._to_matrix(inputs)
+        y, firing, clipped, defaulted = self._run(x, keep_firing=explain)
+        if form == "scalar":
+            result: Any = {name: float(y[0, o]) for o, name in enumerate(self.output_names)}
+        elif form == "frame":
+            import pandas as pd
+
+            result = pd.DataFrame(y, index=index, columns=list(self.output_names))
+        else:
+            result = {name: y[:, o] for o, name in enumerate(self.output_names)}
+        if not explain:
+            return result
+        universe, aggregate = {}, {}
+        for out in self._outputs:
+            universe[out.name] = out.universe
+            if out.n_pairs:
+                aggregate[out.name] = out.aggregate_on_universe(out.set_strengths(firing))
+            else:
+                aggregate[out.name] = np.zeros((x.shape[0], out.resolution))
+        explanation = Explanation(
+            rule_labels=self.rule_labels,
+            firing=firing,
+            universe=universe,
+            aggregate=aggregate,
+            no_rule_fired=~(firing > 0).any(axis=1),
+            defaulted={name: defaulted[:, o] for o, name in enumerate(self.output_names)},
+            clipped={name: int(c) for name, c in zip(self.input_names, clipped)},
+        )
+        return result, explanation
+
+
+def evaluate(
+    rb: RuleBase,
+    inputs: object,
+    *,
+    explain: bool = False,
+    aggregation: str | None = None,
+    defuzzification: str | None = None,
+) -> Any:
+    """One-shot convenience: ``FastEngine(rb, **overrides).evaluate(inputs)``.
+
+    Examples
+    --------
+    >>> from fuzzytune.spec.model import Is, Rule, RuleBase, Term, Variable
+    >>> x = Variable("x", (0.0, 1.0), terms=(Term("any", "trap", {"a": 0, "b": 0, "c": 1, "d": 1}),))
+    >>> y = Variable("y", (0.0, 4.0), terms=(Term("mid", "tri", {"a": 1, "b": 2, "c": 3}),))
+    >>> rb = RuleBase("one", (x,), (y,), (Rule(Is("x", "any"), (("y", "mid"),)),))
+    >>> evaluate(rb, {"x": 0.5})
+    {'y': 2.0}
+    """
+    engine = FastEngine(rb, aggregation=aggregation, defuzzification=defuzzification)
+    return engine.evaluate(inputs, explain=explain)

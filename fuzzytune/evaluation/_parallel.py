@@ -1,0 +1,134 @@
+"""Run independent sweep tasks serially, on local processes, or on a Dask cluster.
+
+Every task is a pure function of its arguments (episodes are seeded per episode), so the
+results are identical whatever runs them; they are returned in task order. ``dask`` and
+``distributed`` are imported here only, and only when a Dask scheduler is asked for.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import sys
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any, TypeVar
+
+from fuzzytune.errors import FuzzytuneError
+
+__all__ = ["run_tasks", "SCHEDULERS"]
+
+log = logging.getLogger(__name__)
+
+T = TypeVar("T")
+SCHEDULERS = ("serial", "processes", "<dask address>", "<dask Client>")
+
+
+def _progress(total: int, enabled: bool, desc: str) -> Any:
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, disable=not enabled, desc=desc, unit="task", leave=False)
+
+
+def _start_method() -> str:
+    """``spawn`` (safe with threads), unless ``__main__`` cannot be re-imported (stdin)."""
+    main = sys.modules.get("__main__")
+    main_file = getattr(main, "__file__", None)
+    if (
+        main_file
+        and not os.path.exists(main_file)
+        and "fork" in multiprocessing.get_all_start_methods()
+    ):
+        return "fork"
+    return "spawn"
+
+
+def run_tasks(
+    func: Callable[[Any], T],
+    tasks: Sequence[Any],
+    *,
+    scheduler: Any = None,
+    progress: bool = False,
+    desc: str = "sweep",
+    max_workers: int | None = None,
+) -> list[T]:
+    """``[func(t) for t in tasks]``, possibly in parallel; results in task order.
+
+    Parameters
+    ----------
+    func : callable
+        A module-level function (it is sent to other processes).
+    tasks : sequence
+        Picklable task descriptions.
+    scheduler : None, "serial", "processes", str or distributed.Client
+        ``None``/``"processes"``: a local process pool (spawned; ``os.cpu_count()`` workers,
+        at most one per task); ``"serial"``: this process; a string such as
+        ``"tcp://host:8786"``: the Dask scheduler at that address; a
+        ``distributed.Client``: that client.
+    progress : bool
+        A tqdm progress bar over finished tasks.
+    max_workers : int, optional
+        Size of the local process pool.
+    """
+    n = len(tasks)
+    if n == 0:
+        return []
+    results: list[Any] = [None] * n
+    bar = _progress(n, progress, desc)
+    try:
+        if scheduler == "serial" or (scheduler in (None, "processes") and n == 1):
+            for i, task in enumerate(tasks):
+                results[i] = func(task)
+                bar.update(1)
+        elif scheduler in (None, "processes"):
+            workers = max_workers or os.cpu_count() or 1
+            workers = max(1, min(workers, n))
+            ctx = multiprocessing.get_context(_start_method())
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                futures = {pool.submit(func, t): i for i, t in enumerate(tasks)}
+                for fut in as_completed(futures):
+                    results[futures[fut]] = fut.result()
+                    bar.update(1)
+        else:
+            results = _run_dask(func, tasks, scheduler, bar)
+    finally:
+        bar.close()
+    return results
+
+
+def _run_dask(func: Callable[[Any], T], tasks: Sequence[Any], scheduler: Any, bar: Any) -> list[T]:
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_as_completed
+    except ImportError as err:  # pragma: no cover - declared dependency
+        raise FuzzytuneError(
+            "a Dask scheduler needs the 'distributed' package (pip install 'dask[distributed]')"
+        ) from err
+    own = False
+    if isinstance(scheduler, Client):
+        client = scheduler
+    elif isinstance(scheduler, str):
+        try:
+            client = Client(scheduler, timeout="10s", set_as_default=False)
+        except (OSError, TimeoutError) as err:
+            raise FuzzytuneError(
+                f"cannot reach the Dask scheduler at {scheduler!r}: {err}"
+            ) from None
+        own = True
+    else:
+        raise FuzzytuneError(
+            f"unknown scheduler {scheduler!r}; known: None, 'serial', 'processes', "
+            "a Dask scheduler address or a distributed.Client"
+        )
+    try:
+        futures = client.map(func, list(tasks), pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        results: list[Any] = [None] * len(tasks)
+        for fut in dask_as_completed(futures):
+            results[index[fut.key]] = fut.result()
+            bar.update(1)
+        return results
+    finally:
+        if own:
+            client.close()

@@ -1,0 +1,1054 @@
+"""Tuning specs (``*.tune.toml``) and the parameter vector <-> RuleBase mapping.
+
+A tuning spec says what the optimiser may change in a rule base, within which bounds, and
+which numbers are tied to others. :class:`ParamMap` turns that into a flat vector ``x``
+(what ``scipy.optimize`` sees) and back into a :class:`~fuzzytune.spec.model.RuleBase`.
+
+Parameter paths
+---------------
+=====================================  =====================================================
+path                                   what it is
+=====================================  =====================================================
+``inputs.zncc.terms.low.mean``         one MF parameter (any kind, any field of the kind)
+``outputs.step.terms.D.c``             an output trapezoid corner
+``rules[3].step``                      the output term of rule 3 for output ``step``
+                                       (integer: index into the output's terms)
+``methods.aggregation``                a method (integer: index into the allowed choices)
+``methods.defuzzification``            idem
+=====================================  =====================================================
+
+Glob patterns (``fnmatch``: ``*``, ``?``, ``[...]``) select several MF parameters at once:
+``inputs.*.terms.*.mean``.
+
+Constraints (always kept by :meth:`ParamMap.decode`)
+----------------------------------------------------
+1. *In range*: each free value is clipped to its bounds. Default bounds of a location
+   parameter (``mean``, ``center``, trapezoid corners ...) are the variable's range
+   (widened to include the current value); of a width (``sigma``, ``width``) a factor 4
+   around the current value inside ``(span/1000, span]``; of a slope a factor 4 with its sign.
+2. *Ordered within a term*: parameters whose kind requires an order (``a <= b <= c <= d``,
+   ``mean1 <= mean2``) are sorted.
+3. *Ordered across terms*: in every variable listed in ``ordered`` (default: all), the terms
+   of one kind keep the order of their peaks in the original rule base. This is enforced by
+   sorting each location parameter across those terms (the k-th smallest ``a`` goes to the
+   term of k-th smallest peak, likewise ``b``, ``c``, ``d``). Because every term already has
+   ``a <= b <= c <= d``, the sorted values keep that order, stay inside their bounds' hull and
+   keep mirror ties (a set mirrored about a point stays mirrored once sorted).
+4. *Ties*: ``target = scale * source + offset`` (a ``[[tune.tie]]``) or a whole term mirrored
+   about a point (``[[tune.mirror]]``, e.g. V = -D). Tied parameters are not free. Ties are
+   applied before and again after the sorting; a candidate for which the sorting and the ties
+   cannot both hold is reported infeasible (``decode(..., check=True)`` says so and the
+   objectives penalise it).
+
+The spec file
+-------------
+::
+
+    [tune]
+    objective = "mixed"          # closed-loop | imitation | mixed
+    ordered = ["zncc", "depth", "step"]
+
+    [tune.weights]               # for "mixed"
+    closed_loop = 1.0
+    imitation = 0.5
+
+    [[tune.free]]
+    param = "inputs.zncc.terms.*.mean"
+    bounds = [0.0, 1.0]          # optional
+
+    [[tune.mirror]]
+    term = "outputs.step.terms.V"
+    of = "outputs.step.terms.D"
+    about = 0.0                  # optional
+
+    [[tune.tie]]
+    param = "inputs.depth.terms.far.sigma"
+    to = "inputs.depth.terms.near.sigma"
+    scale = 1.0                  # optional
+    offset = 0.0                 # optional
+
+    [tune.rules]
+    consequents = true           # or a list of rule indices
+
+    [tune.methods]
+    aggregation = ["sum", "max"]
+    defuzzification = ["centroid", "bisector"]
+
+    [tune.optimizer]             # defaults for the driver; CLI flags override
+    maxiter = 40
+    popsize = 10
+    seed = 0
+    polish = "L-BFGS-B"          # Nelder-Mead | Powell | L-BFGS-B | none
+    patience = 8                 # early stop after this many generations without gain
+    tol = 0.0
+
+Every problem is one :class:`~fuzzytune.errors.TuneError` line: ``file: key.path: message``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import fnmatch
+import hashlib
+import json
+import logging
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from fuzzytune._typing import FloatArray
+from fuzzytune.errors import TuneError
+from fuzzytune.spec.mf_kinds import MF_KINDS
+from fuzzytune.spec.model import (
+    AGGREGATION_METHODS,
+    DEFUZZIFICATION_METHODS,
+    Rule,
+    RuleBase,
+    Term,
+    Variable,
+)
+
+__all__ = [
+    "OBJECTIVES",
+    "POLISH_METHODS",
+    "FreeParam",
+    "Tie",
+    "OptimizerSettings",
+    "TuneSpec",
+    "ParamMap",
+    "load_tune_spec",
+    "parse_tune_spec",
+    "default_spec",
+    "spec_hash",
+    "rulebase_hash",
+    "round_rulebase",
+]
+
+log = logging.getLogger(__name__)
+
+OBJECTIVES = ("closed-loop", "imitation", "mixed")
+POLISH_METHODS = ("Nelder-Mead", "Powell", "L-BFGS-B", "none")
+
+# Parameters whose kind requires an order inside one term.
+ORDERED_PARAMS: dict[str, tuple[str, ...]] = {
+    "trap": ("a", "b", "c", "d"),
+    "tri": ("a", "b", "c"),
+    "pi": ("a", "b", "c", "d"),
+    "s": ("a", "b"),
+    "z": ("a", "b"),
+    "gauss2": ("mean1", "mean2"),
+}
+# Location parameters: they move the term along its universe.
+LOCATION_PARAMS: dict[str, tuple[str, ...]] = {
+    "gauss": ("mean",),
+    "gauss2": ("mean1", "mean2"),
+    "trap": ("a", "b", "c", "d"),
+    "tri": ("a", "b", "c"),
+    "pi": ("a", "b", "c", "d"),
+    "s": ("a", "b"),
+    "z": ("a", "b"),
+    "gbell": ("center",),
+    "sigmoid": ("center",),
+    "dsigmoid": ("center1", "center2"),
+    "psigmoid": ("center1", "center2"),
+}
+WIDTH_PARAMS = frozenset({"sigma", "sigma1", "sigma2", "width"})
+# Mirror about a point m: target param <- (source param, reflect?) for same-kind terms.
+MIRROR_MAP: dict[str, dict[str, tuple[str, bool]]] = {
+    "trap": {"a": ("d", True), "b": ("c", True), "c": ("b", True), "d": ("a", True)},
+    "pi": {"a": ("d", True), "b": ("c", True), "c": ("b", True), "d": ("a", True)},
+    "tri": {"a": ("c", True), "b": ("b", True), "c": ("a", True)},
+    "gauss": {"mean": ("mean", True), "sigma": ("sigma", False)},
+    "gauss2": {
+        "mean1": ("mean2", True),
+        "mean2": ("mean1", True),
+        "sigma1": ("sigma2", False),
+        "sigma2": ("sigma1", False),
+    },
+    "gbell": {"center": ("center", True), "width": ("width", False), "slope": ("slope", False)},
+}
+
+_SPEC_KEYS = {
+    "objective",
+    "ordered",
+    "weights",
+    "free",
+    "mirror",
+    "tie",
+    "rules",
+    "methods",
+    "optimizer",
+    "closed_loop",
+    "imitation",
+}
+_OPT_KEYS = {"maxiter", "popsize", "seed", "polish", "patience", "tol", "mutation", "recombination"}
+
+
+@dataclass(frozen=True)
+class FreeParam:
+    """A free MF parameter selected by a path or glob, with optional bounds."""
+
+    pattern: str
+    bounds: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class Tie:
+    """``target = scale * source + offset`` (both full MF parameter paths)."""
+
+    target: str
+    source: str
+    scale: float = 1.0
+    offset: float = 0.0
+
+
+@dataclass(frozen=True)
+class OptimizerSettings:
+    """Defaults of the optimiser driver (the CLI and ``tune()`` keywords override them)."""
+
+    maxiter: int = 40
+    popsize: int = 10
+    seed: int = 0
+    polish: str = "L-BFGS-B"
+    patience: int = 8
+    tol: float = 0.0
+    mutation: tuple[float, float] = (0.5, 1.0)
+    recombination: float = 0.7
+
+
+@dataclass(frozen=True)
+class TuneSpec:
+    """What a tuning run may change, and how it is scored.
+
+    Attributes
+    ----------
+    free : tuple of FreeParam
+        Patterns of free MF parameters (empty with ``all_mf=True`` = every MF parameter).
+    ties : tuple of Tie
+        Scalar ties (mirrors are expanded into ties by :func:`parse_tune_spec`).
+    mirrors : tuple of (str, str, float)
+        ``(target_term_path, source_term_path, about)`` as declared (expanded lazily because
+        the expansion needs the rule base).
+    ordered : tuple of str or None
+        Variables whose terms keep their order; ``None`` = all variables.
+    consequents : bool or tuple of int
+        Which rules' consequents may change (``True`` = all, ``False`` = none).
+    methods : mapping of str to tuple of str
+        ``aggregation`` / ``defuzzification`` -> allowed choices (empty = fixed).
+    objective : str
+        One of :data:`OBJECTIVES`.
+    weights : mapping of str to float
+        ``closed_loop`` and ``imitation`` weights of the ``mixed`` objective.
+    closed_loop, imitation : mapping
+        Extra keyword options passed to the objective builders.
+    optimizer : OptimizerSettings
+    source : str
+        File it was read from, for messages.
+    """
+
+    free: tuple[FreeParam, ...] = ()
+    ties: tuple[Tie, ...] = ()
+    mirrors: tuple[tuple[str, str, float], ...] = ()
+    ordered: tuple[str, ...] | None = None
+    consequents: bool | tuple[int, ...] = False
+    methods: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    objective: str = "mixed"
+    weights: Mapping[str, float] = field(
+        default_factory=lambda: {"closed_loop": 1.0, "imitation": 1.0}
+    )
+    closed_loop: Mapping[str, object] = field(default_factory=dict)
+    imitation: Mapping[str, object] = field(default_factory=dict)
+    optimizer: OptimizerSettings = OptimizerSettings()
+    all_mf: bool = False
+    source: str = field(default="", compare=False)
+
+    def replace(self, **changes: object) -> TuneSpec:
+        """Return a copy with some fields changed."""
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+    def to_dict(self) -> dict[str, object]:
+        """A JSON-able description (used for the spec hash and the report)."""
+        return {
+            "free": [[f.pattern, list(f.bounds) if f.bounds else None] for f in self.free],
+            "all_mf": self.all_mf,
+            "ties": [[t.target, t.source, t.scale, t.offset] for t in self.ties],
+            "mirrors": [list(m) for m in self.mirrors],
+            "ordered": list(self.ordered) if self.ordered is not None else None,
+            "consequents": self.consequents
+            if isinstance(self.consequents, bool)
+            else list(self.consequents),
+            "methods": {k: list(v) for k, v in sorted(self.methods.items())},
+            "objective": self.objective,
+            "weights": dict(sorted(self.weights.items())),
+            "closed_loop": {k: _jsonable(v) for k, v in sorted(self.closed_loop.items())},
+            "imitation": {k: _jsonable(v) for k, v in sorted(self.imitation.items())},
+        }
+
+
+def _jsonable(v: object) -> object:
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(i) for i in v]
+    if isinstance(v, (str, int, float, bool)) or v is None:
+        return v
+    return str(v)
+
+
+def default_spec() -> TuneSpec:
+    """Every MF parameter free, all variables ordered, methods and rules fixed."""
+    return TuneSpec(all_mf=True)
+
+
+def _fail(source: str, key: str, message: str) -> TuneError:
+    where = source or "<tune spec>"
+    return TuneError(f"{where}: {key}: {message}" if key else f"{where}: {message}")
+
+
+def load_tune_spec(path: str | Path) -> TuneSpec:
+    """Read and validate a ``*.tune.toml`` file (see the module docstring).
+
+    Raises
+    ------
+    TuneError
+        One line naming the file, the key path and what was expected.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as err:
+        raise TuneError(f"{p}: cannot read tuning spec: {err.strerror or err}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise TuneError(f"{p}: TOML syntax error: {err}") from None
+    return parse_tune_spec(data, source=str(p))
+
+
+def _num(source: str, key: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise _fail(source, key, f"expected a finite number, got {value!r}")
+    return float(value)
+
+
+def _int(source: str, key: str, value: object, low: int = 0) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise _fail(source, key, f"expected an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def _str(source: str, key: str, value: object) -> str:
+    if not isinstance(value, str) or not value:
+        raise _fail(source, key, f"expected a non-empty string, got {value!r}")
+    return value
+
+
+def _unknown(source: str, prefix: str, table: Mapping[str, object], known: set[str]) -> None:
+    import difflib
+
+    for k in table:
+        if k not in known:
+            near = difflib.get_close_matches(k, sorted(known), n=1)
+            hint = (
+                f" (did you mean {near[0]!r}?)" if near else f"; known: {', '.join(sorted(known))}"
+            )
+            raise _fail(source, f"{prefix}{k}", f"unknown key{hint}")
+
+
+def parse_tune_spec(data: Mapping[str, object], *, source: str = "") -> TuneSpec:
+    """Validate a parsed tuning-spec document (the ``[tune]`` table or its parent)."""
+    tune = data.get("tune", None)
+    if tune is None:
+        raise _fail(source, "tune", "missing [tune] table")
+    if not isinstance(tune, Mapping):
+        raise _fail(source, "tune", "expected a table")
+    _unknown(source, "", {k: 0 for k in data if k != "tune"}, set())
+    _unknown(source, "tune.", tune, _SPEC_KEYS)
+
+    objective = tune.get("objective", "mixed")
+    if objective not in OBJECTIVES:
+        raise _fail(
+            source, "tune.objective", f"expected one of {', '.join(OBJECTIVES)}, got {objective!r}"
+        )
+
+    ordered: tuple[str, ...] | None = None
+    if "ordered" in tune:
+        raw = tune["ordered"]
+        if raw is True:
+            ordered = None
+        elif raw is False:
+            ordered = ()
+        elif isinstance(raw, list):
+            ordered = tuple(_str(source, f"tune.ordered[{i}]", v) for i, v in enumerate(raw))
+        else:
+            raise _fail(source, "tune.ordered", f"expected true, false or a list, got {raw!r}")
+
+    weights = {"closed_loop": 1.0, "imitation": 1.0}
+    raw_w = tune.get("weights", {})
+    if not isinstance(raw_w, Mapping):
+        raise _fail(source, "tune.weights", "expected a table")
+    _unknown(source, "tune.weights.", raw_w, {"closed_loop", "imitation"})
+    for k, v in raw_w.items():
+        weights[k] = _num(source, f"tune.weights.{k}", v)
+        if weights[k] < 0:
+            raise _fail(source, f"tune.weights.{k}", f"expected >= 0, got {v!r}")
+
+    free: list[FreeParam] = []
+    raw_free = tune.get("free", [])
+    if not isinstance(raw_free, list):
+        raise _fail(source, "tune.free", "expected an array of tables [[tune.free]]")
+    for i, item in enumerate(raw_free):
+        key = f"tune.free[{i}]"
+        if isinstance(item, str):
+            free.append(FreeParam(item))
+            continue
+        if not isinstance(item, Mapping):
+            raise _fail(source, key, "expected a table or a path string")
+        _unknown(source, f"{key}.", item, {"param", "bounds"})
+        if "param" not in item:
+            raise _fail(source, f"{key}.param", "missing (a parameter path or glob)")
+        pattern = _str(source, f"{key}.param", item["param"])
+        bounds = None
+        if "bounds" in item:
+            b = item["bounds"]
+            if not isinstance(b, list) or len(b) != 2:
+                raise _fail(source, f"{key}.bounds", f"expected [low, high], got {b!r}")
+            lo = _num(source, f"{key}.bounds[0]", b[0])
+            hi = _num(source, f"{key}.bounds[1]", b[1])
+            if not lo < hi:
+                raise _fail(source, f"{key}.bounds", f"expected low < high, got {b!r}")
+            bounds = (lo, hi)
+        free.append(FreeParam(pattern, bounds))
+
+    ties: list[Tie] = []
+    raw_ties = tune.get("tie", [])
+    if not isinstance(raw_ties, list):
+        raise _fail(source, "tune.tie", "expected an array of tables [[tune.tie]]")
+    for i, item in enumerate(raw_ties):
+        key = f"tune.tie[{i}]"
+        if not isinstance(item, Mapping):
+            raise _fail(source, key, "expected a table")
+        _unknown(source, f"{key}.", item, {"param", "to", "scale", "offset"})
+        for req in ("param", "to"):
+            if req not in item:
+                raise _fail(source, f"{key}.{req}", "missing (a full parameter path)")
+        ties.append(
+            Tie(
+                _str(source, f"{key}.param", item["param"]),
+                _str(source, f"{key}.to", item["to"]),
+                _num(source, f"{key}.scale", item.get("scale", 1.0)),
+                _num(source, f"{key}.offset", item.get("offset", 0.0)),
+            )
+        )
+
+    mirrors: list[tuple[str, str, float]] = []
+    raw_m = tune.get("mirror", [])
+    if not isinstance(raw_m, list):
+        raise _fail(source, "tune.mirror", "expected an array of tables [[tune.mirror]]")
+    for i, item in enumerate(raw_m):
+        key = f"tune.mirror[{i}]"
+        if not isinstance(item, Mapping):
+            raise _fail(source, key, "expected a table")
+        _unknown(source, f"{key}.", item, {"term", "of", "about"})
+        for req in ("term", "of"):
+            if req not in item:
+                raise _fail(
+                    source, f"{key}.{req}", "missing (a term path such as outputs.step.terms.V)"
+                )
+        mirrors.append(
+            (
+                _str(source, f"{key}.term", item["term"]),
+                _str(source, f"{key}.of", item["of"]),
+                _num(source, f"{key}.about", item.get("about", 0.0)),
+            )
+        )
+
+    consequents: bool | tuple[int, ...] = False
+    raw_r = tune.get("rules", {})
+    if not isinstance(raw_r, Mapping):
+        raise _fail(source, "tune.rules", "expected a table")
+    _unknown(source, "tune.rules.", raw_r, {"consequents"})
+    if "consequents" in raw_r:
+        c = raw_r["consequents"]
+        if isinstance(c, bool):
+            consequents = c
+        elif isinstance(c, list):
+            consequents = tuple(
+                _int(source, f"tune.rules.consequents[{i}]", v) for i, v in enumerate(c)
+            )
+        else:
+            raise _fail(
+                source, "tune.rules.consequents", f"expected true, false or a list, got {c!r}"
+            )
+
+    methods: dict[str, tuple[str, ...]] = {}
+    raw_meth = tune.get("methods", {})
+    if not isinstance(raw_meth, Mapping):
+        raise _fail(source, "tune.methods", "expected a table")
+    known_methods = {"aggregation": AGGREGATION_METHODS, "defuzzification": DEFUZZIFICATION_METHODS}
+    _unknown(source, "tune.methods.", raw_meth, set(known_methods))
+    for k, v in raw_meth.items():
+        if not isinstance(v, list) or not v:
+            raise _fail(source, f"tune.methods.{k}", f"expected a non-empty list, got {v!r}")
+        for j, name in enumerate(v):
+            if name not in known_methods[k]:
+                raise _fail(
+                    source,
+                    f"tune.methods.{k}[{j}]",
+                    f"unknown {k} {name!r}; known: {', '.join(known_methods[k])}",
+                )
+        methods[k] = tuple(v)
+
+    opt = OptimizerSettings()
+    raw_opt = tune.get("optimizer", {})
+    if not isinstance(raw_opt, Mapping):
+        raise _fail(source, "tune.optimizer", "expected a table")
+    _unknown(source, "tune.optimizer.", raw_opt, _OPT_KEYS)
+    changes: dict[str, object] = {}
+    for k in ("maxiter", "popsize", "patience"):
+        if k in raw_opt:
+            changes[k] = _int(source, f"tune.optimizer.{k}", raw_opt[k], low=1)
+    if "seed" in raw_opt:
+        changes["seed"] = _int(source, "tune.optimizer.seed", raw_opt["seed"])
+    if "tol" in raw_opt:
+        changes["tol"] = _num(source, "tune.optimizer.tol", raw_opt["tol"])
+    if "recombination" in raw_opt:
+        changes["recombination"] = _num(
+            source, "tune.optimizer.recombination", raw_opt["recombination"]
+        )
+    if "mutation" in raw_opt:
+        m = raw_opt["mutation"]
+        if isinstance(m, list) and len(m) == 2:
+            changes["mutation"] = (
+                _num(source, "tune.optimizer.mutation[0]", m[0]),
+                _num(source, "tune.optimizer.mutation[1]", m[1]),
+            )
+        else:
+            changes["mutation"] = (_num(source, "tune.optimizer.mutation", m),) * 2
+    if "polish" in raw_opt:
+        pol = raw_opt["polish"]
+        if pol not in POLISH_METHODS:
+            raise _fail(
+                source,
+                "tune.optimizer.polish",
+                f"expected one of {', '.join(POLISH_METHODS)}, got {pol!r}",
+            )
+        changes["polish"] = pol
+    opt = dataclasses.replace(opt, **changes)  # type: ignore[arg-type]
+
+    extra: dict[str, Mapping[str, object]] = {}
+    for k in ("closed_loop", "imitation"):
+        v = tune.get(k, {})
+        if not isinstance(v, Mapping):
+            raise _fail(source, f"tune.{k}", "expected a table")
+        extra[k] = dict(v)
+
+    return TuneSpec(
+        free=tuple(free),
+        ties=tuple(ties),
+        mirrors=tuple(mirrors),
+        ordered=ordered,
+        consequents=consequents,
+        methods=methods,
+        objective=objective,
+        weights=weights,
+        closed_loop=extra["closed_loop"],
+        imitation=extra["imitation"],
+        optimizer=opt,
+        all_mf=not free,
+        source=source,
+    )
+
+
+def _canonical(obj: object) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=True)
+
+
+def rulebase_hash(rb: RuleBase) -> str:
+    """SHA-256 (hex, 16 chars) of a rule base's content (names, terms, rules, methods)."""
+    doc = {
+        "name": rb.name,
+        "methods": dataclasses.asdict(rb.methods),
+        "vars": [
+            [
+                v.name,
+                list(v.range),
+                [[t.name, t.kind, dict(sorted(t.params.items()))] for t in v.terms],
+            ]
+            for v in rb.inputs + rb.outputs
+        ],
+        "rules": [[repr(r.antecedent), list(map(list, r.consequents)), r.weight] for r in rb.rules],
+    }
+    return hashlib.sha256(_canonical(doc).encode()).hexdigest()[:16]
+
+
+def spec_hash(rb: RuleBase, spec: TuneSpec, extra: Mapping[str, object] | None = None) -> str:
+    """SHA-256 (hex, 16 chars) identifying a tuning problem: rule base + spec + options.
+
+    Used in checkpoints (a resume refuses a checkpoint of another problem) and reports.
+    """
+    doc = {"rb": rulebase_hash(rb), "spec": spec.to_dict(), "extra": dict(extra or {})}
+    return hashlib.sha256(_canonical(_jsonable_deep(doc)).encode()).hexdigest()[:16]
+
+
+def _jsonable_deep(obj: object) -> object:
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable_deep(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable_deep(v) for v in obj]
+    return _jsonable(obj)
+
+
+# --------------------------------------------------------------------------------------------
+# The mapping
+# --------------------------------------------------------------------------------------------
+
+
+def _mf_paths(rb: RuleBase) -> dict[str, tuple[str, int, int, str]]:
+    """path -> (section, variable index, term index, param name) for every MF parameter."""
+    out: dict[str, tuple[str, int, int, str]] = {}
+    for section, variables in (("inputs", rb.inputs), ("outputs", rb.outputs)):
+        for vi, var in enumerate(variables):
+            for ti, term in enumerate(var.terms):
+                for pname in MF_KINDS[term.kind].params if term.kind in MF_KINDS else term.params:
+                    out[f"{section}.{var.name}.terms.{term.name}.{pname}"] = (
+                        section,
+                        vi,
+                        ti,
+                        pname,
+                    )
+    return out
+
+
+@dataclass(frozen=True)
+class _Slot:
+    """One entry of the vector x."""
+
+    path: str
+    low: float
+    high: float
+    integer: bool
+    choices: tuple[str, ...] = ()
+
+
+class ParamMap:
+    """Flat parameter vector <-> rule base, with bounds, ties and ordering constraints.
+
+    Parameters
+    ----------
+    rb : RuleBase
+        The base rule base (the untuned one). Everything not free keeps its value.
+    spec : TuneSpec
+        What may change.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Path of each entry of ``x`` (length ``n``).
+    bounds : list of (float, float)
+        Box bounds, length ``n`` (integer entries: ``(0, n_choices - 1)``).
+    integrality : ndarray of bool, shape (n,)
+        Which entries are integers (rule consequents, method choices).
+    x0 : ndarray, shape (n,)
+        The base rule base encoded (``encode(rb)``).
+    """
+
+    def __init__(self, rb: RuleBase, spec: TuneSpec) -> None:
+        self.rb = rb
+        self.spec = spec
+        src = spec.source
+        self._paths = _mf_paths(rb)
+        self._base_values = {p: float(self._term(p).params[i[3]]) for p, i in self._paths.items()}
+
+        # Ties (explicit + expanded mirrors), validated against the rule base.
+        ties: list[Tie] = []
+        for i, t in enumerate(spec.ties):
+            for end, key in ((t.target, "param"), (t.source, "to")):
+                if end not in self._paths:
+                    raise _fail(src, f"tune.tie[{i}].{key}", self._no_param(end))
+            ties.append(t)
+        for i, (target, source, about) in enumerate(spec.mirrors):
+            ties.extend(self._expand_mirror(i, target, source, about))
+        targets = [t.target for t in ties]
+        dup = sorted({t for t in targets if targets.count(t) > 1})
+        if dup:
+            raise _fail(src, "tune.tie", f"{dup[0]} is tied more than once")
+        for t in ties:
+            if t.source in targets:
+                raise _fail(
+                    src,
+                    "tune.tie",
+                    f"{t.target} is tied to {t.source}, which is itself tied; tie to a free "
+                    "or fixed parameter",
+                )
+        self.ties: tuple[Tie, ...] = tuple(ties)
+        tied = set(targets)
+
+        # Free MF parameters.
+        chosen: dict[str, tuple[float, float] | None] = {}
+        if spec.all_mf:
+            for p in self._paths:
+                chosen[p] = None
+        for i, f in enumerate(spec.free):
+            matched = [p for p in self._paths if fnmatch.fnmatchcase(p, f.pattern)]
+            if not matched:
+                raise _fail(src, f"tune.free[{i}].param", self._no_param(f.pattern))
+            for p in matched:
+                chosen[p] = f.bounds if f.bounds is not None else chosen.get(p)
+        slots: list[_Slot] = []
+        for p, b in chosen.items():
+            if p in tied:
+                continue
+            lo, hi = b if b is not None else self._default_bounds(p)
+            v = self._base_values[p]
+            if not lo <= v <= hi:
+                log.warning("%s: %s = %g lies outside its bounds [%g, %g]", src, p, v, lo, hi)
+            slots.append(_Slot(p, lo, hi, False))
+
+        # Rule consequents.
+        if spec.consequents:
+            idx = (
+                range(len(rb.rules)) if spec.consequents is True else spec.consequents  # type: ignore[assignment]
+            )
+            for k in idx:
+                if not 0 <= k < len(rb.rules):
+                    raise _fail(
+                        src,
+                        "tune.rules.consequents",
+                        f"rule index {k} out of range (the rule base has {len(rb.rules)} rules)",
+                    )
+                for out_name, _term in rb.rules[k].consequents:
+                    names = rb.variable(out_name).term_names
+                    slots.append(
+                        _Slot(f"rules[{k}].{out_name}", 0.0, len(names) - 1.0, True, names)
+                    )
+        # Methods.
+        for k in ("aggregation", "defuzzification"):
+            choices = tuple(spec.methods.get(k, ()))
+            if len(choices) > 1:
+                slots.append(_Slot(f"methods.{k}", 0.0, len(choices) - 1.0, True, choices))
+            elif len(choices) == 1 and getattr(rb.methods, k) != choices[0]:
+                log.info("%s: methods.%s fixed to %s", src, k, choices[0])
+        self._fixed_methods = {k: v[0] for k, v in spec.methods.items() if len(v) == 1}
+        if not slots:
+            raise _fail(src, "tune", "nothing to tune: no free parameter, rule or method")
+        self._slots = tuple(slots)
+        self.names: tuple[str, ...] = tuple(s.path for s in slots)
+        self.bounds: list[tuple[float, float]] = [(s.low, s.high) for s in slots]
+        self.integrality = np.array([s.integer for s in slots], dtype=bool)
+
+        # Ordering groups: (section, var index) -> list of same-kind term groups in peak order.
+        ordered = spec.ordered
+        for name in ordered or ():
+            try:
+                rb.variable(name)
+            except KeyError:
+                raise _fail(
+                    src,
+                    "tune.ordered",
+                    f"unknown variable {name!r}; known: "
+                    + ", ".join(rb.input_names + rb.output_names),
+                ) from None
+        self._groups: list[tuple[str, int, list[int]]] = []
+        for section, variables in (("inputs", rb.inputs), ("outputs", rb.outputs)):
+            for vi, var in enumerate(variables):
+                if ordered is not None and var.name not in ordered:
+                    continue
+                by_kind: dict[str, list[int]] = {}
+                for ti, term in enumerate(var.terms):
+                    if term.kind in LOCATION_PARAMS and math.isfinite(_peak(term)):
+                        by_kind.setdefault(term.kind, []).append(ti)
+                for members in by_kind.values():
+                    if len(members) > 1:
+                        members.sort(key=lambda ti, var=var: (_peak(var.terms[ti]), ti))
+                        self._groups.append((section, vi, members))
+        self.x0 = self.encode(rb)
+        if self.ties:
+            back = self.decode(self.x0)
+            if _mf_values(back) != _mf_values(rb):
+                log.warning(
+                    "%s: the rule base does not satisfy the declared ties/order; the tuner starts "
+                    "from its tied version",
+                    src or rb.source,
+                )
+
+    # -- helpers -----------------------------------------------------------------------------
+    def _no_param(self, what: str) -> str:
+        sample = ", ".join(list(self._paths)[:3])
+        return f"no MF parameter matches {what!r} (paths look like {sample}, ...)"
+
+    def _term(self, path: str) -> Term:
+        section, vi, ti, _ = self._paths[path]
+        variables = self.rb.inputs if section == "inputs" else self.rb.outputs
+        return variables[vi].terms[ti]
+
+    def _variable(self, path: str) -> Variable:
+        section, vi, _, _ = self._paths[path]
+        return (self.rb.inputs if section == "inputs" else self.rb.outputs)[vi]
+
+    def _default_bounds(self, path: str) -> tuple[float, float]:
+        pname = self._paths[path][3]
+        var = self._variable(path)
+        lo, hi = float(var.range[0]), float(var.range[1])
+        span = hi - lo
+        v = self._base_values[path]
+        kind = self._term(path).kind
+        if pname in LOCATION_PARAMS.get(kind, ()):
+            return min(lo, v), max(hi, v)
+        if pname in WIDTH_PARAMS:
+            low = max(span * 1e-3, v / 4.0)
+            high = min(span, v * 4.0)
+            return (low, high) if low < high else (span * 1e-3, span)
+        if v > 0:
+            return v / 4.0, v * 4.0
+        if v < 0:
+            return v * 4.0, v / 4.0
+        return -1.0, 1.0
+
+    def _expand_mirror(self, i: int, target: str, source: str, about: float) -> list[Tie]:
+        src = self.spec.source
+        terms = {}
+        for key, path in (("term", target), ("of", source)):
+            parts = path.split(".")
+            if len(parts) != 4 or parts[0] not in ("inputs", "outputs") or parts[2] != "terms":
+                raise _fail(
+                    src,
+                    f"tune.mirror[{i}].{key}",
+                    f"expected section.variable.terms.name, got {path!r}",
+                )
+            first = f"{path}."
+            hits = [p for p in self._paths if p.startswith(first)]
+            if not hits:
+                raise _fail(src, f"tune.mirror[{i}].{key}", f"no term {path!r} in the rule base")
+            terms[key] = self._term(hits[0])
+        kt, ks = terms["term"].kind, terms["of"].kind
+        if kt != ks:
+            raise _fail(
+                src, f"tune.mirror[{i}]", f"can only mirror terms of one kind, got {kt} and {ks}"
+            )
+        if kt not in MIRROR_MAP:
+            raise _fail(
+                src,
+                f"tune.mirror[{i}]",
+                f"mirroring is not defined for kind {kt}; known: {', '.join(sorted(MIRROR_MAP))}",
+            )
+        order = MF_KINDS[kt].params
+        ties = []
+        for tp, (sp, reflect) in MIRROR_MAP[kt].items():
+            if target == source:
+                # A term symmetric about `about`: the first half of its parameters is free.
+                if order.index(tp) < order.index(sp):
+                    continue
+                if tp == sp:
+                    if reflect:  # its centre sits on the mirror point: a fixed value
+                        ties.append(Tie(f"{target}.{tp}", f"{source}.{sp}", 0.0, about))
+                    continue
+            scale, offset = (-1.0, 2.0 * about) if reflect else (1.0, 0.0)
+            ties.append(Tie(f"{target}.{tp}", f"{source}.{sp}", scale, offset))
+        return ties
+
+    # -- public ------------------------------------------------------------------------------
+    @property
+    def size(self) -> int:
+        """Length of the vector x."""
+        return len(self._slots)
+
+    def encode(self, rb: RuleBase) -> FloatArray:
+        """The vector x of a rule base of the same structure, shape ``(n,)``."""
+        x = np.empty(len(self._slots))
+        values = _mf_values(rb)
+        for i, s in enumerate(self._slots):
+            if s.path.startswith("rules["):
+                k = int(s.path[6 : s.path.index("]")])
+                out = s.path.split(".", 1)[1]
+                term = dict(rb.rules[k].consequents)[out]
+                x[i] = float(s.choices.index(term))
+            elif s.path.startswith("methods."):
+                current = getattr(rb.methods, s.path.split(".", 1)[1])
+                x[i] = float(s.choices.index(current)) if current in s.choices else 0.0
+            else:
+                x[i] = values[s.path]
+        return x
+
+    def values(self, x: Sequence[float] | FloatArray) -> dict[str, float]:
+        """All MF parameter values (path -> value) for a vector x, constraints applied."""
+        return self._mf_decode(np.asarray(x, dtype=np.float64))[0]
+
+    def _mf_decode(self, x: FloatArray) -> tuple[dict[str, float], bool]:
+        if x.shape != (len(self._slots),):
+            raise TuneError(
+                f"parameter vector has shape {x.shape}, expected ({len(self._slots)},) "
+                f"for {', '.join(self.names[:3])}..."
+            )
+        vals = dict(self._base_values)
+        for s, xi in zip(self._slots, x):
+            if not s.integer:
+                vals[s.path] = float(min(max(xi, s.low), s.high))
+        self._apply_ties(vals)
+        # 2. order within a term
+        for p_base, kind in self._term_prefixes():
+            names = ORDERED_PARAMS.get(kind)
+            if names:
+                keys = [f"{p_base}.{n}" for n in names]
+                for k, v in zip(keys, sorted(vals[k] for k in keys)):
+                    vals[k] = v
+        # 3. order across terms
+        for section, vi, members in self._groups:
+            var = (self.rb.inputs if section == "inputs" else self.rb.outputs)[vi]
+            kind = var.terms[members[0]].kind
+            prefixes = [f"{section}.{var.name}.terms.{var.terms[ti].name}" for ti in members]
+            for pname in LOCATION_PARAMS[kind]:
+                keys = [f"{pre}.{pname}" for pre in prefixes]
+                for k, v in zip(keys, sorted(vals[k] for k in keys)):
+                    vals[k] = v
+        feasible = True
+        if self.ties:
+            before = dict(vals)
+            self._apply_ties(vals)
+            if any(abs(vals[k] - before[k]) > 1e-12 * (1 + abs(before[k])) for k in vals):
+                feasible = self._is_ordered(vals)
+        return vals, feasible
+
+    def _apply_ties(self, vals: dict[str, float]) -> None:
+        for t in self.ties:
+            vals[t.target] = t.scale * vals[t.source] + t.offset
+
+    def _term_prefixes(self) -> list[tuple[str, str]]:
+        seen: dict[str, str] = {}
+        for p, (_section, _vi, _ti, _pname) in self._paths.items():
+            pre = p.rsplit(".", 1)[0]
+            if pre not in seen:
+                seen[pre] = self._term(p).kind
+        return list(seen.items())
+
+    def _is_ordered(self, vals: Mapping[str, float]) -> bool:
+        for p_base, kind in self._term_prefixes():
+            names = ORDERED_PARAMS.get(kind, ())
+            seq = [vals[f"{p_base}.{n}"] for n in names]
+            if any(a > b for a, b in zip(seq, seq[1:])):
+                return False
+        for section, vi, members in self._groups:
+            var = (self.rb.inputs if section == "inputs" else self.rb.outputs)[vi]
+            kind = var.terms[members[0]].kind
+            for pname in LOCATION_PARAMS[kind]:
+                seq = [
+                    vals[f"{section}.{var.name}.terms.{var.terms[ti].name}.{pname}"]
+                    for ti in members
+                ]
+                if any(a > b for a, b in zip(seq, seq[1:])):
+                    return False
+        return True
+
+    def decode(self, x: Sequence[float] | FloatArray) -> RuleBase:
+        """The rule base of a vector x (constraints applied; see the module docstring)."""
+        return self.decode_checked(x)[0]
+
+    def decode_checked(self, x: Sequence[float] | FloatArray) -> tuple[RuleBase, bool]:
+        """``(rule base, feasible)``; infeasible = ties and ordering could not both hold."""
+        arr = np.asarray(x, dtype=np.float64)
+        vals, feasible = self._mf_decode(arr)
+        rb = _with_mf_values(self.rb, vals)
+        rules = list(rb.rules)
+        methods: dict[str, object] = dict(self._fixed_methods)
+        changed_rules = False
+        for s, xi in zip(self._slots, arr):
+            if not s.integer:
+                continue
+            j = int(min(max(round(float(xi)), 0), len(s.choices) - 1))
+            if s.path.startswith("rules["):
+                k = int(s.path[6 : s.path.index("]")])
+                out = s.path.split(".", 1)[1]
+                cons = tuple((o, s.choices[j] if o == out else t) for o, t in rules[k].consequents)
+                rules[k] = Rule(rules[k].antecedent, cons, rules[k].weight, rules[k].label)
+                changed_rules = True
+            else:
+                methods[s.path.split(".", 1)[1]] = s.choices[j]
+        if changed_rules:
+            rb = rb.replace(rules=tuple(rules))
+        if methods:
+            rb = rb.with_methods(**methods)
+        return rb, feasible
+
+    def is_feasible(self, rb: RuleBase) -> bool:
+        """Whether a rule base satisfies the order and tie constraints of this map."""
+        vals = _mf_values(rb)
+        if not self._is_ordered(vals):
+            return False
+        return all(
+            abs(vals[t.target] - (t.scale * vals[t.source] + t.offset))
+            <= 1e-9 * (1 + abs(vals[t.target]))
+            for t in self.ties
+        )
+
+    def describe(self) -> list[dict[str, object]]:
+        """One dict per entry of x: path, bounds, integer, choices (for reports)."""
+        return [
+            {
+                "path": s.path,
+                "low": s.low,
+                "high": s.high,
+                "integer": s.integer,
+                "choices": list(s.choices),
+            }
+            for s in self._slots
+        ]
+
+
+def _peak(term: Term) -> float:
+    try:
+        return float(MF_KINDS[term.kind].peak(term.params))
+    except (KeyError, TypeError):
+        return math.nan
+
+
+def _mf_values(rb: RuleBase) -> dict[str, float]:
+    out = {}
+    for section, variables in (("inputs", rb.inputs), ("outputs", rb.outputs)):
+        for var in variables:
+            for term in var.terms:
+                for k, v in term.params.items():
+                    out[f"{section}.{var.name}.terms.{term.name}.{k}"] = float(v)
+    return out
+
+
+def _with_mf_values(rb: RuleBase, vals: Mapping[str, float]) -> RuleBase:
+    def rebuild(section: str, variables: tuple[Variable, ...]) -> tuple[Variable, ...]:
+        new_vars = []
+        for var in variables:
+            terms = []
+            for term in var.terms:
+                pre = f"{section}.{var.name}.terms.{term.name}."
+                params = {k: float(vals.get(pre + k, v)) for k, v in term.params.items()}
+                terms.append(Term(term.name, term.kind, params))
+            new_vars.append(dataclasses.replace(var, terms=tuple(terms)))
+        return tuple(new_vars)
+
+    return rb.replace(inputs=rebuild("inputs", rb.inputs), outputs=rebuild("outputs", rb.outputs))
+
+
+def round_rulebase(rb: RuleBase, *, significant: int = 5) -> RuleBase:
+    """Round every MF parameter to ``significant`` digits relative to its variable's span.
+
+    Rounding is monotone and odd (``round(-x) == -round(x)``), so order and mirror ties are
+    kept. Used before writing a tuned rule file so that it stays readable.
+    """
+
+    def rnd(var: Variable, v: float) -> float:
+        span = abs(float(var.range[1]) - float(var.range[0])) or 1.0
+        digits = max(0, significant - int(math.floor(math.log10(span))) - 1)
+        r = round(v, digits)
+        return 0.0 if r == 0 else r
+
+    def rebuild(variables: tuple[Variable, ...]) -> tuple[Variable, ...]:
+        out = []
+        for var in variables:
+            terms = tuple(
+                Term(t.name, t.kind, {k: rnd(var, float(v)) for k, v in t.params.items()})
+                for t in var.terms
+            )
+            out.append(dataclasses.replace(var, terms=terms))
+        return tuple(out)
+
+    return rb.replace(inputs=rebuild(rb.inputs), outputs=rebuild(rb.outputs))

@@ -1,0 +1,804 @@
+"""Replay controllers against recordings: closed loop on sweeps, open loop on runs.
+
+**Closed loop against a sweep.** A sweep recording holds the head's observations (ZNCC,
+depth, optionally the disparity) at many angles over a static scene, so any controller can be
+replayed counterfactually: start at an angle, look up the observation recorded nearest to (or
+linearly interpolated at) the current encoder angle, let the controller step, apply the servo
+limits, repeat until the controller stops moving or the step budget runs out.
+
+* Servo limits (:class:`ServoLimits`): no divergence past ``min_deg`` (0: the paper's
+  restriction), no verging past ``max_deg`` (default: the end of the sweep, beyond which nothing
+  was observed), at most ``max_step_deg`` per move. A limited move is clipped and counted.
+* Stop: ``|applied step| < stop_deg`` for ``stop_count`` moves in a row (the head no longer
+  moves), or ``max_steps`` moves.
+* Episodes of *all* recordings are stepped in lockstep through one
+  :meth:`~fuzzytune.control.base.BatchController.step_batch` call per move: one engine call per
+  move for the whole sweep, which is what makes the method sweep and the tuner fast.
+* Starts are random symmetric angles, uniform over the reachable range, seeded per episode
+  from ``(seed, recording id, start index)`` with SHA-256 (not Python's salted ``hash``), so
+  every controller sees the same starts and results do not depend on the parallelism. Optional
+  ZNCC noise uses a generator seeded from ``(seed, recording id, start index, controller name)``.
+* :class:`SweepTable` is the cached per-sweep feature table: features computed once per frame.
+
+**Open loop against a run** (:func:`open_loop`): the controller's step at every logged
+observation, against the logged step and the step toward ground truth.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import math
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from fuzzytune._typing import FloatArray
+from fuzzytune.control.base import BatchController, EpisodeContext, ObservationBatch
+from fuzzytune.errors import DatasetError, FuzzytuneError
+
+__all__ = [
+    "SweepTable",
+    "ServoLimits",
+    "ReplayConfig",
+    "ReplayResult",
+    "episode_seed",
+    "start_angles_deg",
+    "replay",
+    "load_sweep_table",
+    "open_loop",
+    "LOOKUPS",
+]
+
+log = logging.getLogger(__name__)
+
+LOOKUPS = ("nearest", "linear")
+_KEY_SPAN_DEG = 1.0e4  # separates recordings in the concatenated angle key
+
+
+@dataclass(frozen=True)
+class SweepTable:
+    """The observations of one sweep, sorted by angle (arrays ``(m,)``).
+
+    Attributes
+    ----------
+    recording_id : str
+        Name of the recording (its folder name, or ``meta["id"]``).
+    theta_deg : ndarray
+        Per-camera angles, deg, strictly increasing.
+    zncc, zncc_raw, depth_m : ndarray
+        Fusion index, raw correlation, depth (m, inf at 0).
+    disparity_px : ndarray
+        Signed central-window disparity, px (``u_left - u_right``, > 0 = verge); NaN when
+        not measured.
+    textureless : ndarray of bool
+    f_px, baseline_m : float
+        Focal length (px) and baseline (m); NaN when unknown.
+    ground_truth_deg : tuple of float
+        Target per-camera angle(s); empty when unknown.
+    split : str
+        ``"train"``, ``"test"`` or ``""``.
+    scene : str
+        Scene name (``meta["scene"]["name"]``).
+    experiment : str
+        ``meta["scene"]["experiment"]`` (e.g. ``person``, ``objects``, ``infinity``) or ``""``.
+    """
+
+    recording_id: str
+    theta_deg: FloatArray
+    zncc: FloatArray
+    zncc_raw: FloatArray
+    depth_m: FloatArray
+    disparity_px: FloatArray
+    textureless: np.ndarray
+    f_px: float = math.nan
+    baseline_m: float = math.nan
+    ground_truth_deg: tuple[float, ...] = ()
+    split: str = ""
+    scene: str = field(default="", compare=False)
+    experiment: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        th = np.asarray(self.theta_deg, dtype=float)
+        where = f"sweep {self.recording_id!r}"
+        if th.ndim != 1 or th.size < 2:
+            raise DatasetError(f"{where}: needs at least 2 angles, got shape {th.shape}")
+        if not np.isfinite(th).all():
+            raise DatasetError(f"{where}: theta_deg has NaN/inf at row {_first_bad(th)}")
+        if not (np.diff(th) > 0).all():
+            raise DatasetError(f"{where}: theta_deg must be strictly increasing after sorting")
+        for name in ("zncc", "zncc_raw", "depth_m", "disparity_px", "textureless"):
+            arr = np.asarray(getattr(self, name))
+            if arr.shape != th.shape:
+                raise DatasetError(f"{where}: {name} has shape {arr.shape}, expected {th.shape}")
+        z = np.asarray(self.zncc, dtype=float)
+        if not np.isfinite(z).all():
+            raise DatasetError(f"{where}: zncc has NaN/inf at row {_first_bad(z)}")
+
+    @property
+    def n(self) -> int:
+        return int(self.theta_deg.shape[0])
+
+    @property
+    def best_deg(self) -> float:
+        """Angle of the highest ZNCC of the sweep, deg."""
+        return float(self.theta_deg[int(np.argmax(self.zncc))])
+
+    @property
+    def has_disparity(self) -> bool:
+        return bool(np.isfinite(self.disparity_px).all())
+
+    @classmethod
+    def from_arrays(
+        cls,
+        theta_deg: Sequence[float] | FloatArray,
+        zncc: Sequence[float] | FloatArray,
+        *,
+        recording_id: str = "sweep",
+        zncc_raw: Sequence[float] | FloatArray | None = None,
+        depth_m: Sequence[float] | FloatArray | None = None,
+        disparity_px: Sequence[float] | FloatArray | None = None,
+        textureless: Sequence[bool] | np.ndarray | None = None,
+        f_px: float = math.nan,
+        baseline_m: float = math.nan,
+        ground_truth_deg: Sequence[float] = (),
+        split: str = "",
+        scene: str = "",
+        experiment: str = "",
+    ) -> SweepTable:
+        """Build a table from arrays (any order; sorted by angle, duplicates refused).
+
+        ``depth_m`` defaults to ``b / (2 tan theta)`` when the baseline is known, else inf;
+        ``zncc_raw`` to ``2 zncc - 1``.
+        """
+        th = np.asarray(theta_deg, dtype=float)
+        z = np.asarray(zncc, dtype=float)
+        if th.shape != z.shape:
+            raise DatasetError(
+                f"sweep {recording_id!r}: theta_deg {th.shape} and zncc {z.shape} differ"
+            )
+        order = np.argsort(th, kind="stable")
+        if th.size > 1 and (np.diff(th[order]) == 0).any():
+            i = int(order[1:][np.diff(th[order]) == 0][0])
+            raise DatasetError(
+                f"sweep {recording_id!r}: row {i}: angle {th[i]:g} deg recorded twice"
+            )
+
+        def col(values: Any, default: FloatArray) -> FloatArray:
+            if values is None:
+                return default
+            arr = np.asarray(values, dtype=float)
+            if arr.shape != th.shape:
+                raise DatasetError(
+                    f"sweep {recording_id!r}: column has shape {arr.shape}, expected {th.shape}"
+                )
+            return arr
+
+        if depth_m is None and math.isfinite(baseline_m):
+            with np.errstate(divide="ignore"):
+                default_depth = baseline_m / (2.0 * np.tan(np.radians(th)))
+            default_depth = np.where(th <= 0, np.inf, default_depth)
+        else:
+            default_depth = np.full(th.shape, np.inf)
+        tex = (
+            np.zeros(th.shape, dtype=bool)
+            if textureless is None
+            else np.asarray(textureless, dtype=bool)
+        )
+        return cls(
+            recording_id=recording_id,
+            theta_deg=th[order],
+            zncc=z[order],
+            zncc_raw=col(zncc_raw, 2.0 * z - 1.0)[order],
+            depth_m=col(depth_m, default_depth)[order],
+            disparity_px=col(disparity_px, np.full(th.shape, np.nan))[order],
+            textureless=tex[order] if tex.shape == th.shape else np.zeros(th.shape, bool),
+            f_px=float(f_px),
+            baseline_m=float(baseline_m),
+            ground_truth_deg=tuple(float(g) for g in ground_truth_deg),
+            split=str(split or ""),
+            scene=scene,
+            experiment=experiment,
+        )
+
+    @classmethod
+    def from_recording(cls, rec: Any, *, recording_id: str | None = None) -> SweepTable:
+        """Build the table of a :class:`fuzzytune.recordings.format.Recording` of kind sweep.
+
+        Uses the steps' ``zncc``/``zncc_raw``/``depth_m`` columns and, when present, a
+        ``disparity_px`` column. Repeated angles keep their first row.
+        """
+        meta = dict(getattr(rec, "meta", {}) or {})
+        rid = recording_id or str(meta.get("id") or meta.get("name") or _rec_name(rec))
+        kind = getattr(rec, "kind", "sweep")
+        if kind != "sweep":
+            raise DatasetError(f"recording {rid!r}: closed-loop replay needs a sweep, got {kind!r}")
+        steps: pd.DataFrame = rec.steps
+        missing = [c for c in ("theta_left_deg", "theta_right_deg", "zncc") if c not in steps]
+        if missing:
+            raise DatasetError(f"recording {rid!r}: steps lack column(s) {', '.join(missing)}")
+        theta = 0.5 * (
+            steps["theta_left_deg"].to_numpy(float) + steps["theta_right_deg"].to_numpy(float)
+        )
+        keep = ~pd.Series(theta).duplicated().to_numpy()
+        if not keep.all():
+            log.info("recording %s: %d repeated angles dropped", rid, int((~keep).sum()))
+
+        def opt(name: str) -> FloatArray | None:
+            return steps[name].to_numpy(float)[keep] if name in steps else None
+
+        tex = steps["textureless"].to_numpy(bool)[keep] if "textureless" in steps else None
+        scene = meta.get("scene") or {}
+        return cls.from_arrays(
+            theta[keep],
+            steps["zncc"].to_numpy(float)[keep],
+            recording_id=rid,
+            zncc_raw=opt("zncc_raw"),
+            depth_m=opt("depth_m"),
+            disparity_px=opt("disparity_px"),
+            textureless=tex,
+            f_px=_float_or_nan(getattr(rec, "f_px", math.nan)),
+            baseline_m=_float_or_nan(getattr(rec, "baseline_m", math.nan)),
+            ground_truth_deg=tuple(getattr(rec, "ground_truth_deg", ()) or ()),
+            split=str(meta.get("split") or ""),
+            scene=str(scene.get("name", "")) if isinstance(scene, dict) else str(scene or ""),
+            experiment=str(scene.get("experiment", "")) if isinstance(scene, dict) else "",
+        )
+
+    def with_disparity(self, disparity_px: FloatArray) -> SweepTable:
+        """A copy with the disparity column filled in (``(m,)``, sorted like ``theta_deg``)."""
+        d = np.asarray(disparity_px, dtype=float)
+        if d.shape != self.theta_deg.shape:
+            raise DatasetError(
+                f"sweep {self.recording_id!r}: disparity has shape {d.shape}, "
+                f"expected {self.theta_deg.shape}"
+            )
+        import dataclasses
+
+        return dataclasses.replace(self, disparity_px=d)
+
+
+def _first_bad(a: FloatArray) -> int:
+    return int(np.flatnonzero(~np.isfinite(a))[0])
+
+
+def _float_or_nan(v: Any) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _rec_name(rec: Any) -> str:
+    path = getattr(rec, "path", None) or getattr(rec, "root", None)
+    return Path(path).name if path else "recording"
+
+
+_TABLE_CACHE: dict[tuple[str, float], SweepTable] = {}
+
+
+def load_sweep_table(path: str | os.PathLike[str]) -> SweepTable:
+    """Read a sweep recording folder into a :class:`SweepTable`, cached per process.
+
+    The cache key is the resolved path and the modification time of the folder's files, so
+    an edited recording is read again.
+    """
+    from fuzzytune.recordings.format import read_recording
+
+    p = Path(path).resolve()
+    try:
+        stamp = max(f.stat().st_mtime for f in p.iterdir()) if p.is_dir() else p.stat().st_mtime
+    except (OSError, ValueError):
+        stamp = 0.0
+    key = (str(p), stamp)
+    if key not in _TABLE_CACHE:
+        rec = read_recording(p)
+        _TABLE_CACHE[key] = SweepTable.from_recording(rec, recording_id=_recording_id(rec, p))
+    return _TABLE_CACHE[key]
+
+
+def _recording_id(rec: Any, path: Path) -> str:
+    meta = dict(getattr(rec, "meta", {}) or {})
+    return str(meta.get("id") or path.name)
+
+
+@dataclass(frozen=True)
+class ServoLimits:
+    """Servo limits applied to every move.
+
+    Attributes
+    ----------
+    min_deg : float
+        Lowest per-camera angle, deg (0: no divergence past parallel).
+    max_deg : float or None
+        Highest angle, deg; None = the end of the sweep.
+    max_step_deg : float or None
+        Largest move per step, deg; None = unlimited.
+    """
+
+    min_deg: float = 0.0
+    max_deg: float | None = None
+    max_step_deg: float | None = None
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """How episodes run.
+
+    Attributes
+    ----------
+    max_steps : int
+        Step budget (moves, i.e. images processed).
+    stop_deg : float
+        A move smaller than this (deg) counts as standing still.
+    stop_count : int
+        Episodes end after this many still moves in a row.
+    lookup : {"nearest", "linear"}
+        Observation at the recorded angle nearest to the current one, or linearly
+        interpolated between the two neighbours (ZNCC, depth and disparity).
+    limits : ServoLimits
+    zncc_noise : float
+        Standard deviation of Gaussian noise added to the looked-up ZNCC (0 = none).
+    """
+
+    max_steps: int = 40
+    stop_deg: float = 0.05
+    stop_count: int = 2
+    lookup: str = "nearest"
+    limits: ServoLimits = ServoLimits()
+    zncc_noise: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.max_steps < 1 or self.stop_count < 1:
+            raise FuzzytuneError(
+                f"replay needs max_steps >= 1 and stop_count >= 1, got {self.max_steps} "
+                f"and {self.stop_count}"
+            )
+        if self.lookup not in LOOKUPS:
+            raise FuzzytuneError(f"unknown lookup {self.lookup!r}; known: {', '.join(LOOKUPS)}")
+        if not self.stop_deg >= 0 or not self.zncc_noise >= 0:
+            raise FuzzytuneError("replay needs stop_deg >= 0 and zncc_noise >= 0")
+
+
+def episode_seed(*parts: object) -> int:
+    """A 64-bit seed from any parts, stable across processes and Python versions."""
+    text = "\x1f".join(str(p) for p in parts)
+    return int.from_bytes(hashlib.sha256(text.encode("utf-8")).digest()[:8], "little")
+
+
+def _range_deg(table: SweepTable, limits: ServoLimits) -> tuple[float, float]:
+    lo = max(limits.min_deg, float(table.theta_deg[0]))
+    hi = float(table.theta_deg[-1])
+    if limits.max_deg is not None:
+        hi = min(hi, limits.max_deg)
+    if hi < lo:
+        raise DatasetError(
+            f"sweep {table.recording_id!r}: no angle in [{lo:g}, {hi:g}] deg is reachable"
+        )
+    return lo, hi
+
+
+def start_angles_deg(
+    table: SweepTable, starts: int, seed: int = 0, *, limits: ServoLimits = ServoLimits()
+) -> FloatArray:
+    """``starts`` random symmetric start angles, uniform over the reachable range (deg).
+
+    Start ``i`` depends only on ``(seed, table.recording_id, i)``.
+    """
+    lo, hi = _range_deg(table, limits)
+    u = np.array(
+        [
+            np.random.default_rng(episode_seed(seed, table.recording_id, i)).random()
+            for i in range(starts)
+        ]
+    )
+    return lo + u * (hi - lo)
+
+
+@dataclass
+class ReplayResult:
+    """Trajectories of ``n`` episodes (``T = max_steps``; padding is NaN / False).
+
+    Attributes
+    ----------
+    controller : str
+    table_index : ndarray of int, (n,)
+        Index into ``tables`` of each episode.
+    start_index : ndarray of int, (n,)
+    theta_deg : ndarray, (n, T + 1)
+        Angle before each move and after the last one.
+    zncc : ndarray, (n, T + 1)
+        ZNCC observed at each angle (the last column: at the final angle).
+    command_deg, applied_deg : ndarray, (n, T)
+        Controller's step and the step the servo made.
+    clipped, clipped_low : ndarray of bool, (n, T)
+        Any limit, and the "no divergence past min_deg" limit.
+    steps : ndarray of int, (n,)
+        Moves made (images processed).
+    stopped : ndarray of bool, (n,)
+        True when the episode ended because the head stood still (not the budget).
+    compute_s : ndarray, (n,)
+        Controller time per step, s (the batch's time shared among its active episodes).
+    """
+
+    controller: str
+    tables: list[SweepTable]
+    table_index: np.ndarray
+    start_index: np.ndarray
+    theta_deg: FloatArray
+    zncc: FloatArray
+    command_deg: FloatArray
+    applied_deg: FloatArray
+    clipped: np.ndarray
+    clipped_low: np.ndarray
+    steps: np.ndarray
+    stopped: np.ndarray
+    compute_s: FloatArray
+
+    @property
+    def n(self) -> int:
+        return int(self.steps.shape[0])
+
+    def final_deg(self) -> FloatArray:
+        """Final angle of every episode, deg."""
+        return self.theta_deg[np.arange(self.n), self.steps]
+
+    def final_zncc(self) -> FloatArray:
+        """ZNCC at the final angle."""
+        return self.zncc[np.arange(self.n), self.steps]
+
+
+class _Lookup:
+    """Observation lookup over several sweeps at once (concatenated, keyed by table)."""
+
+    def __init__(self, tables: Sequence[SweepTable], mode: str) -> None:
+        self.mode = mode
+        lens = np.array([t.n for t in tables])
+        self.offsets = np.concatenate([[0], np.cumsum(lens)])
+        self.theta = np.concatenate([t.theta_deg for t in tables])
+        rec = np.repeat(np.arange(len(tables)), lens)
+        self.key = rec * _KEY_SPAN_DEG + self.theta
+        self.cols = {
+            "zncc": np.concatenate([t.zncc for t in tables]),
+            "zncc_raw": np.concatenate([t.zncc_raw for t in tables]),
+            "depth_m": np.concatenate([t.depth_m for t in tables]),
+            "disparity_px": np.concatenate([t.disparity_px for t in tables]),
+        }
+        self.textureless = np.concatenate([t.textureless for t in tables])
+        self.table_of_frame = rec
+
+    def frames_batch(self) -> ObservationBatch:
+        """Every recorded frame of every table as one batch."""
+        return ObservationBatch(
+            theta_deg=self.theta.copy(),
+            zncc=self.cols["zncc"],
+            zncc_raw=self.cols["zncc_raw"],
+            depth_m=self.cols["depth_m"],
+            disparity_px=self.cols["disparity_px"],
+            textureless=self.textureless,
+            active=np.ones(self.theta.shape[0], dtype=bool),
+        )
+
+    def __call__(self, table_index: np.ndarray, theta_deg: FloatArray) -> dict[str, Any]:
+        lo = self.offsets[table_index]
+        hi = self.offsets[table_index + 1] - 1
+        q = table_index * _KEY_SPAN_DEG + theta_deg
+        i = np.clip(np.searchsorted(self.key, q), lo + 1, hi)
+        left, right = i - 1, i
+        t_l, t_r = self.theta[left], self.theta[right]
+        if self.mode == "nearest":
+            pick = np.where(theta_deg - t_l <= t_r - theta_deg, left, right)
+            out = {k: v[pick] for k, v in self.cols.items()}
+            out["textureless"] = self.textureless[pick]
+            out["_index"] = pick
+            return out
+        w = np.clip((theta_deg - t_l) / (t_r - t_l), 0.0, 1.0)
+        near = np.where(w < 0.5, left, right)
+        out = {}
+        for k, v in self.cols.items():
+            a, b = v[left], v[right]
+            finite = np.isfinite(a) & np.isfinite(b)
+            mixed = np.where(finite, a + w * np.where(finite, b - a, 0.0), v[near])
+            out[k] = mixed
+        out["textureless"] = self.textureless[near]
+        return out
+
+
+def replay(
+    controller: BatchController,
+    tables: Sequence[SweepTable],
+    starts_deg: Sequence[Sequence[float] | FloatArray],
+    *,
+    config: ReplayConfig = ReplayConfig(),
+    seed: int = 0,
+    frame_cache: bool = True,
+) -> ReplayResult:
+    """Closed-loop replay of one controller on many episodes of many sweeps, in lockstep.
+
+    Parameters
+    ----------
+    controller : BatchController
+        Any controller of :mod:`fuzzytune.control` (or one with the same batch protocol).
+    tables : sequence of SweepTable
+    starts_deg : sequence of array_like
+        Start angles per table, deg (e.g. :func:`start_angles_deg`); ``len == len(tables)``.
+    config : ReplayConfig
+    seed : int
+        Only used for ``config.zncc_noise``.
+    frame_cache : bool
+        When the controller is a function of the frame alone (``frame_cacheable``, e.g. a
+        fuzzy controller on ``zncc`` and ``depth``), the lookup is ``"nearest"`` and there is
+        no noise, evaluate it once per recorded frame and look its steps up: the same
+        numbers, far fewer engine calls. ``compute_s`` is then the time per frame evaluated.
+
+    Returns
+    -------
+    ReplayResult
+        Episodes ordered by table, then start index.
+    """
+    if len(starts_deg) != len(tables):
+        raise FuzzytuneError(
+            f"replay: {len(tables)} tables but {len(starts_deg)} lists of start angles"
+        )
+    tables = list(tables)
+    if not tables:
+        raise FuzzytuneError("replay: no sweep tables given")
+    counts = [len(np.atleast_1d(s)) for s in starts_deg]
+    tix = np.repeat(np.arange(len(tables)), counts)
+    six = np.concatenate([np.arange(c) for c in counts]).astype(np.int64)
+    theta0 = np.concatenate([np.atleast_1d(np.asarray(s, dtype=float)) for s in starts_deg])
+    n, T = theta0.shape[0], config.max_steps
+    ranges = np.array([_range_deg(t, config.limits) for t in tables]).reshape(-1, 2)
+    lo_deg, hi_deg = ranges[tix, 0], ranges[tix, 1]
+    if ((theta0 < lo_deg - 1e-9) | (theta0 > hi_deg + 1e-9)).any():
+        bad = int(np.flatnonzero((theta0 < lo_deg - 1e-9) | (theta0 > hi_deg + 1e-9))[0])
+        raise FuzzytuneError(
+            f"replay: start {theta0[bad]:g} deg of sweep {tables[tix[bad]].recording_id!r} is "
+            f"outside the reachable range [{lo_deg[bad]:g}, {hi_deg[bad]:g}] deg"
+        )
+    lookup = _Lookup(tables, config.lookup)
+    ctx = EpisodeContext(
+        f_px=np.array([t.f_px for t in tables])[tix],
+        baseline_m=np.array([t.baseline_m for t in tables])[tix],
+        sweep_best_deg=np.array([t.best_deg for t in tables])[tix],
+    )
+    rngs = None
+    if config.zncc_noise > 0:
+        rngs = [
+            np.random.default_rng(
+                episode_seed(seed, tables[tix[e]].recording_id, six[e], controller.name)
+            )
+            for e in range(n)
+        ]
+    max_step = config.limits.max_step_deg
+
+    theta = np.full((n, T + 1), np.nan)
+    zncc = np.full((n, T + 1), np.nan)
+    command = np.full((n, T), np.nan)
+    applied = np.full((n, T), np.nan)
+    clipped = np.zeros((n, T), dtype=bool)
+    clipped_low = np.zeros((n, T), dtype=bool)
+    steps = np.zeros(n, dtype=np.int64)
+    still = np.zeros(n, dtype=np.int64)
+    stopped = np.zeros(n, dtype=bool)
+    compute = np.zeros(n)
+    active = np.ones(n, dtype=bool)
+    cur = theta0.copy()
+    theta[:, 0] = cur
+
+    def observe(at: FloatArray) -> dict[str, Any]:
+        obs = lookup(tix, at)
+        if rngs is not None:
+            noise = np.array([r.normal(0.0, config.zncc_noise) for r in rngs])
+            obs["zncc"] = np.clip(obs["zncc"] + noise, 0.0, 1.0)
+        return obs
+
+    frame_steps = None
+    per_frame_s = 0.0
+    if (
+        frame_cache
+        and getattr(controller, "frame_cacheable", False)
+        and config.lookup == "nearest"
+        and rngs is None
+    ):
+        fr = lookup.table_of_frame
+        controller.reset_batch(
+            EpisodeContext(
+                f_px=np.array([t.f_px for t in tables])[fr],
+                baseline_m=np.array([t.baseline_m for t in tables])[fr],
+                sweep_best_deg=np.array([t.best_deg for t in tables])[fr],
+            )
+        )
+        t0 = time.perf_counter()
+        frame_steps = np.asarray(controller.step_batch(lookup.frames_batch()), dtype=float)
+        per_frame_s = (time.perf_counter() - t0) / max(frame_steps.shape[0], 1)
+        if not np.isfinite(frame_steps).all():
+            raise FuzzytuneError(f"controller {controller.name!r} returned a non-finite step")
+
+    controller.reset_batch(ctx)
+    for t in range(T):
+        obs = observe(cur)
+        zncc[active, t] = obs["zncc"][active]
+        if frame_steps is not None:
+            step = np.where(active, frame_steps[obs["_index"]], 0.0)
+            compute[active] += per_frame_s
+        else:
+            step = _controller_step(controller, obs, cur, active, compute)
+        command[active, t] = step[active]
+        s = step
+        c = np.zeros(n, dtype=bool)
+        if max_step is not None:
+            c |= np.abs(s) > max_step
+            s = np.clip(s, -max_step, max_step)
+        target = cur - s
+        low = target < lo_deg
+        c |= low | (target > hi_deg)
+        target = np.clip(target, lo_deg, hi_deg)
+        move = cur - target
+        applied[active, t] = move[active]
+        clipped[active, t] = c[active]
+        clipped_low[active, t] = low[active]
+        cur = np.where(active, target, cur)
+        theta[active, t + 1] = cur[active]
+        steps[active] += 1
+        still = np.where(np.abs(move) < config.stop_deg, still + 1, 0)
+        done = active & (still >= config.stop_count)
+        stopped |= done
+        active &= ~done
+        if not active.any():
+            break
+    final = observe(cur)
+    zncc[np.arange(n), steps] = final["zncc"]
+    compute = np.where(steps > 0, compute / np.maximum(steps, 1), 0.0)
+    return ReplayResult(
+        controller=controller.name,
+        tables=tables,
+        table_index=tix,
+        start_index=six,
+        theta_deg=theta,
+        zncc=zncc,
+        command_deg=command,
+        applied_deg=applied,
+        clipped=clipped,
+        clipped_low=clipped_low,
+        steps=steps,
+        stopped=stopped,
+        compute_s=compute,
+    )
+
+
+def _controller_step(
+    controller: BatchController,
+    obs: dict[str, Any],
+    cur: FloatArray,
+    active: np.ndarray,
+    compute: FloatArray,
+) -> FloatArray:
+    n = cur.shape[0]
+    batch = ObservationBatch(
+        theta_deg=cur.copy(),
+        zncc=obs["zncc"],
+        zncc_raw=obs["zncc_raw"],
+        depth_m=obs["depth_m"],
+        disparity_px=obs["disparity_px"],
+        textureless=np.asarray(obs["textureless"], dtype=bool),
+        active=active.copy(),
+    )
+    t0 = time.perf_counter()
+    step = np.asarray(controller.step_batch(batch), dtype=float)
+    dt = time.perf_counter() - t0
+    if step.shape != (n,):
+        raise FuzzytuneError(
+            f"controller {controller.name!r} returned shape {step.shape}, expected {(n,)}"
+        )
+    if not np.isfinite(step[active]).all():
+        raise FuzzytuneError(f"controller {controller.name!r} returned a non-finite step")
+    compute[active] += dt / max(int(active.sum()), 1)
+    return step
+
+
+def open_loop(
+    controller: Any,
+    steps: pd.DataFrame | Any,
+    *,
+    ground_truth_deg: Sequence[float] = (),
+    f_px: float = math.nan,
+    baseline_m: float = math.nan,
+) -> pd.DataFrame:
+    """The controller's step at each logged observation of a run, next to what was done.
+
+    Parameters
+    ----------
+    controller : BatchController
+        Fed the logged observations in order (its history is the logged one).
+    steps : DataFrame, Recording or path
+        A run recording (or its steps): ``theta_left_deg, theta_right_deg, zncc`` and
+        optionally ``zncc_raw, depth_m, disparity_px, textureless, command_step_deg,
+        applied_step_deg`` and ``gt_theta_deg``.
+    ground_truth_deg : sequence of float
+        Target angle(s) when no ``gt_theta_deg`` column is given (default for a recording:
+        its metadata's ground truth).
+    f_px, baseline_m : float
+        For controllers that need them (disparity); default for a recording: its geometry.
+
+    Returns
+    -------
+    DataFrame
+        One row per logged step: ``step, theta_deg, zncc, controller_step_deg,
+        logged_step_deg, ideal_step_deg`` (``theta - nearest ground truth``: the step that
+        lands on it), ``same_direction`` (controller and ideal step agree in sign; NaN when no
+        ground truth) and ``controller_error_deg`` (controller minus ideal).
+    """
+    if not isinstance(steps, pd.DataFrame):
+        rec = steps
+        if isinstance(rec, str | os.PathLike):
+            from fuzzytune.recordings.format import read_recording
+
+            rec = read_recording(rec)
+        steps = rec.steps
+        ground_truth_deg = ground_truth_deg or tuple(rec.ground_truth_deg)
+        f_px = f_px if math.isfinite(f_px) else float(rec.f_px)
+        baseline_m = baseline_m if math.isfinite(baseline_m) else float(rec.baseline_m)
+    missing = [c for c in ("theta_left_deg", "theta_right_deg", "zncc") if c not in steps]
+    if missing:
+        raise DatasetError(f"open loop: steps lack column(s) {', '.join(missing)}")
+    if steps["zncc"].isna().any():
+        row = int(np.flatnonzero(steps["zncc"].isna().to_numpy())[0])
+        raise DatasetError(f"open loop: row {row} has no zncc (computed online?)")
+    n = len(steps)
+    theta = 0.5 * (
+        steps["theta_left_deg"].to_numpy(float) + steps["theta_right_deg"].to_numpy(float)
+    )
+
+    def col(name: str, default: float) -> FloatArray:
+        return steps[name].to_numpy(float) if name in steps else np.full(n, default)
+
+    zncc = steps["zncc"].to_numpy(float)
+    zraw = col("zncc_raw", math.nan)
+    depth = col("depth_m", math.nan)
+    if np.isnan(depth).all() and math.isfinite(baseline_m):
+        with np.errstate(divide="ignore"):
+            depth = np.where(theta <= 0, np.inf, baseline_m / (2 * np.tan(np.radians(theta))))
+    disp = col("disparity_px", math.nan)
+    tex = steps["textureless"].to_numpy(bool) if "textureless" in steps else np.zeros(n, bool)
+    controller.reset_batch(EpisodeContext.single(f_px=f_px, baseline_m=baseline_m))
+    out = np.empty(n)
+    for i in range(n):
+        b = ObservationBatch(
+            theta_deg=theta[i : i + 1],
+            zncc=zncc[i : i + 1],
+            zncc_raw=zraw[i : i + 1],
+            depth_m=depth[i : i + 1],
+            disparity_px=disp[i : i + 1],
+            textureless=tex[i : i + 1],
+            active=np.ones(1, dtype=bool),
+        )
+        out[i] = float(np.asarray(controller.step_batch(b))[0])
+    logged = col("command_step_deg", math.nan)
+    if "gt_theta_deg" in steps:
+        gt = steps["gt_theta_deg"].to_numpy(float)
+    elif ground_truth_deg:
+        g = np.asarray(ground_truth_deg, dtype=float)
+        gt = g[np.argmin(np.abs(theta[:, None] - g[None, :]), axis=1)]
+    else:
+        gt = np.full(n, np.nan)
+    ideal = theta - gt
+    same = np.where(np.isnan(ideal), np.nan, (np.sign(out) == np.sign(ideal)).astype(float))
+    return pd.DataFrame(
+        {
+            "step": steps["step"].to_numpy() if "step" in steps else np.arange(n),
+            "theta_deg": theta,
+            "zncc": zncc,
+            "controller_step_deg": out,
+            "logged_step_deg": logged,
+            "ideal_step_deg": ideal,
+            "same_direction": same,
+            "controller_error_deg": out - ideal,
+        }
+    )

@@ -1,0 +1,801 @@
+"""Data-driven tuning of a rule base: differential evolution, a local polish, checkpoints.
+
+The only module of fuzzytune that imports :mod:`scipy.optimize`.
+
+What may change is a :class:`~fuzzytune.evaluation._params.TuneSpec` (a ``*.tune.toml``
+file next to the rule file; see :mod:`fuzzytune.evaluation._params`): MF centres and widths,
+output trapezoid corners, optionally rule consequents and methods, with bounds, ordering
+constraints and ties. :class:`~fuzzytune.evaluation._params.ParamMap` maps a flat vector
+``x`` to a rule base and back; an objective (:mod:`fuzzytune.evaluation.objectives`) scores a
+rule base (lower is better).
+
+The driver (:func:`optimize`) runs :func:`scipy.optimize.differential_evolution` with
+
+* ``updating="deferred"`` always, so that a serial run and a parallel run (``workers`` local
+  processes, or a Dask cluster through ``client.map``) give **bit-identical** results for
+  the same seed: the population of a generation is evaluated as a batch, in any order;
+* the seed turned into a :class:`numpy.random.Generator` that the driver owns, so that its
+  state can be saved, and SciPy's ``best1bin`` strategy re-implemented as a stateless
+  callable (:class:`_Best1Bin`: SciPy's own keeps a private shuffled index between
+  generations that no checkpoint could save);
+* a callback per generation that updates a tqdm bar, records the convergence history, writes
+  the checkpoint and stops early after ``patience`` generations without improvement;
+* then an optional local polish (``L-BFGS-B``, ``Powell`` or ``Nelder-Mead`` from
+  :func:`scipy.optimize.minimize`) of the continuous parameters, on the imitation loss when
+  one is available (smooth), accepted only if it does not make the main objective worse.
+
+Checkpoints and resuming
+------------------------
+The checkpoint is JSON (no pickle): the problem's ``spec_hash``, the generation count, nfev,
+the population (actual parameter values, one list per member), its energies, the best x, the
+history and the state of the PCG64 generator (``bit_generator.state``, plain integers).
+``resume=True`` reads it, refuses it if the hash differs (another rule base, spec, data or
+option set), and starts differential evolution again with ``init=population`` and the saved
+generator state for the remaining ``maxiter - nit`` generations. SciPy evaluates an ``init``
+population once more (``popsize * n`` extra evaluations, counted in ``nfev``); otherwise the
+run continues where it stopped: for continuous parameters the resumed result equals the
+uninterrupted one (to float rounding of SciPy's [0, 1] scaling, tested); with integer
+parameters the saved population holds rounded values, so a resumed run is a valid but not
+identical continuation. A checkpoint is written after every generation (atomically: temp
+file + rename), so a killed run loses at most one generation.
+
+Parallelism
+-----------
+``workers=1`` serial; ``workers=N > 1`` N local processes (a ``ProcessPoolExecutor`` whose
+workers receive the objective once, at start-up); ``workers=-1`` all cores; ``workers`` may
+also be any map-like callable ``f(func, iterable)``. ``scheduler`` = a ``dask.distributed``
+address or ``Client``: the objective is scattered to every worker once and the population is
+evaluated with ``client.map``. Objectives must therefore be picklable (the objectives of
+:mod:`fuzzytune.evaluation.objectives` are plain data + numpy arrays).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import json
+import logging
+import math
+import multiprocessing
+import os
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+
+from fuzzytune._typing import FloatArray
+from fuzzytune.errors import EngineError, SpecError, TuneError
+from fuzzytune.evaluation._params import (
+    POLISH_METHODS,
+    ParamMap,
+    TuneSpec,
+    default_spec,
+    load_tune_spec,
+    round_rulebase,
+    spec_hash,
+)
+from fuzzytune.spec.model import RuleBase
+
+__all__ = [
+    "TuneResult",
+    "VectorObjective",
+    "optimize",
+    "tune",
+    "find_spec",
+    "CHECKPOINT_FORMAT",
+    "INFEASIBLE_PENALTY",
+]
+
+log = logging.getLogger(__name__)
+
+CHECKPOINT_FORMAT = "fuzzytune-tune-checkpoint/1"
+#: Objective value of a candidate that violates its constraints or that the engine refuses.
+INFEASIBLE_PENALTY = 1e6
+
+
+@dataclass
+class TuneResult:
+    """The outcome of a tuning run.
+
+    Attributes
+    ----------
+    x : ndarray, shape (n,)
+        Best parameter vector (``names`` says what each entry is).
+    fun : float
+        Objective value of ``x`` (lower is better).
+    success : bool
+        The optimiser ended normally (converged, stopped early or hit ``maxiter``) and ``fun``
+        is no worse than the untuned rule base's.
+    message : str
+        Why it stopped.
+    nfev : int
+        Objective evaluations (all of them: DE, resume re-evaluation, polish).
+    nit : int
+        Generations of differential evolution.
+    spec_hash : str
+        Hash of the problem (rule base + spec + data + options); in checkpoints and reports.
+    names : tuple of str
+        Parameter paths of ``x``.
+    rulebase : RuleBase
+        The tuned rule base (rounded as written).
+    initial_rulebase : RuleBase
+        The untuned rule base.
+    fun_initial : float
+        Objective value of the untuned rule base.
+    history : list of dict
+        Per generation: ``nit``, ``best``, ``mean``, ``nfev``, ``elapsed_s``.
+    polish : dict
+        ``method``, ``fun_before``, ``fun_after``, ``accepted``, ``nfev``.
+    elapsed_s : float
+        Wall time, s.
+    paths : dict of str to str
+        Files written: ``rulefile``, ``report``, ``checkpoint``, plots.
+    table : pandas.DataFrame or None
+        Train/test metrics of the controllers side by side (see :func:`tune`).
+    warnings : list of str
+        E.g. test much worse than train.
+    """
+
+    x: FloatArray
+    fun: float
+    success: bool
+    message: str
+    nfev: int
+    nit: int
+    spec_hash: str
+    names: tuple[str, ...]
+    rulebase: RuleBase
+    initial_rulebase: RuleBase
+    fun_initial: float
+    history: list[dict[str, float]] = field(default_factory=list)
+    polish: dict[str, Any] = field(default_factory=dict)
+    elapsed_s: float = 0.0
+    paths: dict[str, str] = field(default_factory=dict)
+    table: Any = None
+    warnings: list[str] = field(default_factory=list)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-able summary (no arrays of the population)."""
+        return {
+            "fun": self.fun,
+            "fun_initial": self.fun_initial,
+            "success": self.success,
+            "message": self.message,
+            "nfev": self.nfev,
+            "nit": self.nit,
+            "spec_hash": self.spec_hash,
+            "elapsed_s": self.elapsed_s,
+            "x": {n: float(v) for n, v in zip(self.names, self.x)},
+            "polish": self.polish,
+            "paths": dict(self.paths),
+            "warnings": list(self.warnings),
+        }
+
+
+class VectorObjective:
+    """``f(x) -> float``: decode x with a :class:`ParamMap`, score the rule base.
+
+    Infeasible candidates (constraints and ties cannot both hold) and rule bases the engine
+    refuses score :data:`INFEASIBLE_PENALTY`. Picklable when ``objective`` is.
+    """
+
+    def __init__(self, pmap: ParamMap, objective: Callable[[RuleBase], float]) -> None:
+        self.pmap = pmap
+        self.objective = objective
+
+    def __call__(self, x: FloatArray) -> float:
+        rb, feasible = self.pmap.decode_checked(x)
+        if not feasible:
+            return INFEASIBLE_PENALTY
+        try:
+            value = float(self.objective(rb))
+        except (EngineError, SpecError) as err:
+            log.debug("candidate refused: %s", err)
+            return INFEASIBLE_PENALTY
+        return value if math.isfinite(value) else INFEASIBLE_PENALTY
+
+
+# ------------------------------------------------------------------------------------------
+# Map-like callables for the population
+# ------------------------------------------------------------------------------------------
+
+_WORKER_FUNC: Callable[[FloatArray], float] | None = None
+
+
+def _init_worker(func: Callable[[FloatArray], float]) -> None:
+    global _WORKER_FUNC
+    _WORKER_FUNC = func
+
+
+def _call_worker(x: FloatArray) -> float:
+    if _WORKER_FUNC is None:  # pragma: no cover - only if the initializer failed
+        raise TuneError("tuning worker started without its objective")
+    return _WORKER_FUNC(x)
+
+
+class _ProcessMap:
+    """Map-like over local processes; each worker receives the objective once."""
+
+    def __init__(self, func: Callable[[FloatArray], float], n: int) -> None:
+        ctx = multiprocessing.get_context("spawn" if os.name == "nt" else "forkserver")
+        self.n = n
+        self._pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=n, mp_context=ctx, initializer=_init_worker, initargs=(func,)
+        )
+
+    def __call__(self, func: Callable[..., float], iterable: Iterable[FloatArray]) -> list[float]:
+        # `func` is SciPy's wrapper of the same objective the workers already hold.
+        xs = [np.asarray(x, dtype=float) for x in iterable]
+        chunk = max(1, len(xs) // (4 * self.n))
+        return list(self._pool.map(_call_worker, xs, chunksize=chunk))
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _dask_eval(x: FloatArray, objective: Callable[[FloatArray], float]) -> float:
+    return objective(x)
+
+
+class _DaskMap:
+    """Map-like over a Dask cluster: the objective is scattered once, then ``client.map``."""
+
+    def __init__(self, func: Callable[[FloatArray], float], scheduler: object) -> None:
+        from dask.distributed import Client
+
+        if isinstance(scheduler, Client):
+            self.client, self._own = scheduler, False
+        else:
+            try:
+                self.client, self._own = Client(str(scheduler), timeout=30), True
+            except (OSError, TimeoutError) as err:
+                raise TuneError(f"cannot reach the Dask scheduler {scheduler!r}: {err}") from None
+        self._func = self.client.scatter(func, broadcast=True)
+
+    def __call__(self, func: Callable[..., float], iterable: Iterable[FloatArray]) -> list[float]:
+        xs = [np.asarray(x, dtype=float) for x in iterable]
+        futures = self.client.map(_dask_eval, xs, objective=self._func, pure=False)
+        return list(self.client.gather(futures))
+
+    def close(self) -> None:
+        if self._own:
+            self.client.close()
+
+
+def _serial_map(func: Callable[[FloatArray], float], iterable: Iterable[FloatArray]) -> list[float]:
+    return [func(x) for x in iterable]
+
+
+class _Best1Bin:
+    """SciPy's ``best1bin`` strategy with dither, as a stateless callable.
+
+    SciPy's built-in strategies keep a private shuffled index between generations, which a
+    checkpoint cannot save; this strategy draws everything from the solver's generator, so
+    the generator state alone determines the rest of the run (exact resume). One dither
+    factor per generation (drawn for candidate 0), two distinct partners other than the
+    candidate, binomial crossover with one forced coordinate.
+    """
+
+    def __init__(self, mutation: tuple[float, float], recombination: float) -> None:
+        self.mutation = (float(mutation[0]), float(mutation[1]))
+        self.recombination = float(recombination)
+        self._scale = self.mutation[0]
+
+    def __call__(self, candidate: int, population: FloatArray, rng: Any = None) -> FloatArray:
+        n_pop, n = population.shape
+        if candidate == 0:
+            lo, hi = self.mutation
+            self._scale = float(rng.uniform(lo, hi)) if hi > lo else lo
+        r = rng.choice(n_pop - 1, size=2, replace=False)
+        r[r >= candidate] += 1
+        bprime = population[0] + self._scale * (population[r[0]] - population[r[1]])
+        cross = rng.uniform(size=n) < self.recombination
+        cross[int(rng.integers(n))] = True
+        return np.where(cross, bprime, population[candidate])
+
+
+# ------------------------------------------------------------------------------------------
+# Checkpoints
+# ------------------------------------------------------------------------------------------
+
+
+def _write_checkpoint(path: Path, state: Mapping[str, Any]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(json.dumps(state, indent=1, allow_nan=True), encoding="utf-8")
+        os.replace(tmp, path)
+    except OSError as err:
+        raise TuneError(f"{path}: cannot write the checkpoint: {err.strerror or err}") from None
+
+
+def _read_checkpoint(path: Path, expected_hash: str, n: int) -> dict[str, Any]:
+    try:
+        state = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise TuneError(f"{path}: no checkpoint to resume from") from None
+    except (OSError, json.JSONDecodeError) as err:
+        raise TuneError(f"{path}: unreadable checkpoint: {err}") from None
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise TuneError(f"{path}: format: expected {CHECKPOINT_FORMAT!r}")
+    if state.get("spec_hash") != expected_hash:
+        raise TuneError(
+            f"{path}: spec_hash: the checkpoint is of another problem "
+            f"({state.get('spec_hash')!r}, this run is {expected_hash!r}); "
+            "start without --resume or use the same rule file, spec, data and options"
+        )
+    pop = np.asarray(state.get("population", []), dtype=float)
+    if pop.ndim != 2 or pop.shape[1] != n or pop.shape[0] < 5:
+        raise TuneError(f"{path}: population: expected >= 5 rows of {n} values, got {pop.shape}")
+    return state
+
+
+# ------------------------------------------------------------------------------------------
+# The driver
+# ------------------------------------------------------------------------------------------
+
+
+def optimize(
+    pmap: ParamMap,
+    objective: Callable[[RuleBase], float],
+    *,
+    polish_objective: Callable[[RuleBase], float] | None = None,
+    maxiter: int | None = None,
+    popsize: int | None = None,
+    seed: int | None = None,
+    workers: int | Callable[..., Any] = 1,
+    scheduler: object | None = None,
+    polish: str | None = None,
+    patience: int | None = None,
+    tol: float | None = None,
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+    progress: bool = True,
+    problem_hash: str | None = None,
+    callback: Callable[[dict[str, float]], bool | None] | None = None,
+) -> TuneResult:
+    """Minimise ``objective(rule base)`` over the vector of ``pmap``.
+
+    Parameters
+    ----------
+    pmap : ParamMap
+        What may change (and the untuned rule base, ``pmap.rb``).
+    objective : callable
+        ``objective(rb) -> float``, lower is better; picklable for parallel runs.
+    polish_objective : callable, optional
+        Smooth loss for the local polish (the imitation loss); default ``objective``.
+    maxiter, popsize, seed, polish, patience, tol
+        Override ``pmap.spec.optimizer``. ``popsize`` is SciPy's multiplier (population =
+        ``popsize * n``). ``polish`` one of ``"L-BFGS-B"``, ``"Powell"``, ``"Nelder-Mead"``,
+        ``"none"``. ``patience``: stop after this many generations without improvement of
+        the best value by more than 1e-9 relative.
+    workers : int or map-like
+        1 serial, N processes, -1 all cores, or ``f(func, iterable)``.
+    scheduler : str or dask.distributed.Client, optional
+        Evaluate on a Dask cluster instead (``workers`` is then ignored).
+    checkpoint : path, optional
+        JSON file written after every generation.
+    resume : bool
+        Continue from ``checkpoint`` (see the module docstring).
+    progress : bool
+        Show a tqdm bar (stderr).
+    problem_hash : str, optional
+        Identity of the problem for checkpoints; default from the rule base and spec only.
+    callback : callable, optional
+        Called with each generation's history entry; returning True stops.
+
+    Returns
+    -------
+    TuneResult
+        ``rulebase`` is the decoded (unrounded) best; :func:`tune` rounds it for writing.
+    """
+    from tqdm.auto import tqdm
+
+    opt = pmap.spec.optimizer
+    maxiter = opt.maxiter if maxiter is None else int(maxiter)
+    popsize = opt.popsize if popsize is None else int(popsize)
+    seed = opt.seed if seed is None else int(seed)
+    polish = opt.polish if polish is None else polish
+    patience = opt.patience if patience is None else int(patience)
+    tol = opt.tol if tol is None else float(tol)
+    if polish not in POLISH_METHODS:
+        raise TuneError(f"polish: expected one of {', '.join(POLISH_METHODS)}, got {polish!r}")
+    if maxiter < 0 or popsize < 1:
+        raise TuneError(f"maxiter must be >= 0 and popsize >= 1, got {maxiter} and {popsize}")
+    phash = problem_hash or spec_hash(pmap.rb, pmap.spec)
+    ckpt = Path(checkpoint) if checkpoint is not None else None
+    if resume and ckpt is None:
+        raise TuneError("resume needs a checkpoint file")
+
+    func = VectorObjective(pmap, objective)
+    t0 = time.perf_counter()
+    fun_initial = func(pmap.x0)
+    nfev_extra = 1
+
+    rng = np.random.Generator(np.random.PCG64(seed))
+    init: Any = "latinhypercube"
+    nit_done = 0
+    nfev_done = 0
+    history: list[dict[str, float]] = []
+    if resume and ckpt is not None:
+        state = _read_checkpoint(ckpt, phash, pmap.size)
+        rng.bit_generator.state = state["rng_state"]
+        init = np.asarray(state["population"], dtype=float)
+        nit_done = int(state["nit"])
+        nfev_done = int(state["nfev"])
+        history = list(state.get("history", []))
+        log.info("resuming %s at generation %d (nfev %d)", ckpt, nit_done, nfev_done)
+    remaining = max(0, maxiter - nit_done)
+
+    mapper: Any
+    closer: Callable[[], None] = lambda: None  # noqa: E731
+    if scheduler is not None:
+        dm = _DaskMap(func, scheduler)
+        mapper, closer = dm, dm.close
+    elif callable(workers):
+        mapper = workers
+    else:
+        n = (os.cpu_count() or 1) if workers == -1 else int(workers)
+        if n < 1:
+            raise TuneError(f"workers must be >= 1 or -1, got {workers}")
+        if n == 1:
+            mapper = _serial_map
+        else:
+            pm = _ProcessMap(func, n)
+            mapper, closer = pm, pm.close
+
+    bar = tqdm(total=maxiter, initial=nit_done, disable=not progress, desc="tune", unit="gen")
+    best_seen = [math.inf, nit_done]  # value, generation at which it last improved
+    if history:
+        best_seen = [min(h["best"] for h in history), int(history[-1]["nit"])]
+        for h in history:
+            if h["best"] <= best_seen[0] + 1e-12 * abs(best_seen[0]):
+                best_seen[1] = int(h["nit"])
+                break
+    stop_reason = [""]
+
+    def _callback(intermediate_result: scipy.optimize.OptimizeResult) -> bool:
+        nit = nit_done + int(intermediate_result.nit)
+        energies = np.asarray(intermediate_result.population_energies, dtype=float)
+        best = float(intermediate_result.fun)
+        finite = energies[np.isfinite(energies)]
+        entry = {
+            "nit": float(nit),
+            "best": best,
+            "mean": float(finite.mean()) if finite.size else math.inf,
+            "nfev": float(nfev_done + int(intermediate_result.nfev)),
+            "elapsed_s": time.perf_counter() - t0,
+        }
+        history.append(entry)
+        bar.update(1)
+        bar.set_postfix(best=f"{best:.4g}")
+        if not math.isfinite(best_seen[0]) or best < best_seen[0] - 1e-9 * max(
+            1.0, abs(best_seen[0])
+        ):
+            best_seen[0], best_seen[1] = best, nit
+        if ckpt is not None:
+            _write_checkpoint(
+                ckpt,
+                {
+                    "format": CHECKPOINT_FORMAT,
+                    "spec_hash": phash,
+                    "names": list(pmap.names),
+                    "nit": nit,
+                    "nfev": int(entry["nfev"]),
+                    "maxiter": maxiter,
+                    "popsize": popsize,
+                    "seed": seed,
+                    "population": np.asarray(intermediate_result.population).tolist(),
+                    "population_energies": energies.tolist(),
+                    "best_x": np.asarray(intermediate_result.x).tolist(),
+                    "best_fun": best,
+                    "rng_state": rng.bit_generator.state,
+                    "history": history,
+                },
+            )
+        if callback is not None and callback(entry):
+            stop_reason[0] = "stopped by the caller's callback"
+            return True
+        if patience and nit - best_seen[1] >= patience:
+            stop_reason[0] = f"early stop: no improvement in {patience} generations"
+            return True
+        return False
+
+    try:
+        if remaining > 0:
+            res = scipy.optimize.differential_evolution(
+                func,
+                pmap.bounds,
+                maxiter=remaining,
+                popsize=popsize,
+                strategy=_Best1Bin(opt.mutation, opt.recombination),
+                tol=tol,
+                atol=0.0,
+                mutation=0.5,  # unused by the callable strategy (it dithers itself)
+                recombination=opt.recombination,
+                rng=rng,
+                callback=_callback,
+                polish=False,
+                init=init,
+                updating="deferred",
+                workers=mapper,
+                integrality=pmap.integrality if pmap.integrality.any() else None,
+            )
+            x_best, f_best = np.asarray(res.x, dtype=float), float(res.fun)
+            message = stop_reason[0] or str(res.message)
+            nfev = nfev_done + int(res.nfev)
+            nit = nit_done + int(res.nit)
+        else:
+            state = _read_checkpoint(ckpt, phash, pmap.size) if ckpt else {}
+            x_best = np.asarray(state.get("best_x", pmap.x0), dtype=float)
+            f_best = float(state.get("best_fun", fun_initial))
+            message, nfev, nit = "maxiter already reached by the checkpoint", nfev_done, nit_done
+    finally:
+        bar.close()
+        closer()
+
+    if fun_initial < f_best:
+        log.info("the untuned rule base scores better (%g < %g); keeping it", fun_initial, f_best)
+        x_best, f_best = pmap.x0.copy(), fun_initial
+
+    polish_info: dict[str, Any] = {"method": polish, "accepted": False, "nfev": 0}
+    cont = ~pmap.integrality
+    if polish != "none" and cont.any() and math.isfinite(f_best) and f_best < INFEASIBLE_PENALTY:
+        x_best, f_best, polish_info = _polish(
+            pmap, func, polish_objective, x_best, f_best, polish, cont
+        )
+    nfev_total = nfev + nfev_extra + int(polish_info.get("nfev", 0))
+    elapsed = time.perf_counter() - t0
+    return TuneResult(
+        x=x_best,
+        fun=f_best,
+        success=f_best <= fun_initial and f_best < INFEASIBLE_PENALTY,
+        message=message,
+        nfev=nfev_total,
+        nit=nit,
+        spec_hash=phash,
+        names=pmap.names,
+        rulebase=pmap.decode(x_best),
+        initial_rulebase=pmap.rb,
+        fun_initial=fun_initial,
+        history=history,
+        polish=polish_info,
+        elapsed_s=elapsed,
+        paths={"checkpoint": str(ckpt)} if ckpt is not None else {},
+    )
+
+
+def _polish(
+    pmap: ParamMap,
+    func: VectorObjective,
+    polish_objective: Callable[[RuleBase], float] | None,
+    x_best: FloatArray,
+    f_best: float,
+    method: str,
+    cont: np.ndarray,
+) -> tuple[FloatArray, float, dict[str, Any]]:
+    """Local polish of the continuous entries; accepted only if ``func`` does not get worse."""
+    local = func if polish_objective is None else VectorObjective(pmap, polish_objective)
+    x_fixed = x_best.copy()
+    lo = np.array([b[0] for b in pmap.bounds])[cont]
+    hi = np.array([b[1] for b in pmap.bounds])[cont]
+    count = [0]
+
+    def f(z: FloatArray) -> float:
+        count[0] += 1
+        x = x_fixed.copy()
+        x[cont] = np.clip(z, lo, hi)
+        return local(x)
+
+    n = int(cont.sum())
+    options: dict[str, Any] = {"maxiter": 60 if method == "L-BFGS-B" else 20 * n}
+    if method == "L-BFGS-B":
+        # finite differences with a step of 1e-4 of each parameter's span
+        options["eps"] = 1e-4 * float(np.min(hi - lo))
+        options["maxfun"] = 60 * (n + 1)
+    if method in ("Nelder-Mead", "Powell"):
+        options["maxfev"] = 40 * (n + 1)
+    before = f(x_best[cont])
+    try:
+        res = scipy.optimize.minimize(
+            f, x_best[cont], method=method, bounds=list(zip(lo, hi)), options=options
+        )
+        z = np.clip(np.asarray(res.x, dtype=float), lo, hi)
+    except (ValueError, FloatingPointError) as err:
+        log.warning("polish %s failed: %s", method, err)
+        return x_best, f_best, {"method": method, "accepted": False, "nfev": count[0]}
+    x_new = x_fixed.copy()
+    x_new[cont] = z
+    f_new = func(x_new)
+    count[0] += 1
+    info = {
+        "method": method,
+        "local_before": before,
+        "local_after": float(f(z)),
+        "fun_before": f_best,
+        "fun_after": f_new,
+        "accepted": bool(f_new <= f_best),
+        "nfev": count[0] + 1,
+    }
+    if f_new <= f_best:
+        return x_new, f_new, info
+    log.info("polish %s rejected: objective %g -> %g", method, f_best, f_new)
+    return x_best, f_best, info
+
+
+def find_spec(rulefile: str | Path) -> Path | None:
+    """The tuning spec next to a rule file: ``name.tune.toml`` for ``name.toml``."""
+    p = Path(rulefile)
+    cand = p.with_name(p.stem + ".tune.toml")
+    return cand if cand.is_file() else None
+
+
+def _as_spec(spec: TuneSpec | str | Path | None, rulefile: Path | None) -> TuneSpec:
+    if isinstance(spec, TuneSpec):
+        return spec
+    if spec is not None:
+        return load_tune_spec(spec)
+    if rulefile is not None:
+        found = find_spec(rulefile)
+        if found is not None:
+            log.info("using the tuning spec %s", found)
+            return load_tune_spec(found)
+    return default_spec()
+
+
+def tune(
+    rulebase: RuleBase | str | Path,
+    recordings: Sequence[str | Path] | None = None,
+    *,
+    spec: TuneSpec | str | Path | None = None,
+    objective: str | Callable[[RuleBase], float] | None = None,
+    maxiter: int | None = None,
+    popsize: int | None = None,
+    seed: int | None = None,
+    workers: int | Callable[..., Any] = 1,
+    scheduler: object | None = None,
+    polish: str | None = None,
+    patience: int | None = None,
+    checkpoint: str | Path | None = None,
+    resume: bool = False,
+    out: str | Path | None = None,
+    report: str | Path | None = None,
+    progress: bool = True,
+    starts: int | None = None,
+    evaluate: bool = True,
+    baselines: bool = True,
+) -> TuneResult:
+    """Tune a rule base on the train split of recordings; report train and test side by side.
+
+    Parameters
+    ----------
+    rulebase : RuleBase or path
+        The rule base, or its rule file (then ``out`` is written from it with its comments
+        and layout, only numbers changed, and ``name.tune.toml`` next to it is the default
+        spec).
+    recordings : sequence of path
+        Recording folders or dataset folders (with a split manifest). Only the **train**
+        recordings are used for tuning; the test ones only for the report.
+    spec : TuneSpec or path, optional
+        What may change; default the file next to the rule file, else every MF parameter.
+    objective : {"closed-loop", "imitation", "mixed"} or callable, optional
+        Default ``spec.objective``. A callable ``f(rb) -> float`` replaces the built-in
+        objectives (no recordings needed; no train/test table then).
+    maxiter, popsize, seed, workers, scheduler, polish, patience, checkpoint, resume, progress
+        See :func:`optimize`.
+    out : path, optional
+        Where to write the tuned rule file.
+    report : path, optional
+        Folder for ``report.md`` and its PNG plots.
+    starts : int, optional
+        Closed-loop starts per recording (default from ``spec.closed_loop`` or 24).
+    evaluate : bool
+        Compute the train/test table (untuned, tuned, baselines) after tuning.
+    baselines : bool
+        Include the ref. [5] and disparity-search baselines in the table.
+
+    Returns
+    -------
+    TuneResult
+    """
+    from fuzzytune.evaluation import objectives as objmod
+
+    rulefile: Path | None = None
+    if isinstance(rulebase, RuleBase):
+        rb = rulebase
+        if rb.source and Path(rb.source).is_file():
+            rulefile = Path(rb.source)
+    else:
+        from fuzzytune.formats.toml import load_rulebase
+
+        rulefile = Path(rulebase)
+        rb = load_rulebase(rulefile)
+    the_spec = _as_spec(spec, rulefile)
+    pmap = ParamMap(rb, the_spec)
+
+    polish_objective = None
+    data_id: dict[str, Any] = {}
+    train = test = None
+    if callable(objective):
+        obj = objective
+        data_id["objective"] = getattr(objective, "__qualname__", repr(objective))
+    else:
+        kind = objective or the_spec.objective
+        if recordings is None or len(recordings) == 0:
+            raise TuneError(f"the {kind} objective needs recordings (--recordings DIR)")
+        train, test = objmod.split_recordings(recordings)
+        if not train:
+            raise TuneError(
+                "no train recordings among "
+                + ", ".join(str(r) for r in recordings)
+                + " (tuning uses the train split only)"
+            )
+        n_starts = int(starts if starts is not None else the_spec.closed_loop.get("starts", 24))
+        obj, polish_objective = objmod.build_objective(
+            kind, rb, train, spec=the_spec, starts=n_starts, seed=seed or 0
+        )
+        data_id.update(
+            objective=kind,
+            train=[r.ident for r in train],
+            starts=n_starts,
+            seed_data=seed or 0,
+        )
+    phash = spec_hash(
+        rb,
+        the_spec,
+        {**data_id, "popsize": popsize, "seed": seed},
+    )
+    result = optimize(
+        pmap,
+        obj,
+        polish_objective=polish_objective,
+        maxiter=maxiter,
+        popsize=popsize,
+        seed=seed,
+        workers=workers,
+        scheduler=scheduler,
+        polish=polish,
+        patience=patience,
+        checkpoint=checkpoint,
+        resume=resume,
+        progress=progress,
+        problem_hash=phash,
+    )
+    tuned = round_rulebase(result.rulebase)
+    if not pmap.is_feasible(tuned):
+        # rounding is monotone and odd; only a non-mirror tie can be broken by it
+        tuned = result.rulebase
+    result.rulebase = tuned
+    if out is not None:
+        from fuzzytune.formats.toml import save_rulebase
+
+        outp = Path(out)
+        outp.parent.mkdir(parents=True, exist_ok=True)
+        save_rulebase(tuned, outp, template=rulefile)
+        result.paths["rulefile"] = str(outp)
+    if evaluate and train is not None:
+        ev_train, ev_test = (
+            objmod.split_recordings(recordings or [], with_disparity=True)
+            if baselines
+            else (train, test)
+        )
+        result.table = objmod.evaluate_table(
+            {"untuned": rb, "tuned": tuned},
+            ev_train,
+            ev_test or [],
+            starts=int(starts if starts is not None else the_spec.closed_loop.get("starts", 24)),
+            seed=seed or 0,
+            config=objmod.replay_config(the_spec.closed_loop),
+            baselines=baselines,
+        )
+        result.warnings.extend(objmod.overfit_warnings(result.table))
+        for w in result.warnings:
+            log.warning("%s", w)
+    if report is not None:
+        from fuzzytune.evaluation.report import write_report
+
+        result.paths.update(write_report(result, report))
+    return result

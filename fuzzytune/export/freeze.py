@@ -1,0 +1,1090 @@
+"""RuleBase → frozen controller artifact: an adaptively refined lookup table, verified, hashed.
+
+:func:`freeze` samples the live engine (:class:`fuzzytune.engines.fast.FastEngine`) on a
+tensor grid over the inputs' ranges and refines it until multilinear interpolation of the grid
+is within ``max_error_deg`` of the engine everywhere it is checked; it then writes one JSON
+artifact (format in ``docs/frozen.md``) that :func:`fuzzytune.frozen.load` verifies and runs
+with numpy only.
+
+Table refinement
+----------------
+1. Each axis starts with ``initial_knots`` uniform knots plus the breakpoints of its
+   membership functions (corners of ``tri``/``trap``, feet/shoulders/middles of ``s``/``z``/
+   ``pi``, plateau ends of ``gauss2``) where the output has kinks.
+2. The engine is also evaluated on the *half grid* (every knot and every interval midpoint of
+   every axis, all combinations) and on ``n_random`` uniform random points. The half grid
+   holds the points where multilinear interpolation error peaks (edge midpoints, face and
+   cell centres); the random points catch what lies between.
+3. Every midpoint whose error exceeds ``REFINE_FRACTION * max_error_deg`` becomes a knot of
+   the axes it is a midpoint of (random points refine the interval containing them on every
+   axis); the new intervals' midpoints join the half grid. Only the new slabs are evaluated.
+4. When nothing is left to refine, a fresh random set (another seed) is drawn; if it finds an
+   error above the bound its points are added and refinement continues.
+
+The stated ``max_error`` is the maximum absolute difference, over every output and every
+check point (half grid + both random sets), between the table and the engine. A
+discontinuous output (``mom``/``som``/``lom`` defuzzification, a crisp MF edge) cannot be
+tabulated within a small bound: refinement stops at ``max_table_points`` or at intervals
+narrower than ``range * 2**-MAX_HALVINGS`` with a one-line :class:`ExportError` that names
+the place and the error reached.
+
+Infinite inputs: the table covers each input's declared range (or ``ranges[name]``); at run
+time values outside it, including ``inf`` (the depth at zero vergence), are clipped to it under
+the ``clip`` policy, matching the engine's own clipping. A declared range that is itself
+infinite must be given a finite ``ranges`` entry.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import hashlib
+import json
+import logging
+import math
+import os
+import platform
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fuzzytune import __version__
+from fuzzytune import frozen as runtime
+from fuzzytune.errors import ExportError, FuzzytuneError
+from fuzzytune.spec.model import (
+    And,
+    Expr,
+    Is,
+    Methods,
+    Not,
+    Or,
+    Rule,
+    RuleBase,
+    Term,
+    Variable,
+)
+
+__all__ = [
+    "Axis",
+    "Table",
+    "FreezeResult",
+    "CheckResult",
+    "build_table",
+    "freeze",
+    "freeze_function",
+    "check_artifact",
+    "describe_rulebase",
+    "rulebase_from_description",
+    "mf_breakpoints",
+    "REFINE_FRACTION",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Refine until every check point is within this fraction of the bound (margin for the
+#: fresh random points and for points nobody checked).
+REFINE_FRACTION = 0.8
+#: Smallest interval: the axis span divided by 2**MAX_HALVINGS.
+MAX_HALVINGS = 24
+#: A bad point refines every axis whose second difference there is at least this share of
+#: the largest one (the axes that cause the error, not the ones that merely pass through).
+BLAME_SHARE = 0.25
+#: Rows per engine call (bounds the engine's temporary memory).
+BATCH_ROWS = 2048
+
+Evaluate = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Axis:
+    """A tabulated variable: name, finite range and unit."""
+
+    name: str
+    range: tuple[float, float]
+    unit: str = ""
+
+
+@dataclass(frozen=True)
+class Table:
+    """A refined lookup table and its measured accuracy.
+
+    Attributes
+    ----------
+    knots : tuple of ndarray
+        Strictly increasing knots per input axis.
+    values : ndarray, shape (n_1, ..., n_k, m)
+        Function values at the knots.
+    max_error : float
+        Maximum absolute interpolation error over every check point and output.
+    max_error_by_output : tuple of float, length m
+    worst_point : ndarray, shape (k,)
+        The check point with the largest error.
+    worst_output : int
+        Index of the output with the largest error there.
+    n_check : int
+        Number of check points (half grid + random, knots excluded).
+    iterations : int
+        Refinement rounds.
+    n_evaluations : int
+        Points the function was evaluated at.
+    """
+
+    knots: tuple[np.ndarray, ...]
+    values: np.ndarray
+    max_error: float
+    max_error_by_output: tuple[float, ...]
+    worst_point: np.ndarray
+    worst_output: int
+    n_check: int
+    iterations: int
+    n_evaluations: int
+
+
+@dataclass(frozen=True)
+class FreezeResult:
+    """What :func:`freeze` wrote."""
+
+    path: Path
+    content_sha256: str
+    max_error: float
+    bound: float
+    table_shape: tuple[int, ...]
+    n_check: int
+    iterations: int
+    seconds: float
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """What :func:`check_artifact` measured.
+
+    ``source_match`` is ``None`` without a rule file, else whether its SHA-256 equals the one
+    recorded in the artifact.
+    """
+
+    path: Path
+    n_points: int
+    max_error: float
+    max_error_by_output: dict[str, float]
+    worst_point: dict[str, float]
+    stated_max_error: float
+    bound: float
+    scalar_max_error: float
+    source_match: bool | None = None
+    against: str = "embedded rule description"
+    clip_counts: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """The measured error is within the artifact's bound."""
+        return self.max_error <= self.bound and self.scalar_max_error <= self.bound
+
+
+# --------------------------------------------------------------------------- description
+
+
+def _jnum(x: float) -> float | str:
+    """A float for JSON; non-finite values become the strings ``inf``, ``-inf``, ``nan``."""
+    f = float(x)
+    if math.isfinite(f):
+        return f
+    return "nan" if math.isnan(f) else ("inf" if f > 0 else "-inf")
+
+
+def _unjnum(x: Any, where: str) -> float:
+    if isinstance(x, str) and x in ("inf", "-inf", "nan"):
+        return float(x)
+    if isinstance(x, int | float) and not isinstance(x, bool):
+        return float(x)
+    raise ExportError(f"{where}: expected a number, got {x!r}")
+
+
+def _expr_to_json(expr: Expr) -> dict[str, Any]:
+    if isinstance(expr, Is):
+        return {"is": [expr.variable, expr.term]}
+    if isinstance(expr, Not):
+        return {"not": _expr_to_json(expr.expr)}
+    if isinstance(expr, And):
+        return {"and": [_expr_to_json(e) for e in expr.items]}
+    if isinstance(expr, Or):
+        return {"or": [_expr_to_json(e) for e in expr.items]}
+    raise ExportError(f"cannot describe antecedent node {expr!r}")
+
+
+def _expr_from_json(d: Any, where: str) -> Expr:
+    if isinstance(d, dict) and len(d) == 1:
+        (key, val), *_ = d.items()
+        if key == "is" and isinstance(val, list) and len(val) == 2:
+            return Is(str(val[0]), str(val[1]))
+        if key == "not":
+            return Not(_expr_from_json(val, f"{where}.not"))
+        if key in ("and", "or") and isinstance(val, list) and len(val) >= 2:
+            items = tuple(_expr_from_json(v, f"{where}.{key}[{i}]") for i, v in enumerate(val))
+            return And(items) if key == "and" else Or(items)
+    raise ExportError(
+        f"{where}: expected {{'is': [variable, term]}}, {{'not': expr}}, {{'and': [...]}} or "
+        f"{{'or': [...]}}, got {d!r:.80}"
+    )
+
+
+def _variable_to_json(v: Variable) -> dict[str, Any]:
+    return {
+        "name": v.name,
+        "range": [_jnum(v.range[0]), _jnum(v.range[1])],
+        "unit": v.unit,
+        "description": v.description,
+        "default": None if v.default is None else _jnum(v.default),
+        "terms": [
+            {"name": t.name, "kind": t.kind, "params": {k: _jnum(p) for k, p in t.params.items()}}
+            for t in v.terms
+        ],
+    }
+
+
+def _variable_from_json(d: Any, where: str) -> Variable:
+    if not isinstance(d, dict):
+        raise ExportError(f"{where}: expected an object")
+    try:
+        terms = tuple(
+            Term(
+                name=str(t["name"]),
+                kind=str(t["kind"]),
+                params={
+                    str(k): _unjnum(p, f"{where}.terms[{i}].params.{k}")
+                    for k, p in t["params"].items()
+                },
+            )
+            for i, t in enumerate(d["terms"])
+        )
+        rng = d["range"]
+        default = d.get("default")
+        return Variable(
+            name=str(d["name"]),
+            range=(_unjnum(rng[0], f"{where}.range[0]"), _unjnum(rng[1], f"{where}.range[1]")),
+            unit=str(d.get("unit", "")),
+            terms=terms,
+            description=str(d.get("description", "")),
+            default=None if default is None else _unjnum(default, f"{where}.default"),
+        )
+    except (KeyError, TypeError, IndexError, AttributeError) as err:
+        raise ExportError(f"{where}: malformed variable description ({err!r})") from None
+
+
+def describe_rulebase(rb: RuleBase) -> dict[str, Any]:
+    """The complete, JSON-ready description of a rule base (resolved methods included).
+
+    :func:`rulebase_from_description` turns it back into an equal :class:`RuleBase`.
+    """
+    methods = {f: getattr(rb.methods, f) for f in rb.methods.__dataclass_fields__}
+    return {
+        "name": rb.name,
+        "description": rb.description,
+        "methods": methods,
+        "inputs": [_variable_to_json(v) for v in rb.inputs],
+        "outputs": [_variable_to_json(v) for v in rb.outputs],
+        "rules": [
+            {
+                "if": _expr_to_json(r.antecedent),
+                "then": [[o, t] for o, t in r.consequents],
+                "weight": _jnum(r.weight),
+                "label": r.label,
+            }
+            for r in rb.rules
+        ],
+    }
+
+
+def rulebase_from_description(d: Any, *, where: str = "content.rulebase") -> RuleBase:
+    """Rebuild the :class:`RuleBase` of :func:`describe_rulebase` (ExportError if malformed)."""
+    if not isinstance(d, dict):
+        raise ExportError(f"{where}: expected an object")
+    try:
+        mdesc = dict(d["methods"])
+        known = set(Methods.__dataclass_fields__)
+        unknown = sorted(set(mdesc) - known)
+        if unknown:
+            raise ExportError(
+                f"{where}.methods: unknown key(s) {', '.join(unknown)}; known: "
+                f"{', '.join(sorted(known))}"
+            )
+        methods = Methods(**mdesc)
+        rules = tuple(
+            Rule(
+                antecedent=_expr_from_json(r["if"], f"{where}.rules[{i}].if"),
+                consequents=tuple((str(o), str(t)) for o, t in r["then"]),
+                weight=_unjnum(r.get("weight", 1.0), f"{where}.rules[{i}].weight"),
+                label=str(r.get("label", "")),
+            )
+            for i, r in enumerate(d["rules"])
+        )
+        return RuleBase(
+            name=str(d["name"]),
+            inputs=tuple(
+                _variable_from_json(v, f"{where}.inputs[{i}]") for i, v in enumerate(d["inputs"])
+            ),
+            outputs=tuple(
+                _variable_from_json(v, f"{where}.outputs[{i}]") for i, v in enumerate(d["outputs"])
+            ),
+            rules=rules,
+            methods=methods,
+            description=str(d.get("description", "")),
+        )
+    except (KeyError, TypeError, ValueError, AttributeError) as err:
+        raise ExportError(f"{where}: malformed rule-base description ({err!r})") from None
+
+
+def mf_breakpoints(variable: Variable) -> list[float]:
+    """Abscissae where a variable's membership functions have kinks (table knots go there).
+
+    Corners of ``tri``/``trap``, feet, middles and shoulders of ``s``/``z``/``pi``, plateau ends
+    of ``gauss2``; smooth kinds (``gauss``, ``gbell``, sigmoids) have none.
+    """
+    points: list[float] = []
+    for t in variable.terms:
+        p = t.params
+        if t.kind in ("tri", "trap"):
+            points += [float(v) for v in p.values()]
+        elif t.kind in ("s", "z"):
+            points += [float(p["a"]), float(p["b"]), 0.5 * (float(p["a"]) + float(p["b"]))]
+        elif t.kind == "pi":
+            a, b, c, d = (float(p[n]) for n in ("a", "b", "c", "d"))
+            points += [a, b, c, d, 0.5 * (a + b), 0.5 * (c + d)]
+        elif t.kind == "gauss2":
+            points += [float(p["mean1"]), float(p["mean2"])]
+    return sorted(v for v in points if math.isfinite(v))
+
+
+# --------------------------------------------------------------------------- table building
+
+
+def _grid_points(coords: Sequence[np.ndarray]) -> np.ndarray:
+    """All combinations of the per-axis coordinates, shape (prod(len), k), C order."""
+    mesh = np.meshgrid(*coords, indexing="ij")
+    return np.stack([g.ravel() for g in mesh], axis=1) if coords else np.zeros((1, 0))
+
+
+class _Counter:
+    """Wraps the function: batches rows, checks the output, counts evaluations."""
+
+    def __init__(self, evaluate: Evaluate, m: int, names: Sequence[str]) -> None:
+        self.evaluate = evaluate
+        self.m = m
+        self.names = names
+        self.count = 0
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        out = np.empty((X.shape[0], self.m))
+        for start in range(0, X.shape[0], BATCH_ROWS):
+            chunk = X[start : start + BATCH_ROWS]
+            try:
+                y = np.asarray(self.evaluate(chunk), dtype=np.float64)
+            except FuzzytuneError as err:
+                raise ExportError(
+                    f"cannot tabulate: the engine refused a grid point ({err})"
+                ) from None
+            if y.shape != (chunk.shape[0], self.m):
+                raise ExportError(
+                    f"cannot tabulate: the function returned shape {y.shape} for "
+                    f"{chunk.shape[0]} points, expected ({chunk.shape[0]}, {self.m})"
+                )
+            if not np.all(np.isfinite(y)):
+                row = int(np.argwhere(~np.isfinite(y))[0][0])
+                at = ", ".join(f"{n}={v:.6g}" for n, v in zip(self.names, chunk[row]))
+                raise ExportError(f"cannot tabulate: non-finite output at {at}")
+            out[start : start + chunk.shape[0]] = y
+            self.count += chunk.shape[0]
+        return out
+
+
+def _abs_error(
+    knots: Sequence[np.ndarray], values: np.ndarray, X: np.ndarray, Y: np.ndarray
+) -> np.ndarray:
+    """|table(X) - Y|, shape (n, m), interpolated in blocks to bound temporary memory."""
+    out = np.empty_like(Y)
+    for start in range(0, X.shape[0], 1 << 18):
+        block = slice(start, start + (1 << 18))
+        out[block] = np.abs(runtime.interpolate(knots, values, X[block]) - Y[block])
+    return out
+
+
+def _initial_knots(lo: float, hi: float, n: int, extra: Sequence[float]) -> np.ndarray:
+    knots = np.linspace(lo, hi, max(int(n), 2))
+    tol = (hi - lo) * 1e-9
+    for b in extra:
+        if lo + tol < b < hi - tol and np.min(np.abs(knots - b)) > tol:
+            knots = np.sort(np.append(knots, b))
+    return knots
+
+
+def build_table(
+    evaluate: Evaluate,
+    axes: Sequence[Axis],
+    n_outputs: int,
+    *,
+    max_error: float,
+    breakpoints: Sequence[Sequence[float]] | None = None,
+    initial_knots: int = 9,
+    max_table_points: int = 1_000_000,
+    max_check_points: int = 4_000_000,
+    n_random: int = 20_000,
+    seed: int = 0,
+) -> Table:
+    """Tabulate a vectorized function on a refined tensor grid (see the module docstring).
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(X) -> Y`` with ``X (n, k)`` float64 in ``axes`` order and ``Y (n, m)``.
+    axes : sequence of Axis, length k
+        The inputs, with finite ranges.
+    n_outputs : int
+        ``m``.
+    max_error : float
+        Bound on the absolute interpolation error, in output units, for every output.
+    breakpoints : sequence of k sequences of float, optional
+        Known kink abscissae per axis, made knots from the start.
+    initial_knots : int
+        Uniform knots per axis before refinement.
+    max_table_points, max_check_points : int
+        Size limits of the table and of the half grid; reaching one raises ExportError.
+    n_random : int
+        Uniform random check points (twice: refinement set and fresh verification set).
+    seed : int
+        Seed of the random check points.
+
+    Returns
+    -------
+    Table
+    """
+    k = len(axes)
+    if k < 1:
+        raise ExportError("cannot tabulate a function without inputs")
+    if not max_error > 0:
+        raise ExportError(f"max_error must be > 0, got {max_error!r}")
+    names = [a.name for a in axes]
+    lo = np.array([float(a.range[0]) for a in axes])
+    hi = np.array([float(a.range[1]) for a in axes])
+    for a in axes:
+        rlo, rhi = (float(v) for v in a.range)
+        if not (math.isfinite(rlo) and math.isfinite(rhi)):
+            raise ExportError(
+                f"input {a.name!r}: range [{rlo:g}, {rhi:g}] is not finite; give a finite table "
+                f"range (freeze(..., ranges={{{a.name!r}: (low, high)}}), CLI --range "
+                f"{a.name}=LOW:HIGH)"
+            )
+        if not rlo < rhi:
+            raise ExportError(f"input {a.name!r}: range [{rlo:g}, {rhi:g}] needs low < high")
+    fn = _Counter(evaluate, n_outputs, names)
+    bps = breakpoints or [[] for _ in axes]
+    knots = [_initial_knots(lo[a], hi[a], initial_knots, bps[a]) for a in range(k)]
+    # Half grid per axis: coordinates (knots and midpoints) and which of them are knots.
+    coords = []
+    is_knot = []
+    for kn in knots:
+        c = np.empty(2 * kn.size - 1)
+        c[0::2] = kn
+        c[1::2] = 0.5 * (kn[:-1] + kn[1:])
+        coords.append(c)
+        flags = np.zeros(c.size, dtype=bool)
+        flags[0::2] = True
+        is_knot.append(flags)
+    E = fn(_grid_points(coords)).reshape([c.size for c in coords] + [n_outputs])
+
+    rng = np.random.default_rng(seed)
+    R = lo + (hi - lo) * rng.random((n_random, k))
+    ER = fn(R)
+    fresh_seed = seed + 1
+    refine_limit = REFINE_FRACTION * max_error
+    min_width = (hi - lo) * 2.0**-MAX_HALVINGS
+    iterations = 0
+    verified = False
+    history: list[float] = []
+    while True:
+        iterations += 1
+        knots = [c[f] for c, f in zip(coords, is_knot)]
+        values = E[np.ix_(*is_knot)] if k > 1 else E[is_knot[0]]
+        P = _grid_points(coords)
+        err_grid = _abs_error(knots, values, P, E.reshape(-1, n_outputs))
+        err_rand = _abs_error(knots, values, R, ER)
+        grid_max = err_grid.max(axis=1).reshape([c.size for c in coords])
+        rand_max = err_rand.max(axis=1)
+        worst = max(float(grid_max.max()), float(rand_max.max()) if rand_max.size else 0.0)
+        history.append(worst)
+        logger.debug(
+            "refinement round %d: table %s, max error %.4g",
+            iterations,
+            [kn.size for kn in knots],
+            worst,
+        )
+        # Which interval midpoints become knots, per axis. A bad point is blamed on the axes
+        # it is a midpoint of whose own 1-D interpolation error (second difference along
+        # that axis) is a sizeable share of the largest one there.
+        shape = grid_max.shape
+        second = np.zeros((k,) + shape)
+        for a in range(k):
+            Ea = np.moveaxis(E, a, 0)
+            d = np.abs(Ea[1:-1:2] - 0.5 * (Ea[0:-2:2] + Ea[2::2])).max(axis=-1)
+            np.moveaxis(second[a], a, 0)[1:-1:2] = d
+        share = second >= BLAME_SHARE * second.max(axis=0)
+        new_knot = [np.zeros(c.size, dtype=bool) for c in coords]
+        bad_grid = grid_max > refine_limit
+        for a in range(k):
+            others = tuple(b for b in range(k) if b != a)
+            blamed = bad_grid & share[a]
+            flagged = blamed.any(axis=others) if others else blamed
+            new_knot[a] |= flagged & ~is_knot[a]
+        bad_rand = rand_max > refine_limit
+        if bad_rand.any():
+            # The containing cell's centre decides which of its axes to refine.
+            cells = [
+                2
+                * np.clip(
+                    np.searchsorted(knots[a], R[bad_rand, a], side="right") - 1,
+                    0,
+                    knots[a].size - 2,
+                )
+                + 1
+                for a in range(k)
+            ]
+            centre_share = share[(slice(None), *cells)]
+            for a in range(k):
+                new_knot[a][cells[a][centre_share[a]]] = True
+        if not any(f.any() for f in new_knot):
+            if verified:
+                break
+            # Fresh verification set, drawn after refinement converged.
+            fresh = np.random.default_rng(fresh_seed)
+            fresh_seed += 1
+            R2 = lo + (hi - lo) * fresh.random((n_random, k))
+            ER2 = fn(R2)
+            err2 = np.abs(runtime.interpolate(knots, values, R2) - ER2).max(axis=1)
+            R = np.concatenate([R, R2])
+            ER = np.concatenate([ER, ER2])
+            if float(err2.max()) <= max_error:
+                verified = True
+            continue
+        verified = False
+        # Refuse what cannot converge.
+        for a in range(k):
+            idx = np.flatnonzero(new_knot[a])
+            widths = coords[a][idx + 1] - coords[a][idx - 1]
+            if np.any(widths < min_width[a]):
+                at = float(coords[a][idx[np.argmin(widths)]])
+                raise ExportError(
+                    f"cannot reach max error {max_error:g}: the output is discontinuous near "
+                    f"{names[a]}={at:.6g} (error {worst:.3g} on an interval of width "
+                    f"{float(widths.min()):.2g}); use a smooth defuzzification/MFs or a larger "
+                    "bound"
+                )
+        table_size = math.prod(kn.size + int(f.sum()) for kn, f in zip(knots, new_knot))
+        half_size = math.prod(c.size + 2 * int(f.sum()) for c, f in zip(coords, new_knot))
+        if table_size > max_table_points or half_size > max_check_points:
+            flat = int(np.argmax(grid_max))
+            at = np.unravel_index(flat, grid_max.shape)
+            where = ", ".join(f"{n}={coords[a][at[a]]:.6g}" for a, n in enumerate(names))
+            stuck = len(history) >= 5 and history[-1] > 0.5 * history[-5]
+            hint = (
+                "the output looks discontinuous there (the error does not shrink with "
+                "refinement: mom/som/lom/bisector defuzzification or a crisp MF edge?)"
+                if stuck
+                else "raise the bound or max_table_points"
+            )
+            raise ExportError(
+                f"cannot reach max error {max_error:g} within {max_table_points} table points "
+                f"({table_size} needed next, {half_size} check points): error {worst:.3g} at "
+                f"{where}; {hint}"
+            )
+        # Insert: a flagged midpoint becomes a knot; its two halves get new midpoints.
+        for a in range(k):
+            idx = np.flatnonzero(new_knot[a])
+            if idx.size == 0:
+                continue
+            c = coords[a]
+            left = 0.5 * (c[idx - 1] + c[idx])
+            right = 0.5 * (c[idx] + c[idx + 1])
+            new_coords = np.concatenate([left, right])
+            order = np.argsort(new_coords)
+            new_coords = new_coords[order]
+            slab_axes = [coords[b] if b != a else new_coords for b in range(k)]
+            slab_shape = [s.size for s in slab_axes] + [n_outputs]
+            slab = fn(_grid_points(slab_axes)).reshape(slab_shape)
+            pos = np.searchsorted(c, new_coords)
+            E = np.insert(E, pos, slab, axis=a)
+            coords[a] = np.insert(c, pos, new_coords)
+            flags = is_knot[a].copy()
+            flags[idx] = True
+            is_knot[a] = np.insert(flags, pos, False)
+
+    knots = [c[f] for c, f in zip(coords, is_knot)]
+    values = E[np.ix_(*is_knot)] if k > 1 else E[is_knot[0]]
+    by_out = np.maximum(err_grid.max(axis=0), err_rand.max(axis=0) if len(R) else 0.0)
+    if float(rand_max.max() if rand_max.size else 0.0) >= float(grid_max.max()):
+        r = int(np.argmax(rand_max))
+        worst_point = R[r]
+        worst_output = int(np.argmax(err_rand[r]))
+    else:
+        flat = int(np.argmax(grid_max))
+        worst_point = P[flat]
+        worst_output = int(np.argmax(err_grid[flat]))
+    n_check = int(P.shape[0] - values[..., 0].size + R.shape[0])
+    return Table(
+        knots=tuple(knots),
+        values=np.ascontiguousarray(values),
+        max_error=float(by_out.max()),
+        max_error_by_output=tuple(float(v) for v in by_out),
+        worst_point=np.array(worst_point, dtype=np.float64),
+        worst_output=worst_output,
+        n_check=n_check,
+        iterations=iterations,
+        n_evaluations=fn.count,
+    )
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _golden_inputs(axes: Sequence[Axis], table: Table, n: int, seed: int) -> np.ndarray:
+    k = len(axes)
+    lo = np.array([a.range[0] for a in axes], dtype=np.float64)
+    hi = np.array([a.range[1] for a in axes], dtype=np.float64)
+    rng = np.random.default_rng(seed + 7919)
+    corners = range(1 << k) if k <= 4 else rng.integers(0, 1 << k, 16)
+    rows = [np.where([(int(c) >> (k - 1 - a)) & 1 for a in range(k)], hi, lo) for c in corners]
+    rows.append(0.5 * (lo + hi))
+    rows.append(table.worst_point)
+    while len(rows) < n:
+        rows.append(lo + (hi - lo) * rng.random(k))
+    return np.array(rows, dtype=np.float64)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    """Write next to ``path`` then rename, so a reader never sees a half-written artifact."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with tmp.open("w", encoding="ascii") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def freeze_function(
+    evaluate: Evaluate,
+    path: str | Path,
+    *,
+    name: str,
+    inputs: Sequence[Axis],
+    outputs: Sequence[Axis],
+    max_error: float = 0.05,
+    out_of_range: str = "clip",
+    rulebase: Mapping[str, Any] | None = None,
+    breakpoints: Sequence[Sequence[float]] | None = None,
+    source: str | Path | None = None,
+    engine_name: str = "",
+    initial_knots: int = 9,
+    max_table_points: int = 1_000_000,
+    n_random: int = 20_000,
+    n_golden: int = 32,
+    seed: int = 0,
+) -> FreezeResult:
+    """Freeze any vectorized function of the inputs into an artifact (the core of :func:`freeze`).
+
+    Parameters
+    ----------
+    evaluate : callable
+        ``evaluate(X (n, k)) -> Y (n, m)``, float64, ``inputs``/``outputs`` order.
+    path : str or Path
+        Artifact to write (written atomically; the parent folder is created).
+    name : str
+        Controller name.
+    inputs, outputs : sequence of Axis
+        Variables; input ranges are the table ranges and must be finite.
+    max_error : float
+        Bound on the table's absolute error against ``evaluate``, in output units.
+    out_of_range : {"clip", "error"}
+        The runtime's policy for inputs outside the table range.
+    rulebase : mapping, optional
+        Description stored as ``content.rulebase`` (:func:`describe_rulebase`); ``None``
+        when the function is not a rule base.
+    breakpoints, initial_knots, max_table_points, n_random, seed
+        See :func:`build_table`.
+    source : str or Path, optional
+        The source file; its SHA-256 is recorded when it exists.
+    engine_name : str
+        What ``evaluate`` is, for the provenance record.
+    n_golden : int
+        Golden test vectors stored (at least the corners, the centre and the worst point).
+
+    Returns
+    -------
+    FreezeResult
+    """
+    t0 = time.perf_counter()
+    path = Path(path)
+    if out_of_range not in runtime.OUT_OF_RANGE_POLICIES:
+        raise ExportError(
+            f"out_of_range must be one of {', '.join(runtime.OUT_OF_RANGE_POLICIES)}, "
+            f"got {out_of_range!r}"
+        )
+    m = len(outputs)
+    table = build_table(
+        evaluate,
+        inputs,
+        m,
+        max_error=max_error,
+        breakpoints=breakpoints,
+        initial_knots=initial_knots,
+        max_table_points=max_table_points,
+        n_random=n_random,
+        seed=seed,
+    )
+    counter = _Counter(evaluate, m, [a.name for a in inputs])
+    G = _golden_inputs(inputs, table, n_golden, seed)
+    G_engine = counter(G)
+    G_table = runtime.interpolate(table.knots, table.values, G)
+
+    source_file = None if source is None else Path(source)
+    source_sha = (
+        _file_sha256(source_file) if source_file is not None and source_file.is_file() else None
+    )
+    description = None if rulebase is None else json.loads(json.dumps(dict(rulebase)))
+    content: dict[str, Any] = {
+        "name": name,
+        "inputs": [
+            {
+                "name": a.name,
+                "unit": a.unit,
+                "range": [float(kn[0]), float(kn[-1])],
+                "knots": [float(v) for v in kn],
+            }
+            for a, kn in zip(inputs, table.knots)
+        ],
+        "outputs": [
+            {"name": o.name, "unit": o.unit, "range": [float(o.range[0]), float(o.range[1])]}
+            for o in outputs
+        ],
+        "interpolation": "multilinear",
+        "out_of_range": out_of_range,
+        "table": runtime.encode_table(table.values),
+        "accuracy": {
+            "metric": "max absolute difference table - engine, in output units, over every "
+            "output and check point",
+            "max_error": table.max_error,
+            "bound": float(max_error),
+            "by_output": {o.name: e for o, e in zip(outputs, table.max_error_by_output)},
+            "worst_point": {a.name: float(v) for a, v in zip(inputs, table.worst_point)},
+            "worst_output": outputs[table.worst_output].name,
+            "check_points": table.n_check,
+            "check_set": f"half grid (every knot and interval midpoint of every axis) + "
+            f"uniform random points (seed {seed} and later)",
+            "iterations": table.iterations,
+        },
+        "golden": {
+            "inputs": G.tolist(),
+            "engine": G_engine.tolist(),
+            "table": G_table.tolist(),
+        },
+        "rulebase": description,
+        "provenance": {
+            "fuzzytune_version": __version__,
+            "created_utc": _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat(),
+            "engine": engine_name,
+            "source_file": None if source_file is None else str(source_file),
+            "source_sha256": source_sha,
+            "rulebase_sha256": None if description is None else runtime.content_sha256(description),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "build": {
+                "initial_knots": int(initial_knots),
+                "n_random": int(n_random),
+                "seed": int(seed),
+                "refine_fraction": REFINE_FRACTION,
+                "evaluations": table.n_evaluations,
+            },
+        },
+    }
+    sha = runtime.content_sha256(content)
+    doc = {
+        "format": runtime.FORMAT_NAME,
+        "version": runtime.FORMAT_VERSION,
+        "content_sha256": sha,
+        "content": content,
+    }
+    text = json.dumps(doc, indent=1, allow_nan=False, ensure_ascii=True) + "\n"
+
+    # Refuse to write unless the artifact, as the runtime reads it, agrees with the engine.
+    try:
+        ctrl = runtime.loads(text, source=str(path))
+    except ExportError as err:
+        raise ExportError(
+            f"refusing to write {path}: the artifact does not load back ({err})"
+        ) from None
+    rng = np.random.default_rng(seed + 104729)
+    lo = np.array([a.range[0] for a in inputs], dtype=np.float64)
+    hi = np.array([a.range[1] for a in inputs], dtype=np.float64)
+    X = lo + (hi - lo) * rng.random((2000, len(inputs)))
+    Y = counter(X)
+    batch_err = np.abs(ctrl.evaluate(X) - Y).max()
+    scalar = np.array([ctrl.evaluate_point(row) for row in X[:200]])
+    scalar_err = np.abs(scalar - Y[:200]).max()
+    if not (batch_err <= max_error and scalar_err <= max_error):
+        raise ExportError(
+            f"refusing to write {path}: the artifact's own re-evaluation differs from the engine "
+            f"by {max(batch_err, scalar_err):.3g} > {max_error:g} on fresh random points"
+        )
+    _write_atomic(path, text)
+    seconds = time.perf_counter() - t0
+    logger.info(
+        "froze %s into %s: table %s, max error %.3g (bound %g), %.1f s",
+        name,
+        path,
+        "x".join(str(s) for s in table.values.shape[:-1]),
+        table.max_error,
+        max_error,
+        seconds,
+    )
+    return FreezeResult(
+        path=path,
+        content_sha256=sha,
+        max_error=table.max_error,
+        bound=float(max_error),
+        table_shape=tuple(table.values.shape),
+        n_check=table.n_check,
+        iterations=table.iterations,
+        seconds=seconds,
+    )
+
+
+def _engine(rb: RuleBase) -> Any:
+    from fuzzytune.engines.fast import FastEngine
+
+    return FastEngine(rb)
+
+
+class _Quiet(logging.Filter):
+    """Drops the engine's per-batch warnings while tabulating (summarised once afterwards)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return record.levelno > logging.WARNING
+
+
+@contextlib.contextmanager
+def _quiet_engine(engine: Any, what: str) -> Iterator[None]:
+    engine_logger = logging.getLogger(type(engine).__module__)
+    quiet = _Quiet()
+    engine_logger.addFilter(quiet)
+    try:
+        yield
+    finally:
+        engine_logger.removeFilter(quiet)
+        stats = getattr(engine, "stats", None)
+        points = getattr(stats, "points", 0)
+        for name, count in (getattr(stats, "defaulted", None) or {}).items():
+            if count:
+                logger.warning(
+                    "%s: output %r: the declared default was returned at %d of %d evaluated "
+                    "points (no rule fired or an empty aggregate)",
+                    what,
+                    name,
+                    count,
+                    points,
+                )
+
+
+def freeze(
+    rb: RuleBase,
+    path: str | Path,
+    *,
+    max_error_deg: float = 0.05,
+    aggregation: str | None = None,
+    defuzzification: str | None = None,
+    ranges: Mapping[str, tuple[float, float]] | None = None,
+    out_of_range: str | None = None,
+    source: str | Path | None = None,
+    initial_knots: int = 9,
+    max_table_points: int = 1_000_000,
+    n_random: int = 20_000,
+    n_golden: int = 32,
+    seed: int = 0,
+) -> FreezeResult:
+    """Freeze a rule base into a verified artifact for :func:`fuzzytune.frozen.load`.
+
+    Parameters
+    ----------
+    rb : RuleBase
+        The rule base.
+    path : str or Path
+        Artifact to write (JSON, atomically).
+    max_error_deg : float
+        Bound on the table's absolute error against the live engine, in the output's unit
+        (degrees for the vergence ``step``), for every output. Default 0.05.
+    aggregation, defuzzification : str, optional
+        Overrides of ``rb.methods``; the resolved methods are stored in the artifact.
+    ranges : mapping of input name to (low, high), optional
+        Table ranges replacing declared ones (needed when a declared range is infinite).
+    out_of_range : {"clip", "error"}, optional
+        Runtime policy for inputs outside the table; default ``rb.methods.out_of_range``.
+    source : str or Path, optional
+        The rule file, hashed into the artifact; default ``rb.source``.
+    initial_knots, max_table_points, n_random, n_golden, seed
+        See :func:`build_table` and :func:`freeze_function`.
+
+    Returns
+    -------
+    FreezeResult
+
+    Raises
+    ------
+    ExportError
+        The table cannot reach the bound, a range is infinite, or the artifact does not
+        reproduce the engine.
+    """
+    changes = {}
+    if aggregation is not None:
+        changes["aggregation"] = aggregation
+    if defuzzification is not None:
+        changes["defuzzification"] = defuzzification
+    resolved = rb.with_methods(**changes) if changes else rb
+    ranges = dict(ranges or {})
+    unknown = sorted(set(ranges) - set(rb.input_names))
+    if unknown:
+        raise ExportError(
+            f"ranges: unknown input(s) {', '.join(unknown)}; inputs: {', '.join(rb.input_names)}"
+        )
+    engine = _engine(resolved)
+    axes = [
+        Axis(v.name, tuple(float(x) for x in ranges.get(v.name, v.range)), v.unit)  # type: ignore[arg-type]
+        for v in resolved.inputs
+    ]
+    outputs = [
+        Axis(v.name, (float(v.range[0]), float(v.range[1])), v.unit) for v in resolved.outputs
+    ]
+    src = source if source is not None else (resolved.source or None)
+    try:
+        with _quiet_engine(engine, resolved.source or resolved.name):
+            return freeze_function(
+                engine.evaluate_array,
+                path,
+                name=resolved.name,
+                inputs=axes,
+                outputs=outputs,
+                max_error=max_error_deg,
+                out_of_range=out_of_range or resolved.methods.out_of_range,
+                rulebase=describe_rulebase(resolved),
+                breakpoints=[mf_breakpoints(v) for v in resolved.inputs],
+                source=src,
+                engine_name=f"{type(engine).__module__}.{type(engine).__qualname__}",
+                initial_knots=initial_knots,
+                max_table_points=max_table_points,
+                n_random=n_random,
+                n_golden=n_golden,
+                seed=seed,
+            )
+    except ExportError as err:
+        where = resolved.source or resolved.name
+        raise ExportError(f"{where}: {err}") from None
+
+
+# --------------------------------------------------------------------------- checking
+
+
+def check_artifact(
+    path: str | Path,
+    *,
+    points: int = 10_000,
+    rulebase: RuleBase | None = None,
+    rulefile: str | Path | None = None,
+    seed: int | None = None,
+) -> CheckResult:
+    """Re-evaluate an artifact on random points against the live engine.
+
+    Parameters
+    ----------
+    path : str or Path
+        The artifact (loaded and verified by :func:`fuzzytune.frozen.load`).
+    points : int
+        Uniform random points over the table range (the scalar path is checked on the first
+        1000 of them as well).
+    rulebase : RuleBase, optional
+        Compare against this rule base (with the artifact's resolved methods) instead of the
+        embedded description.
+    rulefile : str or Path, optional
+        The file ``rulebase`` came from; its SHA-256 is compared with the recorded one.
+    seed : int, optional
+        Seed of the points (default: fresh entropy).
+
+    Returns
+    -------
+    CheckResult
+    """
+    path = Path(path)
+    ctrl = runtime.load(path)
+    desc = ctrl.meta["rulebase"]
+    if desc is None and rulebase is None:
+        raise ExportError(
+            f"{path}: content.rulebase: the artifact has no rule-base description; "
+            "pass the rule file"
+        )
+    embedded = rulebase_from_description(desc, where=f"{path}: content.rulebase") if desc else None
+    if rulebase is not None:
+        rb = rulebase.replace(methods=embedded.methods) if embedded is not None else rulebase
+        against = f"rule file {rulefile}" if rulefile else "the given rule base"
+    elif embedded is not None:
+        rb = embedded
+        against = "embedded rule description"
+    if rb.input_names != ctrl.input_names or rb.output_names != ctrl.output_names:
+        raise ExportError(
+            f"{path}: the rule base's variables ({', '.join(rb.input_names)} -> "
+            f"{', '.join(rb.output_names)}) do not match the artifact's "
+            f"({', '.join(ctrl.input_names)} -> {', '.join(ctrl.output_names)})"
+        )
+    source_match = None
+    if rulefile is not None:
+        stored = ctrl.meta["provenance"].get("source_sha256")
+        source_match = stored is not None and stored == _file_sha256(Path(rulefile))
+    if points < 1:
+        raise ExportError(f"points must be >= 1, got {points}")
+    engine = _engine(rb)
+    rng = np.random.default_rng(seed)
+    lo = np.array([r[0] for r in ctrl.input_ranges.values()])
+    hi = np.array([r[1] for r in ctrl.input_ranges.values()])
+    X = lo + (hi - lo) * rng.random((points, ctrl.n_inputs))
+    try:
+        with _quiet_engine(engine, str(path)):
+            Y = _Counter(engine.evaluate_array, ctrl.n_outputs, ctrl.input_names)(X)
+    except ExportError as err:
+        raise ExportError(f"{path}: {err}") from None
+    T = ctrl.evaluate(X)
+    err = np.abs(T - Y)
+    flat = int(np.argmax(err.max(axis=1)))
+    n_scalar = min(points, 1000)
+    S = np.array([ctrl.evaluate_point(row) for row in X[:n_scalar]])
+    return CheckResult(
+        path=path,
+        n_points=points,
+        max_error=float(err.max()),
+        max_error_by_output={n: float(e) for n, e in zip(ctrl.output_names, err.max(axis=0))},
+        worst_point={n: float(v) for n, v in zip(ctrl.input_names, X[flat])},
+        stated_max_error=ctrl.max_error,
+        bound=float(ctrl.meta["accuracy"]["bound"]),
+        scalar_max_error=float(np.abs(S - Y[:n_scalar]).max()),
+        source_match=source_match,
+        against=against,
+        clip_counts=ctrl.clip_counts,
+    )

@@ -1,0 +1,858 @@
+"""Rule files (TOML) <-> :class:`~fuzzytune.spec.model.RuleBase`: tomllib reads, tomlkit writes.
+
+The format is documented key by key in ``docs/rulefile.md``. In short::
+
+    name = "vergence-paper"
+    [methods]                      # and, or, implication, aggregation, defuzzification,
+    aggregation = "sum"            # resolution, out_of_range
+    [inputs.zncc]
+    range = [0.0, 1.0]
+    unit = "1"
+    [inputs.zncc.terms]
+    low = { kind = "gauss", mean = 0.4, sigma = 0.05 }
+    [outputs.step]                 # outputs also take `default` (no rule fired)
+    ...
+    [[rules.table]]                # Table I form: rows x columns -> output terms
+    output = "step"
+    rows = "depth"
+    columns = "zncc"
+    header = ["very_low", "low"]
+    cells = [["near", "DM", "-"]]  # first the row term, then one cell per column
+    [rules]
+    list = ["if zncc is low and not depth is far then step is D with 0.5",
+            { rule = "if zncc is high then step is Z", weight = 0.8 }]
+
+Reading collects every problem (structure here, meaning in :func:`fuzzytune.spec.validate.check`)
+with file, line and key path; :func:`load_rulebase` raises them all at once in one
+:class:`~fuzzytune.errors.SpecError`. Line numbers come from a light scan of the text
+(:mod:`fuzzytune.formats._toml_lines`).
+
+Writing with a template (the hand-edited original) changes only the values that differ in the
+tomlkit document, so comments and layout stay and a tuned file diffs cleanly against the
+original; parts whose structure changed (terms added, rules pruned) are rewritten in the
+plain layout. Without a template a fresh document is written, rules as sentences. Either
+way the result is re-read and must give back the identical rule base.
+"""
+
+from __future__ import annotations
+
+import difflib
+import logging
+import math
+import os
+import re
+import tempfile
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import tomlkit
+from tomlkit.items import InlineTable, Table
+
+from fuzzytune.errors import Issue, SpecError, TomlSyntaxError
+from fuzzytune.formats._toml_lines import scan_lines
+from fuzzytune.spec.grammar import format_rule, parse_rule
+from fuzzytune.spec.mf_kinds import MF_KINDS
+from fuzzytune.spec.model import And, Is, Methods, Rule, RuleBase, Term, Variable
+from fuzzytune.spec.validate import check, line_for
+
+__all__ = [
+    "load_rulebase",
+    "loads_rulebase",
+    "check_file",
+    "check_text",
+    "save_rulebase",
+    "dumps_rulebase",
+    "TOP_KEYS",
+    "METHOD_KEYS",
+    "VARIABLE_KEYS",
+    "TABLE_KEYS",
+    "LIST_ITEM_KEYS",
+    "NO_RULE_MARKER",
+]
+
+log = logging.getLogger(__name__)
+
+TOP_KEYS = ("name", "description", "methods", "inputs", "outputs", "rules")
+#: TOML key -> :class:`Methods` field.
+METHOD_KEYS = {
+    "and": "and_",
+    "or": "or_",
+    "implication": "implication",
+    "aggregation": "aggregation",
+    "defuzzification": "defuzzification",
+    "resolution": "resolution",
+    "out_of_range": "out_of_range",
+}
+VARIABLE_KEYS = ("range", "unit", "description", "terms")
+OUTPUT_KEYS = (*VARIABLE_KEYS, "default")
+TABLE_KEYS = ("output", "rows", "columns", "header", "cells", "weight", "none")
+LIST_ITEM_KEYS = ("rule", "weight")
+RULES_KEYS = ("table", "list")
+#: Default cell text meaning "no rule here" in a rule table.
+NO_RULE_MARKER = "-"
+
+_TOML_POS = re.compile(r"\s*\(at line (\d+), column (\d+)\)\s*$")
+_TOML_EOF = re.compile(r"\s*\(at end of document\)\s*$")
+
+
+# ---------------------------------------------------------------------------------------------
+# reading
+# ---------------------------------------------------------------------------------------------
+
+
+def _did_you_mean(word: str, known: Sequence[str]) -> str:
+    close = difflib.get_close_matches(word, list(known), n=1, cutoff=0.6)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _type_name(value: object) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int | float):
+        return f"the number {value!r}"
+    if isinstance(value, str):
+        return f"the string {value!r}"
+    if isinstance(value, list):
+        return "an array"
+    if isinstance(value, dict):
+        return "a table"
+    return type(value).__name__
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+@dataclass
+class _Reader:
+    """Builds a RuleBase from parsed TOML, collecting structural issues."""
+
+    source: str
+    locations: Mapping[str, int]
+    issues: list[Issue] = field(default_factory=list)
+    bad_paths: set[str] = field(default_factory=set)
+
+    def issue(self, path: str, message: str, severity: str = "error") -> None:
+        line = line_for(self.locations, path)
+        self.issues.append(Issue(path, message, self.source, line, severity))
+        if severity == "error":
+            self.bad_paths.add(path)
+
+    def unknown_keys(self, table: Mapping[str, Any], known: Sequence[str], path: str) -> None:
+        for key in table:
+            if key not in known:
+                where = f"{path}.{key}" if path else key
+                self.issue(
+                    where,
+                    f"unknown key '{key}'{_did_you_mean(key, known)}; known: {', '.join(known)}",
+                )
+
+    def table(self, value: object, path: str) -> dict[str, Any] | None:
+        if isinstance(value, dict):
+            return value
+        self.issue(path, f"expected a table, got {_type_name(value)}")
+        return None
+
+    def string(self, value: object, path: str, default: str = "") -> str:
+        if isinstance(value, str):
+            return value
+        self.issue(path, f"expected a string, got {_type_name(value)}")
+        return default
+
+    def number(self, value: object, path: str) -> float:
+        if _is_number(value):
+            return float(value)  # type: ignore[arg-type]
+        self.issue(path, f"expected a number, got {_type_name(value)}")
+        return math.nan
+
+    # -- top level ---------------------------------------------------------------------------
+    def rulebase(self, data: dict[str, Any]) -> RuleBase:
+        self.unknown_keys(data, TOP_KEYS, "")
+        default_name = Path(self.source).stem if self.source and self.source[0] != "<" else ""
+        name = self.string(data.get("name", default_name or "rulebase"), "name")
+        description = self.string(data.get("description", ""), "description")
+        methods = self.methods(data.get("methods", {}))
+        inputs = self.variables(data, "inputs")
+        outputs = self.variables(data, "outputs")
+        rules = self.rules(data.get("rules"), inputs, outputs)
+        return RuleBase(
+            name=name,
+            inputs=inputs,
+            outputs=outputs,
+            rules=rules,
+            methods=methods,
+            description=description,
+            source=self.source,
+            locations=dict(self.locations),
+        )
+
+    def methods(self, value: object) -> Methods:
+        table = self.table(value, "methods")
+        if table is None:
+            return Methods()
+        self.unknown_keys(table, tuple(METHOD_KEYS), "methods")
+        changes: dict[str, object] = {}
+        for key, attr in METHOD_KEYS.items():
+            if key not in table:
+                continue
+            v = table[key]
+            path = f"methods.{key}"
+            if key == "resolution":
+                if isinstance(v, int) and not isinstance(v, bool):
+                    changes[attr] = v
+                else:
+                    self.issue(path, f"expected an integer, got {_type_name(v)}")
+            elif isinstance(v, str):
+                changes[attr] = v
+            else:
+                self.issue(path, f"expected a string, got {_type_name(v)}")
+        return Methods().replace(**changes)
+
+    # -- variables ---------------------------------------------------------------------------
+    def variables(self, data: dict[str, Any], section: str) -> tuple[Variable, ...]:
+        if section not in data:
+            self.issue(section, f"missing table [{section}] (at least one variable)")
+            return ()
+        table = self.table(data[section], section)
+        if table is None:
+            return ()
+        out = []
+        for name, value in table.items():
+            var = self.variable(name, value, f"{section}.{name}", section == "outputs")
+            if var is not None:
+                out.append(var)
+        return tuple(out)
+
+    def variable(self, name: str, value: object, path: str, is_output: bool) -> Variable | None:
+        table = self.table(value, path)
+        if table is None:
+            return None
+        known = OUTPUT_KEYS if is_output else VARIABLE_KEYS
+        for key in table:
+            if key not in known:
+                hint = " ('default' is for outputs only)" if key == "default" else ""
+                self.issue(
+                    f"{path}.{key}",
+                    f"unknown key '{key}'{hint or _did_you_mean(key, known)}; "
+                    f"known: {', '.join(known)}",
+                )
+        rng: tuple[float, float] = (math.nan, math.nan)
+        if "range" not in table:
+            self.issue(path, "missing key 'range' ([low, high])")
+        else:
+            r = table["range"]
+            if isinstance(r, list) and len(r) == 2 and all(_is_number(x) for x in r):
+                rng = (float(r[0]), float(r[1]))
+            else:
+                self.issue(f"{path}.range", f"expected [low, high] (two numbers), got {r!r}")
+        unit = self.string(table.get("unit", ""), f"{path}.unit")
+        description = self.string(table.get("description", ""), f"{path}.description")
+        default = None
+        if is_output and "default" in table:
+            default = self.number(table["default"], f"{path}.default")
+        terms: list[Term] = []
+        if "terms" not in table:
+            self.issue(path, "missing table 'terms' (the variable's named terms)")
+        else:
+            tt = self.table(table["terms"], f"{path}.terms")
+            for tname, tvalue in (tt or {}).items():
+                terms.append(self.term(tname, tvalue, f"{path}.terms.{tname}"))
+        return Variable(name, rng, unit, tuple(terms), description, default)
+
+    def term(self, name: str, value: object, path: str) -> Term:
+        table = self.table(value, path)
+        if table is None:
+            return Term(name, "", {})
+        kind = table.get("kind")
+        if kind is None:
+            self.issue(path, "missing key 'kind' (gauss, trap, tri, ...)")
+            kind = ""
+        elif not isinstance(kind, str):
+            self.issue(f"{path}.kind", f"expected a string, got {_type_name(kind)}")
+            kind = ""
+        known = MF_KINDS[kind].params if kind in MF_KINDS else None
+        params: dict[str, float] = {}
+        for k, v in table.items():
+            if k == "kind":
+                continue
+            if known is not None and k not in known and not _is_number(v):
+                params[k] = math.nan  # spec.validate reports the unknown parameter
+            else:
+                params[k] = self.number(v, f"{path}.{k}")
+        return Term(name, kind, params)
+
+    # -- rules -------------------------------------------------------------------------------
+    def rules(
+        self, value: object, inputs: tuple[Variable, ...], outputs: tuple[Variable, ...]
+    ) -> tuple[Rule, ...]:
+        if value is None:
+            self.issue("rules", "missing table [rules] (a rules.table and/or a rules.list)")
+            return ()
+        table = self.table(value, "rules")
+        if table is None:
+            return ()
+        self.unknown_keys(table, RULES_KEYS, "rules")
+        rules: list[Rule] = []
+        tables = table.get("table", [])
+        if isinstance(tables, dict):
+            tables = [tables]
+        if not isinstance(tables, list):
+            self.issue("rules.table", f"expected an array of tables, got {_type_name(tables)}")
+            tables = []
+        for t, tvalue in enumerate(tables):
+            rules.extend(self.rule_table(tvalue, f"rules.table[{t}]", inputs, outputs))
+        items = table.get("list", [])
+        if not isinstance(items, list):
+            self.issue("rules.list", f"expected an array of sentences, got {_type_name(items)}")
+            items = []
+        for k, item in enumerate(items):
+            rule = self.rule_item(item, f"rules.list[{k}]")
+            if rule is not None:
+                rules.append(rule)
+        return tuple(rules)
+
+    def rule_item(self, item: object, path: str) -> Rule | None:
+        weight: float | None = None
+        if isinstance(item, dict):
+            self.unknown_keys(item, LIST_ITEM_KEYS, path)
+            if "weight" in item:
+                weight = self.number(item["weight"], f"{path}.weight")
+            if "rule" not in item:
+                self.issue(path, "missing key 'rule' (the IF-THEN sentence)")
+                return None
+            text = item["rule"]
+            text_path = f"{path}.rule"
+        else:
+            text, text_path = item, path
+        if not isinstance(text, str):
+            self.issue(text_path, f"expected an IF-THEN sentence, got {_type_name(text)}")
+            return None
+        try:
+            return parse_rule(text, weight=weight, label=path)
+        except SpecError as err:
+            self.issue(text_path, err.issues[0].message)
+            return None
+
+    def rule_table(
+        self,
+        value: object,
+        path: str,
+        inputs: tuple[Variable, ...],
+        outputs: tuple[Variable, ...],
+    ) -> list[Rule]:
+        table = self.table(value, path)
+        if table is None:
+            return []
+        self.unknown_keys(table, TABLE_KEYS, path)
+        by_name = {v.name: v for v in inputs}
+        out_by_name = {v.name: v for v in outputs}
+        ok = True
+
+        def variable(key: str, pool: dict[str, Variable], what: str) -> Variable | None:
+            nonlocal ok
+            if key not in table:
+                self.issue(path, f"missing key '{key}' (the {what} variable)")
+                ok = False
+                return None
+            name = self.string(table[key], f"{path}.{key}")
+            if name in pool:
+                return pool[name]
+            other = "an output" if what.startswith("input") else "an input"
+            if name in (out_by_name if pool is by_name else by_name):
+                self.issue(f"{path}.{key}", f"'{name}' is {other} variable, expected {what}")
+            else:
+                self.issue(
+                    f"{path}.{key}",
+                    f"unknown {what} variable '{name}'{_did_you_mean(name, list(pool))}; "
+                    f"known: {', '.join(pool) or '(none)'}",
+                )
+            ok = False
+            return None
+
+        out_var = variable("output", out_by_name, "output")
+        row_var = variable("rows", by_name, "input")
+        col_var = None
+        if "columns" in table:
+            col_var = variable("columns", by_name, "input")
+            if row_var is not None and col_var is not None and row_var.name == col_var.name:
+                self.issue(
+                    f"{path}.columns", f"rows and columns are the same variable '{col_var.name}'"
+                )
+                ok = False
+        weight = self.number(table.get("weight", 1.0), f"{path}.weight")
+        marker = self.string(table.get("none", NO_RULE_MARKER), f"{path}.none", NO_RULE_MARKER)
+
+        header: list[str] = []
+        bad_columns: set[int] = set()
+        if "columns" in table:
+            raw = table.get("header")
+            if not isinstance(raw, list) or not all(isinstance(h, str) for h in raw) or not raw:
+                self.issue(
+                    f"{path}.header" if "header" in table else path,
+                    "expected 'header': an array of the column variable's term names",
+                )
+                ok = False
+            else:
+                header = list(raw)
+                for j, h in enumerate(header):
+                    if header.index(h) != j:
+                        self.issue(f"{path}.header[{j}]", f"column term '{h}' appears twice")
+                        ok = False
+                    elif col_var is not None and h not in col_var.term_names:
+                        self.issue(
+                            f"{path}.header[{j}]",
+                            f"unknown term '{h}' of '{col_var.name}'"
+                            f"{_did_you_mean(h, col_var.term_names)}; "
+                            f"known: {', '.join(col_var.term_names)}",
+                        )
+                        bad_columns.add(j + 1)
+        elif "header" in table:
+            self.issue(f"{path}.header", "a header needs 'columns' (the column variable)")
+            ok = False
+
+        cells = table.get("cells")
+        if not isinstance(cells, list) or not cells:
+            self.issue(
+                f"{path}.cells" if "cells" in table else path,
+                "expected 'cells': an array of rows [row term, output term per column...]",
+            )
+            return []
+        width = 1 + (len(header) if "columns" in table else 1)
+        rules: list[Rule] = []
+        seen_rows: dict[str, int] = {}
+        for i, row in enumerate(cells):
+            rpath = f"{path}.cells[{i}]"
+            if not isinstance(row, list) or not all(isinstance(c, str) for c in row):
+                self.issue(rpath, "expected an array of strings [row term, cells...]")
+                continue
+            if "columns" in table and not header:
+                continue
+            if len(row) != width:
+                if "columns" in table:
+                    expect = (
+                        f"{width} (the {row_var.name if row_var else 'row'} term, then one per "
+                        f"column: {', '.join(header)})"
+                    )
+                else:
+                    expect = "2 (the row term, then the output term)"
+                self.issue(rpath, f"row has {len(row)} entries, expected {expect}")
+                continue
+            rterm = row[0]
+            if rterm in seen_rows:
+                self.issue(f"{rpath}[0]", f"row term '{rterm}' already has row {seen_rows[rterm]}")
+                continue
+            seen_rows[rterm] = i
+            if row_var is not None and rterm not in row_var.term_names:
+                self.issue(
+                    f"{rpath}[0]",
+                    f"unknown term '{rterm}' of '{row_var.name}'"
+                    f"{_did_you_mean(rterm, row_var.term_names)}; "
+                    f"known: {', '.join(row_var.term_names)}",
+                )
+                continue
+            for j, cell in enumerate(row[1:], start=1):
+                cpath = f"{rpath}[{j}]"
+                text = cell.strip()
+                if text == marker or j in bad_columns:
+                    continue
+                if out_var is not None and text not in out_var.term_names:
+                    self.issue(
+                        cpath,
+                        f"unknown term '{text}' of output '{out_var.name}'"
+                        f"{_did_you_mean(text, out_var.term_names)}; known: "
+                        f"{', '.join(out_var.term_names)} (or '{marker}' for no rule)",
+                    )
+                    continue
+                if not ok or out_var is None or row_var is None:
+                    continue  # the table's structure is broken: reported above
+                row_atom = Is(row_var.name, rterm)
+                if col_var is not None:
+                    antecedent: Any = And((row_atom, Is(col_var.name, header[j - 1])))
+                else:
+                    antecedent = row_atom
+                rules.append(Rule(antecedent, ((out_var.name, text),), weight, label=cpath))
+        return rules if ok else []
+
+
+def _syntax_issue(err: tomllib.TOMLDecodeError, text: str, source: str) -> Issue:
+    message = str(err)
+    line: int | None = None
+    m = _TOML_POS.search(message)
+    column = None
+    if m:
+        line, column = int(m.group(1)), int(m.group(2))
+        message = message[: m.start()]
+    elif _TOML_EOF.search(message):
+        message = _TOML_EOF.sub("", message) + " at end of file"
+        line = text.count("\n") + 1
+    if message.startswith(("Cannot overwrite a value", "Cannot declare")) and line is not None:
+        src = text.splitlines()[line - 1] if line <= len(text.splitlines()) else ""
+        key = src.split("=")[0].strip().strip("[]").strip() if src else ""
+        message = (
+            f"duplicate key '{key}': TOML keys must be unique "
+            "(a term, variable or table declared twice?)"
+        )
+    if message.startswith("Illegal character") and line is not None:
+        src = text.splitlines()[line - 1] if line <= len(text.splitlines()) else ""
+        if src.split("#")[0].count('"') % 2 or src.split("#")[0].count("'") % 2:
+            message += " (a string without its closing quote?)"
+    where = f"column {column}: " if column is not None else ""
+    return Issue("", f"TOML syntax error: {where}{message}", source, line)
+
+
+def check_text(text: str, source: str = "<string>") -> tuple[RuleBase | None, list[Issue]]:
+    """Read a rule file's text and return ``(rulebase or None, every issue)``; never raises.
+
+    ``None`` is returned when the TOML does not parse (the one issue says where). Errors and
+    warnings are both in the list (``Issue.severity``).
+    """
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        return None, [_syntax_issue(err, text, source)]
+    reader = _Reader(source, scan_lines(text))
+    rb = reader.rulebase(data)
+    issues = list(reader.issues)
+
+    def covered(path: str) -> bool:
+        return any(path == p or path.startswith((p + ".", p + "[")) for p in reader.bad_paths)
+
+    incomplete = any(p == "rules" or p.startswith("rules.") for p in reader.bad_paths)
+    issues += [i for i in check(rb, rules_incomplete=incomplete) if not covered(i.path)]
+    return rb, issues
+
+
+def check_file(path: str | os.PathLike[str]) -> tuple[RuleBase | None, list[Issue]]:
+    """Read a rule file and return ``(rulebase or None, every issue)``; never raises."""
+    source = os.fspath(path)
+    try:
+        text = Path(source).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as err:
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
+        return None, [Issue("", f"cannot read the rule file: {reason}", source)]
+    return check_text(text, source)
+
+
+def _raise_or_return(rb: RuleBase | None, issues: list[Issue]) -> RuleBase:
+    errors = [i for i in issues if i.severity == "error"]
+    if rb is None or errors:
+        if rb is None and errors and errors[0].message.startswith("TOML syntax error"):
+            raise TomlSyntaxError(issues)
+        raise SpecError(issues)
+    for i in issues:
+        log.warning("%s", i)
+    return rb
+
+
+def loads_rulebase(text: str, source: str = "<string>") -> RuleBase:
+    """Read a rule base from TOML text.
+
+    Raises
+    ------
+    TomlSyntaxError
+        The text is not TOML (the message has line and column).
+    SpecError
+        Any other problem; ``err.issues`` lists every one, ``str(err)`` is one line each.
+        Warnings are logged, not raised.
+    """
+    return _raise_or_return(*check_text(text, source))
+
+
+def load_rulebase(path: str | os.PathLike[str]) -> RuleBase:
+    """Read a rule file, validate it and return the :class:`RuleBase`.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A ``.toml`` rule file.
+
+    Raises
+    ------
+    TomlSyntaxError, SpecError
+        As :func:`loads_rulebase`; every line reads ``file:line: key.path: message``.
+    """
+    return _raise_or_return(*check_file(path))
+
+
+def _read_unchecked(text: str, source: str) -> RuleBase | None:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError:
+        return None
+    return _Reader(source, {}).rulebase(data)
+
+
+# ---------------------------------------------------------------------------------------------
+# writing
+# ---------------------------------------------------------------------------------------------
+
+
+def _term_table(term: Term) -> InlineTable:
+    it = tomlkit.inline_table()
+    it["kind"] = term.kind
+    for k, v in term.params.items():
+        it[k] = float(v)
+    return it
+
+
+def _terms_table(var: Variable) -> Table:
+    t = tomlkit.table()
+    for term in var.terms:
+        t[term.name] = _term_table(term)
+    return t
+
+
+def _variable_table(var: Variable, is_output: bool) -> Table:
+    t = tomlkit.table()
+    t["range"] = [float(var.range[0]), float(var.range[1])]
+    t["unit"] = var.unit
+    if var.description:
+        t["description"] = var.description
+    if is_output and var.default is not None:
+        t["default"] = float(var.default)
+    t.add(tomlkit.nl())
+    t["terms"] = _terms_table(var)
+    return t
+
+
+def _section_table(variables: Sequence[Variable], is_output: bool) -> Table:
+    section = tomlkit.table(is_super_table=True)
+    for var in variables:
+        section[var.name] = _variable_table(var, is_output)
+    return section
+
+
+def _rules_table(rules: Sequence[Rule]) -> Table:
+    t = tomlkit.table()
+    arr = tomlkit.array()
+    arr.extend(format_rule(r) for r in rules)
+    arr.multiline(True)
+    t["list"] = arr
+    return t
+
+
+def _methods_table(methods: Methods) -> Table:
+    t = tomlkit.table()
+    for key, attr in METHOD_KEYS.items():
+        t[key] = getattr(methods, attr)
+    return t
+
+
+def _fresh_document(rb: RuleBase) -> tomlkit.TOMLDocument:
+    doc = tomlkit.document()
+    doc.add(tomlkit.comment("fuzzytune rule file (format: docs/rulefile.md)"))
+    doc["name"] = rb.name
+    if rb.description:
+        doc["description"] = rb.description
+    doc.add(tomlkit.nl())
+    doc["methods"] = _methods_table(rb.methods)
+    doc.add(tomlkit.nl())
+    doc["inputs"] = _section_table(rb.inputs, False)
+    doc["outputs"] = _section_table(rb.outputs, True)
+    doc["rules"] = _rules_table(rb.rules)
+    return doc
+
+
+def _set_if_different(container: Any, key: str | int, new: object) -> None:
+    try:
+        old = container[key]
+    except (KeyError, IndexError):
+        container[key] = new
+        return
+    old_value = old.unwrap() if hasattr(old, "unwrap") else old
+    if isinstance(new, float) and _is_number(old_value):
+        if float(old_value) == new or (math.isnan(new) and math.isnan(float(old_value))):
+            return
+    elif old_value == new and type(old_value) is type(new):
+        return
+    container[key] = new
+
+
+def _update_variables(
+    doc_section: Any, new: Sequence[Variable], old: Sequence[Variable], is_output: bool
+) -> bool:
+    """Update one [inputs]/[outputs] section in place; False when it must be rewritten."""
+    if [v.name for v in new] != [v.name for v in old]:
+        return False
+    for nv, ov in zip(new, old):
+        vt = doc_section[nv.name]
+        if nv.range != ov.range:
+            arr = vt["range"]
+            for k in (0, 1):
+                _set_if_different(arr, k, float(nv.range[k]))
+        if nv.unit != ov.unit:
+            vt["unit"] = nv.unit
+        if nv.description != ov.description:
+            vt["description"] = nv.description
+        if is_output and nv.default != ov.default:
+            if nv.default is None:
+                del vt["default"]
+            else:
+                _set_if_different(vt, "default", float(nv.default))
+        if nv.terms == ov.terms:
+            continue
+        terms = vt["terms"]
+        if [t.name for t in nv.terms] != [t.name for t in ov.terms]:
+            vt["terms"] = _terms_table(nv)
+            continue
+        for nt, ot in zip(nv.terms, ov.terms):
+            if nt == ot:
+                continue
+            if nt.kind != ot.kind or set(nt.params) != set(ot.params):
+                terms[nt.name] = _term_table(nt)
+                continue
+            tt = terms[nt.name]
+            for k, v in nt.params.items():
+                if v != ot.params[k]:
+                    _set_if_different(tt, k, float(v))
+    return True
+
+
+def _update_rules(doc: Any, new: Sequence[Rule], old: Sequence[Rule]) -> bool:
+    """Update rule cells/sentences in place; False when the rules section must be rewritten."""
+    if len(new) != len(old) or any(n.antecedent != o.antecedent for n, o in zip(new, old)):
+        return False
+    rules = doc["rules"]
+    for n, o in zip(new, old):
+        if n == o:
+            continue
+        m = re.fullmatch(r"rules\.table\[(\d+)\]\.cells\[(\d+)\]\[(\d+)\]", o.label)
+        if m:
+            t, i, j = (int(g) for g in m.groups())
+            if n.weight != o.weight or len(n.consequents) != 1:
+                return False
+            if n.consequents[0][0] != o.consequents[0][0]:
+                return False
+            tables = rules["table"]
+            table = tables if isinstance(tables, Table | InlineTable) else tables[t]
+            table["cells"][i][j] = n.consequents[0][1]
+            continue
+        m = re.fullmatch(r"rules\.list\[(\d+)\]", o.label)
+        if not m:
+            return False
+        k = int(m.group(1))
+        item = rules["list"][k]
+        if isinstance(item, InlineTable | Table | dict):
+            item["rule"] = format_rule(n, with_weight=False)
+            if n.weight != 1.0 or "weight" in item:
+                _set_if_different(item, "weight", float(n.weight))
+        else:
+            rules["list"][k] = format_rule(n)
+    return True
+
+
+def _update_document(
+    rb: RuleBase, template_text: str, template_source: str
+) -> tomlkit.TOMLDocument:
+    old = _read_unchecked(template_text, template_source)
+    if old is None:
+        raise SpecError(
+            "the template is not valid TOML; cannot write into it", source=template_source
+        )
+    doc = tomlkit.parse(template_text)
+    if rb.name != old.name:
+        doc["name"] = rb.name
+    if rb.description != old.description:
+        doc["description"] = rb.description
+    if rb.methods != old.methods:
+        if "methods" not in doc:
+            doc["methods"] = tomlkit.table()
+        mt = doc["methods"]
+        for key, attr in METHOD_KEYS.items():
+            if getattr(rb.methods, attr) != getattr(old.methods, attr):
+                mt[key] = getattr(rb.methods, attr)
+    for section, is_output in (("inputs", False), ("outputs", True)):
+        new_vars = rb.outputs if is_output else rb.inputs
+        old_vars = old.outputs if is_output else old.inputs
+        if new_vars != old_vars and not _update_variables(
+            doc[section], new_vars, old_vars, is_output
+        ):
+            log.info("%s: the [%s] section changed shape; rewriting it", template_source, section)
+            doc[section] = _section_table(new_vars, is_output)
+    if rb.rules != old.rules and not _update_rules(doc, rb.rules, old.rules):
+        log.info("%s: the rules changed shape; rewriting them as sentences", template_source)
+        doc["rules"] = _rules_table(rb.rules)
+    return doc
+
+
+def dumps_rulebase(
+    rb: RuleBase, *, template_text: str | None = None, template_source: str = "<template>"
+) -> str:
+    """Write a rule base as TOML text, into ``template_text`` when given (see module doc)."""
+    if template_text is not None:
+        try:
+            text = _update_document(rb, template_text, template_source).as_string()
+        except (KeyError, TypeError, ValueError, IndexError) as err:
+            if isinstance(err, SpecError):
+                raise
+            log.warning(
+                "%s: could not update the template in place (%s); writing a fresh document",
+                template_source,
+                err,
+            )
+        else:
+            if _read_unchecked(text, template_source) == rb:
+                return text
+            log.warning(
+                "%s: updating the template in place did not round-trip; writing a fresh document",
+                template_source,
+            )
+    text = _fresh_document(rb).as_string()
+    back = _read_unchecked(text, "<written>")
+    if back != rb:
+        raise SpecError(
+            "this rule base cannot be written as a rule file without loss "
+            "(names must be valid TOML keys and rule sentences must parse back)",
+            source=rb.source,
+        )
+    return text
+
+
+def save_rulebase(
+    rb: RuleBase,
+    path: str | os.PathLike[str],
+    *,
+    template: str | os.PathLike[str] | RuleBase | None = None,
+) -> None:
+    """Write a rule base to ``path``.
+
+    Parameters
+    ----------
+    rb : RuleBase
+        What to write.
+    path : str or path-like
+        Destination; written atomically (temporary file, then rename).
+    template : path-like or RuleBase, optional
+        The original rule file (or a RuleBase read from it: its ``source`` is used). Only the
+        values that differ are rewritten into it, so comments and layout stay. Without it a
+        fresh document is written.
+
+    Raises
+    ------
+    SpecError
+        When the template cannot be read, or ``rb`` cannot be written without loss.
+    """
+    template_text = None
+    template_source = "<template>"
+    if template is not None:
+        tpath = template.source if isinstance(template, RuleBase) else os.fspath(template)
+        template_source = tpath
+        try:
+            template_text = Path(tpath).read_text(encoding="utf-8")
+        except OSError as err:
+            raise SpecError(
+                f"cannot read the template: {err.strerror or err}", source=tpath
+            ) from None
+    text = dumps_rulebase(rb, template_text=template_text, template_source=template_source)
+    dest = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent or ".")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, dest)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -1,0 +1,923 @@
+"""Numpy-only runtime of a frozen controller artifact (verify, then interpolate a lookup table).
+
+A frozen controller is one JSON file written by :func:`fuzzytune.export.freeze.freeze`: a
+dense lookup table over the controller's inputs, sampled from the live engine, with its
+measured maximum error, a SHA-256 of its content and golden test vectors. This module loads it
+without scikit-fuzzy, the rule parser or anything but numpy and the standard library, so it can
+be copied next to a robot's control loop (``fuzzytune/frozen.py`` + ``fuzzytune/errors.py``).
+
+Loading refuses, with one :class:`~fuzzytune.errors.ExportError` line, a file that is not a
+frozen controller, an unknown format version, a content hash mismatch (any edit or
+corruption), a malformed field, or golden vectors the table does not reproduce.
+
+Evaluation is multilinear interpolation on the table grid (any number of inputs, knots per axis
+possibly non-uniform). Inputs outside the table range are clipped to it and counted
+(``clip_counts``) under the ``clip`` policy (``+inf``/``-inf`` clip to the top/bottom, which is
+how an infinite depth at zero vergence is handled), or refused under ``error``; NaN is always
+refused (fail safe). :meth:`FrozenController.step` is a hand-specialised pure-Python path for
+one and two inputs (about 1 µs per call); :meth:`FrozenController.evaluate` is the vectorized
+path for batches. The artifact format is documented in ``docs/frozen.md``.
+
+Examples
+--------
+>>> ctrl = load("vergence.frozen.json")                      # doctest: +SKIP
+>>> ctrl.step(zncc=0.62, depth=1.3)                          # doctest: +SKIP
+-4.71
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import json
+import math
+from bisect import bisect_right
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fuzzytune.errors import EngineError, ExportError
+
+__all__ = [
+    "FORMAT_NAME",
+    "FORMAT_VERSION",
+    "SUPPORTED_VERSIONS",
+    "FrozenController",
+    "load",
+    "loads",
+    "from_document",
+    "canonical_json",
+    "content_sha256",
+    "encode_table",
+    "decode_table",
+    "interpolate",
+]
+
+FORMAT_NAME = "fuzzytune-frozen-controller"
+FORMAT_VERSION = 1
+SUPPORTED_VERSIONS = (1,)
+OUT_OF_RANGE_POLICIES = ("clip", "error")
+
+#: Relative tolerance (of each output's range span) for reproducing the stored table values
+#: of the golden vectors; the table is evaluated in float64, so this only absorbs rounding.
+GOLDEN_RTOL = 1e-9
+
+
+# --------------------------------------------------------------------------- canonical form
+
+
+def canonical_json(content: Any) -> bytes:
+    """Serialise ``content`` the one way its hash is computed on.
+
+    Keys sorted, no whitespace, ASCII only, no NaN/inf (floats are written with ``repr``, which
+    round-trips float64 exactly, so parse → serialise gives the same bytes).
+    """
+    return json.dumps(
+        content, sort_keys=True, separators=(",", ":"), ensure_ascii=True, allow_nan=False
+    ).encode("ascii")
+
+
+def content_sha256(content: Any) -> str:
+    """Hex SHA-256 of :func:`canonical_json` of ``content``."""
+    return hashlib.sha256(canonical_json(content)).hexdigest()
+
+
+def encode_table(values: np.ndarray) -> dict[str, Any]:
+    """Encode a float64 array as the artifact's ``table`` object (base64 of little-endian bytes).
+
+    Parameters
+    ----------
+    values : ndarray, shape (n_1, ..., n_k, m)
+        Table values at the grid knots, one trailing column per output.
+    """
+    arr = np.ascontiguousarray(values, dtype="<f8")
+    return {
+        "shape": [int(s) for s in arr.shape],
+        "dtype": "<f8",
+        "order": "C",
+        "encoding": "base64",
+        "data": base64.b64encode(arr.tobytes(order="C")).decode("ascii"),
+    }
+
+
+def decode_table(table: Mapping[str, Any], *, where: str = "content.table") -> np.ndarray:
+    """Decode a ``table`` object written by :func:`encode_table`; raise ExportError if malformed."""
+    if not isinstance(table, Mapping):
+        raise ExportError(f"{where}: expected an object, got {type(table).__name__}")
+    for key, expected in (("dtype", "<f8"), ("order", "C"), ("encoding", "base64")):
+        if table.get(key) != expected:
+            raise ExportError(f"{where}.{key}: expected {expected!r}, got {table.get(key)!r}")
+    shape = table.get("shape")
+    if (
+        not isinstance(shape, list)
+        or not shape
+        or not all(isinstance(s, int) and not isinstance(s, bool) and s >= 1 for s in shape)
+    ):
+        raise ExportError(f"{where}.shape: expected a list of positive integers, got {shape!r}")
+    data = table.get("data")
+    if not isinstance(data, str):
+        raise ExportError(f"{where}.data: expected a base64 string, got {type(data).__name__}")
+    try:
+        raw = base64.b64decode(data.encode("ascii"), validate=True)
+    except (ValueError, UnicodeEncodeError) as err:
+        raise ExportError(f"{where}.data: not valid base64 ({err})") from None
+    expected_bytes = 8 * math.prod(shape)
+    if len(raw) != expected_bytes:
+        raise ExportError(
+            f"{where}.data: expected {expected_bytes} bytes for shape {shape}, got {len(raw)}"
+        )
+    values = np.frombuffer(raw, dtype="<f8").astype(np.float64).reshape(shape)
+    if not np.all(np.isfinite(values)):
+        bad = np.argwhere(~np.isfinite(values))[0]
+        raise ExportError(f"{where}.data: non-finite value at index {tuple(int(i) for i in bad)}")
+    return values
+
+
+# --------------------------------------------------------------------------- interpolation
+
+
+def _locate(knots: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Interval index and fraction of each ``x`` (already inside the knot range)."""
+    i = np.searchsorted(knots, x, side="right") - 1
+    np.clip(i, 0, knots.size - 2, out=i)
+    lo = knots[i]
+    t = (x - lo) / (knots[i + 1] - lo)
+    return i, t
+
+
+def interpolate(knots: Sequence[np.ndarray], values: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """Multilinear interpolation of a tensor-grid table (the vectorized path).
+
+    Parameters
+    ----------
+    knots : sequence of k ndarray
+        Strictly increasing knots of each axis, at least two each.
+    values : ndarray, shape (n_1, ..., n_k, m)
+        Table values at the knots.
+    X : ndarray, shape (n, k)
+        Points, already clipped to the knot ranges.
+
+    Returns
+    -------
+    ndarray, shape (n, m)
+    """
+    k = len(knots)
+    n = X.shape[0]
+    m = values.shape[-1]
+    grid = values.shape[:-1]
+    flat = values.reshape(-1, m)
+    strides = [math.prod(grid[a + 1 :]) for a in range(k)]
+    base = np.zeros(n, dtype=np.intp)
+    fracs = []
+    for a in range(k):
+        i, t = _locate(knots[a], np.ascontiguousarray(X[:, a]))
+        base += i * strides[a]
+        fracs.append(t)
+    out = np.zeros((n, m))
+    for corner in range(1 << k):
+        w = np.ones(n)
+        offset = 0
+        for a in range(k):
+            if corner >> (k - 1 - a) & 1:
+                w *= fracs[a]
+                offset += strides[a]
+            else:
+                w *= 1.0 - fracs[a]
+        out += w[:, None] * flat[base + offset]
+    return out
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _require(cond: bool, message: str) -> None:
+    if not cond:
+        raise ExportError(message)
+
+
+def _number(value: Any, where: str) -> float:
+    _require(
+        isinstance(value, int | float) and not isinstance(value, bool),
+        f"{where}: expected a number, got {value!r}",
+    )
+    f = float(value)
+    _require(math.isfinite(f), f"{where}: expected a finite number, got {value!r}")
+    return f
+
+
+def _name(value: Any, where: str) -> str:
+    _require(isinstance(value, str) and value != "", f"{where}: expected a name, got {value!r}")
+    return value
+
+
+def _matrix(value: Any, cols: int, where: str) -> np.ndarray:
+    _require(isinstance(value, list), f"{where}: expected a list of rows, got {value!r:.60}")
+    for r, row in enumerate(value):
+        _require(
+            isinstance(row, list) and len(row) == cols,
+            f"{where}[{r}]: expected a list of {cols} numbers, got {row!r:.60}",
+        )
+        for c, v in enumerate(row):
+            _number(v, f"{where}[{r}][{c}]")
+    return np.array(value, dtype=np.float64).reshape(len(value), cols)
+
+
+class _Content:
+    """The validated, decoded fields of an artifact's ``content`` object."""
+
+    def __init__(self, content: Any, where: str) -> None:
+        _require(isinstance(content, dict), f"{where}: expected an object")
+        self.raw = content
+        inputs = content.get("inputs")
+        _require(
+            isinstance(inputs, list) and len(inputs) >= 1,
+            f"{where}.inputs: expected a non-empty list of input objects",
+        )
+        outputs = content.get("outputs")
+        _require(
+            isinstance(outputs, list) and len(outputs) >= 1,
+            f"{where}.outputs: expected a non-empty list of output objects",
+        )
+        self.input_names: list[str] = []
+        self.input_units: list[str] = []
+        self.knots: list[np.ndarray] = []
+        for a, spec in enumerate(inputs):
+            w = f"{where}.inputs[{a}]"
+            _require(isinstance(spec, dict), f"{w}: expected an object")
+            self.input_names.append(_name(spec.get("name"), f"{w}.name"))
+            self.input_units.append(str(spec.get("unit", "")))
+            knots = spec.get("knots")
+            _require(
+                isinstance(knots, list) and len(knots) >= 2,
+                f"{w}.knots: expected a list of at least 2 numbers",
+            )
+            arr = np.array([_number(v, f"{w}.knots[{i}]") for i, v in enumerate(knots)])
+            steps = np.diff(arr)
+            if not np.all(steps > 0):
+                i = int(np.argmax(~(steps > 0)))
+                raise ExportError(
+                    f"{w}.knots[{i + 1}]: knots must increase strictly, got "
+                    f"{arr[i]!r} then {arr[i + 1]!r}"
+                )
+            rng = spec.get("range")
+            _require(
+                isinstance(rng, list) and len(rng) == 2,
+                f"{w}.range: expected [low, high], got {rng!r}",
+            )
+            lo, hi = _number(rng[0], f"{w}.range[0]"), _number(rng[1], f"{w}.range[1]")
+            _require(
+                lo == arr[0] and hi == arr[-1],
+                f"{w}.range: expected the first and last knot [{arr[0]!r}, {arr[-1]!r}], "
+                f"got [{lo!r}, {hi!r}]",
+            )
+            self.knots.append(arr)
+        self.output_names: list[str] = []
+        self.output_units: list[str] = []
+        self.output_ranges: list[tuple[float, float]] = []
+        for j, spec in enumerate(outputs):
+            w = f"{where}.outputs[{j}]"
+            _require(isinstance(spec, dict), f"{w}: expected an object")
+            self.output_names.append(_name(spec.get("name"), f"{w}.name"))
+            self.output_units.append(str(spec.get("unit", "")))
+            rng = spec.get("range")
+            _require(
+                isinstance(rng, list) and len(rng) == 2,
+                f"{w}.range: expected [low, high], got {rng!r}",
+            )
+            lo, hi = _number(rng[0], f"{w}.range[0]"), _number(rng[1], f"{w}.range[1]")
+            _require(lo < hi, f"{w}.range: expected low < high, got [{lo!r}, {hi!r}]")
+            self.output_ranges.append((lo, hi))
+        names = self.input_names + self.output_names
+        dup = sorted({n for n in names if names.count(n) > 1})
+        _require(not dup, f"{where}: variable names must be unique, repeated: {', '.join(dup)}")
+
+        _require(
+            content.get("interpolation") == "multilinear",
+            f"{where}.interpolation: expected 'multilinear', got {content.get('interpolation')!r}",
+        )
+        policy = content.get("out_of_range")
+        _require(
+            policy in OUT_OF_RANGE_POLICIES,
+            f"{where}.out_of_range: expected one of {', '.join(OUT_OF_RANGE_POLICIES)}, "
+            f"got {policy!r}",
+        )
+        self.out_of_range: str = policy
+
+        self.values = decode_table(content.get("table"), where=f"{where}.table")
+        expected_shape = [a.size for a in self.knots] + [len(self.output_names)]
+        _require(
+            list(self.values.shape) == expected_shape,
+            f"{where}.table.shape: expected {expected_shape} (knots per input, then outputs), "
+            f"got {list(self.values.shape)}",
+        )
+
+        acc = content.get("accuracy")
+        _require(isinstance(acc, dict), f"{where}.accuracy: expected an object")
+        self.max_error = _number(acc.get("max_error"), f"{where}.accuracy.max_error")
+        self.bound = _number(acc.get("bound"), f"{where}.accuracy.bound")
+        _require(
+            0 <= self.max_error <= self.bound,
+            f"{where}.accuracy: expected 0 <= max_error <= bound, got max_error="
+            f"{self.max_error!r}, bound={self.bound!r}",
+        )
+
+        golden = content.get("golden")
+        _require(isinstance(golden, dict), f"{where}.golden: expected an object")
+        k, m = len(self.input_names), len(self.output_names)
+        self.golden_inputs = _matrix(golden.get("inputs"), k, f"{where}.golden.inputs")
+        _require(len(self.golden_inputs) >= 1, f"{where}.golden.inputs: expected at least 1 row")
+        self.golden_table = _matrix(golden.get("table"), m, f"{where}.golden.table")
+        self.golden_engine = _matrix(golden.get("engine"), m, f"{where}.golden.engine")
+        n = len(self.golden_inputs)
+        for key, arr in (("table", self.golden_table), ("engine", self.golden_engine)):
+            _require(
+                len(arr) == n,
+                f"{where}.golden.{key}: expected {n} rows (one per golden input), got {len(arr)}",
+            )
+        for key in ("name", "rulebase", "provenance"):
+            _require(key in content, f"{where}: missing key {key!r}")
+
+
+# --------------------------------------------------------------------------- the controller
+
+
+class FrozenController:
+    """A verified frozen controller: evaluate its lookup table.
+
+    Build it with :func:`load` or :func:`loads`, never directly from untrusted data.
+
+    Attributes
+    ----------
+    name : str
+        The rule base's name.
+    input_names, output_names : tuple of str
+        Variable names in table order.
+    input_units, output_units : tuple of str
+        Units of the variables (``"1"``, ``"m"``, ``"deg"``).
+    input_ranges, output_ranges : dict of str to (float, float)
+        Table range of each input (inputs are clipped to it) and declared range of each output.
+    knots : tuple of ndarray
+        Grid knots of each input axis.
+    max_error : float
+        Measured maximum absolute error of the table against the live engine, in output units.
+    out_of_range : {"clip", "error"}
+        Policy for inputs outside ``input_ranges``.
+    meta : dict
+        Everything informational: name, format version, ``content_sha256``, accuracy,
+        provenance (fuzzytune version, creation time, source file and its SHA-256), the
+        resolved rule-base description.
+    source : str
+        Where it was loaded from (for messages).
+    """
+
+    def __init__(self, content: _Content, *, source: str, sha256: str, version: int) -> None:
+        self.source = source
+        self.name = str(content.raw.get("name"))
+        self.input_names = tuple(content.input_names)
+        self.output_names = tuple(content.output_names)
+        self.input_units = tuple(content.input_units)
+        self.output_units = tuple(content.output_units)
+        self.knots = tuple(k.copy() for k in content.knots)
+        for k in self.knots:
+            k.setflags(write=False)
+        self.input_ranges = {
+            n: (float(k[0]), float(k[-1])) for n, k in zip(self.input_names, self.knots)
+        }
+        self.output_ranges = dict(zip(self.output_names, content.output_ranges))
+        self.max_error = content.max_error
+        self.out_of_range = content.out_of_range
+        self._values = content.values.copy()
+        self._values.setflags(write=False)
+        self._lo = np.array([k[0] for k in self.knots])
+        self._hi = np.array([k[-1] for k in self.knots])
+        self._counts = [0] * len(self.input_names)
+        raw = content.raw
+        self.meta: dict[str, Any] = {
+            "name": self.name,
+            "format": FORMAT_NAME,
+            "version": version,
+            "content_sha256": sha256,
+            "accuracy": json.loads(json.dumps(raw.get("accuracy"))),
+            "provenance": json.loads(json.dumps(raw.get("provenance"))),
+            "rulebase": json.loads(json.dumps(raw.get("rulebase"))),
+            "table_shape": list(self._values.shape),
+            "source": source,
+        }
+        # One flat list of Python floats per output: the scalar paths index them directly.
+        self._flat = [self._values[..., j].ravel().tolist() for j in range(len(self.output_names))]
+        self._step: Callable[..., float] = self._make_step()
+        self._point: Callable[[Sequence[float]], tuple[float, ...]] = self._make_point()
+
+    # ------------------------------------------------------------------ public API
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.input_names)
+
+    @property
+    def n_outputs(self) -> int:
+        return len(self.output_names)
+
+    @property
+    def table_shape(self) -> tuple[int, ...]:
+        """Knots per input axis, then the number of outputs."""
+        return tuple(self._values.shape)
+
+    @property
+    def clip_counts(self) -> dict[str, int]:
+        """How many evaluated points had each input clipped to its range (since reset)."""
+        return dict(zip(self.input_names, self._counts))
+
+    def reset_counts(self) -> None:
+        """Set every clip count back to zero."""
+        for i in range(len(self._counts)):
+            self._counts[i] = 0
+
+    @property
+    def step(self) -> Callable[..., float]:
+        """Evaluate one point given by input name; return the single output.
+
+        ``ctrl.step(zncc=0.6, depth=1.2) -> float``: the hot path, a closure specialised at
+        load time (pure-Python float math on flat lists, ``bisect`` on non-uniform axes).
+
+        Parameters
+        ----------
+        **inputs : float
+            One value per input name, in the inputs' units.
+
+        Returns
+        -------
+        float
+            The output (``step_deg`` for the vergence controller).
+
+        Raises
+        ------
+        EngineError
+            A missing or unknown input name, a NaN (or non-numeric) value, an out-of-range
+            value under the ``error`` policy, or a controller with more than one output.
+        """
+        return self._step
+
+    def evaluate_point(self, x: Sequence[float]) -> tuple[float, ...]:
+        """Evaluate one point given in ``input_names`` order; return every output.
+
+        Parameters
+        ----------
+        x : sequence of float, length k
+            Input values in ``input_names`` order.
+
+        Returns
+        -------
+        tuple of float, length m
+        """
+        return self._point(x)
+
+    def evaluate(self, X: Any) -> np.ndarray:
+        """Evaluate a batch (the vectorized path).
+
+        Parameters
+        ----------
+        X : array_like, shape (n, k) or (k,)
+            Points in ``input_names`` order.
+
+        Returns
+        -------
+        ndarray, shape (n, m) (or (m,) for a 1-D ``X``)
+
+        Raises
+        ------
+        EngineError
+            Wrong shape, NaN values, or out-of-range values under the ``error`` policy.
+        """
+        arr = np.asarray(X, dtype=np.float64)
+        single = arr.ndim == 1
+        if single:
+            arr = arr[None, :]
+        k = self.n_inputs
+        if arr.ndim != 2 or arr.shape[1] != k:
+            raise EngineError(
+                f"{self.source}: evaluate() expects X of shape (n, {k}) in the order "
+                f"{', '.join(self.input_names)}, got shape {np.shape(X)}"
+            )
+        nan = np.isnan(arr)
+        if nan.any():
+            row, col = (int(v) for v in np.argwhere(nan)[0])
+            raise EngineError(
+                f"{self.source}: input {self.input_names[col]!r} is NaN at row {row}; "
+                "refusing to evaluate (fail safe)"
+            )
+        below = arr < self._lo
+        above = arr > self._hi
+        out = below | above
+        if out.any():
+            if self.out_of_range == "error":
+                row, col = (int(v) for v in np.argwhere(out)[0])
+                raise EngineError(self._range_message(self.input_names[col], arr[row, col], row))
+            for a, c in enumerate(out.sum(axis=0)):
+                self._counts[a] += int(c)
+            arr = np.clip(arr, self._lo, self._hi)
+        y = interpolate(self.knots, self._values, arr)
+        return y[0] if single else y
+
+    def __repr__(self) -> str:
+        shape = "x".join(str(s) for s in self._values.shape[:-1])
+        return (
+            f"FrozenController({self.name!r}, inputs={list(self.input_names)}, "
+            f"outputs={list(self.output_names)}, table={shape}, max_error={self.max_error:.3g})"
+        )
+
+    # ------------------------------------------------------------------ internals
+
+    def _range_message(self, name: str, value: float, row: int | None = None) -> str:
+        lo, hi = self.input_ranges[name]
+        at = f" at row {row}" if row is not None else ""
+        return (
+            f"{self.source}: input {name!r} = {value!r}{at} is outside its range [{lo!r}, {hi!r}] "
+            "and the controller's out_of_range policy is 'error'"
+        )
+
+    def _bad_inputs(self, given: Mapping[str, Any]) -> EngineError:
+        missing = [n for n in self.input_names if n not in given]
+        unknown = [n for n in given if n not in self.input_names]
+        parts = []
+        if missing:
+            parts.append(f"missing {', '.join(missing)}")
+        if unknown:
+            parts.append(f"unknown {', '.join(unknown)}")
+        return EngineError(
+            f"{self.source}: step() expects the inputs {', '.join(self.input_names)}; "
+            + "; ".join(parts)
+        )
+
+    def _not_a_number(self, name: str, value: Any) -> EngineError:
+        what = (
+            "is NaN"
+            if isinstance(value, float) and value != value
+            else (f"must be a number, got {value!r}")
+        )
+        return EngineError(
+            f"{self.source}: input {name!r} {what}; refusing to evaluate (fail safe)"
+        )
+
+    def _axis_tables(self, a: int) -> tuple[list[float], list[float], bool, float]:
+        """Knots, inverse interval widths, uniformity flag and inverse step of axis ``a``."""
+        k = self.knots[a]
+        knots = [float(v) for v in k]
+        inv = [1.0 / (knots[i + 1] - knots[i]) for i in range(len(knots) - 1)]
+        span = knots[-1] - knots[0]
+        ideal = np.linspace(knots[0], knots[-1], len(knots))
+        uniform = bool(np.max(np.abs(k - ideal)) <= 1e-12 * span)
+        return knots, inv, uniform, (len(knots) - 1) / span
+
+    def _make_step(self) -> Callable[..., float]:
+        if self.n_outputs != 1:
+            outs = ", ".join(self.output_names)
+
+            def step_multi(**inputs: float) -> float:
+                raise EngineError(
+                    f"{self.source}: step() returns one output but this controller has "
+                    f"{self.n_outputs} ({outs}); use evaluate_point()"
+                )
+
+            return step_multi
+        if self.n_inputs == 2:
+            return self._make_step2()
+        names = self.input_names
+        point = self._make_point()
+        bad = self._bad_inputs
+
+        def step_general(**inputs: float) -> float:
+            try:
+                x = [inputs[n] for n in names]
+            except KeyError:
+                raise bad(inputs) from None
+            if len(inputs) != len(names):
+                raise bad(inputs)
+            return point(x)[0]
+
+        return step_general
+
+    def _make_step2(self) -> Callable[..., float]:
+        """The hot path for two inputs and one output: pure-Python float math on flat lists."""
+        name0, name1 = self.input_names
+        K0, W0, uni0, inv0 = self._axis_tables(0)
+        K1, W1, uni1, inv1 = self._axis_tables(1)
+        lo0, hi0, last0 = K0[0], K0[-1], len(K0) - 2
+        lo1, hi1, last1 = K1[0], K1[-1], len(K1) - 2
+        n1 = len(K1)
+        V = self._flat[0]
+        counts = self._counts
+        clip = self.out_of_range == "clip"
+        bad = self._bad_inputs
+        nan = self._not_a_number
+        range_message = self._range_message
+
+        def step(**inputs: float) -> float:
+            if len(inputs) != 2:
+                raise bad(inputs)
+            try:
+                x = float(inputs[name0])
+                y = float(inputs[name1])
+            except KeyError:
+                raise bad(inputs) from None
+            except (TypeError, ValueError):
+                for n in (name0, name1):
+                    try:
+                        float(inputs[n])
+                    except (TypeError, ValueError):
+                        raise nan(n, inputs[n]) from None
+                raise  # pragma: no cover
+            if x != x:
+                raise nan(name0, x)
+            if y != y:
+                raise nan(name1, y)
+            if x < lo0 or x > hi0:
+                if not clip:
+                    raise EngineError(range_message(name0, x))
+                x = lo0 if x < lo0 else hi0
+                counts[0] += 1
+            if y < lo1 or y > hi1:
+                if not clip:
+                    raise EngineError(range_message(name1, y))
+                y = lo1 if y < lo1 else hi1
+                counts[1] += 1
+            if uni0:
+                i = int((x - lo0) * inv0)
+            else:
+                i = bisect_right(K0, x) - 1
+            if i > last0:
+                i = last0
+            if uni1:
+                j = int((y - lo1) * inv1)
+            else:
+                j = bisect_right(K1, y) - 1
+            if j > last1:
+                j = last1
+            tx = (x - K0[i]) * W0[i]
+            ty = (y - K1[j]) * W1[j]
+            p = i * n1 + j
+            v00 = V[p]
+            v01 = V[p + 1]
+            a0 = v00 + ty * (v01 - v00)
+            v10 = V[p + n1]
+            a1 = v10 + ty * (V[p + n1 + 1] - v10)
+            return a0 + tx * (a1 - a0)
+
+        return step
+
+    def _make_point(self) -> Callable[[Sequence[float]], tuple[float, ...]]:
+        """Pure-Python scalar path for any number of inputs and outputs."""
+        k, m = self.n_inputs, self.n_outputs
+        axes = [self._axis_tables(a) for a in range(k)]
+        grid = self._values.shape[:-1]
+        strides = [math.prod(grid[a + 1 :]) for a in range(k)]
+        if k == 2:
+            return self._make_point2()
+        flats = self._flat
+        corners = []
+        for corner in range(1 << k):
+            bits = [corner >> (k - 1 - a) & 1 for a in range(k)]
+            corners.append((sum(b * s for b, s in zip(bits, strides)), bits))
+        counts = self._counts
+        clip = self.out_of_range == "clip"
+        names = self.input_names
+        nan = self._not_a_number
+        range_message = self._range_message
+        source = self.source
+
+        def point(x: Sequence[float]) -> tuple[float, ...]:
+            if len(x) != k:
+                raise EngineError(
+                    f"{source}: expected {k} input values ({', '.join(names)}), got {len(x)}"
+                )
+            base = 0
+            fr = []
+            for a in range(k):
+                try:
+                    v = float(x[a])
+                except (TypeError, ValueError):
+                    raise nan(names[a], x[a]) from None
+                if v != v:
+                    raise nan(names[a], v)
+                K, W, uni, inv = axes[a]
+                if v < K[0] or v > K[-1]:
+                    if not clip:
+                        raise EngineError(range_message(names[a], v))
+                    v = K[0] if v < K[0] else K[-1]
+                    counts[a] += 1
+                i = int((v - K[0]) * inv) if uni else bisect_right(K, v) - 1
+                if i > len(K) - 2:
+                    i = len(K) - 2
+                base += i * strides[a]
+                fr.append((v - K[i]) * W[i])
+            acc = [0.0] * m
+            for offset, bits in corners:
+                w = 1.0
+                for a in range(k):
+                    w *= fr[a] if bits[a] else 1.0 - fr[a]
+                if w != 0.0:
+                    at = base + offset
+                    for j in range(m):
+                        acc[j] += w * flats[j][at]
+            return tuple(acc)
+
+        return point
+
+    def _make_point2(self) -> Callable[[Sequence[float]], tuple[float, ...]]:
+        """The scalar path for two inputs and any number of outputs."""
+        name0, name1 = self.input_names
+        K0, W0, uni0, inv0 = self._axis_tables(0)
+        K1, W1, uni1, inv1 = self._axis_tables(1)
+        lo0, hi0, last0 = K0[0], K0[-1], len(K0) - 2
+        lo1, hi1, last1 = K1[0], K1[-1], len(K1) - 2
+        n1 = len(K1)
+        flats = self._flat
+        counts = self._counts
+        clip = self.out_of_range == "clip"
+        nan = self._not_a_number
+        range_message = self._range_message
+        source = self.source
+
+        def point(x: Sequence[float]) -> tuple[float, ...]:
+            if len(x) != 2:
+                raise EngineError(
+                    f"{source}: expected 2 input values ({name0}, {name1}), got {len(x)}"
+                )
+            try:
+                u = float(x[0])
+            except (TypeError, ValueError):
+                raise nan(name0, x[0]) from None
+            try:
+                v = float(x[1])
+            except (TypeError, ValueError):
+                raise nan(name1, x[1]) from None
+            if u != u:
+                raise nan(name0, u)
+            if v != v:
+                raise nan(name1, v)
+            if u < lo0 or u > hi0:
+                if not clip:
+                    raise EngineError(range_message(name0, u))
+                u = lo0 if u < lo0 else hi0
+                counts[0] += 1
+            if v < lo1 or v > hi1:
+                if not clip:
+                    raise EngineError(range_message(name1, v))
+                v = lo1 if v < lo1 else hi1
+                counts[1] += 1
+            i = int((u - lo0) * inv0) if uni0 else bisect_right(K0, u) - 1
+            if i > last0:
+                i = last0
+            j = int((v - lo1) * inv1) if uni1 else bisect_right(K1, v) - 1
+            if j > last1:
+                j = last1
+            tx = (u - K0[i]) * W0[i]
+            ty = (v - K1[j]) * W1[j]
+            p = i * n1 + j
+            q = p + n1
+            out = []
+            for V in flats:
+                a0 = V[p] + ty * (V[p + 1] - V[p])
+                a1 = V[q] + ty * (V[q + 1] - V[q])
+                out.append(a0 + tx * (a1 - a0))
+            return tuple(out)
+
+        return point
+
+    def _verify_golden(self, content: _Content) -> None:
+        """Refuse unless the table reproduces the golden vectors on both evaluation paths."""
+        X = content.golden_inputs
+        spans = np.array([hi - lo for lo, hi in content.output_ranges])
+        saved = list(self._counts)
+        try:
+            batch = self.evaluate(X)
+            scalar = np.array([self.evaluate_point(row) for row in X])
+            if self.n_outputs == 1:
+                single = np.array(
+                    [[self.step(**dict(zip(self.input_names, row)))] for row in X.tolist()]
+                )
+            else:
+                single = scalar
+        except EngineError as err:
+            raise ExportError(
+                f"{self.source}: golden vectors cannot be evaluated ({err}); refusing to load"
+            ) from None
+        finally:
+            self._counts[:] = saved
+        tol = GOLDEN_RTOL * np.maximum(spans, 1.0)
+        for label, got in (("vectorized", batch), ("scalar", scalar), ("step", single)):
+            diff = np.abs(got - content.golden_table)
+            if np.any(diff > tol):
+                r, c = (int(v) for v in np.argwhere(diff > tol)[0])
+                raise ExportError(
+                    f"{self.source}: golden vector {r} ({self._point_text(X[r])}): the table "
+                    f"({label} path) gives {self.output_names[c]}={got[r, c]!r}, the artifact "
+                    f"states {content.golden_table[r, c]!r}; refusing to load"
+                )
+        gap = np.abs(content.golden_table - content.golden_engine)
+        limit = self.max_error + tol
+        if np.any(gap > limit):
+            r, c = (int(v) for v in np.argwhere(gap > limit)[0])
+            raise ExportError(
+                f"{self.source}: golden vector {r} ({self._point_text(X[r])}): table "
+                f"{self.output_names[c]}={content.golden_table[r, c]!r} differs from the live "
+                f"engine's {content.golden_engine[r, c]!r} by more than the stated max_error "
+                f"{self.max_error!r}; refusing to load"
+            )
+
+    def _point_text(self, x: np.ndarray) -> str:
+        return ", ".join(f"{n}={float(v):.6g}" for n, v in zip(self.input_names, x))
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def from_document(doc: Any, *, source: str = "<document>") -> FrozenController:
+    """Verify a parsed artifact (the top-level JSON object) and build its controller.
+
+    Checks, in order: the format name, the version, the content SHA-256, every field, the
+    golden vectors. Each failure raises :class:`~fuzzytune.errors.ExportError` with one line
+    naming ``source`` and the place.
+    """
+    if not isinstance(doc, dict):
+        raise ExportError(
+            f"{source}: not a fuzzytune frozen controller (expected a JSON object at the top, "
+            f"got {type(doc).__name__})"
+        )
+    fmt = doc.get("format")
+    if fmt != FORMAT_NAME:
+        raise ExportError(
+            f"{source}: not a fuzzytune frozen controller (format {fmt!r}, expected "
+            f"{FORMAT_NAME!r})"
+        )
+    version = doc.get("version")
+    if (
+        not isinstance(version, int)
+        or isinstance(version, bool)
+        or version not in SUPPORTED_VERSIONS
+    ):
+        supported = ", ".join(str(v) for v in SUPPORTED_VERSIONS)
+        raise ExportError(
+            f"{source}: unknown frozen-controller format version {version!r}; this runtime "
+            f"reads version {supported} (re-export the controller with this fuzzytune)"
+        )
+    if "content" not in doc:
+        raise ExportError(f"{source}: missing key 'content'")
+    stored = doc.get("content_sha256")
+    if not isinstance(stored, str):
+        raise ExportError(f"{source}: content_sha256: expected a hex string, got {stored!r}")
+    try:
+        computed = content_sha256(doc["content"])
+    except ValueError as err:  # NaN/inf smuggled into the content
+        raise ExportError(f"{source}: content: not canonical JSON ({err})") from None
+    if computed != stored.lower():
+        raise ExportError(
+            f"{source}: content SHA-256 mismatch (stored {stored[:12]}…, computed "
+            f"{computed[:12]}…): the file was modified or corrupted; refusing to load"
+        )
+    content = _Content(doc["content"], f"{source}: content")
+    ctrl = FrozenController(content, source=source, sha256=computed, version=version)
+    ctrl._verify_golden(content)
+    return ctrl
+
+
+def loads(text: str | bytes, *, source: str = "<string>") -> FrozenController:
+    """Verify and load an artifact from its JSON text (see :func:`from_document`)."""
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ExportError(
+            f"{source}: not a frozen controller: JSON error at line {err.lineno} column "
+            f"{err.colno} ({err.msg}) — truncated or corrupted file?"
+        ) from None
+    except (UnicodeDecodeError, RecursionError) as err:
+        raise ExportError(f"{source}: not a frozen controller ({type(err).__name__})") from None
+    return from_document(doc, source=source)
+
+
+def load(path: str | Path) -> FrozenController:
+    """Verify and load a frozen controller artifact from a file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A file written by :func:`fuzzytune.export.freeze.freeze` (``fuzzytune export``).
+
+    Returns
+    -------
+    FrozenController
+
+    Raises
+    ------
+    ExportError
+        Unreadable file, not a frozen controller, unknown version, hash mismatch, malformed
+        field or golden-vector mismatch (one line naming the file and the place).
+    """
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as err:
+        raise ExportError(f"{p}: cannot read frozen controller ({err.strerror or err})") from None
+    return loads(data, source=str(p))

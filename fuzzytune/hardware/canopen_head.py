@@ -1,0 +1,631 @@
+"""CANopen backend of the head: four CiA 402 drives through the ``canopen`` package.
+
+Bring-up (:meth:`CanopenHead.open`): python-can bus → canopen ``Network``; per axis an SDO
+probe of 0x1000 (device type, must be CiA 402), NMT pre-operational, heartbeat producer time
+(0x1017), PDO mapping by SDO (RPDO1 = controlword 0x6040 + target 0x607A, TPDO1 = statusword
+0x6041 + position actual 0x6064 on every SYNC), NMT operational, SYNC producer, and a wait
+for the first TPDO of every drive.
+
+Enable (:meth:`CanopenHead.enable`): modes of operation 0x6060 (1 = PP, 8 = CSP), PP profile
+velocity/acceleration, **target 0x607A := position actual 0x6064** (otherwise a stale target
+would be followed the moment the drive is enabled), then the CiA 402 power state machine
+Switch on disabled → Ready to switch on → Switched on → Operation enabled through the
+controlword, each transition with a deadline (``state_timeout_s``, monotonic clock) that
+raises :class:`~fuzzytune.errors.HeadTimeoutError` naming the last state seen.
+
+Run: targets by RPDO (PP: new-set-point edge with "change immediately"; CSP: one frame
+applied on SYNC), encoders from the TPDO cache; heartbeat consumer and EMCY consumer feed
+:meth:`CanopenHead.read_encoders`, which raises :class:`~fuzzytune.errors.HeadFaultError`
+(EMCY text from :func:`fuzzytune.hardware.cia402.emcy_text`) or ``HeadTimeoutError``. Lost
+TPDOs are counted against the SYNCs the master sees itself (``receive_own_messages``).
+
+Raw CAN traffic can be logged with python-can's writers: candump ``.log`` written
+line-buffered (readable after SIGKILL — the safe choice), or anything ``can.Logger`` knows
+(``.blf``, ``.asc``, ...; those buffer internally).
+
+This is the only fuzzytune module besides :mod:`fuzzytune.hardware.sim_drive` that imports
+``can``/``canopen``.
+"""
+
+from __future__ import annotations
+
+import logging
+import struct
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import can
+import canopen
+from canopen.emcy import EmcyError
+
+from fuzzytune.errors import HeadError, HeadFaultError, HeadInitError, HeadTimeoutError
+from fuzzytune.hardware.cia402 import (
+    CW,
+    ENABLE_PATH,
+    MODES_OF_OPERATION,
+    OD,
+    Command,
+    PowerState,
+    decode_statusword,
+    emcy_text,
+)
+from fuzzytune.hardware.config import AXES, HeadConfig
+from fuzzytune.hardware.head import Encoders, HeadDriver, HeadHealth
+from fuzzytune.hardware.sim_drive import build_cia402_od
+
+__all__ = ["CanopenHead", "scan", "open_can_log"]
+
+log = logging.getLogger(__name__)
+
+#: Poll interval while waiting for a power-state transition, s.
+STATE_POLL_S = 0.001
+#: Receive-thread wake-up period, s: bounds how long closing the bus takes.
+NOTIFIER_CYCLE_S = 0.05
+#: Longest wait for the first TPDO of every drive after NMT start, s (at least).
+FIRST_TPDO_TIMEOUT_S = 0.5
+
+_RPDO = struct.Struct("<Hi")  # controlword, target position
+_TPDO = struct.Struct("<Hi")  # statusword, position actual value
+
+
+def open_can_log(path: str | Path) -> tuple[can.Listener, Any]:
+    """A python-can listener writing raw CAN frames to ``path``.
+
+    ``.log`` (candump -L format) is written line-buffered, so every frame is on disk as soon
+    as it is logged and a killed process leaves a readable file; other suffixes go through
+    :class:`can.Logger` (``.blf``, ``.asc``, ``.csv``, ...), which buffer internally.
+
+    Returns
+    -------
+    (listener, file or None)
+        Stop the listener (and close the file) when done.
+    """
+    path = Path(path)
+    if path.suffix == ".log":
+        fh = open(path, "w", buffering=1, encoding="ascii")  # noqa: SIM115 - closed in _close
+        return can.CanutilsLogWriter(fh, channel="can0"), fh
+    try:
+        return can.Logger(str(path)), None
+    except ValueError as err:
+        raise HeadError(f"{path}: cannot log CAN traffic: {err}") from None
+
+
+class _Axis:
+    """Per-axis bookkeeping (filled by the bus thread, read by the loop)."""
+
+    __slots__ = (
+        "name",
+        "node",
+        "cfg",
+        "tpdo_cob",
+        "rpdo_cob",
+        "counts",
+        "statusword",
+        "t_rx",
+        "t_heartbeat",
+        "nmt_state",
+        "fault",
+        "sync_index",
+        "lost_acc",
+        "received",
+    )
+
+    def __init__(self, name: str, node: canopen.RemoteNode, cfg) -> None:
+        self.name = name
+        self.node = node
+        self.cfg = cfg
+        self.tpdo_cob = 0x180 + cfg.node_id
+        self.rpdo_cob = 0x200 + cfg.node_id
+        self.counts: int | None = None
+        self.statusword = 0
+        self.t_rx = 0.0
+        self.t_heartbeat: float | None = None
+        self.nmt_state: int | None = None
+        self.fault: tuple[int, str] | None = None
+        self.sync_index: int | None = None
+        self.lost_acc = 0
+        self.received = 0
+
+    def label(self) -> str:
+        return f"axis {self.name} (node {self.cfg.node_id})"
+
+
+class CanopenHead(HeadDriver):
+    """Four CiA 402 drives on a CAN bus.
+
+    Parameters
+    ----------
+    config : HeadConfig
+        Bus, node ids, units, limits, timing (``[bus]``, ``[canopen]``, ``[axes.*]``).
+    network : canopen.Network, optional
+        An already connected network (injected transport); default: open ``config.bus``.
+    can_log : path, optional
+        Write the raw CAN traffic there (see :func:`open_can_log`).
+    """
+
+    backend = "canopen"
+
+    def __init__(
+        self,
+        config: HeadConfig,
+        *,
+        network: canopen.Network | None = None,
+        can_log: str | Path | None = None,
+    ) -> None:
+        super().__init__(config)
+        self._network = network
+        self._own_network = network is None
+        self._can_log = Path(can_log) if can_log is not None else None
+        self._log_listener: can.Listener | None = None
+        self._log_file = None
+        self._axes: dict[str, _Axis] = {}
+        self._by_cob: dict[int, _Axis] = {}
+        self._syncs = 0
+        self._emcy: list[str] = []
+        self._cw_base = Command.DISABLE_VOLTAGE.controlword
+        self._rx_lock = threading.Lock()
+        self._sync_running = False
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def network(self) -> canopen.Network:
+        if self._network is None:
+            raise HeadError(f"{self._name()}: not connected")
+        return self._network
+
+    def _sdo_read(self, ax: _Axis, index: int, sub: int | None = None) -> Any:
+        try:
+            obj = ax.node.sdo[index] if sub is None else ax.node.sdo[index][sub]
+            return obj.raw
+        except canopen.SdoCommunicationError:
+            raise HeadTimeoutError(
+                f"{ax.label()}: no SDO response reading 0x{index:04X} within"
+                f" {self.config.canopen.sdo_timeout_s:g} s (drive powered? node id right?)"
+            ) from None
+        except canopen.SdoAbortedError as err:
+            raise HeadInitError(f"{ax.label()}: SDO read of 0x{index:04X} aborted: {err}") from None
+
+    def _sdo_write(self, ax: _Axis, index: int, value: int, sub: int | None = None) -> None:
+        try:
+            obj = ax.node.sdo[index] if sub is None else ax.node.sdo[index][sub]
+            obj.raw = value
+        except canopen.SdoCommunicationError:
+            raise HeadTimeoutError(
+                f"{ax.label()}: no SDO response writing 0x{index:04X} within"
+                f" {self.config.canopen.sdo_timeout_s:g} s (drive powered? node id right?)"
+            ) from None
+        except canopen.SdoAbortedError as err:
+            raise HeadInitError(
+                f"{ax.label()}: SDO write of 0x{index:04X} = {value} aborted: {err}"
+            ) from None
+
+    def _send_rpdo(self, ax: _Axis, controlword: int, target_counts: int) -> None:
+        self.network.send_message(ax.rpdo_cob, _RPDO.pack(controlword, target_counts))
+
+    # ------------------------------------------------------------------ bus callbacks
+    def _on_sync_seen(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        self._syncs += 1
+
+    def _on_tpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        ax = self._by_cob.get(can_id)
+        if ax is None or len(data) < _TPDO.size:
+            return
+        sw, counts = _TPDO.unpack_from(data)
+        now = time.monotonic()
+        with self._rx_lock:
+            k = self._syncs
+            if ax.sync_index is not None and k > 0:
+                # A TPDO answers the latest SYNC; a skipped SYNC index is a lost frame (a late
+                # frame counts once and is given back when the next one is on time).
+                ax.lost_acc += k - ax.sync_index - 1
+            elif ax.received and k == 0:
+                period = self.config.canopen.sync_period_s
+                gap = now - ax.t_rx
+                if gap > 1.5 * period:
+                    ax.lost_acc += round(gap / period) - 1
+            ax.sync_index = k
+            ax.received += 1
+            ax.statusword = sw
+            ax.counts = counts
+            ax.t_rx = now
+
+    def _on_heartbeat(self, ax: _Axis):
+        def callback(can_id: int, data: bytearray, timestamp: float) -> None:
+            ax.t_heartbeat = time.monotonic()
+            ax.nmt_state = data[0] & 0x7F if data else None
+
+        return callback
+
+    def _on_emcy(self, ax: _Axis):
+        def callback(entry: EmcyError) -> None:
+            text = emcy_text(entry.code, entry.register)
+            self._emcy.append(f"{ax.label()}: {text}")
+            if entry.code & 0xFF00:
+                ax.fault = (entry.code, text)
+                log.error("%s: EMCY %s", ax.label(), text)
+            else:
+                log.info("%s: EMCY error reset", ax.label())
+
+        return callback
+
+    # ------------------------------------------------------------------ template hooks
+    def _open(self) -> None:
+        cfg = self.config
+        if self._network is None:
+            bus_kwargs = dict(cfg.bus.options)
+            bus_kwargs.update(
+                interface=cfg.bus.interface,
+                channel=cfg.bus.channel,
+                bitrate=cfg.bus.bitrate,
+                receive_own_messages=cfg.bus.receive_own_messages,
+            )
+            try:
+                bus = can.Bus(**bus_kwargs)
+            except (can.CanError, OSError, ValueError, ImportError) as err:
+                raise HeadInitError(
+                    f"{cfg.source}: bus: cannot open {cfg.bus.interface!r} channel"
+                    f" {cfg.bus.channel!r}: {err}"
+                ) from None
+            self._network = canopen.Network(bus)
+            self._network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
+            self._network.connect()
+        try:
+            self._bring_up()
+        except BaseException:
+            self._close()
+            raise
+
+    def _bring_up(self) -> None:
+        cfg = self.config
+        net = self.network
+        if self._can_log is not None:
+            self._log_listener, self._log_file = open_can_log(self._can_log)
+            net.notifier.add_listener(self._log_listener)
+        net.subscribe(0x80, self._on_sync_seen)
+        for name in AXES:
+            acfg = cfg.axes[name]
+            node = canopen.RemoteNode(acfg.node_id, build_cia402_od(acfg.node_id))
+            net.add_node(node)
+            node.sdo.RESPONSE_TIMEOUT = cfg.canopen.sdo_timeout_s
+            ax = _Axis(name, node, acfg)
+            self._axes[name] = ax
+            node.emcy.add_callback(self._on_emcy(ax))
+            net.subscribe(0x700 + acfg.node_id, self._on_heartbeat(ax))
+        for ax in self._axes.values():
+            device_type = self._sdo_read(ax, OD.DEVICE_TYPE)
+            if device_type & 0xFFFF != 402:
+                raise HeadInitError(
+                    f"{ax.label()}: device type 0x{device_type:08X} is not a CiA 402 drive"
+                    " (expected profile 402 = 0x0192 in the low 16 bits of 0x1000)"
+                )
+            ax.node.nmt.state = "PRE-OPERATIONAL"
+            self._sdo_write(
+                ax, OD.HEARTBEAT_PRODUCER, max(1, round(cfg.canopen.heartbeat_period_s * 1000))
+            )
+            self._setup_pdos(ax)
+        for ax in self._axes.values():
+            self._by_cob[ax.tpdo_cob] = ax
+            net.subscribe(ax.tpdo_cob, self._on_tpdo)
+            ax.node.nmt.state = "OPERATIONAL"
+        net.sync.start(cfg.canopen.sync_period_s)
+        self._sync_running = True
+        timeout_s = max(FIRST_TPDO_TIMEOUT_S, 20 * cfg.canopen.sync_period_s)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if all(ax.counts is not None for ax in self._axes.values()):
+                break
+            time.sleep(min(0.002, cfg.canopen.sync_period_s))
+        missing = [ax.label() for ax in self._axes.values() if ax.counts is None]
+        if missing:
+            raise HeadInitError(
+                f"{self._name()}: no TPDO within {timeout_s:g} s after NMT start from "
+                + ", ".join(missing)
+            )
+        now = time.monotonic()
+        for ax in self._axes.values():
+            ax.t_heartbeat = ax.t_heartbeat or now  # the consumer starts counting now
+            ax.lost_acc = 0
+
+    def _setup_pdos(self, ax: _Axis) -> None:
+        pp = self.config.canopen.mode == "pp"
+        try:
+            if self.config.canopen.configure_pdos:
+                tp = ax.node.tpdo[1]
+                tp.clear()
+                tp.add_variable(OD.STATUSWORD)
+                tp.add_variable(OD.POSITION_ACTUAL)
+                tp.cob_id = ax.tpdo_cob
+                tp.trans_type = 1  # synchronous, every SYNC
+                tp.enabled = True
+                tp.save()
+                rp = ax.node.rpdo[1]
+                rp.clear()
+                rp.add_variable(OD.CONTROLWORD)
+                rp.add_variable(OD.TARGET_POSITION)
+                rp.cob_id = ax.rpdo_cob
+                rp.trans_type = 255 if pp else 1  # PP: act on reception; CSP: on SYNC
+                rp.enabled = True
+                rp.save()
+            else:
+                for pdo, want in (
+                    (ax.node.tpdo[1], (OD.STATUSWORD, OD.POSITION_ACTUAL)),
+                    (ax.node.rpdo[1], (OD.CONTROLWORD, OD.TARGET_POSITION)),
+                ):
+                    pdo.read()
+                    got = tuple(v.index for v in pdo.map)
+                    if got != want or not pdo.enabled:
+                        raise HeadInitError(
+                            f"{ax.label()}: {pdo.name} maps {[f'0x{i:04X}' for i in got]};"
+                            f" expected {[f'0x{i:04X}' for i in want]} (or set"
+                            " canopen.configure_pdos = true)"
+                        )
+                    if pdo is ax.node.tpdo[1]:
+                        ax.tpdo_cob = pdo.cob_id
+                    else:
+                        ax.rpdo_cob = pdo.cob_id
+        except canopen.SdoCommunicationError:
+            raise HeadTimeoutError(f"{ax.label()}: no SDO response while mapping PDOs") from None
+        except canopen.SdoAbortedError as err:
+            raise HeadInitError(f"{ax.label()}: PDO mapping refused: {err}") from None
+
+    def _statusword_sdo(self, ax: _Axis) -> tuple[int, PowerState | None]:
+        sw = int(self._sdo_read(ax, OD.STATUSWORD))
+        # Every TPDO sent before this SDO answer was processed before it (one FIFO), so the
+        # answer is the freshest statusword: keep it, or a stale TPDO value (e.g. FAULT just
+        # before a fault reset) would linger until the next SYNC.
+        with self._rx_lock:
+            ax.statusword = sw
+        return sw, decode_statusword(sw)
+
+    def _fault_text(self, ax: _Axis) -> tuple[int, str]:
+        if ax.fault is not None:
+            return ax.fault
+        try:
+            code = int(self._sdo_read(ax, OD.ERROR_CODE))
+        except HeadError:
+            code = 0
+        return code, emcy_text(code)
+
+    def _goto(self, ax: _Axis, want: PowerState, path: dict[PowerState, Command]) -> None:
+        """Walk the power state machine to ``want`` with one deadline per transition."""
+        timeout_s = self.config.canopen.state_timeout_s
+        sw, state = self._statusword_sdo(ax)
+        transitions = 0
+        while state is not want:
+            if state is PowerState.FAULT or state is PowerState.FAULT_REACTION_ACTIVE:
+                code, text = self._fault_text(ax)
+                raise HeadFaultError(
+                    f"{ax.label()}: drive in FAULT: {text}; run 'fuzzytune head reset-fault'",
+                    code=code,
+                    text=text,
+                )
+            cmd = path.get(state) if state is not None else None
+            if cmd is None or transitions > 6:
+                raise HeadInitError(
+                    f"{ax.label()}: no way from {state.name if state else f'0x{sw:04X}'}"
+                    f" to {want.name}"
+                )
+            self._sdo_write(ax, OD.CONTROLWORD, cmd.controlword)
+            transitions += 1
+            before = state
+            deadline = time.monotonic() + timeout_s
+            while True:
+                sw, state = self._statusword_sdo(ax)
+                if state is not before:
+                    break
+                if time.monotonic() > deadline:
+                    raise HeadTimeoutError(
+                        f"{ax.label()}: still {before.name} (statusword 0x{sw:04X}) {timeout_s:g} s"
+                        f" after {cmd.name} (controlword 0x{cmd.controlword:04X}); wanted"
+                        f" {want.name}"
+                    )
+                time.sleep(STATE_POLL_S)
+
+    def _enable(self) -> None:
+        cfg = self.config
+        mode = cfg.mode_code
+        for ax in self._axes.values():
+            self._check_axis(ax, time.monotonic())
+            self._sdo_write(ax, OD.MODES_OF_OPERATION, mode)
+            if mode == 1:
+                cpd = ax.cfg.counts_per_deg
+                self._sdo_write(
+                    ax, OD.PROFILE_VELOCITY, max(1, round(cfg.canopen.profile_velocity_deg_s * cpd))
+                )
+                acc = max(1, round(cfg.canopen.profile_acceleration_deg_s2 * cpd))
+                self._sdo_write(ax, OD.PROFILE_ACCELERATION, acc)
+                self._sdo_write(ax, OD.PROFILE_DECELERATION, acc)
+            actual = int(self._sdo_read(ax, OD.POSITION_ACTUAL))
+            # Target := actual BEFORE enabling: the drive must not jump to a stale target.
+            self._sdo_write(ax, OD.TARGET_POSITION, actual)
+            self._send_rpdo(ax, Command.SHUTDOWN.controlword, actual)
+            ax.counts = actual
+            self._goto(ax, PowerState.OPERATION_ENABLED, ENABLE_PATH)
+            shown = int(self._sdo_read(ax, OD.MODES_DISPLAY))
+            if shown != mode:
+                raise HeadInitError(
+                    f"{ax.label()}: modes of operation display 0x6061 = {shown}, expected {mode}"
+                    f" ({MODES_OF_OPERATION[mode]})"
+                )
+        self._cw_base = Command.ENABLE_OPERATION.controlword
+        for ax in self._axes.values():
+            self._send_rpdo(ax, self._cw_base, int(ax.counts or 0))
+
+    def _check_axis(self, ax: _Axis, now: float) -> None:
+        if ax.fault is not None or decode_statusword(ax.statusword) is PowerState.FAULT:
+            if ax.fault is not None:
+                code, text = ax.fault
+            else:  # the statusword came before the EMCY (or there is none): ask 0x603F
+                try:
+                    code = int(self._sdo_read(ax, OD.ERROR_CODE))
+                    text = f"{emcy_text(code)} (error code 0x603F; no EMCY received)"
+                except HeadError:
+                    code, text = 0, "statusword reports FAULT (no EMCY, 0x603F unreadable)"
+            raise HeadFaultError(f"{ax.label()}: drive fault: {text}", code=code, text=text)
+        timeout_s = self.config.canopen.heartbeat_timeout_s
+        if ax.t_heartbeat is not None and now - ax.t_heartbeat > timeout_s:
+            raise HeadTimeoutError(
+                f"{ax.label()}: heartbeat lost: none for {now - ax.t_heartbeat:.3f} s"
+                f" (timeout {timeout_s:g} s); last NMT state {ax.nmt_state}"
+            )
+
+    def _read(self) -> Encoders:
+        now = time.monotonic()
+        angles: dict[str, float] = {}
+        times: dict[str, float] = {}
+        for name, ax in self._axes.items():
+            self._check_axis(ax, now)
+            if ax.counts is None:
+                raise HeadTimeoutError(f"{ax.label()}: no encoder frame received yet")
+            angles[name] = ax.cfg.to_deg(ax.counts)
+            times[name] = ax.t_rx
+        return Encoders(angles, times)
+
+    def _command(self, target_deg: dict[str, float]) -> None:
+        pp = self.config.canopen.mode == "pp"
+        for name, ax in self._axes.items():
+            counts = ax.cfg.to_counts(target_deg[name])
+            if pp:
+                base = self._cw_base | CW.CHANGE_IMMEDIATELY
+                self._send_rpdo(ax, base, counts)
+                self._send_rpdo(ax, base | CW.NEW_SETPOINT, counts)
+            else:
+                self._send_rpdo(ax, self._cw_base, counts)
+
+    def _stop(self) -> None:
+        for ax in self._axes.values():
+            counts = int(ax.counts or 0)
+            self._send_rpdo(ax, self._cw_base | CW.HALT, counts)
+
+    def _disable(self) -> None:
+        errors = []
+        self._cw_base = Command.DISABLE_VOLTAGE.controlword
+        for ax in self._axes.values():
+            try:
+                self._send_rpdo(ax, self._cw_base, int(ax.counts or 0))
+                self._sdo_write(ax, OD.CONTROLWORD, Command.DISABLE_VOLTAGE.controlword)
+                sw, state = self._statusword_sdo(ax)
+                if state not in (PowerState.SWITCH_ON_DISABLED, PowerState.FAULT):
+                    errors.append(f"{ax.label()}: still {state} after disable voltage")
+            except HeadError as err:
+                errors.append(str(err))
+        if errors:
+            raise HeadError("; ".join(errors))
+
+    def _reset_fault(self) -> None:
+        for ax in self._axes.values():
+            sw, state = self._statusword_sdo(ax)
+            if state in (PowerState.FAULT, PowerState.FAULT_REACTION_ACTIVE):
+                self._sdo_write(ax, OD.CONTROLWORD, 0)
+                self._sdo_write(ax, OD.CONTROLWORD, CW.FAULT_RESET)
+                self._sdo_write(ax, OD.CONTROLWORD, 0)
+                deadline = time.monotonic() + self.config.canopen.state_timeout_s
+                while state is not PowerState.SWITCH_ON_DISABLED:
+                    if time.monotonic() > deadline:
+                        code, text = self._fault_text(ax)
+                        raise HeadFaultError(
+                            f"{ax.label()}: fault does not clear: {text}", code=code, text=text
+                        )
+                    time.sleep(STATE_POLL_S)
+                    sw, state = self._statusword_sdo(ax)
+            ax.fault = None
+        self._cw_base = Command.DISABLE_VOLTAGE.controlword
+
+    def _close(self) -> None:
+        net = self._network
+        if net is None:
+            return
+        if self._sync_running:
+            net.sync.stop()
+            self._sync_running = False
+        for ax in self._axes.values():
+            try:
+                ax.node.nmt.state = "PRE-OPERATIONAL"  # PDOs off; power already disabled
+            except Exception as err:  # bus may be gone
+                log.warning("%s: NMT pre-operational failed: %s", ax.label(), err)
+        if self._own_network:
+            net.disconnect()
+        else:
+            for cob in list(self._by_cob):
+                net.unsubscribe(cob, self._on_tpdo)
+            net.unsubscribe(0x80, self._on_sync_seen)
+            for ax in self._axes.values():
+                net.unsubscribe(0x700 + ax.cfg.node_id)
+            if self._log_listener is not None and net.notifier is not None:
+                net.notifier.remove_listener(self._log_listener)
+        if self._log_listener is not None:
+            self._log_listener.stop()
+            self._log_listener = None
+        if self._log_file is not None:
+            self._log_file.close()
+            self._log_file = None
+        self._network = None
+
+    # ------------------------------------------------------------------ extras
+    def health(self) -> HeadHealth:
+        now = time.monotonic()
+        return HeadHealth(
+            lost_frames={n: max(0, ax.lost_acc) for n, ax in self._axes.items()},
+            emcy=list(self._emcy),
+            heartbeat_age_s={
+                n: now - ax.t_heartbeat for n, ax in self._axes.items() if ax.t_heartbeat
+            },
+        )
+
+    def info(self) -> dict[str, object]:
+        out: dict[str, object] = dict(super().info())
+        out["bus"] = f"{self.config.bus.interface}:{self.config.bus.channel}"
+        out["mode"] = MODES_OF_OPERATION[self.config.mode_code]
+        axes = {}
+        for name, ax in self._axes.items():
+            sw, state = self._statusword_sdo(ax)
+            axes[name] = {
+                "node_id": ax.cfg.node_id,
+                "device_type": f"0x{int(self._sdo_read(ax, OD.DEVICE_TYPE)):08X}",
+                "device_name": str(self._sdo_read(ax, OD.DEVICE_NAME)),
+                "statusword": f"0x{sw:04X}",
+                "state": state.name if state else "unknown",
+                "error": emcy_text(int(self._sdo_read(ax, OD.ERROR_CODE))),
+                "position_deg": round(
+                    ax.cfg.to_deg(int(self._sdo_read(ax, OD.POSITION_ACTUAL))), 4
+                ),
+            }
+        out["axes"] = axes
+        return out
+
+
+def scan(config: HeadConfig, *, wait_s: float = 0.3, limit: int = 127) -> list[int]:
+    """Node ids answering an SDO request on the configured bus (``fuzzytune head scan``).
+
+    Parameters
+    ----------
+    config : HeadConfig
+        Only ``[bus]`` is used.
+    wait_s : float
+        How long to collect answers after the requests, s.
+    limit : int
+        Highest node id probed.
+    """
+    try:
+        bus = can.Bus(
+            interface=config.bus.interface,
+            channel=config.bus.channel,
+            bitrate=config.bus.bitrate,
+            **config.bus.options,
+        )
+    except (can.CanError, OSError, ValueError, ImportError) as err:
+        raise HeadInitError(
+            f"{config.source}: bus: cannot open {config.bus.interface!r} channel"
+            f" {config.bus.channel!r}: {err}"
+        ) from None
+    net = canopen.Network(bus)
+    net.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
+    net.connect()
+    try:
+        net.scanner.search(limit)
+        time.sleep(wait_s)
+        return sorted(net.scanner.nodes)
+    finally:
+        net.disconnect()

@@ -1,0 +1,652 @@
+"""Head configuration file (TOML): bus, the four axes, CANopen timing, guard, cameras.
+
+A head file maps the four axes of the stereo head (``pan``, ``tilt``, ``left``, ``right``)
+to CANopen node ids, encoder units and limits, and says how to reach the bus and the cameras.
+It is read with :mod:`tomllib`; every problem is reported as one line
+``file:line: key.path: expected ..., got ...`` in a :class:`~fuzzytune.errors.HeadError`
+(all problems of a file at once, one per line). See ``heads/sim-head.toml`` and
+``heads/example-canopen.toml`` for commented examples, and ``docs/robot.md``.
+
+Angles are in the project convention (``docs/architecture.md``): per-camera vergence angle
+``theta_deg`` positive inward. ``direction`` (+1/-1) and ``counts_per_deg`` convert them to
+the drive's position counts: ``counts = round(direction * counts_per_deg * (angle_deg -
+zero_deg))``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from fuzzytune.errors import HeadError
+
+__all__ = [
+    "AXES",
+    "VERGENCE_AXES",
+    "AxisConfig",
+    "BusConfig",
+    "CanopenConfig",
+    "GuardConfig",
+    "CameraConfig",
+    "SimConfig",
+    "HeadConfig",
+    "load_head_config",
+    "loads_head_config",
+]
+
+#: The four axes of the head, in this order everywhere (commands, encoders, recordings).
+AXES: tuple[str, ...] = ("pan", "tilt", "left", "right")
+#: The axes the vergence loop moves (symmetrically).
+VERGENCE_AXES: tuple[str, ...] = ("left", "right")
+
+MODES = {"pp": 1, "csp": 8}
+
+
+@dataclass(frozen=True)
+class AxisConfig:
+    """One axis: where it is on the bus, its units and its limits.
+
+    Attributes
+    ----------
+    name : str
+        ``pan``, ``tilt``, ``left`` or ``right``.
+    node_id : int
+        CANopen node id, 1..127.
+    counts_per_deg : float
+        Encoder/target counts per degree of the axis (> 0).
+    direction : int
+        +1 or -1: sign between the project's angle convention and the drive's counts.
+    zero_deg : float
+        Angle (project convention) at which the drive reads 0 counts.
+    min_deg, max_deg : float
+        Position limits, deg. For ``left``/``right`` the guard never goes below 0 whatever
+        ``min_deg`` says (the head may not diverge past parallel axes).
+    max_rate_deg_s : float
+        Rate limit the guard enforces on commands, deg/s.
+    home_deg : float
+        Angle held by axes the loop does not move (pan, tilt) and the start of the sim.
+    """
+
+    name: str
+    node_id: int
+    counts_per_deg: float
+    direction: int = 1
+    zero_deg: float = 0.0
+    min_deg: float = -90.0
+    max_deg: float = 90.0
+    max_rate_deg_s: float = 200.0
+    home_deg: float = 0.0
+
+    def to_counts(self, angle_deg: float) -> int:
+        """Angle (deg, project convention) → drive position counts."""
+        return int(round(self.direction * self.counts_per_deg * (angle_deg - self.zero_deg)))
+
+    def to_deg(self, counts: int) -> float:
+        """Drive position counts → angle (deg, project convention)."""
+        return self.zero_deg + counts / (self.direction * self.counts_per_deg)
+
+    @property
+    def floor_deg(self) -> float:
+        """Lowest angle the guard allows: ``min_deg``, and never below 0 on vergence axes."""
+        return max(self.min_deg, 0.0) if self.name in VERGENCE_AXES else self.min_deg
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """How to open the CAN bus with python-can (``can.Bus(**kwargs)``)."""
+
+    interface: str = "virtual"
+    channel: str = "fuzzytune"
+    bitrate: int = 1_000_000
+    receive_own_messages: bool = True
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class CanopenConfig:
+    """CANopen / CiA 402 timing and mode.
+
+    Attributes
+    ----------
+    mode : str
+        ``"pp"`` (profile position, 0x6060 = 1, default) or ``"csp"`` (cyclic synchronous
+        position, 0x6060 = 8).
+    sync_period_s : float
+        SYNC producer period; TPDOs (statusword + position) come on every SYNC.
+    heartbeat_period_s : float
+        Heartbeat producer time written to each drive (0x1017).
+    heartbeat_timeout_s : float
+        Heartbeat consumer: a drive silent for longer is lost (→ stop).
+    sdo_timeout_s : float
+        Timeout of one SDO transfer.
+    state_timeout_s : float
+        Timeout of one CiA 402 power-state transition.
+    configure_pdos : bool
+        Write the PDO mapping by SDO at bring-up (True), or use the drive's own (False).
+    profile_velocity_deg_s, profile_acceleration_deg_s2 : float
+        Profile-position move parameters (0x6081, 0x6083/0x6084), written at bring-up.
+    """
+
+    mode: str = "pp"
+    sync_period_s: float = 0.01
+    heartbeat_period_s: float = 0.05
+    heartbeat_timeout_s: float = 0.3
+    sdo_timeout_s: float = 0.5
+    state_timeout_s: float = 0.8
+    configure_pdos: bool = True
+    profile_velocity_deg_s: float = 200.0
+    profile_acceleration_deg_s2: float = 2000.0
+
+
+@dataclass(frozen=True)
+class GuardConfig:
+    """Safety-guard parameters (see :mod:`fuzzytune.hardware.guard`).
+
+    Attributes
+    ----------
+    watchdog_s : float
+        Deadline for a fresh encoder frame or image; older → stop.
+    max_encoder_jump_deg : float
+        Largest plausible change of an encoder between two reads; larger → stop.
+    limit_margin_deg : float
+        How far outside its limits an encoder may read before it is implausible.
+    stuck_reads : int
+        Consecutive reads with an axis commanded away (by more than ``stuck_tolerance_deg``)
+        but its encoder value bit-identical → stuck encoder → stop.
+    stuck_tolerance_deg : float
+        See ``stuck_reads``.
+    max_lost_frames : int
+        Lost TPDO frames tolerated per run before stopping (0 = stop on the first).
+    max_step_deg : float
+        Largest change of a vergence target per command, deg (inf = only the rate limit).
+    """
+
+    watchdog_s: float = 0.5
+    max_encoder_jump_deg: float = 30.0
+    limit_margin_deg: float = 2.0
+    stuck_reads: int = 5
+    stuck_tolerance_deg: float = 0.2
+    max_lost_frames: int = 50
+    max_step_deg: float = math.inf
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Camera sources.
+
+    Attributes
+    ----------
+    source : str
+        ``"sim"`` (render the simulator's scene at the encoder angles) or ``"opencv"``.
+    left, right : int or str
+        OpenCV device index or a path/URL (a video file works as a camera).
+    grab_retries : int
+        Failed grabs retried this many times before the loop stops.
+    window_px : int
+        Side of the central window the ZNCC is computed on, px.
+    baseline_m : float or None
+        Distance between the optical centres, m (needed for ``opencv``; the sim knows it).
+    f_px : float or None
+        Focal length, px (needed for ``opencv``: recordings store it).
+    cx_px, cy_px : float or None
+        Principal point, px; default the image centre.
+    """
+
+    source: str = "sim"
+    left: int | str = 0
+    right: int | str = 1
+    grab_retries: int = 3
+    window_px: int = 64
+    baseline_m: float | None = None
+    f_px: float | None = None
+    cx_px: float | None = None
+    cy_px: float | None = None
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulation settings used when the head is virtual.
+
+    Attributes
+    ----------
+    scene : str
+        Default scene of :func:`fuzzytune.sim.scenes.make_scene` (``--sim`` overrides).
+    drives : bool
+        Start simulated CiA 402 drives in-process on the virtual bus.
+    time_constant_s : float
+        First-order position time constant of a simulated drive, s.
+    baseline_m : float or None
+        Override of the scene's camera baseline, m.
+    """
+
+    scene: str = "default"
+    drives: bool = True
+    time_constant_s: float = 0.01
+    baseline_m: float | None = None
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Closed-loop settings.
+
+    Attributes
+    ----------
+    settle_tolerance_deg : float
+        The move is done when every vergence encoder is this close to its target, deg.
+    settle_timeout_s : float
+        Longest wait for a move; then the loop goes on from where the head is.
+    converge_step_deg : float
+        ``|step_deg|`` below this counts as "the controller stands still", deg.
+    converge_steps : int
+        Consecutive still steps that mean converged.
+    max_depth_m : float
+        Depth fed to the controller is capped here (theta = 0 gives inf), m.
+    """
+
+    settle_tolerance_deg: float = 0.05
+    settle_timeout_s: float = 1.0
+    converge_step_deg: float = 0.01
+    converge_steps: int = 3
+    max_depth_m: float = 100.0
+
+
+@dataclass(frozen=True)
+class HeadConfig:
+    """A whole head file."""
+
+    name: str
+    axes: dict[str, AxisConfig]
+    bus: BusConfig = field(default_factory=BusConfig)
+    canopen: CanopenConfig = field(default_factory=CanopenConfig)
+    guard: GuardConfig = field(default_factory=GuardConfig)
+    cameras: CameraConfig = field(default_factory=CameraConfig)
+    sim: SimConfig | None = None
+    loop: LoopConfig = field(default_factory=LoopConfig)
+    source: str = "<string>"
+
+    @property
+    def mode_code(self) -> int:
+        """Modes of operation code for 0x6060 (1 = PP, 8 = CSP)."""
+        return MODES[self.canopen.mode]
+
+    @property
+    def is_virtual(self) -> bool:
+        """True when the bus is python-can's in-process ``virtual`` interface."""
+        return self.bus.interface == "virtual"
+
+
+# --------------------------------------------------------------------------- parsing
+
+
+class _Checker:
+    """Collects one-line problems ``file:line: key: expected ..., got ...``."""
+
+    def __init__(self, text: str, source: str) -> None:
+        self.source = source
+        self.lines = _key_lines(text)
+        self.problems: list[str] = []
+
+    def where(self, path: str) -> str:
+        parts = path.split(".")
+        while parts:
+            line = self.lines.get(".".join(parts))
+            if line is not None:
+                return f"{self.source}:{line}"
+            parts.pop()
+        return self.source
+
+    def add(self, path: str, message: str) -> None:
+        self.problems.append(f"{self.where(path)}: {path}: {message}")
+
+    def table(self, data: dict, key: str, *, required: bool = False) -> dict:
+        value = data.get(key, {})
+        if key not in data and required:
+            self.add(key, "expected a table, got nothing (missing)")
+            return {}
+        if not isinstance(value, dict):
+            self.add(key, f"expected a table, got {type(value).__name__}")
+            return {}
+        return value
+
+    def get(
+        self,
+        table: dict,
+        prefix: str,
+        key: str,
+        kind: str,
+        default: Any,
+        *,
+        low: float | None = None,
+        high: float | None = None,
+        strict_low: bool = False,
+        choices: tuple | None = None,
+    ) -> Any:
+        path = f"{prefix}.{key}" if prefix else key
+        if key not in table:
+            if default is _REQUIRED:
+                self.add(path, f"expected {kind}, got nothing (missing)")
+            return None if default is _REQUIRED else default
+        value = table[key]
+        ok = _is_kind(value, kind)
+        if not ok:
+            self.add(path, f"expected {kind}, got {value!r}")
+            return None if default is _REQUIRED else default
+        if kind == "number":
+            value = float(value)
+            if not math.isfinite(value):
+                self.add(path, f"expected a finite number, got {value!r}")
+                return None if default is _REQUIRED else default
+        if low is not None and (value <= low if strict_low else value < low):
+            rel = ">" if strict_low else ">="
+            self.add(path, f"expected {kind} {rel} {low:g}, got {value!r}")
+        if high is not None and value > high:
+            self.add(path, f"expected {kind} <= {high:g}, got {value!r}")
+        if choices is not None and value not in choices:
+            self.add(path, f"expected one of {', '.join(map(repr, choices))}, got {value!r}")
+        return value
+
+    def unknown(self, table: dict, prefix: str, known: set[str]) -> None:
+        for key in table:
+            if key not in known:
+                path = f"{prefix}.{key}" if prefix else key
+                near = _near(key, known)
+                hint = f" (did you mean {near!r}?)" if near else ""
+                self.add(path, f"unknown key{hint}; expected one of {', '.join(sorted(known))}")
+
+
+_REQUIRED = object()
+
+
+def _is_kind(value: Any, kind: str) -> bool:
+    if kind == "number":
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if kind == "integer":
+        return isinstance(value, int) and not isinstance(value, bool)
+    if kind == "string":
+        return isinstance(value, str)
+    if kind == "boolean":
+        return isinstance(value, bool)
+    if kind == "index or path":
+        return (isinstance(value, int) and not isinstance(value, bool)) or isinstance(value, str)
+    raise ValueError(kind)
+
+
+def _near(key: str, known: set[str]) -> str | None:
+    import difflib
+
+    hits = difflib.get_close_matches(key, sorted(known), n=1, cutoff=0.7)
+    return hits[0] if hits else None
+
+
+_HEADER = re.compile(r"^\s*\[\s*([A-Za-z0-9_.\-\s\"]+?)\s*\]\s*(#.*)?$")
+_KEY = re.compile(r"^\s*([A-Za-z0-9_\-]+)\s*=")
+
+
+def _key_lines(text: str) -> dict[str, int]:
+    """Map ``table.key`` paths to 1-based line numbers (plain tables and keys only)."""
+    lines: dict[str, int] = {}
+    table = ""
+    for number, line in enumerate(text.splitlines(), start=1):
+        header = _HEADER.match(line)
+        if header and not line.lstrip().startswith("[["):
+            table = ".".join(p.strip().strip('"') for p in header.group(1).split("."))
+            lines.setdefault(table, number)
+            continue
+        key = _KEY.match(line)
+        if key:
+            path = f"{table}.{key.group(1)}" if table else key.group(1)
+            lines.setdefault(path, number)
+    return lines
+
+
+def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
+    """Parse and validate a head configuration from TOML text.
+
+    Parameters
+    ----------
+    text : str
+        The TOML document.
+    source : str
+        File name used in messages.
+
+    Returns
+    -------
+    HeadConfig
+
+    Raises
+    ------
+    HeadError
+        One line per problem: ``file:line: key.path: expected ..., got ...``.
+    """
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise HeadError(f"{source}: not valid TOML: {err}") from None
+    c = _Checker(text, source)
+    c.unknown(data, "", {"name", "bus", "canopen", "guard", "cameras", "sim", "loop", "axes"})
+    name = c.get(data, "", "name", "string", Path(source).stem)
+
+    b = c.table(data, "bus")
+    c.unknown(b, "bus", {"interface", "channel", "bitrate", "receive_own_messages", "options"})
+    options = c.table(b, "options") if "options" in b else {}
+    bus = BusConfig(
+        interface=c.get(b, "bus", "interface", "string", "virtual"),
+        channel=str(c.get(b, "bus", "channel", "index or path", "fuzzytune")),
+        bitrate=c.get(b, "bus", "bitrate", "integer", 1_000_000, low=1, strict_low=True),
+        receive_own_messages=c.get(b, "bus", "receive_own_messages", "boolean", True),
+        options=dict(options),
+    )
+
+    co = c.table(data, "canopen")
+    d = CanopenConfig()
+    c.unknown(co, "canopen", set(CanopenConfig.__dataclass_fields__))
+    canopen = CanopenConfig(
+        mode=c.get(co, "canopen", "mode", "string", d.mode, choices=tuple(MODES)),
+        **{
+            key: c.get(co, "canopen", key, "number", getattr(d, key), low=0.0, strict_low=True)
+            for key in (
+                "sync_period_s",
+                "heartbeat_period_s",
+                "heartbeat_timeout_s",
+                "sdo_timeout_s",
+                "state_timeout_s",
+                "profile_velocity_deg_s",
+                "profile_acceleration_deg_s2",
+            )
+        },
+        configure_pdos=c.get(co, "canopen", "configure_pdos", "boolean", d.configure_pdos),
+    )
+    if canopen.heartbeat_timeout_s <= canopen.heartbeat_period_s:
+        c.add(
+            "canopen.heartbeat_timeout_s",
+            f"expected a number > canopen.heartbeat_period_s ({canopen.heartbeat_period_s:g}),"
+            f" got {canopen.heartbeat_timeout_s:g}",
+        )
+
+    g = c.table(data, "guard")
+    dg = GuardConfig()
+    c.unknown(g, "guard", set(GuardConfig.__dataclass_fields__))
+    guard = GuardConfig(
+        watchdog_s=c.get(g, "guard", "watchdog_s", "number", dg.watchdog_s, low=0, strict_low=True),
+        max_encoder_jump_deg=c.get(
+            g,
+            "guard",
+            "max_encoder_jump_deg",
+            "number",
+            dg.max_encoder_jump_deg,
+            low=0,
+            strict_low=True,
+        ),
+        limit_margin_deg=c.get(
+            g, "guard", "limit_margin_deg", "number", dg.limit_margin_deg, low=0
+        ),
+        stuck_reads=c.get(g, "guard", "stuck_reads", "integer", dg.stuck_reads, low=2),
+        stuck_tolerance_deg=c.get(
+            g,
+            "guard",
+            "stuck_tolerance_deg",
+            "number",
+            dg.stuck_tolerance_deg,
+            low=0,
+            strict_low=True,
+        ),
+        max_lost_frames=c.get(g, "guard", "max_lost_frames", "integer", dg.max_lost_frames, low=0),
+        max_step_deg=c.get(
+            g, "guard", "max_step_deg", "number", dg.max_step_deg, low=0, strict_low=True
+        ),
+    )
+
+    cam = c.table(data, "cameras")
+    dc = CameraConfig()
+    c.unknown(cam, "cameras", set(CameraConfig.__dataclass_fields__))
+    cameras = CameraConfig(
+        source=c.get(cam, "cameras", "source", "string", dc.source, choices=("sim", "opencv")),
+        left=c.get(cam, "cameras", "left", "index or path", dc.left),
+        right=c.get(cam, "cameras", "right", "index or path", dc.right),
+        grab_retries=c.get(cam, "cameras", "grab_retries", "integer", dc.grab_retries, low=0),
+        window_px=c.get(cam, "cameras", "window_px", "integer", dc.window_px, low=4),
+        baseline_m=c.get(cam, "cameras", "baseline_m", "number", None, low=0, strict_low=True),
+        f_px=c.get(cam, "cameras", "f_px", "number", None, low=0, strict_low=True),
+        cx_px=c.get(cam, "cameras", "cx_px", "number", None),
+        cy_px=c.get(cam, "cameras", "cy_px", "number", None),
+    )
+    if cameras.source == "opencv":
+        for key in ("baseline_m", "f_px"):
+            if getattr(cameras, key) is None:
+                c.add(f"cameras.{key}", "expected a number > 0 for opencv cameras, got nothing")
+
+    sim = None
+    if "sim" in data:
+        s = c.table(data, "sim")
+        ds = SimConfig()
+        c.unknown(s, "sim", set(SimConfig.__dataclass_fields__))
+        sim = SimConfig(
+            scene=c.get(s, "sim", "scene", "string", ds.scene),
+            drives=c.get(s, "sim", "drives", "boolean", ds.drives),
+            time_constant_s=c.get(s, "sim", "time_constant_s", "number", ds.time_constant_s, low=0),
+            baseline_m=c.get(s, "sim", "baseline_m", "number", None, low=0, strict_low=True),
+        )
+    if cameras.source == "sim" and sim is None:
+        c.add("cameras.source", "expected 'opencv' when there is no [sim] table, got 'sim'")
+
+    lp = c.table(data, "loop")
+    dl = LoopConfig()
+    c.unknown(lp, "loop", set(LoopConfig.__dataclass_fields__))
+    loop = LoopConfig(
+        settle_tolerance_deg=c.get(
+            lp,
+            "loop",
+            "settle_tolerance_deg",
+            "number",
+            dl.settle_tolerance_deg,
+            low=0,
+            strict_low=True,
+        ),
+        settle_timeout_s=c.get(
+            lp, "loop", "settle_timeout_s", "number", dl.settle_timeout_s, low=0, strict_low=True
+        ),
+        converge_step_deg=c.get(
+            lp, "loop", "converge_step_deg", "number", dl.converge_step_deg, low=0
+        ),
+        converge_steps=c.get(lp, "loop", "converge_steps", "integer", dl.converge_steps, low=1),
+        max_depth_m=c.get(
+            lp, "loop", "max_depth_m", "number", dl.max_depth_m, low=0, strict_low=True
+        ),
+    )
+
+    axes_t = c.table(data, "axes", required=True)
+    c.unknown(axes_t, "axes", set(AXES))
+    axes: dict[str, AxisConfig] = {}
+    for axis in AXES:
+        prefix = f"axes.{axis}"
+        if axis not in axes_t:
+            c.add(prefix, "expected a table for this axis, got nothing (all four axes are needed)")
+            continue
+        t = axes_t[axis]
+        if not isinstance(t, dict):
+            c.add(prefix, f"expected a table, got {type(t).__name__}")
+            continue
+        c.unknown(t, prefix, set(AxisConfig.__dataclass_fields__) - {"name"})
+        da = AxisConfig(name=axis, node_id=1, counts_per_deg=1.0)
+        node_id = c.get(t, prefix, "node_id", "integer", _REQUIRED, low=1, high=127)
+        cpd = c.get(t, prefix, "counts_per_deg", "number", _REQUIRED, low=0, strict_low=True)
+        direction = c.get(t, prefix, "direction", "integer", 1, choices=(1, -1))
+        nums = {
+            key: c.get(t, prefix, key, "number", getattr(da, key))
+            for key in ("zero_deg", "min_deg", "max_deg", "home_deg")
+        }
+        rate = c.get(
+            t, prefix, "max_rate_deg_s", "number", da.max_rate_deg_s, low=0, strict_low=True
+        )
+        if nums["min_deg"] >= nums["max_deg"]:
+            c.add(
+                f"{prefix}.max_deg",
+                f"expected a number > min_deg ({nums['min_deg']:g}), got {nums['max_deg']:g}",
+            )
+        elif not nums["min_deg"] <= nums["home_deg"] <= nums["max_deg"]:
+            c.add(
+                f"{prefix}.home_deg",
+                f"expected a number in [{nums['min_deg']:g}, {nums['max_deg']:g}],"
+                f" got {nums['home_deg']:g}",
+            )
+        if axis in VERGENCE_AXES and nums["max_deg"] <= 0:
+            c.add(
+                f"{prefix}.max_deg",
+                f"expected a number > 0 for a vergence axis, got {nums['max_deg']:g}",
+            )
+        if node_id is None or cpd is None:
+            continue
+        axes[axis] = AxisConfig(
+            name=axis,
+            node_id=node_id,
+            counts_per_deg=cpd,
+            direction=direction,
+            max_rate_deg_s=rate,
+            **nums,
+        )
+    seen: dict[int, str] = {}
+    for axis, a in axes.items():
+        if a.node_id in seen:
+            c.add(
+                f"axes.{axis}.node_id",
+                f"expected a node id not used by axes.{seen[a.node_id]}, got {a.node_id}",
+            )
+        seen.setdefault(a.node_id, axis)
+    if c.problems:
+        raise HeadError("\n".join(c.problems))
+    return HeadConfig(
+        name=name,
+        axes=axes,
+        bus=bus,
+        canopen=canopen,
+        guard=guard,
+        cameras=cameras,
+        sim=sim,
+        loop=loop,
+        source=source,
+    )
+
+
+def load_head_config(path: str | Path) -> HeadConfig:
+    """Read and validate a head configuration file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.toml`` head file.
+
+    Raises
+    ------
+    HeadError
+        The file is missing, not TOML, or invalid (one line per problem).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise HeadError(f"{path}: cannot read head config: {err.strerror or err}") from None
+    return loads_head_config(text, source=str(path))

@@ -1,0 +1,519 @@
+"""The closed vergence loop on a head (paper Section IV), recorded as it runs.
+
+Each step: read the encoders → grab both images → ZNCC of the central windows and depth from
+the encoder angles (eq. 2) → evaluate the frozen controller → ``theta_next = theta - step``
+(minus = verge) → through the :class:`~fuzzytune.hardware.guard.SafetyGuard` to the head →
+wait until the vergence axes settle (or ``settle_timeout_s``) → next step. It ends when the
+controller has stood still for ``converge_steps`` steps, after ``max_steps``, on Ctrl-C
+(SIGINT → controlled stop) or on any head/guard error (→ controlled stop, reason recorded).
+
+Every run writes a recording in the project's format (``kind = "run"``, flushed each step,
+central windows stored as frames) with :class:`~fuzzytune.recordings.format.RecordingWriter`,
+and, on a CANopen head, the raw CAN traffic as a candump ``.log`` (line-buffered): both read
+back after the process is killed.
+
+:func:`run_head` is what ``fuzzytune run`` calls: it builds the drives (simulated ones on the
+virtual bus for a sim head file), the driver, the cameras and the guard from a head file.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import logging
+import math
+import signal
+import threading
+import time
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from fuzzytune.errors import HeadError, SafetyStop
+from fuzzytune.hardware.cameras import CameraSource, SimCameras, make_cameras
+from fuzzytune.hardware.config import VERGENCE_AXES, HeadConfig
+from fuzzytune.hardware.guard import SafetyGuard
+from fuzzytune.hardware.head import Encoders, HeadDriver, HeadState, make_head
+from fuzzytune.recordings.format import RecordingWriter
+from fuzzytune.vision.depth import depth_from_angle_m
+from fuzzytune.vision.zncc import central_window, zncc
+
+__all__ = ["StepController", "RunResult", "features", "run_loop", "run_head", "EXTRA_COLUMNS"]
+
+log = logging.getLogger(__name__)
+
+#: Columns the loop adds to the standard step table.
+EXTRA_COLUMNS = (
+    "target_left_deg",
+    "target_right_deg",
+    "textureless",
+    "lost_frames",
+    "compute_s",
+)
+
+
+class StepController(Protocol):
+    """What the loop needs of a controller (a :class:`fuzzytune.frozen.FrozenController`)."""
+
+    input_names: tuple[str, ...]
+
+    def step(self, **inputs: float) -> float: ...
+
+
+@dataclass
+class RunResult:
+    """How a run ended.
+
+    Attributes
+    ----------
+    reason : str
+        ``"converged"``, ``"max_steps"``, ``"interrupted"`` or ``"stopped"`` (guard/head).
+    message : str
+        One line: the guard's or driver's reason, or a summary.
+    steps : int
+        Steps recorded.
+    final_theta_deg : float
+        Mean of the two vergence encoders at the end, deg.
+    recording : Path
+        The recording folder.
+    can_log : Path or None
+        The raw CAN log.
+    lost_frames : int
+        Encoder frames lost during the run.
+    clipped_steps : int
+        Steps whose command the guard clipped.
+    compute_s : list of float
+        Loop overhead per step (everything but image grab, motion and recording I/O), s.
+    """
+
+    reason: str
+    message: str
+    steps: int
+    final_theta_deg: float
+    recording: Path
+    can_log: Path | None = None
+    lost_frames: int = 0
+    clipped_steps: int = 0
+    compute_s: list[float] = field(default_factory=list)
+
+    @property
+    def converged(self) -> bool:
+        return self.reason == "converged"
+
+    @property
+    def ok(self) -> bool:
+        """Ended without the guard or the head stopping it."""
+        return self.reason in ("converged", "max_steps")
+
+
+def features(
+    left: np.ndarray,
+    right: np.ndarray,
+    theta_deg: float,
+    baseline_m: float,
+    *,
+    max_depth_m: float,
+) -> dict[str, Any]:
+    """The loop's features of one step: ZNCC of the two windows and depth from the angle.
+
+    Returns
+    -------
+    dict
+        ``zncc`` (index in [0, 1]), ``zncc_raw`` (r), ``textureless``, ``depth_m`` (eq. 2,
+        inf at 0), ``depth_input_m`` (capped at ``max_depth_m`` for the controller),
+        ``theta_deg``.
+    """
+    res = zncc(left, right)
+    depth = float(depth_from_angle_m(max(theta_deg, 0.0), baseline_m))
+    return {
+        "zncc": float(res.index),
+        "zncc_raw": float(res.r),
+        "textureless": bool(res.textureless),
+        "depth_m": depth,
+        "depth_input_m": min(depth, max_depth_m),
+        "theta_deg": float(theta_deg),
+    }
+
+
+def _controller_inputs(controller: StepController, feats: Mapping[str, Any]) -> dict[str, float]:
+    """Map the loop's features to the controller's input names."""
+    aliases = {
+        "zncc": feats["zncc"],
+        "similarity": feats["zncc"],
+        "zncc_raw": feats["zncc_raw"],
+        "depth": feats["depth_input_m"],
+        "depth_m": feats["depth_input_m"],
+        "theta": feats["theta_deg"],
+        "theta_deg": feats["theta_deg"],
+    }
+    out = {}
+    for name in controller.input_names:
+        if name not in aliases:
+            raise HeadError(
+                f"controller input {name!r} is not computed by the head loop; it provides"
+                f" {', '.join(sorted(aliases))}"
+            )
+        out[name] = float(aliases[name])
+    return out
+
+
+@contextlib.contextmanager
+def _sigint_to_flag(flag: threading.Event) -> Iterator[None]:
+    """Ctrl-C sets ``flag`` (the loop then stops the head in order) instead of raising."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        log.warning("interrupt: stopping the head")
+        flag.set()
+
+    old = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+def _recording_meta(
+    cameras: CameraSource,
+    config: HeadConfig,
+    *,
+    scene: Mapping[str, Any],
+    ground_truth_deg: tuple[float, ...],
+    controller: StepController,
+    head: HeadDriver,
+    window_px: int,
+) -> dict[str, Any]:
+    meta: dict[str, Any] = {
+        "kind": "run",
+        "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "head": {
+            "baseline_m": cameras.baseline_m,
+            "theta_min_deg": max(0.0, config.axes["left"].floor_deg),
+            "theta_max_deg": min(config.axes["left"].max_deg, config.axes["right"].max_deg),
+            "cameras": cameras.intrinsics,
+            "name": config.name,
+            "backend": head.backend,
+            "config": str(config.source),
+        },
+        "scene": dict(scene),
+        "zncc": {"window_px": window_px},
+        "controller": {
+            "name": str(getattr(controller, "name", type(controller).__name__)),
+            "source": str(getattr(controller, "source", "")),
+            "input_names": list(controller.input_names),
+            "sha256": str(getattr(controller, "meta", {}).get("content_sha256", "")),
+        },
+        "frames": {"pixel_format": "gray8"},
+    }
+    for side in ("left", "right"):
+        cam = cameras.intrinsics[side]
+        x0 = int(round(cam["cx_px"] - (window_px - 1) / 2))
+        y0 = int(round(cam["cy_px"] - (window_px - 1) / 2))
+        meta["frames"][side] = {
+            "content": "window",
+            "x0_px": x0,
+            "y0_px": y0,
+            "width_px": window_px,
+            "height_px": window_px,
+        }
+    if ground_truth_deg:
+        meta["ground_truth"] = {"theta_deg": [float(t) for t in ground_truth_deg]}
+    return meta
+
+
+def _windows(frames, cameras: CameraSource, window_px: int) -> tuple[np.ndarray, np.ndarray]:
+    if frames.windowed:
+        return frames.left, frames.right
+    out = []
+    for side, img in (("left", frames.left), ("right", frames.right)):
+        cam = cameras.intrinsics[side]
+        out.append(np.ascontiguousarray(central_window(img, cam["cx_px"], cam["cy_px"], window_px)))
+    return out[0], out[1]
+
+
+def _settle(
+    head: HeadDriver,
+    guard: SafetyGuard,
+    target: Mapping[str, float],
+    config: HeadConfig,
+    stop_flag: threading.Event,
+) -> Encoders:
+    """Wait until the vergence axes reach ``target`` (or the settle timeout); guard every read."""
+    tol = config.loop.settle_tolerance_deg
+    deadline = time.monotonic() + config.loop.settle_timeout_s
+    poll_s = min(0.002, config.canopen.sync_period_s / 2)
+    while True:
+        enc = head.read_encoders()
+        guard.check_encoders(enc, head.health())
+        if all(abs(enc.angles_deg[a] - target[a]) <= tol for a in VERGENCE_AXES):
+            return enc
+        if time.monotonic() > deadline or stop_flag.is_set():
+            log.info(
+                "settle: not within %.3f deg of the target after %.3f s",
+                tol,
+                config.loop.settle_timeout_s,
+            )
+            return enc
+        if head.backend == "dry-run":
+            return enc
+        time.sleep(poll_s)
+
+
+def run_loop(
+    controller: StepController,
+    head: HeadDriver,
+    cameras: CameraSource,
+    config: HeadConfig,
+    out_dir: str | Path,
+    *,
+    guard: SafetyGuard | None = None,
+    max_steps: int = 50,
+    scene: Mapping[str, Any] | None = None,
+    ground_truth_deg: tuple[float, ...] = (),
+    stop_flag: threading.Event | None = None,
+    can_log: Path | None = None,
+) -> RunResult:
+    """Run the vergence loop on an enabled-able head and record it.
+
+    Parameters
+    ----------
+    controller : StepController
+        ``step(**inputs) -> step_deg`` with ``input_names`` (a frozen controller).
+    head : HeadDriver
+        Opened or not; it is enabled here, and always stopped and disabled at the end (not
+        shut down: the caller owns it).
+    cameras : CameraSource
+        The image pair source.
+    config : HeadConfig
+        Limits, loop and guard settings.
+    out_dir : path
+        The recording folder (created; must not hold a recording).
+    guard : SafetyGuard, optional
+        Default: a guard armed only for non-CANopen heads.
+    max_steps : int
+        Longest run, steps.
+    scene : mapping, optional
+        ``scene`` metadata (``name`` required by the format).
+    ground_truth_deg : tuple of float
+        Known target angle(s) (simulation).
+    stop_flag : threading.Event, optional
+        Set it (or press Ctrl-C) for a controlled stop.
+
+    Returns
+    -------
+    RunResult
+    """
+    guard = guard or SafetyGuard(config, arm=head.backend != "canopen")
+    stop_flag = stop_flag or threading.Event()
+    window_px = config.cameras.window_px
+    scene = dict(scene or {"name": "unknown"})
+    scene.setdefault("name", "unknown")
+    meta = _recording_meta(
+        cameras,
+        config,
+        scene=scene,
+        ground_truth_deg=ground_truth_deg,
+        controller=controller,
+        head=head,
+        window_px=window_px,
+    )
+    gt_cols = ("gt_theta_deg",) if ground_truth_deg else ()
+    writer = RecordingWriter(out_dir, meta, extra_columns=(*EXTRA_COLUMNS, *gt_cols))
+    hold = {a: config.axes[a].home_deg for a in ("pan", "tilt")}
+    still = 0
+    steps = 0
+    reason, message = "max_steps", f"{max_steps} steps without converging"
+    compute: list[float] = []
+    enc: Encoders | None = None
+    t0 = time.monotonic()
+    with writer, _sigint_to_flag(stop_flag):
+        try:
+            head.enable()
+            enc = head.read_encoders()
+            guard.check_encoders(enc, head.health())
+            hold = {a: enc.angles_deg[a] for a in ("pan", "tilt")}
+            for i in range(max_steps):
+                if stop_flag.is_set():
+                    reason, message = "interrupted", "interrupted (Ctrl-C): head stopped"
+                    break
+                frames = cameras.grab(enc)
+                guard.note_image(frames.time_s)
+                guard.check_image()
+                tc = time.perf_counter()
+                enc = head.read_encoders()
+                guard.check_encoders(enc, head.health())
+                theta = 0.5 * (enc.theta_left_deg + enc.theta_right_deg)
+                wl, wr = _windows(frames, cameras, window_px)
+                feats = features(
+                    wl, wr, theta, cameras.baseline_m, max_depth_m=config.loop.max_depth_m
+                )
+                step_deg = float(controller.step(**_controller_inputs(controller, feats)))
+                if not math.isfinite(step_deg):
+                    raise SafetyStop(f"controller returned a non-finite step ({step_deg!r})")
+                want = {"left": theta - step_deg, "right": theta - step_deg, **hold}
+                limited = guard.command(head, want, enc)
+                applied = theta - 0.5 * (limited.target_deg["left"] + limited.target_deg["right"])
+                compute.append(time.perf_counter() - tc)
+                row = {
+                    "step": i,
+                    "time_s": time.monotonic() - t0,
+                    "theta_left_deg": enc.theta_left_deg,
+                    "theta_right_deg": enc.theta_right_deg,
+                    "command_step_deg": step_deg,
+                    "applied_step_deg": applied,
+                    "clipped": limited.clipped,
+                    "zncc": feats["zncc"],
+                    "zncc_raw": feats["zncc_raw"],
+                    "depth_m": feats["depth_m"],
+                    "target_left_deg": limited.target_deg["left"],
+                    "target_right_deg": limited.target_deg["right"],
+                    "textureless": int(feats["textureless"]),
+                    "lost_frames": guard.lost_frames,
+                    "compute_s": compute[-1],
+                }
+                if gt_cols:
+                    row["gt_theta_deg"] = float(ground_truth_deg[0])
+                writer.write_step(row, left=_u8(wl), right=_u8(wr))
+                steps += 1
+                still = still + 1 if abs(step_deg) < config.loop.converge_step_deg else 0
+                if still >= config.loop.converge_steps:
+                    reason = "converged"
+                    message = f"converged at theta = {theta:.3f} deg after {steps} steps"
+                    break
+                enc = _settle(head, guard, limited.target_deg, config, stop_flag)
+        except HeadError as err:  # SafetyStop, HeadFaultError, HeadTimeoutError, camera...
+            reason, message = "stopped", str(err)
+            log.error("run stopped: %s", err)
+        finally:
+            try:
+                if head.state is HeadState.ENABLED:
+                    head.stop()
+                head.disable()
+            except HeadError as err:
+                log.error("run: stopping the head failed: %s", err)
+                message = f"{message}; stopping the head failed: {err}"
+    final = 0.5 * (enc.theta_left_deg + enc.theta_right_deg) if enc is not None else math.nan
+    return RunResult(
+        reason=reason,
+        message=message,
+        steps=steps,
+        final_theta_deg=final,
+        recording=Path(out_dir),
+        can_log=can_log,
+        lost_frames=guard.lost_frames,
+        clipped_steps=guard.clipped_count,
+        compute_s=compute,
+    )
+
+
+def _u8(img: np.ndarray) -> np.ndarray:
+    img = np.asarray(img)
+    if img.dtype != np.uint8:
+        img = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    return np.ascontiguousarray(img)
+
+
+def run_head(
+    controller: StepController,
+    config: HeadConfig,
+    out_dir: str | Path,
+    *,
+    scene: str | None = None,
+    scene_options: Mapping[str, Any] | None = None,
+    arm: bool = False,
+    max_steps: int = 50,
+    start_theta_deg: float | None = None,
+    backend: str | None = None,
+    stop_flag: threading.Event | None = None,
+    on_ready: Any = None,
+) -> RunResult:
+    """Everything ``fuzzytune run`` does: drives, driver, cameras, guard, loop, shutdown.
+
+    Parameters
+    ----------
+    controller : StepController
+        A frozen controller (``fuzzytune.frozen.load``).
+    config : HeadConfig
+        The head file. A virtual bus with ``[sim] drives = true`` gets four simulated CiA 402
+        drives started in-process.
+    out_dir : path
+        Output folder: ``recording/`` and (CANopen) ``can.log`` inside; must not hold a
+        recording yet.
+    scene : str, optional
+        Simulator scene for sim cameras (default ``[sim] scene``).
+    arm : bool
+        Real motion; without it the head is a :class:`~fuzzytune.hardware.head.DryRunHead`.
+    max_steps : int
+        Longest run, steps.
+    start_theta_deg : float, optional
+        Start vergence of the simulated drives, deg (default ``home_deg`` of left/right).
+    backend : {"canopen", "sim"}, optional
+        ``"sim"``: :class:`~fuzzytune.hardware.head.SimHead` without CAN.
+    on_ready : callable, optional
+        Called with ``(head, drives)`` once everything is up (tests inject faults here).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    backend = backend or "canopen"
+    rig = None
+    ground_truth: tuple[float, ...] = ()
+    scene_meta: dict[str, Any] = {"name": "live"}
+    if config.cameras.source == "sim":
+        from fuzzytune.sim.scenes import make_scene
+
+        name = scene or (config.sim.scene if config.sim else None)
+        if not name:
+            raise HeadError(f"{config.source}: cameras.source = 'sim' needs a scene (--sim)")
+        rig = make_scene(name, **dict(scene_options or {}))
+        ground_truth = tuple(float(t) for t in rig.ground_truth_deg)
+        scene_meta = dict(getattr(rig, "description", {}) or {})
+        scene_meta["name"] = name
+    elif scene is not None:
+        raise HeadError(f"{config.source}: --sim {scene} needs cameras.source = 'sim'")
+    start = None
+    if start_theta_deg is not None:
+        start = {"left": float(start_theta_deg), "right": float(start_theta_deg)}
+    drives = None
+    can_log = out / "can.log" if backend == "canopen" else None
+    with contextlib.ExitStack() as stack:
+        if backend == "canopen" and config.is_virtual and config.sim and config.sim.drives:
+            from fuzzytune.hardware.sim_drive import SimDrives
+
+            drives = stack.enter_context(SimDrives.from_config(config, start_deg=start))
+        if backend == "sim":
+            from fuzzytune.hardware.head import SimHead
+
+            head: HeadDriver = SimHead(config, start_deg=start)
+            if not arm:
+                from fuzzytune.hardware.head import DryRunHead
+
+                head = DryRunHead(config, start_deg=start)
+        else:
+            head = make_head(config, arm=arm, backend=backend, can_log=can_log)
+        stack.callback(head.shutdown)
+        cameras = stack.enter_context(make_cameras(config.cameras, rig=rig))
+        if isinstance(cameras, SimCameras) and not arm:
+            log.info("dry run on the simulator: the head will not move")
+        head.open()
+        if on_ready is not None:
+            on_ready(head, drives)
+        guard = SafetyGuard(config, arm=arm)
+        result = run_loop(
+            controller,
+            head,
+            cameras,
+            config,
+            out / "recording",
+            guard=guard,
+            max_steps=max_steps,
+            scene=scene_meta,
+            ground_truth_deg=ground_truth,
+            stop_flag=stop_flag,
+            can_log=can_log,
+        )
+    return result

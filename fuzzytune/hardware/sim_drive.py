@@ -1,0 +1,524 @@
+"""Simulated CiA 402 position drives: canopen ``LocalNode`` objects on python-can's virtual bus.
+
+Every protocol path of :class:`~fuzzytune.hardware.canopen_head.CanopenHead` runs against
+these drives in CI, without hardware: SDO (served by canopen's ``SdoServer``), NMT, heartbeat
+producer, EMCY producer, the CiA 402 power state machine, profile position (PP) and cyclic
+synchronous position (CSP), RPDO reception and TPDO transmission on SYNC.
+
+canopen's ``LocalNode`` neither applies received PDOs nor sends PDOs on SYNC by itself, so
+this module subscribes to the RPDO COB-IDs and to SYNC and does both, decoding the mapping
+the master wrote into 0x1400/0x1600 and 0x1800/0x1A00 (CiA 301 §7.5.2.35–38).
+
+The position follows its target with a first-order lag (time constant ``time_constant_s``),
+capped at the profile velocity in PP; it is integrated on SYNC (and on each PDO), on the
+monotonic clock. Fault injection: :meth:`SimDrive.drop_tpdos`, :meth:`SimDrive.inject_fault`
+(fault + EMCY), :meth:`SimDrive.stop_heartbeat`, :meth:`SimDrive.freeze_encoder`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import struct
+import threading
+import time
+from collections.abc import Mapping
+from types import TracebackType
+
+import can
+import canopen
+from canopen import objectdictionary as odm
+from canopen.objectdictionary import datatypes as dt
+
+from fuzzytune.errors import HeadError
+from fuzzytune.hardware.cia402 import (
+    CW,
+    OD,
+    SW,
+    Command,
+    PowerState,
+    decode_command,
+)
+from fuzzytune.hardware.config import AXES, HeadConfig
+
+__all__ = ["build_cia402_od", "SimDrive", "SimDrives"]
+
+log = logging.getLogger(__name__)
+
+_INT = {
+    dt.INTEGER8: "b",
+    dt.INTEGER16: "h",
+    dt.INTEGER32: "i",
+    dt.UNSIGNED8: "B",
+    dt.UNSIGNED16: "H",
+    dt.UNSIGNED32: "I",
+}
+
+
+def _var(name: str, index: int, sub: int, dtype: int, access: str, default=None, pdo=False):
+    v = odm.ODVariable(name, index, sub)
+    v.data_type = dtype
+    v.access_type = access
+    v.default = default
+    v.pdo_mappable = pdo
+    return v
+
+
+def build_cia402_od(node_id: int, *, n_pdos: int = 4) -> odm.ObjectDictionary:
+    """Object dictionary of a CiA 402 position drive (the objects fuzzytune uses).
+
+    The same dictionary serves the simulated drive (``LocalNode``) and the master's view of
+    any CiA 402 drive (``RemoteNode``): the indices are the standard ones.
+
+    Parameters
+    ----------
+    node_id : int
+        1..127; the predefined COB-IDs (CiA 301 Table 59) are computed from it.
+    n_pdos : int
+        RPDO and TPDO channels (1..4).
+    """
+    od = odm.ObjectDictionary()
+    od.node_id = node_id
+    od.add_object(_var("Device type", OD.DEVICE_TYPE, 0, dt.UNSIGNED32, "ro", 0x00020192))
+    od.add_object(_var("Error register", OD.ERROR_REGISTER, 0, dt.UNSIGNED8, "ro", 0, pdo=True))
+    od.add_object(
+        _var(
+            "Manufacturer device name",
+            OD.DEVICE_NAME,
+            0,
+            dt.VISIBLE_STRING,
+            "const",
+            "fuzzytune sim CiA 402 drive",
+        )
+    )
+    od.add_object(_var("Producer heartbeat time", OD.HEARTBEAT_PRODUCER, 0, dt.UNSIGNED16, "rw", 0))
+    ident = odm.ODRecord("Identity object", OD.IDENTITY)
+    for sub, name, value in (
+        (0, "Highest sub-index supported", 4),
+        (1, "Vendor-ID", 0),
+        (2, "Product code", 0x402),
+        (3, "Revision number", 0x00010000),
+        (4, "Serial number", node_id),
+    ):
+        ident.add_member(
+            _var(name, OD.IDENTITY, sub, dt.UNSIGNED8 if sub == 0 else dt.UNSIGNED32, "ro", value)
+        )
+    od.add_object(ident)
+    for n in range(n_pdos):
+        for comm, mapping, base, label in (
+            (OD.RPDO_COMM + n, OD.RPDO_MAP + n, 0x200, "RPDO"),
+            (OD.TPDO_COMM + n, OD.TPDO_MAP + n, 0x180, "TPDO"),
+        ):
+            rec = odm.ODRecord(f"{label} {n + 1} communication parameter", comm)
+            cob = base + 0x100 * n + node_id
+            subs = [
+                (0, "Highest sub-index supported", dt.UNSIGNED8, "ro", 5),
+                (1, "COB-ID", dt.UNSIGNED32, "rw", cob if n == 0 else cob | 0x80000000),
+                (2, "Transmission type", dt.UNSIGNED8, "rw", 1 if label == "TPDO" else 255),
+                (3, "Inhibit time", dt.UNSIGNED16, "rw", 0),
+                (5, "Event timer", dt.UNSIGNED16, "rw", 0),
+            ]
+            for sub, name, dtype, access, value in subs:
+                rec.add_member(_var(name, comm, sub, dtype, access, value))
+            od.add_object(rec)
+            mrec = odm.ODRecord(f"{label} {n + 1} mapping parameter", mapping)
+            if n == 0 and label == "RPDO":
+                default = [(OD.CONTROLWORD << 16) | 16, (OD.TARGET_POSITION << 16) | 32]
+            elif n == 0:
+                default = [(OD.STATUSWORD << 16) | 16, (OD.POSITION_ACTUAL << 16) | 32]
+            else:
+                default = []
+            mrec.add_member(
+                _var("Number of mapped objects", mapping, 0, dt.UNSIGNED8, "rw", len(default))
+            )
+            for sub in range(1, 9):
+                value = default[sub - 1] if sub <= len(default) else 0
+                mrec.add_member(
+                    _var(f"Mapped object {sub}", mapping, sub, dt.UNSIGNED32, "rw", value)
+                )
+            od.add_object(mrec)
+    for index, name, dtype, access, default in (
+        (OD.ERROR_CODE, "Error code", dt.UNSIGNED16, "ro", 0),
+        (OD.CONTROLWORD, "Controlword", dt.UNSIGNED16, "rw", 0),
+        (OD.STATUSWORD, "Statusword", dt.UNSIGNED16, "ro", 0),
+        (OD.MODES_OF_OPERATION, "Modes of operation", dt.INTEGER8, "rw", 1),
+        (OD.MODES_DISPLAY, "Modes of operation display", dt.INTEGER8, "ro", 1),
+        (OD.POSITION_ACTUAL, "Position actual value", dt.INTEGER32, "ro", 0),
+        (OD.TARGET_POSITION, "Target position", dt.INTEGER32, "rw", 0),
+        (OD.PROFILE_VELOCITY, "Profile velocity", dt.UNSIGNED32, "rw", 100_000),
+        (OD.PROFILE_ACCELERATION, "Profile acceleration", dt.UNSIGNED32, "rw", 1_000_000),
+        (OD.PROFILE_DECELERATION, "Profile deceleration", dt.UNSIGNED32, "rw", 1_000_000),
+        (OD.SUPPORTED_MODES, "Supported drive modes", dt.UNSIGNED32, "ro", (1 << 0) | (1 << 7)),
+    ):
+        od.add_object(_var(name, index, 0, dtype, access, default, pdo=True))
+    return od
+
+
+class SimDrive:
+    """One simulated CiA 402 drive.
+
+    Parameters
+    ----------
+    node_id : int
+        CANopen node id.
+    time_constant_s : float
+        First-order position time constant, s (0 = follows the target at once, still capped
+        by the profile velocity in PP).
+    position_counts : int
+        Start position, counts.
+    """
+
+    def __init__(self, node_id: int, *, time_constant_s: float = 0.01, position_counts: int = 0):
+        self.node_id = node_id
+        self.node = canopen.LocalNode(node_id, build_cia402_od(node_id))
+        self.time_constant_s = float(time_constant_s)
+        self.state = PowerState.SWITCH_ON_DISABLED
+        self.position = float(position_counts)
+        self._pp_target = float(position_counts)
+        self._cw = 0
+        self._halt = False
+        self._ack = False
+        self._error_code = 0
+        self._frozen: int | None = None
+        self._drop_tpdos = 0
+        self._heartbeat_blocked = False
+        self._t = time.monotonic()
+        self._lock = threading.RLock()
+        self._rpdo: dict[int, list[tuple[int, int, int]]] = {}
+        self._tpdo: list[tuple[int, int, list[tuple[int, int, int]]]] = []
+        self._sync_count = 0
+        self.tpdos_sent = 0
+        self.rpdos_received = 0
+        self.node.add_read_callback(self._on_read)
+        self.node.add_write_callback(self._on_write)
+        self._maps_dirty = True
+
+    # ------------------------------------------------------------------ fault injection
+    def drop_tpdos(self, n: int = 1) -> None:
+        """Do not send the next ``n`` TPDOs (lost frames)."""
+        with self._lock:
+            self._drop_tpdos += int(n)
+
+    def inject_fault(self, code: int = 0x2310, register: int = 0x03) -> None:
+        """Go to FAULT and send an EMCY with ``code`` (default: continuous over-current)."""
+        with self._lock:
+            self._error_code = code
+            self.state = PowerState.FAULT
+            self._register = register
+        self.node.emcy.send(code, register)
+
+    def stop_heartbeat(self) -> None:
+        """Stop producing heartbeats (as a drive that lost power or its CAN link would)."""
+        self._heartbeat_blocked = True
+        self.node.nmt.stop_heartbeat()
+
+    def freeze_encoder(self, frozen: bool = True) -> None:
+        """Keep reporting the present position while the axis goes on moving (stuck encoder)."""
+        with self._lock:
+            self._frozen = int(round(self.position)) if frozen else None
+
+    # ------------------------------------------------------------------ OD access
+    @property
+    def statusword(self) -> int:
+        """Statusword 0x6041 of the present state."""
+        sw = self.state.statusword | SW.REMOTE
+        if self.state in (
+            PowerState.SWITCHED_ON,
+            PowerState.OPERATION_ENABLED,
+            PowerState.QUICK_STOP_ACTIVE,
+        ):
+            sw |= SW.VOLTAGE_ENABLED
+        if abs(self._current_target() - self.position) < 1.0:
+            sw |= SW.TARGET_REACHED
+        if self._ack:
+            sw |= SW.SETPOINT_ACK
+        return sw
+
+    def _mode(self) -> int:
+        raw = self.node.data_store.get(OD.MODES_OF_OPERATION, {}).get(0)
+        return struct.unpack("<b", raw)[0] if raw else 1
+
+    def _stored_target(self) -> float:
+        raw = self.node.data_store.get(OD.TARGET_POSITION, {}).get(0)
+        return float(struct.unpack("<i", raw)[0]) if raw else self.position
+
+    def _current_target(self) -> float:
+        if self._mode() == 8:
+            return self._stored_target()
+        return self._pp_target
+
+    def reported_position(self) -> int:
+        """Position actual value 0x6064 as the drive reports it, counts."""
+        return self._frozen if self._frozen is not None else int(round(self.position))
+
+    def _on_read(self, index: int, subindex: int, od) -> int | None:
+        with self._lock:
+            self._advance()
+            if index == OD.STATUSWORD:
+                return self.statusword
+            if index == OD.POSITION_ACTUAL:
+                return self.reported_position()
+            if index == OD.MODES_DISPLAY:
+                return self._mode()
+            if index == OD.ERROR_CODE:
+                return self._error_code
+            if index == OD.ERROR_REGISTER:
+                return getattr(self, "_register", 0) if self._error_code else 0
+        return None
+
+    def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
+        if index == OD.CONTROLWORD:
+            self._controlword(struct.unpack("<H", data)[0])
+        elif 0x1400 <= index <= 0x1BFF:
+            self._maps_dirty = True
+        elif index == OD.HEARTBEAT_PRODUCER and self._heartbeat_blocked:
+            self.node.nmt.stop_heartbeat()
+
+    # ------------------------------------------------------------------ state machine
+    def _controlword(self, cw: int) -> None:
+        """Apply a controlword (CiA 402-2 Table 30 transitions, PP set-point handshake)."""
+        with self._lock:
+            self._advance()
+            prev, self._cw = self._cw, cw
+            s = self.state
+            if cw & CW.FAULT_RESET and not prev & CW.FAULT_RESET:
+                if s is PowerState.FAULT:
+                    self._error_code = 0
+                    self.state = PowerState.SWITCH_ON_DISABLED  # transition 15
+                    self.node.emcy.reset()
+                return
+            if s in (PowerState.FAULT, PowerState.FAULT_REACTION_ACTIVE):
+                return
+            cmd = decode_command(cw)
+            new = s
+            if cmd is Command.DISABLE_VOLTAGE:
+                new = PowerState.SWITCH_ON_DISABLED  # 7, 9, 10, 12
+            elif cmd is Command.QUICK_STOP:
+                if s is PowerState.OPERATION_ENABLED:
+                    new = PowerState.QUICK_STOP_ACTIVE  # 11
+                elif s is not PowerState.QUICK_STOP_ACTIVE:
+                    new = PowerState.SWITCH_ON_DISABLED  # 7, 10
+            elif cmd is Command.SHUTDOWN:
+                if s in (
+                    PowerState.SWITCH_ON_DISABLED,
+                    PowerState.SWITCHED_ON,
+                    PowerState.OPERATION_ENABLED,
+                ):
+                    new = PowerState.READY_TO_SWITCH_ON  # 2, 6, 8
+            elif cmd is Command.SWITCH_ON:
+                if s in (PowerState.READY_TO_SWITCH_ON, PowerState.OPERATION_ENABLED):
+                    new = PowerState.SWITCHED_ON  # 3, 5
+            elif cmd is Command.ENABLE_OPERATION:
+                if s in (PowerState.SWITCHED_ON, PowerState.QUICK_STOP_ACTIVE):
+                    new = PowerState.OPERATION_ENABLED  # 4, 16
+            if new is PowerState.OPERATION_ENABLED and s is not new:
+                # PP holds the present position until a new set-point; CSP follows 0x607A
+                # at once — which is why the master must set it to 0x6064 before enabling.
+                self._pp_target = self.position
+            self.state = new
+            self._halt = bool(cw & CW.HALT)
+            if self._halt:
+                self._pp_target = self.position
+            if self.state is PowerState.OPERATION_ENABLED and self._mode() == 1:
+                if cw & CW.NEW_SETPOINT and not prev & CW.NEW_SETPOINT and not self._halt:
+                    self._pp_target = self._stored_target()
+                    self._ack = True
+                elif not cw & CW.NEW_SETPOINT:
+                    self._ack = False
+
+    def _advance(self) -> None:
+        now = time.monotonic()
+        dt_s = max(0.0, now - self._t)
+        self._t = now
+        if self.state is not PowerState.OPERATION_ENABLED or self._halt or dt_s == 0:
+            return
+        target = self._current_target()
+        k = 1.0 if self.time_constant_s == 0 else 1.0 - math.exp(-dt_s / self.time_constant_s)
+        step = (target - self.position) * k
+        if self._mode() == 1:
+            raw = self.node.data_store.get(OD.PROFILE_VELOCITY, {}).get(0)
+            vmax = struct.unpack("<I", raw)[0] if raw else 100_000
+            cap = vmax * dt_s
+            step = max(-cap, min(cap, step))
+        self.position += step
+
+    # ------------------------------------------------------------------ PDOs
+    def _read_u(self, index: int, sub: int) -> int:
+        return int.from_bytes(self.node.get_data(index, sub), "little")
+
+    def _rebuild_maps(self) -> None:
+        rpdo: dict[int, list[tuple[int, int, int]]] = {}
+        tpdo: list[tuple[int, int, list[tuple[int, int, int]]]] = []
+        for n in range(4):
+            for comm, mapping, is_rx in (
+                (OD.RPDO_COMM + n, OD.RPDO_MAP + n, True),
+                (OD.TPDO_COMM + n, OD.TPDO_MAP + n, False),
+            ):
+                if comm not in self.node.object_dictionary:
+                    continue
+                cob = self._read_u(comm, 1)
+                if cob & 0x80000000:
+                    continue
+                entries = []
+                for sub in range(1, self._read_u(mapping, 0) + 1):
+                    value = self._read_u(mapping, sub)
+                    entries.append((value >> 16, (value >> 8) & 0xFF, value & 0xFF))
+                if is_rx:
+                    rpdo[cob & 0x7FF] = entries
+                else:
+                    tpdo.append((cob & 0x7FF, self._read_u(comm, 2), entries))
+        self._rpdo, self._tpdo = rpdo, tpdo
+        self._maps_dirty = False
+        net = self.node.network
+        for cob in rpdo:
+            net.subscribe(cob, self._on_rpdo)
+
+    def _on_rpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        if self.node.nmt.state != "OPERATIONAL":
+            return
+        if self._maps_dirty:
+            self._rebuild_maps()
+        entries = self._rpdo.get(can_id)
+        if entries is None:
+            return
+        self.rpdos_received += 1
+        offset = 0
+        cw = None
+        for index, sub, bits in entries:
+            size = bits // 8
+            chunk = bytes(data[offset : offset + size])
+            offset += size
+            if len(chunk) != size:
+                log.warning("node %d: RPDO 0x%X too short for its mapping", self.node_id, can_id)
+                return
+            if index == OD.CONTROLWORD:
+                cw = chunk
+                continue
+            self.node.set_data(index, sub, chunk)
+        if cw is not None:
+            self.node.set_data(OD.CONTROLWORD, 0, cw)
+
+    def on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """SYNC: integrate the motion, then send every synchronous TPDO that is due."""
+        if self.node.nmt.state != "OPERATIONAL":
+            return
+        if self._maps_dirty:
+            self._rebuild_maps()
+        with self._lock:
+            self._advance()
+            self._sync_count += 1
+            due = [
+                (cob, e)
+                for cob, ttype, e in self._tpdo
+                if 1 <= ttype <= 240 and self._sync_count % ttype == 0
+            ]
+            payloads = []
+            for cob, entries in due:
+                if self._drop_tpdos > 0:
+                    self._drop_tpdos -= 1
+                    continue
+                payload = b"".join(self.node.get_data(i, s) for i, s, _ in entries)
+                payloads.append((cob, payload))
+        for cob, payload in payloads:
+            self.node.network.send_message(cob, payload)
+            self.tpdos_sent += 1
+
+
+class SimDrives:
+    """Several simulated drives on one python-can bus (one canopen ``Network``).
+
+    Parameters
+    ----------
+    node_ids : mapping name → node id
+        The drives to create (names are only for lookup, e.g. axis names).
+    channel : str
+        python-can channel; the master must open the same one.
+    interface : str
+        python-can interface, ``"virtual"`` for in-process tests.
+    time_constant_s : float
+        First-order time constant of every drive, s.
+    start_counts : mapping name → int, optional
+        Start positions, counts.
+    """
+
+    def __init__(
+        self,
+        node_ids: Mapping[str, int],
+        *,
+        channel: str = "fuzzytune",
+        interface: str = "virtual",
+        time_constant_s: float = 0.01,
+        start_counts: Mapping[str, int] | None = None,
+    ) -> None:
+        start_counts = start_counts or {}
+        self.drives = {
+            name: SimDrive(
+                nid, time_constant_s=time_constant_s, position_counts=int(start_counts.get(name, 0))
+            )
+            for name, nid in node_ids.items()
+        }
+        self.channel = channel
+        self.interface = interface
+        self.network: canopen.Network | None = None
+
+    @classmethod
+    def from_config(
+        cls, config: HeadConfig, *, start_deg: Mapping[str, float] | None = None
+    ) -> SimDrives:
+        """Four drives for a head file, starting at ``start_deg`` (default ``home_deg``)."""
+        if config.bus.interface != "virtual":
+            raise HeadError(
+                f"{config.source}: bus.interface: simulated drives need 'virtual',"
+                f" got {config.bus.interface!r}"
+            )
+        start = {a: config.axes[a].home_deg for a in AXES}
+        start.update(start_deg or {})
+        tau = config.sim.time_constant_s if config.sim else 0.01
+        return cls(
+            {a: config.axes[a].node_id for a in AXES},
+            channel=config.bus.channel,
+            interface=config.bus.interface,
+            time_constant_s=tau,
+            start_counts={a: config.axes[a].to_counts(start[a]) for a in AXES},
+        )
+
+    def __getitem__(self, name: str) -> SimDrive:
+        return self.drives[name]
+
+    def start(self) -> SimDrives:
+        """Connect to the bus and boot every drive (boot-up message, pre-operational)."""
+        if self.network is not None:
+            return self
+        bus = can.Bus(interface=self.interface, channel=self.channel, receive_own_messages=False)
+        self.network = canopen.Network(bus)
+        self.network.NOTIFIER_CYCLE = 0.05  # s; bounds how long stop() takes
+        self.network.connect()
+        for drive in self.drives.values():
+            self.network.add_node(drive.node)
+            self.network.subscribe(0x80, drive.on_sync)
+            drive._rebuild_maps()
+            drive.node.nmt.send_command(0x81)  # reset: INITIALISING, sends the boot-up message
+            drive.node.nmt.send_command(0x80)  # → PRE-OPERATIONAL, heartbeat per 0x1017
+        return self
+
+    def stop(self) -> None:
+        """Stop heartbeats and the bus thread; idempotent."""
+        if self.network is None:
+            return
+        for drive in self.drives.values():
+            drive.node.nmt.stop_heartbeat()
+        try:
+            self.network.disconnect()
+        finally:
+            self.network = None
+
+    def __enter__(self) -> SimDrives:
+        return self.start()
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.stop()

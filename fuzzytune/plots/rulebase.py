@@ -1,0 +1,365 @@
+"""Figures of a rule base: terms of each variable, control surfaces, the rule table.
+
+Matplotlib is imported inside the functions with the Agg backend, so importing this module
+is cheap and needs no display. Every function returns a :class:`matplotlib.figure.Figure`;
+:func:`save_rulebase_plots` writes the usual set as PNGs.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from fuzzytune.errors import SpecError
+from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf
+from fuzzytune.spec.model import And, Is, RuleBase, Variable
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
+__all__ = ["plot_variables", "plot_surface", "plot_rule_table", "save_rulebase_plots"]
+
+log = logging.getLogger(__name__)
+
+
+def _figure(**kwargs: Any) -> Figure:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    return Figure(**kwargs)
+
+
+def _label(var: Variable) -> str:
+    unit = f" [{var.unit}]" if var.unit and var.unit != "1" else ""
+    return f"{var.name}{unit}"
+
+
+def plot_variables(rb: RuleBase, *, samples: int = 501) -> Figure:
+    """Plot every variable's terms, one panel per variable (like the paper's Fig. 3).
+
+    Parameters
+    ----------
+    rb : RuleBase
+        Inputs first, then outputs.
+    samples : int
+        Points per range.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        ``len(inputs) + len(outputs)`` stacked axes, membership in [0, 1] against the value.
+    """
+    variables = [("input", v) for v in rb.inputs] + [("output", v) for v in rb.outputs]
+    fig = _figure(figsize=(7.0, 2.3 * max(1, len(variables))), layout="constrained")
+    axes = fig.subplots(max(1, len(variables)), 1, squeeze=False)[:, 0]
+    counters = {"input": 0, "output": 0}
+    for ax, (role, var) in zip(axes, variables):
+        counters[role] += 1
+        lo, hi = var.range
+        x = np.linspace(lo, hi, samples)
+        for term in var.terms:
+            y = evaluate_mf(term.kind, term.params, x)
+            (line,) = ax.plot(x, y, lw=1.6)
+            i = int(np.argmax(y))
+            ax.annotate(
+                term.name,
+                (x[i], y[i]),
+                textcoords="offset points",
+                xytext=(0, 4),
+                ha="center",
+                fontsize=8,
+                color=line.get_color(),
+            )
+        if role == "output" and var.default is not None:
+            ax.axvline(var.default, color="0.5", ls=":", lw=1)
+        ax.set_xlim(lo, hi)
+        ax.set_ylim(0.0, 1.15)
+        ax.set_ylabel("membership")
+        ax.set_xlabel(_label(var))
+        ax.set_title(f"{role} {counters[role]}: {var.name}", fontsize=10, loc="left")
+        ax.grid(alpha=0.3)
+    fig.suptitle(rb.name)
+    return fig
+
+
+def _grid_inputs(
+    rb: RuleBase, x: str, y: str | None, fixed: Mapping[str, float] | None, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    names = rb.input_names
+    for name in (x, y) if y is not None else (x,):
+        if name not in names:
+            raise SpecError(
+                f"'{name}' is not an input of {rb.name}; inputs: {', '.join(names)}",
+                source=rb.source,
+            )
+    fixed = dict(fixed or {})
+    for name in fixed:
+        if name not in names:
+            raise SpecError(
+                f"cannot fix '{name}': not an input; inputs: {', '.join(names)}",
+                source=rb.source,
+            )
+    xv = rb.variable(x)
+    gx = np.linspace(xv.range[0], xv.range[1], n)
+    gy = None
+    if y is not None:
+        yv = rb.variable(y)
+        gy = np.linspace(yv.range[0], yv.range[1], n)
+        mx, my = np.meshgrid(gx, gy)
+        cols = {x: mx.ravel(), y: my.ravel()}
+        count = mx.size
+    else:
+        cols = {x: gx}
+        count = n
+    X = np.empty((count, len(names)))
+    for k, var in enumerate(rb.inputs):
+        if var.name in cols:
+            X[:, k] = cols[var.name]
+        else:
+            X[:, k] = fixed.get(var.name, 0.5 * (var.range[0] + var.range[1]))
+    return X, gx, gy
+
+
+def _engine_for(rb: RuleBase, engine: Any) -> Any:
+    if engine is not None:
+        return engine
+    from fuzzytune.engines.fast import FastEngine
+
+    return FastEngine(rb)
+
+
+def plot_surface(
+    rb: RuleBase,
+    *,
+    x: str | None = None,
+    y: str | None = None,
+    output: str | None = None,
+    engine: Any = None,
+    fixed: Mapping[str, float] | None = None,
+    n: int = 41,
+) -> Figure:
+    """Plot the control surface of one output over two inputs (a curve for one input).
+
+    Parameters
+    ----------
+    rb : RuleBase
+    x, y : str, optional
+        Inputs on the axes; default the first two inputs (y is ``None`` for a one-input
+        rule base, which gives a curve).
+    output : str, optional
+        Output plotted; default the first.
+    engine : object, optional
+        Anything with ``evaluate_array(X (m, k)) -> Y (m, n_outputs)`` in ``rb``'s input and
+        output order; default ``fuzzytune.engines.fast.FastEngine(rb)``.
+    fixed : mapping, optional
+        Values of the other inputs; default the middle of their ranges.
+    n : int
+        Grid points per axis.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    names = rb.input_names
+    if x is None:
+        x = names[0]
+    if y is None and len(names) > 1:
+        y = next(name for name in names if name != x)
+    output = output or rb.output_names[0]
+    if output not in rb.output_names:
+        raise SpecError(
+            f"'{output}' is not an output of {rb.name}; outputs: {', '.join(rb.output_names)}",
+            source=rb.source,
+        )
+    X, gx, gy = _grid_inputs(rb, x, y, fixed, n)
+    Y = np.asarray(_engine_for(rb, engine).evaluate_array(X))
+    z = Y[:, rb.output_names.index(output)]
+    out_var = rb.variable(output)
+    others = [v for v in rb.inputs if v.name not in (x, y)]
+    note = ", ".join(
+        f"{v.name}={(fixed or {}).get(v.name, 0.5 * (v.range[0] + v.range[1])):g}" for v in others
+    )
+    fig = _figure(figsize=(7.5, 5.5), layout="constrained")
+    title = f"{rb.name}: {output} ({rb.methods.aggregation}, {rb.methods.defuzzification})"
+    if note:
+        title += f"\n{note}"
+    if gy is None:
+        ax = fig.add_subplot(1, 1, 1)
+        ax.plot(gx, z, lw=1.8)
+        ax.set_xlabel(_label(rb.variable(x)))
+        ax.set_ylabel(_label(out_var))
+        ax.set_ylim(*out_var.range)
+        ax.grid(alpha=0.3)
+    else:
+        Z = z.reshape(len(gy), len(gx))
+        ax = fig.add_subplot(1, 1, 1, projection="3d")
+        mx, my = np.meshgrid(gx, gy)
+        surf = ax.plot_surface(mx, my, Z, cmap="viridis", linewidth=0, antialiased=True)
+        ax.set_xlabel(_label(rb.variable(x)))
+        ax.set_ylabel(_label(rb.variable(y)))
+        ax.set_zlabel(_label(out_var))
+        ax.set_zlim(*out_var.range)
+        fig.colorbar(surf, ax=ax, shrink=0.6, label=_label(out_var))
+    ax.set_title(title, fontsize=10)
+    return fig
+
+
+def _term_centre(var: Variable, name: str) -> float:
+    term = var.term(name)
+    x = np.linspace(var.range[0], var.range[1], 1001)
+    mu = evaluate_mf(term.kind, term.params, x)
+    total = float(mu.sum())
+    if total > 0:
+        return float((x * mu).sum() / total)
+    peak = MF_KINDS[term.kind].peak(term.params)
+    return float(np.clip(peak, *var.range)) if math.isfinite(peak) else float(x.mean())
+
+
+def _table_axes(rb: RuleBase) -> tuple[str, str | None]:
+    """The (rows, columns) layout that shows the most rules (first seen wins a tie)."""
+    counts: dict[tuple[str, str | None], int] = {}
+    for rule in rb.rules:
+        a = rule.antecedent
+        if isinstance(a, Is):
+            key: tuple[str, str | None] = (a.variable, None)
+        elif (
+            isinstance(a, And)
+            and len(a.items) == 2
+            and all(isinstance(i, Is) for i in a.items)
+            and a.items[0].variable != a.items[1].variable  # type: ignore[union-attr]
+        ):
+            key = (a.items[0].variable, a.items[1].variable)  # type: ignore[union-attr]
+        else:
+            continue
+        counts[key] = counts.get(key, 0) + 1
+    if counts:
+        return max(counts, key=lambda k: counts[k])
+    names = rb.input_names
+    return names[0], (names[1] if len(names) > 1 else None)
+
+
+def plot_rule_table(
+    rb: RuleBase,
+    *,
+    rows: str | None = None,
+    columns: str | None = None,
+    output: str | None = None,
+) -> Figure:
+    """Draw the rules over two inputs as a coloured grid (like the paper's Table I).
+
+    Rules of the form ``rows is r and columns is c then output is t`` (either order) and,
+    with ``columns=None``, ``rows is r then output is t`` fill the cells; each cell shows the
+    output term and is coloured by that term's centroid in the output range. Other rules are
+    counted in the title.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    if rows is None:
+        rows, auto_columns = _table_axes(rb)
+        columns = columns if columns is not None else auto_columns
+    output = output or rb.output_names[0]
+    row_var = rb.variable(rows)
+    col_var = rb.variable(columns) if columns is not None else None
+    out_var = rb.variable(output)
+    row_names = row_var.term_names
+    col_names = col_var.term_names if col_var is not None else ("",)
+    cells: dict[tuple[str, str], list[str]] = {}
+    skipped = 0
+    for rule in rb.rules:
+        terms = [t for v, t in rule.consequents if v == output]
+        if not terms:
+            continue
+        a = rule.antecedent
+        atoms = list(a.items) if isinstance(a, And) else [a]
+        if not all(isinstance(i, Is) for i in atoms):
+            skipped += 1
+            continue
+        by_var = {i.variable: i.term for i in atoms}  # type: ignore[union-attr]
+        wanted = {rows} | ({columns} if columns is not None else set())
+        if set(by_var) != wanted or len(atoms) != len(wanted):
+            skipped += 1
+            continue
+        key = (by_var[rows], by_var[columns] if columns is not None else "")
+        label = terms[0] if rule.weight == 1.0 else f"{terms[0]} ({rule.weight:g})"
+        cells.setdefault(key, []).append(label)
+    import matplotlib
+
+    centres = {t: _term_centre(out_var, t) for t in out_var.term_names}
+    lo, hi = out_var.range
+    grid = np.full((len(row_names), len(col_names)), np.nan)
+    for (r, c), labels in cells.items():
+        if r in row_names and c in col_names:
+            term = labels[0].split(" ")[0]
+            grid[row_names.index(r), col_names.index(c)] = centres.get(term, np.nan)
+    fig = _figure(
+        figsize=(1.6 + 1.3 * len(col_names), 1.2 + 0.6 * len(row_names)), layout="constrained"
+    )
+    ax = fig.add_subplot(1, 1, 1)
+    cmap = matplotlib.colormaps["coolwarm"].with_extremes(bad="0.92")
+    img = ax.imshow(np.ma.masked_invalid(grid), cmap=cmap, vmin=lo, vmax=hi, aspect="auto")
+    for i, r in enumerate(row_names):
+        for j, c in enumerate(col_names):
+            text = " / ".join(cells.get((r, c), ["-"]))
+            ax.text(j, i, text, ha="center", va="center", fontsize=9)
+    ax.set_xticks(range(len(col_names)), labels=list(col_names))
+    ax.set_yticks(range(len(row_names)), labels=list(row_names))
+    ax.set_xlabel(columns if columns is not None else "")
+    ax.set_ylabel(rows)
+    ax.xaxis.set_label_position("top")
+    ax.xaxis.tick_top()
+    fig.colorbar(img, ax=ax, label=f"{_label(out_var)} (term centroid)")
+    title = f"{rb.name}: rules for {output}"
+    if skipped:
+        title += f" ({skipped} other rule(s) not shown)"
+    ax.set_title(title, fontsize=10)
+    return fig
+
+
+def save_rulebase_plots(
+    rb: RuleBase, out_dir: str | os.PathLike[str], *, engine: Any = None, dpi: int = 100
+) -> list[Path]:
+    """Write ``variables.png``, ``surface-<output>.png`` per output and ``rule-table.png``.
+
+    Parameters
+    ----------
+    rb : RuleBase
+    out_dir : path-like
+        Created if missing.
+    engine : object, optional
+        Passed to :func:`plot_surface`.
+    dpi : int
+        Resolution of the PNGs.
+
+    Returns
+    -------
+    list of Path
+        The files written, in that order.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    engine = _engine_for(rb, engine)
+    written: list[Path] = []
+
+    def save(fig: Figure, name: str) -> None:
+        path = out / name
+        fig.savefig(path, dpi=dpi)
+        written.append(path)
+        log.info("wrote %s", path)
+
+    save(plot_variables(rb), "variables.png")
+    for name in rb.output_names:
+        save(plot_surface(rb, output=name, engine=engine), f"surface-{name}.png")
+    for name in rb.output_names:
+        suffix = "" if len(rb.outputs) == 1 else f"-{name}"
+        save(plot_rule_table(rb, output=name), f"rule-table{suffix}.png")
+    return written

@@ -1,0 +1,121 @@
+"""Figures of a tuning run: MFs before/after overlaid, optimiser convergence, metric bars.
+
+Matplotlib is imported inside the functions with the Agg backend; every function returns a
+:class:`matplotlib.figure.Figure` (the caller saves and closes it). The control surfaces
+before/after come from :func:`fuzzytune.plots.rulebase.plot_surface`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from fuzzytune.spec.mf_kinds import evaluate_mf
+from fuzzytune.spec.model import RuleBase
+
+__all__ = ["plot_mf_comparison", "plot_convergence", "plot_metric_bars"]
+
+
+def _mpl() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_mf_comparison(
+    before: RuleBase, after: RuleBase, *, points: int = 401, title: str = ""
+) -> Any:
+    """Every variable's terms, untuned dashed and tuned solid, one panel per variable.
+
+    Parameters
+    ----------
+    before, after : RuleBase
+        Rule bases of the same structure (same variables and terms).
+    points : int
+        Samples per universe.
+    """
+    plt = _mpl()
+    variables = list(zip(before.inputs + before.outputs, after.inputs + after.outputs))
+    fig, axes = plt.subplots(len(variables), 1, figsize=(7.0, 2.2 * len(variables)), squeeze=False)
+    for ax, (vb, va) in zip(axes[:, 0], variables):
+        lo, hi = (float(r) for r in vb.range)
+        x = np.linspace(lo, hi, points)
+        colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+        for k, (tb, ta) in enumerate(zip(vb.terms, va.terms)):
+            c = colors[k % len(colors)]
+            ax.plot(x, evaluate_mf(tb.kind, tb.params, x), "--", color=c, lw=1.0, alpha=0.7)
+            ax.plot(x, evaluate_mf(ta.kind, ta.params, x), "-", color=c, lw=1.6, label=ta.name)
+        unit = f" [{vb.unit}]" if vb.unit and vb.unit != "1" else ""
+        ax.set_xlabel(f"{vb.name}{unit}")
+        ax.set_ylabel("membership")
+        ax.set_ylim(-0.03, 1.05)
+        ax.set_xlim(lo, hi)
+        ax.legend(fontsize=7, ncol=min(5, len(va.terms)), loc="upper center", frameon=False)
+    fig.suptitle(title or f"{before.name}: MFs before (dashed) and after tuning (solid)")
+    fig.tight_layout()
+    return fig
+
+
+def plot_convergence(
+    history: Sequence[Mapping[str, float]], *, fun_initial: float | None = None
+) -> Any:
+    """Best and population-mean objective per generation (and the untuned value).
+
+    Parameters
+    ----------
+    history : sequence of mapping
+        ``TuneResult.history`` entries with ``nit``, ``best``, ``mean``.
+    fun_initial : float, optional
+        The untuned rule base's objective (a horizontal line).
+    """
+    plt = _mpl()
+    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    if history:
+        nit = [h["nit"] for h in history]
+        ax.plot(nit, [h["best"] for h in history], "-o", ms=3, label="best")
+        mean = [h["mean"] for h in history]
+        finite = [m if np.isfinite(m) and m < 1e5 else np.nan for m in mean]
+        ax.plot(nit, finite, "-", alpha=0.6, label="population mean")
+    if fun_initial is not None and np.isfinite(fun_initial):
+        ax.axhline(fun_initial, color="k", ls=":", label="untuned")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("objective (lower is better)")
+    ax.set_title("differential evolution convergence")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def plot_metric_bars(table: Any, *, metric: str = "iters_1px_median") -> Any:
+    """Grouped bars of one metric per controller, train and test side by side.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        Columns ``controller``, ``split`` and ``metric`` (the tuner's train/test table).
+    """
+    plt = _mpl()
+    fig, ax = plt.subplots(figsize=(7.0, 3.6))
+    names = list(dict.fromkeys(table["controller"]))
+    splits = list(dict.fromkeys(table["split"]))
+    width = 0.8 / max(1, len(splits))
+    for j, split in enumerate(splits):
+        vals = []
+        for n in names:
+            row = table[(table["controller"] == n) & (table["split"] == split)]
+            vals.append(float(row[metric].iloc[0]) if len(row) else np.nan)
+        ax.bar(
+            np.arange(len(names)) + (j - (len(splits) - 1) / 2) * width, vals, width, label=split
+        )
+    ax.set_xticks(np.arange(len(names)), names, rotation=20, ha="right")
+    ax.set_ylabel(metric)
+    ax.legend()
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    return fig

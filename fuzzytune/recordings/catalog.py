@@ -1,0 +1,391 @@
+"""Datasets of recordings: the manifest (names, kinds, SHA-256 checksums) and the train/test split.
+
+A dataset is a folder of recording folders plus two files::
+
+    vergence/
+      manifest.json     {"format": "fuzzytune-dataset", "version": "1.0", "recordings": [
+                          {"name", "path", "kind", "scene", "experiment", "n_steps",
+                           "sha256", "files": {relative path: sha256, ...}}, ...]}
+      split.toml        [split] train = [names...]  test = [names...]
+      <recording>/      one folder per recording (docs/recording-format.md)
+
+``split.toml`` is the single source of the split (the manifest does not repeat it); every
+recording of the manifest is in exactly one of ``train`` and ``test``. The ``sha256`` of a
+recording is the SHA-256 of its ``sha256sum``-style listing (``"<hex>  <path>\\n"`` per file,
+sorted by path), so one digest pins every byte of the recording.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import tomllib
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+from fuzzytune.errors import DatasetError
+from fuzzytune.recordings.format import META_FILE, Recording, read_recording
+
+__all__ = [
+    "DATASET_FORMAT",
+    "DATASET_VERSION",
+    "MANIFEST_FILE",
+    "SPLIT_FILE",
+    "SPLITS",
+    "CatalogEntry",
+    "Dataset",
+    "bundled_dataset_dir",
+    "open_dataset",
+    "sha256_file",
+    "write_manifest",
+]
+
+log = logging.getLogger(__name__)
+
+DATASET_FORMAT = "fuzzytune-dataset"
+DATASET_VERSION = "1.0"
+MANIFEST_FILE = "manifest.json"
+SPLIT_FILE = "split.toml"
+SPLITS = ("train", "test")
+ENV_VAR = "FUZZYTUNE_DATASET"
+_IGNORED_SUFFIXES = (".tmp",)
+
+
+def sha256_file(path: Path, *, chunk: int = 1 << 20) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _tree_digest(files: Mapping[str, str]) -> str:
+    listing = "".join(f"{files[p]}  {p}\n" for p in sorted(files))
+    return hashlib.sha256(listing.encode("utf-8")).hexdigest()
+
+
+def _recording_files(folder: Path) -> dict[str, str]:
+    files = {}
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and not p.name.endswith(_IGNORED_SUFFIXES):
+            files[p.relative_to(folder).as_posix()] = sha256_file(p)
+    return files
+
+
+@dataclass(frozen=True)
+class CatalogEntry:
+    """One recording of a dataset.
+
+    Attributes
+    ----------
+    name : str
+        Unique name in the dataset.
+    path : Path
+        Absolute path of the recording folder.
+    kind : str
+        ``"sweep"`` or ``"run"``.
+    split : str
+        ``"train"`` or ``"test"``.
+    scene : str
+        ``scene.name`` of the recording.
+    experiment : str
+        ``scene.experiment`` (e.g. ``"person"``, ``"objects"``, ``"infinity"``), or ``""``.
+    n_steps : int
+        Number of rows of its steps table.
+    sha256 : str
+        Digest of the recording's file listing (module docstring).
+    files : dict
+        Relative path -> SHA-256 of every file.
+    """
+
+    name: str
+    path: Path
+    kind: str
+    split: str
+    scene: str
+    experiment: str
+    n_steps: int
+    sha256: str
+    files: Mapping[str, str]
+
+
+class Dataset:
+    """A dataset folder: its entries, their split, and checksum verification.
+
+    Use :func:`open_dataset`.
+    """
+
+    def __init__(self, root: Path, manifest: dict[str, Any], entries: list[CatalogEntry]) -> None:
+        self.root = root
+        self.manifest = manifest
+        self.entries = entries
+        self._by_name = {e.name: e for e in entries}
+
+    def __len__(self) -> int:
+        return len(self.entries)
+
+    def __iter__(self) -> Iterator[CatalogEntry]:
+        return iter(self.entries)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self._by_name
+
+    def __getitem__(self, name: str) -> CatalogEntry:
+        try:
+            return self._by_name[name]
+        except KeyError:
+            known = ", ".join(sorted(self._by_name))
+            raise DatasetError(
+                f"{self.root / MANIFEST_FILE}: no recording named {name!r}; known: {known}"
+            ) from None
+
+    def names(self, split: str | None = None, kind: str | None = None) -> list[str]:
+        """Names of the recordings, optionally only one split (``train``/``test``) or kind."""
+        if split is not None and split not in SPLITS:
+            raise DatasetError(f"unknown split {split!r}; known: {', '.join(SPLITS)}")
+        return [
+            e.name
+            for e in self.entries
+            if (split is None or e.split == split) and (kind is None or e.kind == kind)
+        ]
+
+    def open(self, name: str, **kwargs: Any) -> Recording:
+        """Read one recording by name (keyword arguments go to :func:`read_recording`)."""
+        return read_recording(self[name].path, **kwargs)
+
+    def verify(self) -> None:
+        """Recompute every checksum; raise :class:`DatasetError` naming the first bad file.
+
+        Also refuses files inside a recording that the manifest does not list.
+        """
+        for e in self.entries:
+            on_disk = {
+                p.relative_to(e.path).as_posix()
+                for p in e.path.rglob("*")
+                if p.is_file() and not p.name.endswith(_IGNORED_SUFFIXES)
+            }
+            extra = sorted(on_disk - set(e.files))
+            if extra:
+                raise DatasetError(
+                    f"{e.path / extra[0]}: file not listed in {self.root / MANIFEST_FILE} "
+                    f"(recording {e.name!r}, {len(extra)} unlisted)"
+                )
+            for rel, digest in e.files.items():
+                path = e.path / rel
+                if not path.is_file():
+                    raise DatasetError(f"{path}: listed in {MANIFEST_FILE} but missing")
+                got = sha256_file(path)
+                if got != digest:
+                    raise DatasetError(
+                        f"{path}: SHA-256 {got[:16]}... differs from {MANIFEST_FILE} "
+                        f"({digest[:16]}...): the file changed since the manifest was written"
+                    )
+            if _tree_digest(e.files) != e.sha256:
+                raise DatasetError(
+                    f"{self.root / MANIFEST_FILE}: recordings[{e.name}].sha256 does not match "
+                    "its file list"
+                )
+
+    def __repr__(self) -> str:
+        n_train = len(self.names("train"))
+        return f"Dataset({str(self.root)!r}, recordings={len(self)}, train={n_train})"
+
+
+def bundled_dataset_dir() -> Path:
+    """The bundled dataset: ``$FUZZYTUNE_DATASET`` or ``datasets/vergence`` of the checkout."""
+    env = os.environ.get(ENV_VAR)
+    root = Path(env) if env else Path(__file__).resolve().parents[2] / "datasets" / "vergence"
+    if not (root / MANIFEST_FILE).is_file():
+        raise DatasetError(
+            f"{root}: no {MANIFEST_FILE}; the bundled dataset lives in datasets/vergence of the "
+            f"source checkout (rebuild: python datasets/build_dataset.py) or set {ENV_VAR}"
+        )
+    return root
+
+
+def _read_split(root: Path) -> dict[str, str]:
+    path = root / SPLIT_FILE
+    try:
+        with open(path, "rb") as fh:
+            doc = tomllib.load(fh)
+    except FileNotFoundError:
+        raise DatasetError(
+            f"{path}: missing split file ([split] train = [...], test = [...])"
+        ) from None
+    except tomllib.TOMLDecodeError as err:
+        raise DatasetError(f"{path}: invalid TOML ({err})") from None
+    table = doc.get("split")
+    if not isinstance(table, dict):
+        raise DatasetError(f"{path}: split: expected a table with train and test lists")
+    unknown = sorted(set(table) - set(SPLITS))
+    if unknown:
+        raise DatasetError(f"{path}: split.{unknown[0]}: unknown split; known: {', '.join(SPLITS)}")
+    out: dict[str, str] = {}
+    for split in SPLITS:
+        names = table.get(split, [])
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise DatasetError(f"{path}: split.{split}: expected a list of recording names")
+        for n in names:
+            if n in out:
+                raise DatasetError(f"{path}: split.{split}: {n!r} is also in split.{out[n]}")
+            out[n] = split
+    return out
+
+
+def open_dataset(path: str | os.PathLike[str] | None = None, *, verify: bool = False) -> Dataset:
+    """Open a dataset folder (default: :func:`bundled_dataset_dir`).
+
+    Parameters
+    ----------
+    path : path-like, optional
+        The dataset folder, holding ``manifest.json`` and ``split.toml``.
+    verify : bool
+        Recompute every SHA-256 (reads every byte; :meth:`Dataset.verify`).
+
+    Returns
+    -------
+    Dataset
+
+    Raises
+    ------
+    DatasetError
+        Missing or malformed manifest or split, a recording in no split or in an unknown one,
+        a path leaving the dataset folder, and with ``verify`` any checksum mismatch.
+    """
+    root = Path(path) if path is not None else bundled_dataset_dir()
+    mpath = root / MANIFEST_FILE
+    try:
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise DatasetError(f"{mpath}: missing dataset manifest") from None
+    except json.JSONDecodeError as err:
+        raise DatasetError(f"{mpath}:{err.lineno}:{err.colno}: invalid JSON ({err.msg})") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != DATASET_FORMAT:
+        got = manifest.get("format") if isinstance(manifest, dict) else manifest
+        raise DatasetError(f"{mpath}: format: expected {DATASET_FORMAT!r}, got {got!r}")
+    version = str(manifest.get("version", ""))
+    if version.split(".")[0] != DATASET_VERSION.split(".")[0]:
+        raise DatasetError(
+            f"{mpath}: version: unknown version {manifest.get('version')!r}; supported 1.x"
+        )
+    split = _read_split(root)
+    records = manifest.get("recordings")
+    if not isinstance(records, list):
+        raise DatasetError(f"{mpath}: recordings: expected a list")
+    entries = []
+    seen: set[str] = set()
+    for i, r in enumerate(records):
+        where = f"{mpath}: recordings[{i}]"
+        if not isinstance(r, dict):
+            raise DatasetError(f"{where}: expected an object")
+        missing = [k for k in ("name", "path", "kind", "n_steps", "sha256", "files") if k not in r]
+        if missing:
+            raise DatasetError(f"{where}: missing key(s) {', '.join(missing)}")
+        name = r["name"]
+        if name in seen:
+            raise DatasetError(f"{where}: duplicate name {name!r}")
+        seen.add(name)
+        rel = PurePosixPath(str(r["path"]))
+        if rel.is_absolute() or ".." in rel.parts:
+            raise DatasetError(f"{where}.path: {r['path']!r} leaves the dataset folder")
+        if name not in split:
+            raise DatasetError(
+                f"{root / SPLIT_FILE}: recording {name!r} is in neither split.train nor split.test"
+            )
+        entries.append(
+            CatalogEntry(
+                name=name,
+                path=(root / rel).resolve(),
+                kind=str(r["kind"]),
+                split=split[name],
+                scene=str(r.get("scene", "")),
+                experiment=str(r.get("experiment", "")),
+                n_steps=int(r["n_steps"]),
+                sha256=str(r["sha256"]),
+                files=dict(r["files"]),
+            )
+        )
+    unknown = sorted(set(split) - seen)
+    if unknown:
+        raise DatasetError(
+            f"{root / SPLIT_FILE}: {unknown[0]!r} is not a recording of {MANIFEST_FILE}"
+        )
+    ds = Dataset(root, manifest, entries)
+    if verify:
+        ds.verify()
+    return ds
+
+
+def write_manifest(
+    root: str | os.PathLike[str],
+    split: Mapping[str, str],
+    *,
+    description: str = "",
+    split_comment: str = "",
+) -> Path:
+    """Write ``manifest.json`` and ``split.toml`` for every recording folder under ``root``.
+
+    Parameters
+    ----------
+    root : path-like
+        The dataset folder; recordings are the folders holding a ``recording.json``.
+    split : mapping
+        Recording name (its path relative to ``root``, ``/`` separated) -> ``"train"`` or
+        ``"test"``; must cover every recording.
+    description : str
+        Stored in the manifest.
+    split_comment : str
+        Comment lines written at the top of ``split.toml`` (why this split).
+
+    Returns
+    -------
+    Path
+        The manifest path.
+    """
+    root = Path(root)
+    folders = sorted(p.parent for p in root.rglob(META_FILE))
+    records = []
+    for folder in folders:
+        name = folder.relative_to(root).as_posix()
+        if split.get(name) not in SPLITS:
+            raise DatasetError(f"{folder}: recording {name!r} needs a split (train or test)")
+        rec = read_recording(folder)
+        files = _recording_files(folder)
+        records.append(
+            {
+                "name": name,
+                "path": name,
+                "kind": rec.kind,
+                "scene": rec.scene["name"],
+                "experiment": str(rec.scene.get("experiment", "")),
+                "n_steps": len(rec),
+                "sha256": _tree_digest(files),
+                "files": files,
+            }
+        )
+    names = {r["name"] for r in records}
+    unknown = sorted(set(split) - names)
+    if unknown:
+        raise DatasetError(f"{root}: split names {unknown[0]!r}, which is not a recording folder")
+    manifest = {
+        "format": DATASET_FORMAT,
+        "version": DATASET_VERSION,
+        "description": description,
+        "recordings": records,
+    }
+    mpath = root / MANIFEST_FILE
+    mpath.write_text(json.dumps(manifest, indent=1, sort_keys=False) + "\n", encoding="utf-8")
+    lines = [f"# {ln}".rstrip() for ln in split_comment.splitlines()]
+    lines.append("[split]")
+    for s in SPLITS:
+        members = [n for n in sorted(split) if split[n] == s]
+        lines.append(f"{s} = [")
+        lines.extend(f"  {json.dumps(n)}," for n in members)
+        lines.append("]")
+    (root / SPLIT_FILE).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return mpath

@@ -1,0 +1,583 @@
+"""Validation of a rule base: ``check(rb)`` collects every problem at once and never raises.
+
+Each problem is an :class:`~fuzzytune.errors.Issue` with the TOML key path, the file and
+(when the rule base came from a file) the line. Checks are flat: one function per concern,
+each appending to one list, so a broken part never hides the problems of another.
+
+Errors (the rule base cannot be used as declared):
+
+- methods: unknown AND / OR / implication / aggregation / defuzzification / out-of-range
+  names (the known ones are listed); ``resolution`` below 3;
+- variables: no inputs or outputs; names that are not identifiers or are keywords; a name
+  used twice; a range that is not two finite numbers with ``low < high`` (empty or inverted);
+  no terms; duplicate term names; unknown MF kinds; missing, unknown or non-finite
+  parameters; the kind's own constraints (``mf_kinds``: sigma > 0, a <= b <= c ...); a term
+  that is (almost) zero everywhere inside its variable's range; an output ``default``
+  outside the output range;
+- rules: none at all; unknown variables or terms; an output tested in a condition or an
+  input in a conclusion; an output concluded twice by one rule; a weight outside [0, 1];
+  ``and``/``or`` with fewer than two items; an output variable that no rule concludes.
+
+Warnings (legal, but probably not meant):
+
+- parameters outside the range: decided as a *warning* when the term's membership never
+  reaches 0.5 inside the range (a shoulder placed partly outside is normal and not flagged;
+  a term invisible inside the range is an error, see above);
+- terms not monotone by peak (declare them left to right, or right to left);
+- ``resolution`` below 101 (coarse defuzzification);
+- an output term, input variable or input term that no rule uses;
+- duplicate or contradicting rules (same condition);
+- coverage gaps: boxes of a grid over the inputs where no rule fires above
+  :data:`COVERAGE_THRESHOLD`, e.g. ``no rule fires above 0.05 for zncc in [0.9, 1] x depth in
+  [3.5, 4]``. Run only when there are no errors.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from fuzzytune.errors import Issue
+from fuzzytune.spec.grammar import KEYWORDS, is_name
+from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf, known_kinds
+from fuzzytune.spec.model import (
+    AGGREGATION_METHODS,
+    AND_METHODS,
+    DEFUZZIFICATION_METHODS,
+    IMPLICATION_METHODS,
+    OR_METHODS,
+    OUT_OF_RANGE_POLICIES,
+    And,
+    Expr,
+    Is,
+    Not,
+    Or,
+    Rule,
+    RuleBase,
+    Term,
+    Variable,
+)
+
+__all__ = [
+    "check",
+    "errors",
+    "line_for",
+    "COVERAGE_THRESHOLD",
+    "COVERAGE_POINTS",
+    "MIN_RESOLUTION",
+    "COARSE_RESOLUTION",
+]
+
+#: A grid point is a coverage gap when no rule's (weighted) firing strength exceeds this.
+COVERAGE_THRESHOLD = 0.05
+#: About how many grid points the coverage check evaluates (spread over the inputs).
+COVERAGE_POINTS = 20_000
+#: Below this output resolution the rule base is an error; below COARSE_RESOLUTION a warning.
+MIN_RESOLUTION = 3
+COARSE_RESOLUTION = 101
+#: A term whose maximum membership inside its range is below this is an error.
+INVISIBLE_TERM = 0.01
+_MAX_GAP_MESSAGES = 5
+
+# TOML key -> (Methods attribute, known names)
+_METHODS = {
+    "and": ("and_", AND_METHODS),
+    "or": ("or_", OR_METHODS),
+    "implication": ("implication", IMPLICATION_METHODS),
+    "aggregation": ("aggregation", AGGREGATION_METHODS),
+    "defuzzification": ("defuzzification", DEFUZZIFICATION_METHODS),
+    "out_of_range": ("out_of_range", OUT_OF_RANGE_POLICIES),
+}
+
+
+def _parent(path: str) -> str:
+    m = re.search(r"\[\d+\]$", path)
+    if m:
+        return path[: m.start()]
+    return path.rpartition(".")[0]
+
+
+def line_for(locations: Mapping[str, int], path: str) -> int | None:
+    """Best-known 1-based line of a key path: the path itself or its nearest known parent.
+
+    Unlike :meth:`RuleBase.line_of` this also steps out of array elements
+    (``rules.table[0].cells[2][3]`` -> ``rules.table[0].cells[2]`` -> ...).
+    """
+    while path:
+        if path in locations:
+            return locations[path]
+        path = _parent(path)
+    return None
+
+
+def _mean(word: str, known: Sequence[str]) -> str:
+    close = difflib.get_close_matches(word, list(known), n=1, cutoff=0.6)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _fmt(x: float) -> str:
+    return f"{x:g}"
+
+
+class _Checker:
+    def __init__(self, rb: RuleBase) -> None:
+        self.rb = rb
+        self.issues: list[Issue] = []
+
+    def add(self, path: str, message: str, severity: str = "error") -> None:
+        line = line_for(self.rb.locations, path) if self.rb.locations else None
+        self.issues.append(Issue(path, message, self.rb.source, line, severity))
+
+    def warn(self, path: str, message: str) -> None:
+        self.add(path, message, "warning")
+
+    @property
+    def n_errors(self) -> int:
+        return sum(i.severity == "error" for i in self.issues)
+
+    # -- methods -----------------------------------------------------------------------------
+    def methods(self) -> None:
+        m = self.rb.methods
+        for key, (attr, known) in _METHODS.items():
+            value = getattr(m, attr)
+            if value not in known:
+                what = "out-of-range policy" if key == "out_of_range" else f"{key} method"
+                self.add(
+                    f"methods.{key}",
+                    f"unknown {what} {value!r}{_mean(str(value), known)}; "
+                    f"known: {', '.join(sorted(known))}",
+                )
+        res = m.resolution
+        if not isinstance(res, int) or isinstance(res, bool) or res < MIN_RESOLUTION:
+            self.add(
+                "methods.resolution",
+                f"resolution must be an integer >= {MIN_RESOLUTION} (samples of each output "
+                f"range), got {res!r}",
+            )
+        elif res < COARSE_RESOLUTION:
+            self.warn(
+                "methods.resolution",
+                f"resolution {res} is coarse (below {COARSE_RESOLUTION}): defuzzified outputs "
+                "move in steps of (high - low) / (resolution - 1)",
+            )
+
+    # -- variables ---------------------------------------------------------------------------
+    def variables(self) -> None:
+        rb = self.rb
+        if not rb.inputs:
+            self.add("inputs", "no input variables")
+        if not rb.outputs:
+            self.add("outputs", "no output variables")
+        seen: dict[str, str] = {}
+        for section, variables in (("inputs", rb.inputs), ("outputs", rb.outputs)):
+            for var in variables:
+                path = f"{section}.{var.name}"
+                if var.name in seen:
+                    self.add(path, f"variable name '{var.name}' already used by {seen[var.name]}")
+                else:
+                    seen[var.name] = path
+                self.variable(var, path, section == "outputs")
+
+    def variable(self, var: Variable, path: str, is_output: bool) -> None:
+        if not is_name(var.name):
+            self.add(path, self._bad_name("variable", var.name))
+        range_ok = self.range(var, path)
+        if not var.terms:
+            self.add(f"{path}.terms", "no terms: a variable needs at least one named term")
+        names: dict[str, int] = {}
+        valid: list[Term] = []
+        for t in var.terms:
+            tpath = f"{path}.terms.{t.name}"
+            if t.name in names:
+                self.add(tpath, f"duplicate term name '{t.name}'")
+                continue
+            names[t.name] = 1
+            if not is_name(t.name):
+                self.add(tpath, self._bad_name("term", t.name))
+            if self.term(t, tpath):
+                valid.append(t)
+                if range_ok:
+                    self.term_in_range(t, var, tpath)
+        self.term_order(valid, path)
+        if is_output and var.default is not None:
+            d = var.default
+            lo, hi = var.range
+            if not math.isfinite(d):
+                self.add(f"{path}.default", f"default must be a finite number, got {_fmt(d)}")
+            elif range_ok and not lo <= d <= hi:
+                self.add(
+                    f"{path}.default",
+                    f"default {_fmt(d)} is outside the output range [{_fmt(lo)}, {_fmt(hi)}]",
+                )
+
+    @staticmethod
+    def _bad_name(what: str, name: str) -> str:
+        if name.lower() in KEYWORDS:
+            return f"{what} name '{name}' is a rule keyword ({', '.join(sorted(KEYWORDS))})"
+        return (
+            f"{what} name {name!r} is not usable in rules: letters, digits and '_' only, "
+            "not starting with a digit"
+        )
+
+    def range(self, var: Variable, path: str) -> bool:
+        rng = var.range
+        if len(rng) != 2 or not all(isinstance(x, int | float) for x in rng):
+            self.add(f"{path}.range", f"range must be [low, high], got {rng!r}")
+            return False
+        lo, hi = rng
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            self.add(f"{path}.range", f"range must be two finite numbers, got [{lo}, {hi}]")
+            return False
+        if lo == hi:
+            self.add(f"{path}.range", f"empty range [{_fmt(lo)}, {_fmt(hi)}]: needs low < high")
+            return False
+        if lo > hi:
+            self.add(f"{path}.range", f"inverted range [{_fmt(lo)}, {_fmt(hi)}]: needs low < high")
+            return False
+        return True
+
+    def term(self, t: Term, path: str) -> bool:
+        kind = MF_KINDS.get(t.kind)
+        if kind is None:
+            self.add(
+                f"{path}.kind" if t.kind else path,
+                f"unknown membership-function kind {t.kind!r}"
+                f"{_mean(t.kind, list(MF_KINDS))}; known: {known_kinds()}",
+            )
+            return False
+        ok = True
+        for p in t.params:
+            if p not in kind.params:
+                self.add(
+                    f"{path}.{p}",
+                    f"unknown parameter '{p}' for {kind.name}{_mean(p, kind.params)}; "
+                    f"{kind.name} takes {', '.join(kind.params)}",
+                )
+                ok = False
+        missing = [p for p in kind.params if p not in t.params]
+        if missing:
+            self.add(
+                path,
+                f"{kind.name} needs {', '.join(missing)} (parameters: {', '.join(kind.params)})",
+            )
+            ok = False
+        for p in kind.params:
+            v = t.params.get(p)
+            if v is not None and not (isinstance(v, int | float) and math.isfinite(v)):
+                self.add(f"{path}.{p}", f"parameter '{p}' must be a finite number, got {v!r}")
+                ok = False
+        if not ok:
+            return False
+        problems = kind.check(t.params)
+        for msg in problems:
+            self.add(path, f"{kind.name} {msg}")
+        return not problems
+
+    def term_in_range(self, t: Term, var: Variable, path: str) -> None:
+        lo, hi = var.range
+        xs = np.linspace(lo, hi, 1001)
+        peak = MF_KINDS[t.kind].peak(t.params)
+        if math.isfinite(peak) and lo <= peak <= hi:
+            xs = np.append(xs, peak)
+        top = float(np.max(evaluate_mf(t.kind, t.params, xs)))
+        where = f"[{_fmt(lo)}, {_fmt(hi)}]"
+        if top < INVISIBLE_TERM:
+            self.add(
+                path,
+                f"{t.kind} term is (almost) zero over the whole range {where} "
+                f"(max membership {top:.3g}): its parameters lie outside the range",
+            )
+        elif top < 0.5:
+            self.warn(
+                path,
+                f"{t.kind} term peaks outside the range {where}: its membership inside never "
+                f"exceeds {top:.2f}",
+            )
+
+    def term_order(self, terms: Sequence[Term], path: str) -> None:
+        peaks = [(t.name, MF_KINDS[t.kind].peak(t.params)) for t in terms]
+        values = [p for _, p in peaks]
+        up = all(a <= b for a, b in zip(values, values[1:]))
+        down = all(a >= b for a, b in zip(values, values[1:]))
+        if not (up or down):
+            listing = ", ".join(f"{n} {_fmt(p)}" for n, p in peaks)
+            self.warn(
+                f"{path}.terms",
+                f"terms are not in order of their peaks ({listing}); declare them from low to "
+                "high (or high to low) so tables, plots and tuning read naturally",
+            )
+
+    # -- rules -------------------------------------------------------------------------------
+    def rules(self, *, reachability: bool = True) -> None:
+        rb = self.rb
+        if not rb.rules and reachability:
+            self.add("rules", "no rules")
+            return
+        inputs = {v.name: v for v in rb.inputs}
+        outputs = {v.name: v for v in rb.outputs}
+        first_seen: dict[object, tuple[str, Rule]] = {}
+        for i, rule in enumerate(rb.rules):
+            path = rule.label or f"rules[{i}]"
+            self.antecedent(rule.antecedent, path, inputs, outputs)
+            self.consequents(rule, path, inputs, outputs)
+            w = rule.weight
+            if not (isinstance(w, int | float) and math.isfinite(w) and 0.0 <= w <= 1.0):
+                self.add(path, f"weight {w!r} is outside [0, 1]")
+            key = rule.antecedent
+            if key in first_seen:
+                other_path, other = first_seen[key]
+                if other.consequents == rule.consequents:
+                    self.warn(path, f"same rule as {other_path}")
+                else:
+                    theirs = dict(other.consequents)
+                    for var, term in rule.consequents:
+                        if var in theirs and theirs[var] != term:
+                            self.warn(
+                                path,
+                                f"contradicts {other_path}: same condition, but '{var}' is "
+                                f"'{theirs[var]}' there and '{term}' here",
+                            )
+            else:
+                first_seen[key] = (path, rule)
+        if reachability:
+            self.reachability(inputs, outputs)
+
+    def antecedent(
+        self, expr: Expr, path: str, inputs: dict[str, Variable], outputs: dict[str, Variable]
+    ) -> None:
+        if isinstance(expr, Is):
+            if expr.variable in inputs:
+                var = inputs[expr.variable]
+                if expr.term not in var.term_names:
+                    self.add(
+                        path,
+                        f"unknown term '{expr.term}' of input '{var.name}'"
+                        f"{_mean(expr.term, var.term_names)}; known: "
+                        f"{', '.join(var.term_names)}",
+                    )
+            elif expr.variable in outputs:
+                self.add(
+                    path,
+                    f"'{expr.variable}' is an output: conditions may only test inputs",
+                )
+            else:
+                self.add(
+                    path,
+                    f"unknown input variable '{expr.variable}'"
+                    f"{_mean(expr.variable, list(inputs))}; known: {', '.join(inputs) or '-'}",
+                )
+        elif isinstance(expr, Not):
+            self.antecedent(expr.expr, path, inputs, outputs)
+        elif isinstance(expr, And | Or):
+            if len(expr.items) < 2:
+                word = "and" if isinstance(expr, And) else "or"
+                self.add(path, f"'{word}' needs two or more items, got {len(expr.items)}")
+            for item in expr.items:
+                self.antecedent(item, path, inputs, outputs)
+        else:
+            self.add(path, f"not a rule condition: {expr!r}")
+
+    def consequents(
+        self, rule: Rule, path: str, inputs: dict[str, Variable], outputs: dict[str, Variable]
+    ) -> None:
+        if not rule.consequents:
+            self.add(path, "the rule concludes nothing (needs 'then output is term')")
+        seen: set[str] = set()
+        for var_name, term in rule.consequents:
+            if var_name in seen:
+                self.add(path, f"output '{var_name}' is concluded twice in one rule")
+            seen.add(var_name)
+            if var_name in outputs:
+                var = outputs[var_name]
+                if term not in var.term_names:
+                    self.add(
+                        path,
+                        f"unknown term '{term}' of output '{var_name}'"
+                        f"{_mean(term, var.term_names)}; known: {', '.join(var.term_names)}",
+                    )
+            elif var_name in inputs:
+                self.add(path, f"'{var_name}' is an input: conclusions may only set outputs")
+            else:
+                self.add(
+                    path,
+                    f"unknown output variable '{var_name}'{_mean(var_name, list(outputs))}; "
+                    f"known: {', '.join(outputs) or '-'}",
+                )
+
+    def reachability(self, inputs: dict[str, Variable], outputs: dict[str, Variable]) -> None:
+        used_out: dict[str, set[str]] = {name: set() for name in outputs}
+        used_in: dict[str, set[str]] = {name: set() for name in inputs}
+        for rule in self.rb.rules:
+            for var, term in rule.consequents:
+                if var in used_out:
+                    used_out[var].add(term)
+            for atom in _atoms(rule.antecedent):
+                if atom.variable in used_in:
+                    used_in[atom.variable].add(atom.term)
+        for name, var in outputs.items():
+            path = f"outputs.{name}"
+            if not used_out[name]:
+                tail = (
+                    f"it would always be its default {_fmt(var.default)}"
+                    if var.default is not None
+                    else "and it has no default"
+                )
+                self.add(path, f"no rule concludes anything about output '{name}' ({tail})")
+                continue
+            for t in var.term_names:
+                if t not in used_out[name]:
+                    self.warn(f"{path}.terms.{t}", f"no rule concludes '{name}' is '{t}'")
+        for name, var in inputs.items():
+            path = f"inputs.{name}"
+            if not used_in[name]:
+                self.warn(path, f"no rule tests input '{name}'")
+                continue
+            for t in var.term_names:
+                if t not in used_in[name]:
+                    self.warn(f"{path}.terms.{t}", f"no rule tests '{name}' is '{t}'")
+
+    # -- coverage ----------------------------------------------------------------------------
+    def coverage(self, threshold: float, points: int) -> None:
+        rb = self.rb
+        k = len(rb.inputs)
+        if k == 0:
+            return
+        n = int(math.floor(points ** (1.0 / k)))
+        n = max(3, min(n, 201))
+        if n**k > 4 * points:
+            return  # too many inputs for a grid; the check is skipped rather than guessed
+        axes = [np.linspace(v.range[0], v.range[1], n) for v in rb.inputs]
+        memberships: dict[tuple[str, str], np.ndarray] = {}
+        for d, v in enumerate(rb.inputs):
+            shape = [1] * k
+            shape[d] = n
+            for t in v.terms:
+                mu = evaluate_mf(t.kind, t.params, axes[d]).reshape(shape)
+                memberships[(v.name, t.name)] = mu
+        and_min = rb.methods.and_ == "min"
+        or_max = rb.methods.or_ == "max"
+
+        def value(expr: Expr) -> np.ndarray:
+            if isinstance(expr, Is):
+                return memberships[(expr.variable, expr.term)]
+            if isinstance(expr, Not):
+                return 1.0 - value(expr.expr)
+            vals = [value(e) for e in expr.items]
+            out = vals[0]
+            for v in vals[1:]:
+                if isinstance(expr, And):
+                    out = np.minimum(out, v) if and_min else out * v
+                else:
+                    out = np.maximum(out, v) if or_max else out + v - out * v
+            return out
+
+        strength = np.zeros([n] * k)
+        for rule in rb.rules:
+            strength = np.maximum(strength, value(rule.antecedent) * rule.weight)
+        gap = strength < threshold
+        if not gap.any():
+            return
+        boxes = _boxes(gap)
+        boxes.sort(key=lambda b: -int(np.prod([h - lo + 1 for lo, h in zip(*b)])))
+        total = gap.size
+        for lo_i, hi_i in boxes[:_MAX_GAP_MESSAGES]:
+            parts = [
+                f"{v.name} in [{axes[d][lo_i[d]]:.3g}, {axes[d][hi_i[d]]:.3g}]"
+                for d, v in enumerate(rb.inputs)
+            ]
+            size = int(np.prod([h - lo + 1 for lo, h in zip(lo_i, hi_i)]))
+            self.warn(
+                "rules",
+                f"coverage gap: no rule fires above {threshold:g} for {' x '.join(parts)} "
+                f"({100.0 * size / total:.1f}% of the input grid)",
+            )
+        if len(boxes) > _MAX_GAP_MESSAGES:
+            rest = len(boxes) - _MAX_GAP_MESSAGES
+            self.warn("rules", f"coverage gap: and {rest} smaller gap box(es)")
+
+
+def _atoms(expr: Expr) -> list[Is]:
+    if isinstance(expr, Is):
+        return [expr]
+    if isinstance(expr, Not):
+        return _atoms(expr.expr)
+    if isinstance(expr, And | Or):
+        return [a for item in expr.items for a in _atoms(item)]
+    return []
+
+
+def _boxes(mask: np.ndarray) -> list[tuple[tuple[int, ...], tuple[int, ...]]]:
+    """Cover the True cells of an n-D boolean grid with boxes, greedily.
+
+    From the first uncovered True cell (in C order), the box grows along each axis in turn
+    while the added slab is all True and uncovered. Returns ``(low index, high index)``
+    pairs, inclusive; together they cover every True cell exactly once.
+    """
+    free = mask.copy()
+    out: list[tuple[tuple[int, ...], tuple[int, ...]]] = []
+    k = mask.ndim
+    while free.any():
+        start = tuple(int(i) for i in np.argwhere(free)[0])
+        lo, hi = list(start), list(start)
+        for d in range(k):
+            while hi[d] + 1 < mask.shape[d]:
+                sl = tuple(
+                    slice(hi[d] + 1, hi[d] + 2) if e == d else slice(lo[e], hi[e] + 1)
+                    for e in range(k)
+                )
+                if not free[sl].all():
+                    break
+                hi[d] += 1
+        free[tuple(slice(lo[e], hi[e] + 1) for e in range(k))] = False
+        out.append((tuple(lo), tuple(hi)))
+    return out
+
+
+def check(
+    rb: RuleBase,
+    *,
+    coverage: bool = True,
+    coverage_threshold: float = COVERAGE_THRESHOLD,
+    coverage_points: int = COVERAGE_POINTS,
+    rules_incomplete: bool = False,
+) -> list[Issue]:
+    """Check a rule base and return every issue found (errors and warnings); never raises.
+
+    Parameters
+    ----------
+    rb : RuleBase
+        The rule base; its ``source`` and ``locations`` give the file and lines of issues.
+    coverage : bool
+        Run the coverage-gap check (only when there are no errors).
+    coverage_threshold : float
+        A grid point is a gap when no rule fires above this strength (weights included).
+    coverage_points : int
+        About how many grid points to evaluate, spread evenly over the inputs.
+    rules_incomplete : bool
+        Some rules could not be read (the reader has reported them): skip the checks that
+        would only echo that (unused terms, unreached outputs, coverage).
+
+    Returns
+    -------
+    list of Issue
+        In the order: methods, variables, rules, coverage.
+    """
+    c = _Checker(rb)
+    try:
+        c.methods()
+        c.variables()
+        c.rules(reachability=not rules_incomplete)
+        if coverage and c.n_errors == 0 and not rules_incomplete:
+            c.coverage(coverage_threshold, coverage_points)
+    except Exception as err:  # noqa: BLE001 - check() promises never to raise
+        c.add("", f"internal error while checking ({type(err).__name__}: {err})")
+    return c.issues
+
+
+def errors(issues: Sequence[Issue]) -> list[Issue]:
+    """Return only the issues of severity ``"error"``."""
+    return [i for i in issues if i.severity == "error"]

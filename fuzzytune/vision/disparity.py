@@ -1,0 +1,245 @@
+"""Signed disparity of the central window by a 1-D ZNCC search along the row.
+
+Sign convention (docs/conventions.md): disparity is ``(x_left - cx_left) - (x_right - cx_right)``,
+the horizontal offset of a scene point from each camera's principal point, left minus right.
+**Positive = the target is nearer than the fixation point = the head must verge** (with
+parallel cameras every finite-depth point has positive disparity ``f b / Z``); negative = the
+target is farther = diverge. For a target on the cyclopean axis the per-camera angle error is
+``atan(d / (2 f))`` (see :func:`fuzzytune.vision.depth.delta_theta_from_disparity_deg`).
+
+The search slides the left window along a right strip of the same height with
+``cv2.matchTemplate(..., TM_CCOEFF_NORMED)`` (which is exactly ZNCC per shift), takes the best
+integer shift and refines it with a parabola through the scores at the shift and its two
+neighbours (sub-pixel, clamped to +-0.5 px).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import NamedTuple
+
+import cv2
+import numpy as np
+
+from fuzzytune.errors import VisionError
+from fuzzytune.vision.zncc import TEXTURELESS_RTOL, central_window, window_origin
+
+__all__ = ["DisparityResult", "search", "central_disparity", "AMBIGUITY_RATIO"]
+
+log = logging.getLogger(__name__)
+
+#: A second peak scoring at least this fraction of the best one (and farther than
+#: ``AMBIGUITY_MIN_SEPARATION_PX``) makes the match ambiguous.
+AMBIGUITY_RATIO = 0.9
+AMBIGUITY_MIN_SEPARATION_PX = 3
+
+
+class DisparityResult(NamedTuple):
+    """Outcome of a 1-D disparity search.
+
+    Attributes
+    ----------
+    disparity_px : float
+        Signed disparity (positive = nearer than fixation = verge), sub-pixel; 0.0 when
+        ``textureless``.
+    score : float
+        ZNCC ``r`` in [-1, 1] at the best integer shift (the confidence).
+    textureless : bool
+        The left window (or every candidate in the strip) has no texture; nothing was matched.
+    ambiguous : bool
+        Another, separate peak scores within ``AMBIGUITY_RATIO`` of the best (repetitive
+        texture): treat the match as unreliable.
+    at_limit : bool
+        The best shift is at an end of the search range (the true match may lie beyond).
+    second_score : float
+        Score of the best separate secondary peak (-1 when none).
+    scores : ndarray, shape (n_shifts,)
+        ZNCC per integer shift, ordered by increasing disparity.
+    disparities_px : ndarray, shape (n_shifts,)
+        The disparity of each entry of ``scores``.
+    """
+
+    disparity_px: float
+    score: float
+    textureless: bool
+    ambiguous: bool
+    at_limit: bool
+    second_score: float
+    scores: np.ndarray
+    disparities_px: np.ndarray
+
+
+def _as_f32(name: str, a: np.ndarray) -> np.ndarray:
+    a = np.asarray(a)
+    if a.ndim != 2:
+        raise VisionError(f"disparity.search: {name} must be 2-D (H, W), got shape {a.shape}")
+    if a.dtype.kind not in "uif":
+        raise VisionError(f"disparity.search: {name} must be numeric, got {a.dtype}")
+    a = a.astype(np.float32, copy=False)
+    if not np.isfinite(a).all():
+        raise VisionError(f"disparity.search: {name} contains NaN or inf")
+    return a
+
+
+def search(
+    left_window: np.ndarray,
+    right_strip: np.ndarray,
+    *,
+    zero_disparity_x_px: float | None = None,
+    min_disparity_px: float | None = None,
+    max_disparity_px: float | None = None,
+) -> DisparityResult:
+    """Find where the left window lies along a right-image strip.
+
+    Parameters
+    ----------
+    left_window : ndarray, shape (h, w)
+        The left central window.
+    right_strip : ndarray, shape (h, W), W >= w
+        Right-image rows covering the search range.
+    zero_disparity_x_px : float, optional
+        Strip x-coordinate where the window's *centre* would match at zero disparity (the
+        right principal point plus the window-centre offset from the left principal point).
+        Default: the strip's centre ``(W - 1) / 2``, i.e. a strip centred on the right
+        principal point with a window centred on the left one.
+    min_disparity_px, max_disparity_px : float, optional
+        Restrict the shifts searched (default: everything the strip allows).
+
+    Returns
+    -------
+    DisparityResult
+        A match at strip x-coordinate ``xc`` (window centre) has disparity
+        ``zero_disparity_x_px - xc``.
+
+    Raises
+    ------
+    VisionError
+        Bad shapes, NaN/inf, or a range that leaves no shift.
+    """
+    tpl = _as_f32("left_window", left_window)
+    strip = _as_f32("right_strip", right_strip)
+    h, w = tpl.shape
+    if strip.shape[0] != h or strip.shape[1] < w:
+        raise VisionError(
+            f"disparity.search: right_strip {strip.shape} must have the window's height {h} "
+            f"and at least its width {w}"
+        )
+    W = strip.shape[1]
+    z = (W - 1) / 2.0 if zero_disparity_x_px is None else float(zero_disparity_x_px)
+    if not np.isfinite(z):
+        raise VisionError(f"disparity.search: zero_disparity_x_px must be finite, got {z}")
+    centres = np.arange(W - w + 1) + (w - 1) / 2.0
+    disp = z - centres  # decreasing with the shift
+    keep = np.ones(disp.size, dtype=bool)
+    if min_disparity_px is not None:
+        keep &= disp >= float(min_disparity_px) - 1e-9
+    if max_disparity_px is not None:
+        keep &= disp <= float(max_disparity_px) + 1e-9
+    if not keep.any():
+        raise VisionError(
+            f"disparity.search: no shift in the strip satisfies the disparity range "
+            f"[{min_disparity_px}, {max_disparity_px}] (strip gives {disp.min():g}..{disp.max():g})"
+        )
+    empty = np.empty(0)
+    std = float(tpl.std(dtype=np.float64))
+    if std <= TEXTURELESS_RTOL * float(np.abs(tpl).max()):
+        return DisparityResult(0.0, 0.0, True, False, False, -1.0, empty, empty)
+    raw = cv2.matchTemplate(strip, tpl, cv2.TM_CCOEFF_NORMED)[0].astype(np.float64)
+    # flat strip regions: OpenCV returns 0 or values outside [-1, 1] from rounding
+    raw = np.clip(np.nan_to_num(raw, nan=0.0, posinf=0.0, neginf=0.0), -1.0, 1.0)
+    idx = np.flatnonzero(keep)
+    # order by increasing disparity
+    idx = idx[::-1]
+    scores = raw[idx]
+    d_sorted = disp[idx]
+    if np.ptp(scores) == 0.0 and scores[0] == 0.0:
+        return DisparityResult(0.0, 0.0, True, False, False, -1.0, scores, d_sorted)
+    j = int(np.argmax(scores))
+    best = float(scores[j])
+    n = scores.size
+    at_limit = n > 1 and (j == 0 or j == n - 1)
+    frac = 0.0
+    if 0 < j < n - 1:
+        s_m, s_0, s_p = scores[j - 1], scores[j], scores[j + 1]
+        den = s_m - 2.0 * s_0 + s_p
+        if den < 0:
+            frac = float(np.clip(0.5 * (s_m - s_p) / den, -0.5, 0.5))
+    step = d_sorted[1] - d_sorted[0] if n > 1 else 1.0
+    d = float(d_sorted[j] + frac * step)
+    # secondary peak: best local maximum at least AMBIGUITY_MIN_SEPARATION_PX away
+    second = -1.0
+    if n >= 3:
+        interior = (scores[1:-1] >= scores[:-2]) & (scores[1:-1] >= scores[2:])
+        peaks = np.flatnonzero(interior) + 1
+        ends = [k for k in (0, n - 1) if n > 1]
+        cand = [
+            int(k) for k in list(peaks) + ends if abs(int(k) - j) >= AMBIGUITY_MIN_SEPARATION_PX
+        ]
+        if cand:
+            second = float(max(scores[k] for k in cand))
+    ambiguous = best > 0 and second >= AMBIGUITY_RATIO * best
+    return DisparityResult(
+        d, best, False, bool(ambiguous), bool(at_limit), second, scores, d_sorted
+    )
+
+
+def central_disparity(
+    left: np.ndarray,
+    right: np.ndarray,
+    *,
+    cx_left_px: float,
+    cy_left_px: float,
+    cx_right_px: float,
+    cy_right_px: float | None = None,
+    window_px: int = 32,
+    max_disparity_px: int = 64,
+    min_disparity_px: int | None = None,
+) -> DisparityResult:
+    """Signed disparity of the left central window, searched along the right image's row.
+
+    Parameters
+    ----------
+    left, right : ndarray, shape (H, W)
+        Full grey images.
+    cx_left_px, cy_left_px, cx_right_px, cy_right_px : float
+        Principal points (``cy_right_px`` defaults to ``cy_left_px``).
+    window_px : int
+        Window side, pixels.
+    max_disparity_px : int
+        Search ``[-max, +max]`` (or ``[min_disparity_px, max]``); clipped to the image.
+
+    Returns
+    -------
+    DisparityResult
+        Disparity relative to the principal points (sub-pixel principal points handled
+        exactly: the window's rounding offset is accounted for).
+    """
+    left = np.asarray(left)
+    right = np.asarray(right)
+    if left.ndim != 2 or right.ndim != 2:
+        raise VisionError("central_disparity: images must be 2-D (H, W)")
+    tpl = central_window(left, cx_left_px, cy_left_px, window_px)
+    x0, y0, w, h = window_origin(cx_left_px, cy_left_px, window_px)
+    cyr = cy_left_px if cy_right_px is None else cy_right_px
+    # rows: same offset from the principal point in the right image
+    yr0 = y0 + int(np.round(cyr - cy_left_px))
+    # zero disparity: window centre at the same offset from the right principal point
+    xz = cx_right_px + (x0 + (w - 1) / 2.0 - cx_left_px)
+    lo_d = -max_disparity_px if min_disparity_px is None else min_disparity_px
+    s0 = int(np.floor(xz - max_disparity_px - (w - 1) / 2.0))
+    s1 = int(np.ceil(xz - lo_d + (w - 1) / 2.0)) + 1
+    H, W = right.shape
+    s0, s1 = max(0, s0), min(W, s1)
+    if yr0 < 0 or yr0 + h > H or s1 - s0 < w:
+        raise VisionError(
+            f"central_disparity: the {w}x{h} search strip at row {yr0} does not fit the "
+            f"{W}x{H} right image"
+        )
+    strip = right[yr0 : yr0 + h, s0:s1]
+    return search(
+        tpl,
+        strip,
+        zero_disparity_x_px=xz - s0,
+        min_disparity_px=lo_d,
+        max_disparity_px=max_disparity_px,
+    )

@@ -1,0 +1,309 @@
+"""CiA 402 over CANopen against simulated drives on python-can's virtual bus; the guard."""
+
+from __future__ import annotations
+
+import struct
+import time
+
+import pytest
+from _hardware_support import fast_config, leak_check
+
+from fuzzytune.errors import HeadError, HeadFaultError, HeadTimeoutError, SafetyStop
+from fuzzytune.hardware.canopen_head import CanopenHead, scan
+from fuzzytune.hardware.cia402 import (
+    OD,
+    Command,
+    PowerState,
+    decode_command,
+    decode_statusword,
+    emcy_text,
+)
+from fuzzytune.hardware.guard import SafetyGuard
+from fuzzytune.hardware.head import DryRunHead, Encoders, HeadHealth, HeadState, SimHead
+from fuzzytune.hardware.sim_drive import SimDrives
+
+
+@pytest.fixture(autouse=True)
+def _no_leaks():
+    yield from leak_check()
+
+
+def wait_until(cond, timeout_s=1.0, what="condition"):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if cond():
+            return
+        time.sleep(0.002)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+# ----------------------------------------------------------------------------- tables
+@pytest.mark.parametrize(
+    ("statusword", "state"),
+    [  # CiA 402-2 Table 33, with unrelated bits (remote 0x200, target reached 0x400) set
+        (0x0000, PowerState.NOT_READY_TO_SWITCH_ON),
+        (0x0250, PowerState.SWITCH_ON_DISABLED),
+        (0x0231, PowerState.READY_TO_SWITCH_ON),
+        (0x0233, PowerState.SWITCHED_ON),
+        (0x0637, PowerState.OPERATION_ENABLED),
+        (0x0217, PowerState.QUICK_STOP_ACTIVE),
+        (0x021F, PowerState.FAULT_REACTION_ACTIVE),
+        (0x0218, PowerState.FAULT),
+    ],
+)
+def test_statusword_decoding(statusword, state):
+    assert decode_statusword(statusword) is state
+
+
+@pytest.mark.parametrize(
+    ("controlword", "cmd"),
+    [
+        (0x06, Command.SHUTDOWN),
+        (0x07, Command.SWITCH_ON),
+        (0x0F, Command.ENABLE_OPERATION),
+        (0x00, Command.DISABLE_VOLTAGE),
+        (0x02, Command.QUICK_STOP),
+        (0x3F, Command.ENABLE_OPERATION),
+    ],
+)
+def test_controlword_decoding(controlword, cmd):
+    assert decode_command(controlword) is cmd
+
+
+def test_emcy_text_exact_class_and_register():
+    assert emcy_text(0x2310) == "0x2310 continuous over-current"
+    assert emcy_text(0x8131) == "0x8131 life guard error or heartbeat error"  # class 0x8130
+    assert emcy_text(0x4AAA) == "0x4AAA temperature"  # generic class 0x4000
+    assert "current" in emcy_text(0x2310, 0x03) and "generic" in emcy_text(0x2310, 0x03)
+
+
+# ----------------------------------------------------------------------------- protocol
+@pytest.fixture(params=["pp", "csp"])
+def rig(request):
+    cfg = fast_config(canopen={"mode": request.param, "sync_period_s": 0.004})
+    with SimDrives.from_config(cfg, start_deg={"left": 3.0, "right": 3.0}) as drives:
+        head = CanopenHead(cfg)
+        try:
+            yield cfg, drives, head
+        finally:
+            head.shutdown()
+
+
+def test_bring_up_enable_move_and_shutdown(rig):
+    cfg, drives, head = rig
+    head.open()
+    enc = head.read_encoders()
+    assert enc.angles_deg["left"] == pytest.approx(3.0) and enc.theta_right_deg == pytest.approx(
+        3.0
+    )
+    # the right axis is mounted mirrored: +3 deg inward is -3000 counts on the drive
+    assert drives["right"].reported_position() == -3000
+    head.enable()
+    assert all(d.state is PowerState.OPERATION_ENABLED for d in drives.drives.values())
+    assert drives["left"]._mode() == cfg.mode_code
+    head.command({"left": 4.0, "right": 4.5})
+    wait_until(lambda: abs(head.read_encoders().angles_deg["right"] - 4.5) < 0.002, what="move")
+    assert head.read_encoders().angles_deg["left"] == pytest.approx(4.0, abs=0.002)
+    assert head.read_encoders().angles_deg["pan"] == pytest.approx(0.0)
+    head.shutdown()
+    head.shutdown()  # idempotent
+    assert head.state is HeadState.SHUT_DOWN
+    assert all(d.state is PowerState.SWITCH_ON_DISABLED for d in drives.drives.values())
+    with pytest.raises(HeadError, match="shut down|needs an open head"):
+        head.read_encoders()
+
+
+def test_target_set_to_actual_before_enabling():
+    """A stale 0x607A must not be followed when a CSP drive is enabled."""
+    cfg = fast_config(canopen={"mode": "csp", "sync_period_s": 0.004})
+    with SimDrives.from_config(cfg, start_deg={"left": 3.0, "right": 3.0}) as drives:
+        stale = struct.pack("<i", 15_000)  # 15 deg, e.g. left over from a previous run
+        for d in drives.drives.values():
+            d.node.data_store.setdefault(OD.TARGET_POSITION, {})[0] = stale
+        with CanopenHead(cfg) as head:
+            head.enable()
+            time.sleep(0.05)
+            assert head.read_encoders().angles_deg["left"] == pytest.approx(3.0, abs=1e-3)
+        # negative control: the same drive enabled without that precaution does jump
+        d = drives["left"]
+        d.node.data_store[OD.TARGET_POSITION][0] = stale
+        d.node.nmt.state = "OPERATIONAL"
+        for cmd in (Command.SHUTDOWN, Command.SWITCH_ON, Command.ENABLE_OPERATION):
+            d.node.set_data(OD.CONTROLWORD, 0, struct.pack("<H", cmd.controlword))
+        time.sleep(0.05)
+        d._advance()
+        assert d.position > 14_000
+
+
+def test_wrong_node_id_fails_bring_up_in_one_line():
+    cfg = fast_config(canopen={"sdo_timeout_s": 0.05})
+    with SimDrives({"only": 1}, channel=cfg.bus.channel):
+        head = CanopenHead(cfg)
+        with pytest.raises(HeadTimeoutError) as info:
+            head.open()
+        assert "node 2" in str(info.value) and "\n" not in str(info.value)
+        head.shutdown()
+
+
+def test_emcy_fault_is_reported_and_reset(rig):
+    cfg, drives, head = rig
+    head.enable()
+    drives["tilt"].inject_fault(0x2310)
+    with pytest.raises(HeadFaultError) as info:
+        wait_until(lambda: head.read_encoders() and False, what="fault")
+    assert info.value.code == 0x2310
+    assert "axis tilt (node 2)" in str(info.value) and "over-current" in str(info.value)
+    wait_until(lambda: any("over-current" in t for t in head.health().emcy), what="EMCY")
+    head.reset_fault()
+    assert drives["tilt"].state is PowerState.SWITCH_ON_DISABLED
+    head.enable()
+    assert head.state is HeadState.ENABLED
+    head.read_encoders()
+
+
+def test_enable_refuses_a_faulted_drive(rig):
+    cfg, drives, head = rig
+    head.open()
+    drives["left"].inject_fault(0x7305)
+    time.sleep(0.02)
+    with pytest.raises(HeadFaultError, match="encoder"):
+        head.enable()
+
+
+def test_heartbeat_loss_times_out(rig):
+    cfg, drives, head = rig
+    head.enable()
+    drives["pan"].stop_heartbeat()
+    with pytest.raises(HeadTimeoutError, match=r"axis pan \(node 1\): heartbeat lost"):
+        wait_until(lambda: head.read_encoders() and False, timeout_s=2.0, what="timeout")
+
+
+def test_dropped_tpdos_are_counted(rig):
+    cfg, drives, head = rig
+    head.open()
+    time.sleep(0.02)
+    assert head.health().total_lost_frames == 0
+    drives["left"].drop_tpdos(3)
+    expected = {"pan": 0, "tilt": 0, "left": 3, "right": 0}
+    # a frame late by more than a SYNC period counts until it arrives: wait for the steady value
+    wait_until(lambda: head.health().lost_frames == expected, what=f"lost frames {expected}")
+    time.sleep(0.03)
+    wait_until(lambda: head.health().lost_frames == expected, what="lost frames still exact")
+
+
+def test_scan_finds_the_four_drives():
+    cfg = fast_config()
+    with SimDrives.from_config(cfg):
+        assert scan(cfg, wait_s=0.1) == [1, 2, 3, 4]
+
+
+def test_dry_run_reads_but_never_enables(rig):
+    cfg, drives, head = rig
+    dry = DryRunHead(cfg, reader=head)
+    with dry:
+        dry.enable()
+        dry.command({"left": 9.0, "right": 9.0})
+        time.sleep(0.03)
+        assert dry.read_encoders().angles_deg["left"] == pytest.approx(3.0)
+        assert dry.commands[-1]["left"] == 9.0
+    assert all(d.state is PowerState.SWITCH_ON_DISABLED for d in drives.drives.values())
+    assert head.state is HeadState.SHUT_DOWN
+
+
+def test_commands_need_an_enabled_head_and_finite_numbers():
+    cfg = fast_config()
+    head = SimHead(cfg, time_constant_s=0.0)
+    with head:
+        with pytest.raises(HeadError, match="needs an enabled head"):
+            head.command({"left": 1.0})
+        head.enable()
+        with pytest.raises(HeadError, match="finite angle"):
+            head.command({"left": float("nan")})
+        with pytest.raises(HeadError, match="unknown axis"):
+            head.command({"eye": 1.0})
+        assert head.command({"left": 2.0})["right"] == 0.0
+        assert head.read_encoders().angles_deg["left"] == 2.0
+
+
+def test_sim_head_first_order_lag():
+    t = [0.0]
+    cfg = fast_config()
+    head = SimHead(cfg, time_constant_s=0.1, clock=lambda: t[0])
+    with head:
+        head.enable()
+        head.command({"left": 1.0})
+        t[0] = 0.1
+        assert head.read_encoders().angles_deg["left"] == pytest.approx(1 - 0.36787944, abs=1e-6)
+
+
+# ----------------------------------------------------------------------------- guard
+def _enc(t, **angles):
+    base = dict.fromkeys(("pan", "tilt", "left", "right"), 0.0)
+    base.update(angles)
+    return Encoders(base, dict.fromkeys(base, t))
+
+
+def test_guard_position_limits_and_no_divergence():
+    cfg = fast_config(guard={"max_step_deg": float("inf")})
+    g = SafetyGuard(cfg, clock=lambda: 0.0)
+    out = g.limit({"left": -0.4, "right": 25.0, "pan": 95.0}, _enc(0.0))
+    assert out.target_deg == {"left": 0.0, "right": 20.0, "pan": 90.0}
+    assert out.clipped and any("below 0 deg" in r for r in out.reasons)
+
+
+def test_guard_rate_and_step_limits():
+    t = [0.0]
+    cfg = fast_config(guard={"max_step_deg": 1.0})
+    g = SafetyGuard(cfg, clock=lambda: t[0])
+    head = SimHead(cfg, time_constant_s=0.0)
+    with head:
+        head.enable()
+        assert g.command(head, {"left": 5.0}, _enc(0.0)).target_deg["left"] == 1.0
+        t[0] = 0.001  # 1 ms later: 400 deg/s allows 0.4 deg
+        assert g.command(head, {"left": 1.9}, _enc(0.001, left=1.0)).target_deg[
+            "left"
+        ] == pytest.approx(1.4)
+        assert g.clipped_count == 2
+
+
+def test_guard_refuses_a_real_head_unless_armed():
+    cfg = fast_config()
+
+    class Real(SimHead):
+        backend = "canopen"
+
+    with Real(cfg) as head:
+        head.enable()
+        with pytest.raises(SafetyStop, match="without arm=True"):
+            SafetyGuard(cfg).command(head, {"left": 1.0}, _enc(time.monotonic()))
+        SafetyGuard(cfg, arm=True).command(head, {"left": 1.0}, _enc(time.monotonic()))
+
+
+def test_guard_watchdog_implausible_jump_stuck_and_lost():
+    t = [10.0]
+    cfg = fast_config()
+    g = SafetyGuard(cfg, clock=lambda: t[0])
+    g.check_encoders(_enc(10.0, left=1.0))
+    t[0] = 10.0 + cfg.guard.watchdog_s + 0.01
+    with pytest.raises(SafetyStop, match="watchdog: no fresh encoder frame"):
+        g.check_encoders(_enc(10.0, left=1.0))
+    t[0] = 11.0
+    with pytest.raises(SafetyStop, match="implausible encoder right"):
+        g.check_encoders(_enc(11.0, right=40.0))
+    g = SafetyGuard(cfg, clock=lambda: t[0])
+    g.check_encoders(_enc(11.0, pan=-40.0))
+    with pytest.raises(SafetyStop, match="jump on pan"):
+        g.check_encoders(_enc(11.001, pan=-40.0 + cfg.guard.max_encoder_jump_deg + 1))
+    g = SafetyGuard(cfg, clock=lambda: t[0])
+    g._last_target = {"left": 5.0}
+    with pytest.raises(SafetyStop, match="stuck encoder on left"):
+        for i in range(cfg.guard.stuck_reads + 1):
+            g.check_encoders(_enc(11.0 + i * 0.001, left=1.0))
+    g = SafetyGuard(cfg, clock=lambda: t[0])
+    with pytest.raises(SafetyStop, match="frames lost"):
+        g.check_encoders(
+            _enc(11.0), HeadHealth(lost_frames={"left": cfg.guard.max_lost_frames + 1})
+        )
+    g.note_image(10.0)
+    with pytest.raises(SafetyStop, match="no fresh image"):
+        g.check_image()

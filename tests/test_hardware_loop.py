@@ -1,0 +1,279 @@
+"""The closed loop on a head: frozen controller + sim cameras + CANopen to 4 simulated drives.
+
+Fault injection mid-run (EMCY, heartbeat loss, stuck encoder, dropped PDOs, camera failure,
+commands past the limits, SIGINT, SIGKILL): the run stops in order, the drives end disabled,
+and the recording and the CAN log read back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import can
+import cv2
+import numpy as np
+import pytest
+from _hardware_support import ROOT, SIM_HEAD, fast_config, leak_check
+
+from fuzzytune import frozen
+from fuzzytune.export.freeze import Axis, freeze, freeze_function
+from fuzzytune.formats.toml import load_rulebase
+from fuzzytune.hardware.cia402 import PowerState
+from fuzzytune.hardware.loop import run_head
+from fuzzytune.recordings.format import read_recording
+
+
+@pytest.fixture(autouse=True)
+def _no_leaks():
+    yield from leak_check()
+
+
+@pytest.fixture(scope="module")
+def paper(tmp_path_factory):
+    path = tmp_path_factory.mktemp("ctrl") / "paper.frozen.json"
+    freeze(load_rulebase(ROOT / "rulebases" / "vergence-paper.toml"), path)
+    return frozen.load(path)
+
+
+@pytest.fixture(scope="module")
+def creeping(tmp_path_factory):
+    """A frozen controller that always verges by 0.05 deg: never converges (for kill tests)."""
+    path = tmp_path_factory.mktemp("ctrl") / "creep.frozen.json"
+    freeze_function(
+        lambda X: np.full((len(X), 1), -0.05),
+        path,
+        name="creep",
+        inputs=[Axis("zncc", (0.0, 1.0)), Axis("depth", (0.0, 4.0), "m")],
+        outputs=[Axis("step", (-1.0, 1.0), "deg")],
+        n_random=200,
+        n_golden=4,
+    )
+    return path
+
+
+class Hook:
+    """Wrap a controller; call ``action(drives)`` at its ``at``-th evaluation."""
+
+    def __init__(self, ctrl, at, action):
+        self.ctrl, self.at, self.action, self.n = ctrl, at, action, 0
+        self.input_names = ctrl.input_names
+        self.drives = None
+
+    def step(self, **inputs):
+        self.n += 1
+        if self.n == self.at:
+            self.action(self.drives)
+            time.sleep(0.03)
+        return self.ctrl.step(**inputs)
+
+    def ready(self, head, drives):
+        self.drives = drives
+
+
+class Constant:
+    input_names = ("zncc", "depth")
+
+    def __init__(self, value):
+        self.value = value
+
+    def step(self, **inputs):
+        return self.value
+
+
+def run(ctrl, tmp_path, cfg=None, **kw):
+    cfg = cfg or fast_config()
+    kw.setdefault("scene", "person")
+    kw.setdefault("arm", True)
+    kw.setdefault("start_theta_deg", 8.0)
+    return run_head(ctrl, cfg, tmp_path / "out", on_ready=getattr(ctrl, "ready", None), **kw)
+
+
+def final_states(result_drives):
+    return {name: d.state for name, d in result_drives.drives.items()}
+
+
+def test_full_loop_over_canopen_converges(paper, tmp_path):
+    result = run(paper, tmp_path, max_steps=30)
+    assert result.reason == "converged", result.message
+    rec = read_recording(result.recording)
+    assert rec.kind == "run" and len(rec.steps) == result.steps
+    gt = rec.ground_truth_deg[0]
+    assert abs(result.final_theta_deg - gt) < 1.0  # the paper's controller stops at high ZNCC
+    zncc = rec.steps["zncc"].to_numpy()
+    assert zncc[-1] > zncc[0] + 0.15
+    assert rec.steps["theta_left_deg"].iloc[0] == pytest.approx(8.0)
+    left, right = rec.frame(len(rec.steps) - 1)
+    assert left.shape == (64, 64)
+    frames = list(can.LogReader(str(result.can_log)))
+    ids = {m.arbitration_id for m in frames}
+    assert {0x80, 0x181, 0x182, 0x183, 0x184, 0x201, 0x202, 0x203, 0x204} <= ids
+    # the run ends with "disable voltage" (controlword 0) to every drive
+    last_rpdo = {m.arbitration_id: m for m in frames if 0x201 <= m.arbitration_id <= 0x204}
+    assert all(m.data[:2] == b"\x00\x00" for m in last_rpdo.values())
+
+
+def test_loop_without_can_matches(paper, tmp_path):
+    result = run(paper, tmp_path, backend="sim", max_steps=30)
+    assert result.reason == "converged" and result.can_log is None
+
+
+def test_dry_run_moves_nothing(paper, tmp_path):
+    result = run(paper, tmp_path, arm=False, max_steps=4)
+    rec = read_recording(result.recording)
+    assert (rec.steps["theta_left_deg"] == 8.0).all()
+    assert result.steps == 4 and rec.steps["command_step_deg"].abs().max() > 0
+
+
+def test_drive_fault_with_emcy_mid_run(paper, tmp_path):
+    hook = Hook(paper, 3, lambda d: d["left"].inject_fault(0x2310))
+    result = run(hook, tmp_path, max_steps=30)
+    assert result.reason == "stopped"
+    assert "axis left (node 3)" in result.message and "over-current" in result.message
+    assert read_recording(result.recording).steps["step"].tolist() == [0, 1, 2]
+    states = final_states(hook.drives)
+    assert states["left"] is PowerState.FAULT
+    assert {states[a] for a in ("pan", "tilt", "right")} == {PowerState.SWITCH_ON_DISABLED}
+
+
+def test_heartbeat_loss_mid_run(paper, tmp_path):
+    def lose(drives):
+        drives["right"].stop_heartbeat()
+        time.sleep(0.25)
+
+    hook = Hook(paper, 2, lose)
+    result = run(hook, tmp_path, max_steps=30)
+    assert result.reason == "stopped" and "heartbeat lost" in result.message
+    assert final_states(hook.drives)["left"] is PowerState.SWITCH_ON_DISABLED
+
+
+def test_stuck_encoder_mid_run(paper, tmp_path):
+    hook = Hook(paper, 1, lambda d: d["left"].freeze_encoder())
+    result = run(hook, tmp_path, max_steps=30, start_theta_deg=12.0)
+    assert result.reason == "stopped" and "stuck encoder on left" in result.message
+
+
+def test_dropped_pdos_are_counted_and_tolerated(paper, tmp_path):
+    hook = Hook(paper, 2, lambda d: d["tilt"].drop_tpdos(2))
+    result = run(hook, tmp_path, max_steps=30)
+    assert result.reason == "converged"
+    # exactly 2, or 3 if the run ended while one more frame was late (counted until it comes)
+    assert result.lost_frames in (2, 3)
+    assert read_recording(result.recording).steps["lost_frames"].max() >= 2
+
+
+def test_dropped_pdos_past_the_limit_stop(paper, tmp_path):
+    hook = Hook(paper, 2, lambda d: d["tilt"].drop_tpdos(3))
+    cfg = fast_config(guard={"max_lost_frames": 1})
+    result = run(hook, tmp_path, cfg, max_steps=30)
+    assert result.reason == "stopped" and "frames lost" in result.message
+
+
+@pytest.mark.parametrize(("value", "bound"), [(-50.0, 20.0), (50.0, 0.0)])
+def test_commands_past_the_limits_are_clipped(tmp_path, value, bound):
+    cfg = fast_config(guard={"max_step_deg": float("inf")}, loop={"settle_timeout_s": 0.3})
+    result = run(Constant(value), tmp_path, cfg, max_steps=3, start_theta_deg=5.0)
+    rec = read_recording(result.recording)
+    assert result.reason == "max_steps" and rec.steps["clipped"].all()
+    assert rec.steps["target_left_deg"].tolist() == [bound] * 3
+    assert rec.steps["theta_left_deg"].iloc[-1] == pytest.approx(bound, abs=0.05)
+    assert (rec.steps["theta_left_deg"] >= -1e-9).all()
+
+
+def _video(path, n, seed):
+    rng = np.random.default_rng(seed)
+    w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (160, 120), False)
+    assert w.isOpened()
+    base = (rng.random((120, 160)) * 255).astype(np.uint8)
+    for i in range(n):
+        w.write(np.roll(base, i, axis=1))
+    w.release()
+
+
+def test_camera_grab_failure_stops_cleanly(paper, tmp_path):
+    _video(tmp_path / "l.avi", 3, 1)
+    _video(tmp_path / "r.avi", 3, 2)  # uncorrelated: the controller keeps moving
+    cfg = fast_config()
+    cams = dataclasses.replace(
+        cfg.cameras,
+        source="opencv",
+        left=str(tmp_path / "l.avi"),
+        right=str(tmp_path / "r.avi"),
+        baseline_m=0.1,
+        f_px=200.0,
+        window_px=32,
+        grab_retries=1,
+    )
+    cfg = dataclasses.replace(cfg, cameras=cams)
+    result = run(paper, tmp_path, cfg, scene=None, max_steps=10)
+    assert result.reason == "stopped" and "grab failed 2 times" in result.message
+    rec = read_recording(result.recording)
+    assert len(rec.steps) == 3 and rec.meta["head"]["cameras"]["left"]["width_px"] == 160
+
+
+def _cli(creeping, out, *extra):
+    cmd = [
+        sys.executable,
+        "-m",
+        "fuzzytune",
+        "run",
+        "--controller",
+        str(creeping),
+        "--head",
+        str(SIM_HEAD),
+        "--sim",
+        "plane",
+        "--arm",
+        "--steps",
+        "100000",
+        "--start-deg",
+        "0",
+        "--out",
+        str(out),
+        *extra,
+    ]
+    return subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+
+
+def _wait_rows(folder, n, proc, timeout_s=60.0):
+    deadline = time.monotonic() + timeout_s
+    steps = folder / "recording" / "steps.csv"
+    while time.monotonic() < deadline:
+        if steps.exists() and steps.read_text().count("\n") > n:
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f"run ended early: {proc.communicate()}")
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError("the run did not record steps in time")
+
+
+def test_sigkill_mid_run_leaves_readable_recording_and_can_log(creeping, tmp_path):
+    proc = _cli(creeping, tmp_path / "k")
+    _wait_rows(tmp_path / "k", 5, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate()
+    rec = read_recording(tmp_path / "k" / "recording")
+    assert len(rec.steps) >= 5 and rec.frame(len(rec.steps) - 1)[0].shape == (64, 64)
+    frames = list(can.LogReader(str(tmp_path / "k" / "can.log")))
+    assert len(frames) > 50 and any(m.arbitration_id == 0x183 for m in frames)
+
+
+@pytest.mark.skipif(os.name != "posix", reason="SIGINT delivery")
+def test_ctrl_c_is_a_controlled_stop(creeping, tmp_path):
+    proc = _cli(creeping, tmp_path / "c")
+    _wait_rows(tmp_path / "c", 3, proc)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert "interrupted" in out
+    frames = list(can.LogReader(str(tmp_path / "c" / "can.log")))
+    last = {m.arbitration_id: m for m in frames if 0x201 <= m.arbitration_id <= 0x204}
+    assert len(last) == 4 and all(m.data[:2] == b"\x00\x00" for m in last.values())
+    assert len(read_recording(tmp_path / "c" / "recording").steps) >= 3

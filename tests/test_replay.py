@@ -1,0 +1,252 @@
+"""Closed-loop replay respects the servo limits, stops as specified, and is reproducible."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from fuzzytune.control.base import BatchMixin, EpisodeContext, ObservationBatch
+from fuzzytune.control.hillclimb import HillClimbController
+from fuzzytune.control.oracle import OracleController
+from fuzzytune.errors import DatasetError, FuzzytuneError
+from fuzzytune.evaluation.replay import (
+    ReplayConfig,
+    ServoLimits,
+    SweepTable,
+    load_sweep_table,
+    open_loop,
+    replay,
+    start_angles_deg,
+)
+
+
+class Constant(BatchMixin):
+    """Always the same step; remembers what it saw."""
+
+    def __init__(self, step, name="const"):
+        self.value = step
+        self.name = name
+        self.seen = []
+
+    def reset_batch(self, context: EpisodeContext) -> None:
+        self.seen = []
+
+    def step_batch(self, batch: ObservationBatch):
+        self.seen.append((batch.theta_deg.copy(), batch.zncc.copy(), batch.depth_m.copy()))
+        return np.full(batch.n, float(self.value))
+
+
+class Alternate(BatchMixin):
+    """+1, -1, +1, ... deg: never stops."""
+
+    name = "alt"
+
+    def reset_batch(self, context):
+        self.k = 0
+
+    def step_batch(self, batch):
+        self.k += 1
+        return np.full(batch.n, 1.0 if self.k % 2 else -1.0)
+
+
+def _table(name="t", gt=3.0, hi=6.0):
+    th = np.round(np.arange(0.0, hi + 1e-9, 0.1), 10)
+    return SweepTable.from_arrays(
+        th,
+        0.5 + 0.4 * np.exp(-((th - gt) ** 2)),
+        recording_id=name,
+        baseline_m=0.1,
+        f_px=500.0,
+        ground_truth_deg=[gt],
+    )
+
+
+def test_no_divergence_past_zero_clip_and_count():
+    """A controller that keeps diverging stays at 0 deg; every clipped move is counted."""
+    r = replay(Constant(+2.5), [_table()], [[1.0]], config=ReplayConfig(stop_count=3))
+    path = r.theta_deg[0, : r.steps[0] + 1]
+    assert (path >= 0).all()
+    np.testing.assert_allclose(path, [1.0, 0.0, 0.0, 0.0, 0.0])
+    assert r.clipped[0, : r.steps[0]].all() and r.clipped_low[0, : r.steps[0]].all()
+    np.testing.assert_allclose(r.applied_deg[0, :4], [1.0, 0.0, 0.0, 0.0])
+    assert r.stopped[0]
+
+
+def test_max_angle_and_per_step_limit():
+    """Moves are limited per step and stop at the top of the sweep (or a lower max)."""
+    cfg = ReplayConfig(limits=ServoLimits(max_step_deg=1.5, max_deg=5.0), max_steps=10)
+    r = replay(Constant(-4.0), [_table()], [[0.5]], config=cfg)
+    path = r.theta_deg[0, : r.steps[0] + 1]
+    np.testing.assert_allclose(path[:5], [0.5, 2.0, 3.5, 5.0, 5.0])
+    assert r.clipped[0, : r.steps[0]].all() and not r.clipped_low.any()
+    r2 = replay(Constant(-100.0), [_table(hi=4.0)], [[0.5]])
+    assert r2.final_deg()[0] == pytest.approx(4.0)
+
+
+def test_stop_rule_and_budget():
+    """Still for stop_count moves ends an episode; otherwise the budget does."""
+    r = replay(Constant(0.01), [_table()], [[2.0]], config=ReplayConfig(stop_count=4))
+    assert r.steps[0] == 4 and r.stopped[0]
+    r = replay(Alternate(), [_table()], [[2.0]], config=ReplayConfig(max_steps=7))
+    assert r.steps[0] == 7 and not r.stopped[0]
+    np.testing.assert_allclose(r.theta_deg[0], [2, 1, 2, 1, 2, 1, 2, 1])
+
+
+def test_nearest_and_linear_lookup():
+    """Nearest takes the closest recorded angle; linear interpolates between neighbours."""
+    t = SweepTable.from_arrays([0.0, 1.0, 2.0], [0.2, 0.6, 0.4], recording_id="x", baseline_m=0.1)
+    c = Constant(0.0)
+    replay(c, [t], [[0.7, 1.6]], config=ReplayConfig(max_steps=1))
+    np.testing.assert_allclose(c.seen[0][1], [0.6, 0.4])
+    replay(c, [t], [[0.3, 1.5]], config=ReplayConfig(max_steps=1, lookup="linear"))
+    np.testing.assert_allclose(c.seen[0][1], [0.32, 0.5])
+    # depth next to theta = 0 stays finite / inf as recorded, never NaN
+    replay(c, [t], [[0.0, 0.2]], config=ReplayConfig(max_steps=1, lookup="linear"))
+    assert np.isinf(c.seen[0][2][0]) and not np.isnan(c.seen[0][2]).any()
+
+
+def test_lockstep_equals_one_by_one():
+    """Many episodes of many sweeps in one batch give exactly the separate results."""
+    tabs = [_table("a", 2.0), _table("b", 4.5)]
+    starts = [start_angles_deg(t, 6, seed=3) for t in tabs]
+    hc = HillClimbController(initial_step_deg=1.0, min_step_deg=0.05)
+    together = replay(hc, tabs, starts)
+    k = 0
+    for t, s in zip(tabs, starts):
+        for theta in s:
+            alone = replay(hc, [t], [[theta]])
+            n = alone.steps[0] + 1
+            np.testing.assert_array_equal(together.theta_deg[k, :n], alone.theta_deg[0, :n])
+            assert together.steps[k] == alone.steps[0]
+            k += 1
+
+
+def test_starts_are_seeded_per_episode():
+    """Start i depends on (seed, recording, i) only: not on the number of starts."""
+    t = _table("scene-1")
+    a = start_angles_deg(t, 3, seed=7)
+    b = start_angles_deg(t, 10, seed=7)
+    np.testing.assert_array_equal(a, b[:3])
+    assert not np.array_equal(start_angles_deg(t, 3, seed=8), a)
+    assert not np.array_equal(start_angles_deg(_table("scene-2"), 3, seed=7), a)
+    lim = start_angles_deg(t, 50, seed=7, limits=ServoLimits(max_deg=2.0))
+    assert (lim >= 0).all() and (lim <= 2.0).all()
+
+
+def test_noise_is_seeded_per_controller_and_episode():
+    """ZNCC noise is reproducible and independent of the batch composition."""
+    t = _table()
+    cfg = ReplayConfig(zncc_noise=0.02)
+    hc = HillClimbController()
+    r1 = replay(hc, [t], [[1.0, 4.0]], config=cfg, seed=1)
+    r2 = replay(hc, [t], [[1.0, 4.0]], config=cfg, seed=1)
+    np.testing.assert_array_equal(r1.zncc, r2.zncc)
+    r3 = replay(hc, [t], [[1.0, 4.0]], config=cfg, seed=2)
+    assert not np.array_equal(r1.zncc, r3.zncc)
+
+
+def test_bad_inputs_are_clear():
+    """Starts outside the range, duplicate angles and NaN ZNCC are one-line errors."""
+    with pytest.raises(FuzzytuneError, match="outside the reachable range"):
+        replay(OracleController(), [_table()], [[7.0]])
+    with pytest.raises(DatasetError, match="recorded twice"):
+        SweepTable.from_arrays([0.0, 1.0, 1.0], [0.5, 0.6, 0.7])
+    with pytest.raises(DatasetError, match="zncc has NaN"):
+        SweepTable.from_arrays([0.0, 1.0], [0.5, np.nan])
+    with pytest.raises(FuzzytuneError, match="lookup"):
+        ReplayConfig(lookup="cubic")
+
+
+def test_sweep_recording_round_trip(tmp_path):
+    """A sweep written with RecordingWriter loads into the same table (and is cached)."""
+    from fuzzytune.recordings.format import RecordingWriter
+
+    meta = _meta("sweep")
+    th = np.round(np.arange(0.0, 3.01, 0.5), 6)
+    z = 0.5 + 0.4 * np.exp(-((th - 2.0) ** 2))
+    with RecordingWriter(tmp_path / "rec", meta) as w:
+        for i, (a, zz) in enumerate(zip(th, z)):
+            w.write_step(_row(i, a, zz))
+    t = load_sweep_table(tmp_path / "rec")
+    assert t.recording_id == "rec" and t.ground_truth_deg == (2.0,)
+    np.testing.assert_allclose(t.theta_deg, th)
+    np.testing.assert_allclose(t.zncc, z)
+    assert t.f_px == 300.0 and t.baseline_m == 0.1 and np.isinf(t.depth_m[0])
+    assert load_sweep_table(tmp_path / "rec") is t
+
+
+def _meta(kind):
+    cam = {"f_px": 300.0, "cx_px": 79.5, "cy_px": 59.5, "width_px": 160, "height_px": 120}
+    return {
+        "format": "fuzzytune-recording",
+        "version": "1.0",
+        "kind": kind,
+        "head": {"baseline_m": 0.1, "cameras": {"left": cam, "right": dict(cam)}},
+        "scene": {"name": "test"},
+        "ground_truth": {"theta_deg": [2.0], "depth_m": [1.43]},
+    }
+
+
+def _row(i, theta, zncc):
+    return {
+        "step": i,
+        "time_s": 0.1 * i,
+        "theta_left_deg": theta,
+        "theta_right_deg": theta,
+        "command_step_deg": None,
+        "applied_step_deg": None,
+        "clipped": False,
+        "zncc": zncc,
+        "zncc_raw": 2 * zncc - 1,
+        "depth_m": float("inf") if theta == 0 else 0.1 / (2 * np.tan(np.radians(theta))),
+    }
+
+
+def test_open_loop_against_a_run():
+    """Open loop: the controller's step at each logged row vs logged and ideal steps."""
+    steps = pd.DataFrame(
+        {
+            "step": [0, 1, 2],
+            "theta_left_deg": [1.0, 3.0, 2.5],
+            "theta_right_deg": [1.0, 3.0, 2.5],
+            "zncc": [0.5, 0.7, 0.8],
+            "command_step_deg": [np.nan, -2.0, 0.5],
+        }
+    )
+    out = open_loop(OracleController(target_deg=2.0), steps, ground_truth_deg=[2.0])
+    np.testing.assert_allclose(out["controller_step_deg"], [-1.0, 1.0, 0.5])
+    np.testing.assert_allclose(out["ideal_step_deg"], [-1.0, 1.0, 0.5])
+    assert out["same_direction"].tolist() == [1.0, 1.0, 1.0]
+    hc = open_loop(HillClimbController(initial_step_deg=1.0), steps, ground_truth_deg=[2.0])
+    # 0.5 first: verge -1; 0.7 better: keep -1; 0.8 better: keep -1
+    np.testing.assert_allclose(hc["controller_step_deg"], [-1.0, -1.0, -1.0])
+    assert hc["same_direction"].tolist() == [1.0, 0.0, 0.0]
+
+
+def test_frame_disparity_reproduces_the_recorded_column():
+    """Disparity searched in the stored window/strip equals the bundled sweep's column."""
+    import dataclasses
+
+    from fuzzytune.evaluation._framedisp import disparity_column
+    from fuzzytune.recordings.catalog import bundled_dataset_dir
+    from fuzzytune.recordings.format import read_recording
+
+    path = bundled_dataset_dir() / "sweep-person-1.2m"
+    rec = read_recording(path)
+    table = load_sweep_table(path)
+    assert table.has_disparity
+    got = disparity_column(rec, dataclasses.replace(table))
+    np.testing.assert_allclose(got, table.disparity_px, atol=1e-3)
+
+
+def test_open_loop_on_a_bundled_run():
+    """Open loop on a bundled run recording: a row per logged step, ideal steps from gt."""
+    from fuzzytune.recordings.catalog import open_dataset
+
+    ds = open_dataset()
+    name = ds.names(kind="run")[0]
+    out = open_loop(HillClimbController(), ds[name].path)
+    assert len(out) == len(ds.open(name).steps)
+    assert np.isfinite(out["controller_step_deg"]).all()
+    assert np.isfinite(out["ideal_step_deg"]).all()

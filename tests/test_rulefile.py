@@ -1,0 +1,474 @@
+"""Rule files: reading, the broken-file catalogue, line numbers, round trips and templates."""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import tomllib
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from fuzzytune.errors import SpecError, TomlSyntaxError
+from fuzzytune.formats._toml_lines import scan_lines
+from fuzzytune.formats.toml import (
+    check_file,
+    check_text,
+    dumps_rulebase,
+    load_rulebase,
+    loads_rulebase,
+    save_rulebase,
+)
+from fuzzytune.spec.model import And, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
+
+ROOT = Path(__file__).resolve().parents[1]
+RULEBASES = sorted(
+    p for p in (ROOT / "rulebases").glob("*.toml") if not p.name.endswith(".tune.toml")
+)
+TINY = ROOT / "tests" / "data" / "rulebases" / "tiny.toml"
+INVALID = ROOT / "tests" / "data" / "invalid"
+EXPECTED = tomllib.loads((INVALID / "expected.toml").read_text(encoding="utf-8"))
+PAPER = ROOT / "rulebases" / "vergence-paper.toml"
+
+# Table I of the paper, typed in from the paper: rows = depth, columns = ZNCC.
+TABLE_I = {
+    "very_near": ["DM", "DM", "D", "D", "Z"],
+    "near": ["DM", "D", "D", "D", "Z"],
+    "average": ["DM", "D", "D", "Z", "Z"],
+    "far": ["VM", "V", "V", "V", "Z"],
+    "very_far": ["VM", "VM", "V", "V", "Z"],
+}
+ZNCC_TERMS = ["very_low", "low", "average", "high", "very_high"]
+
+
+# -- the catalogue of broken files ----------------------------------------------------------
+
+
+def test_catalogue_is_complete():
+    """Every broken file has an entry in expected.toml and vice versa."""
+    files = {p.stem for p in INVALID.glob("*.toml") if p.name != "expected.toml"}
+    assert files == set(EXPECTED)
+    assert len(files) >= 20
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_catalogue_messages(name):
+    """Each broken file yields exactly its expected one-line messages, errors and warnings."""
+    path = INVALID / f"{name}.toml"
+    _, issues = check_file(path)
+    prefix = str(path)
+    errors = [str(i) for i in issues if i.severity == "error"]
+    warnings = [str(i) for i in issues if i.severity == "warning"]
+    assert errors == [prefix + e for e in EXPECTED[name]["errors"]]
+    assert warnings == [prefix + w for w in EXPECTED[name]["warnings"]]
+    assert all("\n" not in m and "Traceback" not in m for m in errors + warnings)
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_load_raises_every_error_at_once(name):
+    """load_rulebase raises one SpecError listing every error (TomlSyntaxError for syntax)."""
+    path = INVALID / f"{name}.toml"
+    if not EXPECTED[name]["errors"]:
+        assert isinstance(load_rulebase(path), RuleBase)
+        return
+    with pytest.raises(SpecError) as info:
+        load_rulebase(path)
+    lines = str(info.value).splitlines()
+    assert lines == [str(path) + e for e in EXPECTED[name]["errors"]]
+    is_syntax = EXPECTED[name]["errors"][0].split(": ", 1)[1].startswith("TOML syntax error")
+    assert isinstance(info.value, TomlSyntaxError) == is_syntax
+
+
+def test_catalogue_covers_the_required_kinds():
+    """The catalogue has the message kinds the brief asks for."""
+    text = "\n".join(e for v in EXPECTED.values() for e in v["errors"] + v["warnings"])
+    for needle in [
+        "TOML syntax error: column",
+        "(did you mean 'defuzzification'?)",
+        "unknown membership-function kind 'gaus' (did you mean 'gauss'?); known: dsigmoid",
+        "unknown aggregation method 'maximum' (did you mean 'max'?); known: max, min, probor",
+        "gauss needs sigma > 0, got -0.1",
+        "trap needs a <= b <= c <= d",
+        "empty range [4, 4]",
+        "duplicate key 'low'",
+        "unknown term 'nge' of output 'out'",
+        "unknown term 'fra' of input 'y'",
+        "unknown input variable 'z'",
+        "row has 2 entries, expected 3",
+        "no rule concludes anything about output 'other'",
+        "no rule concludes 'out' is 'pos'",
+        "coverage gap: no rule fires above 0.05 for x in",
+        "bad rule sentence: column 20",
+    ]:
+        assert needle in text, needle
+
+
+def test_unreadable_file_is_one_issue(tmp_path):
+    """A missing file is one clear issue, and a SpecError from load_rulebase."""
+    missing = tmp_path / "nope.toml"
+    rb, issues = check_file(missing)
+    assert rb is None and len(issues) == 1
+    assert str(issues[0]).startswith(f"{missing}: cannot read the rule file")
+    with pytest.raises(SpecError):
+        load_rulebase(missing)
+
+
+def test_syntax_error_at_end_of_file():
+    """An unterminated array at the end of the text still gets a line."""
+    with pytest.raises(TomlSyntaxError) as info:
+        loads_rulebase('name = "x"\nlist = [1, 2\n', source="mem.toml")
+    assert str(info.value).startswith("mem.toml:")
+    assert "TOML syntax error" in str(info.value)
+
+
+# -- the bundled rule bases -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("path", RULEBASES, ids=[p.name for p in RULEBASES])
+def test_bundled_rulebases_have_no_errors(path):
+    """Every rule file in rulebases/ loads without errors."""
+    rb, issues = check_file(path)
+    assert rb is not None
+    assert [str(i) for i in issues if i.severity == "error"] == []
+
+
+def test_paper_rulebase_is_clean_and_matches_table_i():
+    """vergence-paper.toml has no issue at all and holds Table I verbatim."""
+    rb, issues = check_file(PAPER)
+    assert issues == []
+    assert rb.input_names == ("zncc", "depth")
+    assert rb.output_names == ("step",)
+    assert rb.methods.aggregation == "sum" and rb.methods.defuzzification == "centroid"
+    assert rb.variable("zncc").range == (0.0, 1.0)
+    assert rb.variable("depth").range == (0.0, 4.0)
+    assert rb.variable("step").range == (-22.5, 22.5)
+    assert all(t.kind == "gauss" for v in rb.inputs for t in v.terms)
+    assert all(t.kind == "trap" for t in rb.outputs[0].terms)
+    assert len(rb.inputs[0].terms) == len(rb.inputs[1].terms) == len(rb.outputs[0].terms) == 5
+    assert len(rb.rules) == 25
+    got = {}
+    for rule in rb.rules:
+        (depth, zncc) = rule.antecedent.items
+        assert depth.variable == "depth" and zncc.variable == "zncc"
+        got.setdefault(depth.term, [None] * 5)[ZNCC_TERMS.index(zncc.term)] = rule.consequents[0][1]
+    assert got == TABLE_I
+
+
+def test_paper_odd_distribution_and_sign_convention():
+    """Three ZNCC terms crowd the middle; D/DM are plus steps and V/VM minus steps."""
+    rb = load_rulebase(PAPER)
+    means = [t.params["mean"] for t in rb.variable("zncc").terms]
+    inner = sorted(means)[1:4]
+    assert max(inner) - min(inner) < 0.3 and 0.3 < min(inner) and max(inner) < 0.7
+    depth_means = [t.params["mean"] for t in rb.variable("depth").terms]
+    assert depth_means == pytest.approx([0.0, 1.0, 2.0, 3.0, 4.0])
+    step = rb.variable("step")
+
+    def centre(name):
+        p = step.term(name).params
+        return (p["b"] + p["c"]) / 2
+
+    assert centre("VM") < centre("V") < centre("Z") == 0.0 < centre("D") < centre("DM")
+
+
+def test_paper_controller_behaviour():
+    """Near and poorly fused diverges, far and poorly fused verges, verged stands still."""
+    from fuzzytune.engines.fast import FastEngine
+
+    eng = FastEngine(load_rulebase(PAPER))
+    near_low = eng.evaluate({"zncc": 0.1, "depth": 0.5})["step"]
+    far_low = eng.evaluate({"zncc": 0.1, "depth": 3.5})["step"]
+    verged = [eng.evaluate({"zncc": 0.92, "depth": d})["step"] for d in (0.2, 1.0, 2.0, 3.0, 3.8)]
+    assert near_low > 10.0
+    assert far_low < -10.0
+    assert max(abs(v) for v in verged) < 1.0
+
+
+# -- line numbers ---------------------------------------------------------------------------
+
+
+def test_scan_lines_paths():
+    """The light scan finds tables, dotted keys, inline tables and array elements."""
+    text = (
+        "# c\n"
+        'name = "x"\n'
+        "[inputs]\n"
+        "zncc.range = [0, 1]\n"
+        "[inputs.zncc.terms]\n"
+        "'low' = { kind = \"gauss\", mean = 0.1,\n"
+        "  sigma = 0.2 }\n"
+        "[[rules.table]]\n"
+        "cells = [\n"
+        '  ["a", "b"],  # [not a bracket]\n'
+        '  ["c", "d"],\n'
+        "]\n"
+        "[[rules.table]]\n"
+        'cells = [["e"]]\n'
+        "[rules]\n"
+        'list = ["""if a\n'
+        'is b""", {rule = "x ] {", weight = 0.5}]\n'
+    )
+    lines = scan_lines(text)
+    assert lines["name"] == 2
+    assert lines["inputs.zncc.range"] == 4
+    assert lines["inputs.zncc.terms.low"] == 6
+    assert lines["inputs.zncc.terms.low.sigma"] == 7
+    assert lines["rules.table[0].cells[0]"] == 10
+    assert lines["rules.table[0].cells[1][1]"] == 11
+    assert lines["rules.table[1].cells[0][0]"] == 14
+    assert lines["rules.list[0]"] == 16
+    assert lines["rules.list[1].weight"] == 17
+
+
+def test_scan_lines_never_fails_on_odd_text():
+    """Text the scanner does not understand gives a partial map, not an exception."""
+    assert scan_lines("a = 1\n= broken") == {"a": 1}
+
+
+def test_messages_carry_lines_of_the_key(tmp_path):
+    """An issue deep in a table cell points at the cell's line."""
+    text = TINY.read_text().replace('["far",  "neg", "-"]', '["far",  "neg", "pso"]')
+    path = tmp_path / "t.toml"
+    path.write_text(text)
+    _, issues = check_file(path)
+    line = text.splitlines().index('    ["far",  "neg", "pso"],') + 1
+    assert [str(i) for i in issues if i.severity == "error"] == [
+        f"{path}:{line}: rules.table[0].cells[1][2]: unknown term 'pso' of output 'out' "
+        "(did you mean 'pos'?); known: neg, pos (or '-' for no rule)"
+    ]
+
+
+# -- round trips ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("path", [*RULEBASES, TINY], ids=[p.name for p in [*RULEBASES, TINY]])
+def test_round_trip_fresh_document(path, tmp_path):
+    """load -> save (no template) -> load gives an identical rule base."""
+    rb = load_rulebase(path)
+    out = tmp_path / "out.toml"
+    save_rulebase(rb, out)
+    back = load_rulebase(out)
+    assert back == rb
+    assert "#" in out.read_text()
+
+
+@pytest.mark.parametrize("path", [*RULEBASES, TINY], ids=[p.name for p in [*RULEBASES, TINY]])
+def test_save_with_template_unchanged_is_byte_identical(path, tmp_path):
+    """Saving an unchanged rule base into its own file changes nothing at all."""
+    rb = load_rulebase(path)
+    out = tmp_path / "out.toml"
+    save_rulebase(rb, out, template=path)
+    assert out.read_text() == path.read_text()
+    save_rulebase(rb, out, template=rb)  # a RuleBase template uses its source file
+    assert out.read_text() == path.read_text()
+
+
+def _changed_lines(before: str, after: str) -> list[tuple[str, str]]:
+    diff = [
+        line
+        for line in difflib.unified_diff(before.splitlines(), after.splitlines(), lineterm="")
+        if line[:1] in "+-" and not line.startswith(("+++", "---"))
+    ]
+    removed = [d[1:] for d in diff if d.startswith("-")]
+    added = [d[1:] for d in diff if d.startswith("+")]
+    return list(zip(removed, added, strict=True))
+
+
+def _with_term_param(rb: RuleBase, var: str, term: str, key: str, value: float) -> RuleBase:
+    def fix(v: Variable) -> Variable:
+        if v.name != var:
+            return v
+        terms = tuple(
+            dataclasses.replace(t, params={**t.params, key: value}) if t.name == term else t
+            for t in v.terms
+        )
+        return dataclasses.replace(v, terms=terms)
+
+    return rb.replace(inputs=tuple(map(fix, rb.inputs)), outputs=tuple(map(fix, rb.outputs)))
+
+
+def test_template_one_number_changes_one_line(tmp_path):
+    """Changing one MF parameter rewrites exactly that line and keeps its comment."""
+    rb = load_rulebase(PAPER)
+    tuned = _with_term_param(rb, "zncc", "low", "sigma", 0.0612345)
+    out = tmp_path / "tuned.toml"
+    save_rulebase(tuned, out, template=PAPER)
+    changes = _changed_lines(PAPER.read_text(), out.read_text())
+    assert len(changes) == 1
+    old, new = changes[0]
+    assert old.replace("0.05", "0.0612345") == new
+    assert "# reconstructed: crowded middle" in new
+    assert load_rulebase(out) == tuned
+
+
+def test_template_output_corner_consequent_and_method(tmp_path):
+    """An output corner, a table consequent and a method change one line each."""
+    rb = load_rulebase(PAPER)
+    tuned = _with_term_param(rb, "step", "D", "b", 8.75)
+    rules = list(tuned.rules)
+    rules[3] = dataclasses.replace(rules[3], consequents=(("step", "Z"),))
+    tuned = tuned.replace(rules=tuple(rules)).with_methods(defuzzification="bisector")
+    out = tmp_path / "tuned.toml"
+    save_rulebase(tuned, out, template=PAPER)
+    changes = _changed_lines(PAPER.read_text(), out.read_text())
+    assert len(changes) == 3
+    assert any("b = 8.75" in new and "# diverge" in new for _, new in changes)
+    assert any('defuzzification = "bisector"  # paper' in new for _, new in changes)
+    assert any('["very_near", "DM",       "DM",  "D",       "Z",    "Z"]' in n for _, n in changes)
+    assert load_rulebase(out) == tuned
+
+
+def test_template_sentence_rules_and_weights(tmp_path):
+    """A sentence's consequent and a weight key are rewritten in place."""
+    path = ROOT / "rulebases" / "vergence-sentences.toml"
+    rb = load_rulebase(path)
+    rules = list(rb.rules)
+    rules[0] = dataclasses.replace(rules[0], consequents=(("step", "zero"), ("speed", "fast")))
+    rules[4] = dataclasses.replace(rules[4], weight=0.45)
+    tuned = rb.replace(rules=tuple(rules))
+    out = tmp_path / "tuned.toml"
+    save_rulebase(tuned, out, template=path)
+    changes = _changed_lines(path.read_text(), out.read_text())
+    assert len(changes) == 2
+    assert "then step is zero and speed is fast" in changes[0][1]
+    assert "weight = 0.45" in changes[1][1]
+    assert load_rulebase(out) == tuned
+
+
+def test_template_structural_change_falls_back_and_keeps_header(tmp_path):
+    """Pruning a rule rewrites the rules as sentences; comments above them stay."""
+    rb = load_rulebase(PAPER)
+    pruned = rb.replace(rules=rb.rules[:-1])
+    out = tmp_path / "pruned.toml"
+    save_rulebase(pruned, out, template=PAPER)
+    text = out.read_text()
+    assert "# reconstructed: wide, at the low end" in text
+    assert "if depth is very_far and zncc is high then step is V" in text
+    back = load_rulebase(out)
+    assert back == pruned
+
+
+def test_template_new_term_rewrites_that_variable_only(tmp_path):
+    """Adding a term rewrites that variable's terms; other comments stay."""
+    rb = load_rulebase(TINY)
+    x = rb.variable("x")
+    x2 = dataclasses.replace(
+        x, terms=(*x.terms, Term("mid", "tri", {"a": 0.25, "b": 0.5, "c": 0.75}))
+    )
+    rules = (*rb.rules, Rule(Is("x", "mid"), (("out", "pos"),)))
+    new = rb.replace(inputs=(x2, rb.inputs[1]), rules=rules)
+    out = tmp_path / "t.toml"
+    save_rulebase(new, out, template=TINY)
+    assert load_rulebase(out) == new
+    assert "# A tiny valid rule base" in out.read_text()
+
+
+def test_save_is_atomic_and_overwrites(tmp_path):
+    """Saving over an existing file replaces it and leaves no temporary files."""
+    out = tmp_path / "r.toml"
+    out.write_text("junk")
+    save_rulebase(load_rulebase(TINY), out)
+    assert load_rulebase(out) == load_rulebase(TINY)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.toml"]
+
+
+def test_missing_template_is_a_spec_error(tmp_path):
+    """A template that cannot be read is a clear error."""
+    with pytest.raises(SpecError, match="cannot read the template"):
+        save_rulebase(load_rulebase(TINY), tmp_path / "o.toml", template=tmp_path / "no.toml")
+
+
+def test_loads_rulebase_uses_source_in_messages():
+    """loads_rulebase names the given source in every message."""
+    text = TINY.read_text().replace('aggregation = "max"', 'aggregation = "mx"')
+    with pytest.raises(SpecError) as info:
+        loads_rulebase(text, source="inline.toml")
+    assert str(info.value).startswith("inline.toml:5: methods.aggregation: unknown aggregation")
+
+
+def test_defaults_when_methods_are_omitted():
+    """Omitted settings take the documented defaults."""
+    text = TINY.read_text().replace(
+        '[methods]\naggregation = "max"\ndefuzzification = "centroid"\n', ""
+    )
+    rb = loads_rulebase(text)
+    assert rb.methods == Methods()
+    assert rb.name == "tiny"
+
+
+# -- property: random rule bases survive the round trip --------------------------------------
+
+_ident = st.from_regex(r"[a-z][a-z0-9_]{0,6}", fullmatch=True).filter(
+    lambda s: s not in {"if", "then", "and", "or", "not", "is", "with"}
+)
+_num = st.floats(-100, 100, allow_nan=False).map(lambda v: round(v, 6))
+
+
+@st.composite
+def _rulebases(draw):
+    def variable(name):
+        lo = draw(_num)
+        hi = lo + draw(st.floats(0.1, 50, allow_nan=False))
+        names = draw(st.lists(_ident, min_size=1, max_size=4, unique=True))
+        terms = []
+        for t in names:
+            kind = draw(st.sampled_from(["gauss", "tri", "trap", "sigmoid", "gbell"]))
+            if kind == "gauss":
+                p = {"mean": draw(_num), "sigma": draw(st.floats(0.01, 10))}
+            elif kind == "tri":
+                a, b, c = sorted(draw(_num) for _ in range(3))
+                p = {"a": a, "b": b, "c": c}
+            elif kind == "trap":
+                a, b, c, d = sorted(draw(_num) for _ in range(4))
+                p = {"a": a, "b": b, "c": c, "d": d}
+            elif kind == "sigmoid":
+                p = {"center": draw(_num), "slope": draw(st.sampled_from([-2.0, 0.5, 3.0]))}
+            else:
+                p = {"width": 1.0, "slope": 2.0, "center": draw(_num)}
+            terms.append(Term(t, kind, p))
+        return Variable(name, (lo, hi), draw(st.sampled_from(["", "m", "deg"])), tuple(terms))
+
+    names = draw(st.lists(_ident, min_size=2, max_size=4, unique=True))
+    inputs = tuple(variable(n) for n in names[:-1])
+    out = variable(names[-1])
+    out = dataclasses.replace(out, default=draw(st.one_of(st.none(), st.just(out.range[0]))))
+
+    def atom():
+        v = draw(st.sampled_from(inputs))
+        return Is(v.name, draw(st.sampled_from(v.term_names)))
+
+    def expr(depth=0):
+        choice = draw(st.integers(0, 3 if depth < 2 else 0))
+        if choice == 0:
+            return atom()
+        if choice == 1:
+            return Not(expr(depth + 1))
+        items = tuple(expr(depth + 1) for _ in range(draw(st.integers(2, 3))))
+        return And(items) if choice == 2 else Or(items)
+
+    rules = tuple(
+        Rule(
+            expr(),
+            ((out.name, draw(st.sampled_from(out.term_names))),),
+            draw(st.sampled_from([1.0, 0.5, 0.2])),
+        )
+        for _ in range(draw(st.integers(1, 5)))
+    )
+    methods = Methods(
+        aggregation=draw(st.sampled_from(["max", "sum", "min", "probor"])),
+        defuzzification=draw(st.sampled_from(["centroid", "bisector", "mom"])),
+    )
+    return RuleBase("random", inputs, (out,), rules, methods, draw(st.sampled_from(["", "d"])))
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(rb=_rulebases())
+def test_round_trip_random_rulebases(rb):
+    """Property: dumps -> loads gives back any rule base (valid or not) built in memory."""
+    text = dumps_rulebase(rb)
+    data = tomllib.loads(text)
+    assert data["name"] == "random"
+    back, _ = check_text(text, "<t>")
+    assert back == rb
