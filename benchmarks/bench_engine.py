@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 from _fuzzylite import fuzzylite_engine, fuzzylite_evaluate  # noqa: E402
-from _systems import dense_reference, many_rules, paper_like  # noqa: E402
+from _systems import dense_reference, many_rules, maxima_unambiguous, paper_like  # noqa: E402
 
 from fuzzytune.engines.fast import FastEngine  # noqa: E402
 from fuzzytune.engines.reference import SkfuzzyEngine, to_skfuzzy  # noqa: E402
@@ -58,7 +58,9 @@ def per_call(fn, n: int, repeat: int = 3) -> float:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer points (smoke run)")
-    parser.add_argument("--skfuzzy-400", action="store_true", help="also build 400 rules in skfuzzy")
+    parser.add_argument(
+        "--skfuzzy-400", action="store_true", help="also build 400 rules in skfuzzy"
+    )
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     rb, origin = _paper()
@@ -69,8 +71,10 @@ def main() -> int:
     n_batch = 20_000 if args.quick else 200_000
     x = rng.uniform(lo, hi, (n_batch, len(names)))
     point = dict(zip(names, (float(v) for v in x[0])))
-    print(f"system: {origin} ({len(rb.rules)} rules, {rb.methods.aggregation} / "
-          f"{rb.methods.defuzzification}, implication {rb.methods.implication})")
+    print(
+        f"system: {origin} ({len(rb.rules)} rules, {rb.methods.aggregation} / "
+        f"{rb.methods.defuzzification}, implication {rb.methods.implication})"
+    )
     print()
 
     # ---- throughput and latency -----------------------------------------------------
@@ -84,7 +88,7 @@ def main() -> int:
     sk_scalar = SkfuzzyEngine(rb)
     sk_array = SkfuzzyEngine(rb, array_mode=True)
     t_sk_single = best_of(lambda: sk_scalar.evaluate_array(x[:n_sk]), 2) / n_sk
-    t_sk_array = best_of(lambda: sk_array.evaluate_array(x[:n_sk * 4]), 2) / (n_sk * 4)
+    t_sk_array = best_of(lambda: sk_array.evaluate_array(x[: n_sk * 4]), 2) / (n_sk * 4)
 
     fl_res = 1000
     fl = fuzzylite_engine(rb, fl_res)
@@ -116,7 +120,10 @@ def main() -> int:
     n_acc = 30 if args.quick else 150
     xa = np.concatenate([x[:n_acc], [lo, hi, 0.5 * (lo + hi)]])
     print(f"error vs a 0.0005-unit brute-force reference grid ({len(xa)} points; max |err|):")
-    print(f"  {'aggregation/defuzz':22s} {'mode':9s} {'fuzzytune':>11s} {'scikit-fuzzy':>13s} {'fuzzylite':>11s}")
+    print(
+        f"  {'aggregation/defuzz':22s} {'mode':9s} {'fuzzytune':>11s} "
+        f"{'scikit-fuzzy':>13s} {'fuzzylite':>11s}"
+    )
     for agg, defuzz in [
         (rb.methods.aggregation, rb.methods.defuzzification),
         ("max", "centroid"),
@@ -126,17 +133,32 @@ def main() -> int:
         ("probor", "som"),
     ]:
         rbm = rb.with_methods(aggregation=agg, defuzzification=defuzz)
-        n_here = len(xa) if (agg, defuzz) == (rb.methods.aggregation, rb.methods.defuzzification) else 33
+        n_here = (
+            len(xa) if (agg, defuzz) == (rb.methods.aggregation, rb.methods.defuzzification) else 33
+        )
         xs = xa[-n_here:]
-        ref = np.array([dense_reference(rbm, dict(zip(names, p)), 0.0005)[rb.output_names[0]] for p in xs])
+        ref = np.array(
+            [dense_reference(rbm, dict(zip(names, p)), 0.0005)[rb.output_names[0]] for p in xs]
+        )
         eng = FastEngine(rbm)
         ours = eng.evaluate_array(xs)[:, 0]
         sk = SkfuzzyEngine(rbm).evaluate_array(xs[:15])[:, 0]
         flm = fuzzylite_evaluate(rbm, fuzzylite_engine(rbm, 1000), xs)[:, 0]
         mode = eng.modes[rb.output_names[0]]
-        print(f"  {agg + '/' + defuzz:22s} {mode:9s} {np.nanmax(np.abs(ours - ref)):11.2e} "
-              f"{np.nanmax(np.abs(sk - ref[:15])):13.2e} {np.nanmax(np.abs(flm - ref)):11.2e}")
-    print("  (scikit-fuzzy's sum/probor accumulation is per term, not MATLAB's: see docs/engine.md)")
+        keep = np.ones(len(xs), dtype=bool)
+        note = ""
+        if defuzz in ("mom", "som", "lom"):
+            keep = maxima_unambiguous(rbm, xs, atol=1e-3, rtol=1e-4)
+            note = f"  ({(~keep).sum()} near-tie rows skipped)"
+        e_ours = np.nanmax(np.abs(ours - ref)[keep])
+        e_sk = np.nanmax(np.abs(sk - ref[:15])[keep[:15]])
+        e_fl = np.nanmax(np.abs(flm - ref)[keep])
+        print(
+            f"  {agg + '/' + defuzz:22s} {mode:9s} {e_ours:11.2e} {e_sk:13.2e} {e_fl:11.2e}{note}"
+        )
+    print(
+        "  (scikit-fuzzy's sum/probor accumulation is per term, not MATLAB's: see docs/engine.md)"
+    )
     print()
 
     # ---- build time -----------------------------------------------------------------
@@ -150,9 +172,10 @@ def main() -> int:
             sk_txt = f"{t_skb * 1e3:11.1f} ms"
         else:
             sk_txt = "    (skipped)"
-        print(f"{f'{len(rbn.rules)} rules':30s} {t_ft * 1e3:9.3f} ms {sk_txt:>14s} {t_flb * 1e3:9.1f} ms")
-    t25 = best_of(lambda: FastEngine(many_rules(25)), 1)
-    del t25
+        print(
+            f"{f'{len(rbn.rules)} rules':30s} {t_ft * 1e3:9.3f} ms {sk_txt:>14s} "
+            f"{t_flb * 1e3:9.1f} ms"
+        )
     print("  (scikit-fuzzy 400 rules skipped by default: it takes ~1.5 min; use --skfuzzy-400)")
     return 0
 

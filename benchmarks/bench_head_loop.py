@@ -26,7 +26,7 @@ from fuzzytune.hardware.canopen_head import CanopenHead
 from fuzzytune.hardware.config import load_head_config
 from fuzzytune.hardware.guard import SafetyGuard
 from fuzzytune.hardware.head import SimHead
-from fuzzytune.hardware.loop import _controller_inputs, features
+from fuzzytune.hardware.loop import _ControllerInputs, features
 from fuzzytune.hardware.sim_drive import SimDrives
 from fuzzytune.sim.scenes import make_scene
 
@@ -35,6 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def one_run(head, ctrl, cfg, windows, baseline_m, steps):
     guard = SafetyGuard(cfg, arm=True)
+    inputs = _ControllerInputs(ctrl)
     head.enable()
     times = np.empty(steps)
     theta = 5.0
@@ -45,7 +46,8 @@ def one_run(head, ctrl, cfg, windows, baseline_m, steps):
         guard.check_encoders(enc, head.health())
         th = 0.5 * (enc.theta_left_deg + enc.theta_right_deg)
         feats = features(wl, wr, th, baseline_m, max_depth_m=cfg.loop.max_depth_m)
-        step = ctrl.step(**_controller_inputs(ctrl, feats))
+        step = ctrl.step(**inputs(feats))
+        inputs.update(feats, step)
         step = max(-0.01, min(0.01, step))  # keep the head near 5 deg: motion is not timed
         theta = min(6.0, max(4.0, theta - step))
         guard.command(head, {"left": theta, "right": theta, "pan": 0.0, "tilt": 0.0}, enc)

@@ -12,7 +12,7 @@ Prints, from ONE run on this machine:
 Usage::
 
     .venv/bin/python benchmarks/bench_tune.py [--workers 2] [--maxiter N] [--popsize N]
-        [--out DIR] [--starts N] [--only paper|history]
+        [--out DIR] [--starts N] [--rulebases paper history disparity]
 
 The tuned rule files and reports go to ``--out`` (default ``/tmp/fuzzytune-bench-tune``).
 """
@@ -57,8 +57,19 @@ def main() -> int:
     ap.add_argument("--starts", type=int)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="/tmp/fuzzytune-bench-tune")
-    ap.add_argument("--only", choices=("paper", "history"))
+    ap.add_argument(
+        "--rulebases",
+        nargs="+",
+        default=["paper", "history", "disparity"],
+        choices=("paper", "history", "disparity"),
+        help="rulebases/vergence-NAME.toml to tune (each with its NAME.tune.toml)",
+    )
     ap.add_argument("--progress", action="store_true")
+    ap.add_argument(
+        "--table-only",
+        action="store_true",
+        help="skip tuning: read the tuned files of an earlier run from --out",
+    )
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s: %(message)s")
     out = Path(args.out)
@@ -66,21 +77,23 @@ def main() -> int:
 
     t0 = time.perf_counter()
     train, test = split_recordings([DATASET])
+    train_disp, _ = split_recordings([DATASET], with_disparity=True)
     print(
         f"dataset: {len(train)} train / {len(test)} test recordings "
         f"({sum(d.table is not None for d in train)} train sweeps), "
         f"loaded in {time.perf_counter() - t0:.2f} s"
     )
 
-    names = ["paper", "history"] if args.only is None else [args.only]
+    names = list(args.rulebases)
     rulebases = {n: load_rulebase(ROOT / "rulebases" / f"vergence-{n}.toml") for n in names}
     specs = {n: load_tune_spec(ROOT / "rulebases" / f"vergence-{n}.tune.toml") for n in names}
 
     print("\n## Cost of one objective evaluation (train split)")
-    for n in names:
+    for n in names if not args.table_only else []:
         spec = specs[n]
         starts = args.starts or int(spec.closed_loop.get("starts", 24))
-        mixed, imit = build_objective("mixed", rulebases[n], train, spec=spec, starts=starts)
+        data = train_disp if n == "disparity" else train
+        mixed, imit = build_objective("mixed", rulebases[n], data, spec=spec, starts=starts)
         cl = mixed.parts[0][1]
         rb = rulebases[n]
         t_cl = _time(lambda cl=cl, rb=rb: cl(rb), 10)
@@ -93,8 +106,9 @@ def main() -> int:
         )
 
     tuned = {}
-    print(f"\n## Tuning with the default budget (workers={args.workers})")
-    for n in names:
+    if not args.table_only:
+        print(f"\n## Tuning with the default budget (workers={args.workers})")
+    for n in names if not args.table_only else []:
         res = tune(
             ROOT / "rulebases" / f"vergence-{n}.toml",
             [DATASET],
@@ -122,7 +136,9 @@ def main() -> int:
     controllers = {}
     for n in names:
         controllers[f"{n}-untuned"] = rulebases[n]
-        controllers[f"{n}-tuned"] = tuned[n].rulebase
+        controllers[f"{n}-tuned"] = (
+            tuned[n].rulebase if n in tuned else load_rulebase(out / f"vergence-{n}-tuned.toml")
+        )
     ev_train, ev_test = split_recordings([DATASET], with_disparity=True)
     spec0 = specs[names[0]]
     starts = args.starts or int(spec0.closed_loop.get("starts", 24))
@@ -142,6 +158,7 @@ def main() -> int:
         "iters_1px_median",
         "iters_1px_p95",
         "success_rate",
+        "success_2px_rate",
         "final_error_px_median",
         "final_error_deg_median",
         "objective",
@@ -149,7 +166,7 @@ def main() -> int:
     for split in ("test", "train"):
         print(f"\n## {split} split")
         print(markdown_table(table[table["split"] == split][cols].reset_index(drop=True)))
-    for w in overfit_warnings(table):
+    for w in overfit_warnings(table, controllers=[f"{n}-tuned" for n in names]):
         print(f"warning: {w}")
     table.to_csv(out / "table.csv", index=False)
     print(f"\nfiles: {out}")

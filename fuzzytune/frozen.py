@@ -15,8 +15,8 @@ possibly non-uniform). Inputs outside the table range are clipped to it and coun
 (``clip_counts``) under the ``clip`` policy (``+inf``/``-inf`` clip to the top/bottom, which is
 how an infinite depth at zero vergence is handled), or refused under ``error``; NaN is always
 refused (fail safe). :meth:`FrozenController.step` is a hand-specialised pure-Python path for
-one and two inputs (about 1 µs per call); :meth:`FrozenController.evaluate` is the vectorized
-path for batches. The artifact format is documented in ``docs/frozen.md``.
+two inputs (about 1 µs per call); :meth:`FrozenController.evaluate` is the vectorized path for
+batches. The artifact format is documented in ``docs/frozen.md``.
 
 Examples
 --------
@@ -31,6 +31,7 @@ import base64
 import hashlib
 import json
 import math
+from array import array
 from bisect import bisect_right
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -405,8 +406,14 @@ class FrozenController:
             "table_shape": list(self._values.shape),
             "source": source,
         }
-        # One flat list of Python floats per output: the scalar paths index them directly.
-        self._flat = [self._values[..., j].ravel().tolist() for j in range(len(self.output_names))]
+        # One flat list of Python floats per output: the generic scalar path indexes them
+        # (two inputs use the cell coefficients of _cell_coefficients instead).
+        self._flat: list[list[float]] = (
+            []
+            if len(self.input_names) == 2
+            else [self._values[..., j].ravel().tolist() for j in range(len(self.output_names))]
+        )
+        self._cells: list[array] | None = None
         self._step: Callable[..., float] = self._make_step()
         self._point: Callable[[Sequence[float]], tuple[float, ...]] = self._make_point()
 
@@ -440,7 +447,7 @@ class FrozenController:
         """Evaluate one point given by input name; return the single output.
 
         ``ctrl.step(zncc=0.6, depth=1.2) -> float``: the hot path, a closure specialised at
-        load time (pure-Python float math on flat lists, ``bisect`` on non-uniform axes).
+        load time (pure-Python float math, ``bisect`` on non-uniform axes).
 
         Parameters
         ----------
@@ -599,15 +606,34 @@ class FrozenController:
 
         return step_general
 
+    def _cell_coefficients(self) -> list[array]:
+        """Per output, the bilinear coefficients of every cell of a 2-D table, cell-major.
+
+        Cell ``(i, j)`` holds ``a, b, c, d`` at ``4 * (i * (n1 - 1) + j)`` so that
+        ``f = a + b tx + c ty + d tx ty``: one contiguous block per step (one cache line)
+        instead of four scattered table values.
+        """
+        if self._cells is None:
+            cells = []
+            for j in range(self.n_outputs):
+                v = self._values[..., j]
+                a = v[:-1, :-1]
+                b = v[1:, :-1] - a
+                c = v[:-1, 1:] - a
+                d = v[1:, 1:] - v[1:, :-1] - v[:-1, 1:] + a
+                cells.append(array("d", np.stack([a, b, c, d], axis=-1).ravel().tobytes()))
+            self._cells = cells
+        return self._cells
+
     def _make_step2(self) -> Callable[..., float]:
-        """The hot path for two inputs and one output: pure-Python float math on flat lists."""
+        """The hot path for two inputs and one output: pure-Python float math, bisect, cells."""
         name0, name1 = self.input_names
         K0, W0, uni0, inv0 = self._axis_tables(0)
         K1, W1, uni1, inv1 = self._axis_tables(1)
         lo0, hi0, last0 = K0[0], K0[-1], len(K0) - 2
         lo1, hi1, last1 = K1[0], K1[-1], len(K1) - 2
-        n1 = len(K1)
-        V = self._flat[0]
+        m1 = len(K1) - 1
+        C = self._cell_coefficients()[0]
         counts = self._counts
         clip = self.out_of_range == "clip"
         bad = self._bad_inputs
@@ -657,13 +683,8 @@ class FrozenController:
                 j = last1
             tx = (x - K0[i]) * W0[i]
             ty = (y - K1[j]) * W1[j]
-            p = i * n1 + j
-            v00 = V[p]
-            v01 = V[p + 1]
-            a0 = v00 + ty * (v01 - v00)
-            v10 = V[p + n1]
-            a1 = v10 + ty * (V[p + n1 + 1] - v10)
-            return a0 + tx * (a1 - a0)
+            q = 4 * (i * m1 + j)
+            return C[q] + tx * (C[q + 1] + C[q + 3] * ty) + C[q + 2] * ty
 
         return step
 
@@ -732,8 +753,8 @@ class FrozenController:
         K1, W1, uni1, inv1 = self._axis_tables(1)
         lo0, hi0, last0 = K0[0], K0[-1], len(K0) - 2
         lo1, hi1, last1 = K1[0], K1[-1], len(K1) - 2
-        n1 = len(K1)
-        flats = self._flat
+        m1 = len(K1) - 1
+        cells = self._cell_coefficients()
         counts = self._counts
         clip = self.out_of_range == "clip"
         nan = self._not_a_number
@@ -775,14 +796,8 @@ class FrozenController:
                 j = last1
             tx = (u - K0[i]) * W0[i]
             ty = (v - K1[j]) * W1[j]
-            p = i * n1 + j
-            q = p + n1
-            out = []
-            for V in flats:
-                a0 = V[p] + ty * (V[p + 1] - V[p])
-                a1 = V[q] + ty * (V[q + 1] - V[q])
-                out.append(a0 + tx * (a1 - a0))
-            return tuple(out)
+            q = 4 * (i * m1 + j)
+            return tuple(C[q] + tx * (C[q + 1] + C[q + 3] * ty) + C[q + 2] * ty for C in cells)
 
         return point
 

@@ -92,9 +92,7 @@ def tri_system(**methods: object) -> RuleBase:
         (0.0, 10.0),
         terms=(tri("lo", 0.0, 0.0, 5.0), tri("mid", 2.0, 5.0, 8.0), trap("hi", 5.0, 8.0, 10, 10)),
     )
-    y = Variable(
-        "y", (-1.0, 1.0), terms=(tri("neg", -1.0, -1.0, 0.2), tri("pos", -0.2, 1.0, 1.0))
-    )
+    y = Variable("y", (-1.0, 1.0), terms=(tri("neg", -1.0, -1.0, 0.2), tri("pos", -0.2, 1.0, 1.0)))
     z = Variable(
         "z",
         (0.0, 100.0),
@@ -110,8 +108,12 @@ def tri_system(**methods: object) -> RuleBase:
         Rule(Or((Is("x", "mid"), Is("y", "pos"))), (("z", "medium"),), 0.8, label="r1"),
         Rule(Is("x", "hi"), (("z", "large"),), label="r2"),
         Rule(And((Not(Is("x", "hi")), Is("y", "pos"))), (("z", "medium"),), 0.6, label="r3"),
-        Rule(Or((And((Is("x", "mid"), Is("y", "neg"))), Is("x", "lo"))), (("z", "small"),), 0.5,
-             label="r4"),
+        Rule(
+            Or((And((Is("x", "mid"), Is("y", "neg"))), Is("x", "lo"))),
+            (("z", "small"),),
+            0.5,
+            label="r4",
+        ),
     )
     return RuleBase("tri-system", (x, y), (z,), rules, Methods().replace(**methods))
 
@@ -147,10 +149,30 @@ def many_rules(n_rules: int, seed: int = 0) -> RuleBase:
     )
     step = paper_like().outputs[0]
     rules = tuple(
-        Rule(And((Is("zncc", f"t{j}"), Is("depth", f"t{i}"))), (("step", str(rng.choice(STEP_TERMS))),))
+        Rule(
+            And((Is("zncc", f"t{j}"), Is("depth", f"t{i}"))),
+            (("step", str(rng.choice(STEP_TERMS))),),
+        )
         for i, j in itertools.product(range(k), range(k))
     )
     return RuleBase(f"grid-{k * k}", (xs, ds), (step,), rules, paper_like().methods)
+
+
+def gap_system(default: float | None) -> RuleBase:
+    """One input with a coverage gap on (3, 7): there no rule fires."""
+    x = Variable(
+        "x",
+        (0.0, 10.0),
+        terms=(
+            Term("low", "trap", {"a": 0, "b": 0, "c": 2, "d": 3}),
+            Term("high", "trap", {"a": 7, "b": 8, "c": 10, "d": 10}),
+        ),
+    )
+    y = Variable(
+        "y", (0.0, 1.0), terms=(Term("t", "tri", {"a": 0, "b": 0.5, "c": 1}),), default=default
+    )
+    rules = (Rule(Is("x", "low"), (("y", "t"),)), Rule(Is("x", "high"), (("y", "t"),)))
+    return RuleBase("gap", (x,), (y,), rules, Methods())
 
 
 # ---- random rule bases for property tests ------------------------------------------------
@@ -174,7 +196,12 @@ def _random_term(rng: np.random.Generator, name: str, lo: float, hi: float) -> T
         params = {"center": c, "slope": float(rng.choice([-1, 1]) * rng.uniform(1, 20)) / span}
     elif kind in ("dsigmoid", "psigmoid"):
         s = float(rng.uniform(2, 20)) / span
-        params = {"center1": pts[1], "slope1": s, "center2": pts[2], "slope2": s if kind == "dsigmoid" else -s}
+        params = {
+            "center1": pts[1],
+            "slope1": s,
+            "center2": pts[2],
+            "slope2": s if kind == "dsigmoid" else -s,
+        }
     elif kind in ("s", "z"):
         params = {"a": pts[1], "b": pts[2]}
     else:  # pi
@@ -299,16 +326,14 @@ def dense_reference(rb: RuleBase, point: dict, step: float) -> dict:
             if not top > 0:
                 result[out.name] = float("nan")
                 continue
-            where = u[agg >= top * (1 - 1e-9)]
+            where = u[agg >= top * (1 - 1e-12)]
             result[out.name] = float(
                 {"som": where.min(), "lom": where.max(), "mom": where.mean()}[d]
             )
     return result
 
 
-def maxima_unambiguous(
-    rb: RuleBase, x: np.ndarray, atol: float, rtol: float = 1e-3
-) -> np.ndarray:
+def maxima_unambiguous(rb: RuleBase, x: np.ndarray, atol: float, rtol: float = 1e-3) -> np.ndarray:
     """Rows whose mom/som/lom move by at most ``atol`` when "maximal" is relaxed from
     ``mu >= (1 - 1e-14) max`` to ``mu >= (1 - rtol) max``.
 

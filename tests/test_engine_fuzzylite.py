@@ -2,9 +2,8 @@
 
 fuzzylite integrates with the midpoint rule on ``R`` divisions of the output range, so it
 places any abscissa to within one division ``d = range / R``; the fast engine is exact for
-trap/tri outputs (sum, min, and probor maxima) and samples ``resolution`` points for the probor
-centroid/bisector (one sample ``s = range / (resolution - 1)``). Tolerance: ``d`` (+ ``s``
-for the sampled cases). fuzzylite's mom is
+trap/tri outputs (sum, min, probor maxima; probor centroid/bisector by Gauss-Legendre to
+~1e-9). Tolerance: ``d``. fuzzylite's mom is
 the mean of maximal samples and its bisector the mean of the samples closest to half the area,
 the same definitions as ours in the limit. Maxima are compared on rows where they are
 unambiguous (see ``maxima_unambiguous``).
@@ -24,16 +23,19 @@ from _systems import maxima_unambiguous, paper_like, tri_system, wide_tri_system
 from fuzzytune.engines.fast import FastEngine
 
 FL_RESOLUTION = 10_000
-OUR_RESOLUTION = 4001
+OUR_RESOLUTION = 1001
 DEFUZZ = ["centroid", "bisector", "mom", "som", "lom"]
 CASES = [
-    (paper_like, "sum"),
-    (paper_like, "probor"),
-    (tri_system, "sum"),
-    (tri_system, "probor"),
-    (wide_tri_system, "sum"),
-    (wide_tri_system, "probor"),
-    (wide_tri_system, "min"),
+    (paper_like, "sum", "min"),
+    (paper_like, "probor", "min"),
+    (paper_like, "sum", "prod"),
+    (tri_system, "sum", "min"),
+    (tri_system, "probor", "min"),
+    (tri_system, "max", "prod"),
+    (wide_tri_system, "sum", "min"),
+    (wide_tri_system, "probor", "prod"),
+    (wide_tri_system, "min", "min"),
+    (wide_tri_system, "min", "prod"),
 ]
 
 
@@ -45,11 +47,22 @@ def _points(rb, n, seed):
 
 
 @pytest.mark.parametrize("defuzz", DEFUZZ)
-@pytest.mark.parametrize(("make", "aggregation"), CASES, ids=[f"{m.__name__}-{a}" for m, a in CASES])
-def test_matches_fuzzylite(make, aggregation, defuzz):
-    """Same outputs as fuzzylite within one fuzzylite division (plus one sample for probor)."""
-    rb = make(aggregation=aggregation, defuzzification=defuzz, resolution=OUR_RESOLUTION)
-    x = _points(rb, 60, seed=zlib.crc32(f"{make.__name__}-{aggregation}-{defuzz}".encode()))
+@pytest.mark.parametrize(
+    ("make", "aggregation", "implication"),
+    CASES,
+    ids=[f"{m.__name__}-{a}-{i}" for m, a, i in CASES],
+)
+def test_matches_fuzzylite(make, aggregation, implication, defuzz):
+    """Same outputs as fuzzylite within one fuzzylite division."""
+    rb = make(
+        aggregation=aggregation,
+        defuzzification=defuzz,
+        implication=implication,
+        resolution=OUR_RESOLUTION,
+    )
+    x = _points(
+        rb, 60, seed=zlib.crc32(f"{make.__name__}-{aggregation}-{implication}-{defuzz}".encode())
+    )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # fuzzylite's triangles divide by zero on vertical edges
         engine = fuzzylite_engine(rb, FL_RESOLUTION)
@@ -58,8 +71,8 @@ def test_matches_fuzzylite(make, aggregation, defuzz):
     ours = FastEngine(rb).evaluate_array(x)
     span = np.array([v.range[1] - v.range[0] for v in rb.outputs])
     tol = span / FL_RESOLUTION
-    if aggregation == "probor" and defuzz in ("centroid", "bisector"):
-        tol = tol + span / (OUR_RESOLUTION - 1)  # our probor centroid/bisector are sampled
+    modes = FastEngine(rb).modes
+    assert "sampled" not in modes.values()  # trap/tri outputs: every mode is exact here
     keep = np.ones(len(x), dtype=bool)
     if defuzz in ("mom", "som", "lom"):
         keep = maxima_unambiguous(rb, x, atol=float(tol.min()), rtol=1e-4) & ~split

@@ -20,9 +20,7 @@ def tri(name, a, b, c):
 def system(terms, weights, **methods) -> RuleBase:
     """x is always 'any' (membership 1), so rule k fires with exactly weights[k]."""
     y = Variable("y", (0.0, 10.0), terms=tuple(terms), default=-1.0)
-    rules = tuple(
-        Rule(Is("x", "any"), (("y", t.name),), w) for t, w in zip(terms, weights)
-    )
+    rules = tuple(Rule(Is("x", "any"), (("y", t.name),), w) for t, w in zip(terms, weights))
     return RuleBase("tiny", (ALWAYS,), (y,), rules, Methods().replace(**methods))
 
 
@@ -50,7 +48,7 @@ CLIPPED = {"centroid": 16.0 / 9.0, "bisector": 1.75, "mom": 1.5, "som": 0.5, "lo
 def test_single_triangle_full_strength(defuzz, aggregation):
     """One rule at strength 1 gives the triangle's own centroid, bisector and peak."""
     rb = system([tri("t", 0, 1, 4)], [1.0], aggregation=aggregation)
-    assert value(rb, defuzz) == pytest.approx(FULL[defuzz], abs=1e-9 if aggregation != "probor" else 0.02)
+    assert value(rb, defuzz) == pytest.approx(FULL[defuzz], abs=1e-9)
 
 
 @pytest.mark.parametrize("defuzz", sorted(CLIPPED))
@@ -187,3 +185,23 @@ def test_weight_multiplies_firing():
     _, ex = FastEngine(rb).evaluate({"x": np.array([0.1, 0.9])}, explain=True)
     np.testing.assert_allclose(ex.firing, [[0.3, 0.9], [0.3, 0.9]])
     assert ex.fired(0)[0] == ("rule 1", pytest.approx(0.9))
+
+
+# trap(2, 2, 4, 6) (a vertical edge at 2, inside the range) clipped at 0.5: 0.5 on [2, 5], then
+# (6 - x) / 2 down to 6. area 1.5 + 0.25; moment 5.25 + 4/3; half area 0.875 = 0.5 (x - 2).
+JUMP = {
+    "centroid": (5.25 + 4.0 / 3.0) / 1.75,
+    "bisector": 3.75,
+    "mom": 3.5,
+    "som": 2.0,
+    "lom": 5.0,
+}
+
+
+@pytest.mark.parametrize("defuzz", sorted(JUMP))
+@pytest.mark.parametrize("aggregation", ["max", "sum", "min"])
+def test_vertical_edge_inside_the_range(defuzz, aggregation):
+    """A jump inside the range (one-sided values from Gauss nodes) is integrated exactly."""
+    trap = Term("j", "trap", {"a": 2, "b": 2, "c": 4, "d": 6})
+    rb = system([trap], [0.5], aggregation=aggregation)
+    assert value(rb, defuzz) == pytest.approx(JUMP[defuzz], abs=1e-9)

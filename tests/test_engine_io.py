@@ -40,14 +40,14 @@ def test_two_d_array_and_hot_path_agree():
     y = engine.evaluate_array(x)
     assert y.shape == (9, 1)
     np.testing.assert_array_equal(engine.evaluate(x)["step"], y[:, 0])
-    np.testing.assert_array_equal(engine.evaluate_array(x.astype(np.float32))[:, 0].dtype, np.float64)
+    np.testing.assert_array_equal(
+        engine.evaluate_array(x.astype(np.float32))[:, 0].dtype, np.float64
+    )
 
 
 def test_dataframe_in_dataframe_out():
     """A DataFrame (extra columns ignored) gives a DataFrame with the same index."""
-    df = pd.DataFrame(
-        {"depth": [1.0, 3.0], "zncc": [0.2, 0.9], "note": ["a", "b"]}, index=[10, 11]
-    )
+    df = pd.DataFrame({"depth": [1.0, 3.0], "zncc": [0.2, 0.9], "note": ["a", "b"]}, index=[10, 11])
     out = FastEngine(paper_like()).evaluate(df)
     assert isinstance(out, pd.DataFrame)
     assert list(out.columns) == ["step"] and list(out.index) == [10, 11]
@@ -98,7 +98,9 @@ def test_explanation_shapes_and_meaning():
     # the centroid of the sampled aggregate is the output, to the sampling error
     dx = np.diff(u)
     area = (0.5 * dx * (agg[:, :-1] + agg[:, 1:])).sum(axis=1)
-    mom = (dx * (u[:-1] * (2 * agg[:, :-1] + agg[:, 1:]) + u[1:] * (agg[:, :-1] + 2 * agg[:, 1:]))).sum(axis=1) / 6
+    mom = (
+        dx * (u[:-1] * (2 * agg[:, :-1] + agg[:, 1:]) + u[1:] * (agg[:, :-1] + 2 * agg[:, 1:]))
+    ).sum(axis=1) / 6
     np.testing.assert_allclose(mom / area, out["step"], atol=1e-3)
 
 
@@ -120,7 +122,9 @@ def test_memberships_in_unit_interval_and_match_mf_kinds():
     m = FastEngine(rb).memberships(x)
     for var_i, var in enumerate(rb.inputs):
         for t in var.terms:
-            np.testing.assert_allclose(m[(var.name, t.name)], evaluate_mf(t.kind, t.params, x[:, var_i]), atol=1e-15)
+            np.testing.assert_allclose(
+                m[(var.name, t.name)], evaluate_mf(t.kind, t.params, x[:, var_i]), atol=1e-15
+            )
 
 
 def test_bundled_paper_rulebase_within_1e3_deg_of_fine_reference():
@@ -133,7 +137,9 @@ def test_bundled_paper_rulebase_within_1e3_deg_of_fine_reference():
     assert np.abs(ours - ref).max() <= 1e-3
 
 
-@pytest.mark.parametrize("path", sorted(p.name for p in RULEBASES.glob("*.toml") if ".tune." not in p.name))
+@pytest.mark.parametrize(
+    "path", sorted(p.name for p in RULEBASES.glob("*.toml") if ".tune." not in p.name)
+)
 def test_every_bundled_rulebase_evaluates(path):
     """Every bundled rule file evaluates to finite outputs inside their ranges."""
     rb = load_rulebase(RULEBASES / path)
@@ -144,3 +150,14 @@ def test_every_bundled_rulebase_evaluates(path):
     for o, var in enumerate(rb.outputs):
         assert np.isfinite(y[:, o]).all()
         assert (y[:, o] >= var.range[0] - 1e-9).all() and (y[:, o] <= var.range[1] + 1e-9).all()
+
+
+def test_400_rule_system_matches_brute_force():
+    """A 400-rule grid system (the benchmark's largest) evaluates like the brute force."""
+    from _systems import many_rules
+
+    rb = many_rules(400)
+    x = np.array([[0.13, 0.7], [0.5, 2.0], [0.91, 3.6]])
+    ours = FastEngine(rb).evaluate_array(x)[:, 0]
+    ref = [dense_reference(rb, {"zncc": a, "depth": b}, 0.001)["step"] for a, b in x]
+    np.testing.assert_allclose(ours, ref, atol=1e-4)

@@ -6,11 +6,11 @@ import logging
 
 import numpy as np
 import pytest
-from _systems import paper_like, tri_system, wide_tri_system
+from _systems import gap_system, paper_like, tri_system, wide_tri_system
 
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import EngineError
-from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
+from fuzzytune.spec.model import Variable
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
@@ -48,23 +48,9 @@ def test_out_of_range_error_policy(zncc, depth):
     assert engine.evaluate({"zncc": 1.0, "depth": 4.0})["step"] < 0  # the edges are inside
 
 
-def _gap_system(default):
-    x = Variable(
-        "x",
-        (0.0, 10.0),
-        terms=(
-            Term("low", "trap", {"a": 0, "b": 0, "c": 2, "d": 3}),
-            Term("high", "trap", {"a": 7, "b": 8, "c": 10, "d": 10}),
-        ),
-    )
-    y = Variable("y", (0.0, 1.0), terms=(Term("t", "tri", {"a": 0, "b": 0.5, "c": 1}),), default=default)
-    rules = (Rule(Is("x", "low"), (("y", "t"),)), Rule(Is("x", "high"), (("y", "t"),)))
-    return RuleBase("gap", (x,), (y,), rules, Methods())
-
-
 def test_no_rule_fired_returns_default_and_counts(caplog):
     """In the coverage gap the declared default comes back, counted and logged."""
-    engine = FastEngine(_gap_system(default=0.25))
+    engine = FastEngine(gap_system(default=0.25))
     with caplog.at_level(logging.WARNING, logger="fuzzytune.engines.fast"):
         out, ex = engine.evaluate({"x": np.array([1.0, 5.0, 9.0])}, explain=True)
     np.testing.assert_allclose(out["y"], [0.5, 0.25, 0.5])
@@ -77,7 +63,7 @@ def test_no_rule_fired_returns_default_and_counts(caplog):
 def test_no_rule_fired_without_default_is_an_error():
     """No default declared: EngineError saying no rule fired, at which row."""
     with pytest.raises(EngineError, match=r"no rule fired at row 1 .*outputs.y.default"):
-        FastEngine(_gap_system(default=None)).evaluate({"x": np.array([1.0, 5.0])})
+        FastEngine(gap_system(default=None)).evaluate({"x": np.array([1.0, 5.0])})
 
 
 def test_empty_min_aggregate_returns_default():
@@ -107,8 +93,10 @@ def test_min_aggregate_nonempty_when_all_overlap():
 
 @pytest.mark.parametrize(
     ("overrides", "message"),
-    [({"aggregation": "avg"}, "unknown aggregation 'avg'; known: max, min, probor, sum"),
-     ({"defuzzification": "centriod"}, "unknown defuzzification 'centriod'")],
+    [
+        ({"aggregation": "avg"}, "unknown aggregation 'avg'; known: max, min, probor, sum"),
+        ({"defuzzification": "centriod"}, "unknown defuzzification 'centriod'"),
+    ],
 )
 def test_unknown_method_names(overrides, message):
     """Unknown method names are refused with the list of known ones."""

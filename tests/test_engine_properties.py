@@ -41,7 +41,9 @@ def test_memberships_firing_and_aggregate_in_unit_interval(seed):
     rb = random_rulebase(rng)
     engine = FastEngine(rb)
     x = _points(rb, rng, 20)
-    for values in engine.memberships(np.clip(x, [v.range[0] for v in rb.inputs], [v.range[1] for v in rb.inputs])).values():
+    for values in engine.memberships(
+        np.clip(x, [v.range[0] for v in rb.inputs], [v.range[1] for v in rb.inputs])
+    ).values():
         assert ((values >= 0) & (values <= 1)).all()
     _, ex = engine.evaluate(x, explain=True)
     assert ((ex.firing >= 0) & (ex.firing <= 1)).all()

@@ -17,7 +17,7 @@ import itertools
 import numpy as np
 import pytest
 import skfuzzy.control as skctrl
-from _systems import maxima_unambiguous, paper_like, tri_system
+from _systems import gap_system, maxima_unambiguous, paper_like, tri_system
 
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.engines.reference import SkfuzzyEngine, to_skfuzzy
@@ -85,6 +85,7 @@ def test_sum_aggregation_differs_as_documented():
     assert 0.3 < diff < 5.0
 
 
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # skfuzzy's own np.maximum use
 def test_control_system_is_real_and_complete():
     """to_skfuzzy builds a real ControlSystem with every rule, input and output."""
     rb = tri_system()
@@ -97,7 +98,9 @@ def test_control_system_is_real_and_complete():
     sim.input["x"] = 3.0
     sim.input["y"] = 0.1
     sim.compute()
-    assert sim.output["z"] == pytest.approx(FastEngine(rb).evaluate({"x": 3.0, "y": 0.1})["z"], abs=0.05)
+    assert sim.output["z"] == pytest.approx(
+        FastEngine(rb).evaluate({"x": 3.0, "y": 0.1})["z"], abs=0.05
+    )
 
 
 def test_prod_implication_refused():
@@ -106,6 +109,7 @@ def test_prod_implication_refused():
         to_skfuzzy(paper_like(implication="prod"))
 
 
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")  # skfuzzy's own np.maximum use
 def test_nan_refused_where_skfuzzy_answers():
     """Raw scikit-fuzzy returns a plausible number for NaN; the bridge refuses it."""
     rb = paper_like()
@@ -128,3 +132,26 @@ def test_same_signature_forms():
     arr = SkfuzzyEngine(rb, array_mode=True).evaluate(np.array([[3.0, 0.1], [6.0, 0.1]]))
     np.testing.assert_allclose(batch["z"], arr["z"])
     assert batch["z"][0] == pytest.approx(single["z"])
+
+
+def test_no_rule_fired_maps_to_default_in_both_modes():
+    """Where scikit-fuzzy has no output (no rule fired) the declared default is returned."""
+    x = {"x": np.array([1.0, 5.0, 9.0])}
+    for array_mode in (False, True):
+        out = SkfuzzyEngine(gap_system(0.25), array_mode=array_mode).evaluate(x)
+        np.testing.assert_allclose(out["y"], [0.5, 0.25, 0.5])
+    with pytest.raises(EngineError, match="no value at row 1"):
+        SkfuzzyEngine(gap_system(None)).evaluate(x)
+
+
+def test_not_of_a_compound_antecedent():
+    """``not (a and b)`` translates to scikit-fuzzy's ``~(a & b)`` and evaluates alike."""
+    from fuzzytune.spec.model import And, Is, Not, Rule
+
+    rb = tri_system()
+    extra = Rule(Not(And((Is("x", "lo"), Is("y", "pos")))), (("z", "large"),), 0.9)
+    rb = rb.replace(rules=rb.rules + (extra,))
+    x = _random(rb, 6, seed=2)
+    ours = FastEngine(rb).evaluate_array(x)[:, 0]
+    theirs = SkfuzzyEngine(rb).evaluate_array(x)[:, 0]
+    np.testing.assert_allclose(ours, theirs, atol=100.0 / 1000 / 4)

@@ -549,3 +549,20 @@ def test_frozen_source_imports_only_numpy_and_stdlib():
             names.add(node.module)
     third = {n for n in names if n.split(".")[0] not in sys.stdlib_module_names}
     assert third == {"numpy", "fuzzytune.errors"}
+
+
+def test_check_needs_a_rule_description(smooth_artifact):
+    """An artifact frozen from a plain function cannot be checked without a rule base."""
+    from fuzzytune.export.freeze import check_artifact
+
+    with pytest.raises(ExportError) as err:
+        check_artifact(smooth_artifact[0], points=10)
+    assert "no rule-base description" in one_line(err)
+
+
+def test_too_many_inputs_for_a_dense_table_is_refused():
+    """Eight inputs at nine knots each would need 17**8 check points: refused up front."""
+    axes = [Axis(f"x{i}", (0.0, 1.0)) for i in range(8)]
+    with pytest.raises(ExportError) as err:
+        build_table(lambda X: X[:, :1], axes, 1, max_error=0.1)
+    assert "check points from the start" in one_line(err)

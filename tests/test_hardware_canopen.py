@@ -305,5 +305,116 @@ def test_guard_watchdog_implausible_jump_stuck_and_lost():
             _enc(11.0), HeadHealth(lost_frames={"left": cfg.guard.max_lost_frames + 1})
         )
     g.note_image(10.0)
-    with pytest.raises(SafetyStop, match="no fresh image"):
-        g.check_image()
+    g.check_image(10.0 - cfg.guard.watchdog_s / 2)
+    with pytest.raises(SafetyStop, match="image pair took"):
+        g.check_image(10.0 - cfg.guard.watchdog_s - 0.01)
+    with pytest.raises(SafetyStop, match="no image"):
+        g.check_image(10.5)
+
+
+def test_injected_network_is_left_as_found():
+    import can
+    import canopen
+
+    cfg = fast_config()
+    with SimDrives.from_config(cfg):
+        bus = can.Bus(interface="virtual", channel=cfg.bus.channel, receive_own_messages=True)
+        net = canopen.Network(bus)
+        net.NOTIFIER_CYCLE = 0.05
+        net.connect()
+        before = {k: list(v) for k, v in net.subscribers.items()}
+        try:
+            with CanopenHead(cfg, network=net) as head:
+                head.enable()
+                head.command({"tilt": 1.0})
+                wait_until(lambda: abs(head.read_encoders().angles_deg["tilt"] - 1.0) < 0.002)
+            assert net.bus is bus and len(net) == 0
+            assert {k: list(v) for k, v in net.subscribers.items() if v} == before
+        finally:
+            net.disconnect()
+
+
+def _cw(drive, value):
+    drive.node.set_data(OD.CONTROLWORD, 0, struct.pack("<H", value))
+    return drive.state
+
+
+def test_sim_drive_follows_the_cia402_transition_table():
+    """CiA 402-2 Table 30, transition by transition (numbers in the comments)."""
+    from fuzzytune.hardware.sim_drive import SimDrive
+
+    d = SimDrive(5, time_constant_s=0.0)
+    s = PowerState
+    assert d.state is s.SWITCH_ON_DISABLED
+    assert _cw(d, 0x07) is s.SWITCH_ON_DISABLED  # switch on is not allowed from here
+    assert _cw(d, 0x06) is s.READY_TO_SWITCH_ON  # 2
+    assert _cw(d, 0x07) is s.SWITCHED_ON  # 3
+    assert _cw(d, 0x0F) is s.OPERATION_ENABLED  # 4
+    assert _cw(d, 0x07) is s.SWITCHED_ON  # 5
+    assert _cw(d, 0x06) is s.READY_TO_SWITCH_ON  # 6
+    assert _cw(d, 0x00) is s.SWITCH_ON_DISABLED  # 7
+    for cw in (0x06, 0x07, 0x0F):
+        _cw(d, cw)
+    assert _cw(d, 0x06) is s.READY_TO_SWITCH_ON  # 8
+    for cw in (0x07, 0x0F):
+        _cw(d, cw)
+    assert _cw(d, 0x02) is s.QUICK_STOP_ACTIVE  # 11
+    assert _cw(d, 0x0F) is s.OPERATION_ENABLED  # 16
+    assert _cw(d, 0x00) is s.SWITCH_ON_DISABLED  # 9
+    d.state = s.FAULT  # (inject_fault would also send an EMCY, which needs a bus)
+    assert _cw(d, 0x0F) is s.FAULT  # nothing but a fault reset leaves FAULT
+    assert _cw(d, 0x80) is s.SWITCH_ON_DISABLED  # 15 (rising edge of bit 7)
+    assert d.statusword & 0x6F == 0x40
+
+
+def test_enable_timeout_names_the_last_state(rig):
+    cfg, drives, head = rig
+    drives["right"].refuse_power()
+    with pytest.raises(HeadTimeoutError) as info:
+        head.enable()
+    msg = str(info.value)
+    assert msg.startswith("axis right (node 4): still READY_TO_SWITCH_ON (statusword 0x")
+    assert "after SWITCH_ON (controlword 0x0007)" in msg
+
+
+def test_csp_setpoints_are_rate_limited_per_sync(tmp_path):
+    """CSP: a 2 deg command reaches the drive as a ramp of <= max_rate x SYNC period steps."""
+    import dataclasses
+
+    import can
+
+    cfg = fast_config(canopen={"mode": "csp", "sync_period_s": 0.004})
+    left = dataclasses.replace(cfg.axes["left"], max_rate_deg_s=100.0)
+    cfg = dataclasses.replace(cfg, axes={**cfg.axes, "left": left})
+    with SimDrives.from_config(cfg, start_deg={"left": 3.0, "right": 3.0}):
+        with CanopenHead(cfg, can_log=tmp_path / "csp.log") as head:
+            head.enable()
+            head.command({"left": 5.0})
+            wait_until(
+                lambda: abs(head.read_encoders().angles_deg["left"] - 5.0) < 0.002,
+                what="the ramp to end",
+            )
+    targets = [
+        struct.unpack("<Hi", bytes(m.data))[1]
+        for m in can.LogReader(str(tmp_path / "csp.log"))
+        if m.arbitration_id == 0x203 and bytes(m.data[:2]) == b"\x0f\x00"  # while enabled
+    ]
+    steps = [b - a for a, b in zip(targets, targets[1:])]
+    per_sync = 100.0 * 1000.0 * 0.004  # deg/s x counts/deg x s = 400 counts
+    assert max(steps) <= per_sync + 1 and min(steps) >= 0
+    assert targets[-1] == 5000 and sum(1 for d in steps if d > 0) >= 5  # a ramp, not a jump
+
+
+def test_a_fault_blocks_commands_until_reset(rig):
+    cfg, drives, head = rig
+    head.enable()
+    drives["left"].inject_fault(0x7305)
+    with pytest.raises(HeadFaultError):
+        wait_until(lambda: head.read_encoders() and False, what="fault")
+    assert head.state is HeadState.FAULT
+    with pytest.raises(HeadError, match="needs an enabled head, state is fault"):
+        head.command({"left": 4.0})
+    head.reset_fault()
+    head.enable()
+    head.command({"left": 4.0})
+    wait_until(lambda: abs(head.read_encoders().angles_deg["left"] - 4.0) < 0.002, what="move")

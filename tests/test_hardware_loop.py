@@ -21,6 +21,7 @@ import pytest
 from _hardware_support import ROOT, SIM_HEAD, fast_config, leak_check
 
 from fuzzytune import frozen
+from fuzzytune.errors import HeadError
 from fuzzytune.export.freeze import Axis, freeze, freeze_function
 from fuzzytune.formats.toml import load_rulebase
 from fuzzytune.hardware.cia402 import PowerState
@@ -97,8 +98,9 @@ def final_states(result_drives):
     return {name: d.state for name, d in result_drives.drives.items()}
 
 
-def test_full_loop_over_canopen_converges(paper, tmp_path):
-    result = run(paper, tmp_path, max_steps=30)
+@pytest.mark.parametrize("mode", ["csp", "pp"])
+def test_full_loop_over_canopen_converges(paper, tmp_path, mode):
+    result = run(paper, tmp_path, fast_config(canopen={"mode": mode}), max_steps=30)
     assert result.reason == "converged", result.message
     rec = read_recording(result.recording)
     assert rec.kind == "run" and len(rec.steps) == result.steps
@@ -123,10 +125,11 @@ def test_loop_without_can_matches(paper, tmp_path):
 
 
 def test_dry_run_moves_nothing(paper, tmp_path):
-    result = run(paper, tmp_path, arm=False, max_steps=4)
+    result = run(paper, tmp_path, arm=False, max_steps=12)
+    assert result.reason == "max_steps", result.message  # not mistaken for a stuck encoder
     rec = read_recording(result.recording)
     assert (rec.steps["theta_left_deg"] == 8.0).all()
-    assert result.steps == 4 and rec.steps["command_step_deg"].abs().max() > 0
+    assert result.steps == 12 and rec.steps["command_step_deg"].abs().max() > 0
 
 
 def test_drive_fault_with_emcy_mid_run(paper, tmp_path):
@@ -256,9 +259,11 @@ def _wait_rows(folder, n, proc, timeout_s=60.0):
 
 def test_sigkill_mid_run_leaves_readable_recording_and_can_log(creeping, tmp_path):
     proc = _cli(creeping, tmp_path / "k")
-    _wait_rows(tmp_path / "k", 5, proc)
-    proc.send_signal(signal.SIGKILL)
-    proc.communicate()
+    try:
+        _wait_rows(tmp_path / "k", 5, proc)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate()
     rec = read_recording(tmp_path / "k" / "recording")
     assert len(rec.steps) >= 5 and rec.frame(len(rec.steps) - 1)[0].shape == (64, 64)
     frames = list(can.LogReader(str(tmp_path / "k" / "can.log")))
@@ -268,12 +273,93 @@ def test_sigkill_mid_run_leaves_readable_recording_and_can_log(creeping, tmp_pat
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT delivery")
 def test_ctrl_c_is_a_controlled_stop(creeping, tmp_path):
     proc = _cli(creeping, tmp_path / "c")
-    _wait_rows(tmp_path / "c", 3, proc)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=30)
+    try:
+        _wait_rows(tmp_path / "c", 3, proc)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 130, err
     assert "interrupted" in out
     frames = list(can.LogReader(str(tmp_path / "c" / "can.log")))
     last = {m.arbitration_id: m for m in frames if 0x201 <= m.arbitration_id <= 0x204}
     assert len(last) == 4 and all(m.data[:2] == b"\x00\x00" for m in last.values())
     assert len(read_recording(tmp_path / "c" / "recording").steps) >= 3
+
+
+def test_cli_head_commands_and_bad_input(capsys, tmp_path, creeping):
+    from fuzzytune.cli.main import main
+
+    assert main(["head", "scan", "--head", str(SIM_HEAD)]) == 0
+    assert "node   3  left" in capsys.readouterr().out
+    assert main(["head", "info", "--head", str(SIM_HEAD)]) == 0
+    assert '"state": "SWITCH_ON_DISABLED"' in capsys.readouterr().out
+    assert main(["head", "jog", "left", "1.0", "--head", str(SIM_HEAD), "--arm"]) == 0
+    assert "left: target 1.000 deg, encoder 1.000 deg" in capsys.readouterr().out
+    assert main(["head", "jog", "left", "50", "--head", str(SIM_HEAD)]) == 0
+    assert "dry run: would move left to 2.000 deg" in capsys.readouterr().out
+    assert main(["head", "reset-fault", "--head", str(SIM_HEAD)]) == 0
+    assert main(["head", "stop", "--head", str(SIM_HEAD)]) == 0
+    bad = tmp_path / "bad.toml"
+    bad.write_text(SIM_HEAD.read_text().replace("node_id = 4", "node_id = 400"))
+    assert main(["run", "--controller", str(creeping), "--head", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"fuzzytune: error: {bad}:") and "axes.right.node_id" in err
+    assert main(["run", "--controller", str(tmp_path / "none.json"), "--head", str(SIM_HEAD)]) == 2
+    assert (
+        main(
+            [
+                "run",
+                "--controller",
+                str(creeping),
+                "--head",
+                str(SIM_HEAD),
+                "--sim",
+                "mars",
+                "--out",
+                str(tmp_path / "m"),
+            ]
+        )
+        == 2
+    )
+    assert "unknown scene 'mars'" in capsys.readouterr().err
+    (tmp_path / "used" / "recording").mkdir(parents=True)
+    (tmp_path / "used" / "recording" / "recording.json").write_text("{}")
+    args = ["run", "--controller", str(creeping), "--head", str(SIM_HEAD), "--out"]
+    assert main([*args, str(tmp_path / "used")]) == 2
+    assert "already holds a recording" in capsys.readouterr().err
+    assert not (tmp_path / "used" / "can.log").exists()
+
+
+class Spy:
+    """Records the inputs it is given; verges by 0.5 deg per step."""
+
+    input_names = ("zncc", "depth", "zncc_minus_best", "step_prev", "iteration")
+
+    def __init__(self):
+        self.seen = []
+
+    def step(self, **inputs):
+        self.seen.append(inputs)
+        return -0.5
+
+
+def test_history_features_reach_the_controller(tmp_path):
+    spy = Spy()
+    result = run(spy, tmp_path, backend="sim", max_steps=5, start_theta_deg=1.0)
+    z = read_recording(result.recording).steps["zncc"].to_numpy()
+    assert [s["iteration"] for s in spy.seen] == [0, 1, 2, 3, 4]
+    assert [s["step_prev"] for s in spy.seen] == [0.0, -0.5, -0.5, -0.5, -0.5]
+    expected = [0.0] + [z[i] - z[:i].max() for i in range(1, 5)]
+    assert [s["zncc_minus_best"] for s in spy.seen] == pytest.approx(expected)
+    assert [s["zncc"] for s in spy.seen] == pytest.approx(z)
+
+
+def test_unknown_controller_input_is_refused_before_moving(tmp_path):
+    class Odd(Constant):
+        input_names = ("zncc", "sharpness")
+
+    with pytest.raises(HeadError, match="controller input 'sharpness' is not a feature"):
+        run(Odd(0.0), tmp_path, backend="sim")

@@ -250,3 +250,43 @@ def test_open_loop_on_a_bundled_run():
     assert len(out) == len(ds.open(name).steps)
     assert np.isfinite(out["controller_step_deg"]).all()
     assert np.isfinite(out["ideal_step_deg"]).all()
+
+
+def test_missing_online_measurements_come_from_frames_and_encoders(tmp_path):
+    """A sweep logged without zncc/depth gets them from its frames and encoders."""
+    from fuzzytune.recordings.format import RecordingWriter
+    from fuzzytune.vision.zncc import central_window, zncc
+
+    rng = np.random.default_rng(5)
+    base = rng.integers(0, 255, size=(48, 96)).astype(np.uint8)
+    meta = _meta("sweep")
+    cam = {"f_px": 300.0, "cx_px": 47.5, "cy_px": 23.5, "width_px": 96, "height_px": 48}
+    meta["head"]["cameras"] = {"left": cam, "right": dict(cam)}
+    meta["frames"] = {"left": {"content": "full"}, "right": {"content": "full"}}
+    meta["zncc"] = {"window_px": 16}
+    thetas = [0.0, 0.5, 1.0, 1.5]
+    want = []
+    with RecordingWriter(tmp_path / "raw", meta) as w:
+        for i, a in enumerate(thetas):
+            right = np.roll(base, 2 * i, axis=1)
+            want.append(
+                zncc(central_window(base, 47.5, 23.5, 16), central_window(right, 47.5, 23.5, 16))
+            )
+            row = _row(i, a, 0.5)
+            row.update(zncc=None, zncc_raw=None, depth_m=None)
+            w.write_step(row, left=base, right=right)
+    t = load_sweep_table(tmp_path / "raw")
+    np.testing.assert_allclose(t.zncc, [r.index for r in want])
+    np.testing.assert_allclose(t.zncc_raw, [r.r for r in want])
+    assert np.isinf(t.depth_m[0])
+    np.testing.assert_allclose(t.depth_m[1:], 0.1 / (2 * np.tan(np.radians(thetas[1:]))))
+
+
+def test_return_to_start_on_the_zero_limit():
+    """With on_min="return" a move past 0 deg sends the head back to its start (paper)."""
+    cfg = ReplayConfig(limits=ServoLimits(on_min="return"), max_steps=3)
+    r = replay(Constant(+2.5), [_table()], [[4.0]], config=cfg)
+    np.testing.assert_allclose(r.theta_deg[0], [4.0, 1.5, 4.0, 1.5])
+    assert r.clipped_low[0].tolist() == [False, True, False]
+    with pytest.raises(FuzzytuneError, match="on_min"):
+        ServoLimits(on_min="bounce")

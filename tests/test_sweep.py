@@ -141,7 +141,9 @@ def test_serial_processes_and_dask_agree():
         Client(cluster) as client,
     ):
         dask_df = sweep(PAPER, _tables(), scheduler=client, **kw)
+        by_address = sweep(PAPER, _tables(), scheduler=cluster.scheduler_address, **kw)
     pd.testing.assert_frame_equal(_comparable(serial), _comparable(dask_df))
+    pd.testing.assert_frame_equal(_comparable(serial), _comparable(by_address))
 
 
 def test_recording_folders_split_and_errors(tmp_path):
@@ -213,3 +215,72 @@ def test_cli_writes_table_ranking_and_plots(tmp_path, capsys):
     assert main(["sweep", PAPER, "--recordings", str(root), "--aggregation", "mean"]) == 2
     err = capsys.readouterr().err
     assert "unknown aggregation 'mean'" in err and len(err.strip().splitlines()) == 1
+
+
+def test_plots_from_a_sweep_table():
+    """The heatmap has the 4 x 5 grid with the table's values; curves one panel per scene."""
+    from fuzzytune.errors import FuzzytuneError
+    from fuzzytune.plots.sweep import plot_method_heatmap, plot_scene_curves
+
+    tables = _tables()
+    df = sweep(
+        PAPER, tables, defuzzifications=["centroid"], starts=4, scheduler="serial", progress=False
+    )
+    fig = plot_method_heatmap(df)
+    grid = fig.axes[1].images[0].get_array()
+    assert grid.shape == (4, 5)
+    want = df[(df.aggregation == "sum") & (df.defuzzification == "centroid")]["success"].mean()
+    assert grid[1, 0] == pytest.approx(want)  # row "sum", column "centroid"
+    assert np.isnan(np.ma.filled(grid[:, 1:].astype(float), np.nan)).all()  # no data
+    curves = {t.recording_id: (t.theta_deg, t.zncc) for t in tables}
+    fig2 = plot_scene_curves(df, curves)
+    assert sum(ax.get_visible() for ax in fig2.axes) == 3
+    with pytest.raises(FuzzytuneError, match="no fuzzy"):
+        plot_method_heatmap(df[df.controller != "fuzzy"])
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
+
+
+def test_disparity_input_rule_base_skips_sweeps_without_disparity():
+    """A rule base fed by the disparity runs only on sweeps that measured it."""
+    import dataclasses
+
+    from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
+
+    d_in = Variable(
+        "disparity_px",
+        (-100.0, 100.0),
+        terms=(
+            Term("neg", "trap", {"a": -100.0, "b": -100.0, "c": -2.0, "d": 0.0}),
+            Term("pos", "trap", {"a": 0.0, "b": 2.0, "c": 100.0, "d": 100.0}),
+        ),
+    )
+    out = Variable(
+        "step",
+        (-5.0, 5.0),
+        terms=(
+            Term("V", "tri", {"a": -5.0, "b": -2.5, "c": 0.0}),
+            Term("D", "tri", {"a": 0.0, "b": 2.5, "c": 5.0}),
+        ),
+        default=0.0,
+    )
+    rules = (
+        Rule(Is("disparity_px", "pos"), (("step", "V"),)),
+        Rule(Is("disparity_px", "neg"), (("step", "D"),)),
+    )
+    rb = RuleBase("disp", (d_in,), (out,), rules, Methods(aggregation="max"))
+    with_d, without = _tables()[:2]
+    without = dataclasses.replace(without, disparity_px=np.full(without.n, np.nan))
+    df = sweep(
+        rb,
+        [with_d, without],
+        aggregations=["max"],
+        defuzzifications=["centroid"],
+        baselines=False,
+        starts=3,
+        scheduler="serial",
+        progress=False,
+    )
+    assert set(df["recording"]) == {with_d.recording_id}
+    assert (df["final_error_px"] < 20).all()

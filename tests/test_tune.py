@@ -69,11 +69,12 @@ def test_closed_loop_tuning_reaches_the_target():
     rb = line_rulebase(shift_deg=2.0, spread=0.4)
     table = tune_data("a").table
     cl = ClosedLoopObjective([table], starts=6)
-    pm = ParamMap(rb, OUTPUTS_FREE)
-    res = optimize(pm, cl, maxiter=8, popsize=6, seed=1, polish="none", progress=False)
+    spec = parse_tune_spec({"tune": {"free": ["outputs.step.terms.*.b", "outputs.step.terms.*.c"]}})
+    pm = ParamMap(rb, spec)
+    res = optimize(pm, cl, maxiter=8, popsize=6, seed=0, polish="none", progress=False)
     df = cl.episodes(FuzzyController(res.rulebase))
     assert res.fun < cl(rb) / 4
-    assert df["success"].mean() >= 5 / 6
+    assert df["success"].mean() == 1.0
     assert df["iters_1px"].median() <= 4
 
 
@@ -219,8 +220,9 @@ def test_train_test_table_and_overfit_warning(detuned):
     row = table[(table.controller == "tuned") & (table.split == "train")].iloc[0]
     assert row["success_rate"] == 1.0 and row["iters_1px_median"] <= 6
     # the line controller aims at 5 deg: on a test target at 8.5 deg it fails -> a warning
-    warnings = overfit_warnings(table)
+    warnings = overfit_warnings(table, controllers=["tuned"])
     assert any(w.startswith("tuned: test") for w in warnings)
+    assert not any(w.startswith("untuned") for w in warnings)
 
 
 def test_closed_loop_fast_path_equals_the_metrics_table(detuned):
@@ -251,3 +253,24 @@ def test_tune_needs_recordings_for_builtin_objectives():
     """The built-in objectives without recordings is one clear error."""
     with pytest.raises(TuneError, match="needs recordings"):
         tune(PAPER, objective="imitation", progress=False)
+
+
+def test_integer_parameters_rules_and_methods(detuned):
+    """Consequents and methods are tuned as integers; the polish leaves them alone."""
+    rb, im = detuned
+    spec = parse_tune_spec(
+        {
+            "tune": {
+                "free": ["outputs.step.terms.zero.*"],
+                "rules": {"consequents": True},
+                "methods": {"defuzzification": ["centroid", "bisector", "mom"]},
+            }
+        }
+    )
+    pm = ParamMap(rb, spec)
+    res = optimize(pm, im, maxiter=4, popsize=3, seed=2, progress=False)
+    ints = res.x[pm.integrality]
+    np.testing.assert_array_equal(ints, np.round(ints))
+    assert res.rulebase.methods.defuzzification in ("centroid", "bisector", "mom")
+    assert res.fun <= res.fun_initial
+    assert res.fun == pytest.approx(im(res.rulebase))

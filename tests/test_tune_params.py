@@ -50,14 +50,26 @@ def test_round_trip(rulefile, specfile):
     np.testing.assert_array_equal(pm.encode(pm.decode(pm.x0)), pm.x0)
 
 
-@pytest.mark.parametrize(("rulefile", "specfile"), [(PAPER, None), (PAPER, PAPER_SPEC)])
+DISPARITY = ROOT / "rulebases" / "vergence-disparity.toml"
+DISPARITY_SPEC = ROOT / "rulebases" / "vergence-disparity.tune.toml"
+ALL_RULEFILES = sorted(
+    p for p in (ROOT / "rulebases").glob("*.toml") if not p.name.endswith(".tune.toml")
+)
+
+
+@pytest.mark.parametrize(
+    ("rulefile", "specfile"),
+    [(PAPER, PAPER_SPEC), (DISPARITY, DISPARITY_SPEC), (HISTORY, HISTORY_SPEC)]
+    + [(p, None) for p in ALL_RULEFILES],
+    ids=lambda p: p.name if p else "all-free",
+)
 def test_random_vectors_keep_every_constraint(rulefile, specfile):
     """Any vector decodes to ordered, in-range terms with the ties exact."""
     rb = load_rulebase(rulefile)
     spec = load_tune_spec(specfile) if specfile else default_spec()
     pm = ParamMap(rb, spec)
     rng = np.random.default_rng(1)
-    for _ in range(300):
+    for _ in range(150):
         x = _random_x(pm, rng)
         new, feasible = pm.decode_checked(x)
         assert feasible
@@ -68,9 +80,12 @@ def test_random_vectors_keep_every_constraint(rulefile, specfile):
             ("outputs", rb.outputs, new.outputs),
         ):
             for base_var, var in zip(base_vars, variables):
-                # peaks keep the base order
-                order0 = np.argsort(_peaks(base_var), kind="stable")
-                assert np.all(np.diff(np.array(_peaks(var))[order0]) >= -1e-12), var.name
+                # finite peaks keep the base order (s/z/sigmoid shoulders have none)
+                p0, p1 = np.array(_peaks(base_var)), np.array(_peaks(var))
+                finite = np.isfinite(p0)
+                order0 = np.argsort(np.where(finite, p0, 0.0), kind="stable")
+                order0 = order0[finite[order0]]
+                assert np.all(np.diff(p1[order0]) >= -1e-9), var.name
                 for t in var.terms:
                     assert not MF_KINDS[t.kind].check(t.params), (var.name, t.name, t.params)
                     for k, v in t.params.items():

@@ -139,6 +139,20 @@ def _export(args: argparse.Namespace) -> int:
     from fuzzytune.formats.toml import load_rulebase
 
     rb = load_rulebase(args.rulefile)
+    print(
+        f"freezing {args.rulefile}: refining a table over {', '.join(rb.input_names)} until "
+        f"its error is <= {args.max_error_deg:g}",
+        flush=True,
+    )
+
+    def progress(round_: int, knots: tuple[int, ...], error: float, evaluations: int) -> None:
+        grid = " x ".join(str(n) for n in knots)
+        print(
+            f"  round {round_:2d}: table {grid:>13s}, max error {error:.4g}, "
+            f"{evaluations} engine evaluations",
+            flush=True,
+        )
+
     result = freeze(
         rb,
         args.out,
@@ -149,6 +163,7 @@ def _export(args: argparse.Namespace) -> int:
         source=args.rulefile,
         max_table_points=args.max_table_points,
         seed=0 if args.seed is None else args.seed,
+        progress=progress,
     )
     grid = " x ".join(str(s) for s in result.table_shape[:-1])
     print(f"wrote {result.path}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import datetime
 import logging
 from pathlib import Path
 
@@ -23,7 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sim", metavar="SCENE", help="simulator scene for sim cameras")
     p.add_argument("--arm", action="store_true", help="really move the head")
     p.add_argument("--steps", type=int, default=50, help="maximum steps (default 50)")
-    p.add_argument("--out", type=Path, default=Path("runs/run"), help="output folder")
+    p.add_argument(
+        "--out", type=Path, default=None, help="output folder (default runs/run-<UTC date-time>)"
+    )
     p.add_argument(
         "--start-deg", type=float, default=None, help="start vergence of simulated drives, deg"
     )
@@ -48,6 +51,10 @@ def run(args: argparse.Namespace) -> int:
     )
     if args.steps < 1:
         raise HeadError(f"--steps: expected an integer >= 1, got {args.steps}")
+    out = args.out
+    if out is None:
+        stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d-%H%M%S")
+        out = Path("runs") / f"run-{stamp}"
     controller = frozen.load(args.controller)
     config = load_head_config(args.head)
     if not args.arm:
@@ -55,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     result = run_head(
         controller,
         config,
-        args.out,
+        out,
         scene=args.sim,
         arm=args.arm,
         max_steps=args.steps,

@@ -63,6 +63,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--split", choices=("train", "test"), help="only recordings of this split")
     p.add_argument("--max-steps", type=int, default=40, help="step budget per episode")
     p.add_argument("--no-baselines", action="store_true", help="fuzzy combinations only")
+    p.add_argument("--max-step-deg", type=float, help="servo limit per move (default: none)")
+    p.add_argument(
+        "--on-min",
+        choices=("clip", "return"),
+        default="clip",
+        help="a move past 0 deg is clipped (default) or returns the head to its start",
+    )
     p.add_argument("--out", default="sweep-results", metavar="DIR", help="output folder")
     p.add_argument("--format", choices=("csv", "parquet"), default="csv")
     p.add_argument("--no-plots", action="store_true")
@@ -91,7 +98,7 @@ def _jsonable(v: object) -> object:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fuzzytune.evaluation.replay import ReplayConfig
+    from fuzzytune.evaluation.replay import ReplayConfig, ServoLimits
     from fuzzytune.evaluation.sweep import load_tables, summarize, sweep
 
     aggs = _names(args.aggregation, AGGREGATION_METHODS, "aggregation")
@@ -110,7 +117,10 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         scheduler=args.scheduler,
         progress=not args.quiet and not args.json,
-        config=ReplayConfig(max_steps=args.max_steps),
+        config=ReplayConfig(
+            max_steps=args.max_steps,
+            limits=ServoLimits(max_step_deg=args.max_step_deg, on_min=args.on_min),
+        ),
     )
     ranking = summarize(df)
     out = Path(args.out)

@@ -55,6 +55,7 @@ __all__ = [
     "resolve_features",
     "feature_matrix",
     "known_features",
+    "lookup_feature",
 ]
 
 
@@ -116,6 +117,11 @@ def register_feature(feature: Feature, *, replace: bool = False) -> None:
     FEATURES[feature.name] = feature
     for alias in feature.aliases:
         _ALIASES[alias] = feature.name
+
+
+def lookup_feature(name: str) -> Feature | None:
+    """The feature called ``name`` (or aliased so), None when there is none."""
+    return FEATURES.get(_ALIASES.get(name, name))
 
 
 def known_features() -> list[str]:

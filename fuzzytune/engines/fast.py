@@ -26,17 +26,20 @@ How the aggregated set is integrated (``docs/engine.md`` has the proofs and meas
 * **maxima** - ``probor`` with trap/tri outputs and mom/som/lom: ``1 - probor`` is a product
   of positive linear functions between breakpoints, log-concave, so the maximum lies on a
   breakpoint (corner or clip point): exact.
-* **sampled** - everything else (``probor``; gauss, bell, sigmoid... outputs under ``min``
-  implication or a non-centroid defuzzifier): the aggregated set is sampled on
+* **quadrature** - ``probor`` with trap/tri outputs and centroid/bisector: between breakpoints
+  the aggregate is a polynomial; 6-node Gauss-Legendre per segment (exact up to degree 10,
+  ~1e-9 relative beyond), the bisector by safeguarded Newton steps inside its segment.
+* **sampled** - everything else (gauss, bell, sigmoid... outputs under ``min`` implication
+  or a non-centroid defuzzifier, or with ``probor``): the aggregated set is sampled on
   ``rb.methods.resolution`` evenly spaced points of the output range and read as piecewise
   linear between samples (as scikit-fuzzy does).
 
 Definitions that need one (``MAX_RTOL`` below):
 
-* "maximal" means ``mu >= (1 - MAX_RTOL) * max(mu)`` (``MAX_RTOL = 1e-12``, above round-off); ``som``/``lom`` are the smallest/largest
-  maximal abscissa; ``mom`` is the mean of the maximal set weighted by length (the limit of
-  MATLAB's and scikit-fuzzy's mean of maximal samples); when the maximal set has no length
-  (isolated peaks), ``mom = (som + lom) / 2``.
+* "maximal" means ``mu >= (1 - MAX_RTOL) * max(mu)`` (``MAX_RTOL = 1e-12``, above round-off);
+  ``som``/``lom`` are the smallest/largest maximal abscissa; ``mom`` is the mean of the
+  maximal set weighted by length (the limit of MATLAB's and scikit-fuzzy's mean of maximal
+  samples); when the maximal set has no length (isolated peaks), ``mom = (som + lom) / 2``.
 * ``bisector``: the abscissa splitting the area in two halves; when a zero-membership gap makes
   a whole interval qualify, its midpoint.
 * an **empty aggregate** (zero area, or zero maximum) has no defuzzified value: the output's
@@ -104,6 +107,10 @@ _CHUNK_ROWS = 4096
 # Samples used once per term to integrate a non-piecewise-linear term (prod + sum + centroid).
 _QUADRATURE_POINTS = 20001
 _SQRT3_2 = math.sqrt(3.0) / 2.0
+# Gauss-Legendre rule of the probor quadrature mode, and Newton steps of its bisector.
+_GAUSS_NODES = 6
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(_GAUSS_NODES)
+_NEWTON_STEPS = 6
 _INV_2SQRT3 = 1.0 / (2.0 * math.sqrt(3.0))
 
 
@@ -395,7 +402,9 @@ def _atoms(expr: Expr) -> list[Is]:
 # --------------------------------------------------------------------------------------
 # defuzzification of piecewise-linear aggregated sets
 # --------------------------------------------------------------------------------------
-def _segment_solve(p0: FloatArray, p1: FloatArray, length: FloatArray, rem: FloatArray) -> FloatArray:
+def _segment_solve(
+    p0: FloatArray, p1: FloatArray, length: FloatArray, rem: FloatArray
+) -> FloatArray:
     """Distance t from a segment's start where the area under the line p0 -> p1 reaches rem."""
     safe = np.where(length > 0, length, 1.0)
     disc = np.maximum(p0 * p0 + 2.0 * (p1 - p0) * rem / safe, 0.0)
@@ -566,6 +575,7 @@ class _Output:
         self.pair_rule = np.array(pair_rule, dtype=np.intp)
         self.pair_term = np.array(pair_term, dtype=np.intp)
         self.n_pairs = len(pair_rule)
+        self._identity_pairs = pair_rule == list(range(len(rb.rules)))
         used = sorted(set(pair_term))
         self.piecewise_linear = all(var.terms[j].kind in PIECEWISE_LINEAR_KINDS for j in used)
         # merged sets: max_r min(h_r, mu) = min(max_r h_r, mu), and likewise for min, and
@@ -582,26 +592,43 @@ class _Output:
         self.n_sets = len(self.set_term)
         if self.n_pairs == 0:
             self.mode = "none"
-        elif aggregation == "sum" and defuzzification == "centroid" and (
-            self.prod or self.piecewise_linear
+        elif (
+            aggregation == "sum"
+            and defuzzification == "centroid"
+            and (self.prod or self.piecewise_linear)
         ):
             self.mode = "additive"
         elif self.piecewise_linear and aggregation in ("max", "min", "sum"):
             self.mode = "exact"
         elif self.piecewise_linear and defuzzification in ("mom", "som", "lom"):
             self.mode = "maxima"  # probor: maxima sit on breakpoints (see _maxima)
+        elif self.piecewise_linear:
+            self.mode = "quadrature"  # probor centroid/bisector (see _quadrature)
         else:
             self.mode = "sampled"
         if self.piecewise_linear and self.n_pairs:
             corners = np.array([_corners(var.terms[j]) for j in self.set_term]).reshape(-1, 4)
             self.a, self.b, self.c, self.d = corners.T.copy()
             self.inv_up, self.inv_down = _inverse_widths(self.a, self.b, self.c, self.d)
-            self.inside = bool(np.all(self.a >= self.lo) and np.all(self.d <= self.hi))
+            unique, first, inverse = np.unique(
+                self.set_term, return_index=True, return_inverse=True
+            )
+            self._uniq = None
+            if len(unique) < len(self.set_term):
+                self._uniq = (
+                    self.a[first],
+                    self.b[first],
+                    self.c[first],
+                    self.d[first],
+                    self.inv_up[first],
+                    self.inv_down[first],
+                    inverse,
+                )
         self._universe: FloatArray | None = None
         self._mu_universe: FloatArray | None = None
         self._term_moments: tuple[FloatArray, FloatArray] | None = None
         self._static_moments: tuple[FloatArray, FloatArray] | None = None
-        if self.mode in ("exact", "maxima"):
+        if self.mode in ("exact", "maxima", "quadrature"):
             self._prepare_exact()
         elif self.mode == "additive" and not self.prod:
             self._layer_cake_table()
@@ -609,7 +636,7 @@ class _Output:
     # -- set strengths ----------------------------------------------------------------
     def set_strengths(self, firing: FloatArray) -> FloatArray:
         """(n, n_rules) firing -> (n, n_sets) strengths of the implied sets."""
-        h = firing[:, self.pair_rule]
+        h = firing if self._identity_pairs else firing[:, self.pair_rule]
         if self.merge:
             if len(self._starts) == self.n_pairs:
                 return h[:, self._order]
@@ -680,36 +707,38 @@ class _Output:
         return self._static_moments
 
     def _pl_moments(self, h: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Area and moment over [lo, hi] of each implied trap set, h (n, S) -> 2 x (n, S).
+        """Total area and moment over [lo, hi] of the implied trap sets, h (n, S) -> 2 x (n,).
 
-        Implication ``min``, by the layer-cake formula ``A(h) = int_0^h len{mu >= s} ds`` and ``M(h) = int_0^h (R(s)^2 - L(s)^2) / 2 ds``,
+        Implication ``min``, by the layer-cake formula
+        ``A(h) = int_0^h len{mu >= s} ds`` and ``M(h) = int_0^h (R(s)^2 - L(s)^2) / 2 ds``,
         where the level set ``[L(s), R(s)]`` (clamped to the range) is linear in s between
         static breakpoints, so A and M are exact piecewise polynomials in h (deg 2 and 3).
         """
-        table = self._layer_cake_table()
+        breaks, coef = self._layer_cake_table()
         hk = np.minimum(h, 1.0)
-        breaks, coef = table
         if breaks.shape[1]:
             piece = (hk[:, :, None] > breaks).sum(axis=2) + self._piece_offset
-            c = coef[piece]
-        else:
-            c = coef[:, 0, :]
-        area = c[..., 0] + hk * (c[..., 1] + hk * c[..., 2])
-        moment = c[..., 3] + hk * (c[..., 4] + hk * (c[..., 5] + hk * c[..., 6]))
-        return area, moment
+            c = coef[piece]  # (n, S, 7)
+            area = c[..., 0] + hk * (c[..., 1] + hk * c[..., 2])
+            moment = c[..., 3] + hk * (c[..., 4] + hk * (c[..., 5] + hk * c[..., 6]))
+            return area.sum(axis=1), moment.sum(axis=1)
+        # one piece: A = c1 h + c2 h^2, M = c4 h + c5 h^2 + c6 h^3 (A(0) = M(0) = 0)
+        hk2 = hk * hk
+        powers = np.concatenate([hk, hk2, hk2 * hk], axis=1)  # (n, 3 S)
+        # two matrix-vector products: BLAS handles (n, 3S) @ (3S, 2) far worse than gemv
+        return powers @ self._poly_area, powers @ self._poly_moment
 
     def _layer_cake_table(self) -> tuple[FloatArray, FloatArray]:
         """Static tables for :meth:`_pl_moments` (computed once, in O(n_sets))."""
         if self._term_moments is not None:
             return self._term_moments
         lo, hi = self.lo, self.hi
-        all_pieces = [
-            _level_set_pieces(a, b, c, d, lo, hi)
-            for a, b, c, d in zip(self.a, self.b, self.c, self.d)
-        ]
+        # one table per distinct term (rules share terms), gathered per implied set
+        unique, inverse = np.unique(self.set_term, return_inverse=True)
+        all_pieces = [_level_set_pieces(*_corners(self.terms[j]), lo, hi) for j in unique]
         n_breaks = max(len(p) for p in all_pieces) - 2
-        breaks = np.full((self.n_sets, n_breaks), np.inf)
-        coef = np.zeros((self.n_sets, n_breaks + 1, 7))
+        breaks = np.full((len(unique), n_breaks), np.inf)
+        coef = np.zeros((len(unique), n_breaks + 1, 7))
         for k, pieces in enumerate(all_pieces):
             # pieces: [(s_start, A(s_start), M(s_start), l0, l1, r0, r1), ..., (1, A1, M1)]
             for j, (s0, a0, m0, l0, l1, r0, r1) in enumerate(pieces[:-1]):
@@ -728,14 +757,22 @@ class _Output:
                     0.5 * q1,
                     q2 / 3.0,
                 )
-        self._piece_offset = np.arange(self.n_sets) * (n_breaks + 1)
-        self._term_moments = breaks, coef.reshape(-1, 7)
-        if not n_breaks:
-            self._term_moments = breaks, coef
+        if n_breaks:
+            self._piece_offset = inverse * (n_breaks + 1)
+            self._term_moments = breaks[inverse], coef.reshape(-1, 7)
+        else:
+            # rows h (S), h^2 (S), h^3 (S); columns area, moment
+            c = coef[inverse, 0]
+            self._poly_area = np.concatenate([c[:, 1], c[:, 2], np.zeros(len(c))])
+            self._poly_moment = np.concatenate([c[:, 4], c[:, 5], c[:, 6]])
+            self._term_moments = breaks[inverse], coef
         return self._term_moments
 
     # -- exact mode -------------------------------------------------------------------
     def _prepare_exact(self) -> None:
+        inner = lambda x: (x > self.lo) & (x < self.hi)  # noqa: E731
+        jumps = ((self.a == self.b) & inner(self.a)) | ((self.c == self.d) & inner(self.d))
+        self._continuous = not bool(jumps.any())
         knots = np.concatenate([[self.lo, self.hi], self.a, self.b, self.c, self.d])
         self._static_knots = np.unique(np.clip(knots, self.lo, self.hi))
         self._cross_i = np.zeros(0, dtype=np.intp)
@@ -800,16 +837,95 @@ class _Output:
     def _exact(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
         cand = self._candidates(h)
         u, v = cand[:, :-1], cand[:, 1:]
+        if self._continuous:
+            # no jump inside the range: the values at the breakpoints are the segment ends
+            y = self._combine(self._set_mu(cand), h[:, None, :])
+            return _defuzz_segments(self.defuzzification, u, v, y[:, :-1], y[:, 1:])
+        # a vertical edge inside the range: one-sided values from two Gauss nodes per segment
         mid = 0.5 * (u + v)
         off = (v - u) * _INV_2SQRT3
         g = u.shape[1]
-        nodes = np.concatenate([mid - off, mid + off], axis=1)[:, :, None]
-        mu = _trap_eval(nodes, self.a, self.b, self.c, self.d, self.inv_up, self.inv_down)
-        y = self._combine(mu, h[:, None, :])
+        nodes = np.concatenate([mid - off, mid + off], axis=1)
+        y = self._combine(self._set_mu(nodes), h[:, None, :])
         y1, y2 = y[:, :g], y[:, g:]
         ym = 0.5 * (y1 + y2)
         dy = _SQRT3_2 * (y2 - y1)
         return _defuzz_segments(self.defuzzification, u, v, ym - dy, ym + dy)
+
+    def _aggregate_at(self, x: FloatArray, h: FloatArray) -> FloatArray:
+        """The aggregated set at points x (n, q) for set strengths h (n, S) -> (n, q)."""
+        return self._combine(self._set_mu(x), h[:, None, :])
+
+    def _set_mu(self, x: FloatArray) -> FloatArray:
+        """Each implied set's term membership at points x (n, q) -> (n, q, S).
+
+        Terms are evaluated once per distinct term and gathered per set (rules share terms).
+        """
+        if self._uniq is None:
+            return _trap_eval(
+                x[:, :, None], self.a, self.b, self.c, self.d, self.inv_up, self.inv_down
+            )
+        ua, ub, uc, ud, uu, udn, inverse = self._uniq
+        return _trap_eval(x[:, :, None], ua, ub, uc, ud, uu, udn)[:, :, inverse]
+
+    def _quadrature(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        """Centroid/bisector of a probor aggregate of trap/tri sets by Gauss-Legendre.
+
+        Between breakpoints (corners, clip points) the aggregate is a polynomial whose degree
+        is the number of sloped implied sets there; ``_GAUSS_NODES`` (g) nodes per segment
+        integrate it exactly up to degree ``2 g - 2`` (moment), very accurately beyond. The
+        bisector is found inside its segment by safeguarded Newton steps on the same rule.
+        """
+        cand = self._candidates(h)
+        n = cand.shape[0]
+        u, v = cand[:, :-1], cand[:, 1:]
+        half = 0.5 * (v - u)
+        mid = u + half
+        nodes = mid[:, :, None] + half[:, :, None] * _GL_X  # (n, G, g)
+        f = self._aggregate_at(nodes.reshape(n, -1), h).reshape(nodes.shape)
+        area = half * (f @ _GL_W)
+        total = area.sum(axis=1)
+        empty = ~(total > 0)
+        if self.defuzzification == "centroid":
+            moment = half * ((nodes * f) @ _GL_W)
+            value = np.divide(moment.sum(axis=1), total, out=np.full(n, np.nan), where=~empty)
+            return value, empty
+        target = 0.5 * total
+        rows = np.arange(n)
+        cum = np.cumsum(area, axis=1)
+        jl = np.argmax(cum >= target[:, None], axis=1)
+        xl = self._solve_area(
+            u[rows, jl], 2 * half[rows, jl], target - (cum[rows, jl] - area[rows, jl]), h, 1.0
+        )
+        cum_r = np.cumsum(area[:, ::-1], axis=1)
+        kr = np.argmax(cum_r >= target[:, None], axis=1)
+        jr = area.shape[1] - 1 - kr
+        xr = self._solve_area(
+            v[rows, jr], 2 * half[rows, jr], target - (cum_r[rows, kr] - area[rows, jr]), h, -1.0
+        )
+        value = np.where(empty, np.nan, 0.5 * (xl + xr))
+        return value, empty
+
+    def _solve_area(
+        self, start: FloatArray, length: FloatArray, rem: FloatArray, h: FloatArray, sign: float
+    ) -> FloatArray:
+        """x = start + sign t with the area between start and x equal to rem (t in [0, length])."""
+        lo_t = np.zeros_like(start)
+        hi_t = np.maximum(length, 0.0)
+        t = 0.5 * hi_t
+        for _ in range(_NEWTON_STEPS):
+            half = 0.5 * t
+            pts = (start + sign * half)[:, None] + sign * half[:, None] * _GL_X
+            area = half * (self._aggregate_at(pts, h) @ _GL_W)
+            g = area - rem
+            lo_t = np.where(g < 0, t, lo_t)
+            hi_t = np.where(g >= 0, t, hi_t)
+            slope = self._aggregate_at((start + sign * t)[:, None], h)[:, 0]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                newton = t - g / slope
+            ok = np.isfinite(newton) & (newton >= lo_t) & (newton <= hi_t)
+            t = np.where(ok, newton, 0.5 * (lo_t + hi_t))
+        return start + sign * t
 
     def _maxima(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
         """mom/som/lom of a probor aggregate of trap/tri sets, exactly.
@@ -822,9 +938,8 @@ class _Output:
         cand = self._candidates(h)
         k = cand.shape[1]
         mids = 0.5 * (cand[:, :-1] + cand[:, 1:])
-        pts = np.concatenate([cand, mids], axis=1)[:, :, None]
-        mu = _trap_eval(pts, self.a, self.b, self.c, self.d, self.inv_up, self.inv_down)
-        f = self._combine(mu, h[:, None, :])
+        pts = np.concatenate([cand, mids], axis=1)
+        f = self._combine(self._set_mu(pts), h[:, None, :])
         fc, fm = f[:, :k], f[:, k:]
         top = np.maximum(fc.max(axis=1), fm.max(axis=1))
         empty = ~(top > 0)
@@ -863,15 +978,20 @@ class _Output:
                 area_t, moment_t = self._moments_per_term()
                 area, moment = h @ area_t, h @ moment_t
             else:
-                area_s, moment_s = self._pl_moments(h)
-                area, moment = area_s.sum(axis=1), moment_s.sum(axis=1)
-            empty = ~(area > 0)
+                area, moment = self._pl_moments(h)
+            ok = area > 0
+            if ok.all():
+                return moment / area, ~ok
+            empty = ~ok
             value = moment / np.where(empty, 1.0, area)
             value[empty] = np.nan
             return value, empty
         if self.mode == "exact":
             per_point = 2 * self._n_candidates * max(self.n_sets, 1)
             return self._chunked(self._exact, h, per_point)
+        if self.mode == "quadrature":
+            per_point = _GAUSS_NODES * self._n_candidates * max(self.n_sets, 1)
+            return self._chunked(self._quadrature, h, per_point)
         if self.mode == "maxima":
             per_point = 2 * self._n_candidates * max(self.n_sets, 1)
             return self._chunked(self._maxima, h, per_point)
@@ -967,6 +1087,9 @@ class FastEngine:
         self.output_names = rb.output_names
         self._lo = np.array([float(v.range[0]) for v in rb.inputs])
         self._hi = np.array([float(v.range[1]) for v in rb.inputs])
+        self._lo_list, self._hi_list = self._lo.tolist(), self._hi.tolist()
+        self._no_clip = np.zeros(len(rb.inputs), dtype=np.int64)
+        self._no_clip.flags.writeable = False
         self._raise_out_of_range = m.out_of_range == "error"
         self._memberships = _MembershipBlocks(rb.inputs)
         self._antecedents = _Antecedents(rb, self._memberships.column, self._memberships.n_terms)
@@ -975,6 +1098,7 @@ class FastEngine:
             for o, var in enumerate(rb.outputs)
         ]
         self.rule_labels = tuple(rule.label or f"rule {r}" for r, rule in enumerate(rb.rules))
+        self._warned: set[str] = set()
         self.stats = EngineStats(
             clipped=dict.fromkeys(self.input_names, 0),
             defaulted=dict.fromkeys(self.output_names, 0),
@@ -982,8 +1106,8 @@ class FastEngine:
 
     @property
     def modes(self) -> dict[str, str]:
-        """How each output is defuzzified: ``additive``, ``exact``, ``maxima``, ``sampled``
-        or ``none`` (no rule reaches it)."""
+        """How each output is defuzzified: ``additive``, ``exact``, ``maxima``,
+        ``quadrature``, ``sampled`` or ``none`` (no rule reaches it)."""
         return {o.name: o.mode for o in self._outputs}
 
     # -- inputs -----------------------------------------------------------------------
@@ -1057,6 +1181,11 @@ class FastEngine:
 
     def _apply_policies(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Refuse NaN/inf, clip or refuse out-of-range values; return (X, clipped count (k,))."""
+        if x.shape[0] == 1:
+            # one point (the controller's case): plain Python is cheaper than six ufunc calls
+            row = x[0].tolist()
+            if all(lo <= v <= hi for v, lo, hi in zip(row, self._lo_list, self._hi_list)):
+                return x, self._no_clip
         if not math.isfinite(float(x.sum())) and not np.isfinite(x).all():
             bad = ~np.isfinite(x)
             row, col = (int(i) for i in np.argwhere(bad)[0])
@@ -1069,7 +1198,7 @@ class FastEngine:
         clipped = np.minimum(np.maximum(x, self._lo), self._hi)
         out = clipped != x
         if not out.any():
-            return x, np.zeros(x.shape[1], dtype=np.int64)
+            return x, self._no_clip
         if self._raise_out_of_range:
             row, col = (int(i) for i in np.argwhere(out)[0])
             total = int(out.sum())
@@ -1114,7 +1243,7 @@ class FastEngine:
             values = [np.concatenate([c[o][0] for c in chunks]) for o in range(n_out)]
             empties = [np.concatenate([c[o][1] for c in chunks]) for o in range(n_out)]
         y = np.empty((n, n_out))
-        defaulted = np.zeros((n, n_out), dtype=bool)
+        defaulted = None
         for out in self._outputs:
             value, empty = values[out.index], empties[out.index]
             if empty.any():
@@ -1134,11 +1263,17 @@ class FastEngine:
                         f"declared in {self._where()} (set outputs.{out.name}.default)"
                     )
                 value[rows] = out.default
+                if defaulted is None:
+                    defaulted = np.zeros((n, n_out), dtype=bool)
                 defaulted[:, out.index] = empty
                 self.stats.defaulted[out.name] += len(rows)
-                logger.warning(
+                # warn once per engine and output (the tuner evaluates millions of points);
+                # every occurrence is counted in self.stats and logged at debug level
+                log = logger.debug if out.name in self._warned else logger.warning
+                self._warned.add(out.name)
+                log(
                     "output %r: %d of %d points had an empty aggregate (%d with no rule fired);"
-                    " returned the declared default %g",
+                    " returned the declared default %g (counted in engine.stats.defaulted)",
                     out.name,
                     len(rows),
                     n,
@@ -1147,7 +1282,7 @@ class FastEngine:
                 )
             y[:, out.index] = value
         self.stats.points += n
-        if clipped.any():
+        if clipped is not self._no_clip and clipped.any():
             for name, count in zip(self.input_names, clipped):
                 self.stats.clipped[name] += int(count)
             logger.debug("clipped out-of-range inputs: %s", dict(zip(self.input_names, clipped)))
@@ -1213,7 +1348,10 @@ class FastEngine:
             universe=universe,
             aggregate=aggregate,
             no_rule_fired=~(firing > 0).any(axis=1),
-            defaulted={name: defaulted[:, o] for o, name in enumerate(self.output_names)},
+            defaulted={
+                name: (np.zeros(x.shape[0], dtype=bool) if defaulted is None else defaulted[:, o])
+                for o, name in enumerate(self.output_names)
+            },
             clipped={name: int(c) for name, c in zip(self.input_names, clipped)},
         )
         return result, explanation
@@ -1232,7 +1370,8 @@ def evaluate(
     Examples
     --------
     >>> from fuzzytune.spec.model import Is, Rule, RuleBase, Term, Variable
-    >>> x = Variable("x", (0.0, 1.0), terms=(Term("any", "trap", {"a": 0, "b": 0, "c": 1, "d": 1}),))
+    >>> every = Term("any", "trap", {"a": 0, "b": 0, "c": 1, "d": 1})
+    >>> x = Variable("x", (0.0, 1.0), terms=(every,))
     >>> y = Variable("y", (0.0, 4.0), terms=(Term("mid", "tri", {"a": 1, "b": 2, "c": 3}),))
     >>> rb = RuleBase("one", (x,), (y,), (Rule(Is("x", "any"), (("y", "mid"),)),))
     >>> evaluate(rb, {"x": 0.5})

@@ -27,12 +27,13 @@ from typing import Any
 
 import numpy as np
 import skfuzzy.control as ctrl
+from skfuzzy.defuzzify.exceptions import DefuzzifyError
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import EngineError
 from fuzzytune.spec.mf_kinds import evaluate_mf
-from fuzzytune.spec.model import And, Expr, Is, Not, Or, RuleBase
+from fuzzytune.spec.model import And, Expr, Is, Not, RuleBase
 
 __all__ = ["to_skfuzzy", "SkfuzzyEngine"]
 
@@ -208,7 +209,7 @@ class SkfuzzyEngine:
                 for o, name in enumerate(self.output_names):
                     y[:, o] = np.asarray(sim.output[name], dtype=np.float64).reshape(n)
                 return y
-            except (KeyError, ValueError, ctrl.exceptions.EmptyMembershipError) as err:
+            except (KeyError, ValueError, DefuzzifyError) as err:  # empty set at some point
                 logger.debug("scikit-fuzzy array compute failed (%s); falling back per point", err)
         sim = ctrl.ControlSystemSimulation(self.system, cache=False)
         for row in range(n):

@@ -1,4 +1,4 @@
-"""Disparity of every sweep frame from the stored images (for the disparity controller).
+"""Measurements of every sweep frame from the stored images: disparity, and ZNCC if missing.
 
 The left central window (size ``meta["zncc"]["window_px"]``, default 32 px, centred on the
 left principal point as at record time) is searched along the right frame's stored rectangle,
@@ -6,6 +6,10 @@ rows at the same offset from the right principal point (within
 ``meta["disparity"]["max_disparity_px"]`` when given), with
 :func:`fuzzytune.vision.disparity.search`; the result follows the vision convention
 (``u_left - u_right``, positive = verge). Results are cached per process per recording.
+
+:func:`zncc_columns` computes the ZNCC fusion index of the two central windows (each centred
+on its camera's principal point, :func:`fuzzytune.vision.zncc.zncc`) for recordings whose
+logger did not compute it online.
 """
 
 from __future__ import annotations
@@ -18,9 +22,9 @@ import numpy as np
 from fuzzytune._typing import FloatArray
 from fuzzytune.errors import DatasetError, VisionError
 from fuzzytune.vision.disparity import search
-from fuzzytune.vision.zncc import central_window, window_origin
+from fuzzytune.vision.zncc import central_window, window_origin, zncc
 
-__all__ = ["disparity_column"]
+__all__ = ["disparity_column", "zncc_columns"]
 
 log = logging.getLogger(__name__)
 
@@ -79,3 +83,32 @@ def _compute(rec: Any) -> FloatArray:
         res = search(tpl, strip, zero_disparity_x_px=xz - g.x0_px, **lim)
         out[i] = res.disparity_px
     return out
+
+
+def zncc_columns(rec: Any) -> tuple[FloatArray, FloatArray, np.ndarray]:
+    """``(zncc, zncc_raw, textureless)`` per row of the recording, from its frames.
+
+    Raises
+    ------
+    DatasetError
+        The recording has no frames, or they do not hold both central windows.
+    """
+    if not getattr(rec, "has_frames", False):
+        raise DatasetError(f"{rec.path}: no zncc column and no frames to compute it from")
+    window = int((rec.meta.get("zncc") or {}).get("window_px", DEFAULT_WINDOW_PX))
+    cl, cr = rec.camera_left, rec.camera_right
+    n = len(rec.steps)
+    index, raw, flat = np.empty(n), np.empty(n), np.zeros(n, dtype=bool)
+    for i in range(n):
+        left, right = rec.frame(i, full=True)
+        if left is None or right is None:
+            raise DatasetError(f"{rec.path}: row {i} has no zncc and no frame pair")
+        try:
+            res = zncc(
+                central_window(left, cl.cx_px, cl.cy_px, window),
+                central_window(right, cr.cx_px, cr.cy_px, window),
+            )
+        except VisionError as err:
+            raise DatasetError(f"{rec.path}: row {i}: cannot compute the ZNCC: {err}") from None
+        index[i], raw[i], flat[i] = res.index, res.r, res.textureless
+    return index, raw, flat

@@ -29,11 +29,14 @@ Constraints (always kept by :meth:`ParamMap.decode`)
 2. *Ordered within a term*: parameters whose kind requires an order (``a <= b <= c <= d``,
    ``mean1 <= mean2``) are sorted.
 3. *Ordered across terms*: in every variable listed in ``ordered`` (default: all), the terms
-   of one kind keep the order of their peaks in the original rule base. This is enforced by
-   sorting each location parameter across those terms (the k-th smallest ``a`` goes to the
-   term of k-th smallest peak, likewise ``b``, ``c``, ``d``). Because every term already has
-   ``a <= b <= c <= d``, the sorted values keep that order, stay inside their bounds' hull and
-   keep mirror ties (a set mirrored about a point stays mirrored once sorted).
+   with a finite peak (any kind: trap, tri, gauss, gbell, ...; not the s/z/sigmoid
+   shoulders) keep the order of their peaks (``MFKind.peak``) in the original rule base.
+   Enforced by translation: the term of base rank k is shifted along the universe so that its
+   peak becomes the k-th smallest of the candidate's peaks (shape and within-term order are
+   kept; a rule base already in order is not changed), then its location parameters are
+   clipped to their limits (bounds when free, else the range hull). Peaks of mirrored terms
+   are mirrored, so mirror ties survive. If clipping breaks the order again the candidate is
+   infeasible.
 4. *Ties*: ``target = scale * source + offset`` (a ``[[tune.tie]]``) or a whole term mirrored
    about a point (``[[tune.mirror]]``, e.g. V = -D). Tied parameters are not free. Ties are
    applied before and again after the sorting; a candidate for which the sorting and the ties
@@ -676,7 +679,7 @@ class ParamMap:
         if dup:
             raise _fail(src, "tune.tie", f"{dup[0]} is tied more than once")
         for t in ties:
-            if t.source in targets:
+            if t.source in targets and t.scale != 0.0:  # scale 0: a constant, source unused
                 raise _fail(
                     src,
                     "tune.tie",
@@ -751,19 +754,32 @@ class ParamMap:
                     f"unknown variable {name!r}; known: "
                     + ", ".join(rb.input_names + rb.output_names),
                 ) from None
-        self._groups: list[tuple[str, int, list[int]]] = []
+        # (prefix of each member term, kind) in the base order of their peaks, per variable
+        self._groups: list[list[tuple[str, str]]] = []
         for section, variables in (("inputs", rb.inputs), ("outputs", rb.outputs)):
-            for vi, var in enumerate(variables):
+            for var in variables:
                 if ordered is not None and var.name not in ordered:
                     continue
-                by_kind: dict[str, list[int]] = {}
-                for ti, term in enumerate(var.terms):
-                    if term.kind in LOCATION_PARAMS and math.isfinite(_peak(term)):
-                        by_kind.setdefault(term.kind, []).append(ti)
-                for members in by_kind.values():
-                    if len(members) > 1:
-                        members.sort(key=lambda ti, var=var: (_peak(var.terms[ti]), ti))
-                        self._groups.append((section, vi, members))
+                members = [
+                    ti
+                    for ti, term in enumerate(var.terms)
+                    if term.kind in LOCATION_PARAMS and math.isfinite(_peak(term))
+                ]
+                if len(members) > 1:
+                    members.sort(key=lambda ti, var=var: (_peak(var.terms[ti]), ti))
+                    self._groups.append(
+                        [
+                            (f"{section}.{var.name}.terms.{var.terms[ti].name}", var.terms[ti].kind)
+                            for ti in members
+                        ]
+                    )
+        # limits of every location parameter: its bounds when free, else the range hull
+        free_bounds = {sl.path: (sl.low, sl.high) for sl in slots if not sl.integer}
+        self._loc_limits = {
+            path: free_bounds.get(path) or self._default_bounds(path)
+            for path, (_s, _v, _t, pname) in self._paths.items()
+            if pname in LOCATION_PARAMS.get(self._term(path).kind, ())
+        }
         self.x0 = self.encode(rb)
         if self.ties:
             back = self.decode(self.x0)
@@ -894,21 +910,26 @@ class ParamMap:
                 keys = [f"{p_base}.{n}" for n in names]
                 for k, v in zip(keys, sorted(vals[k] for k in keys)):
                     vals[k] = v
-        # 3. order across terms
-        for section, vi, members in self._groups:
-            var = (self.rb.inputs if section == "inputs" else self.rb.outputs)[vi]
-            kind = var.terms[members[0]].kind
-            prefixes = [f"{section}.{var.name}.terms.{var.terms[ti].name}" for ti in members]
-            for pname in LOCATION_PARAMS[kind]:
-                keys = [f"{pre}.{pname}" for pre in prefixes]
-                for k, v in zip(keys, sorted(vals[k] for k in keys)):
-                    vals[k] = v
-        feasible = True
-        if self.ties:
-            before = dict(vals)
-            self._apply_ties(vals)
-            if any(abs(vals[k] - before[k]) > 1e-12 * (1 + abs(before[k])) for k in vals):
-                feasible = self._is_ordered(vals)
+        # 3. order across terms: translate each term so that its peak becomes the k-th
+        #    smallest peak, k its rank in the base rule base; then clip to the limits
+        #    (a few passes: clipping at the limits can move a peak again)
+        for group in self._groups:
+            for _ in range(4):
+                peaks = [_peak_of(vals, pre, kind) for pre, kind in group]
+                target = sorted(peaks)
+                if peaks == target:
+                    break
+                for (pre, kind), p, q in zip(group, peaks, target):
+                    if q == p:
+                        continue
+                    for pname in LOCATION_PARAMS[kind]:
+                        key = f"{pre}.{pname}"
+                        lo, hi = self._loc_limits[key]
+                        vals[key] = float(min(max(vals[key] + (q - p), lo), hi))
+        before = dict(vals)
+        self._apply_ties(vals)
+        changed = any(abs(vals[k] - before[k]) > 1e-12 * (1 + abs(before[k])) for k in vals)
+        feasible = self._is_ordered(vals) if (changed or self._groups) else True
         return vals, feasible
 
     def _apply_ties(self, vals: dict[str, float]) -> None:
@@ -929,16 +950,10 @@ class ParamMap:
             seq = [vals[f"{p_base}.{n}"] for n in names]
             if any(a > b for a, b in zip(seq, seq[1:])):
                 return False
-        for section, vi, members in self._groups:
-            var = (self.rb.inputs if section == "inputs" else self.rb.outputs)[vi]
-            kind = var.terms[members[0]].kind
-            for pname in LOCATION_PARAMS[kind]:
-                seq = [
-                    vals[f"{section}.{var.name}.terms.{var.terms[ti].name}.{pname}"]
-                    for ti in members
-                ]
-                if any(a > b for a, b in zip(seq, seq[1:])):
-                    return False
+        for group in self._groups:
+            peaks = [_peak_of(vals, pre, kind) for pre, kind in group]
+            if any(a > b + 1e-9 * (1 + abs(b)) for a, b in zip(peaks, peaks[1:])):
+                return False
         return True
 
     def decode(self, x: Sequence[float] | FloatArray) -> RuleBase:
@@ -1001,6 +1016,11 @@ def _peak(term: Term) -> float:
         return float(MF_KINDS[term.kind].peak(term.params))
     except (KeyError, TypeError):
         return math.nan
+
+
+def _peak_of(vals: Mapping[str, float], prefix: str, kind: str) -> float:
+    params = {n: vals[f"{prefix}.{n}"] for n in MF_KINDS[kind].params}
+    return float(MF_KINDS[kind].peak(params))
 
 
 def _mf_values(rb: RuleBase) -> dict[str, float]:

@@ -86,6 +86,7 @@ TABLE_COLUMNS = (
     "iters_1px_median",
     "iters_1px_p95",
     "success_rate",
+    "success_2px_rate",
     "final_error_px_median",
     "final_error_deg_median",
     "objective",
@@ -531,9 +532,9 @@ def evaluate_table(
     """Train and test metrics of rule bases and baselines side by side, one row per pair.
 
     Columns: ``controller, split`` then :data:`TABLE_COLUMNS` (iterations to 1 px median and
-    p95 over the converged episodes, success rate at 1 px, median final error px/deg, the
-    closed-loop objective). The disparity baseline is left out of a split whose sweeps have
-    no disparity column.
+    p95 over the converged episodes, success rate at 1 px and at 2 px, median final error
+    px/deg, the closed-loop objective). The disparity baseline is left out of a split whose
+    sweeps have no disparity column.
     """
     config = config or ReplayConfig()
     rows = []
@@ -566,6 +567,7 @@ def evaluate_table(
                     "iters_1px_median": float(s["iters_1px_median"]),
                     "iters_1px_p95": float(s["iters_1px_p95"]),
                     "success_rate": float(s["success_rate"]),
+                    "success_2px_rate": float((df["final_error_px"] <= 2.0).mean()),
                     "final_error_px_median": float(s["final_error_px_median"]),
                     "final_error_deg_median": float(df["final_error_deg"].abs().median()),
                     "objective": obj.score(df),
@@ -574,16 +576,24 @@ def evaluate_table(
     return pd.DataFrame(rows, columns=["controller", "split", *TABLE_COLUMNS])
 
 
-def overfit_warnings(table: pd.DataFrame, *, ratio: float = 1.5, drop: float = 0.1) -> list[str]:
+def overfit_warnings(
+    table: pd.DataFrame,
+    *,
+    controllers: Sequence[str] | None = None,
+    ratio: float = 1.5,
+    drop: float = 0.1,
+) -> list[str]:
     """Warnings for controllers whose test metrics are much worse than their train metrics.
 
     Much worse = test objective above ``ratio`` x train, or test success rate more than
-    ``drop`` below train.
+    ``drop`` below train. ``controllers`` limits the check (e.g. to the tuned ones).
     """
-    out = []
+    out: list[str] = []
     if table is None or table.empty:
         return out
     for name, g in table.groupby("controller", sort=False):
+        if controllers is not None and name not in controllers:
+            continue
         tr = g[g["split"] == "train"]
         te = g[g["split"] == "test"]
         if tr.empty or te.empty:

@@ -8,7 +8,8 @@ limits, repeat until the controller stops moving or the step budget runs out.
 
 * Servo limits (:class:`ServoLimits`): no divergence past ``min_deg`` (0: the paper's
   restriction), no verging past ``max_deg`` (default: the end of the sweep, beyond which nothing
-  was observed), at most ``max_step_deg`` per move. A limited move is clipped and counted.
+  was observed), at most ``max_step_deg`` per move. A limited move is clipped and counted
+  (or, ``on_min="return"``, a move past 0 sends the head back to its start, as in the paper).
 * Stop: ``|applied step| < stop_deg`` for ``stop_count`` moves in a row (the head no longer
   moves), or ``max_steps`` moves.
 * Episodes of *all* recordings are stepped in lockstep through one
@@ -154,8 +155,8 @@ class SweepTable:
     ) -> SweepTable:
         """Build a table from arrays (any order; sorted by angle, duplicates refused).
 
-        ``depth_m`` defaults to ``b / (2 tan theta)`` when the baseline is known, else inf;
-        ``zncc_raw`` to ``2 zncc - 1``.
+        ``depth_m`` (or its NaN entries) defaults to ``b / (2 tan theta)`` when the baseline
+        is known, else inf; ``zncc_raw`` (or its NaN entries) to ``2 zncc - 1``.
         """
         th = np.asarray(theta_deg, dtype=float)
         z = np.asarray(zncc, dtype=float)
@@ -180,12 +181,18 @@ class SweepTable:
                 )
             return arr
 
-        if depth_m is None and math.isfinite(baseline_m):
+        if math.isfinite(baseline_m):
             with np.errstate(divide="ignore"):
                 default_depth = baseline_m / (2.0 * np.tan(np.radians(th)))
             default_depth = np.where(th <= 0, np.inf, default_depth)
         else:
             default_depth = np.full(th.shape, np.inf)
+        depth_col = col(depth_m, default_depth)
+        if np.isnan(depth_col).any():
+            # not computed online: from the encoders (eq. 2) when the baseline is known
+            depth_col = np.where(np.isnan(depth_col), default_depth, depth_col)
+        zraw_col = col(zncc_raw, 2.0 * z - 1.0)
+        zraw_col = np.where(np.isnan(zraw_col), 2.0 * z - 1.0, zraw_col)
         tex = (
             np.zeros(th.shape, dtype=bool)
             if textureless is None
@@ -195,8 +202,8 @@ class SweepTable:
             recording_id=recording_id,
             theta_deg=th[order],
             zncc=z[order],
-            zncc_raw=col(zncc_raw, 2.0 * z - 1.0)[order],
-            depth_m=col(depth_m, default_depth)[order],
+            zncc_raw=zraw_col[order],
+            depth_m=depth_col[order],
             disparity_px=col(disparity_px, np.full(th.shape, np.nan))[order],
             textureless=tex[order] if tex.shape == th.shape else np.zeros(th.shape, bool),
             f_px=float(f_px),
@@ -234,12 +241,21 @@ class SweepTable:
             return steps[name].to_numpy(float)[keep] if name in steps else None
 
         tex = steps["textureless"].to_numpy(bool)[keep] if "textureless" in steps else None
+        zncc = steps["zncc"].to_numpy(float)[keep]
+        zncc_raw = opt("zncc_raw")
+        if np.isnan(zncc).any():
+            # the logger did not compute it online: measure it on the stored frames
+            from fuzzytune.evaluation._framedisp import zncc_columns
+
+            z_all, r_all, t_all = zncc_columns(rec)
+            zncc, zncc_raw, tex = z_all[keep], r_all[keep], t_all[keep]
+            log.info("recording %s: ZNCC computed from the frames", rid)
         scene = meta.get("scene") or {}
         return cls.from_arrays(
             theta[keep],
-            steps["zncc"].to_numpy(float)[keep],
+            zncc,
             recording_id=rid,
-            zncc_raw=opt("zncc_raw"),
+            zncc_raw=zncc_raw,
             depth_m=opt("depth_m"),
             disparity_px=opt("disparity_px"),
             textureless=tex,
@@ -320,11 +336,21 @@ class ServoLimits:
         Highest angle, deg; None = the end of the sweep.
     max_step_deg : float or None
         Largest move per step, deg; None = unlimited.
+    on_min : {"clip", "return"}
+        A move below ``min_deg`` is clipped to it, or (the paper's experiments, Section IV)
+        sends the head back to its start angle. Either way it is counted.
     """
 
     min_deg: float = 0.0
     max_deg: float | None = None
     max_step_deg: float | None = None
+    on_min: str = "clip"
+
+    def __post_init__(self) -> None:
+        if self.on_min not in ("clip", "return"):
+            raise FuzzytuneError(f"unknown on_min {self.on_min!r}; known: clip, return")
+        if self.max_step_deg is not None and not self.max_step_deg > 0:
+            raise FuzzytuneError(f"max_step_deg must be > 0, got {self.max_step_deg:g}")
 
 
 @dataclass(frozen=True)
@@ -640,6 +666,8 @@ def replay(
         low = target < lo_deg
         c |= low | (target > hi_deg)
         target = np.clip(target, lo_deg, hi_deg)
+        if config.limits.on_min == "return":
+            target = np.where(low, theta0, target)
         move = cur - target
         applied[active, t] = move[active]
         clipped[active, t] = c[active]

@@ -36,7 +36,9 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def markdown_table(df: Any, *, percent: tuple[str, ...] = ("success_rate",)) -> str:
+def markdown_table(
+    df: Any, *, percent: tuple[str, ...] = ("success_rate", "success_2px_rate")
+) -> str:
     """A pandas DataFrame as a GitHub markdown table (no extra dependency)."""
     cols = list(df.columns)
     lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
@@ -53,10 +55,9 @@ def markdown_table(df: Any, *, percent: tuple[str, ...] = ("success_rate",)) -> 
 
 
 def _save(fig: Any, path: Path) -> str:
-    import matplotlib.pyplot as plt
+    from fuzzytune.plots.tuning import save_figure
 
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path)
     return path.name
 
 

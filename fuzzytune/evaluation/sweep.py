@@ -426,7 +426,7 @@ def sweep(
 
 
 def _uses_disparity(specs: Sequence[ControllerSpec]) -> bool:
-    from fuzzytune.control.features import _ALIASES, FEATURES
+    from fuzzytune.control.features import lookup_feature
 
     for s in specs:
         if s.kind != "fuzzy" or s.rulebase is None:
@@ -434,7 +434,7 @@ def _uses_disparity(specs: Sequence[ControllerSpec]) -> bool:
         fmap = dict(s.options.get("feature_map") or {})
         for var in s.rulebase.inputs:
             name = fmap.get(var.name, var.name)
-            feat = FEATURES.get(_ALIASES.get(name, name))
+            feat = lookup_feature(name)
             if feat is not None and feat.needs_disparity:
                 return True
     return False

@@ -726,7 +726,12 @@ def tune(
         kind = objective or the_spec.objective
         if recordings is None or len(recordings) == 0:
             raise TuneError(f"the {kind} objective needs recordings (--recordings DIR)")
-        train, test = objmod.split_recordings(recordings)
+        from fuzzytune.control.features import resolve_features
+
+        needs_disparity = any(
+            f.needs_disparity for f in resolve_features(rb.inputs, source=rb.source)
+        )
+        train, test = objmod.split_recordings(recordings, with_disparity=needs_disparity)
         if not train:
             raise TuneError(
                 "no train recordings among "
@@ -791,7 +796,7 @@ def tune(
             config=objmod.replay_config(the_spec.closed_loop),
             baselines=baselines,
         )
-        result.warnings.extend(objmod.overfit_warnings(result.table))
+        result.warnings.extend(objmod.overfit_warnings(result.table, controllers=["tuned"]))
         for w in result.warnings:
             log.warning("%s", w)
     if report is not None:

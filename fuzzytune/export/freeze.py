@@ -97,6 +97,8 @@ BLAME_SHARE = 0.25
 BATCH_ROWS = 2048
 
 Evaluate = Callable[[np.ndarray], np.ndarray]
+#: ``progress(round, knots_per_axis, max_error, evaluations)``
+Progress = Callable[[int, tuple[int, ...], float, int], None]
 
 
 @dataclass(frozen=True)
@@ -432,6 +434,7 @@ def build_table(
     max_check_points: int = 4_000_000,
     n_random: int = 20_000,
     seed: int = 0,
+    progress: Progress | None = None,
 ) -> Table:
     """Tabulate a vectorized function on a refined tensor grid (see the module docstring).
 
@@ -455,6 +458,9 @@ def build_table(
         Uniform random check points (twice: refinement set and fresh verification set).
     seed : int
         Seed of the random check points.
+    progress : callable, optional
+        ``progress(round, knots_per_axis, max_error, evaluations)`` after each refinement
+        round (for a progress display).
 
     Returns
     -------
@@ -478,9 +484,17 @@ def build_table(
             )
         if not rlo < rhi:
             raise ExportError(f"input {a.name!r}: range [{rlo:g}, {rhi:g}] needs low < high")
+    if n_random < 1:
+        raise ExportError(f"n_random must be >= 1, got {n_random!r}")
     fn = _Counter(evaluate, n_outputs, names)
     bps = breakpoints or [[] for _ in axes]
     knots = [_initial_knots(lo[a], hi[a], initial_knots, bps[a]) for a in range(k)]
+    start = math.prod(2 * kn.size - 1 for kn in knots)
+    if start > max_check_points:
+        raise ExportError(
+            f"a dense table over {k} inputs needs {start} check points from the start "
+            f"(limit {max_check_points}); use fewer initial knots or fewer inputs"
+        )
     # Half grid per axis: coordinates (knots and midpoints) and which of them are knots.
     coords = []
     is_knot = []
@@ -514,6 +528,8 @@ def build_table(
         rand_max = err_rand.max(axis=1)
         worst = max(float(grid_max.max()), float(rand_max.max()) if rand_max.size else 0.0)
         history.append(worst)
+        if progress is not None:
+            progress(iterations, tuple(kn.size for kn in knots), worst, fn.count)
         logger.debug(
             "refinement round %d: table %s, max error %.4g",
             iterations,
@@ -702,6 +718,7 @@ def freeze_function(
     n_random: int = 20_000,
     n_golden: int = 32,
     seed: int = 0,
+    progress: Progress | None = None,
 ) -> FreezeResult:
     """Freeze any vectorized function of the inputs into an artifact (the core of :func:`freeze`).
 
@@ -730,6 +747,8 @@ def freeze_function(
         What ``evaluate`` is, for the provenance record.
     n_golden : int
         Golden test vectors stored (at least the corners, the centre and the worst point).
+    progress : callable, optional
+        Called after each refinement round, see :func:`build_table`.
 
     Returns
     -------
@@ -753,6 +772,7 @@ def freeze_function(
         max_table_points=max_table_points,
         n_random=n_random,
         seed=seed,
+        progress=progress,
     )
     counter = _Counter(evaluate, m, [a.name for a in inputs])
     G = _golden_inputs(inputs, table, n_golden, seed)
@@ -922,6 +942,7 @@ def freeze(
     n_random: int = 20_000,
     n_golden: int = 32,
     seed: int = 0,
+    progress: Progress | None = None,
 ) -> FreezeResult:
     """Freeze a rule base into a verified artifact for :func:`fuzzytune.frozen.load`.
 
@@ -942,7 +963,7 @@ def freeze(
         Runtime policy for inputs outside the table; default ``rb.methods.out_of_range``.
     source : str or Path, optional
         The rule file, hashed into the artifact; default ``rb.source``.
-    initial_knots, max_table_points, n_random, n_golden, seed
+    initial_knots, max_table_points, n_random, n_golden, seed, progress
         See :func:`build_table` and :func:`freeze_function`.
 
     Returns
@@ -995,6 +1016,7 @@ def freeze(
                 n_random=n_random,
                 n_golden=n_golden,
                 seed=seed,
+                progress=progress,
             )
     except ExportError as err:
         where = resolved.source or resolved.name

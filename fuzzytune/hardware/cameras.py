@@ -104,17 +104,10 @@ class OpenCvCameras(CameraSource):
                 if not cap.isOpened():
                     raise HeadError(f"camera {side} ({src!r}): cannot be opened by OpenCV")
                 self._caps[side] = cap
-            first = self._grab_once()
+            w, h = self._size()
         except BaseException:
             self.close()
             raise
-        if first is None:
-            self.close()
-            raise HeadError(
-                f"cameras ({config.left!r}, {config.right!r}): no first frame could be read"
-            )
-        self._pending: StereoFrames | None = first
-        h, w = first.left.shape
         self.baseline_m = float(config.baseline_m or 0.0)
         f = float(config.f_px or 0.0)
         cx = (w - 1) / 2 if config.cx_px is None else config.cx_px
@@ -123,6 +116,27 @@ class OpenCvCameras(CameraSource):
             side: {"f_px": f, "cx_px": cx, "cy_px": cy, "width_px": w, "height_px": h}
             for side in ("left", "right")
         }
+
+    def _size(self) -> tuple[int, int]:
+        """Frame size (width, height) px: as OpenCV reports it, else from a first grab."""
+        cv2 = self._cv2
+        sizes = {
+            (int(c.get(cv2.CAP_PROP_FRAME_WIDTH)), int(c.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+            for c in self._caps.values()
+        }
+        if len(sizes) == 1 and min(next(iter(sizes))) > 0:
+            return next(iter(sizes))
+        first = self._grab_once()
+        if first is None:
+            raise HeadError(
+                f"cameras ({self.config.left!r}, {self.config.right!r}): no first frame"
+            )
+        if first.left.shape != first.right.shape:
+            raise HeadError(
+                f"cameras: left is {first.left.shape[1]}x{first.left.shape[0]} px, right"
+                f" {first.right.shape[1]}x{first.right.shape[0]} px; expected the same size"
+            )
+        return first.left.shape[1], first.left.shape[0]
 
     def _gray(self, img: np.ndarray) -> np.ndarray:
         if img.ndim == 3:
@@ -145,9 +159,6 @@ class OpenCvCameras(CameraSource):
 
     def grab(self, encoders: Encoders | None = None) -> StereoFrames:
         """Grab a pair; retry ``grab_retries`` times, then raise :class:`HeadError`."""
-        if self._pending is not None:
-            frames, self._pending = self._pending, None
-            return frames
         for attempt in range(self.grab_retries + 1):
             frames = self._grab_once()
             if frames is not None:

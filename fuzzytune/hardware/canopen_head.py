@@ -13,11 +13,14 @@ Switch on disabled → Ready to switch on → Switched on → Operation enabled 
 controlword, each transition with a deadline (``state_timeout_s``, monotonic clock) that
 raises :class:`~fuzzytune.errors.HeadTimeoutError` naming the last state seen.
 
-Run: targets by RPDO (PP: new-set-point edge with "change immediately"; CSP: one frame
-applied on SYNC), encoders from the TPDO cache; heartbeat consumer and EMCY consumer feed
+Run: the driver's own SYNC thread (absolute monotonic deadlines, ``sync_period_s``) sends
+SYNC; targets go by RPDO — PP: a new-set-point edge with "change immediately" per command;
+CSP: before every SYNC the set-point moves toward the commanded goal by at most
+``max_rate_deg_s`` × period (the drive applies it at the SYNC, so it never gets a jump).
+Encoders come from the TPDO cache; the heartbeat and EMCY consumers feed
 :meth:`CanopenHead.read_encoders`, which raises :class:`~fuzzytune.errors.HeadFaultError`
 (EMCY text from :func:`fuzzytune.hardware.cia402.emcy_text`) or ``HeadTimeoutError``. Lost
-TPDOs are counted against the SYNCs the master sees itself (``receive_own_messages``).
+TPDOs are counted against the SYNCs sent.
 
 Raw CAN traffic can be logged with python-can's writers: candump ``.log`` written
 line-buffered (readable after SIGKILL — the safe choice), or anything ``can.Logger`` knows
@@ -29,6 +32,7 @@ This is the only fuzzytune module besides :mod:`fuzzytune.hardware.sim_drive` th
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import struct
 import threading
@@ -92,6 +96,41 @@ def open_can_log(path: str | Path) -> tuple[can.Listener, Any]:
         raise HeadError(f"{path}: cannot log CAN traffic: {err}") from None
 
 
+class _Cycle(threading.Thread):
+    """The SYNC producer: every ``period_s`` call ``before_sync()`` (CSP set-points) and send
+    SYNC (COB-ID 0x80), on absolute monotonic deadlines; a late cycle is skipped, not
+    bunched."""
+
+    def __init__(self, period_s: float, before_sync, send_sync) -> None:
+        super().__init__(name="fuzzytune-canopen-sync", daemon=True)
+        self.period_s = period_s
+        self.before_sync = before_sync
+        self.send_sync = send_sync
+        self.stopped = threading.Event()
+        self.error: BaseException | None = None
+
+    def run(self) -> None:
+        next_t = time.monotonic()
+        while not self.stopped.is_set():
+            try:
+                self.before_sync()
+                self.send_sync()
+            except BaseException as err:  # noqa: BLE001 - reported by the driver's next read
+                self.error = err
+                log.error("SYNC cycle stopped: %s", err)
+                return
+            next_t += self.period_s
+            now = time.monotonic()
+            if next_t < now:  # late: skip the missed cycles
+                next_t = now + self.period_s - ((now - next_t) % self.period_s)
+            self.stopped.wait(next_t - now)
+
+    def stop(self) -> None:
+        self.stopped.set()
+        if self.is_alive() and threading.current_thread() is not self:
+            self.join(timeout=1.0)
+
+
 class _Axis:
     """Per-axis bookkeeping (filled by the bus thread, read by the loop)."""
 
@@ -110,6 +149,8 @@ class _Axis:
         "sync_index",
         "lost_acc",
         "received",
+        "goal",
+        "setpoint",
     )
 
     def __init__(self, name: str, node: canopen.RemoteNode, cfg) -> None:
@@ -127,6 +168,8 @@ class _Axis:
         self.sync_index: int | None = None
         self.lost_acc = 0
         self.received = 0
+        self.goal: float | None = None  # CSP: where the axis is going, counts
+        self.setpoint: float | None = None  # CSP: the interpolated target sent at SYNC, counts
 
     def label(self) -> str:
         return f"axis {self.name} (node {self.cfg.node_id})"
@@ -166,7 +209,10 @@ class CanopenHead(HeadDriver):
         self._emcy: list[str] = []
         self._cw_base = Command.DISABLE_VOLTAGE.controlword
         self._rx_lock = threading.Lock()
-        self._sync_running = False
+        self._cycle: _Cycle | None = None
+        self._csp_lock = threading.Lock()  # CSP goals/set-points (the SYNC thread reads them)
+        self._csp_active = False
+        self._hb_callbacks: dict[str, Any] = {}
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -205,8 +251,25 @@ class CanopenHead(HeadDriver):
         self.network.send_message(ax.rpdo_cob, _RPDO.pack(controlword, target_counts))
 
     # ------------------------------------------------------------------ bus callbacks
-    def _on_sync_seen(self, can_id: int, data: bytearray, timestamp: float) -> None:
-        self._syncs += 1
+    def _csp_tick(self) -> None:
+        """Before each SYNC (CSP): move every set-point toward its goal, at most
+        ``max_rate_deg_s`` × period, and send it (applied by the drives at the SYNC)."""
+        if not self._csp_active:
+            return
+        period = self.config.canopen.sync_period_s
+        with self._csp_lock:
+            for ax in self._axes.values():
+                if ax.goal is None or ax.setpoint is None:
+                    continue
+                step = ax.cfg.max_rate_deg_s * ax.cfg.counts_per_deg * period
+                delta = max(-step, min(step, ax.goal - ax.setpoint))
+                ax.setpoint += delta
+                self._send_rpdo(ax, self._cw_base, int(round(ax.setpoint)))
+
+    def _send_sync(self) -> None:
+        with self._rx_lock:
+            self._syncs += 1  # counted before sending: the TPDOs answering it come after
+        self.network.send_message(0x80, b"")
 
     def _on_tpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         ax = self._by_cob.get(can_id)
@@ -216,15 +279,10 @@ class CanopenHead(HeadDriver):
         now = time.monotonic()
         with self._rx_lock:
             k = self._syncs
-            if ax.sync_index is not None and k > 0:
+            if ax.sync_index is not None:
                 # A TPDO answers the latest SYNC; a skipped SYNC index is a lost frame (a late
                 # frame counts once and is given back when the next one is on time).
                 ax.lost_acc += k - ax.sync_index - 1
-            elif ax.received and k == 0:
-                period = self.config.canopen.sync_period_s
-                gap = now - ax.t_rx
-                if gap > 1.5 * period:
-                    ax.lost_acc += round(gap / period) - 1
             ax.sync_index = k
             ax.received += 1
             ax.statusword = sw
@@ -283,7 +341,6 @@ class CanopenHead(HeadDriver):
         if self._can_log is not None:
             self._log_listener, self._log_file = open_can_log(self._can_log)
             net.notifier.add_listener(self._log_listener)
-        net.subscribe(0x80, self._on_sync_seen)
         for name in AXES:
             acfg = cfg.axes[name]
             node = canopen.RemoteNode(acfg.node_id, build_cia402_od(acfg.node_id))
@@ -292,7 +349,8 @@ class CanopenHead(HeadDriver):
             ax = _Axis(name, node, acfg)
             self._axes[name] = ax
             node.emcy.add_callback(self._on_emcy(ax))
-            net.subscribe(0x700 + acfg.node_id, self._on_heartbeat(ax))
+            self._hb_callbacks[name] = self._on_heartbeat(ax)
+            net.subscribe(0x700 + acfg.node_id, self._hb_callbacks[name])
         for ax in self._axes.values():
             device_type = self._sdo_read(ax, OD.DEVICE_TYPE)
             if device_type & 0xFFFF != 402:
@@ -309,8 +367,8 @@ class CanopenHead(HeadDriver):
             self._by_cob[ax.tpdo_cob] = ax
             net.subscribe(ax.tpdo_cob, self._on_tpdo)
             ax.node.nmt.state = "OPERATIONAL"
-        net.sync.start(cfg.canopen.sync_period_s)
-        self._sync_running = True
+        self._cycle = _Cycle(cfg.canopen.sync_period_s, self._csp_tick, self._send_sync)
+        self._cycle.start()
         timeout_s = max(FIRST_TPDO_TIMEOUT_S, 20 * cfg.canopen.sync_period_s)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
@@ -426,6 +484,8 @@ class CanopenHead(HeadDriver):
     def _enable(self) -> None:
         cfg = self.config
         mode = cfg.mode_code
+        with self._csp_lock:  # no cyclic RPDO may interfere with the state machine
+            self._csp_active = False
         for ax in self._axes.values():
             self._check_axis(ax, time.monotonic())
             self._sdo_write(ax, OD.MODES_OF_OPERATION, mode)
@@ -449,9 +509,12 @@ class CanopenHead(HeadDriver):
                     f"{ax.label()}: modes of operation display 0x6061 = {shown}, expected {mode}"
                     f" ({MODES_OF_OPERATION[mode]})"
                 )
-        self._cw_base = Command.ENABLE_OPERATION.controlword
-        for ax in self._axes.values():
-            self._send_rpdo(ax, self._cw_base, int(ax.counts or 0))
+        with self._csp_lock:
+            self._cw_base = Command.ENABLE_OPERATION.controlword
+            for ax in self._axes.values():
+                ax.goal = ax.setpoint = float(ax.counts or 0)
+                self._send_rpdo(ax, self._cw_base, int(ax.counts or 0))
+            self._csp_active = mode == 8
 
     def _check_axis(self, ax: _Axis, now: float) -> None:
         if ax.fault is not None or decode_statusword(ax.statusword) is PowerState.FAULT:
@@ -484,23 +547,32 @@ class CanopenHead(HeadDriver):
         return Encoders(angles, times)
 
     def _command(self, target_deg: dict[str, float]) -> None:
-        pp = self.config.canopen.mode == "pp"
+        if self._cycle is not None and self._cycle.error is not None:
+            raise HeadError(f"{self._name()}: SYNC cycle stopped: {self._cycle.error}")
+        if self._csp_active:  # the SYNC cycle interpolates toward the new goals
+            with self._csp_lock:
+                for name, ax in self._axes.items():
+                    ax.goal = float(ax.cfg.to_counts(target_deg[name]))
+            return
+        base = self._cw_base | CW.CHANGE_IMMEDIATELY
         for name, ax in self._axes.items():
             counts = ax.cfg.to_counts(target_deg[name])
-            if pp:
-                base = self._cw_base | CW.CHANGE_IMMEDIATELY
-                self._send_rpdo(ax, base, counts)
-                self._send_rpdo(ax, base | CW.NEW_SETPOINT, counts)
-            else:
-                self._send_rpdo(ax, self._cw_base, counts)
+            # PP: a rising edge of "new set-point" (bit 4) takes the target at once (bit 5)
+            self._send_rpdo(ax, base, counts)
+            self._send_rpdo(ax, base | CW.NEW_SETPOINT, counts)
 
     def _stop(self) -> None:
-        for ax in self._axes.values():
-            counts = int(ax.counts or 0)
-            self._send_rpdo(ax, self._cw_base | CW.HALT, counts)
+        with self._csp_lock:
+            self._csp_active = False
+            for ax in self._axes.values():
+                counts = int(round(ax.setpoint)) if ax.setpoint is not None else int(ax.counts or 0)
+                ax.goal = ax.setpoint = float(counts)
+                self._send_rpdo(ax, self._cw_base | CW.HALT, counts)
 
     def _disable(self) -> None:
         errors = []
+        with self._csp_lock:
+            self._csp_active = False
         self._cw_base = Command.DISABLE_VOLTAGE.controlword
         for ax in self._axes.values():
             try:
@@ -515,6 +587,9 @@ class CanopenHead(HeadDriver):
             raise HeadError("; ".join(errors))
 
     def _reset_fault(self) -> None:
+        with self._csp_lock:
+            self._csp_active = False
+            self._cw_base = Command.DISABLE_VOLTAGE.controlword
         for ax in self._axes.values():
             sw, state = self._statusword_sdo(ax)
             if state in (PowerState.FAULT, PowerState.FAULT_REACTION_ACTIVE):
@@ -537,9 +612,10 @@ class CanopenHead(HeadDriver):
         net = self._network
         if net is None:
             return
-        if self._sync_running:
-            net.sync.stop()
-            self._sync_running = False
+        self._csp_active = False
+        if self._cycle is not None:
+            self._cycle.stop()
+            self._cycle = None
         for ax in self._axes.values():
             try:
                 ax.node.nmt.state = "PRE-OPERATIONAL"  # PDOs off; power already disabled
@@ -547,12 +623,20 @@ class CanopenHead(HeadDriver):
                 log.warning("%s: NMT pre-operational failed: %s", ax.label(), err)
         if self._own_network:
             net.disconnect()
-        else:
-            for cob in list(self._by_cob):
-                net.unsubscribe(cob, self._on_tpdo)
-            net.unsubscribe(0x80, self._on_sync_seen)
+        else:  # leave the caller's network as we found it
+            subs: list[tuple[int, Any]] = [(cob, self._on_tpdo) for cob in self._by_cob]
+            for name, ax in self._axes.items():
+                if name in self._hb_callbacks:
+                    subs.append((0x700 + ax.cfg.node_id, self._hb_callbacks[name]))
+                for pdo in (ax.node.tpdo[1], ax.node.rpdo[1]):
+                    if pdo.cob_id is not None:
+                        subs.append((pdo.cob_id, pdo.on_message))
+            for can_id, callback in subs:
+                with contextlib.suppress(KeyError, ValueError):
+                    net.unsubscribe(can_id, callback)
             for ax in self._axes.values():
-                net.unsubscribe(0x700 + ax.cfg.node_id)
+                if ax.cfg.node_id in net:
+                    del net[ax.cfg.node_id]
             if self._log_listener is not None and net.notifier is not None:
                 net.notifier.remove_listener(self._log_listener)
         if self._log_listener is not None:

@@ -97,7 +97,11 @@ class AxisConfig:
 
 @dataclass(frozen=True)
 class BusConfig:
-    """How to open the CAN bus with python-can (``can.Bus(**kwargs)``)."""
+    """How to open the CAN bus with python-can (``can.Bus(**kwargs)``).
+
+    ``receive_own_messages`` puts the frames fuzzytune sends into the CAN log too;
+    ``options`` are passed to ``can.Bus`` as they are (interface-specific settings).
+    """
 
     interface: str = "virtual"
     channel: str = "fuzzytune"

@@ -156,8 +156,9 @@ class SafetyGuard:
             )
         limited = self.limit(target_deg, current)
         head.command(limited.target_deg)
-        self._last_target = {**(self._last_target or {}), **limited.target_deg}
-        self._last_command_t = self.clock()
+        if head.backend != "dry-run":  # a dry run moves nothing: no target to track
+            self._last_target = {**(self._last_target or {}), **limited.target_deg}
+            self._last_command_t = self.clock()
         return limited
 
     # ------------------------------------------------------------------ watchdog
@@ -165,15 +166,22 @@ class SafetyGuard:
         """Record that a fresh image pair arrived (monotonic time, s)."""
         self._last_image_t = self.clock() if time_s is None else time_s
 
-    def check_image(self) -> None:
-        """Stop when the last image pair is older than the watchdog deadline."""
-        if self._last_image_t is None:
-            return
-        age = self.clock() - self._last_image_t
-        if age > self.config.guard.watchdog_s:
+    def check_image(self, requested_s: float) -> None:
+        """Stop unless an image pair arrived within the watchdog deadline of ``requested_s``.
+
+        Parameters
+        ----------
+        requested_s : float
+            Monotonic time the grab was asked for, s.
+        """
+        deadline = self.config.guard.watchdog_s
+        if self._last_image_t is None or self._last_image_t < requested_s:
+            waited = self.clock() - requested_s
+            raise SafetyStop(f"guard: watchdog: no image {waited:.3f} s after the grab request")
+        late = self._last_image_t - requested_s
+        if late > deadline:
             raise SafetyStop(
-                f"guard: watchdog: no fresh image for {age:.3f} s"
-                f" (deadline {self.config.guard.watchdog_s:g} s)"
+                f"guard: watchdog: the image pair took {late:.3f} s (deadline {deadline:g} s)"
             )
 
     def check_encoders(self, enc: Encoders, health: HeadHealth | None = None) -> None:

@@ -24,12 +24,12 @@ import math
 import threading
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 
-from fuzzytune.errors import HeadError
+from fuzzytune.errors import HeadError, HeadFaultError
 from fuzzytune.hardware.config import AXES, HeadConfig
 
 __all__ = [
@@ -169,7 +169,13 @@ class HeadDriver(ABC):
             raise HeadError(
                 f"{self._name()}: read_encoders() needs an open head ({self.state.value})"
             )
-        return self._read()
+        try:
+            return self._read()
+        except HeadFaultError:
+            with self._lock:
+                if self.state is not HeadState.SHUT_DOWN:
+                    self.state = HeadState.FAULT  # no more commands until reset_fault()
+            raise
 
     def command(self, angles_deg: Mapping[str, float]) -> dict[str, float]:
         """Command target angles, deg; axes left out keep their last target (or position).
@@ -332,7 +338,7 @@ class SimHead(HeadDriver):
         *,
         time_constant_s: float | None = None,
         start_deg: Mapping[str, float] | None = None,
-        clock=time.monotonic,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         super().__init__(config)
         if time_constant_s is None:

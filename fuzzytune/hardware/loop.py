@@ -32,7 +32,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from fuzzytune.errors import HeadError, SafetyStop
+from fuzzytune.errors import FuzzytuneError, HeadError, SafetyStop
 from fuzzytune.hardware.cameras import CameraSource, SimCameras, make_cameras
 from fuzzytune.hardware.config import VERGENCE_AXES, HeadConfig
 from fuzzytune.hardware.guard import SafetyGuard
@@ -138,26 +138,78 @@ def features(
     }
 
 
-def _controller_inputs(controller: StepController, feats: Mapping[str, Any]) -> dict[str, float]:
-    """Map the loop's features to the controller's input names."""
-    aliases = {
-        "zncc": feats["zncc"],
-        "similarity": feats["zncc"],
-        "zncc_raw": feats["zncc_raw"],
-        "depth": feats["depth_input_m"],
-        "depth_m": feats["depth_input_m"],
-        "theta": feats["theta_deg"],
-        "theta_deg": feats["theta_deg"],
-    }
-    out = {}
-    for name in controller.input_names:
-        if name not in aliases:
-            raise HeadError(
-                f"controller input {name!r} is not computed by the head loop; it provides"
-                f" {', '.join(sorted(aliases))}"
-            )
-        out[name] = float(aliases[name])
-    return out
+#: Controller inputs the loop computes itself (name → key of :func:`features`).
+_DIRECT = {
+    "zncc": "zncc",
+    "similarity": "zncc",
+    "zncc_raw": "zncc_raw",
+    "depth": "depth_input_m",
+    "depth_m": "depth_input_m",
+    "theta": "theta_deg",
+    "theta_deg": "theta_deg",
+}
+
+
+class _ControllerInputs:
+    """Maps the loop's features to a controller's input names.
+
+    ``zncc``, ``depth`` (and the aliases in ``_DIRECT``) come straight from
+    :func:`features`; any other name is looked up in :mod:`fuzzytune.control.features`
+    (``dzncc``, ``zncc_minus_best``, ``step_prev``, ``iteration``, ...), fed with a one-episode
+    history updated after every step, so history-based rule bases run on the head too.
+    """
+
+    def __init__(self, controller: StepController) -> None:
+        self.names = tuple(controller.input_names)
+        self._others: list[tuple[str, Any]] = []
+        self._history: Any = None
+        for name in self.names:
+            if name in _DIRECT:
+                continue
+            from fuzzytune.control.features import known_features, lookup_feature
+
+            feat = lookup_feature(name)
+            if feat is None:
+                raise HeadError(
+                    f"controller input {name!r} is not a feature the head loop computes; known:"
+                    f" {', '.join(sorted(set(_DIRECT) | set(known_features())))}"
+                )
+            if feat.needs_disparity:
+                raise HeadError(
+                    f"controller input {name!r} needs a disparity measurement, which the head"
+                    " loop does not make"
+                )
+            self._others.append((name, feat))
+        if self._others:
+            from fuzzytune.control.features import History
+
+            self._history = History(1)
+
+    def _batch(self, feats: Mapping[str, Any]) -> Any:
+        from fuzzytune.control.base import ObservationBatch
+
+        return ObservationBatch(
+            theta_deg=np.array([feats["theta_deg"]]),
+            zncc=np.array([feats["zncc"]]),
+            zncc_raw=np.array([feats["zncc_raw"]]),
+            depth_m=np.array([feats["depth_m"]]),
+            disparity_px=np.array([math.nan]),
+            textureless=np.array([feats["textureless"]]),
+            active=np.array([True]),
+        )
+
+    def __call__(self, feats: Mapping[str, Any]) -> dict[str, float]:
+        out = {n: float(feats[_DIRECT[n]]) for n in self.names if n in _DIRECT}
+        if self._others:
+            batch = self._batch(feats)
+            for name, feat in self._others:
+                out[name] = float(np.asarray(feat.func(batch, self._history))[0])
+        return out
+
+    def update(self, feats: Mapping[str, Any], step_deg: float) -> None:
+        """Remember this step (history features)."""
+        if self._history is not None:
+            self._history.update(self._batch(feats), np.array([step_deg]))
 
 
 @contextlib.contextmanager
@@ -323,6 +375,7 @@ def run_loop(
         window_px=window_px,
     )
     gt_cols = ("gt_theta_deg",) if ground_truth_deg else ()
+    inputs = _ControllerInputs(controller)  # refuses unknown inputs before anything moves
     writer = RecordingWriter(out_dir, meta, extra_columns=(*EXTRA_COLUMNS, *gt_cols))
     hold = {a: config.axes[a].home_deg for a in ("pan", "tilt")}
     still = 0
@@ -341,9 +394,10 @@ def run_loop(
                 if stop_flag.is_set():
                     reason, message = "interrupted", "interrupted (Ctrl-C): head stopped"
                     break
+                requested = time.monotonic()
                 frames = cameras.grab(enc)
                 guard.note_image(frames.time_s)
-                guard.check_image()
+                guard.check_image(requested)
                 tc = time.perf_counter()
                 enc = head.read_encoders()
                 guard.check_encoders(enc, head.health())
@@ -352,7 +406,8 @@ def run_loop(
                 feats = features(
                     wl, wr, theta, cameras.baseline_m, max_depth_m=config.loop.max_depth_m
                 )
-                step_deg = float(controller.step(**_controller_inputs(controller, feats)))
+                step_deg = float(controller.step(**inputs(feats)))
+                inputs.update(feats, step_deg)
                 if not math.isfinite(step_deg):
                     raise SafetyStop(f"controller returned a non-finite step ({step_deg!r})")
                 want = {"left": theta - step_deg, "right": theta - step_deg, **hold}
@@ -386,7 +441,7 @@ def run_loop(
                     message = f"converged at theta = {theta:.3f} deg after {steps} steps"
                     break
                 enc = _settle(head, guard, limited.target_deg, config, stop_flag)
-        except HeadError as err:  # SafetyStop, HeadFaultError, HeadTimeoutError, camera...
+        except FuzzytuneError as err:  # SafetyStop, HeadFaultError, HeadTimeoutError, camera...
             reason, message = "stopped", str(err)
             log.error("run stopped: %s", err)
         finally:
@@ -458,6 +513,8 @@ def run_head(
         Called with ``(head, drives)`` once everything is up (tests inject faults here).
     """
     out = Path(out_dir)
+    if (out / "recording").exists() and any((out / "recording").iterdir()):
+        raise HeadError(f"{out / 'recording'}: already holds a recording; choose another --out")
     out.mkdir(parents=True, exist_ok=True)
     backend = backend or "canopen"
     rig = None

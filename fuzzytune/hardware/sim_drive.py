@@ -12,7 +12,8 @@ the master wrote into 0x1400/0x1600 and 0x1800/0x1A00 (CiA 301 §7.5.2.35–38).
 The position follows its target with a first-order lag (time constant ``time_constant_s``),
 capped at the profile velocity in PP; it is integrated on SYNC (and on each PDO), on the
 monotonic clock. Fault injection: :meth:`SimDrive.drop_tpdos`, :meth:`SimDrive.inject_fault`
-(fault + EMCY), :meth:`SimDrive.stop_heartbeat`, :meth:`SimDrive.freeze_encoder`.
+(fault + EMCY), :meth:`SimDrive.stop_heartbeat`, :meth:`SimDrive.freeze_encoder`,
+:meth:`SimDrive.refuse_power`.
 """
 
 from __future__ import annotations
@@ -182,6 +183,7 @@ class SimDrive:
         self._frozen: int | None = None
         self._drop_tpdos = 0
         self._heartbeat_blocked = False
+        self._refuse_power = False
         self._t = time.monotonic()
         self._lock = threading.RLock()
         self._rpdo: dict[int, list[tuple[int, int, int]]] = {}
@@ -211,6 +213,11 @@ class SimDrive:
         """Stop producing heartbeats (as a drive that lost power or its CAN link would)."""
         self._heartbeat_blocked = True
         self.node.nmt.stop_heartbeat()
+
+    def refuse_power(self, refuse: bool = True) -> None:
+        """Ignore power-up commands past Ready to switch on (e.g. the enable input is open)."""
+        with self._lock:
+            self._refuse_power = refuse
 
     def freeze_encoder(self, frozen: bool = True) -> None:
         """Keep reporting the present position while the axis goes on moving (stuck encoder)."""
@@ -285,7 +292,8 @@ class SimDrive:
                 if s is PowerState.FAULT:
                     self._error_code = 0
                     self.state = PowerState.SWITCH_ON_DISABLED  # transition 15
-                    self.node.emcy.reset()
+                    if self.node.has_network():
+                        self.node.emcy.reset()  # EMCY "error reset" (code 0)
                 return
             if s in (PowerState.FAULT, PowerState.FAULT_REACTION_ACTIVE):
                 return
@@ -305,7 +313,7 @@ class SimDrive:
                     PowerState.OPERATION_ENABLED,
                 ):
                     new = PowerState.READY_TO_SWITCH_ON  # 2, 6, 8
-            elif cmd is Command.SWITCH_ON:
+            elif cmd is Command.SWITCH_ON and not self._refuse_power:
                 if s in (PowerState.READY_TO_SWITCH_ON, PowerState.OPERATION_ENABLED):
                     new = PowerState.SWITCHED_ON  # 3, 5
             elif cmd is Command.ENABLE_OPERATION:

@@ -15,7 +15,7 @@ import numpy as np
 from fuzzytune.spec.mf_kinds import evaluate_mf
 from fuzzytune.spec.model import RuleBase
 
-__all__ = ["plot_mf_comparison", "plot_convergence", "plot_metric_bars"]
+__all__ = ["plot_mf_comparison", "plot_convergence", "plot_metric_bars", "save_figure"]
 
 
 def _mpl() -> Any:
@@ -25,6 +25,13 @@ def _mpl() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def save_figure(fig: Any, path: Any, *, dpi: int = 110) -> None:
+    """Save a figure as PNG and close it (frees its memory)."""
+    plt = _mpl()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
 
 
 def plot_mf_comparison(
