@@ -28,6 +28,7 @@ LAYERS = {
     "fuzzytune.evaluation": 4,
     "fuzzytune.cli": 5,
     "fuzzytune.__main__": 5,
+    "fuzzytune.demo": 5,
 }
 
 # third-party top-level module -> the fuzzytune modules allowed to import it

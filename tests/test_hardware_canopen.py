@@ -418,3 +418,50 @@ def test_a_fault_blocks_commands_until_reset(rig):
     head.enable()
     head.command({"left": 4.0})
     wait_until(lambda: abs(head.read_encoders().angles_deg["left"] - 4.0) < 0.002, what="move")
+
+
+@pytest.mark.parametrize("suffix", [".log", ".blf", ".asc"])
+def test_can_log_formats_read_back(tmp_path, suffix):
+    import can
+
+    cfg = fast_config()
+    path = tmp_path / f"traffic{suffix}"
+    with SimDrives.from_config(cfg):
+        with CanopenHead(cfg, can_log=path) as head:
+            head.enable()
+            head.command({"left": 1.0})
+            time.sleep(0.03)
+    ids = {m.arbitration_id for m in can.LogReader(str(path))}
+    assert {0x000, 0x080, 0x183, 0x203, 0x603, 0x583, 0x703} <= ids
+
+
+def test_pp_moves_at_the_profile_velocity():
+    cfg = fast_config(canopen={"mode": "pp", "profile_velocity_deg_s": 50.0})
+    with SimDrives.from_config(cfg) as drives:
+        with CanopenHead(cfg) as head:
+            head.enable()
+            t0 = time.monotonic()
+            head.command({"pan": 2.0})
+            wait_until(
+                lambda: abs(head.read_encoders().angles_deg["pan"] - 2.0) < 0.002, what="the move"
+            )
+            took = time.monotonic() - t0
+            assert drives["pan"]._read_u(OD.PROFILE_VELOCITY, 0) == 50_000  # counts/s
+    assert took >= 2.0 / 50.0 * 0.9  # 2 deg at 50 deg/s: at least 40 ms
+
+
+def test_a_failing_can_log_never_raises_into_the_bus_thread(tmp_path, caplog):
+    import can
+
+    from fuzzytune.hardware.canopen_head import _SafeLog, open_can_log
+
+    class Broken(can.Listener):
+        def on_message_received(self, msg):
+            raise RuntimeError("disk full")
+
+    safe = _SafeLog(Broken(), tmp_path / "x.log")
+    safe.on_message_received(can.Message(arbitration_id=0x80))
+    safe.on_message_received(can.Message(arbitration_id=0x80))
+    assert safe.failed and caplog.text.count("CAN log stopped: disk full") == 1
+    with pytest.raises(HeadError, match="cannot log CAN traffic"):
+        open_can_log(tmp_path / "traffic.xyz")

@@ -74,6 +74,49 @@ _RPDO = struct.Struct("<Hi")  # controlword, target position
 _TPDO = struct.Struct("<Hi")  # statusword, position actual value
 
 
+class _SafeLog(can.Listener):
+    """Wraps a log writer so that a writer error never stops the bus thread.
+
+    A channel name the format cannot store (BLF wants a number; a virtual channel is a
+    string) is dropped from the frame; any other error disables the log with one error line.
+    """
+
+    def __init__(self, writer: can.Listener, path: Path) -> None:
+        self.writer = writer
+        self.path = path
+        self.failed = False
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if self.failed:
+            return
+        try:
+            self.writer.on_message_received(msg)
+        except (struct.error, OverflowError, ValueError, TypeError):
+            try:
+                plain = can.Message(
+                    timestamp=msg.timestamp,
+                    arbitration_id=msg.arbitration_id,
+                    is_extended_id=msg.is_extended_id,
+                    is_remote_frame=msg.is_remote_frame,
+                    is_error_frame=msg.is_error_frame,
+                    is_rx=msg.is_rx,
+                    dlc=msg.dlc,
+                    data=msg.data,
+                )
+                self.writer.on_message_received(plain)
+            except Exception as err:
+                self._fail(err)
+        except Exception as err:
+            self._fail(err)
+
+    def _fail(self, err: Exception) -> None:
+        self.failed = True
+        log.error("%s: CAN log stopped: %s", self.path, err)
+
+    def stop(self) -> None:
+        self.writer.stop()
+
+
 def open_can_log(path: str | Path) -> tuple[can.Listener, Any]:
     """A python-can listener writing raw CAN frames to ``path``.
 
@@ -89,10 +132,10 @@ def open_can_log(path: str | Path) -> tuple[can.Listener, Any]:
     path = Path(path)
     if path.suffix == ".log":
         fh = open(path, "w", buffering=1, encoding="ascii")  # noqa: SIM115 - closed in _close
-        return can.CanutilsLogWriter(fh, channel="can0"), fh
+        return _SafeLog(can.CanutilsLogWriter(fh, channel="can0"), path), fh
     try:
-        return can.Logger(str(path)), None
-    except ValueError as err:
+        return _SafeLog(can.Logger(str(path)), path), None
+    except (ValueError, OSError) as err:
         raise HeadError(f"{path}: cannot log CAN traffic: {err}") from None
 
 
