@@ -42,7 +42,8 @@ file + rename), so a killed run loses at most one generation.
 Parallelism
 -----------
 ``workers=1`` serial; ``workers=N > 1`` N local processes (a ``ProcessPoolExecutor`` whose
-workers receive the objective once, at start-up); ``workers=-1`` all cores; ``workers`` may
+workers receive the objective once, at start-up; forked on Linux, spawned elsewhere — there a
+script needs the ``if __name__ == "__main__":`` guard); ``workers=-1`` all cores; ``workers`` may
 also be any map-like callable ``f(func, iterable)``. ``scheduler`` = a ``dask.distributed``
 address or ``Client``: the objective is scattered to every worker once and the population is
 evaluated with ``client.map``. Objectives must therefore be picklable (the objectives of
@@ -57,6 +58,7 @@ import logging
 import math
 import multiprocessing
 import os
+import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -220,7 +222,11 @@ class _ProcessMap:
     """Map-like over local processes; each worker receives the objective once."""
 
     def __init__(self, func: Callable[[FloatArray], float], n: int) -> None:
-        ctx = multiprocessing.get_context("spawn" if os.name == "nt" else "forkserver")
+        # fork on Linux: no re-import of the caller's __main__ (plain scripts need no
+        # ``if __name__ == "__main__"`` guard); spawn elsewhere (then they do)
+        methods = multiprocessing.get_all_start_methods()
+        fork = sys.platform.startswith("linux") and "fork" in methods
+        ctx = multiprocessing.get_context("fork" if fork else "spawn")
         self.n = n
         self._pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=n, mp_context=ctx, initializer=_init_worker, initargs=(func,)
@@ -718,6 +724,8 @@ def tune(
 
     polish_objective = None
     data_id: dict[str, Any] = {}
+    # seeds the closed-loop start angles (the optimiser's seed is the same number)
+    data_seed = int(seed if seed is not None else the_spec.optimizer.seed)
     train = test = None
     if callable(objective):
         obj = objective
@@ -740,13 +748,13 @@ def tune(
             )
         n_starts = int(starts if starts is not None else the_spec.closed_loop.get("starts", 24))
         obj, polish_objective = objmod.build_objective(
-            kind, rb, train, spec=the_spec, starts=n_starts, seed=seed or 0
+            kind, rb, train, spec=the_spec, starts=n_starts, seed=data_seed
         )
         data_id.update(
             objective=kind,
             train=[r.ident for r in train],
             starts=n_starts,
-            seed_data=seed or 0,
+            seed_data=data_seed,
         )
     phash = spec_hash(
         rb,
@@ -792,7 +800,7 @@ def tune(
             ev_train,
             ev_test or [],
             starts=int(starts if starts is not None else the_spec.closed_loop.get("starts", 24)),
-            seed=seed or 0,
+            seed=data_seed,
             config=objmod.replay_config(the_spec.closed_loop),
             baselines=baselines,
         )
