@@ -363,3 +363,34 @@ def test_unknown_controller_input_is_refused_before_moving(tmp_path):
 
     with pytest.raises(HeadError, match="controller input 'sharpness' is not a feature"):
         run(Odd(0.0), tmp_path, backend="sim")
+
+
+class GeometricDisparity:
+    """Verges by the geometric correction of the measured disparity: atan(d / (2 f))."""
+
+    input_names = ("disparity_px",)
+
+    def __init__(self, f_px):
+        self.f_px = f_px
+        self.seen = []
+
+    def step(self, **inputs):
+        d = inputs["disparity_px"]
+        self.seen.append(d)
+        return -float(np.degrees(np.arctan(d / (2.0 * self.f_px))))
+
+
+def test_disparity_input_is_measured_on_full_frames(tmp_path):
+    """A disparity-driven controller gets the signed disparity and verges onto the target."""
+    from fuzzytune.sim.scenes import make_scene
+
+    f_px = make_scene("person").camera_left.f_px
+    ctrl = GeometricDisparity(f_px)
+    result = run(ctrl, tmp_path, backend="sim", max_steps=12, start_theta_deg=1.0)
+    rec = read_recording(result.recording)
+    gt = rec.ground_truth_deg[0]
+    assert ctrl.seen[0] > 5.0  # diverged start: the target is nearer, positive = verge
+    assert abs(result.final_theta_deg - gt) < 0.15, (result.final_theta_deg, gt)
+    assert abs(ctrl.seen[-1]) < 1.0
+    left, _ = rec.frame(0)
+    assert left.shape == (64, 64)  # the recording keeps the central windows

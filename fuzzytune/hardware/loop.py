@@ -39,6 +39,7 @@ from fuzzytune.hardware.guard import SafetyGuard
 from fuzzytune.hardware.head import Encoders, HeadDriver, HeadState, make_head
 from fuzzytune.recordings.format import RecordingWriter
 from fuzzytune.vision.depth import depth_from_angle_m
+from fuzzytune.vision.disparity import central_disparity
 from fuzzytune.vision.zncc import central_window, zncc
 
 __all__ = ["StepController", "RunResult", "features", "run_loop", "run_head", "EXTRA_COLUMNS"]
@@ -161,6 +162,8 @@ class _ControllerInputs:
 
     def __init__(self, controller: StepController) -> None:
         self.names = tuple(controller.input_names)
+        #: Some input needs the signed disparity of the central window (full frames).
+        self.needs_disparity = False
         self._others: list[tuple[str, Any]] = []
         self._history: Any = None
         for name in self.names:
@@ -175,10 +178,7 @@ class _ControllerInputs:
                     f" {', '.join(sorted(set(_DIRECT) | set(known_features())))}"
                 )
             if feat.needs_disparity:
-                raise HeadError(
-                    f"controller input {name!r} needs a disparity measurement, which the head"
-                    " loop does not make"
-                )
+                self.needs_disparity = True
             self._others.append((name, feat))
         if self._others:
             from fuzzytune.control.features import History
@@ -193,7 +193,7 @@ class _ControllerInputs:
             zncc=np.array([feats["zncc"]]),
             zncc_raw=np.array([feats["zncc_raw"]]),
             depth_m=np.array([feats["depth_m"]]),
-            disparity_px=np.array([math.nan]),
+            disparity_px=np.array([feats.get("disparity_px", math.nan)]),
             textureless=np.array([feats["textureless"]]),
             active=np.array([True]),
         )
@@ -288,6 +288,33 @@ def _windows(frames, cameras: CameraSource, window_px: int) -> tuple[np.ndarray,
     return out[0], out[1]
 
 
+def _need_full_frames(cameras: CameraSource) -> None:
+    """A disparity search needs the right image's row, not only its central window."""
+    if hasattr(cameras, "full"):
+        cameras.full = True  # the simulator renders full frames from now on
+
+
+def _disparity_px(frames: Any, cameras: CameraSource) -> float:
+    """Signed disparity of the left central window along the right row, px."""
+    if frames.windowed:
+        raise HeadError(
+            "a controller input needs the disparity of the central window, but the cameras "
+            "deliver central windows only (use full frames)"
+        )
+    left, right = cameras.intrinsics["left"], cameras.intrinsics["right"]
+    res = central_disparity(
+        frames.left,
+        frames.right,
+        cx_left_px=left["cx_px"],
+        cy_left_px=left["cy_px"],
+        cx_right_px=right["cx_px"],
+        cy_right_px=right["cy_px"],
+    )
+    # As in the replay (fuzzytune.evaluation._framedisp): the search's answer is used as it
+    # is; a textureless window still yields the best-scoring shift.
+    return float(res.disparity_px)
+
+
 def _settle(
     head: HeadDriver,
     guard: SafetyGuard,
@@ -376,6 +403,8 @@ def run_loop(
     )
     gt_cols = ("gt_theta_deg",) if ground_truth_deg else ()
     inputs = _ControllerInputs(controller)  # refuses unknown inputs before anything moves
+    if inputs.needs_disparity:
+        _need_full_frames(cameras)
     writer = RecordingWriter(out_dir, meta, extra_columns=(*EXTRA_COLUMNS, *gt_cols))
     hold = {a: config.axes[a].home_deg for a in ("pan", "tilt")}
     still = 0
@@ -406,6 +435,8 @@ def run_loop(
                 feats = features(
                     wl, wr, theta, cameras.baseline_m, max_depth_m=config.loop.max_depth_m
                 )
+                if inputs.needs_disparity:
+                    feats["disparity_px"] = _disparity_px(frames, cameras)
                 step_deg = float(controller.step(**inputs(feats)))
                 inputs.update(feats, step_deg)
                 if not math.isfinite(step_deg):
