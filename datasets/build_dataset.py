@@ -49,7 +49,7 @@ THETA_MAX_DEG = 12.0
 SWEEP_STEP_DEG = 0.1
 FRAME_PERIOD_S = 0.04
 WINDOW_PX = 32
-MAX_DISPARITY_PX = 64
+MAX_DISPARITY_PX = 160
 PNG_LEVEL = 9
 #: Servo of the runs (fuzzytune.sim.servo): 0.01 deg encoders with noise, 60 deg/s, 25 fps.
 SERVO = ServoConfig(

@@ -7,9 +7,11 @@
 3. sweep the 20 aggregation x defuzzification combinations and the baselines over the
    bundled TEST recordings (closed-loop replay);
 4. tune the rule base on the TRAIN split with a small budget and write the tuned rule file
-   (only numbers change; the tuner reports train and test side by side);
-5. export the tuned controller as a frozen artifact and check it;
-6. run the frozen controller closed loop on the simulated head: CANopen over python-can's
+   (only numbers change; the tuner reports train and test side by side) -- and likewise a
+   second design, ``rulebases/vergence-disparity.toml``, whose input is the signed disparity
+   of the central window (the paper's two inputs cannot tell the direction, see issue 5);
+5. export each tuned controller as a frozen artifact and check it;
+6. run each frozen controller closed loop on the simulated head: CANopen over python-can's
    virtual bus to four simulated CiA 402 drives, the simulator as the cameras;
 7. write ``index.html`` with the tables and PNG plots.
 
@@ -40,6 +42,7 @@ logger = logging.getLogger(__name__)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_RULEFILE = REPO_ROOT / "rulebases" / "vergence-paper.toml"
+DEFAULT_DISPARITY_RULEFILE = REPO_ROOT / "rulebases" / "vergence-disparity.toml"
 DEFAULT_HEAD = REPO_ROOT / "heads" / "sim-head.toml"
 
 # The budgets of the two modes. "quick" is for the end-to-end test (well under a minute);
@@ -88,9 +91,9 @@ class DemoResult:
     ranking : pandas.DataFrame
         The sweep's ranking of the method combinations and baselines (test split).
     tuning_table : pandas.DataFrame or None
-        Train/test metrics of untuned, tuned and baseline controllers.
-    run : dict
-        Summary of the closed-loop run on the simulated CAN head.
+        Train/test metrics of untuned, tuned and baseline controllers, per design.
+    runs : list of dict
+        Summary of each design's closed-loop run on the simulated CAN head.
     timings_s : dict of str to float
         Wall time of each stage.
     """
@@ -99,10 +102,10 @@ class DemoResult:
     report: Path
     ranking: pd.DataFrame
     tuning_table: pd.DataFrame | None
-    run: dict[str, Any]
+    runs: list[dict[str, Any]]
     timings_s: dict[str, float] = field(default_factory=dict)
     validation: list[str] = field(default_factory=list)
-    export: dict[str, Any] = field(default_factory=dict)
+    exports: list[dict[str, Any]] = field(default_factory=list)
 
 
 def _noop(stage: str, detail: str) -> None:
@@ -117,6 +120,8 @@ def run_demo(
     dataset: str | Path | None = None,
     head: str | Path = DEFAULT_HEAD,
     scene: str | None = None,
+    disparity_rulefile: str | Path | None = DEFAULT_DISPARITY_RULEFILE,
+    run_start_deg: float = 0.0,
     progress: bool = True,
     workers: int = 2,
     on_stage: Callable[[str, str], None] = _noop,
@@ -133,6 +138,11 @@ def run_demo(
         The rule file, dataset folder (default: the bundled one) and head config.
     scene : str, optional
         Simulated scene of the closed-loop run (default: the head config's).
+    disparity_rulefile : path or None
+        A second design tuned, exported and run beside the paper's: the rule base on the
+        signed disparity of the central window (``None`` skips it).
+    run_start_deg : float
+        Per-camera angle the closed-loop runs start from (0 = parallel).
     progress : bool
         Show tqdm progress bars of the sweep and the tuner.
     workers : int
@@ -160,7 +170,7 @@ def run_demo(
         raise FuzzytuneError(f"unknown demo mode {mode!r}; known: {', '.join(sorted(BUDGETS))}")
     budget = BUDGETS[mode]
     out = Path(out_dir)
-    for stale in ("plots", "sweep", "tuning", "run", "index.html", "tuned.toml"):
+    for stale in ("plots", "sweep", "index.html", "summary.json"):
         target = out / stale
         if target.is_dir():
             shutil.rmtree(target)
@@ -213,81 +223,121 @@ def run_demo(
     timings["sweep"] = time.perf_counter() - t0
     on_stage("sweep", f"{len(episodes)} episodes in {timings['sweep']:.1f} s")
 
-    # 4. tune on the train split ------------------------------------------------------------
-    t0 = stage("tune", f"train split, maxiter {budget['tune_maxiter']}")
-    tuned_path = out / "tuned.toml"
-    result = tune(
-        rulefile,
-        [data_dir],
-        maxiter=budget["tune_maxiter"],
-        popsize=budget["tune_popsize"],
-        starts=budget["tune_starts"],
-        seed=0,
-        workers=workers,
-        out=tuned_path,
-        report=out / "tuning",
-        progress=progress,
-    )
-    tuning_table = result.table
-    timings["tune"] = time.perf_counter() - t0
-    on_stage(
-        "tune",
-        f"objective {result.fun_initial:.3f} -> {result.fun:.3f} ({result.nfev} evaluations, "
-        f"{timings['tune']:.1f} s)",
-    )
-
-    # 5. export -------------------------------------------------------------------------------
-    t0 = stage("export", "frozen controller of the tuned rule base")
-    artifact = out / "controller.json"
-    frozen_result = freeze(result.rulebase, artifact, source=tuned_path)
-    check = check_artifact(artifact, points=2000, rulebase=result.rulebase, seed=1)
-    export = {
-        "artifact": artifact.name,
-        "table_shape": "x".join(str(n) for n in frozen_result.table_shape),
-        "stated_max_error_deg": frozen_result.max_error,
-        "bound_deg": frozen_result.bound,
-        "checked_max_error_deg": _attr(check, "max_error"),
-        "content_sha256": frozen_result.content_sha256,
-    }
-    timings["export"] = time.perf_counter() - t0
-    on_stage("export", f"table {export['table_shape']}, max error {frozen_result.max_error:.4f}")
-
-    # 6. closed loop on the simulated CAN head ------------------------------------------------
-    t0 = stage("run", "frozen controller -> CANopen virtual bus -> 4 simulated drives")
-    controller = load_frozen(artifact)
+    # 4-6. tune, export and run each design ------------------------------------------------
+    designs = {"paper": rulefile}
+    if disparity_rulefile is not None:
+        designs["disparity"] = Path(disparity_rulefile)
     config = load_head_config(head)
-    run = run_head(
-        controller,
-        config,
-        out / "run",
-        scene=scene,
-        arm=True,  # the simulated drives on the virtual bus: nothing physical moves
-        max_steps=budget["run_steps"],
-    )
-    run_rec = read_recording(run.recording)
-    gt = run_rec.ground_truth_deg
-    run_summary = {
-        "scene": run_rec.scene.get("name", ""),
-        "reason": run.reason,
-        "message": run.message,
-        "steps": run.steps,
-        "final_theta_deg": run.final_theta_deg,
-        "ground_truth_deg": ", ".join(f"{g:.3f}" for g in gt),
-        "final_error_deg": min((abs(run.final_theta_deg - g) for g in gt), default=math.nan),
-        "recording": str(Path(run.recording).relative_to(out)),
-        "can_log": str(Path(run.can_log).relative_to(out)) if run.can_log else "",
-        "lost_frames": run.lost_frames,
-        "clipped_steps": run.clipped_steps,
-        "median_loop_overhead_ms": (
-            1e3 * float(pd.Series(run.compute_s).median()) if run.compute_s else math.nan
-        ),
-    }
-    run_plot = _plot_run(Path(run.recording), out / "run" / "trajectory.png")
-    timings["run"] = time.perf_counter() - t0
-    on_stage("run", f"{run.reason} after {run.steps} steps at {run.final_theta_deg:.2f} deg")
+    outcomes: dict[str, dict[str, Any]] = {}
+    for design, design_file in designs.items():
+        d_out = out / design
+        if d_out.exists():
+            shutil.rmtree(d_out)
+        d_out.mkdir(parents=True)
+
+        t0 = stage("tune", f"{design}: {design_file.name} on the train split")
+        tuned_path = d_out / "tuned.toml"
+        result = tune(
+            design_file,
+            [data_dir],
+            maxiter=budget["tune_maxiter"],
+            popsize=budget["tune_popsize"],
+            starts=budget["tune_starts"],
+            seed=0,
+            workers=workers,
+            out=tuned_path,
+            report=d_out / "tuning",
+            progress=progress,
+        )
+        timings[f"tune {design}"] = time.perf_counter() - t0
+        on_stage(
+            "tune",
+            f"{design}: objective {result.fun_initial:.3f} -> {result.fun:.3f} "
+            f"({result.nfev} evaluations, {timings[f'tune {design}']:.1f} s)",
+        )
+
+        t0 = stage("export", f"{design}: frozen controller of the tuned rule base")
+        artifact = d_out / "controller.json"
+        frozen_result = freeze(result.rulebase, artifact, source=tuned_path)
+        check = check_artifact(artifact, points=2000, rulebase=result.rulebase, seed=1)
+        export = {
+            "design": design,
+            "artifact": str(artifact.relative_to(out)),
+            "inputs": ", ".join(result.rulebase.input_names),
+            "table_shape": "x".join(str(n) for n in frozen_result.table_shape),
+            "stated_max_error_deg": frozen_result.max_error,
+            "bound_deg": frozen_result.bound,
+            "checked_max_error_deg": getattr(check, "max_error", math.nan),
+            "content_sha256": frozen_result.content_sha256,
+        }
+        timings[f"export {design}"] = time.perf_counter() - t0
+        on_stage(
+            "export",
+            f"{design}: table {export['table_shape']}, max error {frozen_result.max_error:.4f}",
+        )
+
+        t0 = stage("run", f"{design}: frozen controller -> CANopen virtual bus -> 4 drives")
+        run = run_head(
+            load_frozen(artifact),
+            config,
+            d_out / "run",
+            scene=scene,
+            arm=True,  # the simulated drives on the virtual bus: nothing physical moves
+            max_steps=budget["run_steps"],
+            start_theta_deg=run_start_deg,
+        )
+        gt = read_recording(run.recording).ground_truth_deg
+        run_summary = {
+            "design": design,
+            "scene": config.sim.scene if scene is None else scene,
+            "start_deg": run_start_deg,
+            "reason": run.reason,
+            "steps": run.steps,
+            "final_theta_deg": run.final_theta_deg,
+            "ground_truth_deg": ", ".join(f"{g:.3f}" for g in gt),
+            "final_error_deg": min((abs(run.final_theta_deg - g) for g in gt), default=math.nan),
+            "lost_frames": run.lost_frames,
+            "clipped_steps": run.clipped_steps,
+            "median_loop_overhead_ms": (
+                1e3 * float(pd.Series(run.compute_s).median()) if run.compute_s else math.nan
+            ),
+            "recording": str(Path(run.recording).relative_to(out)),
+            "can_log": str(Path(run.can_log).relative_to(out)) if run.can_log else "",
+            "message": run.message,
+        }
+        run_plot = _plot_run(Path(run.recording), d_out / "run" / "trajectory.png")
+        timings[f"run {design}"] = time.perf_counter() - t0
+        on_stage(
+            "run",
+            f"{design}: {run.reason} after {run.steps} steps at {run.final_theta_deg:.2f} deg "
+            f"(error {run_summary['final_error_deg']:.2f} deg)",
+        )
+        table = result.table
+        if table is not None:
+            table = table.assign(design=design)
+        outcomes[design] = {
+            "result": result,
+            "table": table,
+            "export": export,
+            "run": run_summary,
+            "plots": [Path(p) for p in result.paths.values() if str(p).endswith(".png")],
+            "run_plot": run_plot,
+        }
 
     # 7. report -------------------------------------------------------------------------------
-    tuned_plots = [Path(p) for k, p in result.paths.items() if str(p).endswith(".png")]
+    tables = [o["table"] for o in outcomes.values() if o["table"] is not None]
+    tuning_table = pd.concat(tables, ignore_index=True) if tables else None
+    images: dict[str, list[Path]] = {
+        "Rule base (untuned)": rb_plots,
+        "Method sweep (test split)": sweep_plots,
+    }
+    for design, o in outcomes.items():
+        images[f"Tuning: {design}"] = o["plots"]
+    images["Closed loop on the simulated CAN head"] = [
+        o["run_plot"] for o in outcomes.values() if o["run_plot"]
+    ]
+    exports = [o["export"] for o in outcomes.values()]
+    runs = [o["run"] for o in outcomes.values()]
     report = _write_html(
         out,
         rulefile=rulefile,
@@ -295,16 +345,11 @@ def run_demo(
         mode=mode,
         validation=validation,
         ranking=ranking,
-        tuning=result,
+        tunings={d: o["result"] for d, o in outcomes.items()},
         tuning_table=tuning_table,
-        export=export,
-        run=run_summary,
-        images={
-            "Rule base (untuned)": rb_plots,
-            "Method sweep (test split)": sweep_plots,
-            "Tuning": tuned_plots,
-            "Closed loop on the simulated CAN head": [run_plot] if run_plot else [],
-        },
+        exports=exports,
+        runs=runs,
+        images=images,
         timings=timings,
     )
     (out / "summary.json").write_text(
@@ -313,9 +358,12 @@ def run_demo(
                 "version": __version__,
                 "mode": mode,
                 "timings_s": timings,
-                "export": export,
-                "run": run_summary,
-                "tuning": {"fun_initial": result.fun_initial, "fun": result.fun},
+                "exports": exports,
+                "runs": runs,
+                "tuning": {
+                    d: {"fun_initial": o["result"].fun_initial, "fun": o["result"].fun}
+                    for d, o in outcomes.items()
+                },
             },
             indent=2,
             default=float,
@@ -327,15 +375,11 @@ def run_demo(
         report=report,
         ranking=ranking,
         tuning_table=tuning_table,
-        run=run_summary,
+        runs=runs,
         timings_s=timings,
         validation=validation,
-        export=export,
+        exports=exports,
     )
-
-
-def _attr(obj: Any, name: str) -> Any:
-    return getattr(obj, name, None)
 
 
 def _plot_run(recording: Path, path: Path) -> Path | None:
@@ -365,10 +409,10 @@ def _write_html(
     mode: str,
     validation: list[str],
     ranking: pd.DataFrame,
-    tuning: Any,
+    tunings: dict[str, Any],
     tuning_table: pd.DataFrame | None,
-    export: dict[str, Any],
-    run: dict[str, Any],
+    exports: list[dict[str, Any]],
+    runs: list[dict[str, Any]],
     images: dict[str, list[Path]],
     timings: dict[str, float],
 ) -> Path:
@@ -385,23 +429,33 @@ def _write_html(
         if not validation
         else "<ul>" + "".join(f"<li><code>{esc(v)}</code></li>" for v in validation) + "</ul>",
         "<h2>2. Method sweep on the test split</h2>",
-        "<p>Closed-loop replay of every aggregation &times; defuzzification combination and the "
-        "baselines (ref. [5] hill climb, disparity search, oracle) from the same random starts. "
-        "Success = final residual disparity &le; 1 px; iterations = images taken until within "
-        "1 px and staying there (successful episodes). The paper reports 4&ndash;5 "
-        "iterations.</p>",
+        "<p>Closed-loop replay of every aggregation &times; defuzzification combination of the "
+        "paper's rule base and the baselines (ref. [5] hill climb, disparity search, oracle) "
+        "from the same random starts. Success = final residual disparity &le; 1 px; "
+        "iterations = images taken until within 1 px and staying there (successful "
+        "episodes). The paper reports 4&ndash;5 iterations.</p>",
         _table_html(ranking, RANKING_COLUMNS),
         "<h2>3. Tuning on the train split</h2>",
-        f"<p>Objective {tuning.fun_initial:.4g} &rarr; {tuning.fun:.4g} in {tuning.nfev} "
-        f"evaluations ({esc(tuning.message)}). Tuned rule file: "
-        "<a href='tuned.toml'>tuned.toml</a>; report: "
-        "<a href='tuning/report.md'>tuning/report.md</a>.</p>",
-        "".join(f"<p class='warn'>{esc(w)}</p>" for w in tuning.warnings),
+    ]
+    for design, res in tunings.items():
+        tuned = Path(res.paths.get("rulefile", ""))
+        rel = tuned.resolve().relative_to(out.resolve()) if tuned.name else ""
+        parts.append(
+            f"<p><b>{esc(design)}</b>: objective {res.fun_initial:.4g} &rarr; {res.fun:.4g} in "
+            f"{res.nfev} evaluations ({esc(res.message)}); tuned rule file "
+            f"<a href='{esc(str(rel))}'>{esc(str(rel))}</a>.</p>"
+        )
+        parts.extend(f"<p class='warn'>{esc(w)}</p>" for w in res.warnings)
+    parts += [
+        "<p>Train and held-out test side by side (the tuner saw only the train split).</p>",
         _table_html(tuning_table),
-        "<h2>4. Frozen controller</h2>",
-        _table_html(pd.DataFrame([export])),
+        "<h2>4. Frozen controllers</h2>",
+        _table_html(pd.DataFrame(exports)),
         "<h2>5. Closed loop on the simulated CAN head</h2>",
-        _table_html(pd.DataFrame([run])),
+        "<p>The frozen controller drives four simulated CiA 402 drives over CANopen on "
+        "python-can's virtual bus; the simulator renders the cameras at the encoder "
+        "angles. Each run left a recording and a candump CAN log.</p>",
+        _table_html(pd.DataFrame(runs)),
         "<h2>Pictures</h2>",
     ]
     for title, paths in images.items():
@@ -411,11 +465,11 @@ def _write_html(
         for p in paths:
             rel = Path(p).resolve().relative_to(out.resolve())
             parts.append(
-                f"<figure><img src='{esc(str(rel))}'><figcaption>{esc(rel.name)}"
+                f"<figure><img src='{esc(str(rel))}'><figcaption>{esc(str(rel))}"
                 "</figcaption></figure>"
             )
         parts.append("</div>")
-    parts.append("<h2>Timings</h2>")
+    parts.append("<h2>Timings (s)</h2>")
     parts.append(_table_html(pd.DataFrame([{k: round(v, 2) for k, v in timings.items()}])))
     parts.append("</body></html>")
     path = out / "index.html"

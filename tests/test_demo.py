@@ -68,22 +68,27 @@ def test_sweep_ranking_covers_20_combinations_and_baselines(demo_out):
     assert ranking.final_error_px_median.map(math.isfinite).all()
 
 
-def test_tuned_rule_file_export_and_run_are_written(demo_out):
-    """The tuned rule file loads, the artifact verifies, and the run left its recordings."""
+def test_tuned_rule_files_exports_and_runs_are_written(demo_out):
+    """Both designs: the tuned rule file loads, the artifact verifies, the run left its logs."""
     import fuzzytune
     from fuzzytune.frozen import load
     from fuzzytune.recordings.format import read_recording
 
-    tuned = fuzzytune.load_rulebase(demo_out / "tuned.toml")
-    assert tuned.name
-    controller = load(demo_out / "controller.json")
-    assert controller.input_names == ("zncc", "depth")
     summary = json.loads((demo_out / "summary.json").read_text())
-    assert summary["export"]["stated_max_error_deg"] <= summary["export"]["bound_deg"]
-    run = summary["run"]
-    assert run["steps"] >= 1
-    assert math.isfinite(run["final_theta_deg"])
-    rec = read_recording(demo_out / run["recording"])
-    assert len(rec.steps) == run["steps"]
-    assert (demo_out / run["can_log"]).stat().st_size > 0
-    assert re.fullmatch(r"[0-9a-f]{64}", summary["export"]["content_sha256"])
+    assert [e["design"] for e in summary["exports"]] == ["paper", "disparity"]
+    inputs = {"paper": ("zncc", "depth"), "disparity": ("disparity_px",)}
+    for export, run in zip(summary["exports"], summary["runs"]):
+        design = export["design"]
+        assert (
+            fuzzytune.load_rulebase(demo_out / design / "tuned.toml").input_names
+            == (inputs[design])
+        )
+        assert load(demo_out / export["artifact"]).input_names == inputs[design]
+        assert export["stated_max_error_deg"] <= export["bound_deg"]
+        assert re.fullmatch(r"[0-9a-f]{64}", export["content_sha256"])
+        assert run["steps"] >= 1 and math.isfinite(run["final_theta_deg"])
+        rec = read_recording(demo_out / run["recording"])
+        assert len(rec.steps) == run["steps"]
+        assert (demo_out / run["can_log"]).stat().st_size > 0
+    disparity_run = summary["runs"][1]
+    assert disparity_run["final_error_deg"] < 0.2, disparity_run

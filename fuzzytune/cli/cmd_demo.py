@@ -24,7 +24,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rulefile", help="rule file (default: rulebases/vergence-paper.toml)")
     p.add_argument("--dataset", help="dataset folder (default: the bundled datasets/vergence)")
     p.add_argument("--head", help="head config (default: heads/sim-head.toml)")
-    p.add_argument("--scene", help="simulated scene of the closed-loop run")
+    p.add_argument("--scene", help="simulated scene of the closed-loop runs")
+    p.add_argument(
+        "--start-deg",
+        type=float,
+        default=0.0,
+        help="per-camera angle the closed-loop runs start from (default: 0, parallel)",
+    )
+    p.add_argument(
+        "--paper-only",
+        action="store_true",
+        help="skip the second design (rulebases/vergence-disparity.toml)",
+    )
     p.add_argument("--workers", type=int, default=2, help="local processes (default: 2)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
@@ -39,12 +50,14 @@ def run(args: argparse.Namespace) -> int:
     def on_stage(stage: str, detail: str) -> None:
         if stage not in seen:
             seen.append(stage)
-            print(f"[{len(seen)}/7 {time.perf_counter() - start:6.1f} s] {stage}: {detail}")
+            print(f"[{len(seen)}/6 {time.perf_counter() - start:6.1f} s] {stage}: {detail}")
         else:
             print(f"            {stage}: {detail}")
         sys.stdout.flush()
 
-    kwargs = {}
+    kwargs: dict[str, object] = {}
+    if args.paper_only:
+        kwargs["disparity_rulefile"] = None
     for name in ("rulefile", "dataset", "head"):
         if getattr(args, name):
             kwargs[name] = Path(getattr(args, name))
@@ -52,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
         args.out,
         mode="quick" if args.quick else "full",
         scene=args.scene,
+        run_start_deg=args.start_deg,
         progress=not args.quiet,
         workers=args.workers,
         on_stage=on_stage,
@@ -66,11 +80,11 @@ def run(args: argparse.Namespace) -> int:
         print("Tuning (train vs test):")
         print(result.tuning_table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     print()
-    print(
-        f"closed loop on the simulated CAN head: {result.run['reason']} after "
-        f"{result.run['steps']} steps at {result.run['final_theta_deg']:.2f} deg "
-        f"(ground truth {result.run['ground_truth_deg'] or 'unknown'} deg, error "
-        f"{result.run['final_error_deg']:.2f} deg)"
-    )
-    print(f"[7/7 {time.perf_counter() - start:6.1f} s] report: {result.report.resolve()}")
+    for run in result.runs:
+        print(
+            f"closed loop on the simulated CAN head, {run['design']}: {run['reason']} after "
+            f"{run['steps']} steps at {run['final_theta_deg']:.2f} deg (ground truth "
+            f"{run['ground_truth_deg'] or 'unknown'} deg, error {run['final_error_deg']:.2f} deg)"
+        )
+    print(f"[6/6 {time.perf_counter() - start:6.1f} s] report: {result.report.resolve()}")
     return 0

@@ -53,6 +53,7 @@ evaluated with ``client.map``. Objectives must therefore be picklable (the objec
 from __future__ import annotations
 
 import concurrent.futures
+import contextlib
 import json
 import logging
 import math
@@ -60,7 +61,7 @@ import multiprocessing
 import os
 import sys
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -632,6 +633,44 @@ def _polish(
     return x_best, f_best, info
 
 
+class _DefaultFolder(logging.Filter):
+    """Drops the engine's "declared default" warnings (each candidate engine logs its own)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.dropped = 0
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if "declared default" in record.getMessage():
+            self.dropped += 1
+            return False
+        return True
+
+
+@contextlib.contextmanager
+def _fold_engine_default_warnings() -> Iterator[None]:
+    """Fold the per-candidate engine warnings about the declared default into one line.
+
+    Differential evolution builds thousands of engines; a candidate whose terms leave a gap
+    in rule coverage gets the output's declared default there (and is scored with it). Each
+    engine would warn once; here they are counted and summarised in a single warning.
+    Forked worker processes inherit the filter.
+    """
+    engine_log = logging.getLogger("fuzzytune.engines.fast")
+    folder = _DefaultFolder()
+    engine_log.addFilter(folder)
+    try:
+        yield
+    finally:
+        engine_log.removeFilter(folder)
+        if folder.dropped:
+            log.warning(
+                "%d candidate rule bases returned the declared default somewhere (a gap in "
+                "rule coverage); they were scored with it",
+                folder.dropped,
+            )
+
+
 def find_spec(rulefile: str | Path) -> Path | None:
     """The tuning spec next to a rule file: ``name.tune.toml`` for ``name.toml``."""
     p = Path(rulefile)
@@ -761,22 +800,23 @@ def tune(
         the_spec,
         {**data_id, "popsize": popsize, "seed": seed},
     )
-    result = optimize(
-        pmap,
-        obj,
-        polish_objective=polish_objective,
-        maxiter=maxiter,
-        popsize=popsize,
-        seed=seed,
-        workers=workers,
-        scheduler=scheduler,
-        polish=polish,
-        patience=patience,
-        checkpoint=checkpoint,
-        resume=resume,
-        progress=progress,
-        problem_hash=phash,
-    )
+    with _fold_engine_default_warnings():
+        result = optimize(
+            pmap,
+            obj,
+            polish_objective=polish_objective,
+            maxiter=maxiter,
+            popsize=popsize,
+            seed=seed,
+            workers=workers,
+            scheduler=scheduler,
+            polish=polish,
+            patience=patience,
+            checkpoint=checkpoint,
+            resume=resume,
+            progress=progress,
+            problem_hash=phash,
+        )
     tuned = round_rulebase(result.rulebase)
     if not pmap.is_feasible(tuned):
         # rounding is monotone and odd; only a non-mirror tie can be broken by it
