@@ -134,14 +134,13 @@ def test_serial_processes_and_dask_agree():
     serial = sweep(PAPER, _tables(), scheduler="serial", **kw)
     procs = sweep(PAPER, _tables(), scheduler="processes", **kw)
     pd.testing.assert_frame_equal(_comparable(serial), _comparable(procs))
-    with (
-        LocalCluster(
-            n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
-        ) as cluster,
-        Client(cluster) as client,
-    ):
-        dask_df = sweep(PAPER, _tables(), scheduler=client, **kw)
+    with LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+    ) as cluster:
+        # by address first, with no other client alive (as `fuzzytune sweep --scheduler`)
         by_address = sweep(PAPER, _tables(), scheduler=cluster.scheduler_address, **kw)
+        with Client(cluster) as client:
+            dask_df = sweep(PAPER, _tables(), scheduler=client, **kw)
     pd.testing.assert_frame_equal(_comparable(serial), _comparable(dask_df))
     pd.testing.assert_frame_equal(_comparable(serial), _comparable(by_address))
 

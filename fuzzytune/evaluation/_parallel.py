@@ -125,7 +125,7 @@ def _run_dask(func: Callable[[Any], T], tasks: Sequence[Any], scheduler: Any, ba
         futures = client.map(func, list(tasks), pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         results: list[Any] = [None] * len(tasks)
-        for fut in dask_as_completed(futures):
+        for fut in dask_as_completed(futures, loop=client.loop):
             results[index[fut.key]] = fut.result()
             bar.update(1)
         return results
