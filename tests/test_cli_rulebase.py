@@ -222,3 +222,25 @@ def test_validate_catalogue_never_tracebacks(path, capsys):
     assert "Traceback" not in out.out + out.err
     if path.name != "expected.toml":
         assert all(line.startswith(str(path)) for line in out.out.splitlines())
+
+
+def test_validate_checks_tuning_specs_against_their_rule_file(tmp_path, capsys):
+    """A ``*.tune.toml`` is validated as a tuning spec of the rule file beside it."""
+    import shutil
+
+    from fuzzytune.cli.main import main as cli_main
+
+    root = Path(__file__).resolve().parents[1] / "rulebases"
+    shutil.copy(root / "vergence-paper.toml", tmp_path / "v.toml")
+    good = tmp_path / "v.tune.toml"
+    good.write_text('[[tune.free]]\nparam = "inputs.zncc.terms.*.mean"\n')
+    assert cli_main(["validate", str(good)]) == 0
+    assert "ok (tuning spec of v.toml)" in capsys.readouterr().out
+    good.write_text('[[tune.free]]\nparam = "inputs.zncc.terms.nothing.mean"\n')
+    assert cli_main(["validate", str(good)]) == 1
+    out = capsys.readouterr().out.strip().splitlines()
+    assert len(out) == 1 and "v.tune.toml" in out[0] and "nothing" in out[0], out
+    orphan = tmp_path / "w.tune.toml"
+    orphan.write_text('[[tune.free]]\nparam = "inputs.zncc.terms.*.mean"\n')
+    assert cli_main(["validate", str(orphan)]) == 1
+    assert "needs its rule file beside it, w.toml" in capsys.readouterr().out

@@ -69,12 +69,45 @@ def register(sub: argparse._SubParsersAction) -> None:
 # ---------------------------------------------------------------------------------------------
 
 
+TUNE_SUFFIX = ".tune.toml"
+
+
+def _spec_target(spec: Path) -> Path:
+    return spec.with_name(spec.name[: -len(TUNE_SUFFIX)] + ".toml")
+
+
+def _check_tune_spec(spec: Path) -> str | None:
+    """A ``*.tune.toml`` is a tuning spec: check it, and that it fits its rule file."""
+    from fuzzytune.errors import FuzzytuneError
+    from fuzzytune.evaluation._params import ParamMap, load_tune_spec
+    from fuzzytune.formats.toml import load_rulebase
+
+    try:
+        parsed = load_tune_spec(spec)
+        target = _spec_target(spec)
+        if not target.is_file():
+            return f"{spec}: a tuning spec needs its rule file beside it, {target.name}; not found"
+        ParamMap(load_rulebase(target), parsed)
+    except FuzzytuneError as err:
+        return str(err)
+    return None
+
+
 def run_validate(args: argparse.Namespace) -> int:
     from fuzzytune.formats.toml import check_file
 
     n_err = n_warn = 0
     failed = 0
     for name in args.files:
+        if str(name).endswith(TUNE_SUFFIX):
+            problem = _check_tune_spec(Path(name))
+            if problem:
+                n_err += 1
+                failed += 1
+                print(problem)
+            else:
+                print(f"{name}: ok (tuning spec of {_spec_target(Path(name)).name})")
+            continue
         _, issues = check_file(name)
         errors = [i for i in issues if i.severity == "error"]
         warnings = [i for i in issues if i.severity != "error"]
