@@ -86,5 +86,6 @@ def run(args: argparse.Namespace) -> int:
             f"{run['steps']} steps at {run['final_theta_deg']:.2f} deg (ground truth "
             f"{run['ground_truth_deg'] or 'unknown'} deg, error {run['final_error_deg']:.2f} deg)"
         )
-    print(f"[6/6 {time.perf_counter() - start:6.1f} s] report: {result.report.resolve()}")
+    print(f"[6/6 {time.perf_counter() - start:6.1f} s] output folder: {result.out_dir.resolve()}")
+    print(f"report: {result.report.resolve()}")
     return 0
