@@ -11,6 +11,9 @@ the same rule base (rulebases/vergence-paper.toml, sum + centroid) and the same 
 * scikit-fuzzy ``ControlSystemSimulation.compute()`` (via ``fuzzytune.engines.reference``);
 * pyfuzzylite ``Engine.process()`` on one point (GPL, benchmark only, built here).
 
+A second block times the 3-input ``step`` path on ``rulebases/vergence-history.toml`` with
+product operators, against ``FastEngine.evaluate`` on one point of the same rule base.
+
 Each figure is the best of several repeats after a warm-up; on a shared machine the absolute
 numbers move with the load, the ratios much less.
 
@@ -34,6 +37,7 @@ from fuzzytune.formats.toml import load_rulebase
 from fuzzytune.spec.model import And, Is, RuleBase
 
 RULEFILE = Path(__file__).resolve().parents[1] / "rulebases" / "vergence-paper.toml"
+HISTORY = RULEFILE.with_name("vergence-history.toml")
 
 
 def best_us(fn, number: int, repeat: int = 5) -> float:
@@ -241,6 +245,57 @@ def main() -> None:
     print(f"  (pyfuzzylite vs FastEngine max |diff| on 200 points: {fl_diff:.2e} deg)")
     verdict = "OK" if t_step <= 3.0 else "ABOVE TARGET"
     print(f"frozen step {t_step:.2f} us vs target 3 us: {verdict}")
+    three_inputs(scale, reps)
+
+
+def three_inputs(scale: float, reps: int) -> None:
+    """The 3-input step path on vergence-history.toml with product operators (the smooth
+    variant that tabulates within 0.05 deg; the shipped min/min version does not, see
+    docs/frozen.md), against FastEngine on the same rule base and points."""
+    rb = load_rulebase(HISTORY).with_methods(and_="prod", implication="prod")
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "history.frozen.json"
+        t0 = time.perf_counter()
+        result = freeze(rb, path)
+        t_freeze = time.perf_counter() - t0
+        ctrl = frozen.load(path)
+    engine = FastEngine(rb)
+    names = rb.input_names
+    rng = np.random.default_rng(1)
+    X = rng.random((4096, 3)) * [1.0, 4.0, 2.0] - [0.0, 0.0, 1.0]
+    pts = cycling(X)
+
+    def frozen_step():
+        a, b, c = next(pts)
+        return ctrl.step(**{names[0]: a, names[1]: b, names[2]: c})
+
+    def iterator_only():
+        a, b, c = next(pts)
+        return {names[0]: a, names[1]: b, names[2]: c}
+
+    def fast_single():
+        a, b, c = next(pts)
+        return engine.evaluate({names[0]: a, names[1]: b, names[2]: c})
+
+    for _ in range(2000):
+        frozen_step()
+    n = int(20_000 * scale) or 1000
+    t_iter = best_us(iterator_only, n, reps)
+    t_step = best_us(frozen_step, n, reps) - t_iter
+    t_fast1 = best_us(fast_single, max(int(2000 * scale), 100)) - t_iter
+    err = np.abs(ctrl.evaluate(X) - engine.evaluate_array(X)).max()
+    shape = " x ".join(str(s) for s in result.table_shape[:-1])
+    print(
+        f"3 inputs: {HISTORY.name} with and/implication = prod: table {shape}, stated max "
+        f"error {result.max_error:.4f} deg, measured here {err:.4f} deg, freeze {t_freeze:.1f} s"
+    )
+    print(f"  {'frozen step(**inputs)':44s} {t_step:11.3f} us   / frozen step = {1.0:10.1f}")
+    print(
+        f"  {'FastEngine.evaluate() one point':44s} {t_fast1:11.3f} us   / frozen step = "
+        f"{t_fast1 / t_step:10.1f}"
+    )
+    verdict = "OK" if t_step <= 3.0 else "ABOVE TARGET"
+    print(f"frozen 3-input step {t_step:.2f} us vs target 3 us: {verdict}")
 
 
 if __name__ == "__main__":

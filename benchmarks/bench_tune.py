@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import time
 from pathlib import Path
 
@@ -47,6 +48,45 @@ def _time(f, n: int = 20) -> float:
     for _ in range(n):
         f()
     return (time.perf_counter() - t0) / n
+
+
+def zncc_information(tables) -> dict[str, float]:
+    """Why (zncc, depth) cannot reach 1 px in <= 3 images: the ZNCC is flat almost everywhere.
+
+    For every logged sweep (all splits): the ZNCC baseline (median over the sweep, the level
+    of unfused windows), its peak, and the angles where it is above half height
+    (``baseline + (peak - baseline) / 2``). Outside that peak the ZNCC says "not fused" and
+    nothing about the direction or the distance to the target, so the two-input controller
+    sees only its own angle (the depth input) and gives the same step for every scene at
+    that angle; the ideal step there differs between scenes by the spread of the ground
+    truths. Returned: the median and range of the flat share of the sweep range, the peak
+    widths, the ground-truth range and that spread in px of residual disparity (f of the
+    first sweep).
+    """
+    import numpy as np
+
+    flat, width, gts = [], [], []
+    for t in tables:
+        z = np.asarray(t.zncc, dtype=float)
+        base, peak = float(np.median(z)), float(np.max(z))
+        inside = z >= base + 0.5 * (peak - base)
+        flat.append(1.0 - float(inside.mean()))
+        width.append(float(np.ptp(t.theta_deg[inside])) if inside.any() else 0.0)
+        gts.extend(float(g) for g in t.ground_truth_deg[:1])  # dominant target
+    f_px = float(tables[0].f_px)
+    spread_deg = max(gts) - min(gts)
+    return {
+        "sweeps": float(len(tables)),
+        "flat_share_median": float(np.median(flat)),
+        "flat_share_min": float(np.min(flat)),
+        "flat_share_max": float(np.max(flat)),
+        "peak_width_min_deg": float(np.min(width)),
+        "peak_width_max_deg": float(np.max(width)),
+        "gt_min_deg": min(gts),
+        "gt_max_deg": max(gts),
+        "spread_px": 2.0 * f_px * math.tan(math.radians(spread_deg)),
+        "one_px_deg": math.degrees(math.atan(1.0 / (2.0 * f_px))),
+    }
 
 
 def main() -> int:
@@ -168,6 +208,35 @@ def main() -> int:
         print(markdown_table(table[table["split"] == split][cols].reset_index(drop=True)))
     for w in overfit_warnings(table, controllers=[f"{n}-tuned" for n in names]):
         print(f"warning: {w}")
+
+    test_rows = table[table["split"] == "test"].set_index("controller")
+    if {"paper-tuned", "history-tuned"} <= set(test_rows.index):
+        p, h = test_rows.loc["paper-tuned"], test_rows.loc["history-tuned"]
+        better = h["objective"] < p["objective"] and h["success_rate"] >= p["success_rate"]
+        print(
+            f"\nhistory input (Section IV) vs the two-input design, both tuned, test split: "
+            f"success {h['success_rate']:.1%} vs {p['success_rate']:.1%}, objective "
+            f"{h['objective']:.2f} vs {p['objective']:.2f} -> "
+            + ("the history input beats it" if better else "the history input does NOT beat it")
+        )
+    sweeps = [d.table for d in ev_train + ev_test if d.table is not None and d.ground_truth_deg]
+    z = zncc_information(sweeps)
+    print(
+        "\n## Why the two-input (zncc, depth) design cannot reach <= 3 iterations at >= 95 %\n"
+        f"Over the {int(z['sweeps'])} logged sweeps (all splits) the ZNCC is below half "
+        f"height of its peak on {z['flat_share_median']:.0%} of the sweep range (median; "
+        f"{z['flat_share_min']:.0%}-{z['flat_share_max']:.0%}); the peak is only "
+        f"{z['peak_width_min_deg']:.1f}-{z['peak_width_max_deg']:.1f} deg wide (1 px = "
+        f"{z['one_px_deg']:.3f} deg). Outside it the ZNCC says 'not fused', not which way "
+        "or how far, so the controller acts on its own angle (the depth input) alone and "
+        "takes the same step for every scene at that angle, while the targets lie at "
+        f"{z['gt_min_deg']:.2f}-{z['gt_max_deg']:.2f} deg: the ideal step at one angle "
+        f"differs between scenes by up to {z['spread_px']:.0f} px. From most starts it must "
+        "search (overshoot, see the ZNCC drop, come back), hence the success rates and "
+        "iteration counts of the paper/history rows above. The signed disparity measures "
+        "direction and distance in px from one image pair: the disparity rows reach the "
+        "target."
+    )
     table.to_csv(out / "table.csv", index=False)
     print(f"\nfiles: {out}")
     return 0

@@ -8,6 +8,7 @@
      ├─ EngineError                  evaluation refused (NaN input, out of range under "error", ...)
      ├─ DatasetError(ValueError)     a recording is malformed (file, row, what was expected)
      ├─ ExportError                  a frozen artifact is tampered with, or of an unknown version
+     │   └─ TableSizeError           the lookup table would exceed its size limit; .reachable_bound
      ├─ TuneError                    a tuning spec or run cannot proceed
  ├─ VisionError(ValueError)      an image measurement got bad input (shape, NaN, window off image)
  ├─ SimError(ValueError)         the virtual head got a bad scene, option or geometry
@@ -33,6 +34,7 @@ __all__ = [
     "EngineError",
     "DatasetError",
     "ExportError",
+    "TableSizeError",
     "TuneError",
     "VisionError",
     "SimError",
@@ -113,6 +115,28 @@ class DatasetError(FuzzytuneError, ValueError):
 
 class ExportError(FuzzytuneError):
     """A frozen controller artifact cannot be written or loaded."""
+
+
+class TableSizeError(ExportError):
+    """A lookup table cannot reach its error bound within its size limit.
+
+    ``reachable_bound`` is the smallest bound the last table that fitted would be accepted
+    with (output units; ``nan`` when nothing fitted), ``table_shape`` that table's knots per
+    axis, ``error`` its measured maximum error.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        reachable_bound: float = float("nan"),
+        table_shape: tuple[int, ...] = (),
+        error: float = float("nan"),
+    ) -> None:
+        super().__init__(message)
+        self.reachable_bound = reachable_bound
+        self.table_shape = table_shape
+        self.error = error
 
 
 class TuneError(FuzzytuneError, ValueError):

@@ -15,8 +15,8 @@ possibly non-uniform). Inputs outside the table range are clipped to it and coun
 (``clip_counts``) under the ``clip`` policy (``+inf``/``-inf`` clip to the top/bottom, which is
 how an infinite depth at zero vergence is handled), or refused under ``error``; NaN is always
 refused (fail safe). :meth:`FrozenController.step` is a hand-specialised pure-Python path for
-two inputs (about 1 µs per call); :meth:`FrozenController.evaluate` is the vectorized path for
-batches. The artifact format is documented in ``docs/frozen.md``.
+two and for three inputs (about 1 µs per call); :meth:`FrozenController.evaluate` is the
+vectorized path for batches. The artifact format is documented in ``docs/frozen.md``.
 
 Examples
 --------
@@ -591,6 +591,8 @@ class FrozenController:
             return step_multi
         if self.n_inputs == 2:
             return self._make_step2()
+        if self.n_inputs == 3:
+            return self._make_step3()
         names = self.input_names
         point = self._make_point()
         bad = self._bad_inputs
@@ -685,6 +687,86 @@ class FrozenController:
             ty = (y - K1[j]) * W1[j]
             q = 4 * (i * m1 + j)
             return C[q] + tx * (C[q + 1] + C[q + 3] * ty) + C[q + 2] * ty
+
+        return step
+
+    def _make_step3(self) -> Callable[..., float]:
+        """The hot path for three inputs and one output: trilinear, pure-Python float math."""
+        names = self.input_names
+        name0, name1, name2 = names
+        K0, W0, uni0, inv0 = self._axis_tables(0)
+        K1, W1, uni1, inv1 = self._axis_tables(1)
+        K2, W2, uni2, inv2 = self._axis_tables(2)
+        lo0, hi0, last0 = K0[0], K0[-1], len(K0) - 2
+        lo1, hi1, last1 = K1[0], K1[-1], len(K1) - 2
+        lo2, hi2, last2 = K2[0], K2[-1], len(K2) - 2
+        s1 = len(K2)
+        s0 = len(K1) * s1
+        F = self._flat[0]
+        counts = self._counts
+        clip = self.out_of_range == "clip"
+        bad = self._bad_inputs
+        nan = self._not_a_number
+        range_message = self._range_message
+
+        def step(**inputs: float) -> float:
+            if len(inputs) != 3:
+                raise bad(inputs)
+            try:
+                x = float(inputs[name0])
+                y = float(inputs[name1])
+                z = float(inputs[name2])
+            except KeyError:
+                raise bad(inputs) from None
+            except (TypeError, ValueError):
+                for n in names:
+                    try:
+                        float(inputs[n])
+                    except (TypeError, ValueError):
+                        raise nan(n, inputs[n]) from None
+                raise  # pragma: no cover
+            if x != x:
+                raise nan(name0, x)
+            if y != y:
+                raise nan(name1, y)
+            if z != z:
+                raise nan(name2, z)
+            if x < lo0 or x > hi0:
+                if not clip:
+                    raise EngineError(range_message(name0, x))
+                x = lo0 if x < lo0 else hi0
+                counts[0] += 1
+            if y < lo1 or y > hi1:
+                if not clip:
+                    raise EngineError(range_message(name1, y))
+                y = lo1 if y < lo1 else hi1
+                counts[1] += 1
+            if z < lo2 or z > hi2:
+                if not clip:
+                    raise EngineError(range_message(name2, z))
+                z = lo2 if z < lo2 else hi2
+                counts[2] += 1
+            i = int((x - lo0) * inv0) if uni0 else bisect_right(K0, x) - 1
+            if i > last0:
+                i = last0
+            j = int((y - lo1) * inv1) if uni1 else bisect_right(K1, y) - 1
+            if j > last1:
+                j = last1
+            k = int((z - lo2) * inv2) if uni2 else bisect_right(K2, z) - 1
+            if k > last2:
+                k = last2
+            tx = (x - K0[i]) * W0[i]
+            ty = (y - K1[j]) * W1[j]
+            tz = (z - K2[k]) * W2[k]
+            q = i * s0 + j * s1 + k
+            r = q + s0
+            a = F[q] + tz * (F[q + 1] - F[q])
+            b = F[q + s1] + tz * (F[q + s1 + 1] - F[q + s1])
+            c = F[r] + tz * (F[r + 1] - F[r])
+            d = F[r + s1] + tz * (F[r + s1 + 1] - F[r + s1])
+            a += ty * (b - a)
+            c += ty * (d - c)
+            return a + tx * (c - a)
 
         return step
 

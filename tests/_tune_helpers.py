@@ -115,3 +115,37 @@ class Plateau:
 
     def __call__(self, rb: RuleBase) -> float:
         return max(1.0, rb.outputs[0].term("pos").params["b"] ** 2 / 10.0)
+
+
+def two_trap_rulebase(left_d: float = 6.0, right_a: float = 4.0) -> RuleBase:
+    """One input ``x`` in [0, 10] with two shoulders ``L = trap(0, 0, 2, left_d)`` and
+    ``R = trap(right_a, 8, 10, 10)``; two rules to the output terms ``neg`` / ``pos``.
+
+    With the defaults the shoulders cross at x = 5 with membership 0.25 each (the weakest
+    strongest-rule firing over the range); with ``left_d < right_a`` no rule fires in
+    ``(left_d, right_a)``.
+    """
+    x = Variable(
+        "x",
+        (0.0, 10.0),
+        "1",
+        (
+            Term("L", "trap", {"a": 0.0, "b": 0.0, "c": 2.0, "d": left_d}),
+            Term("R", "trap", {"a": right_a, "b": 8.0, "c": 10.0, "d": 10.0}),
+        ),
+    )
+    step = Variable(
+        "step",
+        (-1.0, 1.0),
+        "deg",
+        (
+            Term("neg", "tri", {"a": -1.0, "b": -0.5, "c": 0.0}),
+            Term("pos", "tri", {"a": 0.0, "b": 0.5, "c": 1.0}),
+        ),
+        default=0.0,
+    )
+    rules = (
+        Rule(Is("x", "L"), (("step", "neg"),), label="rules.list[0]"),
+        Rule(Is("x", "R"), (("step", "pos"),), label="rules.list[1]"),
+    )
+    return RuleBase("two-trap", (x,), (step,), rules, Methods(resolution=201))

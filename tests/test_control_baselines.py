@@ -65,6 +65,19 @@ def test_hillclimb_rejects_bad_parameters():
         HillClimbController(initial_step_deg=0)
     with pytest.raises(SpecError, match="initial_direction"):
         HillClimbController(initial_direction=0)
+    # NaN, strings and negative focal lengths are one line naming the controller and option
+    cases = [
+        (lambda: HillClimbController(initial_step_deg=float("nan")), "initial_step_deg"),
+        (lambda: HillClimbController(min_step_deg="0.1"), "min_step_deg"),
+        (lambda: DisparityController(gain=float("nan")), "gain"),
+        (lambda: DisparityController(f_px=-3.0), "f_px must be > 0"),
+        (lambda: OracleController(target_deg="two"), "target_deg"),
+    ]
+    for make, what in cases:
+        with pytest.raises(SpecError, match=what) as err:
+            make()
+        assert str(err.value).split(":")[0].endswith("options")
+        assert len(str(err.value).splitlines()) == 1
 
 
 def test_oracle_jumps_to_sweep_best():

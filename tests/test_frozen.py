@@ -151,7 +151,7 @@ def test_multilinear_functions_are_reproduced_exactly_on_any_grid():
     np.testing.assert_allclose(frozen.interpolate(knots, values, X), f(X), atol=1e-12)
 
 
-@pytest.mark.parametrize("k", [1, 2, 3])
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
 def test_scalar_batch_and_step_paths_agree(tmp_path, k):
     """step(), evaluate_point() and evaluate() give the same numbers, clipping included."""
     rng = np.random.default_rng(k)
@@ -306,6 +306,40 @@ def test_discontinuous_function_is_refused():
     assert "cannot reach max error" in msg
 
 
+def test_size_limits_name_the_binding_limit_and_a_bound_that_fits():
+    """A kink along the diagonal (it moves with the other input): the table limit and the
+    check-point limit each give one line with the bound the last table reaches, and that
+    bound is then accepted within the same limit."""
+    from fuzzytune.errors import TableSizeError
+
+    def f(X):
+        return 10.0 * np.abs(X[:, :1] - X[:, 1:2])
+
+    axes = [Axis("x", (0.0, 1.0)), Axis("y", (0.0, 1.0))]
+    with pytest.raises(TableSizeError) as err:
+        build_table(f, axes, 1, max_error=0.001, max_table_points=2_000, n_random=500)
+    msg = one_line(err)
+    assert "within 2000 table points" in msg and "a larger max_table_points" in msg
+    assert "kinks" in msg and f"a bound of about {err.value.reachable_bound:g}" in msg
+    assert math.prod(err.value.table_shape) <= 2_000
+    table = build_table(
+        f, axes, 1, max_error=err.value.reachable_bound, max_table_points=2_000, n_random=500
+    )
+    assert table.max_error <= err.value.reachable_bound
+    with pytest.raises(TableSizeError) as err:
+        build_table(
+            f,
+            axes,
+            1,
+            max_error=0.001,
+            max_table_points=10**9,
+            max_check_points=5_000,
+            n_random=500,
+        )
+    msg = one_line(err)
+    assert "within 5000 check points" in msg and "max_table_points" not in msg
+
+
 def test_infinite_range_is_refused_with_a_hint():
     """An infinite input range asks for a finite table range instead of guessing."""
     with pytest.raises(ExportError) as err:
@@ -377,6 +411,34 @@ def test_error_policy_refuses_out_of_range(tmp_path):
         with pytest.raises(EngineError) as err:
             call()
         assert "outside its range" in one_line(err)
+
+
+@pytest.mark.parametrize("policy", ["clip", "error"])
+def test_three_input_step_refuses_bad_inputs_in_one_line(tmp_path, policy):
+    """The specialised 3-input step(): NaN, names, non-numbers, range policy and clip counts."""
+    knots = [[0.0, 0.5, 1.0], [0.0, 1.0], [-1.0, 0.0, 1.0]]
+    values = np.arange(18.0).reshape(3, 2, 3)
+    doc = hand_artifact(knots, values, golden_inputs=[[0.2, 0.3, 0.4]], out_of_range=policy)
+    ctrl = frozen.load(write(tmp_path, doc))
+    corner = naive_multilinear([np.asarray(k) for k in knots], values[..., None], [1, 0, -1])[0]
+    assert ctrl.step(x0=1.0, x1=0.0, x2=-1.0) == corner == values[2, 0, 0]
+    for call, text in (
+        (lambda: ctrl.step(x0=0.5, x1=0.5, x2=math.nan), "NaN"),
+        (lambda: ctrl.step(x0=0.5, x1=0.5), "missing x2"),
+        (lambda: ctrl.step(x0=0.5, x1=0.5, x3=0.0), "unknown x3"),
+        (lambda: ctrl.step(x0=0.5, x1=0.5, x2=0.0, x3=0.0), "unknown x3"),
+        (lambda: ctrl.step(x0=0.5, x1="far", x2=0.0), "'x1' must be a number"),
+    ):
+        with pytest.raises(EngineError) as err:
+            call()
+        assert text in one_line(err)
+    if policy == "error":
+        with pytest.raises(EngineError) as err:
+            ctrl.step(x0=0.5, x1=0.5, x2=math.inf)
+        assert "outside its range" in one_line(err)
+    else:
+        assert ctrl.step(x0=0.5, x1=0.5, x2=math.inf) == ctrl.step(x0=0.5, x1=0.5, x2=1.0)
+        assert ctrl.clip_counts == {"x0": 0, "x1": 0, "x2": 1}
 
 
 # --------------------------------------------------------------------------- tampering

@@ -339,3 +339,40 @@ def test_cli_usage_errors(tmp_path, capsys):
     capsys.readouterr()
     assert main(["export", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o.json")]) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+HISTORY = Path(__file__).resolve().parents[1] / "rulebases" / "vergence-history.toml"
+
+
+def test_table_limit_says_what_would_work_and_it_does(tmp_path):
+    """vergence-history (3 inputs, min operators) does not fit a small table: the one-line
+    error names the bound the last fitting table reaches and the smooth operators; both work.
+
+    Independent check: the min rule base's output really has a steep ramp (a jump of > 0.5 deg
+    within 0.00025 of zncc_minus_best at the ``worse`` corner), which no coarse table follows.
+    """
+    from fuzzytune.errors import TableSizeError
+
+    rb = load_rulebase(HISTORY)
+    ramp = FastEngine(rb).evaluate_array(np.array([[0.730469, 0.0, -0.1], [0.730469, 0, -0.09975]]))
+    assert abs(ramp[1, 0] - ramp[0, 0]) > 0.5
+    limit = 20_000
+    with pytest.raises(TableSizeError) as err:
+        freeze(rb, tmp_path / "h.json", max_error_deg=0.6, max_table_points=limit)
+    msg = str(err.value)
+    assert "\n" not in msg and str(HISTORY) in msg
+    assert "what would work: a bound of about" in msg
+    assert 'and = "prod", implication = "prod"' in msg
+    reach = err.value.reachable_bound
+    assert 0.6 < reach < 10 and math.prod(err.value.table_shape) <= limit
+    assert f"{reach:g}" in msg
+    assert not (tmp_path / "h.json").exists()
+    # The suggested bound is accepted within the same limit ...
+    res = freeze(rb, tmp_path / "h.json", max_error_deg=reach, max_table_points=limit)
+    assert res.max_error <= reach and math.prod(res.table_shape[:-1]) <= limit
+    assert check_artifact(res.path, points=2000, seed=1).ok
+    # ... and so is the smooth variant at the bound the min version could not reach.
+    smooth = rb.with_methods(and_="prod", implication="prod")
+    res = freeze(smooth, tmp_path / "s.json", max_error_deg=0.6, max_table_points=limit)
+    assert res.max_error <= 0.6
+    assert check_artifact(res.path, points=2000, seed=2).ok

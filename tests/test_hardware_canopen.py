@@ -450,6 +450,20 @@ def test_pp_moves_at_the_profile_velocity():
     assert took >= 2.0 / 50.0 * 0.9  # 2 deg at 50 deg/s: at least 40 ms
 
 
+def test_pp_profile_velocity_is_capped_at_the_axis_rate_limit():
+    """A first PP command has no time base for the guard's rate limit: the drive's profile
+    velocity (0x6081) is the axis' max_rate_deg_s when the configured one is faster."""
+    cfg = fast_config(canopen={"mode": "pp", "profile_velocity_deg_s": 500.0})
+    rates = {a: cfg.axes[a].max_rate_deg_s for a in ("pan", "tilt", "left", "right")}
+    assert all(r < 500.0 for r in rates.values())
+    with SimDrives.from_config(cfg) as drives:
+        with CanopenHead(cfg) as head:
+            head.enable()
+            for axis, rate in rates.items():
+                cpd = cfg.axes[axis].counts_per_deg
+                assert drives[axis]._read_u(OD.PROFILE_VELOCITY, 0) == round(rate * cpd)
+
+
 def test_a_failing_can_log_never_raises_into_the_bus_thread(tmp_path, caplog):
     import can
 

@@ -394,3 +394,23 @@ def test_disparity_input_is_measured_on_full_frames(tmp_path):
     assert abs(ctrl.seen[-1]) < 1.0
     left, _ = rec.frame(0)
     assert left.shape == (64, 64)  # the recording keeps the central windows
+
+
+def test_a_camera_that_does_not_open_is_named_in_one_line(tmp_path):
+    """A missing camera source gives one line naming the head-file key and what is expected."""
+    from fuzzytune.hardware.cameras import OpenCvCameras
+
+    _video(tmp_path / "l.avi", 3, 1)
+    cams = dataclasses.replace(
+        fast_config().cameras,
+        source="opencv",
+        left=str(tmp_path / "l.avi"),
+        right=str(tmp_path / "missing.avi"),
+        baseline_m=0.1,
+        f_px=200.0,
+    )
+    with pytest.raises(HeadError) as err:
+        OpenCvCameras(cams)
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith("cameras.right = ")
+    assert "missing.avi" in msg and "device index" in msg

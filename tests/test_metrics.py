@@ -146,3 +146,81 @@ def test_summary_by_hand():
     assert s.loc["a", "iters_1px_p95"] == pytest.approx(np.percentile([2, 4, 6], 95))
     assert s.loc["b", "false_fixation_rate"] == 0.5
     assert math.isnan(s.loc["b", "iters_1px_median"])
+
+
+def _replay_metrics(controller, start_deg, limits=None):
+    """Replay on a tiny hand-made sweep (0..2 deg, 0.1 deg steps, target 1 deg) + metrics."""
+    from fuzzytune.evaluation.replay import ReplayConfig, ServoLimits, SweepTable, replay
+
+    th = np.round(np.arange(0.0, 2.0001, 0.1), 10)
+    table = SweepTable.from_arrays(
+        th,
+        0.5 + 0.4 * np.exp(-((th - 1.0) ** 2)),
+        recording_id="tiny",
+        f_px=F_PX,
+        baseline_m=0.1,
+        ground_truth_deg=[1.0],
+    )
+    cfg = ReplayConfig(limits=limits or ServoLimits())
+    r = replay(controller, [table], [[start_deg]], config=cfg)
+    m = trajectory_metrics(
+        r.theta_deg,
+        r.steps,
+        r.applied_deg,
+        r.clipped,
+        r.clipped_low,
+        r.zncc,
+        ground_truth_deg=table.ground_truth_deg,
+        f_px=F_PX,
+        sweep_theta_deg=table.theta_deg,
+        sweep_zncc=table.zncc,
+        stop_deg=cfg.stop_deg,
+    ).iloc[0]
+    return m, table, r
+
+
+def test_metrics_of_a_diverging_replay_on_a_tiny_sweep():
+    """+0.3 deg per move from 0.5 deg: 0.2, then clipped at 0 twice more, then stop."""
+
+    class Diverge:
+        name = "diverge"
+
+        def reset_batch(self, context):
+            pass
+
+        def step_batch(self, batch):
+            return np.full(batch.n, 0.3)
+
+    m, table, r = _replay_metrics(Diverge(), 0.5)
+    np.testing.assert_allclose(r.theta_deg[0, :5], [0.5, 0.2, 0.0, 0.0, 0.0])
+    assert m["steps"] == 4 and bool(r.stopped[0])
+    assert m["clip_events"] == 3 and m["clip_low_events"] == 3
+    assert m["travel_deg"] == pytest.approx(0.5)
+    assert m["final_error_deg"] == pytest.approx(-1.0)
+    # 1 px = 0.1 deg at this focal length: 2 f tan(1 deg) = tan(1 deg) / tan(0.1 deg)
+    want_px = math.tan(math.radians(1.0)) / math.tan(math.radians(0.1))
+    assert m["final_error_px"] == pytest.approx(want_px)
+    assert m["success"] == 0.0 and math.isnan(m["iters_1px"]) and math.isnan(m["iters_2px"])
+    assert m["false_fixation"] == 0.0  # 0 deg is not a ZNCC peak of this curve
+    assert m["reversals"] == 0 and m["overshoots"] == 0
+    assert m["zncc_start"] == pytest.approx(table.zncc[5])
+    assert m["zncc_final"] == pytest.approx(table.zncc[0])
+    assert m["zncc_ratio"] == pytest.approx(table.zncc[0] / table.zncc.max())
+
+
+def test_metrics_of_a_step_limited_oracle_on_a_tiny_sweep():
+    """The oracle from 1.73 deg with 0.5 deg per move: 1.23 (clipped), 1.0, still, still."""
+    from fuzzytune.control.oracle import OracleController
+    from fuzzytune.evaluation.replay import ServoLimits
+
+    m, table, r = _replay_metrics(OracleController(), 1.73, ServoLimits(max_step_deg=0.5))
+    np.testing.assert_allclose(r.theta_deg[0, :5], [1.73, 1.23, 1.0, 1.0, 1.0])
+    assert m["steps"] == 4
+    assert m["clip_events"] == 1 and m["clip_low_events"] == 0
+    assert m["iters_1px"] == 2 and m["iters_2px"] == 2  # 1.23 deg is 2.3 px away
+    assert m["success"] == 1.0 and m["final_error_px"] == pytest.approx(0.0, abs=1e-9)
+    assert m["travel_deg"] == pytest.approx(0.73)
+    assert m["zncc_final"] == table.zncc.max() and m["zncc_ratio"] == 1.0
+    assert m["overshoots"] == 0 and m["reversals"] == 0
+    m2, _, _ = _replay_metrics(OracleController(), 1.73)
+    assert m2["iters_1px"] == 1 and m2["steps"] == 3 and m2["clip_events"] == 0

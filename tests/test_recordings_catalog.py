@@ -142,6 +142,35 @@ def test_bad_manifest_is_refused(dataset):
         open_dataset(dataset)["nope"]
 
 
+@pytest.mark.parametrize(
+    ("damage", "pattern"),
+    [
+        (
+            lambda m, root: m["recordings"][1].update(n_steps="three"),
+            r"recordings\[1\]\.n_steps: expected an integer >= 0, got 'three'",
+        ),
+        (
+            lambda m, root: m["recordings"][1].update(files=["steps.csv"]),
+            r"recordings\[1\]\.files: expected an object \(file -> SHA-256\), got list",
+        ),
+        (
+            lambda m, root: __import__("shutil").rmtree(root / m["recordings"][1]["path"]),
+            r"recordings\[1\]\.path: recording folder '.*' does not exist",
+        ),
+    ],
+    ids=["n_steps not an integer", "files not an object", "recording folder deleted"],
+)
+def test_malformed_manifest_entry_is_one_line(dataset, damage, pattern):
+    """A manifest entry of the wrong type, or naming a deleted folder, names the entry."""
+    path = dataset / "manifest.json"
+    m = json.loads(path.read_text())
+    damage(m, dataset)
+    path.write_text(json.dumps(m))
+    with pytest.raises(DatasetError, match=pattern) as info:
+        open_dataset(dataset)
+    assert "manifest.json" in str(info.value) and "\n" not in str(info.value)
+
+
 def test_write_manifest_needs_a_split_for_every_recording(dataset):
     """A recording without a split is refused when the manifest is written."""
     with pytest.raises(DatasetError, match="'sweep-b' needs a split"):

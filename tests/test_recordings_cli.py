@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from PIL import Image
 
 from fuzzytune.cli.main import main
 from fuzzytune.recordings.format import RecordingWriter
@@ -71,6 +72,20 @@ def test_info_json(tmp_path, capsys):
     assert s["frames"]["files"] == 62 and s["best_zncc"]["row"] == 15
 
 
+def test_info_json_is_strict_json_with_infinite_depth(tmp_path, capsys):
+    """An infinite depth (theta = 0) is written as "inf", as in recording.json, not Infinity."""
+    folder = _write(tmp_path / "rec")
+    assert main(["recordings", "info", str(folder), "--json"]) == 0
+    text = capsys.readouterr().out
+    assert "Infinity" not in text and "NaN" not in text
+
+    def refuse(token):
+        raise ValueError(f"non-standard JSON constant {token}")
+
+    s = json.loads(text, parse_constant=refuse)
+    assert s["depth_m"][1] == "inf" and s["depth_m"][0] == pytest.approx(0.954, abs=1e-3)
+
+
 def test_info_bad_recording_is_one_line(tmp_path, capsys):
     """A malformed recording gives exit code 2 and one line naming file and row."""
     folder = _write(tmp_path / "rec")
@@ -112,11 +127,72 @@ def test_plot_marks_ground_truth(tmp_path):
     plt.close(fig)
 
 
-def test_plot_without_zncc_is_a_clear_error(tmp_path, capsys):
-    """A recording without online ZNCC cannot be plotted: one line, exit 2."""
+def test_plot_without_online_zncc_computes_it_from_the_frames(tmp_path):
+    """No logged zncc: the index of the stored central windows is plotted (vision.zncc)."""
+    import matplotlib.pyplot as plt
+
+    from fuzzytune.plots.recording import plot_recording, recording_zncc
+    from fuzzytune.recordings.format import read_recording
+    from fuzzytune.vision.zncc import central_window, zncc
+
+    rec = read_recording(_write(tmp_path / "rec", zncc=False))
+    want = []
+    for i in range(len(rec)):
+        left, right = rec.frame(i)  # the stored 16x16 window and the 40x16 strip
+        # the right central window: cx 19.5, 16 px wide -> columns 12..27 of the strip
+        want.append(zncc(left, right[:, 12:28]).index)
+        np.testing.assert_array_equal(
+            right[:, 12:28], central_window(rec.frame(i, full=True)[1], 19.5, 14.5, 16)
+        )
+    np.testing.assert_allclose(recording_zncc(rec), want, rtol=0, atol=1e-15)
+    fig = plot_recording(rec)
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines()}
+    np.testing.assert_allclose(lines["zncc"].get_ydata(), want)
+    plt.close(fig)
+
+
+def test_bundled_sweep_zncc_recomputed_from_frames_matches_the_log(tmp_path):
+    """The bundled dataset's logged zncc equals the index of its stored central windows."""
+    import shutil
+
+    from fuzzytune.plots.recording import recording_zncc
+    from fuzzytune.recordings.format import read_recording
+
+    src = BUNDLED / "sweep-person-1.2m"
+    folder = shutil.copytree(src, tmp_path / "sweep")
+    lines = (folder / "steps.csv").read_text().splitlines()
+    header = lines[0].split(",")
+    cols = [header.index("zncc"), header.index("zncc_raw")]
+    blanked = [lines[0]]
+    for ln in lines[1:]:
+        cells = ln.split(",")
+        for c in cols:
+            cells[c] = ""
+        blanked.append(",".join(cells))
+    (folder / "steps.csv").write_text("\n".join(blanked) + "\n")
+    logged = read_recording(src).steps["zncc"].to_numpy()
+    np.testing.assert_allclose(recording_zncc(read_recording(folder)), logged, atol=1e-12)
+
+
+def test_plot_without_zncc_or_frames_is_a_clear_error(tmp_path, capsys):
+    """No logged ZNCC and no frames to compute it from: one line, exit 2."""
     folder = _write(tmp_path / "rec", zncc=False)
+    meta = json.loads((folder / "recording.json").read_text())
+    meta["frames"]["left"] = {
+        "content": "region",
+        "x0_px": 0,
+        "y0_px": 0,
+        "width_px": 8,
+        "height_px": 8,
+    }
+    meta["zncc"] = {"window_px": 16}
+    (folder / "recording.json").write_text(json.dumps(meta))
+    for p in (folder / "frames").glob("*_left.png"):
+        Image.fromarray(np.zeros((8, 8), np.uint8)).save(p)
     assert main(["recordings", "plot", str(folder), "--out", str(tmp_path / "x.png")]) == 2
-    assert "column zncc has no values to plot" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "column zncc has no values and the stored frames do not hold both" in err
 
 
 def test_list_bundled_dataset(capsys):
@@ -138,3 +214,14 @@ def test_console_entry_point(tmp_path):
         check=True,
     )
     assert "31 steps" in out.stdout
+
+
+def test_plot_of_an_empty_recording_is_a_clear_error(tmp_path, capsys):
+    """A recording whose logger died before its first step: info works, plot says why not."""
+    folder = tmp_path / "empty"
+    meta = json.loads((_write(tmp_path / "rec") / "recording.json").read_text())
+    RecordingWriter(folder, meta).close()
+    assert main(["recordings", "info", str(folder)]) == 0
+    assert "0 steps" in capsys.readouterr().out
+    assert main(["recordings", "plot", str(folder), "--out", str(tmp_path / "x.png")]) == 2
+    assert "the recording has no steps" in capsys.readouterr().err

@@ -638,3 +638,77 @@ def test_docs_example_is_a_valid_recording(tmp_path):
             Image.fromarray(np.full(shapes[cam], 128, np.uint8)).save(folder / name)
     rec = check_recording(folder)
     assert len(rec) == len(df) and rec.kind == m["kind"]
+
+
+# --------------------------------------------------------------------------- audit additions
+
+
+def test_header_only_table_is_an_empty_recording(tmp_path):
+    """A writer closed (or killed) before its first step leaves a readable, empty recording."""
+    folder = tmp_path / "empty"
+    RecordingWriter(folder, make_meta()).close()
+    rec = check_recording(folder)
+    assert len(rec) == 0 and list(rec.steps.columns) == list(format.STEP_COLUMNS)
+    assert rec.summary()["steps"] == 0
+
+
+def test_time_backwards_message_shows_plain_numbers(rec_dir):
+    """The message quotes the two times as numbers, not as numpy reprs."""
+    _set_cell(rec_dir, 4, "time_s", "0.01")
+    with pytest.raises(DatasetError) as info:
+        read_recording(rec_dir)
+    assert "np.float64" not in str(info.value)
+    assert "(0.01 s after 0.04 s)" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("kw", "msg"),
+    [
+        ({"time_s": "soon"}, r"\(row 0\): column time_s: expected a finite number, got 'soon'"),
+        ({"theta_left_deg": [1.0]}, r"column theta_left_deg: expected a finite number"),
+        ({"step": "one"}, r"\(row 0\): column step: expected an integer >= 0, got 'one'"),
+        ({"step": 1.5}, r"column step: expected an integer >= 0, got 1\.5"),
+        ({"step": -1}, r"column step: expected an integer >= 0, got -1"),
+    ],
+)
+def test_writer_refuses_non_numbers_with_one_line(tmp_path, kw, msg):
+    """Wrong types in a step are DatasetError naming the row and column, never a TypeError."""
+    with RecordingWriter(tmp_path / "rec", make_meta(frames=False)) as w:
+        with pytest.raises(DatasetError, match=msg):
+            w.write_step(row(0, **kw))
+        w.write_step(row(0, step=3.0))  # an integral float is an integer step
+    assert read_recording(tmp_path / "rec").steps["step"].tolist() == [3]
+
+
+@pytest.mark.parametrize("index", [1.5, "2", None, True])
+def test_frame_index_must_be_an_integer(rec_dir, index):
+    """A non-integer row index is a DatasetError naming the table, not a pandas TypeError."""
+    rec = read_recording(rec_dir)
+    with pytest.raises(DatasetError, match=r"steps\.csv: row index must be an integer"):
+        rec.frame(index)
+    assert rec.frame(np.int64(1))[0].shape == (16, 16)
+
+
+@pytest.mark.parametrize(
+    ("value", "msg"),
+    [
+        (math.nan, r"scene\.x: nan is not valid JSON"),
+        ([1.0, math.inf], r"scene\.x\[1\]: inf is not valid JSON \(write infinity as"),
+        (object(), r"scene\.x: a object is not JSON"),
+    ],
+)
+def test_writer_refuses_metadata_json_cannot_hold(tmp_path, value, msg):
+    """NaN, inf or objects in the metadata: one line with the key path; nothing is created."""
+    meta = make_meta(frames=False)
+    meta["scene"]["x"] = value
+    with pytest.raises(DatasetError, match=msg) as info:
+        RecordingWriter(tmp_path / "rec", meta)
+    assert "recording.json (writer)" in str(info.value)
+    assert not (tmp_path / "rec").exists()
+
+
+def test_writer_cannot_create_folder_is_one_line(tmp_path):
+    """A folder that cannot be created (a file is in the way) is a DatasetError."""
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(DatasetError, match="cannot create the recording"):
+        RecordingWriter(tmp_path / "file" / "rec", make_meta(frames=False))

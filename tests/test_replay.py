@@ -144,6 +144,16 @@ def test_noise_is_seeded_per_controller_and_episode():
     np.testing.assert_array_equal(r1.zncc, r2.zncc)
     r3 = replay(hc, [t], [[1.0, 4.0]], config=cfg, seed=2)
     assert not np.array_equal(r1.zncc, r3.zncc)
+    # a longer-running third episode in the batch changes nothing for the first two,
+    # including the ZNCC seen at their final angle
+    walk = Constant(-0.3)  # verges until the end of the sweep, then stands still
+    a = replay(walk, [t], [[1.0, 4.0]], config=cfg, seed=1)
+    b = replay(walk, [t, _table("u", hi=12.0)], [[1.0, 4.0], [0.2]], config=cfg, seed=1)
+    assert a.steps.max() < b.steps[2]
+    np.testing.assert_array_equal(a.steps, b.steps[:2])
+    w = a.zncc.shape[1]
+    np.testing.assert_array_equal(a.zncc, b.zncc[:2, :w])
+    np.testing.assert_array_equal(a.final_zncc(), b.final_zncc()[:2])
 
 
 def test_bad_inputs_are_clear():
@@ -156,6 +166,14 @@ def test_bad_inputs_are_clear():
         SweepTable.from_arrays([0.0, 1.0], [0.5, np.nan])
     with pytest.raises(FuzzytuneError, match="lookup"):
         ReplayConfig(lookup="cubic")
+    with pytest.raises(FuzzytuneError, match="outside the reachable range"):
+        replay(OracleController(), [_table()], [[np.nan]])
+    with pytest.raises(FuzzytuneError, match="max_steps must be an integer"):
+        ReplayConfig(max_steps=2.5)
+    with pytest.raises(FuzzytuneError, match="min_deg must be finite"):
+        ServoLimits(min_deg=float("nan"))
+    with pytest.raises(FuzzytuneError, match="max_deg must be finite"):
+        ServoLimits(max_deg=float("inf"))
 
 
 def test_sweep_recording_round_trip(tmp_path):
@@ -212,16 +230,23 @@ def test_open_loop_against_a_run():
             "theta_right_deg": [1.0, 3.0, 2.5],
             "zncc": [0.5, 0.7, 0.8],
             "command_step_deg": [np.nan, -2.0, 0.5],
+            "applied_step_deg": [np.nan, -2.0, 0.25],
         }
     )
     out = open_loop(OracleController(target_deg=2.0), steps, ground_truth_deg=[2.0])
     np.testing.assert_allclose(out["controller_step_deg"], [-1.0, 1.0, 0.5])
+    np.testing.assert_allclose(out["logged_step_deg"], [np.nan, -2.0, 0.5])
+    np.testing.assert_allclose(out["applied_step_deg"], [np.nan, -2.0, 0.25])
+    np.testing.assert_allclose(out["controller_error_deg"], [0.0, 0.0, 0.0])
     np.testing.assert_allclose(out["ideal_step_deg"], [-1.0, 1.0, 0.5])
     assert out["same_direction"].tolist() == [1.0, 1.0, 1.0]
     hc = open_loop(HillClimbController(initial_step_deg=1.0), steps, ground_truth_deg=[2.0])
     # 0.5 first: verge -1; 0.7 better: keep -1; 0.8 better: keep -1
     np.testing.assert_allclose(hc["controller_step_deg"], [-1.0, -1.0, -1.0])
     assert hc["same_direction"].tolist() == [1.0, 0.0, 0.0]
+    broken = steps.assign(theta_left_deg=[1.0, np.nan, 2.5])
+    with pytest.raises(DatasetError, match="row 1 has no finite encoder angles"):
+        open_loop(OracleController(target_deg=2.0), broken)
 
 
 def test_frame_disparity_reproduces_the_recorded_column():

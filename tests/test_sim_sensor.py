@@ -91,6 +91,13 @@ def test_bad_options(kwargs):
         SensorModel(**kwargs)
 
 
+@pytest.mark.parametrize("field", ["gain", "noise_std", "offset", "downsample"])
+def test_non_numeric_options(field):
+    """A text value (e.g. from a hand-edited config) names the field instead of a TypeError."""
+    with pytest.raises(SimError, match=f"SensorModel.{field} must be a number"):
+        SensorModel(**{field: "2"})
+
+
 def test_unknown_sensor_option_in_dict():
     """A dict with an unknown key names it and lists the known ones."""
     with pytest.raises(SimError, match="unknown sensor option.*nosie"):

@@ -85,3 +85,9 @@ def test_bad_config_and_input():
         Servo().step(float("nan"))
     with pytest.raises(SimError, match="outside"):
         Servo(theta_deg=-1.0)
+    with pytest.raises(SimError, match="step_deg must be a number"):
+        Servo().step("verge")
+    with pytest.raises(SimError, match="Servo.reset: .* must be numbers"):
+        Servo().reset("home")
+    with pytest.raises(SimError, match="ServoConfig.theta_max_deg must be a number"):
+        ServoConfig(theta_max_deg="20")

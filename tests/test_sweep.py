@@ -162,6 +162,24 @@ def test_recording_folders_split_and_errors(tmp_path):
         sweep(PAPER, [root], aggregations=["mean"], progress=False)
     with pytest.raises(DatasetError, match="not a recording folder"):
         sweep(PAPER, [tmp_path / "empty-missing"], progress=False)
+    # one folder and one method name need no list
+    one = sweep(
+        PAPER,
+        str(root),
+        aggregations="sum",
+        defuzzifications="centroid",
+        baselines=False,
+        starts=2,
+        scheduler="serial",
+        progress=False,
+    )
+    assert set(one["aggregation"]) == {"sum"} and set(one["recording"]) == {
+        "box",
+        "person-1m",
+        "wall",
+    }
+    with pytest.raises(SpecError, match="no defuzzification method given"):
+        sweep(PAPER, [root], defuzzifications=[], progress=False)
 
 
 def test_cli_writes_table_ranking_and_plots(tmp_path, capsys):
@@ -283,3 +301,58 @@ def test_disparity_input_rule_base_skips_sweeps_without_disparity():
     )
     assert set(df["recording"]) == {with_d.recording_id}
     assert (df["final_error_px"] < 20).all()
+
+
+def test_bad_scheduler_and_bad_rule_base_fail_before_any_work(tmp_path, capsys):
+    """A malformed scheduler or a rule base with an unknown feature: one line, at once."""
+    from fuzzytune.errors import FuzzytuneError
+    from fuzzytune.evaluation._parallel import check_scheduler
+
+    for bad in ("bogus", "tcp://host", "http://h:1", 3):
+        with pytest.raises(FuzzytuneError, match="scheduler"):
+            check_scheduler(bad)
+    for good in (None, "serial", "processes", "tcp://h:8786", "h:8786", "inproc://x/1/2"):
+        check_scheduler(good)
+    with pytest.raises(FuzzytuneError, match="not a Dask address"):
+        sweep(PAPER, _tables(), starts=2, scheduler="bogus", progress=False)
+    # the unknown input is reported from this process with its file, even for processes
+    bad_rb = tmp_path / "fan.toml"
+    bad_rb.write_text(open("rulebases/fan-mixed.toml").read())
+    with pytest.raises(SpecError) as err:
+        sweep(bad_rb, _tables(), starts=2, scheduler="processes", progress=False)
+    assert str(err.value).startswith(str(bad_rb)) and "not a controller feature" in str(err.value)
+    with pytest.raises(SpecError, match="hillclimb controller: unknown option.*'step'"):
+        sweep(None, _tables(), baselines={"hillclimb": {"step": 1.0}}, progress=False)
+    with pytest.raises(SpecError, match="hillclimb options: .*initial_step_deg > 0"):
+        sweep(None, _tables(), baselines={"hillclimb": {"initial_step_deg": -1}}, progress=False)
+    with pytest.raises(SpecError, match="fuzzy controller: unknown option"):
+        sweep(PAPER, _tables(), controller_options={"featuremap": {}}, progress=False)
+    out = tmp_path / "out-file"
+    out.write_text("a file, not a folder")
+    args = ["sweep", PAPER, "--recordings", str(_write_dataset(tmp_path / "ds"))]
+    assert main([*args, "--out", str(out / "x"), "--quiet"]) == 2
+    msg = capsys.readouterr().err.strip()
+    assert "cannot create the output folder" in msg and len(msg.splitlines()) == 1
+
+
+def test_engine_default_warnings_are_folded_per_combination(caplog):
+    """min aggregation leaves empty aggregates: one warning naming the combination."""
+    import logging
+
+    with caplog.at_level(logging.WARNING):
+        df = sweep(
+            PAPER,
+            _tables(),
+            aggregations=["min", "sum"],
+            defuzzifications=["centroid"],
+            baselines=False,
+            starts=3,
+            scheduler="serial",
+            progress=False,
+        )
+    msgs = [r.getMessage() for r in caplog.records if r.levelno >= logging.WARNING]
+    folded = [m for m in msgs if m.startswith("fuzzy:min/centroid:")]
+    assert len(folded) == 1 and "declared default" in folded[0]
+    assert not [m for m in msgs if m.startswith("output 'step'")]  # the engine's own line
+    assert not any(m.startswith("fuzzy:sum/centroid:") for m in msgs)
+    assert len(df) == 2 * 3 * 3

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _tune_helpers import ParamDistance, Plateau, line_rulebase, tune_data
+from _tune_helpers import ParamDistance, Plateau, line_rulebase, tune_data, two_trap_rulebase
 
 from fuzzytune.control.fuzzy import FuzzyController
 from fuzzytune.errors import TuneError
@@ -20,7 +20,15 @@ from fuzzytune.evaluation.objectives import (
     evaluate_table,
     overfit_warnings,
 )
-from fuzzytune.evaluation.tune import CHECKPOINT_FORMAT, optimize, tune
+from fuzzytune.evaluation.tune import (
+    CHECKPOINT_FORMAT,
+    DEFAULT_MIN_FIRING,
+    INFEASIBLE_PENALTY,
+    CoverageCheck,
+    VectorObjective,
+    optimize,
+    tune,
+)
 from fuzzytune.formats.toml import load_rulebase
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -274,3 +282,140 @@ def test_integer_parameters_rules_and_methods(detuned):
     assert res.rulebase.methods.defuzzification in ("centroid", "bisector", "mom")
     assert res.fun <= res.fun_initial
     assert res.fun == pytest.approx(im(res.rulebase))
+
+
+# ------------------------------------------------------------------------------------------
+# Rule coverage: candidates may not leave inputs where no rule fires
+# ------------------------------------------------------------------------------------------
+
+
+def test_coverage_matches_hand_computed_values():
+    """min over x of the strongest rule's firing: Gaussians and crossing shoulders by hand."""
+    # Gaussians at 0, 5, 10 (sigma 1.5): weakest between two means, at 2.5 and 7.5
+    rb = line_rulebase()
+    expected = np.exp(-(2.5**2) / (2 * 1.5**2))
+    assert CoverageCheck(rb, min_firing=0.05, points=41).coverage(rb) == pytest.approx(
+        expected, rel=1e-12
+    )
+    # shoulders (6 - x) / 4 and (x - 4) / 4 cross at x = 5 at 0.25
+    two = two_trap_rulebase()
+    assert CoverageCheck(two, min_firing=0.05, points=41).coverage(two) == pytest.approx(0.25)
+    # a gap (3, 7): no rule fires there, found from the corners even on a coarse grid
+    gap = two_trap_rulebase(left_d=3.0, right_a=7.0)
+    check = CoverageCheck(gap, min_firing=0.05, points=8)
+    assert check.coverage(gap) == 0.0
+    assert check.penalty(gap) == pytest.approx(2 * INFEASIBLE_PENALTY)
+    assert check.penalty(two) is None
+
+
+def test_coverage_check_keeps_the_tuned_rulebase_covered():
+    """An objective that wants a gap gets one without the check and none with it."""
+    rb = two_trap_rulebase()
+    spec = parse_tune_spec(
+        {"tune": {"free": ["inputs.x.terms.L.d", "inputs.x.terms.R.a"], "ordered": False}}
+    )
+    pm = ParamMap(rb, spec)
+    wants_gap = ParamDistance({"x.L.d": 3.0, "x.R.a": 7.0})
+    kw = dict(maxiter=15, popsize=8, seed=0, polish="Powell", progress=False)
+    free = optimize(pm, wants_gap, **kw)
+    check = CoverageCheck(rb, min_firing=0.1, points=64)
+    assert check.coverage(free.rulebase) == 0.0 and free.coverage == {}
+    kept = optimize(pm, wants_gap, coverage=check, **kw)
+    assert check.coverage(kept.rulebase) >= 0.1
+    assert kept.coverage["min_firing"] == 0.1
+    assert kept.coverage["before"] == pytest.approx(0.25)
+    assert kept.coverage["after"] == pytest.approx(check.coverage(kept.rulebase))
+    assert kept.fun < kept.fun_initial  # it still moved toward the targets
+    # the penalty is graded: a smaller gap scores less than a wider one
+    f = VectorObjective(pm, wants_gap, check)
+    names = list(pm.names)
+    x_small, x_wide = pm.x0.copy(), pm.x0.copy()
+    x_small[names.index("inputs.x.terms.L.d")], x_small[names.index("inputs.x.terms.R.a")] = 4, 6
+    x_wide[names.index("inputs.x.terms.L.d")], x_wide[names.index("inputs.x.terms.R.a")] = 3, 7
+    assert INFEASIBLE_PENALTY <= f(x_small) <= f(x_wide)
+
+
+def test_tune_coverage_defaults_and_off_switch():
+    """Automatic threshold min(0.01, untuned coverage); `min_firing = 0` turns it off."""
+    obj = ParamDistance({"zncc.low.mean": 0.35, "step.D.b": 8.0})
+    kw = dict(objective=obj, maxiter=2, popsize=2, seed=0, progress=False, polish="none")
+    res = tune(PAPER, spec=PAPER_SPEC, **kw)
+    assert res.coverage["min_firing"] == DEFAULT_MIN_FIRING == 0.01
+    assert res.coverage["after"] >= 0.01 and res.coverage["before"] > 0.01
+    assert res.summary()["coverage"] == res.coverage
+    off = load_tune_spec(PAPER_SPEC).replace(coverage={"min_firing": 0.0})
+    assert tune(PAPER, spec=off, **kw).coverage == {}
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"starts": 0}, "starts: expected an integer >= 1"),
+        ({"seed": -1}, "seed: expected an integer >= 0"),
+        ({"out": "{tmp}"}, "--out is a folder"),
+        ({"report": "{file}"}, "--report is a file"),
+        ({"checkpoint": "{tmp}"}, "--checkpoint is a folder"),
+        ({"spec": {"closed_loop": {"starts": 0}}}, "tune.closed_loop.starts: expected an integer"),
+        ({"spec": {"closed_loop": {"lookup": "cubic"}}}, "expected 'nearest' or 'linear'"),
+        ({"spec": {"closed_loop": {"error_weight": "x"}}}, "expected a finite number >= 0"),
+        ({"spec": {"imitation": {"max_step_deg": 0}}}, "tune.imitation.max_step_deg: expected"),
+    ],
+)
+def test_tune_bad_arguments_are_one_line(tmp_path, kwargs, message):
+    """Bad arguments fail before any tuning, with one TuneError line."""
+    (tmp_path / "f.txt").write_text("x", encoding="utf-8")
+    kw = dict(kwargs)
+    for k, v in kw.items():
+        if isinstance(v, str):
+            kw[k] = v.format(tmp=tmp_path, file=tmp_path / "f.txt")
+    if "spec" in kw:
+        kw["spec"] = parse_tune_spec(
+            {"tune": {"free": ["outputs.step.terms.D.*"], **kw["spec"]}}, source="t.tune.toml"
+        )
+    with pytest.raises(TuneError) as info:
+        tune(PAPER, objective=ParamDistance({"step.D.b": 8.0}), maxiter=1, progress=False, **kw)
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_coverage_check_finds_every_gap_the_engine_falls_into():
+    """Random all-free disparity candidates: where a dense engine run hits "no rule fired"
+    (the engine's own counter, 8001 points), the check reports coverage 0; and vice versa."""
+    from fuzzytune.engines.fast import FastEngine
+    from fuzzytune.evaluation._params import default_spec
+
+    rb = load_rulebase(ROOT / "rulebases" / "vergence-disparity.toml")
+    pm = ParamMap(rb, default_spec())
+    check = CoverageCheck(rb, min_firing=0.05, points=256)
+    xs = np.linspace(-160.0, 160.0, 8001)
+    lo = np.array([b[0] for b in pm.bounds])
+    hi = np.array([b[1] for b in pm.bounds])
+    rng = np.random.default_rng(4)
+    gaps = 0
+    for _ in range(40):
+        cand = pm.decode(lo + rng.uniform(size=pm.size) * (hi - lo))
+        engine = FastEngine(cand)
+        engine.evaluate_array(xs[:, None])
+        dense_gap = engine.stats.defaulted["step"] > 0
+        gaps += dense_gap
+        assert (check.coverage(cand) == 0.0) == dense_gap
+    assert gaps > 0
+
+
+def test_engine_default_warnings_are_folded_into_one(caplog):
+    """Candidates that fall back to the default: one summary warning, not one per engine."""
+    import logging
+
+    from fuzzytune.engines.fast import FastEngine
+    from fuzzytune.evaluation.tune import _fold_engine_default_warnings
+
+    gap = two_trap_rulebase(left_d=3.0, right_a=7.0)
+    with caplog.at_level(logging.DEBUG), _fold_engine_default_warnings():
+        for _ in range(3):
+            engine = FastEngine(gap)
+            engine.evaluate_array(np.array([[5.0], [6.0]]))
+            engine.evaluate_array(np.array([[5.5]]))  # a second, debug-level record
+    texts = [r.getMessage() for r in caplog.records if "declared default" in r.getMessage()]
+    assert texts == [
+        "at least 3 candidate rule bases returned the declared default somewhere "
+        "(a gap in rule coverage); they were scored with it"
+    ]

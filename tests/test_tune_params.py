@@ -217,6 +217,15 @@ def _write(tmp_path: Path, text: str) -> Path:
             "tune.optimizer.maxiter: expected an integer >= 1",
         ),
         ("[tune\n", "TOML syntax error"),
+        (
+            "[tune]\n[tune.coverage]\nmin_firing = 2\n",
+            "tune.coverage.min_firing: expected a number in [0, 1]",
+        ),
+        (
+            "[tune]\n[tune.coverage]\nmin_firng = 0.1\n",
+            "tune.coverage.min_firng: unknown key (did you mean 'min_firing'?)",
+        ),
+        ("[tune]\n[tune.coverage]\npoints = 2\n", "tune.coverage.points: expected an integer >= 8"),
         ("[other]\n", "missing [tune] table"),
     ],
 )

@@ -78,11 +78,13 @@ def test_report_files(tmp_path):
         baselines=False,
     )
     res.warnings = ["tuned: an example warning"]
+    res.coverage = {"min_firing": 0.05, "before": 0.249, "after": 0.3}
     paths = write_report(res, tmp_path / "rep")
     text = Path(paths["report"]).read_text(encoding="utf-8")
     assert "| controller | split | episodes |" in text
     assert "`outputs.step.terms.pos.b`" in text
     assert "- tuned: an example warning" in text
+    assert "rule coverage (weakest strongest-rule firing over the input ranges): 0.249" in text
     for name in ("mfs_before_after", "convergence", "iterations"):
         assert Path(paths[name]).read_bytes()[:8] == PNG
         assert f"({name}.png)" in text
@@ -135,6 +137,7 @@ def test_cli_tune_end_to_end(recordings, tmp_path, capsys):
     assert out.is_file() and (tmp_path / "rep" / "report.md").is_file()
     assert (tmp_path / "ck" / "ck.json").is_file()
     assert "| untuned | train |" in text and "| tuned | train |" in text
+    assert "rule coverage " in text  # Gaussian inputs: the automatic check is on
     first = text.splitlines()[0]
     before, after = (float(v) for v in first.split()[1:4:2])
     assert after <= before

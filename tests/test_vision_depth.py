@@ -53,6 +53,10 @@ def test_arrays_and_round_trip():
         (lambda: depth_from_angle_m(90.0, 0.1), "< 90"),
         (lambda: angle_for_depth_deg(0.0, 0.1), "> 0"),
         (lambda: residual_disparity_px(1.0, -5.0), "f_px"),
+        (lambda: depth_from_angle_m("steep", 0.1), "theta_deg must be a number"),
+        (lambda: depth_from_angle_m(1.0, "wide"), "baseline_m must be a number"),
+        (lambda: angle_for_depth_deg("far", 0.1), "depth_m must be a number"),
+        (lambda: residual_disparity_px(1.0, "f"), "f_px must be a number"),
     ],
 )
 def test_bad_input(call, msg):

@@ -150,6 +150,32 @@ def test_range_restriction_and_errors():
         search(np.full((3, 3), np.nan), img[:3])
 
 
+@pytest.mark.parametrize(
+    ("kwargs", "msg"),
+    [
+        ({"max_disparity_px": "64"}, "max_disparity_px must be a finite number, got '64'"),
+        ({"max_disparity_px": -5}, r"max_disparity_px must be >= 0 \(the search is"),
+        ({"min_disparity_px": 5, "max_disparity_px": -5}, "min_disparity_px 5 > max"),
+        ({"cx_right_px": None}, "cx_right_px must be a finite number, got None"),
+        ({"cy_right_px": float("nan")}, "cy_right_px must be a finite number"),
+    ],
+)
+def test_central_disparity_bad_arguments_are_one_line(kwargs, msg):
+    """Wrong types or impossible ranges raise VisionError naming the argument."""
+    img = _texture(60, 100)
+    args = {"cx_left_px": 50.0, "cy_left_px": 30.0, "cx_right_px": 50.0, **kwargs}
+    with pytest.raises(VisionError, match=msg):
+        central_disparity(img, img, window_px=16, **args)
+
+
+def test_search_bad_arguments_are_one_line():
+    """Non-numeric search bounds raise VisionError, not ValueError."""
+    img = _texture(15, 100)
+    for key in ("zero_disparity_x_px", "min_disparity_px", "max_disparity_px"):
+        with pytest.raises(VisionError, match=f"{key} must be a finite number"):
+            search(img[:, 40:55], img, **{key: "x"})
+
+
 @settings(max_examples=40, deadline=None)
 @given(st.floats(-25.0, 25.0), st.integers(0, 1000), st.integers(9, 33))
 def test_property_recovers_any_shift(true_d, seed, w):

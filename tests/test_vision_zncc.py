@@ -150,6 +150,13 @@ def test_bad_input_raises_one_line(a, b, msg):
         zncc(a, b)
 
 
+@pytest.mark.parametrize("centre", [("159.5x", 119.5), (None, 119.5)])
+def test_non_numeric_window_centre_raises_one_line(centre):
+    """A principal point that is not a number is a VisionError, not a TypeError."""
+    with pytest.raises(VisionError, match="window centre must be two numbers"):
+        central_window(np.zeros((240, 320)), *centre, 32)
+
+
 def test_central_window_centred_on_principal_point():
     """The window centre is within half a pixel of a sub-pixel principal point."""
     img = np.arange(100 * 120).reshape(100, 120)

@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 from fuzzytune.recordings.catalog import open_dataset
 from fuzzytune.recordings.format import check_recording, read_recording
@@ -39,11 +40,30 @@ def _range(r: list[float] | None, fmt: str = "{:.3f}") -> str:
     return " .. ".join("inf" if math.isinf(v) else fmt.format(v) for v in r)
 
 
+def _json_safe(value: Any) -> Any:
+    """Strict JSON: infinities as the strings "inf"/"-inf" (as recording.json does), NaN null."""
+    if isinstance(value, float):
+        if math.isnan(value):
+            return None
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return value
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, str | int | bool) or value is None:
+        return value
+    if hasattr(value, "item"):  # numpy scalars
+        return _json_safe(value.item())
+    return str(value)
+
+
 def run_info(args: argparse.Namespace) -> int:
     rec = check_recording(args.path) if args.check else read_recording(args.path)
     s = rec.summary()
     if args.json:
-        print(json.dumps(s, indent=2, default=str))
+        print(json.dumps(_json_safe(s), indent=2, allow_nan=False))
         return 0
     scene = s["scene"]
     print(f"recording   {s['path']}")

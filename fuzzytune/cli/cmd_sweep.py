@@ -105,6 +105,13 @@ def run(args: argparse.Namespace) -> int:
     defs = _names(args.defuzzification, DEFUZZIFICATION_METHODS, "defuzzification")
     if args.starts < 1:
         raise FuzzytuneError(f"--starts must be >= 1, got {args.starts}")
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise FuzzytuneError(
+            f"--out {args.out}: cannot create the output folder: {err.strerror or err}"
+        ) from None
     recordings = args.recordings or _default_recordings()
     tables = load_tables(recordings, split=args.split, with_disparity=not args.no_baselines)
     df = sweep(
@@ -123,15 +130,18 @@ def run(args: argparse.Namespace) -> int:
         ),
     )
     ranking = summarize(df)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     table_path = out / f"episodes.{args.format}"
-    if args.format == "parquet":
-        df.to_parquet(table_path, index=False)
-    else:
-        df.to_csv(table_path, index=False)
     ranking_path = out / "ranking.csv"
-    ranking.to_csv(ranking_path, index=False)
+    try:
+        if args.format == "parquet":
+            df.to_parquet(table_path, index=False)
+        else:
+            df.to_csv(table_path, index=False)
+        ranking.to_csv(ranking_path, index=False)
+    except OSError as err:
+        raise FuzzytuneError(
+            f"{err.filename or out}: cannot write the results: {err.strerror or err}"
+        ) from None
     plots: list[str] = []
     if not args.no_plots:
         from fuzzytune.plots.sweep import save_sweep_plots

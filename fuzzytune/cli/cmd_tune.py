@@ -91,6 +91,12 @@ def _run(args: argparse.Namespace) -> int:
         f"({result.nit} generations, {result.nfev} evaluations, {result.elapsed_s:.1f} s; "
         f"{result.message})"
     )
+    if result.coverage:
+        c = result.coverage
+        print(
+            f"rule coverage {c['before']:.3g} -> {c['after']:.3g} "
+            f"(weakest strongest-rule firing; required >= {c['min_firing']:.3g})"
+        )
     print(f"tuned rule file: {result.paths.get('rulefile')}")
     if result.paths.get("report"):
         print(f"report: {result.paths['report']}")

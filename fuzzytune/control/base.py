@@ -25,7 +25,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from fuzzytune._typing import FloatArray
-from fuzzytune.errors import FuzzytuneError
+from fuzzytune.errors import FuzzytuneError, SpecError
 
 __all__ = [
     "Observation",
@@ -35,6 +35,7 @@ __all__ = [
     "BatchController",
     "BatchMixin",
     "next_theta_deg",
+    "option_number",
 ]
 
 
@@ -211,3 +212,16 @@ class BatchMixin:
 def next_theta_deg(theta_deg: float | FloatArray, step_deg: float | FloatArray) -> FloatArray:
     """Where a step leads, before any servo limit: ``theta - step`` (deg)."""
     return np.asarray(theta_deg, dtype=float) - np.asarray(step_deg, dtype=float)
+
+
+def option_number(owner: str, name: str, value: object) -> float:
+    """A controller option as a finite float, or a :class:`SpecError` naming it.
+
+    The message reads ``"<owner>: <name> must be a finite number, got <value>"``.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise SpecError(f"{name} must be a finite number, got {value!r}", source=owner)
+    v = float(value)
+    if not math.isfinite(v):
+        raise SpecError(f"{name} must be a finite number, got {value!r}", source=owner)
+    return v

@@ -27,7 +27,13 @@ import dataclasses
 import numpy as np
 
 from fuzzytune._typing import FloatArray
-from fuzzytune.control.base import BatchMixin, EpisodeContext, Observation, ObservationBatch
+from fuzzytune.control.base import (
+    BatchMixin,
+    EpisodeContext,
+    Observation,
+    ObservationBatch,
+    option_number,
+)
 from fuzzytune.errors import EngineError, SpecError
 
 __all__ = ["DisparityController", "GEOMETRIES", "target_angle_deg"]
@@ -93,14 +99,20 @@ class DisparityController(BatchMixin):
         deadband_px: float = 0.5,
         name: str = "disparity",
     ) -> None:
+        who = f"{name} options"
         if geometry not in GEOMETRIES:
             raise SpecError(
-                f"unknown disparity geometry {geometry!r}; known: {', '.join(GEOMETRIES)}"
+                f"unknown disparity geometry {geometry!r}; known: {', '.join(GEOMETRIES)}",
+                source=who,
             )
+        gain = option_number(who, "gain", gain)
+        deadband_px = option_number(who, "deadband_px", deadband_px)
+        if f_px is not None and not option_number(who, "f_px", f_px) > 0:
+            raise SpecError(f"disparity f_px must be > 0, got {f_px!r}", source=who)
         if not 0 < gain <= 2:
-            raise SpecError(f"disparity gain must be in (0, 2], got {gain:g}")
+            raise SpecError(f"disparity gain must be in (0, 2], got {gain:g}", source=who)
         if not deadband_px >= 0:
-            raise SpecError(f"disparity deadband_px must be >= 0, got {deadband_px:g}")
+            raise SpecError(f"disparity deadband_px must be >= 0, got {deadband_px:g}", source=who)
         self.f_px = f_px
         self.geometry = geometry
         self.gain = float(gain)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from fuzzytune._typing import FloatArray
-from fuzzytune.control.base import BatchMixin, EpisodeContext, ObservationBatch
+from fuzzytune.control.base import BatchMixin, EpisodeContext, ObservationBatch, option_number
 from fuzzytune.errors import SpecError
 
 __all__ = ["HillClimbController"]
@@ -49,17 +49,23 @@ class HillClimbController(BatchMixin):
         min_gain: float = 0.0,
         name: str = "hillclimb",
     ) -> None:
+        who = f"{name} options"
+        initial_step_deg = option_number(who, "initial_step_deg", initial_step_deg)
+        min_step_deg = option_number(who, "min_step_deg", min_step_deg)
+        min_gain = option_number(who, "min_gain", min_gain)
         if not initial_step_deg > 0 or not min_step_deg > 0:
             raise SpecError(
                 f"hillclimb needs initial_step_deg > 0 and min_step_deg > 0, got "
-                f"{initial_step_deg:g} and {min_step_deg:g}"
+                f"{initial_step_deg:g} and {min_step_deg:g}",
+                source=who,
             )
-        if initial_direction not in (-1, 1):
+        if isinstance(initial_direction, bool) or initial_direction not in (-1, 1):
             raise SpecError(
-                f"hillclimb initial_direction must be -1 or +1, got {initial_direction}"
+                f"hillclimb initial_direction must be -1 or +1, got {initial_direction!r}",
+                source=who,
             )
         if not min_gain >= 0:
-            raise SpecError(f"hillclimb min_gain must be >= 0, got {min_gain:g}")
+            raise SpecError(f"hillclimb min_gain must be >= 0, got {min_gain:g}", source=who)
         self.initial_step_deg = float(initial_step_deg)
         self.min_step_deg = float(min_step_deg)
         self.initial_direction = int(initial_direction)

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from fuzzytune._typing import FloatArray
-from fuzzytune.control.base import BatchMixin, EpisodeContext, ObservationBatch
+from fuzzytune.control.base import BatchMixin, EpisodeContext, ObservationBatch, option_number
 from fuzzytune.errors import FuzzytuneError
 
 __all__ = ["OracleController"]
@@ -30,6 +30,8 @@ class OracleController(BatchMixin):
     """
 
     def __init__(self, *, target_deg: float | None = None, name: str = "oracle") -> None:
+        if target_deg is not None:
+            target_deg = option_number(f"{name} options", "target_deg", target_deg)
         self.target_deg = target_deg
         self.name = name
         self._target = np.array([math.nan if target_deg is None else float(target_deg)])

@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 
 from fuzzytune.errors import FuzzytuneError
 
-__all__ = ["run_tasks", "SCHEDULERS"]
+__all__ = ["run_tasks", "check_scheduler", "SCHEDULERS"]
 
 log = logging.getLogger(__name__)
 
@@ -42,6 +42,53 @@ def _start_method() -> str:
     ):
         return "fork"
     return "spawn"
+
+
+_ADDRESS_HELP = (
+    "known: None, 'serial', 'processes', a Dask scheduler address such as "
+    "'tcp://host:8786' or 'host:8786', or a distributed.Client"
+)
+
+
+def check_scheduler(scheduler: Any) -> None:
+    """Refuse a scheduler :func:`run_tasks` cannot use, before any work starts.
+
+    A string other than ``"serial"``/``"processes"`` must be a Dask address with a port
+    (``tcp://host:8786``, ``host:8786``, ``tls://...``, ``inproc://...``); other objects must
+    be a ``distributed.Client``.
+
+    Raises
+    ------
+    FuzzytuneError
+        One line naming the scheduler and what was expected.
+    """
+    if scheduler is None or scheduler in ("serial", "processes"):
+        return
+    if isinstance(scheduler, str):
+        if not _is_address(scheduler):
+            raise FuzzytuneError(f"scheduler {scheduler!r} is not a Dask address; {_ADDRESS_HELP}")
+        return
+    try:
+        from distributed import Client
+    except ImportError:  # pragma: no cover - declared dependency
+        Client = None  # noqa: N806
+    if Client is None or not isinstance(scheduler, Client):
+        raise FuzzytuneError(f"unknown scheduler {scheduler!r}; {_ADDRESS_HELP}")
+
+
+def _is_address(text: str) -> bool:
+    """``scheme://location`` with a port for network schemes, or ``host:port``."""
+    scheme, sep, loc = text.partition("://")
+    if not sep:
+        scheme, loc = "tcp", text
+    if not loc or any(c.isspace() for c in text):
+        return False
+    if scheme == "inproc":
+        return True
+    if scheme not in ("tcp", "tls", "ucx", "ws", "wss"):
+        return False
+    host, colon, port = loc.rpartition(":")
+    return bool(colon and host and port.isdigit())
 
 
 def run_tasks(
@@ -71,6 +118,7 @@ def run_tasks(
     max_workers : int, optional
         Size of the local process pool.
     """
+    check_scheduler(scheduler)
     n = len(tasks)
     if n == 0:
         return []
@@ -111,7 +159,7 @@ def _run_dask(func: Callable[[Any], T], tasks: Sequence[Any], scheduler: Any, ba
     elif isinstance(scheduler, str):
         try:
             client = Client(scheduler, timeout="10s", set_as_default=False)
-        except (OSError, TimeoutError) as err:
+        except (OSError, TimeoutError, ValueError) as err:
             raise FuzzytuneError(
                 f"cannot reach the Dask scheduler at {scheduler!r}: {err}"
             ) from None

@@ -77,6 +77,10 @@ The spec file
     aggregation = ["sum", "max"]
     defuzzification = ["centroid", "bisector"]
 
+    [tune.coverage]              # optional: keep every input point covered by a rule
+    min_firing = 0.01            # 0 = off; absent = automatic (min(0.01, the untuned's))
+    points = 2048                # grid points of the check (all inputs together)
+
     [tune.optimizer]             # defaults for the driver; CLI flags override
     maxiter = 40
     popsize = 10
@@ -187,7 +191,9 @@ _SPEC_KEYS = {
     "optimizer",
     "closed_loop",
     "imitation",
+    "coverage",
 }
+_COVERAGE_KEYS = {"min_firing", "points"}
 _OPT_KEYS = {"maxiter", "popsize", "seed", "polish", "patience", "tol", "mutation", "recombination"}
 
 
@@ -251,6 +257,11 @@ class TuneSpec:
     optimizer : OptimizerSettings
     source : str
         File it was read from, for messages.
+    coverage : mapping
+        ``[tune.coverage]``: ``min_firing`` (float in [0, 1]: every candidate must fire
+        some rule at least this strongly everywhere in the input ranges; ``0`` turns the
+        check off; absent = automatic, see :mod:`fuzzytune.evaluation.tune`) and ``points``
+        (grid size of the check).
     """
 
     free: tuple[FreeParam, ...] = ()
@@ -268,6 +279,7 @@ class TuneSpec:
     optimizer: OptimizerSettings = OptimizerSettings()
     all_mf: bool = False
     source: str = field(default="", compare=False)
+    coverage: Mapping[str, object] = field(default_factory=dict)
 
     def replace(self, **changes: object) -> TuneSpec:
         """Return a copy with some fields changed."""
@@ -289,6 +301,12 @@ class TuneSpec:
             "weights": dict(sorted(self.weights.items())),
             "closed_loop": {k: _jsonable(v) for k, v in sorted(self.closed_loop.items())},
             "imitation": {k: _jsonable(v) for k, v in sorted(self.imitation.items())},
+            # only when declared: the hashes (and checkpoints) of older specs stay valid
+            **(
+                {"coverage": {k: _jsonable(v) for k, v in sorted(self.coverage.items())}}
+                if self.coverage
+                else {}
+            ),
         }
 
 
@@ -548,7 +566,23 @@ def parse_tune_spec(data: Mapping[str, object], *, source: str = "") -> TuneSpec
             raise _fail(source, f"tune.{k}", "expected a table")
         extra[k] = dict(v)
 
+    coverage: dict[str, object] = {}
+    raw_cov = tune.get("coverage", {})
+    if not isinstance(raw_cov, Mapping):
+        raise _fail(source, "tune.coverage", "expected a table")
+    _unknown(source, "tune.coverage.", raw_cov, _COVERAGE_KEYS)
+    if "min_firing" in raw_cov:
+        mf = _num(source, "tune.coverage.min_firing", raw_cov["min_firing"])
+        if not 0.0 <= mf <= 1.0:
+            raise _fail(
+                source, "tune.coverage.min_firing", f"expected a number in [0, 1], got {mf!r}"
+            )
+        coverage["min_firing"] = mf
+    if "points" in raw_cov:
+        coverage["points"] = _int(source, "tune.coverage.points", raw_cov["points"], low=8)
+
     return TuneSpec(
+        coverage=coverage,
         free=tuple(free),
         ties=tuple(ties),
         mirrors=tuple(mirrors),

@@ -72,6 +72,7 @@ __all__ = [
     "ImitationObjective",
     "MixedObjective",
     "build_objective",
+    "check_options",
     "replay_config",
     "evaluate_table",
     "overfit_warnings",
@@ -458,6 +459,51 @@ class MixedObjective:
         return float(sum(w * o(rb) for w, o in self.parts))
 
 
+# [tune.closed_loop] / [tune.imitation] value checks: key -> (kind, lowest, strictly above)
+_OPTION_CHECKS: dict[str, tuple[str, float, bool]] = {
+    "starts": ("int", 1, False),
+    "max_steps": ("int", 1, False),
+    "stop_count": ("int", 1, False),
+    "stop_deg": ("float", 0.0, False),
+    "max_step_deg": ("float", 0.0, True),
+    "fail_penalty": ("float", 0.0, False),
+    "error_weight": ("float", 0.0, False),
+    "error_cap_px": ("float", 0.0, True),
+}
+
+
+def check_options(spec: Any) -> None:
+    """Validate the ``[tune.closed_loop]`` and ``[tune.imitation]`` tables of a spec.
+
+    Raises
+    ------
+    TuneError
+        One line ``file: tune.closed_loop.key: expected ..., got ...`` (unknown keys too).
+    """
+    src = getattr(spec, "source", "") or "<tune spec>"
+    for name, keys, table in (
+        ("closed_loop", _CL_KEYS, spec.closed_loop),
+        ("imitation", _IM_KEYS, spec.imitation),
+    ):
+        for k, v in table.items():
+            where = f"{src}: tune.{name}.{k}"
+            if k not in keys:
+                raise TuneError(f"{where}: unknown key; known: {', '.join(sorted(keys))}")
+            if k == "lookup":
+                if v not in ("nearest", "linear"):
+                    raise TuneError(f"{where}: expected 'nearest' or 'linear', got {v!r}")
+                continue
+            kind, low, strict = _OPTION_CHECKS[k]
+            ok = not isinstance(v, bool) and (
+                isinstance(v, int) if kind == "int" else isinstance(v, (int, float))
+            )
+            ok = ok and math.isfinite(v) and (v > low if strict else v >= low)
+            if not ok:
+                what = "an integer" if kind == "int" else "a finite number"
+                rel = ">" if strict else ">="
+                raise TuneError(f"{where}: expected {what} {rel} {low:g}, got {v!r}")
+
+
 def build_objective(
     kind: str,
     rb: RuleBase,
@@ -472,16 +518,7 @@ def build_objective(
     ``spec`` is the :class:`~fuzzytune.evaluation._params.TuneSpec` (its ``closed_loop``,
     ``imitation`` and ``weights`` tables).
     """
-    src = getattr(spec, "source", "") or "<tune spec>"
-    for name, keys, table in (
-        ("closed_loop", _CL_KEYS, spec.closed_loop),
-        ("imitation", _IM_KEYS, spec.imitation),
-    ):
-        for k in table:
-            if k not in keys:
-                raise TuneError(
-                    f"{src}: tune.{name}.{k}: unknown key; known: {', '.join(sorted(keys))}"
-                )
+    check_options(spec)
     cl_opts = dict(spec.closed_loop)
     im = None
     cl = None

@@ -164,6 +164,11 @@ class SweepTable:
             raise DatasetError(
                 f"sweep {recording_id!r}: theta_deg {th.shape} and zncc {z.shape} differ"
             )
+        for name, arr in (("theta_deg", th), ("zncc", z)):
+            if arr.ndim == 1 and not np.isfinite(arr).all():
+                raise DatasetError(
+                    f"sweep {recording_id!r}: {name} has NaN/inf at row {_first_bad(arr)}"
+                )
         order = np.argsort(th, kind="stable")
         if th.size > 1 and (np.diff(th[order]) == 0).any():
             i = int(order[1:][np.diff(th[order]) == 0][0])
@@ -349,6 +354,10 @@ class ServoLimits:
     def __post_init__(self) -> None:
         if self.on_min not in ("clip", "return"):
             raise FuzzytuneError(f"unknown on_min {self.on_min!r}; known: clip, return")
+        if not math.isfinite(self.min_deg):
+            raise FuzzytuneError(f"servo limit min_deg must be finite, got {self.min_deg!r}")
+        if self.max_deg is not None and not math.isfinite(self.max_deg):
+            raise FuzzytuneError(f"servo limit max_deg must be finite, got {self.max_deg!r}")
         if self.max_step_deg is not None and not self.max_step_deg > 0:
             raise FuzzytuneError(f"max_step_deg must be > 0, got {self.max_step_deg:g}")
 
@@ -381,6 +390,10 @@ class ReplayConfig:
     zncc_noise: float = 0.0
 
     def __post_init__(self) -> None:
+        for name in ("max_steps", "stop_count"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | np.integer):
+                raise FuzzytuneError(f"replay {name} must be an integer, got {v!r}")
         if self.max_steps < 1 or self.stop_count < 1:
             raise FuzzytuneError(
                 f"replay needs max_steps >= 1 and stop_count >= 1, got {self.max_steps} "
@@ -582,8 +595,9 @@ def replay(
     n, T = theta0.shape[0], config.max_steps
     ranges = np.array([_range_deg(t, config.limits) for t in tables]).reshape(-1, 2)
     lo_deg, hi_deg = ranges[tix, 0], ranges[tix, 1]
-    if ((theta0 < lo_deg - 1e-9) | (theta0 > hi_deg + 1e-9)).any():
-        bad = int(np.flatnonzero((theta0 < lo_deg - 1e-9) | (theta0 > hi_deg + 1e-9))[0])
+    outside = ~((theta0 >= lo_deg - 1e-9) & (theta0 <= hi_deg + 1e-9))  # NaN is outside
+    if outside.any():
+        bad = int(np.flatnonzero(outside)[0])
         raise FuzzytuneError(
             f"replay: start {theta0[bad]:g} deg of sweep {tables[tix[bad]].recording_id!r} is "
             f"outside the reachable range [{lo_deg[bad]:g}, {hi_deg[bad]:g}] deg"
@@ -594,14 +608,18 @@ def replay(
         baseline_m=np.array([t.baseline_m for t in tables])[tix],
         sweep_best_deg=np.array([t.best_deg for t in tables])[tix],
     )
-    rngs = None
+    noise = None
     if config.zncc_noise > 0:
-        rngs = [
-            np.random.default_rng(
-                episode_seed(seed, tables[tix[e]].recording_id, six[e], controller.name)
-            )
-            for e in range(n)
-        ]
+        # drawn up front, one value per episode and image index: episode e's noise at its
+        # t-th image is the same whatever else runs in the batch and however long
+        noise = np.stack(
+            [
+                np.random.default_rng(
+                    episode_seed(seed, tables[tix[e]].recording_id, six[e], controller.name)
+                ).normal(0.0, config.zncc_noise, T + 1)
+                for e in range(n)
+            ]
+        )
     max_step = config.limits.max_step_deg
 
     theta = np.full((n, T + 1), np.nan)
@@ -618,11 +636,11 @@ def replay(
     cur = theta0.copy()
     theta[:, 0] = cur
 
-    def observe(at: FloatArray) -> dict[str, Any]:
+    def observe(at: FloatArray, t: np.ndarray | int) -> dict[str, Any]:
         obs = lookup(tix, at)
-        if rngs is not None:
-            noise = np.array([r.normal(0.0, config.zncc_noise) for r in rngs])
-            obs["zncc"] = np.clip(obs["zncc"] + noise, 0.0, 1.0)
+        if noise is not None:
+            col = noise[np.arange(n), t] if isinstance(t, np.ndarray) else noise[:, t]
+            obs["zncc"] = np.clip(obs["zncc"] + col, 0.0, 1.0)
         return obs
 
     frame_steps = None
@@ -631,7 +649,7 @@ def replay(
         frame_cache
         and getattr(controller, "frame_cacheable", False)
         and config.lookup == "nearest"
-        and rngs is None
+        and noise is None
     ):
         fr = lookup.table_of_frame
         controller.reset_batch(
@@ -649,7 +667,7 @@ def replay(
 
     controller.reset_batch(ctx)
     for t in range(T):
-        obs = observe(cur)
+        obs = observe(cur, t)
         zncc[active, t] = obs["zncc"][active]
         if frame_steps is not None:
             step = np.where(active, frame_steps[obs["_index"]], 0.0)
@@ -681,7 +699,7 @@ def replay(
         active &= ~done
         if not active.any():
             break
-    final = observe(cur)
+    final = observe(cur, steps)
     zncc[np.arange(n), steps] = final["zncc"]
     compute = np.where(steps > 0, compute / np.maximum(steps, 1), 0.0)
     return ReplayResult(
@@ -759,7 +777,8 @@ def open_loop(
     -------
     DataFrame
         One row per logged step: ``step, theta_deg, zncc, controller_step_deg,
-        logged_step_deg, ideal_step_deg`` (``theta - nearest ground truth``: the step that
+        logged_step_deg`` (the logged command), ``applied_step_deg`` (what the servo did;
+        NaN when not logged), ``ideal_step_deg`` (``theta - nearest ground truth``: the step that
         lands on it), ``same_direction`` (controller and ideal step agree in sign; NaN when no
         ground truth) and ``controller_error_deg`` (controller minus ideal).
     """
@@ -783,6 +802,9 @@ def open_loop(
     theta = 0.5 * (
         steps["theta_left_deg"].to_numpy(float) + steps["theta_right_deg"].to_numpy(float)
     )
+    if not np.isfinite(theta).all():
+        row = int(np.flatnonzero(~np.isfinite(theta))[0])
+        raise DatasetError(f"open loop: row {row} has no finite encoder angles")
 
     def col(name: str, default: float) -> FloatArray:
         return steps[name].to_numpy(float) if name in steps else np.full(n, default)
@@ -825,6 +847,7 @@ def open_loop(
             "zncc": zncc,
             "controller_step_deg": out,
             "logged_step_deg": logged,
+            "applied_step_deg": col("applied_step_deg", math.nan),
             "ideal_step_deg": ideal,
             "same_direction": same,
             "controller_error_deg": out - ideal,

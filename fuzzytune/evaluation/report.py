@@ -144,6 +144,13 @@ def write_report(result: Any, out_dir: str | Path) -> dict[str, str]:
         f"({'accepted' if result.polish.get('accepted') else 'not accepted'})",
         f"- success: {result.success}",
     ]
+    cov = getattr(result, "coverage", None) or {}
+    if cov:
+        lines.append(
+            f"- rule coverage (weakest strongest-rule firing over the input ranges): "
+            f"{cov.get('before', math.nan):.3g} (untuned) -> {cov.get('after', math.nan):.3g} "
+            f"(tuned), required >= {cov.get('min_firing', math.nan):.3g}"
+        )
     if result.paths.get("rulefile"):
         lines.append(f"- tuned rule file: `{result.paths['rulefile']}`")
     lines.append("")

@@ -29,7 +29,7 @@ from fuzzytune.control.disparity import DisparityController
 from fuzzytune.control.hillclimb import HillClimbController
 from fuzzytune.control.oracle import OracleController
 from fuzzytune.errors import DatasetError, FuzzytuneError, SpecError
-from fuzzytune.evaluation._parallel import run_tasks
+from fuzzytune.evaluation._parallel import check_scheduler, run_tasks
 from fuzzytune.evaluation.metrics import summarize_metrics, trajectory_metric_arrays
 from fuzzytune.evaluation.replay import (
     ReplayConfig,
@@ -90,8 +90,26 @@ class ControllerSpec:
         return self.kind
 
     def build(self) -> BatchController:
-        """Instantiate the controller."""
+        """Instantiate the controller.
+
+        Raises
+        ------
+        SpecError
+            Unknown controller kind, or an option the controller does not take.
+        """
+        import inspect
+
+        cls = self._class()
         opts = dict(self.options)
+        params = inspect.signature(cls.__init__).parameters
+        taken = {"rb", "aggregation", "defuzzification", "name"} if self.kind == "fuzzy" else set()
+        known = [p for p in params if p not in ("self", *taken)]
+        bad = [k for k in opts if k not in known]
+        if bad:
+            raise SpecError(
+                f"{self.kind} controller: unknown option(s) {', '.join(map(repr, bad))}; "
+                f"known: {', '.join(known)}"
+            )
         if self.kind == "fuzzy":
             from fuzzytune.control.fuzzy import FuzzyController
 
@@ -104,7 +122,13 @@ class ControllerSpec:
                 name=self.label,
                 **opts,
             )
-        classes = {
+        return cls(**opts)
+
+    def _class(self) -> type:
+        from fuzzytune.control.fuzzy import FuzzyController
+
+        classes: dict[str, type] = {
+            "fuzzy": FuzzyController,
             "hillclimb": HillClimbController,
             "disparity": DisparityController,
             "oracle": OracleController,
@@ -113,7 +137,7 @@ class ControllerSpec:
             raise SpecError(
                 f"unknown controller {self.kind!r}; known: fuzzy, {', '.join(BASELINES)}"
             )
-        return classes[self.kind](**opts)
+        return classes[self.kind]
 
 
 @dataclass(frozen=True)
@@ -134,7 +158,18 @@ def run_controller(
     seed: int = 0,
 ) -> pd.DataFrame:
     """Replay one controller on all tables and return its episode rows (see :func:`sweep`)."""
-    controller = spec.build()
+    return _rows(spec, spec.build(), tables, starts_deg, config=config, seed=seed)
+
+
+def _rows(
+    spec: ControllerSpec,
+    controller: BatchController,
+    tables: Sequence[SweepTable],
+    starts_deg: Sequence[np.ndarray],
+    *,
+    config: ReplayConfig,
+    seed: int,
+) -> pd.DataFrame:
     result = replay(controller, tables, starts_deg, config=config, seed=seed)
     parts: list[dict[str, np.ndarray]] = []
     for k, table in enumerate(tables):
@@ -172,8 +207,30 @@ def run_controller(
     return pd.DataFrame({key: np.concatenate([p[key] for p in parts]) for key in parts[0]})
 
 
-def _run_task(task: _Task) -> pd.DataFrame:
-    return run_controller(task.spec, task.tables, task.starts, config=task.config, seed=task.seed)
+class _DefaultFilter(logging.Filter):
+    """Drops the engine's "declared default" warnings; the sweep reports them per controller."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "declared default" not in record.getMessage()
+
+
+def _run_task(task: _Task) -> tuple[pd.DataFrame, dict[str, int]]:
+    """One controller's rows, and the engine's counts ``{"points", "defaulted"}`` (fuzzy)."""
+    engine_log = logging.getLogger("fuzzytune.engines.fast")
+    folder = _DefaultFilter()
+    engine_log.addFilter(folder)
+    controller = task.spec.build()
+    try:
+        df = _rows(
+            task.spec, controller, task.tables, task.starts, config=task.config, seed=task.seed
+        )
+    finally:
+        engine_log.removeFilter(folder)
+    stats = getattr(getattr(controller, "engine", None), "stats", None)
+    counts = {"points": 0, "defaulted": 0}
+    if stats is not None:
+        counts = {"points": int(stats.points), "defaulted": int(sum(stats.defaulted.values()))}
+    return df, counts
 
 
 def find_recordings(paths: Iterable[str | os.PathLike[str]]) -> list[Path]:
@@ -228,7 +285,7 @@ def load_tables(
 
     Parameters
     ----------
-    recordings : iterable
+    recordings : path, recording or iterable of them
         Recording folders, folders of recordings, ``Recording`` objects or
         :class:`SweepTable` objects.
     split : str, optional
@@ -238,6 +295,8 @@ def load_tables(
     """
     from fuzzytune.recordings.format import Recording, read_recording
 
+    if isinstance(recordings, str | os.PathLike | SweepTable | Recording):
+        recordings = [recordings]  # one path or recording, not an iterable of characters
     tables: list[SweepTable] = []
     paths: list[Any] = []
     for item in recordings:
@@ -301,6 +360,10 @@ def _resolve_rulebase(rulefile_or_rb: Any) -> RuleBase:
 
 
 def _check_methods(names: Sequence[str], known: Sequence[str], what: str) -> list[str]:
+    if isinstance(names, str):
+        names = [names]  # "sum", not the letters s, u, m
+    if not names:
+        raise SpecError(f"no {what} method given; known: {', '.join(known)}")
     bad = [n for n in names if n not in known]
     if bad:
         raise SpecError(f"unknown {what} {', '.join(map(repr, bad))}; known: {', '.join(known)}")
@@ -328,10 +391,10 @@ def sweep(
     ----------
     rulefile_or_rb : path, RuleBase or None
         The rule base (None: baselines only).
-    recordings : iterable
+    recordings : path, recording or iterable of them
         Sweep recordings: folders, folders of recordings, ``Recording`` or
         :class:`~fuzzytune.evaluation.replay.SweepTable` objects (run recordings are skipped).
-    aggregations, defuzzifications : sequence of str
+    aggregations, defuzzifications : str or sequence of str
         Methods to combine (default: all 4 x 5).
     baselines : bool, sequence of names or mapping name -> options
         ``True``: hill climb, disparity search (on recordings with a disparity) and oracle.
@@ -363,8 +426,9 @@ def sweep(
         clip_low_events, stopped, compute_s_per_step`` (metrics:
         :mod:`fuzzytune.evaluation.metrics`), sorted by :data:`EPISODE_KEY`.
     """
-    if starts < 1:
-        raise FuzzytuneError(f"sweep needs starts >= 1, got {starts}")
+    if isinstance(starts, bool) or not isinstance(starts, int | np.integer) or starts < 1:
+        raise FuzzytuneError(f"sweep needs an integer starts >= 1, got {starts!r}")
+    check_scheduler(scheduler)
     specs: list[ControllerSpec] = []
     if rulefile_or_rb is not None:
         rb = _resolve_rulebase(rulefile_or_rb)
@@ -386,6 +450,10 @@ def sweep(
         specs.append(ControllerSpec(name, options=dict(opts)))
     if not specs:
         raise FuzzytuneError("sweep: nothing to run (no rule base and no baselines)")
+    for spec in specs:
+        # here, not in a worker: a bad feature name or option is one clear line, and
+        # before any recording is read
+        spec.build()
     need_disp = any(s.kind == "disparity" for s in specs) or _uses_disparity(specs)
     tables = load_tables(recordings, split=split, with_disparity=need_disp)
     if not tables:
@@ -420,8 +488,20 @@ def sweep(
     n_episodes = sum(len(s) for task in tasks for s in task.starts)
     if scheduler is None and n_episodes < _SMALL_SWEEP_EPISODES:
         scheduler = "serial"  # starting processes would cost more than it saves
-    parts = run_tasks(_run_task, tasks, scheduler=scheduler, progress=progress)
-    df = pd.concat([p for p in parts if len(p)], ignore_index=True)
+    results = run_tasks(_run_task, tasks, scheduler=scheduler, progress=progress)
+    for task, (_, counts) in zip(tasks, results):
+        if counts["defaulted"]:
+            log.warning(
+                "%s: %d of %d evaluations had an empty aggregate and returned the output's "
+                "declared default (a gap in rule coverage, or this method pair on this rule base)",
+                task.spec.label,
+                counts["defaulted"],
+                counts["points"],
+            )
+    parts = [p for p, _ in results if len(p)]
+    if not parts:
+        raise DatasetError("sweep: no episode ran (no recording suits the controllers)")
+    df = pd.concat(parts, ignore_index=True)
     return _sort(df)
 
 

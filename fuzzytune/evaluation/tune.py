@@ -72,6 +72,7 @@ import scipy.optimize
 from fuzzytune._typing import FloatArray
 from fuzzytune.errors import EngineError, SpecError, TuneError
 from fuzzytune.evaluation._params import (
+    LOCATION_PARAMS,
     POLISH_METHODS,
     ParamMap,
     TuneSpec,
@@ -85,6 +86,9 @@ from fuzzytune.spec.model import RuleBase
 __all__ = [
     "TuneResult",
     "VectorObjective",
+    "CoverageCheck",
+    "coverage_check",
+    "DEFAULT_MIN_FIRING",
     "optimize",
     "tune",
     "find_spec",
@@ -97,6 +101,8 @@ log = logging.getLogger(__name__)
 CHECKPOINT_FORMAT = "fuzzytune-tune-checkpoint/1"
 #: Objective value of a candidate that violates its constraints or that the engine refuses.
 INFEASIBLE_PENALTY = 1e6
+#: Automatic coverage threshold (``[tune.coverage] min_firing`` absent): see :func:`tune`.
+DEFAULT_MIN_FIRING = 0.01
 
 
 @dataclass
@@ -140,6 +146,10 @@ class TuneResult:
         Train/test metrics of the controllers side by side (see :func:`tune`).
     warnings : list of str
         E.g. test much worse than train.
+    coverage : dict of str to float
+        With a coverage check (:class:`CoverageCheck`): ``min_firing`` (the threshold),
+        ``before`` and ``after`` (the untuned's and the tuned rule base's lowest
+        strongest-rule firing over the check grid); empty without one.
     """
 
     x: FloatArray
@@ -159,6 +169,7 @@ class TuneResult:
     paths: dict[str, str] = field(default_factory=dict)
     table: Any = None
     warnings: list[str] = field(default_factory=list)
+    coverage: dict[str, float] = field(default_factory=dict)
 
     def summary(self) -> dict[str, Any]:
         """JSON-able summary (no arrays of the population)."""
@@ -175,25 +186,115 @@ class TuneResult:
             "polish": self.polish,
             "paths": dict(self.paths),
             "warnings": list(self.warnings),
+            "coverage": dict(self.coverage),
         }
+
+
+class CoverageCheck:
+    """Rule coverage of a candidate: the weakest "strongest rule" over a grid of the inputs.
+
+    A tuned rule base may move its terms apart so that somewhere in the input ranges no rule
+    fires; there the engine returns the output's declared default, a jump that the closed-loop
+    data may never visit but that makes the output discontinuous (the frozen export then
+    fails). ``coverage(rb) = min over grid points of max over rules of the firing strength``;
+    a candidate below ``min_firing`` is infeasible (see :class:`VectorObjective`).
+
+    Parameters
+    ----------
+    rb : RuleBase
+        Fixes the inputs (names and ranges).
+    min_firing : float
+        Threshold in [0, 1].
+    points : int
+        Target size of the grid over all inputs together: ``round(points ** (1/k))``
+        uniform values per input (k inputs), plus every candidate's MF location
+        parameters (``tri``/``trap`` corners, Gaussian means, ...) inside the range, where
+        gaps between piecewise-linear terms begin and end, and the midpoints between
+        consecutive ones. A sampled check: a gap narrower than the grid spacing between
+        two smooth terms can slip through.
+    """
+
+    def __init__(self, rb: RuleBase, *, min_firing: float, points: int = 2048) -> None:
+        if not 0.0 <= float(min_firing) <= 1.0:
+            raise TuneError(f"coverage min_firing: expected a number in [0, 1], got {min_firing}")
+        if int(points) < 8:
+            raise TuneError(f"coverage points: expected an integer >= 8, got {points}")
+        self.min_firing = float(min_firing)
+        self.points = int(points)
+        k = len(rb.inputs)
+        per_axis = max(3, round(self.points ** (1.0 / max(k, 1))))
+        self._uniform = [
+            np.linspace(float(v.range[0]), float(v.range[1]), per_axis) for v in rb.inputs
+        ]
+
+    def grid(self, rb: RuleBase) -> FloatArray:
+        """The check points for a rule base, ``(n, k)`` in ``rb.input_names`` order."""
+        axes = []
+        for var, uni in zip(rb.inputs, self._uniform):
+            lo, hi = float(var.range[0]), float(var.range[1])
+            extra = [
+                float(t.params[p])
+                for t in var.terms
+                for p in LOCATION_PARAMS.get(t.kind, ())
+                if p in t.params
+            ]
+            pts = np.asarray(extra, dtype=float)
+            pts = np.unique(pts[np.isfinite(pts) & (pts >= lo) & (pts <= hi)])
+            mids = 0.5 * (pts[1:] + pts[:-1])  # where two opposite ramps often cross
+            axes.append(np.unique(np.concatenate([uni, pts, mids])))
+        mesh = np.meshgrid(*axes, indexing="ij")
+        return np.stack([m.ravel() for m in mesh], axis=1)
+
+    def coverage(self, rb: RuleBase) -> float:
+        """Lowest strongest-rule firing strength over :meth:`grid`, in [0, 1]."""
+        from fuzzytune.engines.fast import FastEngine
+
+        firing = FastEngine(rb).firing(self.grid(rb))
+        return float(firing.max(axis=1).min()) if firing.size else 0.0
+
+    def penalty(self, rb: RuleBase) -> float | None:
+        """``None`` when covered, else a value >= :data:`INFEASIBLE_PENALTY`.
+
+        The shortfall grades the penalty (``INFEASIBLE_PENALTY * (1 + shortfall)``), so
+        differential evolution still moves uncovered members toward coverage and any
+        covered candidate beats any uncovered one.
+        """
+        if self.min_firing <= 0.0:
+            return None
+        c = self.coverage(rb)
+        if c >= self.min_firing:
+            return None
+        return INFEASIBLE_PENALTY * (1.0 + (self.min_firing - c) / self.min_firing)
 
 
 class VectorObjective:
     """``f(x) -> float``: decode x with a :class:`ParamMap`, score the rule base.
 
     Infeasible candidates (constraints and ties cannot both hold) and rule bases the engine
-    refuses score :data:`INFEASIBLE_PENALTY`. Picklable when ``objective`` is.
+    refuses score :data:`INFEASIBLE_PENALTY`; with a ``coverage`` check, candidates that
+    leave a gap in rule coverage score at least that much (:meth:`CoverageCheck.penalty`,
+    checked before the objective is run). Picklable when ``objective`` is.
     """
 
-    def __init__(self, pmap: ParamMap, objective: Callable[[RuleBase], float]) -> None:
+    def __init__(
+        self,
+        pmap: ParamMap,
+        objective: Callable[[RuleBase], float],
+        coverage: CoverageCheck | None = None,
+    ) -> None:
         self.pmap = pmap
         self.objective = objective
+        self.coverage = coverage
 
     def __call__(self, x: FloatArray) -> float:
         rb, feasible = self.pmap.decode_checked(x)
         if not feasible:
             return INFEASIBLE_PENALTY
         try:
+            if self.coverage is not None:
+                gap = self.coverage.penalty(rb)
+                if gap is not None:
+                    return gap
             value = float(self.objective(rb))
         except (EngineError, SpecError) as err:
             log.debug("candidate refused: %s", err)
@@ -363,6 +464,7 @@ def optimize(
     progress: bool = True,
     problem_hash: str | None = None,
     callback: Callable[[dict[str, float]], bool | None] | None = None,
+    coverage: CoverageCheck | None = None,
 ) -> TuneResult:
     """Minimise ``objective(rule base)`` over the vector of ``pmap``.
 
@@ -393,6 +495,9 @@ def optimize(
         Identity of the problem for checkpoints; default from the rule base and spec only.
     callback : callable, optional
         Called with each generation's history entry; returning True stops.
+    coverage : CoverageCheck, optional
+        Reject candidates with a gap in rule coverage (also during the polish);
+        ``result.coverage`` then holds the threshold and the coverage before/after.
 
     Returns
     -------
@@ -412,12 +517,16 @@ def optimize(
         raise TuneError(f"polish: expected one of {', '.join(POLISH_METHODS)}, got {polish!r}")
     if maxiter < 0 or popsize < 1:
         raise TuneError(f"maxiter must be >= 0 and popsize >= 1, got {maxiter} and {popsize}")
+    if seed < 0:
+        raise TuneError(f"seed: expected an integer >= 0, got {seed}")
+    if patience < 0:
+        raise TuneError(f"patience: expected an integer >= 0, got {patience}")
     phash = problem_hash or spec_hash(pmap.rb, pmap.spec)
     ckpt = Path(checkpoint) if checkpoint is not None else None
     if resume and ckpt is None:
         raise TuneError("resume needs a checkpoint file")
 
-    func = VectorObjective(pmap, objective)
+    func = VectorObjective(pmap, objective, coverage)
     t0 = time.perf_counter()
     fun_initial = func(pmap.x0)
     nfev_extra = 1
@@ -556,6 +665,13 @@ def optimize(
         )
     nfev_total = nfev + nfev_extra + int(polish_info.get("nfev", 0))
     elapsed = time.perf_counter() - t0
+    cov_info: dict[str, float] = {}
+    if coverage is not None:
+        cov_info = {
+            "min_firing": coverage.min_firing,
+            "before": coverage.coverage(pmap.rb),
+            "after": coverage.coverage(pmap.decode(x_best)),
+        }
     return TuneResult(
         x=x_best,
         fun=f_best,
@@ -572,6 +688,7 @@ def optimize(
         polish=polish_info,
         elapsed_s=elapsed,
         paths={"checkpoint": str(ckpt)} if ckpt is not None else {},
+        coverage=cov_info,
     )
 
 
@@ -585,7 +702,9 @@ def _polish(
     cont: np.ndarray,
 ) -> tuple[FloatArray, float, dict[str, Any]]:
     """Local polish of the continuous entries; accepted only if ``func`` does not get worse."""
-    local = func if polish_objective is None else VectorObjective(pmap, polish_objective)
+    local = (
+        func if polish_objective is None else VectorObjective(pmap, polish_objective, func.coverage)
+    )
     x_fixed = x_best.copy()
     lo = np.array([b[0] for b in pmap.bounds])[cont]
     hi = np.array([b[1] for b in pmap.bounds])[cont]
@@ -642,7 +761,8 @@ class _DefaultFolder(logging.Filter):
 
     def filter(self, record: logging.LogRecord) -> bool:
         if "declared default" in record.getMessage():
-            self.dropped += 1
+            # one warning per engine (= candidate); its later debug records are not counted
+            self.dropped += record.levelno >= logging.WARNING
             return False
         return True
 
@@ -654,7 +774,10 @@ def _fold_engine_default_warnings() -> Iterator[None]:
     Differential evolution builds thousands of engines; a candidate whose terms leave a gap
     in rule coverage gets the output's declared default there (and is scored with it). Each
     engine would warn once; here they are counted and summarised in a single warning.
-    Forked worker processes inherit the filter.
+    Forked worker processes inherit the filter, but their counts stay there: with
+    ``workers > 1`` (or Dask) the summary counts only the candidates scored in this process
+    (hence "at least"). With the coverage check on, uncovered candidates are rejected before
+    any engine evaluates them, so these warnings become rare.
     """
     engine_log = logging.getLogger("fuzzytune.engines.fast")
     folder = _DefaultFolder()
@@ -665,10 +788,61 @@ def _fold_engine_default_warnings() -> Iterator[None]:
         engine_log.removeFilter(folder)
         if folder.dropped:
             log.warning(
-                "%d candidate rule bases returned the declared default somewhere (a gap in "
-                "rule coverage); they were scored with it",
+                "at least %d candidate rule bases returned the declared default somewhere "
+                "(a gap in rule coverage); they were scored with it",
                 folder.dropped,
             )
+
+
+def _check_destinations(
+    out: str | Path | None, report: str | Path | None, checkpoint: str | Path | None
+) -> None:
+    """Refuse unusable output paths before the (long) run rather than after it."""
+    if out is not None and Path(out).is_dir():
+        raise TuneError(f"{out}: --out is a folder; expected the path of the tuned rule file")
+    if report is not None and Path(report).exists() and not Path(report).is_dir():
+        raise TuneError(f"{report}: --report is a file; expected a folder for report.md")
+    if checkpoint is not None and Path(checkpoint).is_dir():
+        raise TuneError(f"{checkpoint}: --checkpoint is a folder; expected a JSON file path")
+
+
+def coverage_check(rb: RuleBase, spec: TuneSpec) -> CoverageCheck | None:
+    """The coverage check of a tuning run from ``spec.coverage`` (``[tune.coverage]``).
+
+    ``min_firing`` absent (automatic): the threshold is ``min(DEFAULT_MIN_FIRING, coverage
+    of the untuned rule base)``, so the untuned rule base is always feasible; off when the
+    untuned rule base itself leaves gaps (it relies on the declared default). ``min_firing =
+    0``: off. An explicit threshold the untuned rule base misses is kept (logged).
+    """
+    opts = dict(spec.coverage)
+    points = int(opts.get("points", 2048))  # type: ignore[call-overload]
+    where = spec.source or rb.source or "<tune spec>"
+    if "min_firing" in opts:
+        wanted = float(opts["min_firing"])  # type: ignore[arg-type]
+        if wanted <= 0.0:
+            return None
+        check = CoverageCheck(rb, min_firing=wanted, points=points)
+        c0 = check.coverage(rb)
+        if c0 < wanted:
+            log.warning(
+                "%s: tune.coverage.min_firing = %g, but the untuned rule base fires no rule "
+                "above %.3g somewhere in the input ranges; it counts as infeasible",
+                where,
+                wanted,
+                c0,
+            )
+        return check
+    check = CoverageCheck(rb, min_firing=DEFAULT_MIN_FIRING, points=points)
+    c0 = check.coverage(rb)
+    if c0 <= 0.0:
+        log.info(
+            "%s: the untuned rule base leaves inputs where no rule fires (it relies on the "
+            "declared default); no coverage check (set tune.coverage.min_firing to force one)",
+            where,
+        )
+        return None
+    check.min_firing = min(DEFAULT_MIN_FIRING, c0)
+    return check
 
 
 def find_spec(rulefile: str | Path) -> Path | None:
@@ -745,9 +919,20 @@ def tune(
     Returns
     -------
     TuneResult
+
+    Notes
+    -----
+    Rule coverage: unless ``[tune.coverage] min_firing = 0``, every candidate must fire
+    some rule at least ``min_firing`` strongly everywhere in the input ranges (sampled,
+    :class:`CoverageCheck`; automatic threshold: :func:`coverage_check`), so that the tuned
+    rule base never falls back to the output's default (a jump the frozen export cannot
+    tabulate). ``result.coverage`` reports it before and after.
     """
     from fuzzytune.evaluation import objectives as objmod
 
+    _check_destinations(out, report, checkpoint)
+    if starts is not None and (isinstance(starts, bool) or int(starts) < 1):
+        raise TuneError(f"starts: expected an integer >= 1 (start angles per sweep), got {starts}")
     rulefile: Path | None = None
     if isinstance(rulebase, RuleBase):
         rb = rulebase
@@ -759,7 +944,9 @@ def tune(
         rulefile = Path(rulebase)
         rb = load_rulebase(rulefile)
     the_spec = _as_spec(spec, rulefile)
+    objmod.check_options(the_spec)
     pmap = ParamMap(rb, the_spec)
+    coverage = coverage_check(rb, the_spec)
 
     polish_objective = None
     data_id: dict[str, Any] = {}
@@ -795,6 +982,9 @@ def tune(
             starts=n_starts,
             seed_data=data_seed,
         )
+    if coverage is not None:
+        data_id["coverage_min_firing"] = coverage.min_firing
+        data_id["coverage_points"] = coverage.points
     phash = spec_hash(
         rb,
         the_spec,
@@ -816,12 +1006,18 @@ def tune(
             resume=resume,
             progress=progress,
             problem_hash=phash,
+            coverage=coverage,
         )
     tuned = round_rulebase(result.rulebase)
-    if not pmap.is_feasible(tuned):
-        # rounding is monotone and odd; only a non-mirror tie can be broken by it
+    if not pmap.is_feasible(tuned) or (
+        coverage is not None and coverage.penalty(tuned) is not None
+    ):
+        # rounding is monotone and odd; only a non-mirror tie (or a coverage exactly at
+        # the threshold) can be broken by it
         tuned = result.rulebase
     result.rulebase = tuned
+    if coverage is not None:
+        result.coverage["after"] = coverage.coverage(tuned)
     if out is not None:
         from fuzzytune.formats.toml import save_rulebase
 

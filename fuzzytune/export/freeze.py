@@ -54,7 +54,7 @@ import numpy as np
 
 from fuzzytune import __version__
 from fuzzytune import frozen as runtime
-from fuzzytune.errors import ExportError, FuzzytuneError
+from fuzzytune.errors import ExportError, FuzzytuneError, TableSizeError
 from fuzzytune.spec.model import (
     And,
     Expr,
@@ -413,6 +413,14 @@ def _abs_error(
     return out
 
 
+def _round_up(x: float, digits: int = 2) -> float:
+    """``x`` rounded up to ``digits`` significant digits (a bound to suggest)."""
+    if not (math.isfinite(x) and x > 0):
+        return x
+    scale = 10.0 ** (math.floor(math.log10(x)) - digits + 1)
+    return math.ceil(x / scale * (1 - 1e-12)) * scale
+
+
 def _initial_knots(lo: float, hi: float, n: int, extra: Sequence[float]) -> np.ndarray:
     knots = np.linspace(lo, hi, max(int(n), 2))
     tol = (hi - lo) * 1e-9
@@ -603,16 +611,43 @@ def build_table(
             at = np.unravel_index(flat, grid_max.shape)
             where = ", ".join(f"{n}={coords[a][at[a]]:.6g}" for a, n in enumerate(names))
             stuck = len(history) >= 5 and history[-1] > 0.5 * history[-5]
-            hint = (
-                "the output looks discontinuous there (the error does not shrink with "
-                "refinement: mom/som/lom/bisector defuzzification or a crisp MF edge?)"
-                if stuck
-                else "raise the bound or max_table_points"
-            )
-            raise ExportError(
-                f"cannot reach max error {max_error:g} within {max_table_points} table points "
-                f"({table_size} needed next, {half_size} check points): error {worst:.3g} at "
-                f"{where}; {hint}"
+            # Per refinement round every axis roughly halves its intervals: the error of a
+            # smooth output shrinks ~4x, of one with kinks ~2x, of a discontinuous one ~1x.
+            shrink = history[-3] / history[-1] if len(history) >= 3 and history[-1] > 0 else 0
+            if stuck:
+                hint = (
+                    "the output looks discontinuous there (the error does not shrink with "
+                    "refinement: mom/som/lom/bisector defuzzification or a crisp MF edge?)"
+                )
+            elif 0 < shrink < 6:
+                hint = (
+                    f"the error shrank only {shrink:.2g}x over the last two rounds (a smooth "
+                    "output shrinks ~16x): the output has kinks or steep ramps whose position "
+                    "moves with the other inputs, which a tensor table follows only with very "
+                    "many knots"
+                )
+            else:
+                hint = "the output needs a finer table than the limit allows"
+            current = math.prod(kn.size for kn in knots)
+            reachable = _round_up(worst / REFINE_FRACTION)
+            shape_text = "x".join(str(kn.size) for kn in knots)
+            if table_size > max_table_points:
+                limit_text = f"within {max_table_points} table points"
+                larger = "a larger max_table_points, "
+            else:  # the half grid (about 2**k times the table) is the binding limit
+                limit_text = (
+                    f"within {max_check_points} check points (the half grid of the next table)"
+                )
+                larger = ""
+            raise TableSizeError(
+                f"cannot reach max error {max_error:g} {limit_text} ({table_size} table points "
+                f"needed next, {half_size} check points): error {worst:.3g} at "
+                f"{where}; {hint}; what would work: a bound of about {reachable:g} (the "
+                f"{shape_text} = {current}-point table reached {worst:.3g}), {larger}or a "
+                "smoother output",
+                reachable_bound=reachable,
+                table_shape=tuple(kn.size for kn in knots),
+                error=worst,
             )
         # Insert: a flagged midpoint becomes a knot; its two halves get new midpoints.
         for a in range(k):
@@ -1018,9 +1053,45 @@ def freeze(
                 seed=seed,
                 progress=progress,
             )
+    except TableSizeError as err:
+        where = resolved.source or resolved.name
+        raise TableSizeError(
+            f"{where}: {err}{_smooth_hint(resolved)}",
+            reachable_bound=err.reachable_bound,
+            table_shape=err.table_shape,
+            error=err.error,
+        ) from None
     except ExportError as err:
         where = resolved.source or resolved.name
         raise ExportError(f"{where}: {err}") from None
+
+
+def _has_or(expr: Expr) -> bool:
+    if isinstance(expr, Or):
+        return True
+    if isinstance(expr, Not):
+        return _has_or(expr.expr)
+    if isinstance(expr, And):
+        return any(_has_or(e) for e in expr.items)
+    return False
+
+
+def _smooth_hint(rb: RuleBase) -> str:
+    """What in a rule base's methods makes kinks that move with the inputs, and the cure."""
+    smooth = {"and_": "prod", "or_": "probor", "implication": "prod", "aggregation": "sum"}
+    keys = {"and_": "and", "or_": "or", "implication": "implication", "aggregation": "aggregation"}
+    kinky = [f for f in smooth if getattr(rb.methods, f) in ("min", "max")]
+    if "or_" in kinky and not any(_has_or(r.antecedent) for r in rb.rules):
+        kinky.remove("or_")
+    if not kinky:
+        return ""
+    now = ", ".join(f'{keys[f]} = "{getattr(rb.methods, f)}"' for f in kinky)
+    cure = ", ".join(f'{keys[f]} = "{smooth[f]}"' for f in kinky)
+    return (
+        f"; this rule base's {now} put such kinks wherever two memberships cross: "
+        f"{cure} give a smooth output that tabulates far more compactly (a different "
+        "controller: re-tune it)"
+    )
 
 
 # --------------------------------------------------------------------------- checking

@@ -102,7 +102,11 @@ class OpenCvCameras(CameraSource):
             for side, src in (("left", config.left), ("right", config.right)):
                 cap = cv2.VideoCapture(src)
                 if not cap.isOpened():
-                    raise HeadError(f"camera {side} ({src!r}): cannot be opened by OpenCV")
+                    raise HeadError(
+                        f"cameras.{side} = {src!r}: OpenCV cannot open this camera (expected a"
+                        " connected device index, a device path such as /dev/video0, or a"
+                        " video file)"
+                    )
                 self._caps[side] = cap
             w, h = self._size()
         except BaseException:

@@ -7,8 +7,9 @@ probe of 0x1000 (device type, must be CiA 402), NMT pre-operational, heartbeat p
 for the first TPDO of every drive.
 
 Enable (:meth:`CanopenHead.enable`): modes of operation 0x6060 (1 = PP, 8 = CSP), PP profile
-velocity/acceleration, **target 0x607A := position actual 0x6064** (otherwise a stale target
-would be followed the moment the drive is enabled), then the CiA 402 power state machine
+velocity (capped at each axis' ``max_rate_deg_s``) and acceleration, **target 0x607A :=
+position actual 0x6064** (otherwise a stale target would be followed the moment the drive is
+enabled), then the CiA 402 power state machine
 Switch on disabled → Ready to switch on → Switched on → Operation enabled through the
 controlword, each transition with a deadline (``state_timeout_s``, monotonic clock) that
 raises :class:`~fuzzytune.errors.HeadTimeoutError` naming the last state seen.
@@ -534,9 +535,16 @@ class CanopenHead(HeadDriver):
             self._sdo_write(ax, OD.MODES_OF_OPERATION, mode)
             if mode == 1:
                 cpd = ax.cfg.counts_per_deg
-                self._sdo_write(
-                    ax, OD.PROFILE_VELOCITY, max(1, round(cfg.canopen.profile_velocity_deg_s * cpd))
-                )
+                # PP moves run at the profile velocity whatever the guard clips a target to,
+                # so it is capped at the axis rate limit (also for the very first command).
+                velocity = min(cfg.canopen.profile_velocity_deg_s, ax.cfg.max_rate_deg_s)
+                if velocity < cfg.canopen.profile_velocity_deg_s:
+                    log.info(
+                        "%s: PP profile velocity capped at max_rate_deg_s %g deg/s",
+                        ax.label(),
+                        velocity,
+                    )
+                self._sdo_write(ax, OD.PROFILE_VELOCITY, max(1, round(velocity * cpd)))
                 acc = max(1, round(cfg.canopen.profile_acceleration_deg_s2 * cpd))
                 self._sdo_write(ax, OD.PROFILE_ACCELERATION, acc)
                 self._sdo_write(ax, OD.PROFILE_DECELERATION, acc)

@@ -8,10 +8,15 @@ from typing import Any
 
 import numpy as np
 
-from fuzzytune.errors import DatasetError
+from fuzzytune.errors import DatasetError, VisionError
 from fuzzytune.recordings.format import Recording
+from fuzzytune.vision.zncc import central_window
+from fuzzytune.vision.zncc import zncc as zncc_of
 
-__all__ = ["plot_recording", "save_recording_plot"]
+__all__ = ["plot_recording", "recording_zncc", "save_recording_plot"]
+
+#: Window size used when the metadata does not give ``zncc.window_px``.
+DEFAULT_WINDOW_PX = 32
 
 
 def _pyplot() -> Any:
@@ -21,6 +26,68 @@ def _pyplot() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def recording_zncc(rec: Recording) -> np.ndarray:
+    """The ZNCC fusion index per row: the logged ``zncc`` column, else computed from frames.
+
+    A logger need not compute ZNCC online (docs/recording-format.md). When the ``zncc``
+    column is empty everywhere, the index is computed here from the stored frames: the
+    central windows centred on each camera's principal point
+    (:func:`fuzzytune.vision.zncc.zncc`), of size ``meta["zncc"]["window_px"]``; without it,
+    the stored left window's size when the left frames are a ``window``, else 32 px.
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        Fusion index in [0, 1]; NaN where the logged column is empty for that row.
+
+    Raises
+    ------
+    DatasetError
+        No logged value and no frames holding both central windows.
+    """
+    if len(rec) == 0:
+        raise DatasetError(f"{rec.path}: the recording has no steps (only a header line)")
+    logged = rec.steps["zncc"].to_numpy(dtype=np.float64)
+    if np.isfinite(logged).any():
+        return logged
+    if not rec.has_frames:
+        raise DatasetError(
+            f"{rec.path}: column zncc has no values and there are no frames to compute it from"
+        )
+    window = (rec.meta.get("zncc") or {}).get("window_px")
+    if window is None:
+        g = rec.frame_geometry("left")
+        window = min(g.width_px, g.height_px) if g.content == "window" else DEFAULT_WINDOW_PX
+    if isinstance(window, bool) or not isinstance(window, int) or window < 2:
+        raise DatasetError(
+            f"{rec.path}: recording.json: zncc.window_px: expected an integer >= 2, got {window!r}"
+        )
+    cams = (rec.camera_left, rec.camera_right)
+    try:
+        masks = [
+            central_window(rec.valid_mask(side), c.cx_px, c.cy_px, window)
+            for side, c in zip(("left", "right"), cams)
+        ]
+    except VisionError as err:
+        raise DatasetError(f"{rec.path}: cannot cut the central windows: {err}") from None
+    if not all(m.all() for m in masks):
+        raise DatasetError(
+            f"{rec.path}: column zncc has no values and the stored frames do not hold both "
+            f"{window}x{window} px central windows"
+        )
+    out = np.empty(len(rec))
+    for i in range(len(rec)):
+        left, right = rec.frame(i, full=True)
+        if left is None or right is None:
+            out[i] = np.nan
+            continue
+        out[i] = zncc_of(
+            central_window(left, cams[0].cx_px, cams[0].cy_px, window),
+            central_window(right, cams[1].cx_px, cams[1].cy_px, window),
+        ).index
+    return out
 
 
 def plot_recording(rec: Recording) -> Any:
@@ -35,18 +102,17 @@ def plot_recording(rec: Recording) -> Any:
     Parameters
     ----------
     rec : Recording
-        Needs a ``zncc`` column with at least one value.
+        Needs a ``zncc`` column with at least one value, or frames holding both central
+        windows (then the index is computed, :func:`recording_zncc`).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
-    zncc = rec.steps["zncc"].to_numpy(dtype=np.float64)
+    zncc = recording_zncc(rec)
     ok = np.isfinite(zncc)
     if not ok.any():
-        raise DatasetError(
-            f"{rec.path}: column zncc has no values to plot (computed offline? recompute it first)"
-        )
+        raise DatasetError(f"{rec.path}: no ZNCC value to plot (no frame pair in any row)")
     theta = rec.theta_deg()
     plt = _pyplot()
     name = rec.scene.get("name", rec.path.name)

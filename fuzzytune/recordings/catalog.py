@@ -237,6 +237,10 @@ def _read_split(root: Path) -> dict[str, str]:
     return out
 
 
+def _type(value: Any) -> str:
+    return "null" if value is None else type(value).__name__
+
+
 def open_dataset(path: str | os.PathLike[str] | None = None, *, verify: bool = False) -> Dataset:
     """Open a dataset folder (default: :func:`bundled_dataset_dir`).
 
@@ -297,15 +301,25 @@ def open_dataset(path: str | os.PathLike[str] | None = None, *, verify: bool = F
             raise DatasetError(
                 f"{root / SPLIT_FILE}: recording {name!r} is in neither split.train nor split.test"
             )
+        n_steps = r["n_steps"]
+        if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 0:
+            raise DatasetError(f"{where}.n_steps: expected an integer >= 0, got {n_steps!r}")
+        if not isinstance(r["files"], dict):
+            raise DatasetError(
+                f"{where}.files: expected an object (file -> SHA-256), got {_type(r['files'])}"
+            )
+        folder = (root / rel).resolve()
+        if not folder.is_dir():
+            raise DatasetError(f"{where}.path: recording folder {str(rel)!r} does not exist")
         entries.append(
             CatalogEntry(
                 name=name,
-                path=(root / rel).resolve(),
+                path=folder,
                 kind=str(r["kind"]),
                 split=split[name],
                 scene=str(r.get("scene", "")),
                 experiment=str(r.get("experiment", "")),
-                n_steps=int(r["n_steps"]),
+                n_steps=n_steps,
                 sha256=str(r["sha256"]),
                 files=dict(r["files"]),
             )

@@ -471,7 +471,9 @@ def _read_steps(folder: Path, meta: Mapping) -> tuple[pd.DataFrame, list[str]]:
     data: dict[str, list] = {h: [] for h in header}
     lines: list[int] = []
     n = len(header)
-    reader = csv.reader(io.StringIO("\n".join(physical[1:]) + "\n"))
+    # a header without any step (a logger killed before its first step) is an empty table
+    body = "\n".join(physical[1:]) + "\n" if len(physical) > 1 else ""
+    reader = csv.reader(io.StringIO(body))
     for lineno, fields in enumerate(reader, start=2):
         if not fields:
             raise DatasetError(f"{path}:{lineno}: empty line inside the steps table")
@@ -559,8 +561,9 @@ def _build_frame(
     back = np.flatnonzero(np.diff(t) < 0)
     if back.size:
         i = int(back[0]) + 1
+        now, before = float(t[i]), float(t[i - 1])
         raise DatasetError(
-            f"{where(i)}: column time_s: time goes backwards ({t[i]!r} s after {t[i - 1]!r} s)"
+            f"{where(i)}: column time_s: time goes backwards ({now!r} s after {before!r} s)"
         )
     for col in _FLOAT_OPTIONAL:
         out[col] = np.array([_parse_float(v, col, where(i)) for i, v in enumerate(data[col])])
@@ -828,9 +831,11 @@ class Recording:
             Read-only arrays (``None`` where the row has no frame).
         """
         n = len(self.steps)
+        if isinstance(i, bool) or not isinstance(i, int | np.integer):
+            raise DatasetError(f"{self.path / STEPS_FILE}: row index must be an integer, got {i!r}")
         if not -n <= i < n:
             raise DatasetError(f"{self.path / STEPS_FILE}: row {i} out of range (0..{n - 1})")
-        i = i % n
+        i = int(i) % n
         left, right = self._load(i)
         if not full:
             return left, right
@@ -950,6 +955,32 @@ def _format_value(value: Any, col: str) -> str:
     return str(value)
 
 
+def _json_problem(value: Any, where: str) -> str | None:
+    """The first key path of ``value`` that strict JSON cannot hold, with why; else None."""
+    here = where or "metadata"
+    if isinstance(value, bool) or value is None or isinstance(value, str | int):
+        return None
+    if isinstance(value, float):
+        if math.isfinite(value):
+            return None
+        return f'{here}: {value!r} is not valid JSON (write infinity as the string "inf")'
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            if not isinstance(k, str):
+                return f"{here}: key {k!r} is not a string"
+            found = _json_problem(v, f"{where}.{k}" if where else k)
+            if found:
+                return found
+        return None
+    if isinstance(value, list | tuple):
+        for i, v in enumerate(value):
+            found = _json_problem(v, f"{here}[{i}]")
+            if found:
+                return found
+        return None
+    return f"{here}: a {type(value).__name__} is not JSON (use numbers, strings, lists, objects)"
+
+
 class RecordingWriter:
     """Write a recording step by step so that it survives the writer being killed.
 
@@ -1015,18 +1046,24 @@ class RecordingWriter:
         self._pixel_format = self.meta.get("frames", {}).get("pixel_format", "gray8")
         if (self.path / META_FILE).exists() or (self.path / STEPS_FILE).exists():
             raise DatasetError(f"{self.path}: already holds a recording; refusing to overwrite it")
-        self.path.mkdir(parents=True, exist_ok=True)
-        if self._geometry:
-            (self.path / "frames").mkdir(exist_ok=True)
-        tmp = self.path / (META_FILE + ".tmp")
-        with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump(self.meta, fh, indent=2, allow_nan=False)
-            fh.write("\n")
-            fh.flush()
-            if fsync:
-                os.fsync(fh.fileno())
-        os.replace(tmp, self.path / META_FILE)
-        self._fh = open(self.path / STEPS_FILE, "w", encoding="utf-8", newline="")
+        problem = _json_problem(self.meta, "")
+        if problem:
+            raise DatasetError(f"{self.path / META_FILE} (writer): {problem}")
+        text = json.dumps(self.meta, indent=2, allow_nan=False) + "\n"
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            if self._geometry:
+                (self.path / "frames").mkdir(exist_ok=True)
+            tmp = self.path / (META_FILE + ".tmp")
+            with open(tmp, "w", encoding="utf-8") as fh:
+                fh.write(text)
+                fh.flush()
+                if fsync:
+                    os.fsync(fh.fileno())
+            os.replace(tmp, self.path / META_FILE)
+            self._fh = open(self.path / STEPS_FILE, "w", encoding="utf-8", newline="")
+        except OSError as err:
+            raise DatasetError(f"{self.path}: cannot create the recording ({err})") from None
         self._write_line(",".join(self.columns))
         self._last_step: int | None = None
         self._last_time: float | None = None
@@ -1083,18 +1120,28 @@ class RecordingWriter:
         values = dict(row)
         step = values.get("step")
         step = (0 if self._last_step is None else self._last_step + 1) if step is None else step
+        lineno = self.n_steps + 2
+        where = f"{self.path / STEPS_FILE}:{lineno} (row {self.n_steps})"
+        integral = isinstance(step, int | np.integer) or (
+            isinstance(step, float | np.floating) and float(step).is_integer()
+        )
+        if isinstance(step, bool) or not integral or step < 0:
+            raise DatasetError(f"{where}: column step: expected an integer >= 0, got {step!r}")
         step = int(step)
         values["step"] = step
         values.setdefault("clipped", False)
-        lineno = self.n_steps + 2
-        where = f"{self.path / STEPS_FILE}:{lineno} (row {self.n_steps})"
         if self._last_step is not None and step <= self._last_step:
             raise DatasetError(
                 f"{where}: step {step} does not increase (previous {self._last_step})"
             )
         for col in ("time_s", "theta_left_deg", "theta_right_deg"):
             v = values.get(col)
-            if v is None or isinstance(v, bool) or not math.isfinite(float(v)):
+            if (
+                v is None
+                or isinstance(v, bool)
+                or not isinstance(v, int | float | np.integer | np.floating)
+                or not math.isfinite(float(v))
+            ):
                 raise DatasetError(f"{where}: column {col}: expected a finite number, got {v!r}")
         t = float(values["time_s"])
         if self._last_time is not None and t < self._last_time:

@@ -106,7 +106,10 @@ def zero_disparity_angle_deg(x_m: np.ndarray, z_m: np.ndarray, baseline_m: float
 
 
 def _check_angle(name: str, theta_deg: float) -> float:
-    t = float(theta_deg)
+    try:
+        t = float(theta_deg)
+    except (TypeError, ValueError):
+        raise SimError(f"render: {name} must be a number (deg), got {theta_deg!r}") from None
     if not math.isfinite(t):
         raise SimError(f"render: {name} must be finite, got {theta_deg!r}")
     if abs(t) >= 80.0:

@@ -129,7 +129,10 @@ def _sensors(sensor, sensor_left, sensor_right) -> tuple[SensorModel, SensorMode
 
 
 def _positive(name: str, value: float) -> float:
-    v = float(value)
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise SimError(f"scene option {name} must be a number > 0, got {value!r}") from None
     if not (math.isfinite(v) and v > 0):
         raise SimError(f"scene option {name} must be finite and > 0, got {value!r}")
     return v
@@ -562,10 +565,50 @@ def make_scene(name: str, **options) -> Rig:
         raise SimError(
             f"scene {name!r}: unknown option(s) {', '.join(unknown)}; known: {', '.join(known)}"
         )
+    _check_option_types(name, known, options)
     rig = SCENES[name](**options)
     rig.description.setdefault("scene", name)
     rig.description.setdefault("options", {k: v for k, v in options.items() if _jsonable(v)})
     return rig
+
+
+#: Options that count pixels or sizes: integers (an integral float such as 320.0 is accepted).
+_INTEGER_OPTIONS = ("width_px", "height_px", "window_px")
+_UNIT_SUFFIXES = ("_m", "_deg", "_px", "_s")
+
+
+def _is_number(v: object) -> bool:
+    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+
+
+def _check_option_types(name: str, known: dict[str, object], options: dict) -> None:
+    """One clear :class:`SimError` for an option of the wrong type (text for a number...)."""
+    for key, value in options.items():
+        default = known[key]
+        if key in ("sensor", "sensor_left", "sensor_right"):
+            continue  # SensorModel.from_options checks these
+        if key == "rng":
+            ok = (
+                value is None
+                or isinstance(value, np.random.Generator)
+                or (isinstance(value, int | np.integer) and not isinstance(value, bool))
+            )
+            if not ok:
+                raise SimError(
+                    f"scene {name!r}: option rng must be None, an int seed or a "
+                    f"numpy.random.Generator, got {value!r}"
+                )
+            continue
+        if value is None and default is None:
+            continue
+        numeric = _is_number(default) or key.endswith(_UNIT_SUFFIXES)
+        if numeric:
+            if not _is_number(value):
+                raise SimError(f"scene {name!r}: option {key} must be a number, got {value!r}")
+            if key in _INTEGER_OPTIONS and not float(value).is_integer():
+                raise SimError(f"scene {name!r}: option {key} must be an integer, got {value!r}")
+        elif isinstance(default, str) and not isinstance(value, str):
+            raise SimError(f"scene {name!r}: option {key} must be a string, got {value!r}")
 
 
 def _jsonable(v) -> bool:

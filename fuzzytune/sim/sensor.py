@@ -29,6 +29,18 @@ from fuzzytune.sim.camera import Intrinsics, roll_matrix
 __all__ = ["SensorModel", "IDEAL"]
 
 
+_NUMERIC_FIELDS = (
+    "noise_std",
+    "gain",
+    "offset",
+    "gamma",
+    "blur_sigma_px",
+    "downsample",
+    "vertical_shift_px",
+    "roll_deg",
+)
+
+
 @dataclass(frozen=True)
 class SensorModel:
     """Per-camera sensor parameters (all default to an ideal camera).
@@ -64,6 +76,10 @@ class SensorModel:
     quantize: bool = True
 
     def __post_init__(self) -> None:
+        for name in _NUMERIC_FIELDS:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+                raise SimError(f"SensorModel.{name} must be a number, got {v!r}")
         checks = [
             ("noise_std", self.noise_std >= 0, ">= 0"),
             ("gain", self.gain > 0, "> 0"),

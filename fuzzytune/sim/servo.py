@@ -33,6 +33,19 @@ from fuzzytune.errors import SimError
 __all__ = ["ServoConfig", "ServoStep", "Servo"]
 
 
+_NUMERIC_FIELDS = (
+    "theta_min_deg",
+    "theta_max_deg",
+    "max_step_deg",
+    "encoder_resolution_deg",
+    "encoder_noise_deg",
+    "lag_tau_s",
+    "speed_deg_per_s",
+    "settle_s",
+    "frame_period_s",
+)
+
+
 @dataclass(frozen=True)
 class ServoConfig:
     """Servo parameters (angles in degrees, times in seconds).
@@ -71,6 +84,10 @@ class ServoConfig:
     on_limit: Literal["clip", "return"] = "clip"
 
     def __post_init__(self) -> None:
+        for name in _NUMERIC_FIELDS:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+                raise SimError(f"ServoConfig.{name} must be a number, got {v!r}")
         nonneg = (
             "encoder_resolution_deg",
             "encoder_noise_deg",
@@ -180,8 +197,15 @@ class Servo:
         self, theta_deg: float = 0.0, *, theta_right_deg: float | None = None, time_s: float = 0.0
     ) -> None:
         """Put both axes at rest at the given angle(s) (also the ``"return"`` position)."""
-        left = float(theta_deg)
-        right = left if theta_right_deg is None else float(theta_right_deg)
+        try:
+            left = float(theta_deg)
+            right = left if theta_right_deg is None else float(theta_right_deg)
+            time_s = float(time_s)
+        except (TypeError, ValueError):
+            raise SimError(
+                "Servo.reset: theta_deg, theta_right_deg and time_s must be numbers, got "
+                f"{theta_deg!r}, {theta_right_deg!r}, {time_s!r}"
+            ) from None
         c = self.config
         for name, v in (("theta_deg", left), ("theta_right_deg", right)):
             if not (math.isfinite(v) and c.theta_min_deg <= v <= c.theta_max_deg):
@@ -215,7 +239,10 @@ class Servo:
 
     def step(self, step_deg: float) -> ServoStep:
         """Apply one control output (minus = verge, plus = diverge) and advance the clock."""
-        cmd = float(step_deg)
+        try:
+            cmd = float(step_deg)
+        except (TypeError, ValueError):
+            raise SimError(f"Servo.step: step_deg must be a number, got {step_deg!r}") from None
         if not math.isfinite(cmd):
             raise SimError(f"Servo.step: step_deg must be finite, got {step_deg!r}")
         c = self.config

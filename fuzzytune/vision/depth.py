@@ -32,8 +32,26 @@ def _scalar_or_array(x: np.ndarray, like) -> float | np.ndarray:
     return float(x) if np.ndim(like) == 0 else x
 
 
+def _float(value: object, name: str) -> float:
+    """``float(value)``, or one clear :class:`VisionError` naming ``name`` for a non-number."""
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise VisionError(f"{name} must be a number, got {value!r}") from None
+
+
+def _floats(value: object, name: str) -> np.ndarray:
+    """``value`` as a float64 array, or one clear :class:`VisionError` for non-numbers."""
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise VisionError(
+            f"{name} must be a number or an array of numbers, got {value!r}"
+        ) from None
+
+
 def _baseline(baseline_m: float) -> float:
-    b = float(baseline_m)
+    b = _float(baseline_m, "baseline_m")
     if not (np.isfinite(b) and b > 0):
         raise VisionError(f"baseline_m must be finite and > 0, got {baseline_m!r}")
     return b
@@ -69,7 +87,7 @@ def depth_from_angle_m(
     inf
     """
     b = _baseline(baseline_m)
-    t = np.asarray(theta_deg, dtype=np.float64)
+    t = _floats(theta_deg, "depth_from_angle_m: theta_deg")
     if not np.isfinite(t).all():
         raise VisionError(f"depth_from_angle_m: theta_deg must be finite, got {theta_deg!r}")
     if (t >= 90.0).any():
@@ -103,7 +121,7 @@ def angle_for_depth_deg(depth_m: float | np.ndarray, baseline_m: float) -> float
         Degrees, in [0, 90).
     """
     b = _baseline(baseline_m)
-    z = np.asarray(depth_m, dtype=np.float64)
+    z = _floats(depth_m, "angle_for_depth_deg: depth_m")
     if np.isnan(z).any() or (z <= 0).any():
         raise VisionError(
             f"angle_for_depth_deg: depth_m must be > 0 (inf allowed), got {depth_m!r}"
@@ -113,7 +131,7 @@ def angle_for_depth_deg(depth_m: float | np.ndarray, baseline_m: float) -> float
 
 def vergence_angle_deg(theta_deg: float | np.ndarray) -> float | np.ndarray:
     """Vergence angle between the optical axes, ``2 theta`` (paper eq. 3)."""
-    return _scalar_or_array(2.0 * np.asarray(theta_deg, dtype=np.float64), theta_deg)
+    return _scalar_or_array(2.0 * _floats(theta_deg, "theta_deg"), theta_deg)
 
 
 def residual_disparity_px(delta_theta_deg: float | np.ndarray, f_px: float) -> float | np.ndarray:
@@ -124,10 +142,10 @@ def residual_disparity_px(delta_theta_deg: float | np.ndarray, f_px: float) -> f
     principal point and as far left of the right one: ``d = 2 f tan(delta)``. Positive =
     must verge. Near the centre, ``2 f pi / 180`` px per degree.
     """
-    f = float(f_px)
+    f = _float(f_px, "f_px")
     if not (np.isfinite(f) and f > 0):
         raise VisionError(f"f_px must be finite and > 0, got {f_px!r}")
-    d = 2.0 * f * np.tan(np.radians(np.asarray(delta_theta_deg, dtype=np.float64)))
+    d = 2.0 * f * np.tan(np.radians(_floats(delta_theta_deg, "delta_theta_deg")))
     return _scalar_or_array(d, delta_theta_deg)
 
 
@@ -135,16 +153,16 @@ def delta_theta_from_disparity_deg(
     disparity_px: float | np.ndarray, f_px: float
 ) -> float | np.ndarray:
     """Inverse of :func:`residual_disparity_px`: ``atan(d / (2 f))`` degrees (+ = verge more)."""
-    f = float(f_px)
+    f = _float(f_px, "f_px")
     if not (np.isfinite(f) and f > 0):
         raise VisionError(f"f_px must be finite and > 0, got {f_px!r}")
-    t = np.degrees(np.arctan(np.asarray(disparity_px, dtype=np.float64) / (2.0 * f)))
+    t = np.degrees(np.arctan(_floats(disparity_px, "disparity_px") / (2.0 * f)))
     return _scalar_or_array(t, disparity_px)
 
 
 def px_per_deg(f_px: float) -> float:
     """Disparity change per degree of symmetric vergence at the image centre, ``2 f pi/180``."""
-    f = float(f_px)
+    f = _float(f_px, "f_px")
     if not (np.isfinite(f) and f > 0):
         raise VisionError(f"f_px must be finite and > 0, got {f_px!r}")
     return 2.0 * f * np.pi / 180.0

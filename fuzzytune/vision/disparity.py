@@ -125,7 +125,10 @@ def search(
             f"and at least its width {w}"
         )
     W = strip.shape[1]
-    z = (W - 1) / 2.0 if zero_disparity_x_px is None else float(zero_disparity_x_px)
+    zero_disparity_x_px = _number("disparity.search", "zero_disparity_x_px", zero_disparity_x_px)
+    min_disparity_px = _number("disparity.search", "min_disparity_px", min_disparity_px)
+    max_disparity_px = _number("disparity.search", "max_disparity_px", max_disparity_px)
+    z = (W - 1) / 2.0 if zero_disparity_x_px is None else zero_disparity_x_px
     if not np.isfinite(z):
         raise VisionError(f"disparity.search: zero_disparity_x_px must be finite, got {z}")
     centres = np.arange(W - w + 1) + (w - 1) / 2.0
@@ -183,6 +186,16 @@ def search(
     )
 
 
+def _number(where: str, name: str, value: object, *, optional: bool = True) -> float | None:
+    """``value`` as a finite float (None passes when ``optional``), else one VisionError."""
+    if value is None and optional:
+        return None
+    ok = isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+    if not ok or not np.isfinite(float(value)):  # type: ignore[arg-type]
+        raise VisionError(f"{where}: {name} must be a finite number, got {value!r}")
+    return float(value)  # type: ignore[arg-type]
+
+
 def central_disparity(
     left: np.ndarray,
     right: np.ndarray,
@@ -220,6 +233,21 @@ def central_disparity(
         raise VisionError("central_disparity: images must be 2-D (H, W)")
     tpl = central_window(left, cx_left_px, cy_left_px, window_px)
     x0, y0, w, h = window_origin(cx_left_px, cy_left_px, window_px)
+    where = "central_disparity"
+    cx_right_px = _number(where, "cx_right_px", cx_right_px, optional=False)
+    cy_right_px = _number(where, "cy_right_px", cy_right_px)
+    max_disparity_px = _number(where, "max_disparity_px", max_disparity_px, optional=False)
+    min_disparity_px = _number(where, "min_disparity_px", min_disparity_px)
+    if min_disparity_px is None and max_disparity_px < 0:
+        raise VisionError(
+            f"{where}: max_disparity_px must be >= 0 (the search is [-max, +max]), "
+            f"got {max_disparity_px:g}"
+        )
+    if min_disparity_px is not None and min_disparity_px > max_disparity_px:
+        raise VisionError(
+            f"{where}: min_disparity_px {min_disparity_px:g} > max_disparity_px "
+            f"{max_disparity_px:g}"
+        )
     cyr = cy_left_px if cy_right_px is None else cy_right_px
     # rows: same offset from the principal point in the right image
     yr0 = y0 + int(np.round(cyr - cy_left_px))

@@ -252,6 +252,12 @@ def window_origin(
     (x0, y0, w, h) : tuple of int
     """
     w, h = _size_wh(size_px)
+    try:
+        cx_px, cy_px = float(cx_px), float(cy_px)
+    except (TypeError, ValueError):
+        raise VisionError(
+            f"window centre must be two numbers, got ({cx_px!r}, {cy_px!r})"
+        ) from None
     if not (np.isfinite(cx_px) and np.isfinite(cy_px)):
         raise VisionError(f"window centre must be finite, got ({cx_px}, {cy_px})")
     x0 = int(np.round(cx_px - (w - 1) / 2.0))
