@@ -163,6 +163,18 @@ def test_eval_csv(tmp_path, capsys):
     assert near_low > 10 and abs(verged) < 1
 
 
+def test_eval_csv_header_with_spaces(tmp_path, capsys):
+    """A header written "zncc, depth" (spaces after commas) names the same columns."""
+    points = tmp_path / "p.csv"
+    points.write_text("zncc, depth\n0.4, 1.2\n")
+    assert main(["eval", str(PAPER), "--csv", str(points)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == "zncc,depth,step"
+    assert main(["eval", str(PAPER), "--set", "zncc=0.4", "--set", "depth=1.2"]) == 0
+    single = capsys.readouterr().out.split()[2]
+    assert lines[1] == f"0.4,1.2,{single}"
+
+
 def test_eval_csv_errors(tmp_path, capsys):
     """A bad CSV value and a missing column are one-line errors with the line (exit 2)."""
     points = tmp_path / "p.csv"
@@ -178,9 +190,49 @@ def test_eval_csv_errors(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(
+    ("content", "needle"),
+    [
+        (b"zncc,depth\n0.1,0.5\n\xff\xfe,1\n", "not UTF-8 text"),
+        (b"zncc,depth\n0.1,0.5,7\n", "line 2: 3 field(s), expected 2 (the header: zncc, depth)"),
+        (b"zncc,depth\n0.1,0.5\n0.2\n", "line 3: 1 field(s), expected 2"),
+        (b"zncc,depth\n0.1,nan\n", "line 2: column 'depth': expected a finite number, got 'nan'"),
+        (b"zncc,depth\n0.1,-inf\n", "line 2: column 'depth': expected a finite number"),
+        (b"zncc,depth\n", "no data rows after the header"),
+    ],
+)
+def test_eval_csv_bad_files_are_one_line(tmp_path, capsys, content, needle):
+    """Non-UTF-8, ragged rows, NaN/inf cells, no rows: one line naming file and line, exit 2."""
+    points = tmp_path / "p.csv"
+    points.write_bytes(content)
+    assert main(["eval", str(PAPER), "--csv", str(points)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert err.startswith(f"fuzzytune: error: {points}: ") and needle in err
+
+
+def test_eval_says_when_it_clipped(capsys):
+    """An input outside its range is clipped (the file's policy) and eval says so on stderr."""
+    assert main(["eval", str(PAPER), "--set", "zncc=7", "--set", "depth=1"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.startswith("step = ")
+    assert captured.err.strip() == "note: clipped to the range: zncc 1x"
+
+
+def test_plot_to_an_unwritable_place_is_one_line(tmp_path, capsys):
+    """--out under a regular file: one line naming it, exit 2, no traceback."""
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["plot", str(TINY), "--out", str(blocker / "plots")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert err.startswith(f"fuzzytune: error: --out {blocker / 'plots'}: cannot write")
+
+
+@pytest.mark.parametrize(
     ("args", "needle"),
     [
         (["--set", "znc=0.4", "--set", "depth=1"], "'znc' is not an input (did you mean 'zncc'?)"),
+        (["--set", "zncc=0.4", "--set", "depth=1", "--set", "zncc=0.5"], "'zncc' is given twice"),
         (["--set", "zncc", "--set", "depth=1"], "expected NAME=VALUE"),
         (["--set", "zncc=abc", "--set", "depth=1"], "expected a number after '=', got 'abc'"),
         (["--set", "zncc=0.4"], "missing depth"),
@@ -193,6 +245,7 @@ def test_eval_bad_arguments(args, needle, capsys):
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
     assert len(err.strip().splitlines()) == 1
+    assert "<rulebase>" not in err  # the messages name the rule file
 
 
 def test_eval_on_a_broken_file_lists_every_error(capsys):

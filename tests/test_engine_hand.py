@@ -205,3 +205,83 @@ def test_vertical_edge_inside_the_range(defuzz, aggregation):
     trap = Term("j", "trap", {"a": 2, "b": 2, "c": 4, "d": 6})
     rb = system([trap], [0.5], aggregation=aggregation)
     assert value(rb, defuzz) == pytest.approx(JUMP[defuzz], abs=1e-9)
+
+
+@pytest.mark.parametrize("defuzz", sorted(FULL))
+@pytest.mark.parametrize("kind", ["tri", "gauss"])
+def test_probor_keeps_tiny_strengths(defuzz, kind):
+    """Rules firing at 1e-20 under probor: a real set (not an "empty" one -> default).
+
+    For strengths this small probor(a, b) = a + b - ab equals a + b to 1e-20 relative, so the
+    plain sum (computed without cancellation) is the oracle; 1 - (1 - a)(1 - b) would be 0.
+    """
+    if kind == "tri":
+        terms = [tri("a", 0, 2, 6), tri("b", 3, 7, 9)]
+    else:
+        terms = [
+            Term("a", "gauss", {"mean": 3.0, "sigma": 1.0}),
+            Term("b", "gauss", {"mean": 6.0, "sigma": 1.5}),
+        ]
+    rb = system(terms, [1e-20, 3e-20], aggregation="probor", implication="prod")
+    expected = value(rb, defuzz, aggregation="sum")
+    got = value(rb, defuzz)
+    assert got != -1.0  # not the default of an "empty" aggregate
+    # tri: both exact; gauss: probor is sampled (step s = 0.01, error O(s^2)), sum additive
+    assert got == pytest.approx(expected, abs=1e-9 if kind == "tri" else 1e-4)
+
+
+def test_probor_or_keeps_tiny_memberships():
+    """``or`` = probor of two memberships near 1e-30 is their sum, not 0."""
+    x = Variable(
+        "x",
+        (0.0, 1.0),
+        terms=(
+            Term("a", "gauss", {"mean": -1.0, "sigma": 0.1}),
+            Term("b", "gauss", {"mean": -1.2, "sigma": 0.12}),
+        ),
+    )
+    y = Variable("y", (0.0, 10.0), terms=(tri("t", 0, 5, 10),), default=-1.0)
+    from fuzzytune.spec.model import Or
+
+    rule = Rule(Or((Is("x", "a"), Is("x", "b"))), (("y", "t"),))
+    rb = RuleBase("tiny-or", (x,), (y,), (rule,), Methods(or_="probor"))
+    engine = FastEngine(rb)
+    pt = np.array([[0.9]])
+    mu_a = math.exp(-0.5 * (1.9 / 0.1) ** 2)
+    mu_b = math.exp(-0.5 * (2.1 / 0.12) ** 2)
+    assert engine.firing(pt)[0, 0] == pytest.approx(mu_a + mu_b, rel=1e-12)
+    assert engine.evaluate({"x": 0.9})["y"] == pytest.approx(5.0, abs=1e-9)
+
+
+TINY_H = [1e-4, 1.7e-6, 1e-10, 1e-16, 1e-30]
+
+
+@pytest.mark.parametrize("h", TINY_H)
+@pytest.mark.parametrize("aggregation", ["max", "sum", "min", "probor"])
+def test_tiny_firing_strength_keeps_the_clipped_shape(h, aggregation):
+    """A rule firing at h << 1 clips tri(0, 5, 10) on [0, 20] to a flat top [5h, 10 - 5h].
+
+    By hand: centroid = bisector = mom = 5 (symmetric), som = 5h, lom = 10 - 5h. The clip
+    points lose h's digits to cancellation (for h = 1e-16 the right one rounds onto the
+    corner 10, where the set then drops by h inside the range): the engine must not.
+    """
+    y = Variable("y", (0.0, 20.0), terms=(tri("t", 0, 5, 10),), default=-1.0)
+    rb = RuleBase("tiny-h", (ALWAYS,), (y,), (Rule(Is("x", "any"), (("y", "t"),), h),))
+    rb = rb.with_methods(aggregation=aggregation)
+    expected = {"centroid": 5.0, "bisector": 5.0, "mom": 5.0, "som": 5 * h, "lom": 10 - 5 * h}
+    for defuzz, want in expected.items():
+        assert value(rb, defuzz) == pytest.approx(want, abs=1e-9), defuzz
+
+
+@pytest.mark.parametrize("h", TINY_H)
+def test_tiny_firing_strength_off_centre_plateau(h):
+    """tri(3.14, 12.69, 12.96) on [0, 10] clipped at h: som = 3.14 + 9.55 h, lom = 10."""
+    a, b, c = 3.138840868190135, 12.693365420419681, 12.955358972627376
+    y = Variable("y", (0.0, 10.0), terms=(tri("t", a, b, c),), default=-1.0)
+    rb = RuleBase("tiny-h2", (ALWAYS,), (y,), (Rule(Is("x", "any"), (("y", "t"),), h),))
+    left = a + h * (b - a)
+    for aggregation in ("max", "sum", "min", "probor"):
+        rbm = rb.with_methods(aggregation=aggregation)
+        assert value(rbm, "som") == pytest.approx(left, abs=1e-9)
+        assert value(rbm, "lom") == pytest.approx(10.0, abs=1e-9)
+        assert value(rbm, "mom") == pytest.approx(0.5 * (left + 10.0), abs=1e-9)

@@ -72,6 +72,9 @@ def test_large_batch_chunks_consistently():
         ({"zncc": 0.4, "depth": 1.0, "dept": 2.0}, "unknown input.*dept"),
         ({"zncc": [[0.4]], "depth": 1.0}, "scalar or 1-D"),
         ({"zncc": "high", "depth": 1.0}, "'zncc' must be numeric"),
+        ({"zncc": "0.4", "depth": 1.0}, "'zncc' must be numeric"),  # no silent str -> float
+        ({"zncc": None, "depth": 1.0}, "'zncc' must be numeric"),
+        ({"zncc": [0.4, None], "depth": 1.0}, "'zncc' must be numeric"),
         ({"zncc": [0.1, 0.2], "depth": [1.0, 2.0, 3.0]}, "different lengths"),
         (np.zeros(2), r"shape \(n, 2\)"),
         (np.zeros((3, 3)), r"shape \(n, 2\)"),
@@ -83,6 +86,13 @@ def test_bad_input_forms(inputs, message):
     """Bad input forms raise one clear EngineError."""
     with pytest.raises(EngineError, match=message):
         FastEngine(paper_like()).evaluate(inputs)
+
+
+@pytest.mark.parametrize("x", ["abc", [["a", "b"]], object()])
+def test_hot_path_refuses_non_numbers(x):
+    """evaluate_array on something that is not numbers is an EngineError, not a ValueError."""
+    with pytest.raises(EngineError, match=r"numeric array of shape \(n, 2\)"):
+        FastEngine(paper_like()).evaluate_array(x)
 
 
 def test_explanation_shapes_and_meaning():

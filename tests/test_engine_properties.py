@@ -58,9 +58,12 @@ def test_memberships_firing_and_aggregate_in_unit_interval(seed):
 def test_centroid_matches_brute_force(seed, agg):
     """Centroid equals an independent brute-force evaluation (fine grid), for any system.
 
-    Tolerance: the brute force's own discretisation error, estimated from two grids
-    (``3 |ref(h) - ref(h / 2)|``), plus 1e-6 of the range for the exact modes or one sample of
-    the engine's ``resolution`` grid for the sampled mode.
+    Tolerance: the brute force's own discretisation error, estimated from two coarser grids
+    (``3 max |ref(h) - ref(h')|`` for ``h' = 2 h`` and ``h' = sqrt(2) h``: the second is not
+    nested in the reference grid, so a near-vertical edge - a tiny firing strength clipping a
+    term - cannot fall between the same samples of both and fake agreement), plus 1e-6 of the
+    range for the exact modes or one sample of the engine's ``resolution`` grid for the
+    sampled mode.
     """
     rng = np.random.default_rng(seed)
     rb = random_rulebase(rng, aggregation=agg, defuzzification="centroid", resolution=2001)
@@ -77,7 +80,9 @@ def test_centroid_matches_brute_force(seed, agg):
                 assert y[i, o] == var.default
             else:
                 coarse = dense_reference(rb, point, span / 20000)[var.name]
-                assert abs(y[i, o] - ref) <= tol + 3 * abs(ref - coarse)
+                other = dense_reference(rb, point, span / 28284)[var.name]
+                estimate = max(abs(ref - coarse), abs(ref - other))
+                assert abs(y[i, o] - ref) <= tol + 3 * estimate
 
 
 @settings(max_examples=30, deadline=None)

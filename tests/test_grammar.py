@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 
 from fuzzytune.errors import SpecError
 from fuzzytune.spec.grammar import (
+    MAX_DEPTH,
     format_expr,
     format_rule,
     is_name,
@@ -110,6 +111,34 @@ def test_errors_name_the_column(text, message):
     text_out = str(info.value)
     assert "\n" not in text_out
     assert message in text_out
+
+
+@pytest.mark.parametrize(
+    "deep",
+    [
+        "(" * (MAX_DEPTH + 1) + "a is x" + ")" * (MAX_DEPTH + 1),
+        "not " * (MAX_DEPTH + 1) + "a is x",
+        "(not " * (MAX_DEPTH // 2 + 1) + "a is x" + ")" * (MAX_DEPTH // 2 + 1),
+        "(" * 5000 + "a is x" + ")" * 5000,  # would overflow Python's stack
+    ],
+)
+def test_too_deep_nesting_is_a_spec_error_not_a_crash(deep):
+    """Nesting beyond MAX_DEPTH is one clear error (never a RecursionError)."""
+    with pytest.raises(SpecError, match=f"nested deeper than {MAX_DEPTH} levels"):
+        parse_rule(f"if {deep} then b is y", label="rules.list[0]")
+    with pytest.raises(SpecError, match="nested deeper"):
+        parse_expr(deep)
+
+
+def test_nesting_up_to_max_depth_parses():
+    """Exactly MAX_DEPTH levels is fine and gives the plain tree."""
+    rule = parse_rule("if " + "(" * MAX_DEPTH + "a is x" + ")" * MAX_DEPTH + " then b is y")
+    assert rule.antecedent == Is("a", "x")
+    nots = parse_expr("not " * MAX_DEPTH + "a is x")
+    for _ in range(MAX_DEPTH):
+        assert isinstance(nots, Not)
+        nots = nots.expr
+    assert nots == Is("a", "x")
 
 
 def test_tokenize_columns():

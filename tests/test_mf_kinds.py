@@ -63,6 +63,16 @@ def test_hand_values():
     assert evaluate_mf("gbell", {"width": 1, "slope": 1, "center": 0}, 1.0) == pytest.approx(0.5)
 
 
+@pytest.mark.parametrize("sigma", [1e-200, 1e-300, 5e-324])
+def test_tiny_sigma_is_a_crisp_spike_not_nan(sigma):
+    """sigma ** 2 underflows for a tiny sigma; the formula must still give 1 at the mean."""
+    y = evaluate_mf("gauss", {"mean": 0.5, "sigma": sigma}, np.array([0.0, 0.5, 1.0]))
+    np.testing.assert_array_equal(y, [0.0, 1.0, 0.0])
+    p2 = {"mean1": 0.2, "sigma1": sigma, "mean2": 0.4, "sigma2": sigma}
+    y2 = evaluate_mf("gauss2", p2, np.array([0.1, 0.2, 0.3, 0.4, 0.5]))
+    np.testing.assert_array_equal(y2, [0.0, 1.0, 1.0, 1.0, 0.0])
+
+
 def test_shape_is_kept():
     """Scalars stay 0-d and arrays keep their shape."""
     assert evaluate_mf("gauss", {"mean": 0, "sigma": 1}, 0.0).shape == ()

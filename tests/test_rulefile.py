@@ -115,6 +115,28 @@ def test_unreadable_file_is_one_issue(tmp_path):
         load_rulebase(missing)
 
 
+def test_byte_order_mark_is_accepted(tmp_path):
+    """A UTF-8 byte-order mark (Windows editors) reads like the same file without it."""
+    path = tmp_path / "bom.toml"
+    path.write_bytes(b"\xef\xbb\xbf" + TINY.read_bytes())
+    assert load_rulebase(path) == load_rulebase(TINY)
+    assert loads_rulebase("\ufeff" + TINY.read_text()) == load_rulebase(TINY)
+    save_rulebase(load_rulebase(TINY), tmp_path / "out.toml", template=path)
+    assert load_rulebase(tmp_path / "out.toml") == load_rulebase(TINY)
+
+
+def test_a_bad_kind_type_is_reported_once():
+    """kind = 3 is one message at .kind, not also an 'unknown kind' follow-up."""
+    text = TINY.read_text()
+    first = text.index('kind = "')
+    end = text.index('"', first + len('kind = "')) + 1
+    _, issues = check_text(text[:first] + "kind = 3" + text[end:], "k.toml")
+    errors = [i for i in issues if i.severity == "error"]
+    assert len(errors) == 1
+    assert errors[0].path.endswith(".kind")
+    assert errors[0].message == "expected a string, got the number 3"
+
+
 def test_syntax_error_at_end_of_file():
     """An unterminated array at the end of the text still gets a line."""
     with pytest.raises(TomlSyntaxError) as info:

@@ -54,6 +54,8 @@ def test_valid_base_is_clean():
         ("out_of_range", "wrap", "methods.out_of_range: unknown out-of-range policy 'wrap'"),
         ("resolution", 2, "methods.resolution: resolution must be an integer >= 3"),
         ("resolution", 10.5, "methods.resolution: resolution must be an integer >= 3"),
+        ("resolution", 10**9, "methods.resolution: resolution must be at most 1000001"),
+        ("aggregation", "SUM", "unknown aggregation method 'SUM' (did you mean 'sum'?)"),
     ],
 )
 def test_method_errors(method, value, needle):
@@ -75,6 +77,7 @@ def test_coarse_resolution_is_a_warning():
         ((1.0, 1.0), "inputs.x.range: empty range [1, 1]: needs low < high"),
         ((1.0, 0.0), "inputs.x.range: inverted range [1, 0]: needs low < high"),
         ((0.0, float("inf")), "inputs.x.range: range must be two finite numbers"),
+        ((-1e308, 1e308), "inputs.x.range: range [-1e+308, 1e+308] is too wide"),
     ],
 )
 def test_range_errors(rng, needle):
@@ -278,6 +281,28 @@ def test_coverage_gap_says_where():
     assert "for x in [0, 1] x y in [1.91, 2.09]" in gaps[1]
     assert "for x in [0.479, 0.521] x y in [0, 1.89]" in gaps[2]
     assert len(gaps) == 3
+
+
+def test_coverage_gap_of_one_output_among_several():
+    """With two outputs, a region where only the other output's rules fire is a gap of this one.
+
+    By hand: 'speed' is concluded only by 'x is hi' = tri(0, 1, 1), below 0.05 for x < 0.05;
+    the grid (20,000 points on one input: n = 201, step 0.005) has 10 such points, x in
+    [0, 0.045], i.e. 5.0% of it. 'out' is covered everywhere (lo + hi = 1).
+    """
+    speed = Variable("speed", (0.0, 1.0), "", (tri("slow", 0.0, 0.0, 1.0),), "", 0.0)
+    rb = base()
+    rules = rb.rules[:1] + (
+        Rule(Is("x", "hi"), (("out", "pos"), ("speed", "slow")), label="rules.list[1]"),
+    )
+    rb = rb.replace(outputs=rb.outputs + (speed,), rules=rules)
+    issues = check(rb)
+    assert errors(issues) == []
+    gaps = [i.message for i in issues if "coverage gap" in i.message]
+    assert gaps == [
+        "coverage gap: no rule for output 'speed' fires above 0.05 for x in [0, 0.045] "
+        "(5.0% of the input grid)"
+    ]
 
 
 def test_coverage_of_the_tiny_base_is_complete():

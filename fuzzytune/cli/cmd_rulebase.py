@@ -18,6 +18,7 @@ from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS, R
 
 EXIT_OK = 0
 EXIT_ERRORS = 1
+EXIT_BAD_INPUT = 2
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -139,7 +140,15 @@ def _parse_sets(rb: RuleBase, sets: list[str]) -> dict[str, float]:
         name, sep, text = item.partition("=")
         name = name.strip()
         if not sep:
-            raise SpecError(f"--set {item!r}: expected NAME=VALUE, e.g. --set zncc=0.4")
+            raise SpecError(
+                f"--set {item!r}: expected NAME=VALUE, e.g. --set {rb.input_names[0]}=0.4",
+                source=rb.source,
+            )
+        if name in values:
+            raise SpecError(
+                f"--set {item!r}: '{name}' is given twice; give each input once",
+                source=rb.source,
+            )
         if name not in rb.input_names:
             close = difflib.get_close_matches(name, rb.input_names, n=1)
             hint = f" (did you mean '{close[0]}'?)" if close else ""
@@ -151,7 +160,9 @@ def _parse_sets(rb: RuleBase, sets: list[str]) -> dict[str, float]:
         try:
             values[name] = float(text)
         except ValueError:
-            raise SpecError(f"--set {item!r}: expected a number after '=', got {text!r}") from None
+            raise SpecError(
+                f"--set {item!r}: expected a number after '=', got {text!r}", source=rb.source
+            ) from None
     return values
 
 
@@ -159,7 +170,8 @@ def _read_points(path: str, rb: RuleBase, fixed: dict[str, float]) -> dict[str, 
     try:
         with open(path, newline="", encoding="utf-8") as fh:
             reader = csv.DictReader(fh)
-            header = reader.fieldnames or []
+            header = [h.strip() for h in reader.fieldnames or []]  # "zncc, depth" is fine
+            reader.fieldnames = header
             missing = [n for n in rb.input_names if n not in header and n not in fixed]
             if missing:
                 raise DatasetError(
@@ -169,20 +181,36 @@ def _read_points(path: str, rb: RuleBase, fixed: dict[str, float]) -> dict[str, 
             columns: dict[str, list[float]] = {n: [] for n in rb.input_names}
             for row in reader:
                 line = reader.line_num
+                if None in row or None in row.values():
+                    got = len(header) + len(row.get(None) or []) - list(row.values()).count(None)
+                    raise DatasetError(
+                        f"{path}: line {line}: {got} field(s), expected {len(header)} "
+                        f"(the header: {', '.join(header)})"
+                    )
                 for n in rb.input_names:
                     if n in header:
                         text = (row.get(n) or "").strip()
                         try:
-                            columns[n].append(float(text))
+                            value = float(text)
                         except ValueError:
                             raise DatasetError(
                                 f"{path}: line {line}: column '{n}': expected a number, "
                                 f"got {text!r}"
                             ) from None
+                        if not math.isfinite(value):
+                            raise DatasetError(
+                                f"{path}: line {line}: column '{n}': expected a finite number, "
+                                f"got {text!r}"
+                            )
+                        columns[n].append(value)
                     else:
                         columns[n].append(fixed[n])
     except OSError as err:
         raise DatasetError(f"{path}: cannot read: {err.strerror or err}") from None
+    except UnicodeDecodeError as err:
+        raise DatasetError(f"{path}: cannot read: not UTF-8 text ({err.reason})") from None
+    except csv.Error as err:
+        raise DatasetError(f"{path}: line {reader.line_num}: bad CSV: {err}") from None
     if not columns[rb.input_names[0]]:
         raise DatasetError(f"{path}: no data rows after the header")
     return {n: np.asarray(v, dtype=np.float64) for n, v in columns.items()}
@@ -211,7 +239,8 @@ def run_eval(args: argparse.Namespace) -> int:
         if missing:
             raise SpecError(
                 f"give a value for every input: missing {', '.join(missing)} "
-                f"(e.g. --set {missing[0]}=...), or use --csv"
+                f"(e.g. --set {missing[0]}=...), or use --csv",
+                source=rb.source,
             )
         inputs = {n: np.asarray([fixed[n]]) for n in rb.input_names}
     engine = FastEngine(rb, aggregation=args.aggregation, defuzzification=args.defuzzification)
@@ -220,6 +249,13 @@ def run_eval(args: argparse.Namespace) -> int:
         outputs, explanation = engine.evaluate(inputs, explain=True)
     else:
         outputs = engine.evaluate(inputs)
+        clipped_counts = {k: c for k, c in engine.stats.clipped.items() if c}
+        if clipped_counts:  # the file's out_of_range = "clip" policy: say so, never silently
+            print(
+                "note: clipped to the range: "
+                + ", ".join(f"{k} {c}x" for k, c in clipped_counts.items()),
+                file=sys.stderr,
+            )
     out = {k: np.atleast_1d(np.asarray(v, dtype=np.float64)) for k, v in outputs.items()}
     n = len(next(iter(inputs.values())))
     firing = None
@@ -290,6 +326,15 @@ def run_plot(args: argparse.Namespace) -> int:
     from fuzzytune.plots.rulebase import save_rulebase_plots
 
     rb = load_rulebase(args.file)
-    for path in save_rulebase_plots(rb, Path(args.out)):
+    try:
+        paths = save_rulebase_plots(rb, Path(args.out))
+    except OSError as err:
+        where = err.filename or args.out
+        print(
+            f"fuzzytune: error: --out {args.out}: cannot write {where}: {err.strerror or err}",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
+    for path in paths:
         print(path)
     return EXIT_OK

@@ -20,9 +20,10 @@ How the aggregated set is integrated (``docs/engine.md`` has the proofs and meas
 * **exact** - ``max``/``min``/``sum`` with trap/tri output terms: the aggregated set is
   piecewise linear; its breakpoints are the term corners, the clip points
   ``a + h (b - a)``, ``d - h (d - c)`` and, for max/min, every crossing of two implied sets'
-  pieces. Between consecutive breakpoints the set is linear, so two Gauss-Legendre nodes per
-  segment recover it exactly; centroid, bisector (a quadratic solve) and the maxima are then
-  exact to round-off.
+  pieces. Between consecutive breakpoints each implied set is linear, so two Gauss-Legendre
+  nodes inside each segment recover its one-sided end values exactly (never evaluated at a
+  clip point itself, where a small h loses its digits: see ``_Output._one_sided``); centroid,
+  bisector (a quadratic solve) and the maxima are then exact to round-off.
 * **maxima** - ``probor`` with trap/tri outputs and mom/som/lom: ``1 - probor`` is a product
   of positive linear functions between breakpoints, log-concave, so the maximum lies on a
   breakpoint (corner or clip point): exact.
@@ -356,7 +357,12 @@ class _Antecedents:
                 return np.minimum(v[:, :, 0], v[:, :, 1])
             return np.min(v, axis=2)
         if self.or_probor:
-            return 1.0 - np.prod(1.0 - v, axis=2)
+            # a + b - a b folded pairwise, as MATLAB and fuzzylite do: 1 - prod(1 - v) would
+            # round strengths below ~1e-16 to 0 (k, the literals per rule, is small)
+            out = v[:, :, 0]
+            for j in range(1, k):
+                out = out + v[:, :, j] - out * v[:, :, j]
+            return out
         if k == 2:
             return np.maximum(v[:, :, 0], v[:, :, 1])
         return np.max(v, axis=2)
@@ -486,6 +492,18 @@ def _defuzz_segments(
 # outputs
 # --------------------------------------------------------------------------------------
 _REDUCEAT = {"max": np.maximum, "min": np.minimum, "sum": np.add}
+
+
+def _probor(v: FloatArray) -> FloatArray:
+    """Probabilistic OR over the last axis, ``1 - prod(1 - v)``, accurate for tiny values.
+
+    Written ``-expm1(sum(log1p(-v)))``: the plain form loses every value below ~1e-16
+    (``1 - (1 - 1e-20) == 0``), so a rule firing at 1e-20 would leave an "empty" aggregate
+    where MATLAB's and fuzzylite's pairwise ``a + b - a b`` keep it. Relative error a few
+    ulps everywhere; ``v == 1`` gives 1.
+    """
+    with np.errstate(divide="ignore"):
+        return -np.expm1(np.log1p(-v).sum(axis=-1))
 
 
 def _level_set_pieces(
@@ -659,7 +677,10 @@ class _Output:
 
     def _combine(self, mu: FloatArray, h: FloatArray) -> FloatArray:
         """Implied sets (mu (.., q, S) with h (n, 1, S)) aggregated over S -> (n, q)."""
-        implied = mu * h if self.prod else np.minimum(mu, h)
+        return self._aggregate_sets(mu * h if self.prod else np.minimum(mu, h))
+
+    def _aggregate_sets(self, implied: FloatArray) -> FloatArray:
+        """Implied set values (.., S) aggregated over the last axis."""
         agg = self.aggregation
         if agg == "max":
             return implied.max(axis=-1)
@@ -667,7 +688,7 @@ class _Output:
             return implied.min(axis=-1)
         if agg == "sum":
             return implied.sum(axis=-1)
-        return 1.0 - np.prod(1.0 - implied, axis=-1)
+        return _probor(implied)
 
     def aggregate_on_universe(self, h: FloatArray) -> FloatArray:
         """The aggregated set on ``universe`` for set strengths h (n, S) -> (n, r)."""
@@ -770,9 +791,6 @@ class _Output:
 
     # -- exact mode -------------------------------------------------------------------
     def _prepare_exact(self) -> None:
-        inner = lambda x: (x > self.lo) & (x < self.hi)  # noqa: E731
-        jumps = ((self.a == self.b) & inner(self.a)) | ((self.c == self.d) & inner(self.d))
-        self._continuous = not bool(jumps.any())
         knots = np.concatenate([[self.lo, self.hi], self.a, self.b, self.c, self.d])
         self._static_knots = np.unique(np.clip(knots, self.lo, self.hi))
         self._cross_i = np.zeros(0, dtype=np.intp)
@@ -834,23 +852,43 @@ class _Output:
         cand.sort(axis=1)
         return cand
 
-    def _exact(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
+    def _one_sided(
+        self, h: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Segments between breakpoints and each implied set's one-sided values at their ends.
+
+        Returns ``u, v (n, G)`` and, per set, the values just right of ``u``, just left of
+        ``v`` and at the midpoint, ``(n, G, S)``. Each implied set is linear on a segment, so
+        two Gauss-Legendre nodes inside it recover its end values exactly - without
+        evaluating at the breakpoints themselves, where a clip point ``a + h (b - a)`` loses
+        the digits of a small ``h`` to cancellation (and for ``h (b - a)`` below an ulp of
+        ``a`` coincides with the corner, making the set jump there). The values are capped
+        at the set's own height ``min(h, 1)``, so round-off never lifts a sloped end above a
+        plateau (which would hide the plateau from mom/som/lom).
+        """
         cand = self._candidates(h)
         u, v = cand[:, :-1], cand[:, 1:]
-        if self._continuous:
-            # no jump inside the range: the values at the breakpoints are the segment ends
-            y = self._combine(self._set_mu(cand), h[:, None, :])
-            return _defuzz_segments(self.defuzzification, u, v, y[:, :-1], y[:, 1:])
-        # a vertical edge inside the range: one-sided values from two Gauss nodes per segment
         mid = 0.5 * (u + v)
         off = (v - u) * _INV_2SQRT3
         g = u.shape[1]
         nodes = np.concatenate([mid - off, mid + off], axis=1)
-        y = self._combine(self._set_mu(nodes), h[:, None, :])
-        y1, y2 = y[:, :g], y[:, g:]
+        hk = h[:, None, :]
+        mu = self._set_mu(nodes)
+        implied = mu * hk if self.prod else np.minimum(mu, hk)
+        y1, y2 = implied[:, :g], implied[:, g:]
         ym = 0.5 * (y1 + y2)
         dy = _SQRT3_2 * (y2 - y1)
-        return _defuzz_segments(self.defuzzification, u, v, ym - dy, ym + dy)
+        cap = hk if self.prod else np.minimum(hk, 1.0)
+        yu = np.clip(ym - dy, 0.0, cap)
+        yv = np.clip(ym + dy, 0.0, cap)
+        return u, v, yu, yv, ym
+
+    def _exact(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        u, v, yu, yv, _ = self._one_sided(h)
+        # max / min / sum of sets linear on each segment (crossings are breakpoints): linear
+        return _defuzz_segments(
+            self.defuzzification, u, v, self._aggregate_sets(yu), self._aggregate_sets(yv)
+        )
 
     def _aggregate_at(self, x: FloatArray, h: FloatArray) -> FloatArray:
         """The aggregated set at points x (n, q) for set strengths h (n, S) -> (n, q)."""
@@ -923,8 +961,11 @@ class _Output:
             slope = self._aggregate_at((start + sign * t)[:, None], h)[:, 0]
             with np.errstate(divide="ignore", invalid="ignore"):
                 newton = t - g / slope
-            ok = np.isfinite(newton) & (newton >= lo_t) & (newton <= hi_t)
-            t = np.where(ok, newton, 0.5 * (lo_t + hi_t))
+            # a root at the very end of the segment may land a rounding error outside the
+            # bracket: accept that (clipped) rather than fall back to slow bisection
+            slack = 1e-12 * np.maximum(length, 0.0)
+            ok = np.isfinite(newton) & (newton >= lo_t - slack) & (newton <= hi_t + slack)
+            t = np.where(ok, np.clip(newton, lo_t, hi_t), 0.5 * (lo_t + hi_t))
         return start + sign * t
 
     def _maxima(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
@@ -935,28 +976,25 @@ class _Output:
         hence its minimum over a segment - the aggregate's maximum - is at an end. A segment
         is a plateau when both ends and its midpoint are maximal (log-concavity again).
         """
-        cand = self._candidates(h)
-        k = cand.shape[1]
-        mids = 0.5 * (cand[:, :-1] + cand[:, 1:])
-        pts = np.concatenate([cand, mids], axis=1)
-        f = self._combine(self._set_mu(pts), h[:, None, :])
-        fc, fm = f[:, :k], f[:, k:]
-        top = np.maximum(fc.max(axis=1), fm.max(axis=1))
+        u, v, su, sv, sm = self._one_sided(h)
+        fu, fv, fm = (self._aggregate_sets(part) for part in (su, sv, sm))
+        top = np.maximum(np.maximum(fu.max(axis=1), fv.max(axis=1)), fm.max(axis=1))
         empty = ~(top > 0)
         thr = (top * (1.0 - MAX_RTOL))[:, None]
-        at = fc >= thr
-        som = np.where(at, cand, np.inf).min(axis=1)
-        lom = np.where(at, cand, -np.inf).max(axis=1)
+        at_u, at_v = fu >= thr, fv >= thr
+        inf = np.inf
+        som = np.minimum(np.where(at_u, u, inf).min(axis=1), np.where(at_v, v, inf).min(axis=1))
+        lom = np.maximum(np.where(at_u, u, -inf).max(axis=1), np.where(at_v, v, -inf).max(axis=1))
         if self.defuzzification == "som":
             value = som
         elif self.defuzzification == "lom":
             value = lom
         else:
-            length = cand[:, 1:] - cand[:, :-1]
-            plateau = at[:, :-1] & at[:, 1:] & (fm >= thr) & (length > 0)
+            length = v - u
+            plateau = at_u & at_v & (fm >= thr) & (length > 0)
             width = np.where(plateau, length, 0.0)
             total = width.sum(axis=1)
-            mean = (width * mids).sum(axis=1) / np.where(total > 0, total, 1.0)
+            mean = (width * 0.5 * (u + v)).sum(axis=1) / np.where(total > 0, total, 1.0)
             value = np.where(total > 0, mean, 0.5 * (som + lom))
         return np.where(empty, np.nan, value), empty
 
@@ -1151,9 +1189,15 @@ class FastEngine:
             arrays = []
             for c, val in zip(names, values):
                 try:
-                    arr = np.asarray(val, dtype=np.float64)
+                    raw = np.asarray(val)
+                    if raw.dtype.kind not in "biuf":  # no strings, None, objects, complex
+                        raise TypeError
+                    arr = raw.astype(np.float64, copy=False)
                 except (TypeError, ValueError):
-                    raise EngineError(f"input {c!r} must be numeric, got {val!r:.60}") from None
+                    raise EngineError(
+                        f"input {c!r} must be numeric (a number or an array of numbers), "
+                        f"got {val!r:.60}"
+                    ) from None
                 if arr.ndim > 1:
                     raise EngineError(
                         f"input {c!r} must be a scalar or 1-D array, got shape {arr.shape}"
@@ -1293,7 +1337,13 @@ class FastEngine:
 
         Policies (NaN/inf, out of range, empty aggregate) apply as in :meth:`evaluate`.
         """
-        arr = np.asarray(x, dtype=np.float64)
+        try:
+            arr = np.asarray(x, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise EngineError(
+                f"evaluate_array needs a numeric array of shape (n, {len(self.input_names)}), "
+                f"got {type(x).__name__}"
+            ) from None
         if arr.ndim != 2 or arr.shape[1] != len(self.input_names):
             raise EngineError(
                 f"evaluate_array needs shape (n, {len(self.input_names)}), got {arr.shape}"

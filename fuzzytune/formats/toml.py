@@ -272,6 +272,7 @@ class _Reader:
             kind = ""
         elif not isinstance(kind, str):
             self.issue(f"{path}.kind", f"expected a string, got {_type_name(kind)}")
+            self.bad_paths.add(path)  # the term is unusable: no follow-up "unknown kind ''"
             kind = ""
         known = MF_KINDS[kind].params if kind in MF_KINDS else None
         params: dict[str, float] = {}
@@ -357,7 +358,15 @@ class _Reader:
                 self.issue(path, f"missing key '{key}' (the {what} variable)")
                 ok = False
                 return None
-            name = self.string(table[key], f"{path}.{key}")
+            if not isinstance(table[key], str):
+                self.issue(
+                    f"{path}.{key}",
+                    f"expected the name of an {what} variable (a string), got "
+                    f"{_type_name(table[key])}",
+                )
+                ok = False
+                return None
+            name = table[key]
             if name in pool:
                 return pool[name]
             other = "an output" if what.startswith("input") else "an input"
@@ -383,6 +392,11 @@ class _Reader:
                 )
                 ok = False
         weight = self.number(table.get("weight", 1.0), f"{path}.weight")
+        if math.isnan(weight):
+            ok = False  # reported once here, not again for every cell
+        elif not 0.0 <= weight <= 1.0:
+            self.issue(f"{path}.weight", f"weight {weight:g} is outside [0, 1]")
+            ok = False
         marker = self.string(table.get("none", NO_RULE_MARKER), f"{path}.none", NO_RULE_MARKER)
 
         header: list[str] = []
@@ -509,6 +523,7 @@ def check_text(text: str, source: str = "<string>") -> tuple[RuleBase | None, li
     ``None`` is returned when the TOML does not parse (the one issue says where). Errors and
     warnings are both in the list (``Issue.severity``).
     """
+    text = text.removeprefix("\ufeff")  # a byte-order mark is not part of the TOML
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -529,7 +544,8 @@ def check_file(path: str | os.PathLike[str]) -> tuple[RuleBase | None, list[Issu
     """Read a rule file and return ``(rulebase or None, every issue)``; never raises."""
     source = os.fspath(path)
     try:
-        text = Path(source).read_text(encoding="utf-8")
+        # utf-8-sig: a byte-order mark (as some Windows editors write) is not a TOML error
+        text = Path(source).read_text(encoding="utf-8-sig")
     except (OSError, UnicodeDecodeError) as err:
         reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
         return None, [Issue("", f"cannot read the rule file: {reason}", source)]
@@ -841,11 +857,10 @@ def save_rulebase(
         tpath = template.source if isinstance(template, RuleBase) else os.fspath(template)
         template_source = tpath
         try:
-            template_text = Path(tpath).read_text(encoding="utf-8")
-        except OSError as err:
-            raise SpecError(
-                f"cannot read the template: {err.strerror or err}", source=tpath
-            ) from None
+            template_text = Path(tpath).read_text(encoding="utf-8-sig")
+        except (OSError, UnicodeDecodeError) as err:
+            reason = err.strerror if isinstance(err, OSError) and err.strerror else err
+            raise SpecError(f"cannot read the template: {reason}", source=tpath) from None
     text = dumps_rulebase(rb, template_text=template_text, template_source=template_source)
     dest = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent or ".")

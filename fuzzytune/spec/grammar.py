@@ -19,7 +19,8 @@ becomes a :class:`~fuzzytune.spec.model.Rule` whose antecedent is a tree of
 Precedence is ``not`` > ``and`` > ``or``. A chain ``a and b and c`` becomes one flat
 :class:`And` of three items; parentheses always make their own node, so
 :func:`format_rule` followed by :func:`parse_rule` gives back the identical tree.
-``x is not t`` is the same as ``not x is t``.
+``x is not t`` is the same as ``not x is t``. Nesting (parentheses and ``not``) deeper than
+:data:`MAX_DEPTH` levels is an error.
 
 Errors are :class:`~fuzzytune.errors.SpecError` whose message names the 1-based column of
 the offending token, e.g. ``column 17: expected 'is' after 'zncc', got 'low'``.
@@ -36,6 +37,7 @@ from fuzzytune.spec.model import And, Expr, Is, Not, Or, Rule
 
 __all__ = [
     "KEYWORDS",
+    "MAX_DEPTH",
     "NAME_RE",
     "Token",
     "tokenize",
@@ -47,6 +49,9 @@ __all__ = [
 ]
 
 KEYWORDS = frozenset({"if", "then", "and", "or", "not", "is", "with"})
+#: Deepest nesting of parentheses and ``not`` a sentence may have (deeper is an error, so that
+#: no recursive walk of the tree - parser, validator, engine, writer - can overflow the stack).
+MAX_DEPTH = 100
 NAME_RE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _NUMBER_RE = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
 
@@ -122,6 +127,15 @@ class _Parser:
     def __init__(self, text: str) -> None:
         self.tokens = tokenize(text)
         self.pos = 0
+        self.depth = 0
+
+    def enter(self) -> None:
+        self.depth += 1
+        if self.depth > MAX_DEPTH:
+            raise SpecError(
+                f"column {self.tok.column}: nested deeper than {MAX_DEPTH} levels of "
+                "parentheses and 'not'"
+            )
 
     @property
     def tok(self) -> Token:
@@ -170,18 +184,23 @@ class _Parser:
     # not_expr := "not" not_expr | primary
     def not_expr(self) -> Expr:
         if self.at_keyword("not"):
+            self.enter()
             self.advance()
-            return Not(self.not_expr())
+            inner = self.not_expr()
+            self.depth -= 1
+            return Not(inner)
         return self.primary()
 
     # primary := "(" expr ")" | NAME "is" ["not"] NAME
     def primary(self) -> Expr:
         if self.tok.kind == "(":
+            self.enter()
             open_tok = self.advance()
             inner = self.expr()
             if self.tok.kind != ")":
                 raise self.error(f"')' to close the '(' at column {open_tok.column}")
             self.advance()
+            self.depth -= 1
             return inner
         var = self.expect_name("a variable name or '('")
         self.expect_keyword("is", f" after '{var.text}'")

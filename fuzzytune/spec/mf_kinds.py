@@ -53,16 +53,24 @@ def _check_ordered(params: Mapping[str, float], *names: str) -> list[str]:
     return [f"needs {order}, got {got}"]
 
 
+def _gauss_values(x: FloatArray, mean: float, sigma: float) -> FloatArray:
+    # (x - mean) / sigma first: sigma ** 2 would underflow to 0 for a tiny sigma (0 / 0 = NaN
+    # at the mean); a huge z only overflows z * z to inf, and exp(-inf) = 0 is the right value.
+    with np.errstate(over="ignore"):
+        z = (x - mean) / sigma
+        return np.exp(-0.5 * (z * z))
+
+
 def _gauss(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
-    return np.exp(-((x - p["mean"]) ** 2) / (2.0 * p["sigma"] ** 2))
+    return _gauss_values(x, p["mean"], p["sigma"])
 
 
 def _gauss2(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
     y = np.ones_like(x)
     lo = x < p["mean1"]
     hi = x > p["mean2"]
-    y[lo] = np.exp(-((x[lo] - p["mean1"]) ** 2) / (2.0 * p["sigma1"] ** 2))
-    y[hi] = np.exp(-((x[hi] - p["mean2"]) ** 2) / (2.0 * p["sigma2"] ** 2))
+    y[lo] = _gauss_values(x[lo], p["mean1"], p["sigma1"])
+    y[hi] = _gauss_values(x[hi], p["mean2"], p["sigma2"])
     return y
 
 

@@ -7,9 +7,11 @@ each appending to one list, so a broken part never hides the problems of another
 Errors (the rule base cannot be used as declared):
 
 - methods: unknown AND / OR / implication / aggregation / defuzzification / out-of-range
-  names (the known ones are listed); ``resolution`` below 3;
+  names (the known ones are listed); ``resolution`` below 3 or above
+  :data:`MAX_RESOLUTION`;
 - variables: no inputs or outputs; names that are not identifiers or are keywords; a name
-  used twice; a range that is not two finite numbers with ``low < high`` (empty or inverted);
+  used twice; a range that is not two finite numbers with ``low < high`` (empty or inverted)
+  and a finite ``high - low``;
   no terms; duplicate term names; unknown MF kinds; missing, unknown or non-finite
   parameters; the kind's own constraints (``mf_kinds``: sigma > 0, a <= b <= c ...); a term
   that is (almost) zero everywhere inside its variable's range; an output ``default``
@@ -29,7 +31,8 @@ Warnings (legal, but probably not meant):
 - duplicate or contradicting rules (same condition);
 - coverage gaps: boxes of a grid over the inputs where no rule fires above
   :data:`COVERAGE_THRESHOLD`, e.g. ``no rule fires above 0.05 for zncc in [0.9, 1] x depth in
-  [3.5, 4]``. Run only when there are no errors.
+  [3.5, 4]`` (with several outputs, per output: ``no rule for output 'speed' fires ...``).
+  Run only when there are no errors.
 """
 
 from __future__ import annotations
@@ -70,6 +73,7 @@ __all__ = [
     "COVERAGE_POINTS",
     "MIN_RESOLUTION",
     "COARSE_RESOLUTION",
+    "MAX_RESOLUTION",
 ]
 
 #: A grid point is a coverage gap when no rule's (weighted) firing strength exceeds this.
@@ -79,6 +83,8 @@ COVERAGE_POINTS = 20_000
 #: Below this output resolution the rule base is an error; below COARSE_RESOLUTION a warning.
 MIN_RESOLUTION = 3
 COARSE_RESOLUTION = 101
+#: Above this output resolution the rule base is an error (sampled sets would need gigabytes).
+MAX_RESOLUTION = 1_000_001
 #: A term whose maximum membership inside its range is below this is an error.
 INVISIBLE_TERM = 0.01
 _MAX_GAP_MESSAGES = 5
@@ -115,8 +121,13 @@ def line_for(locations: Mapping[str, int], path: str) -> int | None:
 
 
 def _mean(word: str, known: Sequence[str]) -> str:
-    close = difflib.get_close_matches(word, list(known), n=1, cutoff=0.6)
+    folded = [k for k in known if k.lower() == word.lower()]
+    close = folded or difflib.get_close_matches(word, list(known), n=1, cutoff=0.6)
     return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _known(names: Sequence[str]) -> str:
+    return ", ".join(names) if names else "(none)"
 
 
 def _fmt(x: float) -> str:
@@ -157,6 +168,12 @@ class _Checker:
                 "methods.resolution",
                 f"resolution must be an integer >= {MIN_RESOLUTION} (samples of each output "
                 f"range), got {res!r}",
+            )
+        elif res > MAX_RESOLUTION:
+            self.add(
+                "methods.resolution",
+                f"resolution must be at most {MAX_RESOLUTION} (samples of each output range), "
+                f"got {res}",
             )
         elif res < COARSE_RESOLUTION:
             self.warn(
@@ -237,6 +254,12 @@ class _Checker:
             return False
         if lo > hi:
             self.add(f"{path}.range", f"inverted range [{_fmt(lo)}, {_fmt(hi)}]: needs low < high")
+            return False
+        if not math.isfinite(hi - lo):
+            self.add(
+                f"{path}.range",
+                f"range [{_fmt(lo)}, {_fmt(hi)}] is too wide: high - low must be a finite number",
+            )
             return False
         return True
 
@@ -357,7 +380,7 @@ class _Checker:
                         path,
                         f"unknown term '{expr.term}' of input '{var.name}'"
                         f"{_mean(expr.term, var.term_names)}; known: "
-                        f"{', '.join(var.term_names)}",
+                        f"{_known(var.term_names)}",
                     )
             elif expr.variable in outputs:
                 self.add(
@@ -397,7 +420,7 @@ class _Checker:
                     self.add(
                         path,
                         f"unknown term '{term}' of output '{var_name}'"
-                        f"{_mean(term, var.term_names)}; known: {', '.join(var.term_names)}",
+                        f"{_mean(term, var.term_names)}; known: {_known(var.term_names)}",
                     )
             elif var_name in inputs:
                 self.add(path, f"'{var_name}' is an input: conclusions may only set outputs")
@@ -475,12 +498,22 @@ class _Checker:
                     out = np.maximum(out, v) if or_max else out + v - out * v
             return out
 
-        strength = np.zeros([n] * k)
+        # strongest rule per output: with several outputs, a gap of one output (where it
+        # falls back to its default) is reported for that output even if others' rules fire
+        names = [v.name for v in rb.outputs]
+        strength = {name: np.zeros([n] * k) for name in names}
         for rule in rb.rules:
-            strength = np.maximum(strength, value(rule.antecedent) * rule.weight)
-        gap = strength < threshold
-        if not gap.any():
-            return
+            fired = value(rule.antecedent) * rule.weight
+            for name in {out for out, _ in rule.consequents if out in strength}:
+                strength[name] = np.maximum(strength[name], fired)
+        for name in names:
+            gap = strength[name] < threshold
+            if gap.any():
+                who = "no rule" if len(names) == 1 else f"no rule for output '{name}'"
+                self._report_gaps(gap, axes, f"coverage gap: {who} fires above {threshold:g}")
+
+    def _report_gaps(self, gap: np.ndarray, axes: list[np.ndarray], head: str) -> None:
+        rb = self.rb
         boxes = _boxes(gap)
         boxes.sort(key=lambda b: -int(np.prod([h - lo + 1 for lo, h in zip(*b)])))
         total = gap.size
@@ -492,12 +525,11 @@ class _Checker:
             size = int(np.prod([h - lo + 1 for lo, h in zip(lo_i, hi_i)]))
             self.warn(
                 "rules",
-                f"coverage gap: no rule fires above {threshold:g} for {' x '.join(parts)} "
-                f"({100.0 * size / total:.1f}% of the input grid)",
+                f"{head} for {' x '.join(parts)} ({100.0 * size / total:.1f}% of the input grid)",
             )
         if len(boxes) > _MAX_GAP_MESSAGES:
             rest = len(boxes) - _MAX_GAP_MESSAGES
-            self.warn("rules", f"coverage gap: and {rest} smaller gap box(es)")
+            self.warn("rules", f"{head.split(':')[0]}: and {rest} smaller gap box(es)")
 
 
 def _atoms(expr: Expr) -> list[Is]:
