@@ -479,7 +479,8 @@ def _write_html(
 
 _CSS = """
 body { font-family: sans-serif; margin: 2em; max-width: 1200px; }
-table.t { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1.5em; }
+table.t { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1.5em; display: block;
+  overflow-x: auto; max-width: 100%; }
 table.t th, table.t td { padding: 3px 8px; border-bottom: 1px solid #ddd; text-align: right; }
 table.t th { background: #f3f3f3; }
 .imgs { display: flex; flex-wrap: wrap; gap: 1em; }
