@@ -60,7 +60,9 @@ from fuzzytune.evaluation.replay import (
     ReplayConfig,
     ServoLimits,
     SweepTable,
+    ground_truth_per_row,
     replay,
+    run_observations,
     start_angles_deg,
 )
 from fuzzytune.spec.model import RuleBase
@@ -406,43 +408,25 @@ class ImitationObjective:
 
 
 def _run_inputs(ctl: FuzzyController, d: TuneData) -> tuple[FloatArray, FloatArray]:
+    """Engine inputs of a run's logged observations (its history the logged one) and the
+    ideal step toward the ground truth, for the rows whose ground truth is known."""
     steps = d.run_steps
     if steps is None:
         raise TuneError(f"recording {d.ident!r}: not a run recording")
-    n = len(steps)
-    theta = 0.5 * (
-        steps["theta_left_deg"].to_numpy(float) + steps["theta_right_deg"].to_numpy(float)
+    theta, batches = run_observations(
+        steps, baseline_m=d.baseline_m, where=f"recording {d.ident!r}"
     )
-
-    def col(name: str, default: float) -> FloatArray:
-        return steps[name].to_numpy(float) if name in steps else np.full(n, default)
-
-    zncc = steps["zncc"].to_numpy(float)
-    depth = col("depth_m", math.nan)
-    if np.isnan(depth).all() and math.isfinite(d.baseline_m):
-        with np.errstate(divide="ignore"):
-            depth = np.where(theta <= 0, np.inf, d.baseline_m / (2 * np.tan(np.radians(theta))))
-    logged = np.nan_to_num(col("command_step_deg", 0.0))
-    tex = steps["textureless"].to_numpy(bool) if "textureless" in steps else np.zeros(n, bool)
+    logged = np.nan_to_num(
+        steps["command_step_deg"].to_numpy(float)
+        if "command_step_deg" in steps
+        else np.zeros(len(steps))
+    )
     ctl.reset_batch(EpisodeContext.single(f_px=d.f_px, baseline_m=d.baseline_m))
-    X = np.empty((n, len(ctl.features)))
-    for i in range(n):
-        b = ObservationBatch(
-            theta_deg=theta[i : i + 1],
-            zncc=zncc[i : i + 1],
-            zncc_raw=col("zncc_raw", math.nan)[i : i + 1],
-            depth_m=depth[i : i + 1],
-            disparity_px=col("disparity_px", math.nan)[i : i + 1],
-            textureless=tex[i : i + 1],
-            active=np.ones(1, dtype=bool),
-        )
+    X = np.empty((len(batches), len(ctl.features)))
+    for i, b in enumerate(batches):
         X[i] = ctl.inputs_for(b)[0]
         ctl._history.update(b, logged[i : i + 1])
-    if "gt_theta_deg" in steps:
-        gt = steps["gt_theta_deg"].to_numpy(float)
-    else:
-        g = np.asarray(d.ground_truth_deg, dtype=float)
-        gt = g[np.argmin(np.abs(theta[:, None] - g[None, :]), axis=1)]
+    gt = ground_truth_per_row(steps, theta, d.ground_truth_deg)
     ok = np.isfinite(gt)
     return X[ok], (theta - gt)[ok]
 

@@ -54,6 +54,8 @@ __all__ = [
     "replay",
     "load_sweep_table",
     "open_loop",
+    "run_observations",
+    "ground_truth_per_row",
     "LOOKUPS",
 ]
 
@@ -749,6 +751,89 @@ def _controller_step(
     return step
 
 
+def _column(steps: pd.DataFrame, name: str, default: float) -> FloatArray:
+    """A float column of a step table, or ``default`` everywhere when it is absent."""
+    if name in steps:
+        return steps[name].to_numpy(float)
+    return np.full(len(steps), default)
+
+
+def run_observations(
+    steps: pd.DataFrame, *, baseline_m: float = math.nan, where: str = "run"
+) -> tuple[FloatArray, list[ObservationBatch]]:
+    """The logged observations of a run's step table, one single-row batch per step.
+
+    Parameters
+    ----------
+    steps : DataFrame
+        ``theta_left_deg, theta_right_deg, zncc`` and optionally ``zncc_raw, depth_m,
+        disparity_px, textureless``.
+    baseline_m : float
+        Used for the depth (eq. 2) when no ``depth_m`` was logged.
+    where : str
+        Prefix of error messages.
+
+    Returns
+    -------
+    theta_deg : ndarray, shape (n,)
+        Mean of the two vergence encoders per step.
+    batches : list of ObservationBatch
+        The observation of each step, in order.
+
+    Raises
+    ------
+    DatasetError
+        A required column is missing, or a row has no zncc or no finite encoder angles.
+    """
+    missing = [c for c in ("theta_left_deg", "theta_right_deg", "zncc") if c not in steps]
+    if missing:
+        raise DatasetError(f"{where}: steps lack column(s) {', '.join(missing)}")
+    if steps["zncc"].isna().any():
+        row = int(np.flatnonzero(steps["zncc"].isna().to_numpy())[0])
+        raise DatasetError(f"{where}: row {row} has no zncc (computed online?)")
+    n = len(steps)
+    theta = 0.5 * (
+        steps["theta_left_deg"].to_numpy(float) + steps["theta_right_deg"].to_numpy(float)
+    )
+    if not np.isfinite(theta).all():
+        row = int(np.flatnonzero(~np.isfinite(theta))[0])
+        raise DatasetError(f"{where}: row {row} has no finite encoder angles")
+    zncc = steps["zncc"].to_numpy(float)
+    zraw = _column(steps, "zncc_raw", math.nan)
+    depth = _column(steps, "depth_m", math.nan)
+    if np.isnan(depth).all() and math.isfinite(baseline_m):
+        with np.errstate(divide="ignore"):
+            depth = np.where(theta <= 0, np.inf, baseline_m / (2 * np.tan(np.radians(theta))))
+    disp = _column(steps, "disparity_px", math.nan)
+    tex = steps["textureless"].to_numpy(bool) if "textureless" in steps else np.zeros(n, bool)
+    batches = [
+        ObservationBatch(
+            theta_deg=theta[i : i + 1],
+            zncc=zncc[i : i + 1],
+            zncc_raw=zraw[i : i + 1],
+            depth_m=depth[i : i + 1],
+            disparity_px=disp[i : i + 1],
+            textureless=tex[i : i + 1],
+            active=np.ones(1, dtype=bool),
+        )
+        for i in range(n)
+    ]
+    return theta, batches
+
+
+def ground_truth_per_row(
+    steps: pd.DataFrame, theta_deg: FloatArray, ground_truth_deg: Sequence[float] = ()
+) -> FloatArray:
+    """Target angle of each step: ``gt_theta_deg`` if logged, else the nearest of
+    ``ground_truth_deg``, else NaN."""
+    if "gt_theta_deg" in steps:
+        return steps["gt_theta_deg"].to_numpy(float)
+    if len(ground_truth_deg):
+        g = np.asarray(ground_truth_deg, dtype=float)
+        return g[np.argmin(np.abs(theta_deg[:, None] - g[None, :]), axis=1)]
+    return np.full(len(theta_deg), np.nan)
+
+
 def open_loop(
     controller: Any,
     steps: pd.DataFrame | Any,
@@ -792,52 +877,15 @@ def open_loop(
         ground_truth_deg = ground_truth_deg or tuple(rec.ground_truth_deg)
         f_px = f_px if math.isfinite(f_px) else float(rec.f_px)
         baseline_m = baseline_m if math.isfinite(baseline_m) else float(rec.baseline_m)
-    missing = [c for c in ("theta_left_deg", "theta_right_deg", "zncc") if c not in steps]
-    if missing:
-        raise DatasetError(f"open loop: steps lack column(s) {', '.join(missing)}")
-    if steps["zncc"].isna().any():
-        row = int(np.flatnonzero(steps["zncc"].isna().to_numpy())[0])
-        raise DatasetError(f"open loop: row {row} has no zncc (computed online?)")
+    theta, batches = run_observations(steps, baseline_m=baseline_m, where="open loop")
     n = len(steps)
-    theta = 0.5 * (
-        steps["theta_left_deg"].to_numpy(float) + steps["theta_right_deg"].to_numpy(float)
-    )
-    if not np.isfinite(theta).all():
-        row = int(np.flatnonzero(~np.isfinite(theta))[0])
-        raise DatasetError(f"open loop: row {row} has no finite encoder angles")
-
-    def col(name: str, default: float) -> FloatArray:
-        return steps[name].to_numpy(float) if name in steps else np.full(n, default)
-
-    zncc = steps["zncc"].to_numpy(float)
-    zraw = col("zncc_raw", math.nan)
-    depth = col("depth_m", math.nan)
-    if np.isnan(depth).all() and math.isfinite(baseline_m):
-        with np.errstate(divide="ignore"):
-            depth = np.where(theta <= 0, np.inf, baseline_m / (2 * np.tan(np.radians(theta))))
-    disp = col("disparity_px", math.nan)
-    tex = steps["textureless"].to_numpy(bool) if "textureless" in steps else np.zeros(n, bool)
     controller.reset_batch(EpisodeContext.single(f_px=f_px, baseline_m=baseline_m))
     out = np.empty(n)
-    for i in range(n):
-        b = ObservationBatch(
-            theta_deg=theta[i : i + 1],
-            zncc=zncc[i : i + 1],
-            zncc_raw=zraw[i : i + 1],
-            depth_m=depth[i : i + 1],
-            disparity_px=disp[i : i + 1],
-            textureless=tex[i : i + 1],
-            active=np.ones(1, dtype=bool),
-        )
+    for i, b in enumerate(batches):
         out[i] = float(np.asarray(controller.step_batch(b))[0])
-    logged = col("command_step_deg", math.nan)
-    if "gt_theta_deg" in steps:
-        gt = steps["gt_theta_deg"].to_numpy(float)
-    elif ground_truth_deg:
-        g = np.asarray(ground_truth_deg, dtype=float)
-        gt = g[np.argmin(np.abs(theta[:, None] - g[None, :]), axis=1)]
-    else:
-        gt = np.full(n, np.nan)
+    zncc = steps["zncc"].to_numpy(float)
+    logged = _column(steps, "command_step_deg", math.nan)
+    gt = ground_truth_per_row(steps, theta, ground_truth_deg)
     ideal = theta - gt
     same = np.where(np.isnan(ideal), np.nan, (np.sign(out) == np.sign(ideal)).astype(float))
     return pd.DataFrame(
@@ -847,7 +895,7 @@ def open_loop(
             "zncc": zncc,
             "controller_step_deg": out,
             "logged_step_deg": logged,
-            "applied_step_deg": col("applied_step_deg", math.nan),
+            "applied_step_deg": _column(steps, "applied_step_deg", math.nan),
             "ideal_step_deg": ideal,
             "same_direction": same,
             "controller_error_deg": out - ideal,
