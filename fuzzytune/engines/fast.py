@@ -64,10 +64,11 @@ name               shape         meaning
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -93,7 +94,15 @@ from fuzzytune.spec.model import (
     Variable,
 )
 
-__all__ = ["FastEngine", "Explanation", "evaluate", "MAX_RTOL", "PIECEWISE_LINEAR_KINDS"]
+__all__ = [
+    "FastEngine",
+    "Explanation",
+    "evaluate",
+    "folded_default_warnings",
+    "DefaultWarningCounter",
+    "MAX_RTOL",
+    "PIECEWISE_LINEAR_KINDS",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -113,6 +122,42 @@ _GAUSS_NODES = 6
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(_GAUSS_NODES)
 _NEWTON_STEPS = 6
 _INV_2SQRT3 = 1.0 / (2.0 * math.sqrt(3.0))
+
+
+# --------------------------------------------------------------------------------------
+# the "declared default" warning, for callers that build many engines
+# --------------------------------------------------------------------------------------
+class DefaultWarningCounter(logging.Filter):
+    """Drops this module's "declared default" records and counts the warnings among them.
+
+    Every engine warns once (then logs at debug level) when it returns an output's declared
+    default; a sweep or a tuner builds thousands of engines and reports the count instead.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.warnings = 0
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        if "declared default" in record.getMessage():
+            self.warnings += record.levelno >= logging.WARNING
+            return False
+        return True
+
+
+@contextlib.contextmanager
+def folded_default_warnings() -> Iterator[DefaultWarningCounter]:
+    """Within the block, the engines' "declared default" warnings are counted, not logged.
+
+    Forked worker processes started inside the block inherit the filter (their counts stay
+    in those processes).
+    """
+    counter = DefaultWarningCounter()
+    logger.addFilter(counter)
+    try:
+        yield counter
+    finally:
+        logger.removeFilter(counter)
 
 
 # --------------------------------------------------------------------------------------

@@ -28,6 +28,7 @@ from fuzzytune.control.base import BatchController
 from fuzzytune.control.disparity import DisparityController
 from fuzzytune.control.hillclimb import HillClimbController
 from fuzzytune.control.oracle import OracleController
+from fuzzytune.engines.fast import folded_default_warnings
 from fuzzytune.errors import DatasetError, FuzzytuneError, SpecError
 from fuzzytune.evaluation._parallel import check_scheduler, run_tasks
 from fuzzytune.evaluation.metrics import summarize_metrics, trajectory_metric_arrays
@@ -207,25 +208,14 @@ def _rows(
     return pd.DataFrame({key: np.concatenate([p[key] for p in parts]) for key in parts[0]})
 
 
-class _DefaultFilter(logging.Filter):
-    """Drops the engine's "declared default" warnings; the sweep reports them per controller."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        return "declared default" not in record.getMessage()
-
-
 def _run_task(task: _Task) -> tuple[pd.DataFrame, dict[str, int]]:
     """One controller's rows, and the engine's counts ``{"points", "defaulted"}`` (fuzzy)."""
-    engine_log = logging.getLogger("fuzzytune.engines.fast")
-    folder = _DefaultFilter()
-    engine_log.addFilter(folder)
-    controller = task.spec.build()
-    try:
+    # the engine's own "declared default" warnings are dropped: the sweep reports the counts
+    with folded_default_warnings():
+        controller = task.spec.build()
         df = _rows(
             task.spec, controller, task.tables, task.starts, config=task.config, seed=task.seed
         )
-    finally:
-        engine_log.removeFilter(folder)
     stats = getattr(getattr(controller, "engine", None), "stats", None)
     counts = {"points": 0, "defaulted": 0}
     if stats is not None:

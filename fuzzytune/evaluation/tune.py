@@ -752,21 +752,6 @@ def _polish(
     return x_best, f_best, info
 
 
-class _DefaultFolder(logging.Filter):
-    """Drops the engine's "declared default" warnings (each candidate engine logs its own)."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.dropped = 0
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        if "declared default" in record.getMessage():
-            # one warning per engine (= candidate); its later debug records are not counted
-            self.dropped += record.levelno >= logging.WARNING
-            return False
-        return True
-
-
 @contextlib.contextmanager
 def _fold_engine_default_warnings() -> Iterator[None]:
     """Fold the per-candidate engine warnings about the declared default into one line.
@@ -779,19 +764,16 @@ def _fold_engine_default_warnings() -> Iterator[None]:
     (hence "at least"). With the coverage check on, uncovered candidates are rejected before
     any engine evaluates them, so these warnings become rare.
     """
-    engine_log = logging.getLogger("fuzzytune.engines.fast")
-    folder = _DefaultFolder()
-    engine_log.addFilter(folder)
-    try:
+    from fuzzytune.engines.fast import folded_default_warnings
+
+    with folded_default_warnings() as counter:
         yield
-    finally:
-        engine_log.removeFilter(folder)
-        if folder.dropped:
-            log.warning(
-                "at least %d candidate rule bases returned the declared default somewhere "
-                "(a gap in rule coverage); they were scored with it",
-                folder.dropped,
-            )
+    if counter.warnings:
+        log.warning(
+            "at least %d candidate rule bases returned the declared default somewhere "
+            "(a gap in rule coverage); they were scored with it",
+            counter.warnings,
+        )
 
 
 def _check_destinations(
