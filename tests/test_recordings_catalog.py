@@ -238,8 +238,25 @@ def test_bundled_sweeps_peak_at_ground_truth():
     assert checked >= 10
 
 
+#: How far a disparity recomputed by OpenCV may be from the logged one. ``cv2.matchTemplate``
+#: accumulates in float32 with kernels chosen per CPU (SSE/AVX2/AVX-512, IPP on or off) and per
+#: OpenCV version; its scores differ by ~1e-6 between machines, which the parabola's sub-pixel
+#: step turns into up to ~1e-3 px (2e-4 px seen: 27.454452 vs 27.454657). 0.02 px is 20x that and
+#: 25x below the 0.5 px a controller could notice.
+DISPARITY_ATOL_PX = 0.02
+#: Same, for the match score (a correlation in [-1, 1], float32 accumulation).
+SCORE_ATOL = 1e-4
+#: ZNCC is computed by our own float64 numpy code; summation order may still differ by a few ULPs
+#: between numpy builds.
+ZNCC_RTOL = 1e-9
+
+
 def test_bundled_frames_reproduce_the_recorded_measurements():
-    """ZNCC and disparity recomputed from the stored window/strip equal the logged columns."""
+    """ZNCC and disparity recomputed from the stored window/strip match the logged columns.
+
+    Tolerances hold across CPUs and library versions (see ``DISPARITY_ATOL_PX``): the frames are
+    bit-exact PNGs, the numbers computed on them are not bit-exact between OpenCV builds.
+    """
     from fuzzytune.vision.disparity import central_disparity
     from fuzzytune.vision.zncc import central_window, zncc
 
@@ -256,7 +273,8 @@ def test_bundled_frames_reproduce_the_recorded_measurements():
                 central_window(right, cr.cx_px, cr.cy_px, w),
             )
             row = rec.steps.iloc[i]
-            assert z.index == row["zncc"] and z.r == row["zncc_raw"]
+            assert z.index == pytest.approx(row["zncc"], rel=ZNCC_RTOL, abs=1e-12)
+            assert z.r == pytest.approx(row["zncc_raw"], rel=ZNCC_RTOL, abs=1e-12)
             d = central_disparity(
                 left,
                 right,
@@ -267,7 +285,8 @@ def test_bundled_frames_reproduce_the_recorded_measurements():
                 window_px=w,
                 max_disparity_px=dmax,
             )
-            assert d.disparity_px == row["disparity_px"]
+            assert d.disparity_px == pytest.approx(row["disparity_px"], abs=DISPARITY_ATOL_PX)
+            assert d.score == pytest.approx(row["disparity_score"], abs=SCORE_ATOL)
             theta = 0.5 * (row["theta_left_deg"] + row["theta_right_deg"])
             expect = (
                 math.inf if theta == 0 else rec.baseline_m / (2 * math.tan(math.radians(theta)))
