@@ -21,6 +21,7 @@ from pathlib import Path
 from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
 
 EXIT_CHECK_FAILED = 1
+INTERCHANGE = ("fis", "fll", "fcl")
 
 
 def _range_arg(text: str) -> tuple[str, tuple[float, float]]:
@@ -99,6 +100,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="largest table allowed (default 1000000)",
     )
     p.add_argument("--seed", type=int, default=None, help="seed of the random check points")
+    p.add_argument(
+        "--format",
+        choices=("frozen", *INTERCHANGE, "c"),
+        default="frozen",
+        help="frozen (JSON artifact, default); fis/fll/fcl (the rule file for MATLAB, "
+        "fuzzylite, a PLC: --out FILE); c (freeze, then NAME.h + NAME.c: --out DIR; RULEFILE "
+        "may also be a frozen .json artifact)",
+    )
+    p.add_argument("--name", dest="c_name", metavar="NAME", help="with --format c: C symbol prefix")
     p.add_argument("--check", metavar="FILE", help="verify FILE and re-evaluate random points")
     p.add_argument(
         "--rulefile",
@@ -135,6 +145,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
+    if getattr(args, "format", "frozen") in INTERCHANGE:
+        return _export_interchange(args)
+    if getattr(args, "format", "frozen") == "c":
+        return _export_c(args)
     from fuzzytune.export.freeze import freeze
     from fuzzytune.formats.toml import load_rulebase
 
@@ -174,6 +188,44 @@ def _export(args: argparse.Namespace) -> int:
     )
     print(f"  sha256       {result.content_sha256}")
     print(f"  took         {result.seconds:.1f} s")
+    return 0
+
+
+def _export_interchange(args: argparse.Namespace) -> int:
+    import importlib
+
+    from fuzzytune.formats.toml import load_rulebase
+
+    rb = load_rulebase(args.rulefile)
+    module = importlib.import_module(f"fuzzytune.formats.{args.format}")
+    getattr(module, f"save_{args.format}")(rb, args.out)
+    print(f"wrote {args.out} ({args.format}) from {args.rulefile}")
+    return 0
+
+
+def _export_c(args: argparse.Namespace) -> int:
+    import copy
+
+    from fuzzytune.errors import ExportError
+    from fuzzytune.export.c import c_identifier, export_c
+
+    out_dir = Path(args.out)
+    if args.rulefile.endswith(".json"):
+        artifact = Path(args.rulefile)
+    else:
+        from fuzzytune.formats.toml import load_rulebase
+
+        name = args.c_name or c_identifier(load_rulebase(args.rulefile).name)
+        try:
+            out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise ExportError(f"{out_dir}: cannot create the folder: {err.strerror}") from None
+        artifact = out_dir / f"{name}.frozen.json"
+        frozen_args = copy.copy(args)
+        frozen_args.out, frozen_args.format = str(artifact), "frozen"
+        _export(frozen_args)
+    header, source = export_c(artifact, out_dir, name=args.c_name)
+    print(f"wrote {header} and {source} (C99) from {artifact}")
     return 0
 
 

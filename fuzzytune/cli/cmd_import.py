@@ -1,0 +1,67 @@
+"""``fuzzytune import``: a MATLAB ``.fis``, fuzzylite ``.fll`` or IEC 61131-7 ``.fcl`` file
+-> a fuzzytune rule file (TOML).
+
+::
+
+    fuzzytune import FILE.{fis,fll,fcl} --out RULEFILE.toml [--format fis|fll|fcl]
+
+The rule file written is validated, evaluates like the source (``docs/interchange.md``) and
+starts with comments saying where it came from and every mapping that was applied. What
+cannot be mapped is refused with one line ``file:line: construct`` (exit code 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+FORMATS = ("fis", "fll", "fcl")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "import",
+        help="convert a MATLAB .fis, fuzzylite .fll or IEC 61131-7 .fcl file into a rule file",
+        description=(
+            "Read a Mamdani system from a MATLAB Fuzzy Logic Toolbox .fis, a fuzzylite .fll or "
+            "an IEC 61131-7 .fcl file and write it as a fuzzytune rule file (TOML). Anything "
+            "that has no exact fuzzytune meaning is refused with one line naming the file, "
+            "the line and the construct."
+        ),
+    )
+    p.add_argument("file", metavar="FILE", help="the .fis, .fll or .fcl file to import")
+    p.add_argument("--out", metavar="RULEFILE", required=True, help="rule file to write (TOML)")
+    p.add_argument("--format", choices=FORMATS, help="format of FILE (default: from its extension)")
+    p.set_defaults(func=run, _parser=p)
+
+
+def run(args: argparse.Namespace) -> int:
+    from fuzzytune.formats._interchange import write_file
+
+    fmt = args.format or Path(args.file).suffix.lower().lstrip(".")
+    if fmt not in FORMATS:
+        args._parser.error(
+            f"cannot tell the format of {args.file!r} from its extension; give --format "
+            f"{'|'.join(FORMATS)}"
+        )
+    if fmt == "fis":
+        from fuzzytune.formats.fis import fis_to_toml as convert
+    elif fmt == "fll":
+        from fuzzytune.formats.fll import fll_to_toml as convert
+    else:
+        from fuzzytune.formats.fcl import fcl_to_toml as convert
+    text = convert(args.file)
+    write_file(args.out, text)
+    from fuzzytune.formats.toml import loads_rulebase
+
+    rb = loads_rulebase(text, source=args.out)
+    print(
+        f"wrote {args.out}: {rb.name}, inputs {', '.join(rb.input_names)}; outputs "
+        f"{', '.join(rb.output_names)}; {len(rb.rules)} rules (from {fmt} {args.file})"
+    )
+    for line in text.splitlines():
+        if not line.startswith("#"):
+            break
+        if line.startswith(("# note:", "#   ")):
+            print(f"  {line[2:]}")
+    return 0

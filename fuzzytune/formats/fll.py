@@ -1,0 +1,565 @@
+"""fuzzylite's FuzzyLite Language (``.fll``) <-> :class:`~fuzzytune.spec.model.RuleBase`.
+
+The only module that knows FLL. The syntax is fuzzylite's (``fuzzylite.com/fll-fld``): one
+``key: value`` per line, ``#`` starts a comment, blocks ``Engine:``, ``InputVariable:``,
+``OutputVariable:`` and ``RuleBlock:``::
+
+    Engine: tipper
+    InputVariable: service
+      enabled: true
+      range: 0.000 10.000
+      lock-range: false
+      term: poor Gaussian 0.000 1.500
+    OutputVariable: tip
+      range: 0.000 30.000
+      aggregation: Maximum
+      defuzzifier: Centroid 1000
+      default: nan
+      term: cheap Triangle 0.000 5.000 10.000
+    RuleBlock:
+      conjunction: Minimum
+      disjunction: Maximum
+      implication: Minimum
+      activation: General
+      rule: if service is poor then tip is cheap
+
+Only Mamdani systems are read; Takagi-Sugeno/Tsukamoto outputs, hedges other than ``not``,
+term classes without a fuzzytune kind, scaled terms (height != 1), norms and activations
+fuzzytune does not have, and fuzzylite's ``Minimum`` aggregation (fuzzylite folds it from 0,
+so it is identically 0) are refused with one line ``file:line: construct``. The mapping
+tables are in ``docs/interchange.md``. Numbers are written with ``repr`` (fuzzylite's own
+exporter rounds to 3 decimals; this one does not).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+
+from fuzzytune.formats._interchange import (
+    FL_HEDGES,
+    FL_KINDS,
+    KIND_TO_FL,
+    Draft,
+    DraftVariable,
+    check_methods,
+    fl_term,
+    fmt,
+    identifier,
+    parse_number,
+    push_negations,
+    read_text,
+    refuse,
+    split_lines,
+    to_toml,
+    write_expr,
+)
+from fuzzytune.spec.model import And, Expr, Is, Not, Or, Rule, RuleBase
+
+__all__ = [
+    "load_fll",
+    "loads_fll",
+    "dumps_fll",
+    "save_fll",
+    "fll_to_toml",
+    "TNORMS",
+    "SNORMS",
+    "AGGREGATIONS",
+    "DEFUZZIFIERS",
+]
+
+#: fuzzylite T-norm class -> fuzzytune and/implication method.
+TNORMS = {"Minimum": "min", "AlgebraicProduct": "prod"}
+#: fuzzylite S-norm class -> fuzzytune or method.
+SNORMS = {"Maximum": "max", "AlgebraicSum": "probor"}
+#: fuzzylite aggregation S-norm -> fuzzytune aggregation (``Minimum`` refused: see module doc).
+AGGREGATIONS = {"Maximum": "max", "AlgebraicSum": "probor", "UnboundedSum": "sum"}
+#: fuzzylite defuzzifier -> fuzzytune defuzzification.
+DEFUZZIFIERS = {
+    "Centroid": "centroid",
+    "Bisector": "bisector",
+    "MeanOfMaximum": "mom",
+    "SmallestOfMaximum": "som",
+    "LargestOfMaximum": "lom",
+}
+_WEIGHTED = ("WeightedAverage", "WeightedSum")
+#: fuzzylite's default integral-defuzzifier resolution (pyfuzzylite 8).
+FL_DEFAULT_RESOLUTION = 1000
+_KEYS = {
+    "Engine": ("description",),
+    "InputVariable": ("description", "enabled", "range", "lock-range", "term"),
+    "OutputVariable": (
+        "description",
+        "enabled",
+        "range",
+        "lock-range",
+        "term",
+        "aggregation",
+        "defuzzifier",
+        "default",
+        "lock-previous",
+    ),
+    "RuleBlock": (
+        "description",
+        "enabled",
+        "conjunction",
+        "disjunction",
+        "implication",
+        "activation",
+        "rule",
+    ),
+}
+_WORDS = {"is": "is", "not": "not", "and": "and", "or": "or"}
+
+
+# ---------------------------------------------------------------------------------------------
+# reading
+# ---------------------------------------------------------------------------------------------
+
+
+class _Reader:
+    def __init__(self, text: str, source: str) -> None:
+        self.source = source
+        self.draft = Draft(source, "fuzzylite FLL")
+        self.notes = self.draft.notes
+        self.names: dict[str, str] = {}  # FLL variable name -> fuzzytune name
+        self.taken: set[str] = set()
+        self.term_names: dict[tuple[str, str], str] = {}
+        self.rule_lines: list[tuple[str, int]] = []
+        self.block: str = ""
+        self.var: DraftVariable | None = None
+        self.var_keys: dict[str, int] = {}
+        self.block_norms: dict[str, str] = {}
+        self.unclipped: list[str] = []
+        self.pending_terms: list[tuple[str, str, list[float], int]] = []
+        self.text = text
+
+    def fail(self, line: int | None, message: str) -> None:
+        refuse(self.source, line, message)
+
+    def run(self) -> RuleBase:
+        for no, raw in enumerate(split_lines(self.text), start=1):
+            line = raw.split("#", 1)[0].strip()
+            if not line:
+                continue
+            key, sep, value = line.partition(":")
+            key, value = key.strip(), value.strip()
+            if not sep:
+                self.fail(no, f"expected 'key: value', got {line!r}")
+            if key in _KEYS:
+                self.open_block(key, value, no)
+            elif not self.block:
+                self.fail(no, f"expected 'Engine:', 'InputVariable:', ... before {key!r}")
+            elif key not in _KEYS[self.block]:
+                self.fail(
+                    no,
+                    f"unknown key {key!r} in {self.block} (expected one of "
+                    f"{', '.join(_KEYS[self.block])})",
+                )
+            else:
+                self.entry(key, value, no)
+        self.close_variable()
+        return self.finish()
+
+    # -- blocks ------------------------------------------------------------------------------
+    def open_block(self, key: str, value: str, no: int) -> None:
+        self.close_variable()
+        self.block = key
+        self.var_keys = {}
+        if key == "Engine":
+            if self.draft.name:
+                self.fail(no, "a second 'Engine:' (one engine per file)")
+            self.draft.name = value
+            return
+        if key == "RuleBlock":
+            self.block_norms = {}
+            return
+        if not value:
+            self.fail(no, f"expected a variable name after '{key}:'")
+        if value in self.names:
+            self.fail(no, f"variable {value!r} is declared twice")
+        name = identifier(value, self.taken, self.notes, "variable")
+        self.names[value] = name
+        self.var = DraftVariable(name, (float("nan"), float("nan")), no)
+        (self.draft.inputs if key == "InputVariable" else self.draft.outputs).append(self.var)
+        if key == "InputVariable":
+            self.unclipped.append(name)  # until 'lock-range: true'
+
+    def close_variable(self) -> None:
+        var = self.var
+        if var is None:
+            return
+        self.var = None
+        if "range" not in self.var_keys:
+            self.fail(var.line, f"variable {var.name!r} has no 'range: LOW HIGH'")
+        taken: set[str] = set()
+        for fl_name, cls, values, no in self.pending_terms:
+            tname = identifier(fl_name, taken, self.notes, f"term of {var.name}:")
+            self.term_names[(var.name, fl_name)] = tname
+            var.terms.append(
+                (fl_term(cls, values, tname, var.range, self.source, no, self.notes), no)
+            )
+        self.pending_terms = []
+        if self.block == "OutputVariable":
+            if "defuzzifier" not in self.var_keys:
+                self.fail(var.line, f"output {var.name!r} has no 'defuzzifier:'")
+            if "aggregation" not in self.var_keys:
+                self.fail(var.line, f"output {var.name!r} has no 'aggregation:'")
+
+    def boolean(self, value: str, no: int, key: str) -> bool:
+        if value not in ("true", "false"):
+            self.fail(no, f"{key}: expected true or false, got {value!r}")
+        return value == "true"
+
+    def entry(self, key: str, value: str, no: int) -> None:
+        if key in self.var_keys and key not in ("term", "rule"):
+            self.fail(no, f"{key!r} given twice in this {self.block} (line {self.var_keys[key]})")
+        self.var_keys.setdefault(key, no)
+        if self.block == "Engine":
+            self.draft.description = value
+        elif self.block == "RuleBlock":
+            self.rule_block_entry(key, value, no)
+        else:
+            self.variable_entry(key, value, no)
+
+    def variable_entry(self, key: str, value: str, no: int) -> None:
+        var = self.var
+        assert var is not None
+        if key == "description":
+            var.description = value
+        elif key == "enabled":
+            if not self.boolean(value, no, key):
+                self.fail(no, "enabled: false (a disabled variable) is not expressible")
+        elif key == "range":
+            parts = value.split()
+            if len(parts) != 2:
+                self.fail(no, f"range: expected two numbers LOW HIGH, got {value!r}")
+            lo, hi = (parse_number(p, self.source, no, "range", special=True) for p in parts)
+            var.range = (lo, hi)
+        elif key == "lock-range":
+            if self.block == "InputVariable" and self.boolean(value, no, key):
+                self.unclipped.remove(var.name)
+            else:
+                self.boolean(value, no, key)
+        elif key == "term":
+            parts = value.split()
+            if len(parts) < 2:
+                self.fail(no, f"term: expected 'NAME Class PARAMETERS...', got {value!r}")
+            if self.block == "OutputVariable" and parts[1] in ("Constant", "Linear", "Function"):
+                self.fail(
+                    no,
+                    f"term {parts[0]!r}: {parts[1]} output term: a Takagi-Sugeno system; "
+                    "fuzzytune evaluates Mamdani systems only",
+                )
+            values = [parse_number(p, self.source, no, f"term {parts[0]!r}", special=True)
+                      for p in parts[2:]]  # fmt: skip
+            if any(fl == parts[0] for fl, *_ in self.pending_terms):
+                self.fail(no, f"term {parts[0]!r} is declared twice in {var.name!r}")
+            self.pending_terms.append((parts[0], parts[1], values, no))
+        elif key == "aggregation":
+            if value in ("", "none"):
+                self.fail(
+                    no,
+                    "aggregation: none: a Takagi-Sugeno/Tsukamoto output; fuzzytune evaluates "
+                    "Mamdani systems only",
+                )
+            if value == "Minimum":
+                self.fail(
+                    no,
+                    "aggregation: Minimum: fuzzylite folds the aggregation from 0, so its "
+                    "Minimum is identically 0; fuzzytune's min aggregation means something else",
+                )
+            if value not in AGGREGATIONS:
+                self.fail(no, f"aggregation: {value!r} is not one of {', '.join(AGGREGATIONS)}")
+            self.draft.set_method("aggregation", AGGREGATIONS[value], no)
+        elif key == "defuzzifier":
+            parts = value.split()
+            name = parts[0] if parts else ""
+            if name in _WEIGHTED:
+                self.fail(
+                    no,
+                    f"defuzzifier: {name}: a Takagi-Sugeno/Tsukamoto system; fuzzytune "
+                    "evaluates Mamdani systems only",
+                )
+            if name not in DEFUZZIFIERS:
+                self.fail(no, f"defuzzifier: {value!r} is not one of {', '.join(DEFUZZIFIERS)}")
+            resolution = FL_DEFAULT_RESOLUTION
+            if len(parts) > 2 or (len(parts) == 2 and not re.fullmatch(r"\d+", parts[1])):
+                self.fail(no, f"defuzzifier: expected '{name} [RESOLUTION]', got {value!r}")
+            if len(parts) == 2:
+                resolution = int(parts[1])
+            self.draft.set_method("defuzzification", DEFUZZIFIERS[name], no)
+            # fuzzylite integrates on N midpoints, step (high - low) / N; fuzzytune samples
+            # N + 1 points with the same step where it samples (docs/interchange.md).
+            self.draft.set_method("resolution", resolution + 1, no)
+        elif key == "default":
+            v = parse_number(value, self.source, no, "default", special=True)
+            if v == v:  # nan means "no default": fuzzylite's output is nan, fuzzytune refuses
+                var.default, var.default_line = v, no
+        elif key == "lock-previous" and self.boolean(value, no, key):
+            self.fail(
+                no,
+                "lock-previous: true (keep the previous output when no rule fires) is "
+                "stateful; fuzzytune outputs are not",
+            )
+
+    def rule_block_entry(self, key: str, value: str, no: int) -> None:
+        if key == "description":
+            return
+        if key == "enabled":
+            if not self.boolean(value, no, key):
+                self.fail(no, "enabled: false (a disabled rule block) is not expressible")
+        elif key in ("conjunction", "disjunction", "implication"):
+            table = SNORMS if key == "disjunction" else TNORMS
+            if value in ("", "none"):
+                self.block_norms[key] = "none"
+                return
+            if value not in table:
+                self.fail(no, f"{key}: {value!r} is not one of {', '.join(table)} (or none)")
+            attr = {"conjunction": "and_", "disjunction": "or_", "implication": "implication"}
+            self.block_norms[key] = table[value]
+            self.draft.set_method(attr[key], table[value], no)
+        elif key == "activation":
+            if value not in ("", "none", "General"):
+                self.fail(
+                    no,
+                    f"activation: {value!r}: fuzzytune fires every rule (fuzzylite's General "
+                    "activation) and has no other",
+                )
+        elif key == "rule":
+            self.rule_lines.append((value, no))
+
+    # -- rules -------------------------------------------------------------------------------
+    def finish(self) -> RuleBase:
+        if not self.draft.inputs:
+            self.fail(None, "no InputVariable")
+        if not self.draft.outputs:
+            self.fail(None, "no OutputVariable")
+        if "implication" not in self.draft.methods:
+            self.fail(
+                None, "no implication (Minimum or AlgebraicProduct) in a RuleBlock: not Mamdani"
+            )
+        for text, no in self.rule_lines:
+            self.draft.rules.append((self.rule(text, no), no))
+        if self.unclipped:
+            self.notes.append(
+                f"inputs with lock-range: false ({', '.join(self.unclipped)}): fuzzylite "
+                "evaluates values outside the range as they are; fuzzytune clips them "
+                "(out_of_range = clip)"
+            )
+        return self.draft.build()
+
+    def rule(self, text: str, no: int) -> Rule:
+        tokens = re.findall(r"\(|\)|[^\s()]+", text)
+        pos = 0
+
+        def peek() -> str:
+            return tokens[pos] if pos < len(tokens) else ""
+
+        def take(expected: str | None = None, what: str = "") -> str:
+            nonlocal pos
+            tok = peek()
+            if expected is not None and tok != expected:
+                got = repr(tok) if tok else "end of rule"
+                self.fail(no, f"rule: expected '{expected}'{what}, got {got}")
+            if not tok:
+                self.fail(no, f"rule: expected {what or 'more'}, got end of rule")
+            pos += 1
+            return tok
+
+        def proposition(pool: str) -> tuple[str, str, int]:
+            fl_var = take(what="a variable")
+            var = self.names.get(fl_var)
+            kinds = self.draft.inputs if pool == "input" else self.draft.outputs
+            if var is None or var not in {v.name for v in kinds}:
+                other = "an output" if pool == "input" else "an input"
+                why = f"is {other}" if var is not None else "is not declared"
+                self.fail(no, f"rule: {fl_var!r} {why}; expected an {pool} variable")
+            take("is", f" after {fl_var!r}")
+            negations = 0
+            while peek() in FL_HEDGES:
+                hedge = take()
+                if hedge != "not":
+                    self.fail(no, f"rule: hedge {hedge!r} has no fuzzytune meaning (only 'not')")
+                if pool == "output":
+                    self.fail(no, "rule: a negated consequent ('then y is not t') is refused")
+                negations += 1
+            fl_term_name = take(what=f"a term of {fl_var!r}")
+            term = self.term_names.get((var, fl_term_name))
+            if term is None:
+                self.fail(no, f"rule: {fl_term_name!r} is not a term of {fl_var!r}")
+            return var, term, negations
+
+        def primary() -> Expr:
+            if peek() == "(":
+                take("(")
+                e = disjunction()
+                take(")", " to close '('")
+                return e
+            var, term, negations = proposition("input")
+            e: Expr = Is(var, term)
+            for _ in range(negations):
+                e = Not(e)
+            return e
+
+        def conjunction() -> Expr:
+            items = [primary()]
+            while peek() == "and":
+                take()
+                items.append(primary())
+            return items[0] if len(items) == 1 else And(tuple(items))
+
+        def disjunction() -> Expr:
+            items = [conjunction()]
+            while peek() == "or":
+                take()
+                items.append(conjunction())
+            return items[0] if len(items) == 1 else Or(tuple(items))
+
+        take("if", " at the start of the rule")
+        antecedent = disjunction()
+        take("then", " after the condition")
+        consequents = []
+        while True:
+            var, term, _ = proposition("output")
+            consequents.append((var, term))
+            if peek() != "and":
+                break
+            take()
+        weight = 1.0
+        if peek() == "with":
+            take()
+            weight = parse_number(take(what="a weight"), self.source, no, "rule weight")
+        if peek():
+            self.fail(no, f"rule: unexpected {peek()!r} after the rule")
+        for key, word, cls in (("conjunction", "and", And), ("disjunction", "or", Or)):
+            if self.block_norms.get(key, "none") == "none" and _uses(antecedent, cls):
+                self.fail(no, f"rule uses '{word}' but the rule block's {key} is none")
+        return Rule(antecedent, tuple(consequents), weight)
+
+
+def _uses(expr: Expr, cls: type) -> bool:
+    if isinstance(expr, Is):
+        return False
+    if isinstance(expr, Not):
+        return _uses(expr.expr, cls)
+    return isinstance(expr, cls) or any(_uses(i, cls) for i in expr.items)
+
+
+def loads_fll(text: str, source: str = "<string>") -> RuleBase:
+    """Read FLL text as a validated rule base (``InterchangeError``: one line, file:line)."""
+    return _Reader(text, source).run()
+
+
+def _read(path: str | os.PathLike[str]) -> tuple[RuleBase, list[str]]:
+    reader = _Reader(read_text(path), os.fspath(path))
+    return reader.run(), reader.notes
+
+
+def load_fll(path: str | os.PathLike[str]) -> RuleBase:
+    """Read an ``.fll`` file as a validated rule base."""
+    return _read(path)[0]
+
+
+def fll_to_toml(path: str | os.PathLike[str]) -> str:
+    """An ``.fll`` file as rule-file (TOML) text with header comments on its origin."""
+    rb, notes = _read(path)
+    return to_toml(rb, notes, "fuzzylite FLL")
+
+
+# ---------------------------------------------------------------------------------------------
+# writing
+# ---------------------------------------------------------------------------------------------
+
+_INV_T = {v: k for k, v in TNORMS.items()}
+_INV_S = {v: k for k, v in SNORMS.items()}
+_INV_AGG = {v: k for k, v in AGGREGATIONS.items()}
+_INV_DEF = {v: k for k, v in DEFUZZIFIERS.items()}
+
+
+def _text(value: str) -> str:
+    # '#' starts a comment in FLL and a line end ends the value: free text only loses them
+    return " ".join(value.replace("#", " ").split())
+
+
+def dumps_fll(rb: RuleBase) -> str:
+    """Write a rule base as FLL text that fuzzylite reads back with the same meaning.
+
+    Raises ``InterchangeError`` (one line) for what FLL cannot express: ``min`` aggregation
+    (fuzzylite folds it from 0), ``out_of_range = "error"``, a term named like a fuzzylite
+    hedge, ``not`` over an and/or whose operators are not a De Morgan pair.
+    """
+    src = rb.source or rb.name
+    check_methods(
+        rb,
+        {"aggregation": tuple(_INV_AGG), "out_of_range": ("clip",)},
+        "FLL",
+    )
+    for var in rb.inputs + rb.outputs:
+        for term in var.terms:
+            if term.name in FL_HEDGES or term.name in ("if", "then", "with"):
+                refuse(src, None, f"term {var.name}.{term.name}: fuzzylite reads it as a hedge")
+    m = rb.methods
+    lines = [
+        f"# written by fuzzytune from {src} (numbers exact; docs/interchange.md)",
+        f"Engine: {rb.name}",
+    ]
+    if rb.description:
+        lines.append(f"  description: {_text(rb.description)}")
+    for var in rb.inputs:
+        lines.append(f"InputVariable: {var.name}")
+        if var.description:
+            lines.append(f"  description: {_text(var.description)}")
+        lines += [
+            "  enabled: true",
+            f"  range: {fmt(var.range[0])} {fmt(var.range[1])}",
+            "  lock-range: true",
+        ]
+        lines += _terms(var.terms)
+    for var in rb.outputs:
+        lines.append(f"OutputVariable: {var.name}")
+        if var.description:
+            lines.append(f"  description: {_text(var.description)}")
+        lines += [
+            "  enabled: true",
+            f"  range: {fmt(var.range[0])} {fmt(var.range[1])}",
+            "  lock-range: false",
+            f"  aggregation: {_INV_AGG[m.aggregation]}",
+            f"  defuzzifier: {_INV_DEF[m.defuzzification]} {m.resolution - 1}",
+            f"  default: {fmt(var.default) if var.default is not None else 'nan'}",
+            "  lock-previous: false",
+        ]
+        lines += _terms(var.terms)
+    lines += [
+        "RuleBlock: rules",
+        "  enabled: true",
+        f"  conjunction: {_INV_T[m.and_]}",
+        f"  disjunction: {_INV_S[m.or_]}",
+        f"  implication: {_INV_T[m.implication]}",
+        "  activation: General",
+    ]
+    for rule in rb.rules:
+        where = rule.label or "a rule"
+        expr = push_negations(rule.antecedent, m.and_, m.or_, src, where)
+        then = " and ".join(f"{o} is {t}" for o, t in rule.consequents)
+        text = f"  rule: if {write_expr(expr, _WORDS)} then {then}"
+        if rule.weight != 1.0:
+            text += f" with {fmt(rule.weight)}"
+        lines.append(text)
+    return "\n".join(lines) + "\n"
+
+
+def _terms(terms: tuple) -> list[str]:
+    out = []
+    for term in terms:
+        cls = KIND_TO_FL[term.kind]
+        values = " ".join(fmt(term.params[p]) for p in FL_KINDS[cls][1])
+        out.append(f"  term: {term.name} {cls} {values}")
+    return out
+
+
+def save_fll(rb: RuleBase, path: str | os.PathLike[str]) -> None:
+    """Write :func:`dumps_fll` to ``path``."""
+    from fuzzytune.formats._interchange import write_file
+
+    write_file(path, dumps_fll(rb))
