@@ -134,6 +134,7 @@ class DraftVariable:
     default_line: int | None = None
     description: str = ""
     unit: str = ""
+    range_line: int | None = None
 
 
 @dataclass
@@ -177,7 +178,7 @@ class Draft:
                 path = f"{section}.{dv.name}"
                 if dv.line is not None:
                     locations[path] = dv.line
-                    locations[f"{path}.range"] = dv.line
+                    locations[f"{path}.range"] = dv.range_line or dv.line
                 for term, line in dv.terms:
                     if line is not None:
                         locations[f"{path}.terms.{term.name}"] = line

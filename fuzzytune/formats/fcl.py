@@ -248,7 +248,7 @@ class _Reader:
                 hi = self.number("the range's high end")
                 self.take(")", "')'")
                 self.take(";", "';'")
-                var.range = (lo, hi)
+                var.range, var.range_line = (lo, hi), tok.line
                 self.ranged.add(low)
             elif is_output and key == "METHOD":
                 self.take(":", "':' after METHOD")

@@ -250,7 +250,7 @@ class _Reader:
         rng = self.vector(m.group(1), no, "Range") if m else []
         if len(rng) != 2:
             self.fail(no, f"Range: expected [low high], got {value.strip()!r}")
-        var = DraftVariable(name, (rng[0], rng[1]), line)
+        var = DraftVariable(name, (rng[0], rng[1]), line, range_line=no)
         value, no = self.need(store, "NumMFs", where, line)
         n = self.integer(value, no, "NumMFs")
         mfs = store["mfs"]

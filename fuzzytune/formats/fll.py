@@ -235,7 +235,7 @@ class _Reader:
             if len(parts) != 2:
                 self.fail(no, f"range: expected two numbers LOW HIGH, got {value!r}")
             lo, hi = (parse_number(p, self.source, no, "range", special=True) for p in parts)
-            var.range = (lo, hi)
+            var.range, var.range_line = (lo, hi), no
         elif key == "lock-range":
             if self.block == "InputVariable" and self.boolean(value, no, key):
                 self.unclipped.remove(var.name)
