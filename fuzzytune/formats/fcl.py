@@ -145,7 +145,9 @@ class _Reader:
         if tok is None:
             self.fail(self.line(), f"expected {what or repr(expected)}, got end of file")
         if expected is not None and tok.up != expected:
-            self.fail(tok.line, f"expected {what or repr(expected)}, got {tok.text!r}")
+            # a missing terminator belongs to the line of what it should have ended
+            prev = self.tokens[self.pos - 1].line if self.pos and expected in (";", ")") else None
+            self.fail(prev or tok.line, f"expected {what or repr(expected)}, got {tok.text!r}")
         self.pos += 1
         return tok
 
