@@ -418,7 +418,7 @@ def dumps_fis(rb: RuleBase) -> str:
             )
     lines = [
         "[System]",
-        f"Name='{rb.name}'",
+        f"Name='{' '.join(rb.name.replace(chr(39), ' ').split())}'",  # no quote inside quotes
         "Type='mamdani'",
         "Version=2.0",
         f"NumInputs={len(rb.inputs)}",

@@ -502,7 +502,7 @@ def dumps_fll(rb: RuleBase) -> str:
     m = rb.methods
     lines = [
         f"# written by fuzzytune from {src} (numbers exact; docs/interchange.md)",
-        f"Engine: {rb.name}",
+        f"Engine: {_text(rb.name)}",
     ]
     if rb.description:
         lines.append(f"  description: {_text(rb.description)}")
