@@ -116,3 +116,9 @@ def test_frozen_runtime_imports_numpy_only():
         if n.split(".")[0] not in sys.stdlib_module_names and n.split(".")[0] not in allowed
     }
     assert not third, f"fuzzytune.frozen imports {sorted(third)}"
+
+
+def test_gpl_oracle_is_never_imported_by_the_package():
+    """pyfuzzylite (GPL) is a test oracle only; the FLL/FCL modules know the syntax, not it."""
+    bad = [m for m, path in MODULES for n in _imports(path) if n.split(".")[0] == "fuzzylite"]
+    assert not bad, f"fuzzylite imported by {sorted(set(bad))}"
