@@ -19,12 +19,14 @@ from _interchange import (
     DATA,
     assert_same_outputs,
     bundled,
+    fuzzylite_examples,
     piecewise_linear,
     points,
     valid_random,
 )
 
 from fuzzytune.cli.main import main
+from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import FuzzytuneError, SpecError
 from fuzzytune.formats.fcl import dumps_fcl, fcl_to_toml, load_fcl, loads_fcl
 from fuzzytune.formats.toml import loads_rulebase
@@ -207,3 +209,14 @@ def test_unclosed_comment(tmp_path):
     path.write_text(TIPPER + "\n(* a comment that never ends\n")
     with pytest.raises(FuzzytuneError, match=r"open.fcl:\d+: a comment '\(\*' is never closed"):
         load_fcl(path)
+
+
+def test_fuzzylite_style_fcl_reproduces_the_tank_table():
+    """MATLAB's tank demo as fuzzylite writes FCL (class-name terms, LOCK, nan default,
+    lower-case rule keywords, CRLF) reproduces fuzzylite's tank.fld to one division."""
+    assert b"\r\n" in (DATA / "tank.fcl").read_bytes()
+    rb = loads_rulebase(fcl_to_toml(DATA / "tank.fcl"))
+    table = np.loadtxt(fuzzylite_examples() / "mamdani" / "matlab" / "tank.fld", skiprows=1)
+    table = table[::4]
+    got = FastEngine(rb).evaluate_array(table[:, :2])[:, 0]
+    assert np.abs(got - table[:, 2]).max() <= (1.0 - -1.0) / 1000

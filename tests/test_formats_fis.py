@@ -9,6 +9,7 @@ integration step). Round trips TOML -> FIS -> TOML give back bit-identical numbe
 from __future__ import annotations
 
 import dataclasses
+import tomllib
 
 import numpy as np
 import pytest
@@ -204,3 +205,21 @@ def test_names_fis_allows_are_made_valid_and_noted(tmp_path):
     text = fis_to_toml(path)
     assert "'service quality' renamed 'service_quality'" in text
     assert "'2good' renamed '_2good'" in text
+
+
+BROKEN = DATA / "broken"
+EXPECTED = tomllib.loads((BROKEN / "expected.toml").read_text())
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED))
+def test_broken_corpus_through_the_cli(name, tmp_path, capsys):
+    """The broken files of every format (tests/data/interchange/broken): exit 2, one line."""
+    out = tmp_path / "out.toml"
+    assert main(["import", str(BROKEN / name), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err == f"fuzzytune: error: {BROKEN / name}:{EXPECTED[name]}\n"
+    assert not out.exists()
+
+
+def test_every_broken_file_is_listed():
+    assert sorted(p.name for p in BROKEN.iterdir() if p.name != "expected.toml") == sorted(EXPECTED)

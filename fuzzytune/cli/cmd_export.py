@@ -197,6 +197,8 @@ def _export_interchange(args: argparse.Namespace) -> int:
     from fuzzytune.formats.toml import load_rulebase
 
     rb = load_rulebase(args.rulefile)
+    overrides = {"aggregation": args.aggregation, "defuzzification": args.defuzzification}
+    rb = rb.with_methods(**{k: v for k, v in overrides.items() if v is not None})
     module = importlib.import_module(f"fuzzytune.formats.{args.format}")
     getattr(module, f"save_{args.format}")(rb, args.out)
     print(f"wrote {args.out} ({args.format}) from {args.rulefile}")

@@ -77,7 +77,7 @@ KEYWORDS = frozenset(
         "fuzzify", "end_fuzzify", "defuzzify", "end_defuzzify", "ruleblock", "end_ruleblock",
         "term", "range", "method", "default", "accu", "act", "and", "or", "not", "rule", "if",
         "then", "is", "with", "real", "nc", "cog", "coa", "cogs", "lm", "rm", "mm", "min",
-        "max", "prod", "asum", "bsum", "nsum", "bdif",
+        "max", "prod", "asum", "bsum", "nsum", "bdif", "lock", "enabled",
     }
 )  # fmt: skip
 _WORDS = {"is": "IS", "not": "NOT", "and": "AND", "or": "OR"}
@@ -267,13 +267,34 @@ class _Reader:
                 if tok is not None and tok.up == "NC":
                     self.fail(tok.line, "DEFAULT := NC (keep the last output) is stateful; "
                               "fuzzytune outputs are not")  # fmt: skip
-                var.default = self.number("the default value")
-                var.default_line = tok.line if tok else None
+                value = self.take(what="the default value")
+                v = parse_number(value.text, self.source, value.line, "DEFAULT", special=True)
+                if v == v:  # fuzzylite writes nan for "no default"
+                    var.default, var.default_line = v, value.line
                 self.take(";", "';'")
+            elif key == "LOCK":
+                self.take(":", "':' after LOCK")
+                while self.peek() is not None and self.peek().text != ";":
+                    lock = self.take()
+                    if lock.up == "PREVIOUS":
+                        self.fail(lock.line, "LOCK : PREVIOUS (keep the last output) is "
+                                  "stateful; fuzzytune outputs are not")  # fmt: skip
+                    if lock.up not in ("RANGE", ","):
+                        self.fail(lock.line, f"LOCK : {lock.text} (expected RANGE or PREVIOUS)")
+                self.take(";", "';'")
+            elif key == "ENABLED":
+                self.enabled()
             elif is_output and key == "ACCU":
                 self.accu()
             else:
                 self.fail(tok.line, f"unexpected {tok.text!r} in {start.text} {var.name}")
+
+    def enabled(self) -> None:
+        self.take(":", "':' after ENABLED")
+        value = self.take(what="TRUE or FALSE")
+        if value.up != "TRUE":
+            self.fail(value.line, f"ENABLED : {value.text} (only enabled blocks are expressible)")
+        self.take(";", "';'")
 
     def accu(self) -> None:
         self.take(":", "':' after ACCU")
@@ -339,6 +360,8 @@ class _Reader:
                 self.take(";", "';'")
             elif key == "ACCU":
                 self.accu()
+            elif key == "ENABLED":
+                self.enabled()
             elif key == "RULE":
                 self.rule_stub()
             else:
@@ -559,9 +582,9 @@ def dumps_fcl(rb: RuleBase) -> str:
                 refuse(src, None, f"{name} and {seen[name.lower()]} differ only by case "
                        "(FCL names are case-insensitive)")  # fmt: skip
             seen[name.lower()] = name
-    block = rb.name if re.fullmatch(r"[A-Za-z_]\w*", rb.name) else "fuzzytune"
-    if block.lower() in KEYWORDS:
-        block = "fuzzytune"
+    block = re.sub(r"[^A-Za-z0-9_]", "_", rb.name) or "fuzzytune"
+    if block[0].isdigit() or block.lower() in KEYWORDS:
+        block = "fb_" + block
     lines = [
         f"(* written by fuzzytune from {src.replace('*)', '* )')}; numbers exact;",
         "   mapping: docs/interchange.md *)",

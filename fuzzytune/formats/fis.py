@@ -189,7 +189,7 @@ class _Reader:
         value, no = self.need(s, "Type", "[System]", sys_line)
         kind = self.string(value, no, "Type").lower()
         if kind != "mamdani":
-            self.fail(no, f"Type={value.strip()}: fuzzytune evaluates Mamdani systems only")
+            self.fail(no, f"Type={value.strip()}: fuzzytune evaluates type-1 Mamdani systems only")
         if "Name" in s:
             self.draft.name = self.string(*s["Name"], "Name")
         methods = (
