@@ -223,3 +223,29 @@ def test_broken_corpus_through_the_cli(name, tmp_path, capsys):
 
 def test_every_broken_file_is_listed():
     assert sorted(p.name for p in BROKEN.iterdir() if p.name != "expected.toml") == sorted(EXPECTED)
+
+
+@pytest.mark.parametrize(
+    "path", sorted(DATA.glob("*.f*")), ids=[p.name for p in sorted(DATA.glob("*.f*"))]
+)
+def test_mangled_corpus_files_never_crash(path):
+    """Truncated, spliced and punctuated copies of every corpus file (all three formats):
+    each one reads, or is refused with a FuzzytuneError, never another exception."""
+    from fuzzytune.formats.fcl import loads_fcl
+    from fuzzytune.formats.fll import loads_fll
+
+    load = {".fis": loads_fis, ".fll": loads_fll, ".fcl": loads_fcl}[path.suffix]
+    text = path.read_text()
+    rng = np.random.default_rng(len(text))
+    marks = ["(", ")", ";", ":", "=", "'", "[", "]", "-", "0", "\n", "is", "IS", "#", "(*", ","]
+    for _ in range(40):
+        i, j = sorted(int(v) for v in rng.integers(0, len(text), 2))
+        for mangled in (
+            text[:i],
+            text[:i] + text[j:],
+            text[:i] + str(rng.choice(marks)) + text[i:],
+        ):
+            try:
+                load(mangled, source=path.name)
+            except FuzzytuneError as err:
+                assert "internal error" not in str(err)
