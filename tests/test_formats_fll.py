@@ -319,3 +319,17 @@ def test_export_refuses_hedge_names_and_non_dual_negation():
     assert_same_outputs(dual, loads_fll(dumps_fll(dual)), points(dual, 100, 0))
     with pytest.raises(SpecError, match="De Morgan"):
         dumps_fll(dual.with_methods(or_="probor"))
+
+
+def test_random_cases_cover_every_mf_kind():
+    from fuzzytune.spec.mf_kinds import MF_KINDS
+
+    kinds = {
+        t.kind
+        for seed, agg, defuzz in CASES
+        for v in (lambda rb: rb.inputs + rb.outputs)(
+            valid_random(seed, aggregation=agg, defuzzification=defuzz)
+        )
+        for t in v.terms
+    }
+    assert kinds == set(MF_KINDS)

@@ -44,6 +44,7 @@ from fuzzytune.formats._interchange import (
     FL_HEDGES,
     Draft,
     DraftVariable,
+    InterchangeError,
     check_methods,
     fl_term,
     fmt,
@@ -58,7 +59,7 @@ from fuzzytune.formats._interchange import (
 )
 from fuzzytune.spec.model import And, Expr, Is, Not, Or, Rule, RuleBase, Term
 
-__all__ = ["load_fcl", "loads_fcl", "dumps_fcl", "save_fcl", "fcl_to_toml"]
+__all__ = ["InterchangeError", "load_fcl", "loads_fcl", "dumps_fcl", "save_fcl", "fcl_to_toml"]
 
 _AND = {"MIN": "min", "PROD": "prod"}
 _OR = {"MAX": "max", "ASUM": "probor", "PROBOR": "probor"}

@@ -36,6 +36,7 @@ import re
 from fuzzytune.formats._interchange import (
     Draft,
     DraftVariable,
+    InterchangeError,
     check_methods,
     flat_connective,
     fmt,
@@ -50,7 +51,15 @@ from fuzzytune.formats._interchange import (
 )
 from fuzzytune.spec.model import And, Is, Not, Or, Rule, RuleBase, Term
 
-__all__ = ["load_fis", "loads_fis", "dumps_fis", "save_fis", "fis_to_toml", "MF_TYPES"]
+__all__ = [
+    "InterchangeError",
+    "load_fis",
+    "loads_fis",
+    "dumps_fis",
+    "save_fis",
+    "fis_to_toml",
+    "MF_TYPES",
+]
 
 #: MATLAB MF type -> (fuzzytune kind, fuzzytune parameter per MATLAB parameter position).
 MF_TYPES: dict[str, tuple[str, tuple[str, ...]]] = {

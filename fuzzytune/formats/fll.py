@@ -42,6 +42,7 @@ from fuzzytune.formats._interchange import (
     KIND_TO_FL,
     Draft,
     DraftVariable,
+    InterchangeError,
     check_methods,
     fl_term,
     fmt,
@@ -57,6 +58,7 @@ from fuzzytune.formats._interchange import (
 from fuzzytune.spec.model import And, Expr, Is, Not, Or, Rule, RuleBase
 
 __all__ = [
+    "InterchangeError",
     "load_fll",
     "loads_fll",
     "dumps_fll",
