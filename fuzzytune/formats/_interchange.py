@@ -21,6 +21,7 @@ from typing import NoReturn
 
 from fuzzytune.errors import Issue, SpecError
 from fuzzytune.spec.grammar import KEYWORDS, is_name
+from fuzzytune.spec.mf_kinds import MF_KINDS
 from fuzzytune.spec.model import And, Expr, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
 from fuzzytune.spec.validate import check, errors
 
@@ -37,6 +38,10 @@ __all__ = [
     "clamp_shoulders",
     "header_comment",
     "FL_KINDS",
+    "write_file",
+    "write_expr",
+    "flat_connective",
+    "check_methods",
 ]
 
 
@@ -338,8 +343,6 @@ def _finite_trap(
 
 
 def _order(kind: str) -> tuple[str, ...]:
-    from fuzzytune.spec.mf_kinds import MF_KINDS
-
     return MF_KINDS[kind].params
 
 
@@ -410,19 +413,6 @@ def to_toml(rb: RuleBase, notes: Sequence[str], fmt_name: str) -> str:
     if back != rb:
         refuse(rb.source, None, "the imported rule base does not survive the TOML round trip")
     return text
-
-
-def single(values: Sequence[str], what: str, source: str) -> str:
-    """The one value every output shares (fuzzytune has one per rule base), or refuse."""
-    distinct = sorted(set(values))
-    if len(distinct) > 1:
-        refuse(
-            source,
-            None,
-            f"the outputs use different {what} ({', '.join(distinct)}); fuzzytune has one "
-            "per rule base",
-        )
-    return distinct[0]
 
 
 def flat_connective(expr: Expr) -> Expr:

@@ -112,7 +112,7 @@ class _Reader:
         self.terms: dict[str, dict[str, str]] = {}  # lower var -> lower term -> name
         self.ranged: set[str] = set()
         self.raw_terms: dict[str, list] = {}
-        self.rules: list[tuple[Rule, int]] = []
+        self.rules: list[tuple[int, int]] = []  # token spans of the RULE statements
 
     def fail(self, line: int | None, message: str) -> None:
         refuse(self.source, line, message)
@@ -374,7 +374,7 @@ class _Reader:
         while self.peek() is not None and self.peek().text != ";":
             self.pos += 1
         self.take(";", "';' at the end of the rule")
-        self.rules.append((start, self.pos))  # type: ignore[arg-type]
+        self.rules.append((start, self.pos))
 
     # -- finishing ---------------------------------------------------------------------------
     def finish(self) -> RuleBase:
@@ -403,11 +403,10 @@ class _Reader:
                 var.terms.append((term, name.line))
         if not self.draft.inputs or not self.draft.outputs:
             self.fail(None, "the function block needs VAR_INPUT and VAR_OUTPUT variables")
-        rules = self.rules
-        for start, end in rules:  # type: ignore[misc]
+        for start, _end in self.rules:
             self.pos = start
             line = self.tokens[start].line
-            self.draft.rules.append((self.rule(end), line))
+            self.draft.rules.append((self.rule(), line))
         return self.draft.build()
 
     def points_term(self, name: str, points: list, rng: tuple[float, float], line: int) -> Term:
@@ -436,7 +435,7 @@ class _Reader:
             return Term(name, "tri", {"a": a, "b": b, "c": d})
         return Term(name, "trap", {"a": a, "b": b, "c": c, "d": d})
 
-    def rule(self, end: int) -> Rule:
+    def rule(self) -> Rule:
         self.take("RULE")
         if self.peek() is not None and self.peek().text != ":":
             self.take(what="the rule's number")
