@@ -96,6 +96,7 @@ _SYSTEM_KEYS = (
     "AggMethod",
     "DefuzzMethod",
     "DisableStructuralChecks",
+    "TypeReductionMethod",  # type-2 files: refused by their Type
 )
 _VAR_KEYS = ("Name", "Range", "NumMFs")
 _SECTION = re.compile(r"\[\s*(System|Input(\d+)|Output(\d+)|Rules)\s*\]", re.IGNORECASE)
@@ -183,7 +184,13 @@ class _Reader:
             if key in store:
                 self.fail(no, f"{key} is given twice")
             store[key] = (value, no)
+            if section[0] == "system" and key == "Type":
+                self.check_type(value, no)  # before type-2 or Sugeno syntax trips anything
         return self.build()
+
+    def check_type(self, value: str, no: int) -> None:
+        if self.string(value, no, "Type").lower() != "mamdani":
+            self.fail(no, f"Type={value.strip()}: fuzzytune evaluates type-1 Mamdani systems only")
 
     def need(self, store: dict, key: str, where: str, line: int | None) -> tuple[str, int]:
         if key not in store:
@@ -195,10 +202,7 @@ class _Reader:
         if "_line" not in s:
             self.fail(None, "no [System] section")
         sys_line = s["_line"][1]
-        value, no = self.need(s, "Type", "[System]", sys_line)
-        kind = self.string(value, no, "Type").lower()
-        if kind != "mamdani":
-            self.fail(no, f"Type={value.strip()}: fuzzytune evaluates type-1 Mamdani systems only")
+        self.check_type(*self.need(s, "Type", "[System]", sys_line))
         if "Name" in s:
             self.draft.name = self.string(*s["Name"], "Name")
         methods = (
