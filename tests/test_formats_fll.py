@@ -333,3 +333,11 @@ def test_random_cases_cover_every_mf_kind():
         for t in v.terms
     }
     assert kinds == set(MF_KINDS)
+
+
+def test_fuzzylite5_syntax_reads_as_its_successor():
+    """fuzzylite 5's 'activation: Minimum' (the implication) and 'accumulation' (the
+    aggregation) read as fuzzylite 6+'s implication and aggregation, with a note."""
+    old = DATA / "fuzzylite5" / "tipper.fll"
+    assert load_fll(old) == load_fll(EXAMPLES / "mamdani" / "matlab" / "tipper.fll")
+    assert "fuzzylite 5 'activation: Minimum' read as implication" in fll_to_toml(old)

@@ -97,6 +97,7 @@ _KEYS = {
         "lock-range",
         "term",
         "aggregation",
+        "accumulation",
         "defuzzifier",
         "default",
         "lock-previous",
@@ -205,7 +206,7 @@ class _Reader:
         if self.block == "OutputVariable":
             if "defuzzifier" not in self.var_keys:
                 self.fail(var.line, f"output {var.name!r} has no 'defuzzifier:'")
-            if "aggregation" not in self.var_keys:
+            if "aggregation" not in self.var_keys and "accumulation" not in self.var_keys:
                 self.fail(var.line, f"output {var.name!r} has no 'aggregation:'")
 
     def boolean(self, value: str, no: int, key: str) -> bool:
@@ -258,7 +259,7 @@ class _Reader:
             if any(fl == parts[0] for fl, *_ in self.pending_terms):
                 self.fail(no, f"term {parts[0]!r} is declared twice in {var.name!r}")
             self.pending_terms.append((parts[0], parts[1], values, no))
-        elif key == "aggregation":
+        elif key in ("aggregation", "accumulation"):  # fuzzylite 5 said accumulation
             if value in ("", "none"):
                 self.fail(
                     no,
@@ -268,11 +269,11 @@ class _Reader:
             if value == "Minimum":
                 self.fail(
                     no,
-                    "aggregation: Minimum: fuzzylite folds the aggregation from 0, so its "
+                    f"{key}: Minimum: fuzzylite folds the aggregation from 0, so its "
                     "Minimum is identically 0; fuzzytune's min aggregation means something else",
                 )
             if value not in AGGREGATIONS:
-                self.fail(no, f"aggregation: {value!r} is not one of {', '.join(AGGREGATIONS)}")
+                self.fail(no, f"{key}: {value!r} is not one of {', '.join(AGGREGATIONS)}")
             self.draft.set_method("aggregation", AGGREGATIONS[value], no)
         elif key == "defuzzifier":
             parts = value.split()
@@ -321,6 +322,10 @@ class _Reader:
             attr = {"conjunction": "and_", "disjunction": "or_", "implication": "implication"}
             self.block_norms[key] = table[value]
             self.draft.set_method(attr[key], table[value], no)
+        elif key == "activation" and value in TNORMS:
+            # fuzzylite 5 (QtFuzzyLite 1) called the implication T-norm "activation"
+            self.draft.set_method("implication", TNORMS[value], no)
+            self.notes.append(f"line {no}: fuzzylite 5 'activation: {value}' read as implication")
         elif key == "activation":
             if value not in ("", "none", "General"):
                 self.fail(
