@@ -20,6 +20,7 @@ LAYERS = {
     "fuzzytune.frozen": 1,
     "fuzzytune.formats": 2,
     "fuzzytune.engines": 2,
+    "fuzzytune.observation": 2,
     "fuzzytune.sim": 2,
     "fuzzytune.control": 3,
     "fuzzytune.export": 3,

@@ -125,7 +125,7 @@ def test_round_trip_identical(tmp_path):
     assert rec.ground_truth_deg == (2.0,)
     assert rec.ground_truth_depth_m == (1.07,)
     assert rec.scene["name"] == "unit-test"
-    assert rec.meta["format"] == "fuzzytune-recording" and rec.meta["version"] == "1.0"
+    assert rec.meta["format"] == "fuzzytune-recording" and rec.meta["version"] == "1.1"
     assert rec.camera_right.cx_px == 39.7
     np.testing.assert_allclose(rec.theta_deg(), 0.1 * np.arange(5) + 0.0015)
 
@@ -485,7 +485,7 @@ def test_newer_minor_version_reads_with_warning(rec_dir, caplog):
     with caplog.at_level(logging.WARNING, logger="fuzzytune.recordings.format"):
         rec = read_recording(rec_dir)
     assert rec.meta["future_key"] == {"x": 1}
-    assert any("newer than 1.0" in r.getMessage() for r in caplog.records)
+    assert any("newer than 1.1" in r.getMessage() for r in caplog.records)
 
 
 def test_unknown_extra_columns_are_kept(rec_dir):

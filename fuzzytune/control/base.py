@@ -19,15 +19,27 @@ the oracle) travel in an :class:`EpisodeContext`, handed over once per reset.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.errors import FuzzytuneError, SpecError
 
+#: Optional match fields of an observation (see :mod:`fuzzytune.observation`).
+MATCH_FIELDS = (
+    "disparity_deg",
+    "match_score",
+    "match_confidence",
+    "match_ambiguous",
+    "match_textureless",
+    "match_at_limit",
+)
+
 __all__ = [
+    "MATCH_FIELDS",
     "Observation",
     "ObservationBatch",
     "EpisodeContext",
@@ -62,6 +74,11 @@ class Observation:
         Time stamp, s.
     left_window, right_strip : ndarray or None
         Optional image data for controllers that measure themselves.
+    disparity_deg, match_score, match_confidence, match_ambiguous, match_textureless, \
+match_at_limit : float
+        The calibrated match of :mod:`fuzzytune.observation` (NaN when not measured): the
+        per-camera angle correction (positive = verge), the best ZNCC of the search, the
+        confidence in [0, 1] and the 0/1 flags.
     """
 
     theta_left_deg: float
@@ -74,6 +91,12 @@ class Observation:
     time_s: float = 0.0
     left_window: np.ndarray | None = field(default=None, repr=False, compare=False)
     right_strip: np.ndarray | None = field(default=None, repr=False, compare=False)
+    disparity_deg: float = math.nan
+    match_score: float = math.nan
+    match_confidence: float = math.nan
+    match_ambiguous: float = math.nan
+    match_textureless: float = math.nan
+    match_at_limit: float = math.nan
 
     @property
     def theta_deg(self) -> float:
@@ -86,7 +109,10 @@ class ObservationBatch:
     """Observations of ``n`` episodes at the same step index (arrays of shape ``(n,)``).
 
     ``disparity_px`` is all-NaN when not measured. ``active`` marks episodes still running;
-    controllers must still return a value (any finite number) for inactive ones.
+    controllers must still return a value (any finite number) for inactive ones. The match
+    fields of :mod:`fuzzytune.observation` (:data:`MATCH_FIELDS`: ``disparity_deg,
+    match_score, match_confidence, match_ambiguous, match_textureless, match_at_limit``) are
+    optional: left out (None) they are all-NaN.
     """
 
     theta_deg: FloatArray
@@ -96,10 +122,47 @@ class ObservationBatch:
     disparity_px: FloatArray
     textureless: np.ndarray
     active: np.ndarray
+    disparity_deg: FloatArray | None = None
+    match_score: FloatArray | None = None
+    match_confidence: FloatArray | None = None
+    match_ambiguous: FloatArray | None = None
+    match_textureless: FloatArray | None = None
+    match_at_limit: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        n = self.n
+        for name in MATCH_FIELDS:
+            v = getattr(self, name)
+            setattr(self, name, np.full(n, np.nan) if v is None else np.asarray(v, dtype=float))
 
     @property
     def n(self) -> int:
         return int(self.theta_deg.shape[0])
+
+    @classmethod
+    def from_columns(
+        cls, cols: Mapping[str, Any], *, active: np.ndarray | None = None
+    ) -> ObservationBatch:
+        """A batch from ``name -> (n,)`` arrays (``theta_deg, zncc`` required; the rest
+        default to NaN/False; e.g. :func:`fuzzytune.observation.measurement_columns`)."""
+        theta = np.asarray(cols["theta_deg"], dtype=float)
+        n = theta.shape[0]
+
+        def get(name: str, fill: float) -> FloatArray:
+            v = cols.get(name)
+            return np.full(n, fill) if v is None else np.asarray(v, dtype=float)
+
+        tex = cols.get("textureless")
+        return cls(
+            theta_deg=theta,
+            zncc=get("zncc", np.nan),
+            zncc_raw=get("zncc_raw", np.nan),
+            depth_m=get("depth_m", np.inf),
+            disparity_px=get("disparity_px", np.nan),
+            textureless=np.zeros(n, bool) if tex is None else np.asarray(tex, dtype=bool),
+            active=np.ones(n, bool) if active is None else np.asarray(active, dtype=bool),
+            **{name: get(name, np.nan) for name in MATCH_FIELDS},
+        )
 
     @classmethod
     def from_observation(cls, obs: Observation) -> ObservationBatch:
@@ -113,6 +176,7 @@ class ObservationBatch:
             disparity_px=np.array([d], dtype=float),
             textureless=np.array([bool(obs.textureless)]),
             active=np.array([True]),
+            **{name: np.array([float(getattr(obs, name))]) for name in MATCH_FIELDS},
         )
 
 

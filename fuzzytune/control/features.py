@@ -27,7 +27,23 @@ zncc_minus_best           1      zncc - best_zncc_so_far (<= 0 unless improving;
 theta_minus_best_deg      deg    theta - angle of best_zncc_so_far (0 at the first image)
 iteration                 1      images seen before this one (0, 1, 2, ...)
 textureless               1      1.0 when the windows had no texture, else 0.0
+disparity_deg             deg    per-camera angle correction of the central window's match,
+                                 from each camera's own calibration (> 0 = verge; ideal step
+                                 = -disparity_deg; 0 within the 0.75-px deadband)
+match_score               1      best ZNCC r of the disparity search, [-1, 1]
+match_confidence          1      trust in the match, [0, 1] (score, ambiguity, texture, limit)
+match_ambiguous           1      1.0 when a separate second peak scores >= 0.9 of the best
+match_textureless         1      1.0 when the left window has (almost) no texture
+match_at_limit            1      1.0 when the best shift is at an end of the search range
+target_jump_deg           deg    |change| of the estimated target angle theta +
+                                 disparity_deg since the previous image (0 at the first)
 ========================  =====  =============================================================
+
+The match features (``disparity_deg`` .. ``target_jump_deg``, and ``disparity_px``) come from
+:mod:`fuzzytune.observation` — the same function on the head and in the replay — and mean
+the same on every head: angles, not pixels; their ``needs_disparity`` flag makes the replay
+measure them on the recorded frames (and the head loop grab full frames). ``zncc`` also
+answers to ``similarity``.
 
 New features can be added with :func:`register_feature`. A feature marked ``per_frame``
 depends only on the recorded frame (not on the encoder angle between frames or on the
@@ -74,6 +90,7 @@ class History:
         self.step_prev_deg = np.zeros(n)
         self.best_zncc = np.full(n, -np.inf)
         self.best_theta_deg = np.zeros(n)
+        self.target_prev_deg = np.full(n, np.nan)
 
     def update(self, batch: ObservationBatch, step_deg: FloatArray) -> None:
         """Remember the current image and the step taken (active episodes only)."""
@@ -84,6 +101,8 @@ class History:
         self.zncc_prev[a] = batch.zncc[a]
         self.theta_prev_deg[a] = batch.theta_deg[a]
         self.step_prev_deg[a] = np.asarray(step_deg, dtype=float)[a]
+        target = batch.theta_deg + np.asarray(batch.disparity_deg, dtype=float)
+        self.target_prev_deg[a] = target[a]
         self.seen[a] += 1
 
 
@@ -145,8 +164,29 @@ def _theta_minus_best(b: ObservationBatch, h: History) -> FloatArray:
     return np.where(_first(h), 0.0, b.theta_deg - h.best_theta_deg)
 
 
+def _target_jump(b: ObservationBatch, h: History) -> FloatArray:
+    target = b.theta_deg + np.asarray(b.disparity_deg, dtype=float)
+    prev = h.target_prev_deg
+    # first image: no jump; a previous image without a match: no evidence of one
+    jump = np.abs(target - np.where(np.isnan(prev), target, prev))
+    return np.where(_first(h), np.where(np.isnan(target), np.nan, 0.0), jump)
+
+
+def _match(name: str, unit: str, text: str) -> Feature:
+    return Feature(
+        name, lambda b, h: getattr(b, name), unit, text, needs_disparity=True, per_frame=True
+    )
+
+
 for _f in (
-    Feature("zncc", lambda b, h: b.zncc, "1", "ZNCC fusion index (1 + r) / 2", per_frame=True),
+    Feature(
+        "zncc",
+        lambda b, h: b.zncc,
+        "1",
+        "ZNCC fusion index (1 + r) / 2",
+        ("similarity",),
+        per_frame=True,
+    ),
     Feature("zncc_raw", lambda b, h: b.zncc_raw, "1", "raw correlation r", per_frame=True),
     Feature(
         "depth", lambda b, h: b.depth_m, "m", "depth from encoders", ("depth_m",), per_frame=True
@@ -186,6 +226,19 @@ for _f in (
         "1",
         "no texture flag",
         per_frame=True,
+    ),
+    _match("disparity_deg", "deg", "per-camera angle correction of the central window's match"),
+    _match("match_score", "1", "best ZNCC r of the disparity search"),
+    _match("match_confidence", "1", "trust in the match, [0, 1]"),
+    _match("match_ambiguous", "1", "ambiguous match flag"),
+    _match("match_textureless", "1", "textureless window flag (match)"),
+    _match("match_at_limit", "1", "match at the search range's end flag"),
+    Feature(
+        "target_jump_deg",
+        _target_jump,
+        "deg",
+        "change of the estimated target angle theta + disparity_deg",
+        needs_disparity=True,
     ),
 ):
     register_feature(_f)
@@ -250,8 +303,9 @@ def feature_matrix(
         col = np.asarray(feat.func(batch, history), dtype=float)
         if feat.needs_disparity and np.isnan(col[batch.active]).any():
             raise EngineError(
-                f"input {var.name!r} needs the disparity of the central window, "
-                "but the observation has none (record frames or a disparity_px column)"
+                f"input {var.name!r} needs the match of the central window "
+                f"({feat.name}), but the observation has none (record frames, or the "
+                "recording's disparity columns)"
             )
         lo, hi = var.range
         col = np.where(col == np.inf, hi, np.where(col == -np.inf, lo, col))

@@ -64,9 +64,9 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 FORMAT_NAME = "fuzzytune-recording"
-FORMAT_VERSION = "1.0"
+FORMAT_VERSION = "1.1"
 SUPPORTED_MAJOR = 1
-KNOWN_MINOR = 0
+KNOWN_MINOR = 1
 META_FILE = "recording.json"
 STEPS_FILE = "steps.csv"
 PARQUET_FILE = "steps.parquet"
@@ -107,11 +107,13 @@ class CameraIntrinsics:
     Attributes
     ----------
     f_px : float
-        Focal length in pixels.
+        Focal length in pixels (horizontal).
     cx_px, cy_px : float
         Principal point, pixels from the top-left pixel's centre.
     width_px, height_px : int
         Image size of the camera (the frame geometry refers to these pixels).
+    fy_px : float
+        Vertical focal length in pixels (format 1.1; defaults to ``f_px``).
     """
 
     f_px: float
@@ -119,6 +121,11 @@ class CameraIntrinsics:
     cy_px: float
     width_px: int
     height_px: int
+    fy_px: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.fy_px is None:
+            object.__setattr__(self, "fy_px", float(self.f_px))
 
 
 @dataclass(frozen=True)
@@ -272,6 +279,8 @@ def validate_meta(meta: Mapping, *, source: str = META_FILE) -> dict[str, Any]:
         c = _section(cams, cam, f"{where}head.cameras.")
         path = f"{where}head.cameras.{cam}"
         _number(c, "f_px", path, positive=True)
+        if "fy_px" in c:
+            _number(c, "fy_px", path, positive=True)
         _number(c, "cx_px", path)
         _number(c, "cy_px", path)
         _integer(c, "width_px", path, minimum=1)
@@ -323,6 +332,7 @@ def _camera_from(meta: Mapping, cam: str) -> CameraIntrinsics:
         cy_px=float(c["cy_px"]),
         width_px=int(c["width_px"]),
         height_px=int(c["height_px"]),
+        fy_px=float(c["fy_px"]) if "fy_px" in c else None,
     )
 
 
