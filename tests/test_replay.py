@@ -249,20 +249,23 @@ def test_open_loop_against_a_run():
         open_loop(OracleController(target_deg=2.0), broken)
 
 
-def test_frame_disparity_reproduces_the_recorded_column():
-    """Disparity searched in the stored window/strip equals the bundled sweep's column."""
-    import dataclasses
-
-    from fuzzytune.evaluation._framedisp import disparity_column
+def test_frame_match_reproduces_the_recorded_column():
+    """The match measured on the stored window/strip (fuzzytune.observation) agrees with the
+    bundled sweep's logged disparity wherever both searches cover the true peak."""
+    from fuzzytune.evaluation.sweep import load_tables
     from fuzzytune.recordings.catalog import bundled_dataset_dir
-    from fuzzytune.recordings.format import read_recording
 
     path = bundled_dataset_dir() / "sweep-person-1.2m"
-    rec = read_recording(path)
-    table = load_sweep_table(path)
-    assert table.has_disparity
-    got = disparity_column(rec, dataclasses.replace(table))
-    np.testing.assert_allclose(got, table.disparity_px, atol=1e-3)
+    logged = load_sweep_table(path)
+    assert logged.has_disparity and not logged.has_match
+    table = load_tables([path], with_disparity=True)[0]
+    assert table.has_match
+    inside = np.abs(logged.disparity_px) < 120  # inside the logged +-160 and the head's range
+    # OpenCV's matchTemplate on differently cropped strips: equal to rounding (0.02 px)
+    np.testing.assert_allclose(table.disparity_px[inside], logged.disparity_px[inside], atol=0.02)
+    # the estimated target theta + disparity_deg is the ground truth, all along the sweep
+    err = np.abs(table.theta_deg + table.disparity_deg - table.ground_truth_deg[0])
+    assert np.median(err) < 0.06 and err.max() < 0.3
 
 
 def test_open_loop_on_a_bundled_run():

@@ -41,7 +41,12 @@ import numpy as np
 import pandas as pd
 
 from fuzzytune._typing import FloatArray
-from fuzzytune.control.base import BatchController, EpisodeContext, ObservationBatch
+from fuzzytune.control.base import (
+    MATCH_FIELDS,
+    BatchController,
+    EpisodeContext,
+    ObservationBatch,
+)
 from fuzzytune.errors import DatasetError, FuzzytuneError
 
 __all__ = [
@@ -62,6 +67,8 @@ __all__ = [
 log = logging.getLogger(__name__)
 
 LOOKUPS = ("nearest", "linear")
+#: Columns the linear lookup takes from the nearer frame instead of interpolating.
+_FLAG_COLUMNS = ("match_ambiguous", "match_textureless", "match_at_limit")
 _KEY_SPAN_DEG = 1.0e4  # separates recordings in the concatenated angle key
 
 
@@ -91,6 +98,13 @@ class SweepTable:
         Scene name (``meta["scene"]["name"]``).
     experiment : str
         ``meta["scene"]["experiment"]`` (e.g. ``person``, ``objects``, ``infinity``) or ``""``.
+    disparity_deg, match_score, match_confidence, match_ambiguous, match_textureless, \
+match_at_limit : ndarray
+        The calibrated match of :mod:`fuzzytune.observation` per frame (NaN when not
+        measured; :func:`fuzzytune.evaluation.sweep.load_tables` fills them from the frames).
+    f_left_px, f_right_px : float
+        Each camera's focal length, px; ``f_px`` is their mean (a per-camera error ``d`` is a
+        residual disparity of ``f_left tan d + f_right tan d = 2 f_px tan d``).
     """
 
     recording_id: str
@@ -106,9 +120,24 @@ class SweepTable:
     split: str = ""
     scene: str = field(default="", compare=False)
     experiment: str = field(default="", compare=False)
+    disparity_deg: FloatArray | None = None
+    match_score: FloatArray | None = None
+    match_confidence: FloatArray | None = None
+    match_ambiguous: FloatArray | None = None
+    match_textureless: FloatArray | None = None
+    match_at_limit: FloatArray | None = None
+    f_left_px: float = math.nan
+    f_right_px: float = math.nan
 
     def __post_init__(self) -> None:
         th = np.asarray(self.theta_deg, dtype=float)
+        for name in MATCH_FIELDS:
+            v = getattr(self, name)
+            arr = np.full(th.shape, np.nan) if v is None else np.asarray(v, dtype=float)
+            object.__setattr__(self, name, arr)
+        for name in ("f_left_px", "f_right_px"):
+            if math.isnan(getattr(self, name)):
+                object.__setattr__(self, name, float(self.f_px))
         where = f"sweep {self.recording_id!r}"
         if th.ndim != 1 or th.size < 2:
             raise DatasetError(f"{where}: needs at least 2 angles, got shape {th.shape}")
@@ -116,7 +145,7 @@ class SweepTable:
             raise DatasetError(f"{where}: theta_deg has NaN/inf at row {_first_bad(th)}")
         if not (np.diff(th) > 0).all():
             raise DatasetError(f"{where}: theta_deg must be strictly increasing after sorting")
-        for name in ("zncc", "zncc_raw", "depth_m", "disparity_px", "textureless"):
+        for name in ("zncc", "zncc_raw", "depth_m", "disparity_px", "textureless", *MATCH_FIELDS):
             arr = np.asarray(getattr(self, name))
             if arr.shape != th.shape:
                 raise DatasetError(f"{where}: {name} has shape {arr.shape}, expected {th.shape}")
@@ -137,6 +166,13 @@ class SweepTable:
     def has_disparity(self) -> bool:
         return bool(np.isfinite(self.disparity_px).all())
 
+    @property
+    def has_match(self) -> bool:
+        """Every frame has the calibrated match (``disparity_deg`` and the confidence)."""
+        return bool(
+            np.isfinite(self.disparity_deg).all() and np.isfinite(self.match_confidence).all()
+        )
+
     @classmethod
     def from_arrays(
         cls,
@@ -154,12 +190,24 @@ class SweepTable:
         split: str = "",
         scene: str = "",
         experiment: str = "",
+        f_left_px: float = math.nan,
+        f_right_px: float = math.nan,
+        **match: Sequence[float] | FloatArray | None,
     ) -> SweepTable:
         """Build a table from arrays (any order; sorted by angle, duplicates refused).
+
+        ``match`` takes the optional match columns by name (``disparity_deg``,
+        ``match_confidence``, ... : ``control.base.MATCH_FIELDS``).
 
         ``depth_m`` (or its NaN entries) defaults to ``b / (2 tan theta)`` when the baseline
         is known, else inf; ``zncc_raw`` (or its NaN entries) to ``2 zncc - 1``.
         """
+        unknown = sorted(set(match) - set(MATCH_FIELDS))
+        if unknown:
+            raise DatasetError(
+                f"sweep {recording_id!r}: unknown column(s) {', '.join(unknown)}; "
+                f"known match columns: {', '.join(MATCH_FIELDS)}"
+            )
         th = np.asarray(theta_deg, dtype=float)
         z = np.asarray(zncc, dtype=float)
         if th.shape != z.shape:
@@ -219,6 +267,9 @@ class SweepTable:
             split=str(split or ""),
             scene=scene,
             experiment=experiment,
+            f_left_px=float(f_left_px),
+            f_right_px=float(f_right_px),
+            **{k: col(v, np.full(th.shape, np.nan))[order] for k, v in match.items()},
         )
 
     @classmethod
@@ -252,12 +303,18 @@ class SweepTable:
         zncc_raw = opt("zncc_raw")
         if np.isnan(zncc).any():
             # the logger did not compute it online: measure it on the stored frames
-            from fuzzytune.evaluation._framedisp import zncc_columns
+            from fuzzytune.observation import observe_recording
 
-            z_all, r_all, t_all = zncc_columns(rec)
-            zncc, zncc_raw, tex = z_all[keep], r_all[keep], t_all[keep]
+            if not getattr(rec, "has_frames", False):
+                raise DatasetError(f"{rec.path}: no zncc column and no frames to compute it from")
+            cols = observe_recording(rec, match=False)
+            zncc, zncc_raw = cols["zncc"][keep], cols["zncc_raw"][keep]
+            tex = cols["textureless"][keep]
             log.info("recording %s: ZNCC computed from the frames", rid)
         scene = meta.get("scene") or {}
+        f_left = _float_or_nan(getattr(rec, "f_px", math.nan))
+        cam_r = getattr(rec, "camera_right", None)
+        f_right = _float_or_nan(getattr(cam_r, "f_px", f_left)) if cam_r is not None else f_left
         return cls.from_arrays(
             theta[keep],
             zncc,
@@ -266,12 +323,15 @@ class SweepTable:
             depth_m=opt("depth_m"),
             disparity_px=opt("disparity_px"),
             textureless=tex,
-            f_px=_float_or_nan(getattr(rec, "f_px", math.nan)),
+            f_px=0.5 * (f_left + f_right),
+            f_left_px=f_left,
+            f_right_px=f_right,
             baseline_m=_float_or_nan(getattr(rec, "baseline_m", math.nan)),
             ground_truth_deg=tuple(getattr(rec, "ground_truth_deg", ()) or ()),
             split=str(meta.get("split") or ""),
             scene=str(scene.get("name", "")) if isinstance(scene, dict) else str(scene or ""),
             experiment=str(scene.get("experiment", "")) if isinstance(scene, dict) else "",
+            **{k: opt(k) for k in MATCH_FIELDS if k in steps},
         )
 
     def with_disparity(self, disparity_px: FloatArray) -> SweepTable:
@@ -285,6 +345,23 @@ class SweepTable:
         import dataclasses
 
         return dataclasses.replace(self, disparity_px=d)
+
+    def with_match(self, cols: Any) -> SweepTable:
+        """A copy with ``disparity_px`` and the match columns replaced (``name -> (m,)``,
+        sorted like ``theta_deg``; e.g. from :func:`fuzzytune.observation.observe_recording`)."""
+        import dataclasses
+
+        new: dict[str, FloatArray] = {}
+        for name in ("disparity_px", *MATCH_FIELDS):
+            if name in cols:
+                d = np.asarray(cols[name], dtype=float)
+                if d.shape != self.theta_deg.shape:
+                    raise DatasetError(
+                        f"sweep {self.recording_id!r}: {name} has shape {d.shape}, "
+                        f"expected {self.theta_deg.shape}"
+                    )
+                new[name] = d
+        return dataclasses.replace(self, **new)
 
 
 def _first_bad(a: FloatArray) -> int:
@@ -510,6 +587,7 @@ class _Lookup:
             "zncc_raw": np.concatenate([t.zncc_raw for t in tables]),
             "depth_m": np.concatenate([t.depth_m for t in tables]),
             "disparity_px": np.concatenate([t.disparity_px for t in tables]),
+            **{k: np.concatenate([getattr(t, k) for t in tables]) for k in MATCH_FIELDS},
         }
         self.textureless = np.concatenate([t.textureless for t in tables])
         self.table_of_frame = rec
@@ -524,6 +602,7 @@ class _Lookup:
             disparity_px=self.cols["disparity_px"],
             textureless=self.textureless,
             active=np.ones(self.theta.shape[0], dtype=bool),
+            **{k: self.cols[k] for k in MATCH_FIELDS},
         )
 
     def __call__(self, table_index: np.ndarray, theta_deg: FloatArray) -> dict[str, Any]:
@@ -543,6 +622,9 @@ class _Lookup:
         near = np.where(w < 0.5, left, right)
         out = {}
         for k, v in self.cols.items():
+            if k in _FLAG_COLUMNS:
+                out[k] = v[near]  # flags are not interpolated
+                continue
             a, b = v[left], v[right]
             finite = np.isfinite(a) & np.isfinite(b)
             mixed = np.where(finite, a + w * np.where(finite, b - a, 0.0), v[near])
@@ -737,6 +819,7 @@ def _controller_step(
         disparity_px=obs["disparity_px"],
         textureless=np.asarray(obs["textureless"], dtype=bool),
         active=active.copy(),
+        **{k: obs[k] for k in MATCH_FIELDS},
     )
     t0 = time.perf_counter()
     step = np.asarray(controller.step_batch(batch), dtype=float)
@@ -767,7 +850,8 @@ def run_observations(
     ----------
     steps : DataFrame
         ``theta_left_deg, theta_right_deg, zncc`` and optionally ``zncc_raw, depth_m,
-        disparity_px, textureless``.
+        disparity_px, textureless`` and the match columns (``disparity_deg``,
+        ``match_confidence``, ...) the head loop logs.
     baseline_m : float
         Used for the depth (eq. 2) when no ``depth_m`` was logged.
     where : str
@@ -805,6 +889,7 @@ def run_observations(
         with np.errstate(divide="ignore"):
             depth = np.where(theta <= 0, np.inf, baseline_m / (2 * np.tan(np.radians(theta))))
     disp = _column(steps, "disparity_px", math.nan)
+    match = {k: _column(steps, k, math.nan) for k in MATCH_FIELDS}
     tex = steps["textureless"].to_numpy(bool) if "textureless" in steps else np.zeros(n, bool)
     batches = [
         ObservationBatch(
@@ -815,6 +900,7 @@ def run_observations(
             disparity_px=disp[i : i + 1],
             textureless=tex[i : i + 1],
             active=np.ones(1, dtype=bool),
+            **{k: v[i : i + 1] for k, v in match.items()},
         )
         for i in range(n)
     ]

@@ -281,7 +281,10 @@ def load_tables(
     split : str, optional
         Keep only tables of this split (``"train"``/``"test"``).
     with_disparity : bool
-        Fill in the disparity column from the frames where the steps have none.
+        Measure the match of every frame (``disparity_px``, ``disparity_deg``,
+        ``match_confidence``, ...) on the stored images with :mod:`fuzzytune.observation`,
+        for tables that lack it (frames measured this way replace a logged ``disparity_px``,
+        so the replay sees exactly what the head loop computes).
     """
     from fuzzytune.recordings.format import Recording, read_recording
 
@@ -318,8 +321,8 @@ def load_tables(
                 import dataclasses
 
                 table = dataclasses.replace(table, split=s)
-        if with_disparity and not table.has_disparity:
-            table = _with_frame_disparity(table, rec)
+        if with_disparity and not table.has_match:
+            table = _with_frame_match(table, rec)
         tables.append(table)
     if split:
         tables = [t for t in tables if t.split == split]
@@ -330,15 +333,23 @@ def load_tables(
     return tables
 
 
-def _with_frame_disparity(table: SweepTable, rec: Any) -> SweepTable:
-    """Disparity per frame from the stored images (cached with the table)."""
-    try:
-        from fuzzytune.evaluation._framedisp import disparity_column
-    except ImportError:
-        log.warning("%s: no disparity measurement available", table.recording_id)
+def _with_frame_match(table: SweepTable, rec: Any) -> SweepTable:
+    """The match columns (and ``disparity_px``) of every frame, from the stored images through
+    :func:`fuzzytune.observation.observe_recording` (the head loop's path; cached)."""
+    from fuzzytune.control.base import MATCH_FIELDS
+    from fuzzytune.observation import observe_recording
+
+    if not getattr(rec, "has_frames", False):
         return table
-    d = disparity_column(rec, table)
-    return table if d is None else table.with_disparity(d)
+    try:
+        cols = observe_recording(rec)
+    except DatasetError as err:
+        log.warning("%s: no match measurement from the frames: %s", table.recording_id, err)
+        return table
+    theta = rec.theta_deg()
+    first = {float(t): i for i, t in reversed(list(enumerate(theta)))}
+    rows = np.array([first[float(t)] for t in table.theta_deg])
+    return table.with_match({k: cols[k][rows] for k in ("disparity_px", *MATCH_FIELDS)})
 
 
 def _resolve_rulebase(rulefile_or_rb: Any) -> RuleBase:
@@ -455,7 +466,10 @@ def sweep(
     for spec in specs:
         keep = list(range(len(tables)))
         if spec.kind == "disparity" or (spec.kind == "fuzzy" and _uses_disparity([spec])):
-            keep = [i for i, t in enumerate(tables) if t.has_disparity]
+            match = spec.kind == "fuzzy" and _uses_disparity([spec], match_only=True)
+            keep = [
+                i for i, t in enumerate(tables) if t.has_disparity and (t.has_match or not match)
+            ]
             skipped = [tables[i].recording_id for i in range(len(tables)) if i not in keep]
             if skipped:
                 log.warning(
@@ -495,7 +509,9 @@ def sweep(
     return _sort(df)
 
 
-def _uses_disparity(specs: Sequence[ControllerSpec]) -> bool:
+def _uses_disparity(specs: Sequence[ControllerSpec], *, match_only: bool = False) -> bool:
+    """Some fuzzy spec has an input that needs the match (``match_only``: other than
+    ``disparity_px``, i.e. the calibrated match fields)."""
     from fuzzytune.control.features import lookup_feature
 
     for s in specs:
@@ -506,6 +522,8 @@ def _uses_disparity(specs: Sequence[ControllerSpec]) -> bool:
             name = fmap.get(var.name, var.name)
             feat = lookup_feature(name)
             if feat is not None and feat.needs_disparity:
+                if match_only and feat.name == "disparity_px":
+                    continue
                 return True
     return False
 

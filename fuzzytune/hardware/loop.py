@@ -37,12 +37,20 @@ from fuzzytune.hardware.cameras import CameraSource, SimCameras, make_cameras
 from fuzzytune.hardware.config import VERGENCE_AXES, HeadConfig
 from fuzzytune.hardware.guard import SafetyGuard
 from fuzzytune.hardware.head import Encoders, HeadDriver, HeadState, make_head
+from fuzzytune.observation import HeadGeometry, Measurement, observe, observe_windows
 from fuzzytune.recordings.format import RecordingWriter
-from fuzzytune.vision.depth import depth_from_angle_m
-from fuzzytune.vision.disparity import central_disparity
-from fuzzytune.vision.zncc import central_window, zncc
+from fuzzytune.vision.zncc import central_window
 
-__all__ = ["StepController", "RunResult", "features", "run_loop", "run_head", "EXTRA_COLUMNS"]
+__all__ = [
+    "StepController",
+    "RunResult",
+    "head_geometry",
+    "observe_frames",
+    "run_loop",
+    "run_head",
+    "EXTRA_COLUMNS",
+    "MATCH_COLUMNS",
+]
 
 log = logging.getLogger(__name__)
 
@@ -53,6 +61,16 @@ EXTRA_COLUMNS = (
     "textureless",
     "lost_frames",
     "compute_s",
+)
+#: Columns of the match (:mod:`fuzzytune.observation`), logged when a controller input needs it.
+MATCH_COLUMNS = (
+    "disparity_px",
+    "disparity_deg",
+    "match_score",
+    "match_confidence",
+    "match_ambiguous",
+    "match_textureless",
+    "match_at_limit",
 )
 
 
@@ -110,106 +128,101 @@ class RunResult:
         return self.reason in ("converged", "max_steps")
 
 
-def features(
-    left: np.ndarray,
-    right: np.ndarray,
-    theta_deg: float,
-    baseline_m: float,
-    *,
-    max_depth_m: float,
-) -> dict[str, Any]:
-    """The loop's features of one step: ZNCC of the two windows and depth from the angle.
-
-    Returns
-    -------
-    dict
-        ``zncc`` (index in [0, 1]), ``zncc_raw`` (r), ``textureless``, ``depth_m`` (eq. 2,
-        inf at 0), ``depth_input_m`` (capped at ``max_depth_m`` for the controller),
-        ``theta_deg``.
-    """
-    res = zncc(left, right)
-    depth = float(depth_from_angle_m(max(theta_deg, 0.0), baseline_m))
-    return {
-        "zncc": float(res.index),
-        "zncc_raw": float(res.r),
-        "textureless": bool(res.textureless),
-        "depth_m": depth,
-        "depth_input_m": min(depth, max_depth_m),
-        "theta_deg": float(theta_deg),
-    }
-
-
-#: Controller inputs the loop computes itself (name → key of :func:`features`).
-_DIRECT = {
-    "zncc": "zncc",
-    "similarity": "zncc",
-    "zncc_raw": "zncc_raw",
-    "depth": "depth_input_m",
-    "depth_m": "depth_input_m",
-    "theta": "theta_deg",
-    "theta_deg": "theta_deg",
-}
-
-
 class _ControllerInputs:
-    """Maps the loop's features to a controller's input names.
+    """Feeds a controller's inputs from :mod:`fuzzytune.observation` measurements.
 
-    ``zncc``, ``depth`` (and the aliases in ``_DIRECT``) come straight from
-    :func:`features`; any other name is looked up in :mod:`fuzzytune.control.features`
-    (``dzncc``, ``zncc_minus_best``, ``step_prev``, ``iteration``, ...), fed with a one-episode
-    history updated after every step, so history-based rule bases run on the head too.
+    Every input name is a feature of :mod:`fuzzytune.control.features` (``zncc``/``similarity``,
+    ``depth``, ``disparity_deg``, ``match_confidence``, history features such as ``dzncc`` or
+    ``target_jump_deg``), computed by the same functions as in the replay, with a one-episode
+    history updated after every step. Infinite values (the depth at ``theta = 0``) saturate to
+    the controller's input range when it declares one (a frozen controller), as the replay
+    does, else the depth is capped at ``max_depth_m``.
     """
 
-    def __init__(self, controller: StepController) -> None:
-        self.names = tuple(controller.input_names)
-        #: Some input needs the signed disparity of the central window (full frames).
-        self.needs_disparity = False
-        self._others: list[tuple[str, Any]] = []
-        self._history: Any = None
-        for name in self.names:
-            if name in _DIRECT:
-                continue
-            from fuzzytune.control.features import known_features, lookup_feature
+    def __init__(self, controller: StepController, *, max_depth_m: float = math.inf) -> None:
+        from fuzzytune.control.features import History, known_features, lookup_feature
 
+        self.names = tuple(controller.input_names)
+        self.max_depth_m = float(max_depth_m)
+        ranges = getattr(controller, "input_ranges", None)
+        self.ranges: dict[str, tuple[float, float]] = dict(ranges or {})
+        #: Some input needs the match of the central window (full frames).
+        self.needs_disparity = False
+        self._features: list[tuple[str, Any]] = []
+        for name in self.names:
             feat = lookup_feature(name)
             if feat is None:
                 raise HeadError(
                     f"controller input {name!r} is not a feature the head loop computes; known:"
-                    f" {', '.join(sorted(set(_DIRECT) | set(known_features())))}"
+                    f" {', '.join(known_features())}"
                 )
             if feat.needs_disparity:
                 self.needs_disparity = True
-            self._others.append((name, feat))
-        if self._others:
-            from fuzzytune.control.features import History
+            self._features.append((name, feat))
+        self._history = History(1)
 
-            self._history = History(1)
-
-    def _batch(self, feats: Mapping[str, Any]) -> Any:
+    @staticmethod
+    def _batch(m: Measurement) -> Any:
         from fuzzytune.control.base import ObservationBatch
 
-        return ObservationBatch(
-            theta_deg=np.array([feats["theta_deg"]]),
-            zncc=np.array([feats["zncc"]]),
-            zncc_raw=np.array([feats["zncc_raw"]]),
-            depth_m=np.array([feats["depth_m"]]),
-            disparity_px=np.array([feats.get("disparity_px", math.nan)]),
-            textureless=np.array([feats["textureless"]]),
-            active=np.array([True]),
-        )
+        return ObservationBatch.from_columns({k: [v] for k, v in m.as_dict().items()})
 
-    def __call__(self, feats: Mapping[str, Any]) -> dict[str, float]:
-        out = {n: float(feats[_DIRECT[n]]) for n in self.names if n in _DIRECT}
-        if self._others:
-            batch = self._batch(feats)
-            for name, feat in self._others:
-                out[name] = float(np.asarray(feat.func(batch, self._history))[0])
+    def __call__(self, m: Measurement) -> dict[str, float]:
+        batch = self._batch(m)
+        out: dict[str, float] = {}
+        for name, feat in self._features:
+            v = float(np.asarray(feat.func(batch, self._history))[0])
+            if math.isinf(v):
+                if name in self.ranges:
+                    lo, hi = self.ranges[name]
+                    v = hi if v > 0 else lo
+                elif feat.name == "depth":
+                    v = self.max_depth_m
+            out[name] = v
         return out
 
-    def update(self, feats: Mapping[str, Any], step_deg: float) -> None:
+    def update(self, m: Measurement, step_deg: float) -> None:
         """Remember this step (history features)."""
-        if self._history is not None:
-            self._history.update(self._batch(feats), np.array([step_deg]))
+        self._history.update(self._batch(m), np.array([step_deg]))
+
+
+def head_geometry(cameras: CameraSource, config: HeadConfig) -> HeadGeometry:
+    """The calibration the loop observes with: each camera's intrinsics, the baseline and the
+    vergence range of the head file (also written to the run recording's ``head``)."""
+    return HeadGeometry.from_intrinsics(
+        cameras.intrinsics,
+        baseline_m=cameras.baseline_m,
+        theta_min_deg=max(0.0, config.axes["left"].floor_deg),
+        theta_max_deg=min(config.axes["left"].max_deg, config.axes["right"].max_deg),
+    )
+
+
+def observe_frames(
+    frames: Any,
+    enc: Encoders,
+    cameras: CameraSource,
+    geometry: HeadGeometry,
+    *,
+    window_px: int,
+    match: bool,
+) -> Measurement:
+    """:func:`fuzzytune.observation.observe` of one grabbed pair at the encoder angles."""
+    if match:
+        if frames.windowed:
+            raise HeadError(
+                "a controller input needs the match of the central window, but the cameras "
+                "deliver central windows only (use full frames)"
+            )
+        return observe(
+            frames.left,
+            frames.right,
+            enc.theta_left_deg,
+            enc.theta_right_deg,
+            geometry,
+            window_px=window_px,
+        )
+    wl, wr = _windows(frames, cameras, window_px)
+    return observe_windows(wl, wr, enc.theta_left_deg, enc.theta_right_deg, geometry)
 
 
 @contextlib.contextmanager
@@ -292,27 +305,6 @@ def _need_full_frames(cameras: CameraSource) -> None:
     """A disparity search needs the right image's row, not only its central window."""
     if hasattr(cameras, "full"):
         cameras.full = True  # the simulator renders full frames from now on
-
-
-def _disparity_px(frames: Any, cameras: CameraSource) -> float:
-    """Signed disparity of the left central window along the right row, px."""
-    if frames.windowed:
-        raise HeadError(
-            "a controller input needs the disparity of the central window, but the cameras "
-            "deliver central windows only (use full frames)"
-        )
-    left, right = cameras.intrinsics["left"], cameras.intrinsics["right"]
-    res = central_disparity(
-        frames.left,
-        frames.right,
-        cx_left_px=left["cx_px"],
-        cy_left_px=left["cy_px"],
-        cx_right_px=right["cx_px"],
-        cy_right_px=right["cy_px"],
-    )
-    # As in the replay (fuzzytune.evaluation._framedisp): the search's answer is used as it
-    # is; a textureless window still yields the best-scoring shift.
-    return float(res.disparity_px)
 
 
 def _settle(
@@ -402,10 +394,13 @@ def run_loop(
         window_px=window_px,
     )
     gt_cols = ("gt_theta_deg",) if ground_truth_deg else ()
-    inputs = _ControllerInputs(controller)  # refuses unknown inputs before anything moves
+    # refuses unknown inputs before anything moves
+    inputs = _ControllerInputs(controller, max_depth_m=config.loop.max_depth_m)
+    geometry = head_geometry(cameras, config)
+    match_cols = MATCH_COLUMNS if inputs.needs_disparity else ()
     if inputs.needs_disparity:
         _need_full_frames(cameras)
-    writer = RecordingWriter(out_dir, meta, extra_columns=(*EXTRA_COLUMNS, *gt_cols))
+    writer = RecordingWriter(out_dir, meta, extra_columns=(*EXTRA_COLUMNS, *match_cols, *gt_cols))
     hold = {a: config.axes[a].home_deg for a in ("pan", "tilt")}
     still = 0
     steps = 0
@@ -432,11 +427,14 @@ def run_loop(
                 guard.check_encoders(enc, head.health())
                 theta = 0.5 * (enc.theta_left_deg + enc.theta_right_deg)
                 wl, wr = _windows(frames, cameras, window_px)
-                feats = features(
-                    wl, wr, theta, cameras.baseline_m, max_depth_m=config.loop.max_depth_m
+                feats = observe_frames(
+                    frames,
+                    enc,
+                    cameras,
+                    geometry,
+                    window_px=window_px,
+                    match=inputs.needs_disparity,
                 )
-                if inputs.needs_disparity:
-                    feats["disparity_px"] = _disparity_px(frames, cameras)
                 step_deg = float(controller.step(**inputs(feats)))
                 inputs.update(feats, step_deg)
                 if not math.isfinite(step_deg):
@@ -453,15 +451,17 @@ def run_loop(
                     "command_step_deg": step_deg,
                     "applied_step_deg": applied,
                     "clipped": limited.clipped,
-                    "zncc": feats["zncc"],
-                    "zncc_raw": feats["zncc_raw"],
-                    "depth_m": feats["depth_m"],
+                    "zncc": feats.zncc,
+                    "zncc_raw": feats.zncc_raw,
+                    "depth_m": feats.depth_m,
                     "target_left_deg": limited.target_deg["left"],
                     "target_right_deg": limited.target_deg["right"],
-                    "textureless": int(feats["textureless"]),
+                    "textureless": int(feats.textureless),
                     "lost_frames": guard.lost_frames,
                     "compute_s": compute[-1],
                 }
+                for col in match_cols:
+                    row[col] = getattr(feats, col)
                 if gt_cols:
                     row["gt_theta_deg"] = float(ground_truth_deg[0])
                 writer.write_step(row, left=_u8(wl), right=_u8(wr))
