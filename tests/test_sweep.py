@@ -12,7 +12,7 @@ import pytest
 from fuzzytune.cli.main import main
 from fuzzytune.errors import DatasetError, SpecError
 from fuzzytune.evaluation.metrics import TIMING_COLUMNS
-from fuzzytune.evaluation.replay import SweepTable
+from fuzzytune.evaluation.replay import ReplayConfig, SweepTable
 from fuzzytune.evaluation.sweep import load_tables, summarize, sweep
 from fuzzytune.recordings.catalog import write_manifest
 from fuzzytune.recordings.format import RecordingWriter
@@ -356,3 +356,67 @@ def test_engine_default_warnings_are_folded_per_combination(caplog):
     assert not [m for m in msgs if m.startswith("output 'step'")]  # the engine's own line
     assert not any(m.startswith("fuzzy:sum/centroid:") for m in msgs)
     assert len(df) == 2 * 3 * 3
+
+
+def test_split_that_cannot_be_resolved_is_one_line_naming_what_is_missing(tmp_path, capsys):
+    """--split on folders without manifest / split.toml, or an unknown split name: one line."""
+    import shutil
+
+    root = _write_dataset(tmp_path / "ds")
+    bare = tmp_path / "bare"
+    shutil.copytree(root / "box", bare / "box")  # a recording without its dataset
+    base = ["sweep", PAPER, "--starts", "2", "--no-plots", "--quiet", "--out", str(tmp_path / "o")]
+    cases = [
+        (["--recordings", str(bare), "--split", "test"], f"no manifest.json in {bare}"),
+        (["--recordings", str(root), "--split", "dev"], "unknown split 'dev'; known: train, test"),
+    ]
+    nosplit = tmp_path / "nosplit"
+    shutil.copytree(root, nosplit)
+    (nosplit / "split.toml").unlink()
+    cases.append((["--recordings", str(nosplit / "box"), "--split", "test"], "no split.toml"))
+    for extra, message in cases:
+        assert main([*base, *extra]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and message in err, err
+    with pytest.raises(DatasetError, match=r"no sweep recording in split 'train' \(splits found"):
+        load_tables([root / "box", root / "person-1m"], split="train")
+
+
+def test_cli_lookup_linear_is_the_apis(tmp_path, capsys):
+    """--lookup linear reaches the replay: the CLI's table equals sweep(config=linear)."""
+    root = _write_dataset(tmp_path / "ds")
+    out = tmp_path / "out"
+    argv = ["sweep", PAPER, "--recordings", str(root), "--starts", "3", "--aggregation", "sum"]
+    argv += ["--defuzzification", "centroid", "--out", str(out), "--quiet", "--no-plots"]
+    assert main([*argv, "--scheduler", "serial", "--lookup", "linear"]) == 0
+    capsys.readouterr()
+    cli = pd.read_csv(out / "episodes.csv")
+    api = sweep(
+        PAPER,
+        [root],
+        aggregations="sum",
+        defuzzifications="centroid",
+        starts=3,
+        scheduler="serial",
+        progress=False,
+        config=ReplayConfig(lookup="linear"),
+    )
+    nearest = sweep(
+        PAPER,
+        [root],
+        aggregations="sum",
+        defuzzifications="centroid",
+        starts=3,
+        scheduler="serial",
+        progress=False,
+    )
+    cols = ["recording", "controller", "start_index", "start_deg", "final_deg", "steps"]
+    cols = [c for c in cols if c in api.columns]
+    pd.testing.assert_frame_equal(
+        cli[cols].reset_index(drop=True), api[cols].reset_index(drop=True), check_dtype=False
+    )
+    assert not np.allclose(api["final_deg"], nearest["final_deg"])
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--lookup", "cubic"])
+    assert exc.value.code == 2
+    assert "invalid choice: 'cubic'" in capsys.readouterr().err

@@ -60,7 +60,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--defuzzification", nargs="+", metavar="M", help="default: all")
     p.add_argument("--starts", type=int, default=100, help="random starts per recording")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--split", choices=("train", "test"), help="only recordings of this split")
+    p.add_argument(
+        "--split",
+        metavar="NAME",
+        help="only recordings of this split (train or test, from the dataset's split.toml)",
+    )
+    p.add_argument(
+        "--lookup",
+        choices=("nearest", "linear"),
+        default="nearest",
+        help="observation at the recorded angle nearest to the head's (default) or linearly "
+        "interpolated between the two neighbours",
+    )
     p.add_argument("--max-steps", type=int, default=40, help="step budget per episode")
     p.add_argument("--no-baselines", action="store_true", help="fuzzy combinations only")
     p.add_argument("--max-step-deg", type=float, help="servo limit per move (default: none)")
@@ -126,6 +137,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet and not args.json,
         config=ReplayConfig(
             max_steps=args.max_steps,
+            lookup=args.lookup,
             limits=ServoLimits(max_step_deg=args.max_step_deg, on_min=args.on_min),
         ),
     )

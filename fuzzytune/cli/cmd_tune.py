@@ -36,7 +36,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--objective", choices=("closed-loop", "imitation", "mixed"))
     p.add_argument("--maxiter", type=int, help="generations of differential evolution")
     p.add_argument("--popsize", type=int, help="population multiplier (population = N x params)")
-    p.add_argument("--workers", type=int, default=1, help="local processes (-1: all cores)")
+    p.add_argument(
+        "--budget",
+        choices=("small", "default", "large", "spec"),
+        default="default",
+        help="named budget of generations, population and starts (default: 'default', "
+        "about 1.5 min for the bundled disparity design on 2 cores; 'small' ~10x cheaper, "
+        "'large' ~5x more; 'spec': the spec's own [tune.optimizer] settings); --maxiter, "
+        "--popsize, --patience and --starts override it",
+    )
+    p.add_argument(
+        "--lookup",
+        choices=("nearest", "linear"),
+        help="closed-loop replay lookup: recorded angle nearest to the head's, or linear "
+        "interpolation (default: the spec's, else nearest)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=-1,
+        help="local processes (default -1: all cores, as fuzzytune sweep; 1: serial)",
+    )
     p.add_argument("--scheduler", metavar="ADDRESS", help="dask.distributed scheduler address")
     p.add_argument("--seed", type=int, help="random seed (default: the spec's, else 0)")
     p.add_argument("--starts", type=int, help="closed-loop start angles per sweep")
@@ -79,6 +99,8 @@ def _run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         starts=args.starts,
         baselines=not args.no_baselines,
+        budget=None if args.budget == "spec" else args.budget,
+        lookup=args.lookup,
     )
     if args.json:
         summary = result.summary()

@@ -286,8 +286,11 @@ def load_tables(
         for tables that lack it (frames measured this way replace a logged ``disparity_px``,
         so the replay sees exactly what the head loop computes).
     """
+    from fuzzytune.recordings.catalog import SPLITS
     from fuzzytune.recordings.format import Recording, read_recording
 
+    if split is not None and split not in SPLITS:
+        raise DatasetError(f"unknown split {split!r}; known: {', '.join(SPLITS)}")
     if isinstance(recordings, str | os.PathLike | SweepTable | Recording):
         recordings = [recordings]  # one path or recording, not an iterable of characters
     tables: list[SweepTable] = []
@@ -321,16 +324,45 @@ def load_tables(
                 import dataclasses
 
                 table = dataclasses.replace(table, split=s)
-        if with_disparity and not table.has_match:
+        if with_disparity and not table.has_match and (not split or table.split == split):
             table = _with_frame_match(table, rec)
         tables.append(table)
     if split:
+        if tables and not any(t.split == split for t in tables):
+            raise DatasetError(_split_problem(split, tables, paths))
         tables = [t for t in tables if t.split == split]
     ids = [t.recording_id for t in tables]
     dupes = sorted({i for i in ids if ids.count(i) > 1})
     if dupes:
         raise DatasetError(f"recording id(s) used twice: {', '.join(dupes)}")
     return tables
+
+
+def _split_problem(split: str, tables: Sequence[SweepTable], items: Sequence[Any]) -> str:
+    """One line: why no sweep of ``tables`` is in ``split`` (what is missing where)."""
+    from fuzzytune.recordings.catalog import MANIFEST_FILE, SPLIT_FILE
+
+    have = sorted({t.split for t in tables if t.split})
+    if have:
+        counts = ", ".join(f"{s}: {sum(t.split == s for t in tables)}" for s in have)
+        return f"--split {split}: no sweep recording in split {split!r} (splits found: {counts})"
+    folders = [Path(getattr(i, "path", i)) for i in items if not isinstance(i, SweepTable)]
+    roots = sorted({str(f.resolve().parent) for f in folders})
+    if not roots:
+        return f"--split {split}: the sweep tables given carry no split"
+    root = Path(roots[0])
+    where = root if len(roots) == 1 else f"{root} (and {len(roots) - 1} more)"
+    if not (root / MANIFEST_FILE).is_file():
+        missing = f"no {MANIFEST_FILE} in {where}"
+    elif not (root / SPLIT_FILE).is_file():
+        missing = f"no {SPLIT_FILE} in {where}"
+    else:
+        missing = f"{where}/{SPLIT_FILE} does not list these recordings"
+    return (
+        f"--split {split}: cannot tell the split of the recordings: {missing} and no "
+        "'split' in their recording.json (a dataset folder needs manifest.json and split.toml,"
+        " written by recordings.catalog.write_manifest; or leave out --split)"
+    )
 
 
 def _with_frame_match(table: SweepTable, rec: Any) -> SweepTable:

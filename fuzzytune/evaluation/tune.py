@@ -94,6 +94,8 @@ __all__ = [
     "find_spec",
     "CHECKPOINT_FORMAT",
     "INFEASIBLE_PENALTY",
+    "BUDGETS",
+    "expected_evaluations",
 ]
 
 log = logging.getLogger(__name__)
@@ -103,6 +105,72 @@ CHECKPOINT_FORMAT = "fuzzytune-tune-checkpoint/1"
 INFEASIBLE_PENALTY = 1e6
 #: Automatic coverage threshold (``[tune.coverage] min_firing`` absent): see :func:`tune`.
 DEFAULT_MIN_FIRING = 0.01
+
+#: Named tuning budgets (``tune(..., budget=NAME)``, ``fuzzytune tune --budget NAME``): the
+#: optimiser's generations (``maxiter``), population multiplier (``popsize``), early stop
+#: (``patience``) and closed-loop starts per train sweep. A budget replaces the spec's
+#: ``[tune.optimizer]`` and ``[tune.closed_loop] starts`` values; explicit ``maxiter`` /
+#: ``popsize`` / ``patience`` / ``starts`` arguments win over it. ``"default"`` is what the
+#: bundled specs use: about 1.5 min for ``vergence-disparity.toml`` (30 parameters) on the
+#: bundled dataset with 2 workers (``benchmarks/bench_sweep.py`` prints it); ``"small"`` is a
+#: ~10x cheaper smoke run, ``"large"`` a ~5x more thorough one.
+BUDGETS: dict[str, dict[str, int]] = {
+    "small": {"maxiter": 15, "popsize": 4, "patience": 5, "starts": 8},
+    "default": {"maxiter": 60, "popsize": 6, "patience": 15, "starts": 24},
+    "large": {"maxiter": 150, "popsize": 10, "patience": 30, "starts": 48},
+}
+
+
+def expected_evaluations(n_params: int, *, maxiter: int, popsize: int) -> int:
+    """Upper bound of the objective evaluations of a tuning run without polish:
+    ``popsize * n_params`` candidates per generation, ``maxiter + 1`` generations (the
+    initial population included), plus the untuned rule base's score."""
+    return int(popsize) * max(int(n_params), 1) * (int(maxiter) + 1) + 1
+
+
+def _announce_duration(
+    obj: Callable[[RuleBase], float],
+    rb: RuleBase,
+    n_params: int,
+    *,
+    maxiter: int,
+    popsize: int,
+    workers: Any,
+) -> float:
+    """Time one evaluation and log (warning level) what the run will cost; returns the
+    expected duration in seconds."""
+    obj(rb)  # warm caches (tables, engines)
+    t0 = time.perf_counter()
+    obj(rb)
+    per_eval_s = time.perf_counter() - t0
+    n_eval = expected_evaluations(n_params, maxiter=maxiter, popsize=popsize)
+    if callable(workers):
+        n_workers = 1
+        how = "on the given map"
+    else:
+        n_workers = (os.cpu_count() or 1) if workers == -1 else max(int(workers), 1)
+        how = f"with {n_workers} worker{'s' if n_workers > 1 else ''}"
+    expected_s = n_eval * per_eval_s / n_workers
+    log.warning(
+        "tune: up to %d evaluations (popsize %d x %d parameters x %d generations), %.0f ms "
+        "each: expected up to ~%s %s (an early stop may end it sooner)",
+        n_eval,
+        popsize,
+        n_params,
+        maxiter + 1,
+        1e3 * per_eval_s,
+        _duration(expected_s),
+        how,
+    )
+    return expected_s
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.1f} min"
+    return f"{seconds / 3600:.1f} h"
 
 
 @dataclass
@@ -868,6 +936,8 @@ def tune(
     starts: int | None = None,
     evaluate: bool = True,
     baselines: bool = True,
+    budget: str | None = None,
+    lookup: str | None = None,
 ) -> TuneResult:
     """Tune a rule base on the train split of recordings; report train and test side by side.
 
@@ -897,6 +967,14 @@ def tune(
         Compute the train/test table (untuned, tuned, baselines) after tuning.
     baselines : bool
         Include the ref. [5] and disparity-search baselines in the table.
+    budget : {"small", "default", "large"}, optional
+        A named budget of :data:`BUDGETS` (``maxiter``, ``popsize``, ``patience``,
+        ``starts``) instead of the spec's settings; explicit arguments still win. None: the
+        spec's settings. Before the optimiser starts, one evaluation is timed and the
+        expected duration logged (warning level).
+    lookup : {"nearest", "linear"}, optional
+        The closed-loop replay's observation lookup (default: the spec's
+        ``[tune.closed_loop] lookup``, else nearest).
 
     Returns
     -------
@@ -926,6 +1004,20 @@ def tune(
         rulefile = Path(rulebase)
         rb = load_rulebase(rulefile)
     the_spec = _as_spec(spec, rulefile)
+    if budget is not None:
+        if budget not in BUDGETS:
+            raise TuneError(f"unknown budget {budget!r}; known: {', '.join(BUDGETS)}")
+        b = BUDGETS[budget]
+        maxiter = b["maxiter"] if maxiter is None else maxiter
+        popsize = b["popsize"] if popsize is None else popsize
+        patience = b["patience"] if patience is None else patience
+        starts = b["starts"] if starts is None else starts
+    if lookup is not None:
+        from fuzzytune.evaluation.replay import LOOKUPS
+
+        if lookup not in LOOKUPS:
+            raise TuneError(f"unknown lookup {lookup!r}; known: {', '.join(LOOKUPS)}")
+        the_spec = the_spec.replace(closed_loop={**dict(the_spec.closed_loop), "lookup": lookup})
     objmod.check_options(the_spec)
     pmap = ParamMap(rb, the_spec)
     coverage = coverage_check(rb, the_spec)
@@ -972,6 +1064,15 @@ def tune(
         the_spec,
         {**data_id, "popsize": popsize, "seed": seed},
     )
+    if progress or budget is not None:
+        _announce_duration(
+            obj,
+            rb,
+            len(pmap.names),
+            maxiter=int(the_spec.optimizer.maxiter if maxiter is None else maxiter),
+            popsize=int(the_spec.optimizer.popsize if popsize is None else popsize),
+            workers=workers,
+        )
     with _fold_engine_default_warnings():
         result = optimize(
             pmap,
