@@ -1,7 +1,10 @@
 """Speed of the measurements and the virtual head, with ratios against peers in the same run.
 
 Targets (issue 3): ZNCC on a 64x64 window <= 20 us; both central windows of a 320x240 head
-rendered in <= 1 ms. Run: ``.venv/bin/python benchmarks/bench_vision.py``.
+rendered in <= 1 ms. Issue 10: the observation step (``fuzzytune.observation.observe``: ZNCC
+of the central windows + the disparity search over the head's range + confidence) on a
+640x480 pair <= 1 ms, next to OpenCV's ``matchTemplate`` on the same strip.
+Run: ``.venv/bin/python benchmarks/bench_vision.py``.
 """
 
 from __future__ import annotations
@@ -11,6 +14,7 @@ import timeit
 import cv2
 import numpy as np
 
+from fuzzytune.observation import Camera, HeadGeometry, observe, search_range_px
 from fuzzytune.sim.scenes import make_scene
 from fuzzytune.vision.disparity import search
 from fuzzytune.vision.zncc import zncc, zncc_batch
@@ -56,6 +60,31 @@ def main() -> None:
     print(f"  fuzzytune search (cv2)  {t_search:8.1f} us")
     print(f"  raw cv2.matchTemplate   {t_cvonly:8.1f} us   search/raw  = {t_search / t_cvonly:.2f}")
     print(f"  numpy loop of zncc      {t_loop:8.1f} us   loop/search = {t_loop / t_search:.1f}")
+
+    print("Observation step on a 640x480 pair, 32-px window (target <= 1 ms)")
+    rig = make_scene("plane", width_px=640, height_px=480, f_px=640.0, distance_m=1.2)
+    left, right = rig.render(1.0, 1.0)
+    cam = Camera(640.0, rig.camera_left.cx_px, rig.camera_left.cy_px, width_px=640, height_px=480)
+    for theta_max in (12.0, 5.0):
+        head = HeadGeometry(cam, cam, rig.baseline_m, theta_min_deg=0.0, theta_max_deg=theta_max)
+        t_obs = best_us(lambda head=head: observe(left, right, 1.0, 1.0, head), 300)
+        lo, hi = search_range_px(cam, theta_max, theta_deg=1.0)
+        x0 = int(cam.cx_px - 15.5)
+        y0 = int(round(cam.cy_px - 15.5))
+        s0 = max(0, int(np.floor(cam.cx_px - hi - 15.5)))
+        s1 = min(640, int(np.ceil(cam.cx_px - lo + 15.5)) + 1)
+        tpl = np.ascontiguousarray(left[y0 : y0 + 32, x0 : x0 + 32], dtype=np.float32)
+        strip = np.ascontiguousarray(right[y0 : y0 + 32, s0:s1], dtype=np.float32)
+        t_cv = best_us(lambda s=strip, t=tpl: cv2.matchTemplate(s, t, cv2.TM_CCOEFF_NORMED), 300)
+        print(
+            f"  theta_max {theta_max:4.1f} deg: search {lo:6.1f}..{hi:5.1f} px "
+            f"({s1 - s0} px strip)   observe {t_obs:7.1f} us   "
+            f"cv2.matchTemplate same strip {t_cv:6.1f} us   observe/cv2 = {t_obs / t_cv:.2f}"
+        )
+    cam_r = Camera(704.0, cam.cx_px + 3.3, cam.cy_px - 1.7, width_px=640, height_px=480)
+    head = HeadGeometry(cam, cam_r, rig.baseline_m, theta_min_deg=0.0, theta_max_deg=12.0)
+    t_rs = best_us(lambda: observe(left, right, 1.0, 1.0, head), 300)
+    print(f"  f_right = 1.1 f_left (strip resampled)          observe {t_rs:7.1f} us")
 
     print("Rendering a 320x240 head (target: both 64x64 windows <= 1 ms)")
     cases = [

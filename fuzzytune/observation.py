@@ -69,7 +69,6 @@ import numpy as np
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.errors import DatasetError, VisionError
-from fuzzytune.vision.depth import depth_from_angle_m
 from fuzzytune.vision.disparity import AMBIGUITY_RATIO, search
 from fuzzytune.vision.zncc import central_window, window_origin, zncc
 
@@ -369,6 +368,17 @@ def match_confidence(
     return t_score * t_dist * t_tex * lim
 
 
+def _confidence(score: float, second: float, std: float, at_limit: float) -> float:
+    """Scalar :func:`match_confidence` (the observation's hot path; same formula)."""
+    if score <= 0:
+        return 0.0
+    q = max(second, 0.0) / score
+    t_score = min(max((score - SCORE_LOW) / (SCORE_HIGH - SCORE_LOW), 0.0), 1.0)
+    t_dist = min(max((AMBIGUITY_RATIO - q) / (AMBIGUITY_RATIO - DISTINCT_RATIO), 0.0), 1.0)
+    t_tex = min(max((std - TEXTURE_LOW_STD) / (TEXTURE_HIGH_STD - TEXTURE_LOW_STD), 0.0), 1.0)
+    return t_score * t_dist * t_tex * (AT_LIMIT_FACTOR if at_limit > 0 else 1.0)
+
+
 def _theta(theta_left_deg: float, theta_right_deg: float) -> float:
     for name, v in (("theta_left_deg", theta_left_deg), ("theta_right_deg", theta_right_deg)):
         if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
@@ -379,9 +389,10 @@ def _theta(theta_left_deg: float, theta_right_deg: float) -> float:
 
 
 def _depth(theta_deg: float, baseline_m: float) -> float:
-    if not math.isfinite(baseline_m) or baseline_m <= 0:
+    if not math.isfinite(baseline_m) or baseline_m <= 0 or theta_deg <= 0:
         return math.inf
-    return float(depth_from_angle_m(max(theta_deg, 0.0), baseline_m))
+    # eq. 2, as vision.depth.depth_from_angle_m (without its array checks: the hot path)
+    return baseline_m / (2.0 * math.tan(math.radians(theta_deg)))
 
 
 def observe_windows(
@@ -542,7 +553,7 @@ def observe(
         d_deg = 0.0 if abs(d_px) <= deadband_px else math.degrees(alpha) / 2.0
         score, second = float(res.score), float(res.second_score)
         at_limit, amb = float(res.at_limit), float(res.ambiguous)
-        conf = float(match_confidence(score, second, std, at_limit))
+        conf = _confidence(score, second, std, at_limit)
     return Measurement(
         theta_deg=theta,
         zncc=base.zncc,

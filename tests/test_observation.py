@@ -215,6 +215,14 @@ def test_match_confidence_by_hand():
     assert match_confidence(1.0, 0.0, 1.0, 0.0) == 0.0
     c = match_confidence(np.linspace(-1, 1, 41), 0.3, 10.0, 0.0)
     assert (np.diff(c) >= 0).all() and c.min() == 0.0 and c.max() == 1.0
+    # the observation's scalar fast path is the same formula
+    from fuzzytune.observation import _confidence
+
+    rng = np.random.default_rng(3)
+    for s_, q, t, lim in rng.uniform([-1, -1, 0, 0], [1, 1, 12, 1], (500, 4)):
+        lim = float(lim > 0.5)
+        want = float(match_confidence(s_, q, t, lim))
+        assert _confidence(s_, q, t, lim) == pytest.approx(want, abs=1e-15)
 
 
 def test_textureless_and_ambiguous_windows_are_flagged():

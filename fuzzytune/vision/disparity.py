@@ -149,7 +149,9 @@ def search(
         return DisparityResult(0.0, 0.0, True, False, False, -1.0, empty, empty)
     raw = cv2.matchTemplate(strip, tpl, cv2.TM_CCOEFF_NORMED)[0].astype(np.float64)
     # flat strip regions: OpenCV returns 0 or values outside [-1, 1] from rounding
-    raw = np.clip(np.nan_to_num(raw, nan=0.0, posinf=0.0, neginf=0.0), -1.0, 1.0)
+    if not np.isfinite(raw).all():
+        raw[~np.isfinite(raw)] = 0.0
+    np.clip(raw, -1.0, 1.0, out=raw)
     idx = np.flatnonzero(keep)
     # order by increasing disparity
     idx = idx[::-1]
@@ -172,14 +174,13 @@ def search(
     # secondary peak: best local maximum at least AMBIGUITY_MIN_SEPARATION_PX away
     second = -1.0
     if n >= 3:
-        interior = (scores[1:-1] >= scores[:-2]) & (scores[1:-1] >= scores[2:])
-        peaks = np.flatnonzero(interior) + 1
-        ends = [k for k in (0, n - 1) if n > 1]
-        cand = [
-            int(k) for k in list(peaks) + ends if abs(int(k) - j) >= AMBIGUITY_MIN_SEPARATION_PX
-        ]
-        if cand:
-            second = float(max(scores[k] for k in cand))
+        # local maxima (and both ends) at least AMBIGUITY_MIN_SEPARATION_PX from the best
+        cand = np.zeros(n, dtype=bool)
+        cand[1:-1] = (scores[1:-1] >= scores[:-2]) & (scores[1:-1] >= scores[2:])
+        cand[0] = cand[-1] = True
+        cand[max(0, j - AMBIGUITY_MIN_SEPARATION_PX + 1) : j + AMBIGUITY_MIN_SEPARATION_PX] = False
+        if cand.any():
+            second = float(scores[cand].max())
     ambiguous = best > 0 and second >= AMBIGUITY_RATIO * best
     return DisparityResult(
         d, best, False, bool(ambiguous), bool(at_limit), second, scores, d_sorted
