@@ -145,3 +145,67 @@ def test_head_loop_and_replay_feed_identical_inputs(tmp_path, scene):
         )
         assert float(jump.func(one, h1)[0]) == pytest.approx(s["target_jump_deg"], abs=1e-12)
         h1.update(one, np.array([steps["command_step_deg"].iloc[i]]))
+
+
+CALIBRATED = """
+name = "calibrated-test"
+[methods]
+aggregation = "sum"
+defuzzification = "centroid"
+[inputs.disparity_deg]
+range = [-12.0, 12.0]
+unit = "deg"
+[inputs.disparity_deg.terms]
+N = { kind = "tri", a = -12.0, b = -12.0, c = 0.0 }
+Z = { kind = "tri", a = -12.0, b = 0.0, c = 12.0 }
+P = { kind = "tri", a = 0.0, b = 12.0, c = 12.0 }
+[inputs.match_confidence]
+range = [0.0, 1.0]
+unit = "1"
+[inputs.match_confidence.terms]
+low = { kind = "trap", a = 0.0, b = 0.0, c = 0.1, d = 0.3 }
+high = { kind = "trap", a = 0.1, b = 0.3, c = 1.0, d = 1.0 }
+[outputs.step]
+range = [-12.0, 12.0]
+unit = "deg"
+[outputs.step.terms]
+V = { kind = "tri", a = -12.0, b = -12.0, c = 0.0 }
+Z = { kind = "tri", a = -12.0, b = 0.0, c = 12.0 }
+D = { kind = "tri", a = 0.0, b = 12.0, c = 12.0 }
+[rules]
+list = [
+    "if match_confidence is high and disparity_deg is P then step is V",
+    "if match_confidence is high and disparity_deg is Z then step is Z",
+    "if match_confidence is high and disparity_deg is N then step is D",
+    "if match_confidence is low then step is Z",
+]
+"""
+
+
+def test_a_rule_file_in_degrees_runs_on_heads_with_other_focal_lengths():
+    """The calibrated features reach a rule file through the sweep (frame-cached replay):
+    one file in degrees fixates heads with f = 225, 320 and 497 px."""
+    from fuzzytune.evaluation.sweep import sweep
+    from fuzzytune.formats.toml import loads_rulebase
+    from fuzzytune.recordings.catalog import bundled_dataset_dir
+
+    root = bundled_dataset_dir()
+    recs = [root / n for n in ("sweep-oakd-toy", "sweep-person-1.2m", "sweep-motorcycle")]
+    rb = loads_rulebase(CALIBRATED)
+    df = sweep(
+        rb,
+        recs,
+        aggregations="sum",
+        defuzzifications="centroid",
+        baselines=False,
+        starts=12,
+        scheduler="serial",
+        progress=False,
+    )
+    by = df.groupby("recording")["success"].mean()
+    assert set(by.index) == {"sweep-oakd-toy", "sweep-person-1.2m", "sweep-motorcycle"}
+    # this plumbing test's rule file holds when the match is doubtful (no bounded fallback
+    # step, the transfer design's job): on the real motorcycle pair a few starts sit in
+    # low-confidence stretches and stay there
+    assert by["sweep-oakd-toy"] >= 0.9 and by["sweep-person-1.2m"] >= 0.9, by
+    assert by["sweep-motorcycle"] >= 0.75, by

@@ -47,7 +47,7 @@ import numpy as np
 import pandas as pd
 
 from fuzzytune._typing import FloatArray
-from fuzzytune.control.base import EpisodeContext, ObservationBatch
+from fuzzytune.control.base import MATCH_FIELDS, EpisodeContext, ObservationBatch
 from fuzzytune.control.fuzzy import FuzzyController
 from fuzzytune.errors import DatasetError, FuzzytuneError, TuneError
 from fuzzytune.evaluation.metrics import (
@@ -381,6 +381,7 @@ class ImitationObjective:
                     disparity_px=t.disparity_px,
                     textureless=np.asarray(t.textureless, dtype=bool),
                     active=np.ones(n, dtype=bool),
+                    **{k: getattr(t, k) for k in MATCH_FIELDS},
                 )
                 ctl.reset_batch(EpisodeContext.empty(n))
                 xs.append(ctl.inputs_for(batch))
