@@ -82,6 +82,7 @@ __all__ = [
     "DEADBAND_PX",
     "MARGIN_PX",
     "search_range_px",
+    "strip_region_px",
     "match_confidence",
     "observe",
     "observe_windows",
@@ -338,6 +339,63 @@ def search_range_px(
         return cam.f_px * (math.tan(al) - math.tan(al - math.radians(alpha_deg)))
 
     return d(a_lo) - margin_px, d(a_hi) + margin_px
+
+
+def strip_region_px(
+    head: HeadGeometry, *, window_px: int = DEFAULT_WINDOW_PX, margin_px: float = MARGIN_PX
+) -> tuple[int, int, int, int]:
+    """The rectangle of the right image that :func:`observe` reads at any angle of the head:
+    ``(x0_px, y0_px, width_px, height_px)`` in right-image pixels.
+
+    What a recorder must store of the right frame (``frames.right`` as a ``"strip"``) for the
+    replay to measure exactly what the head loop measures: the rows at the left window's
+    vertical angle (more than ``window_px`` of them when ``fy_right > fy_left``, plus one for
+    the bilinear resampling when the focal lengths differ) and the columns of the widest
+    search range (:func:`search_range_px` with ``theta`` unknown), clipped to the image when
+    its size is known.
+    """
+    cl, cr = head.left, head.right
+    x0, y0, w, h = window_origin(cl.cx_px, cl.cy_px, window_px)
+    xc_l, yc_l = x0 + (w - 1) / 2.0, y0 + (h - 1) / 2.0
+    u_l = xc_l - cl.cx_px
+    kx, ky = cr.f_px / cl.f_px, cr.fy / cl.fy
+    resample = abs(kx - 1.0) > 1e-9 or abs(ky - 1.0) > 1e-9
+    f_search = cl.f_px if resample else cr.f_px
+    W = cr.width_px if cr.width_px is not None else None
+    H = cr.height_px if cr.height_px is not None else None
+    if head.theta_max_deg is not None:
+        lo_d, hi_d = search_range_px(
+            Camera(f_search, cr.cx_px, cr.cy_px),
+            max(head.theta_max_deg, head.theta_min_deg),
+            theta_min_deg=head.theta_min_deg,
+            left_angle_deg=math.degrees(math.atan2(u_l, cl.f_px)),
+            margin_px=margin_px,
+        )
+    else:
+        if W is None:
+            raise VisionError("strip_region_px: needs theta_max_deg or the right image width")
+        lo_d, hi_d = -float(W), float(W)
+    if not resample:
+        yr0 = int(np.round(cr.cy_px + (yc_l - cl.cy_px) - (h - 1) / 2.0))
+        xz = cr.cx_px + u_l
+        c0 = int(np.floor(xz - hi_d - (w - 1) / 2.0))
+        c1 = int(np.ceil(xz - lo_d + (w - 1) / 2.0)) + 1
+        r0, r1 = yr0, yr0 + h
+    else:
+        xz = xc_l
+        v0 = int(np.floor(xz - hi_d - (w - 1) / 2.0))
+        v1 = int(np.ceil(xz - lo_d + (w - 1) / 2.0)) + 1
+        xs = cr.cx_px + kx * (np.array([v0, v1 - 1], dtype=float) - cl.cx_px)
+        ys = cr.cy_px + ky * (np.array([y0, y0 + h - 1], dtype=float) - cl.cy_px)
+        c0, c1 = int(np.floor(xs[0])), int(np.ceil(xs[1])) + 1
+        r0, r1 = int(np.floor(ys[0])), int(np.ceil(ys[1])) + 1
+    c0 = max(c0, 0)
+    r0 = max(r0, 0)
+    if W is not None:
+        c1 = min(c1, W)
+    if H is not None:
+        r1 = min(r1, H)
+    return c0, r0, c1 - c0, r1 - r0
 
 
 def match_confidence(

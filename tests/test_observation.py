@@ -338,3 +338,25 @@ def test_a_recording_without_frames_is_one_dataset_error(tmp_path):
     assert rec.camera_left.fy_px == 300.0  # 1.0-style camera block: fy defaults to f
     with pytest.raises(DatasetError, match="no frames"):
         observe_recording(rec)
+
+
+@pytest.mark.parametrize("resampled", [False, True])
+def test_strip_region_is_all_the_observation_reads(resampled):
+    """Zero everything of the right image outside strip_region_px: the same observation at
+    every angle of the head (what a recorder must store of the right frame)."""
+    from fuzzytune.observation import strip_region_px
+
+    cam_r = CAM_R if resampled else Camera(300.0, 161.7, 118.4, width_px=320, height_px=240)
+    head = HeadGeometry(CAM_L, cam_r, BASELINE_M, theta_min_deg=0.0, theta_max_deg=8.0)
+    x0, y0, w, h = strip_region_px(head)
+    assert h >= 32 and w <= 320
+    if resampled:
+        assert h >= math.ceil(32 * CAM_R.fy / CAM_L.fy)
+    for theta, depth in ((0.0, 1.0), (4.0, 0.9), (8.0, 3.0)):
+        left, right = _pair(CAM_L, cam_r, theta, depth)
+        kept = np.zeros_like(right)
+        kept[y0 : y0 + h, x0 : x0 + w] = right[y0 : y0 + h, x0 : x0 + w]
+        full = observe(left, right, theta, theta, head)
+        cut = observe(left, kept, theta, theta, head, right_region=(x0, y0, w, h))
+        assert cut.disparity_deg == full.disparity_deg
+        assert cut.match_confidence == full.match_confidence
