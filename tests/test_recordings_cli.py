@@ -54,7 +54,7 @@ def test_info_summarises(tmp_path, capsys):
     folder = _write(tmp_path / "rec")
     assert main(["recordings", "info", str(folder), "--check"]) == 0
     out = capsys.readouterr().out
-    assert "sweep (format version 1.0), 31 steps" in out
+    assert "sweep (format version 1.1), 31 steps" in out
     assert "theta_left  0.000 .. 3.000 deg" in out
     assert "zncc        0.500 .. 0.950 (max at theta 1.500 deg, row 15)" in out
     assert "truth       theta 1.500 deg, depth 1.900 m" in out
