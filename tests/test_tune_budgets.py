@@ -66,3 +66,33 @@ def test_cli_tune_defaults_and_choices(capsys):
         main(["tune", "x.toml", "--recordings", "r", "--out", "o.toml", "--budget", "huge"])
     assert exc.value.code == 2
     assert "invalid choice: 'huge'" in capsys.readouterr().err
+
+
+class Slow(ParamDistance):
+    """A picklable objective that takes ~4 ms."""
+
+    def __call__(self, rb):
+        import time
+
+        time.sleep(0.004)
+        return super().__call__(rb)
+
+
+def test_a_budget_fits_maxiter_into_its_time(monkeypatch, caplog):
+    """A budget's max_s lowers maxiter when one timed evaluation says it would not fit; an
+    explicit maxiter is kept."""
+    import fuzzytune.evaluation.tune as tmod
+
+    monkeypatch.setitem(tmod.BUDGETS, "small", {**tmod.BUDGETS["small"], "max_s": 1.0})
+    rb = line_rulebase(shift_deg=1.0)
+    obj = Slow({"step.pos.b": 3.0})
+    with caplog.at_level(logging.WARNING, logger="fuzzytune.evaluation.tune"):
+        res = tune(rb, objective=obj, budget="small", polish="none", progress=False, seed=2)
+    # 4 x 18 candidates x >= 4 ms = >= 0.29 s per generation: 0.8 s fits at most 1 generation
+    assert any("maxiter 15 -> 1" in r.getMessage() for r in caplog.records)
+    assert res.nit <= 1
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="fuzzytune.evaluation.tune"):
+        res = tune(rb, objective=obj, budget="small", maxiter=2, polish="none", progress=False)
+    assert not any("maxiter 15 ->" in r.getMessage() for r in caplog.records)
+    assert res.nit <= 2

@@ -114,10 +114,14 @@ DEFAULT_MIN_FIRING = 0.01
 #: bundled specs use: about 1.5 min for ``vergence-disparity.toml`` (30 parameters) on the
 #: bundled dataset with 2 workers (``benchmarks/bench_sweep.py`` prints it); ``"small"`` is a
 #: ~10x cheaper smoke run, ``"large"`` a ~5x more thorough one.
-BUDGETS: dict[str, dict[str, int]] = {
-    "small": {"maxiter": 15, "popsize": 4, "patience": 5, "starts": 8},
-    "default": {"maxiter": 60, "popsize": 6, "patience": 15, "starts": 24},
-    "large": {"maxiter": 150, "popsize": 10, "patience": 30, "starts": 48},
+#: ``max_s`` bounds the run's expected duration: when one timed evaluation says the
+#: generations would take longer (on the given workers), ``maxiter`` is lowered to fit 80 %
+#: of it (the rest is for the polish and the report; logged as a warning). An explicit
+#: ``maxiter`` is never lowered.
+BUDGETS: dict[str, dict[str, int | None]] = {
+    "small": {"maxiter": 15, "popsize": 4, "patience": 5, "starts": 8, "max_s": 60},
+    "default": {"maxiter": 60, "popsize": 6, "patience": 15, "starts": 24, "max_s": 300},
+    "large": {"maxiter": 150, "popsize": 10, "patience": 30, "starts": 48, "max_s": None},
 }
 
 
@@ -128,7 +132,7 @@ def expected_evaluations(n_params: int, *, maxiter: int, popsize: int) -> int:
     return int(popsize) * max(int(n_params), 1) * (int(maxiter) + 1) + 1
 
 
-def _announce_duration(
+def _plan_duration(
     obj: Callable[[RuleBase], float],
     rb: RuleBase,
     n_params: int,
@@ -136,21 +140,33 @@ def _announce_duration(
     maxiter: int,
     popsize: int,
     workers: Any,
-) -> float:
-    """Time one evaluation and log (warning level) what the run will cost; returns the
-    expected duration in seconds."""
+    max_s: float | None = None,
+) -> int:
+    """Time one evaluation, fit ``maxiter`` into ``max_s`` (if given) and log (warning level)
+    what the run will cost. Returns the ``maxiter`` to use."""
     obj(rb)  # warm caches (tables, engines)
     t0 = time.perf_counter()
     obj(rb)
     per_eval_s = time.perf_counter() - t0
-    n_eval = expected_evaluations(n_params, maxiter=maxiter, popsize=popsize)
     if callable(workers):
         n_workers = 1
         how = "on the given map"
     else:
         n_workers = (os.cpu_count() or 1) if workers == -1 else max(int(workers), 1)
         how = f"with {n_workers} worker{'s' if n_workers > 1 else ''}"
-    expected_s = n_eval * per_eval_s / n_workers
+    per_gen_s = per_eval_s * popsize * max(n_params, 1) / n_workers
+    if max_s is not None and per_gen_s > 0 and (maxiter + 1) * per_gen_s > 0.8 * max_s:
+        fit = max(1, int(0.8 * max_s / per_gen_s) - 1)
+        if fit < maxiter:
+            log.warning(
+                "tune: budget of ~%s: maxiter %d -> %d (one evaluation takes %.0f ms)",
+                _duration(max_s),
+                maxiter,
+                fit,
+                1e3 * per_eval_s,
+            )
+            maxiter = fit
+    n_eval = expected_evaluations(n_params, maxiter=maxiter, popsize=popsize)
     log.warning(
         "tune: up to %d evaluations (popsize %d x %d parameters x %d generations), %.0f ms "
         "each: expected up to ~%s %s (an early stop may end it sooner)",
@@ -159,10 +175,10 @@ def _announce_duration(
         n_params,
         maxiter + 1,
         1e3 * per_eval_s,
-        _duration(expected_s),
+        _duration((maxiter + 1) * per_gen_s),
         how,
     )
-    return expected_s
+    return maxiter
 
 
 def _duration(seconds: float) -> str:
@@ -1004,10 +1020,12 @@ def tune(
         rulefile = Path(rulebase)
         rb = load_rulebase(rulefile)
     the_spec = _as_spec(spec, rulefile)
+    max_s: float | None = None
     if budget is not None:
         if budget not in BUDGETS:
             raise TuneError(f"unknown budget {budget!r}; known: {', '.join(BUDGETS)}")
         b = BUDGETS[budget]
+        max_s = b["max_s"] if maxiter is None else None  # an explicit maxiter is kept
         maxiter = b["maxiter"] if maxiter is None else maxiter
         popsize = b["popsize"] if popsize is None else popsize
         patience = b["patience"] if patience is None else patience
@@ -1064,14 +1082,15 @@ def tune(
         the_spec,
         {**data_id, "popsize": popsize, "seed": seed},
     )
-    if progress or budget is not None:
-        _announce_duration(
+    if (progress or budget is not None) and not resume:
+        maxiter = _plan_duration(
             obj,
             rb,
             len(pmap.names),
             maxiter=int(the_spec.optimizer.maxiter if maxiter is None else maxiter),
             popsize=int(the_spec.optimizer.popsize if popsize is None else popsize),
             workers=workers,
+            max_s=max_s,
         )
     with _fold_engine_default_warnings():
         result = optimize(
