@@ -1,7 +1,9 @@
 """The closed vergence loop on a head (paper Section IV), recorded as it runs.
 
-Each step: read the encoders → grab both images → ZNCC of the central windows and depth from
-the encoder angles (eq. 2) → evaluate the frozen controller → ``theta_next = theta - step``
+Each step: read the encoders → grab both images → the controller's inputs through
+:mod:`fuzzytune.observation` (ZNCC of the central windows, depth from the encoder angles
+(eq. 2), and the calibrated match when an input needs it: the replay's very path) → evaluate
+the frozen controller → ``theta_next = theta - step``
 (minus = verge) → through the :class:`~fuzzytune.hardware.guard.SafetyGuard` to the head →
 wait until the vergence axes settle (or ``settle_timeout_s``) → next step. It ends when the
 controller has stood still for ``converge_steps`` steps, after ``max_steps``, on Ctrl-C
@@ -136,7 +138,8 @@ class _ControllerInputs:
     ``target_jump_deg``), computed by the same functions as in the replay, with a one-episode
     history updated after every step. Infinite values (the depth at ``theta = 0``) saturate to
     the controller's input range when it declares one (a frozen controller), as the replay
-    does, else the depth is capped at ``max_depth_m``.
+    does; without declared ranges the depth is capped at ``max_depth_m`` (the head file's
+    ``loop.max_depth_m``).
     """
 
     def __init__(self, controller: StepController, *, max_depth_m: float = math.inf) -> None:
@@ -172,12 +175,12 @@ class _ControllerInputs:
         out: dict[str, float] = {}
         for name, feat in self._features:
             v = float(np.asarray(feat.func(batch, self._history))[0])
-            if math.isinf(v):
-                if name in self.ranges:
+            if name in self.ranges:
+                if math.isinf(v):
                     lo, hi = self.ranges[name]
                     v = hi if v > 0 else lo
-                elif feat.name == "depth":
-                    v = self.max_depth_m
+            elif feat.name == "depth":
+                v = min(v, self.max_depth_m)  # no declared range: the head file's cap
             out[name] = v
         return out
 
