@@ -61,6 +61,7 @@ from fuzzytune.evaluation.replay import (
     ServoLimits,
     SweepTable,
     ground_truth_per_row,
+    mean_f_px,
     replay,
     run_observations,
     start_angles_deg,
@@ -203,7 +204,7 @@ def split_recordings(
                 None,
                 rec.steps,
                 tuple(rec.ground_truth_deg or ()),
-                float(rec.f_px),
+                mean_f_px(rec),
                 float(rec.baseline_m),
             )
         if not d.split:

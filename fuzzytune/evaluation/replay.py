@@ -61,6 +61,7 @@ __all__ = [
     "open_loop",
     "run_observations",
     "ground_truth_per_row",
+    "mean_f_px",
     "LOOKUPS",
 ]
 
@@ -312,9 +313,7 @@ match_at_limit : ndarray
             tex = cols["textureless"][keep]
             log.info("recording %s: ZNCC computed from the frames", rid)
         scene = meta.get("scene") or {}
-        f_left = _float_or_nan(getattr(rec, "f_px", math.nan))
-        cam_r = getattr(rec, "camera_right", None)
-        f_right = _float_or_nan(getattr(cam_r, "f_px", f_left)) if cam_r is not None else f_left
+        f_left, f_right = _focal_lengths(rec)
         return cls.from_arrays(
             theta[keep],
             zncc,
@@ -323,7 +322,7 @@ match_at_limit : ndarray
             depth_m=opt("depth_m"),
             disparity_px=opt("disparity_px"),
             textureless=tex,
-            f_px=0.5 * (f_left + f_right),
+            f_px=mean_f_px(rec),
             f_left_px=f_left,
             f_right_px=f_right,
             baseline_m=_float_or_nan(getattr(rec, "baseline_m", math.nan)),
@@ -362,6 +361,20 @@ match_at_limit : ndarray
                     )
                 new[name] = d
         return dataclasses.replace(self, **new)
+
+
+def mean_f_px(rec: Any) -> float:
+    """Mean of the two cameras' focal lengths of a recording, px (what a residual disparity
+    is measured with: a per-camera error ``d`` gives ``f_l tan d + f_r tan d``)."""
+    f_left, f_right = _focal_lengths(rec)
+    return 0.5 * (f_left + f_right)
+
+
+def _focal_lengths(rec: Any) -> tuple[float, float]:
+    f_left = _float_or_nan(getattr(rec, "f_px", math.nan))
+    cam_r = getattr(rec, "camera_right", None)
+    f_right = _float_or_nan(getattr(cam_r, "f_px", f_left)) if cam_r is not None else f_left
+    return f_left, f_right
 
 
 def _first_bad(a: FloatArray) -> int:
@@ -961,7 +974,7 @@ def open_loop(
             rec = read_recording(rec)
         steps = rec.steps
         ground_truth_deg = ground_truth_deg or tuple(rec.ground_truth_deg)
-        f_px = f_px if math.isfinite(f_px) else float(rec.f_px)
+        f_px = f_px if math.isfinite(f_px) else mean_f_px(rec)
         baseline_m = baseline_m if math.isfinite(baseline_m) else float(rec.baseline_m)
     theta, batches = run_observations(steps, baseline_m=baseline_m, where="open loop")
     n = len(steps)
