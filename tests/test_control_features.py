@@ -113,3 +113,38 @@ def test_register_a_new_feature():
     assert X[0, 0] == pytest.approx(0.25)
     with pytest.raises(SpecError, match="already registered"):
         register_feature(Feature("zncc", lambda b, h: b.zncc, "1", "dup"))
+
+
+def test_match_features_and_target_jump_by_hand():
+    """The calibrated match fields pass through; target_jump_deg = |(theta + disparity_deg)
+    - the previous estimate| (0 at the first image; a previous image without a match gives
+    no jump); a missing match is an EngineError naming the feature."""
+    names = ["disparity_deg", "match_confidence", "match_ambiguous", "target_jump_deg"]
+    inputs = [Variable(n, (-20.0, 20.0)) for n in names]
+    feats = resolve_features(inputs)
+    assert all(f.needs_disparity for f in feats)
+    assert [f.per_frame for f in feats] == [True, True, True, False]
+    h = History(1)
+    rows = []
+    seq = [(1.0, 2.0, 0.9, 0.0), (3.0, 0.1, 0.8, 0.0), (3.1, 4.0, 0.2, 1.0)]
+    for theta, d_deg, conf, amb in seq:
+        b = ObservationBatch.from_columns(
+            {
+                "theta_deg": [theta],
+                "zncc": [0.9],
+                "disparity_deg": [d_deg],
+                "match_confidence": [conf],
+                "match_ambiguous": [amb],
+            }
+        )
+        rows.append(feature_matrix(feats, inputs, b, h)[0])
+        h.update(b, np.array([-d_deg]))
+    # targets 3.0, 3.1, 7.1
+    np.testing.assert_allclose(
+        rows, [[2.0, 0.9, 0.0, 0.0], [0.1, 0.8, 0.0, 0.1], [4.0, 0.2, 1.0, 4.0]], atol=1e-12
+    )
+    empty = _batch([1.0], [0.5])
+    assert np.isnan(empty.match_confidence).all() and empty.match_confidence.shape == (1,)
+    with pytest.raises(EngineError, match=r"needs the match .*\(match_confidence\)"):
+        feature_matrix(feats[1:2], inputs[1:2], empty, History(1))
+    assert resolve_features([Variable("similarity", (0.0, 1.0))])[0].name == "zncc"

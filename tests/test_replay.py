@@ -318,3 +318,23 @@ def test_return_to_start_on_the_zero_limit():
     assert r.clipped_low[0].tolist() == [False, True, False]
     with pytest.raises(FuzzytuneError, match="on_min"):
         ServoLimits(on_min="bounce")
+
+
+def test_linear_lookup_interpolates_values_not_flags():
+    """Linear lookup: disparity_deg / confidence interpolated, 0/1 flags from the nearer frame."""
+    from fuzzytune.evaluation.replay import _Lookup
+
+    t = SweepTable.from_arrays(
+        [0.0, 1.0, 2.0],
+        [0.5, 0.7, 0.9],
+        disparity_deg=[2.0, 1.0, 0.0],
+        match_confidence=[0.2, 0.6, 1.0],
+        match_at_limit=[1.0, 0.0, 0.0],
+    )
+    assert t.has_match
+    out = _Lookup([t], "linear")(np.array([0, 0]), np.array([0.25, 0.75]))
+    np.testing.assert_allclose(out["disparity_deg"], [1.75, 1.25])
+    np.testing.assert_allclose(out["match_confidence"], [0.3, 0.5])
+    np.testing.assert_array_equal(out["match_at_limit"], [1.0, 0.0])
+    with pytest.raises(DatasetError, match="unknown column"):
+        SweepTable.from_arrays([0.0, 1.0], [0.5, 0.6], match_quality=[1, 2])

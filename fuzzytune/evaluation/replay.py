@@ -640,7 +640,8 @@ class _Lookup:
                 continue
             a, b = v[left], v[right]
             finite = np.isfinite(a) & np.isfinite(b)
-            mixed = np.where(finite, a + w * np.where(finite, b - a, 0.0), v[near])
+            with np.errstate(invalid="ignore"):  # inf - inf (depth at 0) is masked out
+                mixed = np.where(finite, a + w * np.where(finite, b - a, 0.0), v[near])
             out[k] = mixed
         out["textureless"] = self.textureless[near]
         return out
