@@ -11,7 +11,9 @@ the same episodes of one combination (sum/centroid):
 * ``lockstep + frame cache``: as used by the sweep, the controller evaluated once per
   recorded frame (its inputs depend on the frame only), then looked up.
 
-Usage: ``.venv/bin/python benchmarks/bench_sweep.py [--starts 100] [--scheduler serial]``.
+The tables carry the calibrated match of every frame (measured once per process from the
+stored images, printed separately). Usage:
+``.venv/bin/python benchmarks/bench_sweep.py [--starts 100] [--scheduler serial]``.
 """
 
 from __future__ import annotations
@@ -69,9 +71,17 @@ def main() -> None:
 
     recordings = args.recordings or [str(bundled_dataset_dir())]
     t0 = time.perf_counter()
+    load_tables(recordings)
+    t_read = time.perf_counter() - t0
+    t0 = time.perf_counter()
     tables = load_tables(recordings, with_disparity=True)
-    t_load = time.perf_counter() - t0
-    print(f"{len(tables)} sweep recordings loaded in {t_load:.2f} s")
+    t_match = time.perf_counter() - t0
+    n_frames = sum(t.n for t in tables)
+    print(
+        f"{len(tables)} sweep recordings read in {t_read:.2f} s; the calibrated match of their "
+        f"{n_frames} frames (fuzzytune.observation, from the stored PNGs) in {t_match:.2f} s "
+        f"= {1e3 * t_match / max(n_frames, 1):.2f} ms/frame"
+    )
 
     t0 = time.perf_counter()
     df = sweep(RULEFILE, tables, starts=args.starts, scheduler=args.scheduler, progress=False)
