@@ -107,7 +107,8 @@ SCORE_LOW = 0.5
 SCORE_HIGH = 0.9
 #: Second peak / best peak: 1 at or below DISTINCT_RATIO, 0 at AMBIGUITY_RATIO (the flag).
 DISTINCT_RATIO = 0.6
-#: Grey-level standard deviation of the left window (0..255 scale): 0 at or below
+#: Grey-level standard deviation of the left window (0..255 scale; 16-bit frames are scaled
+#: to it, float images are taken as 0..255 like the conventions' grey levels): 0 at or below
 #: TEXTURE_LOW_STD (also the ``match_textureless`` flag), 1 at or above TEXTURE_HIGH_STD.
 TEXTURE_LOW_STD = 2.0
 TEXTURE_HIGH_STD = 8.0
@@ -599,6 +600,8 @@ def observe(
         max_disparity_px=hi_d,
     )
     std = float(np.asarray(wl, dtype=np.float64).std())
+    if left.dtype == np.uint16:
+        std *= 255.0 / 65535.0  # texture thresholds are on the 8-bit grey scale
     flat = bool(res.textureless) or std <= TEXTURE_LOW_STD
     if res.textureless:
         d_px, d_deg, score, second, at_limit, amb, conf = 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0

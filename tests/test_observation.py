@@ -360,3 +360,14 @@ def test_strip_region_is_all_the_observation_reads(resampled):
         cut = observe(left, kept, theta, theta, head, right_region=(x0, y0, w, h))
         assert cut.disparity_deg == full.disparity_deg
         assert cut.match_confidence == full.match_confidence
+
+
+def test_sixteen_bit_frames_give_the_same_confidence():
+    """A gray16 pair (x 257) measures like its 8-bit original: texture is on the 8-bit scale."""
+    left, right = _pair(CAM_L, CAM_R, 2.0, 1.2)
+    m8 = observe(left, right, 2.0, 2.0, HEAD)
+    m16 = observe(left.astype(np.uint16) * 257, right.astype(np.uint16) * 257, 2.0, 2.0, HEAD)
+    # ZNCC is invariant to the gain; the resampled strip is interpolated in float32
+    assert m16.disparity_deg == pytest.approx(m8.disparity_deg, abs=1e-4)
+    assert m16.texture_std == pytest.approx(m8.texture_std, rel=1e-6)
+    assert m16.match_confidence == pytest.approx(m8.match_confidence, abs=1e-4)
