@@ -209,3 +209,33 @@ def test_a_rule_file_in_degrees_runs_on_heads_with_other_focal_lengths():
     # low-confidence stretches and stay there
     assert by["sweep-oakd-toy"] >= 0.9 and by["sweep-person-1.2m"] >= 0.9, by
     assert by["sweep-motorcycle"] >= 0.75, by
+
+
+def test_a_frozen_calibrated_controller_fixates_on_the_simulated_head(tmp_path):
+    """Offline rule file -> frozen artifact -> the head loop (simulated drives, no CAN): the
+    calibrated inputs reach it by name and it fixates the target; the run logs them."""
+    from fuzzytune.export.freeze import freeze
+    from fuzzytune.formats.toml import loads_rulebase
+    from fuzzytune.frozen import load
+    from fuzzytune.hardware.loop import run_head
+
+    freeze(loads_rulebase(CALIBRATED), tmp_path / "c.json")
+    ctrl = load(tmp_path / "c.json")
+    result = run_head(
+        ctrl,
+        fast_config(),
+        tmp_path / "out",
+        scene="person",
+        arm=True,
+        backend="sim",
+        max_steps=20,
+        start_theta_deg=1.0,
+    )
+    rec = read_recording(result.recording)
+    gt = rec.ground_truth_deg[0]
+    assert result.reason == "converged", result.message
+    # 1 px of residual disparity at this head's focal length, per camera
+    assert abs(result.final_theta_deg - gt) < np.degrees(np.arctan(0.5 / rec.f_px))
+    steps = rec.steps
+    assert {"disparity_deg", "match_confidence", "match_at_limit"} <= set(steps.columns)
+    assert steps["disparity_deg"].iloc[0] == pytest.approx(gt - 1.0, abs=0.1)
