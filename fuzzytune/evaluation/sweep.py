@@ -281,10 +281,16 @@ def load_tables(
     split : str, optional
         Keep only tables of this split (``"train"``/``"test"``).
     with_disparity : bool
-        Fill in the disparity column from the frames where the steps have none.
+        Measure the match of every frame (``disparity_px``, ``disparity_deg``,
+        ``match_confidence``, ...) on the stored images with :mod:`fuzzytune.observation`,
+        for tables that lack it (frames measured this way replace a logged ``disparity_px``,
+        so the replay sees exactly what the head loop computes).
     """
+    from fuzzytune.recordings.catalog import SPLITS
     from fuzzytune.recordings.format import Recording, read_recording
 
+    if split is not None and split not in SPLITS:
+        raise DatasetError(f"unknown split {split!r}; known: {', '.join(SPLITS)}")
     if isinstance(recordings, str | os.PathLike | SweepTable | Recording):
         recordings = [recordings]  # one path or recording, not an iterable of characters
     tables: list[SweepTable] = []
@@ -318,10 +324,12 @@ def load_tables(
                 import dataclasses
 
                 table = dataclasses.replace(table, split=s)
-        if with_disparity and not table.has_disparity:
-            table = _with_frame_disparity(table, rec)
+        if with_disparity and not table.has_match and (not split or table.split == split):
+            table = _with_frame_match(table, rec)
         tables.append(table)
     if split:
+        if tables and not any(t.split == split for t in tables):
+            raise DatasetError(_split_problem(split, tables, paths))
         tables = [t for t in tables if t.split == split]
     ids = [t.recording_id for t in tables]
     dupes = sorted({i for i in ids if ids.count(i) > 1})
@@ -330,15 +338,50 @@ def load_tables(
     return tables
 
 
-def _with_frame_disparity(table: SweepTable, rec: Any) -> SweepTable:
-    """Disparity per frame from the stored images (cached with the table)."""
-    try:
-        from fuzzytune.evaluation._framedisp import disparity_column
-    except ImportError:
-        log.warning("%s: no disparity measurement available", table.recording_id)
+def _split_problem(split: str, tables: Sequence[SweepTable], items: Sequence[Any]) -> str:
+    """One line: why no sweep of ``tables`` is in ``split`` (what is missing where)."""
+    from fuzzytune.recordings.catalog import MANIFEST_FILE, SPLIT_FILE
+
+    have = sorted({t.split for t in tables if t.split})
+    if have:
+        counts = ", ".join(f"{s}: {sum(t.split == s for t in tables)}" for s in have)
+        return f"--split {split}: no sweep recording in split {split!r} (splits found: {counts})"
+    folders = [Path(getattr(i, "path", i)) for i in items if not isinstance(i, SweepTable)]
+    roots = sorted({str(f.resolve().parent) for f in folders})
+    if not roots:
+        return f"--split {split}: the sweep tables given carry no split"
+    root = Path(roots[0])
+    where = root if len(roots) == 1 else f"{root} (and {len(roots) - 1} more)"
+    if not (root / MANIFEST_FILE).is_file():
+        missing = f"no {MANIFEST_FILE} in {where}"
+    elif not (root / SPLIT_FILE).is_file():
+        missing = f"no {SPLIT_FILE} in {where}"
+    else:
+        missing = f"{where}/{SPLIT_FILE} does not list these recordings"
+    return (
+        f"--split {split}: cannot tell the split of the recordings: {missing} and no "
+        "'split' in their recording.json (a dataset folder needs manifest.json and split.toml,"
+        " written by recordings.catalog.write_manifest; or leave out --split)"
+    )
+
+
+def _with_frame_match(table: SweepTable, rec: Any) -> SweepTable:
+    """The match columns (and ``disparity_px``) of every frame, from the stored images through
+    :func:`fuzzytune.observation.observe_recording` (the head loop's path; cached)."""
+    from fuzzytune.control.base import MATCH_FIELDS
+    from fuzzytune.observation import observe_recording
+
+    if not getattr(rec, "has_frames", False):
         return table
-    d = disparity_column(rec, table)
-    return table if d is None else table.with_disparity(d)
+    try:
+        cols = observe_recording(rec)
+    except DatasetError as err:
+        log.warning("%s: no match measurement from the frames: %s", table.recording_id, err)
+        return table
+    theta = rec.theta_deg()
+    first = {float(t): i for i, t in reversed(list(enumerate(theta)))}
+    rows = np.array([first[float(t)] for t in table.theta_deg])
+    return table.with_match({k: cols[k][rows] for k in ("disparity_px", *MATCH_FIELDS)})
 
 
 def _resolve_rulebase(rulefile_or_rb: Any) -> RuleBase:
@@ -455,7 +498,10 @@ def sweep(
     for spec in specs:
         keep = list(range(len(tables)))
         if spec.kind == "disparity" or (spec.kind == "fuzzy" and _uses_disparity([spec])):
-            keep = [i for i, t in enumerate(tables) if t.has_disparity]
+            match = spec.kind == "fuzzy" and _uses_disparity([spec], match_only=True)
+            keep = [
+                i for i, t in enumerate(tables) if t.has_disparity and (t.has_match or not match)
+            ]
             skipped = [tables[i].recording_id for i in range(len(tables)) if i not in keep]
             if skipped:
                 log.warning(
@@ -495,7 +541,9 @@ def sweep(
     return _sort(df)
 
 
-def _uses_disparity(specs: Sequence[ControllerSpec]) -> bool:
+def _uses_disparity(specs: Sequence[ControllerSpec], *, match_only: bool = False) -> bool:
+    """Some fuzzy spec has an input that needs the match (``match_only``: other than
+    ``disparity_px``, i.e. the calibrated match fields)."""
     from fuzzytune.control.features import lookup_feature
 
     for s in specs:
@@ -506,6 +554,8 @@ def _uses_disparity(specs: Sequence[ControllerSpec]) -> bool:
             name = fmap.get(var.name, var.name)
             feat = lookup_feature(name)
             if feat is not None and feat.needs_disparity:
+                if match_only and feat.name == "disparity_px":
+                    continue
                 return True
     return False
 
