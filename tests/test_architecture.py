@@ -35,7 +35,11 @@ LAYERS = {
 OWNERS = {
     "skfuzzy": ("fuzzytune.engines.reference",),
     "can": ("fuzzytune.hardware.canopen_head", "fuzzytune.hardware.sim_drive"),
-    "canopen": ("fuzzytune.hardware.canopen_head", "fuzzytune.hardware.sim_drive"),
+    "canopen": (
+        "fuzzytune.hardware.canopen_head",
+        "fuzzytune.hardware.sim_drive",
+        "fuzzytune.hardware.eds",
+    ),
     "tomlkit": ("fuzzytune.formats",),
     "matplotlib": ("fuzzytune.plots",),
     "dask": ("fuzzytune.evaluation",),

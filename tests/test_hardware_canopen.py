@@ -432,7 +432,8 @@ def test_can_log_formats_read_back(tmp_path, suffix):
             head.command({"left": 1.0})
             time.sleep(0.03)
     ids = {m.arbitration_id for m in can.LogReader(str(path))}
-    assert {0x000, 0x080, 0x183, 0x203, 0x603, 0x583, 0x703} <= ids
+    # NMT, SYNC, TPDO1/RPDO1 of node 3, its SDO both ways, its heartbeat, the master's (0x77F)
+    assert {0x000, 0x080, 0x183, 0x203, 0x603, 0x583, 0x703, 0x77F} <= ids
 
 
 def test_pp_moves_at_the_profile_velocity():
@@ -477,5 +478,9 @@ def test_a_failing_can_log_never_raises_into_the_bus_thread(tmp_path, caplog):
     safe.on_message_received(can.Message(arbitration_id=0x80))
     safe.on_message_received(can.Message(arbitration_id=0x80))
     assert safe.failed and caplog.text.count("CAN log stopped: disk full") == 1
-    with pytest.raises(HeadError, match="cannot log CAN traffic"):
+    with pytest.raises(HeadError, match=r"traffic.xyz: CAN log: expected a .log, .asc, .blf"):
         open_can_log(tmp_path / "traffic.xyz")
+    (tmp_path / "old.log").write_text("keep me")
+    with pytest.raises(HeadError, match=r"old.log: CAN log: exists"):
+        open_can_log(tmp_path / "old.log")
+    assert (tmp_path / "old.log").read_text() == "keep me"

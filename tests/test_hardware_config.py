@@ -94,6 +94,7 @@ def test_opencv_cameras_need_geometry():
 
 
 def test_not_toml_and_missing_file(tmp_path):
-    assert _error("name = ").startswith("head.toml: not valid TOML")
-    with pytest.raises(HeadError, match="cannot read head config"):
+    assert _error("name = ").startswith("head.toml:1: head file: invalid TOML")
+    with pytest.raises(HeadError, match="nope.toml: head file:") as err:
         load_head_config(tmp_path / "nope.toml")
+    assert "\n" not in str(err.value)

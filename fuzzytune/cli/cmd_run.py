@@ -15,8 +15,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "Close the vergence loop on a head with a frozen controller: read the encoders, "
             "grab both images, ZNCC + depth, controller, guarded command, repeat. Writes a "
-            "recording (OUT/recording) and the raw CAN traffic (OUT/can.log). Without --arm "
-            "nothing moves: the commands are only logged."
+            "recording (OUT/recording) and the raw CAN traffic (OUT/can.log, or --can-log). "
+            "Without --arm nothing moves: the commands are only logged."
         ),
     )
     p.add_argument("--controller", required=True, type=Path, help="frozen controller (export)")
@@ -31,6 +31,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--start-deg", type=float, default=None, help="start vergence of simulated drives, deg"
     )
     p.add_argument(
+        "--can-log",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="raw CAN log: .log (candump) or .asc (Vector) survive a kill; .blf (binary) is "
+        "complete only after a clean stop (default OUT/can.log)",
+    )
+    p.add_argument(
         "--no-can",
         action="store_true",
         help="simulated head without CAN (SimHead) instead of CANopen drives",
@@ -40,10 +48,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import math
+
     from fuzzytune import frozen
+    from fuzzytune._files import check_output
     from fuzzytune.errors import HeadError
-    from fuzzytune.hardware.config import load_head_config
-    from fuzzytune.hardware.loop import run_head
+    from fuzzytune.hardware.config import VERGENCE_AXES, load_head_config
+    from fuzzytune.hardware.loop import LOG_SUFFIXES, run_head
 
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
@@ -55,8 +66,37 @@ def run(args: argparse.Namespace) -> int:
     if out is None:
         stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%d-%H%M%S")
         out = Path("runs") / f"run-{stamp}"
+    check_output(
+        out,
+        inputs=[args.controller, args.head],
+        force=False,
+        what="--out",
+        folder=True,
+        error=HeadError,
+    )
+    if args.can_log is not None:
+        if args.can_log.suffix.lower() not in LOG_SUFFIXES:
+            raise HeadError(
+                f"{args.can_log}: --can-log: expected a {', '.join(LOG_SUFFIXES)} file,"
+                f" got {args.can_log.suffix or 'no suffix'!r}"
+            )
+        check_output(
+            args.can_log,
+            inputs=[args.controller, args.head],
+            force=False,
+            what="--can-log",
+            error=HeadError,
+        )
     controller = frozen.load(args.controller)
     config = load_head_config(args.head)
+    if args.start_deg is not None:
+        low = max(config.axes[a].floor_deg for a in VERGENCE_AXES)
+        high = min(config.axes[a].max_deg for a in VERGENCE_AXES)
+        if not (math.isfinite(args.start_deg) and low <= args.start_deg <= high):
+            raise HeadError(
+                f"--start-deg: expected a vergence angle in [{low:g}, {high:g}] deg"
+                f" (axes.left/right limits of {config.source}), got {args.start_deg!r}"
+            )
     if not args.arm:
         print("dry run: the head will not move (add --arm to move it)")
     result = run_head(
@@ -68,6 +108,7 @@ def run(args: argparse.Namespace) -> int:
         max_steps=args.steps,
         start_theta_deg=args.start_deg,
         backend="sim" if args.no_can else "canopen",
+        can_log=args.can_log,
     )
     print(f"{result.reason}: {result.message}")
     print(

@@ -34,7 +34,12 @@ This is the only fuzzytune module besides :mod:`fuzzytune.hardware.sim_drive` th
 from __future__ import annotations
 
 import contextlib
+import difflib
+import importlib
+import inspect
 import logging
+import math
+import re
 import struct
 import threading
 import time
@@ -57,10 +62,20 @@ from fuzzytune.hardware.cia402 import (
     emcy_text,
 )
 from fuzzytune.hardware.config import AXES, HeadConfig
+from fuzzytune.hardware.eds import check_od, data_type_bits, eds_identity, load_od
 from fuzzytune.hardware.head import Encoders, HeadDriver, HeadHealth
+from fuzzytune.hardware.pdo import PdoLayout, object_label
 from fuzzytune.hardware.sim_drive import build_cia402_od
 
-__all__ = ["CanopenHead", "scan", "open_can_log"]
+__all__ = [
+    "CanopenHead",
+    "scan",
+    "scan_nodes",
+    "open_can_log",
+    "check_bus_options",
+    "LOG_FORMATS",
+    "KILL_SAFE_LOG_FORMATS",
+]
 
 log = logging.getLogger(__name__)
 
@@ -71,8 +86,19 @@ NOTIFIER_CYCLE_S = 0.05
 #: Longest wait for the first TPDO of every drive after NMT start, s (at least).
 FIRST_TPDO_TIMEOUT_S = 0.5
 
-_RPDO = struct.Struct("<Hi")  # controlword, target position
-_TPDO = struct.Struct("<Hi")  # statusword, position actual value
+_CW = (OD.CONTROLWORD, 0)
+_SW = (OD.STATUSWORD, 0)
+_TARGET = (OD.TARGET_POSITION, 0)
+_POSITION = (OD.POSITION_ACTUAL, 0)
+_MODE = (OD.MODES_OF_OPERATION, 0)
+#: NMT state byte of the master's own heartbeat: 0x05 = operational.
+MASTER_HEARTBEAT_STATE = 0x05
+#: CAN log formats ``--can-log`` accepts (python-can writers) and those that survive a kill:
+#: ``.log`` and ``.asc`` are text written line by line (flushed per frame here); ``.blf``
+#: compresses frames into containers written when full and finishes the header on close, so
+#: a killed process leaves a file ``can.LogReader`` cannot read to the end.
+LOG_FORMATS = (".log", ".asc", ".blf")
+KILL_SAFE_LOG_FORMATS = (".log", ".asc")
 
 
 class _SafeLog(can.Listener):
@@ -82,16 +108,19 @@ class _SafeLog(can.Listener):
     string) is dropped from the frame; any other error disables the log with one error line.
     """
 
-    def __init__(self, writer: can.Listener, path: Path) -> None:
+    def __init__(self, writer: can.Listener, path: Path, *, flush: bool = False) -> None:
         self.writer = writer
         self.path = path
         self.failed = False
+        self._file = getattr(writer, "file", None) if flush else None
 
     def on_message_received(self, msg: can.Message) -> None:
         if self.failed:
             return
         try:
             self.writer.on_message_received(msg)
+            if self._file is not None:
+                self._file.flush()  # on disk before the next frame: survives a kill
         except (struct.error, OverflowError, ValueError, TypeError):
             try:
                 plain = can.Message(
@@ -105,6 +134,8 @@ class _SafeLog(can.Listener):
                     data=msg.data,
                 )
                 self.writer.on_message_received(plain)
+                if self._file is not None:
+                    self._file.flush()
             except Exception as err:
                 self._fail(err)
         except Exception as err:
@@ -119,49 +150,68 @@ class _SafeLog(can.Listener):
 
 
 def open_can_log(path: str | Path) -> tuple[can.Listener, Any]:
-    """A python-can listener writing raw CAN frames to ``path``.
+    """A python-can :class:`can.Logger` writing raw CAN frames to ``path`` (suffix = format).
 
-    ``.log`` (candump -L format) is written line-buffered, so every frame is on disk as soon
-    as it is logged and a killed process leaves a readable file; other suffixes go through
-    :class:`can.Logger` (``.blf``, ``.asc``, ``.csv``, ...), which buffer internally.
+    ``.log`` (candump -L) and ``.asc`` (Vector ASCII) are text: the writer's file is flushed
+    after every frame, so a killed process leaves a file :class:`can.LogReader` reads up to
+    the last frame. ``.blf`` (binary, compressed) collects frames in containers written when
+    full and completes its header on a clean stop only: not safe against a kill.
 
     Returns
     -------
-    (listener, file or None)
-        Stop the listener (and close the file) when done.
+    (listener, None)
+        Stop the listener when done (the second item is kept for callers that closed a file).
     """
     path = Path(path)
-    if path.suffix == ".log":
-        fh = open(path, "w", buffering=1, encoding="ascii")  # noqa: SIM115 - closed in _close
-        return _SafeLog(can.CanutilsLogWriter(fh, channel="can0"), path), fh
+    suffix = path.suffix.lower()
+    if suffix not in LOG_FORMATS:
+        raise HeadError(
+            f"{path}: CAN log: expected a {', '.join(LOG_FORMATS)} file,"
+            f" got {suffix or 'no suffix'!r}"
+        )
+    if path.exists() or path.is_symlink():
+        raise HeadError(f"{path}: CAN log: exists; choose another file")
     try:
-        return _SafeLog(can.Logger(str(path)), path), None
+        writer = can.Logger(str(path))
     except (ValueError, OSError) as err:
-        raise HeadError(f"{path}: cannot log CAN traffic: {err}") from None
+        raise HeadError(f"{path}: CAN log: cannot write: {err}") from None
+    return _SafeLog(writer, path, flush=suffix in KILL_SAFE_LOG_FORMATS), None
 
 
 class _Cycle(threading.Thread):
-    """The SYNC producer: every ``period_s`` call ``before_sync()`` (CSP set-points) and send
-    SYNC (COB-ID 0x80), on absolute monotonic deadlines; a late cycle is skipped, not
-    bunched."""
+    """The SYNC producer and the master's heartbeat: every ``period_s`` call
+    ``before_sync()`` (CSP set-points) and send SYNC (COB-ID 0x80), on absolute monotonic
+    deadlines (a late cycle is skipped, not bunched); every ``heartbeat_period_s`` send the
+    master heartbeat. One thread for both on purpose: if the cycle dies, the heartbeat stops
+    too, and the drives' heartbeat consumers disable them."""
 
-    def __init__(self, period_s: float, before_sync, send_sync) -> None:
+    def __init__(
+        self, period_s: float, before_sync, send_sync, heartbeat_period_s: float, send_heartbeat
+    ) -> None:
         super().__init__(name="fuzzytune-canopen-sync", daemon=True)
         self.period_s = period_s
         self.before_sync = before_sync
         self.send_sync = send_sync
+        self.heartbeat_period_s = heartbeat_period_s
+        self.send_heartbeat = send_heartbeat
         self.stopped = threading.Event()
         self.error: BaseException | None = None
 
     def run(self) -> None:
         next_t = time.monotonic()
+        next_hb = next_t
         while not self.stopped.is_set():
             try:
+                if time.monotonic() >= next_hb:
+                    self.send_heartbeat()
+                    next_hb += self.heartbeat_period_s
+                    if next_hb < time.monotonic():
+                        next_hb = time.monotonic() + self.heartbeat_period_s
                 self.before_sync()
                 self.send_sync()
             except BaseException as err:  # noqa: BLE001 - reported by the driver's next read
                 self.error = err
-                log.error("SYNC cycle stopped: %s", err)
+                log.error("SYNC cycle stopped: %s", _one_line(err))
                 return
             next_t += self.period_s
             now = time.monotonic()
@@ -173,6 +223,12 @@ class _Cycle(threading.Thread):
         self.stopped.set()
         if self.is_alive() and threading.current_thread() is not self:
             self.join(timeout=1.0)
+
+
+def _one_line(err: BaseException) -> str:
+    """``Type: message`` on one line (what a log line or a stop reason shows)."""
+    text = " ".join(str(err).split()) or "(no message)"
+    return text if isinstance(err, HeadError) else f"{type(err).__name__}: {text}"
 
 
 class _Axis:
@@ -195,6 +251,12 @@ class _Axis:
         "received",
         "goal",
         "setpoint",
+        "od_source",
+        "identity",
+        "tpdos",
+        "rpdos",
+        "rpdo_values",
+        "pos_cob",
     )
 
     def __init__(self, name: str, node: canopen.RemoteNode, cfg) -> None:
@@ -214,6 +276,12 @@ class _Axis:
         self.received = 0
         self.goal: float | None = None  # CSP: where the axis is going, counts
         self.setpoint: float | None = None  # CSP: the interpolated target sent at SYNC, counts
+        self.od_source = "built-in CiA 402 dictionary"
+        self.identity: dict[str, int | None] = {}
+        self.tpdos: dict[int, PdoLayout] = {}  # COB-ID → layout, as read back from the drive
+        self.rpdos: list[PdoLayout] = []  # controlword's PDO last
+        self.rpdo_values: dict[tuple[int, int], int] = {}
+        self.pos_cob = self.tpdo_cob
 
     def label(self) -> str:
         return f"axis {self.name} (node {self.cfg.node_id})"
@@ -274,6 +342,10 @@ class CanopenHead(HeadDriver):
                 f"{ax.label()}: no SDO response reading 0x{index:04X} within"
                 f" {self.config.canopen.sdo_timeout_s:g} s (drive powered? node id right?)"
             ) from None
+        except can.CanError as err:
+            raise HeadError(
+                f"{ax.label()}: CAN bus error reading 0x{index:04X}: {_one_line(err)}"
+            ) from None
         except canopen.SdoAbortedError as err:
             raise HeadInitError(f"{ax.label()}: SDO read of 0x{index:04X} aborted: {err}") from None
 
@@ -286,13 +358,32 @@ class CanopenHead(HeadDriver):
                 f"{ax.label()}: no SDO response writing 0x{index:04X} within"
                 f" {self.config.canopen.sdo_timeout_s:g} s (drive powered? node id right?)"
             ) from None
+        except can.CanError as err:
+            raise HeadError(
+                f"{ax.label()}: CAN bus error writing 0x{index:04X}: {_one_line(err)}"
+            ) from None
         except canopen.SdoAbortedError as err:
             raise HeadInitError(
                 f"{ax.label()}: SDO write of 0x{index:04X} = {value} aborted: {err}"
             ) from None
 
     def _send_rpdo(self, ax: _Axis, controlword: int, target_counts: int) -> None:
-        self.network.send_message(ax.rpdo_cob, _RPDO.pack(controlword, target_counts))
+        """Send every RPDO that maps the controlword or the target (the controlword's last,
+        so a PP new-set-point edge sees the new target), packed as the drive maps them."""
+        values = ax.rpdo_values
+        values[_CW] = controlword
+        values[_TARGET] = target_counts
+        for layout in ax.rpdos:
+            try:
+                data = layout.pack(values)
+            except ValueError as err:
+                raise HeadError(f"{ax.label()}: RPDO 0x{layout.cob_id:X}: {err}") from None
+            self.network.send_message(layout.cob_id, data)
+
+    def _send_heartbeat(self) -> None:
+        self.network.send_message(
+            0x700 + self.config.canopen.master_node_id, bytes([MASTER_HEARTBEAT_STATE])
+        )
 
     # ------------------------------------------------------------------ bus callbacks
     def _csp_tick(self) -> None:
@@ -317,11 +408,17 @@ class CanopenHead(HeadDriver):
 
     def _on_tpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         ax = self._by_cob.get(can_id)
-        if ax is None or len(data) < _TPDO.size:
+        if ax is None:
             return
-        sw, counts = _TPDO.unpack_from(data)
+        values = ax.tpdos[can_id].unpack(data)
+        if values is None:
+            return
         now = time.monotonic()
         with self._rx_lock:
+            if _SW in values:
+                ax.statusword = values[_SW]
+            if _POSITION not in values:
+                return
             k = self._syncs
             if ax.sync_index is not None:
                 # A TPDO answers the latest SYNC; a skipped SYNC index is a lost frame (a late
@@ -329,8 +426,7 @@ class CanopenHead(HeadDriver):
                 ax.lost_acc += k - ax.sync_index - 1
             ax.sync_index = k
             ax.received += 1
-            ax.statusword = sw
-            ax.counts = counts
+            ax.counts = values[_POSITION]
             ax.t_rx = now
 
     def _on_heartbeat(self, ax: _Axis):
@@ -356,20 +452,7 @@ class CanopenHead(HeadDriver):
     def _open(self) -> None:
         cfg = self.config
         if self._network is None:
-            bus_kwargs = dict(cfg.bus.options)
-            bus_kwargs.update(
-                interface=cfg.bus.interface,
-                channel=cfg.bus.channel,
-                bitrate=cfg.bus.bitrate,
-                receive_own_messages=cfg.bus.receive_own_messages,
-            )
-            try:
-                bus = can.Bus(**bus_kwargs)
-            except (can.CanError, OSError, ValueError, ImportError) as err:
-                raise HeadInitError(
-                    f"{cfg.source}: bus: cannot open {cfg.bus.interface!r} channel"
-                    f" {cfg.bus.channel!r}: {err}"
-                ) from None
+            bus = _open_bus(cfg, receive_own_messages=cfg.bus.receive_own_messages)
             self._network = canopen.Network(bus)
             self._network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
             self._network.connect()
@@ -381,16 +464,25 @@ class CanopenHead(HeadDriver):
 
     def _bring_up(self) -> None:
         cfg = self.config
+        co = cfg.canopen
         net = self.network
         if self._can_log is not None:
             self._log_listener, self._log_file = open_can_log(self._can_log)
             net.notifier.add_listener(self._log_listener)
         for name in AXES:
             acfg = cfg.axes[name]
-            node = canopen.RemoteNode(acfg.node_id, build_cia402_od(acfg.node_id))
+            if acfg.eds is not None:
+                od = load_od(acfg.eds, acfg.node_id)
+                source = str(acfg.eds)
+            else:
+                od = build_cia402_od(acfg.node_id)
+                source = "built-in CiA 402 dictionary"
+            check_od(od, source, mode=co.mode, rpdo=co.rpdo, tpdo=co.tpdo)
+            node = canopen.RemoteNode(acfg.node_id, od)
             net.add_node(node)
-            node.sdo.RESPONSE_TIMEOUT = cfg.canopen.sdo_timeout_s
+            node.sdo.RESPONSE_TIMEOUT = co.sdo_timeout_s
             ax = _Axis(name, node, acfg)
+            ax.od_source = source
             self._axes[name] = ax
             node.emcy.add_callback(self._on_emcy(ax))
             self._hb_callbacks[name] = self._on_heartbeat(ax)
@@ -402,23 +494,33 @@ class CanopenHead(HeadDriver):
                     f"{ax.label()}: device type 0x{device_type:08X} is not a CiA 402 drive"
                     " (expected profile 402 = 0x0192 in the low 16 bits of 0x1000)"
                 )
+            self._check_identity(ax)
             ax.node.nmt.state = "PRE-OPERATIONAL"
-            self._sdo_write(
-                ax, OD.HEARTBEAT_PRODUCER, max(1, round(cfg.canopen.heartbeat_period_s * 1000))
-            )
+            self._sdo_write(ax, OD.HEARTBEAT_PRODUCER, round(co.heartbeat_period_s * 1000))
             self._setup_pdos(ax)
         for ax in self._axes.values():
-            self._by_cob[ax.tpdo_cob] = ax
-            net.subscribe(ax.tpdo_cob, self._on_tpdo)
-            ax.node.nmt.state = "OPERATIONAL"
-        self._cycle = _Cycle(cfg.canopen.sync_period_s, self._csp_tick, self._send_sync)
+            for cob in ax.tpdos:
+                self._by_cob[cob] = ax
+                net.subscribe(cob, self._on_tpdo)
+        # The master's heartbeat starts before the consumers are armed: a consumer starts
+        # monitoring with the first heartbeat it receives (CiA 301 7.2.8.3.2.2).
+        self._cycle = _Cycle(
+            co.sync_period_s,
+            self._csp_tick,
+            self._send_sync,
+            co.heartbeat_period_s,
+            self._send_heartbeat,
+        )
         self._cycle.start()
-        timeout_s = max(FIRST_TPDO_TIMEOUT_S, 20 * cfg.canopen.sync_period_s)
+        for ax in self._axes.values():
+            self._arm_consumer(ax)
+            ax.node.nmt.state = "OPERATIONAL"
+        timeout_s = max(FIRST_TPDO_TIMEOUT_S, 20 * co.sync_period_s)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if all(ax.counts is not None for ax in self._axes.values()):
                 break
-            time.sleep(min(0.002, cfg.canopen.sync_period_s))
+            time.sleep(min(0.002, co.sync_period_s))
         missing = [ax.label() for ax in self._axes.values() if ax.counts is None]
         if missing:
             raise HeadInitError(
@@ -430,47 +532,156 @@ class CanopenHead(HeadDriver):
             ax.t_heartbeat = ax.t_heartbeat or now  # the consumer starts counting now
             ax.lost_acc = 0
 
+    def _read_identity(self, ax: _Axis) -> dict[str, int | None]:
+        """Identity object 0x1018 (sub 4, the serial number, is optional in CiA 301)."""
+        out: dict[str, int | None] = {}
+        for sub, key in ((1, "vendor_id"), (2, "product_code"), (3, "revision"), (4, "serial")):
+            try:
+                out[key] = int(self._sdo_read(ax, OD.IDENTITY, sub))
+            except HeadInitError:  # SDO abort: sub-index absent
+                if sub < 4:
+                    raise
+                out[key] = None
+        return out
+
+    def _check_identity(self, ax: _Axis) -> None:
+        """0x1018 on the bus against the head file (exact) or the EDS [DeviceInfo] (vendor,
+        product, major revision = high 16 bits; a newer minor revision is only logged)."""
+        ident = self._read_identity(ax)
+        ax.identity = ident
+        acfg = ax.cfg
+        from_eds = eds_identity(ax.node.object_dictionary) if acfg.eds is not None else {}
+        problems = []
+        for key, label in (
+            ("vendor_id", "vendor-ID"),
+            ("product_code", "product code"),
+            ("revision", "revision"),
+            ("serial", "serial number"),
+        ):
+            got = ident.get(key)
+            want = getattr(acfg, key)
+            source = "the head file"
+            exact = True
+            if want is None and key in from_eds:
+                want, source, exact = from_eds[key], str(acfg.eds), key != "revision"
+            if want is None:
+                continue
+            if got is None:
+                problems.append(f"{label}: none on the bus, 0x{want:08X} expected ({source})")
+            elif exact and got != want:
+                problems.append(f"{label} 0x{got:08X} on the bus, 0x{want:08X} expected ({source})")
+            elif not exact and got >> 16 != want >> 16:
+                problems.append(
+                    f"{label} 0x{got:08X} on the bus, major 0x{want >> 16:04X} expected ({source})"
+                )
+            elif not exact and got != want:
+                log.info("%s: revision 0x%08X, EDS describes 0x%08X", ax.label(), got, want)
+        if problems:
+            raise HeadInitError(
+                f"{ax.label()}: identity 0x1018 does not match: {'; '.join(problems)}"
+                " (wrong node id, or another drive than the head file describes)"
+            )
+
+    def _arm_consumer(self, ax: _Axis) -> None:
+        """Heartbeat consumer 0x1016:1 = master node id << 16 | timeout ms, read back."""
+        co = self.config.canopen
+        value = (co.master_node_id << 16) | round(co.heartbeat_timeout_s * 1000)
+        self._sdo_write(ax, OD.HEARTBEAT_CONSUMER, value, 1)
+        got = int(self._sdo_read(ax, OD.HEARTBEAT_CONSUMER, 1))
+        if got != value:
+            raise HeadInitError(
+                f"{ax.label()}: heartbeat consumer 0x1016:01 reads 0x{got:08X} after writing"
+                f" 0x{value:08X}; without it the drive cannot stop itself when fuzzytune dies"
+            )
+
+    def _disarm_consumer(self, ax: _Axis) -> None:
+        self._sdo_write(ax, OD.HEARTBEAT_CONSUMER, 0, 1)
+
+    def _layout(self, ax: _Axis, pdo) -> PdoLayout:
+        entries = []
+        od = ax.node.object_dictionary
+        for var in pdo.map:
+            size = data_type_bits(od, var.index, var.subindex)
+            signed = size[1] if size is not None and size[0] == var.length else None
+            entries.append((var.index, var.subindex, var.length, signed))
+        return PdoLayout(pdo.cob_id, entries)
+
     def _setup_pdos(self, ax: _Axis) -> None:
-        pp = self.config.canopen.mode == "pp"
+        """Write the head file's mapping by SDO (or keep the drive's), read it back, and build
+        the layouts the loop packs and unpacks with."""
+        co = self.config.canopen
+        pp = co.mode == "pp"
+        kinds = (("TPDO", ax.node.tpdo, co.tpdo), ("RPDO", ax.node.rpdo, co.rpdo))
         try:
-            if self.config.canopen.configure_pdos:
-                tp = ax.node.tpdo[1]
-                tp.clear()
-                tp.add_variable(OD.STATUSWORD)
-                tp.add_variable(OD.POSITION_ACTUAL)
-                tp.cob_id = ax.tpdo_cob
-                tp.trans_type = 1  # synchronous, every SYNC
-                tp.enabled = True
-                tp.save()
-                rp = ax.node.rpdo[1]
-                rp.clear()
-                rp.add_variable(OD.CONTROLWORD)
-                rp.add_variable(OD.TARGET_POSITION)
-                rp.cob_id = ax.rpdo_cob
-                rp.trans_type = 255 if pp else 1  # PP: act on reception; CSP: on SYNC
-                rp.enabled = True
-                rp.save()
-            else:
-                for pdo, want in (
-                    (ax.node.tpdo[1], (OD.STATUSWORD, OD.POSITION_ACTUAL)),
-                    (ax.node.rpdo[1], (OD.CONTROLWORD, OD.TARGET_POSITION)),
-                ):
-                    pdo.read()
-                    got = tuple(v.index for v in pdo.map)
-                    if got != want or not pdo.enabled:
+            if co.configure_pdos:
+                for kind, maps, wanted in kinds:
+                    for n in maps:
+                        pdo = maps[n]
+                        if n not in wanted:
+                            # unused channel: COB-ID "not valid" (one SDO write)
+                            try:
+                                pdo.com_record[1].raw = (pdo.predefined_cob_id or 0) | 0x80000000
+                            except canopen.SdoAbortedError as err:
+                                log.warning("%s: cannot disable %s: %s", ax.label(), pdo.name, err)
+                            continue
+                        pdo.clear()
+                        for index, sub in wanted[n]:
+                            pdo.add_variable(index, sub)
+                        pdo.cob_id = pdo.predefined_cob_id
+                        # TPDO: synchronous, every SYNC; RPDO: PP acts on reception, CSP at SYNC
+                        pdo.trans_type = 1 if kind == "TPDO" or not pp else 255
+                        pdo.enabled = True
+                        pdo.save()
+            layouts: dict[str, list[tuple[int, PdoLayout, int]]] = {"TPDO": [], "RPDO": []}
+            for kind, maps, wanted in kinds:
+                for n in maps:
+                    if co.configure_pdos and n not in wanted:
+                        continue
+                    pdo = maps[n]
+                    pdo.read()  # read back by SDO: the loop uses what the drive holds
+                    if not pdo.enabled:
+                        if co.configure_pdos:
+                            raise HeadInitError(
+                                f"{ax.label()}: {kind}{n} still disabled after save"
+                            )
+                        continue
+                    got = tuple((v.index, v.subindex) for v in pdo.map)
+                    if co.configure_pdos and got != tuple(wanted[n]):
                         raise HeadInitError(
-                            f"{ax.label()}: {pdo.name} maps {[f'0x{i:04X}' for i in got]};"
-                            f" expected {[f'0x{i:04X}' for i in want]} (or set"
-                            " canopen.configure_pdos = true)"
+                            f"{ax.label()}: {kind}{n} reads back"
+                            f" [{', '.join(object_label(*o) for o in got)}] after writing"
+                            f" [{', '.join(object_label(*o) for o in wanted[n])}]"
                         )
-                    if pdo is ax.node.tpdo[1]:
-                        ax.tpdo_cob = pdo.cob_id
-                    else:
-                        ax.rpdo_cob = pdo.cob_id
+                    layouts[kind].append((n, self._layout(ax, pdo), pdo.trans_type))
         except canopen.SdoCommunicationError:
             raise HeadTimeoutError(f"{ax.label()}: no SDO response while mapping PDOs") from None
         except canopen.SdoAbortedError as err:
             raise HeadInitError(f"{ax.label()}: PDO mapping refused: {err}") from None
+        except can.CanError as err:
+            raise HeadError(f"{ax.label()}: CAN bus error while mapping PDOs: {err}") from None
+        hint = "set canopen.configure_pdos = true, or map it on the drive"
+        for kind, objs in (("TPDO", (_SW, _POSITION)), ("RPDO", (_CW, _TARGET))):
+            for obj in objs:
+                holders = [(n, lay, tt) for n, lay, tt in layouts[kind] if obj in lay]
+                if not holders:
+                    raise HeadInitError(
+                        f"{ax.label()}: no enabled {kind} maps {object_label(*obj)} ({hint})"
+                    )
+                if kind == "TPDO" and obj == _POSITION and holders[0][2] != 1:
+                    raise HeadInitError(
+                        f"{ax.label()}: TPDO{holders[0][0]} (position) has transmission type"
+                        f" {holders[0][2]}; expected 1 (every SYNC) ({hint})"
+                    )
+        ax.tpdos = {lay.cob_id: lay for _, lay, _ in layouts["TPDO"]}
+        ax.pos_cob = next(lay.cob_id for _, lay, _ in layouts["TPDO"] if _POSITION in lay)
+        rpdos = [lay for _, lay, _ in layouts["RPDO"] if _CW in lay or _TARGET in lay]
+        ax.rpdos = sorted(rpdos, key=lambda lay: _CW in lay)  # controlword's PDO last
+        ax.rpdo_values = {}
+        for lay in rpdos:  # other mapped objects start at the drive's present values
+            for e in lay.entries:
+                if (e.index, e.sub) not in (_CW, _TARGET) and e.code:
+                    with contextlib.suppress(HeadError):
+                        ax.rpdo_values[(e.index, e.sub)] = int(self._sdo_read(ax, e.index, e.sub))
 
     def _statusword_sdo(self, ax: _Axis) -> tuple[int, PowerState | None]:
         sw = int(self._sdo_read(ax, OD.STATUSWORD))
@@ -585,7 +796,15 @@ class CanopenHead(HeadDriver):
                 f" (timeout {timeout_s:g} s); last NMT state {ax.nmt_state}"
             )
 
+    def _check_cycle(self) -> None:
+        cycle = self._cycle
+        if cycle is not None and cycle.error is not None:
+            raise HeadError(
+                f"{self._name()}: SYNC/heartbeat cycle stopped: {_one_line(cycle.error)}"
+            )
+
     def _read(self) -> Encoders:
+        self._check_cycle()
         now = time.monotonic()
         angles: dict[str, float] = {}
         times: dict[str, float] = {}
@@ -598,8 +817,7 @@ class CanopenHead(HeadDriver):
         return Encoders(angles, times)
 
     def _command(self, target_deg: dict[str, float]) -> None:
-        if self._cycle is not None and self._cycle.error is not None:
-            raise HeadError(f"{self._name()}: SYNC cycle stopped: {self._cycle.error}")
+        self._check_cycle()
         if self._csp_active:  # the SYNC cycle interpolates toward the new goals
             with self._csp_lock:
                 for name, ax in self._axes.items():
@@ -615,12 +833,21 @@ class CanopenHead(HeadDriver):
     def _stop(self) -> None:
         with self._csp_lock:
             self._csp_active = False
-            for ax in self._axes.values():
-                counts = int(round(ax.setpoint)) if ax.setpoint is not None else int(ax.counts or 0)
+        errors = []
+        for ax in self._axes.values():
+            try:
+                sp = ax.setpoint
+                counts = int(round(sp)) if sp is not None and math.isfinite(sp) else None
+                counts = counts if counts is not None else int(ax.counts or 0)
                 ax.goal = ax.setpoint = float(counts)
                 self._send_rpdo(ax, self._cw_base | CW.HALT, counts)
+            except Exception as err:  # keep going: every axis gets its halt
+                errors.append(f"{ax.label()}: halt: {_one_line(err)}")
+        if errors:
+            raise HeadError("; ".join(errors))
 
     def _disable(self) -> None:
+        """Disable voltage on every drive, by RPDO and by SDO, whatever fails on the way."""
         errors = []
         with self._csp_lock:
             self._csp_active = False
@@ -628,12 +855,19 @@ class CanopenHead(HeadDriver):
         for ax in self._axes.values():
             try:
                 self._send_rpdo(ax, self._cw_base, int(ax.counts or 0))
+            except Exception as err:
+                log.warning("%s: disable by RPDO failed: %s", ax.label(), _one_line(err))
+            try:
                 self._sdo_write(ax, OD.CONTROLWORD, Command.DISABLE_VOLTAGE.controlword)
                 sw, state = self._statusword_sdo(ax)
                 if state not in (PowerState.SWITCH_ON_DISABLED, PowerState.FAULT):
                     errors.append(f"{ax.label()}: still {state} after disable voltage")
-            except HeadError as err:
-                errors.append(str(err))
+            except Exception as err:
+                errors.append(_one_line(err))
+                if isinstance(err, HeadError) and "CAN bus error" in str(err):
+                    # The bus is gone: the drives' heartbeat consumers disable them.
+                    errors.append("bus unusable: the drives' heartbeat consumers disable them")
+                    break
         if errors:
             raise HeadError("; ".join(errors))
 
@@ -664,24 +898,42 @@ class CanopenHead(HeadDriver):
         if net is None:
             return
         self._csp_active = False
+        bus_ok = self._cycle is None or self._cycle.error is None
+        # Consumers off before the master's heartbeat stops: a clean close is no fault.
+        for ax in self._axes.values():
+            if not bus_ok:
+                break
+            try:
+                self._disarm_consumer(ax)
+            except Exception as err:  # bus may be gone
+                log.warning("%s: heartbeat consumer not cleared: %s", ax.label(), _one_line(err))
+                bus_ok = not isinstance(err, HeadError) or "CAN bus error" not in str(err)
         if self._cycle is not None:
             self._cycle.stop()
             self._cycle = None
         for ax in self._axes.values():
+            if not bus_ok:
+                break
             try:
                 ax.node.nmt.state = "PRE-OPERATIONAL"  # PDOs off; power already disabled
             except Exception as err:  # bus may be gone
-                log.warning("%s: NMT pre-operational failed: %s", ax.label(), err)
+                log.warning("%s: NMT pre-operational failed: %s", ax.label(), _one_line(err))
+                bus_ok = False
         if self._own_network:
-            net.disconnect()
+            try:
+                net.disconnect()
+            except Exception as err:
+                log.warning("%s: closing the bus: %s", self._name(), _one_line(err))
         else:  # leave the caller's network as we found it
             subs: list[tuple[int, Any]] = [(cob, self._on_tpdo) for cob in self._by_cob]
             for name, ax in self._axes.items():
                 if name in self._hb_callbacks:
                     subs.append((0x700 + ax.cfg.node_id, self._hb_callbacks[name]))
-                for pdo in (ax.node.tpdo[1], ax.node.rpdo[1]):
-                    if pdo.cob_id is not None:
-                        subs.append((pdo.cob_id, pdo.on_message))
+                for maps in (ax.node.tpdo, ax.node.rpdo):
+                    for n in maps:
+                        pdo = maps[n]
+                        if pdo.cob_id is not None:
+                            subs.append((pdo.cob_id, pdo.on_message))
             for can_id, callback in subs:
                 with contextlib.suppress(KeyError, ValueError):
                     net.unsubscribe(can_id, callback)
@@ -691,7 +943,10 @@ class CanopenHead(HeadDriver):
             if self._log_listener is not None and net.notifier is not None:
                 net.notifier.remove_listener(self._log_listener)
         if self._log_listener is not None:
-            self._log_listener.stop()
+            try:
+                self._log_listener.stop()
+            except Exception as err:
+                log.warning("%s: closing the CAN log: %s", self._can_log, _one_line(err))
             self._log_listener = None
         if self._log_file is not None:
             self._log_file.close()
@@ -718,6 +973,10 @@ class CanopenHead(HeadDriver):
             sw, state = self._statusword_sdo(ax)
             axes[name] = {
                 "node_id": ax.cfg.node_id,
+                "identity": _identity_json(ax.identity),
+                "object_dictionary": ax.od_source,
+                "tpdo": {f"0x{cob:X}": _layout_json(lay) for cob, lay in ax.tpdos.items()},
+                "rpdo": {f"0x{lay.cob_id:X}": _layout_json(lay) for lay in ax.rpdos},
                 "device_type": f"0x{int(self._sdo_read(ax, OD.DEVICE_TYPE)):08X}",
                 "device_name": str(self._sdo_read(ax, OD.DEVICE_NAME)),
                 "statusword": f"0x{sw:04X}",
@@ -731,36 +990,122 @@ class CanopenHead(HeadDriver):
         return out
 
 
-def scan(config: HeadConfig, *, wait_s: float = 0.3, limit: int = 127) -> list[int]:
-    """Node ids answering an SDO request on the configured bus (``fuzzytune head scan``).
+def _identity_json(ident: dict[str, int | None]) -> dict[str, str | None]:
+    return {k: (f"0x{v:08X}" if v is not None else None) for k, v in ident.items()}
 
-    Parameters
-    ----------
-    config : HeadConfig
-        Only ``[bus]`` is used.
-    wait_s : float
-        How long to collect answers after the requests, s.
-    limit : int
-        Highest node id probed.
-    """
+
+def _layout_json(layout: PdoLayout) -> list[str]:
+    return [object_label(e.index, e.sub) for e in layout.entries]
+
+
+#: Keyword arguments every python-can bus takes (``can.BusABC`` and ``can.Bus``).
+_COMMON_BUS_KWARGS = frozenset(
+    {"can_filters", "fd", "data_bitrate", "timing", "auto_reset", "app_name", "config_context"}
+)
+_KWARG_USE = re.compile(
+    r"""kwargs(?:\.get|\.pop|\.setdefault)?\(\s*["'](\w+)["']|kwargs\[["'](\w+)["']\]"""
+)
+
+
+def bus_option_names(interface: str) -> frozenset[str] | None:
+    """The keyword options a python-can interface accepts: its ``__init__`` parameters and
+    the ``kwargs`` keys its module reads; None if the interface cannot be inspected."""
     try:
-        bus = can.Bus(
-            interface=config.bus.interface,
-            channel=config.bus.channel,
-            bitrate=config.bus.bitrate,
-            **config.bus.options,
+        module_name, class_name = can.interfaces.BACKENDS[interface]
+        module = importlib.import_module(module_name)
+        cls = getattr(module, class_name)
+        params = inspect.signature(cls.__init__).parameters
+        source = inspect.getsource(module)
+    except (KeyError, ImportError, AttributeError, OSError, TypeError, ValueError) as err:
+        log.debug("bus options of %r not checked: %s", interface, err)
+        return None
+    names = {
+        n
+        for n, prm in params.items()
+        if n != "self" and prm.kind not in (prm.VAR_KEYWORD, prm.VAR_POSITIONAL)
+    }
+    names.update(a or b for a, b in _KWARG_USE.findall(source))
+    return frozenset(names | _COMMON_BUS_KWARGS)
+
+
+def check_bus_options(config: HeadConfig) -> None:
+    """Refuse ``bus.options`` keys the interface does not take (python-can ignores unknown
+    keywords silently), with a did-you-mean; the main keys belong in ``[bus]`` itself."""
+    main = {"interface", "channel", "bitrate", "receive_own_messages"}
+    known = bus_option_names(config.bus.interface)
+    problems = []
+    for key in config.bus.options:
+        if key in main:
+            problems.append(f"bus.options.{key}: set it as bus.{key}, not in bus.options")
+            continue
+        if known is None or key in known:
+            continue
+        near = difflib.get_close_matches(key, sorted(known | main), n=1, cutoff=0.7)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        problems.append(
+            f"bus.options.{key}: unknown option for interface {config.bus.interface!r}{hint};"
+            f" expected one of {', '.join(sorted(known))}"
         )
-    except (can.CanError, OSError, ValueError, ImportError) as err:
+    if problems:
+        raise HeadError("\n".join(f"{config.source}: {p}" for p in problems))
+
+
+def _open_bus(config: HeadConfig, *, receive_own_messages: bool) -> can.BusABC:
+    check_bus_options(config)
+    kwargs = dict(config.bus.options)
+    kwargs.update(
+        interface=config.bus.interface,
+        channel=config.bus.channel,
+        bitrate=config.bus.bitrate,
+        receive_own_messages=receive_own_messages,
+    )
+    try:
+        return can.Bus(**kwargs)
+    except (can.CanError, OSError, ValueError, ImportError, TypeError) as err:
         raise HeadInitError(
             f"{config.source}: bus: cannot open {config.bus.interface!r} channel"
-            f" {config.bus.channel!r}: {err}"
+            f" {config.bus.channel!r}: {_one_line(err)}"
         ) from None
+
+
+def scan_nodes(
+    config: HeadConfig, *, wait_s: float = 0.3, limit: int = 127
+) -> list[dict[str, object]]:
+    """Every node answering an SDO request, with its identity 0x1018 and device type 0x1000
+    (``fuzzytune head scan``); ``axis`` names the head file's axis at that node id."""
+    bus = _open_bus(config, receive_own_messages=False)
     net = canopen.Network(bus)
     net.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
     net.connect()
+    axes = {a.node_id: name for name, a in config.axes.items()}
+    out: list[dict[str, object]] = []
     try:
         net.scanner.search(limit)
         time.sleep(wait_s)
-        return sorted(net.scanner.nodes)
+        for nid in sorted(net.scanner.nodes):
+            node = canopen.RemoteNode(nid, build_cia402_od(nid))
+            net.add_node(node)
+            node.sdo.RESPONSE_TIMEOUT = config.canopen.sdo_timeout_s
+            row: dict[str, object] = {"node_id": nid, "axis": axes.get(nid)}
+            for key, index, sub in (
+                ("device_type", OD.DEVICE_TYPE, 0),
+                ("vendor_id", OD.IDENTITY, 1),
+                ("product_code", OD.IDENTITY, 2),
+                ("revision", OD.IDENTITY, 3),
+                ("serial", OD.IDENTITY, 4),
+            ):
+                try:
+                    row[key] = (
+                        f"0x{int(node.sdo[index][sub].raw if sub else node.sdo[index].raw):08X}"
+                    )
+                except (canopen.SdoAbortedError, canopen.SdoCommunicationError, can.CanError):
+                    row[key] = None
+            out.append(row)
     finally:
         net.disconnect()
+    return out
+
+
+def scan(config: HeadConfig, *, wait_s: float = 0.3, limit: int = 127) -> list[int]:
+    """Node ids answering an SDO request on the configured bus (see :func:`scan_nodes`)."""
+    return [int(row["node_id"]) for row in scan_nodes(config, wait_s=wait_s, limit=limit)]

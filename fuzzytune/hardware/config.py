@@ -17,12 +17,20 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from fuzzytune._files import parse_toml, read_text
 from fuzzytune.errors import HeadError
+from fuzzytune.hardware.cia402 import OD
+from fuzzytune.hardware.pdo import (
+    DEFAULT_RPDO,
+    DEFAULT_TPDO,
+    OBJECT_NAMES,
+    object_label,
+    parse_object,
+)
 
 __all__ = [
     "AXES",
@@ -44,6 +52,20 @@ AXES: tuple[str, ...] = ("pan", "tilt", "left", "right")
 VERGENCE_AXES: tuple[str, ...] = ("left", "right")
 
 MODES = {"pp": 1, "csp": 8}
+
+#: Fixed-width limits the head file's numbers reach on the bus.
+INT32_MAX = 2**31 - 1
+UINT32_MAX = 2**32 - 1
+#: Heartbeat producer 0x1017 / consumer 0x1016 times are UNSIGNED16 milliseconds.
+MAX_HEARTBEAT_S = 65.535
+#: Longest timeout accepted (threading waits overflow far beyond), s.
+MAX_TIMEOUT_S = 3600.0
+#: Smallest counts_per_deg: one count per 1000 deg.
+MIN_COUNTS_PER_DEG = 1e-3
+#: A head file is a page of settings: larger files are refused before parsing.
+MAX_HEAD_FILE_BYTES = 1 << 20
+#: Deepest table/array nesting accepted in a head file (the format uses 3).
+MAX_DEPTH = 8
 
 
 @dataclass(frozen=True)
@@ -69,6 +91,12 @@ class AxisConfig:
         Rate limit the guard enforces on commands, deg/s.
     home_deg : float
         Angle held by axes the loop does not move (pan, tilt) and the start of the sim.
+    eds : Path or None
+        The drive's EDS or DCF file (resolved against the head file's folder); None = the
+        built-in CiA 402 dictionary (:func:`fuzzytune.hardware.sim_drive.build_cia402_od`).
+    vendor_id, product_code, revision, serial : int or None
+        Expected identity object 0x1018 (sub 1..4); None = take vendor, product and
+        revision from the EDS ``[DeviceInfo]`` when there is one, else do not check.
     """
 
     name: str
@@ -80,6 +108,11 @@ class AxisConfig:
     max_deg: float = 90.0
     max_rate_deg_s: float = 200.0
     home_deg: float = 0.0
+    eds: Path | None = None
+    vendor_id: int | None = None
+    product_code: int | None = None
+    revision: int | None = None
+    serial: int | None = None
 
     def to_counts(self, angle_deg: float) -> int:
         """Angle (deg, project convention) → drive position counts."""
@@ -133,6 +166,13 @@ class CanopenConfig:
         Write the PDO mapping by SDO at bring-up (True), or use the drive's own (False).
     profile_velocity_deg_s, profile_acceleration_deg_s2 : float
         Profile-position move parameters (0x6081, 0x6083/0x6084), written at bring-up.
+    master_node_id : int
+        Node id of fuzzytune's own heartbeat (COB-ID 0x700 + id, every
+        ``heartbeat_period_s``); each drive's heartbeat consumer 0x1016 watches it with
+        ``heartbeat_timeout_s``, so a silent master disables the drives by themselves.
+    rpdo, tpdo : dict PDO number → tuple of (index, subindex)
+        PDO mapping (``[canopen.pdo]`` in the head file); default RPDO1 = controlword +
+        target position, TPDO1 = statusword + position actual value.
     """
 
     mode: str = "pp"
@@ -144,6 +184,9 @@ class CanopenConfig:
     configure_pdos: bool = True
     profile_velocity_deg_s: float = 200.0
     profile_acceleration_deg_s2: float = 2000.0
+    master_node_id: int = 127
+    rpdo: dict[int, tuple[tuple[int, int], ...]] = field(default_factory=lambda: dict(DEFAULT_RPDO))
+    tpdo: dict[int, tuple[tuple[int, int], ...]] = field(default_factory=lambda: dict(DEFAULT_TPDO))
 
 
 @dataclass(frozen=True)
@@ -426,10 +469,7 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
     HeadError
         One line per problem: ``file:line: key.path: expected ..., got ...``.
     """
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise HeadError(f"{source}: not valid TOML: {err}") from None
+    data = parse_toml(text, source=source, what="head file", max_depth=MAX_DEPTH, error=HeadError)
     c = _Checker(text, source)
     c.unknown(data, "", {"name", "bus", "canopen", "guard", "cameras", "sim", "loop", "axes"})
     name = c.get(data, "", "name", "string", Path(source).stem)
@@ -440,29 +480,42 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
     bus = BusConfig(
         interface=c.get(b, "bus", "interface", "string", "virtual"),
         channel=str(c.get(b, "bus", "channel", "index or path", "fuzzytune")),
-        bitrate=c.get(b, "bus", "bitrate", "integer", 1_000_000, low=1, strict_low=True),
+        bitrate=c.get(
+            b, "bus", "bitrate", "integer", 1_000_000, low=1, strict_low=True, high=1_000_000
+        ),
         receive_own_messages=c.get(b, "bus", "receive_own_messages", "boolean", True),
         options=dict(options),
     )
 
     co = c.table(data, "canopen")
     d = CanopenConfig()
-    c.unknown(co, "canopen", set(CanopenConfig.__dataclass_fields__))
+    c.unknown(co, "canopen", (set(CanopenConfig.__dataclass_fields__) - {"rpdo", "tpdo"}) | {"pdo"})
+    highs = {
+        "sync_period_s": 1.0,
+        "heartbeat_period_s": MAX_HEARTBEAT_S,
+        "heartbeat_timeout_s": MAX_HEARTBEAT_S,
+        "sdo_timeout_s": MAX_TIMEOUT_S,
+        "state_timeout_s": MAX_TIMEOUT_S,
+        "profile_velocity_deg_s": None,
+        "profile_acceleration_deg_s2": None,
+    }
+    nums = {
+        key: c.get(co, "canopen", key, "number", getattr(d, key), low=0.0, strict_low=True, high=hi)
+        for key, hi in highs.items()
+    }
+    for key in ("heartbeat_period_s", "heartbeat_timeout_s"):
+        if 0 < nums[key] < 0.001:
+            c.add(f"canopen.{key}", f"expected a number >= 0.001 (1 ms), got {nums[key]!r}")
+    rpdo, tpdo = _pdo_mapping(c, co)
     canopen = CanopenConfig(
         mode=c.get(co, "canopen", "mode", "string", d.mode, choices=tuple(MODES)),
-        **{
-            key: c.get(co, "canopen", key, "number", getattr(d, key), low=0.0, strict_low=True)
-            for key in (
-                "sync_period_s",
-                "heartbeat_period_s",
-                "heartbeat_timeout_s",
-                "sdo_timeout_s",
-                "state_timeout_s",
-                "profile_velocity_deg_s",
-                "profile_acceleration_deg_s2",
-            )
-        },
+        **nums,
         configure_pdos=c.get(co, "canopen", "configure_pdos", "boolean", d.configure_pdos),
+        master_node_id=c.get(
+            co, "canopen", "master_node_id", "integer", d.master_node_id, low=1, high=127
+        ),
+        rpdo=rpdo,
+        tpdo=tpdo,
     )
     if canopen.heartbeat_timeout_s <= canopen.heartbeat_period_s:
         c.add(
@@ -475,7 +528,16 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
     dg = GuardConfig()
     c.unknown(g, "guard", set(GuardConfig.__dataclass_fields__))
     guard = GuardConfig(
-        watchdog_s=c.get(g, "guard", "watchdog_s", "number", dg.watchdog_s, low=0, strict_low=True),
+        watchdog_s=c.get(
+            g,
+            "guard",
+            "watchdog_s",
+            "number",
+            dg.watchdog_s,
+            low=0,
+            strict_low=True,
+            high=MAX_TIMEOUT_S,
+        ),
         max_encoder_jump_deg=c.get(
             g,
             "guard",
@@ -511,8 +573,10 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
         source=c.get(cam, "cameras", "source", "string", dc.source, choices=("sim", "opencv")),
         left=c.get(cam, "cameras", "left", "index or path", dc.left),
         right=c.get(cam, "cameras", "right", "index or path", dc.right),
-        grab_retries=c.get(cam, "cameras", "grab_retries", "integer", dc.grab_retries, low=0),
-        window_px=c.get(cam, "cameras", "window_px", "integer", dc.window_px, low=4),
+        grab_retries=c.get(
+            cam, "cameras", "grab_retries", "integer", dc.grab_retries, low=0, high=1000
+        ),
+        window_px=c.get(cam, "cameras", "window_px", "integer", dc.window_px, low=4, high=4096),
         baseline_m=c.get(cam, "cameras", "baseline_m", "number", None, low=0, strict_low=True),
         f_px=c.get(cam, "cameras", "f_px", "number", None, low=0, strict_low=True),
         cx_px=c.get(cam, "cameras", "cx_px", "number", None),
@@ -531,7 +595,9 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
         sim = SimConfig(
             scene=c.get(s, "sim", "scene", "string", ds.scene),
             drives=c.get(s, "sim", "drives", "boolean", ds.drives),
-            time_constant_s=c.get(s, "sim", "time_constant_s", "number", ds.time_constant_s, low=0),
+            time_constant_s=c.get(
+                s, "sim", "time_constant_s", "number", ds.time_constant_s, low=0, high=60.0
+            ),
             baseline_m=c.get(s, "sim", "baseline_m", "number", None, low=0, strict_low=True),
         )
     if cameras.source == "sim" and sim is None:
@@ -551,7 +617,14 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
             strict_low=True,
         ),
         settle_timeout_s=c.get(
-            lp, "loop", "settle_timeout_s", "number", dl.settle_timeout_s, low=0, strict_low=True
+            lp,
+            "loop",
+            "settle_timeout_s",
+            "number",
+            dl.settle_timeout_s,
+            low=0,
+            strict_low=True,
+            high=MAX_TIMEOUT_S,
         ),
         converge_step_deg=c.get(
             lp, "loop", "converge_step_deg", "number", dl.converge_step_deg, low=0
@@ -577,7 +650,7 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
         c.unknown(t, prefix, set(AxisConfig.__dataclass_fields__) - {"name"})
         da = AxisConfig(name=axis, node_id=1, counts_per_deg=1.0)
         node_id = c.get(t, prefix, "node_id", "integer", _REQUIRED, low=1, high=127)
-        cpd = c.get(t, prefix, "counts_per_deg", "number", _REQUIRED, low=0, strict_low=True)
+        cpd = c.get(t, prefix, "counts_per_deg", "number", _REQUIRED, low=MIN_COUNTS_PER_DEG)
         direction = c.get(t, prefix, "direction", "integer", 1, choices=(1, -1))
         nums = {
             key: c.get(t, prefix, key, "number", getattr(da, key))
@@ -602,16 +675,33 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
                 f"{prefix}.max_deg",
                 f"expected a number > 0 for a vergence axis, got {nums['max_deg']:g}",
             )
-        if node_id is None or cpd is None:
+        ident = {
+            key: c.get(t, prefix, key, "integer", None, low=0, high=UINT32_MAX)
+            for key in ("vendor_id", "product_code", "revision", "serial")
+        }
+        eds = c.get(t, prefix, "eds", "string", None)
+        eds_path = None
+        if eds is not None:
+            base = Path(source).parent if not source.startswith("<") else Path()
+            eds_path = base / eds
+            if not eds_path.is_file():
+                c.add(
+                    f"{prefix}.eds", f"expected an EDS/DCF file, got {eds!r} ({eds_path} not found)"
+                )
+        if node_id is None or cpd is None or cpd < MIN_COUNTS_PER_DEG:
             continue
-        axes[axis] = AxisConfig(
+        a = AxisConfig(
             name=axis,
             node_id=node_id,
             counts_per_deg=cpd,
             direction=direction,
             max_rate_deg_s=rate,
+            eds=eds_path,
             **nums,
+            **ident,
         )
+        _check_counts(c, a, canopen, guard)
+        axes[axis] = a
     seen: dict[int, str] = {}
     for axis, a in axes.items():
         if a.node_id in seen:
@@ -620,6 +710,12 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
                 f"expected a node id not used by axes.{seen[a.node_id]}, got {a.node_id}",
             )
         seen.setdefault(a.node_id, axis)
+    if canopen.master_node_id in seen:
+        c.add(
+            "canopen.master_node_id",
+            f"expected a node id no axis uses, got {canopen.master_node_id}"
+            f" (axes.{seen[canopen.master_node_id]}.node_id)",
+        )
     if c.problems:
         raise HeadError("\n".join(c.problems))
     return HeadConfig(
@@ -633,6 +729,89 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
         loop=loop,
         source=source,
     )
+
+
+def _pdo_mapping(c: _Checker, co: dict) -> tuple[dict, dict]:
+    """``[canopen.pdo]``: ``rpdo1..4`` / ``tpdo1..4`` = lists of object names or "0xIIII[:SS]".
+
+    Given, it replaces the default mapping entirely; the objects the loop needs must be in it.
+    """
+    if "pdo" not in co:
+        return dict(DEFAULT_RPDO), dict(DEFAULT_TPDO)
+    t = c.table(co, "pdo")
+    keys = {f"{kind}{n}" for kind in ("rpdo", "tpdo") for n in range(1, 5)}
+    c.unknown(t, "canopen.pdo", keys)
+    out: dict[str, dict[int, tuple[tuple[int, int], ...]]] = {"rpdo": {}, "tpdo": {}}
+    for key in sorted(keys & set(t)):
+        path = f"canopen.pdo.{key}"
+        value = t[key]
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            c.add(path, f'expected a list of object names or "0xIIII[:SS]", got {value!r}')
+            continue
+        if len(value) > 8:
+            c.add(path, f"expected at most 8 objects (a PDO is 8 bytes), got {len(value)}")
+            continue
+        objs = []
+        for v in value:
+            obj = parse_object(v)
+            if obj is None:
+                near = _near(v, set(OBJECT_NAMES))
+                hint = f" (did you mean {near!r}?)" if near else ""
+                c.add(path, f'expected an object name or "0xIIII[:SS]", got {v!r}{hint}')
+            elif obj in objs:
+                c.add(path, f"expected each object once, got {object_label(*obj)} twice")
+            else:
+                objs.append(obj)
+        if objs:
+            out[key[:4]][int(key[4])] = tuple(objs)
+    for kind, needed in (
+        ("rpdo", ((OD.CONTROLWORD, 0), (OD.TARGET_POSITION, 0))),
+        ("tpdo", ((OD.STATUSWORD, 0), (OD.POSITION_ACTUAL, 0))),
+    ):
+        mapped = [o for objs in out[kind].values() for o in objs]
+        for obj in needed:
+            n = mapped.count(obj)
+            if n != 1:
+                got = "nothing" if n == 0 else f"{n} PDOs"
+                c.add(
+                    "canopen.pdo",
+                    f"expected {object_label(*obj)} in exactly one {kind.upper()}, got {got}",
+                )
+    return out["rpdo"], out["tpdo"]
+
+
+def _check_counts(c: _Checker, a: AxisConfig, co: CanopenConfig, g: GuardConfig) -> None:
+    """Numbers that reach fixed-width drive objects: positions INTEGER32 (0x607A/0x6064),
+    PP velocity/acceleration UNSIGNED32 counts/s (0x6081/0x6083/0x6084)."""
+    prefix = f"axes.{a.name}"
+    margin = g.limit_margin_deg
+    for key, deg in (
+        ("min_deg", a.min_deg - margin),
+        ("max_deg", a.max_deg + margin),
+        ("home_deg", a.home_deg),
+    ):
+        counts = a.direction * a.counts_per_deg * (deg - a.zero_deg)
+        if not abs(counts) <= INT32_MAX:
+            c.add(
+                f"{prefix}.{key}",
+                f"expected a position within INTEGER32 counts (|counts| <= {INT32_MAX});"
+                f" {deg:g} deg x counts_per_deg {a.counts_per_deg:g} = {counts:.4g} counts",
+            )
+            return
+    velocity = min(co.profile_velocity_deg_s, a.max_rate_deg_s) * a.counts_per_deg
+    if not velocity <= UINT32_MAX:
+        c.add(
+            "canopen.profile_velocity_deg_s",
+            f"expected a velocity within UNSIGNED32 counts/s (<= {UINT32_MAX}) on {prefix};"
+            f" got {velocity:.4g} counts/s",
+        )
+    accel = co.profile_acceleration_deg_s2 * a.counts_per_deg
+    if not accel <= UINT32_MAX:
+        c.add(
+            "canopen.profile_acceleration_deg_s2",
+            f"expected an acceleration within UNSIGNED32 counts/s^2 (<= {UINT32_MAX}) on"
+            f" {prefix}; got {accel:.4g} counts/s^2",
+        )
 
 
 def load_head_config(path: str | Path) -> HeadConfig:
@@ -649,8 +828,5 @@ def load_head_config(path: str | Path) -> HeadConfig:
         The file is missing, not TOML, or invalid (one line per problem).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise HeadError(f"{path}: cannot read head config: {err.strerror or err}") from None
+    text = read_text(path, what="head file", max_bytes=MAX_HEAD_FILE_BYTES, error=HeadError)
     return loads_head_config(text, source=str(path))

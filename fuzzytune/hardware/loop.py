@@ -46,6 +46,10 @@ __all__ = ["StepController", "RunResult", "features", "run_loop", "run_head", "E
 
 log = logging.getLogger(__name__)
 
+#: CAN log formats of ``fuzzytune run --can-log`` (python-can writers, chosen by suffix);
+#: the first two are text flushed per frame and survive a kill, ``.blf`` does not.
+LOG_SUFFIXES = (".log", ".asc", ".blf")
+
 #: Columns the loop adds to the standard step table.
 EXTRA_COLUMNS = (
     "target_left_deg",
@@ -473,16 +477,24 @@ def run_loop(
                     break
                 enc = _settle(head, guard, limited.target_deg, config, stop_flag)
         except FuzzytuneError as err:  # SafetyStop, HeadFaultError, HeadTimeoutError, camera...
-            reason, message = "stopped", str(err)
-            log.error("run stopped: %s", err)
+            reason, message = "stopped", _one_line(err)
+            log.error("run stopped: %s", message)
+        except Exception as err:  # noqa: BLE001 - bus-off, a dying thread, a bug: stop in order
+            reason, message = "stopped", _one_line(err)
+            log.error("run stopped by an unexpected error: %s", message)
+            log.debug("run stopped by", exc_info=True)
         finally:
-            try:
-                if head.state is HeadState.ENABLED:
-                    head.stop()
-                head.disable()
-            except HeadError as err:
-                log.error("run: stopping the head failed: %s", err)
-                message = f"{message}; stopping the head failed: {err}"
+            # Whatever ended the run (even KeyboardInterrupt or SystemExit): halt, then
+            # disable; each step on its own, so a failing halt still sends the disable.
+            for action in (head.stop, head.disable):
+                try:
+                    if action is head.stop and head.state is not HeadState.ENABLED:
+                        continue
+                    action()
+                except Exception as err:  # noqa: BLE001 - the drives must end disabled
+                    text = _one_line(err)
+                    log.error("run: %s failed: %s", action.__name__, text)
+                    message = f"{message}; {action.__name__} failed: {text}"
     final = 0.5 * (enc.theta_left_deg + enc.theta_right_deg) if enc is not None else math.nan
     return RunResult(
         reason=reason,
@@ -495,6 +507,15 @@ def run_loop(
         clipped_steps=guard.clipped_count,
         compute_s=compute,
     )
+
+
+def _one_line(err: BaseException) -> str:
+    """An error's message on one line (a stop reason is printed as one line); errors that
+    are not fuzzytune's own are prefixed with their type (``OSError: ...``)."""
+    text = " ".join(str(err).split())
+    if isinstance(err, FuzzytuneError):
+        return text or type(err).__name__
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
 
 
 def _u8(img: np.ndarray) -> np.ndarray:
@@ -517,6 +538,7 @@ def run_head(
     backend: str | None = None,
     stop_flag: threading.Event | None = None,
     on_ready: Any = None,
+    can_log: str | Path | None = None,
 ) -> RunResult:
     """Everything ``fuzzytune run`` does: drives, driver, cameras, guard, loop, shutdown.
 
@@ -542,6 +564,9 @@ def run_head(
         ``"sim"``: :class:`~fuzzytune.hardware.head.SimHead` without CAN.
     on_ready : callable, optional
         Called with ``(head, drives)`` once everything is up (tests inject faults here).
+    can_log : path, optional
+        The raw CAN log (CANopen backend), format by suffix (:data:`LOG_SUFFIXES`; ``.log``
+        and ``.asc`` survive a kill, ``.blf`` does not); default ``OUT/can.log``.
     """
     out = Path(out_dir)
     if (out / "recording").exists() and any((out / "recording").iterdir()):
@@ -567,7 +592,13 @@ def run_head(
     if start_theta_deg is not None:
         start = {"left": float(start_theta_deg), "right": float(start_theta_deg)}
     drives = None
-    can_log = out / "can.log" if backend == "canopen" else None
+    log_path = Path(can_log) if can_log is not None else out / "can.log"
+    if backend == "canopen" and log_path.suffix.lower() not in LOG_SUFFIXES:
+        raise HeadError(
+            f"{log_path}: CAN log: expected a {', '.join(LOG_SUFFIXES)} file,"
+            f" got {log_path.suffix or 'no suffix'!r}"
+        )
+    can_log = log_path if backend == "canopen" else None
     with contextlib.ExitStack() as stack:
         if backend == "canopen" and config.is_virtual and config.sim and config.sim.drives:
             from fuzzytune.hardware.sim_drive import SimDrives

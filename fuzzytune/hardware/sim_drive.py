@@ -42,9 +42,12 @@ from fuzzytune.hardware.cia402 import (
 )
 from fuzzytune.hardware.config import AXES, HeadConfig
 
-__all__ = ["build_cia402_od", "SimDrive", "SimDrives"]
+__all__ = ["build_cia402_od", "write_sim_eds", "SimDrive", "SimDrives"]
 
 log = logging.getLogger(__name__)
+
+#: Period of the simulated heartbeat-consumer timers, s.
+CONSUMER_POLL_S = 0.002
 
 _INT = {
     dt.INTEGER8: "b",
@@ -56,13 +59,34 @@ _INT = {
 }
 
 
-def _var(name: str, index: int, sub: int, dtype: int, access: str, default=None, pdo=False):
+def _var(
+    name: str,
+    index: int,
+    sub: int,
+    dtype: int,
+    access: str,
+    default=None,
+    pdo=False,
+    relative: int | None = None,
+):
+    """An OD variable; ``relative`` = offset from the node id (EDS ``$NODEID+0x...``)."""
     v = odm.ODVariable(name, index, sub)
     v.data_type = dtype
     v.access_type = access
     v.default = default
     v.pdo_mappable = pdo
+    if relative is not None:
+        v.relative = True
+        v.default_raw = f"$NODEID+0x{relative:X}"
     return v
+
+
+#: Identity of the simulated drive (0x1018, EDS [DeviceInfo]). Vendor-ID 0 = none assigned
+#: by CiA: the simulator is nobody's product.
+SIM_VENDOR_ID = 0x00000000
+SIM_PRODUCT_CODE = 0x00000402
+SIM_REVISION = 0x00010000
+SIM_EDS_NAME = "fuzzytune-sim-cia402.eds"
 
 
 def build_cia402_od(node_id: int, *, n_pdos: int = 4) -> odm.ObjectDictionary:
@@ -80,6 +104,15 @@ def build_cia402_od(node_id: int, *, n_pdos: int = 4) -> odm.ObjectDictionary:
     """
     od = odm.ObjectDictionary()
     od.node_id = node_id
+    info = od.device_information
+    info.vendor_name = "fuzzytune (simulated)"
+    info.vendor_number = SIM_VENDOR_ID
+    info.product_name = "fuzzytune sim CiA 402 drive"
+    info.product_number = SIM_PRODUCT_CODE
+    info.revision_number = SIM_REVISION
+    info.nr_of_RXPDO = n_pdos
+    info.nr_of_TXPDO = n_pdos
+    info.allowed_baudrates = {125_000, 250_000, 500_000, 1_000_000}
     od.add_object(_var("Device type", OD.DEVICE_TYPE, 0, dt.UNSIGNED32, "ro", 0x00020192))
     od.add_object(_var("Error register", OD.ERROR_REGISTER, 0, dt.UNSIGNED8, "ro", 0, pdo=True))
     od.add_object(
@@ -92,17 +125,36 @@ def build_cia402_od(node_id: int, *, n_pdos: int = 4) -> odm.ObjectDictionary:
             "fuzzytune sim CiA 402 drive",
         )
     )
+    consumer = odm.ODArray("Consumer heartbeat time", OD.HEARTBEAT_CONSUMER)
+    consumer.add_member(
+        _var("Highest sub-index supported", OD.HEARTBEAT_CONSUMER, 0, dt.UNSIGNED8, "ro", 4)
+    )
+    for sub in range(1, 5):
+        consumer.add_member(
+            _var(
+                f"Consumer heartbeat time {sub}", OD.HEARTBEAT_CONSUMER, sub, dt.UNSIGNED32, "rw", 0
+            )
+        )
+    od.add_object(consumer)
     od.add_object(_var("Producer heartbeat time", OD.HEARTBEAT_PRODUCER, 0, dt.UNSIGNED16, "rw", 0))
     ident = odm.ODRecord("Identity object", OD.IDENTITY)
-    for sub, name, value in (
-        (0, "Highest sub-index supported", 4),
-        (1, "Vendor-ID", 0),
-        (2, "Product code", 0x402),
-        (3, "Revision number", 0x00010000),
-        (4, "Serial number", node_id),
+    for sub, name, value, rel in (
+        (0, "Highest sub-index supported", 4, None),
+        (1, "Vendor-ID", SIM_VENDOR_ID, None),
+        (2, "Product code", SIM_PRODUCT_CODE, None),
+        (3, "Revision number", SIM_REVISION, None),
+        (4, "Serial number", node_id, 0),  # serial = node id
     ):
         ident.add_member(
-            _var(name, OD.IDENTITY, sub, dt.UNSIGNED8 if sub == 0 else dt.UNSIGNED32, "ro", value)
+            _var(
+                name,
+                OD.IDENTITY,
+                sub,
+                dt.UNSIGNED8 if sub == 0 else dt.UNSIGNED32,
+                "ro",
+                value,
+                relative=rel,
+            )
         )
     od.add_object(ident)
     for n in range(n_pdos):
@@ -111,16 +163,17 @@ def build_cia402_od(node_id: int, *, n_pdos: int = 4) -> odm.ObjectDictionary:
             (OD.TPDO_COMM + n, OD.TPDO_MAP + n, 0x180, "TPDO"),
         ):
             rec = odm.ODRecord(f"{label} {n + 1} communication parameter", comm)
-            cob = base + 0x100 * n + node_id
+            offset = base + 0x100 * n if n == 0 else (base + 0x100 * n) | 0x80000000
+            cob = (offset + node_id) & 0xFFFFFFFF
             subs = [
-                (0, "Highest sub-index supported", dt.UNSIGNED8, "ro", 5),
-                (1, "COB-ID", dt.UNSIGNED32, "rw", cob if n == 0 else cob | 0x80000000),
-                (2, "Transmission type", dt.UNSIGNED8, "rw", 1 if label == "TPDO" else 255),
-                (3, "Inhibit time", dt.UNSIGNED16, "rw", 0),
-                (5, "Event timer", dt.UNSIGNED16, "rw", 0),
+                (0, "Highest sub-index supported", dt.UNSIGNED8, "ro", 5, None),
+                (1, "COB-ID", dt.UNSIGNED32, "rw", cob, offset),
+                (2, "Transmission type", dt.UNSIGNED8, "rw", 1 if label == "TPDO" else 255, None),
+                (3, "Inhibit time", dt.UNSIGNED16, "rw", 0, None),
+                (5, "Event timer", dt.UNSIGNED16, "rw", 0, None),
             ]
-            for sub, name, dtype, access, value in subs:
-                rec.add_member(_var(name, comm, sub, dtype, access, value))
+            for sub, name, dtype, access, value, rel in subs:
+                rec.add_member(_var(name, comm, sub, dtype, access, value, relative=rel))
             od.add_object(rec)
             mrec = odm.ODRecord(f"{label} {n + 1} mapping parameter", mapping)
             if n == 0 and label == "RPDO":
@@ -139,6 +192,7 @@ def build_cia402_od(node_id: int, *, n_pdos: int = 4) -> odm.ObjectDictionary:
                 )
             od.add_object(mrec)
     for index, name, dtype, access, default in (
+        (OD.ABORT_CONNECTION, "Abort connection option code", dt.INTEGER16, "rw", 1),
         (OD.ERROR_CODE, "Error code", dt.UNSIGNED16, "ro", 0),
         (OD.CONTROLWORD, "Controlword", dt.UNSIGNED16, "rw", 0),
         (OD.STATUSWORD, "Statusword", dt.UNSIGNED16, "ro", 0),
@@ -153,6 +207,16 @@ def build_cia402_od(node_id: int, *, n_pdos: int = 4) -> odm.ObjectDictionary:
     ):
         od.add_object(_var(name, index, 0, dtype, access, default, pdo=True))
     return od
+
+
+def write_sim_eds(path=None) -> str:
+    """The simulated drive's object dictionary as an EDS (``heads/drives/`` holds it).
+
+    Node-id dependent values are written ``$NODEID+...``, so one file serves every axis.
+    """
+    from fuzzytune.hardware.eds import export_eds
+
+    return export_eds(build_cia402_od(1), path)
 
 
 class SimDrive:
@@ -194,6 +258,9 @@ class SimDrive:
         self.node.add_read_callback(self._on_read)
         self.node.add_write_callback(self._on_write)
         self._maps_dirty = True
+        #: Heartbeat consumer 0x1016: producer node id → [timeout s, last heartbeat or None].
+        self._consumed: dict[int, list] = {}
+        self.consumer_events: list[int] = []  # producers whose heartbeat was lost
 
     # ------------------------------------------------------------------ fault injection
     def drop_tpdos(self, n: int = 1) -> None:
@@ -280,6 +347,66 @@ class SimDrive:
             self._maps_dirty = True
         elif index == OD.HEARTBEAT_PRODUCER and self._heartbeat_blocked:
             self.node.nmt.stop_heartbeat()
+        elif index == OD.HEARTBEAT_CONSUMER and subindex:
+            self._configure_consumer(subindex, struct.unpack("<I", data)[0])
+
+    # ------------------------------------------------------------------ heartbeat consumer
+    def _configure_consumer(self, subindex: int, value: int) -> None:
+        """0x1016:n = producer node id << 16 | time ms (CiA 301 §7.5.2.19); 0 = off.
+
+        Monitoring of a producer starts with its first heartbeat after this (as in CiA 301).
+        """
+        with self._lock:
+            entries: dict[int, int] = {}
+            for sub in range(1, 5):
+                raw = value if sub == subindex else self._read_u(OD.HEARTBEAT_CONSUMER, sub)
+                node, ms = (raw >> 16) & 0x7F, raw & 0xFFFF
+                if node and ms:
+                    entries[node] = ms
+            old = self._consumed
+            self._consumed = {
+                node: [ms / 1000.0, old[node][1] if node in old else None]
+                for node, ms in entries.items()
+            }
+        net = self.node.network if self.node.has_network() else None
+        if net is not None:
+            for node in entries:
+                if node not in old:
+                    net.subscribe(0x700 + node, self._on_consumed_heartbeat)
+
+    def _on_consumed_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        with self._lock:
+            entry = self._consumed.get(can_id - 0x700)
+            if entry is not None:
+                entry[1] = time.monotonic()
+
+    def check_consumer(self, now: float) -> None:
+        """Heartbeat consumer deadline: a lost producer → EMCY 0x8130 and the reaction of
+        0x6007 (abort connection option code: 1 = fault, 2 = disable voltage, 3 = quick
+        stop, 0 = none), and NMT pre-operational (CiA 301 0x1029 default)."""
+        lost = []
+        with self._lock:
+            for node, entry in self._consumed.items():
+                if entry[1] is not None and now - entry[1] > entry[0]:
+                    entry[1] = None  # re-armed by the next heartbeat
+                    lost.append(node)
+            if not lost:
+                return
+            raw = self.node.data_store.get(OD.ABORT_CONNECTION, {}).get(0)
+            option = struct.unpack("<h", raw)[0] if raw else 1
+            self.consumer_events.extend(lost)
+            if option == 1:
+                self._error_code = 0x8130
+                self._register = 0x11
+                self.state = PowerState.FAULT
+            elif option in (2, 3) and self.state is not PowerState.FAULT:
+                self.state = PowerState.SWITCH_ON_DISABLED
+        log.warning("node %d: heartbeat of node(s) %s lost", self.node_id, lost)
+        if not self.node.has_network():
+            return
+        self.node.emcy.send(0x8130, 0x11)
+        if self.node.nmt.state == "OPERATIONAL":
+            self.node.nmt.send_command(0x80)
 
     # ------------------------------------------------------------------ state machine
     def _controlword(self, cw: int) -> None:
@@ -457,8 +584,12 @@ class SimDrives:
         interface: str = "virtual",
         time_constant_s: float = 0.01,
         start_counts: Mapping[str, int] | None = None,
+        options: Mapping[str, object] | None = None,
     ) -> None:
         start_counts = start_counts or {}
+        self.options = dict(options or {})
+        self._watch: threading.Thread | None = None
+        self._watch_stop = threading.Event()
         self.drives = {
             name: SimDrive(
                 nid, time_constant_s=time_constant_s, position_counts=int(start_counts.get(name, 0))
@@ -471,13 +602,21 @@ class SimDrives:
 
     @classmethod
     def from_config(
-        cls, config: HeadConfig, *, start_deg: Mapping[str, float] | None = None
+        cls,
+        config: HeadConfig,
+        *,
+        start_deg: Mapping[str, float] | None = None,
+        interfaces: tuple[str, ...] = ("virtual",),
     ) -> SimDrives:
-        """Four drives for a head file, starting at ``start_deg`` (default ``home_deg``)."""
-        if config.bus.interface != "virtual":
+        """Four drives for a head file, starting at ``start_deg`` (default ``home_deg``).
+
+        ``interfaces``: the python-can interfaces accepted; tests that kill a master in
+        another process also allow ``"udp_multicast"`` (a bus shared between processes).
+        """
+        if config.bus.interface not in interfaces:
             raise HeadError(
-                f"{config.source}: bus.interface: simulated drives need 'virtual',"
-                f" got {config.bus.interface!r}"
+                f"{config.source}: bus.interface: simulated drives need"
+                f" {' or '.join(map(repr, interfaces))}, got {config.bus.interface!r}"
             )
         start = {a: config.axes[a].home_deg for a in AXES}
         start.update(start_deg or {})
@@ -488,6 +627,7 @@ class SimDrives:
             interface=config.bus.interface,
             time_constant_s=tau,
             start_counts={a: config.axes[a].to_counts(start[a]) for a in AXES},
+            options=config.bus.options if config.bus.interface != "virtual" else None,
         )
 
     def __getitem__(self, name: str) -> SimDrive:
@@ -497,7 +637,12 @@ class SimDrives:
         """Connect to the bus and boot every drive (boot-up message, pre-operational)."""
         if self.network is not None:
             return self
-        bus = can.Bus(interface=self.interface, channel=self.channel, receive_own_messages=False)
+        bus = can.Bus(
+            interface=self.interface,
+            channel=self.channel,
+            receive_own_messages=False,
+            **self.options,
+        )
         self.network = canopen.Network(bus)
         self.network.NOTIFIER_CYCLE = 0.05  # s; bounds how long stop() takes
         self.network.connect()
@@ -507,12 +652,30 @@ class SimDrives:
             drive._rebuild_maps()
             drive.node.nmt.send_command(0x81)  # reset: INITIALISING, sends the boot-up message
             drive.node.nmt.send_command(0x80)  # → PRE-OPERATIONAL, heartbeat per 0x1017
+        self._watch_stop.clear()
+        self._watch = threading.Thread(target=self._watch_consumers, name="sim-drives-hb-consumer")
+        self._watch.daemon = True
+        self._watch.start()
         return self
+
+    def _watch_consumers(self) -> None:
+        """The drives' heartbeat-consumer timers (every 2 ms, monotonic clock)."""
+        while not self._watch_stop.wait(CONSUMER_POLL_S):
+            now = time.monotonic()
+            for drive in self.drives.values():
+                try:
+                    drive.check_consumer(now)
+                except Exception as err:  # a stopped bus while shutting down
+                    log.debug("heartbeat consumer of node %d: %s", drive.node_id, err)
 
     def stop(self) -> None:
         """Stop heartbeats and the bus thread; idempotent."""
         if self.network is None:
             return
+        self._watch_stop.set()
+        if self._watch is not None:
+            self._watch.join(timeout=1.0)
+            self._watch = None
         for drive in self.drives.values():
             drive.node.nmt.stop_heartbeat()
         try:

@@ -1,0 +1,291 @@
+"""Fail safe on the bus: every way the master can die ends with every drive disabled.
+
+- any exception inside the run loop (bus-off: the master's send raises
+  ``can.CanOperationError``; a dying SYNC/heartbeat thread; a controller that raises; a
+  camera that raises something that is not a fuzzytune error) is a controlled stop with one
+  line, never an escaped exception;
+- bring-up arms each drive's heartbeat consumer 0x1016 on the master's heartbeat, and the
+  simulated drives implement the consumer as CiA 301 says (monitoring starts with the first
+  heartbeat; on loss: EMCY 0x8130 and the 0x6007 reaction), so a silent master disables the
+  drives by themselves; a clean close disarms it first (no fault after a normal run);
+- a master killed with SIGKILL in a real subprocess (python-can ``udp_multicast``, a bus
+  shared between processes): every drive ends disabled, and the CAN log it wrote holds every
+  frame seen on the bus until shortly before the kill (``.log`` and ``.asc``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import can
+import numpy as np
+import pytest
+from _hardware_support import ROOT, fast_config, leak_check
+
+from fuzzytune.export.freeze import Axis, freeze_function
+from fuzzytune.hardware.canopen_head import CanopenHead
+from fuzzytune.hardware.cia402 import OD, PowerState
+from fuzzytune.hardware.loop import run_head
+from fuzzytune.hardware.sim_drive import SimDrives
+
+OFF = (PowerState.SWITCH_ON_DISABLED, PowerState.FAULT)  # power stage off
+
+
+@pytest.fixture(autouse=True)
+def _no_leaks():
+    yield from leak_check()
+
+
+def wait_until(cond, timeout_s=1.5, what="condition"):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if cond():
+            return
+        time.sleep(0.005)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+class Creep:
+    """Verges 0.05 deg per step, never converges; runs ``action(head)`` at step ``at``."""
+
+    input_names = ("zncc", "depth")
+
+    def __init__(self, at=3, action=None):
+        self.at, self.action, self.n, self.head = at, action, 0, None
+
+    def ready(self, head, drives):
+        self.head = head
+
+    def step(self, **inputs):
+        self.n += 1
+        if self.n == self.at and self.action is not None:
+            self.action(self.head)
+        return -0.05
+
+
+def run_with_drives(ctrl, tmp_path, *, steps=40):
+    """run_head with drives the test owns (so it can watch them after the master is gone)."""
+    cfg = fast_config()
+    cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, drives=False))
+    with SimDrives.from_config(cfg, start_deg={"left": 5.0, "right": 5.0}) as drives:
+        result = run_head(
+            ctrl,
+            cfg,
+            tmp_path / "out",
+            scene="plane",
+            arm=True,
+            max_steps=steps,
+            on_ready=ctrl.ready,
+        )
+        wait_until(
+            lambda: all(d.state in OFF for d in drives.drives.values()),
+            what="every drive disabled",
+        )
+        states = {n: d.state for n, d in drives.drives.items()}
+        events = {n: list(d.consumer_events) for n, d in drives.drives.items()}
+    return result, states, events
+
+
+def _bus_off(head):
+    def send(msg, timeout=None):
+        raise can.CanOperationError("bus off (simulated: the controller left the bus)")
+
+    head.network.bus.send = send
+
+
+def test_bus_off_mid_run_is_a_controlled_stop_and_the_drives_disable_themselves(tmp_path):
+    result, states, events = run_with_drives(Creep(3, _bus_off), tmp_path)
+    assert result.reason == "stopped" and "\n" not in result.message
+    assert "bus off" in result.message
+    assert all(s in OFF for s in states.values()), states
+    # nothing the master sent arrived: the drives' own consumers stopped them (master 127)
+    assert all(ev == [127] for ev in events.values()), events
+    assert len(result.recording.joinpath("steps.csv").read_text().splitlines()) >= 3
+
+
+def _kill_sync(head):
+    def boom():
+        raise RuntimeError("simulated crash of the SYNC thread")
+
+    head._cycle.send_sync = boom
+
+
+def test_a_dying_sync_thread_stops_the_run_and_every_drive(tmp_path):
+    result, states, events = run_with_drives(Creep(3, _kill_sync), tmp_path)
+    assert result.reason == "stopped"
+    assert "cycle stopped: RuntimeError: simulated crash" in result.message
+    assert all(s in OFF for s in states.values()), states
+
+
+@pytest.mark.parametrize(
+    "error",
+    [ZeroDivisionError("float division by zero"), MemoryError(), OSError(28, "No space left")],
+)
+def test_any_exception_in_the_controller_ends_in_a_controlled_stop(tmp_path, error):
+    def raise_it(head):
+        raise error
+
+    result, states, _ = run_with_drives(Creep(2, raise_it), tmp_path, steps=10)
+    assert result.reason == "stopped" and type(error).__name__ in result.message
+    assert all(s is PowerState.SWITCH_ON_DISABLED for s in states.values()), states
+
+
+def test_a_failing_halt_still_sends_the_disable(tmp_path):
+    def break_halt(head):
+        def fail():
+            raise RuntimeError("halt lost")
+
+        head._stop = fail
+        raise RuntimeError("controller bug")
+
+    result, states, _ = run_with_drives(Creep(2, break_halt), tmp_path, steps=10)
+    assert "controller bug" in result.message and "stop failed: RuntimeError: halt lost" in (
+        result.message
+    )
+    assert all(s is PowerState.SWITCH_ON_DISABLED for s in states.values()), states
+
+
+def test_consumer_is_armed_at_bring_up_and_disarmed_on_a_clean_close():
+    cfg = fast_config()
+    with SimDrives.from_config(cfg) as drives:
+        with CanopenHead(cfg) as head:
+            head.enable()
+            want = (127 << 16) | round(cfg.canopen.heartbeat_timeout_s * 1000)
+            for d in drives.drives.values():
+                raw = d.node.get_data(OD.HEARTBEAT_CONSUMER, 1)
+                assert int.from_bytes(raw, "little") == want
+                # monitoring from the first master heartbeat on (period 20 ms)
+                wait_until(lambda d=d: d._consumed[127][1] is not None, what="monitoring")
+        time.sleep(3 * cfg.canopen.heartbeat_timeout_s)
+        assert all(d.consumer_events == [] for d in drives.drives.values())
+        assert all(d.state is PowerState.SWITCH_ON_DISABLED for d in drives.drives.values())
+
+
+@pytest.mark.parametrize(
+    ("option", "expected"), [(1, PowerState.FAULT), (2, PowerState.SWITCH_ON_DISABLED)]
+)
+def test_silent_master_follows_the_abort_connection_option(option, expected):
+    cfg = fast_config()
+    with SimDrives.from_config(cfg) as drives:
+        for d in drives.drives.values():
+            d.node.set_data(OD.ABORT_CONNECTION, 0, option.to_bytes(2, "little", signed=True))
+        head = CanopenHead(cfg)
+        head.open()
+        head.enable()
+        assert all(d.state is PowerState.OPERATION_ENABLED for d in drives.drives.values())
+        wait_until(lambda: all(d._consumed[127][1] for d in drives.drives.values()))
+        t0 = time.monotonic()
+        head._cycle.stopped.set()  # the master falls silent (no heartbeat, no SYNC)
+        wait_until(lambda: all(d.state is expected for d in drives.drives.values()))
+        # CiA 301: the loss is detected after the consumer time, not before
+        assert time.monotonic() - t0 >= cfg.canopen.heartbeat_timeout_s - 0.05
+        if option == 1:
+            assert all(d._error_code == 0x8130 for d in drives.drives.values())
+        head._cycle.error = RuntimeError("silenced by the test")
+        head.shutdown()
+
+
+def test_consumer_monitoring_starts_with_the_first_heartbeat():
+    """Arming 0x1016 alone does not trip the consumer when the producer never spoke."""
+    cfg = fast_config()
+    with SimDrives.from_config(cfg) as drives:
+        d = drives["left"]
+        d.node.set_data(OD.HEARTBEAT_CONSUMER, 1, ((100 << 16) | 20).to_bytes(4, "little"))
+        d._configure_consumer(1, (100 << 16) | 20)
+        time.sleep(0.1)
+        assert d.consumer_events == [] and d.state is PowerState.SWITCH_ON_DISABLED
+
+
+# ----------------------------------------------------------------- SIGKILL (real subprocess)
+def _udp_head_file(tmp_path, group, port, log_name):
+    text = (ROOT / "heads" / "sim-head.toml").read_text()
+    text = text.replace('interface = "virtual" ', 'interface = "udp_multicast" ')
+    text = text.replace('channel = "fuzzytune-sim"', f'channel = "{group}"')
+    text = text.replace("receive_own_messages = true ", "receive_own_messages = false ")
+    text = text.replace("[canopen]", f"options = {{ port = {port} }}\n\n[canopen]", 1)
+    text = text.replace("drives = true ", "drives = false ")
+    text = text.replace('eds = "drives/', f'eds = "{ROOT / "heads" / "drives"}/')
+    path = tmp_path / "udp-head.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def creep_artifact(tmp_path_factory):
+    path = tmp_path_factory.mktemp("ctrl") / "creep.frozen.json"
+    freeze_function(
+        lambda X: np.full((len(X), 1), -0.05),
+        path,
+        name="creep",
+        inputs=[Axis("zncc", (0.0, 1.0)), Axis("depth", (0.0, 4.0), "m")],
+        outputs=[Axis("step", (-1.0, 1.0), "deg")],
+        n_random=200,
+        n_golden=4,
+    )
+    return path
+
+
+@pytest.mark.skipif(os.name != "posix", reason="SIGKILL")
+@pytest.mark.parametrize("suffix", [".log", ".asc"])
+def test_sigkill_of_the_master_disables_every_drive_and_keeps_the_can_log(
+    tmp_path, creep_artifact, suffix
+):
+    from fuzzytune.hardware.config import load_head_config
+
+    rnd = random.Random(time.monotonic_ns())
+    group = f"239.74.{rnd.randrange(1, 255)}.{rnd.randrange(1, 255)}"
+    port = rnd.randrange(20000, 60000)
+    head_file = _udp_head_file(tmp_path, group, port, suffix)
+    cfg = load_head_config(head_file)
+    log_path = tmp_path / f"bus{suffix}"
+    seen: list[can.Message] = []
+    observer = can.Bus(interface="udp_multicast", channel=group, port=port)
+    notifier = can.Notifier(observer, [seen.append], timeout=0.05)
+    try:
+        with SimDrives.from_config(
+            cfg, start_deg={"left": 0.0, "right": 0.0}, interfaces=("udp_multicast",)
+        ) as drives:
+            cmd = [sys.executable, "-m", "fuzzytune", "run", "--controller", str(creep_artifact)]
+            cmd += ["--head", str(head_file), "--sim", "plane", "--arm", "--steps", "100000"]
+            cmd += ["--start-deg", "0", "--out", str(tmp_path / "run"), "--can-log", str(log_path)]
+            env = {**os.environ, "PYTHONPATH": str(ROOT)}
+            proc = subprocess.Popen(
+                cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+            )
+            try:
+                wait_until(
+                    lambda: (
+                        all(d.state is PowerState.OPERATION_ENABLED for d in drives.drives.values())
+                        or proc.poll() is not None
+                    ),
+                    timeout_s=60,
+                    what="the master to enable the drives",
+                )
+                assert proc.poll() is None, proc.communicate()
+                time.sleep(0.5)  # mid-run
+            finally:
+                t_kill = time.time()
+                proc.send_signal(signal.SIGKILL)
+                proc.communicate()
+            wait_until(
+                lambda: all(d.state in OFF for d in drives.drives.values()),
+                what="the drives' heartbeat consumers to disable them",
+            )
+            assert all(d.consumer_events == [127] for d in drives.drives.values())
+            assert all(d.state is PowerState.FAULT for d in drives.drives.values())
+    finally:
+        notifier.stop()
+        observer.shutdown()
+    logged = list(can.LogReader(str(log_path)))  # reads to the end: no torn frame
+    # Every drive TPDO the observer saw up to 0.1 s before the kill is in the master's log
+    # (the master does not log its own frames: udp_multicast has no receive_own_messages).
+    for cob in (0x181, 0x182, 0x183, 0x184):
+        before = sum(1 for m in seen if m.arbitration_id == cob and m.timestamp < t_kill - 0.1)
+        in_log = sum(1 for m in logged if m.arbitration_id == cob)
+        assert before > 20 and in_log >= before, (hex(cob), before, in_log)
