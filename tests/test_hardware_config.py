@@ -98,3 +98,143 @@ def test_not_toml_and_missing_file(tmp_path):
     with pytest.raises(HeadError, match="nope.toml: head file:") as err:
         load_head_config(tmp_path / "nope.toml")
     assert "\n" not in str(err.value)
+
+
+# ------------------------------------------------------------- numbers that reach the bus
+def _in(table: str, line: str, text: str = BASE) -> str:
+    """``text`` with ``line`` added at the top of ``[table]`` (created when missing)."""
+    header = f"[{table}]\n"
+    if header in text:
+        return text.replace(header, header + line + "\n", 1)
+    return f"{text}\n{header}{line}\n"
+
+
+@pytest.mark.parametrize(
+    ("table", "line", "expected"),
+    [  # heartbeat times are UNSIGNED16 ms (0x1016/0x1017)
+        ("canopen", "heartbeat_period_s = 70", "heartbeat_period_s: expected number <= 65.535"),
+        ("canopen", "heartbeat_timeout_s = 1e9", "heartbeat_timeout_s: expected number <= 65.535"),
+        ("canopen", "heartbeat_period_s = 1e-5", "expected a number >= 0.001 (1 ms)"),
+        # PP velocity/acceleration are UNSIGNED32 counts/s (0x6081, 0x6083)
+        ("canopen", "profile_acceleration_deg_s2 = 1e12", "within UNSIGNED32 counts/s^2"),
+        # timeouts that would overflow a thread wait
+        ("canopen", "sdo_timeout_s = 1e300", "sdo_timeout_s: expected number <= 3600"),
+        ("guard", "watchdog_s = 1e300", "watchdog_s: expected number <= 3600"),
+        ("canopen", "sync_period_s = 5.0", "sync_period_s: expected number <= 1"),
+        ("canopen", "master_node_id = 3", "expected a node id no axis uses, got 3 (axes.left"),
+        ("canopen", "master_node_id = 128", "master_node_id: expected integer <= 127"),
+        ("bus", "bitrate = 100000000000000000000000", "bus.bitrate: expected integer <= 1e+06"),
+        ("cameras", "window_px = " + "9" * 400, "cameras.window_px: expected integer <= 4096"),
+    ],
+)
+def test_numbers_reaching_fixed_width_fields_are_range_checked(table, line, expected):
+    msg = _error(_in(table, line))
+    assert expected in msg and len(msg.splitlines()) == 1, msg
+
+
+@pytest.mark.parametrize(
+    ("line", "key"),
+    [  # positions are INTEGER32 counts (0x607A, 0x6064)
+        ("counts_per_deg = 1e300", "min_deg"),
+        ("counts_per_deg = 1e8", "min_deg"),
+        ("min_deg = -1e9", "min_deg"),
+        ("max_deg = 3e7\ncounts_per_deg_unused = 0", None),
+        ("home_deg = 1e300\nmax_deg = 1e301", "max_deg"),
+    ],
+)
+def test_positions_must_fit_int32_counts(line, key):
+    text = BASE.replace(
+        "[axes.pan]\nnode_id = 1\ncounts_per_deg = 100.0\n", f"[axes.pan]\nnode_id = 1\n{line}\n"
+    )
+    if "counts_per_deg =" not in line:
+        text = text.replace(
+            "[axes.pan]\nnode_id = 1\n", "[axes.pan]\nnode_id = 1\ncounts_per_deg = 100.0\n"
+        )
+    msg = _error(text)
+    if key is None:
+        assert "counts_per_deg_unused: unknown key" in msg
+        assert "axes.pan.max_deg: expected a position within INTEGER32 counts" in msg
+    else:
+        assert f"axes.pan.{key}: expected a position within INTEGER32 counts" in msg, msg
+
+
+def test_pp_velocity_is_checked_after_the_axis_rate_cap():
+    text = _in("canopen", "profile_velocity_deg_s = 1e12")
+    assert loads_head_config(text, "h.toml")  # capped at max_rate_deg_s = 200 deg/s
+    msg = _error(_in("axes.pan", "max_rate_deg_s = 1e12", text))
+    assert "canopen.profile_velocity_deg_s: expected a value within UNSIGNED32 counts/s (" in msg
+    assert msg.endswith("on axes pan") and len(msg.splitlines()) == 1
+
+
+def test_tiny_counts_per_deg_is_refused():
+    msg = _error(BASE.replace("counts_per_deg = 100.0", "counts_per_deg = 5e-324", 1))
+    assert "axes.pan.counts_per_deg: expected number >= 0.001, got 5e-324" in msg
+
+
+def test_the_bundled_files_stay_far_from_the_limits():
+    for name in ("sim-head.toml", "example-canopen.toml"):
+        cfg = load_head_config(ROOT / "heads" / name)
+        for a in cfg.axes.values():
+            assert abs(a.to_counts(a.max_deg)) < 2**31 // 100
+
+
+# ------------------------------------------------------------- the file itself
+@pytest.mark.parametrize(
+    ("data", "expected"),
+    [
+        ("name = 'é'\n".encode("latin-1"), "invalid UTF-8 at byte 8 (line 1)"),
+        ("name = 'x'\n".encode("utf-16"), "UTF-16"),
+        (b"a = " + b"[" * 5000 + b"]" * 5000 + b"\n", "nested"),
+        (b"name = 'x'\n" + b"# " + b"x" * (2 << 20) + b"\n", "head file"),
+        (b"name = 'x'\x00\n", "NUL byte"),
+    ],
+    ids=["latin1", "utf16", "deep", "huge", "nul"],
+)
+def test_unreadable_head_files_are_one_line(tmp_path, data, expected):
+    path = tmp_path / "head.toml"
+    path.write_bytes(data)
+    with pytest.raises(HeadError) as err:
+        load_head_config(path)
+    msg = str(err.value)
+    assert msg.startswith(str(path)) and expected in msg and "\n" not in msg, msg
+
+
+def test_deep_tables_by_dotted_headers_are_refused():
+    text = BASE + "[" + ".".join(["x"] * 50) + "]\n"
+    msg = _error(text)
+    assert "nested more than" in msg
+
+
+def test_a_directory_or_fifo_is_refused_without_blocking(tmp_path):
+    import os
+
+    with pytest.raises(HeadError, match="head file"):
+        load_head_config(tmp_path)
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    with pytest.raises(HeadError, match="head file"):
+        load_head_config(fifo)
+
+
+# ------------------------------------------------------------- bus.options
+def test_unknown_bus_options_get_a_did_you_mean():
+    from fuzzytune.hardware.canopen_head import check_bus_options
+
+    cfg = loads_head_config(_in("bus.options", "bitrat = 500000\nrx_queue_size = 8"), "h.toml")
+    with pytest.raises(HeadError) as err:
+        check_bus_options(cfg)
+    msg = str(err.value)
+    assert "h.toml: bus.options.bitrat: unknown option for interface 'virtual'" in msg
+    assert "(did you mean 'bitrate'?)" in msg and "rx_queue_size" not in msg.split(";")[0]
+    assert len(msg.splitlines()) == 1  # rx_queue_size is a real option of 'virtual'
+    cfg = loads_head_config(_in("bus.options", "channel = 'x'"), "h.toml")
+    with pytest.raises(HeadError, match=r"bus.options.channel: set it as bus.channel"):
+        check_bus_options(cfg)
+
+
+def test_bus_options_of_other_interfaces_are_read_from_python_can():
+    from fuzzytune.hardware.canopen_head import bus_option_names
+
+    assert {"port", "hop_limit"} <= bus_option_names("udp_multicast")
+    assert "tty_baudrate" in bus_option_names("slcan")
+    assert bus_option_names("no-such-interface") is None

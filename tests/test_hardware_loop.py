@@ -8,6 +8,7 @@ and the recording and the CAN log read back.
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import signal
 import subprocess
@@ -293,9 +294,21 @@ def test_cli_head_commands_and_bad_input(capsys, tmp_path, creeping):
     from fuzzytune.cli.main import main
 
     assert main(["head", "scan", "--head", str(SIM_HEAD)]) == 0
-    assert "node   3  left" in capsys.readouterr().out
+    assert "   3  left   0x00020192  0x00000000  0x00000402" in capsys.readouterr().out
+    assert main(["head", "scan", "--json", "--head", str(SIM_HEAD)]) == 0
+    scanned = json.loads(capsys.readouterr().out)
+    assert [n["serial"] for n in scanned["nodes"]] == [f"0x{i:08X}" for i in (1, 2, 3, 4)]
+    assert scanned["missing"] == []
+    assert main(["head", "info", "--json", "--head", str(SIM_HEAD)]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["axes"]["left"]["state"] == "SWITCH_ON_DISABLED"
+    assert info["axes"]["left"]["identity"]["product_code"] == "0x00000402"
+    assert info["axes"]["left"]["tpdo"] == {
+        "0x183": ["0x6041 statusword", "0x6064 position_actual"]
+    }
+    assert info["axes"]["left"]["object_dictionary"].endswith("fuzzytune-sim-cia402.eds")
     assert main(["head", "info", "--head", str(SIM_HEAD)]) == 0
-    assert '"state": "SWITCH_ON_DISABLED"' in capsys.readouterr().out
+    assert "RPDO 0x203: 0x6040 controlword, 0x607A target_position" in capsys.readouterr().out
     assert main(["head", "jog", "left", "1.0", "--head", str(SIM_HEAD), "--arm"]) == 0
     assert "left: target 1.000 deg, encoder 1.000 deg" in capsys.readouterr().out
     assert main(["head", "jog", "left", "50", "--head", str(SIM_HEAD)]) == 0
@@ -414,3 +427,36 @@ def test_a_camera_that_does_not_open_is_named_in_one_line(tmp_path):
     msg = str(err.value)
     assert "\n" not in msg and msg.startswith("cameras.right = ")
     assert "missing.avi" in msg and "device index" in msg
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [
+        (["--start-deg", "nan"], "--start-deg: expected a vergence angle in [0, 20] deg"),
+        (["--start-deg", "inf"], "got inf"),
+        (["--start-deg", "1e9"], "got 1000000000.0"),
+        (["--start-deg", "-1"], "got -1.0"),
+        (["--can-log", "x.txt"], "x.txt: --can-log: expected a .log, .asc, .blf file"),
+        (["--can-log", "EXISTING"], "--can-log: exists; pass --force"),
+        (["--out", "EXISTING"], "--out: exists and is not a folder"),
+        (["--out", "HEAD"], "--out: is an input"),
+        (["--steps", "0"], "--steps: expected an integer >= 1"),
+    ],
+)
+def test_run_refuses_bad_arguments_in_one_line_before_moving(
+    capsys, tmp_path, creeping, extra, expected
+):
+    from fuzzytune.cli.main import main
+
+    existing = tmp_path / "existing.log"
+    existing.write_text("keep")
+    extra = [
+        str(existing) if a == "EXISTING" else str(SIM_HEAD) if a == "HEAD" else a for a in extra
+    ]
+    args = ["run", "--controller", str(creeping), "--head", str(SIM_HEAD), "--sim", "plane"]
+    if "--out" not in extra:
+        args += ["--out", str(tmp_path / "out")]
+    assert main([*args, "--arm", *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert expected in err and len(err.splitlines()) == 1, err
+    assert existing.read_text() == "keep" and not (tmp_path / "out" / "recording").exists()

@@ -18,11 +18,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         q.add_argument("--head", required=True, type=Path, help="head config TOML")
         q.add_argument("-v", "--verbose", action="store_true", help="log progress")
 
-    q = hs.add_parser("scan", help="list the node ids answering on the bus")
+    q = hs.add_parser("scan", help="list the nodes answering on the bus, with their identity")
     common(q)
+    q.add_argument("--json", action="store_true", help="print JSON instead of a table")
     q.set_defaults(func=_scan)
-    q = hs.add_parser("info", help="drive identity, state, fault and position of every axis")
+    q = hs.add_parser("info", help="drive identity, PDO mapping, state, fault, position")
     common(q)
+    q.add_argument("--json", action="store_true", help="print JSON only")
     q.set_defaults(func=_info)
     q = hs.add_parser("jog", help="move one axis by DELTA degrees (needs --arm)")
     common(q)
@@ -40,53 +42,87 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 @contextlib.contextmanager
-def _head(args: argparse.Namespace):
+def _head(args: argparse.Namespace, *, quiet: bool = False):
     """The configured CANopen head (and simulated drives for a sim head file)."""
     from fuzzytune.hardware.canopen_head import CanopenHead
     from fuzzytune.hardware.config import load_head_config
 
-    logging.basicConfig(
-        level=logging.INFO if args.verbose else logging.WARNING,
-        format="%(levelname)s %(name)s: %(message)s",
-    )
+    _logging(args)
     config = load_head_config(args.head)
     with contextlib.ExitStack() as stack:
         if config.is_virtual and config.sim and config.sim.drives:
             from fuzzytune.hardware.sim_drive import SimDrives
 
             stack.enter_context(SimDrives.from_config(config))
-            print("(simulated drives on the virtual bus)")
+            if not quiet:
+                print("(simulated drives on the virtual bus)")
         head = stack.enter_context(CanopenHead(config))
         yield config, head
 
 
 def _scan(args: argparse.Namespace) -> int:
-    from fuzzytune.hardware.canopen_head import scan
+    from fuzzytune.hardware.canopen_head import scan_nodes
     from fuzzytune.hardware.config import load_head_config
 
+    _logging(args)
     config = load_head_config(args.head)
     with contextlib.ExitStack() as stack:
         if config.is_virtual and config.sim and config.sim.drives:
             from fuzzytune.hardware.sim_drive import SimDrives
 
             stack.enter_context(SimDrives.from_config(config))
-            print("(simulated drives on the virtual bus)")
-        found = scan(config)
+            if not args.json:
+                print("(simulated drives on the virtual bus)")
+        found = scan_nodes(config)
     wanted = {a.node_id: name for name, a in config.axes.items()}
-    for nid in found:
-        print(f"node {nid:3d}  {wanted.get(nid, '(not in the head config)')}")
-    missing = [f"{name} (node {nid})" for nid, name in wanted.items() if nid not in found]
+    ids = {row["node_id"] for row in found}
+    missing = [f"{name} (node {nid})" for nid, name in wanted.items() if nid not in ids]
+    if args.json:
+        print(json.dumps({"nodes": found, "missing": missing}, indent=2))
+        return 1 if missing else 0
+    print("node  axis   device type  vendor-ID   product     revision    serial")
+    for row in found:
+        axis = row["axis"] or "-"
+        cells = [row[k] or "-" for k in ("device_type", "vendor_id", "product_code", "revision")]
+        print(f"{row['node_id']:4d}  {axis:<5s}  " + "  ".join(f"{c:<10s}" for c in cells), end="")
+        print(f"  {row['serial'] or '-'}" + ("" if row["axis"] else "  (not in the head file)"))
     if missing:
         print(f"missing: {', '.join(missing)}")
         return 1
     return 0
 
 
+def _logging(args: argparse.Namespace) -> None:
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+
+
 def _info(args: argparse.Namespace) -> int:
-    with _head(args) as (_, head):
-        print(json.dumps(head.info(), indent=2))
+    with _head(args, quiet=args.json) as (_, head):
+        info = head.info()
         enc = head.read_encoders()
-        print("encoders:", ", ".join(f"{a} {v:.3f} deg" for a, v in enc.angles_deg.items()))
+        info["encoders_deg"] = {a: round(v, 4) for a, v in enc.angles_deg.items()}
+        if args.json:
+            print(json.dumps(info, indent=2))
+            return 0
+        print(f"head {info['name']!r}: {info['bus']}, {info['mode']}, {info['state']}")
+        for name, ax in info["axes"].items():
+            ident = ax["identity"]
+            print(
+                f"  {name:<5s} node {ax['node_id']:3d}  {ax['device_name']}  vendor"
+                f" {ident['vendor_id']} product {ident['product_code']} revision"
+                f" {ident['revision']} serial {ident['serial']}"
+            )
+            print(f"        dictionary: {ax['object_dictionary']}")
+            for kind in ("rpdo", "tpdo"):
+                for cob, objs in ax[kind].items():
+                    print(f"        {kind.upper()} {cob}: {', '.join(objs)}")
+            print(
+                f"        {ax['state']} (statusword {ax['statusword']}), error {ax['error']},"
+                f" position {ax['position_deg']:.3f} deg"
+            )
     return 0
 
 

@@ -225,6 +225,15 @@ class _Cycle(threading.Thread):
             self.join(timeout=1.0)
 
 
+def _sdo_entry(node: canopen.RemoteNode, index: int, sub: int | None):
+    """The SDO variable of ``index`` (a plain variable when ``sub`` is None or 0 and the
+    object is one) or of ``index:sub``."""
+    obj = node.sdo[index]
+    if sub is None or (sub == 0 and hasattr(obj, "raw")):
+        return obj
+    return obj[sub]
+
+
 def _one_line(err: BaseException) -> str:
     """``Type: message`` on one line (what a log line or a stop reason shows)."""
     text = " ".join(str(err).split()) or "(no message)"
@@ -335,8 +344,7 @@ class CanopenHead(HeadDriver):
 
     def _sdo_read(self, ax: _Axis, index: int, sub: int | None = None) -> Any:
         try:
-            obj = ax.node.sdo[index] if sub is None else ax.node.sdo[index][sub]
-            return obj.raw
+            return _sdo_entry(ax.node, index, sub).raw
         except canopen.SdoCommunicationError:
             raise HeadTimeoutError(
                 f"{ax.label()}: no SDO response reading 0x{index:04X} within"
@@ -351,8 +359,7 @@ class CanopenHead(HeadDriver):
 
     def _sdo_write(self, ax: _Axis, index: int, value: int, sub: int | None = None) -> None:
         try:
-            obj = ax.node.sdo[index] if sub is None else ax.node.sdo[index][sub]
-            obj.raw = value
+            _sdo_entry(ax.node, index, sub).raw = value
         except canopen.SdoCommunicationError:
             raise HeadTimeoutError(
                 f"{ax.label()}: no SDO response writing 0x{index:04X} within"
@@ -744,6 +751,7 @@ class CanopenHead(HeadDriver):
         for ax in self._axes.values():
             self._check_axis(ax, time.monotonic())
             self._sdo_write(ax, OD.MODES_OF_OPERATION, mode)
+            ax.rpdo_values[_MODE] = mode  # an RPDO that maps 0x6060 carries it from now on
             if mode == 1:
                 cpd = ax.cfg.counts_per_deg
                 # PP moves run at the profile velocity whatever the guard clips a target to,

@@ -517,7 +517,9 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
         rpdo=rpdo,
         tpdo=tpdo,
     )
-    if canopen.heartbeat_timeout_s <= canopen.heartbeat_period_s:
+    if canopen.heartbeat_period_s <= MAX_HEARTBEAT_S and (
+        canopen.heartbeat_timeout_s <= canopen.heartbeat_period_s
+    ):
         c.add(
             "canopen.heartbeat_timeout_s",
             f"expected a number > canopen.heartbeat_period_s ({canopen.heartbeat_period_s:g}),"
@@ -700,8 +702,9 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
             **nums,
             **ident,
         )
-        _check_counts(c, a, canopen, guard)
+        _check_counts(c, a, guard)
         axes[axis] = a
+    _check_profile(c, axes, canopen)
     seen: dict[int, str] = {}
     for axis, a in axes.items():
         if a.node_id in seen:
@@ -780,9 +783,9 @@ def _pdo_mapping(c: _Checker, co: dict) -> tuple[dict, dict]:
     return out["rpdo"], out["tpdo"]
 
 
-def _check_counts(c: _Checker, a: AxisConfig, co: CanopenConfig, g: GuardConfig) -> None:
-    """Numbers that reach fixed-width drive objects: positions INTEGER32 (0x607A/0x6064),
-    PP velocity/acceleration UNSIGNED32 counts/s (0x6081/0x6083/0x6084)."""
+def _check_counts(c: _Checker, a: AxisConfig, g: GuardConfig) -> None:
+    """Positions reach INTEGER32 counts (0x607A, 0x6064): the limits (with the guard's
+    margin) and the home angle must fit."""
     prefix = f"axes.{a.name}"
     margin = g.limit_margin_deg
     for key, deg in (
@@ -798,20 +801,28 @@ def _check_counts(c: _Checker, a: AxisConfig, co: CanopenConfig, g: GuardConfig)
                 f" {deg:g} deg x counts_per_deg {a.counts_per_deg:g} = {counts:.4g} counts",
             )
             return
-    velocity = min(co.profile_velocity_deg_s, a.max_rate_deg_s) * a.counts_per_deg
-    if not velocity <= UINT32_MAX:
-        c.add(
-            "canopen.profile_velocity_deg_s",
-            f"expected a velocity within UNSIGNED32 counts/s (<= {UINT32_MAX}) on {prefix};"
-            f" got {velocity:.4g} counts/s",
-        )
-    accel = co.profile_acceleration_deg_s2 * a.counts_per_deg
-    if not accel <= UINT32_MAX:
-        c.add(
-            "canopen.profile_acceleration_deg_s2",
-            f"expected an acceleration within UNSIGNED32 counts/s^2 (<= {UINT32_MAX}) on"
-            f" {prefix}; got {accel:.4g} counts/s^2",
-        )
+
+
+def _check_profile(c: _Checker, axes: dict[str, AxisConfig], co: CanopenConfig) -> None:
+    """PP velocity/acceleration reach UNSIGNED32 counts/s (0x6081, 0x6083/0x6084): one line
+    per key, naming the axes where it overflows."""
+    for key, unit, value in (
+        (
+            "profile_velocity_deg_s",
+            "counts/s",
+            lambda a: min(co.profile_velocity_deg_s, a.max_rate_deg_s),
+        ),
+        ("profile_acceleration_deg_s2", "counts/s^2", lambda a: co.profile_acceleration_deg_s2),
+    ):
+        bad = {n: value(a) * a.counts_per_deg for n, a in axes.items()}
+        bad = {n: v for n, v in bad.items() if not v <= UINT32_MAX}
+        if bad:
+            worst = max(bad.values())
+            c.add(
+                f"canopen.{key}",
+                f"expected a value within UNSIGNED32 {unit} (<= {UINT32_MAX}) once multiplied by"
+                f" counts_per_deg; got up to {worst:.4g} {unit} on axes {', '.join(bad)}",
+            )
 
 
 def load_head_config(path: str | Path) -> HeadConfig:

@@ -1,0 +1,391 @@
+"""Drives the way they come: EDS/DCF per axis, identity 0x1018, PDO mapping from the head file.
+
+- the bundled EDS is what the simulated drives export today, and canopen's reader gives back
+  the simulated dictionary entry by entry (an independent reader of our writer's output);
+- broken or mismatching EDS files (not INI, not UTF-8, a missing entry, a wrong data type,
+  an unmappable PDO entry, too many bits, a wrong suffix) are one line naming file and entry;
+- the identity on the bus is compared with the head file (exact) or the EDS (vendor,
+  product, major revision) and a mismatch refuses bring-up in one line;
+- a non-default PDO mapping is written by SDO, read back, and the loop runs on it (PP and
+  CSP); a drive with fixed PDOs missing an object is refused; canopen's own CiA 402 tables
+  (``BaseNode402``'s ``State402``) agree with ours.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import pytest
+from _hardware_support import ROOT, SIM_HEAD, fast_config, leak_check
+
+from fuzzytune.errors import HeadError, HeadInitError
+from fuzzytune.hardware.canopen_head import CanopenHead
+from fuzzytune.hardware.cia402 import ENABLE_PATH, OD, PowerState, decode_statusword
+from fuzzytune.hardware.config import loads_head_config
+from fuzzytune.hardware.eds import check_od, load_od
+from fuzzytune.hardware.sim_drive import SIM_EDS_NAME, SimDrives, build_cia402_od, write_sim_eds
+
+EDS = ROOT / "heads" / "drives" / SIM_EDS_NAME
+DEFAULT_MAP = {"rpdo": {1: ((0x6040, 0), (0x607A, 0))}, "tpdo": {1: ((0x6041, 0), (0x6064, 0))}}
+
+
+@pytest.fixture(autouse=True)
+def _no_leaks():
+    yield from leak_check()
+
+
+def wait_until(cond, timeout_s=1.5, what="condition"):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if cond():
+            return
+        time.sleep(0.002)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def _flat(od):
+    out = {}
+    for index in od:
+        obj = od[index]
+        members = obj.subindices.values() if hasattr(obj, "subindices") else [obj]
+        for v in members:
+            out[(v.index, v.subindex)] = (
+                v.name,
+                v.data_type,
+                v.access_type,
+                v.default,
+                bool(v.pdo_mappable),
+            )
+    return out
+
+
+# ----------------------------------------------------------------------------- the bundled EDS
+def test_bundled_eds_is_what_the_simulated_drives_export():
+    assert EDS.read_text(encoding="ascii") == write_sim_eds(), (
+        "heads/drives EDS is stale: regenerate with fuzzytune.hardware.sim_drive.write_sim_eds"
+    )
+
+
+@pytest.mark.parametrize("node_id", [1, 4, 127])
+def test_canopen_reads_the_exported_eds_back_entry_by_entry(node_id):
+    od = load_od(EDS, node_id)
+    assert _flat(od) == _flat(build_cia402_od(node_id))  # $NODEID resolved per node
+    assert od[0x1401][1].default == 0x80000300 + node_id  # RPDO2 predefined, disabled
+    info = od.device_information
+    assert (info.vendor_number, info.product_number, info.revision_number) == (0, 0x402, 0x10000)
+
+
+def test_the_bundled_sim_head_uses_the_eds():
+    from fuzzytune.hardware.config import load_head_config
+
+    cfg = load_head_config(SIM_HEAD)
+    assert all(a.eds == EDS for a in cfg.axes.values())
+
+
+# ----------------------------------------------------------------------------- broken EDS
+def _edit(tmp_path, replace=None, drop_section=None, name="drive.eds", data=None):
+    path = tmp_path / name
+    if data is not None:
+        path.write_bytes(data)
+        return path
+    text = EDS.read_text()
+    if drop_section:
+        start = text.index(f"[{drop_section}]")
+        end = text.index("\n[", start + 1)
+        text = text[:start] + text[end + 1 :]
+    for old, new in replace or ():
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    path.write_text(text)
+    return path
+
+
+def _section_value(section, key, new):
+    text = EDS.read_text()
+    start = text.index(f"[{section}]")
+    line_start = text.index(f"{key}=", start)
+    line_end = text.index("\n", line_start)
+    return (text[start:line_end], text[start:line_start] + f"{key}={new}")
+
+
+@pytest.mark.parametrize(
+    ("make", "expected"),
+    [
+        (lambda t: _edit(t, data=b"garbage with no section\n"), "not an EDS/DCF"),
+        (lambda t: _edit(t, data=b"[1000]\x00\x01\n"), "NUL byte at byte 6"),
+        (lambda t: _edit(t, data=b"[1000]\nParameterName=\xff\xfe\n"), "invalid UTF-8 at byte"),
+        (lambda t: _edit(t, data="\ufeff".encode("utf-16")), "UTF-16"),
+        (lambda t: _edit(t, name="drive.txt"), "expected a .eds or .dcf file"),
+        (lambda t: _edit(t, data=b"[FileInfo]\nEdsVersion=4.0\n"), "no object dictionary"),
+        (lambda t: _edit(t, drop_section="6064"), "entry 0x6064 position_actual: missing"),
+        (
+            lambda t: _edit(t, replace=[_section_value("6041", "DataType", "0x0007")]),
+            "entry 0x6041 statusword: data type 0x0007 (UNSIGNED32), expected UNSIGNED16",
+        ),
+        (
+            lambda t: _edit(t, replace=[_section_value("6064", "PDOMapping", "0")]),
+            "entry 0x6064 position_actual: not PDO-mappable",
+        ),
+        (lambda t: _edit(t, drop_section="1016sub1"), "entry 0x1016:01: missing"),
+        (lambda t: _edit(t, drop_section="1A00"), "0x1A00"),
+        (
+            lambda t: _edit(t, replace=[_section_value("6064", "DataType", "zz")]),
+            "cannot read an entry",
+        ),
+    ],
+    ids=[
+        "garbage",
+        "binary",
+        "latin1",
+        "utf16",
+        "suffix",
+        "empty",
+        "missing",
+        "datatype",
+        "unmappable",
+        "no-consumer",
+        "no-tpdo-map",
+        "bad-number",
+    ],
+)
+def test_a_broken_eds_is_one_line_naming_file_and_entry(tmp_path, make, expected):
+    path = make(tmp_path)
+    with pytest.raises(HeadError) as err:
+        od = load_od(path, 3)
+        check_od(od, str(path), mode="pp", **DEFAULT_MAP)
+    msg = str(err.value)
+    assert "\n" not in msg and str(path) in msg and expected in msg, msg
+
+
+def test_a_pdo_over_64_bits_is_refused():
+    od = build_cia402_od(3)
+    objs = ((0x6064, 0), (0x607A, 0), (0x6041, 0))  # 80 bits
+    with pytest.raises(HeadInitError, match="TPDO1: 80 bits mapped; a PDO carries at most 64"):
+        check_od(od, "x.eds", mode="csp", rpdo=DEFAULT_MAP["rpdo"], tpdo={1: objs})
+
+
+def test_a_huge_eds_is_refused_before_parsing(tmp_path, monkeypatch):
+    import fuzzytune.hardware.eds as eds
+
+    monkeypatch.setattr(eds, "MAX_EDS_BYTES", 1000)
+    with pytest.raises(HeadError, match="drive.eds: EDS file") as err:
+        load_od(_edit(tmp_path), 3)
+    assert "\n" not in str(err.value)
+
+
+def test_bring_up_names_the_axis_eds_that_is_broken(tmp_path):
+    bad = _edit(tmp_path, replace=[_section_value("6041", "DataType", "0x0007")])
+    cfg = fast_config()
+    axes = dict(cfg.axes, left=dataclasses.replace(cfg.axes["left"], eds=bad))
+    cfg = dataclasses.replace(cfg, axes=axes)
+    with SimDrives.from_config(cfg):
+        head = CanopenHead(cfg)
+        with pytest.raises(HeadInitError, match=rf"{bad}: entry 0x6041 statusword"):
+            head.open()
+        head.shutdown()
+
+
+def test_eds_path_in_the_head_file_is_relative_to_it_and_must_exist(tmp_path):
+    text = SIM_HEAD.read_text().replace(
+        'eds = "drives/fuzzytune-sim-cia402.eds"', 'eds = "drives/nope.eds"', 1
+    )
+    with pytest.raises(HeadError) as err:
+        loads_head_config(text, source=str(SIM_HEAD))
+    msg = str(err.value)
+    assert "sim-head.toml:" in msg and "axes.pan.eds: expected an EDS/DCF file" in msg
+    assert "nope.eds" in msg
+
+
+# ----------------------------------------------------------------------------- identity
+def _with_axis(cfg, axis, **changes):
+    axes = dict(cfg.axes)
+    axes[axis] = dataclasses.replace(axes[axis], **changes)
+    return dataclasses.replace(cfg, axes=axes)
+
+
+@pytest.mark.parametrize(
+    ("changes", "expected"),
+    [
+        ({"vendor_id": 0x9A}, "vendor-ID 0x00000000 on the bus, 0x0000009A expected (the head"),
+        ({"serial": 7}, "serial number 0x00000003 on the bus, 0x00000007 expected"),
+        ({"revision": 0x00010001}, "revision 0x00010000 on the bus, 0x00010001 expected"),
+    ],
+)
+def test_identity_mismatch_with_the_head_file_refuses_bring_up(changes, expected):
+    cfg = _with_axis(fast_config(), "left", **changes)
+    with SimDrives.from_config(cfg) as drives:
+        head = CanopenHead(cfg)
+        with pytest.raises(HeadInitError) as err:
+            head.open()
+        head.shutdown()
+        assert all(d.state is PowerState.SWITCH_ON_DISABLED for d in drives.drives.values())
+    msg = str(err.value)
+    assert msg.startswith("axis left (node 3): identity 0x1018 does not match") and expected in msg
+
+
+def test_identity_from_the_eds_product_and_major_revision(tmp_path):
+    other = _edit(tmp_path, replace=[("ProductNumber=1026", "ProductNumber=1027")])
+    cfg = _with_axis(fast_config(), "right", eds=other)
+    with SimDrives.from_config(cfg):
+        head = CanopenHead(cfg)
+        with pytest.raises(HeadInitError, match=r"product code 0x00000402 on the bus, 0x00000403"):
+            head.open()
+        head.shutdown()
+    minor = _edit(
+        tmp_path, replace=[("RevisionNumber=65536", "RevisionNumber=65539")], name="m.eds"
+    )
+    major = _edit(
+        tmp_path, replace=[("RevisionNumber=65536", "RevisionNumber=131072")], name="M.eds"
+    )
+    cfg = _with_axis(fast_config(), "right", eds=minor)
+    with SimDrives.from_config(cfg), CanopenHead(cfg) as head:  # a newer minor revision is fine
+        assert head.info()["axes"]["right"]["identity"]["revision"] == "0x00010000"
+    cfg = _with_axis(fast_config(), "right", eds=major)
+    with SimDrives.from_config(cfg):
+        head = CanopenHead(cfg)
+        with pytest.raises(HeadInitError, match="revision 0x00010000 on the bus, major 0x0002"):
+            head.open()
+        head.shutdown()
+
+
+# ----------------------------------------------------------------------------- PDO mapping
+PDO_TOML = """
+[canopen.pdo]
+rpdo1 = ["target_position"]
+rpdo2 = ["modes_of_operation", "controlword"]
+tpdo1 = ["statusword", "error_code", "modes_display"]
+tpdo3 = ["0x6064"]
+"""
+
+
+def _mapped_config(mode):
+    text = SIM_HEAD.read_text().replace("[guard]", PDO_TOML + "\n[guard]", 1)
+    text = text.replace('mode = "csp"', f'mode = "{mode}"')
+    cfg = loads_head_config(text, source=str(SIM_HEAD))
+    fresh = fast_config()
+    return dataclasses.replace(cfg, bus=fresh.bus, guard=fresh.guard, loop=fresh.loop)
+
+
+@pytest.mark.parametrize("mode", ["pp", "csp"])
+def test_a_non_default_pdo_mapping_is_written_read_back_and_driven(mode):
+    import can
+
+    cfg = _mapped_config(mode)
+    assert cfg.canopen.tpdo == {1: ((0x6041, 0), (0x603F, 0), (0x6061, 0)), 3: ((0x6064, 0),)}
+    seen: list[can.Message] = []
+    observer = can.Bus(interface="virtual", channel=cfg.bus.channel)
+    notifier = can.Notifier(observer, [seen.append], timeout=0.05)
+    with SimDrives.from_config(cfg) as drives, CanopenHead(cfg) as head:
+        info = head.info()["axes"]["left"]
+        assert info["rpdo"] == {
+            "0x203": ["0x607A target_position"],
+            "0x303": ["0x6060 modes_of_operation", "0x6040 controlword"],
+        }
+        assert info["tpdo"] == {
+            "0x183": ["0x6041 statusword", "0x603F error_code", "0x6061 modes_display"],
+            "0x383": ["0x6064 position_actual"],
+        }
+        d = drives["left"]  # the drive holds what was written (its own decoding)
+        assert sorted(d._rpdo) == [0x203, 0x303]
+        assert [(cob, [e[0] for e in ent]) for cob, _, ent in d._tpdo] == [
+            (0x183, [0x6041, 0x603F, 0x6061]),
+            (0x383, [0x6064]),
+        ]
+        head.enable()
+        head.command({"left": 3.0, "right": 3.0})
+        wait_until(lambda: abs(head.read_encoders().angles_deg["left"] - 3.0) < 0.01)
+        assert drives["right"].state is PowerState.OPERATION_ENABLED
+    notifier.stop()
+    observer.shutdown()
+    states = [d.state for d in drives.drives.values()]
+    assert all(s is PowerState.SWITCH_ON_DISABLED for s in states)
+    sizes = {m.arbitration_id: m.dlc for m in seen}
+    assert sizes[0x183] == 5 and sizes[0x383] == 4 and sizes[0x303] == 3 and sizes[0x203] == 4
+    assert 0x283 not in sizes and 0x483 not in sizes  # unused channels stay quiet
+    # the modes-of-operation byte of RPDO2 carries the configured mode, never a stale one
+    mode_code = 1 if mode == "pp" else 8
+    assert {m.data[0] for m in seen if m.arbitration_id == 0x303} == {mode_code}
+
+
+def test_the_loop_runs_on_a_non_default_mapping(tmp_path):
+    from fuzzytune.hardware.loop import run_head
+
+    class Verge:
+        input_names = ("zncc", "depth")
+
+        def step(self, **inputs):
+            return -0.5
+
+    result = run_head(
+        Verge(),
+        _mapped_config("pp"),
+        tmp_path / "out",
+        scene="plane",
+        arm=True,
+        max_steps=4,
+        start_theta_deg=2.0,
+    )
+    assert result.reason == "max_steps" and result.lost_frames == 0
+    # 4 x 0.5 deg from 2 deg; each step starts from the encoders once they are within the
+    # settle tolerance (0.02 deg) of the target, so up to 4 x 0.02 short of 4 deg
+    assert 4.0 - 4 * 0.02 - 0.01 <= result.final_theta_deg <= 4.01
+
+
+def test_fixed_pdos_without_the_position_are_refused():
+    cfg = fast_config(canopen={"configure_pdos": False})
+    with SimDrives.from_config(cfg) as drives:
+        d = drives["tilt"]  # the drive's own TPDO1 maps only the statusword
+        d.node.set_data(OD.TPDO_MAP, 0, b"\x01")
+        head = CanopenHead(cfg)
+        with pytest.raises(
+            HeadInitError,
+            match=r"axis tilt \(node 2\): no enabled TPDO maps 0x6064 position_actual",
+        ):
+            head.open()
+        head.shutdown()
+
+
+@pytest.mark.parametrize(
+    ("pdo", "expected"),
+    [
+        ('rpdo1 = ["controlword"]\ntpdo1 = ["statusword", "position_actual"]', "0x607A"),
+        ('rpdo1 = ["controlword", "target_positon"]', "did you mean 'target_position'"),
+        ('rpdo1 = ["controlword", "controlword"]', "0x6040 controlword twice"),
+        ("rpdo5 = []", "canopen.pdo.rpdo5: unknown key"),
+        ('tpdo1 = "statusword"', "expected a list of object names"),
+        (
+            'tpdo1 = ["0x6041", "0x6064", "0x6041:1", "0x6061", "0x6060", "0x603F", "0x1001", '
+            '"0x6081", "0x6083"]',
+            "at most 8 objects",
+        ),
+    ],
+)
+def test_pdo_mapping_mistakes_are_one_line(pdo, expected):
+    text = SIM_HEAD.read_text().replace("[guard]", f"[canopen.pdo]\n{pdo}\n\n[guard]", 1)
+    with pytest.raises(HeadError) as err:
+        loads_head_config(text, source="h.toml")
+    assert expected in str(err.value)
+    assert all(line.startswith("h.toml") for line in str(err.value).splitlines())
+
+
+# ----------------------------------------------------------------------------- canopen's tables
+def test_our_cia402_tables_agree_with_canopens_basenode402():
+    """canopen's ``State402`` (behind ``BaseNode402``) is an independent reading of CiA 402-2:
+    every statusword decodes to the same state, every enable step sends the controlword it
+    lists for that transition."""
+    from canopen.profiles.p402 import State402
+
+    names = {s: s.name.replace("_", " ") for s in PowerState}
+    for sw in range(0x10000):
+        ours = decode_statusword(sw)
+        theirs = next((n for n, (mask, val) in State402.SW_MASK.items() if sw & mask == val), None)
+        assert (names[ours] if ours else None) == theirs, hex(sw)
+    targets = {
+        PowerState.SWITCH_ON_DISABLED: "READY TO SWITCH ON",
+        PowerState.READY_TO_SWITCH_ON: "SWITCHED ON",
+        PowerState.SWITCHED_ON: "OPERATION ENABLED",
+        PowerState.QUICK_STOP_ACTIVE: "SWITCH ON DISABLED",
+    }
+    for state, cmd in ENABLE_PATH.items():
+        assert State402.TRANSITIONTABLE[(names[state], targets[state])] == cmd.controlword
