@@ -389,3 +389,17 @@ def test_our_cia402_tables_agree_with_canopens_basenode402():
     }
     for state, cmd in ENABLE_PATH.items():
         assert State402.TRANSITIONTABLE[(names[state], targets[state])] == cmd.controlword
+
+
+def test_a_mode_the_drive_does_not_support_is_refused():
+    cfg = fast_config(canopen={"mode": "csp"})
+    with SimDrives.from_config(cfg) as drives:
+        drives["pan"].node.set_data(OD.SUPPORTED_MODES, 0, (1).to_bytes(4, "little"))  # PP only
+        head = CanopenHead(cfg)
+        with pytest.raises(HeadInitError) as err:
+            head.open()
+        head.shutdown()
+    assert str(err.value) == (
+        "axis pan (node 1): supported drive modes 0x6502 = 0x00000001 lack cyclic synchronous"
+        " position (canopen.mode = 'csp')"
+    )

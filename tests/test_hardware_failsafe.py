@@ -216,6 +216,31 @@ def _udp_head_file(tmp_path, group, port, log_name):
     return path
 
 
+def _group_and_port():
+    rnd = random.Random(time.monotonic_ns())
+    return f"239.74.{rnd.randrange(1, 255)}.{rnd.randrange(1, 255)}", rnd.randrange(20000, 60000)
+
+
+@pytest.fixture(scope="module")
+def multicast():
+    """Skip (saying why) where the machine has no IPv4 multicast on loopback: the only bus
+    python-can offers between processes without vcan or hardware."""
+    group, port = _group_and_port()
+    try:
+        a = can.Bus(interface="udp_multicast", channel=group, port=port)
+        b = can.Bus(interface="udp_multicast", channel=group, port=port)
+    except Exception as err:  # noqa: BLE001 - no msgpack, no multicast socket
+        pytest.skip(f"python-can udp_multicast unavailable here: {err}")
+    try:
+        a.send(can.Message(arbitration_id=0x7FF, data=b"\x01", is_extended_id=False))
+        got = b.recv(2.0)
+    finally:
+        a.shutdown()
+        b.shutdown()
+    if got is None:
+        pytest.skip("python-can udp_multicast: no multicast delivery on this machine")
+
+
 @pytest.fixture(scope="module")
 def creep_artifact(tmp_path_factory):
     path = tmp_path_factory.mktemp("ctrl") / "creep.frozen.json"
@@ -232,15 +257,13 @@ def creep_artifact(tmp_path_factory):
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGKILL")
-@pytest.mark.parametrize("suffix", [".log", ".asc"])
+@pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
 def test_sigkill_of_the_master_disables_every_drive_and_keeps_the_can_log(
-    tmp_path, creep_artifact, suffix
+    tmp_path, creep_artifact, suffix, multicast
 ):
     from fuzzytune.hardware.config import load_head_config
 
-    rnd = random.Random(time.monotonic_ns())
-    group = f"239.74.{rnd.randrange(1, 255)}.{rnd.randrange(1, 255)}"
-    port = rnd.randrange(20000, 60000)
+    group, port = _group_and_port()
     head_file = _udp_head_file(tmp_path, group, port, suffix)
     cfg = load_head_config(head_file)
     log_path = tmp_path / f"bus{suffix}"
@@ -282,10 +305,22 @@ def test_sigkill_of_the_master_disables_every_drive_and_keeps_the_can_log(
     finally:
         notifier.stop()
         observer.shutdown()
+    counts = {}
+    for cob in (0x181, 0x182, 0x183, 0x184):
+        counts[cob] = sum(1 for m in seen if m.arbitration_id == cob and m.timestamp < t_kill - 0.1)
+    assert min(counts.values()) > 20, counts
+    if suffix == ".blf":
+        # documented: BLF keeps frames in a compressed container until it is full or the
+        # log is stopped, so a kill loses them (here: all of a short run)
+        try:
+            logged = list(can.LogReader(str(log_path)))
+        except Exception:  # noqa: BLE001 - a truncated BLF may not even parse
+            logged = []
+        assert sum(1 for m in logged if m.arbitration_id == 0x183) < counts[0x183]
+        return
     logged = list(can.LogReader(str(log_path)))  # reads to the end: no torn frame
     # Every drive TPDO the observer saw up to 0.1 s before the kill is in the master's log
     # (the master does not log its own frames: udp_multicast has no receive_own_messages).
-    for cob in (0x181, 0x182, 0x183, 0x184):
-        before = sum(1 for m in seen if m.arbitration_id == cob and m.timestamp < t_kill - 0.1)
+    for cob, before in counts.items():
         in_log = sum(1 for m in logged if m.arbitration_id == cob)
-        assert before > 20 and in_log >= before, (hex(cob), before, in_log)
+        assert in_log >= before, (hex(cob), before, in_log)

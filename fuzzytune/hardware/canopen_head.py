@@ -49,6 +49,7 @@ from typing import Any
 import can
 import canopen
 from canopen.emcy import EmcyError
+from canopen.profiles.p402 import BaseNode402
 
 from fuzzytune.errors import HeadError, HeadFaultError, HeadInitError, HeadTimeoutError
 from fuzzytune.hardware.cia402 import (
@@ -268,7 +269,7 @@ class _Axis:
         "pos_cob",
     )
 
-    def __init__(self, name: str, node: canopen.RemoteNode, cfg) -> None:
+    def __init__(self, name: str, node: BaseNode402, cfg) -> None:
         self.name = name
         self.node = node
         self.cfg = cfg
@@ -485,7 +486,9 @@ class CanopenHead(HeadDriver):
                 od = build_cia402_od(acfg.node_id)
                 source = "built-in CiA 402 dictionary"
             check_od(od, source, mode=co.mode, rpdo=co.rpdo, tpdo=co.tpdo)
-            node = canopen.RemoteNode(acfg.node_id, od)
+            # canopen's CiA 402 node class: used for what it does well (supported modes);
+            # the power state machine is ours (see the module docstring for why)
+            node = BaseNode402(acfg.node_id, od)
             net.add_node(node)
             node.sdo.RESPONSE_TIMEOUT = co.sdo_timeout_s
             ax = _Axis(name, node, acfg)
@@ -502,6 +505,7 @@ class CanopenHead(HeadDriver):
                     " (expected profile 402 = 0x0192 in the low 16 bits of 0x1000)"
                 )
             self._check_identity(ax)
+            self._check_mode_supported(ax)
             ax.node.nmt.state = "PRE-OPERATIONAL"
             self._sdo_write(ax, OD.HEARTBEAT_PRODUCER, round(co.heartbeat_period_s * 1000))
             self._setup_pdos(ax)
@@ -589,10 +593,33 @@ class CanopenHead(HeadDriver):
                 " (wrong node id, or another drive than the head file describes)"
             )
 
+    def _check_mode_supported(self, ax: _Axis) -> None:
+        """Supported drive modes 0x6502 (when the dictionary has it), through canopen's
+        ``BaseNode402.is_op_mode_supported``."""
+        if OD.SUPPORTED_MODES not in ax.node.object_dictionary:
+            return
+        name = {1: "PROFILED POSITION", 8: "CYCLIC SYNCHRONOUS POSITION"}[self.config.mode_code]
+        try:
+            ok = ax.node.is_op_mode_supported(name)
+        except canopen.SdoCommunicationError:
+            raise HeadTimeoutError(f"{ax.label()}: no SDO response reading 0x6502") from None
+        except canopen.SdoAbortedError:
+            return  # listed in the EDS but not readable: the mode display check still runs
+        except can.CanError as err:
+            raise HeadError(f"{ax.label()}: CAN bus error reading 0x6502: {err}") from None
+        if not ok:
+            raise HeadInitError(
+                f"{ax.label()}: supported drive modes 0x6502 = 0x{ax.node._op_mode_support:08X}"
+                f" lack {name.lower()} (canopen.mode = {self.config.canopen.mode!r})"
+            )
+
     def _arm_consumer(self, ax: _Axis) -> None:
-        """Heartbeat consumer 0x1016:1 = master node id << 16 | timeout ms, read back."""
+        """Heartbeat consumer 0x1016:1 = master node id << 16 | timeout ms, read back.
+
+        Written 0 first: CiA 301 lets a drive refuse a change of an active entry."""
         co = self.config.canopen
         value = (co.master_node_id << 16) | round(co.heartbeat_timeout_s * 1000)
+        self._sdo_write(ax, OD.HEARTBEAT_CONSUMER, 0, 1)
         self._sdo_write(ax, OD.HEARTBEAT_CONSUMER, value, 1)
         got = int(self._sdo_read(ax, OD.HEARTBEAT_CONSUMER, 1))
         if got != value:
