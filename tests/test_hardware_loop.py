@@ -272,11 +272,12 @@ def test_sigkill_mid_run_leaves_readable_recording_and_can_log(creeping, tmp_pat
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT delivery")
-def test_ctrl_c_is_a_controlled_stop(creeping, tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_is_a_controlled_stop(creeping, tmp_path, sig):
     proc = _cli(creeping, tmp_path / "c")
     try:
         _wait_rows(tmp_path / "c", 3, proc)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         out, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:

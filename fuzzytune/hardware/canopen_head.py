@@ -1,10 +1,17 @@
 """CANopen backend of the head: four CiA 402 drives through the ``canopen`` package.
 
-Bring-up (:meth:`CanopenHead.open`): python-can bus → canopen ``Network``; per axis an SDO
-probe of 0x1000 (device type, must be CiA 402), NMT pre-operational, heartbeat producer time
-(0x1017), PDO mapping by SDO (RPDO1 = controlword 0x6040 + target 0x607A, TPDO1 = statusword
-0x6041 + position actual 0x6064 on every SYNC), NMT operational, SYNC producer, and a wait
-for the first TPDO of every drive.
+Bring-up (:meth:`CanopenHead.open`): python-can bus (``bus.options`` checked against the
+interface, :func:`check_bus_options`) → canopen ``Network``; per axis its object dictionary
+(the axis' EDS/DCF through :mod:`fuzzytune.hardware.eds`, or the built-in one) checked for
+what the head needs, then an SDO probe of 0x1000 (device type, must be CiA 402), identity
+0x1018 against the head file or the EDS, supported modes 0x6502 (canopen's
+``BaseNode402.is_op_mode_supported``), NMT pre-operational, heartbeat producer time (0x1017),
+the PDO mapping of ``[canopen.pdo]`` written by SDO and read back (default RPDO1 =
+controlword 0x6040 + target 0x607A, TPDO1 = statusword 0x6041 + position actual 0x6064 on
+every SYNC); the loop packs and unpacks PDOs with :class:`~fuzzytune.hardware.pdo.PdoLayout`
+built from the read-back mapping. Then the SYNC thread starts (it also sends the master's
+heartbeat, 0x700 + ``master_node_id``), each drive's heartbeat consumer 0x1016:01 is armed on
+it (read back), NMT operational, and a wait for the first TPDO of every drive.
 
 Enable (:meth:`CanopenHead.enable`): modes of operation 0x6060 (1 = PP, 8 = CSP), PP profile
 velocity (capped at each axis' ``max_rate_deg_s``) and acceleration, **target 0x607A :=
@@ -14,21 +21,35 @@ Switch on disabled → Ready to switch on → Switched on → Operation enabled 
 controlword, each transition with a deadline (``state_timeout_s``, monotonic clock) that
 raises :class:`~fuzzytune.errors.HeadTimeoutError` naming the last state seen.
 
+Why the state machine is ours and not ``canopen.profiles.p402.BaseNode402.state``: its
+timeouts are class constants, not the head file's; a timeout is a bare ``RuntimeError``
+without axis, state or controlword; a drive in FAULT is waited on until that timeout instead
+of reported with its EMCY text; the statusword comes from the TPDO cache (ours is read by SDO
+during transitions, fresh by construction); it does not set the target to the actual
+position before enabling; its ``reset_from_fault`` is marked FIXME (always runs into its
+timeout). The nodes *are* ``BaseNode402`` objects, used for the supported-modes check, and
+its ``State402`` tables are the tests' oracle for :mod:`fuzzytune.hardware.cia402`.
+
 Run: the driver's own SYNC thread (absolute monotonic deadlines, ``sync_period_s``) sends
-SYNC; targets go by RPDO — PP: a new-set-point edge with "change immediately" per command;
-CSP: before every SYNC the set-point moves toward the commanded goal by at most
-``max_rate_deg_s`` × period (the drive applies it at the SYNC, so it never gets a jump).
-Encoders come from the TPDO cache; the heartbeat and EMCY consumers feed
+SYNC and the master heartbeat; targets go by RPDO — PP: a new-set-point edge with "change
+immediately" per command; CSP: before every SYNC the set-point moves toward the commanded
+goal by at most ``max_rate_deg_s`` × period (the drive applies it at the SYNC, so it never
+gets a jump). Encoders come from the TPDO cache; the heartbeat and EMCY consumers feed
 :meth:`CanopenHead.read_encoders`, which raises :class:`~fuzzytune.errors.HeadFaultError`
-(EMCY text from :func:`fuzzytune.hardware.cia402.emcy_text`) or ``HeadTimeoutError``. Lost
-TPDOs are counted against the SYNCs sent.
+(EMCY text from :func:`fuzzytune.hardware.cia402.emcy_text`) or ``HeadTimeoutError``, and
+:class:`~fuzzytune.errors.HeadError` once the SYNC/heartbeat thread has died. Lost TPDOs are
+counted against the SYNCs sent.
 
-Raw CAN traffic can be logged with python-can's writers: candump ``.log`` written
-line-buffered (readable after SIGKILL — the safe choice), or anything ``can.Logger`` knows
-(``.blf``, ``.asc``, ...; those buffer internally).
+Fail safe: halt and disable try every axis whatever fails on the way (a bus error ends the
+attempt: the bus is gone); if fuzzytune falls silent (bus-off, a dead thread, SIGKILL) the
+drives' heartbeat consumers stop them. A clean close clears the consumers first.
 
-This is the only fuzzytune module besides :mod:`fuzzytune.hardware.sim_drive` that imports
-``can``/``canopen``.
+Raw CAN traffic is logged with python-can's :class:`can.Logger` (:func:`open_can_log`):
+``.log``/``.asc`` flushed after every frame (readable after SIGKILL), ``.blf`` buffered
+(complete only after a clean stop).
+
+With :mod:`fuzzytune.hardware.sim_drive` and :mod:`fuzzytune.hardware.eds`, the only
+fuzzytune modules that import ``can``/``canopen``.
 """
 
 from __future__ import annotations

@@ -5,12 +5,15 @@ the encoder angles (eq. 2) → evaluate the frozen controller → ``theta_next =
 (minus = verge) → through the :class:`~fuzzytune.hardware.guard.SafetyGuard` to the head →
 wait until the vergence axes settle (or ``settle_timeout_s``) → next step. It ends when the
 controller has stood still for ``converge_steps`` steps, after ``max_steps``, on Ctrl-C
-(SIGINT → controlled stop) or on any head/guard error (→ controlled stop, reason recorded).
+(SIGINT → controlled stop) or on any exception at all — head/guard errors, bus-off, a dead
+SYNC thread, a controller or camera bug (→ controlled stop: halt, then disable, each tried
+whatever failed before; the reason recorded as one line).
 
 Every run writes a recording in the project's format (``kind = "run"``, flushed each step,
 central windows stored as frames) with :class:`~fuzzytune.recordings.format.RecordingWriter`,
-and, on a CANopen head, the raw CAN traffic as a candump ``.log`` (line-buffered): both read
-back after the process is killed.
+and, on a CANopen head, the raw CAN traffic (``--can-log``: candump ``.log`` by default, or
+``.asc``, both flushed per frame; ``.blf`` only complete after a clean stop): the recording
+and a text CAN log read back after the process is killed.
 
 :func:`run_head` is what ``fuzzytune run`` calls: it builds the drives (simulated ones on the
 virtual bus for a sim head file), the driver, the cameras and the guard from a head file.
@@ -218,20 +221,22 @@ class _ControllerInputs:
 
 @contextlib.contextmanager
 def _sigint_to_flag(flag: threading.Event) -> Iterator[None]:
-    """Ctrl-C sets ``flag`` (the loop then stops the head in order) instead of raising."""
+    """Ctrl-C (SIGINT) and SIGTERM (``kill``, systemd, docker stop) set ``flag`` (the loop
+    then stops the head in order) instead of raising or killing the process."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def handler(signum: int, frame: Any) -> None:
-        log.warning("interrupt: stopping the head")
+        log.warning("%s: stopping the head", signal.Signals(signum).name)
         flag.set()
 
-    old = signal.signal(signal.SIGINT, handler)
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, old)
+        for sig, previous in old.items():
+            signal.signal(sig, previous)
 
 
 def _recording_meta(
@@ -425,7 +430,7 @@ def run_loop(
             hold = {a: enc.angles_deg[a] for a in ("pan", "tilt")}
             for i in range(max_steps):
                 if stop_flag.is_set():
-                    reason, message = "interrupted", "interrupted (Ctrl-C): head stopped"
+                    reason, message = "interrupted", "interrupted (Ctrl-C or SIGTERM): head stopped"
                     break
                 requested = time.monotonic()
                 frames = cameras.grab(enc)

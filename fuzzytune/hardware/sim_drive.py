@@ -9,6 +9,14 @@ canopen's ``LocalNode`` neither applies received PDOs nor sends PDOs on SYNC by 
 this module subscribes to the RPDO COB-IDs and to SYNC and does both, decoding the mapping
 the master wrote into 0x1400/0x1600 and 0x1800/0x1A00 (CiA 301 §7.5.2.35–38).
 
+Like real drives they have a heartbeat consumer (0x1016, CiA 301 §7.2.8.3.2.2): monitoring
+of a producer starts with its first heartbeat; when it stays silent for the consumer time the
+drive sends EMCY 0x8130, goes NMT pre-operational and reacts as its abort connection option
+code 0x6007 says (1 = fault, the default; 2 = disable voltage; 3 = quick stop; 0 = none). The
+timers run in one thread of :class:`SimDrives`. Their object dictionary is exported as an EDS
+by :func:`write_sim_eds` (``heads/drives/fuzzytune-sim-cia402.eds``, node-id relative
+entries as ``$NODEID+...``), which the bundled sim head gives to the master.
+
 The position follows its target with a first-order lag (time constant ``time_constant_s``),
 capped at the profile velocity in PP; it is integrated on SYNC (and on each PDO), on the
 monotonic clock. Fault injection: :meth:`SimDrive.drop_tpdos`, :meth:`SimDrive.inject_fault`
