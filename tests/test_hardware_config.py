@@ -238,3 +238,16 @@ def test_bus_options_of_other_interfaces_are_read_from_python_can():
     assert {"port", "hop_limit"} <= bus_option_names("udp_multicast")
     assert "tty_baudrate" in bus_option_names("slcan")
     assert bus_option_names("no-such-interface") is None
+
+
+def test_the_drives_consumer_time_leaves_room_for_the_sync_cycle():
+    msg = _error(_in("canopen", "heartbeat_period_s = 0.05\nheartbeat_timeout_s = 0.055"))
+    assert "heartbeat_timeout_s: expected a number > canopen.heartbeat_period_s +" in msg
+    assert "(0.06), got 0.055" in msg
+
+
+def test_eds_must_be_an_eds_or_dcf(tmp_path):
+    (tmp_path / "d.xml").write_text("<x/>")
+    text = BASE.replace("[axes.pan]\n", '[axes.pan]\neds = "d.xml"\n')
+    with pytest.raises(HeadError, match=r"axes.pan.eds: expected a .eds or .dcf file, got 'd.xml'"):
+        loads_head_config(text, str(tmp_path / "h.toml"))

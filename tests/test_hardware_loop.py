@@ -461,3 +461,11 @@ def test_run_refuses_bad_arguments_in_one_line_before_moving(
     err = capsys.readouterr().err.strip()
     assert expected in err and len(err.splitlines()) == 1, err
     assert existing.read_text() == "keep" and not (tmp_path / "out" / "recording").exists()
+
+
+def test_an_old_can_log_in_the_output_folder_is_never_replaced(tmp_path, creeping):
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "can.log").write_text("last week's run")
+    with pytest.raises(HeadError, match=r"can.log: CAN log: exists; choose another --out"):
+        run_head(frozen.load(creeping), fast_config(), tmp_path / "out", scene="plane", arm=True)
+    assert (tmp_path / "out" / "can.log").read_text() == "last week's run"

@@ -722,6 +722,12 @@ class CanopenHead(HeadDriver):
                     raise HeadInitError(
                         f"{ax.label()}: no enabled {kind} maps {object_label(*obj)} ({hint})"
                     )
+                entry = next(e for e in holders[0][1].entries if (e.index, e.sub) == obj)
+                if not entry.code:
+                    raise HeadInitError(
+                        f"{ax.label()}: {kind}{holders[0][0]} maps {object_label(*obj)} with"
+                        f" {entry.bits} bits, not its data type's size ({hint})"
+                    )
                 if kind == "TPDO" and obj == _POSITION and holders[0][2] != 1:
                     raise HeadInitError(
                         f"{ax.label()}: TPDO{holders[0][0]} (position) has transmission type"
@@ -954,7 +960,8 @@ class CanopenHead(HeadDriver):
         if net is None:
             return
         self._csp_active = False
-        bus_ok = self._cycle is None or self._cycle.error is None
+        error = self._cycle.error if self._cycle is not None else None
+        bus_ok = not isinstance(error, can.CanError)
         # Consumers off before the master's heartbeat stops: a clean close is no fault.
         for ax in self._axes.values():
             if not bus_ok:

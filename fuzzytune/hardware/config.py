@@ -517,13 +517,15 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
         rpdo=rpdo,
         tpdo=tpdo,
     )
-    if canopen.heartbeat_period_s <= MAX_HEARTBEAT_S and (
-        canopen.heartbeat_timeout_s <= canopen.heartbeat_period_s
-    ):
+    # fuzzytune's heartbeat goes out on the SYNC cycle, so up to one SYNC period late: the
+    # drives' consumer time must leave room for both
+    gap = canopen.heartbeat_period_s + canopen.sync_period_s
+    in_range = canopen.heartbeat_period_s <= MAX_HEARTBEAT_S and canopen.sync_period_s <= 1.0
+    if in_range and canopen.heartbeat_timeout_s <= gap:
         c.add(
             "canopen.heartbeat_timeout_s",
-            f"expected a number > canopen.heartbeat_period_s ({canopen.heartbeat_period_s:g}),"
-            f" got {canopen.heartbeat_timeout_s:g}",
+            f"expected a number > canopen.heartbeat_period_s + canopen.sync_period_s"
+            f" ({gap:g}), got {canopen.heartbeat_timeout_s:g}",
         )
 
     g = c.table(data, "guard")
@@ -686,7 +688,9 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
         if eds is not None:
             base = Path(source).parent if not source.startswith("<") else Path()
             eds_path = base / eds
-            if not eds_path.is_file():
+            if eds_path.suffix.lower() not in (".eds", ".dcf"):
+                c.add(f"{prefix}.eds", f"expected a .eds or .dcf file, got {eds!r}")
+            elif not eds_path.is_file():
                 c.add(
                     f"{prefix}.eds", f"expected an EDS/DCF file, got {eds!r} ({eds_path} not found)"
                 )

@@ -603,6 +603,8 @@ def run_head(
             f"{log_path}: CAN log: expected a {', '.join(LOG_SUFFIXES)} file,"
             f" got {log_path.suffix or 'no suffix'!r}"
         )
+    if backend == "canopen" and (log_path.exists() or log_path.is_symlink()):
+        raise HeadError(f"{log_path}: CAN log: exists; choose another --out or --can-log")
     can_log = log_path if backend == "canopen" else None
     with contextlib.ExitStack() as stack:
         if backend == "canopen" and config.is_virtual and config.sim and config.sim.drives:
