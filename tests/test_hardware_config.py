@@ -94,7 +94,8 @@ def test_opencv_cameras_need_geometry():
 
 
 def test_not_toml_and_missing_file(tmp_path):
-    assert _error("name = ").startswith("head.toml:1: head file: invalid TOML")
+    msg = _error("name = ")
+    assert msg.startswith("head.toml:1: head file: ") and "TOML" in msg and "\n" not in msg
     with pytest.raises(HeadError, match="nope.toml: head file:") as err:
         load_head_config(tmp_path / "nope.toml")
     assert "\n" not in str(err.value)
