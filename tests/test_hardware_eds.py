@@ -403,3 +403,25 @@ def test_a_mode_the_drive_does_not_support_is_refused():
         "axis pan (node 1): supported drive modes 0x6502 = 0x00000001 lack cyclic synchronous"
         " position (canopen.mode = 'csp')"
     )
+
+
+def _dcf(tmp_path, node_id, baud_kbit):
+    text = EDS.read_text() + f"\n[DeviceComissioning]\nNodeID={node_id}\nBaudrate={baud_kbit}\n"
+    path = tmp_path / f"node{node_id}.dcf"
+    path.write_text(text)
+    return path
+
+
+def test_a_dcf_must_be_commissioned_for_the_axis_node_and_bitrate(tmp_path):
+    assert load_od(_dcf(tmp_path, 3, 1000), 3)[0x1400][1].default == 0x203
+    with pytest.raises(HeadError, match=r"node2.dcf: DCF \[DeviceComissioning\] NodeID=2, but"):
+        load_od(_dcf(tmp_path, 2, 1000), 3)
+    cfg = _with_axis(fast_config(), "left", eds=_dcf(tmp_path, 3, 500))
+    with SimDrives.from_config(cfg):
+        head = CanopenHead(cfg)
+        with pytest.raises(HeadInitError, match=r"Baudrate=500 kbit/s, but bus.bitrate = 1000000"):
+            head.open()
+        head.shutdown()
+    cfg = _with_axis(fast_config(), "left", eds=_dcf(tmp_path, 3, 1000))
+    with SimDrives.from_config(cfg), CanopenHead(cfg) as head:
+        assert head.info()["axes"]["left"]["object_dictionary"].endswith("node3.dcf")

@@ -507,6 +507,11 @@ class CanopenHead(HeadDriver):
                 od = build_cia402_od(acfg.node_id)
                 source = "built-in CiA 402 dictionary"
             check_od(od, source, mode=co.mode, rpdo=co.rpdo, tpdo=co.tpdo)
+            if acfg.eds is not None and od.bitrate and od.bitrate != cfg.bus.bitrate:
+                raise HeadInitError(
+                    f"{acfg.eds}: DCF [DeviceComissioning] Baudrate={od.bitrate // 1000} kbit/s,"
+                    f" but bus.bitrate = {cfg.bus.bitrate} bit/s"
+                )
             # canopen's CiA 402 node class: used for what it does well (supported modes);
             # the power state machine is ours (see the module docstring for why)
             node = BaseNode402(acfg.node_id, od)

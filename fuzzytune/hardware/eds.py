@@ -2,10 +2,15 @@
 
 A drive's EDS (electronic data sheet, CiA 306) or DCF (a configured node's EDS) is read with
 :func:`canopen.objectdictionary.import_od`, exactly as canopen users build
-``RemoteNode(node_id, "drive.eds")``. :func:`check_od` then refuses, in one line naming the
-file and the entry, a dictionary that lacks an object the head needs, gives it another data
-type, or cannot map it into a PDO as the head file asks. :func:`eds_identity` gives the
-``[DeviceInfo]`` identity that bring-up compares with object 0x1018 on the bus.
+``RemoteNode(node_id, "drive.eds")``. A DCF's commissioned ``NodeID`` must be the axis' node
+id and its ``Baudrate`` the bus bitrate (checked at bring-up); its ``ParameterValue`` entries
+are not downloaded (configure the drive with the vendor's tool; fuzzytune writes only what
+it needs: 0x1016, 0x1017, the PDO mapping, 0x6060 and the PP profile).
+
+:func:`check_od` then refuses, in one line naming the file and the entry, a dictionary
+that lacks an object the head needs, gives it another data type, or cannot map it into a PDO
+as the head file asks. :func:`eds_identity` gives the ``[DeviceInfo]`` identity that
+bring-up compares with object 0x1018 on the bus.
 
 :func:`export_eds` writes a dictionary as an EDS (canopen's writer, fixed file dates so the
 output is reproducible): the simulated drives export theirs as ``heads/drives/*.eds``.
@@ -107,7 +112,26 @@ def load_od(path: str | Path, node_id: int) -> canopen.ObjectDictionary:
         raise HeadError(f"{path}: EDS file: inconsistent object dictionary: {err}") from None
     if not len(od):
         raise HeadError(f"{path}: EDS file: no object dictionary entries ([1000] ... sections)")
+    commissioned = _commissioned_node_id(text)
+    if commissioned is not None and commissioned != node_id:
+        raise HeadError(
+            f"{path}: DCF [DeviceComissioning] NodeID={commissioned}, but the head file gives"
+            f" node_id = {node_id}; a DCF describes one configured node"
+        )
     return od
+
+
+def _commissioned_node_id(text: str) -> int | None:
+    """``NodeID`` of a DCF's ``[DeviceComissioning]`` (canopen ignores it when a node id is
+    given), or None."""
+    parser = configparser.RawConfigParser(inline_comment_prefixes=(";",), strict=False)
+    parser.optionxform = str
+    try:
+        parser.read_string(text)
+        value = parser.get("DeviceComissioning", "NodeID", fallback=None)
+        return int(value, 0) if value not in (None, "") else None
+    except (configparser.Error, ValueError):
+        return None
 
 
 class _NamedText(io.StringIO):
