@@ -74,15 +74,18 @@ def run_with_drives(ctrl, tmp_path, *, steps=40):
     cfg = fast_config()
     cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, drives=False))
     with SimDrives.from_config(cfg, start_deg={"left": 5.0, "right": 5.0}) as drives:
-        result = run_head(
-            ctrl,
-            cfg,
-            tmp_path / "out",
-            scene="plane",
-            arm=True,
-            max_steps=steps,
-            on_ready=ctrl.ready,
-        )
+        try:
+            result = run_head(
+                ctrl,
+                cfg,
+                tmp_path / "out",
+                scene="plane",
+                arm=True,
+                max_steps=steps,
+                on_ready=ctrl.ready,
+            )
+        except KeyboardInterrupt as err:  # BaseException: passes through, after the stop
+            result = err
         wait_until(
             lambda: all(d.state in OFF for d in drives.drives.values()),
             what="every drive disabled",
@@ -133,6 +136,51 @@ def test_any_exception_in_the_controller_ends_in_a_controlled_stop(tmp_path, err
 
     result, states, _ = run_with_drives(Creep(2, raise_it), tmp_path, steps=10)
     assert result.reason == "stopped" and type(error).__name__ in result.message
+    assert all(s is PowerState.SWITCH_ON_DISABLED for s in states.values()), states
+
+
+def _fail_on_call(n, error):
+    calls = {"n": 0}
+
+    def wrap(original):
+        def inner(*args, **kwargs):
+            calls["n"] += 1
+            if calls["n"] == n:
+                raise error
+            return original(*args, **kwargs)
+
+        return inner
+
+    return wrap
+
+
+@pytest.mark.parametrize(
+    ("target", "error"),
+    [
+        ("fuzzytune.hardware.cameras.SimCameras.grab", RuntimeError("camera driver crashed")),
+        ("fuzzytune.recordings.format.RecordingWriter.write_step", OSError(28, "No space left")),
+        ("fuzzytune.hardware.guard.SafetyGuard.check_encoders", KeyError("left")),
+    ],
+    ids=["camera", "disk-full", "guard-bug"],
+)
+def test_exceptions_from_every_part_of_the_loop_stop_the_head(tmp_path, monkeypatch, target, error):
+    import importlib
+
+    module_name, cls_name, attr = target.rsplit(".", 2)
+    cls = getattr(importlib.import_module(module_name), cls_name)
+    monkeypatch.setattr(cls, attr, _fail_on_call(3, error)(getattr(cls, attr)))
+    result, states, _ = run_with_drives(Creep(), tmp_path, steps=10)
+    assert result.reason == "stopped" and type(error).__name__ in result.message
+    assert "\n" not in result.message
+    assert all(s is PowerState.SWITCH_ON_DISABLED for s in states.values()), states
+
+
+def test_keyboard_interrupt_as_an_exception_still_disables_and_propagates(tmp_path):
+    def interrupt(head):
+        raise KeyboardInterrupt
+
+    result, states, _ = run_with_drives(Creep(2, interrupt), tmp_path, steps=10)
+    assert isinstance(result, KeyboardInterrupt)
     assert all(s is PowerState.SWITCH_ON_DISABLED for s in states.values()), states
 
 

@@ -272,12 +272,11 @@ def test_sigkill_mid_run_leaves_readable_recording_and_can_log(creeping, tmp_pat
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT delivery")
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_ctrl_c_is_a_controlled_stop(creeping, tmp_path, sig):
+def test_ctrl_c_is_a_controlled_stop(creeping, tmp_path):
     proc = _cli(creeping, tmp_path / "c")
     try:
         _wait_rows(tmp_path / "c", 3, proc)
-        proc.send_signal(sig)
+        proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=30)
     finally:
         if proc.poll() is None:
@@ -469,3 +468,21 @@ def test_an_old_can_log_in_the_output_folder_is_never_replaced(tmp_path, creepin
     with pytest.raises(HeadError, match=r"can.log: CAN log: exists; choose another --out"):
         run_head(frozen.load(creeping), fast_config(), tmp_path / "out", scene="plane", arm=True)
     assert (tmp_path / "out" / "can.log").read_text() == "last week's run"
+
+
+@pytest.mark.skipif(os.name != "posix", reason="signals")
+def test_sigterm_is_a_controlled_stop_too(tmp_path):
+    class TermAtStep3(Constant):
+        n = 0
+
+        def step(self, **inputs):
+            self.n += 1
+            if self.n == 3:
+                os.kill(os.getpid(), signal.SIGTERM)  # as `kill PID` or systemd would
+            return -0.05
+
+    before = signal.getsignal(signal.SIGTERM)
+    result = run(TermAtStep3(-0.05), tmp_path, max_steps=100)
+    assert result.reason == "interrupted" and "SIGTERM" in result.message
+    assert 3 <= result.steps <= 4
+    assert signal.getsignal(signal.SIGTERM) is before  # handler given back
