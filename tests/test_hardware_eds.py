@@ -425,3 +425,22 @@ def test_a_dcf_must_be_commissioned_for_the_axis_node_and_bitrate(tmp_path):
     cfg = _with_axis(fast_config(), "left", eds=_dcf(tmp_path, 3, 1000))
     with SimDrives.from_config(cfg), CanopenHead(cfg) as head:
         assert head.info()["axes"]["left"]["object_dictionary"].endswith("node3.dcf")
+
+
+def test_optional_objects_missing_from_the_eds_are_shown_as_none(tmp_path):
+    lean = _edit(tmp_path, drop_section="1008")
+    lean.write_text(_without(lean.read_text(), "603F"))
+    cfg = _with_axis(fast_config(), "tilt", eds=lean)
+    with SimDrives.from_config(cfg) as drives, CanopenHead(cfg) as head:
+        info = head.info()["axes"]["tilt"]
+        assert info["device_name"] is None and info["error"] is None
+        drives["tilt"].inject_fault(0x4210)  # the fault text comes from the EMCY alone
+        wait_until(lambda: head.health().emcy, what="EMCY")
+        with pytest.raises(HeadError, match="0x4210 excess temperature device"):
+            head.enable()
+
+
+def _without(text, section):
+    start = text.index(f"[{section}]")
+    end = text.index("\n[", start + 1)
+    return text[:start] + text[end + 1 :]

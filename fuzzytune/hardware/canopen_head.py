@@ -376,6 +376,11 @@ class CanopenHead(HeadDriver):
             raise HeadError(
                 f"{ax.label()}: CAN bus error reading 0x{index:04X}: {_one_line(err)}"
             ) from None
+        except KeyError:
+            raise HeadInitError(
+                f"{ax.label()}: 0x{index:04X}{f':{sub:02X}' if sub else ''} is not in"
+                f" {ax.od_source} (reading)"
+            ) from None
         except canopen.SdoAbortedError as err:
             raise HeadInitError(f"{ax.label()}: SDO read of 0x{index:04X} aborted: {err}") from None
 
@@ -390,6 +395,11 @@ class CanopenHead(HeadDriver):
         except can.CanError as err:
             raise HeadError(
                 f"{ax.label()}: CAN bus error writing 0x{index:04X}: {_one_line(err)}"
+            ) from None
+        except KeyError:
+            raise HeadInitError(
+                f"{ax.label()}: 0x{index:04X}{f':{sub:02X}' if sub else ''} is not in"
+                f" {ax.od_source} (writing)"
             ) from None
         except canopen.SdoAbortedError as err:
             raise HeadInitError(
@@ -1032,6 +1042,15 @@ class CanopenHead(HeadDriver):
             },
         )
 
+    def _optional(self, ax: _Axis, index: int, convert) -> Any:
+        """An object some drives lack: None when absent from the EDS or the SDO aborts."""
+        if index not in ax.node.object_dictionary:
+            return None
+        try:
+            return convert(self._sdo_read(ax, index))
+        except HeadInitError:
+            return None
+
     def info(self) -> dict[str, object]:
         out: dict[str, object] = dict(super().info())
         out["bus"] = f"{self.config.bus.interface}:{self.config.bus.channel}"
@@ -1046,10 +1065,10 @@ class CanopenHead(HeadDriver):
                 "tpdo": {f"0x{cob:X}": _layout_json(lay) for cob, lay in ax.tpdos.items()},
                 "rpdo": {f"0x{lay.cob_id:X}": _layout_json(lay) for lay in ax.rpdos},
                 "device_type": f"0x{int(self._sdo_read(ax, OD.DEVICE_TYPE)):08X}",
-                "device_name": str(self._sdo_read(ax, OD.DEVICE_NAME)),
+                "device_name": self._optional(ax, OD.DEVICE_NAME, str),  # 0x1008 is optional
                 "statusword": f"0x{sw:04X}",
                 "state": state.name if state else "unknown",
-                "error": emcy_text(int(self._sdo_read(ax, OD.ERROR_CODE))),
+                "error": self._optional(ax, OD.ERROR_CODE, lambda v: emcy_text(int(v))),
                 "position_deg": round(
                     ax.cfg.to_deg(int(self._sdo_read(ax, OD.POSITION_ACTUAL))), 4
                 ),
