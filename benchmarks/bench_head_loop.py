@@ -5,6 +5,8 @@ I/O: read the encoders, guard checks, ZNCC of two 64x64 windows and depth, froze
 guard limits, command to the four drives (RPDOs). Windows are pre-rendered; the drives are
 four simulated CiA 402 drives in this process (their bus thread shares the interpreter, so
 this is a pessimistic figure for a real bus). Target (issue 6): <= 1 ms median for 4 drives.
+The last row maps target/controlword and statusword/position into separate PDOs (issue 14:
+the loop packs what the head file maps): twice the RPDO frames per command.
 
 Run: ``.venv/bin/python benchmarks/bench_head_loop.py [--steps N]``
 """
@@ -78,13 +80,20 @@ def main() -> None:
         rig.baseline_m,
         args.steps,
     )
-    for mode in ("csp", "pp"):
-        cfg = dataclasses.replace(base, canopen=dataclasses.replace(base.canopen, mode=mode))
+    split = {  # target and controlword in two RPDOs, statusword and position in two TPDOs
+        "rpdo": {1: ((0x607A, 0),), 2: ((0x6040, 0),)},
+        "tpdo": {1: ((0x6041, 0),), 2: ((0x6064, 0),)},
+    }
+    for label, mode, mapping in (
+        ("CANopen CSP, 4 drives", "csp", {}),
+        ("CANopen PP, 4 drives", "pp", {}),
+        ("CANopen PP, split PDOs", "pp", split),
+    ):
+        canopen = dataclasses.replace(base.canopen, mode=mode, **mapping)
+        cfg = dataclasses.replace(base, canopen=canopen)
         with SimDrives.from_config(cfg, start_deg={"left": 5.0, "right": 5.0}):
             head = CanopenHead(cfg)
-            results[f"CANopen {mode.upper()}, 4 drives"] = one_run(
-                head, ctrl, cfg, windows, rig.baseline_m, args.steps
-            )
+            results[label] = one_run(head, ctrl, cfg, windows, rig.baseline_m, args.steps)
     ref = np.median(results["SimHead (no CAN)"])
     print(f"loop overhead per step ({args.steps} steps; camera, motion, recording excluded)")
     print(f"{'backend':28s} {'median ms':>10s} {'p95 ms':>8s} {'x SimHead':>10s}")
