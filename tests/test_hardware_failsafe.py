@@ -372,3 +372,27 @@ def test_sigkill_of_the_master_disables_every_drive_and_keeps_the_can_log(
     for cob, before in counts.items():
         in_log = sum(1 for m in logged if m.arbitration_id == cob)
         assert in_log >= before, (hex(cob), before, in_log)
+
+
+@pytest.mark.parametrize("mode", ["pp", "csp"])
+def test_a_target_that_does_not_fit_int32_stops_in_order(tmp_path, mode):
+    """A config built in code skips the head file's range checks (counts_per_deg = 1e300):
+    the target cannot be packed into 0x607A, and the run still ends with every drive off."""
+    cfg = fast_config(canopen={"mode": mode})
+    left = dataclasses.replace(cfg.axes["left"], counts_per_deg=1e300)
+    cfg = dataclasses.replace(cfg, axes={**cfg.axes, "left": left})
+    cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, drives=False))
+    with SimDrives.from_config(cfg, start_deg={"left": 0.0, "right": 0.0}) as drives:
+        result = run_head(
+            Creep(),
+            cfg,
+            tmp_path / "out",
+            scene="plane",
+            arm=True,
+            max_steps=5,
+            start_theta_deg=0.0,
+        )
+        wait_until(lambda: all(d.state in OFF for d in drives.drives.values()))
+    assert result.reason == "stopped" and "does not fit" in result.message, result
+    assert "axis left (node 3)" in result.message
+    assert "\n" not in result.message

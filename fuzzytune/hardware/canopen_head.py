@@ -386,7 +386,15 @@ class CanopenHead(HeadDriver):
 
     def _sdo_write(self, ax: _Axis, index: int, value: int, sub: int | None = None) -> None:
         try:
-            _sdo_entry(ax.node, index, sub).raw = value
+            entry = _sdo_entry(ax.node, index, sub)
+            try:
+                data = entry.od.encode_raw(value)
+            except (ValueError, OverflowError, struct.error, TypeError):
+                raise HeadError(
+                    f"{ax.label()}: 0x{index:04X} = {value!r} does not fit its data type"
+                    f" (0x{entry.od.data_type or 0:04X}); check the head file's units"
+                ) from None
+            entry.data = data
         except canopen.SdoCommunicationError:
             raise HeadTimeoutError(
                 f"{ax.label()}: no SDO response writing 0x{index:04X} within"
