@@ -269,8 +269,6 @@ class _Axis:
         "name",
         "node",
         "cfg",
-        "tpdo_cob",
-        "rpdo_cob",
         "counts",
         "statusword",
         "t_rx",
@@ -287,15 +285,12 @@ class _Axis:
         "tpdos",
         "rpdos",
         "rpdo_values",
-        "pos_cob",
     )
 
     def __init__(self, name: str, node: BaseNode402, cfg) -> None:
         self.name = name
         self.node = node
         self.cfg = cfg
-        self.tpdo_cob = 0x180 + cfg.node_id
-        self.rpdo_cob = 0x200 + cfg.node_id
         self.counts: int | None = None
         self.statusword = 0
         self.t_rx = 0.0
@@ -312,7 +307,6 @@ class _Axis:
         self.tpdos: dict[int, PdoLayout] = {}  # COB-ID → layout, as read back from the drive
         self.rpdos: list[PdoLayout] = []  # controlword's PDO last
         self.rpdo_values: dict[tuple[int, int], int] = {}
-        self.pos_cob = self.tpdo_cob
 
     def label(self) -> str:
         return f"axis {self.name} (node {self.cfg.node_id})"
@@ -757,7 +751,6 @@ class CanopenHead(HeadDriver):
                         f" {holders[0][2]}; expected 1 (every SYNC) ({hint})"
                     )
         ax.tpdos = {lay.cob_id: lay for _, lay, _ in layouts["TPDO"]}
-        ax.pos_cob = next(lay.cob_id for _, lay, _ in layouts["TPDO"] if _POSITION in lay)
         rpdos = [lay for _, lay, _ in layouts["RPDO"] if _CW in lay or _TARGET in lay]
         ax.rpdos = sorted(rpdos, key=lambda lay: _CW in lay)  # controlword's PDO last
         ax.rpdo_values = {}
