@@ -444,3 +444,20 @@ def _without(text, section):
     start = text.index(f"[{section}]")
     end = text.index("\n[", start + 1)
     return text[:start] + text[end + 1 :]
+
+
+def test_head_scan_names_an_identity_mismatch(tmp_path, capsys):
+    import json
+
+    from fuzzytune.cli.main import main
+
+    text = SIM_HEAD.read_text().replace('eds = "drives/', f'eds = "{EDS.parent}/')
+    text = text.replace("[axes.left]\nnode_id = 3\n", "[axes.left]\nnode_id = 3\nserial = 9\n")
+    head = tmp_path / "h.toml"
+    head.write_text(text)
+    assert main(["head", "scan", "--head", str(head)]) == 1
+    out = capsys.readouterr().out
+    assert "node 3 (left): serial number 0x00000003 on the bus, 0x00000009 expected" in out
+    assert main(["head", "scan", "--json", "--head", str(head)]) == 1
+    nodes = json.loads(capsys.readouterr().out)["nodes"]
+    assert [n["mismatch"] for n in nodes] == [[], [], [nodes[2]["mismatch"][0]], []]

@@ -77,19 +77,21 @@ def _scan(args: argparse.Namespace) -> int:
     wanted = {a.node_id: name for name, a in config.axes.items()}
     ids = {row["node_id"] for row in found}
     missing = [f"{name} (node {nid})" for nid, name in wanted.items() if nid not in ids]
+    wrong = [row for row in found if row.get("mismatch")]
     if args.json:
         print(json.dumps({"nodes": found, "missing": missing}, indent=2))
-        return 1 if missing else 0
+        return 1 if missing or wrong else 0
     print("node  axis   device type  vendor-ID   product     revision    serial")
     for row in found:
         axis = row["axis"] or "-"
         cells = [row[k] or "-" for k in ("device_type", "vendor_id", "product_code", "revision")]
         print(f"{row['node_id']:4d}  {axis:<5s}  " + "  ".join(f"{c:<10s}" for c in cells), end="")
         print(f"  {row['serial'] or '-'}" + ("" if row["axis"] else "  (not in the head file)"))
+    for row in wrong:
+        print(f"node {row['node_id']} ({row['axis']}): {'; '.join(row['mismatch'])}")
     if missing:
         print(f"missing: {', '.join(missing)}")
-        return 1
-    return 0
+    return 1 if missing or wrong else 0
 
 
 def _logging(args: argparse.Namespace) -> None:

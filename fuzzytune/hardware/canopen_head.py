@@ -83,7 +83,7 @@ from fuzzytune.hardware.cia402 import (
     decode_statusword,
     emcy_text,
 )
-from fuzzytune.hardware.config import AXES, HeadConfig
+from fuzzytune.hardware.config import AXES, AxisConfig, HeadConfig
 from fuzzytune.hardware.eds import check_od, data_type_bits, eds_identity, load_od
 from fuzzytune.hardware.head import Encoders, HeadDriver, HeadHealth
 from fuzzytune.hardware.pdo import PdoLayout, object_label
@@ -93,6 +93,7 @@ __all__ = [
     "CanopenHead",
     "scan",
     "scan_nodes",
+    "identity_problems",
     "open_can_log",
     "check_bus_options",
     "LOG_FORMATS",
@@ -594,37 +595,11 @@ class CanopenHead(HeadDriver):
         return out
 
     def _check_identity(self, ax: _Axis) -> None:
-        """0x1018 on the bus against the head file (exact) or the EDS [DeviceInfo] (vendor,
-        product, major revision = high 16 bits; a newer minor revision is only logged)."""
+        """0x1018 on the bus against the head file or the EDS (:func:`identity_problems`)."""
         ident = self._read_identity(ax)
         ax.identity = ident
-        acfg = ax.cfg
-        from_eds = eds_identity(ax.node.object_dictionary) if acfg.eds is not None else {}
-        problems = []
-        for key, label in (
-            ("vendor_id", "vendor-ID"),
-            ("product_code", "product code"),
-            ("revision", "revision"),
-            ("serial", "serial number"),
-        ):
-            got = ident.get(key)
-            want = getattr(acfg, key)
-            source = "the head file"
-            exact = True
-            if want is None and key in from_eds:
-                want, source, exact = from_eds[key], str(acfg.eds), key != "revision"
-            if want is None:
-                continue
-            if got is None:
-                problems.append(f"{label}: none on the bus, 0x{want:08X} expected ({source})")
-            elif exact and got != want:
-                problems.append(f"{label} 0x{got:08X} on the bus, 0x{want:08X} expected ({source})")
-            elif not exact and got >> 16 != want >> 16:
-                problems.append(
-                    f"{label} 0x{got:08X} on the bus, major 0x{want >> 16:04X} expected ({source})"
-                )
-            elif not exact and got != want:
-                log.info("%s: revision 0x%08X, EDS describes 0x%08X", ax.label(), got, want)
+        from_eds = eds_identity(ax.node.object_dictionary) if ax.cfg.eds is not None else {}
+        problems = identity_problems(ident, ax.cfg, from_eds)
         if problems:
             raise HeadInitError(
                 f"{ax.label()}: identity 0x1018 does not match: {'; '.join(problems)}"
@@ -1078,6 +1053,40 @@ class CanopenHead(HeadDriver):
         return out
 
 
+def identity_problems(
+    ident: dict[str, int | None], acfg: AxisConfig, from_eds: dict[str, int]
+) -> list[str]:
+    """Differences between an identity read from 0x1018 and what the axis expects: the head
+    file's fields exactly, else the EDS ``[DeviceInfo]`` (vendor, product, and the major
+    revision = high 16 bits; a newer minor revision is only logged)."""
+    problems = []
+    for key, label in (
+        ("vendor_id", "vendor-ID"),
+        ("product_code", "product code"),
+        ("revision", "revision"),
+        ("serial", "serial number"),
+    ):
+        got = ident.get(key)
+        want = getattr(acfg, key)
+        source = "the head file"
+        exact = True
+        if want is None and key in from_eds:
+            want, source, exact = from_eds[key], str(acfg.eds), key != "revision"
+        if want is None:
+            continue
+        if got is None:
+            problems.append(f"{label}: none on the bus, 0x{want:08X} expected ({source})")
+        elif exact and got != want:
+            problems.append(f"{label} 0x{got:08X} on the bus, 0x{want:08X} expected ({source})")
+        elif not exact and got >> 16 != want >> 16:
+            problems.append(
+                f"{label} 0x{got:08X} on the bus, major 0x{want >> 16:04X} expected ({source})"
+            )
+        elif not exact and got != want:
+            log.info("node %d: revision 0x%08X, EDS describes 0x%08X", acfg.node_id, got, want)
+    return problems
+
+
 def _identity_json(ident: dict[str, int | None]) -> dict[str, str | None]:
     return {k: (f"0x{v:08X}" if v is not None else None) for k, v in ident.items()}
 
@@ -1175,6 +1184,7 @@ def scan_nodes(
             net.add_node(node)
             node.sdo.RESPONSE_TIMEOUT = config.canopen.sdo_timeout_s
             row: dict[str, object] = {"node_id": nid, "axis": axes.get(nid)}
+            raw: dict[str, int | None] = {}
             for key, index, sub in (
                 ("device_type", OD.DEVICE_TYPE, 0),
                 ("vendor_id", OD.IDENTITY, 1),
@@ -1183,11 +1193,15 @@ def scan_nodes(
                 ("serial", OD.IDENTITY, 4),
             ):
                 try:
-                    row[key] = (
-                        f"0x{int(node.sdo[index][sub].raw if sub else node.sdo[index].raw):08X}"
-                    )
+                    raw[key] = int(_sdo_entry(node, index, sub).raw)
                 except (canopen.SdoAbortedError, canopen.SdoCommunicationError, can.CanError):
-                    row[key] = None
+                    raw[key] = None
+                row[key] = f"0x{raw[key]:08X}" if raw[key] is not None else None
+            axis = axes.get(nid)
+            if axis is not None:  # what bring-up would refuse, said at the bench already
+                acfg = config.axes[axis]
+                from_eds = eds_identity(load_od(acfg.eds, nid)) if acfg.eds is not None else {}
+                row["mismatch"] = identity_problems(raw, acfg, from_eds)
             out.append(row)
     finally:
         net.disconnect()
