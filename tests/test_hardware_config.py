@@ -206,6 +206,7 @@ def test_deep_tables_by_dotted_headers_are_refused():
     assert "nested more than" in msg
 
 
+@pytest.mark.skipif(not hasattr(__import__("os"), "mkfifo"), reason="named pipes")
 def test_a_directory_or_fifo_is_refused_without_blocking(tmp_path):
     import os
 
