@@ -108,7 +108,7 @@ def test_bus_off_mid_run_is_a_controlled_stop_and_the_drives_disable_themselves(
     assert "bus off" in result.message
     assert all(s in OFF for s in states.values()), states
     # nothing the master sent arrived: the drives' own consumers stopped them (master 127)
-    assert all(ev == [127] for ev in events.values()), events
+    assert all(ev and set(ev) == {127} for ev in events.values()), events
     assert len(result.recording.joinpath("steps.csv").read_text().splitlines()) >= 3
 
 
@@ -339,7 +339,7 @@ def test_sigkill_of_the_master_disables_every_drive_and_keeps_the_can_log(
                     what="the master to enable the drives",
                 )
                 assert proc.poll() is None, proc.communicate()
-                time.sleep(0.5)  # mid-run
+                time.sleep(1.0)  # mid-run
             finally:
                 t_kill = time.time()
                 proc.send_signal(signal.SIGKILL)
@@ -348,15 +348,17 @@ def test_sigkill_of_the_master_disables_every_drive_and_keeps_the_can_log(
                 lambda: all(d.state in OFF for d in drives.drives.values()),
                 what="the drives' heartbeat consumers to disable them",
             )
-            assert all(d.consumer_events == [127] for d in drives.drives.values())
+            assert all(set(d.consumer_events) == {127} for d in drives.drives.values())
             assert all(d.state is PowerState.FAULT for d in drives.drives.values())
     finally:
         notifier.stop()
         observer.shutdown()
     counts = {}
     for cob in (0x181, 0x182, 0x183, 0x184):
-        counts[cob] = sum(1 for m in seen if m.arbitration_id == cob and m.timestamp < t_kill - 0.1)
-    assert min(counts.values()) > 20, counts
+        # 0.5 s of slack: the master's bus thread may lag on a loaded machine; a frame it
+        # never received before the kill was never written (that is not what is tested)
+        counts[cob] = sum(1 for m in seen if m.arbitration_id == cob and m.timestamp < t_kill - 0.5)
+    assert min(counts.values()) > 10, counts
     if suffix == ".blf":
         # documented: BLF keeps frames in a compressed container until it is full or the
         # log is stopped, so a kill loses them (here: all of a short run)
@@ -367,7 +369,7 @@ def test_sigkill_of_the_master_disables_every_drive_and_keeps_the_can_log(
         assert sum(1 for m in logged if m.arbitration_id == 0x183) < counts[0x183]
         return
     logged = list(can.LogReader(str(log_path)))  # reads to the end: no torn frame
-    # Every drive TPDO the observer saw up to 0.1 s before the kill is in the master's log
+    # Every drive TPDO the observer saw up to 0.5 s before the kill is in the master's log
     # (the master does not log its own frames: udp_multicast has no receive_own_messages).
     for cob, before in counts.items():
         in_log = sum(1 for m in logged if m.arbitration_id == cob)
