@@ -124,8 +124,11 @@ def _in(table: str, line: str, text: str = BASE) -> str:
         ("canopen", "sync_period_s = 5.0", "sync_period_s: expected number <= 1"),
         ("canopen", "master_node_id = 3", "expected a node id no axis uses, got 3 (axes.left"),
         ("canopen", "master_node_id = 128", "master_node_id: expected integer <= 127"),
-        ("bus", "bitrate = 100000000000000000000000", "bus.bitrate: expected integer <= 1e+06"),
-        ("cameras", "window_px = " + "9" * 400, "cameras.window_px: expected integer <= 4096"),
+        ("bus", "bitrate = 2000000", "bus.bitrate: expected integer <= 1e+06"),
+        # integers past int64 are refused by the reader itself (fuzzytune._files), naming the key
+        ("bus", "bitrate = 100000000000000000000000", "bus.bitrate: expected an integer from"),
+        ("cameras", "window_px = 100000", "cameras.window_px: expected integer <= 4096"),
+        ("cameras", "window_px = " + "9" * 400, "window_px: expected an integer from"),
     ],
 )
 def test_numbers_reaching_fixed_width_fields_are_range_checked(table, line, expected):
