@@ -461,3 +461,29 @@ def test_head_scan_names_an_identity_mismatch(tmp_path, capsys):
     assert main(["head", "scan", "--json", "--head", str(head)]) == 1
     nodes = json.loads(capsys.readouterr().out)["nodes"]
     assert [n["mismatch"] for n in nodes] == [[], [], [nodes[2]["mismatch"][0]], []]
+
+
+def test_one_axis_can_have_its_own_pdo_mapping():
+    """Mixed drive models on one head: [axes.left.pdo] overrides the head's mapping."""
+    text = SIM_HEAD.read_text().replace(
+        "[axes.left]\nnode_id = 3\n",
+        '[axes.left]\nnode_id = 3\npdo = { rpdo1 = ["controlword"], rpdo2 = ["target_position"],'
+        ' tpdo1 = ["position_actual", "statusword"] }\n',
+    )
+    cfg = loads_head_config(text, source=str(SIM_HEAD))
+    fresh = fast_config()
+    cfg = dataclasses.replace(cfg, bus=fresh.bus, guard=fresh.guard, loop=fresh.loop)
+    with SimDrives.from_config(cfg), CanopenHead(cfg) as head:
+        axes = head.info()["axes"]
+        assert axes["left"]["rpdo"] == {
+            "0x303": ["0x607A target_position"],
+            "0x203": ["0x6040 controlword"],
+        }
+        assert axes["left"]["tpdo"] == {"0x183": ["0x6064 position_actual", "0x6041 statusword"]}
+        assert axes["right"]["tpdo"] == {"0x184": ["0x6041 statusword", "0x6064 position_actual"]}
+        head.enable()
+        head.command({"left": 2.5, "right": 2.5})
+        wait_until(lambda: abs(head.read_encoders().angles_deg["left"] - 2.5) < 0.01)
+    bad = text.replace('rpdo1 = ["controlword"], ', "")
+    with pytest.raises(HeadError, match=r"axes.left.pdo: expected 0x6040 controlword in exactly"):
+        loads_head_config(bad, source="h.toml")

@@ -519,7 +519,8 @@ class CanopenHead(HeadDriver):
             else:
                 od = build_cia402_od(acfg.node_id)
                 source = "built-in CiA 402 dictionary"
-            check_od(od, source, mode=co.mode, rpdo=co.rpdo, tpdo=co.tpdo)
+            rpdo, tpdo = acfg.pdo_mapping(co)
+            check_od(od, source, mode=co.mode, rpdo=rpdo, tpdo=tpdo)
             if acfg.eds is not None and od.bitrate and od.bitrate != cfg.bus.bitrate:
                 raise HeadInitError(
                     f"{acfg.eds}: DCF [DeviceComissioning] Baudrate={od.bitrate // 1000} kbit/s,"
@@ -658,7 +659,8 @@ class CanopenHead(HeadDriver):
         the layouts the loop packs and unpacks with."""
         co = self.config.canopen
         pp = co.mode == "pp"
-        kinds = (("TPDO", ax.node.tpdo, co.tpdo), ("RPDO", ax.node.rpdo, co.rpdo))
+        rpdo, tpdo = ax.cfg.pdo_mapping(co)
+        kinds = (("TPDO", ax.node.tpdo, tpdo), ("RPDO", ax.node.rpdo, rpdo))
         try:
             if co.configure_pdos:
                 for kind, maps, wanted in kinds:

@@ -94,6 +94,9 @@ class AxisConfig:
     eds : Path or None
         The drive's EDS or DCF file (resolved against the head file's folder); None = the
         built-in CiA 402 dictionary (:func:`fuzzytune.hardware.sim_drive.build_cia402_od`).
+    rpdo, tpdo : dict or None
+        This axis' PDO mapping (``[axes.X.pdo]``, same form as ``[canopen.pdo]``) for a drive
+        model that needs another one; None = the head's.
     vendor_id, product_code, revision, serial : int or None
         Expected identity object 0x1018 (sub 1..4); None = take vendor, product and
         revision from the EDS ``[DeviceInfo]`` when there is one, else do not check.
@@ -109,6 +112,8 @@ class AxisConfig:
     max_rate_deg_s: float = 200.0
     home_deg: float = 0.0
     eds: Path | None = None
+    rpdo: dict[int, tuple[tuple[int, int], ...]] | None = None
+    tpdo: dict[int, tuple[tuple[int, int], ...]] | None = None
     vendor_id: int | None = None
     product_code: int | None = None
     revision: int | None = None
@@ -121,6 +126,12 @@ class AxisConfig:
     def to_deg(self, counts: int) -> float:
         """Drive position counts → angle (deg, project convention)."""
         return self.zero_deg + counts / (self.direction * self.counts_per_deg)
+
+    def pdo_mapping(self, canopen: CanopenConfig) -> tuple[dict, dict]:
+        """``(rpdo, tpdo)`` of this axis: its own ``[axes.X.pdo]``, else the head's."""
+        if self.rpdo is not None and self.tpdo is not None:
+            return self.rpdo, self.tpdo
+        return canopen.rpdo, canopen.tpdo
 
     @property
     def floor_deg(self) -> float:
@@ -651,7 +662,10 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
         if not isinstance(t, dict):
             c.add(prefix, f"expected a table, got {type(t).__name__}")
             continue
-        c.unknown(t, prefix, set(AxisConfig.__dataclass_fields__) - {"name"})
+        c.unknown(
+            t, prefix, (set(AxisConfig.__dataclass_fields__) - {"name", "rpdo", "tpdo"}) | {"pdo"}
+        )
+        axis_rpdo, axis_tpdo = _pdo_mapping(c, t, prefix) if "pdo" in t else (None, None)
         da = AxisConfig(name=axis, node_id=1, counts_per_deg=1.0)
         node_id = c.get(t, prefix, "node_id", "integer", _REQUIRED, low=1, high=127)
         cpd = c.get(t, prefix, "counts_per_deg", "number", _REQUIRED, low=MIN_COUNTS_PER_DEG)
@@ -703,6 +717,8 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
             direction=direction,
             max_rate_deg_s=rate,
             eds=eds_path,
+            rpdo=axis_rpdo,
+            tpdo=axis_tpdo,
             **nums,
             **ident,
         )
@@ -738,8 +754,9 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
     )
 
 
-def _pdo_mapping(c: _Checker, co: dict) -> tuple[dict, dict]:
-    """``[canopen.pdo]``: ``rpdo1..4`` / ``tpdo1..4`` = lists of object names or "0xIIII[:SS]".
+def _pdo_mapping(c: _Checker, co: dict, where: str = "canopen") -> tuple[dict, dict]:
+    """``[canopen.pdo]`` (or ``[axes.X.pdo]``): ``rpdo1..4`` / ``tpdo1..4`` = lists of object
+    names or "0xIIII[:SS]".
 
     Given, it replaces the default mapping entirely; the objects the loop needs must be in it.
     """
@@ -747,10 +764,10 @@ def _pdo_mapping(c: _Checker, co: dict) -> tuple[dict, dict]:
         return dict(DEFAULT_RPDO), dict(DEFAULT_TPDO)
     t = c.table(co, "pdo")
     keys = {f"{kind}{n}" for kind in ("rpdo", "tpdo") for n in range(1, 5)}
-    c.unknown(t, "canopen.pdo", keys)
+    c.unknown(t, f"{where}.pdo", keys)
     out: dict[str, dict[int, tuple[tuple[int, int], ...]]] = {"rpdo": {}, "tpdo": {}}
     for key in sorted(keys & set(t)):
-        path = f"canopen.pdo.{key}"
+        path = f"{where}.pdo.{key}"
         value = t[key]
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
             c.add(path, f'expected a list of object names or "0xIIII[:SS]", got {value!r}')
@@ -781,7 +798,7 @@ def _pdo_mapping(c: _Checker, co: dict) -> tuple[dict, dict]:
             if n != 1:
                 got = "nothing" if n == 0 else f"{n} PDOs"
                 c.add(
-                    "canopen.pdo",
+                    f"{where}.pdo",
                     f"expected {object_label(*obj)} in exactly one {kind.upper()}, got {got}",
                 )
     return out["rpdo"], out["tpdo"]
