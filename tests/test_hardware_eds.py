@@ -487,3 +487,39 @@ def test_one_axis_can_have_its_own_pdo_mapping():
     bad = text.replace('rpdo1 = ["controlword"], ', "")
     with pytest.raises(HeadError, match=r"axes.left.pdo: expected 0x6040 controlword in exactly"):
         loads_head_config(bad, source="h.toml")
+
+
+# ----------------------------------------------------------------------------- PDO packing
+def test_pdo_layout_packs_and_unpacks_hand_computed_bytes():
+    from fuzzytune.hardware.pdo import PdoLayout
+
+    lay = PdoLayout(0x183, [(0x6041, 0, 16, False), (0x6064, 0, 32, True), (0x6061, 0, 8, True)])
+    data = lay.pack({(0x6041, 0): 0x0637, (0x6064, 0): -2, (0x6061, 0): 8})
+    assert data == bytes([0x37, 0x06, 0xFE, 0xFF, 0xFF, 0xFF, 0x08])  # little endian
+    assert lay.unpack(data) == {(0x6041, 0): 0x0637, (0x6064, 0): -2, (0x6061, 0): 8}
+    assert lay.unpack(data[:6]) is None  # too short for the mapping
+    assert lay.pack({}) == bytes(7)  # objects not given are sent as 0
+    with pytest.raises(ValueError, match=r"0x6064 position_actual = 2147483648 does not fit 32"):
+        lay.pack({(0x6064, 0): 2**31})
+    raw = PdoLayout(0x183, [(0x2000, 0, 24, None), (0x6041, 0, 16, False)])
+    assert raw.unpack(b"\x01\x02\x03\x40\x02") == {(0x6041, 0): 0x0240}  # 24-bit kept raw
+
+
+@pytest.mark.parametrize(
+    ("text", "obj"),
+    [
+        ("statusword", (0x6041, 0)),
+        ("0x6041", (0x6041, 0)),
+        ("0x1a00:2", (0x1A00, 2)),
+        ("0x1018:0x04", (0x1018, 4)),
+        ("0x0", None),
+        ("0x10000", None),
+        ("6041", None),
+        ("0x6041:100", None),
+        ("Statusword", None),
+    ],
+)
+def test_pdo_objects_by_name_or_hex(text, obj):
+    from fuzzytune.hardware.pdo import parse_object
+
+    assert parse_object(text) == obj
