@@ -186,9 +186,16 @@ def test_dropped_tpdos_are_counted(rig):
     drives["left"].drop_tpdos(3)
     expected = {"pan": 0, "tilt": 0, "left": 3, "right": 0}
     # a frame late by more than a SYNC period counts until it arrives: wait for the steady value
-    wait_until(lambda: head.health().lost_frames == expected, what=f"lost frames {expected}")
+    # (3 s: on a loaded machine frames come late for a while; the count settles when they stop)
+    wait_until(
+        lambda: head.health().lost_frames == expected,
+        timeout_s=3.0,
+        what=f"lost frames {expected}",
+    )
     time.sleep(0.03)
-    wait_until(lambda: head.health().lost_frames == expected, what="lost frames still exact")
+    wait_until(
+        lambda: head.health().lost_frames == expected, timeout_s=3.0, what="lost frames still exact"
+    )
 
 
 def test_scan_finds_the_four_drives():
