@@ -1,10 +1,17 @@
 """CANopen backend of the head: four CiA 402 drives through the ``canopen`` package.
 
-Bring-up (:meth:`CanopenHead.open`): python-can bus → canopen ``Network``; per axis an SDO
-probe of 0x1000 (device type, must be CiA 402), NMT pre-operational, heartbeat producer time
-(0x1017), PDO mapping by SDO (RPDO1 = controlword 0x6040 + target 0x607A, TPDO1 = statusword
-0x6041 + position actual 0x6064 on every SYNC), NMT operational, SYNC producer, and a wait
-for the first TPDO of every drive.
+Bring-up (:meth:`CanopenHead.open`): python-can bus (``bus.options`` checked against the
+interface, :func:`check_bus_options`) → canopen ``Network``; per axis its object dictionary
+(the axis' EDS/DCF through :mod:`fuzzytune.hardware.eds`, or the built-in one) checked for
+what the head needs, then an SDO probe of 0x1000 (device type, must be CiA 402), identity
+0x1018 against the head file or the EDS, supported modes 0x6502 (canopen's
+``BaseNode402.is_op_mode_supported``), NMT pre-operational, heartbeat producer time (0x1017),
+the PDO mapping of ``[canopen.pdo]`` written by SDO and read back (default RPDO1 =
+controlword 0x6040 + target 0x607A, TPDO1 = statusword 0x6041 + position actual 0x6064 on
+every SYNC); the loop packs and unpacks PDOs with :class:`~fuzzytune.hardware.pdo.PdoLayout`
+built from the read-back mapping. Then the SYNC thread starts (it also sends the master's
+heartbeat, 0x700 + ``master_node_id``), each drive's heartbeat consumer 0x1016:01 is armed on
+it (read back), NMT operational, and a wait for the first TPDO of every drive.
 
 Enable (:meth:`CanopenHead.enable`): modes of operation 0x6060 (1 = PP, 8 = CSP), PP profile
 velocity (capped at each axis' ``max_rate_deg_s``) and acceleration, **target 0x607A :=
@@ -14,27 +21,46 @@ Switch on disabled → Ready to switch on → Switched on → Operation enabled 
 controlword, each transition with a deadline (``state_timeout_s``, monotonic clock) that
 raises :class:`~fuzzytune.errors.HeadTimeoutError` naming the last state seen.
 
+Why the state machine is ours and not ``canopen.profiles.p402.BaseNode402.state``: its
+timeouts are class constants, not the head file's; a timeout is a bare ``RuntimeError``
+without axis, state or controlword; a drive in FAULT is waited on until that timeout instead
+of reported with its EMCY text; the statusword comes from the TPDO cache (ours is read by SDO
+during transitions, fresh by construction); it does not set the target to the actual
+position before enabling; its ``reset_from_fault`` is marked FIXME (always runs into its
+timeout). The nodes *are* ``BaseNode402`` objects, used for the supported-modes check, and
+its ``State402`` tables are the tests' oracle for :mod:`fuzzytune.hardware.cia402`.
+
 Run: the driver's own SYNC thread (absolute monotonic deadlines, ``sync_period_s``) sends
-SYNC; targets go by RPDO — PP: a new-set-point edge with "change immediately" per command;
-CSP: before every SYNC the set-point moves toward the commanded goal by at most
-``max_rate_deg_s`` × period (the drive applies it at the SYNC, so it never gets a jump).
-Encoders come from the TPDO cache; the heartbeat and EMCY consumers feed
+SYNC and the master heartbeat; targets go by RPDO — PP: a new-set-point edge with "change
+immediately" per command; CSP: before every SYNC the set-point moves toward the commanded
+goal by at most ``max_rate_deg_s`` × period (the drive applies it at the SYNC, so it never
+gets a jump). Encoders come from the TPDO cache; the heartbeat and EMCY consumers feed
 :meth:`CanopenHead.read_encoders`, which raises :class:`~fuzzytune.errors.HeadFaultError`
-(EMCY text from :func:`fuzzytune.hardware.cia402.emcy_text`) or ``HeadTimeoutError``. Lost
-TPDOs are counted against the SYNCs sent.
+(EMCY text from :func:`fuzzytune.hardware.cia402.emcy_text`) or ``HeadTimeoutError``, and
+:class:`~fuzzytune.errors.HeadError` once the SYNC/heartbeat thread has died. Lost TPDOs are
+counted against the SYNCs sent.
 
-Raw CAN traffic can be logged with python-can's writers: candump ``.log`` written
-line-buffered (readable after SIGKILL — the safe choice), or anything ``can.Logger`` knows
-(``.blf``, ``.asc``, ...; those buffer internally).
+Fail safe: halt and disable try every axis whatever fails on the way (a bus error ends the
+attempt: the bus is gone); if fuzzytune falls silent (bus-off, a dead thread, SIGKILL) the
+drives' heartbeat consumers stop them. A clean close clears the consumers first.
 
-This is the only fuzzytune module besides :mod:`fuzzytune.hardware.sim_drive` that imports
-``can``/``canopen``.
+Raw CAN traffic is logged with python-can's :class:`can.Logger` (:func:`open_can_log`):
+``.log``/``.asc`` flushed after every frame (readable after SIGKILL), ``.blf`` buffered
+(complete only after a clean stop).
+
+With :mod:`fuzzytune.hardware.sim_drive` and :mod:`fuzzytune.hardware.eds`, the only
+fuzzytune modules that import ``can``/``canopen``.
 """
 
 from __future__ import annotations
 
 import contextlib
+import difflib
+import importlib
+import inspect
 import logging
+import math
+import re
 import struct
 import threading
 import time
@@ -44,6 +70,7 @@ from typing import Any
 import can
 import canopen
 from canopen.emcy import EmcyError
+from canopen.profiles.p402 import BaseNode402
 
 from fuzzytune.errors import HeadError, HeadFaultError, HeadInitError, HeadTimeoutError
 from fuzzytune.hardware.cia402 import (
@@ -56,11 +83,22 @@ from fuzzytune.hardware.cia402 import (
     decode_statusword,
     emcy_text,
 )
-from fuzzytune.hardware.config import AXES, HeadConfig
+from fuzzytune.hardware.config import AXES, AxisConfig, HeadConfig
+from fuzzytune.hardware.eds import check_od, data_type_bits, eds_identity, load_od
 from fuzzytune.hardware.head import Encoders, HeadDriver, HeadHealth
+from fuzzytune.hardware.pdo import PdoLayout, object_label
 from fuzzytune.hardware.sim_drive import build_cia402_od
 
-__all__ = ["CanopenHead", "scan", "open_can_log"]
+__all__ = [
+    "CanopenHead",
+    "scan",
+    "scan_nodes",
+    "identity_problems",
+    "open_can_log",
+    "check_bus_options",
+    "LOG_FORMATS",
+    "KILL_SAFE_LOG_FORMATS",
+]
 
 log = logging.getLogger(__name__)
 
@@ -71,8 +109,19 @@ NOTIFIER_CYCLE_S = 0.05
 #: Longest wait for the first TPDO of every drive after NMT start, s (at least).
 FIRST_TPDO_TIMEOUT_S = 0.5
 
-_RPDO = struct.Struct("<Hi")  # controlword, target position
-_TPDO = struct.Struct("<Hi")  # statusword, position actual value
+_CW = (OD.CONTROLWORD, 0)
+_SW = (OD.STATUSWORD, 0)
+_TARGET = (OD.TARGET_POSITION, 0)
+_POSITION = (OD.POSITION_ACTUAL, 0)
+_MODE = (OD.MODES_OF_OPERATION, 0)
+#: NMT state byte of the master's own heartbeat: 0x05 = operational.
+MASTER_HEARTBEAT_STATE = 0x05
+#: CAN log formats ``--can-log`` accepts (python-can writers) and those that survive a kill:
+#: ``.log`` and ``.asc`` are text written line by line (flushed per frame here); ``.blf``
+#: compresses frames into containers written when full and finishes the header on close, so
+#: a killed process leaves a file ``can.LogReader`` cannot read to the end.
+LOG_FORMATS = (".log", ".asc", ".blf")
+KILL_SAFE_LOG_FORMATS = (".log", ".asc")
 
 
 class _SafeLog(can.Listener):
@@ -82,16 +131,19 @@ class _SafeLog(can.Listener):
     string) is dropped from the frame; any other error disables the log with one error line.
     """
 
-    def __init__(self, writer: can.Listener, path: Path) -> None:
+    def __init__(self, writer: can.Listener, path: Path, *, flush: bool = False) -> None:
         self.writer = writer
         self.path = path
         self.failed = False
+        self._file = getattr(writer, "file", None) if flush else None
 
     def on_message_received(self, msg: can.Message) -> None:
         if self.failed:
             return
         try:
             self.writer.on_message_received(msg)
+            if self._file is not None:
+                self._file.flush()  # on disk before the next frame: survives a kill
         except (struct.error, OverflowError, ValueError, TypeError):
             try:
                 plain = can.Message(
@@ -105,6 +157,8 @@ class _SafeLog(can.Listener):
                     data=msg.data,
                 )
                 self.writer.on_message_received(plain)
+                if self._file is not None:
+                    self._file.flush()
             except Exception as err:
                 self._fail(err)
         except Exception as err:
@@ -119,49 +173,68 @@ class _SafeLog(can.Listener):
 
 
 def open_can_log(path: str | Path) -> tuple[can.Listener, Any]:
-    """A python-can listener writing raw CAN frames to ``path``.
+    """A python-can :class:`can.Logger` writing raw CAN frames to ``path`` (suffix = format).
 
-    ``.log`` (candump -L format) is written line-buffered, so every frame is on disk as soon
-    as it is logged and a killed process leaves a readable file; other suffixes go through
-    :class:`can.Logger` (``.blf``, ``.asc``, ``.csv``, ...), which buffer internally.
+    ``.log`` (candump -L) and ``.asc`` (Vector ASCII) are text: the writer's file is flushed
+    after every frame, so a killed process leaves a file :class:`can.LogReader` reads up to
+    the last frame. ``.blf`` (binary, compressed) collects frames in containers written when
+    full and completes its header on a clean stop only: not safe against a kill.
 
     Returns
     -------
-    (listener, file or None)
-        Stop the listener (and close the file) when done.
+    (listener, None)
+        Stop the listener when done (the second item is kept for callers that closed a file).
     """
     path = Path(path)
-    if path.suffix == ".log":
-        fh = open(path, "w", buffering=1, encoding="ascii")  # noqa: SIM115 - closed in _close
-        return _SafeLog(can.CanutilsLogWriter(fh, channel="can0"), path), fh
+    suffix = path.suffix.lower()
+    if suffix not in LOG_FORMATS:
+        raise HeadError(
+            f"{path}: CAN log: expected a {', '.join(LOG_FORMATS)} file,"
+            f" got {suffix or 'no suffix'!r}"
+        )
+    if path.exists() or path.is_symlink():
+        raise HeadError(f"{path}: CAN log: exists; choose another file")
     try:
-        return _SafeLog(can.Logger(str(path)), path), None
+        writer = can.Logger(str(path))
     except (ValueError, OSError) as err:
-        raise HeadError(f"{path}: cannot log CAN traffic: {err}") from None
+        raise HeadError(f"{path}: CAN log: cannot write: {err}") from None
+    return _SafeLog(writer, path, flush=suffix in KILL_SAFE_LOG_FORMATS), None
 
 
 class _Cycle(threading.Thread):
-    """The SYNC producer: every ``period_s`` call ``before_sync()`` (CSP set-points) and send
-    SYNC (COB-ID 0x80), on absolute monotonic deadlines; a late cycle is skipped, not
-    bunched."""
+    """The SYNC producer and the master's heartbeat: every ``period_s`` call
+    ``before_sync()`` (CSP set-points) and send SYNC (COB-ID 0x80), on absolute monotonic
+    deadlines (a late cycle is skipped, not bunched); every ``heartbeat_period_s`` send the
+    master heartbeat. One thread for both on purpose: if the cycle dies, the heartbeat stops
+    too, and the drives' heartbeat consumers disable them."""
 
-    def __init__(self, period_s: float, before_sync, send_sync) -> None:
+    def __init__(
+        self, period_s: float, before_sync, send_sync, heartbeat_period_s: float, send_heartbeat
+    ) -> None:
         super().__init__(name="fuzzytune-canopen-sync", daemon=True)
         self.period_s = period_s
         self.before_sync = before_sync
         self.send_sync = send_sync
+        self.heartbeat_period_s = heartbeat_period_s
+        self.send_heartbeat = send_heartbeat
         self.stopped = threading.Event()
         self.error: BaseException | None = None
 
     def run(self) -> None:
         next_t = time.monotonic()
+        next_hb = next_t
         while not self.stopped.is_set():
             try:
+                if time.monotonic() >= next_hb:
+                    self.send_heartbeat()
+                    next_hb += self.heartbeat_period_s
+                    if next_hb < time.monotonic():
+                        next_hb = time.monotonic() + self.heartbeat_period_s
                 self.before_sync()
                 self.send_sync()
             except BaseException as err:  # noqa: BLE001 - reported by the driver's next read
                 self.error = err
-                log.error("SYNC cycle stopped: %s", err)
+                log.error("SYNC cycle stopped: %s", _one_line(err))
                 return
             next_t += self.period_s
             now = time.monotonic()
@@ -175,6 +248,21 @@ class _Cycle(threading.Thread):
             self.join(timeout=1.0)
 
 
+def _sdo_entry(node: canopen.RemoteNode, index: int, sub: int | None):
+    """The SDO variable of ``index`` (a plain variable when ``sub`` is None or 0 and the
+    object is one) or of ``index:sub``."""
+    obj = node.sdo[index]
+    if sub is None or (sub == 0 and hasattr(obj, "raw")):
+        return obj
+    return obj[sub]
+
+
+def _one_line(err: BaseException) -> str:
+    """``Type: message`` on one line (what a log line or a stop reason shows)."""
+    text = " ".join(str(err).split()) or "(no message)"
+    return text if isinstance(err, HeadError) else f"{type(err).__name__}: {text}"
+
+
 class _Axis:
     """Per-axis bookkeeping (filled by the bus thread, read by the loop)."""
 
@@ -182,8 +270,6 @@ class _Axis:
         "name",
         "node",
         "cfg",
-        "tpdo_cob",
-        "rpdo_cob",
         "counts",
         "statusword",
         "t_rx",
@@ -195,14 +281,17 @@ class _Axis:
         "received",
         "goal",
         "setpoint",
+        "od_source",
+        "identity",
+        "tpdos",
+        "rpdos",
+        "rpdo_values",
     )
 
-    def __init__(self, name: str, node: canopen.RemoteNode, cfg) -> None:
+    def __init__(self, name: str, node: BaseNode402, cfg) -> None:
         self.name = name
         self.node = node
         self.cfg = cfg
-        self.tpdo_cob = 0x180 + cfg.node_id
-        self.rpdo_cob = 0x200 + cfg.node_id
         self.counts: int | None = None
         self.statusword = 0
         self.t_rx = 0.0
@@ -214,6 +303,11 @@ class _Axis:
         self.received = 0
         self.goal: float | None = None  # CSP: where the axis is going, counts
         self.setpoint: float | None = None  # CSP: the interpolated target sent at SYNC, counts
+        self.od_source = "built-in CiA 402 dictionary"
+        self.identity: dict[str, int | None] = {}
+        self.tpdos: dict[int, PdoLayout] = {}  # COB-ID → layout, as read back from the drive
+        self.rpdos: list[PdoLayout] = []  # controlword's PDO last
+        self.rpdo_values: dict[tuple[int, int], int] = {}
 
     def label(self) -> str:
         return f"axis {self.name} (node {self.cfg.node_id})"
@@ -267,24 +361,48 @@ class CanopenHead(HeadDriver):
 
     def _sdo_read(self, ax: _Axis, index: int, sub: int | None = None) -> Any:
         try:
-            obj = ax.node.sdo[index] if sub is None else ax.node.sdo[index][sub]
-            return obj.raw
+            return _sdo_entry(ax.node, index, sub).raw
         except canopen.SdoCommunicationError:
             raise HeadTimeoutError(
                 f"{ax.label()}: no SDO response reading 0x{index:04X} within"
                 f" {self.config.canopen.sdo_timeout_s:g} s (drive powered? node id right?)"
+            ) from None
+        except can.CanError as err:
+            raise HeadError(
+                f"{ax.label()}: CAN bus error reading 0x{index:04X}: {_one_line(err)}"
+            ) from None
+        except KeyError:
+            raise HeadInitError(
+                f"{ax.label()}: 0x{index:04X}{f':{sub:02X}' if sub else ''} is not in"
+                f" {ax.od_source} (reading)"
             ) from None
         except canopen.SdoAbortedError as err:
             raise HeadInitError(f"{ax.label()}: SDO read of 0x{index:04X} aborted: {err}") from None
 
     def _sdo_write(self, ax: _Axis, index: int, value: int, sub: int | None = None) -> None:
         try:
-            obj = ax.node.sdo[index] if sub is None else ax.node.sdo[index][sub]
-            obj.raw = value
+            entry = _sdo_entry(ax.node, index, sub)
+            try:
+                data = entry.od.encode_raw(value)
+            except (ValueError, OverflowError, struct.error, TypeError):
+                raise HeadError(
+                    f"{ax.label()}: 0x{index:04X} = {value!r} does not fit its data type"
+                    f" (0x{entry.od.data_type or 0:04X}); check the head file's units"
+                ) from None
+            entry.data = data
         except canopen.SdoCommunicationError:
             raise HeadTimeoutError(
                 f"{ax.label()}: no SDO response writing 0x{index:04X} within"
                 f" {self.config.canopen.sdo_timeout_s:g} s (drive powered? node id right?)"
+            ) from None
+        except can.CanError as err:
+            raise HeadError(
+                f"{ax.label()}: CAN bus error writing 0x{index:04X}: {_one_line(err)}"
+            ) from None
+        except KeyError:
+            raise HeadInitError(
+                f"{ax.label()}: 0x{index:04X}{f':{sub:02X}' if sub else ''} is not in"
+                f" {ax.od_source} (writing)"
             ) from None
         except canopen.SdoAbortedError as err:
             raise HeadInitError(
@@ -292,7 +410,22 @@ class CanopenHead(HeadDriver):
             ) from None
 
     def _send_rpdo(self, ax: _Axis, controlword: int, target_counts: int) -> None:
-        self.network.send_message(ax.rpdo_cob, _RPDO.pack(controlword, target_counts))
+        """Send every RPDO that maps the controlword or the target (the controlword's last,
+        so a PP new-set-point edge sees the new target), packed as the drive maps them."""
+        values = ax.rpdo_values
+        values[_CW] = controlword
+        values[_TARGET] = target_counts
+        for layout in ax.rpdos:
+            try:
+                data = layout.pack(values)
+            except ValueError as err:
+                raise HeadError(f"{ax.label()}: RPDO 0x{layout.cob_id:X}: {err}") from None
+            self.network.send_message(layout.cob_id, data)
+
+    def _send_heartbeat(self) -> None:
+        self.network.send_message(
+            0x700 + self.config.canopen.master_node_id, bytes([MASTER_HEARTBEAT_STATE])
+        )
 
     # ------------------------------------------------------------------ bus callbacks
     def _csp_tick(self) -> None:
@@ -317,11 +450,17 @@ class CanopenHead(HeadDriver):
 
     def _on_tpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         ax = self._by_cob.get(can_id)
-        if ax is None or len(data) < _TPDO.size:
+        if ax is None:
             return
-        sw, counts = _TPDO.unpack_from(data)
+        values = ax.tpdos[can_id].unpack(data)
+        if values is None:
+            return
         now = time.monotonic()
         with self._rx_lock:
+            if _SW in values:
+                ax.statusword = values[_SW]
+            if _POSITION not in values:
+                return
             k = self._syncs
             if ax.sync_index is not None:
                 # A TPDO answers the latest SYNC; a skipped SYNC index is a lost frame (a late
@@ -329,8 +468,7 @@ class CanopenHead(HeadDriver):
                 ax.lost_acc += k - ax.sync_index - 1
             ax.sync_index = k
             ax.received += 1
-            ax.statusword = sw
-            ax.counts = counts
+            ax.counts = values[_POSITION]
             ax.t_rx = now
 
     def _on_heartbeat(self, ax: _Axis):
@@ -356,20 +494,7 @@ class CanopenHead(HeadDriver):
     def _open(self) -> None:
         cfg = self.config
         if self._network is None:
-            bus_kwargs = dict(cfg.bus.options)
-            bus_kwargs.update(
-                interface=cfg.bus.interface,
-                channel=cfg.bus.channel,
-                bitrate=cfg.bus.bitrate,
-                receive_own_messages=cfg.bus.receive_own_messages,
-            )
-            try:
-                bus = can.Bus(**bus_kwargs)
-            except (can.CanError, OSError, ValueError, ImportError) as err:
-                raise HeadInitError(
-                    f"{cfg.source}: bus: cannot open {cfg.bus.interface!r} channel"
-                    f" {cfg.bus.channel!r}: {err}"
-                ) from None
+            bus = _open_bus(cfg, receive_own_messages=cfg.bus.receive_own_messages)
             self._network = canopen.Network(bus)
             self._network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
             self._network.connect()
@@ -381,16 +506,33 @@ class CanopenHead(HeadDriver):
 
     def _bring_up(self) -> None:
         cfg = self.config
+        co = cfg.canopen
         net = self.network
         if self._can_log is not None:
             self._log_listener, self._log_file = open_can_log(self._can_log)
             net.notifier.add_listener(self._log_listener)
         for name in AXES:
             acfg = cfg.axes[name]
-            node = canopen.RemoteNode(acfg.node_id, build_cia402_od(acfg.node_id))
+            if acfg.eds is not None:
+                od = load_od(acfg.eds, acfg.node_id)
+                source = str(acfg.eds)
+            else:
+                od = build_cia402_od(acfg.node_id)
+                source = "built-in CiA 402 dictionary"
+            rpdo, tpdo = acfg.pdo_mapping(co)
+            check_od(od, source, mode=co.mode, rpdo=rpdo, tpdo=tpdo)
+            if acfg.eds is not None and od.bitrate and od.bitrate != cfg.bus.bitrate:
+                raise HeadInitError(
+                    f"{acfg.eds}: DCF [DeviceComissioning] Baudrate={od.bitrate // 1000} kbit/s,"
+                    f" but bus.bitrate = {cfg.bus.bitrate} bit/s"
+                )
+            # canopen's CiA 402 node class: used for what it does well (supported modes);
+            # the power state machine is ours (see the module docstring for why)
+            node = BaseNode402(acfg.node_id, od)
             net.add_node(node)
-            node.sdo.RESPONSE_TIMEOUT = cfg.canopen.sdo_timeout_s
+            node.sdo.RESPONSE_TIMEOUT = co.sdo_timeout_s
             ax = _Axis(name, node, acfg)
+            ax.od_source = source
             self._axes[name] = ax
             node.emcy.add_callback(self._on_emcy(ax))
             self._hb_callbacks[name] = self._on_heartbeat(ax)
@@ -402,23 +544,34 @@ class CanopenHead(HeadDriver):
                     f"{ax.label()}: device type 0x{device_type:08X} is not a CiA 402 drive"
                     " (expected profile 402 = 0x0192 in the low 16 bits of 0x1000)"
                 )
+            self._check_identity(ax)
+            self._check_mode_supported(ax)
             ax.node.nmt.state = "PRE-OPERATIONAL"
-            self._sdo_write(
-                ax, OD.HEARTBEAT_PRODUCER, max(1, round(cfg.canopen.heartbeat_period_s * 1000))
-            )
+            self._sdo_write(ax, OD.HEARTBEAT_PRODUCER, round(co.heartbeat_period_s * 1000))
             self._setup_pdos(ax)
         for ax in self._axes.values():
-            self._by_cob[ax.tpdo_cob] = ax
-            net.subscribe(ax.tpdo_cob, self._on_tpdo)
-            ax.node.nmt.state = "OPERATIONAL"
-        self._cycle = _Cycle(cfg.canopen.sync_period_s, self._csp_tick, self._send_sync)
+            for cob in ax.tpdos:
+                self._by_cob[cob] = ax
+                net.subscribe(cob, self._on_tpdo)
+        # The master's heartbeat starts before the consumers are armed: a consumer starts
+        # monitoring with the first heartbeat it receives (CiA 301 7.2.8.3.2.2).
+        self._cycle = _Cycle(
+            co.sync_period_s,
+            self._csp_tick,
+            self._send_sync,
+            co.heartbeat_period_s,
+            self._send_heartbeat,
+        )
         self._cycle.start()
-        timeout_s = max(FIRST_TPDO_TIMEOUT_S, 20 * cfg.canopen.sync_period_s)
+        for ax in self._axes.values():
+            self._arm_consumer(ax)
+            ax.node.nmt.state = "OPERATIONAL"
+        timeout_s = max(FIRST_TPDO_TIMEOUT_S, 20 * co.sync_period_s)
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if all(ax.counts is not None for ax in self._axes.values()):
                 break
-            time.sleep(min(0.002, cfg.canopen.sync_period_s))
+            time.sleep(min(0.002, co.sync_period_s))
         missing = [ax.label() for ax in self._axes.values() if ax.counts is None]
         if missing:
             raise HeadInitError(
@@ -430,47 +583,159 @@ class CanopenHead(HeadDriver):
             ax.t_heartbeat = ax.t_heartbeat or now  # the consumer starts counting now
             ax.lost_acc = 0
 
-    def _setup_pdos(self, ax: _Axis) -> None:
-        pp = self.config.canopen.mode == "pp"
+    def _read_identity(self, ax: _Axis) -> dict[str, int | None]:
+        """Identity object 0x1018 (sub 4, the serial number, is optional in CiA 301)."""
+        out: dict[str, int | None] = {}
+        for sub, key in ((1, "vendor_id"), (2, "product_code"), (3, "revision"), (4, "serial")):
+            try:
+                out[key] = int(self._sdo_read(ax, OD.IDENTITY, sub))
+            except HeadInitError:  # SDO abort: sub-index absent
+                if sub < 4:
+                    raise
+                out[key] = None
+        return out
+
+    def _check_identity(self, ax: _Axis) -> None:
+        """0x1018 on the bus against the head file or the EDS (:func:`identity_problems`)."""
+        ident = self._read_identity(ax)
+        ax.identity = ident
+        from_eds = eds_identity(ax.node.object_dictionary) if ax.cfg.eds is not None else {}
+        problems = identity_problems(ident, ax.cfg, from_eds)
+        if problems:
+            raise HeadInitError(
+                f"{ax.label()}: identity 0x1018 does not match: {'; '.join(problems)}"
+                " (wrong node id, or another drive than the head file describes)"
+            )
+
+    def _check_mode_supported(self, ax: _Axis) -> None:
+        """Supported drive modes 0x6502 (when the dictionary has it), through canopen's
+        ``BaseNode402.is_op_mode_supported``."""
+        if OD.SUPPORTED_MODES not in ax.node.object_dictionary:
+            return
+        name = {1: "PROFILED POSITION", 8: "CYCLIC SYNCHRONOUS POSITION"}[self.config.mode_code]
         try:
-            if self.config.canopen.configure_pdos:
-                tp = ax.node.tpdo[1]
-                tp.clear()
-                tp.add_variable(OD.STATUSWORD)
-                tp.add_variable(OD.POSITION_ACTUAL)
-                tp.cob_id = ax.tpdo_cob
-                tp.trans_type = 1  # synchronous, every SYNC
-                tp.enabled = True
-                tp.save()
-                rp = ax.node.rpdo[1]
-                rp.clear()
-                rp.add_variable(OD.CONTROLWORD)
-                rp.add_variable(OD.TARGET_POSITION)
-                rp.cob_id = ax.rpdo_cob
-                rp.trans_type = 255 if pp else 1  # PP: act on reception; CSP: on SYNC
-                rp.enabled = True
-                rp.save()
-            else:
-                for pdo, want in (
-                    (ax.node.tpdo[1], (OD.STATUSWORD, OD.POSITION_ACTUAL)),
-                    (ax.node.rpdo[1], (OD.CONTROLWORD, OD.TARGET_POSITION)),
-                ):
-                    pdo.read()
-                    got = tuple(v.index for v in pdo.map)
-                    if got != want or not pdo.enabled:
+            ok = ax.node.is_op_mode_supported(name)
+        except canopen.SdoCommunicationError:
+            raise HeadTimeoutError(f"{ax.label()}: no SDO response reading 0x6502") from None
+        except canopen.SdoAbortedError:
+            return  # listed in the EDS but not readable: the mode display check still runs
+        except can.CanError as err:
+            raise HeadError(f"{ax.label()}: CAN bus error reading 0x6502: {err}") from None
+        if not ok:
+            raise HeadInitError(
+                f"{ax.label()}: supported drive modes 0x6502 = 0x{ax.node._op_mode_support:08X}"
+                f" lack {name.lower()} (canopen.mode = {self.config.canopen.mode!r})"
+            )
+
+    def _arm_consumer(self, ax: _Axis) -> None:
+        """Heartbeat consumer 0x1016:1 = master node id << 16 | timeout ms, read back.
+
+        Written 0 first: CiA 301 lets a drive refuse a change of an active entry."""
+        co = self.config.canopen
+        value = (co.master_node_id << 16) | round(co.heartbeat_timeout_s * 1000)
+        self._sdo_write(ax, OD.HEARTBEAT_CONSUMER, 0, 1)
+        self._sdo_write(ax, OD.HEARTBEAT_CONSUMER, value, 1)
+        got = int(self._sdo_read(ax, OD.HEARTBEAT_CONSUMER, 1))
+        if got != value:
+            raise HeadInitError(
+                f"{ax.label()}: heartbeat consumer 0x1016:01 reads 0x{got:08X} after writing"
+                f" 0x{value:08X}; without it the drive cannot stop itself when fuzzytune dies"
+            )
+
+    def _disarm_consumer(self, ax: _Axis) -> None:
+        self._sdo_write(ax, OD.HEARTBEAT_CONSUMER, 0, 1)
+
+    def _layout(self, ax: _Axis, pdo) -> PdoLayout:
+        entries = []
+        od = ax.node.object_dictionary
+        for var in pdo.map:
+            size = data_type_bits(od, var.index, var.subindex)
+            signed = size[1] if size is not None and size[0] == var.length else None
+            entries.append((var.index, var.subindex, var.length, signed))
+        return PdoLayout(pdo.cob_id, entries)
+
+    def _setup_pdos(self, ax: _Axis) -> None:
+        """Write the head file's mapping by SDO (or keep the drive's), read it back, and build
+        the layouts the loop packs and unpacks with."""
+        co = self.config.canopen
+        pp = co.mode == "pp"
+        rpdo, tpdo = ax.cfg.pdo_mapping(co)
+        kinds = (("TPDO", ax.node.tpdo, tpdo), ("RPDO", ax.node.rpdo, rpdo))
+        try:
+            if co.configure_pdos:
+                for kind, maps, wanted in kinds:
+                    for n in maps:
+                        pdo = maps[n]
+                        if n not in wanted:
+                            # unused channel: COB-ID "not valid" (one SDO write)
+                            try:
+                                pdo.com_record[1].raw = (pdo.predefined_cob_id or 0) | 0x80000000
+                            except canopen.SdoAbortedError as err:
+                                log.warning("%s: cannot disable %s: %s", ax.label(), pdo.name, err)
+                            continue
+                        pdo.clear()
+                        for index, sub in wanted[n]:
+                            pdo.add_variable(index, sub)
+                        pdo.cob_id = pdo.predefined_cob_id
+                        # TPDO: synchronous, every SYNC; RPDO: PP acts on reception, CSP at SYNC
+                        pdo.trans_type = 1 if kind == "TPDO" or not pp else 255
+                        pdo.enabled = True
+                        pdo.save()
+            layouts: dict[str, list[tuple[int, PdoLayout, int]]] = {"TPDO": [], "RPDO": []}
+            for kind, maps, wanted in kinds:
+                for n in maps:
+                    if co.configure_pdos and n not in wanted:
+                        continue
+                    pdo = maps[n]
+                    pdo.read()  # read back by SDO: the loop uses what the drive holds
+                    if not pdo.enabled:
+                        if co.configure_pdos:
+                            raise HeadInitError(
+                                f"{ax.label()}: {kind}{n} still disabled after save"
+                            )
+                        continue
+                    got = tuple((v.index, v.subindex) for v in pdo.map)
+                    if co.configure_pdos and got != tuple(wanted[n]):
                         raise HeadInitError(
-                            f"{ax.label()}: {pdo.name} maps {[f'0x{i:04X}' for i in got]};"
-                            f" expected {[f'0x{i:04X}' for i in want]} (or set"
-                            " canopen.configure_pdos = true)"
+                            f"{ax.label()}: {kind}{n} reads back"
+                            f" [{', '.join(object_label(*o) for o in got)}] after writing"
+                            f" [{', '.join(object_label(*o) for o in wanted[n])}]"
                         )
-                    if pdo is ax.node.tpdo[1]:
-                        ax.tpdo_cob = pdo.cob_id
-                    else:
-                        ax.rpdo_cob = pdo.cob_id
+                    layouts[kind].append((n, self._layout(ax, pdo), pdo.trans_type))
         except canopen.SdoCommunicationError:
             raise HeadTimeoutError(f"{ax.label()}: no SDO response while mapping PDOs") from None
         except canopen.SdoAbortedError as err:
             raise HeadInitError(f"{ax.label()}: PDO mapping refused: {err}") from None
+        except can.CanError as err:
+            raise HeadError(f"{ax.label()}: CAN bus error while mapping PDOs: {err}") from None
+        hint = "set canopen.configure_pdos = true, or map it on the drive"
+        for kind, objs in (("TPDO", (_SW, _POSITION)), ("RPDO", (_CW, _TARGET))):
+            for obj in objs:
+                holders = [(n, lay, tt) for n, lay, tt in layouts[kind] if obj in lay]
+                if not holders:
+                    raise HeadInitError(
+                        f"{ax.label()}: no enabled {kind} maps {object_label(*obj)} ({hint})"
+                    )
+                entry = next(e for e in holders[0][1].entries if (e.index, e.sub) == obj)
+                if not entry.code:
+                    raise HeadInitError(
+                        f"{ax.label()}: {kind}{holders[0][0]} maps {object_label(*obj)} with"
+                        f" {entry.bits} bits, not its data type's size ({hint})"
+                    )
+                if kind == "TPDO" and obj == _POSITION and holders[0][2] != 1:
+                    raise HeadInitError(
+                        f"{ax.label()}: TPDO{holders[0][0]} (position) has transmission type"
+                        f" {holders[0][2]}; expected 1 (every SYNC) ({hint})"
+                    )
+        ax.tpdos = {lay.cob_id: lay for _, lay, _ in layouts["TPDO"]}
+        rpdos = [lay for _, lay, _ in layouts["RPDO"] if _CW in lay or _TARGET in lay]
+        ax.rpdos = sorted(rpdos, key=lambda lay: _CW in lay)  # controlword's PDO last
+        ax.rpdo_values = {}
+        for lay in rpdos:  # other mapped objects start at the drive's present values
+            for e in lay.entries:
+                if (e.index, e.sub) not in (_CW, _TARGET) and e.code:
+                    with contextlib.suppress(HeadError):
+                        ax.rpdo_values[(e.index, e.sub)] = int(self._sdo_read(ax, e.index, e.sub))
 
     def _statusword_sdo(self, ax: _Axis) -> tuple[int, PowerState | None]:
         sw = int(self._sdo_read(ax, OD.STATUSWORD))
@@ -533,6 +798,7 @@ class CanopenHead(HeadDriver):
         for ax in self._axes.values():
             self._check_axis(ax, time.monotonic())
             self._sdo_write(ax, OD.MODES_OF_OPERATION, mode)
+            ax.rpdo_values[_MODE] = mode  # an RPDO that maps 0x6060 carries it from now on
             if mode == 1:
                 cpd = ax.cfg.counts_per_deg
                 # PP moves run at the profile velocity whatever the guard clips a target to,
@@ -585,7 +851,15 @@ class CanopenHead(HeadDriver):
                 f" (timeout {timeout_s:g} s); last NMT state {ax.nmt_state}"
             )
 
+    def _check_cycle(self) -> None:
+        cycle = self._cycle
+        if cycle is not None and cycle.error is not None:
+            raise HeadError(
+                f"{self._name()}: SYNC/heartbeat cycle stopped: {_one_line(cycle.error)}"
+            )
+
     def _read(self) -> Encoders:
+        self._check_cycle()
         now = time.monotonic()
         angles: dict[str, float] = {}
         times: dict[str, float] = {}
@@ -598,8 +872,7 @@ class CanopenHead(HeadDriver):
         return Encoders(angles, times)
 
     def _command(self, target_deg: dict[str, float]) -> None:
-        if self._cycle is not None and self._cycle.error is not None:
-            raise HeadError(f"{self._name()}: SYNC cycle stopped: {self._cycle.error}")
+        self._check_cycle()
         if self._csp_active:  # the SYNC cycle interpolates toward the new goals
             with self._csp_lock:
                 for name, ax in self._axes.items():
@@ -615,12 +888,21 @@ class CanopenHead(HeadDriver):
     def _stop(self) -> None:
         with self._csp_lock:
             self._csp_active = False
-            for ax in self._axes.values():
-                counts = int(round(ax.setpoint)) if ax.setpoint is not None else int(ax.counts or 0)
+        errors = []
+        for ax in self._axes.values():
+            try:
+                sp = ax.setpoint
+                counts = int(round(sp)) if sp is not None and math.isfinite(sp) else None
+                counts = counts if counts is not None else int(ax.counts or 0)
                 ax.goal = ax.setpoint = float(counts)
                 self._send_rpdo(ax, self._cw_base | CW.HALT, counts)
+            except Exception as err:  # keep going: every axis gets its halt
+                errors.append(f"{ax.label()}: halt: {_one_line(err)}")
+        if errors:
+            raise HeadError("; ".join(errors))
 
     def _disable(self) -> None:
+        """Disable voltage on every drive, by RPDO and by SDO, whatever fails on the way."""
         errors = []
         with self._csp_lock:
             self._csp_active = False
@@ -628,12 +910,19 @@ class CanopenHead(HeadDriver):
         for ax in self._axes.values():
             try:
                 self._send_rpdo(ax, self._cw_base, int(ax.counts or 0))
+            except Exception as err:
+                log.warning("%s: disable by RPDO failed: %s", ax.label(), _one_line(err))
+            try:
                 self._sdo_write(ax, OD.CONTROLWORD, Command.DISABLE_VOLTAGE.controlword)
                 sw, state = self._statusword_sdo(ax)
                 if state not in (PowerState.SWITCH_ON_DISABLED, PowerState.FAULT):
                     errors.append(f"{ax.label()}: still {state} after disable voltage")
-            except HeadError as err:
-                errors.append(str(err))
+            except Exception as err:
+                errors.append(_one_line(err))
+                if isinstance(err, HeadError) and "CAN bus error" in str(err):
+                    # The bus is gone: the drives' heartbeat consumers disable them.
+                    errors.append("bus unusable: the drives' heartbeat consumers disable them")
+                    break
         if errors:
             raise HeadError("; ".join(errors))
 
@@ -664,24 +953,43 @@ class CanopenHead(HeadDriver):
         if net is None:
             return
         self._csp_active = False
+        error = self._cycle.error if self._cycle is not None else None
+        bus_ok = not isinstance(error, can.CanError)
+        # Consumers off before the master's heartbeat stops: a clean close is no fault.
+        for ax in self._axes.values():
+            if not bus_ok:
+                break
+            try:
+                self._disarm_consumer(ax)
+            except Exception as err:  # bus may be gone
+                log.warning("%s: heartbeat consumer not cleared: %s", ax.label(), _one_line(err))
+                bus_ok = not isinstance(err, HeadError) or "CAN bus error" not in str(err)
         if self._cycle is not None:
             self._cycle.stop()
             self._cycle = None
         for ax in self._axes.values():
+            if not bus_ok:
+                break
             try:
                 ax.node.nmt.state = "PRE-OPERATIONAL"  # PDOs off; power already disabled
             except Exception as err:  # bus may be gone
-                log.warning("%s: NMT pre-operational failed: %s", ax.label(), err)
+                log.warning("%s: NMT pre-operational failed: %s", ax.label(), _one_line(err))
+                bus_ok = False
         if self._own_network:
-            net.disconnect()
+            try:
+                net.disconnect()
+            except Exception as err:
+                log.warning("%s: closing the bus: %s", self._name(), _one_line(err))
         else:  # leave the caller's network as we found it
             subs: list[tuple[int, Any]] = [(cob, self._on_tpdo) for cob in self._by_cob]
             for name, ax in self._axes.items():
                 if name in self._hb_callbacks:
                     subs.append((0x700 + ax.cfg.node_id, self._hb_callbacks[name]))
-                for pdo in (ax.node.tpdo[1], ax.node.rpdo[1]):
-                    if pdo.cob_id is not None:
-                        subs.append((pdo.cob_id, pdo.on_message))
+                for maps in (ax.node.tpdo, ax.node.rpdo):
+                    for n in maps:
+                        pdo = maps[n]
+                        if pdo.cob_id is not None:
+                            subs.append((pdo.cob_id, pdo.on_message))
             for can_id, callback in subs:
                 with contextlib.suppress(KeyError, ValueError):
                     net.unsubscribe(can_id, callback)
@@ -691,7 +999,10 @@ class CanopenHead(HeadDriver):
             if self._log_listener is not None and net.notifier is not None:
                 net.notifier.remove_listener(self._log_listener)
         if self._log_listener is not None:
-            self._log_listener.stop()
+            try:
+                self._log_listener.stop()
+            except Exception as err:
+                log.warning("%s: closing the CAN log: %s", self._can_log, _one_line(err))
             self._log_listener = None
         if self._log_file is not None:
             self._log_file.close()
@@ -709,6 +1020,15 @@ class CanopenHead(HeadDriver):
             },
         )
 
+    def _optional(self, ax: _Axis, index: int, convert) -> Any:
+        """An object some drives lack: None when absent from the EDS or the SDO aborts."""
+        if index not in ax.node.object_dictionary:
+            return None
+        try:
+            return convert(self._sdo_read(ax, index))
+        except HeadInitError:
+            return None
+
     def info(self) -> dict[str, object]:
         out: dict[str, object] = dict(super().info())
         out["bus"] = f"{self.config.bus.interface}:{self.config.bus.channel}"
@@ -718,11 +1038,15 @@ class CanopenHead(HeadDriver):
             sw, state = self._statusword_sdo(ax)
             axes[name] = {
                 "node_id": ax.cfg.node_id,
+                "identity": _identity_json(ax.identity),
+                "object_dictionary": ax.od_source,
+                "tpdo": {f"0x{cob:X}": _layout_json(lay) for cob, lay in ax.tpdos.items()},
+                "rpdo": {f"0x{lay.cob_id:X}": _layout_json(lay) for lay in ax.rpdos},
                 "device_type": f"0x{int(self._sdo_read(ax, OD.DEVICE_TYPE)):08X}",
-                "device_name": str(self._sdo_read(ax, OD.DEVICE_NAME)),
+                "device_name": self._optional(ax, OD.DEVICE_NAME, str),  # 0x1008 is optional
                 "statusword": f"0x{sw:04X}",
                 "state": state.name if state else "unknown",
-                "error": emcy_text(int(self._sdo_read(ax, OD.ERROR_CODE))),
+                "error": self._optional(ax, OD.ERROR_CODE, lambda v: emcy_text(int(v))),
                 "position_deg": round(
                     ax.cfg.to_deg(int(self._sdo_read(ax, OD.POSITION_ACTUAL))), 4
                 ),
@@ -731,36 +1055,161 @@ class CanopenHead(HeadDriver):
         return out
 
 
-def scan(config: HeadConfig, *, wait_s: float = 0.3, limit: int = 127) -> list[int]:
-    """Node ids answering an SDO request on the configured bus (``fuzzytune head scan``).
+def identity_problems(
+    ident: dict[str, int | None], acfg: AxisConfig, from_eds: dict[str, int]
+) -> list[str]:
+    """Differences between an identity read from 0x1018 and what the axis expects: the head
+    file's fields exactly, else the EDS ``[DeviceInfo]`` (vendor, product, and the major
+    revision = high 16 bits; a newer minor revision is only logged)."""
+    problems = []
+    for key, label in (
+        ("vendor_id", "vendor-ID"),
+        ("product_code", "product code"),
+        ("revision", "revision"),
+        ("serial", "serial number"),
+    ):
+        got = ident.get(key)
+        want = getattr(acfg, key)
+        source = "the head file"
+        exact = True
+        if want is None and key in from_eds:
+            want, source, exact = from_eds[key], str(acfg.eds), key != "revision"
+        if want is None:
+            continue
+        if got is None:
+            problems.append(f"{label}: none on the bus, 0x{want:08X} expected ({source})")
+        elif exact and got != want:
+            problems.append(f"{label} 0x{got:08X} on the bus, 0x{want:08X} expected ({source})")
+        elif not exact and got >> 16 != want >> 16:
+            problems.append(
+                f"{label} 0x{got:08X} on the bus, major 0x{want >> 16:04X} expected ({source})"
+            )
+        elif not exact and got != want:
+            log.info("node %d: revision 0x%08X, EDS describes 0x%08X", acfg.node_id, got, want)
+    return problems
 
-    Parameters
-    ----------
-    config : HeadConfig
-        Only ``[bus]`` is used.
-    wait_s : float
-        How long to collect answers after the requests, s.
-    limit : int
-        Highest node id probed.
-    """
+
+def _identity_json(ident: dict[str, int | None]) -> dict[str, str | None]:
+    return {k: (f"0x{v:08X}" if v is not None else None) for k, v in ident.items()}
+
+
+def _layout_json(layout: PdoLayout) -> list[str]:
+    return [object_label(e.index, e.sub) for e in layout.entries]
+
+
+#: Keyword arguments every python-can bus takes (``can.BusABC`` and ``can.Bus``).
+_COMMON_BUS_KWARGS = frozenset(
+    {"can_filters", "fd", "data_bitrate", "timing", "auto_reset", "app_name", "config_context"}
+)
+_KWARG_USE = re.compile(
+    r"""kwargs(?:\.get|\.pop|\.setdefault)?\(\s*["'](\w+)["']|kwargs\[["'](\w+)["']\]"""
+)
+
+
+def bus_option_names(interface: str) -> frozenset[str] | None:
+    """The keyword options a python-can interface accepts: its ``__init__`` parameters and
+    the ``kwargs`` keys its module reads; None if the interface cannot be inspected."""
     try:
-        bus = can.Bus(
-            interface=config.bus.interface,
-            channel=config.bus.channel,
-            bitrate=config.bus.bitrate,
-            **config.bus.options,
+        module_name, class_name = can.interfaces.BACKENDS[interface]
+        module = importlib.import_module(module_name)
+        cls = getattr(module, class_name)
+        params = inspect.signature(cls.__init__).parameters
+        source = inspect.getsource(module)
+    except (KeyError, ImportError, AttributeError, OSError, TypeError, ValueError) as err:
+        log.debug("bus options of %r not checked: %s", interface, err)
+        return None
+    names = {
+        n
+        for n, prm in params.items()
+        if n != "self" and prm.kind not in (prm.VAR_KEYWORD, prm.VAR_POSITIONAL)
+    }
+    names.update(a or b for a, b in _KWARG_USE.findall(source))
+    return frozenset(names | _COMMON_BUS_KWARGS)
+
+
+def check_bus_options(config: HeadConfig) -> None:
+    """Refuse ``bus.options`` keys the interface does not take (python-can ignores unknown
+    keywords silently), with a did-you-mean; the main keys belong in ``[bus]`` itself."""
+    main = {"interface", "channel", "bitrate", "receive_own_messages"}
+    known = bus_option_names(config.bus.interface)
+    problems = []
+    for key in config.bus.options:
+        if key in main:
+            problems.append(f"bus.options.{key}: set it as bus.{key}, not in bus.options")
+            continue
+        if known is None or key in known:
+            continue
+        near = difflib.get_close_matches(key, sorted(known | main), n=1, cutoff=0.7)
+        hint = f" (did you mean {near[0]!r}?)" if near else ""
+        problems.append(
+            f"bus.options.{key}: unknown option for interface {config.bus.interface!r}{hint};"
+            f" expected one of {', '.join(sorted(known))}"
         )
-    except (can.CanError, OSError, ValueError, ImportError) as err:
+    if problems:
+        raise HeadError("\n".join(f"{config.source}: {p}" for p in problems))
+
+
+def _open_bus(config: HeadConfig, *, receive_own_messages: bool) -> can.BusABC:
+    check_bus_options(config)
+    kwargs = dict(config.bus.options)
+    kwargs.update(
+        interface=config.bus.interface,
+        channel=config.bus.channel,
+        bitrate=config.bus.bitrate,
+        receive_own_messages=receive_own_messages,
+    )
+    try:
+        return can.Bus(**kwargs)
+    except (can.CanError, OSError, ValueError, ImportError, TypeError) as err:
         raise HeadInitError(
             f"{config.source}: bus: cannot open {config.bus.interface!r} channel"
-            f" {config.bus.channel!r}: {err}"
+            f" {config.bus.channel!r}: {_one_line(err)}"
         ) from None
+
+
+def scan_nodes(
+    config: HeadConfig, *, wait_s: float = 0.3, limit: int = 127
+) -> list[dict[str, object]]:
+    """Every node answering an SDO request, with its identity 0x1018 and device type 0x1000
+    (``fuzzytune head scan``); ``axis`` names the head file's axis at that node id."""
+    bus = _open_bus(config, receive_own_messages=False)
     net = canopen.Network(bus)
     net.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
     net.connect()
+    axes = {a.node_id: name for name, a in config.axes.items()}
+    out: list[dict[str, object]] = []
     try:
         net.scanner.search(limit)
         time.sleep(wait_s)
-        return sorted(net.scanner.nodes)
+        for nid in sorted(net.scanner.nodes):
+            node = canopen.RemoteNode(nid, build_cia402_od(nid))
+            net.add_node(node)
+            node.sdo.RESPONSE_TIMEOUT = config.canopen.sdo_timeout_s
+            row: dict[str, object] = {"node_id": nid, "axis": axes.get(nid)}
+            raw: dict[str, int | None] = {}
+            for key, index, sub in (
+                ("device_type", OD.DEVICE_TYPE, 0),
+                ("vendor_id", OD.IDENTITY, 1),
+                ("product_code", OD.IDENTITY, 2),
+                ("revision", OD.IDENTITY, 3),
+                ("serial", OD.IDENTITY, 4),
+            ):
+                try:
+                    raw[key] = int(_sdo_entry(node, index, sub).raw)
+                except (canopen.SdoAbortedError, canopen.SdoCommunicationError, can.CanError):
+                    raw[key] = None
+                row[key] = f"0x{raw[key]:08X}" if raw[key] is not None else None
+            axis = axes.get(nid)
+            if axis is not None:  # what bring-up would refuse, said at the bench already
+                acfg = config.axes[axis]
+                from_eds = eds_identity(load_od(acfg.eds, nid)) if acfg.eds is not None else {}
+                row["mismatch"] = identity_problems(raw, acfg, from_eds)
+            out.append(row)
     finally:
         net.disconnect()
+    return out
+
+
+def scan(config: HeadConfig, *, wait_s: float = 0.3, limit: int = 127) -> list[int]:
+    """Node ids answering an SDO request on the configured bus (see :func:`scan_nodes`)."""
+    return [int(row["node_id"]) for row in scan_nodes(config, wait_s=wait_s, limit=limit)]

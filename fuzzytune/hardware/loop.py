@@ -7,12 +7,15 @@ the frozen controller → ``theta_next = theta - step``
 (minus = verge) → through the :class:`~fuzzytune.hardware.guard.SafetyGuard` to the head →
 wait until the vergence axes settle (or ``settle_timeout_s``) → next step. It ends when the
 controller has stood still for ``converge_steps`` steps, after ``max_steps``, on Ctrl-C
-(SIGINT → controlled stop) or on any head/guard error (→ controlled stop, reason recorded).
+(SIGINT → controlled stop) or on any exception at all — head/guard errors, bus-off, a dead
+SYNC thread, a controller or camera bug (→ controlled stop: halt, then disable, each tried
+whatever failed before; the reason recorded as one line).
 
 Every run writes a recording in the project's format (``kind = "run"``, flushed each step,
 central windows stored as frames) with :class:`~fuzzytune.recordings.format.RecordingWriter`,
-and, on a CANopen head, the raw CAN traffic as a candump ``.log`` (line-buffered): both read
-back after the process is killed.
+and, on a CANopen head, the raw CAN traffic (``--can-log``: candump ``.log`` by default, or
+``.asc``, both flushed per frame; ``.blf`` only complete after a clean stop): the recording
+and a text CAN log read back after the process is killed.
 
 :func:`run_head` is what ``fuzzytune run`` calls: it builds the drives (simulated ones on the
 virtual bus for a sim head file), the driver, the cameras and the guard from a head file.
@@ -55,6 +58,10 @@ __all__ = [
 ]
 
 log = logging.getLogger(__name__)
+
+#: CAN log formats of ``fuzzytune run --can-log`` (python-can writers, chosen by suffix);
+#: the first two are text flushed per frame and survive a kill, ``.blf`` does not.
+LOG_SUFFIXES = (".log", ".asc", ".blf")
 
 #: Columns the loop adds to the standard step table.
 EXTRA_COLUMNS = (
@@ -230,20 +237,22 @@ def observe_frames(
 
 @contextlib.contextmanager
 def _sigint_to_flag(flag: threading.Event) -> Iterator[None]:
-    """Ctrl-C sets ``flag`` (the loop then stops the head in order) instead of raising."""
+    """Ctrl-C (SIGINT) and SIGTERM (``kill``, systemd, docker stop) set ``flag`` (the loop
+    then stops the head in order) instead of raising or killing the process."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def handler(signum: int, frame: Any) -> None:
-        log.warning("interrupt: stopping the head")
+        log.warning("%s: stopping the head", signal.Signals(signum).name)
         flag.set()
 
-    old = signal.signal(signal.SIGINT, handler)
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, old)
+        for sig, previous in old.items():
+            signal.signal(sig, previous)
 
 
 def _recording_meta(
@@ -419,7 +428,7 @@ def run_loop(
             hold = {a: enc.angles_deg[a] for a in ("pan", "tilt")}
             for i in range(max_steps):
                 if stop_flag.is_set():
-                    reason, message = "interrupted", "interrupted (Ctrl-C): head stopped"
+                    reason, message = "interrupted", "interrupted (Ctrl-C or SIGTERM): head stopped"
                     break
                 requested = time.monotonic()
                 frames = cameras.grab(enc)
@@ -476,16 +485,24 @@ def run_loop(
                     break
                 enc = _settle(head, guard, limited.target_deg, config, stop_flag)
         except FuzzytuneError as err:  # SafetyStop, HeadFaultError, HeadTimeoutError, camera...
-            reason, message = "stopped", str(err)
-            log.error("run stopped: %s", err)
+            reason, message = "stopped", _one_line(err)
+            log.error("run stopped: %s", message)
+        except Exception as err:  # noqa: BLE001 - bus-off, a dying thread, a bug: stop in order
+            reason, message = "stopped", _one_line(err)
+            log.error("run stopped by an unexpected error: %s", message)
+            log.debug("run stopped by", exc_info=True)
         finally:
-            try:
-                if head.state is HeadState.ENABLED:
-                    head.stop()
-                head.disable()
-            except HeadError as err:
-                log.error("run: stopping the head failed: %s", err)
-                message = f"{message}; stopping the head failed: {err}"
+            # Whatever ended the run (even KeyboardInterrupt or SystemExit): halt, then
+            # disable; each step on its own, so a failing halt still sends the disable.
+            for action in (head.stop, head.disable):
+                try:
+                    if action is head.stop and head.state is not HeadState.ENABLED:
+                        continue
+                    action()
+                except Exception as err:  # noqa: BLE001 - the drives must end disabled
+                    text = _one_line(err)
+                    log.error("run: %s failed: %s", action.__name__, text)
+                    message = f"{message}; {action.__name__} failed: {text}"
     final = 0.5 * (enc.theta_left_deg + enc.theta_right_deg) if enc is not None else math.nan
     return RunResult(
         reason=reason,
@@ -498,6 +515,15 @@ def run_loop(
         clipped_steps=guard.clipped_count,
         compute_s=compute,
     )
+
+
+def _one_line(err: BaseException) -> str:
+    """An error's message on one line (a stop reason is printed as one line); errors that
+    are not fuzzytune's own are prefixed with their type (``OSError: ...``)."""
+    text = " ".join(str(err).split())
+    if isinstance(err, FuzzytuneError):
+        return text or type(err).__name__
+    return f"{type(err).__name__}: {text}" if text else type(err).__name__
 
 
 def _u8(img: np.ndarray) -> np.ndarray:
@@ -520,6 +546,7 @@ def run_head(
     backend: str | None = None,
     stop_flag: threading.Event | None = None,
     on_ready: Any = None,
+    can_log: str | Path | None = None,
 ) -> RunResult:
     """Everything ``fuzzytune run`` does: drives, driver, cameras, guard, loop, shutdown.
 
@@ -545,6 +572,9 @@ def run_head(
         ``"sim"``: :class:`~fuzzytune.hardware.head.SimHead` without CAN.
     on_ready : callable, optional
         Called with ``(head, drives)`` once everything is up (tests inject faults here).
+    can_log : path, optional
+        The raw CAN log (CANopen backend), format by suffix (:data:`LOG_SUFFIXES`; ``.log``
+        and ``.asc`` survive a kill, ``.blf`` does not); default ``OUT/can.log``.
     """
     out = Path(out_dir)
     if (out / "recording").exists() and any((out / "recording").iterdir()):
@@ -570,7 +600,15 @@ def run_head(
     if start_theta_deg is not None:
         start = {"left": float(start_theta_deg), "right": float(start_theta_deg)}
     drives = None
-    can_log = out / "can.log" if backend == "canopen" else None
+    log_path = Path(can_log) if can_log is not None else out / "can.log"
+    if backend == "canopen" and log_path.suffix.lower() not in LOG_SUFFIXES:
+        raise HeadError(
+            f"{log_path}: CAN log: expected a {', '.join(LOG_SUFFIXES)} file,"
+            f" got {log_path.suffix or 'no suffix'!r}"
+        )
+    if backend == "canopen" and (log_path.exists() or log_path.is_symlink()):
+        raise HeadError(f"{log_path}: CAN log: exists; choose another --out or --can-log")
+    can_log = log_path if backend == "canopen" else None
     with contextlib.ExitStack() as stack:
         if backend == "canopen" and config.is_virtual and config.sim and config.sim.drives:
             from fuzzytune.hardware.sim_drive import SimDrives
