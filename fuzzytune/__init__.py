@@ -1,13 +1,18 @@
 """fuzzytune: design, tune and deploy fuzzy controllers from recorded data.
 
 The public API is the names in ``__all__``; they are imported lazily, so that
-``import fuzzytune`` stays cheap and the frozen runtime never pulls in scikit-fuzzy.
+``import fuzzytune`` stays cheap and the frozen runtime (``fuzzytune.frozen``, numpy only:
+``pip install fuzzytune``) never pulls in the rest. A name whose optional dependencies are
+not installed raises :class:`fuzzytune._extras.MissingExtraError` (an ``ImportError``) naming
+the extra to install, e.g. ``pip install 'fuzzytune[tune]'``.
 """
 
 from __future__ import annotations
 
 import importlib
 from typing import Any
+
+from fuzzytune._extras import missing_extra
 
 __version__ = "0.1.0"
 
@@ -34,7 +39,13 @@ def __getattr__(name: str) -> Any:
     except KeyError:
         raise AttributeError(f"module 'fuzzytune' has no attribute {name!r}") from None
     module_name, _, attr = target.partition(":")
-    module = importlib.import_module(module_name)
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as err:
+        missing = missing_extra(err, needed_by=f"fuzzytune.{name}")
+        if missing is None:
+            raise
+        raise missing from err
     return getattr(module, attr) if attr else module
 
 

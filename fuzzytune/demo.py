@@ -37,13 +37,14 @@ import pandas as pd
 
 from fuzzytune import __version__
 from fuzzytune.errors import FuzzytuneError, SpecError
+from fuzzytune.resources import example_path
 
 logger = logging.getLogger(__name__)
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_RULEFILE = REPO_ROOT / "rulebases" / "vergence-paper.toml"
-DEFAULT_DISPARITY_RULEFILE = REPO_ROOT / "rulebases" / "vergence-disparity.toml"
-DEFAULT_HEAD = REPO_ROOT / "heads" / "sim-head.toml"
+# the checkout's files, or the copies inside an installed package (fuzzytune.resources)
+DEFAULT_RULEFILE = example_path("rulebases/vergence-paper.toml")
+DEFAULT_DISPARITY_RULEFILE = example_path("rulebases/vergence-disparity.toml")
+DEFAULT_HEAD = example_path("heads/sim-head.toml")
 
 # The budgets of the two modes. "quick" is for the end-to-end test (well under a minute);
 # "full" is the README's `make demo` (a few minutes on 2 cores).

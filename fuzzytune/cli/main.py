@@ -16,6 +16,7 @@ import sys
 from collections.abc import Sequence
 
 from fuzzytune import __version__
+from fuzzytune._extras import missing_extra
 from fuzzytune.errors import FuzzytuneError
 
 EXIT_OK = 0
@@ -44,7 +45,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the process exit code."""
-    parser = build_parser()
+    try:
+        parser = build_parser()
+    except ImportError as err:  # an optional extra is not installed: one line, not a trace
+        missing = missing_extra(err, needed_by="the fuzzytune command line")
+        if missing is None:
+            raise
+        print(f"fuzzytune: error: {missing}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
@@ -55,6 +63,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.debug:
             raise
         print(f"fuzzytune: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ImportError as err:
+        missing = missing_extra(err, needed_by=f"fuzzytune {args.command}")
+        if missing is None or args.debug:
+            raise
+        print(f"fuzzytune: error: {missing}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("fuzzytune: interrupted", file=sys.stderr)

@@ -197,9 +197,12 @@ class Dataset:
 
 
 def bundled_dataset_dir() -> Path:
-    """The bundled dataset: ``$FUZZYTUNE_DATASET`` or ``datasets/vergence`` of the checkout."""
+    """The bundled dataset: ``$FUZZYTUNE_DATASET``, ``datasets/vergence`` of the checkout, or
+    (installed without a checkout) the small dataset inside the package."""
+    from fuzzytune.resources import default_dataset_dir
+
     env = os.environ.get(ENV_VAR)
-    root = Path(env) if env else Path(__file__).resolve().parents[2] / "datasets" / "vergence"
+    root = Path(env) if env else default_dataset_dir()
     if not (root / MANIFEST_FILE).is_file():
         raise DatasetError(
             f"{root}: no {MANIFEST_FILE}; the bundled dataset lives in datasets/vergence of the "

@@ -94,8 +94,12 @@ _DEFAULT_OAKD_DIR = Path(__file__).resolve().parents[2] / "datasets" / "sources"
 
 
 def oakd_dir() -> Path:
-    """Folder of the vendored OAK-D pairs."""
-    return _DEFAULT_OAKD_DIR
+    """Folder of the vendored OAK-D pairs (the checkout's, or the installed copy)."""
+    if _DEFAULT_OAKD_DIR.is_dir():
+        return _DEFAULT_OAKD_DIR
+    from fuzzytune.resources import example_path
+
+    return example_path("datasets/sources/oak-d")
 
 
 def _gray(img: np.ndarray) -> np.ndarray:
