@@ -1,34 +1,84 @@
-# fuzzytune: `make test` and `make demo` set everything up from nothing.
-PYTHON ?= python3
-VENV   := .venv
-BIN    := $(VENV)/bin
-STAMP  := $(VENV)/.installed
+# fuzzytune: `make test` and `make demo` set everything up from nothing (Python >= 3.11 and
+# the package registry), pinned by constraints.txt; `make lock` refreshes the pins.
+PYTHON      ?= python3
+VENV        := .venv
+BIN         := $(VENV)/bin
+PIP         := $(BIN)/python -m pip
+STAMP       := $(VENV)/.installed
+LAB_STAMP   := $(VENV)/.installed-lab
+CONSTRAINTS := constraints.txt
+# Test oracle only (GPL, never imported by the package); it pins numpy<2 but runs on
+# numpy 2, hence --no-deps.
+ORACLE      := pyfuzzylite==8.0.6
+LOCK_VENV   := .venv-lock
 
-.PHONY: test demo lint format bench clean
+.PHONY: test typecheck demo lab notebooks lint format bench lock clean
 
-$(STAMP): pyproject.toml Makefile
+$(STAMP): pyproject.toml setup.py $(CONSTRAINTS) Makefile
+	@echo "==> [1/4] $(VENV): a virtual environment with $$($(PYTHON) --version)"
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev]'
-	# Test oracle only (GPL, never imported by the package); it pins numpy<2
-	# but runs on numpy 2, hence --no-deps.
-	$(BIN)/python -m pip install -q --no-deps pyfuzzylite==8.0.6
+	@echo "==> [2/4] pip itself, at the version of $(CONSTRAINTS)"
+	$(PIP) install --disable-pip-version-check -c $(CONSTRAINTS) --upgrade pip
+	@echo "==> [3/4] fuzzytune (editable) with every extra and the dev tools: numpy, scipy,"
+	@echo "          pandas, pyarrow, OpenCV, scikit-image, matplotlib, dask, python-can,"
+	@echo "          canopen, scikit-fuzzy; pytest, hypothesis, ruff, mypy, nbclient (~120"
+	@echo "          packages, ~1 GB, exact versions from $(CONSTRAINTS); about a minute from"
+	@echo "          pip's cache, several from the network)"
+	$(PIP) install --disable-pip-version-check -c $(CONSTRAINTS) -e '.[dev]'
+	@echo "==> [4/4] $(ORACLE): the tests' second reference engine (not used by fuzzytune)"
+	$(PIP) install --disable-pip-version-check -c $(CONSTRAINTS) --no-deps $(ORACLE)
 	touch $(STAMP)
+	@echo "==> $(VENV) is ready: the tools are in $(BIN) ($(BIN)/fuzzytune --help)"
 
 test: $(STAMP)
+	@echo "==> ruff (lint and format)"
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	@$(MAKE) --no-print-directory typecheck
+	@echo "==> pytest (the whole suite: a few minutes on 2 cores)"
 	$(BIN)/python -m pytest
+
+typecheck: $(STAMP)
+	@echo "==> mypy (configuration in pyproject.toml)"
+	$(BIN)/mypy
 
 demo: $(STAMP)
 	$(BIN)/fuzzytune demo
+
+$(LAB_STAMP): $(STAMP)
+	@echo "==> JupyterLab (pinned by $(CONSTRAINTS)) for notebooks/"
+	$(PIP) install --disable-pip-version-check -c $(CONSTRAINTS) -e '.[notebooks]'
+	touch $(LAB_STAMP)
+
+# Starts JupyterLab on notebooks/ (it prints the URL to open; Ctrl-C stops it).
+lab notebooks: $(LAB_STAMP)
+	$(BIN)/jupyter lab notebooks/ $(LAB_ARGS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check --fix .
 	$(BIN)/ruff format .
 
+format: lint
+
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
+# Rewrites constraints.txt from a fresh venv holding everything the targets above install.
+lock:
+	rm -rf $(LOCK_VENV)
+	@echo "==> [1/3] a fresh $(LOCK_VENV) with $$($(PYTHON) --version)"
+	$(PYTHON) -m venv $(LOCK_VENV)
+	$(LOCK_VENV)/bin/python -m pip install --disable-pip-version-check --upgrade pip
+	@echo "==> [2/3] the newest releases pyproject.toml allows, every extra (dev, notebooks)"
+	$(LOCK_VENV)/bin/python -m pip install --disable-pip-version-check -e '.[dev,notebooks]'
+	$(LOCK_VENV)/bin/python -m pip install --disable-pip-version-check --no-deps $(ORACLE)
+	@echo "==> [3/3] $(CONSTRAINTS)"
+	{ sed -n '/^#/p' $(CONSTRAINTS); \
+	  $(LOCK_VENV)/bin/python -m pip freeze --all --exclude-editable \
+	    | grep -viE '^(setuptools|wheel)=='; } > $(CONSTRAINTS).new
+	mv $(CONSTRAINTS).new $(CONSTRAINTS)
+	rm -rf $(LOCK_VENV)
+	@echo "==> $(CONSTRAINTS): $$(grep -c '==' $(CONSTRAINTS)) pinned packages; now run make test"
+
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) $(LOCK_VENV) build dist *.egg-info

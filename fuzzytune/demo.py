@@ -290,7 +290,7 @@ def run_demo(
         gt = read_recording(run.recording).ground_truth_deg
         run_summary = {
             "design": design,
-            "scene": config.sim.scene if scene is None else scene,
+            "scene": (config.sim.scene if config.sim else "") if scene is None else scene,
             "start_deg": run_start_deg,
             "reason": run.reason,
             "steps": run.steps,
@@ -326,8 +326,8 @@ def run_demo(
         }
 
     # 7. report -------------------------------------------------------------------------------
-    tables = [o["table"] for o in outcomes.values() if o["table"] is not None]
-    tuning_table = pd.concat(tables, ignore_index=True) if tables else None
+    frames = [o["table"] for o in outcomes.values() if o["table"] is not None]
+    tuning_table = pd.concat(frames, ignore_index=True) if frames else None
     images: dict[str, list[Path]] = {
         "Rule base (untuned)": rb_plots,
         "Method sweep (test split)": sweep_plots,

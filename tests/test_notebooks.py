@@ -1,8 +1,10 @@
-"""Every notebook in notebooks/ executes top to bottom without an error (nbclient)."""
+"""Every notebook in notebooks/ executes top to bottom without an error (nbclient), and
+every cell that draws a figure shows it (an ``image/png`` output, not ``<Figure size ...>``)."""
 
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -12,6 +14,9 @@ from nbclient import NotebookClient
 
 NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
 KERNEL = "fuzzytune-test-python"
+
+# A cell draws when it calls a fuzzytune plot function, pyplot, or displays a saved image.
+PLOTTING = re.compile(r"\bplot_\w+\(|\bplt\.(subplots|figure|plot)\(|\bImage\(")
 
 
 @pytest.fixture()
@@ -57,3 +62,35 @@ def test_notebook_executes(path, kernel_spec):
         if out.get("output_type") == "error"
     ]
     assert not errors
+    drawing = [
+        (i, cell)
+        for i, cell in enumerate(nb.cells)
+        if cell.cell_type == "code" and PLOTTING.search(cell.source)
+    ]
+    assert drawing or path.name not in ("design.ipynb", "sweep.ipynb"), "no plotting cell found"
+    blind = [
+        i
+        for i, cell in drawing
+        if not any("image/png" in out.get("data", {}) for out in cell.get("outputs", []))
+    ]
+    assert not blind, f"{path.name}: plotting cells {blind} show no image (text outputs only)"
+    texts = [
+        out["data"]["text/plain"]
+        for cell in nb.cells
+        for out in cell.get("outputs", [])
+        if "text/plain" in out.get("data", {}) and "image/png" not in out.get("data", {})
+    ]
+    assert not [s for s in texts if s.startswith("<Figure size")], "a figure printed as text"
+
+
+def test_plotting_cells_are_recognised():
+    """The detector finds the notebooks' plotting cells (so the image check is not vacuous)."""
+    counts = {}
+    for path in NOTEBOOKS:
+        nb = nbformat.read(path, as_version=4)
+        counts[path.name] = sum(
+            1 for c in nb.cells if c.cell_type == "code" and PLOTTING.search(c.source)
+        )
+    assert counts.get("design.ipynb", 0) >= 3, counts
+    assert counts.get("sweep.ipynb", 0) >= 1, counts
+    assert counts.get("tuning.ipynb", 0) >= 1, counts

@@ -122,3 +122,34 @@ def test_save_rulebase_plots(tmp_path):
         "rule-table-speed.png",
     ]
     assert all(p.stat().st_size > 1000 for p in paths)
+
+
+def test_plot_rule_table_sentence_only_lists_every_rule():
+    """A rule file whose rules fit no grid (or-sentences) gets its rules listed, not an empty
+    grid: one text per rule, the formatted sentence, coloured by the output term."""
+    from fuzzytune.spec.grammar import format_rule
+
+    rb = load_rulebase(ROOT / "rulebases" / "tipping-tri.toml")
+    fig = plot_rule_table(rb)
+    ax = fig.axes[0]
+    texts = [t.get_text() for t in ax.texts]
+    assert texts == [format_rule(r) for r in rb.rules]
+    assert not ax.images, "no empty grid"
+    assert "as written" in ax.get_title()
+    # colours: the rule concluding the lowest term is bluer than the highest's
+    out = rb.outputs[0]
+    faces = [t.get_bbox_patch().get_facecolor() for t in ax.texts]
+    concl = [r.consequents[0][1] for r in rb.rules]
+    lo_term, hi_term = out.term_names[0], out.term_names[-1]
+    if lo_term in concl and hi_term in concl:
+        lo_face, hi_face = faces[concl.index(lo_term)], faces[concl.index(hi_term)]
+        assert lo_face[2] > hi_face[2] and lo_face[0] < hi_face[0]  # blue low, red high
+
+
+def test_plot_surface_colour_scale_is_the_output_range_and_title_is_given():
+    """Surfaces before/after tuning share a colour scale (the output's range) and say which."""
+    lo, hi = PAPER.variable("step").range
+    fig = plot_surface(PAPER, n=9, title="after tuning")
+    (poly,) = fig.axes[0].collections
+    assert (poly.norm.vmin, poly.norm.vmax) == (lo, hi)
+    assert fig.axes[0].get_title().startswith("after tuning: step")

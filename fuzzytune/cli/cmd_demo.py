@@ -6,6 +6,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -55,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"            {stage}: {detail}")
         sys.stdout.flush()
 
-    kwargs: dict[str, object] = {}
+    kwargs: dict[str, Any] = {}
     if args.paper_only:
         kwargs["disparity_rulefile"] = None
     for name in ("rulefile", "dataset", "head"):

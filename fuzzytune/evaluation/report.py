@@ -28,11 +28,12 @@ log = logging.getLogger(__name__)
 
 def _fmt(v: Any) -> str:
     if isinstance(v, (float, np.floating)):
-        if math.isnan(v):
+        f = float(v)
+        if math.isnan(f):
             return "–"
-        if abs(v) >= 1000 or (abs(v) < 1e-3 and v != 0):
-            return f"{v:.3g}"
-        return f"{v:.3f}".rstrip("0").rstrip(".") if "." in f"{v:.3f}" else f"{v:.3f}"
+        if abs(f) >= 1000 or (abs(f) < 1e-3 and f != 0):
+            return f"{f:.3g}"
+        return f"{f:.3f}".rstrip("0").rstrip(".")
     return str(v)
 
 

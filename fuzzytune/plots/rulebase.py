@@ -145,8 +145,12 @@ def plot_surface(
     engine: Any = None,
     fixed: Mapping[str, float] | None = None,
     n: int = 41,
+    title: str | None = None,
 ) -> Figure:
     """Plot the control surface of one output over two inputs (a curve for one input).
+
+    The output axis and the colour scale span the output's declared range, so surfaces of
+    two rule bases with the same output (before/after tuning) compare at a glance.
 
     Parameters
     ----------
@@ -163,6 +167,9 @@ def plot_surface(
         Values of the other inputs; default the middle of their ranges.
     n : int
         Grid points per axis.
+    title : str, optional
+        First line of the title (default: the rule base's name); the output and the methods
+        follow.
 
     Returns
     -------
@@ -188,7 +195,8 @@ def plot_surface(
         f"{v.name}={(fixed or {}).get(v.name, 0.5 * (v.range[0] + v.range[1])):g}" for v in others
     )
     fig = _figure(figsize=(7.5, 5.5), layout="constrained")
-    title = f"{rb.name}: {output} ({rb.methods.aggregation}, {rb.methods.defuzzification})"
+    head = rb.name if title is None else title
+    title = f"{head}: {output} ({rb.methods.aggregation}, {rb.methods.defuzzification})"
     if note:
         title += f"\n{note}"
     if gy is None:
@@ -199,10 +207,14 @@ def plot_surface(
         ax.set_ylim(*out_var.range)
         ax.grid(alpha=0.3)
     else:
+        assert y is not None  # a grid has a second axis
         Z = z.reshape(len(gy), len(gx))
         ax = fig.add_subplot(1, 1, 1, projection="3d")
         mx, my = np.meshgrid(gx, gy)
-        surf = ax.plot_surface(mx, my, Z, cmap="viridis", linewidth=0, antialiased=True)
+        lo, hi = out_var.range
+        surf = ax.plot_surface(
+            mx, my, Z, cmap="viridis", vmin=lo, vmax=hi, linewidth=0, antialiased=True
+        )
         ax.set_xlabel(_label(rb.variable(x)))
         ax.set_ylabel(_label(rb.variable(y)))
         ax.set_zlabel(_label(out_var))
@@ -258,7 +270,8 @@ def plot_rule_table(
     Rules of the form ``rows is r and columns is c then output is t`` (either order) and,
     with ``columns=None``, ``rows is r then output is t`` fill the cells; each cell shows the
     output term and is coloured by that term's centroid in the output range. Other rules are
-    counted in the title.
+    counted in the title. When fewer rules fit the grid than not (a rule file of sentences
+    with ``or``/``not``), every rule is listed as written instead, coloured likewise.
 
     Returns
     -------
@@ -294,6 +307,10 @@ def plot_rule_table(
         cells.setdefault(key, []).append(label)
     import matplotlib
 
+    shown = sum(len(labels) for labels in cells.values())
+    if shown < skipped or not cells:
+        # mostly sentences (or/not/three inputs): a grid would show a minority; list them all
+        return _plot_rule_list(rb, output)
     centres = {t: _term_centre(out_var, t) for t in out_var.term_names}
     lo, hi = out_var.range
     grid = np.full((len(row_names), len(col_names)), np.nan)
@@ -322,6 +339,55 @@ def plot_rule_table(
     if skipped:
         title += f" ({skipped} other rule(s) not shown)"
     ax.set_title(title, fontsize=10)
+    return fig
+
+
+def _plot_rule_list(rb: RuleBase, output: str) -> Figure:
+    """The rules concluding about ``output`` as sentences, one line each, coloured by the
+    centroid of their output term (what :func:`plot_rule_table` draws when no rule fits a
+    grid)."""
+    import matplotlib
+
+    from fuzzytune.spec.grammar import format_rule
+
+    out_var = rb.variable(output)
+    lo, hi = out_var.range
+    centres = {t: _term_centre(out_var, t) for t in out_var.term_names}
+    listed = [
+        (format_rule(rule), next(t for v, t in rule.consequents if v == output))
+        for rule in rb.rules
+        if any(v == output for v, _ in rule.consequents)
+    ]
+    width = max([len(text) for text, _ in listed] + [40])
+    fig = _figure(
+        figsize=(min(16.0, 1.5 + 0.075 * width), 1.0 + 0.32 * max(1, len(listed))),
+        layout="constrained",
+    )
+    ax = fig.add_subplot(1, 1, 1)
+    ax.set_axis_off()
+    cmap = matplotlib.colormaps["coolwarm"]
+    norm = matplotlib.colors.Normalize(vmin=lo, vmax=hi)
+    n = max(1, len(listed))
+    for i, (text, term) in enumerate(listed):
+        ax.text(
+            0.0,
+            1.0 - (i + 0.5) / n,
+            text,
+            ha="left",
+            va="center",
+            fontsize=9,
+            family="monospace",
+            bbox={"boxstyle": "round,pad=0.25", "fc": cmap(norm(centres[term])), "ec": "none"},
+            transform=ax.transAxes,
+        )
+    if not listed:
+        ax.text(0.5, 0.5, f"no rule concludes about {output}", ha="center", va="center")
+    sm = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
+    fig.colorbar(sm, ax=ax, label=f"{_label(out_var)} (term centroid)", shrink=0.8)
+    ax.set_title(
+        f"{rb.name}: rules for {output} ({len(listed)}, as written: they fit no grid)",
+        fontsize=10,
+    )
     return fig
 
 

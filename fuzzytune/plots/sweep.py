@@ -21,6 +21,9 @@ from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
 
 __all__ = ["plot_method_heatmap", "plot_scene_curves", "save_sweep_plots"]
 
+# one sweep curve: angles (deg) and ZNCC, sequences or arrays
+_Curve = tuple[Sequence[float] | np.ndarray, Sequence[float] | np.ndarray]
+
 
 def _plt() -> Any:
     import sys
@@ -95,7 +98,7 @@ def plot_method_heatmap(df: pd.DataFrame, *, title: str = "") -> Any:
 
 def plot_scene_curves(
     df: pd.DataFrame,
-    curves: Mapping[str, tuple[Sequence[float], Sequence[float]]],
+    curves: Mapping[str, _Curve],
     *,
     fuzzy: tuple[str, str] = ("sum", "centroid"),
     baseline: str = "hillclimb",
@@ -192,7 +195,7 @@ def plot_scene_curves(
 
 def save_sweep_plots(
     df: pd.DataFrame,
-    curves: Mapping[str, tuple[Sequence[float], Sequence[float]]],
+    curves: Mapping[str, _Curve],
     out_dir: str | os.PathLike[str],
     *,
     ground_truth_deg: Mapping[str, Sequence[float]] | None = None,
@@ -212,7 +215,7 @@ def save_sweep_plots(
         written.append(path)
         have = df[df["controller"] == "fuzzy"][["aggregation", "defuzzification"]]
         if not ((have["aggregation"] == fuzzy[0]) & (have["defuzzification"] == fuzzy[1])).any():
-            fuzzy = tuple(have.iloc[0])  # type: ignore[assignment]
+            fuzzy = tuple(have.iloc[0])
     fig = plot_scene_curves(
         df, curves, fuzzy=fuzzy, baseline=baseline, ground_truth_deg=ground_truth_deg
     )

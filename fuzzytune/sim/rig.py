@@ -268,6 +268,7 @@ class Rig(ABC):
         cl, cr = self.camera_left, self.camera_right
         left, vl = self._render_region("left", tl, (0, 0, cl.width_px, cl.height_px), True)
         right, vr = self._render_region("right", tr, (0, 0, cr.width_px, cr.height_px), True)
+        assert vl is not None and vr is not None  # want_valid=True
         return Frames(left, right, vl, vr)
 
     def render(

@@ -191,7 +191,7 @@ class SensorModel:
 
     def valid_optical(self, valid: np.ndarray, margin_px: int = 0) -> np.ndarray:
         """Validity after :meth:`optical`: an output pixel is valid when all its inputs are."""
-        out = valid
+        out: np.ndarray = valid
         if margin_px:
             r = margin_px
             out = cv2.erode(out.astype(np.uint8), np.ones((2 * r + 1, 2 * r + 1), np.uint8))
@@ -199,7 +199,7 @@ class SensorModel:
         k = self.downsample
         if k > 1:
             h, w = out.shape[0] // k, out.shape[1] // k
-            out = out[: h * k, : w * k].reshape(h, k, w, k).all(axis=(1, 3))
+            out = np.asarray(out[: h * k, : w * k].reshape(h, k, w, k).all(axis=(1, 3)))
         return out
 
 

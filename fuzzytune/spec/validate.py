@@ -435,9 +435,9 @@ class _Checker:
         used_out: dict[str, set[str]] = {name: set() for name in outputs}
         used_in: dict[str, set[str]] = {name: set() for name in inputs}
         for rule in self.rb.rules:
-            for var, term in rule.consequents:
-                if var in used_out:
-                    used_out[var].add(term)
+            for out_name, term in rule.consequents:
+                if out_name in used_out:
+                    used_out[out_name].add(term)
             for atom in _atoms(rule.antecedent):
                 if atom.variable in used_in:
                     used_in[atom.variable].add(atom.term)
