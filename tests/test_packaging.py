@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -36,11 +37,34 @@ def _run(cmd, *, cwd, env=None, timeout=240):
     return proc
 
 
+# what a build reads: copied to a temporary source tree, so that building leaves no build/
+# or *.egg-info in the checkout and no stale file of an earlier build can enter the wheel
+SOURCE_ITEMS = (
+    "pyproject.toml",
+    "setup.py",
+    "MANIFEST.in",
+    "README.md",
+    "LICENSE",
+    "fuzzytune",
+    "rulebases",
+    "heads",
+    "datasets/vergence-small",
+    "datasets/sources/oak-d",
+)
+
+
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
+    src = tmp_path_factory.mktemp("src")
+    for item in SOURCE_ITEMS:
+        path = ROOT / item
+        if path.is_dir():
+            shutil.copytree(path, src / item, ignore=shutil.ignore_patterns("__pycache__"))
+        else:
+            shutil.copy2(path, src / item)
     out = tmp_path_factory.mktemp("wheel")
     proc = _run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out), str(src)],
         cwd=out,
     )
     if proc.returncode != 0 and "Could not find a version that satisfies" in proc.stderr:

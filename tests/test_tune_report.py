@@ -85,11 +85,15 @@ def test_report_files(tmp_path):
     assert "`outputs.step.terms.pos.b`" in text
     assert "- tuned: an example warning" in text
     assert "rule coverage (weakest strongest-rule firing over the input ranges): 0.249" in text
-    for name in ("mfs_before_after", "convergence", "iterations"):
+    assert "- stop: " in text and "Maximum number of iterations" not in text
+    for name in ("mfs_before_after", "convergence", "success_iterations"):
         assert Path(paths[name]).read_bytes()[:8] == PNG
         assert f"({name}.png)" in text
     summary = json.loads(Path(paths["result_json"]).read_text())
     assert summary["nit"] == res.nit and len(summary["table"]) == 4
+    short = repr(res)  # one line, whatever the size of the rule bases and the history
+    assert "\n" not in short and len(short) < 300 and short.startswith("TuneResult(")
+    assert f"nfev={res.nfev}" in short
 
 
 def test_markdown_table_formats_rates():
@@ -164,3 +168,18 @@ def test_cli_errors_are_one_line(recordings, tmp_path, capsys, extra, message):
     err = capsys.readouterr().err.strip()
     assert code == 2
     assert len(err.splitlines()) == 1 and message in err
+
+
+@pytest.mark.parametrize(
+    ("message", "want"),
+    [
+        ("Maximum number of iterations has been exceeded.", "whole budget of 7 generations"),
+        ("Optimization terminated successfully.", "converged after 7 generations"),
+        ("early stop: no improvement in 3 generations", "early stop: no improvement in 3"),
+    ],
+)
+def test_stop_reason_is_translated(message, want):
+    """SciPy's stop messages become what happened; fuzzytune's own are kept as they are."""
+    from fuzzytune.evaluation.report import explain_stop
+
+    assert want in explain_stop(message, nit=7)

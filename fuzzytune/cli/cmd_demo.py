@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -15,29 +16,37 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="validate, sweep, tune, export and run on the simulated CAN head; write a report",
         description=(
             "Run the whole fuzzytune workflow on the bundled rule file, dataset and simulated "
-            "head, and write one HTML report (tables and PNG plots) into an output folder."
+            "head, and write one HTML report (tables and PNG plots) into an output folder. "
+            "Every stage is numbered and timed; the full budgets take a few minutes on 2 "
+            "cores (README), --quick well under a minute."
         ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--out", default="demo-out", help="output folder (default: demo-out)")
+    p.add_argument("--out", default="demo-out", help="output folder")
     p.add_argument(
         "--quick", action="store_true", help="tiny budgets (seconds, for tests and a first look)"
     )
-    p.add_argument("--rulefile", help="rule file (default: rulebases/vergence-paper.toml)")
-    p.add_argument("--dataset", help="dataset folder (default: the bundled datasets/vergence)")
-    p.add_argument("--head", help="head config (default: heads/sim-head.toml)")
-    p.add_argument("--scene", help="simulated scene of the closed-loop runs")
+    p.add_argument("--rulefile", help="rule file (default: rulebases/vergence-paper.toml, bundled)")
+    p.add_argument("--dataset", help="dataset folder (default: the bundled dataset)")
+    p.add_argument("--head", help="head config (default: heads/sim-head.toml, bundled)")
+    p.add_argument("--scene", help="simulated scene of the closed-loop runs (default: the head's)")
     p.add_argument(
         "--start-deg",
         type=float,
         default=0.0,
-        help="per-camera angle the closed-loop runs start from (default: 0, parallel)",
+        help="per-camera angle the closed-loop runs start from (0 = parallel)",
     )
     p.add_argument(
         "--paper-only",
         action="store_true",
         help="skip the second design (rulebases/vergence-disparity.toml)",
     )
-    p.add_argument("--workers", type=int, default=2, help="local processes (default: 2)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="local processes of the sweep and the tuner",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -46,14 +55,13 @@ def run(args: argparse.Namespace) -> int:
     from fuzzytune import demo
 
     start = time.perf_counter()
-    seen: list[str] = []
 
-    def on_stage(stage: str, detail: str) -> None:
-        if stage not in seen:
-            seen.append(stage)
-            print(f"[{len(seen)}/6 {time.perf_counter() - start:6.1f} s] {stage}: {detail}")
+    def on_stage(event: demo.StageEvent) -> None:
+        clock = time.perf_counter() - start
+        if event.done:
+            print(f"        done in {event.elapsed_s:5.1f} s: {event.detail}")
         else:
-            print(f"            {stage}: {detail}")
+            print(f"[{event.index}/{event.total} {clock:6.1f} s] {event.name}: {event.detail}")
         sys.stdout.flush()
 
     kwargs: dict[str, Any] = {}
@@ -72,21 +80,32 @@ def run(args: argparse.Namespace) -> int:
         on_stage=on_stage,
         **kwargs,
     )
+
+    def table(df: Any) -> str:
+        return str(df.to_string(float_format=lambda v: f"{v:.3g}", index=False))
+
+    n = result.episodes_per_controller
     cols = [c for c in demo.RANKING_COLUMNS if c in result.ranking.columns]
     print()
-    print("Ranking on the test split (success at 1 px; iterations of successful episodes):")
-    print(result.ranking[cols].head(25).to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    print(
+        f"Test split, {n} episodes per controller (success = within 1 px at the end; "
+        "iterations over the successful episodes):"
+    )
+    print(table(result.ranking[cols].head(25)))
+    if result.notes:
+        print(f"({len(result.notes)} method pairs always had an empty aggregate: see the report)")
     if result.tuning_table is not None:
         print()
-        print("Tuning (train vs test):")
-        print(result.tuning_table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+        print("Train and test, the same starts (the tuner saw only train):")
+        cols = [c for c in demo.COMPARISON_COLUMNS if c in result.tuning_table.columns]
+        print(table(result.tuning_table[cols]))
     print()
     for run in result.runs:
         print(
-            f"closed loop on the simulated CAN head, {run['design']}: {run['reason']} after "
+            f"closed loop on the simulated CAN head, {run['controller']}: {run['reason']} after "
             f"{run['steps']} steps at {run['final_theta_deg']:.2f} deg (ground truth "
             f"{run['ground_truth_deg'] or 'unknown'} deg, error {run['final_error_deg']:.2f} deg)"
         )
-    print(f"[6/6 {time.perf_counter() - start:6.1f} s] output folder: {result.out_dir.resolve()}")
-    print(f"report: {result.report.resolve()}")
+    total = time.perf_counter() - start
+    print(f"all {len(result.timings_s)} stages in {total:.0f} s; report: {result.report}")
     return 0

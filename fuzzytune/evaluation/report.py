@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,23 @@ import numpy as np
 
 from fuzzytune.evaluation._params import _mf_values
 
-__all__ = ["write_report", "markdown_table"]
+__all__ = ["explain_stop", "markdown_table", "write_report"]
+
+# SciPy's differential_evolution messages -> what happened, in the report's words
+_SCIPY_STOPS = {
+    "maximum number of iterations has been exceeded": (
+        "used its whole budget of {nit} generations (not converged: a larger budget, "
+        "--maxiter, may find a better rule base)"
+    ),
+    "maximum number of function evaluations has been exceeded": (
+        "used its whole budget of objective evaluations after {nit} generations (not converged)"
+    ),
+    "optimization terminated successfully": (
+        "converged after {nit} generations: the population's objective values agree "
+        "within the tolerance"
+    ),
+    "callback function requested stop early": "stopped by the caller after {nit} generations",
+}
 
 log = logging.getLogger(__name__)
 
@@ -35,6 +52,19 @@ def _fmt(v: Any) -> str:
             return f"{f:.3g}"
         return f"{f:.3f}".rstrip("0").rstrip(".")
     return str(v)
+
+
+def explain_stop(message: str, *, nit: int) -> str:
+    """The optimiser's stop message in plain words (SciPy's are translated; ours kept).
+
+    >>> explain_stop("Maximum number of iterations has been exceeded.", nit=12)[:38]
+    'used its whole budget of 12 generation'
+    """
+    key = message.strip().rstrip(".").lower()
+    for scipy_text, words in _SCIPY_STOPS.items():
+        if key.startswith(scipy_text):
+            return words.format(nit=nit)
+    return message
 
 
 def markdown_table(
@@ -109,11 +139,22 @@ def write_report(result: Any, out_dir: str | Path) -> dict[str, str]:
             x, y = before.inputs[0].name, before.inputs[1].name
             for tag, rb in (("before", before), ("after", after)):
                 try:
-                    fig = rbplots.plot_surface(rb, x=x, y=y, output=before.outputs[0].name)
+                    fig = rbplots.plot_surface(
+                        rb,
+                        x=x,
+                        y=y,
+                        output=before.outputs[0].name,
+                        title=f"{before.name} {tag} tuning",
+                    )
                 except Exception as err:  # noqa: BLE001 - a plot must not lose the report
                     log.warning("surface plot %s failed: %s", tag, err)
                     continue
-                images.append((f"control surface {tag}", _save(fig, out / f"surface_{tag}.png")))
+                images.append(
+                    (
+                        f"control surface {tag} tuning (colour scale: the output's range)",
+                        _save(fig, out / f"surface_{tag}.png"),
+                    )
+                )
         if hasattr(rbplots, "plot_variables"):
             try:
                 images.append(
@@ -128,8 +169,9 @@ def write_report(result: Any, out_dir: str | Path) -> dict[str, str]:
     if table is not None and len(table):
         images.append(
             (
-                "iterations to 1 px (median), train vs test",
-                _save(plot_metric_bars(table), out / "iterations.png"),
+                "success rate (0-100 %) and median iterations to 1 px of the successful "
+                "episodes, train vs test",
+                _save(plot_metric_bars(table), out / "success_iterations.png"),
             )
         )
 
@@ -140,7 +182,7 @@ def write_report(result: Any, out_dir: str | Path) -> dict[str, str]:
         f"- spec hash: `{result.spec_hash}`",
         f"- objective: {result.fun_initial:.4g} (untuned) -> {result.fun:.4g} (tuned)",
         f"- generations: {result.nit}, evaluations: {result.nfev}, time: {result.elapsed_s:.1f} s",
-        f"- stop: {result.message}",
+        f"- stop: {explain_stop(result.message, nit=result.nit)}",
         f"- polish: {result.polish.get('method')} "
         f"({'accepted' if result.polish.get('accepted') else 'not accepted'})",
         f"- success: {result.success}",
@@ -153,7 +195,8 @@ def write_report(result: Any, out_dir: str | Path) -> dict[str, str]:
             f"(tuned), required >= {cov.get('min_firing', math.nan):.3g}"
         )
     if result.paths.get("rulefile"):
-        lines.append(f"- tuned rule file: `{result.paths['rulefile']}`")
+        rel = Path(os.path.relpath(Path(result.paths["rulefile"]).resolve(), out.resolve()))
+        lines.append(f"- tuned rule file: [{rel.as_posix()}]({rel.as_posix()})")
     lines.append("")
     if table is not None and len(table):
         lines += [

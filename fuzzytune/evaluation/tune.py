@@ -171,6 +171,15 @@ class TuneResult:
     warnings: list[str] = field(default_factory=list)
     coverage: dict[str, float] = field(default_factory=dict)
 
+    def __repr__(self) -> str:
+        """One line: the outcome, not the rule bases, history and table."""
+        name = getattr(self.initial_rulebase, "name", "?")
+        return (
+            f"TuneResult({name!r}: objective {self.fun_initial:.4g} -> {self.fun:.4g}, "
+            f"{len(self.names)} parameters, nit={self.nit}, nfev={self.nfev}, "
+            f"success={self.success}, {self.elapsed_s:.1f} s, message={self.message!r})"
+        )
+
     def summary(self) -> dict[str, Any]:
         """JSON-able summary (no arrays of the population)."""
         return {

@@ -48,6 +48,12 @@ def _grid(fuzzy: pd.DataFrame, value: str, how: str) -> np.ndarray:
     return grid
 
 
+def _percent_formatter() -> Any:
+    from matplotlib.ticker import PercentFormatter
+
+    return PercentFormatter(xmax=1.0, decimals=0)
+
+
 def plot_method_heatmap(df: pd.DataFrame, *, title: str = "") -> Any:
     """Heatmaps over aggregation (rows) x defuzzification (columns) of the fuzzy episodes.
 
@@ -72,25 +78,30 @@ def plot_method_heatmap(df: pd.DataFrame, *, title: str = "") -> Any:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
     panels = (
         ("iters_1px", "median", "median iterations to 1 px (successes)", "viridis_r", "{:.1f}"),
-        ("success", "mean", "success rate (1 px)", "viridis", "{:.0%}"),
+        ("success", "mean", "success rate (1 px), 0-100 %", "viridis", "{:.0%}"),
     )
     for ax, (col, how, label, cmap, fmt) in zip(axes, panels):
         grid = _grid(fuzzy, col, how)
-        im = ax.imshow(grid, cmap=cmap, aspect="auto")
+        finite = grid[np.isfinite(grid)]
+        # honest scales: success always 0..100 %, iterations from 0
+        vmin, vmax = (0.0, 1.0) if col == "success" else (0.0, max(1.0, *finite.tolist()))
+        im = ax.imshow(grid, cmap=cmap, aspect="auto", vmin=vmin, vmax=vmax)
         ax.set_xticks(range(len(DEFUZZIFICATION_METHODS)), DEFUZZIFICATION_METHODS)
         ax.set_yticks(range(len(AGGREGATION_METHODS)), AGGREGATION_METHODS)
         ax.set_xlabel("defuzzification")
         ax.set_ylabel("aggregation")
         ax.set_title(label)
-        finite = grid[np.isfinite(grid)]
-        mid = float(np.mean([finite.min(), finite.max()])) if finite.size else 0.0
+        mid = 0.5 * (vmin + vmax)
         for i in range(grid.shape[0]):
             for j in range(grid.shape[1]):
                 v = grid[i, j]
                 text = "n/a" if math.isnan(v) else fmt.format(v)
                 dark = not math.isnan(v) and ((v < mid) == (cmap == "viridis"))
                 ax.text(j, i, text, ha="center", va="center", color="w" if dark else "k")
-        fig.colorbar(im, ax=ax, shrink=0.85)
+        bar = fig.colorbar(im, ax=ax, shrink=0.85)
+        if col == "success":
+            bar.formatter = _percent_formatter()
+            bar.update_ticks()
     if title:
         fig.suptitle(title)
     return fig

@@ -30,7 +30,7 @@ def _mpl() -> Any:
 def save_figure(fig: Any, path: Any, *, dpi: int = 110) -> None:
     """Save a figure as PNG and close it (frees its memory)."""
     plt = _mpl()
-    fig.savefig(path, dpi=dpi)
+    fig.savefig(path, dpi=dpi, bbox_inches="tight")  # no clipped edge labels or legends
     plt.close(fig)
 
 
@@ -48,7 +48,9 @@ def plot_mf_comparison(
     """
     plt = _mpl()
     variables = list(zip(before.inputs + before.outputs, after.inputs + after.outputs))
-    fig, axes = plt.subplots(len(variables), 1, figsize=(7.0, 2.2 * len(variables)), squeeze=False)
+    fig, axes = plt.subplots(
+        len(variables), 1, figsize=(8.0, 2.2 * len(variables)), squeeze=False, layout="constrained"
+    )
     for ax, (vb, va) in zip(axes[:, 0], variables):
         lo, hi = (float(r) for r in vb.range)
         x = np.linspace(lo, hi, points)
@@ -62,9 +64,9 @@ def plot_mf_comparison(
         ax.set_ylabel("membership")
         ax.set_ylim(-0.03, 1.05)
         ax.set_xlim(lo, hi)
-        ax.legend(fontsize=7, ncol=min(5, len(va.terms)), loc="upper center", frameon=False)
+        # beside the panel, never over the curves
+        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
     fig.suptitle(title or f"{before.name}: MFs before (dashed) and after tuning (solid)")
-    fig.tight_layout()
     return fig
 
 
@@ -81,7 +83,7 @@ def plot_convergence(
         The untuned rule base's objective (a horizontal line).
     """
     plt = _mpl()
-    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    fig, ax = plt.subplots(figsize=(7.5, 3.6), layout="constrained")
     if history:
         nit = [h["nit"] for h in history]
         ax.plot(nit, [h["best"] for h in history], "-o", ms=3, label="best")
@@ -94,35 +96,63 @@ def plot_convergence(
     ax.set_ylabel("objective (lower is better)")
     ax.set_title("differential evolution convergence")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     return fig
 
 
-def plot_metric_bars(table: Any, *, metric: str = "iters_1px_median") -> Any:
-    """Grouped bars of one metric per controller, train and test side by side.
+def plot_metric_bars(
+    table: Any,
+    *,
+    metric: str = "success_rate",
+    second: str | None = "iters_1px_median",
+    title: str = "",
+) -> Any:
+    """Grouped bars per controller, train and test side by side: the metric that matters
+    (success rate, on a 0-100 % axis) and, in a second panel, iterations of the successes.
 
     Parameters
     ----------
     table : pandas.DataFrame
-        Columns ``controller``, ``split`` and ``metric`` (the tuner's train/test table).
+        Columns ``controller``, ``split``, ``metric`` (and ``second``): the tuner's
+        train/test table, or any table like it.
+    metric : str
+        Left panel. A ``*_rate`` column is drawn in percent from 0 to 100 %.
+    second : str or None
+        Right panel (none with ``None``); iterations are counted over the successful
+        episodes only, which the panel's label says.
     """
     plt = _mpl()
-    fig, ax = plt.subplots(figsize=(7.0, 3.6))
+    metrics = [metric] + ([second] if second and second in table.columns else [])
+    fig, axes = plt.subplots(
+        1, len(metrics), figsize=(5.2 * len(metrics) + 1.2, 3.8), squeeze=False,
+        layout="constrained",
+    )  # fmt: skip
     names = list(dict.fromkeys(table["controller"]))
     splits = list(dict.fromkeys(table["split"]))
     width = 0.8 / max(1, len(splits))
-    for j, split in enumerate(splits):
-        vals = []
-        for n in names:
-            row = table[(table["controller"] == n) & (table["split"] == split)]
-            vals.append(float(row[metric].iloc[0]) if len(row) else np.nan)
-        ax.bar(
-            np.arange(len(names)) + (j - (len(splits) - 1) / 2) * width, vals, width, label=split
-        )
-    ax.set_xticks(np.arange(len(names)), names, rotation=20, ha="right")
-    ax.set_ylabel(metric)
-    ax.legend()
-    ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
+    for ax, col in zip(axes[0], metrics):
+        rate = col.endswith("_rate")
+        for j, split in enumerate(splits):
+            vals = []
+            for n in names:
+                row = table[(table["controller"] == n) & (table["split"] == split)]
+                v = float(row[col].iloc[0]) if len(row) else np.nan
+                vals.append(100.0 * v if rate else v)
+            x = np.arange(len(names)) + (j - (len(splits) - 1) / 2) * width
+            bars = ax.bar(x, vals, width, label=split)
+            ax.bar_label(bars, fmt="%.0f" if rate else "%.3g", fontsize=7, padding=1)
+        ax.set_xticks(np.arange(len(names)), names, rotation=20, ha="right")
+        if rate:
+            ax.set_ylim(0, 109)
+            ax.set_ylabel(col.replace("_rate", "").replace("_", " ") + " rate (%)")
+        else:
+            ax.set_ylim(bottom=0)
+            label = col.replace("_", " ")
+            if col.startswith("iters"):
+                label += "\n(successful episodes only)"
+            ax.set_ylabel(label)
+        ax.grid(axis="y", alpha=0.3)
+    axes[0][-1].legend(title="split", loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    if title:
+        fig.suptitle(title)
     return fig
