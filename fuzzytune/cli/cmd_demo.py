@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     )
     print(table(result.ranking[cols].head(25)))
     if result.notes:
-        print(f"({len(result.notes)} method pairs always had an empty aggregate: see the report)")
+        print(f"({len(result.notes)} notes of the engine on empty aggregates: see the report)")
     if result.tuning_table is not None:
         print()
         print("Train and test, the same starts (the tuner saw only train):")
