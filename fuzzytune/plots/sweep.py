@@ -84,7 +84,7 @@ def plot_method_heatmap(df: pd.DataFrame, *, title: str = "") -> Any:
         grid = _grid(fuzzy, col, how)
         finite = grid[np.isfinite(grid)]
         # honest scales: success always 0..100 %, iterations from 0
-        vmin, vmax = (0.0, 1.0) if col == "success" else (0.0, max(1.0, *finite.tolist()))
+        vmin, vmax = (0.0, 1.0) if col == "success" else (0.0, max([1.0, *finite.tolist()]))
         im = ax.imshow(grid, cmap=cmap, aspect="auto", vmin=vmin, vmax=vmax)
         ax.set_xticks(range(len(DEFUZZIFICATION_METHODS)), DEFUZZIFICATION_METHODS)
         ax.set_yticks(range(len(AGGREGATION_METHODS)), AGGREGATION_METHODS)
