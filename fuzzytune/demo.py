@@ -333,7 +333,17 @@ def run_demo(
     ranking.to_csv(sweep_dir / "ranking.csv", index=False)
     curves = {t.recording_id: (t.theta_deg, t.zncc) for t in test_tables}
     truth = {t.recording_id: t.ground_truth_deg for t in test_tables}
-    sweep_plots = save_sweep_plots(_for_plots(episodes), curves, sweep_dir, ground_truth_deg=truth)
+    sweep_plots = save_sweep_plots(
+        _for_plots(episodes),
+        curves,
+        sweep_dir,
+        ground_truth_deg=truth,
+        fuzzy=_methods(rb),
+        labels={
+            "fuzzy": controller_name("fuzzy", *_methods(rb), design=stem["paper"]),
+            "baseline": BASELINE_NAMES["hillclimb"],
+        },
+    )
     per_controller = int(ranking["episodes"].max())
     said = f"; {len(notes.notes)} notes on empty aggregates, in the report" if notes.notes else ""
     end("sweep", f"{len(episodes)} episodes ({per_controller} per controller){said}")
@@ -684,7 +694,7 @@ _FIGURES: dict[str, tuple[str, str]] = {
     "scenes.png": (
         "ZNCC against vergence angle for each test scene, with start and final angles",
         "Per test scene, like the paper's Fig. 6: the ZNCC along the sweep (thin), the ground "
-        "truth, the starts and where the fuzzy sum/centroid and the hill climb ended.",
+        "truth, the starts and where the rule file's own methods and hillclimb [5] ended.",
     ),
     "mfs_before_after.png": (
         "Membership functions of {design} before (dashed) and after tuning (solid)",

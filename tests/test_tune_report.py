@@ -82,6 +82,7 @@ def test_report_files(tmp_path):
     paths = write_report(res, tmp_path / "rep")
     text = Path(paths["report"]).read_text(encoding="utf-8")
     assert "| controller | split | episodes |" in text
+    assert "ref5-hillclimb" not in text
     assert "`outputs.step.terms.pos.b`" in text
     assert "- tuned: an example warning" in text
     assert "rule coverage (weakest strongest-rule firing over the input ranges): 0.249" in text

@@ -24,6 +24,9 @@ from fuzzytune.evaluation._params import _mf_values
 
 __all__ = ["explain_stop", "markdown_table", "write_report"]
 
+#: The tuner's baseline rows -> the names the sweep and the demo report use for them.
+BASELINE_NAMES = {"ref5-hillclimb": "hillclimb [5]", "disparity": "disparity search"}
+
 # SciPy's differential_evolution messages -> what happened, in the report's words
 _SCIPY_STOPS = {
     "maximum number of iterations has been exceeded": (
@@ -166,6 +169,9 @@ def write_report(result: Any, out_dir: str | Path) -> dict[str, str]:
             except Exception as err:  # noqa: BLE001
                 log.warning("variables plot failed: %s", err)
     table = result.table
+    if table is not None and len(table) and "controller" in table:
+        # the baselines' names of the demo report and the sweep (one name per controller)
+        table = table.assign(controller=table["controller"].replace(BASELINE_NAMES))
     if table is not None and len(table):
         images.append(
             (

@@ -116,8 +116,12 @@ def plot_scene_curves(
     ground_truth_deg: Mapping[str, Sequence[float]] | None = None,
     recordings: Sequence[str] | None = None,
     columns: int = 3,
+    labels: Mapping[str, str] | None = None,
 ) -> Any:
     """Vergence angle against ZNCC per scene, like the paper's Fig. 6.
+
+    ``labels`` renames the legend's controllers (keys ``"fuzzy"`` and ``"baseline"``), so
+    that the figure uses the caller's names for them.
 
     Per recording: the sweep's ZNCC curve (thin line), the start values (small grey dots),
     the fuzzy controller's final values (bold markers) and the baseline's final values
@@ -178,7 +182,7 @@ def plot_scene_curves(
                 c="tab:blue",
                 edgecolors="k",
                 linewidths=1.2,
-                label=f"fuzzy {fuzzy[0]}/{fuzzy[1]}",
+                label=(labels or {}).get("fuzzy", f"fuzzy {fuzzy[0]}/{fuzzy[1]}"),
                 zorder=3,
             )
         if len(b):
@@ -189,7 +193,7 @@ def plot_scene_curves(
                 facecolors="none",
                 edgecolors="tab:red",
                 linestyles="--",
-                label=baseline,
+                label=(labels or {}).get("baseline", baseline),
                 zorder=4,
             )
         for g in (ground_truth_deg or {}).get(name, ()):
@@ -212,8 +216,13 @@ def save_sweep_plots(
     ground_truth_deg: Mapping[str, Sequence[float]] | None = None,
     fuzzy: tuple[str, str] = ("sum", "centroid"),
     baseline: str = "hillclimb",
+    labels: Mapping[str, str] | None = None,
 ) -> list[Path]:
-    """Write ``heatmap.png`` (when there are fuzzy episodes) and ``scenes.png``; return paths."""
+    """Write ``heatmap.png`` (when there are fuzzy episodes) and ``scenes.png``; return paths.
+
+    ``labels`` as in :func:`plot_scene_curves` (the ``"fuzzy"`` one is dropped when the
+    ``fuzzy`` pair is not in the table and another pair is drawn instead)."""
+    labels = dict(labels or {})
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plt = _plt()
@@ -227,8 +236,14 @@ def save_sweep_plots(
         have = df[df["controller"] == "fuzzy"][["aggregation", "defuzzification"]]
         if not ((have["aggregation"] == fuzzy[0]) & (have["defuzzification"] == fuzzy[1])).any():
             fuzzy = tuple(have.iloc[0])
+            labels.pop("fuzzy", None)
     fig = plot_scene_curves(
-        df, curves, fuzzy=fuzzy, baseline=baseline, ground_truth_deg=ground_truth_deg
+        df,
+        curves,
+        fuzzy=fuzzy,
+        baseline=baseline,
+        ground_truth_deg=ground_truth_deg,
+        labels=labels,
     )
     path = out / "scenes.png"
     fig.savefig(path, dpi=110)
