@@ -12,8 +12,6 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from fuzzytune._extras import missing_extra
-
 __version__ = "0.1.0"
 
 # public name -> "module:attribute"
@@ -42,6 +40,9 @@ def __getattr__(name: str) -> Any:
     try:
         module = importlib.import_module(module_name)
     except ImportError as err:
+        # imported here: the frozen runtime loads fuzzytune, .errors and .frozen only
+        from fuzzytune._extras import missing_extra
+
         missing = missing_extra(err, needed_by=f"fuzzytune.{name}")
         if missing is None:
             raise
