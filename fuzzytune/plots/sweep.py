@@ -21,6 +21,9 @@ from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
 
 __all__ = ["plot_method_heatmap", "plot_scene_curves", "save_sweep_plots"]
 
+# one sweep curve: angles (deg) and ZNCC, sequences or arrays
+_Curve = tuple[Sequence[float] | np.ndarray, Sequence[float] | np.ndarray]
+
 
 def _plt() -> Any:
     import sys
@@ -43,6 +46,12 @@ def _grid(fuzzy: pd.DataFrame, value: str, how: str) -> np.ndarray:
                 v = col.median() if how == "median" else col.mean()
                 grid[AGGREGATION_METHODS.index(a), DEFUZZIFICATION_METHODS.index(d)] = v
     return grid
+
+
+def _percent_formatter() -> Any:
+    from matplotlib.ticker import PercentFormatter
+
+    return PercentFormatter(xmax=1.0, decimals=0)
 
 
 def plot_method_heatmap(df: pd.DataFrame, *, title: str = "") -> Any:
@@ -69,25 +78,30 @@ def plot_method_heatmap(df: pd.DataFrame, *, title: str = "") -> Any:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
     panels = (
         ("iters_1px", "median", "median iterations to 1 px (successes)", "viridis_r", "{:.1f}"),
-        ("success", "mean", "success rate (1 px)", "viridis", "{:.0%}"),
+        ("success", "mean", "success rate (1 px), 0-100 %", "viridis", "{:.0%}"),
     )
     for ax, (col, how, label, cmap, fmt) in zip(axes, panels):
         grid = _grid(fuzzy, col, how)
-        im = ax.imshow(grid, cmap=cmap, aspect="auto")
+        finite = grid[np.isfinite(grid)]
+        # honest scales: success always 0..100 %, iterations from 0
+        vmin, vmax = (0.0, 1.0) if col == "success" else (0.0, max([1.0, *finite.tolist()]))
+        im = ax.imshow(grid, cmap=cmap, aspect="auto", vmin=vmin, vmax=vmax)
         ax.set_xticks(range(len(DEFUZZIFICATION_METHODS)), DEFUZZIFICATION_METHODS)
         ax.set_yticks(range(len(AGGREGATION_METHODS)), AGGREGATION_METHODS)
         ax.set_xlabel("defuzzification")
         ax.set_ylabel("aggregation")
         ax.set_title(label)
-        finite = grid[np.isfinite(grid)]
-        mid = float(np.mean([finite.min(), finite.max()])) if finite.size else 0.0
+        mid = 0.5 * (vmin + vmax)
         for i in range(grid.shape[0]):
             for j in range(grid.shape[1]):
                 v = grid[i, j]
                 text = "n/a" if math.isnan(v) else fmt.format(v)
                 dark = not math.isnan(v) and ((v < mid) == (cmap == "viridis"))
                 ax.text(j, i, text, ha="center", va="center", color="w" if dark else "k")
-        fig.colorbar(im, ax=ax, shrink=0.85)
+        bar = fig.colorbar(im, ax=ax, shrink=0.85)
+        if col == "success":
+            bar.formatter = _percent_formatter()
+            bar.update_ticks()
     if title:
         fig.suptitle(title)
     return fig
@@ -95,15 +109,19 @@ def plot_method_heatmap(df: pd.DataFrame, *, title: str = "") -> Any:
 
 def plot_scene_curves(
     df: pd.DataFrame,
-    curves: Mapping[str, tuple[Sequence[float], Sequence[float]]],
+    curves: Mapping[str, _Curve],
     *,
     fuzzy: tuple[str, str] = ("sum", "centroid"),
     baseline: str = "hillclimb",
     ground_truth_deg: Mapping[str, Sequence[float]] | None = None,
     recordings: Sequence[str] | None = None,
     columns: int = 3,
+    labels: Mapping[str, str] | None = None,
 ) -> Any:
     """Vergence angle against ZNCC per scene, like the paper's Fig. 6.
+
+    ``labels`` renames the legend's controllers (keys ``"fuzzy"`` and ``"baseline"``), so
+    that the figure uses the caller's names for them.
 
     Per recording: the sweep's ZNCC curve (thin line), the start values (small grey dots),
     the fuzzy controller's final values (bold markers) and the baseline's final values
@@ -164,7 +182,7 @@ def plot_scene_curves(
                 c="tab:blue",
                 edgecolors="k",
                 linewidths=1.2,
-                label=f"fuzzy {fuzzy[0]}/{fuzzy[1]}",
+                label=(labels or {}).get("fuzzy", f"fuzzy {fuzzy[0]}/{fuzzy[1]}"),
                 zorder=3,
             )
         if len(b):
@@ -175,7 +193,7 @@ def plot_scene_curves(
                 facecolors="none",
                 edgecolors="tab:red",
                 linestyles="--",
-                label=baseline,
+                label=(labels or {}).get("baseline", baseline),
                 zorder=4,
             )
         for g in (ground_truth_deg or {}).get(name, ()):
@@ -192,14 +210,19 @@ def plot_scene_curves(
 
 def save_sweep_plots(
     df: pd.DataFrame,
-    curves: Mapping[str, tuple[Sequence[float], Sequence[float]]],
+    curves: Mapping[str, _Curve],
     out_dir: str | os.PathLike[str],
     *,
     ground_truth_deg: Mapping[str, Sequence[float]] | None = None,
     fuzzy: tuple[str, str] = ("sum", "centroid"),
     baseline: str = "hillclimb",
+    labels: Mapping[str, str] | None = None,
 ) -> list[Path]:
-    """Write ``heatmap.png`` (when there are fuzzy episodes) and ``scenes.png``; return paths."""
+    """Write ``heatmap.png`` (when there are fuzzy episodes) and ``scenes.png``; return paths.
+
+    ``labels`` as in :func:`plot_scene_curves` (the ``"fuzzy"`` one is dropped when the
+    ``fuzzy`` pair is not in the table and another pair is drawn instead)."""
+    labels = dict(labels or {})
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plt = _plt()
@@ -212,9 +235,15 @@ def save_sweep_plots(
         written.append(path)
         have = df[df["controller"] == "fuzzy"][["aggregation", "defuzzification"]]
         if not ((have["aggregation"] == fuzzy[0]) & (have["defuzzification"] == fuzzy[1])).any():
-            fuzzy = tuple(have.iloc[0])  # type: ignore[assignment]
+            fuzzy = tuple(have.iloc[0])
+            labels.pop("fuzzy", None)
     fig = plot_scene_curves(
-        df, curves, fuzzy=fuzzy, baseline=baseline, ground_truth_deg=ground_truth_deg
+        df,
+        curves,
+        fuzzy=fuzzy,
+        baseline=baseline,
+        ground_truth_deg=ground_truth_deg,
+        labels=labels,
     )
     path = out / "scenes.png"
     fig.savefig(path, dpi=110)
