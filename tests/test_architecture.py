@@ -13,6 +13,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "fuzzytune"
 LAYERS = {
     "fuzzytune.errors": 0,
     "fuzzytune._typing": 0,
+    "fuzzytune._files": 0,
     "fuzzytune": 0,  # the package __init__ (lazy re-exports only)
     "fuzzytune.spec": 1,
     "fuzzytune.vision": 1,

@@ -1,0 +1,335 @@
+"""fuzzytune._files: safe reading and writing of user files, in families of bad inputs."""
+
+from __future__ import annotations
+
+import os
+import socket
+import threading
+
+import pytest
+
+from fuzzytune import _files
+from fuzzytune.errors import DatasetError, FuzzytuneError, SpecError
+
+
+def _one_line(err: pytest.ExceptionInfo) -> str:
+    text = str(err.value)
+    assert "\n" not in text
+    return text
+
+
+# --- sizes -------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("size", [0, 1, 99, 100])
+def test_sizes_up_to_the_limit_are_read_whole(tmp_path, size):
+    path = tmp_path / "f.bin"
+    path.write_bytes(bytes(range(256)) * (size // 256) + bytes(range(size % 256)))
+    assert _files.read_bytes(path, what="thing", max_bytes=100) == path.read_bytes()
+
+
+@pytest.mark.parametrize("size", [101, 102, 10_000])
+def test_sizes_over_the_limit_are_refused_with_the_numbers(tmp_path, size):
+    path = tmp_path / "big.bin"
+    path.write_bytes(b"x" * size)
+    with pytest.raises(DatasetError) as err:
+        _files.read_bytes(path, what="steps file", max_bytes=100, error=DatasetError)
+    line = _one_line(err)
+    assert line.startswith(f"{path}: steps file: ")
+    assert f"{size} bytes" in line and "at most 100 bytes" in line
+
+
+def test_a_sparse_huge_file_is_refused_from_its_size_without_reading(tmp_path):
+    path = tmp_path / "sparse.toml"
+    with open(path, "wb") as fh:
+        fh.truncate(2 * 1024**3)  # 2 GB of holes: reading it would take seconds and memory
+    with pytest.raises(FuzzytuneError, match="at most 1024 bytes"):
+        _files.read_text(path, what="rule file", max_bytes=1024)
+
+
+def test_stream_reading_is_bounded_too(tmp_path):
+    path = tmp_path / "s"
+    path.write_bytes(b"a" * 50)
+    with open(path, "rb") as fh:
+        assert _files.read_stream_bytes(fh, what="rule file", max_bytes=50) == b"a" * 50
+    with open(path, "rb") as fh, pytest.raises(FuzzytuneError, match="<stdin>: rule file: more"):
+        _files.read_stream_bytes(fh, what="rule file", max_bytes=49)
+
+
+# --- encodings ---------------------------------------------------------------------------------
+
+
+def test_utf8_with_and_without_bom(tmp_path):
+    path = tmp_path / "t.txt"
+    path.write_bytes("\ufeffhé = 1\n".encode())
+    assert _files.read_text(path, what="x", max_bytes=100) == "hé = 1\n"
+    path.write_bytes("hé\r\n".encode())
+    assert _files.read_text(path, what="x", max_bytes=100) == "hé\r\n"
+
+
+@pytest.mark.parametrize(
+    ("encoding", "name"),
+    [
+        ("utf-16", "UTF-16-LE"),
+        ("utf-16-be", None),
+        ("utf-32", "UTF-32-LE"),
+    ],
+)
+def test_utf16_and_utf32_are_refused_naming_the_encoding(tmp_path, encoding, name):
+    path = tmp_path / "t.toml"
+    data = "a = 1\n".encode(encoding)
+    if name is None:  # no BOM: the NUL bytes give it away
+        data = "a = 1\n".encode(encoding)
+    path.write_bytes(data)
+    with pytest.raises(SpecError) as err:
+        _files.read_text(path, what="tune spec", max_bytes=100, error=SpecError)
+    line = _one_line(err)
+    assert line.startswith(f"{path}: tune spec: ")
+    assert "expected UTF-8" in line
+    if name:
+        assert name in line
+    else:
+        assert "NUL byte at byte 0 (line 1)" in line
+
+
+@pytest.mark.parametrize(
+    ("data", "offset", "line"),
+    [
+        (b"\xff", 0, 1),
+        (b"ok\nok\n\xe9t\xe9\n", 6, 3),  # Latin-1 'été'
+        (b"abc\xc3", 3, 1),  # truncated sequence at the end
+        (b"\xef\xbb\xbfa\n\x80", 5, 2),  # after a BOM: offsets count the BOM
+        (b"a\xed\xa0\x80", 1, 1),  # an encoded surrogate is not UTF-8
+    ],
+)
+def test_invalid_utf8_names_byte_offset_and_line(tmp_path, data, offset, line):
+    path = tmp_path / "bad.json"
+    path.write_bytes(data)
+    with pytest.raises(FuzzytuneError) as err:
+        _files.read_text(path, what="manifest", max_bytes=100)
+    assert f"invalid UTF-8 at byte {offset} (line {line})" in _one_line(err)
+
+
+# --- special files -----------------------------------------------------------------------------
+
+
+def test_fifo_is_refused_without_blocking(tmp_path):
+    fifo = tmp_path / "pipe.toml"
+    os.mkfifo(fifo)
+    result: list[BaseException] = []
+
+    def attempt():
+        try:
+            _files.read_bytes(fifo, what="rule file", max_bytes=10)
+        except FuzzytuneError as err:
+            result.append(err)
+
+    thread = threading.Thread(target=attempt, daemon=True)
+    thread.start()
+    thread.join(timeout=10)
+    assert not thread.is_alive(), "reading a FIFO blocked"
+    assert "named pipe" in str(result[0])
+
+
+@pytest.mark.parametrize("device", ["/dev/zero", "/dev/null"])
+def test_devices_are_refused(device):
+    if not os.path.exists(device):
+        pytest.skip(f"{device} missing")
+    with pytest.raises(FuzzytuneError, match=f"^{device}: artifact: is a device"):
+        _files.read_bytes(device, what="artifact", max_bytes=10)
+
+
+def test_directory_socket_missing_and_nul_are_refused(tmp_path):
+    with pytest.raises(FuzzytuneError, match="is a directory; expected a regular file"):
+        _files.read_bytes(tmp_path, what="x", max_bytes=10)
+    sock_path = tmp_path / "s.sock"
+    sock = socket.socket(socket.AF_UNIX)
+    try:
+        sock.bind(str(sock_path))
+        with pytest.raises(FuzzytuneError, match="is a socket"):
+            _files.read_bytes(sock_path, what="x", max_bytes=10)
+    finally:
+        sock.close()
+    with pytest.raises(FuzzytuneError, match="no such file"):
+        _files.read_bytes(tmp_path / "missing", what="x", max_bytes=10)
+    with pytest.raises(FuzzytuneError, match="NUL byte"):
+        _files.read_bytes(str(tmp_path / "a\x00b"), what="x", max_bytes=10)
+    with pytest.raises(FuzzytuneError, match="a parent of the path is not a directory"):
+        (tmp_path / "file").write_text("x")
+        _files.read_bytes(tmp_path / "file" / "child", what="x", max_bytes=10)
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root reads everything")
+def test_unreadable_file_is_refused(tmp_path):
+    path = tmp_path / "secret"
+    path.write_text("x")
+    path.chmod(0)
+    with pytest.raises(FuzzytuneError, match="permission denied"):
+        _files.read_bytes(path, what="x", max_bytes=10)
+
+
+# --- nesting -----------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("depth", [1, 10, 64])
+def test_toml_nesting_up_to_the_limit_parses(depth):
+    text = "a = " + "[" * depth + "1" + "]" * depth + "\n"
+    data = _files.parse_toml(text, source="r.toml")
+    inner = data["a"]
+    for _ in range(depth - 1):
+        inner = inner[0]
+    assert inner == [1]
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "a = " + "[" * 65 + "]" * 65,
+        "a = " + "{b = " * 65 + "1" + "}" * 65,
+        "a = " + "[" * 100_000,  # unterminated and deep: the depth check comes first
+        "x = 1\n" + "a = " + "[{b = " * 40 + "1" + "}]" * 40,
+    ],
+    ids=["arrays", "inline-tables", "unterminated", "mixed"],
+)
+def test_deep_toml_is_refused_with_its_place(text):
+    with pytest.raises(SpecError) as err:
+        _files.parse_toml(text, source="r.toml", what="rule file", error=SpecError)
+    line = _one_line(err)
+    assert line.startswith("r.toml:") and "more than 64 levels" in line
+    assert err.value.issues[0].line is not None
+
+
+def test_deep_toml_from_dotted_keys_and_headers_is_refused():
+    dotted = "a" + ".a" * 100 + " = 1\n"
+    header = "[" + ".".join(["t"] * 100) + "]\nx = 1\n"
+    for text in (dotted, header):
+        with pytest.raises(FuzzytuneError, match="dotted keys or table headers"):
+            _files.parse_toml(text, source="s.toml")
+
+
+def test_brackets_inside_toml_strings_and_comments_do_not_count():
+    text = (
+        "a = '" + "[" * 200 + "'\n"
+        'b = "' + "{" * 200 + '\\""\n'
+        "# " + "[" * 200 + "\n"
+        'c = """\n' + "[" * 200 + '\n"""\n'
+        "d = '''" + "{" * 200 + "'''\n"
+    )
+    data = _files.parse_toml(text, source="s.toml")
+    assert data["a"] == "[" * 200 and data["b"] == "{" * 200 + '"'
+
+
+def test_toml_syntax_error_has_line_and_column():
+    with pytest.raises(SpecError) as err:
+        _files.parse_toml("a = 1\nb = = 2\n", source="x.toml", what="split file", error=SpecError)
+    assert _one_line(err).startswith("x.toml:2: split file: invalid TOML: ")
+    assert str(err.value).endswith("(column 5)")
+    assert err.value.issues[0].line == 2
+
+
+@pytest.mark.parametrize("depth", [65, 1000, 200_000])
+def test_deep_json_is_refused(depth):
+    texts = {65: "[" * depth + "]" * depth, 321: '{"a":' * depth + "1" + "}" * depth}
+    for col, text in texts.items():
+        with pytest.raises(DatasetError) as err:
+            _files.parse_json(text, source="m.json", what="manifest", error=DatasetError)
+        line = _one_line(err)
+        assert line.startswith("m.json:1: manifest: arrays/tables nested more than 64")
+        assert f"(column {col})" in line
+
+
+def test_json_strings_with_brackets_and_escapes_do_not_count():
+    text = '{"a": "' + "[" * 300 + '\\"]", "b": [[1]]}'
+    assert _files.parse_json(text, source="m.json")["b"] == [[1]]
+
+
+def test_json_errors_are_one_line():
+    with pytest.raises(FuzzytuneError, match=r"^m.json:2: meta: invalid JSON: .* \(column 5\)$"):
+        _files.parse_json('{"a":\n  1 2}', source="m.json", what="meta")
+    with pytest.raises(FuzzytuneError, match="invalid JSON: .*(digits|limit)"):
+        _files.parse_json("[" + "9" * 5000 + "]", source="m.json", what="meta")
+    with pytest.raises(FuzzytuneError, match="NaN is not valid JSON"):
+        _files.parse_json("[NaN]", source="m.json", allow_nan=False)
+    assert _files.parse_json("[Infinity]", source="m.json")[0] == float("inf")
+
+
+def test_load_helpers_combine_the_checks(tmp_path):
+    path = tmp_path / "a.json"
+    path.write_text('{"a": [1, 2]}')
+    assert _files.load_json(path, what="meta") == {"a": [1, 2]}
+    path = tmp_path / "a.toml"
+    path.write_bytes(b"\xef\xbb\xbfa = [1]\n")
+    assert _files.load_toml(path) == {"a": [1]}
+    with pytest.raises(FuzzytuneError, match="at most 3 bytes"):
+        _files.load_toml(path, max_bytes=3)
+
+
+# --- writing and symlinks ----------------------------------------------------------------------
+
+
+def test_atomic_write_replaces_and_leaves_no_temp_files(tmp_path):
+    target = tmp_path / "out.json"
+    _files.atomic_write(target, "one")
+    _files.atomic_write(target, b"two")
+    assert target.read_bytes() == b"two"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]
+    mode = target.stat().st_mode & 0o777
+    assert mode == 0o666 & ~_files._current_umask()
+
+
+def test_atomic_write_never_follows_a_planted_symlink(tmp_path):
+    victim = tmp_path / "victim"
+    victim.write_text("keep me")
+    # planted at the fixed names a naive writer would use, and at the target itself
+    for name in ("out.json.tmp", ".out.json.tmp", "out.tmp"):
+        (tmp_path / name).symlink_to(victim)
+    target = tmp_path / "out.json"
+    target.symlink_to(victim)
+    _files.atomic_write(target, "new")
+    assert victim.read_text() == "keep me"
+    assert not target.is_symlink() and target.read_text() == "new"
+
+
+def test_atomic_write_failures_are_one_line(tmp_path):
+    with pytest.raises(FuzzytuneError, match="does not exist"):
+        _files.atomic_write(tmp_path / "no" / "x", "a")
+    with pytest.raises(FuzzytuneError, match="is a directory"):
+        _files.atomic_write(tmp_path, "a")
+
+
+def test_check_output_refuses_inputs_in_every_relation(tmp_path):
+    rule = tmp_path / "rules" / "mine.toml"
+    rule.parent.mkdir()
+    rule.write_text("x")
+    rec = tmp_path / "rec"
+    (rec / "frames").mkdir(parents=True)
+    link = tmp_path / "link.toml"
+    link.symlink_to(rule)
+    hard = tmp_path / "hard.toml"
+    os.link(rule, hard)
+    cases = {
+        rule: "is an input",
+        tmp_path / "rules" / ".." / "rules" / "mine.toml": "is an input",
+        link: "is an input",
+        hard: "is an input",
+        rec / "frames" / "000000_left.png": "inside the input folder",
+        rec: "is an input",
+        tmp_path: "contains the input",
+    }
+    for out, expected in cases.items():
+        with pytest.raises(FuzzytuneError, match=expected):
+            _files.check_output(out, inputs=[rule, rec], force=True, what="--out")
+
+
+def test_check_output_existing_files_need_force(tmp_path):
+    existing = tmp_path / "old.json"
+    existing.write_text("{}")
+    with pytest.raises(FuzzytuneError, match="exists; pass --force"):
+        _files.check_output(existing, inputs=[], force=False)
+    assert _files.check_output(existing, inputs=[], force=True) == existing
+    assert _files.check_output(tmp_path / "new.json", inputs=[], force=False)
+    with pytest.raises(FuzzytuneError, match="is a folder"):
+        _files.check_output(tmp_path, inputs=[], force=True)
+    assert _files.check_output(tmp_path, inputs=[], force=False, folder=True) == tmp_path
+    with pytest.raises(FuzzytuneError, match="not a folder"):
+        _files.check_output(existing, inputs=[], force=True, folder=True)
