@@ -47,6 +47,7 @@ __all__ = [
     "read_stream_bytes",
     "read_text",
     "decode_text",
+    "check_depth",
     "parse_toml",
     "load_toml",
     "parse_json",
@@ -358,15 +359,21 @@ def _structure_depth(value: Any, limit: int) -> bool:
     return False
 
 
-def _check_depth(
+def check_depth(
     text: str,
-    tokens: re.Pattern[str],
     *,
+    syntax: str,
     source: str,
     what: str,
-    max_depth: int,
-    error: ErrorType,
+    max_depth: int = MAX_DEPTH,
+    error: ErrorType = FuzzytuneError,
 ) -> None:
+    """Refuse ``text`` (``syntax`` ``"toml"`` or ``"json"``) nesting deeper than ``max_depth``.
+
+    A linear scan of the brackets outside strings and comments, so that a parser never
+    recurses past the limit. Raises ``error``: ``SOURCE:LINE: what: ... (column C)``.
+    """
+    tokens = _TOML_TOKENS if syntax == "toml" else _JSON_TOKENS
     depth, offset = _bracket_depth(text, tokens, max_depth)
     if offset >= 0:
         line = text.count("\n", 0, offset) + 1
@@ -412,7 +419,7 @@ def parse_toml(
     nesting beyond ``max_depth`` (brackets, inline tables, and dotted keys / table headers
     that build deep tables, checked after parsing without recursion).
     """
-    _check_depth(text, _TOML_TOKENS, source=source, what=what, max_depth=max_depth, error=error)
+    check_depth(text, syntax="toml", source=source, what=what, max_depth=max_depth, error=error)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
@@ -465,7 +472,7 @@ def parse_json(
     and (with ``allow_nan=False``) ``NaN``/``Infinity`` are refused; ``RecursionError`` is
     caught as a backstop. One line each, raised as ``error``.
     """
-    _check_depth(text, _JSON_TOKENS, source=source, what=what, max_depth=max_depth, error=error)
+    check_depth(text, syntax="json", source=source, what=what, max_depth=max_depth, error=error)
     hook: Callable[[str], Any] | None = None if allow_nan else _refuse_constant
     try:
         if hook is None:

@@ -93,7 +93,7 @@ def test_validate_several_files(capsys, tmp_path):
     out = capsys.readouterr()
     assert f"{PAPER}: ok" in out.out
     assert "gauss needs sigma > 0, got -0.1" in out.out
-    assert f"{missing}: cannot read the rule file" in out.out
+    assert f"{missing}: rule file: no such file" in out.out
     assert "3 file(s): 2 error(s), 0 warning(s), 2 failed" in out.err
 
 

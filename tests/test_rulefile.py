@@ -110,7 +110,7 @@ def test_unreadable_file_is_one_issue(tmp_path):
     missing = tmp_path / "nope.toml"
     rb, issues = check_file(missing)
     assert rb is None and len(issues) == 1
-    assert str(issues[0]).startswith(f"{missing}: cannot read the rule file")
+    assert str(issues[0]) == f"{missing}: rule file: no such file"
     with pytest.raises(SpecError):
         load_rulebase(missing)
 
@@ -398,7 +398,7 @@ def test_save_is_atomic_and_overwrites(tmp_path):
 
 def test_missing_template_is_a_spec_error(tmp_path):
     """A template that cannot be read is a clear error."""
-    with pytest.raises(SpecError, match="cannot read the template"):
+    with pytest.raises(SpecError, match="no.toml: template rule file: no such file"):
         save_rulebase(load_rulebase(TINY), tmp_path / "o.toml", template=tmp_path / "no.toml")
 
 

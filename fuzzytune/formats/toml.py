@@ -41,7 +41,6 @@ import logging
 import math
 import os
 import re
-import tempfile
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -51,6 +50,7 @@ from typing import Any
 import tomlkit
 from tomlkit.items import InlineTable, Table
 
+from fuzzytune import _files
 from fuzzytune.errors import Issue, SpecError, TomlSyntaxError
 from fuzzytune.formats._toml_lines import scan_lines
 from fuzzytune.spec.grammar import format_rule, parse_rule
@@ -71,6 +71,8 @@ __all__ = [
     "TABLE_KEYS",
     "LIST_ITEM_KEYS",
     "NO_RULE_MARKER",
+    "MAX_RULEFILE_BYTES",
+    "MAX_RULEFILE_DEPTH",
 ]
 
 log = logging.getLogger(__name__)
@@ -93,6 +95,11 @@ LIST_ITEM_KEYS = ("rule", "weight")
 RULES_KEYS = ("table", "list")
 #: Default cell text meaning "no rule here" in a rule table.
 NO_RULE_MARKER = "-"
+
+#: Largest rule file read (bytes); checked before reading (``fuzzytune._files``).
+MAX_RULEFILE_BYTES = 64 * 1024 * 1024
+#: Deepest nesting of arrays/inline tables in a rule file (a rule table's ``cells`` is 2).
+MAX_RULEFILE_DEPTH = 32
 
 _TOML_POS = re.compile(r"\s*\(at line (\d+), column (\d+)\)\s*$")
 _TOML_EOF = re.compile(r"\s*\(at end of document\)\s*$")
@@ -525,11 +532,26 @@ def check_text(text: str, source: str = "<string>") -> tuple[RuleBase | None, li
     """
     text = text.removeprefix("\ufeff")  # a byte-order mark is not part of the TOML
     try:
+        _files.check_depth(
+            text,
+            syntax="toml",
+            source=source,
+            what="rule file",
+            max_depth=MAX_RULEFILE_DEPTH,
+            error=SpecError,
+        )
         data = tomllib.loads(text)
+    except SpecError as err:
+        return None, list(err.issues)
     except tomllib.TOMLDecodeError as err:
         return None, [_syntax_issue(err, text, source)]
-    reader = _Reader(source, scan_lines(text))
-    rb = reader.rulebase(data)
+    except RecursionError:  # backstop: the depth check above should make this unreachable
+        return None, [Issue("", "rule file: nested too deeply to parse", source)]
+    try:
+        reader = _Reader(source, scan_lines(text))
+        rb = reader.rulebase(data)
+    except RecursionError:
+        return None, [Issue("", "rule file: tables nested too deeply (dotted keys?)", source)]
     issues = list(reader.issues)
 
     def covered(path: str) -> bool:
@@ -544,11 +566,13 @@ def check_file(path: str | os.PathLike[str]) -> tuple[RuleBase | None, list[Issu
     """Read a rule file and return ``(rulebase or None, every issue)``; never raises."""
     source = os.fspath(path)
     try:
-        # utf-8-sig: a byte-order mark (as some Windows editors write) is not a TOML error
-        text = Path(source).read_text(encoding="utf-8-sig")
-    except (OSError, UnicodeDecodeError) as err:
-        reason = err.strerror if isinstance(err, OSError) and err.strerror else str(err)
-        return None, [Issue("", f"cannot read the rule file: {reason}", source)]
+        # Size, file type and encoding checked before parsing; a UTF-8 byte-order mark (as
+        # some Windows editors write) is not an error, UTF-16/32 and invalid UTF-8 are.
+        text = _files.read_text(
+            source, what="rule file", max_bytes=MAX_RULEFILE_BYTES, error=SpecError
+        )
+    except SpecError as err:
+        return None, list(err.issues)
     return check_text(text, source)
 
 
@@ -856,18 +880,18 @@ def save_rulebase(
     if template is not None:
         tpath = template.source if isinstance(template, RuleBase) else os.fspath(template)
         template_source = tpath
-        try:
-            template_text = Path(tpath).read_text(encoding="utf-8-sig")
-        except (OSError, UnicodeDecodeError) as err:
-            reason = err.strerror if isinstance(err, OSError) and err.strerror else err
-            raise SpecError(f"cannot read the template: {reason}", source=tpath) from None
+        template_text = _files.read_text(
+            tpath, what="template rule file", max_bytes=MAX_RULEFILE_BYTES, error=SpecError
+        ).removeprefix("\ufeff")
+        _files.check_depth(
+            template_text,
+            syntax="toml",
+            source=tpath,
+            what="template rule file",
+            max_depth=MAX_RULEFILE_DEPTH,
+            error=SpecError,
+        )
     text = dumps_rulebase(rb, template_text=template_text, template_source=template_source)
-    dest = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent or ".")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, dest)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    # Unique temporary file in the target folder (O_EXCL: nothing planted is followed), fsync,
+    # rename: a reader sees the old file or the new one, never a torn one.
+    _files.atomic_write(path, text, what="rule file", error=SpecError)
