@@ -43,6 +43,7 @@ from fuzzytune.errors import FuzzytuneError, Issue, SpecError
 __all__ = [
     "MAX_DEPTH",
     "MAX_TEXT_BYTES",
+    "check_file",
     "read_bytes",
     "read_stream_bytes",
     "read_text",
@@ -55,6 +56,7 @@ __all__ = [
     "atomic_write",
     "check_output",
     "is_inside",
+    "make_error",
 ]
 
 #: Default nesting limit of TOML/JSON documents (arrays and tables, counted together).
@@ -86,6 +88,9 @@ def _fail(
     if line is not None:
         where = f"{where}:{line}"
     return error(f"{where}: {what}: {problem}")
+
+
+make_error = _fail
 
 
 def _check_nul(path: StrPath, what: str, error: ErrorType) -> str:
@@ -131,6 +136,33 @@ def _os_problem(err: OSError) -> str:
 def _size_problem(size: int | None, max_bytes: int) -> str:
     shown = f"{size} bytes" if size is not None else f"more than {max_bytes} bytes"
     return f"the file is {shown}; expected at most {max_bytes} bytes"
+
+
+def check_file(
+    path: StrPath,
+    *,
+    what: str,
+    max_bytes: int,
+    error: ErrorType = FuzzytuneError,
+) -> int:
+    """Check without reading that ``path`` is a regular file of at most ``max_bytes`` bytes.
+
+    For files that another library opens itself (a pre-flight of :func:`read_bytes`'s
+    checks). Returns the size in bytes.
+    """
+    name = _check_nul(path, what, error)
+    try:
+        st = os.stat(name)
+    except OSError as err:
+        raise _fail(error, name, what, _os_problem(err)) from None
+    kind = _kind_of(st.st_mode)
+    if kind is not None:
+        raise _fail(error, name, what, f"{kind}; expected a regular file")
+    if st.st_size > max_bytes:
+        raise _fail(error, name, what, _size_problem(st.st_size, max_bytes))
+    if not os.access(name, os.R_OK):
+        raise _fail(error, name, what, "permission denied")
+    return int(st.st_size)
 
 
 def read_bytes(
@@ -424,7 +456,9 @@ def parse_toml(
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         line, col, message = toml_error_position(err, text)
-        raise _fail(error, source, what, f"invalid TOML: {message} (column {col})", line) from None
+        raise _fail(
+            error, source, what, f"TOML syntax error: {message} (column {col})", line
+        ) from None
     except RecursionError:
         raise _fail(
             error, source, what, f"nested too deeply to parse; expected at most {max_depth} levels"
@@ -480,7 +514,7 @@ def parse_json(
         return json.loads(text, parse_constant=hook)
     except json.JSONDecodeError as err:
         raise _fail(
-            error, source, what, f"invalid JSON: {err.msg} (column {err.colno})", err.lineno
+            error, source, what, f"JSON syntax error: {err.msg} (column {err.colno})", err.lineno
         ) from None
     except RecursionError:
         raise _fail(

@@ -192,7 +192,7 @@ def test_eval_csv_errors(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("content", "needle"),
     [
-        (b"zncc,depth\n0.1,0.5\n\xff\xfe,1\n", "not UTF-8 text"),
+        (b"zncc,depth\n0.1,0.5\n\xff\xfe,1\n", "invalid UTF-8 at byte 19 (line 3)"),
         (b"zncc,depth\n0.1,0.5,7\n", "line 2: 3 field(s), expected 2 (the header: zncc, depth)"),
         (b"zncc,depth\n0.1,0.5\n0.2\n", "line 3: 1 field(s), expected 2"),
         (b"zncc,depth\n0.1,nan\n", "line 2: column 'depth': expected a finite number, got 'nan'"),

@@ -222,7 +222,7 @@ def test_brackets_inside_toml_strings_and_comments_do_not_count():
 def test_toml_syntax_error_has_line_and_column():
     with pytest.raises(SpecError) as err:
         _files.parse_toml("a = 1\nb = = 2\n", source="x.toml", what="split file", error=SpecError)
-    assert _one_line(err).startswith("x.toml:2: split file: invalid TOML: ")
+    assert _one_line(err).startswith("x.toml:2: split file: TOML syntax error: ")
     assert str(err.value).endswith("(column 5)")
     assert err.value.issues[0].line == 2
 
@@ -244,7 +244,8 @@ def test_json_strings_with_brackets_and_escapes_do_not_count():
 
 
 def test_json_errors_are_one_line():
-    with pytest.raises(FuzzytuneError, match=r"^m.json:2: meta: invalid JSON: .* \(column 5\)$"):
+    pattern = r"^m.json:2: meta: JSON syntax error: .* \(column 5\)$"
+    with pytest.raises(FuzzytuneError, match=pattern):
         _files.parse_json('{"a":\n  1 2}', source="m.json", what="meta")
     with pytest.raises(FuzzytuneError, match="invalid JSON: .*(digits|limit)"):
         _files.parse_json("[" + "9" * 5000 + "]", source="m.json", what="meta")

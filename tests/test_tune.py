@@ -163,7 +163,7 @@ def test_resume_refuses_another_problem(tmp_path):
             other, obj, maxiter=2, checkpoint=tmp_path / "none.json", resume=True, progress=False
         )
     (tmp_path / "bad.json").write_text("{", encoding="utf-8")
-    with pytest.raises(TuneError, match="unreadable checkpoint"):
+    with pytest.raises(TuneError, match=r"bad.json:1: checkpoint: JSON syntax error"):
         optimize(other, obj, checkpoint=tmp_path / "bad.json", resume=True, progress=False)
 
 

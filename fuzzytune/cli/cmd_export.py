@@ -15,12 +15,23 @@ the error exceeds the artifact's bound.
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import sys
 from pathlib import Path
 
+from fuzzytune import _files
 from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
 
 EXIT_CHECK_FAILED = 1
+#: Largest artifact ``--check`` opens (bytes; a 10^6-knot table is about 25 MB of JSON).
+MAX_ARTIFACT_BYTES = 512 * 1024 * 1024
+
+
+def _num(value: float) -> float | None:
+    """A float for strict JSON (NaN/inf -> null)."""
+    value = float(value)
+    return value if math.isfinite(value) else None
 
 
 def _range_arg(text: str) -> tuple[str, tuple[float, float]]:
@@ -71,6 +82,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("rulefile", nargs="?", metavar="RULEFILE", help="rule file (TOML) to freeze")
     p.add_argument("--out", metavar="FILE", help="artifact to write (JSON)")
+    p.add_argument("--force", action="store_true", help="replace an existing --out file")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the result as one JSON document (progress goes to stderr)",
+    )
     p.add_argument(
         "--max-error-deg",
         type=_positive_float,
@@ -138,10 +155,14 @@ def _export(args: argparse.Namespace) -> int:
     from fuzzytune.export.freeze import freeze
     from fuzzytune.formats.toml import load_rulebase
 
+    # Never replace an input (the rule file itself) and an existing file only with --force.
+    _files.check_output(args.out, inputs=[args.rulefile], force=args.force, what="--out")
     rb = load_rulebase(args.rulefile)
+    say = sys.stderr if args.json else sys.stdout  # --json: stdout holds the JSON only
     print(
         f"freezing {args.rulefile}: refining a table over {', '.join(rb.input_names)} until "
         f"its error is <= {args.max_error_deg:g}",
+        file=say,
         flush=True,
     )
 
@@ -150,6 +171,7 @@ def _export(args: argparse.Namespace) -> int:
         print(
             f"  round {round_:2d}: table {grid:>13s}, max error {error:.4g}, "
             f"{evaluations} engine evaluations",
+            file=say,
             flush=True,
         )
 
@@ -166,6 +188,21 @@ def _export(args: argparse.Namespace) -> int:
         progress=progress,
     )
     grid = " x ".join(str(s) for s in result.table_shape[:-1])
+    if args.json:
+        doc = {
+            "artifact": str(result.path),
+            "rulefile": args.rulefile,
+            "inputs": list(rb.input_names),
+            "table_shape": list(result.table_shape[:-1]),
+            "rounds": result.iterations,
+            "max_error": _num(result.max_error),
+            "bound": _num(result.bound),
+            "check_points": result.n_check,
+            "content_sha256": result.content_sha256,
+            "seconds": _num(result.seconds),
+        }
+        print(json.dumps(doc, indent=2))
+        return 0
     print(f"wrote {result.path}")
     print(f"  table        {grid} knots ({', '.join(rb.input_names)}), {result.iterations} rounds")
     print(
@@ -178,8 +215,10 @@ def _export(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
+    from fuzzytune.errors import ExportError
     from fuzzytune.export.freeze import check_artifact
 
+    _files.check_file(args.check, what="artifact", max_bytes=MAX_ARTIFACT_BYTES, error=ExportError)
     rb = None
     if args.rulefile:
         from fuzzytune.formats.toml import load_rulebase
@@ -188,6 +227,22 @@ def _check(args: argparse.Namespace) -> int:
     res = check_artifact(
         Path(args.check), points=args.points, rulebase=rb, rulefile=args.rulefile, seed=args.seed
     )
+    if args.json:
+        doc = {
+            "artifact": str(res.path),
+            "ok": bool(res.ok),
+            "against": res.against,
+            "rulefile_matches": res.source_match,
+            "points": res.n_points,
+            "max_error": _num(res.max_error),
+            "max_error_by_output": {k: _num(v) for k, v in res.max_error_by_output.items()},
+            "worst_point": {k: _num(v) for k, v in res.worst_point.items()},
+            "scalar_max_error": _num(res.scalar_max_error),
+            "stated_max_error": _num(res.stated_max_error),
+            "bound": _num(res.bound),
+        }
+        print(json.dumps(doc, indent=2))
+        return 0 if res.ok else EXIT_CHECK_FAILED
     worst = ", ".join(f"{k}={v:.6g}" for k, v in res.worst_point.items())
     print(f"{res.path}: verified (format, version, SHA-256, golden vectors)")
     print(f"  against      {res.against}")

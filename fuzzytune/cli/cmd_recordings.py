@@ -8,6 +8,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from fuzzytune import _files
+from fuzzytune.errors import DatasetError
 from fuzzytune.recordings.catalog import open_dataset
 from fuzzytune.recordings.format import check_recording, read_recording
 
@@ -24,13 +26,20 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     plot = rsub.add_parser("plot", help="draw ZNCC versus angle with the ground truth marked")
     plot.add_argument("path", help="recording folder")
-    plot.add_argument("--out", help="output image (default: ./<folder name>-zncc.png)")
+    plot.add_argument(
+        "--out",
+        metavar="FILE",
+        help="output image, a file (default: ./<folder name>-zncc.png; no suffix: .png added)",
+    )
+    plot.add_argument("--force", action="store_true", help="replace an existing --out file")
+    plot.add_argument("--json", action="store_true", help="print the written file as JSON")
     plot.set_defaults(func=run_plot)
 
     ls = rsub.add_parser("list", help="list the recordings of a dataset with their split")
     ls.add_argument("path", nargs="?", help="dataset folder (default: the bundled dataset)")
     ls.add_argument("--split", choices=("train", "test"), help="only this split")
     ls.add_argument("--verify", action="store_true", help="recompute every SHA-256 checksum")
+    ls.add_argument("--json", action="store_true", help="print the list as JSON")
     ls.set_defaults(func=run_list)
 
 
@@ -115,15 +124,41 @@ def run_info(args: argparse.Namespace) -> int:
 def run_plot(args: argparse.Namespace) -> int:
     from fuzzytune.plots.recording import save_recording_plot
 
+    out = Path(args.out) if args.out else None
+    if out is not None and not out.suffix:
+        out = out.with_name(out.name + ".png")  # what matplotlib would write: say so
+    if out is None:
+        out = Path.cwd() / f"{Path(args.path).resolve().name}-zncc.png"
+    # Never onto a frame or into the recording folder; an existing file only with --force.
+    _files.check_output(out, inputs=[args.path], force=args.force, what="--out", error=DatasetError)
     rec = read_recording(args.path)
-    out = Path(args.out) if args.out else Path.cwd() / f"{rec.path.resolve().name}-zncc.png"
-    save_recording_plot(rec, out)
-    print(f"wrote {out}")
+    written = save_recording_plot(rec, out)
+    if args.json:
+        print(json.dumps({"recording": str(args.path), "file": str(written)}, indent=2))
+    else:
+        print(f"wrote {written}")
     return 0
 
 
 def run_list(args: argparse.Namespace) -> int:
     ds = open_dataset(args.path, verify=args.verify)
+    if args.json:
+        rows = [
+            {
+                "name": e.name,
+                "kind": e.kind,
+                "split": e.split,
+                "steps": e.n_steps,
+                "experiment": e.experiment,
+                "scene": e.scene,
+                "sha256": e.sha256,
+            }
+            for e in ds
+            if not args.split or e.split == args.split
+        ]
+        doc = {"dataset": str(ds.root), "verified": bool(args.verify), "recordings": rows}
+        print(json.dumps(_json_safe(doc), indent=2, allow_nan=False))
+        return 0
     print(f"dataset {ds.root}: {len(ds)} recordings")
     print(f"{'name':34s} {'kind':5s} {'split':5s} {'steps':>5s}  experiment  scene")
     for e in ds:

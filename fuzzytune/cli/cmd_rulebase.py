@@ -1,10 +1,16 @@
-"""``fuzzytune validate | eval | plot``: check, evaluate and draw rule files."""
+"""``fuzzytune validate | eval | plot``: check, evaluate and draw rule files.
+
+``-`` as the rule file reads it from stdin (``validate -``, ``eval - --set ...``,
+``plot - --out DIR``); ``eval --csv -`` reads the points from stdin (not both at once).
+``--json`` prints one JSON document on stdout; summaries and notes go to stderr.
+"""
 
 from __future__ import annotations
 
 import argparse
 import csv
 import difflib
+import io
 import json
 import math
 import sys
@@ -13,12 +19,18 @@ from typing import Any
 
 import numpy as np
 
-from fuzzytune.errors import DatasetError, SpecError
+from fuzzytune import _files
+from fuzzytune.errors import DatasetError, Issue, SpecError
 from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS, RuleBase
 
 EXIT_OK = 0
 EXIT_ERRORS = 1
 EXIT_BAD_INPUT = 2
+
+STDIN = "-"
+STDIN_SOURCE = "<stdin>"
+#: Largest ``eval --csv`` points file read (bytes).
+MAX_POINTS_BYTES = 256 * 1024 * 1024
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,9 +41,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "message'. Exit 1 when any file has errors, 0 otherwise (warnings do not fail "
         "unless --strict).",
     )
-    p.add_argument("files", nargs="+", metavar="FILE", help="rule files (.toml)")
+    p.add_argument("files", nargs="+", metavar="FILE", help="rule files (.toml; '-' reads stdin)")
     p.add_argument("--strict", action="store_true", help="treat warnings as errors")
     p.add_argument("-q", "--quiet", action="store_true", help="do not print warnings")
+    p.add_argument(
+        "--json", action="store_true", help="print every file's issues as one JSON document"
+    )
     p.set_defaults(func=run_validate)
 
     p = sub.add_parser(
@@ -40,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Evaluate a rule file at one point (--set NAME=VALUE for every input) or "
         "at every row of a CSV file (--csv; --set then fixes inputs the CSV lacks).",
     )
-    p.add_argument("file", metavar="FILE", help="rule file (.toml)")
+    p.add_argument("file", metavar="FILE", help="rule file (.toml; '-' reads stdin)")
     p.add_argument(
         "--set",
         dest="sets",
@@ -49,7 +64,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="NAME=VALUE",
         help="an input value (repeat for each input)",
     )
-    p.add_argument("--csv", metavar="POINTS.csv", help="CSV with one column per input")
+    p.add_argument(
+        "--csv",
+        metavar="POINTS.csv",
+        help="CSV with one column per input ('-' reads stdin); results go to stdout as CSV",
+    )
     p.add_argument("--explain", action="store_true", help="print each rule's firing strength")
     p.add_argument("--aggregation", choices=AGGREGATION_METHODS, help="override the file's")
     p.add_argument("--defuzzification", choices=DEFUZZIFICATION_METHODS, help="override the file's")
@@ -59,10 +78,61 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "plot",
         help="write PNGs of a rule file: terms, control surface, rule table",
+        description="Draw a rule file's terms, control surface and rule table as PNG files in "
+        "the folder --out (created if needed; files of an earlier plot are replaced).",
     )
-    p.add_argument("file", metavar="FILE", help="rule file (.toml)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    p.add_argument("file", metavar="FILE", help="rule file (.toml; '-' reads stdin)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument("--json", action="store_true", help="print the written files as JSON")
     p.set_defaults(func=run_plot)
+
+
+# ---------------------------------------------------------------------------------------------
+# reading a rule file argument ('-' = stdin)
+# ---------------------------------------------------------------------------------------------
+
+
+def read_stdin_text(what: str, *, max_bytes: int, error: type = SpecError) -> str:
+    """The whole of stdin as UTF-8 text, bounded and checked like a file."""
+    stream = getattr(sys.stdin, "buffer", None)
+    if stream is None:
+        raise _files.make_error(error, STDIN_SOURCE, what, "stdin is not available")
+    data = _files.read_stream_bytes(stream, what=what, max_bytes=max_bytes, error=error)
+    return _files.decode_text(data, source=STDIN_SOURCE, what=what, error=error)
+
+
+def check_rule_arg(name: str) -> tuple[RuleBase | None, list[Issue]]:
+    """:func:`~fuzzytune.formats.toml.check_file`, or of stdin for ``-``."""
+    from fuzzytune.formats.toml import MAX_RULEFILE_BYTES, check_file, check_text
+
+    if name != STDIN:
+        return check_file(name)
+    try:
+        text = read_stdin_text("rule file", max_bytes=MAX_RULEFILE_BYTES)
+    except SpecError as err:
+        return None, list(err.issues)
+    return check_text(text, STDIN_SOURCE)
+
+
+def load_rule_arg(name: str) -> RuleBase:
+    """:func:`~fuzzytune.formats.toml.load_rulebase`, or from stdin for ``-``."""
+    from fuzzytune.formats.toml import load_rulebase, loads_rulebase
+
+    if name != STDIN:
+        return load_rulebase(name)
+    from fuzzytune.formats.toml import MAX_RULEFILE_BYTES
+
+    return loads_rulebase(read_stdin_text("rule file", max_bytes=MAX_RULEFILE_BYTES), STDIN_SOURCE)
+
+
+def _issue_json(issue: Issue) -> dict[str, Any]:
+    return {
+        "severity": issue.severity,
+        "line": issue.line,
+        "path": issue.path,
+        "message": issue.message,
+        "text": str(issue),
+    }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -95,32 +165,61 @@ def _check_tune_spec(spec: Path) -> str | None:
 
 
 def run_validate(args: argparse.Namespace) -> int:
-    from fuzzytune.formats.toml import check_file
-
+    if args.files.count(STDIN) > 1:
+        raise SpecError("give '-' (stdin) once", source=STDIN_SOURCE)
     n_err = n_warn = 0
     failed = 0
+    report: list[dict[str, Any]] = []
+    emit = (lambda *_a, **_k: None) if args.json else print
     for name in args.files:
         if str(name).endswith(TUNE_SUFFIX):
             problem = _check_tune_spec(Path(name))
             if problem:
                 n_err += 1
                 failed += 1
-                print(problem)
+                emit(problem)
             else:
-                print(f"{name}: ok (tuning spec of {_spec_target(Path(name)).name})")
+                emit(f"{name}: ok (tuning spec of {_spec_target(Path(name)).name})")
+            report.append(
+                {
+                    "file": name,
+                    "kind": "tune spec",
+                    "ok": problem is None,
+                    "issues": [{"severity": "error", "text": problem}] if problem else [],
+                }
+            )
             continue
-        _, issues = check_file(name)
+        _, issues = check_rule_arg(name)
         errors = [i for i in issues if i.severity == "error"]
         warnings = [i for i in issues if i.severity != "error"]
         n_err += len(errors)
         n_warn += len(warnings)
         for issue in issues:
             if issue.severity == "error" or not args.quiet:
-                print(issue)
-        if errors or (args.strict and warnings):
+                emit(issue)
+        bad = bool(errors or (args.strict and warnings))
+        if bad:
             failed += 1
         elif not issues:
-            print(f"{name}: ok")
+            emit(f"{name}: ok")
+        shown = [i for i in issues if i.severity == "error" or not args.quiet]
+        report.append(
+            {
+                "file": name,
+                "kind": "rule file",
+                "ok": not bad,
+                "issues": [_issue_json(i) for i in shown],
+            }
+        )
+    if args.json:
+        doc = {
+            "files": report,
+            "errors": n_err,
+            "warnings": n_warn,
+            "failed": failed,
+            "strict": bool(args.strict),
+        }
+        print(json.dumps(doc, indent=2))
     summary = (
         f"{len(args.files)} file(s): {n_err} error(s), {n_warn} warning(s)"
         f"{f', {failed} failed' if failed else ''}"
@@ -166,9 +265,19 @@ def _parse_sets(rb: RuleBase, sets: list[str]) -> dict[str, float]:
     return values
 
 
+def _points_text(path: str) -> str:
+    if path == STDIN:
+        return read_stdin_text("points CSV", max_bytes=MAX_POINTS_BYTES, error=DatasetError)
+    return _files.read_text(
+        path, what="points CSV", max_bytes=MAX_POINTS_BYTES, error=DatasetError
+    ).removeprefix("\ufeff")
+
+
 def _read_points(path: str, rb: RuleBase, fixed: dict[str, float]) -> dict[str, np.ndarray]:
+    text = _points_text(path)
+    path = STDIN_SOURCE if path == STDIN else path
     try:
-        with open(path, newline="", encoding="utf-8") as fh:
+        with io.StringIO(text, newline="") as fh:
             reader = csv.DictReader(fh)
             header = [h.strip() for h in reader.fieldnames or []]  # "zncc, depth" is fine
             reader.fieldnames = header
@@ -205,10 +314,6 @@ def _read_points(path: str, rb: RuleBase, fixed: dict[str, float]) -> dict[str, 
                         columns[n].append(value)
                     else:
                         columns[n].append(fixed[n])
-    except OSError as err:
-        raise DatasetError(f"{path}: cannot read: {err.strerror or err}") from None
-    except UnicodeDecodeError as err:
-        raise DatasetError(f"{path}: cannot read: not UTF-8 text ({err.reason})") from None
     except csv.Error as err:
         raise DatasetError(f"{path}: line {reader.line_num}: bad CSV: {err}") from None
     if not columns[rb.input_names[0]]:
@@ -228,9 +333,12 @@ def _explain_rows(rb: RuleBase, firing: np.ndarray, point: int) -> list[tuple[in
 
 def run_eval(args: argparse.Namespace) -> int:
     from fuzzytune.engines.fast import FastEngine
-    from fuzzytune.formats.toml import load_rulebase
 
-    rb = load_rulebase(args.file)
+    if args.file == STDIN and args.csv == STDIN:
+        raise SpecError(
+            "the rule file and --csv cannot both be read from stdin ('-')", source=STDIN_SOURCE
+        )
+    rb = load_rule_arg(args.file)
     fixed = _parse_sets(rb, args.sets)
     if args.csv:
         inputs: dict[str, Any] = _read_points(args.csv, rb, fixed)
@@ -322,10 +430,11 @@ def run_eval(args: argparse.Namespace) -> int:
 
 
 def run_plot(args: argparse.Namespace) -> int:
-    from fuzzytune.formats.toml import load_rulebase
     from fuzzytune.plots.rulebase import save_rulebase_plots
 
-    rb = load_rulebase(args.file)
+    inputs = [] if args.file == STDIN else [args.file]
+    _files.check_output(args.out, inputs=inputs, force=True, what="--out", folder=True)
+    rb = load_rule_arg(args.file)
     try:
         paths = save_rulebase_plots(rb, Path(args.out))
     except OSError as err:
@@ -335,6 +444,9 @@ def run_plot(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return EXIT_BAD_INPUT
+    if args.json:
+        print(json.dumps({"rulefile": args.file, "files": [str(p) for p in paths]}, indent=2))
+        return EXIT_OK
     for path in paths:
         print(path)
     return EXIT_OK

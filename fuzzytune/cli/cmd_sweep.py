@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from fuzzytune import _files
 from fuzzytune.errors import FuzzytuneError
 from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
 
@@ -70,13 +71,19 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="clip",
         help="a move past 0 deg is clipped (default) or returns the head to its start",
     )
-    p.add_argument("--out", default="sweep-results", metavar="DIR", help="output folder")
+    p.add_argument(
+        "--out",
+        default="sweep-results",
+        metavar="DIR",
+        help="output folder (created; its episodes/ranking/plot files are replaced)",
+    )
     p.add_argument("--format", choices=("csv", "parquet"), default="csv")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument(
         "--scheduler",
         metavar="ADDRESS",
-        help="'serial', 'processes' (default) or a Dask scheduler address (tcp://host:8786)",
+        help="'serial', 'processes' (default) or a Dask scheduler address (tcp://host:8786); "
+        "work is sent to a scheduler as pickles: use only one you trust",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -106,13 +113,17 @@ def run(args: argparse.Namespace) -> int:
     if args.starts < 1:
         raise FuzzytuneError(f"--starts must be >= 1, got {args.starts}")
     out = Path(args.out)
+    recordings = args.recordings or _default_recordings()
+    # The output folder must not be, contain or lie inside an input (rule file, recordings).
+    _files.check_output(
+        out, inputs=[args.rulefile, *recordings], force=True, what="--out", folder=True
+    )
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise FuzzytuneError(
             f"--out {args.out}: cannot create the output folder: {err.strerror or err}"
         ) from None
-    recordings = args.recordings or _default_recordings()
     tables = load_tables(recordings, split=args.split, with_disparity=not args.no_baselines)
     df = sweep(
         args.rulefile,

@@ -32,23 +32,62 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="recording folders or dataset folders (train split used for tuning)",
     )
     p.add_argument("--out", required=True, metavar="TUNED.toml", help="tuned rule file to write")
+    p.add_argument(
+        "--force", action="store_true", help="replace an existing --out file (never an input)"
+    )
     p.add_argument("--spec", metavar="X.tune.toml", help="tuning spec")
     p.add_argument("--objective", choices=("closed-loop", "imitation", "mixed"))
     p.add_argument("--maxiter", type=int, help="generations of differential evolution")
     p.add_argument("--popsize", type=int, help="population multiplier (population = N x params)")
     p.add_argument("--workers", type=int, default=1, help="local processes (-1: all cores)")
-    p.add_argument("--scheduler", metavar="ADDRESS", help="dask.distributed scheduler address")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="dask.distributed scheduler address; work is sent to it as pickles, so use only "
+        "a scheduler you trust on a network you trust",
+    )
     p.add_argument("--seed", type=int, help="random seed (default: the spec's, else 0)")
     p.add_argument("--starts", type=int, help="closed-loop start angles per sweep")
     p.add_argument("--polish", choices=("L-BFGS-B", "Powell", "Nelder-Mead", "none"))
     p.add_argument("--patience", type=int, help="early stop after N generations w/o gain")
     p.add_argument("--checkpoint", metavar="F.json", help="checkpoint file (JSON)")
     p.add_argument("--resume", action="store_true", help="continue from --checkpoint")
-    p.add_argument("--report", metavar="DIR", help="write report.md and plots here")
+    p.add_argument("--report", metavar="DIR", help="folder for report.md and its plots")
     p.add_argument("--no-baselines", action="store_true", help="leave baselines out of the table")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=_run)
+
+
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Refuse, before any work, outputs that would replace or land among the inputs."""
+    from pathlib import Path
+
+    from fuzzytune import _files
+    from fuzzytune.errors import TuneError
+
+    rule = Path(args.rulefile)
+    spec = Path(args.spec) if args.spec else rule.with_name(rule.stem + ".tune.toml")
+    inputs = [rule, *([spec] if args.spec or spec.exists() else []), *args.recordings]
+    _files.check_output(args.out, inputs=inputs, force=args.force, what="--out", error=TuneError)
+    if args.checkpoint:
+        _files.check_output(
+            args.checkpoint,
+            inputs=[*inputs, args.out],
+            force=True,  # a checkpoint is rewritten every generation by design
+            what="--checkpoint",
+            error=TuneError,
+        )
+    if args.report:
+        extra = [args.out, *([args.checkpoint] if args.checkpoint else [])]
+        _files.check_output(
+            args.report,
+            inputs=[*inputs, *extra],
+            force=True,
+            what="--report",
+            folder=True,
+            error=TuneError,
+        )
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -58,6 +97,7 @@ def _run(args: argparse.Namespace) -> int:
 
     if args.resume and not args.checkpoint:
         raise TuneError("--resume needs --checkpoint FILE")
+    _check_outputs(args)
     if not args.quiet:
         logging.basicConfig(level=logging.WARNING, format="fuzzytune: %(levelname)s: %(message)s")
     result = tune(

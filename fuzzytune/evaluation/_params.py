@@ -100,7 +100,6 @@ import hashlib
 import json
 import logging
 import math
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -323,6 +322,11 @@ def default_spec() -> TuneSpec:
     return TuneSpec(all_mf=True)
 
 
+#: Largest tuning spec read (bytes) and deepest nesting of its arrays/tables.
+MAX_SPEC_BYTES = 4 * 1024 * 1024
+MAX_SPEC_DEPTH = 16
+
+
 def _fail(source: str, key: str, message: str) -> TuneError:
     where = source or "<tune spec>"
     return TuneError(f"{where}: {key}: {message}" if key else f"{where}: {message}")
@@ -336,15 +340,18 @@ def load_tune_spec(path: str | Path) -> TuneSpec:
     TuneError
         One line naming the file, the key path and what was expected.
     """
+    from fuzzytune import _files
+
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as err:
-        raise TuneError(f"{p}: cannot read tuning spec: {err.strerror or err}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise TuneError(f"{p}: TOML syntax error: {err}") from None
+    # Size, file type, encoding (UTF-8, BOM allowed) and nesting depth checked before parsing.
+    text = _files.read_text(p, what="tuning spec", max_bytes=MAX_SPEC_BYTES, error=TuneError)
+    data = _files.parse_toml(
+        text.removeprefix("\ufeff"),
+        source=str(p),
+        what="tuning spec",
+        max_depth=MAX_SPEC_DEPTH,
+        error=TuneError,
+    )
     return parse_tune_spec(data, source=str(p))
 
 
@@ -354,9 +361,12 @@ def _num(source: str, key: str, value: object) -> float:
     return float(value)
 
 
-def _int(source: str, key: str, value: object, low: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise _fail(source, key, f"expected an integer >= {low}, got {value!r}")
+def _int(source: str, key: str, value: object, low: int = 0, high: int = 2**31 - 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+        shown = (
+            repr(value) if not isinstance(value, int) or abs(value) < 10**30 else "a huge integer"
+        )
+        raise _fail(source, key, f"expected an integer >= {low} and <= {high}, got {shown}")
     return int(value)
 
 
@@ -528,11 +538,12 @@ def parse_tune_spec(data: Mapping[str, object], *, source: str = "") -> TuneSpec
         raise _fail(source, "tune.optimizer", "expected a table")
     _unknown(source, "tune.optimizer.", raw_opt, _OPT_KEYS)
     changes: dict[str, object] = {}
-    for k in ("maxiter", "popsize", "patience"):
+    # Upper bounds keep the population (popsize x parameters rows) and loops finite.
+    for k, high in (("maxiter", 10**6), ("popsize", 10**4), ("patience", 10**6)):
         if k in raw_opt:
-            changes[k] = _int(source, f"tune.optimizer.{k}", raw_opt[k], low=1)
+            changes[k] = _int(source, f"tune.optimizer.{k}", raw_opt[k], low=1, high=high)
     if "seed" in raw_opt:
-        changes["seed"] = _int(source, "tune.optimizer.seed", raw_opt["seed"])
+        changes["seed"] = _int(source, "tune.optimizer.seed", raw_opt["seed"], high=2**63 - 1)
     if "tol" in raw_opt:
         changes["tol"] = _num(source, "tune.optimizer.tol", raw_opt["tol"])
     if "recombination" in raw_opt:
@@ -579,7 +590,9 @@ def parse_tune_spec(data: Mapping[str, object], *, source: str = "") -> TuneSpec
             )
         coverage["min_firing"] = mf
     if "points" in raw_cov:
-        coverage["points"] = _int(source, "tune.coverage.points", raw_cov["points"], low=8)
+        coverage["points"] = _int(
+            source, "tune.coverage.points", raw_cov["points"], low=8, high=10**7
+        )
 
     return TuneSpec(
         coverage=coverage,

@@ -410,23 +410,31 @@ class _Best1Bin:
 # ------------------------------------------------------------------------------------------
 
 
+#: Largest checkpoint read (bytes): a population of 1000 x 1000 parameters fits well within.
+MAX_CHECKPOINT_BYTES = 256 * 1024 * 1024
+
+
 def _write_checkpoint(path: Path, state: Mapping[str, Any]) -> None:
-    tmp = path.with_name(path.name + ".tmp")
+    from fuzzytune import _files
+
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(json.dumps(state, indent=1, allow_nan=True), encoding="utf-8")
-        os.replace(tmp, path)
     except OSError as err:
         raise TuneError(f"{path}: cannot write the checkpoint: {err.strerror or err}") from None
+    # Unique temporary name + fsync + rename (never a fixed "*.tmp" that could be a planted
+    # symlink): a kill at any moment leaves the previous checkpoint or the new one.
+    text = json.dumps(state, indent=1, allow_nan=True)
+    _files.atomic_write(path, text, what="checkpoint", error=TuneError)
 
 
 def _read_checkpoint(path: Path, expected_hash: str, n: int) -> dict[str, Any]:
-    try:
-        state = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise TuneError(f"{path}: no checkpoint to resume from") from None
-    except (OSError, json.JSONDecodeError) as err:
-        raise TuneError(f"{path}: unreadable checkpoint: {err}") from None
+    from fuzzytune import _files
+
+    if not path.exists() and not path.is_symlink():
+        raise TuneError(f"{path}: no checkpoint to resume from")
+    state = _files.load_json(
+        path, what="checkpoint", max_bytes=MAX_CHECKPOINT_BYTES, max_depth=16, error=TuneError
+    )
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise TuneError(f"{path}: format: expected {CHECKPOINT_FORMAT!r}")
     if state.get("spec_hash") != expected_hash:
@@ -435,9 +443,47 @@ def _read_checkpoint(path: Path, expected_hash: str, n: int) -> dict[str, Any]:
             f"({state.get('spec_hash')!r}, this run is {expected_hash!r}); "
             "start without --resume or use the same rule file, spec, data and options"
         )
-    pop = np.asarray(state.get("population", []), dtype=float)
+    try:
+        pop = np.asarray(state.get("population", []), dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise TuneError(f"{path}: population: expected rows of {n} numbers") from None
     if pop.ndim != 2 or pop.shape[1] != n or pop.shape[0] < 5:
         raise TuneError(f"{path}: population: expected >= 5 rows of {n} values, got {pop.shape}")
+    if not np.all(np.isfinite(pop)):
+        raise TuneError(f"{path}: population: expected finite numbers")
+    for key in ("nit", "nfev"):
+        value = state.get(key)
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value < 2**62:
+            raise TuneError(f"{path}: {key}: expected an integer >= 0, got {value!r}")
+    history = state.get("history", [])
+    if not isinstance(history, list):
+        raise TuneError(f"{path}: history: expected an array")
+    for i, entry in enumerate(history):
+        ok = isinstance(entry, dict) and all(
+            isinstance(entry.get(k), int | float) and not isinstance(entry.get(k), bool)
+            for k in ("nit", "best")
+        )
+        ok = ok and math.isfinite(entry["nit"]) and 0 <= entry["nit"] < 2**62
+        if not ok:
+            raise TuneError(f"{path}: history[{i}]: expected {{nit, best, ...}} numbers")
+    rng_state = state.get("rng_state")
+    if not isinstance(rng_state, dict) or rng_state.get("bit_generator") != "PCG64":
+        raise TuneError(f"{path}: rng_state: expected the state of a PCG64 generator")
+    try:
+        np.random.Generator(np.random.PCG64()).bit_generator.state = rng_state
+    except (TypeError, ValueError, KeyError, OverflowError):
+        raise TuneError(f"{path}: rng_state: not a valid PCG64 state") from None
+    if "best_x" in state:
+        try:
+            best = np.asarray(state["best_x"], dtype=float)
+        except (TypeError, ValueError, OverflowError):
+            best = np.zeros(0)
+        if best.shape != (n,) or not np.all(np.isfinite(best)):
+            raise TuneError(f"{path}: best_x: expected {n} finite numbers")
+    if "best_fun" in state:
+        value = state["best_fun"]
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise TuneError(f"{path}: best_fun: expected a number, got {value!r}")
     return state
 
 

@@ -42,7 +42,6 @@ import hashlib
 import json
 import logging
 import math
-import os
 import platform
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
@@ -722,17 +721,10 @@ def _golden_inputs(axes: Sequence[Axis], table: Table, n: int, seed: int) -> np.
 
 def _write_atomic(path: Path, text: str) -> None:
     """Write next to ``path`` then rename, so a reader never sees a half-written artifact."""
+    from fuzzytune import _files  # unique O_EXCL temp name, fsync, rename (issue 11)
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with tmp.open("w", encoding="ascii") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    _files.atomic_write(path, text.encode("ascii"), what="artifact", error=ExportError)
 
 
 def freeze_function(
