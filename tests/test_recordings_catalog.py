@@ -115,7 +115,7 @@ def test_unlisted_and_missing_files_are_caught(dataset):
             "'ghost' is not a recording",
         ),
         ('[split]\ntrain = ["sweep-a"]\nvalidation = []\n', r"split\.validation: unknown split"),
-        ("[split\n", "invalid TOML"),
+        ("[split\n", "TOML syntax error"),
     ],
 )
 def test_bad_split_is_refused(dataset, split_text, pattern):

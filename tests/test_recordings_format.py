@@ -315,7 +315,7 @@ BAD = {
         lambda f: (f / "recording.json").write_text(
             '{\n  "format": "fuzzytune-recording",\n  x\n}'
         ),
-        r"recording\.json:3:3: invalid JSON",
+        r"recording\.json:3: metadata: JSON syntax error: .*\(column 3\)",
     ),
     "unknown kind": (
         lambda f: _edit_meta(f, lambda m: m.update(kind="replay")),

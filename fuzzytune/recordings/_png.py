@@ -2,21 +2,31 @@
 
 Pillow rather than cv2: it reports truncated and non-PNG files as exceptions (cv2 returns
 ``None``), it keeps 16-bit grayscale, and the recording format should not depend on the
-vision stack. Frames are written to a temporary name and renamed, so a reader never sees a
-half-written PNG under its final name.
+vision stack. Frames are written to a unique temporary name (``fuzzytune._files``: O_EXCL,
+never a fixed ``*.tmp`` that a planted symlink could redirect) and renamed, so a reader never
+sees a half-written PNG under its final name.
+
+Reading checks the file (regular, at most :data:`MAX_PNG_BYTES`) and then the size the PNG
+header declares against the size the metadata declares *before* decoding any pixel, so a
+header claiming 40000 x 40000 px (a decompression bomb) costs nothing.
 """
 
 from __future__ import annotations
 
-import os
+import io
+import warnings
 from pathlib import Path
 
 import numpy as np
 from PIL import Image
 
+from fuzzytune import _files
 from fuzzytune.errors import DatasetError
 
-__all__ = ["PIXEL_FORMATS", "read_png", "write_png"]
+__all__ = ["PIXEL_FORMATS", "MAX_PNG_BYTES", "read_png", "write_png"]
+
+#: Largest frame file read (bytes): a 16-bit 8K frame stored raw is ~66 MB.
+MAX_PNG_BYTES = 256 * 1024 * 1024
 
 #: pixel format name -> (numpy dtype, channels, Pillow mode)
 PIXEL_FORMATS: dict[str, tuple[np.dtype, int, str]] = {
@@ -84,13 +94,9 @@ def write_png(
         image = Image.frombuffer("I;16", (arr.shape[1], arr.shape[0]), arr.astype("<u2").tobytes())
     else:
         image = Image.fromarray(arr)  # uint8 (h, w) -> "L", uint8 (h, w, 3) -> "RGB"
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
-        image.save(fh, format="PNG", compress_level=compress_level)
-        fh.flush()
-        if fsync:
-            os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    buf = io.BytesIO()
+    image.save(buf, format="PNG", compress_level=compress_level)
+    _files.atomic_write(path, buf.getvalue(), what="frame", fsync=fsync, error=DatasetError)
 
 
 def read_png(path: Path, pixel_format: str, shape_hw: tuple[int, int], where: str) -> np.ndarray:
@@ -113,10 +119,27 @@ def read_png(path: Path, pixel_format: str, shape_hw: tuple[int, int], where: st
         Read-only array of the declared dtype.
     """
     dtype, channels, _ = PIXEL_FORMATS[pixel_format]
+    if not path.exists() and not path.is_symlink():
+        raise DatasetError(f"{where}: frame file {path} is missing")
+    data = _files.read_bytes(
+        path, what=f"{where}: frame", max_bytes=MAX_PNG_BYTES, error=DatasetError
+    )
+    height, width = shape_hw
     try:
-        with Image.open(path) as image:
+        with warnings.catch_warnings():
+            # The declared size is checked below before decoding; Pillow's own bomb check
+            # (a warning, or an error at twice its limit) must not print or escape.
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            image_cm = Image.open(io.BytesIO(data), formats=["PNG"])
+        with image_cm as image:
             if image.format != "PNG":
                 raise DatasetError(f"{where}: frame {path.name} is not a PNG file ({image.format})")
+            if image.size != (width, height):
+                w_px, h_px = image.size
+                raise DatasetError(
+                    f"{where}: frame {path.name}: frame is {h_px}x{w_px} but the metadata "
+                    f"declares {height}x{width} (height x width, from the PNG header; not decoded)"
+                )
             image.load()
             mode = image.mode
             if channels == 1 and dtype == np.uint16:
@@ -141,7 +164,12 @@ def read_png(path: Path, pixel_format: str, shape_hw: tuple[int, int], where: st
         raise DatasetError(f"{where}: frame file {path} is missing") from None
     except DatasetError:
         raise
-    except (OSError, ValueError, SyntaxError) as err:
+    except Image.DecompressionBombError:
+        raise DatasetError(
+            f"{where}: frame {path.name}: its PNG header declares an image far larger than the "
+            f"metadata's {height}x{width} px (decompression bomb?); not decoded"
+        ) from None
+    except (OSError, ValueError, SyntaxError, EOFError) as err:
         raise DatasetError(f"{where}: frame {path.name} is unreadable ({err})") from None
     arr = np.array(arr, dtype=dtype, copy=True)
     check_array(arr, pixel_format, shape_hw, f"{where}: frame {path.name}")

@@ -21,12 +21,13 @@ import hashlib
 import json
 import logging
 import os
-import tomllib
+import re
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+from fuzzytune import _files
 from fuzzytune.errors import DatasetError
 from fuzzytune.recordings.format import META_FILE, Recording, read_recording
 
@@ -53,6 +54,11 @@ SPLIT_FILE = "split.toml"
 SPLITS = ("train", "test")
 ENV_VAR = "FUZZYTUNE_DATASET"
 _IGNORED_SUFFIXES = (".tmp",)
+#: Limits checked before parsing (``fuzzytune._files``).
+MAX_MANIFEST_BYTES = 64 * 1024 * 1024
+MAX_SPLIT_BYTES = 4 * 1024 * 1024
+MAX_DEPTH = 16
+_SHA256 = re.compile(r"[0-9a-f]{64}")
 
 
 def sha256_file(path: Path, *, chunk: int = 1 << 20) -> str:
@@ -210,15 +216,11 @@ def bundled_dataset_dir() -> Path:
 
 def _read_split(root: Path) -> dict[str, str]:
     path = root / SPLIT_FILE
-    try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
-    except FileNotFoundError:
-        raise DatasetError(
-            f"{path}: missing split file ([split] train = [...], test = [...])"
-        ) from None
-    except tomllib.TOMLDecodeError as err:
-        raise DatasetError(f"{path}: invalid TOML ({err})") from None
+    if not path.exists() and not path.is_symlink():
+        raise DatasetError(f"{path}: missing split file ([split] train = [...], test = [...])")
+    doc = _files.load_toml(
+        path, what="split file", max_bytes=MAX_SPLIT_BYTES, max_depth=MAX_DEPTH, error=DatasetError
+    )
     table = doc.get("split")
     if not isinstance(table, dict):
         raise DatasetError(f"{path}: split: expected a table with train and test lists")
@@ -235,6 +237,26 @@ def _read_split(root: Path) -> dict[str, str]:
                 raise DatasetError(f"{path}: split.{split}: {n!r} is also in split.{out[n]}")
             out[n] = split
     return out
+
+
+def _check_file_keys(files: Mapping[str, Any], folder: Path, where: str) -> None:
+    """Every ``files`` key is a plain relative path that stays inside the recording folder."""
+    for key, digest in files.items():
+        shown = key if len(key) <= 80 else key[:77] + "..."
+        if not key or any(ord(c) < 32 or c == "\x7f" for c in key) or "\\" in key:
+            raise DatasetError(
+                f"{where}[{shown!r}]: expected a relative path with '/' separators and no "
+                "control characters"
+            )
+        rel = PurePosixPath(key)
+        if rel.is_absolute() or ".." in rel.parts or (len(key) > 1 and key[1] == ":"):
+            raise DatasetError(f"{where}[{shown!r}]: the path leaves the recording folder")
+        if not _files.is_inside(folder / key, folder):
+            raise DatasetError(
+                f"{where}[{shown!r}]: the path resolves outside the recording folder (symlink?)"
+            )
+        if not isinstance(digest, str) or not _SHA256.fullmatch(digest):
+            raise DatasetError(f"{where}[{shown!r}]: expected a SHA-256 (64 lowercase hex digits)")
 
 
 def _type(value: Any) -> str:
@@ -263,12 +285,15 @@ def open_dataset(path: str | os.PathLike[str] | None = None, *, verify: bool = F
     """
     root = Path(path) if path is not None else bundled_dataset_dir()
     mpath = root / MANIFEST_FILE
-    try:
-        manifest = json.loads(mpath.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise DatasetError(f"{mpath}: missing dataset manifest") from None
-    except json.JSONDecodeError as err:
-        raise DatasetError(f"{mpath}:{err.lineno}:{err.colno}: invalid JSON ({err.msg})") from None
+    if not mpath.exists() and not mpath.is_symlink():
+        raise DatasetError(f"{mpath}: missing dataset manifest")
+    manifest = _files.load_json(
+        mpath,
+        what="dataset manifest",
+        max_bytes=MAX_MANIFEST_BYTES,
+        max_depth=MAX_DEPTH,
+        error=DatasetError,
+    )
     if not isinstance(manifest, dict) or manifest.get("format") != DATASET_FORMAT:
         got = manifest.get("format") if isinstance(manifest, dict) else manifest
         raise DatasetError(f"{mpath}: format: expected {DATASET_FORMAT!r}, got {got!r}")
@@ -291,6 +316,8 @@ def open_dataset(path: str | os.PathLike[str] | None = None, *, verify: bool = F
         if missing:
             raise DatasetError(f"{where}: missing key(s) {', '.join(missing)}")
         name = r["name"]
+        if not isinstance(name, str) or not name:
+            raise DatasetError(f"{where}.name: expected a non-empty string, got {_type(name)}")
         if name in seen:
             raise DatasetError(f"{where}: duplicate name {name!r}")
         seen.add(name)
@@ -309,8 +336,13 @@ def open_dataset(path: str | os.PathLike[str] | None = None, *, verify: bool = F
                 f"{where}.files: expected an object (file -> SHA-256), got {_type(r['files'])}"
             )
         folder = (root / rel).resolve()
+        if not _files.is_inside(folder, root):
+            raise DatasetError(f"{where}.path: {r['path']!r} resolves outside the dataset folder")
         if not folder.is_dir():
             raise DatasetError(f"{where}.path: recording folder {str(rel)!r} does not exist")
+        _check_file_keys(r["files"], folder, f"{where}.files")
+        if not isinstance(r["sha256"], str) or not _SHA256.fullmatch(r["sha256"]):
+            raise DatasetError(f"{where}.sha256: expected 64 lowercase hex digits")
         entries.append(
             CatalogEntry(
                 name=name,
@@ -393,7 +425,8 @@ def write_manifest(
         "recordings": records,
     }
     mpath = root / MANIFEST_FILE
-    mpath.write_text(json.dumps(manifest, indent=1, sort_keys=False) + "\n", encoding="utf-8")
+    text = json.dumps(manifest, indent=1, sort_keys=False) + "\n"
+    _files.atomic_write(mpath, text, what="dataset manifest", error=DatasetError)
     lines = [f"# {ln}".rstrip() for ln in split_comment.splitlines()]
     lines.append("[split]")
     for s in SPLITS:
@@ -401,5 +434,7 @@ def write_manifest(
         lines.append(f"{s} = [")
         lines.extend(f"  {json.dumps(n)}," for n in members)
         lines.append("]")
-    (root / SPLIT_FILE).write_text("\n".join(lines) + "\n", encoding="utf-8")
+    _files.atomic_write(
+        root / SPLIT_FILE, "\n".join(lines) + "\n", what="split file", error=DatasetError
+    )
     return mpath

@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from fuzzytune import _files
 from fuzzytune.errors import DatasetError
 from fuzzytune.recordings import _png
 
@@ -93,6 +94,17 @@ STEP_COLUMNS: tuple[str, ...] = (
 REQUIRED_COLUMNS = STEP_COLUMNS
 _FLOAT_OPTIONAL = ("command_step_deg", "applied_step_deg", "zncc", "zncc_raw", "depth_m")
 _FRAME_COLUMNS = {"left": "frame_left", "right": "frame_right"}
+#: Limits checked before parsing (``fuzzytune._files``): metadata size and nesting depth,
+#: steps table size and longest line (a steps row is a few hundred bytes).
+MAX_META_BYTES = 16 * 1024 * 1024
+MAX_META_DEPTH = 32
+MAX_STEPS_BYTES = 1024 * 1024 * 1024
+MAX_LINE_BYTES = 64 * 1024
+#: Largest integer accepted in the metadata (pixel sizes, offsets, downsampling factors).
+MAX_METADATA_INT = 2**31 - 1
+#: Encoder angles may leave the head's declared ``[theta_min_deg, theta_max_deg]`` by this
+#: much (encoder noise and quantisation at the limits) before a recording is refused.
+THETA_RANGE_SLACK_DEG = 0.5
 _TRUE = {"1", "true", "True", "TRUE"}
 _FALSE = {"0", "false", "False", "FALSE"}
 
@@ -177,15 +189,28 @@ def _number(meta: Mapping, key: str, where: str, *, positive: bool = False) -> f
     return float(value)
 
 
-def _integer(meta: Mapping, key: str, where: str, *, minimum: int = 0) -> int:
+def _integer(
+    meta: Mapping, key: str, where: str, *, minimum: int = 0, maximum: int = MAX_METADATA_INT
+) -> int:
     value = meta.get(key)
     if isinstance(value, float) and value.is_integer():
         value = int(value)
     if isinstance(value, bool) or not isinstance(value, int):
-        raise DatasetError(f"{where}.{key}: expected an integer, got {value!r}")
-    if value < minimum:
-        raise DatasetError(f"{where}.{key}: expected an integer >= {minimum}, got {value}")
+        raise DatasetError(f"{where}.{key}: expected an integer, got {_short(value)}")
+    if not minimum <= value <= maximum:
+        raise DatasetError(
+            f"{where}.{key}: expected an integer >= {minimum} and <= {maximum}, got {_short(value)}"
+        )
     return value
+
+
+def _short(value: Any) -> str:
+    """``repr`` of a value, shortened for huge integers and long strings."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**30:
+        digits = len(str(abs(value))) if abs(value) < 10**4000 else "thousands of"
+        return f"an integer of {digits} digits"
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def _section(meta: Mapping, key: str, where: str, *, required: bool = True) -> Mapping | None:
@@ -267,6 +292,12 @@ def validate_meta(meta: Mapping, *, source: str = META_FILE) -> dict[str, Any]:
     for key in ("theta_min_deg", "theta_max_deg"):
         if key in head:
             _number(head, key, f"{where}head")
+    if "theta_min_deg" in head and "theta_max_deg" in head:
+        if head["theta_min_deg"] >= head["theta_max_deg"]:
+            raise DatasetError(
+                f"{where}head.theta_min_deg: expected < theta_max_deg "
+                f"({head['theta_max_deg']!r}), got {head['theta_min_deg']!r}"
+            )
     cams = _section(head, "cameras", f"{where}head.")
     for cam in CAMERAS:
         c = _section(cams, cam, f"{where}head.cameras.")
@@ -297,6 +328,12 @@ def validate_meta(meta: Mapping, *, source: str = META_FILE) -> dict[str, Any]:
                     raise DatasetError(
                         f"{where}ground_truth.theta_deg[{i}]: expected a finite number, got {v!r}"
                     )
+                if key == "theta_deg" and not _within_head(head, v):
+                    raise DatasetError(
+                        f"{where}ground_truth.theta_deg[{i}]: {v!r} deg is outside the head's "
+                        f"declared range [{head.get('theta_min_deg', '-inf')}, "
+                        f"{head.get('theta_max_deg', 'inf')}] deg"
+                    )
                 if key == "depth_m" and (not ok or math.isnan(v) or v <= 0):
                     raise DatasetError(
                         f"{where}ground_truth.depth_m[{i}]: expected a positive number or "
@@ -313,6 +350,17 @@ def validate_meta(meta: Mapping, *, source: str = META_FILE) -> dict[str, Any]:
         for cam in CAMERAS:
             _geometry_from(meta, cam, source)
     return dict(meta)
+
+
+def _head_range(head: Mapping) -> tuple[float, float]:
+    lo = head.get("theta_min_deg", -math.inf) if isinstance(head, Mapping) else -math.inf
+    hi = head.get("theta_max_deg", math.inf) if isinstance(head, Mapping) else math.inf
+    return float(lo) - THETA_RANGE_SLACK_DEG, float(hi) + THETA_RANGE_SLACK_DEG
+
+
+def _within_head(head: Mapping, theta_deg: float) -> bool:
+    lo, hi = _head_range(head)
+    return lo <= theta_deg <= hi
 
 
 def _camera_from(meta: Mapping, cam: str) -> CameraIntrinsics:
@@ -368,16 +416,16 @@ def _load_meta(folder: Path) -> dict[str, Any]:
         raise DatasetError(f"{folder}: recording folder does not exist")
     if not folder.is_dir():
         raise DatasetError(f"{folder}: expected a recording folder, got a file")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DatasetError(f"{path}: missing metadata file {META_FILE}") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise DatasetError(f"{path}: unreadable metadata ({err})") from None
-    try:
-        meta = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise DatasetError(f"{path}:{err.lineno}:{err.colno}: invalid JSON ({err.msg})") from None
+    if not path.exists() and not path.is_symlink():
+        raise DatasetError(f"{path}: missing metadata file {META_FILE}")
+    # Size, file type, UTF-8 and nesting depth are checked before the JSON parser runs.
+    meta = _files.load_json(
+        path,
+        what="metadata",
+        max_bytes=MAX_META_BYTES,
+        max_depth=MAX_META_DEPTH,
+        error=DatasetError,
+    )
     return validate_meta(meta, source=str(path))
 
 
@@ -392,6 +440,11 @@ def _check_frame_path(
     ``cache`` (one dict per table) memoises the real path of the folder and of each frame
     directory, so a table of thousands of frames costs a few ``realpath`` calls, not one each.
     """
+    if any(ord(c) < 32 or c == "\x7f" for c in value):
+        raise DatasetError(
+            f"{where}: frame path {_short(value)} holds a control character (NUL?); expected "
+            "a relative path like frames/000000_left.png"
+        )
     if "\\" in value:
         raise DatasetError(f"{where}: frame path {value!r} uses '\\'; use '/' separators")
     if value.startswith("/") or (len(value) > 1 and value[1] == ":"):
@@ -432,18 +485,14 @@ def _read_steps(folder: Path, meta: Mapping) -> tuple[pd.DataFrame, list[str]]:
     path = folder / STEPS_FILE
     if not path.exists() and (folder / PARQUET_FILE).exists():
         return _read_parquet_steps(folder, meta)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise DatasetError(
-            f"{path}: missing steps table {STEPS_FILE} (or {PARQUET_FILE})"
-        ) from None
-    except OSError as err:
-        raise DatasetError(f"{path}: unreadable ({err})") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as err:
-        raise DatasetError(f"{path}: not UTF-8 text (byte {err.start})") from None
+    if not path.exists() and not path.is_symlink():
+        raise DatasetError(f"{path}: missing steps table {STEPS_FILE} (or {PARQUET_FILE})")
+    # Bounded read (at most MAX_STEPS_BYTES + 1 bytes), regular files only, strict UTF-8
+    # without NUL bytes: a 2 GB file or a FIFO is refused before any parsing.
+    raw = _files.read_bytes(path, what="steps table", max_bytes=MAX_STEPS_BYTES, error=DatasetError)
+    _check_line_lengths(raw, path)
+    text = _files.decode_text(raw, source=str(path), what="steps table", error=DatasetError)
+    del raw
     if text.startswith("\ufeff"):
         text = text[1:]
     physical = text.split("\n")
@@ -470,23 +519,56 @@ def _read_steps(folder: Path, meta: Mapping) -> tuple[pd.DataFrame, list[str]]:
         raise DatasetError(f"{path}:1: duplicate column(s) {', '.join(dup)}")
     data: dict[str, list] = {h: [] for h in header}
     lines: list[int] = []
-    n = len(header)
     # a header without any step (a logger killed before its first step) is an empty table
     body = "\n".join(physical[1:]) + "\n" if len(physical) > 1 else ""
     reader = csv.reader(io.StringIO(body))
-    for lineno, fields in enumerate(reader, start=2):
-        if not fields:
-            raise DatasetError(f"{path}:{lineno}: empty line inside the steps table")
-        if len(fields) != n:
-            raise DatasetError(
-                f"{path}:{lineno}: truncated or malformed row: {len(fields)} field(s), "
-                f"expected {n} ({', '.join(header)})"
-            )
-        for h, v in zip(header, fields):
-            data[h].append(v.strip())
-        lines.append(lineno)
+    lineno = 1
+    try:
+        for lineno, fields in enumerate(reader, start=2):  # noqa: B007 - used in except
+            _row(path, lineno, fields, header, data, lines)
+    except csv.Error as err:
+        raise DatasetError(f"{path}:{lineno + 1}: malformed CSV ({err})") from None
     locs = [f"{path}:{ln} (row {i})" for i, ln in enumerate(lines)]
     return _build_frame(path, folder, header, data, locs, meta), locs
+
+
+def _check_line_lengths(raw: bytes, path: Path) -> None:
+    """Refuse a line longer than :data:`MAX_LINE_BYTES` (one huge field) before parsing."""
+    start = 0
+    lineno = 1
+    size = len(raw)
+    while start < size:
+        end = raw.find(b"\n", start)
+        if end < 0:
+            end = size
+        if end - start > MAX_LINE_BYTES:
+            raise DatasetError(
+                f"{path}:{lineno}: line is {end - start} bytes long; expected at most "
+                f"{MAX_LINE_BYTES} bytes per row"
+            )
+        start = end + 1
+        lineno += 1
+
+
+def _row(
+    path: Path,
+    lineno: int,
+    fields: list[str],
+    header: list[str],
+    data: dict[str, list],
+    lines: list[int],
+) -> None:
+    n = len(header)
+    if not fields:
+        raise DatasetError(f"{path}:{lineno}: empty line inside the steps table")
+    if len(fields) != n:
+        raise DatasetError(
+            f"{path}:{lineno}: truncated or malformed row: {len(fields)} field(s), "
+            f"expected {n} ({', '.join(header)})"
+        )
+    for h, v in zip(header, fields):
+        data[h].append(v.strip())
+    lines.append(lineno)
 
 
 def _cell_text(value: Any) -> str:
@@ -540,7 +622,13 @@ def _build_frame(
         try:
             steps[i] = int(v)
         except ValueError:
-            raise DatasetError(f"{where(i)}: column step: expected an integer, got {v!r}") from None
+            raise DatasetError(
+                f"{where(i)}: column step: expected an integer, got {_short(v)}"
+            ) from None
+        except OverflowError:
+            raise DatasetError(
+                f"{where(i)}: column step: expected an integer < 2**63, got {_short(v)}"
+            ) from None
         if steps[i] < 0:
             raise DatasetError(f"{where(i)}: column step: expected >= 0, got {v}")
         if i and steps[i] <= steps[i - 1]:
@@ -557,6 +645,18 @@ def _build_frame(
                 f"{where(i)}: column {col}: expected a finite number, got {data[col][i]!r}"
             )
         out[col] = arr
+    lo, hi = _head_range(meta.get("head", {}))
+    for col in ("theta_left_deg", "theta_right_deg"):
+        arr = out[col]
+        bad = np.flatnonzero((arr < lo) | (arr > hi))
+        if bad.size:
+            i = int(bad[0])
+            head = meta.get("head", {})
+            raise DatasetError(
+                f"{where(i)}: column {col}: {arr[i]!r} deg is outside the head's declared range "
+                f"[{head.get('theta_min_deg', '-inf')}, {head.get('theta_max_deg', 'inf')}] deg "
+                f"({META_FILE} head.theta_min_deg/theta_max_deg)"
+            )
     t = out["time_s"]
     back = np.flatnonzero(np.diff(t) < 0)
     if back.size:
@@ -1054,14 +1154,18 @@ class RecordingWriter:
             self.path.mkdir(parents=True, exist_ok=True)
             if self._geometry:
                 (self.path / "frames").mkdir(exist_ok=True)
-            tmp = self.path / (META_FILE + ".tmp")
-            with open(tmp, "w", encoding="utf-8") as fh:
-                fh.write(text)
-                fh.flush()
-                if fsync:
-                    os.fsync(fh.fileno())
-            os.replace(tmp, self.path / META_FILE)
-            self._fh = open(self.path / STEPS_FILE, "w", encoding="utf-8", newline="")
+            # O_EXCL | O_NOFOLLOW: a file or symlink planted at steps.csv is never written
+            # through; recording.json goes through a unique temporary file and a rename.
+            flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+            fd = os.open(self.path / STEPS_FILE, flags, 0o666)
+            self._fh = os.fdopen(fd, "w", encoding="utf-8", newline="")
+            _files.atomic_write(
+                self.path / META_FILE, text, what="metadata", fsync=fsync, error=DatasetError
+            )
+        except FileExistsError:
+            raise DatasetError(
+                f"{self.path / STEPS_FILE}: already exists; refusing to overwrite a recording"
+            ) from None
         except OSError as err:
             raise DatasetError(f"{self.path}: cannot create the recording ({err})") from None
         self._write_line(",".join(self.columns))
