@@ -40,6 +40,7 @@ from __future__ import annotations
 import difflib
 import math
 import re
+import sys
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -87,6 +88,26 @@ COARSE_RESOLUTION = 101
 MAX_RESOLUTION = 1_000_001
 #: A term whose maximum membership inside its range is below this is an error.
 INVISIBLE_TERM = 0.01
+#: Narrowest width (sigma, gbell width, a sloped tri/trap/s/z/pi edge, 1/|slope| of a sigmoid)
+#: accepted, relative to the variable's range ``high - low``. Narrower terms are numerically a
+#: spike or a step: ``(x - mean) / sigma`` overflows, ``1 / width`` is inf and ``0 * inf`` NaN.
+#: Subnormal widths (< 2.2e-308, e.g. ``sigma = 5e-324``) are always refused.
+MIN_RELATIVE_WIDTH = 1e-12
+#: (kind -> parameters that are widths) and (kind -> (left, right) edge pairs whose distance is
+#: a width when it is not 0) and (kind -> slope parameters).
+_WIDTH_PARAMS = {"gauss": ("sigma",), "gauss2": ("sigma1", "sigma2"), "gbell": ("width",)}
+_EDGE_PAIRS = {
+    "tri": (("a", "b"), ("b", "c")),
+    "trap": (("a", "b"), ("c", "d")),
+    "pi": (("a", "b"), ("c", "d")),
+    "s": (("a", "b"),),
+    "z": (("a", "b"),),
+}
+_SLOPE_PARAMS = {
+    "sigmoid": ("slope",),
+    "dsigmoid": ("slope1", "slope2"),
+    "psigmoid": ("slope1", "slope2"),
+}
 _MAX_GAP_MESSAGES = 5
 
 # TOML key -> (Methods attribute, known names)
@@ -215,11 +236,12 @@ class _Checker:
             names[t.name] = 1
             if not is_name(t.name):
                 self.add(tpath, self._bad_name("term", t.name))
-            if self.term(t, tpath):
+            if self.term(t, tpath) and (not range_ok or self.term_width(t, var, tpath)):
                 valid.append(t)
                 if range_ok:
                     self.term_in_range(t, var, tpath)
         self.term_order(valid, path)
+        self.duplicate_terms(valid, path)
         if is_output and var.default is not None:
             d = var.default
             lo, hi = var.range
@@ -299,6 +321,48 @@ class _Checker:
         for msg in problems:
             self.add(path, f"{kind.name} {msg}")
         return not problems
+
+    def term_width(self, t: Term, var: Variable, path: str) -> bool:
+        """Refuse widths that are subnormal or below ``MIN_RELATIVE_WIDTH`` of the range."""
+        lo, hi = var.range
+        span = float(hi) - float(lo)
+        floor = max(span * MIN_RELATIVE_WIDTH, sys.float_info.min)
+        p = t.params
+        problems: list[tuple[str, str]] = []
+        for name in _WIDTH_PARAMS.get(t.kind, ()):
+            if abs(p[name]) < floor:
+                problems.append((name, f"{name} = {p[name]!r}"))
+        for left, right in _EDGE_PAIRS.get(t.kind, ()):
+            d = float(p[right]) - float(p[left])
+            if d != 0 and abs(d) < floor:
+                problems.append((right, f"{right} - {left} = {d!r}"))
+        for name in _SLOPE_PARAMS.get(t.kind, ()):
+            slope = abs(float(p[name]))
+            if slope and (not math.isfinite(1.0 / slope) or 1.0 / slope < floor):
+                problems.append((name, f"1/|{name}| = {1.0 / slope if slope else math.inf!r}"))
+        for name, what in problems:
+            self.add(
+                f"{path}.{name}",
+                f"{t.kind} width {what} is too small for the range [{_fmt(lo)}, {_fmt(hi)}]: "
+                f"expected at least {floor:.3g} ((high - low) x {MIN_RELATIVE_WIDTH:g}); "
+                "narrower terms are numerically a spike (use tri/trap with a == b for a "
+                "vertical edge)",
+            )
+        return not problems
+
+    def duplicate_terms(self, terms: Sequence[Term], path: str) -> None:
+        """Warn about two terms of one variable with the same kind and parameters."""
+        seen: dict[tuple, str] = {}
+        for t in terms:
+            key = (t.kind, tuple(sorted((k, float(v)) for k, v in t.params.items())))
+            if key in seen:
+                self.warn(
+                    f"{path}.terms.{t.name}",
+                    f"term '{t.name}' is identical to '{seen[key]}' (same {t.kind} and "
+                    "parameters): rules cannot tell them apart; remove one or change it",
+                )
+            else:
+                seen[key] = t.name
 
     def term_in_range(self, t: Term, var: Variable, path: str) -> None:
         lo, hi = var.range
