@@ -653,7 +653,8 @@ def _build_frame(
             i = int(bad[0])
             head = meta.get("head", {})
             raise DatasetError(
-                f"{where(i)}: column {col}: {arr[i]!r} deg is outside the head's declared range "
+                f"{where(i)}: column {col}: {float(arr[i])!r} deg is outside the head's "
+                "declared range "
                 f"[{head.get('theta_min_deg', '-inf')}, {head.get('theta_max_deg', 'inf')}] deg "
                 f"({META_FILE} head.theta_min_deg/theta_max_deg)"
             )
