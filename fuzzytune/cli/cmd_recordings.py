@@ -124,12 +124,14 @@ def run_info(args: argparse.Namespace) -> int:
 def run_plot(args: argparse.Namespace) -> int:
     from fuzzytune.plots.recording import save_recording_plot
 
-    out = Path(args.out) if args.out else None
-    if out is not None and not out.suffix:
-        out = out.with_name(out.name + ".png")  # what matplotlib would write: say so
-    if out is None:
+    if args.out:
+        given = Path(args.out)
+        # A file, never a folder (a folder would make the written name a guess): refused as
+        # such, and never onto a frame or into the recording folder.
+        _files.check_output(given, inputs=[args.path], force=True, what="--out", error=DatasetError)
+        out = given if given.suffix else given.with_name(given.name + ".png")
+    else:
         out = Path.cwd() / f"{Path(args.path).resolve().name}-zncc.png"
-    # Never onto a frame or into the recording folder; an existing file only with --force.
     _files.check_output(out, inputs=[args.path], force=args.force, what="--out", error=DatasetError)
     rec = read_recording(args.path)
     written = save_recording_plot(rec, out)
