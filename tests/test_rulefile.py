@@ -244,6 +244,26 @@ def test_scan_lines_paths():
     assert lines["rules.list[1].weight"] == 17
 
 
+def test_scan_lines_fast_path_elements():
+    """Long arrays of one-line strings/scalars (the regex fast path) keep exact lines."""
+    text = (
+        "list = [\n"
+        '  "a \\" ], b",  # one\n'
+        "  'c , ]' ,\n"
+        '  "",\n'
+        "  1979-05-27 07:32:00,  -1.5e3 ,\n"
+        "  true  # no comma, last\n"
+        "]\n"
+        "after = 1\n"
+    )
+    lines = scan_lines(text)
+    assert [lines[f"list[{i}]"] for i in range(6)] == [2, 3, 4, 5, 5, 6]
+    assert "list[6]" not in lines and lines["after"] == 8
+    big = "x = [\n" + "".join(f'  "r{i}",  # c\n' for i in range(20_000)) + "]\ny = 2\n"
+    lines = scan_lines(big)
+    assert lines["x[19999]"] == 20_001 and lines["y"] == 20_003
+
+
 def test_scan_lines_never_fails_on_odd_text():
     """Text the scanner does not understand gives a partial map, not an exception."""
     assert scan_lines("a = 1\n= broken") == {"a": 1}
