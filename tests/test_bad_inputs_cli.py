@@ -419,6 +419,13 @@ def test_json_on_every_reporting_command(tmp_path, capsys, rule):
     ]
     doc = _json_stdout(capsys, sweep)
     assert doc["episodes"] == 4
+    tuned = tmp_path / "tuned.toml"
+    tune = ["tune", str(PAPER), "--recordings", str(root), "--out", str(tuned), "--maxiter", "1",
+            "--popsize", "2", "--starts", "2", "--no-baselines", "--polish", "none", "--quiet",
+            "--json"]  # fmt: skip
+    doc = _json_stdout(capsys, tune)
+    assert doc["paths"]["rulefile"] == str(tuned) and doc["nit"] == 1
+    assert "NaN" not in json.dumps(doc) and "Infinity" not in json.dumps(doc)
 
 
 def test_dash_reads_the_rule_file_or_the_points_from_stdin(monkeypatch, capsys, rule):

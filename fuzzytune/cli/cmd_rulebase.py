@@ -385,7 +385,9 @@ def run_eval(args: argparse.Namespace) -> int:
                 if nrf is not None:
                     rec["no_rule_fired"] = bool(np.atleast_1d(nrf)[p])
             points.append(rec)
-        print(json.dumps(points[0] if not args.csv else points, indent=2))
+        from fuzzytune.cli._output import dumps
+
+        print(dumps(points[0] if not args.csv else points))
         return EXIT_OK
     if args.csv:
         writer = csv.writer(sys.stdout, lineterminator="\n")

@@ -124,7 +124,9 @@ def _run(args: argparse.Namespace) -> int:
         summary = result.summary()
         if result.table is not None:
             summary["table"] = json.loads(result.table.to_json(orient="records"))
-        print(json.dumps(summary, indent=1, allow_nan=True))
+        from fuzzytune.cli._output import dumps
+
+        print(dumps(summary, indent=1))  # strict JSON: NaN/inf as null
         return 0
     print(
         f"objective {result.fun_initial:.4g} -> {result.fun:.4g}  "
