@@ -463,3 +463,28 @@ def test_help_shows_defaults(capsys, argv, needle):
     with pytest.raises(SystemExit):
         main([*argv, "--help"])
     assert needle in " ".join(capsys.readouterr().out.split())
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["sweep", str(PAPER), "--starts", "1000000000000"],
+        ["sweep", str(PAPER), "--max-step-deg", "nan"],
+        ["sweep", str(PAPER), "--seed", str(2**64)],
+        ["tune", str(PAPER), "--recordings", ".", "--out", "x.toml", "--popsize", "99999999"],
+        ["export", str(PAPER), "--out", "x.json", "--seed", "-1"],
+    ],
+)
+def test_counts_and_seeds_are_bounded_where_parsed(capsys, argv):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "error: argument" in err
+
+
+def test_file_names_that_are_not_utf8_print(tmp_path, capsys, rule):
+    odd = Path(os.fsdecode(str(tmp_path).encode() + b"/x\xff.toml"))
+    odd.write_bytes(rule.read_bytes())
+    assert main(["validate", str(odd)]) == 0
+    assert "x\\udcff.toml: ok" in capsys.readouterr().out

@@ -21,6 +21,7 @@ import sys
 from pathlib import Path
 
 from fuzzytune import _files
+from fuzzytune.cli._args import SEED_MAX, int_in
 from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
 
 EXIT_CHECK_FAILED = 1
@@ -115,7 +116,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         help="largest table allowed (default 1000000)",
     )
-    p.add_argument("--seed", type=int, default=None, help="seed of the random check points")
+    p.add_argument(
+        "--seed", type=int_in(0, SEED_MAX), default=None, help="seed of the random check points"
+    )
     p.add_argument("--check", metavar="FILE", help="verify FILE and re-evaluate random points")
     p.add_argument(
         "--rulefile",

@@ -11,6 +11,7 @@ from pathlib import Path
 import pandas as pd
 
 from fuzzytune import _files
+from fuzzytune.cli._args import SEED_MAX, int_in, positive_float
 from fuzzytune.errors import FuzzytuneError
 from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
 
@@ -59,12 +60,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--aggregation", nargs="+", metavar="M", help="default: all")
     p.add_argument("--defuzzification", nargs="+", metavar="M", help="default: all")
-    p.add_argument("--starts", type=int, default=100, help="random starts per recording")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--starts", type=int_in(1, 10**6), default=100, help="random starts per recording"
+    )
+    p.add_argument("--seed", type=int_in(0, SEED_MAX), default=0, help="random seed")
     p.add_argument("--split", choices=("train", "test"), help="only recordings of this split")
-    p.add_argument("--max-steps", type=int, default=40, help="step budget per episode")
+    p.add_argument("--max-steps", type=int_in(1, 10**6), default=40, help="step budget per episode")
     p.add_argument("--no-baselines", action="store_true", help="fuzzy combinations only")
-    p.add_argument("--max-step-deg", type=float, help="servo limit per move (default: none)")
+    p.add_argument(
+        "--max-step-deg", type=positive_float, help="servo limit per move (default: none)"
+    )
     p.add_argument(
         "--on-min",
         choices=("clip", "return"),

@@ -7,6 +7,8 @@ import json
 import logging
 import sys
 
+from fuzzytune.cli._args import SEED_MAX, int_in
+
 __all__ = ["register"]
 
 
@@ -37,19 +39,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--spec", metavar="X.tune.toml", help="tuning spec")
     p.add_argument("--objective", choices=("closed-loop", "imitation", "mixed"))
-    p.add_argument("--maxiter", type=int, help="generations of differential evolution")
-    p.add_argument("--popsize", type=int, help="population multiplier (population = N x params)")
-    p.add_argument("--workers", type=int, default=1, help="local processes (-1: all cores)")
+    p.add_argument("--maxiter", type=int_in(1, 10**6), help="generations of differential evolution")
+    p.add_argument(
+        "--popsize", type=int_in(1, 10**4), help="population multiplier (population = N x params)"
+    )
+    p.add_argument(
+        "--workers", type=int_in(-1, 4096), default=1, help="local processes (-1: all cores)"
+    )
     p.add_argument(
         "--scheduler",
         metavar="ADDRESS",
         help="dask.distributed scheduler address; work is sent to it as pickles, so use only "
         "a scheduler you trust on a network you trust",
     )
-    p.add_argument("--seed", type=int, help="random seed (default: the spec's, else 0)")
-    p.add_argument("--starts", type=int, help="closed-loop start angles per sweep")
+    p.add_argument(
+        "--seed", type=int_in(0, SEED_MAX), help="random seed (default: the spec's, else 0)"
+    )
+    p.add_argument("--starts", type=int_in(1, 10**6), help="closed-loop start angles per sweep")
     p.add_argument("--polish", choices=("L-BFGS-B", "Powell", "Nelder-Mead", "none"))
-    p.add_argument("--patience", type=int, help="early stop after N generations w/o gain")
+    p.add_argument(
+        "--patience", type=int_in(1, 10**6), help="early stop after N generations w/o gain"
+    )
     p.add_argument("--checkpoint", metavar="F.json", help="checkpoint file (JSON)")
     p.add_argument("--resume", action="store_true", help="continue from --checkpoint")
     p.add_argument("--report", metavar="DIR", help="folder for report.md and its plots")

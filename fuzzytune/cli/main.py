@@ -112,6 +112,7 @@ def _os_message(err: OSError) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the process exit code (never raises without --debug)."""
     argv, debug = _split_debug(argv)
+    _tolerant_stdout()
     try:
         return _main(argv, debug)
     except SystemExit:
@@ -155,6 +156,16 @@ def _main(argv: Sequence[str], debug: bool) -> int:
         parser.print_help()
         return EXIT_BAD_INPUT
     return int(args.func(args) or EXIT_OK)
+
+
+def _tolerant_stdout() -> None:
+    """File names that are not valid UTF-8 (surrogate escapes) print as ``\\udcff``, never raise."""
+    reconfigure = getattr(sys.stdout, "reconfigure", None)
+    if reconfigure is not None:
+        try:
+            reconfigure(errors="backslashreplace")
+        except (ValueError, OSError):  # pragma: no cover - a detached or closed stream
+            pass
 
 
 def _quiet_stderr_line(text: str) -> None:
