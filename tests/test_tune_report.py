@@ -147,7 +147,7 @@ def test_cli_tune_end_to_end(recordings, tmp_path, capsys):
     ("extra", "message"),
     [
         (["--resume"], "--resume needs --checkpoint"),
-        (["--spec", "{missing}"], "cannot read tuning spec"),
+        (["--spec", "{missing}"], "tuning spec: no such file"),
         (["--spec", "{bad}"], "tune.objective: expected one of"),
     ],
 )
