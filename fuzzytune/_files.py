@@ -57,6 +57,7 @@ __all__ = [
     "check_output",
     "is_inside",
     "make_error",
+    "new_file_mode",
 ]
 
 #: Default nesting limit of TOML/JSON documents (arrays and tables, counted together).
@@ -562,6 +563,11 @@ def _current_umask() -> int:
             os.umask(old)
             _umask = old
         return _umask
+
+
+def new_file_mode() -> int:
+    """The permissions a new file gets from ``open()``: ``0o666 & ~umask``."""
+    return 0o666 & ~_current_umask()
 
 
 def atomic_write(
