@@ -34,7 +34,7 @@ import sys
 import tempfile
 import threading
 import tomllib
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -49,6 +49,8 @@ __all__ = [
     "read_text",
     "decode_text",
     "check_depth",
+    "check_parsed",
+    "find_problem",
     "parse_toml",
     "load_toml",
     "parse_json",
@@ -377,19 +379,90 @@ def _bracket_depth(text: str, tokens: re.Pattern[str], limit: int) -> tuple[int,
 
 def _structure_depth(value: Any, limit: int) -> bool:
     """True when the parsed value nests deeper than ``limit`` (iterative, no recursion)."""
-    stack: list[tuple[Any, int]] = [(value, 0)]
+    return _first_problem(value, limit, None) is not None
+
+
+def _key_path(parts: tuple[str | int, ...]) -> str:
+    out = ""
+    for p in parts:
+        out += f"[{p}]" if isinstance(p, int) else (f".{p}" if out else str(p))
+    return out
+
+
+def _first_problem(value: Any, limit: int, int_bits: int | None) -> tuple[str, str, Any] | None:
+    """``(key path, problem)`` of the first value nested deeper than ``limit`` or, with
+    ``int_bits``, the first integer outside the signed ``int_bits`` range; iterative."""
+    bound = None if int_bits is None else 2 ** (int_bits - 1)
+    stack: list[tuple[Any, tuple[str | int, ...]]] = [(value, ())]
     while stack:
-        item, depth = stack.pop()
+        item, path = stack.pop()
         if isinstance(item, dict):
-            children: Iterable[Any] = item.values()
+            if len(path) > limit:
+                return _key_path(path), "depth", None
+            stack.extend((child, (*path, str(k))) for k, child in item.items())
         elif isinstance(item, list):
-            children = item
-        else:
-            continue
-        if depth > limit:
-            return True
-        stack.extend((child, depth + 1) for child in children)
-    return False
+            if len(path) > limit:
+                return _key_path(path), "depth", None
+            stack.extend((child, (*path, i)) for i, child in enumerate(item))
+        elif (
+            bound is not None
+            and isinstance(item, int)
+            and not isinstance(item, bool)
+            and not -bound <= item < bound
+        ):
+            return _key_path(path), "int", item
+    return None
+
+
+def _int_text(value: int) -> str:
+    if abs(value) < 10**30:
+        return str(value)
+    digits = len(str(abs(value))) if abs(value) < 10**4000 else "thousands of"
+    return f"an integer of {digits} digits"
+
+
+def check_parsed(
+    data: Any,
+    *,
+    source: str,
+    what: str,
+    max_depth: int = MAX_DEPTH,
+    int_bits: int | None = 64,
+    error: ErrorType = FuzzytuneError,
+) -> None:
+    """Refuse parsed TOML/JSON nesting deeper than ``max_depth`` (dotted keys build depth the
+    bracket scan cannot see) or holding an integer outside the signed ``int_bits`` range
+    (TOML integers are 64-bit; a larger one would overflow float conversion or an int64
+    column later). Iterative; the message names the key path."""
+    found = find_problem(data, max_depth=max_depth, int_bits=int_bits)
+    if found is None:
+        return
+    path, message = found
+    where = f"{path}: " if path else ""
+    raise _fail(error, source, what, f"{where}{message}")
+
+
+def find_problem(
+    data: Any, *, max_depth: int = MAX_DEPTH, int_bits: int | None = 64
+) -> tuple[str, str] | None:
+    """``(key path, message)`` of what :func:`check_parsed` would refuse, or ``None``.
+
+    For callers that attach their own line numbers (the rule-file reader).
+    """
+    found = _first_problem(data, max_depth, int_bits)
+    if found is None:
+        return None
+    path, kind, value = found
+    if kind == "depth":
+        return path, (
+            f"tables/arrays nested more than {max_depth} levels deep "
+            f"(dotted keys or table headers); expected at most {max_depth}"
+        )
+    bits = int(int_bits or 64)
+    return path, (
+        f"expected an integer from -2**{bits - 1} to 2**{bits - 1} - 1 (or a float), "
+        f"got {_int_text(value)}"
+    )
 
 
 def check_depth(
@@ -438,6 +511,16 @@ def toml_error_position(err: tomllib.TOMLDecodeError, text: str) -> tuple[int, i
     return 1, 1, message
 
 
+_LONG_DIGITS = re.compile(r"[0-9_]{4000,}")
+
+
+def long_number_problem(text: str) -> tuple[str, int | None]:
+    """``(problem, line)`` for a number too long to convert (tomllib raises ValueError)."""
+    match = _LONG_DIGITS.search(text)
+    line = text.count("\n", 0, match.start()) + 1 if match else None
+    return "a number has thousands of digits; expected a 64-bit integer or a float", line
+
+
 def parse_toml(
     text: str,
     *,
@@ -464,14 +547,9 @@ def parse_toml(
         raise _fail(
             error, source, what, f"nested too deeply to parse; expected at most {max_depth} levels"
         ) from None
-    if _structure_depth(data, max_depth):
-        raise _fail(
-            error,
-            source,
-            what,
-            f"tables/arrays nested more than {max_depth} levels deep "
-            f"(dotted keys or table headers); expected at most {max_depth}",
-        )
+    except ValueError:  # an integer too long for Python's int conversion limit
+        raise _fail(error, source, what, *long_number_problem(text)) from None
+    check_parsed(data, source=source, what=what, max_depth=max_depth, int_bits=64, error=error)
     return data
 
 
@@ -499,20 +577,20 @@ def parse_json(
     what: str = "JSON file",
     max_depth: int = MAX_DEPTH,
     allow_nan: bool = True,
+    int_bits: int | None = None,
     error: ErrorType = FuzzytuneError,
 ) -> Any:
     """Parse JSON text after checking its nesting depth.
 
-    Syntax errors name line and column; integers too long for Python's int conversion limit
-    and (with ``allow_nan=False``) ``NaN``/``Infinity`` are refused; ``RecursionError`` is
-    caught as a backstop. One line each, raised as ``error``.
+    Syntax errors name line and column; integers too long for Python's int conversion limit,
+    (with ``int_bits``) integers outside the signed ``int_bits`` range and (with
+    ``allow_nan=False``) ``NaN``/``Infinity`` are refused; ``RecursionError`` is caught as a
+    backstop. One line each, raised as ``error``.
     """
     check_depth(text, syntax="json", source=source, what=what, max_depth=max_depth, error=error)
     hook: Callable[[str], Any] | None = None if allow_nan else _refuse_constant
     try:
-        if hook is None:
-            return json.loads(text)
-        return json.loads(text, parse_constant=hook)
+        data = json.loads(text) if hook is None else json.loads(text, parse_constant=hook)
     except json.JSONDecodeError as err:
         raise _fail(
             error, source, what, f"JSON syntax error: {err.msg} (column {err.colno})", err.lineno
@@ -524,6 +602,11 @@ def parse_json(
     except ValueError as err:  # int too long to convert, refused constant
         msg = str(err).split(";")[0]
         raise _fail(error, source, what, f"invalid JSON: {msg}") from None
+    if int_bits is not None:
+        check_parsed(
+            data, source=source, what=what, max_depth=max_depth, int_bits=int_bits, error=error
+        )
+    return data
 
 
 def load_json(
@@ -533,6 +616,7 @@ def load_json(
     max_bytes: int = MAX_TEXT_BYTES,
     max_depth: int = MAX_DEPTH,
     allow_nan: bool = True,
+    int_bits: int | None = None,
     error: ErrorType = FuzzytuneError,
 ) -> Any:
     """Read and parse a JSON file with every check of :func:`read_text` and :func:`parse_json`."""
@@ -543,6 +627,7 @@ def load_json(
         what=what,
         max_depth=max_depth,
         allow_nan=allow_nan,
+        int_bits=int_bits,
         error=error,
     )
 

@@ -488,3 +488,23 @@ def test_file_names_that_are_not_utf8_print(tmp_path, capsys, rule):
     odd.write_bytes(rule.read_bytes())
     assert main(["validate", str(odd)]) == 0
     assert "x\\udcff.toml: ok" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "path"),
+    [
+        ("b = 10.0, c = 10.0 }", "b = 1" + "0" * 400 + ", c = 10.0 }", "terms.good.b"),
+        ("range = [0.0, 25.0]", "range = [0, 99999999999999999999]", "outputs.tip.range[1]"),
+        ("default = 5.0", "default = -1" + "0" * 30, "outputs.tip.default"),
+        ("resolution = 1001", "resolution = 1" + "0" * 5000, "big.toml:13: a number has"),
+    ],
+)
+def test_rule_file_integers_beyond_int64_name_their_key_and_line(tmp_path, capsys, old, new, path):
+    text = TIPPING.read_text()
+    assert old in text
+    bad = tmp_path / "big.toml"
+    bad.write_text(text.replace(old, new, 1))
+    assert main(["eval", str(bad), "--set", "quality=1", "--set", "service=1"]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert f"{bad}:" in line and path in line
+    assert "expected an integer from -2**63" in line or "expected a 64-bit integer" in line

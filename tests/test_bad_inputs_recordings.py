@@ -105,7 +105,7 @@ def test_width_px_of_400_digits_is_refused_by_info_check(tmp_path, capsys):
 def test_metadata_integers_are_range_checked(tmp_path, value):
     rec = _write(tmp_path / "rec")
     _edit_meta(rec, lambda m: m["frames"]["left"].update(x0_px=value))
-    with pytest.raises(DatasetError, match=r"frames\.left\.x0_px: expected an integer >= 0"):
+    with pytest.raises(DatasetError, match=r"frames\.left\.x0_px: expected an integer "):
         read_recording(rec)
 
 

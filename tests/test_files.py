@@ -334,3 +334,30 @@ def test_check_output_existing_files_need_force(tmp_path):
     assert _files.check_output(tmp_path, inputs=[], force=False, folder=True) == tmp_path
     with pytest.raises(FuzzytuneError, match="not a folder"):
         _files.check_output(existing, inputs=[], force=True, folder=True)
+
+
+@pytest.mark.parametrize(
+    ("text", "path"),
+    [
+        ("a = 9223372036854775808\n", "a"),
+        ("[t]\nb = [1, -9223372036854775809]\n", "t.b[1]"),
+        ("c = { d = 1" + "0" * 400 + " }\n", "c.d"),
+    ],
+)
+def test_toml_integers_beyond_int64_are_refused_with_their_key(text, path):
+    with pytest.raises(SpecError) as err:
+        _files.parse_toml(text, source="s.toml", what="tune spec", error=SpecError)
+    assert f"s.toml: tune spec: {path}: expected an integer from -2**63" in _one_line(err)
+    assert _files.parse_toml("a = 9223372036854775807\nb = -9223372036854775808\n", source="s")
+
+
+def test_json_integer_bits_are_opt_in():
+    big = '{"rng": {"state": 340282366920938463463374607431768211455}}'
+    assert _files.parse_json(big, source="ck.json")["rng"]["state"] == 2**128 - 1
+    with pytest.raises(FuzzytuneError, match=r"rng.state: expected an integer .* got an integer"):
+        _files.parse_json(big, source="m.json", int_bits=64)
+    assert _files.find_problem({"a": [[1]]}, max_depth=1) == (
+        "a[0]",
+        "tables/arrays nested more than 1 levels deep (dotted keys or table headers); "
+        "expected at most 1",
+    )

@@ -547,6 +547,13 @@ def check_text(text: str, source: str = "<string>") -> tuple[RuleBase | None, li
         return None, [_syntax_issue(err, text, source)]
     except RecursionError:  # backstop: the depth check above should make this unreachable
         return None, [Issue("", "rule file: nested too deeply to parse", source)]
+    except ValueError:  # tomllib: an integer beyond Python's int conversion limit
+        message, line = _files.long_number_problem(text)
+        return None, [Issue("", message, source, line)]
+    problem = _files.find_problem(data, max_depth=MAX_RULEFILE_DEPTH, int_bits=64)
+    if problem is not None:  # deep dotted keys, or an integer beyond int64 (TOML's own limit)
+        path, message = problem
+        return None, [Issue(path, message, source, line_for(scan_lines(text), path))]
     try:
         reader = _Reader(source, scan_lines(text))
         rb = reader.rulebase(data)

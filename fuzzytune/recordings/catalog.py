@@ -292,6 +292,7 @@ def open_dataset(path: str | os.PathLike[str] | None = None, *, verify: bool = F
         what="dataset manifest",
         max_bytes=MAX_MANIFEST_BYTES,
         max_depth=MAX_DEPTH,
+        int_bits=64,
         error=DatasetError,
     )
     if not isinstance(manifest, dict) or manifest.get("format") != DATASET_FORMAT:

@@ -424,6 +424,7 @@ def _load_meta(folder: Path) -> dict[str, Any]:
         what="metadata",
         max_bytes=MAX_META_BYTES,
         max_depth=MAX_META_DEPTH,
+        int_bits=64,
         error=DatasetError,
     )
     return validate_meta(meta, source=str(path))
