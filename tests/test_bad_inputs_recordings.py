@@ -235,8 +235,16 @@ def test_a_frame_that_is_a_device_is_refused(tmp_path):
     frame = rec / "frames" / "000002_left.png"
     frame.unlink()
     frame.symlink_to("/dev/zero")
-    with pytest.raises(DatasetError):
+    with pytest.raises(DatasetError, match=r"\(row 2\): .*000002_left.png: frame: is a device"):
         check_recording(rec)
+
+
+def test_a_parquet_steps_table_that_is_a_fifo_is_refused_without_blocking(tmp_path):
+    rec = _write(tmp_path / "rec")
+    (rec / "steps.csv").unlink()
+    os.mkfifo(rec / "steps.parquet")
+    with pytest.raises(DatasetError, match="steps.parquet: steps table: is a named pipe"):
+        read_recording(rec)
 
 
 # --- writers never follow planted files ------------------------------------------------------

@@ -121,9 +121,10 @@ def read_png(path: Path, pixel_format: str, shape_hw: tuple[int, int], where: st
     dtype, channels, _ = PIXEL_FORMATS[pixel_format]
     if not path.exists() and not path.is_symlink():
         raise DatasetError(f"{where}: frame file {path} is missing")
-    data = _files.read_bytes(
-        path, what=f"{where}: frame", max_bytes=MAX_PNG_BYTES, error=DatasetError
-    )
+    try:
+        data = _files.read_bytes(path, what="frame", max_bytes=MAX_PNG_BYTES, error=DatasetError)
+    except DatasetError as err:  # a device, FIFO, folder or oversized file: say which row
+        raise DatasetError(f"{where}: {err}") from None
     height, width = shape_hw
     try:
         with warnings.catch_warnings():

@@ -587,6 +587,8 @@ def _cell_text(value: Any) -> str:
 def _read_parquet_steps(folder: Path, meta: Mapping) -> tuple[pd.DataFrame, list[str]]:
     """Read ``steps.parquet`` (a finished recording converted from CSV) with the same checks."""
     path = folder / PARQUET_FILE
+    # a FIFO or device would block or never end inside pyarrow: refuse it first
+    _files.check_file(path, what="steps table", max_bytes=MAX_STEPS_BYTES, error=DatasetError)
     try:
         table = pd.read_parquet(path)
     except Exception as err:  # pyarrow raises several unrelated types for broken files
