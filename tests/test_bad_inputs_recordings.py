@@ -235,8 +235,12 @@ def test_a_frame_that_is_a_device_is_refused(tmp_path):
     frame = rec / "frames" / "000002_left.png"
     frame.unlink()
     frame.symlink_to("/dev/zero")
-    with pytest.raises(DatasetError, match=r"\(row 2\): .*000002_left.png: frame: is a device"):
-        check_recording(rec)
+    with pytest.raises(DatasetError, match=r"\(row 2\): frame path .* resolves outside"):
+        check_recording(rec)  # the symlink leaves the folder: refused before it is opened
+    from fuzzytune.recordings import _png
+
+    with pytest.raises(DatasetError, match=r"^rec row 2: /dev/zero: frame: is a device"):
+        _png.read_png(Path("/dev/zero"), "gray8", (16, 16), "rec row 2")
 
 
 def test_a_parquet_steps_table_that_is_a_fifo_is_refused_without_blocking(tmp_path):
