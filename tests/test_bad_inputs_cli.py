@@ -275,6 +275,21 @@ def test_tune_onto_its_inputs_is_refused_before_any_work(tmp_path, capsys, rule)
     for extra, needle in cases:
         assert main([*base, *extra, "--force"]) == 2
         assert needle in _one_line(capsys.readouterr().err)
+    from fuzzytune.cli.cmd_tune import _check_outputs
+    from fuzzytune.errors import TuneError
+
+    rep = tmp_path / "rep"
+
+    def ns(out: Path, checkpoint: Path | None = None) -> argparse.Namespace:
+        return argparse.Namespace(
+            rulefile=str(rule), spec=None, recordings=[str(rec)], out=str(out), force=False,
+            checkpoint=str(checkpoint) if checkpoint else None, report=str(rep),
+        )  # fmt: skip
+
+    _check_outputs(ns(rep / "tuned.toml", rep / "ck.json"))  # beside the report: fine
+    for args in (ns(rep / "report.md"), ns(tmp_path / "t.toml", rep / "result.json")):
+        with pytest.raises(TuneError, match="the report in .* writes a file of this name"):
+            _check_outputs(args)
     existing = tmp_path / "old.toml"
     existing.write_text("keep")
     assert main([*base, "--out", str(existing)]) == 2

@@ -11,6 +11,9 @@ from fuzzytune.cli._args import SEED_MAX, int_in
 
 __all__ = ["register"]
 
+#: Files the tuning report writes into ``--report`` (besides its ``*.png`` plots).
+REPORT_FILES = ("report.md", "result.json")
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``tune`` sub-command."""
@@ -89,15 +92,20 @@ def _check_outputs(args: argparse.Namespace) -> None:
             error=TuneError,
         )
     if args.report:
-        extra = [args.out, *([args.checkpoint] if args.checkpoint else [])]
         _files.check_output(
-            args.report,
-            inputs=[*inputs, *extra],
-            force=True,
-            what="--report",
-            folder=True,
-            error=TuneError,
+            args.report, inputs=inputs, force=True, what="--report", folder=True, error=TuneError
         )
+        # The tuned file and the checkpoint may live in the report folder, but not under the
+        # names the report writes.
+        report = Path(args.report)
+        for flag, path in (("--out", args.out), ("--checkpoint", args.checkpoint)):
+            if path and Path(path).parent.resolve() == report.resolve():
+                name = Path(path).name
+                if name in REPORT_FILES or name.endswith(".png"):
+                    raise TuneError(
+                        f"{path}: {flag}: the report in {args.report} writes a file of this "
+                        "name; choose another name or folder"
+                    )
 
 
 def _run(args: argparse.Namespace) -> int:
