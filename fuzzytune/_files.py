@@ -641,7 +641,16 @@ _umask: int | None = None
 
 
 def _current_umask() -> int:
+    """The process umask: read from ``/proc/self/status`` (Linux, no side effect), else set
+    and restore once under a lock and cached (``os.umask`` has no read-only form)."""
     global _umask
+    try:
+        with open("/proc/self/status", encoding="ascii", errors="replace") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
     with _umask_lock:
         if _umask is None:
             old = os.umask(0o022)

@@ -77,10 +77,7 @@ def test_utf8_with_and_without_bom(tmp_path):
 )
 def test_utf16_and_utf32_are_refused_naming_the_encoding(tmp_path, encoding, name):
     path = tmp_path / "t.toml"
-    data = "a = 1\n".encode(encoding)
-    if name is None:  # no BOM: the NUL bytes give it away
-        data = "a = 1\n".encode(encoding)
-    path.write_bytes(data)
+    path.write_bytes("a = 1\n".encode(encoding))  # utf-16-be has no BOM: its NULs give it away
     with pytest.raises(SpecError) as err:
         _files.read_text(path, what="tune spec", max_bytes=100, error=SpecError)
     line = _one_line(err)
@@ -361,3 +358,36 @@ def test_json_integer_bits_are_opt_in():
         "tables/arrays nested more than 1 levels deep (dotted keys or table headers); "
         "expected at most 1",
     )
+
+
+def test_check_file_checks_without_reading(tmp_path):
+    path = tmp_path / "a.json"
+    path.write_bytes(b"x" * 10)
+    assert _files.check_file(path, what="artifact", max_bytes=10) == 10
+    with pytest.raises(FuzzytuneError, match="10 bytes; expected at most 9 bytes"):
+        _files.check_file(path, what="artifact", max_bytes=9)
+    with pytest.raises(FuzzytuneError, match="is a directory"):
+        _files.check_file(tmp_path, what="artifact", max_bytes=9)
+    os.mkfifo(tmp_path / "p")
+    with pytest.raises(FuzzytuneError, match="named pipe"):
+        _files.check_file(tmp_path / "p", what="artifact", max_bytes=9)
+
+
+def test_is_inside_resolves_symlinks_and_dotdot(tmp_path):
+    (tmp_path / "a" / "b").mkdir(parents=True)
+    (tmp_path / "link").symlink_to(tmp_path / "a")
+    assert _files.is_inside(tmp_path / "link" / "b" / "x", tmp_path / "a")
+    assert _files.is_inside(tmp_path / "a", tmp_path / "a")
+    assert not _files.is_inside(tmp_path / "a" / ".." / "c", tmp_path / "a")
+    assert not _files.is_inside(tmp_path / "ab", tmp_path / "a")  # a prefix is not a parent
+
+
+def test_new_files_get_the_umask_permissions(tmp_path):
+    old = os.umask(0o027)
+    try:
+        _files._umask = None  # re-read
+        _files.atomic_write(tmp_path / "f", "x")
+        assert (tmp_path / "f").stat().st_mode & 0o777 == 0o640 == _files.new_file_mode()
+    finally:
+        os.umask(old)
+        _files._umask = None
