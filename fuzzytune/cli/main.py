@@ -144,6 +144,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             _error(f"an input is nested too deeply to process ({_DEBUG_HINT})")
             return EXIT_INTERNAL
         first = (str(err).splitlines() or [""])[0]
+        first = first if len(first) <= 300 else first[:297] + "..."
         _error(f"internal error: {type(err).__name__}: {first} ({_DEBUG_HINT})")
         return EXIT_INTERNAL
 
