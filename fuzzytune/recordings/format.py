@@ -34,7 +34,7 @@ from collections import OrderedDict
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 import pandas as pd
@@ -213,6 +213,12 @@ def _short(value: Any) -> str:
     return text if len(text) <= 80 else text[:77] + "..."
 
 
+@overload
+def _section(meta: Mapping, key: str, where: str) -> Mapping: ...
+@overload
+def _section(meta: Mapping, key: str, where: str, *, required: Literal[True]) -> Mapping: ...
+@overload
+def _section(meta: Mapping, key: str, where: str, *, required: bool) -> Mapping | None: ...
 def _section(meta: Mapping, key: str, where: str, *, required: bool = True) -> Mapping | None:
     value = meta.get(key)
     if value is None and not required:
