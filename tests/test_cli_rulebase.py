@@ -297,3 +297,27 @@ def test_validate_checks_tuning_specs_against_their_rule_file(tmp_path, capsys):
     orphan.write_text('[[tune.free]]\nparam = "inputs.zncc.terms.*.mean"\n')
     assert cli_main(["validate", str(orphan)]) == 1
     assert "needs its rule file beside it, w.toml" in capsys.readouterr().out
+
+
+def test_rule_table_plot_lists_sentences_that_fit_no_grid():
+    """Issue 12: sentence-only rule files gave an empty grid; now every rule is shown."""
+    from fuzzytune.formats.toml import load_rulebase, loads_rulebase
+    from fuzzytune.plots.rulebase import plot_rule_table
+    from fuzzytune.spec.grammar import format_rule
+
+    tipping = ROOT / "rulebases" / "tipping-tri.toml"
+    rb = load_rulebase(tipping)
+    fig = plot_rule_table(rb)
+    listed = " ".join(t.get_text() for a in fig.axes for t in a.texts)
+    for rule in rb.rules:  # the grid cell or the list below it
+        assert format_rule(rule) in listed or rule.consequents[0][1] in listed
+    assert "2 other rule(s) not shown in the grid: listed below" in fig.axes[0].get_title()
+    text = tipping.read_text().replace(
+        '"if service is average then tip is medium"',
+        '"if service is average or quality is poor then tip is medium"',
+    )
+    only_or = loads_rulebase(text, "or.toml")
+    fig = plot_rule_table(only_or)
+    assert not any(a.images for a in fig.axes)  # no empty grid
+    listed = fig.axes[0].texts[0].get_text().splitlines()
+    assert listed == [format_rule(r) for r in only_or.rules]

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fuzzytune.errors import SpecError
+from fuzzytune.spec.grammar import format_rule
 from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf
 from fuzzytune.spec.model import And, Is, RuleBase, Variable
 
@@ -275,6 +276,7 @@ def plot_rule_table(
     col_names = col_var.term_names if col_var is not None else ("",)
     cells: dict[tuple[str, str], list[str]] = {}
     skipped = 0
+    others: list[str] = []  # rules that do not fit the grid, listed under it as sentences
     for rule in rb.rules:
         terms = [t for v, t in rule.consequents if v == output]
         if not terms:
@@ -283,11 +285,13 @@ def plot_rule_table(
         atoms = list(a.items) if isinstance(a, And) else [a]
         if not all(isinstance(i, Is) for i in atoms):
             skipped += 1
+            others.append(format_rule(rule))
             continue
         by_var = {i.variable: i.term for i in atoms}  # type: ignore[union-attr]
         wanted = {rows} | ({columns} if columns is not None else set())
         if set(by_var) != wanted or len(atoms) != len(wanted):
             skipped += 1
+            others.append(format_rule(rule))
             continue
         key = (by_var[rows], by_var[columns] if columns is not None else "")
         label = terms[0] if rule.weight == 1.0 else f"{terms[0]} ({rule.weight:g})"
@@ -301,10 +305,21 @@ def plot_rule_table(
         if r in row_names and c in col_names:
             term = labels[0].split(" ")[0]
             grid[row_names.index(r), col_names.index(c)] = centres.get(term, np.nan)
-    fig = _figure(
-        figsize=(1.6 + 1.3 * len(col_names), 1.2 + 0.6 * len(row_names)), layout="constrained"
-    )
-    ax = fig.add_subplot(1, 1, 1)
+    if not cells:  # nothing fits a grid of two inputs (e.g. only 'or' sentences): list them
+        return _rule_list_figure(rb, output, others)
+    shown = others[:_MAX_LISTED]
+    title = f"{rb.name}: rules for {output}"
+    if skipped:
+        title += f" ({skipped} other rule(s) not shown in the grid: listed below)"
+    width = max(1.6 + 1.3 * len(col_names), _list_width_in(shown, title) if shown else 0.0)
+    grid_h = 1.2 + 0.6 * len(row_names)
+    list_h = 0.17 * (len(_wrapped(shown)) + 1) + 0.2 if shown else 0.0
+    fig = _figure(figsize=(width, grid_h + list_h), layout="constrained")
+    if shown:
+        ax, ax_list = fig.subplots(2, 1, height_ratios=[grid_h, list_h])
+        _write_rule_list(ax_list, others)
+    else:
+        ax = fig.add_subplot(1, 1, 1)
     cmap = matplotlib.colormaps["coolwarm"].with_extremes(bad="0.92")
     img = ax.imshow(np.ma.masked_invalid(grid), cmap=cmap, vmin=lo, vmax=hi, aspect="auto")
     for i, r in enumerate(row_names):
@@ -318,9 +333,52 @@ def plot_rule_table(
     ax.xaxis.set_label_position("top")
     ax.xaxis.tick_top()
     fig.colorbar(img, ax=ax, label=f"{_label(out_var)} (term centroid)")
-    title = f"{rb.name}: rules for {output}"
-    if skipped:
-        title += f" ({skipped} other rule(s) not shown)"
+    ax.set_title(title, fontsize=10)
+    return fig
+
+
+#: Rules listed as sentences under a rule-table plot (the rest are counted).
+_MAX_LISTED = 30
+
+
+#: Longest sentence line drawn (characters); longer ones are wrapped.
+_WRAP = 110
+
+
+def _wrapped(sentences: list[str]) -> list[str]:
+    import textwrap
+
+    out: list[str] = []
+    for text in sentences[:_MAX_LISTED]:
+        out.extend(textwrap.wrap(text, _WRAP, subsequent_indent="    ") or [""])
+    return out
+
+
+def _list_width_in(sentences: list[str], title: str = "") -> float:
+    """Figure width (inches) that fits the listed sentences (8 pt monospace) and a title."""
+    chars = max((len(t) for t in _wrapped(sentences)), default=0)
+    return min(14.0, max(4.0, 0.075 * chars + 1.0, 0.085 * len(title) + 0.5))
+
+
+def _write_rule_list(ax: Any, sentences: list[str]) -> None:
+    ax.axis("off")
+    lines = _wrapped(sentences)
+    if len(sentences) > _MAX_LISTED:
+        lines.append(f"... and {len(sentences) - _MAX_LISTED} more")
+    ax.text(0.0, 1.0, "\n".join(lines), ha="left", va="top", fontsize=8, family="monospace",
+            transform=ax.transAxes)  # fmt: skip
+
+
+def _rule_list_figure(rb: RuleBase, output: str, sentences: list[str]) -> Figure:
+    """The rules as sentences, when none of them fits a table over one or two inputs."""
+    sentences = sentences or ["(no rule concludes this output)"]
+    title = f"{rb.name}: rules for {output} (none fits a table over one or two inputs)"
+    n_lines = len(_wrapped(sentences)) + (len(sentences) > _MAX_LISTED)
+    fig = _figure(
+        figsize=(_list_width_in(sentences, title), 0.7 + 0.17 * n_lines), layout="constrained"
+    )
+    ax = fig.add_subplot(1, 1, 1)
+    _write_rule_list(ax, sentences)
     ax.set_title(title, fontsize=10)
     return fig
 
