@@ -2,9 +2,14 @@
 
 ::
 
-    fuzzytune export RULEFILE --out FILE [--max-error-deg 0.05] [--aggregation A]
-                     [--defuzzification D] [--range NAME=LOW:HIGH ...] [--seed N]
-    fuzzytune export --check FILE [--points N] [--rulefile RULEFILE] [--seed N]
+    fuzzytune export RULEFILE --out FILE [--force] [--json] [--max-error-deg 0.05]
+                     [--aggregation A] [--defuzzification D] [--range NAME=LOW:HIGH ...]
+                     [--seed N]
+    fuzzytune export --check FILE [--points N] [--rulefile RULEFILE] [--seed N] [--json]
+
+``--out`` is a file; it may not be the rule file (or a link to it), and an existing file is
+replaced only with ``--force``. ``--json`` prints the result as one JSON document on stdout
+(progress goes to stderr).
 
 ``--check`` loads the artifact (hash, version and golden vectors verified), re-evaluates
 random points against the live engine built from the embedded rule description (or from
