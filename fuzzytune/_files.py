@@ -100,12 +100,13 @@ def _check_nul(path: StrPath, what: str, error: ErrorType) -> str:
     try:
         name = os.fspath(path)
     except TypeError:
-        raise error(f"{path!r}: {what}: expected a file path, got {type(path).__name__}") from None
+        problem = f"expected a file path, got {type(path).__name__}"
+        raise _fail(error, repr(path), what, problem) from None
     if isinstance(name, bytes):  # pragma: no cover - callers pass str paths
         name = os.fsdecode(name)
     if "\x00" in name:
         shown = name.replace("\x00", "\\x00")
-        raise error(f"{shown}: {what}: the path contains a NUL byte; expected a file path")
+        raise _fail(error, shown, what, "the path contains a NUL byte; expected a file path")
     return name
 
 
@@ -674,8 +675,9 @@ def atomic_write(
 ) -> Path:
     """Write ``data`` to ``path`` atomically: unique temp file in the same folder, fsync, rename.
 
-    The temporary file is created with ``O_CREAT | O_EXCL`` (``tempfile.mkstemp``) under a
-    random name, so nothing planted in the folder is followed or overwritten; ``os.replace``
+    The temporary file ``.NAME.<random>.tmp`` is created with ``O_CREAT | O_EXCL``
+    (``tempfile.mkstemp``), so nothing planted in the folder is followed or overwritten (and
+    readers that skip ``*.tmp`` leftovers of a killed writer skip it); ``os.replace``
     then swaps it in (a symlink at ``path`` is replaced, its target untouched). Readers see
     the old or the new content, never a torn file. ``str`` data is written as UTF-8. The new
     file gets the usual ``0o666 & ~umask`` permissions.
@@ -694,7 +696,7 @@ def atomic_write(
     if not folder.is_dir():
         raise _fail(error, name, what, f"the folder {str(folder)!r} does not exist")
     try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=".part")
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=".tmp")
     except OSError as err:
         raise _fail(error, name, what, f"cannot create a file here: {_os_problem(err)}") from None
     try:

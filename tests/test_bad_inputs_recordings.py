@@ -342,3 +342,11 @@ def test_manifest_writes_are_atomic_with_unique_temp_names(dataset):
     assert victim.read_text() == "keep"
     assert open_dataset(dataset).names("test") == ["a"]
     assert catalog.MAX_MANIFEST_BYTES >= 1024**2
+
+
+def test_temp_files_of_a_killed_writer_are_ignored_by_verify(dataset):
+    # what atomic_write leaves when killed between mkstemp and rename
+    (dataset / "a" / ".recording.json.k3j2h1.tmp").write_text("{")
+    (dataset / "a" / "frames" / ".000001_left.png.x9y8.tmp").write_bytes(b"\x89PNG")
+    open_dataset(dataset, verify=True)
+    assert len(read_recording(dataset / "a").steps) == 3
