@@ -15,6 +15,7 @@ LAYERS = {
     "fuzzytune._typing": 0,
     "fuzzytune._extras": 0,
     "fuzzytune.resources": 0,
+    "fuzzytune._files": 0,
     "fuzzytune": 0,  # the package __init__ (lazy re-exports only)
     "fuzzytune.spec": 1,
     "fuzzytune.vision": 1,

@@ -110,7 +110,7 @@ def test_unreadable_file_is_one_issue(tmp_path):
     missing = tmp_path / "nope.toml"
     rb, issues = check_file(missing)
     assert rb is None and len(issues) == 1
-    assert str(issues[0]).startswith(f"{missing}: cannot read the rule file")
+    assert str(issues[0]) == f"{missing}: rule file: no such file"
     with pytest.raises(SpecError):
         load_rulebase(missing)
 
@@ -242,6 +242,26 @@ def test_scan_lines_paths():
     assert lines["rules.table[1].cells[0][0]"] == 14
     assert lines["rules.list[0]"] == 16
     assert lines["rules.list[1].weight"] == 17
+
+
+def test_scan_lines_fast_path_elements():
+    """Long arrays of one-line strings/scalars (the regex fast path) keep exact lines."""
+    text = (
+        "list = [\n"
+        '  "a \\" ], b",  # one\n'
+        "  'c , ]' ,\n"
+        '  "",\n'
+        "  1979-05-27 07:32:00,  -1.5e3 ,\n"
+        "  true  # no comma, last\n"
+        "]\n"
+        "after = 1\n"
+    )
+    lines = scan_lines(text)
+    assert [lines[f"list[{i}]"] for i in range(6)] == [2, 3, 4, 5, 5, 6]
+    assert "list[6]" not in lines and lines["after"] == 8
+    big = "x = [\n" + "".join(f'  "r{i}",  # c\n' for i in range(20_000)) + "]\ny = 2\n"
+    lines = scan_lines(big)
+    assert lines["x[19999]"] == 20_001 and lines["y"] == 20_003
 
 
 def test_scan_lines_never_fails_on_odd_text():
@@ -398,7 +418,7 @@ def test_save_is_atomic_and_overwrites(tmp_path):
 
 def test_missing_template_is_a_spec_error(tmp_path):
     """A template that cannot be read is a clear error."""
-    with pytest.raises(SpecError, match="cannot read the template"):
+    with pytest.raises(SpecError, match="no.toml: template rule file: no such file"):
         save_rulebase(load_rulebase(TINY), tmp_path / "o.toml", template=tmp_path / "no.toml")
 
 

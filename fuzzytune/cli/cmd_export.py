@@ -2,9 +2,14 @@
 
 ::
 
-    fuzzytune export RULEFILE --out FILE [--max-error-deg 0.05] [--aggregation A]
-                     [--defuzzification D] [--range NAME=LOW:HIGH ...] [--seed N]
-    fuzzytune export --check FILE [--points N] [--rulefile RULEFILE] [--seed N]
+    fuzzytune export RULEFILE --out FILE [--force] [--json] [--max-error-deg 0.05]
+                     [--aggregation A] [--defuzzification D] [--range NAME=LOW:HIGH ...]
+                     [--seed N]
+    fuzzytune export --check FILE [--points N] [--rulefile RULEFILE] [--seed N] [--json]
+
+``--out`` is a file; it may not be the rule file (or a link to it), and an existing file is
+replaced only with ``--force``. ``--json`` prints the result as one JSON document on stdout
+(progress goes to stderr).
 
 ``--check`` loads the artifact (hash, version and golden vectors verified), re-evaluates
 random points against the live engine built from the embedded rule description (or from
@@ -15,13 +20,25 @@ the error exceeds the artifact's bound.
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import sys
 from pathlib import Path
 
+from fuzzytune import _files
+from fuzzytune.cli._args import SEED_MAX, int_in
 from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
 
 EXIT_CHECK_FAILED = 1
 INTERCHANGE = ("fis", "fll", "fcl")
+#: Largest artifact ``--check`` opens (bytes; a 10^6-knot table is about 25 MB of JSON).
+MAX_ARTIFACT_BYTES = 512 * 1024 * 1024
+
+
+def _num(value: float) -> float | None:
+    """A float for strict JSON (NaN/inf -> null)."""
+    value = float(value)
+    return value if math.isfinite(value) else None
 
 
 def _range_arg(text: str) -> tuple[str, tuple[float, float]]:
@@ -72,6 +89,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("rulefile", nargs="?", metavar="RULEFILE", help="rule file (TOML) to freeze")
     p.add_argument("--out", metavar="FILE", help="artifact to write (JSON)")
+    p.add_argument("--force", action="store_true", help="replace an existing --out file")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="print the result as one JSON document (progress goes to stderr)",
+    )
     p.add_argument(
         "--max-error-deg",
         type=_positive_float,
@@ -99,7 +122,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         help="largest table allowed (default 1000000)",
     )
-    p.add_argument("--seed", type=int, default=None, help="seed of the random check points")
+    p.add_argument(
+        "--seed", type=int_in(0, SEED_MAX), default=None, help="seed of the random check points"
+    )
     p.add_argument(
         "--format",
         choices=("frozen", *INTERCHANGE, "c"),
@@ -152,10 +177,14 @@ def _export(args: argparse.Namespace) -> int:
     from fuzzytune.export.freeze import freeze
     from fuzzytune.formats.toml import load_rulebase
 
+    # Never replace an input (the rule file itself) and an existing file only with --force.
+    _files.check_output(args.out, inputs=[args.rulefile], force=args.force, what="--out")
     rb = load_rulebase(args.rulefile)
+    say = sys.stderr if args.json else sys.stdout  # --json: stdout holds the JSON only
     print(
         f"freezing {args.rulefile}: refining a table over {', '.join(rb.input_names)} until "
         f"its error is <= {args.max_error_deg:g}",
+        file=say,
         flush=True,
     )
 
@@ -164,6 +193,7 @@ def _export(args: argparse.Namespace) -> int:
         print(
             f"  round {round_:2d}: table {grid:>13s}, max error {error:.4g}, "
             f"{evaluations} engine evaluations",
+            file=say,
             flush=True,
         )
 
@@ -180,6 +210,21 @@ def _export(args: argparse.Namespace) -> int:
         progress=progress,
     )
     grid = " x ".join(str(s) for s in result.table_shape[:-1])
+    if args.json:
+        doc = {
+            "artifact": str(result.path),
+            "rulefile": args.rulefile,
+            "inputs": list(rb.input_names),
+            "table_shape": list(result.table_shape[:-1]),
+            "rounds": result.iterations,
+            "max_error": _num(result.max_error),
+            "bound": _num(result.bound),
+            "check_points": result.n_check,
+            "content_sha256": result.content_sha256,
+            "seconds": _num(result.seconds),
+        }
+        print(json.dumps(doc, indent=2))
+        return 0
     print(f"wrote {result.path}")
     print(f"  table        {grid} knots ({', '.join(rb.input_names)}), {result.iterations} rounds")
     print(
@@ -196,6 +241,8 @@ def _export_interchange(args: argparse.Namespace) -> int:
 
     from fuzzytune.formats.toml import load_rulebase
 
+    # Never replace an input (the rule file itself) and an existing file only with --force.
+    _files.check_output(args.out, inputs=[args.rulefile], force=args.force, what="--out")
     rb = load_rulebase(args.rulefile)
     overrides = {"aggregation": args.aggregation, "defuzzification": args.defuzzification}
     rb = rb.with_methods(**{k: v for k, v in overrides.items() if v is not None})
@@ -211,7 +258,9 @@ def _export_c(args: argparse.Namespace) -> int:
     from fuzzytune.errors import ExportError
     from fuzzytune.export.c import c_identifier, export_c
 
-    out_dir = Path(args.out)
+    out_dir = _files.check_output(
+        args.out, inputs=[args.rulefile], force=False, what="--out", folder=True
+    )
     if args.rulefile.endswith(".json"):
         artifact = Path(args.rulefile)
     else:
@@ -226,14 +275,16 @@ def _export_c(args: argparse.Namespace) -> int:
         frozen_args = copy.copy(args)
         frozen_args.out, frozen_args.format = str(artifact), "frozen"
         _export(frozen_args)
-    header, source = export_c(artifact, out_dir, name=args.c_name)
+    header, source = export_c(artifact, out_dir, name=args.c_name, force=args.force)
     print(f"wrote {header} and {source} (C99) from {artifact}")
     return 0
 
 
 def _check(args: argparse.Namespace) -> int:
+    from fuzzytune.errors import ExportError
     from fuzzytune.export.freeze import check_artifact
 
+    _files.check_file(args.check, what="artifact", max_bytes=MAX_ARTIFACT_BYTES, error=ExportError)
     rb = None
     if args.rulefile:
         from fuzzytune.formats.toml import load_rulebase
@@ -242,6 +293,22 @@ def _check(args: argparse.Namespace) -> int:
     res = check_artifact(
         Path(args.check), points=args.points, rulebase=rb, rulefile=args.rulefile, seed=args.seed
     )
+    if args.json:
+        doc = {
+            "artifact": str(res.path),
+            "ok": bool(res.ok),
+            "against": res.against,
+            "rulefile_matches": res.source_match,
+            "points": res.n_points,
+            "max_error": _num(res.max_error),
+            "max_error_by_output": {k: _num(v) for k, v in res.max_error_by_output.items()},
+            "worst_point": {k: _num(v) for k, v in res.worst_point.items()},
+            "scalar_max_error": _num(res.scalar_max_error),
+            "stated_max_error": _num(res.stated_max_error),
+            "bound": _num(res.bound),
+        }
+        print(json.dumps(doc, indent=2))
+        return 0 if res.ok else EXIT_CHECK_FAILED
     worst = ", ".join(f"{k}={v:.6g}" for k, v in res.worst_point.items())
     print(f"{res.path}: verified (format, version, SHA-256, golden vectors)")
     print(f"  against      {res.against}")

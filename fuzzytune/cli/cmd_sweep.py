@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from fuzzytune import _files
+from fuzzytune.cli._args import SEED_MAX, int_in, positive_float
 from fuzzytune.errors import FuzzytuneError
 from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
 
@@ -58,8 +60,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--aggregation", nargs="+", metavar="M", help="default: all")
     p.add_argument("--defuzzification", nargs="+", metavar="M", help="default: all")
-    p.add_argument("--starts", type=int, default=100, help="random starts per recording")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--starts", type=int_in(1, 10**6), default=100, help="random starts per recording"
+    )
+    p.add_argument("--seed", type=int_in(0, SEED_MAX), default=0, help="random seed")
     p.add_argument(
         "--split",
         metavar="NAME",
@@ -72,22 +76,30 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="observation at the recorded angle nearest to the head's (default) or linearly "
         "interpolated between the two neighbours",
     )
-    p.add_argument("--max-steps", type=int, default=40, help="step budget per episode")
+    p.add_argument("--max-steps", type=int_in(1, 10**6), default=40, help="step budget per episode")
     p.add_argument("--no-baselines", action="store_true", help="fuzzy combinations only")
-    p.add_argument("--max-step-deg", type=float, help="servo limit per move (default: none)")
+    p.add_argument(
+        "--max-step-deg", type=positive_float, help="servo limit per move (default: none)"
+    )
     p.add_argument(
         "--on-min",
         choices=("clip", "return"),
         default="clip",
         help="a move past 0 deg is clipped (default) or returns the head to its start",
     )
-    p.add_argument("--out", default="sweep-results", metavar="DIR", help="output folder")
+    p.add_argument(
+        "--out",
+        default="sweep-results",
+        metavar="DIR",
+        help="output folder (created; its episodes/ranking/plot files are replaced)",
+    )
     p.add_argument("--format", choices=("csv", "parquet"), default="csv")
     p.add_argument("--no-plots", action="store_true")
     p.add_argument(
         "--scheduler",
         metavar="ADDRESS",
-        help="'serial', 'processes' (default) or a Dask scheduler address (tcp://host:8786)",
+        help="'serial', 'processes' (default) or a Dask scheduler address (tcp://host:8786); "
+        "work is sent to a scheduler as pickles: use only one you trust",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -117,13 +129,17 @@ def run(args: argparse.Namespace) -> int:
     if args.starts < 1:
         raise FuzzytuneError(f"--starts must be >= 1, got {args.starts}")
     out = Path(args.out)
+    recordings = args.recordings or _default_recordings()
+    # The output folder must not be, contain or lie inside an input (rule file, recordings).
+    _files.check_output(
+        out, inputs=[args.rulefile, *recordings], force=True, what="--out", folder=True
+    )
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise FuzzytuneError(
             f"--out {args.out}: cannot create the output folder: {err.strerror or err}"
         ) from None
-    recordings = args.recordings or _default_recordings()
     tables = load_tables(recordings, split=args.split, with_disparity=not args.no_baselines)
     df = sweep(
         args.rulefile,

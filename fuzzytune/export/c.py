@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fuzzytune import __version__
+from fuzzytune import __version__, _files
 from fuzzytune import frozen as runtime
 from fuzzytune.errors import ExportError
 
@@ -273,17 +273,29 @@ double {ident}_step(const double *inputs)
 
 
 def export_c(
-    artifact: str | os.PathLike[str], out_dir: str | os.PathLike[str], *, name: str | None = None
+    artifact: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    *,
+    name: str | None = None,
+    force: bool = False,
 ) -> tuple[Path, Path]:
-    """Write ``NAME.h`` and ``NAME.c`` for ``artifact`` into ``out_dir`` (created)."""
+    """Write ``NAME.h`` and ``NAME.c`` for ``artifact`` into ``out_dir`` (created).
+
+    An existing ``NAME.h``/``NAME.c`` is replaced only with ``force``; the artifact itself is
+    never replaced. Both files are written atomically (unique temporary file, then rename).
+    """
     code = generate_c(artifact, name=name)
     out = Path(out_dir)
+    header = out / f"{code.name}.h"
+    source = out / f"{code.name}.c"
+    for target in (header, source):
+        _files.check_output(
+            target, inputs=[artifact], force=force, what="C output", error=ExportError
+        )
     try:
         out.mkdir(parents=True, exist_ok=True)
-        header = out / f"{code.name}.h"
-        source = out / f"{code.name}.c"
-        header.write_text(code.header, encoding="utf-8")
-        source.write_text(code.source, encoding="utf-8")
+        _files.atomic_write(header, code.header, error=ExportError)
+        _files.atomic_write(source, code.source, error=ExportError)
     except OSError as err:
         raise ExportError(f"{out}: cannot write the C files: {err.strerror or err}") from None
     return header, source
