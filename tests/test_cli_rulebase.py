@@ -311,7 +311,9 @@ def test_rule_table_plot_lists_sentences_that_fit_no_grid():
     listed = " ".join(t.get_text() for a in fig.axes for t in a.texts)
     for rule in rb.rules:  # the grid cell or the list below it
         assert format_rule(rule) in listed or rule.consequents[0][1] in listed
-    assert "2 other rule(s) not shown in the grid: listed below" in fig.axes[0].get_title()
+    # 1 of its 3 rules fits a grid: the minority rule would be listed under the grid, but here
+    # most rules fit none, so all of them are listed as written.
+    assert "as written" in fig.axes[0].get_title()
     text = tipping.read_text().replace(
         '"if service is average then tip is medium"',
         '"if service is average or quality is poor then tip is medium"',
@@ -319,5 +321,5 @@ def test_rule_table_plot_lists_sentences_that_fit_no_grid():
     only_or = loads_rulebase(text, "or.toml")
     fig = plot_rule_table(only_or)
     assert not any(a.images for a in fig.axes)  # no empty grid
-    listed = fig.axes[0].texts[0].get_text().splitlines()
+    listed = [t.get_text() for t in fig.axes[0].texts]
     assert listed == [format_rule(r) for r in only_or.rules]

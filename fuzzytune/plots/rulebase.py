@@ -322,17 +322,16 @@ def plot_rule_table(
         if r in row_names and c in col_names:
             term = labels[0].split(" ")[0]
             grid[row_names.index(r), col_names.index(c)] = centres.get(term, np.nan)
-    if not cells:  # nothing fits a grid of two inputs (e.g. only 'or' sentences): list them
-        return _rule_list_figure(rb, output, others)
-    shown = others[:_MAX_LISTED]
+    # A minority of rules that fit no grid: listed as sentences under it.
+    below = others[:_MAX_LISTED]
     title = f"{rb.name}: rules for {output}"
     if skipped:
         title += f" ({skipped} other rule(s) not shown in the grid: listed below)"
-    width = max(1.6 + 1.3 * len(col_names), _list_width_in(shown, title) if shown else 0.0)
+    width = max(1.6 + 1.3 * len(col_names), _list_width_in(below, title) if below else 0.0)
     grid_h = 1.2 + 0.6 * len(row_names)
-    list_h = 0.17 * (len(_wrapped(shown)) + 1) + 0.2 if shown else 0.0
+    list_h = 0.17 * (len(_wrapped(below)) + 1) + 0.2 if below else 0.0
     fig = _figure(figsize=(width, grid_h + list_h), layout="constrained")
-    if shown:
+    if below:
         ax, ax_list = fig.subplots(2, 1, height_ratios=[grid_h, list_h])
         _write_rule_list(ax_list, others)
     else:
@@ -384,20 +383,6 @@ def _write_rule_list(ax: Any, sentences: list[str]) -> None:
         lines.append(f"... and {len(sentences) - _MAX_LISTED} more")
     ax.text(0.0, 1.0, "\n".join(lines), ha="left", va="top", fontsize=8, family="monospace",
             transform=ax.transAxes)  # fmt: skip
-
-
-def _rule_list_figure(rb: RuleBase, output: str, sentences: list[str]) -> Figure:
-    """The rules as sentences, when none of them fits a table over one or two inputs."""
-    sentences = sentences or ["(no rule concludes this output)"]
-    title = f"{rb.name}: rules for {output} (none fits a table over one or two inputs)"
-    n_lines = len(_wrapped(sentences)) + (len(sentences) > _MAX_LISTED)
-    fig = _figure(
-        figsize=(_list_width_in(sentences, title), 0.7 + 0.17 * n_lines), layout="constrained"
-    )
-    ax = fig.add_subplot(1, 1, 1)
-    _write_rule_list(ax, sentences)
-    ax.set_title(title, fontsize=10)
-    return fig
 
 
 def _plot_rule_list(rb: RuleBase, output: str) -> Figure:
