@@ -196,21 +196,48 @@ def test_bundled_dataset_checksums():
 
 
 def test_bundled_dataset_split_and_coverage():
-    """>= 12 scenes, sweeps and runs, train and test for each of the paper's experiments."""
+    """>= 6 heads split BY HEAD; every experiment on train and test heads; sweeps and runs."""
     ds = bundled()
     sweeps = [ds[n] for n in ds.names(kind="sweep")]
-    assert len({e.scene for e in sweeps}) >= 12
+    assert len({e.scene for e in sweeps}) >= 24
     assert len(ds.names(kind="run")) >= 3
+    assert len(ds.heads()) >= 6
+    assert ds.heads("train") and ds.heads("test")
+    assert not set(ds.heads("train")) & set(ds.heads("test"))
+    by_head = ds.split_by_head
+    for e in ds:
+        assert e.head and e.split == by_head[e.head], e.name
     for experiment in ("person", "objects", "infinity"):
         for split in ("train", "test"):
             assert any(e.experiment == experiment and e.split == split for e in sweeps), (
                 experiment,
                 split,
             )
-    # a scene's runs share its sweep's split (tuning on train never sees a test scene)
-    split_of_scene = {e.scene: e.split for e in sweeps}
-    for name in ds.names(kind="run"):
-        assert ds[name].split == split_of_scene[ds[name].scene]
+
+
+def test_bundled_heads_span_the_issue_ranges():
+    """Focal lengths 150-2000 px, baselines 0.06-0.30 m, 160x120 to 1280x960, left != right."""
+    ds = bundled()
+    heads = {}
+    for e in ds:
+        if e.kind == "sweep":
+            heads.setdefault(e.head, ds.open(e.name))
+    f = [r.camera_left.f_px for r in heads.values()]
+    b = [r.baseline_m for r in heads.values()]
+    sizes = {(r.camera_left.width_px, r.camera_left.height_px) for r in heads.values()}
+    assert min(f) <= 150 and max(f) >= 2000, f
+    assert min(b) <= 0.06 and max(b) >= 0.30, b
+    assert (160, 120) in sizes and (1280, 960) in sizes, sizes
+    differ = [
+        h
+        for h, r in heads.items()
+        if r.meta["head"]["cameras"]["left"] != r.meta["head"]["cameras"]["right"]
+    ]
+    assert len(differ) >= 6, differ
+    scenes = {r.scene["sim_scene"] for r in heads.values()}
+    for e in ds.names(kind="sweep"):
+        scenes.add(ds.open(e).scene["sim_scene"])
+    assert {"person", "objects", "infinity", "occluder", "motorcycle"} <= scenes, scenes
 
 
 def test_bundled_size_budget():
@@ -261,7 +288,8 @@ def test_bundled_frames_reproduce_the_recorded_measurements():
     from fuzzytune.vision.zncc import central_window, zncc
 
     ds = bundled()
-    for name in (ds.names(kind="sweep")[0], ds.names(kind="run")[0], "sweep-motorcycle"):
+    names = (ds.names(kind="sweep")[0], ds.names(kind="run")[0], "sweep-motorcycle-741-motorcycle")
+    for name in names + ("sweep-hd-1280-occluder",):
         rec = ds.open(name)
         cl, cr = rec.camera_left, rec.camera_right
         w = rec.meta["zncc"]["window_px"]

@@ -158,7 +158,7 @@ def test_bundled_sweep_zncc_recomputed_from_frames_matches_the_log(tmp_path):
     from fuzzytune.plots.recording import recording_zncc
     from fuzzytune.recordings.format import read_recording
 
-    src = BUNDLED / "sweep-person-1.2m"
+    src = BUNDLED / "sweep-wide-320-person"
     folder = shutil.copytree(src, tmp_path / "sweep")
     lines = (folder / "steps.csv").read_text().splitlines()
     header = lines[0].split(",")
@@ -201,7 +201,7 @@ def test_list_bundled_dataset(capsys):
         pytest.fail("datasets/vergence is missing: run datasets/build_dataset.py")
     assert main(["recordings", "list", "--split", "test"]) == 0
     out = capsys.readouterr().out
-    assert "sweep-person-1.2m" in out and " train " not in out
+    assert "sweep-hd-1280-person" in out and " train " not in out
 
 
 def test_console_entry_point(tmp_path):

@@ -257,7 +257,7 @@ def test_frame_disparity_reproduces_the_recorded_column():
     from fuzzytune.recordings.catalog import bundled_dataset_dir
     from fuzzytune.recordings.format import read_recording
 
-    path = bundled_dataset_dir() / "sweep-person-1.2m"
+    path = bundled_dataset_dir() / "sweep-wide-320-person"
     rec = read_recording(path)
     table = load_sweep_table(path)
     assert table.has_disparity

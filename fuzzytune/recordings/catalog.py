@@ -7,10 +7,14 @@ A dataset is a folder of recording folders plus two files::
                           {"name", "path", "kind", "scene", "experiment", "n_steps",
                            "sha256", "files": {relative path: sha256, ...}}, ...]}
       split.toml        [split] train = [names...]  test = [names...]
+                        optional [heads] train = [heads...]  test = [heads...]
       <recording>/      one folder per recording (docs/recording-format.md)
 
 ``split.toml`` is the single source of the split (the manifest does not repeat it); every
-recording of the manifest is in exactly one of ``train`` and ``test``. The ``sha256`` of a
+recording of the manifest is in exactly one of ``train`` and ``test``. A split BY HEAD adds a
+``[heads]`` table: then every recording names its head (``head.name`` of its metadata, kept
+as ``head`` in the manifest), every head is in exactly one list, and every recording sits on
+its head's side, so tuning on ``train`` never sees a test head. The ``sha256`` of a
 recording is the SHA-256 of its ``sha256sum``-style listing (``"<hex>  <path>\\n"`` per file,
 sorted by path), so one digest pins every byte of the recording.
 """
@@ -97,6 +101,8 @@ class CatalogEntry:
         ``scene.experiment`` (e.g. ``"person"``, ``"objects"``, ``"infinity"``), or ``""``.
     n_steps : int
         Number of rows of its steps table.
+    head : str
+        The head that recorded it (``head.name`` of its metadata), or ``""``.
     sha256 : str
         Digest of the recording's file listing (module docstring).
     files : dict
@@ -112,6 +118,7 @@ class CatalogEntry:
     n_steps: int
     sha256: str
     files: Mapping[str, str]
+    head: str = ""
 
 
 class Dataset:
@@ -125,6 +132,7 @@ class Dataset:
         self.manifest = manifest
         self.entries = entries
         self._by_name = {e.name: e for e in entries}
+        self._head_split: dict[str, str] = {}
 
     def __len__(self) -> int:
         return len(self.entries)
@@ -153,6 +161,19 @@ class Dataset:
             for e in self.entries
             if (split is None or e.split == split) and (kind is None or e.kind == kind)
         ]
+
+    def heads(self, split: str | None = None) -> list[str]:
+        """Names of the heads (sorted), optionally only those of one split."""
+        if split is not None and split not in SPLITS:
+            raise DatasetError(f"unknown split {split!r}; known: {', '.join(SPLITS)}")
+        return sorted(
+            {e.head for e in self.entries if e.head and (split is None or e.split == split)}
+        )
+
+    @property
+    def split_by_head(self) -> dict[str, str]:
+        """Head -> split from ``split.toml``'s ``[heads]`` table (empty without one)."""
+        return dict(self._head_split)
 
     def open(self, name: str, **kwargs: Any) -> Recording:
         """Read one recording by name (keyword arguments go to :func:`read_recording`)."""
@@ -208,7 +229,8 @@ def bundled_dataset_dir() -> Path:
     return root
 
 
-def _read_split(root: Path) -> dict[str, str]:
+def _read_split(root: Path) -> tuple[dict[str, str], dict[str, str]]:
+    """``(recording -> split, head -> split)`` from ``split.toml`` (heads may be empty)."""
     path = root / SPLIT_FILE
     try:
         with open(path, "rb") as fh:
@@ -225,14 +247,33 @@ def _read_split(root: Path) -> dict[str, str]:
     unknown = sorted(set(table) - set(SPLITS))
     if unknown:
         raise DatasetError(f"{path}: split.{unknown[0]}: unknown split; known: {', '.join(SPLITS)}")
+    out = _split_lists(path, "split", table, "recording names")
+    heads: dict[str, str] = {}
+    if "heads" in doc:
+        htable = doc["heads"]
+        if not isinstance(htable, dict):
+            raise DatasetError(f"{path}: heads: expected a table with train and test lists")
+        unknown = sorted(set(htable) - set(SPLITS))
+        if unknown:
+            raise DatasetError(
+                f"{path}: heads.{unknown[0]}: unknown split; known: {', '.join(SPLITS)}"
+            )
+        heads = _split_lists(path, "heads", htable, "head names")
+    unknown_keys = sorted(set(doc) - {"split", "heads"})
+    if unknown_keys:
+        raise DatasetError(f"{path}: {unknown_keys[0]}: unknown table; known: split, heads")
+    return out, heads
+
+
+def _split_lists(path: Path, key: str, table: dict, what: str) -> dict[str, str]:
     out: dict[str, str] = {}
     for split in SPLITS:
         names = table.get(split, [])
         if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-            raise DatasetError(f"{path}: split.{split}: expected a list of recording names")
+            raise DatasetError(f"{path}: {key}.{split}: expected a list of {what}")
         for n in names:
             if n in out:
-                raise DatasetError(f"{path}: split.{split}: {n!r} is also in split.{out[n]}")
+                raise DatasetError(f"{path}: {key}.{split}: {n!r} is also in {key}.{out[n]}")
             out[n] = split
     return out
 
@@ -277,7 +318,7 @@ def open_dataset(path: str | os.PathLike[str] | None = None, *, verify: bool = F
         raise DatasetError(
             f"{mpath}: version: unknown version {manifest.get('version')!r}; supported 1.x"
         )
-    split = _read_split(root)
+    split, head_split = _read_split(root)
     records = manifest.get("recordings")
     if not isinstance(records, list):
         raise DatasetError(f"{mpath}: recordings: expected a list")
@@ -311,6 +352,20 @@ def open_dataset(path: str | os.PathLike[str] | None = None, *, verify: bool = F
         folder = (root / rel).resolve()
         if not folder.is_dir():
             raise DatasetError(f"{where}.path: recording folder {str(rel)!r} does not exist")
+        head = r.get("head", "")
+        if not isinstance(head, str):
+            raise DatasetError(f"{where}.head: expected a head name (string), got {head!r}")
+        if head_split:
+            if head not in head_split:
+                raise DatasetError(
+                    f"{root / SPLIT_FILE}: recording {name!r} is of head {head or '(none)'!r}, "
+                    "which is in neither heads.train nor heads.test"
+                )
+            if head_split[head] != split[name]:
+                raise DatasetError(
+                    f"{root / SPLIT_FILE}: recording {name!r} is in split.{split[name]} but its "
+                    f"head {head!r} is in heads.{head_split[head]}"
+                )
         entries.append(
             CatalogEntry(
                 name=name,
@@ -322,6 +377,7 @@ def open_dataset(path: str | os.PathLike[str] | None = None, *, verify: bool = F
                 n_steps=n_steps,
                 sha256=str(r["sha256"]),
                 files=dict(r["files"]),
+                head=head,
             )
         )
     unknown = sorted(set(split) - seen)
@@ -329,7 +385,11 @@ def open_dataset(path: str | os.PathLike[str] | None = None, *, verify: bool = F
         raise DatasetError(
             f"{root / SPLIT_FILE}: {unknown[0]!r} is not a recording of {MANIFEST_FILE}"
         )
+    unused = sorted(set(head_split) - {e.head for e in entries})
+    if unused:
+        raise DatasetError(f"{root / SPLIT_FILE}: head {unused[0]!r} has no recording")
     ds = Dataset(root, manifest, entries)
+    ds._head_split = head_split
     if verify:
         ds.verify()
     return ds
@@ -339,6 +399,7 @@ def write_manifest(
     root: str | os.PathLike[str],
     split: Mapping[str, str],
     *,
+    heads: Mapping[str, str] | None = None,
     description: str = "",
     split_comment: str = "",
 ) -> Path:
@@ -353,6 +414,9 @@ def write_manifest(
         ``"test"``; must cover every recording.
     description : str
         Stored in the manifest.
+    heads : mapping, optional
+        Head name -> ``"train"``/``"test"``: a split by head, written as ``[heads]``; each
+        recording's ``split`` must then be its head's (``head.name`` of its metadata).
     split_comment : str
         Comment lines written at the top of ``split.toml`` (why this split).
 
@@ -370,12 +434,22 @@ def write_manifest(
             raise DatasetError(f"{folder}: recording {name!r} needs a split (train or test)")
         rec = read_recording(folder)
         files = _recording_files(folder)
+        head = str((rec.meta.get("head") or {}).get("name", ""))
+        if heads is not None:
+            if heads.get(head) not in SPLITS:
+                raise DatasetError(f"{folder}: head {head or '(none)'!r} needs a split in heads")
+            if heads[head] != split[name]:
+                raise DatasetError(
+                    f"{folder}: recording {name!r} is in {split[name]} but its head {head!r} "
+                    f"is in {heads[head]}"
+                )
         records.append(
             {
                 "name": name,
                 "path": name,
                 "kind": rec.kind,
                 "scene": rec.scene["name"],
+                "head": head,
                 "experiment": str(rec.scene.get("experiment", "")),
                 "n_steps": len(rec),
                 "sha256": _tree_digest(files),
@@ -395,6 +469,14 @@ def write_manifest(
     mpath = root / MANIFEST_FILE
     mpath.write_text(json.dumps(manifest, indent=1, sort_keys=False) + "\n", encoding="utf-8")
     lines = [f"# {ln}".rstrip() for ln in split_comment.splitlines()]
+    if heads is not None:
+        lines.append("[heads]")
+        for s in SPLITS:
+            members = [n for n in sorted(heads) if heads[n] == s]
+            lines.append(f"{s} = [")
+            lines.extend(f"  {json.dumps(n)}," for n in members)
+            lines.append("]")
+        lines.append("")
     lines.append("[split]")
     for s in SPLITS:
         members = [n for n in sorted(split) if split[n] == s]

@@ -33,16 +33,19 @@ Side = Literal["left", "right"]
 
 @dataclass(frozen=True)
 class Intrinsics:
-    """Pinhole intrinsics of one camera (square pixels, no skew, no distortion).
+    """Pinhole intrinsics of one camera (no skew, no distortion).
 
     Attributes
     ----------
     f_px : float
-        Focal length in pixels.
+        Horizontal focal length in pixels (``fx``).
     cx_px, cy_px : float
         Principal point in pixels (x = column, y = row).
     width_px, height_px : int
         Image size in pixels.
+    fy_px : float, optional
+        Vertical focal length in pixels; default ``f_px`` (square pixels). A real calibration
+        rarely gives ``fy == fx`` exactly, and two cameras of one head rarely agree.
     """
 
     f_px: float
@@ -50,10 +53,15 @@ class Intrinsics:
     cy_px: float
     width_px: int
     height_px: int
+    fy_px: float | None = None
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.f_px) and self.f_px > 0):
             raise SimError(f"Intrinsics: f_px must be finite and > 0, got {self.f_px}")
+        if self.fy_px is None:
+            object.__setattr__(self, "fy_px", float(self.f_px))
+        if not (math.isfinite(self.fy_px) and self.fy_px > 0):
+            raise SimError(f"Intrinsics: fy_px must be finite and > 0, got {self.fy_px}")
         if not (math.isfinite(self.cx_px) and math.isfinite(self.cy_px)):
             raise SimError(f"Intrinsics: principal point must be finite, got {self.cx_px}")
         if int(self.width_px) < 1 or int(self.height_px) < 1:
@@ -67,15 +75,15 @@ class Intrinsics:
     def K(self) -> np.ndarray:  # noqa: N802 - the literature's name
         """Camera matrix, shape (3, 3)."""
         return np.array(
-            [[self.f_px, 0.0, self.cx_px], [0.0, self.f_px, self.cy_px], [0.0, 0.0, 1.0]]
+            [[self.f_px, 0.0, self.cx_px], [0.0, self.fy_px, self.cy_px], [0.0, 0.0, 1.0]]
         )
 
     @property
     def K_inv(self) -> np.ndarray:  # noqa: N802
         """Inverse camera matrix, shape (3, 3)."""
-        f = self.f_px
+        f, fy = self.f_px, self.fy_px
         return np.array(
-            [[1.0 / f, 0.0, -self.cx_px / f], [0.0, 1.0 / f, -self.cy_px / f], [0.0, 0.0, 1.0]]
+            [[1.0 / f, 0.0, -self.cx_px / f], [0.0, 1.0 / fy, -self.cy_px / fy], [0.0, 0.0, 1.0]]
         )
 
     @property
@@ -98,6 +106,7 @@ class Intrinsics:
             cy_px=(self.cy_px + 0.5) / k - 0.5,
             width_px=self.width_px // k,
             height_px=self.height_px // k,
+            fy_px=self.fy_px / k,
         )
 
     def to_dict(self) -> dict[str, float | int]:
@@ -108,6 +117,7 @@ class Intrinsics:
             "cy_px": float(self.cy_px),
             "width_px": self.width_px,
             "height_px": self.height_px,
+            "fy_px": float(self.fy_px),
         }
 
 
@@ -199,5 +209,5 @@ def project_points(
     z = Pc[:, 2]
     with np.errstate(divide="ignore", invalid="ignore"):
         x = intr.f_px * Pc[:, 0] / z + intr.cx_px
-        y = intr.f_px * Pc[:, 1] / z + intr.cy_px
+        y = intr.fy_px * Pc[:, 1] / z + intr.cy_px
     return np.stack([x, y], axis=1), z > 0

@@ -286,6 +286,28 @@ class Rig(ABC):
         right, _ = self._render_region("right", tr, (0, 0, cr.width_px, cr.height_px), False)
         return left, right
 
+    def render_region(
+        self, side: str, theta_deg: float, region: tuple[int, int, int, int]
+    ) -> np.ndarray:
+        """Render one rectangle ``(x0, y0, w, h)`` of one camera's output image.
+
+        The pixels equal those of :meth:`render` at the same place (noise aside: each call
+        draws its own), at the cost of the rectangle only: what a logger storing windows and
+        search strips of a 1280x960 head needs.
+        """
+        if side not in ("left", "right"):
+            raise SimError(f"camera side must be 'left' or 'right', got {side!r}")
+        t = _check_angle(f"theta_{side}_deg", theta_deg)
+        cam = self.camera_left if side == "left" else self.camera_right
+        x0, y0, w, h = (int(v) for v in region)
+        if w < 1 or h < 1 or x0 < 0 or y0 < 0 or x0 + w > cam.width_px or y0 + h > cam.height_px:
+            raise SimError(
+                f"{self.name}: region {(x0, y0, w, h)} is not inside the "
+                f"{cam.width_px}x{cam.height_px} {side} image"
+            )
+        out, _ = self._render_region(side, t, (x0, y0, w, h), False)
+        return out
+
     def window_region(
         self, side: str, size_px: int | tuple[int, int] | None = None
     ) -> tuple[int, int, int, int]:
@@ -880,7 +902,7 @@ class PlanarRig(Rig):
         rest = self._left_window_rest_px(theta_deg, size_px)
         L = self.native_left
         dirs = np.stack(
-            [(rest[:, 0] - L.cx_px) / L.f_px, (rest[:, 1] - L.cy_px) / L.f_px, np.ones(len(rest))],
+            [(rest[:, 0] - L.cx_px) / L.f_px, (rest[:, 1] - L.cy_px) / L.fy_px, np.ones(len(rest))],
             axis=1,
         )
         origin = camera_centre_m(self.baseline_m, "left")

@@ -27,6 +27,11 @@ Planar scenes (backend 2, :class:`~fuzzytune.sim.rig.PlanarRig`), textures from
                 target, so the head should end parallel.
 ``depth-edge``  a near plane whose edge crosses the central window in front of a far one:
                 two ground-truth angles.
+``occluder``    the person target at ``distance_m`` seen through a near textured frame
+                (``occluder_m``, ``aperture``): off the target, the frame captures the window.
+
+Planar heads may have two different cameras: ``fy_px`` (left vertical focal length) and
+``camera_right`` (a table of ``f_px``, ``fy_px``, ``cx_px``, ``cy_px`` for the right camera).
 
 Common options: ``sensor`` (both cameras) or ``sensor_left``/``sensor_right`` (a
 :class:`~fuzzytune.sim.sensor.SensorModel` or dict), ``window_px``, ``rng``.
@@ -245,6 +250,59 @@ def _head(width_px, height_px, f_px, cx_px, cy_px) -> Intrinsics:
     )
 
 
+#: Keys of the ``camera_right`` scene option (any left out copy the left camera).
+_CAMERA_KEYS = ("f_px", "fy_px", "cx_px", "cy_px")
+
+
+def _heads(
+    width_px, height_px, f_px, cx_px, cy_px, fy_px, camera_right
+) -> tuple[Intrinsics, Intrinsics]:
+    """Left and right native cameras of a planar scene.
+
+    The right camera copies the left one except for the keys of ``camera_right`` (``f_px``,
+    ``fy_px``, ``cx_px``, ``cy_px``): two cameras of one head never have identical intrinsics.
+    Both share the image size.
+    """
+    left = _head(width_px, height_px, f_px, cx_px, cy_px)
+    if fy_px is not None:
+        left = Intrinsics(
+            left.f_px,
+            left.cx_px,
+            left.cy_px,
+            left.width_px,
+            left.height_px,
+            _positive("fy_px", fy_px),
+        )
+    if camera_right is None:
+        return left, left
+    if not isinstance(camera_right, dict):
+        raise SimError(
+            f"scene option camera_right must be a table of {', '.join(_CAMERA_KEYS)}, "
+            f"got {camera_right!r}"
+        )
+    unknown = sorted(set(camera_right) - set(_CAMERA_KEYS))
+    if unknown:
+        raise SimError(
+            f"scene option camera_right: unknown key(s) {', '.join(unknown)}; "
+            f"known: {', '.join(_CAMERA_KEYS)}"
+        )
+    vals = {}
+    for key in _CAMERA_KEYS:
+        v = camera_right.get(key, getattr(left, key))
+        if not _is_number(v) or not math.isfinite(float(v)):
+            raise SimError(f"scene option camera_right.{key} must be a finite number, got {v!r}")
+        vals[key] = float(v)
+    right = Intrinsics(
+        _positive("camera_right.f_px", vals["f_px"]),
+        vals["cx_px"],
+        vals["cy_px"],
+        left.width_px,
+        left.height_px,
+        _positive("camera_right.fy_px", vals["fy_px"]),
+    )
+    return left, right
+
+
 def _backdrop(
     cam: Intrinsics, depth_m: float, texture: str, name: str, margin_deg: float = 25.0
 ) -> Plane:
@@ -266,7 +324,7 @@ def _backdrop(
 def _planar(
     name: str,
     planes: list[Plane],
-    cam: Intrinsics,
+    cams: tuple[Intrinsics, Intrinsics],
     baseline_m: float,
     sensor,
     sensor_left,
@@ -276,8 +334,11 @@ def _planar(
     extra: dict,
 ) -> Rig:
     sl, sr = _sensors(sensor, sensor_left, sensor_right)
+    cam, cam_r = cams
     desc = {
         "backend": "planar",
+        "camera_left": cam.to_dict(),
+        "camera_right": cam_r.to_dict(),
         "planes": [
             {
                 "name": p.name,
@@ -298,6 +359,7 @@ def _planar(
         planes,
         cam,
         baseline_m,
+        camera_right=cam_r,
         sensor_left=sl,
         sensor_right=sr,
         window_px=window_px,
@@ -321,6 +383,8 @@ def _plane(
     f_px: float = 320.0,
     cx_px: float | None = None,
     cy_px: float | None = None,
+    fy_px: float | None = None,
+    camera_right: dict | None = None,
     sensor=None,
     sensor_left=None,
     sensor_right=None,
@@ -328,7 +392,7 @@ def _plane(
     rng=None,
 ) -> Rig:
     d = _positive("distance_m", distance_m)
-    cam = _head(width_px, height_px, f_px, cx_px, cy_px)
+    cam, cam_r = _heads(width_px, height_px, f_px, cx_px, cy_px, fy_px, camera_right)
     planes = [
         Plane(load_texture(texture), (float(lateral_m), 0.0, d), size_m, size_m, yaw_deg, texture)
     ]
@@ -339,7 +403,7 @@ def _plane(
     return _planar(
         "plane",
         planes,
-        cam,
+        (cam, cam_r),
         _positive("baseline_m", baseline_m),
         sensor,
         sensor_left,
@@ -361,6 +425,8 @@ def _person(
     f_px: float = 320.0,
     cx_px: float | None = None,
     cy_px: float | None = None,
+    fy_px: float | None = None,
+    camera_right: dict | None = None,
     sensor=None,
     sensor_left=None,
     sensor_right=None,
@@ -371,7 +437,7 @@ def _person(
     w = max(5.0, d + 2.0) if wall_m is None else _positive("wall_m", wall_m)
     if w <= d + 0.2:
         raise SimError(f"scene person: wall_m ({w}) must be at least 0.2 m behind distance_m ({d})")
-    cam = _head(width_px, height_px, f_px, cx_px, cy_px)
+    cam, cam_r = _heads(width_px, height_px, f_px, cx_px, cy_px, fy_px, camera_right)
     planes = [
         _backdrop(cam, w, "brick", "wall"),
         Plane(load_texture("astronaut"), (float(lateral_m), 0.05, d), 0.55, 0.55, 0.0, "person"),
@@ -379,7 +445,7 @@ def _person(
     return _planar(
         "person",
         planes,
-        cam,
+        (cam, cam_r),
         _positive("baseline_m", baseline_m),
         sensor,
         sensor_left,
@@ -400,6 +466,8 @@ def _objects(
     f_px: float = 320.0,
     cx_px: float | None = None,
     cy_px: float | None = None,
+    fy_px: float | None = None,
+    camera_right: dict | None = None,
     sensor=None,
     sensor_left=None,
     sensor_right=None,
@@ -412,7 +480,7 @@ def _objects(
         raise SimError(
             f"scene objects: wall_m ({w}) must be at least 0.5 m behind distance_m ({d})"
         )
-    cam = _head(width_px, height_px, f_px, cx_px, cy_px)
+    cam, cam_r = _heads(width_px, height_px, f_px, cx_px, cy_px, fy_px, camera_right)
     planes = [
         _backdrop(cam, w, "grass", "wall"),
         Plane(load_texture("coffee"), (0.0, 0.0, d), 0.30, 0.20, 10.0, "mug-box"),
@@ -424,7 +492,7 @@ def _objects(
     return _planar(
         "objects",
         planes,
-        cam,
+        (cam, cam_r),
         _positive("baseline_m", baseline_m),
         sensor,
         sensor_left,
@@ -444,6 +512,8 @@ def _infinity(
     f_px: float = 320.0,
     cx_px: float | None = None,
     cy_px: float | None = None,
+    fy_px: float | None = None,
+    camera_right: dict | None = None,
     sensor=None,
     sensor_left=None,
     sensor_right=None,
@@ -451,7 +521,7 @@ def _infinity(
     rng=None,
 ) -> Rig:
     far = _positive("far_m", far_m)
-    cam = _head(width_px, height_px, f_px, cx_px, cy_px)
+    cam, cam_r = _heads(width_px, height_px, f_px, cx_px, cy_px, fy_px, camera_right)
     # clutter: off-axis, far, never under the central window at any vergence angle
     planes = [
         _backdrop(cam, far, "gravel", "far"),
@@ -462,7 +532,7 @@ def _infinity(
     return _planar(
         "infinity",
         planes,
-        cam,
+        (cam, cam_r),
         _positive("baseline_m", baseline_m),
         sensor,
         sensor_left,
@@ -484,6 +554,8 @@ def _depth_edge(
     f_px: float = 320.0,
     cx_px: float | None = None,
     cy_px: float | None = None,
+    fy_px: float | None = None,
+    camera_right: dict | None = None,
     sensor=None,
     sensor_left=None,
     sensor_right=None,
@@ -496,7 +568,7 @@ def _depth_edge(
         raise SimError(
             f"scene depth-edge: far_m ({far}) must be at least 0.2 m behind near_m ({near})"
         )
-    cam = _head(width_px, height_px, f_px, cx_px, cy_px)
+    cam, cam_r = _heads(width_px, height_px, f_px, cx_px, cy_px, fy_px, camera_right)
     b = _positive("baseline_m", baseline_m)
     # The near plane covers X < e. Fixating the far plane, the left eye's ray crosses the near
     # depth at X = -(b/2)(1 - near/far); e halfway between that and the axis leaves both
@@ -510,7 +582,7 @@ def _depth_edge(
     return _planar(
         "depth-edge",
         planes,
-        cam,
+        (cam, cam_r),
         b,
         sensor,
         sensor_left,
@@ -518,6 +590,79 @@ def _depth_edge(
         window_px,
         rng,
         {"near_m": near, "far_m": far, "edge_offset_m": e},
+    )
+
+
+def _occluder(
+    *,
+    distance_m: float = 1.2,
+    occluder_m: float | None = None,
+    aperture: float = 1.6,
+    wall_m: float | None = None,
+    baseline_m: float = 0.12,
+    width_px: int = 320,
+    height_px: int = 240,
+    f_px: float = 320.0,
+    cx_px: float | None = None,
+    cy_px: float | None = None,
+    fy_px: float | None = None,
+    camera_right: dict | None = None,
+    sensor=None,
+    sensor_left=None,
+    sensor_right=None,
+    window_px: int = 32,
+    rng=None,
+) -> Rig:
+    """The person target seen through a near, strongly textured frame (a doorway).
+
+    The frame (two posts and two bars at ``occluder_m``, default ``0.45 distance_m``) leaves an
+    aperture ``aperture`` times the footprint of both central windows at the fixation of the
+    target: fixated, each window sees the target only; away from it, the windows and the
+    search strips see the frame, whose match is strong and points at the wrong depth.
+    """
+    d = _positive("distance_m", distance_m)
+    zo = 0.45 * d if occluder_m is None else _positive("occluder_m", occluder_m)
+    if not 0.15 <= zo <= d - 0.1:
+        raise SimError(
+            f"scene occluder: occluder_m ({zo:g}) must be within [0.15, distance_m - 0.1] m"
+        )
+    a = _positive("aperture", aperture)
+    w = max(5.0, d + 2.0) if wall_m is None else _positive("wall_m", wall_m)
+    if w <= d + 0.2:
+        raise SimError(
+            f"scene occluder: wall_m ({w}) must be at least 0.2 m behind distance_m ({d})"
+        )
+    b = _positive("baseline_m", baseline_m)
+    cam, cam_r = _heads(width_px, height_px, f_px, cx_px, cy_px, fy_px, camera_right)
+    sl, _ = _sensors(sensor, sensor_left, sensor_right)
+    k = sl.downsample
+    half_w = math.atan(0.5 * window_px * k / cam.f_px)
+    half_h = math.atan(0.5 * window_px * k / cam.fy_px)
+    # where the left window's edge rays cross the frame's depth when fixating the target
+    gx = a * (0.5 * b * (1.0 - zo / d) + zo * math.tan(half_w))
+    gy = a * zo * math.tan(half_h) + 0.01 * zo
+    post_w = 0.6 * zo + 0.5 * b
+    bar_h = 0.4 * zo
+    span = 2.0 * (gx + post_w)
+    planes = [
+        _backdrop(cam, w, "brick", "wall"),
+        Plane(load_texture("astronaut"), (0.0, 0.0, d), 0.55, 0.55, 0.0, "person"),
+        Plane(load_texture("camera"), (-gx - 0.5 * post_w, 0.0, zo), post_w, span, 0.0, "post-l"),
+        Plane(load_texture("coins"), (gx + 0.5 * post_w, 0.0, zo), post_w, span, 0.0, "post-r"),
+        Plane(load_texture("gravel"), (0.0, -gy - 0.5 * bar_h, zo), 2 * gx, bar_h, 0.0, "bar-top"),
+        Plane(load_texture("gravel"), (0.0, gy + 0.5 * bar_h, zo), 2 * gx, bar_h, 0.0, "bar-low"),
+    ]
+    return _planar(
+        "occluder",
+        planes,
+        (cam, cam_r),
+        b,
+        sensor,
+        sensor_left,
+        sensor_right,
+        window_px,
+        rng,
+        {"distance_m": d, "occluder_m": zo, "aperture": a, "wall_m": w, "gap_m": [gx, gy]},
     )
 
 
@@ -529,6 +674,7 @@ SCENES: dict[str, Callable[..., Rig]] = {
     "objects": _objects,
     "infinity": _infinity,
     "depth-edge": _depth_edge,
+    "occluder": _occluder,
 }
 
 
