@@ -57,6 +57,9 @@ SIZE_LIMIT_MB = 30.0
 #: Extra columns of the search range beyond f tan(2 theta_max): the sub-pixel fit needs a
 #: neighbour on each side of the extreme disparity (the observation module's margin).
 SEARCH_MARGIN_PX = 4
+#: Rows and columns stored around the right strip beyond what the search reads (see
+#: :func:`strip_region`).
+STRIP_MARGIN_PX = 1
 
 #: The paper-like head's sensors: noise, a photometric mismatch, blur, 0.6 px vertical
 #: misalignment and +-0.15 deg roll (the pairs are not perfectly rectified).
@@ -359,7 +362,10 @@ def search_range_px(f_px: float, theta_max_deg: float) -> int:
 def strip_region(rig, size_px: int, max_disparity_px: int) -> tuple[int, int, int, int]:
     """Right-image rectangle holding every column ``central_disparity`` reads and the window.
 
-    Mirrors the range computation of :func:`fuzzytune.vision.disparity.central_disparity`.
+    Mirrors the range computation of :func:`fuzzytune.vision.disparity.central_disparity`,
+    plus ``STRIP_MARGIN_PX`` on every side: a search that resamples the right strip to the
+    left camera's scale and rows (different ``f``/``fy``, principal points a fraction of a
+    pixel apart, as :mod:`fuzzytune.observation` does) reads a pixel or two beyond it.
     """
     cl, cr = rig.camera_left, rig.camera_right
     x0, y0, w, h = window_origin(cl.cx_px, cl.cy_px, size_px)
@@ -368,9 +374,11 @@ def strip_region(rig, size_px: int, max_disparity_px: int) -> tuple[int, int, in
     s0 = int(np.floor(xz - max_disparity_px - (w - 1) / 2.0)) - 1
     s1 = int(np.ceil(xz + max_disparity_px + (w - 1) / 2.0)) + 2
     rx0, ry0, rw, rh = window_origin(cr.cx_px, cr.cy_px, size_px)
-    s0, s1 = min(s0, rx0), max(s1, rx0 + rw)
-    top, bottom = min(yr0, ry0), max(yr0 + h, ry0 + rh)
+    s0, s1 = min(s0, rx0) - STRIP_MARGIN_PX, max(s1, rx0 + rw) + STRIP_MARGIN_PX
+    top = min(yr0, ry0) - STRIP_MARGIN_PX
+    bottom = max(yr0 + h, ry0 + rh) + STRIP_MARGIN_PX
     s0, s1 = max(0, s0), min(cr.width_px, s1)
+    top, bottom = max(0, top), min(cr.height_px, bottom)
     return s0, top, s1 - s0, bottom - top
 
 
