@@ -19,7 +19,7 @@ from fuzzytune.recordings.catalog import open_dataset
 
 ROOT = Path(__file__).resolve().parents[1]
 RULEFILE = ROOT / "rulebases" / "vergence-transfer.toml"
-CAP_DEG = 0.5  # the untuned bound of a doubtful step (PS.b in the rule file)
+CAP_DEG = 2.0  # the untuned bound of a doubtful step (PS.b in the rule file)
 
 
 def _ramp_up(x, lo, hi):
@@ -62,9 +62,11 @@ def test_step_is_the_trust_blend_of_exact_and_bounded_corrections():
     [
         (3.0, 1.0, 0.0, -3.0),  # trusted, steady: the full correction
         (-7.0, 1.0, 0.0, 7.0),  # diverge just as exactly
-        (3.0, 0.0, 0.0, -0.5),  # doubtful: at most CAP, measured direction
-        (3.0, 1.0, 5.0, -0.5),  # trusted but the target jumped: bounded too
-        (0.2, 0.0, 5.0, -0.2),  # within CAP both agree
+        (3.0, 0.0, 0.0, -2.0),  # doubtful: at most CAP, measured direction
+        (-9.0, 0.0, 0.0, 2.0),
+        (3.0, 1.0, 5.0, -2.0),  # trusted but the target jumped: bounded too
+        (3.0, 0.3, 0.0, -2.5),  # half trusted: half way between -3 and -2
+        (1.2, 0.0, 5.0, -1.2),  # within CAP both agree
         (0.0, 0.0, 0.0, 0.0),  # nothing measured (deadband, textureless): hold
         (0.0, 1.0, 0.0, 0.0),  # fixated: hold
     ],
@@ -109,7 +111,7 @@ def test_untuned_design_transfers_to_held_out_heads(held_out_sweep):
     fuzzy = df[df["controller"] == "fuzzy"]
     assert len(fuzzy) >= 100
     assert fuzzy["success"].mean() >= 0.98
-    iters = fuzzy.loc[fuzzy["success"], "iters_1px"]
+    iters = fuzzy.loc[fuzzy["success"] > 0, "iters_1px"]
     assert iters.median() <= 2 and iters.quantile(0.95) <= 4
     rate = df.groupby(["head", "controller"])["success"].mean().unstack()
     assert len(rate) >= 3

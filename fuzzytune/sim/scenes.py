@@ -597,7 +597,7 @@ def _occluder(
     *,
     distance_m: float = 1.2,
     occluder_m: float | None = None,
-    aperture: float = 1.6,
+    aperture: float = 1.15,
     wall_m: float | None = None,
     baseline_m: float = 0.12,
     width_px: int = 320,
@@ -615,13 +615,13 @@ def _occluder(
 ) -> Rig:
     """The person target seen through a near, strongly textured frame (a doorway).
 
-    The frame (two posts and two bars at ``occluder_m``, default ``0.45 distance_m``) leaves an
-    aperture ``aperture`` times the footprint of both central windows at the fixation of the
-    target: fixated, each window sees the target only; away from it, the windows and the
-    search strips see the frame, whose match is strong and points at the wrong depth.
+    The frame (two posts and two bars at ``occluder_m``, default ``0.75 distance_m``) leaves an
+    aperture ``aperture`` (default 1.15) times the footprint of both central windows at the
+    fixation of the target: fixated, each window sees the target only; from a parallel start
+    the left window sees the post, whose match is strong and asks to fixate the frame.
     """
     d = _positive("distance_m", distance_m)
-    zo = 0.45 * d if occluder_m is None else _positive("occluder_m", occluder_m)
+    zo = 0.75 * d if occluder_m is None else _positive("occluder_m", occluder_m)
     if not 0.15 <= zo <= d - 0.1:
         raise SimError(
             f"scene occluder: occluder_m ({zo:g}) must be within [0.15, distance_m - 0.1] m"
