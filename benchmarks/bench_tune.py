@@ -7,12 +7,15 @@ Prints, from ONE run on this machine:
    5-minute budget of issue 5), generations, evaluations, objective before/after;
 3. the train and held-out test table: untuned vs tuned vs history-based vs ref. [5]
    hill climb vs disparity search (iterations to 1 px median/p95, success rate at 1 px,
-   final error).
+   final error);
+4. the same BY HEAD (the bundled dataset is split by head: the tuner never saw the test
+   heads), each design replayed with its own spec's lookup, next to the disparity-search
+   baseline (linear lookup), and issue 10's target checked on the held-out heads.
 
 Usage::
 
     .venv/bin/python benchmarks/bench_tune.py [--workers 2] [--maxiter N] [--popsize N]
-        [--out DIR] [--starts N] [--rulebases paper history disparity]
+        [--out DIR] [--starts N] [--rulebases paper history disparity transfer]
 
 The tuned rule files and reports go to ``--out`` (default ``/tmp/fuzzytune-bench-tune``).
 """
@@ -100,8 +103,8 @@ def main() -> int:
     ap.add_argument(
         "--rulebases",
         nargs="+",
-        default=["paper", "history", "disparity"],
-        choices=("paper", "history", "disparity"),
+        default=["paper", "history", "disparity", "transfer"],
+        choices=("paper", "history", "disparity", "transfer"),
         help="rulebases/vergence-NAME.toml to tune (each with its NAME.tune.toml)",
     )
     ap.add_argument("--progress", action="store_true")
@@ -132,7 +135,15 @@ def main() -> int:
     for n in names if not args.table_only else []:
         spec = specs[n]
         starts = args.starts or int(spec.closed_loop.get("starts", 24))
-        data = train_disp if n == "disparity" else train
+        data = train_disp if n in ("disparity", "transfer") else train
+        if spec.objective == "closed-loop":  # e.g. transfer: no imitation part to time
+            cl, _ = build_objective("closed-loop", rulebases[n], data, spec=spec, starts=starts)
+            t_cl = _time(lambda cl=cl, rb=rulebases[n]: cl(rb), 10)
+            print(
+                f"{n:8s} closed-loop {t_cl * 1e3:7.2f} ms ({len(cl.tables)} sweeps x {starts} "
+                "starts; its spec's objective)"
+            )
+            continue
         mixed, imit = build_objective("mixed", rulebases[n], data, spec=spec, starts=starts)
         cl = mixed.parts[0][1]
         rb = rulebases[n]
@@ -183,17 +194,29 @@ def main() -> int:
     spec0 = specs[names[0]]
     starts = args.starts or int(spec0.closed_loop.get("starts", 24))
     t0 = time.perf_counter()
-    table = evaluate_table(
-        controllers,
-        ev_train,
-        ev_test,
-        starts=max(starts, 24),
-        seed=args.seed + 1,  # other starts than the tuning's
-        config=replay_config(spec0.closed_loop),
-    )
+    # each design with its own spec's replay settings (the transfer design interpolates the
+    # sweeps: lookup = "linear"); the baselines once per distinct setting
+    parts, seen = [], set()
+    for n in names:
+        config = replay_config(specs[n].closed_loop)
+        part = evaluate_table(
+            {k: v for k, v in controllers.items() if k.rsplit("-", 1)[0] == n},
+            ev_train,
+            ev_test,
+            starts=max(starts, 24),
+            seed=args.seed + 1,  # other starts than the tuning's
+            config=config,
+            baselines=config.lookup not in seen,
+        )
+        seen.add(config.lookup)
+        parts.append(part.assign(lookup=config.lookup))
+    import pandas as pd
+
+    table = pd.concat(parts, ignore_index=True)
     print(f"\n(table computed in {time.perf_counter() - t0:.1f} s; starts differ from tuning's)")
     cols = [
         "controller",
+        "lookup",
         "episodes",
         "iters_1px_median",
         "iters_1px_p95",
@@ -238,8 +261,99 @@ def main() -> int:
         "target."
     )
     table.to_csv(out / "table.csv", index=False)
+    heads = by_head(controllers, specs, starts=max(starts, 24), seed=args.seed + 1)
+    heads.to_csv(out / "by_head.csv", index=False)
     print(f"\nfiles: {out}")
     return 0
+
+
+def by_head(controllers, specs, *, starts: int, seed: int):
+    """Success at 1 px and iterations per head and split, every design with its own lookup."""
+    import pandas as pd
+
+    from fuzzytune.evaluation.replay import ReplayConfig
+    from fuzzytune.evaluation.sweep import sweep
+    from fuzzytune.recordings.catalog import open_dataset
+
+    ds = open_dataset(DATASET)
+    head = {n: ds[n].head for n in ds.names()}
+    frames = []
+    for name, rb in controllers.items():
+        spec = specs[name.rsplit("-", 1)[0]]
+        df = sweep(
+            rb,
+            [DATASET],
+            aggregations=rb.methods.aggregation,
+            defuzzifications=rb.methods.defuzzification,
+            baselines=False,
+            starts=starts,
+            seed=seed,
+            progress=False,
+            config=replay_config(spec.closed_loop),
+        )
+        frames.append(df.assign(controller=name))
+    base = sweep(
+        None,
+        [DATASET],
+        baselines=["disparity"],
+        starts=starts,
+        seed=seed,
+        progress=False,
+        config=ReplayConfig(lookup="linear"),
+    )
+    frames.append(base)
+    df = pd.concat(frames, ignore_index=True)
+    df["head"] = df["recording"].map(head)
+    rows = []
+    for (split, h, c), g in df.groupby(["split", "head", "controller"]):
+        it = g.loc[g["success"] > 0, "iters_1px"]
+        rows.append(
+            {
+                "split": split,
+                "head": h,
+                "controller": c,
+                "episodes": len(g),
+                "success_rate": float(g["success"].mean()),
+                "iters_1px_median": float(it.median()) if len(it) else math.nan,
+                "iters_1px_p95": float(it.quantile(0.95)) if len(it) else math.nan,
+            }
+        )
+    table = pd.DataFrame(rows)
+    cell = table.assign(
+        cell=[
+            f"{r.success_rate:.0%} {r.iters_1px_median:g}/{r.iters_1px_p95:g}"
+            for r in table.itertuples()
+        ]
+    )
+    wide = cell.pivot(index=["split", "head"], columns="controller", values="cell")
+    wide = wide.sort_index(level=0, ascending=False).reset_index()
+    print("\n## By head (success within 1 px, iterations median/p95); test = never tuned on")
+    print(markdown_table(wide))
+    for split in ("test", "train"):
+        part = df[df["split"] == split]
+        print(f"\n{split} heads, all episodes:")
+        for c, g in part.groupby("controller"):
+            it = g.loc[g["success"] > 0, "iters_1px"]
+            print(
+                f"  {c:18s} success {g['success'].mean():6.1%}  median {it.median():g}  "
+                f"p95 {it.quantile(0.95):g}  ({len(g)} episodes)"
+            )
+    test = table[table["split"] == "test"].set_index(["head", "controller"])["success_rate"]
+    for c in [c for c in controllers if c.startswith("transfer")]:
+        part = df[(df["split"] == "test") & (df["controller"] == c)]
+        it = part.loc[part["success"] > 0, "iters_1px"]
+        worst = min(test.loc[(h, c)] - test.loc[(h, "disparity")] for h in part["head"].unique())
+        ok = (
+            part["success"].mean() >= 0.98
+            and it.median() <= 2
+            and it.quantile(0.95) <= 4
+            and worst >= 0
+        )
+        print(
+            f"issue 10 target on the held-out heads for {c} (>= 98 %, median <= 2, p95 <= 4, "
+            f"not below the disparity baseline on any head): {'MET' if ok else 'NOT met'}"
+        )
+    return table
 
 
 if __name__ == "__main__":

@@ -43,6 +43,7 @@ logger = logging.getLogger(__name__)
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_RULEFILE = REPO_ROOT / "rulebases" / "vergence-paper.toml"
 DEFAULT_DISPARITY_RULEFILE = REPO_ROOT / "rulebases" / "vergence-disparity.toml"
+DEFAULT_TRANSFER_RULEFILE = REPO_ROOT / "rulebases" / "vergence-transfer.toml"
 DEFAULT_HEAD = REPO_ROOT / "heads" / "sim-head.toml"
 
 # The budgets of the two modes. "quick" is for the end-to-end test (well under a minute);
@@ -121,6 +122,7 @@ def run_demo(
     head: str | Path = DEFAULT_HEAD,
     scene: str | None = None,
     disparity_rulefile: str | Path | None = DEFAULT_DISPARITY_RULEFILE,
+    transfer_rulefile: str | Path | None = DEFAULT_TRANSFER_RULEFILE,
     run_start_deg: float = 0.0,
     progress: bool = True,
     workers: int = 2,
@@ -141,6 +143,10 @@ def run_demo(
     disparity_rulefile : path or None
         A second design tuned, exported and run beside the paper's: the rule base on the
         signed disparity of the central window (``None`` skips it).
+    transfer_rulefile : path or None
+        A third design, in degrees and match confidence: the one that carries to other heads
+        (``rulebases/vergence-transfer.toml``; ``None`` skips it). The dataset is split by
+        head, so its test rows are heads the tuner never saw.
     run_start_deg : float
         Per-camera angle the closed-loop runs start from (0 = parallel).
     progress : bool
@@ -227,6 +233,8 @@ def run_demo(
     designs = {"paper": rulefile}
     if disparity_rulefile is not None:
         designs["disparity"] = Path(disparity_rulefile)
+    if transfer_rulefile is not None:
+        designs["transfer"] = Path(transfer_rulefile)
     config = load_head_config(head)
     outcomes: dict[str, dict[str, Any]] = {}
     for design, design_file in designs.items():

@@ -75,8 +75,12 @@ def test_tuned_rule_files_exports_and_runs_are_written(demo_out):
     from fuzzytune.recordings.format import read_recording
 
     summary = json.loads((demo_out / "summary.json").read_text())
-    assert [e["design"] for e in summary["exports"]] == ["paper", "disparity"]
-    inputs = {"paper": ("zncc", "depth"), "disparity": ("disparity_px",)}
+    assert [e["design"] for e in summary["exports"]] == ["paper", "disparity", "transfer"]
+    inputs = {
+        "paper": ("zncc", "depth"),
+        "disparity": ("disparity_px",),
+        "transfer": ("disparity_deg", "match_confidence", "target_jump_deg"),
+    }
     for export, run in zip(summary["exports"], summary["runs"]):
         design = export["design"]
         assert (
@@ -92,3 +96,5 @@ def test_tuned_rule_files_exports_and_runs_are_written(demo_out):
         assert (demo_out / run["can_log"]).stat().st_size > 0
     disparity_run = summary["runs"][1]
     assert disparity_run["final_error_deg"] < 0.2, disparity_run
+    transfer_run = summary["runs"][2]
+    assert transfer_run["final_error_deg"] < 0.2, transfer_run
