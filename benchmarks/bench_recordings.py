@@ -1,6 +1,6 @@
 """Speed of reading recordings, with ratios against plain library calls measured in the same run.
 
-Peers, on the bundled dataset's ``sweep-motorcycle`` (121 rows, 242 PNG frames):
+Peers, on the bundled dataset's ``sweep-motorcycle-741-motorcycle`` (58 rows, 116 PNG frames):
 
 * ``read_recording`` (metadata + table + every check, frames lazy) vs ``pandas.read_csv`` of
   the same ``steps.csv`` (no checks at all);
@@ -24,7 +24,8 @@ import pandas as pd
 
 from fuzzytune.recordings.format import RecordingWriter, read_recording
 
-REC = Path(__file__).resolve().parents[1] / "datasets" / "vergence" / "sweep-motorcycle"
+DATASET = Path(__file__).resolve().parents[1] / "datasets" / "vergence"
+REC = DATASET / "sweep-motorcycle-741-motorcycle"
 
 
 def best_ms(fn, number: int, repeat: int = 5) -> float:

@@ -213,6 +213,9 @@ def main() -> int:
     wide = pd.DataFrame(rows).pivot(index="head", columns="controller", values="cell")
     print("\n## Fresh heads: success within 1 px, iterations median/p95 (40 starts per sweep)")
     print(markdown_table(wide.reset_index()))
+    per = df.groupby(["recording", "controller"])["success"].mean().unstack()
+    print("\nsweeps where some controller fails (success within 1 px):")
+    print(markdown_table(per[(per < 1).any(axis=1)].reset_index()))
     print("\nall fresh heads:")
     for c, g in df.groupby("controller"):
         it = g.loc[g["success"] > 0, "iters_1px"]
