@@ -69,7 +69,6 @@ import numpy as np
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.errors import DatasetError, VisionError
-from fuzzytune.vision.depth import depth_from_angle_m
 from fuzzytune.vision.disparity import AMBIGUITY_RATIO, search
 from fuzzytune.vision.zncc import central_window, window_origin, zncc
 
@@ -83,6 +82,7 @@ __all__ = [
     "DEADBAND_PX",
     "MARGIN_PX",
     "search_range_px",
+    "strip_region_px",
     "match_confidence",
     "observe",
     "observe_windows",
@@ -107,7 +107,8 @@ SCORE_LOW = 0.5
 SCORE_HIGH = 0.9
 #: Second peak / best peak: 1 at or below DISTINCT_RATIO, 0 at AMBIGUITY_RATIO (the flag).
 DISTINCT_RATIO = 0.6
-#: Grey-level standard deviation of the left window (0..255 scale): 0 at or below
+#: Grey-level standard deviation of the left window (0..255 scale; 16-bit frames are scaled
+#: to it, float images are taken as 0..255 like the conventions' grey levels): 0 at or below
 #: TEXTURE_LOW_STD (also the ``match_textureless`` flag), 1 at or above TEXTURE_HIGH_STD.
 TEXTURE_LOW_STD = 2.0
 TEXTURE_HIGH_STD = 8.0
@@ -341,6 +342,63 @@ def search_range_px(
     return d(a_lo) - margin_px, d(a_hi) + margin_px
 
 
+def strip_region_px(
+    head: HeadGeometry, *, window_px: int = DEFAULT_WINDOW_PX, margin_px: float = MARGIN_PX
+) -> tuple[int, int, int, int]:
+    """The rectangle of the right image that :func:`observe` reads at any angle of the head:
+    ``(x0_px, y0_px, width_px, height_px)`` in right-image pixels.
+
+    What a recorder must store of the right frame (``frames.right`` as a ``"strip"``) for the
+    replay to measure exactly what the head loop measures: the rows at the left window's
+    vertical angle (more than ``window_px`` of them when ``fy_right > fy_left``, plus one for
+    the bilinear resampling when the focal lengths differ) and the columns of the widest
+    search range (:func:`search_range_px` with ``theta`` unknown), clipped to the image when
+    its size is known.
+    """
+    cl, cr = head.left, head.right
+    x0, y0, w, h = window_origin(cl.cx_px, cl.cy_px, window_px)
+    xc_l, yc_l = x0 + (w - 1) / 2.0, y0 + (h - 1) / 2.0
+    u_l = xc_l - cl.cx_px
+    kx, ky = cr.f_px / cl.f_px, cr.fy / cl.fy
+    resample = abs(kx - 1.0) > 1e-9 or abs(ky - 1.0) > 1e-9
+    f_search = cl.f_px if resample else cr.f_px
+    W = cr.width_px if cr.width_px is not None else None
+    H = cr.height_px if cr.height_px is not None else None
+    if head.theta_max_deg is not None:
+        lo_d, hi_d = search_range_px(
+            Camera(f_search, cr.cx_px, cr.cy_px),
+            max(head.theta_max_deg, head.theta_min_deg),
+            theta_min_deg=head.theta_min_deg,
+            left_angle_deg=math.degrees(math.atan2(u_l, cl.f_px)),
+            margin_px=margin_px,
+        )
+    else:
+        if W is None:
+            raise VisionError("strip_region_px: needs theta_max_deg or the right image width")
+        lo_d, hi_d = -float(W), float(W)
+    if not resample:
+        yr0 = int(np.round(cr.cy_px + (yc_l - cl.cy_px) - (h - 1) / 2.0))
+        xz = cr.cx_px + u_l
+        c0 = int(np.floor(xz - hi_d - (w - 1) / 2.0))
+        c1 = int(np.ceil(xz - lo_d + (w - 1) / 2.0)) + 1
+        r0, r1 = yr0, yr0 + h
+    else:
+        xz = xc_l
+        v0 = int(np.floor(xz - hi_d - (w - 1) / 2.0))
+        v1 = int(np.ceil(xz - lo_d + (w - 1) / 2.0)) + 1
+        xs = cr.cx_px + kx * (np.array([v0, v1 - 1], dtype=float) - cl.cx_px)
+        ys = cr.cy_px + ky * (np.array([y0, y0 + h - 1], dtype=float) - cl.cy_px)
+        c0, c1 = int(np.floor(xs[0])), int(np.ceil(xs[1])) + 1
+        r0, r1 = int(np.floor(ys[0])), int(np.ceil(ys[1])) + 1
+    c0 = max(c0, 0)
+    r0 = max(r0, 0)
+    if W is not None:
+        c1 = min(c1, W)
+    if H is not None:
+        r1 = min(r1, H)
+    return c0, r0, c1 - c0, r1 - r0
+
+
 def match_confidence(
     score: FloatArray | float,
     second: FloatArray | float,
@@ -369,6 +427,17 @@ def match_confidence(
     return t_score * t_dist * t_tex * lim
 
 
+def _confidence(score: float, second: float, std: float, at_limit: float) -> float:
+    """Scalar :func:`match_confidence` (the observation's hot path; same formula)."""
+    if score <= 0:
+        return 0.0
+    q = max(second, 0.0) / score
+    t_score = min(max((score - SCORE_LOW) / (SCORE_HIGH - SCORE_LOW), 0.0), 1.0)
+    t_dist = min(max((AMBIGUITY_RATIO - q) / (AMBIGUITY_RATIO - DISTINCT_RATIO), 0.0), 1.0)
+    t_tex = min(max((std - TEXTURE_LOW_STD) / (TEXTURE_HIGH_STD - TEXTURE_LOW_STD), 0.0), 1.0)
+    return t_score * t_dist * t_tex * (AT_LIMIT_FACTOR if at_limit > 0 else 1.0)
+
+
 def _theta(theta_left_deg: float, theta_right_deg: float) -> float:
     for name, v in (("theta_left_deg", theta_left_deg), ("theta_right_deg", theta_right_deg)):
         if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
@@ -379,9 +448,10 @@ def _theta(theta_left_deg: float, theta_right_deg: float) -> float:
 
 
 def _depth(theta_deg: float, baseline_m: float) -> float:
-    if not math.isfinite(baseline_m) or baseline_m <= 0:
+    if not math.isfinite(baseline_m) or baseline_m <= 0 or theta_deg <= 0:
         return math.inf
-    return float(depth_from_angle_m(max(theta_deg, 0.0), baseline_m))
+    # eq. 2, as vision.depth.depth_from_angle_m (without its array checks: the hot path)
+    return baseline_m / (2.0 * math.tan(math.radians(theta_deg)))
 
 
 def observe_windows(
@@ -530,6 +600,8 @@ def observe(
         max_disparity_px=hi_d,
     )
     std = float(np.asarray(wl, dtype=np.float64).std())
+    if left.dtype == np.uint16:
+        std *= 255.0 / 65535.0  # texture thresholds are on the 8-bit grey scale
     flat = bool(res.textureless) or std <= TEXTURE_LOW_STD
     if res.textureless:
         d_px, d_deg, score, second, at_limit, amb, conf = 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0
@@ -542,7 +614,7 @@ def observe(
         d_deg = 0.0 if abs(d_px) <= deadband_px else math.degrees(alpha) / 2.0
         score, second = float(res.score), float(res.second_score)
         at_limit, amb = float(res.at_limit), float(res.ambiguous)
-        conf = float(match_confidence(score, second, std, at_limit))
+        conf = _confidence(score, second, std, at_limit)
     return Measurement(
         theta_deg=theta,
         zncc=base.zncc,

@@ -215,6 +215,14 @@ def test_match_confidence_by_hand():
     assert match_confidence(1.0, 0.0, 1.0, 0.0) == 0.0
     c = match_confidence(np.linspace(-1, 1, 41), 0.3, 10.0, 0.0)
     assert (np.diff(c) >= 0).all() and c.min() == 0.0 and c.max() == 1.0
+    # the observation's scalar fast path is the same formula
+    from fuzzytune.observation import _confidence
+
+    rng = np.random.default_rng(3)
+    for s_, q, t, lim in rng.uniform([-1, -1, 0, 0], [1, 1, 12, 1], (500, 4)):
+        lim = float(lim > 0.5)
+        want = float(match_confidence(s_, q, t, lim))
+        assert _confidence(s_, q, t, lim) == pytest.approx(want, abs=1e-15)
 
 
 def test_textureless_and_ambiguous_windows_are_flagged():
@@ -330,3 +338,36 @@ def test_a_recording_without_frames_is_one_dataset_error(tmp_path):
     assert rec.camera_left.fy_px == 300.0  # 1.0-style camera block: fy defaults to f
     with pytest.raises(DatasetError, match="no frames"):
         observe_recording(rec)
+
+
+@pytest.mark.parametrize("resampled", [False, True])
+def test_strip_region_is_all_the_observation_reads(resampled):
+    """Zero everything of the right image outside strip_region_px: the same observation at
+    every angle of the head (what a recorder must store of the right frame)."""
+    from fuzzytune.observation import strip_region_px
+
+    cam_r = CAM_R if resampled else Camera(300.0, 161.7, 118.4, width_px=320, height_px=240)
+    head = HeadGeometry(CAM_L, cam_r, BASELINE_M, theta_min_deg=0.0, theta_max_deg=8.0)
+    x0, y0, w, h = strip_region_px(head)
+    assert h >= 32 and w <= 320
+    if resampled:
+        assert h >= math.ceil(32 * CAM_R.fy / CAM_L.fy)
+    for theta, depth in ((0.0, 1.0), (4.0, 0.9), (8.0, 3.0)):
+        left, right = _pair(CAM_L, cam_r, theta, depth)
+        kept = np.zeros_like(right)
+        kept[y0 : y0 + h, x0 : x0 + w] = right[y0 : y0 + h, x0 : x0 + w]
+        full = observe(left, right, theta, theta, head)
+        cut = observe(left, kept, theta, theta, head, right_region=(x0, y0, w, h))
+        assert cut.disparity_deg == full.disparity_deg
+        assert cut.match_confidence == full.match_confidence
+
+
+def test_sixteen_bit_frames_give_the_same_confidence():
+    """A gray16 pair (x 257) measures like its 8-bit original: texture is on the 8-bit scale."""
+    left, right = _pair(CAM_L, CAM_R, 2.0, 1.2)
+    m8 = observe(left, right, 2.0, 2.0, HEAD)
+    m16 = observe(left.astype(np.uint16) * 257, right.astype(np.uint16) * 257, 2.0, 2.0, HEAD)
+    # ZNCC is invariant to the gain; the resampled strip is interpolated in float32
+    assert m16.disparity_deg == pytest.approx(m8.disparity_deg, abs=1e-4)
+    assert m16.texture_std == pytest.approx(m8.texture_std, rel=1e-6)
+    assert m16.match_confidence == pytest.approx(m8.match_confidence, abs=1e-4)

@@ -47,7 +47,7 @@ import numpy as np
 import pandas as pd
 
 from fuzzytune._typing import FloatArray
-from fuzzytune.control.base import EpisodeContext, ObservationBatch
+from fuzzytune.control.base import MATCH_FIELDS, EpisodeContext, ObservationBatch
 from fuzzytune.control.fuzzy import FuzzyController
 from fuzzytune.errors import DatasetError, FuzzytuneError, TuneError
 from fuzzytune.evaluation.metrics import (
@@ -61,6 +61,7 @@ from fuzzytune.evaluation.replay import (
     ServoLimits,
     SweepTable,
     ground_truth_per_row,
+    mean_f_px,
     replay,
     run_observations,
     start_angles_deg,
@@ -203,7 +204,7 @@ def split_recordings(
                 None,
                 rec.steps,
                 tuple(rec.ground_truth_deg or ()),
-                float(rec.f_px),
+                mean_f_px(rec),
                 float(rec.baseline_m),
             )
         if not d.split:
@@ -381,6 +382,7 @@ class ImitationObjective:
                     disparity_px=t.disparity_px,
                     textureless=np.asarray(t.textureless, dtype=bool),
                     active=np.ones(n, dtype=bool),
+                    **{k: getattr(t, k) for k in MATCH_FIELDS},
                 )
                 ctl.reset_batch(EpisodeContext.empty(n))
                 xs.append(ctl.inputs_for(batch))
