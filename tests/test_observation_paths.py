@@ -182,15 +182,20 @@ list = [
 """
 
 
+TOY, PERSON = "sweep-oakd-320-oakd-toy", "sweep-paper-320-person"
+WEBCAM = "sweep-webcam-160-person"
+
+
 def test_a_rule_file_in_degrees_runs_on_heads_with_other_focal_lengths():
     """The calibrated features reach a rule file through the sweep (frame-cached replay):
-    one file in degrees fixates heads with f = 225, 320 and 497 px."""
+    one file in degrees fixates heads with f = 150, 225 and 320 px (their sweeps are sampled
+    every 1.5-2 px, fine enough for the nearest lookup of the frame cache)."""
     from fuzzytune.evaluation.sweep import sweep
     from fuzzytune.formats.toml import loads_rulebase
     from fuzzytune.recordings.catalog import bundled_dataset_dir
 
     root = bundled_dataset_dir()
-    recs = [root / n for n in ("sweep-oakd-toy", "sweep-person-1.2m", "sweep-motorcycle")]
+    recs = [root / n for n in (TOY, PERSON, WEBCAM)]
     rb = loads_rulebase(CALIBRATED)
     df = sweep(
         rb,
@@ -203,12 +208,12 @@ def test_a_rule_file_in_degrees_runs_on_heads_with_other_focal_lengths():
         progress=False,
     )
     by = df.groupby("recording")["success"].mean()
-    assert set(by.index) == {"sweep-oakd-toy", "sweep-person-1.2m", "sweep-motorcycle"}
+    assert set(by.index) == {TOY, PERSON, WEBCAM}
     # this plumbing test's rule file holds when the match is doubtful (no bounded fallback
-    # step, the transfer design's job): on the real motorcycle pair a few starts sit in
-    # low-confidence stretches and stay there
-    assert by["sweep-oakd-toy"] >= 0.9 and by["sweep-person-1.2m"] >= 0.9, by
-    assert by["sweep-motorcycle"] >= 0.75, by
+    # step, the transfer design's job): a few starts may sit in low-confidence stretches and
+    # stay there (the bound the former real-pair case needed)
+    assert by[TOY] >= 0.9 and by[PERSON] >= 0.9, by
+    assert by[WEBCAM] >= 0.75, by
 
 
 def test_a_frozen_calibrated_controller_fixates_on_the_simulated_head(tmp_path):
