@@ -335,6 +335,7 @@ def run_demo(
     # 7. report -------------------------------------------------------------------------------
     tables = [o["table"] for o in outcomes.values() if o["table"] is not None]
     tuning_table = pd.concat(tables, ignore_index=True) if tables else None
+    head_table = _by_head(outcomes, data_dir, budget["sweep_starts"], sweep, summarize)
     images: dict[str, list[Path]] = {
         "Rule base (untuned)": rb_plots,
         "Method sweep (test split)": sweep_plots,
@@ -355,6 +356,7 @@ def run_demo(
         ranking=ranking,
         tunings={d: o["result"] for d, o in outcomes.items()},
         tuning_table=tuning_table,
+        head_table=head_table,
         exports=exports,
         runs=runs,
         images=images,
@@ -409,6 +411,41 @@ def _table_html(df: pd.DataFrame | None, columns: list[str] | None = None) -> st
     return df.to_html(index=False, float_format=lambda v: f"{v:.3g}", border=0, classes="t")
 
 
+def _by_head(outcomes, data_dir, starts, sweep, summarize) -> pd.DataFrame | None:
+    """Success and iterations per (split, head) of every tuned design, or None without heads."""
+    from fuzzytune.errors import DatasetError
+    from fuzzytune.evaluation.replay import ReplayConfig
+    from fuzzytune.recordings.catalog import open_dataset
+
+    try:
+        head = {e.name: e.head for e in open_dataset(data_dir)}
+    except DatasetError:
+        return None
+    if not any(head.values()):
+        return None
+    frames = []
+    for design, o in outcomes.items():
+        rb = o["result"].rulebase
+        df = sweep(
+            rb,
+            [data_dir],
+            aggregations=rb.methods.aggregation,
+            defuzzifications=rb.methods.defuzzification,
+            baselines=False if frames else ["disparity"],
+            starts=starts,
+            progress=False,
+            config=ReplayConfig(lookup="linear"),
+        )
+        df.loc[df["controller"] == "fuzzy", "controller"] = f"{design} tuned"
+        frames.append(df)
+    df = pd.concat(frames, ignore_index=True)
+    df["head"] = df["recording"].map(head)
+    cols = ["split", "head", "controller", "episodes", "success_rate", "iters_1px_median"]
+    cols += ["iters_1px_p95", "final_error_px_median"]
+    table = summarize(df, by=["split", "head", "controller"])[cols]
+    return table.sort_values(["split", "head", "controller"], ascending=[False, True, True])
+
+
 def _write_html(
     out: Path,
     *,
@@ -423,6 +460,7 @@ def _write_html(
     runs: list[dict[str, Any]],
     images: dict[str, list[Path]],
     timings: dict[str, float],
+    head_table: pd.DataFrame | None = None,
 ) -> Path:
     esc = html.escape
     parts = [
@@ -457,6 +495,16 @@ def _write_html(
     parts += [
         "<p>Train and held-out test side by side (the tuner saw only the train split).</p>",
         _table_html(tuning_table),
+        *(
+            [
+                "<p>By head: the dataset is split by head, so the test heads are cameras the "
+                "tuner never saw (every tuned design and the disparity search, linear "
+                "lookup).</p>",
+                _table_html(head_table),
+            ]
+            if head_table is not None
+            else []
+        ),
         "<h2>4. Frozen controllers</h2>",
         _table_html(pd.DataFrame(exports)),
         "<h2>5. Closed loop on the simulated CAN head</h2>",
