@@ -158,3 +158,29 @@ def test_manifest_carries_the_head(tmp_path):
     write_manifest(root, {"sweep-h1": "train", "sweep-h2": "train", "sweep-h3": "test"})
     records = json.loads((root / "manifest.json").read_text())["recordings"]
     assert [r["head"] for r in records] == ["h1", "h2", "h3"]
+
+
+def test_every_bundled_head_stores_what_the_observation_reads():
+    """For one sweep of every head, fuzzytune.observation measures every row from the stored
+    window and strip (its search range, resampled rows/columns included), and the estimated
+    target lands near the ground truth where the match is trusted."""
+    from fuzzytune.observation import observe_recording
+
+    ds = open_dataset()
+    last: dict[str, str] = {}  # in name order: the person scene, or a real pair
+    for name in sorted(ds.names(kind="sweep")):
+        last[ds[name].head] = name
+    assert len(last) == len(ds.heads()) >= 6
+    for name in sorted(last.values()):
+        rec = ds.open(name)
+        cols = observe_recording(rec)
+        assert np.isfinite(cols["disparity_deg"]).all(), name
+        trusted = cols["match_confidence"] > 0.5
+        assert trusted.mean() > 0.5, name
+        gt = rec.ground_truth_deg
+        err = np.min([np.abs(rec.theta_deg() + cols["disparity_deg"] - g) for g in gt], axis=0)[
+            trusted
+        ]
+        # median over the sweep: one image's estimate of the target, 0.1 deg (1-7 px of
+        # disparity across the heads) is loose for a trusted match, tight for a wrong one
+        assert np.median(err) < 0.1, (name, np.median(err))
