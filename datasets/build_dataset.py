@@ -180,7 +180,7 @@ HEADS: tuple[Head, ...] = (
             Scene("person", "astronaut picture 0.4 m ahead, brick wall 5 m", {"distance_m": 0.4}),
             Scene("objects", "three boxes, the axial one at 0.3 m", {"distance_m": 0.3}),
             Scene("infinity", "cluttered far scene, nothing near the axis", {"far_m": 1000.0}),
-            Scene("occluder", "person at 0.5 m through a frame at 0.22 m", {"distance_m": 0.5}),
+            Scene("occluder", "person at 0.5 m through a frame at 0.375 m", {"distance_m": 0.5}),
         ),
     ),
     Head(
@@ -197,7 +197,7 @@ HEADS: tuple[Head, ...] = (
             Scene("person", "astronaut picture 0.8 m ahead, brick wall 5 m", {"distance_m": 0.8}),
             Scene("objects", "three boxes, the axial one at 0.6 m", {"distance_m": 0.6}),
             Scene("infinity", "cluttered far scene, nothing near the axis", {"far_m": 1000.0}),
-            Scene("occluder", "person at 1 m through a frame at 0.45 m", {"distance_m": 1.0}),
+            Scene("occluder", "person at 1 m through a frame at 0.75 m", {"distance_m": 1.0}),
             Scene(
                 "depth-edge",
                 "a near plane's edge across the window at 0.8 m, wall at 2 m: two targets",
@@ -242,7 +242,7 @@ HEADS: tuple[Head, ...] = (
             Scene("person", "astronaut picture 2.5 m ahead, brick wall 5 m", {"distance_m": 2.5}),
             Scene("objects", "three boxes, the axial one at 2 m", {"distance_m": 2.0}),
             Scene("infinity", "cluttered far scene, nothing near the axis", {"far_m": 1000.0}),
-            Scene("occluder", "person at 3 m through a frame at 1.35 m", {"distance_m": 3.0}),
+            Scene("occluder", "person at 3 m through a frame at 2.25 m", {"distance_m": 3.0}),
         ),
     ),
     # ---------------------------------------------------------------- test heads
@@ -265,7 +265,7 @@ HEADS: tuple[Head, ...] = (
             Scene("person", "astronaut picture 1.5 m ahead, brick wall 5 m", {"distance_m": 1.5}),
             Scene("objects", "three boxes, the axial one at 1 m", {"distance_m": 1.0}),
             Scene("infinity", "cluttered far scene, nothing near the axis", {"far_m": 1000.0}),
-            Scene("occluder", "person at 2 m through a frame at 0.9 m", {"distance_m": 2.0}),
+            Scene("occluder", "person at 2 m through a frame at 1.5 m", {"distance_m": 2.0}),
         ),
     ),
     Head(
@@ -290,7 +290,7 @@ HEADS: tuple[Head, ...] = (
             Scene("person", "astronaut picture 0.9 m ahead, brick wall 5 m", {"distance_m": 0.9}),
             Scene("objects", "three boxes, the axial one at 0.6 m", {"distance_m": 0.6}),
             Scene("infinity", "cluttered far scene, nothing near the axis", {"far_m": 1000.0}),
-            Scene("occluder", "person at 1.2 m through a frame at 0.54 m", {"distance_m": 1.2}),
+            Scene("occluder", "person at 1.2 m through a frame at 0.9 m", {"distance_m": 1.2}),
         ),
     ),
     Head(
@@ -325,7 +325,7 @@ HEADS: tuple[Head, ...] = (
             Scene("person", "astronaut picture 3 m ahead, brick wall 6 m", {"distance_m": 3.0}),
             Scene("objects", "three boxes, the axial one at 2.5 m", {"distance_m": 2.5}),
             Scene("infinity", "cluttered far scene, nothing near the axis", {"far_m": 1000.0}),
-            Scene("occluder", "person at 4 m through a frame at 1.8 m", {"distance_m": 4.0}),
+            Scene("occluder", "person at 4 m through a frame at 3 m", {"distance_m": 4.0}),
         ),
     ),
 )
