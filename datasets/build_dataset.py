@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fuzzytune.observation import HeadGeometry, strip_region_px
 from fuzzytune.recordings.catalog import open_dataset, write_manifest
 from fuzzytune.recordings.format import RecordingWriter
 from fuzzytune.sim.scenes import make_scene
@@ -382,6 +383,31 @@ def strip_region(rig, size_px: int, max_disparity_px: int) -> tuple[int, int, in
     return s0, top, s1 - s0, bottom - top
 
 
+def observed_region(rig, theta_max_deg: float) -> tuple[int, int, int, int]:
+    """The right-image rectangle :func:`fuzzytune.observation.observe` reads on this head
+    (:func:`fuzzytune.observation.strip_region_px`): stored, the replay measures the
+    calibrated match features exactly as the head loop does."""
+    cams = {
+        side: {**c.to_dict(), "fy_px": c.fy_px}
+        for side, c in (("left", rig.camera_left), ("right", rig.camera_right))
+    }
+    meta = {
+        "head": {
+            "baseline_m": rig.baseline_m,
+            "theta_min_deg": 0.0,
+            "theta_max_deg": theta_max_deg,
+            "cameras": cams,
+        }
+    }
+    return strip_region_px(HeadGeometry.from_meta(meta), window_px=WINDOW_PX)
+
+
+def _union(a: tuple[int, int, int, int], b: tuple[int, int, int, int]):
+    x0, y0 = min(a[0], b[0]), min(a[1], b[1])
+    x1, y1 = max(a[0] + a[2], b[0] + b[2]), max(a[1] + a[3], b[1] + b[3])
+    return x0, y0, x1 - x0, y1 - y0
+
+
 def measure(rig, left: np.ndarray, right: np.ndarray, max_disparity_px: int) -> dict:
     """ZNCC of the central windows and the central disparity, from full-size images."""
     cl, cr = rig.camera_left, rig.camera_right
@@ -447,7 +473,10 @@ class HeadScene:
         cl = self.rig.camera_left
         self.regions = {
             "left": window_origin(cl.cx_px, cl.cy_px, WINDOW_PX),
-            "right": strip_region(self.rig, WINDOW_PX, self.max_disparity_px),
+            "right": _union(
+                strip_region(self.rig, WINDOW_PX, self.max_disparity_px),
+                observed_region(self.rig, head.theta_max_deg),
+            ),
         }
         self.name = f"{head.name}-{scene.name}"
 
