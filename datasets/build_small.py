@@ -1,7 +1,8 @@
 """Build ``datasets/vergence-small/``: the few recordings that ship inside the wheel.
 
 A copy (byte for byte) of six recordings of ``datasets/vergence`` -- per split two sweeps and
-one run, scenes of two experiments -- with their own manifest and split, so that an installed
+one run, of three small heads (two train heads, one test head) -- with their own manifest and
+split by head, so that an installed
 ``fuzzytune`` (no checkout) can list, sweep, tune and run its demo. Run from the checkout:
 
     python datasets/build_small.py
@@ -18,21 +19,23 @@ HERE = Path(__file__).resolve().parent
 SOURCE = HERE / "vergence"
 TARGET = HERE / "vergence-small"
 SPLIT = {
-    "sweep-person-0.8m": "train",
-    "sweep-objects-0.6m": "train",
-    "run-person-0.8m-0": "train",
-    "sweep-person-1.2m": "test",
-    "sweep-objects-0.9m": "test",
-    "run-person-1.2m-0": "test",
+    "sweep-webcam-160-person": "train",
+    "sweep-oakd-320-oakd-toy": "train",
+    "run-webcam-160-objects-0": "train",
+    "sweep-wide-320-person": "test",
+    "sweep-wide-320-objects": "test",
+    "run-wide-320-person-0": "test",
 }
+#: The split by head of these recordings (the same as in datasets/vergence).
+HEADS = {"webcam-160": "train", "oakd-320": "train", "wide-320": "test"}
 
 
 def main() -> None:
     source = open_dataset(SOURCE)
     for name, split in SPLIT.items():
         entry = next(e for e in source.entries if e.name == name)
-        if entry.split != split:
-            raise SystemExit(f"{name}: is {entry.split} in {SOURCE}, not {split}")
+        if entry.split != split or HEADS.get(entry.head) != split:
+            raise SystemExit(f"{name}: is {entry.split} ({entry.head}) in {SOURCE}, not {split}")
     if TARGET.exists():
         shutil.rmtree(TARGET)
     TARGET.mkdir()
@@ -41,9 +44,10 @@ def main() -> None:
     write_manifest(
         TARGET,
         SPLIT,
+        heads=HEADS,
         description="fuzzytune small vergence dataset: 6 recordings of datasets/vergence",
         split_comment=(
-            "Six recordings of datasets/vergence, same split as there (by scene): the\n"
+            "Six recordings of datasets/vergence, same split as there (by head): the\n"
             "dataset that ships inside the wheel (datasets/build_small.py)."
         ),
     )

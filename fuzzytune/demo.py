@@ -52,6 +52,7 @@ logger = logging.getLogger(__name__)
 # the checkout's files, or the copies inside an installed package (fuzzytune.resources)
 DEFAULT_RULEFILE = example_path("rulebases/vergence-paper.toml")
 DEFAULT_DISPARITY_RULEFILE = example_path("rulebases/vergence-disparity.toml")
+DEFAULT_TRANSFER_RULEFILE = example_path("rulebases/vergence-transfer.toml")
 DEFAULT_HEAD = example_path("heads/sim-head.toml")
 
 # The budgets of the two modes. "quick" is for the end-to-end test (well under a minute);
@@ -126,7 +127,7 @@ class StageEvent:
     elapsed_s: float = 0.0
 
 
-def stage_names(designs: Sequence[str] = ("paper", "disparity")) -> list[str]:
+def stage_names(designs: Sequence[str] = ("paper", "disparity", "transfer")) -> list[str]:
     """Every stage of :func:`run_demo`, in order (the ``k/N`` of its progress lines)."""
     per_design = [f"{step} {d}" for d in designs for step in ("tune", "export", "run")]
     return ["validate", "plots", "sweep", *per_design, "compare", "report"]
@@ -219,6 +220,7 @@ def run_demo(
     head: str | Path = DEFAULT_HEAD,
     scene: str | None = None,
     disparity_rulefile: str | Path | None = DEFAULT_DISPARITY_RULEFILE,
+    transfer_rulefile: str | Path | None = DEFAULT_TRANSFER_RULEFILE,
     run_start_deg: float = 0.0,
     progress: bool = True,
     workers: int = 2,
@@ -239,6 +241,10 @@ def run_demo(
     disparity_rulefile : path or None
         A second design tuned, exported and run beside the paper's: the rule base on the
         signed disparity of the central window (``None`` skips it).
+    transfer_rulefile : path or None
+        A third design, in degrees and match confidence: the one that carries to other heads
+        (``rulebases/vergence-transfer.toml``; ``None`` skips it). The dataset is split by
+        head, so its test rows are heads the tuner never saw.
     run_start_deg : float
         Per-camera angle the closed-loop runs start from (0 = parallel).
     progress : bool
@@ -282,6 +288,8 @@ def run_demo(
     designs: dict[str, Path] = {"paper": rulefile}
     if disparity_rulefile is not None:
         designs["disparity"] = Path(disparity_rulefile)
+    if transfer_rulefile is not None:
+        designs["transfer"] = Path(transfer_rulefile)
     plan = stage_names(list(designs))
     timings: dict[str, float] = {}
     notes = _NoteCollector()
@@ -491,6 +499,9 @@ def run_demo(
     tuning_table = _in_order(tuning_table, order)
     tuning_table.to_csv(compare_dir / "train_test.csv", index=False)
     compare_plot = _plot_comparison(tuning_table, compare_dir / "success_iterations.png")
+    head_table = _by_head(both, data_dir, order)
+    if head_table is not None:
+        head_table.to_csv(compare_dir / "by_head.csv", index=False)
     per_train = starts * len(train_tables)
     end("compare", f"{len(both)} episodes: per controller {per_train} train, {per_controller} test")
 
@@ -513,6 +524,7 @@ def run_demo(
         outcomes=outcomes,
         stems=stem,
         tuning_table=tuning_table,
+        head_table=head_table,
         exports=exports,
         runs=runs,
         inputs=inputs,
@@ -586,6 +598,45 @@ def _for_plots(episodes: pd.DataFrame) -> pd.DataFrame:
     for col in ("aggregation", "defuzzification"):
         df[col] = df[col].where(df[col] != "-")
     return df
+
+
+#: Columns of the by-head table.
+HEAD_COLUMNS = [
+    "split",
+    "head",
+    "controller",
+    "episodes",
+    "success_rate",
+    "iters_1px_median",
+    "iters_1px_p95",
+    "final_error_px_median",
+]
+
+
+def _by_head(episodes: pd.DataFrame, data_dir: Path, order: list[str]) -> pd.DataFrame | None:
+    """Success and iterations per (split, head, controller) of the comparison's episodes.
+
+    None when the dataset's manifest names no heads (an older dataset).
+    """
+    from fuzzytune.errors import DatasetError
+    from fuzzytune.evaluation.sweep import summarize
+    from fuzzytune.recordings.catalog import open_dataset
+
+    try:
+        head_of = {e.name: e.head for e in open_dataset(data_dir).entries}
+    except DatasetError:
+        return None
+    if not any(head_of.values()):
+        return None
+    df = episodes.assign(head=episodes["recording"].map(head_of).fillna(""))
+    table = summarize(df, by=["split", "head", "name"]).rename(columns={"name": "controller"})
+    rank = {name: i for i, name in enumerate(order)}
+    table = table.assign(
+        _s=table["split"].map({"train": 0, "test": 1}).fillna(2),
+        _c=table["controller"].map(rank),
+    )
+    table = table.sort_values(["_s", "head", "_c"], kind="stable").drop(columns=["_s", "_c"])
+    return table[[c for c in HEAD_COLUMNS if c in table]].reset_index(drop=True)
 
 
 def _in_order(table: pd.DataFrame, order: list[str]) -> pd.DataFrame:
@@ -767,6 +818,7 @@ def _write_html(
     exports: list[dict[str, Any]],
     runs: list[dict[str, Any]],
     inputs: dict[str, Path],
+    head_table: pd.DataFrame | None = None,
     rb_plots: list[Path],
     sweep_plots: list[Path],
     compare_plot: Path | None,
@@ -856,6 +908,13 @@ def _write_html(
     ]
     if compare_plot is not None:
         parts.append(f"<div class='imgs'>{_figure_html(compare_plot, out)}</div>")
+    if head_table is not None:
+        parts += [
+            "<p>By head: the dataset is split by head, so the test rows are cameras the tuner "
+            "never saw. Same episodes as the table above, grouped by the head that recorded "
+            "them.</p>",
+            _table_html(head_table, HEAD_COLUMNS),
+        ]
     parts += [
         "<h2>6. Frozen controllers</h2>",
         _table_html(pd.DataFrame(exports), links=("artifact",)),

@@ -185,7 +185,7 @@ def test_console_numbers_every_stage_and_says_notes_once(demo_run):
     """[k/N] for all N stages (the second design's too), each with its own time; the
     engine's empty-aggregate note is not repeated per method pair on the console."""
     _, out, err = demo_run
-    plan = stage_names(["paper", "disparity"])
+    plan = stage_names(["paper", "disparity", "transfer"])
     for k, name in enumerate(plan, 1):
         assert re.search(rf"^\[{k}/{len(plan)} +[0-9.]+ s\] {name}: ", out, re.M), name
     assert len(re.findall(r"^ +done in +[0-9.]+ s: ", out, re.M)) == len(plan)
@@ -220,8 +220,12 @@ def test_tuned_rule_files_exports_and_runs_are_written(demo_out):
     from fuzzytune.recordings.format import read_recording
 
     summary = json.loads((demo_out / "summary.json").read_text())
-    assert [e["design"] for e in summary["exports"]] == ["paper", "disparity"]
-    inputs = {"paper": ("zncc", "depth"), "disparity": ("disparity_px",)}
+    assert [e["design"] for e in summary["exports"]] == ["paper", "disparity", "transfer"]
+    inputs = {
+        "paper": ("zncc", "depth"),
+        "disparity": ("disparity_px",),
+        "transfer": ("disparity_deg", "match_confidence", "target_jump_deg"),
+    }
     for export, run in zip(summary["exports"], summary["runs"]):
         design = export["design"]
         assert (
@@ -237,6 +241,8 @@ def test_tuned_rule_files_exports_and_runs_are_written(demo_out):
         assert (demo_out / run["can_log"]).stat().st_size > 0
     disparity_run = summary["runs"][1]
     assert disparity_run["final_error_deg"] < 0.2, disparity_run
+    transfer_run = summary["runs"][2]
+    assert transfer_run["final_error_deg"] < 0.2, transfer_run
 
 
 CHROMIUM = next(

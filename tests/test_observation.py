@@ -287,7 +287,7 @@ def test_bad_input_is_one_vision_error():
 def test_bundled_sweep_observed_from_its_frames_matches_its_logged_columns():
     from fuzzytune.recordings.catalog import open_dataset
 
-    rec = open_dataset().open("sweep-person-0.8m")
+    rec = open_dataset().open("sweep-paper-320-person")
     cols = observe_recording(rec)
     steps = rec.steps
     # ZNCC: the same central windows, the same formula (float64 sums): tight

@@ -121,6 +121,8 @@ def test_small_dataset_verifies_and_has_both_splits():
     ds = open_dataset(ROOT / "datasets" / "vergence-small", verify=True)
     for split in ("train", "test"):
         assert ds.names(split=split, kind="sweep"), split
+    # split by head, as the full dataset: no head on both sides
+    assert ds.split_by_head and not set(ds.heads("train")) & set(ds.heads("test"))
 
 
 def test_commands_work_outside_a_checkout(unpacked, tmp_path):
@@ -137,7 +139,7 @@ def test_commands_work_outside_a_checkout(unpacked, tmp_path):
 
     listed = _run([*py, "recordings", "list", "--verify"], cwd=tmp_path, env=env)
     assert listed.returncode == 0, listed.stderr
-    assert "sweep-person-1.2m" in listed.stdout and "test" in listed.stdout
+    assert "sweep-wide-320-person" in listed.stdout and "test" in listed.stdout
 
     written = _run([*py, "examples", "ex"], cwd=tmp_path, env=env)
     assert written.returncode == 0, written.stderr
@@ -154,7 +156,7 @@ def test_commands_work_outside_a_checkout(unpacked, tmp_path):
         cwd=tmp_path,
         env=env,
     )
-    assert ex_list.returncode == 0 and "sweep-objects-0.6m" in ex_list.stdout, ex_list.stderr
+    assert ex_list.returncode == 0 and "sweep-webcam-160-person" in ex_list.stdout, ex_list.stderr
 
 
 @pytest.fixture(scope="module")

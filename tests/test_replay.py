@@ -255,7 +255,7 @@ def test_frame_match_reproduces_the_recorded_column():
     from fuzzytune.evaluation.sweep import load_tables
     from fuzzytune.recordings.catalog import bundled_dataset_dir
 
-    path = bundled_dataset_dir() / "sweep-person-1.2m"
+    path = bundled_dataset_dir() / "sweep-paper-320-person"  # equal focal lengths: same px
     logged = load_sweep_table(path)
     assert logged.has_disparity and not logged.has_match
     table = load_tables([path], with_disparity=True)[0]

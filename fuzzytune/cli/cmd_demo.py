@@ -67,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
     kwargs: dict[str, Any] = {}
     if args.paper_only:
         kwargs["disparity_rulefile"] = None
+        kwargs["transfer_rulefile"] = None
     for name in ("rulefile", "dataset", "head"):
         if getattr(args, name):
             kwargs[name] = Path(getattr(args, name))
