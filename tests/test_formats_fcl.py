@@ -82,6 +82,7 @@ BUNDLED_REFUSED = {
     "vergence-history.toml": "'sum' cannot be written as FCL",  # then: v and V differ by case
     "vergence-paper.toml": "'sum' cannot be written as FCL",
     "vergence-sentences.toml": "'sum' cannot be written as FCL",
+    "vergence-transfer.toml": "'sum' cannot be written as FCL",
 }
 
 
