@@ -97,8 +97,10 @@ def test_nearest_and_linear_lookup():
     """Nearest takes the closest recorded angle; linear interpolates between neighbours."""
     t = SweepTable.from_arrays([0.0, 1.0, 2.0], [0.2, 0.6, 0.4], recording_id="x", baseline_m=0.1)
     c = Constant(0.0)
-    replay(c, [t], [[0.7, 1.6]], config=ReplayConfig(max_steps=1))
+    replay(c, [t], [[0.7, 1.6]], config=ReplayConfig(max_steps=1, lookup="nearest"))
     np.testing.assert_allclose(c.seen[0][1], [0.6, 0.4])
+    replay(c, [t], [[0.3, 1.5]], config=ReplayConfig(max_steps=1))  # linear is the default
+    np.testing.assert_allclose(c.seen[0][1], [0.32, 0.5])
     replay(c, [t], [[0.3, 1.5]], config=ReplayConfig(max_steps=1, lookup="linear"))
     np.testing.assert_allclose(c.seen[0][1], [0.32, 0.5])
     # depth next to theta = 0 stays finite / inf as recorded, never NaN

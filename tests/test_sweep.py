@@ -383,7 +383,8 @@ def test_split_that_cannot_be_resolved_is_one_line_naming_what_is_missing(tmp_pa
 
 
 def test_cli_lookup_linear_is_the_apis(tmp_path, capsys):
-    """--lookup linear reaches the replay: the CLI's table equals sweep(config=linear)."""
+    """--lookup linear reaches the replay: the CLI's table equals sweep(config=linear), and
+    differs from nearest."""
     root = _write_dataset(tmp_path / "ds")
     out = tmp_path / "out"
     argv = ["sweep", PAPER, "--recordings", str(root), "--starts", "3", "--aggregation", "sum"]
@@ -409,6 +410,7 @@ def test_cli_lookup_linear_is_the_apis(tmp_path, capsys):
         starts=3,
         scheduler="serial",
         progress=False,
+        config=ReplayConfig(lookup="nearest"),
     )
     cols = ["recording", "controller", "start_index", "start_deg", "final_deg", "steps"]
     cols = [c for c in cols if c in api.columns]

@@ -72,9 +72,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--lookup",
         choices=("nearest", "linear"),
-        default="nearest",
-        help="observation at the recorded angle nearest to the head's (default) or linearly "
-        "interpolated between the two neighbours",
+        default="linear",
+        help="observation linearly interpolated between the two recorded angles around the "
+        "head's (default) or the one at the nearest recorded angle",
     )
     p.add_argument("--max-steps", type=int_in(1, 10**6), default=40, help="step budget per episode")
     p.add_argument("--no-baselines", action="store_true", help="fuzzy combinations only")

@@ -59,7 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--lookup",
         choices=("nearest", "linear"),
         help="closed-loop replay lookup: recorded angle nearest to the head's, or linear "
-        "interpolation (default: the spec's, else nearest)",
+        "interpolation (default: the spec's, else linear)",
     )
     p.add_argument(
         "--workers",

@@ -466,9 +466,12 @@ class ReplayConfig:
         A move smaller than this (deg) counts as standing still.
     stop_count : int
         Episodes end after this many still moves in a row.
-    lookup : {"nearest", "linear"}
-        Observation at the recorded angle nearest to the current one, or linearly
-        interpolated between the two neighbours (ZNCC, depth and disparity).
+    lookup : {"linear", "nearest"}
+        Observation linearly interpolated between the two recorded angles around the current
+        one (the default: the measurements, not the 0/1 match flags), or the one at the
+        nearest recorded angle. Linear is the default because sweeps are sampled per head in
+        pixels of disparity (1.5-5 px a step in the bundled dataset): nearest quantises the
+        head's angle to half a step, more than the 1 px that counts as success.
     limits : ServoLimits
     zncc_noise : float
         Standard deviation of Gaussian noise added to the looked-up ZNCC (0 = none).
@@ -477,7 +480,7 @@ class ReplayConfig:
     max_steps: int = 40
     stop_deg: float = 0.05
     stop_count: int = 2
-    lookup: str = "nearest"
+    lookup: str = "linear"
     limits: ServoLimits = ServoLimits()
     zncc_noise: float = 0.0
 

@@ -1045,7 +1045,7 @@ def tune(
         expected duration logged (warning level).
     lookup : {"nearest", "linear"}, optional
         The closed-loop replay's observation lookup (default: the spec's
-        ``[tune.closed_loop] lookup``, else nearest).
+        ``[tune.closed_loop] lookup``, else linear).
 
     Returns
     -------
