@@ -333,22 +333,47 @@ def dense_reference(rb: RuleBase, point: dict, step: float) -> dict:
     return result
 
 
+def _peak_runs(agg: np.ndarray, region: np.ndarray) -> list[tuple[int, int]]:
+    """Index runs of the local maxima (peaks and plateaus) of a sampled set inside region.
+
+    Differences below 1e-12 of the top count as flat (round-off on a plateau).
+    """
+    d = np.diff(agg)
+    sgn = np.where(np.abs(d) <= 1e-12 * agg.max(), 0, np.sign(d)).astype(int)
+    n = len(agg)
+    idx = np.arange(n - 1)
+    last = np.maximum.accumulate(np.where(sgn != 0, idx, -1))  # last nonzero diff <= i
+    prev = np.r_[0, np.where(last >= 0, sgn[np.maximum(last, 0)], 0)]  # before sample i
+    first = np.minimum.accumulate(np.where(sgn != 0, idx, n - 1)[::-1])[::-1]
+    nxt = np.r_[np.where(first < n - 1, sgn[np.minimum(first, n - 2)], 0), 0]  # after sample i
+    peak = region & (prev >= 0) & (nxt <= 0)
+    edges = np.flatnonzero(np.diff(np.r_[0, peak.astype(np.int8), 0]))
+    return list(zip(edges[::2], edges[1::2] - 1))
+
+
 def maxima_unambiguous(rb: RuleBase, x: np.ndarray, atol: float, rtol: float = 1e-3) -> np.ndarray:
-    """Rows whose mom/som/lom move by at most ``atol`` when "maximal" is relaxed from
-    ``mu >= (1 - 1e-14) max`` to ``mu >= (1 - rtol) max``.
+    """Rows where no second local maximum comes within ``rtol`` of the top.
 
     A sampled oracle sees the maximum only to within (slope x sample step); where a second
-    local maximum lies that close below the first, which one a sampler finds is luck, so
-    differential tests compare only the other rows.
+    local maximum lies that close below the first (or ties it exactly but off the grid),
+    which one a sampler finds is luck, so differential tests compare only the other rows. On
+    a fine grid of the aggregate (8001 samples), the local maxima (peaks, plateaus) inside
+    ``mu >= (1 - rtol) max`` are found; a row is ambiguous when two of them are more than
+    ``atol`` apart. A nearly flat maximum (one slope that merely widens the set as ``rtol``
+    grows) has one local maximum and is not ambiguous: a sampler finds its end either way.
     """
-    import fuzzytune.engines.fast as fast
+    from fuzzytune.engines.fast import FastEngine
 
-    old = fast.MAX_RTOL
-    try:
-        fast.MAX_RTOL = 1e-14
-        tight = fast.FastEngine(rb).evaluate_array(x)
-        fast.MAX_RTOL = rtol
-        loose = fast.FastEngine(rb).evaluate_array(x)
-    finally:
-        fast.MAX_RTOL = old
-    return np.all(np.abs(tight - loose) <= atol, axis=1)
+    fine = rb.with_methods(resolution=8001)
+    _, why = FastEngine(fine).evaluate(np.asarray(x, dtype=float), explain=True)
+    keep = np.ones(len(x), dtype=bool)
+    for out in rb.outputs:
+        u = why.universe[out.name]
+        for i, agg in enumerate(why.aggregate[out.name]):
+            top = agg.max()
+            if not top > 0:
+                continue
+            runs = _peak_runs(agg, agg >= (1 - rtol) * top)
+            if len(runs) > 1 and u[runs[-1][0]] - u[runs[0][1]] > atol:
+                keep[i] = False
+    return keep

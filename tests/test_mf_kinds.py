@@ -96,3 +96,42 @@ def test_membership_in_unit_interval(kind, x, seed):
         return
     y = float(evaluate_mf(kind, params, x))
     assert 0.0 <= y <= 1.0
+
+
+def _logistic_decimal(z: float) -> float:
+    """1 / (1 + exp(-z)) in 60-digit decimal arithmetic (an independent reference)."""
+    from decimal import Decimal, localcontext
+
+    with localcontext() as ctx:
+        ctx.prec = 60
+        return float(1 / (1 + (-Decimal(z)).exp()))
+
+
+@pytest.mark.parametrize("z", [-740.0, -700.0, -300.0, -40.0, -37.5, -5.0, 0.0, 3.0, 40.0, 800.0])
+def test_issue_13_sigmoid_is_the_documented_logistic_without_underflow(z):
+    """The sigmoid is 1 / (1 + exp(-z)) to a few ulps over its whole range, tails included.
+
+    A tanh form rounds z = -40 (6e-18) and everything below to exactly 0, which turns a
+    weakly fired rule into a zero one (under min aggregation: an empty aggregate). Relative
+    tolerance 1e-14 (a few ulps of exp and one division) for the positive values; exp itself
+    underflows only below z = -745.
+    """
+    got = float(evaluate_mf("sigmoid", {"center": 0.0, "slope": 1.0}, z))
+    ref = _logistic_decimal(z)
+    assert got > 0.0
+    assert got == pytest.approx(ref, rel=1e-14)
+
+
+def test_issue_13_dsigmoid_and_psigmoid_keep_their_tails():
+    """dsigmoid where both sigmoids are ~1 (difference of complements, no cancellation) and
+    psigmoid far in the tail stay positive and equal the 60-digit reference to 1e-12."""
+    x = 60.0
+    p = {"center1": 0.0, "slope1": 1.0, "center2": 2.0, "slope2": 1.0}
+    got = float(evaluate_mf("dsigmoid", p, x))
+    ref = _logistic_decimal(-(x - 2.0)) - _logistic_decimal(-x)
+    assert got > 0.0
+    assert got == pytest.approx(ref, rel=1e-12)
+    q = {"center1": 0.0, "slope1": 1.0, "center2": 0.0, "slope2": -1.0}
+    got = float(evaluate_mf("psigmoid", q, 50.0))
+    ref = _logistic_decimal(50.0) * _logistic_decimal(-50.0)
+    assert got == pytest.approx(ref, rel=1e-12)

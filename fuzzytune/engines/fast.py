@@ -101,6 +101,7 @@ __all__ = [
     "folded_default_warnings",
     "DefaultWarningCounter",
     "MAX_RTOL",
+    "TIE_XTOL",
     "PIECEWISE_LINEAR_KINDS",
 ]
 
@@ -108,6 +109,10 @@ logger = logging.getLogger(__name__)
 
 #: Relative tolerance of "maximal" for mom/som/lom: mu >= (1 - MAX_RTOL) * max(mu).
 MAX_RTOL = 1e-12
+#: Abscissa tolerance of the maximal set, relative to the output span: a maximal interval
+#: shorter than this is a point (for mom), so breakpoints that coincide up to round-off never
+#: make a ~1e-15-long "plateau" outweigh an isolated peak.
+TIE_XTOL = 1e-9
 #: Output-term kinds integrated exactly (their implied sets are piecewise linear).
 PIECEWISE_LINEAR_KINDS = ("trap", "tri")
 # Largest temporary array (elements) per chunk of points; keeps memory flat for huge batches.
@@ -120,7 +125,8 @@ _SQRT3_2 = math.sqrt(3.0) / 2.0
 # Gauss-Legendre rule of the probor quadrature mode, and Newton steps of its bisector.
 _GAUSS_NODES = 6
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(_GAUSS_NODES)
-_NEWTON_STEPS = 6
+# Most steps of any bisection (each halves a bracket: 1100 steps reach any float64 gap).
+_BISECTION_STEPS = 1100
 _INV_2SQRT3 = 1.0 / (2.0 * math.sqrt(3.0))
 
 
@@ -513,24 +519,74 @@ def _defuzz_segments(
         return np.where(empty, np.nan, value), empty
     top = np.maximum(yu.max(axis=1), yv.max(axis=1))
     empty = ~(top > 0)
-    threshold = (top * (1.0 - MAX_RTOL))[:, None]
-    at_u = yu >= threshold
-    at_v = yv >= threshold
-    inf = np.inf
-    som = np.minimum(np.where(at_u, u, inf).min(axis=1), np.where(at_v, v, inf).min(axis=1))
-    lom = np.maximum(np.where(at_u, u, -inf).max(axis=1), np.where(at_v, v, -inf).max(axis=1))
-    if method == "som":
-        value = som
-    elif method == "lom":
-        value = lom
-    else:
-        plateau = at_u & at_v & (length > 0)
-        width = np.where(plateau, length, 0.0)
-        total = width.sum(axis=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mean = (width * 0.5 * (u + v)).sum(axis=1) / total
-        value = np.where(total > 0, mean, 0.5 * (som + lom))
+    thr = (top * (1.0 - MAX_RTOL))[:, None]
+    ok, ps, pe = _linear_portions(u, v, yu, yv, thr)
+    span = v[:, -1] - u[:, 0]
+    value = _maximal_value(method, ok, ps, pe, span)
     return np.where(empty, np.nan, value), empty
+
+
+def _linear_portions(
+    u: FloatArray, v: FloatArray, yu: FloatArray, yv: FloatArray, thr: FloatArray
+) -> tuple[np.ndarray, FloatArray, FloatArray]:
+    """The part ``[ps, pe]`` of each linear segment where the set is ``>= thr`` (maximal).
+
+    A segment is linear from ``yu`` (just right of ``u``) to ``yv`` (just left of ``v``), so
+    its maximal part is the whole segment, a piece at one end cut where the line crosses
+    ``thr`` (a nearly flat maximum inside a segment, not only at its ends), or nothing.
+    """
+    length = v - u
+    in_u = yu >= thr
+    in_v = yv >= thr
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fu = np.clip((yu - thr) / (yu - yv), 0.0, 1.0)
+        fv = np.clip((yv - thr) / (yv - yu), 0.0, 1.0)
+    ps = np.where(in_u, u, v - length * np.where(np.isfinite(fv), fv, 0.0))
+    pe = np.where(in_v, v, u + length * np.where(np.isfinite(fu), fu, 0.0))
+    return in_u | in_v, ps, pe
+
+
+def _maximal_value(
+    method: str, ok: np.ndarray, ps: FloatArray, pe: FloatArray, span: FloatArray
+) -> FloatArray:
+    """som / lom / mom of a maximal set given as portions ``[ps, pe]`` ordered along x.
+
+    ``ok (n, P)`` marks the portions that exist. Portions that touch (one ends exactly where
+    the next starts: the same breakpoint) form one maximal interval; an interval shorter than
+    ``TIE_XTOL * span`` counts as a point (breakpoints that coincide up to round-off leave
+    ~1e-15-long "plateaus"; the band of a peak is ~1e-12 wide). ``mom`` is the length-weighted
+    mean of the intervals that have length, else ``(som + lom) / 2``.
+    """
+    inf = np.inf
+    som = np.where(ok, ps, inf).min(axis=1)
+    lom = np.where(ok, pe, -inf).max(axis=1)
+    if method == "som":
+        return som
+    if method == "lom":
+        return lom
+    n, p = ok.shape
+    idx = np.broadcast_to(np.arange(p), (n, p))
+    last_ok = np.maximum.accumulate(np.where(ok, idx, -1), axis=1)
+    prev = np.concatenate([np.full((n, 1), -1), last_ok[:, :-1]], axis=1)
+    prev_end = np.take_along_axis(pe, np.maximum(prev, 0), axis=1)
+    joined = ok & (prev >= 0) & (prev_end == ps)
+    starts = ok & ~joined
+    nxt = np.minimum.accumulate(np.where(ok, idx, p)[:, ::-1], axis=1)[:, ::-1]
+    nxt = np.concatenate([nxt[:, 1:], np.full((n, 1), p)], axis=1)
+    joined_pad = np.concatenate([joined, np.zeros((n, 1), dtype=bool)], axis=1)
+    ends = ok & ~np.take_along_axis(joined_pad, nxt, axis=1)
+    length = np.where(ok, pe - ps, 0.0)
+    cum = np.cumsum(length, axis=1)
+    first = np.maximum.accumulate(np.where(starts, idx, 0), axis=1)
+    last = np.minimum.accumulate(np.where(ends, idx, p - 1)[:, ::-1], axis=1)[:, ::-1]
+    interval = np.take_along_axis(cum, last, axis=1) - (
+        np.take_along_axis(cum, first, axis=1) - np.take_along_axis(length, first, axis=1)
+    )
+    weight = np.where(ok & (interval >= TIE_XTOL * span[:, None]), length, 0.0)
+    total = weight.sum(axis=1)
+    with np.errstate(invalid="ignore"):
+        mean = (weight * 0.5 * (ps + pe)).sum(axis=1) / np.where(total > 0, total, 1.0)
+    return np.where(total > 0, mean, 0.5 * (som + lom))
 
 
 # --------------------------------------------------------------------------------------
@@ -992,56 +1048,93 @@ class _Output:
     def _solve_area(
         self, start: FloatArray, length: FloatArray, rem: FloatArray, h: FloatArray, sign: float
     ) -> FloatArray:
-        """x = start + sign t with the area between start and x equal to rem (t in [0, length])."""
+        """x = start + sign t with the area between start and x equal to rem (t in [0, length]).
+
+        The area is monotone in t, so a bracket ``[lo_t, hi_t]`` is kept and shrunk until it
+        is round-off small: a Newton step when it lands inside the bracket, else the midpoint.
+        No fixed number of steps (a root at the very end of a segment, where Newton keeps
+        overshooting, still converges), at most ``_BISECTION_STEPS``.
+        """
         lo_t = np.zeros_like(start)
         hi_t = np.maximum(length, 0.0)
         t = 0.5 * hi_t
-        for _ in range(_NEWTON_STEPS):
+        scale = np.abs(start) + hi_t
+        for step in range(_BISECTION_STEPS):
             half = 0.5 * t
             pts = (start + sign * half)[:, None] + sign * half[:, None] * _GL_X
             area = half * (self._aggregate_at(pts, h) @ _GL_W)
             g = area - rem
             lo_t = np.where(g < 0, t, lo_t)
             hi_t = np.where(g >= 0, t, hi_t)
+            if np.all(hi_t - lo_t <= 4e-16 * scale):
+                break
             slope = self._aggregate_at((start + sign * t)[:, None], h)[:, 0]
             with np.errstate(divide="ignore", invalid="ignore"):
                 newton = t - g / slope
-            # a root at the very end of the segment may land a rounding error outside the
-            # bracket: accept that (clipped) rather than fall back to slow bisection
-            slack = 1e-12 * np.maximum(length, 0.0)
-            ok = np.isfinite(newton) & (newton >= lo_t - slack) & (newton <= hi_t + slack)
-            t = np.where(ok, np.clip(newton, lo_t, hi_t), 0.5 * (lo_t + hi_t))
-        return start + sign * t
+            # every third step bisects, so the bracket at least halves every three steps
+            ok = np.isfinite(newton) & (newton > lo_t) & (newton < hi_t) & (step % 3 != 2)
+            t = np.where(ok, newton, 0.5 * (lo_t + hi_t))
+        return start + sign * (0.5 * (lo_t + hi_t))
 
     def _maxima(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
         """mom/som/lom of a probor aggregate of trap/tri sets, exactly.
 
         Between breakpoints (corners, clip points) every implied set is linear, so
         ``1 - probor = prod(1 - f_i)`` is a product of positive linear functions: log-concave,
-        hence its minimum over a segment - the aggregate's maximum - is at an end. A segment
-        is a plateau when both ends and its midpoint are maximal (log-concavity again).
+        hence its minimum over a segment - the aggregate's maximum - is at an end, and the
+        part of a segment where the aggregate is maximal is a piece at either end (or the
+        whole segment when both ends and the midpoint are maximal). The cut points inside a
+        segment are found by bisection to round-off (a saturated probor is maximal over a
+        long stretch inside a segment, not only at breakpoints).
         """
         u, v, su, sv, sm = self._one_sided(h)
         fu, fv, fm = (self._aggregate_sets(part) for part in (su, sv, sm))
         top = np.maximum(np.maximum(fu.max(axis=1), fv.max(axis=1)), fm.max(axis=1))
         empty = ~(top > 0)
-        thr = (top * (1.0 - MAX_RTOL))[:, None]
-        at_u, at_v = fu >= thr, fv >= thr
-        inf = np.inf
-        som = np.minimum(np.where(at_u, u, inf).min(axis=1), np.where(at_v, v, inf).min(axis=1))
-        lom = np.maximum(np.where(at_u, u, -inf).max(axis=1), np.where(at_v, v, -inf).max(axis=1))
-        if self.defuzzification == "som":
-            value = som
-        elif self.defuzzification == "lom":
-            value = lom
-        else:
-            length = v - u
-            plateau = at_u & at_v & (fm >= thr) & (length > 0)
-            width = np.where(plateau, length, 0.0)
-            total = width.sum(axis=1)
-            mean = (width * 0.5 * (u + v)).sum(axis=1) / np.where(total > 0, total, 1.0)
-            value = np.where(total > 0, mean, 0.5 * (som + lom))
+        thr = top * (1.0 - MAX_RTOL)
+        t2 = thr[:, None]
+        in_u, in_v, in_m = fu >= t2, fv >= t2, fm >= t2
+        full = in_u & in_v & in_m
+        mid = 0.5 * (u + v)
+        # left piece [u, pl]: the crossing lies in (u, mid) when v is maximal too, else (u, v)
+        need_l = in_u & ~full
+        pl = np.where(full, v, u)
+        rows, segs = np.nonzero(need_l)
+        if len(rows):
+            far = np.where(in_v, mid, v)[rows, segs]
+            pl[rows, segs] = self._cut(u[rows, segs], far, h[rows], thr[rows])
+        need_r = in_v & ~full
+        pr = v.copy()
+        rows, segs = np.nonzero(need_r)
+        if len(rows):
+            far = np.where(in_u, mid, u)[rows, segs]
+            pr[rows, segs] = self._cut(v[rows, segs], far, h[rows], thr[rows])
+        # portions in order along x: (left piece, right piece) of each segment
+        n, g = u.shape
+        ok = np.stack([in_u, need_r], axis=2).reshape(n, 2 * g)
+        ps = np.stack([u, pr], axis=2).reshape(n, 2 * g)
+        pe = np.stack([pl, v], axis=2).reshape(n, 2 * g)
+        value = _maximal_value(self.defuzzification, ok, ps, pe, np.full(n, self.hi - self.lo))
         return np.where(empty, np.nan, value), empty
+
+    def _cut(
+        self, inside: FloatArray, outside: FloatArray, h: FloatArray, thr: FloatArray
+    ) -> FloatArray:
+        """Where the aggregate falls below ``thr`` between ``inside`` (>= thr) and ``outside``.
+
+        Bisection to round-off (one aggregate evaluation per candidate and step); the
+        aggregate crosses ``thr`` once there (log-concavity, see :meth:`_maxima`).
+        """
+        a, b = inside.copy(), outside.copy()
+        tol = 2e-16 * (self.hi - self.lo + np.abs(a))
+        for _ in range(_BISECTION_STEPS):
+            m = 0.5 * (a + b)
+            good = self._aggregate_at(m[:, None], h)[:, 0] >= thr
+            a = np.where(good, m, a)
+            b = np.where(good, b, m)
+            if np.all(np.abs(b - a) <= tol):
+                break
+        return a
 
     # -- dispatch ---------------------------------------------------------------------
     def none_fired(self, firing: FloatArray) -> np.ndarray:

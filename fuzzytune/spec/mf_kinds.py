@@ -98,9 +98,20 @@ def _gbell(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
     return 1.0 / (1.0 + np.abs((x - p["center"]) / p["width"]) ** (2.0 * p["slope"]))
 
 
+def _logistic(z: FloatArray) -> FloatArray:
+    """``1 / (1 + exp(-z))`` without overflow and without premature underflow.
+
+    For ``z >= 0`` the documented form itself (``exp(-z) <= 1``); for ``z < 0`` the same value
+    written ``exp(z) / (1 + exp(z))``, which keeps ~6e-18 at z = -40 (a tanh form rounds it to
+    exactly 0) and reaches 0 only where ``exp(z)`` itself underflows (z < -745).
+    """
+    e = np.exp(-np.abs(z))
+    return np.where(z >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
+
+
 def _sig(x: FloatArray, center: float, slope: float) -> FloatArray:
-    # Written through tanh so that large |slope * (x - center)| never overflows.
-    return 0.5 * (1.0 + np.tanh(0.5 * slope * (x - center)))
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _logistic(slope * (x - center))
 
 
 def _sigmoid(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
@@ -108,7 +119,15 @@ def _sigmoid(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
 
 
 def _dsigmoid(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
-    return np.abs(_sig(x, p["center1"], p["slope1"]) - _sig(x, p["center2"], p["slope2"]))
+    # |s1 - s2| without cancellation: where both sigmoids are near 1 the difference is taken
+    # between their complements, s1 - s2 = (1 - s2) - (1 - s1) = sig(-z2) - sig(-z1).
+    with np.errstate(over="ignore", invalid="ignore"):
+        z1 = p["slope1"] * (x - p["center1"])
+        z2 = p["slope2"] * (x - p["center2"])
+    upper = (z1 + z2) > 0
+    direct = _logistic(z1) - _logistic(z2)
+    complement = _logistic(-z2) - _logistic(-z1)
+    return np.abs(np.where(upper, complement, direct))
 
 
 def _psigmoid(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
