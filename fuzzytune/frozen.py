@@ -31,6 +31,9 @@ import base64
 import hashlib
 import json
 import math
+import numbers
+import os
+import stat
 from array import array
 from bisect import bisect_right
 from collections.abc import Callable, Mapping, Sequence
@@ -64,6 +67,33 @@ OUT_OF_RANGE_POLICIES = ("clip", "error")
 #: Relative tolerance (of each output's range span) for reproducing the stored table values
 #: of the golden vectors; the table is evaluated in float64, so this only absorbs rounding.
 GOLDEN_RTOL = 1e-9
+#: Largest artifact file read (checked before reading). A 1,000,000-point one-output table
+#: is ~11 MB of JSON; the limit leaves room for 16x larger tables.
+MAX_ARTIFACT_BYTES = 256 * 1024 * 1024
+#: Deepest nesting of JSON arrays/objects accepted (an artifact needs ~10 for its rule
+#: description); deeper documents are refused before any recursive processing.
+MAX_NESTING_DEPTH = 200
+
+
+# --------------------------------------------------------------------------- scalar inputs
+
+
+def _scalar(value: Any) -> float:
+    """A real number as a float; ``TypeError`` for anything else.
+
+    Accepted: ``float``, ``int`` and other :class:`numbers.Real` (numpy float and integer
+    scalars included). Refused: ``str`` and ``bytes`` (``float("0.5")`` would parse them),
+    ``bool`` (a flag is not a measurement), ``None``, complex numbers, arrays and sequences
+    (also 0-d arrays: a scalar is expected).
+    """
+    if type(value) is float:
+        return value
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise TypeError(type(value).__name__)
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond float range
+        return math.copysign(math.inf, value)
 
 
 # --------------------------------------------------------------------------- canonical form
@@ -433,6 +463,12 @@ class FrozenController:
         return tuple(self._values.shape)
 
     @property
+    def table(self) -> np.ndarray:
+        """The table values, shape ``table_shape``: ``table[i_1, ..., i_k, j]`` is output ``j``
+        at knot ``(knots[0][i_1], ..., knots[k-1][i_k])`` (read-only)."""
+        return self._values
+
+    @property
     def clip_counts(self) -> dict[str, int]:
         """How many evaluated points had each input clipped to its range (since reset)."""
         return dict(zip(self.input_names, self._counts))
@@ -486,28 +522,22 @@ class FrozenController:
 
         Parameters
         ----------
-        X : array_like, shape (n, k) or (k,)
-            Points in ``input_names`` order.
+        X : mapping, DataFrame or array_like
+            ``{name: number or (n,) array}`` or a DataFrame: inputs read by NAME (every input
+            name exactly once: a missing or an extra name is refused). An array ``(n, k)`` or
+            ``(k,)`` is positional, in ``input_names`` order.
 
         Returns
         -------
-        ndarray, shape (n, m) (or (m,) for a 1-D ``X``)
+        ndarray, shape (n, m) (or (m,) for a 1-D ``X`` or a mapping of numbers)
 
         Raises
         ------
         EngineError
-            Wrong shape, NaN values, or out-of-range values under the ``error`` policy.
+            Missing or extra names, non-numeric values (strings, booleans, None), wrong
+            shape, NaN values, or out-of-range values under the ``error`` policy.
         """
-        arr = np.asarray(X, dtype=np.float64)
-        single = arr.ndim == 1
-        if single:
-            arr = arr[None, :]
-        k = self.n_inputs
-        if arr.ndim != 2 or arr.shape[1] != k:
-            raise EngineError(
-                f"{self.source}: evaluate() expects X of shape (n, {k}) in the order "
-                f"{', '.join(self.input_names)}, got shape {np.shape(X)}"
-            )
+        arr, single = self._batch(X)
         nan = np.isnan(arr)
         if nan.any():
             row, col = (int(v) for v in np.argwhere(nan)[0])
@@ -527,6 +557,69 @@ class FrozenController:
             arr = np.clip(arr, self._lo, self._hi)
         y = interpolate(self.knots, self._values, arr)
         return y[0] if single else y
+
+    def _batch(self, X: Any) -> tuple[np.ndarray, bool]:
+        """Any accepted batch form -> (float64 array (n, k) in input order, 1-D flag)."""
+        k = self.n_inputs
+        names = self.input_names
+        columns = getattr(X, "columns", None)
+        if isinstance(X, Mapping) or (columns is not None and hasattr(X, "to_numpy")):
+            given = [str(c) for c in (X.keys() if isinstance(X, Mapping) else columns)]
+            missing = [n for n in names if n not in given]
+            extra = [c for c in given if c not in names]
+            if missing or extra or len(given) != len(set(given)):
+                parts = [f"missing {', '.join(missing)}"] if missing else []
+                parts += [f"unexpected {', '.join(extra)}"] if extra else []
+                if not parts:
+                    parts = ["a name given twice"]
+                raise EngineError(
+                    f"{self.source}: evaluate() reads inputs by name and expects exactly "
+                    f"{', '.join(names)}; {'; '.join(parts)}"
+                )
+            cols = []
+            for n in names:
+                col = X[n]
+                col = col.to_numpy() if hasattr(col, "to_numpy") else col
+                cols.append(self._numeric(col, n))
+            if any(c.ndim > 1 for c in cols):
+                bad = next(n for n, c in zip(names, cols) if c.ndim > 1)
+                raise EngineError(
+                    f"{self.source}: input {bad!r} must be a number or a 1-D array of numbers"
+                )
+            single = all(c.ndim == 0 for c in cols)
+            try:
+                stacked = np.stack(np.broadcast_arrays(*(np.atleast_1d(c) for c in cols)), axis=1)
+            except ValueError:
+                lengths = ", ".join(f"{n}: {np.size(c)}" for n, c in zip(names, cols))
+                raise EngineError(
+                    f"{self.source}: input arrays have different lengths ({lengths})"
+                ) from None
+            return stacked, single
+        arr = self._numeric(X, None)
+        single = arr.ndim == 1
+        if single:
+            arr = arr[None, :]
+        if arr.ndim != 2 or arr.shape[1] != k:
+            raise EngineError(
+                f"{self.source}: evaluate() expects X of shape (n, {k}) in the order "
+                f"{', '.join(names)} (or a mapping / DataFrame by name), got shape {arr.shape}"
+            )
+        return arr, single
+
+    def _numeric(self, value: Any, name: str | None) -> np.ndarray:
+        """``value`` as a float64 array; strings, booleans, None and objects are refused."""
+        what = f"input {name!r}" if name is not None else "evaluate() input"
+        try:
+            raw = np.asarray(value)
+        except (TypeError, ValueError):
+            raw = None
+        if raw is None or raw.dtype.kind not in "iuf":
+            kind = "non-numeric" if raw is None else f"{raw.dtype} ({raw.dtype.kind})"
+            raise EngineError(
+                f"{self.source}: {what} must be real numbers, got {kind} values "
+                f"({value!r:.60}); refusing to evaluate (fail safe)"
+            )
+        return raw.astype(np.float64, copy=False)
 
     def __repr__(self) -> str:
         shape = "x".join(str(s) for s in self._values.shape[:-1])
@@ -558,11 +651,18 @@ class FrozenController:
             + "; ".join(parts)
         )
 
+    def _number(self, name: str, value: Any) -> float:
+        """``value`` as a float, or the one-line EngineError for a non-number."""
+        try:
+            return _scalar(value)
+        except TypeError:
+            raise self._not_a_number(name, value) from None
+
     def _not_a_number(self, name: str, value: Any) -> EngineError:
         what = (
             "is NaN"
             if isinstance(value, float) and value != value
-            else (f"must be a number, got {value!r}")
+            else (f"must be a number, got {type(value).__name__} {value!r:.40}")
         )
         return EngineError(
             f"{self.source}: input {name!r} {what}; refusing to evaluate (fail safe)"
@@ -640,23 +740,21 @@ class FrozenController:
         clip = self.out_of_range == "clip"
         bad = self._bad_inputs
         nan = self._not_a_number
+        number = self._number
         range_message = self._range_message
 
         def step(**inputs: float) -> float:
             if len(inputs) != 2:
                 raise bad(inputs)
             try:
-                x = float(inputs[name0])
-                y = float(inputs[name1])
+                x = inputs[name0]
+                y = inputs[name1]
             except KeyError:
                 raise bad(inputs) from None
-            except (TypeError, ValueError):
-                for n in (name0, name1):
-                    try:
-                        float(inputs[n])
-                    except (TypeError, ValueError):
-                        raise nan(n, inputs[n]) from None
-                raise  # pragma: no cover
+            if type(x) is not float:
+                x = number(name0, x)
+            if type(y) is not float:
+                y = number(name1, y)
             if x != x:
                 raise nan(name0, x)
             if y != y:
@@ -707,24 +805,24 @@ class FrozenController:
         clip = self.out_of_range == "clip"
         bad = self._bad_inputs
         nan = self._not_a_number
+        number = self._number
         range_message = self._range_message
 
         def step(**inputs: float) -> float:
             if len(inputs) != 3:
                 raise bad(inputs)
             try:
-                x = float(inputs[name0])
-                y = float(inputs[name1])
-                z = float(inputs[name2])
+                x = inputs[name0]
+                y = inputs[name1]
+                z = inputs[name2]
             except KeyError:
                 raise bad(inputs) from None
-            except (TypeError, ValueError):
-                for n in names:
-                    try:
-                        float(inputs[n])
-                    except (TypeError, ValueError):
-                        raise nan(n, inputs[n]) from None
-                raise  # pragma: no cover
+            if type(x) is not float:
+                x = number(name0, x)
+            if type(y) is not float:
+                y = number(name1, y)
+            if type(z) is not float:
+                z = number(name2, z)
             if x != x:
                 raise nan(name0, x)
             if y != y:
@@ -787,21 +885,21 @@ class FrozenController:
         clip = self.out_of_range == "clip"
         names = self.input_names
         nan = self._not_a_number
+        number = self._number
         range_message = self._range_message
         source = self.source
 
         def point(x: Sequence[float]) -> tuple[float, ...]:
-            if len(x) != k:
+            if not hasattr(x, "__len__") or len(x) != k:
                 raise EngineError(
                     f"{source}: expected {k} input values ({', '.join(names)}), got {len(x)}"
                 )
             base = 0
             fr = []
             for a in range(k):
-                try:
-                    v = float(x[a])
-                except (TypeError, ValueError):
-                    raise nan(names[a], x[a]) from None
+                v = x[a]
+                if type(v) is not float:
+                    v = number(names[a], v)
                 if v != v:
                     raise nan(names[a], v)
                 K, W, uni, inv = axes[a]
@@ -840,22 +938,21 @@ class FrozenController:
         counts = self._counts
         clip = self.out_of_range == "clip"
         nan = self._not_a_number
+        number = self._number
         range_message = self._range_message
         source = self.source
 
         def point(x: Sequence[float]) -> tuple[float, ...]:
-            if len(x) != 2:
+            if not hasattr(x, "__len__") or len(x) != 2:
                 raise EngineError(
                     f"{source}: expected 2 input values ({name0}, {name1}), got {len(x)}"
                 )
-            try:
-                u = float(x[0])
-            except (TypeError, ValueError):
-                raise nan(name0, x[0]) from None
-            try:
-                v = float(x[1])
-            except (TypeError, ValueError):
-                raise nan(name1, x[1]) from None
+            u = x[0]
+            if type(u) is not float:
+                u = number(name0, u)
+            v = x[1]
+            if type(v) is not float:
+                v = number(name1, v)
             if u != u:
                 raise nan(name0, u)
             if v != v:
@@ -931,6 +1028,26 @@ class FrozenController:
 # --------------------------------------------------------------------------- loading
 
 
+def _check_depth(doc: Any, source: str) -> None:
+    """Refuse documents nested deeper than MAX_NESTING_DEPTH (iterative, no recursion)."""
+    stack: list[tuple[Any, int, str]] = [(doc, 1, "")]
+    while stack:
+        node, depth, path = stack.pop()
+        if depth > MAX_NESTING_DEPTH:
+            raise ExportError(
+                f"{source}: not a frozen controller: JSON nested deeper than "
+                f"{MAX_NESTING_DEPTH} levels at {path or 'the top'}"
+            )
+        if isinstance(node, dict):
+            for key, val in node.items():
+                if isinstance(val, dict | list):
+                    stack.append((val, depth + 1, f"{path}.{key}" if path else str(key)))
+        elif isinstance(node, list):
+            for i, val in enumerate(node):
+                if isinstance(val, dict | list):
+                    stack.append((val, depth + 1, f"{path}[{i}]"))
+
+
 def from_document(doc: Any, *, source: str = "<document>") -> FrozenController:
     """Verify a parsed artifact (the top-level JSON object) and build its controller.
 
@@ -938,6 +1055,7 @@ def from_document(doc: Any, *, source: str = "<document>") -> FrozenController:
     golden vectors. Each failure raises :class:`~fuzzytune.errors.ExportError` with one line
     naming ``source`` and the place.
     """
+    _check_depth(doc, source)
     if not isinstance(doc, dict):
         raise ExportError(
             f"{source}: not a fuzzytune frozen controller (expected a JSON object at the top, "
@@ -981,7 +1099,23 @@ def from_document(doc: Any, *, source: str = "<document>") -> FrozenController:
 
 
 def loads(text: str | bytes, *, source: str = "<string>") -> FrozenController:
-    """Verify and load an artifact from its JSON text (see :func:`from_document`)."""
+    """Verify and load an artifact from its JSON text (see :func:`from_document`).
+
+    Bytes must be UTF-8 (other encodings are refused in one line, never guessed).
+    """
+    if isinstance(text, bytes | bytearray):
+        try:
+            text = bytes(text).decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise ExportError(
+                f"{source}: not a frozen controller: not UTF-8 text (byte {err.start}: "
+                f"{err.reason})"
+            ) from None
+    if len(text) > MAX_ARTIFACT_BYTES:
+        raise ExportError(
+            f"{source}: not a frozen controller: {len(text)} characters, more than the "
+            f"{MAX_ARTIFACT_BYTES}-byte limit"
+        )
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as err:
@@ -989,8 +1123,10 @@ def loads(text: str | bytes, *, source: str = "<string>") -> FrozenController:
             f"{source}: not a frozen controller: JSON error at line {err.lineno} column "
             f"{err.colno} ({err.msg}) — truncated or corrupted file?"
         ) from None
-    except (UnicodeDecodeError, RecursionError) as err:
-        raise ExportError(f"{source}: not a frozen controller ({type(err).__name__})") from None
+    except RecursionError:
+        raise ExportError(
+            f"{source}: not a frozen controller: JSON nested deeper than {MAX_NESTING_DEPTH} levels"
+        ) from None
     return from_document(doc, source=source)
 
 
@@ -1009,12 +1145,39 @@ def load(path: str | Path) -> FrozenController:
     Raises
     ------
     ExportError
-        Unreadable file, not a frozen controller, unknown version, hash mismatch, malformed
-        field or golden-vector mismatch (one line naming the file and the place).
+        Not a regular file (a FIFO, a device such as ``/dev/zero``: refused without opening
+        it), larger than :data:`MAX_ARTIFACT_BYTES`, unreadable, not UTF-8, not a frozen
+        controller, nested deeper than :data:`MAX_NESTING_DEPTH`, unknown version, hash
+        mismatch, malformed field or golden-vector mismatch (one line naming the file and
+        the place).
     """
     p = Path(path)
     try:
-        data = p.read_bytes()
+        info = os.stat(p)
     except OSError as err:
         raise ExportError(f"{p}: cannot read frozen controller ({err.strerror or err})") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise ExportError(
+            f"{p}: not a regular file (a directory, pipe or device); a frozen controller is a "
+            "JSON file"
+        )
+    if info.st_size > MAX_ARTIFACT_BYTES:
+        raise ExportError(
+            f"{p}: {info.st_size} bytes, more than the {MAX_ARTIFACT_BYTES}-byte limit of a "
+            "frozen controller"
+        )
+    try:
+        # O_NONBLOCK: should the path be swapped for a FIFO after the check, open() still
+        # returns at once instead of waiting for a writer
+        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                raise ExportError(f"{p}: not a regular file; a frozen controller is a JSON file")
+            data = fh.read(MAX_ARTIFACT_BYTES + 1)
+    except OSError as err:
+        raise ExportError(f"{p}: cannot read frozen controller ({err.strerror or err})") from None
+    if len(data) > MAX_ARTIFACT_BYTES:
+        raise ExportError(
+            f"{p}: more than the {MAX_ARTIFACT_BYTES}-byte limit of a frozen controller"
+        )
     return loads(data, source=str(p))

@@ -376,3 +376,62 @@ def test_table_limit_says_what_would_work_and_it_does(tmp_path):
     res = freeze(smooth, tmp_path / "s.json", max_error_deg=0.6, max_table_points=limit)
     assert res.max_error <= 0.6
     assert check_artifact(res.path, points=2000, seed=2).ok
+
+
+def _raise_one_knot(doc: dict, ctrl: frozen.FrozenController, by: float) -> tuple[int, ...]:
+    """Raise one table value by ``by`` (a knot no golden vector's cell touches) and recompute
+    the hash, as a tamperer would. Returns the knot's index."""
+    golden = np.asarray(doc["content"]["golden"]["inputs"])
+    touched = set()
+    for g in golden:
+        cell = [
+            min(max(int(np.searchsorted(k, v, side="right")) - 1, 0), len(k) - 2)
+            for k, v in zip(ctrl.knots, g)
+        ]
+        for di in (0, 1):
+            for dj in (0, 1):
+                touched.add((cell[0] + di, cell[1] + dj))
+    values = ctrl.table.copy()
+    at = next(
+        (i, j)
+        for i in range(3, values.shape[0] - 3)
+        for j in range(3, values.shape[1] - 3)
+        if all((i + a, j + b) not in touched for a in (-1, 0, 1) for b in (-1, 0, 1))
+    )
+    values[at + (0,)] += by
+    doc["content"]["table"] = frozen.encode_table(values)
+    doc["content_sha256"] = frozen.content_sha256(doc["content"])
+    return at
+
+
+def test_check_catches_one_knot_raised_with_its_hash_recomputed(paper_artifact, tmp_path, capsys):
+    """Issue 11: one cell raised by 10 deg, hash recomputed, golden vectors untouched: the
+    artifact still loads, but --check compares every knot with the live engine and fails in
+    one line naming the knot's input values and both numbers."""
+    path, _ = paper_artifact
+    doc = json.loads(path.read_text())
+    ctrl = frozen.load(path)
+    at = _raise_one_knot(doc, ctrl, 10.0)
+    bad = tmp_path / "raised.json"
+    bad.write_text(json.dumps(doc))
+    frozen.load(bad)  # loads: the hash is right and no golden vector sees the cell
+    res = check_artifact(bad, points=200, seed=5)
+    assert not res.knots_ok and not res.ok
+    assert res.n_knots == ctrl.table[..., 0].size
+    assert res.knot_max_error == pytest.approx(10.0, abs=1e-6)
+    knot = {n: float(ctrl.knots[a][at[a]]) for a, n in enumerate(ctrl.input_names)}
+    assert res.worst_knot == knot
+    table, engine = res.worst_knot_values
+    assert table - engine == pytest.approx(10.0, abs=1e-6)
+    assert main(["export", "--check", str(bad), "--points", "200"]) == 1
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("FAILED")]
+    assert len(lines) == 1
+    assert f"zncc={knot['zncc']:.9g}" in lines[0] and f"depth={knot['depth']:.9g}" in lines[0]
+    assert f"{table!r}" in lines[0] and f"{engine!r}" in lines[0]
+
+
+def test_check_passes_every_knot_of_an_honest_artifact(paper_artifact):
+    """An untouched artifact: every knot equals the engine to round-off."""
+    res = check_artifact(paper_artifact[0], points=200, seed=6)
+    assert res.knots_ok and res.ok
+    assert res.knot_max_error <= 1e-9

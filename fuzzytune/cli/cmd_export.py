@@ -194,12 +194,16 @@ def _check(args: argparse.Namespace) -> int:
     if res.source_match is not None:
         state = "matches" if res.source_match else "DIFFERS FROM"
         print(f"  rule file    {state} the SHA-256 recorded at export")
+    print(f"  knots        {res.n_knots}, max |table - engine| {res.knot_max_error:.4g}")
     print(f"  points       {res.n_points} uniform random")
     for name, err in res.max_error_by_output.items():
         print(f"  max error    {name}: {err:.4g}")
     print(f"  worst at     {worst}")
     print(f"  scalar path  {res.scalar_max_error:.4g}")
     print(f"  stated       {res.stated_max_error:.4g} (bound {res.bound:g})")
+    if not res.knots_ok:
+        print(f"FAILED: {res.knot_message()}")
+        return EXIT_CHECK_FAILED
     if not res.ok:
         print(f"FAILED: error {max(res.max_error, res.scalar_max_error):.4g} > bound {res.bound:g}")
         return EXIT_CHECK_FAILED

@@ -160,6 +160,14 @@ class FreezeResult:
     seconds: float
 
 
+#: Absolute slack of the knot check beyond the stated max_error: knots are engine values
+#: written as shortest-repr floats, so they agree to round-off; this only absorbs that.
+KNOT_ATOL = 1e-9
+
+#: Knots evaluated per engine call in the knot check (memory stays flat for big tables).
+_KNOT_CHUNK = 200_000
+
+
 @dataclass(frozen=True)
 class CheckResult:
     """What :func:`check_artifact` measured.
@@ -179,11 +187,33 @@ class CheckResult:
     source_match: bool | None = None
     against: str = "embedded rule description"
     clip_counts: dict[str, int] = field(default_factory=dict)
+    n_knots: int = 0
+    knot_max_error: float = 0.0
+    worst_knot: dict[str, float] = field(default_factory=dict)
+    worst_knot_output: str = ""
+    worst_knot_values: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def knots_ok(self) -> bool:
+        """Every table knot equals the live engine to within the artifact's stated max_error."""
+        return self.knot_max_error <= self.stated_max_error + KNOT_ATOL
 
     @property
     def ok(self) -> bool:
-        """The measured error is within the artifact's bound."""
-        return self.max_error <= self.bound and self.scalar_max_error <= self.bound
+        """Every knot agrees and the measured error is within the artifact's bound."""
+        return (
+            self.knots_ok and self.max_error <= self.bound and self.scalar_max_error <= self.bound
+        )
+
+    def knot_message(self) -> str:
+        """One line naming the worst knot and both values (for a failed knot check)."""
+        at = ", ".join(f"{n}={v:.9g}" for n, v in self.worst_knot.items())
+        table, engine = self.worst_knot_values
+        return (
+            f"{self.path}: table knot ({at}): {self.worst_knot_output} = {table!r} in the table, "
+            f"{engine!r} from the live engine ({self.against}); they differ by "
+            f"{abs(table - engine):.4g} > the stated max_error {self.stated_max_error:.4g}"
+        )
 
 
 # --------------------------------------------------------------------------- description
@@ -1105,7 +1135,7 @@ def check_artifact(
     rulefile: str | Path | None = None,
     seed: int | None = None,
 ) -> CheckResult:
-    """Re-evaluate an artifact on random points against the live engine.
+    """Check a whole artifact against the live engine: every table knot, then random points.
 
     Parameters
     ----------
@@ -1113,7 +1143,8 @@ def check_artifact(
         The artifact (loaded and verified by :func:`fuzzytune.frozen.load`).
     points : int
         Uniform random points over the table range (the scalar path is checked on the first
-        1000 of them as well).
+        1000 of them as well). Every table knot is checked in addition: it must equal the
+        engine to within the artifact's stated ``max_error`` (``CheckResult.knots_ok``).
     rulebase : RuleBase, optional
         Compare against this rule base (with the artifact's resolved methods) instead of the
         embedded description.
@@ -1168,6 +1199,30 @@ def check_artifact(
     flat = int(np.argmax(err.max(axis=1)))
     n_scalar = min(points, 1000)
     S = np.array([ctrl.evaluate_point(row) for row in X[:n_scalar]])
+    # every table knot against the live engine: a single edited cell (with its hash
+    # recomputed) is caught, which random points and golden vectors would miss
+    values = ctrl.table
+    shape = values.shape[:-1]
+    n_knots = int(np.prod(shape))
+    knot_err, knot_flat, knot_out = -1.0, 0, 0
+    knot_pair = (0.0, 0.0)
+    grids = ctrl.knots
+    for start in range(0, n_knots, _KNOT_CHUNK):
+        kflat = np.arange(start, min(n_knots, start + _KNOT_CHUNK))
+        idx = np.unravel_index(kflat, shape)
+        K = np.column_stack([grids[a][idx[a]] for a in range(len(grids))])
+        try:
+            with _quiet_engine(engine, str(path)):
+                YK = _Counter(engine.evaluate_array, ctrl.n_outputs, ctrl.input_names)(K)
+        except ExportError as exc:
+            raise ExportError(f"{path}: {exc}") from None
+        TK = values.reshape(-1, ctrl.n_outputs)[kflat]
+        dk = np.abs(TK - YK)
+        r, c = np.unravel_index(int(np.argmax(dk)), dk.shape)
+        if dk[r, c] > knot_err:
+            knot_err, knot_flat, knot_out = float(dk[r, c]), int(kflat[r]), int(c)
+            knot_pair = (float(TK[r, c]), float(YK[r, c]))
+    worst_idx = np.unravel_index(knot_flat, shape)
     return CheckResult(
         path=path,
         n_points=points,
@@ -1180,4 +1235,9 @@ def check_artifact(
         source_match=source_match,
         against=against,
         clip_counts=ctrl.clip_counts,
+        n_knots=n_knots,
+        knot_max_error=knot_err,
+        worst_knot={n: float(grids[a][worst_idx[a]]) for a, n in enumerate(ctrl.input_names)},
+        worst_knot_output=ctrl.output_names[knot_out],
+        worst_knot_values=knot_pair,
     )
