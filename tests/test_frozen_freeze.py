@@ -435,3 +435,16 @@ def test_check_passes_every_knot_of_an_honest_artifact(paper_artifact):
     res = check_artifact(paper_artifact[0], points=200, seed=6)
     assert res.knots_ok and res.ok
     assert res.knot_max_error <= 1e-9
+
+
+def test_issue_13_stated_max_error_bounds_fresh_points(paper, paper_artifact):
+    """The stated max_error is measured over the whole table (every knot, every half-grid
+    point, and inside every cell at 1/4 and 3/4 of each interval), so 50,000 fresh random
+    points (a seed the build never used) stay within it (the issue: 0.041 vs 0.0398)."""
+    path, result = paper_artifact
+    ctrl = frozen.load(path)
+    rng = np.random.default_rng(2026)
+    X = np.column_stack([rng.uniform(0, 1, 50_000), rng.uniform(0, 4, 50_000)])
+    err = np.abs(ctrl.evaluate(X) - FastEngine(paper).evaluate_array(X)).max()
+    assert err <= ctrl.max_error
+    assert ctrl.max_error == result.max_error <= 0.05
