@@ -68,6 +68,9 @@ import contextlib
 import logging
 import math
 import sys
+import threading
+import weakref
+from collections import OrderedDict
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -98,6 +101,7 @@ __all__ = [
     "FastEngine",
     "Explanation",
     "evaluate",
+    "cached_engine",
     "folded_default_warnings",
     "DefaultWarningCounter",
     "MAX_RTOL",
@@ -1279,12 +1283,210 @@ class FastEngine:
             clipped=dict.fromkeys(self.input_names, 0),
             defaulted=dict.fromkeys(self.output_names, 0),
         )
+        self._point = self._compile_point()
 
     @property
     def modes(self) -> dict[str, str]:
         """How each output is defuzzified: ``additive``, ``exact``, ``maxima``,
         ``quadrature``, ``sampled`` or ``none`` (no rule reaches it)."""
         return {o.name: o.mode for o in self._outputs}
+
+    # -- one live point -----------------------------------------------------------------
+    def _compile_point(self) -> Callable[[list[float]], list[float] | None]:
+        """The lean path for one in-range point: ``values (k,) -> outputs (m,)`` or None.
+
+        The same arithmetic as the batch path (memberships, antecedents, each output's
+        defuzzification), minus the batch bookkeeping: no chunking, no policies (the caller
+        has checked that the point is finite and in range), no explain. Rule tables over
+        gauss/trap/tri inputs are evaluated in plain Python floats (a handful of numpy calls
+        cost more than the arithmetic of 25 rules), and ``sum`` + ``centroid`` outputs with
+        trap/tri terms by their per-rule area/moment polynomials. It returns None when an
+        output's aggregate is empty; the caller then takes the full path (default, counters,
+        warning).
+        """
+        python_firing = self._python_firing()
+        numpy_firing = self.firing
+        outputs = self._outputs
+        direct = []
+        for out in outputs:
+            if (
+                out.mode == "additive"
+                and not out.prod
+                and not out.merge
+                and not out._layer_cake_table()[0].shape[1]
+            ):
+                # sum + centroid, trap/tri sets with no breakpoint in h: A(h) = c1 h + c2 h^2,
+                # M(h) = c4 h + c5 h^2 + c6 h^3 per term, so per term only the sums of h,
+                # h^2 and h^3 over its rules are needed
+                s = out.n_sets
+                pa, pm = out._poly_area, out._poly_moment
+                groups: dict[int, list[int]] = {}
+                first: dict[int, int] = {}
+                for j, (r, t) in enumerate(zip(out.pair_rule.tolist(), out.pair_term.tolist())):
+                    groups.setdefault(t, []).append(r)
+                    first.setdefault(t, j)
+                coef = [
+                    (
+                        rules_t,
+                        float(pa[first[t]]),
+                        float(pa[s + first[t]]),
+                        float(pm[first[t]]),
+                        float(pm[s + first[t]]),
+                        float(pm[2 * s + first[t]]),
+                    )
+                    for t, rules_t in groups.items()
+                ]
+                direct.append(coef)
+            else:
+                direct.append(None)
+        asarray = np.asarray
+        # memberships and weights are <= 1, so every firing strength is (no clamp needed)
+        capped = bool(np.all(self._antecedents.weights <= 1.0))
+
+        def point(values: list[float]) -> list[float] | None:
+            h = python_firing(values) if python_firing is not None else None
+            firing = None
+            result = []
+            for out, coef in zip(outputs, direct):
+                if coef is not None and h is not None:
+                    if not capped:
+                        h = [v if v < 1.0 else 1.0 for v in h]
+                    h2 = [v * v for v in h]
+                    h3 = [v * w for v, w in zip(h, h2)]
+                    area = moment = 0.0
+                    for rules_t, c1, c2, c4, c5, c6 in coef:
+                        s1 = sum(map(h.__getitem__, rules_t))
+                        s2 = sum(map(h2.__getitem__, rules_t))
+                        area += c1 * s1 + c2 * s2
+                        moment += c4 * s1 + c5 * s2 + c6 * sum(map(h3.__getitem__, rules_t))
+                    if not area > 0:
+                        return None
+                    result.append(moment / area)
+                    continue
+                if firing is None:
+                    firing = asarray([h]) if h is not None else numpy_firing(asarray([values]))
+                value, empty = out.defuzzify(firing)
+                if empty[0]:
+                    return None
+                result.append(float(value[0]))
+            return result
+
+        return point
+
+    def _python_firing(self) -> Callable[[list[float]], list[float]] | None:
+        """Firing strengths of one point in plain Python, or None when the rule base has
+        other input kinds than gauss/trap/tri or rules that are not flat and/or of literals."""
+        ante = self._antecedents
+        if ante._general:
+            return None
+        terms: list[tuple[int, str, tuple[float, ...]]] = []
+        order = sorted(self._memberships.column.items(), key=lambda item: item[1])
+        index = {v.name: i for i, v in enumerate(self.rb.inputs)}
+        for (var_name, term_name), _col in order:
+            term = self.rb.variable(var_name).term(term_name)
+            i = index[var_name]
+            if term.kind == "gauss":
+                terms.append((i, "g", (float(term.params["mean"]), 1.0 / term.params["sigma"])))
+            elif term.kind in PIECEWISE_LINEAR_KINDS:
+                a, b, c, d = _corners(term)
+                up = 1.0 / (b - a) if b > a else 0.0
+                down = 1.0 / (d - c) if d > c else 0.0
+                terms.append((i, "t", (a, b, c, d, up, down)))
+            else:
+                return None
+        rules: list[tuple[bool, list[int], float]] = [(True, [], 1.0)] * ante.n_rules
+        for op, rule_idx, idx in ante._groups:
+            for r, lits in zip(rule_idx.tolist(), idx.tolist()):
+                rules[r] = (op == "and", lits, float(ante.weights[r]))
+        and_prod, or_probor = ante.and_prod, ante.or_probor
+        uses_not = ante.uses_not
+        weights = ante.weights.tolist()
+        unit = ante.unit_weights
+        # the rule-table case: every rule "a and b" with the min AND
+        pairs_min = None
+        if all(conj and len(lits) == 2 for conj, lits, _ in rules) and not and_prod:
+            pairs_min = ([lits[0] for _, lits, _ in rules], [lits[1] for _, lits, _ in rules])
+        exp = math.exp
+
+        def memberships(values: list[float]) -> list[float]:
+            m = []
+            for i, kind, p in terms:
+                x = values[i]
+                if kind == "g":
+                    z = (x - p[0]) * p[1]
+                    m.append(exp(-0.5 * z * z))
+                else:
+                    a, b, c, d, up, down = p
+                    if b <= x <= c:
+                        m.append(1.0)
+                    elif x <= a or x >= d:
+                        m.append(0.0)
+                    elif x < b:
+                        m.append((x - a) * up)
+                    else:
+                        m.append((d - x) * down)
+            return m
+
+        gauss = [(i, p[0], p[1]) for i, kind, p in terms if kind == "g"]
+        gauss_only = len(gauss) == len(terms)
+
+        def firing(values: list[float]) -> list[float]:
+            if gauss_only:
+                m = [exp(-0.5 * ((values[i] - mu) * inv) ** 2) for i, mu, inv in gauss]
+            else:
+                m = memberships(values)
+            if uses_not:
+                m += [1.0 - v for v in m]
+            if pairs_min is not None:
+                get = m.__getitem__
+                out = list(map(min, map(get, pairs_min[0]), map(get, pairs_min[1])))
+                return out if unit else [v * w for v, w in zip(out, weights)]
+            out = []
+            for conj, lits, w in rules:
+                v = m[lits[0]]
+                for j in lits[1:]:
+                    u = m[j]
+                    if conj:
+                        v = v * u if and_prod else (v if v < u else u)
+                    else:
+                        v = v + u - v * u if or_probor else (v if v > u else u)
+                out.append(v * w)
+            return out
+
+        return firing
+
+    def step(self, **inputs: float) -> float:
+        """One live point by input name -> the single output (the controller's call).
+
+        ``engine.step(zncc=0.62, depth=1.3) -> float``: the same value as
+        ``evaluate({...})[name]`` through a lean path (no batch bookkeeping); the policies
+        (NaN/inf refused, out-of-range clipped or refused, empty aggregate -> declared
+        default) are the same. Raises :class:`~fuzzytune.errors.EngineError` for a rule
+        base with several outputs (use :meth:`evaluate`), a missing or unknown name, or a
+        non-number.
+        """
+        if len(self._outputs) != 1:
+            raise EngineError(
+                f"step() returns one output but {self._where()} has {len(self._outputs)} "
+                f"({', '.join(self.output_names)}); use evaluate()"
+            )
+        return self._scalar_mapping(inputs)[self.output_names[0]]
+
+    def _scalar_mapping(self, inputs: Mapping[str, Any]) -> dict[str, float]:
+        """A mapping of plain numbers -> {output: float}, lean path when it applies."""
+        names = self.input_names
+        try:
+            values = [inputs[n] for n in names]
+        except KeyError:
+            values = None
+        if values is not None and len(inputs) == len(names):
+            if all(type(v) is float or type(v) is int for v in values):
+                if all(lo <= v <= hi for v, lo, hi in zip(values, self._lo_list, self._hi_list)):
+                    out = self._point(values)
+                    if out is not None:
+                        self.stats.points += 1
+                        return dict(zip(self.output_names, out))
+        return self.evaluate(dict(inputs))
 
     # -- inputs -----------------------------------------------------------------------
     def _where(self) -> str:
@@ -1511,6 +1713,15 @@ class FastEngine:
             Non-finite input (names the input and row), out-of-range input under
             ``out_of_range = "error"``, or an empty aggregate with no declared default.
         """
+        if not explain and type(inputs) is dict and len(inputs) == len(self.input_names):
+            values = [inputs.get(n) for n in self.input_names]
+            if all(type(v) is float or type(v) is int for v in values) and all(
+                lo <= v <= hi for v, lo, hi in zip(values, self._lo_list, self._hi_list)
+            ):
+                out = self._point(values)
+                if out is not None:
+                    self.stats.points += 1
+                    return dict(zip(self.output_names, out))
         x, form, index = self._to_matrix(inputs)
         y, firing, clipped, defaulted = self._run(x, keep_firing=explain)
         if form == "scalar":
@@ -1545,6 +1756,72 @@ class FastEngine:
         return result, explanation
 
 
+# one-shot evaluate(): built engines by rule-base CONTENT (RuleBase equality), LRU-bounded
+_ENGINE_CACHE_SIZE = 32
+_engine_cache: OrderedDict[tuple[Any, ...], FastEngine] = OrderedDict()
+# identity shortcut in front of it: id(rb) -> (weak reference, parameter snapshot, key). The
+# weak reference proves the id still names the same object (ids are reused after garbage
+# collection); the snapshot of every term's parameter values proves its (mutable) params
+# mappings were not edited since; everything else in a RuleBase is immutable.
+_identity_cache: dict[
+    int,
+    tuple[
+        weakref.ref[RuleBase],
+        tuple[list[Mapping[str, float]], list[dict[str, float]]],
+        tuple[Any, ...],
+        weakref.ref[FastEngine],
+    ],
+] = {}
+_cache_lock = threading.Lock()
+
+
+def _params_of(rb: RuleBase) -> list[Mapping[str, float]]:
+    return [t.params for v in rb.inputs + rb.outputs for t in v.terms]
+
+
+def cached_engine(
+    rb: RuleBase, *, aggregation: str | None = None, defuzzification: str | None = None
+) -> FastEngine:
+    """The engine for ``rb`` (and the method overrides), built once per rule-base content.
+
+    Two equal rule bases (same variables, terms, rules and methods; ``source`` and line
+    numbers do not count) share one engine; a rule base that differs in any of those gets
+    its own, including one whose terms' ``params`` mappings were edited in place. At most
+    ``_ENGINE_CACHE_SIZE`` engines are kept (least recently used dropped first). The
+    engines' ``stats`` counters accumulate over every call that shares them.
+    """
+    methods = (aggregation, defuzzification)
+    ident = _identity_cache.get(id(rb))
+    if ident is not None and ident[0]() is rb and ident[2] == methods:
+        # the engine is weakly held here: alive only while the LRU cache keeps it
+        # the params mappings themselves (the same objects while rb is) against copies
+        # taken when the engine was built: one C-level list comparison
+        live, copies = ident[1]
+        engine = ident[3]() if live == copies else None
+        if engine is not None:
+            return engine
+    key = (rb, aggregation, defuzzification)
+    with _cache_lock:
+        engine = _engine_cache.get(key)
+        if engine is not None:
+            _engine_cache.move_to_end(key)
+    if engine is None:
+        engine = FastEngine(rb, aggregation=aggregation, defuzzification=defuzzification)
+        with _cache_lock:
+            _engine_cache[key] = engine
+            while len(_engine_cache) > _ENGINE_CACHE_SIZE:
+                _engine_cache.popitem(last=False)
+    rid = id(rb)
+    try:
+        ref = weakref.ref(rb, lambda _r, rid=rid: _identity_cache.pop(rid, None))
+    except TypeError:  # pragma: no cover - a RuleBase subclass without weak references
+        return engine
+    live = _params_of(rb)
+    snapshot = (live, [dict(p) for p in live])
+    _identity_cache[rid] = (ref, snapshot, methods, weakref.ref(engine))
+    return engine
+
+
 def evaluate(
     rb: RuleBase,
     inputs: object,
@@ -1553,7 +1830,8 @@ def evaluate(
     aggregation: str | None = None,
     defuzzification: str | None = None,
 ) -> Any:
-    """One-shot convenience: ``FastEngine(rb, **overrides).evaluate(inputs)``.
+    """One-shot convenience: ``FastEngine(rb, **overrides).evaluate(inputs)``, with the built
+    engine cached per rule-base content (:func:`cached_engine`).
 
     Examples
     --------
@@ -1565,5 +1843,5 @@ def evaluate(
     >>> evaluate(rb, {"x": 0.5})
     {'y': 2.0}
     """
-    engine = FastEngine(rb, aggregation=aggregation, defuzzification=defuzzification)
+    engine = cached_engine(rb, aggregation=aggregation, defuzzification=defuzzification)
     return engine.evaluate(inputs, explain=explain)

@@ -1,0 +1,154 @@
+"""The live single-point path (``FastEngine.step`` / ``evaluate`` of scalars) and the one-shot
+``fuzzytune.evaluate`` cache: same numbers as the batch path, correct invalidation."""
+
+from __future__ import annotations
+
+import gc
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _systems import paper_like, random_rulebase, tri_system, wide_tri_system
+
+import fuzzytune
+from fuzzytune.engines import fast
+from fuzzytune.engines.fast import FastEngine, cached_engine
+from fuzzytune.errors import EngineError
+from fuzzytune.formats.toml import load_rulebase
+
+ROOT = Path(__file__).resolve().parents[1]
+FILES = sorted((ROOT / "rulebases").glob("*.toml"))
+FILES = [f for f in FILES if not f.name.endswith(".tune.toml")]
+
+
+def _points(rb, rng, n):
+    lo = np.array([v.range[0] for v in rb.inputs])
+    hi = np.array([v.range[1] for v in rb.inputs])
+    return rng.uniform(lo, hi, (n, len(lo)))
+
+
+def _same(single: float, batch: float) -> bool:
+    # the live path sums the same terms in another order: round-off, 1e-12 of the value
+    return abs(single - batch) <= 1e-12 * max(1.0, abs(batch))
+
+
+@pytest.mark.parametrize("path", FILES, ids=lambda p: p.name)
+def test_single_points_equal_the_batch_for_every_bundled_file(path):
+    """Every bundled rule file, 200 distinct random points (and the range corners): the lean
+    single-point path gives the batch path's values."""
+    rb = load_rulebase(path)
+    engine = FastEngine(rb)
+    rng = np.random.default_rng(1)
+    x = _points(rb, rng, 200)
+    x = np.concatenate([x, [[v.range[0] for v in rb.inputs], [v.range[1] for v in rb.inputs]]])
+    y = engine.evaluate_array(x)
+    for row, want in zip(x, y):
+        got = engine.evaluate(dict(zip(rb.input_names, row.tolist())))
+        for o, name in enumerate(rb.output_names):
+            assert _same(got[name], want[o]), (path.name, row, name, got[name], want[o])
+        if len(rb.outputs) == 1:
+            assert _same(engine.step(**dict(zip(rb.input_names, row.tolist()))), want[0])
+
+
+@pytest.mark.parametrize(
+    "make", [paper_like, tri_system, wide_tri_system], ids=["paper", "tri", "wide"]
+)
+@pytest.mark.parametrize("agg", ["max", "sum", "min", "probor"])
+@pytest.mark.parametrize("and_", ["min", "prod"])
+def test_single_points_equal_the_batch_for_every_method(make, agg, and_):
+    """and/or/not, weights, trap and gauss inputs, every aggregation: single == batch."""
+    rb = make(aggregation=agg, and_=and_)
+    engine = FastEngine(rb)
+    x = _points(rb, np.random.default_rng(2), 60)
+    y = engine.evaluate_array(x)
+    for row, want in zip(x, y):
+        got = engine.evaluate(dict(zip(rb.input_names, row.tolist())))
+        assert all(_same(got[n], want[o]) for o, n in enumerate(rb.output_names))
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_single_points_equal_the_batch_on_random_rule_bases(seed):
+    """Random rule bases of every MF kind, operator and method."""
+    rb = random_rulebase(np.random.default_rng(seed))
+    engine = FastEngine(rb)
+    x = _points(rb, np.random.default_rng(seed + 100), 20)
+    y = engine.evaluate_array(x)
+    for row, want in zip(x, y):
+        got = engine.evaluate(dict(zip(rb.input_names, row.tolist())))
+        assert all(_same(got[n], want[o]) for o, n in enumerate(rb.output_names))
+
+
+def test_step_policies_are_the_batch_policies():
+    """step() clips, refuses NaN, unknown names and non-numbers, counts points, and falls
+    back to the declared default like evaluate()."""
+    rb = paper_like()
+    engine = FastEngine(rb)
+    corner = engine.evaluate({"zncc": 1.0, "depth": 0.0})["step"]
+    assert _same(engine.step(zncc=2.0, depth=-1.0), corner)
+    assert engine.stats.clipped == {"zncc": 1, "depth": 1}
+    with pytest.raises(EngineError, match="'depth' is nan"):
+        engine.step(zncc=0.5, depth=float("nan"))
+    with pytest.raises(EngineError, match="unknown input"):
+        engine.step(zncc=0.5, dpth=1.0)
+    with pytest.raises(EngineError, match="must be numeric"):
+        engine.step(zncc=0.5, depth="1.0")
+    before = engine.stats.points
+    engine.step(zncc=0.5, depth=1.0)
+    assert engine.stats.points == before + 1
+
+
+def test_step_refuses_several_outputs():
+    rb = load_rulebase(ROOT / "rulebases" / "vergence-sentences.toml")
+    with pytest.raises(EngineError, match="use evaluate"):
+        FastEngine(rb).step(zncc=0.5, depth=1.0)
+
+
+# ---- the one-shot cache -----------------------------------------------------------------------
+def test_one_shot_shares_one_engine_per_content():
+    """Two equal rule bases (different objects, different source) share one engine; the
+    result equals a fresh engine's."""
+    a = load_rulebase(ROOT / "rulebases" / "vergence-paper.toml")
+    b = a.replace(source="elsewhere.toml")
+    assert a is not b and a == b
+    assert cached_engine(a) is cached_engine(b)
+    p = {"zncc": 0.4, "depth": 1.2}
+    assert fuzzytune.evaluate(a, p) == FastEngine(a).evaluate(p)
+
+
+def test_one_shot_cache_sees_every_change():
+    """Changed methods, overrides, terms and an in-place edit of a term's params mapping
+    each get their own engine (and the right number)."""
+    rb = paper_like()
+    p = {"zncc": 0.4, "depth": 1.2}
+    base = fuzzytune.evaluate(rb, p)["step"]
+    assert fuzzytune.evaluate(rb, p, aggregation="max")["step"] == pytest.approx(
+        FastEngine(rb, aggregation="max").evaluate(p)["step"], abs=0
+    )
+    other = rb.with_methods(defuzzification="bisector")
+    assert cached_engine(other) is not cached_engine(rb)
+    assert fuzzytune.evaluate(other, p)["step"] == FastEngine(other).evaluate(p)["step"]
+    # an in-place edit of a (mutable) params mapping: the content changed, so must the engine
+    params = rb.outputs[0].terms[3].params
+    old = dict(params)
+    try:
+        params["c"] = params["c"] + 3.0  # D wider to the right
+        edited = fuzzytune.evaluate(rb, p)["step"]
+        assert edited == FastEngine(rb).evaluate(p)["step"]
+        assert edited != base
+    finally:
+        params.clear()
+        params.update(old)
+    assert fuzzytune.evaluate(rb, p)["step"] == base
+
+
+def test_one_shot_cache_survives_id_reuse_and_stays_bounded():
+    """Rule bases created and dropped in a loop (ids get reused by CPython) always get the
+    engine of their own content; the cache keeps at most its size."""
+    p = {"x": 5.0, "y": 0.0}
+    for k in range(3 * fast._ENGINE_CACHE_SIZE):
+        rb = tri_system(aggregation=["max", "sum", "probor"][k % 3]).replace(name=f"tri-{k}")
+        assert fuzzytune.evaluate(rb, p)["z"] == FastEngine(rb).evaluate(p)["z"]
+        del rb
+        gc.collect()
+    assert len(fast._engine_cache) <= fast._ENGINE_CACHE_SIZE
+    assert len(fast._identity_cache) <= fast._ENGINE_CACHE_SIZE + 1
