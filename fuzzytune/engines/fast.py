@@ -521,6 +521,11 @@ def _defuzz_segments(
         xr = v[rows, jr] - _segment_solve(yv[rows, jr], yu[rows, jr], length[rows, jr], rem_r)
         value = 0.5 * (xl + xr)
         return np.where(empty, np.nan, value), empty
+    # a zero-length segment has no values of its own (the one-sided limits at its point
+    # are its neighbours'), and a sweep leaves a half-updated state on it: not a maximum
+    has_length = length > 0
+    yu = np.where(has_length, yu, 0.0)
+    yv = np.where(has_length, yv, 0.0)
     top = np.maximum(yu.max(axis=1), yv.max(axis=1))
     empty = ~(top > 0)
     thr = (top * (1.0 - MAX_RTOL))[:, None]
@@ -988,7 +993,126 @@ class _Output:
         yv = np.clip(ym + dy, 0.0, cap)
         return u, v, yu, yv, ym
 
+    def _sweep(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        """``sum`` of trap/tri implied sets by one sweep of their breakpoints, O(S log S).
+
+        Each implied set is linear between its four breakpoints ``a, p1, p2, d`` (``p1 = a +
+        h (b - a)``, ``p2 = d - h (d - c)`` for min implication; ``b``, ``c`` for prod), so
+        the sum is linear between the sorted union of them: every breakpoint carries the
+        change of slope and intercept it causes (a vertical edge: an intercept jump), one
+        sort per point orders them and two cumulative sums give the line on every segment.
+        Coordinates are centred on the output range (smaller intercepts, less round-off).
+        """
+        n = h.shape[0]
+        mid = 0.5 * (self.lo + self.hi)
+        lo, hi = self.lo - mid, self.hi - mid
+        a, b, c, d = self.a - mid, self.b - mid, self.c - mid, self.d - mid
+        iu, idn = self.inv_up, self.inv_down
+        if self.prod:
+            flat = h
+            p1 = np.broadcast_to(b, h.shape)
+            p2 = np.broadcast_to(c, h.shape)
+            rise_a, fall_a = h * iu, -h * idn
+        else:
+            flat = np.minimum(h, 1.0)
+            p1 = a + flat * (b - a)
+            p2 = d - flat * (d - c)
+            rise_a = np.broadcast_to(iu, h.shape)
+            fall_a = np.broadcast_to(-idn, h.shape)
+        rise_b = -a * rise_a
+        fall_b = -d * fall_a
+        ends = np.zeros((n, 1))
+        x = np.concatenate(
+            [
+                np.broadcast_to(a, h.shape),
+                p1,
+                p2,
+                np.broadcast_to(d, h.shape),
+                ends + lo,
+                ends + hi,
+            ],
+            axis=1,
+        )
+        np.clip(x, lo, hi, out=x)
+        da = np.concatenate([rise_a, -rise_a, fall_a, -fall_a, ends, ends], axis=1)
+        db = np.concatenate([rise_b, flat - rise_b, fall_b - flat, -fall_b, ends, ends], axis=1)
+        order = np.argsort(x, axis=1)
+        xs = np.take_along_axis(x, order, axis=1)
+        slope = np.cumsum(np.take_along_axis(da, order, axis=1), axis=1)[:, :-1]
+        icept = np.cumsum(np.take_along_axis(db, order, axis=1), axis=1)[:, :-1]
+        u, v = xs[:, :-1], xs[:, 1:]
+        # a zero-length segment carries a half-updated state (events at one abscissa are
+        # applied one by one): it has no values of its own
+        has_length = v > u
+        yu = np.where(has_length, np.maximum(slope * u + icept, 0.0), 0.0)
+        yv = np.where(has_length, np.maximum(slope * v + icept, 0.0), 0.0)
+        # The cumulative sums cancel large slopes and intercepts (a weakly fired set still
+        # rises with slope 1 / (b - a)); their round-off is at most ~eps * sum(|slope| R +
+        # |intercept|) per row ("noise").
+        r = max(abs(lo), abs(hi))
+        noise = 2.3e-16 * (
+            (np.abs(rise_a) + np.abs(fall_a)) * r + np.abs(rise_b) + np.abs(fall_b) + flat
+        ).sum(axis=1)
+        if self.defuzzification in ("centroid", "bisector"):
+            value, empty = _defuzz_segments(self.defuzzification, u, v, yu, yv)
+            # area error noise * span: rows where it exceeds 1e-10 of the area (every rule
+            # firing at ~1e-10, say) are redone by the direct method (one-sided values at
+            # Gauss nodes, exact for any h > 0; O(S^2), but only for those rows)
+            area = (0.5 * (v - u) * (yu + yv)).sum(axis=1)
+            redo = np.flatnonzero(noise * (hi - lo) > 1e-10 * area)
+        else:
+            # maxima: the segments that may be maximal get their end values recomputed
+            # directly (exact to round-off), so ties are decided on exact values
+            top = np.maximum(yu.max(axis=1), yv.max(axis=1))
+            near = np.maximum(yu, yv) >= (top * (1.0 - MAX_RTOL) - 4.0 * noise)[:, None]
+            self._polish(np.nonzero(near), u + mid, v + mid, yu, yv, h)
+            value, empty = _defuzz_segments(self.defuzzification, u, v, yu, yv)
+            redo = np.zeros(0, dtype=np.intp)
+        value += mid
+        if redo.size:
+            per_point = 2 * self._n_candidates * max(self.n_sets, 1)
+            value[redo], empty[redo] = self._chunked(self._one_sided_exact, h[redo], per_point)
+        return value, empty
+
+    def _polish(
+        self,
+        where: tuple[np.ndarray, np.ndarray],
+        u: FloatArray,
+        v: FloatArray,
+        yu: FloatArray,
+        yv: FloatArray,
+        h: FloatArray,
+    ) -> None:
+        """Recompute, in place, the aggregate's one-sided end values of segments ``where``.
+
+        Each implied set is linear on a segment, so its values at two Gauss nodes inside
+        give its end values exactly (capped at its height, as in :meth:`_one_sided`); the
+        sum of those is the aggregate's. Costs O(S) per segment, in chunks.
+        """
+        rows, segs = where
+        step = max(1, _CHUNK_ELEMENTS // (2 * max(self.n_sets, 1)))
+        for s0 in range(0, len(rows), step):
+            r, g = rows[s0 : s0 + step], segs[s0 : s0 + step]
+            uu, vv = u[r, g], v[r, g]
+            mid = 0.5 * (uu + vv)
+            off = (vv - uu) * _INV_2SQRT3
+            nodes = np.stack([mid - off, mid + off], axis=1)
+            hk = h[r][:, None, :]
+            mu = self._set_mu(nodes)
+            implied = mu * hk if self.prod else np.minimum(mu, hk)
+            y1, y2 = implied[:, 0], implied[:, 1]
+            ym = 0.5 * (y1 + y2)
+            dy = _SQRT3_2 * (y2 - y1)
+            cap = h[r] if self.prod else np.minimum(h[r], 1.0)
+            yu[r, g] = np.clip(ym - dy, 0.0, cap).sum(axis=1)
+            yv[r, g] = np.clip(ym + dy, 0.0, cap).sum(axis=1)
+
     def _exact(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        if self.aggregation == "sum":
+            return self._sweep(h)
+        return self._one_sided_exact(h)
+
+    def _one_sided_exact(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
         u, v, yu, yv, _ = self._one_sided(h)
         # max / min / sum of sets linear on each segment (crossings are breakpoints): linear
         return _defuzz_segments(
@@ -1167,7 +1291,10 @@ class _Output:
             value[empty] = np.nan
             return value, empty
         if self.mode == "exact":
-            per_point = 2 * self._n_candidates * max(self.n_sets, 1)
+            if self.aggregation == "sum":
+                per_point = 16 * (4 * self.n_sets + 2)
+            else:
+                per_point = 2 * self._n_candidates * max(self.n_sets, 1)
             return self._chunked(self._exact, h, per_point)
         if self.mode == "quadrature":
             per_point = _GAUSS_NODES * self._n_candidates * max(self.n_sets, 1)
