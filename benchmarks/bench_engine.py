@@ -1,18 +1,33 @@
-"""Engine benchmark: fuzzytune's FastEngine vs scikit-fuzzy and pyfuzzylite, in one run.
+"""Engine benchmark: fuzzytune's FastEngine next to plain numpy, pyfuzzylite and scikit-fuzzy.
 
-Prints points/s (batched, float64), microseconds per single point, the error against a
-0.0005-deg brute-force reference grid, and build times for 25/100/400 rules, with ratios
-against the peers measured in the same run. The paper's system is
-``rulebases/vergence-paper.toml`` when the TOML loader is available, else the code-built
-paper-like system of ``tests/_systems.py``.
+Everything is measured in the same run, every row with its measured error against a
+brute-force reference of the benchmark's own (``tests/_systems.dense_reference``: rule by
+rule, one point at a time, the aggregate on a uniform grid):
 
-Usage: ``python benchmarks/bench_engine.py [--quick] [--skfuzzy-400]``
-(scikit-fuzzy needs ~1-2 min to build 400 rules, so that case is skipped unless asked.)
+1. all 20 aggregation x defuzzification combinations on the paper's system
+   (``rulebases/vergence-paper.toml``): us/point batched, the engine's mode, and the peers;
+2. growth in rules (25 / 100 / 400 / 1,600; ``tests/_systems.many_rules``), all 20 for
+   fuzzytune, the peers for four representative combinations;
+3. growth in resolution for a sampled mode (Gaussian output terms);
+4. single calls on distinct random points (FastEngine.step / evaluate, the cached one-shot
+   ``fuzzytune.evaluate``, pyfuzzylite, scikit-fuzzy);
+5. build times.
+
+"plain numpy" is a straightforward vectorized Mamdani (memberships, rule loop, aggregate on
+a sampled universe, defuzzify on it), the thing one writes without an engine; it is shown at
+the rule file's resolution and 10x that, with its error: fuzzytune's error is smaller in
+every exact mode, so the ratio at equal error is larger than the one printed.
+
+Usage: ``python benchmarks/bench_engine.py [--quick] [--skfuzzy-big]``. scikit-fuzzy is
+slow: its points are capped and its 400/1,600-rule builds (minutes) are skipped unless
+``--skfuzzy-big``. Timings are best-of-repeats wall times; on a shared machine they vary.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import logging
 import sys
 import time
 import warnings
@@ -26,8 +41,15 @@ sys.path.insert(0, str(ROOT / "tests"))
 from _fuzzylite import fuzzylite_engine, fuzzylite_evaluate  # noqa: E402
 from _systems import dense_reference, many_rules, maxima_unambiguous, paper_like  # noqa: E402
 
+import fuzzytune  # noqa: E402
 from fuzzytune.engines.fast import FastEngine  # noqa: E402
 from fuzzytune.engines.reference import SkfuzzyEngine, to_skfuzzy  # noqa: E402
+from fuzzytune.spec.mf_kinds import evaluate_mf  # noqa: E402
+from fuzzytune.spec.model import And, Is, Not, Or, Term  # noqa: E402
+
+AGGREGATIONS = ("max", "sum", "min", "probor")
+DEFUZZ = ("centroid", "bisector", "mom", "som", "lom")
+MAXIMA = ("mom", "som", "lom")
 
 
 def _paper():
@@ -50,133 +72,341 @@ def best_of(fn, repeat: int) -> float:
     return min(times)
 
 
-def per_call(fn, n: int, repeat: int = 3) -> float:
-    """Seconds per call of ``fn`` over ``n`` calls (best of ``repeat``)."""
-    return best_of(lambda: [fn() for _ in range(n)], repeat) / n
+def per_point(fn, x: np.ndarray, budget_s: float = 0.4, repeat: int = 3) -> float:
+    """Seconds per point of ``fn(x[:m])``, m grown until one call takes ~budget/4."""
+    m = min(len(x), 8)
+    while True:
+        t = best_of(lambda m=m: fn(x[:m]), 1)
+        if t > budget_s / 4 or m == len(x):
+            break
+        m = min(len(x), max(m * 2, int(m * budget_s / 4 / max(t, 1e-9))))
+    return best_of(lambda: fn(x[:m]), repeat) / m
+
+
+# ---- plain numpy ---------------------------------------------------------------------------
+def plain_numpy(rb, x: np.ndarray, resolution: int) -> np.ndarray:
+    """A plain vectorized Mamdani: firing per rule, aggregate on ``resolution`` samples."""
+    m = rb.methods
+    memb = {}
+    for i, var in enumerate(rb.inputs):
+        xi = np.clip(x[:, i], *var.range)
+        for t in var.terms:
+            memb[(var.name, t.name)] = evaluate_mf(t.kind, t.params, xi)
+
+    def fire(e):
+        if isinstance(e, Is):
+            return memb[(e.variable, e.term)]
+        if isinstance(e, Not):
+            return 1.0 - fire(e.expr)
+        vals = [fire(item) for item in e.items]
+        out = vals[0]
+        for v in vals[1:]:
+            if isinstance(e, And):
+                out = out * v if m.and_ == "prod" else np.minimum(out, v)
+            elif isinstance(e, Or):
+                out = out + v - out * v if m.or_ == "probor" else np.maximum(out, v)
+        return out
+
+    strengths = [fire(r.antecedent) * r.weight for r in rb.rules]
+    y = np.empty((len(x), len(rb.outputs)))
+    for o, out in enumerate(rb.outputs):
+        u = np.linspace(*out.range, resolution)
+        agg = None
+        for r, rule in enumerate(rb.rules):
+            for name, term in rule.consequents:
+                if name != out.name:
+                    continue
+                t: Term = out.term(term)
+                mu = evaluate_mf(t.kind, t.params, u)[None, :]
+                h = strengths[r][:, None]
+                imp = np.minimum(h, mu) if m.implication == "min" else h * mu
+                if agg is None:
+                    agg = imp
+                elif m.aggregation == "max":
+                    agg = np.maximum(agg, imp)
+                elif m.aggregation == "min":
+                    agg = np.minimum(agg, imp)
+                elif m.aggregation == "sum":
+                    agg = agg + imp
+                else:
+                    agg = agg + imp - agg * imp
+        d = m.defuzzification
+        with np.errstate(invalid="ignore", divide="ignore"):
+            if d == "centroid":
+                val = (agg * u).sum(axis=1) / agg.sum(axis=1)
+            elif d == "bisector":
+                c = np.cumsum(agg, axis=1)
+                val = u[np.argmax(c >= 0.5 * c[:, -1:], axis=1)]
+            else:
+                top = agg.max(axis=1, keepdims=True)
+                at = agg >= top
+                first = np.argmax(at, axis=1)
+                last = resolution - 1 - np.argmax(at[:, ::-1], axis=1)
+                if d == "som":
+                    val = u[first]
+                elif d == "lom":
+                    val = u[last]
+                else:
+                    val = (at * u).sum(axis=1) / at.sum(axis=1)
+        y[:, o] = np.where(np.isfinite(val), val, out.default if out.default is not None else 0)
+    return y
+
+
+# ---- errors -----------------------------------------------------------------------------------
+def reference_values(rb, xs: np.ndarray, step: float) -> np.ndarray:
+    names = rb.input_names
+    out = rb.output_names[0]
+    return np.array([dense_reference(rb, dict(zip(names, p)), step)[out] for p in xs])
+
+
+def max_err(values: np.ndarray, ref: np.ndarray, keep: np.ndarray) -> float:
+    ok = keep & np.isfinite(ref)
+    return float(np.max(np.abs(values[ok] - ref[ok]))) if ok.any() else float("nan")
+
+
+def fmt_us(sec: float | None) -> str:
+    if sec is None:
+        return "      skip"
+    return f"{sec * 1e6:10.2f}" if sec < 1e-2 else f"{sec * 1e6:10.0f}"
+
+
+def section_combinations(rb, x, xa, args) -> None:
+    print("1. all 20 combinations, paper system, batched (us/point; error = max |y - ref|)")
+    print(f"   reference: own brute force, grid step {args.ref_step:g} deg, {len(xa)} points")
+    print(
+        f"   {'agg/defuzz':16s} {'mode':10s} {'fuzzytune':>10s} {'err':>8s} "
+        f"{'numpy1001':>10s} {'err':>8s} {'numpy10k':>10s} {'err':>8s} "
+        f"{'fuzzylite':>10s} {'err':>8s} {'skfuzzy':>10s} {'err':>8s} {'x numpy':>8s}"
+    )
+    fl_res = 1000
+    n_sk = 4 if args.quick else 10
+    for agg in AGGREGATIONS:
+        for d in DEFUZZ:
+            rbm = rb.with_methods(aggregation=agg, defuzzification=d)
+            eng = FastEngine(rbm)
+            eng.evaluate_array(x[:10])
+            t_ft = per_point(eng.evaluate_array, x)
+            ref = reference_values(rbm, xa, args.ref_step)
+            keep = np.ones(len(xa), dtype=bool)
+            if d in MAXIMA:
+                keep = maxima_unambiguous(rbm, xa, atol=1e-3, rtol=1e-4)
+            e_ft = max_err(eng.evaluate_array(xa)[:, 0], ref, keep)
+            t_np = per_point(lambda z, r=rbm: plain_numpy(r, z, 1001), x, budget_s=0.2)
+            e_np = max_err(plain_numpy(rbm, xa, 1001)[:, 0], ref, keep)
+            t_np10 = per_point(lambda z, r=rbm: plain_numpy(r, z, 10001), x, budget_s=0.2)
+            e_np10 = max_err(plain_numpy(rbm, xa, 10001)[:, 0], ref, keep)
+            fl = fuzzylite_engine(rbm, fl_res)
+            t_fl = per_point(lambda z, r=rbm, f=fl: fuzzylite_evaluate(r, f, z), x, budget_s=0.2)
+            e_fl = max_err(fuzzylite_evaluate(rbm, fl, xa)[:, 0], ref, keep)
+            if agg == "max":  # scikit-fuzzy's sum/probor/min fold differs (docs/engine.md)
+                sk = SkfuzzyEngine(rbm)
+                t_sk = best_of(lambda s=sk: s.evaluate_array(xa[:n_sk]), 1) / n_sk
+                e_sk = max_err(sk.evaluate_array(xa[:n_sk])[:, 0], ref[:n_sk], keep[:n_sk])
+                sk_txt = f"{fmt_us(t_sk)} {e_sk:8.1e}"
+            else:
+                sk_txt = f"{'(fold)':>10s} {'':8s}"
+            print(
+                f"   {agg + '/' + d:16s} {eng.modes[rb.output_names[0]]:10s} {fmt_us(t_ft)} "
+                f"{e_ft:8.1e} {fmt_us(t_np)} {e_np:8.1e} {fmt_us(t_np10)} {e_np10:8.1e} "
+                f"{fmt_us(t_fl)} {e_fl:8.1e} {sk_txt} {t_np / t_ft:8.1f}",
+                flush=True,
+            )
+    print("   (x numpy = plain numpy at resolution 1001 / fuzzytune; maxima errors on rows a")
+    print("    sampler can decide; skfuzzy only for max: its other folds are per term)")
+    print()
+
+
+def section_growth(args) -> None:
+    sizes = (25, 100) if args.quick else (25, 100, 400, 1600)
+    print("2. growth in rules (tests/_systems.many_rules: k x k Gaussian grid, 5 trap outputs)")
+    print("   fuzzytune, all 20 combinations, us/point batched:")
+    rng = np.random.default_rng(5)
+    header = "   " + f"{'rules':>6s} {'agg':7s}" + "".join(f"{d:>11s}" for d in DEFUZZ)
+    print(header)
+    systems = {n: many_rules(n) for n in sizes}
+    for rbn in systems.values():
+        x = rng.uniform([0, 0], [1, 4], (2000, 2))
+        for agg in AGGREGATIONS:
+            cells = []
+            for d in DEFUZZ:
+                eng = FastEngine(rbn, aggregation=agg, defuzzification=d)
+                eng.evaluate_array(x[:2])
+                cells.append(per_point(eng.evaluate_array, x, budget_s=0.15, repeat=1))
+            print(
+                f"   {len(rbn.rules):6d} {agg:7s}" + "".join(fmt_us(c) + " " for c in cells),
+                flush=True,
+            )
+    print()
+    print("   the peers on four combinations (error vs the brute force at step 0.005, 6 points):")
+    print(
+        f"   {'rules':>6s} {'agg/defuzz':16s} {'fuzzytune':>10s} {'err':>8s} "
+        f"{'numpy1001':>10s} {'err':>8s} {'fuzzylite':>10s} {'err':>8s} {'skfuzzy':>10s}"
+    )
+    for n_rules, rbn in systems.items():
+        x = rng.uniform([0, 0], [1, 4], (400, 2))
+        xa = x[:6]
+        for agg, d in (
+            ("sum", "centroid"),
+            ("sum", "bisector"),
+            ("max", "centroid"),
+            ("probor", "centroid"),
+        ):
+            rbm = rbn.with_methods(aggregation=agg, defuzzification=d)
+            eng = FastEngine(rbm)
+            eng.evaluate_array(x[:2])
+            t_ft = per_point(eng.evaluate_array, x, budget_s=0.15, repeat=1)
+            ref = reference_values(rbm, xa, 0.005)
+            keep = np.ones(len(xa), dtype=bool)
+            e_ft = max_err(eng.evaluate_array(xa)[:, 0], ref, keep)
+            t_np = per_point(lambda z, r=rbm: plain_numpy(r, z, 1001), x, budget_s=0.15, repeat=1)
+            e_np = max_err(plain_numpy(rbm, xa, 1001)[:, 0], ref, keep)
+            fl = fuzzylite_engine(rbm, 1000)
+            t_fl = per_point(
+                lambda z, r=rbm, f=fl: fuzzylite_evaluate(r, f, z), x, budget_s=0.15, repeat=1
+            )
+            e_fl = max_err(fuzzylite_evaluate(rbm, fl, xa)[:, 0], ref, keep)
+            t_sk = None
+            if agg == "max" and (n_rules <= 100 or args.skfuzzy_big):
+                sk = SkfuzzyEngine(rbm)
+                t_sk = best_of(lambda s=sk, z=xa[:3]: s.evaluate_array(z), 1) / 3
+            print(
+                f"   {len(rbn.rules):6d} {agg + '/' + d:16s} {fmt_us(t_ft)} {e_ft:8.1e} "
+                f"{fmt_us(t_np)} {e_np:8.1e} {fmt_us(t_fl)} {e_fl:8.1e} {fmt_us(t_sk)}",
+                flush=True,
+            )
+    print("   (skfuzzy: max only - its sum/probor fold differs; 400/1600-rule builds take")
+    print("    minutes, skipped unless --skfuzzy-big)")
+    print()
+
+
+def section_resolution(rb, args) -> None:
+    print("3. growth in resolution: a sampled mode (the paper system with Gaussian output")
+    print("   terms, max/centroid), us/point batched, error vs the brute force at step 0.0005")
+    out = rb.outputs[0]
+    gauss_terms = tuple(
+        Term(t.name, "gauss", {"mean": 0.5 * (t.params["b"] + t.params["c"]), "sigma": 3.0})
+        for t in out.terms
+    )
+    rbg = rb.replace(outputs=(dataclasses.replace(out, terms=gauss_terms),))
+    rng = np.random.default_rng(7)
+    x = rng.uniform([0, 0], [1, 4], (4000, 2))
+    xa = x[:8]
+    print(f"   {'resolution':>10s} {'fuzzytune':>10s} {'err':>8s} {'numpy':>10s} {'err':>8s} "
+          f"{'fuzzylite':>10s} {'err':>8s}")  # fmt: skip
+    resolutions = (101, 1001, 10001) if args.quick else (101, 1001, 10001, 100001)
+    for res in resolutions:
+        rbm = rbg.with_methods(aggregation="max", defuzzification="centroid", resolution=res)
+        ref = reference_values(rbm, xa, 0.0005)
+        keep = np.ones(len(xa), dtype=bool)
+        eng = FastEngine(rbm)
+        t_ft = per_point(eng.evaluate_array, x, budget_s=0.2, repeat=1)
+        e_ft = max_err(eng.evaluate_array(xa)[:, 0], ref, keep)
+        t_np = per_point(lambda z, r=rbm, n=res: plain_numpy(r, z, n), x, budget_s=0.2, repeat=1)
+        e_np = max_err(plain_numpy(rbm, xa, res)[:, 0], ref, keep)
+        fl = fuzzylite_engine(rbm, res - 1)
+        t_fl = per_point(lambda z, r=rbm, f=fl: fuzzylite_evaluate(r, f, z), x, 0.2, repeat=1)
+        e_fl = max_err(fuzzylite_evaluate(rbm, fl, xa)[:, 0], ref, keep)
+        print(
+            f"   {res:10d} {fmt_us(t_ft)} {e_ft:8.1e} {fmt_us(t_np)} {e_np:8.1e} "
+            f"{fmt_us(t_fl)} {e_fl:8.1e}  ({eng.modes[out.name]})",
+            flush=True,
+        )
+    print()
+
+
+def section_single(rb, args) -> None:
+    print("4. single calls, a distinct random point every call (us/call, best of 3 runs)")
+    rng = np.random.default_rng(11)
+    n = 1000 if args.quick else 5000
+    lo = [v.range[0] for v in rb.inputs]
+    hi = [v.range[1] for v in rb.inputs]
+    pts = [dict(zip(rb.input_names, map(float, r))) for r in rng.uniform(lo, hi, (n, len(lo)))]
+    rows = np.array([[p[k] for k in rb.input_names] for p in pts])
+    engine = FastEngine(rb)
+    fl = fuzzylite_engine(rb, 1000)
+    sk = SkfuzzyEngine(rb)
+
+    def loop(fn, items):
+        return best_of(lambda: [fn(p) for p in items], 3) / len(items)
+
+    ref = reference_values(rb, rows[:5], args.ref_step)
+    cases = [
+        ("FastEngine.step(**point)", lambda p: engine.step(**p), pts),
+        ("FastEngine.evaluate(point)", engine.evaluate, pts),
+        ("fuzzytune.evaluate(rb, point) (cached)", lambda p: fuzzytune.evaluate(rb, p), pts),
+        (
+            "FastEngine.evaluate_array(row)",
+            lambda r: engine.evaluate_array(r[None, :]),
+            list(rows),
+        ),
+        ("pyfuzzylite 8.0.6, one point", lambda r: fuzzylite_evaluate(rb, fl, r[None, :]),
+         list(rows[:300])),
+        ("scikit-fuzzy 0.5.0, one compute()", lambda r: sk.evaluate_array(r[None, :]),
+         list(rows[:20])),
+    ]  # fmt: skip
+    five = np.ones(5, dtype=bool)
+    errs = [
+        max_err(np.array([engine.step(**p) for p in pts[:5]]), ref, five),
+        max_err(np.array([engine.evaluate(p)["step"] for p in pts[:5]]), ref, five),
+        max_err(np.array([fuzzytune.evaluate(rb, p)["step"] for p in pts[:5]]), ref, five),
+        max_err(engine.evaluate_array(rows[:5])[:, 0], ref, five),
+        max_err(fuzzylite_evaluate(rb, fl, rows[:5])[:, 0], ref, five),
+        max_err(sk.evaluate_array(rows[:5])[:, 0], ref, five),
+    ]
+    timings = []
+    for (name, fn, items), e in zip(cases, errs):
+        t = loop(fn, items)
+        timings.append(t)
+        print(f"   {name:42s} {t * 1e6:10.2f} us   err {e:8.1e}")
+    print(f"   step() vs pyfuzzylite single: {timings[4] / timings[0]:8.0f}x, vs scikit-fuzzy: "
+          f"{timings[5] / timings[0]:8.0f}x")  # fmt: skip
+    print()
+
+
+def section_build(args) -> None:
+    print("5. build time")
+    print(f"   {'rules':>6s} {'fuzzytune':>12s} {'scikit-fuzzy':>14s} {'pyfuzzylite':>12s}")
+    for n_rules in (25, 100, 400) if args.quick else (25, 100, 400, 1600):
+        rbn = many_rules(n_rules)
+        t_ft = best_of(lambda rbn=rbn: FastEngine(rbn), 5)
+        t_flb = best_of(lambda rbn=rbn: fuzzylite_engine(rbn, 1000), 1)
+        if n_rules <= 100 or args.skfuzzy_big:
+            sk_txt = f"{best_of(lambda rbn=rbn: to_skfuzzy(rbn), 1) * 1e3:11.1f} ms"
+        else:
+            sk_txt = "    (skipped)"
+        print(f"   {len(rbn.rules):6d} {t_ft * 1e3:9.3f} ms {sk_txt:>14s} {t_flb * 1e3:9.1f} ms")
+    print()
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="fewer points (smoke run)")
+    parser.add_argument("--quick", action="store_true", help="fewer points and sizes")
     parser.add_argument(
-        "--skfuzzy-400", action="store_true", help="also build 400 rules in skfuzzy"
+        "--skfuzzy-big", action="store_true", help="also build 400/1,600 rules in scikit-fuzzy"
     )
     args = parser.parse_args()
     warnings.simplefilter("ignore")
+    logging.disable(logging.WARNING)  # the engines' "declared default" notes
     rb, origin = _paper()
-    names = rb.input_names
+    args.ref_step = 0.001 if args.quick else 0.0005
     rng = np.random.default_rng(0)
     lo = np.array([v.range[0] for v in rb.inputs])
     hi = np.array([v.range[1] for v in rb.inputs])
-    n_batch = 20_000 if args.quick else 200_000
-    x = rng.uniform(lo, hi, (n_batch, len(names)))
-    point = dict(zip(names, (float(v) for v in x[0])))
+    x = rng.uniform(lo, hi, (20_000, len(lo)))
+    n_acc = 8 if args.quick else 20
+    xa = np.concatenate([x[:n_acc], [lo, hi, 0.5 * (lo + hi)]])
+    t0 = time.perf_counter()
     print(
         f"system: {origin} ({len(rb.rules)} rules, {rb.methods.aggregation} / "
         f"{rb.methods.defuzzification}, implication {rb.methods.implication})"
     )
     print()
-
-    # ---- throughput and latency -----------------------------------------------------
-    fast = FastEngine(rb)
-    fast.evaluate_array(x[:100])
-    t_fast = best_of(lambda: fast.evaluate_array(x), 3)
-    fast_single = per_call(lambda: fast.evaluate(point), 2000 if not args.quick else 300)
-    fast_array1 = per_call(lambda: fast.evaluate_array(x[:1]), 2000 if not args.quick else 300)
-
-    n_sk = 20 if args.quick else 60
-    sk_scalar = SkfuzzyEngine(rb)
-    sk_array = SkfuzzyEngine(rb, array_mode=True)
-    t_sk_single = best_of(lambda: sk_scalar.evaluate_array(x[:n_sk]), 2) / n_sk
-    t_sk_array = best_of(lambda: sk_array.evaluate_array(x[: n_sk * 4]), 2) / (n_sk * 4)
-
-    fl_res = 1000
-    fl = fuzzylite_engine(rb, fl_res)
-    n_fl = 2000 if not args.quick else 500
-    t_fl_vec = best_of(lambda: fuzzylite_evaluate(rb, fl, x[:n_fl]), 3) / n_fl
-    t_fl_single = per_call(lambda: fuzzylite_evaluate(rb, fl, x[:1]), 100 if not args.quick else 30)
-
-    rows = [
-        ("fuzzytune FastEngine, batched", t_fast / n_batch),
-        ("fuzzytune FastEngine, single evaluate()", fast_single),
-        ("fuzzytune FastEngine, single evaluate_array()", fast_array1),
-        ("scikit-fuzzy 0.5.0, one compute() per point", t_sk_single),
-        ("scikit-fuzzy 0.5.0, array input", t_sk_array),
-        (f"pyfuzzylite 8.0.6, vectorized (resolution {fl_res})", t_fl_vec),
-        (f"pyfuzzylite 8.0.6, single point (resolution {fl_res})", t_fl_single),
-    ]
-    print(f"{'engine':52s} {'us/point':>12s} {'points/s':>12s}")
-    for name, sec in rows:
-        print(f"{name:52s} {sec * 1e6:12.2f} {1.0 / sec:12.0f}")
-    print()
-    print("ratios (how many times faster fuzzytune is):")
-    print(f"  batched vs scikit-fuzzy array input : {t_sk_array / (t_fast / n_batch):10.0f}x")
-    print(f"  batched vs pyfuzzylite vectorized   : {t_fl_vec / (t_fast / n_batch):10.0f}x")
-    print(f"  single vs scikit-fuzzy compute()    : {t_sk_single / fast_single:10.0f}x")
-    print(f"  single vs pyfuzzylite single point  : {t_fl_single / fast_single:10.0f}x")
-    print()
-
-    # ---- accuracy against a 0.0005-deg brute-force grid -----------------------------
-    n_acc = 30 if args.quick else 150
-    xa = np.concatenate([x[:n_acc], [lo, hi, 0.5 * (lo + hi)]])
-    print(f"error vs a 0.0005-unit brute-force reference grid ({len(xa)} points; max |err|):")
-    print(
-        f"  {'aggregation/defuzz':22s} {'mode':9s} {'fuzzytune':>11s} "
-        f"{'scikit-fuzzy':>13s} {'fuzzylite':>11s}"
-    )
-    for agg, defuzz in [
-        (rb.methods.aggregation, rb.methods.defuzzification),
-        ("max", "centroid"),
-        ("max", "mom"),
-        ("sum", "bisector"),
-        ("probor", "centroid"),
-        ("probor", "som"),
-    ]:
-        rbm = rb.with_methods(aggregation=agg, defuzzification=defuzz)
-        n_here = (
-            len(xa) if (agg, defuzz) == (rb.methods.aggregation, rb.methods.defuzzification) else 33
-        )
-        xs = xa[-n_here:]
-        ref = np.array(
-            [dense_reference(rbm, dict(zip(names, p)), 0.0005)[rb.output_names[0]] for p in xs]
-        )
-        eng = FastEngine(rbm)
-        ours = eng.evaluate_array(xs)[:, 0]
-        sk = SkfuzzyEngine(rbm).evaluate_array(xs[:15])[:, 0]
-        flm = fuzzylite_evaluate(rbm, fuzzylite_engine(rbm, 1000), xs)[:, 0]
-        mode = eng.modes[rb.output_names[0]]
-        keep = np.ones(len(xs), dtype=bool)
-        note = ""
-        if defuzz in ("mom", "som", "lom"):
-            keep = maxima_unambiguous(rbm, xs, atol=1e-3, rtol=1e-4)
-            note = f"  ({(~keep).sum()} near-tie rows skipped)"
-        e_ours = np.nanmax(np.abs(ours - ref)[keep])
-        e_sk = np.nanmax(np.abs(sk - ref[:15])[keep[:15]])
-        e_fl = np.nanmax(np.abs(flm - ref)[keep])
-        print(
-            f"  {agg + '/' + defuzz:22s} {mode:9s} {e_ours:11.2e} {e_sk:13.2e} {e_fl:11.2e}{note}"
-        )
-    print(
-        "  (scikit-fuzzy's sum/probor accumulation is per term, not MATLAB's: see docs/engine.md)"
-    )
-    print()
-
-    # ---- build time -----------------------------------------------------------------
-    print(f"{'build':30s} {'fuzzytune':>12s} {'scikit-fuzzy':>14s} {'pyfuzzylite':>12s}")
-    for n_rules in (25, 100, 400):
-        rbn = many_rules(n_rules)
-        t_ft = best_of(lambda rbn=rbn: FastEngine(rbn), 20)
-        t_flb = best_of(lambda rbn=rbn: fuzzylite_engine(rbn, 1000), 3)
-        if n_rules <= 100 or args.skfuzzy_400:
-            t_skb = best_of(lambda rbn=rbn: to_skfuzzy(rbn), 1)
-            sk_txt = f"{t_skb * 1e3:11.1f} ms"
-        else:
-            sk_txt = "    (skipped)"
-        print(
-            f"{f'{len(rbn.rules)} rules':30s} {t_ft * 1e3:9.3f} ms {sk_txt:>14s} "
-            f"{t_flb * 1e3:9.1f} ms"
-        )
-    print("  (scikit-fuzzy 400 rules skipped by default: it takes ~1.5 min; use --skfuzzy-400)")
+    section_combinations(rb, x, xa, args)
+    section_growth(args)
+    section_resolution(rb, args)
+    section_single(rb, args)
+    section_build(args)
+    print(f"(benchmark took {time.perf_counter() - t0:.0f} s)")
     return 0
 
 
