@@ -23,7 +23,9 @@ How the aggregated set is integrated (``docs/engine.md`` has the proofs and meas
   pieces. Between consecutive breakpoints each implied set is linear, so two Gauss-Legendre
   nodes inside each segment recover its one-sided end values exactly (never evaluated at a
   clip point itself, where a small h loses its digits: see ``_Output._one_sided``); centroid,
-  bisector (a quadratic solve) and the maxima are then exact to round-off.
+  bisector (a quadratic solve) and the maxima are then exact to round-off. ``sum`` needs no
+  crossings: one sorted sweep of the breakpoints with slope/intercept changes gives the
+  aggregate in O(S log S) (``_Output._sweep``).
 * **maxima** - ``probor`` with trap/tri outputs and mom/som/lom: ``1 - probor`` is a product
   of positive linear functions between breakpoints, log-concave, so the maximum lies on a
   breakpoint (corner or clip point): exact.
@@ -37,10 +39,12 @@ How the aggregated set is integrated (``docs/engine.md`` has the proofs and meas
 
 Definitions that need one (``MAX_RTOL`` below):
 
-* "maximal" means ``mu >= (1 - MAX_RTOL) * max(mu)`` (``MAX_RTOL = 1e-12``, above round-off);
-  ``som``/``lom`` are the smallest/largest maximal abscissa; ``mom`` is the mean of the
-  maximal set weighted by length (the limit of MATLAB's and scikit-fuzzy's mean of maximal
-  samples); when the maximal set has no length (isolated peaks), ``mom = (som + lom) / 2``.
+* "maximal" means ``mu >= (1 - MAX_RTOL) * max(mu)`` (``MAX_RTOL = 1e-12``, above round-off),
+  inside segments too (a nearly flat maximum); ``som``/``lom`` are the smallest/largest
+  maximal abscissa; ``mom`` is the mean of the maximal set weighted by length (the limit of
+  MATLAB's and scikit-fuzzy's mean of maximal samples), where a maximal interval shorter than
+  ``TIE_XTOL`` of the range counts as a point; when no interval has length (isolated peaks,
+  ties included), ``mom = (som + lom) / 2``.
 * ``bisector``: the abscissa splitting the area in two halves; when a zero-membership gap makes
   a whole interval qualify, its midpoint.
 * an **empty aggregate** (zero area, or zero maximum) has no defuzzified value: the output's
