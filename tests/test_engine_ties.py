@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _systems import dense_reference, maxima_unambiguous
+from _systems import dense_reference, many_rules, maxima_unambiguous
 
 from fuzzytune.engines.fast import FastEngine, evaluate
 from fuzzytune.formats.toml import load_rulebase
@@ -203,3 +203,17 @@ def test_nearly_flat_sum_plateau_inside_a_segment(aggregation):
     for defuzz in MAXIMA:
         ref = reference(rb, {"x": 0.5}, aggregation=aggregation, defuzzification=defuzz)["y"]
         assert value(rb, aggregation, defuzz) == pytest.approx(ref, abs=2 * step), defuzz
+
+
+@pytest.mark.parametrize("defuzz", ["centroid", "bisector"])
+def test_probor_grouped_per_term_matches_brute_force_with_many_rules(defuzz):
+    """probor + min implication with 100 rules sharing 5 output terms (the rules are grouped
+    per term: C_t (1 - mu_t)^K_t): within 1e-6 deg of the 200,001-sample reference on 4
+    random points, including one where a rule fires at exactly 1 (saturated: aggregate 1)."""
+    rb = many_rules(100).with_methods(aggregation="probor", defuzzification=defuzz)
+    rng = np.random.default_rng(21)
+    x = np.concatenate([rng.uniform([0, 0], [1, 4], (3, 2)), [[0.0, 0.0]]])
+    ours = FastEngine(rb).evaluate_array(x)[:, 0]
+    for xi, yi in zip(x, ours):
+        ref = reference(rb, {"zncc": xi[0], "depth": xi[1]})["step"]
+        assert abs(yi - ref) <= 1e-6, (xi, yi, ref)

@@ -1146,14 +1146,23 @@ class _Output:
         is the number of sloped implied sets there; ``_GAUSS_NODES`` (g) nodes per segment
         integrate it exactly up to degree ``2 g - 2`` (moment), very accurately beyond. The
         bisector is found inside its segment by safeguarded Newton steps on the same rule.
+        Under min implication the rules are grouped per consequent term
+        (:meth:`_probor_sweep`), so one evaluation costs O(terms), not O(rules).
         """
-        cand = self._candidates(h)
-        n = cand.shape[0]
-        u, v = cand[:, :-1], cand[:, 1:]
+        n = h.shape[0]
+        if self.prod:
+            cand = self._candidates(h)
+            u, v = cand[:, :-1], cand[:, 1:]
+            state = None
+        else:
+            u, v, state = self._probor_sweep(h)
         half = 0.5 * (v - u)
         mid = u + half
         nodes = mid[:, :, None] + half[:, :, None] * _GL_X  # (n, G, g)
-        f = self._aggregate_at(nodes.reshape(n, -1), h).reshape(nodes.shape)
+        if state is None:
+            f = self._aggregate_at(nodes.reshape(n, -1), h).reshape(nodes.shape)
+        else:
+            f = self._grouped_at(nodes, tuple(part[:, :, None, :] for part in state))
         area = half * (f @ _GL_W)
         total = area.sum(axis=1)
         empty = ~(total > 0)
@@ -1163,22 +1172,111 @@ class _Output:
             return value, empty
         target = 0.5 * total
         rows = np.arange(n)
+
+        def evaluator(seg: np.ndarray) -> Callable[[FloatArray], FloatArray]:
+            if state is None:
+                return lambda x: self._aggregate_at(x, h)
+            here = tuple(part[rows, seg][:, None, :] for part in state)
+            return lambda x: self._grouped_at(x, here)
+
         cum = np.cumsum(area, axis=1)
         jl = np.argmax(cum >= target[:, None], axis=1)
         xl = self._solve_area(
-            u[rows, jl], 2 * half[rows, jl], target - (cum[rows, jl] - area[rows, jl]), h, 1.0
+            u[rows, jl],
+            2 * half[rows, jl],
+            target - (cum[rows, jl] - area[rows, jl]),
+            evaluator(jl),
+            1.0,
         )
         cum_r = np.cumsum(area[:, ::-1], axis=1)
         kr = np.argmax(cum_r >= target[:, None], axis=1)
         jr = area.shape[1] - 1 - kr
         xr = self._solve_area(
-            v[rows, jr], 2 * half[rows, jr], target - (cum_r[rows, kr] - area[rows, jr]), h, -1.0
+            v[rows, jr],
+            2 * half[rows, jr],
+            target - (cum_r[rows, kr] - area[rows, jr]),
+            evaluator(jr),
+            -1.0,
         )
         value = np.where(empty, np.nan, 0.5 * (xl + xr))
         return value, empty
 
+    def _term_table(self) -> tuple[FloatArray, ...]:
+        """Corners and inverse widths of each distinct term, and each set's term index."""
+        if self._uniq is None:
+            inverse = np.arange(self.n_sets)
+            return self.a, self.b, self.c, self.d, self.inv_up, self.inv_down, inverse
+        return self._uniq
+
+    def _probor_sweep(
+        self, h: FloatArray
+    ) -> tuple[FloatArray, FloatArray, tuple[FloatArray, FloatArray, FloatArray]]:
+        """Probor + min implication, rules grouped per term: segments and per-term states.
+
+        For the rules r of one term t, ``prod_r (1 - min(h_r, mu_t)) = C_t (1 - mu_t)^K_t``
+        where rule r is "flat" (``h_r <= mu_t``: factor ``1 - h_r`` into ``C_t``) exactly
+        between its two clip points and "sloped" (factor ``1 - mu_t``, counted in ``K_t``)
+        elsewhere. One sort of all clip points and corners and cumulative sums of the
+        changes of ``log C_t``, ``K_t`` and the number of saturated rules (``h_r = 1``, where
+        the aggregate is 1) give every segment's state: O(S log S + segments x terms).
+
+        Returns ``u, v (n, G)`` and ``(log C, K, saturated)``, each ``(n, G, T)``.
+        """
+        n, s = h.shape
+        ta, tb, tc, td, _, _, inverse = self._term_table()
+        t = len(ta)
+        hk = np.minimum(h, 1.0)
+        p1 = self.a + hk * (self.b - self.a)
+        p2 = self.d - hk * (self.d - self.c)
+        sat = (hk >= 1.0).astype(np.float64)
+        with np.errstate(divide="ignore"):
+            lg = np.where(hk < 1.0, np.log1p(-hk), 0.0)
+        static = self._static_knots
+        k = len(static)
+        x = np.concatenate([p1, p2, np.broadcast_to(static, (n, k))], axis=1)
+        np.clip(x, self.lo, self.hi, out=x)
+        order = np.argsort(x, axis=1)
+        xs = np.take_along_axis(x, order, axis=1)
+        e = 2 * s + k
+        one_hot = np.zeros((e, t))
+        one_hot[np.arange(s), inverse] = 1.0
+        one_hot[s + np.arange(s), inverse] = 1.0
+        sign = np.concatenate([np.ones(s), -np.ones(s), np.zeros(k)])
+        # per event, the change of (log C, K, saturated) of its term
+        d_log = np.concatenate([lg, -lg, np.zeros((n, k))], axis=1)
+        d_sat = np.concatenate([sat, -sat, np.zeros((n, k))], axis=1)
+        d_log = np.take_along_axis(d_log, order, axis=1)
+        d_sat = np.take_along_axis(d_sat, order, axis=1)
+        hot = one_hot[order]  # (n, E, T)
+        sgn = sign[order]
+        log_c = np.cumsum(d_log[:, :, None] * hot, axis=1)[:, :-1]
+        k_count = (
+            np.bincount(inverse, minlength=t).astype(np.float64)
+            - np.cumsum(sgn[:, :, None] * hot, axis=1)[:, :-1]
+        )
+        saturated = np.cumsum(d_sat[:, :, None] * hot, axis=1)[:, :-1]
+        return xs[:, :-1], xs[:, 1:], (log_c, k_count, saturated)
+
+    def _grouped_at(
+        self, x: FloatArray, state: tuple[FloatArray, FloatArray, FloatArray]
+    ) -> FloatArray:
+        """The probor aggregate at points x (any shape ``(..., q)``) given per-term states
+        ``(log C, K, saturated)`` broadcastable to ``(..., q, T)``."""
+        ta, tb, tc, td, tu, tdn, _ = self._term_table()
+        mu = _trap_eval(x[..., None], ta, tb, tc, td, tu, tdn)
+        log_c, k_count, saturated = state
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sloped = np.where(k_count > 0.5, k_count * np.log1p(-mu), 0.0)
+        total = np.where(saturated > 0.5, -np.inf, log_c + sloped).sum(axis=-1)
+        return -np.expm1(total)
+
     def _solve_area(
-        self, start: FloatArray, length: FloatArray, rem: FloatArray, h: FloatArray, sign: float
+        self,
+        start: FloatArray,
+        length: FloatArray,
+        rem: FloatArray,
+        agg: Callable[[FloatArray], FloatArray],
+        sign: float,
     ) -> FloatArray:
         """x = start + sign t with the area between start and x equal to rem (t in [0, length]).
 
@@ -1194,13 +1292,13 @@ class _Output:
         for step in range(_BISECTION_STEPS):
             half = 0.5 * t
             pts = (start + sign * half)[:, None] + sign * half[:, None] * _GL_X
-            area = half * (self._aggregate_at(pts, h) @ _GL_W)
+            area = half * (agg(pts) @ _GL_W)
             g = area - rem
             lo_t = np.where(g < 0, t, lo_t)
             hi_t = np.where(g >= 0, t, hi_t)
             if np.all(hi_t - lo_t <= 4e-16 * scale):
                 break
-            slope = self._aggregate_at((start + sign * t)[:, None], h)[:, 0]
+            slope = agg((start + sign * t)[:, None])[:, 0]
             with np.errstate(divide="ignore", invalid="ignore"):
                 newton = t - g / slope
             # every third step bisects, so the bracket at least halves every three steps
@@ -1301,7 +1399,12 @@ class _Output:
                 per_point = 2 * self._n_candidates * max(self.n_sets, 1)
             return self._chunked(self._exact, h, per_point)
         if self.mode == "quadrature":
-            per_point = _GAUSS_NODES * self._n_candidates * max(self.n_sets, 1)
+            if self.prod:
+                per_point = _GAUSS_NODES * self._n_candidates * max(self.n_sets, 1)
+            else:  # grouped per term: (segments, nodes, terms) arrays, a few of them
+                n_terms = len(self._term_table()[0])
+                per_point = 4 * _GAUSS_NODES * (2 * self.n_sets + len(self._static_knots))
+                per_point *= n_terms
             return self._chunked(self._quadrature, h, per_point)
         if self.mode == "maxima":
             per_point = 2 * self._n_candidates * max(self.n_sets, 1)
