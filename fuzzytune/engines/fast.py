@@ -1255,6 +1255,12 @@ class _Output:
             - np.cumsum(sgn[:, :, None] * hot, axis=1)[:, :-1]
         )
         saturated = np.cumsum(d_sat[:, :, None] * hot, axis=1)[:, :-1]
+        # which term's clip point (and at which strength) each sorted event is: there the
+        # term's membership equals that strength exactly (a clip point computed as
+        # d - h (d - c) loses h's digits; evaluating mu there would not give h back)
+        ev_term = np.concatenate([inverse, inverse, np.full(k, -1)])[order]
+        ev_h = np.take_along_axis(np.concatenate([hk, hk, np.zeros((n, k))], axis=1), order, 1)
+        self._last_events = (ev_term, ev_h)
         return xs[:, :-1], xs[:, 1:], (log_c, k_count, saturated)
 
     def _grouped_at(
@@ -1263,12 +1269,7 @@ class _Output:
         """The probor aggregate at points x (any shape ``(..., q)``) given per-term states
         ``(log C, K, saturated)`` broadcastable to ``(..., q, T)``."""
         ta, tb, tc, td, tu, tdn, _ = self._term_table()
-        mu = _trap_eval(x[..., None], ta, tb, tc, td, tu, tdn)
-        log_c, k_count, saturated = state
-        with np.errstate(divide="ignore", invalid="ignore"):
-            sloped = np.where(k_count > 0.5, k_count * np.log1p(-mu), 0.0)
-        total = np.where(saturated > 0.5, -np.inf, log_c + sloped).sum(axis=-1)
-        return -np.expm1(total)
+        return self._grouped_from_mu(_trap_eval(x[..., None], ta, tb, tc, td, tu, tdn), state)
 
     def _solve_area(
         self,
@@ -1317,8 +1318,35 @@ class _Output:
         segment are found by bisection to round-off (a saturated probor is maximal over a
         long stretch inside a segment, not only at breakpoints).
         """
-        u, v, su, sv, sm = self._one_sided(h)
-        fu, fv, fm = (self._aggregate_sets(part) for part in (su, sv, sm))
+        if self.prod:
+            u, v, su, sv, sm = self._one_sided(h)
+            fu, fv, fm = (self._aggregate_sets(part) for part in (su, sv, sm))
+            state = None
+        else:
+            # rules grouped per term (see _probor_sweep); each term's membership is linear
+            # on a segment, so two Gauss nodes give its one-sided end values exactly
+            u, v, state = self._probor_sweep(h)
+            ta, tb, tc, td, tu, tdn, _ = self._term_table()
+            centre = 0.5 * (u + v)
+            off = (v - u) * _INV_2SQRT3
+            mu1 = _trap_eval((centre - off)[..., None], ta, tb, tc, td, tu, tdn)
+            mu2 = _trap_eval((centre + off)[..., None], ta, tb, tc, td, tu, tdn)
+            mum = 0.5 * (mu1 + mu2)
+            dmu = _SQRT3_2 * (mu2 - mu1)
+            mu_u = np.clip(mum - dmu, 0.0, 1.0)
+            mu_v = np.clip(mum + dmu, 0.0, 1.0)
+            ev_term, ev_h = self._last_events
+            for mu_end, sl in ((mu_u, slice(None, -1)), (mu_v, slice(1, None))):
+                term_at, h_at = ev_term[:, sl], ev_h[:, sl]
+                col = np.maximum(term_at, 0)[..., None]
+                cur = np.take_along_axis(mu_end, col, axis=2)[..., 0]
+                np.put_along_axis(mu_end, col, np.where(term_at >= 0, h_at, cur)[..., None], 2)
+            # a zero-length segment carries a half-updated state (events at one abscissa
+            # apply one by one): no values of its own
+            has_length = v > u
+            fu = np.where(has_length, self._grouped_from_mu(mu_u, state), 0.0)
+            fv = np.where(has_length, self._grouped_from_mu(mu_v, state), 0.0)
+            fm = np.where(has_length, self._grouped_from_mu(mum, state), 0.0)
         top = np.maximum(np.maximum(fu.max(axis=1), fv.max(axis=1)), fm.max(axis=1))
         empty = ~(top > 0)
         thr = top * (1.0 - MAX_RTOL)
@@ -1332,13 +1360,17 @@ class _Output:
         rows, segs = np.nonzero(need_l)
         if len(rows):
             far = np.where(in_v, mid, v)[rows, segs]
-            pl[rows, segs] = self._cut(u[rows, segs], far, h[rows], thr[rows])
+            pl[rows, segs] = self._cut(
+                u[rows, segs], far, self._at(h, state, rows, segs), thr[rows]
+            )
         need_r = in_v & ~full
         pr = v.copy()
         rows, segs = np.nonzero(need_r)
         if len(rows):
             far = np.where(in_u, mid, u)[rows, segs]
-            pr[rows, segs] = self._cut(v[rows, segs], far, h[rows], thr[rows])
+            pr[rows, segs] = self._cut(
+                v[rows, segs], far, self._at(h, state, rows, segs), thr[rows]
+            )
         # portions in order along x: (left piece, right piece) of each segment
         n, g = u.shape
         ok = np.stack([in_u, need_r], axis=2).reshape(n, 2 * g)
@@ -1347,8 +1379,35 @@ class _Output:
         value = _maximal_value(self.defuzzification, ok, ps, pe, np.full(n, self.hi - self.lo))
         return np.where(empty, np.nan, value), empty
 
+    def _at(
+        self,
+        h: FloatArray,
+        state: tuple[FloatArray, FloatArray, FloatArray] | None,
+        rows: np.ndarray,
+        segs: np.ndarray,
+    ) -> Callable[[FloatArray], FloatArray]:
+        """The aggregate at points x (q, 1) inside segment ``segs`` of row ``rows``."""
+        if state is None:
+            hr = h[rows]
+            return lambda x: self._aggregate_at(x, hr)
+        here = tuple(part[rows, segs][:, None, :] for part in state)
+        return lambda x: self._grouped_at(x, here)
+
+    def _grouped_from_mu(
+        self, mu: FloatArray, state: tuple[FloatArray, FloatArray, FloatArray]
+    ) -> FloatArray:
+        """The grouped probor aggregate from term memberships mu (..., T) and states."""
+        log_c, k_count, saturated = state
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sloped = np.where(k_count > 0.5, k_count * np.log1p(-mu), 0.0)
+        return -np.expm1(np.where(saturated > 0.5, -np.inf, log_c + sloped).sum(axis=-1))
+
     def _cut(
-        self, inside: FloatArray, outside: FloatArray, h: FloatArray, thr: FloatArray
+        self,
+        inside: FloatArray,
+        outside: FloatArray,
+        agg: Callable[[FloatArray], FloatArray],
+        thr: FloatArray,
     ) -> FloatArray:
         """Where the aggregate falls below ``thr`` between ``inside`` (>= thr) and ``outside``.
 
@@ -1359,7 +1418,7 @@ class _Output:
         tol = 2e-16 * (self.hi - self.lo + np.abs(a))
         for _ in range(_BISECTION_STEPS):
             m = 0.5 * (a + b)
-            good = self._aggregate_at(m[:, None], h)[:, 0] >= thr
+            good = agg(m[:, None])[:, 0] >= thr
             a = np.where(good, m, a)
             b = np.where(good, b, m)
             if np.all(np.abs(b - a) <= tol):
@@ -1408,6 +1467,9 @@ class _Output:
             return self._chunked(self._quadrature, h, per_point)
         if self.mode == "maxima":
             per_point = 2 * self._n_candidates * max(self.n_sets, 1)
+            if not self.prod:
+                n_terms = len(self._term_table()[0])
+                per_point = 12 * (2 * self.n_sets + len(self._static_knots)) * n_terms
             return self._chunked(self._maxima, h, per_point)
         per_point = self.resolution * max(self.n_sets, 1)
         return self._chunked(self._sampled, h, per_point)
