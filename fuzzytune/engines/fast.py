@@ -31,7 +31,9 @@ How the aggregated set is integrated (``docs/engine.md`` has the proofs and meas
   breakpoint (corner or clip point): exact.
 * **quadrature** - ``probor`` with trap/tri outputs and centroid/bisector: between breakpoints
   the aggregate is a polynomial; 6-node Gauss-Legendre per segment (exact up to degree 10,
-  ~1e-9 relative beyond), the bisector by safeguarded Newton steps inside its segment.
+  ~1e-9 relative beyond), the bisector by Newton steps inside a shrinking bracket. Under min
+  implication the rules are grouped per consequent term (``_Output._probor_sweep``), so both
+  probor modes are O(S log S) per point.
 * **sampled** - everything else (gauss, bell, sigmoid... outputs under ``min`` implication
   or a non-centroid defuzzifier, or with ``probor``): the aggregated set is sampled on
   ``rb.methods.resolution`` evenly spaced points of the output range and read as piecewise
@@ -1155,7 +1157,7 @@ class _Output:
             u, v = cand[:, :-1], cand[:, 1:]
             state = None
         else:
-            u, v, state = self._probor_sweep(h)
+            u, v, state, _ = self._probor_sweep(h)
         half = 0.5 * (v - u)
         mid = u + half
         nodes = mid[:, :, None] + half[:, :, None] * _GL_X  # (n, G, g)
@@ -1210,7 +1212,12 @@ class _Output:
 
     def _probor_sweep(
         self, h: FloatArray
-    ) -> tuple[FloatArray, FloatArray, tuple[FloatArray, FloatArray, FloatArray]]:
+    ) -> tuple[
+        FloatArray,
+        FloatArray,
+        tuple[FloatArray, FloatArray, FloatArray],
+        tuple[np.ndarray, FloatArray],
+    ]:
         """Probor + min implication, rules grouped per term: segments and per-term states.
 
         For the rules r of one term t, ``prod_r (1 - min(h_r, mu_t)) = C_t (1 - mu_t)^K_t``
@@ -1220,7 +1227,8 @@ class _Output:
         changes of ``log C_t``, ``K_t`` and the number of saturated rules (``h_r = 1``, where
         the aggregate is 1) give every segment's state: O(S log S + segments x terms).
 
-        Returns ``u, v (n, G)`` and ``(log C, K, saturated)``, each ``(n, G, T)``.
+        Returns ``u, v (n, G)``, ``(log C, K, saturated)``, each ``(n, G, T)``, and per
+        sorted event its term (-1 for a static knot) and strength, each ``(n, G + 1)``.
         """
         n, s = h.shape
         ta, tb, tc, td, _, _, inverse = self._term_table()
@@ -1260,8 +1268,7 @@ class _Output:
         # d - h (d - c) loses h's digits; evaluating mu there would not give h back)
         ev_term = np.concatenate([inverse, inverse, np.full(k, -1)])[order]
         ev_h = np.take_along_axis(np.concatenate([hk, hk, np.zeros((n, k))], axis=1), order, 1)
-        self._last_events = (ev_term, ev_h)
-        return xs[:, :-1], xs[:, 1:], (log_c, k_count, saturated)
+        return xs[:, :-1], xs[:, 1:], (log_c, k_count, saturated), (ev_term, ev_h)
 
     def _grouped_at(
         self, x: FloatArray, state: tuple[FloatArray, FloatArray, FloatArray]
@@ -1325,7 +1332,7 @@ class _Output:
         else:
             # rules grouped per term (see _probor_sweep); each term's membership is linear
             # on a segment, so two Gauss nodes give its one-sided end values exactly
-            u, v, state = self._probor_sweep(h)
+            u, v, state, events = self._probor_sweep(h)
             ta, tb, tc, td, tu, tdn, _ = self._term_table()
             centre = 0.5 * (u + v)
             off = (v - u) * _INV_2SQRT3
@@ -1335,7 +1342,7 @@ class _Output:
             dmu = _SQRT3_2 * (mu2 - mu1)
             mu_u = np.clip(mum - dmu, 0.0, 1.0)
             mu_v = np.clip(mum + dmu, 0.0, 1.0)
-            ev_term, ev_h = self._last_events
+            ev_term, ev_h = events
             for mu_end, sl in ((mu_u, slice(None, -1)), (mu_v, slice(1, None))):
                 term_at, h_at = ev_term[:, sl], ev_h[:, sl]
                 col = np.maximum(term_at, 0)[..., None]
