@@ -1288,31 +1288,41 @@ class _Output:
     ) -> FloatArray:
         """x = start + sign t with the area between start and x equal to rem (t in [0, length]).
 
-        The area is monotone in t, so a bracket ``[lo_t, hi_t]`` is kept and shrunk until it
-        is round-off small: a Newton step when it lands inside the bracket, else the midpoint.
-        No fixed number of steps (a root at the very end of a segment, where Newton keeps
-        overshooting, still converges), at most ``_BISECTION_STEPS``.
+        The area is monotone in t, so a bracket ``[lo_t, hi_t]`` is kept: a Newton step when
+        it lands inside the bracket, else (and every eighth step) the midpoint, until the
+        bracket or the Newton step is round-off small. No fixed number of steps (a root at
+        the very end of a segment, where Newton keeps overshooting, still converges), at
+        most ``_BISECTION_STEPS``.
         """
         lo_t = np.zeros_like(start)
         hi_t = np.maximum(length, 0.0)
         t = 0.5 * hi_t
-        scale = np.abs(start) + hi_t
+        tol = 4e-16 * (np.abs(start) + hi_t)
+        done = np.zeros(start.shape, dtype=bool)
         for step in range(_BISECTION_STEPS):
             half = 0.5 * t
             pts = (start + sign * half)[:, None] + sign * half[:, None] * _GL_X
             area = half * (agg(pts) @ _GL_W)
             g = area - rem
-            lo_t = np.where(g < 0, t, lo_t)
-            hi_t = np.where(g >= 0, t, hi_t)
-            if np.all(hi_t - lo_t <= 4e-16 * scale):
-                break
+            lo_t = np.where(done | (g >= 0), lo_t, t)
+            hi_t = np.where(done | (g < 0), hi_t, t)
             slope = agg((start + sign * t)[:, None])[:, 0]
             with np.errstate(divide="ignore", invalid="ignore"):
                 newton = t - g / slope
-            # every third step bisects, so the bracket at least halves every three steps
-            ok = np.isfinite(newton) & (newton > lo_t) & (newton < hi_t) & (step % 3 != 2)
-            t = np.where(ok, newton, 0.5 * (lo_t + hi_t))
-        return start + sign * (0.5 * (lo_t + hi_t))
+            # Newton when it lands inside the bracket, except every eighth step, which
+            # bisects: the bracket then at least halves every eight steps
+            ok = np.isfinite(newton) & (newton >= lo_t) & (newton <= hi_t) & (step % 8 != 7)
+            exact = g == 0
+            by_newton = ok & (np.abs(newton - t) <= tol)
+            by_bracket = hi_t - lo_t <= tol
+            mid = 0.5 * (lo_t + hi_t)
+            nxt = np.where(ok, newton, mid)
+            nxt = np.where(exact, t, np.where(by_newton, newton, np.where(by_bracket, mid, nxt)))
+            t = np.where(done, t, nxt)
+            done |= exact | by_newton | by_bracket
+            if done.all():
+                break
+        return start + sign * np.clip(t, 0.0, np.maximum(length, 0.0))
 
     def _maxima(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
         """mom/som/lom of a probor aggregate of trap/tri sets, exactly.
