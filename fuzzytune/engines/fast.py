@@ -1628,27 +1628,18 @@ class FastEngine:
                 and not out.merge
                 and not out._layer_cake_table()[0].shape[1]
             ):
-                # sum + centroid, trap/tri sets with no breakpoint in h: A(h) = c1 h + c2 h^2,
-                # M(h) = c4 h + c5 h^2 + c6 h^3 per term, so per term only the sums of h,
-                # h^2 and h^3 over its rules are needed
+                # sum + centroid, trap/tri sets with no breakpoint in h: per pair (rule, term)
+                # A(h) = h (c1 + c2 h) and M(h) = h (c4 + h (c5 + c6 h)), summed in one pass
                 s = out.n_sets
                 pa, pm = out._poly_area, out._poly_moment
-                groups: dict[int, list[int]] = {}
-                first: dict[int, int] = {}
-                for j, (r, t) in enumerate(zip(out.pair_rule.tolist(), out.pair_term.tolist())):
-                    groups.setdefault(t, []).append(r)
-                    first.setdefault(t, j)
-                coef = [
-                    (
-                        rules_t,
-                        float(pa[first[t]]),
-                        float(pa[s + first[t]]),
-                        float(pm[first[t]]),
-                        float(pm[s + first[t]]),
-                        float(pm[2 * s + first[t]]),
-                    )
-                    for t, rules_t in groups.items()
-                ]
+                coef = (
+                    None if out._identity_pairs else out.pair_rule.tolist(),
+                    pa[:s].tolist(),
+                    pa[s : 2 * s].tolist(),
+                    pm[:s].tolist(),
+                    pm[s : 2 * s].tolist(),
+                    pm[2 * s :].tolist(),
+                )
                 direct.append(coef)
             else:
                 direct.append(None)
@@ -1662,18 +1653,16 @@ class FastEngine:
             result = []
             for out, coef in zip(outputs, direct):
                 if coef is not None and h is not None:
+                    rules_of, c1, c2, c4, c5, c6 = coef
+                    hs = h if rules_of is None else [h[r] for r in rules_of]
                     if not capped:
-                        h = [v if v < 1.0 else 1.0 for v in h]
-                    h2 = [v * v for v in h]
-                    h3 = [v * w for v, w in zip(h, h2)]
-                    area = moment = 0.0
-                    for rules_t, c1, c2, c4, c5, c6 in coef:
-                        s1 = sum(map(h.__getitem__, rules_t))
-                        s2 = sum(map(h2.__getitem__, rules_t))
-                        area += c1 * s1 + c2 * s2
-                        moment += c4 * s1 + c5 * s2 + c6 * sum(map(h3.__getitem__, rules_t))
+                        hs = [v if v < 1.0 else 1.0 for v in hs]
+                    area = sum([v * (a1 + a2 * v) for v, a1, a2 in zip(hs, c1, c2)])
                     if not area > 0:
                         return None
+                    moment = sum(
+                        [v * (m1 + v * (m2 + m3 * v)) for v, m1, m2, m3 in zip(hs, c4, c5, c6)]
+                    )
                     result.append(moment / area)
                     continue
                 if firing is None:
@@ -1740,12 +1729,13 @@ class FastEngine:
                         m.append((d - x) * down)
             return m
 
-        gauss = [(i, p[0], p[1]) for i, kind, p in terms if kind == "g"]
+        # exp(-0.5 ((x - mean) / sigma)^2) = exp(-z z) with z = (x - mean) sqrt(0.5) / sigma
+        gauss = [(i, p[0], p[1] * math.sqrt(0.5)) for i, kind, p in terms if kind == "g"]
         gauss_only = len(gauss) == len(terms)
 
         def firing(values: list[float]) -> list[float]:
             if gauss_only:
-                m = [exp(-0.5 * ((values[i] - mu) * inv) ** 2) for i, mu, inv in gauss]
+                m = [exp(-(z := (values[i] - mu) * k) * z) for i, mu, k in gauss]
             else:
                 m = memberships(values)
             if uses_not:
@@ -1783,23 +1773,27 @@ class FastEngine:
                 f"step() returns one output but {self._where()} has {len(self._outputs)} "
                 f"({', '.join(self.output_names)}); use evaluate()"
             )
-        return self._scalar_mapping(inputs)[self.output_names[0]]
+        values = self._lean_values(inputs)
+        if values is not None:
+            out = self._point(values)
+            if out is not None:
+                self.stats.points += 1
+                return out[0]
+        return self.evaluate(dict(inputs))[self.output_names[0]]
 
-    def _scalar_mapping(self, inputs: Mapping[str, Any]) -> dict[str, float]:
-        """A mapping of plain numbers -> {output: float}, lean path when it applies."""
-        names = self.input_names
+    def _lean_values(self, inputs: Mapping[str, Any]) -> list[float] | None:
+        """The input values in order when the lean path applies (every name once, plain
+        finite numbers inside their ranges), else None (the full path decides)."""
+        if len(inputs) != len(self.input_names):
+            return None
         try:
-            values = [inputs[n] for n in names]
+            values = [inputs[n] for n in self.input_names]
         except KeyError:
-            values = None
-        if values is not None and len(inputs) == len(names):
-            if all(type(v) is float or type(v) is int for v in values):
-                if all(lo <= v <= hi for v, lo, hi in zip(values, self._lo_list, self._hi_list)):
-                    out = self._point(values)
-                    if out is not None:
-                        self.stats.points += 1
-                        return dict(zip(self.output_names, out))
-        return self.evaluate(dict(inputs))
+            return None
+        for v, lo, hi in zip(values, self._lo_list, self._hi_list):
+            if not ((type(v) is float or type(v) is int) and lo <= v <= hi):
+                return None
+        return values
 
     # -- inputs -----------------------------------------------------------------------
     def _where(self) -> str:
@@ -2026,11 +2020,9 @@ class FastEngine:
             Non-finite input (names the input and row), out-of-range input under
             ``out_of_range = "error"``, or an empty aggregate with no declared default.
         """
-        if not explain and type(inputs) is dict and len(inputs) == len(self.input_names):
-            values = [inputs.get(n) for n in self.input_names]
-            if all(type(v) is float or type(v) is int for v in values) and all(
-                lo <= v <= hi for v, lo, hi in zip(values, self._lo_list, self._hi_list)
-            ):
+        if not explain and type(inputs) is dict:
+            values = self._lean_values(inputs)
+            if values is not None:
                 out = self._point(values)
                 if out is not None:
                     self.stats.points += 1
