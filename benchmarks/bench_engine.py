@@ -176,7 +176,8 @@ def section_combinations(rb, x, xa, args) -> None:
     print(
         f"   {'agg/defuzz':16s} {'mode':10s} {'fuzzytune':>10s} {'err':>8s} "
         f"{'numpy1001':>10s} {'err':>8s} {'numpy10k':>10s} {'err':>8s} "
-        f"{'fuzzylite':>10s} {'err':>8s} {'skfuzzy':>10s} {'err':>8s} {'x numpy':>8s}"
+        f"{'fuzzylite':>10s} {'err':>8s} {'skfuzzy':>10s} {'err':>8s} {'x numpy':>8s} "
+        f"{'x eq.err':>8s}"
     )
     fl_res = 1000
     n_sk = 4 if args.quick else 10
@@ -205,14 +206,25 @@ def section_combinations(rb, x, xa, args) -> None:
                 sk_txt = f"{fmt_us(t_sk)} {e_sk:8.1e}"
             else:
                 sk_txt = f"{'(fold)':>10s} {'':8s}"
+            # plain numpy at fuzzytune's error, extrapolated: its error falls as step^p (p
+            # fitted on the two resolutions) and its time grows linearly with the resolution
+            eq_txt = "     n/a"
+            if e_np > e_np10 > 0 and e_ft > 0 and np.isfinite(e_ft):
+                order = np.log10(e_np / e_np10)
+                res_eq = 10001 * (e_np10 / e_ft) ** (1.0 / order) if e_ft < e_np10 else 10001
+                eq_txt = f"{t_np10 * res_eq / 10001 / t_ft:8.0f}"
             print(
                 f"   {agg + '/' + d:16s} {eng.modes[rb.output_names[0]]:10s} {fmt_us(t_ft)} "
                 f"{e_ft:8.1e} {fmt_us(t_np)} {e_np:8.1e} {fmt_us(t_np10)} {e_np10:8.1e} "
-                f"{fmt_us(t_fl)} {e_fl:8.1e} {sk_txt} {t_np / t_ft:8.1f}",
+                f"{fmt_us(t_fl)} {e_fl:8.1e} {sk_txt} {t_np / t_ft:8.1f} {eq_txt}",
                 flush=True,
             )
-    print("   (x numpy = plain numpy at resolution 1001 / fuzzytune; maxima errors on rows a")
-    print("    sampler can decide; skfuzzy only for max: its other folds are per term)")
+    print("   (x numpy = plain numpy at resolution 1001 / fuzzytune; x eq.err = plain numpy at")
+    print("    fuzzytune's error / fuzzytune, extrapolated: error ~ step^p with p fitted on")
+    print("    1001 and 10001 samples, time linear in the resolution; maxima errors on rows a")
+    print("    sampler can decide; skfuzzy only for max: its other folds are per term; min:")
+    print("    the min-aggregated set is empty at these points (MATLAB's definition), every")
+    print("    engine returns the default and the reference has no value: err nan)")
     print()
 
 
