@@ -209,7 +209,8 @@ def section_combinations(rb, x, xa, args) -> None:
             # plain numpy at fuzzytune's error, extrapolated: its error falls as step^p (p
             # fitted on the two resolutions) and its time grows linearly with the resolution
             eq_txt = "     n/a"
-            if e_np > e_np10 > 0 and e_ft > 0 and np.isfinite(e_ft):
+            # (n/a where plain numpy does not converge: probor maxima on saturated sets)
+            if e_np > 1.5 * e_np10 > 0 and e_ft > 0 and np.isfinite(e_ft):
                 order = np.log10(e_np / e_np10)
                 res_eq = 10001 * (e_np10 / e_ft) ** (1.0 / order) if e_ft < e_np10 else 10001
                 eq_txt = f"{t_np10 * res_eq / 10001 / t_ft:8.0f}"
