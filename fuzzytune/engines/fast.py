@@ -795,6 +795,40 @@ class _Output:
         """Implied sets (mu (.., q, S) with h (n, 1, S)) aggregated over S -> (n, q)."""
         return self._aggregate_sets(mu * h if self.prod else np.minimum(mu, h))
 
+    def _combine_by_set(self, h: FloatArray) -> FloatArray:
+        """The aggregate on the universe, ``h (n, S) -> (n, r)``, one implied set at a time.
+
+        The same values as ``_combine`` on ``(n, r, S)`` arrays, but S passes over
+        contiguous ``(n, r)`` arrays instead of a reduction over a short last axis (which
+        numpy does element by element); probor accumulates ``log1p(-v)`` as in ``_probor``.
+        """
+        mu = self._set_mu_universe()
+        n, r = h.shape[0], mu.shape[0]
+        agg = self.aggregation
+        out = np.zeros((n, r)) if agg in ("sum", "probor") else None
+        imp = np.empty((n, r))
+        for j in range(mu.shape[1]):
+            col = mu[None, :, j]
+            hj = h[:, j : j + 1]
+            if self.prod:
+                np.multiply(col, hj, out=imp)
+            else:
+                np.minimum(col, hj, out=imp)
+            if agg == "sum":
+                out += imp
+            elif agg == "probor":
+                with np.errstate(divide="ignore"):
+                    out += np.log1p(-imp)
+            elif out is None:
+                out = imp.copy()
+            elif agg == "max":
+                np.maximum(out, imp, out=out)
+            else:
+                np.minimum(out, imp, out=out)
+        if out is None:
+            return np.zeros((n, r))
+        return -np.expm1(out) if agg == "probor" else out
+
     def _aggregate_sets(self, implied: FloatArray) -> FloatArray:
         """Implied set values (.., S) aggregated over the last axis."""
         agg = self.aggregation
@@ -1492,7 +1526,7 @@ class _Output:
         return self._chunked(self._sampled, h, per_point)
 
     def _sampled(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
-        y = self._combine(self._set_mu_universe()[None, :, :], h[:, None, :])
+        y = self._combine_by_set(h)
         u = self.universe
         return _defuzz_segments(self.defuzzification, u[:-1], u[1:], y[:, :-1], y[:, 1:])
 
