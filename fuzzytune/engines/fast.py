@@ -1153,11 +1153,40 @@ class _Output:
         return self._one_sided_exact(h)
 
     def _one_sided_exact(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
-        u, v, yu, yv, _ = self._one_sided(h)
-        # max / min / sum of sets linear on each segment (crossings are breakpoints): linear
-        return _defuzz_segments(
-            self.defuzzification, u, v, self._aggregate_sets(yu), self._aggregate_sets(yv)
-        )
+        """max / min / sum of sets linear on each segment (crossings are breakpoints).
+
+        The values of :meth:`_one_sided`, aggregated one implied set at a time on contiguous
+        ``(n, G)`` arrays (no reduction over a short last axis).
+        """
+        cand = self._candidates(h)
+        u, v = cand[:, :-1], cand[:, 1:]
+        mid = 0.5 * (u + v)
+        off = (v - u) * _INV_2SQRT3
+        n1, n2 = mid - off, mid + off
+        agg = self.aggregation
+        fold = {"max": np.maximum, "min": np.minimum, "sum": np.add}[agg]
+        yu_all = yv_all = None
+        for j in range(self.n_sets):
+            args = (self.a[j], self.b[j], self.c[j], self.d[j], self.inv_up[j], self.inv_down[j])
+            m1, m2 = _trap_eval(n1, *args), _trap_eval(n2, *args)
+            hj = h[:, j : j + 1]
+            if self.prod:
+                y1, y2, cap = m1 * hj, m2 * hj, hj
+            else:
+                cap = np.minimum(hj, 1.0)
+                y1, y2 = np.minimum(m1, hj), np.minimum(m2, hj)
+            ym = 0.5 * (y1 + y2)
+            dy = _SQRT3_2 * (y2 - y1)
+            yu = np.clip(ym - dy, 0.0, cap)
+            yv = np.clip(ym + dy, 0.0, cap)
+            if yu_all is None:
+                yu_all, yv_all = yu, yv
+            else:
+                fold(yu_all, yu, out=yu_all)
+                fold(yv_all, yv, out=yv_all)
+        if yu_all is None:
+            yu_all = yv_all = np.zeros_like(u)
+        return _defuzz_segments(self.defuzzification, u, v, yu_all, yv_all)
 
     def _aggregate_at(self, x: FloatArray, h: FloatArray) -> FloatArray:
         """The aggregated set at points x (n, q) for set strengths h (n, S) -> (n, q)."""
