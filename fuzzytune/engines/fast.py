@@ -1339,7 +1339,21 @@ class _Output:
         """The probor aggregate at points x (any shape ``(..., q)``) given per-term states
         ``(log C, K, saturated)`` broadcastable to ``(..., q, T)``."""
         ta, tb, tc, td, tu, tdn, _ = self._term_table()
-        return self._grouped_from_mu(_trap_eval(x[..., None], ta, tb, tc, td, tu, tdn), state)
+        if x.size < 2048:  # few points (bisection steps): one call per array op is cheaper
+            return self._grouped_from_mu(_trap_eval(x[..., None], ta, tb, tc, td, tu, tdn), state)
+        log_c, k_count, saturated = state
+        total: FloatArray | None = None
+        # one term at a time on contiguous arrays (no reduction over a short last axis)
+        for t in range(len(ta)):
+            mu = _trap_eval(x, ta[t], tb[t], tc[t], td[t], tu[t], tdn[t])
+            k = k_count[..., t]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                part = np.where(k > 0.5, k * np.log1p(-mu), 0.0) + log_c[..., t]
+            part = np.where(saturated[..., t] > 0.5, -np.inf, part)
+            total = part if total is None else total + part
+        if total is None:
+            return np.zeros_like(x)
+        return -np.expm1(total)
 
     def _solve_area(
         self,
