@@ -23,13 +23,17 @@ How the aggregated set is integrated (``docs/engine.md`` has the proofs and meas
   pieces. Between consecutive breakpoints each implied set is linear, so two Gauss-Legendre
   nodes inside each segment recover its one-sided end values exactly (never evaluated at a
   clip point itself, where a small h loses its digits: see ``_Output._one_sided``); centroid,
-  bisector (a quadratic solve) and the maxima are then exact to round-off.
+  bisector (a quadratic solve) and the maxima are then exact to round-off. ``sum`` needs no
+  crossings: one sorted sweep of the breakpoints with slope/intercept changes gives the
+  aggregate in O(S log S) (``_Output._sweep``).
 * **maxima** - ``probor`` with trap/tri outputs and mom/som/lom: ``1 - probor`` is a product
   of positive linear functions between breakpoints, log-concave, so the maximum lies on a
   breakpoint (corner or clip point): exact.
 * **quadrature** - ``probor`` with trap/tri outputs and centroid/bisector: between breakpoints
   the aggregate is a polynomial; 6-node Gauss-Legendre per segment (exact up to degree 10,
-  ~1e-9 relative beyond), the bisector by safeguarded Newton steps inside its segment.
+  ~1e-9 relative beyond), the bisector by Newton steps inside a shrinking bracket. Under min
+  implication the rules are grouped per consequent term (``_Output._probor_sweep``), so both
+  probor modes are O(S log S) per point.
 * **sampled** - everything else (gauss, bell, sigmoid... outputs under ``min`` implication
   or a non-centroid defuzzifier, or with ``probor``): the aggregated set is sampled on
   ``rb.methods.resolution`` evenly spaced points of the output range and read as piecewise
@@ -37,10 +41,12 @@ How the aggregated set is integrated (``docs/engine.md`` has the proofs and meas
 
 Definitions that need one (``MAX_RTOL`` below):
 
-* "maximal" means ``mu >= (1 - MAX_RTOL) * max(mu)`` (``MAX_RTOL = 1e-12``, above round-off);
-  ``som``/``lom`` are the smallest/largest maximal abscissa; ``mom`` is the mean of the
-  maximal set weighted by length (the limit of MATLAB's and scikit-fuzzy's mean of maximal
-  samples); when the maximal set has no length (isolated peaks), ``mom = (som + lom) / 2``.
+* "maximal" means ``mu >= (1 - MAX_RTOL) * max(mu)`` (``MAX_RTOL = 1e-12``, above round-off),
+  inside segments too (a nearly flat maximum); ``som``/``lom`` are the smallest/largest
+  maximal abscissa; ``mom`` is the mean of the maximal set weighted by length (the limit of
+  MATLAB's and scikit-fuzzy's mean of maximal samples), where a maximal interval shorter than
+  ``TIE_XTOL`` of the range counts as a point; when no interval has length (isolated peaks,
+  ties included), ``mom = (som + lom) / 2``.
 * ``bisector``: the abscissa splitting the area in two halves; when a zero-membership gap makes
   a whole interval qualify, its midpoint.
 * an **empty aggregate** (zero area, or zero maximum) has no defuzzified value: the output's
@@ -68,6 +74,9 @@ import contextlib
 import logging
 import math
 import sys
+import threading
+import weakref
+from collections import OrderedDict
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -98,9 +107,11 @@ __all__ = [
     "FastEngine",
     "Explanation",
     "evaluate",
+    "cached_engine",
     "folded_default_warnings",
     "DefaultWarningCounter",
     "MAX_RTOL",
+    "TIE_XTOL",
     "PIECEWISE_LINEAR_KINDS",
 ]
 
@@ -108,6 +119,10 @@ logger = logging.getLogger(__name__)
 
 #: Relative tolerance of "maximal" for mom/som/lom: mu >= (1 - MAX_RTOL) * max(mu).
 MAX_RTOL = 1e-12
+#: Abscissa tolerance of the maximal set, relative to the output span: a maximal interval
+#: shorter than this is a point (for mom), so breakpoints that coincide up to round-off never
+#: make a ~1e-15-long "plateau" outweigh an isolated peak.
+TIE_XTOL = 1e-9
 #: Output-term kinds integrated exactly (their implied sets are piecewise linear).
 PIECEWISE_LINEAR_KINDS = ("trap", "tri")
 # Largest temporary array (elements) per chunk of points; keeps memory flat for huge batches.
@@ -120,7 +135,8 @@ _SQRT3_2 = math.sqrt(3.0) / 2.0
 # Gauss-Legendre rule of the probor quadrature mode, and Newton steps of its bisector.
 _GAUSS_NODES = 6
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(_GAUSS_NODES)
-_NEWTON_STEPS = 6
+# Most steps of any bisection (each halves a bracket: 1100 steps reach any float64 gap).
+_BISECTION_STEPS = 1100
 _INV_2SQRT3 = 1.0 / (2.0 * math.sqrt(3.0))
 
 
@@ -511,26 +527,81 @@ def _defuzz_segments(
         xr = v[rows, jr] - _segment_solve(yv[rows, jr], yu[rows, jr], length[rows, jr], rem_r)
         value = 0.5 * (xl + xr)
         return np.where(empty, np.nan, value), empty
+    # a zero-length segment has no values of its own (the one-sided limits at its point
+    # are its neighbours'), and a sweep leaves a half-updated state on it: not a maximum
+    has_length = length > 0
+    yu = np.where(has_length, yu, 0.0)
+    yv = np.where(has_length, yv, 0.0)
     top = np.maximum(yu.max(axis=1), yv.max(axis=1))
     empty = ~(top > 0)
-    threshold = (top * (1.0 - MAX_RTOL))[:, None]
-    at_u = yu >= threshold
-    at_v = yv >= threshold
-    inf = np.inf
-    som = np.minimum(np.where(at_u, u, inf).min(axis=1), np.where(at_v, v, inf).min(axis=1))
-    lom = np.maximum(np.where(at_u, u, -inf).max(axis=1), np.where(at_v, v, -inf).max(axis=1))
-    if method == "som":
-        value = som
-    elif method == "lom":
-        value = lom
-    else:
-        plateau = at_u & at_v & (length > 0)
-        width = np.where(plateau, length, 0.0)
-        total = width.sum(axis=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            mean = (width * 0.5 * (u + v)).sum(axis=1) / total
-        value = np.where(total > 0, mean, 0.5 * (som + lom))
+    thr = (top * (1.0 - MAX_RTOL))[:, None]
+    ok, ps, pe = _linear_portions(u, v, yu, yv, thr)
+    span = v[:, -1] - u[:, 0]
+    value = _maximal_value(method, ok, ps, pe, span)
     return np.where(empty, np.nan, value), empty
+
+
+def _linear_portions(
+    u: FloatArray, v: FloatArray, yu: FloatArray, yv: FloatArray, thr: FloatArray
+) -> tuple[np.ndarray, FloatArray, FloatArray]:
+    """The part ``[ps, pe]`` of each linear segment where the set is ``>= thr`` (maximal).
+
+    A segment is linear from ``yu`` (just right of ``u``) to ``yv`` (just left of ``v``), so
+    its maximal part is the whole segment, a piece at one end cut where the line crosses
+    ``thr`` (a nearly flat maximum inside a segment, not only at its ends), or nothing.
+    """
+    length = v - u
+    in_u = yu >= thr
+    in_v = yv >= thr
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fu = np.clip((yu - thr) / (yu - yv), 0.0, 1.0)
+        fv = np.clip((yv - thr) / (yv - yu), 0.0, 1.0)
+    ps = np.where(in_u, u, v - length * np.where(np.isfinite(fv), fv, 0.0))
+    pe = np.where(in_v, v, u + length * np.where(np.isfinite(fu), fu, 0.0))
+    return in_u | in_v, ps, pe
+
+
+def _maximal_value(
+    method: str, ok: np.ndarray, ps: FloatArray, pe: FloatArray, span: FloatArray
+) -> FloatArray:
+    """som / lom / mom of a maximal set given as portions ``[ps, pe]`` ordered along x.
+
+    ``ok (n, P)`` marks the portions that exist. Portions that touch (one ends exactly where
+    the next starts: the same breakpoint) form one maximal interval; an interval shorter than
+    ``TIE_XTOL * span`` counts as a point (breakpoints that coincide up to round-off leave
+    ~1e-15-long "plateaus"; the band of a peak is ~1e-12 wide). ``mom`` is the length-weighted
+    mean of the intervals that have length, else ``(som + lom) / 2``.
+    """
+    inf = np.inf
+    som = np.where(ok, ps, inf).min(axis=1)
+    lom = np.where(ok, pe, -inf).max(axis=1)
+    if method == "som":
+        return som
+    if method == "lom":
+        return lom
+    n, p = ok.shape
+    idx = np.broadcast_to(np.arange(p), (n, p))
+    last_ok = np.maximum.accumulate(np.where(ok, idx, -1), axis=1)
+    prev = np.concatenate([np.full((n, 1), -1), last_ok[:, :-1]], axis=1)
+    prev_end = np.take_along_axis(pe, np.maximum(prev, 0), axis=1)
+    joined = ok & (prev >= 0) & (prev_end == ps)
+    starts = ok & ~joined
+    nxt = np.minimum.accumulate(np.where(ok, idx, p)[:, ::-1], axis=1)[:, ::-1]
+    nxt = np.concatenate([nxt[:, 1:], np.full((n, 1), p)], axis=1)
+    joined_pad = np.concatenate([joined, np.zeros((n, 1), dtype=bool)], axis=1)
+    ends = ok & ~np.take_along_axis(joined_pad, nxt, axis=1)
+    length = np.where(ok, pe - ps, 0.0)
+    cum = np.cumsum(length, axis=1)
+    first = np.maximum.accumulate(np.where(starts, idx, 0), axis=1)
+    last = np.minimum.accumulate(np.where(ends, idx, p - 1)[:, ::-1], axis=1)[:, ::-1]
+    interval = np.take_along_axis(cum, last, axis=1) - (
+        np.take_along_axis(cum, first, axis=1) - np.take_along_axis(length, first, axis=1)
+    )
+    weight = np.where(ok & (interval >= TIE_XTOL * span[:, None]), length, 0.0)
+    total = weight.sum(axis=1)
+    with np.errstate(invalid="ignore"):
+        mean = (weight * 0.5 * (ps + pe)).sum(axis=1) / np.where(total > 0, total, 1.0)
+    return np.where(total > 0, mean, 0.5 * (som + lom))
 
 
 # --------------------------------------------------------------------------------------
@@ -723,6 +794,40 @@ class _Output:
     def _combine(self, mu: FloatArray, h: FloatArray) -> FloatArray:
         """Implied sets (mu (.., q, S) with h (n, 1, S)) aggregated over S -> (n, q)."""
         return self._aggregate_sets(mu * h if self.prod else np.minimum(mu, h))
+
+    def _combine_by_set(self, h: FloatArray) -> FloatArray:
+        """The aggregate on the universe, ``h (n, S) -> (n, r)``, one implied set at a time.
+
+        The same values as ``_combine`` on ``(n, r, S)`` arrays, but S passes over
+        contiguous ``(n, r)`` arrays instead of a reduction over a short last axis (which
+        numpy does element by element); probor accumulates ``log1p(-v)`` as in ``_probor``.
+        """
+        mu = self._set_mu_universe()
+        n, r = h.shape[0], mu.shape[0]
+        agg = self.aggregation
+        out = np.zeros((n, r)) if agg in ("sum", "probor") else None
+        imp = np.empty((n, r))
+        for j in range(mu.shape[1]):
+            col = mu[None, :, j]
+            hj = h[:, j : j + 1]
+            if self.prod:
+                np.multiply(col, hj, out=imp)
+            else:
+                np.minimum(col, hj, out=imp)
+            if agg == "sum":
+                out += imp
+            elif agg == "probor":
+                with np.errstate(divide="ignore"):
+                    out += np.log1p(-imp)
+            elif out is None:
+                out = imp.copy()
+            elif agg == "max":
+                np.maximum(out, imp, out=out)
+            else:
+                np.minimum(out, imp, out=out)
+        if out is None:
+            return np.zeros((n, r))
+        return -np.expm1(out) if agg == "probor" else out
 
     def _aggregate_sets(self, implied: FloatArray) -> FloatArray:
         """Implied set values (.., S) aggregated over the last axis."""
@@ -928,12 +1033,160 @@ class _Output:
         yv = np.clip(ym + dy, 0.0, cap)
         return u, v, yu, yv, ym
 
-    def _exact(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
-        u, v, yu, yv, _ = self._one_sided(h)
-        # max / min / sum of sets linear on each segment (crossings are breakpoints): linear
-        return _defuzz_segments(
-            self.defuzzification, u, v, self._aggregate_sets(yu), self._aggregate_sets(yv)
+    def _sweep(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        """``sum`` of trap/tri implied sets by one sweep of their breakpoints, O(S log S).
+
+        Each implied set is linear between its four breakpoints ``a, p1, p2, d`` (``p1 = a +
+        h (b - a)``, ``p2 = d - h (d - c)`` for min implication; ``b``, ``c`` for prod), so
+        the sum is linear between the sorted union of them: every breakpoint carries the
+        change of slope and intercept it causes (a vertical edge: an intercept jump), one
+        sort per point orders them and two cumulative sums give the line on every segment.
+        Coordinates are centred on the output range (smaller intercepts, less round-off).
+        """
+        n = h.shape[0]
+        mid = 0.5 * (self.lo + self.hi)
+        lo, hi = self.lo - mid, self.hi - mid
+        a, b, c, d = self.a - mid, self.b - mid, self.c - mid, self.d - mid
+        iu, idn = self.inv_up, self.inv_down
+        if self.prod:
+            flat = h
+            p1 = np.broadcast_to(b, h.shape)
+            p2 = np.broadcast_to(c, h.shape)
+            rise_a, fall_a = h * iu, -h * idn
+        else:
+            flat = np.minimum(h, 1.0)
+            p1 = a + flat * (b - a)
+            p2 = d - flat * (d - c)
+            rise_a = np.broadcast_to(iu, h.shape)
+            fall_a = np.broadcast_to(-idn, h.shape)
+        rise_b = -a * rise_a
+        fall_b = -d * fall_a
+        ends = np.zeros((n, 1))
+        x = np.concatenate(
+            [
+                np.broadcast_to(a, h.shape),
+                p1,
+                p2,
+                np.broadcast_to(d, h.shape),
+                ends + lo,
+                ends + hi,
+            ],
+            axis=1,
         )
+        np.clip(x, lo, hi, out=x)
+        da = np.concatenate([rise_a, -rise_a, fall_a, -fall_a, ends, ends], axis=1)
+        db = np.concatenate([rise_b, flat - rise_b, fall_b - flat, -fall_b, ends, ends], axis=1)
+        order = np.argsort(x, axis=1)
+        xs = np.take_along_axis(x, order, axis=1)
+        slope = np.cumsum(np.take_along_axis(da, order, axis=1), axis=1)[:, :-1]
+        icept = np.cumsum(np.take_along_axis(db, order, axis=1), axis=1)[:, :-1]
+        u, v = xs[:, :-1], xs[:, 1:]
+        # a zero-length segment carries a half-updated state (events at one abscissa are
+        # applied one by one): it has no values of its own
+        has_length = v > u
+        yu = np.where(has_length, np.maximum(slope * u + icept, 0.0), 0.0)
+        yv = np.where(has_length, np.maximum(slope * v + icept, 0.0), 0.0)
+        # The cumulative sums cancel large slopes and intercepts (a weakly fired set still
+        # rises with slope 1 / (b - a)); their round-off is at most ~eps * sum(|slope| R +
+        # |intercept|) per row ("noise").
+        r = max(abs(lo), abs(hi))
+        noise = 2.3e-16 * (
+            (np.abs(rise_a) + np.abs(fall_a)) * r + np.abs(rise_b) + np.abs(fall_b) + flat
+        ).sum(axis=1)
+        if self.defuzzification in ("centroid", "bisector"):
+            value, empty = _defuzz_segments(self.defuzzification, u, v, yu, yv)
+            # area error noise * span: rows where it exceeds 1e-10 of the area (every rule
+            # firing at ~1e-10, say) are redone by the direct method (one-sided values at
+            # Gauss nodes, exact for any h > 0; O(S^2), but only for those rows)
+            area = (0.5 * (v - u) * (yu + yv)).sum(axis=1)
+            redo = np.flatnonzero(noise * (hi - lo) > 1e-10 * area)
+        else:
+            # maxima: the segments that may be maximal get their end values recomputed
+            # directly (exact to round-off), so ties are decided on exact values
+            top = np.maximum(yu.max(axis=1), yv.max(axis=1))
+            near = np.maximum(yu, yv) >= (top * (1.0 - MAX_RTOL) - 4.0 * noise)[:, None]
+            self._polish(np.nonzero(near), u + mid, v + mid, yu, yv, h)
+            value, empty = _defuzz_segments(self.defuzzification, u, v, yu, yv)
+            redo = np.zeros(0, dtype=np.intp)
+        value += mid
+        if redo.size:
+            per_point = 2 * self._n_candidates * max(self.n_sets, 1)
+            value[redo], empty[redo] = self._chunked(self._one_sided_exact, h[redo], per_point)
+        return value, empty
+
+    def _polish(
+        self,
+        where: tuple[np.ndarray, np.ndarray],
+        u: FloatArray,
+        v: FloatArray,
+        yu: FloatArray,
+        yv: FloatArray,
+        h: FloatArray,
+    ) -> None:
+        """Recompute, in place, the aggregate's one-sided end values of segments ``where``.
+
+        Each implied set is linear on a segment, so its values at two Gauss nodes inside
+        give its end values exactly (capped at its height, as in :meth:`_one_sided`); the
+        sum of those is the aggregate's. Costs O(S) per segment, in chunks.
+        """
+        rows, segs = where
+        step = max(1, _CHUNK_ELEMENTS // (2 * max(self.n_sets, 1)))
+        for s0 in range(0, len(rows), step):
+            r, g = rows[s0 : s0 + step], segs[s0 : s0 + step]
+            uu, vv = u[r, g], v[r, g]
+            mid = 0.5 * (uu + vv)
+            off = (vv - uu) * _INV_2SQRT3
+            nodes = np.stack([mid - off, mid + off], axis=1)
+            hk = h[r][:, None, :]
+            mu = self._set_mu(nodes)
+            implied = mu * hk if self.prod else np.minimum(mu, hk)
+            y1, y2 = implied[:, 0], implied[:, 1]
+            ym = 0.5 * (y1 + y2)
+            dy = _SQRT3_2 * (y2 - y1)
+            cap = h[r] if self.prod else np.minimum(h[r], 1.0)
+            yu[r, g] = np.clip(ym - dy, 0.0, cap).sum(axis=1)
+            yv[r, g] = np.clip(ym + dy, 0.0, cap).sum(axis=1)
+
+    def _exact(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        if self.aggregation == "sum":
+            return self._sweep(h)
+        return self._one_sided_exact(h)
+
+    def _one_sided_exact(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        """max / min / sum of sets linear on each segment (crossings are breakpoints).
+
+        The values of :meth:`_one_sided`, aggregated one implied set at a time on contiguous
+        ``(n, G)`` arrays (no reduction over a short last axis).
+        """
+        cand = self._candidates(h)
+        u, v = cand[:, :-1], cand[:, 1:]
+        mid = 0.5 * (u + v)
+        off = (v - u) * _INV_2SQRT3
+        n1, n2 = mid - off, mid + off
+        agg = self.aggregation
+        fold = {"max": np.maximum, "min": np.minimum, "sum": np.add}[agg]
+        yu_all = yv_all = None
+        for j in range(self.n_sets):
+            args = (self.a[j], self.b[j], self.c[j], self.d[j], self.inv_up[j], self.inv_down[j])
+            m1, m2 = _trap_eval(n1, *args), _trap_eval(n2, *args)
+            hj = h[:, j : j + 1]
+            if self.prod:
+                y1, y2, cap = m1 * hj, m2 * hj, hj
+            else:
+                cap = np.minimum(hj, 1.0)
+                y1, y2 = np.minimum(m1, hj), np.minimum(m2, hj)
+            ym = 0.5 * (y1 + y2)
+            dy = _SQRT3_2 * (y2 - y1)
+            yu = np.clip(ym - dy, 0.0, cap)
+            yv = np.clip(ym + dy, 0.0, cap)
+            if yu_all is None:
+                yu_all, yv_all = yu, yv
+            else:
+                fold(yu_all, yu, out=yu_all)
+                fold(yv_all, yv, out=yv_all)
+        if yu_all is None:
+            yu_all = yv_all = np.zeros_like(u)
+        return _defuzz_segments(self.defuzzification, u, v, yu_all, yv_all)
 
     def _aggregate_at(self, x: FloatArray, h: FloatArray) -> FloatArray:
         """The aggregated set at points x (n, q) for set strengths h (n, S) -> (n, q)."""
@@ -958,14 +1211,23 @@ class _Output:
         is the number of sloped implied sets there; ``_GAUSS_NODES`` (g) nodes per segment
         integrate it exactly up to degree ``2 g - 2`` (moment), very accurately beyond. The
         bisector is found inside its segment by safeguarded Newton steps on the same rule.
+        Under min implication the rules are grouped per consequent term
+        (:meth:`_probor_sweep`), so one evaluation costs O(terms), not O(rules).
         """
-        cand = self._candidates(h)
-        n = cand.shape[0]
-        u, v = cand[:, :-1], cand[:, 1:]
+        n = h.shape[0]
+        if self.prod:
+            cand = self._candidates(h)
+            u, v = cand[:, :-1], cand[:, 1:]
+            state = None
+        else:
+            u, v, state, _ = self._probor_sweep(h)
         half = 0.5 * (v - u)
         mid = u + half
         nodes = mid[:, :, None] + half[:, :, None] * _GL_X  # (n, G, g)
-        f = self._aggregate_at(nodes.reshape(n, -1), h).reshape(nodes.shape)
+        if state is None:
+            f = self._aggregate_at(nodes.reshape(n, -1), h).reshape(nodes.shape)
+        else:
+            f = self._grouped_at(nodes, tuple(part[:, :, None, :] for part in state))
         area = half * (f @ _GL_W)
         total = area.sum(axis=1)
         empty = ~(total > 0)
@@ -975,73 +1237,287 @@ class _Output:
             return value, empty
         target = 0.5 * total
         rows = np.arange(n)
+
+        def evaluator(seg: np.ndarray) -> Callable[[FloatArray], FloatArray]:
+            if state is None:
+                return lambda x: self._aggregate_at(x, h)
+            here = tuple(part[rows, seg][:, None, :] for part in state)
+            return lambda x: self._grouped_at(x, here)
+
         cum = np.cumsum(area, axis=1)
         jl = np.argmax(cum >= target[:, None], axis=1)
         xl = self._solve_area(
-            u[rows, jl], 2 * half[rows, jl], target - (cum[rows, jl] - area[rows, jl]), h, 1.0
+            u[rows, jl],
+            2 * half[rows, jl],
+            target - (cum[rows, jl] - area[rows, jl]),
+            evaluator(jl),
+            1.0,
         )
         cum_r = np.cumsum(area[:, ::-1], axis=1)
         kr = np.argmax(cum_r >= target[:, None], axis=1)
         jr = area.shape[1] - 1 - kr
         xr = self._solve_area(
-            v[rows, jr], 2 * half[rows, jr], target - (cum_r[rows, kr] - area[rows, jr]), h, -1.0
+            v[rows, jr],
+            2 * half[rows, jr],
+            target - (cum_r[rows, kr] - area[rows, jr]),
+            evaluator(jr),
+            -1.0,
         )
         value = np.where(empty, np.nan, 0.5 * (xl + xr))
         return value, empty
 
-    def _solve_area(
-        self, start: FloatArray, length: FloatArray, rem: FloatArray, h: FloatArray, sign: float
+    def _term_table(self) -> tuple[FloatArray, ...]:
+        """Corners and inverse widths of each distinct term, and each set's term index."""
+        if self._uniq is None:
+            inverse = np.arange(self.n_sets)
+            return self.a, self.b, self.c, self.d, self.inv_up, self.inv_down, inverse
+        return self._uniq
+
+    def _probor_sweep(
+        self, h: FloatArray
+    ) -> tuple[
+        FloatArray,
+        FloatArray,
+        tuple[FloatArray, FloatArray, FloatArray],
+        tuple[np.ndarray, FloatArray],
+    ]:
+        """Probor + min implication, rules grouped per term: segments and per-term states.
+
+        For the rules r of one term t, ``prod_r (1 - min(h_r, mu_t)) = C_t (1 - mu_t)^K_t``
+        where rule r is "flat" (``h_r <= mu_t``: factor ``1 - h_r`` into ``C_t``) exactly
+        between its two clip points and "sloped" (factor ``1 - mu_t``, counted in ``K_t``)
+        elsewhere. One sort of all clip points and corners and cumulative sums of the
+        changes of ``log C_t``, ``K_t`` and the number of saturated rules (``h_r = 1``, where
+        the aggregate is 1) give every segment's state: O(S log S + segments x terms).
+
+        Returns ``u, v (n, G)``, ``(log C, K, saturated)``, each ``(n, G, T)``, and per
+        sorted event its term (-1 for a static knot) and strength, each ``(n, G + 1)``.
+        """
+        n, s = h.shape
+        ta, tb, tc, td, _, _, inverse = self._term_table()
+        t = len(ta)
+        hk = np.minimum(h, 1.0)
+        p1 = self.a + hk * (self.b - self.a)
+        p2 = self.d - hk * (self.d - self.c)
+        sat = (hk >= 1.0).astype(np.float64)
+        with np.errstate(divide="ignore"):
+            lg = np.where(hk < 1.0, np.log1p(-hk), 0.0)
+        static = self._static_knots
+        k = len(static)
+        x = np.concatenate([p1, p2, np.broadcast_to(static, (n, k))], axis=1)
+        np.clip(x, self.lo, self.hi, out=x)
+        order = np.argsort(x, axis=1)
+        xs = np.take_along_axis(x, order, axis=1)
+        e = 2 * s + k
+        one_hot = np.zeros((e, t))
+        one_hot[np.arange(s), inverse] = 1.0
+        one_hot[s + np.arange(s), inverse] = 1.0
+        sign = np.concatenate([np.ones(s), -np.ones(s), np.zeros(k)])
+        # per event, the change of (log C, K, saturated) of its term
+        d_log = np.concatenate([lg, -lg, np.zeros((n, k))], axis=1)
+        d_sat = np.concatenate([sat, -sat, np.zeros((n, k))], axis=1)
+        d_log = np.take_along_axis(d_log, order, axis=1)
+        d_sat = np.take_along_axis(d_sat, order, axis=1)
+        hot = one_hot[order]  # (n, E, T)
+        sgn = sign[order]
+        log_c = np.cumsum(d_log[:, :, None] * hot, axis=1)[:, :-1]
+        k_count = (
+            np.bincount(inverse, minlength=t).astype(np.float64)
+            - np.cumsum(sgn[:, :, None] * hot, axis=1)[:, :-1]
+        )
+        saturated = np.cumsum(d_sat[:, :, None] * hot, axis=1)[:, :-1]
+        # which term's clip point (and at which strength) each sorted event is: there the
+        # term's membership equals that strength exactly (a clip point computed as
+        # d - h (d - c) loses h's digits; evaluating mu there would not give h back)
+        ev_term = np.concatenate([inverse, inverse, np.full(k, -1)])[order]
+        ev_h = np.take_along_axis(np.concatenate([hk, hk, np.zeros((n, k))], axis=1), order, 1)
+        return xs[:, :-1], xs[:, 1:], (log_c, k_count, saturated), (ev_term, ev_h)
+
+    def _grouped_at(
+        self, x: FloatArray, state: tuple[FloatArray, FloatArray, FloatArray]
     ) -> FloatArray:
-        """x = start + sign t with the area between start and x equal to rem (t in [0, length])."""
+        """The probor aggregate at points x (any shape ``(..., q)``) given per-term states
+        ``(log C, K, saturated)`` broadcastable to ``(..., q, T)``."""
+        ta, tb, tc, td, tu, tdn, _ = self._term_table()
+        if x.size < 2048:  # few points (bisection steps): one call per array op is cheaper
+            return self._grouped_from_mu(_trap_eval(x[..., None], ta, tb, tc, td, tu, tdn), state)
+        log_c, k_count, saturated = state
+        total: FloatArray | None = None
+        # one term at a time on contiguous arrays (no reduction over a short last axis)
+        for t in range(len(ta)):
+            mu = _trap_eval(x, ta[t], tb[t], tc[t], td[t], tu[t], tdn[t])
+            k = k_count[..., t]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                part = np.where(k > 0.5, k * np.log1p(-mu), 0.0) + log_c[..., t]
+            part = np.where(saturated[..., t] > 0.5, -np.inf, part)
+            total = part if total is None else total + part
+        if total is None:
+            return np.zeros_like(x)
+        return -np.expm1(total)
+
+    def _solve_area(
+        self,
+        start: FloatArray,
+        length: FloatArray,
+        rem: FloatArray,
+        agg: Callable[[FloatArray], FloatArray],
+        sign: float,
+    ) -> FloatArray:
+        """x = start + sign t with the area between start and x equal to rem (t in [0, length]).
+
+        The area is monotone in t, so a bracket ``[lo_t, hi_t]`` is kept: a Newton step when
+        it lands inside the bracket, else (and every eighth step) the midpoint, until the
+        bracket or the Newton step is round-off small. No fixed number of steps (a root at
+        the very end of a segment, where Newton keeps overshooting, still converges), at
+        most ``_BISECTION_STEPS``.
+        """
         lo_t = np.zeros_like(start)
         hi_t = np.maximum(length, 0.0)
         t = 0.5 * hi_t
-        for _ in range(_NEWTON_STEPS):
+        tol = 4e-16 * (np.abs(start) + hi_t)
+        done = np.zeros(start.shape, dtype=bool)
+        for step in range(_BISECTION_STEPS):
             half = 0.5 * t
             pts = (start + sign * half)[:, None] + sign * half[:, None] * _GL_X
-            area = half * (self._aggregate_at(pts, h) @ _GL_W)
+            area = half * (agg(pts) @ _GL_W)
             g = area - rem
-            lo_t = np.where(g < 0, t, lo_t)
-            hi_t = np.where(g >= 0, t, hi_t)
-            slope = self._aggregate_at((start + sign * t)[:, None], h)[:, 0]
+            lo_t = np.where(done | (g >= 0), lo_t, t)
+            hi_t = np.where(done | (g < 0), hi_t, t)
+            slope = agg((start + sign * t)[:, None])[:, 0]
             with np.errstate(divide="ignore", invalid="ignore"):
                 newton = t - g / slope
-            # a root at the very end of the segment may land a rounding error outside the
-            # bracket: accept that (clipped) rather than fall back to slow bisection
-            slack = 1e-12 * np.maximum(length, 0.0)
-            ok = np.isfinite(newton) & (newton >= lo_t - slack) & (newton <= hi_t + slack)
-            t = np.where(ok, np.clip(newton, lo_t, hi_t), 0.5 * (lo_t + hi_t))
-        return start + sign * t
+            # Newton when it lands inside the bracket, except every eighth step, which
+            # bisects: the bracket then at least halves every eight steps
+            ok = np.isfinite(newton) & (newton >= lo_t) & (newton <= hi_t) & (step % 8 != 7)
+            exact = g == 0
+            by_newton = ok & (np.abs(newton - t) <= tol)
+            by_bracket = hi_t - lo_t <= tol
+            mid = 0.5 * (lo_t + hi_t)
+            nxt = np.where(ok, newton, mid)
+            nxt = np.where(exact, t, np.where(by_newton, newton, np.where(by_bracket, mid, nxt)))
+            t = np.where(done, t, nxt)
+            done |= exact | by_newton | by_bracket
+            if done.all():
+                break
+        return start + sign * np.clip(t, 0.0, np.maximum(length, 0.0))
 
     def _maxima(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
         """mom/som/lom of a probor aggregate of trap/tri sets, exactly.
 
         Between breakpoints (corners, clip points) every implied set is linear, so
         ``1 - probor = prod(1 - f_i)`` is a product of positive linear functions: log-concave,
-        hence its minimum over a segment - the aggregate's maximum - is at an end. A segment
-        is a plateau when both ends and its midpoint are maximal (log-concavity again).
+        hence its minimum over a segment - the aggregate's maximum - is at an end, and the
+        part of a segment where the aggregate is maximal is a piece at either end (or the
+        whole segment when both ends and the midpoint are maximal). The cut points inside a
+        segment are found by bisection to round-off (a saturated probor is maximal over a
+        long stretch inside a segment, not only at breakpoints).
         """
-        u, v, su, sv, sm = self._one_sided(h)
-        fu, fv, fm = (self._aggregate_sets(part) for part in (su, sv, sm))
+        if self.prod:
+            u, v, su, sv, sm = self._one_sided(h)
+            fu, fv, fm = (self._aggregate_sets(part) for part in (su, sv, sm))
+            state = None
+        else:
+            # rules grouped per term (see _probor_sweep); each term's membership is linear
+            # on a segment, so two Gauss nodes give its one-sided end values exactly
+            u, v, state, events = self._probor_sweep(h)
+            ta, tb, tc, td, tu, tdn, _ = self._term_table()
+            centre = 0.5 * (u + v)
+            off = (v - u) * _INV_2SQRT3
+            mu1 = _trap_eval((centre - off)[..., None], ta, tb, tc, td, tu, tdn)
+            mu2 = _trap_eval((centre + off)[..., None], ta, tb, tc, td, tu, tdn)
+            mum = 0.5 * (mu1 + mu2)
+            dmu = _SQRT3_2 * (mu2 - mu1)
+            mu_u = np.clip(mum - dmu, 0.0, 1.0)
+            mu_v = np.clip(mum + dmu, 0.0, 1.0)
+            ev_term, ev_h = events
+            for mu_end, sl in ((mu_u, slice(None, -1)), (mu_v, slice(1, None))):
+                term_at, h_at = ev_term[:, sl], ev_h[:, sl]
+                col = np.maximum(term_at, 0)[..., None]
+                cur = np.take_along_axis(mu_end, col, axis=2)[..., 0]
+                np.put_along_axis(mu_end, col, np.where(term_at >= 0, h_at, cur)[..., None], 2)
+            # a zero-length segment carries a half-updated state (events at one abscissa
+            # apply one by one): no values of its own
+            has_length = v > u
+            fu = np.where(has_length, self._grouped_from_mu(mu_u, state), 0.0)
+            fv = np.where(has_length, self._grouped_from_mu(mu_v, state), 0.0)
+            fm = np.where(has_length, self._grouped_from_mu(mum, state), 0.0)
         top = np.maximum(np.maximum(fu.max(axis=1), fv.max(axis=1)), fm.max(axis=1))
         empty = ~(top > 0)
-        thr = (top * (1.0 - MAX_RTOL))[:, None]
-        at_u, at_v = fu >= thr, fv >= thr
-        inf = np.inf
-        som = np.minimum(np.where(at_u, u, inf).min(axis=1), np.where(at_v, v, inf).min(axis=1))
-        lom = np.maximum(np.where(at_u, u, -inf).max(axis=1), np.where(at_v, v, -inf).max(axis=1))
-        if self.defuzzification == "som":
-            value = som
-        elif self.defuzzification == "lom":
-            value = lom
-        else:
-            length = v - u
-            plateau = at_u & at_v & (fm >= thr) & (length > 0)
-            width = np.where(plateau, length, 0.0)
-            total = width.sum(axis=1)
-            mean = (width * 0.5 * (u + v)).sum(axis=1) / np.where(total > 0, total, 1.0)
-            value = np.where(total > 0, mean, 0.5 * (som + lom))
+        thr = top * (1.0 - MAX_RTOL)
+        t2 = thr[:, None]
+        in_u, in_v, in_m = fu >= t2, fv >= t2, fm >= t2
+        full = in_u & in_v & in_m
+        mid = 0.5 * (u + v)
+        # left piece [u, pl]: the crossing lies in (u, mid) when v is maximal too, else (u, v)
+        need_l = in_u & ~full
+        pl = np.where(full, v, u)
+        rows, segs = np.nonzero(need_l)
+        if len(rows):
+            far = np.where(in_v, mid, v)[rows, segs]
+            pl[rows, segs] = self._cut(
+                u[rows, segs], far, self._at(h, state, rows, segs), thr[rows]
+            )
+        need_r = in_v & ~full
+        pr = v.copy()
+        rows, segs = np.nonzero(need_r)
+        if len(rows):
+            far = np.where(in_u, mid, u)[rows, segs]
+            pr[rows, segs] = self._cut(
+                v[rows, segs], far, self._at(h, state, rows, segs), thr[rows]
+            )
+        # portions in order along x: (left piece, right piece) of each segment
+        n, g = u.shape
+        ok = np.stack([in_u, need_r], axis=2).reshape(n, 2 * g)
+        ps = np.stack([u, pr], axis=2).reshape(n, 2 * g)
+        pe = np.stack([pl, v], axis=2).reshape(n, 2 * g)
+        value = _maximal_value(self.defuzzification, ok, ps, pe, np.full(n, self.hi - self.lo))
         return np.where(empty, np.nan, value), empty
+
+    def _at(
+        self,
+        h: FloatArray,
+        state: tuple[FloatArray, FloatArray, FloatArray] | None,
+        rows: np.ndarray,
+        segs: np.ndarray,
+    ) -> Callable[[FloatArray], FloatArray]:
+        """The aggregate at points x (q, 1) inside segment ``segs`` of row ``rows``."""
+        if state is None:
+            hr = h[rows]
+            return lambda x: self._aggregate_at(x, hr)
+        here = tuple(part[rows, segs][:, None, :] for part in state)
+        return lambda x: self._grouped_at(x, here)
+
+    def _grouped_from_mu(
+        self, mu: FloatArray, state: tuple[FloatArray, FloatArray, FloatArray]
+    ) -> FloatArray:
+        """The grouped probor aggregate from term memberships mu (..., T) and states."""
+        log_c, k_count, saturated = state
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sloped = np.where(k_count > 0.5, k_count * np.log1p(-mu), 0.0)
+        return -np.expm1(np.where(saturated > 0.5, -np.inf, log_c + sloped).sum(axis=-1))
+
+    def _cut(
+        self,
+        inside: FloatArray,
+        outside: FloatArray,
+        agg: Callable[[FloatArray], FloatArray],
+        thr: FloatArray,
+    ) -> FloatArray:
+        """Where the aggregate falls below ``thr`` between ``inside`` (>= thr) and ``outside``.
+
+        Bisection to round-off (one aggregate evaluation per candidate and step); the
+        aggregate crosses ``thr`` once there (log-concavity, see :meth:`_maxima`).
+        """
+        a, b = inside.copy(), outside.copy()
+        tol = 2e-16 * (self.hi - self.lo + np.abs(a))
+        for _ in range(_BISECTION_STEPS):
+            m = 0.5 * (a + b)
+            good = agg(m[:, None])[:, 0] >= thr
+            a = np.where(good, m, a)
+            b = np.where(good, b, m)
+            if np.all(np.abs(b - a) <= tol):
+                break
+        return a
 
     # -- dispatch ---------------------------------------------------------------------
     def none_fired(self, firing: FloatArray) -> np.ndarray:
@@ -1070,19 +1546,30 @@ class _Output:
             value[empty] = np.nan
             return value, empty
         if self.mode == "exact":
-            per_point = 2 * self._n_candidates * max(self.n_sets, 1)
+            if self.aggregation == "sum":
+                per_point = 16 * (4 * self.n_sets + 2)
+            else:
+                per_point = 2 * self._n_candidates * max(self.n_sets, 1)
             return self._chunked(self._exact, h, per_point)
         if self.mode == "quadrature":
-            per_point = _GAUSS_NODES * self._n_candidates * max(self.n_sets, 1)
+            if self.prod:
+                per_point = _GAUSS_NODES * self._n_candidates * max(self.n_sets, 1)
+            else:  # grouped per term: (segments, nodes, terms) arrays, a few of them
+                n_terms = len(self._term_table()[0])
+                per_point = 4 * _GAUSS_NODES * (2 * self.n_sets + len(self._static_knots))
+                per_point *= n_terms
             return self._chunked(self._quadrature, h, per_point)
         if self.mode == "maxima":
             per_point = 2 * self._n_candidates * max(self.n_sets, 1)
+            if not self.prod:
+                n_terms = len(self._term_table()[0])
+                per_point = 12 * (2 * self.n_sets + len(self._static_knots)) * n_terms
             return self._chunked(self._maxima, h, per_point)
         per_point = self.resolution * max(self.n_sets, 1)
         return self._chunked(self._sampled, h, per_point)
 
     def _sampled(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
-        y = self._combine(self._set_mu_universe()[None, :, :], h[:, None, :])
+        y = self._combine_by_set(h)
         u = self.universe
         return _defuzz_segments(self.defuzzification, u[:-1], u[1:], y[:, :-1], y[:, 1:])
 
@@ -1186,12 +1673,204 @@ class FastEngine:
             clipped=dict.fromkeys(self.input_names, 0),
             defaulted=dict.fromkeys(self.output_names, 0),
         )
+        self._point = self._compile_point()
 
     @property
     def modes(self) -> dict[str, str]:
         """How each output is defuzzified: ``additive``, ``exact``, ``maxima``,
         ``quadrature``, ``sampled`` or ``none`` (no rule reaches it)."""
         return {o.name: o.mode for o in self._outputs}
+
+    # -- one live point -----------------------------------------------------------------
+    def _compile_point(self) -> Callable[[list[float]], list[float] | None]:
+        """The lean path for one in-range point: ``values (k,) -> outputs (m,)`` or None.
+
+        The same arithmetic as the batch path (memberships, antecedents, each output's
+        defuzzification), minus the batch bookkeeping: no chunking, no policies (the caller
+        has checked that the point is finite and in range), no explain. Rule tables over
+        gauss/trap/tri inputs are evaluated in plain Python floats (a handful of numpy calls
+        cost more than the arithmetic of 25 rules), and ``sum`` + ``centroid`` outputs with
+        trap/tri terms by their per-rule area/moment polynomials. It returns None when an
+        output's aggregate is empty; the caller then takes the full path (default, counters,
+        warning).
+        """
+        python_firing = self._python_firing()
+        numpy_firing = self.firing
+        outputs = self._outputs
+        direct = []
+        for out in outputs:
+            if (
+                out.mode == "additive"
+                and not out.prod
+                and not out.merge
+                and not out._layer_cake_table()[0].shape[1]
+            ):
+                # sum + centroid, trap/tri sets with no breakpoint in h: per pair (rule, term)
+                # A(h) = h (c1 + c2 h) and M(h) = h (c4 + h (c5 + c6 h)), summed in one pass
+                s = out.n_sets
+                pa, pm = out._poly_area, out._poly_moment
+                coef = (
+                    None if out._identity_pairs else out.pair_rule.tolist(),
+                    pa[:s].tolist(),
+                    pa[s : 2 * s].tolist(),
+                    pm[:s].tolist(),
+                    pm[s : 2 * s].tolist(),
+                    pm[2 * s :].tolist(),
+                )
+                direct.append(coef)
+            else:
+                direct.append(None)
+        asarray = np.asarray
+        # memberships and weights are <= 1, so every firing strength is (no clamp needed)
+        capped = bool(np.all(self._antecedents.weights <= 1.0))
+
+        def point(values: list[float]) -> list[float] | None:
+            h = python_firing(values) if python_firing is not None else None
+            firing = None
+            result = []
+            for out, coef in zip(outputs, direct):
+                if coef is not None and h is not None:
+                    rules_of, c1, c2, c4, c5, c6 = coef
+                    hs = h if rules_of is None else [h[r] for r in rules_of]
+                    if not capped:
+                        hs = [v if v < 1.0 else 1.0 for v in hs]
+                    area = sum([v * (a1 + a2 * v) for v, a1, a2 in zip(hs, c1, c2)])
+                    if not area > 0:
+                        return None
+                    moment = sum(
+                        [v * (m1 + v * (m2 + m3 * v)) for v, m1, m2, m3 in zip(hs, c4, c5, c6)]
+                    )
+                    result.append(moment / area)
+                    continue
+                if firing is None:
+                    firing = asarray([h]) if h is not None else numpy_firing(asarray([values]))
+                value, empty = out.defuzzify(firing)
+                if empty[0]:
+                    return None
+                result.append(float(value[0]))
+            return result
+
+        return point
+
+    def _python_firing(self) -> Callable[[list[float]], list[float]] | None:
+        """Firing strengths of one point in plain Python, or None when the rule base has
+        other input kinds than gauss/trap/tri or rules that are not flat and/or of literals."""
+        ante = self._antecedents
+        if ante._general:
+            return None
+        terms: list[tuple[int, str, tuple[float, ...]]] = []
+        order = sorted(self._memberships.column.items(), key=lambda item: item[1])
+        index = {v.name: i for i, v in enumerate(self.rb.inputs)}
+        for (var_name, term_name), _col in order:
+            term = self.rb.variable(var_name).term(term_name)
+            i = index[var_name]
+            if term.kind == "gauss":
+                terms.append((i, "g", (float(term.params["mean"]), 1.0 / term.params["sigma"])))
+            elif term.kind in PIECEWISE_LINEAR_KINDS:
+                a, b, c, d = _corners(term)
+                up = 1.0 / (b - a) if b > a else 0.0
+                down = 1.0 / (d - c) if d > c else 0.0
+                terms.append((i, "t", (a, b, c, d, up, down)))
+            else:
+                return None
+        rules: list[tuple[bool, list[int], float]] = [(True, [], 1.0)] * ante.n_rules
+        for op, rule_idx, idx in ante._groups:
+            for r, lits in zip(rule_idx.tolist(), idx.tolist()):
+                rules[r] = (op == "and", lits, float(ante.weights[r]))
+        and_prod, or_probor = ante.and_prod, ante.or_probor
+        uses_not = ante.uses_not
+        weights = ante.weights.tolist()
+        unit = ante.unit_weights
+        # the rule-table case: every rule "a and b" with the min AND
+        pairs_min = None
+        if all(conj and len(lits) == 2 for conj, lits, _ in rules) and not and_prod:
+            pairs_min = ([lits[0] for _, lits, _ in rules], [lits[1] for _, lits, _ in rules])
+        exp = math.exp
+
+        def memberships(values: list[float]) -> list[float]:
+            m = []
+            for i, kind, p in terms:
+                x = values[i]
+                if kind == "g":
+                    z = (x - p[0]) * p[1]
+                    m.append(exp(-0.5 * z * z))
+                else:
+                    a, b, c, d, up, down = p
+                    if b <= x <= c:
+                        m.append(1.0)
+                    elif x <= a or x >= d:
+                        m.append(0.0)
+                    elif x < b:
+                        m.append((x - a) * up)
+                    else:
+                        m.append((d - x) * down)
+            return m
+
+        # exp(-0.5 ((x - mean) / sigma)^2) = exp(-z z) with z = (x - mean) sqrt(0.5) / sigma
+        gauss = [(i, p[0], p[1] * math.sqrt(0.5)) for i, kind, p in terms if kind == "g"]
+        gauss_only = len(gauss) == len(terms)
+
+        def firing(values: list[float]) -> list[float]:
+            if gauss_only:
+                m = [exp(-(z := (values[i] - mu) * k) * z) for i, mu, k in gauss]
+            else:
+                m = memberships(values)
+            if uses_not:
+                m += [1.0 - v for v in m]
+            if pairs_min is not None:
+                get = m.__getitem__
+                out = list(map(min, map(get, pairs_min[0]), map(get, pairs_min[1])))
+                return out if unit else [v * w for v, w in zip(out, weights)]
+            out = []
+            for conj, lits, w in rules:
+                v = m[lits[0]]
+                for j in lits[1:]:
+                    u = m[j]
+                    if conj:
+                        v = v * u if and_prod else (v if v < u else u)
+                    else:
+                        v = v + u - v * u if or_probor else (v if v > u else u)
+                out.append(v * w)
+            return out
+
+        return firing
+
+    def step(self, **inputs: float) -> float:
+        """One live point by input name -> the single output (the controller's call).
+
+        ``engine.step(zncc=0.62, depth=1.3) -> float``: the same value as
+        ``evaluate({...})[name]`` through a lean path (no batch bookkeeping); the policies
+        (NaN/inf refused, out-of-range clipped or refused, empty aggregate -> declared
+        default) are the same. Raises :class:`~fuzzytune.errors.EngineError` for a rule
+        base with several outputs (use :meth:`evaluate`), a missing or unknown name, or a
+        non-number.
+        """
+        if len(self._outputs) != 1:
+            raise EngineError(
+                f"step() returns one output but {self._where()} has {len(self._outputs)} "
+                f"({', '.join(self.output_names)}); use evaluate()"
+            )
+        values = self._lean_values(inputs)
+        if values is not None:
+            out = self._point(values)
+            if out is not None:
+                self.stats.points += 1
+                return out[0]
+        return self.evaluate(dict(inputs))[self.output_names[0]]
+
+    def _lean_values(self, inputs: Mapping[str, Any]) -> list[float] | None:
+        """The input values in order when the lean path applies (every name once, plain
+        finite numbers inside their ranges), else None (the full path decides)."""
+        if len(inputs) != len(self.input_names):
+            return None
+        try:
+            values = [inputs[n] for n in self.input_names]
+        except KeyError:
+            return None
+        for v, lo, hi in zip(values, self._lo_list, self._hi_list):
+            if not ((type(v) is float or type(v) is int) and lo <= v <= hi):
+                return None
+        return values
 
     # -- inputs -----------------------------------------------------------------------
     def _where(self) -> str:
@@ -1418,6 +2097,13 @@ class FastEngine:
             Non-finite input (names the input and row), out-of-range input under
             ``out_of_range = "error"``, or an empty aggregate with no declared default.
         """
+        if not explain and type(inputs) is dict:
+            values = self._lean_values(inputs)
+            if values is not None:
+                out = self._point(values)
+                if out is not None:
+                    self.stats.points += 1
+                    return dict(zip(self.output_names, out))
         x, form, index = self._to_matrix(inputs)
         y, firing, clipped, defaulted = self._run(x, keep_firing=explain)
         if form == "scalar":
@@ -1452,6 +2138,72 @@ class FastEngine:
         return result, explanation
 
 
+# one-shot evaluate(): built engines by rule-base CONTENT (RuleBase equality), LRU-bounded
+_ENGINE_CACHE_SIZE = 32
+_engine_cache: OrderedDict[tuple[Any, ...], FastEngine] = OrderedDict()
+# identity shortcut in front of it: id(rb) -> (weak reference, parameter snapshot, key). The
+# weak reference proves the id still names the same object (ids are reused after garbage
+# collection); the snapshot of every term's parameter values proves its (mutable) params
+# mappings were not edited since; everything else in a RuleBase is immutable.
+_identity_cache: dict[
+    int,
+    tuple[
+        weakref.ref[RuleBase],
+        tuple[list[Mapping[str, float]], list[dict[str, float]]],
+        tuple[Any, ...],
+        weakref.ref[FastEngine],
+    ],
+] = {}
+_cache_lock = threading.Lock()
+
+
+def _params_of(rb: RuleBase) -> list[Mapping[str, float]]:
+    return [t.params for v in rb.inputs + rb.outputs for t in v.terms]
+
+
+def cached_engine(
+    rb: RuleBase, *, aggregation: str | None = None, defuzzification: str | None = None
+) -> FastEngine:
+    """The engine for ``rb`` (and the method overrides), built once per rule-base content.
+
+    Two equal rule bases (same variables, terms, rules and methods; ``source`` and line
+    numbers do not count) share one engine; a rule base that differs in any of those gets
+    its own, including one whose terms' ``params`` mappings were edited in place. At most
+    ``_ENGINE_CACHE_SIZE`` engines are kept (least recently used dropped first). The
+    engines' ``stats`` counters accumulate over every call that shares them.
+    """
+    methods = (aggregation, defuzzification)
+    ident = _identity_cache.get(id(rb))
+    if ident is not None and ident[0]() is rb and ident[2] == methods:
+        # the engine is weakly held here: alive only while the LRU cache keeps it
+        # the params mappings themselves (the same objects while rb is) against copies
+        # taken when the engine was built: one C-level list comparison
+        live, copies = ident[1]
+        engine = ident[3]() if live == copies else None
+        if engine is not None:
+            return engine
+    key = (rb, aggregation, defuzzification)
+    with _cache_lock:
+        engine = _engine_cache.get(key)
+        if engine is not None:
+            _engine_cache.move_to_end(key)
+    if engine is None:
+        engine = FastEngine(rb, aggregation=aggregation, defuzzification=defuzzification)
+        with _cache_lock:
+            _engine_cache[key] = engine
+            while len(_engine_cache) > _ENGINE_CACHE_SIZE:
+                _engine_cache.popitem(last=False)
+    rid = id(rb)
+    try:
+        ref = weakref.ref(rb, lambda _r, rid=rid: _identity_cache.pop(rid, None))
+    except TypeError:  # pragma: no cover - a RuleBase subclass without weak references
+        return engine
+    live = _params_of(rb)
+    snapshot = (live, [dict(p) for p in live])
+    _identity_cache[rid] = (ref, snapshot, methods, weakref.ref(engine))
+    return engine
+
+
 def evaluate(
     rb: RuleBase,
     inputs: object,
@@ -1460,7 +2212,8 @@ def evaluate(
     aggregation: str | None = None,
     defuzzification: str | None = None,
 ) -> Any:
-    """One-shot convenience: ``FastEngine(rb, **overrides).evaluate(inputs)``.
+    """One-shot convenience: ``FastEngine(rb, **overrides).evaluate(inputs)``, with the built
+    engine cached per rule-base content (:func:`cached_engine`).
 
     Examples
     --------
@@ -1472,5 +2225,5 @@ def evaluate(
     >>> evaluate(rb, {"x": 0.5})
     {'y': 2.0}
     """
-    engine = FastEngine(rb, aggregation=aggregation, defuzzification=defuzzification)
+    engine = cached_engine(rb, aggregation=aggregation, defuzzification=defuzzification)
     return engine.evaluate(inputs, explain=explain)
