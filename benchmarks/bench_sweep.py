@@ -102,7 +102,9 @@ def main() -> None:
     from fuzzytune.formats.toml import load_rulebase
 
     rb = load_rulebase(RULEFILE)
-    config = ReplayConfig()
+    # The frame cache applies to the nearest lookup (one engine call per recorded frame); the
+    # peers are compared there. The default sweep above runs the default, linear lookup.
+    config = ReplayConfig(lookup="nearest")
     starts = [start_angles_deg(t, args.starts, 0) for t in tables]
     n_eps = sum(len(s) for s in starts)
     c = FuzzyController(rb, aggregation="sum", defuzzification="centroid")
@@ -119,7 +121,7 @@ def main() -> None:
     rate_cache = n_eps / t_cache
     rate_lock = n_eps / t_lock
     rate_scalar = done / t_scalar
-    print("\nsum/centroid on the same episodes (episodes/s, ratio to the scalar loop):")
+    print("\nsum/centroid, same episodes, nearest lookup (episodes/s, ratio to the scalar loop):")
     print(f"  scalar loop            {rate_scalar:12,.0f}   1.0x   ({done} episodes)")
     print(f"  lockstep               {rate_lock:12,.0f}   {rate_lock / rate_scalar:,.1f}x")
     print(f"  lockstep + frame cache {rate_cache:12,.0f}   {rate_cache / rate_scalar:,.1f}x")
