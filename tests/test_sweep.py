@@ -422,3 +422,43 @@ def test_cli_lookup_linear_is_the_apis(tmp_path, capsys):
         main([*argv, "--lookup", "cubic"])
     assert exc.value.code == 2
     assert "invalid choice: 'cubic'" in capsys.readouterr().err
+
+
+def test_equal_default_warnings_share_one_line(caplog):
+    """Issue 12: every min pair empty everywhere gave one line each; now one line for all."""
+    import logging
+
+    with caplog.at_level(logging.WARNING):
+        sweep(
+            PAPER,
+            _tables(),
+            aggregations=["min"],
+            defuzzifications=["centroid", "bisector", "mom"],
+            baselines=False,
+            starts=3,
+            scheduler="serial",
+            progress=False,
+        )
+    folded = [r.getMessage() for r in caplog.records if "declared default" in r.getMessage()]
+    assert len(folded) == 1, folded
+    line = folded[0]
+    for pair in ("fuzzy:min/centroid", "fuzzy:min/bisector", "fuzzy:min/mom"):
+        assert pair in line
+    assert " each had an empty aggregate" in line
+
+
+def test_cli_episodes_csv_reads_without_dtype_warning(tmp_path, capsys):
+    """Issue 12: baselines' empty method cells mixed types in episodes.csv; now '-'."""
+    import warnings
+
+    root = _write_dataset(tmp_path / "ds")
+    out = tmp_path / "out"
+    argv = ["sweep", PAPER, "--recordings", str(root), "--starts", "2", "--aggregation", "sum"]
+    argv += ["--defuzzification", "centroid", "--out", str(out), "--quiet", "--no-plots"]
+    assert main([*argv, "--scheduler", "serial"]) == 0
+    capsys.readouterr()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        df = pd.read_csv(out / "episodes.csv", low_memory=True)
+    assert set(df.loc[df.controller != "fuzzy", "aggregation"]) == {"-"}
+    assert set(df.loc[df.controller == "fuzzy", "aggregation"]) == {"sum"}

@@ -164,7 +164,12 @@ def run(args: argparse.Namespace) -> int:
         if args.format == "parquet":
             df.to_parquet(table_path, index=False)
         else:
-            df.to_csv(table_path, index=False)
+            # Baselines have no methods: '-' in the CSV (not an empty cell), so a reader sees
+            # one type per column (no pandas DtypeWarning).
+            methods = ("aggregation", "defuzzification")
+            filled = {c: df[c].where(df[c].map(lambda v: isinstance(v, str) and v != ""), "-")
+                      for c in methods if c in df}  # fmt: skip
+            df.assign(**filled).to_csv(table_path, index=False)
         ranking.to_csv(ranking_path, index=False)
     except OSError as err:
         raise FuzzytuneError(

@@ -525,20 +525,34 @@ def sweep(
     if scheduler is None and n_episodes < _SMALL_SWEEP_EPISODES:
         scheduler = "serial"  # starting processes would cost more than it saves
     results = run_tasks(_run_task, tasks, scheduler=scheduler, progress=progress)
-    for task, (_, counts) in zip(tasks, results):
-        if counts["defaulted"]:
-            log.warning(
-                "%s: %d of %d evaluations had an empty aggregate and returned the output's "
-                "declared default (a gap in rule coverage, or this method pair on this rule base)",
-                task.spec.label,
-                counts["defaulted"],
-                counts["points"],
-            )
+    _warn_defaulted([(task.spec.label, counts) for task, (_, counts) in zip(tasks, results)])
     parts = [p for p, _ in results if len(p)]
     if not parts:
         raise DatasetError("sweep: no episode ran (no recording suits the controllers)")
     df = pd.concat(parts, ignore_index=True)
     return _sort(df)
+
+
+def _warn_defaulted(counted: Sequence[tuple[str, dict[str, int]]]) -> None:
+    """One warning for every controller whose engine returned the declared default.
+
+    Controllers with the same counts (typically every ``min`` aggregation pair of a rule base,
+    empty everywhere) share one line instead of one line each.
+    """
+    groups: dict[tuple[int, int], list[str]] = {}
+    for label, counts in counted:
+        if counts.get("defaulted"):
+            groups.setdefault((counts["defaulted"], counts["points"]), []).append(label)
+    for (defaulted, points), labels in groups.items():
+        each = " each" if len(labels) > 1 else ""
+        log.warning(
+            "%s: %d of %d evaluations%s had an empty aggregate and returned the output's "
+            "declared default (a gap in rule coverage, or this method pair on this rule base)",
+            ", ".join(labels),
+            defaulted,
+            points,
+            each,
+        )
 
 
 def _uses_disparity(specs: Sequence[ControllerSpec], *, match_only: bool = False) -> bool:
