@@ -562,7 +562,7 @@ class FrozenController:
         """Any accepted batch form -> (float64 array (n, k) in input order, 1-D flag)."""
         k = self.n_inputs
         names = self.input_names
-        columns = getattr(X, "columns", None)
+        columns: Any = getattr(X, "columns", None)
         if isinstance(X, Mapping) or (columns is not None and hasattr(X, "to_numpy")):
             given = [str(c) for c in (X.keys() if isinstance(X, Mapping) else columns)]
             missing = [n for n in names if n not in given]

@@ -79,7 +79,7 @@ import weakref
 from collections import OrderedDict
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -815,8 +815,10 @@ class _Output:
             else:
                 np.minimum(col, hj, out=imp)
             if agg == "sum":
+                assert out is not None  # zeros for sum and probor
                 out += imp
             elif agg == "probor":
+                assert out is not None
                 with np.errstate(divide="ignore"):
                     out += np.log1p(-imp)
             elif out is None:
@@ -1116,7 +1118,7 @@ class _Output:
 
     def _polish(
         self,
-        where: tuple[np.ndarray, np.ndarray],
+        where: tuple[np.ndarray, ...],
         u: FloatArray,
         v: FloatArray,
         yu: FloatArray,
@@ -1179,12 +1181,12 @@ class _Output:
             dy = _SQRT3_2 * (y2 - y1)
             yu = np.clip(ym - dy, 0.0, cap)
             yv = np.clip(ym + dy, 0.0, cap)
-            if yu_all is None:
+            if yu_all is None or yv_all is None:
                 yu_all, yv_all = yu, yv
             else:
                 fold(yu_all, yu, out=yu_all)
                 fold(yv_all, yv, out=yv_all)
-        if yu_all is None:
+        if yu_all is None or yv_all is None:
             yu_all = yv_all = np.zeros_like(u)
         return _defuzz_segments(self.defuzzification, u, v, yu_all, yv_all)
 
@@ -1227,7 +1229,10 @@ class _Output:
         if state is None:
             f = self._aggregate_at(nodes.reshape(n, -1), h).reshape(nodes.shape)
         else:
-            f = self._grouped_at(nodes, tuple(part[:, :, None, :] for part in state))
+            log_c, k_count, saturated = state
+            f = self._grouped_at(
+                nodes, (log_c[:, :, None, :], k_count[:, :, None, :], saturated[:, :, None, :])
+            )
         area = half * (f @ _GL_W)
         total = area.sum(axis=1)
         empty = ~(total > 0)
@@ -1266,7 +1271,9 @@ class _Output:
         value = np.where(empty, np.nan, 0.5 * (xl + xr))
         return value, empty
 
-    def _term_table(self) -> tuple[FloatArray, ...]:
+    def _term_table(
+        self,
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, np.ndarray]:
         """Corners and inverse widths of each distinct term, and each set's term index."""
         if self._uniq is None:
             inverse = np.arange(self.n_sets)
@@ -1524,7 +1531,8 @@ class _Output:
         """(n, n_rules) firing -> (n,) True where no rule of this output fired."""
         if self.n_pairs == 0:
             return np.ones(firing.shape[0], dtype=bool)
-        return ~(firing[:, self.pair_rule] > 0).any(axis=1)
+        # a 2-D array reduced along axis 1 is an array (the stubs also allow a scalar)
+        return cast(np.ndarray, ~(firing[:, self.pair_rule] > 0).any(axis=1))
 
     def defuzzify(self, firing: FloatArray) -> tuple[FloatArray, np.ndarray]:
         """Firing (n, n_rules) -> value (n,) (NaN where empty) and empty (n,) bool."""
@@ -1697,7 +1705,10 @@ class FastEngine:
         python_firing = self._python_firing()
         numpy_firing = self.firing
         outputs = self._outputs
-        direct = []
+        direct: list[
+            tuple[list[int] | None, list[float], list[float], list[float], list[float], list[float]]
+            | None
+        ] = []
         for out in outputs:
             if (
                 out.mode == "additive"
@@ -1947,7 +1958,7 @@ class FastEngine:
             )
         return x, "dict", None
 
-    def _apply_policies(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    def _apply_policies(self, x: FloatArray) -> tuple[FloatArray, np.ndarray]:
         """Refuse NaN/inf, clip or refuse out-of-range values; return (X, clipped count (k,))."""
         if x.shape[0] == 1:
             # one point (the controller's case): plain Python is cheaper than six ufunc calls
@@ -1990,7 +2001,7 @@ class FastEngine:
 
     def _run(
         self, x: FloatArray, keep_firing: bool = False
-    ) -> tuple[FloatArray, FloatArray | None, FloatArray, np.ndarray]:
+    ) -> tuple[FloatArray, FloatArray | None, np.ndarray, np.ndarray | None]:
         x, clipped = self._apply_policies(x)
         n = x.shape[0]
         n_out = len(self._outputs)
@@ -2100,10 +2111,10 @@ class FastEngine:
         if not explain and type(inputs) is dict:
             values = self._lean_values(inputs)
             if values is not None:
-                out = self._point(values)
-                if out is not None:
+                point_y = self._point(values)
+                if point_y is not None:
                     self.stats.points += 1
-                    return dict(zip(self.output_names, out))
+                    return dict(zip(self.output_names, point_y))
         x, form, index = self._to_matrix(inputs)
         y, firing, clipped, defaulted = self._run(x, keep_firing=explain)
         if form == "scalar":
@@ -2116,6 +2127,7 @@ class FastEngine:
             result = {name: y[:, o] for o, name in enumerate(self.output_names)}
         if not explain:
             return result
+        assert firing is not None  # _run(keep_firing=True) returns it
         universe, aggregate = {}, {}
         for out in self._outputs:
             universe[out.name] = out.universe
@@ -2128,7 +2140,7 @@ class FastEngine:
             firing=firing,
             universe=universe,
             aggregate=aggregate,
-            no_rule_fired=~(firing > 0).any(axis=1),
+            no_rule_fired=cast(np.ndarray, ~(firing > 0).any(axis=1)),  # 2-D -> 1-D array
             defaulted={
                 name: (np.zeros(x.shape[0], dtype=bool) if defaulted is None else defaulted[:, o])
                 for o, name in enumerate(self.output_names)
@@ -2195,7 +2207,9 @@ def cached_engine(
                 _engine_cache.popitem(last=False)
     rid = id(rb)
     try:
-        ref = weakref.ref(rb, lambda _r, rid=rid: _identity_cache.pop(rid, None))
+        # rid is never rebound here, so the closure sees this value (mypy cannot type a
+        # lambda with a default argument as the one-argument callback)
+        ref = weakref.ref(rb, lambda _r: _identity_cache.pop(rid, None))
     except TypeError:  # pragma: no cover - a RuleBase subclass without weak references
         return engine
     live = _params_of(rb)

@@ -511,16 +511,16 @@ def build_table(
     names = [a.name for a in axes]
     lo = np.array([float(a.range[0]) for a in axes])
     hi = np.array([float(a.range[1]) for a in axes])
-    for a in axes:
-        rlo, rhi = (float(v) for v in a.range)
+    for ax in axes:
+        rlo, rhi = (float(v) for v in ax.range)
         if not (math.isfinite(rlo) and math.isfinite(rhi)):
             raise ExportError(
-                f"input {a.name!r}: range [{rlo:g}, {rhi:g}] is not finite; give a finite table "
-                f"range (freeze(..., ranges={{{a.name!r}: (low, high)}}), CLI --range "
-                f"{a.name}=LOW:HIGH)"
+                f"input {ax.name!r}: range [{rlo:g}, {rhi:g}] is not finite; give a finite table "
+                f"range (freeze(..., ranges={{{ax.name!r}: (low, high)}}), CLI --range "
+                f"{ax.name}=LOW:HIGH)"
             )
         if not rlo < rhi:
-            raise ExportError(f"input {a.name!r}: range [{rlo:g}, {rhi:g}] needs low < high")
+            raise ExportError(f"input {ax.name!r}: range [{rlo:g}, {rhi:g}] needs low < high")
     if n_random < 1:
         raise ExportError(f"n_random must be >= 1, got {n_random!r}")
     fn = _Counter(evaluate, n_outputs, names)
@@ -666,8 +666,8 @@ def build_table(
         half_size = math.prod(c.size + 2 * int(f.sum()) for c, f in zip(coords, new_knot))
         if table_size > max_table_points or half_size > max_check_points:
             flat = int(np.argmax(grid_max))
-            at = np.unravel_index(flat, grid_max.shape)
-            where = ", ".join(f"{n}={coords[a][at[a]]:.6g}" for a, n in enumerate(names))
+            at_index = np.unravel_index(flat, grid_max.shape)
+            where = ", ".join(f"{n}={coords[a][at_index[a]]:.6g}" for a, n in enumerate(names))
             stuck = len(history) >= 5 and history[-1] > 0.5 * history[-5]
             # Per refinement round every axis roughly halves its intervals: the error of a
             # smooth output shrinks ~4x, of one with kinks ~2x, of a discontinuous one ~1x.
@@ -1213,8 +1213,8 @@ def check_artifact(
     try:
         with _quiet_engine(engine, str(path)):
             Y = _Counter(engine.evaluate_array, ctrl.n_outputs, ctrl.input_names)(X)
-    except ExportError as err:
-        raise ExportError(f"{path}: {err}") from None
+    except ExportError as exc:
+        raise ExportError(f"{path}: {exc}") from None
     T = ctrl.evaluate(X)
     err = np.abs(T - Y)
     flat = int(np.argmax(err.max(axis=1)))
