@@ -43,7 +43,7 @@ from typing import Any
 
 import pandas as pd
 
-from fuzzytune import __version__
+from fuzzytune import __version__, _files
 from fuzzytune.errors import FuzzytuneError, SpecError
 from fuzzytune.resources import example_path
 
@@ -536,7 +536,8 @@ def run_demo(
         summary_path=summary_path,
     )
     end("report", _rel(report, out))
-    summary_path.write_text(
+    _files.atomic_write(
+        summary_path,
         json.dumps(
             {
                 "version": __version__,
@@ -558,7 +559,6 @@ def run_demo(
             indent=2,
             default=float,
         ),
-        encoding="utf-8",
     )
     return DemoResult(
         out_dir=out,
@@ -942,7 +942,7 @@ def _write_html(
         "</body></html>",
     ]
     path = out / "index.html"
-    path.write_text("\n".join(parts), encoding="utf-8")
+    _files.atomic_write(path, "\n".join(parts))
     return path
 
 
