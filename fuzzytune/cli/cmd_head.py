@@ -8,6 +8,7 @@ import json
 import logging
 import time
 from pathlib import Path
+from typing import cast
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -88,7 +89,9 @@ def _scan(args: argparse.Namespace) -> int:
         print(f"{row['node_id']:4d}  {axis:<5s}  " + "  ".join(f"{c:<10s}" for c in cells), end="")
         print(f"  {row['serial'] or '-'}" + ("" if row["axis"] else "  (not in the head file)"))
     for row in wrong:
-        print(f"node {row['node_id']} ({row['axis']}): {'; '.join(row['mismatch'])}")
+        print(
+            f"node {row['node_id']} ({row['axis']}): {'; '.join(cast(list[str], row['mismatch']))}"
+        )
     if missing:
         print(f"missing: {', '.join(missing)}")
     return 1 if missing or wrong else 0

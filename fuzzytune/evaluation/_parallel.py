@@ -26,7 +26,8 @@ SCHEDULERS = ("serial", "processes", "<dask address>", "<dask Client>")
 
 
 def _progress(total: int, enabled: bool, desc: str) -> Any:
-    from tqdm.auto import tqdm
+    # tqdm ships no type hints (types-tqdm is not a dependency)
+    from tqdm.auto import tqdm  # type: ignore[import-untyped]
 
     return tqdm(total=total, disable=not enabled, desc=desc, unit="task", leave=False)
 
@@ -71,8 +72,8 @@ def check_scheduler(scheduler: Any) -> None:
     try:
         from distributed import Client
     except ImportError:  # pragma: no cover - declared dependency
-        Client = None  # noqa: N806
-    if Client is None or not isinstance(scheduler, Client):
+        raise FuzzytuneError(f"unknown scheduler {scheduler!r}; {_ADDRESS_HELP}") from None
+    if not isinstance(scheduler, Client):
         raise FuzzytuneError(f"unknown scheduler {scheduler!r}; {_ADDRESS_HELP}")
 
 

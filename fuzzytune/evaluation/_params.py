@@ -759,9 +759,7 @@ class ParamMap:
 
         # Rule consequents.
         if spec.consequents:
-            idx = (
-                range(len(rb.rules)) if spec.consequents is True else spec.consequents  # type: ignore[assignment]
-            )
+            idx = range(len(rb.rules)) if isinstance(spec.consequents, bool) else spec.consequents
             for k in idx:
                 if not 0 <= k < len(rb.rules):
                     raise _fail(
@@ -775,12 +773,12 @@ class ParamMap:
                         _Slot(f"rules[{k}].{out_name}", 0.0, len(names) - 1.0, True, names)
                     )
         # Methods.
-        for k in ("aggregation", "defuzzification"):
-            choices = tuple(spec.methods.get(k, ()))
+        for method in ("aggregation", "defuzzification"):
+            choices = tuple(spec.methods.get(method, ()))
             if len(choices) > 1:
-                slots.append(_Slot(f"methods.{k}", 0.0, len(choices) - 1.0, True, choices))
-            elif len(choices) == 1 and getattr(rb.methods, k) != choices[0]:
-                log.info("%s: methods.%s fixed to %s", src, k, choices[0])
+                slots.append(_Slot(f"methods.{method}", 0.0, len(choices) - 1.0, True, choices))
+            elif len(choices) == 1 and getattr(rb.methods, method) != choices[0]:
+                log.info("%s: methods.%s fixed to %s", src, method, choices[0])
         self._fixed_methods = {k: v[0] for k, v in spec.methods.items() if len(v) == 1}
         if not slots:
             raise _fail(src, "tune", "nothing to tune: no free parameter, rule or method")
@@ -813,7 +811,11 @@ class ParamMap:
                     if term.kind in LOCATION_PARAMS and math.isfinite(_peak(term))
                 ]
                 if len(members) > 1:
-                    members.sort(key=lambda ti, var=var: (_peak(var.terms[ti]), ti))
+
+                    def by_peak(ti: int, var: Variable = var) -> tuple[float, int]:
+                        return (_peak(var.terms[ti]), ti)
+
+                    members.sort(key=by_peak)
                     self._groups.append(
                         [
                             (f"{section}.{var.name}.terms.{var.terms[ti].name}", var.terms[ti].kind)

@@ -35,7 +35,7 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
@@ -170,9 +170,9 @@ match_at_limit : ndarray
     @property
     def has_match(self) -> bool:
         """Every frame has the calibrated match (``disparity_deg`` and the confidence)."""
-        return bool(
-            np.isfinite(self.disparity_deg).all() and np.isfinite(self.match_confidence).all()
-        )
+        # never None after __post_init__
+        deg, conf = cast(FloatArray, self.disparity_deg), cast(FloatArray, self.match_confidence)
+        return bool(np.isfinite(deg).all() and np.isfinite(conf).all())
 
     @classmethod
     def from_arrays(
@@ -350,7 +350,7 @@ match_at_limit : ndarray
         sorted like ``theta_deg``; e.g. from :func:`fuzzytune.observation.observe_recording`)."""
         import dataclasses
 
-        new: dict[str, FloatArray] = {}
+        new: dict[str, Any] = {}  # keyword arguments of dataclasses.replace (FloatArray values)
         for name in ("disparity_px", *MATCH_FIELDS):
             if name in cols:
                 d = np.asarray(cols[name], dtype=float)

@@ -125,7 +125,7 @@ class ControllerSpec:
             )
         return cls(**opts)
 
-    def _class(self) -> type:
+    def _class(self) -> type[Any]:
         from fuzzytune.control.fuzzy import FuzzyController
 
         classes: dict[str, type] = {
@@ -467,7 +467,7 @@ def sweep(
         rb = _resolve_rulebase(rulefile_or_rb)
         aggs = _check_methods(aggregations, AGGREGATION_METHODS, "aggregation")
         defs = _check_methods(defuzzifications, DEFUZZIFICATION_METHODS, "defuzzification")
-        opts = dict(controller_options or {})
+        opts: Mapping[str, Any] = dict(controller_options or {})
         specs += [ControllerSpec("fuzzy", rb, a, d, options=opts) for a in aggs for d in defs]
     if baselines is True:
         base: Mapping[str, Mapping[str, Any]] = {b: {} for b in BASELINES}

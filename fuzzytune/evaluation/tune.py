@@ -64,7 +64,7 @@ import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import scipy.optimize
@@ -643,7 +643,8 @@ def optimize(
     TuneResult
         ``rulebase`` is the decoded (unrounded) best; :func:`tune` rounds it for writing.
     """
-    from tqdm.auto import tqdm
+    # tqdm ships no type hints (types-tqdm is not a dependency)
+    from tqdm.auto import tqdm  # type: ignore[import-untyped]
 
     opt = pmap.spec.optimizer
     maxiter = opt.maxiter if maxiter is None else int(maxiter)
@@ -1119,7 +1120,9 @@ def tune(
                 + ", ".join(str(r) for r in recordings)
                 + " (tuning uses the train split only)"
             )
-        n_starts = int(starts if starts is not None else the_spec.closed_loop.get("starts", 24))
+        n_starts = int(
+            starts if starts is not None else cast(int, the_spec.closed_loop.get("starts", 24))
+        )
         obj, polish_objective = objmod.build_objective(
             kind, rb, train, spec=the_spec, starts=n_starts, seed=data_seed
         )
@@ -1192,7 +1195,9 @@ def tune(
             {"untuned": rb, "tuned": tuned},
             ev_train,
             ev_test or [],
-            starts=int(starts if starts is not None else the_spec.closed_loop.get("starts", 24)),
+            starts=int(
+                starts if starts is not None else cast(int, the_spec.closed_loop.get("starts", 24))
+            ),
             seed=data_seed,
             config=objmod.replay_config(the_spec.closed_loop),
             baselines=baselines,

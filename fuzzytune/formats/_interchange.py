@@ -426,7 +426,7 @@ def flat_connective(expr: Expr) -> Expr:
     for item in expr.items:
         item = flat_connective(item)
         if type(item) is type(expr):
-            items.extend(item.items)  # type: ignore[union-attr]
+            items.extend(item.items)
         else:
             items.append(item)
     return type(expr)(tuple(items))

@@ -39,6 +39,7 @@ import math
 import os
 import re
 from dataclasses import dataclass
+from typing import NoReturn
 
 from fuzzytune.formats._interchange import (
     FL_HEDGES,
@@ -114,7 +115,7 @@ class _Reader:
         self.raw_terms: dict[str, list] = {}
         self.rules: list[tuple[int, int]] = []  # token spans of the RULE statements
 
-    def fail(self, line: int | None, message: str) -> None:
+    def fail(self, line: int | None, message: str) -> NoReturn:
         refuse(self.source, line, message)
 
     def lex(self, text: str) -> list[_Tok]:
@@ -184,8 +185,8 @@ class _Reader:
                     f"expected VAR_INPUT, VAR_OUTPUT, FUZZIFY, DEFUZZIFY, RULEBLOCK or "
                     f"END_FUNCTION_BLOCK, got {tok.text!r}",
                 )
-        if self.peek() is not None:
-            self.fail(self.peek().line, f"unexpected {self.peek().text!r} after END_FUNCTION_BLOCK")
+        if (nxt := self.peek()) is not None:
+            self.fail(nxt.line, f"unexpected {nxt.text!r} after END_FUNCTION_BLOCK")
         return self.finish()
 
     def var_block(self, kind: str) -> None:
@@ -264,9 +265,8 @@ class _Reader:
                 self.take(";", "';'")
             elif is_output and key == "DEFAULT":
                 self.take(":=", "':=' after DEFAULT")
-                tok = self.peek()
-                if tok is not None and tok.up == "NC":
-                    self.fail(tok.line, "DEFAULT := NC (keep the last output) is stateful; "
+                if (nxt := self.peek()) is not None and nxt.up == "NC":
+                    self.fail(nxt.line, "DEFAULT := NC (keep the last output) is stateful; "
                               "fuzzytune outputs are not")  # fmt: skip
                 value = self.take(what="the default value")
                 v = parse_number(value.text, self.source, value.line, "DEFAULT", special=True)
@@ -275,7 +275,7 @@ class _Reader:
                 self.take(";", "';'")
             elif key == "LOCK":
                 self.take(":", "':' after LOCK")
-                while self.peek() is not None and self.peek().text != ";":
+                while (nxt := self.peek()) is not None and nxt.text != ";":
                     lock = self.take()
                     if lock.up == "PREVIOUS":
                         self.fail(lock.line, "LOCK : PREVIOUS (keep the last output) is "
@@ -315,7 +315,7 @@ class _Reader:
         tok = self.peek()
         if tok is not None and tok.text == "(":
             points = []
-            while self.peek() is not None and self.peek().text == "(":
+            while (nxt := self.peek()) is not None and nxt.text == "(":
                 self.take("(")
                 x = self.number("a point's abscissa")
                 self.take(",", "',' between a point's abscissa and degree")
@@ -326,7 +326,7 @@ class _Reader:
         elif tok is not None and re.fullmatch(r"[A-Za-z_]\w*", tok.text):
             cls = self.take().text
             values = []
-            while self.peek() is not None and self.peek().text != ";":
+            while (nxt := self.peek()) is not None and nxt.text != ";":
                 values.append(self.number(f"a parameter of {cls}"))
             spec = ("class", cls, values)
         elif tok is not None and re.fullmatch(r"[+-]?[\d.][\d.eE+-]*", tok.text):
@@ -371,7 +371,7 @@ class _Reader:
     def rule_stub(self) -> None:
         """Store the rule's tokens: terms may not all be known yet."""
         start = self.pos - 1
-        while self.peek() is not None and self.peek().text != ";":
+        while (nxt := self.peek()) is not None and nxt.text != ";":
             self.pos += 1
         self.take(";", "';' at the end of the rule")
         self.rules.append((start, self.pos))
@@ -437,7 +437,7 @@ class _Reader:
 
     def rule(self) -> Rule:
         self.take("RULE")
-        if self.peek() is not None and self.peek().text != ":":
+        if (nxt := self.peek()) is not None and nxt.text != ":":
             self.take(what="the rule's number")
         self.take(":", "':' after RULE n")
         self.take("IF", "'IF'")
@@ -474,14 +474,14 @@ class _Reader:
 
         def conjunction() -> Expr:
             items = [primary()]
-            while self.peek() is not None and self.peek().up == "AND":
+            while (nxt := self.peek()) is not None and nxt.up == "AND":
                 self.take()
                 items.append(primary())
             return items[0] if len(items) == 1 else And(tuple(items))
 
         def disjunction() -> Expr:
             items = [conjunction()]
-            while self.peek() is not None and self.peek().up == "OR":
+            while (nxt := self.peek()) is not None and nxt.up == "OR":
                 self.take()
                 items.append(conjunction())
             return items[0] if len(items) == 1 else Or(tuple(items))
@@ -492,11 +492,11 @@ class _Reader:
         while True:
             var, term, _ = proposition("output")
             consequents.append((var, term))
-            if self.peek() is None or self.peek().text != ",":
+            if (nxt := self.peek()) is None or nxt.text != ",":
                 break
             self.take()
         weight = 1.0
-        if self.peek() is not None and self.peek().up == "WITH":
+        if (nxt := self.peek()) is not None and nxt.up == "WITH":
             self.take()
             weight = self.number("the rule's weight")
         self.take(";", "';' at the end of the rule")

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import os
 import re
+from typing import NoReturn
 
 from fuzzytune.formats._interchange import (
     Draft,
@@ -113,7 +114,7 @@ class _Reader:
         self.vars: dict[tuple[str, int], dict] = {}
         self.rule_lines: list[tuple[str, int]] = []
 
-    def fail(self, line: int | None, message: str) -> None:
+    def fail(self, line: int | None, message: str) -> NoReturn:
         refuse(self.source, line, message)
 
     # -- values ------------------------------------------------------------------------------
@@ -382,6 +383,7 @@ def _rule_row(rb: RuleBase, rule: Rule, src: str) -> str:
     where = rule.label or "a rule"
     expr = flat_connective(push_negations(rule.antecedent, rb.methods.and_, rb.methods.or_,
                                           src, where))  # fmt: skip
+    items: tuple[Is | Not | And | Or, ...]
     if isinstance(expr, Is | Not):
         items, connection = (expr,), 1
     else:

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import os
 import re
+from typing import NoReturn
 
 from fuzzytune.formats._interchange import (
     FL_HEDGES,
@@ -137,7 +138,7 @@ class _Reader:
         self.pending_terms: list[tuple[str, str, list[float], int]] = []
         self.text = text
 
-    def fail(self, line: int | None, message: str) -> None:
+    def fail(self, line: int | None, message: str) -> NoReturn:
         refuse(self.source, line, message)
 
     def run(self) -> RuleBase:
@@ -400,11 +401,11 @@ class _Reader:
         def primary() -> Expr:
             if peek() == "(":
                 take("(")
-                e = disjunction()
+                e: Expr = disjunction()
                 take(")", " to close '('")
                 return e
             var, term, negations = proposition("input")
-            e: Expr = Is(var, term)
+            e = Is(var, term)
             for _ in range(negations):
                 e = Not(e)
             return e

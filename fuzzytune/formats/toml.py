@@ -728,8 +728,8 @@ def _update_variables(
         vt = doc_section[nv.name]
         if nv.range != ov.range:
             arr = vt["range"]
-            for k in (0, 1):
-                _set_if_different(arr, k, float(nv.range[k]))
+            for i in (0, 1):
+                _set_if_different(arr, i, float(nv.range[i]))
         if nv.unit != ov.unit:
             vt["unit"] = nv.unit
         if nv.description != ov.description:

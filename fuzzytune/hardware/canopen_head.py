@@ -65,7 +65,7 @@ import struct
 import threading
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import can
 import canopen
@@ -510,6 +510,8 @@ class CanopenHead(HeadDriver):
         net = self.network
         if self._can_log is not None:
             self._log_listener, self._log_file = open_can_log(self._can_log)
+            if net.notifier is None:  # canopen.Network.connect() makes one; never None here
+                raise HeadError(f"{self._name()}: not connected")
             net.notifier.add_listener(self._log_listener)
         for name in AXES:
             acfg = cfg.axes[name]
@@ -769,7 +771,7 @@ class CanopenHead(HeadDriver):
                     text=text,
                 )
             cmd = path.get(state) if state is not None else None
-            if cmd is None or transitions > 6:
+            if state is None or cmd is None or transitions > 6:
                 raise HeadInitError(
                     f"{ax.label()}: no way from {state.name if state else f'0x{sw:04X}'}"
                     f" to {want.name}"
@@ -1212,4 +1214,6 @@ def scan_nodes(
 
 def scan(config: HeadConfig, *, wait_s: float = 0.3, limit: int = 127) -> list[int]:
     """Node ids answering an SDO request on the configured bus (see :func:`scan_nodes`)."""
-    return [int(row["node_id"]) for row in scan_nodes(config, wait_s=wait_s, limit=limit)]
+    return [
+        int(cast(int, row["node_id"])) for row in scan_nodes(config, wait_s=wait_s, limit=limit)
+    ]

@@ -125,7 +125,8 @@ def _commissioned_node_id(text: str) -> int | None:
     """``NodeID`` of a DCF's ``[DeviceComissioning]`` (canopen ignores it when a node id is
     given), or None."""
     parser = configparser.RawConfigParser(inline_comment_prefixes=(";",), strict=False)
-    parser.optionxform = str
+    # configparser documents assigning optionxform; typeshed types it as a method
+    parser.optionxform = str  # type: ignore[assignment,method-assign]
     try:
         parser.read_string(text)
         value = parser.get("DeviceComissioning", "NodeID", fallback=None)
@@ -183,9 +184,10 @@ def check_od(
         if var is None:
             raise HeadInitError(f"{source}: entry {name}: missing; fuzzytune needs it")
         if var.data_type != dtype:
+            got = _TYPE_NAMES.get(var.data_type, "other") if var.data_type is not None else "other"
             raise HeadInitError(
                 f"{source}: entry {name}: data type 0x{var.data_type or 0:04X}"
-                f" ({_TYPE_NAMES.get(var.data_type, 'other')}), expected {_TYPE_NAMES[dtype]}"
+                f" ({got}), expected {_TYPE_NAMES[dtype]}"
             )
     for kind, comm0, map0, mapping in (
         ("RPDO", OD.RPDO_COMM, OD.RPDO_MAP, rpdo),

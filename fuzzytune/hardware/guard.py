@@ -213,7 +213,7 @@ class SafetyGuard:
                     f" [{lo:g}, {a.max_deg:g}] ± {g.limit_margin_deg:g} deg)"
                 )
             w = self._watch[axis]
-            if w.last_t is not None and t != w.last_t:  # a fresh frame
+            if w.last_t is not None and w.last_deg is not None and t != w.last_t:  # a fresh frame
                 if abs(value - w.last_deg) > g.max_encoder_jump_deg:
                     raise SafetyStop(
                         f"guard: implausible encoder jump on {axis}: {w.last_deg:.3f} ->"

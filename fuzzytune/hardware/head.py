@@ -28,6 +28,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
+from typing import cast
 
 from fuzzytune.errors import HeadError, HeadFaultError
 from fuzzytune.hardware.config import AXES, HeadConfig
@@ -173,7 +174,8 @@ class HeadDriver(ABC):
             return self._read()
         except HeadFaultError:
             with self._lock:
-                if self.state is not HeadState.SHUT_DOWN:
+                # cast: another thread may have shut the head down since the check above
+                if cast(HeadState, self.state) is not HeadState.SHUT_DOWN:
                     self.state = HeadState.FAULT  # no more commands until reset_fault()
             raise
 

@@ -33,6 +33,7 @@ import threading
 import time
 from collections.abc import Mapping
 from types import TracebackType
+from typing import Any
 
 import can
 import canopen
@@ -85,7 +86,8 @@ def _var(
     v.pdo_mappable = pdo
     if relative is not None:
         v.relative = True
-        v.default_raw = f"$NODEID+0x{relative:X}"
+        # canopen sets/reads default_raw dynamically (EDS import/export) without declaring it
+        v.default_raw = f"$NODEID+0x{relative:X}"  # type: ignore[attr-defined]
     return v
 
 
@@ -118,8 +120,9 @@ def build_cia402_od(node_id: int, *, n_pdos: int = 4) -> odm.ObjectDictionary:
     info.product_name = "fuzzytune sim CiA 402 drive"
     info.product_number = SIM_PRODUCT_CODE
     info.revision_number = SIM_REVISION
-    info.nr_of_RXPDO = n_pdos
-    info.nr_of_TXPDO = n_pdos
+    # canopen annotates these counts Optional[bool]; its EDS reader stores an int (wrong stub)
+    info.nr_of_RXPDO = n_pdos  # type: ignore[assignment]
+    info.nr_of_TXPDO = n_pdos  # type: ignore[assignment]
     info.allowed_baudrates = {125_000, 250_000, 500_000, 1_000_000}
     od.add_object(_var("Device type", OD.DEVICE_TYPE, 0, dt.UNSIGNED32, "ro", 0x00020192))
     od.add_object(_var("Error register", OD.ERROR_REGISTER, 0, dt.UNSIGNED8, "ro", 0, pdo=True))
@@ -199,7 +202,7 @@ def build_cia402_od(node_id: int, *, n_pdos: int = 4) -> odm.ObjectDictionary:
                     _var(f"Mapped object {sub}", mapping, sub, dt.UNSIGNED32, "rw", value)
                 )
             od.add_object(mrec)
-    for index, name, dtype, access, default in (
+    for index, name, dtype, access, initial in (
         (OD.ABORT_CONNECTION, "Abort connection option code", dt.INTEGER16, "rw", 1),
         (OD.ERROR_CODE, "Error code", dt.UNSIGNED16, "ro", 0),
         (OD.CONTROLWORD, "Controlword", dt.UNSIGNED16, "rw", 0),
@@ -213,7 +216,7 @@ def build_cia402_od(node_id: int, *, n_pdos: int = 4) -> odm.ObjectDictionary:
         (OD.PROFILE_DECELERATION, "Profile deceleration", dt.UNSIGNED32, "rw", 1_000_000),
         (OD.SUPPORTED_MODES, "Supported drive modes", dt.UNSIGNED32, "ro", (1 << 0) | (1 << 7)),
     ):
-        od.add_object(_var(name, index, 0, dtype, access, default, pdo=True))
+        od.add_object(_var(name, index, 0, dtype, access, initial, pdo=True))
     return od
 
 
@@ -595,7 +598,7 @@ class SimDrives:
         options: Mapping[str, object] | None = None,
     ) -> None:
         start_counts = start_counts or {}
-        self.options = dict(options or {})
+        self.options: dict[str, Any] = dict(options or {})  # python-can bus keyword arguments
         self._watch: threading.Thread | None = None
         self._watch_stop = threading.Event()
         self.drives = {

@@ -913,7 +913,7 @@ class Recording:
         if i in self._cache:
             self._cache.move_to_end(i)
             return self._cache[i]
-        pair = []
+        pair: list[np.ndarray | None] = []
         for cam, col in _FRAME_COLUMNS.items():
             name = self.steps[col].iat[i]
             if not name:

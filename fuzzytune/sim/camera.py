@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, cast
 
 import numpy as np
 
@@ -60,7 +60,8 @@ class Intrinsics:
             raise SimError(f"Intrinsics: f_px must be finite and > 0, got {self.f_px}")
         if self.fy_px is None:
             object.__setattr__(self, "fy_px", float(self.f_px))
-        if not (math.isfinite(self.fy_px) and self.fy_px > 0):
+        fy_px = cast(float, self.fy_px)  # set just above when it was None
+        if not (math.isfinite(fy_px) and fy_px > 0):
             raise SimError(f"Intrinsics: fy_px must be finite and > 0, got {self.fy_px}")
         if not (math.isfinite(self.cx_px) and math.isfinite(self.cy_px)):
             raise SimError(f"Intrinsics: principal point must be finite, got {self.cx_px}")
@@ -81,7 +82,7 @@ class Intrinsics:
     @property
     def K_inv(self) -> np.ndarray:  # noqa: N802
         """Inverse camera matrix, shape (3, 3)."""
-        f, fy = self.f_px, self.fy_px
+        f, fy = self.f_px, cast(float, self.fy_px)  # never None after __post_init__
         return np.array(
             [[1.0 / f, 0.0, -self.cx_px / f], [0.0, 1.0 / fy, -self.cy_px / fy], [0.0, 0.0, 1.0]]
         )
@@ -106,7 +107,7 @@ class Intrinsics:
             cy_px=(self.cy_px + 0.5) / k - 0.5,
             width_px=self.width_px // k,
             height_px=self.height_px // k,
-            fy_px=self.fy_px / k,
+            fy_px=cast(float, self.fy_px) / k,  # never None after __post_init__
         )
 
     def to_dict(self) -> dict[str, float | int]:
@@ -117,7 +118,7 @@ class Intrinsics:
             "cy_px": float(self.cy_px),
             "width_px": self.width_px,
             "height_px": self.height_px,
-            "fy_px": float(self.fy_px),
+            "fy_px": float(cast(float, self.fy_px)),  # never None after __post_init__
         }
 
 

@@ -38,7 +38,7 @@ import logging
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import cv2
 import numpy as np
@@ -903,7 +903,11 @@ class PlanarRig(Rig):
         rest = self._left_window_rest_px(theta_deg, size_px)
         L = self.native_left
         dirs = np.stack(
-            [(rest[:, 0] - L.cx_px) / L.f_px, (rest[:, 1] - L.cy_px) / L.fy_px, np.ones(len(rest))],
+            [
+                (rest[:, 0] - L.cx_px) / L.f_px,
+                (rest[:, 1] - L.cy_px) / cast(float, L.fy_px),
+                np.ones(len(rest)),
+            ],
             axis=1,
         )
         origin = camera_centre_m(self.baseline_m, "left")

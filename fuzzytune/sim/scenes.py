@@ -46,6 +46,7 @@ import math
 from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
+from typing import cast
 
 import cv2
 import numpy as np
@@ -641,7 +642,7 @@ def _occluder(
     sl, _ = _sensors(sensor, sensor_left, sensor_right)
     k = sl.downsample
     half_w = math.atan(0.5 * window_px * k / cam.f_px)
-    half_h = math.atan(0.5 * window_px * k / cam.fy_px)
+    half_h = math.atan(0.5 * window_px * k / cast(float, cam.fy_px))  # set by __post_init__
     # where the left window's edge rays cross the frame's depth when fixating the target
     gx = a * (0.5 * b * (1.0 - zo / d) + zo * math.tan(half_w))
     gy = a * zo * math.tan(half_h) + 0.01 * zo

@@ -16,7 +16,7 @@ neighbours (sub-pixel, clamped to +-0.5 px).
 from __future__ import annotations
 
 import logging
-from typing import NamedTuple
+from typing import Literal, NamedTuple, overload
 
 import cv2
 import numpy as np
@@ -187,6 +187,10 @@ def search(
     )
 
 
+@overload
+def _number(where: str, name: str, value: object, *, optional: Literal[False]) -> float: ...
+@overload
+def _number(where: str, name: str, value: object, *, optional: bool = True) -> float | None: ...
 def _number(where: str, name: str, value: object, *, optional: bool = True) -> float | None:
     """``value`` as a finite float (None passes when ``optional``), else one VisionError."""
     if value is None and optional:
@@ -206,8 +210,8 @@ def central_disparity(
     cx_right_px: float,
     cy_right_px: float | None = None,
     window_px: int = 32,
-    max_disparity_px: int = 64,
-    min_disparity_px: int | None = None,
+    max_disparity_px: float = 64,
+    min_disparity_px: float | None = None,
 ) -> DisparityResult:
     """Signed disparity of the left central window, searched along the right image's row.
 

@@ -61,7 +61,8 @@ class ZnccResult(NamedTuple):
         True when either window has zero variance (then ``r`` is set to 0).
     """
 
-    index: float
+    # the field shadows tuple.index(); mypy flags any NamedTuple field named like a tuple method
+    index: float  # type: ignore[assignment]
     r: float
     textureless: bool
 
@@ -69,7 +70,7 @@ class ZnccResult(NamedTuple):
 class ZnccBatch(NamedTuple):
     """ZNCC of a batch of window pairs: ``index (n,)``, ``r (n,)``, ``textureless (n,) bool``."""
 
-    index: np.ndarray
+    index: np.ndarray  # type: ignore[assignment]  # shadows tuple.index(), as above
     r: np.ndarray
     textureless: np.ndarray
 
