@@ -11,7 +11,14 @@ from hypothesis.extra.numpy import arrays
 from skimage.feature import match_template
 
 from fuzzytune.errors import VisionError
-from fuzzytune.vision.zncc import central_window, window_origin, zncc, zncc_batch, zncc_index
+from fuzzytune.vision.zncc import (
+    TEXTURELESS_RTOL,
+    central_window,
+    window_origin,
+    zncc,
+    zncc_batch,
+    zncc_index,
+)
 
 shapes = st.tuples(st.integers(2, 12), st.integers(2, 12))
 values = st.floats(-1000, 1000, allow_nan=False, width=64)
@@ -58,7 +65,13 @@ def test_invariant_to_gain_and_offset(pair, g1, o1, g2, o2):
     if not (_textured(a) and _textured(b)):
         return
     base = zncc(a, b)
-    moved = zncc(g1 * a + o1, g2 * b + o2)
+    ma, mb = g1 * a + o1, g2 * b + o2
+    # Contrast within 100x of the documented textureless threshold (std <= TEXTURELESS_RTOL x
+    # the largest value, e.g. gain 1/64 on a 0..1 window under an offset of 106) is where the
+    # flag rightly fires and r is round-off: the invariance is claimed above that.
+    if not all(w.std() > 100 * TEXTURELESS_RTOL * np.abs(w).max() for w in (ma, mb)):
+        return
+    moved = zncc(ma, mb)
     assert not moved.textureless
     assert moved.r == pytest.approx(base.r, abs=1e-7)
 
@@ -174,3 +187,12 @@ def test_central_window_off_image_raises():
     """A window that leaves the image raises VisionError with the spans."""
     with pytest.raises(VisionError, match="outside the 20x10 image"):
         central_window(np.zeros((10, 20)), 2.0, 5.0, 8)
+
+
+def test_issue_12_low_contrast_under_offset_is_textureless():
+    """The example Hypothesis found: gain 1/64 under an offset of 106 is below the documented
+    relative threshold, so the window is flagged textureless (r = 0), never a noisy r."""
+    a = np.array([[0.0, 1.0], [1.0, 1.0]])
+    b = np.array([[0.0, 0.015625], [0.015625, 0.015625]])
+    res = zncc(a, 0.015625 * b + 106.0)
+    assert res.textureless and res.r == 0.0 and res.index == 0.5
