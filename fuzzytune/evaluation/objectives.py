@@ -538,7 +538,7 @@ def _baselines() -> list[Any]:
     from fuzzytune.control.disparity import DisparityController
     from fuzzytune.control.hillclimb import HillClimbController
 
-    return [HillClimbController(name="ref5-hillclimb"), DisparityController(name="disparity")]
+    return [HillClimbController(name="hillclimb [5]"), DisparityController(name="disparity search")]
 
 
 def evaluate_table(
