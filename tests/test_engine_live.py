@@ -8,13 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _systems import paper_like, random_rulebase, tri_system, wide_tri_system
+from _systems import gauss, paper_like, random_rulebase, trap, tri, tri_system, wide_tri_system
 
 import fuzzytune
 from fuzzytune.engines import fast
 from fuzzytune.engines.fast import FastEngine, cached_engine
 from fuzzytune.errors import EngineError
 from fuzzytune.formats.toml import load_rulebase
+from fuzzytune.spec.model import And, Is, Methods, Not, Rule, RuleBase, Variable
 
 ROOT = Path(__file__).resolve().parents[1]
 FILES = sorted((ROOT / "rulebases").glob("*.toml"))
@@ -152,3 +153,72 @@ def test_one_shot_cache_survives_id_reuse_and_stays_bounded():
         gc.collect()
     assert len(fast._engine_cache) <= fast._ENGINE_CACHE_SIZE
     assert len(fast._identity_cache) <= fast._ENGINE_CACHE_SIZE + 1
+
+
+def _random_table(rng: np.random.Generator, n_inputs: int, n_outputs: int):
+    """A rule table (every rule ``a and b``, min AND, weight 1) over gauss/trap/tri inputs,
+    some literals negated, 1-2 sum + centroid outputs of trap/tri terms inside their range;
+    rules may skip an output, so an output's pairs are not always one per rule."""
+
+    def term(name, lo, hi, kinds):
+        kind = kinds[int(rng.integers(len(kinds)))]
+        p = np.sort(rng.uniform(lo, hi, 4)).tolist()
+        if kind == "gauss":
+            return gauss(name, p[0], float(rng.uniform(0.02, 0.4)) * (hi - lo))
+        return trap(name, *p) if kind == "trap" else tri(name, *p[:3])
+
+    inputs = []
+    for i in range(n_inputs):
+        lo = float(rng.uniform(-5, 5))
+        hi = lo + float(rng.uniform(0.5, 10))
+        terms = tuple(term(f"t{j}", lo, hi, ("gauss", "trap", "tri")) for j in range(4))
+        inputs.append(Variable(f"in{i}", (lo, hi), terms=terms))
+    outputs = []
+    for o in range(n_outputs):
+        lo = float(rng.uniform(-50, 0))
+        hi = lo + float(rng.uniform(1, 60))
+        terms = tuple(term(f"u{j}", lo, hi, ("trap", "tri")) for j in range(3))
+        outputs.append(Variable(f"out{o}", (lo, hi), terms=terms, default=float(lo)))
+    rules = []
+    for _ in range(int(rng.integers(2, 13))):
+        a, b = rng.choice(n_inputs, 2, replace=n_inputs < 2)
+        lits = []
+        for v in (inputs[a], inputs[b]):
+            atom = Is(v.name, v.terms[int(rng.integers(4))].name)
+            lits.append(Not(atom) if rng.uniform() < 0.2 else atom)
+        cons = tuple(
+            (out.name, out.terms[int(rng.integers(3))].name)
+            for out in outputs
+            if rng.uniform() < 0.75
+        ) or ((outputs[0].name, outputs[0].terms[0].name),)
+        rules.append(Rule(And(tuple(lits)), cons))
+    methods = Methods(aggregation="sum", defuzzification="centroid", resolution=201)
+    return RuleBase("table", tuple(inputs), tuple(outputs), tuple(rules), methods)
+
+
+@pytest.mark.parametrize("seed", range(24))
+def test_rule_table_lean_path_equals_the_batch(seed):
+    """The rule-table lean path (power sums per consequent term): trap/tri/gauss inputs,
+    negated literals, several outputs, rules that skip an output, points where no rule fires
+    (declared default, counted): single == batch, value by value and counter by counter."""
+    rng = np.random.default_rng(seed)
+    rb = _random_table(rng, n_inputs=1 + seed % 3, n_outputs=1 + seed % 2)
+    single, batch = FastEngine(rb), FastEngine(rb)
+    x = _points(rb, np.random.default_rng(seed + 500), 40)
+    y = batch.evaluate_array(x)
+    for row, want in zip(x, y):
+        got = single.evaluate(dict(zip(rb.input_names, row.tolist())))
+        assert all(_same(got[n], want[o]) for o, n in enumerate(rb.output_names))
+        if len(rb.output_names) == 1:
+            assert _same(single.step(**dict(zip(rb.input_names, row.tolist()))), want[0])
+    twice = {n: c * (1 + (len(rb.output_names) == 1)) for n, c in batch.stats.defaulted.items()}
+    assert single.stats.defaulted == twice
+
+
+def test_rule_table_lean_path_is_taken():
+    """The generator above reaches the rule-table path (else the test proves nothing new)."""
+    taken = 0
+    for seed in range(24):
+        rb = _random_table(np.random.default_rng(seed), 1 + seed % 3, 1 + seed % 2)
+        taken += "_table_point" in FastEngine(rb)._point.__qualname__
+    assert taken == 24

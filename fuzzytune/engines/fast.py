@@ -77,7 +77,7 @@ import sys
 import threading
 import weakref
 from collections import OrderedDict
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, cast
 
@@ -1734,6 +1734,10 @@ class FastEngine:
         asarray = np.asarray
         # memberships and weights are <= 1, so every firing strength is (no clamp needed)
         capped = bool(np.all(self._antecedents.weights <= 1.0))
+        table = self._rule_table()
+        memberships = self._python_memberships() if table is not None else None
+        if memberships is not None and table is not None and all(c is not None for c in direct):
+            return self._table_point(memberships, table, direct)
 
         def point(values: list[float]) -> list[float] | None:
             h = python_firing(values) if python_firing is not None else None
@@ -1763,12 +1767,63 @@ class FastEngine:
 
         return point
 
-    def _python_firing(self) -> Callable[[list[float]], list[float]] | None:
-        """Firing strengths of one point in plain Python, or None when the rule base has
-        other input kinds than gauss/trap/tri or rules that are not flat and/or of literals."""
-        ante = self._antecedents
-        if ante._general:
-            return None
+    @staticmethod
+    def _table_point(
+        memberships: Callable[[list[float]], list[float]],
+        table: tuple[list[int], list[int]],
+        direct: Sequence[
+            tuple[list[int] | None, list[float], list[float], list[float], list[float], list[float]]
+            | None
+        ],
+    ) -> Callable[[list[float]], list[float] | None]:
+        """The lean path of a rule table (every rule ``a and b``, min AND, weight 1) whose
+        outputs are all ``sum`` + ``centroid`` over trap/tri sets with one polynomial piece.
+
+        The firing strength ``h = min(m_a, m_b) <= 1`` of each pair enters the output only
+        through ``A(h) = c1 h + c2 h^2`` and ``M(h) = c4 h + c5 h^2 + c6 h^3``; pairs with the
+        same coefficients (the rules that share a consequent term) are summed as power sums
+        ``S_k = sum h^k`` first, so each pair costs one min and three additions.
+        """
+        first, second = table
+        plans: list[list[tuple[float, float, float, float, float, list[tuple[int, int]]]]] = []
+        for coef in direct:
+            assert coef is not None  # the caller checked: every output is direct
+            rules_of, c1, c2, c4, c5, c6 = coef
+            rules = range(len(c1)) if rules_of is None else rules_of
+            groups: dict[tuple[float, float, float, float, float], list[tuple[int, int]]] = {}
+            for p, r in enumerate(rules):
+                key = (c1[p], c2[p], c4[p], c5[p], c6[p])
+                groups.setdefault(key, []).append((first[r], second[r]))
+            plans.append([(*key, pairs) for key, pairs in groups.items()])
+
+        def point(values: list[float]) -> list[float] | None:
+            m = memberships(values)
+            result = []
+            for plan in plans:
+                area = moment = 0.0
+                for a1, a2, m1, m2, m3, pairs in plan:
+                    s1 = s2 = s3 = 0.0
+                    for i, j in pairs:
+                        v = m[i]
+                        u = m[j]
+                        if u < v:
+                            v = u
+                        s1 += v
+                        w = v * v
+                        s2 += w
+                        s3 += w * v
+                    area += a1 * s1 + a2 * s2
+                    moment += m1 * s1 + m2 * s2 + m3 * s3
+                if not area > 0:
+                    return None
+                result.append(moment / area)
+            return result
+
+        return point
+
+    def _python_memberships(self) -> Callable[[list[float]], list[float]] | None:
+        """Membership columns of one point in plain Python (with the complements appended when
+        a rule uses ``not``), or None when an input term is not gauss/trap/tri."""
         terms: list[tuple[int, str, tuple[float, ...]]] = []
         order = sorted(self._memberships.column.items(), key=lambda item: item[1])
         index = {v.name: i for i, v in enumerate(self.rb.inputs)}
@@ -1784,21 +1839,10 @@ class FastEngine:
                 terms.append((i, "t", (a, b, c, d, up, down)))
             else:
                 return None
-        rules: list[tuple[bool, list[int], float]] = [(True, [], 1.0)] * ante.n_rules
-        for op, rule_idx, idx in ante._groups:
-            for r, lits in zip(rule_idx.tolist(), idx.tolist()):
-                rules[r] = (op == "and", lits, float(ante.weights[r]))
-        and_prod, or_probor = ante.and_prod, ante.or_probor
-        uses_not = ante.uses_not
-        weights = ante.weights.tolist()
-        unit = ante.unit_weights
-        # the rule-table case: every rule "a and b" with the min AND
-        pairs_min = None
-        if all(conj and len(lits) == 2 for conj, lits, _ in rules) and not and_prod:
-            pairs_min = ([lits[0] for _, lits, _ in rules], [lits[1] for _, lits, _ in rules])
+        uses_not = self._antecedents.uses_not
         exp = math.exp
 
-        def memberships(values: list[float]) -> list[float]:
+        def mixed(values: list[float]) -> list[float]:
             m = []
             for i, kind, p in terms:
                 x = values[i]
@@ -1815,19 +1859,58 @@ class FastEngine:
                         m.append((x - a) * up)
                     else:
                         m.append((d - x) * down)
+            if uses_not:
+                m += [1.0 - v for v in m]
             return m
 
         # exp(-0.5 ((x - mean) / sigma)^2) = exp(-z z) with z = (x - mean) sqrt(0.5) / sigma
         gauss = [(i, p[0], p[1] * math.sqrt(0.5)) for i, kind, p in terms if kind == "g"]
-        gauss_only = len(gauss) == len(terms)
 
-        def firing(values: list[float]) -> list[float]:
-            if gauss_only:
-                m = [exp(-(z := (values[i] - mu) * k) * z) for i, mu, k in gauss]
-            else:
-                m = memberships(values)
+        def gauss_only(values: list[float]) -> list[float]:
+            m = [exp(-(z := (values[i] - mu) * k) * z) for i, mu, k in gauss]
             if uses_not:
                 m += [1.0 - v for v in m]
+            return m
+
+        return gauss_only if len(gauss) == len(terms) else mixed
+
+    def _rule_table(self) -> tuple[list[int], list[int]] | None:
+        """The two literal columns of every rule when each rule is ``a and b`` under the min
+        AND with weight 1 (a rule table), else None."""
+        ante = self._antecedents
+        if ante._general or ante.and_prod or not ante.unit_weights:
+            return None
+        first, second = [0] * ante.n_rules, [0] * ante.n_rules
+        for op, rule_idx, idx in ante._groups:
+            if op != "and" or idx.shape[1] != 2:
+                return None
+            for r, (a, b) in zip(rule_idx.tolist(), idx.tolist()):
+                first[r], second[r] = a, b
+        return first, second
+
+    def _python_firing(self) -> Callable[[list[float]], list[float]] | None:
+        """Firing strengths of one point in plain Python, or None when the rule base has
+        other input kinds than gauss/trap/tri or rules that are not flat and/or of literals."""
+        ante = self._antecedents
+        if ante._general:
+            return None
+        memberships = self._python_memberships()
+        if memberships is None:
+            return None
+        rules: list[tuple[bool, list[int], float]] = [(True, [], 1.0)] * ante.n_rules
+        for op, rule_idx, idx in ante._groups:
+            for r, lits in zip(rule_idx.tolist(), idx.tolist()):
+                rules[r] = (op == "and", lits, float(ante.weights[r]))
+        and_prod, or_probor = ante.and_prod, ante.or_probor
+        weights = ante.weights.tolist()
+        unit = ante.unit_weights
+        # the rule-table case: every rule "a and b" with the min AND
+        pairs_min = None
+        if all(conj and len(lits) == 2 for conj, lits, _ in rules) and not and_prod:
+            pairs_min = ([lits[0] for _, lits, _ in rules], [lits[1] for _, lits, _ in rules])
+
+        def firing(values: list[float]) -> list[float]:
+            m = memberships(values)
             if pairs_min is not None:
                 get = m.__getitem__
                 out = list(map(min, map(get, pairs_min[0]), map(get, pairs_min[1])))
