@@ -1698,7 +1698,8 @@ class FastEngine:
         has checked that the point is finite and in range), no explain. Rule tables over
         gauss/trap/tri inputs are evaluated in plain Python floats (a handful of numpy calls
         cost more than the arithmetic of 25 rules), and ``sum`` + ``centroid`` outputs with
-        trap/tri terms by their per-rule area/moment polynomials. It returns None when an
+        trap/tri terms by their per-rule area/moment polynomials (for a rule table, summed
+        per consequent term as power sums, :meth:`_table_point`). It returns None when an
         output's aggregate is empty; the caller then takes the full path (default, counters,
         warning).
         """
