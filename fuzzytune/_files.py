@@ -27,6 +27,7 @@ fsyncs it and renames it over the target (a symlink at the target is replaced, n
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import stat
@@ -55,6 +56,7 @@ __all__ = [
     "load_toml",
     "parse_json",
     "load_json",
+    "strict_json",
     "atomic_write",
     "check_output",
     "is_inside",
@@ -663,6 +665,28 @@ def _current_umask() -> int:
 def new_file_mode() -> int:
     """The permissions a new file gets from ``open()``: ``0o666 & ~umask``."""
     return 0o666 & ~_current_umask()
+
+
+def strict_json(value: Any) -> Any:
+    """A copy of ``value`` that ``json.dumps(..., allow_nan=False)`` accepts.
+
+    NaN and infinities (which Python's ``json`` writes as the non-standard ``NaN``/``Infinity``)
+    become ``None``; numpy scalars and arrays become numbers and lists, paths strings, anything
+    else its ``str``. For every JSON document we write for other programs to read.
+    """
+    if isinstance(value, bool) or value is None or isinstance(value, str | int):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): strict_json(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | set | frozenset):
+        return [strict_json(v) for v in value]
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    if hasattr(value, "tolist"):  # numpy scalars and arrays
+        return strict_json(value.tolist())
+    return str(value)
 
 
 def atomic_write(

@@ -391,3 +391,29 @@ def test_new_files_get_the_umask_permissions(tmp_path):
     finally:
         os.umask(old)
         _files._umask = None
+
+
+def test_strict_json_is_readable_by_any_json_reader(tmp_path):
+    """NaN/inf become null, numpy values Python ones, paths strings: allow_nan=False accepts it."""
+    import json
+    import math
+
+    import numpy as np
+
+    value = {
+        "nan": math.nan,
+        "inf": -math.inf,
+        "arr": np.array([1.5, np.nan]),
+        "n": np.int64(3),
+        "p": tmp_path,
+        1: (True, None),
+    }
+    text = json.dumps(_files.strict_json(value), allow_nan=False)
+    assert json.loads(text) == {
+        "nan": None,
+        "inf": None,
+        "arr": [1.5, None],
+        "n": 3,
+        "p": str(tmp_path),
+        "1": [True, None],
+    }

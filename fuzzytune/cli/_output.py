@@ -8,28 +8,11 @@ become ``null``; numpy scalars and arrays become numbers and lists, paths string
 from __future__ import annotations
 
 import json
-import math
-import os
 from typing import Any
 
+from fuzzytune._files import strict_json as strict
+
 __all__ = ["strict", "dumps"]
-
-
-def strict(value: Any) -> Any:
-    """A copy of ``value`` that ``json.dumps(..., allow_nan=False)`` accepts."""
-    if isinstance(value, bool) or value is None or isinstance(value, str | int):
-        return value
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): strict(v) for k, v in value.items()}
-    if isinstance(value, list | tuple | set | frozenset):
-        return [strict(v) for v in value]
-    if isinstance(value, os.PathLike):
-        return os.fspath(value)
-    if hasattr(value, "tolist"):  # numpy scalars and arrays
-        return strict(value.tolist())
-    return str(value)
 
 
 def dumps(value: Any, *, indent: int | None = 2) -> str:

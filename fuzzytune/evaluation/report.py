@@ -236,24 +236,11 @@ def write_report(result: Any, out_dir: str | Path) -> dict[str, str]:
         summary["table"] = json.loads(table.to_json(orient="records"))
     summary["history"] = result.history
     # strict JSON (NaN/inf -> null), readable by any JSON reader; written atomically
-    _files.atomic_write(res_json, json.dumps(_strict_json(summary), indent=1, allow_nan=False))
+    _files.atomic_write(
+        res_json, json.dumps(_files.strict_json(summary), indent=1, allow_nan=False)
+    )
     paths["report"] = str(report)
     paths["result_json"] = str(res_json)
     for _, name in images:
         paths[name.rsplit(".", 1)[0]] = str(out / name)
     return paths
-
-
-def _strict_json(value: Any) -> Any:
-    """A copy of ``value`` with NaN/inf as None and numpy values as Python ones."""
-    if isinstance(value, bool) or value is None or isinstance(value, str | int):
-        return value
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {str(k): _strict_json(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_strict_json(v) for v in value]
-    if hasattr(value, "tolist"):  # numpy scalars and arrays
-        return _strict_json(value.tolist())
-    return str(value)
