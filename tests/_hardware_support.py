@@ -41,3 +41,22 @@ def leak_check():
         ch for ch in virtual.channels if str(ch).startswith("test-") and virtual.channels[ch]
     ]
     assert not leftover, f"virtual CAN channels still open: {leftover}"
+
+
+def freeze_creeping(path: Path) -> Path:
+    """Write a frozen controller that always verges by 0.05 deg: it never converges, so a run
+    lasts until it is stopped (for the kill and interrupt tests). Returns ``path``."""
+    import numpy as np
+
+    from fuzzytune.export.freeze import Axis, freeze_function
+
+    freeze_function(
+        lambda X: np.full((len(X), 1), -0.05),
+        path,
+        name="creep",
+        inputs=[Axis("zncc", (0.0, 1.0)), Axis("depth", (0.0, 4.0), "m")],
+        outputs=[Axis("step", (-1.0, 1.0), "deg")],
+        n_random=200,
+        n_golden=4,
+    )
+    return path

@@ -24,11 +24,9 @@ import sys
 import time
 
 import can
-import numpy as np
 import pytest
-from _hardware_support import ROOT, fast_config, leak_check
+from _hardware_support import ROOT, fast_config, freeze_creeping, leak_check
 
-from fuzzytune.export.freeze import Axis, freeze_function
 from fuzzytune.hardware.canopen_head import CanopenHead
 from fuzzytune.hardware.cia402 import OD, PowerState
 from fuzzytune.hardware.loop import run_head
@@ -291,17 +289,7 @@ def multicast():
 
 @pytest.fixture(scope="module")
 def creep_artifact(tmp_path_factory):
-    path = tmp_path_factory.mktemp("ctrl") / "creep.frozen.json"
-    freeze_function(
-        lambda X: np.full((len(X), 1), -0.05),
-        path,
-        name="creep",
-        inputs=[Axis("zncc", (0.0, 1.0)), Axis("depth", (0.0, 4.0), "m")],
-        outputs=[Axis("step", (-1.0, 1.0), "deg")],
-        n_random=200,
-        n_golden=4,
-    )
-    return path
+    return freeze_creeping(tmp_path_factory.mktemp("ctrl") / "creep.frozen.json")
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGKILL")

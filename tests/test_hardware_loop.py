@@ -19,11 +19,11 @@ import can
 import cv2
 import numpy as np
 import pytest
-from _hardware_support import ROOT, SIM_HEAD, fast_config, leak_check
+from _hardware_support import ROOT, SIM_HEAD, fast_config, freeze_creeping, leak_check
 
 from fuzzytune import frozen
 from fuzzytune.errors import HeadError
-from fuzzytune.export.freeze import Axis, freeze, freeze_function
+from fuzzytune.export.freeze import freeze
 from fuzzytune.formats.toml import load_rulebase
 from fuzzytune.hardware.cia402 import PowerState
 from fuzzytune.hardware.loop import run_head
@@ -45,17 +45,7 @@ def paper(tmp_path_factory):
 @pytest.fixture(scope="module")
 def creeping(tmp_path_factory):
     """A frozen controller that always verges by 0.05 deg: never converges (for kill tests)."""
-    path = tmp_path_factory.mktemp("ctrl") / "creep.frozen.json"
-    freeze_function(
-        lambda X: np.full((len(X), 1), -0.05),
-        path,
-        name="creep",
-        inputs=[Axis("zncc", (0.0, 1.0)), Axis("depth", (0.0, 4.0), "m")],
-        outputs=[Axis("step", (-1.0, 1.0), "deg")],
-        n_random=200,
-        n_golden=4,
-    )
-    return path
+    return freeze_creeping(tmp_path_factory.mktemp("ctrl") / "creep.frozen.json")
 
 
 class Hook:
