@@ -84,6 +84,7 @@ from typing import Any, cast
 import numpy as np
 
 from fuzzytune._typing import FloatArray
+from fuzzytune.engines import _kernels
 from fuzzytune.errors import EngineError
 from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf
 from fuzzytune.spec.model import (
@@ -676,6 +677,7 @@ class _Output:
         index: int,
         aggregation: str,
         defuzzification: str,
+        compiled: bool = True,
     ) -> None:
         self.name = var.name
         self.index = index
@@ -766,6 +768,37 @@ class _Output:
             self._prepare_exact()
         elif self.mode == "additive" and not self.prod:
             self._layer_cake_table()
+        self._kernel: tuple[Any, ...] | None = None
+        if (
+            compiled
+            and _kernels.AVAILABLE
+            and self.mode in ("exact", "maxima", "quadrature")
+            and not (aggregation == "probor" and self.prod)
+        ):
+            self._kernel = self._kernel_tables()
+
+    def _kernel_tables(self) -> tuple[Any, ...]:
+        """Static arguments of :func:`_kernels.defuzzify_grouped`: pairs grouped per term."""
+        used = np.unique(self.pair_term)
+        position = {int(t): i for i, t in enumerate(used)}
+        group = np.array([position[int(t)] for t in self.pair_term], dtype=np.int64)
+        order = np.argsort(group, kind="stable").astype(np.int64)
+        offsets = np.zeros(len(used) + 1, dtype=np.int64)
+        np.cumsum(np.bincount(group, minlength=len(used)), out=offsets[1:])
+        corners = np.array([_corners(self.terms[int(t)]) for t in used]).reshape(-1, 4)
+        knots = np.concatenate([[self.lo, self.hi], corners.ravel()])
+        knots = np.unique(knots[(knots >= self.lo) & (knots <= self.hi)])
+        return (
+            order,
+            offsets,
+            corners,
+            knots,
+            self.lo,
+            self.hi,
+            _kernels.AGG_CODES[self.aggregation],
+            _kernels.DEFUZZ_CODES[self.defuzzification],
+            self.prod,
+        )
 
     # -- set strengths ----------------------------------------------------------------
     def set_strengths(self, firing: FloatArray) -> FloatArray:
@@ -1539,6 +1572,12 @@ class _Output:
         n = firing.shape[0]
         if self.mode == "none":
             return np.full(n, np.nan), np.ones(n, dtype=bool)
+        if self._kernel is not None:
+            h = firing if self._identity_pairs else firing[:, self.pair_rule]
+            value = np.empty(n)
+            h = np.ascontiguousarray(h, dtype=np.float64)
+            _kernels.defuzzify_grouped(h, *self._kernel, value)
+            return value, np.isnan(value)
         h = self.set_strengths(firing)
         if self.mode == "additive":
             if self.prod:
@@ -1616,6 +1655,10 @@ class FastEngine:
         defuzzification, resolution and the out-of-range policy).
     aggregation, defuzzification : str, optional
         Overrides of ``rb.methods`` (for method sweeps).
+    compiled : bool, default True
+        Use the compiled kernels (numba) where they apply (see :attr:`backends`); False
+        runs the numpy paths (the same modes and results to round-off, slower). Without
+        numba installed (or with ``FUZZYTUNE_NO_NUMBA=1``) the numpy paths always run.
 
     Notes
     -----
@@ -1642,6 +1685,7 @@ class FastEngine:
         *,
         aggregation: str | None = None,
         defuzzification: str | None = None,
+        compiled: bool = True,
     ) -> None:
         m = rb.methods
         _check_choice("AND method", m.and_, AND_METHODS)
@@ -1672,7 +1716,7 @@ class FastEngine:
         self._memberships = _MembershipBlocks(rb.inputs)
         self._antecedents = _Antecedents(rb, self._memberships.column, self._memberships.n_terms)
         self._outputs = [
-            _Output(rb, var, o, self.aggregation, self.defuzzification)
+            _Output(rb, var, o, self.aggregation, self.defuzzification, compiled)
             for o, var in enumerate(rb.outputs)
         ]
         self.rule_labels = tuple(rule.label or f"rule {r}" for r, rule in enumerate(rb.rules))
@@ -1688,6 +1732,13 @@ class FastEngine:
         """How each output is defuzzified: ``additive``, ``exact``, ``maxima``,
         ``quadrature``, ``sampled`` or ``none`` (no rule reaches it)."""
         return {o.name: o.mode for o in self._outputs}
+
+    @property
+    def backends(self) -> dict[str, str]:
+        """What runs each output's mode: ``numba`` (the compiled kernel of
+        :mod:`fuzzytune.engines._kernels`: exact, maxima and quadrature modes of trap/tri
+        outputs, except probor with prod implication) or ``numpy``."""
+        return {o.name: "numpy" if o._kernel is None else "numba" for o in self._outputs}
 
     # -- one live point -----------------------------------------------------------------
     def _compile_point(self) -> Callable[[list[float]], list[float] | None]:

@@ -1,0 +1,761 @@
+"""Compiled per-point defuzzification of trap/tri outputs (the only module that imports numba).
+
+One exact algorithm for ``max``, ``min``, ``sum`` and ``probor`` under ``min`` implication, and
+``max``/``min``/``sum`` under ``prod`` (where rules merge per term), for all five defuzzifiers.
+``docs/engine.md`` ("The compiled kernel") has the derivation; in short:
+
+* Rules are **grouped per consequent term**. For the rules r of term t with strengths ``H_r``
+  (sorted once per point, O(R log R)), the term's share of the aggregate is a function of the
+  term's membership ``m = mu_t(x)`` alone: ``sum_r min(H_r, m) = PS[j] + (k - j) m`` and
+  ``log prod_r (1 - min(H_r, m)) = LS[j] + (k - j) log(1 - m)``, where ``j`` levels are
+  ``<= m`` and PS/LS are prefix sums of the sorted levels (``max``/``min`` keep one level,
+  the largest/smallest strength; ``prod`` a weight W with share ``W m``).
+* The output range is cut at the term corners (static knots). Inside one static interval
+  every term is in one zone (outside, rising, flat, falling), so only the terms whose
+  support covers it are visited, and each one's level pointer ``j`` moves monotonically: the
+  clip points ``a + H (b - a)`` / ``d - H (d - c)`` of each term arrive already sorted and
+  are merged on the fly. Between two consecutive clip points each share is linear in x
+  (``max``/``min``/``sum``) or ``(1 - mu)^K`` (probor).
+* Per segment: ``sum`` adds the linear shares; ``max``/``min`` walk the upper/lower envelope
+  of the shares (O(active^2) per segment, active = terms covering it); the result is a list
+  of linear pieces, defuzzified exactly (centroid and bisector in closed form, maxima with
+  the ``MAX_RTOL``/``TIE_XTOL`` tie rules of :mod:`fuzzytune.engines.fast`). ``probor``
+  keeps per segment the constant and the sloped factors, integrates by 6-node
+  Gauss-Legendre (exact up to degree 10), finds the bisector by bracketed Newton steps and
+  the maxima at segment ends (``1 - probor`` is log-concave there) with bisection cuts.
+
+Cost per point: O(R log R) for the sort, O(E * active) for E clip points, plus, for probor,
+O(segments * nodes * sloped terms) transcendental calls.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+
+def _load_njit() -> tuple[Callable[..., Any], bool]:
+    """numba's ``njit``, or (without numba, or with ``FUZZYTUNE_NO_NUMBA=1``) a no-op
+    decorator; the engine then runs its numpy paths (fast.py) instead of these kernels."""
+    if os.environ.get("FUZZYTUNE_NO_NUMBA"):
+        return (lambda *args, **kwargs: lambda fn: fn), False
+    try:  # numba is part of the `rules` extra
+        import numba
+    except ImportError:  # pragma: no cover - a toolkit installed without the extra
+        return (lambda *args, **kwargs: lambda fn: fn), False
+    return numba.njit, True
+
+
+njit, AVAILABLE = _load_njit()
+
+__all__ = ["AVAILABLE", "AGG_CODES", "DEFUZZ_CODES", "defuzzify_grouped"]
+
+AGG_CODES = {"max": 0, "min": 1, "sum": 2, "probor": 3}
+DEFUZZ_CODES = {"centroid": 0, "bisector": 1, "mom": 2, "som": 3, "lom": 4}
+
+# the same constants as fast.py (imported from there would make the import circular)
+_MAX_RTOL = 1e-12
+_TIE_XTOL = 1e-9
+_BISECTION_STEPS = 1100
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(6)
+# Gauss-Legendre rules with 1..6 nodes (row n - 1, padded with zeros): a segment whose
+# aggregate is a polynomial of degree D gets ceil((D + 2) / 2) nodes (moment exact), at most 6
+_GL_NX = np.zeros((6, 6))
+_GL_NW = np.zeros((6, 6))
+for _n in range(1, 7):
+    _GL_NX[_n - 1, :_n], _GL_NW[_n - 1, :_n] = np.polynomial.legendre.leggauss(_n)
+_INV_2SQRT3 = 1.0 / (2.0 * math.sqrt(3.0))
+_SQRT3_2 = math.sqrt(3.0) / 2.0
+
+_OUT, _RISE, _FLAT, _FALL = 0, 1, 2, 3
+
+
+@njit(cache=True, nogil=True)
+def _insertion_sort(v: np.ndarray, n: int) -> None:  # pragma: no cover - compiled
+    for i in range(1, n):
+        x = v[i]
+        j = i - 1
+        while j >= 0 and v[j] > x:
+            v[j + 1] = v[j]
+            j -= 1
+        v[j + 1] = x
+
+
+@njit(cache=True, nogil=True)
+def _segment_solve(p0: float, p1: float, length: float, rem: float) -> float:  # pragma: no cover
+    """Distance from a segment's start where the area under the line p0 -> p1 reaches rem."""
+    if length <= 0.0:
+        return 0.0
+    disc = p0 * p0 + 2.0 * (p1 - p0) * rem / length
+    if disc < 0.0:
+        disc = 0.0
+    den = p0 + math.sqrt(disc)
+    t = 2.0 * rem / den if den > 0.0 else 0.0
+    return min(max(t, 0.0), length)
+
+
+@njit(cache=True, nogil=True)
+def _maximal(method: int, ok: np.ndarray, port: np.ndarray, n: int, span: float) -> float:
+    """som / lom / mom of portions ``port[i] = (ps, pe)`` ordered along x, where ``ok[i]``
+    (``fast._maximal_value``: touching portions form one interval; an interval shorter than
+    ``TIE_XTOL * span`` is a point; mom weights by length, else ``(som + lom) / 2``)."""
+    som = np.inf
+    lom = -np.inf
+    for i in range(n):
+        if ok[i]:
+            som = min(som, port[i, 0])
+            lom = max(lom, port[i, 1])
+    if method == 3:
+        return som
+    if method == 4:
+        return lom
+    wsum = 0.0
+    msum = 0.0
+    i = 0
+    while i < n:
+        if not ok[i]:
+            i += 1
+            continue
+        first = i
+        last = i
+        length = port[i, 1] - port[i, 0]
+        j = i + 1
+        while j < n:
+            if not ok[j]:
+                j += 1
+                continue
+            if port[last, 1] != port[j, 0]:
+                break
+            length += port[j, 1] - port[j, 0]
+            last = j
+            j += 1
+        if length >= _TIE_XTOL * span:
+            for q in range(first, last + 1):
+                if ok[q]:
+                    w = port[q, 1] - port[q, 0]
+                    wsum += w
+                    msum += w * 0.5 * (port[q, 0] + port[q, 1])
+        i = last + 1
+    if wsum > 0.0:
+        return msum / wsum
+    return 0.5 * (som + lom)
+
+
+@njit(cache=True, nogil=True)
+def _defuzz_pieces(
+    method: int, pc: np.ndarray, g: int, span: float, ok: np.ndarray, port: np.ndarray
+) -> float:  # pragma: no cover - compiled
+    """Defuzzify linear pieces ``pc[i] = (u, v, yu, yv)``, i < g (``fast._defuzz_segments``);
+    NaN when empty."""
+    if method <= 1:
+        total = 0.0
+        for i in range(g):
+            total += 0.5 * (pc[i, 1] - pc[i, 0]) * (pc[i, 2] + pc[i, 3])
+        if not total > 0.0:
+            return np.nan
+        if method == 0:
+            moment = 0.0
+            for i in range(g):
+                u, v, yu, yv = pc[i, 0], pc[i, 1], pc[i, 2], pc[i, 3]
+                moment += (v - u) * (u * (2.0 * yu + yv) + v * (yu + 2.0 * yv)) / 6.0
+            return moment / total
+        half = 0.5 * total
+        cum = 0.0
+        xl = pc[g - 1, 1]
+        for i in range(g):
+            area = 0.5 * (pc[i, 1] - pc[i, 0]) * (pc[i, 2] + pc[i, 3])
+            if cum + area >= half:
+                xl = pc[i, 0] + _segment_solve(pc[i, 2], pc[i, 3], pc[i, 1] - pc[i, 0], half - cum)
+                break
+            cum += area
+        cum = 0.0
+        xr = pc[0, 0]
+        for i in range(g - 1, -1, -1):
+            area = 0.5 * (pc[i, 1] - pc[i, 0]) * (pc[i, 2] + pc[i, 3])
+            if cum + area >= half:
+                xr = pc[i, 1] - _segment_solve(pc[i, 3], pc[i, 2], pc[i, 1] - pc[i, 0], half - cum)
+                break
+            cum += area
+        return 0.5 * (xl + xr)
+    top = 0.0
+    for i in range(g):
+        if pc[i, 1] > pc[i, 0]:
+            top = max(top, pc[i, 2], pc[i, 3])
+    if not top > 0.0:
+        return np.nan
+    thr = top * (1.0 - _MAX_RTOL)
+    for i in range(g):
+        u, v = pc[i, 0], pc[i, 1]
+        length = v - u
+        a = pc[i, 2] if length > 0.0 else 0.0
+        b = pc[i, 3] if length > 0.0 else 0.0
+        in_u = a >= thr
+        in_v = b >= thr
+        ok[i] = in_u or in_v
+        if in_u:
+            port[i, 0] = u
+        else:
+            f = (b - thr) / (b - a) if b != a else 0.0
+            port[i, 0] = v - length * min(max(f, 0.0), 1.0)
+        if in_v:
+            port[i, 1] = v
+        else:
+            f = (a - thr) / (a - b) if a != b else 0.0
+            port[i, 1] = u + length * min(max(f, 0.0), 1.0)
+    return _maximal(method, ok, port, g, span)
+
+
+@njit(cache=True, nogil=True)
+def _probor_at(x: float, c0: float, f0: int, nsl: int, fac: np.ndarray) -> float:
+    """The grouped probor aggregate ``1 - exp(c0 + sum K log(1 - mu))`` at x on a segment;
+    factor rows ``fac[f0:f0 + nsl] = (K, slope, anchor, mlo, mhi)``, ``mu = (x - anchor)
+    slope`` clamped to ``[mlo, mhi]``."""  # pragma: no cover - compiled
+    s = c0
+    for q in range(f0, f0 + nsl):
+        mu = min(max((x - fac[q, 2]) * fac[q, 1], fac[q, 3]), fac[q, 4])
+        if mu >= 1.0:
+            return 1.0
+        s += fac[q, 0] * math.log1p(-mu)
+    return -math.expm1(s)
+
+
+@njit(cache=True, nogil=True)
+def _probor_area(
+    x0: float, length: float, c0: float, f0: int, nsl: int, fac: np.ndarray
+) -> float:  # pragma: no cover - compiled
+    """6-node Gauss-Legendre area of the probor aggregate on [x0, x0 + length]."""
+    half = 0.5 * length
+    mid = x0 + half
+    total = 0.0
+    for i in range(6):
+        x = mid + half * _GL_X[i]
+        s = c0
+        f = -1.0
+        for q in range(f0, f0 + nsl):
+            mu = min(max((x - fac[q, 2]) * fac[q, 1], fac[q, 3]), fac[q, 4])
+            if mu >= 1.0:
+                f = 1.0
+                break
+            s += fac[q, 0] * math.log1p(-mu)
+        if f < 0.0:
+            f = -math.expm1(s)
+        total += _GL_W[i] * f
+    return half * total
+
+
+@njit(cache=True, nogil=True)
+def _solve_probor(
+    start: float,
+    length: float,
+    rem: float,
+    sign: float,
+    c0: float,
+    f0: int,
+    nsl: int,
+    fac: np.ndarray,
+) -> float:  # pragma: no cover - compiled
+    """x = start + sign t with the area between start and x equal to rem (``fast._solve_area``:
+    Newton steps inside a shrinking bracket, every eighth step bisects)."""
+    lo_t = 0.0
+    hi_t = max(length, 0.0)
+    t = 0.5 * hi_t
+    tol = 4e-16 * (abs(start) + hi_t)
+    for step in range(_BISECTION_STEPS):
+        x0 = start if sign > 0 else start - t
+        gval = _probor_area(x0, t, c0, f0, nsl, fac) - rem
+        if gval == 0.0:
+            break
+        if gval < 0.0:
+            lo_t = t
+        else:
+            hi_t = t
+        slope = _probor_at(start + sign * t, c0, f0, nsl, fac)
+        newton = t - gval / slope if slope > 0.0 else -1.0
+        ok = newton >= lo_t and newton <= hi_t and step % 8 != 7
+        if ok and abs(newton - t) <= tol:
+            t = newton
+            break
+        if hi_t - lo_t <= tol:
+            t = 0.5 * (lo_t + hi_t)
+            break
+        t = newton if ok else 0.5 * (lo_t + hi_t)
+    return start + sign * min(max(t, 0.0), max(length, 0.0))
+
+
+@njit(cache=True, nogil=True)
+def _cut_probor(
+    inside: float,
+    outside: float,
+    thr: float,
+    span: float,
+    c0: float,
+    f0: int,
+    nsl: int,
+    fac: np.ndarray,
+) -> float:  # pragma: no cover - compiled
+    """Where the probor aggregate falls below thr between inside (>= thr) and outside."""
+    if nsl == 1 and fac[f0, 1] != 0.0 and c0 > -np.inf:
+        # -expm1(c0 + K log1p(-mu)) = thr  <=>  mu = -expm1((log1p(-thr) - c0) / K)
+        mu = -math.expm1((math.log1p(-thr) - c0) / fac[f0, 0])
+        if fac[f0, 3] <= mu <= fac[f0, 4]:
+            x = fac[f0, 2] + mu / fac[f0, 1]
+            lo_x = min(inside, outside)
+            hi_x = max(inside, outside)
+            x = min(max(x, lo_x), hi_x)
+            if _probor_at(x, c0, f0, nsl, fac) >= thr:
+                return x
+    a = inside
+    b = outside
+    tol = 2e-16 * (span + abs(a))
+    for _ in range(_BISECTION_STEPS):
+        m = 0.5 * (a + b)
+        if _probor_at(m, c0, f0, nsl, fac) >= thr:
+            a = m
+        else:
+            b = m
+        if abs(b - a) <= tol:
+            break
+    return a
+
+
+@njit(cache=True, nogil=True)
+def _defuzz_probor(
+    method: int,
+    g: int,
+    span: float,
+    seg: np.ndarray,
+    fac: np.ndarray,
+    ok: np.ndarray,
+    port: np.ndarray,
+) -> float:  # pragma: no cover - compiled
+    """Defuzzify the probor segments ``seg[i] = (u, v, c0, first factor, n factors, area)``."""
+    if method <= 1:
+        total = 0.0
+        moment = 0.0
+        for i in range(g):
+            u, v, c0 = seg[i, 0], seg[i, 1], seg[i, 2]
+            f0, nsl = int(seg[i, 3]), int(seg[i, 4])
+            length = v - u
+            if nsl == 0:
+                area = length * -math.expm1(c0)
+                mom = area * 0.5 * (u + v)
+            else:
+                half = 0.5 * length
+                mid = u + half
+                area = 0.0
+                mom = 0.0
+                degree = 0.0
+                for q in range(f0, f0 + nsl):
+                    degree += fac[q, 0]
+                nodes = min(6, max(1, int(math.ceil(0.5 * (degree + 2.0)))))
+                for k in range(nodes):
+                    x = mid + half * _GL_NX[nodes - 1, k]
+                    s = c0
+                    f = -1.0
+                    for q in range(f0, f0 + nsl):
+                        mu = min(max((x - fac[q, 2]) * fac[q, 1], fac[q, 3]), fac[q, 4])
+                        if mu >= 1.0:
+                            f = 1.0
+                            break
+                        s += fac[q, 0] * math.log1p(-mu)
+                    if f < 0.0:
+                        f = -math.expm1(s)
+                    area += _GL_NW[nodes - 1, k] * f
+                    mom += _GL_NW[nodes - 1, k] * f * x
+                area *= half
+                mom *= half
+            seg[i, 5] = area
+            total += area
+            moment += mom
+        if not total > 0.0:
+            return np.nan
+        if method == 0:
+            return moment / total
+        half_total = 0.5 * total
+        cum = 0.0
+        xl = seg[g - 1, 1]
+        for i in range(g):
+            if cum + seg[i, 5] >= half_total:
+                xl = _solve_probor(
+                    seg[i, 0],
+                    seg[i, 1] - seg[i, 0],
+                    half_total - cum,
+                    1.0,
+                    seg[i, 2],
+                    int(seg[i, 3]),
+                    int(seg[i, 4]),
+                    fac,
+                )
+                break
+            cum += seg[i, 5]
+        cum = 0.0
+        xr = seg[0, 0]
+        for i in range(g - 1, -1, -1):
+            if cum + seg[i, 5] >= half_total:
+                xr = _solve_probor(
+                    seg[i, 1],
+                    seg[i, 1] - seg[i, 0],
+                    half_total - cum,
+                    -1.0,
+                    seg[i, 2],
+                    int(seg[i, 3]),
+                    int(seg[i, 4]),
+                    fac,
+                )
+                break
+            cum += seg[i, 5]
+        return 0.5 * (xl + xr)
+    # maxima: one-sided values at the ends and the midpoint of every segment
+    top = 0.0
+    for i in range(g):
+        u, v, c0 = seg[i, 0], seg[i, 1], seg[i, 2]
+        f0, nsl = int(seg[i, 3]), int(seg[i, 4])
+        if not v > u:
+            continue
+        fu = _probor_at(u, c0, f0, nsl, fac)
+        fv = _probor_at(v, c0, f0, nsl, fac)
+        fm = _probor_at(0.5 * (u + v), c0, f0, nsl, fac)
+        seg[i, 5] = fm
+        port[2 * i, 0] = fu
+        port[2 * i, 1] = fv
+        top = max(top, fu, fv, fm)
+    if not top > 0.0:
+        return np.nan
+    thr = top * (1.0 - _MAX_RTOL)
+    # portions: (left piece, right piece) of each segment, in order along x
+    for i in range(g):
+        u, v, c0 = seg[i, 0], seg[i, 1], seg[i, 2]
+        f0, nsl = int(seg[i, 3]), int(seg[i, 4])
+        if not v > u:
+            ok[2 * i] = False
+            ok[2 * i + 1] = False
+            continue
+        fu, fv, fm = port[2 * i, 0], port[2 * i, 1], seg[i, 5]
+        in_u = fu >= thr
+        in_v = fv >= thr
+        mid = 0.5 * (u + v)
+        if in_u and in_v and fm >= thr:
+            ok[2 * i] = True
+            port[2 * i, 0] = u
+            port[2 * i, 1] = v
+            ok[2 * i + 1] = False
+            continue
+        ok[2 * i] = in_u
+        port[2 * i, 0] = u
+        port[2 * i, 1] = u
+        if in_u:
+            port[2 * i, 1] = _cut_probor(u, mid if in_v else v, thr, span, c0, f0, nsl, fac)
+        ok[2 * i + 1] = in_v
+        port[2 * i + 1, 0] = v
+        port[2 * i + 1, 1] = v
+        if in_v:
+            port[2 * i + 1, 0] = _cut_probor(v, mid if in_u else u, thr, span, c0, f0, nsl, fac)
+    return _maximal(method, ok, port, 2 * g, span)
+
+
+@njit(cache=True, nogil=True)
+def defuzzify_grouped(
+    h: np.ndarray,
+    order: np.ndarray,
+    offsets: np.ndarray,
+    corners: np.ndarray,
+    knots: np.ndarray,
+    lo: float,
+    hi: float,
+    agg: int,
+    method: int,
+    prod: bool,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """Defuzzify trap/tri implied sets, rules grouped per term; NaN where the set is empty.
+
+    Parameters
+    ----------
+    h : (n, S) float64
+        Strength of each (rule, consequent) pair of this output.
+    order, offsets : int64
+        ``order[offsets[t]:offsets[t + 1]]`` are the pair columns of term t.
+    corners : (T, 4) float64
+        Corners ``a, b, c, d`` of the T terms (``b == c`` for a triangle).
+    knots : (K,) float64
+        The sorted distinct static knots: range ends and every corner inside the range.
+    lo, hi : float
+        The output range.
+    agg, method : int
+        ``AGG_CODES`` and ``DEFUZZ_CODES``.
+    prod : bool
+        Implication ``prod`` (then probor is not supported here).
+    out : (n,) float64
+        Written: the defuzzified values.
+    """
+    n = h.shape[0]
+    nt = corners.shape[0]
+    span = hi - lo
+    total_k = offsets[nt]
+    grouped = (agg == 2 or agg == 3) and not prod  # every rule keeps its own level
+    # per term (int): levels start, number of levels, zone, pointer, used
+    ti = np.zeros((nt, 4), dtype=np.int64)
+    # per term (float): a, b, c, d, 1/(b - a), 1/(d - c), weight
+    tf = np.zeros((nt, 7))
+    n_used = 0
+    for t in range(nt):
+        a, b, c, d = corners[t, 0], corners[t, 1], corners[t, 2], corners[t, 3]
+        tf[t, 0], tf[t, 1], tf[t, 2], tf[t, 3] = a, b, c, d
+        tf[t, 4] = 1.0 / (b - a) if b > a else 0.0
+        tf[t, 5] = 1.0 / (d - c) if d > c else 0.0
+        if offsets[t + 1] > offsets[t]:
+            n_used += 1
+    lev = np.zeros(total_k + nt)
+    pre = np.zeros(total_k + 2 * nt)
+    nk = knots.shape[0]
+    max_events = nk + 2 * (total_k + nt) + 2
+    cap = max_events * max(nt, 2) + 4
+    pc = np.empty((cap, 4))  # linear pieces: u, v, yu, yv
+    ok = np.zeros(cap, dtype=np.bool_)
+    port = np.empty((cap, 2))
+    seg = np.empty((max_events, 6))  # probor segments: u, v, c0, first factor, n factors, -
+    fac = np.empty((max_events * max(nt, 1), 5))  # probor factors: K, slope, anchor, lo, hi
+    active = np.zeros(nt, dtype=np.int64)
+    ya = np.empty(max(nt, 1))
+    yb = np.empty(max(nt, 1))
+    for row in range(n):
+        # ---- sorted levels and prefix sums per term ------------------------------------
+        pos = 0
+        for t in range(nt):
+            ti[t, 0] = pos
+            s0 = offsets[t]
+            s1 = offsets[t + 1]
+            if s1 == s0:
+                ti[t, 1] = 0
+                continue
+            if prod:
+                acc = 0.0 if agg == 2 else h[row, order[s0]]
+                for s in range(s0, s1):
+                    hv = h[row, order[s]]
+                    if agg == 2:
+                        acc += hv
+                    elif agg == 0:
+                        acc = max(acc, hv)
+                    else:
+                        acc = min(acc, hv)
+                tf[t, 6] = acc
+                ti[t, 1] = 0
+                continue
+            if grouped:
+                k = s1 - s0
+                for s in range(k):
+                    lev[pos + s] = min(h[row, order[s0 + s]], 1.0)
+                if k <= 16:
+                    _insertion_sort(lev[pos : pos + k], k)
+                else:
+                    lev[pos : pos + k].sort()
+            else:
+                k = 1
+                acc = h[row, order[s0]]
+                for s in range(s0, s1):
+                    acc = max(acc, h[row, order[s]]) if agg == 0 else min(acc, h[row, order[s]])
+                lev[pos] = min(acc, 1.0)
+            ti[t, 1] = k
+            base = pos + t
+            acc = 0.0
+            pre[base] = 0.0
+            for j in range(k):
+                lv = lev[pos + j]
+                if agg == 3:
+                    acc += math.log1p(-lv) if lv < 1.0 else -np.inf
+                else:
+                    acc += lv
+                pre[base + j + 1] = acc
+            pos += k
+        # ---- sweep: static intervals, clip points merged inside each ----------------------
+        g = 0  # linear pieces, or probor segments
+        nf = 0  # probor factors
+        for kn in range(nk - 1):
+            x0 = knots[kn]
+            x1 = knots[kn + 1]
+            if not x1 > x0:
+                continue
+            xm = 0.5 * (x0 + x1)
+            na = 0
+            for t in range(nt):
+                if offsets[t + 1] == offsets[t]:
+                    continue
+                a, b, c, d = tf[t, 0], tf[t, 1], tf[t, 2], tf[t, 3]
+                if xm <= a or xm >= d:
+                    continue
+                k = ti[t, 1]
+                b0 = ti[t, 0]
+                j = 0
+                if xm < b:
+                    z = _RISE  # j = levels whose clip point a + L (b - a) is <= x0
+                    while j < k and a + lev[b0 + j] * (b - a) <= x0:
+                        j += 1
+                elif xm <= c:
+                    z = _FLAT
+                    j = k
+                else:
+                    z = _FALL  # j = levels whose clip point d - L (d - c) is > x0
+                    while j < k and d - lev[b0 + j] * (d - c) > x0:
+                        j += 1
+                ti[t, 2] = z
+                ti[t, 3] = j
+                active[na] = t
+                na += 1
+            if agg == 1 and na < n_used:
+                # min over all rules: a term that is 0 here makes the aggregate 0
+                pc[g, 0], pc[g, 1], pc[g, 2], pc[g, 3] = x0, x1, 0.0, 0.0
+                g += 1
+                continue
+            x = x0
+            while x < x1:
+                e = x1  # the next clip point of any active term
+                for q in range(na):
+                    t = active[q]
+                    j = ti[t, 3]
+                    if ti[t, 2] == _RISE and j < ti[t, 1]:
+                        e = min(e, tf[t, 0] + lev[ti[t, 0] + j] * (tf[t, 1] - tf[t, 0]))
+                    elif ti[t, 2] == _FALL and j > 0:
+                        e = min(e, tf[t, 3] - lev[ti[t, 0] + j - 1] * (tf[t, 3] - tf[t, 2]))
+                if e > x:
+                    # ---- the segment [x, e]: every active share is linear (or a power)
+                    if agg == 3:
+                        c0 = 0.0
+                        f0 = nf
+                        for q in range(na):
+                            t = active[q]
+                            k = ti[t, 1]
+                            j = ti[t, 3]
+                            z = ti[t, 2]
+                            c0 += pre[ti[t, 0] + t + j]
+                            if k > j and z != _FLAT:
+                                fac[nf, 0] = k - j
+                                if z == _RISE:  # mu = (x - anchor) slope: no cancellation
+                                    fac[nf, 1] = tf[t, 4]
+                                    fac[nf, 2] = tf[t, 0]
+                                else:
+                                    fac[nf, 1] = -tf[t, 5]
+                                    fac[nf, 2] = tf[t, 3]
+                                fac[nf, 3] = lev[ti[t, 0] + j - 1] if j > 0 else 0.0
+                                fac[nf, 4] = lev[ti[t, 0] + j] if j < k else 1.0
+                                nf += 1
+                        seg[g, 0], seg[g, 1], seg[g, 2] = x, e, c0
+                        seg[g, 3], seg[g, 4] = f0, nf - f0
+                        g += 1
+                    else:
+                        s_u = 0.0
+                        s_v = 0.0
+                        for q in range(na):
+                            t = active[q]
+                            z = ti[t, 2]
+                            k = ti[t, 1]
+                            j = ti[t, 3]
+                            mlo = lev[ti[t, 0] + j - 1] if j > 0 else 0.0
+                            mhi = lev[ti[t, 0] + j] if j < k else 1.0
+                            if z == _RISE:
+                                mu_u = (x - tf[t, 0]) * tf[t, 4]
+                                mu_v = (e - tf[t, 0]) * tf[t, 4]
+                            elif z == _FALL:
+                                mu_u = (tf[t, 3] - x) * tf[t, 5]
+                                mu_v = (tf[t, 3] - e) * tf[t, 5]
+                            else:
+                                mu_u = 1.0
+                                mu_v = 1.0
+                            mu_u = min(max(mu_u, mlo), mhi)
+                            mu_v = min(max(mu_v, mlo), mhi)
+                            if prod:
+                                fu = tf[t, 6] * mu_u
+                                fv = tf[t, 6] * mu_v
+                            else:
+                                base = pre[ti[t, 0] + t + j]
+                                fu = base + (k - j) * mu_u
+                                fv = base + (k - j) * mu_v
+                            s_u += fu
+                            s_v += fv
+                            ya[q] = fu
+                            yb[q] = fv
+                        if agg == 2 or na <= 1:
+                            pc[g, 0], pc[g, 1] = x, e
+                            if agg == 2:
+                                pc[g, 2], pc[g, 3] = s_u, s_v
+                            elif na == 1:
+                                pc[g, 2], pc[g, 3] = ya[0], yb[0]
+                            else:
+                                pc[g, 2], pc[g, 3] = 0.0, 0.0
+                            g += 1
+                        else:
+                            # upper (max) / lower (min) envelope of the na lines on [x, e]
+                            sgn = 1.0 if agg == 0 else -1.0
+                            cur = 0
+                            for k in range(1, na):
+                                dk = sgn * (ya[k] - ya[cur])
+                                if dk > 0.0 or (
+                                    dk == 0.0
+                                    and sgn * ((yb[k] - ya[k]) - (yb[cur] - ya[cur])) > 0.0
+                                ):
+                                    cur = k
+                            tau = 0.0
+                            start_val = ya[cur]
+                            while True:
+                                sc = yb[cur] - ya[cur]
+                                best_tau = 1.0
+                                best = -1
+                                for k in range(na):
+                                    if k == cur:
+                                        continue
+                                    sk = yb[k] - ya[k]
+                                    den = sgn * (sk - sc)
+                                    if den <= 0.0:
+                                        continue
+                                    tk = sgn * (ya[cur] - ya[k]) / den
+                                    if tk > tau and (
+                                        tk < best_tau
+                                        or (
+                                            tk == best_tau
+                                            and best >= 0
+                                            and sgn * (sk - (yb[best] - ya[best])) > 0.0
+                                        )
+                                    ):
+                                        best_tau = tk
+                                        best = k
+                                xs = x + tau * (e - x)
+                                if best < 0:
+                                    xe = e
+                                    end_val = yb[cur]
+                                else:
+                                    xe = x + best_tau * (e - x)
+                                    end_val = ya[cur] + best_tau * sc
+                                if xe > xs:
+                                    pc[g, 0], pc[g, 1] = xs, xe
+                                    pc[g, 2], pc[g, 3] = start_val, end_val
+                                    g += 1
+                                if best < 0:
+                                    break
+                                # continue from the crossing's value on the line left
+                                # behind: re-evaluating the new line there could lift
+                                # the envelope above both lines by round-off (a
+                                # spurious peak over a plateau for mom/som/lom)
+                                tau = best_tau
+                                cur = best
+                                start_val = end_val
+                    x = e
+                # advance the pointers of every term whose clip point is at x
+                for q in range(na):
+                    t = active[q]
+                    k = ti[t, 1]
+                    if ti[t, 2] == _RISE:
+                        a, b = tf[t, 0], tf[t, 1]
+                        while ti[t, 3] < k and a + lev[ti[t, 0] + ti[t, 3]] * (b - a) <= x:
+                            ti[t, 3] += 1
+                    elif ti[t, 2] == _FALL:
+                        c, d = tf[t, 2], tf[t, 3]
+                        while ti[t, 3] > 0 and d - lev[ti[t, 0] + ti[t, 3] - 1] * (d - c) <= x:
+                            ti[t, 3] -= 1
+        # ---- defuzzify ---------------------------------------------------------------
+        if agg == 3:
+            out[row] = _defuzz_probor(method, g, span, seg, fac, ok, port)
+        else:
+            out[row] = _defuzz_pieces(method, pc, g, span, ok, port)

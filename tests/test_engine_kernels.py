@@ -1,0 +1,210 @@
+"""The compiled kernels (``fuzzytune.engines._kernels``, numba) against the numpy paths of
+``fast.py`` and against brute force: every aggregation x defuzzification on random trap/tri
+rule bases (both implications), hand-built ties, many rules, and a run without numba.
+
+The two paths share no defuzzification code: the kernel groups the rules per term and
+sweeps each point's clip points in order; the numpy paths sort breakpoints per batch and
+evaluate every implied set at Gauss nodes. Agreement to 1e-9 of the span (1e-7 for the
+Gauss-Legendre probor modes, whose node placement differs) on thousands of points, plus
+the brute-force checks of ``test_engine_combinations.py``/``test_engine_ties.py`` (which run
+the kernel, the default), is the evidence.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from _systems import dense_reference, many_rules, paper_like, random_rulebase
+
+from fuzzytune.engines import _kernels
+from fuzzytune.engines.fast import FastEngine
+from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
+
+pytestmark = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba is not installed")
+
+AGGREGATIONS = ("max", "min", "sum", "probor")
+DEFUZZ = ("centroid", "bisector", "mom", "som", "lom")
+
+
+def _pl_term(rng: np.random.Generator, name: str, lo: float, hi: float) -> Term:
+    """A random trap/tri term: corners may leave the range, edges may be vertical, and
+    corners may coincide with the range ends or with each other."""
+    span = hi - lo
+    pts = np.sort(rng.uniform(lo - 0.2 * span, hi + 0.2 * span, 4))
+    if rng.uniform() < 0.3:
+        pts[1] = pts[0]  # vertical left edge
+    if rng.uniform() < 0.3:
+        pts[2] = pts[3]  # vertical right edge
+    if rng.uniform() < 0.2:
+        pts = np.clip(pts, lo, hi)  # corners on the range ends
+    a, b, c, d = (float(p) for p in pts)
+    if rng.uniform() < 0.4:
+        return Term(name, "tri", {"a": a, "b": 0.5 * (b + c), "c": d})
+    return Term(name, "trap", {"a": a, "b": b, "c": c, "d": d})
+
+
+def _pl_rulebase(rng: np.random.Generator, **methods: object) -> RuleBase:
+    """A random rule base (tests/_systems.random_rulebase) with trap/tri outputs only."""
+    rb = random_rulebase(rng, **methods)
+    outputs = tuple(
+        Variable(
+            o.name,
+            o.range,
+            terms=tuple(_pl_term(rng, t.name, *o.range) for t in o.terms),
+            default=o.default,
+        )
+        for o in rb.outputs
+    )
+    return RuleBase(rb.name, rb.inputs, outputs, rb.rules, rb.methods)
+
+
+def _compare(rb: RuleBase, x: np.ndarray, tol_rel: float) -> int:
+    """Kernel vs numpy path; where they differ, the kernel must match brute force.
+
+    Returns the number of points where the numpy path was the one that was off.
+    """
+    fast = FastEngine(rb)
+    slow = FastEngine(rb, compiled=False)
+    assert set(slow.backends.values()) == {"numpy"}
+    assert fast.modes == slow.modes
+    yf = fast.evaluate_array(x)
+    ys = slow.evaluate_array(x)
+    numpy_off = 0
+    for o, var in enumerate(rb.outputs):
+        span = var.range[1] - var.range[0]
+        for i in np.flatnonzero(~(np.abs(yf[:, o] - ys[:, o]) <= tol_rel * span)):
+            point = dict(zip(rb.input_names, x[i]))
+            ref = dense_reference(rb, point, span / 400_000)[var.name]
+            coarse = dense_reference(rb, point, span / 40_000)[var.name]
+            if np.isnan(ref):
+                assert yf[i, o] == var.default
+                continue
+            estimate = abs(ref - coarse)
+            tol = (1e-6 if rb.methods.defuzzification in ("centroid", "bisector") else 5e-6) * span
+            assert abs(yf[i, o] - ref) <= tol + 3 * estimate, (fast.modes, x[i], yf[i, o], ref)
+            numpy_off += 1
+    return numpy_off
+
+
+@pytest.mark.parametrize("implication", ["min", "prod"])
+@pytest.mark.parametrize("defuzz", DEFUZZ)
+@pytest.mark.parametrize("agg", AGGREGATIONS)
+def test_kernel_matches_numpy_paths_on_random_rule_bases(agg, defuzz, implication):
+    seed = 7 + AGGREGATIONS.index(agg) * 10 + DEFUZZ.index(defuzz) + 100 * (implication == "min")
+    rng = np.random.default_rng(seed)
+    for _ in range(4):
+        rb = _pl_rulebase(rng, aggregation=agg, defuzzification=defuzz, implication=implication)
+        lo = np.array([v.range[0] for v in rb.inputs])
+        hi = np.array([v.range[1] for v in rb.inputs])
+        x = rng.uniform(lo, hi, (300, len(lo)))
+        quad = agg == "probor" and defuzz in ("centroid", "bisector")
+        _compare(rb, x, 1e-7 if quad else 1e-9)
+
+
+@pytest.mark.parametrize("defuzz", DEFUZZ)
+@pytest.mark.parametrize("agg", AGGREGATIONS)
+def test_kernel_on_the_paper_system_and_400_rules(agg, defuzz):
+    rng = np.random.default_rng(3)
+    x = rng.uniform([0.0, 0.0], [1.0, 4.0], (500, 2))
+    quad = agg == "probor" and defuzz in ("centroid", "bisector")
+    for rb in (paper_like(), many_rules(400)):
+        methods = rb.methods.replace(aggregation=agg, defuzzification=defuzz)
+        rb = RuleBase(rb.name, rb.inputs, rb.outputs, rb.rules, methods)
+        _compare(rb, x, 1e-7 if quad else 1e-9)
+        if agg != "min" and defuzz in ("centroid", "bisector"):
+            span = rb.outputs[0].range[1] - rb.outputs[0].range[0]
+            y = FastEngine(rb).evaluate_array(x[:2])
+            for i in range(2):
+                point = dict(zip(rb.input_names, x[i]))
+                ref = dense_reference(rb, point, span / 200_000)["step"]
+                assert abs(y[i, 0] - ref) <= 1e-6 * span
+
+
+def _one_output(terms, rules, agg, defuzz, implication="min", out_range=(0.0, 10.0)):
+    x = Variable(
+        "x",
+        (0.0, 1.0),
+        terms=(
+            Term("lo", "tri", {"a": 0.0, "b": 0.0, "c": 1.0}),
+            Term("hi", "tri", {"a": 0.0, "b": 1.0, "c": 1.0}),
+            Term("all", "trap", {"a": 0.0, "b": 0.0, "c": 1.0, "d": 1.0}),
+        ),
+    )
+    y = Variable("y", out_range, terms=terms, default=-1.0)
+    return RuleBase(
+        "ties",
+        (x,),
+        (y,),
+        tuple(Rule(Is("x", a), (("y", t),)) for a, t in rules),
+        Methods(aggregation=agg, defuzzification=defuzz, implication=implication),
+    )
+
+
+@pytest.mark.parametrize("defuzz", DEFUZZ)
+@pytest.mark.parametrize("agg", AGGREGATIONS)
+def test_kernel_ties_symmetric_coincident_saturated(agg, defuzz):
+    """Symmetric twin peaks, coincident terms, vertical edges, a saturated probor."""
+    twin = (
+        Term("l", "tri", {"a": 1.0, "b": 3.0, "c": 5.0}),
+        Term("r", "tri", {"a": 5.0, "b": 7.0, "c": 9.0}),
+        Term("l2", "tri", {"a": 1.0, "b": 3.0, "c": 5.0}),  # coincides with l
+        Term("wall", "trap", {"a": 2.0, "b": 2.0, "c": 8.0, "d": 8.0}),  # vertical edges
+    )
+    cases = [
+        [("lo", "l"), ("hi", "r")],
+        [("lo", "l"), ("lo", "l2"), ("hi", "r")],
+        [("all", "wall"), ("lo", "l"), ("hi", "r")],
+        [("all", "l"), ("all", "r"), ("all", "wall")],
+    ]
+    xs = np.array([[0.0], [0.25], [0.5], [0.75], [1.0], [1e-12], [1 - 1e-12]])
+    for rules in cases:
+        for implication in ("min", "prod"):
+            rb = _one_output(twin, rules, agg, defuzz, implication)
+            fast = FastEngine(rb)
+            slow = FastEngine(rb, compiled=False)
+            yf, ys = fast.evaluate_array(xs), slow.evaluate_array(xs)
+            np.testing.assert_allclose(yf, ys, rtol=0, atol=1e-7)
+    # the symmetric case decides exactly: x = 0.5 fires l and r at 0.5, so the aggregate
+    # is two plateaus [2, 4] and [6, 8] of height 0.5
+    rb = _one_output(twin, cases[0], agg, defuzz)
+    y = FastEngine(rb).evaluate_array(np.array([[0.5]]))[0, 0]
+    if agg == "min":
+        assert y == -1.0  # l and r do not overlap: the min aggregate is empty
+    elif defuzz in ("centroid", "bisector", "mom"):
+        # the half-area point of the probor bisector sits where the aggregate touches 0
+        # (area ~ (x - 5)^2 there): its bracketed Newton stops at ~sqrt(eps) * span
+        tol = 1e-7 if (agg, defuzz) == ("probor", "bisector") else 1e-9
+        assert y == pytest.approx(5.0, abs=tol)
+    elif defuzz == "som":
+        assert y == pytest.approx(2.0, abs=1e-9)
+    else:
+        assert y == pytest.approx(8.0, abs=1e-9)
+
+
+def test_without_numba_the_numpy_paths_run_and_agree():
+    code = (
+        "import numpy as np, sys; sys.path.insert(0, 'tests');"
+        "from _systems import paper_like;"
+        "from fuzzytune.engines import _kernels;"
+        "from fuzzytune.engines.fast import FastEngine;"
+        "assert not _kernels.AVAILABLE;"
+        "e = FastEngine(paper_like(), aggregation='probor', defuzzification='bisector');"
+        "assert e.backends == {'step': 'numpy'}, e.backends;"
+        "x = np.array([[0.3, 1.0], [0.9, 3.5]]);"
+        "import json; print(json.dumps(e.evaluate_array(x)[:, 0].tolist()))"
+    )
+    env = dict(os.environ, FUZZYTUNE_NO_NUMBA="1")
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    )
+    values = np.array(json.loads(out.stdout))
+    rb = paper_like()
+    e = FastEngine(rb, aggregation="probor", defuzzification="bisector")
+    assert e.backends == {"step": "numba"}
+    y = e.evaluate_array(np.array([[0.3, 1.0], [0.9, 3.5]]))[:, 0]
+    np.testing.assert_allclose(y, values, rtol=0, atol=1e-7 * 45.0)
