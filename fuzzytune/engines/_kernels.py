@@ -352,18 +352,35 @@ def _defuzz_probor(
                 for q in range(f0, f0 + nsl):
                     degree += fac[q, 0]
                 nodes = min(6, max(1, int(math.ceil(0.5 * (degree + 2.0)))))
+                # the aggregate is >= its value at the factors' lowest memberships; where
+                # that is >= 1e-4, 1 - exp(c0) prod (1 - mu)^K in products loses nothing
+                # that matters (absolute error ~1e-16): no log1p/expm1 per node
+                low = c0
+                for q in range(f0, f0 + nsl):
+                    low += fac[q, 0] * math.log1p(-min(fac[q, 3], 0.5))
+                direct = -math.expm1(low) >= 1e-4 and degree <= 64.0
+                scale = math.exp(c0)
                 for k in range(nodes):
                     x = mid + half * _GL_NX[nodes - 1, k]
-                    s = c0
-                    f = -1.0
-                    for q in range(f0, f0 + nsl):
-                        mu = min(max((x - fac[q, 2]) * fac[q, 1], fac[q, 3]), fac[q, 4])
-                        if mu >= 1.0:
-                            f = 1.0
-                            break
-                        s += fac[q, 0] * math.log1p(-mu)
-                    if f < 0.0:
-                        f = -math.expm1(s)
+                    if direct:
+                        p = scale
+                        for q in range(f0, f0 + nsl):
+                            mu = min(max((x - fac[q, 2]) * fac[q, 1], fac[q, 3]), fac[q, 4])
+                            z = 1.0 - mu
+                            for _ in range(int(fac[q, 0])):
+                                p *= z
+                        f = 1.0 - p
+                    else:
+                        s = c0
+                        f = -1.0
+                        for q in range(f0, f0 + nsl):
+                            mu = min(max((x - fac[q, 2]) * fac[q, 1], fac[q, 3]), fac[q, 4])
+                            if mu >= 1.0:
+                                f = 1.0
+                                break
+                            s += fac[q, 0] * math.log1p(-mu)
+                        if f < 0.0:
+                            f = -math.expm1(s)
                     area += _GL_NW[nodes - 1, k] * f
                     mom += _GL_NW[nodes - 1, k] * f * x
                 area *= half
@@ -416,9 +433,30 @@ def _defuzz_probor(
         f0, nsl = int(seg[i, 3]), int(seg[i, 4])
         if not v > u:
             continue
-        fu = _probor_at(u, c0, f0, nsl, fac)
-        fv = _probor_at(v, c0, f0, nsl, fac)
-        fm = _probor_at(0.5 * (u + v), c0, f0, nsl, fac)
+        # the aggregate at u, v and the midpoint (inline: this loop is the hot one)
+        su = sv = sm = c0
+        sat_u = sat_v = sat_m = False
+        xm = 0.5 * (u + v)
+        for q in range(f0, f0 + nsl):
+            kq, sl, an, ml, mh = fac[q, 0], fac[q, 1], fac[q, 2], fac[q, 3], fac[q, 4]
+            mu_u = min(max((u - an) * sl, ml), mh)
+            mu_v = min(max((v - an) * sl, ml), mh)
+            mu_m = min(max((xm - an) * sl, ml), mh)
+            if mu_u >= 1.0:
+                sat_u = True
+            else:
+                su += kq * math.log1p(-mu_u)
+            if mu_v >= 1.0:
+                sat_v = True
+            else:
+                sv += kq * math.log1p(-mu_v)
+            if mu_m >= 1.0:
+                sat_m = True
+            else:
+                sm += kq * math.log1p(-mu_m)
+        fu = 1.0 if sat_u else -math.expm1(su)
+        fv = 1.0 if sat_v else -math.expm1(sv)
+        fm = 1.0 if sat_m else -math.expm1(sm)
         seg[i, 5] = fm
         port[2 * i, 0] = fu
         port[2 * i, 1] = fv
