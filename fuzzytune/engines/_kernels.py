@@ -210,6 +210,18 @@ def _defuzz_pieces(
 
 
 @njit(cache=True, nogil=True)
+def _ipow(z: float, k: float) -> float:  # pragma: no cover - compiled
+    """z ** k for a count k >= 0 (products up to 8, then pow)."""
+    n = int(k)
+    if n > 8:
+        return z**n
+    p = 1.0
+    for _ in range(n):
+        p *= z
+    return p
+
+
+@njit(cache=True, nogil=True)
 def _probor_at(x: float, c0: float, f0: int, nsl: int, fac: np.ndarray) -> float:
     """The grouped probor aggregate ``1 - exp(c0 + sum K log(1 - mu))`` at x on a segment;
     factor rows ``fac[f0:f0 + nsl] = (K, slope, anchor, mlo, mhi)``, ``mu = (x - anchor)
@@ -297,28 +309,52 @@ def _cut_probor(
     nsl: int,
     fac: np.ndarray,
 ) -> float:  # pragma: no cover - compiled
-    """Where the probor aggregate falls below thr between inside (>= thr) and outside."""
+    """Where the probor aggregate falls below thr between inside (>= thr) and outside.
+
+    The aggregate is monotone there (one crossing, see ``_defuzz_probor``). One sloped factor:
+    the crossing in closed form, ``mu = -expm1((log1p(-thr) - c0) / K)``, then nudged onto
+    the maximal side; otherwise regula falsi with the Illinois step, kept inside a bracket
+    that also halves every eighth step, to round-off.
+    """
+    lo_x = min(inside, outside)
+    hi_x = max(inside, outside)
     if nsl == 1 and fac[f0, 1] != 0.0 and c0 > -np.inf:
-        # -expm1(c0 + K log1p(-mu)) = thr  <=>  mu = -expm1((log1p(-thr) - c0) / K)
         mu = -math.expm1((math.log1p(-thr) - c0) / fac[f0, 0])
-        if fac[f0, 3] <= mu <= fac[f0, 4]:
-            x = fac[f0, 2] + mu / fac[f0, 1]
-            lo_x = min(inside, outside)
-            hi_x = max(inside, outside)
-            x = min(max(x, lo_x), hi_x)
+        mu = min(max(mu, fac[f0, 3]), fac[f0, 4])
+        x = min(max(fac[f0, 2] + mu / fac[f0, 1], lo_x), hi_x)
+        step = 4e-16 * (span + abs(x))
+        for _ in range(64):
             if _probor_at(x, c0, f0, nsl, fac) >= thr:
                 return x
+            x = x + step if inside > outside else x - step
+            x = min(max(x, lo_x), hi_x)
+            step *= 2.0
     a = inside
     b = outside
+    fa = _probor_at(a, c0, f0, nsl, fac) - thr
+    fb = _probor_at(b, c0, f0, nsl, fac) - thr
     tol = 2e-16 * (span + abs(a))
-    for _ in range(_BISECTION_STEPS):
-        m = 0.5 * (a + b)
-        if _probor_at(m, c0, f0, nsl, fac) >= thr:
-            a = m
-        else:
-            b = m
+    side = 0
+    for it in range(_BISECTION_STEPS):
         if abs(b - a) <= tol:
             break
+        if it % 8 == 7 or not fa > fb:
+            m = 0.5 * (a + b)
+        else:
+            m = a + (b - a) * fa / (fa - fb)
+            if not (min(a, b) < m < max(a, b)):
+                m = 0.5 * (a + b)
+        fm = _probor_at(m, c0, f0, nsl, fac) - thr
+        if fm >= 0.0:
+            a, fa = m, fm
+            if side == 1:
+                fb *= 0.5
+            side = 1
+        else:
+            b, fb = m, fm
+            if side == -1:
+                fa *= 0.5
+            side = -1
     return a
 
 
@@ -352,23 +388,15 @@ def _defuzz_probor(
                 for q in range(f0, f0 + nsl):
                     degree += fac[q, 0]
                 nodes = min(6, max(1, int(math.ceil(0.5 * (degree + 2.0)))))
-                # the aggregate is >= its value at the factors' lowest memberships; where
-                # that is >= 1e-4, 1 - exp(c0) prod (1 - mu)^K in products loses nothing
-                # that matters (absolute error ~1e-16): no log1p/expm1 per node
-                low = c0
-                for q in range(f0, f0 + nsl):
-                    low += fac[q, 0] * math.log1p(-min(fac[q, 3], 0.5))
-                direct = -math.expm1(low) >= 1e-4 and degree <= 64.0
-                scale = math.exp(c0)
+                direct = seg[i, 7] > 0.5
+                scale = seg[i, 6]
                 for k in range(nodes):
                     x = mid + half * _GL_NX[nodes - 1, k]
                     if direct:
                         p = scale
                         for q in range(f0, f0 + nsl):
                             mu = min(max((x - fac[q, 2]) * fac[q, 1], fac[q, 3]), fac[q, 4])
-                            z = 1.0 - mu
-                            for _ in range(int(fac[q, 0])):
-                                p *= z
+                            p *= _ipow(1.0 - mu, fac[q, 0])
                         f = 1.0 - p
                     else:
                         s = c0
@@ -433,7 +461,22 @@ def _defuzz_probor(
         f0, nsl = int(seg[i, 3]), int(seg[i, 4])
         if not v > u:
             continue
-        # the aggregate at u, v and the midpoint (inline: this loop is the hot one)
+        # the aggregate at u, v and the midpoint (inline: this loop is the hot one); in
+        # products where it is >= 1e-3 on the segment (error ~1e-16, far below MAX_RTOL of it)
+        if seg[i, 7] > 0.5:
+            xm = 0.5 * (u + v)
+            pu_ = pv_ = pm_ = seg[i, 6]
+            for q in range(f0, f0 + nsl):
+                kq, sl, an, ml, mh = fac[q, 0], fac[q, 1], fac[q, 2], fac[q, 3], fac[q, 4]
+                pu_ *= _ipow(1.0 - min(max((u - an) * sl, ml), mh), kq)
+                pv_ *= _ipow(1.0 - min(max((v - an) * sl, ml), mh), kq)
+                pm_ *= _ipow(1.0 - min(max((xm - an) * sl, ml), mh), kq)
+            fu, fv, fm = 1.0 - pu_, 1.0 - pv_, 1.0 - pm_
+            seg[i, 5] = fm
+            port[2 * i, 0] = fu
+            port[2 * i, 1] = fv
+            top = max(top, fu, fv, fm)
+            continue
         su = sv = sm = c0
         sat_u = sat_v = sat_m = False
         xm = 0.5 * (u + v)
@@ -555,7 +598,10 @@ def defuzzify_grouped(
     pc = np.empty((cap, 4))  # linear pieces: u, v, yu, yv
     ok = np.zeros(cap, dtype=np.bool_)
     port = np.empty((cap, 2))
-    seg = np.empty((max_events, 6))  # probor segments: u, v, c0, first factor, n factors, -
+    pprod = np.ones(total_k + 2 * nt)  # probor: prefix products of 1 - level
+    # probor segments: u, v, c0 (log), first factor, n factors, area / mid value, C (product),
+    # direct (1: the aggregate is >= 1e-3 on the segment, products are accurate enough)
+    seg = np.empty((max_events, 8))
     fac = np.empty((max_events * max(nt, 1), 5))  # probor factors: K, slope, anchor, lo, hi
     active = np.zeros(nt, dtype=np.int64)
     ya = np.empty(max(nt, 1))
@@ -601,10 +647,13 @@ def defuzzify_grouped(
             base = pos + t
             acc = 0.0
             pre[base] = 0.0
+            prod_acc = 1.0
             for j in range(k):
                 lv = lev[pos + j]
                 if agg == 3:
                     acc += math.log1p(-lv) if lv < 1.0 else -np.inf
+                    prod_acc *= 1.0 - lv
+                    pprod[base + j + 1] = prod_acc
                 else:
                     acc += lv
                 pre[base + j + 1] = acc
@@ -662,6 +711,7 @@ def defuzzify_grouped(
                     # ---- the segment [x, e]: every active share is linear (or a power)
                     if agg == 3:
                         c0 = 0.0
+                        cp = 1.0
                         f0 = nf
                         for q in range(na):
                             t = active[q]
@@ -669,6 +719,7 @@ def defuzzify_grouped(
                             j = ti[t, 3]
                             z = ti[t, 2]
                             c0 += pre[ti[t, 0] + t + j]
+                            cp *= pprod[ti[t, 0] + t + j]
                             if k > j and z != _FLAT:
                                 fac[nf, 0] = k - j
                                 if z == _RISE:  # mu = (x - anchor) slope: no cancellation
@@ -682,6 +733,12 @@ def defuzzify_grouped(
                                 nf += 1
                         seg[g, 0], seg[g, 1], seg[g, 2] = x, e, c0
                         seg[g, 3], seg[g, 4] = f0, nf - f0
+                        # lowest value on the segment: every factor at its lowest membership
+                        low = cp
+                        for q in range(f0, nf):
+                            low *= _ipow(1.0 - fac[q, 3], fac[q, 0])
+                        seg[g, 6] = cp
+                        seg[g, 7] = 1.0 if 1.0 - low >= 1e-3 else 0.0
                         g += 1
                     else:
                         s_u = 0.0
