@@ -23,6 +23,7 @@ from _systems import dense_reference, many_rules, paper_like, random_rulebase
 
 from fuzzytune.engines import _kernels
 from fuzzytune.engines.fast import FastEngine
+from fuzzytune.errors import EngineError
 from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
 
 pytestmark = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba is not installed")
@@ -208,3 +209,16 @@ def test_without_numba_the_numpy_paths_run_and_agree():
     assert e.backends == {"step": "numba"}
     y = e.evaluate_array(np.array([[0.3, 1.0], [0.9, 3.5]]))[:, 0]
     np.testing.assert_allclose(y, values, rtol=0, atol=1e-7 * 45.0)
+
+
+def test_threads_split_rows_without_changing_results():
+    rng = np.random.default_rng(11)
+    x = rng.uniform([0.0, 0.0], [1.0, 4.0], (5000, 2))
+    for agg, defuzz in (("max", "mom"), ("sum", "bisector"), ("probor", "centroid")):
+        rb = paper_like()
+        one = FastEngine(rb, aggregation=agg, defuzzification=defuzz).evaluate_array(x)
+        two = FastEngine(rb, aggregation=agg, defuzzification=defuzz, threads=2)
+        np.testing.assert_array_equal(two.evaluate_array(x), one)  # same arithmetic per row
+        assert two.threads == 2
+    with pytest.raises(EngineError, match="threads must be an integer >= 0"):
+        FastEngine(paper_like(), threads=-1)

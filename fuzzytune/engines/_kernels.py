@@ -32,7 +32,9 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -52,7 +54,7 @@ def _load_njit() -> tuple[Callable[..., Any], bool]:
 
 njit, AVAILABLE = _load_njit()
 
-__all__ = ["AVAILABLE", "AGG_CODES", "DEFUZZ_CODES", "defuzzify_grouped"]
+__all__ = ["AVAILABLE", "AGG_CODES", "DEFUZZ_CODES", "defuzzify_grouped", "run"]
 
 AGG_CODES = {"max": 0, "min": 1, "sum": 2, "probor": 3}
 DEFUZZ_CODES = {"centroid": 0, "bisector": 1, "mom": 2, "som": 3, "lom": 4}
@@ -854,3 +856,35 @@ def defuzzify_grouped(
             out[row] = _defuzz_probor(method, g, span, seg, fac, ok, port)
         else:
             out[row] = _defuzz_pieces(method, pc, g, span, ok, port)
+
+
+# rows per thread below which one thread does the whole batch (a thread hand-off costs ~50 us)
+_MIN_ROWS_PER_THREAD = 512
+_POOL: ThreadPoolExecutor | None = None
+_POOL_LOCK = threading.Lock()
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(os.cpu_count() or 1, thread_name_prefix="fuzzytune-kernel")
+        return _POOL
+
+
+def run(h: np.ndarray, tables: tuple[Any, ...], out: np.ndarray, threads: int = 1) -> None:
+    """``defuzzify_grouped(h, *tables, out)``, split over up to ``threads`` threads.
+
+    Rows are independent, so each thread takes a contiguous block and the result is the
+    same for any number of threads.
+    """
+    n = h.shape[0]
+    parts = min(threads, n // _MIN_ROWS_PER_THREAD)
+    if parts <= 1:
+        defuzzify_grouped(h, *tables, out)
+        return
+    edges = np.linspace(0, n, parts + 1).astype(int)
+    args = [(h[a:b], *tables, out[a:b]) for a, b in zip(edges[:-1], edges[1:])]
+    futures = [_pool().submit(defuzzify_grouped, *block) for block in args]
+    for f in futures:
+        f.result()

@@ -73,6 +73,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import math
+import os
 import sys
 import threading
 import weakref
@@ -678,8 +679,10 @@ class _Output:
         aggregation: str,
         defuzzification: str,
         compiled: bool = True,
+        threads: int = 1,
     ) -> None:
         self.name = var.name
+        self.threads = threads
         self.index = index
         self.lo, self.hi = float(var.range[0]), float(var.range[1])
         self.default = None if var.default is None else float(var.default)
@@ -1576,7 +1579,7 @@ class _Output:
             h = firing if self._identity_pairs else firing[:, self.pair_rule]
             value = np.empty(n)
             h = np.ascontiguousarray(h, dtype=np.float64)
-            _kernels.defuzzify_grouped(h, *self._kernel, value)
+            _kernels.run(h, self._kernel, value, self.threads)
             return value, np.isnan(value)
         h = self.set_strengths(firing)
         if self.mode == "additive":
@@ -1659,6 +1662,10 @@ class FastEngine:
         Use the compiled kernels (numba) where they apply (see :attr:`backends`); False
         runs the numpy paths (the same modes and results to round-off, slower). Without
         numba installed (or with ``FUZZYTUNE_NO_NUMBA=1``) the numpy paths always run.
+    threads : int, default 1
+        Threads for the compiled kernels on large batches (they release the GIL; rows are
+        split in contiguous blocks, so results do not depend on it); 0 = every core. Keep 1
+        inside worker processes that already use every core (sweeps, tuning).
 
     Notes
     -----
@@ -1686,8 +1693,12 @@ class FastEngine:
         aggregation: str | None = None,
         defuzzification: str | None = None,
         compiled: bool = True,
+        threads: int = 1,
     ) -> None:
         m = rb.methods
+        if not isinstance(threads, int) or threads < 0:
+            raise EngineError(f"threads must be an integer >= 0 (0 = all cores), got {threads!r}")
+        self.threads = threads or (os.cpu_count() or 1)
         _check_choice("AND method", m.and_, AND_METHODS)
         _check_choice("OR method", m.or_, OR_METHODS)
         _check_choice("implication", m.implication, IMPLICATION_METHODS)
@@ -1716,7 +1727,7 @@ class FastEngine:
         self._memberships = _MembershipBlocks(rb.inputs)
         self._antecedents = _Antecedents(rb, self._memberships.column, self._memberships.n_terms)
         self._outputs = [
-            _Output(rb, var, o, self.aggregation, self.defuzzification, compiled)
+            _Output(rb, var, o, self.aggregation, self.defuzzification, compiled, self.threads)
             for o, var in enumerate(rb.outputs)
         ]
         self.rule_labels = tuple(rule.label or f"rule {r}" for r, rule in enumerate(rb.rules))
