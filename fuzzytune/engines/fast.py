@@ -125,6 +125,8 @@ MAX_RTOL = 1e-12
 #: shorter than this is a point (for mom), so breakpoints that coincide up to round-off never
 #: make a ~1e-15-long "plateau" outweigh an isolated peak.
 TIE_XTOL = 1e-9
+#: Most samples a sampled output may use when ``max_error`` asks for more than the rule file.
+MAX_SAMPLED_RESOLUTION = 2_000_001
 #: Output-term kinds integrated exactly (their implied sets are piecewise linear).
 PIECEWISE_LINEAR_KINDS = ("trap", "tri")
 # Largest temporary array (elements) per chunk of points; keeps memory flat for huge batches.
@@ -680,6 +682,7 @@ class _Output:
         defuzzification: str,
         compiled: bool = True,
         threads: int = 1,
+        max_error: float | None = None,
     ) -> None:
         self.name = var.name
         self.threads = threads
@@ -745,6 +748,19 @@ class _Output:
             self.mode = "quadrature"  # probor centroid/bisector (see _quadrature)
         else:
             self.mode = "sampled"
+            if max_error is not None:
+                # the sampled mode's stated bound is one sample step (docs/engine.md): the
+                # resolution follows from the requested error
+                span = self.hi - self.lo
+                needed = math.ceil(span / max_error) + 1
+                if needed > MAX_SAMPLED_RESOLUTION:
+                    kinds = ", ".join(sorted({t.kind for t in var.terms}))
+                    raise EngineError(
+                        f"output {var.name!r}: max_error {max_error:g} needs {needed} samples "
+                        f"of its range (span {span:g}; sampled mode, {kinds} terms); at most "
+                        f"{MAX_SAMPLED_RESOLUTION} are allowed"
+                    )
+                self.resolution = max(self.resolution, needed)
         if self.piecewise_linear and self.n_pairs:
             corners = np.array([_corners(var.terms[j]) for j in self.set_term]).reshape(-1, 4)
             self.a, self.b, self.c, self.d = corners.T.copy()
@@ -1666,6 +1682,11 @@ class FastEngine:
         Threads for the compiled kernels on large batches (they release the GIL; rows are
         split in contiguous blocks, so results do not depend on it); 0 = every core. Keep 1
         inside worker processes that already use every core (sweeps, tuning).
+    max_error : float, optional
+        Largest error accepted from the sampled mode (output units): outputs that have no
+        exact mode (terms other than trap/tri, see :attr:`modes`) are sampled at the
+        resolution this needs (its stated bound is one sample step), at least
+        ``rb.methods.resolution``; see :attr:`resolutions`. Exact modes ignore it.
 
     Notes
     -----
@@ -1694,8 +1715,13 @@ class FastEngine:
         defuzzification: str | None = None,
         compiled: bool = True,
         threads: int = 1,
+        max_error: float | None = None,
     ) -> None:
         m = rb.methods
+        if max_error is not None and not (
+            isinstance(max_error, (int, float)) and math.isfinite(max_error) and max_error > 0
+        ):
+            raise EngineError(f"max_error must be a positive number, got {max_error!r}")
         if not isinstance(threads, int) or threads < 0:
             raise EngineError(f"threads must be an integer >= 0 (0 = all cores), got {threads!r}")
         self.threads = threads or (os.cpu_count() or 1)
@@ -1727,7 +1753,16 @@ class FastEngine:
         self._memberships = _MembershipBlocks(rb.inputs)
         self._antecedents = _Antecedents(rb, self._memberships.column, self._memberships.n_terms)
         self._outputs = [
-            _Output(rb, var, o, self.aggregation, self.defuzzification, compiled, self.threads)
+            _Output(
+                rb,
+                var,
+                o,
+                self.aggregation,
+                self.defuzzification,
+                compiled,
+                self.threads,
+                max_error,
+            )
             for o, var in enumerate(rb.outputs)
         ]
         self.rule_labels = tuple(rule.label or f"rule {r}" for r, rule in enumerate(rb.rules))
@@ -1743,6 +1778,11 @@ class FastEngine:
         """How each output is defuzzified: ``additive``, ``exact``, ``maxima``,
         ``quadrature``, ``sampled`` or ``none`` (no rule reaches it)."""
         return {o.name: o.mode for o in self._outputs}
+
+    @property
+    def resolutions(self) -> dict[str, int | None]:
+        """Samples of the output range used by each ``sampled`` output (None otherwise)."""
+        return {o.name: o.resolution if o.mode == "sampled" else None for o in self._outputs}
 
     @property
     def backends(self) -> dict[str, str]:
