@@ -222,3 +222,30 @@ def test_threads_split_rows_without_changing_results():
         assert two.threads == 2
     with pytest.raises(EngineError, match="threads must be an integer >= 0"):
         FastEngine(paper_like(), threads=-1)
+
+
+@pytest.mark.parametrize("defuzz", DEFUZZ)
+def test_probor_with_tiny_strengths_is_redone_in_logs(defuzz):
+    """Rules firing at 1e-9..1e-30: probor's product form (1 - C prod (1 - mu)^K) would
+    round the aggregate to 0; the kernel sees the aggregate is too small for products and
+    redoes the row in logs (-expm1(log C + sum K log1p(-mu))), as the numpy path does."""
+    base = paper_like()
+    x = np.random.default_rng(5).uniform([0.0, 0.0], [1.0, 4.0], (40, 2))
+    for weight in (1e-9, 1e-30):
+        rules = tuple(Rule(r.antecedent, r.consequents, weight, r.label) for r in base.rules)
+        methods = base.methods.replace(aggregation="probor", defuzzification=defuzz)
+        rb = RuleBase(base.name, base.inputs, base.outputs, rules, methods)
+        fast = FastEngine(rb)
+        assert fast.backends == {"step": "numba"}
+        _compare(rb, x, 1e-7)  # the kernel agrees with the numpy path, or brute force
+        y = fast.evaluate_array(x[:2])
+        assert fast.stats.defaulted["step"] == 0  # never mistaken for an empty aggregate
+        if defuzz in ("centroid", "bisector"):
+            for i in range(2):
+                point = dict(zip(rb.input_names, x[i]))
+                ref = dense_reference(rb, point, 45.0 / 200_000)["step"]
+                # the clipped sets are ~1e-9-high bands with near-vertical edges: the
+                # sampled reference is off by O(step) there; its error is estimated from
+                # a coarser grid, as in test_engine_combinations.py
+                coarse = dense_reference(rb, point, 45.0 / 20_000)["step"]
+                assert abs(y[i, 0] - ref) <= 1e-6 * 45.0 + 3 * abs(ref - coarse)

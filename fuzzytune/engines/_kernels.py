@@ -212,6 +212,16 @@ def _defuzz_pieces(
 
 
 @njit(cache=True, nogil=True)
+def _log_c(seg: np.ndarray, i: int) -> float:  # pragma: no cover - compiled
+    """log C of probor segment i: stored (rows in logs), or the log of the product C (rows in
+    products, where the aggregate's top is >= 1e-3: an absolute error ~1e-16 in log C is a
+    relative one ~1e-13 of any value near the top, where cuts and bisectors are solved)."""
+    if seg[i, 7] < 0.5:
+        return seg[i, 2]
+    return math.log(seg[i, 6]) if seg[i, 6] > 0.0 else -np.inf
+
+
+@njit(cache=True, nogil=True)
 def _ipow(z: float, k: float) -> float:  # pragma: no cover - compiled
     """z ** k for a count k >= 0 (products up to 8, then pow)."""
     n = int(k)
@@ -369,6 +379,7 @@ def _defuzz_probor(
     fac: np.ndarray,
     ok: np.ndarray,
     port: np.ndarray,
+    direct: bool,
 ) -> float:  # pragma: no cover - compiled
     """Defuzzify the probor segments ``seg[i] = (u, v, c0, first factor, n factors, area)``."""
     if method <= 1:
@@ -379,7 +390,7 @@ def _defuzz_probor(
             f0, nsl = int(seg[i, 3]), int(seg[i, 4])
             length = v - u
             if nsl == 0:
-                area = length * -math.expm1(c0)
+                area = length * ((1.0 - seg[i, 6]) if direct else -math.expm1(c0))
                 mom = area * 0.5 * (u + v)
             else:
                 half = 0.5 * length
@@ -418,6 +429,8 @@ def _defuzz_probor(
             seg[i, 5] = area
             total += area
             moment += mom
+        if direct and not total >= 1e-5 * span:
+            return np.inf  # products' absolute error ~1e-16 may matter: redo in logs
         if not total > 0.0:
             return np.nan
         if method == 0:
@@ -432,7 +445,7 @@ def _defuzz_probor(
                     seg[i, 1] - seg[i, 0],
                     half_total - cum,
                     1.0,
-                    seg[i, 2],
+                    _log_c(seg, i),
                     int(seg[i, 3]),
                     int(seg[i, 4]),
                     fac,
@@ -448,7 +461,7 @@ def _defuzz_probor(
                     seg[i, 1] - seg[i, 0],
                     half_total - cum,
                     -1.0,
-                    seg[i, 2],
+                    _log_c(seg, i),
                     int(seg[i, 3]),
                     int(seg[i, 4]),
                     fac,
@@ -506,12 +519,14 @@ def _defuzz_probor(
         port[2 * i, 0] = fu
         port[2 * i, 1] = fv
         top = max(top, fu, fv, fm)
+    if direct and not top >= 1e-3:
+        return np.inf  # products' absolute error ~1e-16 may matter: redo in logs
     if not top > 0.0:
         return np.nan
     thr = top * (1.0 - _MAX_RTOL)
     # portions: (left piece, right piece) of each segment, in order along x
     for i in range(g):
-        u, v, c0 = seg[i, 0], seg[i, 1], seg[i, 2]
+        u, v, c0 = seg[i, 0], seg[i, 1], _log_c(seg, i)
         f0, nsl = int(seg[i, 3]), int(seg[i, 4])
         if not v > u:
             ok[2 * i] = False
@@ -609,253 +624,260 @@ def defuzzify_grouped(
     ya = np.empty(max(nt, 1))
     yb = np.empty(max(nt, 1))
     for row in range(n):
-        # ---- sorted levels and prefix sums per term ------------------------------------
-        pos = 0
-        for t in range(nt):
-            ti[t, 0] = pos
-            s0 = offsets[t]
-            s1 = offsets[t + 1]
-            if s1 == s0:
-                ti[t, 1] = 0
-                continue
-            if prod:
-                acc = 0.0 if agg == 2 else h[row, order[s0]]
-                for s in range(s0, s1):
-                    hv = h[row, order[s]]
-                    if agg == 2:
-                        acc += hv
-                    elif agg == 0:
-                        acc = max(acc, hv)
-                    else:
-                        acc = min(acc, hv)
-                tf[t, 6] = acc
-                ti[t, 1] = 0
-                continue
-            if grouped:
-                k = s1 - s0
-                for s in range(k):
-                    lev[pos + s] = min(h[row, order[s0 + s]], 1.0)
-                if k <= 16:
-                    _insertion_sort(lev[pos : pos + k], k)
-                else:
-                    lev[pos : pos + k].sort()
-            else:
-                k = 1
-                acc = h[row, order[s0]]
-                for s in range(s0, s1):
-                    acc = max(acc, h[row, order[s]]) if agg == 0 else min(acc, h[row, order[s]])
-                lev[pos] = min(acc, 1.0)
-            ti[t, 1] = k
-            base = pos + t
-            acc = 0.0
-            pre[base] = 0.0
-            prod_acc = 1.0
-            for j in range(k):
-                lv = lev[pos + j]
-                if agg == 3:
-                    acc += math.log1p(-lv) if lv < 1.0 else -np.inf
-                    prod_acc *= 1.0 - lv
-                    pprod[base + j + 1] = prod_acc
-                else:
-                    acc += lv
-                pre[base + j + 1] = acc
-            pos += k
-        # ---- sweep: static intervals, clip points merged inside each ----------------------
-        g = 0  # linear pieces, or probor segments
-        nf = 0  # probor factors
-        for kn in range(nk - 1):
-            x0 = knots[kn]
-            x1 = knots[kn + 1]
-            if not x1 > x0:
-                continue
-            xm = 0.5 * (x0 + x1)
-            na = 0
+        # probor is first evaluated in products (1 - C prod (1 - mu)^K), then, when the
+        # aggregate turns out too small for their absolute error (~1e-16), again in logs
+        direct_row = agg == 3
+        for _attempt in range(2):
+            # ---- sorted levels and prefix sums per term ------------------------------------
+            pos = 0
             for t in range(nt):
-                if offsets[t + 1] == offsets[t]:
+                ti[t, 0] = pos
+                s0 = offsets[t]
+                s1 = offsets[t + 1]
+                if s1 == s0:
+                    ti[t, 1] = 0
                     continue
-                a, b, c, d = tf[t, 0], tf[t, 1], tf[t, 2], tf[t, 3]
-                if xm <= a or xm >= d:
+                if prod:
+                    acc = 0.0 if agg == 2 else h[row, order[s0]]
+                    for s in range(s0, s1):
+                        hv = h[row, order[s]]
+                        if agg == 2:
+                            acc += hv
+                        elif agg == 0:
+                            acc = max(acc, hv)
+                        else:
+                            acc = min(acc, hv)
+                    tf[t, 6] = acc
+                    ti[t, 1] = 0
                     continue
-                k = ti[t, 1]
-                b0 = ti[t, 0]
-                j = 0
-                if xm < b:
-                    z = _RISE  # j = levels whose clip point a + L (b - a) is <= x0
-                    while j < k and a + lev[b0 + j] * (b - a) <= x0:
-                        j += 1
-                elif xm <= c:
-                    z = _FLAT
-                    j = k
-                else:
-                    z = _FALL  # j = levels whose clip point d - L (d - c) is > x0
-                    while j < k and d - lev[b0 + j] * (d - c) > x0:
-                        j += 1
-                ti[t, 2] = z
-                ti[t, 3] = j
-                active[na] = t
-                na += 1
-            if agg == 1 and na < n_used:
-                # min over all rules: a term that is 0 here makes the aggregate 0
-                pc[g, 0], pc[g, 1], pc[g, 2], pc[g, 3] = x0, x1, 0.0, 0.0
-                g += 1
-                continue
-            x = x0
-            while x < x1:
-                e = x1  # the next clip point of any active term
-                for q in range(na):
-                    t = active[q]
-                    j = ti[t, 3]
-                    if ti[t, 2] == _RISE and j < ti[t, 1]:
-                        e = min(e, tf[t, 0] + lev[ti[t, 0] + j] * (tf[t, 1] - tf[t, 0]))
-                    elif ti[t, 2] == _FALL and j > 0:
-                        e = min(e, tf[t, 3] - lev[ti[t, 0] + j - 1] * (tf[t, 3] - tf[t, 2]))
-                if e > x:
-                    # ---- the segment [x, e]: every active share is linear (or a power)
-                    if agg == 3:
-                        c0 = 0.0
-                        cp = 1.0
-                        f0 = nf
-                        for q in range(na):
-                            t = active[q]
-                            k = ti[t, 1]
-                            j = ti[t, 3]
-                            z = ti[t, 2]
-                            c0 += pre[ti[t, 0] + t + j]
-                            cp *= pprod[ti[t, 0] + t + j]
-                            if k > j and z != _FLAT:
-                                fac[nf, 0] = k - j
-                                if z == _RISE:  # mu = (x - anchor) slope: no cancellation
-                                    fac[nf, 1] = tf[t, 4]
-                                    fac[nf, 2] = tf[t, 0]
-                                else:
-                                    fac[nf, 1] = -tf[t, 5]
-                                    fac[nf, 2] = tf[t, 3]
-                                fac[nf, 3] = lev[ti[t, 0] + j - 1] if j > 0 else 0.0
-                                fac[nf, 4] = lev[ti[t, 0] + j] if j < k else 1.0
-                                nf += 1
-                        seg[g, 0], seg[g, 1], seg[g, 2] = x, e, c0
-                        seg[g, 3], seg[g, 4] = f0, nf - f0
-                        # lowest value on the segment: every factor at its lowest membership
-                        low = cp
-                        for q in range(f0, nf):
-                            low *= _ipow(1.0 - fac[q, 3], fac[q, 0])
-                        seg[g, 6] = cp
-                        seg[g, 7] = 1.0 if 1.0 - low >= 1e-3 else 0.0
-                        g += 1
+                if grouped:
+                    k = s1 - s0
+                    for s in range(k):
+                        lev[pos + s] = min(h[row, order[s0 + s]], 1.0)
+                    if k <= 16:
+                        _insertion_sort(lev[pos : pos + k], k)
                     else:
-                        s_u = 0.0
-                        s_v = 0.0
-                        for q in range(na):
-                            t = active[q]
-                            z = ti[t, 2]
-                            k = ti[t, 1]
-                            j = ti[t, 3]
-                            mlo = lev[ti[t, 0] + j - 1] if j > 0 else 0.0
-                            mhi = lev[ti[t, 0] + j] if j < k else 1.0
-                            if z == _RISE:
-                                mu_u = (x - tf[t, 0]) * tf[t, 4]
-                                mu_v = (e - tf[t, 0]) * tf[t, 4]
-                            elif z == _FALL:
-                                mu_u = (tf[t, 3] - x) * tf[t, 5]
-                                mu_v = (tf[t, 3] - e) * tf[t, 5]
-                            else:
-                                mu_u = 1.0
-                                mu_v = 1.0
-                            mu_u = min(max(mu_u, mlo), mhi)
-                            mu_v = min(max(mu_v, mlo), mhi)
-                            if prod:
-                                fu = tf[t, 6] * mu_u
-                                fv = tf[t, 6] * mu_v
-                            else:
-                                base = pre[ti[t, 0] + t + j]
-                                fu = base + (k - j) * mu_u
-                                fv = base + (k - j) * mu_v
-                            s_u += fu
-                            s_v += fv
-                            ya[q] = fu
-                            yb[q] = fv
-                        if agg == 2 or na <= 1:
-                            pc[g, 0], pc[g, 1] = x, e
-                            if agg == 2:
-                                pc[g, 2], pc[g, 3] = s_u, s_v
-                            elif na == 1:
-                                pc[g, 2], pc[g, 3] = ya[0], yb[0]
-                            else:
-                                pc[g, 2], pc[g, 3] = 0.0, 0.0
+                        lev[pos : pos + k].sort()
+                else:
+                    k = 1
+                    acc = h[row, order[s0]]
+                    for s in range(s0, s1):
+                        acc = max(acc, h[row, order[s]]) if agg == 0 else min(acc, h[row, order[s]])
+                    lev[pos] = min(acc, 1.0)
+                ti[t, 1] = k
+                base = pos + t
+                acc = 0.0
+                pre[base] = 0.0
+                prod_acc = 1.0
+                for j in range(k):
+                    lv = lev[pos + j]
+                    if agg == 3:
+                        if not direct_row:
+                            acc += math.log1p(-lv) if lv < 1.0 else -np.inf
+                        prod_acc *= 1.0 - lv
+                        pprod[base + j + 1] = prod_acc
+                    else:
+                        acc += lv
+                    pre[base + j + 1] = acc
+                pos += k
+            # ---- sweep: static intervals, clip points merged inside each ----------------------
+            g = 0  # linear pieces, or probor segments
+            nf = 0  # probor factors
+            for kn in range(nk - 1):
+                x0 = knots[kn]
+                x1 = knots[kn + 1]
+                if not x1 > x0:
+                    continue
+                xm = 0.5 * (x0 + x1)
+                na = 0
+                for t in range(nt):
+                    if offsets[t + 1] == offsets[t]:
+                        continue
+                    a, b, c, d = tf[t, 0], tf[t, 1], tf[t, 2], tf[t, 3]
+                    if xm <= a or xm >= d:
+                        continue
+                    k = ti[t, 1]
+                    b0 = ti[t, 0]
+                    j = 0
+                    if xm < b:
+                        z = _RISE  # j = levels whose clip point a + L (b - a) is <= x0
+                        while j < k and a + lev[b0 + j] * (b - a) <= x0:
+                            j += 1
+                    elif xm <= c:
+                        z = _FLAT
+                        j = k
+                    else:
+                        z = _FALL  # j = levels whose clip point d - L (d - c) is > x0
+                        while j < k and d - lev[b0 + j] * (d - c) > x0:
+                            j += 1
+                    ti[t, 2] = z
+                    ti[t, 3] = j
+                    active[na] = t
+                    na += 1
+                if agg == 1 and na < n_used:
+                    # min over all rules: a term that is 0 here makes the aggregate 0
+                    pc[g, 0], pc[g, 1], pc[g, 2], pc[g, 3] = x0, x1, 0.0, 0.0
+                    g += 1
+                    continue
+                x = x0
+                while x < x1:
+                    e = x1  # the next clip point of any active term
+                    for q in range(na):
+                        t = active[q]
+                        j = ti[t, 3]
+                        if ti[t, 2] == _RISE and j < ti[t, 1]:
+                            e = min(e, tf[t, 0] + lev[ti[t, 0] + j] * (tf[t, 1] - tf[t, 0]))
+                        elif ti[t, 2] == _FALL and j > 0:
+                            e = min(e, tf[t, 3] - lev[ti[t, 0] + j - 1] * (tf[t, 3] - tf[t, 2]))
+                    if e > x:
+                        # ---- the segment [x, e]: every active share is linear (or a power)
+                        if agg == 3:
+                            c0 = 0.0
+                            cp = 1.0
+                            f0 = nf
+                            for q in range(na):
+                                t = active[q]
+                                k = ti[t, 1]
+                                j = ti[t, 3]
+                                z = ti[t, 2]
+                                if not direct_row:
+                                    c0 += pre[ti[t, 0] + t + j]
+                                cp *= pprod[ti[t, 0] + t + j]
+                                if k > j and z != _FLAT:
+                                    fac[nf, 0] = k - j
+                                    if z == _RISE:  # mu = (x - anchor) slope: no cancellation
+                                        fac[nf, 1] = tf[t, 4]
+                                        fac[nf, 2] = tf[t, 0]
+                                    else:
+                                        fac[nf, 1] = -tf[t, 5]
+                                        fac[nf, 2] = tf[t, 3]
+                                    fac[nf, 3] = lev[ti[t, 0] + j - 1] if j > 0 else 0.0
+                                    fac[nf, 4] = lev[ti[t, 0] + j] if j < k else 1.0
+                                    nf += 1
+                            seg[g, 0], seg[g, 1], seg[g, 2] = x, e, c0
+                            seg[g, 3], seg[g, 4] = f0, nf - f0
+                            seg[g, 6] = cp
+                            seg[g, 7] = 1.0 if direct_row else 0.0
                             g += 1
                         else:
-                            # upper (max) / lower (min) envelope of the na lines on [x, e]
-                            sgn = 1.0 if agg == 0 else -1.0
-                            cur = 0
-                            for k in range(1, na):
-                                dk = sgn * (ya[k] - ya[cur])
-                                if dk > 0.0 or (
-                                    dk == 0.0
-                                    and sgn * ((yb[k] - ya[k]) - (yb[cur] - ya[cur])) > 0.0
-                                ):
-                                    cur = k
-                            tau = 0.0
-                            start_val = ya[cur]
-                            while True:
-                                sc = yb[cur] - ya[cur]
-                                best_tau = 1.0
-                                best = -1
-                                for k in range(na):
-                                    if k == cur:
-                                        continue
-                                    sk = yb[k] - ya[k]
-                                    den = sgn * (sk - sc)
-                                    if den <= 0.0:
-                                        continue
-                                    tk = sgn * (ya[cur] - ya[k]) / den
-                                    if tk > tau and (
-                                        tk < best_tau
-                                        or (
-                                            tk == best_tau
-                                            and best >= 0
-                                            and sgn * (sk - (yb[best] - ya[best])) > 0.0
-                                        )
-                                    ):
-                                        best_tau = tk
-                                        best = k
-                                xs = x + tau * (e - x)
-                                if best < 0:
-                                    xe = e
-                                    end_val = yb[cur]
+                            s_u = 0.0
+                            s_v = 0.0
+                            for q in range(na):
+                                t = active[q]
+                                z = ti[t, 2]
+                                k = ti[t, 1]
+                                j = ti[t, 3]
+                                mlo = lev[ti[t, 0] + j - 1] if j > 0 else 0.0
+                                mhi = lev[ti[t, 0] + j] if j < k else 1.0
+                                if z == _RISE:
+                                    mu_u = (x - tf[t, 0]) * tf[t, 4]
+                                    mu_v = (e - tf[t, 0]) * tf[t, 4]
+                                elif z == _FALL:
+                                    mu_u = (tf[t, 3] - x) * tf[t, 5]
+                                    mu_v = (tf[t, 3] - e) * tf[t, 5]
                                 else:
-                                    xe = x + best_tau * (e - x)
-                                    end_val = ya[cur] + best_tau * sc
-                                if xe > xs:
-                                    pc[g, 0], pc[g, 1] = xs, xe
-                                    pc[g, 2], pc[g, 3] = start_val, end_val
-                                    g += 1
-                                if best < 0:
-                                    break
-                                # continue from the crossing's value on the line left
-                                # behind: re-evaluating the new line there could lift
-                                # the envelope above both lines by round-off (a
-                                # spurious peak over a plateau for mom/som/lom)
-                                tau = best_tau
-                                cur = best
-                                start_val = end_val
-                    x = e
-                # advance the pointers of every term whose clip point is at x
-                for q in range(na):
-                    t = active[q]
-                    k = ti[t, 1]
-                    if ti[t, 2] == _RISE:
-                        a, b = tf[t, 0], tf[t, 1]
-                        while ti[t, 3] < k and a + lev[ti[t, 0] + ti[t, 3]] * (b - a) <= x:
-                            ti[t, 3] += 1
-                    elif ti[t, 2] == _FALL:
-                        c, d = tf[t, 2], tf[t, 3]
-                        while ti[t, 3] > 0 and d - lev[ti[t, 0] + ti[t, 3] - 1] * (d - c) <= x:
-                            ti[t, 3] -= 1
-        # ---- defuzzify ---------------------------------------------------------------
-        if agg == 3:
-            out[row] = _defuzz_probor(method, g, span, seg, fac, ok, port)
-        else:
-            out[row] = _defuzz_pieces(method, pc, g, span, ok, port)
+                                    mu_u = 1.0
+                                    mu_v = 1.0
+                                mu_u = min(max(mu_u, mlo), mhi)
+                                mu_v = min(max(mu_v, mlo), mhi)
+                                if prod:
+                                    fu = tf[t, 6] * mu_u
+                                    fv = tf[t, 6] * mu_v
+                                else:
+                                    base = pre[ti[t, 0] + t + j]
+                                    fu = base + (k - j) * mu_u
+                                    fv = base + (k - j) * mu_v
+                                s_u += fu
+                                s_v += fv
+                                ya[q] = fu
+                                yb[q] = fv
+                            if agg == 2 or na <= 1:
+                                pc[g, 0], pc[g, 1] = x, e
+                                if agg == 2:
+                                    pc[g, 2], pc[g, 3] = s_u, s_v
+                                elif na == 1:
+                                    pc[g, 2], pc[g, 3] = ya[0], yb[0]
+                                else:
+                                    pc[g, 2], pc[g, 3] = 0.0, 0.0
+                                g += 1
+                            else:
+                                # upper (max) / lower (min) envelope of the na lines on [x, e]
+                                sgn = 1.0 if agg == 0 else -1.0
+                                cur = 0
+                                for k in range(1, na):
+                                    dk = sgn * (ya[k] - ya[cur])
+                                    if dk > 0.0 or (
+                                        dk == 0.0
+                                        and sgn * ((yb[k] - ya[k]) - (yb[cur] - ya[cur])) > 0.0
+                                    ):
+                                        cur = k
+                                tau = 0.0
+                                start_val = ya[cur]
+                                while True:
+                                    sc = yb[cur] - ya[cur]
+                                    best_tau = 1.0
+                                    best = -1
+                                    for k in range(na):
+                                        if k == cur:
+                                            continue
+                                        sk = yb[k] - ya[k]
+                                        den = sgn * (sk - sc)
+                                        if den <= 0.0:
+                                            continue
+                                        tk = sgn * (ya[cur] - ya[k]) / den
+                                        if tk > tau and (
+                                            tk < best_tau
+                                            or (
+                                                tk == best_tau
+                                                and best >= 0
+                                                and sgn * (sk - (yb[best] - ya[best])) > 0.0
+                                            )
+                                        ):
+                                            best_tau = tk
+                                            best = k
+                                    xs = x + tau * (e - x)
+                                    if best < 0:
+                                        xe = e
+                                        end_val = yb[cur]
+                                    else:
+                                        xe = x + best_tau * (e - x)
+                                        end_val = ya[cur] + best_tau * sc
+                                    if xe > xs:
+                                        pc[g, 0], pc[g, 1] = xs, xe
+                                        pc[g, 2], pc[g, 3] = start_val, end_val
+                                        g += 1
+                                    if best < 0:
+                                        break
+                                    # continue from the crossing's value on the line left
+                                    # behind: re-evaluating the new line there could lift
+                                    # the envelope above both lines by round-off (a
+                                    # spurious peak over a plateau for mom/som/lom)
+                                    tau = best_tau
+                                    cur = best
+                                    start_val = end_val
+                        x = e
+                    # advance the pointers of every term whose clip point is at x
+                    for q in range(na):
+                        t = active[q]
+                        k = ti[t, 1]
+                        if ti[t, 2] == _RISE:
+                            a, b = tf[t, 0], tf[t, 1]
+                            while ti[t, 3] < k and a + lev[ti[t, 0] + ti[t, 3]] * (b - a) <= x:
+                                ti[t, 3] += 1
+                        elif ti[t, 2] == _FALL:
+                            c, d = tf[t, 2], tf[t, 3]
+                            while ti[t, 3] > 0 and d - lev[ti[t, 0] + ti[t, 3] - 1] * (d - c) <= x:
+                                ti[t, 3] -= 1
+            # ---- defuzzify ---------------------------------------------------------------
+            if agg == 3:
+                value = _defuzz_probor(method, g, span, seg, fac, ok, port, direct_row)
+                if value == np.inf:  # too small for products: again, in logs
+                    direct_row = False
+                    continue
+            else:
+                value = _defuzz_pieces(method, pc, g, span, ok, port)
+            out[row] = value
+            break
 
 
 # rows per thread below which one thread does the whole batch (a thread hand-off costs ~50 us)
