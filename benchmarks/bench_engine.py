@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import logging
+import os
 import sys
 import time
 import warnings
@@ -174,7 +175,8 @@ def section_combinations(rb, x, xa, args) -> None:
     print("1. all 20 combinations, paper system, batched (us/point; error = max |y - ref|)")
     print(f"   reference: own brute force, grid step {args.ref_step:g} deg, {len(xa)} points")
     print(
-        f"   {'agg/defuzz':16s} {'mode':16s} {'fuzzytune':>10s} {'err':>8s} {'no numba':>10s} "
+        f"   {'agg/defuzz':16s} {'mode':16s} {'fuzzytune':>10s} {'err':>8s} {'all cores':>10s} "
+        f"{'no numba':>10s} "
         f"{'numpy1001':>10s} {'err':>8s} {'numpy10k':>10s} {'err':>8s} "
         f"{'fuzzylite':>10s} {'err':>8s} {'skfuzzy':>10s} {'err':>8s} {'x numpy':>8s} "
         f"{'x eq.err':>8s}"
@@ -187,6 +189,9 @@ def section_combinations(rb, x, xa, args) -> None:
             eng = FastEngine(rbm)
             eng.evaluate_array(x[:10])
             t_ft = per_point(eng.evaluate_array, x)
+            eng_mt = FastEngine(rbm, threads=0)  # the kernel on every core (threads=0)
+            eng_mt.evaluate_array(x[:10])
+            t_ftmt = per_point(eng_mt.evaluate_array, x, budget_s=0.2)
             eng_np = FastEngine(rbm, compiled=False)  # the numpy paths (no numba installed)
             t_ftnp = per_point(eng_np.evaluate_array, x, budget_s=0.2)
             ref = reference_values(rbm, xa, args.ref_step)
@@ -220,12 +225,13 @@ def section_combinations(rb, x, xa, args) -> None:
             mode = f"{eng.modes[out_name]}/{eng.backends[out_name]}"
             print(
                 f"   {agg + '/' + d:16s} {mode:16s} {fmt_us(t_ft)} "
-                f"{e_ft:8.1e} {fmt_us(t_ftnp)} {fmt_us(t_np)} {e_np:8.1e} "
+                f"{e_ft:8.1e} {fmt_us(t_ftmt)} {fmt_us(t_ftnp)} {fmt_us(t_np)} {e_np:8.1e} "
                 f"{fmt_us(t_np10)} {e_np10:8.1e} "
                 f"{fmt_us(t_fl)} {e_fl:8.1e} {sk_txt} {t_np / t_ft:8.1f} {eq_txt}",
                 flush=True,
             )
-    print("   (mode/backend: numba = the compiled kernel; no numba = the same engine with")
+    print("   (mode/backend: numba = the compiled kernel, one thread; all cores = the same with")
+    print(f"    FastEngine(threads=0), {os.cpu_count()} threads; no numba = the same engine with")
     print("    compiled=False, the numpy paths that run when numba is not installed;")
     print("    x numpy = plain numpy at resolution 1001 / fuzzytune; x eq.err = plain numpy at")
     print("    fuzzytune's error / fuzzytune, extrapolated: error ~ step^p with p fitted on")

@@ -18,26 +18,33 @@ How the aggregated set is integrated (``docs/engine.md`` has the proofs and meas
   each implied set is integrated on its own, in closed form (trap/tri terms with ``min``, any
   kind with ``prod``, whose per-term area and moment are computed once). Exact to round-off.
 * **exact** - ``max``/``min``/``sum`` with trap/tri output terms: the aggregated set is
-  piecewise linear; its breakpoints are the term corners, the clip points
-  ``a + h (b - a)``, ``d - h (d - c)`` and, for max/min, every crossing of two implied sets'
-  pieces. Between consecutive breakpoints each implied set is linear, so two Gauss-Legendre
-  nodes inside each segment recover its one-sided end values exactly (never evaluated at a
-  clip point itself, where a small h loses its digits: see ``_Output._one_sided``); centroid,
-  bisector (a quadratic solve) and the maxima are then exact to round-off. ``sum`` needs no
-  crossings: one sorted sweep of the breakpoints with slope/intercept changes gives the
-  aggregate in O(S log S) (``_Output._sweep``).
+  piecewise linear. By default the compiled kernel (:mod:`fuzzytune.engines._kernels`,
+  numba) groups the rules per consequent term, sorts their strengths once per point and
+  sweeps the clip points ``a + h (b - a)``, ``d - h (d - c)`` in order, so each term's share
+  is linear between them; ``sum`` adds the shares, ``max``/``min`` take their envelope per
+  segment; centroid, bisector and the maxima are then exact to round-off, O(R log R) per
+  point. Without numba (``compiled=False``), the numpy code below does the same: breakpoints
+  are the term corners, the clip points and, for max/min, every crossing of two implied
+  sets' pieces; two Gauss-Legendre nodes inside each segment recover each implied set's
+  one-sided end values exactly (never evaluated at a clip point itself, where a small h
+  loses its digits: see ``_Output._one_sided``); ``sum`` by one sorted sweep of the
+  breakpoints with slope/intercept changes (``_Output._sweep``).
 * **maxima** - ``probor`` with trap/tri outputs and mom/som/lom: ``1 - probor`` is a product
-  of positive linear functions between breakpoints, log-concave, so the maximum lies on a
-  breakpoint (corner or clip point): exact.
+  of positive linear functions between breakpoints, log-concave, so the maximal part of a
+  segment is a piece at either end: exact (kernel, or ``_Output._maxima``).
 * **quadrature** - ``probor`` with trap/tri outputs and centroid/bisector: between breakpoints
-  the aggregate is a polynomial; 6-node Gauss-Legendre per segment (exact up to degree 10,
-  ~1e-9 relative beyond), the bisector by Newton steps inside a shrinking bracket. Under min
-  implication the rules are grouped per consequent term (``_Output._probor_sweep``), so both
-  probor modes are O(S log S) per point.
+  the aggregate is a polynomial; Gauss-Legendre per segment (exact up to degree 10, ~1e-9
+  relative beyond), the bisector by Newton steps inside a shrinking bracket. Rules are
+  grouped per consequent term (kernel, or ``_Output._probor_sweep``): O(R log R) per point.
+  Probor with ``prod`` implication stays on the numpy code (static breakpoints, O(R)).
 * **sampled** - everything else (gauss, bell, sigmoid... outputs under ``min`` implication
   or a non-centroid defuzzifier, or with ``probor``): the aggregated set is sampled on
-  ``rb.methods.resolution`` evenly spaced points of the output range and read as piecewise
-  linear between samples (as scikit-fuzzy does).
+  ``rb.methods.resolution`` evenly spaced points of the output range (or on as many as
+  ``FastEngine(max_error=...)`` needs: the mode's bound is one sample step) and read as
+  piecewise linear between samples (as scikit-fuzzy does).
+
+``engine.modes`` names each output's mode, ``engine.backends`` what runs it (``numba`` or
+``numpy``), ``engine.resolutions`` the samples of a sampled output.
 
 Definitions that need one (``MAX_RTOL`` below):
 
