@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml setup.py $(CONSTRAINTS) Makefile
 	$(PIP) install --disable-pip-version-check -c $(CONSTRAINTS) --upgrade pip
 	@echo "==> [3/4] fuzzytune (editable) with every extra and the dev tools: numpy, scipy,"
 	@echo "          pandas, pyarrow, OpenCV, scikit-image, matplotlib, dask, python-can,"
-	@echo "          canopen, scikit-fuzzy; pytest, hypothesis, ruff, mypy, nbclient (~120"
+	@echo "          canopen, scikit-fuzzy, numba; pytest, hypothesis, ruff, mypy, nbclient (~120"
 	@echo "          packages, ~1 GB, exact versions from $(CONSTRAINTS); about a minute from"
 	@echo "          pip's cache, several from the network)"
 	$(PIP) install --disable-pip-version-check -c $(CONSTRAINTS) -e '.[dev]'

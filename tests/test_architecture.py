@@ -45,6 +45,8 @@ OWNERS = {
         "fuzzytune.hardware.eds",
     ),
     "tomlkit": ("fuzzytune.formats",),
+    "numba": ("fuzzytune.engines._kernels",),
+    "llvmlite": (),
     "matplotlib": ("fuzzytune.plots",),
     "dask": ("fuzzytune.evaluation",),
     "distributed": ("fuzzytune.evaluation",),
@@ -98,7 +100,8 @@ def test_imports_point_down(module, path):
 
 @pytest.mark.parametrize(("module", "path"), MODULES, ids=[m for m, _ in MODULES])
 def test_third_party_has_one_home(module, path):
-    """skfuzzy, can/canopen, tomlkit, matplotlib, dask and scipy.optimize stay in their module."""
+    """skfuzzy, can/canopen, tomlkit, numba, matplotlib, dask and scipy.optimize stay in their
+    module."""
     bad = []
     for name in _imports(path):
         top = name.split(".")[0]
