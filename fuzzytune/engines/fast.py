@@ -92,7 +92,6 @@ from typing import Any, cast
 import numpy as np
 
 from fuzzytune._typing import FloatArray
-from fuzzytune.engines import _kernels
 from fuzzytune.errors import EngineError
 from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf
 from fuzzytune.spec.model import (
@@ -243,6 +242,14 @@ class EngineStats:
         self.points = 0
         self.clipped = dict.fromkeys(self.clipped, 0)
         self.defaulted = dict.fromkeys(self.defaulted, 0)
+
+
+def _kernels() -> Any:
+    """The compiled kernels' module, imported on first need (numba takes ~0.3 s to import,
+    and a sum/centroid engine never needs it)."""
+    from fuzzytune.engines import _kernels as module
+
+    return module
 
 
 # --------------------------------------------------------------------------------------
@@ -797,9 +804,9 @@ class _Output:
         self._kernel: tuple[Any, ...] | None = None
         if (
             compiled
-            and _kernels.AVAILABLE
             and self.mode in ("exact", "maxima", "quadrature")
             and not (aggregation == "probor" and self.prod)
+            and _kernels().AVAILABLE
         ):
             self._kernel = self._kernel_tables()
 
@@ -821,8 +828,8 @@ class _Output:
             knots,
             self.lo,
             self.hi,
-            _kernels.AGG_CODES[self.aggregation],
-            _kernels.DEFUZZ_CODES[self.defuzzification],
+            _kernels().AGG_CODES[self.aggregation],
+            _kernels().DEFUZZ_CODES[self.defuzzification],
             self.prod,
         )
 
@@ -1602,7 +1609,7 @@ class _Output:
             h = firing if self._identity_pairs else firing[:, self.pair_rule]
             value = np.empty(n)
             h = np.ascontiguousarray(h, dtype=np.float64)
-            _kernels.run(h, self._kernel, value, self.threads)
+            _kernels().run(h, self._kernel, value, self.threads)
             return value, np.isnan(value)
         h = self.set_strengths(firing)
         if self.mode == "additive":
