@@ -5,7 +5,9 @@ brute-force reference of the benchmark's own (``tests/_systems.dense_reference``
 rule, one point at a time, the aggregate on a uniform grid):
 
 1. all 20 aggregation x defuzzification combinations on the paper's system
-   (``rulebases/vergence-paper.toml``): us/point batched, the engine's mode, and the peers;
+   (``rulebases/vergence-paper.toml``): us/point batched, the engine's mode and backend
+   (``numba`` = the compiled kernel), one thread and every core (``threads=0``), the same
+   engine without numba (``compiled=False``, the numpy paths), and the peers;
 2. growth in rules (25 / 100 / 400 / 1,600; ``tests/_systems.many_rules``), all 20 for
    fuzzytune, the peers for four representative combinations;
 3. growth in resolution for a sampled mode (Gaussian output terms);
