@@ -249,3 +249,36 @@ def test_probor_with_tiny_strengths_is_redone_in_logs(defuzz):
                 # a coarser grid, as in test_engine_combinations.py
                 coarse = dense_reference(rb, point, 45.0 / 20_000)["step"]
                 assert abs(y[i, 0] - ref) <= 1e-6 * 45.0 + 3 * abs(ref - coarse)
+
+
+@pytest.mark.parametrize("defuzz", DEFUZZ)
+@pytest.mark.parametrize("agg", AGGREGATIONS)
+def test_many_overlapping_terms(agg, defuzz):
+    """12 wide output terms that all overlap (every segment has up to 12 sloped shares: the
+    kernel's probor factor table grows, max/min envelopes walk 12 lines)."""
+    x = Variable(
+        "x",
+        (0.0, 1.0),
+        terms=tuple(
+            Term(f"x{i}", "tri", {"a": i / 12 - 0.3, "b": i / 12, "c": i / 12 + 0.3})
+            for i in range(12)
+        ),
+    )
+    terms = tuple(
+        Term(f"y{i}", "tri", {"a": -10.0 + i, "b": 0.4 * i, "c": 12.0 + i}) for i in range(12)
+    )
+    y = Variable("y", (-5.0, 15.0), terms=terms, default=-5.0)
+    rules = tuple(
+        Rule(Is("x", f"x{i}"), (("y", f"y{(i * 5 + j) % 12}"),)) for i in range(12) for j in (0, 1)
+    )
+    for implication in ("min", "prod"):
+        rb = RuleBase(
+            "overlap",
+            (x,),
+            (y,),
+            rules,
+            Methods(aggregation=agg, defuzzification=defuzz, implication=implication),
+        )
+        xs = np.linspace(0.0, 1.0, 41)[:, None]
+        quad = agg == "probor" and defuzz in ("centroid", "bisector")
+        _compare(rb, xs, 1e-7 if quad else 1e-9)

@@ -611,7 +611,10 @@ def defuzzify_grouped(
     pre = np.zeros(total_k + 2 * nt)
     nk = knots.shape[0]
     max_events = nk + 2 * (total_k + nt) + 2
-    cap = max_events * max(nt, 2) + 4
+    # pieces: max/min envelopes split a segment into at most (terms) pieces, and their
+    # events do not grow with the rules (one level per term); sum has one piece per
+    # segment; probor's portions are two per segment
+    cap = max_events * (max(nt, 2) if agg <= 1 else 2) + 4
     pc = np.empty((cap, 4))  # linear pieces: u, v, yu, yv
     ok = np.zeros(cap, dtype=np.bool_)
     port = np.empty((cap, 2))
@@ -619,7 +622,8 @@ def defuzzify_grouped(
     # probor segments: u, v, c0 (log), first factor, n factors, area / mid value, C (product),
     # direct (1: the aggregate is >= 1e-3 on the segment, products are accurate enough)
     seg = np.empty((max_events, 8))
-    fac = np.empty((max_events * max(nt, 1), 5))  # probor factors: K, slope, anchor, lo, hi
+    # probor factors: K, slope, anchor, lo, hi (grown when a row needs more)
+    fac = np.empty((max_events * min(max(nt, 1), 4) if agg == 3 else 1, 5))
     active = np.zeros(nt, dtype=np.int64)
     ya = np.empty(max(nt, 1))
     yb = np.empty(max(nt, 1))
@@ -735,6 +739,10 @@ def defuzzify_grouped(
                             c0 = 0.0
                             cp = 1.0
                             f0 = nf
+                            if nf + na > fac.shape[0]:
+                                grown = np.empty((2 * fac.shape[0] + na, 5))
+                                grown[:nf] = fac[:nf]
+                                fac = grown
                             for q in range(na):
                                 t = active[q]
                                 k = ti[t, 1]
