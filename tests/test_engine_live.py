@@ -222,3 +222,23 @@ def test_rule_table_lean_path_is_taken():
         rb = _random_table(np.random.default_rng(seed), 1 + seed % 3, 1 + seed % 2)
         taken += "_table_point" in FastEngine(rb)._point.__qualname__
     assert taken == 24
+
+
+@pytest.mark.parametrize("agg", ["max", "sum", "min", "probor"])
+def test_lean_path_defaults_count_and_warn_like_the_batch(agg, caplog):
+    """An empty aggregate on the lean path (min aggregation: nearly every point of the paper
+    system) returns the declared default, counts it and warns once, as the batch does."""
+    rb = paper_like(aggregation=agg, defuzzification="mom")
+    live, batch = FastEngine(rb), FastEngine(rb)
+    x = _points(rb, np.random.default_rng(4), 40)
+    want = batch.evaluate_array(x)
+    caplog.clear()  # the batch engine's own warning
+    with caplog.at_level("DEBUG", logger="fuzzytune.engines.fast"):
+        got = [live.step(**dict(zip(rb.input_names, row.tolist()))) for row in x]
+    assert all(_same(g, w) for g, w in zip(got, want[:, 0]))
+    assert live.stats.defaulted == batch.stats.defaulted
+    assert live.stats.points == batch.stats.points == len(x)
+    warnings = [r for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warnings) == (1 if batch.stats.defaulted["step"] else 0)
+    if agg == "min":
+        assert batch.stats.defaulted["step"] == len(x)  # MATLAB's min over all rules

@@ -1855,12 +1855,41 @@ class FastEngine:
         memberships = self._python_memberships() if table is not None else None
         if memberships is not None and table is not None and all(c is not None for c in direct):
             return self._table_point(memberships, table, direct)
+        if memberships is not None and table is not None:
+            # a rule table feeding other outputs: its strengths in one comprehension
+            pairs = list(zip(*table))
+            table_memberships = memberships
+
+            def table_firing(values: list[float]) -> list[float]:
+                m = table_memberships(values)
+                return [m[i] if m[i] < m[j] else m[j] for i, j in pairs]
+
+            python_firing = table_firing
+
+        # outputs run by the compiled kernel take the Python firing strengths straight to it
+        # (one (1, S) array, a preallocated result): no batch dispatch
+        kernel = _kernels().defuzzify_grouped if any(o._kernel for o in outputs) else None
+        buffers = [np.empty(1) for _ in outputs]
+        pair_rules = [None if o._identity_pairs else o.pair_rule.tolist() for o in outputs]
+        array = np.array
 
         def point(values: list[float]) -> list[float] | None:
             h = python_firing(values) if python_firing is not None else None
             firing = None
             result = []
             for out, coef in zip(outputs, direct):
+                if kernel is not None and out._kernel is not None and h is not None:
+                    rules_of = pair_rules[out.index]
+                    hs = h if rules_of is None else [h[r] for r in rules_of]
+                    buf = buffers[out.index]
+                    kernel(array([hs]), *out._kernel, buf)
+                    v = float(buf[0])
+                    if v != v:  # NaN: the aggregate is empty
+                        if out.default is None:
+                            return None
+                        v = self._lean_default(out, not any(hs))
+                    result.append(v)
+                    continue
                 if coef is not None and h is not None:
                     rules_of, c1, c2, c4, c5, c6 = coef
                     hs = h if rules_of is None else [h[r] for r in rules_of]
@@ -1878,11 +1907,33 @@ class FastEngine:
                     firing = asarray([h]) if h is not None else numpy_firing(asarray([values]))
                 value, empty = out.defuzzify(firing)
                 if empty[0]:
-                    return None
+                    if out.default is None:
+                        return None
+                    fired = firing if out._identity_pairs else firing[:, out.pair_rule]
+                    result.append(self._lean_default(out, not fired.any()))
+                    continue
                 result.append(float(value[0]))
             return result
 
         return point
+
+    def _lean_default(self, out: _Output, none_fired: bool) -> float:
+        """The declared default of ``out`` for one live point with an empty aggregate: counted
+        and logged as the batch path does (:meth:`_run`)."""
+        assert out.default is not None  # the caller checks
+        self.stats.defaulted[out.name] += 1
+        log = logger.debug if out.name in self._warned else logger.warning
+        self._warned.add(out.name)
+        log(
+            "output %r: %d of %d points had an empty aggregate (%d with no rule fired);"
+            " returned the declared default %g (counted in engine.stats.defaulted)",
+            out.name,
+            1,
+            1,
+            int(none_fired),
+            out.default,
+        )
+        return out.default
 
     @staticmethod
     def _table_point(
