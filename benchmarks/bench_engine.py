@@ -388,6 +388,15 @@ def section_single(rb, args) -> None:
         print(f"   {name:42s} {t * 1e6:10.2f} us   err {e:8.1e}")
     print(f"   step() vs pyfuzzylite single: {timings[4] / timings[0]:8.0f}x, vs scikit-fuzzy: "
           f"{timings[5] / timings[0]:8.0f}x")  # fmt: skip
+    print("   FastEngine.step(**point) for every combination (us/call, distinct points):")
+    print("   " + f"{'agg':7s}" + "".join(f"{d:>11s}" for d in DEFUZZ))
+    for agg in AGGREGATIONS:
+        cells = []
+        for d in DEFUZZ:
+            eng = FastEngine(rb, aggregation=agg, defuzzification=d)
+            eng.step(**pts[0])
+            cells.append(loop(lambda p, e=eng: e.step(**p), pts[:2000]))
+        print("   " + f"{agg:7s}" + "".join(fmt_us(c) + " " for c in cells), flush=True)
     print()
 
 
