@@ -282,3 +282,24 @@ def test_many_overlapping_terms(agg, defuzz):
         xs = np.linspace(0.0, 1.0, 41)[:, None]
         quad = agg == "probor" and defuzz in ("centroid", "bisector")
         _compare(rb, xs, 1e-7 if quad else 1e-9)
+
+
+@pytest.mark.parametrize("defuzz", DEFUZZ)
+@pytest.mark.parametrize("agg", AGGREGATIONS)
+def test_degenerate_output_terms(agg, defuzz):
+    """Rectangles (two vertical edges), terms outside the range, a term touching the range at
+    one point (membership 0 there), a term cut by the range end."""
+    terms = (
+        Term("rect", "trap", {"a": 3.0, "b": 3.0, "c": 5.0, "d": 5.0}),
+        Term("out", "tri", {"a": 11.0, "b": 12.0, "c": 13.0}),
+        Term("touch", "tri", {"a": -3.0, "b": -1.0, "c": 0.0}),
+        Term("edge", "trap", {"a": 9.0, "b": 10.0, "c": 12.0, "d": 14.0}),
+    )
+    combos = [("out",), ("touch",), ("touch", "edge"), ("rect", "edge", "out"), ("rect",)]
+    xs = np.array([[0.0], [0.3], [0.5], [1.0]])
+    for combo in combos:
+        rules = [("lo" if i % 2 == 0 else "hi", combo[i % len(combo)]) for i in range(3)]
+        for implication in ("min", "prod"):
+            rb = _one_output(terms, rules, agg, defuzz, implication)
+            quad = agg == "probor" and defuzz in ("centroid", "bisector")
+            _compare(rb, xs, 1e-7 if quad else 1e-9)
