@@ -667,6 +667,11 @@ def _level_set_pieces(
     return pieces
 
 
+# Per segment and term of a grouped probor sweep (``_Output._probor_sweep``), each (.., T):
+# log C, K, saturated rules, and the bracket [mu_lo, mu_hi] of the term's membership.
+_ProborState = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+
+
 class _Output:
     """Everything precomputed for one output variable."""
 
@@ -1192,6 +1197,16 @@ class _Output:
 
         The values of :meth:`_one_sided`, aggregated one implied set at a time on contiguous
         ``(n, G)`` arrays (no reduction over a short last axis).
+
+        Under ``min`` aggregation the aggregate on a segment is ONE implied set (every
+        crossing is a breakpoint): the set lowest at the segment's midpoint, whose end values
+        are taken whole, capped by the sets that are constant on the segment (their value,
+        a plateau height, is exact). A pointwise minimum of all end values instead would, at
+        a crossing of a sloped set with a plateau, take the sloped set's extrapolated value,
+        which round-off puts a few ulps of the node values below the plateau's height: for a
+        low plateau (h ~ 1e-5) that is more than ``MAX_RTOL`` of it, and the plateau would
+        stop being maximal at its ends (som/lom/mom off by the plateau's length); the cap
+        keeps a sloped set leaving a plateau from starting a few ulps above it.
         """
         cand = self._candidates(h)
         u, v = cand[:, :-1], cand[:, 1:]
@@ -1200,7 +1215,8 @@ class _Output:
         n1, n2 = mid - off, mid + off
         agg = self.aggregation
         fold = {"max": np.maximum, "min": np.minimum, "sum": np.add}[agg]
-        yu_all = yv_all = None
+        yu_all = yv_all = ym_all = None
+        flat_min = np.full(u.shape, np.inf) if agg == "min" else None
         for j in range(self.n_sets):
             args = (self.a[j], self.b[j], self.c[j], self.d[j], self.inv_up[j], self.inv_down[j])
             m1, m2 = _trap_eval(n1, *args), _trap_eval(n2, *args)
@@ -1214,13 +1230,23 @@ class _Output:
             dy = _SQRT3_2 * (y2 - y1)
             yu = np.clip(ym - dy, 0.0, cap)
             yv = np.clip(ym + dy, 0.0, cap)
-            if yu_all is None or yv_all is None:
-                yu_all, yv_all = yu, yv
+            if flat_min is not None:
+                np.minimum(flat_min, np.where(y1 == y2, yu, np.inf), out=flat_min)
+            if yu_all is None or yv_all is None or ym_all is None:
+                yu_all, yv_all, ym_all = yu, yv, ym
+            elif agg == "min":
+                lower = ym < ym_all
+                np.copyto(yu_all, yu, where=lower)
+                np.copyto(yv_all, yv, where=lower)
+                np.copyto(ym_all, ym, where=lower)
             else:
                 fold(yu_all, yu, out=yu_all)
                 fold(yv_all, yv, out=yv_all)
         if yu_all is None or yv_all is None:
             yu_all = yv_all = np.zeros_like(u)
+        elif flat_min is not None:
+            np.minimum(yu_all, flat_min, out=yu_all)
+            np.minimum(yv_all, flat_min, out=yv_all)
         return _defuzz_segments(self.defuzzification, u, v, yu_all, yv_all)
 
     def _aggregate_at(self, x: FloatArray, h: FloatArray) -> FloatArray:
@@ -1262,10 +1288,7 @@ class _Output:
         if state is None:
             f = self._aggregate_at(nodes.reshape(n, -1), h).reshape(nodes.shape)
         else:
-            log_c, k_count, saturated = state
-            f = self._grouped_at(
-                nodes, (log_c[:, :, None, :], k_count[:, :, None, :], saturated[:, :, None, :])
-            )
+            f = self._grouped_at(nodes, tuple(part[:, :, None, :] for part in state))
         area = half * (f @ _GL_W)
         total = area.sum(axis=1)
         empty = ~(total > 0)
@@ -1315,12 +1338,7 @@ class _Output:
 
     def _probor_sweep(
         self, h: FloatArray
-    ) -> tuple[
-        FloatArray,
-        FloatArray,
-        tuple[FloatArray, FloatArray, FloatArray],
-        tuple[np.ndarray, FloatArray],
-    ]:
+    ) -> tuple[FloatArray, FloatArray, _ProborState, tuple[np.ndarray, FloatArray]]:
         """Probor + min implication, rules grouped per term: segments and per-term states.
 
         For the rules r of one term t, ``prod_r (1 - min(h_r, mu_t)) = C_t (1 - mu_t)^K_t``
@@ -1330,15 +1348,25 @@ class _Output:
         changes of ``log C_t``, ``K_t`` and the number of saturated rules (``h_r = 1``, where
         the aggregate is 1) give every segment's state: O(S log S + segments x terms).
 
-        Returns ``u, v (n, G)``, ``(log C, K, saturated)``, each ``(n, G, T)``, and per
-        sorted event its term (-1 for a static knot) and strength, each ``(n, G + 1)``.
+        The state classifies the rules by the ORDER of the sorted events, so the term's
+        membership on a segment must agree with it: ``mu_t`` lies in ``[mu_lo, mu_hi]``, from
+        the term's nearest events (a flat rule's strength below, a sloped one's above, as in
+        the compiled kernel). Evaluated mu is clamped into that bracket: a clip point rounds
+        by an ulp, and on the ulp-long segment beside it mu (computed) passes the strength
+        of a rule the state calls sloped - by ~slope x ulp, which for a rule firing at 1e-16
+        is a spurious maximum above its plateau.
+
+        Returns ``u, v (n, G)``, ``(log C, K, saturated, mu_lo, mu_hi)``, each ``(n, G, T)``,
+        and per sorted event its term (-1 for a static knot or a clip point whose membership
+        is not the strength there) and strength, each ``(n, G + 1)``.
         """
         n, s = h.shape
         ta, tb, tc, td, _, _, inverse = self._term_table()
         t = len(ta)
         hk = np.minimum(h, 1.0)
-        p1 = self.a + hk * (self.b - self.a)
         p2 = self.d - hk * (self.d - self.c)
+        # p1 <= p2 also after rounding (h = 1 on a triangle): a rule's events never swap
+        p1 = np.minimum(self.a + hk * (self.b - self.a), p2)
         sat = (hk >= 1.0).astype(np.float64)
         with np.errstate(divide="ignore"):
             lg = np.where(hk < 1.0, np.log1p(-hk), 0.0)
@@ -1346,7 +1374,9 @@ class _Output:
         k = len(static)
         x = np.concatenate([p1, p2, np.broadcast_to(static, (n, k))], axis=1)
         np.clip(x, self.lo, self.hi, out=x)
-        order = np.argsort(x, axis=1)
+        # stable: at one abscissa the clip points p1 come before the p2 (a rule turns flat
+        # before it turns sloped again, also when both were clipped to one end of the range)
+        order = np.argsort(x, axis=1, kind="stable")
         xs = np.take_along_axis(x, order, axis=1)
         e = 2 * s + k
         one_hot = np.zeros((e, t))
@@ -1366,26 +1396,52 @@ class _Output:
             - np.cumsum(sgn[:, :, None] * hot, axis=1)[:, :-1]
         )
         saturated = np.cumsum(d_sat[:, :, None] * hot, axis=1)[:, :-1]
+        # the bracket of mu_t on segment g (between sorted events g and g + 1): the term's
+        # last event at or before g and first at or after g + 1. A passed p1 / pending p2 is
+        # a flat rule (mu >= its h); a passed p2 / pending p1 a sloped one (mu <= its h).
+        ev_h_all = np.take_along_axis(
+            np.concatenate([hk, hk, np.zeros((n, k))], axis=1), order, axis=1
+        )
+        pos = np.arange(e)[None, :, None]
+        is_t = hot > 0.5
+        prev = np.maximum.accumulate(np.where(is_t, pos, -1), axis=1)[:, :-1]
+        nxt = np.minimum.accumulate(np.where(is_t, pos, e)[:, ::-1], axis=1)[:, ::-1][:, 1:]
+        rows = np.arange(n)[:, None, None]
+        prev_c, nxt_c = np.maximum(prev, 0), np.minimum(nxt, e - 1)
+        prev_kind = np.where(prev >= 0, sgn[rows, prev_c], 0.0)
+        nxt_kind = np.where(nxt < e, sgn[rows, nxt_c], 0.0)
+        prev_h, nxt_h = ev_h_all[rows, prev_c], ev_h_all[rows, nxt_c]
+        mu_lo = np.maximum(np.where(prev_kind > 0, prev_h, 0.0), np.where(nxt_kind < 0, nxt_h, 0.0))
+        mu_hi = np.minimum(np.where(prev_kind < 0, prev_h, 1.0), np.where(nxt_kind > 0, nxt_h, 1.0))
+        mu_hi = np.maximum(mu_hi, mu_lo)
         # which term's clip point (and at which strength) each sorted event is: there the
         # term's membership equals that strength exactly (a clip point computed as
-        # d - h (d - c) loses h's digits; evaluating mu there would not give h back)
-        ev_term = np.concatenate([inverse, inverse, np.full(k, -1)])[order]
-        ev_h = np.take_along_axis(np.concatenate([hk, hk, np.zeros((n, k))], axis=1), order, 1)
-        return xs[:, :-1], xs[:, 1:], (log_c, k_count, saturated), (ev_term, ev_h)
+        # d - h (d - c) loses h's digits; evaluating mu there would not give h back). Not
+        # on a vertical edge (mu jumps 0 <-> 1 there, h is neither one-sided value) nor
+        # where the clip point left the range (the event then sits on the range end,
+        # where mu is not h)
+        inside1 = (self.b > self.a) & (p1 >= self.lo) & (p1 <= self.hi)
+        inside2 = (self.d > self.c) & (p2 >= self.lo) & (p2 <= self.hi)
+        ev_term = np.concatenate(
+            [np.where(inside1, inverse, -1), np.where(inside2, inverse, -1), np.full((n, k), -1)],
+            axis=1,
+        )
+        ev_term = np.take_along_axis(ev_term, order, axis=1)
+        state = (log_c, k_count, saturated, mu_lo, mu_hi)
+        return xs[:, :-1], xs[:, 1:], state, (ev_term, ev_h_all)
 
-    def _grouped_at(
-        self, x: FloatArray, state: tuple[FloatArray, FloatArray, FloatArray]
-    ) -> FloatArray:
+    def _grouped_at(self, x: FloatArray, state: _ProborState) -> FloatArray:
         """The probor aggregate at points x (any shape ``(..., q)``) given per-term states
-        ``(log C, K, saturated)`` broadcastable to ``(..., q, T)``."""
+        ``(log C, K, saturated, mu_lo, mu_hi)`` broadcastable to ``(..., q, T)``."""
         ta, tb, tc, td, tu, tdn, _ = self._term_table()
         if x.size < 2048:  # few points (bisection steps): one call per array op is cheaper
             return self._grouped_from_mu(_trap_eval(x[..., None], ta, tb, tc, td, tu, tdn), state)
-        log_c, k_count, saturated = state
+        log_c, k_count, saturated, mu_lo, mu_hi = state
         total: FloatArray | None = None
         # one term at a time on contiguous arrays (no reduction over a short last axis)
         for t in range(len(ta)):
             mu = _trap_eval(x, ta[t], tb[t], tc[t], td[t], tu[t], tdn[t])
+            mu = np.clip(mu, mu_lo[..., t], mu_hi[..., t])
             k = k_count[..., t]
             with np.errstate(divide="ignore", invalid="ignore"):
                 part = np.where(k > 0.5, k * np.log1p(-mu), 0.0) + log_c[..., t]
@@ -1516,7 +1572,7 @@ class _Output:
     def _at(
         self,
         h: FloatArray,
-        state: tuple[FloatArray, FloatArray, FloatArray] | None,
+        state: _ProborState | None,
         rows: np.ndarray,
         segs: np.ndarray,
     ) -> Callable[[FloatArray], FloatArray]:
@@ -1527,11 +1583,11 @@ class _Output:
         here = tuple(part[rows, segs][:, None, :] for part in state)
         return lambda x: self._grouped_at(x, here)
 
-    def _grouped_from_mu(
-        self, mu: FloatArray, state: tuple[FloatArray, FloatArray, FloatArray]
-    ) -> FloatArray:
-        """The grouped probor aggregate from term memberships mu (..., T) and states."""
-        log_c, k_count, saturated = state
+    def _grouped_from_mu(self, mu: FloatArray, state: _ProborState) -> FloatArray:
+        """The grouped probor aggregate from term memberships mu (..., T) and states (mu
+        clamped into the state's bracket)."""
+        log_c, k_count, saturated, mu_lo, mu_hi = state
+        mu = np.clip(mu, mu_lo, mu_hi)
         with np.errstate(divide="ignore", invalid="ignore"):
             sloped = np.where(k_count > 0.5, k_count * np.log1p(-mu), 0.0)
         return -np.expm1(np.where(saturated > 0.5, -np.inf, log_c + sloped).sum(axis=-1))
