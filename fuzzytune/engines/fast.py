@@ -20,10 +20,13 @@ How the aggregated set is integrated (``docs/engine.md`` has the proofs and meas
 * **exact** - ``max``/``min``/``sum`` with trap/tri output terms: the aggregated set is
   piecewise linear; its breakpoints are the term corners, the clip points
   ``a + h (b - a)``, ``d - h (d - c)`` and, for max/min, every crossing of two implied sets'
-  pieces. Between consecutive breakpoints each implied set is linear, so two Gauss-Legendre
-  nodes inside each segment recover its one-sided end values exactly (never evaluated at a
-  clip point itself, where a small h loses its digits: see ``_Output._one_sided``); centroid,
-  bisector (a quadratic solve) and the maxima are then exact to round-off. ``sum`` needs no
+  pieces. Between consecutive breakpoints each implied set is linear: its zone (rising,
+  plateau, falling, clipped) is read at the segment's midpoint and its line evaluated at
+  the ends (a plateau keeps its exact height; see ``_term_ends``); under max/min the set on
+  top/bottom at the midpoint is the segment's, its end taken where it crosses the next set
+  in value space (a rounded crossing point never dips a low plateau or spikes above the top:
+  ``_Output._one_sided_exact``); centroid, bisector (a quadratic solve) and the maxima are
+  then exact to round-off. ``sum`` needs no
   crossings: one sorted sweep of the breakpoints with slope/intercept changes gives the
   aggregate in O(S log S) (``_Output._sweep``).
 * **maxima** - ``probor`` with trap/tri outputs and mom/som/lom: ``1 - probor`` is a product
@@ -132,13 +135,11 @@ _CHUNK_ELEMENTS = 1 << 20
 _CHUNK_ROWS = 4096
 # Samples used once per term to integrate a non-piecewise-linear term (prod + sum + centroid).
 _QUADRATURE_POINTS = 20001
-_SQRT3_2 = math.sqrt(3.0) / 2.0
 # Gauss-Legendre rule of the probor quadrature mode, and Newton steps of its bisector.
 _GAUSS_NODES = 6
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(_GAUSS_NODES)
 # Most steps of any bisection (each halves a bracket: 1100 steps reach any float64 gap).
 _BISECTION_STEPS = 1100
-_INV_2SQRT3 = 1.0 / (2.0 * math.sqrt(3.0))
 
 
 # --------------------------------------------------------------------------------------
@@ -611,6 +612,62 @@ def _maximal_value(
 _REDUCEAT = {"max": np.maximum, "min": np.minimum, "sum": np.add}
 
 
+def _term_ends(
+    u: FloatArray,
+    v: FloatArray,
+    a: FloatArray,
+    b: FloatArray,
+    c: FloatArray,
+    d: FloatArray,
+    inv_up: FloatArray,
+    inv_down: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """A trap/tri membership just right of ``u``, just left of ``v`` and at the midpoint of
+    segments ``[u, v]`` that no corner cuts, and its slope there; parameters broadcast
+    against u and v.
+
+    The zone (outside, rising, plateau, falling) is read at the midpoint and its line is
+    evaluated at the ends directly, ``(u - a) / (b - a)``: a few ulps of the value. (The
+    line extrapolated from two nodes inside the segment carries ~eps |x| slope instead,
+    which for a narrow term far from 0 is more than ``MAX_RTOL`` of a peak.) A vertical edge
+    belongs to no segment's interior, so its jump is seen from each side correctly.
+    """
+    m = 0.5 * (u + v)
+    rise = (m > a) & (m < b)
+    fall = (m > c) & (m < d)
+    flat = ((m >= b) & (m <= c)).astype(np.float64)
+    # (x - anchor) * slope: (x - a) / (b - a) rising, (d - x) / (d - c) falling, else 0;
+    # a segment in a sloped zone lies between its anchor corners, so the line is >= 0
+    anchor = np.where(rise, a, d)
+    slope = np.where(rise, inv_up, np.where(fall, -inv_down, 0.0))
+
+    def at(x: FloatArray) -> FloatArray:
+        return np.minimum((x - anchor) * slope + flat, 1.0)
+
+    return at(u), at(v), at(m), slope
+
+
+def _implied_ends(
+    mu_u: FloatArray, mu_v: FloatArray, mu_m: FloatArray, h: FloatArray, prod: bool
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """An implied set's end and midpoint values from its term's (see :func:`_term_ends`).
+
+    Under ``min`` implication the clip points are breakpoints, so on a segment the set is
+    either the term's line (below h) or flat at ``min(h, 1)``, decided at the midpoint:
+    a plateau's value is then its height exactly, and a line ending at a clip point is
+    capped there (its rounded clip point never lifts it above the plateau).
+    """
+    if prod:
+        return mu_u * h, mu_v * h, mu_m * h
+    hk = np.minimum(h, 1.0)
+    clipped = mu_m >= hk
+    return (
+        np.where(clipped, hk, np.minimum(mu_u, hk)),
+        np.where(clipped, hk, np.minimum(mu_v, hk)),
+        np.minimum(mu_m, hk),
+    )
+
+
 def _probor(v: FloatArray) -> FloatArray:
     """Probabilistic OR over the last axis, ``1 - prod(1 - v)``, accurate for tiny values.
 
@@ -668,8 +725,9 @@ def _level_set_pieces(
 
 
 # Per segment and term of a grouped probor sweep (``_Output._probor_sweep``), each (.., T):
-# log C, K, saturated rules, and the bracket [mu_lo, mu_hi] of the term's membership.
-_ProborState = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+# log C, K, saturated rules, and (for the maxima) the bracket [mu_lo, mu_hi] of the term's
+# membership.
+_ProborState = tuple[FloatArray, ...]
 
 
 class _Output:
@@ -1048,30 +1106,16 @@ class _Output:
         """Segments between breakpoints and each implied set's one-sided values at their ends.
 
         Returns ``u, v (n, G)`` and, per set, the values just right of ``u``, just left of
-        ``v`` and at the midpoint, ``(n, G, S)``. Each implied set is linear on a segment, so
-        two Gauss-Legendre nodes inside it recover its end values exactly - without
-        evaluating at the breakpoints themselves, where a clip point ``a + h (b - a)`` loses
-        the digits of a small ``h`` to cancellation (and for ``h (b - a)`` below an ulp of
-        ``a`` coincides with the corner, making the set jump there). The values are capped
-        at the set's own height ``min(h, 1)``, so round-off never lifts a sloped end above a
-        plateau (which would hide the plateau from mom/som/lom).
+        ``v`` and at the midpoint, ``(n, G, S)``. Each implied set is linear on a segment:
+        its zone is read at the midpoint and its line evaluated at the ends
+        (:func:`_term_ends`, :func:`_implied_ends`), so a plateau keeps its exact height and
+        a line ending at a clip point is capped there.
         """
         cand = self._candidates(h)
-        u, v = cand[:, :-1], cand[:, 1:]
-        mid = 0.5 * (u + v)
-        off = (v - u) * _INV_2SQRT3
-        g = u.shape[1]
-        nodes = np.concatenate([mid - off, mid + off], axis=1)
-        hk = h[:, None, :]
-        mu = self._set_mu(nodes)
-        implied = mu * hk if self.prod else np.minimum(mu, hk)
-        y1, y2 = implied[:, :g], implied[:, g:]
-        ym = 0.5 * (y1 + y2)
-        dy = _SQRT3_2 * (y2 - y1)
-        cap = hk if self.prod else np.minimum(hk, 1.0)
-        yu = np.clip(ym - dy, 0.0, cap)
-        yv = np.clip(ym + dy, 0.0, cap)
-        return u, v, yu, yv, ym
+        u, v = cand[:, :-1, None], cand[:, 1:, None]
+        *ends, _ = _term_ends(u, v, self.a, self.b, self.c, self.d, self.inv_up, self.inv_down)
+        yu, yv, ym = _implied_ends(*ends, h[:, None, :], self.prod)
+        return u[..., 0], v[..., 0], yu, yv, ym
 
     def _sweep(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
         """``sum`` of trap/tri implied sets by one sweep of their breakpoints, O(S log S).
@@ -1136,8 +1180,8 @@ class _Output:
         if self.defuzzification in ("centroid", "bisector"):
             value, empty = _defuzz_segments(self.defuzzification, u, v, yu, yv)
             # area error noise * span: rows where it exceeds 1e-10 of the area (every rule
-            # firing at ~1e-10, say) are redone by the direct method (one-sided values at
-            # Gauss nodes, exact for any h > 0; O(S^2), but only for those rows)
+            # firing at ~1e-10, say) are redone by the direct method (each set's line at the
+            # segment ends, exact for any h > 0; O(S^2), but only for those rows)
             area = (0.5 * (v - u) * (yu + yv)).sum(axis=1)
             redo = np.flatnonzero(noise * (hi - lo) > 1e-10 * area)
         else:
@@ -1165,27 +1209,21 @@ class _Output:
     ) -> None:
         """Recompute, in place, the aggregate's one-sided end values of segments ``where``.
 
-        Each implied set is linear on a segment, so its values at two Gauss nodes inside
-        give its end values exactly (capped at its height, as in :meth:`_one_sided`); the
-        sum of those is the aggregate's. Costs O(S) per segment, in chunks.
+        Each implied set is linear on a segment, so its end values are its line's there
+        (as in :meth:`_one_sided`); the sum of those is the aggregate's. Costs O(S) per
+        segment, in chunks.
         """
         rows, segs = where
-        step = max(1, _CHUNK_ELEMENTS // (2 * max(self.n_sets, 1)))
+        step = max(1, _CHUNK_ELEMENTS // (4 * max(self.n_sets, 1)))
         for s0 in range(0, len(rows), step):
             r, g = rows[s0 : s0 + step], segs[s0 : s0 + step]
-            uu, vv = u[r, g], v[r, g]
-            mid = 0.5 * (uu + vv)
-            off = (vv - uu) * _INV_2SQRT3
-            nodes = np.stack([mid - off, mid + off], axis=1)
-            hk = h[r][:, None, :]
-            mu = self._set_mu(nodes)
-            implied = mu * hk if self.prod else np.minimum(mu, hk)
-            y1, y2 = implied[:, 0], implied[:, 1]
-            ym = 0.5 * (y1 + y2)
-            dy = _SQRT3_2 * (y2 - y1)
-            cap = h[r] if self.prod else np.minimum(h[r], 1.0)
-            yu[r, g] = np.clip(ym - dy, 0.0, cap).sum(axis=1)
-            yv[r, g] = np.clip(ym + dy, 0.0, cap).sum(axis=1)
+            uu, vv = u[r, g][:, None], v[r, g][:, None]
+            *ends, _ = _term_ends(
+                uu, vv, self.a, self.b, self.c, self.d, self.inv_up, self.inv_down
+            )
+            su, sv, _ = _implied_ends(*ends, h[r], self.prod)
+            yu[r, g] = su.sum(axis=1)
+            yv[r, g] = sv.sum(axis=1)
 
     def _exact(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
         if self.aggregation == "sum":
@@ -1198,55 +1236,77 @@ class _Output:
         The values of :meth:`_one_sided`, aggregated one implied set at a time on contiguous
         ``(n, G)`` arrays (no reduction over a short last axis).
 
-        Under ``min`` aggregation the aggregate on a segment is ONE implied set (every
-        crossing is a breakpoint): the set lowest at the segment's midpoint, whose end values
-        are taken whole, capped by the sets that are constant on the segment (their value,
-        a plateau height, is exact). A pointwise minimum of all end values instead would, at
-        a crossing of a sloped set with a plateau, take the sloped set's extrapolated value,
-        which round-off puts a few ulps of the node values below the plateau's height: for a
-        low plateau (h ~ 1e-5) that is more than ``MAX_RTOL`` of it, and the plateau would
-        stop being maximal at its ends (som/lom/mom off by the plateau's length); the cap
-        keeps a sloped set leaving a plateau from starting a few ulps above it.
+        Under ``max``/``min`` the aggregate on a segment is ONE implied set, L (every
+        crossing is a breakpoint): the highest/lowest at the segment's midpoint; its line is
+        the segment's. A crossing point is rounded, so at a segment end another set K may
+        already be above/below L by ~slope x ulp - for a low set (h ~ 1e-5 .. 1e-17) many
+        times ``MAX_RTOL`` of it. The pointwise max/min of the end values would then draw
+        the segment from K's value: a plateau stops being maximal along its whole length,
+        or a near-vertical crossing at a corner loses half a segment's area, or a line left
+        a few ulps past its crossing spikes above the true top. Instead the end takes the
+        height where L and K cross, computed from their values and slopes at that end
+        (value space: no rounded abscissa), kept between the two (as the compiled kernel
+        carries a crossing's height from one line to the next).
         """
         cand = self._candidates(h)
         u, v = cand[:, :-1], cand[:, 1:]
-        mid = 0.5 * (u + v)
-        off = (v - u) * _INV_2SQRT3
-        n1, n2 = mid - off, mid + off
         agg = self.aggregation
-        fold = {"max": np.maximum, "min": np.minimum, "sum": np.add}[agg]
-        yu_all = yv_all = ym_all = None
-        flat_min = np.full(u.shape, np.inf) if agg == "min" else None
+        if agg == "sum" or self.n_sets <= 1:
+            yu_all = yv_all = None
+            for j in range(self.n_sets):
+                args = (
+                    self.a[j],
+                    self.b[j],
+                    self.c[j],
+                    self.d[j],
+                    self.inv_up[j],
+                    self.inv_down[j],
+                )
+                *ends, _ = _term_ends(u, v, *args)
+                yu, yv, _ = _implied_ends(*ends, h[:, j : j + 1], self.prod)
+                if yu_all is None or yv_all is None:
+                    yu_all, yv_all = yu, yv
+                else:
+                    yu_all += yu
+                    yv_all += yv
+            if yu_all is None or yv_all is None:
+                yu_all = yv_all = np.zeros_like(u)
+            return _defuzz_segments(self.defuzzification, u, v, yu_all, yv_all)
+        # sign: +1 for max (L is the highest), -1 for min; comparisons on sign * value
+        sign = 1.0 if agg == "max" else -1.0
+        sets = []
+        sel: list[FloatArray] = []
         for j in range(self.n_sets):
             args = (self.a[j], self.b[j], self.c[j], self.d[j], self.inv_up[j], self.inv_down[j])
-            m1, m2 = _trap_eval(n1, *args), _trap_eval(n2, *args)
+            *ends, slope = _term_ends(u, v, *args)
             hj = h[:, j : j + 1]
+            yu, yv, ym = _implied_ends(*ends, hj, self.prod)
             if self.prod:
-                y1, y2, cap = m1 * hj, m2 * hj, hj
+                slope = slope * hj
             else:
-                cap = np.minimum(hj, 1.0)
-                y1, y2 = np.minimum(m1, hj), np.minimum(m2, hj)
-            ym = 0.5 * (y1 + y2)
-            dy = _SQRT3_2 * (y2 - y1)
-            yu = np.clip(ym - dy, 0.0, cap)
-            yv = np.clip(ym + dy, 0.0, cap)
-            if flat_min is not None:
-                np.minimum(flat_min, np.where(y1 == y2, yu, np.inf), out=flat_min)
-            if yu_all is None or yv_all is None or ym_all is None:
-                yu_all, yv_all, ym_all = yu, yv, ym
-            elif agg == "min":
-                lower = ym < ym_all
-                np.copyto(yu_all, yu, where=lower)
-                np.copyto(yv_all, yv, where=lower)
-                np.copyto(ym_all, ym, where=lower)
-            else:
-                fold(yu_all, yu, out=yu_all)
-                fold(yv_all, yv, out=yv_all)
-        if yu_all is None or yv_all is None:
-            yu_all = yv_all = np.zeros_like(u)
-        elif flat_min is not None:
-            np.minimum(yu_all, flat_min, out=yu_all)
-            np.minimum(yv_all, flat_min, out=yv_all)
+                slope = np.where(ends[2] >= np.minimum(hj, 1.0), 0.0, slope)
+            sets.append((yu, yv, slope))
+            if not sel:
+                sel = [yu.copy(), yv.copy(), ym.copy(), slope.copy()]
+                continue
+            better = sign * (ym - sel[2]) > 0
+            for dst, src in zip(sel, (yu, yv, ym, slope)):
+                np.copyto(dst, src, where=better)
+        lu, lv, _, ls = sel
+        out_u, out_v = lu.copy(), lv.copy()
+        for yu, yv, slope in sets:
+            den = slope - ls
+            for le, ke, out in ((lu, yu, out_u), (lv, yv, out_v)):
+                beyond = sign * (ke - le) > 0
+                if not beyond.any():
+                    continue
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    cross = (slope * le - ls * ke) / den
+                cross = np.where(np.isfinite(cross), cross, ke)
+                cross = np.clip(cross, np.minimum(le, ke), np.maximum(le, ke))
+                fold = np.maximum if sign > 0 else np.minimum
+                np.copyto(out, fold(out, cross), where=beyond)
+        yu_all, yv_all = out_u, out_v
         return _defuzz_segments(self.defuzzification, u, v, yu_all, yv_all)
 
     def _aggregate_at(self, x: FloatArray, h: FloatArray) -> FloatArray:
@@ -1281,7 +1341,8 @@ class _Output:
             u, v = cand[:, :-1], cand[:, 1:]
             state = None
         else:
-            u, v, state, _ = self._probor_sweep(h)
+            # no bracket: it moves the aggregate on ulp-long segments only (area ~1e-30)
+            u, v, state, _ = self._probor_sweep(h, bracket=False)
         half = 0.5 * (v - u)
         mid = u + half
         nodes = mid[:, :, None] + half[:, :, None] * _GL_X  # (n, G, g)
@@ -1337,7 +1398,7 @@ class _Output:
         return self._uniq
 
     def _probor_sweep(
-        self, h: FloatArray
+        self, h: FloatArray, bracket: bool = True
     ) -> tuple[FloatArray, FloatArray, _ProborState, tuple[np.ndarray, FloatArray]]:
         """Probor + min implication, rules grouped per term: segments and per-term states.
 
@@ -1356,9 +1417,10 @@ class _Output:
         of a rule the state calls sloped - by ~slope x ulp, which for a rule firing at 1e-16
         is a spurious maximum above its plateau.
 
-        Returns ``u, v (n, G)``, ``(log C, K, saturated, mu_lo, mu_hi)``, each ``(n, G, T)``,
-        and per sorted event its term (-1 for a static knot or a clip point whose membership
-        is not the strength there) and strength, each ``(n, G + 1)``.
+        Returns ``u, v (n, G)``, ``(log C, K, saturated, mu_lo, mu_hi)`` (the bracket only
+        with ``bracket``), each ``(n, G, T)``, and per sorted event its term (-1 for a
+        static knot or a clip point whose membership is not the strength there) and
+        strength, each ``(n, G + 1)``.
         """
         n, s = h.shape
         ta, tb, tc, td, _, _, inverse = self._term_table()
@@ -1374,9 +1436,13 @@ class _Output:
         k = len(static)
         x = np.concatenate([p1, p2, np.broadcast_to(static, (n, k))], axis=1)
         np.clip(x, self.lo, self.hi, out=x)
-        # stable: at one abscissa the clip points p1 come before the p2 (a rule turns flat
-        # before it turns sloped again, also when both were clipped to one end of the range)
-        order = np.argsort(x, axis=1, kind="stable")
+        # at one abscissa (clipped to a range end, or rounded onto a corner): the clip points
+        # p1 first, by increasing h, then the static knots, then the p2 by decreasing h -
+        # the order in which mu passes them, so that a rule turns flat before it turns
+        # sloped again and a term's next event is its lowest sloped rule (the bracket below)
+        kind = np.concatenate([np.zeros(s), np.full(s, 2.0), np.ones(k)])
+        by_h = np.concatenate([hk, -hk, np.zeros((n, k))], axis=1)
+        order = np.lexsort((by_h, np.broadcast_to(kind, x.shape), x), axis=1)
         xs = np.take_along_axis(x, order, axis=1)
         e = 2 * s + k
         one_hot = np.zeros((e, t))
@@ -1396,24 +1462,12 @@ class _Output:
             - np.cumsum(sgn[:, :, None] * hot, axis=1)[:, :-1]
         )
         saturated = np.cumsum(d_sat[:, :, None] * hot, axis=1)[:, :-1]
-        # the bracket of mu_t on segment g (between sorted events g and g + 1): the term's
-        # last event at or before g and first at or after g + 1. A passed p1 / pending p2 is
-        # a flat rule (mu >= its h); a passed p2 / pending p1 a sloped one (mu <= its h).
         ev_h_all = np.take_along_axis(
             np.concatenate([hk, hk, np.zeros((n, k))], axis=1), order, axis=1
         )
-        pos = np.arange(e)[None, :, None]
-        is_t = hot > 0.5
-        prev = np.maximum.accumulate(np.where(is_t, pos, -1), axis=1)[:, :-1]
-        nxt = np.minimum.accumulate(np.where(is_t, pos, e)[:, ::-1], axis=1)[:, ::-1][:, 1:]
-        rows = np.arange(n)[:, None, None]
-        prev_c, nxt_c = np.maximum(prev, 0), np.minimum(nxt, e - 1)
-        prev_kind = np.where(prev >= 0, sgn[rows, prev_c], 0.0)
-        nxt_kind = np.where(nxt < e, sgn[rows, nxt_c], 0.0)
-        prev_h, nxt_h = ev_h_all[rows, prev_c], ev_h_all[rows, nxt_c]
-        mu_lo = np.maximum(np.where(prev_kind > 0, prev_h, 0.0), np.where(nxt_kind < 0, nxt_h, 0.0))
-        mu_hi = np.minimum(np.where(prev_kind < 0, prev_h, 1.0), np.where(nxt_kind > 0, nxt_h, 1.0))
-        mu_hi = np.maximum(mu_hi, mu_lo)
+        state: _ProborState = (log_c, k_count, saturated)
+        if bracket:
+            state = state + self._bracket(hot, sgn, ev_h_all)
         # which term's clip point (and at which strength) each sorted event is: there the
         # term's membership equals that strength exactly (a clip point computed as
         # d - h (d - c) loses h's digits; evaluating mu there would not give h back). Not
@@ -1427,8 +1481,34 @@ class _Output:
             axis=1,
         )
         ev_term = np.take_along_axis(ev_term, order, axis=1)
-        state = (log_c, k_count, saturated, mu_lo, mu_hi)
         return xs[:, :-1], xs[:, 1:], state, (ev_term, ev_h_all)
+
+    @staticmethod
+    def _bracket(
+        hot: FloatArray, sgn: FloatArray, ev_h: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """The bracket ``[mu_lo, mu_hi]`` of each term's membership on each segment of a
+        probor sweep, ``(n, G, T)`` each: from the term's last event at or before the
+        segment's start (sorted event g) and its first at or after its end (g + 1). A passed
+        p1 / pending p2 is a flat rule (mu >= its h); a passed p2 / pending p1 a sloped one
+        (mu <= its h).
+
+        ``hot (n, E, T)`` marks each sorted event's term, ``sgn (n, E)`` is +1 for a p1 and
+        -1 for a p2, ``ev_h (n, E)`` is the event's strength.
+        """
+        n, e, _ = hot.shape
+        pos = np.arange(e)[None, :, None]
+        is_t = hot > 0.5
+        prev = np.maximum.accumulate(np.where(is_t, pos, -1), axis=1)[:, :-1]
+        nxt = np.minimum.accumulate(np.where(is_t, pos, e)[:, ::-1], axis=1)[:, ::-1][:, 1:]
+        rows = np.arange(n)[:, None, None]
+        prev_c, nxt_c = np.maximum(prev, 0), np.minimum(nxt, e - 1)
+        prev_kind = np.where(prev >= 0, sgn[rows, prev_c], 0.0)
+        nxt_kind = np.where(nxt < e, sgn[rows, nxt_c], 0.0)
+        prev_h, nxt_h = ev_h[rows, prev_c], ev_h[rows, nxt_c]
+        mu_lo = np.maximum(np.where(prev_kind > 0, prev_h, 0.0), np.where(nxt_kind < 0, nxt_h, 0.0))
+        mu_hi = np.minimum(np.where(prev_kind < 0, prev_h, 1.0), np.where(nxt_kind > 0, nxt_h, 1.0))
+        return mu_lo, np.maximum(mu_hi, mu_lo)
 
     def _grouped_at(self, x: FloatArray, state: _ProborState) -> FloatArray:
         """The probor aggregate at points x (any shape ``(..., q)``) given per-term states
@@ -1436,12 +1516,13 @@ class _Output:
         ta, tb, tc, td, tu, tdn, _ = self._term_table()
         if x.size < 2048:  # few points (bisection steps): one call per array op is cheaper
             return self._grouped_from_mu(_trap_eval(x[..., None], ta, tb, tc, td, tu, tdn), state)
-        log_c, k_count, saturated, mu_lo, mu_hi = state
+        log_c, k_count, saturated = state[:3]
         total: FloatArray | None = None
         # one term at a time on contiguous arrays (no reduction over a short last axis)
         for t in range(len(ta)):
             mu = _trap_eval(x, ta[t], tb[t], tc[t], td[t], tu[t], tdn[t])
-            mu = np.clip(mu, mu_lo[..., t], mu_hi[..., t])
+            if len(state) == 5:
+                mu = np.clip(mu, state[3][..., t], state[4][..., t])
             k = k_count[..., t]
             with np.errstate(divide="ignore", invalid="ignore"):
                 part = np.where(k > 0.5, k * np.log1p(-mu), 0.0) + log_c[..., t]
@@ -1514,17 +1595,10 @@ class _Output:
             state = None
         else:
             # rules grouped per term (see _probor_sweep); each term's membership is linear
-            # on a segment, so two Gauss nodes give its one-sided end values exactly
+            # on a segment: its line at the ends (see _term_ends)
             u, v, state, events = self._probor_sweep(h)
             ta, tb, tc, td, tu, tdn, _ = self._term_table()
-            centre = 0.5 * (u + v)
-            off = (v - u) * _INV_2SQRT3
-            mu1 = _trap_eval((centre - off)[..., None], ta, tb, tc, td, tu, tdn)
-            mu2 = _trap_eval((centre + off)[..., None], ta, tb, tc, td, tu, tdn)
-            mum = 0.5 * (mu1 + mu2)
-            dmu = _SQRT3_2 * (mu2 - mu1)
-            mu_u = np.clip(mum - dmu, 0.0, 1.0)
-            mu_v = np.clip(mum + dmu, 0.0, 1.0)
+            mu_u, mu_v, mum, _ = _term_ends(u[..., None], v[..., None], ta, tb, tc, td, tu, tdn)
             ev_term, ev_h = events
             for mu_end, sl in ((mu_u, slice(None, -1)), (mu_v, slice(1, None))):
                 term_at, h_at = ev_term[:, sl], ev_h[:, sl]
@@ -1586,8 +1660,9 @@ class _Output:
     def _grouped_from_mu(self, mu: FloatArray, state: _ProborState) -> FloatArray:
         """The grouped probor aggregate from term memberships mu (..., T) and states (mu
         clamped into the state's bracket)."""
-        log_c, k_count, saturated, mu_lo, mu_hi = state
-        mu = np.clip(mu, mu_lo, mu_hi)
+        log_c, k_count, saturated = state[:3]
+        if len(state) == 5:
+            mu = np.clip(mu, state[3], state[4])
         with np.errstate(divide="ignore", invalid="ignore"):
             sloped = np.where(k_count > 0.5, k_count * np.log1p(-mu), 0.0)
         return -np.expm1(np.where(saturated > 0.5, -np.inf, log_c + sloped).sum(axis=-1))
@@ -1651,8 +1726,8 @@ class _Output:
         if self.mode == "exact":
             if self.aggregation == "sum":
                 per_point = 16 * (4 * self.n_sets + 2)
-            else:
-                per_point = 2 * self._n_candidates * max(self.n_sets, 1)
+            else:  # each set's end values and slope are kept for the crossing pass
+                per_point = 4 * self._n_candidates * max(self.n_sets, 1)
             return self._chunked(self._exact, h, per_point)
         if self.mode == "quadrature":
             if self.prod:
