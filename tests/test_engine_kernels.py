@@ -4,10 +4,12 @@ rule bases (both implications), hand-built ties, many rules, and a run without n
 
 The two paths share no defuzzification code: the kernel groups the rules per term and
 sweeps each point's clip points in order; the numpy paths sort breakpoints per batch and
-evaluate every implied set at Gauss nodes. Agreement to 1e-9 of the span (1e-7 for the
-Gauss-Legendre probor modes, whose node placement differs) on thousands of points, plus
-the brute-force checks of ``test_engine_combinations.py``/``test_engine_ties.py`` (which run
-the kernel, the default), is the evidence.
+evaluate every implied set per segment. Wherever the two differ by more than 1e-9 of the
+span (1e-7 for the Gauss-Legendre probor modes, whose node placement differs), BOTH must
+match brute force (``_compare``), so a bug in either path fails; probor + prod, which runs
+the numpy path under both flags, is checked against brute force on a sample of its points.
+Together with the brute-force checks of ``test_engine_combinations.py``/``test_engine_ties.py``
+(which run the kernel, the default), that is the evidence.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import sys
 
 import numpy as np
 import pytest
-from _systems import dense_reference, many_rules, paper_like, random_rulebase
+from _systems import dense_reference, many_rules, maxima_unambiguous, paper_like, random_rulebase
 
 from fuzzytune.engines import _kernels
 from fuzzytune.engines.fast import FastEngine
@@ -63,10 +65,19 @@ def _pl_rulebase(rng: np.random.Generator, **methods: object) -> RuleBase:
     return RuleBase(rb.name, rb.inputs, outputs, rb.rules, rb.methods)
 
 
-def _compare(rb: RuleBase, x: np.ndarray, tol_rel: float) -> int:
-    """Kernel vs numpy path; where they differ, the kernel must match brute force.
+def _compare(rb: RuleBase, x: np.ndarray, tol_rel: float, sample: int = 0) -> None:
+    """Kernel vs numpy path; wherever they differ, each must match brute force.
 
-    Returns the number of points where the numpy path was the one that was off.
+    ``sample`` more points (the first ones) are checked against brute force whatever the
+    two give (for probor + prod, where both flags run the numpy path). Tolerances: 1e-6 of
+    the span (centroid, bisector) or 5e-6 (maxima: 2 reference steps), plus three times the
+    reference's own discretisation error (its distance to a 10x coarser grid).
+
+    A genuine near-tie is not decidable by a sampler: where a second local maximum comes
+    within 1e-4 of the top (``maxima_unambiguous``: an isolated peak touching a plateau's
+    height, two saturated probor bands 1e-12 apart), the two exact paths may legitimately
+    part (which of two maxima 1e-12 apart is the top depends on round-off) while the grid
+    sees neither exactly; those rows are skipped, as in ``test_engine_combinations.py``.
     """
     fast = FastEngine(rb)
     slow = FastEngine(rb, compiled=False)
@@ -74,21 +85,25 @@ def _compare(rb: RuleBase, x: np.ndarray, tol_rel: float) -> int:
     assert fast.modes == slow.modes
     yf = fast.evaluate_array(x)
     ys = slow.evaluate_array(x)
-    numpy_off = 0
+    maxima = rb.methods.defuzzification in ("mom", "som", "lom")
     for o, var in enumerate(rb.outputs):
         span = var.range[1] - var.range[0]
-        for i in np.flatnonzero(~(np.abs(yf[:, o] - ys[:, o]) <= tol_rel * span)):
+        check = ~(np.abs(yf[:, o] - ys[:, o]) <= tol_rel * span)
+        check[:sample] = True
+        rows = np.flatnonzero(check)
+        if maxima and len(rows):
+            rows = rows[maxima_unambiguous(rb, x[rows], atol=1e-3 * span, rtol=1e-4)]
+        for i in rows:
             point = dict(zip(rb.input_names, x[i]))
             ref = dense_reference(rb, point, span / 400_000)[var.name]
             coarse = dense_reference(rb, point, span / 40_000)[var.name]
             if np.isnan(ref):
-                assert yf[i, o] == var.default
+                assert yf[i, o] == var.default and ys[i, o] == var.default
                 continue
             estimate = abs(ref - coarse)
-            tol = (1e-6 if rb.methods.defuzzification in ("centroid", "bisector") else 5e-6) * span
-            assert abs(yf[i, o] - ref) <= tol + 3 * estimate, (fast.modes, x[i], yf[i, o], ref)
-            numpy_off += 1
-    return numpy_off
+            tol = (5e-6 if maxima else 1e-6) * span + 3 * estimate
+            for backend, y in (("kernel", yf), ("numpy", ys)):
+                assert abs(y[i, o] - ref) <= tol, (backend, fast.modes, x[i], y[i, o], ref)
 
 
 @pytest.mark.parametrize("implication", ["min", "prod"])
@@ -97,13 +112,14 @@ def _compare(rb: RuleBase, x: np.ndarray, tol_rel: float) -> int:
 def test_kernel_matches_numpy_paths_on_random_rule_bases(agg, defuzz, implication):
     seed = 7 + AGGREGATIONS.index(agg) * 10 + DEFUZZ.index(defuzz) + 100 * (implication == "min")
     rng = np.random.default_rng(seed)
-    for _ in range(4):
+    for _ in range(6):
         rb = _pl_rulebase(rng, aggregation=agg, defuzzification=defuzz, implication=implication)
         lo = np.array([v.range[0] for v in rb.inputs])
         hi = np.array([v.range[1] for v in rb.inputs])
         x = rng.uniform(lo, hi, (300, len(lo)))
         quad = agg == "probor" and defuzz in ("centroid", "bisector")
-        _compare(rb, x, 1e-7 if quad else 1e-9)
+        numpy_only = agg == "probor" and implication == "prod"
+        _compare(rb, x, 1e-7 if quad else 1e-9, sample=4 if numpy_only else 0)
 
 
 @pytest.mark.parametrize("defuzz", DEFUZZ)
