@@ -122,6 +122,63 @@ def test_kernel_matches_numpy_paths_on_random_rule_bases(agg, defuzz, implicatio
         _compare(rb, x, 1e-7 if quad else 1e-9, sample=4 if numpy_only else 0)
 
 
+def _strength_rulebase(rng: np.random.Generator, **methods: object) -> RuleBase:
+    """One output whose rule r fires at exactly input ``s{r}`` (term ``id``: mu(x) = x), so
+    the points ARE the strengths: the families random antecedents rarely give.
+
+    The output range is narrow and far from 0 or wide (1e-3 .. 1e3 at up to |50|), terms
+    leave it, have vertical edges, coincide with each other or lie wholly outside.
+    """
+    lo = float(rng.uniform(-50, 10))
+    hi = lo + float(rng.choice([1e-3, 1.0, 30.0, 1e3]) * rng.uniform(0.5, 2))
+    terms = [_pl_term(rng, f"u{j}", lo, hi) for j in range(int(rng.integers(1, 6)))]
+    if rng.uniform() < 0.1:  # a term wholly outside the range
+        terms[0] = Term("u0", "tri", {"a": hi + 1.0, "b": hi + 2.0, "c": hi + 3.0})
+    if len(terms) > 1 and rng.uniform() < 0.3:  # a coincident term
+        twin = terms[int(rng.integers(len(terms)))]
+        terms.append(Term(f"u{len(terms)}", twin.kind, dict(twin.params)))
+    ident = Term("id", "trap", {"a": 0.0, "b": 1.0, "c": 1.0, "d": 1.0})
+    n_rules = int(rng.integers(1, 13))
+    inputs = tuple(Variable(f"s{r}", (0.0, 1.0), terms=(ident,)) for r in range(n_rules))
+    out = Variable("y", (lo, hi), terms=tuple(terms), default=lo - 1.0)
+    rules = tuple(
+        Rule(Is(f"s{r}", "id"), (("y", terms[int(rng.integers(len(terms)))].name),))
+        for r in range(n_rules)
+    )
+    return RuleBase("strengths", inputs, (out,), rules, Methods(**methods))  # type: ignore[arg-type]
+
+
+def _strengths(rng: np.random.Generator, n: int, n_rules: int) -> np.ndarray:
+    """Strengths with ties and extremes: uniform, tiny (1e-17 .. 1e-3), 0, 1, or a copy of
+    another rule's."""
+    f = rng.uniform(0.0, 1.0, (n, n_rules))
+    kind = rng.integers(0, 6, (n, n_rules))
+    f = np.where(kind == 1, 10.0 ** rng.uniform(-17, -3, (n, n_rules)), f)
+    f = np.where(kind == 2, 0.0, f)
+    f = np.where(kind == 3, 1.0, f)
+    copy = np.take_along_axis(f, rng.integers(0, n_rules, (n, n_rules)), axis=1)
+    return np.where(kind == 4, copy, f)
+
+
+@pytest.mark.parametrize("implication", ["min", "prod"])
+@pytest.mark.parametrize("defuzz", DEFUZZ)
+@pytest.mark.parametrize("agg", AGGREGATIONS)
+def test_both_paths_on_tiny_tied_and_saturated_strengths(agg, defuzz, implication):
+    """Rounded clip points and crossings next to low plateaus (h down to 1e-17), peaks
+    that must keep their exact height on narrow terms far from 0, coincident terms with
+    different clip heights, clip points rounded onto a corner or clipped to a range end."""
+    seed = 500 + AGGREGATIONS.index(agg) * 10 + DEFUZZ.index(defuzz) + 100 * (implication == "min")
+    rng = np.random.default_rng(seed)
+    for _ in range(4):
+        rb = _strength_rulebase(
+            rng, aggregation=agg, defuzzification=defuzz, implication=implication
+        )
+        x = _strengths(rng, 150, len(rb.inputs))
+        quad = agg == "probor" and defuzz in ("centroid", "bisector")
+        numpy_only = agg == "probor" and implication == "prod"
+        _compare(rb, x, 1e-7 if quad else 1e-9, sample=3 if numpy_only else 0)
+
+
 @pytest.mark.parametrize("defuzz", DEFUZZ)
 @pytest.mark.parametrize("agg", AGGREGATIONS)
 def test_kernel_on_the_paper_system_and_400_rules(agg, defuzz):

@@ -1113,8 +1113,10 @@ class _Output:
         """
         cand = self._candidates(h)
         u, v = cand[:, :-1, None], cand[:, 1:, None]
-        *ends, _ = _term_ends(u, v, self.a, self.b, self.c, self.d, self.inv_up, self.inv_down)
-        yu, yv, ym = _implied_ends(*ends, h[:, None, :], self.prod)
+        mu_u, mu_v, mu_m, _ = _term_ends(
+            u, v, self.a, self.b, self.c, self.d, self.inv_up, self.inv_down
+        )
+        yu, yv, ym = _implied_ends(mu_u, mu_v, mu_m, h[:, None, :], self.prod)
         return u[..., 0], v[..., 0], yu, yv, ym
 
     def _sweep(self, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
@@ -1218,10 +1220,10 @@ class _Output:
         for s0 in range(0, len(rows), step):
             r, g = rows[s0 : s0 + step], segs[s0 : s0 + step]
             uu, vv = u[r, g][:, None], v[r, g][:, None]
-            *ends, _ = _term_ends(
+            mu_u, mu_v, mu_m, _ = _term_ends(
                 uu, vv, self.a, self.b, self.c, self.d, self.inv_up, self.inv_down
             )
-            su, sv, _ = _implied_ends(*ends, h[r], self.prod)
+            su, sv, _ = _implied_ends(mu_u, mu_v, mu_m, h[r], self.prod)
             yu[r, g] = su.sum(axis=1)
             yv[r, g] = sv.sum(axis=1)
 
@@ -1262,8 +1264,8 @@ class _Output:
                     self.inv_up[j],
                     self.inv_down[j],
                 )
-                *ends, _ = _term_ends(u, v, *args)
-                yu, yv, _ = _implied_ends(*ends, h[:, j : j + 1], self.prod)
+                mu_u, mu_v, mu_m, _ = _term_ends(u, v, *args)
+                yu, yv, _ = _implied_ends(mu_u, mu_v, mu_m, h[:, j : j + 1], self.prod)
                 if yu_all is None or yv_all is None:
                     yu_all, yv_all = yu, yv
                 else:
@@ -1278,13 +1280,13 @@ class _Output:
         sel: list[FloatArray] = []
         for j in range(self.n_sets):
             args = (self.a[j], self.b[j], self.c[j], self.d[j], self.inv_up[j], self.inv_down[j])
-            *ends, slope = _term_ends(u, v, *args)
+            mu_u, mu_v, mu_m, slope = _term_ends(u, v, *args)
             hj = h[:, j : j + 1]
-            yu, yv, ym = _implied_ends(*ends, hj, self.prod)
+            yu, yv, ym = _implied_ends(mu_u, mu_v, mu_m, hj, self.prod)
             if self.prod:
                 slope = slope * hj
             else:
-                slope = np.where(ends[2] >= np.minimum(hj, 1.0), 0.0, slope)
+                slope = np.where(mu_m >= np.minimum(hj, 1.0), 0.0, slope)
             sets.append((yu, yv, slope))
             if not sel:
                 sel = [yu.copy(), yv.copy(), ym.copy(), slope.copy()]
