@@ -644,7 +644,8 @@ def _term_ends(
     def at(x: FloatArray) -> FloatArray:
         return np.minimum((x - anchor) * slope + flat, 1.0)
 
-    return at(u), at(v), at(m), slope
+    mu_u, mu_v = at(u), at(v)
+    return mu_u, mu_v, 0.5 * (mu_u + mu_v), slope
 
 
 def _implied_ends(
