@@ -1499,6 +1499,11 @@ class _Output:
             - np.cumsum(sgn[:, :, None] * hot, axis=1)[:, :-1]
         )
         saturated = np.cumsum(d_sat[:, :, None] * hot, axis=1)[:, :-1]
+        # where no rule of a term is flat, its log C is exactly 0: the running sum of the
+        # +log / -log changes leaves ~1e-16 there, which would make an aggregate that is 0
+        # (every membership 0) a positive ~1e-16 and never empty
+        all_sloped = k_count >= np.bincount(inverse, minlength=t) - 0.5
+        log_c = np.where(all_sloped, 0.0, log_c)
         ev_h_all = np.take_along_axis(
             np.concatenate([hk, hk, np.zeros((n, k))], axis=1), order, axis=1
         )
