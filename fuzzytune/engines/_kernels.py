@@ -611,10 +611,20 @@ def defuzzify_grouped(
     pre = np.zeros(total_k + 2 * nt)
     nk = knots.shape[0]
     max_events = nk + 2 * (total_k + nt) + 2
-    # pieces: max/min envelopes split a segment into at most (terms) pieces, and their
-    # events do not grow with the rules (one level per term); sum has one piece per
-    # segment; probor's portions are two per segment
-    cap = max_events * (max(nt, 2) if agg <= 1 else 2) + 4
+    # the most terms covering one static interval: a segment (inside one) has at most that
+    # many shares, envelope pieces or probor factors
+    most = 1
+    for kn in range(nk - 1):
+        xm = 0.5 * (knots[kn] + knots[kn + 1])
+        cover = 0
+        for t in range(nt):
+            if offsets[t + 1] > offsets[t] and corners[t, 0] < xm < corners[t, 3]:
+                cover += 1
+        most = max(most, cover)
+    # pieces: max/min envelopes split a segment into at most `most` pieces (and their events
+    # do not grow with the rules: one level per term); sum has one piece per segment;
+    # probor's portions are two per segment
+    cap = max_events * (max(most, 2) if agg <= 1 else 2) + 4
     pc = np.empty((cap, 4))  # linear pieces: u, v, yu, yv
     ok = np.zeros(cap, dtype=np.bool_)
     port = np.empty((cap, 2))
@@ -622,8 +632,8 @@ def defuzzify_grouped(
     # probor segments: u, v, c0 (log), first factor, n factors, area / mid value, C (product),
     # direct (1: the aggregate is >= 1e-3 on the segment, products are accurate enough)
     seg = np.empty((max_events, 8))
-    # probor factors: K, slope, anchor, lo, hi (grown when a row needs more)
-    fac = np.empty((max_events * min(max(nt, 1), 4) if agg == 3 else 1, 5))
+    # probor factors: K, slope, anchor, lo, hi
+    fac = np.empty((max_events * most if agg == 3 else 1, 5))
     active = np.zeros(nt, dtype=np.int64)
     ya = np.empty(max(nt, 1))
     yb = np.empty(max(nt, 1))
@@ -739,10 +749,6 @@ def defuzzify_grouped(
                             c0 = 0.0
                             cp = 1.0
                             f0 = nf
-                            if nf + na > fac.shape[0]:
-                                grown = np.empty((2 * fac.shape[0] + na, 5))
-                                grown[:nf] = fac[:nf]
-                                fac = grown
                             for q in range(na):
                                 t = active[q]
                                 k = ti[t, 1]
