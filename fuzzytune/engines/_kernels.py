@@ -234,10 +234,18 @@ def _ipow(z: float, k: float) -> float:  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _probor_at(x: float, c0: float, f0: int, nsl: int, fac: np.ndarray) -> float:
-    """The grouped probor aggregate ``1 - exp(c0 + sum K log(1 - mu))`` at x on a segment;
-    factor rows ``fac[f0:f0 + nsl] = (K, slope, anchor, mlo, mhi)``, ``mu = (x - anchor)
-    slope`` clamped to ``[mlo, mhi]``."""  # pragma: no cover - compiled
+def _probor_at(
+    x: float, c0: float, cp: float, direct: bool, f0: int, nsl: int, fac: np.ndarray
+) -> float:  # pragma: no cover - compiled
+    """The grouped probor aggregate at x on a segment: ``1 - exp(c0 + sum K log(1 - mu))``,
+    or in products ``1 - cp prod (1 - mu)^K`` (``direct``); factor rows ``fac[f0:f0 + nsl] =
+    (K, slope, anchor, mlo, mhi)``, ``mu = (x - anchor) slope`` clamped to ``[mlo, mhi]``."""
+    if direct:
+        p = cp
+        for q in range(f0, f0 + nsl):
+            mu = min(max((x - fac[q, 2]) * fac[q, 1], fac[q, 3]), fac[q, 4])
+            p *= _ipow(1.0 - mu, fac[q, 0])
+        return 1.0 - p
     s = c0
     for q in range(f0, f0 + nsl):
         mu = min(max((x - fac[q, 2]) * fac[q, 1], fac[q, 3]), fac[q, 4])
@@ -249,7 +257,14 @@ def _probor_at(x: float, c0: float, f0: int, nsl: int, fac: np.ndarray) -> float
 
 @njit(cache=True, nogil=True)
 def _probor_area(
-    x0: float, length: float, c0: float, f0: int, nsl: int, fac: np.ndarray
+    x0: float,
+    length: float,
+    c0: float,
+    cp: float,
+    direct: bool,
+    f0: int,
+    nsl: int,
+    fac: np.ndarray,
 ) -> float:  # pragma: no cover - compiled
     """6-node Gauss-Legendre area of the probor aggregate on [x0, x0 + length]."""
     half = 0.5 * length
@@ -257,6 +272,13 @@ def _probor_area(
     total = 0.0
     for i in range(6):
         x = mid + half * _GL_X[i]
+        if direct:
+            p = cp
+            for q in range(f0, f0 + nsl):
+                mu = min(max((x - fac[q, 2]) * fac[q, 1], fac[q, 3]), fac[q, 4])
+                p *= _ipow(1.0 - mu, fac[q, 0])
+            total += _GL_W[i] * (1.0 - p)
+            continue
         s = c0
         f = -1.0
         for q in range(f0, f0 + nsl):
@@ -278,6 +300,8 @@ def _solve_probor(
     rem: float,
     sign: float,
     c0: float,
+    cp: float,
+    direct: bool,
     f0: int,
     nsl: int,
     fac: np.ndarray,
@@ -290,14 +314,14 @@ def _solve_probor(
     tol = 4e-16 * (abs(start) + hi_t)
     for step in range(_BISECTION_STEPS):
         x0 = start if sign > 0 else start - t
-        gval = _probor_area(x0, t, c0, f0, nsl, fac) - rem
+        gval = _probor_area(x0, t, c0, cp, direct, f0, nsl, fac) - rem
         if gval == 0.0:
             break
         if gval < 0.0:
             lo_t = t
         else:
             hi_t = t
-        slope = _probor_at(start + sign * t, c0, f0, nsl, fac)
+        slope = _probor_at(start + sign * t, c0, cp, direct, f0, nsl, fac)
         newton = t - gval / slope if slope > 0.0 else -1.0
         ok = newton >= lo_t and newton <= hi_t and step % 8 != 7
         if ok and abs(newton - t) <= tol:
@@ -317,6 +341,8 @@ def _cut_probor(
     thr: float,
     span: float,
     c0: float,
+    cp: float,
+    direct: bool,
     f0: int,
     nsl: int,
     fac: np.ndarray,
@@ -336,15 +362,15 @@ def _cut_probor(
         x = min(max(fac[f0, 2] + mu / fac[f0, 1], lo_x), hi_x)
         step = 4e-16 * (span + abs(x))
         for _ in range(64):
-            if _probor_at(x, c0, f0, nsl, fac) >= thr:
+            if _probor_at(x, c0, cp, direct, f0, nsl, fac) >= thr:
                 return x
             x = x + step if inside > outside else x - step
             x = min(max(x, lo_x), hi_x)
             step *= 2.0
     a = inside
     b = outside
-    fa = _probor_at(a, c0, f0, nsl, fac) - thr
-    fb = _probor_at(b, c0, f0, nsl, fac) - thr
+    fa = _probor_at(a, c0, cp, direct, f0, nsl, fac) - thr
+    fb = _probor_at(b, c0, cp, direct, f0, nsl, fac) - thr
     tol = 2e-16 * (span + abs(a))
     side = 0
     for it in range(_BISECTION_STEPS):
@@ -356,7 +382,7 @@ def _cut_probor(
             m = a + (b - a) * fa / (fa - fb)
             if not (min(a, b) < m < max(a, b)):
                 m = 0.5 * (a + b)
-        fm = _probor_at(m, c0, f0, nsl, fac) - thr
+        fm = _probor_at(m, c0, cp, direct, f0, nsl, fac) - thr
         if fm >= 0.0:
             a, fa = m, fm
             if side == 1:
@@ -446,6 +472,8 @@ def _defuzz_probor(
                     half_total - cum,
                     1.0,
                     _log_c(seg, i),
+                    seg[i, 6],
+                    direct,
                     int(seg[i, 3]),
                     int(seg[i, 4]),
                     fac,
@@ -462,6 +490,8 @@ def _defuzz_probor(
                     half_total - cum,
                     -1.0,
                     _log_c(seg, i),
+                    seg[i, 6],
+                    direct,
                     int(seg[i, 3]),
                     int(seg[i, 4]),
                     fac,
@@ -546,12 +576,16 @@ def _defuzz_probor(
         port[2 * i, 0] = u
         port[2 * i, 1] = u
         if in_u:
-            port[2 * i, 1] = _cut_probor(u, mid if in_v else v, thr, span, c0, f0, nsl, fac)
+            port[2 * i, 1] = _cut_probor(
+                u, mid if in_v else v, thr, span, c0, seg[i, 6], direct, f0, nsl, fac
+            )
         ok[2 * i + 1] = in_v
         port[2 * i + 1, 0] = v
         port[2 * i + 1, 1] = v
         if in_v:
-            port[2 * i + 1, 0] = _cut_probor(v, mid if in_u else u, thr, span, c0, f0, nsl, fac)
+            port[2 * i + 1, 0] = _cut_probor(
+                v, mid if in_u else u, thr, span, c0, seg[i, 6], direct, f0, nsl, fac
+            )
     return _maximal(method, ok, port, 2 * g, span)
 
 
