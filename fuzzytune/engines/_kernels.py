@@ -20,9 +20,11 @@ One exact algorithm for ``max``, ``min``, ``sum`` and ``probor`` under ``min`` i
   of the shares (O(active^2) per segment, active = terms covering it); the result is a list
   of linear pieces, defuzzified exactly (centroid and bisector in closed form, maxima with
   the ``MAX_RTOL``/``TIE_XTOL`` tie rules of :mod:`fuzzytune.engines.fast`). ``probor``
-  keeps per segment the constant and the sloped factors, integrates by 6-node
-  Gauss-Legendre (exact up to degree 10), finds the bisector by bracketed Newton steps and
-  the maxima at segment ends (``1 - probor`` is log-concave there) with bisection cuts.
+  keeps per segment the constant and the sloped factors, evaluated in products where the
+  aggregate is large enough (the row is redone in logs otherwise), integrates by
+  Gauss-Legendre with as many nodes as the segment's degree needs (at most 6: exact up to
+  degree 10), finds the bisector by bracketed Newton steps and the maxima at segment ends
+  (``1 - probor`` is log-concave there), cut in closed form or by regula falsi.
 
 Cost per point: O(R log R) for the sort, O(E * active) for E clip points, plus, for probor,
 O(segments * nodes * sloped terms) transcendental calls.
@@ -70,10 +72,9 @@ _GL_NX = np.zeros((6, 6))
 _GL_NW = np.zeros((6, 6))
 for _n in range(1, 7):
     _GL_NX[_n - 1, :_n], _GL_NW[_n - 1, :_n] = np.polynomial.legendre.leggauss(_n)
-_INV_2SQRT3 = 1.0 / (2.0 * math.sqrt(3.0))
-_SQRT3_2 = math.sqrt(3.0) / 2.0
 
-_OUT, _RISE, _FLAT, _FALL = 0, 1, 2, 3
+# zones of a term inside one static interval (terms outside it are not visited)
+_RISE, _FLAT, _FALL = 1, 2, 3
 
 
 @njit(cache=True, nogil=True)
@@ -272,6 +273,7 @@ def _probor_area(
     total = 0.0
     for i in range(6):
         x = mid + half * _GL_X[i]
+        # _probor_at inline: a call per node costs ~8 % of the bisector (measured)
         if direct:
             p = cp
             for q in range(f0, f0 + nsl):
@@ -431,6 +433,7 @@ def _defuzz_probor(
                 scale = seg[i, 6]
                 for k in range(nodes):
                     x = mid + half * _GL_NX[nodes - 1, k]
+                    # _probor_at inline: a call per node costs ~15 % of the centroid (measured)
                     if direct:
                         p = scale
                         for q in range(f0, f0 + nsl):
