@@ -862,10 +862,6 @@ class _Output:
         self._mu_universe: FloatArray | None = None
         self._term_moments: tuple[FloatArray, FloatArray] | None = None
         self._static_moments: tuple[FloatArray, FloatArray] | None = None
-        if self.mode in ("exact", "maxima", "quadrature"):
-            self._prepare_exact()
-        elif self.mode == "additive" and not self.prod:
-            self._layer_cake_table()
         self._kernel: tuple[Any, ...] | None = None
         if (
             compiled
@@ -874,6 +870,10 @@ class _Output:
             and _kernels().AVAILABLE
         ):
             self._kernel = self._kernel_tables()
+        elif self.mode in ("exact", "maxima", "quadrature"):
+            self._prepare_exact()  # the numpy paths' breakpoint tables
+        elif self.mode == "additive" and not self.prod:
+            self._layer_cake_table()
 
     def _kernel_tables(self) -> tuple[Any, ...]:
         """Static arguments of :func:`_kernels.defuzzify_grouped`: pairs grouped per term."""
