@@ -2058,22 +2058,28 @@ class FastEngine:
         return point
 
     def _lean_default(self, out: _Output, none_fired: bool) -> float:
-        """The declared default of ``out`` for one live point with an empty aggregate: counted
-        and logged as the batch path does (:meth:`_run`)."""
+        """The declared default of ``out`` for one live point with an empty aggregate, counted
+        and logged as in the batch (:meth:`_count_defaults`)."""
         assert out.default is not None  # the caller checks
-        self.stats.defaulted[out.name] += 1
+        self._count_defaults(out, 1, 1, int(none_fired))
+        return out.default
+
+    def _count_defaults(self, out: _Output, rows: int, n: int, rows_none: int) -> None:
+        """Count ``rows`` of ``n`` points that returned ``out``'s default and log it: a warning
+        once per engine and output (the tuner evaluates millions of points), then at debug
+        level; every occurrence is counted in ``self.stats``."""
+        self.stats.defaulted[out.name] += rows
         log = logger.debug if out.name in self._warned else logger.warning
         self._warned.add(out.name)
         log(
             "output %r: %d of %d points had an empty aggregate (%d with no rule fired);"
             " returned the declared default %g (counted in engine.stats.defaulted)",
             out.name,
-            1,
-            1,
-            int(none_fired),
+            rows,
+            n,
+            rows_none,
             out.default,
         )
-        return out.default
 
     @staticmethod
     def _table_point(
@@ -2436,20 +2442,7 @@ class FastEngine:
                 if defaulted is None:
                     defaulted = np.zeros((n, n_out), dtype=bool)
                 defaulted[:, out.index] = empty
-                self.stats.defaulted[out.name] += len(rows)
-                # warn once per engine and output (the tuner evaluates millions of points);
-                # every occurrence is counted in self.stats and logged at debug level
-                log = logger.debug if out.name in self._warned else logger.warning
-                self._warned.add(out.name)
-                log(
-                    "output %r: %d of %d points had an empty aggregate (%d with no rule fired);"
-                    " returned the declared default %g (counted in engine.stats.defaulted)",
-                    out.name,
-                    len(rows),
-                    n,
-                    rows_none,
-                    out.default,
-                )
+                self._count_defaults(out, len(rows), n, rows_none)
             y[:, out.index] = value
         self.stats.points += n
         if clipped is not self._no_clip and clipped.any():
