@@ -102,7 +102,7 @@ def test_max_error_is_checked():
     from fuzzytune.errors import EngineError
 
     rb = random_rulebase(np.random.default_rng(1))
-    for bad in (0.0, -1.0, float("nan"), float("inf"), "0.1"):
+    for bad in (0.0, -1.0, float("nan"), float("inf"), "0.1", True):
         with pytest.raises(EngineError, match="max_error must be a positive number"):
             FastEngine(rb, max_error=bad)
     rng = np.random.default_rng(2)

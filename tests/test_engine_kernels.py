@@ -293,8 +293,9 @@ def test_threads_split_rows_without_changing_results():
         two = FastEngine(rb, aggregation=agg, defuzzification=defuzz, threads=2)
         np.testing.assert_array_equal(two.evaluate_array(x), one)  # same arithmetic per row
         assert two.threads == 2
-    with pytest.raises(EngineError, match="threads must be an integer >= 0"):
-        FastEngine(paper_like(), threads=-1)
+    for bad in (-1, 1.5, "2", True):
+        with pytest.raises(EngineError, match="threads must be an integer >= 0"):
+            FastEngine(paper_like(), threads=bad)
 
 
 @pytest.mark.parametrize("defuzz", DEFUZZ)

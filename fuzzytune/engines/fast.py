@@ -1873,10 +1873,13 @@ class FastEngine:
     ) -> None:
         m = rb.methods
         if max_error is not None and not (
-            isinstance(max_error, (int, float)) and math.isfinite(max_error) and max_error > 0
+            isinstance(max_error, (int, float))
+            and not isinstance(max_error, bool)
+            and math.isfinite(max_error)
+            and max_error > 0
         ):
             raise EngineError(f"max_error must be a positive number, got {max_error!r}")
-        if not isinstance(threads, int) or threads < 0:
+        if not isinstance(threads, int) or isinstance(threads, bool) or threads < 0:
             raise EngineError(f"threads must be an integer >= 0 (0 = all cores), got {threads!r}")
         self.threads = threads or (os.cpu_count() or 1)
         _check_choice("AND method", m.and_, AND_METHODS)
