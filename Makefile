@@ -31,6 +31,7 @@ $(STAMP): pyproject.toml setup.py $(CONSTRAINTS) Makefile
 	@echo "==> $(VENV) is ready: the tools are in $(BIN) ($(BIN)/fuzzytune --help)"
 
 test: $(STAMP)
+	@$(BIN)/python tests/_machine.py
 	@echo "==> ruff (lint and format)"
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .

@@ -1,10 +1,16 @@
 """Build the bundled vergence dataset ``datasets/vergence/`` from real images via fuzzytune.sim.
 
-Deterministic (fixed seeds, no clock in the output): running it twice gives byte-identical
-files. Usage::
+Deterministic (fixed seeds, no clock in the output): running it twice on one machine gives
+byte-identical files. The rendered frames go through OpenCV's warps, whose rounding depends on
+the CPU's SIMD path, so another machine may render a few pixels differently; the logged
+measurements do not depend on the machine: they are computed from the stored frames by
+fuzzytune's own float64 code (``fuzzytune.vision``), so on any machine the stored frames
+reproduce them to round-off. Usage::
 
-    .venv/bin/python datasets/build_dataset.py            # rebuild datasets/vergence
-    .venv/bin/python datasets/build_dataset.py --out DIR  # somewhere else
+    .venv/bin/python datasets/build_dataset.py             # rebuild datasets/vergence
+    .venv/bin/python datasets/build_dataset.py --out DIR   # somewhere else
+    .venv/bin/python datasets/build_dataset.py --remeasure # keep the frames, re-measure the
+                                                           # logged columns from them
 
 What it makes (see datasets/README.md): eight distinct binocular HEADS (focal lengths 150 to
 2000 px, baselines 0.06 to 0.30 m, images 160x120 to 1280x960, left and right cameras with
@@ -750,13 +756,92 @@ def build(out: Path) -> None:
         raise SystemExit(f"datasets/ is {total / 1e6:.1f} MB, over the {SIZE_LIMIT_MB} MB budget")
 
 
+#: The logged columns :func:`measure` computes from the frames, and how each is written.
+MEASURED_COLUMNS = {
+    "zncc": float,
+    "zncc_raw": float,
+    "textureless": int,
+    "disparity_px": float,
+    "disparity_score": float,
+    "disparity_second_score": float,
+    "disparity_ambiguous": int,
+    "disparity_at_limit": int,
+}
+
+
+def remeasure(root: Path) -> int:
+    """Re-measure the logged columns of every recording under ``root`` from its stored frames.
+
+    The frames, the commands and every other column stay as they are; ``steps.csv`` files and
+    the manifest are rewritten where a measured value changed (e.g. after a change to
+    :mod:`fuzzytune.vision`). Returns the number of recordings rewritten.
+    """
+    import csv
+
+    from fuzzytune.recordings.catalog import SPLIT_FILE
+
+    ds = open_dataset(root)
+    changed = 0
+    for name in ds.names():
+        rec = ds.open(name)
+        dmax = int(rec.meta["disparity"]["max_disparity_px"])
+        path = ds[name].path / "steps.csv"
+        with open(path, newline="") as f:
+            rows = list(csv.reader(f))
+        header, body = rows[0], rows[1:]
+        cols = {c: header.index(c) for c in MEASURED_COLUMNS if c in header}
+        rig = _RecordedRig(rec)
+        for i, row in enumerate(body):
+            left, right = rec.frame(i, full=True)
+            if left is None or right is None:
+                continue
+            got = measure(rig, left, right, dmax)
+            for c, j in cols.items():
+                row[j] = repr(float(got[c])) if MEASURED_COLUMNS[c] is float else str(got[c])
+        text = "".join(",".join(_csv_cell(v) for v in r) + "\n" for r in [header, *body])
+        if text != path.read_text():
+            path.write_text(text)
+            changed += 1
+    if changed:
+        split_text = (root / SPLIT_FILE).read_text()
+        comment = "\n".join(line[2:] for line in split_text.splitlines() if line.startswith("# "))
+        write_manifest(
+            root,
+            {e.name: e.split for e in ds},
+            heads=ds.split_by_head or None,
+            description=str(ds.manifest.get("description", "")),
+            split_comment=comment,
+        )
+    return changed
+
+
+def _csv_cell(value: str) -> str:
+    return f'"{value}"' if any(ch in value for ch in ',"\n') else value
+
+
+class _RecordedRig:
+    """What :func:`measure` reads of a rig, from a recording's metadata."""
+
+    def __init__(self, rec) -> None:
+        self.camera_left = rec.camera_left
+        self.camera_right = rec.camera_right
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
         "--out", type=Path, default=OUT, help="output folder (default: %(default)s)"
     )
+    parser.add_argument(
+        "--remeasure",
+        action="store_true",
+        help="keep the frames of the dataset in --out; re-measure its logged columns from them",
+    )
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
+    if args.remeasure:
+        log.info("%s: %d recordings re-measured", args.out, remeasure(args.out))
+        return 0
     build(args.out)
     return 0
 

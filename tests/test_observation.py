@@ -294,8 +294,9 @@ def test_bundled_sweep_observed_from_its_frames_matches_its_logged_columns():
     assert np.allclose(cols["zncc"], steps["zncc"].to_numpy(float), atol=1e-12)
     logged = steps["disparity_px"].to_numpy(float)
     inside = np.abs(logged) < 120  # well inside both the logged +-160 and the head's range
-    # same peak; OpenCV's matchTemplate on a differently cropped strip may round differently
-    assert np.allclose(cols["disparity_px"][inside], logged[inside], atol=0.02)
+    # the same peak, whatever the strip's cropping: the search's float64 window sums are exact
+    # for integer frames (round-off only; bound as in test_recordings_catalog.MEASURE_ATOL)
+    assert np.allclose(cols["disparity_px"][inside], logged[inside], rtol=0, atol=1e-9)
     assert ((cols["match_confidence"] >= 0) & (cols["match_confidence"] <= 1)).all()
     # the estimated target theta + disparity_deg lands on the ground truth along the whole
     # sweep (0..12 deg): within 0.25 deg (0.03 deg median); the small-angle conversion

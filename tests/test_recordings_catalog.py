@@ -265,24 +265,24 @@ def test_bundled_sweeps_peak_at_ground_truth():
     assert checked >= 10
 
 
-#: How far a disparity recomputed by OpenCV may be from the logged one. ``cv2.matchTemplate``
-#: accumulates in float32 with kernels chosen per CPU (SSE/AVX2/AVX-512, IPP on or off) and per
-#: OpenCV version; its scores differ by ~1e-6 between machines, which the parabola's sub-pixel
-#: step turns into up to ~1e-3 px (2e-4 px seen: 27.454452 vs 27.454657). 0.02 px is 20x that and
-#: 25x below the 0.5 px a controller could notice.
-DISPARITY_ATOL_PX = 0.02
-#: Same, for the match score (a correlation in [-1, 1], float32 accumulation).
-SCORE_ATOL = 1e-4
-#: ZNCC is computed by our own float64 numpy code; summation order may still differ by a few ULPs
-#: between numpy builds.
+#: How far a measurement recomputed from the stored frames may be from the logged one. ZNCC and
+#: the disparity search (``fuzzytune.vision.disparity.zncc_scores``) are fuzzytune's own float64
+#: code: every window sum is exact for the integer-valued frames and each correlation is one
+#: float64 dot product, whose summation order may differ between numpy builds and CPUs by a few
+#: ULPs (~1e-13 relative at the 1,024 products of a 32x32 window). The scores are at most 1 in
+#: magnitude; the sub-pixel parabola divides a score difference by its curvature (>= 1e-3 at
+#: every matched peak: ``test_vision_cpu_paths``), so 1e-9 is 10^4 above the round-off of both.
+#: (These columns used to come from ``cv2.matchTemplate``, float32: 3.7e-4 apart between CPUs.)
+MEASURE_ATOL = 1e-9
+#: ZNCC: float64 sums as above, compared relatively (index and raw ``r``).
 ZNCC_RTOL = 1e-9
 
 
 def test_bundled_frames_reproduce_the_recorded_measurements():
     """ZNCC and disparity recomputed from the stored window/strip match the logged columns.
 
-    Tolerances hold across CPUs and library versions (see ``DISPARITY_ATOL_PX``): the frames are
-    bit-exact PNGs, the numbers computed on them are not bit-exact between OpenCV builds.
+    The frames are bit-exact PNGs and every number is computed from them by fuzzytune's own
+    float64 code, so the tolerance is round-off, on any CPU (see ``MEASURE_ATOL``).
     """
     from fuzzytune.vision.disparity import central_disparity
     from fuzzytune.vision.zncc import central_window, zncc
@@ -313,8 +313,13 @@ def test_bundled_frames_reproduce_the_recorded_measurements():
                 window_px=w,
                 max_disparity_px=dmax,
             )
-            assert d.disparity_px == pytest.approx(row["disparity_px"], abs=DISPARITY_ATOL_PX)
-            assert d.score == pytest.approx(row["disparity_score"], abs=SCORE_ATOL)
+            assert d.disparity_px == pytest.approx(row["disparity_px"], abs=MEASURE_ATOL)
+            assert d.score == pytest.approx(row["disparity_score"], abs=MEASURE_ATOL)
+            assert d.second_score == pytest.approx(row["disparity_second_score"], abs=MEASURE_ATOL)
+            assert (int(d.ambiguous), int(d.at_limit)) == (
+                row["disparity_ambiguous"],
+                row["disparity_at_limit"],
+            )
             theta = 0.5 * (row["theta_left_deg"] + row["theta_right_deg"])
             expect = (
                 math.inf if theta == 0 else rec.baseline_m / (2 * math.tan(math.radians(theta)))

@@ -7,10 +7,19 @@ parallel cameras every finite-depth point has positive disparity ``f b / Z``); n
 target is farther = diverge. For a target on the cyclopean axis the per-camera angle error is
 ``atan(d / (2 f))`` (see :func:`fuzzytune.vision.depth.delta_theta_from_disparity_deg`).
 
-The search slides the left window along a right strip of the same height with
-``cv2.matchTemplate(..., TM_CCOEFF_NORMED)`` (which is exactly ZNCC per shift), takes the best
-integer shift and refines it with a parabola through the scores at the shift and its two
-neighbours (sub-pixel, clamped to +-0.5 px).
+The search slides the left window along a right strip of the same height, scores every shift
+by its ZNCC (zero-mean normalised cross-correlation, :func:`zncc_scores`), takes the best integer
+shift and refines it with a parabola through the scores at the shift and its two neighbours
+(sub-pixel, clamped to +-0.5 px).
+
+The scores are computed in float64 by this module, not by ``cv2.matchTemplate``: OpenCV
+accumulates ``TM_CCOEFF_NORMED`` in float32 as a raw correlation minus ``mean(T) * sum(I)``, a
+cancellation whose error grows with ``mean / std`` of the windows. Measured on the bundled
+dataset its scores move by up to 1e-3 from the exact value, and by 2e-4 to 4e-4 between OpenCV's
+SIMD paths on one machine (``cv2.setUseOptimized``), enough to move a parabola's sub-pixel
+step and to make a replay depend on the CPU it runs on. Here every window sum is exact for
+integer images (sums of integers below 2**53) and the correlation is a float64 dot product, so
+two machines agree to round-off (~1e-13 relative), whatever their SIMD.
 """
 
 from __future__ import annotations
@@ -18,13 +27,12 @@ from __future__ import annotations
 import logging
 from typing import Literal, NamedTuple, overload
 
-import cv2
 import numpy as np
 
 from fuzzytune.errors import VisionError
 from fuzzytune.vision.zncc import TEXTURELESS_RTOL, central_window, window_origin
 
-__all__ = ["DisparityResult", "search", "central_disparity", "AMBIGUITY_RATIO"]
+__all__ = ["DisparityResult", "search", "central_disparity", "zncc_scores", "AMBIGUITY_RATIO"]
 
 log = logging.getLogger(__name__)
 
@@ -69,16 +77,67 @@ class DisparityResult(NamedTuple):
     disparities_px: np.ndarray
 
 
-def _as_f32(name: str, a: np.ndarray) -> np.ndarray:
+def _as_f64(name: str, a: np.ndarray) -> np.ndarray:
     a = np.asarray(a)
     if a.ndim != 2:
         raise VisionError(f"disparity.search: {name} must be 2-D (H, W), got shape {a.shape}")
     if a.dtype.kind not in "uif":
         raise VisionError(f"disparity.search: {name} must be numeric, got {a.dtype}")
-    a = a.astype(np.float32, copy=False)
+    a = a.astype(np.float64, copy=False)
     if not np.isfinite(a).all():
         raise VisionError(f"disparity.search: {name} contains NaN or inf")
     return a
+
+
+#: A strip window whose variance is below this share of its mean square is flat: its score is 0
+#: (as OpenCV's ``TM_CCOEFF_NORMED`` gives for a constant window), not a ratio of round-off.
+FLAT_RTOL = 1e-12
+
+
+def zncc_scores(window: np.ndarray, strip: np.ndarray) -> np.ndarray:
+    """ZNCC of ``window`` with every same-size window of ``strip``, left to right, in float64.
+
+    Parameters
+    ----------
+    window : ndarray, shape (h, w)
+        The template (the left central window).
+    strip : ndarray, shape (h, W), W >= w
+        The rows searched.
+
+    Returns
+    -------
+    ndarray, shape (W - w + 1,)
+        ``r`` in [-1, 1] per shift: ``sum((T - mean T)(I - mean I)) / sqrt(sum((T - mean T)^2)
+        sum((I - mean I)^2))``. A flat strip window (variance below ``FLAT_RTOL`` of its mean
+        square) scores 0; a flat template scores 0 everywhere.
+
+    Notes
+    -----
+    The window sums ``sum I`` and ``sum I^2`` come from cumulative column sums, exact for
+    integer-valued images; the correlation ``sum((T - mean T) I)`` is one float64 dot product
+    per shift (``(T - mean T)`` sums to zero, so the strip's mean need not be subtracted; its
+    round-off residue is corrected). Results agree between machines to ~1e-13 relative.
+    """
+    t = np.asarray(window, dtype=np.float64)
+    s = np.asarray(strip, dtype=np.float64)
+    h, w = t.shape
+    n = h * w
+    t = t - t.mean()
+    t_norm2 = float(np.dot(t.ravel(), t.ravel()))
+    views = np.lib.stride_tricks.sliding_window_view(s, (h, w))[0]  # (shifts, h, w)
+    num = np.einsum("sij,ij->s", views, t)
+    col1 = np.concatenate(([0.0], np.cumsum(s.sum(axis=0))))
+    col2 = np.concatenate(([0.0], np.cumsum((s * s).sum(axis=0))))
+    sum1 = col1[w:] - col1[:-w]
+    sum2 = col2[w:] - col2[:-w]
+    num -= sum1 * (float(t.sum()) / n)
+    var = sum2 - sum1 * sum1 / n
+    flat = var <= FLAT_RTOL * sum2
+    den = np.sqrt(np.where(flat, 1.0, var) * t_norm2)
+    if t_norm2 == 0.0:
+        return np.zeros(num.shape)
+    r = np.where(flat, 0.0, num / den)
+    return np.clip(r, -1.0, 1.0)
 
 
 def search(
@@ -116,8 +175,8 @@ def search(
     VisionError
         Bad shapes, NaN/inf, or a range that leaves no shift.
     """
-    tpl = _as_f32("left_window", left_window)
-    strip = _as_f32("right_strip", right_strip)
+    tpl = _as_f64("left_window", left_window)
+    strip = _as_f64("right_strip", right_strip)
     h, w = tpl.shape
     if strip.shape[0] != h or strip.shape[1] < w:
         raise VisionError(
@@ -147,11 +206,7 @@ def search(
     std = float(tpl.std(dtype=np.float64))
     if std <= TEXTURELESS_RTOL * float(np.abs(tpl).max()):
         return DisparityResult(0.0, 0.0, True, False, False, -1.0, empty, empty)
-    raw = cv2.matchTemplate(strip, tpl, cv2.TM_CCOEFF_NORMED)[0].astype(np.float64)
-    # flat strip regions: OpenCV returns 0 or values outside [-1, 1] from rounding
-    if not np.isfinite(raw).all():
-        raw[~np.isfinite(raw)] = 0.0
-    np.clip(raw, -1.0, 1.0, out=raw)
+    raw = zncc_scores(tpl, strip)
     idx = np.flatnonzero(keep)
     # order by increasing disparity
     idx = idx[::-1]
