@@ -90,10 +90,9 @@ def _edit(tmp_path, replace=None, drop_section=None, name="drive.eds", data=None
         path.write_bytes(data)
         return path
     text = EDS.read_text()
-    if drop_section:
-        start = text.index(f"[{drop_section}]")
-        end = text.index("\n[", start + 1)
-        text = text[:start] + text[end + 1 :]
+    for section in [drop_section] if isinstance(drop_section, str) else drop_section or ():
+        if f"[{section}]" in text:
+            text = _without(text, section)
     for old, new in replace or ():
         assert old in text, old
         text = text.replace(old, new, 1)
@@ -127,7 +126,10 @@ def _section_value(section, key, new):
             lambda t: _edit(t, replace=[_section_value("6064", "PDOMapping", "0")]),
             "entry 0x6064 position_actual: not PDO-mappable",
         ),
-        (lambda t: _edit(t, drop_section="1016sub1"), "entry 0x1016:01: missing"),
+        (
+            lambda t: _edit(t, drop_section=["1016sub1", "100C"]),
+            "supervision: neither heartbeat (0x1016:01 missing) nor node guarding (0x100C missing)",
+        ),
         (lambda t: _edit(t, drop_section="1A00"), "0x1A00"),
         (
             lambda t: _edit(t, replace=[_section_value("6064", "DataType", "zz")]),
@@ -209,7 +211,11 @@ def _with_axis(cfg, axis, **changes):
     [
         ({"vendor_id": 0x9A}, "vendor-ID 0x00000000 on the bus, 0x0000009A expected (the head"),
         ({"serial": 7}, "serial number 0x00000003 on the bus, 0x00000007 expected"),
-        ({"revision": 0x00010001}, "revision 0x00010000 on the bus, 0x00010001 expected"),
+        (
+            {"revision": 0x00010001, "revision_match": "exact"},
+            "revision 0x00010000 on the bus, 0x00010001 expected",
+        ),
+        ({"revision": 0x00020000}, "revision 0x00010000 on the bus, major 0x0002 expected"),
     ],
 )
 def test_identity_mismatch_with_the_head_file_refuses_bring_up(changes, expected):
@@ -336,7 +342,13 @@ def test_fixed_pdos_without_the_position_are_refused():
     cfg = fast_config(canopen={"configure_pdos": False})
     with SimDrives.from_config(cfg) as drives:
         d = drives["tilt"]  # the drive's own TPDO1 maps only the statusword
+        cob = d.node.get_data(OD.TPDO_COMM, 1)  # remapped as a drive must be: PDO off first
+        d.node.set_data(
+            OD.TPDO_COMM, 1, (int.from_bytes(cob, "little") | 1 << 31).to_bytes(4, "little")
+        )
+        d.node.set_data(OD.TPDO_MAP, 0, b"\x00")
         d.node.set_data(OD.TPDO_MAP, 0, b"\x01")
+        d.node.set_data(OD.TPDO_COMM, 1, cob)
         head = CanopenHead(cfg)
         with pytest.raises(
             HeadInitError,

@@ -1,4 +1,11 @@
-"""``fuzzytune head scan|info|jog|stop|reset-fault``: bring-up commands for the CAN head."""
+"""``fuzzytune head validate|scan|info|jog|stop|reset-fault``: bring-up commands for the CAN
+head.
+
+``validate`` reads the head file and every axis' EDS/DCF and checks them against each other
+without opening the bus (:func:`fuzzytune.hardware.eds.check_head`); ``info`` runs the same
+check first. Exit codes as everywhere (``docs/cli.md``): 0 done, 1 ``validate``/``scan``
+found problems, 2 bad input (a head file or EDS the head cannot use), 130 interrupted.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +13,7 @@ import argparse
 import contextlib
 import json
 import logging
+import sys
 import time
 from pathlib import Path
 from typing import cast
@@ -19,6 +27,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         q.add_argument("--head", required=True, type=Path, help="head config TOML")
         q.add_argument("-v", "--verbose", action="store_true", help="log progress")
 
+    q = hs.add_parser(
+        "validate", help="check the head file and every EDS/DCF against it, without a bus"
+    )
+    q.add_argument("head_file", nargs="?", type=Path, metavar="HEAD.toml", help="head file")
+    q.add_argument("--head", type=Path, help="head config TOML (instead of HEAD.toml)")
+    q.add_argument("--json", action="store_true", help="print one JSON document")
+    q.add_argument("-v", "--verbose", action="store_true", help="log progress")
+    q.set_defaults(func=_validate)
     q = hs.add_parser("scan", help="list the nodes answering on the bus, with their identity")
     common(q)
     q.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -61,6 +77,63 @@ def _head(args: argparse.Namespace, *, quiet: bool = False):
         yield config, head
 
 
+def _dictionaries(config) -> tuple[list[dict], list[str]]:
+    """Every axis' dictionary report and all their problems (no bus)."""
+    from fuzzytune.hardware.eds import check_head
+
+    reports = check_head(config)
+    problems = [p for r in reports for p in cast(list[str], r["problems"])]
+    return reports, problems
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from fuzzytune.errors import HeadError
+    from fuzzytune.hardware.config import load_head_config
+
+    _logging(args)
+    path = args.head_file or args.head
+    if path is None or (args.head_file and args.head and args.head_file != args.head):
+        raise HeadError("head validate: give the head file once, as HEAD.toml or --head")
+    if not path.is_file():
+        raise HeadError(f"{path}: head file: expected a file, got nothing there")
+    try:
+        config = load_head_config(path)
+    except HeadError as err:
+        problems = str(err).splitlines()
+        reports: list[dict] = []
+    else:
+        reports, problems = _dictionaries(config)
+    if args.json:
+        doc = {"head": str(path), "ok": not problems, "axes": reports, "problems": problems}
+        print(json.dumps(doc, indent=2))
+    else:
+        for r in reports:
+            print(_report_line(r))
+        for line in problems:
+            print(line)
+    print(f"{path}: {len(problems)} problem(s)", file=sys.stderr)
+    return 1 if problems else 0
+
+
+def _report_line(r: dict) -> str:
+    """One line per axis: its dictionary and what fuzzytune does with it."""
+    if r.get("problems") and "pdo_records" not in r:
+        return f"{r['axis']:<5s} node {r['node_id']:3d}  {r['dictionary']}: unreadable"
+    abort = r["abort_connection_option_0x6007"]
+    behaviour = r["error_behaviour_0x1029"]
+    records = ", ".join(
+        f"{k} {v['mapping']} {v['object_type']} of {v['capacity']}"
+        for k, v in r["pdo_records"].items()
+    )
+    return (
+        f"{r['axis']:<5s} node {r['node_id']:3d}  {r['dictionary']}:"
+        f" supervision {r['supervision'] or 'none'};"
+        f" 0x6007 {'writable' if abort['writable'] else 'NOT writable'}"
+        f" (EDS default {abort['default']});"
+        f" 0x1029 {'writable' if behaviour['writable'] else 'absent or read-only'}; {records}"
+    )
+
+
 def _scan(args: argparse.Namespace) -> int:
     from fuzzytune.hardware.canopen_head import scan_nodes
     from fuzzytune.hardware.config import load_head_config
@@ -79,6 +152,9 @@ def _scan(args: argparse.Namespace) -> int:
     ids = {row["node_id"] for row in found}
     missing = [f"{name} (node {nid})" for nid, name in wanted.items() if nid not in ids]
     wrong = [row for row in found if row.get("mismatch")]
+    for row in found:
+        if row["axis"] is not None:
+            row["head_file"] = _identity_to_copy(row, config.axes[cast(str, row["axis"])])
     if args.json:
         print(json.dumps({"nodes": found, "missing": missing}, indent=2))
         return 1 if missing or wrong else 0
@@ -92,9 +168,25 @@ def _scan(args: argparse.Namespace) -> int:
         print(
             f"node {row['node_id']} ({row['axis']}): {'; '.join(cast(list[str], row['mismatch']))}"
         )
+    for row in found:
+        copy = row.get("head_file")
+        if copy:
+            keys = ", ".join(f"{k} = {v}" for k, v in cast(dict, copy).items())
+            print(f"copy into [axes.{row['axis']}] of {config.source}: {keys}")
     if missing:
         print(f"missing: {', '.join(missing)}")
     return 1 if missing or wrong else 0
+
+
+def _identity_to_copy(row: dict, axis) -> dict[str, str]:
+    """The identity values read from a node that its axis' table does not state yet (what
+    to copy into the head file; then bring-up insists on that drive). The revision is
+    copied with ``revision_match = "major"`` in mind: a firmware update keeps it valid."""
+    out = {}
+    for key in ("vendor_id", "product_code", "revision", "serial"):
+        if getattr(axis, key) is None and row.get(key) is not None:
+            out[key] = cast(str, row[key])
+    return out
 
 
 def _logging(args: argparse.Namespace) -> None:
@@ -105,14 +197,24 @@ def _logging(args: argparse.Namespace) -> None:
 
 
 def _info(args: argparse.Namespace) -> int:
+    from fuzzytune.errors import HeadError
+    from fuzzytune.hardware.config import load_head_config
+
+    _logging(args)
+    reports, problems = _dictionaries(load_head_config(args.head))  # before the bus opens
+    if problems:
+        raise HeadError("\n".join(problems))
     with _head(args, quiet=args.json) as (_, head):
         info = head.info()
         enc = head.read_encoders()
         info["encoders_deg"] = {a: round(v, 4) for a, v in enc.angles_deg.items()}
+        info["dictionaries"] = {r["axis"]: r for r in reports}
         if args.json:
             print(json.dumps(info, indent=2))
             return 0
         print(f"head {info['name']!r}: {info['bus']}, {info['mode']}, {info['state']}")
+        for r in reports:
+            print(f"  {_report_line(r)}")
         for name, ax in info["axes"].items():
             ident = ax["identity"]
             print(

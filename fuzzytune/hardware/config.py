@@ -58,6 +58,14 @@ INT32_MAX = 2**31 - 1
 UINT32_MAX = 2**32 - 1
 #: Heartbeat producer 0x1017 / consumer 0x1016 times are UNSIGNED16 milliseconds.
 MAX_HEARTBEAT_S = 65.535
+#: How a drive may supervise fuzzytune (``supervision``).
+SUPERVISIONS: tuple[str, ...] = ("auto", "heartbeat", "node_guarding")
+#: Abort connection option codes 0x6007 accepted (CiA 402-2); 0 = no reaction is refused.
+ABORT_CONNECTION_OPTIONS: dict[int, str] = {1: "fault", 2: "disable voltage", 3: "quick stop"}
+#: How far the revision 0x1018:03 is compared (``revision_match``).
+REVISION_MATCHES: tuple[str, ...] = ("major", "exact", "none")
+#: Life time factor 0x100D is UNSIGNED8.
+MAX_LIFE_TIME_FACTOR = 255
 #: Longest timeout accepted (threading waits overflow far beyond), s.
 MAX_TIMEOUT_S = 3600.0
 #: Smallest counts_per_deg: one count per 1000 deg.
@@ -99,7 +107,28 @@ class AxisConfig:
         model that needs another one; None = the head's.
     vendor_id, product_code, revision, serial : int or None
         Expected identity object 0x1018 (sub 1..4); None = take vendor, product and
-        revision from the EDS ``[DeviceInfo]`` when there is one, else do not check.
+        revision from the EDS ``[DeviceInfo]`` when it gives a value other than 0 (vendors
+        fill placeholders 0), else do not check.
+    revision_match : str
+        How far the revision is compared: ``"major"`` (default: the high 16 bits, CiA 301's
+        major revision; a newer minor revision = a firmware build is fine), ``"exact"`` or
+        ``"none"``.
+    supervision : str
+        How the drive watches fuzzytune: ``"heartbeat"`` (its consumer 0x1016 watches
+        fuzzytune's heartbeat), ``"node_guarding"`` (guard time 0x100C x life time factor
+        0x100D; fuzzytune sends the guarding requests) or ``"auto"`` (default: heartbeat when
+        the dictionary has 0x1016 and 0x1017, else node guarding; see
+        :func:`fuzzytune.hardware.eds.supervision_for`).
+    abort_connection_option : int
+        Written to 0x6007 (abort connection option code, CiA 402): the drive's reaction when
+        it loses fuzzytune. 2 = disable voltage (default), 3 = quick stop, 1 = fault; 0 (no
+        reaction) is refused.
+    guard_time_s : float
+        Node guarding: guard time 0x100C (UNSIGNED16 ms); default the heartbeat period.
+    life_time_factor : int
+        Node guarding: life time factor 0x100D (UNSIGNED8); the drive reacts after
+        ``guard_time_s * life_time_factor`` without a guarding request. Default: the factor
+        that makes that the heartbeat timeout (at least 2).
     """
 
     name: str
@@ -118,6 +147,11 @@ class AxisConfig:
     product_code: int | None = None
     revision: int | None = None
     serial: int | None = None
+    revision_match: str = "major"
+    supervision: str = "auto"
+    abort_connection_option: int = 2
+    guard_time_s: float = 0.05
+    life_time_factor: int = 6
 
     def to_counts(self, angle_deg: float) -> int:
         """Angle (deg, project convention) → drive position counts."""
@@ -184,6 +218,11 @@ class CanopenConfig:
     rpdo, tpdo : dict PDO number → tuple of (index, subindex)
         PDO mapping (``[canopen.pdo]`` in the head file); default RPDO1 = controlword +
         target position, TPDO1 = statusword + position actual value.
+    supervision, abort_connection_option, revision_match : str, int, str
+        Defaults of the axes' keys of the same name (see :class:`AxisConfig`).
+    guard_time_s, life_time_factor : float or None, int or None
+        Defaults of the axes' node guarding timing; None = derived from the heartbeat
+        timing (:class:`AxisConfig`).
     """
 
     mode: str = "pp"
@@ -198,6 +237,11 @@ class CanopenConfig:
     master_node_id: int = 127
     rpdo: dict[int, tuple[tuple[int, int], ...]] = field(default_factory=lambda: dict(DEFAULT_RPDO))
     tpdo: dict[int, tuple[tuple[int, int], ...]] = field(default_factory=lambda: dict(DEFAULT_TPDO))
+    supervision: str = "auto"
+    abort_connection_option: int = 2
+    revision_match: str = "major"
+    guard_time_s: float | None = None
+    life_time_factor: int | None = None
 
 
 @dataclass(frozen=True)
@@ -527,6 +571,7 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
         ),
         rpdo=rpdo,
         tpdo=tpdo,
+        **_supervision_keys(c, co, "canopen", d),
     )
     # fuzzytune's heartbeat goes out on the SYNC cycle, so up to one SYNC period late: the
     # drives' consumer time must leave room for both
@@ -708,6 +753,8 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
                 c.add(
                     f"{prefix}.eds", f"expected an EDS/DCF file, got {eds!r} ({eds_path} not found)"
                 )
+        sup = _supervision_keys(c, t, prefix, canopen)
+        sup.update(_guarding_timing(c, prefix, t, sup, canopen))
         if node_id is None or cpd is None or cpd < MIN_COUNTS_PER_DEG:
             continue
         a = AxisConfig(
@@ -721,6 +768,7 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
             tpdo=axis_tpdo,
             **nums,
             **ident,
+            **sup,
         )
         _check_counts(c, a, guard)
         axes[axis] = a
@@ -752,6 +800,69 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
         loop=loop,
         source=source,
     )
+
+
+def _supervision_keys(c: _Checker, t: dict, prefix: str, d: CanopenConfig) -> dict[str, Any]:
+    """``supervision``, ``abort_connection_option``, ``revision_match``, ``guard_time_s``
+    and ``life_time_factor`` of ``[canopen]`` (defaults ``d``) or of an axis (defaults: the
+    ``[canopen]`` values)."""
+    out: dict[str, Any] = {
+        "supervision": c.get(
+            t, prefix, "supervision", "string", d.supervision, choices=SUPERVISIONS
+        ),
+        "revision_match": c.get(
+            t, prefix, "revision_match", "string", d.revision_match, choices=REVISION_MATCHES
+        ),
+    }
+    option = c.get(t, prefix, "abort_connection_option", "integer", d.abort_connection_option)
+    if option not in ABORT_CONNECTION_OPTIONS:
+        codes = ", ".join(f"{k} ({v})" for k, v in ABORT_CONNECTION_OPTIONS.items())
+        why = " (0 = no reaction: the drive would go on when fuzzytune dies)" if option == 0 else ""
+        c.add(f"{prefix}.abort_connection_option", f"expected one of {codes}, got {option!r}{why}")
+        option = d.abort_connection_option
+    out["abort_connection_option"] = option
+    out["guard_time_s"] = c.get(
+        t, prefix, "guard_time_s", "number", d.guard_time_s, low=0.001, high=MAX_HEARTBEAT_S
+    )
+    out["life_time_factor"] = c.get(
+        t,
+        prefix,
+        "life_time_factor",
+        "integer",
+        d.life_time_factor,
+        low=1,
+        high=MAX_LIFE_TIME_FACTOR,
+    )
+    return out
+
+
+def _guarding_timing(
+    c: _Checker, prefix: str, t: dict, sup: dict, co: CanopenConfig
+) -> dict[str, Any]:
+    """An axis' resolved node guarding timing: guard time default the heartbeat period, life
+    time factor default ``ceil(heartbeat_timeout_s / guard_time_s)`` (at least 2); the life
+    time must leave room for a guarding request one SYNC period late."""
+    guard = sup["guard_time_s"] if sup["guard_time_s"] is not None else co.heartbeat_period_s
+    guard = min(max(guard, 0.001), MAX_HEARTBEAT_S)
+    factor = sup["life_time_factor"]
+    if factor is None:
+        factor = math.ceil(co.heartbeat_timeout_s / guard - 1e-9)
+        factor = min(max(factor, 2), MAX_LIFE_TIME_FACTOR)
+    factor = min(max(int(factor), 1), MAX_LIFE_TIME_FACTOR)
+    gap = guard + co.sync_period_s
+    explicit = sup["guard_time_s"] is not None or sup["life_time_factor"] is not None
+    if explicit and co.sync_period_s <= 1.0 and guard * factor <= gap:
+        own = "guard_time_s" in t or "life_time_factor" in t
+        key = f"{prefix if own else 'canopen'}.life_time_factor"
+        if any(f": {key}: " in p for p in c.problems):
+            return {"guard_time_s": guard, "life_time_factor": factor}
+        c.add(
+            key,
+            f"expected guard_time_s x life_time_factor ({guard:g} x {factor} = {guard * factor:g}"
+            f" s) > guard_time_s + canopen.sync_period_s ({gap:g} s): the guarding requests go"
+            " out on the SYNC cycle",
+        )
+    return {"guard_time_s": guard, "life_time_factor": factor}
 
 
 def _pdo_mapping(c: _Checker, co: dict, where: str = "canopen") -> tuple[dict, dict]:

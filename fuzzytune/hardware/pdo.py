@@ -28,6 +28,9 @@ __all__ = [
     "object_label",
     "PdoEntry",
     "PdoLayout",
+    "COB_ID_INVALID",
+    "mapping_entry",
+    "mapping_writes",
 ]
 
 #: Short names of the objects a head file may map (CiA 301 / CiA 402-2 indices).
@@ -54,6 +57,9 @@ DEFAULT_TPDO: dict[int, tuple[tuple[int, int], ...]] = {
 }
 #: A classic CAN frame carries 8 bytes.
 MAX_PDO_BITS = 64
+
+#: COB-ID bit 31: the PDO is not valid (switched off), CiA 301 Table 71.
+COB_ID_INVALID = 0x80000000
 
 _HEX = re.compile(r"^0x([0-9A-Fa-f]{1,4})(?::(?:0x)?([0-9A-Fa-f]{1,2}))?$")
 
@@ -151,3 +157,48 @@ class PdoLayout:
                 out[(e.index, e.sub)] = struct.unpack_from("<" + e.code, data, offset)[0]
             offset += size
         return out
+
+
+def mapping_entry(index: int, sub: int, bits: int) -> int:
+    """CiA 301 mapping entry of one object: ``index << 16 | sub << 8 | bits``."""
+    return (index << 16) | (sub << 8) | bits
+
+
+def mapping_writes(
+    comm_index: int,
+    map_index: int,
+    cob_id: int,
+    entries: Sequence[tuple[int, int, int]],
+    *,
+    trans_type: int | None,
+) -> list[tuple[int, int, int]]:
+    """The SDO writes ``(index, sub, value)`` that map one PDO, in the order CiA 301
+    §7.5.2.35-38 prescribes: switch the PDO off (COB-ID bit 31), set the transmission type
+    (None = leave it), set the number of mapped objects to 0, write each entry, set the
+    number, switch the PDO on.
+
+    Written entry by entry, whatever the mapping parameter's object type: canopen 2.4.1's
+    ``PdoMap.save()`` writes nothing into a mapping parameter declared as ARRAY (ObjectType
+    8) (it clears sub-index 0, then iterates an ``SdoArray`` whose length it reads live from
+    that sub-index, now 0), so fuzzytune does not use it.
+
+    Parameters
+    ----------
+    comm_index, map_index : int
+        The PDO's communication (0x1400.., 0x1800..) and mapping (0x1600.., 0x1A00..) index.
+    cob_id : int
+        The COB-ID to set (bit 30, RTR not allowed, as the drive has it; bit 31 clear).
+    entries : sequence of (index, sub, bits)
+        The objects in mapping order.
+    trans_type : int or None
+        Transmission type for sub-index 2.
+    """
+    cob_id &= ~COB_ID_INVALID & 0xFFFFFFFF
+    out = [(comm_index, 1, cob_id | COB_ID_INVALID)]
+    if trans_type is not None:
+        out.append((comm_index, 2, trans_type))
+    out.append((map_index, 0, 0))
+    out += [(map_index, n, mapping_entry(*e)) for n, e in enumerate(entries, start=1)]
+    out.append((map_index, 0, len(entries)))
+    out.append((comm_index, 1, cob_id))
+    return out
