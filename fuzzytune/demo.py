@@ -270,6 +270,7 @@ def run_demo(
     from fuzzytune.plots.sweep import save_sweep_plots
     from fuzzytune.recordings.catalog import bundled_dataset_dir
     from fuzzytune.recordings.format import read_recording
+    from fuzzytune.sim import head_cameras  # noqa: F401 - registers cameras.source = "sim"
 
     if mode not in BUDGETS:
         raise FuzzytuneError(f"unknown demo mode {mode!r}; known: {', '.join(sorted(BUDGETS))}")

@@ -7,6 +7,7 @@ import threading
 import time
 from pathlib import Path
 
+import fuzzytune.sim.head_cameras  # noqa: F401 - registers cameras.source = "sim" (run_head)
 from fuzzytune.hardware.config import HeadConfig, load_head_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,6 +23,30 @@ def fast_config(**overrides) -> HeadConfig:
     loop = dataclasses.replace(cfg.loop, **overrides.pop("loop", {}))
     bus = dataclasses.replace(cfg.bus, channel=channel)
     return dataclasses.replace(cfg, bus=bus, canopen=canopen, guard=guard, loop=loop, **overrides)
+
+
+#: A vendor-like drive supervised by node guarding only (no 0x1016/0x1017).
+NODE_GUARDING_EDS = ROOT / "tests" / "data" / "eds" / "node-guarding.eds"
+
+
+def supervised_config(supervision: str, mode: str, **overrides) -> HeadConfig:
+    """:func:`fast_config` whose drives supervise fuzzytune by ``"heartbeat"`` (the bundled
+    sim dictionary) or ``"node_guarding"`` (every axis on :data:`NODE_GUARDING_EDS`, chosen
+    by what that EDS offers)."""
+    canopen = {"mode": mode, **overrides.pop("canopen", {})}
+    cfg = fast_config(canopen=canopen, **overrides)
+    if supervision == "node_guarding":
+        axes = {a: dataclasses.replace(x, eds=NODE_GUARDING_EDS) for a, x in cfg.axes.items()}
+        cfg = dataclasses.replace(cfg, axes=axes)
+    return cfg
+
+
+def supervision_timeout_s(cfg: HeadConfig) -> float:
+    """The longest time a drive of ``cfg`` waits before it reacts to a silent master, s."""
+    node_guarded = any(a.eds == NODE_GUARDING_EDS for a in cfg.axes.values())
+    if node_guarded:
+        return max(a.guard_time_s * a.life_time_factor for a in cfg.axes.values())
+    return cfg.canopen.heartbeat_timeout_s
 
 
 def leak_check():

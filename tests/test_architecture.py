@@ -25,6 +25,9 @@ LAYERS = {
     "fuzzytune.engines": 2,
     "fuzzytune.observation": 2,
     "fuzzytune.sim": 2,
+    # the simulator's adapter to the head loop (registers the "sim" camera source): it imports
+    # hardware, so it sits at the hardware's layer; hardware never imports it (rule below)
+    "fuzzytune.sim.head_cameras": 3,
     "fuzzytune.control": 3,
     "fuzzytune.export": 3,
     "fuzzytune.plots": 3,
@@ -133,3 +136,22 @@ def test_gpl_oracle_is_never_imported_by_the_package():
     """pyfuzzylite (GPL) is a test oracle only; the FLL/FCL modules know the syntax, not it."""
     bad = [m for m, path in MODULES for n in _imports(path) if n.split(".")[0] == "fuzzylite"]
     assert not bad, f"fuzzylite imported by {sorted(set(bad))}"
+
+
+@pytest.mark.parametrize(
+    ("module", "path"),
+    [(m, p) for m, p in MODULES if m.startswith("fuzzytune.hardware")],
+    ids=[m for m, _ in MODULES if m.startswith("fuzzytune.hardware")],
+)
+def test_hardware_never_imports_the_simulator(module, path):
+    """The robot's code runs without the simulator: the head loop gets its cameras from the
+    registry in hardware.cameras, which fuzzytune.sim.head_cameras registers into."""
+    bad = [n for n in _imports(path) if n == "fuzzytune.sim" or n.startswith("fuzzytune.sim.")]
+    assert not bad, f"{module} imports the simulator: {sorted(set(bad))}"
+
+
+def test_head_interface_does_not_import_its_backends():
+    """hardware/head.py (the driver interface) imports no backend: canopen_head imports it."""
+    path = PACKAGE / "hardware" / "head.py"
+    bad = [n for n in _imports(path) if n.startswith("fuzzytune.hardware.canopen_head")]
+    assert not bad, f"fuzzytune.hardware.head imports {sorted(set(bad))}"

@@ -4,10 +4,14 @@
   ``can.CanOperationError``; a dying SYNC/heartbeat thread; a controller that raises; a
   camera that raises something that is not a fuzzytune error) is a controlled stop with one
   line, never an escaped exception;
-- bring-up arms each drive's heartbeat consumer 0x1016 on the master's heartbeat, and the
-  simulated drives implement the consumer as CiA 301 says (monitoring starts with the first
-  heartbeat; on loss: EMCY 0x8130 and the 0x6007 reaction), so a silent master disables the
-  drives by themselves; a clean close disarms it first (no fault after a normal run);
+- bring-up writes each drive's reaction to losing its master (0x6007; the simulated drives
+  ship 0 = "no action", as vendors' EDS files do) and reads it back, refusing a drive that
+  will not take it; it arms the drive's supervision of fuzzytune — a heartbeat consumer 0x1016
+  or node guarding 0x100C/0x100D — and the simulated drives implement both as CiA 301 says
+  (monitoring starts with the first heartbeat / guarding request; on loss: EMCY 0x8130 and the
+  0x6007 reaction), so a master cut off mid-run, or a control loop that hangs, leaves no drive
+  enabled within twice the supervision timeout, for heartbeat and node guarding, PP and CSP;
+  a clean close disarms the supervision first (no fault after a normal run);
 - a master killed with SIGKILL in a real subprocess (python-can ``udp_multicast``, a bus
   shared between processes): every drive ends disabled, and the CAN log it wrote holds every
   frame seen on the bus until shortly before the kill (``.log`` and ``.asc``).
@@ -25,8 +29,16 @@ import time
 
 import can
 import pytest
-from _hardware_support import ROOT, fast_config, freeze_creeping, leak_check
+from _hardware_support import (
+    ROOT,
+    fast_config,
+    freeze_creeping,
+    leak_check,
+    supervised_config,
+    supervision_timeout_s,
+)
 
+from fuzzytune.errors import HeadError, HeadInitError
 from fuzzytune.hardware.canopen_head import CanopenHead
 from fuzzytune.hardware.cia402 import OD, PowerState
 from fuzzytune.hardware.loop import run_head
@@ -213,30 +225,6 @@ def test_consumer_is_armed_at_bring_up_and_disarmed_on_a_clean_close():
         assert all(d.state is PowerState.SWITCH_ON_DISABLED for d in drives.drives.values())
 
 
-@pytest.mark.parametrize(
-    ("option", "expected"), [(1, PowerState.FAULT), (2, PowerState.SWITCH_ON_DISABLED)]
-)
-def test_silent_master_follows_the_abort_connection_option(option, expected):
-    cfg = fast_config()
-    with SimDrives.from_config(cfg) as drives:
-        for d in drives.drives.values():
-            d.node.set_data(OD.ABORT_CONNECTION, 0, option.to_bytes(2, "little", signed=True))
-        head = CanopenHead(cfg)
-        head.open()
-        head.enable()
-        assert all(d.state is PowerState.OPERATION_ENABLED for d in drives.drives.values())
-        wait_until(lambda: all(d._consumed[127][1] for d in drives.drives.values()))
-        t0 = time.monotonic()
-        head._cycle.stopped.set()  # the master falls silent (no heartbeat, no SYNC)
-        wait_until(lambda: all(d.state is expected for d in drives.drives.values()))
-        # CiA 301: the loss is detected after the consumer time, not before
-        assert time.monotonic() - t0 >= cfg.canopen.heartbeat_timeout_s - 0.05
-        if option == 1:
-            assert all(d._error_code == 0x8130 for d in drives.drives.values())
-        head._cycle.error = RuntimeError("silenced by the test")
-        head.shutdown()
-
-
 def test_consumer_monitoring_starts_with_the_first_heartbeat():
     """Arming 0x1016 alone does not trip the consumer when the producer never spoke."""
     cfg = fast_config()
@@ -337,7 +325,8 @@ def test_sigkill_of_the_master_disables_every_drive_and_keeps_the_can_log(
                 what="the drives' heartbeat consumers to disable them",
             )
             assert all(set(d.consumer_events) == {127} for d in drives.drives.values())
-            assert all(d.state is PowerState.FAULT for d in drives.drives.values())
+            # the reaction bring-up wrote to 0x6007 (default 2), not the sim's default 0
+            assert all(d.state is PowerState.SWITCH_ON_DISABLED for d in drives.drives.values())
     finally:
         notifier.stop()
         observer.shutdown()
@@ -386,3 +375,115 @@ def test_a_target_that_does_not_fit_int32_stops_in_order(tmp_path, mode):
     assert result.reason == "stopped" and "does not fit" in result.message, result
     assert "axis left (node 3)" in result.message
     assert "\n" not in result.message
+
+
+# ----------------------------------------------------------------- the fail-safe, proven
+def _i16(drive, index, sub=0):
+    return int.from_bytes(drive.node.get_data(index, sub), "little", signed=True)
+
+
+def _supervised(drive, supervision):
+    """The drive watches the master now (its first heartbeat / guarding request arrived)."""
+    if supervision == "node_guarding":
+        return drive._guard_t is not None
+    return drive._consumed.get(127, [0, None])[1] is not None
+
+
+@pytest.mark.parametrize("mode", ["pp", "csp"])
+@pytest.mark.parametrize("supervision", ["heartbeat", "node_guarding"])
+def test_a_master_cut_off_mid_run_leaves_no_drive_enabled(supervision, mode):
+    """Vendor-like dictionaries (0x6007 = 0; node guarding only: no 0x1016/0x1017): after the
+    master's bus fails mid-move, every drive is off within 2 x the supervision timeout, by
+    its own reaction — the one bring-up wrote."""
+    cfg = supervised_config(supervision, mode)
+    timeout_s = supervision_timeout_s(cfg)
+    with SimDrives.from_config(cfg, start_deg={"left": 2.0, "right": 2.0}) as drives:
+        assert all(_i16(d, OD.ABORT_CONNECTION) == 0 for d in drives.drives.values())
+        head = CanopenHead(cfg)
+        try:
+            head.enable()
+            assert all(_i16(d, OD.ABORT_CONNECTION) == 2 for d in drives.drives.values())
+            wait_until(lambda: all(_supervised(d, supervision) for d in drives.drives.values()))
+            head.command({"left": 6.0, "right": 6.0})
+            wait_until(lambda: head.read_encoders().angles_deg["left"] > 2.5, what="moving")
+            _bus_off(head)  # nothing the master sends arrives any more
+            t_cut = time.monotonic()
+            assert all(d.state is PowerState.OPERATION_ENABLED for d in drives.drives.values())
+            time.sleep(max(0.0, t_cut + 2 * timeout_s - time.monotonic()))
+            states = {n: d.state for n, d in drives.drives.items()}
+            assert all(s is PowerState.SWITCH_ON_DISABLED for s in states.values()), states
+            if supervision == "node_guarding":
+                assert all(d.life_guard_events for d in drives.drives.values())
+            else:
+                assert all(d.consumer_events == [127] for d in drives.drives.values())
+            with pytest.raises(HeadError, match="CAN bus lost") as info:
+                wait_until(lambda: head.read_encoders() and False, what="the stop")
+            assert "\n" not in str(info.value) and str(info.value).count("bus off") == 1
+        finally:
+            head.shutdown()
+
+
+@pytest.mark.parametrize("supervision", ["heartbeat", "node_guarding"])
+def test_a_hung_control_loop_stops_the_drives(supervision):
+    """The SYNC cycle runs on, but the loop stopped calling the driver: the master's heartbeat
+    and guarding requests are withheld after guard.watchdog_s, and the drives stop."""
+    cfg = supervised_config(supervision, "csp", guard={"watchdog_s": 0.15})
+    timeout_s = supervision_timeout_s(cfg)
+    with SimDrives.from_config(cfg) as drives:
+        with CanopenHead(cfg) as head:
+            head.enable()
+            head.read_encoders()
+            t_hang = time.monotonic()
+            wait_until(
+                lambda: all(d.state in OFF for d in drives.drives.values()),
+                timeout_s=cfg.guard.watchdog_s + 2 * timeout_s + 1.0,
+                what="the drives to stop themselves",
+            )
+            assert time.monotonic() - t_hang >= cfg.guard.watchdog_s
+            assert head._cycle is not None and head._cycle.error is None  # the cycle lives
+            with pytest.raises(HeadError):  # the drive's EMCY and NMT change follow its reaction
+                wait_until(lambda: head.read_encoders() and False, what="the stop")
+
+
+@pytest.mark.parametrize(
+    ("option", "expected"),
+    [(1, PowerState.FAULT), (2, PowerState.SWITCH_ON_DISABLED), (3, PowerState.SWITCH_ON_DISABLED)],
+)
+def test_a_silent_master_gets_the_configured_reaction(option, expected):
+    """abort_connection_option (0x6007) 1 = fault, 2 = disable voltage, 3 = quick stop (then
+    switch on disabled); written at bring-up over the drive's default 0."""
+    cfg = fast_config()
+    cfg = dataclasses.replace(
+        cfg,
+        axes={
+            a: dataclasses.replace(x, abort_connection_option=option) for a, x in cfg.axes.items()
+        },
+    )
+    with SimDrives.from_config(cfg) as drives:
+        head = CanopenHead(cfg)
+        head.enable()
+        assert all(_i16(d, OD.ABORT_CONNECTION) == option for d in drives.drives.values())
+        wait_until(lambda: all(_supervised(d, "heartbeat") for d in drives.drives.values()))
+        t0 = time.monotonic()
+        head._cycle.stopped.set()  # the master falls silent (no heartbeat, no SYNC)
+        wait_until(lambda: all(d.state is expected for d in drives.drives.values()))
+        # CiA 301: the loss is detected after the consumer time, not before
+        assert time.monotonic() - t0 >= cfg.canopen.heartbeat_timeout_s - 0.05
+        if option == 1:
+            assert all(d._error_code == 0x8130 for d in drives.drives.values())
+        head._cycle.error = RuntimeError("silenced by the test")
+        head.shutdown()
+
+
+def test_a_drive_that_cannot_take_the_reaction_is_refused_in_one_line():
+    cfg = fast_config()
+    with SimDrives.from_config(cfg) as drives:
+        drives["tilt"].node.object_dictionary[OD.ABORT_CONNECTION].access_type = "ro"
+        head = CanopenHead(cfg)
+        with pytest.raises(HeadInitError) as info:
+            head.open()
+        text = str(info.value)
+        assert "axis tilt (node 2)" in text and "0x6007" in text and "\n" not in text
+        assert "would not stop itself" in text
+        head.shutdown()
+        assert all(d.state is PowerState.SWITCH_ON_DISABLED for d in drives.drives.values())

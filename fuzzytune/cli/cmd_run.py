@@ -55,6 +55,7 @@ def run(args: argparse.Namespace) -> int:
     from fuzzytune.errors import HeadError
     from fuzzytune.hardware.config import VERGENCE_AXES, load_head_config
     from fuzzytune.hardware.loop import LOG_SUFFIXES, run_head
+    from fuzzytune.sim import head_cameras  # noqa: F401 - registers cameras.source = "sim"
 
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,

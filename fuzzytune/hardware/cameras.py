@@ -1,11 +1,18 @@
-"""Camera sources for the head loop: two OpenCV ``VideoCapture`` devices, or the simulator.
+"""Camera sources for the head loop, and the registry the loop gets them from.
 
-Both return a :class:`StereoFrames` of 8-bit grey images. :class:`OpenCvCameras` opens two
-USB cameras by index or any two paths/URLs OpenCV can read (a video file works as a camera,
-which is how the tests exercise it); a failed grab is retried ``grab_retries`` times, then
-:class:`~fuzzytune.errors.HeadError` is raised and the loop stops cleanly.
-:class:`SimCameras` renders a :mod:`fuzzytune.sim` scene at the encoder angles (only the
-central windows — the fast path — unless ``full=True``).
+Every source returns a :class:`StereoFrames` of 8-bit grey images. :class:`OpenCvCameras` opens
+two USB cameras by index or any two paths/URLs OpenCV can read (a video file works as a
+camera, which is how the tests exercise it); a failed grab is retried ``grab_retries`` times,
+then :class:`~fuzzytune.errors.HeadError` is raised and the loop stops cleanly.
+:class:`SimCameras` renders a rig at the encoder angles (any object with the rig's
+``render``/``render_windows``/``camera_left``/``camera_right``/``baseline_m``; the simulator's
+scenes are such rigs) — only the central windows, the fast path, unless ``full=True``.
+
+The head loop opens its cameras with :func:`open_cameras`, which looks the head file's
+``cameras.source`` up in a registry of factories (:func:`register_camera_source`).
+``"opencv"`` is registered here; ``"sim"`` by the simulator, in
+:mod:`fuzzytune.sim.head_cameras` (imported by ``fuzzytune run`` and the demo): the hardware
+layer never imports the simulator.
 """
 
 from __future__ import annotations
@@ -13,17 +20,27 @@ from __future__ import annotations
 import logging
 import time
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from types import TracebackType
 from typing import Any
 
 import numpy as np
 
 from fuzzytune.errors import HeadError
-from fuzzytune.hardware.config import CameraConfig
+from fuzzytune.hardware.config import CameraConfig, HeadConfig
 from fuzzytune.hardware.head import Encoders
 
-__all__ = ["StereoFrames", "CameraSource", "OpenCvCameras", "SimCameras", "make_cameras"]
+__all__ = [
+    "StereoFrames",
+    "CameraSource",
+    "CameraSetup",
+    "OpenCvCameras",
+    "SimCameras",
+    "register_camera_source",
+    "camera_sources",
+    "open_cameras",
+]
 
 log = logging.getLogger(__name__)
 
@@ -230,10 +247,79 @@ class SimCameras(CameraSource):
         return {"source": "sim", "scene": getattr(self.rig, "name", "?")}
 
 
-def make_cameras(config: CameraConfig, *, rig: Any = None) -> CameraSource:
-    """Cameras for a head file: the simulator (``rig`` needed) or two OpenCV sources."""
-    if config.source == "sim":
-        if rig is None:
-            raise HeadError("cameras.source = 'sim' needs a scene (fuzzytune run --sim SCENE)")
-        return SimCameras(rig, window_px=config.window_px)
-    return OpenCvCameras(config)
+@dataclass(frozen=True)
+class CameraSetup:
+    """What a camera factory gives the loop.
+
+    Attributes
+    ----------
+    cameras : CameraSource
+        The open pair (the loop closes it).
+    scene : dict
+        The recording's ``scene`` metadata (``name`` at least).
+    ground_truth_deg : tuple of float
+        Known target angle(s), deg (a simulated scene; empty for real cameras).
+    """
+
+    cameras: CameraSource
+    scene: dict[str, Any] = field(default_factory=lambda: {"name": "live"})
+    ground_truth_deg: tuple[float, ...] = ()
+
+
+#: A camera factory: ``factory(config, *, scene, scene_options) -> CameraSetup``.
+CameraFactory = Callable[..., CameraSetup]
+
+_FACTORIES: dict[str, CameraFactory] = {}
+
+
+def register_camera_source(kind: str, factory: CameraFactory) -> None:
+    """Make ``cameras.source = kind`` open cameras with ``factory`` (the last one wins).
+
+    Parameters
+    ----------
+    kind : str
+        The head file's ``cameras.source`` value.
+    factory : callable
+        ``factory(config: HeadConfig, *, scene: str | None, scene_options: Mapping)``
+        returning a :class:`CameraSetup`; raises :class:`~fuzzytune.errors.HeadError` with one
+        line on bad input.
+    """
+    _FACTORIES[kind] = factory
+
+
+def camera_sources() -> tuple[str, ...]:
+    """The registered ``cameras.source`` kinds."""
+    return tuple(sorted(_FACTORIES))
+
+
+def open_cameras(
+    config: HeadConfig,
+    *,
+    scene: str | None = None,
+    scene_options: Mapping[str, Any] | None = None,
+) -> CameraSetup:
+    """The cameras of a head file, from the factory registered for ``cameras.source``."""
+    kind = config.cameras.source
+    factory = _FACTORIES.get(kind)
+    if factory is None:
+        hint = (
+            " (the simulator registers it: import fuzzytune.sim.head_cameras; fuzzytune run does)"
+            if kind == "sim"
+            else ""
+        )
+        raise HeadError(
+            f"{config.source}: cameras.source = {kind!r}: no camera source of that kind is"
+            f" registered{hint}; registered: {', '.join(camera_sources()) or 'none'}"
+        )
+    return factory(config, scene=scene, scene_options=dict(scene_options or {}))
+
+
+def _opencv_cameras(
+    config: HeadConfig, *, scene: str | None = None, scene_options: Mapping[str, Any]
+) -> CameraSetup:
+    if scene is not None:
+        raise HeadError(f"{config.source}: --sim {scene} needs cameras.source = 'sim'")
+    return CameraSetup(OpenCvCameras(config.cameras))
+
+
+register_camera_source("opencv", _opencv_cameras)

@@ -9,9 +9,33 @@ what the head needs, then an SDO probe of 0x1000 (device type, must be CiA 402),
 the PDO mapping of ``[canopen.pdo]`` written by SDO and read back (default RPDO1 =
 controlword 0x6040 + target 0x607A, TPDO1 = statusword 0x6041 + position actual 0x6064 on
 every SYNC); the loop packs and unpacks PDOs with :class:`~fuzzytune.hardware.pdo.PdoLayout`
-built from the read-back mapping. Then the SYNC thread starts (it also sends the master's
-heartbeat, 0x700 + ``master_node_id``), each drive's heartbeat consumer 0x1016:01 is armed on
-it (read back), NMT operational, and a wait for the first TPDO of every drive.
+built from the read-back mapping.
+
+The fail-safe is set, not assumed: each drive's reaction to losing its master, the abort
+connection option code 0x6007 (CiA 402-2 §8.4.1; vendors ship 0 = "no action"), is written
+with the axis' ``abort_connection_option`` (default 2, disable voltage) and read back, and
+0x1029:01 (communication error behaviour, where the drive has it) is set to 0 (NMT
+pre-operational); a drive on which either cannot be set is refused in one line. Then how the
+drive supervises fuzzytune (``supervision``, :func:`fuzzytune.hardware.eds.check_axis_od`):
+a heartbeat consumer 0x1016:01 on the master's heartbeat (0x700 + ``master_node_id``), or node
+guarding, guard time 0x100C and life time factor 0x100D, fuzzytune sending the guarding
+requests; both read back. Cycle timing: 0x1006 (communication cycle period, µs) and, in CSP,
+0x60C2 (interpolation time period, mantissa x 10^index s) from ``sync_period_s``, read back.
+Then the cycle starts, supervision is armed, NMT operational, and a wait for the first TPDO
+of every drive.
+
+SYNC (COB-ID 0x80) comes from python-can's ``bus.send_periodic`` where the interface
+implements it natively (socketcan: a kernel broadcast-manager task, timed by the kernel, not
+by Python) and from fuzzytune's own cycle thread elsewhere (``sync="auto"``; ``"thread"`` and
+``"periodic"`` force one; ``benchmarks/bench_head_loop.py`` measures both). The master's
+heartbeat and the guarding requests always come from fuzzytune's cycle thread, and only while
+the control loop is alive: an enabled head whose loop has not called the driver for
+``guard.watchdog_s`` withholds them, so a hung loop (or a stopped or killed process) is seen by
+every drive within its supervision timeout — a kernel-timed heartbeat would outlive it. That is
+also why the guarding requests are not canopen's ``NmtMaster.start_node_guarding`` (a
+``bus.send_periodic`` task: on socketcan the kernel goes on guarding a drive for a process
+that hangs or is stopped with Ctrl-Z); the answers arrive on 0x700 + node id as heartbeats
+do, and canopen's ``NmtMaster`` records them as for a heartbeat.
 
 Enable (:meth:`CanopenHead.enable`): modes of operation 0x6060 (1 = PP, 8 = CSP), PP profile
 velocity (capped at each axis' ``max_rate_deg_s``) and acceleration, **target 0x607A :=
@@ -30,19 +54,30 @@ position before enabling; its ``reset_from_fault`` is marked FIXME (always runs 
 timeout). The nodes *are* ``BaseNode402`` objects, used for the supported-modes check, and
 its ``State402`` tables are the tests' oracle for :mod:`fuzzytune.hardware.cia402`.
 
-Run: the driver's own SYNC thread (absolute monotonic deadlines, ``sync_period_s``) sends
-SYNC and the master heartbeat; targets go by RPDO — PP: a new-set-point edge with "change
-immediately" per command; CSP: before every SYNC the set-point moves toward the commanded
-goal by at most ``max_rate_deg_s`` × period (the drive applies it at the SYNC, so it never
-gets a jump). Encoders come from the TPDO cache; the heartbeat and EMCY consumers feed
-:meth:`CanopenHead.read_encoders`, which raises :class:`~fuzzytune.errors.HeadFaultError`
-(EMCY text from :func:`fuzzytune.hardware.cia402.emcy_text`) or ``HeadTimeoutError``, and
-:class:`~fuzzytune.errors.HeadError` once the SYNC/heartbeat thread has died. Lost TPDOs are
-counted against the SYNCs sent.
+Run: the cycle thread (absolute monotonic deadlines, ``sync_period_s``) sends the CSP
+set-points (and SYNC in the thread variant); targets go by RPDO — PP: a new-set-point edge
+with "change immediately" per command; CSP: every cycle the set-point moves toward the
+commanded goal by at most ``max_rate_deg_s`` x period (the drive applies the latest at each
+SYNC, so it never gets a jump; with the periodic SYNC the two are not phase-locked, and a
+drive may see one step twice or two steps at once). Encoders come from the TPDO cache; the
+heartbeat and EMCY consumers feed :meth:`CanopenHead.read_encoders`, which raises
+:class:`~fuzzytune.errors.HeadFaultError` (EMCY text from
+:func:`fuzzytune.hardware.cia402.emcy_text`) or ``HeadTimeoutError``, and
+:class:`~fuzzytune.errors.HeadError` once the cycle thread has died. Lost TPDOs are counted
+against the SYNCs sent (periodic SYNC: against the SYNC periods elapsed).
+
+Faults mean what they say: an EMCY is classified by :func:`~fuzzytune.hardware.cia402.emcy_severity`
+(0x0000 error reset clears the warnings; a warning such as 0x8120 CAN error passive is logged
+and kept in :meth:`CanopenHead.health`; any other code, or a statusword in FAULT, stops the
+run naming the drive and the code); a heartbeat (or guarding answer) whose NMT state is not
+OPERATIONAL after start-up (a drive reset: boot-up; pre-operational; stopped) stops the run at
+once with its own line; a lost bus is one short line, once (the receive thread's errors are
+handled by a listener, never a thread traceback).
 
 Fail safe: halt and disable try every axis whatever fails on the way (a bus error ends the
-attempt: the bus is gone); if fuzzytune falls silent (bus-off, a dead thread, SIGKILL) the
-drives' heartbeat consumers stop them. A clean close clears the consumers first.
+attempt: the bus is gone, said once); if fuzzytune falls silent (bus-off, a dead thread, a
+hung loop, SIGKILL) the drives' supervision stops them with their 0x6007 reaction. A clean
+close clears the supervision first.
 
 Raw CAN traffic is logged with python-can's :class:`can.Logger` (:func:`open_can_log`):
 ``.log``/``.asc`` flushed after every frame (readable after SIGKILL), ``.blf`` buffered
@@ -74,19 +109,30 @@ from canopen.profiles.p402 import BaseNode402
 
 from fuzzytune.errors import HeadError, HeadFaultError, HeadInitError, HeadTimeoutError
 from fuzzytune.hardware.cia402 import (
+    ABORT_CONNECTION_OPTIONS,
     CW,
     ENABLE_PATH,
     MODES_OF_OPERATION,
+    NMT_STATES,
     OD,
     Command,
     PowerState,
     decode_statusword,
+    emcy_severity,
     emcy_text,
+    interpolation_period,
 )
 from fuzzytune.hardware.config import AXES, AxisConfig, HeadConfig
-from fuzzytune.hardware.eds import check_od, data_type_bits, eds_identity, load_od
-from fuzzytune.hardware.head import Encoders, HeadDriver, HeadHealth
-from fuzzytune.hardware.pdo import PdoLayout, object_label
+from fuzzytune.hardware.eds import (
+    check_axis_od,
+    data_type_bits,
+    eds_identity,
+    load_od,
+    transmission_type,
+    writable,
+)
+from fuzzytune.hardware.head import Encoders, HeadDriver, HeadHealth, HeadState
+from fuzzytune.hardware.pdo import PdoLayout, mapping_writes, object_label
 from fuzzytune.hardware.sim_drive import build_cia402_od
 
 __all__ = [
@@ -116,6 +162,11 @@ _POSITION = (OD.POSITION_ACTUAL, 0)
 _MODE = (OD.MODES_OF_OPERATION, 0)
 #: NMT state byte of the master's own heartbeat: 0x05 = operational.
 MASTER_HEARTBEAT_STATE = 0x05
+#: 0x1029:01 communication error behaviour written where a drive has it: 0 = NMT
+#: pre-operational (PDOs stop) when the drive loses its master (CiA 301 §7.5.2.32).
+COMM_ERROR_BEHAVIOUR = 0
+#: SYNC sources of :class:`CanopenHead` (``sync=``).
+SYNC_SOURCES = ("auto", "thread", "periodic")
 #: CAN log formats ``--can-log`` accepts (python-can writers) and those that survive a kill:
 #: ``.log`` and ``.asc`` are text written line by line (flushed per frame here); ``.blf``
 #: compresses frames into containers written when full and finishes the header on close, so
@@ -202,36 +253,30 @@ def open_can_log(path: str | Path) -> tuple[can.Listener, Any]:
 
 
 class _Cycle(threading.Thread):
-    """The SYNC producer and the master's heartbeat: every ``period_s`` call
-    ``before_sync()`` (CSP set-points) and send SYNC (COB-ID 0x80), on absolute monotonic
-    deadlines (a late cycle is skipped, not bunched); every ``heartbeat_period_s`` send the
-    master heartbeat. One thread for both on purpose: if the cycle dies, the heartbeat stops
-    too, and the drives' heartbeat consumers disable them."""
+    """fuzzytune's cycle: every ``period_s``, on absolute monotonic deadlines (a late cycle is
+    skipped, not bunched), call ``tick()`` (CSP set-points), ``send_sync()`` (the thread
+    variant of SYNC; None when python-can sends it) and ``supervise()`` (the master's
+    heartbeat and the guarding requests, each when due and only while the loop is alive).
+    One thread for all on purpose: if it dies, the supervision stops too, and the drives stop
+    themselves."""
 
-    def __init__(
-        self, period_s: float, before_sync, send_sync, heartbeat_period_s: float, send_heartbeat
-    ) -> None:
+    def __init__(self, period_s: float, tick, send_sync, supervise) -> None:
         super().__init__(name="fuzzytune-canopen-sync", daemon=True)
         self.period_s = period_s
-        self.before_sync = before_sync
+        self.tick = tick
         self.send_sync = send_sync
-        self.heartbeat_period_s = heartbeat_period_s
-        self.send_heartbeat = send_heartbeat
+        self.supervise = supervise
         self.stopped = threading.Event()
         self.error: BaseException | None = None
 
     def run(self) -> None:
         next_t = time.monotonic()
-        next_hb = next_t
         while not self.stopped.is_set():
             try:
-                if time.monotonic() >= next_hb:
-                    self.send_heartbeat()
-                    next_hb += self.heartbeat_period_s
-                    if next_hb < time.monotonic():
-                        next_hb = time.monotonic() + self.heartbeat_period_s
-                self.before_sync()
-                self.send_sync()
+                self.supervise(time.monotonic())
+                self.tick()
+                if self.send_sync is not None:
+                    self.send_sync()
             except BaseException as err:  # noqa: BLE001 - reported by the driver's next read
                 self.error = err
                 log.error("SYNC cycle stopped: %s", _one_line(err))
@@ -246,6 +291,43 @@ class _Cycle(threading.Thread):
         self.stopped.set()
         if self.is_alive() and threading.current_thread() is not self:
             self.join(timeout=1.0)
+
+
+class _RxErrors(can.Listener):
+    """Handles the errors of python-can's receive thread (:class:`can.Notifier` calls
+    ``on_error`` and goes on; without a handler it re-raises, ending the thread with a
+    traceback on stderr). The first error is kept for the driver, which reports it once;
+    retries are paced at the notifier's cycle so a dead bus does not spin a core."""
+
+    def __init__(self, on_error) -> None:
+        self._report = on_error
+
+    def on_message_received(self, msg: can.Message) -> None:
+        return None
+
+    def on_error(self, exc: Exception) -> None:
+        self._report(exc)
+        time.sleep(NOTIFIER_CYCLE_S)
+
+
+class _NoTraceback(logging.Filter):
+    """python-can's thread-based cyclic task logs a send error with ``log.exception``
+    before it calls ``on_error``: keep the line, drop the traceback (the driver reports the
+    cause once)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        record.exc_info = None
+        record.exc_text = None
+        return True
+
+
+logging.getLogger("can.broadcastmanager").addFilter(_NoTraceback())
+
+
+def native_periodic(bus: can.BusABC) -> bool:
+    """The interface sends periodic frames itself (socketcan's kernel broadcast manager, some
+    vendors' adapters), not python-can's fallback thread."""
+    return type(bus)._send_periodic_internal is not can.BusABC._send_periodic_internal
 
 
 def _sdo_entry(node: canopen.RemoteNode, index: int, sub: int | None):
@@ -286,6 +368,12 @@ class _Axis:
         "tpdos",
         "rpdos",
         "rpdo_values",
+        "supervision",
+        "supervision_timeout_s",
+        "guard_period_s",
+        "next_guard",
+        "nmt_change",
+        "warnings",
     )
 
     def __init__(self, name: str, node: BaseNode402, cfg) -> None:
@@ -308,6 +396,12 @@ class _Axis:
         self.tpdos: dict[int, PdoLayout] = {}  # COB-ID → layout, as read back from the drive
         self.rpdos: list[PdoLayout] = []  # controlword's PDO last
         self.rpdo_values: dict[tuple[int, int], int] = {}
+        self.supervision = "heartbeat"  # or "node_guarding" (check_axis_od)
+        self.supervision_timeout_s = 0.0  # the master's: no answer for this long -> stop
+        self.guard_period_s = 0.0  # node guarding: seconds between guarding requests
+        self.next_guard: float | None = None  # None: no guarding requests (yet, or any more)
+        self.nmt_change: int | None = None  # NMT state of a heartbeat that was not OPERATIONAL
+        self.warnings: dict[int, str] = {}  # EMCY warnings not reset yet
 
     def label(self) -> str:
         return f"axis {self.name} (node {self.cfg.node_id})"
@@ -324,6 +418,10 @@ class CanopenHead(HeadDriver):
         An already connected network (injected transport); default: open ``config.bus``.
     can_log : path, optional
         Write the raw CAN traffic there (see :func:`open_can_log`).
+    sync : {"auto", "thread", "periodic"}
+        SYNC source: python-can's ``bus.send_periodic`` (``"periodic"``), fuzzytune's cycle
+        thread (``"thread"``), or the first where the interface sends periodic frames natively
+        (``"auto"``, :func:`native_periodic`).
     """
 
     backend = "canopen"
@@ -334,8 +432,22 @@ class CanopenHead(HeadDriver):
         *,
         network: canopen.Network | None = None,
         can_log: str | Path | None = None,
+        sync: str = "auto",
     ) -> None:
         super().__init__(config)
+        if sync not in SYNC_SOURCES:
+            raise HeadError(f"CanopenHead: sync: expected one of {SYNC_SOURCES}, got {sync!r}")
+        self.sync = sync
+        #: The SYNC source in use once open: "thread" or "periodic".
+        self.sync_source: str | None = None
+        self._sync_task: Any = None
+        self._sync_t0 = 0.0
+        self._fed_t = time.monotonic()  # the control loop's last call into the driver
+        self._withheld = False
+        self._next_hb = 0.0
+        self._rx_errors: _RxErrors | None = None
+        self._bus_lost: str | None = None
+        self._watch_nmt = False
         self._network = network
         self._own_network = network is None
         self._can_log = Path(can_log) if can_log is not None else None
@@ -368,9 +480,7 @@ class CanopenHead(HeadDriver):
                 f" {self.config.canopen.sdo_timeout_s:g} s (drive powered? node id right?)"
             ) from None
         except can.CanError as err:
-            raise HeadError(
-                f"{ax.label()}: CAN bus error reading 0x{index:04X}: {_one_line(err)}"
-            ) from None
+            raise HeadError(self._note_bus_lost(err)) from None
         except KeyError:
             raise HeadInitError(
                 f"{ax.label()}: 0x{index:04X}{f':{sub:02X}' if sub else ''} is not in"
@@ -396,9 +506,7 @@ class CanopenHead(HeadDriver):
                 f" {self.config.canopen.sdo_timeout_s:g} s (drive powered? node id right?)"
             ) from None
         except can.CanError as err:
-            raise HeadError(
-                f"{ax.label()}: CAN bus error writing 0x{index:04X}: {_one_line(err)}"
-            ) from None
+            raise HeadError(self._note_bus_lost(err)) from None
         except KeyError:
             raise HeadInitError(
                 f"{ax.label()}: 0x{index:04X}{f':{sub:02X}' if sub else ''} is not in"
@@ -420,12 +528,68 @@ class CanopenHead(HeadDriver):
                 data = layout.pack(values)
             except ValueError as err:
                 raise HeadError(f"{ax.label()}: RPDO 0x{layout.cob_id:X}: {err}") from None
-            self.network.send_message(layout.cob_id, data)
+            try:
+                self.network.send_message(layout.cob_id, data)
+            except can.CanError as err:
+                raise HeadError(self._note_bus_lost(err)) from None
 
-    def _send_heartbeat(self) -> None:
-        self.network.send_message(
-            0x700 + self.config.canopen.master_node_id, bytes([MASTER_HEARTBEAT_STATE])
-        )
+    def _note_bus_lost(self, err: BaseException) -> str:
+        """The one line a lost bus gives (the first cause; logged once)."""
+        if self._bus_lost is None:
+            self._bus_lost = (
+                f"{self._name()}: CAN bus lost: {_one_line(err)}; the drives stop themselves"
+                " (their supervision of fuzzytune)"
+            )
+            log.error("%s", self._bus_lost)
+        return self._bus_lost
+
+    def _on_rx_error(self, exc: Exception) -> None:
+        self._note_bus_lost(exc)
+
+    def _feed(self) -> None:
+        """The control loop is alive (it called the driver)."""
+        self._fed_t = time.monotonic()
+
+    def _supervise(self, now: float) -> None:
+        """Cycle thread: the master's heartbeat (every ``heartbeat_period_s``) and each
+        node-guarded drive's guarding request (every guard time), only while the control loop
+        is alive (an enabled head whose loop has not called the driver for
+        ``guard.watchdog_s`` withholds them: the drives' supervision then stops them)."""
+        quiet_s = now - self._fed_t
+        if self.state is HeadState.ENABLED and quiet_s > self.config.guard.watchdog_s:
+            if not self._withheld:
+                self._withheld = True
+                log.error(
+                    "%s: the control loop has not called the driver for %.3f s: heartbeat and"
+                    " guarding withheld, the drives stop themselves",
+                    self._name(),
+                    quiet_s,
+                )
+            return
+        self._withheld = False
+        net = self.network
+        if now >= self._next_hb:
+            net.send_message(
+                0x700 + self.config.canopen.master_node_id, bytes([MASTER_HEARTBEAT_STATE])
+            )
+            self._next_hb += self.config.canopen.heartbeat_period_s
+            if self._next_hb < now:
+                self._next_hb = now + self.config.canopen.heartbeat_period_s
+        for ax in self._axes.values():
+            if ax.next_guard is not None and now >= ax.next_guard:
+                # CiA 301 node guarding request: a remote frame, DLC 1, on 0x700 + node id
+                msg = can.Message(
+                    arbitration_id=0x700 + ax.cfg.node_id,
+                    is_extended_id=False,
+                    is_remote_frame=True,
+                    dlc=1,
+                )
+                bus = net.bus
+                if bus is None:
+                    raise HeadError(f"{self._name()}: not connected")
+                with net.send_lock:
+                    bus.send(msg)
+                ax.next_guard = max(ax.next_guard + ax.guard_period_s, now)
 
     # ------------------------------------------------------------------ bus callbacks
     def _csp_tick(self) -> None:
@@ -448,6 +612,33 @@ class CanopenHead(HeadDriver):
             self._syncs += 1  # counted before sending: the TPDOs answering it come after
         self.network.send_message(0x80, b"")
 
+    def _start_sync(self) -> None:
+        """SYNC from python-can's ``bus.send_periodic`` or from the cycle thread (``sync``)."""
+        bus = self.network.bus
+        source = self.sync
+        if source == "auto":
+            source = "periodic" if bus is not None and native_periodic(bus) else "thread"
+        self.sync_source = source
+        if source == "thread" or bus is None:
+            return
+        msg = can.Message(arbitration_id=0x80, is_extended_id=False, data=b"")
+        self._sync_t0 = time.monotonic()
+        self._sync_task = bus.send_periodic(msg, self.config.canopen.sync_period_s)
+        if hasattr(self._sync_task, "on_error"):  # python-can's fallback thread: no re-raise
+            self._sync_task.on_error = self._on_sync_task_error
+
+    def _on_sync_task_error(self, exc: Exception) -> bool:
+        self._note_bus_lost(exc)
+        return False  # stop the task: the bus is gone
+
+    def _stop_sync(self) -> None:
+        task, self._sync_task = self._sync_task, None
+        if task is not None:
+            try:
+                task.stop()
+            except Exception as err:  # a bus already gone
+                log.debug("%s: stopping the periodic SYNC: %s", self._name(), _one_line(err))
+
     def _on_tpdo(self, can_id: int, data: bytearray, timestamp: float) -> None:
         ax = self._by_cob.get(can_id)
         if ax is None:
@@ -462,6 +653,8 @@ class CanopenHead(HeadDriver):
             if _POSITION not in values:
                 return
             k = self._syncs
+            if self._sync_task is not None:  # periodic SYNC: the SYNC periods elapsed
+                k = int((now - self._sync_t0) / self.config.canopen.sync_period_s)
             if ax.sync_index is not None:
                 # A TPDO answers the latest SYNC; a skipped SYNC index is a lost frame (a late
                 # frame counts once and is given back when the next one is on time).
@@ -472,21 +665,40 @@ class CanopenHead(HeadDriver):
             ax.t_rx = now
 
     def _on_heartbeat(self, ax: _Axis):
+        """A heartbeat or a node-guarding answer (same COB-ID; bit 7 is the guarding toggle):
+        once the head runs, an NMT state other than OPERATIONAL is kept for the next read."""
+
         def callback(can_id: int, data: bytearray, timestamp: float) -> None:
             ax.t_heartbeat = time.monotonic()
             ax.nmt_state = data[0] & 0x7F if data else None
+            if self._watch_nmt and ax.nmt_state != 0x05 and ax.nmt_change is None:
+                ax.nmt_change = ax.nmt_state
+                log.error(
+                    "%s: NMT %s in its heartbeat",
+                    ax.label(),
+                    NMT_STATES.get(ax.nmt_state or 0, ax.nmt_state),
+                )
 
         return callback
 
     def _on_emcy(self, ax: _Axis):
+        """EMCY by :func:`~fuzzytune.hardware.cia402.emcy_severity`: an error stops the run,
+        a warning is kept until the drive's error reset (code 0) clears it."""
+
         def callback(entry: EmcyError) -> None:
             text = emcy_text(entry.code, entry.register)
             self._emcy.append(f"{ax.label()}: {text}")
-            if entry.code & 0xFF00:
-                ax.fault = (entry.code, text)
-                log.error("%s: EMCY %s", ax.label(), text)
-            else:
+            severity = emcy_severity(entry.code)
+            if severity == "reset":
+                ax.warnings.clear()
                 log.info("%s: EMCY error reset", ax.label())
+            elif severity == "warning":
+                ax.warnings[entry.code] = text
+                log.warning("%s: EMCY warning %s", ax.label(), text)
+            else:
+                if ax.fault is None:
+                    ax.fault = (entry.code, text)
+                log.error("%s: EMCY %s", ax.label(), text)
 
         return callback
 
@@ -498,6 +710,9 @@ class CanopenHead(HeadDriver):
             self._network = canopen.Network(bus)
             self._network.NOTIFIER_CYCLE = NOTIFIER_CYCLE_S
             self._network.connect()
+        if self._network.notifier is not None:  # python-can's receive errors: ours to handle
+            self._rx_errors = _RxErrors(self._on_rx_error)
+            self._network.notifier.add_listener(self._rx_errors)
         try:
             self._bring_up()
         except BaseException:
@@ -508,6 +723,7 @@ class CanopenHead(HeadDriver):
         cfg = self.config
         co = cfg.canopen
         net = self.network
+        self._feed()
         if self._can_log is not None:
             self._log_listener, self._log_file = open_can_log(self._can_log)
             if net.notifier is None:  # canopen.Network.connect() makes one; never None here
@@ -521,8 +737,7 @@ class CanopenHead(HeadDriver):
             else:
                 od = build_cia402_od(acfg.node_id)
                 source = "built-in CiA 402 dictionary"
-            rpdo, tpdo = acfg.pdo_mapping(co)
-            check_od(od, source, mode=co.mode, rpdo=rpdo, tpdo=tpdo)
+            supervision = check_axis_od(od, source, acfg, co)
             if acfg.eds is not None and od.bitrate and od.bitrate != cfg.bus.bitrate:
                 raise HeadInitError(
                     f"{acfg.eds}: DCF [DeviceComissioning] Baudrate={od.bitrate // 1000} kbit/s,"
@@ -535,6 +750,12 @@ class CanopenHead(HeadDriver):
             node.sdo.RESPONSE_TIMEOUT = co.sdo_timeout_s
             ax = _Axis(name, node, acfg)
             ax.od_source = source
+            ax.supervision = supervision
+            if supervision == "node_guarding":
+                ax.guard_period_s = acfg.guard_time_s
+                ax.supervision_timeout_s = acfg.guard_time_s * acfg.life_time_factor
+            else:
+                ax.supervision_timeout_s = co.heartbeat_timeout_s
             self._axes[name] = ax
             node.emcy.add_callback(self._on_emcy(ax))
             self._hb_callbacks[name] = self._on_heartbeat(ax)
@@ -549,7 +770,13 @@ class CanopenHead(HeadDriver):
             self._check_identity(ax)
             self._check_mode_supported(ax)
             ax.node.nmt.state = "PRE-OPERATIONAL"
-            self._sdo_write(ax, OD.HEARTBEAT_PRODUCER, round(co.heartbeat_period_s * 1000))
+            if ax.supervision == "heartbeat":
+                self._sdo_write(ax, OD.HEARTBEAT_PRODUCER, round(co.heartbeat_period_s * 1000))
+            elif OD.HEARTBEAT_PRODUCER in ax.node.object_dictionary:
+                # CiA 301: a drive whose heartbeat producer time is not 0 does not guard
+                self._sdo_write(ax, OD.HEARTBEAT_PRODUCER, 0)
+            self._set_fail_safe(ax)
+            self._set_cycle_timing(ax)
             self._setup_pdos(ax)
         for ax in self._axes.values():
             for cob in ax.tpdos:
@@ -557,16 +784,17 @@ class CanopenHead(HeadDriver):
                 net.subscribe(cob, self._on_tpdo)
         # The master's heartbeat starts before the consumers are armed: a consumer starts
         # monitoring with the first heartbeat it receives (CiA 301 7.2.8.3.2.2).
+        self._start_sync()
+        self._next_hb = time.monotonic()
         self._cycle = _Cycle(
             co.sync_period_s,
             self._csp_tick,
-            self._send_sync,
-            co.heartbeat_period_s,
-            self._send_heartbeat,
+            self._send_sync if self.sync_source == "thread" else None,
+            self._supervise,
         )
         self._cycle.start()
         for ax in self._axes.values():
-            self._arm_consumer(ax)
+            self._arm_supervision(ax)
             ax.node.nmt.state = "OPERATIONAL"
         timeout_s = max(FIRST_TPDO_TIMEOUT_S, 20 * co.sync_period_s)
         deadline = time.monotonic() + timeout_s
@@ -584,6 +812,95 @@ class CanopenHead(HeadDriver):
         for ax in self._axes.values():
             ax.t_heartbeat = ax.t_heartbeat or now  # the consumer starts counting now
             ax.lost_acc = 0
+            ax.nmt_change = None
+        # Every heartbeat sent before a drive's first TPDO has been processed (one FIFO):
+        # from here on, a state other than OPERATIONAL is news.
+        self._watch_nmt = True
+        self._feed()
+
+    def _set_fail_safe(self, ax: _Axis) -> None:
+        """0x6007 := the axis' ``abort_connection_option`` and 0x1029:01 :=
+        :data:`COMM_ERROR_BEHAVIOUR` where the drive has it, each read back; refused in one
+        line when the drive cannot be set (it would keep its power on without fuzzytune)."""
+        want = ax.cfg.abort_connection_option
+        what = ABORT_CONNECTION_OPTIONS.get(want, "manufacturer-specific")
+        od = ax.node.object_dictionary
+        tail = "the drive would not stop itself when fuzzytune can no longer reach it"
+        if OD.ABORT_CONNECTION not in od:
+            raise HeadInitError(
+                f"{ax.label()}: abort connection option code 0x6007 is not in {ax.od_source};"
+                f" {tail}"
+            )
+        try:
+            self._sdo_write(ax, OD.ABORT_CONNECTION, want)
+            got = int(self._sdo_read(ax, OD.ABORT_CONNECTION))
+        except HeadInitError as err:
+            raise HeadInitError(
+                f"{ax.label()}: abort connection option code 0x6007 cannot be set to {want}"
+                f" ({what}): {str(err).split(': ', 1)[-1]}; {tail}"
+            ) from None
+        if got != want:
+            raise HeadInitError(
+                f"{ax.label()}: abort connection option code 0x6007 reads {got} after writing"
+                f" {want} ({what}); {tail}"
+            )
+        behaviour = od.get(OD.ERROR_BEHAVIOUR)
+        entry = None
+        if behaviour is not None and not hasattr(behaviour, "raw"):
+            try:
+                entry = behaviour[1]
+            except KeyError:
+                entry = None
+        if entry is None:
+            return
+        if "w" not in (entry.access_type or ""):
+            log.info("%s: 0x1029:01 is %s: left as the drive has it", ax.label(), entry.access_type)
+            return
+        try:
+            self._sdo_write(ax, OD.ERROR_BEHAVIOUR, COMM_ERROR_BEHAVIOUR, 1)
+            got = int(self._sdo_read(ax, OD.ERROR_BEHAVIOUR, 1))
+        except HeadInitError as err:
+            raise HeadInitError(
+                f"{ax.label()}: error behaviour 0x1029:01 cannot be set to"
+                f" {COMM_ERROR_BEHAVIOUR} (pre-operational): {str(err).split(': ', 1)[-1]}"
+            ) from None
+        if got != COMM_ERROR_BEHAVIOUR:
+            raise HeadInitError(
+                f"{ax.label()}: error behaviour 0x1029:01 reads {got} after writing"
+                f" {COMM_ERROR_BEHAVIOUR} (pre-operational)"
+            )
+
+    def _write_checked(self, ax: _Axis, index: int, sub: int | None, value: int, what: str):
+        """Write, read back, refuse a mismatch in one line."""
+        self._sdo_write(ax, index, value, sub)
+        got = int(self._sdo_read(ax, index, sub))
+        if got != value:
+            label = f"0x{index:04X}" + (f":{sub:02X}" if sub else "")
+            raise HeadInitError(f"{ax.label()}: {what} {label} reads {got} after writing {value}")
+
+    def _set_cycle_timing(self, ax: _Axis) -> None:
+        """0x1006 communication cycle period (µs) and, in CSP, 0x60C2 interpolation time
+        period (mantissa, index) from ``sync_period_s``, where the drive has them; read back."""
+        co = self.config.canopen
+        od = ax.node.object_dictionary
+        if OD.COMM_CYCLE_PERIOD in od:
+            us = round(co.sync_period_s * 1e6)
+            self._write_checked(ax, OD.COMM_CYCLE_PERIOD, None, us, "communication cycle period")
+        if co.mode != "csp":
+            return
+        if OD.INTERPOLATION_PERIOD not in od:
+            log.warning(
+                "%s: no interpolation time period 0x60C2 in %s: the drive must know the"
+                " %g s SYNC period by itself",
+                ax.label(),
+                ax.od_source,
+                co.sync_period_s,
+            )
+            return
+        mantissa, exponent = interpolation_period(co.sync_period_s)
+        what = "interpolation time period"
+        self._write_checked(ax, OD.INTERPOLATION_PERIOD, 1, mantissa, what)
+        self._write_checked(ax, OD.INTERPOLATION_PERIOD, 2, exponent, what)
 
     def _read_identity(self, ax: _Axis) -> dict[str, int | None]:
         """Identity object 0x1018 (sub 4, the serial number, is optional in CiA 301)."""
@@ -622,18 +939,26 @@ class CanopenHead(HeadDriver):
         except canopen.SdoAbortedError:
             return  # listed in the EDS but not readable: the mode display check still runs
         except can.CanError as err:
-            raise HeadError(f"{ax.label()}: CAN bus error reading 0x6502: {err}") from None
+            raise HeadError(self._note_bus_lost(err)) from None
         if not ok:
             raise HeadInitError(
                 f"{ax.label()}: supported drive modes 0x6502 = 0x{ax.node._op_mode_support:08X}"
                 f" lack {name.lower()} (canopen.mode = {self.config.canopen.mode!r})"
             )
 
-    def _arm_consumer(self, ax: _Axis) -> None:
-        """Heartbeat consumer 0x1016:1 = master node id << 16 | timeout ms, read back.
-
-        Written 0 first: CiA 301 lets a drive refuse a change of an active entry."""
+    def _arm_supervision(self, ax: _Axis) -> None:
+        """Heartbeat: consumer 0x1016:1 = master node id << 16 | timeout ms (written 0 first:
+        CiA 301 lets a drive refuse a change of an active entry). Node guarding: guard time
+        0x100C (ms) and life time factor 0x100D; the guarding requests start now. Read back."""
         co = self.config.canopen
+        if ax.supervision == "node_guarding":
+            guard_ms = round(ax.cfg.guard_time_s * 1000)
+            what = "node guarding"
+            self._write_checked(ax, OD.GUARD_TIME, None, guard_ms, f"{what}: guard time")
+            factor = ax.cfg.life_time_factor
+            self._write_checked(ax, OD.LIFE_TIME_FACTOR, None, factor, f"{what}: life time factor")
+            ax.next_guard = time.monotonic()  # life guarding starts with the first request
+            return
         value = (co.master_node_id << 16) | round(co.heartbeat_timeout_s * 1000)
         self._sdo_write(ax, OD.HEARTBEAT_CONSUMER, 0, 1)
         self._sdo_write(ax, OD.HEARTBEAT_CONSUMER, value, 1)
@@ -644,8 +969,12 @@ class CanopenHead(HeadDriver):
                 f" 0x{value:08X}; without it the drive cannot stop itself when fuzzytune dies"
             )
 
-    def _disarm_consumer(self, ax: _Axis) -> None:
-        self._sdo_write(ax, OD.HEARTBEAT_CONSUMER, 0, 1)
+    def _disarm_supervision(self, ax: _Axis) -> None:
+        if ax.supervision == "node_guarding":
+            self._sdo_write(ax, OD.GUARD_TIME, 0)  # guard time 0: life guarding off
+            ax.next_guard = None
+        else:
+            self._sdo_write(ax, OD.HEARTBEAT_CONSUMER, 0, 1)
 
     def _layout(self, ax: _Axis, pdo) -> PdoLayout:
         entries = []
@@ -660,7 +989,7 @@ class CanopenHead(HeadDriver):
         """Write the head file's mapping by SDO (or keep the drive's), read it back, and build
         the layouts the loop packs and unpacks with."""
         co = self.config.canopen
-        pp = co.mode == "pp"
+        od = ax.node.object_dictionary
         rpdo, tpdo = ax.cfg.pdo_mapping(co)
         kinds = (("TPDO", ax.node.tpdo, tpdo), ("RPDO", ax.node.rpdo, rpdo))
         try:
@@ -675,14 +1004,29 @@ class CanopenHead(HeadDriver):
                             except canopen.SdoAbortedError as err:
                                 log.warning("%s: cannot disable %s: %s", ax.label(), pdo.name, err)
                             continue
-                        pdo.clear()
+                        # entry by entry, not pdo.save(): canopen 2.4.1's save() writes
+                        # nothing into an ARRAY (ObjectType 8) mapping parameter (see
+                        # fuzzytune.hardware.pdo.mapping_writes)
+                        comm_i = (OD.TPDO_COMM if kind == "TPDO" else OD.RPDO_COMM) + n - 1
+                        map_i = (OD.TPDO_MAP if kind == "TPDO" else OD.RPDO_MAP) + n - 1
+                        now = int(pdo.com_record[1].raw)
+                        cob = (pdo.predefined_cob_id or now) & 0x7FF | now & 0x40000000
+                        entries = []
                         for index, sub in wanted[n]:
-                            pdo.add_variable(index, sub)
-                        pdo.cob_id = pdo.predefined_cob_id
+                            size = data_type_bits(od, index, sub)  # checked: an integer
+                            entries.append((index, sub, size[0] if size else 0))
                         # TPDO: synchronous, every SYNC; RPDO: PP acts on reception, CSP at SYNC
-                        pdo.trans_type = 1 if kind == "TPDO" or not pp else 255
-                        pdo.enabled = True
-                        pdo.save()
+                        tt = transmission_type(kind, co.mode) if writable(od, comm_i, 2) else None
+                        for index, sub, value in mapping_writes(
+                            comm_i, map_i, cob, entries, trans_type=tt
+                        ):
+                            try:
+                                _sdo_entry(ax.node, index, sub).raw = value
+                            except canopen.SdoAbortedError as err:
+                                raise HeadInitError(
+                                    f"{ax.label()}: {kind}{n}: the drive refused"
+                                    f" 0x{index:04X}:{sub:02X} = 0x{value:08X}: {err}"
+                                ) from None
             layouts: dict[str, list[tuple[int, PdoLayout, int]]] = {"TPDO": [], "RPDO": []}
             for kind, maps, wanted in kinds:
                 for n in maps:
@@ -793,6 +1137,7 @@ class CanopenHead(HeadDriver):
                 time.sleep(STATE_POLL_S)
 
     def _enable(self) -> None:
+        self._feed()
         cfg = self.config
         mode = cfg.mode_code
         with self._csp_lock:  # no cyclic RPDO may interfere with the state machine
@@ -834,6 +1179,7 @@ class CanopenHead(HeadDriver):
                 ax.goal = ax.setpoint = float(ax.counts or 0)
                 self._send_rpdo(ax, self._cw_base, int(ax.counts or 0))
             self._csp_active = mode == 8
+        self._feed()  # enabled from now on: the loop's calls keep the supervision going
 
     def _check_axis(self, ax: _Axis, now: float) -> None:
         if ax.fault is not None or decode_statusword(ax.statusword) is PowerState.FAULT:
@@ -846,21 +1192,35 @@ class CanopenHead(HeadDriver):
                 except HeadError:
                     code, text = 0, "statusword reports FAULT (no EMCY, 0x603F unreadable)"
             raise HeadFaultError(f"{ax.label()}: drive fault: {text}", code=code, text=text)
-        timeout_s = self.config.canopen.heartbeat_timeout_s
+        if ax.nmt_change is not None:
+            state = ax.nmt_change
+            why = (
+                "boot-up: the drive was reset"
+                if state == 0
+                else f"NMT {NMT_STATES.get(state, f'state {state}')}: the drive left OPERATIONAL"
+            )
+            raise HeadError(f"{ax.label()}: {why} (its heartbeat says so); its PDOs stopped")
+        timeout_s = ax.supervision_timeout_s or self.config.canopen.heartbeat_timeout_s
         if ax.t_heartbeat is not None and now - ax.t_heartbeat > timeout_s:
+            what = "node guarding answer" if ax.supervision == "node_guarding" else "heartbeat"
             raise HeadTimeoutError(
-                f"{ax.label()}: heartbeat lost: none for {now - ax.t_heartbeat:.3f} s"
+                f"{ax.label()}: {what} lost: none for {now - ax.t_heartbeat:.3f} s"
                 f" (timeout {timeout_s:g} s); last NMT state {ax.nmt_state}"
             )
 
     def _check_cycle(self) -> None:
+        if self._bus_lost is not None:
+            raise HeadError(self._bus_lost)
         cycle = self._cycle
         if cycle is not None and cycle.error is not None:
+            if isinstance(cycle.error, can.CanError):
+                raise HeadError(self._note_bus_lost(cycle.error))
             raise HeadError(
                 f"{self._name()}: SYNC/heartbeat cycle stopped: {_one_line(cycle.error)}"
             )
 
     def _read(self) -> Encoders:
+        self._feed()
         self._check_cycle()
         now = time.monotonic()
         angles: dict[str, float] = {}
@@ -874,6 +1234,7 @@ class CanopenHead(HeadDriver):
         return Encoders(angles, times)
 
     def _command(self, target_deg: dict[str, float]) -> None:
+        self._feed()
         self._check_cycle()
         if self._csp_active:  # the SYNC cycle interpolates toward the new goals
             with self._csp_lock:
@@ -892,6 +1253,8 @@ class CanopenHead(HeadDriver):
             self._csp_active = False
         errors = []
         for ax in self._axes.values():
+            if self._bus_lost is not None:  # one cause, said once: not once per axis
+                raise HeadError(self._bus_lost)
             try:
                 sp = ax.setpoint
                 counts = int(round(sp)) if sp is not None and math.isfinite(sp) else None
@@ -900,6 +1263,8 @@ class CanopenHead(HeadDriver):
                 self._send_rpdo(ax, self._cw_base | CW.HALT, counts)
             except Exception as err:  # keep going: every axis gets its halt
                 errors.append(f"{ax.label()}: halt: {_one_line(err)}")
+        if self._bus_lost is not None:
+            raise HeadError(self._bus_lost)
         if errors:
             raise HeadError("; ".join(errors))
 
@@ -910,6 +1275,8 @@ class CanopenHead(HeadDriver):
             self._csp_active = False
         self._cw_base = Command.DISABLE_VOLTAGE.controlword
         for ax in self._axes.values():
+            if self._bus_lost is not None:  # the drives' supervision disables them; said once
+                raise HeadError(self._bus_lost)
             try:
                 self._send_rpdo(ax, self._cw_base, int(ax.counts or 0))
             except Exception as err:
@@ -921,10 +1288,8 @@ class CanopenHead(HeadDriver):
                     errors.append(f"{ax.label()}: still {state} after disable voltage")
             except Exception as err:
                 errors.append(_one_line(err))
-                if isinstance(err, HeadError) and "CAN bus error" in str(err):
-                    # The bus is gone: the drives' heartbeat consumers disable them.
-                    errors.append("bus unusable: the drives' heartbeat consumers disable them")
-                    break
+        if self._bus_lost is not None:
+            raise HeadError(self._bus_lost)
         if errors:
             raise HeadError("; ".join(errors))
 
@@ -955,28 +1320,30 @@ class CanopenHead(HeadDriver):
         if net is None:
             return
         self._csp_active = False
+        self._watch_nmt = False
         error = self._cycle.error if self._cycle is not None else None
-        bus_ok = not isinstance(error, can.CanError)
-        # Consumers off before the master's heartbeat stops: a clean close is no fault.
+        if isinstance(error, can.CanError):
+            self._note_bus_lost(error)
+        # Supervision off before the master's heartbeat stops: a clean close is no fault.
         for ax in self._axes.values():
-            if not bus_ok:
+            if self._bus_lost is not None:
                 break
             try:
-                self._disarm_consumer(ax)
+                self._disarm_supervision(ax)
             except Exception as err:  # bus may be gone
-                log.warning("%s: heartbeat consumer not cleared: %s", ax.label(), _one_line(err))
-                bus_ok = not isinstance(err, HeadError) or "CAN bus error" not in str(err)
+                log.warning("%s: supervision not cleared: %s", ax.label(), _one_line(err))
+        self._stop_sync()
         if self._cycle is not None:
             self._cycle.stop()
             self._cycle = None
         for ax in self._axes.values():
-            if not bus_ok:
+            if self._bus_lost is not None:
                 break
             try:
                 ax.node.nmt.state = "PRE-OPERATIONAL"  # PDOs off; power already disabled
             except Exception as err:  # bus may be gone
                 log.warning("%s: NMT pre-operational failed: %s", ax.label(), _one_line(err))
-                bus_ok = False
+                break
         if self._own_network:
             try:
                 net.disconnect()
@@ -998,8 +1365,10 @@ class CanopenHead(HeadDriver):
             for ax in self._axes.values():
                 if ax.cfg.node_id in net:
                     del net[ax.cfg.node_id]
-            if self._log_listener is not None and net.notifier is not None:
-                net.notifier.remove_listener(self._log_listener)
+            for listener in (self._log_listener, self._rx_errors):
+                if listener is not None and net.notifier is not None:
+                    with contextlib.suppress(ValueError):
+                        net.notifier.remove_listener(listener)
         if self._log_listener is not None:
             try:
                 self._log_listener.stop()
@@ -1010,6 +1379,7 @@ class CanopenHead(HeadDriver):
             self._log_file.close()
             self._log_file = None
         self._network = None
+        self._rx_errors = None
 
     # ------------------------------------------------------------------ extras
     def health(self) -> HeadHealth:
@@ -1020,6 +1390,7 @@ class CanopenHead(HeadDriver):
             heartbeat_age_s={
                 n: now - ax.t_heartbeat for n, ax in self._axes.items() if ax.t_heartbeat
             },
+            warnings={n: list(ax.warnings.values()) for n, ax in self._axes.items() if ax.warnings},
         )
 
     def _optional(self, ax: _Axis, index: int, convert) -> Any:
@@ -1035,6 +1406,7 @@ class CanopenHead(HeadDriver):
         out: dict[str, object] = dict(super().info())
         out["bus"] = f"{self.config.bus.interface}:{self.config.bus.channel}"
         out["mode"] = MODES_OF_OPERATION[self.config.mode_code]
+        out["sync"] = self.sync_source
         axes = {}
         for name, ax in self._axes.items():
             sw, state = self._statusword_sdo(ax)
@@ -1042,6 +1414,9 @@ class CanopenHead(HeadDriver):
                 "node_id": ax.cfg.node_id,
                 "identity": _identity_json(ax.identity),
                 "object_dictionary": ax.od_source,
+                "supervision": ax.supervision,
+                "supervision_timeout_s": ax.supervision_timeout_s,
+                "abort_connection_option": ax.cfg.abort_connection_option,
                 "tpdo": {f"0x{cob:X}": _layout_json(lay) for cob, lay in ax.tpdos.items()},
                 "rpdo": {f"0x{lay.cob_id:X}": _layout_json(lay) for lay in ax.rpdos},
                 "device_type": f"0x{int(self._sdo_read(ax, OD.DEVICE_TYPE)):08X}",
@@ -1060,9 +1435,14 @@ class CanopenHead(HeadDriver):
 def identity_problems(
     ident: dict[str, int | None], acfg: AxisConfig, from_eds: dict[str, int]
 ) -> list[str]:
-    """Differences between an identity read from 0x1018 and what the axis expects: the head
-    file's fields exactly, else the EDS ``[DeviceInfo]`` (vendor, product, and the major
-    revision = high 16 bits; a newer minor revision is only logged)."""
+    """Differences between an identity read from 0x1018 and what the axis expects.
+
+    Each field comes from the head file first (``vendor_id``, ``product_code``, ``revision``,
+    ``serial``), else from the EDS ``[DeviceInfo]`` (``from_eds``:
+    :func:`~fuzzytune.hardware.eds.eds_identity`, which leaves out placeholder zeros). The
+    revision is compared as ``acfg.revision_match`` says: ``"major"`` (the high 16 bits; a
+    different minor revision is only logged), ``"exact"`` or ``"none"``.
+    """
     problems = []
     for key, label in (
         ("vendor_id", "vendor-ID"),
@@ -1073,21 +1453,22 @@ def identity_problems(
         got = ident.get(key)
         want = getattr(acfg, key)
         source = "the head file"
-        exact = True
         if want is None and key in from_eds:
-            want, source, exact = from_eds[key], str(acfg.eds), key != "revision"
-        if want is None:
+            want, source = from_eds[key], str(acfg.eds)
+        if want is None or (key == "revision" and acfg.revision_match == "none"):
             continue
+        exact = key != "revision" or acfg.revision_match == "exact"
         if got is None:
             problems.append(f"{label}: none on the bus, 0x{want:08X} expected ({source})")
         elif exact and got != want:
             problems.append(f"{label} 0x{got:08X} on the bus, 0x{want:08X} expected ({source})")
         elif not exact and got >> 16 != want >> 16:
             problems.append(
-                f"{label} 0x{got:08X} on the bus, major 0x{want >> 16:04X} expected ({source})"
+                f"{label} 0x{got:08X} on the bus, major 0x{want >> 16:04X} expected ({source};"
+                " revision_match = 'major')"
             )
         elif not exact and got != want:
-            log.info("node %d: revision 0x%08X, EDS describes 0x%08X", acfg.node_id, got, want)
+            log.info("node %d: revision 0x%08X, %s gives 0x%08X", acfg.node_id, got, source, want)
     return problems
 
 

@@ -21,6 +21,11 @@ __all__ = [
     "SW",
     "EMCY_CODES",
     "emcy_text",
+    "EMCY_WARNINGS",
+    "emcy_severity",
+    "ABORT_CONNECTION_OPTIONS",
+    "NMT_STATES",
+    "interpolation_period",
     "MODES_OF_OPERATION",
 ]
 
@@ -30,10 +35,14 @@ class OD:
 
     DEVICE_TYPE = 0x1000
     ERROR_REGISTER = 0x1001
+    COMM_CYCLE_PERIOD = 0x1006
     DEVICE_NAME = 0x1008
+    GUARD_TIME = 0x100C
+    LIFE_TIME_FACTOR = 0x100D
     HEARTBEAT_CONSUMER = 0x1016
     HEARTBEAT_PRODUCER = 0x1017
     IDENTITY = 0x1018
+    ERROR_BEHAVIOUR = 0x1029
     RPDO_COMM = 0x1400
     RPDO_MAP = 0x1600
     TPDO_COMM = 0x1800
@@ -49,6 +58,7 @@ class OD:
     PROFILE_VELOCITY = 0x6081
     PROFILE_ACCELERATION = 0x6083
     PROFILE_DECELERATION = 0x6084
+    INTERPOLATION_PERIOD = 0x60C2
     SUPPORTED_MODES = 0x6502
 
 
@@ -210,6 +220,62 @@ EMCY_CODES: dict[int, str] = {
     0xFF00: "device specific",
 }
 
+#: EMCY codes that report a condition, not a failure (CiA 301 Table 21, communication class):
+#: the drive goes on working (no FAULT), so a run goes on; each is logged and kept in the
+#: head's health. ``0x0000`` (error reset) clears them.
+EMCY_WARNINGS: dict[int, str] = {
+    0x8110: "CAN overrun (objects lost)",
+    0x8120: "CAN in error passive mode",
+    0x8140: "recovered from bus off",
+}
+
+#: Abort connection option code 0x6007 (CiA 402-2 §8.4.1): the drive's reaction when it
+#: loses its master (heartbeat consumer or life guarding event); negative values are
+#: manufacturer-specific.
+ABORT_CONNECTION_OPTIONS = {
+    0: "no action",
+    1: "fault signal",
+    2: "disable voltage",
+    3: "quick stop",
+}
+
+#: NMT states as a heartbeat or a node-guarding answer carries them (CiA 301 Table 49).
+NMT_STATES = {0: "boot-up", 4: "STOPPED", 5: "OPERATIONAL", 127: "PRE-OPERATIONAL"}
+
+
+def emcy_severity(code: int) -> str:
+    """How an EMCY is to be taken: ``"reset"`` (0x0000, error reset / no error: clears the
+    warnings), ``"warning"`` (:data:`EMCY_WARNINGS`: the drive works on) or ``"error"``
+    (everything else: the run stops, naming the drive and the code).
+
+    >>> emcy_severity(0x0000), emcy_severity(0x8120), emcy_severity(0x2310)
+    ('reset', 'warning', 'error')
+    """
+    if code == 0:
+        return "reset"
+    return "warning" if code in EMCY_WARNINGS else "error"
+
+
+def interpolation_period(period_s: float) -> tuple[int, int]:
+    """0x60C2 interpolation time period (CiA 402-2 §9.2: sub 1 mantissa UNSIGNED8, sub 2
+    index INTEGER8, period = mantissa x 10^index s) of ``period_s``: the finest exponent
+    in -6..0 whose mantissa fits 1..255.
+
+    >>> interpolation_period(0.005), interpolation_period(0.0025), interpolation_period(0.1)
+    ((50, -4), (250, -5), (100, -3))
+
+    Raises
+    ------
+    ValueError
+        ``period_s`` is not representable (below 1 µs or above 255 s).
+    """
+    for exponent in range(-6, 1):
+        mantissa = round(period_s / 10.0**exponent)
+        if 1 <= mantissa <= 255:
+            return mantissa, exponent
+    raise ValueError(f"interpolation period {period_s!r} s: expected 1e-6 s to 255 s")
+
+
 #: CiA 301 error register 0x1001 bits.
 ERROR_REGISTER_BITS = {
     0: "generic",
@@ -227,8 +293,8 @@ def emcy_text(code: int, register: int | None = None) -> str:
 
     >>> emcy_text(0x2310)
     '0x2310 continuous over-current'
-    >>> emcy_text(0x2311)
-    '0x2311 current, device output side'
+    >>> emcy_text(0x2330)
+    '0x2330 current, device output side'
     """
     text = EMCY_CODES.get(code)
     if text is None:

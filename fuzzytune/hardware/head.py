@@ -12,6 +12,9 @@ Backends
   nothing. It may read the encoders of a real head (``reader``) without ever enabling it.
 - :class:`~fuzzytune.hardware.canopen_head.CanopenHead` — CiA 402 drives over CANopen.
 
+:func:`fuzzytune.hardware.backends.make_head` builds the one a head file asks for (this module
+imports no backend: ``canopen_head`` imports it, not the other way round).
+
 All angles are in degrees, project convention (per-camera ``theta_deg`` positive inward),
 keyed by axis name (:data:`~fuzzytune.hardware.config.AXES`).
 """
@@ -26,7 +29,6 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from types import TracebackType
 from typing import cast
 
@@ -40,7 +42,6 @@ __all__ = [
     "HeadDriver",
     "SimHead",
     "DryRunHead",
-    "make_head",
 ]
 
 log = logging.getLogger(__name__)
@@ -100,11 +101,14 @@ class HeadHealth:
         Readable text of every emergency message received, oldest first.
     heartbeat_age_s : dict[str, float]
         Axis → seconds since the last heartbeat (empty when the backend has none).
+    warnings : dict[str, list[str]]
+        Axis → EMCY warnings (e.g. CAN error passive) the drive has not reset yet.
     """
 
     lost_frames: dict[str, int] = field(default_factory=dict)
     emcy: list[str] = field(default_factory=list)
     heartbeat_age_s: dict[str, float] = field(default_factory=dict)
+    warnings: dict[str, list[str]] = field(default_factory=dict)
 
     @property
     def total_lost_frames(self) -> int:
@@ -455,36 +459,3 @@ class DryRunHead(HeadDriver):
 
     def health(self) -> HeadHealth:
         return self.reader.health() if self.reader is not None else HeadHealth()
-
-
-def make_head(
-    config: HeadConfig,
-    *,
-    arm: bool = False,
-    backend: str | None = None,
-    can_log: str | Path | None = None,
-) -> HeadDriver:
-    """Build the driver a head file asks for.
-
-    Parameters
-    ----------
-    config : HeadConfig
-        The head file.
-    arm : bool
-        Real motion only when True; otherwise a :class:`DryRunHead` (reading the real
-        encoders when the backend is CANopen).
-    backend : {"canopen", "sim"}, optional
-        ``"sim"`` gives a :class:`SimHead` (no CAN); default ``"canopen"``.
-    can_log : path, optional
-        Raw CAN traffic log (candump ``.log`` or ``.blf``) for the CANopen backend.
-    """
-    backend = backend or "canopen"
-    if backend == "sim":
-        inner: HeadDriver = SimHead(config)
-        return inner if arm else DryRunHead(config)
-    if backend != "canopen":
-        raise HeadError(f"{config.source}: backend: expected 'canopen' or 'sim', got {backend!r}")
-    from fuzzytune.hardware.canopen_head import CanopenHead
-
-    real = CanopenHead(config, can_log=can_log)
-    return real if arm else DryRunHead(config, reader=real)

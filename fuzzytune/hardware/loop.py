@@ -18,7 +18,10 @@ and, on a CANopen head, the raw CAN traffic (``--can-log``: candump ``.log`` by 
 and a text CAN log read back after the process is killed.
 
 :func:`run_head` is what ``fuzzytune run`` calls: it builds the drives (simulated ones on the
-virtual bus for a sim head file), the driver, the cameras and the guard from a head file.
+virtual bus for a sim head file), the driver, the cameras (from the factory registered for
+``cameras.source``, :func:`fuzzytune.hardware.cameras.open_cameras`: the simulator registers
+``"sim"`` in :mod:`fuzzytune.sim.head_cameras`, so this module never imports the simulator) and
+the guard from a head file.
 """
 
 from __future__ import annotations
@@ -38,10 +41,11 @@ from typing import Any, Protocol
 import numpy as np
 
 from fuzzytune.errors import FuzzytuneError, HeadError, SafetyStop
-from fuzzytune.hardware.cameras import CameraSource, SimCameras, make_cameras
+from fuzzytune.hardware.backends import make_head
+from fuzzytune.hardware.cameras import CameraSource, open_cameras
 from fuzzytune.hardware.config import VERGENCE_AXES, HeadConfig
 from fuzzytune.hardware.guard import SafetyGuard
-from fuzzytune.hardware.head import Encoders, HeadDriver, HeadState, make_head
+from fuzzytune.hardware.head import Encoders, HeadDriver, HeadState
 from fuzzytune.observation import HeadGeometry, Measurement, observe, observe_windows
 from fuzzytune.recordings.format import RecordingWriter
 from fuzzytune.vision.zncc import central_window
@@ -502,7 +506,8 @@ def run_loop(
                 except Exception as err:  # noqa: BLE001 - the drives must end disabled
                     text = _one_line(err)
                     log.error("run: %s failed: %s", action.__name__, text)
-                    message = f"{message}; {action.__name__} failed: {text}"
+                    if text not in message:  # one cause (a lost bus) is said once
+                        message = f"{message}; {action.__name__} failed: {text}"
     final = 0.5 * (enc.theta_left_deg + enc.theta_right_deg) if enc is not None else math.nan
     return RunResult(
         reason=reason,
@@ -581,20 +586,7 @@ def run_head(
         raise HeadError(f"{out / 'recording'}: already holds a recording; choose another --out")
     out.mkdir(parents=True, exist_ok=True)
     backend = backend or "canopen"
-    rig = None
-    ground_truth: tuple[float, ...] = ()
-    scene_meta: dict[str, Any] = {"name": "live"}
-    if config.cameras.source == "sim":
-        from fuzzytune.sim.scenes import make_scene
-
-        name = scene or (config.sim.scene if config.sim else None)
-        if not name:
-            raise HeadError(f"{config.source}: cameras.source = 'sim' needs a scene (--sim)")
-        rig = make_scene(name, **dict(scene_options or {}))
-        ground_truth = tuple(float(t) for t in rig.ground_truth_deg)
-        scene_meta = dict(getattr(rig, "description", {}) or {})
-        scene_meta["name"] = name
-    elif scene is not None:
+    if config.cameras.source != "sim" and scene is not None:
         raise HeadError(f"{config.source}: --sim {scene} needs cameras.source = 'sim'")
     start = None
     if start_theta_deg is not None:
@@ -610,6 +602,8 @@ def run_head(
         raise HeadError(f"{log_path}: CAN log: exists; choose another --out or --can-log")
     can_log = log_path if backend == "canopen" else None
     with contextlib.ExitStack() as stack:
+        setup = open_cameras(config, scene=scene, scene_options=scene_options)
+        cameras = stack.enter_context(setup.cameras)
         if backend == "canopen" and config.is_virtual and config.sim and config.sim.drives:
             from fuzzytune.hardware.sim_drive import SimDrives
 
@@ -625,8 +619,7 @@ def run_head(
         else:
             head = make_head(config, arm=arm, backend=backend, can_log=can_log)
         stack.callback(head.shutdown)
-        cameras = stack.enter_context(make_cameras(config.cameras, rig=rig))
-        if isinstance(cameras, SimCameras) and not arm:
+        if config.cameras.source == "sim" and not arm:
             log.info("dry run on the simulator: the head will not move")
         head.open()
         if on_ready is not None:
@@ -640,8 +633,8 @@ def run_head(
             out / "recording",
             guard=guard,
             max_steps=max_steps,
-            scene=scene_meta,
-            ground_truth_deg=ground_truth,
+            scene=setup.scene,
+            ground_truth_deg=setup.ground_truth_deg,
             stop_flag=stop_flag,
             can_log=can_log,
         )

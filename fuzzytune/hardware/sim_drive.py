@@ -9,19 +9,26 @@ canopen's ``LocalNode`` neither applies received PDOs nor sends PDOs on SYNC by 
 this module subscribes to the RPDO COB-IDs and to SYNC and does both, decoding the mapping
 the master wrote into 0x1400/0x1600 and 0x1800/0x1A00 (CiA 301 §7.5.2.35–38).
 
-Like real drives they have a heartbeat consumer (0x1016, CiA 301 §7.2.8.3.2.2): monitoring
-of a producer starts with its first heartbeat; when it stays silent for the consumer time the
-drive sends EMCY 0x8130, goes NMT pre-operational and reacts as its abort connection option
-code 0x6007 says (1 = fault, the default; 2 = disable voltage; 3 = quick stop; 0 = none). The
-timers run in one thread of :class:`SimDrives`. Their object dictionary is exported as an EDS
+Like real drives they supervise their master in one of the two CiA 301 ways: a heartbeat
+consumer (0x1016, §7.2.8.3.2.2: monitoring of a producer starts with its first heartbeat) or
+node guarding (§7.2.8.3.2.1: they answer each guarding request, a remote frame on
+0x700 + node id, with their NMT state and a toggle bit that starts at 0; life guarding starts
+with the first request and fires when none came for guard time 0x100C x life time factor
+0x100D). On the loss of the master they send EMCY 0x8130, react as their abort connection
+option code 0x6007 says (CiA 402-2 §8.4.1: 0 = no action — the default, as in most vendors'
+EDS files —, 1 = fault, 2 = disable voltage, 3 = quick stop, then switch on disabled after
+:data:`QUICK_STOP_RAMP_S`), and change NMT state as 0x1029:01 says (0 = pre-operational when
+operational, the default; 1 = no change; 2 = stopped). The timers run in one thread of
+:class:`SimDrives`. Their object dictionary is exported as an EDS
 by :func:`write_sim_eds` (``heads/drives/fuzzytune-sim-cia402.eds``, node-id relative
 entries as ``$NODEID+...``), which the bundled sim head gives to the master.
 
 The position follows its target with a first-order lag (time constant ``time_constant_s``),
 capped at the profile velocity in PP; it is integrated on SYNC (and on each PDO), on the
 monotonic clock. Fault injection: :meth:`SimDrive.drop_tpdos`, :meth:`SimDrive.inject_fault`
-(fault + EMCY), :meth:`SimDrive.stop_heartbeat`, :meth:`SimDrive.freeze_encoder`,
-:meth:`SimDrive.refuse_power`.
+(fault + EMCY), :meth:`SimDrive.send_emcy` (an EMCY without a state change),
+:meth:`SimDrive.stop_heartbeat`, :meth:`SimDrive.reset_node` (NMT reset: boot-up, power off),
+:meth:`SimDrive.freeze_encoder`, :meth:`SimDrive.refuse_power`.
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ from canopen.objectdictionary import datatypes as dt
 
 from fuzzytune.errors import HeadError
 from fuzzytune.hardware.cia402 import (
+    ABORT_CONNECTION_OPTIONS,
     CW,
     OD,
     SW,
@@ -55,8 +63,10 @@ __all__ = ["build_cia402_od", "write_sim_eds", "SimDrive", "SimDrives"]
 
 log = logging.getLogger(__name__)
 
-#: Period of the simulated heartbeat-consumer timers, s.
+#: Period of the simulated heartbeat-consumer and life-guarding timers, s.
 CONSUMER_POLL_S = 0.002
+#: Quick stop (0x6007 = 3): time from QUICK STOP ACTIVE to SWITCH ON DISABLED, s (0x605A = 2).
+QUICK_STOP_RAMP_S = 0.02
 
 _INT = {
     dt.INTEGER8: "b",
@@ -148,6 +158,25 @@ def build_cia402_od(node_id: int, *, n_pdos: int = 4) -> odm.ObjectDictionary:
         )
     od.add_object(consumer)
     od.add_object(_var("Producer heartbeat time", OD.HEARTBEAT_PRODUCER, 0, dt.UNSIGNED16, "rw", 0))
+    od.add_object(
+        _var("Communication cycle period", OD.COMM_CYCLE_PERIOD, 0, dt.UNSIGNED32, "rw", 0)
+    )
+    od.add_object(_var("Guard time", OD.GUARD_TIME, 0, dt.UNSIGNED16, "rw", 0))
+    od.add_object(_var("Life time factor", OD.LIFE_TIME_FACTOR, 0, dt.UNSIGNED8, "rw", 0))
+    behaviour = odm.ODArray("Error behavior object", OD.ERROR_BEHAVIOUR)
+    behaviour.add_member(
+        _var("Highest sub-index supported", OD.ERROR_BEHAVIOUR, 0, dt.UNSIGNED8, "ro", 1)
+    )
+    behaviour.add_member(_var("Communication error", OD.ERROR_BEHAVIOUR, 1, dt.UNSIGNED8, "rw", 0))
+    od.add_object(behaviour)
+    interp = odm.ODRecord("Interpolation time period", OD.INTERPOLATION_PERIOD)
+    for sub, name, dtype, access, value in (
+        (0, "Highest sub-index supported", dt.UNSIGNED8, "ro", 2),
+        (1, "Interpolation time period value", dt.UNSIGNED8, "rw", 1),
+        (2, "Interpolation time index", dt.INTEGER8, "rw", -3),
+    ):
+        interp.add_member(_var(name, OD.INTERPOLATION_PERIOD, sub, dtype, access, value))
+    od.add_object(interp)
     ident = odm.ODRecord("Identity object", OD.IDENTITY)
     for sub, name, value, rel in (
         (0, "Highest sub-index supported", 4, None),
@@ -203,7 +232,7 @@ def build_cia402_od(node_id: int, *, n_pdos: int = 4) -> odm.ObjectDictionary:
                 )
             od.add_object(mrec)
     for index, name, dtype, access, initial in (
-        (OD.ABORT_CONNECTION, "Abort connection option code", dt.INTEGER16, "rw", 1),
+        (OD.ABORT_CONNECTION, "Abort connection option code", dt.INTEGER16, "rw", 0),
         (OD.ERROR_CODE, "Error code", dt.UNSIGNED16, "ro", 0),
         (OD.CONTROLWORD, "Controlword", dt.UNSIGNED16, "rw", 0),
         (OD.STATUSWORD, "Statusword", dt.UNSIGNED16, "ro", 0),
@@ -244,9 +273,16 @@ class SimDrive:
         Start position, counts.
     """
 
-    def __init__(self, node_id: int, *, time_constant_s: float = 0.01, position_counts: int = 0):
+    def __init__(
+        self,
+        node_id: int,
+        *,
+        time_constant_s: float = 0.01,
+        position_counts: int = 0,
+        od: odm.ObjectDictionary | None = None,
+    ):
         self.node_id = node_id
-        self.node = canopen.LocalNode(node_id, build_cia402_od(node_id))
+        self.node = canopen.LocalNode(node_id, od if od is not None else build_cia402_od(node_id))
         self.time_constant_s = float(time_constant_s)
         self.state = PowerState.SWITCH_ON_DISABLED
         self.position = float(position_counts)
@@ -272,6 +308,13 @@ class SimDrive:
         #: Heartbeat consumer 0x1016: producer node id → [timeout s, last heartbeat or None].
         self._consumed: dict[int, list] = {}
         self.consumer_events: list[int] = []  # producers whose heartbeat was lost
+        #: Node guarding: time of the last guarding request (None = life guarding not started),
+        #: the toggle bit of the next answer, and how many life guarding events fired.
+        self._guard_t: float | None = None
+        self._toggle = 0
+        self.guard_requests = 0
+        self.life_guard_events = 0
+        self._quick_stop_t: float | None = None
 
     # ------------------------------------------------------------------ fault injection
     def drop_tpdos(self, n: int = 1) -> None:
@@ -286,6 +329,22 @@ class SimDrive:
             self.state = PowerState.FAULT
             self._register = register
         self.node.emcy.send(code, register)
+
+    def send_emcy(self, code: int, register: int = 0x11) -> None:
+        """Send an EMCY without changing state (a warning such as 0x8120, or 0 = reset)."""
+        if code == 0:
+            self.node.emcy.reset()
+        else:
+            self.node.emcy.send(code, register)
+
+    def reset_node(self) -> None:
+        """NMT reset (as after a brown-out or a watchdog reset of the drive's firmware):
+        power off, boot-up message, pre-operational; the master's settings are lost."""
+        with self._lock:
+            self.state = PowerState.SWITCH_ON_DISABLED
+            self._guard_t = None
+        _nmt(self.node, 0x81)
+        _nmt(self.node, 0x80)
 
     def stop_heartbeat(self) -> None:
         """Stop producing heartbeats (as a drive that lost power or its CAN link would)."""
@@ -352,6 +411,9 @@ class SimDrive:
         return None
 
     def _on_write(self, index: int, subindex: int, od, data: bytes) -> None:
+        from fuzzytune.hardware.eds import sim_write_check
+
+        sim_write_check(self.node, index, subindex, data)  # PDO mapping rules of a real drive
         if index == OD.CONTROLWORD:
             self._controlword(struct.unpack("<H", data)[0])
         elif 0x1400 <= index <= 0x1BFF:
@@ -368,8 +430,12 @@ class SimDrive:
         Monitoring of a producer starts with its first heartbeat after this (as in CiA 301).
         """
         with self._lock:
+            from fuzzytune.hardware.eds import capacity
+
             entries: dict[int, int] = {}
-            for sub in range(1, 5):
+            array = self.node.object_dictionary[OD.HEARTBEAT_CONSUMER]
+            n_subs = capacity(array) if isinstance(array, odm.ODArray | odm.ODRecord) else 0
+            for sub in range(1, max(n_subs, subindex) + 1):  # the entries this drive has
                 raw = value if sub == subindex else self._read_u(OD.HEARTBEAT_CONSUMER, sub)
                 node, ms = (raw >> 16) & 0x7F, raw & 0xFFFF
                 if node and ms:
@@ -391,33 +457,92 @@ class SimDrive:
             if entry is not None:
                 entry[1] = time.monotonic()
 
+    def _value(self, index: int, sub: int, fmt: str, default: int) -> int:
+        """An object's present value (the OD default until written); ``default`` if absent."""
+        try:
+            return struct.unpack(fmt, self.node.get_data(index, sub))[0]
+        except (KeyError, struct.error, canopen.SdoAbortedError):
+            return default
+
     def check_consumer(self, now: float) -> None:
-        """Heartbeat consumer deadline: a lost producer → EMCY 0x8130 and the reaction of
-        0x6007 (abort connection option code: 1 = fault, 2 = disable voltage, 3 = quick
-        stop, 0 = none), and NMT pre-operational (CiA 301 0x1029 default)."""
+        """The supervision timers: heartbeat consumer deadlines and life guarding; on a loss,
+        :meth:`_master_lost`. Also ends a quick stop (:data:`QUICK_STOP_RAMP_S`)."""
         lost = []
+        guarding_lost = False
         with self._lock:
             for node, entry in self._consumed.items():
                 if entry[1] is not None and now - entry[1] > entry[0]:
                     entry[1] = None  # re-armed by the next heartbeat
                     lost.append(node)
-            if not lost:
-                return
-            raw = self.node.data_store.get(OD.ABORT_CONNECTION, {}).get(0)
-            option = struct.unpack("<h", raw)[0] if raw else 1
+            life_s = self._life_time_s()
+            if self._guard_t is not None and life_s and now - self._guard_t > life_s:
+                self._guard_t = None  # re-armed by the next guarding request
+                guarding_lost = True
+                self.life_guard_events += 1
+            if self._quick_stop_t is not None and now - self._quick_stop_t > QUICK_STOP_RAMP_S:
+                self._quick_stop_t = None
+                if self.state is PowerState.QUICK_STOP_ACTIVE:
+                    self.state = PowerState.SWITCH_ON_DISABLED  # 0x605A = 2: transition 12
             self.consumer_events.extend(lost)
-            if option == 1:
+        if lost:
+            self._master_lost(f"heartbeat of node(s) {lost} lost")
+        if guarding_lost:
+            self._master_lost(f"life guarding: no guarding request for {life_s:.3f} s")
+
+    def _life_time_s(self) -> float:
+        """Node life time = guard time 0x100C (ms) x life time factor 0x100D, s; 0 = off."""
+        return (
+            self._value(OD.GUARD_TIME, 0, "<H", 0)
+            * self._value(OD.LIFE_TIME_FACTOR, 0, "<B", 0)
+            / 1000.0
+        )
+
+    def _master_lost(self, why: str) -> None:
+        """EMCY 0x8130, the 0x6007 reaction (CiA 402-2 §8.4.1), the 0x1029:01 NMT change."""
+        option = self._value(OD.ABORT_CONNECTION, 0, "<h", 0)
+        with self._lock:
+            self._advance()
+            s = self.state
+            if option == 1 or option < 0:  # fault (negative: manufacturer-specific; a fault here)
                 self._error_code = 0x8130
                 self._register = 0x11
                 self.state = PowerState.FAULT
-            elif option in (2, 3) and self.state is not PowerState.FAULT:
+            elif option == 2 and s is not PowerState.FAULT:
                 self.state = PowerState.SWITCH_ON_DISABLED
-        log.warning("node %d: heartbeat of node(s) %s lost", self.node_id, lost)
+            elif option == 3 and s is PowerState.OPERATION_ENABLED:
+                self.state = PowerState.QUICK_STOP_ACTIVE  # transition 11: stops, then powers off
+                self._pp_target = self.position
+                self._quick_stop_t = time.monotonic()
+            elif option == 3 and s in (PowerState.SWITCHED_ON, PowerState.READY_TO_SWITCH_ON):
+                self.state = PowerState.SWITCH_ON_DISABLED
+        log.warning(
+            "node %d: %s: 0x6007 = %d (%s)",
+            self.node_id,
+            why,
+            option,
+            ABORT_CONNECTION_OPTIONS.get(option, "manufacturer-specific"),
+        )
         if not self.node.has_network():
             return
         self.node.emcy.send(0x8130, 0x11)
-        if self.node.nmt.state == "OPERATIONAL":
-            self.node.nmt.send_command(0x80)
+        behaviour = self._value(OD.ERROR_BEHAVIOUR, 1, "<B", 0)
+        if behaviour == 0 and self.node.nmt.state == "OPERATIONAL":
+            _nmt(self.node, 0x80)
+        elif behaviour == 2:
+            _nmt(self.node, 0x02)
+
+    # ------------------------------------------------------------------ node guarding
+    def on_guard_request(self) -> None:
+        """A guarding request (remote frame 0x700 + id): answer NMT state | toggle bit,
+        and (re)start life guarding."""
+        with self._lock:
+            self._guard_t = time.monotonic()
+            self.guard_requests += 1
+            toggle, self._toggle = self._toggle, self._toggle ^ 1
+            state = self.node.nmt._state  # canopen keeps the NMT state code there
+        if self._heartbeat_blocked or not self.node.has_network():
+            return
+        self.node.network.send_message(0x700 + self.node_id, bytes([(toggle << 7) | state]))
 
     # ------------------------------------------------------------------ state machine
     def _controlword(self, cw: int) -> None:
@@ -500,7 +625,8 @@ class SimDrive:
                 (OD.RPDO_COMM + n, OD.RPDO_MAP + n, True),
                 (OD.TPDO_COMM + n, OD.TPDO_MAP + n, False),
             ):
-                if comm not in self.node.object_dictionary:
+                od = self.node.object_dictionary
+                if comm not in od or mapping not in od:
                     continue
                 cob = self._read_u(comm, 1)
                 if cob & 0x80000000:
@@ -570,6 +696,39 @@ class SimDrive:
             self.tpdos_sent += 1
 
 
+def _node_id(node: canopen.LocalNode) -> int:
+    """A local node's id (canopen types it Optional: a node id is set on every sim drive)."""
+    return int(node.id or 0)
+
+
+def _nmt(node: canopen.LocalNode, code: int) -> None:
+    """An NMT command on a simulated drive. canopen's ``NmtSlave`` reads 0x1017 when it enters
+    pre-operational; a drive without a heartbeat producer (node guarding only) has none."""
+    if OD.HEARTBEAT_PRODUCER in node.object_dictionary:
+        node.nmt.send_command(code)
+        return
+    canopen.nmt.NmtBase.send_command(node.nmt, code)  # the state change alone
+    if node.nmt._state == 0:
+        node.network.send_message(0x700 + _node_id(node), b"\x00")  # boot-up
+
+
+class _GuardRequests(can.Listener):
+    """Hands each node-guarding request (remote frame on 0x700 + node id) to its drive."""
+
+    def __init__(self, drives) -> None:
+        self.by_cob = {0x700 + d.node_id: d for d in drives}
+
+    def on_message_received(self, msg: can.Message) -> None:
+        if not msg.is_remote_frame:
+            return
+        drive = self.by_cob.get(msg.arbitration_id)
+        if drive is not None:
+            try:
+                drive.on_guard_request()
+            except Exception as err:  # a stopping bus: never kill the receive thread
+                log.debug("node %d: guarding answer not sent: %s", drive.node_id, err)
+
+
 class SimDrives:
     """Several simulated drives on one python-can bus (one canopen ``Network``).
 
@@ -596,14 +755,19 @@ class SimDrives:
         time_constant_s: float = 0.01,
         start_counts: Mapping[str, int] | None = None,
         options: Mapping[str, object] | None = None,
+        dictionaries: Mapping[str, odm.ObjectDictionary] | None = None,
     ) -> None:
         start_counts = start_counts or {}
+        dictionaries = dictionaries or {}
         self.options: dict[str, Any] = dict(options or {})  # python-can bus keyword arguments
         self._watch: threading.Thread | None = None
         self._watch_stop = threading.Event()
         self.drives = {
             name: SimDrive(
-                nid, time_constant_s=time_constant_s, position_counts=int(start_counts.get(name, 0))
+                nid,
+                time_constant_s=time_constant_s,
+                position_counts=int(start_counts.get(name, 0)),
+                od=dictionaries.get(name),
             )
             for name, nid in node_ids.items()
         }
@@ -619,7 +783,10 @@ class SimDrives:
         start_deg: Mapping[str, float] | None = None,
         interfaces: tuple[str, ...] = ("virtual",),
     ) -> SimDrives:
-        """Four drives for a head file, starting at ``start_deg`` (default ``home_deg``).
+        """Four drives for a head file, starting at ``start_deg`` (default ``home_deg``),
+        each with the dictionary of its axis' ``eds`` (its defaults and layout: the virtual
+        head rehearses the real drive) or the built-in one
+        (:func:`fuzzytune.hardware.eds.sim_dictionary`).
 
         ``interfaces``: the python-can interfaces accepted; tests that kill a master in
         another process also allow ``"udp_multicast"`` (a bus shared between processes).
@@ -631,7 +798,10 @@ class SimDrives:
             )
         start = {a: config.axes[a].home_deg for a in AXES}
         start.update(start_deg or {})
+        from fuzzytune.hardware.eds import sim_dictionary
+
         tau = config.sim.time_constant_s if config.sim else 0.01
+        dictionaries = {a: sim_dictionary(config.axes[a].eds, config.axes[a].node_id) for a in AXES}
         return cls(
             {a: config.axes[a].node_id for a in AXES},
             channel=config.bus.channel,
@@ -639,6 +809,7 @@ class SimDrives:
             time_constant_s=tau,
             start_counts={a: config.axes[a].to_counts(start[a]) for a in AXES},
             options=config.bus.options if config.bus.interface != "virtual" else None,
+            dictionaries=dictionaries,
         )
 
     def __getitem__(self, name: str) -> SimDrive:
@@ -657,12 +828,15 @@ class SimDrives:
         self.network = canopen.Network(bus)
         self.network.NOTIFIER_CYCLE = 0.05  # s; bounds how long stop() takes
         self.network.connect()
+        # canopen's listener drops remote frames: the guarding requests need their own
+        assert self.network.notifier is not None  # connect() made it
+        self.network.notifier.add_listener(_GuardRequests(self.drives.values()))
         for drive in self.drives.values():
             self.network.add_node(drive.node)
             self.network.subscribe(0x80, drive.on_sync)
             drive._rebuild_maps()
-            drive.node.nmt.send_command(0x81)  # reset: INITIALISING, sends the boot-up message
-            drive.node.nmt.send_command(0x80)  # → PRE-OPERATIONAL, heartbeat per 0x1017
+            _nmt(drive.node, 0x81)  # reset: INITIALISING, sends the boot-up message
+            _nmt(drive.node, 0x80)  # → PRE-OPERATIONAL, heartbeat per 0x1017
         self._watch_stop.clear()
         self._watch = threading.Thread(target=self._watch_consumers, name="sim-drives-hb-consumer")
         self._watch.daemon = True
