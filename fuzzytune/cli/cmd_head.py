@@ -82,7 +82,9 @@ def _dictionaries(config) -> tuple[list[dict], list[str]]:
     from fuzzytune.hardware.eds import check_head
 
     reports = check_head(config)
-    problems = [p for r in reports for p in cast(list[str], r["problems"])]
+    problems: list[str] = []
+    for r in reports:  # an EDS shared by several axes: each of its problems once
+        problems += [p for p in cast(list[str], r["problems"]) if p not in problems]
     return reports, problems
 
 
@@ -127,11 +129,20 @@ def _report_line(r: dict) -> str:
     )
     return (
         f"{r['axis']:<5s} node {r['node_id']:3d}  {r['dictionary']}:"
-        f" supervision {r['supervision'] or 'none'};"
+        f" supervision {r['supervision'] or 'none'}{_timing_text(r)};"
         f" 0x6007 {'writable' if abort['writable'] else 'NOT writable'}"
-        f" (EDS default {abort['default']});"
+        f" (EDS default {abort['default']}, set to {r['abort_connection_option']});"
         f" 0x1029 {'writable' if behaviour['writable'] else 'absent or read-only'}; {records}"
     )
+
+
+def _timing_text(r: dict) -> str:
+    t = r.get("supervision_timing") or {}
+    if "guard_time_ms" in t:
+        return f" (guard time {t['guard_time_ms']} ms x life time factor {t['life_time_factor']})"
+    if "heartbeat_consumer_ms" in t:
+        return f" (consumer {t['heartbeat_consumer_ms']} ms)"
+    return ""
 
 
 def _scan(args: argparse.Namespace) -> int:

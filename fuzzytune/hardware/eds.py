@@ -663,6 +663,22 @@ def _object_state(od: canopen.ObjectDictionary, index: int, sub: int = 0) -> dic
     }
 
 
+def _timing(chosen: str | None, axis: AxisConfig, co: CanopenConfig) -> dict[str, object]:
+    """What bring-up writes for the supervision, in the objects' units."""
+    if chosen == "heartbeat":
+        return {
+            "heartbeat_producer_ms": round(co.heartbeat_period_s * 1000),
+            "heartbeat_consumer_ms": round(co.heartbeat_timeout_s * 1000),
+        }
+    if chosen == "node_guarding":
+        return {
+            "guard_time_ms": round(axis.guard_time_s * 1000),
+            "life_time_factor": axis.life_time_factor,
+            "life_time_ms": round(axis.guard_time_s * 1000) * axis.life_time_factor,
+        }
+    return {}
+
+
 def dictionary_report(
     od: canopen.ObjectDictionary, source: str, axis: AxisConfig, co: CanopenConfig
 ) -> dict[str, object]:
@@ -692,6 +708,8 @@ def dictionary_report(
         "node_id": axis.node_id,
         "dictionary": source,
         "supervision": chosen,
+        "supervision_timing": _timing(chosen, axis, co),
+        "abort_connection_option": axis.abort_connection_option,
         "abort_connection_option_0x6007": _object_state(od, OD.ABORT_CONNECTION),
         "error_behaviour_0x1029": _object_state(od, ERROR_BEHAVIOUR, 1),
         "heartbeat_consumer_0x1016": _object_state(od, OD.HEARTBEAT_CONSUMER, 1),
