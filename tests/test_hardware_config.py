@@ -256,3 +256,95 @@ def test_eds_must_be_an_eds_or_dcf(tmp_path):
     text = BASE.replace("[axes.pan]\n", '[axes.pan]\neds = "d.xml"\n')
     with pytest.raises(HeadError, match=r"axes.pan.eds: expected a .eds or .dcf file, got 'd.xml'"):
         loads_head_config(text, str(tmp_path / "h.toml"))
+
+
+# ----------------------------------------------------------------------------- supervision keys
+def test_supervision_keys_default_and_resolve_per_axis():
+    cfg = loads_head_config(BASE, "h.toml")
+    a = cfg.axes["pan"]
+    assert (a.supervision, a.abort_connection_option, a.revision_match) == ("auto", 2, "major")
+    # node guarding timing from the heartbeat timing: 0.05 s x ceil(0.3 / 0.05) = 0.3 s
+    assert (a.guard_time_s, a.life_time_factor) == (0.05, 6)
+    text = BASE.replace(
+        "[sim]",
+        '[canopen]\nsupervision = "heartbeat"\nabort_connection_option = 3\nguard_time_s = 0.1\n'
+        'revision_match = "exact"\n[sim]',
+    ).replace(
+        "[axes.left]\nnode_id = 3\n",
+        '[axes.left]\nnode_id = 3\nsupervision = "node_guarding"\nlife_time_factor = 5\n'
+        'revision_match = "none"\n',
+    )
+    cfg = loads_head_config(text, "h.toml")
+    pan, left = cfg.axes["pan"], cfg.axes["left"]
+    assert (pan.supervision, pan.abort_connection_option, pan.revision_match) == (
+        "heartbeat",
+        3,
+        "exact",
+    )
+    assert (pan.guard_time_s, pan.life_time_factor) == (0.1, 3)  # ceil(0.3 / 0.1)
+    assert (left.supervision, left.revision_match, left.life_time_factor) == (
+        "node_guarding",
+        "none",
+        5,
+    )
+    assert left.abort_connection_option == 3 and left.guard_time_s == 0.1  # from [canopen]
+
+
+@pytest.mark.parametrize(
+    ("table", "line", "expected"),
+    [
+        (
+            "canopen",
+            "abort_connection_option = 0",
+            "canopen.abort_connection_option: expected one"
+            " of 1 (fault), 2 (disable voltage), 3 (quick stop), got 0 (0 = no reaction: the drive"
+            " would go on when fuzzytune dies)",
+        ),
+        (
+            "axes.tilt",
+            "abort_connection_option = -1",
+            "axes.tilt.abort_connection_option: expected"
+            " one of 1 (fault), 2 (disable voltage), 3 (quick stop), got -1",
+        ),
+        (
+            "canopen",
+            'supervision = "guarding"',
+            "canopen.supervision: expected one of 'auto',"
+            " 'heartbeat', 'node_guarding', got 'guarding'",
+        ),
+        (
+            "axes.pan",
+            'revision_match = "minor"',
+            "axes.pan.revision_match: expected one of 'major', 'exact', 'none', got 'minor'",
+        ),
+        ("canopen", "guard_time_s = 70.0", "canopen.guard_time_s: expected number <= 65.535"),
+        ("canopen", "guard_time_s = 0.0005", "canopen.guard_time_s: expected number >= 0.001"),
+        (
+            "axes.pan",
+            "life_time_factor = 256",
+            "axes.pan.life_time_factor: expected integer <= 255",
+        ),
+        ("axes.pan", "life_time_factor = 0", "axes.pan.life_time_factor: expected integer >= 1"),
+        (
+            "axes.pan",
+            "life_time_factor = 1",
+            "axes.pan.life_time_factor: expected guard_time_s x"
+            " life_time_factor (0.05 x 1 = 0.05 s) > guard_time_s + canopen.sync_period_s (0.06 s)",
+        ),
+    ],
+)
+def test_supervision_keys_are_range_checked_in_one_line(table, line, expected):
+    if table == "canopen":
+        text = BASE.replace("[sim]", f"[canopen]\n{line}\n[sim]")
+    else:
+        header = f"[{table}]\n"
+        text = BASE.replace(header, header + line + "\n", 1)
+    msg = _error(text)
+    assert len(msg.splitlines()) == 1 and msg.startswith("head.toml:") and expected in msg, msg
+
+
+def test_a_too_short_life_time_in_canopen_is_named_once():
+    text = BASE.replace("[sim]", "[canopen]\nguard_time_s = 0.05\nlife_time_factor = 1\n[sim]")
+    msg = _error(text)
+    assert msg.count("life_time_factor") == 2 and len(msg.splitlines()) == 1
+    assert "canopen.life_time_factor: expected" in msg

@@ -535,3 +535,323 @@ def test_pdo_objects_by_name_or_hex(text, obj):
     from fuzzytune.hardware.pdo import parse_object
 
     assert parse_object(text) == obj
+
+
+# ----------------------------------------------------------------------------- vendor layouts
+DATA = ROOT / "tests" / "data" / "eds"
+
+
+def _layout_config(name, **canopen):
+    """A head file of tests/data/eds/ on a fresh virtual channel, CI timing."""
+    from fuzzytune.hardware.config import load_head_config
+
+    cfg = load_head_config(DATA / f"{name}.toml")
+    fresh = fast_config()
+    co = dataclasses.replace(cfg.canopen, **canopen)
+    return dataclasses.replace(cfg, bus=fresh.bus, guard=fresh.guard, loop=fresh.loop, canopen=co)
+
+
+def test_canopen_pdomap_save_still_writes_nothing_into_an_array_mapping():
+    """The canopen bug fuzzytune works around (pdo.mapping_writes): PdoMap.save() clears
+    sub-index 0 of an ARRAY mapping parameter, then iterates an SdoArray whose length it reads
+    live from that sub-index (now 0). If this test fails, canopen fixed it."""
+    import canopen
+
+    from fuzzytune.hardware.eds import sim_dictionary
+
+    cfg = _layout_config("array-mapping")
+    with SimDrives.from_config(cfg) as drives:
+        net = canopen.Network()
+        net.connect(interface="virtual", channel=cfg.bus.channel)
+        try:
+            node = canopen.RemoteNode(1, load_od(DATA / "array-mapping.eds", 1))
+            net.add_node(node)
+            pdo = node.tpdo[1]
+            pdo.read()
+            pdo.clear()
+            pdo.add_variable(0x6041)
+            pdo.add_variable(0x6064)
+            pdo.add_variable(0x6061)
+            pdo.save()
+            held = drives["pan"].node
+            entries = [int.from_bytes(held.get_data(0x1A00, s), "little") for s in range(4)]
+        finally:
+            net.disconnect()
+    assert entries[0] == 3  # the count is written ...
+    assert entries[3] == 0  # ... but not the third entry: nothing was written to the array
+    assert (
+        sim_dictionary(DATA / "array-mapping.eds", 1)[0x1A00].__class__.__name__ == "_BoundedArray"
+    )
+
+
+def test_mapping_writes_follow_the_cia301_procedure():
+    from fuzzytune.hardware.pdo import mapping_writes
+
+    writes = mapping_writes(
+        0x1800, 0x1A00, 0x40000183, [(0x6041, 0, 16), (0x6064, 0, 32)], trans_type=1
+    )
+    assert writes == [
+        (0x1800, 1, 0xC0000183),  # PDO off (bit 31), RTR bit kept
+        (0x1800, 2, 1),
+        (0x1A00, 0, 0),  # mapping off
+        (0x1A00, 1, 0x60410010),
+        (0x1A00, 2, 0x60640020),
+        (0x1A00, 0, 2),  # mapping on
+        (0x1800, 1, 0x40000183),  # PDO on
+    ]
+    assert mapping_writes(0x1400, 0x1600, 0x80000203, [], trans_type=None)[-1] == (0x1400, 1, 0x203)
+
+
+def test_sim_dictionary_keeps_the_vendor_layout_and_defaults(tmp_path):
+    from canopen.objectdictionary import ODArray
+
+    from fuzzytune.hardware.eds import capacity, eds_identity, sim_dictionary
+
+    od = sim_dictionary(DATA / "array-mapping.eds", 5)
+    assert isinstance(od[0x1600], ODArray) and capacity(od[0x1600]) == 8
+    assert 9 not in od[0x1600] and 8 in od[0x1600]
+    assert od[0x6007].default == 0 and 0x1402 not in od  # two RPDOs
+    assert od[0x1018][4].default == 0x10005  # $NODEID resolved
+    assert eds_identity(od) == {}  # [DeviceInfo] placeholders 0 are no identity
+    guarding = sim_dictionary(DATA / "node-guarding.eds", 5)
+    assert 0x1016 not in guarding and 0x1017 not in guarding and 0x100C in guarding
+    assert eds_identity(guarding) == {
+        "vendor_id": 0xFB,
+        "product_code": 0x20610000,
+        "revision": 0x21210000,
+    }
+    three = sim_dictionary(DATA / "three-entry.eds", 5)
+    assert capacity(three[0x1A00]) == 3 and capacity(three[0x1016]) == 1  # CompactSubObj=1
+    assert 0x6084 not in three
+    assert sim_dictionary(None, 5)[0x6007].default == 0  # the built-in one, like vendors ship
+
+
+def test_the_simulated_drive_refuses_what_a_drive_refuses(tmp_path):
+    """SDO aborts of the vendor-like sim: read-only object, sub-index beyond an ARRAY's
+    entries, non-mappable object, mapping while the PDO is valid, more than 64 bits."""
+    import canopen
+
+    ro = tmp_path / "ro.eds"
+    text = (DATA / "array-mapping.eds").read_text()
+    target = "ParameterName=Target position\nObjectType=0x7\nDataType=0x0004\nAccessType=rww"
+    assert target in text
+    ro.write_text(text.replace(target, target.replace("rww", "ro")))
+    cfg = _with_axis(_layout_config("array-mapping"), "pan", eds=ro)
+    with SimDrives.from_config(cfg):
+        net = canopen.Network()
+        net.connect(interface="virtual", channel=cfg.bus.channel)
+        try:
+            node = canopen.RemoteNode(1, build_cia402_od(1))
+            net.add_node(node)
+            node.sdo.RESPONSE_TIMEOUT = 0.3
+
+            def abort(index, sub, value, size=4):
+                try:
+                    node.sdo.download(index, sub, value.to_bytes(size, "little"))
+                except canopen.SdoAbortedError as err:
+                    return err.code
+                return None
+
+            assert abort(0x607A, 0, 5) == 0x06010002  # read-only
+            assert abort(0x1A00, 1, 0x60410010) == 0x08000022  # TPDO1 still valid
+            assert abort(0x1800, 1, 0x80000181) is None  # switch it off
+            assert abort(0x1A00, 1, 0x60410010) == 0x08000022  # sub 0 still 2
+            assert abort(0x1A00, 0, 0, 1) is None
+            assert abort(0x1A00, 9, 0x60410010) == 0x06090011  # ARRAY of 8 entries
+            assert abort(0x1A00, 1, 0x20000020) == 0x06040041  # 0x2000 is not mappable
+            assert abort(0x1A00, 1, 0x60640020) is None
+            assert abort(0x1A00, 2, 0x60640020) is None
+            assert abort(0x1A00, 3, 0x60410010) is None
+            assert abort(0x1A00, 0, 3, 1) == 0x06040042  # 80 bits
+            assert abort(0x1A00, 0, 2, 1) is None
+        finally:
+            net.disconnect()
+
+
+def test_a_mapping_that_does_not_fit_is_refused_before_anything_is_written():
+    import can
+
+    cfg = _layout_config("three-entry")
+    four = {1: ((0x6041, 0), (0x6064, 0), (0x6061, 0), (0x1001, 0))}
+    cfg = _with_axis(cfg, "tilt", tpdo=four, rpdo=cfg.canopen.rpdo)
+    seen: list[can.Message] = []
+    observer = can.Bus(interface="virtual", channel=cfg.bus.channel)
+    notifier = can.Notifier(observer, [seen.append], timeout=0.05)
+    try:
+        with SimDrives.from_config(cfg):
+            head = CanopenHead(cfg)
+            with pytest.raises(HeadInitError) as err:
+                head.open()
+            head.shutdown()
+    finally:
+        notifier.stop()
+        observer.shutdown()
+    assert str(err.value) == (
+        f"{DATA / 'three-entry.eds'}: entry 0x1A00: the TPDO1 mapping parameter holds 3 objects"
+        " (sub-indices 1..3), the head file maps 4"
+    )
+    sdo = [m for m in seen if 0x601 <= m.arbitration_id <= 0x604]
+    touched = {int.from_bytes(m.data[1:3], "little") for m in sdo}
+    assert not [i for i in touched if 0x1400 <= i <= 0x1BFF]  # no PDO object touched
+    assert not [m for m in sdo if m.arbitration_id == 0x602]  # nothing sent to the drive
+
+
+def test_a_drive_holding_less_than_its_eds_says_is_named_in_one_line(tmp_path):
+    """The master's EDS says 8 entries, the drive has 3 (an old firmware): the drive's abort
+    names the PDO and the entry."""
+    text = (DATA / "array-mapping.eds").read_text()
+    for sub in range(4, 9):
+        text = _without(text, f"1A00sub{sub}")
+    small = tmp_path / "small.eds"
+    small.write_text(text.replace("SubNumber=9", "SubNumber=4"))
+    four = {1: ((0x6041, 0), (0x6064, 0), (0x6061, 0), (0x1001, 0))}
+    master = _with_axis(
+        _layout_config("array-mapping"), "pan", tpdo=four, rpdo={1: ((0x6040, 0), (0x607A, 0))}
+    )
+    drive = _with_axis(master, "pan", eds=small)
+    with SimDrives.from_config(drive):
+        head = CanopenHead(master)
+        with pytest.raises(HeadInitError) as err:
+            head.open()
+        head.shutdown()
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert msg.startswith("axis pan (node 1): TPDO1: the drive refused 0x1A00:04 = 0x10010008:")
+    assert "0x06090011" in msg
+
+
+@pytest.mark.parametrize(
+    ("name", "supervision"),
+    [
+        ("array-mapping", "heartbeat"),
+        ("node-guarding", "node_guarding"),
+        ("three-entry", "heartbeat"),
+    ],
+)
+def test_the_closed_loop_converges_on_each_vendor_layout(tmp_path, name, supervision):
+    """The virtual head's drives present the layout's dictionary (ARRAY records, node
+    guarding only, 3-entry records without 0x6084; 0x6007 = 0 in each): bring-up sets the
+    fail-safe, maps the PDOs, and the paper's controller converges."""
+    from fuzzytune import frozen
+    from fuzzytune.export.freeze import freeze
+    from fuzzytune.formats.toml import load_rulebase
+    from fuzzytune.hardware.loop import run_head
+
+    path = tmp_path / "paper.frozen.json"
+    freeze(load_rulebase(ROOT / "rulebases" / "vergence-paper.toml"), path)
+    cfg = _layout_config(name)
+    seen = {}
+
+    def ready(head, drives):
+        seen["supervision"] = {
+            a: head.info()["axes"][a].get("supervision") for a in ("pan", "left")
+        }
+        seen["abort"] = {a: drives[a].node.get_data(0x6007, 0) for a in ("pan", "left")}
+
+    result = run_head(
+        frozen.load(path),
+        cfg,
+        tmp_path / "out",
+        scene="person",
+        arm=True,
+        start_theta_deg=8.0,
+        max_steps=30,
+        on_ready=ready,
+    )
+    assert result.reason == "converged", result.message
+    assert abs(result.final_theta_deg - 2.0) < 1.0
+    assert set(seen["abort"].values()) == {(2).to_bytes(2, "little")}  # 0x6007 set at bring-up
+    assert set(seen["supervision"].values()) <= {supervision, None}
+
+
+# ----------------------------------------------------------------------------- identity rules
+@pytest.mark.parametrize(
+    ("head", "from_eds", "bus", "expected"),
+    [
+        ({}, {}, {"revision": 0x00020007}, []),  # nothing to compare
+        ({}, {"revision": 0x00020000}, {"revision": 0x00020007}, []),  # a firmware build
+        ({}, {"revision": 0x00020000}, {"revision": 0x00030000}, ["major 0x0002 expected"]),
+        ({"revision": 0x00020003}, {}, {"revision": 0x00020007}, []),  # major by default
+        (
+            {"revision": 0x00020003, "revision_match": "exact"},
+            {},
+            {"revision": 0x00020007},
+            ["revision 0x00020007 on the bus, 0x00020003 expected (the head file)"],
+        ),
+        ({"revision": 0x00020003, "revision_match": "none"}, {}, {"revision": 0x00990000}, []),
+        ({"product_code": 5}, {"product_code": 6}, {"product_code": 5}, []),  # head file first
+        (
+            {},
+            {"product_code": 6},
+            {"product_code": 5},
+            ["product code 0x00000005 on the bus, 0x00000006 expected (x.eds)"],
+        ),
+        ({"serial": 9}, {}, {"serial": None}, ["serial number: none on the bus, 0x00000009"]),
+    ],
+)
+def test_identity_from_the_head_file_first_then_the_eds(head, from_eds, bus, expected):
+    from pathlib import Path
+
+    from fuzzytune.hardware.canopen_head import identity_problems
+    from fuzzytune.hardware.config import AxisConfig
+
+    axis = AxisConfig(name="left", node_id=3, counts_per_deg=1.0, eds=Path("x.eds"), **head)
+    ident = {"vendor_id": 1, "product_code": 5, "revision": 0x00020000, "serial": 3} | bus
+    problems = identity_problems(ident, axis, from_eds)
+    assert len(problems) == len(expected)
+    for got, want in zip(problems, expected, strict=True):
+        assert want in got, got
+
+
+def test_placeholder_zeros_in_device_info_are_no_identity(tmp_path):
+    from fuzzytune.hardware.eds import eds_identity
+
+    assert eds_identity(load_od(DATA / "array-mapping.eds", 1)) == {}  # VendorNumber=0 ...
+    cfg = _layout_config("array-mapping")
+    with SimDrives.from_config(cfg), CanopenHead(cfg) as head:  # ... a wired drive is accepted
+        assert head.info()["axes"]["pan"]["identity"]["vendor_id"] == "0x000004A1"
+
+
+def test_head_scan_says_what_to_copy_into_the_head_file(tmp_path, capsys):
+    import json
+
+    from fuzzytune.cli.main import main
+
+    text = (DATA / "node-guarding.toml").read_text().replace('eds = "', f'eds = "{DATA}/')
+    text = text.replace(
+        "[axes.left]\nnode_id = 3\n", "[axes.left]\nnode_id = 3\nserial = 0x10003\n"
+    )
+    head = tmp_path / "h.toml"
+    head.write_text(
+        text.replace(
+            'channel = "fuzzytune-node-guarding"', f'channel = "test-{time.monotonic_ns()}"'
+        )
+    )
+    assert main(["head", "scan", "--head", str(head)]) == 0
+    out = capsys.readouterr().out
+    assert (
+        f"copy into [axes.pan] of {head}: vendor_id = 0x000000FB, product_code = 0x20610000,"
+        " revision = 0x21210013, serial = 0x00010001"
+    ) in out
+    assert (
+        "copy into [axes.left] of" in out
+        and "serial" not in out.split("[axes.left]")[1].split("\n")[0]
+    )
+    assert main(["head", "scan", "--json", "--head", str(head)]) == 0
+    nodes = json.loads(capsys.readouterr().out)["nodes"]
+    assert nodes[0]["head_file"]["revision"] == "0x21210013"
+
+
+def test_negative_defaults_survive_the_eds_writer(tmp_path):
+    """canopen 2.4.1 writes a negative default as "0x-3"; export_eds writes "-0x3"."""
+    from canopen.objectdictionary import ObjectDictionary, ODVariable, datatypes
+
+    from fuzzytune.hardware.eds import export_eds
+
+    od = ObjectDictionary()
+    var = ODVariable("Interpolation time index", 0x60C2, 0)
+    var.data_type, var.access_type, var.default = datatypes.INTEGER8, "rw", -3
+    od.add_object(var)
+    path = tmp_path / "neg.eds"
+    assert "DefaultValue=-0x3" in export_eds(od, path)
+    assert load_od(path, 1)[0x60C2].default == -3
