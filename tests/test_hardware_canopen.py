@@ -9,14 +9,16 @@ import pytest
 from _hardware_support import fast_config, leak_check
 
 from fuzzytune.errors import HeadError, HeadFaultError, HeadTimeoutError, SafetyStop
-from fuzzytune.hardware.canopen_head import CanopenHead, scan
+from fuzzytune.hardware.canopen_head import CanopenHead, native_periodic, scan
 from fuzzytune.hardware.cia402 import (
     OD,
     Command,
     PowerState,
     decode_command,
     decode_statusword,
+    emcy_severity,
     emcy_text,
+    interpolation_period,
 )
 from fuzzytune.hardware.guard import SafetyGuard
 from fuzzytune.hardware.head import DryRunHead, Encoders, HeadHealth, HeadState, SimHead
@@ -491,3 +493,116 @@ def test_a_failing_can_log_never_raises_into_the_bus_thread(tmp_path, caplog):
     with pytest.raises(HeadError, match=r"old.log: CAN log: exists"):
         open_can_log(tmp_path / "old.log")
     assert (tmp_path / "old.log").read_text() == "keep me"
+
+
+# ----------------------------------------------------------------------------- faults
+@pytest.fixture
+def running():
+    cfg = fast_config(canopen={"sync_period_s": 0.004})
+    with SimDrives.from_config(cfg, start_deg={"left": 3.0, "right": 3.0}) as drives:
+        head = CanopenHead(cfg)
+        try:
+            head.enable()
+            yield cfg, drives, head
+        finally:
+            head.shutdown()
+
+
+def _stop_reason(head, timeout_s=1.0):
+    with pytest.raises(HeadError) as info:
+        wait_until(lambda: head.read_encoders() and False, timeout_s=timeout_s, what="a stop")
+    return info.value
+
+
+def test_emcy_severity_follows_cia301():
+    assert [emcy_severity(c) for c in (0x0000, 0x8110, 0x8120, 0x8140)] == [
+        "reset",
+        "warning",
+        "warning",
+        "warning",
+    ]
+    assert {emcy_severity(c) for c in (0x2310, 0x8130, 0x4210, 0x8611, 0xFF01)} == {"error"}
+
+
+def test_a_warning_emcy_and_its_reset_do_not_stop_a_run(running):
+    cfg, drives, head = running
+    drives["left"].send_emcy(0x8120)  # CAN error passive: the drive works on
+    wait_until(lambda: head.health().warnings.get("left"), what="the warning")
+    assert "error passive" in head.health().warnings["left"][0]
+    head.command({"left": 3.5})
+    wait_until(lambda: abs(head.read_encoders().angles_deg["left"] - 3.5) < 0.002, what="move")
+    drives["left"].send_emcy(0)  # error reset
+    wait_until(lambda: not head.health().warnings, what="the reset")
+    head.read_encoders()
+    assert head.state is HeadState.ENABLED
+
+
+def test_an_error_emcy_stops_naming_the_drive_and_the_code(running):
+    cfg, drives, head = running
+    drives["pan"].send_emcy(0x4210, 0x09)  # reported, no state change (yet)
+    err = _stop_reason(head)
+    assert isinstance(err, HeadFaultError) and err.code == 0x4210
+    assert "axis pan (node 1)" in str(err) and "excess temperature" in str(err)
+
+
+def test_a_drive_reset_stops_the_run_with_its_own_line(running):
+    cfg, drives, head = running
+    drives["right"].reset_node()
+    err = _stop_reason(head)
+    assert not isinstance(err, HeadTimeoutError)  # the heartbeat said so: no timeout needed
+    assert str(err).startswith("axis right (node 4): boot-up: the drive was reset")
+
+
+def test_a_lost_receive_thread_is_one_short_line_and_no_traceback(running, capfd, monkeypatch):
+    import threading
+
+    import can
+
+    cfg, drives, head = running
+    died = []
+    monkeypatch.setattr(threading, "excepthook", died.append)
+
+    def unplugged(timeout):
+        raise can.CanOperationError("receive failed (simulated: adapter unplugged)")
+
+    head.network.bus._recv_internal = unplugged
+    err = _stop_reason(head)
+    text = str(err)
+    assert "CAN bus lost" in text and text.count("adapter unplugged") == 1
+    assert "\n" not in text and len(text) < 200, text
+    with pytest.raises(HeadError) as again:  # the same single cause, not one per axis
+        head.stop()
+    assert str(again.value) == text
+    head.shutdown()
+    assert died == [] and "Traceback" not in capfd.readouterr().err
+
+
+# ----------------------------------------------------------------------------- SYNC, timing
+def test_interpolation_period_is_mantissa_times_ten_to_the_index():
+    for period_s in (0.001, 0.004, 0.005, 0.0025, 0.01, 0.02, 0.1, 0.25):
+        mantissa, index = interpolation_period(period_s)
+        assert 1 <= mantissa <= 255 and -6 <= index <= 0
+        assert mantissa * 10.0**index == pytest.approx(period_s, rel=1e-9)
+    with pytest.raises(ValueError):
+        interpolation_period(1e-7)
+
+
+def test_periodic_sync_and_the_cycle_timing_objects():
+    """SYNC from python-can's send_periodic (its thread here; the kernel's on socketcan); the
+    bring-up wrote 0x1006, 0x60C2 and 0x1029:01 and read them back."""
+    cfg = fast_config(canopen={"mode": "csp", "sync_period_s": 0.004})
+    with SimDrives.from_config(cfg, start_deg={"left": 3.0, "right": 3.0}) as drives:
+        with CanopenHead(cfg, sync="periodic") as head:
+            assert head.sync_source == "periodic" and head._cycle.send_sync is None
+            assert not native_periodic(head.network.bus)  # virtual: "auto" keeps the thread
+            head.enable()
+            head.command({"left": 4.0})
+            wait_until(
+                lambda: abs(head.read_encoders().angles_deg["left"] - 4.0) < 0.002, what="move"
+            )
+            d = drives["left"]
+            assert int.from_bytes(d.node.get_data(OD.COMM_CYCLE_PERIOD, 0), "little") == 4000
+            got = (d.node.get_data(OD.INTERPOLATION_PERIOD, 1)[0], d._value(0x60C2, 2, "<b", 0))
+            assert got == interpolation_period(0.004) == (40, -4)
+            assert d.node.get_data(OD.ERROR_BEHAVIOUR, 1) == b"\x00"
+            assert head.health().total_lost_frames < 20  # counted against the periods elapsed

@@ -115,7 +115,9 @@ def _bus_off(head):
 def test_bus_off_mid_run_is_a_controlled_stop_and_the_drives_disable_themselves(tmp_path):
     result, states, events = run_with_drives(Creep(3, _bus_off), tmp_path)
     assert result.reason == "stopped" and "\n" not in result.message
-    assert "bus off" in result.message
+    # one cause, said once (not once per axis, not once per stop step)
+    assert result.message.count("bus off") == 1 and "CAN bus lost" in result.message
+    assert len(result.message) < 200, result.message
     assert all(s in OFF for s in states.values()), states
     # nothing the master sent arrived: the drives' own consumers stopped them (master 127)
     assert all(ev and set(ev) == {127} for ev in events.values()), events
@@ -423,14 +425,18 @@ def test_a_master_cut_off_mid_run_leaves_no_drive_enabled(supervision, mode):
             head.shutdown()
 
 
-@pytest.mark.parametrize("supervision", ["heartbeat", "node_guarding"])
-def test_a_hung_control_loop_stops_the_drives(supervision):
-    """The SYNC cycle runs on, but the loop stopped calling the driver: the master's heartbeat
-    and guarding requests are withheld after guard.watchdog_s, and the drives stop."""
+@pytest.mark.parametrize(
+    ("supervision", "sync"),
+    [("heartbeat", "thread"), ("node_guarding", "thread"), ("heartbeat", "periodic")],
+)
+def test_a_hung_control_loop_stops_the_drives(supervision, sync):
+    """SYNC goes on (the cycle thread, or python-can's periodic task), but the loop stopped
+    calling the driver: the master's heartbeat and guarding requests are withheld after
+    guard.watchdog_s, and the drives stop themselves."""
     cfg = supervised_config(supervision, "csp", guard={"watchdog_s": 0.15})
     timeout_s = supervision_timeout_s(cfg)
     with SimDrives.from_config(cfg) as drives:
-        with CanopenHead(cfg) as head:
+        with CanopenHead(cfg, sync=sync) as head:
             head.enable()
             head.read_encoders()
             t_hang = time.monotonic()
