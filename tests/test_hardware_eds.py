@@ -720,6 +720,16 @@ def test_a_drive_holding_less_than_its_eds_says_is_named_in_one_line(tmp_path):
     assert "0x06090011" in msg
 
 
+@pytest.fixture(scope="module")
+def paper():
+    """The paper's controller, live (freezing it would cost seconds; the loop takes any
+    controller with ``input_names`` and ``step``)."""
+    from fuzzytune.engines.fast import FastEngine
+    from fuzzytune.formats.toml import load_rulebase
+
+    return FastEngine(load_rulebase(ROOT / "rulebases" / "vergence-paper.toml"))
+
+
 @pytest.mark.parametrize(
     ("name", "supervision"),
     [
@@ -728,17 +738,12 @@ def test_a_drive_holding_less_than_its_eds_says_is_named_in_one_line(tmp_path):
         ("three-entry", "heartbeat"),
     ],
 )
-def test_the_closed_loop_converges_on_each_vendor_layout(tmp_path, name, supervision):
+def test_the_closed_loop_converges_on_each_vendor_layout(paper, tmp_path, name, supervision):
     """The virtual head's drives present the layout's dictionary (ARRAY records, node
     guarding only, 3-entry records without 0x6084; 0x6007 = 0 in each): bring-up sets the
     fail-safe, maps the PDOs, and the paper's controller converges."""
-    from fuzzytune import frozen
-    from fuzzytune.export.freeze import freeze
-    from fuzzytune.formats.toml import load_rulebase
     from fuzzytune.hardware.loop import run_head
 
-    path = tmp_path / "paper.frozen.json"
-    freeze(load_rulebase(ROOT / "rulebases" / "vergence-paper.toml"), path)
     cfg = _layout_config(name)
     seen = {}
 
@@ -749,7 +754,7 @@ def test_the_closed_loop_converges_on_each_vendor_layout(tmp_path, name, supervi
         seen["abort"] = {a: drives[a].node.get_data(0x6007, 0) for a in ("pan", "left")}
 
     result = run_head(
-        frozen.load(path),
+        paper,
         cfg,
         tmp_path / "out",
         scene="person",

@@ -732,6 +732,7 @@ def check_head(config: HeadConfig) -> list[dict[str, object]]:
     from fuzzytune.hardware.sim_drive import build_cia402_od
 
     out = []
+    shared: dict[Path, canopen.ObjectDictionary] = {}
     for name in AXES:
         axis = config.axes[name]
         if axis.eds is None:
@@ -739,7 +740,11 @@ def check_head(config: HeadConfig) -> list[dict[str, object]]:
         else:
             source = str(axis.eds)
             try:
-                od = load_od(axis.eds, axis.node_id)
+                # an EDS shared by several axes is read once (no check depends on $NODEID);
+                # a DCF is read per axis (its NodeID must be the axis')
+                od = shared.get(axis.eds) or load_od(axis.eds, axis.node_id)
+                if axis.eds.suffix.lower() == ".eds":
+                    shared[axis.eds] = od
             except HeadError as err:
                 out.append(
                     {
