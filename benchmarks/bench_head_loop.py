@@ -35,6 +35,7 @@ import numpy as np
 
 import fuzzytune.sim.head_cameras  # noqa: F401 - registers cameras.source = "sim"
 from fuzzytune import frozen
+from fuzzytune.errors import HeadError
 from fuzzytune.export.freeze import freeze
 from fuzzytune.formats.toml import load_rulebase
 from fuzzytune.hardware.cameras import SimCameras
@@ -99,9 +100,13 @@ def sync_intervals(cfg: HeadConfig, sync: str, seconds: float) -> np.ndarray:
                 t_end = time.monotonic() + seconds
                 i = 0
                 while time.monotonic() < t_end:  # the loop: read, command, settle
-                    head.read_encoders()
-                    theta = 5.0 + 0.2 * np.sin(i / 20)
-                    head.command({"left": theta, "right": theta})
+                    try:
+                        head.read_encoders()
+                        theta = 5.0 + 0.2 * np.sin(i / 20)
+                        head.command({"left": theta, "right": theta})
+                    except HeadError as err:  # a starved machine: report, keep the figures
+                        print(f"  ({sync}: the head stopped early: {err})")
+                        break
                     i += 1
                     time.sleep(0.005)
                 stamps = []
@@ -163,9 +168,11 @@ def main() -> None:
     )
 
     period_s = 0.005
-    cfg = dataclasses.replace(
-        base, canopen=dataclasses.replace(base.canopen, mode="csp", sync_period_s=period_s)
+    # generous supervision: this measures SYNC timing, not how fast a starved drive gives up
+    canopen = dataclasses.replace(
+        base.canopen, mode="csp", sync_period_s=period_s, heartbeat_timeout_s=2.0
     )
+    cfg = dataclasses.replace(base, canopen=canopen)
     print()
     print(
         f"SYNC interval, {period_s * 1e3:g} ms period, CSP, 4 simulated drives, virtual bus"
