@@ -658,6 +658,7 @@ def test_the_simulated_drive_refuses_what_a_drive_refuses(tmp_path):
             assert abort(0x1A00, 1, 0x60410010) == 0x08000022  # sub 0 still 2
             assert abort(0x1A00, 0, 0, 1) is None
             assert abort(0x1A00, 9, 0x60410010) == 0x06090011  # ARRAY of 8 entries
+            assert abort(0x1A00, 0, 9, 1) == 0x06090030  # more objects than entries
             assert abort(0x1A00, 1, 0x20000020) == 0x06040041  # 0x2000 is not mappable
             assert abort(0x1A00, 1, 0x60640020) is None
             assert abort(0x1A00, 2, 0x60640020) is None

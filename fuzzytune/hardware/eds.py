@@ -30,7 +30,7 @@ from __future__ import annotations
 import configparser
 import io
 import logging
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import cast
@@ -417,7 +417,7 @@ def transmission_type(kind: str, mode: str) -> int:
 
 def _pdo_problems(
     od: canopen.ObjectDictionary,
-    add,
+    add: Callable[[str, str], None],
     kind: str,
     n: int,
     objs: tuple[tuple[int, int], ...],
@@ -470,7 +470,7 @@ def _pdo_problems(
         add(f"{kind}{n}", f"{bits} bits mapped; a PDO carries at most {MAX_PDO_BITS}")
     if not configure:
         return
-    comm, mrec = records[comm_i], records[map_i]
+    mrec = records[map_i]
     hint = "set canopen.configure_pdos = false to use the drive's own mapping"
     cob = _entry(od, comm_i, 1)
     if cob is None:
@@ -491,7 +491,6 @@ def _pdo_problems(
             f"access type {tt.access_type!r} with transmission type {tt.default}; fuzzytune"
             f" needs {want_tt} for {kind}{n} ({'every SYNC' if want_tt == 1 else 'on reception'})",
         )
-    del comm
     cap = capacity(mrec)
     if len(objs) > cap:
         add(
