@@ -861,3 +861,30 @@ def test_negative_defaults_survive_the_eds_writer(tmp_path):
     path = tmp_path / "neg.eds"
     assert "DefaultValue=-0x3" in export_eds(od, path)
     assert load_od(path, 1)[0x60C2].default == -3
+
+
+def test_a_const_mapping_that_is_the_head_files_is_used_as_it_is(tmp_path):
+    """A drive whose TPDO1 mapping is fixed (const count and entries, as the head file maps):
+    the check accepts it, and bring-up writes no entry the drive would refuse."""
+    text = (DATA / "three-entry.eds").read_text()
+    for sub in (0, 1, 2):
+        section = f"[1a00sub{sub}]"
+        start = text.index(section)
+        line = text.index("AccessType=rw", start)
+        text = text[:line] + "AccessType=const" + text[line + len("AccessType=rw") :]
+    fixed = tmp_path / "fixed.eds"
+    fixed.write_text(text)
+    cfg = _layout_config("three-entry")
+    two = {1: ((0x6041, 0), (0x6064, 0))}
+    axes = {
+        a: dataclasses.replace(c, eds=fixed, tpdo=two, rpdo=cfg.canopen.rpdo)
+        for a, c in cfg.axes.items()
+    }
+    cfg = dataclasses.replace(cfg, axes=axes, canopen=dataclasses.replace(cfg.canopen, mode="csp"))
+    with SimDrives.from_config(cfg), CanopenHead(cfg) as head:
+        assert head.info()["axes"]["pan"]["tpdo"] == {
+            "0x181": ["0x6041 statusword", "0x6064 position_actual"]
+        }
+        head.enable()
+        head.command({"left": 1.5, "right": 1.5})
+        wait_until(lambda: abs(head.read_encoders().angles_deg["left"] - 1.5) < 0.01)

@@ -1020,6 +1020,8 @@ class CanopenHead(HeadDriver):
                         for index, sub, value in mapping_writes(
                             comm_i, map_i, cob, entries, trans_type=tt
                         ):
+                            if index == map_i and not writable(od, index, sub):
+                                continue  # a const entry/count: the check found it as wanted
                             try:
                                 _sdo_entry(ax.node, index, sub).raw = value
                             except canopen.SdoAbortedError as err:
