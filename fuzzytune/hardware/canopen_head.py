@@ -260,12 +260,13 @@ class _Cycle(threading.Thread):
     One thread for all on purpose: if it dies, the supervision stops too, and the drives stop
     themselves."""
 
-    def __init__(self, period_s: float, tick, send_sync, supervise) -> None:
+    def __init__(self, period_s: float, tick, send_sync, supervise, on_error=None) -> None:
         super().__init__(name="fuzzytune-canopen-sync", daemon=True)
         self.period_s = period_s
         self.tick = tick
         self.send_sync = send_sync
         self.supervise = supervise
+        self.on_error = on_error
         self.stopped = threading.Event()
         self.error: BaseException | None = None
 
@@ -279,7 +280,10 @@ class _Cycle(threading.Thread):
                     self.send_sync()
             except BaseException as err:  # noqa: BLE001 - reported by the driver's next read
                 self.error = err
-                log.error("SYNC cycle stopped: %s", _one_line(err))
+                if self.on_error is not None:
+                    self.on_error(err)
+                else:
+                    log.error("SYNC cycle stopped: %s", _one_line(err))
                 return
             next_t += self.period_s
             now = time.monotonic()
@@ -540,11 +544,19 @@ class CanopenHead(HeadDriver):
                 f"{self._name()}: CAN bus lost: {_one_line(err)}; the drives stop themselves"
                 " (their supervision of fuzzytune)"
             )
-            log.error("%s", self._bus_lost)
+            log.info("%s", self._bus_lost)  # raised to the caller: its one line
         return self._bus_lost
 
     def _on_rx_error(self, exc: Exception) -> None:
         self._note_bus_lost(exc)
+
+    def _cycle_failed(self, err: BaseException) -> None:
+        """The cycle thread died: a bus error is the lost bus (said once); anything else
+        is logged here and raised by the next read."""
+        if isinstance(err, can.CanError):
+            self._note_bus_lost(err)
+        elif self._bus_lost is None or str(err) != self._bus_lost:
+            log.error("%s: SYNC cycle stopped: %s", self._name(), _one_line(err))
 
     def _feed(self) -> None:
         """The control loop is alive (it called the driver)."""
@@ -791,6 +803,7 @@ class CanopenHead(HeadDriver):
             self._csp_tick,
             self._send_sync if self.sync_source == "thread" else None,
             self._supervise,
+            self._cycle_failed,
         )
         self._cycle.start()
         for ax in self._axes.values():

@@ -136,6 +136,9 @@ class HeadDriver(ABC):
         self.state = HeadState.CLOSED
         self._lock = threading.RLock()
         self._last_command: dict[str, float] | None = None
+        #: Texts of stop/disable failures already raised to the caller (shutdown logs only
+        #: new ones: one cause, such as a lost bus, is said once).
+        self._raised: set[str] = set()
 
     # ----------------------------------------------------------------- public API
     def open(self) -> None:
@@ -225,7 +228,11 @@ class HeadDriver(ABC):
             if self.state is not HeadState.ENABLED:
                 return
             log.info("%s: stop", self._name())
-            self._stop()
+            try:
+                self._stop()
+            except Exception as err:
+                self._raised.add(str(err))
+                raise
             self.state = HeadState.STOPPED
 
     def disable(self) -> None:
@@ -234,7 +241,11 @@ class HeadDriver(ABC):
             if self.state in (HeadState.CLOSED, HeadState.SHUT_DOWN, HeadState.DISABLED):
                 return
             log.info("%s: disable", self._name())
-            self._disable()
+            try:
+                self._disable()
+            except Exception as err:
+                self._raised.add(str(err))
+                raise
             self.state = HeadState.DISABLED
 
     def reset_fault(self) -> None:
@@ -265,7 +276,8 @@ class HeadDriver(ABC):
                     try:
                         action()
                     except Exception as err:  # keep going: the drives must end disabled
-                        log.error("%s: shutdown: %s failed: %s", self._name(), step, err)
+                        if str(err) not in self._raised:  # the caller has it already
+                            log.error("%s: shutdown: %s failed: %s", self._name(), step, err)
             try:
                 self._close()
             except Exception as err:

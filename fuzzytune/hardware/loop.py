@@ -490,7 +490,7 @@ def run_loop(
                 enc = _settle(head, guard, limited.target_deg, config, stop_flag)
         except FuzzytuneError as err:  # SafetyStop, HeadFaultError, HeadTimeoutError, camera...
             reason, message = "stopped", _one_line(err)
-            log.error("run stopped: %s", message)
+            log.info("run stopped: %s", message)  # the result's message: printed by the caller
         except Exception as err:  # noqa: BLE001 - bus-off, a dying thread, a bug: stop in order
             reason, message = "stopped", _one_line(err)
             log.error("run stopped by an unexpected error: %s", message)
@@ -505,8 +505,8 @@ def run_loop(
                     action()
                 except Exception as err:  # noqa: BLE001 - the drives must end disabled
                     text = _one_line(err)
-                    log.error("run: %s failed: %s", action.__name__, text)
                     if text not in message:  # one cause (a lost bus) is said once
+                        log.error("run: %s failed: %s", action.__name__, text)
                         message = f"{message}; {action.__name__} failed: {text}"
     final = 0.5 * (enc.theta_left_deg + enc.theta_right_deg) if enc is not None else math.nan
     return RunResult(

@@ -515,7 +515,7 @@ class SimDrive:
                 self._quick_stop_t = time.monotonic()
             elif option == 3 and s in (PowerState.SWITCHED_ON, PowerState.READY_TO_SWITCH_ON):
                 self.state = PowerState.SWITCH_ON_DISABLED
-        log.warning(
+        log.info(  # the master reports the stop; this is the simulated drive's own note
             "node %d: %s: 0x6007 = %d (%s)",
             self.node_id,
             why,
