@@ -484,3 +484,12 @@ def test_config_keys_reach_the_axes():
     assert (left.supervision, left.abort_connection_option) == ("node_guarding", 3)
     assert (left.guard_time_s, left.life_time_factor) == (0.05, 4)  # ceil(0.2 / 0.05)
     assert Path(left.eds).name == "node-guarding.eds"
+
+
+def test_bus_options_are_checked_too(capsys, no_bus, tmp_path):
+    head = _head(tmp_path, str(GOOD))
+    head.write_text(
+        head.read_text().replace("[canopen]\n", "[bus.options]\nbogus = 1\n\n[canopen]\n", 1)
+    )
+    code, out, _ = _validate(capsys, head)
+    assert code == 1 and f"{head}: bus.options.bogus: unknown option for interface 'virtual'" in out

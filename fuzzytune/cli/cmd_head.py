@@ -105,6 +105,7 @@ def _validate(args: argparse.Namespace) -> int:
         reports: list[dict] = []
     else:
         reports, problems = _dictionaries(config)
+        problems += _bus_option_problems(config)
     if args.json:
         doc = {"head": str(path), "ok": not problems, "axes": reports, "problems": problems}
         print(json.dumps(doc, indent=2))
@@ -115,6 +116,18 @@ def _validate(args: argparse.Namespace) -> int:
             print(line)
     print(f"{path}: {len(problems)} problem(s)", file=sys.stderr)
     return 1 if problems else 0
+
+
+def _bus_option_problems(config) -> list[str]:
+    """``bus.options`` keys the interface does not take (read from python-can, no bus)."""
+    from fuzzytune.errors import HeadError
+    from fuzzytune.hardware.canopen_head import check_bus_options
+
+    try:
+        check_bus_options(config)
+    except HeadError as err:
+        return str(err).splitlines()
+    return []
 
 
 def _report_line(r: dict) -> str:
