@@ -1175,7 +1175,9 @@ class CanopenHead(HeadDriver):
                 self._sdo_write(ax, OD.PROFILE_VELOCITY, max(1, round(velocity * cpd)))
                 acc = max(1, round(cfg.canopen.profile_acceleration_deg_s2 * cpd))
                 self._sdo_write(ax, OD.PROFILE_ACCELERATION, acc)
-                self._sdo_write(ax, OD.PROFILE_DECELERATION, acc)
+                # 0x6084 is optional (CiA 402 lets a drive decelerate with 0x6083)
+                if writable(ax.node.object_dictionary, OD.PROFILE_DECELERATION):
+                    self._sdo_write(ax, OD.PROFILE_DECELERATION, acc)
             actual = int(self._sdo_read(ax, OD.POSITION_ACTUAL))
             # Target := actual BEFORE enabling: the drive must not jump to a stale target.
             self._sdo_write(ax, OD.TARGET_POSITION, actual)
