@@ -282,28 +282,30 @@ def test_a_non_default_pdo_mapping_is_written_read_back_and_driven(mode):
     seen: list[can.Message] = []
     observer = can.Bus(interface="virtual", channel=cfg.bus.channel)
     notifier = can.Notifier(observer, [seen.append], timeout=0.05)
-    with SimDrives.from_config(cfg) as drives, CanopenHead(cfg) as head:
-        info = head.info()["axes"]["left"]
-        assert info["rpdo"] == {
-            "0x203": ["0x607A target_position"],
-            "0x303": ["0x6060 modes_of_operation", "0x6040 controlword"],
-        }
-        assert info["tpdo"] == {
-            "0x183": ["0x6041 statusword", "0x603F error_code", "0x6061 modes_display"],
-            "0x383": ["0x6064 position_actual"],
-        }
-        d = drives["left"]  # the drive holds what was written (its own decoding)
-        assert sorted(d._rpdo) == [0x203, 0x303]
-        assert [(cob, [e[0] for e in ent]) for cob, _, ent in d._tpdo] == [
-            (0x183, [0x6041, 0x603F, 0x6061]),
-            (0x383, [0x6064]),
-        ]
-        head.enable()
-        head.command({"left": 3.0, "right": 3.0})
-        wait_until(lambda: abs(head.read_encoders().angles_deg["left"] - 3.0) < 0.01)
-        assert drives["right"].state is PowerState.OPERATION_ENABLED
-    notifier.stop()
-    observer.shutdown()
+    try:
+        with SimDrives.from_config(cfg) as drives, CanopenHead(cfg) as head:
+            info = head.info()["axes"]["left"]
+            assert info["rpdo"] == {
+                "0x203": ["0x607A target_position"],
+                "0x303": ["0x6060 modes_of_operation", "0x6040 controlword"],
+            }
+            assert info["tpdo"] == {
+                "0x183": ["0x6041 statusword", "0x603F error_code", "0x6061 modes_display"],
+                "0x383": ["0x6064 position_actual"],
+            }
+            d = drives["left"]  # the drive holds what was written (its own decoding)
+            assert sorted(d._rpdo) == [0x203, 0x303]
+            assert [(cob, [e[0] for e in ent]) for cob, _, ent in d._tpdo] == [
+                (0x183, [0x6041, 0x603F, 0x6061]),
+                (0x383, [0x6064]),
+            ]
+            head.enable()
+            head.command({"left": 3.0, "right": 3.0})
+            wait_until(lambda: abs(head.read_encoders().angles_deg["left"] - 3.0) < 0.01)
+            assert drives["right"].state is PowerState.OPERATION_ENABLED
+    finally:
+        notifier.stop()
+        observer.shutdown()
     states = [d.state for d in drives.drives.values()]
     assert all(s is PowerState.SWITCH_ON_DISABLED for s in states)
     sizes = {m.arbitration_id: m.dlc for m in seen}
