@@ -566,9 +566,11 @@ class CanopenHead(HeadDriver):
         """Cycle thread: the master's heartbeat (every ``heartbeat_period_s``) and each
         node-guarded drive's guarding request (every guard time), only while the control loop
         is alive (an enabled head whose loop has not called the driver for
-        ``guard.watchdog_s`` withholds them: the drives' supervision then stops them)."""
+        ``guard.watchdog_s`` withholds them — also a halted one, still powered: the drives'
+        supervision then stops them)."""
         quiet_s = now - self._fed_t
-        if self.state is HeadState.ENABLED and quiet_s > self.config.guard.watchdog_s:
+        powered = self.state in (HeadState.ENABLED, HeadState.STOPPED)
+        if powered and quiet_s > self.config.guard.watchdog_s:
             if not self._withheld:
                 self._withheld = True
                 log.error(
@@ -1266,6 +1268,7 @@ class CanopenHead(HeadDriver):
             self._send_rpdo(ax, base | CW.NEW_SETPOINT, counts)
 
     def _stop(self) -> None:
+        self._feed()
         with self._csp_lock:
             self._csp_active = False
         errors = []
@@ -1287,6 +1290,7 @@ class CanopenHead(HeadDriver):
 
     def _disable(self) -> None:
         """Disable voltage on every drive, by RPDO and by SDO, whatever fails on the way."""
+        self._feed()
         errors = []
         with self._csp_lock:
             self._csp_active = False
