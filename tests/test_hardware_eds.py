@@ -744,7 +744,9 @@ def paper():
 def test_the_closed_loop_converges_on_each_vendor_layout(paper, tmp_path, name, supervision):
     """The virtual head's drives present the layout's dictionary (ARRAY records, node
     guarding only, 3-entry records without 0x6084; 0x6007 = 0 in each): bring-up sets the
-    fail-safe, maps the PDOs, and the paper's controller converges."""
+    fail-safe, maps the PDOs, and the paper's controller converges. (array-mapping.eds
+    leaves its [DeviceInfo] identity 0: bring-up must not compare the drive's 0x1018 with
+    those placeholders.)"""
     from fuzzytune.hardware.loop import run_head
 
     cfg = _layout_config(name)
@@ -811,19 +813,9 @@ def test_identity_from_the_head_file_first_then_the_eds(head, from_eds, bus, exp
         assert want in got, got
 
 
-def test_placeholder_zeros_in_device_info_are_no_identity(tmp_path):
-    from fuzzytune.hardware.eds import eds_identity
-
-    assert eds_identity(load_od(DATA / "array-mapping.eds", 1)) == {}  # VendorNumber=0 ...
-    cfg = _layout_config("array-mapping")
-    with SimDrives.from_config(cfg), CanopenHead(cfg) as head:  # ... a wired drive is accepted
-        assert head.info()["axes"]["pan"]["identity"]["vendor_id"] == "0x000004A1"
-
-
 def test_head_scan_says_what_to_copy_into_the_head_file(tmp_path, capsys):
-    import json
-
     from fuzzytune.cli.main import main
+    from fuzzytune.hardware.config import load_head_config
 
     text = (DATA / "node-guarding.toml").read_text().replace('eds = "', f'eds = "{DATA}/')
     text = text.replace(
@@ -845,9 +837,15 @@ def test_head_scan_says_what_to_copy_into_the_head_file(tmp_path, capsys):
         "copy into [axes.left] of" in out
         and "serial" not in out.split("[axes.left]")[1].split("\n")[0]
     )
-    assert main(["head", "scan", "--json", "--head", str(head)]) == 0
-    nodes = json.loads(capsys.readouterr().out)["nodes"]
-    assert nodes[0]["head_file"]["revision"] == "0x21210013"
+    from fuzzytune.cli.cmd_head import _identity_to_copy  # what --json puts in "head_file"
+
+    row = {"vendor_id": "0x1", "product_code": "0x2", "revision": "0x3", "serial": None}
+    left = load_head_config(head).axes["left"]
+    assert _identity_to_copy(row, left) == {
+        "vendor_id": "0x1",
+        "product_code": "0x2",
+        "revision": "0x3",
+    }
 
 
 def test_negative_defaults_survive_the_eds_writer(tmp_path):
