@@ -655,6 +655,9 @@ def test_the_simulated_drive_refuses_what_a_drive_refuses(tmp_path):
                 return None
 
             assert abort(0x607A, 0, 5) == 0x06010002  # read-only
+            assert abort(0x6007, 0, 4, 2) == 0x06090031  # HighLimit=0x3
+            assert abort(0x6007, 0, 0xFFFD, 2) == 0x06090032  # -3 < LowLimit=0xFFFE (-2)
+            assert abort(0x6007, 0, 3, 2) is None
             assert abort(0x1A00, 1, 0x60410010) == 0x08000022  # TPDO1 still valid
             assert abort(0x1800, 1, 0x80000181) is None  # switch it off
             assert abort(0x1A00, 1, 0x60410010) == 0x08000022  # sub 0 still 2

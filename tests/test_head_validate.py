@@ -337,6 +337,14 @@ PP_MAP = (
             "",
             "nor node guarding (0x100D access type 'ro', expected a writable one",
         ),
+        (
+            [("6007", "HighLimit", "0x1")],
+            [],
+            "",
+            "",
+            "entry 0x6007: the EDS allows -2..1 (LowLimit..HighLimit), fuzzytune writes 2"
+            " (abort_connection_option)",
+        ),
     ],
     ids=[
         "ro-6040",
@@ -355,6 +363,7 @@ PP_MAP = (
         "asked-heartbeat",
         "no-supervision",
         "ro-100d",
+        "limit-6007",
     ],
 )
 def test_each_check_finds_its_fault_in_one_line(

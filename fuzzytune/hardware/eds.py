@@ -531,6 +531,35 @@ def _pdo_problems(
             )
 
 
+def _values_written(
+    axis: AxisConfig, co: CanopenConfig, supervision: str | None
+) -> list[tuple[int, int, int, str]]:
+    """``(index, sub, value, head-file key)`` bring-up writes from the head file alone."""
+    out = [(OD.ABORT_CONNECTION, 0, axis.abort_connection_option, "abort_connection_option")]
+    if supervision == "heartbeat":
+        out.append(
+            (OD.HEARTBEAT_PRODUCER, 0, round(co.heartbeat_period_s * 1000), "heartbeat_period_s")
+        )
+    elif supervision == "node_guarding":
+        out.append((GUARD_TIME, 0, round(axis.guard_time_s * 1000), "guard_time_s"))
+        out.append((LIFE_TIME_FACTOR, 0, axis.life_time_factor, "life_time_factor"))
+    if co.mode == "pp":
+        velocity = min(co.profile_velocity_deg_s, axis.max_rate_deg_s)
+        acceleration = max(1, round(co.profile_acceleration_deg_s2 * axis.counts_per_deg))
+        out.append(
+            (
+                OD.PROFILE_VELOCITY,
+                0,
+                max(1, round(velocity * axis.counts_per_deg)),
+                "canopen.profile_velocity_deg_s x counts_per_deg",
+            )
+        )
+        key = "canopen.profile_acceleration_deg_s2 x counts_per_deg"
+        out.append((OD.PROFILE_ACCELERATION, 0, acceleration, key))
+        out.append((OD.PROFILE_DECELERATION, 0, acceleration, key))
+    return out
+
+
 def od_problems(
     od: canopen.ObjectDictionary, source: str, axis: AxisConfig, co: CanopenConfig
 ) -> tuple[list[OdProblem], str | None]:
@@ -587,6 +616,15 @@ def od_problems(
     chosen, problem = _supervision(od, axis.supervision)
     if problem is not None:
         add("supervision", problem)
+    for index, sub, value, key in _values_written(axis, co, chosen):
+        var = _entry(od, index, sub)
+        low, high = (var.min, var.max) if var is not None else (None, None)
+        if (low is not None and value < low) or (high is not None and value > high):
+            allowed = f"{'' if low is None else low}..{'' if high is None else high}"
+            add(
+                f"entry {object_label(index, sub)}",
+                f"the EDS allows {allowed} (LowLimit..HighLimit), fuzzytune writes {value} ({key})",
+            )
     counts = _pdo_counts(od)
     rpdo, tpdo = axis.pdo_mapping(co)
     for kind, mapping in (("RPDO", rpdo), ("TPDO", tpdo)):
@@ -836,7 +874,9 @@ def sim_write_check(node: canopen.LocalNode, index: int, sub: int, data: bytes) 
 
     canopen's ``LocalNode`` already refuses writes to read-only/const objects (0x06010002),
     to absent objects (0x06020000) and sub-indices (0x06090011) and of a wrong length
-    (0x06070010). This adds the PDO mapping rules of CiA 301 §7.5.2.35-38:
+    (0x06070010). This adds the EDS ``HighLimit`` / ``LowLimit`` of the object (0x06090031
+    value too high, 0x06090032 value too low) and the PDO mapping rules of CiA 301
+    §7.5.2.35-38:
 
     - a mapping entry (0x1600-0x17FF, 0x1A00-0x1BFF sub 1..) or sub-index 0 > 0 written while
       the PDO is valid (COB-ID bit 31 clear) or while sub-index 0 is not 0: 0x08000022 (data
@@ -851,10 +891,20 @@ def sim_write_check(node: canopen.LocalNode, index: int, sub: int, data: bytes) 
     canopen.SdoAbortedError
         With the abort code above.
     """
+    od = node.object_dictionary
+    var = _entry(od, index, sub)
+    if var is not None and var.data_type in _BITS and (var.min is not None or var.max is not None):
+        try:
+            written = var.decode_raw(data)
+        except Exception:  # noqa: BLE001 - a wrong length: LocalNode answers it (0x06070010)
+            written = None
+        if isinstance(written, int) and var.max is not None and written > var.max:
+            raise _abort(0x06090031)  # value too high
+        if isinstance(written, int) and var.min is not None and written < var.min:
+            raise _abort(0x06090032)  # value too low
     is_rx = 0x1600 <= index <= 0x17FF
     if not (is_rx or 0x1A00 <= index <= 0x1BFF):
         return
-    od = node.object_dictionary
     mrec = od.get(index)
     if not isinstance(mrec, ODRecord | ODArray):
         return
