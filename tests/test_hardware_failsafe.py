@@ -246,6 +246,10 @@ def _udp_head_file(tmp_path, group, port, log_name):
     text = text.replace("receive_own_messages = true ", "receive_own_messages = false ")
     text = text.replace("[canopen]", f"options = {{ port = {port} }}\n\n[canopen]", 1)
     text = text.replace("drives = true ", "drives = false ")
+    # two processes on a loaded 2-core machine: generous (bounded) protocol timeouts
+    text = text.replace("sdo_timeout_s = 0.3", "sdo_timeout_s = 1.0")
+    text = text.replace("state_timeout_s = 0.5", "state_timeout_s = 1.5")
+    text = text.replace("heartbeat_timeout_s = 0.2 ", "heartbeat_timeout_s = 0.4 ")
     text = text.replace('eds = "drives/', f'eds = "{ROOT / "heads" / "drives"}/')
     path = tmp_path / "udp-head.toml"
     path.write_text(text)

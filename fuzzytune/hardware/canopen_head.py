@@ -186,6 +186,7 @@ class _SafeLog(can.Listener):
         self.writer = writer
         self.path = path
         self.failed = False
+        self.stopped = False
         self._file = getattr(writer, "file", None) if flush else None
 
     def on_message_received(self, msg: can.Message) -> None:
@@ -220,7 +221,10 @@ class _SafeLog(can.Listener):
         log.error("%s: CAN log stopped: %s", self.path, err)
 
     def stop(self) -> None:
-        self.writer.stop()
+        """Idempotent: the notifier stops its listeners on disconnect, the driver again."""
+        if not self.stopped:
+            self.stopped = True
+            self.writer.stop()
 
 
 def open_can_log(path: str | Path) -> tuple[can.Listener, Any]:
