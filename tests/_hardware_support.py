@@ -15,10 +15,14 @@ SIM_HEAD = ROOT / "heads" / "sim-head.toml"
 
 
 def fast_config(**overrides) -> HeadConfig:
-    """The bundled sim head with a fresh virtual channel and CI-friendly timing."""
+    """The bundled sim head with a fresh virtual channel and CI-friendly timing (SDO timeout
+    1 s unless ``canopen`` overrides it)."""
     cfg = load_head_config(SIM_HEAD)
     channel = f"test-{time.monotonic_ns()}"
-    canopen = dataclasses.replace(cfg.canopen, **overrides.pop("canopen", {}))
+    # SDO: 1 s (the head file's 0.3 s is tight when 8 jobs share 2 cores; a timeout only
+    # costs time when a test provokes one, and those set their own)
+    canopen = {"sdo_timeout_s": 1.0, **overrides.pop("canopen", {})}
+    canopen = dataclasses.replace(cfg.canopen, **canopen)
     guard = dataclasses.replace(cfg.guard, **overrides.pop("guard", {}))
     loop = dataclasses.replace(cfg.loop, **overrides.pop("loop", {}))
     bus = dataclasses.replace(cfg.bus, channel=channel)

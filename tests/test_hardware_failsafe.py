@@ -39,7 +39,7 @@ from _hardware_support import (
 )
 
 from fuzzytune.errors import HeadError, HeadInitError
-from fuzzytune.hardware.canopen_head import CanopenHead
+from fuzzytune.hardware.canopen_head import LOOP_SILENCE_WATCHDOGS, CanopenHead
 from fuzzytune.hardware.cia402 import OD, PowerState
 from fuzzytune.hardware.loop import run_head
 from fuzzytune.hardware.sim_drive import SimDrives
@@ -436,8 +436,8 @@ def test_a_master_cut_off_mid_run_leaves_no_drive_enabled(supervision, mode):
 def test_a_hung_control_loop_stops_the_drives(supervision, sync):
     """SYNC goes on (the cycle thread, or python-can's periodic task), but the loop stopped
     calling the driver: the master's heartbeat and guarding requests are withheld after
-    guard.watchdog_s, and the drives stop themselves."""
-    cfg = supervised_config(supervision, "csp", guard={"watchdog_s": 0.15})
+    2 x guard.watchdog_s, and the drives stop themselves."""
+    cfg = supervised_config(supervision, "csp", guard={"watchdog_s": 0.1})
     timeout_s = supervision_timeout_s(cfg)
     with SimDrives.from_config(cfg) as drives:
         with CanopenHead(cfg, sync=sync) as head:
@@ -446,10 +446,10 @@ def test_a_hung_control_loop_stops_the_drives(supervision, sync):
             t_hang = time.monotonic()
             wait_until(
                 lambda: all(d.state in OFF for d in drives.drives.values()),
-                timeout_s=cfg.guard.watchdog_s + 2 * timeout_s + 1.0,
+                timeout_s=LOOP_SILENCE_WATCHDOGS * cfg.guard.watchdog_s + 2 * timeout_s + 1.0,
                 what="the drives to stop themselves",
             )
-            assert time.monotonic() - t_hang >= cfg.guard.watchdog_s
+            assert time.monotonic() - t_hang >= LOOP_SILENCE_WATCHDOGS * cfg.guard.watchdog_s
             assert head._cycle is not None and head._cycle.error is None  # the cycle lives
             with pytest.raises(HeadError):  # the drive's EMCY and NMT change follow its reaction
                 wait_until(lambda: head.read_encoders() and False, what="the stop")

@@ -29,9 +29,10 @@ implements it natively (socketcan: a kernel broadcast-manager task, timed by the
 by Python) and from fuzzytune's own cycle thread elsewhere (``sync="auto"``; ``"thread"`` and
 ``"periodic"`` force one; ``benchmarks/bench_head_loop.py`` measures both). The master's
 heartbeat and the guarding requests always come from fuzzytune's cycle thread, and only while
-the control loop is alive: an enabled head whose loop has not called the driver for
-``guard.watchdog_s`` withholds them, so a hung loop (or a stopped or killed process) is seen by
-every drive within its supervision timeout — a kernel-timed heartbeat would outlive it. That is
+the control loop is alive: a powered head whose loop has not called the driver for
+``LOOP_SILENCE_WATCHDOGS`` x ``guard.watchdog_s`` withholds them, so a hung loop (or a stopped
+or killed process) is seen by every drive within its supervision timeout after that — a
+kernel-timed heartbeat would outlive it. That is
 also why the guarding requests are not canopen's ``NmtMaster.start_node_guarding`` (a
 ``bus.send_periodic`` task: on socketcan the kernel goes on guarding a drive for a process
 that hangs or is stopped with Ctrl-Z); the answers arrive on 0x700 + node id as heartbeats
@@ -165,6 +166,11 @@ MASTER_HEARTBEAT_STATE = 0x05
 #: 0x1029:01 communication error behaviour written where a drive has it: 0 = NMT
 #: pre-operational (PDOs stop) when the drive loses its master (CiA 301 §7.5.2.32).
 COMM_ERROR_BEHAVIOUR = 0
+#: A powered head whose control loop has not called the driver for this many
+#: ``guard.watchdog_s`` withholds the master's heartbeat and guarding requests. Twice the
+#: guard's own deadline: a loop that comes back is stopped by the guard anyway; this is for
+#: one that does not come back, and must not fire on a loop merely starved by a busy machine.
+LOOP_SILENCE_WATCHDOGS = 2.0
 #: SYNC sources of :class:`CanopenHead` (``sync=``).
 SYNC_SOURCES = ("auto", "thread", "periodic")
 #: CAN log formats ``--can-log`` accepts (python-can writers) and those that survive a kill:
@@ -480,6 +486,7 @@ class CanopenHead(HeadDriver):
         return self._network
 
     def _sdo_read(self, ax: _Axis, index: int, sub: int | None = None) -> Any:
+        self._feed()  # a long SDO sequence (enable, info) is the loop making progress
         try:
             return _sdo_entry(ax.node, index, sub).raw
         except canopen.SdoCommunicationError:
@@ -498,6 +505,7 @@ class CanopenHead(HeadDriver):
             raise HeadInitError(f"{ax.label()}: SDO read of 0x{index:04X} aborted: {err}") from None
 
     def _sdo_write(self, ax: _Axis, index: int, value: int, sub: int | None = None) -> None:
+        self._feed()
         try:
             entry = _sdo_entry(ax.node, index, sub)
             try:
@@ -569,12 +577,13 @@ class CanopenHead(HeadDriver):
     def _supervise(self, now: float) -> None:
         """Cycle thread: the master's heartbeat (every ``heartbeat_period_s``) and each
         node-guarded drive's guarding request (every guard time), only while the control loop
-        is alive (an enabled head whose loop has not called the driver for
-        ``guard.watchdog_s`` withholds them — also a halted one, still powered: the drives'
+        is alive (an enabled head whose loop has not called the driver — nor made progress
+        in a call: every SDO transfer counts — for :data:`LOOP_SILENCE_WATCHDOGS` x
+        ``guard.watchdog_s`` withholds them, also a halted one, still powered: the drives'
         supervision then stops them)."""
         quiet_s = now - self._fed_t
         powered = self.state in (HeadState.ENABLED, HeadState.STOPPED)
-        if powered and quiet_s > self.config.guard.watchdog_s:
+        if powered and quiet_s > LOOP_SILENCE_WATCHDOGS * self.config.guard.watchdog_s:
             if not self._withheld:
                 self._withheld = True
                 log.error(
