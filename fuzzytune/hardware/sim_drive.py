@@ -271,6 +271,9 @@ class SimDrive:
         by the profile velocity in PP).
     position_counts : int
         Start position, counts.
+    od : canopen.ObjectDictionary, optional
+        The drive's dictionary (:func:`fuzzytune.hardware.eds.sim_dictionary`: a vendor's
+        EDS with its defaults and layout); default :func:`build_cia402_od`.
     """
 
     def __init__(
@@ -343,6 +346,7 @@ class SimDrive:
         with self._lock:
             self.state = PowerState.SWITCH_ON_DISABLED
             self._guard_t = None
+            self._toggle = 0  # CiA 301: the first guarding answer after a reset has toggle 0
         _nmt(self.node, 0x81)
         _nmt(self.node, 0x80)
 
