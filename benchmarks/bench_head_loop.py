@@ -87,8 +87,9 @@ def cpu_hogs(n: int):
             p.wait()
 
 
-def sync_intervals(cfg: HeadConfig, sync: str, seconds: float) -> np.ndarray:
-    """Intervals between SYNC frames as sent (s) while a control loop runs on the head."""
+def sync_intervals(cfg: HeadConfig, sync: str, seconds: float) -> tuple[np.ndarray, float]:
+    """Intervals between SYNC frames as sent (s) while a control loop runs on the head, and
+    the time they span (s): only frames stamped (sender's wall clock) inside the loop's run."""
     with SimDrives.from_config(cfg, start_deg={"left": 5.0, "right": 5.0}):
         observer = can.Bus(interface="virtual", channel=cfg.bus.channel)
         try:
@@ -97,6 +98,7 @@ def sync_intervals(cfg: HeadConfig, sync: str, seconds: float) -> np.ndarray:
                 head.enable()
                 while observer.recv(0) is not None:  # drop the bring-up traffic
                     pass
+                wall_start = time.time()  # python-can's virtual bus stamps with time.time()
                 t_end = time.monotonic() + seconds
                 i = 0
                 while time.monotonic() < t_end:  # the loop: read, command, settle
@@ -109,13 +111,14 @@ def sync_intervals(cfg: HeadConfig, sync: str, seconds: float) -> np.ndarray:
                         break
                     i += 1
                     time.sleep(0.005)
+                wall_end = time.time()
                 stamps = []
-                while (msg := observer.recv(0)) is not None:
-                    if msg.arbitration_id == 0x80 and not msg.is_remote_frame:
+                while (msg := observer.recv(0)) is not None:  # SYNCs go on while draining
+                    if msg.arbitration_id == 0x80 and wall_start <= msg.timestamp <= wall_end:
                         stamps.append(msg.timestamp)
         finally:
             observer.shutdown()
-    return np.diff(np.asarray(stamps))
+    return np.diff(np.asarray(stamps)), wall_end - wall_start
 
 
 def main() -> None:
@@ -188,9 +191,9 @@ def main() -> None:
             ("periodic", "python-can bus.send_periodic"),
         ):
             with cpu_hogs(hogs) if hogs else contextlib.nullcontext():
-                dt = sync_intervals(cfg, sync, args.jitter_s)
+                dt, span_s = sync_intervals(cfg, sync, args.jitter_s)
             load = f"{hogs} hogs" if hogs else "idle"
-            due = int(args.jitter_s / period_s)
+            due = max(1, int(span_s / period_s))
             print(
                 f"{label:30s} {load:>7s} {len(dt) + 1:6d} {(len(dt) + 1) / due:7.0%}"
                 f" {np.median(dt) * 1e3:7.2f} {np.percentile(dt, 99) * 1e3:7.2f}"
