@@ -485,15 +485,28 @@ def test_a_silent_master_gets_the_configured_reaction(option, expected):
         head.shutdown()
 
 
-def test_a_drive_that_cannot_take_the_reaction_is_refused_in_one_line():
+def _read_only(drive):
+    drive.node.object_dictionary[OD.ABORT_CONNECTION].access_type = "ro"  # SDO write aborted
+
+
+def _keeps_zero(drive):  # takes the write, goes on reading 0 (a firmware that ignores it)
+    drive.node.add_read_callback(
+        lambda index, subindex, od: 0 if index == OD.ABORT_CONNECTION else None
+    )
+
+
+@pytest.mark.parametrize(
+    ("quirk", "says"), [(_read_only, "cannot be set"), (_keeps_zero, "reads 0")]
+)
+def test_a_drive_that_cannot_take_the_reaction_is_refused_in_one_line(quirk, says):
     cfg = fast_config()
     with SimDrives.from_config(cfg) as drives:
-        drives["tilt"].node.object_dictionary[OD.ABORT_CONNECTION].access_type = "ro"
+        quirk(drives["tilt"])
         head = CanopenHead(cfg)
         with pytest.raises(HeadInitError) as info:
             head.open()
         text = str(info.value)
         assert "axis tilt (node 2)" in text and "0x6007" in text and "\n" not in text
-        assert "would not stop itself" in text
+        assert says in text and "would not stop itself" in text
         head.shutdown()
         assert all(d.state is PowerState.SWITCH_ON_DISABLED for d in drives.drives.values())
