@@ -322,15 +322,25 @@ def test_sigkill_of_the_master_disables_every_drive_and_keeps_the_can_log(
                 )
                 assert proc.poll() is None, proc.communicate()
                 time.sleep(1.0)  # mid-run
+                # what the kill must stop: the drives enabled at that moment (on a loaded
+                # machine the master may already have stopped one by itself, e.g. on a late
+                # loop: that is its own fail-safe, tested elsewhere, and not what is tested here)
+                enabled = [
+                    n for n, d in drives.drives.items() if d.state is PowerState.OPERATION_ENABLED
+                ]
             finally:
                 t_kill = time.time()
                 proc.send_signal(signal.SIGKILL)
-                proc.communicate()
+                stdout, stderr = proc.communicate()
+            assert enabled, (
+                f"the master stopped every drive before the kill: {stdout[-800:]} {stderr[-500:]}"
+            )
             wait_until(
                 lambda: all(d.state in OFF for d in drives.drives.values()),
                 what="the drives' heartbeat consumers to disable them",
             )
-            assert all(set(d.consumer_events) == {127} for d in drives.drives.values())
+            events = {n: set(drives.drives[n].consumer_events) for n in enabled}
+            assert all(e == {127} for e in events.values()), (events, stderr[-500:])
             # the reaction bring-up wrote to 0x6007 (default 2), not the sim's default 0
             assert all(d.state is PowerState.SWITCH_ON_DISABLED for d in drives.drives.values())
     finally:
