@@ -58,6 +58,7 @@ __all__ = [
     "load_json",
     "strict_json",
     "atomic_write",
+    "atomic_write_with",
     "check_output",
     "is_inside",
     "make_error",
@@ -750,6 +751,65 @@ def atomic_write(
     if fsync:
         _fsync_dir(folder)
     return target
+
+
+def atomic_write_with(
+    path: StrPath,
+    write: Callable[[BinaryIO], object],
+    *,
+    what: str = "output file",
+    fsync: bool = True,
+    error: ErrorType = FuzzytuneError,
+) -> Path:
+    """Like :func:`atomic_write`, but ``write(fh)`` fills the temporary file itself.
+
+    For writers that stream into a binary file object (``DataFrame.to_parquet``,
+    ``Figure.savefig``) without holding the whole content first. Any ``OSError`` while writing
+    (a full disk, ``ulimit -f``: "File too large") is reported naming ``path`` — never the
+    temporary name — and the temporary file is removed: ``path`` keeps its old content or
+    does not exist. Other exceptions (``KeyboardInterrupt`` included) remove the temporary file
+    and propagate.
+    """
+    name = _check_nul(path, what, error)
+    target = Path(name)
+    folder = target.parent
+    if target.is_dir() and not target.is_symlink():
+        raise _fail(error, name, what, "is a directory; expected a file path")
+    if not folder.is_dir():
+        raise _fail(error, name, what, f"the folder {str(folder)!r} does not exist")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=".tmp")
+    except OSError as err:
+        raise _fail(error, name, what, f"cannot create a file here: {_os_problem(err)}") from None
+    try:
+        try:
+            os.fchmod(fd, 0o666 & ~_current_umask())
+            fh = os.fdopen(fd, "wb")
+        except BaseException:
+            os.close(fd)
+            raise
+        with fh:
+            write(fh)
+            fh.flush()
+            if fsync:
+                os.fsync(fh.fileno())
+        os.replace(tmp, name)
+    except OSError as err:
+        _unlink_quietly(tmp)
+        raise _fail(error, name, what, f"cannot write: {_os_problem(err)}") from None
+    except BaseException:
+        _unlink_quietly(tmp)
+        raise
+    if fsync:
+        _fsync_dir(folder)
+    return target
+
+
+def _unlink_quietly(path: str) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
 
 
 def _fsync_dir(folder: Path) -> None:

@@ -268,7 +268,7 @@ def run_demo(
     from fuzzytune.hardware.loop import run_head
     from fuzzytune.plots.rulebase import save_rulebase_plots
     from fuzzytune.plots.sweep import save_sweep_plots
-    from fuzzytune.recordings.catalog import bundled_dataset_dir
+    from fuzzytune.recordings.catalog import bundled_dataset_dir, select
     from fuzzytune.recordings.format import read_recording
 
     if mode not in BUDGETS:
@@ -320,7 +320,10 @@ def run_demo(
     end("plots", f"{len(rb_plots)} PNGs in {_rel(out / 'plots' / 'untuned', out)}/")
 
     # 3. method sweep on the test split -----------------------------------------------------
-    test_tables = load_tables([data_dir], split="test", with_disparity=True)
+    # The catalog locates the dataset's recordings and their splits once; every stage below
+    # (sweep, tuning, comparison, the by-head table) uses what it found.
+    located = select([data_dir])
+    test_tables = load_tables(located, split="test", with_disparity=True)
     if not test_tables:
         raise FuzzytuneError(f"{data_dir}: no sweep recordings in the test split")
     scheduler = None if workers > 1 else "serial"
@@ -376,7 +379,7 @@ def run_demo(
         tuned_path = d_out / "tuned.toml"
         result = tune(
             design_file,
-            [data_dir],
+            located,
             maxiter=budget["tune_maxiter"],
             popsize=budget["tune_popsize"],
             starts=budget["tune_starts"],
@@ -460,7 +463,7 @@ def run_demo(
 
     # 5. train and test on the sweep's starts ---------------------------------------------
     begin("compare", f"untuned, tuned and baselines on train and test, {starts} starts each")
-    train_tables = load_tables([data_dir], split="train", with_disparity=True)
+    train_tables = load_tables(located, split="train", with_disparity=True)
     paper_untuned = controller_name("fuzzy", *_methods(rb), design=stem["paper"])
     parts = [episodes[(episodes["controller"] != "fuzzy") | (episodes["name"] == paper_untuned)]]
     with _collect_notes(notes):
@@ -499,7 +502,7 @@ def run_demo(
     tuning_table = _in_order(tuning_table, order)
     tuning_table.to_csv(compare_dir / "train_test.csv", index=False)
     compare_plot = _plot_comparison(tuning_table, compare_dir / "success_iterations.png")
-    head_table = _by_head(both, data_dir, order)
+    head_table = _by_head(both, located, order)
     if head_table is not None:
         head_table.to_csv(compare_dir / "by_head.csv", index=False)
     per_train = starts * len(train_tables)
@@ -613,19 +616,15 @@ HEAD_COLUMNS = [
 ]
 
 
-def _by_head(episodes: pd.DataFrame, data_dir: Path, order: list[str]) -> pd.DataFrame | None:
+def _by_head(episodes: pd.DataFrame, located: list[Any], order: list[str]) -> pd.DataFrame | None:
     """Success and iterations per (split, head, controller) of the comparison's episodes.
 
+    ``located``: the recordings as :func:`fuzzytune.recordings.catalog.select` found them.
     None when the dataset's manifest names no heads (an older dataset).
     """
-    from fuzzytune.errors import DatasetError
     from fuzzytune.evaluation.sweep import summarize
-    from fuzzytune.recordings.catalog import open_dataset
 
-    try:
-        head_of = {e.name: e.head for e in open_dataset(data_dir).entries}
-    except DatasetError:
-        return None
+    head_of = {loc.entry.name: loc.entry.head for loc in located if loc.entry is not None}
     if not any(head_of.values()):
         return None
     df = episodes.assign(head=episodes["recording"].map(head_of).fillna(""))

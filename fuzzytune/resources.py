@@ -13,9 +13,9 @@ Standard library only (layer 0).
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
+from fuzzytune import _files
 from fuzzytune.errors import FuzzytuneError
 
 __all__ = [
@@ -101,6 +101,10 @@ def write_examples(dest: str | Path, *, overwrite: bool = False) -> list[Path]:
     if dest.exists() and not dest.is_dir():
         raise FuzzytuneError(f"{dest}: is a file; expected a folder for the example files")
     root = examples_root()
+    # never onto the example files themselves (``fuzzytune examples .`` in a checkout)
+    _files.check_output(
+        dest, inputs=[root / f for f in EXAMPLE_FOLDERS], force=True, what="DIR", folder=True
+    )
     plan: list[tuple[Path, Path]] = []
     for folder in EXAMPLE_FOLDERS:
         src = root / folder
@@ -109,14 +113,42 @@ def write_examples(dest: str | Path, *, overwrite: bool = False) -> list[Path]:
         for path in sorted(src.rglob("*")):
             if path.is_file() and "__pycache__" not in path.parts:
                 plan.append((path, dest / folder / path.relative_to(src)))
+    # A symbolic link planted among the folders is never followed (it could lead the copy
+    # anywhere): refused before anything is written. A link at a file's place is replaced
+    # (with overwrite), its target untouched: every file is written to a fresh temporary name
+    # and renamed over it.
+    checked: set[Path] = set()
+    for _, dst_file in plan:
+        part = dest
+        for name in dst_file.parent.relative_to(dest).parts:
+            part = part / name
+            if part in checked:
+                continue
+            checked.add(part)
+            if part.is_symlink():
+                raise FuzzytuneError(
+                    f"{part}: is a symbolic link inside {dest}; expected a folder or nothing "
+                    "(examples never writes through a link: remove it)"
+                )
+            if part.exists() and not part.is_dir():
+                raise FuzzytuneError(f"{part}: is a file; expected a folder for the examples")
+    for _, dst_file in plan:
+        if dst_file.is_dir() and not dst_file.is_symlink():
+            raise FuzzytuneError(f"{dst_file}: is a folder; expected an example file's place")
     if not overwrite:
-        clashes = [d for _, d in plan if d.exists()]
+        clashes = [d for _, d in plan if d.exists() or d.is_symlink()]
         if clashes:
             raise FuzzytuneError(
                 f"{clashes[0]}: exists ({len(clashes)} example files would be replaced); "
                 "use --force to overwrite"
             )
     for src_file, dst_file in plan:
-        dst_file.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(src_file, dst_file)
+        try:
+            dst_file.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise FuzzytuneError(
+                f"{dst_file.parent}: cannot create the folder: {err.strerror or err}"
+            ) from None
+        data = _files.read_bytes(src_file, what="example file", max_bytes=1 << 30)
+        _files.atomic_write(dst_file, data, what="example file")
     return [dest / folder for folder in EXAMPLE_FOLDERS]

@@ -26,6 +26,8 @@ from fuzzytune.recordings import format as rformat
 from fuzzytune.recordings.catalog import open_dataset, write_manifest
 from fuzzytune.recordings.format import RecordingWriter, check_recording, read_recording
 
+ROOT = Path(__file__).resolve().parents[1]
+
 
 def _meta(**head) -> dict:
     cam = {"f_px": 100.0, "cx_px": 19.5, "cy_px": 14.5, "width_px": 40, "height_px": 30}
@@ -350,3 +352,95 @@ def test_temp_files_of_a_killed_writer_are_ignored_by_verify(dataset):
     (dataset / "a" / "frames" / ".000001_left.png.x9y8.tmp").write_bytes(b"\x89PNG")
     open_dataset(dataset, verify=True)
     assert len(read_recording(dataset / "a").steps) == 3
+
+
+# --- plausibility of calibrations and splits (issue 21) ---------------------------------------
+
+# (camera key, value, needle): implausible calibrations, each refused in one line
+IMPLAUSIBLE = [
+    ("f_px", 1e-9, "field of view of 180 deg"),
+    ("f_px", 1e12, "field of view of 2.29e-09 deg"),
+    ("fy_px", 1e12, "vertical field of view"),
+    ("cx_px", -3.0, "principal point -3 px is outside the image"),
+    ("cx_px", 41.0, "principal point 41 px is outside the image (width_px 40)"),
+    ("cy_px", 1e6, "outside the image (height_px 30)"),
+]
+
+
+@pytest.mark.parametrize(("key", "value", "needle"), IMPLAUSIBLE)
+@pytest.mark.parametrize("command", ["info --check", "plot", "sweep", "read"])
+def test_implausible_calibrations_are_refused_wherever_recordings_are_read(
+    tmp_path, capsys, key, value, needle, command
+):
+    rec = _write(tmp_path / "rec", n=3)
+    _edit_meta(rec, lambda m: m["head"]["cameras"]["right"].__setitem__(key, value))
+    where = f"head.cameras.right.{key}"
+    if command == "read":
+        with pytest.raises(DatasetError, match="recording.json") as info:
+            read_recording(rec)
+        assert where in str(info.value) and needle in str(info.value)
+        return
+    argv = {
+        "info --check": ["recordings", "info", str(rec), "--check"],
+        "plot": ["recordings", "plot", str(rec), "--out", str(tmp_path / "p.png")],
+        "sweep": [
+            "sweep", str(ROOT / "rulebases" / "vergence-paper.toml"), "--recordings", str(rec),
+            "--out", str(tmp_path / "o"), "--starts", "1", "--no-plots", "--quiet",
+        ],
+    }[command]  # fmt: skip
+    err = _cli_refuses(capsys, argv, where, needle)
+    assert "recording.json" in err
+    assert not (tmp_path / "p.png").exists() and not (tmp_path / "o" / "episodes.csv").exists()
+
+
+def test_unusual_but_possible_focal_lengths_warn_and_are_read(tmp_path, caplog):
+    rec = _write(tmp_path / "rec", n=3)
+    # 1.5 deg (a strong telephoto) and 160 deg (a very wide lens): possible, so only warned
+    tele = 40 / (2 * math.tan(math.radians(0.75)))
+    wide = 40 / (2 * math.tan(math.radians(80)))
+    _edit_meta(rec, lambda m: m["head"]["cameras"]["left"].__setitem__("f_px", tele))
+    _edit_meta(rec, lambda m: m["head"]["cameras"]["right"].__setitem__("f_px", wide))
+    with caplog.at_level("WARNING"):
+        assert len(read_recording(rec)) == 3
+    text = caplog.text
+    assert "head.cameras.left.f_px" in text and "field of view of 1.5 deg" in text
+    assert "head.cameras.right.f_px" in text and "field of view of 160 deg" in text
+    # the bundled calibrations are all usual: no warning
+    caplog.clear()
+    with caplog.at_level("WARNING"):
+        for meta in (ROOT / "datasets" / "vergence").glob("*/recording.json"):
+            rformat.validate_meta(json.loads(meta.read_text()), source=str(meta))
+    assert "field of view" not in caplog.text
+
+
+def test_limits_of_the_plausible_focal_length_are_where_stated():
+    cam = {"f_px": 1.0, "cx_px": 80.0, "cy_px": 60.0, "width_px": 160, "height_px": 120}
+    lo, hi = rformat.FOV_LIMITS_DEG
+    for fov, ok in ((lo * 1.01, True), (lo * 0.99, False), (hi - 0.01, True), (hi + 0.01, False)):
+        f = 160 / (2 * math.tan(math.radians(fov) / 2))
+        trial = {**cam, "f_px": f, "fy_px": 60 / math.tan(math.radians(90) / 2)}
+        if ok:
+            rformat.check_calibration(trial, "cam")
+        else:
+            with pytest.raises(DatasetError, match=r"^cam\.f_px: .* expected 0\.5 to 179 deg"):
+                rformat.check_calibration(trial, "cam")
+
+
+@pytest.mark.parametrize(
+    ("heads", "needle"),
+    [
+        ({"train": [], "test": []}, "heads: names no heads"),
+        ({}, "heads: names no heads"),
+        ({"train": ["a"], "test": []}, "heads.test: names no head"),
+        ({"train": [], "test": ["a"]}, "heads.train: names no head"),
+        ({"train": ["a"], "test": ["ghost"]}, "heads.test: head 'ghost' has no recording"),
+    ],
+)
+def test_a_split_naming_no_heads_is_refused(heads, needle):
+    with pytest.raises(DatasetError, match="^ds/split.toml: ") as info:
+        rformat.check_split_heads("ds/split.toml", heads, {"r1": "a", "r2": "b"})
+    assert needle in str(info.value) and len(str(info.value).splitlines()) == 1
+    rformat.check_split_heads("ds/split.toml", None, {"r1": "a"})  # a split by recording
+    rformat.check_split_heads(
+        "ds/split.toml", {"train": ["a"], "test": ["b"]}, {"1": "a", "2": "b"}
+    )

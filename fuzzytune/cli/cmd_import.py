@@ -3,7 +3,7 @@
 
 ::
 
-    fuzzytune import FILE.{fis,fll,fcl} --out RULEFILE.toml [--format fis|fll|fcl]
+    fuzzytune import FILE.{fis,fll,fcl} --out RULEFILE.toml [--format fis|fll|fcl] [--force]
 
 The rule file written is validated, evaluates like the source (``docs/interchange.md``) and
 starts with comments saying where it came from and every mapping that was applied. What
@@ -32,11 +32,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("file", metavar="FILE", help="the .fis, .fll or .fcl file to import")
     p.add_argument("--out", metavar="RULEFILE", required=True, help="rule file to write (TOML)")
     p.add_argument("--format", choices=FORMATS, help="format of FILE (default: from its extension)")
+    p.add_argument(
+        "--force", action="store_true", help="replace an existing RULEFILE (never FILE itself)"
+    )
     p.set_defaults(func=run, _parser=p)
 
 
 def run(args: argparse.Namespace) -> int:
-    from fuzzytune.formats._interchange import write_file
+    from fuzzytune import _files
 
     fmt = args.format or Path(args.file).suffix.lower().lstrip(".")
     if fmt not in FORMATS:
@@ -44,6 +47,13 @@ def run(args: argparse.Namespace) -> int:
             f"cannot tell the format of {args.file!r} from its extension; give --format "
             f"{'|'.join(FORMATS)}"
         )
+    # Before anything is read or converted: never onto FILE (also through a symlink or a hard
+    # link), an existing RULEFILE only with --force.
+    _files.check_output(args.out, inputs=[args.file], force=args.force, what="--out")
+    # A FIFO, device or folder is refused without blocking, an oversized file without reading.
+    from fuzzytune.formats.toml import MAX_RULEFILE_BYTES
+
+    _files.check_file(args.file, what=f"{fmt} file", max_bytes=MAX_RULEFILE_BYTES)
     if fmt == "fis":
         from fuzzytune.formats.fis import fis_to_toml as convert
     elif fmt == "fll":
@@ -51,10 +61,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         from fuzzytune.formats.fcl import fcl_to_toml as convert
     text = convert(args.file)
-    write_file(args.out, text)
     from fuzzytune.formats.toml import loads_rulebase
 
-    rb = loads_rulebase(text, source=args.out)
+    rb = loads_rulebase(text, source=args.out)  # checked before it is written
+    # unique temporary file beside RULEFILE (O_EXCL), fsync, rename; mode 0o666 & ~umask;
+    # a full disk is one line naming RULEFILE, which keeps its old content or stays absent
+    _files.atomic_write(args.out, text, what="--out")
     print(
         f"wrote {args.out}: {rb.name}, inputs {', '.join(rb.input_names)}; outputs "
         f"{', '.join(rb.output_names)}; {len(rb.rules)} rules (from {fmt} {args.file})"

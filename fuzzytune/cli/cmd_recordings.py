@@ -10,8 +10,6 @@ from typing import Any
 
 from fuzzytune import _files
 from fuzzytune.errors import DatasetError
-from fuzzytune.recordings.catalog import open_dataset
-from fuzzytune.recordings.format import check_recording, read_recording
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -69,6 +67,8 @@ def _json_safe(value: Any) -> Any:
 
 
 def run_info(args: argparse.Namespace) -> int:
+    from fuzzytune.recordings.format import check_recording, read_recording  # pandas: lazily
+
     rec = check_recording(args.path) if args.check else read_recording(args.path)
     s = rec.summary()
     if args.json:
@@ -123,6 +123,7 @@ def run_info(args: argparse.Namespace) -> int:
 
 def run_plot(args: argparse.Namespace) -> int:
     from fuzzytune.plots.recording import save_recording_plot
+    from fuzzytune.recordings.format import read_recording
 
     if args.out:
         given = Path(args.out)
@@ -170,6 +171,8 @@ def _write_atomically(out: Path, write: Any) -> Path:
 
 
 def run_list(args: argparse.Namespace) -> int:
+    from fuzzytune.recordings.catalog import open_dataset
+
     ds = open_dataset(args.path, verify=args.verify)
     if args.json:
         rows = [

@@ -15,13 +15,14 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from fuzzytune import _files
 from fuzzytune.errors import DatasetError, Issue, SpecError
 from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS, RuleBase
+
+if TYPE_CHECKING:  # numpy is imported by the commands that compute, not for --help
+    import numpy as np
 
 EXIT_OK = 0
 EXIT_ERRORS = 1
@@ -274,6 +275,8 @@ def _points_text(path: str) -> str:
 
 
 def _read_points(path: str, rb: RuleBase, fixed: dict[str, float]) -> dict[str, np.ndarray]:
+    import numpy as np
+
     text = _points_text(path)
     path = STDIN_SOURCE if path == STDIN else path
     try:
@@ -332,6 +335,8 @@ def _explain_rows(rb: RuleBase, firing: np.ndarray, point: int) -> list[tuple[in
 
 
 def run_eval(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from fuzzytune.engines.fast import FastEngine
 
     if args.file == STDIN and args.csv == STDIN:

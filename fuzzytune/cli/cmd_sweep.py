@@ -8,8 +8,6 @@ import math
 import sys
 from pathlib import Path
 
-import pandas as pd
-
 from fuzzytune import _files
 from fuzzytune.cli._args import SEED_MAX, int_in, positive_float
 from fuzzytune.errors import FuzzytuneError
@@ -199,6 +197,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     n_rec = df["recording"].nunique()
     print(f"{len(df)} episodes on {n_rec} recording(s), {args.starts} starts each")
+    import pandas as pd  # imported when the command runs, not for --help
+
     with pd.option_context("display.width", 160, "display.max_columns", 20):
         print(ranking[SHOWN].to_string(index=False, float_format=lambda x: f"{x:.3g}"))
     print(f"table: {table_path}")

@@ -49,7 +49,7 @@ import pandas as pd
 from fuzzytune._typing import FloatArray
 from fuzzytune.control.base import MATCH_FIELDS, EpisodeContext, ObservationBatch
 from fuzzytune.control.fuzzy import FuzzyController
-from fuzzytune.errors import DatasetError, FuzzytuneError, TuneError
+from fuzzytune.errors import FuzzytuneError, TuneError
 from fuzzytune.evaluation.metrics import (
     iterations_within,
     residual_px,
@@ -137,56 +137,43 @@ class TuneData:
     baseline_m: float = math.nan
 
 
-def _catalog_split(folder: Path) -> str:
-    """The split of a recording from the manifest of the dataset folder holding it."""
-    from fuzzytune.recordings.catalog import MANIFEST_FILE, open_dataset
-
-    folder = folder.resolve()
-    for root in (folder.parent, folder.parent.parent):
-        if (root / MANIFEST_FILE).is_file():
-            try:
-                ds = open_dataset(root)
-            except DatasetError as err:
-                log.warning("%s: dataset catalog unreadable, split unknown: %s", root, err)
-                return ""
-            for e in ds:
-                if Path(e.path).resolve() == folder:
-                    return e.split
-    return ""
-
-
 def split_recordings(
-    paths: Sequence[str | Path], *, with_disparity: bool = False
+    paths: Any, *, with_disparity: bool = False
 ) -> tuple[list[TuneData], list[TuneData]]:
     """Load recordings and separate them by split: ``(train, test)``.
 
     Parameters
     ----------
-    paths : sequence of path
-        Recording folders or folders of recordings (a dataset folder).
+    paths : path, sequence of paths, or recordings located by the catalog
+        Recording folders, folders of recordings (a dataset folder), an open dataset, or the
+        result of :func:`fuzzytune.recordings.catalog.select` (then nothing is resolved again:
+        :func:`fuzzytune.evaluation.tune.tune` locates its recordings once).
     with_disparity : bool
         Fill the sweeps' disparity column from their frames (for the disparity baseline).
 
     Notes
     -----
     Sweeps are read through :func:`fuzzytune.evaluation.sweep.load_tables` (the sweep's
-    cached tables). The split comes from the dataset manifest (``split.toml``), else from the
-    recording's ``meta["split"]``; a recording without one counts as train (logged).
+    cached tables). The split of every recording is the catalog's
+    (:meth:`~fuzzytune.recordings.catalog.Located.split_with`: the dataset's ``split.toml``,
+    else the ``split`` of a loose recording's metadata); a recording without one counts as
+    train (logged).
     """
-    from fuzzytune.evaluation.sweep import find_recordings, load_tables
+    from fuzzytune.evaluation.sweep import load_tables
+    from fuzzytune.recordings.catalog import select
     from fuzzytune.recordings.format import read_recording
 
     train: list[TuneData] = []
     test: list[TuneData] = []
     seen: set[str] = set()
-    for folder in find_recordings(paths):
-        key = str(folder.resolve())
+    for located in select(paths):
+        key = str(Path(located.path).resolve())
         if key in seen:
             continue
         seen.add(key)
-        rec = read_recording(folder)
+        rec = located.recording if located.recording is not None else read_recording(located.path)
         if rec.kind == "sweep":
-            table = load_tables([folder], with_disparity=with_disparity)[0]
+            table = load_tables([located], with_disparity=with_disparity)[0]
             d = TuneData(
                 table.recording_id,
                 table.split,
@@ -199,8 +186,8 @@ def split_recordings(
         else:
             meta = dict(rec.meta or {})
             d = TuneData(
-                str(meta.get("id") or folder.name),
-                str(meta.get("split") or "") or _catalog_split(folder),
+                str(meta.get("id") or Path(located.path).name),
+                located.split_with(meta),
                 None,
                 rec.steps,
                 tuple(rec.ground_truth_deg or ()),

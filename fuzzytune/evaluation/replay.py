@@ -274,11 +274,16 @@ match_at_limit : ndarray
         )
 
     @classmethod
-    def from_recording(cls, rec: Any, *, recording_id: str | None = None) -> SweepTable:
+    def from_recording(
+        cls, rec: Any, *, recording_id: str | None = None, split: str = ""
+    ) -> SweepTable:
         """Build the table of a :class:`fuzzytune.recordings.format.Recording` of kind sweep.
 
         Uses the steps' ``zncc``/``zncc_raw``/``depth_m`` columns and, when present, a
-        ``disparity_px`` column. Repeated angles keep their first row.
+        ``disparity_px`` column. Repeated angles keep their first row. ``split`` is stored as
+        given: the split of a recording is the catalog's to say
+        (:func:`fuzzytune.recordings.catalog.select`; :func:`fuzzytune.evaluation.sweep.
+        load_tables` asks it), never read here.
         """
         meta = dict(getattr(rec, "meta", {}) or {})
         rid = recording_id or str(meta.get("id") or meta.get("name") or _rec_name(rec))
@@ -327,7 +332,7 @@ match_at_limit : ndarray
             f_right_px=f_right,
             baseline_m=_float_or_nan(getattr(rec, "baseline_m", math.nan)),
             ground_truth_deg=tuple(getattr(rec, "ground_truth_deg", ()) or ()),
-            split=str(meta.get("split") or ""),
+            split=split,
             scene=str(scene.get("name", "")) if isinstance(scene, dict) else str(scene or ""),
             experiment=str(scene.get("experiment", "")) if isinstance(scene, dict) else "",
             **{k: opt(k) for k in MATCH_FIELDS if k in steps},

@@ -18,7 +18,6 @@ import logging
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -39,6 +38,7 @@ from fuzzytune.evaluation.replay import (
     replay,
     start_angles_deg,
 )
+from fuzzytune.recordings.catalog import find_recordings  # re-exported (its home: the catalog)
 from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS, RuleBase
 
 __all__ = [
@@ -223,51 +223,6 @@ def _run_task(task: _Task) -> tuple[pd.DataFrame, dict[str, int]]:
     return df, counts
 
 
-def find_recordings(paths: Iterable[str | os.PathLike[str]]) -> list[Path]:
-    """Recording folders in ``paths``: each path is a recording or a folder searched for them.
-
-    A recording folder is one holding ``recording.json``; results are sorted per path.
-    """
-    out: list[Path] = []
-    for p in paths:
-        path = Path(p)
-        if (path / "recording.json").is_file():
-            out.append(path)
-        elif path.is_dir():
-            found = sorted(q.parent for q in path.rglob("recording.json"))
-            if not found:
-                raise DatasetError(f"{path}: no recording (no recording.json) found in it")
-            out.extend(found)
-        else:
-            raise DatasetError(f"{path}: not a recording folder or a folder of recordings")
-    return out
-
-
-_DATASETS: dict[str, dict[str, str]] = {}
-
-
-def _split_of(folder: Path) -> str:
-    """The train/test split of a recording from its dataset's ``split.toml``, if it has one."""
-    from fuzzytune.recordings.catalog import MANIFEST_FILE, open_dataset
-
-    folder = Path(folder).resolve()
-    for root in (folder.parent, folder.parent.parent):
-        if not (root / MANIFEST_FILE).is_file():
-            continue
-        key = str(root)
-        if key not in _DATASETS:
-            try:
-                ds = open_dataset(root)
-            except DatasetError as err:
-                log.warning("%s: dataset catalog unreadable, split unknown: %s", root, err)
-                _DATASETS[key] = {}
-            else:
-                _DATASETS[key] = {str(Path(e.path).resolve()): e.split for e in ds}
-        if str(folder) in _DATASETS[key]:
-            return _DATASETS[key][str(folder)]
-    return ""
-
-
 def load_tables(
     recordings: Iterable[Any], *, split: str | None = None, with_disparity: bool = False
 ) -> list[SweepTable]:
@@ -276,8 +231,10 @@ def load_tables(
     Parameters
     ----------
     recordings : path, recording or iterable of them
-        Recording folders, folders of recordings, ``Recording`` objects or
-        :class:`SweepTable` objects.
+        Recording folders, folders of recordings, dataset folders, ``Recording`` objects,
+        open datasets or recordings already located by
+        :func:`fuzzytune.recordings.catalog.select`, and :class:`SweepTable` objects (kept as
+        they are).
     split : str, optional
         Keep only tables of this split (``"train"``/``"test"``).
     with_disparity : bool
@@ -285,84 +242,63 @@ def load_tables(
         ``match_confidence``, ...) on the stored images with :mod:`fuzzytune.observation`,
         for tables that lack it (frames measured this way replace a logged ``disparity_px``,
         so the replay sees exactly what the head loop computes).
-    """
-    from fuzzytune.recordings.catalog import SPLITS
-    from fuzzytune.recordings.format import Recording, read_recording
 
-    if split is not None and split not in SPLITS:
-        raise DatasetError(f"unknown split {split!r}; known: {', '.join(SPLITS)}")
-    if isinstance(recordings, str | os.PathLike | SweepTable | Recording):
-        recordings = [recordings]  # one path or recording, not an iterable of characters
-    tables: list[SweepTable] = []
-    paths: list[Any] = []
+    Notes
+    -----
+    Each recording's split is the catalog's (:meth:`~fuzzytune.recordings.catalog.Located.
+    split_with`); this function never reads a manifest or a split file.
+    """
+    import dataclasses
+
+    from fuzzytune.recordings import catalog
+    from fuzzytune.recordings.format import read_recording
+
+    if split is not None and split not in catalog.SPLITS:
+        raise DatasetError(f"unknown split {split!r}; known: {', '.join(catalog.SPLITS)}")
+    if isinstance(recordings, SweepTable):
+        recordings = [recordings]
+    elif catalog._is_one(recordings):
+        recordings = catalog.select(recordings)
+    selector = catalog.Selector()
+    items: list[SweepTable | catalog.Located] = []
     for item in recordings:
-        if isinstance(item, SweepTable | Recording):
-            paths.append(item)
+        if isinstance(item, SweepTable):
+            items.append(item)
         else:
-            paths.extend(find_recordings([item]))
-    for item in paths:
+            items.extend(catalog.select(item, selector=selector))
+    tables: list[SweepTable] = []
+    for item in items:
         if isinstance(item, SweepTable):
             tables.append(item)
             continue
-        if isinstance(item, Recording):
-            rec = item
+        if item.recording is not None:
+            rec = item.recording
             if rec.kind != "sweep":
                 log.info("%s: a %s recording, skipped by the sweep", rec.path, rec.kind)
                 continue
             table = SweepTable.from_recording(rec, recording_id=rec.path.name)
-            folder = rec.path
         else:
-            rec = read_recording(item)
+            rec = read_recording(item.path)
             if rec.kind != "sweep":
-                log.info("%s: a %s recording, skipped by the sweep", item, rec.kind)
+                log.info("%s: a %s recording, skipped by the sweep", item.path, rec.kind)
                 continue
-            table = load_sweep_table(item)
-            folder = Path(item)
-        if not table.split:
-            s = _split_of(folder)
-            if s:
-                import dataclasses
-
-                table = dataclasses.replace(table, split=s)
+            table = load_sweep_table(item.path)
+        own = item.split_with(rec.meta)
+        if table.split != own:
+            table = dataclasses.replace(table, split=own)
         if with_disparity and not table.has_match and (not split or table.split == split):
             table = _with_frame_match(table, rec)
         tables.append(table)
     if split:
         if tables and not any(t.split == split for t in tables):
-            raise DatasetError(_split_problem(split, tables, paths))
+            folders = [i.path for i in items if not isinstance(i, SweepTable)]
+            raise DatasetError(catalog.split_problem(split, [t.split for t in tables], folders))
         tables = [t for t in tables if t.split == split]
     ids = [t.recording_id for t in tables]
     dupes = sorted({i for i in ids if ids.count(i) > 1})
     if dupes:
         raise DatasetError(f"recording id(s) used twice: {', '.join(dupes)}")
     return tables
-
-
-def _split_problem(split: str, tables: Sequence[SweepTable], items: Sequence[Any]) -> str:
-    """One line: why no sweep of ``tables`` is in ``split`` (what is missing where)."""
-    from fuzzytune.recordings.catalog import MANIFEST_FILE, SPLIT_FILE
-
-    have = sorted({t.split for t in tables if t.split})
-    if have:
-        counts = ", ".join(f"{s}: {sum(t.split == s for t in tables)}" for s in have)
-        return f"--split {split}: no sweep recording in split {split!r} (splits found: {counts})"
-    folders = [Path(getattr(i, "path", i)) for i in items if not isinstance(i, SweepTable)]
-    roots = sorted({str(f.resolve().parent) for f in folders})
-    if not roots:
-        return f"--split {split}: the sweep tables given carry no split"
-    root = Path(roots[0])
-    where = root if len(roots) == 1 else f"{root} (and {len(roots) - 1} more)"
-    if not (root / MANIFEST_FILE).is_file():
-        missing = f"no {MANIFEST_FILE} in {where}"
-    elif not (root / SPLIT_FILE).is_file():
-        missing = f"no {SPLIT_FILE} in {where}"
-    else:
-        missing = f"{where}/{SPLIT_FILE} does not list these recordings"
-    return (
-        f"--split {split}: cannot tell the split of the recordings: {missing} and no "
-        "'split' in their recording.json (a dataset folder needs manifest.json and split.toml,"
-        " written by recordings.catalog.write_manifest; or leave out --split)"
-    )
 
 
 def _with_frame_match(table: SweepTable, rec: Any) -> SweepTable:

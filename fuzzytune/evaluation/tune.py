@@ -989,7 +989,7 @@ def _as_spec(spec: TuneSpec | str | Path | None, rulefile: Path | None) -> TuneS
 
 def tune(
     rulebase: RuleBase | str | Path,
-    recordings: Sequence[str | Path] | None = None,
+    recordings: Sequence[Any] | None = None,
     *,
     spec: TuneSpec | str | Path | None = None,
     objective: str | Callable[[RuleBase], float] | None = None,
@@ -1020,8 +1020,10 @@ def tune(
         and layout, only numbers changed, and ``name.tune.toml`` next to it is the default
         spec).
     recordings : sequence of path
-        Recording folders or dataset folders (with a split manifest). Only the **train**
-        recordings are used for tuning; the test ones only for the report.
+        Recording folders or dataset folders (with a split manifest), an open dataset, or
+        recordings located by :func:`fuzzytune.recordings.catalog.select`. The catalog says
+        each one's split, once; only the **train** recordings are used for tuning, the test
+        ones only for the report.
     spec : TuneSpec or path, optional
         What may change; default the file next to the rule file, else every MF parameter.
     objective : {"closed-loop", "imitation", "mixed"} or callable, optional
@@ -1101,6 +1103,7 @@ def tune(
     # seeds the closed-loop start angles (the optimiser's seed is the same number)
     data_seed = int(seed if seed is not None else the_spec.optimizer.seed)
     train = test = None
+    located: list[Any] = []  # the recordings as the catalog located them (with their split)
     if callable(objective):
         obj = objective
         data_id["objective"] = getattr(objective, "__qualname__", repr(objective))
@@ -1113,7 +1116,12 @@ def tune(
         needs_disparity = any(
             f.needs_disparity for f in resolve_features(rb.inputs, source=rb.source)
         )
-        train, test = objmod.split_recordings(recordings, with_disparity=needs_disparity)
+        from fuzzytune.recordings.catalog import select
+
+        # the catalog resolves each recording's dataset and split here, once; the objectives
+        # and the train/test table below reuse what it found
+        located = select(recordings)
+        train, test = objmod.split_recordings(located, with_disparity=needs_disparity)
         if not train:
             raise TuneError(
                 "no train recordings among "
@@ -1187,9 +1195,7 @@ def tune(
         result.paths["rulefile"] = str(outp)
     if evaluate and train is not None:
         ev_train, ev_test = (
-            objmod.split_recordings(recordings or [], with_disparity=True)
-            if baselines
-            else (train, test)
+            objmod.split_recordings(located, with_disparity=True) if baselines else (train, test)
         )
         result.table = objmod.evaluate_table(
             {"untuned": rb, "tuned": tuned},

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from fuzzytune.errors import DatasetError, VisionError
+from fuzzytune.plots._save import save_figure_file
 from fuzzytune.recordings.format import Recording
 from fuzzytune.vision.zncc import central_window
 from fuzzytune.vision.zncc import zncc as zncc_of
@@ -154,10 +155,8 @@ def save_recording_plot(rec: Recording, out: str | os.PathLike[str], *, dpi: int
     out = Path(out)
     fig = plot_recording(rec)
     plt = _pyplot()
-    try:
-        fig.savefig(out, dpi=dpi)
-    except (OSError, ValueError) as err:
-        raise DatasetError(f"{out}: cannot write the figure ({err})") from None
+    try:  # atomic: the old image or a complete new one; errors name ``out``
+        save_figure_file(fig, out, dpi=dpi, what="--out", error=DatasetError)
     finally:
         plt.close(fig)
     return out

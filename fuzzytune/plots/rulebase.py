@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from fuzzytune.errors import SpecError
+from fuzzytune.plots._save import save_figure_file
 from fuzzytune.spec.grammar import format_rule
 from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf
 from fuzzytune.spec.model import And, Is, RuleBase, Variable
@@ -461,7 +462,7 @@ def save_rulebase_plots(
 
     def save(fig: Figure, name: str) -> None:
         path = out / name
-        fig.savefig(path, dpi=dpi)
+        save_figure_file(fig, path, dpi=dpi)
         written.append(path)
         log.info("wrote %s", path)
 

@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from fuzzytune.errors import FuzzytuneError
+from fuzzytune.plots._save import save_figure_file
 from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
 
 __all__ = ["plot_method_heatmap", "plot_scene_curves", "save_sweep_plots"]
@@ -230,8 +231,10 @@ def save_sweep_plots(
     if (df["controller"] == "fuzzy").any():
         fig = plot_method_heatmap(df)
         path = out / "heatmap.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        try:
+            save_figure_file(fig, path, dpi=110)
+        finally:
+            plt.close(fig)
         written.append(path)
         have = df[df["controller"] == "fuzzy"][["aggregation", "defuzzification"]]
         if not ((have["aggregation"] == fuzzy[0]) & (have["defuzzification"] == fuzzy[1])).any():
@@ -246,7 +249,9 @@ def save_sweep_plots(
         labels=labels,
     )
     path = out / "scenes.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        save_figure_file(fig, path, dpi=110)
+    finally:
+        plt.close(fig)
     written.append(path)
     return written

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from fuzzytune.plots._save import save_figure_file
 from fuzzytune.spec.mf_kinds import evaluate_mf
 from fuzzytune.spec.model import RuleBase
 
@@ -30,8 +31,10 @@ def _mpl() -> Any:
 def save_figure(fig: Any, path: Any, *, dpi: int = 110) -> None:
     """Save a figure as PNG and close it (frees its memory)."""
     plt = _mpl()
-    fig.savefig(path, dpi=dpi, bbox_inches="tight")  # no clipped edge labels or legends
-    plt.close(fig)
+    try:  # atomic; no clipped edge labels or legends
+        save_figure_file(fig, path, dpi=dpi, bbox_inches="tight")
+    finally:
+        plt.close(fig)
 
 
 def plot_mf_comparison(

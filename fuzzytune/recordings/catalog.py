@@ -17,6 +17,16 @@ as ``head`` in the manifest), every head is in exactly one list, and every recor
 its head's side, so tuning on ``train`` never sees a test head. The ``sha256`` of a
 recording is the SHA-256 of its ``sha256sum``-style listing (``"<hex>  <path>\\n"`` per file,
 sorted by path), so one digest pins every byte of the recording.
+
+This module is the one place that resolves "a dataset and its split": :func:`select` turns the
+paths a user gives (recording folders, dataset folders, folders of recordings, ``Recording``
+objects, an open :class:`Dataset`) into :class:`Located` recordings, opening each dataset once,
+and names each recording's split. The sweep, the tuner, its objectives and the demo ask it
+(``Located.split_with(meta)``); none of them reads ``manifest.json`` or ``split.toml``. The rule:
+a recording listed in a dataset's manifest has the split ``split.toml`` gives it; a recording
+outside any dataset has the ``split`` of its ``recording.json``, if any (else ``""``: unknown).
+
+Importing this module is cheap (no pandas): the recording reader is imported on first need.
 """
 
 from __future__ import annotations
@@ -26,14 +36,17 @@ import json
 import logging
 import os
 import re
-from collections.abc import Iterator, Mapping
+import sys
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from fuzzytune import _files
 from fuzzytune.errors import DatasetError
-from fuzzytune.recordings.format import META_FILE, Recording, read_recording
+
+if TYPE_CHECKING:  # the reader imports pandas: imported where a recording is read
+    from fuzzytune.recordings.format import Recording
 
 __all__ = [
     "DATASET_FORMAT",
@@ -43,8 +56,13 @@ __all__ = [
     "SPLITS",
     "CatalogEntry",
     "Dataset",
+    "Located",
+    "Selector",
     "bundled_dataset_dir",
+    "find_recordings",
     "open_dataset",
+    "select",
+    "split_problem",
     "sha256_file",
     "write_manifest",
 ]
@@ -56,6 +74,8 @@ DATASET_VERSION = "1.0"
 MANIFEST_FILE = "manifest.json"
 SPLIT_FILE = "split.toml"
 SPLITS = ("train", "test")
+#: The metadata file that makes a folder a recording (``recordings.format.META_FILE``).
+META_FILE = "recording.json"
 ENV_VAR = "FUZZYTUNE_DATASET"
 _IGNORED_SUFFIXES = (".tmp",)
 #: Limits checked before parsing (``fuzzytune._files``).
@@ -139,6 +159,7 @@ class Dataset:
         self.entries = entries
         self._by_name = {e.name: e for e in entries}
         self._head_split: dict[str, str] = {}
+        self._by_path: dict[str, CatalogEntry] | None = None
 
     def __len__(self) -> int:
         return len(self.entries)
@@ -181,8 +202,26 @@ class Dataset:
         """Head -> split from ``split.toml``'s ``[heads]`` table (empty without one)."""
         return dict(self._head_split)
 
+    def split(self, name: str) -> list[CatalogEntry]:
+        """The entries of one split (``"train"`` or ``"test"``), in manifest order."""
+        if name not in SPLITS:
+            raise DatasetError(f"unknown split {name!r}; known: {', '.join(SPLITS)}")
+        return [e for e in self.entries if e.split == name]
+
+    def recordings(self, split: str | None = None, kind: str | None = None) -> list[Path]:
+        """Folders of the recordings, optionally only one split or kind, in manifest order."""
+        return [self[n].path for n in self.names(split, kind)]
+
+    def entry_at(self, folder: str | os.PathLike[str]) -> CatalogEntry | None:
+        """The entry whose folder is ``folder`` (symlinks resolved), or None."""
+        if self._by_path is None:
+            self._by_path = {str(Path(e.path).resolve()): e for e in self.entries}
+        return self._by_path.get(str(Path(folder).resolve()))
+
     def open(self, name: str, **kwargs: Any) -> Recording:
         """Read one recording by name (keyword arguments go to :func:`read_recording`)."""
+        from fuzzytune.recordings.format import read_recording
+
         return read_recording(self[name].path, **kwargs)
 
     def verify(self) -> None:
@@ -431,6 +470,196 @@ def open_dataset(path: str | os.PathLike[str] | None = None, *, verify: bool = F
     return ds
 
 
+def find_recordings(paths: Iterable[str | os.PathLike[str]]) -> list[Path]:
+    """Recording folders in ``paths``: each path is a recording or a folder searched for them.
+
+    A recording folder is one holding ``recording.json``; results are sorted per path.
+
+    Raises
+    ------
+    DatasetError
+        A path that is neither a recording nor a folder holding one.
+    """
+    out: list[Path] = []
+    for p in paths:
+        path = Path(p)
+        if (path / META_FILE).is_file():
+            out.append(path)
+        elif path.is_dir():
+            found = sorted(q.parent for q in path.rglob(META_FILE))
+            if not found:
+                raise DatasetError(f"{path}: no recording (no {META_FILE}) found in it")
+            out.extend(found)
+        else:
+            raise DatasetError(f"{path}: not a recording folder or a folder of recordings")
+    return out
+
+
+@dataclass(frozen=True)
+class Located:
+    """A recording found by :func:`select`, with what the catalog knows of it.
+
+    Attributes
+    ----------
+    path : Path
+        The recording folder (as found under the path given; a dataset's entries: resolved).
+    entry : CatalogEntry or None
+        Its manifest entry when a dataset lists it, else None (a recording outside any
+        dataset, or one its dataset's manifest does not list or cannot be read).
+    recording : Recording or None
+        The ``Recording`` object when one was given (the catalog itself reads no recording).
+    """
+
+    path: Path
+    entry: CatalogEntry | None = None
+    recording: Any = None
+
+    @property
+    def split(self) -> str:
+        """The split ``split.toml`` gives it, or ``""`` outside a dataset."""
+        return self.entry.split if self.entry is not None else ""
+
+    def split_with(self, meta: Mapping[str, Any] | None) -> str:
+        """The recording's split, given its metadata (``recording.json``).
+
+        A recording of a dataset: the dataset's split (``split.toml``, the single source;
+        the metadata is not consulted). Outside any dataset: ``meta["split"]`` when it is
+        ``"train"`` or ``"test"``, else ``""`` (unknown; the tuner counts it as train).
+        """
+        if self.entry is not None:
+            return self.entry.split
+        given = str((meta or {}).get("split") or "")
+        if given and given not in SPLITS:
+            raise DatasetError(
+                f"{self.path / META_FILE}: split: expected one of {', '.join(SPLITS)}, "
+                f"got {given[:40]!r}"
+            )
+        return given
+
+    def __fspath__(self) -> str:
+        return os.fspath(self.path)
+
+    def __str__(self) -> str:
+        return str(self.path)
+
+
+class Selector:
+    """Resolves recordings to their dataset entries (so their splits); each dataset is read
+    once per selector.
+
+    The dataset of a recording folder is the folder holding it or the one above that (a
+    recording named ``group/name``), when it holds a ``manifest.json``. A manifest that
+    cannot be read is logged once and its recordings count as outside any dataset.
+    """
+
+    def __init__(self) -> None:
+        self._datasets: dict[str, Dataset | None] = {}
+
+    def dataset(self, root: str | os.PathLike[str]) -> Dataset | None:
+        """The dataset at ``root`` (opened on first use), or None when it cannot be read."""
+        key = str(Path(root).resolve())
+        if key not in self._datasets:
+            try:
+                self._datasets[key] = open_dataset(root)
+            except DatasetError as err:
+                log.warning("%s: dataset catalog unreadable, split unknown: %s", root, err)
+                self._datasets[key] = None
+        return self._datasets[key]
+
+    def add(self, ds: Dataset) -> None:
+        """Use an already open dataset for the recordings under its root."""
+        self._datasets[str(Path(ds.root).resolve())] = ds
+
+    def entry_of(self, folder: str | os.PathLike[str]) -> CatalogEntry | None:
+        """The manifest entry of a recording folder, or None outside a dataset."""
+        resolved = Path(folder).resolve()
+        for root in (resolved.parent, resolved.parent.parent):
+            if not (root / MANIFEST_FILE).is_file():
+                continue
+            ds = self.dataset(root)
+            entry = ds.entry_at(resolved) if ds is not None else None
+            if entry is not None:
+                return entry
+        return None
+
+    def locate(self, item: Any) -> list[Located]:
+        """The recordings of one item: a path (recording, dataset or folder of recordings), a
+        ``Recording``, a :class:`Dataset` (its manifest's recordings) or a :class:`Located`."""
+        if isinstance(item, Located):
+            return [item]
+        if isinstance(item, Dataset):
+            self.add(item)
+            return [Located(e.path, e) for e in sorted(item.entries, key=lambda e: e.path)]
+        if not isinstance(item, str | os.PathLike):
+            from fuzzytune.recordings.format import Recording
+
+            if isinstance(item, Recording):
+                return [Located(item.path, self.entry_of(item.path), item)]
+            raise DatasetError(
+                f"expected a recording folder, a dataset or a Recording, got {type(item).__name__}"
+            )
+        return [Located(folder, self.entry_of(folder)) for folder in find_recordings([item])]
+
+
+def select(items: Any, *, selector: Selector | None = None) -> list[Located]:
+    """The recordings of ``items``, each with its dataset entry (so its split).
+
+    Parameters
+    ----------
+    items : path, Recording, Dataset, Located or an iterable of them
+        Recording folders, dataset folders or folders of recordings (searched for
+        ``recording.json``), ``Recording`` objects, open datasets, or recordings already
+        located (passed through: nothing is resolved twice).
+    selector : Selector, optional
+        Share opened datasets with other calls.
+
+    Returns
+    -------
+    list of Located
+        In the order given; a folder's recordings sorted by path.
+    """
+    selector = selector if selector is not None else Selector()
+    if _is_one(items):
+        items = [items]  # one path or recording, not an iterable of characters
+    out: list[Located] = []
+    for item in items:
+        out.extend(selector.locate(item))
+    return out
+
+
+def _is_one(items: Any) -> bool:
+    if isinstance(items, str | os.PathLike | Dataset | Located):
+        return True
+    # a Recording exists only once its module is imported: no import (pandas) just to ask
+    fmt = sys.modules.get("fuzzytune.recordings.format")
+    return fmt is not None and isinstance(items, fmt.Recording)
+
+
+def split_problem(split: str, found: Sequence[str], folders: Sequence[Path]) -> str:
+    """One line: why no recording is in ``split`` (the splits ``found``, else what is missing
+    in the dataset folder of ``folders``)."""
+    have = sorted({s for s in found if s})
+    if have:
+        counts = ", ".join(f"{s}: {sum(f == s for f in found)}" for s in have)
+        return f"--split {split}: no sweep recording in split {split!r} (splits found: {counts})"
+    roots = sorted({str(Path(f).resolve().parent) for f in folders})
+    if not roots:
+        return f"--split {split}: the sweep tables given carry no split"
+    root = Path(roots[0])
+    where = root if len(roots) == 1 else f"{root} (and {len(roots) - 1} more)"
+    if not (root / MANIFEST_FILE).is_file():
+        missing = f"no {MANIFEST_FILE} in {where}"
+    elif not (root / SPLIT_FILE).is_file():
+        missing = f"no {SPLIT_FILE} in {where}"
+    else:
+        missing = f"{where}/{SPLIT_FILE} does not list these recordings"
+    return (
+        f"--split {split}: cannot tell the split of the recordings: {missing} and no "
+        "'split' in their recording.json (a dataset folder needs manifest.json and split.toml,"
+        " written by recordings.catalog.write_manifest; or leave out --split)"
+    )
+
+
 def write_manifest(
     root: str | os.PathLike[str],
     split: Mapping[str, str],
@@ -461,6 +690,8 @@ def write_manifest(
     Path
         The manifest path.
     """
+    from fuzzytune.recordings.format import read_recording
+
     root = Path(root)
     folders = sorted(p.parent for p in root.rglob(META_FILE))
     records = []

@@ -60,6 +60,10 @@ __all__ = [
     "read_recording",
     "check_recording",
     "validate_meta",
+    "check_calibration",
+    "check_split_heads",
+    "FOV_LIMITS_DEG",
+    "FOV_USUAL_DEG",
 ]
 
 log = logging.getLogger(__name__)
@@ -264,6 +268,118 @@ def _check_version(meta: Mapping, where: str) -> tuple[int, int]:
     return major, minor
 
 
+#: Field of view (degrees, each axis) a pinhole camera's ``f_px`` must imply with its image
+#: size: ``fov = 2 atan(size_px / (2 f_px))``. Outside ``FOV_LIMITS_DEG`` the calibration is
+#: refused (for a 160 px wide image: f_px below 0.7 or above 18,300); outside
+#: ``FOV_USUAL_DEG`` (a strong telephoto or an extreme wide angle, which a real head may
+#: have) it is a warning.
+FOV_LIMITS_DEG = (0.5, 179.0)
+FOV_USUAL_DEG = (2.0, 150.0)
+
+
+def _fov_deg(size_px: float, f_px: float) -> float:
+    return math.degrees(2.0 * math.atan(size_px / (2.0 * f_px)))
+
+
+def check_calibration(camera: Mapping[str, Any], where: str) -> list[str]:
+    """Check that a camera calibration is physically plausible; return the warnings.
+
+    ``camera`` holds ``f_px`` (and optionally ``fy_px``), ``cx_px``, ``cy_px``,
+    ``width_px``, ``height_px`` (already type-checked). Refused with one line naming
+    ``where`` and the key: a focal length whose field of view is outside
+    :data:`FOV_LIMITS_DEG`, a principal point outside the image
+    (``0 <= cx_px <= width_px``, ``0 <= cy_px <= height_px``; the intrinsics describe the
+    full sensor image, a crop is the frame geometry's business). Warned: a field of view
+    outside :data:`FOV_USUAL_DEG`.
+
+    Raises
+    ------
+    DatasetError
+        An implausible calibration.
+    """
+    width, height = float(camera["width_px"]), float(camera["height_px"])
+    lo, hi = FOV_LIMITS_DEG
+    usual_lo, usual_hi = FOV_USUAL_DEG
+    warnings: list[str] = []
+    axes = [("f_px", width, "horizontal", "width_px")]
+    axes.append(("fy_px" if "fy_px" in camera else "f_px", height, "vertical", "height_px"))
+    for key, size, axis, size_key in axes:
+        f = float(camera[key])
+        fov = _fov_deg(size, f)
+        f_min = size / (2.0 * math.tan(math.radians(hi) / 2.0))
+        f_max = size / (2.0 * math.tan(math.radians(lo) / 2.0))
+        if not lo <= fov <= hi:
+            raise DatasetError(
+                f"{where}.{key}: {f:g} px gives a {axis} field of view of {fov:.3g} deg with "
+                f"{size_key} {size:g}; expected {lo:g} to {hi:g} deg (f_px from {f_min:.3g} to "
+                f"{f_max:.3g} px): is it in pixels, of this image size?"
+            )
+        if not usual_lo <= fov <= usual_hi:
+            warnings.append(
+                f"{where}.{key}: {f:g} px gives a {axis} field of view of {fov:.3g} deg "
+                f"({size_key} {size:g}), outside the usual {usual_lo:g} to {usual_hi:g} deg; "
+                "check the calibration"
+            )
+    for key, size, size_key in (("cx_px", width, "width_px"), ("cy_px", height, "height_px")):
+        value = float(camera[key])
+        if not 0.0 <= value <= size:
+            raise DatasetError(
+                f"{where}.{key}: the principal point {value:g} px is outside the image "
+                f"({size_key} {size:g}); expected 0 to {size:g} px"
+            )
+    return warnings
+
+
+def check_split_heads(
+    source: str,
+    heads: Mapping[str, Sequence[str]] | None,
+    recording_heads: Mapping[str, str] | None = None,
+) -> None:
+    """Check a split BY HEAD (``split.toml``'s ``[heads]`` table) before it is used.
+
+    Parameters
+    ----------
+    source : str
+        The split file, for messages.
+    heads : mapping or None
+        The parsed ``[heads]`` table (``{"train": [...], "test": [...]}``); ``None`` when the
+        file has none (a split by recording: nothing to check here).
+    recording_heads : mapping, optional
+        Recording name -> its head's name (``head.name`` of its metadata), to check that
+        every head named has a recording.
+
+    Raises
+    ------
+    DatasetError
+        One line naming ``source`` and the key: a ``[heads]`` table that names no head, or
+        no head on one side (a split by head with nothing held out, or nothing to tune on),
+        or a head no recording has.
+    """
+    if heads is None:
+        return
+    train, test = list(heads.get("train", []) or []), list(heads.get("test", []) or [])
+    if not train and not test:
+        raise DatasetError(
+            f"{source}: heads: names no heads; expected head names in heads.train and "
+            "heads.test (or no [heads] table, for a split by recording)"
+        )
+    for side, names in (("train", train), ("test", test)):
+        if not names:
+            raise DatasetError(
+                f"{source}: heads.{side}: names no head; a split by head needs at least one "
+                "head on each side"
+            )
+    if recording_heads is not None:
+        have = set(recording_heads.values())
+        for side, names in (("train", train), ("test", test)):
+            for name in names:
+                if name not in have:
+                    raise DatasetError(
+                        f"{source}: heads.{side}: head {name!r} has no recording (heads of the "
+                        f"recordings: {', '.join(sorted(have)) or 'none'})"
+                    )
+
+
 def validate_meta(meta: Mapping, *, source: str = META_FILE) -> dict[str, Any]:
     """Check a metadata table and return it as a plain dict.
 
@@ -322,6 +438,8 @@ def validate_meta(meta: Mapping, *, source: str = META_FILE) -> dict[str, Any]:
         _number(c, "cy_px", path)
         _integer(c, "width_px", path, minimum=1)
         _integer(c, "height_px", path, minimum=1)
+        for warning in check_calibration(c, path):
+            log.warning("%s", warning)
     scene = _section(meta, "scene", where)
     if not isinstance(scene.get("name"), str) or not scene.get("name"):
         raise DatasetError(

@@ -1,0 +1,51 @@
+"""Save a Matplotlib figure atomically (every PNG fuzzytune writes goes through here).
+
+The figure is rendered into a unique temporary file beside the target (``O_EXCL``: a planted
+file or symlink is never followed), synced and renamed over it (:func:`fuzzytune._files.
+atomic_write_with`): a Ctrl-C, a SIGKILL or a full disk leaves the old image or none, never a
+truncated one, and a full disk is one line naming the real file.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from fuzzytune import _files
+from fuzzytune.errors import FuzzytuneError
+
+__all__ = ["save_figure_file"]
+
+
+def save_figure_file(
+    fig: Any,
+    path: str | os.PathLike[str],
+    *,
+    dpi: int = 110,
+    what: str = "plot",
+    error: type[FuzzytuneError] = FuzzytuneError,
+    **savefig_kwargs: Any,
+) -> Path:
+    """Write ``fig`` to ``path`` atomically; the format follows the suffix (no suffix: PNG).
+
+    Raises ``error`` (one line naming ``path``) for an OS error while writing and for a
+    suffix Matplotlib cannot write. The figure is not closed.
+    """
+    target = Path(path)
+    fmt = target.suffix.lower().lstrip(".") or "png"
+    supported = fig.canvas.get_supported_filetypes()
+    if fmt not in supported:
+        raise _files.make_error(
+            error,
+            target,
+            what,
+            f"cannot write a .{fmt} image; expected one of "
+            + ", ".join(f".{k}" for k in sorted(supported)),
+        )
+    return _files.atomic_write_with(
+        target,
+        lambda fh: fig.savefig(fh, format=fmt, dpi=dpi, **savefig_kwargs),
+        what=what,
+        error=error,
+    )
