@@ -207,8 +207,22 @@ def _copy_input(src: Path, out: Path) -> Path:
     """A copy of an input file in ``out/inputs/`` (the report links it, not the original)."""
     dst = out / "inputs" / src.name
     dst.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(src, dst)
+    # atomic (temporary file, rename): a planted link at dst is replaced, never followed
+    _files.atomic_write(dst, _files.read_bytes(src, what="input", max_bytes=1 << 30))
     return dst
+
+
+def _write_csv(df: pd.DataFrame, path: Path) -> None:
+    """A table written whole and renamed: a kill or a full disk never leaves a torn CSV."""
+    _files.atomic_write(path, df.to_csv(index=False), what="table")
+
+
+def _remove_stale(target: Path) -> None:
+    """Remove an earlier demo's file or folder; a symbolic link is removed, never followed."""
+    if target.is_symlink() or (target.exists() and not target.is_dir()):
+        target.unlink()
+    elif target.is_dir():
+        shutil.rmtree(target)
 
 
 def run_demo(
@@ -276,13 +290,6 @@ def run_demo(
     budget = BUDGETS[mode]
     starts = int(budget["sweep_starts"])
     out = Path(out_dir)
-    for stale in ("plots", "sweep", "inputs", "compare", "index.html", "summary.json"):
-        target = out / stale
-        if target.is_dir():
-            shutil.rmtree(target)
-        elif target.exists():
-            target.unlink()
-    out.mkdir(parents=True, exist_ok=True)
     rulefile = Path(rulefile)
     data_dir = Path(dataset) if dataset is not None else bundled_dataset_dir()
     designs: dict[str, Path] = {"paper": rulefile}
@@ -290,6 +297,15 @@ def run_demo(
         designs["disparity"] = Path(disparity_rulefile)
     if transfer_rulefile is not None:
         designs["transfer"] = Path(transfer_rulefile)
+    # Before anything is removed or computed: the output folder is not, does not contain and
+    # does not lie inside an input (rule files, dataset, head).
+    _files.check_output(
+        out, inputs=[*designs.values(), data_dir, Path(head)], force=True, what="--out",
+        folder=True,
+    )  # fmt: skip
+    for stale in ("plots", "sweep", "inputs", "compare", "index.html", "summary.json", *designs):
+        _remove_stale(out / stale)
+    out.mkdir(parents=True, exist_ok=True)
     plan = stage_names(list(designs))
     timings: dict[str, float] = {}
     notes = _NoteCollector()
@@ -339,9 +355,9 @@ def run_demo(
     episodes = _named(episodes, design=stem["paper"])
     sweep_dir = out / "sweep"
     sweep_dir.mkdir(parents=True, exist_ok=True)
-    episodes.to_csv(sweep_dir / "episodes.csv", index=False)
+    _write_csv(episodes, sweep_dir / "episodes.csv")
     ranking = summarize(episodes, by=["name"]).rename(columns={"name": "controller"})
-    ranking.to_csv(sweep_dir / "ranking.csv", index=False)
+    _write_csv(ranking, sweep_dir / "ranking.csv")
     curves = {t.recording_id: (t.theta_deg, t.zncc) for t in test_tables}
     truth = {t.recording_id: t.ground_truth_deg for t in test_tables}
     sweep_plots = save_sweep_plots(
@@ -365,8 +381,7 @@ def run_demo(
     outcomes: dict[str, dict[str, Any]] = {}
     for design, design_file in designs.items():
         d_out = out / design
-        if d_out.exists():
-            shutil.rmtree(d_out)
+        _remove_stale(d_out)
         d_out.mkdir(parents=True)
         if design != "paper":
             inputs[f"rule file ({design})"] = _copy_input(design_file, out)
@@ -496,15 +511,15 @@ def run_demo(
     both = pd.concat(parts, ignore_index=True)
     compare_dir = out / "compare"
     compare_dir.mkdir(parents=True, exist_ok=True)
-    both.to_csv(compare_dir / "episodes.csv", index=False)
+    _write_csv(both, compare_dir / "episodes.csv")
     order = list(dict.fromkeys(both["name"]))
     tuning_table = summarize(both, by=["name", "split"]).rename(columns={"name": "controller"})
     tuning_table = _in_order(tuning_table, order)
-    tuning_table.to_csv(compare_dir / "train_test.csv", index=False)
+    _write_csv(tuning_table, compare_dir / "train_test.csv")
     compare_plot = _plot_comparison(tuning_table, compare_dir / "success_iterations.png")
     head_table = _by_head(both, located, order)
     if head_table is not None:
-        head_table.to_csv(compare_dir / "by_head.csv", index=False)
+        _write_csv(head_table, compare_dir / "by_head.csv")
     per_train = starts * len(train_tables)
     end("compare", f"{len(both)} episodes: per controller {per_train} train, {per_controller} test")
 

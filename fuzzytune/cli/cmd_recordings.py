@@ -135,39 +135,14 @@ def run_plot(args: argparse.Namespace) -> int:
         out = Path.cwd() / f"{Path(args.path).resolve().name}-zncc.png"
     _files.check_output(out, inputs=[args.path], force=args.force, what="--out", error=DatasetError)
     rec = read_recording(args.path)
-    written = _write_atomically(out, lambda tmp: save_recording_plot(rec, tmp))
+    # atomic (temporary file beside it, renamed): the old image or a complete new one; a
+    # full disk is one line naming ``out``
+    written = save_recording_plot(rec, out)
     if args.json:
         print(json.dumps({"recording": str(args.path), "file": str(written)}, indent=2))
     else:
         print(f"wrote {written}")
     return 0
-
-
-def _write_atomically(out: Path, write: Any) -> Path:
-    """Let ``write(tmp)`` fill a unique temporary file beside ``out``, then rename it.
-
-    The temporary file is created with ``O_EXCL`` (``tempfile.mkstemp``) and keeps the
-    suffix (the image format follows it), so nothing planted at ``out`` is written through.
-    """
-    import os
-    import tempfile
-
-    folder = out.parent if str(out.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{out.name}.", suffix=out.suffix)
-    except OSError as err:
-        raise DatasetError(f"{out}: --out: cannot create a file here: {err.strerror}") from None
-    try:
-        os.fchmod(fd, _files.new_file_mode())  # mkstemp makes 0600; a plot is an ordinary file
-    finally:
-        os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
 
 
 def run_list(args: argparse.Namespace) -> int:

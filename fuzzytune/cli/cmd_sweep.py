@@ -119,6 +119,18 @@ def _jsonable(v: object) -> object:
 
 
 def run(args: argparse.Namespace) -> int:
+    from fuzzytune.evaluation._parallel import terminate_as_interrupt
+
+    # SIGTERM like Ctrl-C: the workers are stopped, one line, exit 130
+    with terminate_as_interrupt():
+        return _run(args)
+
+
+#: What ``sweep`` writes into ``--out`` (besides ``episodes.parquet`` with --format parquet).
+OUTPUT_FILES = ("episodes.csv", "episodes.parquet", "ranking.csv", "heatmap.png", "scenes.png")
+
+
+def _run(args: argparse.Namespace) -> int:
     from fuzzytune.evaluation.replay import ReplayConfig, ServoLimits
     from fuzzytune.evaluation.sweep import load_tables, summarize, sweep
 
@@ -138,6 +150,10 @@ def run(args: argparse.Namespace) -> int:
         raise FuzzytuneError(
             f"--out {args.out}: cannot create the output folder: {err.strerror or err}"
         ) from None
+    for name in OUTPUT_FILES:  # before any work: a folder in a file's place
+        place = out / name
+        if place.is_dir() and not place.is_symlink():
+            raise FuzzytuneError(f"{place}: --out: is a folder; sweep writes a file of this name")
     tables = load_tables(recordings, split=args.split, with_disparity=not args.no_baselines)
     df = sweep(
         args.rulefile,
@@ -158,21 +174,22 @@ def run(args: argparse.Namespace) -> int:
     ranking = summarize(df)
     table_path = out / f"episodes.{args.format}"
     ranking_path = out / "ranking.csv"
-    try:
-        if args.format == "parquet":
-            df.to_parquet(table_path, index=False)
-        else:
-            # Baselines have no methods: '-' in the CSV (not an empty cell), so a reader sees
-            # one type per column (no pandas DtypeWarning).
-            methods = ("aggregation", "defuzzification")
-            filled = {c: df[c].where(df[c].map(lambda v: isinstance(v, str) and v != ""), "-")
-                      for c in methods if c in df}  # fmt: skip
-            df.assign(**filled).to_csv(table_path, index=False)
-        ranking.to_csv(ranking_path, index=False)
-    except OSError as err:
-        raise FuzzytuneError(
-            f"{err.filename or out}: cannot write the results: {err.strerror or err}"
-        ) from None
+    # Each table is written whole to a temporary file and renamed (a kill or a full disk
+    # leaves the old table or none, never a torn one; a full disk names the table).
+    if args.format == "parquet":
+        _files.atomic_write_with(
+            table_path, lambda fh: df.to_parquet(fh, index=False), what="episodes table"
+        )
+    else:
+        # Baselines have no methods: '-' in the CSV (not an empty cell), so a reader sees
+        # one type per column (no pandas DtypeWarning).
+        methods = ("aggregation", "defuzzification")
+        filled = {c: df[c].where(df[c].map(lambda v: isinstance(v, str) and v != ""), "-")
+                  for c in methods if c in df}  # fmt: skip
+        _files.atomic_write(
+            table_path, df.assign(**filled).to_csv(index=False), what="episodes table"
+        )
+    _files.atomic_write(ranking_path, ranking.to_csv(index=False), what="ranking table")
     plots: list[str] = []
     if not args.no_plots:
         from fuzzytune.plots.sweep import save_sweep_plots

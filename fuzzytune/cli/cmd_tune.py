@@ -87,7 +87,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-baselines", action="store_true", help="leave baselines out of the table")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
-    p.set_defaults(func=_run)
+    p.set_defaults(func=_run_guarded)
+
+
+def _run_guarded(args: argparse.Namespace) -> int:
+    from fuzzytune.evaluation._parallel import terminate_as_interrupt
+
+    # SIGTERM like Ctrl-C: the workers are stopped, one line, exit 130
+    with terminate_as_interrupt():
+        return _run(args)
 
 
 def _check_outputs(args: argparse.Namespace) -> None:

@@ -71,6 +71,7 @@ import scipy.optimize
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.errors import EngineError, SpecError, TuneError
+from fuzzytune.evaluation import _parallel
 from fuzzytune.evaluation._params import (
     LOCATION_PARAMS,
     POLISH_METHODS,
@@ -423,18 +424,25 @@ class _ProcessMap:
         fork = sys.platform.startswith("linux") and "fork" in methods
         ctx = multiprocessing.get_context("fork" if fork else "spawn")
         self.n = n
-        self._pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=n, mp_context=ctx, initializer=_init_worker, initargs=(func,)
-        )
+        # workers die with this process (SIGKILL included) and leave Ctrl-C to it
+        self._pool = _parallel.local_pool(n, ctx, initializer=_init_worker, initargs=(func,))
+        self._ok = True
 
     def __call__(self, func: Callable[..., float], iterable: Iterable[FloatArray]) -> list[float]:
         # `func` is SciPy's wrapper of the same objective the workers already hold.
         xs = [np.asarray(x, dtype=float) for x in iterable]
         chunk = max(1, len(xs) // (4 * self.n))
-        return list(self._pool.map(_call_worker, xs, chunksize=chunk))
+        self._ok = False
+        try:
+            out = list(self._pool.map(_call_worker, xs, chunksize=chunk))
+        except concurrent.futures.process.BrokenProcessPool as err:
+            raise _parallel.worker_died(err, where="tune") from None
+        self._ok = True
+        return out
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        # after an interrupt or an error: terminate the workers instead of waiting for them
+        _parallel.stop_pool(self._pool, wait=self._ok)
 
 
 def _dask_eval(x: FloatArray, objective: Callable[[FloatArray], float]) -> float:
@@ -450,16 +458,21 @@ class _DaskMap:
         if isinstance(scheduler, Client):
             self.client, self._own = scheduler, False
         else:
-            try:
-                self.client, self._own = Client(str(scheduler), timeout=30), True
-            except (OSError, TimeoutError) as err:
-                raise TuneError(f"cannot reach the Dask scheduler {scheduler!r}: {err}") from None
+            # probed first: one line naming the address within seconds when it is silent,
+            # unreachable or not a Dask scheduler
+            self.client = _parallel.connect_client(str(scheduler), error=TuneError)
+            self._own = True
         self._func = self.client.scatter(func, broadcast=True)
 
     def __call__(self, func: Callable[..., float], iterable: Iterable[FloatArray]) -> list[float]:
         xs = [np.asarray(x, dtype=float) for x in iterable]
         futures = self.client.map(_dask_eval, xs, objective=self._func, pure=False)
-        return list(self.client.gather(futures))
+        try:
+            return list(self.client.gather(futures))
+        except Exception as err:
+            if _parallel.is_killed_worker(err):
+                raise _parallel.worker_died(err, where=_parallel.desc_of(self.client)) from None
+            raise
 
     def close(self) -> None:
         if self._own:
