@@ -150,5 +150,7 @@ def write_examples(dest: str | Path, *, overwrite: bool = False) -> list[Path]:
                 f"{dst_file.parent}: cannot create the folder: {err.strerror or err}"
             ) from None
         data = _files.read_bytes(src_file, what="example file", max_bytes=1 << 30)
-        _files.atomic_write(dst_file, data, what="example file")
+        # no fsync per file (hundreds of small copies of packaged files, written again by a
+        # re-run): a kill still leaves each file old or whole, as the rename is atomic
+        _files.atomic_write(dst_file, data, what="example file", fsync=False)
     return [dest / folder for folder in EXAMPLE_FOLDERS]

@@ -417,3 +417,58 @@ def test_strict_json_is_readable_by_any_json_reader(tmp_path):
         "p": str(tmp_path),
         "1": [True, None],
     }
+
+
+@pytest.mark.parametrize("writer", ["atomic_write", "atomic_write_with"])
+def test_a_full_disk_names_the_target_and_keeps_the_old_file(tmp_path, writer):
+    import resource
+    import subprocess
+    import sys
+
+    target = tmp_path / "out.bin"
+    target.write_bytes(b"old")
+    # RLIMIT_FSIZE (``ulimit -f``) in a child: the write fails with EFBIG "File too large"
+    code = (
+        "import sys; from fuzzytune import _files\n"
+        f"w = _files.{writer}\n"
+        "data = b'x' * 100_000\n"
+        "arg = data if w is _files.atomic_write else (lambda fh: fh.write(data))\n"
+        "try:\n"
+        f"    w({str(target)!r}, arg)\n"
+        "except _files.FuzzytuneError as err:\n"
+        "    print(err); sys.exit(2)\n"
+    )
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))
+
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, preexec_fn=limit, timeout=60
+    )
+    assert res.returncode == 2, res.stderr
+    assert res.stdout.strip() == f"{target}: output file: cannot write: File too large"
+    assert target.read_bytes() == b"old"
+    assert [p.name for p in tmp_path.iterdir()] == ["out.bin"]
+
+
+def test_atomic_write_with_streams_with_the_umask_mode_and_cleans_up_on_interrupt(tmp_path):
+    target = tmp_path / "t.bin"
+    old = os.umask(0o022)
+    try:
+        _files.atomic_write_with(target, lambda fh: fh.write(b"abc"), fsync=False)
+    finally:
+        os.umask(old)
+    assert target.read_bytes() == b"abc" and target.stat().st_mode & 0o777 == 0o644
+
+    def interrupted(fh) -> None:
+        fh.write(b"half")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        _files.atomic_write_with(target, interrupted)
+    assert target.read_bytes() == b"abc" and [p.name for p in tmp_path.iterdir()] == ["t.bin"]
+    victim = tmp_path / "victim"
+    victim.write_bytes(b"keep")
+    (tmp_path / "link").symlink_to(victim)
+    _files.atomic_write_with(tmp_path / "link", lambda fh: fh.write(b"new"))
+    assert victim.read_bytes() == b"keep" and not (tmp_path / "link").is_symlink()
