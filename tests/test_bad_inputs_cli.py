@@ -997,8 +997,12 @@ def test_a_worker_that_dies_is_reported_in_one_line():
     assert len(str(info.value).splitlines()) == 1
 
 
-@pytest.mark.parametrize("command", ["sweep", "tune"])
-def test_killing_the_command_ends_its_worker_processes(tmp_path, writers, command):
+@pytest.mark.parametrize(
+    ("command", "sig"), [("sweep", "SIGKILL"), ("tune", "SIGKILL"), ("tune", "SIGINT")]
+)
+def test_killing_the_command_ends_its_worker_processes(tmp_path, writers, command, sig):
+    import signal
+
     rule = tmp_path / "vergence.toml"
     rule.write_bytes(PAPER.read_bytes())
     argv = [command, str(rule), "--recordings", str(writers["ds"]), "--quiet"]
@@ -1014,8 +1018,10 @@ def test_killing_the_command_ends_its_worker_processes(tmp_path, writers, comman
         workers -= {c for c in workers if "resource_tracker" in _cmdline(c)}
         time.sleep(0.05)
     assert workers, (tmp_path / "err.txt").read_text()
-    os.kill(pid, 9)
-    _wait(pid)
+    os.kill(pid, getattr(signal, sig))
+    code = _wait(pid)
+    if sig == "SIGINT":  # the parent stops its workers and ends in one line
+        assert code == 130 and _one_line((tmp_path / "err.txt").read_text()).endswith("interrupted")
     deadline = time.monotonic() + 5
     while time.monotonic() < deadline and any(_alive(w) for w in workers):
         time.sleep(0.05)
