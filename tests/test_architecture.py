@@ -133,3 +133,103 @@ def test_gpl_oracle_is_never_imported_by_the_package():
     """pyfuzzylite (GPL) is a test oracle only; the FLL/FCL modules know the syntax, not it."""
     bad = [m for m, path in MODULES for n in _imports(path) if n.split(".")[0] == "fuzzylite"]
     assert not bad, f"fuzzylite imported by {sorted(set(bad))}"
+
+
+# --- start-up: the command line imports no heavy library before a command runs ------------
+#: Third-party packages the command line must not import to build its parser (and so for
+#: ``--help``): each costs tenths of a second or more (numpy included: ``--help`` needs none).
+HEAVY_AT_STARTUP = {
+    "numpy",
+    "pandas",
+    "pyarrow",
+    "scipy",
+    "cv2",
+    "matplotlib",
+    "numba",
+    "llvmlite",
+    "dask",
+    "distributed",
+    "can",
+    "canopen",
+    "tqdm",
+    "skimage",
+    "PIL",
+    "tomlkit",
+    "skfuzzy",
+}
+#: What ``python -m fuzzytune --help`` imports: the package, the entry point, every command
+#: module (their parsers) and the CLI helpers.
+STARTUP_MODULES = [
+    "fuzzytune",
+    "fuzzytune.__main__",
+    *(m for m, _ in MODULES if m.startswith("fuzzytune.cli")),
+]
+
+
+def _top_level_imports(path: Path) -> list[str]:
+    """Modules imported when ``path`` is imported: module-level statements (also inside a
+    module-level ``try``/``if``), not function bodies nor ``if TYPE_CHECKING:`` blocks."""
+    names: list[str] = []
+
+    def visit(body: list[ast.stmt]) -> None:
+        for node in body:
+            if isinstance(node, ast.Import):
+                names.extend(a.name for a in node.names)
+            elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names.append(node.module)
+                names.extend(f"{node.module}.{a.name}" for a in node.names)
+            elif isinstance(node, ast.If):
+                test = ast.unparse(node.test)
+                if "TYPE_CHECKING" not in test:
+                    visit(node.body)
+                visit(node.orelse)
+            elif isinstance(node, ast.Try):
+                visit(node.body)
+                for handler in node.handlers:
+                    visit(handler.body)
+                visit(node.orelse)
+                visit(node.finalbody)
+            elif isinstance(node, ast.With):
+                visit(node.body)
+
+    visit(ast.parse(path.read_text(encoding="utf-8")).body)
+    return names
+
+
+def _startup_closure(start: str) -> dict[str, str]:
+    """Every module imported (transitively, top-level imports only) by importing ``start``:
+    name -> the module that imported it first (to print the chain)."""
+    paths = dict(MODULES)
+    seen: dict[str, str] = {start: ""}
+    todo = [start]
+    while todo:
+        module = todo.pop()
+        parts = module.split(".")
+        # importing a.b.c runs a/__init__, a/b/__init__ first
+        targets = [".".join(parts[:i]) for i in range(1, len(parts))]
+        if module in paths:
+            targets += _top_level_imports(paths[module])
+        for name in targets:
+            if name.startswith("fuzzytune") and name not in paths:
+                name = name.rsplit(".", 1)[0]  # ``from fuzzytune.x import attr``
+            if name not in seen:
+                seen[name] = module
+                if name.startswith("fuzzytune"):
+                    todo.append(name)
+    return seen
+
+
+@pytest.mark.parametrize("module", STARTUP_MODULES)
+def test_command_line_imports_no_heavy_library_at_startup(module):
+    """The start-up import rule (docs/architecture.md): what the parser needs imports no
+    heavy library; the commands import them inside their functions, when they run.
+    ``tests/test_cli_startup.py`` checks the same on the running command line."""
+    seen = _startup_closure(module)
+    bad = []
+    for name in sorted(seen):
+        if name.split(".")[0] in HEAVY_AT_STARTUP:
+            chain = [name]
+            while seen[chain[-1]]:
+                chain.append(seen[chain[-1]])
+            bad.append(" -> ".join(reversed(chain)))
+    assert not bad, f"importing {module} imports: {bad}"
