@@ -1033,3 +1033,22 @@ def _cmdline(pid: int) -> str:
         return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
     except OSError:
         return ""
+
+
+def test_output_names_are_checked_before_any_work(tmp_path, capsys, writers, monkeypatch):
+    from fuzzytune.evaluation import sweep as sweep_module
+    from fuzzytune.recordings import format as rformat
+
+    def never(*args, **kwargs):
+        raise AssertionError("the inputs were read before the output was checked")
+
+    monkeypatch.setattr(rformat, "read_recording", never)
+    monkeypatch.setattr(sweep_module, "load_tables", never)
+    out = tmp_path / "z.xyz"
+    assert main(["recordings", "plot", str(writers["rec"]), "--out", str(out)]) == 2
+    assert f"{out}: --out: cannot write a .xyz image" in _one_line(capsys.readouterr().err)
+    (tmp_path / "o" / "episodes.csv").mkdir(parents=True)
+    argv = ["sweep", str(PAPER), "--recordings", str(writers["ds"]), "--out", str(tmp_path / "o")]
+    assert main(argv) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert f"{tmp_path / 'o' / 'episodes.csv'}: --out: is a folder" in line
