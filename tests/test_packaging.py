@@ -218,7 +218,13 @@ def test_missing_extra_is_one_line_naming_it(numpy_only_venv, tmp_path):
     last = api.stderr.strip().splitlines()[-1]
     assert last.startswith("fuzzytune._extras.MissingExtraError: fuzzytune.tune needs")
     assert "pip install 'fuzzytune[tune]'" in last
-    cli = _run([str(numpy_only_venv), "-m", "fuzzytune", "--help"], cwd=tmp_path)
+    # --help needs no extra (the parsers import no optional library: docs/architecture.md,
+    # "Start-up"); a command that does names it when it runs
+    help_ = _run([str(numpy_only_venv), "-m", "fuzzytune", "--help"], cwd=tmp_path)
+    assert help_.returncode == 0, help_.stderr
+    assert "validate" in help_.stdout and help_.stderr == ""
+    rulefile = str(ROOT / "rulebases" / "tipping-tri.toml")
+    cli = _run([str(numpy_only_venv), "-m", "fuzzytune", "validate", rulefile], cwd=tmp_path)
     assert cli.returncode == 2
     assert len(cli.stderr.strip().splitlines()) == 1, cli.stderr
     assert "pip install 'fuzzytune[" in cli.stderr and "Traceback" not in cli.stderr

@@ -255,13 +255,11 @@ def load_tables(
 
     if split is not None and split not in catalog.SPLITS:
         raise DatasetError(f"unknown split {split!r}; known: {', '.join(catalog.SPLITS)}")
-    if isinstance(recordings, SweepTable):
-        recordings = [recordings]
-    elif catalog._is_one(recordings):
-        recordings = catalog.select(recordings)
-    selector = catalog.Selector()
+    selector = catalog.Selector()  # each dataset read once for all the items
     items: list[SweepTable | catalog.Located] = []
-    for item in recordings:
+    for item in (
+        [recordings] if isinstance(recordings, SweepTable) else catalog.one_or_many(recordings)
+    ):
         if isinstance(item, SweepTable):
             items.append(item)
         else:

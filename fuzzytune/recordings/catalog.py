@@ -60,6 +60,7 @@ __all__ = [
     "Selector",
     "bundled_dataset_dir",
     "find_recordings",
+    "one_or_many",
     "open_dataset",
     "select",
     "split_problem",
@@ -619,20 +620,22 @@ def select(items: Any, *, selector: Selector | None = None) -> list[Located]:
         In the order given; a folder's recordings sorted by path.
     """
     selector = selector if selector is not None else Selector()
-    if _is_one(items):
-        items = [items]  # one path or recording, not an iterable of characters
     out: list[Located] = []
-    for item in items:
+    for item in one_or_many(items):
         out.extend(selector.locate(item))
     return out
 
 
-def _is_one(items: Any) -> bool:
+def one_or_many(items: Any) -> list[Any]:
+    """``items`` as a list: one path, ``Recording``, :class:`Dataset` or :class:`Located` is a
+    list of one (a path is not an iterable of characters); an iterable is listed."""
     if isinstance(items, str | os.PathLike | Dataset | Located):
-        return True
+        return [items]
     # a Recording exists only once its module is imported: no import (pandas) just to ask
     fmt = sys.modules.get("fuzzytune.recordings.format")
-    return fmt is not None and isinstance(items, fmt.Recording)
+    if fmt is not None and isinstance(items, fmt.Recording):
+        return [items]
+    return list(items)
 
 
 def split_problem(split: str, found: Sequence[str], folders: Sequence[Path]) -> str:
