@@ -575,15 +575,21 @@ def _fork_main(argv: list[str], err: Path, *, fsize: int | None = None) -> int:
     """Run ``main(argv)`` in a forked child (no interpreter start-up); return its pid.
 
     stderr goes to ``err``; ``fsize`` sets RLIMIT_FSIZE (``ulimit -f``) in the child only.
+    Returns once the child is about to call ``main`` (SIGINT/SIGTERM are blocked until then,
+    so a signal sent after this lands in the command, never in the test harness).
     """
+    import faulthandler
     import resource
     import signal
     import traceback
 
+    ready_r, ready_w = os.pipe()
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     pid = os.fork()
     if pid == 0:  # pragma: no cover - the child
         code = 99
         try:
+            os.close(ready_r)
             signal.signal(signal.SIGINT, signal.default_int_handler)
             signal.signal(signal.SIGTERM, signal.SIG_DFL)
             fh = open(err, "w")  # noqa: SIM115
@@ -592,6 +598,10 @@ def _fork_main(argv: list[str], err: Path, *, fsize: int | None = None) -> int:
             sys.stdout = open(os.devnull, "w")  # noqa: SIM115
             if fsize is not None:
                 resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
+            faulthandler.dump_traceback_later(12, exit=True, file=fh)  # a hang shows where
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+            os.write(ready_w, b"1")
+            os.close(ready_w)
             code = main(argv)
         except BaseException:
             traceback.print_exc()
@@ -599,6 +609,10 @@ def _fork_main(argv: list[str], err: Path, *, fsize: int | None = None) -> int:
             with contextlib.suppress(Exception):
                 sys.stderr.flush()
             os._exit(code)
+    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+    os.close(ready_w)
+    os.read(ready_r, 1)  # b"" if the child died first
+    os.close(ready_r)
     return pid
 
 
