@@ -1012,7 +1012,8 @@ def test_a_worker_that_dies_is_reported_in_one_line():
 
 
 @pytest.mark.parametrize(
-    ("command", "sig"), [("sweep", "SIGKILL"), ("tune", "SIGKILL"), ("tune", "SIGINT")]
+    ("command", "sig"),
+    [("sweep", "SIGKILL"), ("tune", "SIGKILL"), ("tune", "SIGINT"), ("tune", "SIGTERM")],
 )
 def test_killing_the_command_ends_its_worker_processes(tmp_path, writers, command, sig):
     import signal
@@ -1034,7 +1035,7 @@ def test_killing_the_command_ends_its_worker_processes(tmp_path, writers, comman
     assert workers, (tmp_path / "err.txt").read_text()
     os.kill(pid, getattr(signal, sig))
     code = _wait(pid)
-    if sig == "SIGINT":  # the parent stops its workers and ends in one line
+    if sig != "SIGKILL":  # the parent stops its workers and ends in one line
         assert code == 130 and _one_line((tmp_path / "err.txt").read_text()).endswith("interrupted")
     deadline = time.monotonic() + 5
     while time.monotonic() < deadline and any(_alive(w) for w in workers):

@@ -155,10 +155,14 @@ def watch_parent(parent_pid: int, init: Callable[..., None] | None = None, *args
     ``prctl(PR_SET_PDEATHSIG, SIGKILL)`` on Linux, and on every platform a daemon thread that
     exits the worker once ``os.getppid()`` is no longer ``parent_pid`` (also the case where
     the parent died before this ran). SIGINT is ignored: a Ctrl-C reaches the whole process
-    group, and the parent stops the pool. Then ``init(*args)`` when given.
+    group, and the parent stops the pool; SIGTERM gets its default action (the pool's
+    ``terminate()``). Then ``init(*args)`` when given.
     """
     try:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+        # a forked worker inherits the parent's SIGTERM handler (terminate_as_interrupt):
+        # the pool's terminate() must end it quietly, not raise KeyboardInterrupt in it
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
     except (ValueError, OSError):  # pragma: no cover - not the main thread
         pass
     _set_pdeathsig()
