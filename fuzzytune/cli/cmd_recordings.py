@@ -134,14 +134,9 @@ def run_plot(args: argparse.Namespace) -> int:
     else:
         out = Path.cwd() / f"{Path(args.path).resolve().name}-zncc.png"
     _files.check_output(out, inputs=[args.path], force=args.force, what="--out", error=DatasetError)
-    from matplotlib.backend_bases import FigureCanvasBase
+    from fuzzytune.plots._save import check_image_path
 
-    kinds = FigureCanvasBase.get_supported_filetypes()
-    if out.suffix.lower().lstrip(".") not in kinds:  # before the recording is read
-        raise DatasetError(
-            f"{out}: --out: cannot write a {out.suffix} image; expected one of "
-            + ", ".join(f".{k}" for k in sorted(kinds))
-        )
+    check_image_path(out, what="--out", error=DatasetError)  # before the recording is read
     rec = read_recording(args.path)
     # atomic (temporary file beside it, renamed): the old image or a complete new one; a
     # full disk is one line naming ``out``

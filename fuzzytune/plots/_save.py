@@ -15,7 +15,35 @@ from typing import Any
 from fuzzytune import _files
 from fuzzytune.errors import FuzzytuneError
 
-__all__ = ["save_figure_file"]
+__all__ = ["check_image_path", "image_formats", "save_figure_file"]
+
+
+def image_formats() -> list[str]:
+    """The image formats (file suffixes without the dot) Matplotlib can write here."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return sorted(FigureCanvasBase.get_supported_filetypes())
+
+
+def check_image_path(
+    path: str | os.PathLike[str],
+    *,
+    what: str = "plot",
+    error: type[FuzzytuneError] = FuzzytuneError,
+) -> str:
+    """The format of ``path`` from its suffix (none: ``png``), or one line naming ``path``
+    when Matplotlib cannot write it. For a check before any work."""
+    target = Path(path)
+    fmt = target.suffix.lower().lstrip(".") or "png"
+    kinds = image_formats()
+    if fmt not in kinds:
+        raise _files.make_error(
+            error,
+            target,
+            what,
+            f"cannot write a .{fmt} image; expected one of " + ", ".join(f".{k}" for k in kinds),
+        )
+    return fmt
 
 
 def save_figure_file(
@@ -33,16 +61,7 @@ def save_figure_file(
     suffix Matplotlib cannot write. The figure is not closed.
     """
     target = Path(path)
-    fmt = target.suffix.lower().lstrip(".") or "png"
-    supported = fig.canvas.get_supported_filetypes()
-    if fmt not in supported:
-        raise _files.make_error(
-            error,
-            target,
-            what,
-            f"cannot write a .{fmt} image; expected one of "
-            + ", ".join(f".{k}" for k in sorted(supported)),
-        )
+    fmt = check_image_path(target, what=what, error=error)
     return _files.atomic_write_with(
         target,
         lambda fh: fig.savefig(fh, format=fmt, dpi=dpi, **savefig_kwargs),
