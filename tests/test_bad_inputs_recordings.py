@@ -444,3 +444,44 @@ def test_a_split_naming_no_heads_is_refused(heads, needle):
     rformat.check_split_heads(
         "ds/split.toml", {"train": ["a"], "test": ["b"]}, {"1": "a", "2": "b"}
     )
+
+
+def test_a_full_disk_while_recording_keeps_whole_rows_and_names_the_file(tmp_path):
+    """``run`` appends a row per step: a full disk (``ulimit -f``) ends it in one line naming
+    ``steps.csv``, whose rows are all whole (the torn one is cut back)."""
+    import resource
+    import subprocess
+    import sys
+
+    folder = tmp_path / "rec"
+    code = (
+        "import math, sys\n"
+        "sys.path.insert(0, 'tests')\n"
+        "from test_bad_inputs_recordings import _meta\n"
+        "from fuzzytune.errors import DatasetError\n"
+        "from fuzzytune.recordings.format import RecordingWriter\n"
+        "meta = _meta(); del meta['frames']\n"
+        f"w = RecordingWriter({str(folder)!r}, meta)\n"
+        "try:\n"
+        "    for i in range(10_000):\n"
+        "        w.write_step({'time_s': 0.01 * i, 'theta_left_deg': 0.001 * i,\n"
+        "                      'theta_right_deg': 0.001 * i, 'zncc': 0.5})\n"
+        "except DatasetError as err:\n"
+        "    print(err); sys.exit(2)\n"
+    )
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (6000, 6000))
+
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, preexec_fn=limit,
+        cwd=ROOT, timeout=60,
+    )  # fmt: skip
+    assert res.returncode == 2, res.stderr
+    line = res.stdout.strip()
+    assert line.startswith(f"{folder / 'steps.csv'}: cannot append a row: File too large"), line
+    data = (folder / "steps.csv").read_bytes()
+    assert data.endswith(b"\n") and len(data) <= 6000
+    rec = read_recording(folder)
+    assert f"{len(rec)} rows kept, none torn" in line
+    assert len(rec) == data.count(b"\n") - 1 > 10

@@ -1296,7 +1296,9 @@ class RecordingWriter:
             # through; recording.json goes through a unique temporary file and a rename.
             flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
             fd = os.open(self.path / STEPS_FILE, flags, 0o666)
-            self._fh = os.fdopen(fd, "w", encoding="utf-8", newline="")
+            # unbuffered: each row goes down in one write of whole lines (see _write_line)
+            self._fh = os.fdopen(fd, "wb", buffering=0)
+            self._size = 0
             _files.atomic_write(
                 self.path / META_FILE, text, what="metadata", fsync=fsync, error=DatasetError
             )
@@ -1312,10 +1314,28 @@ class RecordingWriter:
         self.n_steps = 0
 
     def _write_line(self, line: str) -> None:
-        self._fh.write(line + "\n")
-        self._fh.flush()
-        if self._fsync:
-            os.fsync(self._fh.fileno())
+        """Append one whole line. A write that fails part-way (a full disk, ``ulimit -f``) is
+        cut back to the previous line end, so ``steps.csv`` never ends in a torn row, and is
+        one line naming the file."""
+        data = (line + "\n").encode("utf-8")
+        fd = self._fh.fileno()
+        start = self._size
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view) :]
+            if self._fsync:
+                os.fsync(fd)
+        except OSError as err:
+            try:
+                os.ftruncate(fd, start)
+            except OSError:
+                pass
+            raise DatasetError(
+                f"{self.path / STEPS_FILE}: cannot append a row: {err.strerror or err}; "
+                f"{getattr(self, 'n_steps', 0)} rows kept, none torn"
+            ) from None
+        self._size = start + len(data)
 
     def __enter__(self) -> RecordingWriter:
         return self
