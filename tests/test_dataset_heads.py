@@ -136,8 +136,9 @@ def test_split_by_head_round_trip(tmp_path):
 @pytest.mark.parametrize(
     ("heads_toml", "message"),
     [
-        ('train = ["h1", "h2"]\ntest = []\n', "head 'h3', which is in neither heads.train"),
-        ('train = ["h1", "h2", "h3"]\ntest = []\n', "in split.test but its head 'h3' is in heads"),
+        ('train = ["h1", "h2"]\ntest = ["h4"]\n', "head 'h3', which is in neither heads.train"),
+        ('train = ["h1", "h2", "h3"]\ntest = ["h4"]\n', "in split.test but its head 'h3' is in"),
+        ('train = ["h1", "h2", "h3"]\ntest = []\n', "heads.test: names no head"),
         ('train = ["h1", "h2"]\ntest = ["h3", "h4"]\n', "head 'h4' has no recording"),
         ('train = ["h1", "h2"]\ntest = ["h3", "h1"]\n', r"heads.test: 'h1' is also in heads"),
         ('train = ["h1", "h2"]\ndev = ["h3"]\n', r"heads.dev: unknown split"),

@@ -59,6 +59,7 @@ __all__ = [
     "Located",
     "Selector",
     "bundled_dataset_dir",
+    "check_split_heads",
     "find_recordings",
     "one_or_many",
     "open_dataset",
@@ -304,10 +305,61 @@ def _read_split(root: Path) -> tuple[dict[str, str], dict[str, str]]:
                 f"{path}: heads.{unknown[0]}: unknown split; known: {', '.join(SPLITS)}"
             )
         heads = _split_lists(path, "heads", htable, "head names")
+        check_split_heads(str(path), htable)
     unknown_keys = sorted(set(doc) - {"split", "heads"})
     if unknown_keys:
         raise DatasetError(f"{path}: {unknown_keys[0]}: unknown table; known: split, heads")
     return out, heads
+
+
+def check_split_heads(
+    source: str,
+    heads: Mapping[str, Sequence[str]] | None,
+    recording_heads: Mapping[str, str] | None = None,
+) -> None:
+    """Check a split BY HEAD (``split.toml``'s ``[heads]`` table) before it is used.
+
+    Parameters
+    ----------
+    source : str
+        The split file, for messages.
+    heads : mapping or None
+        The parsed ``[heads]`` table (``{"train": [...], "test": [...]}``); ``None`` when the
+        file has none (a split by recording: nothing to check here).
+    recording_heads : mapping, optional
+        Recording name -> its head's name (``head.name`` of its metadata), to check that
+        every head named has a recording.
+
+    Raises
+    ------
+    DatasetError
+        One line naming ``source`` and the key: a ``[heads]`` table that names no head, or
+        no head on one side (a split by head with nothing held out, or nothing to tune on),
+        or a head no recording has.
+    """
+    if heads is None:
+        return
+    train, test = list(heads.get("train", []) or []), list(heads.get("test", []) or [])
+    if not train and not test:
+        raise DatasetError(
+            f"{source}: heads: names no heads; expected head names in heads.train and "
+            "heads.test (or no [heads] table, for a split by recording)"
+        )
+    for side, names in (("train", train), ("test", test)):
+        if not names:
+            raise DatasetError(
+                f"{source}: heads.{side}: names no head; a split by head needs at least one "
+                "head on each side"
+            )
+    if recording_heads is not None:
+        have = set(recording_heads.values())
+        for side, names in (("train", train), ("test", test)):
+            for name in names:
+                if name not in have:
+                    raise DatasetError(
+                        f"{source}: heads.{side}: head {name!r} has no recording (heads of the "
+                        f"recordings: {', '.join(sorted(have)) or 'none'})"
+                    )
 
 
 def _split_lists(path: Path, key: str, table: dict, what: str) -> dict[str, str]:
