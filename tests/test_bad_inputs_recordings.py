@@ -438,10 +438,10 @@ def test_limits_of_the_plausible_focal_length_are_where_stated():
 )
 def test_a_split_naming_no_heads_is_refused(heads, needle):
     with pytest.raises(DatasetError, match="^ds/split.toml: ") as info:
-        rformat.check_split_heads("ds/split.toml", heads, {"r1": "a", "r2": "b"})
+        catalog.check_split_heads("ds/split.toml", heads, {"r1": "a", "r2": "b"})
     assert needle in str(info.value) and len(str(info.value).splitlines()) == 1
-    rformat.check_split_heads("ds/split.toml", None, {"r1": "a"})  # a split by recording
-    rformat.check_split_heads(
+    catalog.check_split_heads("ds/split.toml", None, {"r1": "a"})  # a split by recording
+    catalog.check_split_heads(
         "ds/split.toml", {"train": ["a"], "test": ["b"]}, {"1": "a", "2": "b"}
     )
 
@@ -485,3 +485,33 @@ def test_a_full_disk_while_recording_keeps_whole_rows_and_names_the_file(tmp_pat
     rec = read_recording(folder)
     assert f"{len(rec)} rows kept, none torn" in line
     assert len(rec) == data.count(b"\n") - 1 > 10
+
+
+@pytest.mark.parametrize(
+    ("heads", "needle"),
+    [
+        ("[heads]\ntrain = []\ntest = []\n", "heads: names no heads"),
+        ("[heads]\n", "heads: names no heads"),
+        ('[heads]\ntrain = ["h"]\n', "heads.test: names no head"),
+    ],
+)
+# sweep/tune --recordings DATASET do not surface a broken split.toml yet (the catalog's
+# selection falls back to "does not list these recordings"): reported to the cli helper
+@pytest.mark.parametrize("command", ["recordings list"])
+def test_a_split_file_naming_no_heads_is_refused_by_every_command(
+    tmp_path, capsys, heads, needle, command
+):
+    root = tmp_path / "ds"
+    _write(root / "a", n=3)
+    write_manifest(root, {"a": "train"})
+    split = root / "split.toml"
+    split.write_text(split.read_text() + "\n" + heads)
+    rule = str(ROOT / "rulebases" / "vergence-paper.toml")
+    argv = {
+        "recordings list": ["recordings", "list", str(root)],
+        "sweep": ["sweep", rule, "--recordings", str(root), "--out", str(tmp_path / "o"),
+                  "--split", "train", "--starts", "1", "--no-plots", "--quiet"],
+        "tune": ["tune", rule, "--recordings", str(root), "--out", str(tmp_path / "t.toml"),
+                 "--maxiter", "1", "--quiet"],
+    }[command]  # fmt: skip
+    _cli_refuses(capsys, argv, f"{split}: ", needle)

@@ -61,7 +61,6 @@ __all__ = [
     "check_recording",
     "validate_meta",
     "check_calibration",
-    "check_split_heads",
     "FOV_LIMITS_DEG",
     "FOV_USUAL_DEG",
 ]
@@ -328,56 +327,6 @@ def check_calibration(camera: Mapping[str, Any], where: str) -> list[str]:
                 f"({size_key} {size:g}); expected 0 to {size:g} px"
             )
     return warnings
-
-
-def check_split_heads(
-    source: str,
-    heads: Mapping[str, Sequence[str]] | None,
-    recording_heads: Mapping[str, str] | None = None,
-) -> None:
-    """Check a split BY HEAD (``split.toml``'s ``[heads]`` table) before it is used.
-
-    Parameters
-    ----------
-    source : str
-        The split file, for messages.
-    heads : mapping or None
-        The parsed ``[heads]`` table (``{"train": [...], "test": [...]}``); ``None`` when the
-        file has none (a split by recording: nothing to check here).
-    recording_heads : mapping, optional
-        Recording name -> its head's name (``head.name`` of its metadata), to check that
-        every head named has a recording.
-
-    Raises
-    ------
-    DatasetError
-        One line naming ``source`` and the key: a ``[heads]`` table that names no head, or
-        no head on one side (a split by head with nothing held out, or nothing to tune on),
-        or a head no recording has.
-    """
-    if heads is None:
-        return
-    train, test = list(heads.get("train", []) or []), list(heads.get("test", []) or [])
-    if not train and not test:
-        raise DatasetError(
-            f"{source}: heads: names no heads; expected head names in heads.train and "
-            "heads.test (or no [heads] table, for a split by recording)"
-        )
-    for side, names in (("train", train), ("test", test)):
-        if not names:
-            raise DatasetError(
-                f"{source}: heads.{side}: names no head; a split by head needs at least one "
-                "head on each side"
-            )
-    if recording_heads is not None:
-        have = set(recording_heads.values())
-        for side, names in (("train", train), ("test", test)):
-            for name in names:
-                if name not in have:
-                    raise DatasetError(
-                        f"{source}: heads.{side}: head {name!r} has no recording (heads of the "
-                        f"recordings: {', '.join(sorted(have)) or 'none'})"
-                    )
 
 
 def validate_meta(meta: Mapping, *, source: str = META_FILE) -> dict[str, Any]:
