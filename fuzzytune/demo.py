@@ -207,8 +207,22 @@ def _copy_input(src: Path, out: Path) -> Path:
     """A copy of an input file in ``out/inputs/`` (the report links it, not the original)."""
     dst = out / "inputs" / src.name
     dst.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(src, dst)
+    # atomic (temporary file, rename): a planted link at dst is replaced, never followed
+    _files.atomic_write(dst, _files.read_bytes(src, what="input", max_bytes=1 << 30))
     return dst
+
+
+def _write_csv(df: pd.DataFrame, path: Path) -> None:
+    """A table written whole and renamed: a kill or a full disk never leaves a torn CSV."""
+    _files.atomic_write(path, df.to_csv(index=False), what="table")
+
+
+def _remove_stale(target: Path) -> None:
+    """Remove an earlier demo's file or folder; a symbolic link is removed, never followed."""
+    if target.is_symlink() or (target.exists() and not target.is_dir()):
+        target.unlink()
+    elif target.is_dir():
+        shutil.rmtree(target)
 
 
 def run_demo(
@@ -268,7 +282,7 @@ def run_demo(
     from fuzzytune.hardware.loop import run_head
     from fuzzytune.plots.rulebase import save_rulebase_plots
     from fuzzytune.plots.sweep import save_sweep_plots
-    from fuzzytune.recordings.catalog import bundled_dataset_dir
+    from fuzzytune.recordings.catalog import bundled_dataset_dir, select
     from fuzzytune.recordings.format import read_recording
     from fuzzytune.sim import head_cameras  # noqa: F401 - registers cameras.source = "sim"
 
@@ -277,13 +291,6 @@ def run_demo(
     budget = BUDGETS[mode]
     starts = int(budget["sweep_starts"])
     out = Path(out_dir)
-    for stale in ("plots", "sweep", "inputs", "compare", "index.html", "summary.json"):
-        target = out / stale
-        if target.is_dir():
-            shutil.rmtree(target)
-        elif target.exists():
-            target.unlink()
-    out.mkdir(parents=True, exist_ok=True)
     rulefile = Path(rulefile)
     data_dir = Path(dataset) if dataset is not None else bundled_dataset_dir()
     designs: dict[str, Path] = {"paper": rulefile}
@@ -291,6 +298,15 @@ def run_demo(
         designs["disparity"] = Path(disparity_rulefile)
     if transfer_rulefile is not None:
         designs["transfer"] = Path(transfer_rulefile)
+    # Before anything is removed or computed: the output folder is not, does not contain and
+    # does not lie inside an input (rule files, dataset, head).
+    _files.check_output(
+        out, inputs=[*designs.values(), data_dir, Path(head)], force=True, what="--out",
+        folder=True,
+    )  # fmt: skip
+    for stale in ("plots", "sweep", "inputs", "compare", "index.html", "summary.json", *designs):
+        _remove_stale(out / stale)
+    out.mkdir(parents=True, exist_ok=True)
     plan = stage_names(list(designs))
     timings: dict[str, float] = {}
     notes = _NoteCollector()
@@ -321,7 +337,10 @@ def run_demo(
     end("plots", f"{len(rb_plots)} PNGs in {_rel(out / 'plots' / 'untuned', out)}/")
 
     # 3. method sweep on the test split -----------------------------------------------------
-    test_tables = load_tables([data_dir], split="test", with_disparity=True)
+    # The catalog locates the dataset's recordings and their splits once; every stage below
+    # (sweep, tuning, comparison, the by-head table) uses what it found.
+    located = select([data_dir])
+    test_tables = load_tables(located, split="test", with_disparity=True)
     if not test_tables:
         raise FuzzytuneError(f"{data_dir}: no sweep recordings in the test split")
     scheduler = None if workers > 1 else "serial"
@@ -337,9 +356,9 @@ def run_demo(
     episodes = _named(episodes, design=stem["paper"])
     sweep_dir = out / "sweep"
     sweep_dir.mkdir(parents=True, exist_ok=True)
-    episodes.to_csv(sweep_dir / "episodes.csv", index=False)
+    _write_csv(episodes, sweep_dir / "episodes.csv")
     ranking = summarize(episodes, by=["name"]).rename(columns={"name": "controller"})
-    ranking.to_csv(sweep_dir / "ranking.csv", index=False)
+    _write_csv(ranking, sweep_dir / "ranking.csv")
     curves = {t.recording_id: (t.theta_deg, t.zncc) for t in test_tables}
     truth = {t.recording_id: t.ground_truth_deg for t in test_tables}
     sweep_plots = save_sweep_plots(
@@ -363,8 +382,7 @@ def run_demo(
     outcomes: dict[str, dict[str, Any]] = {}
     for design, design_file in designs.items():
         d_out = out / design
-        if d_out.exists():
-            shutil.rmtree(d_out)
+        _remove_stale(d_out)
         d_out.mkdir(parents=True)
         if design != "paper":
             inputs[f"rule file ({design})"] = _copy_input(design_file, out)
@@ -377,7 +395,7 @@ def run_demo(
         tuned_path = d_out / "tuned.toml"
         result = tune(
             design_file,
-            [data_dir],
+            located,
             maxiter=budget["tune_maxiter"],
             popsize=budget["tune_popsize"],
             starts=budget["tune_starts"],
@@ -461,7 +479,7 @@ def run_demo(
 
     # 5. train and test on the sweep's starts ---------------------------------------------
     begin("compare", f"untuned, tuned and baselines on train and test, {starts} starts each")
-    train_tables = load_tables([data_dir], split="train", with_disparity=True)
+    train_tables = load_tables(located, split="train", with_disparity=True)
     paper_untuned = controller_name("fuzzy", *_methods(rb), design=stem["paper"])
     parts = [episodes[(episodes["controller"] != "fuzzy") | (episodes["name"] == paper_untuned)]]
     with _collect_notes(notes):
@@ -494,15 +512,15 @@ def run_demo(
     both = pd.concat(parts, ignore_index=True)
     compare_dir = out / "compare"
     compare_dir.mkdir(parents=True, exist_ok=True)
-    both.to_csv(compare_dir / "episodes.csv", index=False)
+    _write_csv(both, compare_dir / "episodes.csv")
     order = list(dict.fromkeys(both["name"]))
     tuning_table = summarize(both, by=["name", "split"]).rename(columns={"name": "controller"})
     tuning_table = _in_order(tuning_table, order)
-    tuning_table.to_csv(compare_dir / "train_test.csv", index=False)
+    _write_csv(tuning_table, compare_dir / "train_test.csv")
     compare_plot = _plot_comparison(tuning_table, compare_dir / "success_iterations.png")
-    head_table = _by_head(both, data_dir, order)
+    head_table = _by_head(both, located, order)
     if head_table is not None:
-        head_table.to_csv(compare_dir / "by_head.csv", index=False)
+        _write_csv(head_table, compare_dir / "by_head.csv")
     per_train = starts * len(train_tables)
     end("compare", f"{len(both)} episodes: per controller {per_train} train, {per_controller} test")
 
@@ -614,19 +632,15 @@ HEAD_COLUMNS = [
 ]
 
 
-def _by_head(episodes: pd.DataFrame, data_dir: Path, order: list[str]) -> pd.DataFrame | None:
+def _by_head(episodes: pd.DataFrame, located: list[Any], order: list[str]) -> pd.DataFrame | None:
     """Success and iterations per (split, head, controller) of the comparison's episodes.
 
+    ``located``: the recordings as :func:`fuzzytune.recordings.catalog.select` found them.
     None when the dataset's manifest names no heads (an older dataset).
     """
-    from fuzzytune.errors import DatasetError
     from fuzzytune.evaluation.sweep import summarize
-    from fuzzytune.recordings.catalog import open_dataset
 
-    try:
-        head_of = {e.name: e.head for e in open_dataset(data_dir).entries}
-    except DatasetError:
-        return None
+    head_of = {loc.entry.name: loc.entry.head for loc in located if loc.entry is not None}
     if not any(head_of.values()):
         return None
     df = episodes.assign(head=episodes["recording"].map(head_of).fillna(""))

@@ -10,8 +10,6 @@ from typing import Any
 
 from fuzzytune import _files
 from fuzzytune.errors import DatasetError
-from fuzzytune.recordings.catalog import open_dataset
-from fuzzytune.recordings.format import check_recording, read_recording
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -69,6 +67,8 @@ def _json_safe(value: Any) -> Any:
 
 
 def run_info(args: argparse.Namespace) -> int:
+    from fuzzytune.recordings.format import check_recording, read_recording  # pandas: lazily
+
     rec = check_recording(args.path) if args.check else read_recording(args.path)
     s = rec.summary()
     if args.json:
@@ -123,6 +123,7 @@ def run_info(args: argparse.Namespace) -> int:
 
 def run_plot(args: argparse.Namespace) -> int:
     from fuzzytune.plots.recording import save_recording_plot
+    from fuzzytune.recordings.format import read_recording
 
     if args.out:
         given = Path(args.out)
@@ -133,8 +134,13 @@ def run_plot(args: argparse.Namespace) -> int:
     else:
         out = Path.cwd() / f"{Path(args.path).resolve().name}-zncc.png"
     _files.check_output(out, inputs=[args.path], force=args.force, what="--out", error=DatasetError)
+    from fuzzytune.plots._save import check_image_path
+
+    check_image_path(out, what="--out", error=DatasetError)  # before the recording is read
     rec = read_recording(args.path)
-    written = _write_atomically(out, lambda tmp: save_recording_plot(rec, tmp))
+    # atomic (temporary file beside it, renamed): the old image or a complete new one; a
+    # full disk is one line naming ``out``
+    written = save_recording_plot(rec, out)
     if args.json:
         print(json.dumps({"recording": str(args.path), "file": str(written)}, indent=2))
     else:
@@ -142,34 +148,9 @@ def run_plot(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_atomically(out: Path, write: Any) -> Path:
-    """Let ``write(tmp)`` fill a unique temporary file beside ``out``, then rename it.
-
-    The temporary file is created with ``O_EXCL`` (``tempfile.mkstemp``) and keeps the
-    suffix (the image format follows it), so nothing planted at ``out`` is written through.
-    """
-    import os
-    import tempfile
-
-    folder = out.parent if str(out.parent) else Path(".")
-    try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{out.name}.", suffix=out.suffix)
-    except OSError as err:
-        raise DatasetError(f"{out}: --out: cannot create a file here: {err.strerror}") from None
-    try:
-        os.fchmod(fd, _files.new_file_mode())  # mkstemp makes 0600; a plot is an ordinary file
-    finally:
-        os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return out
-
-
 def run_list(args: argparse.Namespace) -> int:
+    from fuzzytune.recordings.catalog import open_dataset
+
     ds = open_dataset(args.path, verify=args.verify)
     if args.json:
         rows = [

@@ -71,6 +71,7 @@ import scipy.optimize
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.errors import EngineError, SpecError, TuneError
+from fuzzytune.evaluation import _parallel
 from fuzzytune.evaluation._params import (
     LOCATION_PARAMS,
     POLISH_METHODS,
@@ -423,18 +424,25 @@ class _ProcessMap:
         fork = sys.platform.startswith("linux") and "fork" in methods
         ctx = multiprocessing.get_context("fork" if fork else "spawn")
         self.n = n
-        self._pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=n, mp_context=ctx, initializer=_init_worker, initargs=(func,)
-        )
+        # workers die with this process (SIGKILL included) and leave Ctrl-C to it
+        self._pool = _parallel.local_pool(n, ctx, initializer=_init_worker, initargs=(func,))
+        self._ok = True
 
     def __call__(self, func: Callable[..., float], iterable: Iterable[FloatArray]) -> list[float]:
         # `func` is SciPy's wrapper of the same objective the workers already hold.
         xs = [np.asarray(x, dtype=float) for x in iterable]
         chunk = max(1, len(xs) // (4 * self.n))
-        return list(self._pool.map(_call_worker, xs, chunksize=chunk))
+        self._ok = False
+        try:
+            out = list(self._pool.map(_call_worker, xs, chunksize=chunk))
+        except concurrent.futures.process.BrokenProcessPool as err:
+            raise _parallel.worker_died(err, where="tune") from None
+        self._ok = True
+        return out
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        # after an interrupt or an error: terminate the workers instead of waiting for them
+        _parallel.stop_pool(self._pool, wait=self._ok)
 
 
 def _dask_eval(x: FloatArray, objective: Callable[[FloatArray], float]) -> float:
@@ -450,16 +458,21 @@ class _DaskMap:
         if isinstance(scheduler, Client):
             self.client, self._own = scheduler, False
         else:
-            try:
-                self.client, self._own = Client(str(scheduler), timeout=30), True
-            except (OSError, TimeoutError) as err:
-                raise TuneError(f"cannot reach the Dask scheduler {scheduler!r}: {err}") from None
+            # probed first: one line naming the address within seconds when it is silent,
+            # unreachable or not a Dask scheduler
+            self.client = _parallel.connect_client(str(scheduler), error=TuneError)
+            self._own = True
         self._func = self.client.scatter(func, broadcast=True)
 
     def __call__(self, func: Callable[..., float], iterable: Iterable[FloatArray]) -> list[float]:
         xs = [np.asarray(x, dtype=float) for x in iterable]
         futures = self.client.map(_dask_eval, xs, objective=self._func, pure=False)
-        return list(self.client.gather(futures))
+        try:
+            return list(self.client.gather(futures))
+        except Exception as err:
+            if _parallel.is_killed_worker(err):
+                raise _parallel.worker_died(err, where=_parallel.desc_of(self.client)) from None
+            raise
 
     def close(self) -> None:
         if self._own:
@@ -989,7 +1002,7 @@ def _as_spec(spec: TuneSpec | str | Path | None, rulefile: Path | None) -> TuneS
 
 def tune(
     rulebase: RuleBase | str | Path,
-    recordings: Sequence[str | Path] | None = None,
+    recordings: Sequence[Any] | None = None,
     *,
     spec: TuneSpec | str | Path | None = None,
     objective: str | Callable[[RuleBase], float] | None = None,
@@ -1020,8 +1033,10 @@ def tune(
         and layout, only numbers changed, and ``name.tune.toml`` next to it is the default
         spec).
     recordings : sequence of path
-        Recording folders or dataset folders (with a split manifest). Only the **train**
-        recordings are used for tuning; the test ones only for the report.
+        Recording folders or dataset folders (with a split manifest), an open dataset, or
+        recordings located by :func:`fuzzytune.recordings.catalog.select`. The catalog says
+        each one's split, once; only the **train** recordings are used for tuning, the test
+        ones only for the report.
     spec : TuneSpec or path, optional
         What may change; default the file next to the rule file, else every MF parameter.
     objective : {"closed-loop", "imitation", "mixed"} or callable, optional
@@ -1101,6 +1116,7 @@ def tune(
     # seeds the closed-loop start angles (the optimiser's seed is the same number)
     data_seed = int(seed if seed is not None else the_spec.optimizer.seed)
     train = test = None
+    located: list[Any] = []  # the recordings as the catalog located them (with their split)
     if callable(objective):
         obj = objective
         data_id["objective"] = getattr(objective, "__qualname__", repr(objective))
@@ -1113,7 +1129,12 @@ def tune(
         needs_disparity = any(
             f.needs_disparity for f in resolve_features(rb.inputs, source=rb.source)
         )
-        train, test = objmod.split_recordings(recordings, with_disparity=needs_disparity)
+        from fuzzytune.recordings.catalog import select
+
+        # the catalog resolves each recording's dataset and split here, once; the objectives
+        # and the train/test table below reuse what it found
+        located = select(recordings)
+        train, test = objmod.split_recordings(located, with_disparity=needs_disparity)
         if not train:
             raise TuneError(
                 "no train recordings among "
@@ -1187,9 +1208,7 @@ def tune(
         result.paths["rulefile"] = str(outp)
     if evaluate and train is not None:
         ev_train, ev_test = (
-            objmod.split_recordings(recordings or [], with_disparity=True)
-            if baselines
-            else (train, test)
+            objmod.split_recordings(located, with_disparity=True) if baselines else (train, test)
         )
         result.table = objmod.evaluate_table(
             {"untuned": rb, "tuned": tuned},

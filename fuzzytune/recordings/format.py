@@ -60,6 +60,9 @@ __all__ = [
     "read_recording",
     "check_recording",
     "validate_meta",
+    "check_calibration",
+    "FOV_LIMITS_DEG",
+    "FOV_USUAL_DEG",
 ]
 
 log = logging.getLogger(__name__)
@@ -264,6 +267,68 @@ def _check_version(meta: Mapping, where: str) -> tuple[int, int]:
     return major, minor
 
 
+#: Field of view (degrees, each axis) a pinhole camera's ``f_px`` must imply with its image
+#: size: ``fov = 2 atan(size_px / (2 f_px))``. Outside ``FOV_LIMITS_DEG`` the calibration is
+#: refused (for a 160 px wide image: f_px below 0.7 or above 18,300); outside
+#: ``FOV_USUAL_DEG`` (a strong telephoto or an extreme wide angle, which a real head may
+#: have) it is a warning.
+FOV_LIMITS_DEG = (0.5, 179.0)
+FOV_USUAL_DEG = (2.0, 150.0)
+
+
+def _fov_deg(size_px: float, f_px: float) -> float:
+    return math.degrees(2.0 * math.atan(size_px / (2.0 * f_px)))
+
+
+def check_calibration(camera: Mapping[str, Any], where: str) -> list[str]:
+    """Check that a camera calibration is physically plausible; return the warnings.
+
+    ``camera`` holds ``f_px`` (and optionally ``fy_px``), ``cx_px``, ``cy_px``,
+    ``width_px``, ``height_px`` (already type-checked). Refused with one line naming
+    ``where`` and the key: a focal length whose field of view is outside
+    :data:`FOV_LIMITS_DEG`, a principal point outside the image
+    (``0 <= cx_px <= width_px``, ``0 <= cy_px <= height_px``; the intrinsics describe the
+    full sensor image, a crop is the frame geometry's business). Warned: a field of view
+    outside :data:`FOV_USUAL_DEG`.
+
+    Raises
+    ------
+    DatasetError
+        An implausible calibration.
+    """
+    width, height = float(camera["width_px"]), float(camera["height_px"])
+    lo, hi = FOV_LIMITS_DEG
+    usual_lo, usual_hi = FOV_USUAL_DEG
+    warnings: list[str] = []
+    axes = [("f_px", width, "horizontal", "width_px")]
+    axes.append(("fy_px" if "fy_px" in camera else "f_px", height, "vertical", "height_px"))
+    for key, size, axis, size_key in axes:
+        f = float(camera[key])
+        fov = _fov_deg(size, f)
+        f_min = size / (2.0 * math.tan(math.radians(hi) / 2.0))
+        f_max = size / (2.0 * math.tan(math.radians(lo) / 2.0))
+        if not lo <= fov <= hi:
+            raise DatasetError(
+                f"{where}.{key}: {f:g} px gives a {axis} field of view of {fov:.3g} deg with "
+                f"{size_key} {size:g}; expected {lo:g} to {hi:g} deg (f_px from {f_min:.3g} to "
+                f"{f_max:.3g} px): is it in pixels, of this image size?"
+            )
+        if not usual_lo <= fov <= usual_hi:
+            warnings.append(
+                f"{where}.{key}: {f:g} px gives a {axis} field of view of {fov:.3g} deg "
+                f"({size_key} {size:g}), outside the usual {usual_lo:g} to {usual_hi:g} deg; "
+                "check the calibration"
+            )
+    for key, size, size_key in (("cx_px", width, "width_px"), ("cy_px", height, "height_px")):
+        value = float(camera[key])
+        if not 0.0 <= value <= size:
+            raise DatasetError(
+                f"{where}.{key}: the principal point {value:g} px is outside the image "
+                f"({size_key} {size:g}); expected 0 to {size:g} px"
+            )
+    return warnings
+
+
 def validate_meta(meta: Mapping, *, source: str = META_FILE) -> dict[str, Any]:
     """Check a metadata table and return it as a plain dict.
 
@@ -322,6 +387,8 @@ def validate_meta(meta: Mapping, *, source: str = META_FILE) -> dict[str, Any]:
         _number(c, "cy_px", path)
         _integer(c, "width_px", path, minimum=1)
         _integer(c, "height_px", path, minimum=1)
+        for warning in check_calibration(c, path):
+            log.warning("%s", warning)
     scene = _section(meta, "scene", where)
     if not isinstance(scene.get("name"), str) or not scene.get("name"):
         raise DatasetError(
@@ -1178,7 +1245,9 @@ class RecordingWriter:
             # through; recording.json goes through a unique temporary file and a rename.
             flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
             fd = os.open(self.path / STEPS_FILE, flags, 0o666)
-            self._fh = os.fdopen(fd, "w", encoding="utf-8", newline="")
+            # unbuffered: each row goes down in one write of whole lines (see _write_line)
+            self._fh = os.fdopen(fd, "wb", buffering=0)
+            self._size = 0
             _files.atomic_write(
                 self.path / META_FILE, text, what="metadata", fsync=fsync, error=DatasetError
             )
@@ -1194,10 +1263,28 @@ class RecordingWriter:
         self.n_steps = 0
 
     def _write_line(self, line: str) -> None:
-        self._fh.write(line + "\n")
-        self._fh.flush()
-        if self._fsync:
-            os.fsync(self._fh.fileno())
+        """Append one whole line. A write that fails part-way (a full disk, ``ulimit -f``) is
+        cut back to the previous line end, so ``steps.csv`` never ends in a torn row, and is
+        one line naming the file."""
+        data = (line + "\n").encode("utf-8")
+        fd = self._fh.fileno()
+        start = self._size
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view) :]
+            if self._fsync:
+                os.fsync(fd)
+        except OSError as err:
+            try:
+                os.ftruncate(fd, start)
+            except OSError:
+                pass
+            raise DatasetError(
+                f"{self.path / STEPS_FILE}: cannot append a row: {err.strerror or err}; "
+                f"{getattr(self, 'n_steps', 0)} rows kept, none torn"
+            ) from None
+        self._size = start + len(data)
 
     def __enter__(self) -> RecordingWriter:
         return self
