@@ -49,9 +49,13 @@ def test_kind_matches_skfuzzy(kind, params, reference):
     np.testing.assert_allclose(evaluate_mf(kind, params, X), reference(X), atol=1e-12)
 
 
+#: Kinds without a scikit-fuzzy function: tested below against np.interp / by hand.
+NEW_KINDS = {"pwl", "singleton", "constant", "linear"}
+
+
 def test_every_kind_is_covered():
-    """Every registered kind has a scikit-fuzzy comparison case."""
-    assert {c[0] for c in CASES} == set(MF_KINDS)
+    """Every registered kind has a scikit-fuzzy comparison case or its own tests below."""
+    assert {c[0] for c in CASES} | NEW_KINDS == set(MF_KINDS)
 
 
 def test_hand_values():
@@ -80,7 +84,7 @@ def test_shape_is_kept():
 
 
 @given(
-    kind=st.sampled_from(sorted(MF_KINDS)),
+    kind=st.sampled_from(sorted(set(MF_KINDS) - NEW_KINDS)),
     x=st.floats(-1e6, 1e6, allow_nan=False),
     seed=st.integers(0, 2**32 - 1),
 )

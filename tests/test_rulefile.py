@@ -87,7 +87,7 @@ def test_catalogue_covers_the_required_kinds():
     for needle in [
         "TOML syntax error: column",
         "(did you mean 'defuzzification'?)",
-        "unknown membership-function kind 'gaus' (did you mean 'gauss'?); known: dsigmoid",
+        "unknown membership-function kind 'gaus' (did you mean 'gauss'?); known: constant, dsigmoid",
         "unknown aggregation method 'maximum' (did you mean 'max'?); known: max, min, probor",
         "gauss needs sigma > 0, got -0.1",
         "trap needs a <= b <= c <= d",

@@ -11,6 +11,8 @@ path                                   what it is
 =====================================  =====================================================
 ``inputs.zncc.terms.low.mean``         one MF parameter (any kind, any field of the kind)
 ``outputs.step.terms.D.c``             an output trapezoid corner
+``outputs.z.terms.l1.coefficients.a``  a linear (Takagi-Sugeno) term's coefficient of input
+                                       ``a``; ``...l1.constant`` its constant
 ``rules[3].step``                      the output term of rule 3 for output ``step``
                                        (integer: index into the output's terms)
 ``methods.aggregation``                a method (integer: index into the allowed choices)
@@ -158,6 +160,8 @@ LOCATION_PARAMS: dict[str, tuple[str, ...]] = {
     "s": ("a", "b"),
     "z": ("a", "b"),
     "gbell": ("center",),
+    "singleton": ("value",),
+    "constant": ("value",),
     "sigmoid": ("center",),
     "dsigmoid": ("center1", "center2"),
     "psigmoid": ("center1", "center2"),
@@ -616,19 +620,25 @@ def _canonical(obj: object) -> str:
     return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=True)
 
 
+def _variable_doc(v: Variable) -> list[object]:
+    # points, coefficients and per-output methods only when present: older hashes stay
+    terms = [
+        [t.name, t.kind, dict(sorted(t.params.items()))]
+        + ([[list(p) for p in t.points]] if t.points else [])
+        + ([list(t.coefficients)] if t.coefficients else [])
+        for t in v.terms
+    ]
+    doc: list[object] = [v.name, list(v.range), terms]
+    overrides = {k: getattr(v, k) for k in _OVERRIDES if getattr(v, k) is not None}
+    return doc + [overrides] if overrides else doc
+
+
 def rulebase_hash(rb: RuleBase) -> str:
     """SHA-256 (hex, 16 chars) of a rule base's content (names, terms, rules, methods)."""
     doc = {
         "name": rb.name,
         "methods": dataclasses.asdict(rb.methods),
-        "vars": [
-            [
-                v.name,
-                list(v.range),
-                [[t.name, t.kind, dict(sorted(t.params.items()))] for t in v.terms],
-            ]
-            for v in rb.inputs + rb.outputs
-        ],
+        "vars": [_variable_doc(v) for v in rb.inputs + rb.outputs],
         "rules": [[repr(r.antecedent), list(map(list, r.consequents)), r.weight] for r in rb.rules],
     }
     return hashlib.sha256(_canonical(doc).encode()).hexdigest()[:16]
@@ -656,13 +666,41 @@ def _jsonable_deep(obj: object) -> object:
 # --------------------------------------------------------------------------------------------
 
 
+_OVERRIDES = ("aggregation", "defuzzification", "resolution")
+
+
+def _term_numbers(term: Term, input_names: Sequence[str]) -> dict[str, float]:
+    """A term's tunable numbers: its params, and a linear term's ``coefficients.<input>`` and
+    ``constant`` (pwl points are not tuned)."""
+    out = {k: float(v) for k, v in term.params.items()}
+    if term.kind == "linear" and len(term.coefficients) == len(input_names) + 1:
+        out.update({f"coefficients.{n}": float(c) for n, c in zip(input_names, term.coefficients)})
+        out["constant"] = float(term.coefficients[-1])
+    return out
+
+
+def _with_numbers(
+    term: Term, vals: Mapping[str, float], prefix: str, inputs: Sequence[str]
+) -> Term:
+    """``term`` with the numbers ``vals[prefix + name]`` (see :func:`_term_numbers`)."""
+    params = {k: float(vals.get(prefix + k, v)) for k, v in term.params.items()}
+    if term.kind == "linear" and len(term.coefficients) == len(inputs) + 1:
+        names = [f"coefficients.{n}" for n in inputs] + ["constant"]
+        coefs = tuple(float(vals.get(prefix + n, c)) for n, c in zip(names, term.coefficients))
+        return term.replace(params=params, coefficients=coefs)
+    return term.replace(params=params)
+
+
 def _mf_paths(rb: RuleBase) -> dict[str, tuple[str, int, int, str]]:
     """path -> (section, variable index, term index, param name) for every MF parameter."""
     out: dict[str, tuple[str, int, int, str]] = {}
     for section, variables in (("inputs", rb.inputs), ("outputs", rb.outputs)):
         for vi, var in enumerate(variables):
             for ti, term in enumerate(var.terms):
-                for pname in MF_KINDS[term.kind].params if term.kind in MF_KINDS else term.params:
+                names = list(MF_KINDS[term.kind].params if term.kind in MF_KINDS else term.params)
+                if term.kind == "linear":
+                    names += [n for n in _term_numbers(term, rb.input_names) if n not in names]
+                for pname in names:
                     out[f"{section}.{var.name}.terms.{term.name}.{pname}"] = (
                         section,
                         vi,
@@ -710,7 +748,9 @@ class ParamMap:
         self.spec = spec
         src = spec.source
         self._paths = _mf_paths(rb)
-        self._base_values = {p: float(self._term(p).params[i[3]]) for p, i in self._paths.items()}
+        self._base_values = {
+            p: _term_numbers(self._term(p), rb.input_names)[i[3]] for p, i in self._paths.items()
+        }
 
         # Ties (explicit + expanded mirrors), validated against the rule base.
         ties: list[Tie] = []
@@ -866,6 +906,12 @@ class ParamMap:
             low = max(span * 1e-3, v / 4.0)
             high = min(span, v * 4.0)
             return (low, high) if low < high else (span * 1e-3, span)
+        if pname.startswith("coefficients.") and kind == "linear":
+            # output units per input unit: at least the output span over the input's span
+            inp = self.rb.variable(pname.split(".", 1)[1])
+            scale = span / (float(inp.range[1]) - float(inp.range[0]))
+            half = max(3.0 * abs(v), scale)
+            return v - half, v + half
         if v > 0:
             return v / 4.0, v * 4.0
         if v < 0:
@@ -1077,8 +1123,8 @@ def _mf_values(rb: RuleBase) -> dict[str, float]:
     for section, variables in (("inputs", rb.inputs), ("outputs", rb.outputs)):
         for var in variables:
             for term in var.terms:
-                for k, v in term.params.items():
-                    out[f"{section}.{var.name}.terms.{term.name}.{k}"] = float(v)
+                for k, v in _term_numbers(term, rb.input_names).items():
+                    out[f"{section}.{var.name}.terms.{term.name}.{k}"] = v
     return out
 
 
@@ -1089,8 +1135,7 @@ def _with_mf_values(rb: RuleBase, vals: Mapping[str, float]) -> RuleBase:
             terms = []
             for term in var.terms:
                 pre = f"{section}.{var.name}.terms.{term.name}."
-                params = {k: float(vals.get(pre + k, v)) for k, v in term.params.items()}
-                terms.append(Term(term.name, term.kind, params))
+                terms.append(_with_numbers(term, vals, pre, rb.input_names))
             new_vars.append(dataclasses.replace(var, terms=tuple(terms)))
         return tuple(new_vars)
 
@@ -1110,11 +1155,26 @@ def round_rulebase(rb: RuleBase, *, significant: int = 5) -> RuleBase:
         r = round(v, digits)
         return 0.0 if r == 0 else r
 
+    def rnd_coefficients(var: Variable, t: Term) -> tuple[float, ...]:
+        # c_i in output units per input unit: rounded as output values over the input's span
+        out = []
+        for inp, c in zip(rb.inputs, t.coefficients[:-1]):
+            ratio = abs(float(inp.range[1]) - float(inp.range[0])) or 1.0
+            out.append(rnd(var, float(c) * ratio) / ratio)
+        return (*out, rnd(var, float(t.coefficients[-1])))
+
     def rebuild(variables: tuple[Variable, ...]) -> tuple[Variable, ...]:
         out = []
         for var in variables:
             terms = tuple(
-                Term(t.name, t.kind, {k: rnd(var, float(v)) for k, v in t.params.items()})
+                t.replace(
+                    params={k: rnd(var, float(v)) for k, v in t.params.items()},
+                    coefficients=(
+                        rnd_coefficients(var, t)
+                        if t.kind == "linear" and len(t.coefficients) == len(rb.inputs) + 1
+                        else t.coefficients
+                    ),
+                )
                 for t in var.terms
             )
             out.append(dataclasses.replace(var, terms=terms))

@@ -10,8 +10,12 @@ The format is documented key by key in ``docs/rulefile.md``. In short::
     unit = "1"
     [inputs.zncc.terms]
     low = { kind = "gauss", mean = 0.4, sigma = 0.05 }
-    [outputs.step]                 # outputs also take `default` (no rule fired)
-    ...
+    [outputs.step]                 # outputs also take `default` (no rule fired) and
+    ...                            # their own aggregation, defuzzification, resolution
+    [outputs.step.terms]
+    w = { kind = "pwl", points = [[-2, 0], [-1, 1], [0, 0.4], [1, 0]] }
+    c = { kind = "constant", value = 3.0 }            # Takagi-Sugeno
+    l = { kind = "linear", constant = 0.5, coefficients = { zncc = 1.0, depth = -2.0 } }
     [[rules.table]]                # Table I form: rows x columns -> output terms
     output = "step"
     rows = "depth"
@@ -55,7 +59,16 @@ from fuzzytune.errors import Issue, SpecError, TomlSyntaxError
 from fuzzytune.formats._toml_lines import scan_lines
 from fuzzytune.spec.grammar import format_rule, parse_rule
 from fuzzytune.spec.mf_kinds import MF_KINDS
-from fuzzytune.spec.model import And, Is, Methods, Rule, RuleBase, Term, Variable
+from fuzzytune.spec.model import (
+    OUTPUT_METHOD_KEYS,
+    And,
+    Is,
+    Methods,
+    Rule,
+    RuleBase,
+    Term,
+    Variable,
+)
 from fuzzytune.spec.validate import check, line_for
 
 __all__ = [
@@ -89,7 +102,7 @@ METHOD_KEYS = {
     "out_of_range": "out_of_range",
 }
 VARIABLE_KEYS = ("range", "unit", "description", "terms")
-OUTPUT_KEYS = (*VARIABLE_KEYS, "default")
+OUTPUT_KEYS = (*VARIABLE_KEYS, "default", *OUTPUT_METHOD_KEYS)
 TABLE_KEYS = ("output", "rows", "columns", "header", "cells", "weight", "none")
 LIST_ITEM_KEYS = ("rule", "weight")
 RULES_KEYS = ("table", "list")
@@ -141,6 +154,7 @@ class _Reader:
     locations: Mapping[str, int]
     issues: list[Issue] = field(default_factory=list)
     bad_paths: set[str] = field(default_factory=set)
+    input_names: tuple[str, ...] = ()
 
     def issue(self, path: str, message: str, severity: str = "error") -> None:
         line = line_for(self.locations, path)
@@ -182,6 +196,8 @@ class _Reader:
         name = self.string(data.get("name", default_name or "rulebase"), "name")
         description = self.string(data.get("description", ""), "description")
         methods = self.methods(data.get("methods", {}))
+        if isinstance(data.get("inputs"), dict):
+            self.input_names = tuple(data["inputs"])
         inputs = self.variables(data, "inputs")
         outputs = self.variables(data, "outputs")
         rules = self.rules(data.get("rules"), inputs, outputs)
@@ -240,7 +256,8 @@ class _Reader:
         known = OUTPUT_KEYS if is_output else VARIABLE_KEYS
         for key in table:
             if key not in known:
-                hint = " ('default' is for outputs only)" if key == "default" else ""
+                only_out = key in ("default", *OUTPUT_METHOD_KEYS)
+                hint = f" ('{key}' is for outputs only)" if only_out else ""
                 self.issue(
                     f"{path}.{key}",
                     f"unknown key '{key}'{hint or _did_you_mean(key, known)}; "
@@ -260,6 +277,20 @@ class _Reader:
         default = None
         if is_output and "default" in table:
             default = self.number(table["default"], f"{path}.default")
+        overrides: dict[str, Any] = {}
+        for key in OUTPUT_METHOD_KEYS if is_output else ():
+            if key not in table:
+                continue
+            v = table[key]
+            if key == "resolution":
+                if isinstance(v, int) and not isinstance(v, bool):
+                    overrides[key] = v
+                else:
+                    self.issue(f"{path}.{key}", f"expected an integer, got {_type_name(v)}")
+            elif isinstance(v, str):
+                overrides[key] = v
+            else:
+                self.issue(f"{path}.{key}", f"expected a string, got {_type_name(v)}")
         terms: list[Term] = []
         if "terms" not in table:
             self.issue(path, "missing table 'terms' (the variable's named terms)")
@@ -267,7 +298,7 @@ class _Reader:
             tt = self.table(table["terms"], f"{path}.terms")
             for tname, tvalue in (tt or {}).items():
                 terms.append(self.term(tname, tvalue, f"{path}.terms.{tname}"))
-        return Variable(name, rng, unit, tuple(terms), description, default)
+        return Variable(name, rng, unit, tuple(terms), description, default, **overrides)
 
     def term(self, name: str, value: object, path: str) -> Term:
         table = self.table(value, path)
@@ -283,14 +314,88 @@ class _Reader:
             kind = ""
         known = MF_KINDS[kind].params if kind in MF_KINDS else None
         params: dict[str, float] = {}
+        points: tuple[tuple[float, float], ...] = ()
+        coefficients: tuple[float, ...] = ()
         for k, v in table.items():
             if k == "kind":
                 continue
-            if known is not None and k not in known and not _is_number(v):
+            if kind == "pwl" and k == "points":
+                points = self.points(v, f"{path}.points")
+            elif kind == "linear" and k in ("constant", "coefficients"):
+                continue
+            elif known is not None and k not in known and not _is_number(v):
                 params[k] = math.nan  # spec.validate reports the unknown parameter
             else:
                 params[k] = self.number(v, f"{path}.{k}")
-        return Term(name, kind, params)
+        if kind == "linear":
+            coefficients = self.coefficients(table, path)
+        return Term(name, kind, params, points, coefficients)
+
+    def points(self, value: object, path: str) -> tuple[tuple[float, float], ...]:
+        """A pwl ``points = [[x, y], ...]`` array (order and bounds: spec.validate)."""
+        if not isinstance(value, list):
+            self.issue(path, f"expected an array of [x, y] points, got {_type_name(value)}")
+            self.bad_paths.add(path.rpartition(".")[0])  # no follow-up about the term
+            return ()
+        out: list[tuple[float, float]] = []
+        for i, pt in enumerate(value):
+            if isinstance(pt, list) and len(pt) == 2 and all(_is_number(v) for v in pt):
+                out.append((float(pt[0]), float(pt[1])))
+            else:
+                shown = _type_name(pt) if not isinstance(pt, list) else f"{pt!r}"
+                self.issue(f"{path}[{i}]", f"expected a point [x, y] (two numbers), got {shown}")
+                self.bad_paths.add(path.rpartition(".")[0])  # no follow-up about the term
+        return tuple(out)
+
+    def coefficients(self, table: Mapping[str, Any], path: str) -> tuple[float, ...]:
+        """A linear term's ``constant`` and ``coefficients = { input = c, ... }``, in the
+        order of the inputs, then the constant (``Term.coefficients``)."""
+        bad = False
+        if "constant" not in table:
+            self.issue(path, "missing key 'constant' (the linear term's c0)")
+            bad = True
+            c0 = math.nan
+        else:
+            c0 = self.number(table["constant"], f"{path}.constant")
+            bad = bad or math.isnan(c0)
+        raw = table.get("coefficients")
+        names = self.input_names
+        if raw is None:
+            self.issue(
+                path,
+                "missing key 'coefficients' (one per input: "
+                f"coefficients = {{ {', '.join(f'{n} = ...' for n in names)} }})",
+            )
+            bad = True
+            raw = {}
+        elif not isinstance(raw, dict):
+            self.issue(
+                f"{path}.coefficients",
+                f"expected a table {{ input = number, ... }}, got {_type_name(raw)}",
+            )
+            bad = True
+            raw = {}
+        for key in raw:
+            if key not in names:
+                self.issue(
+                    f"{path}.coefficients.{key}",
+                    f"unknown input '{key}'{_did_you_mean(key, names)}; a linear term has one "
+                    f"coefficient per input: {', '.join(names) or '(none)'}",
+                )
+                bad = True
+        missing = [n for n in names if n not in raw]
+        if missing and "coefficients" in table and isinstance(table["coefficients"], dict):
+            self.issue(
+                f"{path}.coefficients",
+                f"missing coefficient for input {', '.join(repr(m) for m in missing)} "
+                f"(one per input: {', '.join(names)})",
+            )
+            bad = True
+        values = [self.number(raw[n], f"{path}.coefficients.{n}") for n in names if n in raw]
+        if bad or any(math.isnan(v) for v in values):
+            self.bad_paths.add(path)  # reported here: no follow-up about the count
+            return tuple(values)
+        return (*values, c0)
 
     # -- rules -------------------------------------------------------------------------------
     def rules(
@@ -637,22 +742,43 @@ def _read_unchecked(text: str, source: str) -> RuleBase | None:
 # ---------------------------------------------------------------------------------------------
 
 
-def _term_table(term: Term) -> InlineTable:
+def _coefficient_names(term: Term, input_names: Sequence[str]) -> Sequence[str]:
+    if len(term.coefficients) != len(input_names) + 1:
+        raise SpecError(
+            f"linear term '{term.name}' has {len(term.coefficients)} coefficients, expected "
+            f"{len(input_names) + 1} (one per input: {', '.join(input_names)}; then the "
+            "constant); cannot write it",
+        )
+    return input_names
+
+
+def _term_table(term: Term, input_names: Sequence[str] = ()) -> InlineTable:
     it = tomlkit.inline_table()
     it["kind"] = term.kind
     for k, v in term.params.items():
         it[k] = float(v)
+    if term.kind == "pwl" or term.points:
+        arr = tomlkit.array()
+        arr.extend([float(x), float(y)] for x, y in term.points)
+        it["points"] = arr
+    if term.kind == "linear" or term.coefficients:
+        names = _coefficient_names(term, input_names)
+        it["constant"] = float(term.coefficients[-1])
+        coefs = tomlkit.inline_table()
+        for n, c in zip(names, term.coefficients):
+            coefs[n] = float(c)
+        it["coefficients"] = coefs
     return it
 
 
-def _terms_table(var: Variable) -> Table:
+def _terms_table(var: Variable, input_names: Sequence[str] = ()) -> Table:
     t = tomlkit.table()
     for term in var.terms:
-        t[term.name] = _term_table(term)
+        t[term.name] = _term_table(term, input_names)
     return t
 
 
-def _variable_table(var: Variable, is_output: bool) -> Table:
+def _variable_table(var: Variable, is_output: bool, input_names: Sequence[str] = ()) -> Table:
     t = tomlkit.table()
     t["range"] = [float(var.range[0]), float(var.range[1])]
     t["unit"] = var.unit
@@ -660,15 +786,20 @@ def _variable_table(var: Variable, is_output: bool) -> Table:
         t["description"] = var.description
     if is_output and var.default is not None:
         t["default"] = float(var.default)
+    for key in OUTPUT_METHOD_KEYS:
+        if getattr(var, key) is not None:
+            t[key] = getattr(var, key)
     t.add(tomlkit.nl())
-    t["terms"] = _terms_table(var)
+    t["terms"] = _terms_table(var, input_names)
     return t
 
 
-def _section_table(variables: Sequence[Variable], is_output: bool) -> Table:
+def _section_table(
+    variables: Sequence[Variable], is_output: bool, input_names: Sequence[str] = ()
+) -> Table:
     section = tomlkit.table(is_super_table=True)
     for var in variables:
-        section[var.name] = _variable_table(var, is_output)
+        section[var.name] = _variable_table(var, is_output, input_names)
     return section
 
 
@@ -697,8 +828,8 @@ def _fresh_document(rb: RuleBase) -> tomlkit.TOMLDocument:
     doc.add(tomlkit.nl())
     doc["methods"] = _methods_table(rb.methods)
     doc.add(tomlkit.nl())
-    doc["inputs"] = _section_table(rb.inputs, False)
-    doc["outputs"] = _section_table(rb.outputs, True)
+    doc["inputs"] = _section_table(rb.inputs, False, rb.input_names)
+    doc["outputs"] = _section_table(rb.outputs, True, rb.input_names)
     doc["rules"] = _rules_table(rb.rules)
     return doc
 
@@ -719,7 +850,11 @@ def _set_if_different(container: Any, key: str | int, new: object) -> None:
 
 
 def _update_variables(
-    doc_section: Any, new: Sequence[Variable], old: Sequence[Variable], is_output: bool
+    doc_section: Any,
+    new: Sequence[Variable],
+    old: Sequence[Variable],
+    is_output: bool,
+    input_names: Sequence[str] = (),
 ) -> bool:
     """Update one [inputs]/[outputs] section in place; False when it must be rewritten."""
     if [v.name for v in new] != [v.name for v in old]:
@@ -739,22 +874,46 @@ def _update_variables(
                 del vt["default"]
             else:
                 _set_if_different(vt, "default", float(nv.default))
+        for key in OUTPUT_METHOD_KEYS if is_output else ():
+            value = getattr(nv, key)
+            if value == getattr(ov, key):
+                continue
+            if value is None:
+                del vt[key]
+            else:
+                vt[key] = value
         if nv.terms == ov.terms:
             continue
         terms = vt["terms"]
         if [t.name for t in nv.terms] != [t.name for t in ov.terms]:
-            vt["terms"] = _terms_table(nv)
+            vt["terms"] = _terms_table(nv, input_names)
             continue
         for nt, ot in zip(nv.terms, ov.terms):
             if nt == ot:
                 continue
-            if nt.kind != ot.kind or set(nt.params) != set(ot.params):
-                terms[nt.name] = _term_table(nt)
+            if (
+                nt.kind != ot.kind
+                or set(nt.params) != set(ot.params)
+                or len(nt.points) != len(ot.points)
+                or len(nt.coefficients) != len(ot.coefficients)
+            ):
+                terms[nt.name] = _term_table(nt, input_names)
                 continue
             tt = terms[nt.name]
             for k, v in nt.params.items():
                 if v != ot.params[k]:
                     _set_if_different(tt, k, float(v))
+            for i, (npt, opt) in enumerate(zip(nt.points, ot.points)):
+                for j in (0, 1):
+                    if npt[j] != opt[j]:
+                        _set_if_different(tt["points"][i], j, float(npt[j]))
+            if nt.coefficients != ot.coefficients:
+                names = _coefficient_names(nt, input_names)
+                if nt.coefficients[-1] != ot.coefficients[-1]:
+                    _set_if_different(tt, "constant", float(nt.coefficients[-1]))
+                for n, c, oc in zip(names, nt.coefficients, ot.coefficients):
+                    if c != oc:
+                        _set_if_different(tt["coefficients"], n, float(c))
     return True
 
 
@@ -814,11 +973,16 @@ def _update_document(
     for section, is_output in (("inputs", False), ("outputs", True)):
         new_vars = rb.outputs if is_output else rb.inputs
         old_vars = old.outputs if is_output else old.inputs
+        if rb.input_names != old.input_names and is_output:
+            # linear coefficients are named by the inputs: rewrite the outputs' linear terms
+            if any(t.kind == "linear" for v in rb.outputs for t in v.terms):
+                doc[section] = _section_table(new_vars, is_output, rb.input_names)
+                continue
         if new_vars != old_vars and not _update_variables(
-            doc[section], new_vars, old_vars, is_output
+            doc[section], new_vars, old_vars, is_output, rb.input_names
         ):
             log.info("%s: the [%s] section changed shape; rewriting it", template_source, section)
-            doc[section] = _section_table(new_vars, is_output)
+            doc[section] = _section_table(new_vars, is_output, rb.input_names)
     if rb.rules != old.rules and not _update_rules(doc, rb.rules, old.rules):
         log.info("%s: the rules changed shape; rewriting them as sentences", template_source)
         doc["rules"] = _rules_table(rb.rules)

@@ -22,22 +22,49 @@ psigmoid  center1, slope1, center2,   sigmoid(center1, slope1) * sigmoid(center2
 s         a, b                        smooth 0 -> 1 spline between foot a and shoulder b
 z         a, b                        1 - s(a, b)
 pi        a, b, c, d                  s(a, b) rising, 1 on [b, c], z(c, d) falling
+pwl       points [(x, y), ...]        linear interpolation between the points; the first y left
+                                      of the first point, the last y right of the last (IEC
+                                      61131-7 point lists, fuzzylite Discrete)
+singleton value                       1 at x == value, 0 elsewhere (outputs only)
 ========  ==========================  ==========================================================
 
-A vertical edge (``a == b`` for trap/tri, ``c == d``) is allowed: it is a crisp step.
+A vertical edge (``a == b`` for trap/tri, ``c == d``, two pwl points with equal x) is allowed:
+it is a crisp step. At a pwl step the degree is the LAST point's y at that x (the right limit;
+a step from 0 to 1 at x0 gives 1 at x0, as trap(x0, x0, ...) does).
+
+Two kinds are not membership functions but the output value of a rule of a Takagi-Sugeno
+output (``role == "sugeno"``): ``constant`` (params ``value``: z = value) and ``linear``
+(``Term.coefficients`` ``(c_1, ..., c_k, c_0)``: z = c_1 x_1 + ... + c_k x_k + c_0, summed left
+to right). :func:`evaluate_mf` refuses them; :func:`sugeno_value` evaluates them on an input
+matrix. Terms are evaluated with :func:`evaluate_term` (which passes a pwl's points);
+:func:`term_problems` and :func:`term_peak` work on a whole :class:`~fuzzytune.spec.model.Term`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from fuzzytune._typing import FloatArray
+from fuzzytune.errors import SpecError
+from fuzzytune.spec.model import Term
 
-__all__ = ["MFKind", "MF_KINDS", "evaluate_mf", "known_kinds"]
+__all__ = [
+    "MFKind",
+    "MF_KINDS",
+    "INPUT_KINDS",
+    "evaluate_mf",
+    "evaluate_term",
+    "known_kinds",
+    "pwl_problems",
+    "pwl_values",
+    "sugeno_value",
+    "term_peak",
+    "term_problems",
+]
 
 
 def _check_positive(params: Mapping[str, float], *names: str) -> list[str]:
@@ -176,6 +203,13 @@ class MFKind:
         ``function(x, params) -> array``: membership degrees in [0, 1].
     peak : callable
         ``peak(params) -> float``: an abscissa of maximal membership (for ordering checks).
+    role : {"mf", "output", "sugeno"}
+        ``"mf"``: a membership function for inputs and outputs; ``"output"``: a membership
+        function for outputs only (singleton); ``"sugeno"``: a Takagi-Sugeno output value,
+        not a membership function (constant, linear).
+    fields : tuple of str
+        The keys a rule file gives besides ``kind`` (``params``, or ``("points",)`` for pwl,
+        ``("constant", "coefficients")`` for linear).
     """
 
     name: str
@@ -184,10 +218,110 @@ class MFKind:
     check: Callable[[Mapping[str, float]], list[str]]
     function: Callable[[FloatArray, Mapping[str, float]], FloatArray]
     peak: Callable[[Mapping[str, float]], float]
+    role: str = "mf"
+    fields: tuple[str, ...] = ()
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        """The rule-file keys of a term of this kind besides ``kind``."""
+        return self.fields or self.params
 
 
 def _sig_peak(p: Mapping[str, float]) -> float:
     return math.inf if p["slope"] > 0 else -math.inf
+
+
+def _singleton(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    return (x == p["value"]).astype(np.float64)
+
+
+def _needs_points(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    raise SpecError("a pwl term is evaluated from its points: use evaluate_term(term, x)")
+
+
+def _not_a_membership(kind: str) -> Callable[[FloatArray, Mapping[str, float]], FloatArray]:
+    def refuse(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+        raise SpecError(
+            f"a {kind} term is a Takagi-Sugeno output value, not a membership function: "
+            "evaluate it with sugeno_value(term, X)"
+        )
+
+    return refuse
+
+
+def pwl_problems(points: object) -> list[tuple[int | None, str]]:
+    """Problems of a pwl point list: ``(index of the point or None, message)`` pairs.
+
+    Examples
+    --------
+    >>> pwl_problems([(0.0, 0.0), (1.0, 1.0), (0.5, 0.0)])
+    [(2, 'pwl needs x non-decreasing, got x[2]=0.5 < x[1]=1')]
+    """
+    if not isinstance(points, tuple | list) or len(points) == 0:
+        return [(None, "pwl needs at least one point (points = [[x, y], ...])")]
+    out: list[tuple[int | None, str]] = []
+    good: list[tuple[int, float, float]] = []
+    for i, pt in enumerate(points):
+        if not (
+            isinstance(pt, tuple | list)
+            and len(pt) == 2
+            and all(isinstance(v, int | float) and not isinstance(v, bool) for v in pt)
+        ):
+            out.append((i, f"pwl point {i} must be [x, y] (two numbers), got {pt!r}"))
+            continue
+        x, y = float(pt[0]), float(pt[1])
+        if not (math.isfinite(x) and math.isfinite(y)):
+            out.append((i, f"pwl point {i} must be two finite numbers, got [{x:g}, {y:g}]"))
+            continue
+        if not 0.0 <= y <= 1.0:
+            out.append((i, f"pwl needs 0 <= y <= 1, got y[{i}]={y:g}"))
+        good.append((i, x, y))
+    for (i0, x0, _), (i1, x1, _) in zip(good, good[1:]):
+        if x1 < x0:
+            out.append((i1, f"pwl needs x non-decreasing, got x[{i1}]={x1:g} < x[{i0}]={x0:g}"))
+    return out
+
+
+def pwl_values(x: FloatArray, points: Sequence[tuple[float, float]]) -> FloatArray:
+    """Evaluate a (valid) pwl point list at ``x`` (any shape).
+
+    Between two points the degree is interpolated linearly; left of the first point it is the
+    first y, right of the last the last y; at a vertical step (equal x) the last y at that x.
+
+    Examples
+    --------
+    >>> pwl_values(np.array([-1.0, 0.5, 1.0, 3.0]), [(0, 0), (1, 1), (1, 0.5), (2, 0.5)])
+    array([0. , 0.5, 0.5, 0.5])
+    """
+    px = np.array([p[0] for p in points], dtype=np.float64)
+    py = np.array([p[1] for p in points], dtype=np.float64)
+    xa = np.asarray(x, dtype=np.float64)
+    # Segment k joins point k-1 and point k: k = number of points with px <= x (a step's
+    # last point wins), clipped to [1, n-1]; outside the points the end values.
+    n = len(px)
+    if n == 1:
+        return np.full(xa.shape, py[0])
+    k = np.clip(np.searchsorted(px, xa, side="right"), 1, n - 1)
+    x0, x1, y0, y1 = px[k - 1], px[k], py[k - 1], py[k]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = (xa - x0) / (x1 - x0)
+        y = y0 + t * (y1 - y0)
+    y = np.where(x1 > x0, y, y1)  # a vertical segment at the end: its last y
+    y = np.where(xa >= px[-1], py[-1], y)
+    y = np.where(xa < px[0], py[0], y)
+    return np.asarray(y, dtype=np.float64)
+
+
+def _pwl_peak_points(points: Sequence[tuple[float, float]]) -> float:
+    """Middle of the first run of points at the maximal y (as trap's (b + c) / 2)."""
+    if not points:
+        return math.nan
+    ys = [float(p[1]) for p in points]
+    first = ys.index(max(ys))
+    last = first
+    while last + 1 < len(ys) and ys[last + 1] == ys[first]:
+        last += 1
+    return 0.5 * (float(points[first][0]) + float(points[last][0]))
 
 
 MF_KINDS: dict[str, MFKind] = {
@@ -281,8 +415,47 @@ MF_KINDS: dict[str, MFKind] = {
             _pi,
             lambda p: 0.5 * (p["b"] + p["c"]),
         ),
+        MFKind(
+            "pwl",
+            (),
+            "linear interpolation between points (x, y); first y before, last y after",
+            lambda p: [],
+            _needs_points,
+            lambda p: math.nan,
+            fields=("points",),
+        ),
+        MFKind(
+            "singleton",
+            ("value",),
+            "1 at x == value, 0 elsewhere",
+            lambda p: [],
+            _singleton,
+            lambda p: p["value"],
+            role="output",
+        ),
+        MFKind(
+            "constant",
+            ("value",),
+            "z = value (Takagi-Sugeno zero order)",
+            lambda p: [],
+            _not_a_membership("constant"),
+            lambda p: p["value"],
+            role="sugeno",
+        ),
+        MFKind(
+            "linear",
+            (),
+            "z = c_1 x_1 + ... + c_k x_k + c_0 (Takagi-Sugeno first order)",
+            lambda p: [],
+            _not_a_membership("linear"),
+            lambda p: math.nan,
+            role="sugeno",
+            fields=("constant", "coefficients"),
+        ),
     )
 }
+#: Kinds allowed on input variables (membership functions of role "mf").
+INPUT_KINDS = tuple(k for k, v in MF_KINDS.items() if v.role == "mf")
 
 
 def known_kinds() -> str:
@@ -290,22 +463,36 @@ def known_kinds() -> str:
     return ", ".join(sorted(MF_KINDS))
 
 
-def evaluate_mf(kind: str, params: Mapping[str, float], x: object) -> FloatArray:
+def evaluate_mf(
+    kind: str,
+    params: Mapping[str, float],
+    x: object,
+    *,
+    points: Sequence[tuple[float, float]] = (),
+) -> FloatArray:
     """Evaluate a membership function.
 
     Parameters
     ----------
     kind : str
-        A key of :data:`MF_KINDS`.
+        A key of :data:`MF_KINDS` whose role is ``"mf"`` or ``"output"``.
     params : mapping of str to float
         The kind's named parameters.
     x : array_like
         Points of the universe, any shape.
+    points : sequence of (float, float)
+        Kind ``pwl`` only: its points (:func:`evaluate_term` passes them).
 
     Returns
     -------
     ndarray of float64
         Membership degrees in [0, 1], same shape as ``x``.
+
+    Raises
+    ------
+    SpecError
+        For ``constant`` and ``linear`` (not membership functions: see :func:`sugeno_value`)
+        and for ``pwl`` without points.
 
     Examples
     --------
@@ -314,5 +501,96 @@ def evaluate_mf(kind: str, params: Mapping[str, float], x: object) -> FloatArray
     """
     arr = np.asarray(x, dtype=np.float64)
     flat = np.atleast_1d(arr).ravel()
-    y = MF_KINDS[kind].function(flat, params)
+    if kind == "pwl":
+        if not points:
+            _needs_points(flat, params)
+        y = pwl_values(flat, points)
+    else:
+        y = MF_KINDS[kind].function(flat, params)
     return np.clip(y, 0.0, 1.0).reshape(arr.shape)
+
+
+def evaluate_term(term: Term, x: object) -> FloatArray:
+    """Evaluate a term's membership function at ``x`` (any shape; pwl points included).
+
+    Examples
+    --------
+    >>> t = Term("w", "pwl", {}, points=((0.0, 0.0), (2.0, 1.0)))
+    >>> float(evaluate_term(t, 0.5))
+    0.25
+    """
+    return evaluate_mf(term.kind, term.params, x, points=term.points)
+
+
+def sugeno_value(term: Term, X: object) -> FloatArray:
+    """The output value z of a Takagi-Sugeno term for each row of an input matrix.
+
+    Parameters
+    ----------
+    term : Term
+        Kind ``constant`` (z = value), ``linear`` (z = c_1 x_1 + ... + c_k x_k + c_0, summed
+        left to right, then c_0 added: the order a C loop uses) or ``singleton`` (z = value).
+    X : array_like, shape (n, k)
+        Input values, one column per input in the order of ``RuleBase.inputs``.
+
+    Returns
+    -------
+    ndarray of float64, shape (n,)
+
+    Raises
+    ------
+    SpecError
+        Another kind, or a linear term whose coefficients do not match the k columns.
+
+    Examples
+    --------
+    >>> t = Term("l", "linear", {}, coefficients=(2.0, -1.0, 0.5))
+    >>> sugeno_value(t, [[1.0, 3.0], [0.0, 0.0]]).tolist()
+    [-0.5, 0.5]
+    """
+    arr = np.asarray(X, dtype=np.float64)
+    if arr.ndim != 2:
+        raise SpecError(f"sugeno_value needs an input matrix of shape (n, k), got {arr.shape}")
+    n, k = arr.shape
+    if term.kind in ("constant", "singleton"):
+        return np.full(n, float(term.params["value"]))
+    if term.kind != "linear":
+        raise SpecError(
+            f"term '{term.name}' of kind {term.kind} has no Takagi-Sugeno value "
+            "(constant, linear or singleton)"
+        )
+    c = term.coefficients
+    if len(c) != k + 1:
+        raise SpecError(
+            f"linear term '{term.name}' has {len(c)} coefficients, expected {k + 1} "
+            f"(one per input, then the constant) for {k} input columns"
+        )
+    z = np.zeros(n)
+    for i in range(k):
+        z = z + float(c[i]) * arr[:, i]
+    return z + float(c[k])
+
+
+def term_peak(term: Term) -> float:
+    """An abscissa of maximal membership (nan for linear, the value for constant)."""
+    if term.kind == "pwl":
+        return _pwl_peak_points(term.points)
+    return float(MF_KINDS[term.kind].peak(term.params))
+
+
+def term_problems(term: Term) -> list[tuple[str, str]]:
+    """The kind's own constraints on a term with complete, finite parameters.
+
+    Returns ``(key path suffix, message)`` pairs: the suffix is ``""`` (the term) or e.g.
+    ``".points[2]"``. The number of linear coefficients is checked by
+    :func:`fuzzytune.spec.validate.check` (it needs the rule base's inputs).
+    """
+    kind = MF_KINDS[term.kind]
+    if term.kind == "pwl":
+        return [("" if i is None else f".points[{i}]", m) for i, m in pwl_problems(term.points)]
+    out = [("", f"{kind.name} {m}") for m in kind.check(term.params)]
+    if term.kind == "linear":
+        bad = [c for c in term.coefficients if not math.isfinite(c)]
+        if bad:
+            out.append(("", f"linear coefficients must be finite numbers, got {bad[0]!r}"))
+    return out

@@ -20,7 +20,11 @@ __all__ = [
     "IMPLICATION_METHODS",
     "AGGREGATION_METHODS",
     "DEFUZZIFICATION_METHODS",
+    "MAMDANI_DEFUZZIFICATION",
     "OUT_OF_RANGE_POLICIES",
+    "OUTPUT_METHOD_KEYS",
+    "SUGENO_KINDS",
+    "SUGENO_DEFUZZIFICATION",
     "Methods",
     "Term",
     "Variable",
@@ -37,8 +41,17 @@ AND_METHODS = ("min", "prod")
 OR_METHODS = ("max", "probor")
 IMPLICATION_METHODS = ("min", "prod")
 AGGREGATION_METHODS = ("max", "sum", "min", "probor")
-DEFUZZIFICATION_METHODS = ("centroid", "bisector", "mom", "som", "lom")
+DEFUZZIFICATION_METHODS = ("centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum")
+#: Defuzzification methods of an aggregated fuzzy set (Mamdani outputs; singleton outputs
+#: take these too, except ``bisector``).
+MAMDANI_DEFUZZIFICATION = ("centroid", "bisector", "mom", "som", "lom")
 OUT_OF_RANGE_POLICIES = ("clip", "error")
+#: Term kinds of a Takagi-Sugeno output (not membership functions: a rule's output value).
+SUGENO_KINDS = ("constant", "linear")
+#: Defuzzification methods of Takagi-Sugeno outputs (weighted average / weighted sum per rule).
+SUGENO_DEFUZZIFICATION = ("wtaver", "wtsum")
+#: :class:`Methods` fields an output :class:`Variable` may override.
+OUTPUT_METHOD_KEYS = ("aggregation", "defuzzification", "resolution")
 
 
 @dataclass(frozen=True)
@@ -56,8 +69,10 @@ class Methods:
     aggregation : {"max", "sum", "min", "probor"}
         How the implied sets of ALL rules are merged into one output set (MATLAB/fuzzylite
         semantics). ``sum`` is the plain (unbounded) sum of the implied sets.
-    defuzzification : {"centroid", "bisector", "mom", "som", "lom"}
-        How the aggregated set becomes a number.
+    defuzzification : {"centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum"}
+        How the aggregated set becomes a number. ``wtaver`` / ``wtsum`` (weighted average /
+        weighted sum of the rules' output values) are for Takagi-Sugeno and singleton outputs
+        only (``docs/rulefile.md``).
     resolution : int
         Number of samples of each output universe for the discretised reference evaluation.
     out_of_range : {"clip", "error"}
@@ -79,14 +94,45 @@ class Methods:
 
 @dataclass(frozen=True)
 class Term:
-    """A named linguistic term: a membership function of one kind with named parameters."""
+    """A named linguistic term: a membership function of one kind with named parameters.
+
+    Attributes
+    ----------
+    name : str
+        Identifier used in rules.
+    kind : str
+        A key of :data:`fuzzytune.spec.mf_kinds.MF_KINDS` (``gauss``, ``trap``, ``pwl``,
+        ``singleton``, ``constant``, ``linear`` ...).
+    params : mapping of str to float
+        The kind's named parameters (empty for ``pwl`` and ``linear``).
+    points : tuple of (float, float)
+        Kind ``pwl`` only: the ``(x, y)`` corners of the piecewise-linear function, ``x``
+        non-decreasing (an equal ``x`` is a vertical step), ``0 <= y <= 1``.
+    coefficients : tuple of float
+        Kind ``linear`` only: one coefficient per input of the rule base, in the order of
+        ``RuleBase.inputs``, then the constant (MATLAB's order): ``z = sum(c_i x_i) + c_0``.
+    """
 
     name: str
     kind: str
     params: Mapping[str, float]
+    points: tuple[tuple[float, float], ...] = ()
+    coefficients: tuple[float, ...] = ()
 
     def __hash__(self) -> int:
-        return hash((self.name, self.kind, tuple(sorted(self.params.items()))))
+        return hash(
+            (
+                self.name,
+                self.kind,
+                tuple(sorted(self.params.items())),
+                self.points,
+                self.coefficients,
+            )
+        )
+
+    def replace(self, **changes: object) -> Term:
+        """Return a copy with some fields changed (``points``, ``coefficients`` kept)."""
+        return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -108,6 +154,11 @@ class Variable:
     default : float or None
         Outputs only: the value returned when no rule fires. ``None`` means that case is an
         :class:`~fuzzytune.errors.EngineError`.
+    aggregation, defuzzification : str or None
+        Outputs only: this output's own method, overriding the rule base's :class:`Methods`
+        (``None``: the rule base's). :meth:`RuleBase.methods_for` applies them.
+    resolution : int or None
+        Outputs only: this output's own number of samples (``None``: the rule base's).
     """
 
     name: str
@@ -116,6 +167,9 @@ class Variable:
     terms: tuple[Term, ...] = ()
     description: str = ""
     default: float | None = None
+    aggregation: str | None = None
+    defuzzification: str | None = None
+    resolution: int | None = None
 
     def term(self, name: str) -> Term:
         """Return the term called ``name`` (KeyError if absent)."""
@@ -127,6 +181,17 @@ class Variable:
     @property
     def term_names(self) -> tuple[str, ...]:
         return tuple(t.name for t in self.terms)
+
+    @property
+    def output_type(self) -> str:
+        """``"sugeno"`` (every term constant/linear), ``"singleton"`` (every term a
+        singleton) or ``"mamdani"`` (anything else; a mix is refused by validation)."""
+        kinds = {t.kind for t in self.terms}
+        if kinds and kinds <= set(SUGENO_KINDS):
+            return "sugeno"
+        if kinds == {"singleton"}:
+            return "singleton"
+        return "mamdani"
 
 
 @dataclass(frozen=True)
@@ -196,7 +261,7 @@ class Rule:
 
 @dataclass(frozen=True)
 class RuleBase:
-    """A complete Mamdani rule base.
+    """A complete rule base (Mamdani, singleton or Takagi-Sugeno outputs).
 
     ``source`` (the file it was read from) and ``locations`` (TOML key path -> 1-based line)
     are kept for messages only and do not take part in equality.
@@ -228,6 +293,19 @@ class RuleBase:
             if v.name == name:
                 return v
         raise KeyError(name)
+
+    def methods_for(self, output_name: str) -> Methods:
+        """The :class:`Methods` of one output: ``methods`` with that output's overrides.
+
+        Raises ``KeyError`` when there is no output called ``output_name``.
+        """
+        for v in self.outputs:
+            if v.name == output_name:
+                changes = {
+                    k: getattr(v, k) for k in OUTPUT_METHOD_KEYS if getattr(v, k) is not None
+                }
+                return self.methods.replace(**changes) if changes else self.methods
+        raise KeyError(output_name)
 
     def with_methods(self, **changes: object) -> RuleBase:
         """Return a copy whose :class:`Methods` has some settings changed."""

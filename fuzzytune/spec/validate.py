@@ -8,12 +8,19 @@ Errors (the rule base cannot be used as declared):
 
 - methods: unknown AND / OR / implication / aggregation / defuzzification / out-of-range
   names (the known ones are listed); ``resolution`` below 3 or above
-  :data:`MAX_RESOLUTION`;
+  :data:`MAX_RESOLUTION`; the same for an output's own ``aggregation``, ``defuzzification``
+  and ``resolution`` (and those keys on an input);
+- output types: a Takagi-Sugeno output (constant/linear terms) whose defuzzification is not
+  ``wtaver``/``wtsum``; ``wtaver``/``wtsum`` on an output of membership functions; ``bisector``
+  on a singleton output; an output mixing term types (Sugeno, singleton, membership
+  functions); singleton/constant/linear terms on an input; a linear term whose coefficients
+  are not one per input plus the constant;
 - variables: no inputs or outputs; names that are not identifiers or are keywords; a name
   used twice; a range that is not two finite numbers with ``low < high`` (empty or inverted)
   and a finite ``high - low``;
   no terms; duplicate term names; unknown MF kinds; missing, unknown or non-finite
-  parameters; the kind's own constraints (``mf_kinds``: sigma > 0, a <= b <= c ...); a term
+  parameters; the kind's own constraints (``mf_kinds``: sigma > 0, a <= b <= c ..., pwl x
+  non-decreasing and 0 <= y <= 1); a term
   that is (almost) zero everywhere inside its variable's range; an output ``default``
   outside the output range;
 - rules: none at all; unknown variables or terms; an output tested in a condition or an
@@ -22,6 +29,7 @@ Errors (the rule base cannot be used as declared):
 
 Warnings (legal, but probably not meant):
 
+- a constant (Takagi-Sugeno) term outside its output's range;
 - parameters outside the range: decided as a *warning* when the term's membership never
   reaches 0.5 inside the range (a shoulder placed partly outside is normal and not flagged;
   a term invisible inside the range is an error, see above);
@@ -47,7 +55,13 @@ import numpy as np
 
 from fuzzytune.errors import Issue
 from fuzzytune.spec.grammar import KEYWORDS, is_name
-from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf, known_kinds
+from fuzzytune.spec.mf_kinds import (
+    MF_KINDS,
+    evaluate_term,
+    known_kinds,
+    term_peak,
+    term_problems,
+)
 from fuzzytune.spec.model import (
     AGGREGATION_METHODS,
     AND_METHODS,
@@ -55,6 +69,9 @@ from fuzzytune.spec.model import (
     IMPLICATION_METHODS,
     OR_METHODS,
     OUT_OF_RANGE_POLICIES,
+    OUTPUT_METHOD_KEYS,
+    SUGENO_DEFUZZIFICATION,
+    SUGENO_KINDS,
     And,
     Expr,
     Is,
@@ -183,22 +200,46 @@ class _Checker:
                     f"unknown {what} {value!r}{_mean(str(value), known)}; "
                     f"known: {', '.join(sorted(known))}",
                 )
-        res = m.resolution
+        self.resolution(m.resolution, "methods.resolution")
+        for var in self.rb.outputs:
+            path = f"outputs.{var.name}"
+            for key, known in (
+                ("aggregation", AGGREGATION_METHODS),
+                ("defuzzification", DEFUZZIFICATION_METHODS),
+            ):
+                value = getattr(var, key)
+                if value is not None and value not in known:
+                    self.add(
+                        f"{path}.{key}",
+                        f"unknown {key} method {value!r}{_mean(str(value), known)}; "
+                        f"known: {', '.join(sorted(known))}",
+                    )
+            if var.resolution is not None:
+                self.resolution(var.resolution, f"{path}.resolution")
+        for var in self.rb.inputs:
+            for key in OUTPUT_METHOD_KEYS:
+                if getattr(var, key) is not None:
+                    self.add(
+                        f"inputs.{var.name}.{key}",
+                        f"'{key}' is for outputs only (input '{var.name}' has one)",
+                    )
+
+    def resolution(self, res: object, path: str) -> None:
         if not isinstance(res, int) or isinstance(res, bool) or res < MIN_RESOLUTION:
             self.add(
-                "methods.resolution",
+                path,
                 f"resolution must be an integer >= {MIN_RESOLUTION} (samples of each output "
                 f"range), got {res!r}",
             )
         elif res > MAX_RESOLUTION:
             self.add(
-                "methods.resolution",
+                path,
                 f"resolution must be at most {MAX_RESOLUTION} (samples of each output range), "
                 f"got {res}",
             )
         elif res < COARSE_RESOLUTION:
             self.warn(
-                "methods.resolution",
+                path,
                 f"resolution {res} is coarse (below {COARSE_RESOLUTION}): defuzzified outputs "
                 "move in steps of (high - low) / (resolution - 1)",
             )
@@ -236,11 +277,15 @@ class _Checker:
             names[t.name] = 1
             if not is_name(t.name):
                 self.add(tpath, self._bad_name("term", t.name))
+            if not self.term_role(t, var, tpath, is_output):
+                continue
             if self.term(t, tpath) and (not range_ok or self.term_width(t, var, tpath)):
                 valid.append(t)
                 if range_ok:
                     self.term_in_range(t, var, tpath)
-        self.term_order(valid, path)
+        if is_output:
+            self.output_type(var, path, valid)
+        self.term_order([t for t in valid if math.isfinite(term_peak(t))], path)
         self.duplicate_terms(valid, path)
         if is_output and var.default is not None:
             d = var.default
@@ -252,6 +297,94 @@ class _Checker:
                     f"{path}.default",
                     f"default {_fmt(d)} is outside the output range [{_fmt(lo)}, {_fmt(hi)}]",
                 )
+
+    def term_role(self, t: Term, var: Variable, path: str, is_output: bool) -> bool:
+        """Refuse output-only kinds on an input and check a linear term's coefficients."""
+        kind = MF_KINDS.get(t.kind)
+        if kind is None:
+            return True  # term() reports the unknown kind
+        if not is_output and kind.role != "mf":
+            what = (
+                "a Takagi-Sugeno output value, not a membership function"
+                if kind.role == "sugeno"
+                else "an output term (its degree is 0 almost everywhere)"
+            )
+            self.add(
+                f"{path}.kind",
+                f"a {t.kind} term is {what}: inputs take membership functions "
+                f"({', '.join(k for k, v in MF_KINDS.items() if v.role == 'mf')})",
+            )
+            return False
+        if t.kind == "linear":
+            names = self.rb.input_names
+            if len(t.coefficients) != len(names) + 1:
+                self.add(
+                    f"{path}.coefficients",
+                    f"linear term needs {len(names) + 1} coefficients (one per input: "
+                    f"{', '.join(names) or '-'}; then the constant), got {len(t.coefficients)}",
+                )
+                return False
+            bad = [c for c in t.coefficients if not isinstance(c, int | float) or c != c]
+            if bad or not all(math.isfinite(c) for c in t.coefficients):
+                self.add(
+                    f"{path}.coefficients",
+                    f"linear coefficients must be finite numbers, got {t.coefficients!r}",
+                )
+                return False
+        return True
+
+    def output_type(self, var: Variable, path: str, terms: Sequence[Term]) -> None:
+        """One type of term per output, and the defuzzification that type allows."""
+        groups: dict[str, list[str]] = {}
+        for t in var.terms:
+            if t.kind in MF_KINDS:
+                role = MF_KINDS[t.kind].role
+                group = "sugeno" if role == "sugeno" else t.kind if role == "output" else "mf"
+                groups.setdefault(group, []).append(t.kind)
+        if len(groups) > 1:
+            listing = "; ".join(
+                f"{sorted(set(kinds))[0] if g != 'mf' else ', '.join(sorted(set(kinds)))}"
+                for g, kinds in groups.items()
+            )
+            self.add(
+                f"{path}.terms",
+                f"output '{var.name}' mixes term types ({listing}): a Takagi-Sugeno output takes "
+                "only constant/linear terms, a singleton output only singletons, any other "
+                "output only membership functions",
+            )
+            return
+        if not groups:
+            return
+        group = next(iter(groups))
+        m = self.rb.methods_for(var.name)
+        d = m.defuzzification
+        if d not in DEFUZZIFICATION_METHODS:
+            return  # reported by methods()
+        where = (
+            f"{path}.defuzzification"
+            if var.defuzzification is not None
+            else "methods.defuzzification"
+        )
+        if group == "sugeno" and d not in SUGENO_DEFUZZIFICATION:
+            self.add(
+                where,
+                f"output '{var.name}' is Takagi-Sugeno ({'/'.join(SUGENO_KINDS)} terms): its "
+                f"defuzzification must be wtaver or wtsum, got {d!r} (set "
+                f"outputs.{var.name}.defuzzification or methods.defuzzification)",
+            )
+        elif group == "mf" and d in SUGENO_DEFUZZIFICATION:
+            self.add(
+                where,
+                f"defuzzification {d!r} of output '{var.name}' needs constant, linear or "
+                "singleton terms; its terms are membership functions (centroid, bisector, "
+                "mom, som, lom)",
+            )
+        elif group == "singleton" and d == "bisector":
+            self.add(
+                where,
+                f"output '{var.name}' has singleton terms: bisector is not defined for them "
+                "(use centroid = COGS, mom, som, lom, wtaver or wtsum)",
+            )
 
     @staticmethod
     def _bad_name(what: str, name: str) -> str:
@@ -299,8 +432,8 @@ class _Checker:
             if p not in kind.params:
                 self.add(
                     f"{path}.{p}",
-                    f"unknown parameter '{p}' for {kind.name}{_mean(p, kind.params)}; "
-                    f"{kind.name} takes {', '.join(kind.params)}",
+                    f"unknown parameter '{p}' for {kind.name}{_mean(p, kind.keys)}; "
+                    f"{kind.name} takes {', '.join(kind.keys)}",
                 )
                 ok = False
         missing = [p for p in kind.params if p not in t.params]
@@ -315,11 +448,19 @@ class _Checker:
             if v is not None and not (isinstance(v, int | float) and math.isfinite(v)):
                 self.add(f"{path}.{p}", f"parameter '{p}' must be a finite number, got {v!r}")
                 ok = False
+        if t.points and t.kind != "pwl":
+            self.add(f"{path}.points", f"points are for pwl terms only, not {kind.name}")
+            ok = False
+        if t.coefficients and t.kind != "linear":
+            self.add(
+                f"{path}.coefficients", f"coefficients are for linear terms only, not {kind.name}"
+            )
+            ok = False
         if not ok:
             return False
-        problems = kind.check(t.params)
-        for msg in problems:
-            self.add(path, f"{kind.name} {msg}")
+        problems = term_problems(t)
+        for suffix, msg in problems:
+            self.add(path + suffix, msg)
         return not problems
 
     def term_width(self, t: Term, var: Variable, path: str) -> bool:
@@ -336,6 +477,11 @@ class _Checker:
             d = float(p[right]) - float(p[left])
             if d != 0 and abs(d) < floor:
                 problems.append((right, f"{right} - {left} = {d!r}"))
+        if t.kind == "pwl":
+            for i in range(1, len(t.points)):
+                d = float(t.points[i][0]) - float(t.points[i - 1][0])
+                if d != 0 and abs(d) < floor:
+                    problems.append((f"points[{i}]", f"x[{i}] - x[{i - 1}] = {d!r}"))
         for name in _SLOPE_PARAMS.get(t.kind, ()):
             slope = abs(float(p[name]))
             if slope and (not math.isfinite(1.0 / slope) or 1.0 / slope < floor):
@@ -345,8 +491,8 @@ class _Checker:
                 f"{path}.{name}",
                 f"{t.kind} width {what} is too small for the range [{_fmt(lo)}, {_fmt(hi)}]: "
                 f"expected at least {floor:.3g} ((high - low) x {MIN_RELATIVE_WIDTH:g}); "
-                "narrower terms are numerically a spike (use tri/trap with a == b for a "
-                "vertical edge)",
+                "narrower terms are numerically a spike (use tri/trap with a == b, or two pwl "
+                "points with equal x, for a vertical edge)",
             )
         return not problems
 
@@ -354,7 +500,12 @@ class _Checker:
         """Warn about two terms of one variable with the same kind and parameters."""
         seen: dict[tuple, str] = {}
         for t in terms:
-            key = (t.kind, tuple(sorted((k, float(v)) for k, v in t.params.items())))
+            key = (
+                t.kind,
+                tuple(sorted((k, float(v)) for k, v in t.params.items())),
+                t.points,
+                t.coefficients,
+            )
             if key in seen:
                 self.warn(
                     f"{path}.terms.{t.name}",
@@ -366,12 +517,27 @@ class _Checker:
 
     def term_in_range(self, t: Term, var: Variable, path: str) -> None:
         lo, hi = var.range
+        where = f"[{_fmt(lo)}, {_fmt(hi)}]"
+        if t.kind == "linear":
+            return  # a plane over the inputs: its values are not bounded by the output range
+        if t.kind in ("constant", "singleton") and not lo <= t.params["value"] <= hi:
+            message = (
+                f"{t.kind} value {_fmt(t.params['value'])} is outside the output range {where}"
+            )
+            if t.kind == "constant":
+                self.warn(path, message)
+            else:
+                self.add(path, message)
+            return
+        if t.kind == "constant":
+            return
         xs = np.linspace(lo, hi, 1001)
-        peak = MF_KINDS[t.kind].peak(t.params)
+        peak = term_peak(t)
         if math.isfinite(peak) and lo <= peak <= hi:
             xs = np.append(xs, peak)
-        top = float(np.max(evaluate_mf(t.kind, t.params, xs)))
-        where = f"[{_fmt(lo)}, {_fmt(hi)}]"
+        if t.kind == "pwl":
+            xs = np.append(xs, [p[0] for p in t.points if lo <= p[0] <= hi])
+        top = float(np.max(evaluate_term(t, xs)))
         if top < INVISIBLE_TERM:
             self.add(
                 path,
@@ -386,7 +552,7 @@ class _Checker:
             )
 
     def term_order(self, terms: Sequence[Term], path: str) -> None:
-        peaks = [(t.name, MF_KINDS[t.kind].peak(t.params)) for t in terms]
+        peaks = [(t.name, term_peak(t)) for t in terms]
         values = [p for _, p in peaks]
         up = all(a <= b for a, b in zip(values, values[1:]))
         down = all(a >= b for a, b in zip(values, values[1:]))
@@ -543,7 +709,7 @@ class _Checker:
             shape = [1] * k
             shape[d] = n
             for t in v.terms:
-                mu = evaluate_mf(t.kind, t.params, axes[d]).reshape(shape)
+                mu = evaluate_term(t, axes[d]).reshape(shape)
                 memberships[(v.name, t.name)] = mu
         and_min = rb.methods.and_ == "min"
         or_max = rb.methods.or_ == "max"
