@@ -6,13 +6,13 @@ import numpy as np
 import pandas as pd
 
 from fuzzytune.plots.sweep import plot_method_heatmap
-from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
+from fuzzytune.spec.model import AGGREGATION_METHODS, MAMDANI_DEFUZZIFICATION
 
 
 def _episodes(success: float) -> pd.DataFrame:
     rows = []
     for a in AGGREGATION_METHODS:
-        for d in DEFUZZIFICATION_METHODS:
+        for d in MAMDANI_DEFUZZIFICATION:
             for k in range(4):
                 ok = k < round(4 * success)
                 rows.append(
@@ -40,5 +40,5 @@ def test_heatmap_when_no_episode_succeeded():
     """No success anywhere: iterations are all n/a, the figure is still drawn."""
     fig = plot_method_heatmap(_episodes(0.0))
     texts = [t.get_text() for t in fig.axes[0].texts]
-    assert texts == ["n/a"] * (len(AGGREGATION_METHODS) * len(DEFUZZIFICATION_METHODS))
+    assert texts == ["n/a"] * (len(AGGREGATION_METHODS) * len(MAMDANI_DEFUZZIFICATION))
     assert fig.axes[1].images[0].get_clim() == (0.0, 1.0)

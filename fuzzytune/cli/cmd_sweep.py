@@ -13,7 +13,11 @@ import pandas as pd
 from fuzzytune import _files
 from fuzzytune.cli._args import SEED_MAX, int_in, positive_float
 from fuzzytune.errors import FuzzytuneError
-from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
+from fuzzytune.spec.model import (
+    AGGREGATION_METHODS,
+    DEFUZZIFICATION_METHODS,
+    MAMDANI_DEFUZZIFICATION,
+)
 
 SHOWN = [
     "rank",
@@ -126,6 +130,8 @@ def run(args: argparse.Namespace) -> int:
 
     aggs = _names(args.aggregation, AGGREGATION_METHODS, "aggregation")
     defs = _names(args.defuzzification, DEFUZZIFICATION_METHODS, "defuzzification")
+    if not args.defuzzification:  # the default sweep: the methods of a Mamdani rule base
+        defs = list(MAMDANI_DEFUZZIFICATION)
     if args.starts < 1:
         raise FuzzytuneError(f"--starts must be >= 1, got {args.starts}")
     out = Path(args.out)

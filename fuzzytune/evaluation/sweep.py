@@ -39,7 +39,12 @@ from fuzzytune.evaluation.replay import (
     replay,
     start_angles_deg,
 )
-from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS, RuleBase
+from fuzzytune.spec.model import (
+    AGGREGATION_METHODS,
+    DEFUZZIFICATION_METHODS,
+    MAMDANI_DEFUZZIFICATION,
+    RuleBase,
+)
 
 __all__ = [
     "sweep",
@@ -408,7 +413,7 @@ def sweep(
     recordings: Iterable[Any],
     *,
     aggregations: Sequence[str] = AGGREGATION_METHODS,
-    defuzzifications: Sequence[str] = DEFUZZIFICATION_METHODS,
+    defuzzifications: Sequence[str] = MAMDANI_DEFUZZIFICATION,
     baselines: bool | Sequence[str] | Mapping[str, Mapping[str, Any]] = True,
     starts: int = 100,
     seed: int = 0,

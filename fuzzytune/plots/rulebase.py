@@ -3,6 +3,11 @@
 Matplotlib is imported inside the functions with the Agg backend, so importing this module
 is cheap and needs no display. Every function returns a :class:`matplotlib.figure.Figure`;
 :func:`save_rulebase_plots` writes the usual set as PNGs.
+
+Every term kind is drawn as what it is (:func:`draw_term`): membership functions as curves,
+a pwl term as its polyline through its points (vertical steps included), singletons as stems
+of height 1, Takagi-Sugeno constants as dashed stems at their value and linear terms as the
+bar of the values ``z`` they take over the input box, with their formula in the legend.
 """
 
 from __future__ import annotations
@@ -18,13 +23,21 @@ import numpy as np
 
 from fuzzytune.errors import SpecError
 from fuzzytune.spec.grammar import format_rule
-from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf
-from fuzzytune.spec.model import And, Is, RuleBase, Variable
+from fuzzytune.spec.mf_kinds import evaluate_term, term_peak
+from fuzzytune.spec.model import And, Is, RuleBase, Term, Variable
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
-__all__ = ["plot_variables", "plot_surface", "plot_rule_table", "save_rulebase_plots"]
+__all__ = [
+    "draw_term",
+    "linear_formula",
+    "linear_z_range",
+    "plot_variables",
+    "plot_surface",
+    "plot_rule_table",
+    "save_rulebase_plots",
+]
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +54,113 @@ def _figure(**kwargs: Any) -> Figure:
 def _label(var: Variable) -> str:
     unit = f" [{var.unit}]" if var.unit and var.unit != "1" else ""
     return f"{var.name}{unit}"
+
+
+def linear_z_range(term: Term, inputs: tuple[Variable, ...]) -> tuple[float, float]:
+    """Smallest and largest z of a linear term over the box of the inputs' ranges.
+
+    Examples
+    --------
+    >>> a = Variable("a", (0.0, 1.0)); b = Variable("b", (-1.0, 1.0))
+    >>> linear_z_range(Term("l", "linear", {}, coefficients=(2.0, -1.0, 0.5)), (a, b))
+    (-0.5, 3.5)
+    """
+    lo = hi = float(term.coefficients[-1])
+    for var, c in zip(inputs, term.coefficients[:-1]):
+        ends = (float(c) * float(var.range[0]), float(c) * float(var.range[1]))
+        lo += min(ends)
+        hi += max(ends)
+    return lo, hi
+
+
+def linear_formula(term: Term, inputs: tuple[Variable, ...]) -> str:
+    """``z = 2 a - b + 0.5``: a linear term as text (coefficients with :g, zeros left out)."""
+    parts: list[str] = []
+    for var, c in zip(inputs, term.coefficients[:-1]):
+        if c == 0:
+            continue
+        mag = "" if abs(c) == 1 else f"{abs(c):g} "
+        sign = "-" if c < 0 else "+"
+        parts.append(
+            f"{sign} {mag}{var.name}" if parts else f"{'-' if c < 0 else ''}{mag}{var.name}"
+        )
+    c0 = float(term.coefficients[-1])
+    if c0 or not parts:
+        parts.append(f"{'-' if c0 < 0 else '+'} {abs(c0):g}" if parts else f"{c0:g}")
+    return "z = " + " ".join(parts)
+
+
+def _pwl_polyline(term: Term, lo: float, hi: float) -> tuple[list[float], list[float]]:
+    """The polyline of a pwl term over [lo, hi]: its points inside, and its ends."""
+    xs = [lo] + [float(x) for x, _ in term.points if lo < x < hi] + [hi]
+    ys = [float(evaluate_term(term, lo))]
+    ys += [float(y) for x, y in term.points if lo < x < hi]
+    ys.append(float(evaluate_term(term, hi)))
+    # points exactly at lo or hi with a step there: the step is drawn too
+    for end in (lo, hi):
+        at = [float(y) for x, y in term.points if x == end]
+        if len(at) > 1:
+            k = 0 if end == lo else len(xs)
+            xs[k:k] = [end] * len(at)
+            ys[k:k] = at
+    return xs, ys
+
+
+def draw_term(
+    ax: Any,
+    term: Term,
+    var: Variable,
+    x: np.ndarray,
+    *,
+    inputs: tuple[Variable, ...] = (),
+    slot: int = 0,
+    **style: Any,
+) -> tuple[str, float, float]:
+    """Draw one term on a membership axis; return ``(colour, x, y)`` of a label spot.
+
+    Parameters
+    ----------
+    ax : matplotlib axes
+    term, var : Term, Variable
+        The term and its variable (for the range).
+    x : ndarray
+        Sample points of the range (membership functions).
+    inputs : tuple of Variable
+        The rule base's inputs (linear terms: their z range and formula).
+    slot : int
+        Index of the term among its variable's (linear terms: the bar's height).
+    **style
+        Passed to the line (``ls``, ``lw``, ``color``, ``alpha``, ``label``).
+    """
+    lo, hi = float(var.range[0]), float(var.range[1])
+    style.setdefault("lw", 1.6)
+    if term.kind in ("singleton", "constant"):
+        v = float(term.params["value"])
+        ls = style.pop("ls", "-" if term.kind == "singleton" else "--")
+        lines = ax.plot([v, v], [0.0, 1.0], ls=ls, **style)
+        color = lines[0].get_color()
+        ax.plot([v], [1.0], "o", color=color, ms=4, alpha=style.get("alpha", 1.0))
+        return color, v, 1.0
+    if term.kind == "linear":
+        zlo, zhi = linear_z_range(term, inputs)
+        height = 0.2 + 0.15 * (slot % 6)
+        style.setdefault("lw", 4.0)
+        if style.get("label") is not None:
+            style["label"] = f"{style['label']}: {linear_formula(term, inputs)}"
+        lines = ax.plot([zlo, zhi], [height, height], solid_capstyle="butt", **style)
+        color = lines[0].get_color()
+        ax.plot([zlo, zhi], [height, height], "|", color=color, ms=8)
+        mid = min(max(0.5 * (zlo + zhi), lo), hi)
+        return color, mid, height
+    if term.kind == "pwl":
+        xs, ys = _pwl_polyline(term, lo, hi)
+        lines = ax.plot(xs, ys, **style)
+        i = int(np.argmax(ys))
+        return lines[0].get_color(), xs[i], ys[i]
+    y = evaluate_term(term, x)
+    lines = ax.plot(x, y, **style)
+    i = int(np.argmax(y))
+    return lines[0].get_color(), float(x[i]), float(y[i])
 
 
 def plot_variables(rb: RuleBase, *, samples: int = 501) -> Figure:
@@ -66,24 +186,38 @@ def plot_variables(rb: RuleBase, *, samples: int = 501) -> Figure:
         counters[role] += 1
         lo, hi = var.range
         x = np.linspace(lo, hi, samples)
-        for term in var.terms:
-            y = evaluate_mf(term.kind, term.params, x)
-            (line,) = ax.plot(x, y, lw=1.6)
-            i = int(np.argmax(y))
+        sugeno = role == "output" and var.output_type == "sugeno"
+        has_linear = any(t.kind == "linear" for t in var.terms)
+        for slot, term in enumerate(var.terms):
+            color, tx, ty = draw_term(
+                ax,
+                term,
+                var,
+                x,
+                inputs=rb.inputs,
+                slot=slot,
+                label=term.name if term.kind == "linear" else None,
+            )
             ax.annotate(
                 term.name,
-                (x[i], y[i]),
+                (tx, ty),
                 textcoords="offset points",
                 xytext=(0, 4),
                 ha="center",
                 fontsize=8,
-                color=line.get_color(),
+                color=color,
             )
         if role == "output" and var.default is not None:
             ax.axvline(var.default, color="0.5", ls=":", lw=1)
+        if has_linear:
+            ax.legend(fontsize=7, loc="upper right", frameon=False)
         ax.set_xlim(lo, hi)
         ax.set_ylim(0.0, 1.15)
-        ax.set_ylabel("membership")
+        if sugeno:
+            ax.set_yticks([])
+            ax.set_ylabel("rule outputs")
+        else:
+            ax.set_ylabel("membership")
         ax.set_xlabel(_label(var))
         ax.set_title(f"{role} {counters[role]}: {var.name}", fontsize=10, loc="left")
         ax.grid(alpha=0.3)
@@ -187,17 +321,21 @@ def plot_surface(
             f"'{output}' is not an output of {rb.name}; outputs: {', '.join(rb.output_names)}",
             source=rb.source,
         )
+    out_var = rb.variable(output)
     X, gx, gy = _grid_inputs(rb, x, y, fixed, n)
     Y = np.asarray(_engine_for(rb, engine).evaluate_array(X))
     z = Y[:, rb.output_names.index(output)]
-    out_var = rb.variable(output)
     others = [v for v in rb.inputs if v.name not in (x, y)]
     note = ", ".join(
         f"{v.name}={(fixed or {}).get(v.name, 0.5 * (v.range[0] + v.range[1])):g}" for v in others
     )
     fig = _figure(figsize=(7.5, 5.5), layout="constrained")
     head = rb.name if title is None else title
-    title = f"{head}: {output} ({rb.methods.aggregation}, {rb.methods.defuzzification})"
+    m = rb.methods_for(output)
+    if out_var.output_type == "sugeno":
+        title = f"{head}: {output} (Takagi-Sugeno, {m.defuzzification})"
+    else:
+        title = f"{head}: {output} ({m.aggregation}, {m.defuzzification})"
     if note:
         title += f"\n{note}"
     if gy is None:
@@ -225,14 +363,20 @@ def plot_surface(
     return fig
 
 
-def _term_centre(var: Variable, name: str) -> float:
+def _term_centre(var: Variable, name: str, inputs: tuple[Variable, ...] = ()) -> float:
+    """A term's representative output value (for colours): centroid of a membership function,
+    a singleton's or constant's value, a linear term's z at the centre of the input box."""
     term = var.term(name)
+    if term.kind in ("singleton", "constant"):
+        return float(term.params["value"])
+    if term.kind == "linear":
+        return 0.5 * sum(linear_z_range(term, inputs))
     x = np.linspace(var.range[0], var.range[1], 1001)
-    mu = evaluate_mf(term.kind, term.params, x)
+    mu = evaluate_term(term, x)
     total = float(mu.sum())
     if total > 0:
         return float((x * mu).sum() / total)
-    peak = MF_KINDS[term.kind].peak(term.params)
+    peak = term_peak(term)
     return float(np.clip(peak, *var.range)) if math.isfinite(peak) else float(x.mean())
 
 
@@ -315,7 +459,7 @@ def plot_rule_table(
     if shown < skipped or not cells:
         # mostly sentences (or/not/three inputs): a grid would show a minority; list them all
         return _plot_rule_list(rb, output)
-    centres = {t: _term_centre(out_var, t) for t in out_var.term_names}
+    centres = {t: _term_centre(out_var, t, rb.inputs) for t in out_var.term_names}
     lo, hi = out_var.range
     grid = np.full((len(row_names), len(col_names)), np.nan)
     for (r, c), labels in cells.items():
@@ -395,7 +539,7 @@ def _plot_rule_list(rb: RuleBase, output: str) -> Figure:
 
     out_var = rb.variable(output)
     lo, hi = out_var.range
-    centres = {t: _term_centre(out_var, t) for t in out_var.term_names}
+    centres = {t: _term_centre(out_var, t, rb.inputs) for t in out_var.term_names}
     listed = [
         (format_rule(rule), next(t for v, t in rule.consequents if v == output))
         for rule in rb.rules

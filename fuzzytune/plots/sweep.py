@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from fuzzytune.errors import FuzzytuneError
-from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
+from fuzzytune.spec.model import AGGREGATION_METHODS, MAMDANI_DEFUZZIFICATION
 
 __all__ = ["plot_method_heatmap", "plot_scene_curves", "save_sweep_plots"]
 
@@ -38,13 +38,13 @@ def _plt() -> Any:
 
 
 def _grid(fuzzy: pd.DataFrame, value: str, how: str) -> np.ndarray:
-    grid = np.full((len(AGGREGATION_METHODS), len(DEFUZZIFICATION_METHODS)), np.nan)
+    grid = np.full((len(AGGREGATION_METHODS), len(MAMDANI_DEFUZZIFICATION)), np.nan)
     for (a, d), g in fuzzy.groupby(["aggregation", "defuzzification"]):
-        if a in AGGREGATION_METHODS and d in DEFUZZIFICATION_METHODS:
+        if a in AGGREGATION_METHODS and d in MAMDANI_DEFUZZIFICATION:
             col = g[value].dropna()
             if len(col):
                 v = col.median() if how == "median" else col.mean()
-                grid[AGGREGATION_METHODS.index(a), DEFUZZIFICATION_METHODS.index(d)] = v
+                grid[AGGREGATION_METHODS.index(a), MAMDANI_DEFUZZIFICATION.index(d)] = v
     return grid
 
 
@@ -86,7 +86,7 @@ def plot_method_heatmap(df: pd.DataFrame, *, title: str = "") -> Any:
         # honest scales: success always 0..100 %, iterations from 0
         vmin, vmax = (0.0, 1.0) if col == "success" else (0.0, max([1.0, *finite.tolist()]))
         im = ax.imshow(grid, cmap=cmap, aspect="auto", vmin=vmin, vmax=vmax)
-        ax.set_xticks(range(len(DEFUZZIFICATION_METHODS)), DEFUZZIFICATION_METHODS)
+        ax.set_xticks(range(len(MAMDANI_DEFUZZIFICATION)), MAMDANI_DEFUZZIFICATION)
         ax.set_yticks(range(len(AGGREGATION_METHODS)), AGGREGATION_METHODS)
         ax.set_xlabel("defuzzification")
         ax.set_ylabel("aggregation")

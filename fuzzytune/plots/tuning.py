@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from fuzzytune.spec.mf_kinds import evaluate_mf
+from fuzzytune.plots.rulebase import draw_term
 from fuzzytune.spec.model import RuleBase
 
 __all__ = ["plot_mf_comparison", "plot_convergence", "plot_metric_bars", "save_figure"]
@@ -57,8 +57,11 @@ def plot_mf_comparison(
         colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
         for k, (tb, ta) in enumerate(zip(vb.terms, va.terms)):
             c = colors[k % len(colors)]
-            ax.plot(x, evaluate_mf(tb.kind, tb.params, x), "--", color=c, lw=1.0, alpha=0.7)
-            ax.plot(x, evaluate_mf(ta.kind, ta.params, x), "-", color=c, lw=1.6, label=ta.name)
+            # every kind as what it is (pwl polylines, stems, Sugeno z ranges): draw_term
+            draw_term(
+                ax, tb, vb, x, inputs=before.inputs, slot=k, ls="--", color=c, lw=1.0, alpha=0.7
+            )
+            draw_term(ax, ta, va, x, inputs=after.inputs, slot=k, color=c, lw=1.6, label=ta.name)
         unit = f" [{vb.unit}]" if vb.unit and vb.unit != "1" else ""
         ax.set_xlabel(f"{vb.name}{unit}")
         ax.set_ylabel("membership")
