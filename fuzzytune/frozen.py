@@ -49,6 +49,8 @@ __all__ = [
     "FORMAT_VERSION",
     "SUPPORTED_VERSIONS",
     "FrozenController",
+    "RuleBaseController",
+    "RULEBASE_VERSION",
     "load",
     "loads",
     "from_document",
@@ -61,7 +63,10 @@ __all__ = [
 
 FORMAT_NAME = "fuzzytune-frozen-controller"
 FORMAT_VERSION = 1
-SUPPORTED_VERSIONS = (1,)
+#: Version of a rule-base artifact (``content.evaluator == "rulebase"``): the membership
+#: functions and rules themselves, evaluated exactly (docs/frozen.md).
+RULEBASE_VERSION = 2
+SUPPORTED_VERSIONS = (1, 2)
 OUT_OF_RANGE_POLICIES = ("clip", "error")
 
 #: Relative tolerance (of each output's range span) for reproducing the stored table values
@@ -555,8 +560,12 @@ class FrozenController:
             for a, c in enumerate(out.sum(axis=0)):
                 self._counts[a] += int(c)
             arr = np.clip(arr, self._lo, self._hi)
-        y = interpolate(self.knots, self._values, arr)
+        y = self._values_at(arr)
         return y[0] if single else y
+
+    def _values_at(self, arr: np.ndarray) -> np.ndarray:
+        """The outputs at checked, clipped points ``arr (n, k)`` -> ``(n, m)``."""
+        return interpolate(self.knots, self._values, arr)
 
     def _batch(self, X: Any) -> tuple[np.ndarray, bool]:
         """Any accepted batch form -> (float64 array (n, k) in input order, 1-D flag)."""
@@ -1025,6 +1034,763 @@ class FrozenController:
         return ", ".join(f"{n}={float(v):.6g}" for n, v in zip(self.input_names, x))
 
 
+# --------------------------------------------------------------------------- rule-base artifacts
+
+#: Parameters of each input membership kind, in the order a rule-base artifact lists them
+#: (the rule-file names of ``docs/rulefile.md``).
+MF_PARAMS: dict[str, tuple[str, ...]] = {
+    "gauss": ("mean", "sigma"),
+    "gauss2": ("mean1", "sigma1", "mean2", "sigma2"),
+    "trap": ("a", "b", "c", "d"),
+    "tri": ("a", "b", "c"),
+    "gbell": ("width", "slope", "center"),
+    "sigmoid": ("center", "slope"),
+    "dsigmoid": ("center1", "slope1", "center2", "slope2"),
+    "psigmoid": ("center1", "slope1", "center2", "slope2"),
+    "s": ("a", "b"),
+    "z": ("a", "b"),
+    "pi": ("a", "b", "c", "d"),
+}
+AND_METHODS = ("min", "prod")
+OR_METHODS = ("max", "probor")
+IMPLICATIONS = ("min", "prod")
+AGGREGATIONS = ("max", "min", "sum", "probor")
+DEFUZZIFICATIONS = ("centroid", "bisector", "mom", "som", "lom")
+#: How a rule-base artifact's output is defuzzified (docs/frozen.md, "Rule-base artifacts").
+OUTPUT_MODES = ("pieces", "sampled", "moments", "none")
+#: Most rules, literals per rule program and stack depth of one program (bounded buffers in C).
+MAX_RULES = 100_000
+MAX_PROGRAM = 4096
+MAX_STACK = 64
+#: Most samples of a sampled output (as the engine's MAX_SAMPLED_RESOLUTION).
+MAX_RESOLUTION = 2_000_001
+
+
+def _geometry() -> Any:
+    """The engine's spec-free exact defuzzification kernel (numpy; numba when installed).
+
+    One implementation of the piecewise-linear geometry (docs/engine.md, "The compiled
+    kernel"): the rule-base runtime calls it with the static tables its artifact carries.
+    """
+    import fuzzytune.engines._kernels as kernels  # spec-free: numpy (and numba when installed)
+
+    return kernels
+
+
+def _logistic(z: np.ndarray) -> np.ndarray:
+    e = np.exp(-np.abs(z))
+    return np.where(z >= 0, 1.0 / (1.0 + e), e / (1.0 + e))
+
+
+def _s_curve(x: np.ndarray, a: float, b: float) -> np.ndarray:
+    y = np.where(x >= b, 1.0, 0.0)
+    if b > a:
+        mid = 0.5 * (a + b)
+        m1 = (x > a) & (x <= mid)
+        y = np.where(m1, 2.0 * ((x - a) / (b - a)) ** 2, y)
+        m2 = (x > mid) & (x < b)
+        y = np.where(m2, 1.0 - 2.0 * ((x - b) / (b - a)) ** 2, y)
+    return y
+
+
+def _trap_curve(x: np.ndarray, a: float, b: float, c: float, d: float) -> np.ndarray:
+    y = np.where((x >= b) & (x <= c), 1.0, 0.0)
+    if b > a:
+        y = np.where((x > a) & (x < b), (x - a) / (b - a), y)
+    if d > c:
+        y = np.where((x > c) & (x < d), (d - x) / (d - c), y)
+    return y
+
+
+def membership(kind: str, p: Sequence[float], x: np.ndarray) -> np.ndarray:
+    """Membership degrees of an input term (``MF_PARAMS`` order), the rule-file formulas."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        if kind == "gauss":
+            z = (x - p[0]) / p[1]
+            y = np.exp(-0.5 * (z * z))
+        elif kind == "gauss2":
+            z1 = (x - p[0]) / p[1]
+            z2 = (x - p[2]) / p[3]
+            y = np.where(
+                x < p[0],
+                np.exp(-0.5 * (z1 * z1)),
+                np.where(x > p[2], np.exp(-0.5 * (z2 * z2)), 1.0),
+            )
+        elif kind == "trap":
+            y = _trap_curve(x, p[0], p[1], p[2], p[3])
+        elif kind == "tri":
+            y = _trap_curve(x, p[0], p[1], p[1], p[2])
+        elif kind == "gbell":
+            y = 1.0 / (1.0 + np.abs((x - p[2]) / p[0]) ** (2.0 * p[1]))
+        elif kind == "sigmoid":
+            y = _logistic(p[1] * (x - p[0]))
+        elif kind == "dsigmoid":
+            z1 = p[1] * (x - p[0])
+            z2 = p[3] * (x - p[2])
+            y = np.abs(
+                np.where(
+                    (z1 + z2) > 0, _logistic(-z2) - _logistic(-z1), _logistic(z1) - _logistic(z2)
+                )
+            )
+        elif kind == "psigmoid":
+            y = _logistic(p[1] * (x - p[0])) * _logistic(p[3] * (x - p[2]))
+        elif kind == "s":
+            y = _s_curve(x, p[0], p[1])
+        elif kind == "z":
+            y = 1.0 - _s_curve(x, p[0], p[1])
+        elif kind == "pi":
+            y = np.minimum(_s_curve(x, p[0], p[1]), 1.0 - _s_curve(x, p[2], p[3]))
+        else:  # pragma: no cover - kinds are validated on load
+            raise EngineError(f"unknown membership kind {kind!r}")
+    return np.clip(y, 0.0, 1.0)
+
+
+def _check_params(kind: str, p: list[float], where: str) -> None:
+    """The kind's constraints (those evaluation depends on), one line each."""
+
+    def ordered(*idx: int) -> None:
+        vals = [p[i] for i in idx]
+        _require(
+            all(a <= b for a, b in zip(vals, vals[1:])),
+            f"{where}: {kind} parameters must be ordered "
+            f"{' <= '.join(MF_PARAMS[kind][i] for i in idx)}, got {vals}",
+        )
+
+    def positive(*idx: int) -> None:
+        for i in idx:
+            _require(p[i] > 0, f"{where}: {kind} needs {MF_PARAMS[kind][i]} > 0, got {p[i]!r}")
+
+    def nonzero(*idx: int) -> None:
+        for i in idx:
+            _require(p[i] != 0, f"{where}: {kind} needs {MF_PARAMS[kind][i]} != 0, got 0")
+
+    if kind == "gauss":
+        positive(1)
+    elif kind == "gauss2":
+        positive(1, 3)
+        ordered(0, 2)
+    elif kind in ("trap", "pi"):
+        ordered(0, 1, 2, 3)
+    elif kind == "tri":
+        ordered(0, 1, 2)
+    elif kind == "gbell":
+        positive(0, 1)
+    elif kind == "sigmoid":
+        nonzero(1)
+    elif kind in ("dsigmoid", "psigmoid"):
+        nonzero(1, 3)
+    elif kind in ("s", "z"):
+        ordered(0, 1)
+
+
+def _index(value: Any, n: int, where: str) -> int:
+    _require(
+        isinstance(value, int) and not isinstance(value, bool) and 0 <= value < n,
+        f"{where}: expected an integer in [0, {n - 1}], got {value!r:.40}",
+    )
+    return int(value)
+
+
+def _choice(value: Any, known: tuple[str, ...], where: str) -> str:
+    _require(value in known, f"{where}: expected one of {', '.join(known)}, got {value!r:.40}")
+    return str(value)
+
+
+def _pair(value: Any, where: str) -> tuple[float, float]:
+    _require(
+        isinstance(value, list) and len(value) == 2,
+        f"{where}: expected [low, high], got {value!r:.60}",
+    )
+    lo, hi = _number(value[0], f"{where}[0]"), _number(value[1], f"{where}[1]")
+    _require(lo < hi, f"{where}: expected low < high, got [{lo!r}, {hi!r}]")
+    return lo, hi
+
+
+def _keys(obj: Any, required: tuple[str, ...], optional: tuple[str, ...], where: str) -> None:
+    _require(isinstance(obj, dict), f"{where}: expected an object, got {obj!r:.40}")
+    missing = [k for k in required if k not in obj]
+    _require(not missing, f"{where}: missing key(s) {', '.join(missing)}")
+    extra = sorted(set(obj) - set(required) - set(optional))
+    _require(not extra, f"{where}: unknown key(s) {', '.join(extra)}")
+
+
+class _Program:
+    """A rule's antecedent in postfix: ``[["is", column], ["not", 0], ["and", n], ["or", n]]``."""
+
+    def __init__(self, ops: Any, n_columns: int, where: str) -> None:
+        _require(
+            isinstance(ops, list) and 1 <= len(ops) <= MAX_PROGRAM,
+            f"{where}: expected a list of 1 to {MAX_PROGRAM} [op, argument] pairs",
+        )
+        depth = 0
+        self.ops: list[tuple[str, int]] = []
+        for i, op in enumerate(ops):
+            w = f"{where}[{i}]"
+            _require(
+                isinstance(op, list) and len(op) == 2,
+                f"{w}: expected [op, argument], got {op!r:.40}",
+            )
+            name = _choice(op[0], ("is", "not", "and", "or"), f"{w}[0]")
+            if name == "is":
+                arg = _index(op[1], n_columns, f"{w}[1]")
+                depth += 1
+            elif name == "not":
+                _require(op[1] == 0 and not isinstance(op[1], bool), f"{w}[1]: expected 0")
+                _require(depth >= 1, f"{w}: 'not' needs an operand on the stack")
+                arg = 0
+            else:
+                arg = _index(op[1], MAX_STACK + 1, f"{w}[1]")
+                _require(arg >= 2, f"{w}[1]: '{name}' needs at least 2 operands, got {arg}")
+                _require(depth >= arg, f"{w}: '{name}' needs {arg} operands, the stack has {depth}")
+                depth -= arg - 1
+            _require(depth <= MAX_STACK, f"{w}: deeper than {MAX_STACK} operands")
+            self.ops.append((name, arg))
+        _require(depth == 1, f"{where}: leaves {depth} values on the stack, expected 1")
+
+    def __call__(self, m: np.ndarray, prod: bool, probor: bool) -> np.ndarray:
+        stack: list[np.ndarray] = []
+        for name, arg in self.ops:
+            if name == "is":
+                stack.append(m[:, arg])
+            elif name == "not":
+                stack.append(1.0 - stack.pop())
+            else:
+                items = stack[len(stack) - arg :]
+                del stack[len(stack) - arg :]
+                out = items[0]
+                for v in items[1:]:
+                    if name == "and":
+                        out = out * v if prod else np.minimum(out, v)
+                    else:
+                        out = out + v - out * v if probor else np.maximum(out, v)
+                stack.append(out)
+        return stack[0]
+
+
+class _RuleOutput:
+    """One validated output of a rule-base artifact."""
+
+    def __init__(self, spec: Any, n_rules: int, where: str) -> None:
+        _require(isinstance(spec, dict), f"{where}: expected an object")
+        self.mode = _choice(spec.get("mode"), OUTPUT_MODES, f"{where}.mode")
+        common = ("name", "unit", "range", "default", "mode")
+        per_mode = {
+            "pieces": ("implication", "aggregation", "defuzzification", "terms"),
+            "sampled": (
+                "implication",
+                "aggregation",
+                "defuzzification",
+                "resolution",
+                "sets",
+                "mu",
+            ),
+            "moments": ("sets",),
+            "none": (),
+        }[self.mode]
+        _keys(spec, common + per_mode, (), where)
+        self.name = _name(spec["name"], f"{where}.name")
+        self.unit = spec["unit"]
+        _require(isinstance(self.unit, str), f"{where}.unit: expected a string")
+        self.lo, self.hi = _pair(spec["range"], f"{where}.range")
+        default = spec["default"]
+        self.default = None if default is None else _number(default, f"{where}.default")
+        if self.mode in ("pieces", "sampled"):
+            self.implication = _choice(spec["implication"], IMPLICATIONS, f"{where}.implication")
+            self.aggregation = _choice(spec["aggregation"], AGGREGATIONS, f"{where}.aggregation")
+            self.defuzzification = _choice(
+                spec["defuzzification"], DEFUZZIFICATIONS, f"{where}.defuzzification"
+            )
+        self.rules: list[np.ndarray] = []
+        if self.mode == "pieces":
+            _require(
+                not (self.aggregation == "probor" and self.implication == "prod"),
+                f"{where}: probor aggregation with prod implication is not a 'pieces' output",
+            )
+            terms = spec["terms"]
+            _require(
+                isinstance(terms, list) and len(terms) >= 1,
+                f"{where}.terms: expected a non-empty list",
+            )
+            corners = []
+            for t, term in enumerate(terms):
+                w = f"{where}.terms[{t}]"
+                _keys(term, ("corners", "rules"), (), w)
+                c = term["corners"]
+                _require(isinstance(c, list) and len(c) == 4, f"{w}.corners: expected [a, b, c, d]")
+                cs = [_number(v, f"{w}.corners[{i}]") for i, v in enumerate(c)]
+                _require(
+                    cs[0] <= cs[1] <= cs[2] <= cs[3],
+                    f"{w}.corners: expected a <= b <= c <= d, got {cs}",
+                )
+                corners.append(cs)
+                self.rules.append(self._rule_list(term["rules"], n_rules, f"{w}.rules"))
+            self.corners = np.array(corners, dtype=np.float64).reshape(-1, 4)
+            knots = np.concatenate([[self.lo, self.hi], self.corners.ravel()])
+            self.knots = np.unique(knots[(knots >= self.lo) & (knots <= self.hi)])
+            sizes = [len(r) for r in self.rules]
+            self.offsets = np.zeros(len(sizes) + 1, dtype=np.int64)
+            np.cumsum(sizes, out=self.offsets[1:])
+            self.order = np.arange(int(self.offsets[-1]), dtype=np.int64)
+        elif self.mode in ("sampled", "moments"):
+            sets = spec["sets"]
+            _require(
+                isinstance(sets, list) and len(sets) >= 1,
+                f"{where}.sets: expected a non-empty list",
+            )
+            self.area: list[float] = []
+            self.moment: list[float] = []
+            for s, item in enumerate(sets):
+                w = f"{where}.sets[{s}]"
+                if self.mode == "moments":
+                    _keys(item, ("rules", "area", "moment"), (), w)
+                    self.area.append(_number(item["area"], f"{w}.area"))
+                    self.moment.append(_number(item["moment"], f"{w}.moment"))
+                    _require(self.area[-1] >= 0, f"{w}.area: expected >= 0")
+                else:
+                    _keys(item, ("rules",), (), w)
+                self.rules.append(self._rule_list(item["rules"], n_rules, f"{w}.rules"))
+            if self.mode == "sampled":
+                self.merge = self.aggregation in ("max", "min") or (
+                    self.aggregation == "sum" and self.implication == "prod"
+                )
+                if not self.merge:
+                    for s, r in enumerate(self.rules):
+                        _require(
+                            len(r) == 1,
+                            f"{where}.sets[{s}].rules: {self.aggregation} aggregation with "
+                            f"{self.implication} implication keeps one rule per set, got {len(r)}",
+                        )
+                res = spec["resolution"]
+                _require(
+                    isinstance(res, int)
+                    and not isinstance(res, bool)
+                    and 2 <= res <= MAX_RESOLUTION,
+                    f"{where}.resolution: expected an integer in [2, {MAX_RESOLUTION}], "
+                    f"got {res!r}",
+                )
+                self.resolution = int(res)
+                mu = decode_table(spec["mu"], where=f"{where}.mu")
+                _require(
+                    list(mu.shape) == [len(sets), self.resolution],
+                    f"{where}.mu.shape: expected [{len(sets)}, {self.resolution}] (sets, "
+                    f"samples), got {list(mu.shape)}",
+                )
+                _require(
+                    bool(np.all((mu >= 0) & (mu <= 1))), f"{where}.mu: degrees must be in [0, 1]"
+                )
+                self.mu = mu
+                self.universe = np.linspace(self.lo, self.hi, self.resolution)
+            else:
+                self.area_arr = np.array(self.area)
+                self.moment_arr = np.array(self.moment)
+        self.pair_rules = (
+            np.concatenate(self.rules) if self.rules else np.zeros(0, dtype=np.intp)
+        ).astype(np.intp)
+
+    @staticmethod
+    def _rule_list(value: Any, n_rules: int, where: str) -> np.ndarray:
+        _require(
+            isinstance(value, list) and len(value) >= 1,
+            f"{where}: expected a non-empty list of rule indices",
+        )
+        return np.array([_index(r, n_rules, f"{where}[{i}]") for i, r in enumerate(value)])
+
+
+class _RuleContent:
+    """The validated fields of a rule-base artifact's ``content`` (version 2)."""
+
+    def __init__(self, content: Any, where: str) -> None:
+        required = (
+            "evaluator",
+            "name",
+            "inputs",
+            "outputs",
+            "and",
+            "or",
+            "rules",
+            "out_of_range",
+            "accuracy",
+            "golden",
+            "rulebase",
+            "provenance",
+        )
+        _keys(content, required, ("description",), where)
+        self.raw = content
+        _require(
+            content["evaluator"] == "rulebase",
+            f"{where}.evaluator: expected 'rulebase' (version {RULEBASE_VERSION}), got "
+            f"{content['evaluator']!r:.40}",
+        )
+        _require(isinstance(content["name"], str), f"{where}.name: expected a string")
+        inputs = content["inputs"]
+        _require(
+            isinstance(inputs, list) and len(inputs) >= 1,
+            f"{where}.inputs: expected a non-empty list of input objects",
+        )
+        self.input_names: list[str] = []
+        self.input_units: list[str] = []
+        self.input_ranges: list[tuple[float, float]] = []
+        self.columns: list[tuple[int, str, list[float]]] = []  # (input, kind, params)
+        for a, spec in enumerate(inputs):
+            w = f"{where}.inputs[{a}]"
+            _keys(spec, ("name", "unit", "range", "terms"), (), w)
+            self.input_names.append(_name(spec["name"], f"{w}.name"))
+            _require(isinstance(spec["unit"], str), f"{w}.unit: expected a string")
+            self.input_units.append(spec["unit"])
+            self.input_ranges.append(_pair(spec["range"], f"{w}.range"))
+            terms = spec["terms"]
+            _require(isinstance(terms, list), f"{w}.terms: expected a list")
+            for t, term in enumerate(terms):
+                wt = f"{w}.terms[{t}]"
+                _keys(term, ("name", "kind", "params"), (), wt)
+                _name(term["name"], f"{wt}.name")
+                kind = _choice(term["kind"], tuple(MF_PARAMS), f"{wt}.kind")
+                params = term["params"]
+                n_par = len(MF_PARAMS[kind])
+                _require(
+                    isinstance(params, list) and len(params) == n_par,
+                    f"{wt}.params: {kind} expects {n_par} numbers "
+                    f"({', '.join(MF_PARAMS[kind])}), got {params!r:.60}",
+                )
+                values = [_number(v, f"{wt}.params[{i}]") for i, v in enumerate(params)]
+                _check_params(kind, values, f"{wt}.params")
+                self.columns.append((a, kind, values))
+        self.and_prod = _choice(content["and"], AND_METHODS, f"{where}.and") == "prod"
+        self.or_probor = _choice(content["or"], OR_METHODS, f"{where}.or") == "probor"
+        rules = content["rules"]
+        _require(
+            isinstance(rules, list) and 1 <= len(rules) <= MAX_RULES,
+            f"{where}.rules: expected a list of 1 to {MAX_RULES} rules",
+        )
+        self.programs: list[_Program] = []
+        weights = []
+        for r, rule in enumerate(rules):
+            w = f"{where}.rules[{r}]"
+            _keys(rule, ("program", "weight"), (), w)
+            self.programs.append(_Program(rule["program"], len(self.columns), f"{w}.program"))
+            weight = _number(rule["weight"], f"{w}.weight")
+            _require(weight >= 0, f"{w}.weight: expected a number >= 0, got {weight!r}")
+            weights.append(weight)
+        self.weights = np.array(weights)
+        outputs = content["outputs"]
+        _require(
+            isinstance(outputs, list) and len(outputs) >= 1,
+            f"{where}.outputs: expected a non-empty list of output objects",
+        )
+        self.outputs = [
+            _RuleOutput(spec, len(rules), f"{where}.outputs[{j}]") for j, spec in enumerate(outputs)
+        ]
+        self.output_names = [o.name for o in self.outputs]
+        names = self.input_names + self.output_names
+        dup = sorted({n for n in names if names.count(n) > 1})
+        _require(not dup, f"{where}: variable names must be unique, repeated: {', '.join(dup)}")
+        self.out_of_range = _choice(
+            content["out_of_range"], OUT_OF_RANGE_POLICIES, f"{where}.out_of_range"
+        )
+        acc = content["accuracy"]
+        _require(isinstance(acc, dict), f"{where}.accuracy: expected an object")
+        self.max_error = _number(acc.get("max_error"), f"{where}.accuracy.max_error")
+        self.bound = _number(acc.get("bound"), f"{where}.accuracy.bound")
+        _require(
+            0 <= self.max_error <= self.bound,
+            f"{where}.accuracy: expected 0 <= max_error <= bound, got max_error="
+            f"{self.max_error!r}, bound={self.bound!r}",
+        )
+        golden = content["golden"]
+        _keys(golden, ("inputs", "engine", "outputs"), (), f"{where}.golden")
+        k, m = len(self.input_names), len(self.outputs)
+        self.golden_inputs = _matrix(golden["inputs"], k, f"{where}.golden.inputs")
+        _require(len(self.golden_inputs) >= 1, f"{where}.golden.inputs: expected at least 1 row")
+        self.golden_outputs = _matrix(golden["outputs"], m, f"{where}.golden.outputs")
+        self.golden_engine = _matrix(golden["engine"], m, f"{where}.golden.engine")
+        n = len(self.golden_inputs)
+        for key, arr in (("outputs", self.golden_outputs), ("engine", self.golden_engine)):
+            _require(
+                len(arr) == n,
+                f"{where}.golden.{key}: expected {n} rows (one per golden input), got {len(arr)}",
+            )
+        _require(isinstance(content["provenance"], dict), f"{where}.provenance: expected an object")
+
+
+class RuleBaseController(FrozenController):
+    """A verified rule-base artifact: its membership functions and rules, evaluated exactly.
+
+    The same API as :class:`FrozenController` (``step``, ``evaluate_point``, ``evaluate``,
+    names, units, ranges, ``clip_counts``, ``meta``); there is no table (``table`` and
+    ``knots`` raise). Output modes: ``pieces`` (trap/tri output terms: the engine's exact
+    piecewise-linear kernel), ``sampled`` (other terms: the engine's sampled reading on the
+    stored samples), ``moments`` (``prod`` + ``sum`` + ``centroid``: per-term area and
+    moment), ``none`` (no rule concludes on the output: always its default).
+    """
+
+    def __init__(self, content: _RuleContent, *, source: str, sha256: str, version: int) -> None:
+        self.source = source
+        self._rules = content
+        self.name = str(content.raw.get("name"))
+        self.input_names = tuple(content.input_names)
+        self.output_names = tuple(content.output_names)
+        self.input_units = tuple(content.input_units)
+        self.output_units = tuple(o.unit for o in content.outputs)
+        self.input_ranges = dict(zip(self.input_names, content.input_ranges))
+        self.output_ranges = {o.name: (o.lo, o.hi) for o in content.outputs}
+        self.max_error = content.max_error
+        self.out_of_range = content.out_of_range
+        self._lo = np.array([r[0] for r in content.input_ranges])
+        self._hi = np.array([r[1] for r in content.input_ranges])
+        self._counts = [0] * len(self.input_names)
+        raw = content.raw
+        self.meta: dict[str, Any] = {
+            "name": self.name,
+            "format": FORMAT_NAME,
+            "version": version,
+            "evaluator": "rulebase",
+            "content_sha256": sha256,
+            "accuracy": json.loads(json.dumps(raw.get("accuracy"))),
+            "provenance": json.loads(json.dumps(raw.get("provenance"))),
+            "rulebase": json.loads(json.dumps(raw.get("rulebase"))),
+            "modes": {o.name: o.mode for o in content.outputs},
+            "source": source,
+        }
+        self._kernel: Any = (
+            _geometry() if any(o.mode in ("pieces", "sampled") for o in content.outputs) else None
+        )
+        self._step = self._make_step()
+        self._point = self._make_point()
+
+    @property
+    def table_shape(self) -> tuple[int, ...]:
+        raise EngineError(f"{self.source}: a rule-base artifact has no table")
+
+    @property
+    def table(self) -> np.ndarray:
+        raise EngineError(f"{self.source}: a rule-base artifact has no table")
+
+    @property
+    def knots(self) -> tuple[np.ndarray, ...]:
+        raise EngineError(f"{self.source}: a rule-base artifact has no table knots")
+
+    @knots.setter
+    def knots(self, value: Any) -> None:  # pragma: no cover - never set
+        raise AttributeError("knots")
+
+    @property
+    def modes(self) -> dict[str, str]:
+        """Output name -> its mode (``pieces``, ``sampled``, ``moments`` or ``none``)."""
+        return {o.name: o.mode for o in self._rules.outputs}
+
+    def __repr__(self) -> str:
+        return (
+            f"RuleBaseController({self.name!r}, inputs={list(self.input_names)}, "
+            f"outputs={list(self.output_names)}, rules={len(self._rules.programs)}, "
+            f"max_error={self.max_error:.3g})"
+        )
+
+    def _make_step(self) -> Callable[..., float]:
+        if self.n_outputs != 1:
+            return super()._make_step()
+        names = self.input_names
+        point = self._make_point()
+        bad = self._bad_inputs
+
+        def step(**inputs: float) -> float:
+            try:
+                x = [inputs[n] for n in names]
+            except KeyError:
+                raise bad(inputs) from None
+            if len(inputs) != len(names):
+                raise bad(inputs)
+            return point(x)[0]
+
+        return step
+
+    def _make_point(self) -> Callable[[Sequence[float]], tuple[float, ...]]:
+        k = self.n_inputs
+        names = self.input_names
+        los = [float(v) for v in self._lo]
+        his = [float(v) for v in self._hi]
+        clip = self.out_of_range == "clip"
+        counts = self._counts
+
+        def point(x: Sequence[float]) -> tuple[float, ...]:
+            if not hasattr(x, "__len__") or len(x) != k:
+                raise EngineError(
+                    f"{self.source}: expected {k} input values ({', '.join(names)}), got "
+                    f"{len(x) if hasattr(x, '__len__') else type(x).__name__}"
+                )
+            row = []
+            for a in range(k):
+                v = x[a]
+                if type(v) is not float:
+                    v = self._number(names[a], v)
+                if v != v:
+                    raise self._not_a_number(names[a], v)
+                if v < los[a] or v > his[a]:
+                    if not clip:
+                        raise EngineError(self._range_message(names[a], v))
+                    v = los[a] if v < los[a] else his[a]
+                    counts[a] += 1
+                row.append(v)
+            return tuple(float(v) for v in self._values_at(np.array([row]))[0])
+
+        return point
+
+    def _values_at(self, arr: np.ndarray) -> np.ndarray:
+        """Memberships, rule firing, then each output's defuzzification (``arr`` checked)."""
+        rc = self._rules
+        n = arr.shape[0]
+        m = np.empty((n, len(rc.columns)))
+        for c, (a, kind, params) in enumerate(rc.columns):
+            m[:, c] = membership(kind, params, arr[:, a])
+        firing = np.empty((n, len(rc.programs)))
+        for r, prog in enumerate(rc.programs):
+            firing[:, r] = prog(m, rc.and_prod, rc.or_probor)
+        firing *= rc.weights
+        y = np.empty((n, len(rc.outputs)))
+        for j, out in enumerate(rc.outputs):
+            value = self._defuzzify(out, firing)
+            empty = np.isnan(value)
+            if empty.any():
+                if out.default is None:
+                    row = int(np.argmax(empty))
+                    raise EngineError(
+                        f"{self.source}: output {out.name!r}: no rule fired (or the aggregated "
+                        f"set is empty) at row {row} ({self._point_text(arr[row])}) and no "
+                        "default is declared; refusing to evaluate (fail safe)"
+                    )
+                value[empty] = out.default
+            y[:, j] = value
+        return y
+
+    def _defuzzify(self, out: _RuleOutput, firing: np.ndarray) -> np.ndarray:
+        n = firing.shape[0]
+        value = np.full(n, np.nan)
+        if out.mode == "none":
+            return value
+        h = np.ascontiguousarray(firing[:, out.pair_rules])
+        if out.mode == "pieces":
+            kern = self._kernel
+            kern.defuzzify_grouped(
+                h,
+                out.order,
+                out.offsets,
+                out.corners,
+                out.knots,
+                out.lo,
+                out.hi,
+                kern.AGG_CODES[out.aggregation],
+                kern.DEFUZZ_CODES[out.defuzzification],
+                out.implication == "prod",
+                value,
+            )
+            return value
+        # per set: the rules' strengths combined (merged sets) or the one rule's
+        sets = np.empty((n, len(out.rules)))
+        start = 0
+        for s, rules in enumerate(out.rules):
+            block = h[:, start : start + len(rules)]
+            start += len(rules)
+            if len(rules) == 1:
+                sets[:, s] = block[:, 0]
+            elif out.mode == "moments" or out.aggregation == "sum":
+                acc = block[:, 0].copy()
+                for q in range(1, len(rules)):
+                    acc += block[:, q]
+                sets[:, s] = acc
+            elif out.aggregation == "max":
+                sets[:, s] = block.max(axis=1)
+            else:
+                sets[:, s] = block.min(axis=1)
+        if out.mode == "moments":
+            area = sets @ out.area_arr
+            moment = sets @ out.moment_arr
+            ok = area > 0
+            value[ok] = moment[ok] / area[ok]
+            return value
+        y = self._sampled_aggregate(out, sets)
+        kern = self._kernel
+        u = out.universe
+        g = u.size - 1
+        pc = np.empty((g, 4))
+        pc[:, 0] = u[:-1]
+        pc[:, 1] = u[1:]
+        ok = np.zeros(g, dtype=np.bool_)
+        port = np.empty((g, 2))
+        method = kern.DEFUZZ_CODES[out.defuzzification]
+        span = out.hi - out.lo
+        for row in range(n):
+            pc[:, 2] = y[row, :-1]
+            pc[:, 3] = y[row, 1:]
+            value[row] = kern._defuzz_pieces(method, pc, g, span, ok, port)
+        return value
+
+    @staticmethod
+    def _sampled_aggregate(out: _RuleOutput, sets: np.ndarray) -> np.ndarray:
+        """The aggregate on the universe (as the engine's sampled mode), ``(n, resolution)``."""
+        n = sets.shape[0]
+        agg = out.aggregation
+        acc: np.ndarray | None = np.zeros((n, out.resolution)) if agg in ("sum", "probor") else None
+        for s in range(sets.shape[1]):
+            col = out.mu[None, s, :]
+            hs = sets[:, s : s + 1]
+            imp = col * hs if out.implication == "prod" else np.minimum(col, hs)
+            if agg == "sum":
+                assert acc is not None
+                acc += imp
+            elif agg == "probor":
+                assert acc is not None
+                with np.errstate(divide="ignore"):
+                    acc += np.log1p(-imp)
+            elif acc is None:
+                acc = imp.copy()
+            elif agg == "max":
+                np.maximum(acc, imp, out=acc)
+            else:
+                np.minimum(acc, imp, out=acc)
+        assert acc is not None
+        return -np.expm1(acc) if agg == "probor" else acc
+
+    def _verify_rule_golden(self, content: _RuleContent) -> None:
+        """Refuse unless every path reproduces the golden outputs (and they the engine's)."""
+        X = content.golden_inputs
+        spans = np.array([o.hi - o.lo for o in content.outputs])
+        saved = list(self._counts)
+        try:
+            batch = self.evaluate(X)
+            scalar = np.array([self.evaluate_point(row) for row in X.tolist()])
+            if self.n_outputs == 1:
+                single = np.array(
+                    [[self.step(**dict(zip(self.input_names, row)))] for row in X.tolist()]
+                )
+            else:
+                single = scalar
+        except EngineError as err:
+            raise ExportError(
+                f"{self.source}: golden vectors cannot be evaluated ({err}); refusing to load"
+            ) from None
+        finally:
+            self._counts[:] = saved
+        tol = GOLDEN_RTOL * np.maximum(spans, 1.0)
+        for label, got in (("vectorized", batch), ("scalar", scalar), ("step", single)):
+            diff = np.abs(got - content.golden_outputs)
+            if np.any(diff > tol):
+                r, c = (int(v) for v in np.argwhere(diff > tol)[0])
+                raise ExportError(
+                    f"{self.source}: golden vector {r} ({self._point_text(X[r])}): the rule base "
+                    f"({label} path) gives {self.output_names[c]}={got[r, c]!r}, the artifact "
+                    f"states {content.golden_outputs[r, c]!r}; refusing to load"
+                )
+        gap = np.abs(content.golden_outputs - content.golden_engine)
+        limit = self.max_error + tol
+        if np.any(gap > limit):
+            r, c = (int(v) for v in np.argwhere(gap > limit)[0])
+            raise ExportError(
+                f"{self.source}: golden vector {r} ({self._point_text(X[r])}): "
+                f"{self.output_names[c]}={content.golden_outputs[r, c]!r} differs from the live "
+                f"engine's {content.golden_engine[r, c]!r} by more than the stated max_error "
+                f"{self.max_error!r}; refusing to load"
+            )
+
+
 # --------------------------------------------------------------------------- loading
 
 
@@ -1092,6 +1858,11 @@ def from_document(doc: Any, *, source: str = "<document>") -> FrozenController:
             f"{source}: content SHA-256 mismatch (stored {stored[:12]}…, computed "
             f"{computed[:12]}…): the file was modified or corrupted; refusing to load"
         )
+    if version == RULEBASE_VERSION:
+        rules = _RuleContent(doc["content"], f"{source}: content")
+        rctrl = RuleBaseController(rules, source=source, sha256=computed, version=version)
+        rctrl._verify_rule_golden(rules)
+        return rctrl
     content = _Content(doc["content"], f"{source}: content")
     ctrl = FrozenController(content, source=source, sha256=computed, version=version)
     ctrl._verify_golden(content)

@@ -21,6 +21,9 @@ LAYERS = {
     "fuzzytune.vision": 1,
     "fuzzytune.recordings": 1,
     "fuzzytune.frozen": 1,
+    # the engine's spec-free kernel (numpy, numba optional): the frozen runtime's rule-base
+    # artifacts run its exact geometry (one implementation)
+    "fuzzytune.engines._kernels": 1,
     "fuzzytune.formats": 2,
     "fuzzytune.engines": 2,
     "fuzzytune.observation": 2,

@@ -494,15 +494,25 @@ def test_golden_engine_value_beyond_stated_error_is_refused(smooth_artifact, tmp
     assert "stated max_error" in one_line(err)
 
 
-@pytest.mark.parametrize("version", [2, 0, "1", None, 1.0, True])
+@pytest.mark.parametrize("version", [3, 0, "1", None, 1.0, True, 2.0])
 def test_unknown_version_is_refused(smooth_artifact, tmp_path, version):
-    """Any version but 1 is refused in one line that says which versions this runtime reads."""
+    """Any version but 1 (tables) and 2 (rule bases) is refused in one line that says which
+    versions this runtime reads."""
     doc = json.loads(smooth_artifact[0].read_text())
     doc["version"] = version
     with pytest.raises(ExportError) as err:
         frozen.load(write(tmp_path, doc))
     assert "unknown frozen-controller format version" in one_line(err)
-    assert "reads version 1" in str(err.value)
+    assert "reads version 1, 2" in str(err.value)
+
+
+def test_a_table_labelled_as_a_rule_base_is_refused(smooth_artifact, tmp_path):
+    """Version 2 is the rule-base artifact: a table's content under it is one line, no guess."""
+    doc = json.loads(smooth_artifact[0].read_text())
+    doc["version"] = 2
+    with pytest.raises(ExportError) as err:
+        frozen.load(write(tmp_path, doc))
+    assert "content: missing key(s) evaluator" in one_line(err)
 
 
 def test_truncated_file_is_refused(smooth_artifact, tmp_path):
@@ -610,7 +620,8 @@ def test_frozen_source_imports_only_numpy_and_stdlib():
         elif isinstance(node, ast.ImportFrom) and node.module:
             names.add(node.module)
     third = {n for n in names if n.split(".")[0] not in sys.stdlib_module_names}
-    assert third == {"numpy", "fuzzytune.errors"}
+    # the engine's spec-free kernel, for rule-base artifacts only (imported when one loads)
+    assert third == {"numpy", "fuzzytune.errors", "fuzzytune.engines._kernels"}
 
 
 def test_check_needs_a_rule_description(smooth_artifact):

@@ -75,7 +75,8 @@ def paper_artifact(paper, tmp_path_factory):
 
 
 def test_paper_table_error_bound_holds_against_fast_engine(paper, paper_artifact):
-    """On fresh random points and a fine grid the table is within 0.05 deg of FastEngine."""
+    """On fresh random points and a fine grid the table is within its default bound of
+    FastEngine: 1e-3 of the 45-deg output range (0.045 deg)."""
     path, result = paper_artifact
     ctrl = frozen.load(path)
     engine = FastEngine(paper)
@@ -87,7 +88,8 @@ def test_paper_table_error_bound_holds_against_fast_engine(paper, paper_artifact
     assert np.abs(ctrl.evaluate(X) - Y).max() <= 0.05
     steps = np.array([ctrl.step(zncc=a, depth=b) for a, b in X[:3000].tolist()])
     assert np.abs(steps - Y[:3000, 0]).max() <= 0.05
-    assert result.max_error <= result.bound == 0.05
+    assert result.max_error <= result.bound == pytest.approx(1e-3 * 45.0)
+    assert result.evaluator == "table"
 
 
 def test_paper_golden_vectors_are_fast_engine_outputs(paper, paper_artifact):
@@ -358,7 +360,9 @@ def test_table_limit_says_what_would_work_and_it_does(tmp_path):
     assert abs(ramp[1, 0] - ramp[0, 0]) > 0.5
     limit = 20_000
     with pytest.raises(TableSizeError) as err:
-        freeze(rb, tmp_path / "h.json", max_error_deg=0.6, max_table_points=limit)
+        freeze(
+            rb, tmp_path / "h.json", max_error_deg=0.6, max_table_points=limit, evaluator="table"
+        )
     msg = str(err.value)
     assert "\n" not in msg and str(HISTORY) in msg
     assert "what would work: a bound of about" in msg
@@ -369,6 +373,7 @@ def test_table_limit_says_what_would_work_and_it_does(tmp_path):
     assert not (tmp_path / "h.json").exists()
     # The suggested bound is accepted within the same limit ...
     res = freeze(rb, tmp_path / "h.json", max_error_deg=reach, max_table_points=limit)
+    assert res.evaluator == "table"
     assert res.max_error <= reach and math.prod(res.table_shape[:-1]) <= limit
     assert check_artifact(res.path, points=2000, seed=1).ok
     # ... and so is the smooth variant at the bound the min version could not reach.
@@ -376,6 +381,13 @@ def test_table_limit_says_what_would_work_and_it_does(tmp_path):
     res = freeze(smooth, tmp_path / "s.json", max_error_deg=0.6, max_table_points=limit)
     assert res.max_error <= 0.6
     assert check_artifact(res.path, points=2000, seed=2).ok
+    # ... and by default (evaluator "auto") the min version becomes a rule-base artifact that
+    # carries the rules themselves: the engine's results to round-off
+    res = freeze(rb, tmp_path / "r.json", max_error_deg=0.6, max_table_points=limit)
+    assert res.evaluator == "rulebase" and "no table meets the bound 0.6" in res.reason
+    assert res.max_error <= 1e-9 * 45
+    checked = check_artifact(res.path, points=500, seed=3)
+    assert checked.ok and checked.max_error <= 1e-9 * 45 and checked.n_knots == 0
 
 
 def _raise_one_knot(doc: dict, ctrl: frozen.FrozenController, by: float) -> tuple[int, ...]:

@@ -28,6 +28,7 @@ import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -35,13 +36,30 @@ from fuzzytune import __version__, _files
 from fuzzytune import frozen as runtime
 from fuzzytune.errors import ExportError
 
-__all__ = ["CSources", "generate_c", "export_c", "c_identifier", "C_KEYWORDS"]
+__all__ = [
+    "CSources",
+    "generate_c",
+    "export_c",
+    "c_identifier",
+    "c_name_problem",
+    "check_c_name",
+    "check_c_variables",
+    "C_KEYWORDS",
+]
 
 C_KEYWORDS = frozenset(
     "auto break case char const continue default do double else enum extern float for goto "
     "if inline int long register restrict return short signed sizeof static struct switch "
-    "typedef union unsigned void volatile while _Bool _Complex _Imaginary".split()
+    "typedef union unsigned void volatile while _Bool _Complex _Imaginary "
+    # C11 and C23 keywords, and C++'s (the header may be included from C++)
+    "_Alignas _Alignof _Atomic _Generic _Noreturn _Static_assert _Thread_local alignas "
+    "alignof bool constexpr false nullptr static_assert thread_local true typeof "
+    "typeof_unqual class delete namespace new operator private protected public template "
+    "this throw try catch virtual".split()
 )
+#: Longest symbol prefix (C99 guarantees 31 significant characters of an external name;
+#: the longest generated one is ``NAME_SHA256``).
+MAX_NAME_LENGTH = 24
 _PER_LINE = 4
 
 
@@ -55,12 +73,61 @@ class CSources:
 
 
 def c_identifier(name: str) -> str:
-    """A C identifier from ``name``: non-alphanumerics become ``_``, lower case; a leading
-    digit or a C keyword gets a ``fz_`` prefix."""
-    ident = re.sub(r"[^A-Za-z0-9_]", "_", name).strip("_").lower() or "controller"
-    if ident[0].isdigit() or ident in C_KEYWORDS:
-        ident = "fz_" + ident
+    """A C identifier from ``name``: non-alphanumerics become ``_`` (runs of them one ``_``),
+    lower case; a name :func:`c_name_problem` refuses gets a ``fz_`` prefix (and is cut to
+    :data:`MAX_NAME_LENGTH`)."""
+    ident = re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_").lower() or "controller"
+    ident = ident[:MAX_NAME_LENGTH].rstrip("_")
+    if c_name_problem(ident) is not None:
+        ident = ("fz_" + ident)[:MAX_NAME_LENGTH].rstrip("_")
     return ident
+
+
+def c_name_problem(name: str) -> str | None:
+    """Why ``name`` cannot prefix the generated C symbols, or None when it can.
+
+    A prefix is a C identifier of at most :data:`MAX_NAME_LENGTH` characters that starts with
+    a letter (a leading underscore is reserved to the implementation: ``_math`` makes the
+    header guard ``_MATH_H``, which is ``<math.h>``'s own), has no ``__`` (reserved), is not
+    a C (C99 to C23) or C++ keyword, and whose upper-case macros ``NAME_...`` do not enter
+    ``<math.h>``'s reserved ``FP_``/``MATH_`` prefixes.
+    """
+    if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", name):
+        if name.startswith("_"):
+            return "starts with '_' (identifiers starting with '_' are reserved in C)"
+        return "is not a C identifier (letters, digits and '_', starting with a letter)"
+    if "__" in name:
+        return "contains '__' (reserved in C and C++)"
+    if len(name) > MAX_NAME_LENGTH:
+        return f"is longer than {MAX_NAME_LENGTH} characters"
+    if name in C_KEYWORDS:
+        return "is a C keyword"
+    up = name.upper() + "_"
+    if up.startswith(("FP_", "MATH_")):
+        return "makes macros FP_... or MATH_..., reserved by <math.h>"
+    return None
+
+
+def check_c_name(name: str, *, what: str = "--name") -> str:
+    """``name`` if it can prefix the C symbols, else a one-line :class:`ExportError`."""
+    problem = c_name_problem(name)
+    if problem is not None:
+        raise ExportError(f"{what} {name!r} {problem}; choose another C symbol prefix")
+    return name
+
+
+def check_c_variables(inputs: list[str], outputs: list[str], *, where: str) -> None:
+    """Refuse variable names whose C macros (``NAME_IN_X``, ``NAME_OUT_Y``) would collide."""
+    for label, group in (("input", inputs), ("output", outputs)):
+        seen: dict[str, str] = {}
+        for n in group:
+            macro = c_identifier(n).upper()
+            if macro in seen:
+                raise ExportError(
+                    f"{where}: {label}s {seen[macro]!r} and {n!r} both become the C macro "
+                    f"suffix {macro} (C macros are upper case); rename one"
+                )
+            seen[macro] = n
 
 
 def _num(x: float) -> str:
@@ -96,18 +163,23 @@ def generate_c(artifact: str | os.PathLike[str], *, name: str | None = None) -> 
         The artifact does not load (one line), or ``name`` is not a C identifier.
     """
     path = Path(artifact)
-    ctrl = runtime.load(path)  # format, version, hash, golden vectors
+    ctrl: Any = runtime.load(path)  # format, version, hash, golden vectors
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as err:  # pragma: no cover - load() read it just now
         raise ExportError(f"{path}: cannot read: {err}") from None
     content = doc["content"]
-    ident = c_identifier(content["name"]) if name is None else name
-    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", ident) or ident in C_KEYWORDS:
-        raise ExportError(f"{path}: --name {ident!r} is not a C identifier")
-    values = runtime.decode_table(content["table"])
-    knots = [np.asarray(v["knots"], dtype=np.float64) for v in content["inputs"]]
-    k, m = len(knots), values.shape[-1]
+    ident = c_identifier(content["name"]) if name is None else check_c_name(name)
+    rules = isinstance(ctrl, runtime.RuleBaseController)
+    check_c_variables(list(ctrl.input_names), list(ctrl.output_names), where=str(path))
+    if rules:
+        values = np.zeros((1, 1))
+        knots: list[np.ndarray] = []
+        k, m = ctrl.n_inputs, ctrl.n_outputs
+    else:
+        values = runtime.decode_table(content["table"])
+        knots = [np.asarray(v["knots"], dtype=np.float64) for v in content["inputs"]]
+        k, m = len(knots), values.shape[-1]
     policy = content["out_of_range"]
     sha = doc["content_sha256"]
     up = ident.upper()
@@ -131,15 +203,17 @@ def generate_c(artifact: str | os.PathLike[str], *, name: str | None = None) -> 
         f" * artifact content_sha256: {sha}\n"
         f" * max error against the live engine: {_num(ctrl.max_error)} "
         f"(bound {_num(accuracy['bound'])}), output units\n"
-        f" * table: {' x '.join(str(len(kn)) for kn in knots)} knots, multilinear "
-        f"interpolation (docs/frozen.md)\n"
-        f" * out of range inputs: {policy}; NaN inputs: refused\n"
+        + (
+            f" * rule base: {len(ctrl._rules.programs)} rules evaluated exactly (output modes "
+            f"{', '.join(f'{o}={md}' for o, md in ctrl.modes.items())}; docs/frozen.md);\n"
+            f" * static buffers: not reentrant (one caller at a time); link with -lm\n"
+            if rules
+            else f" * table: {' x '.join(str(len(kn)) for kn in knots)} knots, multilinear "
+            f"interpolation (docs/frozen.md)\n"
+        )
+        + f" * out of range inputs: {policy}; NaN inputs: refused\n"
         f"{describe}\n{describe_out}\n */\n"
     )
-    for group in (in_names, out_names):
-        macros = [c_identifier(n).upper() for n in group]
-        if len(set(macros)) != len(macros):
-            raise ExportError(f"{path}: variable names {group} collide as C macro names")
     defines = [f"#define {up}_N_INPUTS {k}", f"#define {up}_N_OUTPUTS {m}"]
     defines += [f"#define {up}_IN_{c_identifier(n).upper()} {i}" for i, n in enumerate(in_names)]
     defines += [f"#define {up}_OUT_{c_identifier(n).upper()} {j}" for j, n in enumerate(out_names)]
@@ -157,12 +231,23 @@ def generate_c(artifact: str | os.PathLike[str], *, name: str | None = None) -> 
         f"#define {up}_CLIPPED 1        /* an input was outside its range and was clipped */\n"
         f"#define {up}_REFUSED_NAN 2    /* an input is NaN: outputs not written */\n"
         f"#define {up}_REFUSED_RANGE 4  /* out of range under 'error': outputs not written */\n"
-        f"\n/* inputs[{up}_N_INPUTS] -> outputs[{up}_N_OUTPUTS]; returns a status above. */\n"
+        + (
+            f"#define {up}_DEFAULTED 8      /* no rule fired for an output: its default */\n"
+            f"#define {up}_REFUSED_EMPTY 16 /* no rule fired, no default: outputs not written */\n"
+            if rules
+            else ""
+        )
+        + f"\n/* inputs[{up}_N_INPUTS] -> outputs[{up}_N_OUTPUTS]; returns a status above. */\n"
         f"int {ident}_eval(const double *inputs, double *outputs);\n"
         f"{step_decl}"
         f"extern const char {ident}_SHA256[];\n"
         f"\n#endif /* {up}_H */\n"
     )
+    if rules:
+        source = _rules_source(ident, ctrl, about, sha)
+        if m == 1:
+            source += _step_function(ident, up, rules=True)
+        return CSources(ident, header, source)
     strides = [m]
     for kn in reversed(knots[1:]):
         strides.insert(0, strides[0] * len(kn))
@@ -256,20 +341,348 @@ int {ident}_eval(const double *inputs, double *outputs)
 """
     )
     if m == 1:
-        parts.append(
-            f"""
+        parts.append(_step_function(ident, up, rules=False))
+    return CSources(ident, header, "\n".join(parts))
+
+
+def _step_function(ident: str, up: str, *, rules: bool) -> str:
+    refused = f"{up}_REFUSED_NAN | {up}_REFUSED_RANGE" + (f" | {up}_REFUSED_EMPTY" if rules else "")
+    return f"""
 double {ident}_step(const double *inputs)
 {{
     double out[1];
     int status = {ident}_eval(inputs, out);
-    if (status & ({up}_REFUSED_NAN | {up}_REFUSED_RANGE)) {{
+    if (status & ({refused})) {{
         return NAN;
     }}
     return out[0];
 }}
 """
+
+
+# --------------------------------------------------------------------------- rule-base artifacts
+
+#: Kind codes of ``NAME_mf`` (``_c_rules.RUNTIME``), in the runtime's ``MF_PARAMS`` order.
+_KIND_CODES = {
+    "gauss": 0,
+    "gauss2": 1,
+    "trap": 2,
+    "tri": 3,
+    "gbell": 4,
+    "sigmoid": 5,
+    "dsigmoid": 6,
+    "psigmoid": 7,
+    "s": 8,
+    "z": 9,
+    "pi": 10,
+}
+_OP_CODES = {"is": 0, "not": 1, "and": 2, "or": 3}
+_AGG = {"max": 0, "min": 1, "sum": 2, "probor": 3}
+_DEFUZZ = {"centroid": 0, "bisector": 1, "mom": 2, "som": 3, "lom": 4}
+
+
+def _longs(values: list[int]) -> str:
+    items = [str(int(v)) for v in values] or ["0"]
+    rows = [", ".join(items[i : i + 12]) for i in range(0, len(items), 12)]
+    return "{\n    " + ",\n    ".join(rows) + "\n}"
+
+
+def _pieces_sizes(out: Any) -> dict[str, int]:
+    """Buffer sizes of one ``pieces`` output, as the kernel sizes them (defuzzify_grouped)."""
+    nt = len(out.rules)
+    total_k = int(out.offsets[-1])
+    nk = int(out.knots.size)
+    most = 1
+    for kn in range(nk - 1):
+        xm = 0.5 * (out.knots[kn] + out.knots[kn + 1])
+        cover = int(np.sum((out.corners[:, 0] < xm) & (xm < out.corners[:, 3])))
+        most = max(most, cover)
+    agg = _AGG[out.aggregation]
+    max_events = nk + 2 * (total_k + nt) + 2
+    cap = max_events * (max(most, 2) if agg <= 1 else 2) + 4
+    return {
+        "nt": nt,
+        "total_k": total_k,
+        "nk": nk,
+        "max_events": max_events,
+        "cap": cap,
+        "fac": max_events * most if agg == 3 else 1,
+    }
+
+
+def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
+    """Definitions (tables, buffers, output functions) and the C lines of ``NAME_eval``'s
+    output step, for a rule-base artifact."""
+    rc = ctrl._rules
+    P = f"{ident}_"
+    parts: list[str] = []
+    n_col = len(rc.columns)
+    kinds = [_KIND_CODES[kind] for _, kind, _ in rc.columns]
+    params = [list(p) + [0.0] * (4 - len(p)) for _, _, p in rc.columns]
+    parts.append(
+        f"static const int {P}term_kind[{max(n_col, 1)}] = {_longs(kinds)};\n"
+        f"static const int {P}term_input[{max(n_col, 1)}] = "
+        f"{_longs([a for a, _, _ in rc.columns])};\n"
+        f"static const double {P}term_par[{max(n_col, 1) * 4}] = "
+        f"{_array(np.array(params or [[0.0] * 4]))};\n"
+    )
+    ops: list[int] = []
+    args: list[int] = []
+    starts = [0]
+    depth_max = 1
+    for prog in rc.programs:
+        depth = 0
+        for name, arg in prog.ops:
+            ops.append(_OP_CODES[name])
+            args.append(arg)
+            depth += 1 if name == "is" else (0 if name == "not" else 1 - arg)
+            depth_max = max(depth_max, depth)
+        starts.append(len(ops))
+    n_rules = len(rc.programs)
+    parts.append(
+        f"static const unsigned char {P}op[{len(ops)}] = {_longs(ops)};\n"
+        f"static const long {P}arg[{len(ops)}] = {_longs(args)};\n"
+        f"static const long {P}rule_start[{n_rules + 1}] = {_longs(starts)};\n"
+        f"static const double {P}weight[{n_rules}] = {_array(rc.weights)};\n"
+        f"static double {P}mu[{max(n_col, 1)}];\n"
+        f"static double {P}firing[{n_rules}];\n"
+    )
+    calls: list[str] = []
+    for j, out in enumerate(rc.outputs):
+        o = f"{P}o{j}_"
+        if out.mode == "none":
+            parts.append(
+                f"static double {o}eval(const double *f)\n{{\n    (void)f;\n    return NAN;\n}}\n"
+            )
+            calls.append(f"{o}eval")
+            continue
+        pairs = [int(r) for r in out.pair_rules]
+        parts.append(
+            f"static const long {o}pairs[{len(pairs)}] = {_longs(pairs)};\n"
+            f"static double {o}h[{len(pairs)}];\n"
         )
-    return CSources(ident, header, "\n".join(parts))
+        gather = (
+            f"    long s;\n    for (s = 0; s < {len(pairs)}; ++s) {{\n"
+            f"        {o}h[s] = f[{o}pairs[s]];\n    }}\n"
+        )
+        if out.mode == "pieces":
+            z = _pieces_sizes(out)
+            parts.append(
+                f"static const long {o}offsets[{z['nt'] + 1}] = {_longs(list(out.offsets))};\n"
+                f"static const double {o}corners[{z['nt'] * 4}] = {_array(out.corners)};\n"
+                f"static const double {o}knots[{z['nk']}] = {_array(out.knots)};\n"
+                f"static long {o}ti[{4 * z['nt']}], {o}active[{z['nt']}];\n"
+                f"static double {o}tf[{7 * z['nt']}], {o}lev[{z['total_k'] + z['nt']}], "
+                f"{o}pre[{z['total_k'] + 2 * z['nt']}], {o}pprod[{z['total_k'] + 2 * z['nt']}];\n"
+                f"static double {o}pc[{4 * z['cap']}], {o}port[{2 * z['cap']}], "
+                f"{o}seg[{8 * z['max_events']}], {o}fac[{5 * z['fac']}];\n"
+                f"static double {o}ya[{z['nt']}], {o}yb[{z['nt']}];\n"
+                f"static unsigned char {o}ok[{z['cap']}];\n"
+                f"static const {P}pieces_t {o}def = {{\n"
+                f"    {z['nt']}, {z['nk']}, {z['total_k']}, {o}offsets, {o}corners, {o}knots,\n"
+                f"    {_num(out.lo)}, {_num(out.hi)}, {_AGG[out.aggregation]}, "
+                f"{_DEFUZZ[out.defuzzification]}, {int(out.implication == 'prod')},\n"
+                f"    {o}ti, {o}tf, {o}lev, {o}pre, {o}pprod, {o}pc, {o}port, {o}seg, {o}fac, "
+                f"{o}ya, {o}yb, {o}ok, {o}active\n}};\n"
+                f"static double {o}eval(const double *f)\n{{\n{gather}"
+                f"    return {P}pieces(&{o}def, {o}h);\n}}\n"
+            )
+            calls.append(f"{o}eval")
+            continue
+        # per set: the strengths of its rules combined (sum, max or min), or its one rule's
+        n_sets = len(out.rules)
+        set_start = np.cumsum([0] + [len(r) for r in out.rules]).tolist()
+        combine = "sum" if (out.mode == "moments" or out.aggregation == "sum") else out.aggregation
+        if combine == "sum":
+            step = "acc += " + f"{o}h[q];"
+        elif combine == "max":
+            step = f"acc = {o}h[q] > acc ? {o}h[q] : acc;"
+        else:
+            step = f"acc = {o}h[q] < acc ? {o}h[q] : acc;"
+        sets_code = (
+            f"    for (s = 0; s < {n_sets}; ++s) {{\n"
+            f"        long q;\n        double acc = {o}h[{o}set_start[s]];\n"
+            f"        for (q = {o}set_start[s] + 1; q < {o}set_start[s + 1]; ++q) {{\n"
+            f"            {step}\n        }}\n        {o}H[s] = acc;\n    }}\n"
+        )
+        parts.append(
+            f"static const long {o}set_start[{n_sets + 1}] = {_longs(set_start)};\n"
+            f"static double {o}H[{n_sets}];\n"
+        )
+        if out.mode == "moments":
+            parts.append(
+                f"static const double {o}area[{n_sets}] = {_array(out.area_arr)};\n"
+                f"static const double {o}moment[{n_sets}] = {_array(out.moment_arr)};\n"
+                f"static double {o}eval(const double *f)\n{{\n"
+                "    double area = 0.0, moment = 0.0;\n"
+                f"{gather}{sets_code}"
+                f"    for (s = 0; s < {n_sets}; ++s) {{\n"
+                f"        area += {o}H[s] * {o}area[s];\n"
+                f"        moment += {o}H[s] * {o}moment[s];\n"
+                f"    }}\n    return area > 0.0 ? moment / area : NAN;\n}}\n"
+            )
+            calls.append(f"{o}eval")
+            continue
+        r = out.resolution
+        prod = out.implication == "prod"
+        imp = (
+            f"{o}mu[s * {r} + i] * {o}H[s]"
+            if prod
+            else (f"({o}mu[s * {r} + i] < {o}H[s] ? {o}mu[s * {r} + i] : {o}H[s])")
+        )
+        agg = out.aggregation
+        if agg == "sum":
+            init, acc_step, final = "0.0", "acc += v;", "acc"
+        elif agg == "probor":
+            init, acc_step, final = "0.0", "acc += log1p(-v);", "-expm1(acc)"
+        elif agg == "max":
+            init, acc_step, final = "0.0", "acc = s == 0 ? v : (v > acc ? v : acc);", "acc"
+        else:
+            init, acc_step, final = "0.0", "acc = s == 0 ? v : (v < acc ? v : acc);", "acc"
+        parts.append(
+            f"static const double {o}u[{r}] = {_array(out.universe)};\n"
+            f"static const double {o}mu[{n_sets * r}] = {_array(out.mu)};\n"
+            f"static double {o}pc[{4 * (r - 1)}], {o}port[{2 * (r - 1)}];\n"
+            f"static unsigned char {o}ok[{r - 1}];\n"
+            f"static double {o}eval(const double *f)\n{{\n    long i;\n{gather}{sets_code}"
+            f"    for (i = 0; i < {r}; ++i) {{\n        double acc = {init};\n"
+            f"        for (s = 0; s < {n_sets}; ++s) {{\n            double v = {imp};\n"
+            f"            {acc_step}\n        }}\n"
+            f"        if (i > 0) {{\n            {o}pc[4 * (i - 1) + 3] = {final};\n        }}\n"
+            f"        if (i < {r - 1}) {{\n            {o}pc[4 * i] = {o}u[i];\n"
+            f"            {o}pc[4 * i + 1] = {o}u[i + 1];\n"
+            f"            {o}pc[4 * i + 2] = {final};\n        }}\n    }}\n"
+            f"    return {P}defuzz_pieces({_DEFUZZ[out.defuzzification]}, {o}pc, {r - 1}, "
+            f"{_num(out.hi - out.lo)}, {o}ok, {o}port);\n}}\n"
+        )
+        calls.append(f"{o}eval")
+    modes = {o.mode for o in rc.outputs}
+    return "\n".join(parts), calls, depth_max, modes
+
+
+def _rules_source(ident: str, ctrl: Any, about: str, sha: str) -> str:
+    """The whole ``NAME.c`` of a rule-base artifact."""
+    from fuzzytune.export import _c_rules
+
+    rc = ctrl._rules
+    P = f"{ident}_"
+    up = ident.upper()
+    body, calls, depth_max, modes = _rules_body(ident, ctrl)
+    head, pieces, kernel = (part.replace("@P@", P) for part in _c_rules.sections())
+    gl_x, gl_w = np.polynomial.legendre.leggauss(6)
+    nx = np.zeros((6, 6))
+    nw = np.zeros((6, 6))
+    for n in range(1, 7):
+        nx[n - 1, :n], nw[n - 1, :n] = np.polynomial.legendre.leggauss(n)
+    consts = (
+        f"#define {P}MAX_RTOL 1e-12\n#define {P}TIE_XTOL 1e-9\n#define {P}BISECTION_STEPS 1100\n"
+    )
+    runtime_parts = [head]
+    if modes & {"pieces", "sampled"}:
+        runtime_parts.append(pieces)
+    if "pieces" in modes:
+        rows_x = ",\n    ".join("{" + ", ".join(_num(v) for v in row) + "}" for row in nx)
+        rows_w = ",\n    ".join("{" + ", ".join(_num(v) for v in row) + "}" for row in nw)
+        runtime_parts.insert(
+            0,
+            f"static const double {P}GL_X[6] = {_array(gl_x)};\n"
+            f"static const double {P}GL_W[6] = {_array(gl_w)};\n"
+            f"static const double {P}GL_NX[6][6] = {{\n    {rows_x}\n}};\n"
+            f"static const double {P}GL_NW[6][6] = {{\n    {rows_w}\n}};\n",
+        )
+        runtime_parts.append(kernel)
+    k, m = ctrl.n_inputs, ctrl.n_outputs
+    lo = [ctrl.input_ranges[n][0] for n in ctrl.input_names]
+    hi = [ctrl.input_ranges[n][1] for n in ctrl.input_names]
+    defaults = [o.default for o in rc.outputs]
+    error_policy = ctrl.out_of_range == "error"
+    out_lines = []
+    for j, call in enumerate(calls):
+        d = defaults[j]
+        fallback = (
+            f"            y[{j}] = {_num(d)};\n            status |= {up}_DEFAULTED;\n"
+            if d is not None
+            else f"            return {up}_REFUSED_EMPTY;\n"
+        )
+        out_lines.append(
+            f"    y[{j}] = {call}({P}firing);\n    if (y[{j}] != y[{j}]) {{\n{fallback}    }}\n"
+        )
+    range_action = (
+        f"            return {up}_REFUSED_RANGE;\n"
+        if error_policy
+        else f"            x[a] = x[a] < {P}lo[a] ? {P}lo[a] : {P}hi[a];\n"
+        f"            status |= {up}_CLIPPED;\n"
+    )
+    n_col = len(rc.columns)
+    evaluate = f"""
+static const double {P}lo[{k}] = {_array(np.array(lo))};
+static const double {P}hi[{k}] = {_array(np.array(hi))};
+
+int {ident}_eval(const double *inputs, double *outputs)
+{{
+    double x[{k}], y[{m}], stack[{depth_max}];
+    int status = {up}_OK;
+    long a, c, r, i, j;
+    for (a = 0; a < {k}; ++a) {{
+        if (inputs[a] != inputs[a]) {{
+            return {up}_REFUSED_NAN;
+        }}
+    }}
+    for (a = 0; a < {k}; ++a) {{
+        x[a] = inputs[a];
+        if (x[a] < {P}lo[a] || x[a] > {P}hi[a]) {{
+{range_action}        }}
+    }}
+    for (c = 0; c < {n_col}; ++c) {{
+        {P}mu[c] = {P}mf({P}term_kind[c], {P}term_par + 4 * c, x[{P}term_input[c]]);
+    }}
+    for (r = 0; r < {len(rc.programs)}; ++r) {{
+        long top = 0;
+        for (i = {P}rule_start[r]; i < {P}rule_start[r + 1]; ++i) {{
+            long n = {P}arg[i];
+            switch ({P}op[i]) {{
+            case 0:
+                stack[top++] = {P}mu[n];
+                break;
+            case 1:
+                stack[top - 1] = 1.0 - stack[top - 1];
+                break;
+            default: {{
+                double v = stack[top - n];
+                int is_and = {P}op[i] == 2;
+                for (j = top - n + 1; j < top; ++j) {{
+                    double w = stack[j];
+                    if (is_and) {{
+                        v = {"v * w" if rc.and_prod else "v < w ? v : w"};
+                    }} else {{
+                        v = {"v + w - v * w" if rc.or_probor else "v > w ? v : w"};
+                    }}
+                }}
+                top -= n - 1;
+                stack[top - 1] = v;
+                break;
+            }}
+            }}
+        }}
+        {P}firing[r] = stack[0] * {P}weight[r];
+    }}
+{"".join(out_lines)}    for (j = 0; j < {m}; ++j) {{
+        outputs[j] = y[j];
+    }}
+    return status;
+}}
+"""
+    parts = [
+        about,
+        f'#include "{ident}.h"\n'
+        "#include <math.h> /* exp, log1p, expm1, pow, sqrt: link with -lm */\n",
+        f'const char {ident}_SHA256[] = "{sha}";\n',
+        consts,
+        *runtime_parts,
+        body,
+        evaluate,
+    ]
+    return "\n".join(parts)
 
 
 def export_c(

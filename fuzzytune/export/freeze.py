@@ -157,6 +157,12 @@ class FreezeResult:
     n_check: int
     iterations: int
     seconds: float
+    #: ``"table"`` (a lookup table, version 1) or ``"rulebase"`` (the rules themselves, 2)
+    evaluator: str = "table"
+    #: why that evaluator was chosen (forced, too many inputs, the table failed: its message)
+    reason: str = ""
+    #: rule-base artifacts: each output's mode (``pieces``, ``sampled``, ``moments``, ``none``)
+    modes: dict[str, str] = field(default_factory=dict)
 
 
 #: Absolute slack of the knot check beyond the stated max_error: knots are engine values
@@ -977,6 +983,310 @@ def freeze_function(
     )
 
 
+# --------------------------------------------------------------------------- rule-base artifacts
+
+#: Inputs up to which ``evaluator="auto"`` tries a table first (beyond: the rule base itself).
+MAX_TABLE_INPUTS = 3
+#: Default error bound of a table, relative to each output's range span.
+DEFAULT_MAX_ERROR_REL = 1e-3
+#: A rule-base artifact agrees with the engine to round-off: it is refused unless within this
+#: share of each output's span (``max(1, span)``) on every check point.
+RULEBASE_RTOL = 1e-9
+#: Random check points of a rule-base artifact (besides the golden vectors).
+RULEBASE_CHECK_POINTS = 4000
+#: Output-term kinds whose implied sets the engine integrates exactly (piecewise linear).
+PIECES_KINDS = ("trap", "tri")
+
+
+def _program(expr: Expr, columns: Mapping[tuple[str, str], int]) -> list[list[Any]]:
+    """A rule antecedent in postfix (``frozen._Program``); n-ary and/or keep their order."""
+    if isinstance(expr, Is):
+        return [["is", columns[(expr.variable, expr.term)]]]
+    if isinstance(expr, Not):
+        return [*_program(expr.expr, columns), ["not", 0]]
+    op = "and" if isinstance(expr, And) else "or"
+    items = [step for item in expr.items for step in _program(item, columns)]
+    return [*items, [op, len(expr.items)]]
+
+
+def _output_methods(rb: RuleBase, name: str) -> Methods:
+    methods_for = getattr(rb, "methods_for", None)
+    return methods_for(name) if callable(methods_for) else rb.methods
+
+
+def _corners(term: Term) -> list[float]:
+    p = term.params
+    if term.kind == "tri":
+        return [float(p["a"]), float(p["b"]), float(p["b"]), float(p["c"])]
+    return [float(p["a"]), float(p["b"]), float(p["c"]), float(p["d"])]
+
+
+def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
+    """The artifact's description of one output: its mode and the static data it needs."""
+    from fuzzytune.spec.mf_kinds import evaluate_mf
+
+    methods = _output_methods(rb, var.name)
+    lo, hi = float(var.range[0]), float(var.range[1])
+    base: dict[str, Any] = {
+        "name": var.name,
+        "unit": var.unit,
+        "range": [lo, hi],
+        "default": None if var.default is None else float(var.default),
+    }
+    index = {t.name: j for j, t in enumerate(var.terms)}
+    pairs = [
+        (r, index[t])
+        for r, rule in enumerate(rb.rules)
+        for o, t in rule.consequents
+        if o == var.name
+    ]
+    if not pairs:
+        return {**base, "mode": "none"}
+    agg, defuzz, prod = methods.aggregation, methods.defuzzification, methods.implication == "prod"
+    used = sorted({t for _, t in pairs})
+    by_term = {t: [r for r, tt in pairs if tt == t] for t in used}
+    kinds = {var.terms[t].kind for t in used}
+    where = f"output {var.name!r}"
+    methods_part = {
+        "implication": methods.implication,
+        "aggregation": agg,
+        "defuzzification": defuzz,
+    }
+    if kinds <= set(PIECES_KINDS):
+        if agg == "probor" and prod:
+            raise ExportError(
+                f"{where}: probor aggregation with prod implication over trap/tri terms is "
+                'not supported by rule-base artifacts yet (use implication = "min" or '
+                "another aggregation, or a table: --evaluator table)"
+            )
+        terms = [{"corners": _corners(var.terms[t]), "rules": by_term[t]} for t in used]
+        return {**base, "mode": "pieces", **methods_part, "terms": terms}
+    if agg == "sum" and defuzz == "centroid" and prod:
+        points = int(getattr(_fast(), "_QUADRATURE_POINTS", 20001))
+        x = np.linspace(lo, hi, points)
+        dx = np.diff(x)
+        sets = []
+        for t in used:
+            y = evaluate_mf(var.terms[t].kind, var.terms[t].params, x)
+            area = float(np.sum(0.5 * dx * (y[:-1] + y[1:])))
+            moment = float(
+                np.sum(dx * (x[:-1] * (2 * y[:-1] + y[1:]) + x[1:] * (y[:-1] + 2 * y[1:])))
+            )
+            sets.append({"rules": by_term[t], "area": area, "moment": moment / 6.0})
+        return {**base, "mode": "moments", "sets": sets}
+    resolution = int((getattr(engine, "resolutions", {}) or {}).get(var.name) or methods.resolution)
+    merge = agg in ("max", "min") or (agg == "sum" and prod)
+    if merge:
+        groups = [(t, by_term[t]) for t in used]
+    else:
+        groups = [(t, [r]) for r, t in pairs]
+    universe = np.linspace(lo, hi, resolution)
+    mu = np.array(
+        [evaluate_mf(var.terms[t].kind, var.terms[t].params, universe) for t, _ in groups]
+    )
+    return {
+        **base,
+        "mode": "sampled",
+        **methods_part,
+        "resolution": resolution,
+        "sets": [{"rules": rules} for _, rules in groups],
+        "mu": runtime.encode_table(mu),
+    }
+
+
+def _fast() -> Any:
+    from fuzzytune.engines import fast
+
+    return fast
+
+
+def rulebase_content(
+    rb: RuleBase, ranges: Mapping[str, tuple[float, float]], engine: Any
+) -> dict[str, Any]:
+    """The evaluator part of a rule-base artifact's ``content`` (inputs, rules, outputs)."""
+    columns: dict[tuple[str, str], int] = {}
+    inputs = []
+    for v in rb.inputs:
+        terms = []
+        for t in v.terms:
+            if t.kind not in runtime.MF_PARAMS:
+                raise ExportError(
+                    f"input {v.name!r}, term {t.name!r}: kind {t.kind!r} cannot be carried by a "
+                    f"rule-base artifact yet (known: {', '.join(runtime.MF_PARAMS)})"
+                )
+            columns[(v.name, t.name)] = len(columns)
+            terms.append(
+                {
+                    "name": t.name,
+                    "kind": t.kind,
+                    "params": [float(t.params[p]) for p in runtime.MF_PARAMS[t.kind]],
+                }
+            )
+        lo, hi = ranges[v.name]
+        inputs.append({"name": v.name, "unit": v.unit, "range": [lo, hi], "terms": terms})
+    rules = [
+        {"program": _program(r.antecedent, columns), "weight": float(r.weight)} for r in rb.rules
+    ]
+    return {
+        "evaluator": "rulebase",
+        "name": rb.name,
+        "inputs": inputs,
+        "outputs": [_rule_output(rb, v, engine) for v in rb.outputs],
+        "and": rb.methods.and_,
+        "or": rb.methods.or_,
+        "rules": rules,
+    }
+
+
+def _freeze_rulebase(
+    rb: RuleBase,
+    path: Path,
+    *,
+    engine: Any,
+    axes: Sequence[Axis],
+    out_of_range: str,
+    source: str | Path | None,
+    n_golden: int,
+    seed: int,
+    reason: str,
+) -> FreezeResult:
+    """Write a rule-base artifact (version 2) after checking it against the engine."""
+    t0 = time.perf_counter()
+    ranges = {a.name: (float(a.range[0]), float(a.range[1])) for a in axes}
+    content = rulebase_content(rb, ranges, engine)
+    k = len(axes)
+    lo = np.array([a.range[0] for a in axes], dtype=np.float64)
+    hi = np.array([a.range[1] for a in axes], dtype=np.float64)
+    rng = np.random.default_rng(seed + 7919)
+    corners = range(1 << k) if k <= 4 else rng.integers(0, 1 << k, 16)
+    rows = [np.where([(int(c) >> (k - 1 - a)) & 1 for a in range(k)], hi, lo) for c in corners]
+    rows.append(0.5 * (lo + hi))
+    while len(rows) < max(n_golden, len(rows)):
+        rows.append(lo + (hi - lo) * rng.random(k))
+    G = np.array(rows, dtype=np.float64)
+    X = lo + (hi - lo) * np.random.default_rng(seed).random((RULEBASE_CHECK_POINTS, k))
+    m = len(rb.outputs)
+    counter = _Counter(engine.evaluate_array, m, [a.name for a in axes])
+    with _quiet_engine(engine, rb.source or rb.name):
+        G_engine = counter(G)
+        Y = counter(X)
+    spans = np.array([float(v.range[1]) - float(v.range[0]) for v in rb.outputs])
+    bound = float(RULEBASE_RTOL * max(1.0, float(spans.max())))
+    draft = {
+        **content,
+        "golden": {"inputs": G.tolist(), "engine": G_engine.tolist(), "outputs": G_engine.tolist()},
+    }
+    # evaluate the artifact's own runtime on the check set before stating anything
+    probe = _rule_document(draft, out_of_range, bound, 0.0, rb, source, seed, reason, {})
+    try:
+        ctrl = runtime.from_document(probe, source=str(path))
+    except ExportError as exc:
+        raise ExportError(f"refusing to write {path}: the rule-base artifact ({exc})") from None
+    G_art = ctrl.evaluate(G)
+    T = ctrl.evaluate(X)
+    diff = np.abs(np.vstack([T, G_art]) - np.vstack([Y, G_engine]))
+    by_output = diff.max(axis=0)
+    tol = RULEBASE_RTOL * np.maximum(spans, 1.0)
+    if np.any(by_output > tol):
+        j = int(np.argmax(by_output / tol))
+        raise ExportError(
+            f"refusing to write {path}: the rule-base artifact differs from the engine by "
+            f"{by_output[j]:.3g} on output {rb.outputs[j].name!r} (more than round-off, "
+            f"{tol[j]:.3g}); please report this"
+        )
+    draft["golden"]["outputs"] = G_art.tolist()
+    max_error = float(diff.max())
+    doc = _rule_document(
+        draft,
+        out_of_range,
+        bound,
+        max_error,
+        rb,
+        source,
+        seed,
+        reason,
+        {o.name: float(e) for o, e in zip(rb.outputs, by_output)},
+    )
+    text = json.dumps(doc, indent=1, allow_nan=False, ensure_ascii=True) + "\n"
+    try:
+        ctrl = runtime.loads(text, source=str(path))
+    except ExportError as exc:
+        raise ExportError(
+            f"refusing to write {path}: the artifact does not load back ({exc})"
+        ) from None
+    scalar = np.array([ctrl.evaluate_point(row) for row in X[:200].tolist()])
+    if not np.all(np.abs(scalar - Y[:200]) <= tol):
+        raise ExportError(
+            f"refusing to write {path}: the artifact's scalar path differs from the engine"
+        )
+    _write_atomic(path, text)
+    seconds = time.perf_counter() - t0
+    logger.info("froze %s into %s: rule base (%s), %.1f s", rb.name, path, reason, seconds)
+    return FreezeResult(
+        path=path,
+        content_sha256=doc["content_sha256"],
+        max_error=max_error,
+        bound=bound,
+        table_shape=(),
+        n_check=len(X) + len(G),
+        iterations=0,
+        seconds=seconds,
+        evaluator="rulebase",
+        reason=reason,
+        modes=dict(ctrl.modes),  # type: ignore[attr-defined]
+    )
+
+
+def _rule_document(
+    draft: dict[str, Any],
+    out_of_range: str,
+    bound: float,
+    max_error: float,
+    rb: RuleBase,
+    source: str | Path | None,
+    seed: int,
+    reason: str,
+    by_output: dict[str, float],
+) -> dict[str, Any]:
+    source_file = None if source is None else Path(source)
+    source_sha = (
+        _file_sha256(source_file) if source_file is not None and source_file.is_file() else None
+    )
+    description = describe_rulebase(rb)
+    content = {
+        **draft,
+        "out_of_range": out_of_range,
+        "accuracy": {
+            "metric": "max absolute difference artifact - engine, in output units, over every "
+            "output and check point",
+            "max_error": max_error,
+            "bound": bound,
+            "by_output": by_output,
+            "check_points": RULEBASE_CHECK_POINTS + len(draft["golden"]["inputs"]),
+            "check_set": f"the golden vectors + {RULEBASE_CHECK_POINTS} uniform random points "
+            f"(seed {seed})",
+            "why_rulebase": reason,
+        },
+        "rulebase": description,
+        "provenance": {
+            "fuzzytune_version": __version__,
+            "created_utc": _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat(),
+            "engine": "fuzzytune.engines.fast.FastEngine",
+            "source_file": None if source_file is None else source_file.name,
+            "source_sha256": source_sha,
+            "rulebase_sha256": runtime.content_sha256(description),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+        },
+    }
+    return {
+        "format": runtime.FORMAT_NAME,
+        "version": runtime.RULEBASE_VERSION,
+        "content_sha256": runtime.content_sha256(content),
+        "content": content,
+    }
+
+
 def _engine(rb: RuleBase) -> Any:
     from fuzzytune.engines.fast import FastEngine
 
@@ -1017,7 +1327,9 @@ def freeze(
     rb: RuleBase,
     path: str | Path,
     *,
-    max_error_deg: float = 0.05,
+    max_error_deg: float | None = None,
+    max_error_rel: float = DEFAULT_MAX_ERROR_REL,
+    evaluator: str = "auto",
     aggregation: str | None = None,
     defuzzification: str | None = None,
     ranges: Mapping[str, tuple[float, float]] | None = None,
@@ -1038,9 +1350,18 @@ def freeze(
         The rule base.
     path : str or Path
         Artifact to write (JSON, atomically).
-    max_error_deg : float
+    max_error_deg : float, optional
         Bound on the table's absolute error against the live engine, in the output's unit
-        (degrees for the vergence ``step``), for every output. Default 0.05.
+        (degrees for the vergence ``step``), for every output. Default: ``max_error_rel``.
+    max_error_rel : float
+        The default bound relative to the output's range span (the smallest span when there
+        are several outputs): ``1e-3`` is 0.045 deg on the paper's 45-deg range.
+    evaluator : {"auto", "table", "rulebase"}
+        ``table``: a lookup table (refused when it cannot meet the bound); ``rulebase``: the
+        membership functions and rules themselves, evaluated exactly (the engine's results
+        to round-off); ``auto``: a table for up to ``MAX_TABLE_INPUTS`` inputs when it meets
+        the bound within ``max_table_points``, else the rule base (``FreezeResult.reason``
+        says why).
     aggregation, defuzzification : str, optional
         Overrides of ``rb.methods``; the resolved methods are stored in the artifact.
     ranges : mapping of input name to (low, high), optional
@@ -1083,6 +1404,40 @@ def freeze(
         Axis(v.name, (float(v.range[0]), float(v.range[1])), v.unit) for v in resolved.outputs
     ]
     src = source if source is not None else (resolved.source or None)
+    where = resolved.source or resolved.name
+    if evaluator not in ("auto", "table", "rulebase"):
+        raise ExportError(f"evaluator must be auto, table or rulebase, got {evaluator!r}")
+    if not (isinstance(max_error_rel, int | float) and 0 < max_error_rel < 1):
+        raise ExportError(f"max_error_rel must be a number in (0, 1), got {max_error_rel!r}")
+    spans = [o.range[1] - o.range[0] for o in outputs]
+    bound = float(max_error_deg) if max_error_deg is not None else max_error_rel * min(spans)
+    policy = out_of_range or resolved.methods.out_of_range
+    for a in axes:
+        if not all(math.isfinite(v) for v in a.range):
+            raise ExportError(
+                f"{where}: input {a.name!r} has the infinite range {list(a.range)}; give a "
+                f"finite one (ranges={{{a.name!r}: (low, high)}}, or --range {a.name}=LOW:HIGH)"
+            )
+    reason = ""
+    if evaluator == "rulebase":
+        reason = "asked for (evaluator rulebase)"
+    elif evaluator == "auto" and len(axes) > MAX_TABLE_INPUTS:
+        reason = f"{len(axes)} inputs: more than {MAX_TABLE_INPUTS}, a table would not fit"
+    if reason:
+        try:
+            return _freeze_rulebase(
+                resolved,
+                Path(path),
+                engine=engine,
+                axes=axes,
+                out_of_range=policy,
+                source=src,
+                n_golden=n_golden,
+                seed=seed,
+                reason=reason,
+            )
+        except ExportError as err:
+            raise ExportError(f"{where}: {err}") from None
     try:
         with _quiet_engine(engine, resolved.source or resolved.name):
             return freeze_function(
@@ -1091,8 +1446,8 @@ def freeze(
                 name=resolved.name,
                 inputs=axes,
                 outputs=outputs,
-                max_error=max_error_deg,
-                out_of_range=out_of_range or resolved.methods.out_of_range,
+                max_error=bound,
+                out_of_range=policy,
                 rulebase=describe_rulebase(resolved),
                 breakpoints=[mf_breakpoints(v) for v in resolved.inputs],
                 source=src,
@@ -1105,15 +1460,34 @@ def freeze(
                 progress=progress,
             )
     except TableSizeError as err:
-        where = resolved.source or resolved.name
-        raise TableSizeError(
-            f"{where}: {err}{_smooth_hint(resolved)}",
-            reachable_bound=err.reachable_bound,
-            table_shape=err.table_shape,
-            error=err.error,
-        ) from None
+        if evaluator == "auto":
+            table_failed: ExportError = err
+        else:
+            raise TableSizeError(
+                f"{where}: {err}{_smooth_hint(resolved)}",
+                reachable_bound=err.reachable_bound,
+                table_shape=err.table_shape,
+                error=err.error,
+            ) from None
     except ExportError as err:
-        where = resolved.source or resolved.name
+        if evaluator != "auto" or "refusing to write" in str(err):
+            raise ExportError(f"{where}: {err}") from None
+        table_failed = err
+    reason = f"no table meets the bound {bound:g}: {table_failed}"
+    logger.info("%s: %s; freezing the rule base itself", where, reason)
+    try:
+        return _freeze_rulebase(
+            resolved,
+            Path(path),
+            engine=engine,
+            axes=axes,
+            out_of_range=policy,
+            source=src,
+            n_golden=n_golden,
+            seed=seed,
+            reason=reason,
+        )
+    except ExportError as err:
         raise ExportError(f"{where}: {err}") from None
 
 
@@ -1222,6 +1596,21 @@ def check_artifact(
     S = np.array([ctrl.evaluate_point(row) for row in X[:n_scalar]])
     # every table knot against the live engine: a single edited cell (with its hash
     # recomputed) is caught, which random points and golden vectors would miss
+    if isinstance(ctrl, runtime.RuleBaseController):
+        # no table: the rules themselves, compared on the random points above
+        return CheckResult(
+            path=path,
+            n_points=points,
+            max_error=float(err.max()),
+            max_error_by_output={n: float(e) for n, e in zip(ctrl.output_names, err.max(axis=0))},
+            worst_point={n: float(v) for n, v in zip(ctrl.input_names, X[flat])},
+            stated_max_error=ctrl.max_error,
+            bound=float(ctrl.meta["accuracy"]["bound"]),
+            scalar_max_error=float(np.abs(S - Y[:n_scalar]).max()),
+            source_match=source_match,
+            against=against,
+            clip_counts=ctrl.clip_counts,
+        )
     values = ctrl.table
     shape = values.shape[:-1]
     n_knots = int(np.prod(shape))

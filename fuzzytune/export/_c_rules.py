@@ -1,0 +1,933 @@
+"""C99 text of the rule-base evaluator that :mod:`fuzzytune.export.c` generates.
+
+The exact geometry is a C port of the engine's kernel (``fuzzytune/engines/_kernels.py``,
+``docs/engine.md`` "The compiled kernel"): the same algorithm, statement for statement, so
+the C agrees with the engine to round-off. ``@P@`` is replaced by the symbol prefix.
+Every buffer is a file-scope static array sized when the code is generated (no allocation);
+the evaluation is therefore not reentrant (one caller at a time).
+"""
+
+from __future__ import annotations
+
+__all__ = ["RUNTIME", "sections"]
+
+RUNTIME = r"""
+/* ---- input membership functions (docs/rulefile.md formulas) ------------------------------ */
+static double @P@logistic(double z)
+{
+    double e = exp(-fabs(z));
+    return z >= 0.0 ? 1.0 / (1.0 + e) : e / (1.0 + e);
+}
+
+static double @P@s_curve(double x, double a, double b)
+{
+    double mid, t;
+    if (x >= b) {
+        return 1.0;
+    }
+    if (!(b > a) || x <= a) {
+        return 0.0;
+    }
+    mid = 0.5 * (a + b);
+    if (x <= mid) {
+        t = (x - a) / (b - a);
+        return 2.0 * t * t;
+    }
+    t = (x - b) / (b - a);
+    return 1.0 - 2.0 * t * t;
+}
+
+static double @P@trap_curve(double x, double a, double b, double c, double d)
+{
+    if (x >= b && x <= c) {
+        return 1.0;
+    }
+    if (b > a && x > a && x < b) {
+        return (x - a) / (b - a);
+    }
+    if (d > c && x > c && x < d) {
+        return (d - x) / (d - c);
+    }
+    return 0.0;
+}
+
+static double @P@clamp01(double y)
+{
+    return y < 0.0 ? 0.0 : (y > 1.0 ? 1.0 : y);
+}
+
+static double @P@mf(int kind, const double *p, double x)
+{
+    double y = 0.0, z1, z2;
+    switch (kind) {
+    case 0: /* gauss */
+        z1 = (x - p[0]) / p[1];
+        y = exp(-0.5 * (z1 * z1));
+        break;
+    case 1: /* gauss2 */
+        if (x < p[0]) {
+            z1 = (x - p[0]) / p[1];
+            y = exp(-0.5 * (z1 * z1));
+        } else if (x > p[2]) {
+            z2 = (x - p[2]) / p[3];
+            y = exp(-0.5 * (z2 * z2));
+        } else {
+            y = 1.0;
+        }
+        break;
+    case 2: /* trap */
+        y = @P@trap_curve(x, p[0], p[1], p[2], p[3]);
+        break;
+    case 3: /* tri */
+        y = @P@trap_curve(x, p[0], p[1], p[1], p[2]);
+        break;
+    case 4: /* gbell */
+        y = 1.0 / (1.0 + pow(fabs((x - p[2]) / p[0]), 2.0 * p[1]));
+        break;
+    case 5: /* sigmoid */
+        y = @P@logistic(p[1] * (x - p[0]));
+        break;
+    case 6: /* dsigmoid */
+        z1 = p[1] * (x - p[0]);
+        z2 = p[3] * (x - p[2]);
+        y = fabs((z1 + z2) > 0.0 ? @P@logistic(-z2) - @P@logistic(-z1)
+                                 : @P@logistic(z1) - @P@logistic(z2));
+        break;
+    case 7: /* psigmoid */
+        y = @P@logistic(p[1] * (x - p[0])) * @P@logistic(p[3] * (x - p[2]));
+        break;
+    case 8: /* s */
+        y = @P@s_curve(x, p[0], p[1]);
+        break;
+    case 9: /* z */
+        y = 1.0 - @P@s_curve(x, p[0], p[1]);
+        break;
+    default: /* 10: pi */
+        z1 = @P@s_curve(x, p[0], p[1]);
+        z2 = 1.0 - @P@s_curve(x, p[2], p[3]);
+        y = z1 < z2 ? z1 : z2;
+        break;
+    }
+    if (y != y) {
+        y = 0.0;
+    }
+    return @P@clamp01(y);
+}
+
+/* ---- the kernel's geometry ------------------------------------------------------------- */
+/*@@PIECES@@*/
+static double @P@min2(double a, double b)
+{
+    return a < b ? a : b;
+}
+
+static double @P@max2(double a, double b)
+{
+    return a > b ? a : b;
+}
+
+static double @P@segment_solve(double p0, double p1, double length, double rem)
+{
+    double disc, den, t;
+    if (length <= 0.0) {
+        return 0.0;
+    }
+    disc = p0 * p0 + 2.0 * (p1 - p0) * rem / length;
+    if (disc < 0.0) {
+        disc = 0.0;
+    }
+    den = p0 + sqrt(disc);
+    t = den > 0.0 ? 2.0 * rem / den : 0.0;
+    return @P@min2(@P@max2(t, 0.0), length);
+}
+
+static double @P@maximal(int method, const unsigned char *ok, const double *port, long n,
+                         double span)
+{
+    double som = HUGE_VAL, lom = -HUGE_VAL, wsum = 0.0, msum = 0.0, length;
+    long i, j, q, first, last;
+    for (i = 0; i < n; ++i) {
+        if (ok[i]) {
+            som = @P@min2(som, port[2 * i]);
+            lom = @P@max2(lom, port[2 * i + 1]);
+        }
+    }
+    if (method == 3) {
+        return som;
+    }
+    if (method == 4) {
+        return lom;
+    }
+    i = 0;
+    while (i < n) {
+        if (!ok[i]) {
+            ++i;
+            continue;
+        }
+        first = i;
+        last = i;
+        length = port[2 * i + 1] - port[2 * i];
+        j = i + 1;
+        while (j < n) {
+            if (!ok[j]) {
+                ++j;
+                continue;
+            }
+            if (port[2 * last + 1] != port[2 * j]) {
+                break;
+            }
+            length += port[2 * j + 1] - port[2 * j];
+            last = j;
+            ++j;
+        }
+        if (length >= @P@TIE_XTOL * span) {
+            for (q = first; q <= last; ++q) {
+                if (ok[q]) {
+                    double w = port[2 * q + 1] - port[2 * q];
+                    wsum += w;
+                    msum += w * 0.5 * (port[2 * q] + port[2 * q + 1]);
+                }
+            }
+        }
+        i = last + 1;
+    }
+    if (wsum > 0.0) {
+        return msum / wsum;
+    }
+    return 0.5 * (som + lom);
+}
+
+/* linear pieces pc[i] = (u, v, yu, yv), i < g; NaN when empty */
+static double @P@defuzz_pieces(int method, const double *pc, long g, double span,
+                               unsigned char *ok, double *port)
+{
+    long i;
+    double total = 0.0, top = 0.0, thr;
+    if (method <= 1) {
+        double half, cum, xl, xr;
+        for (i = 0; i < g; ++i) {
+            total += 0.5 * (pc[4 * i + 1] - pc[4 * i]) * (pc[4 * i + 2] + pc[4 * i + 3]);
+        }
+        if (!(total > 0.0)) {
+            return NAN;
+        }
+        if (method == 0) {
+            double moment = 0.0;
+            for (i = 0; i < g; ++i) {
+                double u = pc[4 * i], v = pc[4 * i + 1], yu = pc[4 * i + 2], yv = pc[4 * i + 3];
+                moment += (v - u) * (u * (2.0 * yu + yv) + v * (yu + 2.0 * yv)) / 6.0;
+            }
+            return moment / total;
+        }
+        half = 0.5 * total;
+        cum = 0.0;
+        xl = pc[4 * (g - 1) + 1];
+        for (i = 0; i < g; ++i) {
+            double area = 0.5 * (pc[4 * i + 1] - pc[4 * i]) * (pc[4 * i + 2] + pc[4 * i + 3]);
+            if (cum + area >= half) {
+                xl = pc[4 * i] + @P@segment_solve(pc[4 * i + 2], pc[4 * i + 3],
+                                                   pc[4 * i + 1] - pc[4 * i], half - cum);
+                break;
+            }
+            cum += area;
+        }
+        cum = 0.0;
+        xr = pc[0];
+        for (i = g - 1; i >= 0; --i) {
+            double area = 0.5 * (pc[4 * i + 1] - pc[4 * i]) * (pc[4 * i + 2] + pc[4 * i + 3]);
+            if (cum + area >= half) {
+                xr = pc[4 * i + 1] - @P@segment_solve(pc[4 * i + 3], pc[4 * i + 2],
+                                                       pc[4 * i + 1] - pc[4 * i], half - cum);
+                break;
+            }
+            cum += area;
+        }
+        return 0.5 * (xl + xr);
+    }
+    for (i = 0; i < g; ++i) {
+        if (pc[4 * i + 1] > pc[4 * i]) {
+            top = @P@max2(top, @P@max2(pc[4 * i + 2], pc[4 * i + 3]));
+        }
+    }
+    if (!(top > 0.0)) {
+        return NAN;
+    }
+    thr = top * (1.0 - @P@MAX_RTOL);
+    for (i = 0; i < g; ++i) {
+        double u = pc[4 * i], v = pc[4 * i + 1], length = v - u, f;
+        double a = length > 0.0 ? pc[4 * i + 2] : 0.0;
+        double b = length > 0.0 ? pc[4 * i + 3] : 0.0;
+        int in_u = a >= thr, in_v = b >= thr;
+        ok[i] = (unsigned char)(in_u || in_v);
+        if (in_u) {
+            port[2 * i] = u;
+        } else {
+            f = b != a ? (b - thr) / (b - a) : 0.0;
+            port[2 * i] = v - length * @P@min2(@P@max2(f, 0.0), 1.0);
+        }
+        if (in_v) {
+            port[2 * i + 1] = v;
+        } else {
+            f = a != b ? (a - thr) / (a - b) : 0.0;
+            port[2 * i + 1] = u + length * @P@min2(@P@max2(f, 0.0), 1.0);
+        }
+    }
+    return @P@maximal(method, ok, port, g, span);
+}
+
+/*@@KERNEL@@*/
+static void @P@sort(double *v, long n)
+{
+    long gap, i, j;
+    for (gap = n / 2; gap > 0; gap /= 2) {
+        for (i = gap; i < n; ++i) {
+            double x = v[i];
+            for (j = i; j >= gap && v[j - gap] > x; j -= gap) {
+                v[j] = v[j - gap];
+            }
+            v[j] = x;
+        }
+    }
+}
+
+static double @P@log_c(const double *seg, long i)
+{
+    if (seg[8 * i + 7] < 0.5) {
+        return seg[8 * i + 2];
+    }
+    return seg[8 * i + 6] > 0.0 ? log(seg[8 * i + 6]) : -HUGE_VAL;
+}
+
+static double @P@ipow(double z, double k)
+{
+    int n = (int)k, i;
+    double p = 1.0;
+    if (n > 8) {
+        return pow(z, (double)n);
+    }
+    for (i = 0; i < n; ++i) {
+        p *= z;
+    }
+    return p;
+}
+
+static double @P@mu_f(const double *fac, long q, double x)
+{
+    return @P@min2(@P@max2((x - fac[5 * q + 2]) * fac[5 * q + 1], fac[5 * q + 3]), fac[5 * q + 4]);
+}
+
+static double @P@probor_at(double x, double c0, double cp, int direct, long f0, long nsl,
+                           const double *fac)
+{
+    long q;
+    if (direct) {
+        double p = cp;
+        for (q = f0; q < f0 + nsl; ++q) {
+            p *= @P@ipow(1.0 - @P@mu_f(fac, q, x), fac[5 * q]);
+        }
+        return 1.0 - p;
+    } else {
+        double s = c0;
+        for (q = f0; q < f0 + nsl; ++q) {
+            double mu = @P@mu_f(fac, q, x);
+            if (mu >= 1.0) {
+                return 1.0;
+            }
+            s += fac[5 * q] * log1p(-mu);
+        }
+        return -expm1(s);
+    }
+}
+
+static double @P@probor_area(double x0, double length, double c0, double cp, int direct,
+                             long f0, long nsl, const double *fac)
+{
+    double half = 0.5 * length, mid = x0 + half, total = 0.0;
+    int i;
+    for (i = 0; i < 6; ++i) {
+        double x = mid + half * @P@GL_X[i];
+        total += @P@GL_W[i] * @P@probor_at(x, c0, cp, direct, f0, nsl, fac);
+    }
+    return half * total;
+}
+
+static double @P@solve_probor(double start, double length, double rem, double sign, double c0,
+                              double cp, int direct, long f0, long nsl, const double *fac)
+{
+    double lo_t = 0.0, hi_t = @P@max2(length, 0.0), t, tol;
+    long step;
+    t = 0.5 * hi_t;
+    tol = 4e-16 * (fabs(start) + hi_t);
+    for (step = 0; step < @P@BISECTION_STEPS; ++step) {
+        double x0 = sign > 0.0 ? start : start - t, gval, slope, newton;
+        int okn;
+        gval = @P@probor_area(x0, t, c0, cp, direct, f0, nsl, fac) - rem;
+        if (gval == 0.0) {
+            break;
+        }
+        if (gval < 0.0) {
+            lo_t = t;
+        } else {
+            hi_t = t;
+        }
+        slope = @P@probor_at(start + sign * t, c0, cp, direct, f0, nsl, fac);
+        newton = slope > 0.0 ? t - gval / slope : -1.0;
+        okn = newton >= lo_t && newton <= hi_t && step % 8 != 7;
+        if (okn && fabs(newton - t) <= tol) {
+            t = newton;
+            break;
+        }
+        if (hi_t - lo_t <= tol) {
+            t = 0.5 * (lo_t + hi_t);
+            break;
+        }
+        t = okn ? newton : 0.5 * (lo_t + hi_t);
+    }
+    return start + sign * @P@min2(@P@max2(t, 0.0), @P@max2(length, 0.0));
+}
+
+static double @P@cut_probor(double inside, double outside, double thr, double span, double c0,
+                            double cp, int direct, long f0, long nsl, const double *fac)
+{
+    double lo_x = @P@min2(inside, outside), hi_x = @P@max2(inside, outside);
+    double a, b, fa, fb, tol;
+    int side = 0;
+    long it;
+    if (nsl == 1 && fac[5 * f0 + 1] != 0.0 && c0 > -HUGE_VAL) {
+        double mu = -expm1((log1p(-thr) - c0) / fac[5 * f0]), x, step;
+        int k;
+        mu = @P@min2(@P@max2(mu, fac[5 * f0 + 3]), fac[5 * f0 + 4]);
+        x = @P@min2(@P@max2(fac[5 * f0 + 2] + mu / fac[5 * f0 + 1], lo_x), hi_x);
+        step = 4e-16 * (span + fabs(x));
+        for (k = 0; k < 64; ++k) {
+            if (@P@probor_at(x, c0, cp, direct, f0, nsl, fac) >= thr) {
+                return x;
+            }
+            x = inside > outside ? x + step : x - step;
+            x = @P@min2(@P@max2(x, lo_x), hi_x);
+            step *= 2.0;
+        }
+    }
+    a = inside;
+    b = outside;
+    fa = @P@probor_at(a, c0, cp, direct, f0, nsl, fac) - thr;
+    fb = @P@probor_at(b, c0, cp, direct, f0, nsl, fac) - thr;
+    tol = 2e-16 * (span + fabs(a));
+    for (it = 0; it < @P@BISECTION_STEPS; ++it) {
+        double m, fm;
+        if (fabs(b - a) <= tol) {
+            break;
+        }
+        if (it % 8 == 7 || !(fa > fb)) {
+            m = 0.5 * (a + b);
+        } else {
+            m = a + (b - a) * fa / (fa - fb);
+            if (!(@P@min2(a, b) < m && m < @P@max2(a, b))) {
+                m = 0.5 * (a + b);
+            }
+        }
+        fm = @P@probor_at(m, c0, cp, direct, f0, nsl, fac) - thr;
+        if (fm >= 0.0) {
+            a = m;
+            fa = fm;
+            if (side == 1) {
+                fb *= 0.5;
+            }
+            side = 1;
+        } else {
+            b = m;
+            fb = fm;
+            if (side == -1) {
+                fa *= 0.5;
+            }
+            side = -1;
+        }
+    }
+    return a;
+}
+
+static double @P@defuzz_probor(int method, long g, double span, double *seg, const double *fac,
+                               unsigned char *ok, double *port, int direct)
+{
+    long i, q;
+    double top = 0.0, thr;
+    if (method <= 1) {
+        double total = 0.0, moment = 0.0, half_total, cum, xl, xr;
+        for (i = 0; i < g; ++i) {
+            double u = seg[8 * i], v = seg[8 * i + 1], c0 = seg[8 * i + 2], length = v - u;
+            long f0 = (long)seg[8 * i + 3], nsl = (long)seg[8 * i + 4];
+            double area, mom;
+            if (nsl == 0) {
+                area = length * (direct ? (1.0 - seg[8 * i + 6]) : -expm1(c0));
+                mom = area * 0.5 * (u + v);
+            } else {
+                double half = 0.5 * length, mid = u + half, degree = 0.0;
+                int nodes, k, dir = seg[8 * i + 7] > 0.5;
+                area = 0.0;
+                mom = 0.0;
+                for (q = f0; q < f0 + nsl; ++q) {
+                    degree += fac[5 * q];
+                }
+                nodes = (int)ceil(0.5 * (degree + 2.0));
+                nodes = nodes < 1 ? 1 : (nodes > 6 ? 6 : nodes);
+                for (k = 0; k < nodes; ++k) {
+                    double x = mid + half * @P@GL_NX[nodes - 1][k];
+                    double f = @P@probor_at(x, c0, seg[8 * i + 6], dir, f0, nsl, fac);
+                    area += @P@GL_NW[nodes - 1][k] * f;
+                    mom += @P@GL_NW[nodes - 1][k] * f * x;
+                }
+                area *= half;
+                mom *= half;
+                direct = dir;
+            }
+            seg[8 * i + 5] = area;
+            total += area;
+            moment += mom;
+        }
+        if (direct && !(total >= 1e-5 * span)) {
+            return HUGE_VAL;
+        }
+        if (!(total > 0.0)) {
+            return NAN;
+        }
+        if (method == 0) {
+            return moment / total;
+        }
+        half_total = 0.5 * total;
+        cum = 0.0;
+        xl = seg[8 * (g - 1) + 1];
+        for (i = 0; i < g; ++i) {
+            if (cum + seg[8 * i + 5] >= half_total) {
+                xl = @P@solve_probor(seg[8 * i], seg[8 * i + 1] - seg[8 * i], half_total - cum, 1.0,
+                                     @P@log_c(seg, i), seg[8 * i + 6], direct,
+                                     (long)seg[8 * i + 3], (long)seg[8 * i + 4], fac);
+                break;
+            }
+            cum += seg[8 * i + 5];
+        }
+        cum = 0.0;
+        xr = seg[0];
+        for (i = g - 1; i >= 0; --i) {
+            if (cum + seg[8 * i + 5] >= half_total) {
+                xr = @P@solve_probor(seg[8 * i + 1], seg[8 * i + 1] - seg[8 * i],
+                                     half_total - cum, -1.0, @P@log_c(seg, i), seg[8 * i + 6],
+                                     direct, (long)seg[8 * i + 3], (long)seg[8 * i + 4], fac);
+                break;
+            }
+            cum += seg[8 * i + 5];
+        }
+        return 0.5 * (xl + xr);
+    }
+    for (i = 0; i < g; ++i) {
+        double u = seg[8 * i], v = seg[8 * i + 1], c0 = seg[8 * i + 2], xm, fu, fv, fm;
+        long f0 = (long)seg[8 * i + 3], nsl = (long)seg[8 * i + 4];
+        if (!(v > u)) {
+            continue;
+        }
+        xm = 0.5 * (u + v);
+        if (seg[8 * i + 7] > 0.5) {
+            fu = @P@probor_at(u, c0, seg[8 * i + 6], 1, f0, nsl, fac);
+            fv = @P@probor_at(v, c0, seg[8 * i + 6], 1, f0, nsl, fac);
+            fm = @P@probor_at(xm, c0, seg[8 * i + 6], 1, f0, nsl, fac);
+        } else {
+            fu = @P@probor_at(u, c0, seg[8 * i + 6], 0, f0, nsl, fac);
+            fv = @P@probor_at(v, c0, seg[8 * i + 6], 0, f0, nsl, fac);
+            fm = @P@probor_at(xm, c0, seg[8 * i + 6], 0, f0, nsl, fac);
+        }
+        seg[8 * i + 5] = fm;
+        port[2 * (2 * i)] = fu;
+        port[2 * (2 * i) + 1] = fv;
+        top = @P@max2(top, @P@max2(fu, @P@max2(fv, fm)));
+    }
+    if (direct && !(top >= 1e-3)) {
+        return HUGE_VAL;
+    }
+    if (!(top > 0.0)) {
+        return NAN;
+    }
+    thr = top * (1.0 - @P@MAX_RTOL);
+    for (i = 0; i < g; ++i) {
+        double u = seg[8 * i], v = seg[8 * i + 1], c0 = @P@log_c(seg, i), fu, fv, fm, mid;
+        long f0 = (long)seg[8 * i + 3], nsl = (long)seg[8 * i + 4];
+        int in_u, in_v;
+        if (!(v > u)) {
+            ok[2 * i] = 0;
+            ok[2 * i + 1] = 0;
+            continue;
+        }
+        fu = port[2 * (2 * i)];
+        fv = port[2 * (2 * i) + 1];
+        fm = seg[8 * i + 5];
+        in_u = fu >= thr;
+        in_v = fv >= thr;
+        mid = 0.5 * (u + v);
+        if (in_u && in_v && fm >= thr) {
+            ok[2 * i] = 1;
+            port[2 * (2 * i)] = u;
+            port[2 * (2 * i) + 1] = v;
+            ok[2 * i + 1] = 0;
+            continue;
+        }
+        ok[2 * i] = (unsigned char)in_u;
+        port[2 * (2 * i)] = u;
+        port[2 * (2 * i) + 1] = u;
+        if (in_u) {
+            port[2 * (2 * i) + 1] = @P@cut_probor(u, in_v ? mid : v, thr, span, c0,
+                                                  seg[8 * i + 6], direct, f0, nsl, fac);
+        }
+        ok[2 * i + 1] = (unsigned char)in_v;
+        port[2 * (2 * i + 1)] = v;
+        port[2 * (2 * i + 1) + 1] = v;
+        if (in_v) {
+            port[2 * (2 * i + 1)] = @P@cut_probor(v, in_u ? mid : u, thr, span, c0,
+                                                  seg[8 * i + 6], direct, f0, nsl, fac);
+        }
+    }
+    return @P@maximal(method, ok, port, 2 * g, span);
+}
+
+/* One output of trap/tri terms, rules grouped per term (the kernel's defuzzify_grouped for
+   one row). h[s] is the strength of pair s; the pairs of term t are offsets[t]..offsets[t+1]. */
+typedef struct {
+    long nt, nk, total_k;
+    const long *offsets;
+    const double *corners;
+    const double *knots;
+    double lo, hi;
+    int agg, method, prod;
+    long *ti;
+    double *tf, *lev, *pre, *pprod, *pc, *port, *seg, *fac, *ya, *yb;
+    unsigned char *ok;
+    long *active;
+} @P@pieces_t;
+
+#define @P@RISE 1
+#define @P@FLAT 2
+#define @P@FALL 3
+
+static double @P@pieces(const @P@pieces_t *P, const double *h)
+{
+    const long nt = P->nt, nk = P->nk;
+    const int agg = P->agg, prod = P->prod;
+    const double span = P->hi - P->lo;
+    const int grouped = (agg == 2 || agg == 3) && !prod;
+    long *ti = P->ti, *active = P->active;
+    double *tf = P->tf, *lev = P->lev, *pre = P->pre, *pprod = P->pprod;
+    double *pc = P->pc, *port = P->port, *seg = P->seg, *fac = P->fac, *ya = P->ya, *yb = P->yb;
+    unsigned char *ok = P->ok;
+    long t, s, j, k, kn, q, pos, g, nf, na;
+    int attempt, direct_row = agg == 3;
+    double value = NAN;
+    for (t = 0; t < nt; ++t) {
+        double a = P->corners[4 * t], b = P->corners[4 * t + 1];
+        double c = P->corners[4 * t + 2], d = P->corners[4 * t + 3];
+        tf[7 * t] = a;
+        tf[7 * t + 1] = b;
+        tf[7 * t + 2] = c;
+        tf[7 * t + 3] = d;
+        tf[7 * t + 4] = b > a ? 1.0 / (b - a) : 0.0;
+        tf[7 * t + 5] = d > c ? 1.0 / (d - c) : 0.0;
+    }
+    for (attempt = 0; attempt < 2; ++attempt) {
+        pos = 0;
+        for (t = 0; t < nt; ++t) {
+            long s0 = P->offsets[t], s1 = P->offsets[t + 1], base;
+            double acc, prod_acc;
+            ti[4 * t] = pos;
+            if (prod) {
+                acc = agg == 2 ? 0.0 : h[s0];
+                for (s = s0; s < s1; ++s) {
+                    if (agg == 2) {
+                        acc += h[s];
+                    } else if (agg == 0) {
+                        acc = @P@max2(acc, h[s]);
+                    } else {
+                        acc = @P@min2(acc, h[s]);
+                    }
+                }
+                tf[7 * t + 6] = acc;
+                ti[4 * t + 1] = 0;
+                continue;
+            }
+            if (grouped) {
+                k = s1 - s0;
+                for (s = 0; s < k; ++s) {
+                    lev[pos + s] = @P@min2(h[s0 + s], 1.0);
+                }
+                @P@sort(lev + pos, k);
+            } else {
+                k = 1;
+                acc = h[s0];
+                for (s = s0; s < s1; ++s) {
+                    acc = agg == 0 ? @P@max2(acc, h[s]) : @P@min2(acc, h[s]);
+                }
+                lev[pos] = @P@min2(acc, 1.0);
+            }
+            ti[4 * t + 1] = k;
+            base = pos + t;
+            acc = 0.0;
+            pre[base] = 0.0;
+            pprod[base] = 1.0;
+            prod_acc = 1.0;
+            for (j = 0; j < k; ++j) {
+                double lv = lev[pos + j];
+                if (agg == 3) {
+                    if (!direct_row) {
+                        acc += lv < 1.0 ? log1p(-lv) : -HUGE_VAL;
+                    }
+                    prod_acc *= 1.0 - lv;
+                    pprod[base + j + 1] = prod_acc;
+                } else {
+                    acc += lv;
+                }
+                pre[base + j + 1] = acc;
+            }
+            pos += k;
+        }
+        g = 0;
+        nf = 0;
+        for (kn = 0; kn < nk - 1; ++kn) {
+            double x0 = P->knots[kn], x1 = P->knots[kn + 1], xm, x;
+            if (!(x1 > x0)) {
+                continue;
+            }
+            xm = 0.5 * (x0 + x1);
+            na = 0;
+            for (t = 0; t < nt; ++t) {
+                double a = tf[7 * t], b = tf[7 * t + 1], c = tf[7 * t + 2], d = tf[7 * t + 3];
+                long b0 = ti[4 * t];
+                int z;
+                if (xm <= a || xm >= d) {
+                    continue;
+                }
+                k = ti[4 * t + 1];
+                j = 0;
+                if (xm < b) {
+                    z = @P@RISE;
+                    while (j < k && a + lev[b0 + j] * (b - a) <= x0) {
+                        ++j;
+                    }
+                } else if (xm <= c) {
+                    z = @P@FLAT;
+                    j = k;
+                } else {
+                    z = @P@FALL;
+                    while (j < k && d - lev[b0 + j] * (d - c) > x0) {
+                        ++j;
+                    }
+                }
+                ti[4 * t + 2] = z;
+                ti[4 * t + 3] = j;
+                active[na] = t;
+                ++na;
+            }
+            if (agg == 1 && na < nt) {
+                pc[4 * g] = x0;
+                pc[4 * g + 1] = x1;
+                pc[4 * g + 2] = 0.0;
+                pc[4 * g + 3] = 0.0;
+                ++g;
+                continue;
+            }
+            x = x0;
+            while (x < x1) {
+                double e = x1;
+                for (q = 0; q < na; ++q) {
+                    t = active[q];
+                    j = ti[4 * t + 3];
+                    if (ti[4 * t + 2] == @P@RISE && j < ti[4 * t + 1]) {
+                        e = @P@min2(e, tf[7 * t] +
+                                           lev[ti[4 * t] + j] * (tf[7 * t + 1] - tf[7 * t]));
+                    } else if (ti[4 * t + 2] == @P@FALL && j > 0) {
+                        e = @P@min2(e, tf[7 * t + 3] - lev[ti[4 * t] + j - 1] *
+                                                           (tf[7 * t + 3] - tf[7 * t + 2]));
+                    }
+                }
+                if (e > x) {
+                    if (agg == 3) {
+                        double c0 = 0.0, cp = 1.0;
+                        long f0 = nf;
+                        for (q = 0; q < na; ++q) {
+                            long z;
+                            t = active[q];
+                            k = ti[4 * t + 1];
+                            j = ti[4 * t + 3];
+                            z = ti[4 * t + 2];
+                            if (!direct_row) {
+                                c0 += pre[ti[4 * t] + t + j];
+                            }
+                            cp *= pprod[ti[4 * t] + t + j];
+                            if (k > j && z != @P@FLAT) {
+                                fac[5 * nf] = (double)(k - j);
+                                if (z == @P@RISE) {
+                                    fac[5 * nf + 1] = tf[7 * t + 4];
+                                    fac[5 * nf + 2] = tf[7 * t];
+                                } else {
+                                    fac[5 * nf + 1] = -tf[7 * t + 5];
+                                    fac[5 * nf + 2] = tf[7 * t + 3];
+                                }
+                                fac[5 * nf + 3] = j > 0 ? lev[ti[4 * t] + j - 1] : 0.0;
+                                fac[5 * nf + 4] = j < k ? lev[ti[4 * t] + j] : 1.0;
+                                ++nf;
+                            }
+                        }
+                        seg[8 * g] = x;
+                        seg[8 * g + 1] = e;
+                        seg[8 * g + 2] = c0;
+                        seg[8 * g + 3] = (double)f0;
+                        seg[8 * g + 4] = (double)(nf - f0);
+                        seg[8 * g + 6] = cp;
+                        seg[8 * g + 7] = direct_row ? 1.0 : 0.0;
+                        ++g;
+                    } else {
+                        double s_u = 0.0, s_v = 0.0;
+                        for (q = 0; q < na; ++q) {
+                            double mlo, mhi, mu_u, mu_v, fu, fv;
+                            long z;
+                            t = active[q];
+                            z = ti[4 * t + 2];
+                            k = ti[4 * t + 1];
+                            j = ti[4 * t + 3];
+                            mlo = j > 0 ? lev[ti[4 * t] + j - 1] : 0.0;
+                            mhi = j < k ? lev[ti[4 * t] + j] : 1.0;
+                            if (z == @P@RISE) {
+                                mu_u = (x - tf[7 * t]) * tf[7 * t + 4];
+                                mu_v = (e - tf[7 * t]) * tf[7 * t + 4];
+                            } else if (z == @P@FALL) {
+                                mu_u = (tf[7 * t + 3] - x) * tf[7 * t + 5];
+                                mu_v = (tf[7 * t + 3] - e) * tf[7 * t + 5];
+                            } else {
+                                mu_u = 1.0;
+                                mu_v = 1.0;
+                            }
+                            mu_u = @P@min2(@P@max2(mu_u, mlo), mhi);
+                            mu_v = @P@min2(@P@max2(mu_v, mlo), mhi);
+                            if (prod) {
+                                fu = tf[7 * t + 6] * mu_u;
+                                fv = tf[7 * t + 6] * mu_v;
+                            } else {
+                                double base = pre[ti[4 * t] + t + j];
+                                fu = base + (double)(k - j) * mu_u;
+                                fv = base + (double)(k - j) * mu_v;
+                            }
+                            s_u += fu;
+                            s_v += fv;
+                            ya[q] = fu;
+                            yb[q] = fv;
+                        }
+                        if (agg == 2 || na <= 1) {
+                            pc[4 * g] = x;
+                            pc[4 * g + 1] = e;
+                            if (agg == 2) {
+                                pc[4 * g + 2] = s_u;
+                                pc[4 * g + 3] = s_v;
+                            } else if (na == 1) {
+                                pc[4 * g + 2] = ya[0];
+                                pc[4 * g + 3] = yb[0];
+                            } else {
+                                pc[4 * g + 2] = 0.0;
+                                pc[4 * g + 3] = 0.0;
+                            }
+                            ++g;
+                        } else {
+                            double sgn = agg == 0 ? 1.0 : -1.0, tau = 0.0, start_val;
+                            long cur = 0;
+                            for (k = 1; k < na; ++k) {
+                                double dk = sgn * (ya[k] - ya[cur]);
+                                if (dk > 0.0 ||
+                                    (dk == 0.0 &&
+                                     sgn * ((yb[k] - ya[k]) - (yb[cur] - ya[cur])) > 0.0)) {
+                                    cur = k;
+                                }
+                            }
+                            start_val = ya[cur];
+                            for (;;) {
+                                double sc = yb[cur] - ya[cur], best_tau = 1.0, xs, xe, end_val;
+                                long best = -1;
+                                for (k = 0; k < na; ++k) {
+                                    double sk, den, tk;
+                                    if (k == cur) {
+                                        continue;
+                                    }
+                                    sk = yb[k] - ya[k];
+                                    den = sgn * (sk - sc);
+                                    if (den <= 0.0) {
+                                        continue;
+                                    }
+                                    tk = sgn * (ya[cur] - ya[k]) / den;
+                                    if (tk > tau &&
+                                        (tk < best_tau ||
+                                         (tk == best_tau && best >= 0 &&
+                                          sgn * (sk - (yb[best] - ya[best])) > 0.0))) {
+                                        best_tau = tk;
+                                        best = k;
+                                    }
+                                }
+                                xs = x + tau * (e - x);
+                                if (best < 0) {
+                                    xe = e;
+                                    end_val = yb[cur];
+                                } else {
+                                    xe = x + best_tau * (e - x);
+                                    end_val = ya[cur] + best_tau * sc;
+                                }
+                                if (xe > xs) {
+                                    pc[4 * g] = xs;
+                                    pc[4 * g + 1] = xe;
+                                    pc[4 * g + 2] = start_val;
+                                    pc[4 * g + 3] = end_val;
+                                    ++g;
+                                }
+                                if (best < 0) {
+                                    break;
+                                }
+                                tau = best_tau;
+                                cur = best;
+                                start_val = end_val;
+                            }
+                        }
+                    }
+                    x = e;
+                }
+                for (q = 0; q < na; ++q) {
+                    t = active[q];
+                    k = ti[4 * t + 1];
+                    if (ti[4 * t + 2] == @P@RISE) {
+                        double a = tf[7 * t], b = tf[7 * t + 1];
+                        while (ti[4 * t + 3] < k &&
+                               a + lev[ti[4 * t] + ti[4 * t + 3]] * (b - a) <= x) {
+                            ti[4 * t + 3] += 1;
+                        }
+                    } else if (ti[4 * t + 2] == @P@FALL) {
+                        double c = tf[7 * t + 2], d = tf[7 * t + 3];
+                        while (ti[4 * t + 3] > 0 &&
+                               d - lev[ti[4 * t] + ti[4 * t + 3] - 1] * (d - c) <= x) {
+                            ti[4 * t + 3] -= 1;
+                        }
+                    }
+                }
+            }
+        }
+        if (agg == 3) {
+            value = @P@defuzz_probor(P->method, g, span, seg, fac, ok, port, direct_row);
+            if (value == HUGE_VAL) {
+                direct_row = 0;
+                continue;
+            }
+        } else {
+            value = @P@defuzz_pieces(P->method, pc, g, span, ok, port);
+        }
+        break;
+    }
+    return value;
+}
+"""
+
+
+def sections() -> tuple[str, str, str]:
+    """The runtime's three parts: memberships (always), linear-piece defuzzification (pieces
+    and sampled outputs), the kernel (pieces outputs); unused static functions would not
+    compile under ``-Werror``."""
+    head, rest = RUNTIME.split("/*@@PIECES@@*/")
+    pieces, kernel = rest.split("/*@@KERNEL@@*/")
+    return head, pieces, kernel
