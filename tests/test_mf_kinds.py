@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import skfuzzy as fuzz
 from hypothesis import given
 from hypothesis import strategies as st
 
-from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf
+from fuzzytune.errors import SpecError
+from fuzzytune.spec.mf_kinds import (
+    INPUT_KINDS,
+    MF_KINDS,
+    evaluate_mf,
+    evaluate_term,
+    pwl_problems,
+    sugeno_value,
+    term_peak,
+)
+from fuzzytune.spec.model import Term
 
 X = np.linspace(-3.0, 3.0, 1201)
 
@@ -139,3 +151,130 @@ def test_issue_13_dsigmoid_and_psigmoid_keep_their_tails():
     got = float(evaluate_mf("psigmoid", q, 50.0))
     ref = _logistic_decimal(50.0) * _logistic_decimal(-50.0)
     assert got == pytest.approx(ref, rel=1e-12)
+
+
+# -- issue 20: pwl, singleton, constant, linear ------------------------------------------------
+
+
+def pwl(*points):
+    return Term("w", "pwl", {}, points=tuple((float(x), float(y)) for x, y in points))
+
+
+def test_pwl_hand_values_steps_plateaus_and_outside():
+    """Hand-computed degrees: interpolation, a plateau, a vertical step (the last y at that
+    x), a degree between 0 and 1 and the end values outside the points."""
+    t = pwl((0, 0.2), (1, 1), (2, 1), (2, 0.4), (4, 0))
+    x = np.array([-5.0, 0.0, 0.5, 1.0, 1.5, 2.0, 2.0 - 1e-12, 3.0, 4.0, 9.0])
+    want = [0.2, 0.2, 0.6, 1.0, 1.0, 0.4, 1.0, 0.2, 0.0, 0.0]
+    np.testing.assert_allclose(evaluate_term(t, x), want, atol=1e-12)
+
+
+def test_pwl_single_point_is_constant():
+    """One point: that degree everywhere (fuzzylite Discrete with one pair)."""
+    np.testing.assert_array_equal(evaluate_term(pwl((3, 0.25)), [-1.0, 3.0, 8.0]), [0.25] * 3)
+
+
+def test_pwl_step_at_the_first_and_last_point():
+    """Steps at the ends: left of the first x the first y, from the last x on the last y."""
+    t = pwl((0, 0), (0, 1), (1, 1), (1, 0.5))
+    np.testing.assert_allclose(
+        evaluate_term(t, [-1e-9, 0.0, 0.5, 1.0, 2.0]), [0.0, 1.0, 1.0, 0.5, 0.5]
+    )
+
+
+def test_pwl_equals_np_interp_and_skfuzzy_trapmf():
+    """Strictly increasing x: np.interp (an independent reference, which also holds the end
+    values); four points 0-1-1-0: scikit-fuzzy's trapmf."""
+    rng = np.random.default_rng(3)
+    xs = np.sort(rng.uniform(-2, 2, 7))
+    ys = rng.uniform(0, 1, 7)
+    t = pwl(*zip(xs, ys))
+    np.testing.assert_allclose(evaluate_term(t, X), np.interp(X, xs, ys), atol=1e-12)
+    trap = pwl((-1, 0), (0, 1), (0.5, 1), (2, 0))
+    np.testing.assert_allclose(evaluate_term(trap, X), fuzz.trapmf(X, [-1, 0, 0.5, 2]), atol=1e-12)
+
+
+def test_pwl_keeps_shape_and_needs_points():
+    """Shapes are kept; evaluate_mf('pwl') without points is a clear error."""
+    assert evaluate_term(pwl((0, 0), (1, 1)), np.zeros((2, 3))).shape == (2, 3)
+    with pytest.raises(SpecError, match="evaluated from its points"):
+        evaluate_mf("pwl", {}, 0.5)
+
+
+@pytest.mark.parametrize(
+    ("points", "want"),
+    [
+        ([(0, 0), (1, 1), (0.5, 0)], [(2, "pwl needs x non-decreasing, got x[2]=0.5 < x[1]=1")]),
+        ([(0, 0), (1, 1.5)], [(1, "pwl needs 0 <= y <= 1, got y[1]=1.5")]),
+        ([(0, -0.1)], [(0, "pwl needs 0 <= y <= 1, got y[0]=-0.1")]),
+        ([], [(None, "pwl needs at least one point (points = [[x, y], ...])")]),
+        ([(0, float("nan"))], [(0, "pwl point 0 must be two finite numbers, got [0, nan]")]),
+        ([(0, 0), (0, 1), (0, 0.5)], []),
+    ],
+)
+def test_pwl_problems(points, want):
+    """One message per problem, with the index of the point."""
+    assert pwl_problems(points) == want
+
+
+def test_singleton_is_one_only_at_its_value():
+    """A singleton: 1 at x == value, 0 elsewhere (sampled plots draw it as a stem)."""
+    y = evaluate_mf("singleton", {"value": 0.5}, np.array([0.0, 0.5, 0.5 + 1e-15, 1.0]))
+    np.testing.assert_array_equal(y, [0.0, 1.0, 0.0, 0.0])
+
+
+@pytest.mark.parametrize("kind", ["constant", "linear"])
+def test_sugeno_kinds_are_not_membership_functions(kind):
+    """evaluate_mf refuses constant/linear with a message naming sugeno_value."""
+    with pytest.raises(SpecError, match="not a membership function.*sugeno_value"):
+        evaluate_mf(kind, {"value": 1.0}, 0.5)
+
+
+def test_sugeno_value_hand_computed():
+    """z = c1 x1 + c2 x2 + c0 row by row; constant and singleton give their value."""
+    lin = Term("l", "linear", {}, coefficients=(2.0, -3.0, 0.5))
+    X = np.array([[0.0, 0.0], [1.0, 1.0], [2.5, -1.0]])
+    np.testing.assert_allclose(sugeno_value(lin, X), [0.5, -0.5, 8.5])
+    const = Term("c", "constant", {"value": 4.0})
+    np.testing.assert_array_equal(sugeno_value(const, X), [4.0, 4.0, 4.0])
+    assert sugeno_value(Term("s", "singleton", {"value": -1.0}), X).tolist() == [-1.0] * 3
+
+
+def test_sugeno_value_sums_left_to_right_then_adds_the_constant():
+    """The documented order (what a C loop does): ((c1 x1 + c2 x2) + c3 x3) + c0, bit for bit."""
+    rng = np.random.default_rng(0)
+    c = rng.normal(size=4) * 1e3
+    X = rng.normal(size=(200, 3))
+    want = [((c[0] * r[0] + c[1] * r[1]) + c[2] * r[2]) + c[3] for r in X.tolist()]
+    got = sugeno_value(Term("l", "linear", {}, coefficients=tuple(c)), X)
+    assert got.tolist() == want
+
+
+def test_sugeno_value_refuses_mismatches():
+    """A wrong column count, a 1-D input or a membership-function kind: one clear error."""
+    lin = Term("l", "linear", {}, coefficients=(1.0, 0.0))
+    with pytest.raises(SpecError, match="has 2 coefficients, expected 3"):
+        sugeno_value(lin, np.zeros((4, 2)))
+    with pytest.raises(SpecError, match=r"shape \(n, k\)"):
+        sugeno_value(lin, np.zeros(4))
+    with pytest.raises(SpecError, match="kind tri has no Takagi-Sugeno value"):
+        sugeno_value(Term("t", "tri", {"a": 0, "b": 1, "c": 2}), np.zeros((1, 1)))
+
+
+def test_term_peaks_of_the_new_kinds():
+    """pwl: middle of its first maximal run of points; singleton/constant: value; linear: nan."""
+    assert term_peak(pwl((0, 0), (1, 1), (3, 1), (4, 0))) == 2.0
+    assert term_peak(pwl((0, 0.5), (1, 0.2), (2, 0.5))) == 0.0
+    assert term_peak(Term("s", "singleton", {"value": 7.0})) == 7.0
+    assert term_peak(Term("c", "constant", {"value": -2.0})) == -2.0
+    assert math.isnan(term_peak(Term("l", "linear", {}, coefficients=(1.0, 0.0))))
+
+
+def test_roles_and_input_kinds():
+    """Only membership functions of role 'mf' are allowed on inputs (pwl is)."""
+    assert "pwl" in INPUT_KINDS and "gauss" in INPUT_KINDS
+    assert not {"singleton", "constant", "linear"} & set(INPUT_KINDS)
+    assert MF_KINDS["singleton"].role == "output"
+    assert {MF_KINDS[k].role for k in ("constant", "linear")} == {"sugeno"}
+    assert MF_KINDS["linear"].keys == ("constant", "coefficients")
+    assert MF_KINDS["pwl"].keys == ("points",)

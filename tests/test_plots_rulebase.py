@@ -11,12 +11,14 @@ from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import SpecError
 from fuzzytune.formats.toml import load_rulebase
 from fuzzytune.plots.rulebase import (
+    linear_formula,
+    linear_z_range,
     plot_rule_table,
     plot_surface,
     plot_variables,
     save_rulebase_plots,
 )
-from fuzzytune.spec.model import Is, Rule
+from fuzzytune.spec.model import Is, Rule, RuleBase, Term, Variable
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = load_rulebase(ROOT / "rulebases" / "vergence-paper.toml")
@@ -153,3 +155,95 @@ def test_plot_surface_colour_scale_is_the_output_range_and_title_is_given():
     (poly,) = fig.axes[0].collections
     assert (poly.norm.vmin, poly.norm.vmax) == (lo, hi)
     assert fig.axes[0].get_title().startswith("after tuning: step")
+
+
+# -- issue 20: every term kind is drawn as what it is ---------------------------------------
+
+DATA = ROOT / "tests" / "data" / "rulebases"
+SUGENO3 = load_rulebase(DATA / "sugeno3.toml")
+COGS = load_rulebase(DATA / "singleton_cogs.toml")
+PWL = load_rulebase(DATA / "pwl.toml")
+
+
+def test_pwl_terms_are_drawn_as_their_polyline():
+    """A pwl line goes through its points inside the range (the vertical step at x = 5 is
+    two vertices), starts and ends at the range ends with the end degrees."""
+    ax = plot_variables(PWL).axes[0]
+    x, y = ax.lines[2].get_data()  # right: (5, 0), (5, 0.7), (8, 1), (12, 1) over [0, 10]
+    assert list(x) == [0.0, 5.0, 5.0, 8.0, 10.0]
+    assert list(y) == [0.0, 0.0, 0.7, 1.0, 1.0]
+    x, y = ax.lines[1].get_data()  # bumpy: plateau at 0.6
+    assert list(zip(x, y)) == [(0.0, 0.0), (2, 0), (3, 0.6), (4, 0.6), (5, 1), (7, 0), (10.0, 0.0)]
+
+
+def test_pwl_polyline_with_points_outside_and_a_step_at_the_range_end():
+    """Points beyond the range: the line starts at the interpolated degree at the range end;
+    a step exactly at the end is drawn."""
+    t = Term("w", "pwl", {}, points=((-1.0, 0.0), (1.0, 1.0), (2.0, 1.0), (2.0, 0.2)))
+    v = Variable("v", (0.0, 2.0), terms=(t,))
+    ax = plot_variables(
+        RuleBase("r", (v,), PWL.outputs, (Rule(Is("v", "w"), (("out", "up"),)),))
+    ).axes[0]
+    x, y = ax.lines[0].get_data()
+    assert list(x) == [0.0, 1.0, 2.0, 2.0]
+    assert list(y) == [0.5, 1.0, 1.0, 0.2]
+
+
+def test_singletons_are_stems_of_height_one():
+    """Each singleton: a vertical line from 0 to 1 at its value (and a marker on top)."""
+    ax = plot_variables(COGS).axes[2]
+    values = [t.params["value"] for t in COGS.variable("valve").terms]
+    stems = [ln for ln in ax.lines if len(ln.get_xdata()) == 2 and ln.get_linestyle() != ":"]
+    assert [tuple(ln.get_xdata()) for ln in stems] == [(v, v) for v in values]
+    assert all(tuple(ln.get_ydata()) == (0.0, 1.0) for ln in stems)
+    assert ax.get_ylabel() == "membership"
+
+
+def test_sugeno_output_constants_and_linear_z_ranges():
+    """Constants: dashed stems at the value; linear terms: a bar over the z they take in the
+    input box (brute force over the box corners), their formula in the legend."""
+    ax = plot_variables(SUGENO3).axes[3]
+    assert ax.get_ylabel() == "rule outputs"
+    power = SUGENO3.variable("power")
+    off = ax.lines[0]
+    assert tuple(off.get_xdata()) == (0.0, 0.0) and off.get_linestyle() == "--"
+    bars = [ln for ln in ax.lines if ln.get_linewidth() == 4.0]
+    corners = np.array(np.meshgrid(*[v.range for v in SUGENO3.inputs])).reshape(3, -1).T
+    for bar, term in zip(bars, power.terms[1:]):
+        z = corners @ np.array(term.coefficients[:-1]) + term.coefficients[-1]
+        assert tuple(bar.get_xdata()) == pytest.approx((z.min(), z.max()))
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert legend[0] == "low: z = -2 error - 5 rate - 0.2 outside + 20"
+
+
+def test_linear_formula_and_z_range():
+    """Formula text: unit coefficients without a number, zeros left out, the constant last."""
+    a, b = Variable("a", (0.0, 1.0)), Variable("b", (-1.0, 1.0))
+    t = Term("l", "linear", {}, coefficients=(1.0, -1.0, 0.0))
+    assert linear_formula(t, (a, b)) == "z = a - b"
+    assert linear_formula(t.replace(coefficients=(0.0, 0.0, -2.5)), (a, b)) == "z = -2.5"
+    assert linear_formula(t.replace(coefficients=(-3.0, 0.0, 1.0)), (a, b)) == "z = -3 a + 1"
+    assert linear_z_range(t, (a, b)) == (-1.0, 2.0)
+
+
+def test_rule_table_colours_use_the_values_of_sugeno_and_singleton_terms():
+    """Cells of a singleton output are coloured by the singleton values."""
+    fig = plot_rule_table(COGS)
+    img = fig.axes[0].images[0].get_array()
+    assert img[0, 0] == 0.0 and img[2, 1] == 100.0 and img[1, 1] == 50.0
+    fig = plot_rule_table(SUGENO3)  # sentences over three inputs: the list form
+    assert "rules for power" in fig.axes[0].get_title()
+
+
+def test_every_new_fixture_plots_its_variables():
+    """plot_variables draws every fixture of issue 20 (the surface needs the engine)."""
+    for name in ("sugeno3", "singleton_cogs", "pwl", "per_output_methods", "six_inputs"):
+        rb = load_rulebase(DATA / f"{name}.toml")
+        assert len(plot_variables(rb).axes) == len(rb.inputs) + len(rb.outputs)
+
+
+def test_surface_title_names_the_outputs_own_methods():
+    """An output with its own methods: the surface's title names them, not the rule base's."""
+    rb = load_rulebase(DATA / "per_output_methods.toml")
+    fig = plot_surface(rb, output="turn", n=5)
+    assert "turn (sum, bisector)" in fig.axes[0].get_title()

@@ -87,7 +87,8 @@ def test_catalogue_covers_the_required_kinds():
     for needle in [
         "TOML syntax error: column",
         "(did you mean 'defuzzification'?)",
-        "unknown membership-function kind 'gaus' (did you mean 'gauss'?); known: constant, dsigmoid",
+        "unknown membership-function kind 'gaus' (did you mean 'gauss'?); known: constant, "
+        "dsigmoid",
         "unknown aggregation method 'maximum' (did you mean 'max'?); known: max, min, probor",
         "gauss needs sigma > 0, got -0.1",
         "trap needs a <= b <= c <= d",
@@ -514,3 +515,208 @@ def test_round_trip_random_rulebases(rb):
     assert data["name"] == "random"
     back, _ = check_text(text, "<t>")
     assert back == rb
+
+
+# -- issue 20: pwl, singleton, Sugeno terms and per-output methods ---------------------------
+
+FIXTURES = ROOT / "tests" / "data" / "rulebases"
+NEW_FIXTURES = ["sugeno3", "singleton_cogs", "pwl", "per_output_methods", "six_inputs"]
+
+
+@pytest.mark.parametrize("name", NEW_FIXTURES)
+def test_new_fixtures_are_clean_and_round_trip(name, tmp_path):
+    """Each fixture validates without an issue; load -> save -> load gives the identical rule
+    base, fresh or into itself as template (then the text is unchanged)."""
+    path = FIXTURES / f"{name}.toml"
+    rb, issues = check_file(path)
+    assert issues == []
+    assert loads_rulebase(dumps_rulebase(rb)) == rb
+    out = tmp_path / "same.toml"
+    save_rulebase(rb, out, template=path)
+    assert out.read_text() == path.read_text()
+
+
+def test_new_keys_are_read_into_the_model():
+    """points, value, constant + coefficients (in input order) and per-output methods."""
+    rb = load_rulebase(FIXTURES / "sugeno3.toml")
+    power = rb.variable("power")
+    assert power.term("off") == Term("off", "constant", {"value": 0.0})
+    assert power.term("low").coefficients == (-2.0, -5.0, -0.2, 20.0)
+    assert rb.variable("outside").term("freezing").points == ((-20.0, 1.0), (0.0, 1.0), (10.0, 0.0))
+    assert rb.methods.defuzzification == "wtaver"
+    per = load_rulebase(FIXTURES / "per_output_methods.toml")
+    turn = per.variable("turn")
+    assert (turn.aggregation, turn.defuzzification, turn.resolution) == ("sum", "bisector", 301)
+    assert per.methods_for("turn") == per.methods.replace(
+        aggregation="sum", defuzzification="bisector", resolution=301
+    )
+    assert per.methods_for("speed") == per.methods
+
+
+def _diff_lines(before: str, after: str) -> list[str]:
+    return [
+        line
+        for line in difflib.unified_diff(before.splitlines(), after.splitlines(), lineterm="", n=0)
+        if line[:1] in "+-" and not line.startswith(("+++", "---"))
+    ]
+
+
+def test_template_rewrites_points_and_coefficients_in_place(tmp_path):
+    """A tuned pwl point, linear coefficient and constant are rewritten where they stand:
+    only their lines change, comments and layout stay."""
+    src = FIXTURES / "sugeno3.toml"
+    rb = load_rulebase(src)
+    power, outside = rb.variable("power"), rb.variable("outside")
+    mid = power.term("mid").replace(coefficients=(-3.0, -4.5, -0.5, 44.0))
+    frz = outside.term("freezing").replace(points=((-20.0, 1.0), (1.5, 1.0), (10.0, 0.0)))
+    tuned = rb.replace(
+        inputs=tuple(
+            dataclasses.replace(v, terms=tuple(frz if t.name == "freezing" else t for t in v.terms))
+            if v.name == "outside"
+            else v
+            for v in rb.inputs
+        ),
+        outputs=(
+            dataclasses.replace(
+                power, terms=tuple(mid if t.name == "mid" else t for t in power.terms)
+            ),
+        ),
+    )
+    out = tmp_path / "tuned.toml"
+    save_rulebase(tuned, out, template=src)
+    assert load_rulebase(out) == tuned
+    changed = _diff_lines(src.read_text(), out.read_text())
+    assert changed == [
+        '-freezing = { kind = "pwl", points = [[-20.0, 1.0], [0.0, 1.0], [10.0, 0.0]] }',
+        '+freezing = { kind = "pwl", points = [[-20.0, 1.0], [1.5, 1.0], [10.0, 0.0]] }',
+        '-mid = { kind = "linear", constant = 45.0, coefficients = { error = -3.0, rate = -4.0, '
+        "outside = -0.5 } }",
+        '+mid = { kind = "linear", constant = 44.0, coefficients = { error = -3.0, rate = -4.5, '
+        "outside = -0.5 } }",
+    ]
+
+
+def test_template_adds_changes_and_removes_output_overrides(tmp_path):
+    """Per-output methods written into a template: added, changed and removed in place."""
+    src = FIXTURES / "per_output_methods.toml"
+    rb = load_rulebase(src)
+    speed, turn = rb.outputs
+    new = rb.replace(
+        outputs=(
+            dataclasses.replace(speed, defuzzification="mom"),
+            dataclasses.replace(turn, aggregation=None, resolution=501),
+        )
+    )
+    out = tmp_path / "o.toml"
+    save_rulebase(new, out, template=src)
+    assert load_rulebase(out) == new
+    changed = _diff_lines(src.read_text(), out.read_text())
+    assert sorted(changed) == sorted(
+        [
+            '+defuzzification = "mom"',
+            '-aggregation = "sum"',
+            "-resolution = 301",
+            "+resolution = 501",
+        ]
+    )
+    assert "# Two outputs with their own aggregation" in out.read_text()
+
+
+def test_fresh_document_writes_every_new_key():
+    """Without a template: pwl points, singleton/constant values, linear constant and named
+    coefficients, per-output methods; read back identical."""
+    rb = load_rulebase(FIXTURES / "sugeno3.toml")
+    per = load_rulebase(FIXTURES / "per_output_methods.toml")
+    text = dumps_rulebase(rb)
+    assert (
+        'low = {kind = "linear", constant = 20.0, coefficients = {error = -2.0, rate = -5.0, '
+        "outside = -0.2}}" in text
+    )
+    assert 'freezing = {kind = "pwl", points = [[-20.0, 1.0], [0.0, 1.0], [10.0, 0.0]]}' in text
+    assert 'off = {kind = "constant", value = 0.0}' in text
+    per_text = dumps_rulebase(per)
+    assert 'aggregation = "sum"\ndefuzzification = "bisector"\nresolution = 301' in per_text
+    assert loads_rulebase(text) == rb and loads_rulebase(per_text) == per
+
+
+def test_linear_coefficients_cannot_be_written_without_their_inputs():
+    """A linear term whose coefficients do not match the inputs is refused in one line."""
+    rb = load_rulebase(FIXTURES / "sugeno3.toml")
+    power = rb.variable("power")
+    bad = power.term("low").replace(coefficients=(1.0, 2.0))
+    broken = rb.replace(outputs=(dataclasses.replace(power, terms=(bad, *power.terms[1:])),))
+    with pytest.raises(SpecError, match="linear term 'low' has 2 coefficients, expected 4"):
+        dumps_rulebase(broken)
+
+
+@pytest.mark.parametrize(
+    ("term", "message"),
+    [
+        (
+            '{ kind = "linear", constant = 1.0, coefficients = [1.0, 2.0] }',
+            "outputs.out.terms.t.coefficients: expected a table { input = number, ... }, got an "
+            "array",
+        ),
+        (
+            '{ kind = "linear", constant = 1.0 }',
+            "outputs.out.terms.t: missing key 'coefficients' (one per input: coefficients = "
+            "{ x = ... })",
+        ),
+        (
+            '{ kind = "linear", constant = "one", coefficients = { x = 1.0 } }',
+            "outputs.out.terms.t.constant: expected a number, got the string 'one'",
+        ),
+        (
+            '{ kind = "pwl", points = 3 }',
+            "outputs.out.terms.t.points: expected an array of [x, y] points, got the number 3",
+        ),
+        (
+            '{ kind = "pwl", points = [[0, "a"], [1, 1]] }',
+            "outputs.out.terms.t.points[0]: expected a point [x, y] (two numbers), got [0, 'a']",
+        ),
+    ],
+)
+def test_new_term_keys_reading_errors(term, message):
+    """Malformed points / coefficients: one line each, no follow-up message about the term."""
+    defuzz = "wtaver" if "linear" in term else "centroid"
+    text = f"""
+[methods]
+defuzzification = "{defuzz}"
+[inputs.x]
+range = [0, 1]
+terms = {{ a = {{ kind = "tri", a = 0, b = 0, c = 1 }} }}
+[outputs.out]
+range = [0, 1]
+[outputs.out.terms]
+t = {term}
+[rules]
+list = ["if x is a then out is t"]
+"""
+    _, issues = check_text(text, "f.toml")
+    errs = [f"{i.path}: {i.message}" for i in issues if i.severity == "error"]
+    assert errs == [message]
+
+
+@pytest.mark.parametrize(
+    ("line", "message"),
+    [
+        ("resolution = 100.5", "outputs.out.resolution: expected an integer, got the number 100.5"),
+        ("defuzzification = 3", "outputs.out.defuzzification: expected a string, got the number 3"),
+    ],
+)
+def test_per_output_method_types(line, message):
+    """An output's own methods have the types of the [methods] keys."""
+    text = f"""
+[inputs.x]
+range = [0, 1]
+terms = {{ a = {{ kind = "tri", a = 0, b = 0, c = 1 }} }}
+[outputs.out]
+range = [0, 1]
+{line}
+terms = {{ t = {{ kind = "tri", a = 0, b = 1, c = 1 }} }}
+[rules]
+list = ["if x is a then out is t"]
+"""
+    _, issues = check_text(text, "f.toml")
+    errs = [f"{i.path}: {i.message}" for i in issues if i.severity == "error"]
+    assert errs == [message]

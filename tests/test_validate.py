@@ -428,3 +428,233 @@ def test_error_iff_defect(case):
     rb, defects = case
     found = errors(check(rb))
     assert bool(found) == bool(defects), (defects, [str(i) for i in found])
+
+
+# -- issue 20: new kinds, output types and per-output methods -------------------------------
+
+
+def with_out(rb: RuleBase, **changes) -> RuleBase:
+    return rb.replace(outputs=(dataclasses.replace(rb.outputs[0], **changes),))
+
+
+def const(name, v):
+    return Term(name, "constant", {"value": v})
+
+
+def sugeno(**out_changes) -> RuleBase:
+    """base() with a Takagi-Sugeno output (a constant and a linear term) and wtaver."""
+    terms = (const("neg", -0.5), Term("pos", "linear", {}, coefficients=(1.0, 0.0)))
+    rb = with_out(base(), terms=terms).with_methods(defuzzification="wtaver")
+    return with_out(rb, **out_changes) if out_changes else rb
+
+
+def singletons(**out_changes) -> RuleBase:
+    terms = (Term("neg", "singleton", {"value": -1.0}), Term("pos", "singleton", {"value": 1.0}))
+    return with_out(base(), terms=terms, **out_changes)
+
+
+def test_new_kinds_valid_rule_bases_are_clean():
+    """Sugeno (wtaver, wtsum), singleton (centroid = COGS) and pwl inputs: no issue at all."""
+    assert check(sugeno()) == []
+    assert check(sugeno(defuzzification="wtsum")) == []
+    assert check(singletons()) == []
+    assert check(singletons(defuzzification="wtaver")) == []
+    w = Term("lo", "pwl", {}, points=((0.0, 1.0), (0.5, 1.0), (0.5, 0.3), (1.0, 0.0)))
+    hi = Term("hi", "pwl", {}, points=((0.0, 0.0), (1.0, 1.0)))
+    assert check(with_x(base(), terms=(w, hi))) == []
+
+
+@pytest.mark.parametrize(
+    ("points", "needle"),
+    [
+        (
+            ((0.0, 0.0), (1.0, 1.0), (0.5, 0.0)),
+            "inputs.x.terms.lo.points[2]: pwl needs x non-decreasing, got x[2]=0.5 < x[1]=1",
+        ),
+        (((0.0, 0.0), (1.0, 1.5)), "inputs.x.terms.lo.points[1]: pwl needs 0 <= y <= 1, got"),
+        ((), "inputs.x.terms.lo: pwl needs at least one point (points = [[x, y], ...])"),
+        (
+            ((0.0, 0.0), (1e-15, 1.0)),
+            "inputs.x.terms.lo.points[1]: pwl width x[1] - x[0] = 1e-15 is too small for the "
+            "range [0, 1]",
+        ),
+        (((2.0, 0.0), (3.0, 1.0)), "inputs.x.terms.lo: pwl term is (almost) zero over the whole"),
+    ],
+)
+def test_pwl_errors(points, needle):
+    """Each pwl problem is one message at the point's key path."""
+    lo = Term("lo", "pwl", {}, points=points)
+    got = messages(with_x(base(), terms=(lo, tri("hi", 0.0, 1.0, 1.0))))
+    assert any(m.startswith(needle) for m in got), got
+
+
+@pytest.mark.parametrize(
+    ("term", "needle"),
+    [
+        (
+            Term("lo", "singleton", {"value": 0.0}),
+            "inputs.x.terms.lo.kind: a singleton term is an output term (its degree is 0 almost "
+            "everywhere): inputs take membership functions (gauss, ",
+        ),
+        (
+            Term("lo", "constant", {"value": 0.0}),
+            "inputs.x.terms.lo.kind: a constant term is a Takagi-Sugeno output value, not a "
+            "membership function: inputs take",
+        ),
+        (
+            Term("lo", "linear", {}, coefficients=(1.0, 0.0)),
+            "inputs.x.terms.lo.kind: a linear term is a Takagi-Sugeno output value",
+        ),
+    ],
+)
+def test_output_kinds_refused_on_inputs(term, needle):
+    """Singleton, constant and linear terms are outputs only."""
+    got = messages(with_x(base(), terms=(term, tri("hi", 0.0, 1.0, 1.0))))
+    assert any(m.startswith(needle) for m in got), got
+
+
+def test_linear_needs_one_coefficient_per_input_and_the_constant():
+    """Two coefficients for one input plus the constant; three is an error naming the inputs."""
+    bad = Term("pos", "linear", {}, coefficients=(1.0, 2.0, 0.0))
+    got = messages(sugeno(terms=(const("neg", 0.0), bad)))
+    assert got == [
+        "outputs.out.terms.pos.coefficients: linear term needs 2 coefficients (one per input: "
+        "x; then the constant), got 3"
+    ]
+    nan = Term("pos", "linear", {}, coefficients=(float("nan"), 0.0))
+    assert messages(sugeno(terms=(const("neg", 0.0), nan))) == [
+        "outputs.out.terms.pos.coefficients: linear coefficients must be finite numbers, got "
+        "(nan, 0.0)"
+    ]
+
+
+def test_sugeno_output_needs_wtaver_or_wtsum():
+    """A Sugeno output under the rule base's centroid, or its own bisector: one error each,
+    at the key that sets the method."""
+    rb = sugeno().with_methods(defuzzification="centroid")
+    assert messages(rb) == [
+        "methods.defuzzification: output 'out' is Takagi-Sugeno (constant/linear terms): its "
+        "defuzzification must be wtaver or wtsum, got 'centroid' (set "
+        "outputs.out.defuzzification or methods.defuzzification)"
+    ]
+    got = messages(sugeno(defuzzification="bisector"))
+    assert len(got) == 1 and got[0].startswith("outputs.out.defuzzification: output 'out' is")
+
+
+def test_wtaver_needs_sugeno_or_singleton_terms():
+    """wtaver on an output of membership functions is an error."""
+    assert messages(base(methods=Methods(defuzzification="wtaver"))) == [
+        "methods.defuzzification: defuzzification 'wtaver' of output 'out' needs constant, "
+        "linear or singleton terms; its terms are membership functions (centroid, bisector, "
+        "mom, som, lom)"
+    ]
+
+
+def test_singleton_output_refuses_bisector():
+    """bisector is not defined over singletons; centroid (COGS), mom/som/lom, wtaver are."""
+    assert messages(singletons(defuzzification="bisector")) == [
+        "outputs.out.defuzzification: output 'out' has singleton terms: bisector is not defined "
+        "for them (use centroid = COGS, mom, som, lom, wtaver or wtsum)"
+    ]
+    for d in ("centroid", "mom", "som", "lom", "wtaver", "wtsum"):
+        assert messages(singletons(defuzzification=d)) == [], d
+
+
+@pytest.mark.parametrize(
+    ("kinds", "listing"),
+    [
+        (("constant", "tri"), "constant; tri"),
+        (("singleton", "tri"), "singleton; tri"),
+        (("singleton", "constant"), "singleton; constant"),
+    ],
+)
+def test_mixing_term_types_in_one_output(kinds, listing):
+    """One output takes one type of term: Sugeno, singleton or membership functions."""
+    first = (
+        Term("neg", kinds[0], {"value": -0.5}) if kinds[0] != "tri" else tri("neg", -1.0, -1.0, 0.0)
+    )
+    second = (
+        tri("pos", 0.0, 1.0, 1.0) if kinds[1] == "tri" else Term("pos", kinds[1], {"value": 0.5})
+    )
+    got = messages(with_out(base(), terms=(first, second)))
+    assert got == [
+        f"outputs.out.terms: output 'out' mixes term types ({listing}): a Takagi-Sugeno output "
+        "takes only constant/linear terms, a singleton output only singletons, any other "
+        "output only membership functions"
+    ]
+
+
+@pytest.mark.parametrize(
+    ("changes", "needle"),
+    [
+        ({"aggregation": "maxx"}, "outputs.out.aggregation: unknown aggregation method 'maxx' "),
+        (
+            {"defuzzification": "cog"},
+            "outputs.out.defuzzification: unknown defuzzification method 'cog'",
+        ),
+        ({"resolution": 2}, "outputs.out.resolution: resolution must be an integer >= 3"),
+        ({"resolution": 10**9}, "outputs.out.resolution: resolution must be at most 1000001"),
+    ],
+)
+def test_per_output_method_errors(changes, needle):
+    """An output's own methods are checked like the rule base's, at the output's key."""
+    got = messages(with_out(base(), **changes))
+    assert any(m.startswith(needle) for m in got), got
+
+
+def test_per_output_overrides_apply_and_warn():
+    """methods_for applies an output's overrides; a coarse one is warned about; inputs have
+    none."""
+    rb = with_out(base(), aggregation="sum", resolution=51)
+    assert rb.methods_for("out") == Methods(aggregation="sum", resolution=51)
+    assert rb.methods_for("out").defuzzification == "centroid"
+    assert base().methods_for("out") is base().methods
+    with pytest.raises(KeyError):
+        rb.methods_for("x")
+    assert messages(rb) == []
+    assert messages(rb, "warning") == [
+        "outputs.out.resolution: resolution 51 is coarse (below 101): defuzzified outputs move "
+        "in steps of (high - low) / (resolution - 1)"
+    ]
+    assert messages(with_x(base(), defuzzification="mom")) == [
+        "inputs.x.defuzzification: 'defuzzification' is for outputs only (input 'x' has one)"
+    ]
+
+
+def test_values_outside_the_output_range():
+    """A singleton outside the range is an error (COGS would leave the range); a constant is
+    a warning (Sugeno outputs are not bounded by the range)."""
+    far = Term("pos", "singleton", {"value": 3.0})
+    got = messages(with_out(base(), terms=(Term("neg", "singleton", {"value": -1.0}), far)))
+    assert got == ["outputs.out.terms.pos: singleton value 3 is outside the output range [-1, 1]"]
+    rb = sugeno(terms=(const("neg", -0.5), const("pos", 2.0)))
+    assert messages(rb) == []
+    assert messages(rb, "warning") == [
+        "outputs.out.terms.pos: constant value 2 is outside the output range [-1, 1]"
+    ]
+
+
+def test_points_and_coefficients_only_on_their_kinds():
+    """Points on a tri, coefficients on a constant: errors naming the key."""
+    t = Term("lo", "tri", {"a": 0.0, "b": 0.0, "c": 1.0}, points=((0.0, 1.0),))
+    assert "inputs.x.terms.lo.points: points are for pwl terms only, not tri" in messages(
+        with_x(base(), terms=(t, tri("hi", 0.0, 1.0, 1.0)))
+    )
+    c = Term("neg", "constant", {"value": 0.0}, coefficients=(1.0, 0.0))
+    assert "outputs.out.terms.neg.coefficients: coefficients are for linear terms only, " in (
+        " ".join(messages(sugeno(terms=(c, const("pos", 0.5)))))
+    )
+
+
+def test_unknown_parameter_of_a_new_kind_lists_its_keys():
+    """An unknown field of a pwl/linear term names the kind's own keys."""
+    lo = Term("lo", "pwl", {"a": 0.0}, points=((0.0, 1.0), (1.0, 0.0)))
+    got = messages(with_x(base(), terms=(lo, tri("hi", 0.0, 1.0, 1.0))))
+    assert "inputs.x.terms.lo.a: unknown parameter 'a' for pwl; pwl takes points" in got
+
+
+def test_output_type():
+    """Variable.output_type names the three kinds of outputs."""
+    assert sugeno().outputs[0].output_type == "sugeno"
+    assert singletons().outputs[0].output_type == "singleton"
+    assert base().outputs[0].output_type == "mamdani"

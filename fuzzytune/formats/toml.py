@@ -375,6 +375,7 @@ class _Reader:
             )
             bad = True
             raw = {}
+        suggested: set[str] = set()  # a misspelt input is one message, not two
         for key in raw:
             if key not in names:
                 self.issue(
@@ -382,8 +383,9 @@ class _Reader:
                     f"unknown input '{key}'{_did_you_mean(key, names)}; a linear term has one "
                     f"coefficient per input: {', '.join(names) or '(none)'}",
                 )
+                suggested.update(difflib.get_close_matches(key, list(names), n=1, cutoff=0.6))
                 bad = True
-        missing = [n for n in names if n not in raw]
+        missing = [n for n in names if n not in raw and n not in suggested]
         if missing and "coefficients" in table and isinstance(table["coefficients"], dict):
             self.issue(
                 f"{path}.coefficients",

@@ -96,13 +96,13 @@ def _pwl_polyline(term: Term, lo: float, hi: float) -> tuple[list[float], list[f
     ys = [float(evaluate_term(term, lo))]
     ys += [float(y) for x, y in term.points if lo < x < hi]
     ys.append(float(evaluate_term(term, hi)))
-    # points exactly at lo or hi with a step there: the step is drawn too
-    for end in (lo, hi):
+    # a step exactly at lo or hi: that end vertex becomes the step's vertices
+    for end, k in ((lo, 0), (hi, -1)):
         at = [float(y) for x, y in term.points if x == end]
         if len(at) > 1:
-            k = 0 if end == lo else len(xs)
-            xs[k:k] = [end] * len(at)
-            ys[k:k] = at
+            i = 0 if k == 0 else len(xs) - 1
+            xs[i : i + 1] = [end] * len(at)
+            ys[i : i + 1] = at
     return xs, ys
 
 
