@@ -622,11 +622,15 @@ def test_per_output_overrides_apply_and_warn():
 
 
 def test_values_outside_the_output_range():
-    """A singleton outside the range is an error (COGS would leave the range); a constant is
-    a warning (Sugeno outputs are not bounded by the range)."""
+    """A singleton or constant outside the range is a warning (the output can leave its
+    range; MATLAB's Sugeno outputs are not bounded by it)."""
     far = Term("pos", "singleton", {"value": 3.0})
-    got = messages(with_out(base(), terms=(Term("neg", "singleton", {"value": -1.0}), far)))
-    assert got == ["outputs.out.terms.pos: singleton value 3 is outside the output range [-1, 1]"]
+    rb = with_out(base(), terms=(Term("neg", "singleton", {"value": -1.0}), far))
+    assert messages(rb) == []
+    assert messages(rb, "warning") == [
+        "outputs.out.terms.pos: singleton value 3 is outside the output range [-1, 1]: the "
+        "output can leave its range"
+    ]
     rb = sugeno(terms=(const("neg", -0.5), const("pos", 2.0)))
     assert messages(rb) == []
     assert messages(rb, "warning") == [
@@ -658,3 +662,15 @@ def test_output_type():
     assert sugeno().outputs[0].output_type == "sugeno"
     assert singletons().outputs[0].output_type == "singleton"
     assert base().outputs[0].output_type == "mamdani"
+
+
+def test_output_term_invisible_in_its_range_is_a_warning():
+    """MATLAB runs a file whose output term is zero over the output range (issue 20): a
+    warning for outputs, still an error for inputs (test_terms_outside_the_range)."""
+    terms = (tri("neg", -1.0, -1.0, 0.0), tri("pos", 2.0, 3.0, 4.0))
+    rb = with_out(base(), terms=terms)
+    assert messages(rb) == []
+    assert (
+        "outputs.out.terms.pos: tri term is (almost) zero over the whole range [-1, 1] (max "
+        "membership 0): rules concluding it add nothing to the output"
+    ) in messages(rb, "warning")

@@ -20,7 +20,7 @@ Errors (the rule base cannot be used as declared):
   and a finite ``high - low``;
   no terms; duplicate term names; unknown MF kinds; missing, unknown or non-finite
   parameters; the kind's own constraints (``mf_kinds``: sigma > 0, a <= b <= c ..., pwl x
-  non-decreasing and 0 <= y <= 1); a term
+  non-decreasing and 0 <= y <= 1); an input term
   that is (almost) zero everywhere inside its variable's range; an output ``default``
   outside the output range;
 - rules: none at all; unknown variables or terms; an output tested in a condition or an
@@ -29,7 +29,8 @@ Errors (the rule base cannot be used as declared):
 
 Warnings (legal, but probably not meant):
 
-- a constant (Takagi-Sugeno) term outside its output's range;
+- a constant or singleton term outside its output's range; an output term (almost) zero
+  everywhere inside its range (MATLAB and fuzzylite run such files: it adds nothing);
 - parameters outside the range: decided as a *warning* when the term's membership never
   reaches 0.5 inside the range (a shoulder placed partly outside is normal and not flagged;
   a term invisible inside the range is an error, see above);
@@ -282,7 +283,7 @@ class _Checker:
             if self.term(t, tpath) and (not range_ok or self.term_width(t, var, tpath)):
                 valid.append(t)
                 if range_ok:
-                    self.term_in_range(t, var, tpath)
+                    self.term_in_range(t, var, tpath, is_output)
         if is_output:
             self.output_type(var, path, valid)
         self.term_order([t for t in valid if math.isfinite(term_peak(t))], path)
@@ -515,19 +516,17 @@ class _Checker:
             else:
                 seen[key] = t.name
 
-    def term_in_range(self, t: Term, var: Variable, path: str) -> None:
+    def term_in_range(self, t: Term, var: Variable, path: str, is_output: bool = False) -> None:
         lo, hi = var.range
         where = f"[{_fmt(lo)}, {_fmt(hi)}]"
         if t.kind == "linear":
             return  # a plane over the inputs: its values are not bounded by the output range
         if t.kind in ("constant", "singleton") and not lo <= t.params["value"] <= hi:
-            message = (
+            self.warn(
+                path,
                 f"{t.kind} value {_fmt(t.params['value'])} is outside the output range {where}"
+                + (": the output can leave its range" if t.kind == "singleton" else ""),
             )
-            if t.kind == "constant":
-                self.warn(path, message)
-            else:
-                self.add(path, message)
             return
         if t.kind == "constant":
             return
@@ -538,7 +537,14 @@ class _Checker:
         if t.kind == "pwl":
             xs = np.append(xs, [p[0] for p in t.points if lo <= p[0] <= hi])
         top = float(np.max(evaluate_term(t, xs)))
-        if top < INVISIBLE_TERM:
+        if top < INVISIBLE_TERM and is_output:
+            # MATLAB and fuzzylite run such files: the term only adds nothing to the output
+            self.warn(
+                path,
+                f"{t.kind} term is (almost) zero over the whole range {where} "
+                f"(max membership {top:.3g}): rules concluding it add nothing to the output",
+            )
+        elif top < INVISIBLE_TERM:
             self.add(
                 path,
                 f"{t.kind} term is (almost) zero over the whole range {where} "
