@@ -674,3 +674,96 @@ def test_output_term_invisible_in_its_range_is_a_warning():
         "outputs.out.terms.pos: tri term is (almost) zero over the whole range [-1, 1] (max "
         "membership 0): rules concluding it add nothing to the output"
     ) in messages(rb, "warning")
+
+
+TYPE_DEFECTS = ("type_method", "mix", "input_kind", "linear_count", "pwl_order")
+
+
+@st.composite
+def planted_types(draw):
+    """A valid rule base whose output is Mamdani, singleton or Takagi-Sugeno (constant and
+    linear terms) and whose first input may be pwl, with issue 20's defects planted."""
+    k = draw(st.integers(1, 3))
+    n = draw(st.integers(2, 4))
+    inputs = []
+    for d in range(k):
+        lo = draw(st.floats(-10, 10).map(lambda v: round(v, 3)))
+        span = draw(st.floats(0.5, 20).map(lambda v: round(v, 3)))
+        step = span / (n - 1)
+        if d == 0 and draw(st.booleans()):
+            terms = tuple(
+                Term(
+                    f"t{j}",
+                    "pwl",
+                    {},
+                    points=(
+                        (lo + (j - 1) * step, 0.0),
+                        (lo + j * step, 1.0),
+                        (lo + (j + 1) * step, 0.0),
+                    ),
+                )
+                for j in range(n)
+            )
+        else:
+            terms = tuple(
+                Term(f"t{j}", "gauss", {"mean": lo + j * step, "sigma": 0.6 * step})
+                for j in range(n)
+            )
+        inputs.append(Variable(f"v{d}", (lo, lo + span), "", terms))
+    otype = draw(st.sampled_from(["mamdani", "singleton", "sugeno"]))
+    if otype == "mamdani":
+        out_terms = tuple(tri(f"o{j}", j - 1.0, float(j), j + 1.0) for j in range(n))
+        defuzz = draw(st.sampled_from(["centroid", "bisector", "mom"]))
+    elif otype == "singleton":
+        out_terms = tuple(Term(f"o{j}", "singleton", {"value": float(j)}) for j in range(n))
+        defuzz = draw(st.sampled_from(["centroid", "lom", "wtaver", "wtsum"]))
+    else:
+        coefs = draw(st.lists(st.floats(-5, 5), min_size=k + 1, max_size=k + 1))
+        out_terms = tuple(
+            const(f"o{j}", float(j))
+            if j % 2 == 0
+            else Term(f"o{j}", "linear", {}, coefficients=tuple(coefs))
+            for j in range(n)
+        )
+        defuzz = draw(st.sampled_from(["wtaver", "wtsum"]))
+    out = Variable("out", (-1.0, float(n)), "", out_terms, "", 0.0)
+    rules = tuple(
+        Rule(Is(v.name, t.name), ((out.name, f"o{j}"),), label=f"rules.list[{d * n + j}]")
+        for d, v in enumerate(inputs)
+        for j, t in enumerate(v.terms)
+    )
+    rb = RuleBase("p", tuple(inputs), (out,), rules, Methods(defuzzification=defuzz))
+    defects = draw(st.sets(st.sampled_from(TYPE_DEFECTS)))
+    o = rb.outputs[0]
+    if "type_method" in defects:
+        wrong = {"mamdani": "wtaver", "singleton": "bisector", "sugeno": "centroid"}[otype]
+        o = dataclasses.replace(o, defuzzification=wrong)
+    if "mix" in defects:
+        other = tri("o0", -1.0, 0.0, 1.0) if otype != "mamdani" else const("o0", 0.0)
+        o = dataclasses.replace(o, terms=(other, *o.terms[1:]))
+    if "linear_count" in defects:
+        bad = Term("o1", "linear", {}, coefficients=(1.0,) * (k + 2))
+        o = dataclasses.replace(o, terms=(o.terms[0], bad, *o.terms[2:]))
+    rb = rb.replace(outputs=(o,))
+    v0 = rb.inputs[0]
+    if "input_kind" in defects:
+        kind = draw(st.sampled_from(["singleton", "constant"]))
+        v0 = dataclasses.replace(
+            v0, terms=(Term("t0", kind, {"value": v0.range[0]}), *v0.terms[1:])
+        )
+    if "pwl_order" in defects:
+        pts = ((v0.range[1], 0.0), (v0.range[0], 1.0))
+        v0 = dataclasses.replace(
+            v0, terms=(*v0.terms[:-1], Term(f"t{n - 1}", "pwl", {}, points=pts))
+        )
+    return rb.replace(inputs=(v0, *rb.inputs[1:])), defects
+
+
+@settings(max_examples=120, deadline=None)
+@given(case=planted_types())
+def test_error_iff_defect_with_output_types(case):
+    """Property: with singleton / Takagi-Sugeno outputs and pwl inputs, check reports an error
+    if and only if one of issue 20's defects was planted."""
+    rb, defects = case
+    found = errors(check(rb))
+    assert bool(found) == bool(defects), (defects, [str(i) for i in found])
