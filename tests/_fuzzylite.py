@@ -1,6 +1,8 @@
 """pyfuzzylite 8.0.6 as an independent oracle (tests and benchmarks only: it is GPL).
 
-``fuzzylite_engine(rb, resolution)`` builds a ``fuzzylite.Engine`` in code from a RuleBase;
+``fuzzylite_engine(rb, resolution)`` builds a ``fuzzylite.Engine`` in code from a RuleBase
+(every fuzzytune kind but singleton: pwl as Discrete, constant/linear with WeightedAverage/
+WeightedSum, per-output methods);
 ``fuzzylite_evaluate(engine, X)`` runs it vectorized. fuzzylite folds the aggregation from 0
 (``Aggregated.membership``), so its ``Minimum`` aggregation is identically 0; for ``min`` we
 keep fuzzylite's rule activation, implication and defuzzifiers and only replace the fold by a
@@ -28,6 +30,15 @@ _DEFUZZ = {
 
 def _term(t: Term) -> fl.Term:
     p = t.params
+    if t.kind == "pwl":
+        return fl.Discrete(t.name, np.array(t.points, dtype=float))
+    if t.kind == "constant":
+        return fl.Constant(t.name, p["value"])
+    if t.kind == "linear":
+        return fl.Linear(t.name, list(t.coefficients))  # engine set by fuzzylite_engine
+    if t.kind in _FL_CLASSES:
+        cls, names = _FL_CLASSES[t.kind]
+        return cls(t.name, *(p[n] for n in names))
     if t.kind == "gauss":
         return fl.Gaussian(t.name, p["mean"], p["sigma"])
     if t.kind == "tri":
@@ -35,6 +46,25 @@ def _term(t: Term) -> fl.Term:
     if t.kind == "trap":
         return fl.Trapezoid(t.name, p["a"], p["b"], p["c"], p["d"])
     raise ValueError(f"no fuzzylite term for kind {t.kind!r} in this oracle")
+
+
+_FL_CLASSES = {
+    "gauss2": (fl.GaussianProduct, ("mean1", "sigma1", "mean2", "sigma2")),
+    "gbell": (fl.Bell, ("center", "width", "slope")),
+    "sigmoid": (fl.Sigmoid, ("center", "slope")),
+    "dsigmoid": (fl.SigmoidDifference, ("center1", "slope1", "slope2", "center2")),
+    "psigmoid": (fl.SigmoidProduct, ("center1", "slope1", "slope2", "center2")),
+    "s": (fl.SShape, ("a", "b")),
+    "z": (fl.ZShape, ("a", "b")),
+    "pi": (fl.PiShape, ("a", "b", "c", "d")),
+}
+_WEIGHTED = {"wtaver": fl.WeightedAverage, "wtsum": fl.WeightedSum}
+
+
+def _defuzzifier(method: str, resolution: int) -> fl.Defuzzifier:
+    if method in _WEIGHTED:
+        return _WEIGHTED[method]("TakagiSugeno")
+    return _DEFUZZ[method](resolution)
 
 
 def _text(expr) -> str:
@@ -71,8 +101,12 @@ def fuzzylite_engine(rb: RuleBase, resolution: int) -> fl.Engine:
                 lock_range=False,
                 lock_previous=False,
                 default_value=fl.nan,
-                aggregation=_AGG[m.aggregation](),
-                defuzzifier=_DEFUZZ[m.defuzzification](resolution),
+                aggregation=(
+                    None
+                    if rb.methods_for(v.name).defuzzification in _WEIGHTED
+                    else _AGG[rb.methods_for(v.name).aggregation]()
+                ),
+                defuzzifier=_defuzzifier(rb.methods_for(v.name).defuzzification, resolution),
                 terms=[_term(t) for t in v.terms],
             )
             for v in rb.outputs
@@ -87,6 +121,10 @@ def fuzzylite_engine(rb: RuleBase, resolution: int) -> fl.Engine:
             )
         ],
     )
+    for var in engine.output_variables:
+        for term in var.terms:
+            if isinstance(term, fl.Linear):
+                term.engine = engine
     for rule in rb.rules:
         cons = " and ".join(f"{o} is {t}" for o, t in rule.consequents)
         text = f"if {_text(rule.antecedent)} then {cons}"

@@ -102,3 +102,113 @@ def assert_same_outputs(a: RuleBase, b: RuleBase, x: np.ndarray, rtol: float = 1
     span = np.array([v.range[1] - v.range[0] for v in a.outputs])
     err = np.abs(ya - yb).max(axis=0)
     assert (err <= rtol * span).all(), f"max difference {err} (span {span})"
+
+
+# ---------------------------------------------------------------------------------------------
+# the interchange corpus (tests/data/corpus, SOURCES.md there) and pyfuzzylite's examples
+# ---------------------------------------------------------------------------------------------
+
+CORPUS = Path(__file__).resolve().parent / "data" / "corpus"
+SUFFIXES = (".fis", ".fll", ".fcl")
+
+
+def corpus_files() -> list[tuple[str, Path]]:
+    """Every corpus file as ``(dialect group, path)``, duplicates (same bytes) once.
+
+    Groups: the folder under tests/data/corpus (``fuzzylite-5.0``, ``fuzzylite-6.0``,
+    ``octave``, ``jfuzzylogic``) and ``pyfuzzylite-8`` for the .fll examples pyfuzzylite ships
+    (its FLL exporter's output; read from the installed package, nothing copied).
+    """
+    import hashlib
+
+    found = [(p.relative_to(CORPUS).parts[0], p) for p in sorted(CORPUS.rglob("*"))
+             if p.suffix in SUFFIXES]  # fmt: skip
+    found += [("pyfuzzylite-8", p) for p in sorted(fuzzylite_examples().rglob("*.fll"))]
+    seen: set[str] = set()
+    out = []
+    for group, path in found:
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        if digest not in seen:
+            seen.add(digest)
+            out.append((group, path))
+    return out
+
+
+def load_any(path: Path) -> RuleBase:
+    """Read a .fis/.fll/.fcl file with its format's reader."""
+    from fuzzytune.formats.fcl import load_fcl
+    from fuzzytune.formats.fis import load_fis
+    from fuzzytune.formats.fll import load_fll
+
+    return {".fis": load_fis, ".fll": load_fll, ".fcl": load_fcl}[path.suffix](path)
+
+
+def fld_table(path: Path, every: int = 1) -> tuple[list[str], np.ndarray]:
+    """A fuzzylite .fld reference table: header names and rows (every ``every``-th)."""
+    import re
+
+    with path.open() as fh:
+        header = fh.readline().split()
+        skip = 1
+        if header and header[0] == "#@Engine:":  # fuzzylite 5: '#@InputVariable: a; ...'
+            header = re.findall(r"@\w+Variable:\s*([^;]+);", fh.readline())
+            skip = 2
+    return header, np.loadtxt(path, skiprows=skip, ndmin=2, comments=None)[::every]
+
+
+def fld_resolution(path: Path) -> int:
+    """The defuzzifier resolution of the engine that wrote ``path`` (.fld): the smallest one
+    in the .fll beside it (fuzzylite's default 100 when it says none)."""
+    import re
+
+    fll = path.with_suffix(".fll")
+    found = re.findall(r"defuzzifier:\s*\w+\s+(\d+)", fll.read_text()) if fll.exists() else []
+    return min((int(r) for r in found), default=100)
+
+
+#: the fuzzytune kinds the engine is getting support for (issue 20); until it has, the corpus
+#: evaluates rule bases using them through pyfuzzylite built from the imported RuleBase
+NEW_KINDS = frozenset({"pwl", "singleton", "constant", "linear"})
+
+
+def engine_supports(rb: RuleBase) -> bool:
+    """Whether FastEngine evaluates ``rb`` (tried on one point: the engine helper is adding
+    pwl/Sugeno support in parallel; this says which path the corpus test took)."""
+    from fuzzytune.errors import FuzzytuneError
+
+    kinds = {t.kind for v in rb.inputs + rb.outputs for t in v.terms}
+    methods = {rb.methods_for(v.name).defuzzification for v in rb.outputs}
+    if not kinds & NEW_KINDS and not methods & {"wtaver", "wtsum"}:
+        return True  # a Mamdani system of the classic kinds: the engine must evaluate it
+    try:
+        x = points(rb, 1, 0)
+        outs = tuple(dataclasses.replace(v, default=v.range[0]) for v in rb.outputs)
+        FastEngine(rb.replace(outputs=outs)).evaluate_array(x)
+    except FuzzytuneError:
+        return False
+    return True
+
+
+def evaluate_with_defaults(rb: RuleBase, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
+    """Outputs at ``x`` and a mask of rows where no rule fired, by FastEngine when it supports
+    ``rb``, else by pyfuzzylite built from ``rb`` (tests/_fuzzylite.py). Returns also which."""
+    if engine_supports(rb):
+        outs = tuple(dataclasses.replace(v, default=v.range[0]) for v in rb.outputs)
+        engine = FastEngine(rb.replace(outputs=outs))
+        got, ex = engine.evaluate(dict(zip(rb.input_names, x.T)), explain=True)
+        y = np.column_stack([got[v.name] for v in rb.outputs])
+        empty = np.column_stack([ex.defaulted[v.name] for v in rb.outputs])
+        return y, empty, "fuzzytune"
+    import warnings
+
+    from _fuzzylite import fuzzylite_engine, fuzzylite_evaluate
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        engine = fuzzylite_engine(rb, 10 * (rb.methods.resolution - 1))
+        for var in engine.output_variables:
+            res = rb.methods_for(var.name).resolution
+            if hasattr(var.defuzzifier, "resolution"):
+                var.defuzzifier.resolution = 10 * (res - 1)
+        y = fuzzylite_evaluate(rb, engine, x)
+    return y, np.isnan(y), "pyfuzzylite"

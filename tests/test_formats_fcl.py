@@ -166,18 +166,23 @@ def _bad(old: str, new: str, shift: int = 0) -> tuple[str, int]:
 BAD = [
     (*_bad("ACCU : MAX;", "ACCU : BSUM;"), "ACCU : BSUM has no fuzzytune equivalent"),
     (*_bad("ACT : MIN;", "ACT : BDIF;"), "ACT : BDIF has no fuzzytune equivalent"),
-    (*_bad("METHOD : COG;", "METHOD : COGS;"), "COGS (singletons)"),
+    (*_bad("METHOD : COG;", "METHOD : COGS;"), "COGS needs singleton terms only"),
     (*_bad("METHOD : COG;", "METHOD : MEAN;"), "METHOD : MEAN (expected one of"),
     (*_bad("DEFAULT := 0;", "DEFAULT := NC;"), "stateful"),
     (*_bad("DEFAULT := 0;", "DEFAULT := 99;"), "default 99 is outside the output range"),
-    (*_bad("TERM cheap    := (0,0) (5,1) (10,0);", "TERM cheap := 5;"), "singleton"),
-    (*_bad("(0,0) (5,1) (10,0);", "(0,0) (5,0.5) (10,0);"), "degrees other than 0 and 1"),
-    (*_bad("(0,0) (5,1) (10,0);", "(0,1) (5,0) (10,1);"), "not one rise and one fall"),
+    (
+        (
+            TIPPER.replace("TERM cheap    := (0,0) (5,1) (10,0);", "TERM cheap := 5;"),
+            TIPPER[: TIPPER.index("VAR_OUTPUT")].count("\n") + 2,
+            "mixes term types",
+        )
+    ),
+    (*_bad("(0,0) (5,1) (10,0);", "(0,0) (5,1.5) (10,0);"), "degrees must lie in [0, 1]"),
     (*_bad("(0,0) (5,1) (10,0);", "(5,0) (0,1) (10,0);"), "must not decrease"),
     (*_bad("(0,0) (5,1) (10,0);", "(0,0) (5 1) (10,0);"), "expected ',' between"),
     (
         *_bad("TERM cheap    := (0,0)", "TERM cheap    := Cosine 1 2 ; TERM x := (0,0)"),
-        "Cosine has no fuzzytune membership kind",
+        "COSINE has no fuzzytune membership kind",
     ),  # fmt: skip
     (*_bad("RANGE := (0 .. 30);", "RANGE := (0 , 30);"), "'..' between LOW and HIGH"),
     (*_bad("THEN tip IS average;", "THEN tip IS mean;"), "'mean' is not a term of 'tip'"),

@@ -155,7 +155,8 @@ def _bad(old: str, new: str) -> tuple[str, int]:
 
 
 BAD = [
-    (*_bad("Type='mamdani'", "Type='sugeno'"), "Mamdani systems only"),
+    (*_bad("Type='mamdani'", "Type='mamdanitype2'"), "Mamdani and Sugeno systems only"),
+    (TIPPER.replace("Type='mamdani'", "Type='sugeno'"), 35, "its outputs are 'constant' or"),
     (*_bad("AggMethod='max'", "AggMethod='mymax'"), "custom functions"),
     (*_bad("NumInputs=2", "NumInputs=3"), "NumInputs=3 but the file has"),
     (*_bad("NumMFs=2", "NumMFs=3"), "NumMFs=3 but [Input2] has 2 MF lines"),

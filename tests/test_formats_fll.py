@@ -22,6 +22,7 @@ from _interchange import (
     DATA,
     assert_same_outputs,
     bundled,
+    evaluate_with_defaults,
     fuzzylite_examples,
     points,
     valid_random,
@@ -37,24 +38,22 @@ from fuzzytune.spec.model import And, Is, Not, Rule
 EXAMPLES = fuzzylite_examples()
 #: every example fuzzytune refuses, and why (the reason is in the one-line message)
 REFUSED = {
-    "hybrid/obstacle_avoidance.fll": "Takagi-Sugeno",
-    "hybrid/tipper.fll": "Takagi-Sugeno",
     "mamdani/all_terms.fll": "Concave has no fuzzytune membership kind",
-    "mamdani/laundry.fll": "Discrete has no fuzzytune membership kind",
+    "mamdani/laundry.fll": "'Detergent' is an output",
     "mamdani/octave/investment_portfolio.fll": "'EinsteinSum' is not one of",
     "mamdani/simple_dimmer_chained.fll": "Cosine has no fuzzytune membership kind",
     "mamdani/simple_dimmer_inverse.fll": "Cosine has no fuzzytune membership kind",
+    "takagi_sugeno/approximation.fll": "lock-previous: true",
+    "takagi_sugeno/matlab/juggler.fll": "pyfuzzylite 8 rules the last",
+    "takagi_sugeno/octave/sugeno_tip_calculator.fll": "'EinsteinProduct' is not one of",
     "terms/arc.fll": "Arc has no fuzzytune membership kind",
     "terms/binary.fll": "Binary has no fuzzytune membership kind",
     "terms/concave.fll": "Concave has no fuzzytune membership kind",
-    "terms/constant.fll": "Takagi-Sugeno",
     "terms/cosine.fll": "Cosine has no fuzzytune membership kind",
-    "terms/discrete.fll": "Discrete has no fuzzytune membership kind",
-    "terms/function.fll": "Takagi-Sugeno",
-    "terms/linear.fll": "Takagi-Sugeno",
+    "terms/function.fll": "Function terms (formulas) have no fuzzytune kind",
     "terms/semi_ellipse.fll": "SemiEllipse has no fuzzytune membership kind",
     "terms/spike.fll": "Spike has no fuzzytune membership kind",
-    "tsukamoto/tsukamoto.fll": "Takagi-Sugeno/Tsukamoto",
+    "tsukamoto/tsukamoto.fll": "Concave has no fuzzytune membership kind",
 }
 ALL_EXAMPLES = sorted(p.relative_to(EXAMPLES).as_posix() for p in EXAMPLES.rglob("*.fll"))
 FL_RESOLUTION = 1000
@@ -73,12 +72,11 @@ def test_fuzzylite_examples(example):
     """Every Mamdani example we can express reproduces its .fld through the written TOML;
     every other one is refused with one line naming the file, the line and the construct."""
     path = EXAMPLES / example
-    if example.startswith("takagi_sugeno/") or example in REFUSED:
-        reason = REFUSED.get(example, "Takagi-Sugeno")
+    if example in REFUSED:
         with pytest.raises(SpecError) as info:
             load_fll(path)
         message = str(info.value)
-        assert "\n" not in message and reason in message
+        assert "\n" not in message and REFUSED[example] in message, message
         assert message.startswith(f"{path}:") and message.split(":")[1].isdigit()
         return
     rb = loads_rulebase(fll_to_toml(path), source="<imported>")
@@ -86,16 +84,15 @@ def test_fuzzylite_examples(example):
     k = len(rb.inputs)
     assert header == [*rb.input_names, *rb.output_names]
     x, ref = table[:, :k], table[:, k:]
-    # Give every output a default so that rows where fuzzylite says nan (no rule fired) are
-    # visible as `defaulted` instead of an EngineError for the whole batch.
-    outs = tuple(dataclasses.replace(v, default=v.range[0]) for v in rb.outputs)
-    engine = FastEngine(rb.replace(outputs=outs))
-    got, ex = engine.evaluate(dict(zip(rb.input_names, x.T)), explain=True)
+    # rows where fuzzylite says nan (no rule fired) must be the rows where no rule fires for
+    # us; Sugeno/pwl rule bases go through pyfuzzylite built from OUR rule base until the
+    # engine evaluates them (tests/_interchange.py: evaluate_with_defaults says which)
+    got, empty, _how = evaluate_with_defaults(rb, x)
     for j, var in enumerate(rb.outputs):
         nan = np.isnan(ref[:, j])
-        assert (ex.defaulted[var.name] == nan).all(), "no-rule-fired rows differ"
+        assert (empty[:, j] == nan).all(), "no-rule-fired rows differ"
         tol = (var.range[1] - var.range[0]) / FL_RESOLUTION
-        err = np.abs(got[var.name] - ref[:, j])[~nan]
+        err = np.abs(got[:, j] - ref[:, j])[~nan]
         assert err.max(initial=0.0) <= tol, f"{var.name}: {err.max()} > {tol}"
 
 
@@ -201,7 +198,8 @@ def test_corpus_has_windows_line_ends():
 def test_imported_toml_says_where_it_came_from():
     path = DATA / "obstacle-ramps.fll"
     text = fll_to_toml(path)
-    assert text.startswith(f"# Imported from fuzzylite FLL file {path}")
+    assert text.startswith(f"# Imported from fuzzylite FLL file {path.name} by fuzzytune")
+    assert str(path.parent) not in text  # no machine paths in the header
     assert "Ramp" in text and "lock-range: false" in text  # the notes on applied mappings
     assert loads_rulebase(text) == load_fll(path)
 
@@ -238,10 +236,10 @@ BAD = [
     (HEAD + "  rule: if x is lo and (x is hi then y is a\n", 18, "expected ')'"),
     (HEAD.replace("Maximum\n  defuzz", "Minimum\n  defuzz"), 8, "identically 0"),
     (HEAD.replace("Maximum\n  defuzz", "EinsteinSum\n  defuzz"), 8, "'EinsteinSum'"),
-    (HEAD.replace("Centroid", "WeightedAverage"), 9, "Takagi-Sugeno"),
+    (HEAD.replace("Centroid", "WeightedAverage"), 9, "'wtaver' of output 'y' needs constant"),
     (HEAD.replace("Centroid", "Centroid fine"), 9, "expected 'Centroid [RESOLUTION]'"),
     (HEAD.replace("term: a Triangle 0 0 1", "term: a Triangle 0 0 1 0.5"), 11, "height 0.5"),
-    (HEAD.replace("term: a Triangle 0 0 1", "term: a Constant 0.5"), 11, "Takagi-Sugeno"),
+    (HEAD.replace("term: a Triangle 0 0 1", "term: a Constant 0.5"), 6, "mixes term types"),
     (HEAD.replace("term: lo Triangle 0 0 1", "term: lo Cosine 0 1"), 4, "Cosine has no"),
     (HEAD.replace("term: lo Triangle 0 0 1", "term: lo Blob 0 1"), 4, "unknown term class"),
     (HEAD.replace("term: lo Triangle 0 0 1", "term: lo Triangle 0 1"), 4, "takes 3 parameters"),
@@ -295,7 +293,7 @@ def _tiny():
 @pytest.mark.parametrize(
     ("change", "expected"),
     [
-        ({"aggregation": "min"}, "methods.aggregation = 'min' cannot be written as FLL"),
+        ({"aggregation": "min"}, "outputs.y: aggregation 'min' cannot be written as FLL"),
         ({"out_of_range": "error"}, "methods.out_of_range = 'error' cannot be written as FLL"),
     ],
 )
@@ -332,7 +330,7 @@ def test_random_cases_cover_every_mf_kind():
         )
         for t in v.terms
     }
-    assert kinds == set(MF_KINDS)
+    assert kinds == {k for k, v in MF_KINDS.items() if v.role == "mf" and k != "pwl"}
 
 
 def test_fuzzylite5_syntax_reads_as_its_successor():

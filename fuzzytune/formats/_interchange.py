@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import os
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NoReturn
@@ -31,6 +31,12 @@ __all__ = [
     "fmt",
     "parse_number",
     "read_text",
+    "read_source",
+    "check_count",
+    "check_nesting",
+    "MAX_FILE_BYTES",
+    "MAX_RULES",
+    "MAX_NESTING",
     "Draft",
     "DraftVariable",
     "identifier",
@@ -85,19 +91,89 @@ def parse_number(
     refuse(source, line, f"{what}: expected a number, got {t!r}")
 
 
-def read_text(path: str | os.PathLike[str]) -> str:
-    """Read a text file (UTF-8, BOM ignored; Latin-1 as the fallback MATLAB files need)."""
-    p = Path(path)
+#: Size limit of an interchange file (checked by ``stat`` before reading): 16 MiB.
+MAX_FILE_BYTES = 16 * 1024 * 1024
+#: At most this many rules are read from one file (one line beyond that, before parsing them).
+MAX_RULES = 100_000
+#: At most this many terms per variable and variables per file.
+MAX_TERMS = 10_000
+MAX_VARIABLES = 1_000
+#: Parentheses and ``not``s nest at most this deep in one rule (checked without recursion).
+MAX_NESTING = 200
+
+
+def read_source(path: str | os.PathLike[str], what: str) -> tuple[str, list[str]]:
+    """Read an interchange file through the one safe reader (:mod:`fuzzytune._files`).
+
+    The size is checked by ``stat`` before reading (:data:`MAX_FILE_BYTES`); FIFOs, devices
+    and directories are refused without blocking; UTF-16/UTF-32 (byte-order mark) and NUL
+    bytes are refused naming the encoding, the byte and the line. Text that is not UTF-8 is
+    read as Windows-1252 when it decodes as such without control characters (MATLAB writes
+    .fis files in the platform encoding) and the returned notes say so; anything else is
+    refused as an encoding, not as a syntax error.
+
+    Returns the text and the notes for the imported file's header.
+    """
+    from fuzzytune import _files
+
+    name = os.fspath(path)
+    data = _files.read_bytes(path, what=what, max_bytes=MAX_FILE_BYTES, error=InterchangeError)
     try:
-        data = p.read_bytes()
-    except OSError as err:
-        refuse(os.fspath(path), None, f"cannot read the file: {err.strerror or err}")
+        return _files.decode_text(data, source=name, what=what, error=InterchangeError), []
+    except InterchangeError as err:
+        if "invalid UTF-8" not in str(err):
+            raise
+        first = err
     try:
-        return data.decode("utf-8-sig")
+        text = data.decode("cp1252")
     except UnicodeDecodeError:
-        # MATLAB writes .fis files in the platform encoding; Latin-1 decodes any byte, and
-        # non-ASCII can only occur in names and descriptions, which are checked afterwards.
-        return data.decode("latin-1")
+        raise first from None
+    if re.search(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f]", text):
+        raise first from None
+    detail = first.issues[0].message.split(": ", 1)[-1].split(";")[0]
+    return text, [f"the file is not UTF-8 ({detail}); it was read as Windows-1252 text"]
+
+
+def read_text(path: str | os.PathLike[str]) -> str:
+    """The text of an interchange file (:func:`read_source` without its notes)."""
+    return read_source(path, "interchange file")[0]
+
+
+def check_count(source: str, line: int | None, what: str, count: int, limit: int) -> None:
+    """Refuse (one line) more than ``limit`` ``what`` (rules, terms, variables)."""
+    if count > limit:
+        refuse(
+            source,
+            line,
+            f"more than {limit} {what} (fuzzytune reads at most {limit} {what} from one file)",
+        )
+
+
+def check_nesting(tokens: Iterable[str], source: str, line: int | None) -> None:
+    """Refuse a rule whose parentheses or ``not``s nest deeper than :data:`MAX_NESTING`.
+
+    Linear and without recursion: parentheses count up and down; a run of ``not`` counts
+    on top of the current depth.
+    """
+    depth = 0
+    run = 0
+    for tok in tokens:
+        low = tok.lower()
+        if low == "(":
+            depth += 1
+        elif low == ")":
+            depth -= 1
+        if low == "not":
+            run += 1
+        elif low != "(":
+            run = 0
+        if depth + run > MAX_NESTING:
+            refuse(
+                source,
+                line,
+                f"rule nested more than {MAX_NESTING} levels deep (parentheses and 'not's); "
+                "expected a flatter rule",
+            )
 
 
 def split_lines(text: str) -> list[str]:
@@ -140,6 +216,21 @@ class DraftVariable:
     description: str = ""
     unit: str = ""
     range_line: int | None = None
+    #: this output's own methods (``aggregation``, ``defuzzification``, ``resolution``)
+    methods: dict[str, object] = field(default_factory=dict)
+    method_lines: dict[str, int | None] = field(default_factory=dict)
+
+    def set_method(self, attr: str, value: object, line: int | None, source: str) -> None:
+        """Set one of this output's own methods (a different second value is refused)."""
+        if attr in self.methods and self.methods[attr] != value:
+            refuse(
+                source,
+                line,
+                f"output {self.name!r}: {attr} {value!r} differs from {self.methods[attr]!r} "
+                f"(line {self.method_lines[attr]})",
+            )
+        self.methods[attr] = value
+        self.method_lines.setdefault(attr, line)
 
 
 @dataclass
@@ -156,6 +247,8 @@ class Draft:
     outputs: list[DraftVariable] = field(default_factory=list)
     rules: list[tuple[Rule, int | None]] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    #: the writing tool's dialect, named in the imported file's header
+    dialect: str = ""
 
     def set_method(self, attr: str, value: object, line: int | None) -> None:
         """Set one :class:`Methods` field; a different second value for it is refused."""
@@ -169,9 +262,84 @@ class Draft:
         self.methods[attr] = value
         self.method_lines.setdefault(attr, line)
 
+    def resolve_output_methods(self, locations: dict[str, int]) -> None:
+        """Per-output methods -> the rule base's methods plus per-output overrides.
+
+        A method every output gives alike (and the rule base does not) becomes the rule
+        base's; where outputs differ, the first output's is the rule base's and the others
+        keep theirs as overrides (``outputs.NAME.aggregation`` ...). The meaning is the same.
+        """
+        for attr in ("aggregation", "defuzzification", "resolution"):
+            given = [dv for dv in self.outputs if attr in dv.methods]
+            if not given:
+                continue
+            if attr not in self.methods:
+                first = given[0]
+                self.methods[attr] = first.methods[attr]
+                self.method_lines[attr] = first.method_lines.get(attr)
+            for dv in given:
+                line = dv.method_lines.get(attr)
+                if dv.methods[attr] == self.methods[attr]:
+                    del dv.methods[attr]
+                elif line is not None:
+                    locations[f"outputs.{dv.name}.{attr}"] = line
+
+    def complete_sugeno(self) -> None:
+        """Two things Takagi-Sugeno files say that a fuzzytune rule file needs said otherwise.
+
+        - An input with no terms (MATLAB's slcp1: used only by the linear outputs) gets one
+          term ``unused`` that no rule tests (1 over the range), since a fuzzytune variable
+          has at least one term; the outputs are unchanged.
+        - A Sugeno output whose range is empty (MATLAB ignores it) gets the range of the
+          values its terms take over the inputs' ranges (a linear function's extremes are at
+          the box's corners).
+        """
+        import itertools
+
+        for dv in self.inputs:
+            if (
+                not dv.terms
+                and all(math.isfinite(x) for x in dv.range)
+                and (dv.range[0] < dv.range[1])
+            ):
+                lo, hi = dv.range
+                dv.terms.append((Term("unused", "trap", {"a": lo, "b": lo, "c": hi, "d": hi}),
+                                 dv.line))  # fmt: skip
+                self.notes.append(
+                    f"input {dv.name} has no terms in the file (only the linear outputs use "
+                    "it); fuzzytune needs one, so a term 'unused' (1 over the range) that no "
+                    "rule tests was added"
+                )
+        corners = list(itertools.product(*(dv.range for dv in self.inputs)))
+        for dv in self.outputs:
+            kinds = {t.kind for t, _ in dv.terms}
+            if not kinds or not kinds <= {"constant", "linear"} or dv.range[0] < dv.range[1]:
+                continue
+            values = []
+            for t, _ in dv.terms:
+                if t.kind == "constant":
+                    values.append(t.params["value"])
+                elif len(t.coefficients) == len(self.inputs) + 1:
+                    for c in corners:
+                        values.append(sum(a * x for a, x in zip(t.coefficients, c))
+                                      + t.coefficients[-1])  # fmt: skip
+            if not values or not all(math.isfinite(v) for v in values):
+                continue
+            lo, hi = min(values), max(values)
+            if lo == hi:
+                lo, hi = lo - 1.0, hi + 1.0
+            self.notes.append(
+                f"output {dv.name}: range [{fmt(dv.range[0])}, {fmt(dv.range[1])}] is empty "
+                f"(a Sugeno output's range is not used); set to the values its terms take over "
+                f"the inputs' ranges, [{fmt(lo)}, {fmt(hi)}]"
+            )
+            dv.range = (lo, hi)
+
     def build(self) -> RuleBase:
         """The validated rule base; validation errors name the source file and line."""
         locations: dict[str, int] = {}
+        self.resolve_output_methods(locations)
+        self.complete_sugeno()
         for attr, line in self.method_lines.items():
             if line is not None:
                 key = {"and_": "and", "or_": "or"}.get(attr, attr)
@@ -197,6 +365,7 @@ class Draft:
                         tuple(t for t, _ in dv.terms),
                         dv.description,
                         dv.default,
+                        **dv.methods,  # type: ignore[arg-type]
                     )
                 )
             variables[section] = tuple(out)
@@ -220,7 +389,7 @@ class Draft:
         )
         bad = errors(check(rb, coverage=False))
         if bad:
-            raise InterchangeError(bad)
+            raise InterchangeError(bad[:1])  # one line: the first problem
         return rb
 
 
@@ -246,6 +415,7 @@ FL_KINDS: dict[str, tuple[str, tuple[str, ...]]] = {
 }
 #: fuzzytune kind -> fuzzylite class (the inverse of FL_KINDS).
 KIND_TO_FL = {kind: cls for cls, (kind, _) in FL_KINDS.items()}
+KIND_TO_FL.update({"pwl": "Discrete", "constant": "Constant", "linear": "Linear"})
 #: fuzzylite classes that exist but have no fuzzytune kind (refused by name).
 FL_UNMAPPED = (
     "Arc",
@@ -253,7 +423,6 @@ FL_UNMAPPED = (
     "Concave",
     "Constant",
     "Cosine",
-    "Discrete",
     "Function",
     "Linear",
     "SemiEllipse",
@@ -278,6 +447,8 @@ def fl_term(
     ``trap`` that is identical over the variable's range (noted in ``notes``).
     """
     where = f"term '{name}'"
+    if cls == "Discrete":
+        return discrete_term(values, name, source, line, where)
     if cls in ("Ramp", "Rectangle"):
         n = 2
     elif cls in FL_KINDS:
@@ -332,6 +503,27 @@ def fl_term(
         notes.append(f"{where}: infinite corner replaced by the range end (same on the range)")
         return _finite_trap(clamp_shoulders(params, lo, hi), name, where, source, line)
     return Term(name, kind, {k: params[k] for k in _order(kind)})
+
+
+def discrete_term(
+    values: Sequence[float], name: str, source: str, line: int | None, where: str
+) -> Term:
+    """fuzzylite ``Discrete x1 y1 x2 y2 ...`` (``numpy.interp`` of its pairs) as a ``pwl``."""
+    v = [float(x) for x in values]
+    if len(v) % 2:
+        if v[-1] != 1.0:
+            refuse(source, line, f"{where}: height {fmt(v[-1])} is not 1; fuzzytune terms "
+                   "reach 1 (a scaled term is not expressible)")  # fmt: skip
+        v = v[:-1]
+    if not v:
+        refuse(source, line, f"{where}: Discrete needs x y pairs")
+    if not all(math.isfinite(x) for x in v):
+        refuse(source, line, f"{where}: Discrete values must be finite numbers")
+    points = tuple(zip(v[0::2], v[1::2]))
+    if any(b[0] < a[0] for a, b in zip(points, points[1:])):
+        refuse(source, line, f"{where}: Discrete x values must not decrease (fuzzylite's "
+               "binary search needs them sorted)")  # fmt: skip
+    return Term(name, "pwl", {}, points=points)
 
 
 def _finite_trap(
@@ -389,30 +581,66 @@ def push_negations(expr: Expr, and_: str, or_: str, source: str, what: str) -> E
     return walk(expr, False)
 
 
-def header_comment(source: str, fmt_name: str, notes: Iterable[str]) -> str:
-    """The comment lines put on top of an imported rule file."""
-    from fuzzytune import __version__
-
-    lines = [
-        f"# Imported from {fmt_name} file {source} by fuzzytune {__version__}",
-        "# (fuzzytune import; mapping: docs/interchange.md). Numbers are the file's, exactly.",
-    ]
+def header_comment(source: str, fmt_name: str, notes: Iterable[str], dialect: str = "") -> str:
+    """The comment lines put on top of an imported rule file (the file's name, no path)."""
     import textwrap
 
+    from fuzzytune import __version__
+
+    name = Path(source).name or source
+    lines = [
+        f"# Imported from {fmt_name} file {name} by fuzzytune {__version__}",
+        *(
+            [f"# dialect: {dialect} (its defaults are applied; each is noted below)"]
+            if dialect
+            else []
+        ),  # fmt: skip
+        "# (fuzzytune import; mapping: docs/interchange.md). Numbers are the file's, exactly.",
+    ]
     for n in notes:
         lines += textwrap.wrap(n, 96, initial_indent="# note: ", subsequent_indent="#   ")
     return "\n".join(lines) + "\n"
 
 
-def to_toml(rb: RuleBase, notes: Sequence[str], fmt_name: str) -> str:
+def to_toml(rb: RuleBase, notes: Sequence[str], fmt_name: str, dialect: str = "") -> str:
     """The imported rule base as a rule file: header comments, then the fresh document."""
     from fuzzytune.formats.toml import dumps_rulebase, loads_rulebase
 
-    text = header_comment(rb.source, fmt_name, notes) + dumps_rulebase(rb)
+    text = header_comment(rb.source, fmt_name, notes, dialect) + dumps_rulebase(rb)
     back = loads_rulebase(text, source="<imported>")
     if back != rb:
         refuse(rb.source, None, "the imported rule base does not survive the TOML round trip")
     return text
+
+
+def parse_file(
+    path: str | os.PathLike[str],
+    what: str,
+    parse: Callable[[str, str], tuple[RuleBase, list[str], str]],
+) -> tuple[RuleBase, list[str], str]:
+    """Read ``path`` safely (:func:`read_source`) and ``parse(text, source)``.
+
+    ``parse`` returns the rule base, its notes and the dialect. When the file was not UTF-8
+    and was read as Windows-1252, the notes say so, and so does any refusal (a syntax error
+    in such a file may be an encoding problem).
+    """
+    source = os.fspath(path)
+    text, enc_notes = read_source(path, what)
+    try:
+        rb, notes, dialect = parse(text, source)
+    except InterchangeError as err:
+        if not enc_notes:
+            raise
+        issue = err.issues[0]
+        raise InterchangeError(
+            [Issue(issue.path, f"{issue.message} (note: {enc_notes[0]})", issue.source, issue.line)]
+        ) from None
+    return rb, enc_notes + notes, dialect
+
+
+def simple_name(source: str) -> str:
+    """A file name without its folders, for headers of written files (no machine paths)."""
+    return Path(source).name or source
 
 
 def flat_connective(expr: Expr) -> Expr:

@@ -43,17 +43,23 @@ from typing import NoReturn
 
 from fuzzytune.formats._interchange import (
     FL_HEDGES,
+    MAX_NESTING,
+    MAX_RULES,
+    MAX_TERMS,
+    MAX_VARIABLES,
     Draft,
     DraftVariable,
     InterchangeError,
+    check_count,
     check_methods,
     fl_term,
     fmt,
     identifier,
+    parse_file,
     parse_number,
     push_negations,
-    read_text,
     refuse,
+    simple_name,
     to_toml,
     write_expr,
     write_file,
@@ -64,8 +70,14 @@ __all__ = ["InterchangeError", "load_fcl", "loads_fcl", "dumps_fcl", "save_fcl",
 
 _AND = {"MIN": "min", "PROD": "prod"}
 _OR = {"MAX": "max", "ASUM": "probor", "PROBOR": "probor"}
-_ACCU = {"MAX": "max", "ASUM": "probor", "PROBOR": "probor"}
+_ACCU = {"MAX": "max", "ASUM": "probor", "PROBOR": "probor", "SUM": "sum"}
 _METHOD = {"COG": "centroid", "COA": "bisector", "MM": "mom", "LM": "som", "RM": "lom"}
+#: jFuzzyLogic pairs AND and OR (RuleBlock.fclTree): the last of them given sets both
+_JFL_PAIR = {("AND", "MIN"): ("min", "max"), ("AND", "PROD"): ("prod", "probor"),
+             ("OR", "MAX"): ("min", "max"), ("OR", "ASUM"): ("prod", "probor")}  # fmt: skip
+#: jFuzzyLogic's term keywords (Fcl.g) -> number of parameters
+_JFL_TERMS = {"TRIAN": 3, "TRAPE": 4, "GAUSS": 2, "GAUSS2": 4, "GBELL": 3, "SIGM": 2,
+              "DSIGM": 4, "COSINE": 2}  # fmt: skip
 _BLOCKS = {
     "VAR_INPUT": "END_VAR",
     "VAR_OUTPUT": "END_VAR",
@@ -83,11 +95,14 @@ KEYWORDS = frozenset(
     }
 )  # fmt: skip
 _WORDS = {"is": "IS", "not": "NOT", "and": "AND", "or": "OR"}
+# A number never ends with the '.' of a '..' (RANGE := (-50..50) is -50 .. 50).
 _TOKEN = re.compile(
-    r"\(\*.*?\*\)|//[^\n]*|#[^\n]*|(?P<tok>:=|\.\.|[():;,]|[A-Za-z_][A-Za-z0-9_]*|"
-    r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|\S)|\s+",
+    r"\(\*.*?\*\)|/\*.*?\*/|//[^\n]*|#[^\n]*|(?P<tok>:=|\.\.|"
+    r"[+-]?(?:\d+\.\d+|\d+\.(?![.\d])|\d+|\.\d+)(?:[eE][+-]?\d+)?|"
+    r"[():;,*/+^%-]|[A-Za-z_][A-Za-z0-9_]*|\S)|\s+",
     re.DOTALL,
 )
+_FL_MARK = re.compile(r"generated with fuzzylite\s*([\d.]*\d)")
 
 
 @dataclass
@@ -105,7 +120,13 @@ class _Reader:
         self.source = source
         self.draft = Draft(source, "IEC 61131-7 FCL")
         self.notes = self.draft.notes
-        self.tokens = self.lex(text.replace("\r\n", "\n").replace("\r", "\n"))
+        text = text.replace("\r\n", "\n").replace("\r", "\n")
+        mark = _FL_MARK.search(text)
+        self.fuzzytune = text.lstrip().startswith("(* written by fuzzytune")
+        #: "fuzzylite X", "jFuzzyLogic" or "IEC 61131-7" (decides the defaults; see finish)
+        self.dialect = f"fuzzylite {mark.group(1)}" if mark else ""
+        self.jfl_signs: list[str] = []  # constructs only jFuzzyLogic writes
+        self.tokens = self.lex(text)
         self.pos = 0
         self.vars: dict[str, DraftVariable] = {}  # lower-case FCL name -> variable
         self.kind: dict[str, str] = {}  # lower-case name -> "input" / "output"
@@ -113,7 +134,13 @@ class _Reader:
         self.terms: dict[str, dict[str, str]] = {}  # lower var -> lower term -> name
         self.ranged: set[str] = set()
         self.raw_terms: dict[str, list] = {}
-        self.rules: list[tuple[int, int]] = []  # token spans of the RULE statements
+        self.rules: list[tuple[int, int, bool]] = []  # token spans of the RULE statements
+        self.no_semicolon = 0
+        self.pair: tuple[str, str, int] | None = None  # last AND/OR statement
+        self.and_or: dict[str, tuple[str, int]] = {}
+        self.accu_given = False
+        self.act_given = False
+        self.methods_given: set[str] = set()
 
     def fail(self, line: int | None, message: str) -> NoReturn:
         refuse(self.source, line, message)
@@ -123,8 +150,11 @@ class _Reader:
         line = 1
         pos = 0
         while pos < len(text):
-            if text.startswith("(*", pos) and text.find("*)", pos + 2) < 0:
-                self.fail(line, "a comment '(*' is never closed with '*)'")
+            for start, end in (("(*", "*)"), ("/*", "*/")):
+                if text.startswith(start, pos) and text.find(end, pos + 2) < 0:
+                    self.fail(line, f"a comment '{start}' is never closed with '{end}'")
+            if text.startswith("/*", pos):
+                self.jfl_signs.append("/* */ comments")
             m = _TOKEN.match(text, pos)
             assert m is not None
             if m.group("tok") is not None:
@@ -165,10 +195,19 @@ class _Reader:
 
     # -- structure ---------------------------------------------------------------------------
     def run(self) -> RuleBase:
-        self.take("FUNCTION_BLOCK", "'FUNCTION_BLOCK'")
+        fb = self.take("FUNCTION_BLOCK", "'FUNCTION_BLOCK'")
         tok = self.peek()
         if tok is not None and tok.up not in _BLOCKS and tok.up != "END_FUNCTION_BLOCK":
-            self.draft.name = self.name("the function block's name").text
+            words = [self.name("the function block's name").text]
+            # fuzzylite 5 writes the engine's name as it is, spaces and dashes included
+            while (
+                (nxt := self.peek()) is not None and nxt.line == fb.line and (nxt.up not in _BLOCKS)
+            ):
+                words.append(self.take().text)
+            self.draft.name = " ".join(words) if len(words) > 1 else words[0]
+            if len(words) > 1:
+                self.notes.append(f"the function block's name is the rest of its line: "
+                                  f"{self.draft.name!r} (fuzzylite 5 writes names so)")  # fmt: skip
         while True:
             tok = self.take(what="a block (VAR_INPUT, FUZZIFY, ...) or END_FUNCTION_BLOCK")
             if tok.up == "END_FUNCTION_BLOCK":
@@ -186,6 +225,8 @@ class _Reader:
                     f"END_FUNCTION_BLOCK, got {tok.text!r}",
                 )
         if (nxt := self.peek()) is not None:
+            if nxt.up == "FUNCTION_BLOCK":
+                self.fail(nxt.line, "a second FUNCTION_BLOCK (fuzzytune reads one per file)")
             self.fail(nxt.line, f"unexpected {nxt.text!r} after END_FUNCTION_BLOCK")
         return self.finish()
 
@@ -207,6 +248,7 @@ class _Reader:
                           "are case-insensitive)")  # fmt: skip
             if low in KEYWORDS:
                 self.fail(name.line, f"variable name {name.text!r} is an FCL keyword")
+            check_count(self.source, name.line, "variables", len(self.vars) + 1, MAX_VARIABLES)
             var = DraftVariable(
                 identifier(name.text, self.taken, self.notes, "variable"),
                 (math.nan, math.nan),
@@ -217,6 +259,23 @@ class _Reader:
             self.terms[low] = {}
             self.raw_terms[low] = []
             (self.draft.inputs if kind == "input" else self.draft.outputs).append(var)
+            if (nxt := self.peek()) is not None and nxt.up == "RANGE":
+                # jFuzzyLogic: var_def : ID ':' REAL ';' (range)?
+                self.jfl_signs.append("RANGE in VAR_INPUT/VAR_OUTPUT")
+                self.range(self.take(), low, var)
+
+    def range(self, tok: _Tok, low: str, var: DraftVariable) -> None:
+        self.take(":=", "':=' after RANGE")
+        self.take("(", "'(' (RANGE := (LOW .. HIGH))")
+        lo = self.number("the range's low end")
+        self.take("..", "'..' between LOW and HIGH")
+        hi = self.number("the range's high end")
+        self.take(")", "')'")
+        self.take(";", "';'")
+        if low in self.ranged and var.range != (lo, hi):
+            self.fail(tok.line, f"a second RANGE for {var.name!r} (line {var.range_line})")
+        var.range, var.range_line = (lo, hi), tok.line
+        self.ranged.add(low)
 
     def variable(self, what: str, kind: str) -> tuple[str, DraftVariable, int]:
         tok = self.name(what)
@@ -243,25 +302,22 @@ class _Reader:
                     self.fail(tok.line, f"{tok.text} is given twice (line {seen[key]})")
                 seen[key] = tok.line
             if key == "TERM":
-                self.term(low, var)
+                self.term(low, var, is_output)
             elif key == "RANGE":
-                self.take(":=", "':=' after RANGE")
-                self.take("(", "'(' (RANGE := (LOW .. HIGH))")
-                lo = self.number("the range's low end")
-                self.take("..", "'..' between LOW and HIGH")
-                hi = self.number("the range's high end")
-                self.take(")", "')'")
-                self.take(";", "';'")
-                var.range, var.range_line = (lo, hi), tok.line
-                self.ranged.add(low)
+                self.range(tok, low, var)
             elif is_output and key == "METHOD":
                 self.take(":", "':' after METHOD")
                 m = self.take(what="a defuzzification method")
-                if m.up == "COGS":
-                    self.fail(m.line, "METHOD : COGS (singletons) has no fuzzytune equivalent")
-                if m.up not in _METHOD:
-                    self.fail(m.line, f"METHOD : {m.text} (expected one of {', '.join(_METHOD)})")
-                self.draft.set_method("defuzzification", _METHOD[m.up], m.line)
+                if m.up in ("COGS", "COGF", "COGSS"):
+                    method = m.up.lower()
+                    if m.up == "COGF":
+                        self.jfl_signs.append("METHOD : COGF")
+                elif m.up in _METHOD:
+                    method = _METHOD[m.up]
+                else:
+                    self.fail(m.line, f"METHOD : {m.text} (expected one of "
+                              f"{', '.join(_METHOD)}, COGS, COGF; fuzzylite's COGSS)")  # fmt: skip
+                var.set_method("defuzzification", method, m.line, self.source)
                 self.take(";", "';'")
             elif is_output and key == "DEFAULT":
                 self.take(":=", "':=' after DEFAULT")
@@ -272,6 +328,9 @@ class _Reader:
                 v = parse_number(value.text, self.source, value.line, "DEFAULT", special=True)
                 if v == v:  # fuzzylite writes nan for "no default"
                     var.default, var.default_line = v, value.line
+                if (nxt := self.peek()) is not None and nxt.text == "|":
+                    self.fail(nxt.line, "DEFAULT := ... | NC (keep the last output) is "
+                              "stateful; fuzzytune outputs are not")  # fmt: skip
                 self.take(";", "';'")
             elif key == "LOCK":
                 self.take(":", "':' after LOCK")
@@ -286,7 +345,7 @@ class _Reader:
             elif key == "ENABLED":
                 self.enabled()
             elif is_output and key == "ACCU":
-                self.accu()
+                var.set_method("aggregation", self.accu(), tok.line, self.source)
             else:
                 self.fail(tok.line, f"unexpected {tok.text!r} in {start.text} {var.name}")
 
@@ -297,7 +356,7 @@ class _Reader:
             self.fail(value.line, f"ENABLED : {value.text} (only enabled blocks are expressible)")
         self.take(";", "';'")
 
-    def accu(self) -> None:
+    def accu(self) -> str:
         self.take(":", "':' after ACCU")
         a = self.take(what="an accumulation method")
         if a.up not in _ACCU:
@@ -306,23 +365,37 @@ class _Reader:
                 f"ACCU : {a.text} has no fuzzytune equivalent (fuzzytune reads "
                 f"{', '.join(_ACCU)}; BSUM and NSUM are bounded/normalised sums)",
             )
-        self.draft.set_method("aggregation", _ACCU[a.up], a.line)
+        if a.up == "SUM":
+            self.jfl_signs.append("ACCU : SUM")
+        self.accu_given = True
         self.take(";", "';'")
+        return _ACCU[a.up]
 
-    def term(self, low: str, var: DraftVariable) -> None:
+    def term(self, low: str, var: DraftVariable, is_output: bool) -> None:
         name = self.name("the term's name")
         self.take(":=", "':=' after the term's name")
+        check_count(self.source, name.line, "terms in one variable", len(self.raw_terms[low]) + 1,
+                    MAX_TERMS)  # fmt: skip
         tok = self.peek()
+        spec: tuple
         if tok is not None and tok.text == "(":
-            points = []
-            while (nxt := self.peek()) is not None and nxt.text == "(":
-                self.take("(")
-                x = self.number("a point's abscissa")
-                self.take(",", "',' between a point's abscissa and degree")
-                mu = self.number("a point's degree")
-                self.take(")", "')' after a point")
-                points.append((x, mu))
-            spec: tuple = ("points", points)
+            spec = ("points", self.points())
+        elif tok is not None and tok.up == "SINGLETONS":
+            self.take()
+            self.jfl_signs.append("SINGLETONS")
+            spec = ("singletons", self.points())
+        elif tok is not None and tok.up == "FUNCTION":
+            self.take()
+            self.jfl_signs.append("FUNCTION terms")
+            start = self.pos
+            while (nxt := self.peek()) is not None and nxt.text != ";":
+                self.pos += 1
+            spec = ("function", start, self.pos)
+        elif tok is not None and tok.up in _JFL_TERMS:
+            cls = self.take().up
+            self.jfl_signs.append(cls)
+            values = [self.number(f"a parameter of {cls}") for _ in range(_JFL_TERMS[cls])]
+            spec = ("jfl", cls, values)
         elif tok is not None and re.fullmatch(r"[A-Za-z_]\w*", tok.text):
             cls = self.take().text
             values = []
@@ -330,13 +403,30 @@ class _Reader:
                 values.append(self.number(f"a parameter of {cls}"))
             spec = ("class", cls, values)
         elif tok is not None and re.fullmatch(r"[+-]?[\d.][\d.eE+-]*", tok.text):
-            self.fail(tok.line, f"term {name.text!r}: a singleton has no fuzzytune kind")
+            spec = ("singleton", self.number("the singleton's value"))
         else:
             self.fail(name.line, f"term {name.text!r}: expected points (x, mu) ... or a term class")
         self.take(";", "';' after the term")
-        if name.text.lower() in self.terms[low]:
-            self.fail(name.line, f"term {name.text!r} is declared twice in {var.name!r}")
+        if any(n.text.lower() == name.text.lower() for n, _ in self.raw_terms[low]):
+            if not self.dialect.startswith("fuzzylite"):
+                self.fail(name.line, f"term {name.text!r} is declared twice in {var.name!r}")
+            self.notes.append(
+                f"line {name.line}: term {name.text!r} is declared twice in {var.name!r}; "
+                "fuzzylite's rules name the first term of a name (Variable::getTerm; its .fld "
+                "tables agree), so this one is renamed and no rule names it"
+            )
         self.raw_terms[low].append((name, spec))
+
+    def points(self) -> list[tuple[float, float]]:
+        points = []
+        while (nxt := self.peek()) is not None and nxt.text == "(":
+            self.take("(")
+            x = self.number("a point's abscissa")
+            self.take(",", "',' between a point's abscissa and degree")
+            mu = self.number("a point's degree")
+            self.take(")", "')' after a point")
+            points.append((x, mu))
+        return points
 
     def ruleblock(self) -> None:
         tok = self.peek()
@@ -356,11 +446,19 @@ class _Reader:
                 if m.up not in table:
                     self.fail(m.line, f"{tok.text} : {m.text} has no fuzzytune equivalent "
                               f"(expected one of {', '.join(table)})")  # fmt: skip
-                attr = {"AND": "and_", "OR": "or_", "ACT": "implication"}[key]
-                self.draft.set_method(attr, table[m.up], m.line)
+                if key == "ACT":
+                    self.draft.set_method("implication", table[m.up], m.line)
+                    self.act_given = True
+                else:
+                    if key in self.and_or and self.and_or[key][0] != m.up:
+                        self.fail(m.line, f"{key} : {m.up} differs from {self.and_or[key][0]} "
+                                  f"(line {self.and_or[key][1]}); fuzzytune has one per rule "
+                                  "base")  # fmt: skip
+                    self.and_or[key] = (m.up, m.line)
+                    self.pair = (key, m.up, m.line)
                 self.take(";", "';'")
             elif key == "ACCU":
-                self.accu()
+                self.draft.set_method("aggregation", self.accu(), tok.line)
             elif key == "ENABLED":
                 self.enabled()
             elif key == "RULE":
@@ -369,60 +467,449 @@ class _Reader:
                 self.fail(tok.line, f"unexpected {tok.text!r} in RULEBLOCK")
 
     def rule_stub(self) -> None:
-        """Store the rule's tokens: terms may not all be known yet."""
+        """Store the rule's tokens: terms may not all be known yet.
+
+        fuzzylite's FCL exporter ends rules at the line end without ';': a rule then ends
+        before the next RULE or END_RULEBLOCK (both keywords, never names).
+        """
         start = self.pos - 1
         while (nxt := self.peek()) is not None and nxt.text != ";":
+            if nxt.up in ("RULE", "END_RULEBLOCK"):
+                self.no_semicolon += 1
+                self.rules.append((start, self.pos, False))
+                check_count(self.source, nxt.line, "rules", len(self.rules), MAX_RULES)
+                return
             self.pos += 1
         self.take(";", "';' at the end of the rule")
-        self.rules.append((start, self.pos))
+        self.rules.append((start, self.pos, True))
+        check_count(self.source, self.tokens[start].line, "rules", len(self.rules), MAX_RULES)
 
     # -- finishing ---------------------------------------------------------------------------
-    def finish(self) -> RuleBase:
+    def decide_dialect(self) -> None:
+        """fuzzylite (marked by its exporter's comment), jFuzzyLogic (its own constructs) or
+        plain IEC 61131-7, read with jFuzzyLogic's defaults: the standard leaves them to the
+        tool, and jFuzzyLogic is the reference implementation most FCL files are run with."""
+        if not self.dialect and self.fuzzytune:
+            self.dialect = "fuzzytune"
+        classes = any(spec[0] == "class" for terms in self.raw_terms.values()
+                      for _, spec in terms)  # fmt: skip
+        if not self.dialect and classes and not self.jfl_signs:
+            # fuzzylite 5 writes no header comment; its class-name terms are its extension
+            self.dialect = "fuzzylite 5"
+            self.notes.append("read as fuzzylite's dialect: class-name terms (its FCL "
+                              "extension), no header comment (fuzzylite 5)")  # fmt: skip
+        if not self.dialect:
+            self.dialect = "jFuzzyLogic" if self.jfl_signs else "IEC 61131-7"
+        self.draft.dialect = self.dialect
+        if self.jfl_signs and self.dialect == "jFuzzyLogic":
+            seen = ", ".join(dict.fromkeys(self.jfl_signs))
+            self.notes.append(f"read as jFuzzyLogic's dialect (it has {seen})")
+        if self.no_semicolon:
+            if not self.dialect.startswith("fuzzylite"):
+                start = next(st for st, _, semi in self.rules if not semi)
+                self.fail(self.tokens[start].line, "expected ';' at the end of the rule (only "
+                          "fuzzylite's FCL exporter ends rules without it)")  # fmt: skip
+            self.notes.append(
+                f"{self.no_semicolon} rules end without ';' (as fuzzylite's FCL exporter "
+                "writes them)"
+            )
+        fuzzylite = self.dialect.startswith(("fuzzylite", "fuzzytune"))
+        tool = self.dialect if fuzzylite else "jFuzzyLogic"
+        # AND and OR
+        if fuzzylite:
+            for key, attr in (("AND", "and_"), ("OR", "or_")):
+                if key in self.and_or:
+                    op, line = self.and_or[key]
+                    self.draft.set_method(attr, (_AND if key == "AND" else _OR)[op], line)
+        elif self.pair is not None:
+            key, op, line = self.pair
+            and_, or_ = _JFL_PAIR[(key, op)]
+            other = "OR" if key == "AND" else "AND"
+            given_other = self.and_or.get(other)
+            self.draft.set_method("and_", and_, line)
+            self.draft.set_method("or_", or_, line)
+            if given_other is None:
+                self.notes.append(
+                    f"line {line}: {key} : {op} without {other}: {tool} pairs them by De "
+                    f"Morgan, so {other} is {(or_ if other == 'OR' else and_)!r} "
+                    f"({'ASUM' if or_ == 'probor' and other == 'OR' else ''}"
+                    f"{'PROD' if and_ == 'prod' and other == 'AND' else ''}"
+                    f"{'MAX' if or_ == 'max' and other == 'OR' else ''}"
+                    f"{'MIN' if and_ == 'min' and other == 'AND' else ''})"
+                )
+            elif (and_, or_) != (_AND.get(self.and_or.get("AND", ("", 0))[0]),
+                                 _OR.get(self.and_or.get("OR", ("", 0))[0])):  # fmt: skip
+                self.notes.append(
+                    f"line {line}: {tool} sets AND and OR together from the last of them "
+                    f"({key} : {op}): and = {and_!r}, or = {or_!r}; the other line is overridden"
+                )
+        else:
+            self.notes.append(f"no AND/OR: {tool}'s default and = 'min', or = 'max'")
+
+    def implication(self) -> None:
+        """ACT: needed by Mamdani outputs only; the tool's default where absent."""
+        if self.act_given:
+            return
+        fuzzylite = self.dialect.startswith("fuzzylite")
+        tool = self.dialect if fuzzylite else "jFuzzyLogic"
+        mamdani = [v for v in self.draft.outputs
+                   if v.methods.get("defuzzification") not in ("wtaver", "wtsum")]  # fmt: skip
+        if not mamdani:
+            self.notes.append("no ACT: a Takagi-Sugeno system does not use an implication")
+            return
+        if fuzzylite:
+            self.fail(None, f"no ACT (implication) in the RULEBLOCK: {self.dialect} cannot "
+                      f"evaluate Mamdani output {mamdani[0].name!r} without it")  # fmt: skip
+        self.draft.set_method("implication", "min", None)
+        self.notes.append(f"no ACT: {tool}'s default implication 'min' (ACT : MIN)")
+
+    def output_methods(self) -> None:
+        """Each output's accumulation and defuzzifier, the tool's defaults where absent."""
+        fuzzylite = self.dialect.startswith("fuzzylite")
+        tool = self.dialect if fuzzylite else "jFuzzyLogic"
         for low, var in self.vars.items():
-            if not self.raw_terms[low]:
+            if self.kind[low] != "output":
+                continue
+            kinds = {"function" if (spec[0] == "class" and spec[1] in ("Constant", "Linear"))
+                     or (fuzzylite and spec[0] == "singleton") else spec[0]
+                     for _, spec in self.raw_terms[low]}  # fmt: skip
+            method = var.methods.get("defuzzification")
+            if fuzzylite and method in ("cogs", "cogss") and "function" in kinds:
+                # fuzzylite's FCL exporter: COGS = WeightedAverage, COGSS = WeightedSum
+                if kinds - {"function"}:
+                    self.fail(var.line, f"output {var.name!r}: Constant/Linear terms mixed with "
+                              "others")  # fmt: skip
+                var.methods["defuzzification"] = "wtaver" if method == "cogs" else "wtsum"
+                self.notes.append(f"{var.name}: fuzzylite's METHOD : {method.upper()} is its "
+                                  f"{'WeightedAverage' if method == 'cogs' else 'WeightedSum'} "
+                                  "(Takagi-Sugeno)")  # fmt: skip
+                self.method_line_fix(var)
+                continue
+            if method == "cogss":
+                self.fail(var.line, f"output {var.name!r}: METHOD : COGSS (fuzzylite's "
+                          "WeightedSum) needs Constant/Linear terms")  # fmt: skip
+            if method is None:
+                var.methods["defuzzification"] = method = "centroid"
+                self.notes.append(f"{var.name}: no METHOD: {tool}'s default COG (centroid)")
+            if "aggregation" not in var.methods and "aggregation" not in self.draft.methods:
+                if fuzzylite and method != "cogf":
+                    self.fail(var.line, f"output {var.name!r} has no ACCU: {self.dialect} "
+                              "cannot aggregate without it")  # fmt: skip
+                var.methods["aggregation"] = "sum"
+                self.notes.append(
+                    f"{var.name}: no ACCU: {tool} accumulates with SUM (RuleBlock.fclTree "
+                    "default), aggregation = 'sum'"
+                )
+            if method == "cogs":
+                if kinds - {"singleton", "singletons"}:
+                    where = var.method_lines.get("defuzzification") or var.line
+                    self.fail(where, f"output {var.name!r}: METHOD : COGS needs singleton "
+                              "terms only")  # fmt: skip
+                var.methods["defuzzification"] = "centroid"
+                self.notes.append(f"{var.name}: COGS over singletons read as centroid of the "
+                                  "singleton terms (the same sum(h v) / sum(h))")  # fmt: skip
+            elif method == "cogf":
+                if kinds - {"function", "singleton"}:
+                    self.fail(var.line, f"output {var.name!r}: METHOD : COGF needs FUNCTION "
+                              "terms only")  # fmt: skip
+                var.methods["defuzzification"] = "wtaver"
+            elif kinds & {"singleton", "singletons"} and not kinds - {"singleton", "singletons"}:
+                if not fuzzylite:
+                    self.fail(var.line, f"output {var.name!r}: singleton terms with METHOD : "
+                              f"{_INV_METHOD.get(str(method), str(method)).upper()}: "
+                              "jFuzzyLogic samples singletons on its grid; expected METHOD : "
+                              "COGS")  # fmt: skip
+            elif kinds & {"function"}:
+                self.fail(var.line, f"output {var.name!r}: FUNCTION terms need METHOD : COGF")
+            self.method_line_fix(var)
+
+    def method_line_fix(self, var: DraftVariable) -> None:
+        for attr in ("defuzzification", "aggregation"):
+            var.method_lines.setdefault(attr, var.line)
+
+    def universe(self, low: str, var: DraftVariable) -> None:
+        """A variable without RANGE: the union of its terms' universes, as jFuzzyLogic
+        estimates them (Variable.estimateUniverse: gauss mean +- 4 sigma, ...)."""
+        lows, highs = [], []
+        for _, spec in self.raw_terms[low]:
+            if spec[0] in ("points", "singletons"):
+                xs = [x for x, _ in spec[1]]
+                lows.append(min(xs, default=math.nan))
+                highs.append(max(xs, default=math.nan))
+            elif spec[0] == "singleton":
+                lows.append(spec[1])
+                highs.append(spec[1])
+            elif spec[0] == "jfl":
+                lo_, hi_ = _jfl_universe(spec[1], spec[2])
+                lows.append(lo_)
+                highs.append(hi_)
+        if not lows or not all(math.isfinite(v) for v in lows + highs):
+            self.fail(var.line, f"variable {var.name!r} has no RANGE := (LOW .. HIGH) and its "
+                      "terms give none")  # fmt: skip
+        lo, hi = min(lows), max(highs)
+        how = "that of its terms (jFuzzyLogic's estimate)"
+        if lo == hi:
+            lo, hi = lo - 1.0, hi + 1.0
+            how = "its one value +- 1 (a single singleton; COGS does not use the range)"
+        var.range = (lo, hi)
+        self.notes.append(f"{var.name} has no RANGE: its range is {how}, [{fmt(lo)}, {fmt(hi)}]")
+
+    def finish(self) -> RuleBase:
+        self.decide_dialect()
+        functions: list[tuple[str, DraftVariable]] = []
+        for low, var in self.vars.items():
+            if not self.raw_terms[low] and (self.kind[low] == "output" or low not in self.ranged):
                 self.fail(var.line, f"variable {var.name!r} has no terms (FUZZIFY/DEFUZZIFY)")
             if low not in self.ranged:
-                xs = [x for _, spec in self.raw_terms[low] if spec[0] == "points"
-                      for x, _ in spec[1]]  # fmt: skip
-                if len(set(xs)) < 2:
-                    self.fail(var.line, f"variable {var.name!r} has no RANGE := (LOW .. HIGH)")
-                var.range = (min(xs), max(xs))
-                self.notes.append(
-                    f"{var.name} has no RANGE: its range is that of its points, "
-                    f"[{fmt(var.range[0])}, {fmt(var.range[1])}]"
-                )
+                if any(spec[0] == "function" for _, spec in self.raw_terms[low]):
+                    functions.append((low, var))
+                    continue
+                self.universe(low, var)
+        for low, var in functions:
+            self.function_range(low, var)
+        for low, var in self.vars.items():
             taken: set[str] = set()
             for name, spec in self.raw_terms[low]:
                 tname = identifier(name.text, taken, self.notes, f"term of {var.name}:")
-                self.terms[low][name.text.lower()] = tname
-                if spec[0] == "points":
-                    term = self.points_term(tname, spec[1], var.range, name.line)
-                else:
-                    term = fl_term(spec[1], spec[2], tname, var.range, self.source, name.line,
-                                   self.notes)  # fmt: skip
-                var.terms.append((term, name.line))
+                # the first of a name: fuzzylite (C++, the only FCL writer of its dialect)
+                self.terms[low].setdefault(name.text.lower(), tname)
+                var.terms.append((self.make_term(tname, spec, var, low, name.line), name.line))
         if not self.draft.inputs or not self.draft.outputs:
             self.fail(None, "the function block needs VAR_INPUT and VAR_OUTPUT variables")
-        for start, _end in self.rules:
+        self.output_methods()
+        self.implication()
+        left_to_right = not self.dialect.startswith(("fuzzylite", "fuzzytune"))
+        mixed = 0
+        for start, _end, semicolon in self.rules:
             self.pos = start
             line = self.tokens[start].line
-            self.draft.rules.append((self.rule(), line))
+            rule, was_mixed = self.rule(semicolon, left_to_right)
+            mixed += was_mixed
+            self.draft.rules.append((rule, line))
+        if mixed:
+            self.notes.append(
+                f"{mixed} rules mix AND and OR without parentheses: read left to right, as "
+                "jFuzzyLogic's grammar does (condition : subcondition ((AND|OR) subcondition)*)"
+            )
+        self.check_cogf()
         return self.draft.build()
+
+    def check_cogf(self) -> None:
+        """COGF (jFuzzyLogic) accumulates the rules' degrees per function value: the same
+        as Sugeno's weighted average when each term is concluded by one rule at most or
+        the accumulation is SUM."""
+        for var in self.draft.outputs:
+            if var.methods.get("defuzzification") not in ("wtaver", "wtsum"):
+                continue
+            agg = var.methods.get("aggregation", self.draft.methods.get("aggregation"))
+            if agg in (None, "sum"):
+                continue
+            counts: dict[str, int] = {}
+            for rule, _ in self.draft.rules:
+                for out, term in rule.consequents:
+                    if out == var.name:
+                        counts[term] = counts.get(term, 0) + 1
+            many = [t for t, n in counts.items() if n > 1]
+            if many:
+                self.fail(var.line, f"output {var.name!r}: METHOD : COGF with ACCU {agg!r} and "
+                          f"term {many[0]!r} concluded by several rules has no fuzzytune "
+                          f"equivalent ({self.dialect} aggregates their degrees "
+                          "first)")  # fmt: skip
+            var.methods.pop("aggregation", None)
+
+    def function_range(self, low: str, var: DraftVariable) -> None:
+        """An output of FUNCTION terms without RANGE: the values the functions take over the
+        inputs' ranges (a linear function's extremes are at the corners)."""
+        import itertools
+
+        lo, hi = math.inf, -math.inf
+        ranges = [v.range for v in self.draft.inputs]
+        for name, spec in self.raw_terms[low]:
+            coef = self.linear(spec, name)
+            for corner in itertools.product(*ranges):
+                z = sum(c * x for c, x in zip(coef, corner)) + coef[-1]
+                lo, hi = min(lo, z), max(hi, z)
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            self.fail(var.line, f"output {var.name!r} has no RANGE and its functions give none")
+        if lo == hi:
+            lo, hi = lo - 1.0, hi + 1.0
+        var.range = (lo, hi)
+        self.notes.append(
+            f"{var.name} has no RANGE: its range is that of its functions over the inputs' "
+            f"ranges, [{fmt(lo)}, {fmt(hi)}]"
+        )
+
+    def linear(self, spec: tuple, name: _Tok) -> list[float]:
+        """A FUNCTION term's coefficients (one per input, then the constant), or refuse."""
+        if spec[0] == "singleton":
+            return [0.0] * len(self.draft.inputs) + [spec[1]]
+        saved = self.pos
+        self.pos, end = spec[1], spec[2]
+        inputs = {v.name.lower(): i for i, v in enumerate(self.draft.inputs)}
+        lows = {low: inputs[var.name.lower()] for low, var in self.vars.items()
+                if self.kind[low] == "input"}  # fmt: skip
+        n = len(self.draft.inputs)
+        where = f"term {name.text!r}"
+
+        def fail_nonlinear(tok: _Tok | None) -> NoReturn:
+            self.fail(tok.line if tok else name.line, f"{where}: FUNCTION "
+                      f"{'is empty' if tok is None else repr(tok.text) + ' is not linear'}: "
+                      "fuzzytune reads linear functions of the inputs (Takagi-Sugeno)")  # fmt: skip
+
+        def at_end() -> bool:
+            return self.pos >= end
+
+        def atom(depth: int) -> list[float]:
+            if depth > MAX_NESTING:
+                self.fail(name.line, f"{where}: FUNCTION nested more than {MAX_NESTING} levels")
+            tok = None if at_end() else self.take()
+            if tok is None:
+                fail_nonlinear(None)
+            if tok.text == "(":
+                v = expr(depth + 1)
+                if at_end() or self.take().text != ")":
+                    fail_nonlinear(tok)
+                return v
+            if tok.text in ("-", "+"):
+                v = atom(depth + 1)
+                return [-c for c in v] if tok.text == "-" else v
+            if tok.text.lower() in lows:
+                v = [0.0] * (n + 1)
+                v[lows[tok.text.lower()]] = 1.0
+                return v
+            if re.fullmatch(r"[+-]?[\d.][\d.eE+-]*", tok.text):
+                return [0.0] * n + [parse_number(tok.text, self.source, tok.line, where)]
+            fail_nonlinear(tok)
+
+        def product(depth: int) -> list[float]:
+            v = atom(depth)
+            while not at_end() and self.tokens[self.pos].text in ("*", "/"):
+                op = self.take()
+                w = atom(depth)
+                v_const = not any(v[:n])
+                w_const = not any(w[:n])
+                if op.text == "*" and v_const:
+                    v = [v[-1] * c for c in w]
+                elif op.text == "*" and w_const:
+                    v = [c * w[-1] for c in v]
+                elif op.text == "/" and w_const and w[-1] != 0:
+                    v = [c / w[-1] for c in v]
+                else:
+                    fail_nonlinear(op)
+            return v
+
+        def expr(depth: int) -> list[float]:
+            v = product(depth)
+            while not at_end():
+                tok = self.tokens[self.pos]
+                if tok.text in ("+", "-"):
+                    self.take()
+                    w = product(depth)
+                    sign = 1.0 if tok.text == "+" else -1.0
+                elif re.fullmatch(r"[+-][\d.][\d.eE+-]*", tok.text):
+                    w = product(depth)  # "x -5": the sign belongs to the number
+                    sign = 1.0
+                else:
+                    break
+                v = [a + sign * b for a, b in zip(v, w)]
+            return v
+
+        coef = expr(0)
+        if not at_end():
+            fail_nonlinear(self.tokens[self.pos])
+        self.pos = saved
+        return coef
+
+    def make_term(self, tname: str, spec: tuple, var: DraftVariable, low: str, line: int) -> Term:
+        is_output = self.kind[low] == "output"
+        where = f"term {tname!r}"
+        if spec[0] == "points":
+            return self.points_term(tname, spec[1], var.range, line)
+        if spec[0] == "singleton" and is_output and self.dialect.startswith("fuzzylite"):
+            return Term(tname, "constant", {"value": spec[1]})  # fuzzylite's Constant
+        if spec[0] in ("singleton", "singletons"):
+            if spec[0] == "singletons":
+                pts = spec[1]
+                if len(pts) != 1 or pts[0][1] != 1.0:
+                    self.fail(line, f"{where}: SINGLETONS with {len(pts)} points or a degree "
+                              "other than 1 has no fuzzytune kind (one singleton of degree 1 "
+                              "per term)")  # fmt: skip
+                value = pts[0][0]
+            else:
+                value = spec[1]
+            if not is_output:
+                self.fail(line, f"{where}: a singleton on an input has no fuzzytune kind")
+            return Term(tname, "singleton", {"value": value})
+        if spec[0] == "function":
+            if not is_output:
+                self.fail(line, f"{where}: FUNCTION terms are Takagi-Sugeno outputs")
+            coef = self.linear(spec, _Tok(tname, line))
+            if not any(coef[:-1]):
+                return Term(tname, "constant", {"value": coef[-1]})
+            return Term(tname, "linear", {}, coefficients=tuple(coef))
+        if spec[0] == "jfl":
+            return self.jfl_term(tname, spec[1], spec[2], var.range, line)
+        if spec[1] in ("Constant", "Linear"):
+            if not is_output:
+                self.fail(line, f"{where}: {spec[1]} is a Takagi-Sugeno output term")
+            values = spec[2]
+            if spec[1] == "Constant":
+                if len(values) != 1:
+                    self.fail(line, f"{where}: Constant takes 1 parameter, got {len(values)}")
+                return Term(tname, "constant", {"value": values[0]})
+            n_in = len(self.draft.inputs)
+            if len(values) != n_in + 1:
+                self.fail(line, f"{where}: Linear takes one coefficient per input and the "
+                          f"constant ({n_in + 1}), got {len(values)}")  # fmt: skip
+            return Term(tname, "linear", {}, coefficients=tuple(values))
+        return fl_term(spec[1], spec[2], tname, var.range, self.source, line, self.notes)
+
+    def jfl_term(self, name: str, cls: str, v: list[float], rng: tuple[float, float],
+                 line: int) -> Term:  # fmt: skip
+        where = f"term {name!r}"
+        if cls == "TRIAN":
+            return Term(name, "tri", dict(zip("abc", v)))
+        if cls == "TRAPE":
+            return Term(name, "trap", dict(zip("abcd", v)))
+        if cls == "GAUSS":
+            return Term(name, "gauss", {"mean": v[0], "sigma": v[1]})
+        if cls == "GAUSS2":
+            if v[0] > v[2]:
+                self.fail(line, f"{where}: GAUSS2 with mean {fmt(v[0])} > mean2 {fmt(v[2])}: "
+                          "jFuzzyLogic's shape differs from MATLAB's gauss2mf there")  # fmt: skip
+            return Term(name, "gauss2", {"mean1": v[0], "sigma1": v[1], "mean2": v[2],
+                                         "sigma2": v[3]})  # fmt: skip
+        if cls == "GBELL":
+            return Term(name, "gbell", {"width": v[0], "slope": v[1], "center": v[2]})
+        if cls == "SIGM":
+            return Term(name, "sigmoid", {"center": v[1], "slope": v[0]})
+        if cls == "DSIGM":
+            a1, c1, a2, c2 = v
+            # jFuzzyLogic: max(s1 - s2, 0); fuzzytune: |s1 - s2|. Equal where s1 >= s2, i.e.
+            # where a1 (x - c1) >= a2 (x - c2): linear in x, so checked at the range's ends.
+            if all(a1 * (x - c1) >= a2 * (x - c2) for x in rng):
+                return Term(name, "dsigmoid", {"center1": c1, "slope1": a1, "center2": c2,
+                                               "slope2": a2})  # fmt: skip
+            self.fail(line, f"{where}: DSIGM {' '.join(fmt(x) for x in v)} is negative "
+                      "somewhere on the range, where jFuzzyLogic clips it to 0 and fuzzytune's "
+                      "dsigmoid takes |s1 - s2|")  # fmt: skip
+        self.fail(line, f"{where}: jFuzzyLogic {cls} has no fuzzytune membership kind")
 
     def points_term(self, name: str, points: list, rng: tuple[float, float], line: int) -> Term:
         where = f"term {name!r}"
+        if not points:
+            self.fail(line, f"{where}: no points")
         xs = [x for x, _ in points]
         if any(b < a for a, b in zip(xs, xs[1:])):
             self.fail(line, f"{where}: point abscissas must not decrease")
         mus = [mu for _, mu in points]
-        if any(mu not in (0.0, 1.0) for mu in mus):
-            self.fail(line, f"{where}: degrees other than 0 and 1 make a shape fuzzytune has "
-                      "no kind for (tri/trap points have degrees 0 and 1)")  # fmt: skip
-        shape = "".join("1" if mu else "0" for mu in mus)
+        if any(not 0.0 <= mu <= 1.0 for mu in mus):
+            self.fail(line, f"{where}: degrees must lie in [0, 1]")
+        shape = "".join("1" if mu == 1.0 else "0" if mu == 0.0 else "x" for mu in mus)
         m = re.fullmatch(r"(0*)(1+)(0*)", shape)
-        if not m:
-            self.fail(line, f"{where}: degrees {shape} are not one rise and one fall "
-                      "(not a tri or trap)")  # fmt: skip
+        strictly = all(b > a for a, b in zip(xs, xs[1:]))
+        if not m or not strictly or len(points) == 1:
+            return Term(name, "pwl", {}, points=tuple((float(x), float(y)) for x, y in points))
         first, last = m.start(2), m.end(2) - 1
         b, c = xs[first], xs[last]
         a = xs[first - 1] if m.group(1) else min(b, rng[0])
@@ -431,25 +918,41 @@ class _Reader:
         d = xs[last + 1] if m.group(3) else max(c, rng[1])
         if not m.group(3):
             c = d
+        if len(m.group(1)) > 1 or len(m.group(3)) > 1:
+            return Term(name, "pwl", {}, points=tuple((float(x), float(y)) for x, y in points))
         if b == c:
             return Term(name, "tri", {"a": a, "b": b, "c": d})
         return Term(name, "trap", {"a": a, "b": b, "c": c, "d": d})
 
-    def rule(self) -> Rule:
+    def rule(self, semicolon: bool, left_to_right: bool) -> tuple[Rule, bool]:
         self.take("RULE")
+        start_line = self.tokens[self.pos - 1].line
         if (nxt := self.peek()) is not None and nxt.text != ":":
             self.take(what="the rule's number")
         self.take(":", "':' after RULE n")
         self.take("IF", "'IF'")
+        depth = 0
+        mixed = False
+        # nesting is checked before parsing (no recursion deeper than MAX_NESTING)
+        i, level, run = self.pos, 0, 0
+        while i < len(self.tokens) and self.tokens[i].up not in ("THEN", ";", "RULE"):
+            t = self.tokens[i].up
+            level += (t == "(") - (t == ")")
+            run = run + 1 if t == "NOT" else (run if t == "(" else 0)
+            if level + run > MAX_NESTING:
+                self.fail(self.tokens[i].line, f"rule nested more than {MAX_NESTING} levels "
+                          "deep (parentheses and NOTs); expected a flatter rule")  # fmt: skip
+            i += 1
 
         def primary() -> Expr:
+            nonlocal depth
             tok = self.peek()
             if tok is not None and tok.up == "NOT":
                 self.take()
                 return Not(primary())
             if tok is not None and tok.text == "(":
                 self.take()
-                e = disjunction()
+                e = condition()
                 self.take(")", "')' to close '('")
                 return e
             var, term, neg = proposition("input")
@@ -486,31 +989,87 @@ class _Reader:
                 items.append(conjunction())
             return items[0] if len(items) == 1 else Or(tuple(items))
 
-        antecedent = disjunction()
+        def sequence() -> Expr:
+            """jFuzzyLogic: AND and OR bind alike, left to right."""
+            nonlocal mixed
+            e = primary()
+            ops: set[str] = set()
+            while (nxt := self.peek()) is not None and nxt.up in ("AND", "OR"):
+                op = self.take().up
+                ops.add(op)
+                right = primary()
+                cls = And if op == "AND" else Or
+                if isinstance(e, cls) and len(ops) == 1:
+                    e = cls((*e.items, right))
+                else:
+                    e = cls((e, right))
+            if len(ops) > 1:
+                mixed = True
+            return e
+
+        def condition() -> Expr:
+            return sequence() if left_to_right else disjunction()
+
+        antecedent = condition()
         self.take("THEN", "'THEN' after the condition")
         consequents = []
         while True:
             var, term, _ = proposition("output")
             consequents.append((var, term))
-            if (nxt := self.peek()) is None or nxt.text != ",":
+            nxt = self.peek()
+            # ',' (IEC) or 'and' (fuzzylite's exporter) between conclusions
+            if nxt is None or (nxt.text != "," and nxt.up != "AND"):
                 break
             self.take()
         weight = 1.0
         if (nxt := self.peek()) is not None and nxt.up == "WITH":
             self.take()
             weight = self.number("the rule's weight")
-        self.take(";", "';' at the end of the rule")
-        return Rule(antecedent, tuple(consequents), weight)
+        if semicolon:
+            self.take(";", "';' at the end of the rule")
+        elif (nxt := self.peek()) is not None and nxt.up not in ("RULE", "END_RULEBLOCK"):
+            self.fail(nxt.line, f"unexpected {nxt.text!r} in rule (line {start_line})")
+        return Rule(antecedent, tuple(consequents), weight), mixed
+
+
+def _jfl_universe(cls: str, v: list[float]) -> tuple[float, float]:
+    """jFuzzyLogic's estimateUniverse of one term (MembershipFunction*.java)."""
+    if cls == "TRIAN":
+        return v[0], v[2]
+    if cls == "TRAPE":
+        return v[0], v[3]
+    if cls == "GAUSS":
+        return v[0] - 4.0 * v[1], v[0] + 4.0 * v[1]
+    if cls == "GAUSS2":
+        return v[0] - 4.0 * v[1], v[2] + 4.0 * v[3]
+    if cls == "GBELL":
+        delta = 999.0 ** (1.0 / (2.0 * v[1])) * v[0] if v[1] else math.inf
+        return v[2] - delta, v[2] + delta
+    if cls == "SIGM":
+        half = 9.0 / abs(v[0]) if v[0] else math.inf
+        return v[1] - half, v[1] + half
+    if cls == "DSIGM":
+        h1 = 9.0 / abs(v[0]) if v[0] else math.inf
+        h2 = 9.0 / abs(v[2]) if v[2] else math.inf
+        return min(v[1] - h1, v[3] - h2), max(v[1] + h1, v[3] + h2)
+    if cls == "COSINE":
+        return v[1] - v[0], v[1] + v[0]
+    return math.nan, math.nan
+
+
+def _parse(text: str, source: str) -> tuple[RuleBase, list[str], str]:
+    reader = _Reader(text, source)
+    rb = reader.run()
+    return rb, reader.notes, reader.dialect
 
 
 def loads_fcl(text: str, source: str = "<string>") -> RuleBase:
     """Read FCL text as a validated rule base (``InterchangeError``: one line, file:line)."""
-    return _Reader(text, source).run()
+    return _parse(text, source)[0]
 
 
-def _read(path: str | os.PathLike[str]) -> tuple[RuleBase, list[str]]:
-    reader = _Reader(read_text(path), os.fspath(path))
-    return reader.run(), reader.notes
+def _read(path: str | os.PathLike[str]) -> tuple[RuleBase, list[str], str]:
+    return parse_file(path, "FCL file", _parse)
 
 
 def load_fcl(path: str | os.PathLike[str]) -> RuleBase:
@@ -520,8 +1079,8 @@ def load_fcl(path: str | os.PathLike[str]) -> RuleBase:
 
 def fcl_to_toml(path: str | os.PathLike[str]) -> str:
     """An ``.fcl`` file as rule-file (TOML) text with header comments on its origin."""
-    rb, notes = _read(path)
-    return to_toml(rb, notes, "IEC 61131-7 FCL")
+    rb, notes, dialect = _read(path)
+    return to_toml(rb, notes, "IEC 61131-7 FCL", dialect)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -536,13 +1095,21 @@ _INV_METHOD = {v: k for k, v in _METHOD.items()}
 
 def _points(term: Term, rng: tuple[float, float], src: str, where: str) -> str:
     p = term.params
+    if term.kind == "pwl":
+        corners = list(term.points)
+        for (x0, _), (x1, _) in zip(corners, corners[1:]):
+            if x0 == x1 and rng[0] < x0 < rng[1]:
+                refuse(src, None, f"{where}: a vertical step inside the range (x = {fmt(x0)}) "
+                       "has no unambiguous FCL point list")  # fmt: skip
+        return " ".join(f"({fmt(x)}, {fmt(mu)})" for x, mu in corners)
     if term.kind == "tri":
         a, b, c, d = p["a"], p["b"], p["b"], p["c"]
     elif term.kind == "trap":
         a, b, c, d = p["a"], p["b"], p["c"], p["d"]
     else:
         refuse(src, None, f"{where}: {term.kind} is not piecewise linear; IEC 61131-7 terms "
-               "are point lists (only tri and trap are exact)")  # fmt: skip
+               "are point lists (only tri, trap and pwl are exact; see "
+               "approximate_terms)")  # fmt: skip
     pts: list[tuple[float, float]] = []
     if a < b:
         pts += [(a, 0.0), (b, 1.0)]
@@ -561,17 +1128,96 @@ def _points(term: Term, rng: tuple[float, float], src: str, where: str) -> str:
     return " ".join(f"({fmt(x)}, {fmt(mu)})" for x, mu in pts)
 
 
-def dumps_fcl(rb: RuleBase) -> str:
+#: Points per term on which an approximation's error is measured (besides its own corners).
+APPROX_CHECK_POINTS = 20_001
+_EXACT_KINDS = ("tri", "trap", "pwl", "singleton")
+
+
+def approximate_term(term: Term, rng: tuple[float, float], tol: float) -> tuple[Term, float]:
+    """A ``pwl`` within ``tol`` (in degrees) of ``term`` on ``rng``, and its measured error.
+
+    The range is bisected where the chord misses the function by more than ``tol / 2`` at
+    the interval's midpoint and quarter points, then the worst error is measured on
+    :data:`APPROX_CHECK_POINTS` evenly spaced points plus the kind's peak; intervals are
+    refined until that measured error is at most ``tol``. Outside the range the pwl is
+    constant, which is all FCL can say (inputs are clipped to the range anyway).
+    """
+    import numpy as np
+
+    from fuzzytune.spec.mf_kinds import evaluate_term, term_peak
+
+    lo, hi = rng
+
+    def f(x: np.ndarray) -> np.ndarray:
+        return np.asarray(evaluate_term(term, x), dtype=float)
+
+    xs = [lo, hi]
+    peak = term_peak(term)
+    if math.isfinite(peak) and lo < peak < hi:
+        xs.insert(1, peak)
+    check = np.linspace(lo, hi, APPROX_CHECK_POINTS)
+    if math.isfinite(peak) and lo <= peak <= hi:
+        check = np.sort(np.append(check, peak))
+    truth = f(check)
+    for _ in range(60):
+        knots = np.array(xs)
+        approx = np.interp(check, knots, f(knots))
+        err = np.abs(approx - truth)
+        worst = float(err.max())
+        if worst <= tol:
+            break
+        # split every interval holding a check point above the tolerance
+        bad = check[err > tol]
+        idx = np.unique(np.searchsorted(knots, bad, side="right") - 1)
+        idx = idx[(idx >= 0) & (idx < len(knots) - 1)]
+        mids = (knots[idx] + knots[idx + 1]) / 2.0
+        xs = sorted(set(xs) | {float(m) for m in mids})
+        if len(xs) > 100_000:
+            break
+    knots = np.array(xs)
+    ys = np.clip(f(knots), 0.0, 1.0)
+    worst = float(np.abs(np.interp(check, knots, ys) - truth).max())
+    points = tuple((float(x), float(y)) for x, y in zip(knots, ys))
+    return Term(term.name, "pwl", {}, points=points), worst
+
+
+def dumps_fcl(rb: RuleBase, *, approximate_terms: float | None = None) -> str:
     """Write a rule base as an IEC 61131-7 function block with the same meaning.
 
+    Parameters
+    ----------
+    rb : RuleBase
+        The rule base.
+    approximate_terms : float, optional
+        Opt-in: write every term that is not piecewise linear (gauss, gbell, sigmoid...) as
+        a point list within this tolerance (membership degrees, e.g. ``1e-3``). The worst
+        error measured over all approximated terms is written into the file's header. Without
+        it such terms are refused.
+
     Raises ``InterchangeError`` (one line) for what FCL cannot express: ``sum`` or ``min``
-    accumulation, non-piecewise-linear terms, vertical edges inside a range, names that are
-    FCL keywords or differ only by case, ``out_of_range = "error"``, ``not`` over and/or
-    whose operators are not a De Morgan pair.
+    accumulation, outputs with different accumulations, non-piecewise-linear terms (unless
+    approximated), Takagi-Sugeno outputs, vertical edges inside a range, names that are FCL
+    keywords or differ only by case, ``out_of_range = "error"``, ``not`` over and/or whose
+    operators are not a De Morgan pair.
     """
-    src = rb.source or rb.name
+    src = simple_name(rb.source or rb.name)
     m = rb.methods
-    check_methods(rb, {"aggregation": tuple(_INV_ACCU), "out_of_range": ("clip",)}, "FCL")
+    if approximate_terms is not None and not (
+        isinstance(approximate_terms, float | int)
+        and not isinstance(approximate_terms, bool)
+        and 0 < approximate_terms < 1
+    ):
+        refuse(src, None, f"approximate_terms = {approximate_terms!r}: expected a tolerance "
+               "in membership degrees, 0 < TOL < 1")  # fmt: skip
+    aggs = {rb.methods_for(v.name).aggregation for v in rb.outputs}
+    if len(aggs) > 1:
+        refuse(src, None, f"outputs aggregate differently ({', '.join(sorted(aggs))}); an FCL "
+               "RULEBLOCK has one ACCU")  # fmt: skip
+    agg = aggs.pop() if aggs else m.aggregation
+    if agg not in _INV_ACCU:
+        refuse(src, None, f"methods.aggregation = {agg!r} cannot be written as FCL (FCL "
+               f"expresses {', '.join(_INV_ACCU)}; docs/interchange.md)")  # fmt: skip
+    check_methods(rb, {"out_of_range": ("clip",)}, "FCL")
     seen: dict[str, str] = {}
     for var in rb.inputs + rb.outputs:
         for name in (var.name, *(f"{var.name}.{t}" for t in var.term_names)):
@@ -582,45 +1228,66 @@ def dumps_fcl(rb: RuleBase) -> str:
                 refuse(src, None, f"{name} and {seen[name.lower()]} differ only by case "
                        "(FCL names are case-insensitive)")  # fmt: skip
             seen[name.lower()] = name
+    worst = 0.0
+    approximated: list[str] = []
+
+    def term_text(var_path: str, var, term: Term) -> str:
+        nonlocal worst
+        where = f"{var_path}.terms.{term.name}"
+        if term.kind == "singleton":
+            return fmt(term.params["value"])
+        if term.kind in ("constant", "linear"):
+            refuse(src, None, f"{where}: a Takagi-Sugeno {term.kind} term; IEC 61131-7 has no "
+                   "Takagi-Sugeno outputs")  # fmt: skip
+        if term.kind not in _EXACT_KINDS and approximate_terms is not None:
+            term, err = approximate_term(term, var.range, float(approximate_terms))
+            worst = max(worst, err)
+            approximated.append(where)
+        return _points(term, var.range, src, where)
+
     block = re.sub(r"[^A-Za-z0-9_]", "_", rb.name) or "fuzzytune"
     if block[0].isdigit() or block.lower() in KEYWORDS:
         block = "fb_" + block
-    lines = [
-        f"(* written by fuzzytune from {src.replace('*)', '* )')}; numbers exact;",
-        "   mapping: docs/interchange.md *)",
-        f"FUNCTION_BLOCK {block}",
-        "",
-        "VAR_INPUT",
-    ]
-    lines += [f"    {v.name} : REAL;" for v in rb.inputs]
-    lines += ["END_VAR", "", "VAR_OUTPUT"]
-    lines += [f"    {v.name} : REAL;" for v in rb.outputs]
-    lines += ["END_VAR", ""]
+    body = ["VAR_INPUT"]
+    body += [f"    {v.name} : REAL;" for v in rb.inputs]
+    body += ["END_VAR", "", "VAR_OUTPUT"]
+    body += [f"    {v.name} : REAL;" for v in rb.outputs]
+    body += ["END_VAR", ""]
     for var in rb.inputs:
-        lines.append(f"FUZZIFY {var.name}")
+        body.append(f"FUZZIFY {var.name}")
         for term in var.terms:
-            pts = _points(term, var.range, src, f"inputs.{var.name}.terms.{term.name}")
-            lines.append(f"    TERM {term.name} := {pts};")
-        lines += [f"    RANGE := ({fmt(var.range[0])} .. {fmt(var.range[1])});", "END_FUZZIFY", ""]
+            if term.kind == "singleton":
+                refuse(src, None, f"inputs.{var.name}.terms.{term.name}: a singleton input term")
+            body.append(f"    TERM {term.name} := {term_text(f'inputs.{var.name}', var, term)};")
+        body += [f"    RANGE := ({fmt(var.range[0])} .. {fmt(var.range[1])});", "END_FUZZIFY", ""]
     for var in rb.outputs:
-        lines.append(f"DEFUZZIFY {var.name}")
+        om = rb.methods_for(var.name)
+        body.append(f"DEFUZZIFY {var.name}")
         for term in var.terms:
-            pts = _points(term, var.range, src, f"outputs.{var.name}.terms.{term.name}")
-            lines.append(f"    TERM {term.name} := {pts};")
-        lines.append(f"    METHOD : {_INV_METHOD[m.defuzzification]};")
+            body.append(f"    TERM {term.name} := {term_text(f'outputs.{var.name}', var, term)};")
+        singletons = bool(var.terms) and all(t.kind == "singleton" for t in var.terms)
+        if singletons and om.defuzzification == "centroid":
+            method = "COGS"
+        elif singletons or om.defuzzification not in _INV_METHOD:
+            refuse(src, None, f"outputs.{var.name}: defuzzification {om.defuzzification!r} "
+                   f"{'of singletons ' if singletons else ''}cannot be written as FCL (COG, "
+                   "COA, MM, LM, RM; COGS for singletons with centroid)")  # fmt: skip
+        else:
+            method = _INV_METHOD[om.defuzzification]
+        body.append(f"    METHOD : {method};")
         if var.default is not None:
-            lines.append(f"    DEFAULT := {fmt(var.default)};")
-        lines += [
+            body.append(f"    DEFAULT := {fmt(var.default)};")
+        body += [
             f"    RANGE := ({fmt(var.range[0])} .. {fmt(var.range[1])});",
             "END_DEFUZZIFY",
             "",
         ]
-    lines += [
+    body += [
         "RULEBLOCK rules",
         f"    AND : {_INV_AND[m.and_]};",
         f"    OR : {_INV_OR[m.or_]};",
         f"    ACT : {_INV_AND[m.implication]};",
-        f"    ACCU : {_INV_ACCU[m.aggregation]};",
+        f"    ACCU : {_INV_ACCU[agg]};",
     ]
     for k, rule in enumerate(rb.rules, start=1):
         expr = push_negations(rule.antecedent, m.and_, m.or_, src, rule.label or f"rule {k}")
@@ -628,11 +1295,29 @@ def dumps_fcl(rb: RuleBase) -> str:
         text = f"    RULE {k} : IF {write_expr(expr, _WORDS)} THEN {then}"
         if rule.weight != 1.0:
             text += f" WITH {fmt(rule.weight)}"
-        lines.append(text + ";")
-    lines += ["END_RULEBLOCK", "", "END_FUNCTION_BLOCK"]
+        body.append(text + ";")
+    body += ["END_RULEBLOCK", "", "END_FUNCTION_BLOCK"]
+    head = [
+        f"(* written by fuzzytune from {src.replace('*)', '* )')}; numbers exact;",
+        "   mapping: docs/interchange.md *)",
+    ]
+    if (m.and_, m.or_) not in (("min", "max"), ("prod", "probor")):
+        head.append(
+            f"(* AND : {_INV_AND[m.and_]} with OR : {_INV_OR[m.or_]} is not a De Morgan pair: "
+            "jFuzzyLogic would read both from the last of the two lines *)"
+        )
+    if approximated:
+        head.append(
+            f"(* {len(approximated)} terms approximated by point lists (approximate_terms = "
+            f"{fmt(float(approximate_terms or 0))}): measured worst error {worst:.3g} in "
+            f"membership degree over {APPROX_CHECK_POINTS} points per term *)"
+        )
+    lines = [*head, f"FUNCTION_BLOCK {block}", "", *body]
     return "\n".join(lines) + "\n"
 
 
-def save_fcl(rb: RuleBase, path: str | os.PathLike[str]) -> None:
-    """Write :func:`dumps_fcl` to ``path``."""
-    write_file(path, dumps_fcl(rb))
+def save_fcl(
+    rb: RuleBase, path: str | os.PathLike[str], *, approximate_terms: float | None = None
+) -> None:
+    """Write :func:`dumps_fcl` to ``path`` (``approximate_terms``: see there)."""
+    write_file(path, dumps_fcl(rb, approximate_terms=approximate_terms))

@@ -35,17 +35,23 @@ import re
 from typing import NoReturn
 
 from fuzzytune.formats._interchange import (
+    MAX_RULES,
+    MAX_TERMS,
+    MAX_VARIABLES,
     Draft,
     DraftVariable,
     InterchangeError,
+    check_count,
     check_methods,
+    fl_term,
     flat_connective,
     fmt,
     identifier,
+    parse_file,
     parse_number,
     push_negations,
-    read_text,
     refuse,
+    simple_name,
     split_lines,
     to_toml,
     write_file,
@@ -79,11 +85,15 @@ MF_TYPES: dict[str, tuple[str, tuple[str, ...]]] = {
 _KIND_TO_MF = {kind: mf for mf, (kind, _) in MF_TYPES.items()}
 _LINEAR = ("linsmf", "linzmf")  # read as an equivalent trap on the range
 _SUGENO_MF = ("constant", "linear")
+#: fuzzylite's .fis names of its own term classes (FisExporter/FisImporter)
+_FL_MF = {"rampmf": "Ramp", "rectmf": "Rectangle"}
+_FL_UNMAPPED_MF = ("binarymf", "concavemf", "cosinemf", "spikemf", "function")
 AND_METHODS = ("min", "prod")
 OR_METHODS = ("max", "probor")
 IMP_METHODS = ("min", "prod")
 AGG_METHODS = ("max", "sum", "probor")
 DEFUZZ_METHODS = ("centroid", "bisector", "mom", "som", "lom")
+SUGENO_DEFUZZ = ("wtaver", "wtsum")
 _SYSTEM_KEYS = (
     "Name",
     "Type",
@@ -99,7 +109,9 @@ _SYSTEM_KEYS = (
     "DisableStructuralChecks",
     "TypeReductionMethod",  # type-2 files: refused by their Type
 )
-_VAR_KEYS = ("Name", "Range", "NumMFs")
+_VAR_KEYS = ("Name", "Range", "NumMFs", "Enabled", "LockRange")
+#: fuzzylite (3 to 6) writes and reads these in [OutputN] too
+_OUT_KEYS = _VAR_KEYS + ("Default", "LockPrevious", "LockValid")
 _SECTION = re.compile(r"\[\s*(System|Input(\d+)|Output(\d+)|Rules)\s*\]", re.IGNORECASE)
 _MF_LINE = re.compile(r"MF(\d+)\s*=\s*'([^']*)'\s*:\s*'([^']*)'\s*,\s*\[([^\]]*)\]\s*")
 
@@ -109,6 +121,7 @@ class _Reader:
         self.text = text
         self.source = source
         self.draft = Draft(source, "MATLAB FIS")
+        self.sugeno = False
         self.notes = self.draft.notes
         self.system: dict[str, tuple[str, int]] = {}
         self.vars: dict[tuple[str, int], dict] = {}
@@ -149,6 +162,8 @@ class _Reader:
                     section = ("output", int(m.group(3)))
                 else:
                     section = (name, 0)
+                if section[1] > MAX_VARIABLES:
+                    check_count(self.source, no, "variables", section[1], MAX_VARIABLES)
                 if section in self.vars or (section[0] == "system" and self.system):
                     self.fail(no, f"section {line} appears twice")
                 if section[0] in ("input", "output"):
@@ -163,6 +178,7 @@ class _Reader:
                 self.fail(no, f"expected [System] before {line!r}")
             if section[0] == "rules":
                 self.rule_lines.append((line, no))
+                check_count(self.source, no, "rules", len(self.rule_lines), MAX_RULES)
                 continue
             if section[0] in ("input", "output"):
                 mf = _MF_LINE.fullmatch(line)
@@ -170,6 +186,7 @@ class _Reader:
                     index = int(mf.group(1))
                     if index in self.vars[section]["mfs"]:
                         self.fail(no, f"MF{index} is given twice")
+                    check_count(self.source, no, "terms in one variable", index, MAX_TERMS)
                     self.vars[section]["mfs"][index] = (mf.group(2), mf.group(3), mf.group(4), no)
                     continue
                 if line.startswith("MF"):
@@ -178,7 +195,7 @@ class _Reader:
             key = key.strip()
             if not sep:
                 self.fail(no, f"expected Key=value, got {line!r}")
-            known = _SYSTEM_KEYS if section[0] == "system" else _VAR_KEYS
+            known = {"system": _SYSTEM_KEYS, "input": _VAR_KEYS}.get(section[0], _OUT_KEYS)
             if key not in known:
                 self.fail(no, f"unknown key {key!r} (expected one of {', '.join(known)})")
             store = self.system if section[0] == "system" else self.vars[section]
@@ -190,8 +207,13 @@ class _Reader:
         return self.build()
 
     def check_type(self, value: str, no: int) -> None:
-        if self.string(value, no, "Type").lower() != "mamdani":
-            self.fail(no, f"Type={value.strip()}: fuzzytune evaluates type-1 Mamdani systems only")
+        kind = self.string(value, no, "Type").lower()
+        if kind not in ("mamdani", "sugeno"):
+            self.fail(
+                no,
+                f"Type={value.strip()}: fuzzytune evaluates type-1 Mamdani and Sugeno systems only",
+            )
+        self.sugeno = kind == "sugeno"
 
     def need(self, store: dict, key: str, where: str, line: int | None) -> tuple[str, int]:
         if key not in store:
@@ -206,16 +228,35 @@ class _Reader:
         self.check_type(*self.need(s, "Type", "[System]", sys_line))
         if "Name" in s:
             self.draft.name = self.string(*s["Name"], "Name")
+        dialect = self.dialect()
+        self.draft.dialect = dialect
+        defuzz = DEFUZZ_METHODS + (SUGENO_DEFUZZ if self.sugeno else ())
         methods = (
             ("AndMethod", "and_", AND_METHODS),
             ("OrMethod", "or_", OR_METHODS),
             ("ImpMethod", "implication", IMP_METHODS),
             ("AggMethod", "aggregation", AGG_METHODS),
-            ("DefuzzMethod", "defuzzification", DEFUZZ_METHODS),
+            ("DefuzzMethod", "defuzzification", defuzz),
         )
+        uses = self.connectives_used()
         for key, attr, allowed in methods:
+            if self.sugeno and key in ("ImpMethod", "AggMethod") and key not in s:
+                continue  # not used by a Sugeno system
             value, no = self.need(s, key, "[System]", sys_line)
             name = self.string(value, no, key)
+            if key in ("AndMethod", "OrMethod") and name not in allowed and not uses[key]:
+                # fuzzylite writes '' for "none"; an operator no rule uses changes nothing
+                self.notes.append(
+                    f"line {no}: {key}='{name}' ignored: no rule uses "
+                    f"{'AND' if key == 'AndMethod' else 'OR'}"
+                )
+                continue
+            if self.sugeno and key in ("ImpMethod", "AggMethod") and name not in allowed:
+                self.notes.append(
+                    f"line {no}: {key}='{name}' ignored (a Sugeno system has no implication or "
+                    "aggregation; MATLAB ignores it too)"
+                )
+                continue
             if name not in allowed:
                 self.fail(
                     no,
@@ -240,13 +281,7 @@ class _Reader:
             for i in range(1, counts[kind_] + 1):
                 var = self.variable(self.vars[(kind_, i)], f"[{kind_.title()}{i}]", taken)
                 (self.draft.inputs if kind_ == "input" else self.draft.outputs).append(var)
-        for var in self.draft.outputs:
-            var.default = 0.5 * (var.range[0] + var.range[1])
-            var.default_line = var.line
-        self.notes.append(
-            "MATLAB returns the middle of an output's range when no rule fires: that is the "
-            "default of every output here"
-        )
+        self.defaults(dialect)
         value, no = self.need(s, "NumRules", "[System]", sys_line)
         n_rules = self.integer(value, no, "NumRules")
         if n_rules != len(self.rule_lines):
@@ -254,6 +289,79 @@ class _Reader:
         for text, no in self.rule_lines:
             self.draft.rules.append((self.rule(text, no), no))
         return self.draft.build()
+
+    def connectives_used(self) -> dict[str, bool]:
+        """Whether any rule combines two or more inputs with AND (``: 1``) or OR (``: 2``)."""
+        used = {"AndMethod": False, "OrMethod": False}
+        n_in = int(self.system["NumInputs"][0]) if re.fullmatch(
+            r"\s*\d+\s*", self.system.get("NumInputs", ("x", 0))[0]) else 0  # fmt: skip
+        for text, _ in self.rule_lines:
+            m = re.fullmatch(r"([-\d\s.,]*)\(\s*([^)]*)\)\s*:\s*(\d+)(?:\.0*)?\s*", text)
+            if not m:
+                continue
+            idx = [p for p in re.split(r"[\s,]+", m.group(1).strip()) if p][:n_in]
+            tested = sum(1 for p in idx if re.fullmatch(r"-?0*[1-9]\d*(?:\.0*)?", p))
+            if tested > 1:
+                used["AndMethod" if m.group(3) == "1" else "OrMethod"] = True
+        return used
+
+    def dialect(self) -> str:
+        """Which tool wrote the file, from its comments (the defaults depend on it)."""
+        m = re.search(r"generated with fuzzylite\s*([\d.]*\d)", self.text)
+        if m:
+            return f"fuzzylite {m.group(1)}"
+        if "fuzzy-logic-toolkit" in self.text:
+            return "Octave fuzzy-logic-toolkit"
+        if any("Default" in v for k, v in self.vars.items()):
+            return "fuzzylite 3-5"
+        return "MATLAB"
+
+    def defaults(self, dialect: str) -> None:
+        """Each output's value when no rule fires, as the writing tool returns it."""
+        given = []
+        stores = [self.vars[("output", i + 1)] for i in range(len(self.draft.outputs))]
+        for var, store in zip(self.draft.outputs, stores):
+            if "Default" in store:
+                value, no = store["Default"]
+                v = parse_number(value, self.source, no, "Default", special=True)
+                if v == v:
+                    var.default, var.default_line = v, no
+                given.append(var.name)
+            elif dialect == "MATLAB":
+                var.default = 0.5 * (var.range[0] + var.range[1])
+                var.default_line = var.line
+        if given:
+            self.notes.append(
+                f"fuzzylite's Default= (fuzzylite 3-5 .fis) read for {', '.join(given)} "
+                "(nan = no default)"
+            )
+        if dialect == "MATLAB":
+            self.notes.append(
+                "MATLAB returns the middle of an output's range when no rule fires: that is "
+                "the default of every output here"
+            )
+        elif dialect.startswith("Octave"):
+            self.notes.append(
+                "Octave's fuzzy-logic-toolkit returns NaN when no rule fires (its centroid is "
+                "0/0): no default, fuzzytune refuses to evaluate there"
+            )
+        elif len(given) < len(self.draft.outputs):
+            self.notes.append(
+                f"{dialect} reads a .fis output without Default= as having no default (nan): "
+                "no default, fuzzytune refuses to evaluate where no rule fires"
+            )
+        for store in stores:
+            for key in ("LockPrevious", "LockValid"):
+                if key in store:
+                    value, no = store[key]
+                    if parse_number(value, self.source, no, key) != 0:
+                        self.fail(no, f"{key}={value.strip()} (keep the previous output) is "
+                                  "stateful; fuzzytune outputs are not")  # fmt: skip
+        for store in self.vars.values():
+            if "Enabled" in store:
+                value, no = store["Enabled"]
+                if parse_number(value, self.source, no, "Enabled") != 1:
+                    self.fail(no, "Enabled=0 (a disabled variable) is not expressible")
 
     def variable(self, store: dict, where: str, taken: set[str]) -> DraftVariable:
         line = store["line"]
@@ -274,13 +382,42 @@ class _Reader:
         for i in range(1, n + 1):
             tname, mftype, body, mline = mfs[i]
             tname = identifier(tname, term_taken, self.notes, f"term of {name}:")
-            var.terms.append((self.term(tname, mftype, body, mline, var.range), mline))
+            term = self.term(tname, mftype, body, mline, var.range, where.startswith("[Out"))
+            var.terms.append((term, mline))
         return var
 
-    def term(self, name: str, mftype: str, body: str, no: int, rng: tuple[float, float]) -> Term:
+    def term(self, name: str, mftype: str, body: str, no: int, rng: tuple[float, float],
+             output: bool = False) -> Term:  # fmt: skip
         values = self.vector(body, no, f"MF '{name}'")
         if mftype in _SUGENO_MF:
-            self.fail(no, f"MF '{name}': '{mftype}' is a Sugeno output function")
+            if not output or not self.sugeno:
+                self.fail(no, f"MF '{name}': '{mftype}' is a Sugeno output function "
+                          "(Type='sugeno' outputs only)")  # fmt: skip
+            if mftype == "constant":
+                if len(values) != 1:
+                    self.fail(no, f"MF '{name}': constant takes 1 parameter, got {len(values)}")
+                return Term(name, "constant", {"value": values[0]})
+            n_in = len(self.draft.inputs)
+            if len(values) == 1 and n_in != 0:
+                # MATLAB accepts [c0] only for a system without inputs; refuse, never guess
+                self.fail(no, f"MF '{name}': linear takes {n_in + 1} parameters, got 1")
+            if len(values) != n_in + 1:
+                self.fail(no, f"MF '{name}': linear takes one coefficient per input and the "
+                          f"constant ({n_in + 1}), got {len(values)}")  # fmt: skip
+            return Term(name, "linear", {}, coefficients=tuple(values))
+        if output and self.sugeno:
+            self.fail(no, f"MF '{name}': '{mftype}' in a Type='sugeno' system; its outputs are "
+                      "'constant' or 'linear'")  # fmt: skip
+        if mftype in _FL_MF:
+            return fl_term(_FL_MF[mftype], values, name, rng, self.source, no, self.notes)
+        if mftype == "discretemf":
+            if len(values) < 2 or len(values) % 2:
+                self.fail(no, f"MF '{name}': discretemf takes x y pairs, got {len(values)} "
+                          "numbers")  # fmt: skip
+            pts = tuple(zip(values[0::2], values[1::2]))
+            return Term(name, "pwl", {}, points=tuple((float(x), float(y)) for x, y in pts))
+        if mftype in _FL_UNMAPPED_MF:
+            self.fail(no, f"MF '{name}': fuzzylite's {mftype} has no fuzzytune membership kind")
         if mftype in _LINEAR:
             if len(values) != 2:
                 self.fail(no, f"MF '{name}': {mftype} takes 2 parameters, got {len(values)}")
@@ -297,9 +434,17 @@ class _Reader:
             self.fail(
                 no,
                 f"MF '{name}': unknown or custom MF type '{mftype}' (fuzzytune reads "
-                f"{', '.join(list(MF_TYPES) + list(_LINEAR))})",
+                f"{', '.join(list(MF_TYPES) + list(_LINEAR) + list(_FL_MF))}, discretemf, "
+                "constant, linear)",
             )
         kind, names = MF_TYPES[mftype]
+        if mftype == "trimf" and len(values) == 4:
+            # MATLAB's trimf reads params(1:3); its own shower demo has a 4th number
+            self.notes.append(
+                f"line {no}: MF '{name}': trimf with 4 numbers; the 4th ({fmt(values[3])}) is "
+                "ignored, as MATLAB's trimf does"
+            )
+            values = values[:3]
         if len(values) != len(names):
             self.fail(no, f"MF '{name}': {mftype} takes {len(names)} parameters, got {len(values)}")
         from fuzzytune.spec.mf_kinds import MF_KINDS
@@ -308,7 +453,7 @@ class _Reader:
         return Term(name, kind, {p: params[p] for p in MF_KINDS[kind].params})
 
     def rule(self, text: str, no: int) -> Rule:
-        m = re.fullmatch(r"([-\d\s.,]*)\(\s*([^)]*)\)\s*:\s*(\d+)\s*", text)
+        m = re.fullmatch(r"([-\d\s.,]*)\(\s*([^)]*)\)\s*:\s*(\d+)(?:\.0*)?\s*", text)
         if not m:
             self.fail(no, f"expected a rule 'i1 i2 ..., o1 ... (weight) : 1|2', got {text!r}")
         indices = [p for p in re.split(r"[\s,]+", m.group(1).strip()) if p]
@@ -320,12 +465,14 @@ class _Reader:
             )
         values = []
         for token in indices:
-            if not re.fullmatch(r"-?\d+", token):
+            # fuzzylite 6 writes indices as decimals (1.000): whole numbers all the same
+            m_idx = re.fullmatch(r"(-?\d+)(?:\.0*)?", token)
+            if not m_idx:
                 self.fail(no, f"rule: MF index {token!r} is not a whole number (hedges "
                           "written as fractions are not supported)")  # fmt: skip
-            values.append(int(token))
+            values.append(int(m_idx.group(1)))
         weight = parse_number(m.group(2), self.source, no, "rule weight")
-        connection = int(m.group(3))
+        connection = int(float(m.group(3)))
         if connection not in (1, 2):
             self.fail(no, f"rule: connection {connection} (expected 1 = AND, 2 = OR)")
         atoms = []
@@ -353,14 +500,19 @@ class _Reader:
         return Rule(antecedent, tuple(consequents), weight)
 
 
+def _parse(text: str, source: str) -> tuple[RuleBase, list[str], str]:
+    reader = _Reader(text, source)
+    rb = reader.run()
+    return rb, reader.notes, reader.draft.dialect
+
+
 def loads_fis(text: str, source: str = "<string>") -> RuleBase:
     """Read FIS text as a validated rule base (``InterchangeError``: one line, file:line)."""
-    return _Reader(text, source).run()
+    return _parse(text, source)[0]
 
 
-def _read(path: str | os.PathLike[str]) -> tuple[RuleBase, list[str]]:
-    reader = _Reader(read_text(path), os.fspath(path))
-    return reader.run(), reader.notes
+def _read(path: str | os.PathLike[str]) -> tuple[RuleBase, list[str], str]:
+    return parse_file(path, "FIS file", _parse)
 
 
 def load_fis(path: str | os.PathLike[str]) -> RuleBase:
@@ -370,8 +522,8 @@ def load_fis(path: str | os.PathLike[str]) -> RuleBase:
 
 def fis_to_toml(path: str | os.PathLike[str]) -> str:
     """A ``.fis`` file as rule-file (TOML) text with header comments on its origin."""
-    rb, notes = _read(path)
-    return to_toml(rb, notes, "MATLAB FIS")
+    rb, notes, dialect = _read(path)
+    return to_toml(rb, notes, "MATLAB FIS", dialect)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -415,13 +567,36 @@ def dumps_fis(rb: RuleBase) -> str:
     aggregation, a default that is not the middle of the output range, nested rules,
     ``out_of_range = "error"``).
     """
-    src = rb.source or rb.name
+    src = simple_name(rb.source or rb.name)
     m = rb.methods
+    kinds = {t.kind for v in rb.outputs for t in v.terms}
+    sugeno = (
+        bool(kinds)
+        and kinds <= {"constant", "linear", "singleton"}
+        and (m.defuzzification in SUGENO_DEFUZZ)
+    )
     check_methods(
         rb,
+        {"out_of_range": ("clip",)} if sugeno else
         {"aggregation": AGG_METHODS, "out_of_range": ("clip",)},
         "FIS",
-    )
+    )  # fmt: skip
+    for var in rb.outputs:
+        for attr in ("aggregation", "defuzzification"):
+            if getattr(var, attr, None) is not None:
+                refuse(src, None, f"outputs.{var.name}.{attr}: FIS has one {attr} method for "
+                       "all outputs")  # fmt: skip
+    for section, variables in (("inputs", rb.inputs), ("outputs", rb.outputs)):
+        for var in variables:
+            for term in var.terms:
+                ok = term.kind in _KIND_TO_MF or (
+                    sugeno and term.kind in ("constant", "linear", "singleton")
+                )
+                if not ok:
+                    refuse(src, None, f"{section}.{var.name}.terms.{term.name}: a {term.kind} "
+                           "term has no MATLAB FIS membership function"
+                           + (" (singletons only with wtaver/wtsum, as Sugeno constants)"
+                              if term.kind == "singleton" else ""))  # fmt: skip
     for var in rb.outputs:
         mid = 0.5 * (var.range[0] + var.range[1])
         if var.default is not None and var.default != mid:
@@ -434,7 +609,7 @@ def dumps_fis(rb: RuleBase) -> str:
     lines = [
         "[System]",
         f"Name='{' '.join(rb.name.replace(chr(39), ' ').split())}'",  # no quote inside quotes
-        "Type='mamdani'",
+        f"Type='{'sugeno' if sugeno else 'mamdani'}'",
         "Version=2.0",
         f"NumInputs={len(rb.inputs)}",
         f"NumOutputs={len(rb.outputs)}",
@@ -455,8 +630,13 @@ def dumps_fis(rb: RuleBase) -> str:
                 f"NumMFs={len(var.terms)}",
             ]
             for k, term in enumerate(var.terms, start=1):
-                mftype = _KIND_TO_MF[term.kind]
-                values = " ".join(fmt(term.params[p]) for p in MF_TYPES[mftype][1])
+                if term.kind in ("constant", "singleton"):
+                    mftype, values = "constant", fmt(term.params["value"])
+                elif term.kind == "linear":
+                    mftype, values = "linear", " ".join(fmt(c) for c in term.coefficients)
+                else:
+                    mftype = _KIND_TO_MF[term.kind]
+                    values = " ".join(fmt(term.params[p]) for p in MF_TYPES[mftype][1])
                 lines.append(f"MF{k}='{term.name}':'{mftype}',[{values}]")
     lines += ["", "[Rules]"]
     lines += [_rule_row(rb, rule, src) for rule in rb.rules]

@@ -41,22 +41,27 @@ from fuzzytune.formats._interchange import (
     FL_HEDGES,
     FL_KINDS,
     KIND_TO_FL,
+    MAX_RULES,
+    MAX_TERMS,
     Draft,
     DraftVariable,
     InterchangeError,
+    check_count,
     check_methods,
+    check_nesting,
     fl_term,
     fmt,
     identifier,
+    parse_file,
     parse_number,
     push_negations,
-    read_text,
     refuse,
+    simple_name,
     split_lines,
     to_toml,
     write_expr,
 )
-from fuzzytune.spec.model import And, Expr, Is, Not, Or, Rule, RuleBase
+from fuzzytune.spec.model import And, Expr, Is, Not, Or, Rule, RuleBase, Term
 
 __all__ = [
     "InterchangeError",
@@ -136,7 +141,17 @@ class _Reader:
         self.block_norms: dict[str, str] = {}
         self.unclipped: list[str] = []
         self.pending_terms: list[tuple[str, str, list[float], int]] = []
+        self.linear_terms: list[tuple[DraftVariable, int, str, list[float], int]] = []
         self.text = text
+        self.sugeno_outputs: dict[str, int] = {}  # output -> line of its WeightedAverage/Sum
+        self.grouped: dict[str, tuple[str, int]] = {}  # TS output -> its aggregation
+        m = re.search(r"fuzzylite\s*([\d.]*\d)", text[:400])
+        if m:
+            self.dialect = f"fuzzylite {m.group(1)}"
+        elif re.search(r"^\s*accumulation\s*:", text, re.MULTILINE):
+            self.dialect = "fuzzylite 5"  # renamed aggregation in fuzzylite 6
+        else:
+            self.dialect = "fuzzylite 6 or later"
 
     def fail(self, line: int | None, message: str) -> NoReturn:
         refuse(self.source, line, message)
@@ -200,14 +215,29 @@ class _Reader:
         for fl_name, cls, values, no in self.pending_terms:
             tname = identifier(fl_name, taken, self.notes, f"term of {var.name}:")
             self.term_names[(var.name, fl_name)] = tname
-            var.terms.append(
-                (fl_term(cls, values, tname, var.range, self.source, no, self.notes), no)
-            )
+            if cls == "Constant":
+                if len(values) != 1:
+                    self.fail(no, f"term {fl_name!r}: Constant takes 1 parameter")
+                term = Term(tname, "constant", {"value": values[0]})
+            elif cls == "Linear":
+                self.linear_terms.append((var, len(var.terms), tname, values, no))
+                term = Term(tname, "constant", {"value": 0.0})  # replaced in finish()
+            else:
+                term = fl_term(cls, values, tname, var.range, self.source, no, self.notes)
+            var.terms.append((term, no))
         self.pending_terms = []
         if self.block == "OutputVariable":
             if "defuzzifier" not in self.var_keys:
                 self.fail(var.line, f"output {var.name!r} has no 'defuzzifier:'")
-            if "aggregation" not in self.var_keys and "accumulation" not in self.var_keys:
+            sugeno = var.name in self.sugeno_outputs
+            no_agg = var.methods.pop("_no_aggregation", None)
+            if sugeno and "aggregation" in var.methods:
+                agg_line = var.method_lines.pop("aggregation") or var.line or 0
+                self.grouped[var.name] = (str(var.methods.pop("aggregation")), agg_line)
+            elif not sugeno and no_agg is not None:
+                self.fail(int(str(no_agg)), "aggregation: none: a Takagi-Sugeno/Tsukamoto output, "
+                          "but the defuzzifier is not WeightedAverage/WeightedSum")  # fmt: skip
+            elif not sugeno and "aggregation" not in var.methods:
                 self.fail(var.line, f"output {var.name!r} has no 'aggregation:'")
 
     def boolean(self, value: str, no: int, key: str) -> bool:
@@ -242,31 +272,34 @@ class _Reader:
             var.range, var.range_line = (lo, hi), no
         elif key == "lock-range":
             if self.block == "InputVariable" and self.boolean(value, no, key):
-                self.unclipped.remove(var.name)
+                if var.name in self.unclipped:
+                    self.unclipped.remove(var.name)
             else:
                 self.boolean(value, no, key)
         elif key == "term":
             parts = value.split()
             if len(parts) < 2:
                 self.fail(no, f"term: expected 'NAME Class PARAMETERS...', got {value!r}")
-            if self.block == "OutputVariable" and parts[1] in ("Constant", "Linear", "Function"):
-                self.fail(
-                    no,
-                    f"term {parts[0]!r}: {parts[1]} output term: a Takagi-Sugeno system; "
-                    "fuzzytune evaluates Mamdani systems only",
-                )
+            if parts[1] == "Function":
+                self.fail(no, f"term {parts[0]!r}: fuzzylite Function terms (formulas) have no "
+                          "fuzzytune kind; Constant and Linear are read")  # fmt: skip
+            if parts[1] in ("Constant", "Linear") and self.block != "OutputVariable":
+                self.fail(no, f"term {parts[0]!r}: {parts[1]} is a Takagi-Sugeno output term")
+            check_count(self.source, no, "terms in one variable", len(self.pending_terms) + 1,
+                        MAX_TERMS)  # fmt: skip
             values = [parse_number(p, self.source, no, f"term {parts[0]!r}", special=True)
                       for p in parts[2:]]  # fmt: skip
             if any(fl == parts[0] for fl, *_ in self.pending_terms):
-                self.fail(no, f"term {parts[0]!r} is declared twice in {var.name!r}")
+                # fuzzylite (C++) 6 resolves a rule's term to the first of that name,
+                # pyfuzzylite 8 to the last (each as its own .fld shows): ambiguous
+                self.fail(no, f"term {parts[0]!r} is declared twice in {var.name!r}; fuzzylite "
+                          "6 rules name the first such term, pyfuzzylite 8 rules the "
+                          "last")  # fmt: skip
             self.pending_terms.append((parts[0], parts[1], values, no))
         elif key in ("aggregation", "accumulation"):  # fuzzylite 5 said accumulation
             if value in ("", "none"):
-                self.fail(
-                    no,
-                    "aggregation: none: a Takagi-Sugeno/Tsukamoto output; fuzzytune evaluates "
-                    "Mamdani systems only",
-                )
+                var.methods["_no_aggregation"] = no  # a Takagi-Sugeno output (checked later)
+                return
             if value == "Minimum":
                 self.fail(
                     no,
@@ -275,16 +308,20 @@ class _Reader:
                 )
             if value not in AGGREGATIONS:
                 self.fail(no, f"{key}: {value!r} is not one of {', '.join(AGGREGATIONS)}")
-            self.draft.set_method("aggregation", AGGREGATIONS[value], no)
+            var.set_method("aggregation", AGGREGATIONS[value], no, self.source)
         elif key == "defuzzifier":
             parts = value.split()
             name = parts[0] if parts else ""
             if name in _WEIGHTED:
-                self.fail(
-                    no,
-                    f"defuzzifier: {name}: a Takagi-Sugeno/Tsukamoto system; fuzzytune "
-                    "evaluates Mamdani systems only",
-                )
+                kind = parts[1] if len(parts) > 1 else "Automatic"
+                if kind not in ("TakagiSugeno", "Automatic") or len(parts) > 2:
+                    self.fail(no, f"defuzzifier: {value!r}: only Takagi-Sugeno weighted "
+                              "defuzzifiers are read (Tsukamoto has no fuzzytune "
+                              "meaning)")  # fmt: skip
+                method = "wtaver" if name == "WeightedAverage" else "wtsum"
+                var.set_method("defuzzification", method, no, self.source)
+                self.sugeno_outputs[var.name] = no
+                return
             if name not in DEFUZZIFIERS:
                 self.fail(no, f"defuzzifier: {value!r} is not one of {', '.join(DEFUZZIFIERS)}")
             resolution = FL_DEFAULT_RESOLUTION
@@ -292,10 +329,10 @@ class _Reader:
                 self.fail(no, f"defuzzifier: expected '{name} [RESOLUTION]', got {value!r}")
             if len(parts) == 2:
                 resolution = int(parts[1])
-            self.draft.set_method("defuzzification", DEFUZZIFIERS[name], no)
+            var.set_method("defuzzification", DEFUZZIFIERS[name], no, self.source)
             # fuzzylite integrates on N midpoints, step (high - low) / N; fuzzytune samples
             # N + 1 points with the same step where it samples (docs/interchange.md).
-            self.draft.set_method("resolution", resolution + 1, no)
+            var.set_method("resolution", resolution + 1, no, self.source)
         elif key == "default":
             v = parse_number(value, self.source, no, "default", special=True)
             if v == v:  # nan means "no default": fuzzylite's output is nan, fuzzytune refuses
@@ -336,6 +373,7 @@ class _Reader:
                 )
         elif key == "rule":
             self.rule_lines.append((value, no))
+            check_count(self.source, no, "rules", len(self.rule_lines), MAX_RULES)
 
     # -- rules -------------------------------------------------------------------------------
     def finish(self) -> RuleBase:
@@ -343,12 +381,38 @@ class _Reader:
             self.fail(None, "no InputVariable")
         if not self.draft.outputs:
             self.fail(None, "no OutputVariable")
+        n_in = len(self.draft.inputs)
+        for var, k, tname, values, no in self.linear_terms:
+            if len(values) != n_in + 1:
+                self.fail(no, f"term {tname!r}: Linear takes one coefficient per input and the "
+                          f"constant ({n_in + 1}), got {len(values)}")  # fmt: skip
+            var.terms[k] = (Term(tname, "linear", {}, coefficients=tuple(values)), no)
+        mamdani = [v for v in self.draft.outputs if v.name not in self.sugeno_outputs]
         if "implication" not in self.draft.methods:
-            self.fail(
-                None, "no implication (Minimum or AlgebraicProduct) in a RuleBlock: not Mamdani"
-            )
+            if mamdani:
+                self.fail(None, "no implication (Minimum or AlgebraicProduct) in a RuleBlock, "
+                          f"which Mamdani output {mamdani[0].name!r} needs")  # fmt: skip
+            self.notes.append("no implication: a Takagi-Sugeno system does not use one")
         for text, no in self.rule_lines:
             self.draft.rules.append((self.rule(text, no), no))
+        for name, (agg, line) in self.grouped.items():
+            # fuzzylite's weighted defuzzifiers group a term's activations by the aggregation
+            # when one is set; fuzzytune weighs every rule (none): equal when each term is
+            # concluded by one rule at most
+            counts: dict[str, int] = {}
+            for rule, _ in self.draft.rules:
+                for out, term in rule.consequents:
+                    if out == name:
+                        counts[term] = counts.get(term, 0) + 1
+            many = [t for t, n in counts.items() if n > 1]
+            if many:
+                self.fail(line, f"output {name!r}: aggregation {agg!r} groups the rules of term "
+                          f"{many[0]!r} before the weighted average; fuzzytune weighs every rule "
+                          "(aggregation: none)")  # fmt: skip
+            self.notes.append(f"{name}: aggregation {agg!r} of a weighted defuzzifier has no "
+                              "effect here (each term is concluded by one rule at "
+                              "most)")  # fmt: skip
+        self.draft.dialect = self.dialect
         if self.unclipped:
             self.notes.append(
                 f"inputs with lock-range: false ({', '.join(self.unclipped)}): fuzzylite "
@@ -359,6 +423,7 @@ class _Reader:
 
     def rule(self, text: str, no: int) -> Rule:
         tokens = re.findall(r"\(|\)|[^\s()]+", text)
+        check_nesting(tokens, self.source, no)
         pos = 0
 
         def peek() -> str:
@@ -454,14 +519,19 @@ def _uses(expr: Expr, cls: type) -> bool:
     return isinstance(expr, cls) or any(_uses(i, cls) for i in expr.items)
 
 
+def _parse(text: str, source: str) -> tuple[RuleBase, list[str], str]:
+    reader = _Reader(text, source)
+    rb = reader.run()
+    return rb, reader.notes, reader.dialect
+
+
 def loads_fll(text: str, source: str = "<string>") -> RuleBase:
     """Read FLL text as a validated rule base (``InterchangeError``: one line, file:line)."""
-    return _Reader(text, source).run()
+    return _parse(text, source)[0]
 
 
-def _read(path: str | os.PathLike[str]) -> tuple[RuleBase, list[str]]:
-    reader = _Reader(read_text(path), os.fspath(path))
-    return reader.run(), reader.notes
+def _read(path: str | os.PathLike[str]) -> tuple[RuleBase, list[str], str]:
+    return parse_file(path, "FLL file", _parse)
 
 
 def load_fll(path: str | os.PathLike[str]) -> RuleBase:
@@ -471,8 +541,8 @@ def load_fll(path: str | os.PathLike[str]) -> RuleBase:
 
 def fll_to_toml(path: str | os.PathLike[str]) -> str:
     """An ``.fll`` file as rule-file (TOML) text with header comments on its origin."""
-    rb, notes = _read(path)
-    return to_toml(rb, notes, "fuzzylite FLL")
+    rb, notes, dialect = _read(path)
+    return to_toml(rb, notes, "fuzzylite FLL", dialect)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -497,16 +567,21 @@ def dumps_fll(rb: RuleBase) -> str:
     (fuzzylite folds it from 0), ``out_of_range = "error"``, a term named like a fuzzylite
     hedge, ``not`` over an and/or whose operators are not a De Morgan pair.
     """
-    src = rb.source or rb.name
-    check_methods(
-        rb,
-        {"aggregation": tuple(_INV_AGG), "out_of_range": ("clip",)},
-        "FLL",
-    )
+    src = simple_name(rb.source or rb.name)
+    for var in rb.outputs:
+        om = rb.methods_for(var.name)
+        if om.defuzzification not in ("wtaver", "wtsum") and om.aggregation not in _INV_AGG:
+            refuse(src, None, f"outputs.{var.name}: aggregation {om.aggregation!r} cannot be "
+                   f"written as FLL (FLL expresses {', '.join(_INV_AGG)}; "
+                   "docs/interchange.md)")  # fmt: skip
+    check_methods(rb, {"out_of_range": ("clip",)}, "FLL")
     for var in rb.inputs + rb.outputs:
         for term in var.terms:
             if term.name in FL_HEDGES or term.name in ("if", "then", "with"):
                 refuse(src, None, f"term {var.name}.{term.name}: fuzzylite reads it as a hedge")
+            if term.kind not in KIND_TO_FL:
+                refuse(src, None, f"term {var.name}.{term.name}: fuzzylite has no {term.kind} "
+                       "term")  # fmt: skip
     m = rb.methods
     lines = [
         f"# written by fuzzytune from {src} (numbers exact; docs/interchange.md)",
@@ -525,15 +600,23 @@ def dumps_fll(rb: RuleBase) -> str:
         ]
         lines += _terms(var.terms)
     for var in rb.outputs:
+        om = rb.methods_for(var.name)
         lines.append(f"OutputVariable: {var.name}")
         if var.description:
             lines.append(f"  description: {_text(var.description)}")
+        if om.defuzzification in ("wtaver", "wtsum"):
+            cls = "WeightedAverage" if om.defuzzification == "wtaver" else "WeightedSum"
+            method_lines = ["  aggregation: none", f"  defuzzifier: {cls} TakagiSugeno"]
+        else:
+            method_lines = [
+                f"  aggregation: {_INV_AGG[om.aggregation]}",
+                f"  defuzzifier: {_INV_DEF[om.defuzzification]} {om.resolution - 1}",
+            ]
         lines += [
             "  enabled: true",
             f"  range: {fmt(var.range[0])} {fmt(var.range[1])}",
             "  lock-range: false",
-            f"  aggregation: {_INV_AGG[m.aggregation]}",
-            f"  defuzzifier: {_INV_DEF[m.defuzzification]} {m.resolution - 1}",
+            *method_lines,
             f"  default: {fmt(var.default) if var.default is not None else 'nan'}",
             "  lock-previous: false",
         ]
@@ -561,7 +644,14 @@ def _terms(terms: tuple) -> list[str]:
     out = []
     for term in terms:
         cls = KIND_TO_FL[term.kind]
-        values = " ".join(fmt(term.params[p]) for p in FL_KINDS[cls][1])
+        if term.kind == "pwl":
+            values = " ".join(f"{fmt(x)} {fmt(y)}" for x, y in term.points)
+        elif term.kind == "linear":
+            values = " ".join(fmt(c) for c in term.coefficients)
+        elif term.kind == "constant":
+            values = fmt(term.params["value"])
+        else:
+            values = " ".join(fmt(term.params[p]) for p in FL_KINDS[cls][1])
         out.append(f"  term: {term.name} {cls} {values}")
     return out
 
