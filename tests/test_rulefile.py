@@ -720,3 +720,57 @@ list = ["if x is a then out is t"]
     _, issues = check_text(text, "f.toml")
     errs = [f"{i.path}: {i.message}" for i in issues if i.severity == "error"]
     assert errs == [message]
+
+
+@st.composite
+def _new_kind_rulebases(draw):
+    """Random rule bases with pwl inputs, singleton / constant / linear outputs and random
+    per-output methods (valid or not: the round trip must hold anyway)."""
+    names = draw(st.lists(_ident, min_size=3, max_size=5, unique=True))
+    inputs = []
+    for name in names[:-2]:
+        lo = draw(_num)
+        terms = []
+        for t in draw(st.lists(_ident, min_size=1, max_size=3, unique=True)):
+            pts = draw(st.lists(st.tuples(_num, st.floats(0, 1).map(lambda v: round(v, 4)))))
+            terms.append(Term(t, "pwl", {}, points=tuple(pts)))
+        inputs.append(Variable(name, (lo, lo + 1.0), "", tuple(terms)))
+    outputs = []
+    for name in names[-2:]:
+        terms = []
+        for t in draw(st.lists(_ident, min_size=1, max_size=3, unique=True)):
+            kind = draw(st.sampled_from(["singleton", "constant", "linear"]))
+            if kind == "linear":
+                coefs = tuple(draw(_num) for _ in range(len(inputs) + 1))
+                terms.append(Term(t, kind, {}, coefficients=coefs))
+            else:
+                terms.append(Term(t, kind, {"value": draw(_num)}))
+        outputs.append(
+            Variable(
+                name,
+                (-1.0, 1.0),
+                "",
+                tuple(terms),
+                default=draw(st.one_of(st.none(), st.just(0.0))),
+                aggregation=draw(st.sampled_from([None, "sum", "probor"])),
+                defuzzification=draw(st.sampled_from([None, "wtaver", "wtsum", "centroid"])),
+                resolution=draw(st.sampled_from([None, 3, 501])),
+            )
+        )
+    rules = tuple(
+        Rule(
+            Is(inputs[0].name, inputs[0].term_names[0]),
+            ((o.name, draw(st.sampled_from(o.term_names))),),
+        )
+        for o in outputs
+    )
+    return RuleBase("random", tuple(inputs), tuple(outputs), rules)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(rb=_new_kind_rulebases())
+def test_round_trip_random_rulebases_with_new_kinds(rb):
+    """Property: dumps -> loads gives back rule bases with pwl points, singletons, constants,
+    linear coefficients and per-output methods, exactly."""
+    back, _ = check_text(dumps_rulebase(rb), "<t>")
+    assert back == rb
