@@ -1050,6 +1050,8 @@ MF_PARAMS: dict[str, tuple[str, ...]] = {
     "s": ("a", "b"),
     "z": ("a", "b"),
     "pi": ("a", "b", "c", "d"),
+    # a point list: x_1, y_1, x_2, y_2, ... (x non-decreasing, 0 <= y <= 1, >= 1 point)
+    "pwl": (),
 }
 AND_METHODS = ("min", "prod")
 OR_METHODS = ("max", "probor")
@@ -1057,7 +1059,11 @@ IMPLICATIONS = ("min", "prod")
 AGGREGATIONS = ("max", "min", "sum", "probor")
 DEFUZZIFICATIONS = ("centroid", "bisector", "mom", "som", "lom")
 #: How a rule-base artifact's output is defuzzified (docs/frozen.md, "Rule-base artifacts").
-OUTPUT_MODES = ("pieces", "sampled", "moments", "none")
+OUTPUT_MODES = ("pieces", "sampled", "moments", "sugeno", "singleton", "none")
+SUGENO_METHODS = ("wtaver", "wtsum")
+SINGLETON_METHODS = ("centroid", "mom", "som", "lom", "wtaver", "wtsum")
+#: "Maximal" for mom/som/lom of singletons: h >= (1 - MAX_RTOL) max h (the engine's MAX_RTOL).
+MAX_RTOL = 1e-12
 #: Most rules, literals per rule program and stack depth of one program (bounded buffers in C).
 MAX_RULES = 100_000
 MAX_PROGRAM = 4096
@@ -1075,6 +1081,60 @@ def _geometry() -> Any:
     import fuzzytune.engines._kernels as kernels  # spec-free: numpy (and numba when installed)
 
     return kernels
+
+
+def _defuzzify_samples(method: str, u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The engine's sampled reading of ``y (n, r)`` on ``u (r,)`` (value, empty).
+
+    The engine's own function when its spec-free module exists (one implementation);
+    TEMPORARY fallback until then: the same statements as
+    ``fuzzytune.engines.sampled.defuzzify_samples`` (which imports the rule-file model).
+    """
+    try:
+        import fuzzytune.engines._samples as samples  # type: ignore[import-not-found, unused-ignore]
+    except ImportError:
+        pass
+    else:
+        return samples.defuzzify_samples(method, u, y)  # type: ignore[no-any-return, unused-ignore]
+    n = y.shape[0]
+    if method in ("centroid", "bisector"):
+        dx = np.diff(u)
+        area = 0.5 * dx * (y[:, :-1] + y[:, 1:])
+        total = area.sum(axis=1)
+        empty = ~(total > 0)
+        safe = np.where(empty, 1.0, total)
+        if method == "centroid":
+            moment = dx * (
+                u[:-1] * (2.0 * y[:, :-1] + y[:, 1:]) + u[1:] * (y[:, :-1] + 2.0 * y[:, 1:])
+            )
+            value = moment.sum(axis=1) / 6.0 / safe
+        else:
+            cum = np.concatenate([np.zeros((n, 1)), np.cumsum(area, axis=1)], axis=1)
+            half = 0.5 * cum[:, -1:]
+            rows = np.arange(n)
+            i = np.clip(np.argmax(cum >= half, axis=1), 1, len(u) - 1)
+            j = np.clip(len(u) - 1 - np.argmax((cum <= half)[:, ::-1], axis=1), 0, len(u) - 2)
+            c0, c1 = cum[rows, i - 1], cum[rows, i]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                f = np.where(c1 > c0, (half[:, 0] - c0) / (c1 - c0), 1.0)
+            left = u[i - 1] + np.clip(f, 0.0, 1.0) * (u[i] - u[i - 1])
+            d0, d1 = cum[rows, j], cum[rows, j + 1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                g = np.where(d1 > d0, (half[:, 0] - d0) / (d1 - d0), 0.0)
+            right = u[j] + np.clip(g, 0.0, 1.0) * (u[j + 1] - u[j])
+            value = 0.5 * (left + right)
+        return np.where(empty, np.nan, value), empty
+    top = y.max(axis=1)
+    empty = ~(top > 0)
+    maximal = y >= (top * (1.0 - MAX_RTOL))[:, None]
+    if method == "som":
+        value = u[np.argmax(maximal, axis=1)]
+    elif method == "lom":
+        value = u[len(u) - 1 - np.argmax(maximal[:, ::-1], axis=1)]
+    else:
+        count = maximal.sum(axis=1)
+        value = (maximal * u).sum(axis=1) / np.maximum(count, 1)
+    return np.where(empty, np.nan, value), empty
 
 
 def _logistic(z: np.ndarray) -> np.ndarray:
@@ -1100,6 +1160,22 @@ def _trap_curve(x: np.ndarray, a: float, b: float, c: float, d: float) -> np.nda
     if d > c:
         y = np.where((x > c) & (x < d), (d - x) / (d - c), y)
     return y
+
+
+def _pwl_curve(x: np.ndarray, p: Sequence[float]) -> np.ndarray:
+    """A point list ``x_1, y_1, x_2, y_2, ...``: linear between points, the end values outside,
+    at a vertical step (equal x) the last point's y (docs/rulefile.md, kind pwl)."""
+    px = np.asarray(p[0::2], dtype=np.float64)
+    py = np.asarray(p[1::2], dtype=np.float64)
+    n = px.size
+    if n == 1:
+        return np.full(x.shape, py[0])
+    k = np.clip(np.searchsorted(px, x, side="right"), 1, n - 1)
+    x0, x1, y0, y1 = px[k - 1], px[k], py[k - 1], py[k]
+    y = y0 + (x - x0) / (x1 - x0) * (y1 - y0)
+    y = np.where(x1 > x0, y, y1)
+    y = np.where(x >= px[-1], py[-1], y)
+    return np.where(x < px[0], py[0], y)
 
 
 def membership(kind: str, p: Sequence[float], x: np.ndarray) -> np.ndarray:
@@ -1140,6 +1216,8 @@ def membership(kind: str, p: Sequence[float], x: np.ndarray) -> np.ndarray:
             y = 1.0 - _s_curve(x, p[0], p[1])
         elif kind == "pi":
             y = np.minimum(_s_curve(x, p[0], p[1]), 1.0 - _s_curve(x, p[2], p[3]))
+        elif kind == "pwl":
+            y = _pwl_curve(x, p)
         else:  # pragma: no cover - kinds are validated on load
             raise EngineError(f"unknown membership kind {kind!r}")
     return np.clip(y, 0.0, 1.0)
@@ -1181,6 +1259,16 @@ def _check_params(kind: str, p: list[float], where: str) -> None:
         nonzero(1, 3)
     elif kind in ("s", "z"):
         ordered(0, 1)
+    elif kind == "pwl":
+        xs, ys = p[0::2], p[1::2]
+        for i in range(1, len(xs)):
+            _require(
+                xs[i - 1] <= xs[i],
+                f"{where}: pwl x must not decrease, got {xs[i - 1]!r} then {xs[i]!r} "
+                f"(point {i + 1})",
+            )
+        for i, y in enumerate(ys):
+            _require(0 <= y <= 1, f"{where}: pwl y must be in [0, 1], got {y!r} (point {i + 1})")
 
 
 def _index(value: Any, n: int, where: str) -> int:
@@ -1270,7 +1358,7 @@ class _Program:
 class _RuleOutput:
     """One validated output of a rule-base artifact."""
 
-    def __init__(self, spec: Any, n_rules: int, where: str) -> None:
+    def __init__(self, spec: Any, n_rules: int, n_inputs: int, where: str) -> None:
         _require(isinstance(spec, dict), f"{where}: expected an object")
         self.mode = _choice(spec.get("mode"), OUTPUT_MODES, f"{where}.mode")
         common = ("name", "unit", "range", "default", "mode")
@@ -1285,6 +1373,8 @@ class _RuleOutput:
                 "mu",
             ),
             "moments": ("sets",),
+            "sugeno": ("defuzzification", "terms"),
+            "singleton": ("aggregation", "defuzzification", "terms"),
             "none": (),
         }[self.mode]
         _keys(spec, common + per_mode, (), where)
@@ -1301,7 +1391,40 @@ class _RuleOutput:
                 spec["defuzzification"], DEFUZZIFICATIONS, f"{where}.defuzzification"
             )
         self.rules: list[np.ndarray] = []
-        if self.mode == "pieces":
+        if self.mode in ("sugeno", "singleton"):
+            if self.mode == "singleton":
+                self.aggregation = _choice(
+                    spec["aggregation"], AGGREGATIONS, f"{where}.aggregation"
+                )
+            known = SUGENO_METHODS if self.mode == "sugeno" else SINGLETON_METHODS
+            self.defuzzification = _choice(
+                spec["defuzzification"], known, f"{where}.defuzzification"
+            )
+            terms = spec["terms"]
+            _require(
+                isinstance(terms, list) and len(terms) >= 1,
+                f"{where}.terms: expected a non-empty list",
+            )
+            coefficients = []
+            for t, term in enumerate(terms):
+                w = f"{where}.terms[{t}]"
+                if self.mode == "sugeno":
+                    _keys(term, ("coefficients", "rules"), (), w)
+                    c = term["coefficients"]
+                    _require(
+                        isinstance(c, list) and len(c) == n_inputs + 1,
+                        f"{w}.coefficients: expected {n_inputs + 1} numbers (one per input, "
+                        f"then the constant), got {c!r:.60}",
+                    )
+                    coefficients.append(
+                        [_number(v, f"{w}.coefficients[{i}]") for i, v in enumerate(c)]
+                    )
+                else:
+                    _keys(term, ("value", "rules"), (), w)
+                    coefficients.append([0.0] * n_inputs + [_number(term["value"], f"{w}.value")])
+                self.rules.append(self._rule_list(term["rules"], n_rules, f"{w}.rules"))
+            self.coefficients = np.array(coefficients, dtype=np.float64)
+        elif self.mode == "pieces":
             _require(
                 not (self.aggregation == "probor" and self.implication == "prod"),
                 f"{where}: probor aggregation with prod implication is not a 'pieces' output",
@@ -1446,12 +1569,19 @@ class _RuleContent:
                 _name(term["name"], f"{wt}.name")
                 kind = _choice(term["kind"], tuple(MF_PARAMS), f"{wt}.kind")
                 params = term["params"]
-                n_par = len(MF_PARAMS[kind])
-                _require(
-                    isinstance(params, list) and len(params) == n_par,
-                    f"{wt}.params: {kind} expects {n_par} numbers "
-                    f"({', '.join(MF_PARAMS[kind])}), got {params!r:.60}",
-                )
+                if kind == "pwl":
+                    _require(
+                        isinstance(params, list) and len(params) >= 2 and len(params) % 2 == 0,
+                        f"{wt}.params: pwl expects x_1, y_1, x_2, y_2, ... (at least one "
+                        f"point), got {params!r:.60}",
+                    )
+                else:
+                    n_par = len(MF_PARAMS[kind])
+                    _require(
+                        isinstance(params, list) and len(params) == n_par,
+                        f"{wt}.params: {kind} expects {n_par} numbers "
+                        f"({', '.join(MF_PARAMS[kind])}), got {params!r:.60}",
+                    )
                 values = [_number(v, f"{wt}.params[{i}]") for i, v in enumerate(params)]
                 _check_params(kind, values, f"{wt}.params")
                 self.columns.append((a, kind, values))
@@ -1478,7 +1608,8 @@ class _RuleContent:
             f"{where}.outputs: expected a non-empty list of output objects",
         )
         self.outputs = [
-            _RuleOutput(spec, len(rules), f"{where}.outputs[{j}]") for j, spec in enumerate(outputs)
+            _RuleOutput(spec, len(rules), len(inputs), f"{where}.outputs[{j}]")
+            for j, spec in enumerate(outputs)
         ]
         self.output_names = [o.name for o in self.outputs]
         names = self.input_names + self.output_names
@@ -1552,7 +1683,7 @@ class RuleBaseController(FrozenController):
             "source": source,
         }
         self._kernel: Any = (
-            _geometry() if any(o.mode in ("pieces", "sampled") for o in content.outputs) else None
+            _geometry() if any(o.mode == "pieces" for o in content.outputs) else None
         )
         self._step = self._make_step()
         self._point = self._make_point()
@@ -1647,7 +1778,7 @@ class RuleBaseController(FrozenController):
         firing *= rc.weights
         y = np.empty((n, len(rc.outputs)))
         for j, out in enumerate(rc.outputs):
-            value = self._defuzzify(out, firing)
+            value = self._defuzzify(out, firing, arr)
             empty = np.isnan(value)
             if empty.any():
                 if out.default is None:
@@ -1661,12 +1792,14 @@ class RuleBaseController(FrozenController):
             y[:, j] = value
         return y
 
-    def _defuzzify(self, out: _RuleOutput, firing: np.ndarray) -> np.ndarray:
+    def _defuzzify(self, out: _RuleOutput, firing: np.ndarray, arr: np.ndarray) -> np.ndarray:
         n = firing.shape[0]
         value = np.full(n, np.nan)
         if out.mode == "none":
             return value
         h = np.ascontiguousarray(firing[:, out.pair_rules])
+        if out.mode in ("sugeno", "singleton"):
+            return self._weighted(out, h, arr)
         if out.mode == "pieces":
             kern = self._kernel
             kern.defuzzify_grouped(
@@ -1707,20 +1840,64 @@ class RuleBaseController(FrozenController):
             value[ok] = moment[ok] / area[ok]
             return value
         y = self._sampled_aggregate(out, sets)
-        kern = self._kernel
-        u = out.universe
-        g = u.size - 1
-        pc = np.empty((g, 4))
-        pc[:, 0] = u[:-1]
-        pc[:, 1] = u[1:]
-        ok = np.zeros(g, dtype=np.bool_)
-        port = np.empty((g, 2))
-        method = kern.DEFUZZ_CODES[out.defuzzification]
-        span = out.hi - out.lo
-        for row in range(n):
-            pc[:, 2] = y[row, :-1]
-            pc[:, 3] = y[row, 1:]
-            value[row] = kern._defuzz_pieces(method, pc, g, span, ok, port)
+        value, _ = _defuzzify_samples(out.defuzzification, out.universe, y)
+        return value
+
+    @staticmethod
+    def _weighted(out: _RuleOutput, h: np.ndarray, arr: np.ndarray) -> np.ndarray:
+        """Sugeno (wtaver/wtsum of each rule's z) and singleton (COGS, maxima) outputs."""
+        n = h.shape[0]
+        value = np.full(n, np.nan)
+        # each term's z: sum of c_i x_i left to right, then the constant
+        z_terms = np.zeros((n, len(out.rules)))
+        for t in range(len(out.rules)):
+            c = out.coefficients[t]
+            z = np.zeros(n)
+            for i in range(c.size - 1):
+                z = z + c[i] * arr[:, i]
+            z_terms[:, t] = z + c[-1]
+        sizes = [len(r) for r in out.rules]
+        if out.defuzzification in ("wtaver", "wtsum"):
+            z = np.repeat(z_terms, sizes, axis=1)  # one column per (rule, term) pair
+            total = h.sum(axis=1)
+            moment = (h * z).sum(axis=1)
+            fired = total > 0
+            if out.defuzzification == "wtaver":
+                value[fired] = moment[fired] / total[fired]
+            else:
+                value[fired] = moment[fired]
+            return value
+        # singleton: h_t = the aggregation over the strengths of term t's rules
+        ht = np.zeros((n, len(out.rules)))
+        start = 0
+        for t, size in enumerate(sizes):
+            block = h[:, start : start + size]
+            start += size
+            if out.aggregation == "max":
+                ht[:, t] = block.max(axis=1)
+            elif out.aggregation == "min":
+                ht[:, t] = block.min(axis=1)
+            elif out.aggregation == "sum":
+                ht[:, t] = block.sum(axis=1)
+            else:
+                with np.errstate(divide="ignore"):
+                    ht[:, t] = -np.expm1(np.log1p(-block).sum(axis=1))
+        v = z_terms
+        if out.defuzzification == "centroid":
+            total = ht.sum(axis=1)
+            fired = total > 0
+            value[fired] = (ht * v).sum(axis=1)[fired] / total[fired]
+            return value
+        top = ht.max(axis=1)
+        fired = top > 0
+        maximal = ht >= (top * (1.0 - MAX_RTOL))[:, None]
+        if out.defuzzification == "som":
+            pick = np.where(maximal, v, np.inf).min(axis=1)
+        elif out.defuzzification == "lom":
+            pick = np.where(maximal, v, -np.inf).max(axis=1)
+        else:
+            pick = np.where(maximal, v, 0.0).sum(axis=1) / maximal.sum(axis=1)
+        value[fired] = pick[fired]
         return value
 
     @staticmethod

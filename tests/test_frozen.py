@@ -620,8 +620,15 @@ def test_frozen_source_imports_only_numpy_and_stdlib():
         elif isinstance(node, ast.ImportFrom) and node.module:
             names.add(node.module)
     third = {n for n in names if n.split(".")[0] not in sys.stdlib_module_names}
-    # the engine's spec-free kernel, for rule-base artifacts only (imported when one loads)
-    assert third == {"numpy", "fuzzytune.errors", "fuzzytune.engines._kernels"}
+    # the engine's spec-free kernel and sampled reading, for rule-base artifacts only (imported
+    # when one loads)
+    assert third <= {
+        "numpy",
+        "fuzzytune.errors",
+        "fuzzytune.engines._kernels",
+        "fuzzytune.engines._samples",
+    }
+    assert {"numpy", "fuzzytune.errors", "fuzzytune.engines._kernels"} <= third
 
 
 def test_check_needs_a_rule_description(smooth_artifact):

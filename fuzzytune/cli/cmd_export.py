@@ -2,9 +2,10 @@
 
 ::
 
-    fuzzytune export RULEFILE --out FILE [--force] [--json] [--max-error-deg 0.05]
-                     [--aggregation A] [--defuzzification D] [--range NAME=LOW:HIGH ...]
-                     [--seed N]
+    fuzzytune export RULEFILE --out FILE [--force] [--json] [--evaluator auto|table|rulebase]
+                     [--max-error-deg E | --max-error-rel 0.001] [--aggregation A]
+                     [--defuzzification D] [--range NAME=LOW:HIGH ...] [--seed N]
+    fuzzytune export RULEFILE --format c --out DIR [--name NAME] [--force] [...]
     fuzzytune export --check FILE [--points N] [--rulefile RULEFILE] [--seed N] [--json]
 
 ``--out`` is a file; it may not be the rule file (or a link to it), and an existing file is
@@ -67,6 +68,13 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _fraction(text: str) -> float:
+    value = _positive_float(text)
+    if not value < 1:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got {text!r}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -98,9 +106,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--max-error-deg",
         type=_positive_float,
-        default=0.05,
+        default=None,
         metavar="E",
-        help="bound on the table error in output units (default 0.05)",
+        help="bound on the table error in output units (default: --max-error-rel of the range)",
+    )
+    p.add_argument(
+        "--max-error-rel",
+        type=_fraction,
+        default=1e-3,
+        metavar="R",
+        help="bound on the table error relative to the output's range span (default 0.001)",
+    )
+    p.add_argument(
+        "--evaluator",
+        choices=("auto", "table", "rulebase"),
+        default="auto",
+        help="table: a lookup table; rulebase: the membership functions and rules themselves "
+        "(exact, any number of inputs); auto (default): a table for up to 3 inputs when it "
+        "meets the bound, else the rule base",
     )
     p.add_argument("--aggregation", choices=AGGREGATION_METHODS, help="override the rule file's")
     p.add_argument(
@@ -181,12 +204,18 @@ def _export(args: argparse.Namespace) -> int:
     _files.check_output(args.out, inputs=[args.rulefile], force=args.force, what="--out")
     rb = load_rulebase(args.rulefile)
     say = sys.stderr if args.json else sys.stdout  # --json: stdout holds the JSON only
-    print(
-        f"freezing {args.rulefile}: refining a table over {', '.join(rb.input_names)} until "
-        f"its error is <= {args.max_error_deg:g}",
-        file=say,
-        flush=True,
+    bound = (
+        f"{args.max_error_deg:g}"
+        if args.max_error_deg is not None
+        else f"{args.max_error_rel:g} of the output range"
     )
+    plan = {
+        "auto": f"a table over {', '.join(rb.input_names)} (error <= {bound}) if one fits, else "
+        "the rule base itself",
+        "table": f"a table over {', '.join(rb.input_names)} until its error is <= {bound}",
+        "rulebase": "the rule base itself (memberships and rules, evaluated exactly)",
+    }[args.evaluator]
+    print(f"freezing {args.rulefile}: {plan}", file=say, flush=True)
 
     def progress(round_: int, knots: tuple[int, ...], error: float, evaluations: int) -> None:
         grid = " x ".join(str(n) for n in knots)
@@ -201,6 +230,8 @@ def _export(args: argparse.Namespace) -> int:
         rb,
         args.out,
         max_error_deg=args.max_error_deg,
+        max_error_rel=args.max_error_rel,
+        evaluator=args.evaluator,
         aggregation=args.aggregation,
         defuzzification=args.defuzzification,
         ranges=dict(args.ranges),
@@ -215,6 +246,9 @@ def _export(args: argparse.Namespace) -> int:
             "artifact": str(result.path),
             "rulefile": args.rulefile,
             "inputs": list(rb.input_names),
+            "evaluator": result.evaluator,
+            "why": result.reason,
+            "modes": result.modes,
             "table_shape": list(result.table_shape[:-1]),
             "rounds": result.iterations,
             "max_error": _num(result.max_error),
@@ -226,7 +260,14 @@ def _export(args: argparse.Namespace) -> int:
         print(json.dumps(doc, indent=2))
         return 0
     print(f"wrote {result.path}")
-    print(f"  table        {grid} knots ({', '.join(rb.input_names)}), {result.iterations} rounds")
+    if result.evaluator == "rulebase":
+        modes = ", ".join(f"{k}: {v}" for k, v in result.modes.items())
+        print(f"  rule base    {len(rb.rules)} rules over {', '.join(rb.input_names)} ({modes})")
+        print(f"  why          {result.reason}")
+    else:
+        print(
+            f"  table        {grid} knots ({', '.join(rb.input_names)}), {result.iterations} rounds"
+        )
     print(
         f"  max error    {result.max_error:.4g} (bound {result.bound:g}) over "
         f"{result.n_check} check points"
@@ -253,29 +294,62 @@ def _export_interchange(args: argparse.Namespace) -> int:
 
 
 def _export_c(args: argparse.Namespace) -> int:
+    """``--format c``: every name and output path is checked before anything is frozen or
+    written; the artifact, then NAME.h and NAME.c go through the atomic writer."""
     import copy
 
     from fuzzytune.errors import ExportError
-    from fuzzytune.export.c import c_identifier, export_c
+    from fuzzytune.export.c import c_identifier, check_c_name, check_c_variables, generate_c
 
+    # 1. the names: --name, then the variables' C macros (q and Q collide as Q)
+    if args.c_name is not None:
+        check_c_name(args.c_name)
     out_dir = _files.check_output(
         args.out, inputs=[args.rulefile], force=False, what="--out", folder=True
     )
-    if args.rulefile.endswith(".json"):
+    from_artifact = args.rulefile.endswith(".json")
+    if from_artifact:
         artifact = Path(args.rulefile)
+        name = args.c_name
     else:
         from fuzzytune.formats.toml import load_rulebase
 
-        name = args.c_name or c_identifier(load_rulebase(args.rulefile).name)
-        try:
-            out_dir.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            raise ExportError(f"{out_dir}: cannot create the folder: {err.strerror}") from None
+        rb = load_rulebase(args.rulefile)
+        check_c_variables(list(rb.input_names), list(rb.output_names), where=args.rulefile)
+        name = args.c_name or c_identifier(rb.name)
         artifact = out_dir / f"{name}.frozen.json"
+    # 2. every output path, before anything is computed: never an input, never an existing
+    # file without --force
+    targets = [out_dir / f"{name}.h", out_dir / f"{name}.c"] if name else []
+    if not from_artifact:
+        targets.append(artifact)
+    for target in targets:
+        _files.check_output(
+            target, inputs=[args.rulefile], force=args.force, what="C output", error=ExportError
+        )
+    # 3. freeze (atomic), generate the C in memory, then write it (atomic)
+    existed = artifact.exists()
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ExportError(f"{out_dir}: cannot create the folder: {err.strerror}") from None
+    if not from_artifact:
         frozen_args = copy.copy(args)
         frozen_args.out, frozen_args.format = str(artifact), "frozen"
         _export(frozen_args)
-    header, source = export_c(artifact, out_dir, name=args.c_name, force=args.force)
+    try:
+        code = generate_c(artifact, name=name)
+        header, source = out_dir / f"{code.name}.h", out_dir / f"{code.name}.c"
+        for target in (header, source):
+            _files.check_output(
+                target, inputs=[artifact], force=args.force, what="C output", error=ExportError
+            )
+        _files.atomic_write(header, code.header, what="C header", error=ExportError)
+        _files.atomic_write(source, code.source, what="C source", error=ExportError)
+    except BaseException:
+        if not from_artifact and not existed:
+            artifact.unlink(missing_ok=True)  # nothing half done is left behind
+        raise
     print(f"wrote {header} and {source} (C99) from {artifact}")
     return 0
 

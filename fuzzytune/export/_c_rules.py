@@ -56,7 +56,41 @@ static double @P@clamp01(double y)
     return y < 0.0 ? 0.0 : (y > 1.0 ? 1.0 : y);
 }
 
-static double @P@mf(int kind, const double *p, double x)
+/* a point list p = x_1, y_1, x_2, y_2, ... of n points: linear between them, the end values
+   outside, at a vertical step (equal x) the last point's y */
+static double @P@pwl(const double *p, long n, double x)
+{
+    long lo = 0, hi = n, k;
+    double x0, x1, y0, y1;
+    if (n == 1) {
+        return p[1];
+    }
+    if (x < p[0]) {
+        return p[1];
+    }
+    if (x >= p[2 * (n - 1)]) {
+        return p[2 * (n - 1) + 1];
+    }
+    while (lo < hi) { /* k = the number of points with px <= x */
+        long mid = lo + (hi - lo) / 2;
+        if (p[2 * mid] <= x) {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
+    k = lo < 1 ? 1 : (lo > n - 1 ? n - 1 : lo);
+    x0 = p[2 * (k - 1)];
+    x1 = p[2 * k];
+    y0 = p[2 * (k - 1) + 1];
+    y1 = p[2 * k + 1];
+    if (!(x1 > x0)) {
+        return y1;
+    }
+    return y0 + (x - x0) / (x1 - x0) * (y1 - y0);
+}
+
+static double @P@mf(int kind, const double *p, long np, double x)
 {
     double y = 0.0, z1, z2;
     switch (kind) {
@@ -102,10 +136,13 @@ static double @P@mf(int kind, const double *p, double x)
     case 9: /* z */
         y = 1.0 - @P@s_curve(x, p[0], p[1]);
         break;
-    default: /* 10: pi */
+    case 10: /* pi */
         z1 = @P@s_curve(x, p[0], p[1]);
         z2 = 1.0 - @P@s_curve(x, p[2], p[3]);
         y = z1 < z2 ? z1 : z2;
+        break;
+    default: /* 11: pwl */
+        y = @P@pwl(p, np / 2, x);
         break;
     }
     if (y != y) {
@@ -273,6 +310,81 @@ static double @P@defuzz_pieces(int method, const double *pc, long g, double span
         }
     }
     return @P@maximal(method, ok, port, g, span);
+}
+
+/* the engine's sampled reading (fuzzytune/engines/sampled.py defuzzify_samples): centroid and
+   bisector of the polyline through the samples y[0..r-1] at u[0..r-1], maxima as samples */
+static double @P@defuzz_samples(int method, const double *u, const double *y, long r,
+                                double *cum)
+{
+    long i, j;
+    if (method <= 1) {
+        double total = 0.0, moment = 0.0, half, left, right, f, c0, c1, d0, d1;
+        cum[0] = 0.0;
+        for (i = 0; i + 1 < r; ++i) {
+            double dx = u[i + 1] - u[i], area = 0.5 * dx * (y[i] + y[i + 1]);
+            total += area;
+            cum[i + 1] = cum[i] + area;
+            moment += dx * (u[i] * (2.0 * y[i] + y[i + 1]) + u[i + 1] * (y[i] + 2.0 * y[i + 1]));
+        }
+        if (!(total > 0.0)) {
+            return NAN;
+        }
+        if (method == 0) {
+            return moment / 6.0 / total;
+        }
+        half = 0.5 * cum[r - 1];
+        for (i = 0; i < r && !(cum[i] >= half); ++i) {
+        }
+        if (i >= r) {
+            i = 0; /* argmax of an all-false row */
+        }
+        i = i < 1 ? 1 : (i > r - 1 ? r - 1 : i);
+        for (j = r - 1; j >= 0 && !(cum[j] <= half); --j) {
+        }
+        if (j < 0) {
+            j = r - 1;
+        }
+        j = j < 0 ? 0 : (j > r - 2 ? r - 2 : j);
+        c0 = cum[i - 1];
+        c1 = cum[i];
+        f = c1 > c0 ? (half - c0) / (c1 - c0) : 1.0;
+        f = f < 0.0 ? 0.0 : (f > 1.0 ? 1.0 : f);
+        left = u[i - 1] + f * (u[i] - u[i - 1]);
+        d0 = cum[j];
+        d1 = cum[j + 1];
+        f = d1 > d0 ? (half - d0) / (d1 - d0) : 0.0;
+        f = f < 0.0 ? 0.0 : (f > 1.0 ? 1.0 : f);
+        right = u[j] + f * (u[j + 1] - u[j]);
+        return 0.5 * (left + right);
+    } else {
+        double top = y[0], thr, sum = 0.0;
+        long count = 0, first = -1, last = -1;
+        for (i = 1; i < r; ++i) {
+            top = y[i] > top ? y[i] : top;
+        }
+        if (!(top > 0.0)) {
+            return NAN;
+        }
+        thr = top * (1.0 - @P@MAX_RTOL);
+        for (i = 0; i < r; ++i) {
+            if (y[i] >= thr) {
+                if (first < 0) {
+                    first = i;
+                }
+                last = i;
+                sum += u[i];
+                ++count;
+            }
+        }
+        if (method == 3) {
+            return u[first];
+        }
+        if (method == 4) {
+            return u[last];
+        }
+        return sum / (double)count;
+    }
 }
 
 /*@@KERNEL@@*/
@@ -924,10 +1036,11 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
 """
 
 
-def sections() -> tuple[str, str, str]:
-    """The runtime's three parts: memberships (always), linear-piece defuzzification (pieces
-    and sampled outputs), the kernel (pieces outputs); unused static functions would not
-    compile under ``-Werror``."""
+def sections() -> tuple[str, str, str, str]:
+    """The runtime's four parts: memberships (always), linear-piece defuzzification (pieces
+    outputs), sampled defuzzification (sampled outputs), the kernel (pieces outputs); unused
+    static functions would not compile under ``-Werror``."""
     head, rest = RUNTIME.split("/*@@PIECES@@*/")
     pieces, kernel = rest.split("/*@@KERNEL@@*/")
-    return head, pieces, kernel
+    samples_at = pieces.index("/* the engine's sampled reading")
+    return head, pieces[:samples_at], pieces[samples_at:], kernel

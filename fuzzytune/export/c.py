@@ -418,13 +418,14 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
     parts: list[str] = []
     n_col = len(rc.columns)
     kinds = [_KIND_CODES[kind] for _, kind, _ in rc.columns]
-    params = [list(p) + [0.0] * (4 - len(p)) for _, _, p in rc.columns]
+    flat = [float(v) for _, _, p in rc.columns for v in p] or [0.0]
+    par_start = np.cumsum([0] + [len(p) for _, _, p in rc.columns]).tolist()
     parts.append(
         f"static const int {P}term_kind[{max(n_col, 1)}] = {_longs(kinds)};\n"
         f"static const int {P}term_input[{max(n_col, 1)}] = "
         f"{_longs([a for a, _, _ in rc.columns])};\n"
-        f"static const double {P}term_par[{max(n_col, 1) * 4}] = "
-        f"{_array(np.array(params or [[0.0] * 4]))};\n"
+        f"static const long {P}term_par_start[{n_col + 1}] = {_longs(par_start)};\n"
+        f"static const double {P}term_par[{len(flat)}] = {_array(np.array(flat))};\n"
     )
     ops: list[int] = []
     args: list[int] = []
@@ -452,7 +453,8 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
         o = f"{P}o{j}_"
         if out.mode == "none":
             parts.append(
-                f"static double {o}eval(const double *f)\n{{\n    (void)f;\n    return NAN;\n}}\n"
+                f"static double {o}eval(const double *f, const double *x)\n{{\n    (void)f;\n"
+                "    (void)x;\n    return NAN;\n}\n"
             )
             calls.append(f"{o}eval")
             continue
@@ -465,6 +467,10 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
             f"    long s;\n    for (s = 0; s < {len(pairs)}; ++s) {{\n"
             f"        {o}h[s] = f[{o}pairs[s]];\n    }}\n"
         )
+        if out.mode in ("sugeno", "singleton"):
+            parts.append(_weighted_c(o, out, k_inputs=ctrl.n_inputs))
+            calls.append(f"{o}eval")
+            continue
         if out.mode == "pieces":
             z = _pieces_sizes(out)
             parts.append(
@@ -484,7 +490,8 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
                 f"{_DEFUZZ[out.defuzzification]}, {int(out.implication == 'prod')},\n"
                 f"    {o}ti, {o}tf, {o}lev, {o}pre, {o}pprod, {o}pc, {o}port, {o}seg, {o}fac, "
                 f"{o}ya, {o}yb, {o}ok, {o}active\n}};\n"
-                f"static double {o}eval(const double *f)\n{{\n{gather}"
+                f"static double {o}eval(const double *f, const double *x)\n{{\n"
+                f"    (void)x;\n{gather}"
                 f"    return {P}pieces(&{o}def, {o}h);\n}}\n"
             )
             calls.append(f"{o}eval")
@@ -513,7 +520,7 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
             parts.append(
                 f"static const double {o}area[{n_sets}] = {_array(out.area_arr)};\n"
                 f"static const double {o}moment[{n_sets}] = {_array(out.moment_arr)};\n"
-                f"static double {o}eval(const double *f)\n{{\n"
+                f"static double {o}eval(const double *f, const double *x)\n{{\n    (void)x;\n"
                 "    double area = 0.0, moment = 0.0;\n"
                 f"{gather}{sets_code}"
                 f"    for (s = 0; s < {n_sets}; ++s) {{\n"
@@ -542,22 +549,90 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
         parts.append(
             f"static const double {o}u[{r}] = {_array(out.universe)};\n"
             f"static const double {o}mu[{n_sets * r}] = {_array(out.mu)};\n"
-            f"static double {o}pc[{4 * (r - 1)}], {o}port[{2 * (r - 1)}];\n"
-            f"static unsigned char {o}ok[{r - 1}];\n"
-            f"static double {o}eval(const double *f)\n{{\n    long i;\n{gather}{sets_code}"
+            f"static double {o}y[{r}], {o}cum[{r}];\n"
+            f"static double {o}eval(const double *f, const double *x)\n{{\n"
+            f"    long i;\n    (void)x;\n{gather}{sets_code}"
             f"    for (i = 0; i < {r}; ++i) {{\n        double acc = {init};\n"
             f"        for (s = 0; s < {n_sets}; ++s) {{\n            double v = {imp};\n"
             f"            {acc_step}\n        }}\n"
-            f"        if (i > 0) {{\n            {o}pc[4 * (i - 1) + 3] = {final};\n        }}\n"
-            f"        if (i < {r - 1}) {{\n            {o}pc[4 * i] = {o}u[i];\n"
-            f"            {o}pc[4 * i + 1] = {o}u[i + 1];\n"
-            f"            {o}pc[4 * i + 2] = {final};\n        }}\n    }}\n"
-            f"    return {P}defuzz_pieces({_DEFUZZ[out.defuzzification]}, {o}pc, {r - 1}, "
-            f"{_num(out.hi - out.lo)}, {o}ok, {o}port);\n}}\n"
+            f"        {o}y[i] = {final};\n    }}\n"
+            f"    return {P}defuzz_samples({_DEFUZZ[out.defuzzification]}, {o}u, {o}y, {r}, "
+            f"{o}cum);\n}}\n"
         )
         calls.append(f"{o}eval")
     modes = {o.mode for o in rc.outputs}
     return "\n".join(parts), calls, depth_max, modes
+
+
+def _weighted_c(o: str, out: Any, *, k_inputs: int) -> str:
+    """A Sugeno (wtaver/wtsum) or singleton (COGS, maxima, wtaver/wtsum) output in C."""
+    n_t = len(out.rules)
+    sizes = [len(r) for r in out.rules]
+    starts = np.cumsum([0] + sizes).tolist()
+    k1 = k_inputs + 1
+    head = (
+        f"static const long {o}term_start[{n_t + 1}] = {_longs(starts)};\n"
+        f"static const double {o}coef[{n_t * k1}] = {_array(out.coefficients)};\n"
+        f"static double {o}eval(const double *f, const double *x)\n{{\n"
+        f"    long t, q, i;\n    double total = 0.0, moment = 0.0;\n"
+    )
+    zcode = (
+        f"        double z = 0.0;\n"
+        f"        for (i = 0; i < {k_inputs}; ++i) {{\n"
+        f"            z = z + {o}coef[t * {k1} + i] * x[i];\n        }}\n"
+        f"        z = z + {o}coef[t * {k1} + {k_inputs}];\n"
+    )
+    if out.defuzzification in ("wtaver", "wtsum"):
+        result = "moment / total" if out.defuzzification == "wtaver" else "moment"
+        return (
+            head + f"    for (t = 0; t < {n_t}; ++t) {{\n{zcode}"
+            f"        for (q = {o}term_start[t]; q < {o}term_start[t + 1]; ++q) {{\n"
+            f"            double w = f[{o}pairs[q]];\n"
+            f"            total += w;\n            moment += w * z;\n        }}\n    }}\n"
+            f"    return total > 0.0 ? {result} : NAN;\n}}\n"
+        )
+    agg = out.aggregation
+    if agg == "max":
+        init, step, final = "f[{o}pairs[q0]]", "h = w > h ? w : h;", "h"
+    elif agg == "min":
+        init, step, final = "f[{o}pairs[q0]]", "h = w < h ? w : h;", "h"
+    elif agg == "sum":
+        init, step, final = "0.0", "h += w;", "h"
+    else:
+        init, step, final = "0.0", "h += log1p(-w);", "-expm1(h)"
+    init = init.replace("{o}", o)
+    first = "q0 + 1" if agg in ("max", "min") else "q0"
+    body = (
+        f"    static double ht[{n_t}], v[{n_t}];\n    double top = 0.0;\n"
+        f"    for (t = 0; t < {n_t}; ++t) {{\n{zcode}"
+        f"        long q0 = {o}term_start[t];\n        double h = {init};\n"
+        f"        for (q = {first}; q < {o}term_start[t + 1]; ++q) {{\n"
+        f"            double w = f[{o}pairs[q]];\n            {step}\n        }}\n"
+        f"        ht[t] = {final};\n        v[t] = z;\n"
+        f"        top = ht[t] > top ? ht[t] : top;\n    }}\n"
+    )
+    if out.defuzzification == "centroid":
+        tail = (
+            f"    for (t = 0; t < {n_t}; ++t) {{\n        total += ht[t];\n"
+            f"        moment += ht[t] * v[t];\n    }}\n"
+            f"    return total > 0.0 ? moment / total : NAN;\n}}\n"
+        )
+    else:
+        pick = {
+            "som": "if (count == 0 || v[t] < best) {\n                best = v[t];\n            }",
+            "lom": "if (count == 0 || v[t] > best) {\n                best = v[t];\n            }",
+            "mom": "best += v[t];",
+        }[out.defuzzification]
+        result = "best / (double)count" if out.defuzzification == "mom" else "best"
+        tail = (
+            f"    {{\n        double best = 0.0, thr = top * (1.0 - 1e-12);\n"
+            f"        long count = 0;\n        if (!(top > 0.0)) {{\n            return NAN;\n"
+            f"        }}\n        for (t = 0; t < {n_t}; ++t) {{\n"
+            f"            if (ht[t] < thr) {{\n                continue;\n            }}\n"
+            f"            {pick}\n            ++count;\n        }}\n"
+            f"        (void)total;\n        (void)moment;\n        return {result};\n    }}\n}}\n"
+        )
+    return head + body + tail
 
 
 def _rules_source(ident: str, ctrl: Any, about: str, sha: str) -> str:
@@ -568,7 +643,7 @@ def _rules_source(ident: str, ctrl: Any, about: str, sha: str) -> str:
     P = f"{ident}_"
     up = ident.upper()
     body, calls, depth_max, modes = _rules_body(ident, ctrl)
-    head, pieces, kernel = (part.replace("@P@", P) for part in _c_rules.sections())
+    head, pieces, samples, kernel = (part.replace("@P@", P) for part in _c_rules.sections())
     gl_x, gl_w = np.polynomial.legendre.leggauss(6)
     nx = np.zeros((6, 6))
     nw = np.zeros((6, 6))
@@ -578,8 +653,10 @@ def _rules_source(ident: str, ctrl: Any, about: str, sha: str) -> str:
         f"#define {P}MAX_RTOL 1e-12\n#define {P}TIE_XTOL 1e-9\n#define {P}BISECTION_STEPS 1100\n"
     )
     runtime_parts = [head]
-    if modes & {"pieces", "sampled"}:
+    if "pieces" in modes:
         runtime_parts.append(pieces)
+    if "sampled" in modes:
+        runtime_parts.append(samples)
     if "pieces" in modes:
         rows_x = ",\n    ".join("{" + ", ".join(_num(v) for v in row) + "}" for row in nx)
         rows_w = ",\n    ".join("{" + ", ".join(_num(v) for v in row) + "}" for row in nw)
@@ -605,7 +682,7 @@ def _rules_source(ident: str, ctrl: Any, about: str, sha: str) -> str:
             else f"            return {up}_REFUSED_EMPTY;\n"
         )
         out_lines.append(
-            f"    y[{j}] = {call}({P}firing);\n    if (y[{j}] != y[{j}]) {{\n{fallback}    }}\n"
+            f"    y[{j}] = {call}({P}firing, x);\n    if (y[{j}] != y[{j}]) {{\n{fallback}    }}\n"
         )
     range_action = (
         f"            return {up}_REFUSED_RANGE;\n"
@@ -634,7 +711,8 @@ int {ident}_eval(const double *inputs, double *outputs)
 {range_action}        }}
     }}
     for (c = 0; c < {n_col}; ++c) {{
-        {P}mu[c] = {P}mf({P}term_kind[c], {P}term_par + 4 * c, x[{P}term_input[c]]);
+        {P}mu[c] = {P}mf({P}term_kind[c], {P}term_par + {P}term_par_start[c],
+                         {P}term_par_start[c + 1] - {P}term_par_start[c], x[{P}term_input[c]]);
     }}
     for (r = 0; r < {len(rc.programs)}; ++r) {{
         long top = 0;

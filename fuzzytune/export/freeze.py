@@ -1023,7 +1023,7 @@ def _corners(term: Term) -> list[float]:
 
 def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
     """The artifact's description of one output: its mode and the static data it needs."""
-    from fuzzytune.spec.mf_kinds import evaluate_mf
+    from fuzzytune.spec.mf_kinds import evaluate_term
 
     methods = _output_methods(rb, var.name)
     lo, hi = float(var.range[0]), float(var.range[1])
@@ -1047,12 +1047,37 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
     by_term = {t: [r for r, tt in pairs if tt == t] for t in used}
     kinds = {var.terms[t].kind for t in used}
     where = f"output {var.name!r}"
+    k = len(rb.inputs)
+    if kinds <= {"constant", "linear"}:
+        terms_z = []
+        for t in used:
+            term = var.terms[t]
+            if term.kind == "constant":
+                coefficients = [0.0] * k + [float(term.params["value"])]
+            else:
+                coefficients = [float(c) for c in term.coefficients]
+            terms_z.append({"coefficients": coefficients, "rules": by_term[t]})
+        return {**base, "mode": "sugeno", "defuzzification": defuzz, "terms": terms_z}
+    if kinds == {"singleton"}:
+        terms_v = [
+            {"value": float(var.terms[t].params["value"]), "rules": by_term[t]} for t in used
+        ]
+        return {
+            **base,
+            "mode": "singleton",
+            "aggregation": agg,
+            "defuzzification": defuzz,
+            "terms": terms_v,
+        }
+    engine_mode = (getattr(engine, "modes", {}) or {}).get(var.name, "")
     methods_part = {
         "implication": methods.implication,
         "aggregation": agg,
         "defuzzification": defuzz,
     }
     if kinds <= set(PIECES_KINDS):
+        if engine_mode == "sampled":  # pragma: no cover - the engine is exact on trap/tri
+            raise ExportError(f"{where}: the engine samples trap/tri terms; not supported")
         if agg == "probor" and prod:
             raise ExportError(
                 f"{where}: probor aggregation with prod implication over trap/tri terms is "
@@ -1061,13 +1086,19 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
             )
         terms = [{"corners": _corners(var.terms[t]), "rules": by_term[t]} for t in used]
         return {**base, "mode": "pieces", **methods_part, "terms": terms}
+    if engine_mode not in ("sampled", "additive", ""):
+        raise ExportError(
+            f"{where}: the engine runs its {', '.join(sorted(kinds))} terms in {engine_mode} "
+            "mode, which rule-base artifacts do not carry yet (trap/tri terms are exact, the "
+            "others sampled); use a table (evaluator table)"
+        )
     if agg == "sum" and defuzz == "centroid" and prod:
         points = int(getattr(_fast(), "_QUADRATURE_POINTS", 20001))
         x = np.linspace(lo, hi, points)
         dx = np.diff(x)
         sets = []
         for t in used:
-            y = evaluate_mf(var.terms[t].kind, var.terms[t].params, x)
+            y = evaluate_term(var.terms[t], x)
             area = float(np.sum(0.5 * dx * (y[:-1] + y[1:])))
             moment = float(
                 np.sum(dx * (x[:-1] * (2 * y[:-1] + y[1:]) + x[1:] * (y[:-1] + 2 * y[1:])))
@@ -1081,9 +1112,7 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
     else:
         groups = [(t, [r]) for r, t in pairs]
     universe = np.linspace(lo, hi, resolution)
-    mu = np.array(
-        [evaluate_mf(var.terms[t].kind, var.terms[t].params, universe) for t, _ in groups]
-    )
+    mu = np.array([evaluate_term(var.terms[t], universe) for t, _ in groups])
     return {
         **base,
         "mode": "sampled",
@@ -1115,13 +1144,11 @@ def rulebase_content(
                     f"rule-base artifact yet (known: {', '.join(runtime.MF_PARAMS)})"
                 )
             columns[(v.name, t.name)] = len(columns)
-            terms.append(
-                {
-                    "name": t.name,
-                    "kind": t.kind,
-                    "params": [float(t.params[p]) for p in runtime.MF_PARAMS[t.kind]],
-                }
-            )
+            if t.kind == "pwl":
+                params = [float(c) for point in t.points for c in point]
+            else:
+                params = [float(t.params[p]) for p in runtime.MF_PARAMS[t.kind]]
+            terms.append({"name": t.name, "kind": t.kind, "params": params})
         lo, hi = ranges[v.name]
         inputs.append({"name": v.name, "unit": v.unit, "range": [lo, hi], "terms": terms})
     rules = [
