@@ -13,7 +13,7 @@ import itertools
 
 import numpy as np
 
-from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf
+from fuzzytune.spec.mf_kinds import INPUT_KINDS, evaluate_mf
 from fuzzytune.spec.model import And, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
 
 ZNCC_TERMS = ("very_low", "low", "average", "high", "very_high")
@@ -177,7 +177,8 @@ def gap_system(default: float | None) -> RuleBase:
 
 # ---- random rule bases for property tests ------------------------------------------------
 def _random_term(rng: np.random.Generator, name: str, lo: float, hi: float) -> Term:
-    kind = str(rng.choice(sorted(MF_KINDS)))
+    # the parametric membership kinds (pwl has points, the output-only kinds are not MFs)
+    kind = str(rng.choice(sorted(k for k in INPUT_KINDS if k != "pwl")))
     span = hi - lo
     pts = np.sort(rng.uniform(lo - 0.2 * span, hi + 0.2 * span, 4))
     w = float(rng.uniform(0.05, 0.5) * span)

@@ -1,15 +1,17 @@
-"""The compiled kernels (``fuzzytune.engines._kernels``, numba) against the numpy paths of
-``fast.py`` and against brute force: every aggregation x defuzzification on random trap/tri
-rule bases (both implications), hand-built ties, many rules, and a run without numba.
+"""The compiled kernel (``fuzzytune.engines._kernels``, numba: the engine's only exact
+implementation of the max/min/sum/probor sweeps, envelopes and tie rules over trap/tri terms)
+against brute force and against the independent sampled fallback (``compiled=False``:
+numpy, ``fuzzytune.engines.sampled``), on random trap/tri rule bases (both implications,
+probor + prod included), hand-built ties, many rules, and a run without numba.
 
-The two paths share no defuzzification code: the kernel groups the rules per term and
-sweeps each point's clip points in order; the numpy paths sort breakpoints per batch and
-evaluate every implied set per segment. Wherever the two differ by more than 1e-9 of the
-span (1e-7 for the Gauss-Legendre probor modes, whose node placement differs), BOTH must
-match brute force (``_compare``), so a bug in either path fails; probor + prod, which runs
-the numpy path under both flags, is checked against brute force on a sample of its points.
+``_compare``: every point is also evaluated by the sampled fallback at 4001 samples; wherever
+the two differ by more than the fallback's stated bound (two sample steps here, to leave room
+for the reference's own step), and on the first point of every rule base whatever they
+give, the kernel must match the brute force (``dense_reference``, rule by rule) to 1e-6 of
+the span (5e-6 for the maxima) plus three times the reference's own discretisation error.
 Together with the brute-force checks of ``test_engine_combinations.py``/``test_engine_ties.py``
-(which run the kernel, the default), that is the evidence.
+and the hand values of ``test_engine_hand.py`` (which run the kernel, the default), that is
+the evidence.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from _systems import dense_reference, many_rules, maxima_unambiguous, paper_like
 
 from fuzzytune.engines import _kernels
 from fuzzytune.engines.fast import FastEngine
+from fuzzytune.engines.sampled import SampledSet
 from fuzzytune.errors import EngineError
 from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
 
@@ -66,61 +69,84 @@ def _pl_rulebase(rng: np.random.Generator, **methods: object) -> RuleBase:
     return RuleBase(rb.name, rb.inputs, outputs, rb.rules, rb.methods)
 
 
-def _compare(rb: RuleBase, x: np.ndarray, tol_rel: float, sample: int = 0) -> None:
-    """Kernel vs numpy path; wherever they differ, each must match brute force.
+def _higher_narrow_peak(
+    slow: FastEngine, o: int, row: np.ndarray, exact: float, sampled: float
+) -> bool:
+    """Whether the kernel's maximum is a peak narrower than the fallback's step that rises
+    above every sample: the aggregate on a fine grid (2001 points, 1e-3 of the span either
+    side of the kernel's answer) tops the fallback's whole sampled aggregate, and the
+    sampled answer is not maximal there (a sampler cannot see such a peak; the kernel must)."""
+    out = slow._outputs[o]
+    assert out.sampled is not None
+    h = out.set_strengths(slow.firing(row[None, :]))
+    coarse = out.sampled.aggregate(h)[0]
+    half = 1e-3 * (out.hi - out.lo)
+    local = SampledSet(
+        out.terms,
+        out.set_term,
+        max(out.lo, exact - half),
+        min(out.hi, exact + half),
+        2001,
+        out.aggregation,
+        out.prod,
+    ).aggregate(h)[0]
+    return bool(local.max() > coarse.max() * (1 + 1e-12)) and abs(exact - sampled) > half
 
-    ``sample`` more points (the first ones) are checked against brute force whatever the
-    two give (for probor + prod, where both flags run the numpy path). Tolerances: 1e-6 of
-    the span (centroid, bisector) or 5e-6 (maxima: 2 reference steps), plus three times the
-    reference's own discretisation error (its distance to a 10x coarser grid).
+
+def _compare(rb: RuleBase, x: np.ndarray, sample: int = 0) -> None:
+    """The kernel vs the sampled fallback; wherever they differ by more than the fallback's
+    bound, and on the first ``sample`` points, the kernel must match brute force.
 
     A genuine near-tie is not decidable by a sampler: where a second local maximum comes
     within 1e-4 of the top (``maxima_unambiguous``: an isolated peak touching a plateau's
-    height, two saturated probor bands 1e-12 apart), the two exact paths may legitimately
-    part (which of two maxima 1e-12 apart is the top depends on round-off) while the grid
-    sees neither exactly; those rows are skipped, as in ``test_engine_combinations.py``.
+    height, two saturated probor bands 1e-12 apart), which of the two is the top depends on
+    round-off while the grid sees neither exactly; those rows are skipped, as in
+    ``test_engine_combinations.py``.
     """
     fast = FastEngine(rb)
-    slow = FastEngine(rb, compiled=False)
+    for name, mode in fast.modes.items():
+        assert fast.backends[name] == ("numpy" if mode in ("additive", "none") else "numba")
+    spans = [var.range[1] - var.range[0] for var in rb.outputs]
+    max_error = min(spans) / 4000
+    slow = FastEngine(rb, compiled=False, max_error=max_error)
     assert set(slow.backends.values()) == {"numpy"}
-    assert fast.modes == slow.modes
+    assert set(slow.modes.values()) <= {"sampled", "additive", "none"}
     yf = fast.evaluate_array(x)
     ys = slow.evaluate_array(x)
     maxima = rb.methods.defuzzification in ("mom", "som", "lom")
     for o, var in enumerate(rb.outputs):
-        span = var.range[1] - var.range[0]
-        check = ~(np.abs(yf[:, o] - ys[:, o]) <= tol_rel * span)
+        span = spans[o]
+        check = ~(np.abs(yf[:, o] - ys[:, o]) <= 2 * max_error)
         check[:sample] = True
         rows = np.flatnonzero(check)
         if maxima and len(rows):
             rows = rows[maxima_unambiguous(rb, x[rows], atol=1e-3 * span, rtol=1e-4)]
         for i in rows:
+            if maxima and i >= sample and _higher_narrow_peak(slow, o, x[i], yf[i, o], ys[i, o]):
+                continue
             point = dict(zip(rb.input_names, x[i]))
-            ref = dense_reference(rb, point, span / 400_000)[var.name]
-            coarse = dense_reference(rb, point, span / 40_000)[var.name]
+            ref = dense_reference(rb, point, span / 200_000)[var.name]
+            coarse = dense_reference(rb, point, span / 20_000)[var.name]
             if np.isnan(ref):
-                assert yf[i, o] == var.default and ys[i, o] == var.default
+                assert yf[i, o] == var.default
                 continue
             estimate = abs(ref - coarse)
             tol = (5e-6 if maxima else 1e-6) * span + 3 * estimate
-            for backend, y in (("kernel", yf), ("numpy", ys)):
-                assert abs(y[i, o] - ref) <= tol, (backend, fast.modes, x[i], y[i, o], ref)
+            assert abs(yf[i, o] - ref) <= tol, (fast.modes, x[i], yf[i, o], ys[i, o], ref)
 
 
 @pytest.mark.parametrize("implication", ["min", "prod"])
 @pytest.mark.parametrize("defuzz", DEFUZZ)
 @pytest.mark.parametrize("agg", AGGREGATIONS)
-def test_kernel_matches_numpy_paths_on_random_rule_bases(agg, defuzz, implication):
+def test_kernel_on_random_rule_bases(agg, defuzz, implication):
     seed = 7 + AGGREGATIONS.index(agg) * 10 + DEFUZZ.index(defuzz) + 100 * (implication == "min")
     rng = np.random.default_rng(seed)
-    for _ in range(6):
+    for k in range(6):
         rb = _pl_rulebase(rng, aggregation=agg, defuzzification=defuzz, implication=implication)
         lo = np.array([v.range[0] for v in rb.inputs])
         hi = np.array([v.range[1] for v in rb.inputs])
         x = rng.uniform(lo, hi, (300, len(lo)))
-        quad = agg == "probor" and defuzz in ("centroid", "bisector")
-        numpy_only = agg == "probor" and implication == "prod"
-        _compare(rb, x, 1e-7 if quad else 1e-9, sample=4 if numpy_only else 0)
+        _compare(rb, x, sample=int(k == 0))  # one point against brute force whatever
 
 
 def _strength_rulebase(rng: np.random.Generator, **methods: object) -> RuleBase:
@@ -175,9 +201,7 @@ def test_both_paths_on_tiny_tied_and_saturated_strengths(agg, defuzz, implicatio
             rng, aggregation=agg, defuzzification=defuzz, implication=implication
         )
         x = _strengths(rng, 150, len(rb.inputs))
-        quad = agg == "probor" and defuzz in ("centroid", "bisector")
-        numpy_only = agg == "probor" and implication == "prod"
-        _compare(rb, x, 1e-7 if quad else 1e-9, sample=3 if numpy_only else 0)
+        _compare(rb, x)
 
 
 @pytest.mark.parametrize("defuzz", DEFUZZ)
@@ -185,15 +209,16 @@ def test_both_paths_on_tiny_tied_and_saturated_strengths(agg, defuzz, implicatio
 def test_kernel_on_the_paper_system_and_400_rules(agg, defuzz):
     rng = np.random.default_rng(3)
     x = rng.uniform([0.0, 0.0], [1.0, 4.0], (500, 2))
-    quad = agg == "probor" and defuzz in ("centroid", "bisector")
-    for rb in (paper_like(), many_rules(400)):
+    # the 400-rule system on fewer points: its fallback samples 400 implied sets per point
+    # (probor does not merge rules per term), its brute force costs ~5 s a point
+    for rb, rows, brute in ((paper_like(), 500, 2), (many_rules(400), 60, 1)):
         methods = rb.methods.replace(aggregation=agg, defuzzification=defuzz)
         rb = RuleBase(rb.name, rb.inputs, rb.outputs, rb.rules, methods)
-        _compare(rb, x, 1e-7 if quad else 1e-9)
+        _compare(rb, x[:rows])
         if agg != "min" and defuzz in ("centroid", "bisector"):
             span = rb.outputs[0].range[1] - rb.outputs[0].range[0]
             y = FastEngine(rb).evaluate_array(x[:2])
-            for i in range(2):
+            for i in range(brute):
                 point = dict(zip(rb.input_names, x[i]))
                 ref = dense_reference(rb, point, span / 200_000)["step"]
                 assert abs(y[i, 0] - ref) <= 1e-6 * span
@@ -239,10 +264,7 @@ def test_kernel_ties_symmetric_coincident_saturated(agg, defuzz):
     for rules in cases:
         for implication in ("min", "prod"):
             rb = _one_output(twin, rules, agg, defuzz, implication)
-            fast = FastEngine(rb)
-            slow = FastEngine(rb, compiled=False)
-            yf, ys = fast.evaluate_array(xs), slow.evaluate_array(xs)
-            np.testing.assert_allclose(yf, ys, rtol=0, atol=1e-7)
+            _compare(rb, xs, sample=0)
     # the symmetric case decides exactly: x = 0.5 fires l and r at 0.5, so the aggregate
     # is two plateaus [2, 4] and [6, 8] of height 0.5
     rb = _one_output(twin, cases[0], agg, defuzz)
@@ -260,28 +282,49 @@ def test_kernel_ties_symmetric_coincident_saturated(agg, defuzz):
         assert y == pytest.approx(8.0, abs=1e-9)
 
 
-def test_without_numba_the_numpy_paths_run_and_agree():
-    code = (
-        "import numpy as np, sys; sys.path.insert(0, 'tests');"
-        "from _systems import paper_like;"
-        "from fuzzytune.engines import _kernels;"
-        "from fuzzytune.engines.fast import FastEngine;"
-        "assert not _kernels.AVAILABLE;"
-        "e = FastEngine(paper_like(), aggregation='probor', defuzzification='bisector');"
-        "assert e.backends == {'step': 'numpy'}, e.backends;"
-        "x = np.array([[0.3, 1.0], [0.9, 3.5]]);"
-        "import json; print(json.dumps(e.evaluate_array(x)[:, 0].tolist()))"
-    )
+def test_without_numba_the_sampled_fallback_runs_within_its_bound():
+    """FUZZYTUNE_NO_NUMBA=1: numba is never imported, the trap/tri outputs of the kernel's
+    modes are sampled (numpy) on the rule file's resolution or on what max_error needs, and
+    agree with the kernel within the stated bound, one sample step."""
+    code = """
+import json, sys
+import numpy as np
+sys.path.insert(0, "tests")
+from _systems import paper_like
+from fuzzytune.engines import _kernels
+from fuzzytune.engines.fast import FastEngine
+assert not _kernels.AVAILABLE
+x = np.random.default_rng(2).uniform([0, 0], [1, 4], (200, 2))
+out = {}
+for agg, d, e in [("probor", "bisector", None), ("max", "mom", None),
+                  ("min", "centroid", None), ("sum", "lom", 0.01)]:
+    eng = FastEngine(paper_like(), aggregation=agg, defuzzification=d, max_error=e)
+    assert eng.backends == {"step": "numpy"} and eng.modes == {"step": "sampled"}
+    out[agg + "/" + d] = [eng.resolutions["step"], eng.evaluate_array(x)[:, 0].tolist()]
+assert "numba" not in sys.modules
+print(json.dumps(out))
+"""
     env = dict(os.environ, FUZZYTUNE_NO_NUMBA="1")
-    out = subprocess.run(
+    run = subprocess.run(
         [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
     )
-    values = np.array(json.loads(out.stdout))
+    results = json.loads(run.stdout)
     rb = paper_like()
-    e = FastEngine(rb, aggregation="probor", defuzzification="bisector")
-    assert e.backends == {"step": "numba"}
-    y = e.evaluate_array(np.array([[0.3, 1.0], [0.9, 3.5]]))[:, 0]
-    np.testing.assert_allclose(y, values, rtol=0, atol=1e-7 * 45.0)
+    x = np.random.default_rng(2).uniform([0, 0], [1, 4], (200, 2))
+    span = rb.outputs[0].range[1] - rb.outputs[0].range[0]
+    assert results["sum/lom"][0] == max(rb.methods.resolution, int(np.ceil(span / 0.01)) + 1)
+    for key, (resolution, values) in results.items():
+        agg, defuzz = key.split("/")
+        e = FastEngine(rb, aggregation=agg, defuzzification=defuzz)
+        assert e.backends == {"step": "numba"}
+        exact = e.evaluate_array(x)[:, 0]
+        step = span / (resolution - 1)
+        ok = np.abs(np.array(values) - exact) <= step
+        if defuzz in ("mom", "som", "lom"):  # near-ties are not the sampler's to decide
+            ok |= ~maxima_unambiguous(
+                rb.with_methods(aggregation=agg, defuzzification=defuzz), x, atol=step, rtol=1e-4
+            )
+        assert ok.all(), (key, np.flatnonzero(~ok)[:5])
 
 
 def test_threads_split_rows_without_changing_results():
@@ -293,9 +336,11 @@ def test_threads_split_rows_without_changing_results():
         two = FastEngine(rb, aggregation=agg, defuzzification=defuzz, threads=2)
         np.testing.assert_array_equal(two.evaluate_array(x), one)  # same arithmetic per row
         assert two.threads == 2
-    for bad in (-1, 1.5, "2", True):
+    for bad in (-1, 1.5, "2", True, np.bool_(True), np.float64(2.0), None):
         with pytest.raises(EngineError, match="threads must be an integer >= 0"):
             FastEngine(paper_like(), threads=bad)
+    assert FastEngine(paper_like(), threads=np.int64(2)).threads == 2  # NumPy integers count
+    assert FastEngine(paper_like(), max_error=np.float32(0.5), compiled=False).resolutions
 
 
 @pytest.mark.parametrize("defuzz", DEFUZZ)
@@ -311,7 +356,7 @@ def test_probor_with_tiny_strengths_is_redone_in_logs(defuzz):
         rb = RuleBase(base.name, base.inputs, base.outputs, rules, methods)
         fast = FastEngine(rb)
         assert fast.backends == {"step": "numba"}
-        _compare(rb, x, 1e-7)  # the kernel agrees with the numpy path, or brute force
+        _compare(rb, x)  # the kernel agrees with the fallback within its bound, or brute force
         y = fast.evaluate_array(x[:2])
         assert fast.stats.defaulted["step"] == 0  # never mistaken for an empty aggregate
         if defuzz in ("centroid", "bisector"):
@@ -354,8 +399,7 @@ def test_many_overlapping_terms(agg, defuzz):
             Methods(aggregation=agg, defuzzification=defuzz, implication=implication),
         )
         xs = np.linspace(0.0, 1.0, 41)[:, None]
-        quad = agg == "probor" and defuzz in ("centroid", "bisector")
-        _compare(rb, xs, 1e-7 if quad else 1e-9)
+        _compare(rb, xs)
 
 
 @pytest.mark.parametrize("defuzz", DEFUZZ)
@@ -375,5 +419,4 @@ def test_degenerate_output_terms(agg, defuzz):
         rules = [("lo" if i % 2 == 0 else "hi", combo[i % len(combo)]) for i in range(3)]
         for implication in ("min", "prod"):
             rb = _one_output(terms, rules, agg, defuzz, implication)
-            quad = agg == "probor" and defuzz in ("centroid", "bisector")
-            _compare(rb, xs, 1e-7 if quad else 1e-9)
+            _compare(rb, xs)

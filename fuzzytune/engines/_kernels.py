@@ -623,7 +623,7 @@ def defuzzify_grouped(
     agg, method : int
         ``AGG_CODES`` and ``DEFUZZ_CODES``.
     prod : bool
-        Implication ``prod`` (then probor is not supported here).
+        Implication ``prod``.
     out : (n,) float64
         Written: the defuzzified values.
     """
@@ -632,8 +632,8 @@ def defuzzify_grouped(
     span = hi - lo
     total_k = offsets[nt]
     grouped = (agg == 2 or agg == 3) and not prod  # every rule keeps its own level
-    # per term (int): levels start, number of levels, zone, pointer, used
-    ti = np.zeros((nt, 4), dtype=np.int64)
+    # per term (int): levels start, number of levels, zone, pointer, prod strengths (probor)
+    ti = np.zeros((nt, 5), dtype=np.int64)
     # per term (float): a, b, c, d, 1/(b - a), 1/(d - c), weight
     tf = np.zeros((nt, 7))
     n_used = 0
@@ -670,7 +670,9 @@ def defuzzify_grouped(
     # direct (1: the aggregate is >= 1e-3 on the segment, products are accurate enough)
     seg = np.empty((max_events, 8))
     # probor factors: K, slope, anchor, lo, hi
-    fac = np.empty((max_events * most if agg == 3 else 1, 5))
+    # (probor + prod: no clip points, so a segment per static interval, a factor per rule)
+    n_fac = (nk * (total_k + 1) if prod else max_events * most) if agg == 3 else 1
+    fac = np.empty((n_fac, 5))
     active = np.zeros(nt, dtype=np.int64)
     ya = np.empty(max(nt, 1))
     yb = np.empty(max(nt, 1))
@@ -687,6 +689,16 @@ def defuzzify_grouped(
                 s1 = offsets[t + 1]
                 if s1 == s0:
                     ti[t, 1] = 0
+                    continue
+                if prod and agg == 3:
+                    # probor of scaled sets: every rule keeps its own factor 1 - h mu (no
+                    # clip points; the strengths are stored unsorted)
+                    k = s1 - s0
+                    for s in range(k):
+                        lev[pos + s] = h[row, order[s0 + s]]
+                    ti[t, 1] = 0
+                    ti[t, 4] = k
+                    pos += k
                     continue
                 if prod:
                     acc = 0.0 if agg == 2 else h[row, order[s0]]
@@ -791,6 +803,28 @@ def defuzzify_grouped(
                                 k = ti[t, 1]
                                 j = ti[t, 3]
                                 z = ti[t, 2]
+                                if prod:
+                                    # a flat zone: constant factors 1 - h; a sloped one: one
+                                    # factor per rule, h folded into the slope and the clamp
+                                    # (1 - h mu = 1 - clamp((x - anchor) h slope, 0, h))
+                                    for s in range(ti[t, 0], ti[t, 0] + ti[t, 4]):
+                                        hv = lev[s]
+                                        if z == _FLAT:
+                                            if not direct_row:
+                                                c0 += math.log1p(-hv) if hv < 1.0 else -np.inf
+                                            cp *= 1.0 - hv
+                                        elif hv > 0.0:
+                                            fac[nf, 0] = 1.0
+                                            if z == _RISE:
+                                                fac[nf, 1] = tf[t, 4] * hv
+                                                fac[nf, 2] = tf[t, 0]
+                                            else:
+                                                fac[nf, 1] = -tf[t, 5] * hv
+                                                fac[nf, 2] = tf[t, 3]
+                                            fac[nf, 3] = 0.0
+                                            fac[nf, 4] = hv
+                                            nf += 1
+                                    continue
                                 if not direct_row:
                                     c0 += pre[ti[t, 0] + t + j]
                                 cp *= pprod[ti[t, 0] + t + j]

@@ -1,0 +1,294 @@
+"""One output variable: which mode integrates it, and the dispatch to that mode's code.
+
+Modes (``docs/engine.md``, "How it integrates"); each has exactly one implementation:
+
+* ``additive`` - ``sum`` + ``centroid`` with trap/tri terms (any implication) or any kind
+  under ``prod``: closed-form moments, :mod:`fuzzytune.engines.additive` (numpy, exact).
+* ``exact`` / ``maxima`` / ``quadrature`` - every other combination over trap/tri terms:
+  the compiled kernel, :mod:`fuzzytune.engines._kernels` (numba, exact to round-off;
+  ``quadrature`` = probor centroid/bisector by Gauss-Legendre, exact up to degree 10).
+* ``sampled`` - outputs with no exact mode, and the trap/tri outputs of the exact modes
+  when the kernel cannot run (numba missing, ``FUZZYTUNE_NO_NUMBA=1``, ``compiled=False``):
+  :mod:`fuzzytune.engines.sampled` (numpy; stated bound one sample step).
+* ``none`` - no rule concludes on the output.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, cast
+
+import numpy as np
+
+from fuzzytune._typing import FloatArray
+from fuzzytune.engines.additive import AdditiveMoments
+from fuzzytune.engines.definitions import MAX_SAMPLED_RESOLUTION, PIECEWISE_LINEAR_KINDS
+from fuzzytune.engines.firing import corners
+from fuzzytune.engines.sampled import SampledSet
+from fuzzytune.errors import EngineError
+from fuzzytune.spec.mf_kinds import MF_KINDS
+from fuzzytune.spec.model import RuleBase, Variable
+
+__all__ = ["Output", "kernels"]
+
+#: Modes the compiled kernel runs (when numba is available).
+KERNEL_MODES = ("exact", "maxima", "quadrature")
+# Largest temporary array (elements) per chunk of points; keeps memory flat for huge batches.
+_CHUNK_ELEMENTS = 1 << 20
+_REDUCEAT = {"max": np.maximum, "min": np.minimum, "sum": np.add}
+
+
+def kernels() -> Any:
+    """The compiled kernels' module, imported on first need (numba takes ~0.3 s to import,
+    and a sum/centroid engine never needs it)."""
+    from fuzzytune.engines import _kernels as module
+
+    return module
+
+
+def _exact_mode(aggregation: str, defuzzification: str) -> str:
+    """The exact mode of a trap/tri output other than ``additive``."""
+    if aggregation in ("max", "min", "sum"):
+        return "exact"
+    return "maxima" if defuzzification in ("mom", "som", "lom") else "quadrature"
+
+
+class Output:
+    """Everything precomputed for one output variable of a rule base.
+
+    Parameters
+    ----------
+    rb : RuleBase
+    var : Variable
+        The output (one of ``rb.outputs``).
+    index : int
+        Its position in ``rb.outputs``.
+    aggregation, defuzzification : str
+        The methods in force for this output.
+    compiled : bool
+        Let the compiled kernel run the exact modes (when numba is available).
+    threads : int
+        Threads for the kernel on large batches.
+    max_error : float, optional
+        The sampled mode's requested bound: its resolution follows from it.
+    """
+
+    def __init__(
+        self,
+        rb: RuleBase,
+        var: Variable,
+        index: int,
+        aggregation: str,
+        defuzzification: str,
+        compiled: bool = True,
+        threads: int = 1,
+        max_error: float | None = None,
+    ) -> None:
+        self.name = var.name
+        self.threads = threads
+        self.index = index
+        self.lo, self.hi = float(var.range[0]), float(var.range[1])
+        self.default = None if var.default is None else float(var.default)
+        self.aggregation = aggregation
+        self.defuzzification = defuzzification
+        self.prod = rb.methods.implication == "prod"
+        self.resolution = int(rb.methods.resolution)
+        self.terms = var.terms
+        self._pairs(rb, var)
+        used = sorted(set(self.pair_term.tolist()))
+        self.piecewise_linear = all(var.terms[j].kind in PIECEWISE_LINEAR_KINDS for j in used)
+        # merged sets: max_r min(h_r, mu) = min(max_r h_r, mu), and likewise for min, and
+        # sum_r h_r mu = (sum_r h_r) mu; so those aggregate per term, not per rule.
+        self.merge = aggregation in ("max", "min") or (aggregation == "sum" and self.prod)
+        if self.merge and self.n_pairs:
+            order = np.argsort(self.pair_term, kind="stable")
+            self._order = order
+            sorted_terms = self.pair_term[order]
+            self._starts = np.flatnonzero(np.r_[True, sorted_terms[1:] != sorted_terms[:-1]])
+            self.set_term = sorted_terms[self._starts]
+        else:
+            self.set_term = self.pair_term
+        self.n_sets = len(self.set_term)
+        #: the compiled kernel's static tables (None: the kernel does not run this output)
+        self.kernel: tuple[Any, ...] | None = None
+        self.additive: AdditiveMoments | None = None
+        self.sampled: SampledSet | None = None
+        if self.n_pairs == 0:
+            self.mode = "none"
+        elif (
+            aggregation == "sum"
+            and defuzzification == "centroid"
+            and (self.prod or self.piecewise_linear)
+        ):
+            self.mode = "additive"
+            self.additive = AdditiveMoments(
+                self.terms, self.set_term, self.lo, self.hi, self.prod, self.piecewise_linear
+            )
+        elif self.piecewise_linear and compiled and kernels().AVAILABLE:
+            self.mode = _exact_mode(aggregation, defuzzification)
+            self.kernel = self._kernel_tables()
+        else:
+            self.mode = "sampled"
+            if max_error is not None:
+                self._resolution_for(max_error)
+            self.sampled = SampledSet(
+                self.terms,
+                self.set_term,
+                self.lo,
+                self.hi,
+                self.resolution,
+                aggregation,
+                self.prod,
+            )
+
+    def _pairs(self, rb: RuleBase, var: Variable) -> None:
+        """The (rule, consequent term) pairs of this output, checked."""
+        term_index = {t.name: j for j, t in enumerate(var.terms)}
+        pair_rule: list[int] = []
+        pair_term: list[int] = []
+        for r, rule in enumerate(rb.rules):
+            for out, term in rule.consequents:
+                if out != var.name:
+                    continue
+                if term not in term_index:
+                    raise EngineError(
+                        f"{rule.label or f'rule {r}'}: output {var.name!r} has no term "
+                        f"{term!r}; terms: {', '.join(var.term_names)}"
+                    )
+                pair_rule.append(r)
+                pair_term.append(term_index[term])
+        for t in var.terms:
+            if t.kind not in MF_KINDS:
+                raise EngineError(
+                    f"output {var.name!r}, term {t.name!r}: unknown membership kind "
+                    f"{t.kind!r}; known: {', '.join(sorted(MF_KINDS))}"
+                )
+        self.pair_rule = np.array(pair_rule, dtype=np.intp)
+        self.pair_term = np.array(pair_term, dtype=np.intp)
+        self.n_pairs = len(pair_rule)
+        self.identity_pairs = pair_rule == list(range(len(rb.rules)))
+
+    def _resolution_for(self, max_error: float) -> None:
+        """The sampled mode's stated bound is one sample step (docs/engine.md): the
+        resolution follows from the requested error, at least the rule file's."""
+        span = self.hi - self.lo
+        needed = math.ceil(span / max_error) + 1
+        if needed > MAX_SAMPLED_RESOLUTION:
+            kinds = ", ".join(sorted({t.kind for t in self.terms}))
+            raise EngineError(
+                f"output {self.name!r}: max_error {max_error:g} needs {needed} samples "
+                f"of its range (span {span:g}; sampled mode, {kinds} terms); at most "
+                f"{MAX_SAMPLED_RESOLUTION} are allowed"
+            )
+        self.resolution = max(self.resolution, needed)
+
+    def _kernel_tables(self) -> tuple[Any, ...]:
+        """Static arguments of :func:`_kernels.defuzzify_grouped`: pairs grouped per term."""
+        used = np.unique(self.pair_term)
+        position = {int(t): i for i, t in enumerate(used)}
+        group = np.array([position[int(t)] for t in self.pair_term], dtype=np.int64)
+        order = np.argsort(group, kind="stable").astype(np.int64)
+        offsets = np.zeros(len(used) + 1, dtype=np.int64)
+        np.cumsum(np.bincount(group, minlength=len(used)), out=offsets[1:])
+        table = np.array([corners(self.terms[int(t)]) for t in used]).reshape(-1, 4)
+        knots = np.concatenate([[self.lo, self.hi], table.ravel()])
+        knots = np.unique(knots[(knots >= self.lo) & (knots <= self.hi)])
+        k = kernels()
+        return (
+            order,
+            offsets,
+            table,
+            knots,
+            self.lo,
+            self.hi,
+            k.AGG_CODES[self.aggregation],
+            k.DEFUZZ_CODES[self.defuzzification],
+            self.prod,
+        )
+
+    @property
+    def backend(self) -> str:
+        """``numba`` when the compiled kernel runs this output, else ``numpy``."""
+        return "numpy" if self.kernel is None else "numba"
+
+    # -- set strengths ----------------------------------------------------------------
+    def pair_strengths(self, firing: FloatArray) -> FloatArray:
+        """(n, n_rules) firing -> (n, n_pairs) strengths of this output's (rule, term) pairs."""
+        return firing if self.identity_pairs else firing[:, self.pair_rule]
+
+    def set_strengths(self, firing: FloatArray) -> FloatArray:
+        """(n, n_rules) firing -> (n, n_sets) strengths of the implied sets (merged per
+        term where the aggregation allows it)."""
+        h = self.pair_strengths(firing)
+        if self.merge:
+            if len(self._starts) == self.n_pairs:
+                return h[:, self._order]
+            return _REDUCEAT[self.aggregation].reduceat(h[:, self._order], self._starts, axis=1)
+        return h
+
+    # -- explain ----------------------------------------------------------------------
+    def _display(self) -> SampledSet:
+        if self.sampled is None:
+            self.sampled = SampledSet(
+                self.terms,
+                self.set_term,
+                self.lo,
+                self.hi,
+                int(self.resolution),
+                self.aggregation,
+                self.prod,
+            )
+        return self.sampled
+
+    @property
+    def universe(self) -> FloatArray:
+        """The samples on which :meth:`aggregate_on_universe` shows the aggregate."""
+        return self._display().universe
+
+    def aggregate_on_universe(self, firing: FloatArray) -> FloatArray:
+        """The aggregated set on :attr:`universe`, firing (n, n_rules) -> (n, r)."""
+        n = firing.shape[0]
+        if self.n_sets == 0:
+            return np.zeros((n, self.resolution))
+        h = self.set_strengths(firing)
+        shown = self._display()
+        step = max(1, _CHUNK_ELEMENTS // (shown.resolution * 4))
+        return np.concatenate([shown.aggregate(h[s : s + step]) for s in range(0, n, step)])
+
+    # -- dispatch ---------------------------------------------------------------------
+    def none_fired(self, firing: FloatArray) -> np.ndarray:
+        """(n, n_rules) firing -> (n,) True where no rule of this output fired."""
+        if self.n_pairs == 0:
+            return np.ones(firing.shape[0], dtype=bool)
+        # a 2-D array reduced along axis 1 is an array (the stubs also allow a scalar)
+        return cast(np.ndarray, ~(firing[:, self.pair_rule] > 0).any(axis=1))
+
+    def defuzzify(self, firing: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        """Firing (n, n_rules) -> value (n,) (NaN where empty) and empty (n,) bool."""
+        n = firing.shape[0]
+        if self.mode == "none":
+            return np.full(n, np.nan), np.ones(n, dtype=bool)
+        if self.kernel is not None:
+            h = np.ascontiguousarray(self.pair_strengths(firing), dtype=np.float64)
+            value = np.empty(n)
+            kernels().run(h, self.kernel, value, self.threads)
+            return value, np.isnan(value)
+        h = self.set_strengths(firing)
+        if self.additive is not None:
+            area, moment = self.additive.moments(h)
+            ok = area > 0
+            if ok.all():
+                return moment / area, ~ok
+            empty = ~ok
+            value = moment / np.where(empty, 1.0, area)
+            value[empty] = np.nan
+            return value, empty
+        sampled = self.sampled
+        assert sampled is not None  # every other mode is sampled
+        step = max(1, _CHUNK_ELEMENTS // (self.resolution * 3))
+        if n <= step:
+            return sampled.defuzzify(self.defuzzification, h)
+        parts = [
+            sampled.defuzzify(self.defuzzification, h[s : s + step]) for s in range(0, n, step)
+        ]
+        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])

@@ -1,0 +1,169 @@
+"""The sampled evaluation: the aggregated set on evenly spaced samples of the output range.
+
+It is the engine's only approximate mode, and its fallback: it runs
+
+* every output that has no exact mode (terms other than trap/tri: gauss, gbell, sigmoids,
+  s/z/pi, under ``min`` implication, a non-centroid defuzzifier or ``probor``), and
+* every trap/tri output whose exact mode needs the compiled kernel
+  (:mod:`fuzzytune.engines._kernels`) when numba is not installed, ``FUZZYTUNE_NO_NUMBA=1``
+  is set or ``FastEngine(rb, compiled=False)`` asks for it.
+
+The aggregate is computed on ``r`` samples ``u_i = lo + i s`` (``s = (hi - lo) / (r - 1)``,
+``r = rb.methods.resolution`` or what ``FastEngine(max_error=e)`` needs: ``ceil(span / e) +
+1``) and read as MATLAB and scikit-fuzzy read it:
+
+* centroid and bisector of the polyline through the samples (trapezoid moments; the
+  bisector where the cumulative area, interpolated linearly between samples, reaches half:
+  the midpoint of the left and right such points, so a zero gap gives its middle);
+* "maximal" samples are those with ``y >= (1 - MAX_RTOL) max y``; som / lom are the first /
+  last of them, mom their mean (MATLAB's definition).
+
+**Stated bound: one sample step s** (output units) for every defuzzifier, against the exact
+semantics of ``docs/engine.md``: centroid and bisector are O(s^2) for smooth sets and within
+s of the exact value where the set has jumps (vertical edges) or kinks; som / lom / mom
+within s of the exact value of the maximum they see. What a sampler cannot see is
+stated too: a peak or plateau narrower than s can be missed, two maxima whose heights differ
+by less than (slope x s) may be told apart wrongly (near-ties), and mom over tied maxima
+weights them by their sample counts (an isolated peak that lands on a sample counts once).
+This code shares nothing with the compiled kernel: it is an independent approximation, and
+the tests check each against brute force (and the two against each other within s).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fuzzytune._typing import FloatArray
+from fuzzytune.engines.definitions import MAX_RTOL
+from fuzzytune.spec.mf_kinds import evaluate_mf
+from fuzzytune.spec.model import Term
+
+__all__ = ["SampledSet", "defuzzify_samples"]
+
+
+class SampledSet:
+    """The aggregated set of one output on its samples, ``h (n, S) -> y (n, r)``.
+
+    Parameters
+    ----------
+    terms, set_term : the output's terms and the term of each implied set
+    lo, hi, resolution : the output range and the number of samples
+    aggregation : ``max``, ``min``, ``sum`` or ``probor``
+    prod : implication ``prod`` (else ``min``)
+    """
+
+    def __init__(
+        self,
+        terms: tuple[Term, ...],
+        set_term: np.ndarray,
+        lo: float,
+        hi: float,
+        resolution: int,
+        aggregation: str,
+        prod: bool,
+    ) -> None:
+        self.terms, self.set_term = terms, set_term
+        self.lo, self.hi, self.resolution = lo, hi, resolution
+        self.aggregation, self.prod = aggregation, prod
+        self._universe: FloatArray | None = None
+        self._mu: FloatArray | None = None
+
+    @property
+    def universe(self) -> FloatArray:
+        """The samples, ``(r,)``."""
+        if self._universe is None:
+            self._universe = np.linspace(self.lo, self.hi, self.resolution)
+        return self._universe
+
+    def _mu_universe(self) -> FloatArray:
+        if self._mu is None:
+            u = self.universe
+            cols = [evaluate_mf(self.terms[j].kind, self.terms[j].params, u) for j in self.set_term]
+            self._mu = np.stack(cols, axis=1) if cols else np.zeros((len(u), 0))
+        return self._mu
+
+    def aggregate(self, h: FloatArray) -> FloatArray:
+        """The aggregate on the universe, ``h (n, S) -> (n, r)``, one implied set at a time
+        on contiguous ``(n, r)`` arrays; probor accumulates ``log1p(-v)`` (a rule firing at
+        1e-20 keeps its digits: ``1 - (1 - 1e-20) == 0``)."""
+        mu = self._mu_universe()
+        n, r = h.shape[0], mu.shape[0]
+        agg = self.aggregation
+        out = np.zeros((n, r)) if agg in ("sum", "probor") else None
+        imp = np.empty((n, r))
+        for j in range(mu.shape[1]):
+            col = mu[None, :, j]
+            hj = h[:, j : j + 1]
+            if self.prod:
+                np.multiply(col, hj, out=imp)
+            else:
+                np.minimum(col, hj, out=imp)
+            if agg == "sum":
+                assert out is not None  # zeros for sum and probor
+                out += imp
+            elif agg == "probor":
+                assert out is not None
+                with np.errstate(divide="ignore"):
+                    out += np.log1p(-imp)
+            elif out is None:
+                out = imp.copy()
+            elif agg == "max":
+                np.maximum(out, imp, out=out)
+            else:
+                np.minimum(out, imp, out=out)
+        if out is None:
+            return np.zeros((n, r))
+        return -np.expm1(out) if agg == "probor" else out
+
+    def defuzzify(self, method: str, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
+        """``h (n, S)`` -> value (n,) (NaN where empty) and empty (n,) bool."""
+        return defuzzify_samples(method, self.universe, self.aggregate(h))
+
+
+def defuzzify_samples(method: str, u: FloatArray, y: FloatArray) -> tuple[FloatArray, np.ndarray]:
+    """Defuzzify sampled sets ``y (n, r)`` on the evenly spaced samples ``u (r,)``.
+
+    Returns the value (n,) (NaN where empty) and where the set is empty: no area (centroid,
+    bisector) or no positive sample (mom, som, lom).
+    """
+    n = y.shape[0]
+    if method in ("centroid", "bisector"):
+        dx = np.diff(u)
+        area = 0.5 * dx * (y[:, :-1] + y[:, 1:])
+        total = area.sum(axis=1)
+        empty = ~(total > 0)
+        safe = np.where(empty, 1.0, total)
+        if method == "centroid":
+            moment = dx * (
+                u[:-1] * (2.0 * y[:, :-1] + y[:, 1:]) + u[1:] * (y[:, :-1] + 2.0 * y[:, 1:])
+            )
+            value = moment.sum(axis=1) / 6.0 / safe
+        else:
+            cum = np.concatenate([np.zeros((n, 1)), np.cumsum(area, axis=1)], axis=1)
+            half = 0.5 * cum[:, -1:]
+            rows = np.arange(n)
+            # left: the first sample where the cumulative area reaches half; right: the last
+            # one where it has not passed half (they differ across a zero gap)
+            i = np.clip(np.argmax(cum >= half, axis=1), 1, len(u) - 1)
+            j = np.clip(len(u) - 1 - np.argmax((cum <= half)[:, ::-1], axis=1), 0, len(u) - 2)
+            c0, c1 = cum[rows, i - 1], cum[rows, i]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                f = np.where(c1 > c0, (half[:, 0] - c0) / (c1 - c0), 1.0)
+            left = u[i - 1] + np.clip(f, 0.0, 1.0) * (u[i] - u[i - 1])
+            d0, d1 = cum[rows, j], cum[rows, j + 1]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                g = np.where(d1 > d0, (half[:, 0] - d0) / (d1 - d0), 0.0)
+            right = u[j] + np.clip(g, 0.0, 1.0) * (u[j + 1] - u[j])
+            value = 0.5 * (left + right)
+        return np.where(empty, np.nan, value), empty
+    top = y.max(axis=1)
+    empty = ~(top > 0)
+    maximal = y >= (top * (1.0 - MAX_RTOL))[:, None]
+    if method == "som":
+        value = u[np.argmax(maximal, axis=1)]
+    elif method == "lom":
+        value = u[len(u) - 1 - np.argmax(maximal[:, ::-1], axis=1)]
+    else:
+        count = maximal.sum(axis=1)
+        value = (maximal * u).sum(axis=1) / np.maximum(count, 1)
+    return np.where(empty, np.nan, value), empty
