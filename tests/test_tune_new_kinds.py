@@ -99,3 +99,13 @@ def test_rulebase_hash_sees_points_coefficients_and_overrides():
     assert rulebase_hash(moved) != base
     own = SUGENO3.replace(outputs=(dataclasses.replace(power, defuzzification="wtsum"),))
     assert rulebase_hash(own) != base
+
+
+def test_coverage_grid_includes_the_pwl_corners():
+    """The tuner's coverage grid holds every pwl x inside the range (where gaps begin)."""
+    from fuzzytune.evaluation.tune import CoverageCheck
+
+    grid = CoverageCheck(PWL, min_firing=0.01, points=64).grid(PWL)
+    xs = set(grid[:, 0].tolist())
+    assert {2.0, 3.0, 4.0, 5.0, 7.0, 8.0} <= xs  # 12 lies outside [0, 10]
+    assert 12.0 not in xs

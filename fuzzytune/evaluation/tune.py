@@ -301,10 +301,10 @@ class CoverageCheck:
     points : int
         Target size of the grid over all inputs together: ``round(points ** (1/k))``
         uniform values per input (k inputs), plus every candidate's MF location
-        parameters (``tri``/``trap`` corners, Gaussian means, ...) inside the range, where
-        gaps between piecewise-linear terms begin and end, and the midpoints between
-        consecutive ones. A sampled check: a gap narrower than the grid spacing between
-        two smooth terms can slip through.
+        parameters (``tri``/``trap`` corners, Gaussian means, the x of pwl points ...) inside
+        the range, where gaps between piecewise-linear terms begin and end, and the midpoints
+        between consecutive ones. A sampled check: a gap narrower than the grid spacing
+        between two smooth terms can slip through.
     """
 
     def __init__(self, rb: RuleBase, *, min_firing: float, points: int = 2048) -> None:
@@ -330,7 +330,7 @@ class CoverageCheck:
                 for t in var.terms
                 for p in LOCATION_PARAMS.get(t.kind, ())
                 if p in t.params
-            ]
+            ] + [float(x) for t in var.terms for x, _ in t.points]  # pwl corners
             pts = np.asarray(extra, dtype=float)
             pts = np.unique(pts[np.isfinite(pts) & (pts >= lo) & (pts <= hi)])
             mids = 0.5 * (pts[1:] + pts[:-1])  # where two opposite ramps often cross
