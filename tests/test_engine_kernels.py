@@ -420,3 +420,20 @@ def test_degenerate_output_terms(agg, defuzz):
         for implication in ("min", "prod"):
             rb = _one_output(terms, rules, agg, defuzz, implication)
             _compare(rb, xs)
+
+
+def test_cold_cache_is_detected_and_announced_in_one_line(tmp_path, capsys):
+    """A warm numba cache loads silently; a cold one (a fresh install: here an empty
+    NUMBA_CACHE_DIR) is detected before anything compiles, so the engine can say so on
+    stderr in one line (the compile itself is timed in benchmarks/bench_engine.py)."""
+    FastEngine(paper_like(), aggregation="max", defuzzification="som").step(zncc=0.4, depth=1.0)
+    assert _kernels.cache_is_warm()
+    _kernels.ensure_compiled()  # done already: silent
+    assert capsys.readouterr().err == ""
+    code = "from fuzzytune.engines import _kernels; print(_kernels.cache_is_warm())"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    run = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    )
+    assert run.stdout.strip() == "False"
+    assert _kernels.NOTICE.startswith("fuzzytune: compiling") and "\n" not in _kernels.NOTICE

@@ -56,7 +56,16 @@ def _load_njit() -> tuple[Callable[..., Any], bool]:
 
 njit, AVAILABLE = _load_njit()
 
-__all__ = ["AVAILABLE", "AGG_CODES", "DEFUZZ_CODES", "defuzzify_grouped", "run"]
+__all__ = [
+    "AVAILABLE",
+    "AGG_CODES",
+    "DEFUZZ_CODES",
+    "NOTICE",
+    "cache_is_warm",
+    "defuzzify_grouped",
+    "ensure_compiled",
+    "run",
+]
 
 AGG_CODES = {"max": 0, "min": 1, "sum": 2, "probor": 3}
 DEFUZZ_CODES = {"centroid": 0, "bisector": 1, "mom": 2, "som": 3, "lom": 4}
@@ -963,6 +972,59 @@ def defuzzify_grouped(
                 value = _defuzz_pieces(method, pc, g, span, ok, port)
             out[row] = value
             break
+
+
+def cache_is_warm() -> bool:
+    """Whether numba's on-disk cache holds a fresh compiled :func:`defuzzify_grouped` (its
+    index exists and matches this source file's stamp), so the first call loads it (~0.5 s)
+    instead of compiling every kernel (~10 s). Always True without numba."""
+    if not AVAILABLE:
+        return True
+    try:
+        index = defuzzify_grouped._cache._cache_file._load_index()  # numba's index of overloads
+    except Exception:  # pragma: no cover - numba internals moved: assume the worst, say so
+        return False
+    return bool(index)
+
+
+_COMPILED = False
+_COMPILE_LOCK = threading.Lock()
+NOTICE = "fuzzytune: compiling the engine's kernels (once per install, 10 s to a minute)..."
+
+
+def ensure_compiled(stream: Any = None) -> None:
+    """Compile (or load from numba's cache) the kernels before their first real call.
+
+    With a cold cache (a fresh install or checkout, or a changed kernel source) this takes
+    ~10 s, so one line (:data:`NOTICE`) goes to ``stream`` (default ``sys.stderr``) first;
+    with a warm cache nothing is printed. Runs once per process.
+    """
+    global _COMPILED
+    if _COMPILED or not AVAILABLE:
+        return
+    with _COMPILE_LOCK:
+        if _COMPILED:
+            return
+        if not cache_is_warm():
+            import sys
+
+            print(NOTICE, file=stream or sys.stderr, flush=True)
+        # one trapezoid, one rule: the same argument types as every real call
+        out = np.empty(1)
+        defuzzify_grouped(
+            np.full((1, 1), 0.5),
+            np.zeros(1, dtype=np.int64),
+            np.array([0, 1], dtype=np.int64),
+            np.array([[0.0, 0.25, 0.75, 1.0]]),
+            np.array([0.0, 0.25, 0.75, 1.0]),
+            0.0,
+            1.0,
+            0,
+            0,
+            False,
+            out,
+        )
+        _COMPILED = True
 
 
 # rows per thread below which one thread does the whole batch (a thread hand-off costs ~50 us)

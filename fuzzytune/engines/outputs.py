@@ -127,6 +127,7 @@ class Output:
         elif self.piecewise_linear and compiled and kernels().AVAILABLE:
             self.mode = _exact_mode(aggregation, defuzzification)
             self.kernel = self._kernel_tables()
+            kernels().ensure_compiled()  # once per process; one line on stderr if it compiles
         else:
             self.mode = "sampled"
             if max_error is not None:
