@@ -7,13 +7,15 @@ rule, one point at a time, the aggregate on a uniform grid):
 1. all 20 aggregation x defuzzification combinations on the paper's system
    (``rulebases/vergence-paper.toml``): us/point batched, the engine's mode and backend
    (``numba`` = the compiled kernel), one thread and every core (``threads=0``), the same
-   engine without numba (``compiled=False``, the numpy paths), and the peers;
+   engine without numba (``compiled=False``: the sampled fallback, with its error), and the
+   peers;
 2. growth in rules (25 / 100 / 400 / 1,600; ``tests/_systems.many_rules``), all 20 for
    fuzzytune, the peers for four representative combinations;
 3. growth in resolution for a sampled mode (Gaussian output terms);
 4. single calls on distinct random points (FastEngine.step / evaluate, the cached one-shot
    ``fuzzytune.evaluate``, pyfuzzylite, scikit-fuzzy);
-5. build times.
+5. build times;
+6. the first call of a fresh process, numba's cache cold (as after a fresh install) and warm.
 
 "plain numpy" is a straightforward vectorized Mamdani (memberships, rule loop, aggregate on
 a sampled universe, defuzzify on it), the thing one writes without an engine; it is shown at
@@ -178,7 +180,7 @@ def section_combinations(rb, x, xa, args) -> None:
     print(f"   reference: own brute force, grid step {args.ref_step:g} deg, {len(xa)} points")
     print(
         f"   {'agg/defuzz':16s} {'mode':16s} {'fuzzytune':>10s} {'err':>8s} {'all cores':>10s} "
-        f"{'no numba':>10s} "
+        f"{'no numba':>10s} {'err':>8s} "
         f"{'numpy1001':>10s} {'err':>8s} {'numpy10k':>10s} {'err':>8s} "
         f"{'fuzzylite':>10s} {'err':>8s} {'skfuzzy':>10s} {'err':>8s} {'x numpy':>8s} "
         f"{'x eq.err':>8s}"
@@ -194,13 +196,14 @@ def section_combinations(rb, x, xa, args) -> None:
             eng_mt = FastEngine(rbm, threads=0)  # the kernel on every core (threads=0)
             eng_mt.evaluate_array(x[:10])
             t_ftmt = per_point(eng_mt.evaluate_array, x, budget_s=0.2)
-            eng_np = FastEngine(rbm, compiled=False)  # the numpy paths (no numba installed)
+            eng_np = FastEngine(rbm, compiled=False)  # the fallback (no numba installed)
             t_ftnp = per_point(eng_np.evaluate_array, x, budget_s=0.2)
             ref = reference_values(rbm, xa, args.ref_step)
             keep = np.ones(len(xa), dtype=bool)
             if d in MAXIMA:
                 keep = maxima_unambiguous(rbm, xa, atol=1e-3, rtol=1e-4)
             e_ft = max_err(eng.evaluate_array(xa)[:, 0], ref, keep)
+            e_ftnp = max_err(eng_np.evaluate_array(xa)[:, 0], ref, keep)
             t_np = per_point(lambda z, r=rbm: plain_numpy(r, z, 1001), x, budget_s=0.2)
             e_np = max_err(plain_numpy(rbm, xa, 1001)[:, 0], ref, keep)
             t_np10 = per_point(lambda z, r=rbm: plain_numpy(r, z, 10001), x, budget_s=0.2)
@@ -227,14 +230,16 @@ def section_combinations(rb, x, xa, args) -> None:
             mode = f"{eng.modes[out_name]}/{eng.backends[out_name]}"
             print(
                 f"   {agg + '/' + d:16s} {mode:16s} {fmt_us(t_ft)} "
-                f"{e_ft:8.1e} {fmt_us(t_ftmt)} {fmt_us(t_ftnp)} {fmt_us(t_np)} {e_np:8.1e} "
+                f"{e_ft:8.1e} {fmt_us(t_ftmt)} {fmt_us(t_ftnp)} {e_ftnp:8.1e} "
+                f"{fmt_us(t_np)} {e_np:8.1e} "
                 f"{fmt_us(t_np10)} {e_np10:8.1e} "
                 f"{fmt_us(t_fl)} {e_fl:8.1e} {sk_txt} {t_np / t_ft:8.1f} {eq_txt}",
                 flush=True,
             )
     print("   (mode/backend: numba = the compiled kernel, one thread; all cores = the same with")
     print(f"    FastEngine(threads=0), {os.cpu_count()} threads; no numba = the same engine with")
-    print("    compiled=False, the numpy paths that run when numba is not installed;")
+    print("    compiled=False: the sampled fallback that runs when numba is not installed, at")
+    print("    the rule file's resolution (its stated bound: one sample step, 0.045 deg here);")
     print("    x numpy = plain numpy at resolution 1001 / fuzzytune; x eq.err = plain numpy at")
     print("    fuzzytune's error / fuzzytune, extrapolated: error ~ step^p with p fitted on")
     print("    1001 and 10001 samples, time linear in the resolution; maxima errors on rows a")
@@ -415,6 +420,41 @@ def section_build(args) -> None:
     print()
 
 
+_FIRST_CALL = """
+import sys, time
+t0 = time.perf_counter()
+from fuzzytune.formats.toml import load_rulebase
+from fuzzytune.engines.fast import FastEngine
+rb = load_rulebase(sys.argv[1])
+FastEngine(rb, aggregation="max", defuzzification="mom").step(zncc=0.4, depth=1.2)
+print(f"{time.perf_counter() - t0:.2f}")
+"""
+
+
+def section_first_call(origin: str) -> None:
+    """A fresh process's first kernel call: with numba's cache cold (an empty NUMBA_CACHE_DIR,
+    as after a fresh install) and warm (the same directory again)."""
+    import subprocess
+    import tempfile
+
+    print("6. first call of a fresh process (max/mom: the kernel; s, with its stderr lines)")
+    path = str(ROOT / "rulebases" / "vergence-paper.toml")
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache, PYTHONPATH=str(ROOT))
+        for label in ("cold cache", "warm cache"):
+            run = subprocess.run(
+                [sys.executable, "-c", _FIRST_CALL, path],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            lines = [line for line in run.stderr.splitlines() if line.strip()]
+            said = " | ".join(lines) if lines else "(nothing on stderr)"
+            print(f"   {label:11s} {float(run.stdout):7.2f} s   {said}", flush=True)
+    print()
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer points and sizes")
@@ -443,6 +483,8 @@ def main() -> int:
     section_resolution(rb, args)
     section_single(rb, args)
     section_build(args)
+    if not args.quick:
+        section_first_call(origin)
     print(f"(benchmark took {time.perf_counter() - t0:.0f} s)")
     return 0
 
