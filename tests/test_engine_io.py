@@ -95,6 +95,65 @@ def test_hot_path_refuses_non_numbers(x):
         FastEngine(paper_like()).evaluate_array(x)
 
 
+@pytest.mark.parametrize(
+    "value",
+    [
+        True,
+        np.bool_(False),
+        "0.5",
+        np.str_("0.5"),
+        np.array(["0.5", "0.7"]),
+        np.array([0.5, 0.7], dtype=object),
+        np.array([True, False]),
+        [0.5, "0.7"],
+        None,
+        1 + 2j,
+    ],
+    ids=repr,
+)
+def test_booleans_strings_and_objects_are_refused_naming_the_input(value):
+    """Issue 21: True is not a disparity and "0.5" is not a number: one line naming the
+    input, through every entry point (mapping, step, 2-D array, DataFrame)."""
+    engine = FastEngine(paper_like())
+    with pytest.raises(EngineError, match=r"input 'depth' must be numeric") as err:
+        engine.evaluate({"zncc": 0.4, "depth": value})
+    assert "\n" not in str(err.value)
+    if np.ndim(value) == 0:
+        with pytest.raises(EngineError, match=r"input 'depth' must be numeric"):
+            engine.step(zncc=0.4, depth=value)
+    column = np.broadcast_to(np.asarray(value, dtype=object), (2,))
+    frame = pd.DataFrame({"zncc": [0.4, 0.5], "depth": column})
+    with pytest.raises(EngineError, match=r"column 'depth' must be numeric"):
+        engine.evaluate(frame)
+
+
+@pytest.mark.parametrize(
+    "x",
+    [
+        np.array([["0.4", "1.2"]]),
+        np.array([[0.4, 1.2]], dtype=object),
+        np.array([[True, False]]),
+        [["0.4", "1.2"]],
+    ],
+    ids=["str", "object", "bool", "list-of-str"],
+)
+def test_arrays_of_numeric_strings_objects_and_booleans_are_refused(x):
+    engine = FastEngine(paper_like())
+    for call in (engine.evaluate_array, engine.evaluate):
+        with pytest.raises(EngineError, match=r"strings, booleans and objects are not inputs"):
+            call(x)
+
+
+def test_numpy_numbers_are_inputs():
+    engine = FastEngine(paper_like())
+    want = engine.evaluate({"zncc": 0.4, "depth": 1.0})["step"]
+    for z, d in ((np.float64(0.4), np.int64(1)), (np.float32(0.4), np.uint8(1))):
+        assert engine.evaluate({"zncc": z, "depth": d})["step"] == pytest.approx(want, abs=1e-6)
+        assert engine.step(zncc=z, depth=d) == pytest.approx(want, abs=1e-6)
+    x = np.array([[0.4, 1]], dtype=np.float32)
+    assert engine.evaluate_array(x)[0, 0] == pytest.approx(want, abs=1e-6)
+
+
 def test_explanation_shapes_and_meaning():
     """explain=True returns firing (n, rules), the universe (r,) and the aggregate (n, r)."""
     rb = paper_like()

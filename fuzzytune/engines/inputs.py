@@ -73,8 +73,10 @@ def to_matrix(inputs: object, names: tuple[str, ...], where: str) -> tuple[Float
                 f"DataFrame lacks input column(s) {', '.join(missing)} needed by "
                 f"{where} (inputs: {', '.join(names)})"
             )
+        types = pd.api.types
         for c in names:
-            if np.dtype(inputs[c].dtype).kind not in _NUMERIC_KINDS:
+            dtype = inputs[c].dtype
+            if not types.is_numeric_dtype(dtype) or types.is_bool_dtype(dtype):
                 raise EngineError(
                     f"DataFrame input column {c!r} must be numeric, got dtype {inputs[c].dtype}"
                 )
