@@ -93,8 +93,9 @@ def parse_number(
 
 #: Size limit of an interchange file (checked by ``stat`` before reading): 16 MiB.
 MAX_FILE_BYTES = 16 * 1024 * 1024
-#: At most this many rules are read from one file (one line beyond that, before parsing them).
-MAX_RULES = 100_000
+#: At most this many rules are read from one file (one line beyond that, before parsing them);
+#: a full grid of 5 inputs x 7 terms is 16,807 rules. Importing 20,000 takes a few seconds.
+MAX_RULES = 20_000
 #: At most this many terms per variable and variables per file.
 MAX_TERMS = 10_000
 MAX_VARIABLES = 1_000
@@ -387,9 +388,14 @@ class Draft:
             source=self.source,
             locations=locations,
         )
-        bad = errors(check(rb, coverage=False))
+        issues = check(rb, coverage=False)
+        bad = errors(issues)
         if bad:
             raise InterchangeError(bad[:1])  # one line: the first problem
+        for issue in issues:
+            if "zero over the whole range" in issue.message:
+                # legal (MATLAB and fuzzylite run it) but worth saying in the header
+                self.notes.append(f"warning: {issue.path}: {issue.message}")
         return rb
 
 

@@ -102,6 +102,8 @@ _TOKEN = re.compile(
     r"[():;,*/+^%-]|[A-Za-z_][A-Za-z0-9_]*|\S)|\s+",
     re.DOTALL,
 )
+_DEEP = re.compile(rf"(?:(?:\(|\bNOT\b)\s*){{{MAX_NESTING + 1}}}", re.IGNORECASE)
+_RULE_WORD = re.compile(r"\bRULE\b", re.IGNORECASE)
 _FL_MARK = re.compile(r"generated with fuzzylite\s*([\d.]*\d)")
 
 
@@ -126,6 +128,15 @@ class _Reader:
         #: "fuzzylite X", "jFuzzyLogic" or "IEC 61131-7" (decides the defaults; see finish)
         self.dialect = f"fuzzylite {mark.group(1)}" if mark else ""
         self.jfl_signs: list[str] = []  # constructs only jFuzzyLogic writes
+        deep = _DEEP.search(text)
+        if deep:  # before lexing it: the exact check is in rule(), this one is cheap
+            self.fail(text.count("\n", 0, deep.start()) + 1, f"rule nested more than "
+                      f"{MAX_NESTING} levels deep (parentheses and NOTs); expected a flatter "
+                      "rule")  # fmt: skip
+        for k, rule in enumerate(_RULE_WORD.finditer(text)):  # cheap, before lexing
+            if k == MAX_RULES:
+                check_count(source, text.count("\n", 0, rule.start()) + 1, "rules", k + 1,
+                            MAX_RULES)  # fmt: skip
         self.tokens = self.lex(text)
         self.pos = 0
         self.vars: dict[str, DraftVariable] = {}  # lower-case FCL name -> variable
@@ -148,19 +159,20 @@ class _Reader:
     def lex(self, text: str) -> list[_Tok]:
         out = []
         line = 1
-        pos = 0
-        while pos < len(text):
-            for start, end in (("(*", "*)"), ("/*", "*/")):
-                if text.startswith(start, pos) and text.find(end, pos + 2) < 0:
-                    self.fail(line, f"a comment '{start}' is never closed with '{end}'")
-            if text.startswith("/*", pos):
-                self.jfl_signs.append("/* */ comments")
-            m = _TOKEN.match(text, pos)
-            assert m is not None
-            if m.group("tok") is not None:
-                out.append(_Tok(m.group("tok"), line))
-            line += m.group(0).count("\n")
-            pos = m.end()
+        last = 0
+        for m in _TOKEN.finditer(text):
+            tok = m.group("tok")
+            if tok is None:
+                if m.group(0).startswith("/*"):
+                    self.jfl_signs.append("/* */ comments")
+                continue
+            line += text.count("\n", last, m.start())
+            last = m.start()
+            if tok in ("(", "/") and text.startswith("*", m.end()):
+                # the comment alternatives come first: this one is never closed
+                end = "*)" if tok == "(" else "*/"
+                self.fail(line, f"a comment '{tok}*' is never closed with '{end}'")
+            out.append(_Tok(tok, line))
         return out
 
     # -- token helpers -----------------------------------------------------------------------
@@ -729,6 +741,8 @@ class _Reader:
             for corner in itertools.product(*ranges):
                 z = sum(c * x for c, x in zip(coef, corner)) + coef[-1]
                 lo, hi = min(lo, z), max(hi, z)
+        if var.default is not None:
+            lo, hi = min(lo, var.default), max(hi, var.default)
         if not (math.isfinite(lo) and math.isfinite(hi)):
             self.fail(var.line, f"output {var.name!r} has no RANGE and its functions give none")
         if lo == hi:
@@ -736,7 +750,7 @@ class _Reader:
         var.range = (lo, hi)
         self.notes.append(
             f"{var.name} has no RANGE: its range is that of its functions over the inputs' "
-            f"ranges, [{fmt(lo)}, {fmt(hi)}]"
+            f"ranges (and its DEFAULT), [{fmt(lo)}, {fmt(hi)}]"
         )
 
     def linear(self, spec: tuple, name: _Tok) -> list[float]:

@@ -41,6 +41,7 @@ from fuzzytune.formats._interchange import (
     FL_HEDGES,
     FL_KINDS,
     KIND_TO_FL,
+    MAX_NESTING,
     MAX_RULES,
     MAX_TERMS,
     Draft,
@@ -119,6 +120,7 @@ _KEYS = {
     ),
 }
 _WORDS = {"is": "is", "not": "not", "and": "and", "or": "or"}
+_DEEP = re.compile(rf"(?:(?:\(|\bnot\b)\s*){{{MAX_NESTING + 1}}}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -422,6 +424,8 @@ class _Reader:
         return self.draft.build()
 
     def rule(self, text: str, no: int) -> Rule:
+        if _DEEP.search(text):  # cheap, before tokenising; check_nesting is the exact test
+            check_nesting(["("] * (MAX_NESTING + 1), self.source, no)
         tokens = re.findall(r"\(|\)|[^\s()]+", text)
         check_nesting(tokens, self.source, no)
         pos = 0
