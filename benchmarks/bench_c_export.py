@@ -1,18 +1,20 @@
-"""Speed of the generated C step next to the Python frozen step, measured in the same run.
+"""ns/step of the generated C for table and rule-base artifacts, side by side, same run.
 
-The paper's controller (``rulebases/vergence-paper.toml``, sum + centroid) is frozen at the
-default bound (0.05 deg; ``--quick``: 0.5 deg, a smaller table), exported with
-``fuzzytune.export.c`` and compiled with the system compiler (``-std=c99 -O2``). A small
-driver written here times a loop of ``NAME_step`` calls inside C over 4096 precomputed random
-points (``clock_gettime``), so no ctypes call overhead is included. Peers, same points:
+Controllers (each frozen both ways where a table fits):
 
-* C ``NAME_step`` in a C loop (ns per step);
-* the same C function called from Python through ctypes (per call, overhead included; shown
-  for reference, it is what calling C from Python costs);
-* ``fuzzytune.frozen`` ``step(**inputs)`` (the specialised 2-input pure-Python path).
+* ``rulebases/vergence-paper.toml`` (2 inputs, sum + centroid): a table at the default bound
+  (1e-3 of the output range; ``--quick``: 1e-2) and the rule base itself;
+* the same with ``aggregation = "max"`` (the kernel's envelope walk) as a rule base;
+* ``rulebases/vergence-history.toml`` (3 inputs): a table at 0.02 of the range, the rule base;
+* ``tests/data/rulebases/six_inputs.toml`` (6 inputs, no table possible): the rule base.
 
-Each figure is the best of several repeats; on a shared machine the absolute numbers move
-with the load, the ratios less. The C and Python outputs on the points are compared too.
+Each artifact is exported with ``fuzzytune.export.c`` and compiled with the system compiler
+(``-std=c99 -O2 -Wall -Wextra -Werror -pedantic``). A driver written here times a loop of
+``NAME_eval`` calls inside C over 4096 precomputed random points (``clock_gettime``, best of
+7 repeats), so no ctypes overhead is included. Peers on the same points, in the same run:
+the Python runtime (``fuzzytune.frozen``, ``evaluate_point``) of the same artifact and the
+live engine (``FastEngine.evaluate`` of one point, its lean path). The C outputs are also
+compared with the engine's (``max |C - engine| / range``).
 
 Run: ``.venv/bin/python benchmarks/bench_c_export.py [--quick]``.
 """
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import ctypes
+import logging
 import shutil
 import subprocess
 import sys
@@ -31,11 +34,13 @@ from pathlib import Path
 import numpy as np
 
 from fuzzytune import frozen
+from fuzzytune.engines.fast import FastEngine
+from fuzzytune.errors import FuzzytuneError
 from fuzzytune.export.c import export_c
 from fuzzytune.export.freeze import freeze
 from fuzzytune.formats.toml import load_rulebase
 
-RULEFILE = Path(__file__).resolve().parents[1] / "rulebases" / "vergence-paper.toml"
+ROOT = Path(__file__).resolve().parents[1]
 N_POINTS = 4096
 
 DRIVER = r"""
@@ -45,13 +50,13 @@ DRIVER = r"""
 #include <time.h>
 #include "NAME.h"
 
-static double points[%(n)d][NAME_UPPER_N_INPUTS];
+static double points[%(n)d][UP_N_INPUTS];
 
 int main(int argc, char **argv)
 {
     long steps = argc == 3 ? atol(argv[1]) : 0, i;
     int repeat;
-    double best = 1e30, sink = 0.0;
+    double best = 1e30, sink = 0.0, out[UP_N_OUTPUTS];
     FILE *f = argc == 3 ? fopen(argv[2], "rb") : NULL;
     if (f == NULL || fread(points, sizeof points, 1, f) != 1) {
         return 2;
@@ -62,7 +67,8 @@ int main(int argc, char **argv)
         double ns;
         clock_gettime(CLOCK_MONOTONIC, &t0);
         for (i = 0; i < steps; ++i) {
-            sink += NAME_step(points[i & (%(n)d - 1)]);
+            NAME_eval(points[i & (%(n)d - 1)], out);
+            sink += out[0];
         }
         clock_gettime(CLOCK_MONOTONIC, &t1);
         ns = ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / (double)steps;
@@ -74,68 +80,108 @@ int main(int argc, char **argv)
     return 0;
 }
 """
+FLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 
 
 def best_us(fn, number: int, repeat: int = 5) -> float:
     return min(timeit.repeat(fn, number=number, repeat=repeat)) / number * 1e6
 
 
+def measure(cc: str, d: Path, rb, tag: str, steps: int, **freeze_args) -> dict:
+    art = d / f"{tag}.json"
+    result = freeze(rb, art, **freeze_args)
+    header, source = export_c(art, d, name=tag)
+    ctrl = frozen.load(art)
+    lo = np.array([r[0] for r in ctrl.input_ranges.values()])
+    hi = np.array([r[1] for r in ctrl.input_ranges.values()])
+    pts = np.random.default_rng(0).uniform(lo, hi, (N_POINTS, len(lo)))
+    (d / f"{tag}.bin").write_bytes(pts.astype("<f8").tobytes())
+    driver = (DRIVER % {"n": N_POINTS}).replace("UP", tag.upper()).replace("NAME", tag)
+    (d / f"{tag}_bench.c").write_text(driver)
+    exe = d / f"{tag}_bench"
+    subprocess.run([cc, *FLAGS, "-o", str(exe), str(d / f"{tag}_bench.c"), str(source), "-lm"],
+                   check=True, cwd=d)  # fmt: skip
+    subprocess.run([cc, *FLAGS, "-shared", "-fPIC", "-o", str(d / f"lib{tag}.so"), str(source),
+                    "-lm"], check=True)  # fmt: skip
+    scale = 1 if result.evaluator == "table" else 20
+    out = subprocess.run([str(exe), str(max(steps // scale, 20_000)), str(d / f"{tag}.bin")],
+                         capture_output=True, text=True, check=True).stdout.split()  # fmt: skip
+    lib = ctypes.CDLL(str(d / f"lib{tag}.so"))
+    ev = getattr(lib, f"{tag}_eval")
+    ev.restype = ctypes.c_int
+    ev.argtypes = [ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_double)]
+    k, m = ctrl.n_inputs, ctrl.n_outputs
+    C = np.empty((N_POINTS, m))
+    for i, p in enumerate(pts.tolist()):
+        buf = (ctypes.c_double * m)()
+        ev((ctypes.c_double * k)(*p), buf)
+        C[i] = buf[:]
+    engine = FastEngine(rb)
+    Y = engine.evaluate_array(pts)
+    spans = np.array([v.range[1] - v.range[0] for v in rb.outputs])
+    rows = pts.tolist()
+    it = iter(rows * 200)
+    number = 2000 if result.evaluator == "table" else 200
+    py_us = best_us(lambda: ctrl.evaluate_point(next(it)), number=number, repeat=3)
+    named = [dict(zip(rb.input_names, r)) for r in rows] * 50
+    it2 = iter(named)
+    eng_us = best_us(lambda: engine.evaluate(next(it2)), number=number, repeat=3)
+    what = (
+        f"table {' x '.join(str(s) for s in result.table_shape[:-1])}"
+        if result.evaluator == "table"
+        else f"rule base ({', '.join(result.modes.values())})"
+    )
+    return {
+        "tag": tag,
+        "what": what,
+        "inputs": k,
+        "c_ns": float(out[0]),
+        "py_us": py_us,
+        "eng_us": eng_us,
+        "err": float((np.abs(C - Y) / spans).max()),
+        "bytes": art.stat().st_size,
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="coarser table, fewer steps")
+    parser.add_argument("--quick", action="store_true", help="coarser tables, fewer steps")
     args = parser.parse_args()
+    logging.disable(logging.WARNING)  # the engine's "declared default" notes
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         print("no C compiler (cc/gcc) on PATH: nothing to measure")
         return 0
-    bound = 0.5 if args.quick else 0.05
+    rel = 1e-2 if args.quick else 1e-3
     steps = 200_000 if args.quick else 2_000_000
-    rb = load_rulebase(RULEFILE)
+    paper = load_rulebase(ROOT / "rulebases" / "vergence-paper.toml")
+    history = load_rulebase(ROOT / "rulebases" / "vergence-history.toml")
+    rows = []
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        result = freeze(rb, d / "ctl.json", max_error_deg=bound)
-        header, source = export_c(d / "ctl.json", d, name="ctl")
-        ctrl = frozen.load(d / "ctl.json")
-        lo = np.array([r[0] for r in ctrl.input_ranges.values()])
-        hi = np.array([r[1] for r in ctrl.input_ranges.values()])
-        pts = np.random.default_rng(0).uniform(lo, hi, (N_POINTS, len(lo)))
-        (d / "points.bin").write_bytes(pts.astype("<f8").tobytes())
-        driver = (DRIVER % {"n": N_POINTS}).replace("NAME_UPPER", "CTL").replace("NAME", "ctl")
-        (d / "bench.c").write_text(driver)
-        flags = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
-        subprocess.run([cc, *flags, "-o", str(d / "bench"), str(d / "bench.c"), str(source)],
-                       check=True, cwd=d)  # fmt: skip
-        subprocess.run([cc, *flags, "-shared", "-fPIC", "-o", str(d / "libctl.so"), str(source)],
-                       check=True)  # fmt: skip
-        out = subprocess.run([str(d / "bench"), str(steps), str(d / "points.bin")],
-                             capture_output=True, text=True, check=True).stdout.split()  # fmt: skip
-        c_ns = float(out[0])
-
-        lib = ctypes.CDLL(str(d / "libctl.so"))
-        step_c = lib.ctl_step
-        step_c.restype = ctypes.c_double
-        step_c.argtypes = [ctypes.POINTER(ctypes.c_double)]
-        arrays = [(ctypes.c_double * 2)(*p) for p in pts.tolist()]
-        c_out = np.array([step_c(a) for a in arrays])
-        py_out = np.array([ctrl.step(zncc=p[0], depth=p[1]) for p in pts.tolist()])
-        agree = float(np.abs(c_out - py_out).max())
-
-        it = iter(arrays * 1000)
-        ctypes_us = best_us(lambda: step_c(next(it)), number=20_000)
-        rows = [dict(zip(ctrl.input_names, p)) for p in pts.tolist()] * 100
-        it2 = iter(rows)
-        py_us = best_us(lambda: ctrl.step(**next(it2)), number=20_000)
-
-    shape = " x ".join(str(s) for s in result.table_shape[:-1])
-    print(
-        f"vergence-paper frozen at {bound:g} deg: table {shape}, max error {result.max_error:.4g}"
-    )
-    print(f"C and Python steps agree to {agree:.3g} deg on {N_POINTS} random points")
-    print(f"{'path':<40s} {'per step':>12s} {'vs Python step':>15s}")
-    print(f"{'C NAME_step, loop inside C':<40s} {c_ns:>9.1f} ns {py_us * 1e3 / c_ns:>14.1f}x")
-    print(f"{'C NAME_step via ctypes (with overhead)':<40s} {ctypes_us * 1e3:>9.1f} ns "
-          f"{py_us / ctypes_us:>14.1f}x")  # fmt: skip
-    print(f"{'Python frozen step(**inputs)':<40s} {py_us * 1e3:>9.1f} ns {1.0:>14.1f}x")
+        rows.append(measure(cc, d, paper, "paper_t", steps, max_error_rel=rel, evaluator="table"))
+        rows.append(measure(cc, d, paper, "paper_r", steps, evaluator="rulebase"))
+        rows.append(measure(cc, d, paper.with_methods(aggregation="max"), "pmax_r", steps,
+                            evaluator="rulebase"))  # fmt: skip
+        try:
+            rows.append(measure(cc, d, history, "hist_t", steps, max_error_rel=2e-2,
+                                evaluator="table"))  # fmt: skip
+        except FuzzytuneError as err:
+            print(f"history table: {err}")
+        rows.append(measure(cc, d, history, "hist_r", steps, evaluator="rulebase"))
+        six = ROOT / "tests" / "data" / "rulebases" / "six_inputs.toml"
+        try:
+            rows.append(measure(cc, d, load_rulebase(six), "six_r", steps, evaluator="rulebase"))
+        except FuzzytuneError as err:
+            print(f"six_inputs: not measured: {err}")
+    print(f"{'artifact':<8s} {'k':>2s} {'what':<34s} {'JSON':>9s} {'C/step':>10s} "
+          f"{'Python':>10s} {'engine':>10s} {'C vs py':>8s} {'C vs eng':>9s} "
+          f"{'|C-eng|/range':>13s}")  # fmt: skip
+    for r in rows:
+        print(f"{r['tag']:<8s} {r['inputs']:>2d} {r['what']:<34s} {r['bytes']:>9d} "
+              f"{r['c_ns']:>7.1f} ns {r['py_us']:>7.1f} us {r['eng_us']:>7.1f} us "
+              f"{r['py_us'] * 1e3 / r['c_ns']:>7.0f}x {r['eng_us'] * 1e3 / r['c_ns']:>8.0f}x "
+              f"{r['err']:>13.2g}")  # fmt: skip
     return 0
 
 
