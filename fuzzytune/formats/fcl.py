@@ -1223,12 +1223,20 @@ def dumps_fcl(rb: RuleBase, *, approximate_terms: float | None = None) -> str:
     ):
         refuse(src, None, f"approximate_terms = {approximate_terms!r}: expected a tolerance "
                "in membership degrees, 0 < TOL < 1")  # fmt: skip
-    aggs = {rb.methods_for(v.name).aggregation for v in rb.outputs}
+    sugeno = [v.name for v in rb.outputs if rb.methods_for(v.name).defuzzification == "wtaver"]
+    aggs = {rb.methods_for(v.name).aggregation for v in rb.outputs if v.name not in sugeno}
+    if sugeno and aggs - {"sum"}:
+        refuse(src, None, f"outputs.{sugeno[0]}: a Takagi-Sugeno output is written as "
+               "jFuzzyLogic's COGF, which needs ACCU : SUM, but the other outputs aggregate "
+               f"with {', '.join(sorted(aggs))}")  # fmt: skip
+    if sugeno and not aggs:
+        aggs = {"sum"}  # COGF with SUM is the weighted average of the rules' values
     if len(aggs) > 1:
         refuse(src, None, f"outputs aggregate differently ({', '.join(sorted(aggs))}); an FCL "
                "RULEBLOCK has one ACCU")  # fmt: skip
     agg = aggs.pop() if aggs else m.aggregation
-    if agg not in _INV_ACCU:
+    accu = {**_INV_ACCU, "sum": "SUM"} if sugeno else _INV_ACCU
+    if agg not in accu:
         refuse(src, None, f"methods.aggregation = {agg!r} cannot be written as FCL (FCL "
                f"expresses {', '.join(_INV_ACCU)}; docs/interchange.md)")  # fmt: skip
     check_methods(rb, {"out_of_range": ("clip",)}, "FCL")
@@ -1251,8 +1259,14 @@ def dumps_fcl(rb: RuleBase, *, approximate_terms: float | None = None) -> str:
         if term.kind == "singleton":
             return fmt(term.params["value"])
         if term.kind in ("constant", "linear"):
-            refuse(src, None, f"{where}: a Takagi-Sugeno {term.kind} term; IEC 61131-7 has no "
-                   "Takagi-Sugeno outputs")  # fmt: skip
+            if rb.methods_for(var.name).defuzzification != "wtaver":
+                refuse(src, None, f"{where}: a Takagi-Sugeno {term.kind} term is written as "
+                       "jFuzzyLogic's FUNCTION with COGF, a weighted average; wtsum has no "
+                       "FCL form")  # fmt: skip
+            if term.kind == "constant":
+                return f"FUNCTION {fmt(term.params['value'])}"
+            parts = [f"{fmt(c)} * {v.name}" for c, v in zip(term.coefficients, rb.inputs)]
+            return "FUNCTION " + " + ".join([*parts, fmt(term.coefficients[-1])])
         if term.kind not in _EXACT_KINDS and approximate_terms is not None:
             term, err = approximate_term(term, var.range, float(approximate_terms))
             worst = max(worst, err)
@@ -1280,7 +1294,9 @@ def dumps_fcl(rb: RuleBase, *, approximate_terms: float | None = None) -> str:
         for term in var.terms:
             body.append(f"    TERM {term.name} := {term_text(f'outputs.{var.name}', var, term)};")
         singletons = bool(var.terms) and all(t.kind == "singleton" for t in var.terms)
-        if singletons and om.defuzzification == "centroid":
+        if var.name in sugeno:
+            method = "COGF"
+        elif singletons and om.defuzzification == "centroid":
             method = "COGS"
         elif singletons or om.defuzzification not in _INV_METHOD:
             refuse(src, None, f"outputs.{var.name}: defuzzification {om.defuzzification!r} "
@@ -1301,7 +1317,7 @@ def dumps_fcl(rb: RuleBase, *, approximate_terms: float | None = None) -> str:
         f"    AND : {_INV_AND[m.and_]};",
         f"    OR : {_INV_OR[m.or_]};",
         f"    ACT : {_INV_AND[m.implication]};",
-        f"    ACCU : {_INV_ACCU[agg]};",
+        f"    ACCU : {accu[agg]};",
     ]
     for k, rule in enumerate(rb.rules, start=1):
         expr = push_negations(rule.antecedent, m.and_, m.or_, src, rule.label or f"rule {k}")
