@@ -1425,10 +1425,6 @@ class _RuleOutput:
                 self.rules.append(self._rule_list(term["rules"], n_rules, f"{w}.rules"))
             self.coefficients = np.array(coefficients, dtype=np.float64)
         elif self.mode == "pieces":
-            _require(
-                not (self.aggregation == "probor" and self.implication == "prod"),
-                f"{where}: probor aggregation with prod implication is not a 'pieces' output",
-            )
             terms = spec["terms"]
             _require(
                 isinstance(terms, list) and len(terms) >= 1,
@@ -1685,6 +1681,8 @@ class RuleBaseController(FrozenController):
         self._kernel: Any = (
             _geometry() if any(o.mode == "pieces" for o in content.outputs) else None
         )
+        if self._kernel is not None and hasattr(self._kernel, "ensure_compiled"):
+            self._kernel.ensure_compiled()  # one line on stderr when numba's cache is cold
         self._step = self._make_step()
         self._point = self._make_point()
 

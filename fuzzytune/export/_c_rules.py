@@ -745,7 +745,19 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
         for (t = 0; t < nt; ++t) {
             long s0 = P->offsets[t], s1 = P->offsets[t + 1], base;
             double acc, prod_acc;
-            ti[4 * t] = pos;
+            ti[5 * t] = pos;
+            if (prod && agg == 3) {
+                /* probor of scaled sets: every rule keeps its own factor 1 - h mu (no clip
+                   points; the strengths are stored unsorted) */
+                k = s1 - s0;
+                for (s = 0; s < k; ++s) {
+                    lev[pos + s] = h[s0 + s];
+                }
+                ti[5 * t + 1] = 0;
+                ti[5 * t + 4] = k;
+                pos += k;
+                continue;
+            }
             if (prod) {
                 acc = agg == 2 ? 0.0 : h[s0];
                 for (s = s0; s < s1; ++s) {
@@ -758,7 +770,7 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                     }
                 }
                 tf[7 * t + 6] = acc;
-                ti[4 * t + 1] = 0;
+                ti[5 * t + 1] = 0;
                 continue;
             }
             if (grouped) {
@@ -775,7 +787,7 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                 }
                 lev[pos] = @P@min2(acc, 1.0);
             }
-            ti[4 * t + 1] = k;
+            ti[5 * t + 1] = k;
             base = pos + t;
             acc = 0.0;
             pre[base] = 0.0;
@@ -807,12 +819,12 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
             na = 0;
             for (t = 0; t < nt; ++t) {
                 double a = tf[7 * t], b = tf[7 * t + 1], c = tf[7 * t + 2], d = tf[7 * t + 3];
-                long b0 = ti[4 * t];
+                long b0 = ti[5 * t];
                 int z;
                 if (xm <= a || xm >= d) {
                     continue;
                 }
-                k = ti[4 * t + 1];
+                k = ti[5 * t + 1];
                 j = 0;
                 if (xm < b) {
                     z = @P@RISE;
@@ -828,8 +840,8 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                         ++j;
                     }
                 }
-                ti[4 * t + 2] = z;
-                ti[4 * t + 3] = j;
+                ti[5 * t + 2] = z;
+                ti[5 * t + 3] = j;
                 active[na] = t;
                 ++na;
             }
@@ -846,12 +858,12 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                 double e = x1;
                 for (q = 0; q < na; ++q) {
                     t = active[q];
-                    j = ti[4 * t + 3];
-                    if (ti[4 * t + 2] == @P@RISE && j < ti[4 * t + 1]) {
+                    j = ti[5 * t + 3];
+                    if (ti[5 * t + 2] == @P@RISE && j < ti[5 * t + 1]) {
                         e = @P@min2(e, tf[7 * t] +
-                                           lev[ti[4 * t] + j] * (tf[7 * t + 1] - tf[7 * t]));
-                    } else if (ti[4 * t + 2] == @P@FALL && j > 0) {
-                        e = @P@min2(e, tf[7 * t + 3] - lev[ti[4 * t] + j - 1] *
+                                           lev[ti[5 * t] + j] * (tf[7 * t + 1] - tf[7 * t]));
+                    } else if (ti[5 * t + 2] == @P@FALL && j > 0) {
+                        e = @P@min2(e, tf[7 * t + 3] - lev[ti[5 * t] + j - 1] *
                                                            (tf[7 * t + 3] - tf[7 * t + 2]));
                     }
                 }
@@ -862,13 +874,39 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                         for (q = 0; q < na; ++q) {
                             long z;
                             t = active[q];
-                            k = ti[4 * t + 1];
-                            j = ti[4 * t + 3];
-                            z = ti[4 * t + 2];
-                            if (!direct_row) {
-                                c0 += pre[ti[4 * t] + t + j];
+                            k = ti[5 * t + 1];
+                            j = ti[5 * t + 3];
+                            z = ti[5 * t + 2];
+                            if (prod) {
+                                /* a flat zone: constant factors 1 - h; a sloped one: one
+                                   factor per rule, h folded into the slope and the clamp */
+                                for (s = ti[5 * t]; s < ti[5 * t] + ti[5 * t + 4]; ++s) {
+                                    double hv = lev[s];
+                                    if (z == @P@FLAT) {
+                                        if (!direct_row) {
+                                            c0 += hv < 1.0 ? log1p(-hv) : -HUGE_VAL;
+                                        }
+                                        cp *= 1.0 - hv;
+                                    } else if (hv > 0.0) {
+                                        fac[5 * nf] = 1.0;
+                                        if (z == @P@RISE) {
+                                            fac[5 * nf + 1] = tf[7 * t + 4] * hv;
+                                            fac[5 * nf + 2] = tf[7 * t];
+                                        } else {
+                                            fac[5 * nf + 1] = -tf[7 * t + 5] * hv;
+                                            fac[5 * nf + 2] = tf[7 * t + 3];
+                                        }
+                                        fac[5 * nf + 3] = 0.0;
+                                        fac[5 * nf + 4] = hv;
+                                        ++nf;
+                                    }
+                                }
+                                continue;
                             }
-                            cp *= pprod[ti[4 * t] + t + j];
+                            if (!direct_row) {
+                                c0 += pre[ti[5 * t] + t + j];
+                            }
+                            cp *= pprod[ti[5 * t] + t + j];
                             if (k > j && z != @P@FLAT) {
                                 fac[5 * nf] = (double)(k - j);
                                 if (z == @P@RISE) {
@@ -878,8 +916,8 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                                     fac[5 * nf + 1] = -tf[7 * t + 5];
                                     fac[5 * nf + 2] = tf[7 * t + 3];
                                 }
-                                fac[5 * nf + 3] = j > 0 ? lev[ti[4 * t] + j - 1] : 0.0;
-                                fac[5 * nf + 4] = j < k ? lev[ti[4 * t] + j] : 1.0;
+                                fac[5 * nf + 3] = j > 0 ? lev[ti[5 * t] + j - 1] : 0.0;
+                                fac[5 * nf + 4] = j < k ? lev[ti[5 * t] + j] : 1.0;
                                 ++nf;
                             }
                         }
@@ -897,11 +935,11 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                             double mlo, mhi, mu_u, mu_v, fu, fv;
                             long z;
                             t = active[q];
-                            z = ti[4 * t + 2];
-                            k = ti[4 * t + 1];
-                            j = ti[4 * t + 3];
-                            mlo = j > 0 ? lev[ti[4 * t] + j - 1] : 0.0;
-                            mhi = j < k ? lev[ti[4 * t] + j] : 1.0;
+                            z = ti[5 * t + 2];
+                            k = ti[5 * t + 1];
+                            j = ti[5 * t + 3];
+                            mlo = j > 0 ? lev[ti[5 * t] + j - 1] : 0.0;
+                            mhi = j < k ? lev[ti[5 * t] + j] : 1.0;
                             if (z == @P@RISE) {
                                 mu_u = (x - tf[7 * t]) * tf[7 * t + 4];
                                 mu_v = (e - tf[7 * t]) * tf[7 * t + 4];
@@ -918,7 +956,7 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                                 fu = tf[7 * t + 6] * mu_u;
                                 fv = tf[7 * t + 6] * mu_v;
                             } else {
-                                double base = pre[ti[4 * t] + t + j];
+                                double base = pre[ti[5 * t] + t + j];
                                 fu = base + (double)(k - j) * mu_u;
                                 fv = base + (double)(k - j) * mu_v;
                             }
@@ -1003,18 +1041,18 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                 }
                 for (q = 0; q < na; ++q) {
                     t = active[q];
-                    k = ti[4 * t + 1];
-                    if (ti[4 * t + 2] == @P@RISE) {
+                    k = ti[5 * t + 1];
+                    if (ti[5 * t + 2] == @P@RISE) {
                         double a = tf[7 * t], b = tf[7 * t + 1];
-                        while (ti[4 * t + 3] < k &&
-                               a + lev[ti[4 * t] + ti[4 * t + 3]] * (b - a) <= x) {
-                            ti[4 * t + 3] += 1;
+                        while (ti[5 * t + 3] < k &&
+                               a + lev[ti[5 * t] + ti[5 * t + 3]] * (b - a) <= x) {
+                            ti[5 * t + 3] += 1;
                         }
-                    } else if (ti[4 * t + 2] == @P@FALL) {
+                    } else if (ti[5 * t + 2] == @P@FALL) {
                         double c = tf[7 * t + 2], d = tf[7 * t + 3];
-                        while (ti[4 * t + 3] > 0 &&
-                               d - lev[ti[4 * t] + ti[4 * t + 3] - 1] * (d - c) <= x) {
-                            ti[4 * t + 3] -= 1;
+                        while (ti[5 * t + 3] > 0 &&
+                               d - lev[ti[5 * t] + ti[5 * t + 3] - 1] * (d - c) <= x) {
+                            ti[5 * t + 3] -= 1;
                         }
                     }
                 }

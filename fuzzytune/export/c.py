@@ -406,7 +406,12 @@ def _pieces_sizes(out: Any) -> dict[str, int]:
         "nk": nk,
         "max_events": max_events,
         "cap": cap,
-        "fac": max_events * most if agg == 3 else 1,
+        # probor + prod: no clip points, a segment per static interval, a factor per rule
+        "fac": (
+            (nk * (total_k + 1) if out.implication == "prod" else max_events * most)
+            if agg == 3
+            else 1
+        ),
     }
 
 
@@ -477,7 +482,7 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
                 f"static const long {o}offsets[{z['nt'] + 1}] = {_longs(list(out.offsets))};\n"
                 f"static const double {o}corners[{z['nt'] * 4}] = {_array(out.corners)};\n"
                 f"static const double {o}knots[{z['nk']}] = {_array(out.knots)};\n"
-                f"static long {o}ti[{4 * z['nt']}], {o}active[{z['nt']}];\n"
+                f"static long {o}ti[{5 * z['nt']}], {o}active[{z['nt']}];\n"
                 f"static double {o}tf[{7 * z['nt']}], {o}lev[{z['total_k'] + z['nt']}], "
                 f"{o}pre[{z['total_k'] + 2 * z['nt']}], {o}pprod[{z['total_k'] + 2 * z['nt']}];\n"
                 f"static double {o}pc[{4 * z['cap']}], {o}port[{2 * z['cap']}], "

@@ -1078,12 +1078,6 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
     if kinds <= set(PIECES_KINDS):
         if engine_mode == "sampled":  # pragma: no cover - the engine is exact on trap/tri
             raise ExportError(f"{where}: the engine samples trap/tri terms; not supported")
-        if agg == "probor" and prod:
-            raise ExportError(
-                f"{where}: probor aggregation with prod implication over trap/tri terms is "
-                'not supported by rule-base artifacts yet (use implication = "min" or '
-                "another aggregation, or a table: --evaluator table)"
-            )
         terms = [{"corners": _corners(var.terms[t]), "rules": by_term[t]} for t in used]
         return {**base, "mode": "pieces", **methods_part, "terms": terms}
     if engine_mode not in ("sampled", "additive", ""):
