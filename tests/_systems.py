@@ -13,7 +13,7 @@ import itertools
 
 import numpy as np
 
-from fuzzytune.spec.mf_kinds import INPUT_KINDS, evaluate_mf
+from fuzzytune.spec.mf_kinds import INPUT_KINDS, evaluate_term
 from fuzzytune.spec.model import And, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
 
 ZNCC_TERMS = ("very_low", "low", "average", "high", "very_high")
@@ -281,7 +281,7 @@ def dense_reference(rb: RuleBase, point: dict, step: float) -> dict:
     for var in rb.inputs:
         x = float(np.clip(point[var.name], *var.range))
         for t in var.terms:
-            values[(var.name, t.name)] = float(evaluate_mf(t.kind, t.params, x))
+            values[(var.name, t.name)] = float(evaluate_term(t, x))
     result = {}
     for out in rb.outputs:
         lo, hi = out.range
@@ -293,7 +293,7 @@ def dense_reference(rb: RuleBase, point: dict, step: float) -> dict:
                 if name != out.name:
                     continue
                 t = out.term(term)
-                mu = evaluate_mf(t.kind, t.params, u)
+                mu = evaluate_term(t, u)
                 implied = np.minimum(h, mu) if m.implication == "min" else h * mu
                 if agg is None:
                     agg = implied

@@ -17,7 +17,7 @@ import numpy as np
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.firing import corners
-from fuzzytune.spec.mf_kinds import evaluate_mf
+from fuzzytune.spec.mf_kinds import evaluate_term
 from fuzzytune.spec.model import Term
 
 __all__ = ["AdditiveMoments"]
@@ -138,7 +138,7 @@ class AdditiveMoments:
                 dx = np.diff(x)
                 areas, moments = [], []
                 for j in self.set_term:
-                    y = evaluate_mf(self.terms[j].kind, self.terms[j].params, x)
+                    y = evaluate_term(self.terms[j], x)
                     areas.append(float(np.sum(0.5 * dx * (y[:-1] + y[1:]))))
                     m = dx * (x[:-1] * (2 * y[:-1] + y[1:]) + x[1:] * (y[:-1] + 2 * y[1:]))
                     moments.append(float(np.sum(m)) / 6.0)

@@ -311,19 +311,19 @@ class FastEngine:
         )
         self._memberships = MembershipBlocks(rb.inputs)
         self._antecedents = Antecedents(rb, self._memberships.column, self._memberships.n_terms)
-        self._outputs = [
-            Output(
-                rb,
-                var,
-                o,
-                self.aggregation,
-                self.defuzzification,
-                compiled,
-                self.threads,
-                max_error,
+        # per output: its own methods (rb.methods_for), unless this engine overrides them
+        self._outputs = []
+        for o, var in enumerate(rb.outputs):
+            own = rb.methods_for(var.name)
+            agg = _check_choice("aggregation", aggregation or own.aggregation, AGGREGATION_METHODS)
+            defuzz = _check_choice(
+                "defuzzification", defuzzification or own.defuzzification, DEFUZZIFICATION_METHODS
             )
-            for o, var in enumerate(rb.outputs)
-        ]
+            if own.resolution < 2:
+                raise EngineError(
+                    f"output {var.name!r}: resolution must be >= 2, got {own.resolution}"
+                )
+            self._outputs.append(Output(rb, var, o, agg, defuzz, compiled, self.threads, max_error))
         self.rule_labels = tuple(rule.label or f"rule {r}" for r, rule in enumerate(rb.rules))
         self._warned: set[str] = set()
         self.stats = EngineStats(
@@ -441,7 +441,7 @@ class FastEngine:
         n_out = len(self._outputs)
         if n <= _CHUNK_ROWS:
             firing = self.firing(x)
-            results = [out.defuzzify(firing) for out in self._outputs]
+            results = [out.defuzzify(firing, x) for out in self._outputs]
             values = [r[0] for r in results]
             empties = [r[1] for r in results]
         else:
@@ -449,7 +449,7 @@ class FastEngine:
             chunks = []
             for s in range(0, n, _CHUNK_ROWS):
                 f = self.firing(x[s : s + _CHUNK_ROWS])
-                chunks.append([out.defuzzify(f) for out in self._outputs])
+                chunks.append([out.defuzzify(f, x[s : s + _CHUNK_ROWS]) for out in self._outputs])
                 if keep_firing:
                     parts.append(f)
             firing = np.concatenate(parts) if keep_firing else None  # type: ignore[assignment]
@@ -506,7 +506,9 @@ class FastEngine:
         if not (
             isinstance(x, np.ndarray) and x.dtype == np.float64 and x.ndim == 2 and x.shape[1] == k
         ):
-            x = as_array(x, self.input_names, f"evaluate_array needs a numeric array of shape (n, {k})")
+            x = as_array(
+                x, self.input_names, f"evaluate_array needs a numeric array of shape (n, {k})"
+            )
         return self._run(x)[0]
 
     def evaluate(self, inputs: object, *, explain: bool = False) -> Any:

@@ -2,7 +2,7 @@
 
 Semantics (``docs/engine.md``): every input term is evaluated once per point (gauss and
 trap/tri terms in vectorised blocks, other kinds through
-:func:`~fuzzytune.spec.mf_kinds.evaluate_mf`); a rule's strength is its antecedent under
+:func:`~fuzzytune.spec.mf_kinds.evaluate_term`); a rule's strength is its antecedent under
 the rule base's AND (min | prod) and OR (max | probor), ``not x = 1 - x``, times the rule's
 weight.
 """
@@ -17,7 +17,7 @@ import numpy as np
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.definitions import PIECEWISE_LINEAR_KINDS
 from fuzzytune.errors import EngineError
-from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf
+from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_term
 from fuzzytune.spec.model import And, Expr, Is, Not, Or, RuleBase, Term, Variable
 
 __all__ = ["MembershipBlocks", "Antecedents", "corners", "inverse_widths", "trap_eval", "atoms"]
@@ -110,7 +110,7 @@ class MembershipBlocks:
         for i, term in other:
 
             def other_block(x: FloatArray, i: int = i, term: Term = term) -> FloatArray:
-                return evaluate_mf(term.kind, term.params, x[:, i])[:, None]
+                return evaluate_term(term, x[:, i])[:, None]
 
             self._blocks.append(other_block)
 

@@ -138,6 +138,13 @@ class LivePath:
                         v = lean_default(out, not any(hs))
                     result.append(v)
                     continue
+                if out.weighted is not None and h is not None:
+                    rules_of = pair_rules[out.index]
+                    hs = h if rules_of is None else [h[r] for r in rules_of]
+                    w = out.weighted.point(hs, values)
+                    if w is not None:
+                        result.append(w)
+                        continue
                 if coef is not None and h is not None:
                     rules_of, c1, c2, c4, c5, c6 = coef
                     hs = h if rules_of is None else [h[r] for r in rules_of]
@@ -153,7 +160,7 @@ class LivePath:
                     continue
                 if firing is None:
                     firing = asarray([h]) if h is not None else numpy_firing(asarray([values]))
-                value, empty = out.defuzzify(firing)
+                value, empty = out.defuzzify(firing, asarray([values], dtype=np.float64))
                 if empty[0]:
                     if out.default is None:
                         return None

@@ -10,6 +10,8 @@ Modes (``docs/engine.md``, "How it integrates"); each has exactly one implementa
 * ``sampled`` - outputs with no exact mode, and the trap/tri outputs of the exact modes
   when the kernel cannot run (numba missing, ``FUZZYTUNE_NO_NUMBA=1``, ``compiled=False``):
   :mod:`fuzzytune.engines.sampled` (numpy; stated bound one sample step).
+* ``sugeno`` / ``singleton`` - Takagi-Sugeno (constant/linear terms; wtaver, wtsum) and
+  singleton (COGS) outputs: weighted sums, :mod:`fuzzytune.engines.weighted` (exact).
 * ``none`` - no rule concludes on the output.
 """
 
@@ -25,6 +27,7 @@ from fuzzytune.engines.additive import AdditiveMoments
 from fuzzytune.engines.definitions import MAX_SAMPLED_RESOLUTION, PIECEWISE_LINEAR_KINDS
 from fuzzytune.engines.firing import corners
 from fuzzytune.engines.sampled import SampledSet
+from fuzzytune.engines.weighted import WEIGHTED_MODES, WeightedOutput
 from fuzzytune.errors import EngineError
 from fuzzytune.spec.mf_kinds import MF_KINDS
 from fuzzytune.spec.model import RuleBase, Variable
@@ -92,9 +95,10 @@ class Output:
         self.aggregation = aggregation
         self.defuzzification = defuzzification
         self.prod = rb.methods.implication == "prod"
-        self.resolution = int(rb.methods.resolution)
+        self.resolution = int(rb.methods_for(var.name).resolution)
         self.terms = var.terms
         self._pairs(rb, var)
+        self.weighted: WeightedOutput | None = None
         used = sorted(set(self.pair_term.tolist()))
         self.piecewise_linear = all(var.terms[j].kind in PIECEWISE_LINEAR_KINDS for j in used)
         # merged sets: max_r min(h_r, mu) = min(max_r h_r, mu), and likewise for min, and
@@ -113,8 +117,20 @@ class Output:
         self.kernel: tuple[Any, ...] | None = None
         self.additive: AdditiveMoments | None = None
         self.sampled: SampledSet | None = None
+        output_type = var.output_type
         if self.n_pairs == 0:
             self.mode = "none"
+        elif output_type in WEIGHTED_MODES:
+            self.mode = output_type
+            self.weighted = WeightedOutput(
+                var.name,
+                output_type,
+                var.terms,
+                self.pair_term,
+                len(rb.inputs),
+                aggregation,
+                defuzzification,
+            )
         elif (
             aggregation == "sum"
             and defuzzification == "centroid"
@@ -249,7 +265,7 @@ class Output:
     def aggregate_on_universe(self, firing: FloatArray) -> FloatArray:
         """The aggregated set on :attr:`universe`, firing (n, n_rules) -> (n, r)."""
         n = firing.shape[0]
-        if self.n_sets == 0:
+        if self.n_sets == 0 or self.weighted is not None:  # Sugeno / singleton: no set
             return np.zeros((n, self.resolution))
         h = self.set_strengths(firing)
         shown = self._display()
@@ -264,11 +280,16 @@ class Output:
         # a 2-D array reduced along axis 1 is an array (the stubs also allow a scalar)
         return cast(np.ndarray, ~(firing[:, self.pair_rule] > 0).any(axis=1))
 
-    def defuzzify(self, firing: FloatArray) -> tuple[FloatArray, np.ndarray]:
-        """Firing (n, n_rules) -> value (n,) (NaN where empty) and empty (n,) bool."""
+    def defuzzify(
+        self, firing: FloatArray, x: FloatArray | None = None
+    ) -> tuple[FloatArray, np.ndarray]:
+        """Firing (n, n_rules) (and the inputs x (n, k), which first-order Sugeno terms
+        read) -> value (n,) (NaN where empty) and empty (n,) bool."""
         n = firing.shape[0]
         if self.mode == "none":
             return np.full(n, np.nan), np.ones(n, dtype=bool)
+        if self.weighted is not None:
+            return self.weighted.defuzzify(self.pair_strengths(firing), x)
         if self.kernel is not None:
             h = np.ascontiguousarray(self.pair_strengths(firing), dtype=np.float64)
             value = np.empty(n)

@@ -32,7 +32,7 @@ from skfuzzy.defuzzify.exceptions import DefuzzifyError
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import EngineError
-from fuzzytune.spec.mf_kinds import evaluate_mf
+from fuzzytune.spec.mf_kinds import evaluate_term
 from fuzzytune.spec.model import And, Expr, Is, Not, RuleBase
 
 __all__ = ["to_skfuzzy", "SkfuzzyEngine"]
@@ -51,6 +51,7 @@ def _sum(a: Any, b: Any) -> Any:
 _AND = {"min": np.fmin, "prod": np.multiply}
 _OR = {"max": np.fmax, "probor": _probor}
 _ACCUMULATION = {"max": np.fmax, "min": np.fmin, "sum": _sum, "probor": _probor}
+_DEFUZZ_OK = ("centroid", "bisector", "mom", "som", "lom")
 
 
 def _expr(expr: Expr, antecedents: dict[str, ctrl.Antecedent]) -> Any:
@@ -92,16 +93,23 @@ def to_skfuzzy(
     Raises
     ------
     EngineError
-        For ``prod`` implication, which scikit-fuzzy does not implement.
+        For ``prod`` implication, Takagi-Sugeno (constant/linear terms, wtaver/wtsum) and
+        singleton outputs, which scikit-fuzzy does not implement (one line each).
     """
     m = rb.methods
+    for var in rb.outputs:
+        kind = var.output_type
+        if kind != "mamdani":
+            raise EngineError(
+                f"rule base {rb.name!r}, output {var.name!r}: scikit-fuzzy has no "
+                f"{'Takagi-Sugeno' if kind == 'sugeno' else 'singleton (COGS)'} outputs"
+            )
     if m.implication != "min":
         raise EngineError(
             f"rule base {rb.name!r}: scikit-fuzzy implements only min (clip) implication, "
             f"not {m.implication!r}"
         )
     agg = aggregation or m.aggregation
-    defuzz = defuzzification or m.defuzzification
     if agg not in _ACCUMULATION:
         raise EngineError(f"unknown aggregation {agg!r}; known: {', '.join(sorted(_ACCUMULATION))}")
     n_in = int(input_resolution or m.resolution)
@@ -110,15 +118,26 @@ def to_skfuzzy(
         universe = np.linspace(var.range[0], var.range[1], n_in)
         ant = ctrl.Antecedent(universe, var.name)
         for term in var.terms:
-            ant[term.name] = evaluate_mf(term.kind, term.params, universe)
+            ant[term.name] = evaluate_term(term, universe)
         antecedents[var.name] = ant
     consequents: dict[str, ctrl.Consequent] = {}
     for var in rb.outputs:
-        universe = np.linspace(var.range[0], var.range[1], int(m.resolution))
-        con = ctrl.Consequent(universe, var.name, defuzzify_method=defuzz)
-        con.accumulation_method = _ACCUMULATION[agg]
+        own = rb.methods_for(var.name)  # per-output methods, unless overridden here
+        universe = np.linspace(var.range[0], var.range[1], int(own.resolution))
+        method = defuzzification or own.defuzzification
+        if method not in _DEFUZZ_OK:
+            raise EngineError(
+                f"output {var.name!r}: scikit-fuzzy has no defuzzification {method!r}"
+            )
+        con = ctrl.Consequent(universe, var.name, defuzzify_method=method)
+        out_agg = aggregation or own.aggregation
+        if out_agg not in _ACCUMULATION:
+            raise EngineError(
+                f"unknown aggregation {out_agg!r}; known: {', '.join(sorted(_ACCUMULATION))}"
+            )
+        con.accumulation_method = _ACCUMULATION[out_agg]
         for term in var.terms:
-            con[term.name] = evaluate_mf(term.kind, term.params, universe)
+            con[term.name] = evaluate_term(term, universe)
         consequents[var.name] = con
     rules = []
     for r, rule in enumerate(rb.rules):

@@ -35,7 +35,7 @@ import numpy as np
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.definitions import MAX_RTOL
-from fuzzytune.spec.mf_kinds import evaluate_mf
+from fuzzytune.spec.mf_kinds import evaluate_term
 from fuzzytune.spec.model import Term
 
 __all__ = ["SampledSet", "defuzzify_samples"]
@@ -78,7 +78,7 @@ class SampledSet:
     def _mu_universe(self) -> FloatArray:
         if self._mu is None:
             u = self.universe
-            cols = [evaluate_mf(self.terms[j].kind, self.terms[j].params, u) for j in self.set_term]
+            cols = [evaluate_term(self.terms[j], u) for j in self.set_term]
             self._mu = np.stack(cols, axis=1) if cols else np.zeros((len(u), 0))
         return self._mu
 
