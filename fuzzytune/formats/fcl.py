@@ -403,7 +403,8 @@ class _Reader:
             while (nxt := self.peek()) is not None and nxt.text != ";":
                 self.pos += 1
             spec = ("function", start, self.pos)
-        elif tok is not None and tok.up in _JFL_TERMS:
+        elif tok is not None and tok.up in _JFL_TERMS and tok.text != "Cosine":
+            # (fuzzylite's class is spelt Cosine; jFuzzyLogic's keyword is any case)
             cls = self.take().up
             self.jfl_signs.append(cls)
             values = [self.number(f"a parameter of {cls}") for _ in range(_JFL_TERMS[cls])]
