@@ -13,6 +13,7 @@ import json
 import math
 import shutil
 import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -491,3 +492,48 @@ def test_full_disk_leaves_the_old_output_and_no_traceback(tmp_path, fmt):
     assert "Traceback" not in proc.stderr and str(out) in last and "too large" in last
     assert out.read_text() == "old\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["art.json", "small.toml"]
+
+
+# --------------------------------------------------------------------------- the model's fixtures
+
+RULEBASES = Path(__file__).resolve().parent / "data" / "rulebases"
+
+
+@pytest.mark.parametrize(
+    ("fixture", "n_points", "modes"),
+    [
+        ("six_inputs", 2_000, {"vent": "sampled"}),  # 10,000 points: SIX_INPUTS above
+        ("sugeno3", 10_000, {"power": "sugeno"}),
+        ("singleton_cogs", 2_000, {"valve": "singleton"}),
+        ("pwl", 1_000, {"out": "sampled"}),
+        ("per_output_methods", 1_000, {"speed": "pieces", "turn": "pieces"}),
+    ],
+)
+def test_fixture_rule_files_export_to_c(tmp_path, fixture, n_points, modes):
+    """Issue 20: the 6-input rule file and the 3-input Sugeno rule file (and the singleton,
+    pwl and per-output-methods fixtures) export as rule bases to the frozen runtime and to C;
+    the C agrees with FastEngine to 1e-9 of each output's range on random points."""
+    from fuzzytune.formats.toml import load_rulebase
+
+    rb = load_rulebase(RULEBASES / f"{fixture}.toml")
+    art = tmp_path / f"{fixture}.json"
+    result = freeze(rb, art, evaluator="rulebase")
+    assert result.modes == modes and result.max_error <= 1e-9 * 100
+    compiled = _Compiled(art, tmp_path, name="fx")
+    X, Y, C, statuses = _engine_vs_c(rb, compiled, n_points, seed=22)
+    assert (np.abs(C - Y) / compiled.span).max() <= 1e-9
+    assert (np.abs(compiled.ctrl.evaluate(X) - Y) / compiled.span).max() <= 1e-9
+    assert statuses <= {OK, DEFAULTED}
+
+
+def test_auto_freezes_six_inputs_as_rules_and_three_as_a_table(tmp_path):
+    """The choice: 6 inputs -> the rule base (no table could hold them); the 3-input Sugeno
+    file -> a table within 2e-2 of its 0-100 % range (smaller and faster)."""
+    from fuzzytune.formats.toml import load_rulebase
+
+    six = freeze(load_rulebase(RULEBASES / "six_inputs.toml"), tmp_path / "six.json")
+    assert six.evaluator == "rulebase" and six.reason.startswith("6 inputs")
+    sugeno = freeze(
+        load_rulebase(RULEBASES / "sugeno3.toml"), tmp_path / "s.json", max_error_rel=2e-2
+    )
+    assert sugeno.evaluator == "table" and sugeno.max_error <= sugeno.bound == pytest.approx(2.0)

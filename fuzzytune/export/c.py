@@ -375,6 +375,7 @@ _KIND_CODES = {
     "s": 8,
     "z": 9,
     "pi": 10,
+    "pwl": 11,
 }
 _OP_CODES = {"is": 0, "not": 1, "and": 2, "or": 3}
 _AGG = {"max": 0, "min": 1, "sum": 2, "probor": 3}
@@ -464,10 +465,9 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
             calls.append(f"{o}eval")
             continue
         pairs = [int(r) for r in out.pair_rules]
-        parts.append(
-            f"static const long {o}pairs[{len(pairs)}] = {_longs(pairs)};\n"
-            f"static double {o}h[{len(pairs)}];\n"
-        )
+        parts.append(f"static const long {o}pairs[{len(pairs)}] = {_longs(pairs)};\n")
+        if out.mode not in ("sugeno", "singleton"):
+            parts.append(f"static double {o}h[{len(pairs)}];\n")
         gather = (
             f"    long s;\n    for (s = 0; s < {len(pairs)}; ++s) {{\n"
             f"        {o}h[s] = f[{o}pairs[s]];\n    }}\n"
