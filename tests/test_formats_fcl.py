@@ -182,7 +182,7 @@ BAD = [
     (*_bad("(0,0) (5,1) (10,0);", "(0,0) (5 1) (10,0);"), "expected ',' between"),
     (
         *_bad("TERM cheap    := (0,0)", "TERM cheap    := Cosine 1 2 ; TERM x := (0,0)"),
-        "COSINE has no fuzzytune membership kind",
+        "fuzzylite Cosine has no fuzzytune membership kind",
     ),  # fmt: skip
     (*_bad("RANGE := (0 .. 30);", "RANGE := (0 , 30);"), "'..' between LOW and HIGH"),
     (*_bad("THEN tip IS average;", "THEN tip IS mean;"), "'mean' is not a term of 'tip'"),
