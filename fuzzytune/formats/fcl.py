@@ -147,6 +147,7 @@ class _Reader:
         self.raw_terms: dict[str, list] = {}
         self.rules: list[tuple[int, int, bool]] = []  # token spans of the RULE statements
         self.no_semicolon = 0
+        self.twice: list[tuple[_Tok, str]] = []  # terms declared twice (name, variable)
         self.pair: tuple[str, str, int] | None = None  # last AND/OR statement
         self.and_or: dict[str, tuple[str, int]] = {}
         self.accu_given = False
@@ -421,13 +422,8 @@ class _Reader:
             self.fail(name.line, f"term {name.text!r}: expected points (x, mu) ... or a term class")
         self.take(";", "';' after the term")
         if any(n.text.lower() == name.text.lower() for n, _ in self.raw_terms[low]):
-            if not self.dialect.startswith("fuzzylite"):
-                self.fail(name.line, f"term {name.text!r} is declared twice in {var.name!r}")
-            self.notes.append(
-                f"line {name.line}: term {name.text!r} is declared twice in {var.name!r}; "
-                "fuzzylite's rules name the first term of a name (Variable::getTerm; its .fld "
-                "tables agree), so this one is renamed and no rule names it"
-            )
+            # legal only in fuzzylite's dialect (decided once the whole file is read)
+            self.twice.append((name, var.name))
         self.raw_terms[low].append((name, spec))
 
     def points(self) -> list[tuple[float, float]]:
@@ -517,6 +513,14 @@ class _Reader:
         if self.jfl_signs and self.dialect == "jFuzzyLogic":
             seen = ", ".join(dict.fromkeys(self.jfl_signs))
             self.notes.append(f"read as jFuzzyLogic's dialect (it has {seen})")
+        for name, var_name in self.twice:
+            if not self.dialect.startswith("fuzzylite"):
+                self.fail(name.line, f"term {name.text!r} is declared twice in {var_name!r}")
+            self.notes.append(
+                f"line {name.line}: term {name.text!r} is declared twice in {var_name!r}; "
+                "fuzzylite's rules name the first term of a name (Variable::getTerm; its .fld "
+                "tables agree), so this one is renamed and no rule names it"
+            )
         if self.no_semicolon:
             if not self.dialect.startswith("fuzzylite"):
                 start = next(st for st, _, semi in self.rules if not semi)
