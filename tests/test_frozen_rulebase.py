@@ -192,7 +192,7 @@ def test_many_inputs_freeze_as_the_rule_base(tmp_path):
 def test_rule_base_runtime_needs_numpy_and_the_kernel_only(paper_rules):
     """A rule-base artifact loads and runs with the rule-file model, the engine proper,
     scikit-fuzzy, scipy, tomlkit and pandas blocked: it imports only fuzzytune.errors,
-    fuzzytune.frozen and the engine's spec-free kernel."""
+    fuzzytune.frozen and the engine's spec-free kernel (with its constants)."""
     script = textwrap.dedent(
         f"""
         import importlib.abc, sys
@@ -221,6 +221,31 @@ def test_rule_base_runtime_needs_numpy_and_the_kernel_only(paper_rules):
         "fuzzytune",
         "fuzzytune.engines",
         "fuzzytune.engines._kernels",
+        "fuzzytune.engines.definitions",
         "fuzzytune.errors",
         "fuzzytune.frozen",
     ]
+
+
+@pytest.mark.parametrize(
+    "fixture", ["sugeno3", "pwl", "per_output_methods", "singleton_cogs", "six_inputs"]
+)
+def test_embedded_description_round_trips_the_new_fields(fixture):
+    """pwl points, linear coefficients and per-output methods survive the artifact's
+    embedded rule description (what ``export --check`` rebuilds the engine from)."""
+    from fuzzytune.export.freeze import describe_rulebase, rulebase_from_description
+
+    rb = load_rulebase(ROOT / "tests" / "data" / "rulebases" / f"{fixture}.toml")
+    back = rulebase_from_description(json.loads(json.dumps(describe_rulebase(rb))))
+    assert back.inputs == rb.inputs and back.outputs == rb.outputs and back.rules == rb.rules
+    assert all(back.methods_for(o) == rb.methods_for(o) for o in rb.output_names)
+
+
+def test_check_of_a_sugeno_rule_base_artifact(tmp_path):
+    """``export --check`` rebuilds the engine from the embedded description: a Sugeno
+    artifact (linear coefficients, pwl inputs) checks OK against it."""
+    rb = load_rulebase(ROOT / "tests" / "data" / "rulebases" / "sugeno3.toml")
+    res = freeze(rb, tmp_path / "s.json", evaluator="rulebase")
+    assert res.modes == {"power": "sugeno"}
+    checked = check_artifact(res.path, points=300, seed=4)
+    assert checked.ok and checked.max_error <= 1e-9 * 100

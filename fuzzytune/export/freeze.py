@@ -268,44 +268,84 @@ def _expr_from_json(d: Any, where: str) -> Expr:
     )
 
 
+def _term_to_json(t: Term) -> dict[str, Any]:
+    """A term; ``points`` (pwl) and ``coefficients`` (linear) only when present, so the JSON
+    (and the hash) of artifacts without them is what it always was."""
+    d: dict[str, Any] = {
+        "name": t.name,
+        "kind": t.kind,
+        "params": {k: _jnum(p) for k, p in t.params.items()},
+    }
+    points = getattr(t, "points", ())
+    if points:
+        d["points"] = [[_jnum(x), _jnum(y)] for x, y in points]
+    coefficients = getattr(t, "coefficients", ())
+    if coefficients:
+        d["coefficients"] = [_jnum(c) for c in coefficients]
+    return d
+
+
+#: Per-output method overrides of a Variable (written only when set).
+_OUTPUT_METHOD_FIELDS = ("aggregation", "defuzzification", "resolution")
+
+
 def _variable_to_json(v: Variable) -> dict[str, Any]:
-    return {
+    d: dict[str, Any] = {
         "name": v.name,
         "range": [_jnum(v.range[0]), _jnum(v.range[1])],
         "unit": v.unit,
         "description": v.description,
         "default": None if v.default is None else _jnum(v.default),
-        "terms": [
-            {"name": t.name, "kind": t.kind, "params": {k: _jnum(p) for k, p in t.params.items()}}
-            for t in v.terms
-        ],
+        "terms": [_term_to_json(t) for t in v.terms],
     }
+    for key in _OUTPUT_METHOD_FIELDS:
+        value = getattr(v, key, None)
+        if value is not None:
+            d[key] = value
+    return d
 
 
 def _variable_from_json(d: Any, where: str) -> Variable:
     if not isinstance(d, dict):
         raise ExportError(f"{where}: expected an object")
     try:
-        terms = tuple(
-            Term(
-                name=str(t["name"]),
-                kind=str(t["kind"]),
-                params={
-                    str(k): _unjnum(p, f"{where}.terms[{i}].params.{k}")
-                    for k, p in t["params"].items()
-                },
+        terms = []
+        for i, t in enumerate(d["terms"]):
+            w = f"{where}.terms[{i}]"
+            extra: dict[str, Any] = {}
+            if "points" in t:
+                extra["points"] = tuple(
+                    (_unjnum(x, f"{w}.points[{j}][0]"), _unjnum(y, f"{w}.points[{j}][1]"))
+                    for j, (x, y) in enumerate(t["points"])
+                )
+            if "coefficients" in t:
+                extra["coefficients"] = tuple(
+                    _unjnum(c, f"{w}.coefficients[{j}]") for j, c in enumerate(t["coefficients"])
+                )
+            terms.append(
+                Term(
+                    name=str(t["name"]),
+                    kind=str(t["kind"]),
+                    params={str(k): _unjnum(p, f"{w}.params.{k}") for k, p in t["params"].items()},
+                    **extra,
+                )
             )
-            for i, t in enumerate(d["terms"])
-        )
         rng = d["range"]
         default = d.get("default")
+        overrides = {key: d[key] for key in _OUTPUT_METHOD_FIELDS if d.get(key) is not None}
+        if "resolution" in overrides:
+            overrides["resolution"] = int(overrides["resolution"])
+        for key in ("aggregation", "defuzzification"):
+            if key in overrides:
+                overrides[key] = str(overrides[key])
         return Variable(
             name=str(d["name"]),
             range=(_unjnum(rng[0], f"{where}.range[0]"), _unjnum(rng[1], f"{where}.range[1]")),
             unit=str(d.get("unit", "")),
-            terms=terms,
+            terms=tuple(terms),
             description=str(d.get("description", "")),
             default=None if default is None else _unjnum(default, f"{where}.default"),
+            **overrides,
         )
     except (KeyError, TypeError, IndexError, AttributeError) as err:
         raise ExportError(f"{where}: malformed variable description ({err!r})") from None
