@@ -245,6 +245,7 @@ def test_fuzzylite6_fis_indices_and_no_default():
     assert "fuzzylite 6.0 reads a .fis output without Default= as having no default" in (
         _notes(text)
     )
+    assert "fuzzytune samples 1001 points" in _notes(text) and "100 midpoints" in _notes(text)
     rb = loads_rulebase(text)
     assert rb.outputs[0].default is None
     _matches_fld(rb, path.with_suffix(".fld"))

@@ -140,6 +140,21 @@ def read_text(path: str | os.PathLike[str]) -> str:
     return read_source(path, "interchange file")[0]
 
 
+#: the resolution fuzzytune reads where a format does not store one, and what each tool uses
+UNSTORED_RESOLUTION = 1001
+_TOOL_RESOLUTION = {"MATLAB": "101 points", "Octave": "101 points", "fuzzylite": "100 midpoints",
+                    "jFuzzyLogic": "1000 points", "IEC": "its own"}  # fmt: skip
+
+
+def resolution_note(dialect: str) -> str:
+    """The header note on the resolution a format without one is read with."""
+    tool = next((v for k, v in _TOOL_RESOLUTION.items() if dialect.startswith(k)), "its own")
+    return (
+        f"the format stores no resolution: fuzzytune samples {UNSTORED_RESOLUTION} points where "
+        f"it samples (exact for tri/trap/pwl outputs); {dialect or 'the tool'} would use {tool}"
+    )
+
+
 def check_count(source: str, line: int | None, what: str, count: int, limit: int) -> None:
     """Refuse (one line) more than ``limit`` ``what`` (rules, terms, variables)."""
     if count > limit:

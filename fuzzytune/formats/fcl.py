@@ -59,6 +59,7 @@ from fuzzytune.formats._interchange import (
     parse_number,
     push_negations,
     refuse,
+    resolution_note,
     simple_name,
     to_toml,
     write_expr,
@@ -694,6 +695,9 @@ class _Reader:
         if not self.draft.inputs or not self.draft.outputs:
             self.fail(None, "the function block needs VAR_INPUT and VAR_OUTPUT variables")
         self.output_methods()
+        if any(v.methods.get("defuzzification") not in ("wtaver", "wtsum")
+               for v in self.draft.outputs):  # fmt: skip
+            self.notes.append(resolution_note(self.dialect))
         self.implication()
         left_to_right = not self.dialect.startswith(("fuzzylite", "fuzzytune"))
         mixed = 0

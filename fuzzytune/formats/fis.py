@@ -51,6 +51,7 @@ from fuzzytune.formats._interchange import (
     parse_number,
     push_negations,
     refuse,
+    resolution_note,
     simple_name,
     split_lines,
     to_toml,
@@ -282,6 +283,8 @@ class _Reader:
                 var = self.variable(self.vars[(kind_, i)], f"[{kind_.title()}{i}]", taken)
                 (self.draft.inputs if kind_ == "input" else self.draft.outputs).append(var)
         self.defaults(dialect)
+        if not self.sugeno:
+            self.notes.append(resolution_note(dialect))
         value, no = self.need(s, "NumRules", "[System]", sys_line)
         n_rules = self.integer(value, no, "NumRules")
         if n_rules != len(self.rule_lines):
