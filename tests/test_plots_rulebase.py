@@ -247,3 +247,22 @@ def test_surface_title_names_the_outputs_own_methods():
     rb = load_rulebase(DATA / "per_output_methods.toml")
     fig = plot_surface(rb, output="turn", n=5)
     assert "turn (sum, bisector)" in fig.axes[0].get_title()
+
+
+@pytest.mark.parametrize("rb", [SUGENO3, COGS, PWL], ids=["sugeno", "singleton", "pwl"])
+def test_surface_of_every_output_type_is_the_engines(rb):
+    """The surface of a Takagi-Sugeno, singleton or pwl rule base holds the engine's outputs
+    on the grid (the other inputs at mid-range) and names the output type's methods."""
+    n = 7
+    fig = plot_surface(rb, n=n)
+    ax = fig.axes[0]
+    (poly,) = ax.collections
+    a, b = rb.inputs[0], rb.inputs[1]
+    xs, ys = np.linspace(*a.range, n), np.linspace(*b.range, n)
+    mids = [0.5 * (v.range[0] + v.range[1]) for v in rb.inputs[2:]]
+    X = np.array([[x, y, *mids] for y in ys for x in xs])
+    grid = FastEngine(rb).evaluate_array(X)[:, 0].reshape(n, n)
+    cells = (grid[:-1, :-1] + grid[1:, :-1] + grid[:-1, 1:] + grid[1:, 1:]) / 4
+    assert np.allclose(np.sort(poly.get_array().ravel()), np.sort(cells.ravel()), atol=1e-9)
+    if rb is SUGENO3:
+        assert "power (Takagi-Sugeno, wtaver)" in ax.get_title()
