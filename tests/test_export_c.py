@@ -537,3 +537,21 @@ def test_auto_freezes_six_inputs_as_rules_and_three_as_a_table(tmp_path):
         load_rulebase(RULEBASES / "sugeno3.toml"), tmp_path / "s.json", max_error_rel=2e-2
     )
     assert sugeno.evaluator == "table" and sugeno.max_error <= sugeno.bound == pytest.approx(2.0)
+
+
+def test_cli_approximate_terms_for_fcl_only(tmp_path, capsys):
+    """--approximate-terms TOL (the readers' FCL writer): Gaussian terms become point lists
+    within TOL, the header says so; other formats refuse the flag in one line."""
+    src = tmp_path / "pm.toml"
+    paper = (Path(__file__).resolve().parents[1] / "rulebases" / "vergence-paper.toml").read_text()
+    src.write_text(paper.replace('aggregation = "sum"', 'aggregation = "max"'))
+    out = tmp_path / "p.fcl"
+    assert main(["export", str(src), "--format", "fcl", "--out", str(out)]) == 2
+    assert "not piecewise linear" in capsys.readouterr().err and not out.exists()
+    argv = ["export", str(src), "--format", "fcl", "--out", str(out), "--approximate-terms", "0.01"]
+    assert main(argv) == 0
+    assert "approximate_terms = 0.01" in out.read_text()
+    with pytest.raises(SystemExit):
+        main(["export", str(src), "--format", "fll", "--out", str(tmp_path / "p.fll"),
+              "--approximate-terms", "0.01"])  # fmt: skip
+    assert "--approximate-terms goes with --format fcl only" in capsys.readouterr().err

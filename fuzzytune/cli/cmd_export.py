@@ -157,6 +157,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "may also be a frozen .json artifact)",
     )
     p.add_argument("--name", dest="c_name", metavar="NAME", help="with --format c: C symbol prefix")
+    p.add_argument(
+        "--approximate-terms",
+        type=_fraction,
+        default=None,
+        metavar="TOL",
+        help="with --format fcl: write non-piecewise-linear terms as point lists within TOL "
+        "membership degrees (the measured worst error goes into the file's header)",
+    )
     p.add_argument("--check", metavar="FILE", help="verify FILE and re-evaluate random points")
     p.add_argument(
         "--rulefile",
@@ -189,6 +197,10 @@ def run(args: argparse.Namespace) -> int:
         parser.error("give RULEFILE --out FILE, or --check FILE")
     if not args.out:
         parser.error("--out FILE is required to export")
+    if args.approximate_terms is not None and args.format != "fcl":
+        parser.error("--approximate-terms goes with --format fcl only")
+    if args.c_name is not None and args.format != "c":
+        parser.error("--name goes with --format c only")
     return _export(args)
 
 
@@ -288,7 +300,8 @@ def _export_interchange(args: argparse.Namespace) -> int:
     overrides = {"aggregation": args.aggregation, "defuzzification": args.defuzzification}
     rb = rb.with_methods(**{k: v for k, v in overrides.items() if v is not None})
     module = importlib.import_module(f"fuzzytune.formats.{args.format}")
-    getattr(module, f"save_{args.format}")(rb, args.out)
+    extra = {"approximate_terms": args.approximate_terms} if args.approximate_terms else {}
+    getattr(module, f"save_{args.format}")(rb, args.out, **extra)
     print(f"wrote {args.out} ({args.format}) from {args.rulefile}")
     return 0
 
