@@ -402,7 +402,10 @@ def _check(args: argparse.Namespace) -> int:
     if res.source_match is not None:
         state = "matches" if res.source_match else "DIFFERS FROM"
         print(f"  rule file    {state} the SHA-256 recorded at export")
-    print(f"  knots        {res.n_knots}, max |table - engine| {res.knot_max_error:.4g}")
+    if res.n_knots:
+        print(f"  knots        {res.n_knots}, max |table - engine| {res.knot_max_error:.4g}")
+    else:
+        print("  rule base    no table knots: the rules themselves, checked on random points")
     print(f"  points       {res.n_points} uniform random")
     for name, err in res.max_error_by_output.items():
         print(f"  max error    {name}: {err:.4g}")
