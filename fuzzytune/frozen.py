@@ -1223,6 +1223,37 @@ def membership(kind: str, p: Sequence[float], x: np.ndarray) -> np.ndarray:
     return np.clip(y, 0.0, 1.0)
 
 
+def _trap_scalar(x: float, a: float, b: float, c: float, d: float) -> float:
+    if b <= x <= c:
+        return 1.0
+    if b > a and a < x < b:
+        return (x - a) / (b - a)
+    if d > c and c < x < d:
+        return (d - x) / (d - c)
+    return 0.0
+
+
+def _gauss_scalar(x: float, mean: float, sigma: float) -> float:
+    z = (x - mean) / sigma
+    try:
+        return math.exp(-0.5 * (z * z))
+    except OverflowError:  # pragma: no cover - z * z overflows only beyond 1e154 sigmas
+        return 0.0
+
+
+def _membership_scalar(kind: str, p: Sequence[float], x: float) -> float:
+    """:func:`membership` of one float (the scalar path: the same formulas in ``math``)."""
+    if kind == "gauss":
+        y = _gauss_scalar(x, p[0], p[1])
+    elif kind == "trap":
+        y = _trap_scalar(x, p[0], p[1], p[2], p[3])
+    elif kind == "tri":
+        y = _trap_scalar(x, p[0], p[1], p[1], p[2])
+    else:
+        return float(membership(kind, p, np.array([x]))[0])
+    return 0.0 if y < 0.0 else (1.0 if y > 1.0 else y)
+
+
 def _check_params(kind: str, p: list[float], where: str) -> None:
     """The kind's constraints (those evaluation depends on), one line each."""
 
@@ -1334,6 +1365,26 @@ class _Program:
             _require(depth <= MAX_STACK, f"{w}: deeper than {MAX_STACK} operands")
             self.ops.append((name, arg))
         _require(depth == 1, f"{where}: leaves {depth} values on the stack, expected 1")
+
+    def scalar(self, m: list[float], prod: bool, probor: bool) -> float:
+        """The program on one point's memberships (the same operations on floats)."""
+        stack: list[float] = []
+        for name, arg in self.ops:
+            if name == "is":
+                stack.append(m[arg])
+            elif name == "not":
+                stack.append(1.0 - stack.pop())
+            else:
+                items = stack[len(stack) - arg :]
+                del stack[len(stack) - arg :]
+                out = items[0]
+                for v in items[1:]:
+                    if name == "and":
+                        out = out * v if prod else min(out, v)
+                    else:
+                        out = out + v - out * v if probor else max(out, v)
+                stack.append(out)
+        return stack[0]
 
     def __call__(self, m: np.ndarray, prod: bool, probor: bool) -> np.ndarray:
         stack: list[np.ndarray] = []
@@ -1739,6 +1790,8 @@ class RuleBaseController(FrozenController):
         his = [float(v) for v in self._hi]
         clip = self.out_of_range == "clip"
         counts = self._counts
+        columns = self._rules.columns
+        scalar_mf = _membership_scalar
 
         def point(x: Sequence[float]) -> tuple[float, ...]:
             if not hasattr(x, "__len__") or len(x) != k:
@@ -1759,7 +1812,9 @@ class RuleBaseController(FrozenController):
                     v = los[a] if v < los[a] else his[a]
                     counts[a] += 1
                 row.append(v)
-            return tuple(float(v) for v in self._values_at(np.array([row]))[0])
+            m = np.array([[scalar_mf(kind, params, row[a]) for a, kind, params in columns]])
+            y = self._from_memberships(m.reshape(1, len(columns)), np.array([row]))
+            return tuple(float(v) for v in y[0])
 
         return point
 
@@ -1770,10 +1825,20 @@ class RuleBaseController(FrozenController):
         m = np.empty((n, len(rc.columns)))
         for c, (a, kind, params) in enumerate(rc.columns):
             m[:, c] = membership(kind, params, arr[:, a])
-        firing = np.empty((n, len(rc.programs)))
-        for r, prog in enumerate(rc.programs):
-            firing[:, r] = prog(m, rc.and_prod, rc.or_probor)
-        firing *= rc.weights
+        return self._from_memberships(m, arr)
+
+    def _from_memberships(self, m: np.ndarray, arr: np.ndarray) -> np.ndarray:
+        rc = self._rules
+        n = arr.shape[0]
+        if n == 1:  # one point: the programs on Python floats (numpy's per-call cost dominates)
+            row = m[0].tolist()
+            values = [prog.scalar(row, rc.and_prod, rc.or_probor) for prog in rc.programs]
+            firing = np.array([values]) * rc.weights
+        else:
+            firing = np.empty((n, len(rc.programs)))
+            for r, prog in enumerate(rc.programs):
+                firing[:, r] = prog(m, rc.and_prod, rc.or_probor)
+            firing *= rc.weights
         y = np.empty((n, len(rc.outputs)))
         for j, out in enumerate(rc.outputs):
             value = self._defuzzify(out, firing, arr)
