@@ -154,6 +154,8 @@ def fuzzylite_split_maxima(rb: RuleBase, engine: fl.Engine, rtol: float = 1e-9) 
     split = None
     for var in rb.outputs:
         fv = engine.output_variable(var.name)
+        if not hasattr(fv.defuzzifier, "resolution"):
+            continue  # weighted (Takagi-Sugeno): no sampled maxima
         term = _MinAggregate(list(fv.fuzzy.terms)) if rb.methods.aggregation == "min" else fv.fuzzy
         resolution = fv.defuzzifier.resolution
         x = np.atleast_2d(fl.Op.midpoints(fv.minimum, fv.maximum, resolution))
@@ -161,7 +163,7 @@ def fuzzylite_split_maxima(rb: RuleBase, engine: fl.Engine, rtol: float = 1e-9) 
         top = y.max(axis=1, keepdims=True)
         rows = ((y >= top * (1 - rtol)) & (y != top)).any(axis=1)
         split = rows if split is None else split | rows
-    return split
+    return split if split is not None else np.zeros(0, dtype=bool)
 
 
 def fuzzylite_evaluate(rb: RuleBase, engine: fl.Engine, x: np.ndarray) -> np.ndarray:

@@ -103,6 +103,10 @@ def test_bundled_rule_files(path):
             return
     back = loads_fcl(dumps_fcl(rb)).with_methods(resolution=rb.methods.resolution)
     assert back.inputs == rb.inputs and back.outputs == rb.outputs
+    if all(rb.methods_for(v.name).defuzzification == "wtaver" for v in rb.outputs):
+        # a Sugeno system has no aggregation: FCL writes COGF with ACCU : SUM (jFuzzyLogic's
+        # weighted average), so the rule file's unused aggregation is not said
+        back = back.with_methods(aggregation=rb.methods.aggregation)
     assert back.methods == rb.methods
     assert_same_outputs(rb, back, points(rb, 300, 3, outside=0.05))
 

@@ -67,6 +67,7 @@ def _mid_defaults(rb):
 #: bundled rule files FIS cannot express, and why
 BUNDLED_REFUSED = {
     "fan-mixed.toml": "MATLAB returns the middle of the range",
+    "tipping-sugeno.toml": "MATLAB returns the middle of the range",
     "tipping-tri.toml": "MATLAB returns the middle of the range",
     "vergence-sentences.toml": "out_of_range = 'error' cannot be written as FIS",
 }

@@ -101,9 +101,11 @@ def _oracle(rb, text, x):
         warnings.simplefilter("ignore")  # fuzzylite's triangles divide by zero on vertical edges
         engine = fl.FllImporter().from_string(text)
         for var in engine.output_variables:
+            if not hasattr(var.defuzzifier, "resolution"):
+                continue  # WeightedAverage/WeightedSum (Takagi-Sugeno): nothing sampled
             # fuzzylite read the resolution we wrote; then it integrates 10x finer, so that its
             # own midpoint error (large on narrow output terms) stays below our tolerance
-            assert var.defuzzifier.resolution == rb.methods.resolution - 1
+            assert var.defuzzifier.resolution == rb.methods_for(var.name).resolution - 1
             var.defuzzifier.resolution = ORACLE_RESOLUTION
         return fuzzylite_evaluate(rb, engine, x), fuzzylite_split_maxima(rb, engine)
 

@@ -148,6 +148,7 @@ class _Reader:
         self.raw_terms: dict[str, list] = {}
         self.rules: list[tuple[int, int, bool]] = []  # token spans of the RULE statements
         self.no_semicolon = 0
+        self.locked: set[str] = set()  # inputs with LOCK : RANGE (fuzzylite's lock-range)
         self.twice: list[tuple[_Tok, str]] = []  # terms declared twice (name, variable)
         self.pair: tuple[str, str, int] | None = None  # last AND/OR statement
         self.and_or: dict[str, tuple[str, int]] = {}
@@ -353,6 +354,8 @@ class _Reader:
                     if lock.up == "PREVIOUS":
                         self.fail(lock.line, "LOCK : PREVIOUS (keep the last output) is "
                                   "stateful; fuzzytune outputs are not")  # fmt: skip
+                    if lock.up == "RANGE":
+                        self.locked.add(low)
                     if lock.up not in ("RANGE", ","):
                         self.fail(lock.line, f"LOCK : {lock.text} (expected RANGE or PREVIOUS)")
                 self.take(";", "';'")
@@ -713,6 +716,16 @@ class _Reader:
                 "jFuzzyLogic's grammar does (condition : subcondition ((AND|OR) subcondition)*)"
             )
         self.check_cogf()
+        unclipped = [v.name for low, v in self.vars.items()
+                     if self.kind[low] == "input" and low not in self.locked]  # fmt: skip
+        if unclipped and self.dialect != "fuzzytune":
+            tool = "fuzzylite (no LOCK : RANGE)" if self.dialect.startswith("fuzzylite") else (
+                "jFuzzyLogic (with a warning)")  # fmt: skip
+            self.notes.append(
+                f"inputs {', '.join(unclipped)}: {tool} evaluates values outside the range as "
+                "they are; fuzzytune clips them (out_of_range = clip); inside the range the two "
+                "agree"
+            )
         return self.draft.build()
 
     def check_cogf(self) -> None:

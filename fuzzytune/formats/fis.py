@@ -353,6 +353,12 @@ class _Reader:
                 f"{dialect} reads a .fis output without Default= as having no default (nan): "
                 "no default, fuzzytune refuses to evaluate where no rule fires"
             )
+        if not dialect.startswith("MATLAB"):
+            self.notes.append(
+                f"inputs outside their range: fuzzytune clips them (out_of_range = clip), as "
+                f"MATLAB does; {dialect} may evaluate them as they are, so the two agree inside "
+                "the range"
+            )
         for store in stores:
             for key in ("LockPrevious", "LockValid"):
                 if key in store:
