@@ -90,6 +90,10 @@ def test_random_vectors_keep_every_constraint(rulefile, specfile):
                     assert not MF_KINDS[t.kind].check(t.params), (var.name, t.name, t.params)
                     for k, v in t.params.items():
                         vals[f"{sec}.{var.name}.terms.{t.name}.{k}"] = v
+                    if t.kind == "linear":  # tuned by input name, then the constant
+                        keys = [f"coefficients.{n}" for n in new.input_names] + ["constant"]
+                        for k, v in zip(keys, t.coefficients):
+                            vals[f"{sec}.{var.name}.terms.{t.name}.{k}"] = v
         for path, (lo, hi) in zip(pm.names, pm.bounds):
             assert lo - 1e-12 <= vals[path] <= hi + 1e-12, path
         for tie in pm.ties:
