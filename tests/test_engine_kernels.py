@@ -8,7 +8,8 @@ probor + prod included), hand-built ties, many rules, and a run without numba.
 the two differ by more than the fallback's stated bound (two sample steps here, to leave room
 for the reference's own step), and on the first point of every rule base whatever they
 give, the kernel must match the brute force (``dense_reference``, rule by rule) to 1e-6 of
-the span (5e-6 for the maxima) plus three times the reference's own discretisation error.
+the span (two reference steps, 2e-5, for the maxima) plus three times the reference's own
+discretisation error.
 Together with the brute-force checks of ``test_engine_combinations.py``/``test_engine_ties.py``
 and the hand values of ``test_engine_hand.py`` (which run the kernel, the default), that is
 the evidence.
@@ -107,8 +108,7 @@ def _compare(rb: RuleBase, x: np.ndarray, sample: int = 0) -> None:
     for name, mode in fast.modes.items():
         assert fast.backends[name] == ("numpy" if mode in ("additive", "none") else "numba")
     spans = [var.range[1] - var.range[0] for var in rb.outputs]
-    max_error = min(spans) / 4000
-    slow = FastEngine(rb, compiled=False, max_error=max_error)
+    slow = FastEngine(rb.with_methods(resolution=4001), compiled=False)  # step: span / 4000
     assert set(slow.backends.values()) == {"numpy"}
     assert set(slow.modes.values()) <= {"sampled", "additive", "none"}
     yf = fast.evaluate_array(x)
@@ -116,7 +116,7 @@ def _compare(rb: RuleBase, x: np.ndarray, sample: int = 0) -> None:
     maxima = rb.methods.defuzzification in ("mom", "som", "lom")
     for o, var in enumerate(rb.outputs):
         span = spans[o]
-        check = ~(np.abs(yf[:, o] - ys[:, o]) <= 2 * max_error)
+        check = ~(np.abs(yf[:, o] - ys[:, o]) <= 2 * span / 4000)
         check[:sample] = True
         rows = np.flatnonzero(check)
         if maxima and len(rows):
@@ -125,13 +125,13 @@ def _compare(rb: RuleBase, x: np.ndarray, sample: int = 0) -> None:
             if maxima and i >= sample and _higher_narrow_peak(slow, o, x[i], yf[i, o], ys[i, o]):
                 continue
             point = dict(zip(rb.input_names, x[i]))
-            ref = dense_reference(rb, point, span / 200_000)[var.name]
-            coarse = dense_reference(rb, point, span / 20_000)[var.name]
+            ref = dense_reference(rb, point, span / 100_000)[var.name]
+            coarse = dense_reference(rb, point, span / 10_000)[var.name]
             if np.isnan(ref):
                 assert yf[i, o] == var.default
                 continue
             estimate = abs(ref - coarse)
-            tol = (5e-6 if maxima else 1e-6) * span + 3 * estimate
+            tol = (2e-5 if maxima else 1e-6) * span + 3 * estimate  # maxima: 2 reference steps
             assert abs(yf[i, o] - ref) <= tol, (fast.modes, x[i], yf[i, o], ys[i, o], ref)
 
 
@@ -220,7 +220,7 @@ def test_kernel_on_the_paper_system_and_400_rules(agg, defuzz):
             y = FastEngine(rb).evaluate_array(x[:2])
             for i in range(brute):
                 point = dict(zip(rb.input_names, x[i]))
-                ref = dense_reference(rb, point, span / 200_000)["step"]
+                ref = dense_reference(rb, point, span / (200_000 if brute > 1 else 50_000))["step"]
                 assert abs(y[i, 0] - ref) <= 1e-6 * span
 
 

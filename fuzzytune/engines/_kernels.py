@@ -1,7 +1,10 @@
 """Compiled per-point defuzzification of trap/tri outputs (the only module that imports numba).
 
-One exact algorithm for ``max``, ``min``, ``sum`` and ``probor`` under ``min`` implication, and
-``max``/``min``/``sum`` under ``prod`` (where rules merge per term), for all five defuzzifiers.
+**The engine's only exact implementation** of the aggregation sweeps, envelopes, closed forms
+and tie rules: ``max``, ``min``, ``sum`` and ``probor`` under ``min`` and ``prod``
+implication, for all five defuzzifiers (``sum`` + ``centroid`` has its closed form in
+:mod:`fuzzytune.engines.additive`). Without numba nothing here runs: the engine samples
+those outputs instead (:mod:`fuzzytune.engines.sampled`, stated bound one sample step).
 ``docs/engine.md`` ("The compiled kernel") has the derivation; in short:
 
 * Rules are **grouped per consequent term**. For the rules r of term t with strengths ``H_r``
@@ -9,7 +12,9 @@ One exact algorithm for ``max``, ``min``, ``sum`` and ``probor`` under ``min`` i
   term's membership ``m = mu_t(x)`` alone: ``sum_r min(H_r, m) = PS[j] + (k - j) m`` and
   ``log prod_r (1 - min(H_r, m)) = LS[j] + (k - j) log(1 - m)``, where ``j`` levels are
   ``<= m`` and PS/LS are prefix sums of the sorted levels (``max``/``min`` keep one level,
-  the largest/smallest strength; ``prod`` a weight W with share ``W m``).
+  the largest/smallest strength; ``prod`` a weight W with share ``W m``; ``probor`` under
+  ``prod`` keeps one factor ``1 - H_r m`` per rule, H_r folded into the factor's slope and
+  clamp).
 * The output range is cut at the term corners (static knots). Inside one static interval
   every term is in one zone (outside, rising, flat, falling), so only the terms whose
   support covers it are visited, and each one's level pointer ``j`` moves monotonically: the
@@ -41,10 +46,12 @@ from typing import Any
 
 import numpy as np
 
+from fuzzytune.engines.definitions import MAX_RTOL, TIE_XTOL
+
 
 def _load_njit() -> tuple[Callable[..., Any], bool]:
     """numba's ``njit``, or (without numba, or with ``FUZZYTUNE_NO_NUMBA=1``) a no-op
-    decorator; the engine then runs its numpy paths (fast.py) instead of these kernels."""
+    decorator; the engine then samples those outputs (engines/sampled.py) instead."""
     if os.environ.get("FUZZYTUNE_NO_NUMBA"):
         return (lambda *args, **kwargs: lambda fn: fn), False
     try:  # numba is part of the `rules` extra
@@ -70,9 +77,9 @@ __all__ = [
 AGG_CODES = {"max": 0, "min": 1, "sum": 2, "probor": 3}
 DEFUZZ_CODES = {"centroid": 0, "bisector": 1, "mom": 2, "som": 3, "lom": 4}
 
-# the same constants as fast.py (imported from there would make the import circular)
-_MAX_RTOL = 1e-12
-_TIE_XTOL = 1e-9
+# what "maximal" means (engines/definitions.py, the one home of these constants)
+_MAX_RTOL = MAX_RTOL
+_TIE_XTOL = TIE_XTOL
 _BISECTION_STEPS = 1100
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(6)
 # Gauss-Legendre rules with 1..6 nodes (row n - 1, padded with zeros): a segment whose
@@ -113,7 +120,7 @@ def _segment_solve(p0: float, p1: float, length: float, rem: float) -> float:  #
 @njit(cache=True, nogil=True)
 def _maximal(method: int, ok: np.ndarray, port: np.ndarray, n: int, span: float) -> float:
     """som / lom / mom of portions ``port[i] = (ps, pe)`` ordered along x, where ``ok[i]``
-    (``fast._maximal_value``: touching portions form one interval; an interval shorter than
+    (``docs/engine.md``: touching portions form one interval; an interval shorter than
     ``TIE_XTOL * span`` is a point; mom weights by length, else ``(som + lom) / 2``)."""
     som = np.inf
     lom = -np.inf
@@ -161,7 +168,7 @@ def _maximal(method: int, ok: np.ndarray, port: np.ndarray, n: int, span: float)
 def _defuzz_pieces(
     method: int, pc: np.ndarray, g: int, span: float, ok: np.ndarray, port: np.ndarray
 ) -> float:  # pragma: no cover - compiled
-    """Defuzzify linear pieces ``pc[i] = (u, v, yu, yv)``, i < g (``fast._defuzz_segments``);
+    """Defuzzify linear pieces ``pc[i] = (u, v, yu, yv)``, i < g (closed forms, tie rules);
     NaN when empty."""
     if method <= 1:
         total = 0.0
@@ -317,7 +324,7 @@ def _solve_probor(
     nsl: int,
     fac: np.ndarray,
 ) -> float:  # pragma: no cover - compiled
-    """x = start + sign t with the area between start and x equal to rem (``fast._solve_area``:
+    """x = start + sign t with the area between start and x equal to rem (bracketed Newton:
     Newton steps inside a shrinking bracket, every eighth step bisects)."""
     lo_t = 0.0
     hi_t = max(length, 0.0)
