@@ -440,7 +440,7 @@ terms.lo = { kind = "gauss", mean = 0.0, sigma = 0.3 }
 terms.hi = { kind = "gauss", mean = 1.0, sigma = 0.3 }
 [outputs.y]
 range = [0.0, 300.0]
-default = 0.0
+default = 150.0
 terms.a = { kind = "gauss", mean = 50.0, sigma = 40.0 }
 terms.b = { kind = "gauss", mean = 250.0, sigma = 40.0 }
 [rules]
@@ -448,7 +448,7 @@ list = ["if x is lo then y is a", "if x is hi then y is b"]
 """
 
 
-@pytest.mark.parametrize("fmt", ["frozen", "c"])
+@pytest.mark.parametrize("fmt", ["frozen", "c", "fll", "fis"])
 def test_full_disk_leaves_the_old_output_and_no_traceback(tmp_path, fmt):
     """`ulimit -f` (a full disk): one line naming the file, exit 2, no traceback; the old
     output stays whole and nothing else is left in the folder (C: not even the artifact)."""
@@ -475,14 +475,14 @@ def test_full_disk_leaves_the_old_output_and_no_traceback(tmp_path, fmt):
         assert sorted(p.name for p in folder.iterdir()) == ["small.h"]
         assert (folder / "small.h").read_text() == "old\n"
         return
-    out = tmp_path / "art.json"
+    out = tmp_path / ("art.json" if fmt == "frozen" else f"art.{fmt}")
     out.write_text("old\n")
     script = (
         "import resource, sys\n"
-        "resource.setrlimit(resource.RLIMIT_FSIZE, (2048, 2048))\n"
+        "resource.setrlimit(resource.RLIMIT_FSIZE, (256, 256))\n"
         "from fuzzytune.cli.main import main\n"
         f"sys.exit(main(['export', {str(six_toml)!r}, '--out', {str(out)!r}, '--force', "
-        "'--evaluator', 'rulebase']))\n"
+        f"'--format', {fmt!r}, '--evaluator', 'rulebase']))\n"
     )
     proc = subprocess.run(
         [sys.executable, "-c", script], capture_output=True, text=True, timeout=120
@@ -491,7 +491,7 @@ def test_full_disk_leaves_the_old_output_and_no_traceback(tmp_path, fmt):
     last = proc.stderr.strip().splitlines()[-1]
     assert "Traceback" not in proc.stderr and str(out) in last and "too large" in last
     assert out.read_text() == "old\n"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["art.json", "small.toml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([out.name, "small.toml"])
 
 
 # --------------------------------------------------------------------------- the model's fixtures

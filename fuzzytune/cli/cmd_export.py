@@ -301,7 +301,12 @@ def _export_interchange(args: argparse.Namespace) -> int:
     rb = rb.with_methods(**{k: v for k, v in overrides.items() if v is not None})
     module = importlib.import_module(f"fuzzytune.formats.{args.format}")
     extra = {"approximate_terms": args.approximate_terms} if args.approximate_terms else {}
-    getattr(module, f"save_{args.format}")(rb, args.out, **extra)
+    text = getattr(module, f"dumps_{args.format}")(rb, **extra)
+    # the one safe writer: unique temporary file, fsync, rename; one line naming the file
+    # when it fails (a full disk leaves the old file whole)
+    from fuzzytune.errors import ExportError
+
+    _files.atomic_write(args.out, text, what=f"{args.format} output", error=ExportError)
     print(f"wrote {args.out} ({args.format}) from {args.rulefile}")
     return 0
 
