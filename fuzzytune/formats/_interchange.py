@@ -711,18 +711,8 @@ def check_methods(rb: RuleBase, allowed: dict[str, Sequence[str]], target: str) 
 
 
 def write_file(path: str | os.PathLike[str], text: str) -> None:
-    """Write ``text`` atomically (temporary file, then rename); one line when it fails."""
-    import tempfile
+    """Write ``text`` through the one safe writer (:func:`fuzzytune._files.atomic_write`:
+    unique temporary file, fsync, rename; a full disk is one line naming ``path``)."""
+    from fuzzytune import _files
 
-    dest = Path(path)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
-    except OSError as err:
-        refuse(os.fspath(path), None, f"cannot write: {err.strerror or err}")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-        os.replace(tmp, dest)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    _files.atomic_write(path, text, what="interchange file", error=InterchangeError)
