@@ -167,3 +167,15 @@ def test_rule_counts_are_bounded_in_every_format(tmp_path, ext):
     with pytest.raises(FuzzytuneError) as info:
         convert(path)
     _one_line(info.value, path, f"more than {MAX_RULES} rules")
+
+
+def test_import_writes_with_the_umask_mode(tmp_path):
+    """The imported rule file goes through the one safe writer: 0666 & ~umask (not 0600)."""
+    out = tmp_path / "tipper.toml"
+    old = os.umask(0o022)
+    try:
+        assert main(["import", str(TIPPER[".fis"]), "--out", str(out)]) == 0
+    finally:
+        os.umask(old)
+    assert out.stat().st_mode & 0o777 == 0o644
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
