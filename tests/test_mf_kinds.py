@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 import skfuzzy as fuzz
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fuzzytune.errors import SpecError
@@ -278,3 +278,20 @@ def test_roles_and_input_kinds():
     assert {MF_KINDS[k].role for k in ("constant", "linear")} == {"sugeno"}
     assert MF_KINDS["linear"].keys == ("constant", "coefficients")
     assert MF_KINDS["pwl"].keys == ("points",)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    xs=st.lists(st.integers(-6, 6), min_size=1, max_size=7),
+    ys=st.lists(st.floats(0, 1), min_size=7, max_size=7),
+)
+def test_pwl_equals_pyfuzzylite_discrete(xs, ys):
+    """Property: pwl equals pyfuzzylite 8's Discrete (an independent implementation, used as
+    a test oracle only) everywhere, at steps (repeated x), at the points and outside them."""
+    import fuzzylite as fl
+
+    points = tuple(zip(sorted(float(x) / 2 for x in xs), ys))
+    oracle = fl.Discrete("d", np.array(points, dtype=float))
+    probe = np.unique(np.concatenate([np.linspace(-4, 4, 81), [p[0] for p in points]]))
+    want = [float(oracle.membership(float(x))) for x in probe]
+    np.testing.assert_allclose(evaluate_term(pwl(*points), probe), want, atol=1e-12)
