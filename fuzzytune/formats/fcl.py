@@ -23,14 +23,18 @@ The only module that knows FCL. A function block::
     END_RULEBLOCK
     END_FUNCTION_BLOCK
 
-Keywords and names are case-insensitive, as in IEC 61131-3; comments are ``(* ... *)``
-(also ``//`` and ``#`` line comments, as jFuzzyLogic and fuzzylite write them). Terms are
-the standard's point lists, read as ``tri``/``trap`` when their shape is one (degrees 0 and
-1 only; beyond the first and last point the degree stays constant, so a point list that
-starts at 1 is a shoulder), or fuzzylite's extension ``TERM t := Gaussian 5 2;``. Refused
-(one line ``file:line: construct``): singletons and COGS, other point shapes, ``NC``
-defaults, BSUM/NSUM accumulation, BDIF, hedges. The standard has no unbounded ``sum``
-accumulation, so such a rule file is refused on export. Mapping: ``docs/interchange.md``.
+Keywords and names are case-insensitive, as in IEC 61131-3; comments are ``(* ... *)``,
+``/* ... */`` and ``//`` / ``#`` line comments. Three dialects are read and named in the
+imported file's header, each with its own defaults (``docs/interchange.md``): fuzzylite's
+(class-name terms, rules without ``;``, conclusions joined with ``and``, COGS = weighted
+average), jFuzzyLogic's (TRIAN/TRAPE/GAUSS/GAUSS2/GBELL/SIGM/DSIGM/SINGLETONS/FUNCTION terms,
+RANGE in VAR_INPUT, no ACCU = SUM, AND/OR paired and read left to right) and the plain
+standard's (read with jFuzzyLogic's defaults). Point lists are ``tri``/``trap`` when their
+shape is one and ``pwl`` otherwise; singletons with COGS are singleton outputs; linear
+FUNCTION terms with COGF are Takagi-Sugeno. Refused (one line ``file:line: construct``): NC
+defaults, BSUM/NSUM accumulation, BDIF and other norms, hedges, term kinds fuzzytune has
+not. Export writes the standard's point lists (``approximate_terms`` for the other kinds),
+COGS for singletons and jFuzzyLogic's FUNCTION/COGF for Takagi-Sugeno outputs.
 """
 
 from __future__ import annotations

@@ -19,13 +19,15 @@ negative: NOT), output MF indices, ``(weight)``, ``: 1`` (AND) or ``: 2`` (OR)::
     NumMFs=3
     MF1='poor':'gaussmf',[1.5 0]
 
-Refused (one line ``file:line: construct``): Sugeno and type-2 systems, custom
-(user-written) methods and MF kinds, negated consequents, counts that disagree with what
-the file holds. MATLAB returns the middle of the output range when no rule fires, so an
-imported output gets that ``default``; a rule file whose default is elsewhere cannot be
-written as FIS. Rules must be what FIS can say: one connective over distinct inputs, each
-possibly negated (``not`` over and/or is rewritten by De Morgan when exact). Mapping tables:
-``docs/interchange.md``.
+Mamdani and Sugeno (``constant``/``linear`` outputs, ``wtaver``/``wtsum``) systems are read,
+as MATLAB, Octave's fuzzy-logic-toolkit and fuzzylite 3 to 6 write them (the dialect and its
+defaults are named in the imported file's header: ``docs/interchange.md``). Refused (one line
+``file:line: construct``): type-2, hybrid and Tsukamoto systems, custom (user-written)
+methods and MF kinds, negated consequents, counts that disagree with what the file holds. A
+rule file whose default is not the middle of the output range cannot be written as FIS
+(MATLAB returns the middle when no rule fires). Rules must be what FIS can say: one
+connective over distinct inputs, each possibly negated (``not`` over and/or is rewritten by
+De Morgan when exact).
 """
 
 from __future__ import annotations

@@ -23,12 +23,14 @@ The only module that knows FLL. The syntax is fuzzylite's (``fuzzylite.com/fll-f
       activation: General
       rule: if service is poor then tip is cheap
 
-Only Mamdani systems are read; Takagi-Sugeno/Tsukamoto outputs, hedges other than ``not``,
-term classes without a fuzzytune kind, scaled terms (height != 1), norms and activations
-fuzzytune does not have, and fuzzylite's ``Minimum`` aggregation (fuzzylite folds it from 0,
-so it is identically 0) are refused with one line ``file:line: construct``. The mapping
-tables are in ``docs/interchange.md``. Numbers are written with ``repr`` (fuzzylite's own
-exporter rounds to 3 decimals; this one does not).
+Mamdani outputs, Takagi-Sugeno outputs (``Constant``/``Linear`` terms with
+``WeightedAverage``/``WeightedSum``) and ``Discrete`` terms (``pwl``) are read, with each
+output's own aggregation, defuzzifier and resolution. Tsukamoto outputs, hedges other than
+``not``, term classes without a fuzzytune kind, scaled terms (height != 1), norms and
+activations fuzzytune does not have, and fuzzylite's ``Minimum`` aggregation (fuzzylite
+folds it from 0, so it is identically 0) are refused with one line ``file:line: construct``.
+The mapping tables are in ``docs/interchange.md``. Numbers are written with ``repr``
+(fuzzylite's own exporter rounds to 3 decimals; this one does not).
 """
 
 from __future__ import annotations
