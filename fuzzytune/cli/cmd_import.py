@@ -62,6 +62,6 @@ def run(args: argparse.Namespace) -> int:
     for line in text.splitlines():
         if not line.startswith("#"):
             break
-        if line.startswith(("# note:", "#   ")):
+        if line.startswith(("# dialect:", "# note:", "#   ")):  # the tool whose defaults apply
             print(f"  {line[2:]}")
     return 0
