@@ -470,7 +470,7 @@ def test_dash_reads_the_rule_file_or_the_points_from_stdin(monkeypatch, capsys, 
     [
         (["sweep"], "(default: 100)"),
         (["sweep"], "(default: sweep-results)"),
-        (["export"], "(default 0.05)"),
+        (["export"], "(default 0.001)"),  # --max-error-rel: bounds relative to the range
         (["recordings", "plot"], "--force"),
     ],
 )
