@@ -9,8 +9,9 @@
 3. Read speed: fuzzytune's ``load_fll`` (parse + validate) next to pyfuzzylite's
    ``FllImporter`` on the same .fll files, measured in the same run (best of 3).
 
-Usage: ``python benchmarks/bench_interchange.py [-v]`` (``-v``: every refusal). Run from the
-repository root; pyfuzzylite must be installed (it is a test dependency).
+Usage: ``python benchmarks/bench_interchange.py [-v] [DIR ...]`` (``-v``: every refusal; each
+``DIR`` adds its .fis/.fll/.fcl files as a group of its own, e.g. files whose licence keeps
+them out of the repository). Run from the repository root; pyfuzzylite must be installed.
 """
 
 from __future__ import annotations
@@ -47,6 +48,11 @@ def _reason(message: str) -> str:
 def main() -> None:
     verbose = "-v" in sys.argv
     files = corpus_files()
+    for arg in sys.argv[1:]:
+        if arg != "-v":
+            extra = Path(arg)
+            files += [(extra.name, p) for p in sorted(extra.rglob("*"))
+                      if p.suffix in (".fis", ".fll", ".fcl")]  # fmt: skip
     table: collections.Counter = collections.Counter()
     reasons: collections.Counter = collections.Counter()
     imported = {}

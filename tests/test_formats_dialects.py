@@ -289,7 +289,11 @@ def test_matlab_middle_default_and_four_number_trimf():
     rb4, notes, dialect = _parse(four, "shower.fis")
     assert dialect == "MATLAB"
     assert rb4.inputs == rb3.inputs  # the 4th number is ignored, as MATLAB's trimf does
-    assert any("trimf with 4 numbers; the 4th (0) is ignored" in n for n in notes)
+    assert any("trimf with 4 numbers; the extra (0) is ignored" in n for n in notes)
+    # fuzzylite would read the 4th number as a height: refused in its dialect
+    fl6 = "#Code automatically generated with fuzzylite 6.0.\n" + four
+    with pytest.raises(Exception, match="trimf takes 3 parameters, got 4"):
+        loads_fis(fl6, source="shower.fis")
     assert any("MATLAB returns the middle of an output's range" in n for n in notes)
     assert [v.default for v in rb4.outputs] == [0.0, 0.0]  # middles of [-1, 1]
 

@@ -449,13 +449,17 @@ class _Reader:
                 "constant, linear)",
             )
         kind, names = MF_TYPES[mftype]
-        if mftype == "trimf" and len(values) == 4:
-            # MATLAB's trimf reads params(1:3); its own shower demo has a 4th number
+        matlab = self.draft.dialect.startswith(("MATLAB", "Octave"))
+        if matlab and len(names) < len(values) <= 4:
+            # MATLAB's MF functions read params(1:N); its old FIS matrix padded every row to 4
+            # numbers (the shower demo's 4-number trimf, juggler's 4-number gbellmf). fuzzylite
+            # would read an extra number as a height, so this is the MATLAB dialect only.
+            extra = " ".join(fmt(v) for v in values[len(names) :])
             self.notes.append(
-                f"line {no}: MF '{name}': trimf with 4 numbers; the 4th ({fmt(values[3])}) is "
-                "ignored, as MATLAB's trimf does"
+                f"line {no}: MF '{name}': {mftype} with {len(values)} numbers; the extra "
+                f"({extra}) is ignored, as MATLAB's {mftype} reads params(1:{len(names)})"
             )
-            values = values[:3]
+            values = values[: len(names)]
         if len(values) != len(names):
             self.fail(no, f"MF '{name}': {mftype} takes {len(names)} parameters, got {len(values)}")
         from fuzzytune.spec.mf_kinds import MF_KINDS
