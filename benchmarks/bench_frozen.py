@@ -12,7 +12,9 @@ the same rule base (rulebases/vergence-paper.toml, sum + centroid) and the same 
 * pyfuzzylite ``Engine.process()`` on one point (GPL, benchmark only, built here).
 
 A second block times the 3-input ``step`` path on ``rulebases/vergence-history.toml`` with
-product operators, against ``FastEngine.evaluate`` on one point of the same rule base.
+product operators, against ``FastEngine.evaluate`` on one point of the same rule base. A
+third times rule-base artifacts (the rules themselves: the paper's controller and
+vergence-history as shipped) against ``FastEngine.evaluate`` on one point.
 
 Each figure is the best of several repeats after a warm-up; on a shared machine the absolute
 numbers move with the load, the ratios much less.
@@ -298,5 +300,57 @@ def three_inputs(scale: float, reps: int) -> None:
     print(f"frozen 3-input step {t_step:.2f} us vs target 3 us: {verdict}")
 
 
+def rule_bases(scale: float, reps: int) -> None:
+    """Rule-base artifacts (format version 2, the rules themselves): one ``step`` of the
+    paper's controller and of vergence-history as shipped (min operators: no table meets
+    0.05 deg), against FastEngine on one point of the same rule base and the same points."""
+    import logging
+
+    logging.disable(logging.WARNING)
+    for label, rb, box in (
+        ("vergence-paper", load_rulebase(RULEFILE), [1.0, 4.0]),
+        ("vergence-history", load_rulebase(HISTORY), [1.0, 4.0, 2.0]),
+    ):
+        _time_rule_base(label, rb, box, scale, reps)
+
+
+def _time_rule_base(label: str, rb: RuleBase, box: list[float], scale: float, reps: int) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "rules.frozen.json"
+        result = freeze(rb, path, evaluator="rulebase")
+        ctrl = frozen.load(path)
+        size_kb = path.stat().st_size / 1024
+    engine = FastEngine(rb)
+    names = rb.input_names
+    rng = np.random.default_rng(2)
+    X = rng.random((4096, len(box))) * box - ([0.0, 0.0, 1.0] if len(box) == 3 else 0.0)
+    pts = cycling(X)
+
+    def frozen_step():
+        return ctrl.step(**dict(zip(names, next(pts))))
+
+    def iterator_only():
+        return dict(zip(names, next(pts)))
+
+    def fast_single():
+        return engine.evaluate(dict(zip(names, next(pts))))
+
+    for _ in range(50):
+        frozen_step()
+    n = max(int(500 * scale), 50)
+    t_iter = best_us(iterator_only, n, reps)
+    t_step = best_us(frozen_step, n, reps) - t_iter
+    t_fast1 = best_us(fast_single, n, reps) - t_iter
+    err = np.abs(ctrl.evaluate(X) - engine.evaluate_array(X)).max()
+    print(
+        f"rule base: {label} ({len(box)} inputs, {', '.join(result.modes.values())}), "
+        f"{size_kb:.0f} KiB, max |artifact - engine| {err:.2e} deg"
+    )
+    print(f"  {'frozen rule-base step(**inputs)':44s} {t_step:11.3f} us   / engine = "
+          f"{t_step / t_fast1:10.1f}")  # fmt: skip
+    print(f"  {'FastEngine.evaluate() one point':44s} {t_fast1:11.3f} us")
+
+
 if __name__ == "__main__":
     main()
+    rule_bases(0.2, 3)
