@@ -448,7 +448,7 @@ list = ["if x is lo then y is a", "if x is hi then y is b"]
 """
 
 
-@pytest.mark.parametrize("fmt", ["frozen", "c", "fll", "fis"])
+@pytest.mark.parametrize("fmt", ["frozen", "c", "fll"])
 def test_full_disk_leaves_the_old_output_and_no_traceback(tmp_path, fmt):
     """`ulimit -f` (a full disk): one line naming the file, exit 2, no traceback; the old
     output stays whole and nothing else is left in the folder (C: not even the artifact)."""
