@@ -36,6 +36,8 @@ def _term(t: Term) -> fl.Term:
         return fl.Constant(t.name, p["value"])
     if t.kind == "linear":
         return fl.Linear(t.name, list(t.coefficients))  # engine set by fuzzylite_engine
+    if t.kind == "binary":  # fuzzylite's direction: +-inf (compared with the start)
+        return fl.Binary(t.name, p["start"], np.inf if p["direction"] > 0 else -np.inf)
     if t.kind in _FL_CLASSES:
         cls, names = _FL_CLASSES[t.kind]
         return cls(t.name, *(p[n] for n in names))
@@ -57,6 +59,11 @@ _FL_CLASSES = {
     "s": (fl.SShape, ("a", "b")),
     "z": (fl.ZShape, ("a", "b")),
     "pi": (fl.PiShape, ("a", "b", "c", "d")),
+    "concave": (fl.Concave, ("inflection", "end")),
+    "cosine": (fl.Cosine, ("center", "width")),
+    "spike": (fl.Spike, ("center", "width")),
+    "semiellipse": (fl.SemiEllipse, ("start", "end")),
+    "arc": (fl.Arc, ("start", "end")),
 }
 _WEIGHTED = {"wtaver": fl.WeightedAverage, "wtsum": fl.WeightedSum}
 

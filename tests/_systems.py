@@ -176,9 +176,15 @@ def gap_system(default: float | None) -> RuleBase:
 
 
 # ---- random rule bases for property tests ------------------------------------------------
+#: the parametric kinds random rule bases draw from (fixed, so seeds keep their rule bases when
+#: kinds are added: fuzzylite's concave/cosine/spike/semiellipse/binary/arc are not drawn)
+_RANDOM_KINDS = ("dsigmoid", "gauss", "gauss2", "gbell", "pi", "psigmoid", "s", "sigmoid", "trap",
+                 "tri", "z")  # fmt: skip
+
+
 def _random_term(rng: np.random.Generator, name: str, lo: float, hi: float) -> Term:
     # the parametric membership kinds (pwl has points, the output-only kinds are not MFs)
-    kind = str(rng.choice(sorted(k for k in INPUT_KINDS if k != "pwl")))
+    kind = str(rng.choice(sorted(k for k in INPUT_KINDS if k in _RANDOM_KINDS)))
     span = hi - lo
     pts = np.sort(rng.uniform(lo - 0.2 * span, hi + 0.2 * span, 4))
     w = float(rng.uniform(0.05, 0.5) * span)

@@ -185,8 +185,8 @@ BAD = [
     (*_bad("(0,0) (5,1) (10,0);", "(5,0) (0,1) (10,0);"), "must not decrease"),
     (*_bad("(0,0) (5,1) (10,0);", "(0,0) (5 1) (10,0);"), "expected ',' between"),
     (
-        *_bad("TERM cheap    := (0,0)", "TERM cheap    := Cosine 1 2 ; TERM x := (0,0)"),
-        "fuzzylite Cosine has no fuzzytune membership kind",
+        *_bad("TERM cheap    := (0,0)", "TERM cheap    := Cosinus 1 2 ; TERM x := (0,0)"),
+        "unknown term class 'Cosinus'",
     ),  # fmt: skip
     (*_bad("RANGE := (0 .. 30);", "RANGE := (0 , 30);"), "'..' between LOW and HIGH"),
     (*_bad("THEN tip IS average;", "THEN tip IS mean;"), "'mean' is not a term of 'tip'"),

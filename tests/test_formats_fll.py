@@ -38,22 +38,16 @@ from fuzzytune.spec.model import And, Is, Not, Rule
 EXAMPLES = fuzzylite_examples()
 #: every example fuzzytune refuses, and why (the reason is in the one-line message)
 REFUSED = {
-    "mamdani/all_terms.fll": "Concave has no fuzzytune membership kind",
+    "mamdani/all_terms.fll": "gauss2 needs mean1 <= mean2",
     "mamdani/laundry.fll": "'Detergent' is an output",
     "mamdani/octave/investment_portfolio.fll": "'EinsteinSum' is not one of",
-    "mamdani/simple_dimmer_chained.fll": "Cosine has no fuzzytune membership kind",
-    "mamdani/simple_dimmer_inverse.fll": "Cosine has no fuzzytune membership kind",
+    "mamdani/simple_dimmer_chained.fll": "'Power' is an output",
+    "mamdani/simple_dimmer_inverse.fll": "'Power' is an output",
     "takagi_sugeno/approximation.fll": "lock-previous: true",
     "takagi_sugeno/matlab/juggler.fll": "pyfuzzylite 8 rules the last",
     "takagi_sugeno/octave/sugeno_tip_calculator.fll": "'EinsteinProduct' is not one of",
-    "terms/arc.fll": "Arc has no fuzzytune membership kind",
-    "terms/binary.fll": "Binary has no fuzzytune membership kind",
-    "terms/concave.fll": "Concave has no fuzzytune membership kind",
-    "terms/cosine.fll": "Cosine has no fuzzytune membership kind",
     "terms/function.fll": "Function terms (formulas) have no fuzzytune kind",
-    "terms/semi_ellipse.fll": "SemiEllipse has no fuzzytune membership kind",
-    "terms/spike.fll": "Spike has no fuzzytune membership kind",
-    "tsukamoto/tsukamoto.fll": "Concave has no fuzzytune membership kind",
+    "tsukamoto/tsukamoto.fll": "'wtaver' of output 'Ramps' needs constant, linear",
 }
 ALL_EXAMPLES = sorted(p.relative_to(EXAMPLES).as_posix() for p in EXAMPLES.rglob("*.fll"))
 FL_RESOLUTION = 1000
@@ -242,7 +236,7 @@ BAD = [
     (HEAD.replace("Centroid", "Centroid fine"), 9, "expected 'Centroid [RESOLUTION]'"),
     (HEAD.replace("term: a Triangle 0 0 1", "term: a Triangle 0 0 1 0.5"), 11, "height 0.5"),
     (HEAD.replace("term: a Triangle 0 0 1", "term: a Constant 0.5"), 6, "mixes term types"),
-    (HEAD.replace("term: lo Triangle 0 0 1", "term: lo Cosine 0 1"), 4, "Cosine has no"),
+    (HEAD.replace("term: lo Triangle 0 0 1", "term: lo Cosinus 0 1"), 4, "unknown term class"),
     (HEAD.replace("term: lo Triangle 0 0 1", "term: lo Blob 0 1"), 4, "unknown term class"),
     (HEAD.replace("term: lo Triangle 0 0 1", "term: lo Triangle 0 1"), 4, "takes 3 parameters"),
     (
@@ -332,7 +326,8 @@ def test_random_cases_cover_every_mf_kind():
         )
         for t in v.terms
     }
-    assert kinds == {k for k, v in MF_KINDS.items() if v.role == "mf" and k != "pwl"}
+    fuzzylite_only = {"concave", "cosine", "spike", "semiellipse", "binary", "arc"}  # own tests
+    assert kinds == {k for k, v in MF_KINDS.items() if v.role == "mf"} - {"pwl"} - fuzzylite_only
 
 
 def test_fuzzylite5_syntax_reads_as_its_successor():

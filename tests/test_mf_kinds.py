@@ -63,6 +63,8 @@ def test_kind_matches_skfuzzy(kind, params, reference):
 
 #: Kinds without a scikit-fuzzy function: tested below against np.interp / by hand.
 NEW_KINDS = {"pwl", "singleton", "constant", "linear"}
+#: fuzzylite's own kinds: tested against pyfuzzylite's Term classes (test_mf_kinds_fuzzylite.py)
+NEW_KINDS |= {"concave", "cosine", "spike", "semiellipse", "binary", "arc"}
 
 
 def test_every_kind_is_covered():

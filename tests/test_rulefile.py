@@ -87,8 +87,8 @@ def test_catalogue_covers_the_required_kinds():
     for needle in [
         "TOML syntax error: column",
         "(did you mean 'defuzzification'?)",
-        "unknown membership-function kind 'gaus' (did you mean 'gauss'?); known: constant, "
-        "dsigmoid",
+        "unknown membership-function kind 'gaus' (did you mean 'gauss'?); known: arc, binary, "
+        "concave, constant",
         "unknown aggregation method 'maximum' (did you mean 'max'?); known: max, min, probor",
         "gauss needs sigma > 0, got -0.1",
         "trap needs a <= b <= c <= d",

@@ -433,22 +433,19 @@ FL_KINDS: dict[str, tuple[str, tuple[str, ...]]] = {
     "SShape": ("s", ("a", "b")),
     "ZShape": ("z", ("a", "b")),
     "PiShape": ("pi", ("a", "b", "c", "d")),
+    "Concave": ("concave", ("inflection", "end")),
+    "Cosine": ("cosine", ("center", "width")),
+    "Spike": ("spike", ("center", "width")),
+    "SemiEllipse": ("semiellipse", ("start", "end")),
+    "Arc": ("arc", ("start", "end")),
+    # fuzzylite's direction is compared with start (written inf / -inf); ours is its sign
+    "Binary": ("binary", ("start", "direction")),
 }
 #: fuzzytune kind -> fuzzylite class (the inverse of FL_KINDS).
 KIND_TO_FL = {kind: cls for cls, (kind, _) in FL_KINDS.items()}
 KIND_TO_FL.update({"pwl": "Discrete", "constant": "Constant", "linear": "Linear"})
 #: fuzzylite classes that exist but have no fuzzytune kind (refused by name).
-FL_UNMAPPED = (
-    "Arc",
-    "Binary",
-    "Concave",
-    "Constant",
-    "Cosine",
-    "Function",
-    "Linear",
-    "SemiEllipse",
-    "Spike",
-)
+FL_UNMAPPED = ("Constant", "Function", "Linear")
 #: fuzzylite hedges (a word after ``is``); only ``not`` has a fuzzytune meaning.
 FL_HEDGES = ("any", "extremely", "not", "seldom", "somewhat", "very")
 
@@ -492,6 +489,16 @@ def fl_term(
             "scaled term is not expressible)",
         )
     v = [float(x) for x in values[:n]]
+    if cls == "Binary":
+        start, direction = v
+        if math.isnan(direction) or not math.isfinite(start) or direction == start:
+            refuse(source, line, f"{where}: Binary needs a finite start and a direction other "
+                   "than the start (fuzzylite: inf rises, -inf falls)")  # fmt: skip
+        sign = 1.0 if direction > start else -1.0
+        if math.isfinite(direction):
+            notes.append(f"{where}: fuzzylite Binary {fmt(start)} {fmt(direction)} written "
+                         f"with direction {fmt(sign)} (only its side of start counts)")  # fmt: skip
+        return Term(name, "binary", {"start": start, "direction": sign})
     finite_ok = cls in ("Rectangle", "Triangle", "Trapezoid")
     if any(math.isnan(x) for x in v) or (not finite_ok and any(math.isinf(x) for x in v)):
         refuse(source, line, f"{where}: {cls} parameters must be finite numbers")

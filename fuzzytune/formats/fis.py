@@ -59,6 +59,7 @@ from fuzzytune.formats._interchange import (
     to_toml,
     write_file,
 )
+from fuzzytune.spec.mf_kinds import MF_KINDS
 from fuzzytune.spec.model import And, Is, Not, Or, Rule, RuleBase, Term
 
 __all__ = [
@@ -89,8 +90,13 @@ _KIND_TO_MF = {kind: mf for mf, (kind, _) in MF_TYPES.items()}
 _LINEAR = ("linsmf", "linzmf")  # read as an equivalent trap on the range
 _SUGENO_MF = ("constant", "linear")
 #: fuzzylite's .fis names of its own term classes (FisExporter/FisImporter)
-_FL_MF = {"rampmf": "Ramp", "rectmf": "Rectangle"}
-_FL_UNMAPPED_MF = ("binarymf", "concavemf", "cosinemf", "spikemf", "function")
+_FL_MF = {"rampmf": "Ramp", "rectmf": "Rectangle", "binarymf": "Binary", "concavemf": "Concave",
+          "cosinemf": "Cosine", "spikemf": "Spike"}  # fmt: skip
+#: fuzzytune kinds written with fuzzylite's .fis names (fuzzylite reads them, MATLAB does not);
+#: parameters in fuzzylite's order (pyfuzzylite ``term.py``), Binary's direction as inf/-inf
+_KIND_TO_FL_MF = {"binary": "binarymf", "concave": "concavemf", "cosine": "cosinemf",
+                  "spike": "spikemf"}  # fmt: skip
+_FL_UNMAPPED_MF = ("function",)
 AND_METHODS = ("min", "prod")
 OR_METHODS = ("max", "probor")
 IMP_METHODS = ("min", "prod")
@@ -462,8 +468,6 @@ class _Reader:
             values = values[: len(names)]
         if len(values) != len(names):
             self.fail(no, f"MF '{name}': {mftype} takes {len(names)} parameters, got {len(values)}")
-        from fuzzytune.spec.mf_kinds import MF_KINDS
-
         params = dict(zip(names, values))
         return Term(name, kind, {p: params[p] for p in MF_KINDS[kind].params})
 
@@ -604,8 +608,10 @@ def dumps_fis(rb: RuleBase) -> str:
     for section, variables in (("inputs", rb.inputs), ("outputs", rb.outputs)):
         for var in variables:
             for term in var.terms:
-                ok = term.kind in _KIND_TO_MF or (
-                    sugeno and term.kind in ("constant", "linear", "singleton")
+                ok = (
+                    term.kind in _KIND_TO_MF
+                    or term.kind in _KIND_TO_FL_MF
+                    or (sugeno and term.kind in ("constant", "linear", "singleton"))
                 )
                 if not ok:
                     refuse(src, None, f"{section}.{var.name}.terms.{term.name}: a {term.kind} "
@@ -649,6 +655,12 @@ def dumps_fis(rb: RuleBase) -> str:
                     mftype, values = "constant", fmt(term.params["value"])
                 elif term.kind == "linear":
                     mftype, values = "linear", " ".join(fmt(c) for c in term.coefficients)
+                elif term.kind == "binary":
+                    side = "inf" if term.params["direction"] > 0 else "-inf"
+                    mftype, values = "binarymf", f"{fmt(term.params['start'])} {side}"
+                elif term.kind in _KIND_TO_FL_MF:
+                    mftype = _KIND_TO_FL_MF[term.kind]
+                    values = " ".join(fmt(term.params[p]) for p in MF_KINDS[term.kind].params)
                 else:
                     mftype = _KIND_TO_MF[term.kind]
                     values = " ".join(fmt(term.params[p]) for p in MF_TYPES[mftype][1])

@@ -656,6 +656,9 @@ def _terms(terms: tuple) -> list[str]:
             values = " ".join(fmt(c) for c in term.coefficients)
         elif term.kind == "constant":
             values = fmt(term.params["value"])
+        elif term.kind == "binary":  # fuzzylite compares the direction with the start
+            side = "inf" if term.params["direction"] > 0 else "-inf"
+            values = f"{fmt(term.params['start'])} {side}"
         else:
             values = " ".join(fmt(term.params[p]) for p in FL_KINDS[cls][1])
         out.append(f"  term: {term.name} {cls} {values}")

@@ -22,6 +22,17 @@ psigmoid  center1, slope1, center2,   sigmoid(center1, slope1) * sigmoid(center2
 s         a, b                        smooth 0 -> 1 spline between foot a and shoulder b
 z         a, b                        1 - s(a, b)
 pi        a, b, c, d                  s(a, b) rising, 1 on [b, c], z(c, d) falling
+concave   inflection, end             fuzzylite Concave: (e - i) / (2e - i - x) below e if i < e,
+                                      (i - e) / (i - 2e + x) above e if i > e, 1 elsewhere
+cosine    center, width               fuzzylite Cosine: (1 + cos(2 pi (x - center) / width)) / 2 on
+                                      [center - width/2, center + width/2], 0 outside
+spike     center, width               fuzzylite Spike: exp(-|10 (x - center) / width|)
+semiellipse                           fuzzylite SemiEllipse(start, end): sqrt(r^2 - (x - c)^2) / r
+          start, end                  on the interval, r its half length, c its middle; 0 outside
+binary    start, direction            fuzzylite Binary: 1 for x >= start (direction +1; fuzzylite's
+                                      direction > start, written inf) or x <= start (-1), else 0
+arc       start, end                  fuzzylite Arc: quarter circle sqrt(r^2 - (x - end)^2) / |r|,
+                                      r = end - start, from 0 at start to 1 at end; 1 beyond end
 pwl       points [(x, y), ...]        linear interpolation between the points; the first y left
                                       of the first point, the last y right of the last (IEC
                                       61131-7 point lists, fuzzylite Discrete)
@@ -183,6 +194,71 @@ def _z(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
 
 def _pi(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
     return np.minimum(_s_values(x, p["a"], p["b"]), 1.0 - _s_values(x, p["c"], p["d"]))
+
+
+# fuzzylite's own term classes (pyfuzzylite 8, ``fuzzylite/term.py``: Concave, Cosine, Spike,
+# SemiEllipse, Binary, Arc; fuzzylite 6 C++ has the same formulas). Height is always 1 here.
+def _concave(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    """fuzzylite ``Concave(inflection i, end e)``: ``(e - i) / (2e - i - x)`` for ``x < e`` if
+    ``i < e`` (increasing), ``(i - e) / (i - 2e + x)`` for ``x > e`` if ``i > e`` (decreasing),
+    1 elsewhere. 0.5 at the inflection, 1 from the end on."""
+    i, e = p["inflection"], p["end"]
+    y = np.ones_like(x)
+    if i < e:
+        m = x < e
+        y[m] = (e - i) / (2.0 * e - i - x[m])
+    elif i > e:
+        m = x > e
+        y[m] = (i - e) / (i - 2.0 * e + x[m])
+    return y
+
+
+def _cosine(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    """fuzzylite ``Cosine(center c, width w)``: ``(1 + cos(2 pi (x - c) / w)) / 2`` on
+    ``[c - w/2, c + w/2]``, 0 outside."""
+    c, w = p["center"], p["width"]
+    inside = (x >= c - 0.5 * w) & (x <= c + 0.5 * w)
+    return np.where(inside, 0.5 * (1.0 + np.cos(2.0 / w * np.pi * (x - c))), 0.0)
+
+
+def _spike(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    """fuzzylite ``Spike(center c, width w)``: ``exp(-|10 (x - c) / w|)``."""
+    return np.exp(-np.abs(10.0 / p["width"] * (x - p["center"])))
+
+
+def _semiellipse(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    """fuzzylite ``SemiEllipse(start, end)``: ``sqrt(r^2 - (x - c)^2) / r`` on [s, e] with
+    ``s, e = min, max(start, end)``, ``r = (e - s) / 2``, ``c = s + r``; 0 outside."""
+    s, e = min(p["start"], p["end"]), max(p["start"], p["end"])
+    r = 0.5 * (e - s)
+    c = s + r
+    inside = (x >= s) & (x <= e)
+    return np.where(inside, np.sqrt(np.maximum(r * r - (x - c) ** 2, 0.0)) / r, 0.0)
+
+
+def _binary(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    """fuzzylite ``Binary(start, direction)``: 1 for ``x >= start`` when the direction points
+    right (fuzzylite ``direction > start``, here ``direction = +1``), 1 for ``x <= start``
+    when it points left (``direction = -1``), 0 elsewhere."""
+    s = p["start"]
+    return np.where(x >= s if p["direction"] > 0 else x <= s, 1.0, 0.0)
+
+
+def _arc(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    """fuzzylite ``Arc(start s, end e)``: a quarter circle from 0 at s to 1 at e,
+    ``sqrt(r^2 - (x - e)^2) / |r|`` with ``r = e - s`` between them, 1 beyond e, 0 before s."""
+    s, e = p["start"], p["end"]
+    r = e - s
+    between = ((s <= x) & (x <= e)) if s < e else ((e <= x) & (x <= s))
+    beyond = x > e if s < e else x < e
+    arc = np.sqrt(np.maximum(r * r - (x - e) ** 2, 0.0)) / abs(r)
+    return np.where(between, arc, np.where(beyond, 1.0, 0.0))
+
+
+def _check_distinct(params: Mapping[str, float], a: str, b: str) -> list[str]:
+    if params[a] != params[b]:
+        return []
+    return [f"needs {a} != {b}, got {a}={params[a]:g}, {b}={params[b]:g}"]
 
 
 @dataclass(frozen=True)
@@ -414,6 +490,58 @@ MF_KINDS: dict[str, MFKind] = {
             lambda p: _check_ordered(p, "a", "b", "c", "d"),
             _pi,
             lambda p: 0.5 * (p["b"] + p["c"]),
+        ),
+        MFKind(
+            "concave",
+            ("inflection", "end"),
+            "(e - i) / (2e - i - x) below e if i < e; (i - e) / (i - 2e + x) above e if i > e; 1",
+            lambda p: _check_distinct(p, "inflection", "end"),
+            _concave,
+            lambda p: p["end"],
+        ),
+        MFKind(
+            "cosine",
+            ("center", "width"),
+            "(1 + cos(2 pi (x - center) / width)) / 2 on center -+ width / 2, 0 outside",
+            lambda p: _check_positive(p, "width"),
+            _cosine,
+            lambda p: p["center"],
+        ),
+        MFKind(
+            "spike",
+            ("center", "width"),
+            "exp(-|10 (x - center) / width|)",
+            lambda p: _check_positive(p, "width"),
+            _spike,
+            lambda p: p["center"],
+        ),
+        MFKind(
+            "semiellipse",
+            ("start", "end"),
+            "sqrt(r^2 - (x - c)^2) / r on [start, end], r = |end - start| / 2, c its middle",
+            lambda p: _check_distinct(p, "start", "end"),
+            _semiellipse,
+            lambda p: 0.5 * (p["start"] + p["end"]),
+        ),
+        MFKind(
+            "binary",
+            ("start", "direction"),
+            "1 for x >= start (direction +1) or x <= start (direction -1), 0 elsewhere",
+            lambda p: (
+                []
+                if p["direction"] in (-1.0, 1.0)
+                else [f"needs direction +1 or -1, got {p['direction']:g}"]
+            ),
+            _binary,
+            lambda p: math.inf if p["direction"] > 0 else -math.inf,
+        ),
+        MFKind(
+            "arc",
+            ("start", "end"),
+            "quarter circle sqrt(r^2 - (x - end)^2) / |r|, r = end - start; 1 beyond end, 0 before",
+            lambda p: _check_distinct(p, "start", "end"),
+            _arc,
+            lambda p: p["end"],
         ),
         MFKind(
             "pwl",
