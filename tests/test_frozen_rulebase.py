@@ -191,12 +191,13 @@ def test_many_inputs_freeze_as_the_rule_base(tmp_path):
 
 def test_rule_base_runtime_needs_numpy_and_the_kernel_only(paper_rules):
     """A rule-base artifact loads and runs with the rule-file model, the engine proper,
-    scikit-fuzzy, scipy, tomlkit and pandas blocked: it imports only fuzzytune.errors,
-    fuzzytune.frozen and the engine's spec-free kernel (with its constants)."""
+    numba, scikit-fuzzy, scipy, tomlkit and pandas blocked (the same value as with numba):
+    it imports only fuzzytune.errors, fuzzytune.frozen and the engine's spec-free kernel
+    (with its constants)."""
     script = textwrap.dedent(
         f"""
         import importlib.abc, sys
-        BLOCKED = ("skfuzzy", "scipy", "tomlkit", "pandas", "matplotlib")
+        BLOCKED = ("skfuzzy", "scipy", "tomlkit", "pandas", "matplotlib", "numba")
         OURS = ("fuzzytune.spec", "fuzzytune.engines.fast", "fuzzytune.formats")
 
         class Block(importlib.abc.MetaPathFinder):
@@ -212,11 +213,21 @@ def test_rule_base_runtime_needs_numpy_and_the_kernel_only(paper_rules):
         print(",".join(sorted(m for m in sys.modules if m.startswith("fuzzytune"))))
         """
     )
+    import os
+
+    env = {**os.environ, "FUZZYTUNE_NO_NUMBA": "1"}  # `pip install fuzzytune`: numpy alone
     out = subprocess.run(
-        [sys.executable, "-c", script], capture_output=True, text=True, check=True, timeout=120
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=120,
+        env=env,
     )
     value, modules = out.stdout.split()
-    assert np.isfinite(float(value))
+    # the kernel as plain Python gives the compiled kernel's value
+    here = frozen.load(paper_rules[0]).step(zncc=0.5, depth=1.0)
+    assert abs(float(value) - here) <= 1e-9 * 45
     assert modules.split(",") == [
         "fuzzytune",
         "fuzzytune.engines",
