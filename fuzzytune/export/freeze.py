@@ -1167,6 +1167,15 @@ def rulebase_content(
     rb: RuleBase, ranges: Mapping[str, tuple[float, float]], engine: Any
 ) -> dict[str, Any]:
     """The evaluator part of a rule-base artifact's ``content`` (inputs, rules, outputs)."""
+    for what, value, known in (
+        ("and", rb.methods.and_, runtime.AND_METHODS),
+        ("or", rb.methods.or_, runtime.OR_METHODS),
+    ):
+        if value not in known:
+            raise ExportError(
+                f"methods.{what} = {value!r} cannot be carried by a rule-base artifact yet "
+                f"(known: {', '.join(known)}); use a table (evaluator table)"
+            )
     columns: dict[tuple[str, str], int] = {}
     inputs = []
     for v in rb.inputs:
