@@ -17,6 +17,7 @@ import zlib
 import fuzzylite as fl
 import numpy as np
 import pytest
+from _engine_bound import KERNEL, fallback_step
 from _fuzzylite import fuzzylite_engine, fuzzylite_evaluate, fuzzylite_split_maxima
 from _systems import maxima_unambiguous, paper_like, tri_system, wide_tri_system
 
@@ -68,12 +69,20 @@ def test_matches_fuzzylite(make, aggregation, implication, defuzz):
         engine = fuzzylite_engine(rb, FL_RESOLUTION)
         oracle = fuzzylite_evaluate(rb, engine, x)
         split = fuzzylite_split_maxima(rb, engine)
-    ours = FastEngine(rb).evaluate_array(x)
+    ours_engine = FastEngine(rb)
+    ours = ours_engine.evaluate_array(x)
     span = np.array([v.range[1] - v.range[0] for v in rb.outputs])
-    tol = span / FL_RESOLUTION
-    modes = FastEngine(rb).modes
-    assert "sampled" not in modes.values()  # trap/tri outputs: every mode is exact here
+    # without numba the fallback samples these outputs: its bound, one step, is added
+    steps = np.array([fallback_step(ours_engine, name) for name in rb.output_names])
+    tol = span / FL_RESOLUTION + steps
+    if KERNEL:  # trap/tri outputs: every mode is exact here
+        assert "sampled" not in ours_engine.modes.values()
     keep = np.ones(len(x), dtype=bool)
+    if defuzz in ("mom", "som", "lom") and steps.any():
+        pytest.skip(
+            "the no-numba fallback samples these maxima: it can miss a peak narrower than its "
+            "step (its stated caveat); test_engine_kernels.py checks it on unambiguous rows"
+        )
     if defuzz in ("mom", "som", "lom"):
         keep = maxima_unambiguous(rb, x, atol=float(tol.min()), rtol=1e-4) & ~split
         assert keep.mean() >= 0.5, f"only {keep.sum()} of {len(x)} rows unambiguous"

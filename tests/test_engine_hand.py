@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from _engine_bound import needs_kernel
 
 from fuzzytune.engines.fast import FastEngine, evaluate
 from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
@@ -43,6 +44,7 @@ FULL = {
 CLIPPED = {"centroid": 16.0 / 9.0, "bisector": 1.75, "mom": 1.5, "som": 0.5, "lom": 2.5}
 
 
+@needs_kernel  # hand values to round-off: the exact kernel (the fallback is within one step)
 @pytest.mark.parametrize("defuzz", sorted(FULL))
 @pytest.mark.parametrize("aggregation", ["max", "sum", "min", "probor"])
 def test_single_triangle_full_strength(defuzz, aggregation):
@@ -58,6 +60,7 @@ def test_single_triangle_clipped(defuzz):
     assert value(rb, defuzz) == pytest.approx(CLIPPED[defuzz], abs=1e-9)
 
 
+@needs_kernel  # hand values to round-off: the exact kernel (the fallback is within one step)
 @pytest.mark.parametrize("defuzz", sorted(FULL))
 def test_single_triangle_scaled(defuzz):
     """Implication prod scales the triangle: same centroid, bisector and peak as full."""
@@ -77,6 +80,7 @@ TWO = {
 }
 
 
+@needs_kernel  # hand values to round-off: the exact kernel (the fallback is within one step)
 @pytest.mark.parametrize("defuzz", sorted(TWO))
 @pytest.mark.parametrize("aggregation", ["max", "sum"])
 def test_two_disjoint_sets(defuzz, aggregation):
@@ -86,6 +90,7 @@ def test_two_disjoint_sets(defuzz, aggregation):
     assert value(rb, defuzz) == pytest.approx(TWO[defuzz], abs=1e-9)
 
 
+@needs_kernel  # hand values to round-off: the exact kernel (the fallback is within one step)
 def test_bisector_in_a_gap_and_mom_of_isolated_peaks():
     """Equal areas on both sides of a gap: bisector is the gap's middle; two peaks: mom between."""
     rb = system([tri("a", 0, 1, 2), tri("b", 6, 7, 8)], [1.0, 1.0])
@@ -108,6 +113,7 @@ MIN_CASE = {
 }
 
 
+@needs_kernel  # hand values to round-off: the exact kernel (the fallback is within one step)
 @pytest.mark.parametrize("defuzz", sorted(MIN_CASE))
 def test_min_aggregation_crossing(defuzz):
     """Min aggregation: the peak is the crossing of two implied sets, found exactly."""
@@ -198,6 +204,7 @@ JUMP = {
 }
 
 
+@needs_kernel  # hand values to round-off: the exact kernel (the fallback is within one step)
 @pytest.mark.parametrize("defuzz", sorted(JUMP))
 @pytest.mark.parametrize("aggregation", ["max", "sum", "min"])
 def test_vertical_edge_inside_the_range(defuzz, aggregation):
@@ -256,6 +263,7 @@ def test_probor_or_keeps_tiny_memberships():
 TINY_H = [1e-4, 1.7e-6, 1e-10, 1e-16, 1e-30]
 
 
+@needs_kernel  # hand values to round-off: the exact kernel (the fallback is within one step)
 @pytest.mark.parametrize("h", TINY_H)
 @pytest.mark.parametrize("aggregation", ["max", "sum", "min", "probor"])
 def test_tiny_firing_strength_keeps_the_clipped_shape(h, aggregation):
@@ -273,6 +281,7 @@ def test_tiny_firing_strength_keeps_the_clipped_shape(h, aggregation):
         assert value(rb, defuzz) == pytest.approx(want, abs=1e-9), defuzz
 
 
+@needs_kernel  # hand values to round-off: the exact kernel (the fallback is within one step)
 @pytest.mark.parametrize("h", TINY_H)
 def test_tiny_firing_strength_off_centre_plateau(h):
     """tri(3.14, 12.69, 12.96) on [0, 10] clipped at h: som = 3.14 + 9.55 h, lom = 10."""

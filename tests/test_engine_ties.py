@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _engine_bound import needs_kernel
 from _systems import dense_reference, many_rules, maxima_unambiguous
 
 from fuzzytune.engines.fast import FastEngine, evaluate
@@ -23,6 +24,9 @@ ALWAYS = Variable("x", (0.0, 1.0), terms=(Term("any", "trap", {"a": 0, "b": 0, "
 AGGREGATIONS = ("max", "sum", "min", "probor")
 MAXIMA = ("mom", "som", "lom")
 N_REF = 200_001
+
+# exact tie decisions: the compiled kernel's (a sampler decides ties on its samples)
+pytestmark = needs_kernel
 
 
 def tri(name, a, b, c):
