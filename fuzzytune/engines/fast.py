@@ -229,20 +229,22 @@ class FastEngine:
         The rule base (its ``methods`` give AND, OR, implication, aggregation,
         defuzzification, resolution and the out-of-range policy).
     aggregation, defuzzification : str, optional
-        Overrides of ``rb.methods`` (for method sweeps).
+        Overrides, for every output, of its methods (``rb.methods_for(output)``: the rule
+        base's with that output's own overrides); for method sweeps.
     compiled : bool, default True
-        Use the compiled kernels (numba) where they apply (see :attr:`backends`); False
-        runs the numpy paths (the same modes and results to round-off, slower). Without
-        numba installed (or with ``FUZZYTUNE_NO_NUMBA=1``) the numpy paths always run.
+        Let the compiled kernel (numba) run the exact modes of trap/tri outputs (see
+        :attr:`backends`); False samples them instead, with the no-numba fallback
+        (:mod:`fuzzytune.engines.sampled`: bound one sample step), as happens without numba
+        installed or with ``FUZZYTUNE_NO_NUMBA=1``.
     threads : int, default 1
         Threads for the compiled kernels on large batches (they release the GIL; rows are
         split in contiguous blocks, so results do not depend on it); 0 = every core. Keep 1
         inside worker processes that already use every core (sweeps, tuning).
     max_error : float, optional
-        Largest error accepted from the sampled mode (output units): outputs that have no
-        exact mode (terms other than trap/tri, see :attr:`modes`) are sampled at the
-        resolution this needs (its stated bound is one sample step), at least
-        ``rb.methods.resolution``; see :attr:`resolutions`. Exact modes ignore it.
+        Largest error accepted from the sampled mode (output units): sampled outputs (no
+        exact mode, or the fallback; see :attr:`modes`) use the resolution this needs (the
+        mode's stated bound is one sample step), at least the output's own resolution; see
+        :attr:`resolutions`. Exact modes ignore it.
 
     Notes
     -----
@@ -342,7 +344,8 @@ class FastEngine:
     @property
     def modes(self) -> dict[str, str]:
         """How each output is defuzzified: ``additive``, ``exact``, ``maxima``,
-        ``quadrature``, ``sampled`` or ``none`` (no rule reaches it)."""
+        ``quadrature``, ``sugeno``, ``singleton``, ``sampled`` or ``none`` (no rule reaches
+        it)."""
         return {o.name: o.mode for o in self._outputs}
 
     @property
@@ -353,8 +356,8 @@ class FastEngine:
     @property
     def backends(self) -> dict[str, str]:
         """What runs each output's mode: ``numba`` (the compiled kernel of
-        :mod:`fuzzytune.engines._kernels`: exact, maxima and quadrature modes of trap/tri
-        outputs, except probor with prod implication) or ``numpy``."""
+        :mod:`fuzzytune.engines._kernels`: the exact, maxima and quadrature modes of
+        trap/tri outputs) or ``numpy`` (every other mode)."""
         return {o.name: o.backend for o in self._outputs}
 
     # -- one live point -----------------------------------------------------------------
