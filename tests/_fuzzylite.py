@@ -16,8 +16,25 @@ import numpy as np
 
 from fuzzytune.spec.model import And, Is, Not, Or, RuleBase, Term
 
-_TNORM = {"min": fl.Minimum, "prod": fl.AlgebraicProduct}
-_SNORM = {"max": fl.Maximum, "probor": fl.AlgebraicSum}
+_TNORM = {
+    "min": fl.Minimum,
+    "prod": fl.AlgebraicProduct,
+    "bounded_difference": fl.BoundedDifference,
+    "drastic_product": fl.DrasticProduct,
+    "einstein_product": fl.EinsteinProduct,
+    "hamacher_product": fl.HamacherProduct,
+    "nilpotent_minimum": fl.NilpotentMinimum,
+}
+_SNORM = {
+    "max": fl.Maximum,
+    "probor": fl.AlgebraicSum,
+    "bounded_sum": fl.BoundedSum,
+    "drastic_sum": fl.DrasticSum,
+    "einstein_sum": fl.EinsteinSum,
+    "hamacher_sum": fl.HamacherSum,
+    "nilpotent_maximum": fl.NilpotentMaximum,
+    "normalized_sum": fl.NormalizedSum,
+}
 _AGG = {"max": fl.Maximum, "sum": fl.UnboundedSum, "probor": fl.AlgebraicSum, "min": fl.Maximum}
 _DEFUZZ = {
     "centroid": fl.Centroid,

@@ -45,7 +45,7 @@ REFUSED = {
     "mamdani/simple_dimmer_inverse.fll": "'Power' is an output",
     "takagi_sugeno/approximation.fll": "lock-previous: true",
     "takagi_sugeno/matlab/juggler.fll": "pyfuzzylite 8 rules the last",
-    "takagi_sugeno/octave/sugeno_tip_calculator.fll": "'EinsteinProduct' is not one of",
+    "takagi_sugeno/octave/sugeno_tip_calculator.fll": "hedge 'extremely' has no fuzzytune meaning",
     "terms/function.fll": "Function terms (formulas) have no fuzzytune kind",
     "tsukamoto/tsukamoto.fll": "'wtaver' of output 'Ramps' needs constant, linear",
 }

@@ -47,7 +47,7 @@ def test_valid_base_is_clean():
     ("method", "value", "needle"),
     [
         ("and_", "minimum", "methods.and: unknown and method 'minimum'"),
-        ("or_", "sum", "methods.or: unknown or method 'sum'; known: max, probor"),
+        ("or_", "sum", "methods.or: unknown or method 'sum'; known: bounded_sum, drastic_sum"),
         ("implication", "clip", "methods.implication: unknown implication method 'clip'"),
         ("aggregation", "summ", "unknown aggregation method 'summ' (did you mean 'sum'?)"),
         ("defuzzification", "centriod", "(did you mean 'centroid'?); known: bisector, centroid"),

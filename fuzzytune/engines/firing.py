@@ -3,7 +3,8 @@
 Semantics (``docs/engine.md``): every input term is evaluated once per point (gauss and
 trap/tri terms in vectorised blocks, other kinds through
 :func:`~fuzzytune.spec.mf_kinds.evaluate_term`); a rule's strength is its antecedent under
-the rule base's AND (min | prod) and OR (max | probor), ``not x = 1 - x``, times the rule's
+the rule base's AND (min | prod | fuzzylite's t-norms) and OR (max | probor | fuzzylite's
+s-norms: :mod:`fuzzytune.spec.norms`), ``not x = 1 - x``, times the rule's
 weight.
 """
 
@@ -19,6 +20,7 @@ from fuzzytune.engines.definitions import PIECEWISE_LINEAR_KINDS
 from fuzzytune.errors import EngineError
 from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_term
 from fuzzytune.spec.model import And, Expr, Is, Not, Or, RuleBase, Term, Variable
+from fuzzytune.spec.norms import norm
 
 __all__ = ["MembershipBlocks", "Antecedents", "corners", "inverse_widths", "trap_eval", "atoms"]
 
@@ -142,6 +144,9 @@ class Antecedents:
     def __init__(self, rb: RuleBase, columns: dict[tuple[str, str], int], n_terms: int) -> None:
         self.and_prod = rb.methods.and_ == "prod"
         self.or_probor = rb.methods.or_ == "probor"
+        # fuzzylite's norms (fuzzytune.spec.norms), folded left to right; None: min/prod, max/probor
+        self.and_norm = None if rb.methods.and_ in ("min", "prod") else norm(rb.methods.and_)
+        self.or_norm = None if rb.methods.or_ in ("max", "probor") else norm(rb.methods.or_)
         self.n_terms = n_terms
         self.n_rules = len(rb.rules)
         self.uses_not = False
@@ -200,6 +205,12 @@ class Antecedents:
         k = v.shape[2]
         if k == 1:
             return v[:, :, 0]
+        other = self.and_norm if op == "and" else self.or_norm
+        if other is not None:
+            out = v[:, :, 0]
+            for j in range(1, k):
+                out = other(out, v[:, :, j])
+            return out
         if op == "and":
             if self.and_prod:
                 return np.prod(v, axis=2)
@@ -225,7 +236,10 @@ class Antecedents:
         values = [self._eval_expr(item, m) for item in expr.items]
         out = values[0]
         for v in values[1:]:
-            if isinstance(expr, And):
+            other = self.and_norm if isinstance(expr, And) else self.or_norm
+            if other is not None:
+                out = other(out, v)
+            elif isinstance(expr, And):
                 out = out * v if self.and_prod else np.minimum(out, v)
             else:
                 out = out + v - out * v if self.or_probor else np.maximum(out, v)

@@ -283,7 +283,7 @@ class LivePath:
         """The two literal columns of every rule when each rule is ``a and b`` under the min
         AND with weight 1 (a rule table), else None."""
         ante = self.antecedents
-        if ante.general or ante.and_prod or not ante.unit_weights:
+        if ante.general or ante.and_prod or ante.and_norm or not ante.unit_weights:
             return None
         first, second = [0] * ante.n_rules, [0] * ante.n_rules
         for op, rule_idx, idx in ante.groups:
@@ -297,7 +297,7 @@ class LivePath:
         """Firing strengths of one point in plain Python, or None when the rule base has
         other input kinds than gauss/trap/tri or rules that are not flat and/or of literals."""
         ante = self.antecedents
-        if ante.general:
+        if ante.general or ante.and_norm or ante.or_norm:  # fuzzylite's norms: the numpy path
             return None
         memberships = self._python_memberships()
         if memberships is None:

@@ -34,6 +34,7 @@ from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import EngineError
 from fuzzytune.spec.mf_kinds import evaluate_term
 from fuzzytune.spec.model import And, Expr, Is, Not, RuleBase
+from fuzzytune.spec.norms import norm
 
 __all__ = ["to_skfuzzy", "SkfuzzyEngine"]
 
@@ -148,8 +149,8 @@ def to_skfuzzy(
                 antecedent,
                 consequent,
                 label=f"r{r}",
-                and_func=_AND[m.and_],
-                or_func=_OR[m.or_],
+                and_func=_AND.get(m.and_) or norm(m.and_),  # fuzzylite's: spec.norms
+                or_func=_OR.get(m.or_) or norm(m.or_),
             )
         )
     return ctrl.ControlSystem(rules)

@@ -75,11 +75,28 @@ __all__ = ["InterchangeError", "load_fcl", "loads_fcl", "dumps_fcl", "save_fcl",
 
 _AND = {"MIN": "min", "PROD": "prod"}
 _OR = {"MAX": "max", "ASUM": "probor", "PROBOR": "probor"}
+#: fuzzylite's FCL norm keywords (FclImporter/FclExporter; formulas: fuzzytune.spec.norms)
+_FL_AND = {"BDIF": "bounded_difference", "DPROD": "drastic_product", "EPROD": "einstein_product",
+           "HPROD": "hamacher_product", "NMIN": "nilpotent_minimum"}  # fmt: skip
+_FL_OR = {"BSUM": "bounded_sum", "DSUM": "drastic_sum", "ESUM": "einstein_sum",
+          "HSUM": "hamacher_sum", "NMAX": "nilpotent_maximum",
+          "NSUM": "normalized_sum"}  # fmt: skip
+#: jFuzzyLogic's (RuleConnectionMethod*: the same formulas as fuzzylite's classes)
+_JFL_AND = {"BDIF": "bounded_difference", "DMIN": "drastic_product",
+            "NIPMIN": "nilpotent_minimum", "HAMACHER": "hamacher_product"}  # fmt: skip
+_JFL_OR = {"BSUM": "bounded_sum", "DMAX": "drastic_sum", "NIPMAX": "nilpotent_maximum",
+           "EINSTEIN": "einstein_sum"}  # fmt: skip
+#: and/or of antecedents (ACT, the implication, takes _AND only)
+_CONJ = _AND | _FL_AND | _JFL_AND
+_DISJ = _OR | _FL_OR | _JFL_OR
 _ACCU = {"MAX": "max", "ASUM": "probor", "PROBOR": "probor", "SUM": "sum"}
 _METHOD = {"COG": "centroid", "COA": "bisector", "MM": "mom", "LM": "som", "RM": "lom"}
 #: jFuzzyLogic pairs AND and OR (RuleBlock.fclTree): the last of them given sets both
 _JFL_PAIR = {("AND", "MIN"): ("min", "max"), ("AND", "PROD"): ("prod", "probor"),
              ("OR", "MAX"): ("min", "max"), ("OR", "ASUM"): ("prod", "probor")}  # fmt: skip
+for _a, _o in (("BDIF", "BSUM"), ("DMIN", "DMAX"), ("NIPMIN", "NIPMAX"), ("HAMACHER", "EINSTEIN")):
+    # jFuzzyLogic's RuleBlock pairs HAMACHER with EINSTEIN (its code, not De Morgan)
+    _JFL_PAIR[("AND", _a)] = _JFL_PAIR[("OR", _o)] = (_JFL_AND[_a], _JFL_OR[_o])
 #: jFuzzyLogic's term keywords (Fcl.g) -> number of parameters
 _JFL_TERMS = {"TRIAN": 3, "TRAPE": 4, "GAUSS": 2, "GAUSS2": 4, "GBELL": 3, "SIGM": 2,
               "DSIGM": 4, "COSINE": 2}  # fmt: skip
@@ -459,7 +476,7 @@ class _Reader:
             if key in ("AND", "OR", "ACT"):
                 self.take(":", f"':' after {tok.text}")
                 m = self.take(what="an operator")
-                table = _OR if key == "OR" else _AND
+                table = _AND if key == "ACT" else _DISJ if key == "OR" else _CONJ
                 if m.up not in table:
                     self.fail(m.line, f"{tok.text} : {m.text} has no fuzzytune equivalent "
                               f"(expected one of {', '.join(table)})")  # fmt: skip
@@ -545,25 +562,28 @@ class _Reader:
             for key, attr in (("AND", "and_"), ("OR", "or_")):
                 if key in self.and_or:
                     op, line = self.and_or[key]
-                    self.draft.set_method(attr, (_AND if key == "AND" else _OR)[op], line)
+                    self.draft.set_method(attr, (_CONJ if key == "AND" else _DISJ)[op], line)
         elif self.pair is not None:
             key, op, line = self.pair
+            if (key, op) not in _JFL_PAIR:
+                own = ", ".join(k[1] for k in _JFL_PAIR if k[0] == key)
+                self.fail(line, f"{key} : {op} is fuzzylite's keyword; jFuzzyLogic has no such "
+                          f"{key} (its own: {own})")  # fmt: skip
             and_, or_ = _JFL_PAIR[(key, op)]
             other = "OR" if key == "AND" else "AND"
             given_other = self.and_or.get(other)
             self.draft.set_method("and_", and_, line)
             self.draft.set_method("or_", or_, line)
             if given_other is None:
+                word = next(k[1] for k, v in _JFL_PAIR.items() if k[0] == other
+                            and v == (and_, or_))  # fmt: skip
+                how = "by De Morgan" if op in ("MIN", "PROD", "MAX", "ASUM") else "(RuleBlock)"
                 self.notes.append(
-                    f"line {line}: {key} : {op} without {other}: {tool} pairs them by De "
-                    f"Morgan, so {other} is {(or_ if other == 'OR' else and_)!r} "
-                    f"({'ASUM' if or_ == 'probor' and other == 'OR' else ''}"
-                    f"{'PROD' if and_ == 'prod' and other == 'AND' else ''}"
-                    f"{'MAX' if or_ == 'max' and other == 'OR' else ''}"
-                    f"{'MIN' if and_ == 'min' and other == 'AND' else ''})"
+                    f"line {line}: {key} : {op} without {other}: {tool} pairs them {how}, "
+                    f"so {other} is {(or_ if other == 'OR' else and_)!r} ({word})"
                 )
-            elif (and_, or_) != (_AND.get(self.and_or.get("AND", ("", 0))[0]),
-                                 _OR.get(self.and_or.get("OR", ("", 0))[0])):  # fmt: skip
+            elif (and_, or_) != (_CONJ.get(self.and_or.get("AND", ("", 0))[0]),
+                                 _DISJ.get(self.and_or.get("OR", ("", 0))[0])):  # fmt: skip
                 self.notes.append(
                     f"line {line}: {tool} sets AND and OR together from the last of them "
                     f"({key} : {op}): and = {and_!r}, or = {or_!r}; the other line is overridden"
@@ -1127,8 +1147,8 @@ def fcl_to_toml(path: str | os.PathLike[str]) -> str:
 # writing
 # ---------------------------------------------------------------------------------------------
 
-_INV_AND = {"min": "MIN", "prod": "PROD"}
-_INV_OR = {"max": "MAX", "probor": "ASUM"}
+_INV_AND = {"min": "MIN", "prod": "PROD"} | {v: k for k, v in _FL_AND.items()}
+_INV_OR = {"max": "MAX", "probor": "ASUM"} | {v: k for k, v in _FL_OR.items()}
 _INV_ACCU = {"max": "MAX", "probor": "ASUM"}
 _INV_METHOD = {v: k for k, v in _METHOD.items()}
 

@@ -60,6 +60,8 @@ from fuzzytune.formats._interchange import (
     write_file,
 )
 from fuzzytune.spec.mf_kinds import MF_KINDS
+from fuzzytune.spec.model import AND_METHODS as MODEL_AND_METHODS
+from fuzzytune.spec.model import OR_METHODS as MODEL_OR_METHODS
 from fuzzytune.spec.model import And, Is, Not, Or, Rule, RuleBase, Term
 
 __all__ = [
@@ -97,8 +99,9 @@ _FL_MF = {"rampmf": "Ramp", "rectmf": "Rectangle", "binarymf": "Binary", "concav
 _KIND_TO_FL_MF = {"binary": "binarymf", "concave": "concavemf", "cosine": "cosinemf",
                   "spike": "spikemf"}  # fmt: skip
 _FL_UNMAPPED_MF = ("function",)
-AND_METHODS = ("min", "prod")
-OR_METHODS = ("max", "probor")
+#: MATLAB's, then fuzzylite's norms under the names its FIS exporter writes (spec.norms)
+AND_METHODS = MODEL_AND_METHODS
+OR_METHODS = MODEL_OR_METHODS
 IMP_METHODS = ("min", "prod")
 AGG_METHODS = ("max", "sum", "probor")
 DEFUZZ_METHODS = ("centroid", "bisector", "mom", "som", "lom")

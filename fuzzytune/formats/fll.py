@@ -83,6 +83,23 @@ __all__ = [
 TNORMS = {"Minimum": "min", "AlgebraicProduct": "prod"}
 #: fuzzylite S-norm class -> fuzzytune or method.
 SNORMS = {"Maximum": "max", "AlgebraicSum": "probor"}
+#: fuzzylite's other T-norms / S-norms -> fuzzytune and / or (formulas: fuzzytune.spec.norms);
+#: conjunction and disjunction only (the implication stays Minimum / AlgebraicProduct)
+CONJUNCTIONS = TNORMS | {
+    "BoundedDifference": "bounded_difference",
+    "DrasticProduct": "drastic_product",
+    "EinsteinProduct": "einstein_product",
+    "HamacherProduct": "hamacher_product",
+    "NilpotentMinimum": "nilpotent_minimum",
+}
+DISJUNCTIONS = SNORMS | {
+    "BoundedSum": "bounded_sum",
+    "DrasticSum": "drastic_sum",
+    "EinsteinSum": "einstein_sum",
+    "HamacherSum": "hamacher_sum",
+    "NilpotentMaximum": "nilpotent_maximum",
+    "NormalizedSum": "normalized_sum",
+}
 #: fuzzylite aggregation S-norm -> fuzzytune aggregation (``Minimum`` refused: see module doc).
 AGGREGATIONS = {"Maximum": "max", "AlgebraicSum": "probor", "UnboundedSum": "sum"}
 #: fuzzylite defuzzifier -> fuzzytune defuzzification.
@@ -355,7 +372,7 @@ class _Reader:
             if not self.boolean(value, no, key):
                 self.fail(no, "enabled: false (a disabled rule block) is not expressible")
         elif key in ("conjunction", "disjunction", "implication"):
-            table = SNORMS if key == "disjunction" else TNORMS
+            table = {"disjunction": DISJUNCTIONS, "conjunction": CONJUNCTIONS}.get(key, TNORMS)
             if value in ("", "none"):
                 self.block_norms[key] = "none"
                 return
@@ -555,8 +572,8 @@ def fll_to_toml(path: str | os.PathLike[str]) -> str:
 # writing
 # ---------------------------------------------------------------------------------------------
 
-_INV_T = {v: k for k, v in TNORMS.items()}
-_INV_S = {v: k for k, v in SNORMS.items()}
+_INV_T = {v: k for k, v in CONJUNCTIONS.items()}
+_INV_S = {v: k for k, v in DISJUNCTIONS.items()}
 _INV_AGG = {v: k for k, v in AGGREGATIONS.items()}
 _INV_DEF = {v: k for k, v in DEFUZZIFIERS.items()}
 

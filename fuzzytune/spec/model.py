@@ -37,8 +37,11 @@ __all__ = [
     "RuleBase",
 ]
 
-AND_METHODS = ("min", "prod")
-OR_METHODS = ("max", "probor")
+#: and/or of antecedents: MATLAB's two, then fuzzylite's norms (formulas: fuzzytune.spec.norms)
+AND_METHODS = ("min", "prod", "bounded_difference", "drastic_product", "einstein_product",
+               "hamacher_product", "nilpotent_minimum")  # fmt: skip
+OR_METHODS = ("max", "probor", "bounded_sum", "drastic_sum", "einstein_sum", "hamacher_sum",
+              "nilpotent_maximum", "normalized_sum")  # fmt: skip
 IMPLICATION_METHODS = ("min", "prod")
 AGGREGATION_METHODS = ("max", "sum", "min", "probor")
 DEFUZZIFICATION_METHODS = ("centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum")

@@ -83,6 +83,7 @@ from fuzzytune.spec.model import (
     Term,
     Variable,
 )
+from fuzzytune.spec.norms import norm
 
 __all__ = [
     "check",
@@ -729,9 +730,9 @@ class _Checker:
             out = vals[0]
             for v in vals[1:]:
                 if isinstance(expr, And):
-                    out = np.minimum(out, v) if and_min else out * v
+                    out = np.minimum(out, v) if and_min else norm(rb.methods.and_)(out, v)
                 else:
-                    out = np.maximum(out, v) if or_max else out + v - out * v
+                    out = np.maximum(out, v) if or_max else norm(rb.methods.or_)(out, v)
             return out
 
         # strongest rule per output: with several outputs, a gap of one output (where it
