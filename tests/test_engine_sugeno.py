@@ -145,6 +145,9 @@ def test_singleton_refuses_bisector_and_sugeno_refuses_mamdani_defuzzifiers():
         FastEngine(rb, defuzzification="bisector")
     with pytest.raises(EngineError, match="sugeno output cannot be defuzzified by 'centroid'"):
         FastEngine(_tiny_sugeno("wtaver"), defuzzification="centroid")
+    with pytest.raises(EngineError, match="wtaver weighs rule values") as err:
+        FastEngine(load_rulebase(DATA / "pwl.toml"), defuzzification="wtaver")
+    assert "\n" not in str(err.value)
     for bad in (rb, _tiny_sugeno("wtsum")):
         with pytest.raises(EngineError, match="scikit-fuzzy has no") as err:
             to_skfuzzy(bad)

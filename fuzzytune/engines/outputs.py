@@ -131,6 +131,13 @@ class Output:
                 aggregation,
                 defuzzification,
             )
+        elif defuzzification in ("wtaver", "wtsum"):
+            raise EngineError(
+                f"output {var.name!r}: {defuzzification} weighs rule values, which need "
+                "Takagi-Sugeno (constant/linear) or singleton terms; this output has "
+                f"{', '.join(sorted({t.kind for t in var.terms}))} terms (use centroid, "
+                "bisector, mom, som or lom)"
+            )
         elif (
             aggregation == "sum"
             and defuzzification == "centroid"
