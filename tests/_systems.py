@@ -13,7 +13,7 @@ import itertools
 
 import numpy as np
 
-from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf
+from fuzzytune.spec.mf_kinds import INPUT_KINDS, evaluate_term
 from fuzzytune.spec.model import And, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
 
 ZNCC_TERMS = ("very_low", "low", "average", "high", "very_high")
@@ -176,8 +176,15 @@ def gap_system(default: float | None) -> RuleBase:
 
 
 # ---- random rule bases for property tests ------------------------------------------------
+#: the parametric kinds random rule bases draw from (fixed, so seeds keep their rule bases when
+#: kinds are added: fuzzylite's concave/cosine/spike/semiellipse/binary/arc are not drawn)
+_RANDOM_KINDS = ("dsigmoid", "gauss", "gauss2", "gbell", "pi", "psigmoid", "s", "sigmoid", "trap",
+                 "tri", "z")  # fmt: skip
+
+
 def _random_term(rng: np.random.Generator, name: str, lo: float, hi: float) -> Term:
-    kind = str(rng.choice(sorted(MF_KINDS)))
+    # the parametric membership kinds (pwl has points, the output-only kinds are not MFs)
+    kind = str(rng.choice(sorted(k for k in INPUT_KINDS if k in _RANDOM_KINDS)))
     span = hi - lo
     pts = np.sort(rng.uniform(lo - 0.2 * span, hi + 0.2 * span, 4))
     w = float(rng.uniform(0.05, 0.5) * span)
@@ -280,7 +287,7 @@ def dense_reference(rb: RuleBase, point: dict, step: float) -> dict:
     for var in rb.inputs:
         x = float(np.clip(point[var.name], *var.range))
         for t in var.terms:
-            values[(var.name, t.name)] = float(evaluate_mf(t.kind, t.params, x))
+            values[(var.name, t.name)] = float(evaluate_term(t, x))
     result = {}
     for out in rb.outputs:
         lo, hi = out.range
@@ -292,7 +299,7 @@ def dense_reference(rb: RuleBase, point: dict, step: float) -> dict:
                 if name != out.name:
                     continue
                 t = out.term(term)
-                mu = evaluate_mf(t.kind, t.params, u)
+                mu = evaluate_term(t, u)
                 implied = np.minimum(h, mu) if m.implication == "min" else h * mu
                 if agg is None:
                     agg = implied

@@ -67,6 +67,7 @@ def _mid_defaults(rb):
 #: bundled rule files FIS cannot express, and why
 BUNDLED_REFUSED = {
     "fan-mixed.toml": "MATLAB returns the middle of the range",
+    "tipping-sugeno.toml": "MATLAB returns the middle of the range",
     "tipping-tri.toml": "MATLAB returns the middle of the range",
     "vergence-sentences.toml": "out_of_range = 'error' cannot be written as FIS",
 }
@@ -155,7 +156,8 @@ def _bad(old: str, new: str) -> tuple[str, int]:
 
 
 BAD = [
-    (*_bad("Type='mamdani'", "Type='sugeno'"), "Mamdani systems only"),
+    (*_bad("Type='mamdani'", "Type='mamdanitype2'"), "Mamdani and Sugeno systems only"),
+    (TIPPER.replace("Type='mamdani'", "Type='sugeno'"), 35, "its outputs are 'constant' or"),
     (*_bad("AggMethod='max'", "AggMethod='mymax'"), "custom functions"),
     (*_bad("NumInputs=2", "NumInputs=3"), "NumInputs=3 but the file has"),
     (*_bad("NumMFs=2", "NumMFs=3"), "NumMFs=3 but [Input2] has 2 MF lines"),

@@ -47,7 +47,7 @@ def test_valid_base_is_clean():
     ("method", "value", "needle"),
     [
         ("and_", "minimum", "methods.and: unknown and method 'minimum'"),
-        ("or_", "sum", "methods.or: unknown or method 'sum'; known: max, probor"),
+        ("or_", "sum", "methods.or: unknown or method 'sum'; known: bounded_sum, drastic_sum"),
         ("implication", "clip", "methods.implication: unknown implication method 'clip'"),
         ("aggregation", "summ", "unknown aggregation method 'summ' (did you mean 'sum'?)"),
         ("defuzzification", "centriod", "(did you mean 'centroid'?); known: bisector, centroid"),
@@ -98,7 +98,8 @@ def test_term_errors_each_reported():
     got = messages(with_x(base(), terms=terms))
     expected = [
         "inputs.x.terms.lo.kind: unknown membership-function kind 'gaus' (did you mean "
-        "'gauss'?); known: dsigmoid, gauss, gauss2, gbell, pi, psigmoid, s, sigmoid, trap, tri, z",
+        "'gauss'?); known: arc, binary, concave, constant, cosine, dsigmoid, gauss, gauss2, gbell, "
+        "linear, pi, psigmoid, pwl, s, semiellipse, sigmoid, singleton, spike, trap, tri, z",
         "inputs.x.terms.hi: gauss needs sigma > 0, got -0.1",
         "inputs.x.terms.mid: trap needs a <= b <= c <= d, got a=0.5, b=0.4, c=0.6, d=0.7",
         "inputs.x.terms.odd.sigmaa: unknown parameter 'sigmaa' for gauss (did you mean "
@@ -424,6 +425,345 @@ def planted(draw):
 @given(case=planted())
 def test_error_iff_defect(case):
     """Property: check reports an error if and only if an error-kind defect was planted."""
+    rb, defects = case
+    found = errors(check(rb))
+    assert bool(found) == bool(defects), (defects, [str(i) for i in found])
+
+
+# -- issue 20: new kinds, output types and per-output methods -------------------------------
+
+
+def with_out(rb: RuleBase, **changes) -> RuleBase:
+    return rb.replace(outputs=(dataclasses.replace(rb.outputs[0], **changes),))
+
+
+def const(name, v):
+    return Term(name, "constant", {"value": v})
+
+
+def sugeno(**out_changes) -> RuleBase:
+    """base() with a Takagi-Sugeno output (a constant and a linear term) and wtaver."""
+    terms = (const("neg", -0.5), Term("pos", "linear", {}, coefficients=(1.0, 0.0)))
+    rb = with_out(base(), terms=terms).with_methods(defuzzification="wtaver")
+    return with_out(rb, **out_changes) if out_changes else rb
+
+
+def singletons(**out_changes) -> RuleBase:
+    terms = (Term("neg", "singleton", {"value": -1.0}), Term("pos", "singleton", {"value": 1.0}))
+    return with_out(base(), terms=terms, **out_changes)
+
+
+def test_new_kinds_valid_rule_bases_are_clean():
+    """Sugeno (wtaver, wtsum), singleton (centroid = COGS) and pwl inputs: no issue at all."""
+    assert check(sugeno()) == []
+    assert check(sugeno(defuzzification="wtsum")) == []
+    assert check(singletons()) == []
+    assert check(singletons(defuzzification="wtaver")) == []
+    w = Term("lo", "pwl", {}, points=((0.0, 1.0), (0.5, 1.0), (0.5, 0.3), (1.0, 0.0)))
+    hi = Term("hi", "pwl", {}, points=((0.0, 0.0), (1.0, 1.0)))
+    assert check(with_x(base(), terms=(w, hi))) == []
+
+
+@pytest.mark.parametrize(
+    ("points", "needle"),
+    [
+        (
+            ((0.0, 0.0), (1.0, 1.0), (0.5, 0.0)),
+            "inputs.x.terms.lo.points[2]: pwl needs x non-decreasing, got x[2]=0.5 < x[1]=1",
+        ),
+        (((0.0, 0.0), (1.0, 1.5)), "inputs.x.terms.lo.points[1]: pwl needs 0 <= y <= 1, got"),
+        ((), "inputs.x.terms.lo: pwl needs at least one point (points = [[x, y], ...])"),
+        (
+            ((0.0, 0.0), (1e-15, 1.0)),
+            "inputs.x.terms.lo.points[1]: pwl width x[1] - x[0] = 1e-15 is too small for the "
+            "range [0, 1]",
+        ),
+        (((2.0, 0.0), (3.0, 1.0)), "inputs.x.terms.lo: pwl term is (almost) zero over the whole"),
+    ],
+)
+def test_pwl_errors(points, needle):
+    """Each pwl problem is one message at the point's key path."""
+    lo = Term("lo", "pwl", {}, points=points)
+    got = messages(with_x(base(), terms=(lo, tri("hi", 0.0, 1.0, 1.0))))
+    assert any(m.startswith(needle) for m in got), got
+
+
+@pytest.mark.parametrize(
+    ("term", "needle"),
+    [
+        (
+            Term("lo", "singleton", {"value": 0.0}),
+            "inputs.x.terms.lo.kind: a singleton term is an output term (its degree is 0 almost "
+            "everywhere): inputs take membership functions (gauss, ",
+        ),
+        (
+            Term("lo", "constant", {"value": 0.0}),
+            "inputs.x.terms.lo.kind: a constant term is a Takagi-Sugeno output value, not a "
+            "membership function: inputs take",
+        ),
+        (
+            Term("lo", "linear", {}, coefficients=(1.0, 0.0)),
+            "inputs.x.terms.lo.kind: a linear term is a Takagi-Sugeno output value",
+        ),
+    ],
+)
+def test_output_kinds_refused_on_inputs(term, needle):
+    """Singleton, constant and linear terms are outputs only."""
+    got = messages(with_x(base(), terms=(term, tri("hi", 0.0, 1.0, 1.0))))
+    assert any(m.startswith(needle) for m in got), got
+
+
+def test_linear_needs_one_coefficient_per_input_and_the_constant():
+    """Two coefficients for one input plus the constant; three is an error naming the inputs."""
+    bad = Term("pos", "linear", {}, coefficients=(1.0, 2.0, 0.0))
+    got = messages(sugeno(terms=(const("neg", 0.0), bad)))
+    assert got == [
+        "outputs.out.terms.pos.coefficients: linear term needs 2 coefficients (one per input: "
+        "x; then the constant), got 3"
+    ]
+    nan = Term("pos", "linear", {}, coefficients=(float("nan"), 0.0))
+    assert messages(sugeno(terms=(const("neg", 0.0), nan))) == [
+        "outputs.out.terms.pos.coefficients: linear coefficients must be finite numbers, got "
+        "(nan, 0.0)"
+    ]
+
+
+def test_sugeno_output_needs_wtaver_or_wtsum():
+    """A Sugeno output under the rule base's centroid, or its own bisector: one error each,
+    at the key that sets the method."""
+    rb = sugeno().with_methods(defuzzification="centroid")
+    assert messages(rb) == [
+        "methods.defuzzification: output 'out' is Takagi-Sugeno (constant/linear terms): its "
+        "defuzzification must be wtaver or wtsum, got 'centroid' (set "
+        "outputs.out.defuzzification or methods.defuzzification)"
+    ]
+    got = messages(sugeno(defuzzification="bisector"))
+    assert len(got) == 1 and got[0].startswith("outputs.out.defuzzification: output 'out' is")
+
+
+def test_wtaver_needs_sugeno_or_singleton_terms():
+    """wtaver on an output of membership functions is an error."""
+    assert messages(base(methods=Methods(defuzzification="wtaver"))) == [
+        "methods.defuzzification: defuzzification 'wtaver' of output 'out' needs constant, "
+        "linear or singleton terms; its terms are membership functions (centroid, bisector, "
+        "mom, som, lom)"
+    ]
+
+
+def test_singleton_output_refuses_bisector():
+    """bisector is not defined over singletons; centroid (COGS), mom/som/lom, wtaver are."""
+    assert messages(singletons(defuzzification="bisector")) == [
+        "outputs.out.defuzzification: output 'out' has singleton terms: bisector is not defined "
+        "for them (use centroid = COGS, mom, som, lom, wtaver or wtsum)"
+    ]
+    for d in ("centroid", "mom", "som", "lom", "wtaver", "wtsum"):
+        assert messages(singletons(defuzzification=d)) == [], d
+
+
+@pytest.mark.parametrize(
+    ("kinds", "listing"),
+    [
+        (("constant", "tri"), "constant; tri"),
+        (("singleton", "tri"), "singleton; tri"),
+        (("singleton", "constant"), "singleton; constant"),
+    ],
+)
+def test_mixing_term_types_in_one_output(kinds, listing):
+    """One output takes one type of term: Sugeno, singleton or membership functions."""
+    first = (
+        Term("neg", kinds[0], {"value": -0.5}) if kinds[0] != "tri" else tri("neg", -1.0, -1.0, 0.0)
+    )
+    second = (
+        tri("pos", 0.0, 1.0, 1.0) if kinds[1] == "tri" else Term("pos", kinds[1], {"value": 0.5})
+    )
+    got = messages(with_out(base(), terms=(first, second)))
+    assert got == [
+        f"outputs.out.terms: output 'out' mixes term types ({listing}): a Takagi-Sugeno output "
+        "takes only constant/linear terms, a singleton output only singletons, any other "
+        "output only membership functions"
+    ]
+
+
+@pytest.mark.parametrize(
+    ("changes", "needle"),
+    [
+        ({"aggregation": "maxx"}, "outputs.out.aggregation: unknown aggregation method 'maxx' "),
+        (
+            {"defuzzification": "cog"},
+            "outputs.out.defuzzification: unknown defuzzification method 'cog'",
+        ),
+        ({"resolution": 2}, "outputs.out.resolution: resolution must be an integer >= 3"),
+        ({"resolution": 10**9}, "outputs.out.resolution: resolution must be at most 1000001"),
+    ],
+)
+def test_per_output_method_errors(changes, needle):
+    """An output's own methods are checked like the rule base's, at the output's key."""
+    got = messages(with_out(base(), **changes))
+    assert any(m.startswith(needle) for m in got), got
+
+
+def test_per_output_overrides_apply_and_warn():
+    """methods_for applies an output's overrides; a coarse one is warned about; inputs have
+    none."""
+    rb = with_out(base(), aggregation="sum", resolution=51)
+    assert rb.methods_for("out") == Methods(aggregation="sum", resolution=51)
+    assert rb.methods_for("out").defuzzification == "centroid"
+    assert base().methods_for("out") is base().methods
+    with pytest.raises(KeyError):
+        rb.methods_for("x")
+    assert messages(rb) == []
+    assert messages(rb, "warning") == [
+        "outputs.out.resolution: resolution 51 is coarse (below 101): defuzzified outputs move "
+        "in steps of (high - low) / (resolution - 1)"
+    ]
+    assert messages(with_x(base(), defuzzification="mom")) == [
+        "inputs.x.defuzzification: 'defuzzification' is for outputs only (input 'x' has one)"
+    ]
+
+
+def test_values_outside_the_output_range():
+    """A singleton or constant outside the range is a warning (the output can leave its
+    range; MATLAB's Sugeno outputs are not bounded by it)."""
+    far = Term("pos", "singleton", {"value": 3.0})
+    rb = with_out(base(), terms=(Term("neg", "singleton", {"value": -1.0}), far))
+    assert messages(rb) == []
+    assert messages(rb, "warning") == [
+        "outputs.out.terms.pos: singleton value 3 is outside the output range [-1, 1]: the "
+        "output can leave its range"
+    ]
+    rb = sugeno(terms=(const("neg", -0.5), const("pos", 2.0)))
+    assert messages(rb) == []
+    assert messages(rb, "warning") == [
+        "outputs.out.terms.pos: constant value 2 is outside the output range [-1, 1]"
+    ]
+
+
+def test_points_and_coefficients_only_on_their_kinds():
+    """Points on a tri, coefficients on a constant: errors naming the key."""
+    t = Term("lo", "tri", {"a": 0.0, "b": 0.0, "c": 1.0}, points=((0.0, 1.0),))
+    assert "inputs.x.terms.lo.points: points are for pwl terms only, not tri" in messages(
+        with_x(base(), terms=(t, tri("hi", 0.0, 1.0, 1.0)))
+    )
+    c = Term("neg", "constant", {"value": 0.0}, coefficients=(1.0, 0.0))
+    assert "outputs.out.terms.neg.coefficients: coefficients are for linear terms only, " in (
+        " ".join(messages(sugeno(terms=(c, const("pos", 0.5)))))
+    )
+
+
+def test_unknown_parameter_of_a_new_kind_lists_its_keys():
+    """An unknown field of a pwl/linear term names the kind's own keys."""
+    lo = Term("lo", "pwl", {"a": 0.0}, points=((0.0, 1.0), (1.0, 0.0)))
+    got = messages(with_x(base(), terms=(lo, tri("hi", 0.0, 1.0, 1.0))))
+    assert "inputs.x.terms.lo.a: unknown parameter 'a' for pwl; pwl takes points" in got
+
+
+def test_output_type():
+    """Variable.output_type names the three kinds of outputs."""
+    assert sugeno().outputs[0].output_type == "sugeno"
+    assert singletons().outputs[0].output_type == "singleton"
+    assert base().outputs[0].output_type == "mamdani"
+
+
+def test_output_term_invisible_in_its_range_is_a_warning():
+    """MATLAB runs a file whose output term is zero over the output range (issue 20): a
+    warning for outputs, still an error for inputs (test_terms_outside_the_range)."""
+    terms = (tri("neg", -1.0, -1.0, 0.0), tri("pos", 2.0, 3.0, 4.0))
+    rb = with_out(base(), terms=terms)
+    assert messages(rb) == []
+    assert (
+        "outputs.out.terms.pos: tri term is (almost) zero over the whole range [-1, 1] (max "
+        "membership 0): rules concluding it add nothing to the output"
+    ) in messages(rb, "warning")
+
+
+TYPE_DEFECTS = ("type_method", "mix", "input_kind", "linear_count", "pwl_order")
+
+
+@st.composite
+def planted_types(draw):
+    """A valid rule base whose output is Mamdani, singleton or Takagi-Sugeno (constant and
+    linear terms) and whose first input may be pwl, with issue 20's defects planted."""
+    k = draw(st.integers(1, 3))
+    n = draw(st.integers(2, 4))
+    inputs = []
+    for d in range(k):
+        lo = draw(st.floats(-10, 10).map(lambda v: round(v, 3)))
+        span = draw(st.floats(0.5, 20).map(lambda v: round(v, 3)))
+        step = span / (n - 1)
+        if d == 0 and draw(st.booleans()):
+            terms = tuple(
+                Term(
+                    f"t{j}",
+                    "pwl",
+                    {},
+                    points=(
+                        (lo + (j - 1) * step, 0.0),
+                        (lo + j * step, 1.0),
+                        (lo + (j + 1) * step, 0.0),
+                    ),
+                )
+                for j in range(n)
+            )
+        else:
+            terms = tuple(
+                Term(f"t{j}", "gauss", {"mean": lo + j * step, "sigma": 0.6 * step})
+                for j in range(n)
+            )
+        inputs.append(Variable(f"v{d}", (lo, lo + span), "", terms))
+    otype = draw(st.sampled_from(["mamdani", "singleton", "sugeno"]))
+    if otype == "mamdani":
+        out_terms = tuple(tri(f"o{j}", j - 1.0, float(j), j + 1.0) for j in range(n))
+        defuzz = draw(st.sampled_from(["centroid", "bisector", "mom"]))
+    elif otype == "singleton":
+        out_terms = tuple(Term(f"o{j}", "singleton", {"value": float(j)}) for j in range(n))
+        defuzz = draw(st.sampled_from(["centroid", "lom", "wtaver", "wtsum"]))
+    else:
+        coefs = draw(st.lists(st.floats(-5, 5), min_size=k + 1, max_size=k + 1))
+        out_terms = tuple(
+            const(f"o{j}", float(j))
+            if j % 2 == 0
+            else Term(f"o{j}", "linear", {}, coefficients=tuple(coefs))
+            for j in range(n)
+        )
+        defuzz = draw(st.sampled_from(["wtaver", "wtsum"]))
+    out = Variable("out", (-1.0, float(n)), "", out_terms, "", 0.0)
+    rules = tuple(
+        Rule(Is(v.name, t.name), ((out.name, f"o{j}"),), label=f"rules.list[{d * n + j}]")
+        for d, v in enumerate(inputs)
+        for j, t in enumerate(v.terms)
+    )
+    rb = RuleBase("p", tuple(inputs), (out,), rules, Methods(defuzzification=defuzz))
+    defects = draw(st.sets(st.sampled_from(TYPE_DEFECTS)))
+    o = rb.outputs[0]
+    if "type_method" in defects:
+        wrong = {"mamdani": "wtaver", "singleton": "bisector", "sugeno": "centroid"}[otype]
+        o = dataclasses.replace(o, defuzzification=wrong)
+    if "mix" in defects:
+        other = tri("o0", -1.0, 0.0, 1.0) if otype != "mamdani" else const("o0", 0.0)
+        o = dataclasses.replace(o, terms=(other, *o.terms[1:]))
+    if "linear_count" in defects:
+        bad = Term("o1", "linear", {}, coefficients=(1.0,) * (k + 2))
+        o = dataclasses.replace(o, terms=(o.terms[0], bad, *o.terms[2:]))
+    rb = rb.replace(outputs=(o,))
+    v0 = rb.inputs[0]
+    if "input_kind" in defects:
+        kind = draw(st.sampled_from(["singleton", "constant"]))
+        v0 = dataclasses.replace(
+            v0, terms=(Term("t0", kind, {"value": v0.range[0]}), *v0.terms[1:])
+        )
+    if "pwl_order" in defects:
+        pts = ((v0.range[1], 0.0), (v0.range[0], 1.0))
+        v0 = dataclasses.replace(
+            v0, terms=(*v0.terms[:-1], Term(f"t{n - 1}", "pwl", {}, points=pts))
+        )
+    return rb.replace(inputs=(v0, *rb.inputs[1:])), defects
+
+
+@settings(max_examples=120, deadline=None)
+@given(case=planted_types())
+def test_error_iff_defect_with_output_types(case):
+    """Property: with singleton / Takagi-Sugeno outputs and pwl inputs, check reports an error
+    if and only if one of issue 20's defects was planted."""
     rb, defects = case
     found = errors(check(rb))
     assert bool(found) == bool(defects), (defects, [str(i) for i in found])

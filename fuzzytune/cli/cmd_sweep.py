@@ -11,7 +11,11 @@ from pathlib import Path
 from fuzzytune import _files
 from fuzzytune.cli._args import SEED_MAX, int_in, positive_float
 from fuzzytune.errors import FuzzytuneError
-from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
+from fuzzytune.spec.model import (
+    AGGREGATION_METHODS,
+    DEFUZZIFICATION_METHODS,
+    MAMDANI_DEFUZZIFICATION,
+)
 
 SHOWN = [
     "rank",
@@ -136,6 +140,8 @@ def _run(args: argparse.Namespace) -> int:
 
     aggs = _names(args.aggregation, AGGREGATION_METHODS, "aggregation")
     defs = _names(args.defuzzification, DEFUZZIFICATION_METHODS, "defuzzification")
+    if not args.defuzzification:  # the default sweep: the methods of a Mamdani rule base
+        defs = list(MAMDANI_DEFUZZIFICATION)
     if args.starts < 1:
         raise FuzzytuneError(f"--starts must be >= 1, got {args.starts}")
     out = Path(args.out)

@@ -1,7 +1,10 @@
 """Compiled per-point defuzzification of trap/tri outputs (the only module that imports numba).
 
-One exact algorithm for ``max``, ``min``, ``sum`` and ``probor`` under ``min`` implication, and
-``max``/``min``/``sum`` under ``prod`` (where rules merge per term), for all five defuzzifiers.
+**The engine's only exact implementation** of the aggregation sweeps, envelopes, closed forms
+and tie rules: ``max``, ``min``, ``sum`` and ``probor`` under ``min`` and ``prod``
+implication, for all five defuzzifiers (``sum`` + ``centroid`` has its closed form in
+:mod:`fuzzytune.engines.additive`). Without numba nothing here runs: the engine samples
+those outputs instead (:mod:`fuzzytune.engines.sampled`, stated bound one sample step).
 ``docs/engine.md`` ("The compiled kernel") has the derivation; in short:
 
 * Rules are **grouped per consequent term**. For the rules r of term t with strengths ``H_r``
@@ -9,7 +12,9 @@ One exact algorithm for ``max``, ``min``, ``sum`` and ``probor`` under ``min`` i
   term's membership ``m = mu_t(x)`` alone: ``sum_r min(H_r, m) = PS[j] + (k - j) m`` and
   ``log prod_r (1 - min(H_r, m)) = LS[j] + (k - j) log(1 - m)``, where ``j`` levels are
   ``<= m`` and PS/LS are prefix sums of the sorted levels (``max``/``min`` keep one level,
-  the largest/smallest strength; ``prod`` a weight W with share ``W m``).
+  the largest/smallest strength; ``prod`` a weight W with share ``W m``; ``probor`` under
+  ``prod`` keeps one factor ``1 - H_r m`` per rule, H_r folded into the factor's slope and
+  clamp).
 * The output range is cut at the term corners (static knots). Inside one static interval
   every term is in one zone (outside, rising, flat, falling), so only the terms whose
   support covers it are visited, and each one's level pointer ``j`` moves monotonically: the
@@ -41,10 +46,12 @@ from typing import Any
 
 import numpy as np
 
+from fuzzytune.engines.definitions import MAX_RTOL, TIE_XTOL
+
 
 def _load_njit() -> tuple[Callable[..., Any], bool]:
     """numba's ``njit``, or (without numba, or with ``FUZZYTUNE_NO_NUMBA=1``) a no-op
-    decorator; the engine then runs its numpy paths (fast.py) instead of these kernels."""
+    decorator; the engine then samples those outputs (engines/sampled.py) instead."""
     if os.environ.get("FUZZYTUNE_NO_NUMBA"):
         return (lambda *args, **kwargs: lambda fn: fn), False
     try:  # numba is part of the `rules` extra
@@ -56,14 +63,23 @@ def _load_njit() -> tuple[Callable[..., Any], bool]:
 
 njit, AVAILABLE = _load_njit()
 
-__all__ = ["AVAILABLE", "AGG_CODES", "DEFUZZ_CODES", "defuzzify_grouped", "run"]
+__all__ = [
+    "AVAILABLE",
+    "AGG_CODES",
+    "DEFUZZ_CODES",
+    "NOTICE",
+    "cache_is_warm",
+    "defuzzify_grouped",
+    "ensure_compiled",
+    "run",
+]
 
 AGG_CODES = {"max": 0, "min": 1, "sum": 2, "probor": 3}
 DEFUZZ_CODES = {"centroid": 0, "bisector": 1, "mom": 2, "som": 3, "lom": 4}
 
-# the same constants as fast.py (imported from there would make the import circular)
-_MAX_RTOL = 1e-12
-_TIE_XTOL = 1e-9
+# what "maximal" means (engines/definitions.py, the one home of these constants)
+_MAX_RTOL = MAX_RTOL
+_TIE_XTOL = TIE_XTOL
 _BISECTION_STEPS = 1100
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(6)
 # Gauss-Legendre rules with 1..6 nodes (row n - 1, padded with zeros): a segment whose
@@ -104,7 +120,7 @@ def _segment_solve(p0: float, p1: float, length: float, rem: float) -> float:  #
 @njit(cache=True, nogil=True)
 def _maximal(method: int, ok: np.ndarray, port: np.ndarray, n: int, span: float) -> float:
     """som / lom / mom of portions ``port[i] = (ps, pe)`` ordered along x, where ``ok[i]``
-    (``fast._maximal_value``: touching portions form one interval; an interval shorter than
+    (``docs/engine.md``: touching portions form one interval; an interval shorter than
     ``TIE_XTOL * span`` is a point; mom weights by length, else ``(som + lom) / 2``)."""
     som = np.inf
     lom = -np.inf
@@ -152,7 +168,7 @@ def _maximal(method: int, ok: np.ndarray, port: np.ndarray, n: int, span: float)
 def _defuzz_pieces(
     method: int, pc: np.ndarray, g: int, span: float, ok: np.ndarray, port: np.ndarray
 ) -> float:  # pragma: no cover - compiled
-    """Defuzzify linear pieces ``pc[i] = (u, v, yu, yv)``, i < g (``fast._defuzz_segments``);
+    """Defuzzify linear pieces ``pc[i] = (u, v, yu, yv)``, i < g (closed forms, tie rules);
     NaN when empty."""
     if method <= 1:
         total = 0.0
@@ -308,7 +324,7 @@ def _solve_probor(
     nsl: int,
     fac: np.ndarray,
 ) -> float:  # pragma: no cover - compiled
-    """x = start + sign t with the area between start and x equal to rem (``fast._solve_area``:
+    """x = start + sign t with the area between start and x equal to rem (bracketed Newton:
     Newton steps inside a shrinking bracket, every eighth step bisects)."""
     lo_t = 0.0
     hi_t = max(length, 0.0)
@@ -623,7 +639,7 @@ def defuzzify_grouped(
     agg, method : int
         ``AGG_CODES`` and ``DEFUZZ_CODES``.
     prod : bool
-        Implication ``prod`` (then probor is not supported here).
+        Implication ``prod``.
     out : (n,) float64
         Written: the defuzzified values.
     """
@@ -632,8 +648,8 @@ def defuzzify_grouped(
     span = hi - lo
     total_k = offsets[nt]
     grouped = (agg == 2 or agg == 3) and not prod  # every rule keeps its own level
-    # per term (int): levels start, number of levels, zone, pointer, used
-    ti = np.zeros((nt, 4), dtype=np.int64)
+    # per term (int): levels start, number of levels, zone, pointer, prod strengths (probor)
+    ti = np.zeros((nt, 5), dtype=np.int64)
     # per term (float): a, b, c, d, 1/(b - a), 1/(d - c), weight
     tf = np.zeros((nt, 7))
     n_used = 0
@@ -670,7 +686,9 @@ def defuzzify_grouped(
     # direct (1: the aggregate is >= 1e-3 on the segment, products are accurate enough)
     seg = np.empty((max_events, 8))
     # probor factors: K, slope, anchor, lo, hi
-    fac = np.empty((max_events * most if agg == 3 else 1, 5))
+    # (probor + prod: no clip points, so a segment per static interval, a factor per rule)
+    n_fac = (nk * (total_k + 1) if prod else max_events * most) if agg == 3 else 1
+    fac = np.empty((n_fac, 5))
     active = np.zeros(nt, dtype=np.int64)
     ya = np.empty(max(nt, 1))
     yb = np.empty(max(nt, 1))
@@ -687,6 +705,16 @@ def defuzzify_grouped(
                 s1 = offsets[t + 1]
                 if s1 == s0:
                     ti[t, 1] = 0
+                    continue
+                if prod and agg == 3:
+                    # probor of scaled sets: every rule keeps its own factor 1 - h mu (no
+                    # clip points; the strengths are stored unsorted)
+                    k = s1 - s0
+                    for s in range(k):
+                        lev[pos + s] = h[row, order[s0 + s]]
+                    ti[t, 1] = 0
+                    ti[t, 4] = k
+                    pos += k
                     continue
                 if prod:
                     acc = 0.0 if agg == 2 else h[row, order[s0]]
@@ -791,6 +819,28 @@ def defuzzify_grouped(
                                 k = ti[t, 1]
                                 j = ti[t, 3]
                                 z = ti[t, 2]
+                                if prod:
+                                    # a flat zone: constant factors 1 - h; a sloped one: one
+                                    # factor per rule, h folded into the slope and the clamp
+                                    # (1 - h mu = 1 - clamp((x - anchor) h slope, 0, h))
+                                    for s in range(ti[t, 0], ti[t, 0] + ti[t, 4]):
+                                        hv = lev[s]
+                                        if z == _FLAT:
+                                            if not direct_row:
+                                                c0 += math.log1p(-hv) if hv < 1.0 else -np.inf
+                                            cp *= 1.0 - hv
+                                        elif hv > 0.0:
+                                            fac[nf, 0] = 1.0
+                                            if z == _RISE:
+                                                fac[nf, 1] = tf[t, 4] * hv
+                                                fac[nf, 2] = tf[t, 0]
+                                            else:
+                                                fac[nf, 1] = -tf[t, 5] * hv
+                                                fac[nf, 2] = tf[t, 3]
+                                            fac[nf, 3] = 0.0
+                                            fac[nf, 4] = hv
+                                            nf += 1
+                                    continue
                                 if not direct_row:
                                     c0 += pre[ti[t, 0] + t + j]
                                 cp *= pprod[ti[t, 0] + t + j]
@@ -929,6 +979,59 @@ def defuzzify_grouped(
                 value = _defuzz_pieces(method, pc, g, span, ok, port)
             out[row] = value
             break
+
+
+def cache_is_warm() -> bool:
+    """Whether numba's on-disk cache holds a fresh compiled :func:`defuzzify_grouped` (its
+    index exists and matches this source file's stamp), so the first call loads it (~0.5 s)
+    instead of compiling every kernel (~10 s). Always True without numba."""
+    if not AVAILABLE:
+        return True
+    try:
+        index = defuzzify_grouped._cache._cache_file._load_index()  # numba's index of overloads
+    except Exception:  # pragma: no cover - numba internals moved: assume the worst, say so
+        return False
+    return bool(index)
+
+
+_COMPILED = False
+_COMPILE_LOCK = threading.Lock()
+NOTICE = "fuzzytune: compiling the engine's kernels (once per install, 10 s to a minute)..."
+
+
+def ensure_compiled(stream: Any = None) -> None:
+    """Compile (or load from numba's cache) the kernels before their first real call.
+
+    With a cold cache (a fresh install or checkout, or a changed kernel source) this takes
+    ~10 s, so one line (:data:`NOTICE`) goes to ``stream`` (default ``sys.stderr``) first;
+    with a warm cache nothing is printed. Runs once per process.
+    """
+    global _COMPILED
+    if _COMPILED or not AVAILABLE:
+        return
+    with _COMPILE_LOCK:
+        if _COMPILED:
+            return
+        if not cache_is_warm():
+            import sys
+
+            print(NOTICE, file=stream or sys.stderr, flush=True)
+        # one trapezoid, one rule: the same argument types as every real call
+        out = np.empty(1)
+        defuzzify_grouped(
+            np.full((1, 1), 0.5),
+            np.zeros(1, dtype=np.int64),
+            np.array([0, 1], dtype=np.int64),
+            np.array([[0.0, 0.25, 0.75, 1.0]]),
+            np.array([0.0, 0.25, 0.75, 1.0]),
+            0.0,
+            1.0,
+            0,
+            0,
+            False,
+            out,
+        )
+        _COMPILED = True
 
 
 # rows per thread below which one thread does the whole batch (a thread hand-off costs ~50 us)

@@ -39,7 +39,12 @@ from fuzzytune.evaluation.replay import (
     start_angles_deg,
 )
 from fuzzytune.recordings.catalog import find_recordings  # re-exported (its home: the catalog)
-from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS, RuleBase
+from fuzzytune.spec.model import (
+    AGGREGATION_METHODS,
+    DEFUZZIFICATION_METHODS,
+    MAMDANI_DEFUZZIFICATION,
+    RuleBase,
+)
 
 __all__ = [
     "sweep",
@@ -342,7 +347,7 @@ def sweep(
     recordings: Iterable[Any],
     *,
     aggregations: Sequence[str] = AGGREGATION_METHODS,
-    defuzzifications: Sequence[str] = DEFUZZIFICATION_METHODS,
+    defuzzifications: Sequence[str] = MAMDANI_DEFUZZIFICATION,
     baselines: bool | Sequence[str] | Mapping[str, Mapping[str, Any]] = True,
     starts: int = 100,
     seed: int = 0,
