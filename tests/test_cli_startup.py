@@ -39,11 +39,9 @@ HEAVY = (
     "PIL",
     "skfuzzy",
 )
-#: tomlkit (the rule-file WRITER's library) is not needed to read a rule file; --help and
-#: export --check must not import it. validate and eval still do, through the top-of-file
-#: import of fuzzytune/formats/toml.py (owned by another worktree): once that import moves
-#: into the writing functions, add "tomlkit" to READ_ONLY below.
-READ_ONLY: tuple[str, ...] = ()
+#: tomlkit (the rule-file WRITER's library) is not needed to read a rule file: validate and
+#: eval must not import it either (fuzzytune/formats/toml.py imports it in its writers).
+READ_ONLY: tuple[str, ...] = ("tomlkit",)
 
 _LINE = re.compile(r"import time:\s+\d+ \|\s+\d+ \|( *)(\S+)")
 

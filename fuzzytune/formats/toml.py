@@ -49,10 +49,7 @@ import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
-
-import tomlkit
-from tomlkit.items import InlineTable, Table
+from typing import TYPE_CHECKING, Any
 
 from fuzzytune import _files
 from fuzzytune.errors import Issue, SpecError, TomlSyntaxError
@@ -70,6 +67,10 @@ from fuzzytune.spec.model import (
     Variable,
 )
 from fuzzytune.spec.validate import check, line_for
+
+if TYPE_CHECKING:  # tomlkit is imported by the writers only: reading needs tomllib alone
+    import tomlkit
+    from tomlkit.items import InlineTable, Table
 
 __all__ = [
     "load_rulebase",
@@ -755,6 +756,8 @@ def _coefficient_names(term: Term, input_names: Sequence[str]) -> Sequence[str]:
 
 
 def _term_table(term: Term, input_names: Sequence[str] = ()) -> InlineTable:
+    import tomlkit
+
     it = tomlkit.inline_table()
     it["kind"] = term.kind
     for k, v in term.params.items():
@@ -774,6 +777,8 @@ def _term_table(term: Term, input_names: Sequence[str] = ()) -> InlineTable:
 
 
 def _terms_table(var: Variable, input_names: Sequence[str] = ()) -> Table:
+    import tomlkit
+
     t = tomlkit.table()
     for term in var.terms:
         t[term.name] = _term_table(term, input_names)
@@ -781,6 +786,8 @@ def _terms_table(var: Variable, input_names: Sequence[str] = ()) -> Table:
 
 
 def _variable_table(var: Variable, is_output: bool, input_names: Sequence[str] = ()) -> Table:
+    import tomlkit
+
     t = tomlkit.table()
     t["range"] = [float(var.range[0]), float(var.range[1])]
     t["unit"] = var.unit
@@ -799,6 +806,8 @@ def _variable_table(var: Variable, is_output: bool, input_names: Sequence[str] =
 def _section_table(
     variables: Sequence[Variable], is_output: bool, input_names: Sequence[str] = ()
 ) -> Table:
+    import tomlkit
+
     section = tomlkit.table(is_super_table=True)
     for var in variables:
         section[var.name] = _variable_table(var, is_output, input_names)
@@ -806,6 +815,8 @@ def _section_table(
 
 
 def _rules_table(rules: Sequence[Rule]) -> Table:
+    import tomlkit
+
     t = tomlkit.table()
     arr = tomlkit.array()
     arr.extend(format_rule(r) for r in rules)
@@ -815,6 +826,8 @@ def _rules_table(rules: Sequence[Rule]) -> Table:
 
 
 def _methods_table(methods: Methods) -> Table:
+    import tomlkit
+
     t = tomlkit.table()
     for key, attr in METHOD_KEYS.items():
         t[key] = getattr(methods, attr)
@@ -822,6 +835,8 @@ def _methods_table(methods: Methods) -> Table:
 
 
 def _fresh_document(rb: RuleBase) -> tomlkit.TOMLDocument:
+    import tomlkit
+
     doc = tomlkit.document()
     doc.add(tomlkit.comment("fuzzytune rule file (format: docs/rulefile.md)"))
     doc["name"] = rb.name
@@ -921,6 +936,8 @@ def _update_variables(
 
 def _update_rules(doc: Any, new: Sequence[Rule], old: Sequence[Rule]) -> bool:
     """Update rule cells/sentences in place; False when the rules section must be rewritten."""
+    from tomlkit.items import InlineTable, Table
+
     if len(new) != len(old) or any(n.antecedent != o.antecedent for n, o in zip(new, old)):
         return False
     rules = doc["rules"]
@@ -955,6 +972,8 @@ def _update_rules(doc: Any, new: Sequence[Rule], old: Sequence[Rule]) -> bool:
 def _update_document(
     rb: RuleBase, template_text: str, template_source: str
 ) -> tomlkit.TOMLDocument:
+    import tomlkit
+
     old = _read_unchecked(template_text, template_source)
     if old is None:
         raise SpecError(
