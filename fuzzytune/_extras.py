@@ -31,6 +31,9 @@ EXTRA_OF_MODULE: dict[str, str] = {
     "canopen": "can",
     "skfuzzy": "reference",
     "networkx": "reference",
+    "gymnasium": "plants",
+    "control": "plants",
+    "fmpy": "plants",
 }
 
 

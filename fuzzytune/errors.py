@@ -12,6 +12,7 @@
      ├─ TuneError                    a tuning spec or run cannot proceed
  ├─ VisionError(ValueError)      an image measurement got bad input (shape, NaN, window off image)
  ├─ SimError(ValueError)         the virtual head got a bad scene, option or geometry
+ ├─ PlantError(ValueError)       a plant (closed-loop model) cannot be built, reset or stepped
      └─ HeadError                    the robot head (CAN, drives, cameras)
          ├─ HeadInitError            bring-up failed (NMT, power state machine, PDO mapping)
          ├─ HeadFaultError           a drive reported a fault (EMCY); .code, .text
@@ -38,6 +39,7 @@ __all__ = [
     "TuneError",
     "VisionError",
     "SimError",
+    "PlantError",
     "HeadError",
     "HeadInitError",
     "HeadFaultError",
@@ -149,6 +151,10 @@ class VisionError(FuzzytuneError, ValueError):
 
 class SimError(FuzzytuneError, ValueError):
     """The virtual head cannot be built or rendered as asked (scene, option, geometry)."""
+
+
+class PlantError(FuzzytuneError, ValueError):
+    """A plant (closed-loop model) that cannot be built, reset or stepped as asked."""
 
 
 class HeadError(FuzzytuneError):

@@ -12,6 +12,7 @@ import pandas as pd
 
 from fuzzytune import _files
 from fuzzytune.cli._args import SEED_MAX, int_in, positive_float
+from fuzzytune.cli._generic import add_target_args, run_sweep, wants_generic
 from fuzzytune.errors import FuzzytuneError
 from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
 
@@ -103,6 +104,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    add_target_args(p)
     p.set_defaults(func=run)
 
 
@@ -121,6 +123,8 @@ def _jsonable(v: object) -> object:
 
 
 def run(args: argparse.Namespace) -> int:
+    if wants_generic(args):
+        return run_sweep(args)
     from fuzzytune.evaluation.replay import ReplayConfig, ServoLimits
     from fuzzytune.evaluation.sweep import load_tables, summarize, sweep
 

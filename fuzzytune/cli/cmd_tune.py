@@ -32,9 +32,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--recordings",
         nargs="+",
-        required=True,
         metavar="DIR",
-        help="recording folders or dataset folders (train split used for tuning)",
+        help="recording folders or dataset folders (train split used for tuning); or --data / "
+        "--plant for any other controller",
     )
     p.add_argument("--out", required=True, metavar="TUNED.toml", help="tuned rule file to write")
     p.add_argument(
@@ -87,6 +87,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--no-baselines", action="store_true", help="leave baselines out of the table")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    from fuzzytune.cli._generic import add_target_args
+
+    add_target_args(p)
     p.set_defaults(func=_run)
 
 
@@ -131,6 +134,15 @@ def _run(args: argparse.Namespace) -> int:
     from fuzzytune.evaluation.report import markdown_table
     from fuzzytune.evaluation.tune import tune
 
+    from fuzzytune.cli._generic import run_tune, wants_generic
+
+    if wants_generic(args):
+        return run_tune(args)
+    if not args.recordings:
+        raise TuneError(
+            "tune needs what to tune on: --recordings DIR (the stereo head), --data "
+            "FILE.data.toml (a log) or --plant SPEC (a closed loop)"
+        )
     if args.resume and not args.checkpoint:
         raise TuneError("--resume needs --checkpoint FILE")
     _check_outputs(args)

@@ -1,0 +1,549 @@
+"""Compare and tune ANY rule file: on a tabular log (imitation) or on a plant (closed loop).
+
+The same workflow as the vergence head's, for every controller:
+
+* :func:`sweep_data` / :func:`sweep_plant` rank every aggregation x defuzzification
+  combination (and the baselines) on the test side of a data description or on seeded plant
+  episodes;
+* :func:`tune_on` tunes the rule base on the train side (train episodes of the log, or train
+  seeds of the plant) with the vergence tuner's optimiser (:func:`fuzzytune.evaluation.tune.
+  optimize`: differential evolution, polish, checkpoints, progress bar) and returns the
+  held-out table: train vs test, untuned vs tuned vs baselines, measured in the same run.
+
+Objectives: ``rmse``/``mae`` of the rule base's outputs against the described targets
+(imitation), or a plant metric of :data:`fuzzytune.plants.base.METRICS` averaged over the
+episodes (``return`` is maximised). Episodes are seeded one by one (train seeds
+``0 .. n_train - 1``, test seeds from :data:`TEST_SEED0`), so results are identical whatever
+the parallelism (local processes or a Dask scheduler).
+
+Baselines: for data, least-squares linear regression of each target on the inputs (fitted on
+train) and the train mean; for a plant that offers one (``plant.baseline(params)`` with
+``plant.baseline_bounds``; the tank's PID), that baseline tuned on the same train seeds in the
+same run (Nelder-Mead from every corner's centre, then the best).
+
+Tuning an additive Mamdani output (``sum`` aggregation, ``prod`` implication, ``centroid``,
+every output term a triangle of one width inside the range) on a log starts from least-squares
+term positions: the output is then linear in the term centres (``y = sum_t phi_t(x) c_t``,
+``phi_t`` the normalised firing of the rules concluding on ``t``), so the best centres for the
+untuned antecedents are one ``lstsq`` away; the optimiser then moves everything.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from fuzzytune._typing import FloatArray
+from fuzzytune.engines.fast import FastEngine
+from fuzzytune.errors import TuneError
+from fuzzytune.plants.base import METRICS, check_names, run_episode
+from fuzzytune.plants.specs import make_plant
+from fuzzytune.spec.model import (
+    AGGREGATION_METHODS,
+    RuleBase,
+)
+from fuzzytune.tabular.table import LogData, load_log
+
+__all__ = [
+    "DATA_METRICS",
+    "TEST_SEED0",
+    "FuzzyPolicy",
+    "DataObjective",
+    "PlantObjective",
+    "data_scores",
+    "plant_scores",
+    "sweep_data",
+    "sweep_plant",
+    "tune_on",
+    "GenericTuneResult",
+    "least_squares_consequents",
+]
+
+log = logging.getLogger(__name__)
+
+DATA_METRICS = ("rmse", "mae")
+#: First seed of the held-out plant episodes (train seeds start at 0).
+TEST_SEED0 = 100_000
+MAMDANI = ("centroid", "bisector", "mom", "som", "lom")
+
+
+def _combos(rb: RuleBase) -> list[tuple[str, str]]:
+    """Every aggregation x defuzzification a rule base's outputs can take (Mamdani outputs)."""
+    return [(a, d) for a in AGGREGATION_METHODS for d in MAMDANI]
+
+
+class FuzzyPolicy:
+    """``policy(observations) -> actions``: a rule base reading observations by input name."""
+
+    def __init__(
+        self, rb: RuleBase, *, aggregation: str | None = None, defuzzification: str | None = None
+    ) -> None:
+        self.engine = FastEngine(rb, aggregation=aggregation, defuzzification=defuzzification)
+        self.inputs = rb.input_names
+        self.outputs = rb.output_names
+        self._one = len(self.outputs) == 1
+
+    def __call__(self, obs: Mapping[str, float]) -> dict[str, float]:
+        if self._one:  # the engine's live path (one output)
+            return {self.outputs[0]: self.engine.step(**{n: obs[n] for n in self.inputs})}
+        x = np.array([[obs[n] for n in self.inputs]], dtype=float)
+        y = self.engine.evaluate_array(x)[0]
+        return dict(zip(self.outputs, map(float, y)))
+
+
+# ----------------------------------------------------------------------------- data
+
+
+def data_scores(y: FloatArray, target: FloatArray) -> dict[str, float]:
+    """RMSE and MAE (mean over outputs) of predictions ``y`` against ``target``, both (n, m)."""
+    e = np.asarray(y, dtype=float) - np.asarray(target, dtype=float)
+    return {
+        "rmse": float(np.mean(np.sqrt(np.mean(e * e, axis=0)))),
+        "mae": float(np.mean(np.abs(e))),
+    }
+
+
+class DataObjective:
+    """Imitation loss of a rule base on a log's rows (picklable: plain arrays).
+
+    The rule base's outputs named in ``data.targets`` are compared with those columns.
+    """
+
+    def __init__(
+        self,
+        data: LogData,
+        metric: str = "rmse",
+        *,
+        aggregation: str | None = None,
+        defuzzification: str | None = None,
+    ) -> None:
+        if metric not in DATA_METRICS:
+            raise TuneError(
+                f"objective: expected one of {', '.join(DATA_METRICS)} for a log, got {metric!r}"
+            )
+        if not data.targets:
+            raise TuneError(f"{data.source}: [targets] names no output to imitate")
+        self.X, self.Y = data.X, data.Y
+        self.targets = data.targets
+        self.metric = metric
+        self.aggregation, self.defuzzification = aggregation, defuzzification
+
+    def predict(self, rb: RuleBase) -> FloatArray:
+        eng = FastEngine(rb, aggregation=self.aggregation, defuzzification=self.defuzzification)
+        cols = [rb.output_names.index(t) for t in self.targets]
+        return eng.evaluate_array(self.X)[:, cols]
+
+    def __call__(self, rb: RuleBase) -> float:
+        return data_scores(self.predict(rb), self.Y)[self.metric]
+
+
+def _linear_baseline(train: LogData) -> Any:
+    A = np.c_[train.X, np.ones(train.n)]
+    coef, *_ = np.linalg.lstsq(A, train.Y, rcond=None)
+    return lambda X: np.c_[X, np.ones(X.shape[0])] @ coef
+
+
+def sweep_data(
+    rb: RuleBase,
+    data: LogData | str | Path,
+    *,
+    split: str = "test",
+    combinations: Sequence[tuple[str, str]] | None = None,
+    scheduler: Any = "serial",
+    progress: bool = False,
+) -> Any:
+    """Rank every aggregation x defuzzification (and the baselines) on one side of a log.
+
+    Returns a pandas DataFrame: ``rank, controller, aggregation, defuzzification, rows,
+    rmse, mae``, best first (by RMSE).
+    """
+    import pandas as pd
+
+    from fuzzytune.evaluation._parallel import run_tasks
+
+    log_data = data if isinstance(data, LogData) else load_log(data, inputs=rb.input_names)
+    part = log_data.part(split)
+    combos = list(combinations or _combos(rb))
+    tasks = [(rb, a, d, part) for a, d in combos]
+    scores = run_tasks(_data_task, tasks, scheduler=scheduler, progress=progress, desc="sweep")
+    rows = [
+        {
+            "controller": f"{rb.name} {a}/{d}",
+            "aggregation": a,
+            "defuzzification": d,
+            "rows": part.n,
+            **s,
+        }
+        for (a, d), s in zip(combos, scores)
+    ]
+    train = log_data.part("train")
+    lin = _linear_baseline(train)
+    rows.append(
+        {
+            "controller": "linear regression",
+            "aggregation": "",
+            "defuzzification": "",
+            "rows": part.n,
+            **data_scores(lin(part.X), part.Y),
+        }
+    )
+    mean = np.broadcast_to(train.Y.mean(axis=0), part.Y.shape)
+    rows.append(
+        {
+            "controller": "train mean",
+            "aggregation": "",
+            "defuzzification": "",
+            "rows": part.n,
+            **data_scores(mean, part.Y),
+        }
+    )
+    df = (
+        pd.DataFrame(rows).sort_values(["rmse", "controller"], kind="stable").reset_index(drop=True)
+    )
+    df.insert(0, "rank", np.arange(1, len(df) + 1))
+    return df
+
+
+def _data_task(task: tuple[RuleBase, str, str, LogData]) -> dict[str, float]:
+    rb, a, d, part = task
+    obj = DataObjective(part, aggregation=a, defuzzification=d)
+    return data_scores(obj.predict(rb), part.Y)
+
+
+# ---------------------------------------------------------------------------- plants
+
+
+def plant_scores(episodes: Sequence[Any]) -> dict[str, float]:
+    """Mean of each metric over episodes (NaN-aware), plus the episode count."""
+    out: dict[str, float] = {"episodes": float(len(episodes))}
+    for m in (*METRICS, "steps"):
+        vals = np.array([e.metrics.get(m, math.nan) for e in episodes], dtype=float)
+        out[m] = float(np.nanmean(vals)) if np.isfinite(vals).any() else math.nan
+    return out
+
+
+class PlantObjective:
+    """Mean plant metric of a rule base over seeded episodes (picklable: the spec string)."""
+
+    def __init__(self, spec: str, seeds: Sequence[int], metric: str = "iae") -> None:
+        if metric not in METRICS:
+            raise TuneError(
+                f"objective: expected one of {', '.join(METRICS)} for a plant, got {metric!r}"
+            )
+        self.spec, self.seeds, self.metric = spec, [int(s) for s in seeds], metric
+        self._plant: Any = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"spec": self.spec, "seeds": self.seeds, "metric": self.metric, "_plant": None}
+
+    def episodes(self, policy: Any) -> list[Any]:
+        if self._plant is None:
+            self._plant = make_plant(self.spec)
+        return [run_episode(self._plant, policy, s, where=self.spec) for s in self.seeds]
+
+    def __call__(self, rb: RuleBase) -> float:
+        scores = plant_scores(self.episodes(FuzzyPolicy(rb)))
+        v = scores[self.metric]
+        v = -v if self.metric == "return" else v
+        return v if math.isfinite(v) else 1e12
+
+
+def _check_plant(rb: RuleBase, spec: str, plant: Any) -> None:
+    check_names(spec, rb.input_names, plant.observation_names, "input")
+    check_names(spec, rb.output_names, plant.action_names, "output")
+
+
+def sweep_plant(
+    rb: RuleBase,
+    spec: str,
+    *,
+    seeds: Sequence[int] | None = None,
+    episodes: int = 20,
+    combinations: Sequence[tuple[str, str]] | None = None,
+    metric: str = "iae",
+    scheduler: Any = "serial",
+    progress: bool = False,
+) -> Any:
+    """Rank every aggregation x defuzzification (and the plant's baseline) on seeded episodes.
+
+    Returns a DataFrame ``rank, controller, aggregation, defuzzification, episodes`` and the
+    mean of every metric, best first by ``metric`` (``return``: highest first).
+    """
+    import pandas as pd
+
+    from fuzzytune.evaluation._parallel import run_tasks
+
+    plant = make_plant(spec)
+    _check_plant(rb, spec, plant)
+    seeds = (
+        list(range(TEST_SEED0, TEST_SEED0 + int(episodes)))
+        if seeds is None
+        else [int(s) for s in seeds]
+    )
+    combos = list(combinations or _combos(rb))
+    tasks = [(rb, a, d, spec, seeds) for a, d in combos]
+    results = run_tasks(_plant_task, tasks, scheduler=scheduler, progress=progress, desc="sweep")
+    rows = [
+        {"controller": f"{rb.name} {a}/{d}", "aggregation": a, "defuzzification": d, **s}
+        for (a, d), s in zip(combos, results)
+    ]
+    df = pd.DataFrame(rows)
+    asc = metric != "return"
+    df = df.sort_values([metric, "controller"], ascending=[asc, True], kind="stable").reset_index(
+        drop=True
+    )
+    df.insert(0, "rank", np.arange(1, len(df) + 1))
+    return df
+
+
+def _plant_task(task: tuple[RuleBase, str, str, str, list[int]]) -> dict[str, float]:
+    rb, a, d, spec, seeds = task
+    plant = make_plant(spec)
+    policy = FuzzyPolicy(rb, aggregation=a, defuzzification=d)
+    return plant_scores([run_episode(plant, policy, s, where=spec) for s in seeds])
+
+
+def _tune_baseline(
+    spec: str, plant: Any, seeds: Sequence[int], metric: str
+) -> tuple[Any, list[float]]:
+    """The plant's own baseline controller tuned on ``seeds`` (Nelder-Mead from two starts)."""
+    import scipy.optimize
+
+    bounds = np.asarray(plant.baseline_bounds, dtype=float)
+
+    def loss(p: FloatArray) -> float:
+        p = np.clip(p, bounds[:, 0], bounds[:, 1])
+        eps = [run_episode(plant, plant.baseline(p), s, where=spec) for s in seeds]
+        v = plant_scores(eps)[metric]
+        return -v if metric == "return" else v
+
+    best: tuple[float, FloatArray] | None = None
+    for start in (0.25, 0.5):
+        x0 = bounds[:, 0] + start * (bounds[:, 1] - bounds[:, 0])
+        res = scipy.optimize.minimize(
+            loss, x0, method="Nelder-Mead", options={"maxfev": 150, "xatol": 1e-4, "fatol": 1e-6}
+        )
+        if best is None or res.fun < best[0]:
+            best = (float(res.fun), np.clip(res.x, bounds[:, 0], bounds[:, 1]))
+    assert best is not None
+    return plant.baseline(best[1]), [float(v) for v in best[1]]
+
+
+# ---------------------------------------------------------------------------- tuning
+
+
+def least_squares_consequents(rb: RuleBase, data: LogData) -> RuleBase:
+    """Move the output terms of an additive Mamdani rule base to their least-squares positions.
+
+    Applies to each output that is additive (``sum``/``prod``/``centroid``) with every term a
+    triangle of one width; other outputs are returned unchanged. Each term is shifted (its
+    shape kept) so that its centroid is the least-squares value, kept inside the range.
+    """
+    m = rb.methods
+    if (m.aggregation, m.implication, m.defuzzification) != ("sum", "prod", "centroid"):
+        return rb
+    eng = FastEngine(rb)
+    F = eng.firing(data.X)
+    outputs = list(rb.outputs)
+    for j, out in enumerate(rb.outputs):
+        if out.name not in data.targets:
+            continue
+        if not all(t.kind == "tri" for t in out.terms):
+            continue
+        widths = {round(t.params["c"] - t.params["a"], 12) for t in out.terms}
+        if len(widths) != 1:
+            continue
+        names = out.term_names
+        phi = np.zeros((data.n, len(names)))
+        for r, rule in enumerate(rb.rules):
+            for var, term in rule.consequents:
+                if var == out.name:
+                    phi[:, names.index(term)] += F[:, r]
+        total = phi.sum(axis=1, keepdims=True)
+        ok = total[:, 0] > 0
+        if ok.sum() < len(names):
+            continue
+        phi = phi[ok] / total[ok]
+        y = data.Y[ok, data.targets.index(out.name)]
+        c, *_ = np.linalg.lstsq(phi, y, rcond=None)
+        lo, hi = out.range
+        terms = []
+        for t, ci in zip(out.terms, c):
+            a, b, cc = t.params["a"], t.params["b"], t.params["c"]
+            centroid = (a + b + cc) / 3.0
+            shift = float(np.clip(ci - centroid, lo - a, hi - cc))
+            terms.append(replace(t, params={"a": a + shift, "b": b + shift, "c": cc + shift}))
+        order = sorted(range(len(terms)), key=lambda i: terms[i].params["b"])
+        outputs[j] = replace(out, terms=tuple(terms[i] for i in order))
+    return rb.replace(outputs=tuple(outputs))
+
+
+@dataclass
+class GenericTuneResult:
+    """Outcome of :func:`tune_on`: the tuned rule base and the held-out table."""
+
+    rulebase: RuleBase
+    initial_rulebase: RuleBase
+    table: Any
+    result: Any
+    baselines: dict[str, Any] = field(default_factory=dict)
+    elapsed_s: float = 0.0
+
+
+def tune_on(
+    rulebase: RuleBase,
+    *,
+    data: LogData | str | Path | None = None,
+    plant: str | None = None,
+    metric: str | None = None,
+    spec: Any = None,
+    budget: str = "default",
+    train_episodes: int = 20,
+    test_episodes: int = 20,
+    seed: int = 0,
+    workers: Any = 1,
+    scheduler: Any = None,
+    checkpoint: str | Path | None = None,
+    progress: bool = True,
+    baselines: bool = True,
+) -> GenericTuneResult:
+    """Tune a rule base on a log's train episodes or a plant's train seeds (module docstring).
+
+    Parameters
+    ----------
+    rulebase : RuleBase
+    data : LogData or path, optional
+        A loaded log or its data description (imitation).
+    plant : str, optional
+        A plant spec (closed loop); exactly one of ``data``/``plant``.
+    metric : str, optional
+        ``rmse`` (default for data) or ``mae``; ``iae`` (default for a plant), ``itae``,
+        ``overshoot``, ``settling_time_s`` or ``return``.
+    spec : TuneSpec or path, optional
+        What may change (default: the ``.tune.toml`` beside the rule file, else every MF
+        parameter).
+    budget : {"small", "default", "large"}
+    train_episodes, test_episodes : int
+        Plant episodes (train seeds ``0..``, test seeds from :data:`TEST_SEED0`).
+    """
+    from fuzzytune.evaluation._params import ParamMap, default_spec, load_tune_spec
+    from fuzzytune.evaluation.tune import BUDGETS, find_spec, optimize
+
+    if (data is None) == (plant is None):
+        raise TuneError(
+            "tune: give exactly one of data (a data description) or plant (a plant spec)"
+        )
+    if budget not in BUDGETS:
+        raise TuneError(f"unknown budget {budget!r}; known: {', '.join(BUDGETS)}")
+    b = BUDGETS[budget]
+    t0 = time.perf_counter()
+    if spec is None:
+        found = find_spec(rulebase.source) if rulebase.source else None
+        the_spec = load_tune_spec(found) if found else default_spec()
+    elif isinstance(spec, str | Path):
+        the_spec = load_tune_spec(spec)
+    else:
+        the_spec = spec
+    rb0 = rulebase
+    base_ctl: dict[str, Any] = {}
+    if data is not None:
+        log_data = data if isinstance(data, LogData) else load_log(data, inputs=rb0.input_names)
+        metric = metric or "rmse"
+        train, test = log_data.part("train"), log_data.part("test")
+        objective: Any = DataObjective(train, metric)
+        start = least_squares_consequents(rb0, train)
+        if objective(start) < objective(rb0):
+            log.info(
+                "least-squares output terms: %s %.4g -> %.4g",
+                metric,
+                objective(rb0),
+                objective(start),
+            )
+        else:
+            start = rb0
+    else:
+        assert plant is not None
+        metric = metric or "iae"
+        the_plant = make_plant(plant)
+        _check_plant(rb0, plant, the_plant)
+        train_seeds = list(range(seed, seed + int(train_episodes)))
+        test_seeds = list(range(TEST_SEED0 + seed, TEST_SEED0 + seed + int(test_episodes)))
+        objective = PlantObjective(plant, train_seeds, metric)
+        start = rb0
+        if baselines and hasattr(the_plant, "baseline"):
+            ctl, params = _tune_baseline(plant, the_plant, train_seeds, metric)
+            base_ctl[getattr(the_plant, "baseline_name", "baseline")] = (ctl, params)
+    pmap = ParamMap(start, the_spec)
+    res = optimize(
+        pmap,
+        objective,
+        maxiter=int(b["maxiter"] or 0),
+        popsize=int(b["popsize"] or 1),
+        patience=b["patience"],
+        seed=seed,
+        workers=workers,
+        scheduler=scheduler,
+        checkpoint=checkpoint,
+        progress=progress,
+    )
+    tuned = res.rulebase if objective(res.rulebase) <= objective(start) else start
+    import pandas as pd
+
+    rows = []
+    if data is not None:
+        lin = _linear_baseline(train)
+        mean = train.Y.mean(axis=0)
+        for split, part in (("train", train), ("test", test)):
+            for name, rb in (("untuned", rb0), ("tuned", tuned)):
+                obj = DataObjective(part, metric)
+                rows.append(
+                    {
+                        "controller": f"{rb0.name} {name}",
+                        "split": split,
+                        "rows": part.n,
+                        **data_scores(obj.predict(rb), part.Y),
+                    }
+                )
+            if baselines:
+                rows.append(
+                    {
+                        "controller": "linear regression",
+                        "split": split,
+                        "rows": part.n,
+                        **data_scores(lin(part.X), part.Y),
+                    }
+                )
+                rows.append(
+                    {
+                        "controller": "train mean",
+                        "split": split,
+                        "rows": part.n,
+                        **data_scores(np.broadcast_to(mean, part.Y.shape), part.Y),
+                    }
+                )
+    else:
+        assert plant is not None
+        for split, seeds in (("train", train_seeds), ("test", test_seeds)):
+            for name, rb in (("untuned", rb0), ("tuned", tuned)):
+                eps = [run_episode(the_plant, FuzzyPolicy(rb), s, where=plant) for s in seeds]
+                rows.append(
+                    {"controller": f"{rb0.name} {name}", "split": split, **plant_scores(eps)}
+                )
+            for name, (ctl, _) in base_ctl.items():
+                eps = []
+                for s in seeds:
+                    if hasattr(ctl, "reset"):
+                        ctl.reset()
+                    eps.append(run_episode(the_plant, ctl, s, where=plant))
+                rows.append({"controller": name, "split": split, **plant_scores(eps)})
+    table = pd.DataFrame(rows)
+    return GenericTuneResult(
+        tuned, rb0, table, res, {k: v[1] for k, v in base_ctl.items()}, time.perf_counter() - t0
+    )
