@@ -147,8 +147,13 @@ def test_auto_mpg_is_the_matlab_split():
         ),
         (
             "x,y\n1,2\n",
-            '[data]\nfiles = ["log.csv"]\n[inputs]\nx = { column = "x", op = "rate" }\n',
+            '[data]\nfiles = ["log.csv"]\nepisode = "@file"\n[inputs]\nx = { column = "x", op = "rate" }\n',
             r"inputs\.x\.op: rate needs time: give data\.time",
+        ),
+        (
+            "x,y\n1,2\n",
+            '[data]\nfiles = ["log.csv"]\n[inputs]\nx = { column = "x", op = "diff" }\n',
+            r"inputs\.x\.op: diff looks back along an episode: give data\.episode",
         ),
         (
             "x,y\n1,2\n",
@@ -167,7 +172,7 @@ def test_auto_mpg_is_the_matlab_split():
         ),
         (
             "t,x\n0,1\n1,2\n0.5,3\n",
-            '[data]\nfiles = ["log.csv"]\ntime = "t"\n[inputs]\nx = "x"\n',
+            '[data]\nfiles = ["log.csv"]\nepisode = "@file"\ntime = "t"\n[inputs]\nx = "x"\n',
             r"log\.csv: line 4, column 't': time must increase",
         ),
     ],

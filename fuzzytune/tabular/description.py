@@ -6,7 +6,9 @@ file (docs/data.md has every key and message)::
 
     [data]
     files = ["auto-mpg.csv"]        # CSV or Parquet, relative to this file; globs allowed
-    episode = "run"                 # optional: a column grouping rows into episodes
+    episode = "run"                 # optional: a column grouping rows into episodes, or
+                                    # "@file" (each file one episode); without it every row
+                                    # is an episode of its own (independent samples)
     time = "t_s"                    # optional: the time column (rate, integral)
     dt_s = 0.1                      # optional: the sample period when there is no time column
     dropna = true                   # rows missing a used value are dropped (counted, said once)
@@ -203,6 +205,13 @@ def parse_description(
     if not raw_inputs:
         raise c.fail("inputs", "expected at least one rule-file input")
     inputs = {name: _feature(c, f"inputs.{name}", v) for name, v in raw_inputs.items()}
+    derived = [n for n, f in inputs.items() if f.op != "value"]
+    if derived and not episode:
+        raise c.fail(
+            f"inputs.{derived[0]}.op",
+            f"{inputs[derived[0]].op} looks back along an episode: give data.episode (a column "
+            'grouping rows into episodes, or "@file": each file one episode)',
+        )
     needs_time = [n for n, f in inputs.items() if f.op in ("rate", "integral")]
     if needs_time and not time and dt_s is None:
         raise c.fail(

@@ -152,7 +152,7 @@ def load_log(
     used = desc.columns
     n0 = len(frame)
     if desc.dropna:
-        keep = frame[list(used)].notna().all(axis=1).to_numpy()
+        keep = frame[[c for c in used if c != "@file"]].notna().all(axis=1).to_numpy()
         if not keep.all():
             log.warning(
                 "%s: %d of %d rows dropped (a missing value in a used column)",
@@ -163,11 +163,12 @@ def load_log(
             frame = frame[keep].reset_index(drop=True)
     if len(frame) == 0:
         raise DatasetError(f"{desc.source}: no row left to use (of {n0} read)")
-    episode = (
-        frame[desc.episode].astype(str).to_numpy()
-        if desc.episode
-        else np.array([str(i) for i in range(len(frame))])
-    )
+    if desc.episode == "@file":
+        episode = frame["__file__"].astype(str).to_numpy()
+    elif desc.episode:
+        episode = frame[desc.episode].astype(str).to_numpy()
+    else:  # independent samples: every row an episode of its own
+        episode = np.array([str(i) for i in range(len(frame))])
     t = _time(desc, frame, episode)
     X = np.column_stack(
         [
@@ -208,13 +209,13 @@ def _read_tables(desc: DataDescription) -> Any:
         except Exception as err:  # pyarrow/pandas parser errors
             msg = str(err).splitlines()[0] if str(err) else type(err).__name__
             raise DatasetError(f"{path}: not a readable table: {msg}") from None
-        absent = [c for c in desc.columns if c not in df.columns]
+        absent = [c for c in desc.columns if c not in df.columns and c != "@file"]
         if absent:
             have = ", ".join(map(str, list(df.columns)[:12]))
             raise DatasetError(
                 f"{path}: no column {absent[0]!r} (named in {desc.source}); columns: {have}"
             )
-        df = df[list(desc.columns)].copy()
+        df = df[[c for c in desc.columns if c != "@file"]].copy()
         df["__file__"] = str(path)
         df["__row__"] = np.arange(2, len(df) + 2)  # the file's line: header is line 1
         parts.append(df)
