@@ -1,0 +1,171 @@
+"""Benchmark: closed-loop plants and the 20-combination sweep on issue 22's three applications.
+
+Prints, from ONE run on this machine (each part with its wall time):
+
+(a) tank (``--plant tank``, python-control): ``rulebases/tank.toml`` untuned and tuned by
+    ``fuzzytune.evaluation.generic.tune_on`` (IAE on the train seeds, with tank.tune.toml)
+    next to a PID tuned on the same train seeds in the same run; train and held-out test IAE.
+    Issue 22's target: tuned fuzzy held-out IAE <= the PID's.
+(b) MountainCarContinuous-v0 (gymnasium): ``rulebases/mountain-car.toml`` untuned and tuned
+    for ``return``; mean return over 100 seeded held-out episodes next to gymnasium's "solved"
+    threshold (90).
+(c) the sweep: every aggregation x defuzzification (20) of each rule file, ranked on auto-MPG's
+    validation rows (RMSE, with linear regression and the train mean), on tank test seeds (IAE)
+    and on mountain-car test seeds (return); the top rows of each.
+
+The machine this runs on is shared: budgets are options (``--budget``, ``--tank-train``,
+``--mc-train``, ``--sweep-episodes``, ``--tank-plant``); the defaults finish in minutes.
+The tank rule file declares no output default: its sweep gives ``valve`` the default 0 (hold
+the valve), since ``min`` aggregation of its rules is empty wherever two of them fire.
+
+Usage::
+
+    PYTHONPATH=$PWD .venv/bin/python benchmarks/bench_plants.py [--parts tank mc sweep]
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from fuzzytune.evaluation.generic import sweep_data, sweep_plant, tune_on
+from fuzzytune.formats.toml import load_rulebase
+
+ROOT = Path(__file__).resolve().parents[1]
+MC = "gymnasium:MountainCarContinuous-v0"
+SOLVED = 90.0
+
+
+def _show(df, columns: list[str], rows: int | None = None) -> None:
+    print(
+        (df if rows is None else df.head(rows))[columns].to_string(index=False, float_format="%.3f")
+    )
+
+
+def tank(args: argparse.Namespace) -> None:
+    rb = load_rulebase(ROOT / "rulebases" / "tank.toml")
+    t0 = time.perf_counter()
+    res = tune_on(
+        rb,
+        plant=args.tank_plant,
+        metric="iae",
+        budget=args.budget,
+        train_episodes=args.tank_train,
+        test_episodes=args.tank_test,
+        progress=False,
+    )
+    dt = time.perf_counter() - t0
+    r = res.result
+    print(
+        f"\n(a) tank: --plant {args.tank_plant}, budget {args.budget}, {args.tank_train} train / "
+        f"{args.tank_test} test seeds; {len(r.names)} parameters, {r.nit} generations, "
+        f"{r.nfev} evaluations; PID gains (kp, ki, kd) = "
+        f"{', '.join(f'{v:.3f}' for v in next(iter(res.baselines.values()), []))}; {dt:.1f} s"
+    )
+    _show(
+        res.table,
+        ["controller", "split", "episodes", "iae", "itae", "overshoot", "settling_time_s"],
+    )
+    test = res.table[res.table["split"] == "test"].set_index("controller")["iae"]
+    fuzzy = float(test[f"{rb.name} tuned"])
+    pid = float(test[next(k for k in test.index if "PID" in k)])
+    print(
+        f"target (issue 22): tuned fuzzy held-out IAE {fuzzy:.3f} <= PID {pid:.3f}: "
+        f"{'MET' if fuzzy <= pid else 'NOT MET'}"
+    )
+
+
+def mountain_car(args: argparse.Namespace) -> None:
+    rb = load_rulebase(ROOT / "rulebases" / "mountain-car.toml")
+    t0 = time.perf_counter()
+    res = tune_on(
+        rb,
+        plant=MC,
+        metric="return",
+        budget=args.budget,
+        train_episodes=args.mc_train,
+        test_episodes=100,
+        progress=False,
+    )
+    dt = time.perf_counter() - t0
+    r = res.result
+    print(
+        f"\n(b) {MC}: budget {args.budget}, {args.mc_train} train seeds, 100 held-out seeds; "
+        f"{len(r.names)} parameters, {r.nit} generations, {r.nfev} evaluations; {dt:.1f} s"
+    )
+    _show(res.table, ["controller", "split", "episodes", "return", "steps"])
+    test = res.table[res.table["split"] == "test"].set_index("controller")["return"]
+    for name in (f"{rb.name} untuned", f"{rb.name} tuned"):
+        v = float(test[name])
+        print(
+            f"target (issue 22): {name}: mean return over 100 held-out episodes {v:.2f} >= "
+            f"{SOLVED:g}: {'MET' if v >= SOLVED else 'NOT MET'}"
+        )
+
+
+def sweeps(args: argparse.Namespace) -> None:
+    print(f"\n(c) sweep: the 20 aggregation x defuzzification combinations, top {args.top} rows")
+    mpg = load_rulebase(ROOT / "rulebases" / "auto-mpg.toml")
+    t0 = time.perf_counter()
+    df = sweep_data(mpg, ROOT / "datasets" / "auto-mpg" / "auto-mpg.data.toml")
+    print(
+        f"auto-MPG, validation rows (RMSE, mpg); {len(df)} rows ranked in "
+        f"{time.perf_counter() - t0:.1f} s"
+    )
+    _show(df, ["rank", "controller", "rows", "rmse", "mae"], args.top)
+    tank_rb = load_rulebase(ROOT / "rulebases" / "tank.toml")
+    if any(o.default is None for o in tank_rb.outputs):
+        # min aggregation of the tank's rules is empty wherever two rules fire: without a
+        # default the engine refuses (one EngineError for the whole sweep); 0 = hold the valve
+        print("tank: outputs without a default get 0 (hold the valve) for the sweep")
+        tank_rb = tank_rb.replace(
+            outputs=tuple(
+                replace(o, default=0.0) if o.default is None else o for o in tank_rb.outputs
+            )
+        )
+    t0 = time.perf_counter()
+    df = sweep_plant(tank_rb, args.tank_plant, episodes=args.sweep_episodes, metric="iae")
+    print(
+        f"tank, {args.sweep_episodes} test seeds (IAE); {len(df)} rows ranked in "
+        f"{time.perf_counter() - t0:.1f} s"
+    )
+    _show(df, ["rank", "controller", "episodes", "iae", "overshoot", "settling_time_s"], args.top)
+    mc_rb = load_rulebase(ROOT / "rulebases" / "mountain-car.toml")
+    t0 = time.perf_counter()
+    df = sweep_plant(mc_rb, MC, episodes=args.sweep_episodes, metric="return")
+    print(
+        f"mountain car, {args.sweep_episodes} test seeds (return); {len(df)} rows ranked in "
+        f"{time.perf_counter() - t0:.1f} s"
+    )
+    _show(df, ["rank", "controller", "episodes", "return", "steps"], args.top)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--parts", nargs="+", default=["tank", "mc", "sweep"], choices=("tank", "mc", "sweep")
+    )
+    ap.add_argument("--budget", default="small", choices=("small", "default", "large"))
+    ap.add_argument(
+        "--tank-plant", default="tank?n_steps=2&hold_s=20", help="the tank's plant spec"
+    )
+    ap.add_argument("--tank-train", type=int, default=3, help="tank train seeds")
+    ap.add_argument("--tank-test", type=int, default=20, help="tank held-out seeds")
+    ap.add_argument("--mc-train", type=int, default=4, help="mountain-car train seeds")
+    ap.add_argument("--sweep-episodes", type=int, default=5, help="plant seeds per combination")
+    ap.add_argument("--top", type=int, default=6)
+    args = ap.parse_args(argv)
+    logging.getLogger("fuzzytune.engines.fast").setLevel(logging.ERROR)
+    t0 = time.perf_counter()
+    parts = {"tank": tank, "mc": mountain_car, "sweep": sweeps}
+    for name in args.parts:
+        parts[name](args)
+    print(f"\ntotal {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
