@@ -16,17 +16,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("fmpy")
-pytest.importorskip("control")
-
-from fuzzytune.errors import PlantError  # noqa: E402
-from fuzzytune.evaluation.generic import FuzzyPolicy  # noqa: E402
-from fuzzytune.formats.toml import load_rulebase  # noqa: E402
-from fuzzytune.plants.base import run_episode  # noqa: E402
-from fuzzytune.plants.fmu import FmuPlant  # noqa: E402
-from fuzzytune.plants.lti import ControlPlant  # noqa: E402
-from fuzzytune.plants.specs import make_plant  # noqa: E402
-from fuzzytune.plants.tank import INFLOW_M3_S, OUTFLOW, tank_system  # noqa: E402
+from fuzzytune.errors import PlantError
+from fuzzytune.evaluation.generic import FuzzyPolicy
+from fuzzytune.formats.toml import load_rulebase
+from fuzzytune.plants.base import run_episode
+from fuzzytune.plants.fmu import FmuPlant
+from fuzzytune.plants.lti import ControlPlant
+from fuzzytune.plants.specs import make_plant
+from fuzzytune.plants.tank import INFLOW_M3_S, OUTFLOW, tank_system
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "tests" / "data" / "fmu"
