@@ -6,6 +6,7 @@ BIN         := $(VENV)/bin
 PIP         := $(BIN)/python -m pip
 STAMP       := $(VENV)/.installed
 LAB_STAMP   := $(VENV)/.installed-lab
+BENCH_STAMP := $(VENV)/.installed-bench
 CONSTRAINTS := constraints.txt
 # Test oracle only (GPL, never imported by the package); it pins numpy<2 but runs on
 # numpy 2, hence --no-deps.
@@ -21,7 +22,8 @@ $(STAMP): pyproject.toml setup.py $(CONSTRAINTS) Makefile
 	$(PIP) install --disable-pip-version-check -c $(CONSTRAINTS) --upgrade pip
 	@echo "==> [3/4] fuzzytune (editable) with every extra and the dev tools: numpy, scipy,"
 	@echo "          pandas, pyarrow, OpenCV, scikit-image, matplotlib, dask, python-can,"
-	@echo "          canopen, scikit-fuzzy, numba; pytest, hypothesis, ruff, mypy, nbclient (~120"
+	@echo "          canopen, scikit-fuzzy, numba, gymnasium, python-control, FMPy; pytest,"
+	@echo "          hypothesis, ruff, mypy, nbclient (~130"
 	@echo "          packages, ~1 GB, exact versions from $(CONSTRAINTS); about a minute from"
 	@echo "          pip's cache, several from the network)"
 	$(PIP) install --disable-pip-version-check -c $(CONSTRAINTS) -e '.[dev]'
@@ -61,7 +63,12 @@ lint: $(STAMP)
 
 format: lint
 
-bench: $(STAMP)
+# The benchmarks' peers (scikit-learn, pyFUME, vega_datasets), pinned like the rest.
+$(BENCH_STAMP): $(STAMP)
+	$(PIP) install --disable-pip-version-check -c $(CONSTRAINTS) -e '.[bench]'
+	touch $(BENCH_STAMP)
+
+bench: $(BENCH_STAMP)
 	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
 
 # Rewrites constraints.txt from a fresh venv holding everything the targets above install.
@@ -71,7 +78,7 @@ lock:
 	$(PYTHON) -m venv $(LOCK_VENV)
 	$(LOCK_VENV)/bin/python -m pip install --disable-pip-version-check --upgrade pip
 	@echo "==> [2/3] the newest releases pyproject.toml allows, every extra (dev, notebooks)"
-	$(LOCK_VENV)/bin/python -m pip install --disable-pip-version-check -e '.[dev,notebooks]'
+	$(LOCK_VENV)/bin/python -m pip install --disable-pip-version-check -e '.[dev,notebooks,bench]'
 	$(LOCK_VENV)/bin/python -m pip install --disable-pip-version-check --no-deps $(ORACLE)
 	@echo "==> [3/3] $(CONSTRAINTS)"
 	{ sed -n '/^#/p' $(CONSTRAINTS); \

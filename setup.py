@@ -23,6 +23,7 @@ EXAMPLES = {
     "heads": ("heads", ("*.toml",)),
     "datasets/vergence-small": ("datasets/vergence-small", ("**/*",)),
     "datasets/sources/oak-d": ("datasets/sources/oak-d", ("*",)),
+    "datasets/auto-mpg": ("datasets/auto-mpg", ("*.csv", "*.toml", "*.md")),
 }
 
 

@@ -32,7 +32,13 @@ INSTALLED_ROOT = Path(__file__).resolve().parent / "_examples"
 CHECKOUT_ROOT = Path(__file__).resolve().parents[1]
 
 # what ``fuzzytune examples DIR`` writes (and a wheel carries), relative to the root
-EXAMPLE_FOLDERS = ("rulebases", "heads", "datasets/vergence-small", "datasets/sources/oak-d")
+EXAMPLE_FOLDERS = (
+    "rulebases",
+    "heads",
+    "datasets/vergence-small",
+    "datasets/sources/oak-d",
+    "datasets/auto-mpg",
+)
 
 FULL_DATASET = "datasets/vergence"
 SMALL_DATASET = "datasets/vergence-small"

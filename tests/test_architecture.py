@@ -25,6 +25,8 @@ LAYERS = {
     "fuzzytune.engines": 2,
     "fuzzytune.observation": 2,
     "fuzzytune.sim": 2,
+    "fuzzytune.tabular": 2,
+    "fuzzytune.plants": 3,
     "fuzzytune.control": 3,
     "fuzzytune.export": 3,
     "fuzzytune.plots": 3,
@@ -50,6 +52,9 @@ OWNERS = {
     "matplotlib": ("fuzzytune.plots",),
     "dask": ("fuzzytune.evaluation",),
     "distributed": ("fuzzytune.evaluation",),
+    "gymnasium": ("fuzzytune.plants.gym",),
+    "control": ("fuzzytune.plants.lti",),
+    "fmpy": ("fuzzytune.plants.fmu",),
 }
 SCIPY_OPTIMIZE_OWNER = "fuzzytune.evaluation.tune"
 

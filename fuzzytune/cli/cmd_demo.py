@@ -47,6 +47,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=min(2, os.cpu_count() or 1),
         help="local processes of the sweep and the tuner",
     )
+    p.add_argument(
+        "--no-apps",
+        action="store_true",
+        help="skip the stages beyond the head (auto-MPG log, water tank, mountain car)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -107,6 +112,27 @@ def run(args: argparse.Namespace) -> int:
             f"{run['steps']} steps at {run['final_theta_deg']:.2f} deg (ground truth "
             f"{run['ground_truth_deg'] or 'unknown'} deg, error {run['final_error_deg']:.2f} deg)"
         )
+    n_stages = len(result.timings_s)
+    if not args.no_apps:
+        from fuzzytune.demo_apps import APP_STAGES, run_apps
+
+        print()
+        print("Beyond the head: the same workflow on a log and on two plants (docs/data.md):")
+
+        def on_app(name: str, detail: str, elapsed_s: float | None) -> None:
+            clock = time.perf_counter() - start
+            k = APP_STAGES.index(name) + 1
+            if elapsed_s is None:
+                print(f"[apps {k}/{len(APP_STAGES)} {clock:6.1f} s] {name}")
+            else:
+                print(f"        done in {elapsed_s:5.1f} s: {detail}")
+            sys.stdout.flush()
+
+        apps = run_apps(args.out, mode="quick" if args.quick else "full", on_stage=on_app)
+        for app in apps:
+            print(f"{app.name} ({app.path}):")
+            print(table(app.table))
+        n_stages += len(apps)
     total = time.perf_counter() - start
-    print(f"all {len(result.timings_s)} stages in {total:.0f} s; report: {result.report}")
+    print(f"all {n_stages} stages in {total:.0f} s; report: {result.report}")
     return 0

@@ -314,25 +314,14 @@ def _tune_baseline(
     spec: str, plant: Any, seeds: Sequence[int], metric: str
 ) -> tuple[Any, list[float]]:
     """The plant's own baseline controller tuned on ``seeds`` (Nelder-Mead from two starts)."""
-    import scipy.optimize
-
-    bounds = np.asarray(plant.baseline_bounds, dtype=float)
+    from fuzzytune.evaluation.tune import minimize_box
 
     def loss(p: FloatArray) -> float:
-        p = np.clip(p, bounds[:, 0], bounds[:, 1])
         eps = [run_episode(plant, plant.baseline(p), s, where=spec) for s in seeds]
         v = plant_scores(eps)[metric]
         return -v if metric == "return" else v
 
-    best: tuple[float, FloatArray] | None = None
-    for start in (0.25, 0.5):
-        x0 = bounds[:, 0] + start * (bounds[:, 1] - bounds[:, 0])
-        res = scipy.optimize.minimize(
-            loss, x0, method="Nelder-Mead", options={"maxfev": 150, "xatol": 1e-4, "fatol": 1e-6}
-        )
-        if best is None or res.fun < best[0]:
-            best = (float(res.fun), np.clip(res.x, bounds[:, 0], bounds[:, 1]))
-    assert best is not None
+    best = minimize_box(loss, plant.baseline_bounds)
     return plant.baseline(best[1]), [float(v) for v in best[1]]
 
 

@@ -832,6 +832,39 @@ def optimize(
     )
 
 
+def minimize_box(
+    loss: Callable[[FloatArray], float],
+    bounds: Sequence[tuple[float, float]],
+    *,
+    starts: Sequence[float] = (0.25, 0.5),
+    maxfev: int = 150,
+) -> tuple[float, FloatArray]:
+    """Nelder-Mead on ``loss`` from points at each share of ``starts`` across the box; the best.
+
+    For the few continuous parameters of a baseline controller (a PID's gains) that a tuning
+    run measures next to the rule base. Parameters are clipped into ``bounds``.
+    """
+    box = np.asarray(bounds, dtype=float)
+
+    def clipped(p: FloatArray) -> float:
+        return float(loss(np.clip(p, box[:, 0], box[:, 1])))
+
+    best: tuple[float, FloatArray] | None = None
+    for share in starts:
+        x0 = box[:, 0] + float(share) * (box[:, 1] - box[:, 0])
+        res = scipy.optimize.minimize(
+            clipped,
+            x0,
+            method="Nelder-Mead",
+            options={"maxfev": int(maxfev), "xatol": 1e-4, "fatol": 1e-6},
+        )
+        if best is None or res.fun < best[0]:
+            best = (float(res.fun), np.clip(res.x, box[:, 0], box[:, 1]))
+    if best is None:
+        raise TuneError("minimize_box: no start given")
+    return best
+
+
 def _polish(
     pmap: ParamMap,
     func: VectorObjective,

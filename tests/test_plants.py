@@ -1,0 +1,167 @@
+"""Plants: the protocol's metrics by hand, python-control integration against exact solutions,
+the tank's physics, gymnasium episodes seeded one by one, specs and their one-line errors."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import pytest
+
+from fuzzytune.errors import PlantError
+from fuzzytune.plants import make_plant, run_episode
+from fuzzytune.plants.base import error_metrics
+from fuzzytune.plants.lti import ControlPlant, nonlinear_system
+from fuzzytune.plants.tank import INFLOW_M3_S, OUTFLOW, TANK_AREA_M2, TankPlant
+
+
+def test_error_metrics_by_hand():
+    t = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    e = np.array([1.0, 0.5, 0.0, -0.2, 0.0])
+    sp = np.ones(5)
+    m = error_metrics(t, e, sp)
+    # trapezoids of |e|: (1 + .5)/2 + (.5 + 0)/2 + (0 + .2)/2 + (.2 + 0)/2
+    assert m["iae"] == pytest.approx(0.75 + 0.25 + 0.1 + 0.1)
+    # t |e|: (0 + .5)/2 + (.5 + 0)/2 + (0 + .6)/2 + (.6 + 0)/2
+    assert m["itae"] == pytest.approx(0.25 + 0.25 + 0.3 + 0.3)
+    assert m["overshoot"] == pytest.approx(0.2)  # past zero by 0.2 of a step of 1
+    assert m["settling_time_s"] == pytest.approx(4.0)  # |e| > 2 % until the last sample
+
+
+def _first_order(tau_s: float):
+    return nonlinear_system(
+        lambda t, x, u, p: [(-x[0] + u[0]) / p["tau"]],
+        lambda t, x, u, p: [x[0]],
+        states=["x"],
+        inputs=["u"],
+        outputs=["y"],
+        params={"tau": tau_s},
+    )
+
+
+def test_control_plant_integrates_a_first_order_lag_exactly_enough():
+    plant = ControlPlant(_first_order(2.0), [0.0], dt_s=0.1, max_steps=50, substeps=2)
+    assert plant.observation_names == ("y",) and plant.action_names == ("u",)
+    plant.reset(0)
+    for k in range(1, 31):
+        y = plant.step({"u": 1.0})[0]["y"]
+        # step response 1 - exp(-t / tau); RK4 error ~ (h / tau)^4 per step
+        assert y == pytest.approx(1.0 - math.exp(-0.1 * k / 2.0), abs=1e-8)
+
+
+def test_control_plant_discrete_system_advances_one_update_per_step():
+    sys_d = nonlinear_system(
+        lambda t, x, u, p: [0.5 * x[0] + u[0]],
+        lambda t, x, u, p: [x[0]],
+        states=["x"],
+        inputs=["u"],
+        outputs=["y"],
+        dt=1,
+    )
+    plant = ControlPlant(sys_d, [8.0], dt_s=1.0, max_steps=5)
+    assert plant.reset(0)["y"] == 8.0
+    assert [plant.step({"u": 1.0})[0]["y"] for _ in range(3)] == [5.0, 3.5, 2.75]
+
+
+def test_tank_holds_its_equilibrium_and_balances_mass():
+    tank = TankPlant(levels_m=(1.0, 1.0), n_steps=1, hold_s=10.0, dt_s=0.5)
+    obs = tank.reset(0)
+    assert obs["h"] == pytest.approx(1.0)
+    assert obs["valve_opening"] == pytest.approx(OUTFLOW / INFLOW_M3_S)
+    for _ in range(10):
+        obs, _ = tank.step({"valve": 0.0})
+    assert obs["h"] == pytest.approx(1.0, abs=1e-12) and obs["rate"] == pytest.approx(
+        0.0, abs=1e-12
+    )
+    # valve shut: A dh/dt = -a sqrt(h)  =>  sqrt(h) = sqrt(h0) - a t / (2 A)
+    tank.reset(0)
+    tank._sys.x = [1.0, 0.0]
+    for _ in range(8):
+        obs, _ = tank.step({"valve": 0.0})
+    want = (1.0 - OUTFLOW * 4.0 / (2 * TANK_AREA_M2)) ** 2
+    assert obs["h"] == pytest.approx(want, rel=1e-6)
+
+
+def test_tank_valve_stops_and_rate_limit():
+    tank = TankPlant(n_steps=1, hold_s=20.0)
+    tank.reset(3)
+    for _ in range(10):
+        obs, _ = tank.step({"valve": 50.0})  # limited to 1/s, opening stops at 1
+    assert obs["valve_opening"] == pytest.approx(1.0)
+    for _ in range(10):
+        obs, _ = tank.step({"valve": -50.0})
+    assert obs["valve_opening"] == pytest.approx(0.0)
+
+
+def test_episodes_are_seeded_one_by_one():
+    tank = make_plant("tank?n_steps=2&hold_s=5")
+
+    def hold(obs):
+        return {"valve": 0.3 * obs["error"]}
+
+    a = run_episode(tank, hold, 7)
+    run_episode(tank, hold, 8)
+    b = run_episode(tank, hold, 7)
+    assert a.metrics == b.metrics
+    assert run_episode(tank, hold, 9).metrics != a.metrics
+
+
+def test_gymnasium_mountain_car_is_reproducible_per_seed():
+    pytest.importorskip("gymnasium")
+    plant = make_plant("gymnasium:MountainCarContinuous-v0")
+    assert plant.observation_names == ("position", "velocity", "reward")
+    assert plant.action_names == ("force",)
+
+    def pump(obs):
+        return {"force": 0.5 if obs["velocity"] > 0 else -0.5}
+
+    a = run_episode(plant, pump, 11, max_steps=60, keep=True)
+    b = run_episode(plant, pump, 11, max_steps=60, keep=True)
+    assert np.array_equal(a.observations["position"], b.observations["position"])
+    # reward: -0.1 * force^2 per step while the flag is not reached
+    assert a.metrics["return"] == pytest.approx(-0.1 * 0.25 * 60, abs=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        ("", r"--plant: expected a plant spec"),
+        ("robot:x", r"unknown plant kind 'robot'"),
+        ("gymnasium:", r"gymnasium needs a target"),
+        ("tank?depth", r"option 'depth' is not key=value"),
+        ("tank?depth=3", r"--plant tank\?depth=3: .*depth"),
+        ("python:no_such_module_xyz:make", r"cannot import 'no_such_module_xyz'"),
+        ("fmu:/nonexistent.fmu", r"/nonexistent\.fmu: no such FMU file"),
+        ("gymnasium:NoSuchEnv-v9", r"gymnasium:NoSuchEnv-v9: cannot make the environment"),
+    ],
+)
+def test_bad_plant_specs_are_one_line(spec, message):
+    with pytest.raises(PlantError, match=message) as info:
+        make_plant(spec)
+    assert "\n" not in str(info.value)
+
+
+def test_python_callable_plant(tmp_path, monkeypatch):
+    (tmp_path / "myplant.py").write_text(
+        "from fuzzytune.plants.tank import TankPlant\n"
+        "def make(hold_s=5.0):\n"
+        "    return TankPlant(n_steps=1, hold_s=hold_s)\n"
+    )
+    monkeypatch.syspath_prepend(str(tmp_path))
+    plant = make_plant("python:myplant:make?hold_s=2")
+    assert plant.max_steps == 4
+    sys.modules.pop("myplant", None)
+
+
+def test_a_diverging_plant_is_named():
+    unstable = nonlinear_system(
+        lambda t, x, u, p: [x[0] * x[0]],
+        lambda t, x, u, p: [x[0]],
+        states=["x"],
+        inputs=["u"],
+        outputs=["y"],
+    )
+    plant = ControlPlant(unstable, [10.0], dt_s=1.0, max_steps=20, name="blow-up")
+    with pytest.raises(PlantError, match="blow-up"):
+        run_episode(plant, lambda obs: {"u": 0.0}, 0, where="blow-up")
