@@ -134,7 +134,7 @@ class TankPlant:
     #: The baseline a tuning run measures next to the rule file, tuned on the same episodes.
     baseline_name = "PID (tuned)"
     #: Bounds of the baseline's parameters (kp, ki, kd).
-    baseline_bounds = ((0.0, 20.0), (0.0, 5.0), (0.0, 20.0))
+    baseline_bounds = ((0.0, 40.0), (0.0, 10.0), (0.0, 5.0))
 
     def baseline(self, params: Any) -> PidController:
         """A :class:`PidController` with gains ``params = (kp, ki, kd)``."""
@@ -143,30 +143,27 @@ class TankPlant:
 
 
 class PidController:
-    """A PID on the tank's ``error`` commanding the valve opening (velocity form, anti-windup).
+    """A PID on the tank's level error, in velocity form: it commands the valve's opening rate.
 
-    ``opening = clip(kp e + ki integral(e) + kd de/dt + bias)``; the action is the rate that
-    reaches that opening within one period, limited like the valve itself. The integral stops
-    while the valve is at a stop (clamping anti-windup).
+    ``valve = kp de/dt + ki e + kd d2e/dt2`` (the derivative of the positional PID
+    ``kp e + ki integral(e) + kd de/dt``), clipped to the valve's rate limit. The velocity
+    form reads what the rule file reads (the level error and its change) and commands the same
+    actuator (the opening rate), and it cannot wind up: the valve's stops hold the opening.
     """
 
-    def __init__(self, kp: float, ki: float, kd: float, *, dt_s: float, bias: float = 0.4) -> None:
+    def __init__(self, kp: float, ki: float, kd: float, *, dt_s: float) -> None:
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
         self.dt_s = float(dt_s)
-        self.bias = float(bias)
         self.reset()
 
     def reset(self) -> None:
-        self._i = 0.0
-        self._e_prev: float | None = None
+        self._e1: float | None = None
+        self._d1: float | None = None
 
     def __call__(self, obs: Mapping[str, float]) -> dict[str, float]:
         e = obs["error"]
-        d = 0.0 if self._e_prev is None else (e - self._e_prev) / self.dt_s
-        self._e_prev = e
-        want = self.kp * e + self.ki * (self._i + e * self.dt_s) + self.kd * d + self.bias
-        if 0.0 < want < 1.0:
-            self._i += e * self.dt_s
-        want = min(max(want, 0.0), 1.0)
-        rate = (want - obs["valve_opening"]) / self.dt_s
+        d = 0.0 if self._e1 is None else (e - self._e1) / self.dt_s
+        dd = 0.0 if self._d1 is None else (d - self._d1) / self.dt_s
+        self._e1, self._d1 = e, d
+        rate = self.kp * d + self.ki * e + self.kd * dd
         return {"valve": float(np.clip(rate, -MAX_VALVE_RATE, MAX_VALVE_RATE))}
