@@ -170,10 +170,10 @@ def test_a_diverging_plant_is_named():
 def test_velocity_pid_by_hand():
     from fuzzytune.plants.tank import PidController
 
-    pid = PidController(2.0, 0.5, 0.1, dt_s=0.5)
+    pid = PidController(0.5, 0.5, 0.1, dt_s=0.5)
     out = [pid({"error": e})["valve"] for e in (1.0, 1.0, 0.5)]
     # valve = kp de/dt + ki e + kd d2e/dt2: de/dt = 0, 0, -1; d2e/dt2 = 0, 0, -2
-    assert out == pytest.approx([0.5, 0.5, 2.0 * -1.0 + 0.5 * 0.5 + 0.1 * -2.0])
+    assert out == pytest.approx([0.5, 0.5, 0.5 * -1.0 + 0.5 * 0.5 + 0.1 * -2.0])
     assert PidController(100.0, 0.0, 0.0, dt_s=0.5)({"error": 1.0})["valve"] == 0.0
     pid.reset()
     assert pid({"error": 3.0})["valve"] == 1.0  # the valve's rate limit
