@@ -14,7 +14,9 @@ Prints, from ONE run on this machine (each part with its wall time):
     and on mountain-car test seeds (return); the top rows of each.
 
 The machine this runs on is shared: budgets are options (``--budget``, ``--tank-train``,
-``--mc-train``, ``--sweep-episodes``, ``--tank-plant``); the defaults finish in minutes.
+``--mc-train``, ``--sweep-episodes``, ``--tank-plant``); the defaults (budget small, tank
+8 train / 50 test seeds, mountain car 4 train seeds, 5 seeds per swept combination) took
+15 min on 2 loaded cores (mountain-car tuning 11 of them).
 The tank rule file declares no output default: its sweep gives ``valve`` the default 0 (hold
 the valve), since ``min`` aggregation of its rules is empty wherever two of them fire.
 
@@ -152,8 +154,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--tank-plant", default="tank?n_steps=2&hold_s=20", help="the tank's plant spec"
     )
-    ap.add_argument("--tank-train", type=int, default=3, help="tank train seeds")
-    ap.add_argument("--tank-test", type=int, default=20, help="tank held-out seeds")
+    ap.add_argument("--tank-train", type=int, default=8, help="tank train seeds")
+    ap.add_argument("--tank-test", type=int, default=50, help="tank held-out seeds")
     ap.add_argument("--mc-train", type=int, default=4, help="mountain-car train seeds")
     ap.add_argument("--sweep-episodes", type=int, default=5, help="plant seeds per combination")
     ap.add_argument("--top", type=int, default=6)
