@@ -151,9 +151,7 @@ def main(argv: list[str] | None = None) -> int:
         "--parts", nargs="+", default=["tank", "mc", "sweep"], choices=("tank", "mc", "sweep")
     )
     ap.add_argument("--budget", default="small", choices=("small", "default", "large"))
-    ap.add_argument(
-        "--tank-plant", default="tank?n_steps=2&hold_s=20", help="the tank's plant spec"
-    )
+    ap.add_argument("--tank-plant", default="tank", help="the tank's plant spec (tune and sweep)")
     ap.add_argument("--tank-train", type=int, default=8, help="tank train seeds")
     ap.add_argument("--tank-test", type=int, default=50, help="tank held-out seeds")
     ap.add_argument("--mc-train", type=int, default=4, help="mountain-car train seeds")
