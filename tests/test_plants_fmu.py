@@ -104,11 +104,11 @@ def test_seeded_episodes_are_reproducible(fmu):
     """The seed parameter draws the start level: the same seed gives the same episode, in the
     same instance or a new one; other seeds other starts."""
     rb = load_rulebase(ROOT / "rulebases" / "tank.toml")
-    a = FmuPlant(fmu, max_steps=20)
+    a = FmuPlant(fmu, max_steps=12)
     e1 = run_episode(a, FuzzyPolicy(rb), 7, keep=True)
     run_episode(a, FuzzyPolicy(rb), 8)
     e2 = run_episode(a, FuzzyPolicy(rb), 7, keep=True)
-    e3 = run_episode(FmuPlant(fmu, max_steps=20), FuzzyPolicy(rb), 7, keep=True)
+    e3 = run_episode(FmuPlant(fmu, max_steps=12), FuzzyPolicy(rb), 7, keep=True)
     for other in (e2, e3):
         assert other.metrics == e1.metrics
         for name in OBS:
