@@ -33,6 +33,9 @@ LAYERS = {
     # the simulator's adapter to the head loop (registers the "sim" camera source): it imports
     # hardware, so it sits at the hardware's layer; hardware never imports it (rule below)
     "fuzzytune.sim.head_cameras": 3,
+    "fuzzytune.tabular": 2,
+    "fuzzytune.plants": 3,
+    "fuzzytune.demo_apps": 5,
     "fuzzytune.control": 3,
     "fuzzytune.export": 3,
     "fuzzytune.plots": 3,
@@ -58,6 +61,9 @@ OWNERS = {
     "matplotlib": ("fuzzytune.plots",),
     "dask": ("fuzzytune.evaluation",),
     "distributed": ("fuzzytune.evaluation",),
+    "gymnasium": ("fuzzytune.plants.gym",),
+    "control": ("fuzzytune.plants.lti",),
+    "fmpy": ("fuzzytune.plants.fmu",),
 }
 SCIPY_OPTIMIZE_OWNER = "fuzzytune.evaluation.tune"
 

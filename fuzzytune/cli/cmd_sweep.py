@@ -10,6 +10,7 @@ from pathlib import Path
 
 from fuzzytune import _files
 from fuzzytune.cli._args import SEED_MAX, int_in, positive_float
+from fuzzytune.cli._generic import add_target_args, run_sweep, wants_generic
 from fuzzytune.errors import FuzzytuneError
 from fuzzytune.spec.model import (
     AGGREGATION_METHODS,
@@ -105,6 +106,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    add_target_args(p)
     p.set_defaults(func=run)
 
 
@@ -127,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
 
     # SIGTERM like Ctrl-C: the workers are stopped, one line, exit 130
     with terminate_as_interrupt():
+        if wants_generic(args):
+            return run_sweep(args)
         return _run(args)
 
 
