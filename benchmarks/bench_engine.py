@@ -49,8 +49,8 @@ from _systems import dense_reference, many_rules, maxima_unambiguous, paper_like
 import fuzzytune  # noqa: E402
 from fuzzytune.engines.fast import FastEngine  # noqa: E402
 from fuzzytune.engines.reference import SkfuzzyEngine, to_skfuzzy  # noqa: E402
-from fuzzytune.spec.mf_kinds import evaluate_mf  # noqa: E402
-from fuzzytune.spec.model import And, Is, Not, Or, Term  # noqa: E402
+from fuzzytune.rulebase.mf_kinds import evaluate_mf  # noqa: E402
+from fuzzytune.rulebase.model import And, Is, Not, Or, Term  # noqa: E402
 
 AGGREGATIONS = ("max", "sum", "min", "probor")
 DEFUZZ = ("centroid", "bisector", "mom", "som", "lom")

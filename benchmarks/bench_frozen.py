@@ -36,7 +36,7 @@ from fuzzytune import frozen
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.export.freeze import freeze
 from fuzzytune.formats.toml import load_rulebase
-from fuzzytune.spec.model import And, Is, RuleBase
+from fuzzytune.rulebase.model import And, Is, RuleBase
 
 RULEFILE = Path(__file__).resolve().parents[1] / "rulebases" / "vergence-paper.toml"
 HISTORY = RULEFILE.with_name("vergence-history.toml")

@@ -16,7 +16,7 @@ __version__ = "0.1.0"
 
 # public name -> "module:attribute"
 _LAZY = {
-    "RuleBase": "fuzzytune.spec.model:RuleBase",
+    "RuleBase": "fuzzytune.rulebase.model:RuleBase",
     "errors": "fuzzytune.errors:",
     "evaluate": "fuzzytune.engines.fast:evaluate",
     "freeze": "fuzzytune.export.freeze:freeze",

@@ -35,7 +35,7 @@ APP_STAGES = ("auto-mpg", "tank", "mountain-car")
 SOLVED_RETURN = 90.0
 
 #: Budgets per demo mode: (tuning budget, train episodes, held-out episodes).
-BUDGETS = {
+BUDGETS: dict[str, dict[str, Any]] = {
     "full": {"mpg": "small", "tank_train": 3, "tank_test": 10, "car_test": 20},
     "quick": {"mpg": "small", "tank_train": 2, "tank_test": 4, "car_test": 5},
 }

@@ -14,7 +14,7 @@ from __future__ import annotations
 import fuzzylite as fl
 import numpy as np
 
-from fuzzytune.spec.model import And, Is, Not, Or, RuleBase, Term
+from fuzzytune.rulebase.model import And, Is, Not, Or, RuleBase, Term
 
 _TNORM = {
     "min": fl.Minimum,

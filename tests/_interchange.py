@@ -12,8 +12,8 @@ from _systems import random_rulebase
 
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.formats.toml import load_rulebase
-from fuzzytune.spec.model import And, Is, Not, Or, Rule, RuleBase, Term
-from fuzzytune.spec.validate import check, errors
+from fuzzytune.rulebase.model import And, Is, Not, Or, Rule, RuleBase, Term
+from fuzzytune.rulebase.validate import check, errors
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parent / "data" / "interchange"

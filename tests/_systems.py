@@ -13,8 +13,8 @@ import itertools
 
 import numpy as np
 
-from fuzzytune.spec.mf_kinds import INPUT_KINDS, evaluate_term
-from fuzzytune.spec.model import And, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.mf_kinds import INPUT_KINDS, evaluate_term
+from fuzzytune.rulebase.model import And, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
 
 ZNCC_TERMS = ("very_low", "low", "average", "high", "very_high")
 DEPTH_TERMS = ("very_near", "near", "average", "far", "very_far")

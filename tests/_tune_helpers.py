@@ -8,7 +8,7 @@ import numpy as np
 
 from fuzzytune.evaluation.objectives import TuneData
 from fuzzytune.evaluation.replay import SweepTable
-from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.model import Is, Methods, Rule, RuleBase, Term, Variable
 
 GT_DEG = 5.0
 F_PX = 100.0

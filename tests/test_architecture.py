@@ -17,7 +17,8 @@ LAYERS = {
     "fuzzytune.resources": 0,
     "fuzzytune._files": 0,
     "fuzzytune": 0,  # the package __init__ (lazy re-exports only)
-    "fuzzytune.spec": 1,
+    "fuzzytune.rulebase": 1,
+    "fuzzytune.spec": 1,  # the deprecated alias of fuzzytune.rulebase (one release)
     "fuzzytune.vision": 1,
     "fuzzytune.recordings": 1,
     "fuzzytune.frozen": 1,

@@ -495,9 +495,7 @@ def test_a_full_disk_while_recording_keeps_whole_rows_and_names_the_file(tmp_pat
         ('[heads]\ntrain = ["h"]\n', "heads.test: names no head"),
     ],
 )
-# sweep/tune --recordings DATASET do not surface a broken split.toml yet (the catalog's
-# selection falls back to "does not list these recordings"): reported to the cli helper
-@pytest.mark.parametrize("command", ["recordings list"])
+@pytest.mark.parametrize("command", ["recordings list", "sweep", "tune"])
 def test_a_split_file_naming_no_heads_is_refused_by_every_command(
     tmp_path, capsys, heads, needle, command
 ):

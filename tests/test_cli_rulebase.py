@@ -303,7 +303,7 @@ def test_rule_table_plot_lists_sentences_that_fit_no_grid():
     """Issue 12: sentence-only rule files gave an empty grid; now every rule is shown."""
     from fuzzytune.formats.toml import load_rulebase, loads_rulebase
     from fuzzytune.plots.rulebase import plot_rule_table
-    from fuzzytune.spec.grammar import format_rule
+    from fuzzytune.rulebase.grammar import format_rule
 
     tipping = ROOT / "rulebases" / "tipping-tri.toml"
     rb = load_rulebase(tipping)

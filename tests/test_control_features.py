@@ -16,7 +16,7 @@ from fuzzytune.control.features import (
     resolve_features,
 )
 from fuzzytune.errors import EngineError, SpecError
-from fuzzytune.spec.model import Variable
+from fuzzytune.rulebase.model import Variable
 
 
 def _batch(theta, zncc, depth=None, disparity=None, active=None):

@@ -11,7 +11,7 @@ from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import SpecError
 from fuzzytune.evaluation.replay import ReplayConfig, SweepTable, replay, start_angles_deg
 from fuzzytune.formats.toml import load_rulebase
-from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.model import Is, Methods, Rule, RuleBase, Term, Variable
 
 PAPER = "rulebases/vergence-paper.toml"
 

@@ -9,7 +9,7 @@ import pytest
 from _engine_bound import needs_kernel
 
 from fuzzytune.engines.fast import FastEngine, evaluate
-from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.model import Is, Methods, Rule, RuleBase, Term, Variable
 
 ALWAYS = Variable("x", (0.0, 1.0), terms=(Term("any", "trap", {"a": 0, "b": 0, "c": 1, "d": 1}),))
 
@@ -248,7 +248,7 @@ def test_probor_or_keeps_tiny_memberships():
         ),
     )
     y = Variable("y", (0.0, 10.0), terms=(tri("t", 0, 5, 10),), default=-1.0)
-    from fuzzytune.spec.model import Or
+    from fuzzytune.rulebase.model import Or
 
     rule = Rule(Or((Is("x", "a"), Is("x", "b"))), (("y", "t"),))
     rb = RuleBase("tiny-or", (x,), (y,), (rule,), Methods(or_="probor"))

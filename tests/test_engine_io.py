@@ -183,8 +183,8 @@ def test_convenience_and_package_export():
 
 
 def test_memberships_in_unit_interval_and_match_mf_kinds():
-    """Vectorized term blocks equal fuzzytune.spec.mf_kinds.evaluate_mf."""
-    from fuzzytune.spec.mf_kinds import evaluate_mf
+    """Vectorized term blocks equal fuzzytune.rulebase.mf_kinds.evaluate_mf."""
+    from fuzzytune.rulebase.mf_kinds import evaluate_mf
 
     rb = tri_system()
     x = np.column_stack([np.linspace(0, 10, 101), np.linspace(-1, 1, 101)])

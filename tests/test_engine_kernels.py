@@ -30,7 +30,7 @@ from fuzzytune.engines import _kernels
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.engines.sampled import SampledSet
 from fuzzytune.errors import EngineError
-from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.model import Is, Methods, Rule, RuleBase, Term, Variable
 
 pytestmark = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba is not installed")
 

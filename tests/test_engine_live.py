@@ -15,7 +15,7 @@ from fuzzytune.engines import fast
 from fuzzytune.engines.fast import FastEngine, cached_engine
 from fuzzytune.errors import EngineError
 from fuzzytune.formats.toml import load_rulebase
-from fuzzytune.spec.model import And, Is, Methods, Not, Rule, RuleBase, Variable
+from fuzzytune.rulebase.model import And, Is, Methods, Not, Rule, RuleBase, Variable
 
 ROOT = Path(__file__).resolve().parents[1]
 FILES = sorted((ROOT / "rulebases").glob("*.toml"))

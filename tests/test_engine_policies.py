@@ -10,7 +10,7 @@ from _systems import gap_system, paper_like, tri_system, wide_tri_system
 
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import EngineError
-from fuzzytune.spec.model import Variable
+from fuzzytune.rulebase.model import Variable
 
 
 @pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])

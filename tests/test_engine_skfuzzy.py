@@ -146,7 +146,7 @@ def test_no_rule_fired_maps_to_default_in_both_modes():
 
 def test_not_of_a_compound_antecedent():
     """``not (a and b)`` translates to scikit-fuzzy's ``~(a & b)`` and evaluates alike."""
-    from fuzzytune.spec.model import And, Is, Not, Rule
+    from fuzzytune.rulebase.model import And, Is, Not, Rule
 
     rb = tri_system()
     extra = Rule(Not(And((Is("x", "lo"), Is("y", "pos")))), (("z", "large"),), 0.9)

@@ -16,8 +16,8 @@ from fuzzytune.engines.fast import FastEngine
 from fuzzytune.engines.reference import to_skfuzzy
 from fuzzytune.errors import EngineError
 from fuzzytune.formats.toml import load_rulebase
-from fuzzytune.spec.mf_kinds import evaluate_term
-from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.mf_kinds import evaluate_term
+from fuzzytune.rulebase.model import Is, Methods, Rule, RuleBase, Term, Variable
 
 DATA = Path(__file__).parent / "data" / "rulebases"
 

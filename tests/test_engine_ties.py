@@ -17,7 +17,7 @@ from _systems import dense_reference, many_rules, maxima_unambiguous
 
 from fuzzytune.engines.fast import FastEngine, evaluate
 from fuzzytune.formats.toml import load_rulebase
-from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.model import Is, Methods, Rule, RuleBase, Term, Variable
 
 ROOT = Path(__file__).resolve().parents[1]
 ALWAYS = Variable("x", (0.0, 1.0), terms=(Term("any", "trap", {"a": 0, "b": 0, "c": 1, "d": 1}),))

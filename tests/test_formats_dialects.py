@@ -24,7 +24,7 @@ from fuzzytune.engines.fast import FastEngine
 from fuzzytune.formats.fcl import fcl_to_toml, loads_fcl
 from fuzzytune.formats.fis import fis_to_toml, load_fis, loads_fis
 from fuzzytune.formats.toml import loads_rulebase
-from fuzzytune.spec.model import And, Is, Or, Rule
+from fuzzytune.rulebase.model import And, Is, Or, Rule
 
 # ---------------------------------------------------------------------------------------------
 # jFuzzyLogic

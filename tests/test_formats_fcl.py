@@ -30,8 +30,8 @@ from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import FuzzytuneError, SpecError
 from fuzzytune.formats.fcl import dumps_fcl, fcl_to_toml, load_fcl, loads_fcl
 from fuzzytune.formats.toml import loads_rulebase
-from fuzzytune.spec.mf_kinds import evaluate_mf
-from fuzzytune.spec.model import And, Is, Not, Rule
+from fuzzytune.rulebase.mf_kinds import evaluate_mf
+from fuzzytune.rulebase.model import And, Is, Not, Rule
 
 TIPPER = (DATA / "tipper.fcl").read_text()
 

@@ -29,7 +29,7 @@ from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import FuzzytuneError, SpecError
 from fuzzytune.formats.fis import dumps_fis, fis_to_toml, load_fis, loads_fis
 from fuzzytune.formats.toml import load_rulebase, loads_rulebase
-from fuzzytune.spec.model import And, Is, Or, Rule
+from fuzzytune.rulebase.model import And, Is, Or, Rule
 
 DEMOS = ["tipper", "shower", "mam21"]
 

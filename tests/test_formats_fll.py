@@ -33,7 +33,7 @@ from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import FuzzytuneError, SpecError
 from fuzzytune.formats.fll import dumps_fll, fll_to_toml, load_fll, loads_fll
 from fuzzytune.formats.toml import loads_rulebase
-from fuzzytune.spec.model import And, Is, Not, Rule
+from fuzzytune.rulebase.model import And, Is, Not, Rule
 
 EXAMPLES = fuzzylite_examples()
 #: every example fuzzytune refuses, and why (the reason is in the one-line message)
@@ -316,7 +316,7 @@ def test_export_refuses_hedge_names_and_non_dual_negation():
 
 
 def test_random_cases_cover_every_mf_kind():
-    from fuzzytune.spec.mf_kinds import MF_KINDS
+    from fuzzytune.rulebase.mf_kinds import MF_KINDS
 
     kinds = {
         t.kind

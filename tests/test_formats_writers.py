@@ -18,7 +18,7 @@ from fuzzytune.formats.fcl import APPROX_CHECK_POINTS, dumps_fcl, loads_fcl
 from fuzzytune.formats.fis import dumps_fis, loads_fis
 from fuzzytune.formats.fll import dumps_fll, loads_fll
 from fuzzytune.formats.toml import dumps_rulebase, load_rulebase, loads_rulebase
-from fuzzytune.spec.mf_kinds import evaluate_term
+from fuzzytune.rulebase.mf_kinds import evaluate_term
 
 FIXTURES = Path(__file__).resolve().parent / "data" / "rulebases"
 

@@ -26,7 +26,7 @@ from fuzzytune.export.freeze import (
     rulebase_from_description,
 )
 from fuzzytune.formats.toml import load_rulebase
-from fuzzytune.spec.model import And, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.model import And, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
 
 PAPER = Path(__file__).resolve().parents[1] / "rulebases" / "vergence-paper.toml"
 

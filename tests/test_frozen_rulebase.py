@@ -198,7 +198,7 @@ def test_rule_base_runtime_needs_numpy_and_the_kernel_only(paper_rules):
         f"""
         import importlib.abc, sys
         BLOCKED = ("skfuzzy", "scipy", "tomlkit", "pandas", "matplotlib", "numba")
-        OURS = ("fuzzytune.spec", "fuzzytune.engines.fast", "fuzzytune.formats")
+        OURS = ("fuzzytune.rulebase", "fuzzytune.engines.fast", "fuzzytune.formats")
 
         class Block(importlib.abc.MetaPathFinder):
             def find_spec(self, name, path=None, target=None):

@@ -7,7 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fuzzytune.errors import SpecError
-from fuzzytune.spec.grammar import (
+from fuzzytune.rulebase.grammar import (
     MAX_DEPTH,
     format_expr,
     format_rule,
@@ -16,7 +16,7 @@ from fuzzytune.spec.grammar import (
     parse_rule,
     tokenize,
 )
-from fuzzytune.spec.model import And, Is, Not, Or, Rule
+from fuzzytune.rulebase.model import And, Is, Not, Or, Rule
 
 
 def test_brief_example_tree():

@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fuzzytune.errors import SpecError
-from fuzzytune.spec.mf_kinds import (
+from fuzzytune.rulebase.mf_kinds import (
     INPUT_KINDS,
     MF_KINDS,
     evaluate_mf,
@@ -20,7 +20,7 @@ from fuzzytune.spec.mf_kinds import (
     sugeno_value,
     term_peak,
 )
-from fuzzytune.spec.model import Term
+from fuzzytune.rulebase.model import Term
 
 X = np.linspace(-3.0, 3.0, 1201)
 

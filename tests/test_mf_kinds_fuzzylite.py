@@ -14,9 +14,9 @@ from _fuzzylite import fuzzylite_engine, fuzzylite_evaluate
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.formats.fis import dumps_fis, loads_fis
 from fuzzytune.formats.fll import dumps_fll, loads_fll
-from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_mf
-from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
-from fuzzytune.spec.validate import check, errors
+from fuzzytune.rulebase.mf_kinds import MF_KINDS, evaluate_mf
+from fuzzytune.rulebase.model import Is, Methods, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.validate import check, errors
 
 X = np.linspace(-3.0, 3.0, 2401)
 

@@ -1,5 +1,5 @@
-"""fuzzylite's t-norms and s-norms (fuzzytune.spec.norms) against pyfuzzylite's Norm classes (the
-test oracle, GPL: tests only), in the engine against a pyfuzzylite engine, and through the
+"""fuzzylite's t-norms and s-norms (fuzzytune.rulebase.norms) against pyfuzzylite's Norm classes
+(the test oracle, GPL: tests only), in the engine against a pyfuzzylite engine, and through the
 formats."""
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from fuzzytune.engines.reference import SkfuzzyEngine
 from fuzzytune.formats.fcl import dumps_fcl, loads_fcl
 from fuzzytune.formats.fis import dumps_fis, loads_fis
 from fuzzytune.formats.fll import dumps_fll, loads_fll
-from fuzzytune.spec.model import (
+from fuzzytune.rulebase.model import (
     AND_METHODS,
     OR_METHODS,
     And,
@@ -29,7 +29,7 @@ from fuzzytune.spec.model import (
     Term,
     Variable,
 )
-from fuzzytune.spec.norms import SNORMS, TNORMS, norm
+from fuzzytune.rulebase.norms import SNORMS, TNORMS, norm
 
 ORACLE = {
     "min": fl.Minimum,

@@ -18,7 +18,7 @@ from fuzzytune.plots.rulebase import (
     plot_variables,
     save_rulebase_plots,
 )
-from fuzzytune.spec.model import Is, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.model import Is, Rule, RuleBase, Term, Variable
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = load_rulebase(ROOT / "rulebases" / "vergence-paper.toml")
@@ -129,7 +129,7 @@ def test_save_rulebase_plots(tmp_path):
 def test_plot_rule_table_sentence_only_lists_every_rule():
     """A rule file whose rules fit no grid (or-sentences) gets its rules listed, not an empty
     grid: one text per rule, the formatted sentence, coloured by the output term."""
-    from fuzzytune.spec.grammar import format_rule
+    from fuzzytune.rulebase.grammar import format_rule
 
     rb = load_rulebase(ROOT / "rulebases" / "tipping-tri.toml")
     fig = plot_rule_table(rb)

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from fuzzytune.plots.sweep import plot_method_heatmap
-from fuzzytune.spec.model import AGGREGATION_METHODS, MAMDANI_DEFUZZIFICATION
+from fuzzytune.rulebase.model import AGGREGATION_METHODS, MAMDANI_DEFUZZIFICATION
 
 
 def _episodes(success: float) -> pd.DataFrame:

@@ -39,3 +39,25 @@ def test_the_workflow_names_are_public():
     assert {"load_rulebase", "RuleBase", "evaluate", "sweep", "tune", "freeze", "errors"} <= set(
         fuzzytune.__all__
     )
+
+
+def test_the_old_spec_path_still_imports_with_a_deprecation_warning():
+    """``fuzzytune.spec`` was renamed ``fuzzytune.rulebase``; the old path works for a release."""
+    import subprocess
+    import sys
+
+    code = (
+        "import warnings; warnings.simplefilter('error', DeprecationWarning)\n"
+        "try:\n"
+        "    import fuzzytune.spec.model\n"
+        "except DeprecationWarning as w:\n"
+        "    print('warned:', w)\n"
+        "warnings.simplefilter('ignore')\n"
+        "import fuzzytune.spec.model as old, fuzzytune.rulebase.model as new\n"
+        "from fuzzytune.spec.validate import check\n"
+        "import fuzzytune.rulebase.validate as v\n"
+        "print(old is new, check is v.check)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "warned: fuzzytune.spec is deprecated" in out.stdout
+    assert out.stdout.strip().endswith("True True")

@@ -21,7 +21,7 @@ from fuzzytune.formats.toml import (
     loads_rulebase,
     save_rulebase,
 )
-from fuzzytune.spec.model import And, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.model import And, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
 
 ROOT = Path(__file__).resolve().parents[1]
 RULEBASES = sorted(

@@ -263,7 +263,7 @@ def test_disparity_input_rule_base_skips_sweeps_without_disparity():
     """A rule base fed by the disparity runs only on sweeps that measured it."""
     import dataclasses
 
-    from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
+    from fuzzytune.rulebase.model import Is, Methods, Rule, RuleBase, Term, Variable
 
     d_in = Variable(
         "disparity_px",

@@ -147,7 +147,8 @@ def test_auto_mpg_is_the_matlab_split():
         ),
         (
             "x,y\n1,2\n",
-            '[data]\nfiles = ["log.csv"]\nepisode = "@file"\n[inputs]\nx = { column = "x", op = "rate" }\n',
+            '[data]\nfiles = ["log.csv"]\nepisode = "@file"\n'
+            '[inputs]\nx = { column = "x", op = "rate" }\n',
             r"inputs\.x\.op: rate needs time: give data\.time",
         ),
         (

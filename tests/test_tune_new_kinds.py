@@ -15,7 +15,7 @@ from fuzzytune.evaluation._params import (
     rulebase_hash,
 )
 from fuzzytune.formats.toml import load_rulebase
-from fuzzytune.spec.validate import check, errors
+from fuzzytune.rulebase.validate import check, errors
 
 DATA = Path(__file__).resolve().parent / "data" / "rulebases"
 SUGENO3 = load_rulebase(DATA / "sugeno3.toml")

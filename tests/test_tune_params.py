@@ -18,7 +18,7 @@ from fuzzytune.evaluation._params import (
     spec_hash,
 )
 from fuzzytune.formats.toml import load_rulebase
-from fuzzytune.spec.mf_kinds import MF_KINDS
+from fuzzytune.rulebase.mf_kinds import MF_KINDS
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "rulebases" / "vergence-paper.toml"

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from fuzzytune.spec.model import And, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
-from fuzzytune.spec.validate import check, errors, line_for
+from fuzzytune.rulebase.model import And, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.validate import check, errors, line_for
 
 
 def tri(name, a, b, c):

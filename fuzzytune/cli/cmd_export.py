@@ -28,7 +28,7 @@ from pathlib import Path
 
 from fuzzytune import _files
 from fuzzytune.cli._args import SEED_MAX, int_in
-from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
+from fuzzytune.rulebase.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS
 
 EXIT_CHECK_FAILED = 1
 INTERCHANGE = ("fis", "fll", "fcl")

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 from fuzzytune import _files
 from fuzzytune.errors import DatasetError, Issue, SpecError
-from fuzzytune.spec.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS, RuleBase
+from fuzzytune.rulebase.model import AGGREGATION_METHODS, DEFUZZIFICATION_METHODS, RuleBase
 
 if TYPE_CHECKING:  # numpy is imported by the commands that compute, not for --help
     import numpy as np
@@ -329,7 +329,7 @@ def _fmt(x: float) -> str:
 
 
 def _explain_rows(rb: RuleBase, firing: np.ndarray, point: int) -> list[tuple[int, float, str]]:
-    from fuzzytune.spec.grammar import format_rule
+    from fuzzytune.rulebase.grammar import format_rule
 
     return [(i, float(firing[point, i]), format_rule(r)) for i, r in enumerate(rb.rules)]
 

@@ -12,7 +12,7 @@ from fuzzytune import _files
 from fuzzytune.cli._args import SEED_MAX, int_in, positive_float
 from fuzzytune.cli._generic import add_target_args, run_sweep, wants_generic
 from fuzzytune.errors import FuzzytuneError
-from fuzzytune.spec.model import (
+from fuzzytune.rulebase.model import (
     AGGREGATION_METHODS,
     DEFUZZIFICATION_METHODS,
     MAMDANI_DEFUZZIFICATION,

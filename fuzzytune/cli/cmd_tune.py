@@ -138,11 +138,10 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from fuzzytune.cli._generic import run_tune, wants_generic
     from fuzzytune.errors import TuneError
     from fuzzytune.evaluation.report import markdown_table
     from fuzzytune.evaluation.tune import tune
-
-    from fuzzytune.cli._generic import run_tune, wants_generic
 
     if wants_generic(args):
         return run_tune(args)

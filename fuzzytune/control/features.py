@@ -61,7 +61,7 @@ import numpy as np
 from fuzzytune._typing import FloatArray
 from fuzzytune.control.base import ObservationBatch
 from fuzzytune.errors import EngineError, SpecError
-from fuzzytune.spec.model import Variable
+from fuzzytune.rulebase.model import Variable
 
 __all__ = [
     "Feature",

@@ -17,7 +17,7 @@ from fuzzytune.control.base import BatchMixin, EpisodeContext, ObservationBatch
 from fuzzytune.control.features import History, feature_matrix, resolve_features
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import SpecError
-from fuzzytune.spec.model import RuleBase
+from fuzzytune.rulebase.model import RuleBase
 
 __all__ = ["FuzzyController"]
 

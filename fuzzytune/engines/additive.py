@@ -17,8 +17,8 @@ import numpy as np
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.firing import corners
-from fuzzytune.spec.mf_kinds import evaluate_term
-from fuzzytune.spec.model import Term
+from fuzzytune.rulebase.mf_kinds import evaluate_term
+from fuzzytune.rulebase.model import Term
 
 __all__ = ["AdditiveMoments"]
 

@@ -88,7 +88,7 @@ from fuzzytune.engines.inputs import InputPolicies, as_array, as_count, to_matri
 from fuzzytune.engines.live import LivePath
 from fuzzytune.engines.outputs import Output
 from fuzzytune.errors import EngineError
-from fuzzytune.spec.model import (
+from fuzzytune.rulebase.model import (
     AGGREGATION_METHODS,
     AND_METHODS,
     DEFUZZIFICATION_METHODS,
@@ -221,7 +221,7 @@ def _check_choice(what: str, value: str, known: tuple[str, ...]) -> str:
 
 
 class FastEngine:
-    """Vectorized Mamdani evaluator of a :class:`~fuzzytune.spec.model.RuleBase`.
+    """Vectorized Mamdani evaluator of a :class:`~fuzzytune.rulebase.model.RuleBase`.
 
     Parameters
     ----------
@@ -254,7 +254,7 @@ class FastEngine:
 
     Examples
     --------
-    >>> from fuzzytune.spec.model import Is, Methods, Rule, RuleBase, Term, Variable
+    >>> from fuzzytune.rulebase.model import Is, Methods, Rule, RuleBase, Term, Variable
     >>> x = Variable("x", (0.0, 1.0), terms=(Term("lo", "tri", {"a": 0, "b": 0, "c": 1}),
     ...                                    Term("hi", "tri", {"a": 0, "b": 1, "c": 1})))
     >>> y = Variable("y", (0.0, 10.0), terms=(Term("s", "tri", {"a": 0, "b": 0, "c": 10}),
@@ -660,7 +660,7 @@ def evaluate(
 
     Examples
     --------
-    >>> from fuzzytune.spec.model import Is, Rule, RuleBase, Term, Variable
+    >>> from fuzzytune.rulebase.model import Is, Rule, RuleBase, Term, Variable
     >>> every = Term("any", "trap", {"a": 0, "b": 0, "c": 1, "d": 1})
     >>> x = Variable("x", (0.0, 1.0), terms=(every,))
     >>> y = Variable("y", (0.0, 4.0), terms=(Term("mid", "tri", {"a": 1, "b": 2, "c": 3}),))

@@ -2,9 +2,9 @@
 
 Semantics (``docs/engine.md``): every input term is evaluated once per point (gauss and
 trap/tri terms in vectorised blocks, other kinds through
-:func:`~fuzzytune.spec.mf_kinds.evaluate_term`); a rule's strength is its antecedent under
+:func:`~fuzzytune.rulebase.mf_kinds.evaluate_term`); a rule's strength is its antecedent under
 the rule base's AND (min | prod | fuzzylite's t-norms) and OR (max | probor | fuzzylite's
-s-norms: :mod:`fuzzytune.spec.norms`), ``not x = 1 - x``, times the rule's
+s-norms: :mod:`fuzzytune.rulebase.norms`), ``not x = 1 - x``, times the rule's
 weight.
 """
 
@@ -18,9 +18,9 @@ import numpy as np
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.definitions import PIECEWISE_LINEAR_KINDS
 from fuzzytune.errors import EngineError
-from fuzzytune.spec.mf_kinds import MF_KINDS, evaluate_term
-from fuzzytune.spec.model import And, Expr, Is, Not, Or, RuleBase, Term, Variable
-from fuzzytune.spec.norms import norm
+from fuzzytune.rulebase.mf_kinds import MF_KINDS, evaluate_term
+from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, RuleBase, Term, Variable
+from fuzzytune.rulebase.norms import norm
 
 __all__ = ["MembershipBlocks", "Antecedents", "corners", "inverse_widths", "trap_eval", "atoms"]
 
@@ -40,7 +40,7 @@ def trap_eval(
     """Trapezoid memberships with ``mf_kinds`` conventions; parameters broadcast against x.
 
     ``inv_up = 1 / (b - a)`` (0 for a vertical edge), ``inv_down = 1 / (d - c)`` likewise;
-    the plateau ``[b, c]`` is closed, as in :mod:`fuzzytune.spec.mf_kinds`.
+    the plateau ``[b, c]`` is closed, as in :mod:`fuzzytune.rulebase.mf_kinds`.
     """
     up = np.where(x >= b, 1.0, (x - a) * inv_up)
     down = np.where(x <= c, 1.0, (d - x) * inv_down)
@@ -144,7 +144,8 @@ class Antecedents:
     def __init__(self, rb: RuleBase, columns: dict[tuple[str, str], int], n_terms: int) -> None:
         self.and_prod = rb.methods.and_ == "prod"
         self.or_probor = rb.methods.or_ == "probor"
-        # fuzzylite's norms (fuzzytune.spec.norms), folded left to right; None: min/prod, max/probor
+        # fuzzylite's norms (fuzzytune.rulebase.norms), folded left to right;
+        # None: min/prod, max/probor
         self.and_norm = None if rb.methods.and_ in ("min", "prod") else norm(rb.methods.and_)
         self.or_norm = None if rb.methods.or_ in ("max", "probor") else norm(rb.methods.or_)
         self.n_terms = n_terms

@@ -20,7 +20,7 @@ from fuzzytune._typing import FloatArray
 from fuzzytune.engines.definitions import PIECEWISE_LINEAR_KINDS
 from fuzzytune.engines.firing import Antecedents, corners
 from fuzzytune.engines.outputs import Output, kernels
-from fuzzytune.spec.model import RuleBase
+from fuzzytune.rulebase.model import RuleBase
 
 __all__ = ["LivePath"]
 

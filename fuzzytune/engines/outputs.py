@@ -29,8 +29,8 @@ from fuzzytune.engines.firing import corners
 from fuzzytune.engines.sampled import SampledSet
 from fuzzytune.engines.weighted import WEIGHTED_MODES, WeightedOutput
 from fuzzytune.errors import EngineError
-from fuzzytune.spec.mf_kinds import MF_KINDS
-from fuzzytune.spec.model import RuleBase, Variable
+from fuzzytune.rulebase.mf_kinds import MF_KINDS
+from fuzzytune.rulebase.model import RuleBase, Variable
 
 __all__ = ["Output", "kernels"]
 

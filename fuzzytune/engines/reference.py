@@ -32,9 +32,9 @@ from skfuzzy.defuzzify.exceptions import DefuzzifyError
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import EngineError
-from fuzzytune.spec.mf_kinds import evaluate_term
-from fuzzytune.spec.model import And, Expr, Is, Not, RuleBase
-from fuzzytune.spec.norms import norm
+from fuzzytune.rulebase.mf_kinds import evaluate_term
+from fuzzytune.rulebase.model import And, Expr, Is, Not, RuleBase
+from fuzzytune.rulebase.norms import norm
 
 __all__ = ["to_skfuzzy", "SkfuzzyEngine"]
 

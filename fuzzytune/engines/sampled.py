@@ -35,8 +35,8 @@ import numpy as np
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.definitions import MAX_RTOL
-from fuzzytune.spec.mf_kinds import evaluate_term
-from fuzzytune.spec.model import Term
+from fuzzytune.rulebase.mf_kinds import evaluate_term
+from fuzzytune.rulebase.model import Term
 
 __all__ = ["SampledSet", "defuzzify_samples"]
 

@@ -26,7 +26,7 @@ import numpy as np
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.definitions import MAX_RTOL
 from fuzzytune.errors import EngineError
-from fuzzytune.spec.model import Term
+from fuzzytune.rulebase.model import Term
 
 __all__ = ["WeightedOutput", "WEIGHTED_MODES"]
 

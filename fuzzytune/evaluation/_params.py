@@ -2,7 +2,7 @@
 
 A tuning spec says what the optimiser may change in a rule base, within which bounds, and
 which numbers are tied to others. :class:`ParamMap` turns that into a flat vector ``x``
-(what ``scipy.optimize`` sees) and back into a :class:`~fuzzytune.spec.model.RuleBase`.
+(what ``scipy.optimize`` sees) and back into a :class:`~fuzzytune.rulebase.model.RuleBase`.
 
 Parameter paths
 ---------------
@@ -110,8 +110,8 @@ import numpy as np
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.errors import TuneError
-from fuzzytune.spec.mf_kinds import MF_KINDS
-from fuzzytune.spec.model import (
+from fuzzytune.rulebase.mf_kinds import MF_KINDS
+from fuzzytune.rulebase.model import (
     AGGREGATION_METHODS,
     DEFUZZIFICATION_METHODS,
     Rule,

@@ -41,11 +41,11 @@ from typing import Any
 import numpy as np
 
 from fuzzytune._typing import FloatArray
-from fuzzytune.engines.fast import FastEngine
-from fuzzytune.errors import TuneError
+from fuzzytune.engines.fast import FastEngine, folded_default_warnings
+from fuzzytune.errors import EngineError, TuneError
 from fuzzytune.plants.base import METRICS, check_names, run_episode
 from fuzzytune.plants.specs import make_plant
-from fuzzytune.spec.model import (
+from fuzzytune.rulebase.model import (
     AGGREGATION_METHODS,
     RuleBase,
 )
@@ -211,10 +211,14 @@ def sweep_data(
     return df
 
 
-def _data_task(task: tuple[RuleBase, str, str, LogData]) -> dict[str, float]:
+def _data_task(task: tuple[RuleBase, str, str, LogData]) -> dict[str, Any]:
     rb, a, d, part = task
     obj = DataObjective(part, aggregation=a, defuzzification=d)
-    return data_scores(obj.predict(rb), part.Y)
+    try:
+        with folded_default_warnings():
+            return data_scores(obj.predict(rb), part.Y)
+    except EngineError as err:  # e.g. an empty aggregate where the output declares no default
+        return {"rmse": math.nan, "mae": math.nan, "error": str(err)}
 
 
 # ---------------------------------------------------------------------------- plants
@@ -303,11 +307,15 @@ def sweep_plant(
     return df
 
 
-def _plant_task(task: tuple[RuleBase, str, str, str, list[int]]) -> dict[str, float]:
+def _plant_task(task: tuple[RuleBase, str, str, str, list[int]]) -> dict[str, Any]:
     rb, a, d, spec, seeds = task
     plant = make_plant(spec)
     policy = FuzzyPolicy(rb, aggregation=a, defuzzification=d)
-    return plant_scores([run_episode(plant, policy, s, where=spec) for s in seeds])
+    try:
+        with folded_default_warnings():
+            return plant_scores([run_episode(plant, policy, s, where=spec) for s in seeds])
+    except EngineError as err:  # e.g. an empty aggregate where the output declares no default
+        return {m: math.nan for m in (*METRICS, "steps")} | {"episodes": 0.0, "error": str(err)}
 
 
 def _tune_baseline(
@@ -470,19 +478,22 @@ def tune_on(
             ctl, params = _tune_baseline(plant, the_plant, train_seeds, metric)
             base_ctl[getattr(the_plant, "baseline_name", "baseline")] = (ctl, params)
     pmap = ParamMap(start, the_spec)
-    res = optimize(
-        pmap,
-        objective,
-        maxiter=int(b["maxiter"] or 0),
-        popsize=int(b["popsize"] or 1),
-        patience=b["patience"],
-        seed=seed,
-        workers=workers,
-        scheduler=scheduler,
-        checkpoint=checkpoint,
-        progress=progress,
-    )
-    tuned = res.rulebase if objective(res.rulebase) <= objective(start) else start
+    from fuzzytune.evaluation.tune import _fold_engine_default_warnings
+
+    with _fold_engine_default_warnings():
+        res = optimize(
+            pmap,
+            objective,
+            maxiter=int(b["maxiter"] or 0),
+            popsize=int(b["popsize"] or 1),
+            patience=b["patience"],
+            seed=seed,
+            workers=workers,
+            scheduler=scheduler,
+            checkpoint=checkpoint,
+            progress=progress,
+        )
+        tuned = res.rulebase if objective(res.rulebase) <= objective(start) else start
     import pandas as pd
 
     rows = []

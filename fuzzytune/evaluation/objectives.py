@@ -66,7 +66,7 @@ from fuzzytune.evaluation.replay import (
     run_observations,
     start_angles_deg,
 )
-from fuzzytune.spec.model import RuleBase
+from fuzzytune.rulebase.model import RuleBase
 
 __all__ = [
     "TuneData",

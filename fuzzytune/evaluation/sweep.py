@@ -39,7 +39,7 @@ from fuzzytune.evaluation.replay import (
     start_angles_deg,
 )
 from fuzzytune.recordings.catalog import find_recordings  # re-exported (its home: the catalog)
-from fuzzytune.spec.model import (
+from fuzzytune.rulebase.model import (
     AGGREGATION_METHODS,
     DEFUZZIFICATION_METHODS,
     MAMDANI_DEFUZZIFICATION,

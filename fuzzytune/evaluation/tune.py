@@ -82,7 +82,7 @@ from fuzzytune.evaluation._params import (
     round_rulebase,
     spec_hash,
 )
-from fuzzytune.spec.model import RuleBase
+from fuzzytune.rulebase.model import RuleBase
 
 __all__ = [
     "TuneResult",

@@ -54,7 +54,7 @@ import numpy as np
 from fuzzytune import __version__
 from fuzzytune import frozen as runtime
 from fuzzytune.errors import ExportError, FuzzytuneError, TableSizeError
-from fuzzytune.spec.model import (
+from fuzzytune.rulebase.model import (
     And,
     Expr,
     Is,
@@ -1063,7 +1063,7 @@ def _corners(term: Term) -> list[float]:
 
 def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
     """The artifact's description of one output: its mode and the static data it needs."""
-    from fuzzytune.spec.mf_kinds import evaluate_term
+    from fuzzytune.rulebase.mf_kinds import evaluate_term
 
     methods = _output_methods(rb, var.name)
     lo, hi = float(var.range[0]), float(var.range[1])

@@ -1,7 +1,7 @@
 """What the interchange formats (``fis``, ``fll``, ``fcl``) share; private to ``formats``.
 
 Each format module is the only one that knows its syntax. They all build a
-:class:`~fuzzytune.spec.model.RuleBase` through a :class:`Draft` (which remembers the source
+:class:`~fuzzytune.rulebase.model.RuleBase` through a :class:`Draft` (which remembers the source
 line of every part, so that the validator's messages name the imported file and line), refuse
 what cannot be mapped with :func:`refuse` (one line: ``file:line: message``), and write
 numbers with :func:`fmt` (``repr(float)``: exact round trip, never 3 decimals).
@@ -20,10 +20,10 @@ from pathlib import Path
 from typing import NoReturn
 
 from fuzzytune.errors import Issue, SpecError
-from fuzzytune.spec.grammar import KEYWORDS, is_name
-from fuzzytune.spec.mf_kinds import MF_KINDS
-from fuzzytune.spec.model import And, Expr, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
-from fuzzytune.spec.validate import check, errors
+from fuzzytune.rulebase.grammar import KEYWORDS, is_name
+from fuzzytune.rulebase.mf_kinds import MF_KINDS
+from fuzzytune.rulebase.model import And, Expr, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.validate import check, errors
 
 __all__ = [
     "InterchangeError",

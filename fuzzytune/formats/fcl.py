@@ -1,4 +1,4 @@
-"""IEC 61131-7 Fuzzy Control Language (``.fcl``) <-> :class:`~fuzzytune.spec.model.RuleBase`.
+"""IEC 61131-7 Fuzzy Control Language (``.fcl``) <-> :class:`~fuzzytune.rulebase.model.RuleBase`.
 
 The only module that knows FCL. A function block::
 
@@ -69,13 +69,13 @@ from fuzzytune.formats._interchange import (
     write_expr,
     write_file,
 )
-from fuzzytune.spec.model import And, Expr, Is, Not, Or, Rule, RuleBase, Term
+from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, Rule, RuleBase, Term
 
 __all__ = ["InterchangeError", "load_fcl", "loads_fcl", "dumps_fcl", "save_fcl", "fcl_to_toml"]
 
 _AND = {"MIN": "min", "PROD": "prod"}
 _OR = {"MAX": "max", "ASUM": "probor", "PROBOR": "probor"}
-#: fuzzylite's FCL norm keywords (FclImporter/FclExporter; formulas: fuzzytune.spec.norms)
+#: fuzzylite's FCL norm keywords (FclImporter/FclExporter; formulas: fuzzytune.rulebase.norms)
 _FL_AND = {"BDIF": "bounded_difference", "DPROD": "drastic_product", "EPROD": "einstein_product",
            "HPROD": "hamacher_product", "NMIN": "nilpotent_minimum"}  # fmt: skip
 _FL_OR = {"BSUM": "bounded_sum", "DSUM": "drastic_sum", "ESUM": "einstein_sum",
@@ -1204,7 +1204,7 @@ def approximate_term(term: Term, rng: tuple[float, float], tol: float) -> tuple[
     """
     import numpy as np
 
-    from fuzzytune.spec.mf_kinds import evaluate_term, term_peak
+    from fuzzytune.rulebase.mf_kinds import evaluate_term, term_peak
 
     lo, hi = rng
 

@@ -1,4 +1,4 @@
-"""MATLAB Fuzzy Logic Toolbox ``.fis`` files <-> :class:`~fuzzytune.spec.model.RuleBase`.
+"""MATLAB Fuzzy Logic Toolbox ``.fis`` files <-> :class:`~fuzzytune.rulebase.model.RuleBase`.
 
 The only module that knows the FIS syntax: INI-like sections ``[System]``, ``[Input1]``...,
 ``[Output1]``..., ``[Rules]``; ``Key=value`` lines with 'quoted' strings and ``[1 2 3]``
@@ -59,10 +59,10 @@ from fuzzytune.formats._interchange import (
     to_toml,
     write_file,
 )
-from fuzzytune.spec.mf_kinds import MF_KINDS
-from fuzzytune.spec.model import AND_METHODS as MODEL_AND_METHODS
-from fuzzytune.spec.model import OR_METHODS as MODEL_OR_METHODS
-from fuzzytune.spec.model import And, Is, Not, Or, Rule, RuleBase, Term
+from fuzzytune.rulebase.mf_kinds import MF_KINDS
+from fuzzytune.rulebase.model import AND_METHODS as MODEL_AND_METHODS
+from fuzzytune.rulebase.model import OR_METHODS as MODEL_OR_METHODS
+from fuzzytune.rulebase.model import And, Is, Not, Or, Rule, RuleBase, Term
 
 __all__ = [
     "InterchangeError",

@@ -1,4 +1,4 @@
-"""fuzzylite's FuzzyLite Language (``.fll``) <-> :class:`~fuzzytune.spec.model.RuleBase`.
+"""fuzzylite's FuzzyLite Language (``.fll``) <-> :class:`~fuzzytune.rulebase.model.RuleBase`.
 
 The only module that knows FLL. The syntax is fuzzylite's (``fuzzylite.com/fll-fld``): one
 ``key: value`` per line, ``#`` starts a comment, blocks ``Engine:``, ``InputVariable:``,
@@ -64,7 +64,7 @@ from fuzzytune.formats._interchange import (
     to_toml,
     write_expr,
 )
-from fuzzytune.spec.model import And, Expr, Is, Not, Or, Rule, RuleBase, Term
+from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, Rule, RuleBase, Term
 
 __all__ = [
     "InterchangeError",
@@ -83,7 +83,7 @@ __all__ = [
 TNORMS = {"Minimum": "min", "AlgebraicProduct": "prod"}
 #: fuzzylite S-norm class -> fuzzytune or method.
 SNORMS = {"Maximum": "max", "AlgebraicSum": "probor"}
-#: fuzzylite's other T-norms / S-norms -> fuzzytune and / or (formulas: fuzzytune.spec.norms);
+#: fuzzylite's other T-norms / S-norms -> fuzzytune and / or (formulas: fuzzytune.rulebase.norms);
 #: conjunction and disjunction only (the implication stays Minimum / AlgebraicProduct)
 CONJUNCTIONS = TNORMS | {
     "BoundedDifference": "bounded_difference",

@@ -1,4 +1,4 @@
-"""Rule files (TOML) <-> :class:`~fuzzytune.spec.model.RuleBase`: tomllib reads, tomlkit writes.
+"""Rule files (TOML) <-> :class:`~fuzzytune.rulebase.model.RuleBase`: tomllib reads, tomlkit writes.
 
 The format is documented key by key in ``docs/rulefile.md``. In short::
 
@@ -26,10 +26,10 @@ The format is documented key by key in ``docs/rulefile.md``. In short::
     list = ["if zncc is low and not depth is far then step is D with 0.5",
             { rule = "if zncc is high then step is Z", weight = 0.8 }]
 
-Reading collects every problem (structure here, meaning in :func:`fuzzytune.spec.validate.check`)
-with file, line and key path; :func:`load_rulebase` raises them all at once in one
-:class:`~fuzzytune.errors.SpecError`. Line numbers come from a light scan of the text
-(:mod:`fuzzytune.formats._toml_lines`).
+Reading collects every problem (structure here, meaning in
+:func:`fuzzytune.rulebase.validate.check`) with file, line and key path;
+:func:`load_rulebase` raises them all at once in one :class:`~fuzzytune.errors.SpecError`.
+Line numbers come from a light scan of the text (:mod:`fuzzytune.formats._toml_lines`).
 
 Writing with a template (the hand-edited original) changes only the values that differ in the
 tomlkit document, so comments and layout stay and a tuned file diffs cleanly against the
@@ -54,9 +54,9 @@ from typing import TYPE_CHECKING, Any
 from fuzzytune import _files
 from fuzzytune.errors import Issue, SpecError, TomlSyntaxError
 from fuzzytune.formats._toml_lines import scan_lines
-from fuzzytune.spec.grammar import format_rule, parse_rule
-from fuzzytune.spec.mf_kinds import MF_KINDS
-from fuzzytune.spec.model import (
+from fuzzytune.rulebase.grammar import format_rule, parse_rule
+from fuzzytune.rulebase.mf_kinds import MF_KINDS
+from fuzzytune.rulebase.model import (
     OUTPUT_METHOD_KEYS,
     And,
     Is,
@@ -66,7 +66,7 @@ from fuzzytune.spec.model import (
     Term,
     Variable,
 )
-from fuzzytune.spec.validate import check, line_for
+from fuzzytune.rulebase.validate import check, line_for
 
 if TYPE_CHECKING:  # tomlkit is imported by the writers only: reading needs tomllib alone
     import tomlkit

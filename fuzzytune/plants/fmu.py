@@ -20,6 +20,11 @@ from fuzzytune.errors import PlantError
 __all__ = ["FmuPlant"]
 
 
+def _one_line(err: BaseException) -> str:
+    text = str(err).strip().splitlines()
+    return text[0] if text else type(err).__name__
+
+
 class FmuPlant:
     """An FMI 2.0 co-simulation FMU behind the plant protocol (see the module docstring)."""
 
@@ -96,6 +101,14 @@ class FmuPlant:
         return dict(zip(self.observation_names, map(float, values)))
 
     def reset(self, seed: int) -> dict[str, float]:
+        try:
+            return self._reset(seed)
+        except PlantError:
+            raise
+        except Exception as err:  # FMPy raises plain exceptions (a missing binary, FMI errors)
+            raise PlantError(f"{self.path}: cannot start the FMU: {_one_line(err)}") from None
+
+    def _reset(self, seed: int) -> dict[str, float]:
         from fmpy.fmi2 import FMU2Slave
 
         self._free()
@@ -131,8 +144,16 @@ class FmuPlant:
                 f"{self.path}: no action {err.args[0]!r}; the FMU's inputs are "
                 f"{', '.join(self.action_names)}"
             ) from None
-        if u:
-            self._fmu.setReal([self._vr[k] for k in self.action_names], u)
-        self._fmu.doStep(currentCommunicationPoint=self._t, communicationStepSize=self.dt_s)
+        if self._fmu is None:
+            raise PlantError(f"{self.path}: step before reset")
+        try:
+            if u:
+                self._fmu.setReal([self._vr[k] for k in self.action_names], u)
+            self._fmu.doStep(currentCommunicationPoint=self._t, communicationStepSize=self.dt_s)
+            values = self._read()
+        except Exception as err:  # fmpy.fmi2.FMICallException and the like
+            raise PlantError(
+                f"{self.path}: the FMU failed at t = {self._t:g} s: {_one_line(err)}"
+            ) from None
         self._t += self.dt_s
-        return self._read(), False
+        return values, False

@@ -90,8 +90,9 @@ class TankPlant:
         self.hold_s = float(hold_s)
         self.dt_s = float(dt_s)
         self.max_steps = int(round(self.n_steps * self.hold_s / self.dt_s))
+        # 5 RK4 steps per period: the valve's stops are kinks in the dynamics
         self._sys = ControlPlant(
-            tank_system(), np.zeros(2), dt_s=dt_s, max_steps=self.max_steps, name="tank"
+            tank_system(), np.zeros(2), dt_s=dt_s, max_steps=self.max_steps, substeps=5, name="tank"
         )
         self.observation_names = ("level", "rate", "error", "setpoint", "h", "valve_opening")
         self.action_names = ("valve",)

@@ -23,9 +23,9 @@ import numpy as np
 
 from fuzzytune.errors import SpecError
 from fuzzytune.plots._save import save_figure_file
-from fuzzytune.spec.grammar import format_rule
-from fuzzytune.spec.mf_kinds import evaluate_term, term_peak
-from fuzzytune.spec.model import And, Is, RuleBase, Term, Variable
+from fuzzytune.rulebase.grammar import format_rule
+from fuzzytune.rulebase.mf_kinds import evaluate_term, term_peak
+from fuzzytune.rulebase.model import And, Is, RuleBase, Term, Variable
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -536,7 +536,7 @@ def _plot_rule_list(rb: RuleBase, output: str) -> Figure:
     grid)."""
     import matplotlib
 
-    from fuzzytune.spec.grammar import format_rule
+    from fuzzytune.rulebase.grammar import format_rule
 
     out_var = rb.variable(output)
     lo, hi = out_var.range

@@ -18,7 +18,7 @@ import pandas as pd
 
 from fuzzytune.errors import FuzzytuneError
 from fuzzytune.plots._save import save_figure_file
-from fuzzytune.spec.model import AGGREGATION_METHODS, MAMDANI_DEFUZZIFICATION
+from fuzzytune.rulebase.model import AGGREGATION_METHODS, MAMDANI_DEFUZZIFICATION
 
 __all__ = ["plot_method_heatmap", "plot_scene_curves", "save_sweep_plots"]
 

@@ -14,7 +14,7 @@ import numpy as np
 
 from fuzzytune.plots._save import save_figure_file
 from fuzzytune.plots.rulebase import draw_term
-from fuzzytune.spec.model import RuleBase
+from fuzzytune.rulebase.model import RuleBase
 
 __all__ = ["plot_mf_comparison", "plot_convergence", "plot_metric_bars", "save_figure"]
 

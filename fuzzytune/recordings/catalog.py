@@ -601,8 +601,8 @@ class Selector:
     once per selector.
 
     The dataset of a recording folder is the folder holding it or the one above that (a
-    recording named ``group/name``), when it holds a ``manifest.json``. A manifest that
-    cannot be read is logged once and its recordings count as outside any dataset.
+    recording named ``group/name``), when it holds a ``manifest.json``. A manifest or split
+    file that cannot be read is an error (one line naming it): a split is never guessed.
     """
 
     def __init__(self) -> None:
@@ -612,11 +612,7 @@ class Selector:
         """The dataset at ``root`` (opened on first use), or None when it cannot be read."""
         key = str(Path(root).resolve())
         if key not in self._datasets:
-            try:
-                self._datasets[key] = open_dataset(root)
-            except DatasetError as err:
-                log.warning("%s: dataset catalog unreadable, split unknown: %s", root, err)
-                self._datasets[key] = None
+            self._datasets[key] = open_dataset(root)
         return self._datasets[key]
 
     def add(self, ds: Dataset) -> None:

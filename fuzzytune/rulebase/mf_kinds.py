@@ -48,7 +48,7 @@ output (``role == "sugeno"``): ``constant`` (params ``value``: z = value) and ``
 (``Term.coefficients`` ``(c_1, ..., c_k, c_0)``: z = c_1 x_1 + ... + c_k x_k + c_0, summed left
 to right). :func:`evaluate_mf` refuses them; :func:`sugeno_value` evaluates them on an input
 matrix. Terms are evaluated with :func:`evaluate_term` (which passes a pwl's points);
-:func:`term_problems` and :func:`term_peak` work on a whole :class:`~fuzzytune.spec.model.Term`.
+:func:`term_problems` and :func:`term_peak` work on a whole :class:`~fuzzytune.rulebase.model.Term`.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ import numpy as np
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.errors import SpecError
-from fuzzytune.spec.model import Term
+from fuzzytune.rulebase.model import Term
 
 __all__ = [
     "MFKind",
@@ -711,7 +711,7 @@ def term_problems(term: Term) -> list[tuple[str, str]]:
 
     Returns ``(key path suffix, message)`` pairs: the suffix is ``""`` (the term) or e.g.
     ``".points[2]"``. The number of linear coefficients is checked by
-    :func:`fuzzytune.spec.validate.check` (it needs the rule base's inputs).
+    :func:`fuzzytune.rulebase.validate.check` (it needs the rule base's inputs).
     """
     kind = MF_KINDS[term.kind]
     if term.kind == "pwl":

@@ -4,7 +4,7 @@ A :class:`RuleBase` is what a rule file declares: system settings (:class:`Metho
 and output :class:`Variable` objects with named :class:`Term` membership functions, and
 :class:`Rule` objects whose antecedents are small expression trees (:class:`Is`, :class:`Not`,
 :class:`And`, :class:`Or`). Formats (``fuzzytune.formats``) build it; engines
-(``fuzzytune.engines``) evaluate it; :func:`fuzzytune.spec.validate.check` checks it.
+(``fuzzytune.engines``) evaluate it; :func:`fuzzytune.rulebase.validate.check` checks it.
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ __all__ = [
     "RuleBase",
 ]
 
-#: and/or of antecedents: MATLAB's two, then fuzzylite's norms (formulas: fuzzytune.spec.norms)
+#: and/or of antecedents: MATLAB's two, then fuzzylite's norms (formulas: fuzzytune.rulebase.norms)
 AND_METHODS = ("min", "prod", "bounded_difference", "drastic_product", "einstein_product",
                "hamacher_product", "nilpotent_minimum")  # fmt: skip
 OR_METHODS = ("max", "probor", "bounded_sum", "drastic_sum", "einstein_sum", "hamacher_sum",
@@ -104,7 +104,7 @@ class Term:
     name : str
         Identifier used in rules.
     kind : str
-        A key of :data:`fuzzytune.spec.mf_kinds.MF_KINDS` (``gauss``, ``trap``, ``pwl``,
+        A key of :data:`fuzzytune.rulebase.mf_kinds.MF_KINDS` (``gauss``, ``trap``, ``pwl``,
         ``singleton``, ``constant``, ``linear`` ...).
     params : mapping of str to float
         The kind's named parameters (empty for ``pwl`` and ``linear``).

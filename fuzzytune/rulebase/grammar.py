@@ -4,9 +4,9 @@ A sentence such as::
 
     if (zncc is low or not zncc is high) and depth is near then step is D and other is X with 0.5
 
-becomes a :class:`~fuzzytune.spec.model.Rule` whose antecedent is a tree of
-:class:`~fuzzytune.spec.model.Is`, :class:`~fuzzytune.spec.model.Not`,
-:class:`~fuzzytune.spec.model.And` and :class:`~fuzzytune.spec.model.Or` nodes. Nothing is
+becomes a :class:`~fuzzytune.rulebase.model.Rule` whose antecedent is a tree of
+:class:`~fuzzytune.rulebase.model.Is`, :class:`~fuzzytune.rulebase.model.Not`,
+:class:`~fuzzytune.rulebase.model.And` and :class:`~fuzzytune.rulebase.model.Or` nodes. Nothing is
 ``eval``-ed. The grammar (keywords are case-insensitive, names are case-sensitive)::
 
     rule        := "if" expr "then" consequent ("and" consequent)* ["with" NUMBER] END
@@ -33,7 +33,7 @@ import re
 from dataclasses import dataclass
 
 from fuzzytune.errors import SpecError
-from fuzzytune.spec.model import And, Expr, Is, Not, Or, Rule
+from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, Rule
 
 __all__ = [
     "KEYWORDS",

@@ -55,15 +55,15 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from fuzzytune.errors import Issue
-from fuzzytune.spec.grammar import KEYWORDS, is_name
-from fuzzytune.spec.mf_kinds import (
+from fuzzytune.rulebase.grammar import KEYWORDS, is_name
+from fuzzytune.rulebase.mf_kinds import (
     MF_KINDS,
     evaluate_term,
     known_kinds,
     term_peak,
     term_problems,
 )
-from fuzzytune.spec.model import (
+from fuzzytune.rulebase.model import (
     AGGREGATION_METHODS,
     AND_METHODS,
     DEFUZZIFICATION_METHODS,
@@ -83,7 +83,7 @@ from fuzzytune.spec.model import (
     Term,
     Variable,
 )
-from fuzzytune.spec.norms import norm
+from fuzzytune.rulebase.norms import norm
 
 __all__ = [
     "check",
