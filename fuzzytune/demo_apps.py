@@ -34,10 +34,12 @@ APP_STAGES = ("auto-mpg", "tank", "mountain-car")
 #: gymnasium's threshold for MountainCarContinuous-v0 ("solved": mean return over 100 episodes).
 SOLVED_RETURN = 90.0
 
-#: Budgets per demo mode: (tuning budget, train episodes, held-out episodes).
+#: Budgets per demo mode: generations and population (None: tune's "small" budget), tank train
+#: and held-out episodes, mountain-car held-out episodes.
 BUDGETS: dict[str, dict[str, Any]] = {
-    "full": {"mpg": "small", "tank_train": 3, "tank_test": 10, "car_test": 20},
-    "quick": {"mpg": "small", "tank_train": 2, "tank_test": 4, "car_test": 5},
+    "full": {"maxiter": None, "popsize": None, "tank_train": 3, "tank_test": 10, "car_test": 20},
+    # the end-to-end test's: every stage runs, a few generations only
+    "quick": {"maxiter": 2, "popsize": 2, "tank_train": 1, "tank_test": 2, "car_test": 3},
 }
 
 
@@ -83,7 +85,14 @@ def run_apps(
     def mpg() -> tuple[Any, str]:
         rb = load_rulebase(example_path("rulebases/auto-mpg.toml"))
         data = example_path("datasets/auto-mpg/auto-mpg.data.toml")
-        res = generic.tune_on(rb, data=data, budget=str(budget["mpg"]), progress=False)
+        res = generic.tune_on(
+            rb,
+            data=data,
+            budget="small",
+            maxiter=budget["maxiter"],
+            popsize=budget["popsize"],
+            progress=False,
+        )
         t = res.table.set_index(["controller", "split"])
         tuned = t.loc[("auto-mpg tuned", "test"), "rmse"]
         lin = t.loc[("linear regression", "test"), "rmse"]
@@ -95,6 +104,8 @@ def run_apps(
             rb,
             plant="tank",
             budget="small",
+            maxiter=budget["maxiter"],
+            popsize=budget["popsize"],
             train_episodes=int(budget["tank_train"]),
             test_episodes=int(budget["tank_test"]),
             progress=False,

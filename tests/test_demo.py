@@ -27,6 +27,7 @@ import pytest
 
 from fuzzytune.cli.main import main
 from fuzzytune.demo import BASELINE_NAMES, controller_name, stage_names
+from fuzzytune.demo_apps import APP_STAGES
 
 
 class _Report(HTMLParser):
@@ -188,9 +189,22 @@ def test_console_numbers_every_stage_and_says_notes_once(demo_run):
     plan = stage_names(["paper", "disparity", "transfer"])
     for k, name in enumerate(plan, 1):
         assert re.search(rf"^\[{k}/{len(plan)} +[0-9.]+ s\] {name}: ", out, re.M), name
-    assert len(re.findall(r"^ +done in +[0-9.]+ s: ", out, re.M)) == len(plan)
+    for k, name in enumerate(APP_STAGES, 1):  # beyond the head: a log and two plants
+        assert re.search(rf"^\[apps {k}/{len(APP_STAGES)} +[0-9.]+ s\] {name}$", out, re.M), name
+    assert len(re.findall(r"^ +done in +[0-9.]+ s: ", out, re.M)) == len(plan) + len(APP_STAGES)
     assert "empty aggregate" not in err
     assert out.count("empty aggregate") <= 2  # a summary line, not one per pair
+
+
+def test_the_other_controllers_have_their_held_out_tables(demo_out):
+    """auto-MPG next to linear regression, the tank next to its PID, the car's return."""
+    mpg = pd.read_csv(demo_out / "apps" / "auto-mpg.csv")
+    assert {"auto-mpg untuned", "auto-mpg tuned", "linear regression"} <= set(mpg.controller)
+    assert set(mpg.split) == {"train", "test"} and mpg.rmse.map(math.isfinite).all()
+    tank = pd.read_csv(demo_out / "apps" / "tank.csv")
+    assert {"tank tuned", "PID (tuned)"} <= set(tank.controller)
+    car = pd.read_csv(demo_out / "apps" / "mountain-car.csv")
+    assert math.isfinite(car["return"].iloc[0])
 
 
 def test_sweep_ranking_covers_20_combinations_and_baselines(demo_out):

@@ -77,7 +77,9 @@ def test_keywords_and_names_are_case_insensitive():
 
 #: bundled rule files FCL cannot express (first reason met)
 BUNDLED_REFUSED = {
+    "auto-mpg.toml": "'sum' cannot be written as FCL",
     "fan-mixed.toml": "gauss2 is not piecewise linear",
+    "tank.toml": "gauss is not piecewise linear",
     "vergence-disparity.toml": "'sum' cannot be written as FCL",
     "vergence-history.toml": "'sum' cannot be written as FCL",  # then: v and V differ by case
     "vergence-paper.toml": "'sum' cannot be written as FCL",

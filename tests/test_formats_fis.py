@@ -66,6 +66,7 @@ def _mid_defaults(rb):
 
 #: bundled rule files FIS cannot express, and why
 BUNDLED_REFUSED = {
+    "auto-mpg.toml": "MATLAB returns the middle of the range",
     "fan-mixed.toml": "MATLAB returns the middle of the range",
     "tipping-sugeno.toml": "MATLAB returns the middle of the range",
     "tipping-tri.toml": "MATLAB returns the middle of the range",

@@ -50,6 +50,7 @@ SOURCE_ITEMS = (
     "heads",
     "datasets/vergence-small",
     "datasets/sources/oak-d",
+    "datasets/auto-mpg",
 )
 
 

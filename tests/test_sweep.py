@@ -373,7 +373,13 @@ def test_split_that_cannot_be_resolved_is_one_line_naming_what_is_missing(tmp_pa
     nosplit = tmp_path / "nosplit"
     shutil.copytree(root, nosplit)
     (nosplit / "split.toml").unlink()
-    cases.append((["--recordings", str(nosplit / "box"), "--split", "test"], "no split.toml"))
+    # a dataset (it has a manifest) whose split file is gone: the catalog names the file
+    cases.append(
+        (
+            ["--recordings", str(nosplit / "box"), "--split", "test"],
+            f"{nosplit / 'split.toml'}: missing split file",
+        )
+    )
     for extra, message in cases:
         assert main([*base, *extra]) == 2
         err = capsys.readouterr().err.strip()

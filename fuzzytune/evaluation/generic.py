@@ -402,6 +402,8 @@ def tune_on(
     metric: str | None = None,
     spec: Any = None,
     budget: str = "default",
+    maxiter: int | None = None,
+    popsize: int | None = None,
     train_episodes: int = 20,
     test_episodes: int = 20,
     seed: int = 0,
@@ -427,6 +429,8 @@ def tune_on(
         What may change (default: the ``.tune.toml`` beside the rule file, else every MF
         parameter).
     budget : {"small", "default", "large"}
+    maxiter, popsize : int, optional
+        Override the budget's generations and population multiplier.
     train_episodes, test_episodes : int
         Plant episodes (train seeds ``0..``, test seeds from :data:`TEST_SEED0`).
     """
@@ -484,8 +488,8 @@ def tune_on(
         res = optimize(
             pmap,
             objective,
-            maxiter=int(b["maxiter"] or 0),
-            popsize=int(b["popsize"] or 1),
+            maxiter=int(b["maxiter"] or 0) if maxiter is None else int(maxiter),
+            popsize=int(b["popsize"] or 1) if popsize is None else int(popsize),
             patience=b["patience"],
             seed=seed,
             workers=workers,
