@@ -1084,57 +1084,11 @@ def _geometry() -> Any:
 
 
 def _defuzzify_samples(method: str, u: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The engine's sampled reading of ``y (n, r)`` on ``u (r,)`` (value, empty).
+    """The engine's sampled reading of ``y (n, r)`` on ``u (r,)`` (value, empty): its one
+    implementation, :func:`fuzzytune.engines._samples.defuzzify_samples` (spec-free)."""
+    from fuzzytune.engines._samples import defuzzify_samples
 
-    The engine's own function when its spec-free module exists (one implementation);
-    TEMPORARY fallback until then: the same statements as
-    ``fuzzytune.engines.sampled.defuzzify_samples`` (which imports the rule-file model).
-    """
-    try:
-        import fuzzytune.engines._samples as samples  # type: ignore[import-not-found, unused-ignore]
-    except ImportError:
-        pass
-    else:
-        return samples.defuzzify_samples(method, u, y)  # type: ignore[no-any-return, unused-ignore]
-    n = y.shape[0]
-    if method in ("centroid", "bisector"):
-        dx = np.diff(u)
-        area = 0.5 * dx * (y[:, :-1] + y[:, 1:])
-        total = area.sum(axis=1)
-        empty = ~(total > 0)
-        safe = np.where(empty, 1.0, total)
-        if method == "centroid":
-            moment = dx * (
-                u[:-1] * (2.0 * y[:, :-1] + y[:, 1:]) + u[1:] * (y[:, :-1] + 2.0 * y[:, 1:])
-            )
-            value = moment.sum(axis=1) / 6.0 / safe
-        else:
-            cum = np.concatenate([np.zeros((n, 1)), np.cumsum(area, axis=1)], axis=1)
-            half = 0.5 * cum[:, -1:]
-            rows = np.arange(n)
-            i = np.clip(np.argmax(cum >= half, axis=1), 1, len(u) - 1)
-            j = np.clip(len(u) - 1 - np.argmax((cum <= half)[:, ::-1], axis=1), 0, len(u) - 2)
-            c0, c1 = cum[rows, i - 1], cum[rows, i]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                f = np.where(c1 > c0, (half[:, 0] - c0) / (c1 - c0), 1.0)
-            left = u[i - 1] + np.clip(f, 0.0, 1.0) * (u[i] - u[i - 1])
-            d0, d1 = cum[rows, j], cum[rows, j + 1]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                g = np.where(d1 > d0, (half[:, 0] - d0) / (d1 - d0), 0.0)
-            right = u[j] + np.clip(g, 0.0, 1.0) * (u[j + 1] - u[j])
-            value = 0.5 * (left + right)
-        return np.where(empty, np.nan, value), empty
-    top = y.max(axis=1)
-    empty = ~(top > 0)
-    maximal = y >= (top * (1.0 - MAX_RTOL))[:, None]
-    if method == "som":
-        value = u[np.argmax(maximal, axis=1)]
-    elif method == "lom":
-        value = u[len(u) - 1 - np.argmax(maximal[:, ::-1], axis=1)]
-    else:
-        count = maximal.sum(axis=1)
-        value = (maximal * u).sum(axis=1) / np.maximum(count, 1)
-    return np.where(empty, np.nan, value), empty
+    return defuzzify_samples(method, u, y)
 
 
 def _logistic(z: np.ndarray) -> np.ndarray:

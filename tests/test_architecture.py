@@ -25,7 +25,7 @@ LAYERS = {
     # the engine's spec-free kernel (numpy, numba optional): the frozen runtime's rule-base
     # artifacts run its exact geometry (one implementation)
     "fuzzytune.engines._kernels": 1,
-    "fuzzytune.engines._samples": 1,  # the sampled reading, spec-free (when the engine has it)
+    "fuzzytune.engines._samples": 1,  # the sampled reading, spec-free (engine and frozen runtime)
     "fuzzytune.engines.definitions": 1,  # the engine's constants, imported by the kernel
     "fuzzytune.formats": 2,
     "fuzzytune.engines": 2,

@@ -225,7 +225,13 @@ def test_missing_extra_is_one_line_naming_it(numpy_only_venv, tmp_path):
     assert help_.returncode == 0, help_.stderr
     assert "validate" in help_.stdout and help_.stderr == ""
     rulefile = str(ROOT / "rulebases" / "tipping-tri.toml")
-    cli = _run([str(numpy_only_venv), "-m", "fuzzytune", "validate", rulefile], cwd=tmp_path)
+    # reading a rule file needs nothing but numpy (tomllib reads; tomlkit only writes)
+    ok = _run([str(numpy_only_venv), "-m", "fuzzytune", "validate", rulefile], cwd=tmp_path)
+    assert ok.returncode == 0, ok.stderr
+    out = str(tmp_path / "plots")
+    cli = _run(
+        [str(numpy_only_venv), "-m", "fuzzytune", "plot", rulefile, "--out", out], cwd=tmp_path
+    )
     assert cli.returncode == 2
     assert len(cli.stderr.strip().splitlines()) == 1, cli.stderr
     assert "pip install 'fuzzytune[" in cli.stderr and "Traceback" not in cli.stderr
