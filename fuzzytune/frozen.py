@@ -991,12 +991,33 @@ class FrozenController:
 
     def _verify_golden(self, content: _Content) -> None:
         """Refuse unless the table reproduces the golden vectors on both evaluation paths."""
-        X = content.golden_inputs
         spans = np.array([hi - lo for lo, hi in content.output_ranges])
+        self._check_golden(
+            content.golden_inputs,
+            content.golden_table,
+            content.golden_engine,
+            spans,
+            what="the table",
+            gap_label="table ",
+        )
+
+    def _check_golden(
+        self,
+        X: np.ndarray,
+        stated: np.ndarray,
+        engine: np.ndarray,
+        spans: np.ndarray,
+        *,
+        what: str,
+        gap_label: str,
+    ) -> None:
+        """Refuse unless every evaluation path (vectorized, scalar, step) gives the ``stated``
+        golden outputs and they are within ``max_error`` of the live ``engine``'s (the
+        artifact's counters are left as they were)."""
         saved = list(self._counts)
         try:
             batch = self.evaluate(X)
-            scalar = np.array([self.evaluate_point(row) for row in X])
+            scalar = np.array([self.evaluate_point(row) for row in X.tolist()])
             if self.n_outputs == 1:
                 single = np.array(
                     [[self.step(**dict(zip(self.input_names, row)))] for row in X.tolist()]
@@ -1011,22 +1032,22 @@ class FrozenController:
             self._counts[:] = saved
         tol = GOLDEN_RTOL * np.maximum(spans, 1.0)
         for label, got in (("vectorized", batch), ("scalar", scalar), ("step", single)):
-            diff = np.abs(got - content.golden_table)
+            diff = np.abs(got - stated)
             if np.any(diff > tol):
                 r, c = (int(v) for v in np.argwhere(diff > tol)[0])
                 raise ExportError(
-                    f"{self.source}: golden vector {r} ({self._point_text(X[r])}): the table "
+                    f"{self.source}: golden vector {r} ({self._point_text(X[r])}): {what} "
                     f"({label} path) gives {self.output_names[c]}={got[r, c]!r}, the artifact "
-                    f"states {content.golden_table[r, c]!r}; refusing to load"
+                    f"states {stated[r, c]!r}; refusing to load"
                 )
-        gap = np.abs(content.golden_table - content.golden_engine)
+        gap = np.abs(stated - engine)
         limit = self.max_error + tol
         if np.any(gap > limit):
             r, c = (int(v) for v in np.argwhere(gap > limit)[0])
             raise ExportError(
-                f"{self.source}: golden vector {r} ({self._point_text(X[r])}): table "
-                f"{self.output_names[c]}={content.golden_table[r, c]!r} differs from the live "
-                f"engine's {content.golden_engine[r, c]!r} by more than the stated max_error "
+                f"{self.source}: golden vector {r} ({self._point_text(X[r])}): {gap_label}"
+                f"{self.output_names[c]}={stated[r, c]!r} differs from the live "
+                f"engine's {engine[r, c]!r} by more than the stated max_error "
                 f"{self.max_error!r}; refusing to load"
             )
 
@@ -1945,44 +1966,15 @@ class RuleBaseController(FrozenController):
 
     def _verify_rule_golden(self, content: _RuleContent) -> None:
         """Refuse unless every path reproduces the golden outputs (and they the engine's)."""
-        X = content.golden_inputs
         spans = np.array([o.hi - o.lo for o in content.outputs])
-        saved = list(self._counts)
-        try:
-            batch = self.evaluate(X)
-            scalar = np.array([self.evaluate_point(row) for row in X.tolist()])
-            if self.n_outputs == 1:
-                single = np.array(
-                    [[self.step(**dict(zip(self.input_names, row)))] for row in X.tolist()]
-                )
-            else:
-                single = scalar
-        except EngineError as err:
-            raise ExportError(
-                f"{self.source}: golden vectors cannot be evaluated ({err}); refusing to load"
-            ) from None
-        finally:
-            self._counts[:] = saved
-        tol = GOLDEN_RTOL * np.maximum(spans, 1.0)
-        for label, got in (("vectorized", batch), ("scalar", scalar), ("step", single)):
-            diff = np.abs(got - content.golden_outputs)
-            if np.any(diff > tol):
-                r, c = (int(v) for v in np.argwhere(diff > tol)[0])
-                raise ExportError(
-                    f"{self.source}: golden vector {r} ({self._point_text(X[r])}): the rule base "
-                    f"({label} path) gives {self.output_names[c]}={got[r, c]!r}, the artifact "
-                    f"states {content.golden_outputs[r, c]!r}; refusing to load"
-                )
-        gap = np.abs(content.golden_outputs - content.golden_engine)
-        limit = self.max_error + tol
-        if np.any(gap > limit):
-            r, c = (int(v) for v in np.argwhere(gap > limit)[0])
-            raise ExportError(
-                f"{self.source}: golden vector {r} ({self._point_text(X[r])}): "
-                f"{self.output_names[c]}={content.golden_outputs[r, c]!r} differs from the live "
-                f"engine's {content.golden_engine[r, c]!r} by more than the stated max_error "
-                f"{self.max_error!r}; refusing to load"
-            )
+        self._check_golden(
+            content.golden_inputs,
+            content.golden_outputs,
+            content.golden_engine,
+            spans,
+            what="the rule base",
+            gap_label="",
+        )
 
 
 # --------------------------------------------------------------------------- loading
