@@ -12,6 +12,9 @@ CONSTRAINTS := constraints.txt
 # numpy 2, hence --no-deps.
 ORACLE      := pyfuzzylite==8.0.6
 LOCK_VENV   := .venv-lock
+# pytest-xdist workers: one per core, at most 4 (`make test TEST_WORKERS=0` runs in one process).
+# Each test file runs whole on one worker (--dist loadfile), so module fixtures run once.
+TEST_WORKERS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ "$$n" -gt 4 ] && n=4; echo $$n)
 
 .PHONY: test typecheck demo lab notebooks lint format bench lock clean
 
@@ -38,8 +41,8 @@ test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	@$(MAKE) --no-print-directory typecheck
-	@echo "==> pytest (the whole suite: a few minutes on 2 cores)"
-	$(BIN)/python -m pytest
+	@echo "==> pytest (the whole suite, $(TEST_WORKERS) workers: about 5 minutes on 2 cores)"
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile --durations=15
 
 typecheck: $(STAMP)
 	@echo "==> mypy (configuration in pyproject.toml)"
