@@ -75,6 +75,14 @@ def run(args: argparse.Namespace) -> int:
         folder=True,
         error=HeadError,
     )
+    # A symbolic link planted at OUT/recording (or OUT/can.log) is never written through:
+    # the recording folder would land wherever it points.
+    for place in (out / "recording", out / "can.log"):
+        if place.is_symlink():
+            raise HeadError(
+                f"{place}: --out: is a symbolic link; run never writes through one (remove it "
+                "or choose another --out)"
+            )
     if args.can_log is not None:
         if args.can_log.suffix.lower() not in LOG_SUFFIXES:
             raise HeadError(

@@ -11,7 +11,8 @@ The doors of the pools (used by the sweep here and by the tuner's population map
   parent process is gone, so a SIGKILL of ``fuzzytune sweep``/``tune`` leaves no worker
   behind; workers ignore SIGINT (Ctrl-C is the parent's: it stops the pool, one line);
 - a worker that dies is reported in one line (:class:`BrokenProcessPool`, Dask's
-  ``KilledWorker``), naming the scheduler address for Dask;
+  ``KilledWorker`` or, when it held scattered data, ``FutureCancelledError``), naming the
+  scheduler address for Dask;
 - a Dask address is probed before use (:func:`connect_client`): connect, handshake and an
   ``identity`` request within a deadline (:data:`CONNECT_TIMEOUT_S`), and the peer must say
   it is a Dask scheduler, else one line naming the address.
@@ -337,8 +338,11 @@ def _first_line(err: BaseException) -> str:
 
 
 def is_killed_worker(err: BaseException) -> bool:
-    """True for Dask's ``KilledWorker`` (a worker died holding the task)."""
-    return type(err).__name__ == "KilledWorker"
+    """True when a Dask worker died under our work: ``KilledWorker`` (it died holding the
+    task) or ``FutureCancelledError`` (the scheduler dropped a task whose input, such as a
+    scattered objective, was lost with the worker that held it; our own client cancels
+    nothing while it waits)."""
+    return type(err).__name__ in ("KilledWorker", "FutureCancelledError")
 
 
 def run_tasks(

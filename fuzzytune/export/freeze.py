@@ -824,12 +824,20 @@ def _golden_inputs(axes: Sequence[Axis], table: Table, n: int, seed: int) -> np.
     return np.array(rows, dtype=np.float64)
 
 
+class _WriteError(ExportError):
+    """The artifact could not be written (a full disk, permissions): reported as it is, naming
+    the artifact only, and never a reason to try another evaluator."""
+
+
 def _write_atomic(path: Path, text: str) -> None:
     """Write next to ``path`` then rename, so a reader never sees a half-written artifact."""
     from fuzzytune import _files  # unique O_EXCL temp name, fsync, rename (issue 11)
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    _files.atomic_write(path, text.encode("ascii"), what="artifact", error=ExportError)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise _WriteError(f"{path}: artifact: cannot create its folder: {err.strerror}") from None
+    _files.atomic_write(path, text.encode("ascii"), what="artifact", error=_WriteError)
 
 
 def freeze_function(
@@ -1506,6 +1514,8 @@ def freeze(
                 seed=seed,
                 reason=reason,
             )
+        except _WriteError:
+            raise
         except ExportError as err:
             raise ExportError(f"{where}: {err}") from None
     try:
@@ -1529,6 +1539,8 @@ def freeze(
                 seed=seed,
                 progress=progress,
             )
+    except _WriteError:
+        raise
     except TableSizeError as err:
         if evaluator == "auto":
             table_failed: ExportError = err
@@ -1557,6 +1569,8 @@ def freeze(
             seed=seed,
             reason=reason,
         )
+    except _WriteError:
+        raise
     except ExportError as err:
         raise ExportError(f"{where}: {err}") from None
 
