@@ -97,7 +97,11 @@ def _validate(args: argparse.Namespace) -> int:
     if path is None or (args.head_file and args.head and args.head_file != args.head):
         raise HeadError("head validate: give the head file once, as HEAD.toml or --head")
     if not path.is_file():
-        raise HeadError(f"{path}: head file: expected a file, got nothing there")
+        from fuzzytune import _files
+
+        # one line saying what is there instead (nothing, a folder, a FIFO, a device)
+        _files.check_file(path, what="head file", max_bytes=1 << 62, error=HeadError)
+        raise HeadError(f"{path}: head file: expected a regular file")
     try:
         config = load_head_config(path)
     except HeadError as err:

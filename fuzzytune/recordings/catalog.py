@@ -623,7 +623,10 @@ class Selector:
         """The manifest entry of a recording folder, or None outside a dataset."""
         resolved = Path(folder).resolve()
         for root in (resolved.parent, resolved.parent.parent):
-            if not (root / MANIFEST_FILE).is_file():
+            manifest = root / MANIFEST_FILE
+            # present in any form (a FIFO, a folder, a dangling link): opened, so that what
+            # cannot be read is one line naming it, never a dataset silently without splits
+            if not (manifest.exists() or manifest.is_symlink()):
                 continue
             ds = self.dataset(root)
             entry = ds.entry_at(resolved) if ds is not None else None
