@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import pytest
+from _doors import FIS, alive, children, cmdline, fork_main, wait
 
 from fuzzytune.cli import main as cli_main
 from fuzzytune.cli.main import main
@@ -437,9 +438,12 @@ def test_json_on_every_reporting_command(tmp_path, capsys, rule):
     doc = _json_stdout(capsys, sweep)
     assert doc["episodes"] == 4
     tuned = tmp_path / "tuned.toml"
+    spec = tmp_path / "one.tune.toml"  # 3 free parameters, serial: the JSON is what is checked
+    spec.write_text('[tune]\nobjective = "closed-loop"\n\n[[tune.free]]\nparam = '
+                    '"inputs.zncc.terms.*.mean"\n')  # fmt: skip
     tune = ["tune", str(PAPER), "--recordings", str(root), "--out", str(tuned), "--maxiter", "1",
             "--popsize", "2", "--starts", "2", "--no-baselines", "--polish", "none", "--quiet",
-            "--json"]  # fmt: skip
+            "--json", "--spec", str(spec), "--workers", "1"]  # fmt: skip
     doc = _json_stdout(capsys, tune)
     assert doc["paths"]["rulefile"] == str(tuned) and doc["nit"] == 1
     assert "NaN" not in json.dumps(doc) and "Infinity" not in json.dumps(doc)
@@ -527,301 +531,25 @@ def test_rule_file_integers_beyond_int64_name_their_key_and_line(tmp_path, capsy
     assert "expected an integer from -2**63" in line or "expected a 64-bit integer" in line
 
 
-# --- issue 21: every writing command x every door ---------------------------------------------
+# --- issue 21: the writing commands -----------------------------------------------------------
 #
-# Families x commands (import, examples, sweep, tune, recordings plot, demo; export and run
-# keep their own tests): output onto its input (the file, a symlink, a hard link), an existing
-# output without --force, a symlink planted in the output folder, SIGKILL and SIGINT at a
-# random moment, a full disk (RLIMIT_FSIZE, i.e. ``ulimit -f``), silent and foreign
-# schedulers, worker processes outliving a killed parent. Each case: the input intact, the old
-# output or a complete new one, one line naming the file, no exit 3, no traceback.
-
-FIS = ROOT / "tests" / "data" / "interchange" / "tipper.fis"
-_PNG_END = b"IEND\xaeB`\x82"
-
-
-def _tree(folder: Path) -> dict[Path, str]:
-    return {p: _digest(p) for p in sorted(folder.rglob("*")) if p.is_file()}
-
-
-def _complete(path: Path, old: bytes | None = None) -> None:
-    """``path`` holds ``old`` or a complete file of its kind (parsed, or its end marker)."""
-    data = path.read_bytes()
-    if old is not None and data == old:
-        return
-    suffix = path.suffix
-    if suffix == ".png":
-        assert data.startswith(b"\x89PNG\r\n\x1a\n") and data.endswith(_PNG_END), path
-    elif suffix == ".csv":
-        assert data.endswith(b"\n") and len(data.splitlines()) >= 2, path
-    elif suffix == ".json":
-        json.loads(data)
-    elif suffix == ".toml":
-        import tomllib
-
-        tomllib.loads(data.decode("utf-8"))
-    elif suffix == ".html":
-        assert data.rstrip().endswith(b"</html>"), path
-    elif suffix in (".md", ".txt"):
-        assert data.endswith(b"\n"), path
-
-
-def _leftovers(folder: Path) -> list[Path]:
-    """Temporary files of the atomic writer (``.NAME.<random>.tmp``)."""
-    return [p for p in folder.rglob(".*.tmp")] if folder.exists() else []
-
-
-def _fork_main(argv: list[str], err: Path, *, fsize: int | None = None) -> int:
-    """Run ``main(argv)`` in a forked child (no interpreter start-up); return its pid.
-
-    stderr goes to ``err``; ``fsize`` sets RLIMIT_FSIZE (``ulimit -f``) in the child only.
-    Returns once the child is about to call ``main`` (SIGINT/SIGTERM are blocked until then,
-    so a signal sent after this lands in the command, never in the test harness).
-    """
-    import faulthandler
-    import resource
-    import signal
-    import traceback
-
-    ready_r, ready_w = os.pipe()
-    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-    pid = os.fork()
-    if pid == 0:  # pragma: no cover - the child
-        code = 99
-        try:
-            os.close(ready_r)
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
-            fh = open(err, "w")  # noqa: SIM115
-            os.dup2(fh.fileno(), 2)
-            sys.stderr = fh
-            sys.stdout = open(os.devnull, "w")  # noqa: SIM115
-            if fsize is not None:
-                resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, fsize))
-            faulthandler.dump_traceback_later(12, exit=True, file=fh)  # a hang shows where
-            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-            os.write(ready_w, b"1")
-            os.close(ready_w)
-            code = main(argv)
-        except BaseException:
-            traceback.print_exc()
-        finally:
-            with contextlib.suppress(Exception):
-                sys.stderr.flush()
-            os._exit(code)
-    signal.pthread_sigmask(signal.SIG_SETMASK, mask)
-    os.close(ready_w)
-    os.read(ready_r, 1)  # b"" if the child died first
-    os.close(ready_r)
-    return pid
-
-
-def _wait(pid: int, timeout_s: float = 15.0) -> int:
-    """Exit code of child ``pid`` (``-N`` for signal N); killed and failed after the timeout."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        done, status = os.waitpid(pid, os.WNOHANG)
-        if done:
-            return os.waitstatus_to_exitcode(status)
-        time.sleep(0.01)
-    os.kill(pid, 9)
-    os.waitpid(pid, 0)
-    raise AssertionError(f"the command did not end within {timeout_s} s")
-
-
-def _children(pid: int) -> set[int]:
-    """Pids whose parent is ``pid`` (from /proc)."""
-    out = set()
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[1]) == pid:
-            out.add(int(stat.parent.name))
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except OSError:
-        return False
-    return state != "Z"
+# Every writing command x every failure kind (onto its input, an existing output, planted
+# links, SIGKILL/SIGINT, a full disk) is the matrix of tests/test_doors.py; a worker that
+# dies is tests/test_doors_workers.py; FIFOs and huge inputs for every reader are
+# tests/test_doors_hangs.py. What stays here: the demo onto its dataset, the examples' linked
+# folder, import's umask, schedulers that are not one, workers outliving a killed parent.
 
 
 @pytest.fixture(scope="module")
 def writers(tmp_path_factory) -> dict[str, object]:
     """Small inputs shared by the families (built once)."""
     # what the commands import, imported once here: every forked child inherits it
-    import fuzzytune.demo  # noqa: F401
     import fuzzytune.evaluation.sweep  # noqa: F401
     import fuzzytune.evaluation.tune  # noqa: F401
-    import fuzzytune.formats.fis  # noqa: F401
     import fuzzytune.plots.recording  # noqa: F401
-    import fuzzytune.plots.sweep  # noqa: F401
 
-    base = tmp_path_factory.mktemp("writers")
-    root = _sweep_recordings(base / "ds")
-    # one warm-up run each (first-call set-up of the engine and of Matplotlib), inherited too
-    warm = ["--quiet", "--no-plots", "--aggregation", "max", "--defuzzification", "centroid"]
-    sweep = ["sweep", str(PAPER), "--recordings", str(root), "--out", str(base / "w"), *warm]
-    assert main([*sweep, "--starts", "1"]) == 0
-    assert main(["recordings", "plot", str(root / "near"), "--out", str(base / "w.png")]) == 0
+    root = _sweep_recordings(tmp_path_factory.mktemp("writers") / "ds")
     return {"ds": root, "rec": root / "near"}
-
-
-def _case(
-    command: str, tmp: Path, writers: dict
-) -> tuple[list[str], list[Path], dict[Path, bytes]]:
-    """``(argv, inputs, outputs -> old content)`` of one writing command in ``tmp``."""
-    old = b"OLD\n"
-    if command == "import":
-        src = tmp / "in" / "tipper.fis"
-        src.parent.mkdir()
-        src.write_bytes(FIS.read_bytes())
-        out = tmp / "out.toml"
-        out.write_bytes(old)
-        return ["import", str(src), "--out", str(out), "--force"], [src], {out: old}
-    if command == "examples":
-        return ["examples", str(tmp / "ex"), "--force"], [], {}
-    if command == "recordings plot":
-        out = tmp / "p.png"
-        out.write_bytes(old)
-        argv = ["recordings", "plot", str(writers["rec"]), "--out", str(out), "--force"]
-        return argv, [writers["rec"]], {out: old}
-    rule = tmp / "vergence.toml"
-    rule.write_bytes(PAPER.read_bytes())
-    if command == "sweep":
-        out = tmp / "o"
-        out.mkdir()
-        (out / "episodes.csv").write_bytes(old)
-        argv = ["sweep", str(rule), "--recordings", str(writers["ds"]), "--out", str(out)]
-        argv += [
-            "--starts",
-            "1",
-            "--quiet",
-            "--aggregation",
-            "max",
-            "--defuzzification",
-            "centroid",
-        ]
-        return argv, [rule, writers["ds"]], {out / "episodes.csv": old}
-    if command == "tune":
-        out = tmp / "tuned.toml"
-        out.write_bytes(old)
-        argv = ["tune", str(rule), "--recordings", str(writers["ds"]), "--out", str(out)]
-        argv += ["--force", "--report", str(tmp / "rep"), "--maxiter", "1", "--popsize", "1"]
-        argv += ["--starts", "1", "--workers", "1", "--quiet", "--no-baselines"]
-        return argv, [rule, writers["ds"]], {out: old}
-    assert command == "demo"
-    out = tmp / "demo"
-    argv = [
-        "demo",
-        "--quick",
-        "--paper-only",
-        "--quiet",
-        "--out",
-        str(out),
-        "--rulefile",
-        str(rule),
-    ]
-    return argv, [rule], {}
-
-
-def _inputs_digest(inputs: list[Path]) -> dict[Path, str]:
-    digests: dict[Path, str] = {}
-    for p in inputs:
-        digests.update(_tree(p) if p.is_dir() else {p: _digest(p)})
-    return digests
-
-
-def _check_outputs_whole(tmp: Path, outputs: dict[Path, bytes], *, leftovers_ok: bool) -> None:
-    for path, old in outputs.items():
-        if path.exists():
-            _complete(path, old)
-    examples = tmp / "ex"
-    if examples.exists():  # every copied example file is the whole source file
-        from fuzzytune.resources import examples_root
-
-        for p in examples.rglob("*"):
-            if p.is_file() and not p.name.endswith(".tmp"):
-                assert p.read_bytes() == (examples_root() / p.relative_to(examples)).read_bytes()
-    for folder in (tmp / "o", tmp / "rep", tmp / "demo"):
-        for p in folder.rglob("*") if folder.exists() else []:
-            if p.is_file() and not p.name.endswith(".tmp"):
-                _complete(p, outputs.get(p))
-    if not leftovers_ok:
-        assert not _leftovers(tmp), _leftovers(tmp)
-
-
-# how long to let each command run before the signal (a random moment in that span)
-_SPAN_S = {"import": 0.4, "examples": 0.8, "sweep": 1.0, "recordings plot": 0.6,
-           "tune": 1.5, "demo": 1.5}  # fmt: skip
-
-
-@pytest.mark.parametrize("sig", ["SIGKILL", "SIGINT"])
-@pytest.mark.parametrize("command", list(_SPAN_S))
-def test_a_kill_at_a_random_moment_leaves_the_old_output_or_a_whole_new_one(
-    tmp_path, writers, command, sig
-):
-    import random
-    import signal
-
-    argv, inputs, outputs = _case(command, tmp_path, writers)
-    before = _inputs_digest(inputs)
-    delay = random.uniform(0.05, _SPAN_S[command])
-    pid = _fork_main(argv, tmp_path / "err.txt")
-    time.sleep(delay)
-    os.kill(pid, getattr(signal, sig))
-    code = _wait(pid)
-    err = (tmp_path / "err.txt").read_text()
-    where = f"{command} {sig} after {delay:.2f} s"
-    assert "Traceback" not in err, (where, err)
-    if sig == "SIGKILL":
-        assert code in (-9, 0), (where, code, err)
-    else:
-        assert code in (130, 0), (where, code, err)
-        if code == 130:
-            assert err.strip().splitlines()[-1] == "fuzzytune: interrupted", (where, err)
-    assert _inputs_digest(inputs) == before, where
-    _check_outputs_whole(tmp_path, outputs, leftovers_ok=sig == "SIGKILL")
-
-
-@pytest.mark.parametrize("command", ["import", "recordings plot", "sweep", "examples"])
-def test_a_full_disk_is_one_line_naming_the_real_file_and_keeps_the_old_one(
-    tmp_path, writers, command
-):
-    argv, inputs, outputs = _case(command, tmp_path, writers)
-    if command == "sweep":
-        argv.append("--no-plots")
-    before = _inputs_digest(inputs)
-    pid = _fork_main(argv, tmp_path / "err.txt", fsize=1024)
-    code = _wait(pid)
-    line = _one_line((tmp_path / "err.txt").read_text())
-    assert code == 2, line
-    assert "File too large" in line and ".tmp" not in line, line
-    named = line.removeprefix("fuzzytune: error: ").split(":")[0]
-    assert Path(named).name in {"out.toml", "p.png", "episodes.csv"} or "/ex/" in named, line
-    for path, old in outputs.items():
-        assert path.read_bytes() == old, line
-    assert _inputs_digest(inputs) == before
-    assert not _leftovers(tmp_path)
-
-
-@pytest.mark.parametrize("link", ["same", "symlink", "hardlink"])
-def test_import_onto_its_own_input_is_refused(tmp_path, capsys, link):
-    src = tmp_path / "tipper.fis"
-    src.write_bytes(FIS.read_bytes())
-    out = {"same": src, "symlink": tmp_path / "l.toml", "hardlink": tmp_path / "h.toml"}[link]
-    if link == "symlink":
-        out.symlink_to(src)
-    elif link == "hardlink":
-        os.link(src, out)
-    assert main(["import", str(src), "--out", str(out), "--force"]) == 2
-    line = _one_line(capsys.readouterr().err)
-    assert f"{out}: --out: is an input ({src})" in line
-    assert src.read_bytes() == FIS.read_bytes()
 
 
 @pytest.mark.parametrize("link", ["same", "symlink"])
@@ -850,79 +578,15 @@ def test_examples_and_demo_onto_their_inputs_are_refused(tmp_path, capsys, link)
     assert _digest(rule) == before
 
 
-@pytest.mark.parametrize("command", ["import", "examples"])
-def test_an_existing_output_needs_force(tmp_path, capsys, command):
-    if command == "import":
-        out = tmp_path / "x.toml"
-        argv = ["import", str(FIS), "--out", str(out)]
-    else:
-        out = tmp_path / "ex" / "heads" / "sim-head.toml"
-        out.parent.mkdir(parents=True)
-        argv = ["examples", str(tmp_path / "ex")]
-    out.write_text("keep")
-    assert main(argv) == 2
-    line = _one_line(capsys.readouterr().err)
-    assert str(out) in line and "--force" in line
-    assert out.read_text() == "keep"
-    assert sorted(p.name for p in tmp_path.rglob("*") if p.is_file()) == [out.name]
-
-
-@pytest.mark.parametrize("command", ["import", "examples", "sweep", "recordings plot", "demo"])
-def test_a_symlink_planted_in_the_output_is_never_written_through(
-    tmp_path, capsys, writers, command
-):
-    victim = tmp_path / "victim.txt"
-    victim.write_text("precious")
+def test_examples_refuse_a_linked_folder_even_with_force(tmp_path, capsys):
     victim_dir = tmp_path / "victim-dir"
     victim_dir.mkdir()
-    if command == "import":
-        link = tmp_path / "x.toml"
-        argv = ["import", str(FIS), "--out", str(link), "--force"]
-    elif command == "examples":
-        # a linked folder is refused (even with --force): nothing is written
-        (tmp_path / "ex").mkdir()
-        (tmp_path / "ex" / "rulebases").symlink_to(victim_dir, target_is_directory=True)
-        assert main(["examples", str(tmp_path / "ex"), "--force"]) == 2
-        line = _one_line(capsys.readouterr().err)
-        assert f"{tmp_path / 'ex' / 'rulebases'}: is a symbolic link" in line
-        assert list(victim_dir.iterdir()) == [] and not (tmp_path / "ex" / "heads").exists()
-        (tmp_path / "ex" / "rulebases").unlink()
-        link = tmp_path / "ex" / "heads" / "sim-head.toml"
-        link.parent.mkdir()
-        argv = ["examples", str(tmp_path / "ex"), "--force"]
-    elif command == "sweep":
-        (tmp_path / "o").mkdir()
-        link = tmp_path / "o" / "episodes.csv"
-        (tmp_path / "o" / "ranking.csv").symlink_to(victim)
-        argv = ["sweep", str(PAPER), "--recordings", str(writers["ds"]), "--out",
-                str(tmp_path / "o"), "--starts", "1", "--quiet", "--no-plots",
-                "--aggregation", "max", "--defuzzification", "centroid"]  # fmt: skip
-    elif command == "recordings plot":
-        link = tmp_path / "p.png"
-        argv = ["recordings", "plot", str(writers["rec"]), "--out", str(link), "--force"]
-    else:
-        # the demo removes an earlier run's entries: a link is removed, never followed
-        out = tmp_path / "demo"
-        out.mkdir()
-        link = out / "index.html"
-        (out / "sweep").symlink_to(victim_dir, target_is_directory=True)
-        (victim_dir / "keep.csv").write_text("keep")
-        bad = tmp_path / "bad.toml"
-        bad.write_text("name = 'x'\n")  # fails validation after the clean-up
-        argv = ["demo", "--quick", "--rulefile", str(bad), "--out", str(out)]
-    link.symlink_to(victim)
-    code = main(argv)
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    assert victim.read_text() == "precious", command
-    assert not any(victim_dir.iterdir()) or (victim_dir / "keep.csv").read_text() == "keep"
-    if command == "demo":
-        assert code == 2 and not link.is_symlink() and not (out / "sweep").is_symlink()
-    else:
-        assert code == 0, err
-        assert link.is_file() and not link.is_symlink()
-        _complete(link)
-    assert not (link.parent / "ranking.csv").is_symlink() or command != "sweep"
+    (tmp_path / "ex").mkdir()
+    (tmp_path / "ex" / "rulebases").symlink_to(victim_dir, target_is_directory=True)
+    assert main(["examples", str(tmp_path / "ex"), "--force"]) == 2
+    line = _one_line(capsys.readouterr().err)
+    assert f"{tmp_path / 'ex' / 'rulebases'}: is a symbolic link" in line
+    assert list(victim_dir.iterdir()) == [] and not (tmp_path / "ex" / "heads").exists()
 
 
 def test_import_writes_the_umask_mode_and_refuses_a_fifo_without_blocking(tmp_path, capsys):
@@ -1002,15 +666,6 @@ def test_a_scheduler_that_is_not_one_fails_in_one_line_naming_the_address(
     assert elapsed < 10, elapsed
 
 
-def test_a_worker_that_dies_is_reported_in_one_line():
-    from fuzzytune.errors import FuzzytuneError
-    from fuzzytune.evaluation._parallel import run_tasks
-
-    with pytest.raises(FuzzytuneError, match=r"^sweep: a worker process died") as info:
-        run_tasks(os._exit, [3, 3], scheduler="processes", max_workers=2)
-    assert len(str(info.value).splitlines()) == 1
-
-
 @pytest.mark.parametrize(
     ("command", "sig"),
     [("sweep", "SIGKILL"), ("tune", "SIGKILL"), ("tune", "SIGINT"), ("tune", "SIGTERM")],
@@ -1025,29 +680,22 @@ def test_killing_the_command_ends_its_worker_processes(tmp_path, writers, comman
         argv += ["--out", str(tmp_path / "o"), "--starts", "5000", "--scheduler", "processes"]
     else:
         argv += ["--out", str(tmp_path / "t.toml"), "--workers", "2", "--maxiter", "50"]
-    pid = _fork_main(argv, tmp_path / "err.txt")
+    pid = fork_main(argv, tmp_path / "err.txt")
     deadline = time.monotonic() + 15
     workers: set[int] = set()
     while time.monotonic() < deadline and len(workers) < 2:
-        workers = {c for c in _children(pid) if "spawn_main" in _cmdline(c) or command == "tune"}
-        workers -= {c for c in workers if "resource_tracker" in _cmdline(c)}
+        workers = {c for c in children(pid) if "spawn_main" in cmdline(c) or command == "tune"}
+        workers -= {c for c in workers if "resource_tracker" in cmdline(c)}
         time.sleep(0.05)
     assert workers, (tmp_path / "err.txt").read_text()
     os.kill(pid, getattr(signal, sig))
-    code = _wait(pid)
+    code = wait(pid)
     if sig != "SIGKILL":  # the parent stops its workers and ends in one line
         assert code == 130 and _one_line((tmp_path / "err.txt").read_text()).endswith("interrupted")
     deadline = time.monotonic() + 5
-    while time.monotonic() < deadline and any(_alive(w) for w in workers):
+    while time.monotonic() < deadline and any(alive(w) for w in workers):
         time.sleep(0.05)
-    assert not any(_alive(w) for w in workers), "worker processes outlived the killed command"
-
-
-def _cmdline(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-    except OSError:
-        return ""
+    assert not any(alive(w) for w in workers), "worker processes outlived the killed command"
 
 
 def test_output_names_are_checked_before_any_work(tmp_path, capsys, writers, monkeypatch):
