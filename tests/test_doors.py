@@ -148,14 +148,18 @@ def make_case(command: str, root: Path, world: dict[str, Path]) -> Case:
         rule = inp / "tipping.toml"  # imported from tipper.fis: every format can hold it
         rule.write_bytes(world["tipper"].read_bytes())
         fmt = command.partition("-")[2] or "frozen"
+        coarse = ["--max-error-rel", "0.02"]  # a small table: the doors, not the accuracy
         if fmt == "c":
             out = root / "c"
             argv = ["export", str(rule), "--format", "c", "--out", str(out), "--name", "tip"]
+            argv += coarse
             return Case(command, root, [*argv, "--force"], [rule], out, True, [out])
         out = root / f"out.{'json' if fmt == 'frozen' else fmt}"
         argv = ["export", str(rule), "--format", fmt, "--out", str(out), "--force"]
         if fmt == "fcl":  # its Gaussian terms as point lists
             argv += ["--approximate-terms", "0.01"]
+        elif fmt == "frozen":
+            argv += coarse
         return Case(command, root, argv, [rule], out, False, [out])
     if command == "examples":
         from fuzzytune.resources import EXAMPLE_FOLDERS, examples_root
@@ -180,7 +184,7 @@ def make_case(command: str, root: Path, world: dict[str, Path]) -> Case:
         out = root / "o"
         argv = ["sweep", str(rule), "--recordings", str(world["ds"]), "--out", str(out),
                 "--starts", "1", "--quiet", "--aggregation", "max", "--defuzzification",
-                "centroid", "--scheduler", "serial"]  # fmt: skip
+                "centroid", "--scheduler", "serial", "--no-baselines"]  # fmt: skip
         return Case(command, root, argv, [rule, world["ds"]], out, True, [out], force=None)
     if command == "tune":
         # a sibling spec that frees 3 parameters: a few evaluations, a real report
@@ -429,6 +433,8 @@ def _hardlink_cell(case: Case, err_file: Path, before: dict) -> None:
         bad = case.root / "in" / "bad.toml"
         bad.write_text("name = 'x'\n")
         argv = [str(bad) if a == str(case.inputs[0]) else a for a in argv]
+    if case.command == "sweep":  # the tables meet the link; the plots are other cells'
+        argv = [*argv, "--no-plots"]
     code, err = run_forked(argv, err_file)
     if case.command == "run":
         line = check_failure_line(case, code, err)
@@ -454,6 +460,8 @@ def _existing_cell(case: Case, err_file: Path, before: dict, old: dict) -> None:
     by design (docs/cli.md) — whole new files, or for the demo (stopped after its clean-up by
     a rule file that does not validate) the earlier entries removed."""
     argv = case.without_force()
+    if case.command == "sweep":  # the tables are replaced whole; the plots are other cells'
+        argv = [*argv, "--no-plots"]
     if case.command == "demo":
         bad = case.root / "in" / "bad.toml"
         bad.write_text("name = 'x'\n")
