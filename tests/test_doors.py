@@ -81,7 +81,7 @@ SPAN_S = {"import": 0.3, "export": 0.4, "export-c": 0.5, "export-fis": 0.3, "exp
           "export-fcl": 0.3, "examples": 0.5, "sweep": 0.8, "tune": 1.5, "run": 1.2,
           "recordings-plot": 0.5, "demo": 1.5}  # fmt: skip
 #: RLIMIT_FSIZE of the full-disk cells (bytes): below the size of the first file written.
-FSIZE = {"run": 4096, "export-fis": 256, "export-fll": 256, "export-fcl": 256}
+FSIZE = {"run": 4096, "export-fis": 256, "export-fll": 256, "export-fcl": 256, "sweep": 200}
 OLD = b"OLD\n"
 
 

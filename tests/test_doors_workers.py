@@ -152,27 +152,41 @@ def cluster():
         proc.wait()
 
 
-@pytest.mark.parametrize("command", ["sweep", "tune"])
-def test_a_dask_worker_that_dies_is_one_line_naming_the_scheduler(
-    tmp_path, inputs, cluster, command
-):
-    # a separate interpreter: the Dask client's event loop must not be a fork's copy
+# Both commands in one interpreter (one start-up and import of Dask, not two), each with its
+# stderr captured; a separate interpreter, as the Dask client's event loop must not be a
+# fork's copy of the test process's.
+RUNNER = r"""
+import contextlib, io, json, sys
+from fuzzytune.cli.main import main
+results = []
+for argv in json.loads(sys.argv[1]):
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        code = main(argv)
+    results.append([code, err.getvalue()])
+print(json.dumps(results))
+"""
+
+
+def test_a_dask_worker_that_dies_is_one_line_naming_the_scheduler(tmp_path, inputs, cluster):
+    import json
+
     address, _ = cluster
-    argv, rule, old = _argv(command, tmp_path, inputs["ds"], address)
-    before = snapshot([rule])
+    cases = {}
+    for command in ("sweep", "tune"):
+        (tmp_path / command).mkdir()
+        argv, rule, old = _argv(command, tmp_path / command, inputs["ds"], address)
+        cases[command] = (argv, rule, old, snapshot([rule]))
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    started = time.monotonic()
+    argvs = json.dumps([c[0] for c in cases.values()])
     proc = subprocess.run(
-        [sys.executable, "-m", "fuzzytune", *argv],
-        capture_output=True,
-        text=True,
-        timeout=60,
-        env=env,
+        [sys.executable, "-c", RUNNER, argvs], capture_output=True, text=True, timeout=90, env=env
     )
-    elapsed = time.monotonic() - started
-    line = error_line(proc.stderr)
-    assert proc.returncode == 2, (proc.returncode, proc.stderr)
-    assert f"--scheduler {address}: a worker process died" in line, line
-    assert "KilledWorker" in line or "FutureCancelledError" in line, line
-    _check_after(tmp_path, before, rule, old)
-    assert elapsed < 60
+    assert proc.returncode == 0, proc.stderr
+    results = json.loads(proc.stdout.splitlines()[-1])
+    for (command, (_, rule, old, before)), (code, err) in zip(cases.items(), results, strict=True):
+        line = error_line(err)
+        assert code == 2, (command, code, err)
+        assert f"--scheduler {address}: a worker process died" in line, line
+        assert "KilledWorker" in line or "FutureCancelledError" in line, line
+        _check_after(tmp_path / command, before, rule, old)
