@@ -450,35 +450,34 @@ def test_a_full_disk_while_recording_keeps_whole_rows_and_names_the_file(tmp_pat
     """``run`` appends a row per step: a full disk (``ulimit -f``) ends it in one line naming
     ``steps.csv``, whose rows are all whole (the torn one is cut back)."""
     import resource
-    import subprocess
-    import sys
+
+    from fuzzytune.errors import DatasetError
 
     folder = tmp_path / "rec"
-    code = (
-        "import math, sys\n"
-        "sys.path.insert(0, 'tests')\n"
-        "from test_bad_inputs_recordings import _meta\n"
-        "from fuzzytune.errors import DatasetError\n"
-        "from fuzzytune.recordings.format import RecordingWriter\n"
-        "meta = _meta(); del meta['frames']\n"
-        f"w = RecordingWriter({str(folder)!r}, meta)\n"
-        "try:\n"
-        "    for i in range(10_000):\n"
-        "        w.write_step({'time_s': 0.01 * i, 'theta_left_deg': 0.001 * i,\n"
-        "                      'theta_right_deg': 0.001 * i, 'zncc': 0.5})\n"
-        "except DatasetError as err:\n"
-        "    print(err); sys.exit(2)\n"
-    )
-
-    def limit() -> None:
-        resource.setrlimit(resource.RLIMIT_FSIZE, (6000, 6000))
-
-    res = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, preexec_fn=limit,
-        cwd=ROOT, timeout=60,
-    )  # fmt: skip
-    assert res.returncode == 2, res.stderr
-    line = res.stdout.strip()
+    read_fd, write_fd = os.pipe()
+    pid = os.fork()  # RLIMIT_FSIZE in a forked child only (no interpreter start-up)
+    if pid == 0:  # pragma: no cover - the child
+        code = 3
+        try:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (6000, 6000))
+            meta = _meta()
+            del meta["frames"]
+            w = RecordingWriter(folder, meta)
+            for i in range(10_000):
+                w.write_step({"time_s": 0.01 * i, "theta_left_deg": 0.001 * i,
+                              "theta_right_deg": 0.001 * i, "zncc": 0.5})  # fmt: skip
+            code = 0
+        except DatasetError as err:
+            os.write(write_fd, str(err).encode())
+            code = 2
+        finally:
+            os._exit(code)
+    os.close(write_fd)
+    with os.fdopen(read_fd, "rb") as fh:
+        out = fh.read().decode()
+    returncode = os.waitstatus_to_exitcode(os.waitpid(pid, 0)[1])
+    assert returncode == 2, out
+    line = out.strip()
     assert line.startswith(f"{folder / 'steps.csv'}: cannot append a row: File too large"), line
     data = (folder / "steps.csv").read_bytes()
     assert data.endswith(b"\n") and len(data) <= 6000

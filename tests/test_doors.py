@@ -367,6 +367,10 @@ def test_door(tmp_path, world, prepared, command, kind):
             assert code == 1 and "Traceback" not in err, (code, err)
             line = stdout.read_text().splitlines()[0]
             assert line.startswith(f"stopped: {case.out / 'recording' / 'steps.csv'}: "), line
+            from fuzzytune.recordings.format import read_recording
+
+            kept = len(read_recording(case.out / "recording").steps)
+            assert "File too large" in line and f"{kept} rows kept, none torn" in line, line
         else:
             line = check_failure_line(case, code, err)
         assert "File too large" in line and ".tmp" not in line, line
