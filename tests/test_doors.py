@@ -78,8 +78,8 @@ KINDS = [
 ]
 #: How long each command may run before the signal (a moment drawn in [0.05 s, span]).
 SPAN_S = {"import": 0.3, "export": 0.4, "export-c": 0.5, "export-fis": 0.3, "export-fll": 0.3,
-          "export-fcl": 0.3, "examples": 0.5, "sweep": 0.8, "tune": 1.5, "run": 1.2,
-          "recordings-plot": 0.5, "demo": 1.5}  # fmt: skip
+          "export-fcl": 0.3, "examples": 0.4, "sweep": 0.6, "tune": 1.2, "run": 0.8,
+          "recordings-plot": 0.5, "demo": 1.2}  # fmt: skip
 #: RLIMIT_FSIZE of the full-disk cells (bytes): below the size of the first file written.
 FSIZE = {"run": 4096, "export-fis": 256, "export-fll": 256, "export-fcl": 256, "sweep": 200}
 OLD = b"OLD\n"
