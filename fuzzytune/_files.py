@@ -893,3 +893,133 @@ def check_output(
     elif (target.exists() or target.is_symlink()) and not force:
         raise _fail(error, name, what, "exists; pass --force to replace it")
     return target
+
+
+_STAGE_TAG = ".fuzzytune-stage-"
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two paths in one step (Linux ``renameat2(RENAME_EXCHANGE)``); False if unsupported."""
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    if renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    errno_ = ctypes.get_errno()
+    if errno_ in (22, 38, 95):  # EINVAL, ENOSYS, EOPNOTSUPP: this file system cannot swap
+        return False
+    raise OSError(errno_, os.strerror(errno_), os.fspath(b))
+
+
+def _remove_stale_stages(parent: Path, name: str) -> None:
+    """Remove staging folders of ``name`` left by a killed run (their process is gone)."""
+    import shutil
+
+    prefix = f".{name}{_STAGE_TAG}"
+    try:
+        entries = list(parent.iterdir())
+    except OSError:
+        return
+    for entry in entries:
+        if not entry.name.startswith(prefix) or entry.is_symlink() or not entry.is_dir():
+            continue
+        pid = entry.name[len(prefix) :].split("-", 1)[0]
+        if pid.isdigit() and int(pid) != os.getpid():
+            try:
+                os.kill(int(pid), 0)
+                continue  # that run is still going
+            except ProcessLookupError:
+                pass
+            except PermissionError:
+                continue
+        shutil.rmtree(entry, ignore_errors=True)
+
+
+class StagedFolder:
+    """A folder output built beside its place and swapped in whole when it is complete.
+
+    Used as a context manager by commands that write a whole folder (the demo): the body
+    writes into :attr:`path` (a hidden sibling of ``out``); on a normal exit the new folder
+    takes ``out``'s place in one step (Linux ``RENAME_EXCHANGE``; elsewhere two renames) and
+    the earlier folder is removed, its symbolic links as links. On any exception, a signal
+    included, the staging folder is removed and ``out`` is left exactly as it was; after
+    SIGKILL the staging folder stays hidden and the next run removes it.
+
+    ``owned`` names the entries a command writes: an existing ``out`` holding anything else
+    is refused before anything is computed (the swap would remove it).
+    """
+
+    def __init__(
+        self,
+        out: StrPath,
+        *,
+        owned: Sequence[str],
+        what: str = "--out",
+        error: ErrorType = FuzzytuneError,
+    ) -> None:
+        given = os.fspath(out)
+        self.out = Path(os.path.abspath(given))
+        if self.out.is_symlink():  # the link stays; its folder is the one replaced
+            self.out = _real(self.out)
+        self.what = what
+        self._error = error
+        if is_inside(os.getcwd(), self.out):
+            raise _fail(
+                error, given, what, "is the current folder or holds it; choose another folder"
+            )
+        if self.out.exists():
+            if not self.out.is_dir():
+                raise _fail(error, given, what, "exists and is not a folder; expected a folder")
+            foreign = sorted(p.name for p in self.out.iterdir() if p.name not in set(owned))
+            if foreign:
+                shown = ", ".join(foreign[:5]) + (", ..." if len(foreign) > 5 else "")
+                raise _fail(
+                    error,
+                    given,
+                    what,
+                    f"holds entries this command does not write ({shown}); the folder is "
+                    "replaced as a whole: choose a new folder or an earlier run's",
+                )
+        self.path = self.out.parent / (
+            f".{self.out.name}{_STAGE_TAG}{os.getpid()}-{os.urandom(3).hex()}"
+        )
+
+    def __enter__(self) -> Path:
+        import shutil
+
+        try:
+            self.out.parent.mkdir(parents=True, exist_ok=True)
+            _remove_stale_stages(self.out.parent, self.out.name)
+            self.path.mkdir()
+        except OSError as err:
+            shutil.rmtree(self.path, ignore_errors=True)
+            raise _fail(self._error, str(self.out), self.what, _os_problem(err)) from None
+        return self.path
+
+    def __exit__(self, kind: Any, value: Any, tb: Any) -> None:
+        import shutil
+
+        if kind is not None:
+            shutil.rmtree(self.path, ignore_errors=True)
+            return
+        try:
+            if not self.out.exists():
+                os.rename(self.path, self.out)
+            elif _exchange(self.path, self.out):
+                shutil.rmtree(self.path, ignore_errors=True)  # now the earlier folder
+            else:
+                old = self.path.with_name(self.path.name + "-old")
+                os.rename(self.out, old)
+                os.rename(self.path, self.out)
+                shutil.rmtree(old, ignore_errors=True)
+            _fsync_dir(self.out.parent)
+        except OSError as err:
+            shutil.rmtree(self.path, ignore_errors=True)
+            raise _fail(self._error, str(self.out), self.what, _os_problem(err)) from None

@@ -94,6 +94,20 @@ COMPARISON_COLUMNS = [
     "iters_1px_p95",
     "final_error_px_median",
 ]
+#: Every entry the demo (and its app stages) writes into its folder: the CLI replaces a folder
+#: holding only these as a whole, and refuses one holding anything else.
+DEMO_ENTRIES = (
+    "index.html",
+    "summary.json",
+    "plots",
+    "sweep",
+    "inputs",
+    "compare",
+    "paper",
+    "disparity",
+    "transfer",
+    "apps",
+)
 #: Baseline controllers of the sweep -> their one name in every table.
 BASELINE_NAMES = {"hillclimb": "hillclimb [5]", "disparity": "disparity search", "oracle": "oracle"}
 #: The engine's note about an empty aggregate (said once, in the report).
@@ -239,6 +253,7 @@ def run_demo(
     progress: bool = True,
     workers: int = 2,
     on_stage: Callable[[StageEvent], None] = _noop,
+    final_out: str | Path | None = None,
 ) -> DemoResult:
     """Run the whole workflow and write an HTML report.
 
@@ -268,6 +283,10 @@ def run_demo(
     on_stage : callable
         Called with a :class:`StageEvent` at the start and the end of every stage of
         :func:`stage_names`.
+    final_out : path, optional
+        The folder ``out_dir`` will replace when it is complete (the CLI builds the report in
+        a staging folder, :class:`fuzzytune._files.StagedFolder`); it is the one checked
+        against the inputs. Default: ``out_dir``.
 
     Returns
     -------
@@ -301,8 +320,8 @@ def run_demo(
     # Before anything is removed or computed: the output folder is not, does not contain and
     # does not lie inside an input (rule files, dataset, head).
     _files.check_output(
-        out, inputs=[*designs.values(), data_dir, Path(head)], force=True, what="--out",
-        folder=True,
+        Path(final_out) if final_out is not None else out,
+        inputs=[*designs.values(), data_dir, Path(head)], force=True, what="--out", folder=True,
     )  # fmt: skip
     for stale in ("plots", "sweep", "inputs", "compare", "index.html", "summary.json", *designs):
         _remove_stale(out / stale)

@@ -237,8 +237,11 @@ def snapshot(paths: list[Path]) -> dict[str, tuple[str, int]]:
 
 
 def leftovers(folder: Path) -> list[Path]:
-    """Temporary files of the atomic writer (``.NAME.<random>.tmp``)."""
-    return list(folder.rglob(".*.tmp")) if folder.exists() else []
+    """Temporary files of the atomic writer (``.NAME.<random>.tmp``) and staging folders of a
+    whole-folder output (``.NAME.fuzzytune-stage-<pid>-<random>``, the demo's)."""
+    if not folder.exists():
+        return []
+    return [*folder.rglob(".*.tmp"), *folder.rglob(".*.fuzzytune-stage-*")]
 
 
 def whole(path: Path) -> None:

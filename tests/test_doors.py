@@ -400,6 +400,10 @@ def test_door(tmp_path, world, prepared, command, kind):
             assert err.strip().splitlines()[-1] == "fuzzytune: interrupted", (where, err)
     assert snapshot(case.inputs) == before, where
     check_outputs(case, old, tmp_ok=kind == "sigkill")
+    if command == "demo" and code != 0:  # the earlier report, every file, or a whole new one
+        assert snapshot([p for p in case.outputs if p.exists()]) == old, where
+        if kind == "sigint":
+            assert not leftovers(case.root), (where, leftovers(case.root))
 
 
 def _fresh_run_out(case: Case, steps: str | None = None) -> list[str]:
@@ -443,9 +447,9 @@ def _hardlink_cell(case: Case, err_file: Path, before: dict) -> None:
     if case.command == "run":
         line = check_failure_line(case, code, err)
         assert "already holds a recording" in line, line
-    elif case.command == "demo":
+    elif case.command == "demo":  # a failed run leaves the folder as it was, the link too
         check_failure_line(case, code, err)
-        assert not place.exists()  # removed as an earlier run's entry, a link as a link
+        assert place.stat().st_ino == src.stat().st_ino
     elif code == 2:  # refused: the output is the input's inode
         line = check_failure_line(case, code, err)
         assert f"{place}: " in line and "is an input" in line, line
@@ -461,8 +465,8 @@ def _hardlink_cell(case: Case, err_file: Path, before: dict) -> None:
 def _existing_cell(case: Case, err_file: Path, before: dict, old: dict) -> None:
     """No ``--force``: a file output, an example or C file that exists, a recording, an old
     CAN log are refused (old output byte for byte); ``sweep``/``demo`` replace their own files
-    by design (docs/cli.md) — whole new files, or for the demo (stopped after its clean-up by
-    a rule file that does not validate) the earlier entries removed."""
+    by design (docs/cli.md) — whole new files, or for the demo (stopped by a rule file that
+    does not validate) the earlier report untouched: it takes the folder's place only whole."""
     argv = case.without_force()
     if case.command == "sweep":  # the tables are replaced whole; the plots are other cells'
         argv = [*argv, "--no-plots"]
@@ -479,7 +483,8 @@ def _existing_cell(case: Case, err_file: Path, before: dict, old: dict) -> None:
     line = check_failure_line(case, code, err)
     if case.command == "demo":
         assert str(case.root / "in" / "bad.toml") in line, line
-        assert not (case.out / "index.html").exists()
+        assert snapshot([p for p in case.outputs if p.exists()]) == old
+        assert not leftovers(case.root), leftovers(case.root)
         return
     needle = "already holds a recording" if case.command == "run" else "--force"
     assert needle in line, line
@@ -506,7 +511,9 @@ def _planted(prepared: dict, command: str, tmp_path: Path, world: dict) -> None:
 
 def _planted_run_or_demo(command: str, tmp_path: Path, world: dict) -> None:
     """``run``: a link at ``OUT/recording`` (to an empty folder) or at ``OUT/can.log`` is
-    refused, nothing written through it; the demo removes an earlier run's links as links."""
+    refused, nothing written through it; a demo that fails leaves an earlier run's folder,
+    its links included, as it was (a complete one replaces it, links removed as links:
+    tests/test_files.py)."""
     case = _fresh(command, tmp_path, world)
     before = snapshot(case.inputs)
     victim_dir = tmp_path / "victim-dir"
@@ -539,6 +546,6 @@ def _planted_run_or_demo(command: str, tmp_path: Path, world: dict) -> None:
         assert not (case.out / "recording").exists()
     else:
         assert [p.name for p in victim_dir.iterdir()] == ["keep.csv"]
-        assert not (case.out / "sweep").exists() and not (case.out / "index.html").exists()
+        assert (case.out / "sweep").is_symlink() and (case.out / "index.html").is_symlink()
     assert victim.read_bytes() == b"precious\n"
     assert snapshot(case.inputs) == before

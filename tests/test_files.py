@@ -472,3 +472,102 @@ def test_atomic_write_with_streams_with_the_umask_mode_and_cleans_up_on_interrup
     (tmp_path / "link").symlink_to(victim)
     _files.atomic_write_with(tmp_path / "link", lambda fh: fh.write(b"new"))
     assert victim.read_bytes() == b"keep" and not (tmp_path / "link").is_symlink()
+
+
+# --- a folder replaced whole (the demo's) ------------------------------------------------------
+
+
+def _tree(folder):
+    return {
+        str(p.relative_to(folder)): (os.readlink(p) if p.is_symlink() else p.read_bytes())
+        for p in sorted(folder.rglob("*"))
+        if p.is_symlink() or p.is_file()
+    }
+
+
+def _earlier(tmp_path):
+    out = tmp_path / "out"
+    (out / "plots").mkdir(parents=True)
+    (out / "index.html").write_text("old\n")
+    (out / "plots" / "a.png").write_bytes(b"old png")
+    victim = tmp_path / "victim.txt"
+    victim.write_text("precious\n")
+    victim_dir = tmp_path / "victim-dir"
+    victim_dir.mkdir()
+    (victim_dir / "keep.csv").write_text("keep\n")
+    (out / "summary.json").symlink_to(victim)
+    (out / "sweep").symlink_to(victim_dir, target_is_directory=True)
+    return out, victim, victim_dir
+
+
+OWNED = ("index.html", "plots", "summary.json", "sweep")
+
+
+@pytest.mark.parametrize("exchange", [True, False], ids=["renameat2", "two-renames"])
+def test_a_complete_folder_takes_the_old_ones_place_links_removed_as_links(
+    tmp_path, monkeypatch, exchange
+):
+    out, victim, victim_dir = _earlier(tmp_path)
+    if not exchange:  # a file system (or OS) that cannot swap two paths in one step
+        monkeypatch.setattr(_files, "_exchange", lambda a, b: False)
+    with _files.StagedFolder(out, owned=OWNED) as stage:
+        assert stage.parent == out.parent and stage.name.startswith(".out.fuzzytune-stage-")
+        (stage / "index.html").write_text("new\n")
+        assert _tree(out)["index.html"] == b"old\n"  # nothing visible before the end
+    assert _tree(out) == {"index.html": b"new\n"}
+    assert victim.read_text() == "precious\n" and (victim_dir / "keep.csv").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "victim-dir", "victim.txt"]
+
+
+@pytest.mark.parametrize("failure", [FuzzytuneError("bad"), OSError(27, "File too large"),
+                                     KeyboardInterrupt()])  # fmt: skip
+def test_a_failed_run_leaves_the_old_folder_exactly_and_no_staging(tmp_path, failure):
+    out, _, _ = _earlier(tmp_path)
+    before = _tree(out)
+    with pytest.raises(type(failure)), _files.StagedFolder(out, owned=OWNED) as stage:
+        (stage / "index.html").write_text("half")
+        raise failure
+    assert _tree(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "victim-dir", "victim.txt"]
+
+
+def test_a_new_folder_is_made_by_one_rename(tmp_path):
+    out = tmp_path / "new" / "out"
+    with _files.StagedFolder(out, owned=OWNED) as stage:
+        (stage / "index.html").write_text("new\n")
+    assert _tree(out) == {"index.html": b"new\n"}
+    assert [p.name for p in out.parent.iterdir()] == ["out"]
+
+
+def test_a_folder_with_other_entries_or_around_the_cwd_is_refused(tmp_path, monkeypatch):
+    out, _, _ = _earlier(tmp_path)
+    (out / "notes.txt").write_text("mine\n")
+    with pytest.raises(FuzzytuneError) as err:
+        _files.StagedFolder(out, owned=OWNED, what="--out")
+    line = _one_line(err)
+    assert line.startswith(f"{out}: --out: holds entries") and "notes.txt" in line
+    (out / "notes.txt").unlink()
+    monkeypatch.chdir(out / "plots")
+    with pytest.raises(FuzzytuneError) as err:
+        _files.StagedFolder(out, owned=OWNED, what="--out")
+    assert "is the current folder or holds it" in _one_line(err)
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(FuzzytuneError) as err:
+        _files.StagedFolder(tmp_path / "file", owned=OWNED)
+    assert "exists and is not a folder" in _one_line(err)
+
+
+def test_a_linked_folder_keeps_its_link_and_a_killed_runs_staging_is_removed(tmp_path):
+    real = tmp_path / "real"
+    real.mkdir()
+    (real / "index.html").write_text("old\n")
+    link = tmp_path / "out"
+    link.symlink_to(real, target_is_directory=True)
+    dead = tmp_path / ".real.fuzzytune-stage-999999999-abc"  # no such process
+    dead.mkdir()
+    alive = tmp_path / f".real.fuzzytune-stage-{os.getppid()}-abc"  # a running process
+    alive.mkdir()
+    with _files.StagedFolder(link, owned=OWNED) as stage:
+        (stage / "index.html").write_text("new\n")
+    assert link.is_symlink() and (link / "index.html").read_text() == "new\n"
+    assert not dead.exists() and alive.is_dir()

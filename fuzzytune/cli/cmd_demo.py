@@ -57,9 +57,38 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from fuzzytune import demo
+    from fuzzytune import _files, demo
+    from fuzzytune.errors import FuzzytuneError
 
     start = time.perf_counter()
+    # The report is built in a hidden sibling folder and takes --out's place only when every
+    # stage is done: a failure, Ctrl-C, SIGKILL or a full disk leaves the earlier report whole.
+    staged = _files.StagedFolder(args.out, owned=demo.DEMO_ENTRIES)
+    with staged as stage:
+        try:
+            return _run_in(args, stage, staged.out, start)
+        except FuzzytuneError as err:
+            # a file of the report is named where it was going to be, not by its staging path
+            text = str(err)
+            named = text.replace(str(stage), str(Path(args.out)))
+            if named == text:
+                raise
+            raise FuzzytuneError(named) from None
+        except OSError as err:
+            if isinstance(err.filename, str) and err.filename.startswith(str(stage)):
+                err.filename = str(Path(args.out)) + err.filename[len(str(stage)) :]
+            raise
+
+
+def _run_in(args: argparse.Namespace, stage: Path, out: Path, start: float) -> int:
+    from fuzzytune import demo
+
+    def shown(path: Any) -> Path:
+        """A path inside the staging folder as it will be after the swap."""
+        try:
+            return Path(args.out) / Path(path).relative_to(stage)
+        except ValueError:
+            return Path(path)
 
     def on_stage(event: demo.StageEvent) -> None:
         clock = time.perf_counter() - start
@@ -77,7 +106,8 @@ def run(args: argparse.Namespace) -> int:
         if getattr(args, name):
             kwargs[name] = Path(getattr(args, name))
     result = demo.run_demo(
-        args.out,
+        stage,
+        final_out=out,
         mode="quick" if args.quick else "full",
         scene=args.scene,
         run_start_deg=args.start_deg,
@@ -128,11 +158,11 @@ def run(args: argparse.Namespace) -> int:
                 print(f"        done in {elapsed_s:5.1f} s: {detail}")
             sys.stdout.flush()
 
-        apps = run_apps(args.out, mode="quick" if args.quick else "full", on_stage=on_app)
+        apps = run_apps(stage, mode="quick" if args.quick else "full", on_stage=on_app)
         for app in apps:
-            print(f"{app.name} ({app.path}):")
+            print(f"{app.name} ({shown(app.path)}):")
             print(table(app.table))
         n_stages += len(apps)
     total = time.perf_counter() - start
-    print(f"all {n_stages} stages in {total:.0f} s; report: {result.report}")
+    print(f"all {n_stages} stages in {total:.0f} s; report: {shown(result.report)}")
     return 0
