@@ -6,7 +6,7 @@ import struct
 import time
 
 import pytest
-from _hardware_support import fast_config, leak_check
+from _hardware_support import fast_config, leak_check, supervised_config
 
 from fuzzytune.errors import HeadError, HeadFaultError, HeadTimeoutError, SafetyStop
 from fuzzytune.hardware.canopen_head import CanopenHead, native_periodic, scan
@@ -606,3 +606,56 @@ def test_periodic_sync_and_the_cycle_timing_objects():
             assert got == interpolation_period(0.004) == (40, -4)
             assert d.node.get_data(OD.ERROR_BEHAVIOUR, 1) == b"\x00"
             assert head.health().total_lost_frames < 20  # counted against the periods elapsed
+
+
+# ----------------------------------------------------------------------------- node guarding
+@pytest.fixture
+def guarded():
+    """A running head whose drives supervise it by node guarding (no 0x1016/0x1017)."""
+    cfg = supervised_config("node_guarding", "pp", canopen={"sync_period_s": 0.004})
+    with SimDrives.from_config(cfg, start_deg={"left": 3.0, "right": 3.0}) as drives:
+        head = CanopenHead(cfg)
+        try:
+            head.enable()
+            yield cfg, drives, head
+        finally:
+            head.shutdown()
+
+
+def _answers(drive, n):
+    """Wait until the drive has answered ``n`` more guarding requests."""
+    start = drive.guard_requests
+    wait_until(lambda: drive.guard_requests >= start + n, timeout_s=3.0, what="guarding answers")
+
+
+def test_guarding_answers_toggle_and_a_stuck_toggle_stops_naming_the_drive(guarded):
+    cfg, drives, head = guarded
+    _answers(drives["left"], 3)  # alternating answers: no error
+    head.read_encoders()
+    assert all(ax.guard_error is None and ax.toggle in (0, 1) for ax in head._axes.values())
+    drives["left"].stick_toggle()
+    err = _stop_reason(head, timeout_s=3.0)
+    text = str(err)
+    assert text.startswith("axis left (node 3): node guarding: two answers in a row with toggle")
+    assert "reset or the answer is stale" in text and "\n" not in text
+    head.shutdown()
+    assert all(d.state is PowerState.SWITCH_ON_DISABLED for d in drives.drives.values())
+
+
+def test_a_reset_seen_only_by_the_guarding_toggle_stops_the_run(guarded):
+    """A drive that resets, loses its boot-up message and starts itself into OPERATIONAL
+    (NMT auto-start): its NMT state looks right, only the toggle (back at 0) shows it."""
+    cfg, drives, head = guarded
+    d = drives["right"]
+    deadline = time.monotonic() + 3.0
+    while True:  # reset right after an answer with toggle 0: the next one repeats it
+        with d._lock:
+            if d._toggle == 1:
+                d.reset_node(boot_up=False, auto_start=True)
+                break
+        assert time.monotonic() < deadline, "no guarding answer with toggle 0"
+        time.sleep(0.002)
+    assert d.node.nmt.state == "OPERATIONAL"
+    err = _stop_reason(head, timeout_s=3.0)
+    assert str(err).startswith("axis right (node 4): node guarding: two answers in a row")
+    assert head._axes["right"].nmt_change is None  # nothing but the toggle said so

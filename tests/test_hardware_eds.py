@@ -891,3 +891,29 @@ def test_a_const_mapping_that_is_the_head_files_is_used_as_it_is(tmp_path):
         head.enable()
         head.command({"left": 1.5, "right": 1.5})
         wait_until(lambda: abs(head.read_encoders().angles_deg["left"] - 1.5) < 0.01)
+
+
+def test_a_dictionary_read_twice_is_parsed_once_and_each_caller_owns_its_copy(
+    tmp_path, monkeypatch
+):
+    from fuzzytune.hardware import eds as eds_module
+
+    path = tmp_path / "drive.eds"
+    path.write_text((DATA / "node-guarding.eds").read_text())
+    parsed = []
+    original = eds_module._parse_od
+
+    def counting(path, text, node_id):
+        parsed.append(node_id)
+        return original(path, text, node_id)
+
+    monkeypatch.setattr(eds_module, "_parse_od", counting)
+    a, b = load_od(path, 3), load_od(path, 3)
+    assert parsed == [3] and a is not b
+    a[0x6007].access_type = "ro"  # a test (or a simulated quirk) changes its copy only
+    assert b[0x6007].access_type != "ro" and load_od(path, 3)[0x6007].access_type != "ro"
+    assert load_od(path, 4)[0x1400][1].default == 0x204  # $NODEID resolved per node id
+    assert parsed == [3, 4]
+    path.write_text(path.read_text().replace("[1000]", "; edited\n[1000]", 1))
+    load_od(path, 3)
+    assert parsed == [3, 4, 3]  # other bytes: parsed again

@@ -387,6 +387,8 @@ class _Axis:
         "guard_period_s",
         "next_guard",
         "nmt_change",
+        "toggle",
+        "guard_error",
         "warnings",
     )
 
@@ -415,6 +417,8 @@ class _Axis:
         self.guard_period_s = 0.0  # node guarding: seconds between guarding requests
         self.next_guard: float | None = None  # None: no guarding requests (yet, or any more)
         self.nmt_change: int | None = None  # NMT state of a heartbeat that was not OPERATIONAL
+        self.toggle: int | None = None  # node guarding: toggle bit of the last answer
+        self.guard_error: str | None = None  # node guarding: an answer that broke the protocol
         self.warnings: dict[int, str] = {}  # EMCY warnings not reset yet
 
     def label(self) -> str:
@@ -693,11 +697,32 @@ class CanopenHead(HeadDriver):
 
     def _on_heartbeat(self, ax: _Axis):
         """A heartbeat or a node-guarding answer (same COB-ID; bit 7 is the guarding toggle):
-        once the head runs, an NMT state other than OPERATIONAL is kept for the next read."""
+        once the head runs, an NMT state other than OPERATIONAL is kept for the next read.
+
+        Node guarding (CiA 301 §7.2.8.3.2.1): the toggle bit of a drive's answers alternates;
+        an answer with the toggle bit of the answer before is a guarding error — a drive that
+        was reset (its toggle starts again at 0; with NMT auto-start and a lost boot-up
+        message nothing else shows it) or a stale frame — kept for the next read. canopen's
+        ``NmtMaster.on_heartbeat`` masks the bit off and checks nothing (canopen 2.4.1).
+        The first answer after arming may carry either value (a drive guarded before, and
+        not reset since, goes on from where it was)."""
 
         def callback(can_id: int, data: bytearray, timestamp: float) -> None:
             ax.t_heartbeat = time.monotonic()
             ax.nmt_state = data[0] & 0x7F if data else None
+            if ax.supervision == "node_guarding" and data:
+                if ax.nmt_state == 0:  # a boot-up message, not an answer: the toggle restarts
+                    ax.toggle = None
+                else:
+                    toggle = data[0] >> 7
+                    if ax.toggle == toggle and ax.guard_error is None:
+                        ax.guard_error = (
+                            f"{ax.label()}: node guarding: two answers in a row with toggle bit"
+                            f" {toggle} (CiA 301: it alternates): the drive was reset or the"
+                            " answer is stale; its PDOs cannot be trusted"
+                        )
+                        log.error("%s", ax.guard_error)
+                    ax.toggle = toggle
             if self._watch_nmt and ax.nmt_state != 0x05 and ax.nmt_change is None:
                 ax.nmt_change = ax.nmt_state
                 log.error(
@@ -985,6 +1010,7 @@ class CanopenHead(HeadDriver):
             self._write_checked(ax, OD.GUARD_TIME, None, guard_ms, f"{what}: guard time")
             factor = ax.cfg.life_time_factor
             self._write_checked(ax, OD.LIFE_TIME_FACTOR, None, factor, f"{what}: life time factor")
+            ax.toggle = None  # the first answer may carry either toggle bit
             ax.next_guard = time.monotonic()  # life guarding starts with the first request
             return
         value = (co.master_node_id << 16) | round(co.heartbeat_timeout_s * 1000)
@@ -1227,11 +1253,18 @@ class CanopenHead(HeadDriver):
         if ax.nmt_change is not None:
             state = ax.nmt_change
             why = (
-                "boot-up: the drive was reset"
+                "boot-up: the drive was reset (its boot-up message says so)"
                 if state == 0
                 else f"NMT {NMT_STATES.get(state, f'state {state}')}: the drive left OPERATIONAL"
+                + (
+                    " (its node guarding answer says so)"
+                    if ax.supervision == "node_guarding"
+                    else " (its heartbeat says so)"
+                )
             )
-            raise HeadError(f"{ax.label()}: {why} (its heartbeat says so); its PDOs stopped")
+            raise HeadError(f"{ax.label()}: {why}; its PDOs stopped")
+        if ax.guard_error is not None:
+            raise HeadError(ax.guard_error)
         timeout_s = ax.supervision_timeout_s or self.config.canopen.heartbeat_timeout_s
         if ax.t_heartbeat is not None and now - ax.t_heartbeat > timeout_s:
             what = "node guarding answer" if ax.supervision == "node_guarding" else "heartbeat"

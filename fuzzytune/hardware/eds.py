@@ -28,8 +28,12 @@ the three modules that import ``canopen``.
 from __future__ import annotations
 
 import configparser
+import copy
+import hashlib
 import io
 import logging
+import threading
+from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -99,8 +103,20 @@ _BITS = {
 }
 
 
+#: Dictionaries already read, by (file name, SHA-256 of the text, node id), most recent last.
+#: Bring-up, the simulated drives and ``head validate``/``head info`` read the same files
+#: several times (four axes often share one), and canopen's reader takes tens of ms a file;
+#: every caller gets its own deep copy, so changing one never changes another.
+_OD_CACHE: OrderedDict[tuple[str, str, int], canopen.ObjectDictionary] = OrderedDict()
+_OD_CACHE_SIZE = 32
+_OD_CACHE_LOCK = threading.Lock()
+
+
 def load_od(path: str | Path, node_id: int) -> canopen.ObjectDictionary:
     """Read an EDS or DCF with canopen's reader (``$NODEID`` resolved to ``node_id``).
+
+    The file is read every time; a text already parsed for that node id (same name, same
+    bytes) is not parsed again: the caller gets a deep copy of that dictionary.
 
     Raises
     ------
@@ -111,6 +127,22 @@ def load_od(path: str | Path, node_id: int) -> canopen.ObjectDictionary:
     if path.suffix.lower() not in (".eds", ".dcf"):
         raise HeadError(f"{path}: EDS file: expected a .eds or .dcf file, got {path.suffix!r}")
     text = read_text(path, what="EDS file", max_bytes=MAX_EDS_BYTES, error=HeadError)
+    key = (path.name, hashlib.sha256(text.encode("utf-8", "surrogatepass")).hexdigest(), node_id)
+    with _OD_CACHE_LOCK:
+        cached = _OD_CACHE.get(key)
+        if cached is not None:
+            _OD_CACHE.move_to_end(key)
+            return copy.deepcopy(cached)
+    od = _parse_od(path, text, node_id)
+    with _OD_CACHE_LOCK:
+        _OD_CACHE[key] = copy.deepcopy(od)
+        while len(_OD_CACHE) > _OD_CACHE_SIZE:
+            _OD_CACHE.popitem(last=False)
+    return od
+
+
+def _parse_od(path: Path, text: str, node_id: int) -> canopen.ObjectDictionary:
+    """:func:`load_od` without the cache."""
     source = _NamedText(text)
     source.name = path.name
     try:

@@ -27,8 +27,10 @@ The position follows its target with a first-order lag (time constant ``time_con
 capped at the profile velocity in PP; it is integrated on SYNC (and on each PDO), on the
 monotonic clock. Fault injection: :meth:`SimDrive.drop_tpdos`, :meth:`SimDrive.inject_fault`
 (fault + EMCY), :meth:`SimDrive.send_emcy` (an EMCY without a state change),
-:meth:`SimDrive.stop_heartbeat`, :meth:`SimDrive.reset_node` (NMT reset: boot-up, power off),
-:meth:`SimDrive.freeze_encoder`, :meth:`SimDrive.refuse_power`.
+:meth:`SimDrive.stop_heartbeat`, :meth:`SimDrive.reset_node` (NMT reset: boot-up, power off;
+optionally without the boot-up message and starting itself), :meth:`SimDrive.stick_toggle`
+(guarding answers that repeat the toggle bit), :meth:`SimDrive.freeze_encoder`,
+:meth:`SimDrive.refuse_power`.
 """
 
 from __future__ import annotations
@@ -315,6 +317,7 @@ class SimDrive:
         #: the toggle bit of the next answer, and how many life guarding events fired.
         self._guard_t: float | None = None
         self._toggle = 0
+        self._stuck_toggle = False
         self.guard_requests = 0
         self.life_guard_events = 0
         self._quick_stop_t: float | None = None
@@ -340,15 +343,31 @@ class SimDrive:
         else:
             self.node.emcy.send(code, register)
 
-    def reset_node(self) -> None:
+    def reset_node(self, *, boot_up: bool = True, auto_start: bool = False) -> None:
         """NMT reset (as after a brown-out or a watchdog reset of the drive's firmware):
-        power off, boot-up message, pre-operational; the master's settings are lost."""
+        power off, boot-up message, pre-operational; the master's settings are lost.
+
+        ``boot_up=False``: the boot-up message is lost (e.g. the drive's transceiver came up
+        after it); ``auto_start=True``: the drive starts itself into OPERATIONAL (NMT
+        auto-start, as many drives can be configured), so only its guarding answers' toggle
+        bit, back at 0, shows the reset."""
         with self._lock:
             self.state = PowerState.SWITCH_ON_DISABLED
             self._guard_t = None
             self._toggle = 0  # CiA 301: the first guarding answer after a reset has toggle 0
-        _nmt(self.node, 0x81)
-        _nmt(self.node, 0x80)
+            self._stuck_toggle = False
+        if boot_up:
+            _nmt(self.node, 0x81)
+        else:
+            canopen.nmt.NmtBase.send_command(self.node.nmt, 0x81)  # the state, no message
+        _nmt(self.node, 0x01 if auto_start else 0x80)
+
+    def stick_toggle(self, stuck: bool = True) -> None:
+        """Answer guarding requests with the toggle bit of the previous answer (a firmware
+        fault, or a gateway replaying a stale frame): the master must call it a guarding
+        error (CiA 301: the bit alternates between two consecutive answers)."""
+        with self._lock:
+            self._stuck_toggle = stuck
 
     def stop_heartbeat(self) -> None:
         """Stop producing heartbeats (as a drive that lost power or its CAN link would)."""
@@ -542,10 +561,12 @@ class SimDrive:
         with self._lock:
             self._guard_t = time.monotonic()
             self.guard_requests += 1
-            toggle, self._toggle = self._toggle, self._toggle ^ 1
+            if self._heartbeat_blocked or not self.node.has_network():
+                return  # no answer: the toggle alternates per answer sent, not per request
+            toggle = self._toggle
+            if not self._stuck_toggle:
+                self._toggle ^= 1
             state = self.node.nmt._state  # canopen keeps the NMT state code there
-        if self._heartbeat_blocked or not self.node.has_network():
-            return
         self.node.network.send_message(0x700 + self.node_id, bytes([(toggle << 7) | state]))
 
     # ------------------------------------------------------------------ state machine
