@@ -590,9 +590,9 @@ def test_interpolation_period_is_mantissa_times_ten_to_the_index():
 def test_periodic_sync_and_the_cycle_timing_objects():
     """SYNC from python-can's send_periodic (its thread here; the kernel's on socketcan); the
     bring-up wrote 0x1006, 0x60C2 and 0x1029:01 and read them back."""
-    cfg = fast_config(canopen={"mode": "csp", "sync_period_s": 0.004})
+    cfg = fast_config(canopen={"mode": "csp", "sync_period_s": 0.004, "sync": "periodic"})
     with SimDrives.from_config(cfg, start_deg={"left": 3.0, "right": 3.0}) as drives:
-        with CanopenHead(cfg, sync="periodic") as head:
+        with CanopenHead(cfg) as head:  # canopen.sync of the head file
             assert head.sync_source == "periodic" and head._cycle.send_sync is None
             assert not native_periodic(head.network.bus)  # virtual: "auto" keeps the thread
             head.enable()

@@ -348,3 +348,34 @@ def test_a_too_short_life_time_in_canopen_is_named_once():
     msg = _error(text)
     assert msg.count("life_time_factor") == 2 and len(msg.splitlines()) == 1
     assert "canopen.life_time_factor: expected" in msg
+
+
+def test_the_sync_source_is_a_head_file_key_checked_in_one_line():
+    assert loads_head_config(BASE).canopen.sync == "auto"
+    cfg = loads_head_config(_in("canopen", 'sync = "periodic"\nsync_period_s = 0.004'))
+    assert (cfg.canopen.sync, cfg.canopen.sync_period_s) == ("periodic", 0.004)
+    msg = _error(_in("canopen", 'sync = "kernel"'))
+    assert msg == (
+        "head.toml:23: canopen.sync: expected one of 'auto', 'thread', 'periodic', got 'kernel'"
+    )
+    assert _error(_in("canopen", "sync = 5")).endswith("canopen.sync: expected string, got 5")
+    assert "canopen.sync_period_s: expected number <= 1" in _error(
+        _in("canopen", "sync_period_s = 2.0")
+    )
+
+
+def test_make_head_and_canopen_head_take_the_sync_source_from_the_head_file():
+    import dataclasses
+
+    from fuzzytune.hardware.backends import make_head
+    from fuzzytune.hardware.canopen_head import CanopenHead, sync_plan
+
+    cfg = loads_head_config(_in("canopen", 'sync = "thread"'))
+    assert make_head(cfg, arm=True).sync == "thread"  # no bus opened: built, not opened
+    assert CanopenHead(cfg, sync="periodic").sync == "periodic"  # the argument wins
+    assert sync_plan(cfg)["source"] == "thread"
+    auto = dataclasses.replace(cfg, canopen=dataclasses.replace(cfg.canopen, sync="auto"))
+    assert sync_plan(auto)["source"] == "thread"  # virtual: python-can's would be a thread
+    socketcan = dataclasses.replace(auto, bus=dataclasses.replace(auto.bus, interface="socketcan"))
+    plan = sync_plan(socketcan)
+    assert plan["source"] == "periodic" and "natively" in str(plan["line"])

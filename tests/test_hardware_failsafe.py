@@ -79,11 +79,12 @@ class Creep:
         return -0.05
 
 
-def run_with_drives(ctrl, tmp_path, *, steps=40):
+def run_with_drives(ctrl, tmp_path, *, steps=40, cfg=None):
     """run_head with drives the test owns (so it can watch them after the master is gone)."""
-    cfg = fast_config()
+    cfg = cfg or fast_config()
     cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, drives=False))
     with SimDrives.from_config(cfg, start_deg={"left": 5.0, "right": 5.0}) as drives:
+        ctrl.drives = drives  # for the action
         try:
             result = run_head(
                 ctrl,
@@ -122,6 +123,15 @@ def test_bus_off_mid_run_is_a_controlled_stop_and_the_drives_disable_themselves(
     # nothing the master sent arrived: the drives' own consumers stopped them (master 127)
     assert all(ev and set(ev) == {127} for ev in events.values()), events
     assert len(result.recording.joinpath("steps.csv").read_text().splitlines()) >= 3
+
+
+def test_a_stuck_guarding_toggle_stops_the_run_in_one_line_naming_the_drive(tmp_path):
+    ctrl = Creep(3, lambda head: ctrl.drives["tilt"].stick_toggle())
+    cfg = supervised_config("node_guarding", "csp")
+    result, states, _ = run_with_drives(ctrl, tmp_path, cfg=cfg)
+    assert result.reason == "stopped" and "\n" not in result.message, result
+    assert "axis tilt (node 2): node guarding: two answers in a row with toggle" in result.message
+    assert all(s is PowerState.SWITCH_ON_DISABLED for s in states.values()), states
 
 
 def _kill_sync(head):

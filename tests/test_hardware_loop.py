@@ -297,8 +297,11 @@ def test_cli_head_commands_and_bad_input(capsys, tmp_path, creeping):
         "0x183": ["0x6041 statusword", "0x6064 position_actual"]
     }
     assert info["axes"]["left"]["object_dictionary"].endswith("fuzzytune-sim-cia402.eds")
+    assert (info["sync"], info["sync_setting"], info["sync_period_s"]) == ("thread", "auto", 0.005)
     assert main(["head", "info", "--head", str(SIM_HEAD)]) == 0
-    assert "RPDO 0x203: 0x6040 controlword, 0x607A target_position" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "RPDO 0x203: 0x6040 controlword, 0x607A target_position" in out
+    assert "SYNC every 5 ms from fuzzytune's cycle thread (canopen.sync = 'auto')" in out
     assert main(["head", "jog", "left", "1.0", "--head", str(SIM_HEAD), "--arm"]) == 0
     assert "left: target 1.000 deg, encoder 1.000 deg" in capsys.readouterr().out
     assert main(["head", "jog", "left", "50", "--head", str(SIM_HEAD)]) == 0

@@ -105,6 +105,11 @@ def test_validate_json_is_one_document(capsys, no_bus):
         "life_time_ms": 200,
     }
     assert pan["error_behaviour_0x1029"]["writable"] is True
+    assert {k: doc["sync"][k] for k in ("sync", "source", "sync_period_s")} == {
+        "sync": "auto",
+        "source": "thread",
+        "sync_period_s": 0.005,
+    }
 
 
 @pytest.mark.parametrize(
@@ -133,9 +138,18 @@ def test_the_vendor_like_layouts_pass(capsys, no_bus, name, supervision, record)
 
 
 def test_the_bundled_head_files_validate(capsys, no_bus):
+    shown = {}
     for head in ("sim-head.toml", "example-canopen.toml"):
-        code, _, err = _validate(capsys, ROOT / "heads" / head)
+        code, out, err = _validate(capsys, ROOT / "heads" / head)
         assert code == 0, err
+        shown[head] = out.splitlines()[0]
+    # the SYNC source is said first: "auto" = native periodic send where the interface has it
+    assert shown["sim-head.toml"].endswith(
+        "sim-head.toml: SYNC every 5 ms from fuzzytune's cycle thread (canopen.sync = 'auto';"
+        " auto: 'virtual' has no native periodic send (python-can's is a thread))"
+    )
+    assert "SYNC every 10 ms from python-can's bus.send_periodic" in shown["example-canopen.toml"]
+    assert "'socketcan' sends periodic frames natively" in shown["example-canopen.toml"]
 
 
 # ----------------------------------------------------------------------------- each check alone

@@ -103,13 +103,20 @@ def _validate(args: argparse.Namespace) -> int:
     except HeadError as err:
         problems = str(err).splitlines()
         reports: list[dict] = []
+        sync = None
     else:
+        from fuzzytune.hardware.canopen_head import sync_plan
+
         reports, problems = _dictionaries(config)
         problems += _bus_option_problems(config)
+        sync = sync_plan(config)
     if args.json:
         doc = {"head": str(path), "ok": not problems, "axes": reports, "problems": problems}
+        doc["sync"] = sync
         print(json.dumps(doc, indent=2))
     else:
+        if sync is not None:
+            print(f"{path}: {sync['line']}")
         for r in reports:
             print(_report_line(r))
         for line in problems:
@@ -237,6 +244,11 @@ def _info(args: argparse.Namespace) -> int:
             print(json.dumps(info, indent=2))
             return 0
         print(f"head {info['name']!r}: {info['bus']}, {info['mode']}, {info['state']}")
+        print(
+            f"  SYNC every {info['sync_period_s'] * 1000:g} ms from"
+            f" {_SYNC_TEXT.get(info['sync'], info['sync'])}"
+            f" (canopen.sync = {info['sync_setting']!r})"
+        )
         for r in reports:
             print(f"  {_report_line(r)}")
         for name, ax in info["axes"].items():
@@ -255,6 +267,9 @@ def _info(args: argparse.Namespace) -> int:
                 f" position {ax['position_deg']:.3f} deg"
             )
     return 0
+
+
+_SYNC_TEXT = {"thread": "fuzzytune's cycle thread", "periodic": "python-can's bus.send_periodic"}
 
 
 def _jog(args: argparse.Namespace) -> int:

@@ -123,7 +123,7 @@ from fuzzytune.hardware.cia402 import (
     emcy_text,
     interpolation_period,
 )
-from fuzzytune.hardware.config import AXES, AxisConfig, HeadConfig
+from fuzzytune.hardware.config import AXES, SYNC_SOURCES, AxisConfig, HeadConfig
 from fuzzytune.hardware.eds import (
     check_axis_od,
     data_type_bits,
@@ -143,6 +143,9 @@ __all__ = [
     "identity_problems",
     "open_can_log",
     "check_bus_options",
+    "native_periodic",
+    "native_periodic_interface",
+    "sync_plan",
     "LOG_FORMATS",
     "KILL_SAFE_LOG_FORMATS",
 ]
@@ -171,8 +174,6 @@ COMM_ERROR_BEHAVIOUR = 0
 #: guard's own deadline: a loop that comes back is stopped by the guard anyway; this is for
 #: one that does not come back, and must not fire on a loop merely starved by a busy machine.
 LOOP_SILENCE_WATCHDOGS = 2.0
-#: SYNC sources of :class:`CanopenHead` (``sync=``).
-SYNC_SOURCES = ("auto", "thread", "periodic")
 #: CAN log formats ``--can-log`` accepts (python-can writers) and those that survive a kill:
 #: ``.log`` and ``.asc`` are text written line by line (flushed per frame here); ``.blf``
 #: compresses frames into containers written when full and finishes the header on close, so
@@ -344,6 +345,56 @@ def native_periodic(bus: can.BusABC) -> bool:
     return type(bus)._send_periodic_internal is not can.BusABC._send_periodic_internal
 
 
+def native_periodic_interface(interface: str) -> bool | None:
+    """:func:`native_periodic` read from a python-can interface's class, without a bus; None
+    when the interface cannot be imported here (unknown name, vendor library missing)."""
+    try:
+        module_name, class_name = can.interfaces.BACKENDS[interface]
+        cls = getattr(importlib.import_module(module_name), class_name)
+    except (KeyError, ImportError, AttributeError, OSError) as err:
+        log.debug("interface %r not inspected: %s", interface, err)
+        return None
+    return cls._send_periodic_internal is not can.BusABC._send_periodic_internal
+
+
+def sync_plan(config: HeadConfig) -> dict[str, object]:
+    """Who will send SYNC for a head file, and why, without a bus (``head validate``,
+    ``head info``): ``canopen.sync`` as written, the source it resolves to (``"thread"``,
+    ``"periodic"``, or None when "auto" cannot tell because the interface cannot be
+    imported here), the period and one line of explanation."""
+    co = config.canopen
+    interface = config.bus.interface
+    if co.sync != "auto":
+        source: str | None = co.sync
+        why = "as canopen.sync says"
+    else:
+        native = native_periodic_interface(interface)
+        if native is None:
+            source, why = (
+                None,
+                f"auto: interface {interface!r} not importable here, decided at bring-up",
+            )
+        elif native:
+            source, why = "periodic", f"auto: {interface!r} sends periodic frames natively"
+        else:
+            source = "thread"
+            why = f"auto: {interface!r} has no native periodic send (python-can's is a thread)"
+    text = {
+        "thread": "fuzzytune's cycle thread",
+        "periodic": "python-can's bus.send_periodic",
+        None: "the interface's native periodic send, else fuzzytune's cycle thread",
+    }[source]
+    return {
+        "sync": co.sync,
+        "source": source,
+        "sync_period_s": co.sync_period_s,
+        "line": (
+            f"SYNC every {co.sync_period_s * 1000:g} ms from {text} (canopen.sync ="
+            f" {co.sync!r}; {why})"
+        ),
+    }
+
+
 def _sdo_entry(node: canopen.RemoteNode, index: int, sub: int | None):
     """The SDO variable of ``index`` (a plain variable when ``sub`` is None or 0 and the
     object is one) or of ``index:sub``."""
@@ -436,10 +487,10 @@ class CanopenHead(HeadDriver):
         An already connected network (injected transport); default: open ``config.bus``.
     can_log : path, optional
         Write the raw CAN traffic there (see :func:`open_can_log`).
-    sync : {"auto", "thread", "periodic"}
+    sync : {"auto", "thread", "periodic"}, optional
         SYNC source: python-can's ``bus.send_periodic`` (``"periodic"``), fuzzytune's cycle
         thread (``"thread"``), or the first where the interface sends periodic frames natively
-        (``"auto"``, :func:`native_periodic`).
+        (``"auto"``, :func:`native_periodic`). Default: the head file's ``canopen.sync``.
     """
 
     backend = "canopen"
@@ -450,9 +501,10 @@ class CanopenHead(HeadDriver):
         *,
         network: canopen.Network | None = None,
         can_log: str | Path | None = None,
-        sync: str = "auto",
+        sync: str | None = None,
     ) -> None:
         super().__init__(config)
+        sync = config.canopen.sync if sync is None else sync
         if sync not in SYNC_SOURCES:
             raise HeadError(f"CanopenHead: sync: expected one of {SYNC_SOURCES}, got {sync!r}")
         self.sync = sync
@@ -1474,6 +1526,8 @@ class CanopenHead(HeadDriver):
         out["bus"] = f"{self.config.bus.interface}:{self.config.bus.channel}"
         out["mode"] = MODES_OF_OPERATION[self.config.mode_code]
         out["sync"] = self.sync_source
+        out["sync_setting"] = self.sync  # canopen.sync, or the CanopenHead argument
+        out["sync_period_s"] = self.config.canopen.sync_period_s
         axes = {}
         for name, ax in self._axes.items():
             sw, state = self._statusword_sdo(ax)

@@ -58,6 +58,9 @@ INT32_MAX = 2**31 - 1
 UINT32_MAX = 2**32 - 1
 #: Heartbeat producer 0x1017 / consumer 0x1016 times are UNSIGNED16 milliseconds.
 MAX_HEARTBEAT_S = 65.535
+#: SYNC sources (``canopen.sync``): python-can's ``bus.send_periodic`` where the interface
+#: sends periodic frames natively, else fuzzytune's cycle thread ("auto"), or one of them.
+SYNC_SOURCES: tuple[str, ...] = ("auto", "thread", "periodic")
 #: How a drive may supervise fuzzytune (``supervision``).
 SUPERVISIONS: tuple[str, ...] = ("auto", "heartbeat", "node_guarding")
 #: Abort connection option codes 0x6007 accepted (CiA 402-2); 0 = no reaction is refused.
@@ -199,6 +202,12 @@ class CanopenConfig:
         position, 0x6060 = 8).
     sync_period_s : float
         SYNC producer period; TPDOs (statusword + position) come on every SYNC.
+    sync : str
+        Who sends SYNC: ``"auto"`` (default: python-can's ``bus.send_periodic`` where the
+        interface sends periodic frames natively, e.g. socketcan's kernel broadcast manager;
+        fuzzytune's cycle thread elsewhere), ``"thread"`` or ``"periodic"`` (python-can's
+        ``bus.send_periodic`` whatever implements it). See
+        :class:`~fuzzytune.hardware.canopen_head.CanopenHead`.
     heartbeat_period_s : float
         Heartbeat producer time written to each drive (0x1017).
     heartbeat_timeout_s : float
@@ -227,6 +236,7 @@ class CanopenConfig:
 
     mode: str = "pp"
     sync_period_s: float = 0.01
+    sync: str = "auto"
     heartbeat_period_s: float = 0.05
     heartbeat_timeout_s: float = 0.3
     sdo_timeout_s: float = 0.5
@@ -564,6 +574,7 @@ def loads_head_config(text: str, source: str = "<string>") -> HeadConfig:
     rpdo, tpdo = _pdo_mapping(c, co)
     canopen = CanopenConfig(
         mode=c.get(co, "canopen", "mode", "string", d.mode, choices=tuple(MODES)),
+        sync=c.get(co, "canopen", "sync", "string", d.sync, choices=SYNC_SOURCES),
         **nums,
         configure_pdos=c.get(co, "canopen", "configure_pdos", "boolean", d.configure_pdos),
         master_node_id=c.get(
