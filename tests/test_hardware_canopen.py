@@ -80,15 +80,28 @@ def test_emcy_text_exact_class_and_register():
 
 
 # ----------------------------------------------------------------------------- protocol
-@pytest.fixture(params=["pp", "csp"])
-def rig(request):
-    cfg = fast_config(canopen={"mode": request.param, "sync_period_s": 0.004})
+def _rig(mode, **canopen):
+    cfg = fast_config(canopen={"mode": mode, "sync_period_s": 0.004, **canopen})
     with SimDrives.from_config(cfg, start_deg={"left": 3.0, "right": 3.0}) as drives:
         head = CanopenHead(cfg)
         try:
             yield cfg, drives, head
         finally:
             head.shutdown()
+
+
+@pytest.fixture(params=["pp", "csp"])
+def rig(request):
+    """Drives and a head not opened yet, in each mode (for what differs between PP and CSP:
+    enabling, commanding, moving)."""
+    yield from _rig(request.param)
+
+
+@pytest.fixture
+def rig1():
+    """:func:`rig` in one mode (CSP, the sim head's) for what does not depend on the mode:
+    faults, EMCY, heartbeats, TPDO counting, the dry run, the power state machine."""
+    yield from _rig("csp")
 
 
 def test_bring_up_enable_move_and_shutdown(rig):
@@ -147,8 +160,8 @@ def test_wrong_node_id_fails_bring_up_in_one_line():
         head.shutdown()
 
 
-def test_emcy_fault_is_reported_and_reset(rig):
-    cfg, drives, head = rig
+def test_emcy_fault_is_reported_and_reset(rig1):
+    cfg, drives, head = rig1
     head.enable()
     drives["tilt"].inject_fault(0x2310)
     with pytest.raises(HeadFaultError) as info:
@@ -163,8 +176,8 @@ def test_emcy_fault_is_reported_and_reset(rig):
     head.read_encoders()
 
 
-def test_enable_refuses_a_faulted_drive(rig):
-    cfg, drives, head = rig
+def test_enable_refuses_a_faulted_drive(rig1):
+    cfg, drives, head = rig1
     head.open()
     drives["left"].inject_fault(0x7305)
     time.sleep(0.02)
@@ -172,16 +185,16 @@ def test_enable_refuses_a_faulted_drive(rig):
         head.enable()
 
 
-def test_heartbeat_loss_times_out(rig):
-    cfg, drives, head = rig
+def test_heartbeat_loss_times_out(rig1):
+    cfg, drives, head = rig1
     head.enable()
     drives["pan"].stop_heartbeat()
     with pytest.raises(HeadTimeoutError, match=r"axis pan \(node 1\): heartbeat lost"):
         wait_until(lambda: head.read_encoders() and False, timeout_s=2.0, what="timeout")
 
 
-def test_dropped_tpdos_are_counted(rig):
-    cfg, drives, head = rig
+def test_dropped_tpdos_are_counted(rig1):
+    cfg, drives, head = rig1
     head.open()
     time.sleep(0.02)
     assert head.health().total_lost_frames == 0
@@ -206,8 +219,8 @@ def test_scan_finds_the_four_drives():
         assert scan(cfg, wait_s=0.1) == [1, 2, 3, 4]
 
 
-def test_dry_run_reads_but_never_enables(rig):
-    cfg, drives, head = rig
+def test_dry_run_reads_but_never_enables(rig1):
+    cfg, drives, head = rig1
     dry = DryRunHead(cfg, reader=head)
     with dry:
         dry.enable()
@@ -376,8 +389,15 @@ def test_sim_drive_follows_the_cia402_transition_table():
     assert d.statusword & 0x6F == 0x40
 
 
-def test_enable_timeout_names_the_last_state(rig):
-    cfg, drives, head = rig
+@pytest.fixture
+def rig_short_state_timeout():
+    """:func:`rig1` whose power-state transitions time out after 0.1 s (the sim drive changes
+    state within the SDO write; a stalled reader still sees the change after the deadline)."""
+    yield from _rig("csp", state_timeout_s=0.1)
+
+
+def test_enable_timeout_names_the_last_state(rig_short_state_timeout):
+    cfg, drives, head = rig_short_state_timeout
     drives["right"].refuse_power()
     with pytest.raises(HeadTimeoutError) as info:
         head.enable()

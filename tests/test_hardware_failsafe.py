@@ -260,6 +260,15 @@ def _udp_head_file(tmp_path, group, port, log_name):
     text = text.replace("sdo_timeout_s = 0.3", "sdo_timeout_s = 1.0")
     text = text.replace("state_timeout_s = 0.5", "state_timeout_s = 1.5")
     text = text.replace("heartbeat_timeout_s = 0.2 ", "heartbeat_timeout_s = 0.4 ")
+    # the drives answer from the (loaded) test process over UDP: late TPDOs are lost frames
+    # and stale encoders to the master, which would stop the run before the kill; what is
+    # tested is the kill (the drives' heartbeat consumers fire 0.4 s after it either way)
+    for old, new in (
+        ("max_lost_frames = 50", "max_lost_frames = 1000000"),
+        ("watchdog_s = 0.5 ", "watchdog_s = 3.0 "),
+    ):
+        assert old in text, old
+        text = text.replace(old, new)
     text = text.replace('eds = "drives/', f'eds = "{ROOT / "heads" / "drives"}/')
     path = tmp_path / "udp-head.toml"
     path.write_text(text)
@@ -297,12 +306,14 @@ def creep_artifact(tmp_path_factory):
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGKILL")
-@pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
 def test_sigkill_of_the_master_disables_every_drive_and_keeps_the_can_log(
-    tmp_path, creep_artifact, suffix, multicast
+    tmp_path, creep_artifact, multicast
 ):
+    """The default log format (candump ``.log``) after a real kill; what a kill leaves of the
+    other formats is checked in-process (test_what_a_kill_leaves_of_each_can_log_format)."""
     from fuzzytune.hardware.config import load_head_config
 
+    suffix = ".log"
     group, port = _group_and_port()
     head_file = _udp_head_file(tmp_path, group, port, suffix)
     cfg = load_head_config(head_file)
@@ -362,21 +373,59 @@ def test_sigkill_of_the_master_disables_every_drive_and_keeps_the_can_log(
         # never received before the kill was never written (that is not what is tested)
         counts[cob] = sum(1 for m in seen if m.arbitration_id == cob and m.timestamp < t_kill - 0.5)
     assert min(counts.values()) > 10, counts
-    if suffix == ".blf":
-        # documented: BLF keeps frames in a compressed container until it is full or the
-        # log is stopped, so a kill loses them (here: all of a short run)
-        try:
-            logged = list(can.LogReader(str(log_path)))
-        except Exception:  # noqa: BLE001 - a truncated BLF may not even parse
-            logged = []
-        assert sum(1 for m in logged if m.arbitration_id == 0x183) < counts[0x183]
-        return
     logged = list(can.LogReader(str(log_path)))  # reads to the end: no torn frame
     # Every drive TPDO the observer saw up to 0.5 s before the kill is in the master's log
     # (the master does not log its own frames: udp_multicast has no receive_own_messages).
     for cob, before in counts.items():
         in_log = sum(1 for m in logged if m.arbitration_id == cob)
         assert in_log >= before, (hex(cob), before, in_log)
+
+
+def _on_disk(path):
+    """The frames a reader finds in ``path`` now (while its writer is still open: what a
+    SIGKILL leaves, since the process' buffers die with it and the file keeps what was
+    written to the OS)."""
+    try:
+        return list(can.LogReader(str(path)))
+    except Exception:  # noqa: BLE001 - an unfinished BLF may not even parse
+        return []
+
+
+@pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
+def test_what_a_kill_leaves_of_each_can_log_format(tmp_path, suffix):
+    """``.log``/``.asc``: every frame is on disk as soon as it is logged (flushed per frame);
+    ``.blf`` (documented): frames wait in a compressed container until it is full or the log
+    is stopped, so a kill loses them. The real kill of a run: the SIGKILL test above."""
+    from fuzzytune.hardware.canopen_head import KILL_SAFE_LOG_FORMATS, open_can_log
+
+    path = tmp_path / f"bus{suffix}"
+    listener, _ = open_can_log(path)
+    sent = [
+        can.Message(
+            timestamp=1000.0 + i * 0.005,
+            arbitration_id=0x181 + i % 4,
+            data=bytes([i % 256, 0x37, 0, 0, 0x10, 0x27, 0, 0]),
+            is_extended_id=False,
+            channel="fuzzytune-sim",  # a string channel, as the virtual bus gives (BLF: a number)
+        )
+        for i in range(300)
+    ]
+    try:
+        for i, msg in enumerate(sent, start=1):
+            listener.on_message_received(msg)
+            if suffix in KILL_SAFE_LOG_FORMATS and i in (1, 137):
+                seen = _on_disk(path)  # no torn frame, nothing missing, mid-run
+                assert [(m.arbitration_id, bytes(m.data)) for m in seen] == [
+                    (m.arbitration_id, bytes(m.data)) for m in sent[:i]
+                ]
+        left = _on_disk(path)
+        if suffix in KILL_SAFE_LOG_FORMATS:
+            assert len(left) == len(sent)
+        else:
+            assert suffix == ".blf" and len(left) < len(sent)  # a kill now would lose them
+    finally:
+        listener.stop()
+    assert len(_on_disk(path)) == len(sent)  # a clean stop writes everything, BLF too
 
 
 @pytest.mark.parametrize("mode", ["pp", "csp"])

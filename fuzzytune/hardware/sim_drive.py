@@ -851,7 +851,7 @@ class SimDrives:
             **self.options,
         )
         self.network = canopen.Network(bus)
-        self.network.NOTIFIER_CYCLE = 0.05  # s; bounds how long stop() takes
+        self.network.NOTIFIER_CYCLE = 0.01  # s; bounds how long stop() takes
         self.network.connect()
         # canopen's listener drops remote frames: the guarding requests need their own
         assert self.network.notifier is not None  # connect() made it
