@@ -479,3 +479,25 @@ def test_sigterm_is_a_controlled_stop_too(tmp_path):
     assert result.reason == "interrupted" and "SIGTERM" in result.message
     assert 3 <= result.steps <= 4
     assert signal.getsignal(signal.SIGTERM) is before  # handler given back
+
+
+def test_a_scenes_ground_truth_is_computed_once_per_scene_and_options(monkeypatch):
+    from fuzzytune.sim import head_cameras
+    from fuzzytune.sim.rig import Rig
+
+    computed = []
+    original = Rig.ground_truth_deg.fget
+
+    def counting(self):
+        computed.append(type(self).__name__)
+        return original(self)
+
+    monkeypatch.setattr(Rig, "ground_truth_deg", property(counting))
+    monkeypatch.setattr(head_cameras, "_GROUND_TRUTH", {})
+    cfg = fast_config()
+    first = head_cameras.sim_cameras(cfg, scene="plane", scene_options={"window_px": 48})
+    again = head_cameras.sim_cameras(cfg, scene="plane", scene_options={"window_px": 48})
+    assert len(computed) == 1 and again.ground_truth_deg == first.ground_truth_deg
+    assert first.ground_truth_deg and all(isinstance(t, float) for t in first.ground_truth_deg)
+    head_cameras.sim_cameras(cfg, scene="plane", scene_options={"window_px": 32})
+    assert len(computed) == 2  # other options: another ground truth
