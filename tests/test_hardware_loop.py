@@ -37,8 +37,12 @@ def _no_leaks():
 
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory):
+    """The paper's controller as the robot runs it: a frozen artifact. Its table is built to
+    0.1 deg instead of the default 0.045 (a 212 x 214 table in about a second instead of
+    453 x 480 in several): the head loop runs any artifact the same way, and the table's
+    fidelity is the freezer's own tests' business."""
     path = tmp_path_factory.mktemp("ctrl") / "paper.frozen.json"
-    freeze(load_rulebase(ROOT / "rulebases" / "vergence-paper.toml"), path)
+    freeze(load_rulebase(ROOT / "rulebases" / "vergence-paper.toml"), path, max_error_deg=0.1)
     return frozen.load(path)
 
 
@@ -248,36 +252,49 @@ def _wait_rows(folder, n, proc, timeout_s=60.0):
     raise AssertionError("the run did not record steps in time")
 
 
-def test_sigkill_mid_run_leaves_readable_recording_and_can_log(creeping, tmp_path):
-    proc = _cli(creeping, tmp_path / "k")
+@pytest.fixture(scope="module")
+def killed_and_interrupted(creeping, tmp_path_factory):
+    """Two real ``fuzzytune run`` processes started together (their start-up, mostly
+    imports, overlaps): one killed with SIGKILL, one interrupted with SIGINT, each after a
+    few recorded steps. Returns ``{"kill": (folder, proc), "int": (folder, proc, out, err)}``."""
+    base = tmp_path_factory.mktemp("signals")
+    procs = {"kill": _cli(creeping, base / "k"), "int": _cli(creeping, base / "c")}
+    out: dict[str, tuple] = {}
     try:
-        _wait_rows(tmp_path / "k", 5, proc)
+        _wait_rows(base / "k", 5, procs["kill"])
+        procs["kill"].send_signal(signal.SIGKILL)
+        procs["kill"].communicate()
+        out["kill"] = (base / "k", procs["kill"])
+        if os.name == "posix":
+            _wait_rows(base / "c", 3, procs["int"])
+            procs["int"].send_signal(signal.SIGINT)
+            stdout, stderr = procs["int"].communicate(timeout=30)
+            out["int"] = (base / "c", procs["int"], stdout, stderr)
     finally:
-        proc.send_signal(signal.SIGKILL)
-        proc.communicate()
-    rec = read_recording(tmp_path / "k" / "recording")
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    return out
+
+
+def test_sigkill_mid_run_leaves_readable_recording_and_can_log(killed_and_interrupted):
+    folder, _ = killed_and_interrupted["kill"]
+    rec = read_recording(folder / "recording")
     assert len(rec.steps) >= 5 and rec.frame(len(rec.steps) - 1)[0].shape == (64, 64)
-    frames = list(can.LogReader(str(tmp_path / "k" / "can.log")))
+    frames = list(can.LogReader(str(folder / "can.log")))
     assert len(frames) > 50 and any(m.arbitration_id == 0x183 for m in frames)
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT delivery")
-def test_ctrl_c_is_a_controlled_stop(creeping, tmp_path):
-    proc = _cli(creeping, tmp_path / "c")
-    try:
-        _wait_rows(tmp_path / "c", 3, proc)
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+def test_ctrl_c_is_a_controlled_stop(killed_and_interrupted):
+    folder, proc, out, err = killed_and_interrupted["int"]
     assert proc.returncode == 130, err
     assert "interrupted" in out
-    frames = list(can.LogReader(str(tmp_path / "c" / "can.log")))
+    frames = list(can.LogReader(str(folder / "can.log")))
     last = {m.arbitration_id: m for m in frames if 0x201 <= m.arbitration_id <= 0x204}
     assert len(last) == 4 and all(m.data[:2] == b"\x00\x00" for m in last.values())
-    assert len(read_recording(tmp_path / "c" / "recording").steps) >= 3
+    assert len(read_recording(folder / "recording").steps) >= 3
 
 
 def test_cli_head_commands_and_bad_input(capsys, tmp_path, creeping):
