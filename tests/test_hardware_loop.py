@@ -59,6 +59,7 @@ class Hook:
         self.ctrl, self.at, self.action, self.n = ctrl, at, action, 0
         self.input_names = ctrl.input_names
         self.drives = None
+        self.head = None
 
     def step(self, **inputs):
         self.n += 1
@@ -69,6 +70,7 @@ class Hook:
 
     def ready(self, head, drives):
         self.drives = drives
+        self.head = head
 
 
 class Constant:
@@ -156,11 +158,25 @@ def test_stuck_encoder_mid_run(paper, tmp_path):
 
 
 def test_dropped_pdos_are_counted_and_tolerated(paper, tmp_path):
-    hook = Hook(paper, 2, lambda d: d["tilt"].drop_tpdos(2))
-    result = run(hook, tmp_path, max_steps=30)
-    assert result.reason == "converged"
-    # exactly 2, or 3 if the run ended while one more frame was late (counted until it comes)
-    assert result.lost_frames in (2, 3)
+    """Two TPDOs the tilt drive does not send are counted, and the run goes on (the exact
+    count, frame by frame: test_dropped_tpdos_are_counted; here, on a loaded machine, late
+    frames of any axis add to the run's total)."""
+    seen = []
+
+    def drop(drives):
+        drives["tilt"].drop_tpdos(2)
+        # the loop goes on once the master has seen the gap (on a loaded machine the SYNCs
+        # that the drive leaves unanswered may come later than the loop's next steps)
+        deadline = time.monotonic() + 5.0
+        while hook.head.health().lost_frames["tilt"] < 2 and time.monotonic() < deadline:
+            time.sleep(0.002)
+        seen.append(hook.head.health().lost_frames["tilt"])
+
+    hook = Hook(paper, 2, drop)
+    result = run(hook, tmp_path, cfg=fast_config(guard={"max_lost_frames": 1000}), max_steps=30)
+    assert result.reason == "converged", result.message
+    assert seen and seen[0] >= 2, seen
+    assert result.lost_frames >= 2
     assert read_recording(result.recording).steps["lost_frames"].max() >= 2
 
 
