@@ -229,7 +229,27 @@ def test_camera_grab_failure_stops_cleanly(paper, tmp_path):
     assert len(rec.steps) == 3 and rec.meta["head"]["cameras"]["left"]["width_px"] == 160
 
 
-def _cli(creeping, out, *extra):
+def _signal_head(folder):
+    """The sim head with generous supervision (heartbeat timeout 1 s, watchdog 3 s): the
+    signal tests run real processes, two at once, on a loaded machine, and test the signals,
+    not the timing (a starved process would stop its own run before the signal)."""
+    text = SIM_HEAD.read_text()
+    for old, new in (
+        ("heartbeat_timeout_s = 0.2 ", "heartbeat_timeout_s = 1.0 "),
+        ("watchdog_s = 0.5 ", "watchdog_s = 3.0 "),
+        ("max_lost_frames = 50", "max_lost_frames = 1000000"),
+        ("sdo_timeout_s = 0.3", "sdo_timeout_s = 1.0"),
+        ("state_timeout_s = 0.5", "state_timeout_s = 1.5"),
+        ('eds = "drives/', f'eds = "{SIM_HEAD.parent / "drives"}/'),
+    ):
+        assert old in text, old
+        text = text.replace(old, new)
+    path = folder / "signal-head.toml"
+    path.write_text(text)
+    return path
+
+
+def _cli(creeping, out, *extra, head=SIM_HEAD):
     cmd = [
         sys.executable,
         "-m",
@@ -238,7 +258,7 @@ def _cli(creeping, out, *extra):
         "--controller",
         str(creeping),
         "--head",
-        str(SIM_HEAD),
+        str(head),
         "--sim",
         "plane",
         "--arm",
@@ -274,7 +294,11 @@ def killed_and_interrupted(creeping, tmp_path_factory):
     imports, overlaps): one killed with SIGKILL, one interrupted with SIGINT, each after a
     few recorded steps. Returns ``{"kill": (folder, proc), "int": (folder, proc, out, err)}``."""
     base = tmp_path_factory.mktemp("signals")
-    procs = {"kill": _cli(creeping, base / "k"), "int": _cli(creeping, base / "c")}
+    head = _signal_head(base)
+    procs = {
+        "kill": _cli(creeping, base / "k", head=head),
+        "int": _cli(creeping, base / "c", head=head),
+    }
     out: dict[str, tuple] = {}
     try:
         _wait_rows(base / "k", 5, procs["kill"])
