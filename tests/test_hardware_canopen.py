@@ -6,7 +6,7 @@ import struct
 import time
 
 import pytest
-from _hardware_support import fast_config, leak_check
+from _hardware_support import fast_config, leak_check, supervised_config
 
 from fuzzytune.errors import HeadError, HeadFaultError, HeadTimeoutError, SafetyStop
 from fuzzytune.hardware.canopen_head import CanopenHead, native_periodic, scan
@@ -80,15 +80,28 @@ def test_emcy_text_exact_class_and_register():
 
 
 # ----------------------------------------------------------------------------- protocol
-@pytest.fixture(params=["pp", "csp"])
-def rig(request):
-    cfg = fast_config(canopen={"mode": request.param, "sync_period_s": 0.004})
+def _rig(mode, **canopen):
+    cfg = fast_config(canopen={"mode": mode, "sync_period_s": 0.004, **canopen})
     with SimDrives.from_config(cfg, start_deg={"left": 3.0, "right": 3.0}) as drives:
         head = CanopenHead(cfg)
         try:
             yield cfg, drives, head
         finally:
             head.shutdown()
+
+
+@pytest.fixture(params=["pp", "csp"])
+def rig(request):
+    """Drives and a head not opened yet, in each mode (for what differs between PP and CSP:
+    enabling, commanding, moving)."""
+    yield from _rig(request.param)
+
+
+@pytest.fixture
+def rig1():
+    """:func:`rig` in one mode (CSP, the sim head's) for what does not depend on the mode:
+    faults, EMCY, heartbeats, TPDO counting, the dry run, the power state machine."""
+    yield from _rig("csp")
 
 
 def test_bring_up_enable_move_and_shutdown(rig):
@@ -147,8 +160,8 @@ def test_wrong_node_id_fails_bring_up_in_one_line():
         head.shutdown()
 
 
-def test_emcy_fault_is_reported_and_reset(rig):
-    cfg, drives, head = rig
+def test_emcy_fault_is_reported_and_reset(rig1):
+    cfg, drives, head = rig1
     head.enable()
     drives["tilt"].inject_fault(0x2310)
     with pytest.raises(HeadFaultError) as info:
@@ -163,8 +176,8 @@ def test_emcy_fault_is_reported_and_reset(rig):
     head.read_encoders()
 
 
-def test_enable_refuses_a_faulted_drive(rig):
-    cfg, drives, head = rig
+def test_enable_refuses_a_faulted_drive(rig1):
+    cfg, drives, head = rig1
     head.open()
     drives["left"].inject_fault(0x7305)
     time.sleep(0.02)
@@ -172,16 +185,16 @@ def test_enable_refuses_a_faulted_drive(rig):
         head.enable()
 
 
-def test_heartbeat_loss_times_out(rig):
-    cfg, drives, head = rig
+def test_heartbeat_loss_times_out(rig1):
+    cfg, drives, head = rig1
     head.enable()
     drives["pan"].stop_heartbeat()
     with pytest.raises(HeadTimeoutError, match=r"axis pan \(node 1\): heartbeat lost"):
         wait_until(lambda: head.read_encoders() and False, timeout_s=2.0, what="timeout")
 
 
-def test_dropped_tpdos_are_counted(rig):
-    cfg, drives, head = rig
+def test_dropped_tpdos_are_counted(rig1):
+    cfg, drives, head = rig1
     head.open()
     time.sleep(0.02)
     assert head.health().total_lost_frames == 0
@@ -206,8 +219,8 @@ def test_scan_finds_the_four_drives():
         assert scan(cfg, wait_s=0.1) == [1, 2, 3, 4]
 
 
-def test_dry_run_reads_but_never_enables(rig):
-    cfg, drives, head = rig
+def test_dry_run_reads_but_never_enables(rig1):
+    cfg, drives, head = rig1
     dry = DryRunHead(cfg, reader=head)
     with dry:
         dry.enable()
@@ -376,8 +389,15 @@ def test_sim_drive_follows_the_cia402_transition_table():
     assert d.statusword & 0x6F == 0x40
 
 
-def test_enable_timeout_names_the_last_state(rig):
-    cfg, drives, head = rig
+@pytest.fixture
+def rig_short_state_timeout():
+    """:func:`rig1` whose power-state transitions time out after 0.1 s (the sim drive changes
+    state within the SDO write; a stalled reader still sees the change after the deadline)."""
+    yield from _rig("csp", state_timeout_s=0.1)
+
+
+def test_enable_timeout_names_the_last_state(rig_short_state_timeout):
+    cfg, drives, head = rig_short_state_timeout
     drives["right"].refuse_power()
     with pytest.raises(HeadTimeoutError) as info:
         head.enable()
@@ -590,9 +610,9 @@ def test_interpolation_period_is_mantissa_times_ten_to_the_index():
 def test_periodic_sync_and_the_cycle_timing_objects():
     """SYNC from python-can's send_periodic (its thread here; the kernel's on socketcan); the
     bring-up wrote 0x1006, 0x60C2 and 0x1029:01 and read them back."""
-    cfg = fast_config(canopen={"mode": "csp", "sync_period_s": 0.004})
+    cfg = fast_config(canopen={"mode": "csp", "sync_period_s": 0.004, "sync": "periodic"})
     with SimDrives.from_config(cfg, start_deg={"left": 3.0, "right": 3.0}) as drives:
-        with CanopenHead(cfg, sync="periodic") as head:
+        with CanopenHead(cfg) as head:  # canopen.sync of the head file
             assert head.sync_source == "periodic" and head._cycle.send_sync is None
             assert not native_periodic(head.network.bus)  # virtual: "auto" keeps the thread
             head.enable()
@@ -605,4 +625,61 @@ def test_periodic_sync_and_the_cycle_timing_objects():
             got = (d.node.get_data(OD.INTERPOLATION_PERIOD, 1)[0], d._value(0x60C2, 2, "<b", 0))
             assert got == interpolation_period(0.004) == (40, -4)
             assert d.node.get_data(OD.ERROR_BEHAVIOUR, 1) == b"\x00"
-            assert head.health().total_lost_frames < 20  # counted against the periods elapsed
+            # counted against the SYNC periods elapsed: a few late frames, not one per period
+            # (on a loaded machine python-can's SYNC thread falls behind and catches up)
+            periods = (time.monotonic() - head._sync_t0) / cfg.canopen.sync_period_s
+            lost = head.health().total_lost_frames
+            assert lost < max(20, 0.1 * len(drives.drives) * periods), (lost, periods)
+
+
+# ----------------------------------------------------------------------------- node guarding
+@pytest.fixture
+def guarded():
+    """A running head whose drives supervise it by node guarding (no 0x1016/0x1017)."""
+    cfg = supervised_config("node_guarding", "pp", canopen={"sync_period_s": 0.004})
+    with SimDrives.from_config(cfg, start_deg={"left": 3.0, "right": 3.0}) as drives:
+        head = CanopenHead(cfg)
+        try:
+            head.enable()
+            yield cfg, drives, head
+        finally:
+            head.shutdown()
+
+
+def _answers(drive, n):
+    """Wait until the drive has answered ``n`` more guarding requests."""
+    start = drive.guard_requests
+    wait_until(lambda: drive.guard_requests >= start + n, timeout_s=3.0, what="guarding answers")
+
+
+def test_guarding_answers_toggle_and_a_stuck_toggle_stops_naming_the_drive(guarded):
+    cfg, drives, head = guarded
+    _answers(drives["left"], 3)  # alternating answers: no error
+    head.read_encoders()
+    assert all(ax.guard_error is None and ax.toggle in (0, 1) for ax in head._axes.values())
+    drives["left"].stick_toggle()
+    err = _stop_reason(head, timeout_s=3.0)
+    text = str(err)
+    assert text.startswith("axis left (node 3): node guarding: two answers in a row with toggle")
+    assert "reset or the answer is stale" in text and "\n" not in text
+    head.shutdown()
+    assert all(d.state is PowerState.SWITCH_ON_DISABLED for d in drives.drives.values())
+
+
+def test_a_reset_seen_only_by_the_guarding_toggle_stops_the_run(guarded):
+    """A drive that resets, loses its boot-up message and starts itself into OPERATIONAL
+    (NMT auto-start): its NMT state looks right, only the toggle (back at 0) shows it."""
+    cfg, drives, head = guarded
+    d = drives["right"]
+    deadline = time.monotonic() + 3.0
+    while True:  # reset right after an answer with toggle 0: the next one repeats it
+        with d._lock:
+            if d._toggle == 1:
+                d.reset_node(boot_up=False, auto_start=True)
+                break
+        assert time.monotonic() < deadline, "no guarding answer with toggle 0"
+        time.sleep(0.002)
+    assert d.node.nmt.state == "OPERATIONAL"
+    err = _stop_reason(head, timeout_s=3.0)
+    assert str(err).startswith("axis right (node 4): node guarding: two answers in a row")
+    assert head._axes["right"].nmt_change is None  # nothing but the toggle said so

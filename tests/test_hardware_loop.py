@@ -37,8 +37,12 @@ def _no_leaks():
 
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory):
+    """The paper's controller as the robot runs it: a frozen artifact. Its table is built to
+    0.1 deg instead of the default 0.045 (a 212 x 214 table in about a second instead of
+    453 x 480 in several): the head loop runs any artifact the same way, and the table's
+    fidelity is the freezer's own tests' business."""
     path = tmp_path_factory.mktemp("ctrl") / "paper.frozen.json"
-    freeze(load_rulebase(ROOT / "rulebases" / "vergence-paper.toml"), path)
+    freeze(load_rulebase(ROOT / "rulebases" / "vergence-paper.toml"), path, max_error_deg=0.1)
     return frozen.load(path)
 
 
@@ -55,6 +59,7 @@ class Hook:
         self.ctrl, self.at, self.action, self.n = ctrl, at, action, 0
         self.input_names = ctrl.input_names
         self.drives = None
+        self.head = None
 
     def step(self, **inputs):
         self.n += 1
@@ -65,6 +70,7 @@ class Hook:
 
     def ready(self, head, drives):
         self.drives = drives
+        self.head = head
 
 
 class Constant:
@@ -152,11 +158,25 @@ def test_stuck_encoder_mid_run(paper, tmp_path):
 
 
 def test_dropped_pdos_are_counted_and_tolerated(paper, tmp_path):
-    hook = Hook(paper, 2, lambda d: d["tilt"].drop_tpdos(2))
-    result = run(hook, tmp_path, max_steps=30)
-    assert result.reason == "converged"
-    # exactly 2, or 3 if the run ended while one more frame was late (counted until it comes)
-    assert result.lost_frames in (2, 3)
+    """Two TPDOs the tilt drive does not send are counted, and the run goes on (the exact
+    count, frame by frame: test_dropped_tpdos_are_counted; here, on a loaded machine, late
+    frames of any axis add to the run's total)."""
+    seen = []
+
+    def drop(drives):
+        drives["tilt"].drop_tpdos(2)
+        # the loop goes on once the master has seen the gap (on a loaded machine the SYNCs
+        # that the drive leaves unanswered may come later than the loop's next steps)
+        deadline = time.monotonic() + 5.0
+        while hook.head.health().lost_frames["tilt"] < 2 and time.monotonic() < deadline:
+            time.sleep(0.002)
+        seen.append(hook.head.health().lost_frames["tilt"])
+
+    hook = Hook(paper, 2, drop)
+    result = run(hook, tmp_path, cfg=fast_config(guard={"max_lost_frames": 1000}), max_steps=30)
+    assert result.reason == "converged", result.message
+    assert seen and seen[0] >= 2, seen
+    assert result.lost_frames >= 2
     assert read_recording(result.recording).steps["lost_frames"].max() >= 2
 
 
@@ -209,7 +229,27 @@ def test_camera_grab_failure_stops_cleanly(paper, tmp_path):
     assert len(rec.steps) == 3 and rec.meta["head"]["cameras"]["left"]["width_px"] == 160
 
 
-def _cli(creeping, out, *extra):
+def _signal_head(folder):
+    """The sim head with generous supervision (heartbeat timeout 1 s, watchdog 3 s): the
+    signal tests run real processes, two at once, on a loaded machine, and test the signals,
+    not the timing (a starved process would stop its own run before the signal)."""
+    text = SIM_HEAD.read_text()
+    for old, new in (
+        ("heartbeat_timeout_s = 0.2 ", "heartbeat_timeout_s = 1.0 "),
+        ("watchdog_s = 0.5 ", "watchdog_s = 3.0 "),
+        ("max_lost_frames = 50", "max_lost_frames = 1000000"),
+        ("sdo_timeout_s = 0.3", "sdo_timeout_s = 1.0"),
+        ("state_timeout_s = 0.5", "state_timeout_s = 1.5"),
+        ('eds = "drives/', f'eds = "{SIM_HEAD.parent / "drives"}/'),
+    ):
+        assert old in text, old
+        text = text.replace(old, new)
+    path = folder / "signal-head.toml"
+    path.write_text(text)
+    return path
+
+
+def _cli(creeping, out, *extra, head=SIM_HEAD):
     cmd = [
         sys.executable,
         "-m",
@@ -218,7 +258,7 @@ def _cli(creeping, out, *extra):
         "--controller",
         str(creeping),
         "--head",
-        str(SIM_HEAD),
+        str(head),
         "--sim",
         "plane",
         "--arm",
@@ -248,36 +288,53 @@ def _wait_rows(folder, n, proc, timeout_s=60.0):
     raise AssertionError("the run did not record steps in time")
 
 
-def test_sigkill_mid_run_leaves_readable_recording_and_can_log(creeping, tmp_path):
-    proc = _cli(creeping, tmp_path / "k")
+@pytest.fixture(scope="module")
+def killed_and_interrupted(creeping, tmp_path_factory):
+    """Two real ``fuzzytune run`` processes started together (their start-up, mostly
+    imports, overlaps): one killed with SIGKILL, one interrupted with SIGINT, each after a
+    few recorded steps. Returns ``{"kill": (folder, proc), "int": (folder, proc, out, err)}``."""
+    base = tmp_path_factory.mktemp("signals")
+    head = _signal_head(base)
+    procs = {
+        "kill": _cli(creeping, base / "k", head=head),
+        "int": _cli(creeping, base / "c", head=head),
+    }
+    out: dict[str, tuple] = {}
     try:
-        _wait_rows(tmp_path / "k", 5, proc)
+        _wait_rows(base / "k", 5, procs["kill"])
+        procs["kill"].send_signal(signal.SIGKILL)
+        procs["kill"].communicate()
+        out["kill"] = (base / "k", procs["kill"])
+        if os.name == "posix":
+            _wait_rows(base / "c", 3, procs["int"])
+            procs["int"].send_signal(signal.SIGINT)
+            stdout, stderr = procs["int"].communicate(timeout=30)
+            out["int"] = (base / "c", procs["int"], stdout, stderr)
     finally:
-        proc.send_signal(signal.SIGKILL)
-        proc.communicate()
-    rec = read_recording(tmp_path / "k" / "recording")
+        for proc in procs.values():
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+    return out
+
+
+def test_sigkill_mid_run_leaves_readable_recording_and_can_log(killed_and_interrupted):
+    folder, _ = killed_and_interrupted["kill"]
+    rec = read_recording(folder / "recording")
     assert len(rec.steps) >= 5 and rec.frame(len(rec.steps) - 1)[0].shape == (64, 64)
-    frames = list(can.LogReader(str(tmp_path / "k" / "can.log")))
+    frames = list(can.LogReader(str(folder / "can.log")))
     assert len(frames) > 50 and any(m.arbitration_id == 0x183 for m in frames)
 
 
 @pytest.mark.skipif(os.name != "posix", reason="SIGINT delivery")
-def test_ctrl_c_is_a_controlled_stop(creeping, tmp_path):
-    proc = _cli(creeping, tmp_path / "c")
-    try:
-        _wait_rows(tmp_path / "c", 3, proc)
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+def test_ctrl_c_is_a_controlled_stop(killed_and_interrupted):
+    folder, proc, out, err = killed_and_interrupted["int"]
     assert proc.returncode == 130, err
     assert "interrupted" in out
-    frames = list(can.LogReader(str(tmp_path / "c" / "can.log")))
+    frames = list(can.LogReader(str(folder / "can.log")))
     last = {m.arbitration_id: m for m in frames if 0x201 <= m.arbitration_id <= 0x204}
     assert len(last) == 4 and all(m.data[:2] == b"\x00\x00" for m in last.values())
-    assert len(read_recording(tmp_path / "c" / "recording").steps) >= 3
+    assert len(read_recording(folder / "recording").steps) >= 3
 
 
 def test_cli_head_commands_and_bad_input(capsys, tmp_path, creeping):
@@ -297,8 +354,11 @@ def test_cli_head_commands_and_bad_input(capsys, tmp_path, creeping):
         "0x183": ["0x6041 statusword", "0x6064 position_actual"]
     }
     assert info["axes"]["left"]["object_dictionary"].endswith("fuzzytune-sim-cia402.eds")
+    assert (info["sync"], info["sync_setting"], info["sync_period_s"]) == ("thread", "auto", 0.005)
     assert main(["head", "info", "--head", str(SIM_HEAD)]) == 0
-    assert "RPDO 0x203: 0x6040 controlword, 0x607A target_position" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "RPDO 0x203: 0x6040 controlword, 0x607A target_position" in out
+    assert "SYNC every 5 ms from fuzzytune's cycle thread (canopen.sync = 'auto')" in out
     assert main(["head", "jog", "left", "1.0", "--head", str(SIM_HEAD), "--arm"]) == 0
     assert "left: target 1.000 deg, encoder 1.000 deg" in capsys.readouterr().out
     assert main(["head", "jog", "left", "50", "--head", str(SIM_HEAD)]) == 0
@@ -476,3 +536,25 @@ def test_sigterm_is_a_controlled_stop_too(tmp_path):
     assert result.reason == "interrupted" and "SIGTERM" in result.message
     assert 3 <= result.steps <= 4
     assert signal.getsignal(signal.SIGTERM) is before  # handler given back
+
+
+def test_a_scenes_ground_truth_is_computed_once_per_scene_and_options(monkeypatch):
+    from fuzzytune.sim import head_cameras
+    from fuzzytune.sim.rig import Rig
+
+    computed = []
+    original = Rig.ground_truth_deg.fget
+
+    def counting(self):
+        computed.append(type(self).__name__)
+        return original(self)
+
+    monkeypatch.setattr(Rig, "ground_truth_deg", property(counting))
+    monkeypatch.setattr(head_cameras, "_GROUND_TRUTH", {})
+    cfg = fast_config()
+    first = head_cameras.sim_cameras(cfg, scene="plane", scene_options={"window_px": 48})
+    again = head_cameras.sim_cameras(cfg, scene="plane", scene_options={"window_px": 48})
+    assert len(computed) == 1 and again.ground_truth_deg == first.ground_truth_deg
+    assert first.ground_truth_deg and all(isinstance(t, float) for t in first.ground_truth_deg)
+    head_cameras.sim_cameras(cfg, scene="plane", scene_options={"window_px": 32})
+    assert len(computed) == 2  # other options: another ground truth

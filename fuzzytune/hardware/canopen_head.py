@@ -123,7 +123,7 @@ from fuzzytune.hardware.cia402 import (
     emcy_text,
     interpolation_period,
 )
-from fuzzytune.hardware.config import AXES, AxisConfig, HeadConfig
+from fuzzytune.hardware.config import AXES, SYNC_SOURCES, AxisConfig, HeadConfig
 from fuzzytune.hardware.eds import (
     check_axis_od,
     data_type_bits,
@@ -143,6 +143,9 @@ __all__ = [
     "identity_problems",
     "open_can_log",
     "check_bus_options",
+    "native_periodic",
+    "native_periodic_interface",
+    "sync_plan",
     "LOG_FORMATS",
     "KILL_SAFE_LOG_FORMATS",
 ]
@@ -171,8 +174,6 @@ COMM_ERROR_BEHAVIOUR = 0
 #: guard's own deadline: a loop that comes back is stopped by the guard anyway; this is for
 #: one that does not come back, and must not fire on a loop merely starved by a busy machine.
 LOOP_SILENCE_WATCHDOGS = 2.0
-#: SYNC sources of :class:`CanopenHead` (``sync=``).
-SYNC_SOURCES = ("auto", "thread", "periodic")
 #: CAN log formats ``--can-log`` accepts (python-can writers) and those that survive a kill:
 #: ``.log`` and ``.asc`` are text written line by line (flushed per frame here); ``.blf``
 #: compresses frames into containers written when full and finishes the header on close, so
@@ -344,6 +345,56 @@ def native_periodic(bus: can.BusABC) -> bool:
     return type(bus)._send_periodic_internal is not can.BusABC._send_periodic_internal
 
 
+def native_periodic_interface(interface: str) -> bool | None:
+    """:func:`native_periodic` read from a python-can interface's class, without a bus; None
+    when the interface cannot be imported here (unknown name, vendor library missing)."""
+    try:
+        module_name, class_name = can.interfaces.BACKENDS[interface]
+        cls = getattr(importlib.import_module(module_name), class_name)
+    except (KeyError, ImportError, AttributeError, OSError) as err:
+        log.debug("interface %r not inspected: %s", interface, err)
+        return None
+    return cls._send_periodic_internal is not can.BusABC._send_periodic_internal
+
+
+def sync_plan(config: HeadConfig) -> dict[str, object]:
+    """Who will send SYNC for a head file, and why, without a bus (``head validate``,
+    ``head info``): ``canopen.sync`` as written, the source it resolves to (``"thread"``,
+    ``"periodic"``, or None when "auto" cannot tell because the interface cannot be
+    imported here), the period and one line of explanation."""
+    co = config.canopen
+    interface = config.bus.interface
+    if co.sync != "auto":
+        source: str | None = co.sync
+        why = "as canopen.sync says"
+    else:
+        native = native_periodic_interface(interface)
+        if native is None:
+            source, why = (
+                None,
+                f"auto: interface {interface!r} not importable here, decided at bring-up",
+            )
+        elif native:
+            source, why = "periodic", f"auto: {interface!r} sends periodic frames natively"
+        else:
+            source = "thread"
+            why = f"auto: {interface!r} has no native periodic send (python-can's is a thread)"
+    text = {
+        "thread": "fuzzytune's cycle thread",
+        "periodic": "python-can's bus.send_periodic",
+        None: "the interface's native periodic send, else fuzzytune's cycle thread",
+    }[source]
+    return {
+        "sync": co.sync,
+        "source": source,
+        "sync_period_s": co.sync_period_s,
+        "line": (
+            f"SYNC every {co.sync_period_s * 1000:g} ms from {text} (canopen.sync ="
+            f" {co.sync!r}; {why})"
+        ),
+    }
+
+
 def _sdo_entry(node: canopen.RemoteNode, index: int, sub: int | None):
     """The SDO variable of ``index`` (a plain variable when ``sub`` is None or 0 and the
     object is one) or of ``index:sub``."""
@@ -387,6 +438,8 @@ class _Axis:
         "guard_period_s",
         "next_guard",
         "nmt_change",
+        "toggle",
+        "guard_error",
         "warnings",
     )
 
@@ -415,6 +468,8 @@ class _Axis:
         self.guard_period_s = 0.0  # node guarding: seconds between guarding requests
         self.next_guard: float | None = None  # None: no guarding requests (yet, or any more)
         self.nmt_change: int | None = None  # NMT state of a heartbeat that was not OPERATIONAL
+        self.toggle: int | None = None  # node guarding: toggle bit of the last answer
+        self.guard_error: str | None = None  # node guarding: an answer that broke the protocol
         self.warnings: dict[int, str] = {}  # EMCY warnings not reset yet
 
     def label(self) -> str:
@@ -432,10 +487,10 @@ class CanopenHead(HeadDriver):
         An already connected network (injected transport); default: open ``config.bus``.
     can_log : path, optional
         Write the raw CAN traffic there (see :func:`open_can_log`).
-    sync : {"auto", "thread", "periodic"}
+    sync : {"auto", "thread", "periodic"}, optional
         SYNC source: python-can's ``bus.send_periodic`` (``"periodic"``), fuzzytune's cycle
         thread (``"thread"``), or the first where the interface sends periodic frames natively
-        (``"auto"``, :func:`native_periodic`).
+        (``"auto"``, :func:`native_periodic`). Default: the head file's ``canopen.sync``.
     """
 
     backend = "canopen"
@@ -446,9 +501,10 @@ class CanopenHead(HeadDriver):
         *,
         network: canopen.Network | None = None,
         can_log: str | Path | None = None,
-        sync: str = "auto",
+        sync: str | None = None,
     ) -> None:
         super().__init__(config)
+        sync = config.canopen.sync if sync is None else sync
         if sync not in SYNC_SOURCES:
             raise HeadError(f"CanopenHead: sync: expected one of {SYNC_SOURCES}, got {sync!r}")
         self.sync = sync
@@ -693,11 +749,32 @@ class CanopenHead(HeadDriver):
 
     def _on_heartbeat(self, ax: _Axis):
         """A heartbeat or a node-guarding answer (same COB-ID; bit 7 is the guarding toggle):
-        once the head runs, an NMT state other than OPERATIONAL is kept for the next read."""
+        once the head runs, an NMT state other than OPERATIONAL is kept for the next read.
+
+        Node guarding (CiA 301 §7.2.8.3.2.1): the toggle bit of a drive's answers alternates;
+        an answer with the toggle bit of the answer before is a guarding error — a drive that
+        was reset (its toggle starts again at 0; with NMT auto-start and a lost boot-up
+        message nothing else shows it) or a stale frame — kept for the next read. canopen's
+        ``NmtMaster.on_heartbeat`` masks the bit off and checks nothing (canopen 2.4.1).
+        The first answer after arming may carry either value (a drive guarded before, and
+        not reset since, goes on from where it was)."""
 
         def callback(can_id: int, data: bytearray, timestamp: float) -> None:
             ax.t_heartbeat = time.monotonic()
             ax.nmt_state = data[0] & 0x7F if data else None
+            if ax.supervision == "node_guarding" and data:
+                if ax.nmt_state == 0:  # a boot-up message, not an answer: the toggle restarts
+                    ax.toggle = None
+                else:
+                    toggle = data[0] >> 7
+                    if ax.toggle == toggle and ax.guard_error is None:
+                        ax.guard_error = (
+                            f"{ax.label()}: node guarding: two answers in a row with toggle bit"
+                            f" {toggle} (CiA 301: it alternates): the drive was reset or the"
+                            " answer is stale; its PDOs cannot be trusted"
+                        )
+                        log.error("%s", ax.guard_error)
+                    ax.toggle = toggle
             if self._watch_nmt and ax.nmt_state != 0x05 and ax.nmt_change is None:
                 ax.nmt_change = ax.nmt_state
                 log.error(
@@ -985,6 +1062,7 @@ class CanopenHead(HeadDriver):
             self._write_checked(ax, OD.GUARD_TIME, None, guard_ms, f"{what}: guard time")
             factor = ax.cfg.life_time_factor
             self._write_checked(ax, OD.LIFE_TIME_FACTOR, None, factor, f"{what}: life time factor")
+            ax.toggle = None  # the first answer may carry either toggle bit
             ax.next_guard = time.monotonic()  # life guarding starts with the first request
             return
         value = (co.master_node_id << 16) | round(co.heartbeat_timeout_s * 1000)
@@ -1227,11 +1305,18 @@ class CanopenHead(HeadDriver):
         if ax.nmt_change is not None:
             state = ax.nmt_change
             why = (
-                "boot-up: the drive was reset"
+                "boot-up: the drive was reset (its boot-up message says so)"
                 if state == 0
                 else f"NMT {NMT_STATES.get(state, f'state {state}')}: the drive left OPERATIONAL"
+                + (
+                    " (its node guarding answer says so)"
+                    if ax.supervision == "node_guarding"
+                    else " (its heartbeat says so)"
+                )
             )
-            raise HeadError(f"{ax.label()}: {why} (its heartbeat says so); its PDOs stopped")
+            raise HeadError(f"{ax.label()}: {why}; its PDOs stopped")
+        if ax.guard_error is not None:
+            raise HeadError(ax.guard_error)
         timeout_s = ax.supervision_timeout_s or self.config.canopen.heartbeat_timeout_s
         if ax.t_heartbeat is not None and now - ax.t_heartbeat > timeout_s:
             what = "node guarding answer" if ax.supervision == "node_guarding" else "heartbeat"
@@ -1441,6 +1526,8 @@ class CanopenHead(HeadDriver):
         out["bus"] = f"{self.config.bus.interface}:{self.config.bus.channel}"
         out["mode"] = MODES_OF_OPERATION[self.config.mode_code]
         out["sync"] = self.sync_source
+        out["sync_setting"] = self.sync  # canopen.sync, or the CanopenHead argument
+        out["sync_period_s"] = self.config.canopen.sync_period_s
         axes = {}
         for name, ax in self._axes.items():
             sw, state = self._statusword_sdo(ax)
