@@ -1162,10 +1162,9 @@ def membership(kind: str, p: Sequence[float], x: np.ndarray) -> np.ndarray:
         elif kind == "gauss2":
             z1 = (x - p[0]) / p[1]
             z2 = (x - p[2]) / p[3]
-            y = np.where(
-                x < p[0],
-                np.exp(-0.5 * (z1 * z1)),
-                np.where(x > p[2], np.exp(-0.5 * (z2 * z2)), 1.0),
+            # MATLAB's gauss2mf: the left half times the right half (top < 1 if mean1 > mean2)
+            y = np.where(x < p[0], np.exp(-0.5 * (z1 * z1)), 1.0) * np.where(
+                x > p[2], np.exp(-0.5 * (z2 * z2)), 1.0
             )
         elif kind == "trap":
             y = _trap_curve(x, p[0], p[1], p[2], p[3])
@@ -1252,7 +1251,6 @@ def _check_params(kind: str, p: list[float], where: str) -> None:
         positive(1)
     elif kind == "gauss2":
         positive(1, 3)
-        ordered(0, 2)
     elif kind in ("trap", "pi"):
         ordered(0, 1, 2, 3)
     elif kind == "tri":

@@ -38,7 +38,6 @@ from fuzzytune.rulebase.model import And, Is, Not, Rule
 EXAMPLES = fuzzylite_examples()
 #: every example fuzzytune refuses, and why (the reason is in the one-line message)
 REFUSED = {
-    "mamdani/all_terms.fll": "gauss2 needs mean1 <= mean2",
     "mamdani/laundry.fll": "'Detergent' is an output",
     "mamdani/octave/investment_portfolio.fll": "'EinsteinSum' is not one of",
     "mamdani/simple_dimmer_chained.fll": "'Power' is an output",

@@ -32,7 +32,13 @@ CASES = [
     ("binary", {"start": 0.4, "direction": -1.0}, fl.Binary("t", 0.4, -np.inf)),
     ("arc", {"start": -1.0, "end": 1.5}, fl.Arc("t", -1.0, 1.5)),
     ("arc", {"start": 1.5, "end": -1.0}, fl.Arc("t", 1.5, -1.0)),
-]
+    # MATLAB gauss2mf / fuzzylite GaussianProduct, both orders of the means (mean1 > mean2:
+    # the two halves multiply between the means, the top is below 1)
+    ("gauss2", {"mean1": -0.5, "sigma1": 0.4, "mean2": 0.8, "sigma2": 1.1},
+     fl.GaussianProduct("t", -0.5, 0.4, 0.8, 1.1)),
+    ("gauss2", {"mean1": 0.7, "sigma1": 0.3, "mean2": -0.4, "sigma2": 0.6},
+     fl.GaussianProduct("t", 0.7, 0.3, -0.4, 0.6)),
+]  # fmt: skip
 
 
 @pytest.mark.parametrize(("kind", "params", "oracle"), CASES, ids=[c[0] for c in CASES])
@@ -46,6 +52,25 @@ def test_kind_matches_pyfuzzylite(kind, params, oracle):
     assert ok.sum() >= len(x) - 2
     np.testing.assert_allclose(ours[ok], ref[ok], rtol=0, atol=1e-15)
     assert not MF_KINDS[kind].check(params)
+
+
+def test_gauss2_with_mean1_above_mean2_by_hand():
+    """Between the means both halves apply: exp(-z1^2/2) exp(-z2^2/2); the peak is the
+    precision-weighted mean; the frozen runtime's formula is the same."""
+    from fuzzytune.frozen import membership
+    from fuzzytune.rulebase.mf_kinds import term_peak
+
+    p = {"mean1": 1.0, "sigma1": 0.5, "mean2": 0.0, "sigma2": 1.0}
+    x = np.array([-1.0, 0.0, 0.5, 1.0, 2.0])
+    # x = -1 is below both means (left half only, z1 = -4), 0.5 between them (both halves),
+    # 2 above both (right half only, z2 = 2)
+    want = [np.exp(-8.0), np.exp(-2.0), np.exp(-0.5 - 0.125), np.exp(-0.5), np.exp(-2.0)]
+    np.testing.assert_allclose(evaluate_mf("gauss2", p, x), want, rtol=1e-15)
+    np.testing.assert_allclose(membership("gauss2", [1.0, 0.5, 0.0, 1.0], x), want, rtol=1e-15)
+    peak = term_peak(Term("t", "gauss2", p))
+    assert peak == pytest.approx(0.8)  # (1 / 0.25 + 0) / (1 / 0.25 + 1)
+    grid = np.linspace(0.0, 1.0, 100001)
+    assert abs(grid[np.argmax(evaluate_mf("gauss2", p, grid))] - peak) <= 1e-5
 
 
 def test_hand_values():

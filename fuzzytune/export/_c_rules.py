@@ -98,15 +98,15 @@ static double @P@mf(int kind, const double *p, long np, double x)
         z1 = (x - p[0]) / p[1];
         y = exp(-0.5 * (z1 * z1));
         break;
-    case 1: /* gauss2 */
+    case 1: /* gauss2: left half times right half (top < 1 if mean1 > mean2) */
+        y = 1.0;
         if (x < p[0]) {
             z1 = (x - p[0]) / p[1];
             y = exp(-0.5 * (z1 * z1));
-        } else if (x > p[2]) {
+        }
+        if (x > p[2]) {
             z2 = (x - p[2]) / p[3];
-            y = exp(-0.5 * (z2 * z2));
-        } else {
-            y = 1.0;
+            y *= exp(-0.5 * (z2 * z2));
         }
         break;
     case 2: /* trap */

@@ -9,8 +9,9 @@ and scikit-fuzzy (``skfuzzy.membership``) where those have the shape:
 kind      parameters                  formula
 ========  ==========================  ==========================================================
 gauss     mean, sigma                 exp(-(x - mean)^2 / (2 sigma^2))
-gauss2    mean1, sigma1, mean2,       left half of gauss(mean1, sigma1) for x < mean1, 1 on
-          sigma2                      [mean1, mean2], right half of gauss(mean2, sigma2) above
+gauss2    mean1, sigma1, mean2,       y1 y2: y1 = gauss(mean1, sigma1) for x < mean1, else 1;
+          sigma2                      y2 = gauss(mean2, sigma2) for x > mean2, else 1 (MATLAB
+                                      gauss2mf: 1 on [mean1, mean2]; top < 1 if mean1 > mean2)
 trap      a, b, c, d                  0 below a, rises linearly to 1 at b, 1 to c, falls to 0 at d
 tri       a, b, c                     trap(a, b, b, c)
 gbell     width, slope, center        1 / (1 + |(x - center) / width|^(2 slope))
@@ -104,12 +105,27 @@ def _gauss(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
 
 
 def _gauss2(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    """MATLAB's gauss2mf (and fuzzylite's GaussianProduct): the product ``y1 y2`` of the left
+    half ``y1`` (gauss(mean1, sigma1) below mean1, else 1) and the right half ``y2``
+    (gauss(mean2, sigma2) above mean2, else 1). With ``mean1 <= mean2`` at most one factor is
+    not 1 (a plateau of 1 between the means); with ``mean1 > mean2`` both are below 1 between
+    the means, so the top is below 1."""
     y = np.ones_like(x)
     lo = x < p["mean1"]
     hi = x > p["mean2"]
     y[lo] = _gauss_values(x[lo], p["mean1"], p["sigma1"])
-    y[hi] = _gauss_values(x[hi], p["mean2"], p["sigma2"])
+    y[hi] *= _gauss_values(x[hi], p["mean2"], p["sigma2"])
     return y
+
+
+def _gauss2_peak(p: Mapping[str, float]) -> float:
+    """The middle of the plateau (``mean1 <= mean2``), else the maximum of the product on
+    ``[mean2, mean1]``: the precision-weighted mean of the two means."""
+    m1, m2 = p["mean1"], p["mean2"]
+    if m1 <= m2:
+        return 0.5 * (m1 + m2)
+    ratio = p["sigma1"] / p["sigma2"]
+    return m2 + (m1 - m2) / (1.0 + ratio * ratio)  # (m1/s1^2 + m2/s2^2) / (1/s1^2 + 1/s2^2)
 
 
 def _trap_values(x: FloatArray, a: float, b: float, c: float, d: float) -> FloatArray:
@@ -414,10 +430,10 @@ MF_KINDS: dict[str, MFKind] = {
         MFKind(
             "gauss2",
             ("mean1", "sigma1", "mean2", "sigma2"),
-            "gauss(mean1, sigma1) left of mean1, 1 on [mean1, mean2], gauss(mean2, sigma2) right",
-            lambda p: _check_positive(p, "sigma1", "sigma2") + _check_ordered(p, "mean1", "mean2"),
+            "gauss(mean1, sigma1) left of mean1 times gauss(mean2, sigma2) right of mean2",
+            lambda p: _check_positive(p, "sigma1", "sigma2"),
             _gauss2,
-            lambda p: 0.5 * (p["mean1"] + p["mean2"]),
+            _gauss2_peak,
         ),
         MFKind(
             "trap",
