@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from _systems import random_rulebase
 
+from fuzzytune.engines.chain import engine_for
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.formats.toml import load_rulebase
 from fuzzytune.rulebase.model import And, Is, Not, Or, Rule, RuleBase, Term
@@ -183,7 +184,7 @@ def engine_supports(rb: RuleBase) -> bool:
     try:
         x = points(rb, 1, 0)
         outs = tuple(dataclasses.replace(v, default=v.range[0]) for v in rb.outputs)
-        FastEngine(rb.replace(outputs=outs)).evaluate_array(x)
+        engine_for(rb.replace(outputs=outs)).evaluate_array(x)
     except FuzzytuneError:
         return False
     return True
@@ -194,7 +195,7 @@ def evaluate_with_defaults(rb: RuleBase, x: np.ndarray) -> tuple[np.ndarray, np.
     ``rb``, else by pyfuzzylite built from ``rb`` (tests/_fuzzylite.py). Returns also which."""
     if engine_supports(rb):
         outs = tuple(dataclasses.replace(v, default=v.range[0]) for v in rb.outputs)
-        engine = FastEngine(rb.replace(outputs=outs))
+        engine = engine_for(rb.replace(outputs=outs))
         got, ex = engine.evaluate(dict(zip(rb.input_names, x.T)), explain=True)
         y = np.column_stack([got[v.name] for v in rb.outputs])
         empty = np.column_stack([ex.defaulted[v.name] for v in rb.outputs])

@@ -38,10 +38,7 @@ from fuzzytune.rulebase.model import And, Is, Not, Rule
 EXAMPLES = fuzzylite_examples()
 #: every example fuzzytune refuses, and why (the reason is in the one-line message)
 REFUSED = {
-    "mamdani/laundry.fll": "'Detergent' is an output",
     "mamdani/octave/investment_portfolio.fll": "'EinsteinSum' is not one of",
-    "mamdani/simple_dimmer_chained.fll": "'Power' is an output",
-    "mamdani/simple_dimmer_inverse.fll": "'Power' is an output",
     "takagi_sugeno/approximation.fll": "lock-previous: true",
     "takagi_sugeno/matlab/juggler.fll": "pyfuzzylite 8 rules the last",
     "takagi_sugeno/octave/sugeno_tip_calculator.fll": "hedge 'extremely' has no fuzzytune meaning",

@@ -69,6 +69,7 @@ from fuzzytune.formats._interchange import (
     write_expr,
     write_file,
 )
+from fuzzytune.rulebase.chain import assign_stages, in_stage_order, unfed_output
 from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, Rule, RuleBase, Term
 
 __all__ = ["InterchangeError", "load_fcl", "loads_fcl", "dumps_fcl", "save_fcl", "fcl_to_toml"]
@@ -313,12 +314,14 @@ class _Reader:
         var.range, var.range_line = (lo, hi), tok.line
         self.ranged.add(low)
 
-    def variable(self, what: str, kind: str) -> tuple[str, DraftVariable, int]:
+    def variable(
+        self, what: str, kind: str, *, or_output: bool = False
+    ) -> tuple[str, DraftVariable, int]:
         tok = self.name(what)
         low = tok.text.lower()
         if low not in self.vars:
             self.fail(tok.line, f"{tok.text!r} is not declared in VAR_INPUT/VAR_OUTPUT")
-        if self.kind[low] != kind:
+        if self.kind[low] != kind and not (or_output and self.kind[low] == "output"):
             self.fail(tok.line, f"{tok.text!r} is an {self.kind[low]} variable, expected {kind}")
         return low, self.vars[low], tok.line
 
@@ -350,6 +353,13 @@ class _Reader:
                         self.jfl_signs.append("METHOD : COGF")
                 elif m.up in _METHOD:
                     method = _METHOD[m.up]
+                    if m.up == "MM":
+                        self.notes.append(
+                            f"{var.name}: METHOD : MM is the mean of every maximum here (MATLAB's "
+                            "mom, pyfuzzylite 8); fuzzylite 5/6 (C++) average the first maximal "
+                            "plateau only, so they differ where the aggregated set has two "
+                            "separate maximal plateaus"
+                        )
                 else:
                     self.fail(m.line, f"METHOD : {m.text} (expected one of "
                               f"{', '.join(_METHOD)}, COGS, COGF; fuzzylite's COGSS)")  # fmt: skip
@@ -734,6 +744,7 @@ class _Reader:
             rule, was_mixed = self.rule(semicolon, left_to_right)
             mixed += was_mixed
             self.draft.rules.append((rule, line))
+        self.chain_stages()
         if mixed:
             self.notes.append(
                 f"{mixed} rules mix AND and OR without parentheses: read left to right, as "
@@ -751,6 +762,26 @@ class _Reader:
                 "agree"
             )
         return self.draft.build()
+
+    def chain_stages(self) -> None:
+        """Rules that test outputs: the tools that write them (fuzzylite) fire a block's
+        rules in order, each seeing the rules before it; the stages say the same."""
+        rules = [r for r, _ in self.draft.rules]
+        outputs = [v.name for v in self.draft.outputs]
+        unfed = unfed_output(rules, outputs)
+        if unfed is not None:
+            k, name = unfed
+            self.fail(self.draft.rules[k][1], f"{name!r} is an output variable, expected input "
+                      "(or an output that a rule before this one concludes: a chained "
+                      "system)")  # fmt: skip
+        staged = assign_stages(rules, outputs)
+        if staged != rules:
+            self.draft.rules = [(r, no) for r, (_, no) in zip(staged, self.draft.rules)]
+            self.notes.append(
+                f"rules test outputs (a chained system): {self.dialect or 'the tool'} fires "
+                "them in order, each seeing the degrees the rules before it gave; read as "
+                f"{staged[-1].stage + 1} stages (rules.list stage = N) with the same meaning"
+            )
 
     def check_cogf(self) -> None:
         """COGF (jFuzzyLogic) accumulates the rules' degrees per function value: the same
@@ -1019,7 +1050,8 @@ class _Reader:
             return Not(Is(var, term)) if neg else Is(var, term)
 
         def proposition(kind: str) -> tuple[str, str, bool]:
-            low, var, _ = self.variable(f"an {kind} variable", kind)
+            # a condition may test an output too (a chained system: fuzzylite's FCL)
+            low, var, _ = self.variable(f"an {kind} variable", kind, or_output=kind == "input")
             self.take("IS", "'IS'")
             neg = False
             tok = self.peek()
@@ -1032,6 +1064,9 @@ class _Reader:
             if t.text.lower() in FL_HEDGES and t.text.lower() not in self.terms[low]:
                 self.fail(t.line, f"hedge {t.text!r} has no fuzzytune meaning")
             if t.text.lower() not in self.terms[low]:
+                if kind == "input" and self.kind[low] == "output":  # not a chained rule
+                    self.fail(t.line, f"{var.name!r} is an output variable, expected input "
+                              f"({t.text!r} is not one of its terms either)")  # fmt: skip
                 self.fail(t.line, f"{t.text!r} is not a term of {var.name!r}")
             return var.name, self.terms[low][t.text.lower()], neg
 
@@ -1365,7 +1400,8 @@ def dumps_fcl(rb: RuleBase, *, approximate_terms: float | None = None) -> str:
         f"    ACT : {_INV_AND[m.implication]};",
         f"    ACCU : {accu[agg]};",
     ]
-    for k, rule in enumerate(rb.rules, start=1):
+    # a chained rule base in stage order: readers fire the rules in order (exact: rulebase.chain)
+    for k, rule in enumerate(in_stage_order(rb.rules, [r.stage for r in rb.rules]), start=1):
         expr = push_negations(rule.antecedent, m.and_, m.or_, src, rule.label or f"rule {k}")
         then = ", ".join(f"{o} IS {t}" for o, t in rule.consequents)
         text = f"    RULE {k} : IF {write_expr(expr, _WORDS)} THEN {then}"

@@ -64,6 +64,7 @@ from fuzzytune.formats._interchange import (
     to_toml,
     write_expr,
 )
+from fuzzytune.rulebase.chain import assign_stages, in_stage_order, unfed_output
 from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, Rule, RuleBase, Term
 
 __all__ = [
@@ -351,6 +352,13 @@ class _Reader:
             if len(parts) == 2:
                 resolution = int(parts[1])
             var.set_method("defuzzification", DEFUZZIFIERS[name], no, self.source)
+            if name == "MeanOfMaximum":
+                self.notes.append(
+                    f"{var.name}: MeanOfMaximum is the mean of every maximum here and in "
+                    "pyfuzzylite 8 (MATLAB's mom); fuzzylite 5/6 (C++) average the first "
+                    "maximal plateau only, so they differ where the aggregated set has two "
+                    "separate maximal plateaus"
+                )
             # fuzzylite integrates on N midpoints, step (high - low) / N; fuzzytune samples
             # N + 1 points with the same step where it samples (docs/interchange.md).
             var.set_method("resolution", resolution + 1, no, self.source)
@@ -416,6 +424,7 @@ class _Reader:
             self.notes.append("no implication: a Takagi-Sugeno system does not use one")
         for text, no in self.rule_lines:
             self.draft.rules.append((self.rule(text, no), no))
+        self.chain_stages()
         for name, (agg, line) in self.grouped.items():
             # fuzzylite's weighted defuzzifiers group a term's activations by the aggregation
             # when one is set; fuzzytune weighs every rule (none): equal when each term is
@@ -442,6 +451,26 @@ class _Reader:
             )
         return self.draft.build()
 
+    def chain_stages(self) -> None:
+        """Rules that test outputs: fuzzylite fires a block's rules in order, each seeing the
+        rules before it; the stages say the same (fuzzytune.rulebase.chain)."""
+        rules = [r for r, _ in self.draft.rules]
+        outputs = [v.name for v in self.draft.outputs]
+        unfed = unfed_output(rules, outputs)
+        if unfed is not None:
+            k, name = unfed
+            self.fail(self.draft.rules[k][1], f"rule: {name!r} is an output; expected an input "
+                      "variable (or an output that a rule before this one concludes: a chained "
+                      "system)")  # fmt: skip
+        staged = assign_stages(rules, outputs)
+        if staged != rules:
+            self.draft.rules = [(r, no) for r, (_, no) in zip(staged, self.draft.rules)]
+            self.notes.append(
+                f"rules test outputs (a chained system): fuzzylite fires them in order, each "
+                f"seeing the degrees the rules before it gave; read as {staged[-1].stage + 1} "
+                "stages (rules.list stage = N) with the same meaning"
+            )
+
     def rule(self, text: str, no: int) -> Rule:
         if _DEEP.search(text):  # cheap, before tokenising; check_nesting is the exact test
             check_nesting(["("] * (MAX_NESTING + 1), self.source, no)
@@ -467,6 +496,8 @@ class _Reader:
             fl_var = take(what="a variable")
             var = self.names.get(fl_var)
             kinds = self.draft.inputs if pool == "input" else self.draft.outputs
+            if pool == "input":  # a condition may test an output too (a chained system)
+                kinds = self.draft.inputs + self.draft.outputs
             if var is None or var not in {v.name for v in kinds}:
                 other = "an output" if pool == "input" else "an input"
                 why = f"is {other}" if var is not None else "is not declared"
@@ -652,7 +683,7 @@ def dumps_fll(rb: RuleBase) -> str:
         f"  implication: {_INV_T[m.implication]}",
         "  activation: General",
     ]
-    for rule in rb.rules:
+    for rule in in_stage_order(rb.rules, [r.stage for r in rb.rules]):
         where = rule.label or "a rule"
         expr = push_negations(rule.antecedent, m.and_, m.or_, src, where)
         then = " and ".join(f"{o} is {t}" for o, t in rule.consequents)

@@ -40,6 +40,7 @@ way the result is re-read and must give back the identical rule base.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import logging
 import math
@@ -105,7 +106,7 @@ METHOD_KEYS = {
 VARIABLE_KEYS = ("range", "unit", "description", "terms")
 OUTPUT_KEYS = (*VARIABLE_KEYS, "default", *OUTPUT_METHOD_KEYS)
 TABLE_KEYS = ("output", "rows", "columns", "header", "cells", "weight", "none")
-LIST_ITEM_KEYS = ("rule", "weight")
+LIST_ITEM_KEYS = ("rule", "weight", "stage")
 RULES_KEYS = ("table", "list")
 #: Default cell text meaning "no rule here" in a rule table.
 NO_RULE_MARKER = "-"
@@ -432,10 +433,18 @@ class _Reader:
 
     def rule_item(self, item: object, path: str) -> Rule | None:
         weight: float | None = None
+        stage = 0
         if isinstance(item, dict):
             self.unknown_keys(item, LIST_ITEM_KEYS, path)
             if "weight" in item:
                 weight = self.number(item["weight"], f"{path}.weight")
+            if "stage" in item:
+                raw = item["stage"]
+                if isinstance(raw, bool) or not isinstance(raw, int) or not 0 <= raw <= 1000:
+                    self.issue(f"{path}.stage", f"expected a whole number 0..1000 (the "
+                               f"rule's stage in a chained system), got {raw!r}")  # fmt: skip
+                else:
+                    stage = raw
             if "rule" not in item:
                 self.issue(path, "missing key 'rule' (the IF-THEN sentence)")
                 return None
@@ -447,7 +456,8 @@ class _Reader:
             self.issue(text_path, f"expected an IF-THEN sentence, got {_type_name(text)}")
             return None
         try:
-            return parse_rule(text, weight=weight, label=path)
+            rule = parse_rule(text, weight=weight, label=path)
+            return dataclasses.replace(rule, stage=stage) if stage else rule
         except SpecError as err:
             self.issue(text_path, err.issues[0].message)
             return None
@@ -819,7 +829,14 @@ def _rules_table(rules: Sequence[Rule]) -> Table:
 
     t = tomlkit.table()
     arr = tomlkit.array()
-    arr.extend(format_rule(r) for r in rules)
+    for r in rules:
+        if r.stage:
+            item = tomlkit.inline_table()
+            item["rule"] = format_rule(r)
+            item["stage"] = r.stage
+            arr.append(item)
+        else:
+            arr.append(format_rule(r))
     arr.multiline(True)
     t["list"] = arr
     return t
@@ -938,7 +955,9 @@ def _update_rules(doc: Any, new: Sequence[Rule], old: Sequence[Rule]) -> bool:
     """Update rule cells/sentences in place; False when the rules section must be rewritten."""
     from tomlkit.items import InlineTable, Table
 
-    if len(new) != len(old) or any(n.antecedent != o.antecedent for n, o in zip(new, old)):
+    if len(new) != len(old) or any(
+        n.antecedent != o.antecedent or n.stage != o.stage for n, o in zip(new, old)
+    ):
         return False
     rules = doc["rules"]
     for n, o in zip(new, old):

@@ -254,12 +254,18 @@ class Rule:
         Multiplies the firing strength, in [0, 1].
     label : str
         Where the rule came from (``rules.table[2][3]`` or ``rules.list[4]``), for messages.
+    stage : int
+        Chained systems (``docs/rulefile.md``, "Chained rules"): a rule of stage ``s > 0`` may
+        test an output; ``out is t`` is then the aggregated firing of the rules of stages
+        ``< s`` concluding ``out is t`` (:mod:`fuzzytune.engines.chain`). 0 for every rule of
+        an ordinary rule base.
     """
 
     antecedent: Expr
     consequents: tuple[tuple[str, str], ...]
     weight: float = 1.0
     label: str = field(default="", compare=False)
+    stage: int = 0
 
 
 @dataclass(frozen=True)
@@ -317,6 +323,11 @@ class RuleBase:
     def replace(self, **changes: object) -> RuleBase:
         """Return a copy with some fields changed."""
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+    @property
+    def chained(self) -> bool:
+        """Whether some rule has a stage above 0 (its conditions may test outputs)."""
+        return any(r.stage for r in self.rules)
 
     def line_of(self, path: str) -> int | None:
         """Best-known line for a key path: the path itself or its nearest known parent."""

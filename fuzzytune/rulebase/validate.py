@@ -582,7 +582,7 @@ class _Checker:
         first_seen: dict[object, tuple[str, Rule]] = {}
         for i, rule in enumerate(rb.rules):
             path = rule.label or f"rules[{i}]"
-            self.antecedent(rule.antecedent, path, inputs, outputs)
+            self.antecedent(rule.antecedent, path, inputs, outputs, rule.stage)
             self.consequents(rule, path, inputs, outputs)
             w = rule.weight
             if not (isinstance(w, int | float) and math.isfinite(w) and 0.0 <= w <= 1.0):
@@ -603,11 +603,61 @@ class _Checker:
                             )
             else:
                 first_seen[key] = (path, rule)
+        if rb.chained:
+            self.stages(outputs)
         if reachability:
             self.reachability(inputs, outputs)
 
+    def stages(self, outputs: dict[str, Variable]) -> None:
+        """Chained rules (``Rule.stage``): what a tested output must be, and no output both
+        tested and concluded by two rules of one stage (fuzzytune.engines.chain)."""
+        concluded: dict[int, dict[str, str]] = {}
+        for i, rule in enumerate(self.rb.rules):
+            path = rule.label or f"rules[{i}]"
+            if isinstance(rule.stage, bool) or not isinstance(rule.stage, int) or rule.stage < 0:
+                self.add(path, f"stage {rule.stage!r} is not a whole number >= 0")
+                return
+            for out, _ in rule.consequents:
+                concluded.setdefault(rule.stage, {}).setdefault(out, path)
+        for i, rule in enumerate(self.rb.rules):
+            path = rule.label or f"rules[{i}]"
+            for name in dict.fromkeys(a.variable for a in _atoms(rule.antecedent)):
+                if name not in outputs:
+                    continue
+                var = outputs[name]
+                aggregation = self.rb.methods_for(name).aggregation
+                if var.output_type == "sugeno" or aggregation not in ("max", "probor"):
+                    self.add(
+                        path,
+                        f"tests output '{name}' (aggregation {aggregation!r}, "
+                        f"{var.output_type} terms): a tested output needs membership-function "
+                        "or singleton terms aggregated by max or probor (its degrees stay in "
+                        "[0, 1])",
+                    )
+                    continue
+                if not any(name in c for st, c in concluded.items() if st < rule.stage):
+                    self.add(
+                        path,
+                        f"tests output '{name}', which no rule of an earlier stage than "
+                        f"{rule.stage} concludes (its degree would always be 0)",
+                    )
+                    continue
+                other = concluded.get(rule.stage, {}).get(name)
+                if other is not None and other != path:
+                    self.add(
+                        path,
+                        f"tests output '{name}', which {other} of the same stage "
+                        f"{rule.stage} concludes: a rule sees only the rules of earlier stages; "
+                        "move one of them to another stage",
+                    )
+
     def antecedent(
-        self, expr: Expr, path: str, inputs: dict[str, Variable], outputs: dict[str, Variable]
+        self,
+        expr: Expr,
+        path: str,
+        inputs: dict[str, Variable],
+        outputs: dict[str, Variable],
+        stage: int = 0,
     ) -> None:
         if isinstance(expr, Is):
             if expr.variable in inputs:
@@ -620,10 +670,20 @@ class _Checker:
                         f"{_known(var.term_names)}",
                     )
             elif expr.variable in outputs:
-                self.add(
-                    path,
-                    f"'{expr.variable}' is an output: conditions may only test inputs",
-                )
+                var = outputs[expr.variable]
+                if not stage:
+                    self.add(
+                        path,
+                        f"'{expr.variable}' is an output: conditions may only test inputs "
+                        "(or, in a rule of stage 1 or later, outputs: a chained system)",
+                    )
+                elif expr.term not in var.term_names:
+                    self.add(
+                        path,
+                        f"unknown term '{expr.term}' of output '{var.name}'"
+                        f"{_mean(expr.term, var.term_names)}; known: "
+                        f"{_known(var.term_names)}",
+                    )
             else:
                 self.add(
                     path,
@@ -631,13 +691,13 @@ class _Checker:
                     f"{_mean(expr.variable, list(inputs))}; known: {', '.join(inputs) or '-'}",
                 )
         elif isinstance(expr, Not):
-            self.antecedent(expr.expr, path, inputs, outputs)
+            self.antecedent(expr.expr, path, inputs, outputs, stage)
         elif isinstance(expr, And | Or):
             if len(expr.items) < 2:
                 word = "and" if isinstance(expr, And) else "or"
                 self.add(path, f"'{word}' needs two or more items, got {len(expr.items)}")
             for item in expr.items:
-                self.antecedent(item, path, inputs, outputs)
+                self.antecedent(item, path, inputs, outputs, stage)
         else:
             self.add(path, f"not a rule condition: {expr!r}")
 
@@ -840,7 +900,8 @@ def check(
         c.methods()
         c.variables()
         c.rules(reachability=not rules_incomplete)
-        if coverage and c.n_errors == 0 and not rules_incomplete:
+        # chained rules test outputs: the grid check over the inputs alone does not apply
+        if coverage and c.n_errors == 0 and not rules_incomplete and not rb.chained:
             c.coverage(coverage_threshold, coverage_points)
     except Exception as err:  # noqa: BLE001 - check() promises never to raise
         c.add("", f"internal error while checking ({type(err).__name__}: {err})")
