@@ -94,7 +94,7 @@ def test_min_aggregate_nonempty_when_all_overlap():
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
-        ({"aggregation": "avg"}, "unknown aggregation 'avg'; known: max, min, probor, sum"),
+        ({"aggregation": "avg"}, "unknown aggregation 'avg'; known: bounded_sum, drastic_sum"),
         ({"defuzzification": "centriod"}, "unknown defuzzification 'centriod'"),
     ],
 )

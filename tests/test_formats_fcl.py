@@ -171,7 +171,7 @@ def _bad(old: str, new: str, shift: int = 0) -> tuple[str, int]:
 
 BAD = [
     (*_bad("ACCU : MAX;", "ACCU : BSUM;"), "ACCU : BSUM has no fuzzytune equivalent"),
-    (*_bad("ACT : MIN;", "ACT : BDIF;"), "ACT : BDIF has no fuzzytune equivalent"),
+    (*_bad("ACT : MIN;", "ACT : BSUM;"), "ACT : BSUM has no fuzzytune equivalent"),
     (*_bad("METHOD : COG;", "METHOD : COGS;"), "COGS needs singleton terms only"),
     (*_bad("METHOD : COG;", "METHOD : MEAN;"), "METHOD : MEAN (expected one of"),
     (*_bad("DEFAULT := 0;", "DEFAULT := NC;"), "stateful"),
@@ -195,7 +195,7 @@ BAD = [
     (*_bad("THEN tip IS average;", "THEN tip IS NOT average;"), "negated consequent"),
     (*_bad("IF service IS good", "IF tip IS good"), "'tip' is an output variable"),
     (*_bad("IF service IS good", "IF speed IS good"), "'speed' is not declared"),
-    (*_bad("IF service IS good", "IF service IS very good"), "hedge 'very'"),
+    (*_bad("THEN tip IS average;", "THEN tip IS very average;"), "hedge 'very' on a conclusion"),
     (*_bad("THEN tip IS average;", "THEN tip IS average WITH 2;"), "weight 2.0 is outside"),
     (*_bad("THEN tip IS average;", "THEN tip IS average"), "';' at the end of the rule"),
     (*_bad("food    : REAL;", "food    : INT;"), "type 'INT' (expected REAL)"),

@@ -38,10 +38,9 @@ from fuzzytune.rulebase.model import And, Is, Not, Rule
 EXAMPLES = fuzzylite_examples()
 #: every example fuzzytune refuses, and why (the reason is in the one-line message)
 REFUSED = {
-    "mamdani/octave/investment_portfolio.fll": "'EinsteinSum' is not one of",
     "takagi_sugeno/approximation.fll": "lock-previous: true",
     "takagi_sugeno/matlab/juggler.fll": "pyfuzzylite 8 rules the last",
-    "takagi_sugeno/octave/sugeno_tip_calculator.fll": "hedge 'extremely' has no fuzzytune meaning",
+    "takagi_sugeno/octave/sugeno_tip_calculator.fll": "hedge 'extremely' on a conclusion",
     "terms/function.fll": "Function terms (formulas) have no fuzzytune kind",
     "tsukamoto/tsukamoto.fll": "'wtaver' of output 'Ramps' needs constant, linear",
 }
@@ -220,14 +219,14 @@ RuleBlock:
 """
 RULE = "  rule: if x is lo then y is a\n"
 BAD = [
-    (HEAD + "  rule: if x is very lo then y is a\n", 18, "hedge 'very' has no fuzzytune meaning"),
+    (HEAD + "  rule: if x is lo then y is very a\n", 18, "hedge 'very' on a conclusion"),
     (HEAD + "  rule: if x is lo then y is not a\n", 18, "negated consequent"),
     (HEAD + "  rule: if x is mid then y is a\n", 18, "'mid' is not a term of 'x'"),
     (HEAD + "  rule: if y is a then y is a\n", 18, "'y' is an output; expected an input"),
     (HEAD + "  rule: if x is lo then y is a with heavy\n", 18, "rule weight: expected a number"),
     (HEAD + "  rule: if x is lo and (x is hi then y is a\n", 18, "expected ')'"),
     (HEAD.replace("Maximum\n  defuzz", "Minimum\n  defuzz"), 8, "identically 0"),
-    (HEAD.replace("Maximum\n  defuzz", "EinsteinSum\n  defuzz"), 8, "'EinsteinSum'"),
+    (HEAD.replace("Maximum\n  defuzz", "HamacherProduct\n  defuzz"), 8, "'HamacherProduct'"),
     (HEAD.replace("Centroid", "WeightedAverage"), 9, "'wtaver' of output 'y' needs constant"),
     (HEAD.replace("Centroid", "Centroid fine"), 9, "expected 'Centroid [RESOLUTION]'"),
     (HEAD.replace("term: a Triangle 0 0 1", "term: a Triangle 0 0 1 0.5"), 11, "height 0.5"),

@@ -89,7 +89,7 @@ def test_catalogue_covers_the_required_kinds():
         "(did you mean 'defuzzification'?)",
         "unknown membership-function kind 'gaus' (did you mean 'gauss'?); known: arc, binary, "
         "concave, constant",
-        "unknown aggregation method 'maximum' (did you mean 'max'?); known: max, min, probor",
+        "unknown aggregation method 'maximum' (did you mean 'max'?); known: bounded_sum, ",
         "gauss needs sigma > 0, got -0.1",
         "trap needs a <= b <= c <= d",
         "empty range [4, 4]",

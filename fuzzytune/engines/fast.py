@@ -89,7 +89,7 @@ from fuzzytune.engines.live import LivePath
 from fuzzytune.engines.outputs import Output
 from fuzzytune.errors import EngineError
 from fuzzytune.rulebase.model import (
-    AGGREGATION_METHODS,
+    ALL_AGGREGATION_METHODS,
     AND_METHODS,
     DEFUZZIFICATION_METHODS,
     IMPLICATION_METHODS,
@@ -291,7 +291,7 @@ class FastEngine:
         _check_choice("implication", m.implication, IMPLICATION_METHODS)
         _check_choice("out_of_range policy", m.out_of_range, OUT_OF_RANGE_POLICIES)
         self.aggregation = _check_choice(
-            "aggregation", aggregation or m.aggregation, AGGREGATION_METHODS
+            "aggregation", aggregation or m.aggregation, ALL_AGGREGATION_METHODS
         )
         self.defuzzification = _check_choice(
             "defuzzification", defuzzification or m.defuzzification, DEFUZZIFICATION_METHODS
@@ -317,7 +317,9 @@ class FastEngine:
         self._outputs = []
         for o, var in enumerate(rb.outputs):
             own = rb.methods_for(var.name)
-            agg = _check_choice("aggregation", aggregation or own.aggregation, AGGREGATION_METHODS)
+            agg = _check_choice(
+                "aggregation", aggregation or own.aggregation, ALL_AGGREGATION_METHODS
+            )
             defuzz = _check_choice(
                 "defuzzification", defuzzification or own.defuzzification, DEFUZZIFICATION_METHODS
             )

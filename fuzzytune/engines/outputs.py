@@ -9,7 +9,9 @@ Modes (``docs/engine.md``, "How it integrates"); each has exactly one implementa
   ``quadrature`` = probor centroid/bisector by Gauss-Legendre, exact up to degree 10).
 * ``sampled`` - outputs with no exact mode, and the trap/tri outputs of the exact modes
   when the kernel cannot run (numba missing, ``FUZZYTUNE_NO_NUMBA=1``, ``compiled=False``):
-  :mod:`fuzzytune.engines.sampled` (numpy; stated bound one sample step).
+  :mod:`fuzzytune.engines.sampled` (numpy; stated bound one sample step); also every
+  output under fuzzylite's other norms as implication or aggregation (``einstein_product``,
+  ``einstein_sum`` ...: :mod:`fuzzytune.rulebase.norms`), which no exact mode has.
 * ``sugeno`` / ``singleton`` - Takagi-Sugeno (constant/linear terms; wtaver, wtsum) and
   singleton (COGS) outputs: weighted sums, :mod:`fuzzytune.engines.weighted` (exact).
 * ``none`` - no rule concludes on the output.
@@ -95,6 +97,10 @@ class Output:
         self.aggregation = aggregation
         self.defuzzification = defuzzification
         self.prod = rb.methods.implication == "prod"
+        #: fuzzylite's other implication/aggregation norms: the sampled mode only
+        norms = rb.methods.implication not in ("min", "prod") or aggregation not in (
+            "max", "min", "sum", "probor"
+        )  # fmt: skip
         self.resolution = int(rb.methods_for(var.name).resolution)
         self.terms = var.terms
         self._pairs(rb, var)
@@ -142,12 +148,13 @@ class Output:
             aggregation == "sum"
             and defuzzification == "centroid"
             and (self.prod or self.piecewise_linear)
+            and not norms
         ):
             self.mode = "additive"
             self.additive = AdditiveMoments(
                 self.terms, self.set_term, self.lo, self.hi, self.prod, self.piecewise_linear
             )
-        elif self.piecewise_linear and compiled and kernels().AVAILABLE:
+        elif self.piecewise_linear and not norms and compiled and kernels().AVAILABLE:
             self.mode = _exact_mode(aggregation, defuzzification)
             self.kernel = self._kernel_tables()
             kernels().ensure_compiled()  # once per process; one line on stderr if it compiles
@@ -163,6 +170,7 @@ class Output:
                 self.resolution,
                 aggregation,
                 self.prod,
+                implication=rb.methods.implication,
             )
 
     def _pairs(self, rb: RuleBase, var: Variable) -> None:

@@ -3,7 +3,10 @@
 It is the engine's only approximate mode, and its fallback: it runs
 
 * every output that has no exact mode (terms other than trap/tri: gauss, gbell, sigmoids,
-  s/z/pi, under ``min`` implication, a non-centroid defuzzifier or ``probor``), and
+  s/z/pi, under ``min`` implication, a non-centroid defuzzifier or ``probor``; any output
+  under one of fuzzylite's other T-norms as implication, ``T(h, mu(u))``, or S-norms as
+  aggregation, folded over the implied sets from 0 as fuzzylite folds them:
+  :mod:`fuzzytune.rulebase.norms`), and
 * every trap/tri output whose exact mode needs the compiled kernel
   (:mod:`fuzzytune.engines._kernels`) when numba is not installed, ``FUZZYTUNE_NO_NUMBA=1``
   is set or ``FastEngine(rb, compiled=False)`` asks for it.
@@ -37,6 +40,7 @@ from fuzzytune._typing import FloatArray
 from fuzzytune.engines._samples import defuzzify_samples
 from fuzzytune.rulebase.mf_kinds import evaluate_term
 from fuzzytune.rulebase.model import Term
+from fuzzytune.rulebase.norms import norm
 
 __all__ = ["SampledSet", "defuzzify_samples"]
 
@@ -48,8 +52,12 @@ class SampledSet:
     ----------
     terms, set_term : the output's terms and the term of each implied set
     lo, hi, resolution : the output range and the number of samples
-    aggregation : ``max``, ``min``, ``sum`` or ``probor``
+    aggregation : ``max``, ``min``, ``sum``, ``probor`` or an S-norm of
+        :data:`fuzzytune.rulebase.norms.SNORMS` (``einstein_sum`` ...)
     prod : implication ``prod`` (else ``min``)
+    implication : str, optional
+        A T-norm of :data:`fuzzytune.rulebase.norms.TNORMS` other than min/prod
+        (``einstein_product`` ...): it replaces ``prod``.
     """
 
     def __init__(
@@ -61,10 +69,17 @@ class SampledSet:
         resolution: int,
         aggregation: str,
         prod: bool,
+        implication: str | None = None,
     ) -> None:
         self.terms, self.set_term = terms, set_term
         self.lo, self.hi, self.resolution = lo, hi, resolution
         self.aggregation, self.prod = aggregation, prod
+        self._implication = (
+            None if implication is None or implication in ("min", "prod") else norm(implication)
+        )
+        self._aggregation = (
+            None if aggregation in ("max", "min", "sum", "probor") else norm(aggregation)
+        )
         self._universe: FloatArray | None = None
         self._mu: FloatArray | None = None
 
@@ -88,6 +103,8 @@ class SampledSet:
         1e-20 keeps its digits: ``1 - (1 - 1e-20) == 0``)."""
         mu = self._mu_universe()
         n, r = h.shape[0], mu.shape[0]
+        if self._implication is not None or self._aggregation is not None:
+            return self._aggregate_norms(mu, h)
         agg = self.aggregation
         out = np.zeros((n, r)) if agg in ("sum", "probor") else None
         imp = np.empty((n, r))
@@ -114,6 +131,32 @@ class SampledSet:
         if out is None:
             return np.zeros((n, r))
         return -np.expm1(out) if agg == "probor" else out
+
+    def _aggregate_norms(self, mu: FloatArray, h: FloatArray) -> FloatArray:
+        """fuzzylite's reading: each implied set ``T(h_j, mu_j(u))`` (T the implication),
+        folded ``S(...S(S(0, I_1), I_2)..., I_m)`` in rule order (S the aggregation; every
+        S-norm has 0 as its identity, so the fold starts at the first set)."""
+        n, r = h.shape[0], mu.shape[0]
+        out = np.zeros((n, r))
+        for j in range(mu.shape[1]):
+            col, hj = mu[None, :, j], h[:, j : j + 1]
+            if self._implication is not None:
+                imp = np.clip(self._implication(np.broadcast_to(hj, (n, r)), col), 0.0, 1.0)
+            elif self.prod:
+                imp = col * hj
+            else:
+                imp = np.minimum(col, hj)
+            if self._aggregation is not None:
+                out = self._aggregation(out, imp)
+            elif self.aggregation == "sum":
+                out = out + imp
+            elif self.aggregation == "probor":
+                out = out + imp - out * imp
+            elif self.aggregation == "max":
+                out = np.maximum(out, imp)
+            else:  # min: the minimum over the implied sets (no fold from 0)
+                out = imp.copy() if j == 0 else np.minimum(out, imp)
+        return out
 
     def defuzzify(self, method: str, h: FloatArray) -> tuple[FloatArray, np.ndarray]:
         """``h (n, S)`` -> value (n,) (NaN where empty) and empty (n,) bool."""

@@ -282,6 +282,9 @@ def _term_to_json(t: Term) -> dict[str, Any]:
     coefficients = getattr(t, "coefficients", ())
     if coefficients:
         d["coefficients"] = [_jnum(c) for c in coefficients]
+    if t.kind == "hedge" and t.base is not None:  # fuzzylite hedges over another term
+        d["hedges"] = list(t.hedges)
+        d["of"] = t.base.name
     return d
 
 
@@ -322,6 +325,9 @@ def _variable_from_json(d: Any, where: str) -> Variable:
                 extra["coefficients"] = tuple(
                     _unjnum(c, f"{w}.coefficients[{j}]") for j, c in enumerate(t["coefficients"])
                 )
+            if "of" in t:  # Variable links the base by name
+                extra["hedges"] = tuple(str(h) for h in t["hedges"])
+                extra["base"] = Term(str(t["of"]), "", {})
             terms.append(
                 Term(
                     name=str(t["name"]),

@@ -19,9 +19,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NoReturn
 
+import numpy as np
+
 from fuzzytune.errors import Issue, SpecError
 from fuzzytune.rulebase.grammar import KEYWORDS, is_name
-from fuzzytune.rulebase.mf_kinds import MF_KINDS
+from fuzzytune.rulebase.mf_kinds import HEDGES, MF_KINDS
 from fuzzytune.rulebase.model import And, Expr, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
 from fuzzytune.rulebase.validate import check, errors
 
@@ -217,6 +219,46 @@ def identifier(name: str, taken: set[str], notes: list[str], what: str) -> str:
     assert is_name(new)
     taken.add(new)
     return new
+
+
+def hedged_term(
+    dv: DraftVariable, term: str, hedges: Sequence[str], notes: list[str], line: int | None
+) -> str:
+    """The name of the derived input term ``hedges term`` of ``dv`` (a ``hedge`` term over
+    ``term``, made once per variable and hedge list, and noted): fuzzylite's hedges read as
+    what they mean, ``h_1(...h_k(mu_term(x)))``. ``any`` (1 whatever the term) is a ``pwl``
+    constant over the range instead; ``term`` is then ignored, as fuzzylite ignores it."""
+    hedges = tuple(hedges)
+    base = next(t for t, _ in dv.terms if t.name == term) if term else None
+    for t, _ in dv.terms:
+        if t.kind == "hedge" and t.hedges == hedges and t.base == base:
+            return t.name
+    taken = {t.name for t, _ in dv.terms}
+    if "any" in hedges:
+        degree = 1.0  # any gives 1; the hedges before it (applied after it) act on 1
+        for h in reversed(hedges[: hedges.index("any")]):
+            degree = float(HEDGES[h](np.array([degree]))[0])
+        name = identifier("_".join(hedges[: hedges.index("any") + 1]), taken, [], "")
+        lo, hi = dv.range
+        derived = Term(name, "pwl", {}, points=((float(lo), degree), (float(hi), degree)))
+        for t, _ in dv.terms:
+            if t.kind == "pwl" and t.points == derived.points:
+                return t.name
+        notes.append(f"'{dv.name} is {' '.join(hedges)}' read as term '{name}' of "
+                     f"{dv.name}: degree {degree:g} everywhere (fuzzylite's any)")  # fmt: skip
+    else:
+        name = identifier("_".join((*hedges, term)), taken, [], "")
+        derived = Term(name, "hedge", {}, hedges=hedges, base=base)
+        notes.append(f"'{dv.name} is {' '.join(hedges)} {term}' read as the hedge term "
+                     f"'{name}' of {dv.name} (fuzzylite's hedges: docs/rulefile.md)")  # fmt: skip
+    dv.terms.append((derived, line))
+    return name
+
+
+def write_hedged(term: Term, is_word: str) -> str:
+    """``is h_1 ... h_k base`` of a hedge term (fuzzylite's rule syntax)."""
+    assert term.base is not None
+    return f"{is_word} {' '.join(term.hedges)} {term.base.name}"
 
 
 @dataclass

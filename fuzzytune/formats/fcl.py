@@ -58,6 +58,7 @@ from fuzzytune.formats._interchange import (
     check_methods,
     fl_term,
     fmt,
+    hedged_term,
     identifier,
     parse_file,
     parse_number,
@@ -91,6 +92,9 @@ _JFL_OR = {"BSUM": "bounded_sum", "DMAX": "drastic_sum", "NIPMAX": "nilpotent_ma
 _CONJ = _AND | _FL_AND | _JFL_AND
 _DISJ = _OR | _FL_OR | _JFL_OR
 _ACCU = {"MAX": "max", "ASUM": "probor", "PROBOR": "probor", "SUM": "sum"}
+#: fuzzylite's FCL writes its other S-norms as ACCU (jFuzzyLogic's BSUM is the same bounded
+#: sum; its NSUM is not read: fuzzylite's names are read only in fuzzylite's FCL)
+_FL_ACCU = {k: v for k, v in _FL_OR.items()}
 _METHOD = {"COG": "centroid", "COA": "bisector", "MM": "mom", "LM": "som", "RM": "lom"}
 #: jFuzzyLogic pairs AND and OR (RuleBlock.fclTree): the last of them given sets both
 _JFL_PAIR = {("AND", "MIN"): ("min", "max"), ("AND", "PROD"): ("prod", "probor"),
@@ -407,6 +411,11 @@ class _Reader:
     def accu(self) -> str:
         self.take(":", "':' after ACCU")
         a = self.take(what="an accumulation method")
+        jfl_names = ("BSUM", "NSUM")  # jFuzzyLogic's too: read as fuzzylite's in its FCL only
+        if a.up in _FL_ACCU and (a.up not in jfl_names or self.dialect.startswith("fuzzylite")):
+            self.accu_given = True
+            self.take(";", "';'")
+            return _FL_ACCU[a.up]
         if a.up not in _ACCU:
             self.fail(
                 a.line,
@@ -486,7 +495,7 @@ class _Reader:
             if key in ("AND", "OR", "ACT"):
                 self.take(":", f"':' after {tok.text}")
                 m = self.take(what="an operator")
-                table = _AND if key == "ACT" else _DISJ if key == "OR" else _CONJ
+                table = (_AND | _FL_AND) if key == "ACT" else _DISJ if key == "OR" else _CONJ
                 if m.up not in table:
                     self.fail(m.line, f"{tok.text} : {m.text} has no fuzzytune equivalent "
                               f"(expected one of {', '.join(table)})")  # fmt: skip
@@ -1061,8 +1070,31 @@ class _Reader:
                 self.take()
                 neg = True
             t = self.name("a term")
-            if t.text.lower() in FL_HEDGES and t.text.lower() not in self.terms[low]:
-                self.fail(t.line, f"hedge {t.text!r} has no fuzzytune meaning")
+            hedges: list[str] = []  # fuzzylite's FCL writes its hedges as in FLL
+            while t.text.lower() in FL_HEDGES and t.text.lower() not in self.terms[low]:
+                if kind == "output":
+                    self.fail(t.line, f"hedge {t.text!r} on a conclusion: fuzzylite applies it "
+                              "to the rule's degree for that output only; fuzzytune has no "
+                              "such rule form")  # fmt: skip
+                if self.kind[low] == "output":
+                    self.fail(t.line, f"hedges on output {var.name!r} in a condition are not "
+                              "read")  # fmt: skip
+                hedges.append(t.text.lower())
+                if hedges[-1] == "any":
+                    break
+                t = self.name("a term")
+            if hedges:
+                name = t.text.lower() if hedges[-1] != "any" else ""
+                if name and name not in self.terms[low]:
+                    self.fail(t.line, f"{t.text!r} is not a term of {var.name!r}")
+                base = self.terms[low][name] if name else ""
+                lead = 0  # leading nots are fuzzytune's not
+                while lead < len(hedges) and hedges[lead] == "not":
+                    lead += 1
+                if lead == len(hedges):
+                    return var.name, base, neg ^ (lead % 2 == 1)
+                derived = hedged_term(var, base, hedges[lead:], self.notes, t.line)
+                return var.name, derived, neg ^ (lead % 2 == 1)
             if t.text.lower() not in self.terms[low]:
                 if kind == "input" and self.kind[low] == "output":  # not a chained rule
                     self.fail(t.line, f"{var.name!r} is an output variable, expected input "

@@ -48,6 +48,7 @@ from fuzzytune.formats._interchange import (
     fl_term,
     flat_connective,
     fmt,
+    hedged_term,
     identifier,
     parse_file,
     parse_number,
@@ -61,8 +62,9 @@ from fuzzytune.formats._interchange import (
 )
 from fuzzytune.rulebase.mf_kinds import MF_KINDS
 from fuzzytune.rulebase.model import AND_METHODS as MODEL_AND_METHODS
+from fuzzytune.rulebase.model import IMPLICATION_METHODS as MODEL_IMPLICATION_METHODS
+from fuzzytune.rulebase.model import NORM_AGGREGATIONS, And, Is, Not, Or, Rule, RuleBase, Term
 from fuzzytune.rulebase.model import OR_METHODS as MODEL_OR_METHODS
-from fuzzytune.rulebase.model import And, Is, Not, Or, Rule, RuleBase, Term
 
 __all__ = [
     "InterchangeError",
@@ -102,10 +104,12 @@ _FL_UNMAPPED_MF = ("function",)
 #: MATLAB's, then fuzzylite's norms under the names its FIS exporter writes (spec.norms)
 AND_METHODS = MODEL_AND_METHODS
 OR_METHODS = MODEL_OR_METHODS
-IMP_METHODS = ("min", "prod")
-AGG_METHODS = ("max", "sum", "probor")
+IMP_METHODS = MODEL_IMPLICATION_METHODS
+AGG_METHODS = ("max", "sum", "probor", *NORM_AGGREGATIONS)
 DEFUZZ_METHODS = ("centroid", "bisector", "mom", "som", "lom")
 SUGENO_DEFUZZ = ("wtaver", "wtsum")
+#: fuzzylite's FisImporter: the fraction of an MF index -> hedges (translateProposition)
+_FIS_HEDGES = {0.05: ("somewhat",), 0.2: ("very",), 0.3: ("extremely",), 0.4: ("very", "very")}
 _SYSTEM_KEYS = (
     "Name",
     "Type",
@@ -130,6 +134,7 @@ _MF_LINE = re.compile(r"MF(\d+)\s*=\s*'([^']*)'\s*:\s*'([^']*)'\s*,\s*\[([^\]]*)
 
 class _Reader:
     def __init__(self, text: str, source: str) -> None:
+        self.hedge_noted = False
         self.text = text
         self.source = source
         self.draft = Draft(source, "MATLAB FIS")
@@ -474,6 +479,33 @@ class _Reader:
         params = dict(zip(names, values))
         return Term(name, kind, {p: params[p] for p in MF_KINDS[kind].params})
 
+    def hedged_index(self, token: str, no: int, output: bool) -> int:
+        """A fractional MF index: fuzzylite's hedges (its FisImporter: .05 somewhat, .2
+        very, .3 extremely, .4 very very; negative = not); the whole part is the index."""
+        try:
+            value = float(token)
+        except ValueError:
+            self.fail(no, f"rule: MF index {token!r} is not a number")
+        frac = round(abs(value) % 1.0, 2)
+        if frac not in _FIS_HEDGES:
+            self.fail(no, f"rule: MF index {token!r}: the fraction {frac:g} is no hedge "
+                      "(fuzzylite reads .05 somewhat, .2 very, .3 extremely, .4 very "
+                      "very)")  # fmt: skip
+        if self.draft.dialect.startswith("Octave"):
+            self.fail(no, f"rule: MF index {token!r}: Octave's fuzzy-logic-toolkit reads the "
+                      "fraction as a power of the degree (mu^(10 f)), which fuzzytune has "
+                      "no term for")  # fmt: skip
+        if output:
+            self.fail(no, f"rule: MF index {token!r} is a hedged conclusion: fuzzylite applies "
+                      "the hedge to the rule's degree for that output only; fuzzytune has no "
+                      "such rule form")  # fmt: skip
+        if not self.hedge_noted:
+            self.hedge_noted = True
+            self.notes.append(f"line {no}: fractional MF indices read as fuzzylite's hedges "
+                              "(.05 somewhat, .2 very, .3 extremely, .4 very very; its "
+                              "FisImporter); MATLAB has no hedges")  # fmt: skip
+        return int(value)
+
     def rule(self, text: str, no: int) -> Rule:
         m = re.fullmatch(r"([-\d\s.,]*)\(\s*([^)]*)\)\s*:\s*(\d+)(?:\.0*)?\s*", text)
         if not m:
@@ -486,24 +518,30 @@ class _Reader:
                 f"rule has {len(indices)} MF indices, expected {n_in} inputs + {n_out} outputs",
             )
         values = []
-        for token in indices:
+        hedges: list[tuple[str, ...]] = []
+        for k, token in enumerate(indices):
             # fuzzylite 6 writes indices as decimals (1.000): whole numbers all the same
             m_idx = re.fullmatch(r"(-?\d+)(?:\.0*)?", token)
             if not m_idx:
-                self.fail(no, f"rule: MF index {token!r} is not a whole number (hedges "
-                          "written as fractions are not supported)")  # fmt: skip
+                values.append(self.hedged_index(token, no, output=k >= n_in))
+                hedges.append(_FIS_HEDGES[round(abs(float(token)) % 1.0, 2)])
+                continue
             values.append(int(m_idx.group(1)))
+            hedges.append(())
         weight = parse_number(m.group(2), self.source, no, "rule weight")
         connection = int(float(m.group(3)))
         if connection not in (1, 2):
             self.fail(no, f"rule: connection {connection} (expected 1 = AND, 2 = OR)")
         atoms = []
-        for var, index in zip(self.draft.inputs, values[:n_in]):
+        for j, (var, index) in enumerate(zip(self.draft.inputs, values[:n_in])):
             if index == 0:
                 continue
             if abs(index) > len(var.terms):
                 self.fail(no, f"rule: {var.name} has {len(var.terms)} MFs, got index {index}")
-            atom = Is(var.name, var.terms[abs(index) - 1][0].name)
+            term = var.terms[abs(index) - 1][0].name
+            if hedges[j]:  # fuzzylite: 'not' outermost, then the hedges (hedged_index)
+                term = hedged_term(var, term, hedges[j], self.notes, no)
+            atom = Is(var.name, term)
             atoms.append(Not(atom) if index < 0 else atom)
         if not atoms:
             self.fail(no, "rule tests no input (every input index is 0)")

@@ -54,6 +54,7 @@ from fuzzytune.formats._interchange import (
     check_nesting,
     fl_term,
     fmt,
+    hedged_term,
     identifier,
     parse_file,
     parse_number,
@@ -85,7 +86,7 @@ TNORMS = {"Minimum": "min", "AlgebraicProduct": "prod"}
 #: fuzzylite S-norm class -> fuzzytune or method.
 SNORMS = {"Maximum": "max", "AlgebraicSum": "probor"}
 #: fuzzylite's other T-norms / S-norms -> fuzzytune and / or (formulas: fuzzytune.rulebase.norms);
-#: conjunction and disjunction only (the implication stays Minimum / AlgebraicProduct)
+#: the T-norms are implications too, the S-norms aggregations (the engine samples those)
 CONJUNCTIONS = TNORMS | {
     "BoundedDifference": "bounded_difference",
     "DrasticProduct": "drastic_product",
@@ -102,7 +103,9 @@ DISJUNCTIONS = SNORMS | {
     "NormalizedSum": "normalized_sum",
 }
 #: fuzzylite aggregation S-norm -> fuzzytune aggregation (``Minimum`` refused: see module doc).
-AGGREGATIONS = {"Maximum": "max", "AlgebraicSum": "probor", "UnboundedSum": "sum"}
+AGGREGATIONS = {"Maximum": "max", "AlgebraicSum": "probor", "UnboundedSum": "sum"} | {
+    k: v for k, v in DISJUNCTIONS.items() if k not in SNORMS
+}
 #: fuzzylite defuzzifier -> fuzzytune defuzzification.
 DEFUZZIFIERS = {
     "Centroid": "centroid",
@@ -380,7 +383,7 @@ class _Reader:
             if not self.boolean(value, no, key):
                 self.fail(no, "enabled: false (a disabled rule block) is not expressible")
         elif key in ("conjunction", "disjunction", "implication"):
-            table = {"disjunction": DISJUNCTIONS, "conjunction": CONJUNCTIONS}.get(key, TNORMS)
+            table = DISJUNCTIONS if key == "disjunction" else CONJUNCTIONS
             if value in ("", "none"):
                 self.block_norms[key] = "none"
                 return
@@ -389,9 +392,9 @@ class _Reader:
             attr = {"conjunction": "and_", "disjunction": "or_", "implication": "implication"}
             self.block_norms[key] = table[value]
             self.draft.set_method(attr[key], table[value], no)
-        elif key == "activation" and value in TNORMS:
+        elif key == "activation" and value in CONJUNCTIONS:
             # fuzzylite 5 (QtFuzzyLite 1) called the implication T-norm "activation"
-            self.draft.set_method("implication", TNORMS[value], no)
+            self.draft.set_method("implication", CONJUNCTIONS[value], no)
             self.notes.append(f"line {no}: fuzzylite 5 'activation: {value}' read as implication")
         elif key == "activation":
             if value not in ("", "none", "General"):
@@ -503,18 +506,34 @@ class _Reader:
                 why = f"is {other}" if var is not None else "is not declared"
                 self.fail(no, f"rule: {fl_var!r} {why}; expected an {pool} variable")
             take("is", f" after {fl_var!r}")
-            negations = 0
-            while peek() in FL_HEDGES:
-                hedge = take()
-                if hedge != "not":
-                    self.fail(no, f"rule: hedge {hedge!r} has no fuzzytune meaning (only 'not')")
-                if pool == "output":
+            hedges: list[str] = []
+            while peek() in FL_HEDGES and not (hedges and hedges[-1] == "any"):
+                hedges.append(take())
+            if pool == "output" and hedges:
+                if hedges[0] == "not":
                     self.fail(no, "rule: a negated consequent ('then y is not t') is refused")
+                self.fail(no, f"rule: hedge {hedges[0]!r} on a conclusion ('then {fl_var} is "
+                          f"{' '.join(hedges)} ...'): fuzzylite applies it to the rule's "
+                          "degree for that output only; fuzzytune has no such rule "
+                          "form")  # fmt: skip
+            # leading nots are fuzzytune's not (the outermost hedges); the rest is a term
+            negations = 0
+            while hedges and hedges[0] == "not":
+                hedges.pop(0)
                 negations += 1
+            dv = next((d for d in self.draft.inputs if d.name == var), None)
+            if hedges and hedges[-1] == "any":
+                assert dv is not None  # 'any' is read on inputs only (pool input)
+                return var, hedged_term(dv, "", hedges, self.notes, no), negations
             fl_term_name = take(what=f"a term of {fl_var!r}")
             term = self.term_names.get((var, fl_term_name))
             if term is None:
                 self.fail(no, f"rule: {fl_term_name!r} is not a term of {fl_var!r}")
+            if hedges:
+                if dv is None:  # a hedged output in a condition (a chained system)
+                    self.fail(no, f"rule: hedges on output {fl_var!r} in a condition are "
+                              "not read")  # fmt: skip
+                term = hedged_term(dv, term, hedges, self.notes, no)
             return var, term, negations
 
         def primary() -> Expr:
@@ -633,7 +652,7 @@ def dumps_fll(rb: RuleBase) -> str:
         for term in var.terms:
             if term.name in FL_HEDGES or term.name in ("if", "then", "with"):
                 refuse(src, None, f"term {var.name}.{term.name}: fuzzylite reads it as a hedge")
-            if term.kind not in KIND_TO_FL:
+            if term.kind not in KIND_TO_FL and term.kind != "hedge":
                 refuse(src, None, f"term {var.name}.{term.name}: fuzzylite has no {term.kind} "
                        "term")  # fmt: skip
     m = rb.methods
@@ -685,7 +704,7 @@ def dumps_fll(rb: RuleBase) -> str:
     ]
     for rule in in_stage_order(rb.rules, [r.stage for r in rb.rules]):
         where = rule.label or "a rule"
-        expr = push_negations(rule.antecedent, m.and_, m.or_, src, where)
+        expr = _hedges_spelled(rb, push_negations(rule.antecedent, m.and_, m.or_, src, where))
         then = " and ".join(f"{o} is {t}" for o, t in rule.consequents)
         text = f"  rule: if {write_expr(expr, _WORDS)} then {then}"
         if rule.weight != 1.0:
@@ -694,9 +713,26 @@ def dumps_fll(rb: RuleBase) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _hedges_spelled(rb: RuleBase, expr: Expr) -> Expr:
+    """``x is h`` with ``h`` a hedge term -> ``x is very extremely base`` (fuzzylite's words;
+    hedge terms are not declared in FLL)."""
+    if isinstance(expr, Is):
+        var = next((v for v in rb.inputs if v.name == expr.variable), None)
+        if var is not None and expr.term in var.term_names:
+            t = var.term(expr.term)
+            if t.kind == "hedge" and t.base is not None:
+                return Is(expr.variable, f"{' '.join(t.hedges)} {t.base.name}")
+        return expr
+    if isinstance(expr, Not):
+        return Not(_hedges_spelled(rb, expr.expr))
+    return type(expr)(tuple(_hedges_spelled(rb, i) for i in expr.items))
+
+
 def _terms(terms: tuple) -> list[str]:
     out = []
     for term in terms:
+        if term.kind == "hedge":
+            continue  # written in the rules as fuzzylite hedges (_hedges_spelled)
         cls = KIND_TO_FL[term.kind]
         if term.kind == "pwl":
             values = " ".join(f"{fmt(x)} {fmt(y)}" for x, y in term.points)

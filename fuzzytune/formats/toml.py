@@ -300,7 +300,42 @@ class _Reader:
             tt = self.table(table["terms"], f"{path}.terms")
             for tname, tvalue in (tt or {}).items():
                 terms.append(self.term(tname, tvalue, f"{path}.terms.{tname}"))
+            terms = self.hedge_bases(terms, path)
         return Variable(name, rng, unit, tuple(terms), description, default, **overrides)
+
+    def hedge_bases(self, terms: list[Term], path: str) -> list[Term]:
+        """A hedge term's ``of`` (read as a placeholder base) -> that term of the variable."""
+        by_name = {t.name: t for t in terms}
+        out = []
+        for t in terms:
+            if t.kind == "hedge" and t.base is not None:
+                base = by_name.get(t.base.name)
+                if base is None or base.kind == "hedge":
+                    what = "is a hedge term" if base is not None else "is not a term of it"
+                    self.issue(f"{path}.terms.{t.name}.of", f"'{t.base.name}' {what}; "
+                               "expected a membership-function term of the same "
+                               "variable")  # fmt: skip
+                    t = t.replace(base=None)
+                else:
+                    t = t.replace(base=base)
+            out.append(t)
+        return out
+
+    def hedge_fields(self, table: Mapping[str, Any], path: str) -> tuple[tuple[str, ...], Term]:
+        """A hedge term's ``hedges = ["very", ...]`` and ``of = "term"`` (resolved later)."""
+        raw = table.get("hedges")
+        hedges: list[str] = []
+        if not isinstance(raw, list) or not all(isinstance(h, str) for h in raw):
+            self.issue(f"{path}.hedges", "expected an array of hedge names (very, somewhat, "
+                       f"extremely, seldom, any, not), got {_type_name(raw)}")  # fmt: skip
+        else:
+            hedges = list(raw)
+        of = table.get("of")
+        if not isinstance(of, str):
+            self.issue(f"{path}.of", "expected the name of the hedged term of this variable, "
+                       f"got {_type_name(of)}")  # fmt: skip
+            of = ""
+        return tuple(hedges), Term(of, "", {})
 
     def term(self, name: str, value: object, path: str) -> Term:
         table = self.table(value, path)
@@ -323,6 +358,8 @@ class _Reader:
                 continue
             if kind == "pwl" and k == "points":
                 points = self.points(v, f"{path}.points")
+            elif kind == "hedge" and k in ("hedges", "of"):
+                continue
             elif kind == "linear" and k in ("constant", "coefficients"):
                 continue
             elif known is not None and k not in known and not _is_number(v):
@@ -331,6 +368,9 @@ class _Reader:
                 params[k] = self.number(v, f"{path}.{k}")
         if kind == "linear":
             coefficients = self.coefficients(table, path)
+        if kind == "hedge":
+            hedges, base = self.hedge_fields(table, path)
+            return Term(name, kind, params, hedges=hedges, base=base)
         return Term(name, kind, params, points, coefficients)
 
     def points(self, value: object, path: str) -> tuple[tuple[float, float], ...]:
@@ -783,6 +823,9 @@ def _term_table(term: Term, input_names: Sequence[str] = ()) -> InlineTable:
         for n, c in zip(names, term.coefficients):
             coefs[n] = float(c)
         it["coefficients"] = coefs
+    if term.kind == "hedge":
+        it["hedges"] = list(term.hedges)
+        it["of"] = term.base.name if term.base is not None else ""
     return it
 
 
@@ -930,6 +973,9 @@ def _update_variables(
                 or set(nt.params) != set(ot.params)
                 or len(nt.points) != len(ot.points)
                 or len(nt.coefficients) != len(ot.coefficients)
+                or nt.hedges != ot.hedges
+                or (nt.base is None) != (ot.base is None)
+                or (nt.base is not None and ot.base is not None and nt.base.name != ot.base.name)
             ):
                 terms[nt.name] = _term_table(nt, input_names)
                 continue

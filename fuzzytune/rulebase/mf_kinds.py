@@ -38,6 +38,8 @@ pwl       points [(x, y), ...]        linear interpolation between the points; t
                                       of the first point, the last y right of the last (IEC
                                       61131-7 point lists, fuzzylite Discrete)
 singleton value                       1 at x == value, 0 elsewhere (outputs only)
+hedge     hedges, of                  h_1(h_2(...h_k(mu_of(x)))): fuzzylite's hedges (HEDGES)
+                                      over another term ``of`` of the same input (inputs only)
 ========  ==========================  ==========================================================
 
 A vertical edge (``a == b`` for trap/tri, ``c == d``, two pwl points with equal x) is allowed:
@@ -68,6 +70,7 @@ __all__ = [
     "MFKind",
     "MF_KINDS",
     "INPUT_KINDS",
+    "HEDGES",
     "evaluate_mf",
     "evaluate_term",
     "known_kinds",
@@ -298,7 +301,8 @@ class MFKind:
     role : {"mf", "output", "sugeno"}
         ``"mf"``: a membership function for inputs and outputs; ``"output"``: a membership
         function for outputs only (singleton); ``"sugeno"``: a Takagi-Sugeno output value,
-        not a membership function (constant, linear).
+        not a membership function (constant, linear); ``"input"``: a membership function
+        for inputs only (hedge).
     fields : tuple of str
         The keys a rule file gives besides ``kind`` (``params``, or ``("points",)`` for pwl,
         ``("constant", "coefficients")`` for linear).
@@ -329,6 +333,32 @@ def _singleton(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
 
 def _needs_points(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
     raise SpecError("a pwl term is evaluated from its points: use evaluate_term(term, x)")
+
+
+def _hedge_extremely(y: FloatArray) -> FloatArray:
+    return np.where(y <= 0.5, 2.0 * y * y, 1.0 - 2.0 * (1.0 - y) * (1.0 - y))
+
+
+def _hedge_seldom(y: FloatArray) -> FloatArray:
+    return np.where(y <= 0.5, np.sqrt(0.5 * y), 1.0 - np.sqrt(0.5 * (1.0 - y)))
+
+
+#: fuzzylite's hedges (pyfuzzylite ``hedge.py``), each a function of a membership degree:
+#: ``any`` 1, ``extremely`` 2y^2 for y <= 0.5 else 1 - 2(1 - y)^2, ``not`` 1 - y,
+#: ``seldom`` sqrt(y/2) for y <= 0.5 else 1 - sqrt((1 - y)/2), ``somewhat`` sqrt(y),
+#: ``very`` y^2
+HEDGES: dict[str, Callable[[FloatArray], FloatArray]] = {
+    "any": np.ones_like,
+    "extremely": _hedge_extremely,
+    "not": lambda y: 1.0 - y,
+    "seldom": _hedge_seldom,
+    "somewhat": np.sqrt,
+    "very": lambda y: y * y,
+}
+
+
+def _needs_base(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    raise SpecError("a hedge term is evaluated from its base term: use evaluate_term(term, x)")
 
 
 def _not_a_membership(kind: str) -> Callable[[FloatArray, Mapping[str, float]], FloatArray]:
@@ -569,6 +599,16 @@ MF_KINDS: dict[str, MFKind] = {
             fields=("points",),
         ),
         MFKind(
+            "hedge",
+            (),
+            "fuzzylite hedges (very, somewhat, extremely, seldom, any, not) over a term",
+            lambda p: [],
+            _needs_base,
+            lambda p: math.nan,
+            role="input",
+            fields=("hedges", "of"),
+        ),
+        MFKind(
             "singleton",
             ("value",),
             "1 at x == value, 0 elsewhere",
@@ -599,7 +639,7 @@ MF_KINDS: dict[str, MFKind] = {
     )
 }
 #: Kinds allowed on input variables (membership functions of role "mf").
-INPUT_KINDS = tuple(k for k, v in MF_KINDS.items() if v.role == "mf")
+INPUT_KINDS = tuple(k for k, v in MF_KINDS.items() if v.role in ("mf", "input"))
 
 
 def known_kinds() -> str:
@@ -663,6 +703,13 @@ def evaluate_term(term: Term, x: object) -> FloatArray:
     >>> float(evaluate_term(t, 0.5))
     0.25
     """
+    if term.kind == "hedge":
+        if term.base is None or term.base.kind == "hedge":
+            raise SpecError(f"hedge term {term.name!r} needs a base term that is not a hedge")
+        y = evaluate_term(term.base, x)
+        for name in reversed(term.hedges):
+            y = np.asarray(HEDGES[name](y), dtype=float)
+        return y
     return evaluate_mf(term.kind, term.params, x, points=term.points)
 
 
@@ -719,6 +766,9 @@ def term_peak(term: Term) -> float:
     """An abscissa of maximal membership (nan for linear, the value for constant)."""
     if term.kind == "pwl":
         return _pwl_peak_points(term.points)
+    if term.kind == "hedge":  # increasing hedges keep the base's maxima; not / any do not
+        keeps = term.base is not None and not {"not", "any"} & set(term.hedges)
+        return term_peak(term.base) if keeps and term.base is not None else math.nan
     return float(MF_KINDS[term.kind].peak(term.params))
 
 
@@ -730,6 +780,21 @@ def term_problems(term: Term) -> list[tuple[str, str]]:
     :func:`fuzzytune.rulebase.validate.check` (it needs the rule base's inputs).
     """
     kind = MF_KINDS[term.kind]
+    if term.kind == "hedge":
+        out = []
+        if not term.hedges:
+            out.append((".hedges", "a hedge term needs at least one hedge"))
+        for i, h in enumerate(term.hedges):
+            if h not in HEDGES:
+                out.append((f".hedges[{i}]", f"unknown hedge {h!r}; known: {', '.join(HEDGES)}"))
+        if term.base is None or term.base.kind in ("hedge", *(
+            k for k, v in MF_KINDS.items() if v.role != "mf"
+        )):  # fmt: skip
+            out.append((".of", "a hedge term needs 'of': a membership-function term of the "
+                        "same variable that is not a hedge"))  # fmt: skip
+        elif term.base.kind in MF_KINDS:
+            out += [(f".of({term.base.name})" + s, m) for s, m in term_problems(term.base)]
+        return out
     if term.kind == "pwl":
         return [("" if i is None else f".points[{i}]", m) for i, m in pwl_problems(term.points)]
     out = [("", f"{kind.name} {m}") for m in kind.check(term.params)]

@@ -19,6 +19,8 @@ __all__ = [
     "OR_METHODS",
     "IMPLICATION_METHODS",
     "AGGREGATION_METHODS",
+    "NORM_AGGREGATIONS",
+    "ALL_AGGREGATION_METHODS",
     "DEFUZZIFICATION_METHODS",
     "MAMDANI_DEFUZZIFICATION",
     "OUT_OF_RANGE_POLICIES",
@@ -42,8 +44,18 @@ AND_METHODS = ("min", "prod", "bounded_difference", "drastic_product", "einstein
                "hamacher_product", "nilpotent_minimum")  # fmt: skip
 OR_METHODS = ("max", "probor", "bounded_sum", "drastic_sum", "einstein_sum", "hamacher_sum",
               "nilpotent_maximum", "normalized_sum")  # fmt: skip
-IMPLICATION_METHODS = ("min", "prod")
+#: implication: MATLAB's min (clip) and prod (scale), then fuzzylite's other T-norms (the
+#: implied set is ``T(h, mu(u))``; the engine samples those: docs/engine.md)
+IMPLICATION_METHODS = ("min", "prod", "bounded_difference", "drastic_product",
+                       "einstein_product", "hamacher_product", "nilpotent_minimum")  # fmt: skip
+#: aggregations sweeps and the tuner's method search explore (MATLAB's, and min)
 AGGREGATION_METHODS = ("max", "sum", "min", "probor")
+#: fuzzylite's other S-norms as aggregations (folded over the implied sets from 0, as
+#: fuzzylite does; sampled by the engine); valid in rule files, not explored by sweeps
+NORM_AGGREGATIONS = ("bounded_sum", "drastic_sum", "einstein_sum", "hamacher_sum",
+                     "nilpotent_maximum", "normalized_sum")  # fmt: skip
+#: every aggregation a rule file may name
+ALL_AGGREGATION_METHODS = AGGREGATION_METHODS + NORM_AGGREGATIONS
 DEFUZZIFICATION_METHODS = ("centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum")
 #: Defuzzification methods of an aggregated fuzzy set (Mamdani outputs; singleton outputs
 #: take these too, except ``bisector``).
@@ -114,6 +126,11 @@ class Term:
     coefficients : tuple of float
         Kind ``linear`` only: one coefficient per input of the rule base, in the order of
         ``RuleBase.inputs``, then the constant (MATLAB's order): ``z = sum(c_i x_i) + c_0``.
+    hedges, base : tuple of str, Term
+        Kind ``hedge`` only (input terms): the hedges, in the order they are written
+        (``very extremely`` = ``("very", "extremely")``, applied right to left, as fuzzylite
+        does), over ``base``, another term of the same variable
+        (:data:`fuzzytune.rulebase.mf_kinds.HEDGES`).
     """
 
     name: str
@@ -121,6 +138,8 @@ class Term:
     params: Mapping[str, float]
     points: tuple[tuple[float, float], ...] = ()
     coefficients: tuple[float, ...] = ()
+    hedges: tuple[str, ...] = ()
+    base: Term | None = None
 
     def __hash__(self) -> int:
         return hash(
@@ -130,6 +149,8 @@ class Term:
                 tuple(sorted(self.params.items())),
                 self.points,
                 self.coefficients,
+                self.hedges,
+                self.base,
             )
         )
 
@@ -173,6 +194,22 @@ class Variable:
     aggregation: str | None = None
     defuzzification: str | None = None
     resolution: int | None = None
+
+    def __post_init__(self) -> None:
+        # a hedge term follows its base: a copy of the variable with a changed base term (a
+        # tuned rule base, an edited file) re-links the hedge to it, so they never disagree
+        names = {t.name: t for t in self.terms if t.kind != "hedge"}
+        if any(
+            t.kind == "hedge" and t.base is not None and names.get(t.base.name, t.base) != t.base
+            for t in self.terms
+        ):
+            linked = tuple(
+                dataclasses.replace(t, base=names[t.base.name])
+                if t.kind == "hedge" and t.base is not None and t.base.name in names
+                else t
+                for t in self.terms
+            )
+            object.__setattr__(self, "terms", linked)
 
     def term(self, name: str) -> Term:
         """Return the term called ``name`` (KeyError if absent)."""

@@ -64,10 +64,11 @@ from fuzzytune.rulebase.mf_kinds import (
     term_problems,
 )
 from fuzzytune.rulebase.model import (
-    AGGREGATION_METHODS,
+    ALL_AGGREGATION_METHODS,
     AND_METHODS,
     DEFUZZIFICATION_METHODS,
     IMPLICATION_METHODS,
+    NORM_AGGREGATIONS,
     OR_METHODS,
     OUT_OF_RANGE_POLICIES,
     OUTPUT_METHOD_KEYS,
@@ -134,7 +135,7 @@ _METHODS = {
     "and": ("and_", AND_METHODS),
     "or": ("or_", OR_METHODS),
     "implication": ("implication", IMPLICATION_METHODS),
-    "aggregation": ("aggregation", AGGREGATION_METHODS),
+    "aggregation": ("aggregation", ALL_AGGREGATION_METHODS),
     "defuzzification": ("defuzzification", DEFUZZIFICATION_METHODS),
     "out_of_range": ("out_of_range", OUT_OF_RANGE_POLICIES),
 }
@@ -206,7 +207,7 @@ class _Checker:
         for var in self.rb.outputs:
             path = f"outputs.{var.name}"
             for key, known in (
-                ("aggregation", AGGREGATION_METHODS),
+                ("aggregation", ALL_AGGREGATION_METHODS),
                 ("defuzzification", DEFUZZIFICATION_METHODS),
             ):
                 value = getattr(var, key)
@@ -305,7 +306,22 @@ class _Checker:
         kind = MF_KINDS.get(t.kind)
         if kind is None:
             return True  # term() reports the unknown kind
-        if not is_output and kind.role != "mf":
+        if is_output and kind.role == "input":
+            self.add(
+                f"{path}.kind",
+                f"a {t.kind} term is for inputs only (fuzzylite's hedges on a conclusion "
+                "change the rule's degree, not the term)",
+            )
+            return False
+        if t.kind == "hedge" and t.base is not None:
+            if t.base.name not in var.term_names or var.term(t.base.name) != t.base:
+                self.add(
+                    f"{path}.of",
+                    f"hedge term '{t.name}': its base '{t.base.name}' must be a term of "
+                    f"'{var.name}' (the same term)",
+                )
+                return False
+        if not is_output and kind.role not in ("mf", "input"):
             what = (
                 "a Takagi-Sugeno output value, not a membership function"
                 if kind.role == "sugeno"
@@ -387,6 +403,13 @@ class _Checker:
                 f"output '{var.name}' has singleton terms: bisector is not defined for them "
                 "(use centroid = COGS, mom, som, lom, wtaver or wtsum)",
             )
+        if group == "singleton" and d not in SUGENO_DEFUZZIFICATION:
+            if m.aggregation in NORM_AGGREGATIONS:
+                self.add(
+                    f"{path}.aggregation" if var.aggregation is not None else "methods.aggregation",
+                    f"output '{var.name}' has singleton terms: aggregation {m.aggregation!r} is "
+                    "for membership-function outputs (use max, sum, min or probor)",
+                )
 
     @staticmethod
     def _bad_name(what: str, name: str) -> str:
@@ -458,6 +481,9 @@ class _Checker:
                 f"{path}.coefficients", f"coefficients are for linear terms only, not {kind.name}"
             )
             ok = False
+        if (t.hedges or t.base is not None) and t.kind != "hedge":
+            self.add(f"{path}.hedges", f"hedges and 'of' are for hedge terms only, not {kind.name}")
+            ok = False
         if not ok:
             return False
         problems = term_problems(t)
@@ -507,6 +533,8 @@ class _Checker:
                 tuple(sorted((k, float(v)) for k, v in t.params.items())),
                 t.points,
                 t.coefficients,
+                t.hedges,
+                t.base,
             )
             if key in seen:
                 self.warn(
@@ -756,8 +784,9 @@ class _Checker:
             if not used_in[name]:
                 self.warn(path, f"no rule tests input '{name}'")
                 continue
+            hedged = {u.base.name for u in var.terms if u.kind == "hedge" and u.base is not None}
             for t in var.term_names:
-                if t not in used_in[name]:
+                if t not in used_in[name] and t not in hedged:
                     self.warn(f"{path}.terms.{t}", f"no rule tests '{name}' is '{t}'")
 
     # -- coverage ----------------------------------------------------------------------------
