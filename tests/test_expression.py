@@ -1,14 +1,22 @@
 """fuzzytune.rulebase.expression (fuzzylite Function formulas), against pyfuzzylite 8's own
-Function term (GPL: test oracle only) on random formulas, and by hand."""
+Function term (GPL: test oracle only) on random formulas, and by hand; and ``function``
+terms (a formula of x) in rule files, the engine and fuzzylite's FLL."""
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
+from pathlib import Path
 
 import fuzzylite as fl
 import numpy as np
 import pytest
+from _fuzzylite import fuzzylite_evaluate
 
+from fuzzytune.engines.fast import FastEngine
+from fuzzytune.errors import FuzzytuneError, SpecError
+from fuzzytune.formats.fll import dumps_fll, fll_to_toml, loads_fll
+from fuzzytune.formats.toml import dumps_rulebase, loads_rulebase
 from fuzzytune.rulebase.expression import (
     FUNCTIONS,
     MAX_DEPTH,
@@ -16,6 +24,8 @@ from fuzzytune.rulebase.expression import (
     ExpressionError,
     parse_formula,
 )
+from fuzzytune.rulebase.model import Is, Methods, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.validate import check, errors
 
 UNARY_FUNCS = [n for n, (a, _) in FUNCTIONS.items() if a == 1]
 BINARY_FUNCS = [n for n, (a, _) in FUNCTIONS.items() if a == 2]
@@ -138,3 +148,107 @@ def test_long_flat_chains_do_not_recurse():
     """A 450-term sum is one flat node: evaluation depth does not grow with its length."""
     f = parse_formula("+".join(["x"] * 450))
     assert float(f.evaluate({"x": 2.0})) == 900.0
+
+
+# ---------------------------------------------------------------------------------------------
+# function terms (kind "function": a formula of x), in rule files and fuzzylite's FLL
+# ---------------------------------------------------------------------------------------------
+
+EXAMPLES = Path(fl.__file__).parent / "examples"
+
+
+def test_fuzzylite_function_example_reproduces_its_whole_fld():
+    """terms/function.fll (two Function output terms) through the written rule file, on every
+    row of pyfuzzylite's table, to its sampling step (span / 100)."""
+    path = EXAMPLES / "terms" / "function.fll"
+    text = fll_to_toml(path)
+    rb = loads_rulebase(text, source="<imported>")
+    assert [t.kind for t in rb.outputs[0].terms] == ["function", "function"]
+    assert 'formula = "lt(x, 0.333)' in text and loads_fll(dumps_fll(rb)) == rb
+    assert "fuzzytune clips memberships to [0, 1], fuzzylite uses them as they are" in text
+    table = np.loadtxt(path.with_suffix(".fld"), skiprows=1)
+    out = (dataclasses.replace(rb.outputs[0], default=0.0),)
+    got, ex = FastEngine(rb.replace(outputs=out)).evaluate(table[:, :1], explain=True)
+    fired = ~np.isnan(table[:, 1])
+    assert (ex.defaulted["steer"] == ~fired).all()
+    assert np.abs(got["steer"] - table[:, 1])[fired].max() <= 1.0 / 100
+
+
+def test_function_input_terms_equal_pyfuzzylite():
+    """A rule base with formula terms on an input and an output, exported to FLL and run by
+    pyfuzzylite: the same outputs to its sampling step."""
+    u = Variable("u", (0.0, 2.0), terms=(
+        Term("lo", "function", {}, formula="1 - x^2 / 4"),
+        Term("hi", "function", {}, formula="exp(-(x - 2)^2 / 0.5)"),
+    ))  # fmt: skip
+    y = Variable("y", (0.0, 1.0), terms=(
+        Term("s", "tri", {"a": 0.0, "b": 0.0, "c": 1.0}),
+        Term("b", "function", {}, formula="sqrt(x)"),
+    ))  # fmt: skip
+    rules = (Rule(Is("u", "lo"), (("y", "s"),)), Rule(Is("u", "hi"), (("y", "b"),)))
+    rb = RuleBase("formulas", (u,), (y,), rules, Methods(resolution=2001))
+    assert not errors(check(rb, coverage=False))
+    assert loads_rulebase(dumps_rulebase(rb)) == rb
+    pts = np.linspace(0.0, 2.0, 41)[:, None]
+    ours = FastEngine(rb).evaluate_array(pts)[:, 0]
+    engine = fl.FllImporter().from_string(dumps_fll(rb))
+    engine.output_variable("y").defuzzifier.resolution = 20_000
+    theirs = fuzzylite_evaluate(rb, engine, pts)[:, 0]
+    fired = ~np.isnan(theirs)
+    assert fired.sum() > 30 and np.abs(ours - theirs)[fired].max() <= 1.0 / 2000
+    with pytest.raises(FuzzytuneError, match="fuzzylite reserves x"):
+        dumps_fll(rb.replace(inputs=(dataclasses.replace(u, name="x"),), rules=(
+            Rule(Is("x", "lo"), (("y", "s"),)), Rule(Is("x", "hi"), (("y", "b"),)))))  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("formula", "message"),
+    [
+        ("1 - ", "outputs.y.terms.b.formula: formula '1 - ': column 5: expected a number"),
+        ("inputX / 2", "reads 'inputX': a membership function's formula may only read x"),
+        ("0 / x", "formula '0 / x' is not a number at x = 0 (of 1001 points over the range"),
+    ],
+)
+def test_bad_function_terms_in_rule_files_are_one_line(formula, message):
+    text = f"""
+name = "bad"
+[inputs.x]
+range = [0, 1]
+terms.lo = {{ kind = "tri", a = 0, b = 0, c = 1 }}
+[outputs.y]
+range = [0, 1]
+terms.s = {{ kind = "tri", a = 0, b = 0, c = 1 }}
+terms.b = {{ kind = "function", formula = "{formula}" }}
+[rules]
+list = ["if x is lo then y is s", "if x is not lo then y is b"]
+"""
+    with pytest.raises(SpecError) as info:
+        loads_rulebase(text, source="bad.toml")
+    assert message in str(info.value) and "\n" not in str(info.value)
+
+
+def test_fll_function_terms_that_are_not_membership_functions_are_refused(tmp_path):
+    path = EXAMPLES / "takagi_sugeno" / "approximation.fll"
+    text = path.read_text().replace("lock-previous: true", "lock-previous: false")
+    with pytest.raises(FuzzytuneError) as info:
+        loads_fll(text, source="approximation.fll")
+    assert "Function as a Takagi-Sugeno output value" in str(info.value)
+    bad = (
+        (EXAMPLES / "terms" / "function.fll").read_text().replace("lt(x, 0.333)", "lt(obstacle, 1)")
+    )
+    with pytest.raises(FuzzytuneError) as info:
+        loads_fll(bad, source="function.fll")
+    assert "function.fll:19: term 'left': Function: formula" in str(info.value)
+    assert "may only read x" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "formula", ["-(x - 2)^2", "2 * -x + 1e-3", "+x - -x", "~x ^ 2", "exp(-x / 0.5)", "x - 1 - 2"]
+)
+def test_fuzzylite_text_reads_the_same_in_pyfuzzylite(formula):
+    """fuzzylite has no plain unary minus (it writes .-) and splits 1e-3 at the '-': the FLL
+    writer rewrites such formulas, fully parenthesised, with the same values."""
+    f = parse_formula(formula)
+    text = f.fuzzylite_text()
+    assert parse_formula(text).evaluate({"x": 0.7}) == f.evaluate({"x": 0.7})
+    assert _fuzzylite(text, 0.7, 0.0) == pytest.approx(float(f.evaluate({"x": 0.7})), rel=1e-15)

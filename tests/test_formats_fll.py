@@ -41,7 +41,6 @@ REFUSED = {
     "takagi_sugeno/approximation.fll": "lock-previous: true",
     "takagi_sugeno/matlab/juggler.fll": "pyfuzzylite 8 rules the last",
     "takagi_sugeno/octave/sugeno_tip_calculator.fll": "hedge 'extremely' on a conclusion",
-    "terms/function.fll": "Function terms (formulas) have no fuzzytune kind",
     "tsukamoto/tsukamoto.fll": "'wtaver' of output 'Ramps' needs constant, linear",
 }
 ALL_EXAMPLES = sorted(p.relative_to(EXAMPLES).as_posix() for p in EXAMPLES.rglob("*.fll"))

@@ -62,7 +62,8 @@ def test_kind_matches_skfuzzy(kind, params, reference):
 
 
 #: Kinds without a scikit-fuzzy function: tested below against np.interp / by hand.
-NEW_KINDS = {"pwl", "singleton", "constant", "linear", "hedge"}
+#: (function: tests/test_expression.py)
+NEW_KINDS = {"pwl", "singleton", "constant", "linear", "hedge", "function"}
 #: fuzzylite's own kinds: tested against pyfuzzylite's Term classes (test_mf_kinds_fuzzylite.py)
 NEW_KINDS |= {"concave", "cosine", "spike", "semiellipse", "binary", "arc"}
 

@@ -487,7 +487,8 @@ FL_KINDS: dict[str, tuple[str, tuple[str, ...]]] = {
 }
 #: fuzzytune kind -> fuzzylite class (the inverse of FL_KINDS).
 KIND_TO_FL = {kind: cls for cls, (kind, _) in FL_KINDS.items()}
-KIND_TO_FL.update({"pwl": "Discrete", "constant": "Constant", "linear": "Linear"})
+KIND_TO_FL.update({"pwl": "Discrete", "constant": "Constant", "linear": "Linear",
+                   "function": "Function"})  # fmt: skip
 #: fuzzylite classes that exist but have no fuzzytune kind (refused by name).
 FL_UNMAPPED = ("Constant", "Function", "Linear")
 #: fuzzylite hedges (a word after ``is``); only ``not`` has a fuzzytune meaning.

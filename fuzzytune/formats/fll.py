@@ -39,6 +39,8 @@ import os
 import re
 from typing import NoReturn
 
+import numpy as np
+
 from fuzzytune.formats._interchange import (
     FL_HEDGES,
     FL_KINDS,
@@ -66,6 +68,8 @@ from fuzzytune.formats._interchange import (
     write_expr,
 )
 from fuzzytune.rulebase.chain import assign_stages, in_stage_order, unfed_output
+from fuzzytune.rulebase.expression import parse_formula
+from fuzzytune.rulebase.mf_kinds import formula_problems, formula_values
 from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, Rule, RuleBase, Term
 
 __all__ = [
@@ -170,6 +174,7 @@ class _Reader:
         self.text = text
         self.sugeno_outputs: dict[str, int] = {}  # output -> line of its WeightedAverage/Sum
         self.grouped: dict[str, tuple[str, int]] = {}  # TS output -> its aggregation
+        self.formulas: dict[int, str] = {}  # line -> the formula of a Function term there
         m = re.search(r"fuzzylite\s*([\d.]*\d)", text[:400])
         if m:
             self.dialect = f"fuzzylite {m.group(1)}"
@@ -244,6 +249,8 @@ class _Reader:
                 if len(values) != 1:
                     self.fail(no, f"term {fl_name!r}: Constant takes 1 parameter")
                 term = Term(tname, "constant", {"value": values[0]})
+            elif cls == "Function":
+                term = self.function_term(fl_name, tname, var, no)
             elif cls == "Linear":
                 self.linear_terms.append((var, len(var.terms), tname, values, no))
                 term = Term(tname, "constant", {"value": 0.0})  # replaced in finish()
@@ -264,6 +271,28 @@ class _Reader:
                           "but the defuzzifier is not WeightedAverage/WeightedSum")  # fmt: skip
             elif not sugeno and "aggregation" not in var.methods:
                 self.fail(var.line, f"output {var.name!r} has no 'aggregation:'")
+
+    def function_term(self, fl_name: str, tname: str, var: DraftVariable, no: int) -> Term:
+        """fuzzylite ``Function FORMULA`` as a membership function of x (kind ``function``)."""
+        where = f"term {fl_name!r}: Function"
+        if self.block == "OutputVariable" and var.name in self.sugeno_outputs:
+            self.fail(no, f"{where} as a Takagi-Sugeno output value (a formula of the inputs) "
+                      "is not read: fuzzytune's Sugeno terms are constant or linear")  # fmt: skip
+        formula = self.formulas[no]
+        problems = formula_problems(formula)
+        if problems:
+            self.fail(no, f"{where}: {problems[0][1]}")
+        lo, hi = var.range
+        if lo < hi:
+            with np.errstate(all="ignore"):
+                y = formula_values(formula, np.linspace(lo, hi, 1001), clip=False)
+            if ((y < 0.0) | (y > 1.0)).any():
+                self.notes.append(
+                    f"term {fl_name!r} of {var.name}: its formula takes values from "
+                    f"{fmt(float(np.nanmin(y)))} to {fmt(float(np.nanmax(y)))} on the range; "
+                    "fuzzytune clips memberships to [0, 1], fuzzylite uses them as they are"
+                )
+        return Term(tname, "function", {}, formula=formula)
 
     def boolean(self, value: str, no: int, key: str) -> bool:
         if value not in ("true", "false"):
@@ -306,8 +335,10 @@ class _Reader:
             if len(parts) < 2:
                 self.fail(no, f"term: expected 'NAME Class PARAMETERS...', got {value!r}")
             if parts[1] == "Function":
-                self.fail(no, f"term {parts[0]!r}: fuzzylite Function terms (formulas) have no "
-                          "fuzzytune kind; Constant and Linear are read")  # fmt: skip
+                text = value.split(None, 2)[2] if len(parts) > 2 else ""
+                self.formulas[no] = text.strip()
+                self.pending_terms.append((parts[0], parts[1], [], no))
+                return
             if parts[1] in ("Constant", "Linear") and self.block != "OutputVariable":
                 self.fail(no, f"term {parts[0]!r}: {parts[1]} is a Takagi-Sugeno output term")
             check_count(self.source, no, "terms in one variable", len(self.pending_terms) + 1,
@@ -648,6 +679,11 @@ def dumps_fll(rb: RuleBase) -> str:
                    f"written as FLL (FLL expresses {', '.join(_INV_AGG)}; "
                    "docs/interchange.md)")  # fmt: skip
     check_methods(rb, {"out_of_range": ("clip",)}, "FLL")
+    if "x" in rb.input_names + rb.output_names and any(
+        t.kind == "function" for v in rb.inputs + rb.outputs for t in v.terms
+    ):
+        refuse(src, None, "a variable named 'x' with function terms: fuzzylite reserves x for "
+               "the point a Function is evaluated at; rename the variable")  # fmt: skip
     for var in rb.inputs + rb.outputs:
         for term in var.terms:
             if term.name in FL_HEDGES or term.name in ("if", "then", "with"):
@@ -740,6 +776,8 @@ def _terms(terms: tuple) -> list[str]:
             values = " ".join(fmt(c) for c in term.coefficients)
         elif term.kind == "constant":
             values = fmt(term.params["value"])
+        elif term.kind == "function":  # fuzzylite's spelling of a unary minus is .-
+            values = parse_formula(term.formula).fuzzylite_text()
         elif term.kind == "binary":  # fuzzylite compares the direction with the start
             side = "inf" if term.params["direction"] > 0 else "-inf"
             values = f"{fmt(term.params['start'])} {side}"

@@ -353,8 +353,16 @@ class _Reader:
         params: dict[str, float] = {}
         points: tuple[tuple[float, float], ...] = ()
         coefficients: tuple[float, ...] = ()
+        formula = ""
         for k, v in table.items():
             if k == "kind":
+                continue
+            if kind == "function" and k == "formula":
+                if isinstance(v, str):
+                    formula = v
+                else:
+                    self.issue(f"{path}.formula", f"expected a formula (text), got {_type_name(v)}")
+                    self.bad_paths.add(path)
                 continue
             if kind == "pwl" and k == "points":
                 points = self.points(v, f"{path}.points")
@@ -371,7 +379,7 @@ class _Reader:
         if kind == "hedge":
             hedges, base = self.hedge_fields(table, path)
             return Term(name, kind, params, hedges=hedges, base=base)
-        return Term(name, kind, params, points, coefficients)
+        return Term(name, kind, params, points, coefficients, formula=formula)
 
     def points(self, value: object, path: str) -> tuple[tuple[float, float], ...]:
         """A pwl ``points = [[x, y], ...]`` array (order and bounds: spec.validate)."""
@@ -816,6 +824,8 @@ def _term_table(term: Term, input_names: Sequence[str] = ()) -> InlineTable:
         arr = tomlkit.array()
         arr.extend([float(x), float(y)] for x, y in term.points)
         it["points"] = arr
+    if term.kind == "function" or term.formula:
+        it["formula"] = term.formula
     if term.kind == "linear" or term.coefficients:
         names = _coefficient_names(term, input_names)
         it["constant"] = float(term.coefficients[-1])
@@ -973,6 +983,7 @@ def _update_variables(
                 or set(nt.params) != set(ot.params)
                 or len(nt.points) != len(ot.points)
                 or len(nt.coefficients) != len(ot.coefficients)
+                or nt.formula != ot.formula
                 or nt.hedges != ot.hedges
                 or (nt.base is None) != (ot.base is None)
                 or (nt.base is not None and ot.base is not None and nt.base.name != ot.base.name)

@@ -136,6 +136,14 @@ class Formula:
     variables: frozenset[str]
     tree: Any = field(repr=False, compare=False)
 
+    def fuzzylite_text(self) -> str:
+        """The formula as fuzzylite reads it with the same meaning: the text itself, unless
+        it has a plain unary sign (fuzzylite: ``.-``/``.+``) or an exponent with a sign
+        (fuzzylite splits ``1e-3`` at the ``-``); then written out, fully parenthesised."""
+        if not _needs_rewrite(self.tree) and not re.search(r"\d[eE][+-]", self.text):
+            return self.text
+        return _write(self.tree)
+
     def evaluate(self, values: Mapping[str, object]) -> FloatArray:
         """The formula's value for ``values`` (name -> number or array; they broadcast).
 
@@ -147,6 +155,37 @@ class Formula:
         arrays = {k: np.asarray(values[k], dtype=np.float64) for k in self.variables}
         with np.errstate(all="ignore"):
             return np.asarray(_evaluate(self.tree, arrays), dtype=np.float64)
+
+
+def _needs_rewrite(node: Any) -> bool:
+    tag = node[0]
+    if tag in ("num", "var"):
+        return False
+    if tag == "un":
+        return node[1] in ("-", "+") or _needs_rewrite(node[2])
+    if tag == "bin":
+        return _needs_rewrite(node[2]) or _needs_rewrite(node[3])
+    return any(_needs_rewrite(a) for a in node[2])
+
+
+def _write(node: Any) -> str:
+    """Fuzzylite syntax, every operation parenthesised (no reader's precedence matters)."""
+    tag = node[0]
+    if tag == "num":
+        return str(np.format_float_positional(node[1], trim="-"))
+    if tag == "var":
+        return str(node[1])
+    if tag == "un":
+        op = {"-": ".-", "+": ".+"}.get(node[1], node[1])
+        return f"({op}{_write(node[2])})"
+    if tag == "bin":
+        return f"({_write(node[2])} {node[1]} {_write(node[3])})"
+    if tag == "seq":
+        parts = [_write(node[2][0])]
+        for op, item in zip(node[1], node[2][1:]):
+            parts = [f"({' '.join(parts)} {op} {_write(item)})"]
+        return parts[0]
+    return f"{node[1]}({', '.join(_write(a) for a in node[2])})"
 
 
 def _evaluate(node: Any, values: Mapping[str, FloatArray]) -> Any:

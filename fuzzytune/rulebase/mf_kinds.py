@@ -56,6 +56,7 @@ matrix. Terms are evaluated with :func:`evaluate_term` (which passes a pwl's poi
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -64,6 +65,7 @@ import numpy as np
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.errors import SpecError
+from fuzzytune.rulebase.expression import ExpressionError, Formula, parse_formula
 from fuzzytune.rulebase.model import Term
 
 __all__ = [
@@ -361,6 +363,37 @@ def _needs_base(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
     raise SpecError("a hedge term is evaluated from its base term: use evaluate_term(term, x)")
 
 
+def _needs_formula(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    raise SpecError("a function term needs its formula (evaluate_term passes it)")
+
+
+def formula_values(formula: str, x: object, *, clip: bool = True) -> FloatArray:
+    """A ``function`` term's formula of ``x`` at ``x`` (any shape), clipped to [0, 1] (the
+    validator refuses a formula that leaves [0, 1] on its variable's range; the clip only
+    guards between the points it checks)."""
+    arr = np.asarray(x, dtype=np.float64)
+    y = np.broadcast_to(_parsed(formula).evaluate({"x": arr}), arr.shape).astype(np.float64)
+    return np.clip(y, 0.0, 1.0) if clip else y
+
+
+@functools.lru_cache(maxsize=256)
+def _parsed(formula: str) -> Formula:
+    return parse_formula(formula)
+
+
+def formula_problems(formula: str) -> list[tuple[str, str]]:
+    """A ``function`` term's formula: it parses and reads no variable but ``x``."""
+    try:
+        f = _parsed(formula)
+    except ExpressionError as err:
+        return [(".formula", f"formula {formula!r}: {err}")]
+    other = sorted(f.variables - {"x"})
+    if other:
+        return [(".formula", f"formula {formula!r} reads {other[0]!r}: a membership function's "
+                 "formula may only read x (the point it is evaluated at)")]  # fmt: skip
+    return []
+
+
 def _not_a_membership(kind: str) -> Callable[[FloatArray, Mapping[str, float]], FloatArray]:
     def refuse(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
         raise SpecError(
@@ -609,6 +642,15 @@ MF_KINDS: dict[str, MFKind] = {
             fields=("hedges", "of"),
         ),
         MFKind(
+            "function",
+            (),
+            "a formula of x (fuzzylite Function: fuzzytune.rulebase.expression), clipped to [0, 1]",
+            lambda p: [],
+            _needs_formula,
+            lambda p: math.nan,
+            fields=("formula",),
+        ),
+        MFKind(
             "singleton",
             ("value",),
             "1 at x == value, 0 elsewhere",
@@ -703,6 +745,8 @@ def evaluate_term(term: Term, x: object) -> FloatArray:
     >>> float(evaluate_term(t, 0.5))
     0.25
     """
+    if term.kind == "function":
+        return formula_values(term.formula, x)
     if term.kind == "hedge":
         if term.base is None or term.base.kind == "hedge":
             raise SpecError(f"hedge term {term.name!r} needs a base term that is not a hedge")
@@ -780,6 +824,8 @@ def term_problems(term: Term) -> list[tuple[str, str]]:
     :func:`fuzzytune.rulebase.validate.check` (it needs the rule base's inputs).
     """
     kind = MF_KINDS[term.kind]
+    if term.kind == "function":
+        return formula_problems(term.formula)
     if term.kind == "hedge":
         out = []
         if not term.hedges:

@@ -126,6 +126,9 @@ class Term:
     coefficients : tuple of float
         Kind ``linear`` only: one coefficient per input of the rule base, in the order of
         ``RuleBase.inputs``, then the constant (MATLAB's order): ``z = sum(c_i x_i) + c_0``.
+    formula : str
+        Kind ``function`` only: an arithmetic formula of ``x`` (fuzzylite's ``Function``;
+        grammar and functions: :mod:`fuzzytune.rulebase.expression`), clipped to [0, 1].
     hedges, base : tuple of str, Term
         Kind ``hedge`` only (input terms): the hedges, in the order they are written
         (``very extremely`` = ``("very", "extremely")``, applied right to left, as fuzzylite
@@ -138,6 +141,7 @@ class Term:
     params: Mapping[str, float]
     points: tuple[tuple[float, float], ...] = ()
     coefficients: tuple[float, ...] = ()
+    formula: str = ""
     hedges: tuple[str, ...] = ()
     base: Term | None = None
 
@@ -149,6 +153,7 @@ class Term:
                 tuple(sorted(self.params.items())),
                 self.points,
                 self.coefficients,
+                self.formula,
                 self.hedges,
                 self.base,
             )

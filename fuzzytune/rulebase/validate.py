@@ -59,6 +59,7 @@ from fuzzytune.rulebase.grammar import KEYWORDS, is_name
 from fuzzytune.rulebase.mf_kinds import (
     MF_KINDS,
     evaluate_term,
+    formula_values,
     known_kinds,
     term_peak,
     term_problems,
@@ -476,6 +477,9 @@ class _Checker:
         if t.points and t.kind != "pwl":
             self.add(f"{path}.points", f"points are for pwl terms only, not {kind.name}")
             ok = False
+        if t.formula and t.kind != "function":
+            self.add(f"{path}.formula", f"a formula is for function terms only, not {kind.name}")
+            ok = False
         if t.coefficients and t.kind != "linear":
             self.add(
                 f"{path}.coefficients", f"coefficients are for linear terms only, not {kind.name}"
@@ -533,6 +537,7 @@ class _Checker:
                 tuple(sorted((k, float(v)) for k, v in t.params.items())),
                 t.points,
                 t.coefficients,
+                t.formula,
                 t.hedges,
                 t.base,
             )
@@ -547,6 +552,21 @@ class _Checker:
 
     def term_in_range(self, t: Term, var: Variable, path: str, is_output: bool = False) -> None:
         lo, hi = var.range
+        if t.kind == "function":
+            x = np.linspace(lo, hi, 1001)
+            with np.errstate(all="ignore"):
+                y = formula_values(t.formula, x, clip=False)
+            where = f"(of 1001 points over the range [{_fmt(lo)}, {_fmt(hi)}])"
+            if np.isnan(y).any():
+                k = int(np.argmax(np.isnan(y)))
+                self.add(f"{path}.formula", f"formula {t.formula!r} is not a number at x = "
+                         f"{_fmt(x[k])} {where}")  # fmt: skip
+                return
+            outside = (y < 0.0) | (y > 1.0)
+            if outside.any():
+                k = int(np.argmax(outside))
+                self.warn(f"{path}.formula", f"formula {t.formula!r} is {_fmt(y[k])} at x = "
+                          f"{_fmt(x[k])} {where}: memberships are clipped to [0, 1]")  # fmt: skip
         where = f"[{_fmt(lo)}, {_fmt(hi)}]"
         if t.kind == "linear":
             return  # a plane over the inputs: its values are not bounded by the output range
