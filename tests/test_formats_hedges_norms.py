@@ -289,3 +289,37 @@ def test_hedge_terms_are_for_inputs():
     )
     with pytest.raises(SpecError, match="for inputs only"):
         loads_rulebase(bad, source="bad.toml")
+
+
+def test_an_output_concluded_twice_in_one_rule_is_two_rules():
+    """jFuzzyLogic (and fuzzylite) apply each conclusion: ``THEN v IS a, v IS b WITH w`` is
+    the two rules ``THEN v IS a WITH w`` and ``THEN v IS b WITH w`` (noted)."""
+    fcl = """FUNCTION_BLOCK twice
+VAR_INPUT x : REAL; END_VAR
+VAR_OUTPUT v : REAL; END_VAR
+FUZZIFY x TERM lo := (0, 1) (1, 0); TERM hi := (0, 0) (1, 1); RANGE := (0 .. 1); END_FUZZIFY
+DEFUZZIFY v TERM a := 10; TERM b := 30; RANGE := (0 .. 40); METHOD : COGS; DEFAULT := 0;
+END_DEFUZZIFY
+RULEBLOCK r AND : MIN; ACCU : MAX;
+  RULE 1 : IF x IS lo THEN v IS a;
+  RULE 2 : IF x IS hi THEN v IS a, v IS b WITH 0.5;
+END_RULEBLOCK
+END_FUNCTION_BLOCK
+"""
+    rb = loads_fcl(fcl)
+    assert [(r.consequents, r.weight) for r in rb.rules] == [
+        ((("v", "a"),), 1.0), ((("v", "a"),), 0.5), ((("v", "b"),), 0.5)
+    ]  # fmt: skip
+    x = 0.7  # lo 0.3, hi 0.7: a = max(0.3, 0.35) = 0.35, b = 0.35 -> COGS (10 + 30) / 2
+    assert FastEngine(rb).evaluate_array(np.array([[x]]))[0, 0] == pytest.approx(20.0)
+
+
+@pytest.mark.parametrize("suffix", [".fll", ".fcl", ".fis"])
+def test_tsukamoto_is_refused_by_name(suffix):
+    from _interchange import CORPUS, load_any
+
+    path = CORPUS / "fuzzylite-6.0" / "tsukamoto" / f"tsukamoto{suffix}"
+    with pytest.raises(SpecError) as info:
+        load_any(path)
+    message = str(info.value)
+    assert "Tsukamoto" in message and "\n" not in message and message.startswith(str(path))

@@ -11,6 +11,7 @@ The mapping tables (what maps, what is refused, and why) are in ``docs/interchan
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -393,6 +394,24 @@ class Draft:
             )
             dv.range = (lo, hi)
 
+    def split_repeated_outputs(self) -> None:
+        """A rule concluding one output twice (``THEN v IS a, v IS b``: jFuzzyLogic and
+        fuzzylite apply both) -> one rule per conclusion, same condition and weight: each
+        (rule, conclusion) pair is aggregated on its own, so the meaning is the same."""
+        out: list[tuple[Rule, int | None]] = []
+        for rule, line in self.rules:
+            names = [o for o, _ in rule.consequents]
+            if len(set(names)) == len(names):
+                out.append((rule, line))
+                continue
+            where = f"line {line}" if line is not None else "a rule"
+            self.notes.append(f"{where}: an output concluded twice in one rule: read as "
+                              f"{len(names)} rules with the same condition (each conclusion "
+                              "applies, as in the writing tool)")  # fmt: skip
+            for pair in rule.consequents:
+                out.append((dataclasses.replace(rule, consequents=(pair,)), line))
+        self.rules = out
+
     def build(self) -> RuleBase:
         """The validated rule base; validation errors name the source file and line."""
         locations: dict[str, int] = {}
@@ -427,6 +446,7 @@ class Draft:
                     )
                 )
             variables[section] = tuple(out)
+        self.split_repeated_outputs()
         rules = []
         for k, (rule, line) in enumerate(self.rules):
             label = f"rules.list[{k}]"

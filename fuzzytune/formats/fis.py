@@ -225,6 +225,15 @@ class _Reader:
 
     def check_type(self, value: str, no: int) -> None:
         kind = self.string(value, no, "Type").lower()
+        if kind == "hybrid":  # fuzzylite's FIS exporter: Mamdani and Takagi-Sugeno outputs
+            self.fail(no, f"Type={value.strip()} (fuzzylite): the file gives one DefuzzMethod "
+                      "for all outputs, so how its Takagi-Sugeno outputs are weighed (average "
+                      "or sum, grouped or not) is not in it; read the .fll or .fcl "
+                      "instead")  # fmt: skip
+        if kind == "tsukamoto":
+            self.fail(no, f"Type={value.strip()} (fuzzylite): each rule's value is its "
+                      "term's inverse at the rule's degree; fuzzytune has no Tsukamoto "
+                      "outputs")  # fmt: skip
         if kind not in ("mamdani", "sugeno"):
             self.fail(
                 no,
