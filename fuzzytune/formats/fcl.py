@@ -70,6 +70,7 @@ from fuzzytune.formats._interchange import (
     write_expr,
     write_file,
 )
+from fuzzytune.formats._locks import output_lock_range
 from fuzzytune.rulebase.chain import assign_stages, in_stage_order, unfed_output
 from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, Rule, RuleBase, Term
 
@@ -652,12 +653,6 @@ class _Reader:
             if method == "cogss":
                 self.fail(var.line, f"output {var.name!r}: METHOD : COGSS (fuzzylite's "
                           "WeightedSum) needs Constant/Linear terms")  # fmt: skip
-            if fuzzylite and method == "cogs" and kinds:
-                where = var.method_lines.get("defuzzification") or var.line
-                self.fail(where, f"output {var.name!r}: fuzzylite's METHOD : COGS "
-                          "(WeightedAverage) over membership-function terms is its Tsukamoto "
-                          "(each rule's value is its term's inverse at the rule's degree); "
-                          "fuzzytune has no Tsukamoto outputs")  # fmt: skip
             if method is None:
                 var.methods["defuzzification"] = method = "centroid"
                 self.notes.append(f"{var.name}: no METHOD: {tool}'s default COG (centroid)")
@@ -766,6 +761,13 @@ class _Reader:
                 "jFuzzyLogic's grammar does (condition : subcondition ((AND|OR) subcondition)*)"
             )
         self.check_cogf()
+        for dv in self.draft.outputs:
+            if dv.name.lower() in self.locked:  # LOCK : RANGE on an output (fuzzylite's FCL)
+                dm = self.draft.methods.get("defuzzification")
+                method = dv.methods.get("defuzzification", dm)
+                tool = self.dialect or "the tool"
+                note = output_lock_range(dv, self.draft.inputs, method, self.source, dv.line, tool)
+                self.notes.append(note)
         unclipped = [v.name for low, v in self.vars.items()
                      if self.kind[low] == "input" and low not in self.locked]  # fmt: skip
         if unclipped and self.dialect != "fuzzytune":

@@ -67,6 +67,7 @@ from fuzzytune.formats._interchange import (
     to_toml,
     write_expr,
 )
+from fuzzytune.formats._locks import output_lock_range
 from fuzzytune.rulebase.chain import assign_stages, in_stage_order, unfed_output
 from fuzzytune.rulebase.expression import parse_formula
 from fuzzytune.rulebase.mf_kinds import formula_problems, formula_values
@@ -175,6 +176,7 @@ class _Reader:
         self.sugeno_outputs: dict[str, int] = {}  # output -> line of its WeightedAverage/Sum
         self.grouped: dict[str, tuple[str, int]] = {}  # TS output -> its aggregation
         self.formulas: dict[int, str] = {}  # line -> the formula of a Function term there
+        self.locked_outputs: dict[str, int] = {}  # output -> line of its lock-range: true
         m = re.search(r"fuzzylite\s*([\d.]*\d)", text[:400])
         if m:
             self.dialect = f"fuzzylite {m.group(1)}"
@@ -262,15 +264,6 @@ class _Reader:
             if "defuzzifier" not in self.var_keys:
                 self.fail(var.line, f"output {var.name!r} has no 'defuzzifier:'")
             sugeno = var.name in self.sugeno_outputs
-            weighted_mfs = [t.name for t, _ in var.terms if t.kind not in ("constant", "linear")]
-            if sugeno and weighted_mfs:
-                # fuzzylite's Automatic weighted defuzzifier over membership functions is
-                # Tsukamoto: a rule's value is the inverse of its (monotonic) term at its degree
-                self.fail(self.sugeno_outputs[var.name], f"output {var.name!r}: a weighted "
-                          f"defuzzifier over membership-function terms ({weighted_mfs[0]!r} "
-                          "...) is fuzzylite's Tsukamoto (each rule's value is its term's "
-                          "inverse at the rule's degree); fuzzytune has no Tsukamoto "
-                          "outputs")  # fmt: skip
             no_agg = var.methods.pop("_no_aggregation", None)
             if sugeno and "aggregation" in var.methods:
                 agg_line = var.method_lines.pop("aggregation") or var.line or 0
@@ -337,8 +330,8 @@ class _Reader:
             if self.block == "InputVariable" and self.boolean(value, no, key):
                 if var.name in self.unclipped:
                     self.unclipped.remove(var.name)
-            else:
-                self.boolean(value, no, key)
+            elif self.boolean(value, no, key):  # an output's clip: fuzzytune.formats._locks
+                self.locked_outputs[var.name] = no
         elif key == "term":
             parts = value.split()
             if len(parts) < 2:
@@ -485,6 +478,15 @@ class _Reader:
             self.notes.append(f"{name}: aggregation {agg!r} of a weighted defuzzifier has no "
                               "effect here (each term is concluded by one rule at "
                               "most)")  # fmt: skip
+        for dv in self.draft.outputs:
+            if dv.name in self.locked_outputs:
+                dm = self.draft.methods.get("defuzzification")
+                method = dv.methods.get("defuzzification", dm)
+                no = self.locked_outputs[dv.name]
+                note = output_lock_range(
+                    dv, self.draft.inputs, method, self.source, no, "fuzzylite"
+                )
+                self.notes.append(note)
         self.draft.dialect = self.dialect
         if self.unclipped:
             self.notes.append(
