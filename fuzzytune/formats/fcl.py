@@ -653,6 +653,12 @@ class _Reader:
             if method == "cogss":
                 self.fail(var.line, f"output {var.name!r}: METHOD : COGSS (fuzzylite's "
                           "WeightedSum) needs Constant/Linear terms")  # fmt: skip
+            if fuzzylite and method == "cogs" and kinds:
+                where = var.method_lines.get("defuzzification") or var.line
+                self.fail(where, f"output {var.name!r}: fuzzylite's METHOD : COGS "
+                          "(WeightedAverage) over membership-function terms is its Tsukamoto "
+                          "(each rule's value is its term's inverse at the rule's degree); "
+                          "fuzzytune has no Tsukamoto outputs")  # fmt: skip
             if method is None:
                 var.methods["defuzzification"] = method = "centroid"
                 self.notes.append(f"{var.name}: no METHOD: {tool}'s default COG (centroid)")

@@ -264,6 +264,15 @@ class _Reader:
             if "defuzzifier" not in self.var_keys:
                 self.fail(var.line, f"output {var.name!r} has no 'defuzzifier:'")
             sugeno = var.name in self.sugeno_outputs
+            weighted_mfs = [t.name for t, _ in var.terms if t.kind not in ("constant", "linear")]
+            if sugeno and weighted_mfs:
+                # fuzzylite's Automatic weighted defuzzifier over membership functions is
+                # Tsukamoto: a rule's value is the inverse of its (monotonic) term at its degree
+                self.fail(self.sugeno_outputs[var.name], f"output {var.name!r}: a weighted "
+                          f"defuzzifier over membership-function terms ({weighted_mfs[0]!r} "
+                          "...) is fuzzylite's Tsukamoto (each rule's value is its term's "
+                          "inverse at the rule's degree); fuzzytune has no Tsukamoto "
+                          "outputs")  # fmt: skip
             no_agg = var.methods.pop("_no_aggregation", None)
             if sugeno and "aggregation" in var.methods:
                 agg_line = var.method_lines.pop("aggregation") or var.line or 0
