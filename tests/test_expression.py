@@ -252,3 +252,27 @@ def test_fuzzylite_text_reads_the_same_in_pyfuzzylite(formula):
     text = f.fuzzylite_text()
     assert parse_formula(text).evaluate({"x": 0.7}) == f.evaluate({"x": 0.7})
     assert _fuzzylite(text, 0.7, 0.0) == pytest.approx(float(f.evaluate({"x": 0.7})), rel=1e-15)
+
+
+def test_fis_function_terms_read_as_in_fll(tmp_path):
+    """fuzzylite's .fis spelling ``'function',[FORMULA]``: the same term as its .fll; as a
+    Takagi-Sugeno output (fuzzylite's approximation.fis) refused in one line."""
+    from fuzzytune.formats.fis import load_fis
+
+    path = tmp_path / "f.fis"
+    path.write_text(
+        "[System]\nName='f'\nType='mamdani'\nNumInputs=1\nNumOutputs=1\nNumRules=1\n"
+        "AndMethod='min'\nOrMethod='max'\nImpMethod='min'\nAggMethod='max'\n"
+        "DefuzzMethod='centroid'\n\n[Input1]\nName='u'\nRange=[0 1]\nNumMFs=1\n"
+        "MF1='lo':'function',[1 - u * 0 - x]\n\n[Output1]\nName='y'\nRange=[0 1]\nNumMFs=1\n"
+        "MF1='a':'function',[x ^ 2]\n\n[Rules]\n1, 1 (1) : 1\n"
+    )
+    with pytest.raises(FuzzytuneError) as info:
+        load_fis(path)
+    assert "f.fis:17: MF 'lo': function: formula '1 - u * 0 - x' reads 'u'" in str(info.value)
+    path.write_text(path.read_text().replace("1 - u * 0 - x", "1 - x"))
+    rb = load_fis(path)
+    assert [t.formula for v in rb.inputs + rb.outputs for t in v.terms] == ["1 - x", "x ^ 2"]
+    approximation = Path(__file__).parent / "data/corpus/fuzzylite-6.0/takagi-sugeno"
+    with pytest.raises(FuzzytuneError, match="as a Takagi-Sugeno output value is not read"):
+        load_fis(approximation / "approximation.fis")

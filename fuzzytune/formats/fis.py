@@ -60,7 +60,7 @@ from fuzzytune.formats._interchange import (
     to_toml,
     write_file,
 )
-from fuzzytune.rulebase.mf_kinds import MF_KINDS
+from fuzzytune.rulebase.mf_kinds import MF_KINDS, formula_problems
 from fuzzytune.rulebase.model import AND_METHODS as MODEL_AND_METHODS
 from fuzzytune.rulebase.model import IMPLICATION_METHODS as MODEL_IMPLICATION_METHODS
 from fuzzytune.rulebase.model import NORM_AGGREGATIONS, And, Is, Not, Or, Rule, RuleBase, Term
@@ -100,7 +100,7 @@ _FL_MF = {"rampmf": "Ramp", "rectmf": "Rectangle", "binarymf": "Binary", "concav
 #: parameters in fuzzylite's order (pyfuzzylite ``term.py``), Binary's direction as inf/-inf
 _KIND_TO_FL_MF = {"binary": "binarymf", "concave": "concavemf", "cosine": "cosinemf",
                   "spike": "spikemf"}  # fmt: skip
-_FL_UNMAPPED_MF = ("function",)
+_FL_UNMAPPED_MF: tuple[str, ...] = ()  # fuzzylite's 'function' is read (kind function)
 #: MATLAB's, then fuzzylite's norms under the names its FIS exporter writes (spec.norms)
 AND_METHODS = MODEL_AND_METHODS
 OR_METHODS = MODEL_OR_METHODS
@@ -420,8 +420,23 @@ class _Reader:
             var.terms.append((term, mline))
         return var
 
+    def function_term(self, name: str, body: str, no: int, output: bool) -> Term:
+        """fuzzylite's ``'function',[FORMULA]``: a membership function of x (kind function)."""
+        if output and self.sugeno:
+            self.fail(no, f"MF '{name}': fuzzylite's function (a formula of the inputs) as a "
+                      "Takagi-Sugeno output value is not read: fuzzytune's Sugeno terms are "
+                      "constant or linear")  # fmt: skip
+        text = body.strip()
+        formula = (text[1:-1] if text.startswith("[") and text.endswith("]") else text).strip()
+        problems = formula_problems(formula)
+        if problems:
+            self.fail(no, f"MF '{name}': function: {problems[0][1]}")
+        return Term(name, "function", {}, formula=formula)
+
     def term(self, name: str, mftype: str, body: str, no: int, rng: tuple[float, float],
              output: bool = False) -> Term:  # fmt: skip
+        if mftype == "function":  # fuzzylite's FIS: MF1='f':'function',[FORMULA]
+            return self.function_term(name, body, no, output)
         values = self.vector(body, no, f"MF '{name}'")
         if mftype in _SUGENO_MF:
             if not output or not self.sugeno:
