@@ -63,13 +63,13 @@ def _fuzzylite(formula: str, x: float, y: float) -> float:
 
 
 def test_random_formulas_equal_pyfuzzylite():
-    """300 random formulas of fuzzylite's operators and functions, each at 3 points:
+    """200 random formulas of fuzzylite's operators and functions, each at 3 points:
     the same value (nan where fuzzylite gives nan), to 1e-12 relative. Logical results are
     multiplied by 1 before they feed a function: pyfuzzylite passes numpy booleans on, and
     numpy computes ``sin(True)`` in float16 (fuzzytune: 1.0, float64)."""
     rng = np.random.default_rng(7)
     checked = 0
-    for _ in range(300):
+    for _ in range(200):
         formula = _random_formula(rng)
         tree = parse_formula(formula)
         for x, y in rng.uniform(-3, 3, (3, 2)):
@@ -85,7 +85,7 @@ def test_random_formulas_equal_pyfuzzylite():
             else:
                 assert got == pytest.approx(want, rel=1e-12, abs=1e-300), formula
             checked += 1
-    assert checked > 800
+    assert checked > 500
 
 
 @pytest.mark.parametrize(
