@@ -258,3 +258,15 @@ def test_the_flat_engine_refuses_a_chained_rule_base_in_one_line():
     with pytest.raises(FuzzytuneError) as info:
         FastEngine(random_chain(0))
     assert "\n" not in str(info.value)
+
+
+def test_fis_cannot_say_a_chained_rule_base():
+    from fuzzytune.formats.fis import dumps_fis
+
+    rb = random_chain(0)
+    one_agg = rb.replace(
+        outputs=tuple(dataclasses.replace(v, aggregation=None) for v in rb.outputs)
+    )
+    with pytest.raises(FuzzytuneError) as info:
+        dumps_fis(one_agg)
+    assert "a chained system" in str(info.value) and "\n" not in str(info.value)

@@ -652,6 +652,9 @@ def dumps_fis(rb: RuleBase) -> str:
     ``out_of_range = "error"``).
     """
     src = simple_name(rb.source or rb.name)
+    if rb.chained:
+        refuse(src, None, "rules of stage 1 or later test outputs (a chained system); FIS rules "
+               "test inputs only (fuzzylite's own .fis loses such conditions)")  # fmt: skip
     m = rb.methods
     kinds = {t.kind for v in rb.outputs for t in v.terms}
     sugeno = (
