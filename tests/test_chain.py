@@ -103,6 +103,8 @@ def test_chain_degrees_by_hand():
     assert full[0].tolist() == [0.25, 0.5, 0.5]  # x, then degree(a lo), degree(a mid)
     _, ex = engine.evaluate({"x": 0.25}, explain=True)
     assert ex.firing[0].tolist() == [0.5, 0.25, 0.5, 0.25, 0.5]
+    assert ex.clipped == {"x": 0}
+    assert engine.evaluate({"x": [-0.5]}, explain=True)[1].clipped == {"x": 1}  # read as 0
     flat, degrees = flatten(rb)
     assert [d[:3] for d in degrees] == [("a", "lo", 1), ("a", "mid", 1)]
     assert FastEngine(flat).evaluate_array(full)[0, 1] == engine.evaluate({"x": 0.25})["b"]

@@ -122,6 +122,7 @@ class ChainEngine:
             rb.methods.out_of_range == "error",
         )
         self._stages = sorted({r.stage for r in rb.rules})
+        self._clipped: dict[str, int] = {}
         # per stage: the degree columns it reads, as (column, output, term)
         k = len(rb.inputs)
         self._reads: dict[int, list[tuple[int, str, str]]] = {}
@@ -145,7 +146,8 @@ class ChainEngine:
     def degree_inputs(self, x: FloatArray) -> FloatArray:
         """The rewritten rule base's inputs at checked points ``x (n, k)``: ``x``, then each
         tested ``(output, term, stage)``'s degree, filled stage by stage."""
-        x, _ = self._policies.apply(x, self._where())
+        x, clipped = self._policies.apply(x, self._where())
+        self._clipped = {name: int(c) for name, c in zip(self.input_names, clipped)}
         n, k = x.shape
         full = np.zeros((n, len(self.flat.inputs)))
         full[:, :k] = x
@@ -178,6 +180,8 @@ class ChainEngine:
         full = self.degree_inputs(x)
         got = self.engine.evaluate(full, explain=explain)
         result, explanation = got if explain else (got, None)
+        if explanation is not None:  # the original inputs' clipping (the degrees never clip)
+            explanation.clipped = dict(self._clipped)
         if form == "scalar":
             result = {name: float(v[0]) for name, v in result.items()}
         elif form == "frame":
