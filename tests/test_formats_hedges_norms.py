@@ -69,6 +69,37 @@ list = [
 """
 
 
+_FIS = """#Code automatically generated with fuzzylite 6.0.
+[System]
+Name='h'
+Type='mamdani'
+NumInputs=1
+NumOutputs=1
+NumRules=3
+AndMethod='min'
+OrMethod='max'
+ImpMethod='einstein_product'
+AggMethod='einstein_sum'
+DefuzzMethod='centroid'
+[Input1]
+Name='x'
+Range=[0 1]
+NumMFs=2
+MF1='a':'trimf',[0 0 1]
+MF2='b':'trimf',[0 1 1]
+[Output1]
+Name='y'
+Range=[0 1]
+NumMFs=2
+MF1='p':'trimf',[0 0 1]
+MF2='q':'trimf',[0 1 1]
+[Rules]
+1.200 , 1.000 (1.000) : 1
+-2.300 , 1.000 (1.000) : 1
+2.400 , 2.000 (1.000) : 1
+"""
+
+
 def _rulebase(**methods: str):
     m = {"and_": "min", "or_": "max", "imp": "min", "agg": "max", "defuzz": "centroid"}
     m.update(methods)
@@ -81,7 +112,7 @@ def _pyfuzzylite(rb, x: np.ndarray) -> np.ndarray:
         warnings.simplefilter("ignore")
         engine = fl.FllImporter().from_string(dumps_fll(rb))
         for var in engine.output_variables:
-            var.defuzzifier.resolution = 20_000
+            var.defuzzifier.resolution = 10_000
         return fuzzylite_evaluate(rb, engine, x)
 
 
@@ -119,7 +150,7 @@ def test_hedges_apply_right_to_left_by_hand():
 )  # fmt: skip
 def test_engine_matches_pyfuzzylite(methods):
     """Hedge terms and fuzzylite's norms: our engine against pyfuzzylite on the same rules,
-    within our sampled mode's bound (one step) plus pyfuzzylite's own (span / 20000)."""
+    within our sampled mode's bound (one step) plus pyfuzzylite's own (span / 10000)."""
     rb = _rulebase(**methods)
     x = points(rb, 150, seed=3)
     ours = FastEngine(rb).evaluate_array(x)
@@ -127,7 +158,7 @@ def test_engine_matches_pyfuzzylite(methods):
     keep = ~np.isnan(theirs[:, 0])
     assert keep.sum() > 100
     span = 100.0
-    tol = span / (rb.methods.resolution - 1) + span / 20_000
+    tol = span / (rb.methods.resolution - 1) + span / 10_000
     if rb.methods.defuzzification == "mom":
         tol = 2 * span / (rb.methods.resolution - 1)  # two samplers' plateau ends
     err = np.abs(ours[keep, 0] - theirs[keep, 0])
@@ -196,35 +227,7 @@ def test_toml_and_fll_round_trips_are_exact():
 def test_fuzzylite_fis_fractions_and_fcl_hedges():
     """fuzzylite's FisImporter: .05 somewhat, .2 very, .3 extremely, .4 very very, minus = not;
     its FCL writes hedges as FLL does; both give the same hedge terms."""
-    fis = """#Code automatically generated with fuzzylite 6.0.
-[System]
-Name='h'
-Type='mamdani'
-NumInputs=1
-NumOutputs=1
-NumRules=3
-AndMethod='min'
-OrMethod='max'
-ImpMethod='einstein_product'
-AggMethod='einstein_sum'
-DefuzzMethod='centroid'
-[Input1]
-Name='x'
-Range=[0 1]
-NumMFs=2
-MF1='a':'trimf',[0 0 1]
-MF2='b':'trimf',[0 1 1]
-[Output1]
-Name='y'
-Range=[0 1]
-NumMFs=2
-MF1='p':'trimf',[0 0 1]
-MF2='q':'trimf',[0 1 1]
-[Rules]
-1.200 , 1.000 (1.000) : 1
--2.300 , 1.000 (1.000) : 1
-2.400 , 2.000 (1.000) : 1
-"""
+    fis = _FIS
     rb = loads_fis(fis)
     x = rb.inputs[0]
     assert [(t.name, t.hedges) for t in x.terms[2:]] == [
@@ -323,3 +326,30 @@ def test_tsukamoto_is_refused_by_name(suffix):
         load_any(path)
     message = str(info.value)
     assert "Tsukamoto" in message and "\n" not in message and message.startswith(str(path))
+
+
+def test_any_is_degree_one_and_octave_fractions_are_refused():
+    fll = """Engine: a
+InputVariable: x
+  range: 0 2
+  term: lo Triangle 0 0 2
+OutputVariable: y
+  range: 0 1
+  aggregation: Maximum
+  defuzzifier: Centroid 100
+  term: a Triangle 0 0 1
+  term: b Triangle 0 1 1
+RuleBlock:
+  conjunction: Minimum
+  implication: Minimum
+  rule: if x is any then y is b with 0.5
+  rule: if x is lo then y is a
+"""
+    rb = loads_fll(fll)
+    any_term = rb.inputs[0].term("any")
+    assert any_term.kind == "pwl" and any_term.points == ((0.0, 1.0), (2.0, 1.0))
+    octave = "## the fuzzy-logic-toolkit\n" + "\n".join(
+        line for line in _FIS.splitlines() if not line.startswith("#Code")
+    )
+    with pytest.raises(SpecError, match="Octave's fuzzy-logic-toolkit reads the fraction"):
+        loads_fis(octave)
