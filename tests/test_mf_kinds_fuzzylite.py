@@ -73,6 +73,23 @@ def test_gauss2_with_mean1_above_mean2_by_hand():
     assert abs(grid[np.argmax(evaluate_mf("gauss2", p, grid))] - peak) <= 1e-5
 
 
+def test_the_tuner_keeps_a_gauss2_with_mean1_above_mean2():
+    """decode(encode(rb)) gives back fuzzylite's AllTerms (its K term has mean1 > mean2): the
+    tuner's within-term order keeps the base's order instead of sorting the means."""
+    from _interchange import CORPUS, load_any
+
+    from fuzzytune.evaluation._params import ParamMap, default_spec
+
+    rb = load_any(CORPUS / "fuzzylite-6.0" / "mamdani" / "AllTerms.fll")
+    pm = ParamMap(rb, default_spec())
+    assert pm.decode(pm.x0) == rb
+    k = [p for p in pm.names if p.endswith("terms.K.mean2")][0]
+    x = pm.x0.copy()
+    x[pm.names.index(k)] = 3.6  # past mean1 = 3.5: the means are put back in the base's order
+    term = pm.decode(x).inputs[0].term("K")
+    assert term.params["mean1"] >= term.params["mean2"]
+
+
 def test_hand_values():
     assert evaluate_mf("concave", {"inflection": 0.0, "end": 1.0}, 0.0) == 0.5  # 1 / (2 - 0)
     assert evaluate_mf("concave", {"inflection": 0.0, "end": 1.0}, 5.0) == 1.0

@@ -29,7 +29,8 @@ Constraints (always kept by :meth:`ParamMap.decode`)
    (widened to include the current value); of a width (``sigma``, ``width``) a factor 4
    around the current value inside ``(span/1000, span]``; of a slope a factor 4 with its sign.
 2. *Ordered within a term*: parameters whose kind requires an order (``a <= b <= c <= d``,
-   ``mean1 <= mean2``) are sorted.
+   ``mean1 <= mean2``) are sorted (a ``gauss2`` with ``mean1 > mean2`` in the rule base, MATLAB's
+   top-below-1 shape, stays in that order).
 3. *Ordered across terms*: in every variable listed in ``ordered`` (default: all), the terms
    with a finite peak (any kind: trap, tri, gauss, gbell, ...; not the s/z/sigmoid
    shoulders) keep the order of their peaks (``MFKind.peak``) in the original rule base.
@@ -1003,7 +1004,10 @@ class ParamMap:
             names = ORDERED_PARAMS.get(kind)
             if names:
                 keys = [f"{p_base}.{n}" for n in names]
-                for k, v in zip(keys, sorted(vals[k] for k in keys)):
+                ordered = sorted(vals[k] for k in keys)
+                if self._reversed(keys):
+                    ordered.reverse()
+                for k, v in zip(keys, ordered):
                     vals[k] = v
         # 3. order across terms: translate each term so that its peak becomes the k-th
         #    smallest peak, k its rank in the base rule base; then clip to the limits
@@ -1039,10 +1043,22 @@ class ParamMap:
                 seen[pre] = self._term(p).kind
         return list(seen.items())
 
+    def _reversed(self, keys: Sequence[str]) -> bool:
+        """A gauss2 whose base has mean1 > mean2 (MATLAB's gauss2mf: the halves multiply, the
+        top is below 1) keeps that order: sorting would make it another shape."""
+        return (
+            len(keys) == 2
+            and keys[0].endswith(".mean1")
+            and self._base_values[keys[0]] > self._base_values[keys[1]]
+        )
+
     def _is_ordered(self, vals: Mapping[str, float]) -> bool:
         for p_base, kind in self._term_prefixes():
             names = ORDERED_PARAMS.get(kind, ())
-            seq = [vals[f"{p_base}.{n}"] for n in names]
+            keys = [f"{p_base}.{n}" for n in names]
+            seq = [vals[k] for k in keys]
+            if self._reversed(keys):
+                seq.reverse()
             if any(a > b for a, b in zip(seq, seq[1:])):
                 return False
         for group in self._groups:
