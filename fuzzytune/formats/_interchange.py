@@ -11,6 +11,7 @@ The mapping tables (what maps, what is refused, and why) are in ``docs/interchan
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -19,9 +20,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NoReturn
 
+import numpy as np
+
 from fuzzytune.errors import Issue, SpecError
 from fuzzytune.rulebase.grammar import KEYWORDS, is_name
-from fuzzytune.rulebase.mf_kinds import MF_KINDS
+from fuzzytune.rulebase.mf_kinds import HEDGES, MF_KINDS
 from fuzzytune.rulebase.model import And, Expr, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
 from fuzzytune.rulebase.validate import check, errors
 
@@ -219,6 +222,46 @@ def identifier(name: str, taken: set[str], notes: list[str], what: str) -> str:
     return new
 
 
+def hedged_term(
+    dv: DraftVariable, term: str, hedges: Sequence[str], notes: list[str], line: int | None
+) -> str:
+    """The name of the derived input term ``hedges term`` of ``dv`` (a ``hedge`` term over
+    ``term``, made once per variable and hedge list, and noted): fuzzylite's hedges read as
+    what they mean, ``h_1(...h_k(mu_term(x)))``. ``any`` (1 whatever the term) is a ``pwl``
+    constant over the range instead; ``term`` is then ignored, as fuzzylite ignores it."""
+    hedges = tuple(hedges)
+    base = next(t for t, _ in dv.terms if t.name == term) if term else None
+    for t, _ in dv.terms:
+        if t.kind == "hedge" and t.hedges == hedges and t.base == base:
+            return t.name
+    taken = {t.name for t, _ in dv.terms}
+    if "any" in hedges:
+        degree = 1.0  # any gives 1; the hedges before it (applied after it) act on 1
+        for h in reversed(hedges[: hedges.index("any")]):
+            degree = float(HEDGES[h](np.array([degree]))[0])
+        name = identifier("_".join(hedges[: hedges.index("any") + 1]), taken, [], "")
+        lo, hi = dv.range
+        derived = Term(name, "pwl", {}, points=((float(lo), degree), (float(hi), degree)))
+        for t, _ in dv.terms:
+            if t.kind == "pwl" and t.points == derived.points:
+                return t.name
+        notes.append(f"'{dv.name} is {' '.join(hedges)}' read as term '{name}' of "
+                     f"{dv.name}: degree {degree:g} everywhere (fuzzylite's any)")  # fmt: skip
+    else:
+        name = identifier("_".join((*hedges, term)), taken, [], "")
+        derived = Term(name, "hedge", {}, hedges=hedges, base=base)
+        notes.append(f"'{dv.name} is {' '.join(hedges)} {term}' read as the hedge term "
+                     f"'{name}' of {dv.name} (fuzzylite's hedges: docs/rulefile.md)")  # fmt: skip
+    dv.terms.append((derived, line))
+    return name
+
+
+def write_hedged(term: Term, is_word: str) -> str:
+    """``is h_1 ... h_k base`` of a hedge term (fuzzylite's rule syntax)."""
+    assert term.base is not None
+    return f"{is_word} {' '.join(term.hedges)} {term.base.name}"
+
+
 @dataclass
 class DraftVariable:
     """A variable being imported, with the source lines of its parts."""
@@ -351,6 +394,24 @@ class Draft:
             )
             dv.range = (lo, hi)
 
+    def split_repeated_outputs(self) -> None:
+        """A rule concluding one output twice (``THEN v IS a, v IS b``: jFuzzyLogic and
+        fuzzylite apply both) -> one rule per conclusion, same condition and weight: each
+        (rule, conclusion) pair is aggregated on its own, so the meaning is the same."""
+        out: list[tuple[Rule, int | None]] = []
+        for rule, line in self.rules:
+            names = [o for o, _ in rule.consequents]
+            if len(set(names)) == len(names):
+                out.append((rule, line))
+                continue
+            where = f"line {line}" if line is not None else "a rule"
+            self.notes.append(f"{where}: an output concluded twice in one rule: read as "
+                              f"{len(names)} rules with the same condition (each conclusion "
+                              "applies, as in the writing tool)")  # fmt: skip
+            for pair in rule.consequents:
+                out.append((dataclasses.replace(rule, consequents=(pair,)), line))
+        self.rules = out
+
     def build(self) -> RuleBase:
         """The validated rule base; validation errors name the source file and line."""
         locations: dict[str, int] = {}
@@ -385,12 +446,15 @@ class Draft:
                     )
                 )
             variables[section] = tuple(out)
+        self.split_repeated_outputs()
         rules = []
         for k, (rule, line) in enumerate(self.rules):
             label = f"rules.list[{k}]"
             if line is not None:
                 locations[label] = line
-            rules.append(Rule(rule.antecedent, rule.consequents, rule.weight, label))
+            rules.append(
+                Rule(rule.antecedent, rule.consequents, rule.weight, label, stage=rule.stage)
+            )
         if self.rules and self.rules[0][1] is not None:
             locations["rules"] = self.rules[0][1]
         rb = RuleBase(
@@ -443,7 +507,8 @@ FL_KINDS: dict[str, tuple[str, tuple[str, ...]]] = {
 }
 #: fuzzytune kind -> fuzzylite class (the inverse of FL_KINDS).
 KIND_TO_FL = {kind: cls for cls, (kind, _) in FL_KINDS.items()}
-KIND_TO_FL.update({"pwl": "Discrete", "constant": "Constant", "linear": "Linear"})
+KIND_TO_FL.update({"pwl": "Discrete", "constant": "Constant", "linear": "Linear",
+                   "function": "Function"})  # fmt: skip
 #: fuzzylite classes that exist but have no fuzzytune kind (refused by name).
 FL_UNMAPPED = ("Constant", "Function", "Linear")
 #: fuzzylite hedges (a word after ``is``); only ``not`` has a fuzzytune meaning.

@@ -58,6 +58,7 @@ from fuzzytune.formats._interchange import (
     check_methods,
     fl_term,
     fmt,
+    hedged_term,
     identifier,
     parse_file,
     parse_number,
@@ -69,6 +70,8 @@ from fuzzytune.formats._interchange import (
     write_expr,
     write_file,
 )
+from fuzzytune.formats._locks import output_lock_range
+from fuzzytune.rulebase.chain import assign_stages, in_stage_order, unfed_output
 from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, Rule, RuleBase, Term
 
 __all__ = ["InterchangeError", "load_fcl", "loads_fcl", "dumps_fcl", "save_fcl", "fcl_to_toml"]
@@ -90,6 +93,9 @@ _JFL_OR = {"BSUM": "bounded_sum", "DMAX": "drastic_sum", "NIPMAX": "nilpotent_ma
 _CONJ = _AND | _FL_AND | _JFL_AND
 _DISJ = _OR | _FL_OR | _JFL_OR
 _ACCU = {"MAX": "max", "ASUM": "probor", "PROBOR": "probor", "SUM": "sum"}
+#: fuzzylite's FCL writes its other S-norms as ACCU (jFuzzyLogic's BSUM is the same bounded
+#: sum; its NSUM is not read: fuzzylite's names are read only in fuzzylite's FCL)
+_FL_ACCU = {k: v for k, v in _FL_OR.items()}
 _METHOD = {"COG": "centroid", "COA": "bisector", "MM": "mom", "LM": "som", "RM": "lom"}
 #: jFuzzyLogic pairs AND and OR (RuleBlock.fclTree): the last of them given sets both
 _JFL_PAIR = {("AND", "MIN"): ("min", "max"), ("AND", "PROD"): ("prod", "probor"),
@@ -313,12 +319,14 @@ class _Reader:
         var.range, var.range_line = (lo, hi), tok.line
         self.ranged.add(low)
 
-    def variable(self, what: str, kind: str) -> tuple[str, DraftVariable, int]:
+    def variable(
+        self, what: str, kind: str, *, or_output: bool = False
+    ) -> tuple[str, DraftVariable, int]:
         tok = self.name(what)
         low = tok.text.lower()
         if low not in self.vars:
             self.fail(tok.line, f"{tok.text!r} is not declared in VAR_INPUT/VAR_OUTPUT")
-        if self.kind[low] != kind:
+        if self.kind[low] != kind and not (or_output and self.kind[low] == "output"):
             self.fail(tok.line, f"{tok.text!r} is an {self.kind[low]} variable, expected {kind}")
         return low, self.vars[low], tok.line
 
@@ -350,6 +358,13 @@ class _Reader:
                         self.jfl_signs.append("METHOD : COGF")
                 elif m.up in _METHOD:
                     method = _METHOD[m.up]
+                    if m.up == "MM":
+                        self.notes.append(
+                            f"{var.name}: METHOD : MM is the mean of every maximum here (MATLAB's "
+                            "mom, pyfuzzylite 8); fuzzylite 5/6 (C++) average the first maximal "
+                            "plateau only, so they differ where the aggregated set has two "
+                            "separate maximal plateaus"
+                        )
                 else:
                     self.fail(m.line, f"METHOD : {m.text} (expected one of "
                               f"{', '.join(_METHOD)}, COGS, COGF; fuzzylite's COGSS)")  # fmt: skip
@@ -397,6 +412,11 @@ class _Reader:
     def accu(self) -> str:
         self.take(":", "':' after ACCU")
         a = self.take(what="an accumulation method")
+        jfl_names = ("BSUM", "NSUM")  # jFuzzyLogic's too: read as fuzzylite's in its FCL only
+        if a.up in _FL_ACCU and (a.up not in jfl_names or self.dialect.startswith("fuzzylite")):
+            self.accu_given = True
+            self.take(";", "';'")
+            return _FL_ACCU[a.up]
         if a.up not in _ACCU:
             self.fail(
                 a.line,
@@ -476,7 +496,7 @@ class _Reader:
             if key in ("AND", "OR", "ACT"):
                 self.take(":", f"':' after {tok.text}")
                 m = self.take(what="an operator")
-                table = _AND if key == "ACT" else _DISJ if key == "OR" else _CONJ
+                table = (_AND | _FL_AND) if key == "ACT" else _DISJ if key == "OR" else _CONJ
                 if m.up not in table:
                     self.fail(m.line, f"{tok.text} : {m.text} has no fuzzytune equivalent "
                               f"(expected one of {', '.join(table)})")  # fmt: skip
@@ -633,6 +653,12 @@ class _Reader:
             if method == "cogss":
                 self.fail(var.line, f"output {var.name!r}: METHOD : COGSS (fuzzylite's "
                           "WeightedSum) needs Constant/Linear terms")  # fmt: skip
+            if fuzzylite and method == "cogs" and kinds:
+                where = var.method_lines.get("defuzzification") or var.line
+                self.fail(where, f"output {var.name!r}: fuzzylite's METHOD : COGS "
+                          "(WeightedAverage) over membership-function terms is its Tsukamoto "
+                          "(each rule's value is its term's inverse at the rule's degree); "
+                          "fuzzytune has no Tsukamoto outputs")  # fmt: skip
             if method is None:
                 var.methods["defuzzification"] = method = "centroid"
                 self.notes.append(f"{var.name}: no METHOD: {tool}'s default COG (centroid)")
@@ -734,12 +760,20 @@ class _Reader:
             rule, was_mixed = self.rule(semicolon, left_to_right)
             mixed += was_mixed
             self.draft.rules.append((rule, line))
+        self.chain_stages()
         if mixed:
             self.notes.append(
                 f"{mixed} rules mix AND and OR without parentheses: read left to right, as "
                 "jFuzzyLogic's grammar does (condition : subcondition ((AND|OR) subcondition)*)"
             )
         self.check_cogf()
+        for dv in self.draft.outputs:
+            if dv.name.lower() in self.locked:  # LOCK : RANGE on an output (fuzzylite's FCL)
+                dm = self.draft.methods.get("defuzzification")
+                method = dv.methods.get("defuzzification", dm)
+                tool = self.dialect or "the tool"
+                note = output_lock_range(dv, self.draft.inputs, method, self.source, dv.line, tool)
+                self.notes.append(note)
         unclipped = [v.name for low, v in self.vars.items()
                      if self.kind[low] == "input" and low not in self.locked]  # fmt: skip
         if unclipped and self.dialect != "fuzzytune":
@@ -751,6 +785,26 @@ class _Reader:
                 "agree"
             )
         return self.draft.build()
+
+    def chain_stages(self) -> None:
+        """Rules that test outputs: the tools that write them (fuzzylite) fire a block's
+        rules in order, each seeing the rules before it; the stages say the same."""
+        rules = [r for r, _ in self.draft.rules]
+        outputs = [v.name for v in self.draft.outputs]
+        unfed = unfed_output(rules, outputs)
+        if unfed is not None:
+            k, name = unfed
+            self.fail(self.draft.rules[k][1], f"{name!r} is an output variable, expected input "
+                      "(or an output that a rule before this one concludes: a chained "
+                      "system)")  # fmt: skip
+        staged = assign_stages(rules, outputs)
+        if staged != rules:
+            self.draft.rules = [(r, no) for r, (_, no) in zip(staged, self.draft.rules)]
+            self.notes.append(
+                f"rules test outputs (a chained system): {self.dialect or 'the tool'} fires "
+                "them in order, each seeing the degrees the rules before it gave; read as "
+                f"{staged[-1].stage + 1} stages (rules.list stage = N) with the same meaning"
+            )
 
     def check_cogf(self) -> None:
         """COGF (jFuzzyLogic) accumulates the rules' degrees per function value: the same
@@ -1019,7 +1073,8 @@ class _Reader:
             return Not(Is(var, term)) if neg else Is(var, term)
 
         def proposition(kind: str) -> tuple[str, str, bool]:
-            low, var, _ = self.variable(f"an {kind} variable", kind)
+            # a condition may test an output too (a chained system: fuzzylite's FCL)
+            low, var, _ = self.variable(f"an {kind} variable", kind, or_output=kind == "input")
             self.take("IS", "'IS'")
             neg = False
             tok = self.peek()
@@ -1029,9 +1084,35 @@ class _Reader:
                 self.take()
                 neg = True
             t = self.name("a term")
-            if t.text.lower() in FL_HEDGES and t.text.lower() not in self.terms[low]:
-                self.fail(t.line, f"hedge {t.text!r} has no fuzzytune meaning")
+            hedges: list[str] = []  # fuzzylite's FCL writes its hedges as in FLL
+            while t.text.lower() in FL_HEDGES and t.text.lower() not in self.terms[low]:
+                if kind == "output":
+                    self.fail(t.line, f"hedge {t.text!r} on a conclusion: fuzzylite applies it "
+                              "to the rule's degree for that output only; fuzzytune has no "
+                              "such rule form")  # fmt: skip
+                if self.kind[low] == "output":
+                    self.fail(t.line, f"hedges on output {var.name!r} in a condition are not "
+                              "read")  # fmt: skip
+                hedges.append(t.text.lower())
+                if hedges[-1] == "any":
+                    break
+                t = self.name("a term")
+            if hedges:
+                name = t.text.lower() if hedges[-1] != "any" else ""
+                if name and name not in self.terms[low]:
+                    self.fail(t.line, f"{t.text!r} is not a term of {var.name!r}")
+                base = self.terms[low][name] if name else ""
+                lead = 0  # leading nots are fuzzytune's not
+                while lead < len(hedges) and hedges[lead] == "not":
+                    lead += 1
+                if lead == len(hedges):
+                    return var.name, base, neg ^ (lead % 2 == 1)
+                derived = hedged_term(var, base, hedges[lead:], self.notes, t.line)
+                return var.name, derived, neg ^ (lead % 2 == 1)
             if t.text.lower() not in self.terms[low]:
+                if kind == "input" and self.kind[low] == "output":  # not a chained rule
+                    self.fail(t.line, f"{var.name!r} is an output variable, expected input "
+                              f"({t.text!r} is not one of its terms either)")  # fmt: skip
                 self.fail(t.line, f"{t.text!r} is not a term of {var.name!r}")
             return var.name, self.terms[low][t.text.lower()], neg
 
@@ -1365,7 +1446,8 @@ def dumps_fcl(rb: RuleBase, *, approximate_terms: float | None = None) -> str:
         f"    ACT : {_INV_AND[m.implication]};",
         f"    ACCU : {accu[agg]};",
     ]
-    for k, rule in enumerate(rb.rules, start=1):
+    # a chained rule base in stage order: readers fire the rules in order (exact: rulebase.chain)
+    for k, rule in enumerate(in_stage_order(rb.rules, [r.stage for r in rb.rules]), start=1):
         expr = push_negations(rule.antecedent, m.and_, m.or_, src, rule.label or f"rule {k}")
         then = ", ".join(f"{o} IS {t}" for o, t in rule.consequents)
         text = f"    RULE {k} : IF {write_expr(expr, _WORDS)} THEN {then}"

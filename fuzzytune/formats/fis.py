@@ -48,6 +48,7 @@ from fuzzytune.formats._interchange import (
     fl_term,
     flat_connective,
     fmt,
+    hedged_term,
     identifier,
     parse_file,
     parse_number,
@@ -59,10 +60,11 @@ from fuzzytune.formats._interchange import (
     to_toml,
     write_file,
 )
-from fuzzytune.rulebase.mf_kinds import MF_KINDS
+from fuzzytune.rulebase.mf_kinds import MF_KINDS, formula_problems
 from fuzzytune.rulebase.model import AND_METHODS as MODEL_AND_METHODS
+from fuzzytune.rulebase.model import IMPLICATION_METHODS as MODEL_IMPLICATION_METHODS
+from fuzzytune.rulebase.model import NORM_AGGREGATIONS, And, Is, Not, Or, Rule, RuleBase, Term
 from fuzzytune.rulebase.model import OR_METHODS as MODEL_OR_METHODS
-from fuzzytune.rulebase.model import And, Is, Not, Or, Rule, RuleBase, Term
 
 __all__ = [
     "InterchangeError",
@@ -98,14 +100,16 @@ _FL_MF = {"rampmf": "Ramp", "rectmf": "Rectangle", "binarymf": "Binary", "concav
 #: parameters in fuzzylite's order (pyfuzzylite ``term.py``), Binary's direction as inf/-inf
 _KIND_TO_FL_MF = {"binary": "binarymf", "concave": "concavemf", "cosine": "cosinemf",
                   "spike": "spikemf"}  # fmt: skip
-_FL_UNMAPPED_MF = ("function",)
+_FL_UNMAPPED_MF: tuple[str, ...] = ()  # fuzzylite's 'function' is read (kind function)
 #: MATLAB's, then fuzzylite's norms under the names its FIS exporter writes (spec.norms)
 AND_METHODS = MODEL_AND_METHODS
 OR_METHODS = MODEL_OR_METHODS
-IMP_METHODS = ("min", "prod")
-AGG_METHODS = ("max", "sum", "probor")
+IMP_METHODS = MODEL_IMPLICATION_METHODS
+AGG_METHODS = ("max", "sum", "probor", *NORM_AGGREGATIONS)
 DEFUZZ_METHODS = ("centroid", "bisector", "mom", "som", "lom")
 SUGENO_DEFUZZ = ("wtaver", "wtsum")
+#: fuzzylite's FisImporter: the fraction of an MF index -> hedges (translateProposition)
+_FIS_HEDGES = {0.05: ("somewhat",), 0.2: ("very",), 0.3: ("extremely",), 0.4: ("very", "very")}
 _SYSTEM_KEYS = (
     "Name",
     "Type",
@@ -130,6 +134,7 @@ _MF_LINE = re.compile(r"MF(\d+)\s*=\s*'([^']*)'\s*:\s*'([^']*)'\s*,\s*\[([^\]]*)
 
 class _Reader:
     def __init__(self, text: str, source: str) -> None:
+        self.hedge_noted = False
         self.text = text
         self.source = source
         self.draft = Draft(source, "MATLAB FIS")
@@ -220,6 +225,15 @@ class _Reader:
 
     def check_type(self, value: str, no: int) -> None:
         kind = self.string(value, no, "Type").lower()
+        if kind == "hybrid":  # fuzzylite's FIS exporter: Mamdani and Takagi-Sugeno outputs
+            self.fail(no, f"Type={value.strip()} (fuzzylite): the file gives one DefuzzMethod "
+                      "for all outputs, so how its Takagi-Sugeno outputs are weighed (average "
+                      "or sum, grouped or not) is not in it; read the .fll or .fcl "
+                      "instead")  # fmt: skip
+        if kind == "tsukamoto":
+            self.fail(no, f"Type={value.strip()} (fuzzylite): each rule's value is its "
+                      "term's inverse at the rule's degree; fuzzytune has no Tsukamoto "
+                      "outputs")  # fmt: skip
         if kind not in ("mamdani", "sugeno"):
             self.fail(
                 no,
@@ -406,8 +420,23 @@ class _Reader:
             var.terms.append((term, mline))
         return var
 
+    def function_term(self, name: str, body: str, no: int, output: bool) -> Term:
+        """fuzzylite's ``'function',[FORMULA]``: a membership function of x (kind function)."""
+        if output and self.sugeno:
+            self.fail(no, f"MF '{name}': fuzzylite's function (a formula of the inputs) as a "
+                      "Takagi-Sugeno output value is not read: fuzzytune's Sugeno terms are "
+                      "constant or linear")  # fmt: skip
+        text = body.strip()
+        formula = (text[1:-1] if text.startswith("[") and text.endswith("]") else text).strip()
+        problems = formula_problems(formula)
+        if problems:
+            self.fail(no, f"MF '{name}': function: {problems[0][1]}")
+        return Term(name, "function", {}, formula=formula)
+
     def term(self, name: str, mftype: str, body: str, no: int, rng: tuple[float, float],
              output: bool = False) -> Term:  # fmt: skip
+        if mftype == "function":  # fuzzylite's FIS: MF1='f':'function',[FORMULA]
+            return self.function_term(name, body, no, output)
         values = self.vector(body, no, f"MF '{name}'")
         if mftype in _SUGENO_MF:
             if not output or not self.sugeno:
@@ -474,6 +503,33 @@ class _Reader:
         params = dict(zip(names, values))
         return Term(name, kind, {p: params[p] for p in MF_KINDS[kind].params})
 
+    def hedged_index(self, token: str, no: int, output: bool) -> int:
+        """A fractional MF index: fuzzylite's hedges (its FisImporter: .05 somewhat, .2
+        very, .3 extremely, .4 very very; negative = not); the whole part is the index."""
+        try:
+            value = float(token)
+        except ValueError:
+            self.fail(no, f"rule: MF index {token!r} is not a number")
+        frac = round(abs(value) % 1.0, 2)
+        if frac not in _FIS_HEDGES:
+            self.fail(no, f"rule: MF index {token!r}: the fraction {frac:g} is no hedge "
+                      "(fuzzylite reads .05 somewhat, .2 very, .3 extremely, .4 very "
+                      "very)")  # fmt: skip
+        if self.draft.dialect.startswith("Octave"):
+            self.fail(no, f"rule: MF index {token!r}: Octave's fuzzy-logic-toolkit reads the "
+                      "fraction as a power of the degree (mu^(10 f)), which fuzzytune has "
+                      "no term for")  # fmt: skip
+        if output:
+            self.fail(no, f"rule: MF index {token!r} is a hedged conclusion: fuzzylite applies "
+                      "the hedge to the rule's degree for that output only; fuzzytune has no "
+                      "such rule form")  # fmt: skip
+        if not self.hedge_noted:
+            self.hedge_noted = True
+            self.notes.append(f"line {no}: fractional MF indices read as fuzzylite's hedges "
+                              "(.05 somewhat, .2 very, .3 extremely, .4 very very; its "
+                              "FisImporter); MATLAB has no hedges")  # fmt: skip
+        return int(value)
+
     def rule(self, text: str, no: int) -> Rule:
         m = re.fullmatch(r"([-\d\s.,]*)\(\s*([^)]*)\)\s*:\s*(\d+)(?:\.0*)?\s*", text)
         if not m:
@@ -486,24 +542,30 @@ class _Reader:
                 f"rule has {len(indices)} MF indices, expected {n_in} inputs + {n_out} outputs",
             )
         values = []
-        for token in indices:
+        hedges: list[tuple[str, ...]] = []
+        for k, token in enumerate(indices):
             # fuzzylite 6 writes indices as decimals (1.000): whole numbers all the same
             m_idx = re.fullmatch(r"(-?\d+)(?:\.0*)?", token)
             if not m_idx:
-                self.fail(no, f"rule: MF index {token!r} is not a whole number (hedges "
-                          "written as fractions are not supported)")  # fmt: skip
+                values.append(self.hedged_index(token, no, output=k >= n_in))
+                hedges.append(_FIS_HEDGES[round(abs(float(token)) % 1.0, 2)])
+                continue
             values.append(int(m_idx.group(1)))
+            hedges.append(())
         weight = parse_number(m.group(2), self.source, no, "rule weight")
         connection = int(float(m.group(3)))
         if connection not in (1, 2):
             self.fail(no, f"rule: connection {connection} (expected 1 = AND, 2 = OR)")
         atoms = []
-        for var, index in zip(self.draft.inputs, values[:n_in]):
+        for j, (var, index) in enumerate(zip(self.draft.inputs, values[:n_in])):
             if index == 0:
                 continue
             if abs(index) > len(var.terms):
                 self.fail(no, f"rule: {var.name} has {len(var.terms)} MFs, got index {index}")
-            atom = Is(var.name, var.terms[abs(index) - 1][0].name)
+            term = var.terms[abs(index) - 1][0].name
+            if hedges[j]:  # fuzzylite: 'not' outermost, then the hedges (hedged_index)
+                term = hedged_term(var, term, hedges[j], self.notes, no)
+            atom = Is(var.name, term)
             atoms.append(Not(atom) if index < 0 else atom)
         if not atoms:
             self.fail(no, "rule tests no input (every input index is 0)")
@@ -590,6 +652,9 @@ def dumps_fis(rb: RuleBase) -> str:
     ``out_of_range = "error"``).
     """
     src = simple_name(rb.source or rb.name)
+    if rb.chained:
+        refuse(src, None, "rules of stage 1 or later test outputs (a chained system); FIS rules "
+               "test inputs only (fuzzylite's own .fis loses such conditions)")  # fmt: skip
     m = rb.methods
     kinds = {t.kind for v in rb.outputs for t in v.terms}
     sugeno = (

@@ -39,6 +39,8 @@ import os
 import re
 from typing import NoReturn
 
+import numpy as np
+
 from fuzzytune.formats._interchange import (
     FL_HEDGES,
     FL_KINDS,
@@ -54,6 +56,7 @@ from fuzzytune.formats._interchange import (
     check_nesting,
     fl_term,
     fmt,
+    hedged_term,
     identifier,
     parse_file,
     parse_number,
@@ -64,6 +67,10 @@ from fuzzytune.formats._interchange import (
     to_toml,
     write_expr,
 )
+from fuzzytune.formats._locks import output_lock_range
+from fuzzytune.rulebase.chain import assign_stages, in_stage_order, unfed_output
+from fuzzytune.rulebase.expression import parse_formula
+from fuzzytune.rulebase.mf_kinds import formula_problems, formula_values
 from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, Rule, RuleBase, Term
 
 __all__ = [
@@ -84,7 +91,7 @@ TNORMS = {"Minimum": "min", "AlgebraicProduct": "prod"}
 #: fuzzylite S-norm class -> fuzzytune or method.
 SNORMS = {"Maximum": "max", "AlgebraicSum": "probor"}
 #: fuzzylite's other T-norms / S-norms -> fuzzytune and / or (formulas: fuzzytune.rulebase.norms);
-#: conjunction and disjunction only (the implication stays Minimum / AlgebraicProduct)
+#: the T-norms are implications too, the S-norms aggregations (the engine samples those)
 CONJUNCTIONS = TNORMS | {
     "BoundedDifference": "bounded_difference",
     "DrasticProduct": "drastic_product",
@@ -101,7 +108,9 @@ DISJUNCTIONS = SNORMS | {
     "NormalizedSum": "normalized_sum",
 }
 #: fuzzylite aggregation S-norm -> fuzzytune aggregation (``Minimum`` refused: see module doc).
-AGGREGATIONS = {"Maximum": "max", "AlgebraicSum": "probor", "UnboundedSum": "sum"}
+AGGREGATIONS = {"Maximum": "max", "AlgebraicSum": "probor", "UnboundedSum": "sum"} | {
+    k: v for k, v in DISJUNCTIONS.items() if k not in SNORMS
+}
 #: fuzzylite defuzzifier -> fuzzytune defuzzification.
 DEFUZZIFIERS = {
     "Centroid": "centroid",
@@ -166,6 +175,8 @@ class _Reader:
         self.text = text
         self.sugeno_outputs: dict[str, int] = {}  # output -> line of its WeightedAverage/Sum
         self.grouped: dict[str, tuple[str, int]] = {}  # TS output -> its aggregation
+        self.formulas: dict[int, str] = {}  # line -> the formula of a Function term there
+        self.locked_outputs: dict[str, int] = {}  # output -> line of its lock-range: true
         m = re.search(r"fuzzylite\s*([\d.]*\d)", text[:400])
         if m:
             self.dialect = f"fuzzylite {m.group(1)}"
@@ -240,6 +251,8 @@ class _Reader:
                 if len(values) != 1:
                     self.fail(no, f"term {fl_name!r}: Constant takes 1 parameter")
                 term = Term(tname, "constant", {"value": values[0]})
+            elif cls == "Function":
+                term = self.function_term(fl_name, tname, var, no)
             elif cls == "Linear":
                 self.linear_terms.append((var, len(var.terms), tname, values, no))
                 term = Term(tname, "constant", {"value": 0.0})  # replaced in finish()
@@ -251,6 +264,15 @@ class _Reader:
             if "defuzzifier" not in self.var_keys:
                 self.fail(var.line, f"output {var.name!r} has no 'defuzzifier:'")
             sugeno = var.name in self.sugeno_outputs
+            weighted_mfs = [t.name for t, _ in var.terms if t.kind not in ("constant", "linear")]
+            if sugeno and weighted_mfs:
+                # fuzzylite's Automatic weighted defuzzifier over membership functions is
+                # Tsukamoto: a rule's value is the inverse of its (monotonic) term at its degree
+                self.fail(self.sugeno_outputs[var.name], f"output {var.name!r}: a weighted "
+                          f"defuzzifier over membership-function terms ({weighted_mfs[0]!r} "
+                          "...) is fuzzylite's Tsukamoto (each rule's value is its term's "
+                          "inverse at the rule's degree); fuzzytune has no Tsukamoto "
+                          "outputs")  # fmt: skip
             no_agg = var.methods.pop("_no_aggregation", None)
             if sugeno and "aggregation" in var.methods:
                 agg_line = var.method_lines.pop("aggregation") or var.line or 0
@@ -260,6 +282,28 @@ class _Reader:
                           "but the defuzzifier is not WeightedAverage/WeightedSum")  # fmt: skip
             elif not sugeno and "aggregation" not in var.methods:
                 self.fail(var.line, f"output {var.name!r} has no 'aggregation:'")
+
+    def function_term(self, fl_name: str, tname: str, var: DraftVariable, no: int) -> Term:
+        """fuzzylite ``Function FORMULA`` as a membership function of x (kind ``function``)."""
+        where = f"term {fl_name!r}: Function"
+        if self.block == "OutputVariable" and var.name in self.sugeno_outputs:
+            self.fail(no, f"{where} as a Takagi-Sugeno output value (a formula of the inputs) "
+                      "is not read: fuzzytune's Sugeno terms are constant or linear")  # fmt: skip
+        formula = self.formulas[no]
+        problems = formula_problems(formula)
+        if problems:
+            self.fail(no, f"{where}: {problems[0][1]}")
+        lo, hi = var.range
+        if lo < hi:
+            with np.errstate(all="ignore"):
+                y = formula_values(formula, np.linspace(lo, hi, 1001), clip=False)
+            if ((y < 0.0) | (y > 1.0)).any():
+                self.notes.append(
+                    f"term {fl_name!r} of {var.name}: its formula takes values from "
+                    f"{fmt(float(np.nanmin(y)))} to {fmt(float(np.nanmax(y)))} on the range; "
+                    "fuzzytune clips memberships to [0, 1], fuzzylite uses them as they are"
+                )
+        return Term(tname, "function", {}, formula=formula)
 
     def boolean(self, value: str, no: int, key: str) -> bool:
         if value not in ("true", "false"):
@@ -295,15 +339,17 @@ class _Reader:
             if self.block == "InputVariable" and self.boolean(value, no, key):
                 if var.name in self.unclipped:
                     self.unclipped.remove(var.name)
-            else:
-                self.boolean(value, no, key)
+            elif self.boolean(value, no, key):  # an output's clip: fuzzytune.formats._locks
+                self.locked_outputs[var.name] = no
         elif key == "term":
             parts = value.split()
             if len(parts) < 2:
                 self.fail(no, f"term: expected 'NAME Class PARAMETERS...', got {value!r}")
             if parts[1] == "Function":
-                self.fail(no, f"term {parts[0]!r}: fuzzylite Function terms (formulas) have no "
-                          "fuzzytune kind; Constant and Linear are read")  # fmt: skip
+                text = value.split(None, 2)[2] if len(parts) > 2 else ""
+                self.formulas[no] = text.strip()
+                self.pending_terms.append((parts[0], parts[1], [], no))
+                return
             if parts[1] in ("Constant", "Linear") and self.block != "OutputVariable":
                 self.fail(no, f"term {parts[0]!r}: {parts[1]} is a Takagi-Sugeno output term")
             check_count(self.source, no, "terms in one variable", len(self.pending_terms) + 1,
@@ -351,6 +397,13 @@ class _Reader:
             if len(parts) == 2:
                 resolution = int(parts[1])
             var.set_method("defuzzification", DEFUZZIFIERS[name], no, self.source)
+            if name == "MeanOfMaximum":
+                self.notes.append(
+                    f"{var.name}: MeanOfMaximum is the mean of every maximum here and in "
+                    "pyfuzzylite 8 (MATLAB's mom); fuzzylite 5/6 (C++) average the first "
+                    "maximal plateau only, so they differ where the aggregated set has two "
+                    "separate maximal plateaus"
+                )
             # fuzzylite integrates on N midpoints, step (high - low) / N; fuzzytune samples
             # N + 1 points with the same step where it samples (docs/interchange.md).
             var.set_method("resolution", resolution + 1, no, self.source)
@@ -372,7 +425,7 @@ class _Reader:
             if not self.boolean(value, no, key):
                 self.fail(no, "enabled: false (a disabled rule block) is not expressible")
         elif key in ("conjunction", "disjunction", "implication"):
-            table = {"disjunction": DISJUNCTIONS, "conjunction": CONJUNCTIONS}.get(key, TNORMS)
+            table = DISJUNCTIONS if key == "disjunction" else CONJUNCTIONS
             if value in ("", "none"):
                 self.block_norms[key] = "none"
                 return
@@ -381,9 +434,9 @@ class _Reader:
             attr = {"conjunction": "and_", "disjunction": "or_", "implication": "implication"}
             self.block_norms[key] = table[value]
             self.draft.set_method(attr[key], table[value], no)
-        elif key == "activation" and value in TNORMS:
+        elif key == "activation" and value in CONJUNCTIONS:
             # fuzzylite 5 (QtFuzzyLite 1) called the implication T-norm "activation"
-            self.draft.set_method("implication", TNORMS[value], no)
+            self.draft.set_method("implication", CONJUNCTIONS[value], no)
             self.notes.append(f"line {no}: fuzzylite 5 'activation: {value}' read as implication")
         elif key == "activation":
             if value not in ("", "none", "General"):
@@ -416,6 +469,7 @@ class _Reader:
             self.notes.append("no implication: a Takagi-Sugeno system does not use one")
         for text, no in self.rule_lines:
             self.draft.rules.append((self.rule(text, no), no))
+        self.chain_stages()
         for name, (agg, line) in self.grouped.items():
             # fuzzylite's weighted defuzzifiers group a term's activations by the aggregation
             # when one is set; fuzzytune weighs every rule (none): equal when each term is
@@ -433,6 +487,15 @@ class _Reader:
             self.notes.append(f"{name}: aggregation {agg!r} of a weighted defuzzifier has no "
                               "effect here (each term is concluded by one rule at "
                               "most)")  # fmt: skip
+        for dv in self.draft.outputs:
+            if dv.name in self.locked_outputs:
+                dm = self.draft.methods.get("defuzzification")
+                method = dv.methods.get("defuzzification", dm)
+                no = self.locked_outputs[dv.name]
+                note = output_lock_range(
+                    dv, self.draft.inputs, method, self.source, no, "fuzzylite"
+                )
+                self.notes.append(note)
         self.draft.dialect = self.dialect
         if self.unclipped:
             self.notes.append(
@@ -441,6 +504,26 @@ class _Reader:
                 "(out_of_range = clip)"
             )
         return self.draft.build()
+
+    def chain_stages(self) -> None:
+        """Rules that test outputs: fuzzylite fires a block's rules in order, each seeing the
+        rules before it; the stages say the same (fuzzytune.rulebase.chain)."""
+        rules = [r for r, _ in self.draft.rules]
+        outputs = [v.name for v in self.draft.outputs]
+        unfed = unfed_output(rules, outputs)
+        if unfed is not None:
+            k, name = unfed
+            self.fail(self.draft.rules[k][1], f"rule: {name!r} is an output; expected an input "
+                      "variable (or an output that a rule before this one concludes: a chained "
+                      "system)")  # fmt: skip
+        staged = assign_stages(rules, outputs)
+        if staged != rules:
+            self.draft.rules = [(r, no) for r, (_, no) in zip(staged, self.draft.rules)]
+            self.notes.append(
+                f"rules test outputs (a chained system): fuzzylite fires them in order, each "
+                f"seeing the degrees the rules before it gave; read as {staged[-1].stage + 1} "
+                "stages (rules.list stage = N) with the same meaning"
+            )
 
     def rule(self, text: str, no: int) -> Rule:
         if _DEEP.search(text):  # cheap, before tokenising; check_nesting is the exact test
@@ -467,23 +550,41 @@ class _Reader:
             fl_var = take(what="a variable")
             var = self.names.get(fl_var)
             kinds = self.draft.inputs if pool == "input" else self.draft.outputs
+            if pool == "input":  # a condition may test an output too (a chained system)
+                kinds = self.draft.inputs + self.draft.outputs
             if var is None or var not in {v.name for v in kinds}:
                 other = "an output" if pool == "input" else "an input"
                 why = f"is {other}" if var is not None else "is not declared"
                 self.fail(no, f"rule: {fl_var!r} {why}; expected an {pool} variable")
             take("is", f" after {fl_var!r}")
-            negations = 0
-            while peek() in FL_HEDGES:
-                hedge = take()
-                if hedge != "not":
-                    self.fail(no, f"rule: hedge {hedge!r} has no fuzzytune meaning (only 'not')")
-                if pool == "output":
+            hedges: list[str] = []
+            while peek() in FL_HEDGES and not (hedges and hedges[-1] == "any"):
+                hedges.append(take())
+            if pool == "output" and hedges:
+                if hedges[0] == "not":
                     self.fail(no, "rule: a negated consequent ('then y is not t') is refused")
+                self.fail(no, f"rule: hedge {hedges[0]!r} on a conclusion ('then {fl_var} is "
+                          f"{' '.join(hedges)} ...'): fuzzylite applies it to the rule's "
+                          "degree for that output only; fuzzytune has no such rule "
+                          "form")  # fmt: skip
+            # leading nots are fuzzytune's not (the outermost hedges); the rest is a term
+            negations = 0
+            while hedges and hedges[0] == "not":
+                hedges.pop(0)
                 negations += 1
+            dv = next((d for d in self.draft.inputs if d.name == var), None)
+            if hedges and hedges[-1] == "any":
+                assert dv is not None  # 'any' is read on inputs only (pool input)
+                return var, hedged_term(dv, "", hedges, self.notes, no), negations
             fl_term_name = take(what=f"a term of {fl_var!r}")
             term = self.term_names.get((var, fl_term_name))
             if term is None:
                 self.fail(no, f"rule: {fl_term_name!r} is not a term of {fl_var!r}")
+            if hedges:
+                if dv is None:  # a hedged output in a condition (a chained system)
+                    self.fail(no, f"rule: hedges on output {fl_var!r} in a condition are "
+                              "not read")  # fmt: skip
+                term = hedged_term(dv, term, hedges, self.notes, no)
             return var, term, negations
 
         def primary() -> Expr:
@@ -598,11 +699,16 @@ def dumps_fll(rb: RuleBase) -> str:
                    f"written as FLL (FLL expresses {', '.join(_INV_AGG)}; "
                    "docs/interchange.md)")  # fmt: skip
     check_methods(rb, {"out_of_range": ("clip",)}, "FLL")
+    if "x" in rb.input_names + rb.output_names and any(
+        t.kind == "function" for v in rb.inputs + rb.outputs for t in v.terms
+    ):
+        refuse(src, None, "a variable named 'x' with function terms: fuzzylite reserves x for "
+               "the point a Function is evaluated at; rename the variable")  # fmt: skip
     for var in rb.inputs + rb.outputs:
         for term in var.terms:
             if term.name in FL_HEDGES or term.name in ("if", "then", "with"):
                 refuse(src, None, f"term {var.name}.{term.name}: fuzzylite reads it as a hedge")
-            if term.kind not in KIND_TO_FL:
+            if term.kind not in KIND_TO_FL and term.kind != "hedge":
                 refuse(src, None, f"term {var.name}.{term.name}: fuzzylite has no {term.kind} "
                        "term")  # fmt: skip
     m = rb.methods
@@ -652,9 +758,9 @@ def dumps_fll(rb: RuleBase) -> str:
         f"  implication: {_INV_T[m.implication]}",
         "  activation: General",
     ]
-    for rule in rb.rules:
+    for rule in in_stage_order(rb.rules, [r.stage for r in rb.rules]):
         where = rule.label or "a rule"
-        expr = push_negations(rule.antecedent, m.and_, m.or_, src, where)
+        expr = _hedges_spelled(rb, push_negations(rule.antecedent, m.and_, m.or_, src, where))
         then = " and ".join(f"{o} is {t}" for o, t in rule.consequents)
         text = f"  rule: if {write_expr(expr, _WORDS)} then {then}"
         if rule.weight != 1.0:
@@ -663,9 +769,26 @@ def dumps_fll(rb: RuleBase) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _hedges_spelled(rb: RuleBase, expr: Expr) -> Expr:
+    """``x is h`` with ``h`` a hedge term -> ``x is very extremely base`` (fuzzylite's words;
+    hedge terms are not declared in FLL)."""
+    if isinstance(expr, Is):
+        var = next((v for v in rb.inputs if v.name == expr.variable), None)
+        if var is not None and expr.term in var.term_names:
+            t = var.term(expr.term)
+            if t.kind == "hedge" and t.base is not None:
+                return Is(expr.variable, f"{' '.join(t.hedges)} {t.base.name}")
+        return expr
+    if isinstance(expr, Not):
+        return Not(_hedges_spelled(rb, expr.expr))
+    return type(expr)(tuple(_hedges_spelled(rb, i) for i in expr.items))
+
+
 def _terms(terms: tuple) -> list[str]:
     out = []
     for term in terms:
+        if term.kind == "hedge":
+            continue  # written in the rules as fuzzylite hedges (_hedges_spelled)
         cls = KIND_TO_FL[term.kind]
         if term.kind == "pwl":
             values = " ".join(f"{fmt(x)} {fmt(y)}" for x, y in term.points)
@@ -673,6 +796,8 @@ def _terms(terms: tuple) -> list[str]:
             values = " ".join(fmt(c) for c in term.coefficients)
         elif term.kind == "constant":
             values = fmt(term.params["value"])
+        elif term.kind == "function":  # fuzzylite's spelling of a unary minus is .-
+            values = parse_formula(term.formula).fuzzylite_text()
         elif term.kind == "binary":  # fuzzylite compares the direction with the start
             side = "inf" if term.params["direction"] > 0 else "-inf"
             values = f"{fmt(term.params['start'])} {side}"

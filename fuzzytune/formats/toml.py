@@ -40,6 +40,7 @@ way the result is re-read and must give back the identical rule base.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import logging
 import math
@@ -105,7 +106,7 @@ METHOD_KEYS = {
 VARIABLE_KEYS = ("range", "unit", "description", "terms")
 OUTPUT_KEYS = (*VARIABLE_KEYS, "default", *OUTPUT_METHOD_KEYS)
 TABLE_KEYS = ("output", "rows", "columns", "header", "cells", "weight", "none")
-LIST_ITEM_KEYS = ("rule", "weight")
+LIST_ITEM_KEYS = ("rule", "weight", "stage")
 RULES_KEYS = ("table", "list")
 #: Default cell text meaning "no rule here" in a rule table.
 NO_RULE_MARKER = "-"
@@ -299,7 +300,42 @@ class _Reader:
             tt = self.table(table["terms"], f"{path}.terms")
             for tname, tvalue in (tt or {}).items():
                 terms.append(self.term(tname, tvalue, f"{path}.terms.{tname}"))
+            terms = self.hedge_bases(terms, path)
         return Variable(name, rng, unit, tuple(terms), description, default, **overrides)
+
+    def hedge_bases(self, terms: list[Term], path: str) -> list[Term]:
+        """A hedge term's ``of`` (read as a placeholder base) -> that term of the variable."""
+        by_name = {t.name: t for t in terms}
+        out = []
+        for t in terms:
+            if t.kind == "hedge" and t.base is not None:
+                base = by_name.get(t.base.name)
+                if base is None or base.kind == "hedge":
+                    what = "is a hedge term" if base is not None else "is not a term of it"
+                    self.issue(f"{path}.terms.{t.name}.of", f"'{t.base.name}' {what}; "
+                               "expected a membership-function term of the same "
+                               "variable")  # fmt: skip
+                    t = t.replace(base=None)
+                else:
+                    t = t.replace(base=base)
+            out.append(t)
+        return out
+
+    def hedge_fields(self, table: Mapping[str, Any], path: str) -> tuple[tuple[str, ...], Term]:
+        """A hedge term's ``hedges = ["very", ...]`` and ``of = "term"`` (resolved later)."""
+        raw = table.get("hedges")
+        hedges: list[str] = []
+        if not isinstance(raw, list) or not all(isinstance(h, str) for h in raw):
+            self.issue(f"{path}.hedges", "expected an array of hedge names (very, somewhat, "
+                       f"extremely, seldom, any, not), got {_type_name(raw)}")  # fmt: skip
+        else:
+            hedges = list(raw)
+        of = table.get("of")
+        if not isinstance(of, str):
+            self.issue(f"{path}.of", "expected the name of the hedged term of this variable, "
+                       f"got {_type_name(of)}")  # fmt: skip
+            of = ""
+        return tuple(hedges), Term(of, "", {})
 
     def term(self, name: str, value: object, path: str) -> Term:
         table = self.table(value, path)
@@ -317,11 +353,21 @@ class _Reader:
         params: dict[str, float] = {}
         points: tuple[tuple[float, float], ...] = ()
         coefficients: tuple[float, ...] = ()
+        formula = ""
         for k, v in table.items():
             if k == "kind":
                 continue
+            if kind == "function" and k == "formula":
+                if isinstance(v, str):
+                    formula = v
+                else:
+                    self.issue(f"{path}.formula", f"expected a formula (text), got {_type_name(v)}")
+                    self.bad_paths.add(path)
+                continue
             if kind == "pwl" and k == "points":
                 points = self.points(v, f"{path}.points")
+            elif kind == "hedge" and k in ("hedges", "of"):
+                continue
             elif kind == "linear" and k in ("constant", "coefficients"):
                 continue
             elif known is not None and k not in known and not _is_number(v):
@@ -330,7 +376,10 @@ class _Reader:
                 params[k] = self.number(v, f"{path}.{k}")
         if kind == "linear":
             coefficients = self.coefficients(table, path)
-        return Term(name, kind, params, points, coefficients)
+        if kind == "hedge":
+            hedges, base = self.hedge_fields(table, path)
+            return Term(name, kind, params, hedges=hedges, base=base)
+        return Term(name, kind, params, points, coefficients, formula=formula)
 
     def points(self, value: object, path: str) -> tuple[tuple[float, float], ...]:
         """A pwl ``points = [[x, y], ...]`` array (order and bounds: spec.validate)."""
@@ -432,10 +481,18 @@ class _Reader:
 
     def rule_item(self, item: object, path: str) -> Rule | None:
         weight: float | None = None
+        stage = 0
         if isinstance(item, dict):
             self.unknown_keys(item, LIST_ITEM_KEYS, path)
             if "weight" in item:
                 weight = self.number(item["weight"], f"{path}.weight")
+            if "stage" in item:
+                raw = item["stage"]
+                if isinstance(raw, bool) or not isinstance(raw, int) or not 0 <= raw <= 1000:
+                    self.issue(f"{path}.stage", f"expected a whole number 0..1000 (the "
+                               f"rule's stage in a chained system), got {raw!r}")  # fmt: skip
+                else:
+                    stage = raw
             if "rule" not in item:
                 self.issue(path, "missing key 'rule' (the IF-THEN sentence)")
                 return None
@@ -447,7 +504,8 @@ class _Reader:
             self.issue(text_path, f"expected an IF-THEN sentence, got {_type_name(text)}")
             return None
         try:
-            return parse_rule(text, weight=weight, label=path)
+            rule = parse_rule(text, weight=weight, label=path)
+            return dataclasses.replace(rule, stage=stage) if stage else rule
         except SpecError as err:
             self.issue(text_path, err.issues[0].message)
             return None
@@ -766,6 +824,8 @@ def _term_table(term: Term, input_names: Sequence[str] = ()) -> InlineTable:
         arr = tomlkit.array()
         arr.extend([float(x), float(y)] for x, y in term.points)
         it["points"] = arr
+    if term.kind == "function" or term.formula:
+        it["formula"] = term.formula
     if term.kind == "linear" or term.coefficients:
         names = _coefficient_names(term, input_names)
         it["constant"] = float(term.coefficients[-1])
@@ -773,6 +833,9 @@ def _term_table(term: Term, input_names: Sequence[str] = ()) -> InlineTable:
         for n, c in zip(names, term.coefficients):
             coefs[n] = float(c)
         it["coefficients"] = coefs
+    if term.kind == "hedge":
+        it["hedges"] = list(term.hedges)
+        it["of"] = term.base.name if term.base is not None else ""
     return it
 
 
@@ -819,7 +882,14 @@ def _rules_table(rules: Sequence[Rule]) -> Table:
 
     t = tomlkit.table()
     arr = tomlkit.array()
-    arr.extend(format_rule(r) for r in rules)
+    for r in rules:
+        if r.stage:
+            item = tomlkit.inline_table()
+            item["rule"] = format_rule(r)
+            item["stage"] = r.stage
+            arr.append(item)
+        else:
+            arr.append(format_rule(r))
     arr.multiline(True)
     t["list"] = arr
     return t
@@ -913,6 +983,10 @@ def _update_variables(
                 or set(nt.params) != set(ot.params)
                 or len(nt.points) != len(ot.points)
                 or len(nt.coefficients) != len(ot.coefficients)
+                or nt.formula != ot.formula
+                or nt.hedges != ot.hedges
+                or (nt.base is None) != (ot.base is None)
+                or (nt.base is not None and ot.base is not None and nt.base.name != ot.base.name)
             ):
                 terms[nt.name] = _term_table(nt, input_names)
                 continue
@@ -938,7 +1012,9 @@ def _update_rules(doc: Any, new: Sequence[Rule], old: Sequence[Rule]) -> bool:
     """Update rule cells/sentences in place; False when the rules section must be rewritten."""
     from tomlkit.items import InlineTable, Table
 
-    if len(new) != len(old) or any(n.antecedent != o.antecedent for n, o in zip(new, old)):
+    if len(new) != len(old) or any(
+        n.antecedent != o.antecedent or n.stage != o.stage for n, o in zip(new, old)
+    ):
         return False
     rules = doc["rules"]
     for n, o in zip(new, old):

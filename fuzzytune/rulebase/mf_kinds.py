@@ -9,8 +9,9 @@ and scikit-fuzzy (``skfuzzy.membership``) where those have the shape:
 kind      parameters                  formula
 ========  ==========================  ==========================================================
 gauss     mean, sigma                 exp(-(x - mean)^2 / (2 sigma^2))
-gauss2    mean1, sigma1, mean2,       left half of gauss(mean1, sigma1) for x < mean1, 1 on
-          sigma2                      [mean1, mean2], right half of gauss(mean2, sigma2) above
+gauss2    mean1, sigma1, mean2,       y1 y2: y1 = gauss(mean1, sigma1) for x < mean1, else 1;
+          sigma2                      y2 = gauss(mean2, sigma2) for x > mean2, else 1 (MATLAB
+                                      gauss2mf: 1 on [mean1, mean2]; top < 1 if mean1 > mean2)
 trap      a, b, c, d                  0 below a, rises linearly to 1 at b, 1 to c, falls to 0 at d
 tri       a, b, c                     trap(a, b, b, c)
 gbell     width, slope, center        1 / (1 + |(x - center) / width|^(2 slope))
@@ -37,6 +38,8 @@ pwl       points [(x, y), ...]        linear interpolation between the points; t
                                       of the first point, the last y right of the last (IEC
                                       61131-7 point lists, fuzzylite Discrete)
 singleton value                       1 at x == value, 0 elsewhere (outputs only)
+hedge     hedges, of                  h_1(h_2(...h_k(mu_of(x)))): fuzzylite's hedges (HEDGES)
+                                      over another term ``of`` of the same input (inputs only)
 ========  ==========================  ==========================================================
 
 A vertical edge (``a == b`` for trap/tri, ``c == d``, two pwl points with equal x) is allowed:
@@ -53,6 +56,7 @@ matrix. Terms are evaluated with :func:`evaluate_term` (which passes a pwl's poi
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -61,12 +65,14 @@ import numpy as np
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.errors import SpecError
+from fuzzytune.rulebase.expression import ExpressionError, Formula, parse_formula
 from fuzzytune.rulebase.model import Term
 
 __all__ = [
     "MFKind",
     "MF_KINDS",
     "INPUT_KINDS",
+    "HEDGES",
     "evaluate_mf",
     "evaluate_term",
     "known_kinds",
@@ -104,12 +110,27 @@ def _gauss(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
 
 
 def _gauss2(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    """MATLAB's gauss2mf (and fuzzylite's GaussianProduct): the product ``y1 y2`` of the left
+    half ``y1`` (gauss(mean1, sigma1) below mean1, else 1) and the right half ``y2``
+    (gauss(mean2, sigma2) above mean2, else 1). With ``mean1 <= mean2`` at most one factor is
+    not 1 (a plateau of 1 between the means); with ``mean1 > mean2`` both are below 1 between
+    the means, so the top is below 1."""
     y = np.ones_like(x)
     lo = x < p["mean1"]
     hi = x > p["mean2"]
     y[lo] = _gauss_values(x[lo], p["mean1"], p["sigma1"])
-    y[hi] = _gauss_values(x[hi], p["mean2"], p["sigma2"])
+    y[hi] *= _gauss_values(x[hi], p["mean2"], p["sigma2"])
     return y
+
+
+def _gauss2_peak(p: Mapping[str, float]) -> float:
+    """The middle of the plateau (``mean1 <= mean2``), else the maximum of the product on
+    ``[mean2, mean1]``: the precision-weighted mean of the two means."""
+    m1, m2 = p["mean1"], p["mean2"]
+    if m1 <= m2:
+        return 0.5 * (m1 + m2)
+    ratio = p["sigma1"] / p["sigma2"]
+    return m2 + (m1 - m2) / (1.0 + ratio * ratio)  # (m1/s1^2 + m2/s2^2) / (1/s1^2 + 1/s2^2)
 
 
 def _trap_values(x: FloatArray, a: float, b: float, c: float, d: float) -> FloatArray:
@@ -282,7 +303,8 @@ class MFKind:
     role : {"mf", "output", "sugeno"}
         ``"mf"``: a membership function for inputs and outputs; ``"output"``: a membership
         function for outputs only (singleton); ``"sugeno"``: a Takagi-Sugeno output value,
-        not a membership function (constant, linear).
+        not a membership function (constant, linear); ``"input"``: a membership function
+        for inputs only (hedge).
     fields : tuple of str
         The keys a rule file gives besides ``kind`` (``params``, or ``("points",)`` for pwl,
         ``("constant", "coefficients")`` for linear).
@@ -313,6 +335,63 @@ def _singleton(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
 
 def _needs_points(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
     raise SpecError("a pwl term is evaluated from its points: use evaluate_term(term, x)")
+
+
+def _hedge_extremely(y: FloatArray) -> FloatArray:
+    return np.where(y <= 0.5, 2.0 * y * y, 1.0 - 2.0 * (1.0 - y) * (1.0 - y))
+
+
+def _hedge_seldom(y: FloatArray) -> FloatArray:
+    return np.where(y <= 0.5, np.sqrt(0.5 * y), 1.0 - np.sqrt(0.5 * (1.0 - y)))
+
+
+#: fuzzylite's hedges (pyfuzzylite ``hedge.py``), each a function of a membership degree:
+#: ``any`` 1, ``extremely`` 2y^2 for y <= 0.5 else 1 - 2(1 - y)^2, ``not`` 1 - y,
+#: ``seldom`` sqrt(y/2) for y <= 0.5 else 1 - sqrt((1 - y)/2), ``somewhat`` sqrt(y),
+#: ``very`` y^2
+HEDGES: dict[str, Callable[[FloatArray], FloatArray]] = {
+    "any": np.ones_like,
+    "extremely": _hedge_extremely,
+    "not": lambda y: 1.0 - y,
+    "seldom": _hedge_seldom,
+    "somewhat": np.sqrt,
+    "very": lambda y: y * y,
+}
+
+
+def _needs_base(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    raise SpecError("a hedge term is evaluated from its base term: use evaluate_term(term, x)")
+
+
+def _needs_formula(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
+    raise SpecError("a function term needs its formula (evaluate_term passes it)")
+
+
+def formula_values(formula: str, x: object, *, clip: bool = True) -> FloatArray:
+    """A ``function`` term's formula of ``x`` at ``x`` (any shape), clipped to [0, 1] (the
+    validator refuses a formula that leaves [0, 1] on its variable's range; the clip only
+    guards between the points it checks)."""
+    arr = np.asarray(x, dtype=np.float64)
+    y = np.broadcast_to(_parsed(formula).evaluate({"x": arr}), arr.shape).astype(np.float64)
+    return np.clip(y, 0.0, 1.0) if clip else y
+
+
+@functools.lru_cache(maxsize=256)
+def _parsed(formula: str) -> Formula:
+    return parse_formula(formula)
+
+
+def formula_problems(formula: str) -> list[tuple[str, str]]:
+    """A ``function`` term's formula: it parses and reads no variable but ``x``."""
+    try:
+        f = _parsed(formula)
+    except ExpressionError as err:
+        return [(".formula", f"formula {formula!r}: {err}")]
+    other = sorted(f.variables - {"x"})
+    if other:
+        return [(".formula", f"formula {formula!r} reads {other[0]!r}: a membership function's "
+                 "formula may only read x (the point it is evaluated at)")]  # fmt: skip
+    return []
 
 
 def _not_a_membership(kind: str) -> Callable[[FloatArray, Mapping[str, float]], FloatArray]:
@@ -414,10 +493,10 @@ MF_KINDS: dict[str, MFKind] = {
         MFKind(
             "gauss2",
             ("mean1", "sigma1", "mean2", "sigma2"),
-            "gauss(mean1, sigma1) left of mean1, 1 on [mean1, mean2], gauss(mean2, sigma2) right",
-            lambda p: _check_positive(p, "sigma1", "sigma2") + _check_ordered(p, "mean1", "mean2"),
+            "gauss(mean1, sigma1) left of mean1 times gauss(mean2, sigma2) right of mean2",
+            lambda p: _check_positive(p, "sigma1", "sigma2"),
             _gauss2,
-            lambda p: 0.5 * (p["mean1"] + p["mean2"]),
+            _gauss2_peak,
         ),
         MFKind(
             "trap",
@@ -553,6 +632,25 @@ MF_KINDS: dict[str, MFKind] = {
             fields=("points",),
         ),
         MFKind(
+            "hedge",
+            (),
+            "fuzzylite hedges (very, somewhat, extremely, seldom, any, not) over a term",
+            lambda p: [],
+            _needs_base,
+            lambda p: math.nan,
+            role="input",
+            fields=("hedges", "of"),
+        ),
+        MFKind(
+            "function",
+            (),
+            "a formula of x (fuzzylite Function: fuzzytune.rulebase.expression), clipped to [0, 1]",
+            lambda p: [],
+            _needs_formula,
+            lambda p: math.nan,
+            fields=("formula",),
+        ),
+        MFKind(
             "singleton",
             ("value",),
             "1 at x == value, 0 elsewhere",
@@ -583,7 +681,7 @@ MF_KINDS: dict[str, MFKind] = {
     )
 }
 #: Kinds allowed on input variables (membership functions of role "mf").
-INPUT_KINDS = tuple(k for k, v in MF_KINDS.items() if v.role == "mf")
+INPUT_KINDS = tuple(k for k, v in MF_KINDS.items() if v.role in ("mf", "input"))
 
 
 def known_kinds() -> str:
@@ -647,6 +745,15 @@ def evaluate_term(term: Term, x: object) -> FloatArray:
     >>> float(evaluate_term(t, 0.5))
     0.25
     """
+    if term.kind == "function":
+        return formula_values(term.formula, x)
+    if term.kind == "hedge":
+        if term.base is None or term.base.kind == "hedge":
+            raise SpecError(f"hedge term {term.name!r} needs a base term that is not a hedge")
+        y = evaluate_term(term.base, x)
+        for name in reversed(term.hedges):
+            y = np.asarray(HEDGES[name](y), dtype=float)
+        return y
     return evaluate_mf(term.kind, term.params, x, points=term.points)
 
 
@@ -703,6 +810,9 @@ def term_peak(term: Term) -> float:
     """An abscissa of maximal membership (nan for linear, the value for constant)."""
     if term.kind == "pwl":
         return _pwl_peak_points(term.points)
+    if term.kind == "hedge":  # increasing hedges keep the base's maxima; not / any do not
+        keeps = term.base is not None and not {"not", "any"} & set(term.hedges)
+        return term_peak(term.base) if keeps and term.base is not None else math.nan
     return float(MF_KINDS[term.kind].peak(term.params))
 
 
@@ -714,6 +824,23 @@ def term_problems(term: Term) -> list[tuple[str, str]]:
     :func:`fuzzytune.rulebase.validate.check` (it needs the rule base's inputs).
     """
     kind = MF_KINDS[term.kind]
+    if term.kind == "function":
+        return formula_problems(term.formula)
+    if term.kind == "hedge":
+        out = []
+        if not term.hedges:
+            out.append((".hedges", "a hedge term needs at least one hedge"))
+        for i, h in enumerate(term.hedges):
+            if h not in HEDGES:
+                out.append((f".hedges[{i}]", f"unknown hedge {h!r}; known: {', '.join(HEDGES)}"))
+        if term.base is None or term.base.kind in ("hedge", *(
+            k for k, v in MF_KINDS.items() if v.role != "mf"
+        )):  # fmt: skip
+            out.append((".of", "a hedge term needs 'of': a membership-function term of the "
+                        "same variable that is not a hedge"))  # fmt: skip
+        elif term.base.kind in MF_KINDS:
+            out += [(f".of({term.base.name})" + s, m) for s, m in term_problems(term.base)]
+        return out
     if term.kind == "pwl":
         return [("" if i is None else f".points[{i}]", m) for i, m in pwl_problems(term.points)]
     out = [("", f"{kind.name} {m}") for m in kind.check(term.params)]

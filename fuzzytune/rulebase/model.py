@@ -19,6 +19,8 @@ __all__ = [
     "OR_METHODS",
     "IMPLICATION_METHODS",
     "AGGREGATION_METHODS",
+    "NORM_AGGREGATIONS",
+    "ALL_AGGREGATION_METHODS",
     "DEFUZZIFICATION_METHODS",
     "MAMDANI_DEFUZZIFICATION",
     "OUT_OF_RANGE_POLICIES",
@@ -42,8 +44,18 @@ AND_METHODS = ("min", "prod", "bounded_difference", "drastic_product", "einstein
                "hamacher_product", "nilpotent_minimum")  # fmt: skip
 OR_METHODS = ("max", "probor", "bounded_sum", "drastic_sum", "einstein_sum", "hamacher_sum",
               "nilpotent_maximum", "normalized_sum")  # fmt: skip
-IMPLICATION_METHODS = ("min", "prod")
+#: implication: MATLAB's min (clip) and prod (scale), then fuzzylite's other T-norms (the
+#: implied set is ``T(h, mu(u))``; the engine samples those: docs/engine.md)
+IMPLICATION_METHODS = ("min", "prod", "bounded_difference", "drastic_product",
+                       "einstein_product", "hamacher_product", "nilpotent_minimum")  # fmt: skip
+#: aggregations sweeps and the tuner's method search explore (MATLAB's, and min)
 AGGREGATION_METHODS = ("max", "sum", "min", "probor")
+#: fuzzylite's other S-norms as aggregations (folded over the implied sets from 0, as
+#: fuzzylite does; sampled by the engine); valid in rule files, not explored by sweeps
+NORM_AGGREGATIONS = ("bounded_sum", "drastic_sum", "einstein_sum", "hamacher_sum",
+                     "nilpotent_maximum", "normalized_sum")  # fmt: skip
+#: every aggregation a rule file may name
+ALL_AGGREGATION_METHODS = AGGREGATION_METHODS + NORM_AGGREGATIONS
 DEFUZZIFICATION_METHODS = ("centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum")
 #: Defuzzification methods of an aggregated fuzzy set (Mamdani outputs; singleton outputs
 #: take these too, except ``bisector``).
@@ -114,6 +126,14 @@ class Term:
     coefficients : tuple of float
         Kind ``linear`` only: one coefficient per input of the rule base, in the order of
         ``RuleBase.inputs``, then the constant (MATLAB's order): ``z = sum(c_i x_i) + c_0``.
+    formula : str
+        Kind ``function`` only: an arithmetic formula of ``x`` (fuzzylite's ``Function``;
+        grammar and functions: :mod:`fuzzytune.rulebase.expression`), clipped to [0, 1].
+    hedges, base : tuple of str, Term
+        Kind ``hedge`` only (input terms): the hedges, in the order they are written
+        (``very extremely`` = ``("very", "extremely")``, applied right to left, as fuzzylite
+        does), over ``base``, another term of the same variable
+        (:data:`fuzzytune.rulebase.mf_kinds.HEDGES`).
     """
 
     name: str
@@ -121,6 +141,9 @@ class Term:
     params: Mapping[str, float]
     points: tuple[tuple[float, float], ...] = ()
     coefficients: tuple[float, ...] = ()
+    formula: str = ""
+    hedges: tuple[str, ...] = ()
+    base: Term | None = None
 
     def __hash__(self) -> int:
         return hash(
@@ -130,6 +153,9 @@ class Term:
                 tuple(sorted(self.params.items())),
                 self.points,
                 self.coefficients,
+                self.formula,
+                self.hedges,
+                self.base,
             )
         )
 
@@ -173,6 +199,22 @@ class Variable:
     aggregation: str | None = None
     defuzzification: str | None = None
     resolution: int | None = None
+
+    def __post_init__(self) -> None:
+        # a hedge term follows its base: a copy of the variable with a changed base term (a
+        # tuned rule base, an edited file) re-links the hedge to it, so they never disagree
+        names = {t.name: t for t in self.terms if t.kind != "hedge"}
+        if any(
+            t.kind == "hedge" and t.base is not None and names.get(t.base.name, t.base) != t.base
+            for t in self.terms
+        ):
+            linked = tuple(
+                dataclasses.replace(t, base=names[t.base.name])
+                if t.kind == "hedge" and t.base is not None and t.base.name in names
+                else t
+                for t in self.terms
+            )
+            object.__setattr__(self, "terms", linked)
 
     def term(self, name: str) -> Term:
         """Return the term called ``name`` (KeyError if absent)."""
@@ -254,12 +296,18 @@ class Rule:
         Multiplies the firing strength, in [0, 1].
     label : str
         Where the rule came from (``rules.table[2][3]`` or ``rules.list[4]``), for messages.
+    stage : int
+        Chained systems (``docs/rulefile.md``, "Chained rules"): a rule of stage ``s > 0`` may
+        test an output; ``out is t`` is then the aggregated firing of the rules of stages
+        ``< s`` concluding ``out is t`` (:mod:`fuzzytune.engines.chain`). 0 for every rule of
+        an ordinary rule base.
     """
 
     antecedent: Expr
     consequents: tuple[tuple[str, str], ...]
     weight: float = 1.0
     label: str = field(default="", compare=False)
+    stage: int = 0
 
 
 @dataclass(frozen=True)
@@ -317,6 +365,11 @@ class RuleBase:
     def replace(self, **changes: object) -> RuleBase:
         """Return a copy with some fields changed."""
         return dataclasses.replace(self, **changes)  # type: ignore[arg-type]
+
+    @property
+    def chained(self) -> bool:
+        """Whether some rule has a stage above 0 (its conditions may test outputs)."""
+        return any(r.stage for r in self.rules)
 
     def line_of(self, path: str) -> int | None:
         """Best-known line for a key path: the path itself or its nearest known parent."""

@@ -59,15 +59,17 @@ from fuzzytune.rulebase.grammar import KEYWORDS, is_name
 from fuzzytune.rulebase.mf_kinds import (
     MF_KINDS,
     evaluate_term,
+    formula_values,
     known_kinds,
     term_peak,
     term_problems,
 )
 from fuzzytune.rulebase.model import (
-    AGGREGATION_METHODS,
+    ALL_AGGREGATION_METHODS,
     AND_METHODS,
     DEFUZZIFICATION_METHODS,
     IMPLICATION_METHODS,
+    NORM_AGGREGATIONS,
     OR_METHODS,
     OUT_OF_RANGE_POLICIES,
     OUTPUT_METHOD_KEYS,
@@ -134,7 +136,7 @@ _METHODS = {
     "and": ("and_", AND_METHODS),
     "or": ("or_", OR_METHODS),
     "implication": ("implication", IMPLICATION_METHODS),
-    "aggregation": ("aggregation", AGGREGATION_METHODS),
+    "aggregation": ("aggregation", ALL_AGGREGATION_METHODS),
     "defuzzification": ("defuzzification", DEFUZZIFICATION_METHODS),
     "out_of_range": ("out_of_range", OUT_OF_RANGE_POLICIES),
 }
@@ -206,7 +208,7 @@ class _Checker:
         for var in self.rb.outputs:
             path = f"outputs.{var.name}"
             for key, known in (
-                ("aggregation", AGGREGATION_METHODS),
+                ("aggregation", ALL_AGGREGATION_METHODS),
                 ("defuzzification", DEFUZZIFICATION_METHODS),
             ):
                 value = getattr(var, key)
@@ -305,7 +307,22 @@ class _Checker:
         kind = MF_KINDS.get(t.kind)
         if kind is None:
             return True  # term() reports the unknown kind
-        if not is_output and kind.role != "mf":
+        if is_output and kind.role == "input":
+            self.add(
+                f"{path}.kind",
+                f"a {t.kind} term is for inputs only (fuzzylite's hedges on a conclusion "
+                "change the rule's degree, not the term)",
+            )
+            return False
+        if t.kind == "hedge" and t.base is not None:
+            if t.base.name not in var.term_names or var.term(t.base.name) != t.base:
+                self.add(
+                    f"{path}.of",
+                    f"hedge term '{t.name}': its base '{t.base.name}' must be a term of "
+                    f"'{var.name}' (the same term)",
+                )
+                return False
+        if not is_output and kind.role not in ("mf", "input"):
             what = (
                 "a Takagi-Sugeno output value, not a membership function"
                 if kind.role == "sugeno"
@@ -387,6 +404,13 @@ class _Checker:
                 f"output '{var.name}' has singleton terms: bisector is not defined for them "
                 "(use centroid = COGS, mom, som, lom, wtaver or wtsum)",
             )
+        if group == "singleton" and d not in SUGENO_DEFUZZIFICATION:
+            if m.aggregation in NORM_AGGREGATIONS:
+                self.add(
+                    f"{path}.aggregation" if var.aggregation is not None else "methods.aggregation",
+                    f"output '{var.name}' has singleton terms: aggregation {m.aggregation!r} is "
+                    "for membership-function outputs (use max, sum, min or probor)",
+                )
 
     @staticmethod
     def _bad_name(what: str, name: str) -> str:
@@ -453,10 +477,16 @@ class _Checker:
         if t.points and t.kind != "pwl":
             self.add(f"{path}.points", f"points are for pwl terms only, not {kind.name}")
             ok = False
+        if t.formula and t.kind != "function":
+            self.add(f"{path}.formula", f"a formula is for function terms only, not {kind.name}")
+            ok = False
         if t.coefficients and t.kind != "linear":
             self.add(
                 f"{path}.coefficients", f"coefficients are for linear terms only, not {kind.name}"
             )
+            ok = False
+        if (t.hedges or t.base is not None) and t.kind != "hedge":
+            self.add(f"{path}.hedges", f"hedges and 'of' are for hedge terms only, not {kind.name}")
             ok = False
         if not ok:
             return False
@@ -507,6 +537,9 @@ class _Checker:
                 tuple(sorted((k, float(v)) for k, v in t.params.items())),
                 t.points,
                 t.coefficients,
+                t.formula,
+                t.hedges,
+                t.base,
             )
             if key in seen:
                 self.warn(
@@ -519,6 +552,21 @@ class _Checker:
 
     def term_in_range(self, t: Term, var: Variable, path: str, is_output: bool = False) -> None:
         lo, hi = var.range
+        if t.kind == "function":
+            x = np.linspace(lo, hi, 1001)
+            with np.errstate(all="ignore"):
+                y = formula_values(t.formula, x, clip=False)
+            where = f"(of 1001 points over the range [{_fmt(lo)}, {_fmt(hi)}])"
+            if np.isnan(y).any():
+                k = int(np.argmax(np.isnan(y)))
+                self.add(f"{path}.formula", f"formula {t.formula!r} is not a number at x = "
+                         f"{_fmt(x[k])} {where}")  # fmt: skip
+                return
+            outside = (y < 0.0) | (y > 1.0)
+            if outside.any():
+                k = int(np.argmax(outside))
+                self.warn(f"{path}.formula", f"formula {t.formula!r} is {_fmt(y[k])} at x = "
+                          f"{_fmt(x[k])} {where}: memberships are clipped to [0, 1]")  # fmt: skip
         where = f"[{_fmt(lo)}, {_fmt(hi)}]"
         if t.kind == "linear":
             return  # a plane over the inputs: its values are not bounded by the output range
@@ -582,7 +630,7 @@ class _Checker:
         first_seen: dict[object, tuple[str, Rule]] = {}
         for i, rule in enumerate(rb.rules):
             path = rule.label or f"rules[{i}]"
-            self.antecedent(rule.antecedent, path, inputs, outputs)
+            self.antecedent(rule.antecedent, path, inputs, outputs, rule.stage)
             self.consequents(rule, path, inputs, outputs)
             w = rule.weight
             if not (isinstance(w, int | float) and math.isfinite(w) and 0.0 <= w <= 1.0):
@@ -603,11 +651,61 @@ class _Checker:
                             )
             else:
                 first_seen[key] = (path, rule)
+        if rb.chained:
+            self.stages(outputs)
         if reachability:
             self.reachability(inputs, outputs)
 
+    def stages(self, outputs: dict[str, Variable]) -> None:
+        """Chained rules (``Rule.stage``): what a tested output must be, and no output both
+        tested and concluded by two rules of one stage (fuzzytune.engines.chain)."""
+        concluded: dict[int, dict[str, str]] = {}
+        for i, rule in enumerate(self.rb.rules):
+            path = rule.label or f"rules[{i}]"
+            if isinstance(rule.stage, bool) or not isinstance(rule.stage, int) or rule.stage < 0:
+                self.add(path, f"stage {rule.stage!r} is not a whole number >= 0")
+                return
+            for out, _ in rule.consequents:
+                concluded.setdefault(rule.stage, {}).setdefault(out, path)
+        for i, rule in enumerate(self.rb.rules):
+            path = rule.label or f"rules[{i}]"
+            for name in dict.fromkeys(a.variable for a in _atoms(rule.antecedent)):
+                if name not in outputs:
+                    continue
+                var = outputs[name]
+                aggregation = self.rb.methods_for(name).aggregation
+                if var.output_type == "sugeno" or aggregation not in ("max", "probor"):
+                    self.add(
+                        path,
+                        f"tests output '{name}' (aggregation {aggregation!r}, "
+                        f"{var.output_type} terms): a tested output needs membership-function "
+                        "or singleton terms aggregated by max or probor (its degrees stay in "
+                        "[0, 1])",
+                    )
+                    continue
+                if not any(name in c for st, c in concluded.items() if st < rule.stage):
+                    self.add(
+                        path,
+                        f"tests output '{name}', which no rule of an earlier stage than "
+                        f"{rule.stage} concludes (its degree would always be 0)",
+                    )
+                    continue
+                other = concluded.get(rule.stage, {}).get(name)
+                if other is not None and other != path:
+                    self.add(
+                        path,
+                        f"tests output '{name}', which {other} of the same stage "
+                        f"{rule.stage} concludes: a rule sees only the rules of earlier stages; "
+                        "move one of them to another stage",
+                    )
+
     def antecedent(
-        self, expr: Expr, path: str, inputs: dict[str, Variable], outputs: dict[str, Variable]
+        self,
+        expr: Expr,
+        path: str,
+        inputs: dict[str, Variable],
+        outputs: dict[str, Variable],
+        stage: int = 0,
     ) -> None:
         if isinstance(expr, Is):
             if expr.variable in inputs:
@@ -620,10 +718,20 @@ class _Checker:
                         f"{_known(var.term_names)}",
                     )
             elif expr.variable in outputs:
-                self.add(
-                    path,
-                    f"'{expr.variable}' is an output: conditions may only test inputs",
-                )
+                var = outputs[expr.variable]
+                if not stage:
+                    self.add(
+                        path,
+                        f"'{expr.variable}' is an output: conditions may only test inputs "
+                        "(or, in a rule of stage 1 or later, outputs: a chained system)",
+                    )
+                elif expr.term not in var.term_names:
+                    self.add(
+                        path,
+                        f"unknown term '{expr.term}' of output '{var.name}'"
+                        f"{_mean(expr.term, var.term_names)}; known: "
+                        f"{_known(var.term_names)}",
+                    )
             else:
                 self.add(
                     path,
@@ -631,13 +739,13 @@ class _Checker:
                     f"{_mean(expr.variable, list(inputs))}; known: {', '.join(inputs) or '-'}",
                 )
         elif isinstance(expr, Not):
-            self.antecedent(expr.expr, path, inputs, outputs)
+            self.antecedent(expr.expr, path, inputs, outputs, stage)
         elif isinstance(expr, And | Or):
             if len(expr.items) < 2:
                 word = "and" if isinstance(expr, And) else "or"
                 self.add(path, f"'{word}' needs two or more items, got {len(expr.items)}")
             for item in expr.items:
-                self.antecedent(item, path, inputs, outputs)
+                self.antecedent(item, path, inputs, outputs, stage)
         else:
             self.add(path, f"not a rule condition: {expr!r}")
 
@@ -696,8 +804,9 @@ class _Checker:
             if not used_in[name]:
                 self.warn(path, f"no rule tests input '{name}'")
                 continue
+            hedged = {u.base.name for u in var.terms if u.kind == "hedge" and u.base is not None}
             for t in var.term_names:
-                if t not in used_in[name]:
+                if t not in used_in[name] and t not in hedged:
                     self.warn(f"{path}.terms.{t}", f"no rule tests '{name}' is '{t}'")
 
     # -- coverage ----------------------------------------------------------------------------
@@ -840,7 +949,8 @@ def check(
         c.methods()
         c.variables()
         c.rules(reachability=not rules_incomplete)
-        if coverage and c.n_errors == 0 and not rules_incomplete:
+        # chained rules test outputs: the grid check over the inputs alone does not apply
+        if coverage and c.n_errors == 0 and not rules_incomplete and not rb.chained:
             c.coverage(coverage_threshold, coverage_points)
     except Exception as err:  # noqa: BLE001 - check() promises never to raise
         c.add("", f"internal error while checking ({type(err).__name__}: {err})")
