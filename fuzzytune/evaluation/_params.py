@@ -17,7 +17,23 @@ path                                   what it is
                                        (integer: index into the output's terms)
 ``methods.aggregation``                a method (integer: index into the allowed choices)
 ``methods.defuzzification``            idem
+``inputs.level.scale``                 the *gain* of a variable (any input or output; not
+                                       matched by MF globs): see *Scaling gains* below
 =====================================  =====================================================
+
+Scaling gains
+-------------
+A classic fuzzy controller works on a normalised universe between an input gain and an
+output gain; ``[[tune.free]] param = "inputs.X.scale"`` (or ``"outputs.Y.scale"``) lets the
+tuner choose them. A gain ``g`` (a positive number, relative to the rule file as written:
+the untuned rule base has ``g = 1``; default bounds ``[0.25, 4]``) is applied after every other
+parameter is decoded, as a change of the variable's units: an input with gain ``g`` reads
+``g x`` (its range and every location/width parameter divided by ``g``, sigmoid slopes and a
+linear output's coefficient of that input multiplied by it); an output with gain ``g`` gives
+``g y`` (range, terms, ``default`` and linear coefficients multiplied by ``g``). Bounds, ties
+and the order of the other parameters are in the rule file's own units (the normalised
+universe), so a tie such as ``a = b - 0.1`` scales with its variable. The tuned file is a
+plain rule file (the gains are folded into its numbers).
 
 Glob patterns (``fnmatch``: ``*``, ``?``, ``[...]``) select several MF parameters at once:
 ``inputs.*.terms.*.mean``.
@@ -134,6 +150,8 @@ __all__ = [
     "spec_hash",
     "rulebase_hash",
     "round_rulebase",
+    "scale_variable",
+    "SCALE_BOUNDS",
 ]
 
 log = logging.getLogger(__name__)
@@ -747,6 +765,40 @@ class ParamMap:
         self.rb = rb
         self.spec = spec
         src = spec.source
+        # scaling gains: "inputs.X.scale" / "outputs.Y.scale" (module docstring)
+        gains: dict[str, tuple[float, float]] = {}
+        mf_free = []
+        for i, f in enumerate(spec.free):
+            if not f.pattern.endswith(".scale"):
+                mf_free.append((i, f))
+                continue
+            hits = [
+                f"{section}.{var.name}.scale"
+                for section, variables in (("inputs", rb.inputs), ("outputs", rb.outputs))
+                for var in variables
+                if fnmatch.fnmatchcase(f"{section}.{var.name}.scale", f.pattern)
+            ]
+            if not hits:
+                raise _fail(
+                    src,
+                    f"tune.free[{i}].param",
+                    f"no variable matches {f.pattern!r} (gains look like inputs.NAME.scale)",
+                )
+            gb = f.bounds if f.bounds is not None else SCALE_BOUNDS
+            if not gb[0] > 0:
+                raise _fail(
+                    src, f"tune.free[{i}].bounds", f"a gain's bounds must be > 0, got {list(gb)}"
+                )
+            for h in hits:
+                var = rb.variable(h.split(".")[1])
+                for term in var.terms:
+                    if term.kind not in MF_KINDS and term.kind != "pwl":
+                        raise _fail(
+                            src,
+                            f"tune.free[{i}].param",
+                            f"{h}: term kind {term.kind} is not scalable",
+                        )
+                gains[h] = gb
         self._paths = _mf_paths(rb)
         self._base_values = {
             p: _term_numbers(self._term(p), rb.input_names)[i[3]] for p, i in self._paths.items()
@@ -781,7 +833,7 @@ class ParamMap:
         if spec.all_mf:
             for p in self._paths:
                 chosen[p] = None
-        for i, f in enumerate(spec.free):
+        for i, f in mf_free:
             matched = [p for p in self._paths if fnmatch.fnmatchcase(p, f.pattern)]
             if not matched:
                 raise _fail(src, f"tune.free[{i}].param", self._no_param(f.pattern))
@@ -796,6 +848,8 @@ class ParamMap:
             if not lo <= v <= hi:
                 log.warning("%s: %s = %g lies outside its bounds [%g, %g]", src, p, v, lo, hi)
             slots.append(_Slot(p, lo, hi, False))
+        slots += [_Slot(p, lo, hi, False) for p, (lo, hi) in gains.items()]
+        self._gains = tuple(gains)
 
         # Rule consequents.
         if spec.consequents:
@@ -979,6 +1033,8 @@ class ParamMap:
             elif s.path.startswith("methods."):
                 current = getattr(rb.methods, s.path.split(".", 1)[1])
                 x[i] = float(s.choices.index(current)) if current in s.choices else 0.0
+            elif s.path in self._gains:
+                x[i] = 1.0  # gains are relative to the rule base as written
             else:
                 x[i] = values[s.path]
         return x
@@ -995,7 +1051,7 @@ class ParamMap:
             )
         vals = dict(self._base_values)
         for s, xi in zip(self._slots, x):
-            if not s.integer:
+            if not s.integer and s.path not in self._gains:
                 vals[s.path] = float(min(max(xi, s.low), s.high))
         self._apply_ties(vals)
         # 2. order within a term
@@ -1079,6 +1135,10 @@ class ParamMap:
             rb = rb.replace(rules=tuple(rules))
         if methods:
             rb = rb.with_methods(**methods)
+        for s, xi in zip(self._slots, arr):
+            if s.path in self._gains:
+                section, name, _ = s.path.split(".")
+                rb = scale_variable(rb, section, name, float(min(max(xi, s.low), s.high)))
         return rb, feasible
 
     def is_feasible(self, rb: RuleBase) -> bool:
@@ -1104,6 +1164,66 @@ class ParamMap:
             }
             for s in self._slots
         ]
+
+
+#: Default bounds of a scaling gain (``inputs.X.scale``).
+SCALE_BOUNDS = (0.25, 4.0)
+# MF parameters that a change of units x -> f x divides by f (slopes) or keeps (exponents,
+# signs); every other MF parameter is a position or a width and is multiplied by f.
+_INVERSE_PARAMS = frozenset({"slope", "slope1", "slope2"})
+_UNITLESS_PARAMS = {("gbell", "slope"), ("binary", "direction")}
+
+
+def _rescaled_term(term: Term, f: float) -> Term:
+    """``term`` on a universe whose units are changed by ``x -> f x``."""
+    if term.kind == "pwl":
+        return dataclasses.replace(term, points=tuple((x * f, y) for x, y in term.points))
+    if term.kind == "linear":  # an output value: every coefficient scales with the output
+        return dataclasses.replace(term, coefficients=tuple(c * f for c in term.coefficients))
+    params = {}
+    for k, v in term.params.items():
+        if (term.kind, k) in _UNITLESS_PARAMS:
+            params[k] = float(v)
+        elif k in _INVERSE_PARAMS:
+            params[k] = float(v) / f
+        else:
+            params[k] = float(v) * f
+    return dataclasses.replace(term, params=params)
+
+
+def scale_variable(rb: RuleBase, section: str, name: str, gain: float) -> RuleBase:
+    """Apply a scaling gain to one variable (see *Scaling gains* in the module docstring).
+
+    An input with gain ``g`` reads ``g x``; an output with gain ``g`` gives ``g y``.
+    """
+    if not gain > 0:
+        raise TuneError(f"{section}.{name}.scale: a gain must be > 0, got {gain!r}")
+    if gain == 1.0:
+        return rb
+    f = 1.0 / gain if section == "inputs" else gain
+    var = rb.variable(name)
+    new = dataclasses.replace(
+        var,
+        range=(float(var.range[0]) * f, float(var.range[1]) * f),
+        terms=tuple(_rescaled_term(t, f) for t in var.terms),
+    )
+    if section == "outputs" and var.default is not None:
+        new = dataclasses.replace(new, default=float(var.default) * f)
+    if section == "inputs":
+        k = rb.input_names.index(name)
+        outputs = []
+        for out in rb.outputs:
+            terms = []
+            for t in out.terms:
+                if t.kind == "linear" and len(t.coefficients) == len(rb.inputs) + 1:
+                    c = list(t.coefficients)
+                    c[k] *= gain  # z = c_k (g x_k): the coefficient of a rescaled input
+                    t = dataclasses.replace(t, coefficients=tuple(c))
+                terms.append(t)
+            outputs.append(dataclasses.replace(out, terms=tuple(terms)))
+        inputs = tuple(new if v.name == name else v for v in rb.inputs)
+        return rb.replace(inputs=inputs, outputs=tuple(outputs))
+    return rb.replace(outputs=tuple(new if v.name == name else v for v in rb.outputs))
 
 
 def _peak(term: Term) -> float:

@@ -43,6 +43,7 @@ import numpy as np
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.fast import FastEngine, folded_default_warnings
 from fuzzytune.errors import EngineError, TuneError
+from fuzzytune.evaluation import replay_plant as _replay_plant  # noqa: F401 (registers replay:)
 from fuzzytune.plants.base import METRICS, check_names, run_episode
 from fuzzytune.plants.specs import make_plant
 from fuzzytune.rulebase.model import (
@@ -224,38 +225,87 @@ def _data_task(task: tuple[RuleBase, str, str, LogData]) -> dict[str, Any]:
 # ---------------------------------------------------------------------------- plants
 
 
-def plant_scores(episodes: Sequence[Any]) -> dict[str, float]:
-    """Mean of each metric over episodes (NaN-aware), plus the episode count."""
+def plant_scores(episodes: Sequence[Any], plant: Any = None) -> dict[str, float]:
+    """Mean of each metric over episodes (NaN-aware), plus the episode count; with a plant
+    that summarises its own metrics (``plant.summarize``), its summaries too."""
     out: dict[str, float] = {"episodes": float(len(episodes))}
     for m in (*METRICS, "steps"):
         vals = np.array([e.metrics.get(m, math.nan) for e in episodes], dtype=float)
         out[m] = float(np.nanmean(vals)) if np.isfinite(vals).any() else math.nan
+    summarize = getattr(plant, "summarize", None)
+    if summarize is not None and episodes:
+        out.update(summarize(episodes))
     return out
 
 
-class PlantObjective:
-    """Mean plant metric of a rule base over seeded episodes (picklable: the spec string)."""
+def bound_plant(spec: str, rb: RuleBase) -> Any:
+    """The plant of a spec, bound to a rule base (``plant.bind(rb)`` when it has the hook),
+    its names checked against the rule base's."""
+    plant = make_plant(spec)
+    bind = getattr(plant, "bind", None)
+    if bind is not None:
+        bind(rb)
+    _check_plant(rb, spec, plant)
+    return plant
 
-    def __init__(self, spec: str, seeds: Sequence[int], metric: str = "iae") -> None:
-        if metric not in METRICS:
-            raise TuneError(
-                f"objective: expected one of {', '.join(METRICS)} for a plant, got {metric!r}"
-            )
+
+def plant_metric(plant: Any, metric: str | None, where: str) -> tuple[str, bool]:
+    """``(metric, maximised)``: the objective/ranking metric of a plant (default: the first of
+    ``plant.ranking``, else ``iae``), checked against what the plant reports."""
+    ranking = tuple(getattr(plant, "ranking", ()) or ())
+    if metric is None:
+        metric = str(ranking[0][0]) if ranking else "iae"
+    own = tuple(getattr(plant, "metric_names", ()) or ())
+    if metric not in (*METRICS, *own):
+        raise TuneError(
+            f"{where}: metric {metric!r}: expected one of {', '.join((*METRICS, *own))}"
+        )
+    up = metric == "return" or metric in tuple(getattr(plant, "maximize", ()) or ())
+    return metric, up
+
+
+def plant_seeds(plant: Any, split: str, n: int, seed: int = 0) -> list[int]:
+    """Episode seeds of a split: the plant's own (``plant.episode_seeds``), else train seeds
+    ``seed ..`` and test seeds from :data:`TEST_SEED0` ``+ seed``."""
+    own = getattr(plant, "episode_seeds", None)
+    if own is not None:
+        return [int(s) for s in own(split, int(n))]
+    first = seed if split == "train" else TEST_SEED0 + seed
+    return list(range(first, first + int(n)))
+
+
+class PlantObjective:
+    """Mean plant metric of a rule base over seeded episodes (picklable: the spec string).
+
+    The plant is built (and bound to the first rule base scored) once per process; a metric
+    the plant maximises (``return``, ``plant.maximize``) is negated.
+    """
+
+    def __init__(
+        self, spec: str, seeds: Sequence[int], metric: str = "iae", *, maximize: bool = False
+    ) -> None:
         self.spec, self.seeds, self.metric = spec, [int(s) for s in seeds], metric
+        self.maximize = bool(maximize or metric == "return")
         self._plant: Any = None
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"spec": self.spec, "seeds": self.seeds, "metric": self.metric, "_plant": None}
+        return {
+            "spec": self.spec,
+            "seeds": self.seeds,
+            "metric": self.metric,
+            "maximize": self.maximize,
+            "_plant": None,
+        }
 
-    def episodes(self, policy: Any) -> list[Any]:
+    def episodes(self, policy: Any, rb: RuleBase | None = None) -> list[Any]:
         if self._plant is None:
-            self._plant = make_plant(self.spec)
+            self._plant = make_plant(self.spec) if rb is None else bound_plant(self.spec, rb)
         return [run_episode(self._plant, policy, s, where=self.spec) for s in self.seeds]
 
     def __call__(self, rb: RuleBase) -> float:
-        scores = plant_scores(self.episodes(FuzzyPolicy(rb)))
-        v = scores[self.metric]
-        v = -v if self.metric == "return" else v
+        eps = self.episodes(FuzzyPolicy(rb), rb)
+        v = plant_scores(eps, self._plant).get(self.metric, math.nan)
+        v = -v if self.maximize else v
         return v if math.isfinite(v) else 1e12
 
 
@@ -271,26 +321,29 @@ def sweep_plant(
     seeds: Sequence[int] | None = None,
     episodes: int = 20,
     combinations: Sequence[tuple[str, str]] | None = None,
-    metric: str = "iae",
+    metric: str | None = None,
     scheduler: Any = "serial",
     progress: bool = False,
 ) -> Any:
     """Rank every aggregation x defuzzification (and the plant's baseline) on seeded episodes.
 
     Returns a DataFrame ``rank, controller, aggregation, defuzzification, episodes`` and the
-    mean of every metric, best first by ``metric`` (``return``: highest first).
+    mean of every metric (and the plant's own summaries), best first by ``metric``
+    (``return`` and the plant's maximised metrics: highest first). Without ``metric``: the
+    plant's own ``ranking`` (the replay plant: the vergence sweep's), else ``iae``.
+    ``seeds`` default: the plant's first ``episodes`` test episodes (:func:`plant_seeds`).
     """
     import pandas as pd
 
     from fuzzytune.evaluation._parallel import run_tasks
 
-    plant = make_plant(spec)
-    _check_plant(rb, spec, plant)
-    seeds = (
-        list(range(TEST_SEED0, TEST_SEED0 + int(episodes)))
-        if seeds is None
-        else [int(s) for s in seeds]
-    )
+    plant = bound_plant(spec, rb)
+    if metric is None and getattr(plant, "ranking", None):
+        order = [(str(c), bool(asc)) for c, asc in plant.ranking]
+    else:
+        m, up = plant_metric(plant, metric, spec)
+        order = [(m, not up)]
+    seeds = plant_seeds(plant, "test", episodes) if seeds is None else [int(s) for s in seeds]
     combos = list(combinations or _combos(rb))
     tasks = [(rb, a, d, spec, seeds) for a, d in combos]
     results = run_tasks(_plant_task, tasks, scheduler=scheduler, progress=progress, desc="sweep")
@@ -299,21 +352,21 @@ def sweep_plant(
         for (a, d), s in zip(combos, results)
     ]
     df = pd.DataFrame(rows)
-    asc = metric != "return"
-    df = df.sort_values([metric, "controller"], ascending=[asc, True], kind="stable").reset_index(
-        drop=True
-    )
+    cols = [c for c, _ in order] + ["controller"]
+    df = df.sort_values(
+        cols, ascending=[asc for _, asc in order] + [True], kind="stable", na_position="last"
+    ).reset_index(drop=True)
     df.insert(0, "rank", np.arange(1, len(df) + 1))
     return df
 
 
 def _plant_task(task: tuple[RuleBase, str, str, str, list[int]]) -> dict[str, Any]:
     rb, a, d, spec, seeds = task
-    plant = make_plant(spec)
+    plant = bound_plant(spec, rb)
     policy = FuzzyPolicy(rb, aggregation=a, defuzzification=d)
     try:
         with folded_default_warnings():
-            return plant_scores([run_episode(plant, policy, s, where=spec) for s in seeds])
+            return plant_scores([run_episode(plant, policy, s, where=spec) for s in seeds], plant)
     except EngineError as err:  # e.g. an empty aggregate where the output declares no default
         return {m: math.nan for m in (*METRICS, "steps")} | {"episodes": 0.0, "error": str(err)}
 
@@ -326,8 +379,10 @@ def _tune_baseline(
 
     def loss(p: FloatArray) -> float:
         eps = [run_episode(plant, plant.baseline(p), s, where=spec) for s in seeds]
-        v = plant_scores(eps)[metric]
-        return -v if metric == "return" else v
+        v = plant_scores(eps, plant)[metric]
+        return -v if up else v
+
+    _, up = plant_metric(plant, metric, spec)
 
     best = minimize_box(loss, plant.baseline_bounds)
     return plant.baseline(best[1]), [float(v) for v in best[1]]
@@ -471,12 +526,11 @@ def tune_on(
             start = rb0
     else:
         assert plant is not None
-        metric = metric or "iae"
-        the_plant = make_plant(plant)
-        _check_plant(rb0, plant, the_plant)
-        train_seeds = list(range(seed, seed + int(train_episodes)))
-        test_seeds = list(range(TEST_SEED0 + seed, TEST_SEED0 + seed + int(test_episodes)))
-        objective = PlantObjective(plant, train_seeds, metric)
+        the_plant = bound_plant(plant, rb0)
+        metric, up = plant_metric(the_plant, metric, plant)
+        train_seeds = plant_seeds(the_plant, "train", train_episodes, seed)
+        test_seeds = plant_seeds(the_plant, "test", test_episodes, seed)
+        objective = PlantObjective(plant, train_seeds, metric, maximize=up)
         start = rb0
         if baselines and hasattr(the_plant, "baseline"):
             ctl, params = _tune_baseline(plant, the_plant, train_seeds, metric)
@@ -538,7 +592,11 @@ def tune_on(
             for name, rb in (("untuned", rb0), ("tuned", tuned)):
                 eps = [run_episode(the_plant, FuzzyPolicy(rb), s, where=plant) for s in seeds]
                 rows.append(
-                    {"controller": f"{rb0.name} {name}", "split": split, **plant_scores(eps)}
+                    {
+                        "controller": f"{rb0.name} {name}",
+                        "split": split,
+                        **plant_scores(eps, the_plant),
+                    }
                 )
             for name, (ctl, _) in base_ctl.items():
                 eps = []
@@ -546,7 +604,7 @@ def tune_on(
                     if hasattr(ctl, "reset"):
                         ctl.reset()
                     eps.append(run_episode(the_plant, ctl, s, where=plant))
-                rows.append({"controller": name, "split": split, **plant_scores(eps)})
+                rows.append({"controller": name, "split": split, **plant_scores(eps, the_plant)})
     table = pd.DataFrame(rows)
     return GenericTuneResult(
         tuned, rb0, table, res, {k: v[1] for k, v in base_ctl.items()}, time.perf_counter() - t0

@@ -14,6 +14,24 @@ have a meaning of their own: ``error`` (setpoint minus controlled value: IAE, IT
 and settling time are computed from it) and ``reward`` (summed into the episode's return).
 ``max_steps`` bounds an episode.
 
+Optional hooks (the generic sweep and tuner use them when a plant has them):
+
+``bind(rulebase)``
+    called once before the episodes of a rule base: a plant may adapt what it observes to the
+    rule file (the vergence plants observe its inputs, saturated to its ranges);
+``episode_metrics() -> dict``
+    after an episode: the plant's own metrics of it (merged into :attr:`Episode.metrics`);
+``summarize(episodes) -> dict``
+    the plant's own summaries over episodes (medians, rates), next to the metric means;
+``episode_seeds(split, n) -> list of int``
+    the seeds of the first ``n`` episodes of ``split`` (``"train"``/``"test"``), for a plant
+    with its own held-out episodes (recorded logs with their splits);
+``ranking``
+    ``((column, ascending), ...)``: how the sweep ranks controllers by default;
+``metric_names``, ``maximize``
+    the plant's own metric/summary names an objective may use, and which of them are
+    maximised.
+
 :func:`run_episode` closes the loop with any ``controller(observations) -> actions`` and
 returns an :class:`Episode` with the per-episode metrics (docs/data.md):
 
@@ -154,6 +172,9 @@ def run_episode(
     metrics["return"] = total_reward
     metrics["steps"] = float(steps)
     metrics["done"] = float(done)
+    own = getattr(plant, "episode_metrics", None)
+    if own is not None:
+        metrics.update({k: float(v) for k, v in own().items()})
     return Episode(
         int(seed),
         metrics,

@@ -9,7 +9,16 @@
                           ``dt_s``, ``max_steps``
 ``fmu:PATH``              an FMI 2.0 co-simulation FMU through FMPy
 ``python:MOD:FUNC``       ``MOD.FUNC(**options)`` returns any object of the plant protocol
+``stereo-head``           the simulated stereo head (:mod:`fuzzytune.plants.stereo_head`):
+                          a scene of :mod:`fuzzytune.sim`, optionally a target moving in
+                          depth (``stereo-head?scene=plane&amplitude_m=0.3&period_s=8``)
+``replay:DATASET``        recorded sweeps, closed loop (:mod:`fuzzytune.evaluation.
+                          replay_plant`; registered when :mod:`fuzzytune.evaluation.generic`
+                          is imported, as every ``--plant`` command does)
 ========================  ==============================================================
+
+Other modules add kinds with :func:`register_plant_kind` (a kind's factory takes the target
+and the options).
 
 Options follow a ``?`` as ``key=value`` pairs joined by ``&`` (numbers where they parse).
 Modules are imported by name (never a file executed by path): ``MOD`` must be importable,
@@ -20,26 +29,42 @@ from __future__ import annotations
 
 import importlib
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from fuzzytune.errors import PlantError
 from fuzzytune.plants.base import Plant
 
-__all__ = ["make_plant", "parse_spec", "KINDS"]
+__all__ = ["make_plant", "parse_spec", "register_plant_kind", "KINDS"]
 
-KINDS = ("tank", "gymnasium", "control", "fmu", "python")
+KINDS = ("tank", "gymnasium", "control", "fmu", "python", "stereo-head")
+#: Kinds that take no target after ``kind:``.
+_NO_TARGET = {"tank", "stereo-head"}
+#: Registered kinds: kind -> (factory(target, **options), description).
+_REGISTERED: dict[str, tuple[Callable[..., Any], str]] = {}
+
+
+def register_plant_kind(kind: str, factory: Callable[..., Any], description: str = "") -> None:
+    """Add a plant kind: ``kind:TARGET?options`` builds ``factory(TARGET, **options)``."""
+    if kind in KINDS:
+        raise PlantError(f"plant kind {kind!r} is built in")
+    _REGISTERED[kind] = (factory, description)
+
+
+def _kinds() -> tuple[str, ...]:
+    return (*KINDS, *_REGISTERED)
 
 
 def parse_spec(spec: str) -> tuple[str, str, dict[str, Any]]:
     """``"kind:target?k=v&..."`` -> ``(kind, target, options)``."""
     if not isinstance(spec, str) or not spec.strip():
-        raise PlantError(f"--plant: expected a plant spec ({', '.join(KINDS)}), got {spec!r}")
+        raise PlantError(f"--plant: expected a plant spec ({', '.join(_kinds())}), got {spec!r}")
     head, _, query = spec.strip().partition("?")
     kind, _, target = head.partition(":")
-    if kind not in KINDS:
+    if kind not in _kinds():
         raise PlantError(
-            f"--plant {spec}: unknown plant kind {kind!r}; expected one of {', '.join(KINDS)} "
+            f"--plant {spec}: unknown plant kind {kind!r}; expected one of {', '.join(_kinds())} "
             "(e.g. tank, gymnasium:MountainCarContinuous-v0, python:mymodule:make_plant)"
         )
     options: dict[str, Any] = {}
@@ -48,7 +73,7 @@ def parse_spec(spec: str) -> tuple[str, str, dict[str, Any]]:
         if not eq or not key.isidentifier():
             raise PlantError(f"--plant {spec}: option {pair!r} is not key=value")
         options[key] = _number(value)
-    if kind != "tank" and not target:
+    if kind not in _NO_TARGET and not target:
         raise PlantError(f"--plant {spec}: {kind} needs a target after '{kind}:'")
     return kind, target, options
 
@@ -86,6 +111,12 @@ def make_plant(spec: str) -> Plant:
             from fuzzytune.plants.tank import TankPlant
 
             plant: Any = TankPlant(**options)
+        elif kind == "stereo-head":
+            from fuzzytune.plants.stereo_head import StereoHeadPlant
+
+            plant = StereoHeadPlant(**options)
+        elif kind in _REGISTERED:
+            plant = _REGISTERED[kind][0](target, **options)
         elif kind == "gymnasium":
             from fuzzytune.plants.gym import GymPlant
 

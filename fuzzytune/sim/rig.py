@@ -840,6 +840,38 @@ class PlanarRig(Rig):
         self._tex2head = [p.texture_to_head() for p in self.planes]
         self._corners = [p.corners_m() for p in self.planes]
 
+    def move_plane(self, name: str, distance_m: float) -> None:
+        """Move the plane called ``name`` along the head's Z axis to ``distance_m``.
+
+        A target moving in depth (``fuzzytune.plants.stereo_head``): its X, Y, size, yaw and
+        (already prefiltered) texture are kept; the painter's order is sorted again, and the
+        ground-truth cache is cleared. Nothing else of the rig changes.
+        """
+        hits = [i for i, p in enumerate(self.planes) if p.name == name]
+        if not hits:
+            raise SimError(
+                f"{self.name}: no plane {name!r}; planes: {', '.join(p.name for p in self.planes)}"
+            )
+        d = float(distance_m)
+        if not (math.isfinite(d) and d > 0):
+            raise SimError(f"{self.name}: plane {name!r} needs a distance > 0, got {distance_m!r}")
+        i = hits[0]
+        p = self.planes[i]
+        moved = Plane(
+            p.texture, (p.centre_m[0], p.centre_m[1], d), p.width_m, p.height_m, p.yaw_deg, p.name
+        )
+        planes = list(self.planes)
+        planes[i] = moved
+        stacks = list(self._stacks)
+        order = sorted(range(len(planes)), key=lambda k: -float(np.linalg.norm(planes[k].centre_m)))
+        self.planes = tuple(planes[k] for k in order)
+        self._stacks = [stacks[k] for k in order]
+        self._tex2head = [q.texture_to_head() for q in self.planes]
+        self._corners = [q.corners_m() for q in self.planes]
+        cache = getattr(self, "_gt_cache", None)
+        if isinstance(cache, dict):
+            cache.clear()
+
     def _prefilter(self, plane: Plane) -> Plane:
         """Area-reduce a texture whose texels would be smaller than a native pixel."""
         th, tw = plane.texture.shape
