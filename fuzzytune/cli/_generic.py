@@ -33,14 +33,15 @@ def add_target_args(p: argparse.ArgumentParser) -> None:
     g.add_argument(
         "--plant",
         metavar="SPEC",
-        help="a plant for closed loop: tank, gymnasium:ENV-ID, control:MODULE:FUNCTION, "
-        "fmu:PATH.fmu or python:MODULE:FUNCTION",
+        help="a plant for closed loop: tank, stereo-head, replay:DATASET, gymnasium:ENV-ID, "
+        "control:MODULE:FUNCTION, fmu:PATH.fmu or python:MODULE:FUNCTION",
     )
     g.add_argument(
         "--episodes",
         type=int_in(1, 100_000),
         default=20,
-        help="plant episodes: held-out ones for sweep, train ones for tune (default 20)",
+        help="plant episodes: held-out ones for sweep, train ones for tune (default 20; "
+        "replay:DATASET: start-major over its test/train recordings)",
     )
     g.add_argument(
         "--test-episodes",
@@ -50,9 +51,11 @@ def add_target_args(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--metric",
-        choices=METRICS,
-        help="objective/ranking: rmse (default for --data), mae; iae (default for --plant), "
-        "itae, overshoot, settling_time_s, return (maximised)",
+        metavar="METRIC",
+        help="objective/ranking: rmse (default for --data), mae; for --plant iae (the "
+        "default, or the plant's own ranking), itae, overshoot, settling_time_s, return "
+        "(maximised) or the plant's own metrics (stereo-head: within_1px, pursuit_error_px, "
+        "...; replay: success_rate, iters_1px_median, ...)",
     )
 
 
@@ -128,7 +131,7 @@ def run_sweep(args: argparse.Namespace) -> int:
             rb,
             args.plant,
             episodes=args.episodes,
-            metric=metric or "iae",
+            metric=metric,
             scheduler=scheduler,
             progress=progress,
         )
@@ -171,6 +174,8 @@ def run_tune(args: argparse.Namespace) -> int:
         metric=metric,
         spec=args.spec,
         budget=budget,
+        maxiter=getattr(args, "maxiter", None),
+        popsize=getattr(args, "popsize", None),
         train_episodes=args.episodes,
         test_episodes=args.test_episodes,
         seed=args.seed or 0,

@@ -351,13 +351,20 @@ def sweep_plant(
         {"controller": f"{rb.name} {a}/{d}", "aggregation": a, "defuzzification": d, **s}
         for (a, d), s in zip(combos, results)
     ]
-    df = pd.DataFrame(rows)
     cols = [c for c, _ in order] + ["controller"]
+    df = _without_empty(pd.DataFrame(rows), keep=cols)
     df = df.sort_values(
         cols, ascending=[asc for _, asc in order] + [True], kind="stable", na_position="last"
     ).reset_index(drop=True)
     df.insert(0, "rank", np.arange(1, len(df) + 1))
     return df
+
+
+def _without_empty(df: Any, keep: Sequence[str] = ()) -> Any:
+    """A plant table without the metric columns no episode could measure (all NaN: IAE of a
+    plant without an ``error``, ...), but for those in ``keep``."""
+    empty = [c for c in (*METRICS, "steps") if c in df and c not in keep and df[c].isna().all()]
+    return df.drop(columns=empty)
 
 
 def _plant_task(task: tuple[RuleBase, str, str, str, list[int]]) -> dict[str, Any]:
@@ -605,7 +612,7 @@ def tune_on(
                         ctl.reset()
                     eps.append(run_episode(the_plant, ctl, s, where=plant))
                 rows.append({"controller": name, "split": split, **plant_scores(eps, the_plant)})
-    table = pd.DataFrame(rows)
+    table = pd.DataFrame(rows) if data is not None else _without_empty(pd.DataFrame(rows))
     return GenericTuneResult(
         tuned, rb0, table, res, {k: v[1] for k, v in base_ctl.items()}, time.perf_counter() - t0
     )
