@@ -61,22 +61,30 @@ def tank(args: argparse.Namespace) -> None:
     )
     dt = time.perf_counter() - t0
     r = res.result
+    pid_name = next(iter(res.baselines), "PID (tuned)")
+    pid_s = res.baseline_s.get(pid_name, float("nan"))
+    gains = ", ".join(n for n in r.names if n.endswith(".scale")) or "none"
     print(
         f"\n(a) tank: --plant {args.tank_plant}, budget {args.budget}, {args.tank_train} train / "
-        f"{args.tank_test} test seeds; {len(r.names)} parameters, {r.nit} generations, "
-        f"{r.nfev} evaluations; PID gains (kp, ki, kd) = "
-        f"{', '.join(f'{v:.3f}' for v in next(iter(res.baselines.values()), []))}; {dt:.1f} s"
+        f"{args.tank_test} test seeds; fuzzy: {len(r.names)} parameters (gains: {gains}), "
+        f"{r.nit} generations, {r.nfev} evaluations, "
+        f"{dt - pid_s:.1f} s; PID: 3 gains, {res.baseline_evaluations.get(pid_name, 0)} "
+        f"evaluations (the same budget), {pid_s:.1f} s, (kp, ki, kd) = "
+        f"{', '.join(f'{v:.3f}' for v in res.baselines.get(pid_name, []))}"
     )
     _show(
         res.table,
         ["controller", "split", "episodes", "iae", "itae", "overshoot", "settling_time_s"],
     )
-    test = res.table[res.table["split"] == "test"].set_index("controller")["iae"]
-    fuzzy = float(test[f"{rb.name} tuned"])
-    pid = float(test[next(k for k in test.index if "PID" in k)])
+    iae = res.table.set_index(["controller", "split"])["iae"]
+    print("\ntank table: mean IAE (m s) per episode, train and held-out seeds, one run")
+    print(f"{'controller':<24}{'train':>10}{'held-out':>10}")
+    for name in (f"{rb.name} untuned", f"{rb.name} tuned", pid_name):
+        print(f"{name:<24}{iae[(name, 'train')]:>10.3f}{iae[(name, 'test')]:>10.3f}")
+    fuzzy, pid = float(iae[(f"{rb.name} tuned", "test")]), float(iae[(pid_name, "test")])
     print(
         f"target (issue 22): tuned fuzzy held-out IAE {fuzzy:.3f} <= PID {pid:.3f}: "
-        f"{'MET' if fuzzy <= pid else 'NOT MET'}"
+        f"{'MET' if fuzzy <= pid else 'NOT MET'} (ratio {fuzzy / pid:.3f})"
     )
 
 

@@ -134,7 +134,8 @@ def test_tuned_on_a_log_alone_exports_and_runs_frozen(operator_log, tmp_path):
     from fuzzytune.frozen import load
 
     rb = _rulebase([-1.0, -0.6, -0.2, 0.2, 0.6, 1.0])
-    res = generic.tune_on(rb, data=operator_log, budget="small", progress=False)
+    # two generations: the least-squares start does most of the work (test above)
+    res = generic.tune_on(rb, data=operator_log, maxiter=2, popsize=3, progress=False)
     t = res.table.set_index(["controller", "split"])
     tuned, untuned = (
         t.loc[("operator tuned", "test"), "rmse"],
@@ -186,9 +187,12 @@ def _cli(*args, cwd):
     )
 
 
-def test_cli_sweep_and_tune_on_a_log(operator_log, tmp_path):
+def test_cli_sweep_and_tune_on_a_log(operator_log, tmp_path, capsys):
+    from fuzzytune.cli.main import main
+
     rule = tmp_path / "operator.toml"
     rule.write_text(OPERATOR.replace("{terms}", _terms([-1.0, -0.6, -0.2, 0.2, 0.6, 1.0])))
+    # the installed command once (a subprocess), the rest in this process
     r = _cli(
         "sweep",
         str(rule),
@@ -197,36 +201,21 @@ def test_cli_sweep_and_tune_on_a_log(operator_log, tmp_path):
         "--out",
         str(tmp_path / "sw"),
         "--json",
+        "--scheduler",
+        "serial",  # worker processes: test_plant_sweep_is_the_same_serial_and_in_processes
         cwd=tmp_path,
     )
     assert r.returncode == 0, r.stderr
     doc = json.loads(r.stdout)
     assert len(doc["table"]) == 22 and (tmp_path / "sw" / "ranking.csv").is_file()
     out = tmp_path / "tuned.toml"
-    r = _cli(
-        "tune",
-        str(rule),
-        "--data",
-        str(operator_log),
-        "--out",
-        str(out),
-        "--budget",
-        "small",
-        "--quiet",
-        cwd=tmp_path,
-    )
-    assert r.returncode == 0, r.stderr
-    assert "operator tuned" in r.stdout and "linear regression" in r.stdout
+    tune = ["tune", str(rule), "--data", str(operator_log), "--out", str(out)]
+    # --maxiter/--popsize/--polish reach the generic tuner: 2 generations of 1 x 37 params
+    fast = ["--maxiter", "1", "--popsize", "1", "--polish", "none"]
+    assert main([*tune, *fast, "--quiet", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert {r["controller"] for r in doc["table"]} >= {"operator tuned", "linear regression"}
+    assert doc["nfev"] <= 2 * 37 + 1 and doc["fun"] <= doc["fun_initial"]  # + the start
     assert out.is_file()
-    r = _cli(
-        "tune",
-        str(rule),
-        "--data",
-        str(operator_log),
-        "--plant",
-        "tank",
-        "--out",
-        str(out),
-        cwd=tmp_path,
-    )
-    assert r.returncode == 2 and "give one" in r.stderr
+    assert main([*tune, "--plant", "tank", "--force"]) == 2
+    assert "give one" in capsys.readouterr().err

@@ -176,6 +176,8 @@ def run_tune(args: argparse.Namespace) -> int:
         budget=budget,
         maxiter=getattr(args, "maxiter", None),
         popsize=getattr(args, "popsize", None),
+        polish=getattr(args, "polish", None),
+        patience=getattr(args, "patience", None),
         train_episodes=args.episodes,
         test_episodes=args.test_episodes,
         seed=args.seed or 0,

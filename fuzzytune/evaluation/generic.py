@@ -379,20 +379,25 @@ def _plant_task(task: tuple[RuleBase, str, str, str, list[int]]) -> dict[str, An
 
 
 def _tune_baseline(
-    spec: str, plant: Any, seeds: Sequence[int], metric: str
-) -> tuple[Any, list[float]]:
-    """The plant's own baseline controller tuned on ``seeds`` (Nelder-Mead from two starts)."""
+    spec: str, plant: Any, seeds: Sequence[int], metric: str, evaluations: int = 300
+) -> tuple[Any, list[float], int]:
+    """The plant's own baseline controller tuned on ``seeds``: Nelder-Mead from two starts,
+    ``evaluations`` objective evaluations in all (the rule base's budget: a fair comparison);
+    returns the controller, its parameters and the evaluations made."""
     from fuzzytune.evaluation.tune import minimize_box
 
+    count = [0]
+
     def loss(p: FloatArray) -> float:
+        count[0] += 1
         eps = [run_episode(plant, plant.baseline(p), s, where=spec) for s in seeds]
         v = plant_scores(eps, plant)[metric]
         return -v if up else v
 
     _, up = plant_metric(plant, metric, spec)
 
-    best = minimize_box(loss, plant.baseline_bounds)
-    return plant.baseline(best[1]), [float(v) for v in best[1]]
+    best = minimize_box(loss, plant.baseline_bounds, maxfev=max(150, int(evaluations) // 2))
+    return plant.baseline(best[1]), [float(v) for v in best[1]], count[0]
 
 
 # ---------------------------------------------------------------------------- tuning
@@ -454,6 +459,10 @@ class GenericTuneResult:
     result: Any
     baselines: dict[str, Any] = field(default_factory=dict)
     elapsed_s: float = 0.0
+    #: Objective evaluations each tuned baseline made (given the rule base's budget).
+    baseline_evaluations: dict[str, int] = field(default_factory=dict)
+    #: Seconds each baseline's tuning took (part of ``elapsed_s``).
+    baseline_s: dict[str, float] = field(default_factory=dict)
 
 
 def tune_on(
@@ -466,6 +475,8 @@ def tune_on(
     budget: str = "default",
     maxiter: int | None = None,
     popsize: int | None = None,
+    polish: str | None = None,
+    patience: int | None = None,
     train_episodes: int = 20,
     test_episodes: int = 20,
     seed: int = 0,
@@ -493,11 +504,14 @@ def tune_on(
     budget : {"small", "default", "large"}
     maxiter, popsize : int, optional
         Override the budget's generations and population multiplier.
+    polish, patience : optional
+        Override the local polish (``L-BFGS-B``, ``Powell``, ``Nelder-Mead``, ``none``) and the
+        early stop of :func:`fuzzytune.evaluation.tune.optimize`.
     train_episodes, test_episodes : int
         Plant episodes (train seeds ``0..``, test seeds from :data:`TEST_SEED0`).
     """
     from fuzzytune.evaluation._params import ParamMap, default_spec, load_tune_spec
-    from fuzzytune.evaluation.tune import BUDGETS, find_spec, optimize
+    from fuzzytune.evaluation.tune import BUDGETS, expected_evaluations, find_spec, optimize
 
     if (data is None) == (plant is None):
         raise TuneError(
@@ -516,6 +530,8 @@ def tune_on(
         the_spec = spec
     rb0 = rulebase
     base_ctl: dict[str, Any] = {}
+    baseline_evaluations: dict[str, int] = {}
+    baseline_s: dict[str, float] = {}
     if data is not None:
         log_data = data if isinstance(data, LogData) else load_log(data, inputs=rb0.input_names)
         metric = metric or "rmse"
@@ -539,19 +555,33 @@ def tune_on(
         test_seeds = plant_seeds(the_plant, "test", test_episodes, seed)
         objective = PlantObjective(plant, train_seeds, metric, maximize=up)
         start = rb0
-        if baselines and hasattr(the_plant, "baseline"):
-            ctl, params = _tune_baseline(plant, the_plant, train_seeds, metric)
-            base_ctl[getattr(the_plant, "baseline_name", "baseline")] = (ctl, params)
     pmap = ParamMap(start, the_spec)
+    gens = int(b["maxiter"] or 0) if maxiter is None else int(maxiter)
+    pop = int(b["popsize"] or 1) if popsize is None else int(popsize)
+    if plant is not None and baselines and hasattr(the_plant, "baseline"):
+        # the baseline gets the rule base's budget: as many objective evaluations
+        tb = time.perf_counter()
+        ctl, params, n_eval = _tune_baseline(
+            plant,
+            the_plant,
+            train_seeds,
+            metric,
+            expected_evaluations(pmap.size, maxiter=gens, popsize=pop),
+        )
+        base_ctl[getattr(the_plant, "baseline_name", "baseline")] = (ctl, params)
+        name = getattr(the_plant, "baseline_name", "baseline")
+        baseline_evaluations[name] = n_eval
+        baseline_s[name] = time.perf_counter() - tb
     from fuzzytune.evaluation.tune import _fold_engine_default_warnings
 
     with _fold_engine_default_warnings():
         res = optimize(
             pmap,
             objective,
-            maxiter=int(b["maxiter"] or 0) if maxiter is None else int(maxiter),
-            popsize=int(b["popsize"] or 1) if popsize is None else int(popsize),
-            patience=b["patience"],
+            maxiter=gens,
+            popsize=pop,
+            patience=b["patience"] if patience is None else int(patience),
+            polish=polish,
             seed=seed,
             workers=workers,
             scheduler=scheduler,
@@ -614,5 +644,12 @@ def tune_on(
                 rows.append({"controller": name, "split": split, **plant_scores(eps, the_plant)})
     table = pd.DataFrame(rows) if data is not None else _without_empty(pd.DataFrame(rows))
     return GenericTuneResult(
-        tuned, rb0, table, res, {k: v[1] for k, v in base_ctl.items()}, time.perf_counter() - t0
+        tuned,
+        rb0,
+        table,
+        res,
+        {k: v[1] for k, v in base_ctl.items()},
+        time.perf_counter() - t0,
+        baseline_evaluations,
+        baseline_s,
     )
