@@ -219,3 +219,36 @@ def test_cli_sweep_and_tune_on_a_log(operator_log, tmp_path, capsys):
     assert out.is_file()
     assert main([*tune, "--plant", "tank", "--force"]) == 2
     assert "give one" in capsys.readouterr().err
+
+
+def test_scaling_gains_change_units_only():
+    """A gain g on an input reads g x, on an output gives g y (the engine on scaled values is
+    the reference), for every MF kind the operator uses and a sigmoid; x0 is the rule file."""
+    from fuzzytune.errors import TuneError
+    from fuzzytune.evaluation._params import FreeParam, ParamMap, TuneSpec
+
+    rb = _rulebase(TRUE_CENTRES)
+    sig = replace(rb.inputs[1].terms[1], kind="sigmoid", params={"center": 0.1, "slope": 6.0})
+    rb = rb.replace(
+        inputs=(rb.inputs[0], replace(rb.inputs[1], terms=(rb.inputs[1].terms[0], sig)))
+    )
+    spec = TuneSpec(
+        free=(
+            FreeParam("inputs.*.scale", (0.25, 4.0)),
+            FreeParam("outputs.u.scale", (0.25, 4.0)),
+        )
+    )
+    pmap = ParamMap(rb, spec)
+    assert pmap.names == ("inputs.error.scale", "inputs.rate.scale", "outputs.u.scale")
+    assert list(pmap.x0) == [1.0, 1.0, 1.0] and pmap.decode(pmap.x0) == rb
+    scaled = pmap.decode([2.0, 0.5, 3.0])
+    X = np.random.default_rng(0).uniform(-0.45, 0.45, (200, 2))
+    want = 3.0 * FastEngine(rb).evaluate_array(X * [2.0, 0.5])[:, 0]
+    got = FastEngine(scaled).evaluate_array(X)[:, 0]
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+    assert scaled.variable("error").range == (-0.5, 0.5)
+    assert scaled.variable("u").range == (-9.0, 9.0) and scaled.variable("u").default == 0.0
+    with pytest.raises(TuneError, match=r"tune.free\[0\].bounds: a gain's bounds must be > 0"):
+        ParamMap(rb, TuneSpec(free=(FreeParam("inputs.error.scale", (0.0, 2.0)),)))
+    with pytest.raises(TuneError, match="no variable matches 'inputs.speed.scale'"):
+        ParamMap(rb, TuneSpec(free=(FreeParam("inputs.speed.scale"),)))
