@@ -3,9 +3,12 @@
 Prints, from ONE run on this machine (each part with its wall time):
 
 (a) tank (``--plant tank``, python-control): ``rulebases/tank.toml`` untuned and tuned by
-    ``fuzzytune.evaluation.generic.tune_on`` (IAE on the train seeds, with tank.tune.toml)
-    next to a PID tuned on the same train seeds in the same run; train and held-out test IAE.
-    Issue 22's target: tuned fuzzy held-out IAE <= the PID's.
+    ``fuzzytune.evaluation.generic.tune_on`` (IAE on the train seeds, with tank.tune.toml: the
+    scaling gains of level, rate and valve with the terms) next to a PID tuned on the same
+    train seeds in the same run with the same budget (as many objective evaluations; both
+    see the same valve limits and setpoint sequences); the tank table: train and held-out
+    IAE of the untuned and tuned rule file and the PID, with each one's evaluations and
+    seconds. Issue 22's target: tuned fuzzy held-out IAE <= the PID's.
 (b) MountainCarContinuous-v0 (gymnasium): ``rulebases/mountain-car.toml`` untuned and tuned
     for ``return``; mean return over 100 seeded held-out episodes next to gymnasium's "solved"
     threshold (90).
