@@ -3,9 +3,12 @@
 Prints, from ONE run on this machine (each part with its wall time):
 
 (a) tank (``--plant tank``, python-control): ``rulebases/tank.toml`` untuned and tuned by
-    ``fuzzytune.evaluation.generic.tune_on`` (IAE on the train seeds, with tank.tune.toml)
-    next to a PID tuned on the same train seeds in the same run; train and held-out test IAE.
-    Issue 22's target: tuned fuzzy held-out IAE <= the PID's.
+    ``fuzzytune.evaluation.generic.tune_on`` (IAE on the train seeds, with tank.tune.toml: the
+    scaling gains of level, rate and valve with the terms) next to a PID tuned on the same
+    train seeds in the same run with the same budget (as many objective evaluations; both
+    see the same valve limits and setpoint sequences); the tank table: train and held-out
+    IAE of the untuned and tuned rule file and the PID, with each one's evaluations and
+    seconds. Issue 22's target: tuned fuzzy held-out IAE <= the PID's.
 (b) MountainCarContinuous-v0 (gymnasium): ``rulebases/mountain-car.toml`` untuned and tuned
     for ``return``; mean return over 100 seeded held-out episodes next to gymnasium's "solved"
     threshold (90).
@@ -61,22 +64,30 @@ def tank(args: argparse.Namespace) -> None:
     )
     dt = time.perf_counter() - t0
     r = res.result
+    pid_name = next(iter(res.baselines), "PID (tuned)")
+    pid_s = res.baseline_s.get(pid_name, float("nan"))
+    gains = ", ".join(n for n in r.names if n.endswith(".scale")) or "none"
     print(
         f"\n(a) tank: --plant {args.tank_plant}, budget {args.budget}, {args.tank_train} train / "
-        f"{args.tank_test} test seeds; {len(r.names)} parameters, {r.nit} generations, "
-        f"{r.nfev} evaluations; PID gains (kp, ki, kd) = "
-        f"{', '.join(f'{v:.3f}' for v in next(iter(res.baselines.values()), []))}; {dt:.1f} s"
+        f"{args.tank_test} test seeds; fuzzy: {len(r.names)} parameters (gains: {gains}), "
+        f"{r.nit} generations, {r.nfev} evaluations, "
+        f"{dt - pid_s:.1f} s; PID: 3 gains, {res.baseline_evaluations.get(pid_name, 0)} "
+        f"evaluations (the same budget), {pid_s:.1f} s, (kp, ki, kd) = "
+        f"{', '.join(f'{v:.3f}' for v in res.baselines.get(pid_name, []))}"
     )
     _show(
         res.table,
         ["controller", "split", "episodes", "iae", "itae", "overshoot", "settling_time_s"],
     )
-    test = res.table[res.table["split"] == "test"].set_index("controller")["iae"]
-    fuzzy = float(test[f"{rb.name} tuned"])
-    pid = float(test[next(k for k in test.index if "PID" in k)])
+    iae = res.table.set_index(["controller", "split"])["iae"]
+    print("\ntank table: mean IAE (m s) per episode, train and held-out seeds, one run")
+    print(f"{'controller':<24}{'train':>10}{'held-out':>10}")
+    for name in (f"{rb.name} untuned", f"{rb.name} tuned", pid_name):
+        print(f"{name:<24}{iae[(name, 'train')]:>10.3f}{iae[(name, 'test')]:>10.3f}")
+    fuzzy, pid = float(iae[(f"{rb.name} tuned", "test")]), float(iae[(pid_name, "test")])
     print(
         f"target (issue 22): tuned fuzzy held-out IAE {fuzzy:.3f} <= PID {pid:.3f}: "
-        f"{'MET' if fuzzy <= pid else 'NOT MET'}"
+        f"{'MET' if fuzzy <= pid else 'NOT MET'} (ratio {fuzzy / pid:.3f})"
     )
 
 
