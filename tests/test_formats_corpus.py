@@ -36,7 +36,7 @@ FILES = corpus_files()
 #: measured import rate of this corpus (benchmarks/bench_interchange.py prints the table);
 #: the issue asks for 0.9 on its own corpus: the refusals left here are listed in
 #: docs/interchange.md (kinds and norms fuzzytune has not, chained or stateful systems)
-MIN_RATE = 0.75
+MIN_RATE = 0.83
 #: at most this many rows per table (the tables are subsampled already): keeps the test fast
 ROWS = 48
 
@@ -95,8 +95,30 @@ def _fld_cases() -> list[tuple[str, object]]:
     for group, path in FILES:
         fld = path.with_suffix(".fld")
         if fld.exists() and not isinstance(IMPORTED[str(path)], FuzzytuneError):
-            cases.append(pytest.param(path, id=f"{group}/{path.name}"))
+            marks = []
+            known = NOT_REPRODUCED.get(f"{group}/{path.stem}")
+            if known:
+                marks = [pytest.mark.xfail(reason=known, strict=True)]
+            cases.append(pytest.param(path, id=f"{group}/{path.name}", marks=marks))
     return cases
+
+
+#: imported files whose fuzzylite table is NOT reproduced on rows spread over the whole
+#: table (known, counted in docs/interchange.md; strict: the test says when one starts to pass)
+NOT_REPRODUCED = {
+    # Takagi-Sugeno, no sampling: most rows agree to ~2e-3 of the output, rows where every Bell
+    # term is small differ by up to 0.19. The same terms in fuzzylite 6.0's files (identical to
+    # the 3 decimals both write) reproduce 6.0's table to 7.4e-4 on its grid, which stays away
+    # from those corners. The cause is not established; the likeliest is that 5.0's table
+    # was computed from the original MATLAB parameters, not from the rounded file it shipped.
+    "fuzzylite-5.0/invkine1": "fuzzylite 5.0's table is not reproduced from its 3-decimal file",
+    "fuzzylite-5.0/invkine2": "fuzzylite 5.0's table is not reproduced from its 3-decimal file",
+    # fuzzylite 5/6 C++ MeanOfMaximum averages the first maximal plateau only; fuzzytune's mom
+    # (and pyfuzzylite 8's) every maximum: Detergent differs where the aggregate has two
+    # separate plateaus (tests/test_chain.py names the rows)
+    "fuzzylite-5.0/Laundry": "fuzzylite 5/6 MeanOfMaximum: the first maximal plateau only",
+    "fuzzylite-6.0/Laundry": "fuzzylite 5/6 MeanOfMaximum: the first maximal plateau only",
+}
 
 
 FLD_CASES = _fld_cases()
@@ -111,7 +133,7 @@ def test_imported_file_reproduces_its_fld(path):
     rb = IMPORTED[str(path)]
     fld = path.with_suffix(".fld")
     header, table = fld_table(fld, every=1 if CORPUS in path.parents else 8)
-    table = table[:ROWS]
+    table = table[np.unique(np.linspace(0, len(table) - 1, ROWS).round().astype(int))]
     k = len(rb.inputs)
     assert len(header) == k + len(rb.outputs)
     x, ref = table[:, :k], table[:, k:]
