@@ -37,9 +37,23 @@ SOLVED_RETURN = 90.0
 #: Budgets per demo mode: generations and population (None: tune's "small" budget), tank train
 #: and held-out episodes, mountain-car held-out episodes.
 BUDGETS: dict[str, dict[str, Any]] = {
-    "full": {"maxiter": None, "popsize": None, "tank_train": 3, "tank_test": 10, "car_test": 20},
+    "full": {
+        "maxiter": None,
+        "popsize": None,
+        "polish": None,
+        "tank_train": 3,
+        "tank_test": 10,
+        "car_test": 20,
+    },
     # the end-to-end test's: every stage runs, a few generations only
-    "quick": {"maxiter": 2, "popsize": 2, "tank_train": 1, "tank_test": 2, "car_test": 3},
+    "quick": {
+        "maxiter": 2,
+        "popsize": 2,
+        "polish": "none",
+        "tank_train": 1,
+        "tank_test": 2,
+        "car_test": 3,
+    },
 }
 
 
@@ -91,6 +105,7 @@ def run_apps(
             budget="small",
             maxiter=budget["maxiter"],
             popsize=budget["popsize"],
+            polish=budget["polish"],
             progress=False,
         )
         t = res.table.set_index(["controller", "split"])
@@ -106,6 +121,7 @@ def run_apps(
             budget="small",
             maxiter=budget["maxiter"],
             popsize=budget["popsize"],
+            polish=budget["polish"],
             train_episodes=int(budget["tank_train"]),
             test_episodes=int(budget["tank_test"]),
             progress=False,

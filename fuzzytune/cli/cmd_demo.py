@@ -63,6 +63,8 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     # The report is built in a hidden sibling folder and takes --out's place only when every
     # stage is done: a failure, Ctrl-C, SIGKILL or a full disk leaves the earlier report whole.
+    # the inputs first: an --out that is, holds or lies inside one is named as such
+    _files.check_output(args.out, inputs=_inputs(args), force=True, what="--out", folder=True)
     staged = _files.StagedFolder(args.out, owned=demo.DEMO_ENTRIES)
     with staged as stage:
         try:
@@ -78,6 +80,21 @@ def run(args: argparse.Namespace) -> int:
             if isinstance(err.filename, str) and err.filename.startswith(str(stage)):
                 err.filename = str(Path(args.out)) + err.filename[len(str(stage)) :]
             raise
+
+
+def _inputs(args: argparse.Namespace) -> list[Path]:
+    """The files and folders the demo reads (its defaults where the command line names none)."""
+    from fuzzytune import demo
+    from fuzzytune.recordings.catalog import bundled_dataset_dir
+
+    paths = [
+        Path(args.rulefile or demo.DEFAULT_RULEFILE),
+        Path(args.dataset) if args.dataset else bundled_dataset_dir(),
+        Path(args.head or demo.DEFAULT_HEAD),
+    ]
+    if not args.paper_only:
+        paths += [Path(demo.DEFAULT_DISPARITY_RULEFILE), Path(demo.DEFAULT_TRANSFER_RULEFILE)]
+    return paths
 
 
 def _run_in(args: argparse.Namespace, stage: Path, out: Path, start: float) -> int:
