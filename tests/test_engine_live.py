@@ -15,7 +15,7 @@ from fuzzytune.engines import fast
 from fuzzytune.engines.fast import FastEngine, cached_engine
 from fuzzytune.errors import EngineError
 from fuzzytune.formats.toml import load_rulebase
-from fuzzytune.rulebase.model import And, Is, Methods, Not, Rule, RuleBase, Variable
+from fuzzytune.rulebase.model import And, Is, Methods, Not, Or, Rule, RuleBase, Variable
 
 ROOT = Path(__file__).resolve().parents[1]
 FILES = sorted((ROOT / "rulebases").glob("*.toml"))
@@ -142,9 +142,15 @@ def test_one_shot_cache_sees_every_change():
     assert fuzzytune.evaluate(rb, p)["step"] == base
 
 
-def test_one_shot_cache_survives_id_reuse_and_stays_bounded():
-    """Rule bases created and dropped in a loop (ids get reused by CPython) always get the
-    engine of their own content; the cache keeps at most its size."""
+def test_one_shot_cache_survives_id_reuse_and_stays_bounded(monkeypatch):
+    """Rule bases created and dropped in a loop (ids get reused by CPython once the garbage
+    collector frees them) always get the engine of their own content; the cache keeps at
+    most its size. The cache is shrunk to 4 engines so that 12 rule bases (each collected:
+    a full gc per loop) overflow it three times; an id reused by another rule base is also
+    planted by hand (CPython reuses an address only now and then)."""
+    monkeypatch.setattr(fast, "_ENGINE_CACHE_SIZE", 4)
+    monkeypatch.setattr(fast, "_engine_cache", type(fast._engine_cache)())
+    monkeypatch.setattr(fast, "_identity_cache", {})
     p = {"x": 5.0, "y": 0.0}
     for k in range(3 * fast._ENGINE_CACHE_SIZE):
         rb = tri_system(aggregation=["max", "sum", "probor"][k % 3]).replace(name=f"tri-{k}")
@@ -153,6 +159,13 @@ def test_one_shot_cache_survives_id_reuse_and_stays_bounded():
         gc.collect()
     assert len(fast._engine_cache) <= fast._ENGINE_CACHE_SIZE
     assert len(fast._identity_cache) <= fast._ENGINE_CACHE_SIZE + 1
+    # an id whose identity entry belongs to another (live, or dead) rule base
+    first, second = tri_system(aggregation="max"), tri_system(aggregation="sum")
+    want = FastEngine(second).evaluate(p)["z"]
+    assert fuzzytune.evaluate(first, p)["z"] != want
+    fast._identity_cache[id(second)] = fast._identity_cache[id(first)]
+    assert fuzzytune.evaluate(second, p)["z"] == want
+    assert cached_engine(second) is not cached_engine(first)
 
 
 def _random_table(rng: np.random.Generator, n_inputs: int, n_outputs: int):
@@ -242,3 +255,85 @@ def test_lean_path_defaults_count_and_warn_like_the_batch(agg, caplog):
     assert len(warnings) == (1 if batch.stats.defaulted["step"] else 0)
     if agg == "min":
         assert batch.stats.defaulted["step"] == len(x)  # MATLAB's min over all rules
+
+
+def _flat_rules_system(rng: np.random.Generator, **methods: object) -> RuleBase:
+    """Flat rules (literals, ``not``, ``and``/``or`` of 1-3 literals, weights) over
+    gauss/trap/tri inputs, two trap/tri outputs, rules that skip an output: the rule bases
+    the compiled lean path (``_kernels.live_point``) takes."""
+
+    def term(name, lo, hi, kind):
+        p = np.sort(rng.uniform(lo, hi, 4)).tolist()
+        if kind == "gauss":
+            return gauss(name, p[0], float(rng.uniform(0.05, 0.4)) * (hi - lo))
+        return trap(name, *p) if kind == "trap" else tri(name, *p[:3])
+
+    kinds = ("gauss", "trap", "tri")
+    inputs = tuple(
+        Variable(f"in{i}", (0.0, 4.0), terms=tuple(term(f"t{j}", 0, 4, kinds[j]) for j in range(3)))
+        for i in range(2)
+    )
+    outputs = tuple(
+        Variable(
+            f"out{o}",
+            (-2.0, 8.0),
+            terms=tuple(term(f"u{j}", -3, 9, kinds[1 + j % 2]) for j in range(3)),
+            default=-1.0,
+        )
+        for o in range(2)
+    )
+    rules = []
+    for r in range(10):
+        lits = []
+        for _ in range(int(rng.integers(1, 4))):
+            v = inputs[int(rng.integers(2))]
+            atom = Is(v.name, v.terms[int(rng.integers(3))].name)
+            lits.append(Not(atom) if rng.uniform() < 0.25 else atom)
+        if len(lits) == 1:
+            ante = lits[0]
+        else:
+            ante = And(tuple(lits)) if r % 2 else Or(tuple(lits))
+        cons = tuple(
+            (o.name, o.terms[int(rng.integers(3))].name) for o in outputs if rng.uniform() < 0.7
+        )
+        cons = cons or ((outputs[r % 2].name, outputs[r % 2].terms[0].name),)
+        rules.append(Rule(ante, cons, float(rng.choice([1.0, 0.6, 0.3]))))
+    return RuleBase("flat", inputs, outputs, tuple(rules), Methods(resolution=201, **methods))
+
+
+@pytest.mark.parametrize("agg", ["max", "min", "sum", "probor"])
+def test_compiled_lean_path_equals_the_batch(agg):
+    """The compiled lean path (memberships, firing and the kernel in one call): every AND/OR
+    and implication, both defuzzifier families, one output (step) and two; single == batch,
+    value by value and counter by counter (defaults where the aggregate is empty)."""
+    rng = np.random.default_rng(["max", "min", "sum", "probor"].index(agg))
+    x = rng.uniform(0.0, 4.0, (25, 2))
+    for and_, or_, implication, defuzz in [
+        ("min", "max", "min", "bisector"),
+        ("prod", "probor", "prod", "som"),
+        ("prod", "max", "min", "mom"),
+        ("min", "probor", "prod", "lom"),
+    ]:
+        methods = dict(and_=and_, or_=or_, implication=implication)
+        rb = _flat_rules_system(rng, aggregation=agg, defuzzification=defuzz, **methods)
+        one = RuleBase(rb.name, rb.inputs, rb.outputs[:1], rb.rules[:0], rb.methods)
+        rules = tuple(
+            Rule(r.antecedent, tuple(c for c in r.consequents if c[0] == "out0"), r.weight)
+            for r in rb.rules
+            if any(c[0] == "out0" for c in r.consequents)
+        )
+        one = one.replace(rules=rules)
+        for system in (rb, one):
+            single, batch = FastEngine(system), FastEngine(system)
+            assert "_compiled_point" in single._point.__qualname__
+            y = batch.evaluate_array(x)
+            for row, want in zip(x, y):
+                point = dict(zip(system.input_names, row.tolist()))
+                got = single.evaluate(point)
+                assert all(_same(got[n], want[o]) for o, n in enumerate(system.output_names))
+                if len(system.outputs) == 1:
+                    assert _same(single.step(**point), want[0])
+            calls = 1 + (len(system.outputs) == 1)
+            assert single.stats.defaulted == {
+                n: calls * c for n, c in batch.stats.defaulted.items()
+            }

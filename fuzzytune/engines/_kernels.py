@@ -71,6 +71,7 @@ __all__ = [
     "cache_is_warm",
     "defuzzify_grouped",
     "ensure_compiled",
+    "live_point",
     "run",
 ]
 
@@ -981,17 +982,118 @@ def defuzzify_grouped(
             break
 
 
+# kinds of the input terms of live_point: gauss, trap/tri
+LIVE_GAUSS, LIVE_TRAP = 0, 1
+
+
+@njit(cache=True, nogil=True)
+def live_point(
+    x: np.ndarray,
+    terms: np.ndarray,
+    rules: np.ndarray,
+    lits: np.ndarray,
+    weights: np.ndarray,
+    and_prod: bool,
+    or_probor: bool,
+    order: np.ndarray,
+    offsets: np.ndarray,
+    corners: np.ndarray,
+    knots: np.ndarray,
+    lo: float,
+    hi: float,
+    agg: int,
+    method: int,
+    prod: bool,
+) -> tuple[float, bool]:  # pragma: no cover - compiled
+    """One live point of one output in one call: the firing strengths of flat rules over
+    gauss/trap/tri input terms, then :func:`defuzzify_grouped` (the one exact algorithm).
+
+    The firing is the engine's (``fuzzytune.engines.firing``: every term once, ``not x =
+    1 - x``, ``and`` min | prod, ``or`` max | probor folded left to right, times the weight);
+    compiled here because one Python pass over the rules and one array for the kernel cost
+    more than both (the live path, ``fuzzytune.engines.live``).
+
+    Parameters
+    ----------
+    x : (k,) float64
+        The point, inputs in order (finite, in range: the caller checked).
+    terms : (T, 8) float64
+        Per input term: kind (``LIVE_GAUSS`` / ``LIVE_TRAP``), input index, then
+        ``mean, 1/sigma`` (gauss) or ``a, b, c, d, 1/(b - a), 1/(d - c)`` (0 for a vertical
+        edge).
+    rules : (R, 3) int64
+        Per rule: its literals ``lits[start:stop]`` and 1 for ``and``, 0 for ``or``.
+    lits : (L,) int64
+        Term columns; ``T + column`` is the complement (``not``).
+    weights : (R,) float64
+    and_prod, or_probor : bool
+        The rule base's AND / OR.
+    order, offsets, corners, knots, lo, hi, agg, method, prod
+        :func:`defuzzify_grouped`'s static tables, ``order`` indexing rules (the output's
+        pair columns mapped to their rules).
+
+    Returns
+    -------
+    (value, none_fired)
+        The defuzzified value (NaN where the aggregate is empty) and whether no rule of this
+        output fired (read only when the value is NaN).
+    """
+    nt = terms.shape[0]
+    m = np.empty(2 * nt)
+    for t in range(nt):
+        v = x[int(terms[t, 1])]
+        if terms[t, 0] == LIVE_GAUSS:
+            z = (v - terms[t, 2]) * terms[t, 3]
+            mu = math.exp(-0.5 * z * z)
+        else:
+            a, b, c, d = terms[t, 2], terms[t, 3], terms[t, 4], terms[t, 5]
+            if b <= v <= c:
+                mu = 1.0
+            elif v <= a or v >= d:
+                mu = 0.0
+            elif v < b:
+                mu = (v - a) * terms[t, 6]
+            else:
+                mu = (d - v) * terms[t, 7]
+        m[t] = mu
+        m[nt + t] = 1.0 - mu
+    nr = rules.shape[0]
+    h = np.empty((1, nr))
+    for r in range(nr):
+        s0, s1 = rules[r, 0], rules[r, 1]
+        conj = rules[r, 2] == 1
+        v = m[lits[s0]]
+        for s in range(s0 + 1, s1):
+            u = m[lits[s]]
+            if conj:
+                v = v * u if and_prod else min(v, u)
+            else:
+                v = v + u - v * u if or_probor else max(v, u)
+        h[0, r] = v * weights[r]
+    out = np.empty(1)
+    defuzzify_grouped(h, order, offsets, corners, knots, lo, hi, agg, method, prod, out)
+    value = out[0]
+    none_fired = True
+    if value != value:
+        for s in range(order.shape[0]):
+            if h[0, order[s]] != 0.0:
+                none_fired = False
+                break
+    return value, none_fired
+
+
 def cache_is_warm() -> bool:
-    """Whether numba's on-disk cache holds a fresh compiled :func:`defuzzify_grouped` (its
-    index exists and matches this source file's stamp), so the first call loads it (~0.5 s)
-    instead of compiling every kernel (~10 s). Always True without numba."""
+    """Whether numba's on-disk cache holds fresh compiled :func:`defuzzify_grouped` and
+    :func:`live_point` (their indexes exist and match this source file's stamp), so the
+    first call loads them (~0.5 s) instead of compiling every kernel (~10 s). Always True
+    without numba."""
     if not AVAILABLE:
         return True
-    try:
-        index = defuzzify_grouped._cache._cache_file._load_index()  # numba's index of overloads
+    try:  # numba's index of overloads, per compiled function
+        indexes = [fn._cache._cache_file._load_index() for fn in (defuzzify_grouped, live_point)]
     except Exception:  # pragma: no cover - numba internals moved: assume the worst, say so
         return False
-    return bool(index)
+    return all(indexes)
 
 
 _COMPILED = False
@@ -1030,6 +1132,25 @@ def ensure_compiled(stream: Any = None) -> None:
             0,
             False,
             out,
+        )
+        # the live path's one-call point (the same tables, plus one gauss and one trap term)
+        live_point(
+            np.array([0.5]),
+            np.array([[LIVE_GAUSS, 0, 0.5, 4.0, 0, 0, 0, 0], [LIVE_TRAP, 0, 0, 0.5, 0.5, 1, 2, 2]]),
+            np.array([[0, 2, 1]], dtype=np.int64),
+            np.array([0, 3], dtype=np.int64),
+            np.ones(1),
+            False,
+            False,
+            np.zeros(1, dtype=np.int64),
+            np.array([0, 1], dtype=np.int64),
+            np.array([[0.0, 0.25, 0.75, 1.0]]),
+            np.array([0.0, 0.25, 0.75, 1.0]),
+            0.0,
+            1.0,
+            0,
+            0,
+            False,
         )
         _COMPILED = True
 

@@ -4,15 +4,19 @@ The same arithmetic as the batch path, minus its bookkeeping: no chunking, no po
 caller has checked that the point is finite and in range), no explain. Rule tables over
 gauss/trap/tri inputs are evaluated in plain Python floats (a handful of numpy calls cost more
 than the arithmetic of 25 rules); ``sum`` + ``centroid`` outputs whose additive tables have
-one polynomial piece by those polynomials (:mod:`fuzzytune.engines.additive`); outputs run by
-the compiled kernel by one kernel call on the Python strengths; every other output by its
-batch code on a ``(1, k)`` array. No defuzzification is written here.
+one polynomial piece by those polynomials (:mod:`fuzzytune.engines.additive`); when the
+compiled kernel runs every output and the rules are flat over gauss/trap/tri inputs, by one
+:func:`~fuzzytune.engines._kernels.live_point` call per output (memberships, firing and the
+kernel's defuzzification in one compiled call: no Python pass over the rules, no array of
+strengths); other kernel outputs by one kernel call on the Python strengths; every other
+output by its batch code on a ``(1, k)`` array. No defuzzification is written here.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -103,6 +107,9 @@ class LivePath:
         memberships = self._python_memberships() if table is not None else None
         if memberships is not None and table is not None and all(c is not None for c in direct):
             return self._table_point(memberships, table, direct)
+        compiled = self._compiled_point()
+        if compiled is not None:
+            return compiled
         if memberships is not None and table is not None:
             # a rule table feeding other outputs: its strengths in one comprehension
             pairs = list(zip(*table))
@@ -225,6 +232,95 @@ class LivePath:
             return result
 
         return point
+
+    def _compiled_point(self) -> Callable[[list[float]], list[float] | None] | None:
+        """The lean path when the compiled kernel runs every output and the rules are flat
+        over gauss/trap/tri inputs: one :func:`~fuzzytune.engines._kernels.live_point` call
+        per output (memberships, firing and the kernel's defuzzification together), else
+        None."""
+        outputs = self.outputs
+        if not all(o.kernel is not None for o in outputs):
+            return None
+        firing = self._firing_tables()
+        if firing is None:
+            return None
+        live_point = kernels().live_point
+        lean_default = self.lean_default
+        plans = []
+        for out in outputs:
+            assert out.kernel is not None  # checked above
+            order, *rest = out.kernel
+            # the kernel reads h[row, order[s]]: index the rules themselves (h = all rules)
+            rule_order = order if out.identity_pairs else out.pair_rule[order]
+            plans.append((out, (*firing, np.ascontiguousarray(rule_order, np.int64), *rest)))
+        array, f64 = np.array, np.float64
+
+        if len(plans) == 1:
+            ((only, args),) = plans
+
+            def point_one(values: list[float]) -> list[float] | None:
+                value, none_fired = live_point(array(values, f64), *args)
+                if value != value:  # NaN: the aggregate is empty
+                    if only.default is None:
+                        return None
+                    value = lean_default(only, none_fired)
+                return [value]
+
+            return point_one
+
+        def point(values: list[float]) -> list[float] | None:
+            x = array(values, f64)
+            result = []
+            for out, args in plans:
+                value, none_fired = live_point(x, *args)
+                if value != value:
+                    if out.default is None:
+                        return None
+                    value = lean_default(out, none_fired)
+                result.append(value)
+            return result
+
+        return point
+
+    def _firing_tables(self) -> tuple[Any, ...] | None:
+        """The firing arguments of :func:`~fuzzytune.engines._kernels.live_point` (terms,
+        rules, literals, weights, AND prod, OR probor), or None when an input term is not
+        gauss/trap/tri, a rule is not flat, or the AND/OR is one of fuzzylite's norms."""
+        ante = self.antecedents
+        if ante.general or ante.and_norm or ante.or_norm:
+            return None
+        k = kernels()
+        index = {v.name: i for i, v in enumerate(self.rb.inputs)}
+        terms = np.zeros((len(self.columns), 8))
+        for (var_name, term_name), col in self.columns.items():
+            term = self.rb.variable(var_name).term(term_name)
+            if term.kind == "gauss":
+                mean, sigma = float(term.params["mean"]), float(term.params["sigma"])
+                terms[col, :4] = k.LIVE_GAUSS, index[var_name], mean, 1.0 / sigma
+            elif term.kind in PIECEWISE_LINEAR_KINDS:
+                a, b, c, d = corners(term)
+                up = 1.0 / (b - a) if b > a else 0.0
+                down = 1.0 / (d - c) if d > c else 0.0
+                terms[col] = k.LIVE_TRAP, index[var_name], a, b, c, d, up, down
+            else:
+                return None
+        per_rule: list[tuple[int, list[int]]] = [(1, [])] * ante.n_rules
+        for op, rule_idx, idx in ante.groups:
+            for r, lits in zip(rule_idx.tolist(), idx.tolist()):
+                per_rule[r] = (int(op == "and"), lits)
+        rules = np.zeros((ante.n_rules, 3), dtype=np.int64)
+        flat: list[int] = []
+        for r, (conj, lits) in enumerate(per_rule):
+            rules[r] = len(flat), len(flat) + len(lits), conj
+            flat += lits
+        return (
+            terms,
+            rules,
+            np.array(flat, dtype=np.int64),
+            np.ascontiguousarray(ante.weights, dtype=np.float64),
+            bool(ante.and_prod),
+            bool(ante.or_probor),
+        )
 
     def _python_memberships(self) -> Callable[[list[float]], list[float]] | None:
         """Membership columns of one point in plain Python (with the complements appended when
