@@ -276,11 +276,30 @@ def _fire(expr, values: dict, methods: Methods) -> float:
     return out
 
 
+# a term's memberships on a reference grid, by (kind, parameters, points, range, samples): the
+# same term on the same grid is met by every rule concluding on it and at every point
+_GRID_CACHE: dict[tuple, np.ndarray] = {}
+_GRID_CACHE_SIZE = 24
+
+
+def _on_grid(t: Term, lo: float, hi: float, n: int) -> np.ndarray:
+    key = (t.kind, tuple(sorted(t.params.items())), tuple(map(tuple, t.points)), lo, hi, n)
+    mu = _GRID_CACHE.get(key)
+    if mu is None:
+        mu = evaluate_term(t, np.linspace(lo, hi, n))
+        mu.setflags(write=False)
+        if len(_GRID_CACHE) >= _GRID_CACHE_SIZE:
+            del _GRID_CACHE[next(iter(_GRID_CACHE))]
+        _GRID_CACHE[key] = mu
+    return mu
+
+
 def dense_reference(rb: RuleBase, point: dict, step: float) -> dict:
     """Brute-force Mamdani on a uniform grid of spacing ``step`` (rule by rule, one point).
 
     Rectangle-free: the aggregate is treated as piecewise linear between samples, so the error
     is O(step^2) for centroid/bisector and O(step) for the maxima. Returns NaN when empty.
+    (Each term's memberships on a grid are computed once and kept for the next points.)
     """
     m = rb.methods
     values = {}
@@ -291,15 +310,15 @@ def dense_reference(rb: RuleBase, point: dict, step: float) -> dict:
     result = {}
     for out in rb.outputs:
         lo, hi = out.range
-        u = np.linspace(lo, hi, int(round((hi - lo) / step)) + 1)
+        n = int(round((hi - lo) / step)) + 1
+        u = np.linspace(lo, hi, n)
         agg = None
         for rule in rb.rules:
             h = _fire(rule.antecedent, values, m) * rule.weight
             for name, term in rule.consequents:
                 if name != out.name:
                     continue
-                t = out.term(term)
-                mu = evaluate_term(t, u)
+                mu = _on_grid(out.term(term), lo, hi, n)
                 implied = np.minimum(h, mu) if m.implication == "min" else h * mu
                 if agg is None:
                     agg = implied
