@@ -348,7 +348,7 @@ def section_resolution(rb, args) -> None:
 
 
 def section_single(rb, args) -> None:
-    print("4. single calls, a distinct random point every call (us/call, best of 3 runs)")
+    print("4. single calls, a distinct random point every call (us/call, best of runs of 200)")
     rng = np.random.default_rng(11)
     n = 1000 if args.quick else 5000
     lo = [v.range[0] for v in rb.inputs]
@@ -359,8 +359,11 @@ def section_single(rb, args) -> None:
     fl = fuzzylite_engine(rb, 1000)
     sk = SkfuzzyEngine(rb)
 
-    def loop(fn, items):
-        return best_of(lambda: [fn(p) for p in items], 3) / len(items)
+    def loop(fn, items, chunk=200):
+        # the best of short runs (200 calls, a few ms each): on a shared machine a
+        # preemption spoils one run, not the figure
+        runs = [items[s : s + chunk] for s in range(0, len(items), chunk)]
+        return min(best_of(lambda r=r: [fn(p) for p in r], 3) / len(r) for r in runs)
 
     ref = reference_values(rb, rows[:5], args.ref_step)
     cases = [
