@@ -27,6 +27,7 @@ import pytest
 from _systems import dense_reference, many_rules, maxima_unambiguous, paper_like, random_rulebase
 
 from fuzzytune.engines import _kernels
+from fuzzytune.engines._samples import defuzzify_samples
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.engines.sampled import SampledSet
 from fuzzytune.errors import EngineError
@@ -94,6 +95,36 @@ def _higher_narrow_peak(
     return bool(local.max() > coarse.max() * (1 + 1e-12)) and abs(exact - sampled) > half
 
 
+# the fallback's aggregate of a sampled output at given points depends on the aggregation,
+# not on the defuzzifier: the five defuzzifiers of one system share it (a few entries kept)
+_FALLBACK_AGGREGATES: dict[tuple[object, ...], np.ndarray] = {}
+
+
+def _fallback_values(slow: FastEngine, x: np.ndarray) -> np.ndarray:
+    """``slow.evaluate_array(x)`` (the sampled fallback; defaults where the set is empty),
+    each output's sampled aggregate computed once per rule base (defuzzifier aside) and
+    points, then defuzzified by the fallback's own ``defuzzify_samples``."""
+    outs = slow._outputs
+    if not all(o.sampled is not None and o.default is not None for o in outs):
+        return slow.evaluate_array(x)
+    key = (slow.rb.with_methods(defuzzification="centroid"), x.tobytes())
+    y = np.empty((len(x), len(outs)))
+    firing = None
+    for out in outs:
+        assert out.sampled is not None and out.default is not None  # checked above
+        agg = _FALLBACK_AGGREGATES.get((*key, out.name))
+        if agg is None:
+            firing = slow.firing(slow._apply_policies(x)[0]) if firing is None else firing
+            agg = out.sampled.aggregate(out.set_strengths(firing))
+            if len(_FALLBACK_AGGREGATES) >= 4:
+                _FALLBACK_AGGREGATES.clear()
+            _FALLBACK_AGGREGATES[(*key, out.name)] = agg
+        value, empty = defuzzify_samples(out.defuzzification, out.universe, agg)
+        value[empty] = out.default
+        y[:, out.index] = value
+    return y
+
+
 def _compare(rb: RuleBase, x: np.ndarray, sample: int = 0) -> None:
     """The kernel vs the sampled fallback; wherever they differ by more than the fallback's
     bound, and on the first ``sample`` points, the kernel must match brute force.
@@ -112,7 +143,7 @@ def _compare(rb: RuleBase, x: np.ndarray, sample: int = 0) -> None:
     assert set(slow.backends.values()) == {"numpy"}
     assert set(slow.modes.values()) <= {"sampled", "additive", "none"}
     yf = fast.evaluate_array(x)
-    ys = slow.evaluate_array(x)
+    ys = _fallback_values(slow, x)
     maxima = rb.methods.defuzzification in ("mom", "som", "lom")
     for o, var in enumerate(rb.outputs):
         span = spans[o]
@@ -292,6 +323,7 @@ import numpy as np
 sys.path.insert(0, "tests")
 from _systems import paper_like
 from fuzzytune.engines import _kernels
+from fuzzytune.engines._samples import defuzzify_samples
 from fuzzytune.engines.fast import FastEngine
 assert not _kernels.AVAILABLE
 x = np.random.default_rng(2).uniform([0, 0], [1, 4], (200, 2))
