@@ -576,7 +576,7 @@ def _defuzz_probor(
     thr = top * (1.0 - _MAX_RTOL)
     # portions: (left piece, right piece) of each segment, in order along x
     for i in range(g):
-        u, v, c0 = seg[i, 0], seg[i, 1], _log_c(seg, i)
+        u, v = seg[i, 0], seg[i, 1]
         f0, nsl = int(seg[i, 3]), int(seg[i, 4])
         if not v > u:
             ok[2 * i] = False
@@ -592,6 +592,8 @@ def _defuzz_probor(
             port[2 * i, 1] = v
             ok[2 * i + 1] = False
             continue
+        # log C only where a cut is solved (a log per segment costs ~15 % of the maxima)
+        c0 = _log_c(seg, i) if in_u or in_v else 0.0
         ok[2 * i] = in_u
         port[2 * i, 0] = u
         port[2 * i, 1] = u
