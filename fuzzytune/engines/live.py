@@ -241,7 +241,7 @@ class LivePath:
         outputs = self.outputs
         if not all(o.kernel is not None for o in outputs):
             return None
-        firing = self._firing_tables()
+        firing = _firing_tables(self.rb, self.columns, self.antecedents)
         if firing is None:
             return None
         live_point = kernels().live_point
@@ -281,46 +281,6 @@ class LivePath:
             return result
 
         return point
-
-    def _firing_tables(self) -> tuple[Any, ...] | None:
-        """The firing arguments of :func:`~fuzzytune.engines._kernels.live_point` (terms,
-        rules, literals, weights, AND prod, OR probor), or None when an input term is not
-        gauss/trap/tri, a rule is not flat, or the AND/OR is one of fuzzylite's norms."""
-        ante = self.antecedents
-        if ante.general or ante.and_norm or ante.or_norm:
-            return None
-        k = kernels()
-        index = {v.name: i for i, v in enumerate(self.rb.inputs)}
-        terms = np.zeros((len(self.columns), 8))
-        for (var_name, term_name), col in self.columns.items():
-            term = self.rb.variable(var_name).term(term_name)
-            if term.kind == "gauss":
-                mean, sigma = float(term.params["mean"]), float(term.params["sigma"])
-                terms[col, :4] = k.LIVE_GAUSS, index[var_name], mean, 1.0 / sigma
-            elif term.kind in PIECEWISE_LINEAR_KINDS:
-                a, b, c, d = corners(term)
-                up = 1.0 / (b - a) if b > a else 0.0
-                down = 1.0 / (d - c) if d > c else 0.0
-                terms[col] = k.LIVE_TRAP, index[var_name], a, b, c, d, up, down
-            else:
-                return None
-        per_rule: list[tuple[int, list[int]]] = [(1, [])] * ante.n_rules
-        for op, rule_idx, idx in ante.groups:
-            for r, lits in zip(rule_idx.tolist(), idx.tolist()):
-                per_rule[r] = (int(op == "and"), lits)
-        rules = np.zeros((ante.n_rules, 3), dtype=np.int64)
-        flat: list[int] = []
-        for r, (conj, lits) in enumerate(per_rule):
-            rules[r] = len(flat), len(flat) + len(lits), conj
-            flat += lits
-        return (
-            terms,
-            rules,
-            np.array(flat, dtype=np.int64),
-            np.ascontiguousarray(ante.weights, dtype=np.float64),
-            bool(ante.and_prod),
-            bool(ante.or_probor),
-        )
 
     def _python_memberships(self) -> Callable[[list[float]], list[float]] | None:
         """Membership columns of one point in plain Python (with the complements appended when
@@ -429,3 +389,45 @@ class LivePath:
             return out
 
         return firing
+
+
+def _firing_tables(
+    rb: RuleBase, columns: dict[tuple[str, str], int], ante: Antecedents
+) -> tuple[Any, ...] | None:
+    """The firing arguments of :func:`~fuzzytune.engines._kernels.live_point` (terms,
+    rules, literals, weights, AND prod, OR probor), or None when an input term is not
+    gauss/trap/tri, a rule is not flat, or the AND/OR is one of fuzzylite's norms."""
+    if ante.general or ante.and_norm or ante.or_norm:
+        return None
+    k = kernels()
+    index = {v.name: i for i, v in enumerate(rb.inputs)}
+    terms = np.zeros((len(columns), 8))
+    for (var_name, term_name), col in columns.items():
+        term = rb.variable(var_name).term(term_name)
+        if term.kind == "gauss":
+            mean, sigma = float(term.params["mean"]), float(term.params["sigma"])
+            terms[col, :4] = k.LIVE_GAUSS, index[var_name], mean, 1.0 / sigma
+        elif term.kind in PIECEWISE_LINEAR_KINDS:
+            a, b, c, d = corners(term)
+            up = 1.0 / (b - a) if b > a else 0.0
+            down = 1.0 / (d - c) if d > c else 0.0
+            terms[col] = k.LIVE_TRAP, index[var_name], a, b, c, d, up, down
+        else:
+            return None
+    per_rule: list[tuple[int, list[int]]] = [(1, [])] * ante.n_rules
+    for op, rule_idx, idx in ante.groups:
+        for r, lits in zip(rule_idx.tolist(), idx.tolist()):
+            per_rule[r] = (int(op == "and"), lits)
+    rules = np.zeros((ante.n_rules, 3), dtype=np.int64)
+    flat: list[int] = []
+    for r, (conj, lits) in enumerate(per_rule):
+        rules[r] = len(flat), len(flat) + len(lits), conj
+        flat += lits
+    return (
+        terms,
+        rules,
+        np.array(flat, dtype=np.int64),
+        np.ascontiguousarray(ante.weights, dtype=np.float64),
+        bool(ante.and_prod),
+        bool(ante.or_probor),
+    )
