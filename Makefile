@@ -41,6 +41,8 @@ test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	@$(MAKE) --no-print-directory typecheck
+	@echo "==> numba: the engine's kernels compiled once into numba's cache (the workers load it)"
+	$(BIN)/python -c "from fuzzytune.engines import _kernels; _kernels.ensure_compiled()"
 	@echo "==> pytest (the whole suite, $(TEST_WORKERS) workers: about 5 minutes on 2 cores)"
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadfile --durations=15
 
