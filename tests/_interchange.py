@@ -136,11 +136,17 @@ def corpus_files() -> list[tuple[str, Path]]:
 
 
 def load_any(path: Path) -> RuleBase:
-    """Read a .fis/.fll/.fcl file with its format's reader."""
-    from fuzzytune.formats.fcl import load_fcl
+    """Read a .fis/.fll/.fcl file with its format's reader.
+
+    An .fcl file holding several FUNCTION_BLOCKs (each its own system, read by name) counts
+    as imported when every block imports; the first block's rule base is returned.
+    """
+    from fuzzytune.formats.fcl import fcl_blocks, load_fcl
     from fuzzytune.formats.fis import load_fis
     from fuzzytune.formats.fll import load_fll
 
+    if path.suffix == ".fcl" and len(names := fcl_blocks(path)) > 1:
+        return [load_fcl(path, block=name) for name in names][0]
     return {".fis": load_fis, ".fll": load_fll, ".fcl": load_fcl}[path.suffix](path)
 
 

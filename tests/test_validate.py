@@ -134,12 +134,22 @@ def test_same_name_input_and_output():
 
 
 def test_terms_outside_the_range():
-    """A term invisible in the range is an error; one peaking outside it is a warning."""
+    """A term invisible in the range (it never fires: MATLAB, fuzzylite and jFuzzyLogic run
+    such files) and one peaking outside it are warnings."""
     terms = (tri("lo", 0.0, 0.0, 1.0), tri("hi", 0.0, 1.0, 1.0), tri("far", 2.0, 3.0, 4.0))
     rb = with_x(base(), terms=terms)
+    assert not any("terms.far" in m for m in messages(rb))
     assert any(
         m.startswith("inputs.x.terms.far: tri term is (almost) zero over the whole range [0, 1]")
-        for m in messages(rb)
+        and m.endswith("so it never fires there")
+        for m in messages(rb, "warning")
+    )
+    far = Term("far", "pwl", {}, points=((2.0, 0.0), (3.0, 1.0)))
+    rb = with_x(base(), terms=(*terms[:2], far))
+    assert not any("terms.far" in m for m in messages(rb))
+    assert any(
+        m.startswith("inputs.x.terms.far: pwl term is (almost) zero over the whole range [0, 1]")
+        for m in messages(rb, "warning")
     )
     terms = (tri("lo", 0.0, 0.0, 1.0), tri("hi", 0.0, 1.0, 1.0), tri("edge", 0.8, 1.6, 2.4))
     rb = with_x(base(), terms=terms)
@@ -220,7 +230,8 @@ def test_nested_atoms_are_checked():
 
 
 def test_no_rules_and_unreached_output():
-    """No rules at all is an error; an output no rule concludes is an error."""
+    """No rules at all is an error; an output no rule concludes is an error without a default
+    (every evaluation would fail) and a warning with one (it is always its default)."""
     assert "rules: no rules" in messages(base(rules=()))
     rb = base()
     extra = Variable("gain", (0.0, 1.0), "", (tri("g", 0, 0.5, 1),))
@@ -228,6 +239,13 @@ def test_no_rules_and_unreached_output():
     assert (
         "outputs.gain: no rule concludes anything about output 'gain' (and it has no default)"
         in got
+    )
+    extra = dataclasses.replace(extra, default=0.25)
+    with_default = rb.replace(outputs=(*rb.outputs, extra))
+    assert not any("outputs.gain" in m for m in messages(with_default))
+    assert (
+        "outputs.gain: no rule concludes anything about output 'gain' (it is always its "
+        "default 0.25)" in messages(with_default, "warning")
     )
 
 
@@ -479,7 +497,6 @@ def test_new_kinds_valid_rule_bases_are_clean():
             "inputs.x.terms.lo.points[1]: pwl width x[1] - x[0] = 1e-15 is too small for the "
             "range [0, 1]",
         ),
-        (((2.0, 0.0), (3.0, 1.0)), "inputs.x.terms.lo: pwl term is (almost) zero over the whole"),
     ],
 )
 def test_pwl_errors(points, needle):

@@ -4,10 +4,13 @@
 ::
 
     fuzzytune import FILE.{fis,fll,fcl} --out RULEFILE.toml [--format fis|fll|fcl] [--force]
+                     [--block NAME]
 
 The rule file written is validated, evaluates like the source (``docs/interchange.md``) and
 starts with comments saying where it came from and every mapping that was applied. What
-cannot be mapped is refused with one line ``file:line: construct`` (exit code 2).
+cannot be mapped is refused with one line ``file:line: construct`` (exit code 2). An .fcl
+file holding several FUNCTION_BLOCKs (several systems) is read one block at a time, named by
+``--block``; without it such a file is refused with the blocks' names.
 """
 
 from __future__ import annotations
@@ -35,6 +38,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--force", action="store_true", help="replace an existing RULEFILE (never FILE itself)"
     )
+    p.add_argument(
+        "--block",
+        metavar="NAME",
+        help="the FUNCTION_BLOCK to import from an .fcl file that holds several (required then)",
+    )
     p.set_defaults(func=run, _parser=p)
 
 
@@ -47,6 +55,8 @@ def run(args: argparse.Namespace) -> int:
             f"cannot tell the format of {args.file!r} from its extension; give --format "
             f"{'|'.join(FORMATS)}"
         )
+    if args.block is not None and fmt != "fcl":
+        args._parser.error(f"--block names an FCL FUNCTION_BLOCK; {args.file!r} is read as {fmt}")
     # Before anything is read or converted: never onto FILE (also through a symlink or a hard
     # link), an existing RULEFILE only with --force.
     _files.check_output(args.out, inputs=[args.file], force=args.force, what="--out")
@@ -55,12 +65,17 @@ def run(args: argparse.Namespace) -> int:
 
     _files.check_file(args.file, what=f"{fmt} file", max_bytes=MAX_RULEFILE_BYTES)
     if fmt == "fis":
-        from fuzzytune.formats.fis import fis_to_toml as convert
+        from fuzzytune.formats.fis import fis_to_toml
+
+        text = fis_to_toml(args.file)
     elif fmt == "fll":
-        from fuzzytune.formats.fll import fll_to_toml as convert
+        from fuzzytune.formats.fll import fll_to_toml
+
+        text = fll_to_toml(args.file)
     else:
-        from fuzzytune.formats.fcl import fcl_to_toml as convert
-    text = convert(args.file)
+        from fuzzytune.formats.fcl import fcl_to_toml
+
+        text = fcl_to_toml(args.file, block=args.block)
     from fuzzytune.formats.toml import loads_rulebase
 
     rb = loads_rulebase(text, source=args.out)  # checked before it is written

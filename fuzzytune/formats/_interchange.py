@@ -472,7 +472,9 @@ class Draft:
         if bad:
             raise InterchangeError(bad[:1])  # one line: the first problem
         for issue in issues:
-            if "zero over the whole range" in issue.message:
+            if "zero over the whole range" in issue.message or "no rule concludes anything" in (
+                issue.message
+            ):
                 # legal (MATLAB and fuzzylite run it) but worth saying in the header
                 self.notes.append(f"warning: {issue.path}: {issue.message}")
         return rb

@@ -63,6 +63,7 @@ from fuzzytune.formats._interchange import (
     parse_file,
     parse_number,
     push_negations,
+    read_source,
     refuse,
     resolution_note,
     simple_name,
@@ -146,8 +147,9 @@ class _Tok:
 
 
 class _Reader:
-    def __init__(self, text: str, source: str) -> None:
+    def __init__(self, text: str, source: str, block: str | None = None) -> None:
         self.source = source
+        self.block = block  # the FUNCTION_BLOCK to read (by name) when the file holds several
         self.draft = Draft(source, "IEC 61131-7 FCL")
         self.notes = self.draft.notes
         text = text.replace("\r\n", "\n").replace("\r", "\n")
@@ -236,7 +238,53 @@ class _Reader:
         return parse_number(tok.text, self.source, tok.line, what)
 
     # -- structure ---------------------------------------------------------------------------
+    def blocks(self) -> list[tuple[str, int, int]]:
+        """Every FUNCTION_BLOCK as ``(name, token index, line)``; ``""`` for an unnamed one.
+
+        A name is the rest of the FUNCTION_BLOCK line up to the first block keyword (fuzzylite
+        5 writes names with spaces), as :meth:`run` reads it.
+        """
+        found = []
+        for i, tok in enumerate(self.tokens):
+            if tok.up != "FUNCTION_BLOCK":
+                continue
+            words = []
+            for nxt in self.tokens[i + 1 :]:
+                if nxt.line != tok.line or nxt.up in _BLOCKS or nxt.up == "END_FUNCTION_BLOCK":
+                    break
+                words.append(nxt.text)
+            found.append((" ".join(words), i, tok.line))
+        return found
+
+    def choose_block(self) -> None:
+        """Position on the FUNCTION_BLOCK named ``self.block``; with several blocks and no
+        name, refuse listing them (each block is its own system: no silent choice)."""
+        found = self.blocks()
+        if len(found) <= 1 and self.block is None:
+            return
+        names = ", ".join(repr(n) if n else "(unnamed)" for n, _, _ in found)
+        if self.block is None:
+            self.fail(found[1][2], f"{len(found)} FUNCTION_BLOCKs ({names}), each its own "
+                      "system: choose one with --block NAME (Python: load_fcl(path, "
+                      "block=NAME))")  # fmt: skip
+        if self.tokens and self.tokens[0].up != "FUNCTION_BLOCK":
+            return  # run() refuses what precedes the first block
+        hits = [b for b in found if b[0] == self.block] or [
+            b
+            for b in found
+            if b[0].lower() == self.block.lower()  # FCL is case-insensitive
+        ]
+        if len(hits) != 1:
+            how = "several FUNCTION_BLOCKs are" if hits else "no FUNCTION_BLOCK is"
+            self.fail(None, f"{how} named {self.block!r}; the file has {names}")
+        name, self.pos, _line = hits[0]
+        if len(found) > 1:
+            k = found.index(hits[0]) + 1
+            self.notes.append(f"FUNCTION_BLOCK {name} (block {k} of {len(found)} in the file: "
+                              f"{names}), chosen by name")  # fmt: skip
+
     def run(self) -> RuleBase:
+        self.choose_block()
         fb = self.take("FUNCTION_BLOCK", "'FUNCTION_BLOCK'")
         tok = self.peek()
         if tok is not None and tok.up not in _BLOCKS and tok.up != "END_FUNCTION_BLOCK":
@@ -267,7 +315,9 @@ class _Reader:
                     f"END_FUNCTION_BLOCK, got {tok.text!r}",
                 )
         if (nxt := self.peek()) is not None:
-            if nxt.up == "FUNCTION_BLOCK":
+            if nxt.up == "FUNCTION_BLOCK" and self.block is not None:
+                return self.finish()  # the next block is another system, not read
+            if nxt.up == "FUNCTION_BLOCK":  # blocks() found only one: cannot happen
                 self.fail(nxt.line, "a second FUNCTION_BLOCK (fuzzytune reads one per file)")
             self.fail(nxt.line, f"unexpected {nxt.text!r} after END_FUNCTION_BLOCK")
         return self.finish()
@@ -725,8 +775,26 @@ class _Reader:
         var.range = (lo, hi)
         self.notes.append(f"{var.name} has no RANGE: its range is {how}, [{fmt(lo)}, {fmt(hi)}]")
 
+    def not_a_controller(self) -> None:
+        """Refuse, saying so, a block with no rules and no output terms: jFuzzyLogic's
+        membership-function demos and tests (it only fuzzifies or plots them; with no rule
+        and no output term there is nothing to evaluate)."""
+        outputs = [v for low, v in self.vars.items() if self.kind[low] == "output"]
+        empty = [v for v in outputs if not self.raw_terms[v.name.lower()]]
+        if self.rules or (outputs and not empty):
+            return
+        inputs = len(self.vars) - len(outputs)
+        if not outputs:
+            what, line = "no VAR_OUTPUT", None
+        else:
+            what, line = f"output {empty[0].name!r} has no terms", empty[0].line
+        self.fail(line, f"not a controller: {inputs} input(s), {what} and no RULEBLOCK rules, "
+                  "nothing to evaluate (jFuzzyLogic's membership-function demos are so: it "
+                  "only fuzzifies them); expected VAR_OUTPUT terms and rules")  # fmt: skip
+
     def finish(self) -> RuleBase:
         self.decide_dialect()
+        self.not_a_controller()
         functions: list[tuple[str, DraftVariable]] = []
         for low, var in self.vars.items():
             if not self.raw_terms[low] and (self.kind[low] == "output" or low not in self.ranged):
@@ -1198,29 +1266,44 @@ def _jfl_universe(cls: str, v: list[float]) -> tuple[float, float]:
     return math.nan, math.nan
 
 
-def _parse(text: str, source: str) -> tuple[RuleBase, list[str], str]:
-    reader = _Reader(text, source)
+def _parse(text: str, source: str, block: str | None = None) -> tuple[RuleBase, list[str], str]:
+    reader = _Reader(text, source, block)
     rb = reader.run()
     return rb, reader.notes, reader.dialect
 
 
-def loads_fcl(text: str, source: str = "<string>") -> RuleBase:
-    """Read FCL text as a validated rule base (``InterchangeError``: one line, file:line)."""
-    return _parse(text, source)[0]
+def loads_fcl(text: str, source: str = "<string>", block: str | None = None) -> RuleBase:
+    """Read FCL text as a validated rule base (``InterchangeError``: one line, file:line).
+
+    ``block`` names the FUNCTION_BLOCK to read; it is required when the text holds several
+    (each is its own system: without a name they are refused, listed by name).
+    """
+    return _parse(text, source, block)[0]
 
 
-def _read(path: str | os.PathLike[str]) -> tuple[RuleBase, list[str], str]:
-    return parse_file(path, "FCL file", _parse)
+def _read(
+    path: str | os.PathLike[str], block: str | None = None
+) -> tuple[RuleBase, list[str], str]:
+    return parse_file(path, "FCL file", lambda text, source: _parse(text, source, block))
 
 
-def load_fcl(path: str | os.PathLike[str]) -> RuleBase:
-    """Read an ``.fcl`` file as a validated rule base."""
-    return _read(path)[0]
+def load_fcl(path: str | os.PathLike[str], block: str | None = None) -> RuleBase:
+    """Read an ``.fcl`` file as a validated rule base (``block``: as :func:`loads_fcl`)."""
+    return _read(path, block)[0]
 
 
-def fcl_to_toml(path: str | os.PathLike[str]) -> str:
-    """An ``.fcl`` file as rule-file (TOML) text with header comments on its origin."""
-    rb, notes, dialect = _read(path)
+def fcl_blocks(path: str | os.PathLike[str]) -> list[str]:
+    """The names of the FUNCTION_BLOCKs in an ``.fcl`` file, in file order (``""`` for an
+    unnamed one); read without checking the blocks themselves."""
+    source = os.fspath(path)
+    text, _notes = read_source(path, "FCL file")
+    return [name for name, _i, _line in _Reader(text, source).blocks()]
+
+
+def fcl_to_toml(path: str | os.PathLike[str], block: str | None = None) -> str:
+    """An ``.fcl`` file as rule-file (TOML) text with header comments on its origin
+    (``block``: as :func:`loads_fcl`)."""
+    rb, notes, dialect = _read(path, block)
     return to_toml(rb, notes, "IEC 61131-7 FCL", dialect)
 
 

@@ -21,19 +21,23 @@ Errors (the rule base cannot be used as declared):
   no terms; duplicate term names; unknown MF kinds; missing, unknown or non-finite
   parameters; the kind's own constraints (``mf_kinds``: sigma > 0, a <= b <= c ..., pwl x
   non-decreasing and 0 <= y <= 1); an input term
-  that is (almost) zero everywhere inside its variable's range; an output ``default``
-  outside the output range;
+  an output ``default`` outside the output range;
 - rules: none at all; unknown variables or terms; an output tested in a condition or an
   input in a conclusion; an output concluded twice by one rule; a weight outside [0, 1];
-  ``and``/``or`` with fewer than two items; an output variable that no rule concludes.
+  ``and``/``or`` with fewer than two items; an output variable that no rule concludes and
+  that has no ``default`` (every evaluation would fail).
 
 Warnings (legal, but probably not meant):
 
 - a constant or singleton term outside its output's range; an output term (almost) zero
-  everywhere inside its range (MATLAB and fuzzylite run such files: it adds nothing);
+  everywhere inside its range (MATLAB and fuzzylite run such files: it adds nothing); an
+  input term (almost) zero everywhere inside its range (MATLAB, fuzzylite and jFuzzyLogic run
+  such files: rules testing it never fire there);
+- an output with a ``default`` that no rule concludes (MATLAB and jFuzzyLogic run such files:
+  it is always its default);
 - parameters outside the range: decided as a *warning* when the term's membership never
   reaches 0.5 inside the range (a shoulder placed partly outside is normal and not flagged;
-  a term invisible inside the range is an error, see above);
+  a term invisible inside the range is its own warning, above);
 - terms not monotone by peak (declare them left to right, or right to left);
 - ``resolution`` below 101 (coarse defuzzification);
 - an output term, input variable or input term that no rule uses;
@@ -594,10 +598,13 @@ class _Checker:
                 f"(max membership {top:.3g}): rules concluding it add nothing to the output",
             )
         elif top < INVISIBLE_TERM:
-            self.add(
+            # MATLAB, fuzzylite and jFuzzyLogic run such files (jFuzzyLogic's own examples use
+            # an always-zero term to state a range): the term never fires inside the range
+            self.warn(
                 path,
                 f"{t.kind} term is (almost) zero over the whole range {where} "
-                f"(max membership {top:.3g}): its parameters lie outside the range",
+                f"(max membership {top:.3g}): its parameters lie outside the range, so it never "
+                "fires there",
             )
         elif top < 0.5:
             self.warn(
@@ -789,12 +796,17 @@ class _Checker:
         for name, var in outputs.items():
             path = f"outputs.{name}"
             if not used_out[name]:
-                tail = (
-                    f"it would always be its default {_fmt(var.default)}"
-                    if var.default is not None
-                    else "and it has no default"
-                )
-                self.add(path, f"no rule concludes anything about output '{name}' ({tail})")
+                if var.default is None:
+                    self.add(
+                        path,
+                        f"no rule concludes anything about output '{name}' (and it has no default)",
+                    )
+                else:  # MATLAB and jFuzzyLogic run such files: the output is its default
+                    self.warn(
+                        path,
+                        f"no rule concludes anything about output '{name}' (it is always its "
+                        f"default {_fmt(var.default)})",
+                    )
                 continue
             for t in var.term_names:
                 if t not in used_out[name]:
