@@ -161,3 +161,45 @@ def test_membership_function_demos_are_refused_as_not_controllers(name):
         message = str(info.value)
         assert message.startswith(str(path)) and "\n" not in message
         assert "not a controller" in message and "no RULEBLOCK rules" in message
+
+
+def _jfl_cogf(values: list[np.ndarray], degrees: list[np.ndarray], accumulate) -> np.ndarray:
+    """jFuzzyLogic's COGF (DefuzzifierCenterOfGravityFunctions) point by point: a map from
+    each rule's function value to the accumulated degree, then sum(x y) / sum(y)."""
+    out = np.empty(len(values[0]))
+    for i in range(len(out)):
+        acc: dict[float, float] = {}
+        for x, d in zip(values, degrees):
+            acc[float(x[i])] = accumulate(acc.get(float(x[i]), 0.0), float(d[i]))
+        out[i] = sum(x * y for x, y in acc.items()) / sum(acc.values())
+    return out
+
+
+def test_cogf_with_max_counts_rules_of_one_function_once():
+    """trust/TSFewRules.fcl: 'fully' and 'nothing' are the same FUNCTION (AC * 0.1), so
+    jFuzzyLogic takes max(d1, d3) for that value (a weighted average would add them). Brute
+    force of jFuzzyLogic's algorithm from the file's own numbers against the import."""
+    rb = load_any(JFL / "fcl" / "trust" / "TSFewRules.fcl")
+    assert len(rb.rules) == 2  # rules 1 and 3 read as one rule: their conditions OR-ed
+    x = points(rb, 400, 3)
+    wtv, ow, ac = x.T
+    g = lambda v, mean: np.exp(-((v - mean) ** 2) / 2.0)  # noqa: E731  GAUSS mean 1
+    d1 = np.minimum.reduce([g(wtv, 5), g(ow, 5), g(ac, 5)])
+    d2 = np.minimum(g(wtv, 3), g(ow, 5))
+    d3 = np.minimum(g(wtv, 0), 1.0 - g(ac, 0))
+    values = [ac * 0.1, ac * 0.68, ac * 0.1]
+    ref = _jfl_cogf(values, [d1, d2, d3], max)
+    got = engine_for(rb).evaluate_array(x)[:, 0]
+    span = rb.outputs[0].range[1] - rb.outputs[0].range[0]
+    assert np.abs(got - ref).max() <= 1e-12 * span
+    summed = _jfl_cogf(values, [d1, d2, d3], lambda a, b: a + b)  # ACCU SUM's reading
+    assert np.abs(summed - ref).max() > 1e-3 * span  # the merge matters on this file
+
+
+def test_cogf_with_max_and_different_weights_stays_refused():
+    """max(w1 d1, w2 d2) for one function with w1 != w2 is no rule fuzzytune can write."""
+    for name in ("trust/TSManyRules.fcl", "QoS/TSQoSManyRules.fcl"):
+        with pytest.raises(FuzzytuneError) as info:
+            load_any(JFL / "fcl" / name)
+        message = str(info.value)
+        assert "takes the largest of their degrees; rules of different WITH weights" in message

@@ -709,6 +709,7 @@ class _Reader:
                           "(WeightedAverage) over membership-function terms is its Tsukamoto "
                           "(each rule's value is its term's inverse at the rule's degree); "
                           "fuzzytune has no Tsukamoto outputs")  # fmt: skip
+            given = method is not None
             if method is None:
                 var.methods["defuzzification"] = method = "centroid"
                 self.notes.append(f"{var.name}: no METHOD: {tool}'s default COG (centroid)")
@@ -737,9 +738,10 @@ class _Reader:
             elif kinds & {"singleton", "singletons"} and not kinds - {"singleton", "singletons"}:
                 if not fuzzylite:
                     self.fail(var.line, f"output {var.name!r}: singleton terms with METHOD : "
-                              f"{_INV_METHOD.get(str(method), str(method)).upper()}: "
-                              "jFuzzyLogic samples singletons on its grid; expected METHOD : "
-                              "COGS")  # fmt: skip
+                              f"{_INV_METHOD.get(str(method), str(method)).upper()}"
+                              f"{'' if given else ' (the default)'}: jFuzzyLogic cannot "
+                              "evaluate that (its continuous defuzzifiers reject discrete terms "
+                              "at run time); expected METHOD : COGS")  # fmt: skip
             elif kinds & {"function"}:
                 self.fail(var.line, f"output {var.name!r}: FUNCTION terms need METHOD : COGF")
             self.method_line_fix(var)
@@ -875,27 +877,80 @@ class _Reader:
             )
 
     def check_cogf(self) -> None:
-        """COGF (jFuzzyLogic) accumulates the rules' degrees per function value: the same
-        as Sugeno's weighted average when each term is concluded by one rule at most or
-        the accumulation is SUM."""
+        """COGF (jFuzzyLogic) accumulates the rules' degrees per function VALUE (its
+        DefuzzifierDiscrete is a map from the value to the accumulated degree), then takes
+        the weighted average over the values: Sugeno's weighted average when the accumulation
+        is SUM or no function is concluded by several rules. With ACCU MAX, rules concluding
+        the same function (one term, or terms with the same function) count once, with the
+        largest degree: read exactly as one rule whose condition is theirs joined by OR, when
+        OR is MAX and their weights are equal (:meth:`merge_cogf`). Different functions that
+        happen to take the same value at a point are not merged (a set of measure zero)."""
         for var in self.draft.outputs:
             if var.methods.get("defuzzification") not in ("wtaver", "wtsum"):
                 continue
             agg = var.methods.get("aggregation", self.draft.methods.get("aggregation"))
             if agg in (None, "sum"):
                 continue
-            counts: dict[str, int] = {}
-            for rule, _ in self.draft.rules:
+            terms = {t.name: t for t, _ in var.terms}
+            key = {n: (t.kind, tuple(sorted(t.params.items())), t.coefficients)
+                   for n, t in terms.items()}  # fmt: skip
+            groups: dict[object, list[int]] = {}
+            for k, (rule, _) in enumerate(self.draft.rules):
                 for out, term in rule.consequents:
                     if out == var.name:
-                        counts[term] = counts.get(term, 0) + 1
-            many = [t for t, n in counts.items() if n > 1]
+                        groups.setdefault(key[term], []).append(k)
+            many = [g for g in groups.values() if len(g) > 1]
             if many:
-                self.fail(var.line, f"output {var.name!r}: METHOD : COGF with ACCU {agg!r} and "
-                          f"term {many[0]!r} concluded by several rules has no fuzzytune "
-                          f"equivalent ({self.dialect} aggregates their degrees "
-                          "first)")  # fmt: skip
+                self.merge_cogf(var, str(agg), many)
             var.methods.pop("aggregation", None)
+
+    def merge_cogf(self, var: DraftVariable, agg: str, many: list[list[int]]) -> None:
+        """Rewrite, for ``var``, each group of rules concluding one function as one rule: its
+        condition the OR (MAX) of theirs, their common weight, the group's first term."""
+        rules = self.draft.rules
+        first = rules[many[0][0]]
+        names = sorted({t for k in many[0] for o, t in rules[k][0].consequents if o == var.name})
+        what = (f"term {names[0]!r}" if len(names) == 1 else
+                f"terms {', '.join(map(repr, names))} (the same function)")  # fmt: skip
+        head = (f"output {var.name!r}: METHOD : COGF with ACCU {agg.upper()} and {what} "
+                f"concluded by several rules (line {first[1]}, ...): {self.dialect} takes the "
+                "largest of their degrees")  # fmt: skip
+        if agg != "max":
+            self.fail(var.line, f"{head}; fuzzytune has that only for ACCU MAX")
+        if self.draft.methods.get("or_", "max") != "max":
+            self.fail(var.line, f"{head}, which is their OR only when OR is MAX; this rule "
+                      f"block's OR is {self.draft.methods['or_']!r}")  # fmt: skip
+        for group in many:
+            if len({rules[k][0].weight for k in group}) > 1:
+                self.fail(rules[group[0]][1], f"{head}; rules of different WITH weights "
+                          "have no fuzzytune equivalent")  # fmt: skip
+            if any(rules[k][0].stage for k in group):
+                self.fail(rules[group[0]][1], f"{head}, in a chained system")
+        merged: dict[int, list[int]] = {g[0]: g for g in many}
+        dropped = {k for g in many for k in g[1:]}
+        out: list[tuple[Rule, int | None]] = []
+        for k, (rule, line) in enumerate(rules):
+            mine = [(o, t) for o, t in rule.consequents if o == var.name]
+            rest = tuple((o, t) for o, t in rule.consequents if o != var.name)
+            if k in merged:
+                group = merged[k]
+                cond = Or(tuple(rules[j][0].antecedent for j in group))
+                labels = ", ".join(rules[j][0].label or str(j + 1) for j in group)
+                out.append((Rule(cond, tuple(mine), rule.weight, f"{var.name}: {labels} "
+                                 "(merged: COGF with ACCU MAX)", stage=0), line))  # fmt: skip
+                if rest:
+                    out.append((Rule(rule.antecedent, rest, rule.weight, rule.label), line))
+            elif k in dropped:
+                if rest:
+                    out.append((Rule(rule.antecedent, rest, rule.weight, rule.label), line))
+            else:
+                out.append((rule, line))
+        self.draft.rules = out
+        self.notes.append(
+            f"{var.name}: COGF with ACCU MAX: {self.dialect} counts rules concluding the same "
+            f"function once, with the largest degree; read as {len(many)} rule(s) whose "
+            f"condition is theirs joined by OR (MAX), {sum(map(len, many))} rules in all"
+        )
 
     def function_range(self, low: str, var: DraftVariable) -> None:
         """An output of FUNCTION terms without RANGE: the values the functions take over the
