@@ -203,3 +203,23 @@ def test_cogf_with_max_and_different_weights_stays_refused():
             load_any(JFL / "fcl" / name)
         message = str(info.value)
         assert "takes the largest of their degrees; rules of different WITH weights" in message
+
+
+@pytest.mark.parametrize(
+    ("name", "line", "what"),
+    [
+        ("fcl/cinthia.fcl", 22, "a parameter of GAUSS is the variable 'meanGood'"),
+        ("tests/membershipWithVariables.fcl", 18, "a point's abscissa is the variable 'low'"),
+        ("tests/on_line_variable.fcl", 19, "a point's abscissa is the variable 'inputZeroMin'"),
+    ],
+)
+def test_variables_as_term_parameters_are_refused_by_name(name, line, what):
+    """jFuzzyLogic's Value: a term parameter may be a variable, re-read at each evaluation
+    (a moving membership function); fuzzytune's terms have fixed parameters."""
+    path = JFL / name
+    with pytest.raises(FuzzytuneError) as info:
+        load_any(path)
+    assert str(info.value) == (
+        f"{path}:{line}: {what}: jFuzzyLogic moves such a term with that variable's value at "
+        "run time; fuzzytune's terms have fixed parameters (expected a number)"
+    )

@@ -235,6 +235,10 @@ class _Reader:
 
     def number(self, what: str) -> float:
         tok = self.take(what=what)
+        if tok.text.lower() in self.vars:  # jFuzzyLogic's Value: a variable's current value
+            self.fail(tok.line, f"{what} is the variable {tok.text!r}: jFuzzyLogic moves such a "
+                      "term with that variable's value at run time; fuzzytune's terms have "
+                      "fixed parameters (expected a number)")  # fmt: skip
         return parse_number(tok.text, self.source, tok.line, what)
 
     # -- structure ---------------------------------------------------------------------------
