@@ -235,7 +235,8 @@ class _Reader:
 
     def number(self, what: str) -> float:
         tok = self.take(what=what)
-        if tok.text.lower() in self.vars:  # jFuzzyLogic's Value: a variable's current value
+        term_part = what.startswith(("a parameter of", "a point's", "the singleton's"))
+        if term_part and tok.text.lower() in self.vars:  # jFuzzyLogic's Value: a variable
             self.fail(tok.line, f"{what} is the variable {tok.text!r}: jFuzzyLogic moves such a "
                       "term with that variable's value at run time; fuzzytune's terms have "
                       "fixed parameters (expected a number)")  # fmt: skip
@@ -785,8 +786,8 @@ class _Reader:
         """Refuse, saying so, a block with no rules and no output terms: jFuzzyLogic's
         membership-function demos and tests (it only fuzzifies or plots them; with no rule
         and no output term there is nothing to evaluate)."""
-        outputs = [v for low, v in self.vars.items() if self.kind[low] == "output"]
-        empty = [v for v in outputs if not self.raw_terms[v.name.lower()]]
+        outputs = [(low, v) for low, v in self.vars.items() if self.kind[low] == "output"]
+        empty = [v for low, v in outputs if not self.raw_terms[low]]
         if self.rules or (outputs and not empty):
             return
         inputs = len(self.vars) - len(outputs)
