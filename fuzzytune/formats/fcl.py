@@ -63,6 +63,7 @@ from fuzzytune.formats._interchange import (
     parse_file,
     parse_number,
     push_negations,
+    read_source,
     refuse,
     resolution_note,
     simple_name,
@@ -146,8 +147,9 @@ class _Tok:
 
 
 class _Reader:
-    def __init__(self, text: str, source: str) -> None:
+    def __init__(self, text: str, source: str, block: str | None = None) -> None:
         self.source = source
+        self.block = block  # the FUNCTION_BLOCK to read (by name) when the file holds several
         self.draft = Draft(source, "IEC 61131-7 FCL")
         self.notes = self.draft.notes
         text = text.replace("\r\n", "\n").replace("\r", "\n")
@@ -233,10 +235,61 @@ class _Reader:
 
     def number(self, what: str) -> float:
         tok = self.take(what=what)
+        term_part = what.startswith(("a parameter of", "a point's", "the singleton's"))
+        if term_part and tok.text.lower() in self.vars:  # jFuzzyLogic's Value: a variable
+            self.fail(tok.line, f"{what} is the variable {tok.text!r}: jFuzzyLogic moves such a "
+                      "term with that variable's value at run time; fuzzytune's terms have "
+                      "fixed parameters (expected a number)")  # fmt: skip
         return parse_number(tok.text, self.source, tok.line, what)
 
     # -- structure ---------------------------------------------------------------------------
+    def blocks(self) -> list[tuple[str, int, int]]:
+        """Every FUNCTION_BLOCK as ``(name, token index, line)``; ``""`` for an unnamed one.
+
+        A name is the rest of the FUNCTION_BLOCK line up to the first block keyword (fuzzylite
+        5 writes names with spaces), as :meth:`run` reads it.
+        """
+        found = []
+        for i, tok in enumerate(self.tokens):
+            if tok.up != "FUNCTION_BLOCK":
+                continue
+            words = []
+            for nxt in self.tokens[i + 1 :]:
+                if nxt.line != tok.line or nxt.up in _BLOCKS or nxt.up == "END_FUNCTION_BLOCK":
+                    break
+                words.append(nxt.text)
+            found.append((" ".join(words), i, tok.line))
+        return found
+
+    def choose_block(self) -> None:
+        """Position on the FUNCTION_BLOCK named ``self.block``; with several blocks and no
+        name, refuse listing them (each block is its own system: no silent choice)."""
+        found = self.blocks()
+        if len(found) <= 1 and self.block is None:
+            return
+        names = ", ".join(repr(n) if n else "(unnamed)" for n, _, _ in found)
+        if self.block is None:
+            self.fail(found[1][2], f"{len(found)} FUNCTION_BLOCKs ({names}), each its own "
+                      "system: choose one with --block NAME (Python: load_fcl(path, "
+                      "block=NAME))")  # fmt: skip
+        if self.tokens and self.tokens[0].up != "FUNCTION_BLOCK":
+            return  # run() refuses what precedes the first block
+        hits = [b for b in found if b[0] == self.block] or [
+            b
+            for b in found
+            if b[0].lower() == self.block.lower()  # FCL is case-insensitive
+        ]
+        if len(hits) != 1:
+            how = "several FUNCTION_BLOCKs are" if hits else "no FUNCTION_BLOCK is"
+            self.fail(None, f"{how} named {self.block!r}; the file has {names}")
+        name, self.pos, _line = hits[0]
+        if len(found) > 1:
+            k = found.index(hits[0]) + 1
+            self.notes.append(f"FUNCTION_BLOCK {name} (block {k} of {len(found)} in the file: "
+                              f"{names}), chosen by name")  # fmt: skip
+
     def run(self) -> RuleBase:
+        self.choose_block()
         fb = self.take("FUNCTION_BLOCK", "'FUNCTION_BLOCK'")
         tok = self.peek()
         if tok is not None and tok.up not in _BLOCKS and tok.up != "END_FUNCTION_BLOCK":
@@ -267,7 +320,9 @@ class _Reader:
                     f"END_FUNCTION_BLOCK, got {tok.text!r}",
                 )
         if (nxt := self.peek()) is not None:
-            if nxt.up == "FUNCTION_BLOCK":
+            if nxt.up == "FUNCTION_BLOCK" and self.block is not None:
+                return self.finish()  # the next block is another system, not read
+            if nxt.up == "FUNCTION_BLOCK":  # blocks() found only one: cannot happen
                 self.fail(nxt.line, "a second FUNCTION_BLOCK (fuzzytune reads one per file)")
             self.fail(nxt.line, f"unexpected {nxt.text!r} after END_FUNCTION_BLOCK")
         return self.finish()
@@ -659,6 +714,7 @@ class _Reader:
                           "(WeightedAverage) over membership-function terms is its Tsukamoto "
                           "(each rule's value is its term's inverse at the rule's degree); "
                           "fuzzytune has no Tsukamoto outputs")  # fmt: skip
+            given = method is not None
             if method is None:
                 var.methods["defuzzification"] = method = "centroid"
                 self.notes.append(f"{var.name}: no METHOD: {tool}'s default COG (centroid)")
@@ -687,9 +743,10 @@ class _Reader:
             elif kinds & {"singleton", "singletons"} and not kinds - {"singleton", "singletons"}:
                 if not fuzzylite:
                     self.fail(var.line, f"output {var.name!r}: singleton terms with METHOD : "
-                              f"{_INV_METHOD.get(str(method), str(method)).upper()}: "
-                              "jFuzzyLogic samples singletons on its grid; expected METHOD : "
-                              "COGS")  # fmt: skip
+                              f"{_INV_METHOD.get(str(method), str(method)).upper()}"
+                              f"{'' if given else ' (the default)'}: jFuzzyLogic cannot "
+                              "evaluate that (its continuous defuzzifiers reject discrete terms "
+                              "at run time); expected METHOD : COGS")  # fmt: skip
             elif kinds & {"function"}:
                 self.fail(var.line, f"output {var.name!r}: FUNCTION terms need METHOD : COGF")
             self.method_line_fix(var)
@@ -725,8 +782,26 @@ class _Reader:
         var.range = (lo, hi)
         self.notes.append(f"{var.name} has no RANGE: its range is {how}, [{fmt(lo)}, {fmt(hi)}]")
 
+    def not_a_controller(self) -> None:
+        """Refuse, saying so, a block with no rules and no output terms: jFuzzyLogic's
+        membership-function demos and tests (it only fuzzifies or plots them; with no rule
+        and no output term there is nothing to evaluate)."""
+        outputs = [(low, v) for low, v in self.vars.items() if self.kind[low] == "output"]
+        empty = [v for low, v in outputs if not self.raw_terms[low]]
+        if self.rules or (outputs and not empty):
+            return
+        inputs = len(self.vars) - len(outputs)
+        if not outputs:
+            what, line = "no VAR_OUTPUT", None
+        else:
+            what, line = f"output {empty[0].name!r} has no terms", empty[0].line
+        self.fail(line, f"not a controller: {inputs} input(s), {what} and no RULEBLOCK rules, "
+                  "nothing to evaluate (jFuzzyLogic's membership-function demos are so: it "
+                  "only fuzzifies them); expected VAR_OUTPUT terms and rules")  # fmt: skip
+
     def finish(self) -> RuleBase:
         self.decide_dialect()
+        self.not_a_controller()
         functions: list[tuple[str, DraftVariable]] = []
         for low, var in self.vars.items():
             if not self.raw_terms[low] and (self.kind[low] == "output" or low not in self.ranged):
@@ -807,27 +882,80 @@ class _Reader:
             )
 
     def check_cogf(self) -> None:
-        """COGF (jFuzzyLogic) accumulates the rules' degrees per function value: the same
-        as Sugeno's weighted average when each term is concluded by one rule at most or
-        the accumulation is SUM."""
+        """COGF (jFuzzyLogic) accumulates the rules' degrees per function VALUE (its
+        DefuzzifierDiscrete is a map from the value to the accumulated degree), then takes
+        the weighted average over the values: Sugeno's weighted average when the accumulation
+        is SUM or no function is concluded by several rules. With ACCU MAX, rules concluding
+        the same function (one term, or terms with the same function) count once, with the
+        largest degree: read exactly as one rule whose condition is theirs joined by OR, when
+        OR is MAX and their weights are equal (:meth:`merge_cogf`). Different functions that
+        happen to take the same value at a point are not merged (a set of measure zero)."""
         for var in self.draft.outputs:
             if var.methods.get("defuzzification") not in ("wtaver", "wtsum"):
                 continue
             agg = var.methods.get("aggregation", self.draft.methods.get("aggregation"))
             if agg in (None, "sum"):
                 continue
-            counts: dict[str, int] = {}
-            for rule, _ in self.draft.rules:
+            terms = {t.name: t for t, _ in var.terms}
+            key = {n: (t.kind, tuple(sorted(t.params.items())), t.coefficients)
+                   for n, t in terms.items()}  # fmt: skip
+            groups: dict[object, list[int]] = {}
+            for k, (rule, _) in enumerate(self.draft.rules):
                 for out, term in rule.consequents:
                     if out == var.name:
-                        counts[term] = counts.get(term, 0) + 1
-            many = [t for t, n in counts.items() if n > 1]
+                        groups.setdefault(key[term], []).append(k)
+            many = [g for g in groups.values() if len(g) > 1]
             if many:
-                self.fail(var.line, f"output {var.name!r}: METHOD : COGF with ACCU {agg!r} and "
-                          f"term {many[0]!r} concluded by several rules has no fuzzytune "
-                          f"equivalent ({self.dialect} aggregates their degrees "
-                          "first)")  # fmt: skip
+                self.merge_cogf(var, str(agg), many)
             var.methods.pop("aggregation", None)
+
+    def merge_cogf(self, var: DraftVariable, agg: str, many: list[list[int]]) -> None:
+        """Rewrite, for ``var``, each group of rules concluding one function as one rule: its
+        condition the OR (MAX) of theirs, their common weight, the group's first term."""
+        rules = self.draft.rules
+        first = rules[many[0][0]]
+        names = sorted({t for k in many[0] for o, t in rules[k][0].consequents if o == var.name})
+        what = (f"term {names[0]!r}" if len(names) == 1 else
+                f"terms {', '.join(map(repr, names))} (the same function)")  # fmt: skip
+        head = (f"output {var.name!r}: METHOD : COGF with ACCU {agg.upper()} and {what} "
+                f"concluded by several rules (line {first[1]}, ...): {self.dialect} takes the "
+                "largest of their degrees")  # fmt: skip
+        if agg != "max":
+            self.fail(var.line, f"{head}; fuzzytune has that only for ACCU MAX")
+        if self.draft.methods.get("or_", "max") != "max":
+            self.fail(var.line, f"{head}, which is their OR only when OR is MAX; this rule "
+                      f"block's OR is {self.draft.methods['or_']!r}")  # fmt: skip
+        for group in many:
+            if len({rules[k][0].weight for k in group}) > 1:
+                self.fail(rules[group[0]][1], f"{head}; rules of different WITH weights "
+                          "have no fuzzytune equivalent")  # fmt: skip
+            if any(rules[k][0].stage for k in group):
+                self.fail(rules[group[0]][1], f"{head}, in a chained system")
+        merged: dict[int, list[int]] = {g[0]: g for g in many}
+        dropped = {k for g in many for k in g[1:]}
+        out: list[tuple[Rule, int | None]] = []
+        for k, (rule, line) in enumerate(rules):
+            mine = [(o, t) for o, t in rule.consequents if o == var.name]
+            rest = tuple((o, t) for o, t in rule.consequents if o != var.name)
+            if k in merged:
+                group = merged[k]
+                cond = Or(tuple(rules[j][0].antecedent for j in group))
+                labels = ", ".join(rules[j][0].label or str(j + 1) for j in group)
+                out.append((Rule(cond, tuple(mine), rule.weight, f"{var.name}: {labels} "
+                                 "(merged: COGF with ACCU MAX)", stage=0), line))  # fmt: skip
+                if rest:
+                    out.append((Rule(rule.antecedent, rest, rule.weight, rule.label), line))
+            elif k in dropped:
+                if rest:
+                    out.append((Rule(rule.antecedent, rest, rule.weight, rule.label), line))
+            else:
+                out.append((rule, line))
+        self.draft.rules = out
+        self.notes.append(
+            f"{var.name}: COGF with ACCU MAX: {self.dialect} counts rules concluding the same "
+            f"function once, with the largest degree; read as {len(many)} rule(s) whose "
+            f"condition is theirs joined by OR (MAX), {sum(map(len, many))} rules in all"
+        )
 
     def function_range(self, low: str, var: DraftVariable) -> None:
         """An output of FUNCTION terms without RANGE: the values the functions take over the
@@ -1198,29 +1326,44 @@ def _jfl_universe(cls: str, v: list[float]) -> tuple[float, float]:
     return math.nan, math.nan
 
 
-def _parse(text: str, source: str) -> tuple[RuleBase, list[str], str]:
-    reader = _Reader(text, source)
+def _parse(text: str, source: str, block: str | None = None) -> tuple[RuleBase, list[str], str]:
+    reader = _Reader(text, source, block)
     rb = reader.run()
     return rb, reader.notes, reader.dialect
 
 
-def loads_fcl(text: str, source: str = "<string>") -> RuleBase:
-    """Read FCL text as a validated rule base (``InterchangeError``: one line, file:line)."""
-    return _parse(text, source)[0]
+def loads_fcl(text: str, source: str = "<string>", block: str | None = None) -> RuleBase:
+    """Read FCL text as a validated rule base (``InterchangeError``: one line, file:line).
+
+    ``block`` names the FUNCTION_BLOCK to read; it is required when the text holds several
+    (each is its own system: without a name they are refused, listed by name).
+    """
+    return _parse(text, source, block)[0]
 
 
-def _read(path: str | os.PathLike[str]) -> tuple[RuleBase, list[str], str]:
-    return parse_file(path, "FCL file", _parse)
+def _read(
+    path: str | os.PathLike[str], block: str | None = None
+) -> tuple[RuleBase, list[str], str]:
+    return parse_file(path, "FCL file", lambda text, source: _parse(text, source, block))
 
 
-def load_fcl(path: str | os.PathLike[str]) -> RuleBase:
-    """Read an ``.fcl`` file as a validated rule base."""
-    return _read(path)[0]
+def load_fcl(path: str | os.PathLike[str], block: str | None = None) -> RuleBase:
+    """Read an ``.fcl`` file as a validated rule base (``block``: as :func:`loads_fcl`)."""
+    return _read(path, block)[0]
 
 
-def fcl_to_toml(path: str | os.PathLike[str]) -> str:
-    """An ``.fcl`` file as rule-file (TOML) text with header comments on its origin."""
-    rb, notes, dialect = _read(path)
+def fcl_blocks(path: str | os.PathLike[str]) -> list[str]:
+    """The names of the FUNCTION_BLOCKs in an ``.fcl`` file, in file order (``""`` for an
+    unnamed one); read without checking the blocks themselves."""
+    source = os.fspath(path)
+    text, _notes = read_source(path, "FCL file")
+    return [name for name, _i, _line in _Reader(text, source).blocks()]
+
+
+def fcl_to_toml(path: str | os.PathLike[str], block: str | None = None) -> str:
+    """An ``.fcl`` file as rule-file (TOML) text with header comments on its origin
+    (``block``: as :func:`loads_fcl`)."""
+    rb, notes, dialect = _read(path, block)
     return to_toml(rb, notes, "IEC 61131-7 FCL", dialect)
 
 
