@@ -36,7 +36,7 @@ FILES = corpus_files()
 #: measured import rate of this corpus (benchmarks/bench_interchange.py prints the table);
 #: the issue asks for 0.9 on its own corpus: the refusals left here are listed in
 #: docs/interchange.md (kinds and norms fuzzytune has not, chained or stateful systems)
-MIN_RATE = 0.83
+MIN_RATE = 0.84
 #: at most this many rows per table (the tables are subsampled already): keeps the test fast
 ROWS = 48
 
