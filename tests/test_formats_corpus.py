@@ -37,7 +37,8 @@ FILES = corpus_files()
 #: the issue asks for 0.9 on its own corpus: the refusals left here are listed in
 #: docs/interchange.md (kinds and norms fuzzytune has not, chained or stateful systems)
 MIN_RATE = 0.84
-#: at most this many rows per table (the tables are subsampled already): keeps the test fast
+#: at most this many rows per table, spread over all of it (its first rows are often one corner
+#: of the input space, where two disagreements hid): keeps the test fast
 ROWS = 48
 
 
