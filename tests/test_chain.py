@@ -155,34 +155,33 @@ def test_chained_examples_reproduce_their_whole_fld(path):
         assert np.abs(got[var.name] - ref)[~nan].max() <= tol
 
 
-def test_fuzzylite6_laundry_differs_only_by_its_mean_of_maximum():
-    """fuzzylite 6 (C++) Laundry.fld: the chained output Cycle agrees on every row; Detergent
-    (MeanOfMaximum, stage 0) differs exactly where the aggregated set has two separate
-    maximal plateaus: fuzzylite 6 averages the first plateau only, fuzzytune and pyfuzzylite
-    8 every maximum (the header says so)."""
-    path = FL6 / "Laundry.fll"
-    rb = load_fll(path)
-    assert "first maximal plateau" in fll_to_toml(path)
+LAUNDRY = [
+    FL6 / "Laundry.fll",
+    FL6 / "Laundry.fcl",
+    CORPUS / "fuzzylite-5.0" / "mamdani" / "Laundry.fll",
+]
+
+
+@pytest.mark.parametrize("path", LAUNDRY, ids=lambda p: f"{p.parent.parent.name}/{p.name}")
+def test_fuzzylite_laundry_reproduces_every_row_with_first_plateau_mom(path):
+    """fuzzylite 5/6 (C++) Laundry.fld: MeanOfMaximum there is the middle of the FIRST
+    maximal plateau (read as mom_first, the header says so); both outputs (Detergent at
+    stage 0, the chained Cycle) agree on every row to one fuzzylite step (span / 500)."""
+    rb = load_fll(path) if path.suffix == ".fll" else load_fcl(path)
+    text = fll_to_toml(path) if path.suffix == ".fll" else fcl_to_toml(path)
+    assert "first maximal plateau, mom_first" in text
+    assert {rb.methods_for(v.name).defuzzification for v in rb.outputs} == {"mom_first"}
     _, table = fld_table(path.with_suffix(".fld"))
     outs = tuple(dataclasses.replace(v, default=v.range[0]) for v in rb.outputs)
-    got, ex = ChainEngine(rb.replace(outputs=outs)).evaluate(table[:, :2], explain=True)
+    got, _ = ChainEngine(rb.replace(outputs=outs)).evaluate(table[:, :2], explain=True)
     fired = ~np.isnan(table[:, 2])
-    step = 80.0 / 500
-    assert np.abs(got["Cycle"] - table[:, 3])[fired].max() <= 20.0 / 500
-    u, agg = ex.universe["Detergent"], ex.aggregate["Detergent"]
-    top = agg.max(axis=1, keepdims=True)
-    at_top = (agg >= top - 1e-12) & (top > 0)
-    plateaus = (np.diff(at_top.astype(int), axis=1) == 1).sum(axis=1) + at_top[:, 0]
-    first = np.full(len(agg), np.nan)
-    for i in range(len(agg)):
-        idx = np.flatnonzero(at_top[i])
-        if idx.size:
-            end = idx[0] + np.argmax(np.append(np.diff(idx) > 1, True))
-            first[i] = (u[idx[0]] + u[end]) / 2
-    err = np.abs(got["Detergent"] - table[:, 2])
-    differs = fired & (err > step)
-    assert differs.any() and (plateaus[differs] > 1).all()
-    assert np.abs(first - table[:, 2])[fired].max() <= 2 * step
+    assert fired.sum() > 100
+    for j, (name, span) in enumerate((("Detergent", 80.0), ("Cycle", 20.0))):
+        assert np.abs(got[name] - table[:, 2 + j])[fired].max() <= span / 500
+    # the all-maxima reading (pyfuzzylite 8's mom) does not reproduce Detergent
+    mom = rb.replace(outputs=tuple(dataclasses.replace(v, defuzzification="mom") for v in outs))
+    got_mom, _ = ChainEngine(mom).evaluate(table[:, :2], explain=True)
+    assert np.abs(got_mom["Detergent"] - table[:, 2])[fired].max() > 80.0 / 500
 
 
 def test_chained_rule_file_round_trips_through_toml_fll_and_fcl():

@@ -20,7 +20,8 @@ def defuzzify_samples(method: str, u: FloatArray, y: FloatArray) -> tuple[FloatA
     """Defuzzify sampled sets ``y (n, r)`` on the evenly spaced samples ``u (r,)``.
 
     Returns the value (n,) (NaN where empty) and where the set is empty: no area (centroid,
-    bisector) or no positive sample (mom, som, lom).
+    bisector) or no positive sample (mom, som, lom, mom_first). ``mom_first`` is the middle of
+    the first run of maximal samples (fuzzylite 5/6's MeanOfMaximum: its first plateau).
     """
     n = y.shape[0]
     if method in ("centroid", "bisector"):
@@ -55,7 +56,13 @@ def defuzzify_samples(method: str, u: FloatArray, y: FloatArray) -> tuple[FloatA
     top = y.max(axis=1)
     empty = ~(top > 0)
     maximal = y >= (top * (1.0 - MAX_RTOL))[:, None]
-    if method == "som":
+    if method == "mom_first":
+        # fuzzylite 5/6's MeanOfMaximum: the middle of the first run of maximal samples
+        first = np.argmax(maximal, axis=1)
+        after = ~maximal & (np.arange(len(u))[None, :] > first[:, None])
+        last = np.where(after.any(axis=1), np.argmax(after, axis=1) - 1, len(u) - 1)
+        value = 0.5 * (u[first] + u[last])
+    elif method == "som":
         value = u[np.argmax(maximal, axis=1)]
     elif method == "lom":
         value = u[len(u) - 1 - np.argmax(maximal[:, ::-1], axis=1)]

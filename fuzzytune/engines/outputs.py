@@ -11,7 +11,8 @@ Modes (``docs/engine.md``, "How it integrates"); each has exactly one implementa
   when the kernel cannot run (numba missing, ``FUZZYTUNE_NO_NUMBA=1``, ``compiled=False``):
   :mod:`fuzzytune.engines.sampled` (numpy; stated bound one sample step); also every
   output under fuzzylite's other norms as implication or aggregation (``einstein_product``,
-  ``einstein_sum`` ...: :mod:`fuzzytune.rulebase.norms`), which no exact mode has.
+  ``einstein_sum`` ...: :mod:`fuzzytune.rulebase.norms`), which no exact mode has, and every
+  ``mom_first`` output (fuzzylite 5/6's first-plateau MeanOfMaximum, sampled as fuzzylite).
 * ``sugeno`` / ``singleton`` - Takagi-Sugeno (constant/linear terms; wtaver, wtsum) and
   singleton (COGS) outputs: weighted sums, :mod:`fuzzytune.engines.weighted` (exact).
 * ``none`` - no rule concludes on the output.
@@ -154,7 +155,13 @@ class Output:
             self.additive = AdditiveMoments(
                 self.terms, self.set_term, self.lo, self.hi, self.prod, self.piecewise_linear
             )
-        elif self.piecewise_linear and not norms and compiled and kernels().AVAILABLE:
+        elif (
+            self.piecewise_linear
+            and not norms
+            and defuzzification != "mom_first"  # no exact mode: sampled, as fuzzylite
+            and compiled
+            and kernels().AVAILABLE
+        ):
             self.mode = _exact_mode(aggregation, defuzzification)
             self.kernel = self._kernel_tables()
             kernels().ensure_compiled()  # once per process; one line on stderr if it compiles

@@ -358,13 +358,6 @@ class _Reader:
                         self.jfl_signs.append("METHOD : COGF")
                 elif m.up in _METHOD:
                     method = _METHOD[m.up]
-                    if m.up == "MM":
-                        self.notes.append(
-                            f"{var.name}: METHOD : MM is the mean of every maximum here (MATLAB's "
-                            "mom, pyfuzzylite 8); fuzzylite 5/6 (C++) average the first maximal "
-                            "plateau only, so they differ where the aggregated set has two "
-                            "separate maximal plateaus"
-                        )
                 else:
                     self.fail(m.line, f"METHOD : {m.text} (expected one of "
                               f"{', '.join(_METHOD)}, COGS, COGF; fuzzylite's COGSS)")  # fmt: skip
@@ -539,6 +532,27 @@ class _Reader:
         check_count(self.source, self.tokens[start].line, "rules", len(self.rules), MAX_RULES)
 
     # -- finishing ---------------------------------------------------------------------------
+    def first_plateau_mom(self) -> None:
+        """fuzzylite 5/6 (C++)'s ``METHOD : MM`` (MeanOfMaximum) is the middle of the FIRST
+        maximal plateau: ``mom_first`` (noted); elsewhere MM stays ``mom`` (every maximum)."""
+        for var in self.draft.outputs:
+            if var.methods.get("defuzzification") != "mom":
+                continue
+            if not self.dialect.startswith("fuzzylite"):
+                self.notes.append(
+                    f"{var.name}: METHOD : MM is the mean of every maximum here (MATLAB's "
+                    "mom, pyfuzzylite 8); fuzzylite 5/6 (C++) average the first maximal "
+                    "plateau only, so they differ where the aggregated set has two "
+                    "separate maximal plateaus"
+                )
+            else:
+                var.methods["defuzzification"] = "mom_first"
+                self.notes.append(
+                    f"{var.name}: METHOD : MM read as {self.dialect} (C++)'s MeanOfMaximum: the "
+                    "middle of the first maximal plateau, mom_first (MATLAB and pyfuzzylite 8 "
+                    "average every maximum: mom)"
+                )
+
     def decide_dialect(self) -> None:
         """fuzzylite (marked by its exporter's comment), jFuzzyLogic (its own constructs) or
         plain IEC 61131-7, read with jFuzzyLogic's defaults: the standard leaves them to the
@@ -555,6 +569,7 @@ class _Reader:
         if not self.dialect:
             self.dialect = "jFuzzyLogic" if self.jfl_signs else "IEC 61131-7"
         self.draft.dialect = self.dialect
+        self.first_plateau_mom()
         if self.jfl_signs and self.dialect == "jFuzzyLogic":
             seen = ", ".join(dict.fromkeys(self.jfl_signs))
             self.notes.append(f"read as jFuzzyLogic's dialect (it has {seen})")

@@ -289,6 +289,13 @@ class _Reader:
                     f"{key}='{name}': not a built-in method fuzzytune has (expected one of "
                     f"{', '.join(allowed)}; custom functions cannot be imported)",
                 )
+            if attr == "defuzzification" and name == "mom" and dialect.startswith("fuzzylite"):
+                name = "mom_first"  # fuzzylite 5/6 (C++)'s MeanOfMaximum: the first plateau
+                self.notes.append(
+                    f"line {no}: DefuzzMethod='mom' read as fuzzylite 5/6 (C++)'s "
+                    f"MeanOfMaximum ({dialect}): the middle of the first maximal plateau, "
+                    "mom_first (MATLAB and pyfuzzylite 8 average every maximum: mom)"
+                )
             self.draft.set_method(attr, name, no)
         counts = {}
         for key, kind_ in (("NumInputs", "input"), ("NumOutputs", "output")):
@@ -665,7 +672,8 @@ def dumps_fis(rb: RuleBase) -> str:
     check_methods(
         rb,
         {"out_of_range": ("clip",)} if sugeno else
-        {"aggregation": AGG_METHODS, "out_of_range": ("clip",)},
+        {"aggregation": AGG_METHODS, "defuzzification": DEFUZZ_METHODS,
+         "out_of_range": ("clip",)},
         "FIS",
     )  # fmt: skip
     for var in rb.outputs:

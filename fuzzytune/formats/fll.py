@@ -188,6 +188,30 @@ class _Reader:
     def fail(self, line: int | None, message: str) -> NoReturn:
         refuse(self.source, line, message)
 
+    def mean_of_maximum(self, output: str, resolution_given: bool) -> str:
+        """fuzzylite 5/6 (C++) average the FIRST maximal plateau (``mom_first``); pyfuzzylite
+        8 every maximum (``mom``). A file marked fuzzylite 5/6 (or in fuzzylite 5's syntax)
+        is C++'s; an unmarked one is too when its defuzzifier carries a resolution (the C++
+        FllExporter always writes it, pyfuzzylite 8 only when it is not 1000). Noted."""
+        version = re.fullmatch(r"fuzzylite (\d+)[\d.]*", self.dialect)
+        cpp = version is not None and version.group(1) in ("5", "6")
+        ours = self.text.lstrip().startswith("# written by fuzzytune")  # pyfuzzylite's mom
+        if cpp or (self.dialect == "fuzzylite 6 or later" and resolution_given and not ours):
+            why = self.dialect if cpp else "its resolution is written, as fuzzylite 6 does"
+            self.notes.append(
+                f"{output}: MeanOfMaximum read as fuzzylite 5/6 (C++)'s ({why}): the middle "
+                "of the first maximal plateau, mom_first (pyfuzzylite 8 and MATLAB average "
+                "every maximum: mom)"
+            )
+            return "mom_first"
+        self.notes.append(
+            f"{output}: MeanOfMaximum read as pyfuzzylite 8's"
+            f" ({'written by fuzzytune' if ours else 'no resolution written'}): the "
+            "mean of every maximum, mom (fuzzylite 5/6 (C++) average the first maximal "
+            "plateau only: mom_first)"
+        )
+        return "mom"
+
     def run(self) -> RuleBase:
         for no, raw in enumerate(split_lines(self.text), start=1):
             line = raw.split("#", 1)[0].strip()
@@ -396,14 +420,10 @@ class _Reader:
                 self.fail(no, f"defuzzifier: expected '{name} [RESOLUTION]', got {value!r}")
             if len(parts) == 2:
                 resolution = int(parts[1])
-            var.set_method("defuzzification", DEFUZZIFIERS[name], no, self.source)
+            method = DEFUZZIFIERS[name]
             if name == "MeanOfMaximum":
-                self.notes.append(
-                    f"{var.name}: MeanOfMaximum is the mean of every maximum here and in "
-                    "pyfuzzylite 8 (MATLAB's mom); fuzzylite 5/6 (C++) average the first "
-                    "maximal plateau only, so they differ where the aggregated set has two "
-                    "separate maximal plateaus"
-                )
+                method = self.mean_of_maximum(var.name, len(parts) == 2)
+            var.set_method("defuzzification", method, no, self.source)
             # fuzzylite integrates on N midpoints, step (high - low) / N; fuzzytune samples
             # N + 1 points with the same step where it samples (docs/interchange.md).
             var.set_method("resolution", resolution + 1, no, self.source)
@@ -698,6 +718,10 @@ def dumps_fll(rb: RuleBase) -> str:
             refuse(src, None, f"outputs.{var.name}: aggregation {om.aggregation!r} cannot be "
                    f"written as FLL (FLL expresses {', '.join(_INV_AGG)}; "
                    "docs/interchange.md)")  # fmt: skip
+        if om.defuzzification == "mom_first":
+            refuse(src, None, f"outputs.{var.name}: defuzzification 'mom_first' cannot be "
+                   "written as FLL: its MeanOfMaximum is every maximum in pyfuzzylite 8, the "
+                   "first maximal plateau in fuzzylite 5/6 (C++) only (use mom)")  # fmt: skip
     check_methods(rb, {"out_of_range": ("clip",)}, "FLL")
     if "x" in rb.input_names + rb.output_names and any(
         t.kind == "function" for v in rb.inputs + rb.outputs for t in v.terms

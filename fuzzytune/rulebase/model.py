@@ -23,6 +23,7 @@ __all__ = [
     "ALL_AGGREGATION_METHODS",
     "DEFUZZIFICATION_METHODS",
     "MAMDANI_DEFUZZIFICATION",
+    "FIRST_PLATEAU_MOM",
     "OUT_OF_RANGE_POLICIES",
     "OUTPUT_METHOD_KEYS",
     "SUGENO_KINDS",
@@ -56,7 +57,12 @@ NORM_AGGREGATIONS = ("bounded_sum", "drastic_sum", "einstein_sum", "hamacher_sum
                      "nilpotent_maximum", "normalized_sum")  # fmt: skip
 #: every aggregation a rule file may name
 ALL_AGGREGATION_METHODS = AGGREGATION_METHODS + NORM_AGGREGATIONS
-DEFUZZIFICATION_METHODS = ("centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum")
+DEFUZZIFICATION_METHODS = (
+    "centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum", "mom_first"
+)  # fmt: skip
+#: fuzzylite 5/6 (C++)'s MeanOfMaximum: the middle of the FIRST maximal plateau of the
+#: aggregated set (sampled; not explored by sweeps; ``docs/rulefile.md``)
+FIRST_PLATEAU_MOM = "mom_first"
 #: Defuzzification methods of an aggregated fuzzy set (Mamdani outputs; singleton outputs
 #: take these too, except ``bisector``).
 MAMDANI_DEFUZZIFICATION = ("centroid", "bisector", "mom", "som", "lom")
@@ -84,8 +90,10 @@ class Methods:
     aggregation : {"max", "sum", "min", "probor"}
         How the implied sets of ALL rules are merged into one output set (MATLAB/fuzzylite
         semantics). ``sum`` is the plain (unbounded) sum of the implied sets.
-    defuzzification : {"centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum"}
-        How the aggregated set becomes a number. ``wtaver`` / ``wtsum`` (weighted average /
+    defuzzification : {"centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum", \
+"mom_first"}
+        How the aggregated set becomes a number (``mom_first``: the middle of the first
+        maximal plateau, fuzzylite 5/6's MeanOfMaximum). ``wtaver`` / ``wtsum`` (weighted average /
         weighted sum of the rules' output values) are for Takagi-Sugeno and singleton outputs
         only (``docs/rulefile.md``).
     resolution : int

@@ -398,6 +398,13 @@ class _Checker:
                 "singleton terms; its terms are membership functions (centroid, bisector, "
                 "mom, som, lom)",
             )
+        elif group == "singleton" and d == "mom_first":
+            self.add(
+                where,
+                f"output '{var.name}' has singleton terms: mom_first (the first maximal "
+                "plateau of a sampled set) is for membership-function outputs (use mom, som "
+                "or lom)",
+            )
         elif group == "singleton" and d == "bisector":
             self.add(
                 where,
