@@ -121,7 +121,8 @@ def test_imported_file_reproduces_its_fld(path):
         nan = np.isnan(ref[:, j])
         assert (empty[:, j] == nan).all(), f"{var.name}: rows where no rule fires differ"
         tol = (var.range[1] - var.range[0]) / resolution
-        err = np.abs(got[:, j] - ref[:, j])[~nan]
+        # equal infinities agree (pyfuzzylite 8's Tsukamoto sigmoid at degree 1 is inf)
+        err = np.where(got[:, j] == ref[:, j], 0.0, np.abs(got[:, j] - ref[:, j]))[~nan]
         assert err.max(initial=0.0) <= tol, f"{var.name}: {err.max()} > {tol}"
 
 

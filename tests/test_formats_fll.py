@@ -41,7 +41,6 @@ REFUSED = {
     "takagi_sugeno/approximation.fll": "lock-previous: true",
     "takagi_sugeno/matlab/juggler.fll": "pyfuzzylite 8 rules the last",
     "takagi_sugeno/octave/sugeno_tip_calculator.fll": "hedge 'extremely' on a conclusion",
-    "tsukamoto/tsukamoto.fll": "is fuzzylite's Tsukamoto",
 }
 ALL_EXAMPLES = sorted(p.relative_to(EXAMPLES).as_posix() for p in EXAMPLES.rglob("*.fll"))
 FL_RESOLUTION = 1000
@@ -80,7 +79,8 @@ def test_fuzzylite_examples(example):
         nan = np.isnan(ref[:, j])
         assert (empty[:, j] == nan).all(), "no-rule-fired rows differ"
         tol = (var.range[1] - var.range[0]) / FL_RESOLUTION
-        err = np.abs(got[:, j] - ref[:, j])[~nan]
+        # equal infinities agree (pyfuzzylite's Tsukamoto sigmoid at degree 1 is inf)
+        err = np.where(got[:, j] == ref[:, j], 0.0, np.abs(got[:, j] - ref[:, j]))[~nan]
         assert err.max(initial=0.0) <= tol, f"{var.name}: {err.max()} > {tol}"
 
 
@@ -226,7 +226,7 @@ BAD = [
     (HEAD + "  rule: if x is lo and (x is hi then y is a\n", 18, "expected ')'"),
     (HEAD.replace("Maximum\n  defuzz", "Minimum\n  defuzz"), 8, "identically 0"),
     (HEAD.replace("Maximum\n  defuzz", "HamacherProduct\n  defuzz"), 8, "'HamacherProduct'"),
-    (HEAD.replace("Centroid", "WeightedAverage"), 9, "is fuzzylite's Tsukamoto"),
+    (HEAD.replace("Centroid", "WeightedAverage"), 9, "or monotonic membership functions"),
     (HEAD.replace("Centroid", "Centroid fine"), 9, "expected 'Centroid [RESOLUTION]'"),
     (HEAD.replace("term: a Triangle 0 0 1", "term: a Triangle 0 0 1 0.5"), 11, "height 0.5"),
     (HEAD.replace("term: a Triangle 0 0 1", "term: a Constant 0.5"), 6, "mixes term types"),

@@ -318,14 +318,21 @@ END_FUNCTION_BLOCK
 
 
 @pytest.mark.parametrize("suffix", [".fll", ".fcl", ".fis"])
-def test_tsukamoto_is_refused_by_name(suffix):
+def test_tsukamoto_is_read_as_fuzzylite6s_and_noted(suffix):
+    """fuzzylite 6's Tsukamoto (.fll/.fcl/.fis): wtaver_fl6, its C++ formulas, in the header
+    (the tables themselves: tests/test_formats_corpus.py and tests/test_tsukamoto.py)."""
     from _interchange import CORPUS, load_any
 
     path = CORPUS / "fuzzylite-6.0" / "tsukamoto" / f"tsukamoto{suffix}"
-    with pytest.raises(SpecError) as info:
-        load_any(path)
-    message = str(info.value)
-    assert "Tsukamoto" in message and "\n" not in message and message.startswith(str(path))
+    rb = load_any(path)
+    assert {rb.methods_for(v.name).defuzzification for v in rb.outputs} == {"wtaver_fl6"}
+    from fuzzytune.formats.fcl import fcl_to_toml
+    from fuzzytune.formats.fis import fis_to_toml
+    from fuzzytune.formats.fll import fll_to_toml
+
+    to_toml = {".fll": fll_to_toml, ".fcl": fcl_to_toml, ".fis": fis_to_toml}[suffix]
+    header = " ".join(line.lstrip("# ") for line in to_toml(path).splitlines() if line[:1] == "#")
+    assert "Tsukamoto" in header and "wtaver_fl6" in header
 
 
 def test_any_is_degree_one_and_octave_fractions_are_refused():

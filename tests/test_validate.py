@@ -543,11 +543,13 @@ def test_sugeno_output_needs_wtaver_or_wtsum():
 
 
 def test_wtaver_needs_sugeno_or_singleton_terms():
-    """wtaver on an output of membership functions is an error."""
+    """wtaver on an output of membership functions is an error unless they are monotonic
+    (Tsukamoto: tests/test_tsukamoto.py)."""
     assert messages(base(methods=Methods(defuzzification="wtaver"))) == [
         "methods.defuzzification: defuzzification 'wtaver' of output 'out' needs constant, "
-        "linear or singleton terms; its terms are membership functions (centroid, bisector, "
-        "mom, som, lom)"
+        "linear or singleton terms, or monotonic membership functions (Tsukamoto); term "
+        "'neg': a Tsukamoto conclusion needs a monotonic term (trap, sigmoid, s, z, concave, "
+        "arc), got tri (else centroid, bisector, mom, som, lom)"
     ]
 
 

@@ -13,8 +13,9 @@ Modes (``docs/engine.md``, "How it integrates"); each has exactly one implementa
   output under fuzzylite's other norms as implication or aggregation (``einstein_product``,
   ``einstein_sum`` ...: :mod:`fuzzytune.rulebase.norms`), which no exact mode has, and every
   ``mom_first`` output (fuzzylite 5/6's first-plateau MeanOfMaximum, sampled as fuzzylite).
-* ``sugeno`` / ``singleton`` - Takagi-Sugeno (constant/linear terms; wtaver, wtsum) and
-  singleton (COGS) outputs: weighted sums, :mod:`fuzzytune.engines.weighted` (exact).
+* ``sugeno`` / ``singleton`` / ``tsukamoto`` - Takagi-Sugeno (constant/linear terms; wtaver,
+  wtsum), singleton (COGS) and Tsukamoto (monotonic membership functions with wtaver, wtsum,
+  wtaver_fl6, wtsum_fl6) outputs: weighted sums, :mod:`fuzzytune.engines.weighted` (exact).
 * ``none`` - no rule concludes on the output.
 """
 
@@ -30,10 +31,11 @@ from fuzzytune.engines.additive import AdditiveMoments
 from fuzzytune.engines.definitions import MAX_SAMPLED_RESOLUTION, PIECEWISE_LINEAR_KINDS
 from fuzzytune.engines.firing import corners
 from fuzzytune.engines.sampled import SampledSet
-from fuzzytune.engines.weighted import WEIGHTED_MODES, WeightedOutput
+from fuzzytune.engines.weighted import TSUKAMOTO_METHODS, WEIGHTED_MODES, WeightedOutput
 from fuzzytune.errors import EngineError
 from fuzzytune.rulebase.mf_kinds import MF_KINDS
 from fuzzytune.rulebase.model import RuleBase, Variable
+from fuzzytune.rulebase.tsukamoto import tsukamoto_problem
 
 __all__ = ["Output", "kernels"]
 
@@ -50,6 +52,16 @@ def kernels() -> Any:
     from fuzzytune.engines import _kernels as module
 
     return module
+
+
+def _tsukamoto_problem(var: Variable, defuzzification: str) -> str:
+    """Why ``var``'s terms cannot be Tsukamoto conclusions ("" when they can)."""
+    fl6 = defuzzification.endswith("_fl6")
+    for term in var.terms:
+        problem = tsukamoto_problem(term, float(var.range[0]), float(var.range[1]), fl6)
+        if problem is not None:
+            return f"term {term.name!r}: {problem}"
+    return ""
 
 
 def _exact_mode(aggregation: str, defuzzification: str) -> str:
@@ -138,10 +150,26 @@ class Output:
                 aggregation,
                 defuzzification,
             )
-        elif defuzzification in ("wtaver", "wtsum"):
+        elif defuzzification in TSUKAMOTO_METHODS and not (
+            problem := _tsukamoto_problem(var, defuzzification)
+        ):
+            # Tsukamoto: weighted rule values, each the point where its term takes the degree
+            self.mode = "tsukamoto"
+            self.weighted = WeightedOutput(
+                var.name,
+                "tsukamoto",
+                var.terms,
+                self.pair_term,
+                len(rb.inputs),
+                aggregation,
+                defuzzification,
+                output_range=(self.lo, self.hi),
+            )
+        elif defuzzification in TSUKAMOTO_METHODS:
             raise EngineError(
                 f"output {var.name!r}: {defuzzification} weighs rule values, which need "
-                "Takagi-Sugeno (constant/linear) or singleton terms; this output has "
+                "Takagi-Sugeno (constant/linear) or singleton terms, or monotonic membership "
+                f"functions (Tsukamoto; {problem}); this output has "
                 f"{', '.join(sorted({t.kind for t in var.terms}))} terms (use centroid, "
                 "bisector, mom, som or lom)"
             )

@@ -13,6 +13,10 @@ Semantics (``docs/rulefile.md``, ``docs/engine.md``; MATLAB and fuzzylite agree)
   ``centroid = sum h_t v_t / sum h_t``; ``mom`` / ``som`` / ``lom`` = mean / smallest / largest
   of the values whose ``h_t`` is maximal (``MAX_RTOL``); ``wtaver`` / ``wtsum`` per rule as
   Sugeno with constants. (``bisector`` is refused: a set of points has no half-area point.)
+* **Tsukamoto** output (membership-function terms, each monotonic; ``wtaver`` / ``wtsum`` or
+  fuzzylite 5/6's ``wtaver_fl6`` / ``wtsum_fl6``): ``z_r`` is the point where the rule's term
+  takes ``w_r`` (:mod:`fuzzytune.rulebase.tsukamoto`), weighed per rule as Sugeno (fuzzylite
+  5/6 weigh every rule: no grouping per term).
 * ``sum w_r == 0`` (or every ``h_t == 0``): no rule fired, the output's default.
 
 Both are exact (a finite sum) and vectorised; :meth:`WeightedOutput.point` is the live path's
@@ -27,11 +31,14 @@ from fuzzytune._typing import FloatArray
 from fuzzytune.engines.definitions import MAX_RTOL
 from fuzzytune.errors import EngineError
 from fuzzytune.rulebase.model import Term
+from fuzzytune.rulebase.tsukamoto import FL6_METHODS, tsukamoto_value
 
-__all__ = ["WeightedOutput", "WEIGHTED_MODES"]
+__all__ = ["WeightedOutput", "WEIGHTED_MODES", "TSUKAMOTO_METHODS"]
 
-#: ``engine.modes`` names of these outputs.
+#: ``engine.modes`` names of the Sugeno and singleton outputs (term types).
 WEIGHTED_MODES = ("sugeno", "singleton")
+#: defuzzifications that make a membership-function output Tsukamoto
+TSUKAMOTO_METHODS = ("wtaver", "wtsum", *FL6_METHODS)
 
 
 class WeightedOutput:
@@ -41,13 +48,15 @@ class WeightedOutput:
     ----------
     name : str
         The output's name (for messages).
-    kind : ``"sugeno"`` or ``"singleton"``
+    kind : ``"sugeno"``, ``"singleton"`` or ``"tsukamoto"``
     terms : tuple of Term
     pair_term : ndarray of int, shape (P,)
         The term of each (rule, term) pair of the output (``pair_rule`` order).
     n_inputs : int
         Inputs of the rule base (a linear term has one coefficient per input, then c_0).
     aggregation, defuzzification : str
+    output_range : (float, float), optional
+        Tsukamoto only: the output's range (fuzzylite 5/6's sigmoid at degree 1 or 0).
     """
 
     def __init__(
@@ -59,8 +68,17 @@ class WeightedOutput:
         n_inputs: int,
         aggregation: str,
         defuzzification: str,
+        output_range: tuple[float, float] = (0.0, 0.0),
     ) -> None:
         self.kind, self.aggregation, self.method = kind, aggregation, defuzzification
+        self.pair_term = pair_term
+        if kind == "tsukamoto":
+            self._tsukamoto = [terms[t] for t in pair_term.tolist()]
+            self._range = output_range
+            self._fl6 = defuzzification in FL6_METHODS
+            self.method = defuzzification.removesuffix("_fl6")
+            self.linear = False
+            return
         allowed = ("wtaver", "wtsum") if kind == "sugeno" else ("centroid", "mom", "som", "lom")
         if defuzzification not in allowed + (("wtaver", "wtsum") if kind == "singleton" else ()):
             raise EngineError(
@@ -108,6 +126,18 @@ class WeightedOutput:
         """Pair strengths ``h (n, P)`` (and the inputs ``x (n, k)``) -> value (n,) (NaN where
         no rule fired) and empty (n,)."""
         n = h.shape[0]
+        if self.kind == "tsukamoto":
+            total = h.sum(axis=1)
+            weighted = np.zeros(n)
+            lo, hi = self._range
+            for p, term in enumerate(self._tsukamoto):
+                w = h[:, p]
+                fired = w > 0
+                if fired.any():
+                    weighted[fired] += w[fired] * tsukamoto_value(term, w[fired], lo, hi, self._fl6)
+            empty = ~(total > 0)
+            value = weighted if self.method == "wtsum" else weighted / np.where(empty, 1.0, total)
+            return np.where(empty, np.nan, value), empty
         if self.method in ("wtaver", "wtsum"):
             total = h.sum(axis=1)
             weighted = (h * self._z(x, n)).sum(axis=1)
@@ -146,6 +176,8 @@ class WeightedOutput:
         """One live point in Python floats (``wtaver``/``wtsum``, and singleton centroids),
         or None when this method has no plain-Python form here (the caller then takes the
         batch code) or no rule fired."""
+        if self.kind == "tsukamoto":
+            return None  # the batch code (one call on a (1, P) array)
         if self.method in ("wtaver", "wtsum"):
             total = 0.0
             weighted = 0.0

@@ -633,9 +633,11 @@ class _Reader:
         fuzzylite = self.dialect.startswith("fuzzylite")
         tool = self.dialect if fuzzylite else "jFuzzyLogic"
         mamdani = [v for v in self.draft.outputs
-                   if v.methods.get("defuzzification") not in ("wtaver", "wtsum")]  # fmt: skip
+                   if v.methods.get("defuzzification")
+                   not in ("wtaver", "wtsum", "wtaver_fl6", "wtsum_fl6")]  # fmt: skip
         if not mamdani:
-            self.notes.append("no ACT: a Takagi-Sugeno system does not use an implication")
+            self.notes.append("no ACT: a Takagi-Sugeno or Tsukamoto system does not use an "
+                              "implication")  # fmt: skip
             return
         if fuzzylite:
             self.fail(None, f"no ACT (implication) in the RULEBLOCK: {self.dialect} cannot "
@@ -665,15 +667,25 @@ class _Reader:
                                   "(Takagi-Sugeno)")  # fmt: skip
                 self.method_line_fix(var)
                 continue
+            if fuzzylite and method in ("cogs", "cogss") and kinds == {"class"}:
+                # fuzzylite's weighted defuzzifiers over membership functions: its Tsukamoto,
+                # with fuzzylite 5/6 (C++)'s formulas (its FCL exporter wrote the file)
+                base = "wtaver" if method == "cogs" else "wtsum"
+                var.methods["defuzzification"] = base + "_fl6"
+                self.notes.append(f"{var.name}: fuzzylite's METHOD : {method.upper()} over "
+                                  "membership functions is its Tsukamoto, read as "
+                                  f"{self.dialect} (C++)'s: {base}_fl6, its formulas for each "
+                                  "rule's value (docs/rulefile.md)")  # fmt: skip
+                self.method_line_fix(var)
+                continue
             if method == "cogss":
                 self.fail(var.line, f"output {var.name!r}: METHOD : COGSS (fuzzylite's "
                           "WeightedSum) needs Constant/Linear terms")  # fmt: skip
             if fuzzylite and method == "cogs" and kinds:
                 where = var.method_lines.get("defuzzification") or var.line
                 self.fail(where, f"output {var.name!r}: fuzzylite's METHOD : COGS "
-                          "(WeightedAverage) over membership-function terms is its Tsukamoto "
-                          "(each rule's value is its term's inverse at the rule's degree); "
-                          "fuzzytune has no Tsukamoto outputs")  # fmt: skip
+                          "(WeightedAverage) over these terms (membership functions mixed with "
+                          "others) has no fuzzytune meaning")  # fmt: skip
             if method is None:
                 var.methods["defuzzification"] = method = "centroid"
                 self.notes.append(f"{var.name}: no METHOD: {tool}'s default COG (centroid)")
@@ -1365,6 +1377,16 @@ def dumps_fcl(rb: RuleBase, *, approximate_terms: float | None = None) -> str:
     ):
         refuse(src, None, f"approximate_terms = {approximate_terms!r}: expected a tolerance "
                "in membership degrees, 0 < TOL < 1")  # fmt: skip
+    for var in rb.outputs:
+        if var.output_type == "mamdani" and rb.methods_for(var.name).defuzzification in (
+            "wtaver",
+            "wtsum",
+            "wtaver_fl6",
+            "wtsum_fl6",
+        ):
+            refuse(src, None, f"outputs.{var.name}: a Tsukamoto output cannot be written as "
+                   "FCL (fuzzylite's COGS over membership functions means its own C++ "
+                   "formulas; IEC 61131-7 has no Tsukamoto)")  # fmt: skip
     sugeno = [v.name for v in rb.outputs if rb.methods_for(v.name).defuzzification == "wtaver"]
     aggs = {rb.methods_for(v.name).aggregation for v in rb.outputs if v.name not in sugeno}
     if sugeno and aggs - {"sum"}:

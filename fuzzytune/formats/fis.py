@@ -139,6 +139,7 @@ class _Reader:
         self.source = source
         self.draft = Draft(source, "MATLAB FIS")
         self.sugeno = False
+        self.tsukamoto = False
         self.notes = self.draft.notes
         self.system: dict[str, tuple[str, int]] = {}
         self.vars: dict[tuple[str, int], dict] = {}
@@ -230,11 +231,8 @@ class _Reader:
                       "for all outputs, so how its Takagi-Sugeno outputs are weighed (average "
                       "or sum, grouped or not) is not in it; read the .fll or .fcl "
                       "instead")  # fmt: skip
-        if kind == "tsukamoto":
-            self.fail(no, f"Type={value.strip()} (fuzzylite): each rule's value is its "
-                      "term's inverse at the rule's degree; fuzzytune has no Tsukamoto "
-                      "outputs")  # fmt: skip
-        if kind not in ("mamdani", "sugeno"):
+        self.tsukamoto = kind == "tsukamoto"  # fuzzylite's FIS extension (only it writes it)
+        if kind not in ("mamdani", "sugeno", "tsukamoto"):
             self.fail(
                 no,
                 f"Type={value.strip()}: fuzzytune evaluates type-1 Mamdani and Sugeno systems only",
@@ -256,7 +254,11 @@ class _Reader:
             self.draft.name = self.string(*s["Name"], "Name")
         dialect = self.dialect()
         self.draft.dialect = dialect
-        defuzz = DEFUZZ_METHODS + (SUGENO_DEFUZZ if self.sugeno else ())
+        defuzz = (
+            SUGENO_DEFUZZ
+            if self.tsukamoto
+            else DEFUZZ_METHODS + (SUGENO_DEFUZZ if self.sugeno else ())
+        )
         methods = (
             ("AndMethod", "and_", AND_METHODS),
             ("OrMethod", "or_", OR_METHODS),
@@ -266,7 +268,8 @@ class _Reader:
         )
         uses = self.connectives_used()
         for key, attr, allowed in methods:
-            if self.sugeno and key in ("ImpMethod", "AggMethod") and key not in s:
+            weighted = self.sugeno or self.tsukamoto
+            if weighted and key in ("ImpMethod", "AggMethod") and key not in s:
                 continue  # not used by a Sugeno system
             value, no = self.need(s, key, "[System]", sys_line)
             name = self.string(value, no, key)
@@ -277,10 +280,10 @@ class _Reader:
                     f"{'AND' if key == 'AndMethod' else 'OR'}"
                 )
                 continue
-            if self.sugeno and key in ("ImpMethod", "AggMethod") and name not in allowed:
+            if weighted and key in ("ImpMethod", "AggMethod") and name not in allowed:
                 self.notes.append(
-                    f"line {no}: {key}='{name}' ignored (a Sugeno system has no implication or "
-                    "aggregation; MATLAB ignores it too)"
+                    f"line {no}: {key}='{name}' ignored (a Sugeno or Tsukamoto system has no "
+                    "implication or aggregation; MATLAB ignores it too)"
                 )
                 continue
             if name not in allowed:
@@ -289,6 +292,14 @@ class _Reader:
                     f"{key}='{name}': not a built-in method fuzzytune has (expected one of "
                     f"{', '.join(allowed)}; custom functions cannot be imported)",
                 )
+            if attr == "defuzzification" and self.tsukamoto:
+                # fuzzylite's FisExporter (C++; pyfuzzylite 8 has no FIS): its Tsukamoto
+                self.notes.append(
+                    f"line {no}: Type='tsukamoto' with DefuzzMethod='{name}' is fuzzylite's "
+                    f"Tsukamoto, read as fuzzylite 5/6 (C++)'s: {name}_fl6, its formulas for "
+                    "each rule's value (docs/rulefile.md; ImpMethod and AggMethod unused)"
+                )
+                name = name + "_fl6"
             if attr == "defuzzification" and name == "mom" and dialect.startswith("fuzzylite"):
                 name = "mom_first"  # fuzzylite 5/6 (C++)'s MeanOfMaximum: the first plateau
                 self.notes.append(

@@ -174,6 +174,8 @@ class _Reader:
         self.linear_terms: list[tuple[DraftVariable, int, str, list[float], int]] = []
         self.text = text
         self.sugeno_outputs: dict[str, int] = {}  # output -> line of its WeightedAverage/Sum
+        self.weighted_type: dict[str, tuple[str, bool]] = {}  # output -> (type, written)
+        self.tsukamoto: dict[str, int] = {}  # Tsukamoto output (pyfuzzylite 8's) -> its line
         self.grouped: dict[str, tuple[str, int]] = {}  # TS output -> its aggregation
         self.formulas: dict[int, str] = {}  # line -> the formula of a Function term there
         self.locked_outputs: dict[str, int] = {}  # output -> line of its lock-range: true
@@ -290,13 +292,7 @@ class _Reader:
             sugeno = var.name in self.sugeno_outputs
             weighted_mfs = [t.name for t, _ in var.terms if t.kind not in ("constant", "linear")]
             if sugeno and weighted_mfs:
-                # fuzzylite's Automatic weighted defuzzifier over membership functions is
-                # Tsukamoto: a rule's value is the inverse of its (monotonic) term at its degree
-                self.fail(self.sugeno_outputs[var.name], f"output {var.name!r}: a weighted "
-                          f"defuzzifier over membership-function terms ({weighted_mfs[0]!r} "
-                          "...) is fuzzylite's Tsukamoto (each rule's value is its term's "
-                          "inverse at the rule's degree); fuzzytune has no Tsukamoto "
-                          "outputs")  # fmt: skip
+                self.tsukamoto_output(var, weighted_mfs)
             no_agg = var.methods.pop("_no_aggregation", None)
             if sugeno and "aggregation" in var.methods:
                 agg_line = var.method_lines.pop("aggregation") or var.line or 0
@@ -306,6 +302,41 @@ class _Reader:
                           "but the defuzzifier is not WeightedAverage/WeightedSum")  # fmt: skip
             elif not sugeno and "aggregation" not in var.methods:
                 self.fail(var.line, f"output {var.name!r} has no 'aggregation:'")
+
+    def tsukamoto_output(self, var: DraftVariable, mfs: list[str]) -> None:
+        """fuzzylite's weighted defuzzifier over membership functions is Tsukamoto: each
+        rule's value is where its monotonic term takes the rule's degree. fuzzylite 5/6 (C++)
+        and pyfuzzylite 8 compute that point differently (:mod:`fuzzytune.rulebase.tsukamoto`):
+        a file marked 5/6, in fuzzylite 5's syntax, or unmarked with the weighted type written
+        (the C++ FllExporter always writes it, pyfuzzylite 8 only when not Automatic) is read
+        as C++'s (``wtaver_fl6``), any other as pyfuzzylite 8's (``wtaver``). Noted."""
+        no = self.sugeno_outputs[var.name]
+        if len(mfs) < len(var.terms):
+            self.fail(no, f"output {var.name!r}: a weighted defuzzifier over both "
+                      f"membership functions ({mfs[0]!r}) and constant/linear terms")  # fmt: skip
+        kind, written = self.weighted_type.get(var.name, ("Automatic", False))
+        if kind == "TakagiSugeno":
+            self.fail(no, f"output {var.name!r}: a TakagiSugeno weighted defuzzifier over "
+                      f"membership functions ({mfs[0]!r} ...) takes each term's degree AT the "
+                      "rule's degree (fuzzylite's inverse Tsukamoto); fuzzytune has no such "
+                      "output")  # fmt: skip
+        version = re.fullmatch(r"fuzzylite (\d+)[\d.]*", self.dialect)
+        cpp = version is not None and version.group(1) in ("5", "6")
+        ours = self.text.lstrip().startswith("# written by fuzzytune")
+        method = str(var.methods["defuzzification"])
+        if cpp or (self.dialect == "fuzzylite 6 or later" and written and not ours):
+            why = self.dialect if cpp else "its weighted type is written, as fuzzylite 6 does"
+            var.methods["defuzzification"] = method + "_fl6"
+            self.notes.append(f"{var.name}: a weighted defuzzifier over membership functions "
+                              f"is fuzzylite's Tsukamoto, read as fuzzylite 5/6 (C++)'s ({why}): "
+                              f"{method}_fl6, its formulas for each rule's value (docs/"
+                              "rulefile.md)")  # fmt: skip
+        else:
+            self.tsukamoto[var.name] = no
+            self.notes.append(f"{var.name}: a weighted defuzzifier over membership functions "
+                              "is fuzzylite's Tsukamoto, read as pyfuzzylite 8's (each rule's "
+                              f"value is the exact inverse of its term at its degree): "
+                              f"{method}")  # fmt: skip
 
     def function_term(self, fl_name: str, tname: str, var: DraftVariable, no: int) -> Term:
         """fuzzylite ``Function FORMULA`` as a membership function of x (kind ``function``)."""
@@ -405,10 +436,10 @@ class _Reader:
             name = parts[0] if parts else ""
             if name in _WEIGHTED:
                 kind = parts[1] if len(parts) > 1 else "Automatic"
-                if kind not in ("TakagiSugeno", "Automatic") or len(parts) > 2:
-                    self.fail(no, f"defuzzifier: {value!r}: only Takagi-Sugeno weighted "
-                              "defuzzifiers are read (Tsukamoto has no fuzzytune "
-                              "meaning)")  # fmt: skip
+                if kind not in ("TakagiSugeno", "Automatic", "Tsukamoto") or len(parts) > 2:
+                    self.fail(no, f"defuzzifier: {value!r}: expected {name} [Automatic | "
+                              "TakagiSugeno | Tsukamoto]")  # fmt: skip
+                self.weighted_type[var.name] = (kind, len(parts) > 1)
                 method = "wtaver" if name == "WeightedAverage" else "wtsum"
                 var.set_method("defuzzification", method, no, self.source)
                 self.sugeno_outputs[var.name] = no
@@ -490,6 +521,16 @@ class _Reader:
         for text, no in self.rule_lines:
             self.draft.rules.append((self.rule(text, no), no))
         self.chain_stages()
+        for name, line in self.tsukamoto.items():
+            concluded: set[str] = set()
+            for rule, _ in self.draft.rules:
+                for out, term in rule.consequents:
+                    if out == name and term in concluded:
+                        self.fail(line, f"output {name!r}: term {term!r} is concluded by several "
+                                  "rules; pyfuzzylite 8's Tsukamoto sums their degrees first "
+                                  "(fuzzytune weighs every rule, as fuzzylite 5/6)")  # fmt: skip
+                    if out == name:
+                        concluded.add(term)
         for name, (agg, line) in self.grouped.items():
             # fuzzylite's weighted defuzzifiers group a term's activations by the aggregation
             # when one is set; fuzzytune weighs every rule (none): equal when each term is
@@ -718,6 +759,16 @@ def dumps_fll(rb: RuleBase) -> str:
             refuse(src, None, f"outputs.{var.name}: aggregation {om.aggregation!r} cannot be "
                    f"written as FLL (FLL expresses {', '.join(_INV_AGG)}; "
                    "docs/interchange.md)")  # fmt: skip
+        if om.defuzzification in ("wtaver_fl6", "wtsum_fl6"):
+            refuse(src, None, f"outputs.{var.name}: defuzzification {om.defuzzification!r} "
+                   "(fuzzylite 5/6's Tsukamoto formulas) cannot be written as FLL: pyfuzzylite "
+                   "8 reads its Tsukamoto as the exact inverses (wtaver / wtsum)")  # fmt: skip
+        if var.output_type == "mamdani" and om.defuzzification in ("wtaver", "wtsum"):
+            concluded = [t for r in rb.rules for o, t in r.consequents if o == var.name]
+            if len(set(concluded)) < len(concluded):
+                refuse(src, None, f"outputs.{var.name}: a Tsukamoto output with a term "
+                       "concluded by several rules cannot be written as FLL (pyfuzzylite 8 sums "
+                       "their degrees first; fuzzytune weighs every rule)")  # fmt: skip
         if om.defuzzification == "mom_first":
             refuse(src, None, f"outputs.{var.name}: defuzzification 'mom_first' cannot be "
                    "written as FLL: its MeanOfMaximum is every maximum in pyfuzzylite 8, the "
@@ -759,7 +810,8 @@ def dumps_fll(rb: RuleBase) -> str:
             lines.append(f"  description: {_text(var.description)}")
         if om.defuzzification in ("wtaver", "wtsum"):
             cls = "WeightedAverage" if om.defuzzification == "wtaver" else "WeightedSum"
-            method_lines = ["  aggregation: none", f"  defuzzifier: {cls} TakagiSugeno"]
+            kind = "Tsukamoto" if var.output_type == "mamdani" else "TakagiSugeno"
+            method_lines = ["  aggregation: none", f"  defuzzifier: {cls} {kind}"]
         else:
             method_lines = [
                 f"  aggregation: {_INV_AGG[om.aggregation]}",

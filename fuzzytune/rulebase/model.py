@@ -24,6 +24,7 @@ __all__ = [
     "DEFUZZIFICATION_METHODS",
     "MAMDANI_DEFUZZIFICATION",
     "FIRST_PLATEAU_MOM",
+    "TSUKAMOTO_FL6_DEFUZZIFICATION",
     "OUT_OF_RANGE_POLICIES",
     "OUTPUT_METHOD_KEYS",
     "SUGENO_KINDS",
@@ -58,8 +59,13 @@ NORM_AGGREGATIONS = ("bounded_sum", "drastic_sum", "einstein_sum", "hamacher_sum
 #: every aggregation a rule file may name
 ALL_AGGREGATION_METHODS = AGGREGATION_METHODS + NORM_AGGREGATIONS
 DEFUZZIFICATION_METHODS = (
-    "centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum", "mom_first"
+    "centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum", "mom_first",
+    "wtaver_fl6", "wtsum_fl6",
 )  # fmt: skip
+#: Tsukamoto with fuzzylite 5/6 (C++)'s formulas (membership-function outputs only;
+#: :mod:`fuzzytune.rulebase.tsukamoto`); ``wtaver``/``wtsum`` over membership functions are
+#: Tsukamoto with the exact inverses
+TSUKAMOTO_FL6_DEFUZZIFICATION = ("wtaver_fl6", "wtsum_fl6")
 #: fuzzylite 5/6 (C++)'s MeanOfMaximum: the middle of the FIRST maximal plateau of the
 #: aggregated set (sampled; not explored by sweeps; ``docs/rulefile.md``)
 FIRST_PLATEAU_MOM = "mom_first"

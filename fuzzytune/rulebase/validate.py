@@ -75,6 +75,7 @@ from fuzzytune.rulebase.model import (
     OUTPUT_METHOD_KEYS,
     SUGENO_DEFUZZIFICATION,
     SUGENO_KINDS,
+    TSUKAMOTO_FL6_DEFUZZIFICATION,
     And,
     Expr,
     Is,
@@ -86,6 +87,7 @@ from fuzzytune.rulebase.model import (
     Variable,
 )
 from fuzzytune.rulebase.norms import norm
+from fuzzytune.rulebase.tsukamoto import tsukamoto_problem
 
 __all__ = [
     "check",
@@ -391,12 +393,25 @@ class _Checker:
                 f"defuzzification must be wtaver or wtsum, got {d!r} (set "
                 f"outputs.{var.name}.defuzzification or methods.defuzzification)",
             )
-        elif group == "mf" and d in SUGENO_DEFUZZIFICATION:
+        elif group == "mf" and d in SUGENO_DEFUZZIFICATION + TSUKAMOTO_FL6_DEFUZZIFICATION:
+            # Tsukamoto: each rule's value is where its monotonic term takes the rule's degree
+            fl6 = d in TSUKAMOTO_FL6_DEFUZZIFICATION
+            for term in var.terms:
+                problem = tsukamoto_problem(term, var.range[0], var.range[1], fl6)
+                if problem is not None:
+                    self.add(
+                        where,
+                        f"defuzzification {d!r} of output '{var.name}' needs constant, linear "
+                        "or singleton terms, or monotonic membership functions (Tsukamoto); "
+                        f"term '{term.name}': {problem} (else centroid, bisector, mom, som, "
+                        "lom)",
+                    )
+                    break
+        elif group != "mf" and d in TSUKAMOTO_FL6_DEFUZZIFICATION:
             self.add(
                 where,
-                f"defuzzification {d!r} of output '{var.name}' needs constant, linear or "
-                "singleton terms; its terms are membership functions (centroid, bisector, "
-                "mom, som, lom)",
+                f"defuzzification {d!r} (fuzzylite 5/6's Tsukamoto) needs monotonic "
+                f"membership-function terms; output '{var.name}' has {group} terms",
             )
         elif group == "singleton" and d == "mom_first":
             self.add(
