@@ -195,7 +195,7 @@ BAD = [
     (*_bad("THEN tip IS average;", "THEN tip IS NOT average;"), "negated consequent"),
     (*_bad("IF service IS good", "IF tip IS good"), "'tip' is an output variable"),
     (*_bad("IF service IS good", "IF speed IS good"), "'speed' is not declared"),
-    (*_bad("THEN tip IS average;", "THEN tip IS very average;"), "hedge 'very' on a conclusion"),
+    (*_bad("THEN tip IS average;", "THEN tip IS very;"), "expected a term"),
     (*_bad("THEN tip IS average;", "THEN tip IS average WITH 2;"), "weight 2.0 is outside"),
     (*_bad("THEN tip IS average;", "THEN tip IS average"), "';' at the end of the rule"),
     (*_bad("food    : REAL;", "food    : INT;"), "type 'INT' (expected REAL)"),

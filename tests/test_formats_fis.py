@@ -176,7 +176,7 @@ BAD = [
     (*_bad("1 1, 1 (1) : 2", "4 1, 1 (1) : 2"), "service has 3 MFs, got index 4"),
     (*_bad("1 1, 1 (1) : 2", "0 0, 1 (1) : 2"), "rule tests no input"),
     (*_bad("1 1, 1 (1) : 2", "1.7 1, 1 (1) : 2"), "the fraction 0.7 is no hedge"),
-    (*_bad("1 1, 1 (1) : 2", "1 1, 1.2 (1) : 2"), "is a hedged conclusion"),
+    (*_bad("1 1, 1 (1) : 2", "1 1, 1.7 (1) : 2"), "the fraction 0.7 is no hedge"),
     (*_bad("1 1, 1 (1) : 2", "1 1, 1 (1.5) : 2"), "weight 1.5 is outside [0, 1]"),
     (*_bad("Name='food'", "Nam='food'"), "unknown key 'Nam'"),
     (*_bad("[Output1]", "[Outputs]"), "unknown section [Outputs]"),

@@ -40,7 +40,6 @@ EXAMPLES = fuzzylite_examples()
 REFUSED = {
     "takagi_sugeno/approximation.fll": "lock-previous: true",
     "takagi_sugeno/matlab/juggler.fll": "pyfuzzylite 8 rules the last",
-    "takagi_sugeno/octave/sugeno_tip_calculator.fll": "hedge 'extremely' on a conclusion",
 }
 ALL_EXAMPLES = sorted(p.relative_to(EXAMPLES).as_posix() for p in EXAMPLES.rglob("*.fll"))
 FL_RESOLUTION = 1000
@@ -218,7 +217,7 @@ RuleBlock:
 """
 RULE = "  rule: if x is lo then y is a\n"
 BAD = [
-    (HEAD + "  rule: if x is lo then y is very a\n", 18, "hedge 'very' on a conclusion"),
+    (HEAD + "  rule: if x is lo then y is very\n", 18, "expected a term of 'y'"),
     (HEAD + "  rule: if x is lo then y is not a\n", 18, "negated consequent"),
     (HEAD + "  rule: if x is mid then y is a\n", 18, "'mid' is not a term of 'x'"),
     (HEAD + "  rule: if y is a then y is a\n", 18, "'y' is an output; expected an input"),

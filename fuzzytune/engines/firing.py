@@ -162,7 +162,9 @@ class Antecedents:
                         f"in rule base {rb.name!r}"
                     )
             flat = self._flatten(rule.antecedent, columns)
-            if flat is None:
+            if flat is None or any(r.hedges for r in rb.rules):
+                # hedged conclusions: every rule by the recursive evaluator, so that the live
+                # path takes the batch firing (the hedges act in Output.pair_strengths)
                 self.general.append((r, rule.antecedent))
                 continue
             op, lits = flat

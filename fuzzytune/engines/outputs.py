@@ -33,7 +33,7 @@ from fuzzytune.engines.firing import corners
 from fuzzytune.engines.sampled import SampledSet
 from fuzzytune.engines.weighted import TSUKAMOTO_METHODS, WEIGHTED_MODES, WeightedOutput
 from fuzzytune.errors import EngineError
-from fuzzytune.rulebase.mf_kinds import MF_KINDS
+from fuzzytune.rulebase.mf_kinds import HEDGES, MF_KINDS
 from fuzzytune.rulebase.model import RuleBase, Variable
 from fuzzytune.rulebase.tsukamoto import tsukamoto_problem
 
@@ -213,10 +213,16 @@ class Output:
         term_index = {t.name: j for j, t in enumerate(var.terms)}
         pair_rule: list[int] = []
         pair_term: list[int] = []
+        #: per pair, fuzzylite's conclusion hedges in the order they act on the degree
+        self.pair_hedges: list[tuple[str, ...]] = []
         for r, rule in enumerate(rb.rules):
-            for out, term in rule.consequents:
+            acting: tuple[str, ...] = ()
+            for k, (out, term) in enumerate(rule.consequents):
+                if rule.hedges:  # each conclusion's hedges, right to left, on the degree so far
+                    acting = acting + tuple(reversed(rule.hedges[k]))
                 if out != var.name:
                     continue
+                self.pair_hedges.append(acting)
                 if term not in term_index:
                     raise EngineError(
                         f"{rule.label or f'rule {r}'}: output {var.name!r} has no term "
@@ -233,7 +239,8 @@ class Output:
         self.pair_rule = np.array(pair_rule, dtype=np.intp)
         self.pair_term = np.array(pair_term, dtype=np.intp)
         self.n_pairs = len(pair_rule)
-        self.identity_pairs = pair_rule == list(range(len(rb.rules)))
+        self.hedged = any(self.pair_hedges)
+        self.identity_pairs = pair_rule == list(range(len(rb.rules))) and not self.hedged
 
     def _resolution_for(self, max_error: float) -> None:
         """The sampled mode's stated bound is one sample step (docs/engine.md): the
@@ -280,8 +287,22 @@ class Output:
 
     # -- set strengths ----------------------------------------------------------------
     def pair_strengths(self, firing: FloatArray) -> FloatArray:
-        """(n, n_rules) firing -> (n, n_pairs) strengths of this output's (rule, term) pairs."""
-        return firing if self.identity_pairs else firing[:, self.pair_rule]
+        """(n, n_rules) firing -> (n, n_pairs) strengths of this output's (rule, term) pairs
+        (fuzzylite's conclusion hedges applied where the rule fired)."""
+        if self.identity_pairs:
+            return firing
+        h = firing[:, self.pair_rule]
+        if self.hedged:
+            h = h.copy()
+            for p, acting in enumerate(self.pair_hedges):
+                if acting:
+                    w = h[:, p]
+                    fired = w > 0
+                    v = w[fired]
+                    for name in acting:
+                        v = np.clip(HEDGES[name](v), 0.0, 1.0)
+                    w[fired] = v
+        return h
 
     def set_strengths(self, firing: FloatArray) -> FloatArray:
         """(n, n_rules) firing -> (n, n_sets) strengths of the implied sets (merged per

@@ -452,9 +452,7 @@ class Draft:
             label = f"rules.list[{k}]"
             if line is not None:
                 locations[label] = line
-            rules.append(
-                Rule(rule.antecedent, rule.consequents, rule.weight, label, stage=rule.stage)
-            )
+            rules.append(dataclasses.replace(rule, label=label))
         if self.rules and self.rules[0][1] is not None:
             locations["rules"] = self.rules[0][1]
         rb = RuleBase(

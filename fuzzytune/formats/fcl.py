@@ -1113,10 +1113,12 @@ class _Reader:
             t = self.name("a term")
             hedges: list[str] = []  # fuzzylite's FCL writes its hedges as in FLL
             while t.text.lower() in FL_HEDGES and t.text.lower() not in self.terms[low]:
-                if kind == "output":
-                    self.fail(t.line, f"hedge {t.text!r} on a conclusion: fuzzylite applies it "
-                              "to the rule's degree for that output only; fuzzytune has no "
-                              "such rule form")  # fmt: skip
+                if kind == "output":  # fuzzylite's: they act on the rule's degree (Rule.hedges)
+                    if t.text.lower() == "not":
+                        self.fail(t.line, "a negated consequent ('THEN y IS NOT t') is refused")
+                    hedges.append(t.text.lower())
+                    t = self.name("a term")
+                    continue
                 if self.kind[low] == "output":
                     self.fail(t.line, f"hedges on output {var.name!r} in a condition are not "
                               "read")  # fmt: skip
@@ -1124,6 +1126,11 @@ class _Reader:
                 if hedges[-1] == "any":
                     break
                 t = self.name("a term")
+            if kind == "output":
+                conclusion_hedges.append(tuple(hedges))
+                if t.text.lower() not in self.terms[low]:
+                    self.fail(t.line, f"{t.text!r} is not a term of {var.name!r}")
+                return var.name, self.terms[low][t.text.lower()], neg
             if hedges:
                 name = t.text.lower() if hedges[-1] != "any" else ""
                 if name and name not in self.terms[low]:
@@ -1181,6 +1188,7 @@ class _Reader:
         antecedent = condition()
         self.take("THEN", "'THEN' after the condition")
         consequents = []
+        conclusion_hedges: list[tuple[str, ...]] = []
         while True:
             var, term, _ = proposition("output")
             consequents.append((var, term))
@@ -1197,7 +1205,12 @@ class _Reader:
             self.take(";", "';' at the end of the rule")
         elif (nxt := self.peek()) is not None and nxt.up not in ("RULE", "END_RULEBLOCK"):
             self.fail(nxt.line, f"unexpected {nxt.text!r} in rule (line {start_line})")
-        return Rule(antecedent, tuple(consequents), weight), mixed
+        hedges = tuple(conclusion_hedges) if any(conclusion_hedges) else ()
+        if hedges and not any("hedges on conclusions" in n for n in self.notes):
+            self.notes.append(f"line {start_line}: hedges on conclusions act on the rule's "
+                              "degree, conclusion after conclusion, as fuzzylite's "
+                              "Consequent.modify (docs/rulefile.md)")  # fmt: skip
+        return Rule(antecedent, tuple(consequents), weight, hedges=hedges), mixed
 
 
 def _jfl_universe(cls: str, v: list[float]) -> tuple[float, float]:
@@ -1486,6 +1499,10 @@ def dumps_fcl(rb: RuleBase, *, approximate_terms: float | None = None) -> str:
     # a chained rule base in stage order: readers fire the rules in order (exact: rulebase.chain)
     for k, rule in enumerate(in_stage_order(rb.rules, [r.stage for r in rb.rules]), start=1):
         expr = push_negations(rule.antecedent, m.and_, m.or_, src, rule.label or f"rule {k}")
+        if rule.hedges:
+            refuse(src, None, f"{rule.label or f'rule {k}'}: hedges on a conclusion cannot be "
+                   "written as FCL (IEC 61131-7 has none; fuzzylite's FCL extension only: "
+                   "export FLL)")  # fmt: skip
         then = ", ".join(f"{o} IS {t}" for o, t in rule.consequents)
         text = f"    RULE {k} : IF {write_expr(expr, _WORDS)} THEN {then}"
         if rule.weight != 1.0:

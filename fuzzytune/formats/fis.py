@@ -22,7 +22,8 @@ negative: NOT), output MF indices, ``(weight)``, ``: 1`` (AND) or ``: 2`` (OR)::
 Mamdani and Sugeno (``constant``/``linear`` outputs, ``wtaver``/``wtsum``) systems are read,
 as MATLAB, Octave's fuzzy-logic-toolkit and fuzzylite 3 to 6 write them (the dialect and its
 defaults are named in the imported file's header: ``docs/interchange.md``). Refused (one line
-``file:line: construct``): type-2, hybrid and Tsukamoto systems, custom (user-written)
+``file:line: construct``): type-2 and hybrid systems (fuzzylite's ``Type='tsukamoto'`` is
+read: fuzzylite 5/6's Tsukamoto, ``wtaver_fl6``), custom (user-written)
 methods and MF kinds, negated consequents, counts that disagree with what the file holds. A
 rule file whose default is not the middle of the output range cannot be written as FIS
 (MATLAB returns the middle when no rule fires). Rules must be what FIS can say: one
@@ -135,6 +136,7 @@ _MF_LINE = re.compile(r"MF(\d+)\s*=\s*'([^']*)'\s*:\s*'([^']*)'\s*,\s*\[([^\]]*)
 class _Reader:
     def __init__(self, text: str, source: str) -> None:
         self.hedge_noted = False
+        self.conclusion_hedge_noted = False
         self.text = text
         self.source = source
         self.draft = Draft(source, "MATLAB FIS")
@@ -537,10 +539,11 @@ class _Reader:
             self.fail(no, f"rule: MF index {token!r}: Octave's fuzzy-logic-toolkit reads the "
                       "fraction as a power of the degree (mu^(10 f)), which fuzzytune has "
                       "no term for")  # fmt: skip
-        if output:
-            self.fail(no, f"rule: MF index {token!r} is a hedged conclusion: fuzzylite applies "
-                      "the hedge to the rule's degree for that output only; fuzzytune has no "
-                      "such rule form")  # fmt: skip
+        if output and not self.conclusion_hedge_noted:  # Rule.hedges: on the rule's degree
+            self.conclusion_hedge_noted = True
+            self.notes.append(f"line {no}: hedges on conclusions act on the rule's degree, "
+                              "conclusion after conclusion, as fuzzylite's Consequent.modify "
+                              "(docs/rulefile.md)")  # fmt: skip
         if not self.hedge_noted:
             self.hedge_noted = True
             self.notes.append(f"line {no}: fractional MF indices read as fuzzylite's hedges "
@@ -588,9 +591,11 @@ class _Reader:
         if not atoms:
             self.fail(no, "rule tests no input (every input index is 0)")
         consequents = []
-        for var, index in zip(self.draft.outputs, values[n_in:]):
+        conclusion_hedges: list[tuple[str, ...]] = []
+        for var, index, hedge in zip(self.draft.outputs, values[n_in:], hedges[n_in:]):
             if index == 0:
                 continue
+            conclusion_hedges.append(hedge)
             if index < 0:
                 self.fail(no, f"rule: negated consequent for {var.name} ({index}) is refused")
             if index > len(var.terms):
@@ -599,7 +604,8 @@ class _Reader:
         if not consequents:
             self.fail(no, "rule concludes no output (every output index is 0)")
         antecedent = atoms[0] if len(atoms) == 1 else (And if connection == 1 else Or)(tuple(atoms))
-        return Rule(antecedent, tuple(consequents), weight)
+        kept = tuple(conclusion_hedges) if any(conclusion_hedges) else ()
+        return Rule(antecedent, tuple(consequents), weight, hedges=kept)
 
 
 def _parse(text: str, source: str) -> tuple[RuleBase, list[str], str]:
@@ -654,6 +660,9 @@ def _rule_row(rb: RuleBase, rule: Rule, src: str) -> str:
                    f"{atom.variable} is tested twice")  # fmt: skip
         k = rb.variable(atom.variable).term_names.index(atom.term) + 1
         index[atom.variable] = -k if neg else k
+    if rule.hedges:
+        refuse(src, None, f"{where}: hedges on a conclusion cannot be written as FIS (MATLAB "
+               "has none; export FLL)")  # fmt: skip
     out = dict.fromkeys(rb.output_names, 0)
     for var, term in rule.consequents:
         out[var] = rb.variable(var).term_names.index(term) + 1

@@ -25,8 +25,9 @@ The only module that knows FLL. The syntax is fuzzylite's (``fuzzylite.com/fll-f
 
 Mamdani outputs, Takagi-Sugeno outputs (``Constant``/``Linear`` terms with
 ``WeightedAverage``/``WeightedSum``) and ``Discrete`` terms (``pwl``) are read, with each
-output's own aggregation, defuzzifier and resolution. Tsukamoto outputs, hedges other than
-``not``, term classes without a fuzzytune kind, scaled terms (height != 1), norms and
+output's own aggregation, defuzzifier and resolution; Tsukamoto outputs (weighted
+defuzzifiers over monotonic terms) and hedges on conclusions too, each with the writing tool's
+meaning (noted). Term classes without a fuzzytune kind, scaled terms (height != 1), norms and
 activations fuzzytune does not have, and fuzzylite's ``Minimum`` aggregation (fuzzylite
 folds it from 0, so it is identically 0) are refused with one line ``file:line: construct``.
 The mapping tables are in ``docs/interchange.md``. Numbers are written with ``repr``
@@ -176,6 +177,7 @@ class _Reader:
         self.sugeno_outputs: dict[str, int] = {}  # output -> line of its WeightedAverage/Sum
         self.weighted_type: dict[str, tuple[str, bool]] = {}  # output -> (type, written)
         self.tsukamoto: dict[str, int] = {}  # Tsukamoto output (pyfuzzylite 8's) -> its line
+        self.hedge_noted = False
         self.grouped: dict[str, tuple[str, int]] = {}  # TS output -> its aggregation
         self.formulas: dict[int, str] = {}  # line -> the formula of a Function term there
         self.locked_outputs: dict[str, int] = {}  # output -> line of its lock-range: true
@@ -592,6 +594,7 @@ class _Reader:
         tokens = re.findall(r"\(|\)|[^\s()]+", text)
         check_nesting(tokens, self.source, no)
         pos = 0
+        conclusion_hedges: list[tuple[str, ...]] = []
 
         def peek() -> str:
             return tokens[pos] if pos < len(tokens) else ""
@@ -621,13 +624,17 @@ class _Reader:
             hedges: list[str] = []
             while peek() in FL_HEDGES and not (hedges and hedges[-1] == "any"):
                 hedges.append(take())
-            if pool == "output" and hedges:
-                if hedges[0] == "not":
+            if pool == "output":
+                if "not" in hedges:
                     self.fail(no, "rule: a negated consequent ('then y is not t') is refused")
-                self.fail(no, f"rule: hedge {hedges[0]!r} on a conclusion ('then {fl_var} is "
-                          f"{' '.join(hedges)} ...'): fuzzylite applies it to the rule's "
-                          "degree for that output only; fuzzytune has no such rule "
-                          "form")  # fmt: skip
+                # fuzzylite's hedges on a conclusion act on the rule's degree (Rule.hedges)
+                conclusion_hedges.append(tuple(hedges))
+                if hedges:
+                    fl_term_name = take(what=f"a term of {fl_var!r}")
+                    term = self.term_names.get((var, fl_term_name))
+                    if term is None:
+                        self.fail(no, f"rule: {fl_term_name!r} is not a term of {fl_var!r}")
+                    return var, term, 0
             # leading nots are fuzzytune's not (the outermost hedges); the rest is a term
             negations = 0
             while hedges and hedges[0] == "not":
@@ -678,6 +685,7 @@ class _Reader:
         antecedent = disjunction()
         take("then", " after the condition")
         consequents = []
+        conclusion_hedges.clear()
         while True:
             var, term, _ = proposition("output")
             consequents.append((var, term))
@@ -693,7 +701,13 @@ class _Reader:
         for key, word, cls in (("conjunction", "and", And), ("disjunction", "or", Or)):
             if self.block_norms.get(key, "none") == "none" and _uses(antecedent, cls):
                 self.fail(no, f"rule uses '{word}' but the rule block's {key} is none")
-        return Rule(antecedent, tuple(consequents), weight)
+        hedges = tuple(conclusion_hedges) if any(conclusion_hedges) else ()
+        if hedges and not self.hedge_noted:
+            self.hedge_noted = True
+            self.notes.append(f"line {no}: hedges on conclusions act on the rule's degree, "
+                              "conclusion after conclusion, as fuzzylite's Consequent.modify "
+                              "(docs/rulefile.md)")  # fmt: skip
+        return Rule(antecedent, tuple(consequents), weight, hedges=hedges)
 
 
 def _uses(expr: Expr, cls: type) -> bool:
@@ -837,7 +851,10 @@ def dumps_fll(rb: RuleBase) -> str:
     for rule in in_stage_order(rb.rules, [r.stage for r in rb.rules]):
         where = rule.label or "a rule"
         expr = _hedges_spelled(rb, push_negations(rule.antecedent, m.and_, m.or_, src, where))
-        then = " and ".join(f"{o} is {t}" for o, t in rule.consequents)
+        hedges = rule.hedges or ((),) * len(rule.consequents)  # fuzzylite's, same meaning
+        then = " and ".join(
+            " ".join((o, "is", *h, t)) for (o, t), h in zip(rule.consequents, hedges)
+        )
         text = f"  rule: if {write_expr(expr, _WORDS)} then {then}"
         if rule.weight != 1.0:
             text += f" with {fmt(rule.weight)}"

@@ -14,13 +14,15 @@ becomes a :class:`~fuzzytune.rulebase.model.Rule` whose antecedent is a tree of
     and_expr    := not_expr ("and" not_expr)*
     not_expr    := "not" not_expr | primary
     primary     := "(" expr ")" | NAME "is" ["not"] NAME
-    consequent  := NAME "is" NAME
+    consequent  := NAME "is" HEDGE* NAME
 
 Precedence is ``not`` > ``and`` > ``or``. A chain ``a and b and c`` becomes one flat
 :class:`And` of three items; parentheses always make their own node, so
 :func:`format_rule` followed by :func:`parse_rule` gives back the identical tree.
-``x is not t`` is the same as ``not x is t``. Nesting (parentheses and ``not``) deeper than
-:data:`MAX_DEPTH` levels is an error.
+``x is not t`` is the same as ``not x is t``. A conclusion's hedges are the names between
+``is`` and its term (``then out is very high``; fuzzylite's, :data:`CONCLUSION_HEDGES`;
+:class:`~fuzzytune.rulebase.model.Rule` ``hedges`` says how they act). Nesting (parentheses
+and ``not``) deeper than :data:`MAX_DEPTH` levels is an error.
 
 Errors are :class:`~fuzzytune.errors.SpecError` whose message names the 1-based column of
 the offending token, e.g. ``column 17: expected 'is' after 'zncc', got 'low'``.
@@ -35,7 +37,12 @@ from dataclasses import dataclass
 from fuzzytune.errors import SpecError
 from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, Rule
 
+#: hedges a conclusion may carry (fuzzylite's, :data:`fuzzytune.rulebase.mf_kinds.HEDGES`;
+#: ``not`` is not one: a negated conclusion is refused)
+CONCLUSION_HEDGES = ("any", "extremely", "seldom", "somewhat", "very")
+
 __all__ = [
+    "CONCLUSION_HEDGES",
     "KEYWORDS",
     "MAX_DEPTH",
     "NAME_RE",
@@ -212,13 +219,24 @@ class _Parser:
         atom = Is(var.text, term.text)
         return Not(atom) if negate else atom
 
-    def consequent(self) -> tuple[str, str]:
+    def consequent(self) -> tuple[str, str, tuple[str, ...]]:
         var = self.expect_name("an output variable name")
         self.expect_keyword("is", f" after '{var.text}'")
+        hedges: list[str] = []
         term = self.expect_name(f"a term of '{var.text}'")
-        return var.text, term.text
+        while self.tok.kind == "name":  # a name followed by a name: a hedge
+            if term.text not in CONCLUSION_HEDGES:
+                raise SpecError(
+                    f"column {term.column}: '{term.text}' before '{self.tok.text}' is not a "
+                    f"hedge (expected one of {', '.join(CONCLUSION_HEDGES)})"
+                )
+            hedges.append(term.text)
+            term = self.expect_name(f"a term of '{var.text}'")
+        return var.text, term.text, tuple(hedges)
 
-    def rule(self) -> tuple[Expr, tuple[tuple[str, str], ...], float | None]:
+    def rule(
+        self,
+    ) -> tuple[Expr, tuple[tuple[str, str, tuple[str, ...]], ...], float | None]:
         self.expect_keyword("if", " at the start of the rule")
         antecedent = self.expr()
         if not self.at_keyword("then"):
@@ -279,7 +297,7 @@ def parse_rule(text: str, *, weight: float | None = None, label: str = "") -> Ru
     0.5
     """
     try:
-        antecedent, consequents, sentence_weight = _Parser(text).rule()
+        antecedent, conclusions, sentence_weight = _Parser(text).rule()
     except SpecError as err:
         raise SpecError(f"bad rule sentence: {err.issues[0].message}", path=label) from None
     if sentence_weight is not None and weight is not None and sentence_weight != weight:
@@ -289,7 +307,11 @@ def parse_rule(text: str, *, weight: float | None = None, label: str = "") -> Ru
             path=label,
         )
     final = sentence_weight if sentence_weight is not None else weight
-    return Rule(antecedent, consequents, 1.0 if final is None else final, label=label)
+    consequents = tuple((v, t) for v, t, _ in conclusions)
+    hedges = tuple(h for _, _, h in conclusions) if any(h for *_, h in conclusions) else ()
+    return Rule(
+        antecedent, consequents, 1.0 if final is None else final, label=label, hedges=hedges
+    )
 
 
 def _format_operand(expr: Expr) -> str:
@@ -324,7 +346,10 @@ def format_rule(rule: Rule, *, with_weight: bool = True) -> str:
     >>> format_rule(parse_rule("if (a is x or a is y) and b is z then c is w"))
     'if (a is x or a is y) and b is z then c is w'
     """
-    then = " and ".join(f"{var} is {term}" for var, term in rule.consequents)
+    hedges = rule.hedges or ((),) * len(rule.consequents)
+    then = " and ".join(
+        " ".join((var, "is", *h, term)) for (var, term), h in zip(rule.consequents, hedges)
+    )
     text = f"if {format_expr(rule.antecedent)} then {then}"
     if with_weight and rule.weight != 1.0:
         text += f" with {_format_number(rule.weight)}"

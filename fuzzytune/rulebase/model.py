@@ -315,6 +315,13 @@ class Rule:
         test an output; ``out is t`` is then the aggregated firing of the rules of stages
         ``< s`` concluding ``out is t`` (:mod:`fuzzytune.engines.chain`). 0 for every rule of
         an ordinary rule base.
+    hedges : tuple of tuple of str
+        fuzzylite's hedges on the conclusions (``then out is very high``): one tuple per
+        consequent (empty: none), or ``()`` when no conclusion has any. As fuzzylite 5/6 and
+        pyfuzzylite 8 (``Consequent.modify``) apply them: the rule's degree ``w`` goes through
+        the conclusions in order, each one's hedges (right to left) changing it, and each
+        conclusion takes the degree reached so far (``then a is very x and b is y``: both
+        ``a`` and ``b`` take ``w^2``). Only where ``w > 0`` (an unfired rule stays 0).
     """
 
     antecedent: Expr
@@ -322,6 +329,7 @@ class Rule:
     weight: float = 1.0
     label: str = field(default="", compare=False)
     stage: int = 0
+    hedges: tuple[tuple[str, ...], ...] = ()
 
 
 @dataclass(frozen=True)

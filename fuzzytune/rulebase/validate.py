@@ -55,7 +55,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from fuzzytune.errors import Issue
-from fuzzytune.rulebase.grammar import KEYWORDS, is_name
+from fuzzytune.rulebase.grammar import CONCLUSION_HEDGES, KEYWORDS, is_name
 from fuzzytune.rulebase.mf_kinds import (
     MF_KINDS,
     evaluate_term,
@@ -776,6 +776,13 @@ class _Checker:
     ) -> None:
         if not rule.consequents:
             self.add(path, "the rule concludes nothing (needs 'then output is term')")
+        if rule.hedges and len(rule.hedges) != len(rule.consequents):
+            self.add(path, f"{len(rule.hedges)} hedge lists for {len(rule.consequents)} "
+                     "conclusions (one per conclusion)")  # fmt: skip
+        for hedge in (h for hs in rule.hedges for h in hs):
+            if hedge not in CONCLUSION_HEDGES:
+                self.add(path, f"unknown hedge '{hedge}' on a conclusion; known: "
+                         f"{', '.join(CONCLUSION_HEDGES)}")  # fmt: skip
         seen: set[str] = set()
         for var_name, term in rule.consequents:
             if var_name in seen:
