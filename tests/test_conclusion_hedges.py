@@ -101,3 +101,21 @@ def test_writers_keep_or_refuse_the_hedges():
             dump(rb.replace(outputs=rb.outputs[:1], rules=tuple(
                 r.__class__(r.antecedent, r.consequents[:1], r.weight, hedges=r.hedges[:1])
                 for r in rb.rules[:1])))  # fmt: skip
+
+
+def test_an_output_concluded_twice_keeps_the_carried_hedges():
+    """Read as one rule per conclusion (the readers' split): each keeps the hedges that
+    acted on the degree up to it (pyfuzzylite agrees)."""
+    text = FLL.replace(
+        "then y is very a and z is c", "then y is very a and z is c and y is somewhat b"
+    )
+    rb = loads_fll(text, source="t.fll")
+    assert [r.hedges for r in rb.rules[:3]] == [(("very",),), (("very",),), (("somewhat", "very"),)]
+    engine = fl.FllImporter().from_string(text)
+    engine.output_variables[0].defuzzifier.resolution = 20_000
+    x = np.linspace(0, 1, 51)
+    engine.input_variables[0].value = x
+    engine.process()
+    got = FastEngine(rb).evaluate_array(x[:, None])
+    for j, var in enumerate(engine.output_variables):
+        assert np.allclose(got[:, j], var.value, rtol=0, atol=2e-4), var.name

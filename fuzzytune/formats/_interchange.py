@@ -408,8 +408,12 @@ class Draft:
             self.notes.append(f"{where}: an output concluded twice in one rule: read as "
                               f"{len(names)} rules with the same condition (each conclusion "
                               "applies, as in the writing tool)")  # fmt: skip
-            for pair in rule.consequents:
-                out.append((dataclasses.replace(rule, consequents=(pair,)), line))
+            carried: tuple[str, ...] = ()  # conclusion hedges act on the degree in order
+            for k, pair in enumerate(rule.consequents):
+                if rule.hedges:
+                    carried = rule.hedges[k] + carried  # applied right to left
+                hedges = (carried,) if carried else ()
+                out.append((dataclasses.replace(rule, consequents=(pair,), hedges=hedges), line))
         self.rules = out
 
     def build(self) -> RuleBase:
