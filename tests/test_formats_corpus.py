@@ -36,7 +36,7 @@ FILES = corpus_files()
 #: measured import rate of this corpus (benchmarks/bench_interchange.py prints the table);
 #: the issue asks for 0.9 on its own corpus: the refusals left here are listed in
 #: docs/interchange.md (kinds and norms fuzzytune has not, chained or stateful systems)
-MIN_RATE = 0.84
+MIN_RATE = 0.88
 #: at most this many rows per table, spread over all of it (its first rows are often one corner
 #: of the input space, where two disagreements hid): keeps the test fast
 ROWS = 48
@@ -114,11 +114,6 @@ NOT_REPRODUCED = {
     # was computed from the original MATLAB parameters, not from the rounded file it shipped.
     "fuzzylite-5.0/invkine1": "fuzzylite 5.0's table is not reproduced from its 3-decimal file",
     "fuzzylite-5.0/invkine2": "fuzzylite 5.0's table is not reproduced from its 3-decimal file",
-    # fuzzylite 5/6 C++ MeanOfMaximum averages the first maximal plateau only; fuzzytune's mom
-    # (and pyfuzzylite 8's) every maximum: Detergent differs where the aggregate has two
-    # separate plateaus (tests/test_chain.py names the rows)
-    "fuzzylite-5.0/Laundry": "fuzzylite 5/6 MeanOfMaximum: the first maximal plateau only",
-    "fuzzylite-6.0/Laundry": "fuzzylite 5/6 MeanOfMaximum: the first maximal plateau only",
 }
 
 
@@ -144,7 +139,8 @@ def test_imported_file_reproduces_its_fld(path):
         nan = np.isnan(ref[:, j])
         assert (empty[:, j] == nan).all(), f"{var.name}: rows where no rule fires differ"
         tol = (var.range[1] - var.range[0]) / resolution
-        err = np.abs(got[:, j] - ref[:, j])[~nan]
+        # equal infinities agree (pyfuzzylite 8's Tsukamoto sigmoid at degree 1 is inf)
+        err = np.where(got[:, j] == ref[:, j], 0.0, np.abs(got[:, j] - ref[:, j]))[~nan]
         assert err.max(initial=0.0) <= tol, f"{var.name}: {err.max()} > {tol}"
 
 

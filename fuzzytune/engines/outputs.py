@@ -11,9 +11,11 @@ Modes (``docs/engine.md``, "How it integrates"); each has exactly one implementa
   when the kernel cannot run (numba missing, ``FUZZYTUNE_NO_NUMBA=1``, ``compiled=False``):
   :mod:`fuzzytune.engines.sampled` (numpy; stated bound one sample step); also every
   output under fuzzylite's other norms as implication or aggregation (``einstein_product``,
-  ``einstein_sum`` ...: :mod:`fuzzytune.rulebase.norms`), which no exact mode has.
-* ``sugeno`` / ``singleton`` - Takagi-Sugeno (constant/linear terms; wtaver, wtsum) and
-  singleton (COGS) outputs: weighted sums, :mod:`fuzzytune.engines.weighted` (exact).
+  ``einstein_sum`` ...: :mod:`fuzzytune.rulebase.norms`), which no exact mode has, and every
+  ``mom_first`` output (fuzzylite 5/6's first-plateau MeanOfMaximum, sampled as fuzzylite).
+* ``sugeno`` / ``singleton`` / ``tsukamoto`` - Takagi-Sugeno (constant/linear terms; wtaver,
+  wtsum), singleton (COGS) and Tsukamoto (monotonic membership functions with wtaver, wtsum,
+  wtaver_fl6, wtsum_fl6) outputs: weighted sums, :mod:`fuzzytune.engines.weighted` (exact).
 * ``none`` - no rule concludes on the output.
 """
 
@@ -29,10 +31,11 @@ from fuzzytune.engines.additive import AdditiveMoments
 from fuzzytune.engines.definitions import MAX_SAMPLED_RESOLUTION, PIECEWISE_LINEAR_KINDS
 from fuzzytune.engines.firing import corners
 from fuzzytune.engines.sampled import SampledSet
-from fuzzytune.engines.weighted import WEIGHTED_MODES, WeightedOutput
+from fuzzytune.engines.weighted import TSUKAMOTO_METHODS, WEIGHTED_MODES, WeightedOutput
 from fuzzytune.errors import EngineError
-from fuzzytune.rulebase.mf_kinds import MF_KINDS
+from fuzzytune.rulebase.mf_kinds import HEDGES, MF_KINDS
 from fuzzytune.rulebase.model import RuleBase, Variable
+from fuzzytune.rulebase.tsukamoto import tsukamoto_problem
 
 __all__ = ["Output", "kernels"]
 
@@ -49,6 +52,16 @@ def kernels() -> Any:
     from fuzzytune.engines import _kernels as module
 
     return module
+
+
+def _tsukamoto_problem(var: Variable, defuzzification: str) -> str:
+    """Why ``var``'s terms cannot be Tsukamoto conclusions ("" when they can)."""
+    fl6 = defuzzification.endswith("_fl6")
+    for term in var.terms:
+        problem = tsukamoto_problem(term, float(var.range[0]), float(var.range[1]), fl6)
+        if problem is not None:
+            return f"term {term.name!r}: {problem}"
+    return ""
 
 
 def _exact_mode(aggregation: str, defuzzification: str) -> str:
@@ -137,10 +150,26 @@ class Output:
                 aggregation,
                 defuzzification,
             )
-        elif defuzzification in ("wtaver", "wtsum"):
+        elif defuzzification in TSUKAMOTO_METHODS and not (
+            problem := _tsukamoto_problem(var, defuzzification)
+        ):
+            # Tsukamoto: weighted rule values, each the point where its term takes the degree
+            self.mode = "tsukamoto"
+            self.weighted = WeightedOutput(
+                var.name,
+                "tsukamoto",
+                var.terms,
+                self.pair_term,
+                len(rb.inputs),
+                aggregation,
+                defuzzification,
+                output_range=(self.lo, self.hi),
+            )
+        elif defuzzification in TSUKAMOTO_METHODS:
             raise EngineError(
                 f"output {var.name!r}: {defuzzification} weighs rule values, which need "
-                "Takagi-Sugeno (constant/linear) or singleton terms; this output has "
+                "Takagi-Sugeno (constant/linear) or singleton terms, or monotonic membership "
+                f"functions (Tsukamoto; {problem}); this output has "
                 f"{', '.join(sorted({t.kind for t in var.terms}))} terms (use centroid, "
                 "bisector, mom, som or lom)"
             )
@@ -154,7 +183,13 @@ class Output:
             self.additive = AdditiveMoments(
                 self.terms, self.set_term, self.lo, self.hi, self.prod, self.piecewise_linear
             )
-        elif self.piecewise_linear and not norms and compiled and kernels().AVAILABLE:
+        elif (
+            self.piecewise_linear
+            and not norms
+            and defuzzification != "mom_first"  # no exact mode: sampled, as fuzzylite
+            and compiled
+            and kernels().AVAILABLE
+        ):
             self.mode = _exact_mode(aggregation, defuzzification)
             self.kernel = self._kernel_tables()
             kernels().ensure_compiled()  # once per process; one line on stderr if it compiles
@@ -178,10 +213,16 @@ class Output:
         term_index = {t.name: j for j, t in enumerate(var.terms)}
         pair_rule: list[int] = []
         pair_term: list[int] = []
+        #: per pair, fuzzylite's conclusion hedges in the order they act on the degree
+        self.pair_hedges: list[tuple[str, ...]] = []
         for r, rule in enumerate(rb.rules):
-            for out, term in rule.consequents:
+            acting: tuple[str, ...] = ()
+            for k, (out, term) in enumerate(rule.consequents):
+                if rule.hedges:  # each conclusion's hedges, right to left, on the degree so far
+                    acting = acting + tuple(reversed(rule.hedges[k]))
                 if out != var.name:
                     continue
+                self.pair_hedges.append(acting)
                 if term not in term_index:
                     raise EngineError(
                         f"{rule.label or f'rule {r}'}: output {var.name!r} has no term "
@@ -198,7 +239,8 @@ class Output:
         self.pair_rule = np.array(pair_rule, dtype=np.intp)
         self.pair_term = np.array(pair_term, dtype=np.intp)
         self.n_pairs = len(pair_rule)
-        self.identity_pairs = pair_rule == list(range(len(rb.rules)))
+        self.hedged = any(self.pair_hedges)
+        self.identity_pairs = pair_rule == list(range(len(rb.rules))) and not self.hedged
 
     def _resolution_for(self, max_error: float) -> None:
         """The sampled mode's stated bound is one sample step (docs/engine.md): the
@@ -245,8 +287,22 @@ class Output:
 
     # -- set strengths ----------------------------------------------------------------
     def pair_strengths(self, firing: FloatArray) -> FloatArray:
-        """(n, n_rules) firing -> (n, n_pairs) strengths of this output's (rule, term) pairs."""
-        return firing if self.identity_pairs else firing[:, self.pair_rule]
+        """(n, n_rules) firing -> (n, n_pairs) strengths of this output's (rule, term) pairs
+        (fuzzylite's conclusion hedges applied where the rule fired)."""
+        if self.identity_pairs:
+            return firing
+        h = firing[:, self.pair_rule]
+        if self.hedged:
+            h = h.copy()
+            for p, acting in enumerate(self.pair_hedges):
+                if acting:
+                    w = h[:, p]
+                    fired = w > 0
+                    v = w[fired]
+                    for name in acting:
+                        v = np.clip(HEDGES[name](v), 0.0, 1.0)
+                    w[fired] = v
+        return h
 
     def set_strengths(self, firing: FloatArray) -> FloatArray:
         """(n, n_rules) firing -> (n, n_sets) strengths of the implied sets (merged per

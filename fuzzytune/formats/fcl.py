@@ -413,13 +413,6 @@ class _Reader:
                         self.jfl_signs.append("METHOD : COGF")
                 elif m.up in _METHOD:
                     method = _METHOD[m.up]
-                    if m.up == "MM":
-                        self.notes.append(
-                            f"{var.name}: METHOD : MM is the mean of every maximum here (MATLAB's "
-                            "mom, pyfuzzylite 8); fuzzylite 5/6 (C++) average the first maximal "
-                            "plateau only, so they differ where the aggregated set has two "
-                            "separate maximal plateaus"
-                        )
                 else:
                     self.fail(m.line, f"METHOD : {m.text} (expected one of "
                               f"{', '.join(_METHOD)}, COGS, COGF; fuzzylite's COGSS)")  # fmt: skip
@@ -594,6 +587,27 @@ class _Reader:
         check_count(self.source, self.tokens[start].line, "rules", len(self.rules), MAX_RULES)
 
     # -- finishing ---------------------------------------------------------------------------
+    def first_plateau_mom(self) -> None:
+        """fuzzylite 5/6 (C++)'s ``METHOD : MM`` (MeanOfMaximum) is the middle of the FIRST
+        maximal plateau: ``mom_first`` (noted); elsewhere MM stays ``mom`` (every maximum)."""
+        for var in self.draft.outputs:
+            if var.methods.get("defuzzification") != "mom":
+                continue
+            if not self.dialect.startswith("fuzzylite"):
+                self.notes.append(
+                    f"{var.name}: METHOD : MM is the mean of every maximum here (MATLAB's "
+                    "mom, pyfuzzylite 8); fuzzylite 5/6 (C++) average the first maximal "
+                    "plateau only, so they differ where the aggregated set has two "
+                    "separate maximal plateaus"
+                )
+            else:
+                var.methods["defuzzification"] = "mom_first"
+                self.notes.append(
+                    f"{var.name}: METHOD : MM read as {self.dialect} (C++)'s MeanOfMaximum: the "
+                    "middle of the first maximal plateau, mom_first (MATLAB and pyfuzzylite 8 "
+                    "average every maximum: mom)"
+                )
+
     def decide_dialect(self) -> None:
         """fuzzylite (marked by its exporter's comment), jFuzzyLogic (its own constructs) or
         plain IEC 61131-7, read with jFuzzyLogic's defaults: the standard leaves them to the
@@ -610,6 +624,7 @@ class _Reader:
         if not self.dialect:
             self.dialect = "jFuzzyLogic" if self.jfl_signs else "IEC 61131-7"
         self.draft.dialect = self.dialect
+        self.first_plateau_mom()
         if self.jfl_signs and self.dialect == "jFuzzyLogic":
             seen = ", ".join(dict.fromkeys(self.jfl_signs))
             self.notes.append(f"read as jFuzzyLogic's dialect (it has {seen})")
@@ -673,9 +688,11 @@ class _Reader:
         fuzzylite = self.dialect.startswith("fuzzylite")
         tool = self.dialect if fuzzylite else "jFuzzyLogic"
         mamdani = [v for v in self.draft.outputs
-                   if v.methods.get("defuzzification") not in ("wtaver", "wtsum")]  # fmt: skip
+                   if v.methods.get("defuzzification")
+                   not in ("wtaver", "wtsum", "wtaver_fl6", "wtsum_fl6")]  # fmt: skip
         if not mamdani:
-            self.notes.append("no ACT: a Takagi-Sugeno system does not use an implication")
+            self.notes.append("no ACT: a Takagi-Sugeno or Tsukamoto system does not use an "
+                              "implication")  # fmt: skip
             return
         if fuzzylite:
             self.fail(None, f"no ACT (implication) in the RULEBLOCK: {self.dialect} cannot "
@@ -705,15 +722,25 @@ class _Reader:
                                   "(Takagi-Sugeno)")  # fmt: skip
                 self.method_line_fix(var)
                 continue
+            if fuzzylite and method in ("cogs", "cogss") and kinds == {"class"}:
+                # fuzzylite's weighted defuzzifiers over membership functions: its Tsukamoto,
+                # with fuzzylite 5/6 (C++)'s formulas (its FCL exporter wrote the file)
+                base = "wtaver" if method == "cogs" else "wtsum"
+                var.methods["defuzzification"] = base + "_fl6"
+                self.notes.append(f"{var.name}: fuzzylite's METHOD : {method.upper()} over "
+                                  "membership functions is its Tsukamoto, read as "
+                                  f"{self.dialect} (C++)'s: {base}_fl6, its formulas for each "
+                                  "rule's value (docs/rulefile.md)")  # fmt: skip
+                self.method_line_fix(var)
+                continue
             if method == "cogss":
                 self.fail(var.line, f"output {var.name!r}: METHOD : COGSS (fuzzylite's "
                           "WeightedSum) needs Constant/Linear terms")  # fmt: skip
             if fuzzylite and method == "cogs" and kinds:
                 where = var.method_lines.get("defuzzification") or var.line
                 self.fail(where, f"output {var.name!r}: fuzzylite's METHOD : COGS "
-                          "(WeightedAverage) over membership-function terms is its Tsukamoto "
-                          "(each rule's value is its term's inverse at the rule's degree); "
-                          "fuzzytune has no Tsukamoto outputs")  # fmt: skip
+                          "(WeightedAverage) over these terms (membership functions mixed with "
+                          "others) has no fuzzytune meaning")  # fmt: skip
             given = method is not None
             if method is None:
                 var.methods["defuzzification"] = method = "centroid"
@@ -1214,10 +1241,12 @@ class _Reader:
             t = self.name("a term")
             hedges: list[str] = []  # fuzzylite's FCL writes its hedges as in FLL
             while t.text.lower() in FL_HEDGES and t.text.lower() not in self.terms[low]:
-                if kind == "output":
-                    self.fail(t.line, f"hedge {t.text!r} on a conclusion: fuzzylite applies it "
-                              "to the rule's degree for that output only; fuzzytune has no "
-                              "such rule form")  # fmt: skip
+                if kind == "output":  # fuzzylite's: they act on the rule's degree (Rule.hedges)
+                    if t.text.lower() == "not":
+                        self.fail(t.line, "a negated consequent ('THEN y IS NOT t') is refused")
+                    hedges.append(t.text.lower())
+                    t = self.name("a term")
+                    continue
                 if self.kind[low] == "output":
                     self.fail(t.line, f"hedges on output {var.name!r} in a condition are not "
                               "read")  # fmt: skip
@@ -1225,6 +1254,11 @@ class _Reader:
                 if hedges[-1] == "any":
                     break
                 t = self.name("a term")
+            if kind == "output":
+                conclusion_hedges.append(tuple(hedges))
+                if t.text.lower() not in self.terms[low]:
+                    self.fail(t.line, f"{t.text!r} is not a term of {var.name!r}")
+                return var.name, self.terms[low][t.text.lower()], neg
             if hedges:
                 name = t.text.lower() if hedges[-1] != "any" else ""
                 if name and name not in self.terms[low]:
@@ -1282,6 +1316,7 @@ class _Reader:
         antecedent = condition()
         self.take("THEN", "'THEN' after the condition")
         consequents = []
+        conclusion_hedges: list[tuple[str, ...]] = []
         while True:
             var, term, _ = proposition("output")
             consequents.append((var, term))
@@ -1298,7 +1333,12 @@ class _Reader:
             self.take(";", "';' at the end of the rule")
         elif (nxt := self.peek()) is not None and nxt.up not in ("RULE", "END_RULEBLOCK"):
             self.fail(nxt.line, f"unexpected {nxt.text!r} in rule (line {start_line})")
-        return Rule(antecedent, tuple(consequents), weight), mixed
+        hedges = tuple(conclusion_hedges) if any(conclusion_hedges) else ()
+        if hedges and not any("hedges on conclusions" in n for n in self.notes):
+            self.notes.append(f"line {start_line}: hedges on conclusions act on the rule's "
+                              "degree, conclusion after conclusion, as fuzzylite's "
+                              "Consequent.modify (docs/rulefile.md)")  # fmt: skip
+        return Rule(antecedent, tuple(consequents), weight, hedges=hedges), mixed
 
 
 def _jfl_universe(cls: str, v: list[float]) -> tuple[float, float]:
@@ -1493,6 +1533,16 @@ def dumps_fcl(rb: RuleBase, *, approximate_terms: float | None = None) -> str:
     ):
         refuse(src, None, f"approximate_terms = {approximate_terms!r}: expected a tolerance "
                "in membership degrees, 0 < TOL < 1")  # fmt: skip
+    for var in rb.outputs:
+        if var.output_type == "mamdani" and rb.methods_for(var.name).defuzzification in (
+            "wtaver",
+            "wtsum",
+            "wtaver_fl6",
+            "wtsum_fl6",
+        ):
+            refuse(src, None, f"outputs.{var.name}: a Tsukamoto output cannot be written as "
+                   "FCL (fuzzylite's COGS over membership functions means its own C++ "
+                   "formulas; IEC 61131-7 has no Tsukamoto)")  # fmt: skip
     sugeno = [v.name for v in rb.outputs if rb.methods_for(v.name).defuzzification == "wtaver"]
     aggs = {rb.methods_for(v.name).aggregation for v in rb.outputs if v.name not in sugeno}
     if sugeno and aggs - {"sum"}:
@@ -1592,6 +1642,10 @@ def dumps_fcl(rb: RuleBase, *, approximate_terms: float | None = None) -> str:
     # a chained rule base in stage order: readers fire the rules in order (exact: rulebase.chain)
     for k, rule in enumerate(in_stage_order(rb.rules, [r.stage for r in rb.rules]), start=1):
         expr = push_negations(rule.antecedent, m.and_, m.or_, src, rule.label or f"rule {k}")
+        if rule.hedges:
+            refuse(src, None, f"{rule.label or f'rule {k}'}: hedges on a conclusion cannot be "
+                   "written as FCL (IEC 61131-7 has none; fuzzylite's FCL extension only: "
+                   "export FLL)")  # fmt: skip
         then = ", ".join(f"{o} IS {t}" for o, t in rule.consequents)
         text = f"    RULE {k} : IF {write_expr(expr, _WORDS)} THEN {then}"
         if rule.weight != 1.0:

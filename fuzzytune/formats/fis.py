@@ -22,7 +22,8 @@ negative: NOT), output MF indices, ``(weight)``, ``: 1`` (AND) or ``: 2`` (OR)::
 Mamdani and Sugeno (``constant``/``linear`` outputs, ``wtaver``/``wtsum``) systems are read,
 as MATLAB, Octave's fuzzy-logic-toolkit and fuzzylite 3 to 6 write them (the dialect and its
 defaults are named in the imported file's header: ``docs/interchange.md``). Refused (one line
-``file:line: construct``): type-2, hybrid and Tsukamoto systems, custom (user-written)
+``file:line: construct``): type-2 and hybrid systems (fuzzylite's ``Type='tsukamoto'`` is
+read: fuzzylite 5/6's Tsukamoto, ``wtaver_fl6``), custom (user-written)
 methods and MF kinds, negated consequents, counts that disagree with what the file holds. A
 rule file whose default is not the middle of the output range cannot be written as FIS
 (MATLAB returns the middle when no rule fires). Rules must be what FIS can say: one
@@ -135,10 +136,12 @@ _MF_LINE = re.compile(r"MF(\d+)\s*=\s*'([^']*)'\s*:\s*'([^']*)'\s*,\s*\[([^\]]*)
 class _Reader:
     def __init__(self, text: str, source: str) -> None:
         self.hedge_noted = False
+        self.conclusion_hedge_noted = False
         self.text = text
         self.source = source
         self.draft = Draft(source, "MATLAB FIS")
         self.sugeno = False
+        self.tsukamoto = False
         self.notes = self.draft.notes
         self.system: dict[str, tuple[str, int]] = {}
         self.vars: dict[tuple[str, int], dict] = {}
@@ -230,11 +233,8 @@ class _Reader:
                       "for all outputs, so how its Takagi-Sugeno outputs are weighed (average "
                       "or sum, grouped or not) is not in it; read the .fll or .fcl "
                       "instead")  # fmt: skip
-        if kind == "tsukamoto":
-            self.fail(no, f"Type={value.strip()} (fuzzylite): each rule's value is its "
-                      "term's inverse at the rule's degree; fuzzytune has no Tsukamoto "
-                      "outputs")  # fmt: skip
-        if kind not in ("mamdani", "sugeno"):
+        self.tsukamoto = kind == "tsukamoto"  # fuzzylite's FIS extension (only it writes it)
+        if kind not in ("mamdani", "sugeno", "tsukamoto"):
             self.fail(
                 no,
                 f"Type={value.strip()}: fuzzytune evaluates type-1 Mamdani and Sugeno systems only",
@@ -256,7 +256,11 @@ class _Reader:
             self.draft.name = self.string(*s["Name"], "Name")
         dialect = self.dialect()
         self.draft.dialect = dialect
-        defuzz = DEFUZZ_METHODS + (SUGENO_DEFUZZ if self.sugeno else ())
+        defuzz = (
+            SUGENO_DEFUZZ
+            if self.tsukamoto
+            else DEFUZZ_METHODS + (SUGENO_DEFUZZ if self.sugeno else ())
+        )
         methods = (
             ("AndMethod", "and_", AND_METHODS),
             ("OrMethod", "or_", OR_METHODS),
@@ -266,7 +270,8 @@ class _Reader:
         )
         uses = self.connectives_used()
         for key, attr, allowed in methods:
-            if self.sugeno and key in ("ImpMethod", "AggMethod") and key not in s:
+            weighted = self.sugeno or self.tsukamoto
+            if weighted and key in ("ImpMethod", "AggMethod") and key not in s:
                 continue  # not used by a Sugeno system
             value, no = self.need(s, key, "[System]", sys_line)
             name = self.string(value, no, key)
@@ -277,10 +282,10 @@ class _Reader:
                     f"{'AND' if key == 'AndMethod' else 'OR'}"
                 )
                 continue
-            if self.sugeno and key in ("ImpMethod", "AggMethod") and name not in allowed:
+            if weighted and key in ("ImpMethod", "AggMethod") and name not in allowed:
                 self.notes.append(
-                    f"line {no}: {key}='{name}' ignored (a Sugeno system has no implication or "
-                    "aggregation; MATLAB ignores it too)"
+                    f"line {no}: {key}='{name}' ignored (a Sugeno or Tsukamoto system has no "
+                    "implication or aggregation; MATLAB ignores it too)"
                 )
                 continue
             if name not in allowed:
@@ -288,6 +293,21 @@ class _Reader:
                     no,
                     f"{key}='{name}': not a built-in method fuzzytune has (expected one of "
                     f"{', '.join(allowed)}; custom functions cannot be imported)",
+                )
+            if attr == "defuzzification" and self.tsukamoto:
+                # fuzzylite's FisExporter (C++; pyfuzzylite 8 has no FIS): its Tsukamoto
+                self.notes.append(
+                    f"line {no}: Type='tsukamoto' with DefuzzMethod='{name}' is fuzzylite's "
+                    f"Tsukamoto, read as fuzzylite 5/6 (C++)'s: {name}_fl6, its formulas for "
+                    "each rule's value (docs/rulefile.md; ImpMethod and AggMethod unused)"
+                )
+                name = name + "_fl6"
+            if attr == "defuzzification" and name == "mom" and dialect.startswith("fuzzylite"):
+                name = "mom_first"  # fuzzylite 5/6 (C++)'s MeanOfMaximum: the first plateau
+                self.notes.append(
+                    f"line {no}: DefuzzMethod='mom' read as fuzzylite 5/6 (C++)'s "
+                    f"MeanOfMaximum ({dialect}): the middle of the first maximal plateau, "
+                    "mom_first (MATLAB and pyfuzzylite 8 average every maximum: mom)"
                 )
             self.draft.set_method(attr, name, no)
         counts = {}
@@ -519,10 +539,11 @@ class _Reader:
             self.fail(no, f"rule: MF index {token!r}: Octave's fuzzy-logic-toolkit reads the "
                       "fraction as a power of the degree (mu^(10 f)), which fuzzytune has "
                       "no term for")  # fmt: skip
-        if output:
-            self.fail(no, f"rule: MF index {token!r} is a hedged conclusion: fuzzylite applies "
-                      "the hedge to the rule's degree for that output only; fuzzytune has no "
-                      "such rule form")  # fmt: skip
+        if output and not self.conclusion_hedge_noted:  # Rule.hedges: on the rule's degree
+            self.conclusion_hedge_noted = True
+            self.notes.append(f"line {no}: hedges on conclusions act on the rule's degree, "
+                              "conclusion after conclusion, as fuzzylite's Consequent.modify "
+                              "(docs/rulefile.md)")  # fmt: skip
         if not self.hedge_noted:
             self.hedge_noted = True
             self.notes.append(f"line {no}: fractional MF indices read as fuzzylite's hedges "
@@ -570,9 +591,11 @@ class _Reader:
         if not atoms:
             self.fail(no, "rule tests no input (every input index is 0)")
         consequents = []
-        for var, index in zip(self.draft.outputs, values[n_in:]):
+        conclusion_hedges: list[tuple[str, ...]] = []
+        for var, index, hedge in zip(self.draft.outputs, values[n_in:], hedges[n_in:]):
             if index == 0:
                 continue
+            conclusion_hedges.append(hedge)
             if index < 0:
                 self.fail(no, f"rule: negated consequent for {var.name} ({index}) is refused")
             if index > len(var.terms):
@@ -581,7 +604,8 @@ class _Reader:
         if not consequents:
             self.fail(no, "rule concludes no output (every output index is 0)")
         antecedent = atoms[0] if len(atoms) == 1 else (And if connection == 1 else Or)(tuple(atoms))
-        return Rule(antecedent, tuple(consequents), weight)
+        kept = tuple(conclusion_hedges) if any(conclusion_hedges) else ()
+        return Rule(antecedent, tuple(consequents), weight, hedges=kept)
 
 
 def _parse(text: str, source: str) -> tuple[RuleBase, list[str], str]:
@@ -636,6 +660,9 @@ def _rule_row(rb: RuleBase, rule: Rule, src: str) -> str:
                    f"{atom.variable} is tested twice")  # fmt: skip
         k = rb.variable(atom.variable).term_names.index(atom.term) + 1
         index[atom.variable] = -k if neg else k
+    if rule.hedges:
+        refuse(src, None, f"{where}: hedges on a conclusion cannot be written as FIS (MATLAB "
+               "has none; export FLL)")  # fmt: skip
     out = dict.fromkeys(rb.output_names, 0)
     for var, term in rule.consequents:
         out[var] = rb.variable(var).term_names.index(term) + 1
@@ -665,7 +692,8 @@ def dumps_fis(rb: RuleBase) -> str:
     check_methods(
         rb,
         {"out_of_range": ("clip",)} if sugeno else
-        {"aggregation": AGG_METHODS, "out_of_range": ("clip",)},
+        {"aggregation": AGG_METHODS, "defuzzification": DEFUZZ_METHODS,
+         "out_of_range": ("clip",)},
         "FIS",
     )  # fmt: skip
     for var in rb.outputs:

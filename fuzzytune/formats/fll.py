@@ -25,8 +25,9 @@ The only module that knows FLL. The syntax is fuzzylite's (``fuzzylite.com/fll-f
 
 Mamdani outputs, Takagi-Sugeno outputs (``Constant``/``Linear`` terms with
 ``WeightedAverage``/``WeightedSum``) and ``Discrete`` terms (``pwl``) are read, with each
-output's own aggregation, defuzzifier and resolution. Tsukamoto outputs, hedges other than
-``not``, term classes without a fuzzytune kind, scaled terms (height != 1), norms and
+output's own aggregation, defuzzifier and resolution; Tsukamoto outputs (weighted
+defuzzifiers over monotonic terms) and hedges on conclusions too, each with the writing tool's
+meaning (noted). Term classes without a fuzzytune kind, scaled terms (height != 1), norms and
 activations fuzzytune does not have, and fuzzylite's ``Minimum`` aggregation (fuzzylite
 folds it from 0, so it is identically 0) are refused with one line ``file:line: construct``.
 The mapping tables are in ``docs/interchange.md``. Numbers are written with ``repr``
@@ -174,6 +175,9 @@ class _Reader:
         self.linear_terms: list[tuple[DraftVariable, int, str, list[float], int]] = []
         self.text = text
         self.sugeno_outputs: dict[str, int] = {}  # output -> line of its WeightedAverage/Sum
+        self.weighted_type: dict[str, tuple[str, bool]] = {}  # output -> (type, written)
+        self.tsukamoto: dict[str, int] = {}  # Tsukamoto output (pyfuzzylite 8's) -> its line
+        self.hedge_noted = False
         self.grouped: dict[str, tuple[str, int]] = {}  # TS output -> its aggregation
         self.formulas: dict[int, str] = {}  # line -> the formula of a Function term there
         self.locked_outputs: dict[str, int] = {}  # output -> line of its lock-range: true
@@ -187,6 +191,30 @@ class _Reader:
 
     def fail(self, line: int | None, message: str) -> NoReturn:
         refuse(self.source, line, message)
+
+    def mean_of_maximum(self, output: str, resolution_given: bool) -> str:
+        """fuzzylite 5/6 (C++) average the FIRST maximal plateau (``mom_first``); pyfuzzylite
+        8 every maximum (``mom``). A file marked fuzzylite 5/6 (or in fuzzylite 5's syntax)
+        is C++'s; an unmarked one is too when its defuzzifier carries a resolution (the C++
+        FllExporter always writes it, pyfuzzylite 8 only when it is not 1000). Noted."""
+        version = re.fullmatch(r"fuzzylite (\d+)[\d.]*", self.dialect)
+        cpp = version is not None and version.group(1) in ("5", "6")
+        ours = self.text.lstrip().startswith("# written by fuzzytune")  # pyfuzzylite's mom
+        if cpp or (self.dialect == "fuzzylite 6 or later" and resolution_given and not ours):
+            why = self.dialect if cpp else "its resolution is written, as fuzzylite 6 does"
+            self.notes.append(
+                f"{output}: MeanOfMaximum read as fuzzylite 5/6 (C++)'s ({why}): the middle "
+                "of the first maximal plateau, mom_first (pyfuzzylite 8 and MATLAB average "
+                "every maximum: mom)"
+            )
+            return "mom_first"
+        self.notes.append(
+            f"{output}: MeanOfMaximum read as pyfuzzylite 8's"
+            f" ({'written by fuzzytune' if ours else 'no resolution written'}): the "
+            "mean of every maximum, mom (fuzzylite 5/6 (C++) average the first maximal "
+            "plateau only: mom_first)"
+        )
+        return "mom"
 
     def run(self) -> RuleBase:
         for no, raw in enumerate(split_lines(self.text), start=1):
@@ -266,13 +294,7 @@ class _Reader:
             sugeno = var.name in self.sugeno_outputs
             weighted_mfs = [t.name for t, _ in var.terms if t.kind not in ("constant", "linear")]
             if sugeno and weighted_mfs:
-                # fuzzylite's Automatic weighted defuzzifier over membership functions is
-                # Tsukamoto: a rule's value is the inverse of its (monotonic) term at its degree
-                self.fail(self.sugeno_outputs[var.name], f"output {var.name!r}: a weighted "
-                          f"defuzzifier over membership-function terms ({weighted_mfs[0]!r} "
-                          "...) is fuzzylite's Tsukamoto (each rule's value is its term's "
-                          "inverse at the rule's degree); fuzzytune has no Tsukamoto "
-                          "outputs")  # fmt: skip
+                self.tsukamoto_output(var, weighted_mfs)
             no_agg = var.methods.pop("_no_aggregation", None)
             if sugeno and "aggregation" in var.methods:
                 agg_line = var.method_lines.pop("aggregation") or var.line or 0
@@ -282,6 +304,41 @@ class _Reader:
                           "but the defuzzifier is not WeightedAverage/WeightedSum")  # fmt: skip
             elif not sugeno and "aggregation" not in var.methods:
                 self.fail(var.line, f"output {var.name!r} has no 'aggregation:'")
+
+    def tsukamoto_output(self, var: DraftVariable, mfs: list[str]) -> None:
+        """fuzzylite's weighted defuzzifier over membership functions is Tsukamoto: each
+        rule's value is where its monotonic term takes the rule's degree. fuzzylite 5/6 (C++)
+        and pyfuzzylite 8 compute that point differently (:mod:`fuzzytune.rulebase.tsukamoto`):
+        a file marked 5/6, in fuzzylite 5's syntax, or unmarked with the weighted type written
+        (the C++ FllExporter always writes it, pyfuzzylite 8 only when not Automatic) is read
+        as C++'s (``wtaver_fl6``), any other as pyfuzzylite 8's (``wtaver``). Noted."""
+        no = self.sugeno_outputs[var.name]
+        if len(mfs) < len(var.terms):
+            self.fail(no, f"output {var.name!r}: a weighted defuzzifier over both "
+                      f"membership functions ({mfs[0]!r}) and constant/linear terms")  # fmt: skip
+        kind, written = self.weighted_type.get(var.name, ("Automatic", False))
+        if kind == "TakagiSugeno":
+            self.fail(no, f"output {var.name!r}: a TakagiSugeno weighted defuzzifier over "
+                      f"membership functions ({mfs[0]!r} ...) takes each term's degree AT the "
+                      "rule's degree (fuzzylite's inverse Tsukamoto); fuzzytune has no such "
+                      "output")  # fmt: skip
+        version = re.fullmatch(r"fuzzylite (\d+)[\d.]*", self.dialect)
+        cpp = version is not None and version.group(1) in ("5", "6")
+        ours = self.text.lstrip().startswith("# written by fuzzytune")
+        method = str(var.methods["defuzzification"])
+        if cpp or (self.dialect == "fuzzylite 6 or later" and written and not ours):
+            why = self.dialect if cpp else "its weighted type is written, as fuzzylite 6 does"
+            var.methods["defuzzification"] = method + "_fl6"
+            self.notes.append(f"{var.name}: a weighted defuzzifier over membership functions "
+                              f"is fuzzylite's Tsukamoto, read as fuzzylite 5/6 (C++)'s ({why}): "
+                              f"{method}_fl6, its formulas for each rule's value (docs/"
+                              "rulefile.md)")  # fmt: skip
+        else:
+            self.tsukamoto[var.name] = no
+            self.notes.append(f"{var.name}: a weighted defuzzifier over membership functions "
+                              "is fuzzylite's Tsukamoto, read as pyfuzzylite 8's (each rule's "
+                              f"value is the exact inverse of its term at its degree): "
+                              f"{method}")  # fmt: skip
 
     def function_term(self, fl_name: str, tname: str, var: DraftVariable, no: int) -> Term:
         """fuzzylite ``Function FORMULA`` as a membership function of x (kind ``function``)."""
@@ -381,10 +438,10 @@ class _Reader:
             name = parts[0] if parts else ""
             if name in _WEIGHTED:
                 kind = parts[1] if len(parts) > 1 else "Automatic"
-                if kind not in ("TakagiSugeno", "Automatic") or len(parts) > 2:
-                    self.fail(no, f"defuzzifier: {value!r}: only Takagi-Sugeno weighted "
-                              "defuzzifiers are read (Tsukamoto has no fuzzytune "
-                              "meaning)")  # fmt: skip
+                if kind not in ("TakagiSugeno", "Automatic", "Tsukamoto") or len(parts) > 2:
+                    self.fail(no, f"defuzzifier: {value!r}: expected {name} [Automatic | "
+                              "TakagiSugeno | Tsukamoto]")  # fmt: skip
+                self.weighted_type[var.name] = (kind, len(parts) > 1)
                 method = "wtaver" if name == "WeightedAverage" else "wtsum"
                 var.set_method("defuzzification", method, no, self.source)
                 self.sugeno_outputs[var.name] = no
@@ -396,14 +453,10 @@ class _Reader:
                 self.fail(no, f"defuzzifier: expected '{name} [RESOLUTION]', got {value!r}")
             if len(parts) == 2:
                 resolution = int(parts[1])
-            var.set_method("defuzzification", DEFUZZIFIERS[name], no, self.source)
+            method = DEFUZZIFIERS[name]
             if name == "MeanOfMaximum":
-                self.notes.append(
-                    f"{var.name}: MeanOfMaximum is the mean of every maximum here and in "
-                    "pyfuzzylite 8 (MATLAB's mom); fuzzylite 5/6 (C++) average the first "
-                    "maximal plateau only, so they differ where the aggregated set has two "
-                    "separate maximal plateaus"
-                )
+                method = self.mean_of_maximum(var.name, len(parts) == 2)
+            var.set_method("defuzzification", method, no, self.source)
             # fuzzylite integrates on N midpoints, step (high - low) / N; fuzzytune samples
             # N + 1 points with the same step where it samples (docs/interchange.md).
             var.set_method("resolution", resolution + 1, no, self.source)
@@ -470,6 +523,16 @@ class _Reader:
         for text, no in self.rule_lines:
             self.draft.rules.append((self.rule(text, no), no))
         self.chain_stages()
+        for name, line in self.tsukamoto.items():
+            concluded: set[str] = set()
+            for rule, _ in self.draft.rules:
+                for out, term in rule.consequents:
+                    if out == name and term in concluded:
+                        self.fail(line, f"output {name!r}: term {term!r} is concluded by several "
+                                  "rules; pyfuzzylite 8's Tsukamoto sums their degrees first "
+                                  "(fuzzytune weighs every rule, as fuzzylite 5/6)")  # fmt: skip
+                    if out == name:
+                        concluded.add(term)
         for name, (agg, line) in self.grouped.items():
             # fuzzylite's weighted defuzzifiers group a term's activations by the aggregation
             # when one is set; fuzzytune weighs every rule (none): equal when each term is
@@ -531,6 +594,7 @@ class _Reader:
         tokens = re.findall(r"\(|\)|[^\s()]+", text)
         check_nesting(tokens, self.source, no)
         pos = 0
+        conclusion_hedges: list[tuple[str, ...]] = []
 
         def peek() -> str:
             return tokens[pos] if pos < len(tokens) else ""
@@ -560,13 +624,17 @@ class _Reader:
             hedges: list[str] = []
             while peek() in FL_HEDGES and not (hedges and hedges[-1] == "any"):
                 hedges.append(take())
-            if pool == "output" and hedges:
-                if hedges[0] == "not":
+            if pool == "output":
+                if "not" in hedges:
                     self.fail(no, "rule: a negated consequent ('then y is not t') is refused")
-                self.fail(no, f"rule: hedge {hedges[0]!r} on a conclusion ('then {fl_var} is "
-                          f"{' '.join(hedges)} ...'): fuzzylite applies it to the rule's "
-                          "degree for that output only; fuzzytune has no such rule "
-                          "form")  # fmt: skip
+                # fuzzylite's hedges on a conclusion act on the rule's degree (Rule.hedges)
+                conclusion_hedges.append(tuple(hedges))
+                if hedges:
+                    fl_term_name = take(what=f"a term of {fl_var!r}")
+                    term = self.term_names.get((var, fl_term_name))
+                    if term is None:
+                        self.fail(no, f"rule: {fl_term_name!r} is not a term of {fl_var!r}")
+                    return var, term, 0
             # leading nots are fuzzytune's not (the outermost hedges); the rest is a term
             negations = 0
             while hedges and hedges[0] == "not":
@@ -617,6 +685,7 @@ class _Reader:
         antecedent = disjunction()
         take("then", " after the condition")
         consequents = []
+        conclusion_hedges.clear()
         while True:
             var, term, _ = proposition("output")
             consequents.append((var, term))
@@ -632,7 +701,13 @@ class _Reader:
         for key, word, cls in (("conjunction", "and", And), ("disjunction", "or", Or)):
             if self.block_norms.get(key, "none") == "none" and _uses(antecedent, cls):
                 self.fail(no, f"rule uses '{word}' but the rule block's {key} is none")
-        return Rule(antecedent, tuple(consequents), weight)
+        hedges = tuple(conclusion_hedges) if any(conclusion_hedges) else ()
+        if hedges and not self.hedge_noted:
+            self.hedge_noted = True
+            self.notes.append(f"line {no}: hedges on conclusions act on the rule's degree, "
+                              "conclusion after conclusion, as fuzzylite's Consequent.modify "
+                              "(docs/rulefile.md)")  # fmt: skip
+        return Rule(antecedent, tuple(consequents), weight, hedges=hedges)
 
 
 def _uses(expr: Expr, cls: type) -> bool:
@@ -698,6 +773,20 @@ def dumps_fll(rb: RuleBase) -> str:
             refuse(src, None, f"outputs.{var.name}: aggregation {om.aggregation!r} cannot be "
                    f"written as FLL (FLL expresses {', '.join(_INV_AGG)}; "
                    "docs/interchange.md)")  # fmt: skip
+        if om.defuzzification in ("wtaver_fl6", "wtsum_fl6"):
+            refuse(src, None, f"outputs.{var.name}: defuzzification {om.defuzzification!r} "
+                   "(fuzzylite 5/6's Tsukamoto formulas) cannot be written as FLL: pyfuzzylite "
+                   "8 reads its Tsukamoto as the exact inverses (wtaver / wtsum)")  # fmt: skip
+        if var.output_type == "mamdani" and om.defuzzification in ("wtaver", "wtsum"):
+            concluded = [t for r in rb.rules for o, t in r.consequents if o == var.name]
+            if len(set(concluded)) < len(concluded):
+                refuse(src, None, f"outputs.{var.name}: a Tsukamoto output with a term "
+                       "concluded by several rules cannot be written as FLL (pyfuzzylite 8 sums "
+                       "their degrees first; fuzzytune weighs every rule)")  # fmt: skip
+        if om.defuzzification == "mom_first":
+            refuse(src, None, f"outputs.{var.name}: defuzzification 'mom_first' cannot be "
+                   "written as FLL: its MeanOfMaximum is every maximum in pyfuzzylite 8, the "
+                   "first maximal plateau in fuzzylite 5/6 (C++) only (use mom)")  # fmt: skip
     check_methods(rb, {"out_of_range": ("clip",)}, "FLL")
     if "x" in rb.input_names + rb.output_names and any(
         t.kind == "function" for v in rb.inputs + rb.outputs for t in v.terms
@@ -735,7 +824,8 @@ def dumps_fll(rb: RuleBase) -> str:
             lines.append(f"  description: {_text(var.description)}")
         if om.defuzzification in ("wtaver", "wtsum"):
             cls = "WeightedAverage" if om.defuzzification == "wtaver" else "WeightedSum"
-            method_lines = ["  aggregation: none", f"  defuzzifier: {cls} TakagiSugeno"]
+            kind = "Tsukamoto" if var.output_type == "mamdani" else "TakagiSugeno"
+            method_lines = ["  aggregation: none", f"  defuzzifier: {cls} {kind}"]
         else:
             method_lines = [
                 f"  aggregation: {_INV_AGG[om.aggregation]}",
@@ -761,7 +851,10 @@ def dumps_fll(rb: RuleBase) -> str:
     for rule in in_stage_order(rb.rules, [r.stage for r in rb.rules]):
         where = rule.label or "a rule"
         expr = _hedges_spelled(rb, push_negations(rule.antecedent, m.and_, m.or_, src, where))
-        then = " and ".join(f"{o} is {t}" for o, t in rule.consequents)
+        hedges = rule.hedges or ((),) * len(rule.consequents)  # fuzzylite's, same meaning
+        then = " and ".join(
+            " ".join((o, "is", *h, t)) for (o, t), h in zip(rule.consequents, hedges)
+        )
         text = f"  rule: if {write_expr(expr, _WORDS)} then {then}"
         if rule.weight != 1.0:
             text += f" with {fmt(rule.weight)}"

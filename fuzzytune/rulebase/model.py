@@ -23,6 +23,8 @@ __all__ = [
     "ALL_AGGREGATION_METHODS",
     "DEFUZZIFICATION_METHODS",
     "MAMDANI_DEFUZZIFICATION",
+    "FIRST_PLATEAU_MOM",
+    "TSUKAMOTO_FL6_DEFUZZIFICATION",
     "OUT_OF_RANGE_POLICIES",
     "OUTPUT_METHOD_KEYS",
     "SUGENO_KINDS",
@@ -56,7 +58,17 @@ NORM_AGGREGATIONS = ("bounded_sum", "drastic_sum", "einstein_sum", "hamacher_sum
                      "nilpotent_maximum", "normalized_sum")  # fmt: skip
 #: every aggregation a rule file may name
 ALL_AGGREGATION_METHODS = AGGREGATION_METHODS + NORM_AGGREGATIONS
-DEFUZZIFICATION_METHODS = ("centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum")
+DEFUZZIFICATION_METHODS = (
+    "centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum", "mom_first",
+    "wtaver_fl6", "wtsum_fl6",
+)  # fmt: skip
+#: Tsukamoto with fuzzylite 5/6 (C++)'s formulas (membership-function outputs only;
+#: :mod:`fuzzytune.rulebase.tsukamoto`); ``wtaver``/``wtsum`` over membership functions are
+#: Tsukamoto with the exact inverses
+TSUKAMOTO_FL6_DEFUZZIFICATION = ("wtaver_fl6", "wtsum_fl6")
+#: fuzzylite 5/6 (C++)'s MeanOfMaximum: the middle of the FIRST maximal plateau of the
+#: aggregated set (sampled; not explored by sweeps; ``docs/rulefile.md``)
+FIRST_PLATEAU_MOM = "mom_first"
 #: Defuzzification methods of an aggregated fuzzy set (Mamdani outputs; singleton outputs
 #: take these too, except ``bisector``).
 MAMDANI_DEFUZZIFICATION = ("centroid", "bisector", "mom", "som", "lom")
@@ -84,8 +96,10 @@ class Methods:
     aggregation : {"max", "sum", "min", "probor"}
         How the implied sets of ALL rules are merged into one output set (MATLAB/fuzzylite
         semantics). ``sum`` is the plain (unbounded) sum of the implied sets.
-    defuzzification : {"centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum"}
-        How the aggregated set becomes a number. ``wtaver`` / ``wtsum`` (weighted average /
+    defuzzification : {"centroid", "bisector", "mom", "som", "lom", "wtaver", "wtsum", \
+"mom_first"}
+        How the aggregated set becomes a number (``mom_first``: the middle of the first
+        maximal plateau, fuzzylite 5/6's MeanOfMaximum). ``wtaver`` / ``wtsum`` (weighted average /
         weighted sum of the rules' output values) are for Takagi-Sugeno and singleton outputs
         only (``docs/rulefile.md``).
     resolution : int
@@ -301,6 +315,13 @@ class Rule:
         test an output; ``out is t`` is then the aggregated firing of the rules of stages
         ``< s`` concluding ``out is t`` (:mod:`fuzzytune.engines.chain`). 0 for every rule of
         an ordinary rule base.
+    hedges : tuple of tuple of str
+        fuzzylite's hedges on the conclusions (``then out is very high``): one tuple per
+        consequent (empty: none), or ``()`` when no conclusion has any. As fuzzylite 5/6 and
+        pyfuzzylite 8 (``Consequent.modify``) apply them: the rule's degree ``w`` goes through
+        the conclusions in order, each one's hedges (right to left) changing it, and each
+        conclusion takes the degree reached so far (``then a is very x and b is y``: both
+        ``a`` and ``b`` take ``w^2``). Only where ``w > 0`` (an unfired rule stays 0).
     """
 
     antecedent: Expr
@@ -308,6 +329,7 @@ class Rule:
     weight: float = 1.0
     label: str = field(default="", compare=False)
     stage: int = 0
+    hedges: tuple[tuple[str, ...], ...] = ()
 
 
 @dataclass(frozen=True)

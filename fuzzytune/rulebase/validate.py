@@ -59,7 +59,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from fuzzytune.errors import Issue
-from fuzzytune.rulebase.grammar import KEYWORDS, is_name
+from fuzzytune.rulebase.grammar import CONCLUSION_HEDGES, KEYWORDS, is_name
 from fuzzytune.rulebase.mf_kinds import (
     MF_KINDS,
     evaluate_term,
@@ -79,6 +79,7 @@ from fuzzytune.rulebase.model import (
     OUTPUT_METHOD_KEYS,
     SUGENO_DEFUZZIFICATION,
     SUGENO_KINDS,
+    TSUKAMOTO_FL6_DEFUZZIFICATION,
     And,
     Expr,
     Is,
@@ -90,6 +91,7 @@ from fuzzytune.rulebase.model import (
     Variable,
 )
 from fuzzytune.rulebase.norms import norm
+from fuzzytune.rulebase.tsukamoto import tsukamoto_problem
 
 __all__ = [
     "check",
@@ -395,12 +397,32 @@ class _Checker:
                 f"defuzzification must be wtaver or wtsum, got {d!r} (set "
                 f"outputs.{var.name}.defuzzification or methods.defuzzification)",
             )
-        elif group == "mf" and d in SUGENO_DEFUZZIFICATION:
+        elif group == "mf" and d in SUGENO_DEFUZZIFICATION + TSUKAMOTO_FL6_DEFUZZIFICATION:
+            # Tsukamoto: each rule's value is where its monotonic term takes the rule's degree
+            fl6 = d in TSUKAMOTO_FL6_DEFUZZIFICATION
+            for term in var.terms:
+                problem = tsukamoto_problem(term, var.range[0], var.range[1], fl6)
+                if problem is not None:
+                    self.add(
+                        where,
+                        f"defuzzification {d!r} of output '{var.name}' needs constant, linear "
+                        "or singleton terms, or monotonic membership functions (Tsukamoto); "
+                        f"term '{term.name}': {problem} (else centroid, bisector, mom, som, "
+                        "lom)",
+                    )
+                    break
+        elif group != "mf" and d in TSUKAMOTO_FL6_DEFUZZIFICATION:
             self.add(
                 where,
-                f"defuzzification {d!r} of output '{var.name}' needs constant, linear or "
-                "singleton terms; its terms are membership functions (centroid, bisector, "
-                "mom, som, lom)",
+                f"defuzzification {d!r} (fuzzylite 5/6's Tsukamoto) needs monotonic "
+                f"membership-function terms; output '{var.name}' has {group} terms",
+            )
+        elif group == "singleton" and d == "mom_first":
+            self.add(
+                where,
+                f"output '{var.name}' has singleton terms: mom_first (the first maximal "
+                "plateau of a sampled set) is for membership-function outputs (use mom, som "
+                "or lom)",
             )
         elif group == "singleton" and d == "bisector":
             self.add(
@@ -761,6 +783,13 @@ class _Checker:
     ) -> None:
         if not rule.consequents:
             self.add(path, "the rule concludes nothing (needs 'then output is term')")
+        if rule.hedges and len(rule.hedges) != len(rule.consequents):
+            self.add(path, f"{len(rule.hedges)} hedge lists for {len(rule.consequents)} "
+                     "conclusions (one per conclusion)")  # fmt: skip
+        for hedge in (h for hs in rule.hedges for h in hs):
+            if hedge not in CONCLUSION_HEDGES:
+                self.add(path, f"unknown hedge '{hedge}' on a conclusion; known: "
+                         f"{', '.join(CONCLUSION_HEDGES)}")  # fmt: skip
         seen: set[str] = set()
         for var_name, term in rule.consequents:
             if var_name in seen:
