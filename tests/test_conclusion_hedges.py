@@ -119,3 +119,26 @@ def test_an_output_concluded_twice_keeps_the_carried_hedges():
     got = FastEngine(rb).evaluate_array(x[:, None])
     for j, var in enumerate(engine.output_variables):
         assert np.allclose(got[:, j], var.value, rtol=0, atol=2e-4), var.name
+
+
+def test_artifacts_and_the_tuner_keep_the_hedges_or_refuse_them():
+    """The frozen description round-trips them (a table artifact is checked against it), the
+    rule-base artifact refuses them in one line, the tuner's consequent choice keeps them."""
+    from fuzzytune.engines.fast import FastEngine as Engine
+    from fuzzytune.evaluation._params import ParamMap, TuneSpec
+    from fuzzytune.export.freeze import (
+        describe_rulebase,
+        rulebase_content,
+        rulebase_from_description,
+    )
+
+    rb = loads_fll(FLL, source="h.fll")
+    assert rulebase_from_description(describe_rulebase(rb)) == rb
+    with pytest.raises(FuzzytuneError, match=r"rules\[0\] has hedges on its conclusions"):
+        rulebase_content(rb, {v.name: v.range for v in rb.inputs}, Engine(rb))
+    pm = ParamMap(rb, TuneSpec(consequents=True))
+    x = pm.encode(rb)
+    x[pm.integrality] = 0  # every Mamdani consequent its first term
+    tuned = pm.decode(x)
+    assert [r.hedges for r in tuned.rules] == [r.hedges for r in rb.rules]
+    assert tuned.rules != rb.rules  # the consequents did change

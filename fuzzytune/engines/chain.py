@@ -20,6 +20,7 @@ the outputs (and the explanation) of the original rules. Each stage costs one fi
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -28,7 +29,7 @@ from fuzzytune._typing import FloatArray
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.engines.inputs import InputPolicies, as_array, to_matrix
 from fuzzytune.errors import EngineError
-from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, RuleBase, Term, Variable
 
 __all__ = ["ChainEngine", "engine_for", "flatten"]
 
@@ -80,7 +81,7 @@ def flatten(rb: RuleBase) -> tuple[RuleBase, list[tuple[str, str, int, str]]]:
             else:
                 stack.extend(e.items)
         antecedent = _replace_atoms(rule.antecedent, dict.fromkeys(outputs, ""), names)
-        rules.append(Rule(antecedent, rule.consequents, rule.weight, rule.label))
+        rules.append(dataclasses.replace(rule, antecedent=antecedent, stage=0))  # hedges kept
     extra = tuple(Variable(name, (0.0, 1.0), terms=(_IDENTITY,)) for *_, name in degrees)
     return rb.replace(inputs=rb.inputs + extra, rules=tuple(rules)), degrees
 

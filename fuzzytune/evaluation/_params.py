@@ -131,7 +131,6 @@ from fuzzytune.rulebase.mf_kinds import MF_KINDS
 from fuzzytune.rulebase.model import (
     AGGREGATION_METHODS,
     DEFUZZIFICATION_METHODS,
-    Rule,
     RuleBase,
     Term,
     Variable,
@@ -1143,7 +1142,7 @@ class ParamMap:
                 k = int(s.path[6 : s.path.index("]")])
                 out = s.path.split(".", 1)[1]
                 cons = tuple((o, s.choices[j] if o == out else t) for o, t in rules[k].consequents)
-                rules[k] = Rule(rules[k].antecedent, cons, rules[k].weight, rules[k].label)
+                rules[k] = dataclasses.replace(rules[k], consequents=cons)  # stage, hedges kept
                 changed_rules = True
             else:
                 methods[s.path.split(".", 1)[1]] = s.choices[j]

@@ -375,6 +375,9 @@ def describe_rulebase(rb: RuleBase) -> dict[str, Any]:
                 "then": [[o, t] for o, t in r.consequents],
                 "weight": _jnum(r.weight),
                 "label": r.label,
+                # only where set: artifacts of rule bases without them read as before
+                **({"stage": r.stage} if r.stage else {}),
+                **({"hedges": [list(h) for h in r.hedges]} if r.hedges else {}),
             }
             for r in rb.rules
         ],
@@ -401,6 +404,8 @@ def rulebase_from_description(d: Any, *, where: str = "content.rulebase") -> Rul
                 consequents=tuple((str(o), str(t)) for o, t in r["then"]),
                 weight=_unjnum(r.get("weight", 1.0), f"{where}.rules[{i}].weight"),
                 label=str(r.get("label", "")),
+                stage=int(r.get("stage", 0)),
+                hedges=tuple(tuple(str(h) for h in hs) for hs in r.get("hedges", ())),
             )
             for i, r in enumerate(d["rules"])
         )
@@ -1189,6 +1194,13 @@ def rulebase_content(
             raise ExportError(
                 f"methods.{what} = {value!r} cannot be carried by a rule-base artifact yet "
                 f"(known: {', '.join(known)}); use a table (evaluator table)"
+            )
+    for i, r in enumerate(rb.rules):
+        if r.stage or any(r.hedges):
+            what = "a stage (chained rules)" if r.stage else "hedges on its conclusions"
+            raise ExportError(
+                f"rules[{i}] has {what}, which a rule-base artifact cannot carry yet; "
+                "use a table (evaluator table)"
             )
     columns: dict[tuple[str, str], int] = {}
     inputs = []
