@@ -55,7 +55,7 @@ DEFAULT_DISPARITY_RULEFILE = example_path("rulebases/vergence-disparity.toml")
 DEFAULT_TRANSFER_RULEFILE = example_path("rulebases/vergence-transfer.toml")
 DEFAULT_HEAD = example_path("heads/sim-head.toml")
 
-# The budgets of the two modes. "quick" is for the end-to-end test (well under a minute);
+# The budgets of the two modes. "quick" is for the end-to-end test (about a minute and a half);
 # "full" is the README's `make demo` (its time is measured in the README).
 BUDGETS: dict[str, dict[str, Any]] = {
     "full": {

@@ -34,13 +34,16 @@ APP_STAGES = ("auto-mpg", "tank", "mountain-car")
 #: gymnasium's threshold for MountainCarContinuous-v0 ("solved": mean return over 100 episodes).
 SOLVED_RETURN = 90.0
 
-#: Budgets per demo mode: generations and population (None: tune's "small" budget), tank train
-#: and held-out episodes, mountain-car held-out episodes.
+#: Budgets per demo mode: generations and population (None: tune's "small" budget), the local
+#: polish after the evolution, the tank's generations, train and held-out episodes,
+#: mountain-car held-out episodes. The demo shows the workflow within ~3 minutes in all;
+#: benchmarks/bench_plants.py and bench_auto_mpg.py run the comparisons with full budgets.
 BUDGETS: dict[str, dict[str, Any]] = {
     "full": {
         "maxiter": None,
         "popsize": None,
-        "polish": None,
+        "polish": "none",
+        "tank_maxiter": 4,
         "tank_train": 3,
         "tank_test": 10,
         "car_test": 20,
@@ -50,6 +53,7 @@ BUDGETS: dict[str, dict[str, Any]] = {
         "maxiter": 2,
         "popsize": 2,
         "polish": "none",
+        "tank_maxiter": 2,
         "tank_train": 1,
         "tank_test": 2,
         "car_test": 3,
@@ -119,7 +123,7 @@ def run_apps(
             rb,
             plant="tank",
             budget="small",
-            maxiter=budget["maxiter"],
+            maxiter=budget["tank_maxiter"],
             popsize=budget["popsize"],
             polish=budget["polish"],
             train_episodes=int(budget["tank_train"]),

@@ -18,7 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "Run the whole fuzzytune workflow on the bundled rule file, dataset and simulated "
             "head, and write one HTML report (tables and PNG plots) into an output folder. "
             "Every stage is numbered and timed; the full budgets take a few minutes on 2 "
-            "cores (README), --quick well under a minute."
+            "cores (README), --quick about a minute and a half."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
