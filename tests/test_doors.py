@@ -385,7 +385,8 @@ def test_door(tmp_path, world, prepared, command, kind):
     rng = random.Random(zlib.crc32(f"{command}-{kind}".encode()))
     delay = rng.uniform(0.05, SPAN_S[command])
     argv = case.argv if command != "run" else _fresh_run_out(case, steps="100000")
-    pid = fork_main(argv, err_file)
+    out_file = case.root / "stdout.txt"
+    pid = fork_main(argv, err_file, out=out_file)
     time.sleep(delay)
     os.kill(pid, signal.SIGKILL if kind == "sigkill" else signal.SIGINT)
     code = wait(pid)
@@ -396,7 +397,11 @@ def test_door(tmp_path, world, prepared, command, kind):
         assert code in (-9, 0), (where, code, err)
     else:
         assert code in (130, 0), (where, code, err)
-        if code == 130:
+        if code == 130 and command == "run" and not err.strip():
+            # inside the loop Ctrl-C is the loop's controlled stop: the head is halted and
+            # the reason printed on stdout (docs/robot.md; test_hardware_loop's Ctrl-C test)
+            assert "interrupted (Ctrl-C or SIGTERM): head stopped" in out_file.read_text(), where
+        elif code == 130:
             assert err.strip().splitlines()[-1] == "fuzzytune: interrupted", (where, err)
     assert snapshot(case.inputs) == before, where
     check_outputs(case, old, tmp_ok=kind == "sigkill")
