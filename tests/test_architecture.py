@@ -6,6 +6,7 @@ import ast
 from pathlib import Path
 
 import pytest
+from _heavy import HEAVY, READ_ONLY
 
 PACKAGE = Path(__file__).resolve().parents[1] / "fuzzytune"
 
@@ -172,25 +173,7 @@ def test_head_interface_does_not_import_its_backends():
 # --- start-up: the command line imports no heavy library before a command runs ------------
 #: Third-party packages the command line must not import to build its parser (and so for
 #: ``--help``): each costs tenths of a second or more (numpy included: ``--help`` needs none).
-HEAVY_AT_STARTUP = {
-    "numpy",
-    "pandas",
-    "pyarrow",
-    "scipy",
-    "cv2",
-    "matplotlib",
-    "numba",
-    "llvmlite",
-    "dask",
-    "distributed",
-    "can",
-    "canopen",
-    "tqdm",
-    "skimage",
-    "PIL",
-    "tomlkit",
-    "skfuzzy",
-}
+HEAVY_AT_STARTUP = {*HEAVY, *READ_ONLY, "numpy"}
 #: What ``python -m fuzzytune --help`` imports: the package, the entry point, every command
 #: module (their parsers) and the CLI helpers.
 STARTUP_MODULES = [

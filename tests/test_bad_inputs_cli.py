@@ -20,7 +20,6 @@ import contextlib
 import hashlib
 import io
 import json
-import math
 import os
 import subprocess
 import sys
@@ -28,12 +27,10 @@ import time
 from pathlib import Path
 
 import pytest
-from _doors import FIS, alive, children, cmdline, fork_main, wait
+from _doors import FIS, alive, children, cmdline, fork_main, sweep_recordings, wait
 
 from fuzzytune.cli import main as cli_main
 from fuzzytune.cli.main import main
-from fuzzytune.recordings.catalog import write_manifest
-from fuzzytune.recordings.format import RecordingWriter
 
 ROOT = Path(__file__).resolve().parents[1]
 TIPPING = ROOT / "rulebases" / "tipping-tri.toml"
@@ -56,34 +53,6 @@ def rule(tmp_path) -> Path:
     path = tmp_path / "mine.toml"
     path.write_bytes(TIPPING.read_bytes())
     return path
-
-
-def _sweep_recordings(root: Path) -> Path:
-    """Two tiny sweep recordings (no frames) in a dataset with a train and a test split."""
-    cam = {"f_px": 200.0, "cx_px": 79.5, "cy_px": 59.5, "width_px": 160, "height_px": 120}
-    for name, gt in (("near", 3.0), ("far", 1.5)):
-        meta = {
-            "kind": "sweep",
-            "head": {"baseline_m": 0.1, "cameras": {"left": cam, "right": dict(cam)}},
-            "scene": {"name": name},
-            "ground_truth": {"theta_deg": [gt]},
-        }
-        with RecordingWriter(root / name, meta) as w:
-            for i in range(41):
-                theta = 0.1 * i
-                z = 0.5 + 0.45 * math.exp(-((theta - gt) ** 2) / 0.2)
-                w.write_step(
-                    {
-                        "time_s": 0.05 * i,
-                        "theta_left_deg": theta,
-                        "theta_right_deg": theta,
-                        "zncc": z,
-                        "zncc_raw": 2 * z - 1,
-                        "depth_m": math.inf if i == 0 else 0.05 / math.tan(math.radians(theta)),
-                    }
-                )
-    write_manifest(root, {"near": "test", "far": "train"})
-    return root
 
 
 # --- every reader: special files, encodings, depth, size ------------------------------------
@@ -302,7 +271,7 @@ def test_tune_onto_its_inputs_is_refused_before_any_work(tmp_path, capsys, rule)
 
 
 def test_recordings_plot_never_writes_into_the_recording(tmp_path, capsys):
-    root = _sweep_recordings(tmp_path / "ds")
+    root = sweep_recordings(tmp_path / "ds")
     rec = root / "near"
     before = {p: _digest(p) for p in rec.rglob("*") if p.is_file()}
     for out in (rec / "steps.csv", rec / "plot.png", rec):
@@ -318,7 +287,7 @@ def test_recordings_plot_never_writes_into_the_recording(tmp_path, capsys):
 
 
 def test_sweep_and_plot_folders_never_hold_or_sit_in_inputs(tmp_path, capsys, rule):
-    root = _sweep_recordings(tmp_path / "ds")
+    root = sweep_recordings(tmp_path / "ds")
     cases = [
         (["sweep", str(rule), "--recordings", str(root), "--out", str(root / "o")], "inside"),
         (["sweep", str(rule), "--recordings", str(root), "--out", str(tmp_path)], "contains"),
@@ -392,7 +361,7 @@ def _json_stdout(capsys, argv: list[str], code: int = 0) -> object:
 
 
 def test_json_on_every_reporting_command(tmp_path, capsys, rule):
-    root = _sweep_recordings(tmp_path / "ds")
+    root = sweep_recordings(tmp_path / "ds")
     doc = _json_stdout(capsys, ["validate", "--json", str(rule), str(PAPER)])
     assert [f["ok"] for f in doc["files"]] == [True, True] and doc["errors"] == 0
     bad = tmp_path / "bad.toml"
@@ -548,7 +517,7 @@ def writers(tmp_path_factory) -> dict[str, object]:
     import fuzzytune.evaluation.tune  # noqa: F401
     import fuzzytune.plots.recording  # noqa: F401
 
-    root = _sweep_recordings(tmp_path_factory.mktemp("writers") / "ds")
+    root = sweep_recordings(tmp_path_factory.mktemp("writers") / "ds")
     return {"ds": root, "rec": root / "near"}
 
 

@@ -16,32 +16,11 @@ import sys
 from pathlib import Path
 
 import pytest
+from _heavy import HEAVY, READ_ONLY
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "rulebases" / "vergence-paper.toml"
 
-#: Libraries that cost tenths of a second to import (or pull in compiled code, threads, a
-#: GUI backend): imported only by the commands that need them, when they run.
-HEAVY = (
-    "pandas",
-    "pyarrow",
-    "scipy",
-    "cv2",
-    "matplotlib",
-    "numba",
-    "llvmlite",
-    "dask",
-    "distributed",
-    "can",
-    "canopen",
-    "tqdm",
-    "skimage",
-    "PIL",
-    "skfuzzy",
-)
-#: tomlkit (the rule-file WRITER's library) is not needed to read a rule file: validate and
-#: eval must not import it either (fuzzytune/formats/toml.py imports it in its writers).
-READ_ONLY: tuple[str, ...] = ("tomlkit",)
 
 _LINE = re.compile(r"import time:\s+\d+ \|\s+\d+ \|( *)(\S+)")
 
