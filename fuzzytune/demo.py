@@ -239,6 +239,35 @@ def _remove_stale(target: Path) -> None:
         shutil.rmtree(target)
 
 
+def _designs(
+    rulefile: str | Path, disparity: str | Path | None, transfer: str | Path | None
+) -> dict[str, Path]:
+    """The designs a demo runs, by name (``None`` skips one)."""
+    designs = {"paper": Path(rulefile)}
+    if disparity is not None:
+        designs["disparity"] = Path(disparity)
+    if transfer is not None:
+        designs["transfer"] = Path(transfer)
+    return designs
+
+
+def input_paths(
+    *,
+    rulefile: str | Path = DEFAULT_RULEFILE,
+    dataset: str | Path | None = None,
+    head: str | Path = DEFAULT_HEAD,
+    disparity_rulefile: str | Path | None = DEFAULT_DISPARITY_RULEFILE,
+    transfer_rulefile: str | Path | None = DEFAULT_TRANSFER_RULEFILE,
+) -> list[Path]:
+    """Every file and folder :func:`run_demo` reads with these arguments (its defaults
+    included): what an output folder must not be, hold or lie inside."""
+    from fuzzytune.recordings.catalog import bundled_dataset_dir
+
+    designs = _designs(rulefile, disparity_rulefile, transfer_rulefile)
+    data_dir = Path(dataset) if dataset is not None else bundled_dataset_dir()
+    return [*designs.values(), data_dir, Path(head)]
+
+
 def run_demo(
     out_dir: str | Path,
     *,
@@ -253,7 +282,6 @@ def run_demo(
     progress: bool = True,
     workers: int = 2,
     on_stage: Callable[[StageEvent], None] = _noop,
-    final_out: str | Path | None = None,
 ) -> DemoResult:
     """Run the whole workflow and write an HTML report.
 
@@ -283,10 +311,6 @@ def run_demo(
     on_stage : callable
         Called with a :class:`StageEvent` at the start and the end of every stage of
         :func:`stage_names`.
-    final_out : path, optional
-        The folder ``out_dir`` will replace when it is complete (the CLI builds the report in
-        a staging folder, :class:`fuzzytune._files.StagedFolder`); it is the one checked
-        against the inputs. Default: ``out_dir``.
 
     Returns
     -------
@@ -312,16 +336,12 @@ def run_demo(
     out = Path(out_dir)
     rulefile = Path(rulefile)
     data_dir = Path(dataset) if dataset is not None else bundled_dataset_dir()
-    designs: dict[str, Path] = {"paper": rulefile}
-    if disparity_rulefile is not None:
-        designs["disparity"] = Path(disparity_rulefile)
-    if transfer_rulefile is not None:
-        designs["transfer"] = Path(transfer_rulefile)
+    designs = _designs(rulefile, disparity_rulefile, transfer_rulefile)
     # Before anything is removed or computed: the output folder is not, does not contain and
     # does not lie inside an input (rule files, dataset, head).
     _files.check_output(
-        Path(final_out) if final_out is not None else out,
-        inputs=[*designs.values(), data_dir, Path(head)], force=True, what="--out", folder=True,
+        out, inputs=[*designs.values(), data_dir, Path(head)], force=True, what="--out",
+        folder=True,
     )  # fmt: skip
     for stale in ("plots", "sweep", "inputs", "compare", "index.html", "summary.json", *designs):
         _remove_stale(out / stale)

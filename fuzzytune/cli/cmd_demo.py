@@ -61,14 +61,22 @@ def run(args: argparse.Namespace) -> int:
     from fuzzytune.errors import FuzzytuneError
 
     start = time.perf_counter()
+    kwargs: dict[str, Any] = {}
+    if args.paper_only:
+        kwargs["disparity_rulefile"] = None
+        kwargs["transfer_rulefile"] = None
+    for name in ("rulefile", "dataset", "head"):
+        if getattr(args, name):
+            kwargs[name] = Path(getattr(args, name))
+    # the inputs first: an --out that is, holds or lies inside one is named as such
+    inputs = demo.input_paths(**kwargs)
+    _files.check_output(args.out, inputs=inputs, force=True, what="--out", folder=True)
     # The report is built in a hidden sibling folder and takes --out's place only when every
     # stage is done: a failure, Ctrl-C, SIGKILL or a full disk leaves the earlier report whole.
-    # the inputs first: an --out that is, holds or lies inside one is named as such
-    _files.check_output(args.out, inputs=_inputs(args), force=True, what="--out", folder=True)
     staged = _files.StagedFolder(args.out, owned=demo.DEMO_ENTRIES)
     with staged as stage:
         try:
-            return _run_in(args, stage, staged.out, start)
+            return _run_in(args, stage, start, kwargs)
         except FuzzytuneError as err:
             # a file of the report is named where it was going to be, not by its staging path
             text = str(err)
@@ -82,22 +90,7 @@ def run(args: argparse.Namespace) -> int:
             raise
 
 
-def _inputs(args: argparse.Namespace) -> list[Path]:
-    """The files and folders the demo reads (its defaults where the command line names none)."""
-    from fuzzytune import demo
-    from fuzzytune.recordings.catalog import bundled_dataset_dir
-
-    paths = [
-        Path(args.rulefile or demo.DEFAULT_RULEFILE),
-        Path(args.dataset) if args.dataset else bundled_dataset_dir(),
-        Path(args.head or demo.DEFAULT_HEAD),
-    ]
-    if not args.paper_only:
-        paths += [Path(demo.DEFAULT_DISPARITY_RULEFILE), Path(demo.DEFAULT_TRANSFER_RULEFILE)]
-    return paths
-
-
-def _run_in(args: argparse.Namespace, stage: Path, out: Path, start: float) -> int:
+def _run_in(args: argparse.Namespace, stage: Path, start: float, kwargs: dict[str, Any]) -> int:
     from fuzzytune import demo
 
     def shown(path: Any) -> Path:
@@ -115,16 +108,8 @@ def _run_in(args: argparse.Namespace, stage: Path, out: Path, start: float) -> i
             print(f"[{event.index}/{event.total} {clock:6.1f} s] {event.name}: {event.detail}")
         sys.stdout.flush()
 
-    kwargs: dict[str, Any] = {}
-    if args.paper_only:
-        kwargs["disparity_rulefile"] = None
-        kwargs["transfer_rulefile"] = None
-    for name in ("rulefile", "dataset", "head"):
-        if getattr(args, name):
-            kwargs[name] = Path(getattr(args, name))
     result = demo.run_demo(
         stage,
-        final_out=out,
         mode="quick" if args.quick else "full",
         scene=args.scene,
         run_start_deg=args.start_deg,
