@@ -712,45 +712,10 @@ def atomic_write(
     Path
         ``path``.
     """
-    name = _check_nul(path, what, error)
-    target = Path(name)
     payload = data.encode("utf-8") if isinstance(data, str) else bytes(data)
-    folder = target.parent
-    if target.is_dir() and not target.is_symlink():
-        raise _fail(error, name, what, "is a directory; expected a file path")
-    if not folder.is_dir():
-        raise _fail(error, name, what, f"the folder {str(folder)!r} does not exist")
-    try:
-        fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=".tmp")
-    except OSError as err:
-        raise _fail(error, name, what, f"cannot create a file here: {_os_problem(err)}") from None
-    try:
-        try:
-            os.fchmod(fd, 0o666 & ~_current_umask())
-            view = memoryview(payload)
-            while view:
-                written = os.write(fd, view)
-                view = view[written:]
-            if fsync:
-                os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, name)
-    except OSError as err:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise _fail(error, name, what, f"cannot write: {_os_problem(err)}") from None
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    if fsync:
-        _fsync_dir(folder)
-    return target
+    return atomic_write_with(
+        path, lambda fh: fh.write(payload), what=what, fsync=fsync, error=error
+    )
 
 
 def atomic_write_with(
@@ -777,11 +742,14 @@ def atomic_write_with(
         raise _fail(error, name, what, "is a directory; expected a file path")
     if not folder.is_dir():
         raise _fail(error, name, what, f"the folder {str(folder)!r} does not exist")
+    held = _hold_signals()  # a Ctrl-C between creating the file and arming its removal
     try:
         fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{target.name}.", suffix=".tmp")
     except OSError as err:
+        _release_signals(held)
         raise _fail(error, name, what, f"cannot create a file here: {_os_problem(err)}") from None
     try:
+        _release_signals(held)  # a signal held back lands here, where the file is removed
         try:
             os.fchmod(fd, 0o666 & ~_current_umask())
             fh = os.fdopen(fd, "wb")
@@ -803,6 +771,26 @@ def atomic_write_with(
     if fsync:
         _fsync_dir(folder)
     return target
+
+
+def _hold_signals() -> Any:
+    """Block SIGINT/SIGTERM in the main thread (the one their Python handlers run in); the
+    previous mask, or None where nothing was blocked."""
+    import signal
+
+    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - Windows
+        return None
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+
+
+def _release_signals(held: Any) -> None:
+    """Restore the mask of :func:`_hold_signals`; a signal that came meanwhile is handled now."""
+    if held is not None:
+        import signal
+
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
 
 def _unlink_quietly(path: str) -> None:
