@@ -65,8 +65,12 @@ FORMAT_NAME = "fuzzytune-frozen-controller"
 FORMAT_VERSION = 1
 #: Version of a rule-base artifact (``content.evaluator == "rulebase"``): the membership
 #: functions and rules themselves, evaluated exactly (docs/frozen.md).
-RULEBASE_VERSION = 2
-SUPPORTED_VERSIONS = (1, 2)
+RULEBASE_VERSION = 3
+#: Rule-base versions this runtime reads: 2 (min/prod, max/probor, the parametric kinds) and
+#: 3 (also fuzzylite's norms, mom_first, Tsukamoto, conclusion hedges, hedged and fuzzylite
+#: input terms; docs/frozen.md). freeze writes 2 when the artifact needs nothing of 3.
+RULEBASE_VERSIONS = (2, 3)
+SUPPORTED_VERSIONS = (1, 2, 3)
 OUT_OF_RANGE_POLICIES = ("clip", "error")
 
 #: Relative tolerance (of each output's range span) for reproducing the stored table values
@@ -1073,14 +1077,26 @@ MF_PARAMS: dict[str, tuple[str, ...]] = {
     "pi": ("a", "b", "c", "d"),
     # a point list: x_1, y_1, x_2, y_2, ... (x non-decreasing, 0 <= y <= 1, >= 1 point)
     "pwl": (),
+    # fuzzylite's term classes (version 3; fuzzytune/rulebase/mf_kinds.py formulas)
+    "concave": ("inflection", "end"),
+    "cosine": ("center", "width"),
+    "spike": ("center", "width"),
+    "semiellipse": ("start", "end"),
+    "binary": ("start", "direction"),
+    "arc": ("start", "end"),
 }
+#: Kinds a version-2 artifact may hold (the others need version 3).
+MF_KINDS_V2 = (
+    "gauss", "gauss2", "trap", "tri", "gbell", "sigmoid", "dsigmoid", "psigmoid", "s", "z", "pi",
+    "pwl",
+)  # fmt: skip
 AND_METHODS = ("min", "prod")
 OR_METHODS = ("max", "probor")
 IMPLICATIONS = ("min", "prod")
 AGGREGATIONS = ("max", "min", "sum", "probor")
 DEFUZZIFICATIONS = ("centroid", "bisector", "mom", "som", "lom")
 #: How a rule-base artifact's output is defuzzified (docs/frozen.md, "Rule-base artifacts").
-OUTPUT_MODES = ("pieces", "sampled", "moments", "sugeno", "singleton", "none")
+OUTPUT_MODES = ("pieces", "sampled", "moments", "sugeno", "singleton", "tsukamoto", "none")
 SUGENO_METHODS = ("wtaver", "wtsum")
 SINGLETON_METHODS = ("centroid", "mom", "som", "lom", "wtaver", "wtsum")
 #: "Maximal" for mom/som/lom of singletons: h >= (1 - MAX_RTOL) max h (the engine's MAX_RTOL).
@@ -1091,6 +1107,194 @@ MAX_PROGRAM = 4096
 MAX_STACK = 64
 #: Most samples of a sampled output (as the engine's MAX_SAMPLED_RESOLUTION).
 MAX_RESOLUTION = 2_000_001
+
+
+# ---- version 3: fuzzylite's norms and hedges (fuzzytune/rulebase/norms.py, mf_kinds.HEDGES:
+# the same formulas, operation for operation, so the results agree with the engine's bits)
+
+
+def _hamacher_product(a: Any, b: Any) -> Any:
+    s = a + b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(s != 0.0, (a * b) / (s - a * b), 0.0)
+
+
+def _hamacher_sum(a: Any, b: Any) -> Any:
+    ab = a * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = np.where(ab != 1.0, (1.0 - a) * (1.0 - b) / (1.0 - ab), 0.0)
+    return np.clip(1.0 - q, 0.0, 1.0)
+
+
+def _hamacher_product_f(a: float, b: float) -> float:
+    s = a + b
+    return (a * b) / (s - a * b) if s != 0.0 else 0.0
+
+
+def _hamacher_sum_f(a: float, b: float) -> float:
+    ab = a * b
+    q = (1.0 - a) * (1.0 - b) / (1.0 - ab) if ab != 1.0 else 0.0
+    y = 1.0 - q
+    return 0.0 if y < 0.0 else (1.0 if y > 1.0 else y)
+
+
+Norm = Callable[[Any, Any], Any]
+#: and-norms (T-norms) on arrays: name -> f(a, b)
+TNORMS: dict[str, Norm] = {
+    "min": np.minimum,
+    "prod": np.multiply,
+    "bounded_difference": lambda a, b: np.maximum(0.0, a + b - 1.0),
+    "drastic_product": lambda a, b: np.where(np.maximum(a, b) == 1.0, np.minimum(a, b), 0.0),
+    "einstein_product": lambda a, b: (a * b) / (2.0 - (a + b - a * b)),
+    "hamacher_product": _hamacher_product,
+    "nilpotent_minimum": lambda a, b: np.where(a + b > 1.0, np.minimum(a, b), 0.0),
+}
+#: or-norms (S-norms) on arrays
+SNORMS: dict[str, Norm] = {
+    "max": np.maximum,
+    "probor": lambda a, b: a + b - a * b,
+    "bounded_sum": lambda a, b: np.minimum(1.0, a + b),
+    "drastic_sum": lambda a, b: np.where(np.minimum(a, b) == 0.0, np.maximum(a, b), 1.0),
+    "einstein_sum": lambda a, b: (a + b) / (1.0 + a * b),
+    "hamacher_sum": _hamacher_sum,
+    "nilpotent_maximum": lambda a, b: np.where(a + b < 1.0, np.maximum(a, b), 1.0),
+    "normalized_sum": lambda a, b: (a + b) / np.maximum(1.0, a + b),
+}
+#: the same norms on Python floats (the scalar path)
+NORMS_SCALAR: dict[str, Callable[[float, float], float]] = {
+    "min": lambda a, b: a if a <= b else b,
+    "prod": lambda a, b: a * b,
+    "bounded_difference": lambda a, b: max(0.0, a + b - 1.0),
+    "drastic_product": lambda a, b: min(a, b) if max(a, b) == 1.0 else 0.0,
+    "einstein_product": lambda a, b: (a * b) / (2.0 - (a + b - a * b)),
+    "hamacher_product": _hamacher_product_f,
+    "nilpotent_minimum": lambda a, b: min(a, b) if a + b > 1.0 else 0.0,
+    "max": lambda a, b: a if a >= b else b,
+    "probor": lambda a, b: a + b - a * b,
+    "bounded_sum": lambda a, b: min(1.0, a + b),
+    "drastic_sum": lambda a, b: max(a, b) if min(a, b) == 0.0 else 1.0,
+    "einstein_sum": lambda a, b: (a + b) / (1.0 + a * b),
+    "hamacher_sum": _hamacher_sum_f,
+    "nilpotent_maximum": lambda a, b: max(a, b) if a + b < 1.0 else 1.0,
+    "normalized_sum": lambda a, b: (a + b) / max(1.0, a + b),
+}
+#: implications of a sampled output: min, prod or another T-norm (version 3)
+ALL_IMPLICATIONS = tuple(TNORMS)
+#: aggregations of a sampled output: the four, or another S-norm (version 3)
+ALL_AGGREGATIONS = AGGREGATIONS + tuple(n for n in SNORMS if n not in AGGREGATIONS)
+#: defuzzifications of a sampled output (mom_first: fuzzylite 5/6's first-plateau mom)
+SAMPLED_DEFUZZIFICATIONS = DEFUZZIFICATIONS + ("mom_first",)
+
+
+def _hedge_extremely(y: Any) -> Any:
+    return np.where(y <= 0.5, 2.0 * y * y, 1.0 - 2.0 * (1.0 - y) * (1.0 - y))
+
+
+def _hedge_seldom(y: Any) -> Any:
+    return np.where(y <= 0.5, np.sqrt(0.5 * y), 1.0 - np.sqrt(0.5 * (1.0 - y)))
+
+
+#: fuzzylite's hedges on arrays (mf_kinds.HEDGES)
+HEDGES: dict[str, Callable[[Any], Any]] = {
+    "any": np.ones_like,
+    "extremely": _hedge_extremely,
+    "not": lambda y: 1.0 - y,
+    "seldom": _hedge_seldom,
+    "somewhat": np.sqrt,
+    "very": lambda y: y * y,
+}
+
+
+def _hedge_names(value: Any, where: str, *, allow_empty: bool) -> tuple[str, ...]:
+    _require(
+        isinstance(value, list) and (allow_empty or len(value) >= 1) and len(value) <= MAX_STACK,
+        f"{where}: expected a list of {'0' if allow_empty else '1'} to {MAX_STACK} hedge names "
+        f"({', '.join(HEDGES)}), got {value!r:.60}",
+    )
+    return tuple(_choice(h, tuple(HEDGES), f"{where}[{i}]") for i, h in enumerate(value))
+
+
+def _apply_hedges(y: np.ndarray, hedges: Sequence[str]) -> np.ndarray:
+    """An input term's hedges on its base degrees: right to left, as mf_kinds.evaluate_term
+    (the base is clipped, the hedges are not)."""
+    for name in reversed(hedges):
+        y = np.asarray(HEDGES[name](y), dtype=np.float64)
+    return y
+
+
+#: Tsukamoto outputs (version 3; fuzzytune/rulebase/tsukamoto.py): methods and term kinds
+TSUKAMOTO_METHODS = ("wtaver", "wtsum", "wtaver_fl6", "wtsum_fl6")
+TSUKAMOTO_KINDS = ("trap", "sigmoid", "s", "z", "concave", "arc")  # arc: not under _fl6
+_FL_MACHEPS = 1e-6  # fuzzylite's Op::isEq tolerance
+
+
+def _trap_direction(p: Sequence[float], lo: float, hi: float) -> int:
+    """+1 rising (fuzzylite's Ramp: c at or past the range's top), -1 falling, 0 neither."""
+    rising = p[2] >= hi and p[1] > lo
+    falling = p[1] <= lo and p[2] < hi
+    return 1 if rising else -1 if falling else 0
+
+
+def _tsukamoto_problem(kind: str, p: Sequence[float], lo: float, hi: float) -> str | None:
+    if kind == "trap" and _trap_direction(p, lo, hi) == 0:
+        return (
+            "a trap is a Tsukamoto conclusion only with one shoulder open on the range "
+            "(c >= high rising, or b <= low falling)"
+        )
+    if kind in ("s", "z") and not p[0] < p[1]:
+        return f"an {kind} term needs a < b to be monotonic"
+    return None
+
+
+def _tsukamoto_shape(kind: str, p: Sequence[float], w: np.ndarray, fl6: bool) -> np.ndarray:
+    a, b = p[0], p[1]
+    d = b - a
+    rising = kind == "s"
+    if fl6:  # fuzzylite 5/6: two candidates, the one whose degree is nearer w
+        lo_root, hi_root = np.sqrt(w * d * d / 2.0), np.sqrt(d * d * (w - 1.0) / -2.0)
+        first = a + (lo_root if rising else hi_root)
+        second = b + (hi_root if rising else lo_root)
+        near = np.abs(w - membership(kind, p, first)) < np.abs(w - membership(kind, p, second))
+        return np.where(near, first, second)
+    low = w <= 0.5
+    if rising:
+        return np.where(low, a + d * np.sqrt(w / 2.0), b - d * np.sqrt((1.0 - w) / 2.0))
+    return np.where(low, b - d * np.sqrt(w / 2.0), a + d * np.sqrt((1.0 - w) / 2.0))
+
+
+def tsukamoto_value(
+    kind: str, p: Sequence[float], w: np.ndarray, lo: float, hi: float, fl6: bool
+) -> np.ndarray:
+    """The rule values z of a monotonic term at degrees ``0 < w <= 1`` (the formulas of
+    :func:`fuzzytune.rulebase.tsukamoto.tsukamoto_value`, operation for operation)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if kind == "trap":
+            if _trap_direction(p, lo, hi) > 0:
+                return p[0] + (p[1] - p[0]) * w
+            return p[3] - (p[3] - p[2]) * w
+        if kind == "sigmoid":
+            z = p[0] + np.log(1.0 / w - 1.0) / -p[1]
+            if fl6:
+                up = p[1] >= 0
+                z = np.where(np.abs(w - 1.0) < _FL_MACHEPS, hi if up else lo, z)
+                z = np.where(np.abs(w) < _FL_MACHEPS, lo if up else hi, z)
+            return np.asarray(z, dtype=np.float64)
+        if kind in ("s", "z"):
+            return _tsukamoto_shape(kind, p, w, fl6)
+        if kind == "concave":
+            i, e = p[0], p[1]
+            at = membership(kind, p, w) if fl6 else w
+            return (i - e) / at + 2.0 * e - i
+        s, e = p[0], p[1]  # arc
+        sign = -1.0 if s < e else 1.0
+        return e + sign * abs(e - s) * np.sqrt(1.0 - w * w)
+
+
+def _needs_v3(version: int, what: str, where: str) -> None:
+    _require(
+        version >= 3,
+        f"{where}: {what} needs a version-3 rule-base artifact, this one says version {version}",
+    )
 
 
 def _geometry() -> Any:
@@ -1153,6 +1357,49 @@ def _pwl_curve(x: np.ndarray, p: Sequence[float]) -> np.ndarray:
     return np.where(x < px[0], py[0], y)
 
 
+def _concave(x: np.ndarray, p: Sequence[float]) -> np.ndarray:
+    i, e = p[0], p[1]
+    if i < e:
+        return np.where(x < e, (e - i) / (2.0 * e - i - x), 1.0)
+    if i > e:
+        return np.where(x > e, (i - e) / (i - 2.0 * e + x), 1.0)
+    return np.ones_like(x)  # pragma: no cover - refused on load (inflection != end)
+
+
+def _cosine(x: np.ndarray, p: Sequence[float]) -> np.ndarray:
+    c, w = p[0], p[1]
+    inside = (x >= c - 0.5 * w) & (x <= c + 0.5 * w)
+    return np.where(inside, 0.5 * (1.0 + np.cos(2.0 / w * np.pi * (x - c))), 0.0)
+
+
+def _semiellipse(x: np.ndarray, p: Sequence[float]) -> np.ndarray:
+    s, e = min(p[0], p[1]), max(p[0], p[1])
+    r = 0.5 * (e - s)
+    c = s + r
+    inside = (x >= s) & (x <= e)
+    return np.where(inside, np.sqrt(np.maximum(r * r - (x - c) ** 2, 0.0)) / r, 0.0)
+
+
+def _arc(x: np.ndarray, p: Sequence[float]) -> np.ndarray:
+    s, e = p[0], p[1]
+    r = e - s
+    between = ((s <= x) & (x <= e)) if s < e else ((e <= x) & (x <= s))
+    beyond = x > e if s < e else x < e
+    arc = np.sqrt(np.maximum(r * r - (x - e) ** 2, 0.0)) / abs(r)
+    return np.where(between, arc, np.where(beyond, 1.0, 0.0))
+
+
+#: fuzzylite's term classes, the formulas of fuzzytune.rulebase.mf_kinds (version 3)
+_FUZZYLITE_KINDS: dict[str, Callable[[np.ndarray, Sequence[float]], np.ndarray]] = {
+    "concave": _concave,
+    "cosine": _cosine,
+    "spike": lambda x, p: np.exp(-np.abs(10.0 / p[1] * (x - p[0]))),
+    "semiellipse": _semiellipse,
+    "binary": lambda x, p: np.where(x >= p[0] if p[1] > 0 else x <= p[0], 1.0, 0.0),
+    "arc": _arc,
+}
+
+
 def membership(kind: str, p: Sequence[float], x: np.ndarray) -> np.ndarray:
     """Membership degrees of an input term (``MF_PARAMS`` order), the rule-file formulas."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
@@ -1192,6 +1439,8 @@ def membership(kind: str, p: Sequence[float], x: np.ndarray) -> np.ndarray:
             y = np.minimum(_s_curve(x, p[0], p[1]), 1.0 - _s_curve(x, p[2], p[3]))
         elif kind == "pwl":
             y = _pwl_curve(x, p)
+        elif kind in _FUZZYLITE_KINDS:
+            y = _FUZZYLITE_KINDS[kind](x, p)
         else:  # pragma: no cover - kinds are validated on load
             raise EngineError(f"unknown membership kind {kind!r}")
     return np.clip(y, 0.0, 1.0)
@@ -1263,6 +1512,13 @@ def _check_params(kind: str, p: list[float], where: str) -> None:
         nonzero(1, 3)
     elif kind in ("s", "z"):
         ordered(0, 1)
+    elif kind in ("concave", "semiellipse", "arc"):
+        a, b = MF_PARAMS[kind]
+        _require(p[0] != p[1], f"{where}: {kind} needs {a} != {b}, got {p[0]!r} for both")
+    elif kind in ("cosine", "spike"):
+        positive(1)
+    elif kind == "binary":
+        _require(p[1] in (-1.0, 1.0), f"{where}: binary needs direction +1 or -1, got {p[1]!r}")
     elif kind == "pwl":
         xs, ys = p[0::2], p[1::2]
         for i in range(1, len(xs)):
@@ -1339,8 +1595,16 @@ class _Program:
             self.ops.append((name, arg))
         _require(depth == 1, f"{where}: leaves {depth} values on the stack, expected 1")
 
-    def scalar(self, m: list[float], prod: bool, probor: bool) -> float:
-        """The program on one point's memberships (the same operations on floats)."""
+    def scalar(
+        self,
+        m: list[float],
+        prod: bool,
+        probor: bool,
+        and_norm: Callable[[float, float], float] | None = None,
+        or_norm: Callable[[float, float], float] | None = None,
+    ) -> float:
+        """The program on one point's memberships (the same operations on floats); a norm
+        other than min/prod (max/probor) is folded left to right."""
         stack: list[float] = []
         for name, arg in self.ops:
             if name == "is":
@@ -1351,15 +1615,25 @@ class _Program:
                 items = stack[len(stack) - arg :]
                 del stack[len(stack) - arg :]
                 out = items[0]
+                other = and_norm if name == "and" else or_norm
                 for v in items[1:]:
-                    if name == "and":
+                    if other is not None:
+                        out = other(out, v)
+                    elif name == "and":
                         out = out * v if prod else min(out, v)
                     else:
                         out = out + v - out * v if probor else max(out, v)
                 stack.append(out)
         return stack[0]
 
-    def __call__(self, m: np.ndarray, prod: bool, probor: bool) -> np.ndarray:
+    def __call__(
+        self,
+        m: np.ndarray,
+        prod: bool,
+        probor: bool,
+        and_norm: Norm | None = None,
+        or_norm: Norm | None = None,
+    ) -> np.ndarray:
         stack: list[np.ndarray] = []
         for name, arg in self.ops:
             if name == "is":
@@ -1370,8 +1644,11 @@ class _Program:
                 items = stack[len(stack) - arg :]
                 del stack[len(stack) - arg :]
                 out = items[0]
+                other = and_norm if name == "and" else or_norm
                 for v in items[1:]:
-                    if name == "and":
+                    if other is not None:
+                        out = other(out, v)
+                    elif name == "and":
                         out = out * v if prod else np.minimum(out, v)
                     else:
                         out = out + v - out * v if probor else np.maximum(out, v)
@@ -1382,9 +1659,13 @@ class _Program:
 class _RuleOutput:
     """One validated output of a rule-base artifact."""
 
-    def __init__(self, spec: Any, n_rules: int, n_inputs: int, where: str) -> None:
+    def __init__(
+        self, spec: Any, n_rules: int, n_inputs: int, where: str, *, version: int = 3
+    ) -> None:
         _require(isinstance(spec, dict), f"{where}: expected an object")
         self.mode = _choice(spec.get("mode"), OUTPUT_MODES, f"{where}.mode")
+        if self.mode == "tsukamoto":
+            _needs_v3(version, "mode 'tsukamoto'", f"{where}.mode")
         common = ("name", "unit", "range", "default", "mode")
         per_mode = {
             "pieces": ("implication", "aggregation", "defuzzification", "terms"),
@@ -1399,9 +1680,10 @@ class _RuleOutput:
             "moments": ("sets",),
             "sugeno": ("defuzzification", "terms"),
             "singleton": ("aggregation", "defuzzification", "terms"),
+            "tsukamoto": ("defuzzification", "terms"),
             "none": (),
         }[self.mode]
-        _keys(spec, common + per_mode, (), where)
+        _keys(spec, common + per_mode, ("hedges",) if self.mode != "none" else (), where)
         self.name = _name(spec["name"], f"{where}.name")
         self.unit = spec["unit"]
         _require(isinstance(self.unit, str), f"{where}.unit: expected a string")
@@ -1409,12 +1691,32 @@ class _RuleOutput:
         default = spec["default"]
         self.default = None if default is None else _number(default, f"{where}.default")
         if self.mode in ("pieces", "sampled"):
-            self.implication = _choice(spec["implication"], IMPLICATIONS, f"{where}.implication")
-            self.aggregation = _choice(spec["aggregation"], AGGREGATIONS, f"{where}.aggregation")
-            self.defuzzification = _choice(
-                spec["defuzzification"], DEFUZZIFICATIONS, f"{where}.defuzzification"
+            sampled = self.mode == "sampled"  # version 3: any norm, mom_first (sampled only)
+            self.implication = _choice(
+                spec["implication"],
+                ALL_IMPLICATIONS if sampled else IMPLICATIONS,
+                f"{where}.implication",
             )
+            self.aggregation = _choice(
+                spec["aggregation"],
+                ALL_AGGREGATIONS if sampled else AGGREGATIONS,
+                f"{where}.aggregation",
+            )
+            self.defuzzification = _choice(
+                spec["defuzzification"],
+                SAMPLED_DEFUZZIFICATIONS if sampled else DEFUZZIFICATIONS,
+                f"{where}.defuzzification",
+            )
+            for key, value, old in (
+                ("implication", self.implication, IMPLICATIONS),
+                ("aggregation", self.aggregation, AGGREGATIONS),
+                ("defuzzification", self.defuzzification, DEFUZZIFICATIONS),
+            ):
+                if value not in old:
+                    _needs_v3(version, f"{key} {value!r}", f"{where}.{key}")
         self.rules: list[np.ndarray] = []
+        if self.mode == "tsukamoto":
+            self._tsukamoto_terms(spec, n_rules, where)
         if self.mode in ("sugeno", "singleton"):
             if self.mode == "singleton":
                 self.aggregation = _choice(
@@ -1529,6 +1831,50 @@ class _RuleOutput:
         self.pair_rules = (
             np.concatenate(self.rules) if self.rules else np.zeros(0, dtype=np.intp)
         ).astype(np.intp)
+        #: per pair (pair_rules order): fuzzylite's conclusion hedges, in the order they act
+        self.hedges: list[tuple[str, ...]] = []
+        if "hedges" in spec:
+            _needs_v3(version, "conclusion hedges", f"{where}.hedges")
+            raw = spec["hedges"]
+            n_pairs = len(self.pair_rules)
+            _require(
+                isinstance(raw, list) and len(raw) == n_pairs,
+                f"{where}.hedges: expected a list of {n_pairs} hedge lists (one per rule entry "
+                f"of the output, in order), got {raw!r:.60}",
+            )
+            self.hedges = [
+                _hedge_names(h, f"{where}.hedges[{p}]", allow_empty=True) for p, h in enumerate(raw)
+            ]
+
+    def _tsukamoto_terms(self, spec: Any, n_rules: int, where: str) -> None:
+        """A Tsukamoto output: each term's kind and parameters (monotonic on the range)."""
+        self.defuzzification = _choice(
+            spec["defuzzification"], TSUKAMOTO_METHODS, f"{where}.defuzzification"
+        )
+        self.fl6 = self.defuzzification.endswith("_fl6")
+        terms = spec["terms"]
+        _require(
+            isinstance(terms, list) and len(terms) >= 1, f"{where}.terms: expected a non-empty list"
+        )
+        self.tsukamoto: list[tuple[str, list[float]]] = []
+        kinds = TSUKAMOTO_KINDS if not self.fl6 else TSUKAMOTO_KINDS[:-1]
+        for t, term in enumerate(terms):
+            w = f"{where}.terms[{t}]"
+            _keys(term, ("kind", "params", "rules"), (), w)
+            kind = _choice(term["kind"], kinds, f"{w}.kind")
+            params = term["params"]
+            n_par = len(MF_PARAMS[kind])
+            _require(
+                isinstance(params, list) and len(params) == n_par,
+                f"{w}.params: {kind} expects {n_par} numbers ({', '.join(MF_PARAMS[kind])}), "
+                f"got {params!r:.60}",
+            )
+            values = [_number(v, f"{w}.params[{i}]") for i, v in enumerate(params)]
+            _check_params(kind, values, f"{w}.params")
+            problem = _tsukamoto_problem(kind, values, self.lo, self.hi)
+            _require(problem is None, f"{w}: {problem}")
+            self.tsukamoto.append((kind, values))
+            self.rules.append(self._rule_list(term["rules"], n_rules, f"{w}.rules"))
 
     @staticmethod
     def _rule_list(value: Any, n_rules: int, where: str) -> np.ndarray:
@@ -1542,7 +1888,8 @@ class _RuleOutput:
 class _RuleContent:
     """The validated fields of a rule-base artifact's ``content`` (version 2)."""
 
-    def __init__(self, content: Any, where: str) -> None:
+    def __init__(self, content: Any, where: str, *, version: int = RULEBASE_VERSION) -> None:
+        self.version = version
         required = (
             "evaluator",
             "name",
@@ -1574,6 +1921,8 @@ class _RuleContent:
         self.input_units: list[str] = []
         self.input_ranges: list[tuple[float, float]] = []
         self.columns: list[tuple[int, str, list[float]]] = []  # (input, kind, params)
+        #: per column: fuzzylite hedges over the term (version 3; applied right to left)
+        self.column_hedges: list[tuple[str, ...]] = []
         for a, spec in enumerate(inputs):
             w = f"{where}.inputs[{a}]"
             _keys(spec, ("name", "unit", "range", "terms"), (), w)
@@ -1585,9 +1934,16 @@ class _RuleContent:
             _require(isinstance(terms, list), f"{w}.terms: expected a list")
             for t, term in enumerate(terms):
                 wt = f"{w}.terms[{t}]"
-                _keys(term, ("name", "kind", "params"), (), wt)
+                _keys(term, ("name", "kind", "params"), ("hedges",), wt)
                 _name(term["name"], f"{wt}.name")
                 kind = _choice(term["kind"], tuple(MF_PARAMS), f"{wt}.kind")
+                if kind not in MF_KINDS_V2:
+                    _needs_v3(version, f"kind {kind!r}", f"{wt}.kind")
+                hedges: tuple[str, ...] = ()
+                if "hedges" in term:
+                    _needs_v3(version, "a hedged term", f"{wt}.hedges")
+                    hedges = _hedge_names(term["hedges"], f"{wt}.hedges", allow_empty=False)
+                self.column_hedges.append(hedges)
                 params = term["params"]
                 if kind == "pwl":
                     _require(
@@ -1605,8 +1961,18 @@ class _RuleContent:
                 values = [_number(v, f"{wt}.params[{i}]") for i, v in enumerate(params)]
                 _check_params(kind, values, f"{wt}.params")
                 self.columns.append((a, kind, values))
-        self.and_prod = _choice(content["and"], AND_METHODS, f"{where}.and") == "prod"
-        self.or_probor = _choice(content["or"], OR_METHODS, f"{where}.or") == "probor"
+        and_ = _choice(content["and"], tuple(TNORMS), f"{where}.and")
+        or_ = _choice(content["or"], tuple(SNORMS), f"{where}.or")
+        self.and_prod = and_ == "prod"
+        self.or_probor = or_ == "probor"
+        #: fuzzylite's other norms (version 3): arrays and floats; None for the four
+        self.and_norm = None if and_ in AND_METHODS else TNORMS[and_]
+        self.or_norm = None if or_ in OR_METHODS else SNORMS[or_]
+        self.and_norm_f = None if and_ in AND_METHODS else NORMS_SCALAR[and_]
+        self.or_norm_f = None if or_ in OR_METHODS else NORMS_SCALAR[or_]
+        if self.and_norm is not None or self.or_norm is not None:
+            _needs_v3(version, f"and {and_!r} / or {or_!r}", f"{where}.and")
+        self.hedged_columns = any(self.column_hedges)
         rules = content["rules"]
         _require(
             isinstance(rules, list) and 1 <= len(rules) <= MAX_RULES,
@@ -1628,7 +1994,7 @@ class _RuleContent:
             f"{where}.outputs: expected a non-empty list of output objects",
         )
         self.outputs = [
-            _RuleOutput(spec, len(rules), len(inputs), f"{where}.outputs[{j}]")
+            _RuleOutput(spec, len(rules), len(inputs), f"{where}.outputs[{j}]", version=version)
             for j, spec in enumerate(outputs)
         ]
         self.output_names = [o.name for o in self.outputs]
@@ -1765,6 +2131,7 @@ class RuleBaseController(FrozenController):
         counts = self._counts
         columns = self._rules.columns
         scalar_mf = _membership_scalar
+        hedged = self._rules.hedged_columns
 
         def point(x: Sequence[float]) -> tuple[float, ...]:
             if not hasattr(x, "__len__") or len(x) != k:
@@ -1786,6 +2153,8 @@ class RuleBaseController(FrozenController):
                     counts[a] += 1
                 row.append(v)
             m = np.array([[scalar_mf(kind, params, row[a]) for a, kind, params in columns]])
+            if hedged:
+                m = self._hedge_columns(m)
             y = self._from_memberships(m.reshape(1, len(columns)), np.array([row]))
             return tuple(float(v) for v in y[0])
 
@@ -1798,19 +2167,31 @@ class RuleBaseController(FrozenController):
         m = np.empty((n, len(rc.columns)))
         for c, (a, kind, params) in enumerate(rc.columns):
             m[:, c] = membership(kind, params, arr[:, a])
+        if rc.hedged_columns:
+            m = self._hedge_columns(m)
         return self._from_memberships(m, arr)
+
+    def _hedge_columns(self, m: np.ndarray) -> np.ndarray:
+        """Hedged input terms: their hedges on the base term's degrees (version 3)."""
+        for c, hedges in enumerate(self._rules.column_hedges):
+            if hedges:
+                m[:, c] = _apply_hedges(m[:, c], hedges)
+        return m
 
     def _from_memberships(self, m: np.ndarray, arr: np.ndarray) -> np.ndarray:
         rc = self._rules
         n = arr.shape[0]
         if n == 1:  # one point: the programs on Python floats (numpy's per-call cost dominates)
             row = m[0].tolist()
-            values = [prog.scalar(row, rc.and_prod, rc.or_probor) for prog in rc.programs]
+            values = [
+                prog.scalar(row, rc.and_prod, rc.or_probor, rc.and_norm_f, rc.or_norm_f)
+                for prog in rc.programs
+            ]
             firing = np.array([values]) * rc.weights
         else:
             firing = np.empty((n, len(rc.programs)))
             for r, prog in enumerate(rc.programs):
-                firing[:, r] = prog(m, rc.and_prod, rc.or_probor)
+                firing[:, r] = prog(m, rc.and_prod, rc.or_probor, rc.and_norm, rc.or_norm)
             firing *= rc.weights
         y = np.empty((n, len(rc.outputs)))
         for j, out in enumerate(rc.outputs):
@@ -1834,8 +2215,19 @@ class RuleBaseController(FrozenController):
         if out.mode == "none":
             return value
         h = np.ascontiguousarray(firing[:, out.pair_rules])
+        if out.hedges:  # fuzzylite's conclusion hedges, where the rule fired (version 3)
+            for p, acting in enumerate(out.hedges):
+                if acting:
+                    w = h[:, p]
+                    fired = w > 0
+                    v = w[fired]
+                    for name in acting:
+                        v = np.clip(HEDGES[name](v), 0.0, 1.0)
+                    w[fired] = v
         if out.mode in ("sugeno", "singleton"):
             return self._weighted(out, h, arr)
+        if out.mode == "tsukamoto":
+            return self._tsukamoto(out, h)
         if out.mode == "pieces":
             kern = self._kernel
             kern.defuzzify_grouped(
@@ -1937,10 +2329,34 @@ class RuleBaseController(FrozenController):
         return value
 
     @staticmethod
+    def _tsukamoto(out: _RuleOutput, h: np.ndarray) -> np.ndarray:
+        """Tsukamoto: each rule's value where its term takes its degree, weighed (version 3)."""
+        n = h.shape[0]
+        total = h.sum(axis=1)
+        weighted = np.zeros(n)
+        p = 0
+        for (kind, params), rules in zip(out.tsukamoto, out.rules):
+            for _ in range(len(rules)):
+                w = h[:, p]
+                p += 1
+                fired = w > 0
+                if fired.any():
+                    z = tsukamoto_value(kind, params, w[fired], out.lo, out.hi, out.fl6)
+                    weighted[fired] += w[fired] * z
+        empty = ~(total > 0)
+        if out.defuzzification.startswith("wtsum"):
+            value = weighted
+        else:
+            value = weighted / np.where(empty, 1.0, total)
+        return np.where(empty, np.nan, value)
+
+    @staticmethod
     def _sampled_aggregate(out: _RuleOutput, sets: np.ndarray) -> np.ndarray:
         """The aggregate on the universe (as the engine's sampled mode), ``(n, resolution)``."""
         n = sets.shape[0]
         agg = out.aggregation
+        if out.implication not in IMPLICATIONS or agg not in AGGREGATIONS:
+            return RuleBaseController._norms_aggregate(out, sets)
         acc: np.ndarray | None = np.zeros((n, out.resolution)) if agg in ("sum", "probor") else None
         for s in range(sets.shape[1]):
             col = out.mu[None, s, :]
@@ -1961,6 +2377,34 @@ class RuleBaseController(FrozenController):
                 np.minimum(acc, imp, out=acc)
         assert acc is not None
         return -np.expm1(acc) if agg == "probor" else acc
+
+    @staticmethod
+    def _norms_aggregate(out: _RuleOutput, sets: np.ndarray) -> np.ndarray:
+        """fuzzylite's reading (the engine's ``SampledSet._aggregate_norms``): each implied set
+        ``T(h, mu(u))`` clipped to [0, 1], folded ``S(...S(S(0, I_1), I_2)...)`` in order."""
+        n, r = sets.shape[0], out.resolution
+        imp_norm = TNORMS[out.implication] if out.implication not in IMPLICATIONS else None
+        agg_norm = SNORMS[out.aggregation] if out.aggregation not in AGGREGATIONS else None
+        acc = np.zeros((n, r))
+        for s in range(sets.shape[1]):
+            col, hs = out.mu[None, s, :], sets[:, s : s + 1]
+            if imp_norm is not None:
+                imp = np.clip(imp_norm(np.broadcast_to(hs, (n, r)), col), 0.0, 1.0)
+            elif out.implication == "prod":
+                imp = col * hs
+            else:
+                imp = np.minimum(col, hs)
+            if agg_norm is not None:
+                acc = agg_norm(acc, imp)
+            elif out.aggregation == "sum":
+                acc = acc + imp
+            elif out.aggregation == "probor":
+                acc = acc + imp - acc * imp
+            elif out.aggregation == "max":
+                acc = np.maximum(acc, imp)
+            else:
+                acc = imp.copy() if s == 0 else np.minimum(acc, imp)
+        return acc
 
     def _verify_rule_golden(self, content: _RuleContent) -> None:
         """Refuse unless every path reproduces the golden outputs (and they the engine's)."""
@@ -2042,8 +2486,8 @@ def from_document(doc: Any, *, source: str = "<document>") -> FrozenController:
             f"{source}: content SHA-256 mismatch (stored {stored[:12]}…, computed "
             f"{computed[:12]}…): the file was modified or corrupted; refusing to load"
         )
-    if version == RULEBASE_VERSION:
-        rules = _RuleContent(doc["content"], f"{source}: content")
+    if version in RULEBASE_VERSIONS:
+        rules = _RuleContent(doc["content"], f"{source}: content", version=version)
         rctrl = RuleBaseController(rules, source=source, sha256=computed, version=version)
         rctrl._verify_rule_golden(rules)
         return rctrl

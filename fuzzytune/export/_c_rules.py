@@ -9,7 +9,7 @@ the evaluation is therefore not reentrant (one caller at a time).
 
 from __future__ import annotations
 
-__all__ = ["RUNTIME", "sections"]
+__all__ = ["RUNTIME", "EXTRAS", "sections"]
 
 RUNTIME = r"""
 /* ---- input membership functions (docs/rulefile.md formulas) ------------------------------ */
@@ -141,9 +141,42 @@ static double @P@mf(int kind, const double *p, long np, double x)
         z2 = 1.0 - @P@s_curve(x, p[2], p[3]);
         y = z1 < z2 ? z1 : z2;
         break;
-    default: /* 11: pwl */
+    case 11: /* pwl */
         y = @P@pwl(p, np / 2, x);
         break;
+    case 12: /* concave (fuzzylite): 0.5 at the inflection, 1 from the end on */
+        if (p[0] < p[1]) {
+            y = x < p[1] ? (p[1] - p[0]) / (2.0 * p[1] - p[0] - x) : 1.0;
+        } else {
+            y = x > p[1] ? (p[0] - p[1]) / (p[0] - 2.0 * p[1] + x) : 1.0;
+        }
+        break;
+    case 13: /* cosine (fuzzylite) */
+        y = (x >= p[0] - 0.5 * p[1] && x <= p[0] + 0.5 * p[1])
+                ? 0.5 * (1.0 + cos(2.0 / p[1] * @P@PI * (x - p[0])))
+                : 0.0;
+        break;
+    case 14: /* spike (fuzzylite) */
+        y = exp(-fabs(10.0 / p[1] * (x - p[0])));
+        break;
+    case 15: { /* semiellipse (fuzzylite) */
+        double s = p[0] < p[1] ? p[0] : p[1], e = p[0] < p[1] ? p[1] : p[0];
+        double r = 0.5 * (e - s), c = s + r, q;
+        q = r * r - (x - c) * (x - c);
+        y = (x >= s && x <= e) ? sqrt(q > 0.0 ? q : 0.0) / r : 0.0;
+        break;
+    }
+    case 16: /* binary (fuzzylite): direction +1 or -1 */
+        y = (p[1] > 0.0 ? x >= p[0] : x <= p[0]) ? 1.0 : 0.0;
+        break;
+    default: { /* 17: arc (fuzzylite): a quarter circle from 0 at start to 1 at end */
+        double s = p[0], e = p[1], r = e - s, q = r * r - (x - e) * (x - e), arc;
+        int between = s < e ? (s <= x && x <= e) : (e <= x && x <= s);
+        int beyond = s < e ? x > e : x < e;
+        arc = sqrt(q > 0.0 ? q : 0.0) / fabs(r);
+        y = between ? arc : (beyond ? 1.0 : 0.0);
+        break;
+    }
     }
     if (y != y) {
         y = 0.0;
@@ -382,6 +415,11 @@ static double @P@defuzz_samples(int method, const double *u, const double *y, lo
         }
         if (method == 4) {
             return u[last];
+        }
+        if (method == 5) { /* mom_first: the middle of the first run of maximal samples */
+            for (j = first + 1; j < r && y[j] >= thr; ++j) {
+            }
+            return 0.5 * (u[first] + u[j - 1]);
         }
         return sum / (double)count;
     }
@@ -1082,3 +1120,126 @@ def sections() -> tuple[str, str, str, str]:
     pieces, kernel = rest.split("/*@@KERNEL@@*/")
     samples_at = pieces.index("/* the engine's sampled reading")
     return head, pieces[:samples_at], pieces[samples_at:], kernel
+
+
+#: Version-3 helpers, each emitted only when an artifact uses it (an unused static function
+#: would not compile under ``-Werror``): fuzzylite's hedges, its norms, Tsukamoto values.
+#: The formulas are those of fuzzytune/frozen.py (and so of the engine), operation for
+#: operation; none keeps state.
+EXTRAS = {
+    "hedge": r"""
+/* fuzzylite's hedges (code: 0 any, 1 extremely, 2 not, 3 seldom, 4 somewhat, 5 very) */
+static double @P@hedge(int code, double y)
+{
+    switch (code) {
+    case 0:
+        return 1.0;
+    case 1:
+        return y <= 0.5 ? 2.0 * y * y : 1.0 - 2.0 * (1.0 - y) * (1.0 - y);
+    case 2:
+        return 1.0 - y;
+    case 3:
+        return y <= 0.5 ? sqrt(0.5 * y) : 1.0 - sqrt(0.5 * (1.0 - y));
+    case 4:
+        return sqrt(y);
+    default:
+        return y * y;
+    }
+}
+""",
+    "norm": r"""
+/* fuzzylite's t-norms (0-6) and s-norms (7-14), fuzzytune/rulebase/norms.py */
+static double @P@norm(int code, double a, double b)
+{
+    double s, q;
+    switch (code) {
+    case 0: /* min */
+        return b < a ? b : a;
+    case 1: /* prod */
+        return a * b;
+    case 2: /* bounded_difference */
+        s = a + b - 1.0;
+        return s > 0.0 ? s : 0.0;
+    case 3: /* drastic_product */
+        return (a > b ? a : b) == 1.0 ? (b < a ? b : a) : 0.0;
+    case 4: /* einstein_product */
+        return (a * b) / (2.0 - (a + b - a * b));
+    case 5: /* hamacher_product */
+        s = a + b;
+        return s != 0.0 ? (a * b) / (s - a * b) : 0.0;
+    case 6: /* nilpotent_minimum */
+        return a + b > 1.0 ? (b < a ? b : a) : 0.0;
+    case 7: /* max */
+        return b > a ? b : a;
+    case 8: /* probor */
+        return a + b - a * b;
+    case 9: /* bounded_sum */
+        s = a + b;
+        return s < 1.0 ? s : 1.0;
+    case 10: /* drastic_sum */
+        return (b < a ? b : a) == 0.0 ? (b > a ? b : a) : 1.0;
+    case 11: /* einstein_sum */
+        return (a + b) / (1.0 + a * b);
+    case 12: /* hamacher_sum, 1 - (1 - a)(1 - b) / (1 - ab), clipped */
+        s = a * b;
+        q = s != 1.0 ? (1.0 - a) * (1.0 - b) / (1.0 - s) : 0.0;
+        q = 1.0 - q;
+        return q < 0.0 ? 0.0 : (q > 1.0 ? 1.0 : q);
+    case 13: /* nilpotent_maximum */
+        return a + b < 1.0 ? (b > a ? b : a) : 1.0;
+    default: /* 14: normalized_sum */
+        s = a + b;
+        return s / (1.0 > s ? 1.0 : s);
+    }
+}
+""",
+    "tsukamoto": r"""
+/* Tsukamoto: the point where a monotonic term (trap 2, sigmoid 5, s 8, z 9, concave 12,
+   arc 17) takes the degree 0 < w <= 1; fl6: fuzzylite 5/6's formulas */
+static double @P@tsukamoto(int kind, const double *p, double w, double lo, double hi, int fl6)
+{
+    double z, d, first, second, lo_root, hi_root;
+    int up;
+    switch (kind) {
+    case 2:
+        if (p[2] >= hi && p[1] > lo) {
+            return p[0] + (p[1] - p[0]) * w;
+        }
+        return p[3] - (p[3] - p[2]) * w;
+    case 5:
+        z = p[0] + log(1.0 / w - 1.0) / -p[1];
+        if (fl6) {
+            up = p[1] >= 0.0;
+            if (fabs(w - 1.0) < 1e-6) {
+                z = up ? hi : lo;
+            }
+            if (fabs(w) < 1e-6) {
+                z = up ? lo : hi;
+            }
+        }
+        return z;
+    case 8:
+    case 9:
+        d = p[1] - p[0];
+        if (fl6) {
+            lo_root = sqrt(w * d * d / 2.0);
+            hi_root = sqrt(d * d * (w - 1.0) / -2.0);
+            first = p[0] + (kind == 8 ? lo_root : hi_root);
+            second = p[1] + (kind == 8 ? hi_root : lo_root);
+            return fabs(w - @P@mf(kind, p, 2, first)) < fabs(w - @P@mf(kind, p, 2, second))
+                       ? first
+                       : second;
+        }
+        if (kind == 8) {
+            return w <= 0.5 ? p[0] + d * sqrt(w / 2.0) : p[1] - d * sqrt((1.0 - w) / 2.0);
+        }
+        return w <= 0.5 ? p[1] - d * sqrt(w / 2.0) : p[0] + d * sqrt((1.0 - w) / 2.0);
+    case 12:
+        z = fl6 ? @P@mf(12, p, 2, w) : w;
+        return (p[0] - p[1]) / z + 2.0 * p[1] - p[0];
+    default: /* 17: arc */
+        return p[1] + (p[0] < p[1] ? -1.0 : 1.0) * fabs(p[1] - p[0]) * sqrt(1.0 - w * w);
+    }
+}
+""",
+}

@@ -376,10 +376,47 @@ _KIND_CODES = {
     "z": 9,
     "pi": 10,
     "pwl": 11,
+    "concave": 12,
+    "cosine": 13,
+    "spike": 14,
+    "semiellipse": 15,
+    "binary": 16,
+    "arc": 17,
 }
 _OP_CODES = {"is": 0, "not": 1, "and": 2, "or": 3}
 _AGG = {"max": 0, "min": 1, "sum": 2, "probor": 3}
-_DEFUZZ = {"centroid": 0, "bisector": 1, "mom": 2, "som": 3, "lom": 4}
+_DEFUZZ = {"centroid": 0, "bisector": 1, "mom": 2, "som": 3, "lom": 4, "mom_first": 5}
+#: ``NAME_hedge`` and ``NAME_norm`` codes (``_c_rules.EXTRAS``)
+_HEDGE_CODES = {"any": 0, "extremely": 1, "not": 2, "seldom": 3, "somewhat": 4, "very": 5}
+_NORM_CODES = {
+    name: i
+    for i, name in enumerate(
+        (*runtime.TNORMS, *runtime.SNORMS)  # min, prod, ... (0-6), max, probor, ... (7-14)
+    )
+}
+
+
+def _hedge_table(o: str, hedges: list[tuple[str, ...]]) -> str:
+    """``o`` + ``hedge_start``/``hedge_code``: each entry's hedge codes in the order they act."""
+    codes = [_HEDGE_CODES[h] for hs in hedges for h in hs]
+    starts = np.cumsum([0] + [len(hs) for hs in hedges]).tolist()
+    return (
+        f"static const long {o}hedge_start[{len(starts)}] = {_longs(starts)};\n"
+        f"static const int {o}hedge_code[{max(len(codes), 1)}] = {_longs(codes)};\n"
+    )
+
+
+def _pair_hedged(o: str, q: str, value: str, P: str) -> str:
+    """C statements: ``w`` = ``value``, with the conclusion hedges of entry ``q`` where it fired
+    (each clipped to [0, 1], as ``Output.pair_strengths``)."""
+    return (
+        f"double w = {value};\n"
+        f"            if (w > 0.0) {{\n"
+        f"                long e;\n"
+        f"                for (e = {o}hedge_start[{q}]; e < {o}hedge_start[{q} + 1]; ++e) {{\n"
+        f"                    w = {P}clamp01({P}hedge({o}hedge_code[e], w));\n"
+        f"                }}\n            }}\n"
+    )
 
 
 def _longs(values: list[int]) -> str:
@@ -433,6 +470,14 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
         f"static const long {P}term_par_start[{n_col + 1}] = {_longs(par_start)};\n"
         f"static const double {P}term_par[{len(flat)}] = {_array(np.array(flat))};\n"
     )
+    extras: set[str] = set()
+    if rc.hedged_columns:  # hedged input terms: codes in the order they act (right to left)
+        extras |= {"hedge", "colhedge"}
+        parts.append(
+            _hedge_table(f"{P}col_", [tuple(reversed(h)) for h in rc.column_hedges])
+        )
+    if rc.and_norm is not None or rc.or_norm is not None:
+        extras.add("norm")
     ops: list[int] = []
     args: list[int] = []
     starts = [0]
@@ -466,14 +511,30 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
             continue
         pairs = [int(r) for r in out.pair_rules]
         parts.append(f"static const long {o}pairs[{len(pairs)}] = {_longs(pairs)};\n")
-        if out.mode not in ("sugeno", "singleton"):
+        hedged = any(out.hedges)
+        if hedged:  # fuzzylite's conclusion hedges, per entry (version 3)
+            extras.add("hedge")
+            parts.append(_hedge_table(o, out.hedges))
+        if out.mode not in ("sugeno", "singleton", "tsukamoto"):
             parts.append(f"static double {o}h[{len(pairs)}];\n")
-        gather = (
-            f"    long s;\n    for (s = 0; s < {len(pairs)}; ++s) {{\n"
-            f"        {o}h[s] = f[{o}pairs[s]];\n    }}\n"
-        )
+        if hedged:
+            gather = (
+                f"    long s;\n    for (s = 0; s < {len(pairs)}; ++s) {{\n"
+                f"        {_pair_hedged(o, 's', f'f[{o}pairs[s]]', P)}"
+                f"        {o}h[s] = w;\n    }}\n"
+            )
+        else:
+            gather = (
+                f"    long s;\n    for (s = 0; s < {len(pairs)}; ++s) {{\n"
+                f"        {o}h[s] = f[{o}pairs[s]];\n    }}\n"
+            )
         if out.mode in ("sugeno", "singleton"):
-            parts.append(_weighted_c(o, out, k_inputs=ctrl.n_inputs))
+            parts.append(_weighted_c(o, out, k_inputs=ctrl.n_inputs, P=P if hedged else ""))
+            calls.append(f"{o}eval")
+            continue
+        if out.mode == "tsukamoto":
+            extras.add("tsukamoto")
+            parts.append(_tsukamoto_c(o, out, P=P, hedged=hedged))
             calls.append(f"{o}eval")
             continue
         if out.mode == "pieces":
@@ -543,7 +604,24 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
             else (f"({o}mu[s * {r} + i] < {o}H[s] ? {o}mu[s * {r} + i] : {o}H[s])")
         )
         agg = out.aggregation
-        if agg == "sum":
+        norms = out.implication not in runtime.IMPLICATIONS or agg not in runtime.AGGREGATIONS
+        if norms:
+            # fuzzylite's reading (SampledSet._aggregate_norms): T(h, mu) clipped, then the
+            # S fold from 0 in set order (plain probor: a + b - ab, no log1p)
+            extras.add("norm")
+            m_i = f"{o}mu[s * {r} + i]"
+            if out.implication not in runtime.IMPLICATIONS:
+                imp = (
+                    f"{P}clamp01({P}norm({_NORM_CODES[out.implication]}, {o}H[s], {m_i}))"
+                )
+            init, final = "0.0", "acc"
+            acc_step = {
+                "sum": "acc = acc + v;",
+                "probor": "acc = acc + v - acc * v;",
+                "max": "acc = v > acc ? v : acc;",
+                "min": "acc = s == 0 ? v : (v < acc ? v : acc);",
+            }.get(agg, f"acc = {P}norm({_NORM_CODES[agg]}, acc, v);")
+        elif agg == "sum":
             init, acc_step, final = "0.0", "acc += v;", "acc"
         elif agg == "probor":
             init, acc_step, final = "0.0", "acc += log1p(-v);", "-expm1(acc)"
@@ -565,16 +643,47 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
             f"{o}cum);\n}}\n"
         )
         calls.append(f"{o}eval")
-    modes = {o.mode for o in rc.outputs}
+    modes = {o.mode for o in rc.outputs} | extras
     return "\n".join(parts), calls, depth_max, modes
 
 
-def _weighted_c(o: str, out: Any, *, k_inputs: int) -> str:
+def _tsukamoto_c(o: str, out: Any, *, P: str, hedged: bool) -> str:
+    """A Tsukamoto output in C: sum over the fired entries of w z(w), / sum w (wtaver)."""
+    kinds = [_KIND_CODES[kind] for kind, _ in out.tsukamoto]
+    flat = [float(v) for _, params in out.tsukamoto for v in params]
+    par_start = np.cumsum([0] + [len(p) for _, p in out.tsukamoto]).tolist()
+    starts = np.cumsum([0] + [len(r) for r in out.rules]).tolist()
+    n_t = len(out.rules)
+    weight = _pair_hedged(o, "q", f"f[{o}pairs[q]]", P) if hedged else "double w = f[{o}pairs[q]];\n"
+    weight = weight.replace("{o}", o)
+    result = "weighted" if out.defuzzification.startswith("wtsum") else "weighted / total"
+    return (
+        f"static const int {o}kind[{n_t}] = {_longs(kinds)};\n"
+        f"static const long {o}par_start[{n_t + 1}] = {_longs(par_start)};\n"
+        f"static const double {o}par[{len(flat)}] = {_array(np.array(flat))};\n"
+        f"static const long {o}term_start[{n_t + 1}] = {_longs(starts)};\n"
+        f"static double {o}eval(const double *f, const double *x)\n{{\n"
+        f"    long t, q;\n    double total = 0.0, weighted = 0.0;\n    (void)x;\n"
+        f"    for (t = 0; t < {n_t}; ++t) {{\n"
+        f"        for (q = {o}term_start[t]; q < {o}term_start[t + 1]; ++q) {{\n"
+        f"            {weight}"
+        f"            total += w;\n"
+        f"            if (w > 0.0) {{\n"
+        f"                weighted += w * {P}tsukamoto({o}kind[t], {o}par + {o}par_start[t], w, "
+        f"{_num(out.lo)}, {_num(out.hi)}, {int(out.fl6)});\n"
+        f"            }}\n        }}\n    }}\n"
+        f"    return total > 0.0 ? {result} : NAN;\n}}\n"
+    )
+
+
+def _weighted_c(o: str, out: Any, *, k_inputs: int, P: str = "") -> str:
     """A Sugeno (wtaver/wtsum) or singleton (COGS, maxima, wtaver/wtsum) output in C."""
     n_t = len(out.rules)
     sizes = [len(r) for r in out.rules]
     starts = np.cumsum([0] + sizes).tolist()
     k1 = k_inputs + 1
+    # the pair's strength (P given: with its conclusion hedges)
+    w_line = _pair_hedged(o, "q", f"f[{o}pairs[q]]", P) if P else f"double w = f[{o}pairs[q]];\n"
     head = (
         f"static const long {o}term_start[{n_t + 1}] = {_longs(starts)};\n"
         f"static const double {o}coef[{n_t * k1}] = {_array(out.coefficients)};\n"
@@ -592,7 +701,7 @@ def _weighted_c(o: str, out: Any, *, k_inputs: int) -> str:
         return (
             head + f"    for (t = 0; t < {n_t}; ++t) {{\n{zcode}"
             f"        for (q = {o}term_start[t]; q < {o}term_start[t + 1]; ++q) {{\n"
-            f"            double w = f[{o}pairs[q]];\n"
+            f"            {w_line}"
             f"            total += w;\n            moment += w * z;\n        }}\n    }}\n"
             f"    return total > 0.0 ? {result} : NAN;\n}}\n"
         )
@@ -607,12 +716,14 @@ def _weighted_c(o: str, out: Any, *, k_inputs: int) -> str:
         init, step, final = "0.0", "h += log1p(-w);", "-expm1(h)"
     init = init.replace("{o}", o)
     first = "q0 + 1" if agg in ("max", "min") else "q0"
+    if P and agg in ("max", "min"):  # hedged: every entry through w_line (the same extremum)
+        init, first = ("-HUGE_VAL" if agg == "max" else "HUGE_VAL"), "q0"
     body = (
         f"    static double ht[{n_t}], v[{n_t}];\n    double top = 0.0;\n"
         f"    for (t = 0; t < {n_t}; ++t) {{\n{zcode}"
         f"        long q0 = {o}term_start[t];\n        double h = {init};\n"
         f"        for (q = {first}; q < {o}term_start[t + 1]; ++q) {{\n"
-        f"            double w = f[{o}pairs[q]];\n            {step}\n        }}\n"
+        f"            {w_line}            {step}\n        }}\n"
         f"        ht[t] = {final};\n        v[t] = z;\n"
         f"        top = ht[t] > top ? ht[t] : top;\n    }}\n"
     )
@@ -656,8 +767,12 @@ def _rules_source(ident: str, ctrl: Any, about: str, sha: str) -> str:
         nx[n - 1, :n], nw[n - 1, :n] = np.polynomial.legendre.leggauss(n)
     consts = (
         f"#define {P}MAX_RTOL 1e-12\n#define {P}TIE_XTOL 1e-9\n#define {P}BISECTION_STEPS 1100\n"
+        f"#define {P}PI 3.141592653589793\n"
     )
     runtime_parts = [head]
+    for extra in ("hedge", "norm", "tsukamoto"):  # version 3, only where used
+        if extra in modes:
+            runtime_parts.append(_c_rules.EXTRAS[extra].replace("@P@", P))
     if "pieces" in modes:
         runtime_parts.append(pieces)
     if "sampled" in modes:
@@ -696,6 +811,21 @@ def _rules_source(ident: str, ctrl: Any, about: str, sha: str) -> str:
         f"            status |= {up}_CLIPPED;\n"
     )
     n_col = len(rc.columns)
+    col_hedges = (
+        f"        for (i = {P}col_hedge_start[c]; i < {P}col_hedge_start[c + 1]; ++i) {{\n"
+        f"            {P}mu[c] = {P}hedge({P}col_hedge_code[i], {P}mu[c]);\n        }}\n"
+        if "colhedge" in modes
+        else ""
+    )
+    and_name, or_name = rc.raw["and"], rc.raw["or"]
+    if rc.and_norm is not None:
+        and_c = f"{P}norm({_NORM_CODES[and_name]}, v, w)"
+    else:
+        and_c = "v * w" if rc.and_prod else "v < w ? v : w"
+    if rc.or_norm is not None:
+        or_c = f"{P}norm({_NORM_CODES[or_name]}, v, w)"
+    else:
+        or_c = "v + w - v * w" if rc.or_probor else "v > w ? v : w"
     evaluate = f"""
 static const double {P}lo[{k}] = {_array(np.array(lo))};
 static const double {P}hi[{k}] = {_array(np.array(hi))};
@@ -718,7 +848,7 @@ int {ident}_eval(const double *inputs, double *outputs)
     for (c = 0; c < {n_col}; ++c) {{
         {P}mu[c] = {P}mf({P}term_kind[c], {P}term_par + {P}term_par_start[c],
                          {P}term_par_start[c + 1] - {P}term_par_start[c], x[{P}term_input[c]]);
-    }}
+{col_hedges}    }}
     for (r = 0; r < {len(rc.programs)}; ++r) {{
         long top = 0;
         for (i = {P}rule_start[r]; i < {P}rule_start[r + 1]; ++i) {{
@@ -736,9 +866,9 @@ int {ident}_eval(const double *inputs, double *outputs)
                 for (j = top - n + 1; j < top; ++j) {{
                     double w = stack[j];
                     if (is_and) {{
-                        v = {"v * w" if rc.and_prod else "v < w ? v : w"};
+                        v = {and_c};
                     }} else {{
-                        v = {"v + w - v * w" if rc.or_probor else "v > w ? v : w"};
+                        v = {or_c};
                     }}
                 }}
                 top -= n - 1;

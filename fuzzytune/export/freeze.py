@@ -1093,20 +1093,27 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
         "default": None if var.default is None else float(var.default),
     }
     index = {t.name: j for j, t in enumerate(var.terms)}
-    pairs = [
-        (r, index[t])
-        for r, rule in enumerate(rb.rules)
-        for o, t in rule.consequents
-        if o == var.name
-    ]
+    pairs, acting = _output_pairs(rb, var.name, index)
     if not pairs:
         return {**base, "mode": "none"}
     agg, defuzz, prod = methods.aggregation, methods.defuzzification, methods.implication == "prod"
     used = sorted({t for _, t in pairs})
     by_term = {t: [r for r, tt in pairs if tt == t] for t in used}
+    # each (term, rule) entry's conclusion hedges, in the order of by_term's lists
+    hedges_by_term = {t: [acting[p] for p, (_, tt) in enumerate(pairs) if tt == t] for t in used}
+    if any(acting):
+        base["hedges"] = [list(h) for t in used for h in hedges_by_term[t]]
     kinds = {var.terms[t].kind for t in used}
     where = f"output {var.name!r}"
     k = len(rb.inputs)
+    engine_mode = (getattr(engine, "modes", {}) or {}).get(var.name, "")
+    if engine_mode == "tsukamoto":
+        terms_t = []
+        for t in used:
+            term = var.terms[t]
+            params = [float(term.params[p]) for p in runtime.MF_PARAMS[term.kind]]
+            terms_t.append({"kind": term.kind, "params": params, "rules": by_term[t]})
+        return {**base, "mode": "tsukamoto", "defuzzification": defuzz, "terms": terms_t}
     if kinds <= {"constant", "linear"}:
         terms_z = []
         for t in used:
@@ -1128,15 +1135,14 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
             "defuzzification": defuzz,
             "terms": terms_v,
         }
-    engine_mode = (getattr(engine, "modes", {}) or {}).get(var.name, "")
     methods_part = {
         "implication": methods.implication,
         "aggregation": agg,
         "defuzzification": defuzz,
     }
-    if kinds <= set(PIECES_KINDS):
-        if engine_mode == "sampled":  # pragma: no cover - the engine is exact on trap/tri
-            raise ExportError(f"{where}: the engine samples trap/tri terms; not supported")
+    if kinds <= set(PIECES_KINDS) and engine_mode != "sampled":
+        # (the engine samples trap/tri outputs under fuzzylite's norms, mom_first, or
+        # without its compiled kernel: then so does the artifact, below)
         terms = [{"corners": _corners(var.terms[t]), "rules": by_term[t]} for t in used]
         return {**base, "mode": "pieces", **methods_part, "terms": terms}
     if engine_mode not in ("sampled", "additive", ""):
@@ -1145,7 +1151,7 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
             "mode, which rule-base artifacts do not carry yet (trap/tri terms are exact, the "
             "others sampled); use a table (evaluator table)"
         )
-    if agg == "sum" and defuzz == "centroid" and prod:
+    if agg == "sum" and defuzz == "centroid" and prod and engine_mode == "additive":
         points = int(getattr(_fast(), "_QUADRATURE_POINTS", 20001))
         x = np.linspace(lo, hi, points)
         dx = np.diff(x)
@@ -1162,8 +1168,10 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
     merge = agg in ("max", "min") or (agg == "sum" and prod)
     if merge:
         groups = [(t, by_term[t]) for t in used]
-    else:
+    else:  # one set per (rule, term) pair, in rule order (the engine's fold order)
         groups = [(t, [r]) for r, t in pairs]
+        if any(acting):
+            base["hedges"] = [list(h) for h in acting]
     universe = np.linspace(lo, hi, resolution)
     mu = np.array([evaluate_term(var.terms[t], universe) for t, _ in groups])
     return {
@@ -1174,6 +1182,48 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
         "sets": [{"rules": rules} for _, rules in groups],
         "mu": runtime.encode_table(mu),
     }
+
+
+def _input_term(v: Variable, t: Term) -> dict[str, Any]:
+    """An input term of a rule-base artifact: kind and parameters (``frozen.MF_PARAMS``); a
+    hedge term is its base's kind and parameters with the ``hedges`` (version 3)."""
+    hedges: tuple[str, ...] = ()
+    term = t
+    if t.kind == "hedge":
+        if t.base is None:  # pragma: no cover - the validator refuses it
+            raise ExportError(f"input {v.name!r}, term {t.name!r}: a hedge term without 'of'")
+        hedges, term = tuple(t.hedges), t.base
+    if term.kind not in runtime.MF_PARAMS:
+        raise ExportError(
+            f"input {v.name!r}, term {t.name!r}: kind {term.kind!r} cannot be carried by a "
+            f"rule-base artifact yet (known: {', '.join(runtime.MF_PARAMS)}, hedge)"
+        )
+    if term.kind == "pwl":
+        params = [float(c) for point in term.points for c in point]
+    else:
+        params = [float(term.params[p]) for p in runtime.MF_PARAMS[term.kind]]
+    out: dict[str, Any] = {"name": t.name, "kind": term.kind, "params": params}
+    if hedges:
+        out["hedges"] = list(hedges)
+    return out
+
+
+def _output_pairs(
+    rb: RuleBase, name: str, index: Mapping[str, int]
+) -> tuple[list[tuple[int, int]], list[tuple[str, ...]]]:
+    """The (rule, term) pairs of an output in rule order and each pair's conclusion hedges
+    in the order they act on the degree (as ``engines.outputs.Output._pairs``)."""
+    pairs: list[tuple[int, int]] = []
+    acting_of: list[tuple[str, ...]] = []
+    for r, rule in enumerate(rb.rules):
+        acting: tuple[str, ...] = ()
+        for k, (o, t) in enumerate(rule.consequents):
+            if rule.hedges:  # each conclusion's hedges, right to left, on the degree so far
+                acting = acting + tuple(reversed(rule.hedges[k]))
+            if o == name:
+                pairs.append((r, index[t]))
+                acting_of.append(acting)
+    return pairs, acting_of
 
 
 def _fast() -> Any:
@@ -1187,8 +1237,8 @@ def rulebase_content(
 ) -> dict[str, Any]:
     """The evaluator part of a rule-base artifact's ``content`` (inputs, rules, outputs)."""
     for what, value, known in (
-        ("and", rb.methods.and_, runtime.AND_METHODS),
-        ("or", rb.methods.or_, runtime.OR_METHODS),
+        ("and", rb.methods.and_, tuple(runtime.TNORMS)),
+        ("or", rb.methods.or_, tuple(runtime.SNORMS)),
     ):
         if value not in known:
             raise ExportError(
@@ -1196,28 +1246,18 @@ def rulebase_content(
                 f"(known: {', '.join(known)}); use a table (evaluator table)"
             )
     for i, r in enumerate(rb.rules):
-        if r.stage or any(r.hedges):
-            what = "a stage (chained rules)" if r.stage else "hedges on its conclusions"
+        if r.stage:
             raise ExportError(
-                f"rules[{i}] has {what}, which a rule-base artifact cannot carry yet; "
-                "use a table (evaluator table)"
+                f"rules[{i}] has a stage (chained rules), which a rule-base artifact cannot "
+                "carry yet; use a table (evaluator table)"
             )
     columns: dict[tuple[str, str], int] = {}
     inputs = []
     for v in rb.inputs:
         terms = []
         for t in v.terms:
-            if t.kind not in runtime.MF_PARAMS:
-                raise ExportError(
-                    f"input {v.name!r}, term {t.name!r}: kind {t.kind!r} cannot be carried by a "
-                    f"rule-base artifact yet (known: {', '.join(runtime.MF_PARAMS)})"
-                )
             columns[(v.name, t.name)] = len(columns)
-            if t.kind == "pwl":
-                params = [float(c) for point in t.points for c in point]
-            else:
-                params = [float(t.params[p]) for p in runtime.MF_PARAMS[t.kind]]
-            terms.append({"name": t.name, "kind": t.kind, "params": params})
+            terms.append(_input_term(v, t))
         lo, hi = ranges[v.name]
         inputs.append({"name": v.name, "unit": v.unit, "range": [lo, hi], "terms": terms})
     rules = [
@@ -1377,10 +1417,29 @@ def _rule_document(
     }
     return {
         "format": runtime.FORMAT_NAME,
-        "version": runtime.RULEBASE_VERSION,
+        "version": _content_version(content),
         "content_sha256": runtime.content_sha256(content),
         "content": content,
     }
+
+
+def _content_version(content: Mapping[str, Any]) -> int:
+    """2 when the rule-base content uses nothing version 3 added (older runtimes read it),
+    else ``frozen.RULEBASE_VERSION``."""
+    v3 = content["and"] not in runtime.AND_METHODS or content["or"] not in runtime.OR_METHODS
+    v3 = v3 or any(
+        t["kind"] not in runtime.MF_KINDS_V2 or "hedges" in t
+        for v in content["inputs"]
+        for t in v["terms"]
+    )
+    for out in content["outputs"]:
+        v3 = v3 or out["mode"] == "tsukamoto" or "hedges" in out
+        v3 = v3 or out.get("implication", "min") not in runtime.IMPLICATIONS
+        v3 = v3 or out.get("aggregation", "max") not in runtime.AGGREGATIONS
+        v3 = v3 or out.get("defuzzification", "centroid") not in (
+            runtime.DEFUZZIFICATIONS + runtime.SUGENO_METHODS + runtime.SINGLETON_METHODS
+        )
+    return runtime.RULEBASE_VERSION if v3 else 2
 
 
 def _engine(rb: RuleBase) -> Any:
