@@ -1084,6 +1084,8 @@ MF_PARAMS: dict[str, tuple[str, ...]] = {
     "semiellipse": ("start", "end"),
     "binary": ("start", "direction"),
     "arc": ("start", "end"),
+    # a formula of x (fuzzylite Function): its parsed tree under "formula", never text
+    "function": (),
 }
 #: Kinds a version-2 artifact may hold (the others need version 3).
 MF_KINDS_V2 = (
@@ -1290,6 +1292,146 @@ def tsukamoto_value(
         return e + sign * abs(e - s) * np.sqrt(1.0 - w * w)
 
 
+# ---- version 3: fuzzylite Function terms, their parsed tree (fuzzytune/rulebase/expression.py
+# grammar; the same numpy functions, so the engine's values): never text, never eval
+
+#: most nodes of one formula tree
+MAX_FORMULA_NODES = 4096
+_FORMULA_TAGS = ("num", "var", "un", "bin", "seq", "call")
+
+
+def _cmp(fn: Callable[[Any, Any], Any]) -> Callable[[Any, Any], Any]:
+    return lambda a, b: np.asarray(fn(a, b), dtype=np.float64)
+
+
+#: name -> (arity, numpy function): expression.FUNCTIONS
+FORMULA_FUNCTIONS: dict[str, tuple[int, Callable[..., Any]]] = {
+    "gt": (2, _cmp(np.greater)),
+    "ge": (2, _cmp(np.greater_equal)),
+    "eq": (2, _cmp(np.equal)),
+    "neq": (2, _cmp(np.not_equal)),
+    "le": (2, _cmp(np.less_equal)),
+    "lt": (2, _cmp(np.less)),
+    "min": (2, lambda a, b: np.where(np.less(b, a), b, a)),
+    "max": (2, lambda a, b: np.where(np.greater(b, a), b, a)),
+    "acos": (1, np.arccos),
+    "asin": (1, np.arcsin),
+    "atan": (1, np.arctan),
+    "ceil": (1, np.ceil),
+    "cos": (1, np.cos),
+    "cosh": (1, np.cosh),
+    "exp": (1, np.exp),
+    "abs": (1, np.fabs),
+    "fabs": (1, np.fabs),
+    "floor": (1, np.floor),
+    "log": (1, np.log),
+    "log10": (1, np.log10),
+    "round": (1, np.round),
+    "sin": (1, np.sin),
+    "sinh": (1, np.sinh),
+    "sqrt": (1, np.sqrt),
+    "tan": (1, np.tan),
+    "tanh": (1, np.tanh),
+    "log1p": (1, np.log1p),
+    "acosh": (1, np.arccosh),
+    "asinh": (1, np.arcsinh),
+    "atanh": (1, np.arctanh),
+    "pow": (2, np.float_power),
+    "atan2": (2, np.arctan2),
+    "fmod": (2, np.fmod),
+    "pi": (0, lambda: np.float64(np.pi)),
+}
+FORMULA_BINARY: dict[str, Callable[[Any, Any], Any]] = {
+    "+": np.add,
+    "-": np.subtract,
+    "*": np.multiply,
+    "/": np.true_divide,
+    "%": np.remainder,
+    "^": np.float_power,
+    "**": np.float_power,
+    "and": _cmp(lambda a, b: np.logical_and(a != 0, b != 0)),
+    "or": _cmp(lambda a, b: np.logical_or(a != 0, b != 0)),
+}
+FORMULA_UNARY: dict[str, Callable[[Any], Any]] = {
+    "-": np.negative,
+    ".-": np.negative,
+    "~": np.negative,
+    "+": np.positive,
+    ".+": np.positive,
+    "!": lambda a: np.asarray(a == 0, dtype=np.float64),
+}
+
+
+def _formula_tree(node: Any, where: str) -> list[Any]:
+    """A validated formula tree (JSON lists): ``["num", v]``, ``["var", "x"]``, ``["un", op,
+    a]``, ``["bin", op, a, b]``, ``["seq", [ops], [items]]``, ``["call", name, [args]]``."""
+    count = 0
+
+    def walk(n: Any, w: str) -> list[Any]:
+        nonlocal count
+        count += 1
+        _require(count <= MAX_FORMULA_NODES, f"{w}: more than {MAX_FORMULA_NODES} nodes")
+        _require(
+            isinstance(n, list) and len(n) >= 2 and n[0] in _FORMULA_TAGS,
+            f'{w}: expected a formula node ["num"|"var"|"un"|"bin"|"seq"|"call", ...], '
+            f"got {n!r:.60}",
+        )
+        tag = n[0]
+        if tag == "num":
+            _require(len(n) == 2, f'{w}: expected ["num", value]')
+            return ["num", _number(n[1], f"{w}[1]")]
+        if tag == "var":
+            _require(n == ["var", "x"], f"{w}: a membership formula reads only x, got {n!r:.40}")
+            return n
+        if tag == "un":
+            _require(len(n) == 3, f'{w}: expected ["un", op, operand]')
+            return ["un", _choice(n[1], tuple(FORMULA_UNARY), f"{w}[1]"), walk(n[2], f"{w}[2]")]
+        if tag == "bin":
+            _require(len(n) == 4, f'{w}: expected ["bin", op, left, right]')
+            op = _choice(n[1], tuple(FORMULA_BINARY), f"{w}[1]")
+            return ["bin", op, walk(n[2], f"{w}[2]"), walk(n[3], f"{w}[3]")]
+        _require(len(n) == 3 and isinstance(n[2], list), f"{w}: expected [{tag!r}, ..., [...]]")
+        if tag == "seq":
+            ops, items = n[1], n[2]
+            _require(
+                isinstance(ops, list) and len(items) == len(ops) + 1 and len(ops) >= 1,
+                f'{w}: expected ["seq", [op, ...], [item, ..., item]] (one more item than ops)',
+            )
+            ops = [_choice(op, tuple(FORMULA_BINARY), f"{w}[1][{i}]") for i, op in enumerate(ops)]
+            return ["seq", ops, [walk(it, f"{w}[2][{i}]") for i, it in enumerate(items)]]
+        name = _choice(n[1], tuple(FORMULA_FUNCTIONS), f"{w}[1]")
+        arity = FORMULA_FUNCTIONS[name][0]
+        _require(len(n[2]) == arity, f"{w}[2]: {name} takes {arity} argument(s), got {len(n[2])}")
+        return ["call", name, [walk(a, f"{w}[2][{i}]") for i, a in enumerate(n[2])]]
+
+    return walk(node, where)
+
+
+def _formula_eval(node: list[Any], x: np.ndarray) -> Any:
+    tag = node[0]
+    if tag == "num":
+        return np.float64(node[1])
+    if tag == "var":
+        return x
+    if tag == "un":
+        return FORMULA_UNARY[node[1]](_formula_eval(node[2], x))
+    if tag == "bin":
+        return FORMULA_BINARY[node[1]](_formula_eval(node[2], x), _formula_eval(node[3], x))
+    if tag == "seq":  # left to right
+        acc = _formula_eval(node[2][0], x)
+        for op, item in zip(node[1], node[2][1:]):
+            acc = FORMULA_BINARY[op](acc, _formula_eval(item, x))
+        return acc
+    return FORMULA_FUNCTIONS[node[1]][1](*(_formula_eval(a, x) for a in node[2]))
+
+
+def _formula_values(tree: list[Any], x: np.ndarray) -> np.ndarray:
+    """A function term's degrees at ``x`` (clipped to [0, 1] by :func:`membership`)."""
+    with np.errstate(all="ignore"):
+        y = np.asarray(_formula_eval(tree, x), dtype=np.float64)
+    return np.broadcast_to(y, x.shape).astype(np.float64)
+
+
 def _needs_v3(version: int, what: str, where: str) -> None:
     _require(
         version >= 3,
@@ -1441,6 +1583,8 @@ def membership(kind: str, p: Sequence[float], x: np.ndarray) -> np.ndarray:
             y = _pwl_curve(x, p)
         elif kind in _FUZZYLITE_KINDS:
             y = _FUZZYLITE_KINDS[kind](x, p)
+        elif kind == "function":  # p is the validated formula tree
+            y = _formula_values(p, x)  # type: ignore[arg-type]
         else:  # pragma: no cover - kinds are validated on load
             raise EngineError(f"unknown membership kind {kind!r}")
     return np.clip(y, 0.0, 1.0)
@@ -1472,9 +1616,52 @@ def _membership_scalar(kind: str, p: Sequence[float], x: float) -> float:
         y = _trap_scalar(x, p[0], p[1], p[2], p[3])
     elif kind == "tri":
         y = _trap_scalar(x, p[0], p[1], p[1], p[2])
+    elif kind in _FUZZYLITE_SCALAR:
+        y = _FUZZYLITE_SCALAR[kind](x, p)
     else:
         return float(membership(kind, p, np.array([x]))[0])
     return 0.0 if y < 0.0 else (1.0 if y > 1.0 else y)
+
+
+def _concave_f(x: float, p: Sequence[float]) -> float:
+    i, e = p[0], p[1]
+    if i < e:
+        return (e - i) / (2.0 * e - i - x) if x < e else 1.0
+    return (i - e) / (i - 2.0 * e + x) if x > e else 1.0
+
+
+def _cosine_f(x: float, p: Sequence[float]) -> float:
+    c, w = p[0], p[1]
+    if c - 0.5 * w <= x <= c + 0.5 * w:
+        return 0.5 * (1.0 + math.cos(2.0 / w * math.pi * (x - c)))
+    return 0.0
+
+
+def _semiellipse_f(x: float, p: Sequence[float]) -> float:
+    s, e = min(p[0], p[1]), max(p[0], p[1])
+    r = 0.5 * (e - s)
+    c = s + r
+    return math.sqrt(max(r * r - (x - c) ** 2, 0.0)) / r if s <= x <= e else 0.0
+
+
+def _arc_f(x: float, p: Sequence[float]) -> float:
+    s, e = p[0], p[1]
+    r = e - s
+    between = (s <= x <= e) if s < e else (e <= x <= s)
+    if between:
+        return math.sqrt(max(r * r - (x - e) ** 2, 0.0)) / abs(r)
+    return 1.0 if (x > e if s < e else x < e) else 0.0
+
+
+#: the fuzzylite kinds on one float (the scalar path; ``math`` for numpy, last-ulp equal)
+_FUZZYLITE_SCALAR: dict[str, Callable[[float, Sequence[float]], float]] = {
+    "concave": _concave_f,
+    "cosine": _cosine_f,
+    "spike": lambda x, p: math.exp(-abs(10.0 / p[1] * (x - p[0]))),
+    "semiellipse": _semiellipse_f,
+    "binary": lambda x, p: 1.0 if (x >= p[0] if p[1] > 0 else x <= p[0]) else 0.0,
+    "arc": _arc_f,
+}
 
 
 def _check_params(kind: str, p: list[float], where: str) -> None:
@@ -1934,7 +2121,7 @@ class _RuleContent:
             _require(isinstance(terms, list), f"{w}.terms: expected a list")
             for t, term in enumerate(terms):
                 wt = f"{w}.terms[{t}]"
-                _keys(term, ("name", "kind", "params"), ("hedges",), wt)
+                _keys(term, ("name", "kind", "params"), ("hedges", "formula"), wt)
                 _name(term["name"], f"{wt}.name")
                 kind = _choice(term["kind"], tuple(MF_PARAMS), f"{wt}.kind")
                 if kind not in MF_KINDS_V2:
@@ -1945,6 +2132,15 @@ class _RuleContent:
                     hedges = _hedge_names(term["hedges"], f"{wt}.hedges", allow_empty=False)
                 self.column_hedges.append(hedges)
                 params = term["params"]
+                if kind == "function":
+                    _require(
+                        params == [] and "formula" in term,
+                        f'{wt}: a function term has "params": [] and its parsed "formula" tree',
+                    )
+                    tree = _formula_tree(term["formula"], f"{wt}.formula")
+                    self.columns.append((a, kind, tree))
+                    continue
+                _require("formula" not in term, f"{wt}.formula: only a function term has one")
                 if kind == "pwl":
                     _require(
                         isinstance(params, list) and len(params) >= 2 and len(params) % 2 == 0,

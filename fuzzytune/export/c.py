@@ -382,7 +382,74 @@ _KIND_CODES = {
     "semiellipse": 15,
     "binary": 16,
     "arc": 17,
+    "function": 18,  # its own generated C function (``NAME_formula``)
 }
+#: C of the formula tree's functions (``frozen.FORMULA_FUNCTIONS``), ``<math.h>`` C99
+_C_FUNCTIONS = {
+    "acos": "acos", "asin": "asin", "atan": "atan", "ceil": "ceil", "cos": "cos",
+    "cosh": "cosh", "exp": "exp", "abs": "fabs", "fabs": "fabs", "floor": "floor",
+    "log": "log", "log10": "log10", "round": "nearbyint", "sin": "sin", "sinh": "sinh",
+    "sqrt": "sqrt", "tan": "tan", "tanh": "tanh", "log1p": "log1p", "acosh": "acosh",
+    "asinh": "asinh", "atanh": "atanh", "pow": "pow", "atan2": "atan2", "fmod": "fmod",
+}  # fmt: skip
+_C_COMPARE = {"gt": ">", "ge": ">=", "eq": "==", "neq": "!=", "le": "<=", "lt": "<"}
+#: helpers the formula code calls (each emitted only when used): numpy's semantics
+_C_FORMULA_HELPERS = {
+    "min": "static double {P}f_min(double a, double b)\n{{\n    return b < a ? b : a;\n}}\n",
+    "max": "static double {P}f_max(double a, double b)\n{{\n    return b > a ? b : a;\n}}\n",
+    # numpy's remainder: the sign of the divisor (npy_divmod)
+    "%": (
+        "static double {P}f_rem(double a, double b)\n{{\n    double r = fmod(a, b);\n"
+        "    if (b == 0.0) {{\n        return r;\n    }}\n"
+        "    if (r != 0.0) {{\n        if ((b < 0.0) != (r < 0.0)) {{\n            r += b;\n"
+        "        }}\n        return r;\n    }}\n    return copysign(0.0, b);\n}}\n"
+    ),
+    "and": "static double {P}f_and(double a, double b)\n{{\n"
+    "    return (a != 0.0 && b != 0.0) ? 1.0 : 0.0;\n}}\n",
+    "or": "static double {P}f_or(double a, double b)\n{{\n"
+    "    return (a != 0.0 || b != 0.0) ? 1.0 : 0.0;\n}}\n",
+    "!": "static double {P}f_not(double a)\n{{\n    return a == 0.0 ? 1.0 : 0.0;\n}}\n",
+}
+
+
+def _formula_c(node: Any, P: str, used: set[str]) -> str:
+    """C99 expression of a validated formula tree (``frozen._formula_tree``) in ``x``: built
+    from the tree node by node, never from text; every operand evaluated once."""
+    tag = node[0]
+    if tag == "num":
+        return f"({_num(node[1])})"
+    if tag == "var":
+        return "x"
+    if tag == "un":
+        a = _formula_c(node[2], P, used)
+        if node[1] == "!":
+            used.add("!")
+            return f"{P}f_not({a})"
+        return f"(-{a})" if node[1] in ("-", ".-", "~") else f"(+{a})"
+    if tag in ("bin", "seq"):
+        ops, items = ([node[1]], [node[2], node[3]]) if tag == "bin" else (node[1], node[2])
+        acc = _formula_c(items[0], P, used)
+        for op, item in zip(ops, items[1:]):
+            b = _formula_c(item, P, used)
+            if op in ("+", "-", "*", "/"):
+                acc = f"({acc} {op} {b})"
+            elif op in ("^", "**"):
+                acc = f"pow({acc}, {b})"
+            else:
+                used.add(op)
+                acc = f"{P}f_{ {'%': 'rem', 'and': 'and', 'or': 'or'}[op] }({acc}, {b})"
+        return acc
+    name, args = node[1], [_formula_c(a, P, used) for a in node[2]]
+    if name == "pi":
+        return f"({_num(np.pi)})"
+    if name in _C_COMPARE:
+        return f"(({args[0]}) {_C_COMPARE[name]} ({args[1]}) ? 1.0 : 0.0)"
+    if name in ("min", "max"):
+        used.add(name)
+        return f"{P}f_{name}({args[0]}, {args[1]})"
+    return f"{_C_FUNCTIONS[name]}({', '.join(args)})"
+
+
 _OP_CODES = {"is": 0, "not": 1, "and": 2, "or": 3}
 _AGG = {"max": 0, "min": 1, "sum": 2, "probor": 3}
 _DEFUZZ = {"centroid": 0, "bisector": 1, "mom": 2, "som": 3, "lom": 4, "mom_first": 5}
@@ -461,8 +528,12 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
     parts: list[str] = []
     n_col = len(rc.columns)
     kinds = [_KIND_CODES[kind] for _, kind, _ in rc.columns]
-    flat = [float(v) for _, _, p in rc.columns for v in p] or [0.0]
-    par_start = np.cumsum([0] + [len(p) for _, _, p in rc.columns]).tolist()
+    # a function column's params are its tree (code of its own below), none in the table
+    plain = [[] if kind == "function" else p for _, kind, p in rc.columns]
+    # four zeros of padding: the kinds' largest parameter count, so that no compiler sees a
+    # read past the table on a path the kind code never takes (-Warray-bounds)
+    flat = [float(v) for p in plain for v in p] + [0.0] * 4
+    par_start = np.cumsum([0] + [len(p) for p in plain]).tolist()
     parts.append(
         f"static const int {P}term_kind[{max(n_col, 1)}] = {_longs(kinds)};\n"
         f"static const int {P}term_input[{max(n_col, 1)}] = "
@@ -471,11 +542,29 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
         f"static const double {P}term_par[{len(flat)}] = {_array(np.array(flat))};\n"
     )
     extras: set[str] = set()
+    formulas = [(c, p) for c, (_, kind, p) in enumerate(rc.columns) if kind == "function"]
+    if formulas:  # fuzzylite Function terms: C generated from each parsed tree
+        extras.add("formula")
+        used: set[str] = set()
+        funcs = [
+            f"static double {P}fn{c}(double x)\n{{\n    return {_formula_c(tree, P, used)};\n}}\n"
+            for c, tree in formulas
+        ]
+        cases = "".join(f"    case {c}:\n        return {P}fn{c}(x);\n" for c, _ in formulas[:-1])
+        parts.append(
+            "".join(_C_FORMULA_HELPERS[h].format(P=P) for h in sorted(used))
+            + "".join(funcs)
+            + f"static double {P}formula(long c, double x)\n{{\n"
+            + (
+                f"    switch (c) {{\n{cases}    default:\n        break;\n    }}\n"
+                if cases
+                else "    (void)c;\n"
+            )
+            + f"    return {P}fn{formulas[-1][0]}(x);\n}}\n"
+        )
     if rc.hedged_columns:  # hedged input terms: codes in the order they act (right to left)
         extras |= {"hedge", "colhedge"}
-        parts.append(
-            _hedge_table(f"{P}col_", [tuple(reversed(h)) for h in rc.column_hedges])
-        )
+        parts.append(_hedge_table(f"{P}col_", [tuple(reversed(h)) for h in rc.column_hedges]))
     if rc.and_norm is not None or rc.or_norm is not None:
         extras.add("norm")
     ops: list[int] = []
@@ -611,9 +700,7 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
             extras.add("norm")
             m_i = f"{o}mu[s * {r} + i]"
             if out.implication not in runtime.IMPLICATIONS:
-                imp = (
-                    f"{P}clamp01({P}norm({_NORM_CODES[out.implication]}, {o}H[s], {m_i}))"
-                )
+                imp = f"{P}clamp01({P}norm({_NORM_CODES[out.implication]}, {o}H[s], {m_i}))"
             init, final = "0.0", "acc"
             acc_step = {
                 "sum": "acc = acc + v;",
@@ -654,8 +741,9 @@ def _tsukamoto_c(o: str, out: Any, *, P: str, hedged: bool) -> str:
     par_start = np.cumsum([0] + [len(p) for _, p in out.tsukamoto]).tolist()
     starts = np.cumsum([0] + [len(r) for r in out.rules]).tolist()
     n_t = len(out.rules)
-    weight = _pair_hedged(o, "q", f"f[{o}pairs[q]]", P) if hedged else "double w = f[{o}pairs[q]];\n"
-    weight = weight.replace("{o}", o)
+    weight = (
+        _pair_hedged(o, "q", f"f[{o}pairs[q]]", P) if hedged else f"double w = f[{o}pairs[q]];\n"
+    )
     result = "weighted" if out.defuzzification.startswith("wtsum") else "weighted / total"
     return (
         f"static const int {o}kind[{n_t}] = {_longs(kinds)};\n"
@@ -811,6 +899,14 @@ def _rules_source(ident: str, ctrl: Any, about: str, sha: str) -> str:
         f"            status |= {up}_CLIPPED;\n"
     )
     n_col = len(rc.columns)
+    formula_line = (
+        f"        if ({P}term_kind[c] == 18) {{\n"
+        f"            {P}mu[c] = {P}clamp01({P}formula(c, x[{P}term_input[c]]));\n"
+        f"        }} else {{\n"
+        if "formula" in modes
+        else ""
+    )
+    formula_end = "        }\n" if "formula" in modes else ""
     col_hedges = (
         f"        for (i = {P}col_hedge_start[c]; i < {P}col_hedge_start[c + 1]; ++i) {{\n"
         f"            {P}mu[c] = {P}hedge({P}col_hedge_code[i], {P}mu[c]);\n        }}\n"
@@ -846,9 +942,9 @@ int {ident}_eval(const double *inputs, double *outputs)
 {range_action}        }}
     }}
     for (c = 0; c < {n_col}; ++c) {{
-        {P}mu[c] = {P}mf({P}term_kind[c], {P}term_par + {P}term_par_start[c],
+{formula_line}        {P}mu[c] = {P}mf({P}term_kind[c], {P}term_par + {P}term_par_start[c],
                          {P}term_par_start[c + 1] - {P}term_par_start[c], x[{P}term_input[c]]);
-{col_hedges}    }}
+{formula_end}{col_hedges}    }}
     for (r = 0; r < {len(rc.programs)}; ++r) {{
         long top = 0;
         for (i = {P}rule_start[r]; i < {P}rule_start[r + 1]; ++i) {{

@@ -1198,14 +1198,31 @@ def _input_term(v: Variable, t: Term) -> dict[str, Any]:
             f"input {v.name!r}, term {t.name!r}: kind {term.kind!r} cannot be carried by a "
             f"rule-base artifact yet (known: {', '.join(runtime.MF_PARAMS)}, hedge)"
         )
-    if term.kind == "pwl":
+    extra: dict[str, Any] = {}
+    if term.kind == "function":  # its parsed tree, never the text (docs/frozen.md)
+        from fuzzytune.rulebase.expression import parse_formula
+
+        params: list[float] = []
+        extra["formula"] = _tree_json(parse_formula(term.formula).tree)
+    elif term.kind == "pwl":
         params = [float(c) for point in term.points for c in point]
     else:
         params = [float(term.params[p]) for p in runtime.MF_PARAMS[term.kind]]
-    out: dict[str, Any] = {"name": t.name, "kind": term.kind, "params": params}
+    out: dict[str, Any] = {"name": t.name, "kind": term.kind, "params": params, **extra}
     if hedges:
         out["hedges"] = list(hedges)
     return out
+
+
+def _tree_json(node: Any) -> Any:
+    """A parsed formula (``expression`` tuples) as JSON lists; numbers as floats."""
+    if isinstance(node, tuple | list):
+        return [_tree_json(n) for n in node]
+    if isinstance(node, float):
+        if not math.isfinite(node):
+            raise ExportError(f"a formula constant {node!r} is not finite")
+        return node
+    return node
 
 
 def _output_pairs(
