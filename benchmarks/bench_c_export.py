@@ -7,6 +7,9 @@ Controllers (each frozen both ways where a table fits):
 * the same with ``aggregation = "max"`` (the kernel's envelope walk) as a rule base;
 * ``rulebases/vergence-history.toml`` (3 inputs): a table at 0.02 of the range, the rule base;
 * ``tests/data/rulebases/six_inputs.toml`` (6 inputs, no table possible): the rule base.
+* ``vergence-history.toml`` under fuzzylite's einstein norms (``and``/``implication``
+  ``einstein_product``, ``or``/``aggregation`` ``einstein_sum``) and ``mom_first``: a
+  version-3 rule base (the sampled mode on the engine's resolution).
 
 Each artifact is exported with ``fuzzytune.export.c`` and compiled with the system compiler
 (``-std=c99 -O2 -Wall -Wextra -Werror -pedantic``). A driver written here times a loop of
@@ -169,6 +172,14 @@ def main() -> int:
         except FuzzytuneError as err:
             print(f"history table: {err}")
         rows.append(measure(cc, d, history, "hist_r", steps, evaluator="rulebase"))
+        einstein = history.with_methods(
+            and_="einstein_product",
+            or_="einstein_sum",
+            implication="einstein_product",
+            aggregation="einstein_sum",
+            defuzzification="mom_first",
+        )
+        rows.append(measure(cc, d, einstein, "hist_e", steps, evaluator="rulebase"))
         six = ROOT / "tests" / "data" / "rulebases" / "six_inputs.toml"
         try:
             rows.append(measure(cc, d, load_rulebase(six), "six_r", steps, evaluator="rulebase"))

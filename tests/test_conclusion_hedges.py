@@ -123,7 +123,9 @@ def test_an_output_concluded_twice_keeps_the_carried_hedges():
 
 def test_artifacts_and_the_tuner_keep_the_hedges_or_refuse_them():
     """The frozen description round-trips them (a table artifact is checked against it), the
-    rule-base artifact refuses them in one line, the tuner's consequent choice keeps them."""
+    rule-base artifact carries them (version 3: per output, one hedge list per rule entry;
+    tests/test_rulebase_artifact_methods.py checks it against the engine and the C), the
+    tuner's consequent choice keeps them."""
     from fuzzytune.engines.fast import FastEngine as Engine
     from fuzzytune.evaluation._params import ParamMap, TuneSpec
     from fuzzytune.export.freeze import (
@@ -134,8 +136,10 @@ def test_artifacts_and_the_tuner_keep_the_hedges_or_refuse_them():
 
     rb = loads_fll(FLL, source="h.fll")
     assert rulebase_from_description(describe_rulebase(rb)) == rb
-    with pytest.raises(FuzzytuneError, match=r"rules\[0\] has hedges on its conclusions"):
-        rulebase_content(rb, {v.name: v.range for v in rb.inputs}, Engine(rb))
+    content = rulebase_content(rb, {v.name: v.range for v in rb.inputs}, Engine(rb))
+    y = next(o for o in content["outputs"] if o["name"] == "y")
+    # y's entries: rule 0 (very a), rule 2 (extremely seldom a: seldom acts first), rule 1 (b)
+    assert y["hedges"] == [["very"], ["seldom", "extremely"], ["somewhat"]]
     pm = ParamMap(rb, TuneSpec(consequents=True))
     x = pm.encode(rb)
     x[pm.integrality] = 0  # every Mamdani consequent its first term
