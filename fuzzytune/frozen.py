@@ -2232,8 +2232,10 @@ class RuleBaseController(FrozenController):
     names, units, ranges, ``clip_counts``, ``meta``); there is no table (``table`` and
     ``knots`` raise). Output modes: ``pieces`` (trap/tri output terms: the engine's exact
     piecewise-linear kernel), ``sampled`` (other terms: the engine's sampled reading on the
-    stored samples), ``moments`` (``prod`` + ``sum`` + ``centroid``: per-term area and
-    moment), ``none`` (no rule concludes on the output: always its default).
+    stored samples; version 3: also under fuzzylite's norms and ``mom_first``), ``moments``
+    (``prod`` + ``sum`` + ``centroid``: per-term area and moment), ``sugeno``, ``singleton``,
+    ``tsukamoto`` (version 3: each rule's value where its monotonic term takes its degree),
+    ``none`` (no rule concludes on the output: always its default).
     """
 
     def __init__(self, content: _RuleContent, *, source: str, sha256: str, version: int) -> None:
@@ -2290,7 +2292,8 @@ class RuleBaseController(FrozenController):
 
     @property
     def modes(self) -> dict[str, str]:
-        """Output name -> its mode (``pieces``, ``sampled``, ``moments`` or ``none``)."""
+        """Output name -> its mode (``pieces``, ``sampled``, ``moments``, ``sugeno``,
+        ``singleton``, ``tsukamoto`` or ``none``)."""
         return {o.name: o.mode for o in self._rules.outputs}
 
     def __repr__(self) -> str:
@@ -2582,8 +2585,11 @@ class RuleBaseController(FrozenController):
         imp_norm = TNORMS[out.implication] if out.implication not in IMPLICATIONS else None
         agg_norm = SNORMS[out.aggregation] if out.aggregation not in AGGREGATIONS else None
         acc = np.zeros((n, r))
+        skip = out.aggregation != "min"  # T(0, mu) = 0 and S(acc, 0) = acc (as the C does)
         for s in range(sets.shape[1]):
             col, hs = out.mu[None, s, :], sets[:, s : s + 1]
+            if skip and not hs.any():
+                continue
             if imp_norm is not None:
                 imp = np.clip(imp_norm(np.broadcast_to(hs, (n, r)), col), 0.0, 1.0)
             elif out.implication == "prod":

@@ -376,6 +376,16 @@ def test_plain_rule_bases_stay_version_2(tmp_path):
     assert json.loads((tmp_path / "hedged.json").read_text())["version"] == 3
 
 
+def test_check_artifact_on_version_3(built):
+    """``fuzzytune export --check``'s comparison with the live engine (rebuilt from the
+    embedded description) passes on version-3 artifacts."""
+    from fuzzytune.export.freeze import check_artifact
+
+    for name in ("norms4", "tsuk_wtsum_fl6", "func"):
+        result = check_artifact(built[name].art, points=300, seed=1)
+        assert result.ok and result.max_error <= 1e-9 * 100, (name, result.max_error)
+
+
 def _doc(path: Path) -> dict:
     return json.loads(path.read_text())
 

@@ -694,10 +694,18 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
         )
         agg = out.aggregation
         norms = out.implication not in runtime.IMPLICATIONS or agg not in runtime.AGGREGATIONS
+        skip = ""
         if norms:
             # fuzzylite's reading (SampledSet._aggregate_norms): T(h, mu) clipped, then the
-            # S fold from 0 in set order (plain probor: a + b - ab, no log1p)
+            # S fold from 0 in set order (plain probor: a + b - ab, no log1p); a set of
+            # strength 0 implies 0 under every t-norm and S(acc, 0) = acc (0 is every
+            # s-norm's identity; hamacher_sum to one ulp), so unfired sets are skipped
             extras.add("norm")
+            if agg != "min":
+                skip = (
+                    f"            if ({o}H[s] == 0.0) {{\n                continue;\n"
+                    "            }\n"
+                )
             m_i = f"{o}mu[s * {r} + i]"
             if out.implication not in runtime.IMPLICATIONS:
                 imp = f"{P}clamp01({P}norm({_NORM_CODES[out.implication]}, {o}H[s], {m_i}))"
@@ -723,7 +731,7 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
             f"static double {o}eval(const double *f, const double *x)\n{{\n"
             f"    long i;\n    (void)x;\n{gather}{sets_code}"
             f"    for (i = 0; i < {r}; ++i) {{\n        double acc = {init};\n"
-            f"        for (s = 0; s < {n_sets}; ++s) {{\n            double v = {imp};\n"
+            f"        for (s = 0; s < {n_sets}; ++s) {{\n{skip}            double v = {imp};\n"
             f"            {acc_step}\n        }}\n"
             f"        {o}y[i] = {final};\n    }}\n"
             f"    return {P}defuzz_samples({_DEFUZZ[out.defuzzification]}, {o}u, {o}y, {r}, "

@@ -161,7 +161,8 @@ class FreezeResult:
     evaluator: str = "table"
     #: why that evaluator was chosen (forced, too many inputs, the table failed: its message)
     reason: str = ""
-    #: rule-base artifacts: each output's mode (``pieces``, ``sampled``, ``moments``, ``none``)
+    #: rule-base artifacts: each output's mode (``pieces``, ``sampled``, ``moments``,
+    #: ``sugeno``, ``singleton``, ``tsukamoto``, ``none``)
     modes: dict[str, str] = field(default_factory=dict)
 
 
@@ -285,6 +286,9 @@ def _term_to_json(t: Term) -> dict[str, Any]:
     if t.kind == "hedge" and t.base is not None:  # fuzzylite hedges over another term
         d["hedges"] = list(t.hedges)
         d["of"] = t.base.name
+    formula = getattr(t, "formula", "")
+    if formula:  # a fuzzylite Function term's text (the description; the evaluator has the tree)
+        d["formula"] = str(formula)
     return d
 
 
@@ -325,6 +329,10 @@ def _variable_from_json(d: Any, where: str) -> Variable:
                 extra["coefficients"] = tuple(
                     _unjnum(c, f"{w}.coefficients[{j}]") for j, c in enumerate(t["coefficients"])
                 )
+            if "formula" in t:
+                if not isinstance(t["formula"], str):
+                    raise ExportError(f"{w}.formula: expected the formula's text")
+                extra["formula"] = t["formula"]
             if "of" in t:  # Variable links the base by name
                 extra["hedges"] = tuple(str(h) for h in t["hedges"])
                 extra["base"] = Term(str(t["of"]), "", {})
