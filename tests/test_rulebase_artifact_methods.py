@@ -376,6 +376,20 @@ def test_plain_rule_bases_stay_version_2(tmp_path):
     assert json.loads((tmp_path / "hedged.json").read_text())["version"] == 3
 
 
+def test_a_version_2_artifact_written_before_version_3_still_loads():
+    """tests/data/frozen/singleton_cogs.v2.json was written by the version-2 writer (fuzzytune
+    before this change, tests/data/rulebases/singleton_cogs.toml): it loads (hash, fields,
+    golden vectors) and runs as the engine."""
+    data = Path(__file__).resolve().parent / "data"
+    ctrl = frozen.load(data / "frozen" / "singleton_cogs.v2.json")
+    assert ctrl.meta["version"] == 2
+    from fuzzytune.formats.toml import load_rulebase
+
+    rb = load_rulebase(data / "rulebases" / "singleton_cogs.toml")
+    X = np.random.default_rng(9).random((200, 2)) * [5.0, 10.0]
+    assert np.abs(ctrl.evaluate(X) - FastEngine(rb).evaluate_array(X)).max() <= 1e-9 * 100
+
+
 def test_check_artifact_on_version_3(built):
     """``fuzzytune export --check``'s comparison with the live engine (rebuilt from the
     embedded description) passes on version-3 artifacts."""
