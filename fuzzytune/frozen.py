@@ -1207,20 +1207,45 @@ HEDGES: dict[str, Callable[[Any], Any]] = {
 }
 
 
+def hedge_power(name: str) -> float | None:
+    """The exponent P of a ``"power P"`` hedge (Octave's hedges: y^P), None for other names."""
+    if not name.startswith("power "):
+        return None
+    try:
+        p = float(name[len("power ") :])
+    except ValueError:
+        return None
+    return p if math.isfinite(p) and p > 0 else None
+
+
+def hedge_function(name: str) -> Callable[[Any], Any]:
+    """A (validated) hedge name's function of the degree: :data:`HEDGES`, or ``y ** P``."""
+    p = hedge_power(name)
+    if p is None:
+        return HEDGES[name]
+    return lambda y: np.power(y, p)
+
+
 def _hedge_names(value: Any, where: str, *, allow_empty: bool) -> tuple[str, ...]:
     _require(
         isinstance(value, list) and (allow_empty or len(value) >= 1) and len(value) <= MAX_STACK,
         f"{where}: expected a list of {'0' if allow_empty else '1'} to {MAX_STACK} hedge names "
-        f"({', '.join(HEDGES)}), got {value!r:.60}",
+        f"({', '.join(HEDGES)}, power P), got {value!r:.60}",
     )
-    return tuple(_choice(h, tuple(HEDGES), f"{where}[{i}]") for i, h in enumerate(value))
+    for i, h in enumerate(value):
+        _require(
+            h in HEDGES or (isinstance(h, str) and hedge_power(h) is not None),
+            f"{where}[{i}]: expected one of {', '.join(HEDGES)} or 'power P' (P a finite "
+            f"number > 0), got {h!r:.40}",
+        )
+    return tuple(str(h) for h in value)
 
 
 def _apply_hedges(y: np.ndarray, hedges: Sequence[str]) -> np.ndarray:
     """An input term's hedges on its base degrees: right to left, as mf_kinds.evaluate_term
     (the base is clipped, the hedges are not)."""
     for name in reversed(hedges):
-        y = np.asarray(HEDGES[name](y), dtype=np.float64)
+        y = np.asarray(hedge_function(name)(y), dtype=np.float64)
     return y
 
 
@@ -2421,7 +2446,7 @@ class RuleBaseController(FrozenController):
                     fired = w > 0
                     v = w[fired]
                     for name in acting:
-                        v = np.clip(HEDGES[name](v), 0.0, 1.0)
+                        v = np.clip(hedge_function(name)(v), 0.0, 1.0)
                     w[fired] = v
         if out.mode in ("sugeno", "singleton"):
             return self._weighted(out, h, arr)

@@ -254,6 +254,27 @@ MODES = {
 }
 
 
+def _power_artifact(art: Path, d: Path) -> Path:
+    """``art`` with every ``very`` hedge (input terms and conclusions) written as Octave's
+    ``power 2`` (y^2: the same degrees to an ulp), hash recomputed."""
+    doc = json.loads(art.read_text())
+    content = doc["content"]
+    lists = [t["hedges"] for v in content["inputs"] for t in v["terms"] if "hedges" in t]
+    lists += [h for o in content["outputs"] for h in o.get("hedges", [])]
+    n = 0
+    for hs in lists:
+        for i, name in enumerate(hs):
+            if name == "very":
+                hs[i] = "power 2"
+                n += 1
+    assert n >= 2  # an input term and a conclusion
+    doc["content_sha256"] = frozen.content_sha256(content)
+    d.mkdir(exist_ok=True)
+    out = d / "power.json"
+    out.write_text(json.dumps(doc))
+    return out
+
+
 class _Built:
     def __init__(self, name: str, rb, art: Path) -> None:
         self.name, self.rb, self.art = name, rb, art
@@ -285,6 +306,7 @@ def clib(built, tmp_path_factory):
         pytest.skip("no C compiler (cc/gcc) on PATH")
     d = tmp_path_factory.mktemp("methods_c")
     sources = [export_c(b.art, d, name=f"m_{name}")[1] for name, b in built.items()]
+    sources.append(export_c(_power_artifact(built["norms1"].art, d), d, name="m_power")[1])
     unit = d / "all.c"
     unit.write_text("".join(f'#include "{s.name}"\n' for s in sources))
     lib = d / "libmethods.so"
@@ -358,6 +380,28 @@ def test_formula_c_matches_numpy_remainder_and_rounding(built, clib):
             fn((ctypes.c_double * 2)(x, y), out)
             want = FastEngine(b.rb).evaluate_array(np.array([[x, y]]))[0, 0]
             assert abs(out[0] - want) <= 1e-9 * 10
+
+
+def test_power_hedges_in_the_runtime_and_the_c(built, clib):
+    """Octave's ``power P`` hedge (the importers' y^P): ``power 2`` in place of ``very`` loads
+    (its golden vectors, the engine's with ``very``, still hold) and the C agrees with the
+    engine; a bad exponent is one line."""
+    lib, texts = clib
+    assert "pow(y, p)" in texts["m_power"]
+    b = built["norms1"]
+    ctrl = frozen.load(_power_artifact(b.art, b.art.parent / "p"))
+    assert (np.abs(ctrl.evaluate(b.X) - b.Y) / b.span).max() <= 1e-9
+    fn = lib.m_power_eval
+    k = b.X.shape[1]
+    for row, want in zip(b.X[:300].tolist(), b.Y[:300, 0]):
+        out = (ctypes.c_double * 1)()
+        fn((ctypes.c_double * k)(*row), out)
+        assert abs(out[0] - want) <= 1e-9 * b.span[0]
+    doc = json.loads(_power_artifact(b.art, b.art.parent / "p").read_text())
+    doc["content"]["outputs"][0]["hedges"][0] = ["power -1"]
+    path = _write(doc, b.art.parent / "p" / "bad.json")
+    with pytest.raises(ExportError, match=r"hedges\[0\]\[0\]: expected one of .* 'power P'"):
+        frozen.load(path)
 
 
 def test_plain_rule_bases_stay_version_2(tmp_path):

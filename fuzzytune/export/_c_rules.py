@@ -1128,8 +1128,9 @@ def sections() -> tuple[str, str, str, str]:
 #: operation; none keeps state.
 EXTRAS = {
     "hedge": r"""
-/* fuzzylite's hedges (code: 0 any, 1 extremely, 2 not, 3 seldom, 4 somewhat, 5 very) */
-static double @P@hedge(int code, double y)
+/* fuzzylite's hedges (code: 0 any, 1 extremely, 2 not, 3 seldom, 4 somewhat, 5 very) and
+   Octave's "power P" (6: y^P) */
+static double @P@hedge(int code, double p, double y)
 {
     switch (code) {
     case 0:
@@ -1142,8 +1143,10 @@ static double @P@hedge(int code, double y)
         return y <= 0.5 ? sqrt(0.5 * y) : 1.0 - sqrt(0.5 * (1.0 - y));
     case 4:
         return sqrt(y);
-    default:
+    case 5:
         return y * y;
+    default:
+        return pow(y, p);
     }
 }
 """,

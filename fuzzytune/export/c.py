@@ -464,12 +464,17 @@ _NORM_CODES = {
 
 
 def _hedge_table(o: str, hedges: list[tuple[str, ...]]) -> str:
-    """``o`` + ``hedge_start``/``hedge_code``: each entry's hedge codes in the order they act."""
-    codes = [_HEDGE_CODES[h] for hs in hedges for h in hs]
+    """``o`` + ``hedge_start``/``hedge_code``/``hedge_p``: each entry's hedges in the order they
+    act (code 6 is ``power P``, its exponent in ``hedge_p``)."""
+    flat = [h for hs in hedges for h in hs]
+    codes = [_HEDGE_CODES.get(h, 6) for h in flat]
+    powers = [runtime.hedge_power(h) or 0.0 for h in flat]
     starts = np.cumsum([0] + [len(hs) for hs in hedges]).tolist()
     return (
         f"static const long {o}hedge_start[{len(starts)}] = {_longs(starts)};\n"
         f"static const int {o}hedge_code[{max(len(codes), 1)}] = {_longs(codes)};\n"
+        f"static const double {o}hedge_p[{max(len(codes), 1)}] = "
+        f"{_array(np.array(powers or [0.0]))};\n"
     )
 
 
@@ -481,7 +486,7 @@ def _pair_hedged(o: str, q: str, value: str, P: str) -> str:
         f"            if (w > 0.0) {{\n"
         f"                long e;\n"
         f"                for (e = {o}hedge_start[{q}]; e < {o}hedge_start[{q} + 1]; ++e) {{\n"
-        f"                    w = {P}clamp01({P}hedge({o}hedge_code[e], w));\n"
+        f"                    w = {P}clamp01({P}hedge({o}hedge_code[e], {o}hedge_p[e], w));\n"
         f"                }}\n            }}\n"
     )
 
@@ -917,7 +922,8 @@ def _rules_source(ident: str, ctrl: Any, about: str, sha: str) -> str:
     formula_end = "        }\n" if "formula" in modes else ""
     col_hedges = (
         f"        for (i = {P}col_hedge_start[c]; i < {P}col_hedge_start[c + 1]; ++i) {{\n"
-        f"            {P}mu[c] = {P}hedge({P}col_hedge_code[i], {P}mu[c]);\n        }}\n"
+        f"            {P}mu[c] = {P}hedge({P}col_hedge_code[i], {P}col_hedge_p[i], {P}mu[c]);\n"
+        "        }\n"
         if "colhedge" in modes
         else ""
     )
