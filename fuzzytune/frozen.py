@@ -65,8 +65,12 @@ FORMAT_NAME = "fuzzytune-frozen-controller"
 FORMAT_VERSION = 1
 #: Version of a rule-base artifact (``content.evaluator == "rulebase"``): the membership
 #: functions and rules themselves, evaluated exactly (docs/frozen.md).
-RULEBASE_VERSION = 2
-SUPPORTED_VERSIONS = (1, 2)
+RULEBASE_VERSION = 3
+#: Rule-base versions this runtime reads: 2 (min/prod, max/probor, the parametric kinds) and
+#: 3 (also fuzzylite's norms, mom_first, Tsukamoto, conclusion hedges, hedged and fuzzylite
+#: input terms; docs/frozen.md). freeze writes 2 when the artifact needs nothing of 3.
+RULEBASE_VERSIONS = (2, 3)
+SUPPORTED_VERSIONS = (1, 2, 3)
 OUT_OF_RANGE_POLICIES = ("clip", "error")
 
 #: Relative tolerance (of each output's range span) for reproducing the stored table values
@@ -1089,6 +1093,8 @@ MAX_RTOL = 1e-12
 MAX_RULES = 100_000
 MAX_PROGRAM = 4096
 MAX_STACK = 64
+#: Highest rule stage (chained rules; ``docs/rulefile.md``: 0..1000).
+MAX_STAGE = 1000
 #: Most samples of a sampled output (as the engine's MAX_SAMPLED_RESOLUTION).
 MAX_RESOLUTION = 2_000_001
 
@@ -1540,9 +1546,11 @@ class _RuleOutput:
 
 
 class _RuleContent:
-    """The validated fields of a rule-base artifact's ``content`` (version 2)."""
+    """The validated fields of a rule-base artifact's ``content`` (version 2; 3 adds the
+    optional ``degrees`` and ``rules[i].stage`` of chained rule bases)."""
 
-    def __init__(self, content: Any, where: str) -> None:
+    def __init__(self, content: Any, where: str, *, version: int = RULEBASE_VERSION) -> None:
+        self.version = version
         required = (
             "evaluator",
             "name",
@@ -1557,7 +1565,7 @@ class _RuleContent:
             "rulebase",
             "provenance",
         )
-        _keys(content, required, ("description",), where)
+        _keys(content, required, ("description", "degrees"), where)
         self.raw = content
         _require(
             content["evaluator"] == "rulebase",
@@ -1612,16 +1620,41 @@ class _RuleContent:
             isinstance(rules, list) and 1 <= len(rules) <= MAX_RULES,
             f"{where}.rules: expected a list of 1 to {MAX_RULES} rules",
         )
+        degrees = content.get("degrees", [])
+        _require(
+            isinstance(degrees, list) and (bool(degrees) or "degrees" not in content),
+            f"{where}.degrees: expected a non-empty list of degree objects (chained rules)",
+        )
+        _require(
+            version >= 3 or "degrees" not in content,
+            f"{where}.degrees: chained rules (stages) need a version-3 rule-base artifact, this "
+            f"one says version {version}",
+        )
         self.programs: list[_Program] = []
+        self.stages: list[int] = []
         weights = []
         for r, rule in enumerate(rules):
             w = f"{where}.rules[{r}]"
-            _keys(rule, ("program", "weight"), (), w)
-            self.programs.append(_Program(rule["program"], len(self.columns), f"{w}.program"))
+            _keys(rule, ("program", "weight"), ("stage",), w)
+            self.programs.append(
+                _Program(rule["program"], len(self.columns) + len(degrees), f"{w}.program")
+            )
             weight = _number(rule["weight"], f"{w}.weight")
             _require(weight >= 0, f"{w}.weight: expected a number >= 0, got {weight!r}")
             weights.append(weight)
+            stage = rule.get("stage", 0)
+            if "stage" in rule:
+                _require(
+                    isinstance(stage, int)
+                    and not isinstance(stage, bool)
+                    and 1 <= stage <= MAX_STAGE
+                    and bool(degrees),
+                    f"{w}.stage: expected a whole number 1 to {MAX_STAGE} (with "
+                    f"{where}.degrees), got {stage!r:.40}",
+                )
+            self.stages.append(stage)
         self.weights = np.array(weights)
+        self.degrees = _stage_plan(degrees, self.stages, self.programs, len(self.columns), where)
         outputs = content["outputs"]
         _require(
             isinstance(outputs, list) and len(outputs) >= 1,
@@ -1661,6 +1694,52 @@ class _RuleContent:
                 f"{where}.golden.{key}: expected {n} rows (one per golden input), got {len(arr)}",
             )
         _require(isinstance(content["provenance"], dict), f"{where}.provenance: expected an object")
+
+
+class _Degree:
+    """One degree column of a chained rule base: filled before the rules of ``stage`` run."""
+
+    __slots__ = ("column", "stage", "rules", "probor")
+
+    def __init__(self, column: int, stage: int, rules: list[int], probor: bool) -> None:
+        self.column, self.stage, self.rules, self.probor = column, stage, rules, probor
+
+
+def _stage_plan(
+    degrees: list[Any], stages: list[int], programs: list[_Program], n_columns: int, where: str
+) -> list[_Degree]:
+    """Validate ``content.degrees`` against the rules' stages and programs (see
+    :meth:`RuleBaseController._staged_firing`)."""
+    plan = []
+    for j, spec in enumerate(degrees):
+        w = f"{where}.degrees[{j}]"
+        _keys(spec, ("stage", "rules", "aggregation"), (), w)
+        stage = spec["stage"]
+        _require(
+            isinstance(stage, int) and not isinstance(stage, bool) and 1 <= stage <= MAX_STAGE,
+            f"{w}.stage: expected a whole number 1 to {MAX_STAGE}, got {stage!r:.40}",
+        )
+        feeding = spec["rules"]
+        _require(isinstance(feeding, list), f"{w}.rules: expected a list of rule indices")
+        rules = [_index(r, len(stages), f"{w}.rules[{i}]") for i, r in enumerate(feeding)]
+        for i, r in enumerate(rules):
+            _require(
+                stages[r] < stage,
+                f"{w}.rules[{i}]: rule {r} is of stage {stages[r]}, expected a stage below "
+                f"{stage} (a degree sums up earlier stages)",
+            )
+        agg = _choice(spec["aggregation"], ("max", "probor"), f"{w}.aggregation")
+        plan.append(_Degree(n_columns + j, stage, rules, agg == "probor"))
+    for r, prog in enumerate(programs):
+        for i, (name, arg) in enumerate(prog.ops):
+            if name == "is" and arg >= n_columns:
+                d = plan[arg - n_columns]
+                _require(
+                    d.stage == stages[r],
+                    f"{where}.rules[{r}].program[{i}][1]: column {arg} is a degree of stage "
+                    f"{d.stage}, read by a rule of stage {stages[r]} (expected the same)",
+                )
+    return plan
 
 
 class RuleBaseController(FrozenController):
@@ -1800,10 +1879,48 @@ class RuleBaseController(FrozenController):
             m[:, c] = membership(kind, params, arr[:, a])
         return self._from_memberships(m, arr)
 
+    def _staged_firing(self, m: np.ndarray) -> np.ndarray:
+        """Firing strengths of a chained rule base: stage by stage, each stage's degree
+        columns (``content.degrees``) filled from the firing of the stages before it."""
+        rc = self._rules
+        n, n_col = m.shape
+        order = sorted(range(len(rc.programs)), key=lambda r: rc.stages[r])
+        if n == 1:  # Python floats, as the plain scalar path
+            row = m[0].tolist() + [0.0] * len(rc.degrees)
+            fired = [0.0] * len(rc.programs)
+            weights = rc.weights.tolist()
+            for pos, r in enumerate(order):
+                if pos == 0 or rc.stages[order[pos - 1]] != rc.stages[r]:
+                    for d in rc.degrees:
+                        if d.stage == rc.stages[r]:
+                            v = 0.0
+                            for q in d.rules:
+                                f = fired[q]
+                                v = v + f - v * f if d.probor else (f if f > v else v)
+                            row[d.column] = v
+                fired[r] = rc.programs[r].scalar(row, rc.and_prod, rc.or_probor) * weights[r]
+            return np.array([fired])
+        full = np.zeros((n, n_col + len(rc.degrees)))
+        full[:, :n_col] = m
+        firing = np.zeros((n, len(rc.programs)))
+        for pos, r in enumerate(order):
+            if pos == 0 or rc.stages[order[pos - 1]] != rc.stages[r]:
+                for d in rc.degrees:
+                    if d.stage == rc.stages[r]:
+                        acc: np.ndarray = np.zeros(n)
+                        for q in d.rules:
+                            fq = firing[:, q]
+                            acc = acc + fq - acc * fq if d.probor else np.maximum(acc, fq)
+                        full[:, d.column] = acc
+            firing[:, r] = rc.programs[r](full, rc.and_prod, rc.or_probor) * rc.weights[r]
+        return firing
+
     def _from_memberships(self, m: np.ndarray, arr: np.ndarray) -> np.ndarray:
         rc = self._rules
         n = arr.shape[0]
-        if n == 1:  # one point: the programs on Python floats (numpy's per-call cost dominates)
+        if rc.degrees:  # chained rules (stages)
+            firing = self._staged_firing(m)
+        elif n == 1:  # one point: the programs on Python floats (numpy's per-call cost dominates)
             row = m[0].tolist()
             values = [prog.scalar(row, rc.and_prod, rc.or_probor) for prog in rc.programs]
             firing = np.array([values]) * rc.weights
@@ -2042,8 +2159,8 @@ def from_document(doc: Any, *, source: str = "<document>") -> FrozenController:
             f"{source}: content SHA-256 mismatch (stored {stored[:12]}…, computed "
             f"{computed[:12]}…): the file was modified or corrupted; refusing to load"
         )
-    if version == RULEBASE_VERSION:
-        rules = _RuleContent(doc["content"], f"{source}: content")
+    if version in RULEBASE_VERSIONS:
+        rules = _RuleContent(doc["content"], f"{source}: content", version=version)
         rctrl = RuleBaseController(rules, source=source, sha256=computed, version=version)
         rctrl._verify_rule_golden(rules)
         return rctrl

@@ -494,16 +494,16 @@ def test_golden_engine_value_beyond_stated_error_is_refused(smooth_artifact, tmp
     assert "stated max_error" in one_line(err)
 
 
-@pytest.mark.parametrize("version", [3, 0, "1", None, 1.0, True, 2.0])
+@pytest.mark.parametrize("version", [4, 0, "1", None, 1.0, True, 2.0, 3.0])
 def test_unknown_version_is_refused(smooth_artifact, tmp_path, version):
-    """Any version but 1 (tables) and 2 (rule bases) is refused in one line that says which
+    """Any version but 1 (tables), 2 and 3 (rule bases) is refused in one line that says which
     versions this runtime reads."""
     doc = json.loads(smooth_artifact[0].read_text())
     doc["version"] = version
     with pytest.raises(ExportError) as err:
         frozen.load(write(tmp_path, doc))
     assert "unknown frozen-controller format version" in one_line(err)
-    assert "reads version 1, 2" in str(err.value)
+    assert "reads version 1, 2, 3" in str(err.value)
 
 
 def test_a_table_labelled_as_a_rule_base_is_refused(smooth_artifact, tmp_path):

@@ -88,10 +88,18 @@ def _metric_ok(args: argparse.Namespace) -> str | None:
     return str(m)
 
 
-def _load(rulefile: str) -> Any:
+def _load(rulefile: str, command: str) -> Any:
     from fuzzytune.formats.toml import load_rulebase
+    from fuzzytune.rulebase.chain import refuse_chained
 
-    return load_rulebase(rulefile)
+    rb = load_rulebase(rulefile)
+    refuse_chained(rb, command)  # one line, before any work
+    return rb
+
+
+def _refuse_chained(rulefile: str, command: str) -> None:
+    """The head's ``sweep``/``tune``: a chained rule file is refused in one line up front."""
+    _load(rulefile, command)
 
 
 def _print_table(df: Any, as_json: bool, extra: dict[str, object]) -> None:
@@ -115,7 +123,7 @@ def run_sweep(args: argparse.Namespace) -> int:
     from fuzzytune.evaluation import generic
 
     metric = _metric_ok(args)
-    rb = _load(args.rulefile)
+    rb = _load(args.rulefile, "sweep")
     inputs = [args.rulefile] + ([args.data] if args.data else [])
     out = Path(args.out)
     _files.check_output(out, inputs=inputs, force=True, what="--out", folder=True)
@@ -165,7 +173,7 @@ def run_tune(args: argparse.Namespace) -> int:
         _files.check_output(
             args.report, inputs=inputs, force=True, what="--report", folder=True, error=TuneError
         )
-    rb = _load(args.rulefile)
+    rb = _load(args.rulefile, "tune")
     budget = "default" if args.budget in (None, "spec") else args.budget
     res = generic.tune_on(
         rb,

@@ -337,7 +337,7 @@ def _explain_rows(rb: RuleBase, firing: np.ndarray, point: int) -> list[tuple[in
 def run_eval(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from fuzzytune.engines.fast import FastEngine
+    from fuzzytune.engines.chain import engine_for
 
     if args.file == STDIN and args.csv == STDIN:
         raise SpecError(
@@ -356,7 +356,8 @@ def run_eval(args: argparse.Namespace) -> int:
                 source=rb.source,
             )
         inputs = {n: np.asarray([fixed[n]]) for n in rb.input_names}
-    engine = FastEngine(rb, aggregation=args.aggregation, defuzzification=args.defuzzification)
+    # a chained rule base (rules of stage > 0 test outputs) runs through ChainEngine
+    engine = engine_for(rb, aggregation=args.aggregation, defuzzification=args.defuzzification)
     explanation = None
     if args.explain:
         outputs, explanation = engine.evaluate(inputs, explain=True)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from fuzzytune import _files
 from fuzzytune.cli._args import SEED_MAX, int_in, positive_float
-from fuzzytune.cli._generic import add_target_args, run_sweep, wants_generic
+from fuzzytune.cli._generic import _refuse_chained, add_target_args, run_sweep, wants_generic
 from fuzzytune.errors import FuzzytuneError
 from fuzzytune.rulebase.model import (
     AGGREGATION_METHODS,
@@ -148,6 +148,7 @@ def _run(args: argparse.Namespace) -> int:
         defs = list(MAMDANI_DEFUZZIFICATION)
     if args.starts < 1:
         raise FuzzytuneError(f"--starts must be >= 1, got {args.starts}")
+    _refuse_chained(args.rulefile, "sweep")
     out = Path(args.out)
     recordings = args.recordings or _default_recordings()
     # The output folder must not be, contain or lie inside an input (rule file, recordings).

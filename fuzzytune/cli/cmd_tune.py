@@ -138,7 +138,7 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from fuzzytune.cli._generic import run_tune, wants_generic
+    from fuzzytune.cli._generic import _refuse_chained, run_tune, wants_generic
     from fuzzytune.errors import TuneError
     from fuzzytune.evaluation.report import markdown_table
     from fuzzytune.evaluation.tune import tune
@@ -153,6 +153,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.resume and not args.checkpoint:
         raise TuneError("--resume needs --checkpoint FILE")
     _check_outputs(args)
+    _refuse_chained(args.rulefile, "tune")
     if not args.quiet:
         logging.basicConfig(level=logging.WARNING, format="fuzzytune: %(levelname)s: %(message)s")
     result = tune(

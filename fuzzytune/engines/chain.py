@@ -133,13 +133,35 @@ class ChainEngine:
         for r, rule in enumerate(rb.rules):
             for out, term in rule.consequents:
                 self._concludes.setdefault(rule.stage, []).append((r, out, term))
-        self._probor = {v.name: rb.methods_for(v.name).aggregation == "probor" for v in rb.outputs}
+        # an engine-wide aggregation override (``aggregation=``) merges the degrees too
+        override = options.get("aggregation")
+        self.aggregations = {
+            v.name: override or rb.methods_for(v.name).aggregation for v in rb.outputs
+        }
+        self._probor = {name: agg == "probor" for name, agg in self.aggregations.items()}
         for out, _, _, _ in degrees:
-            if rb.methods_for(out).aggregation not in ("max", "probor"):
+            if self.aggregations[out] not in ("max", "probor"):
                 raise EngineError(
                     f"{rb.name}: output {out!r} is tested by a rule but aggregates by "
-                    f"{rb.methods_for(out).aggregation!r}; a tested output needs max or probor"
+                    f"{self.aggregations[out]!r}; a tested output needs max or probor"
                 )
+        self.degrees = degrees
+
+    @property
+    def modes(self) -> dict[str, str]:
+        """Each output's mode (:attr:`FastEngine.modes` of the rewritten rule base)."""
+        return self.engine.modes
+
+    @property
+    def resolutions(self) -> dict[str, int | None]:
+        """Samples per ``sampled`` output (:attr:`FastEngine.resolutions`)."""
+        return self.engine.resolutions
+
+    @property
+    def stats(self) -> Any:
+        """The counters (:class:`~fuzzytune.engines.fast.EngineStats`): points evaluated,
+        inputs clipped (the original inputs; the degrees never clip), defaults returned."""
+        return self.engine.stats
 
     def _where(self) -> str:
         return f"rule base {self.rb.name!r}"
@@ -149,6 +171,9 @@ class ChainEngine:
         tested ``(output, term, stage)``'s degree, filled stage by stage."""
         x, clipped = self._policies.apply(x, self._where())
         self._clipped = {name: int(c) for name, c in zip(self.input_names, clipped)}
+        counts = self.engine.stats.clipped
+        for name, c in self._clipped.items():
+            counts[name] = counts.get(name, 0) + c
         n, k = x.shape
         full = np.zeros((n, len(self.flat.inputs)))
         full[:, :k] = x

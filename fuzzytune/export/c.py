@@ -451,7 +451,7 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
         f"static const long {P}arg[{len(ops)}] = {_longs(args)};\n"
         f"static const long {P}rule_start[{n_rules + 1}] = {_longs(starts)};\n"
         f"static const double {P}weight[{n_rules}] = {_array(rc.weights)};\n"
-        f"static double {P}mu[{max(n_col, 1)}];\n"
+        f"static double {P}mu[{max(n_col + len(rc.degrees), 1)}];\n"
         f"static double {P}firing[{n_rules}];\n"
     )
     calls: list[str] = []
@@ -696,6 +696,7 @@ def _rules_source(ident: str, ctrl: Any, about: str, sha: str) -> str:
         f"            status |= {up}_CLIPPED;\n"
     )
     n_col = len(rc.columns)
+    degrees_code, rule_loop = _degrees_c(ident, rc)
     evaluate = f"""
 static const double {P}lo[{k}] = {_array(np.array(lo))};
 static const double {P}hi[{k}] = {_array(np.array(hi))};
@@ -704,7 +705,7 @@ int {ident}_eval(const double *inputs, double *outputs)
 {{
     double x[{k}], y[{m}], stack[{depth_max}];
     int status = {up}_OK;
-    long a, c, r, i, j;
+    long a, c, r, i, j{", ri" if rc.degrees else ""};
     for (a = 0; a < {k}; ++a) {{
         if (inputs[a] != inputs[a]) {{
             return {up}_REFUSED_NAN;
@@ -719,8 +720,7 @@ int {ident}_eval(const double *inputs, double *outputs)
         {P}mu[c] = {P}mf({P}term_kind[c], {P}term_par + {P}term_par_start[c],
                          {P}term_par_start[c + 1] - {P}term_par_start[c], x[{P}term_input[c]]);
     }}
-    for (r = 0; r < {len(rc.programs)}; ++r) {{
-        long top = 0;
+{rule_loop}
         for (i = {P}rule_start[r]; i < {P}rule_start[r + 1]; ++i) {{
             long n = {P}arg[i];
             switch ({P}op[i]) {{
@@ -763,9 +763,51 @@ int {ident}_eval(const double *inputs, double *outputs)
         consts,
         *runtime_parts,
         body,
+        degrees_code,
         evaluate,
     ]
     return "\n".join(parts)
+
+
+def _degrees_c(ident: str, rc: Any) -> tuple[str, str]:
+    """A chained rule base's stages in C: the rules in stage order and ``NAME_degrees``, which
+    fills the degree columns of ``NAME_mu`` (``content.degrees``) before each stage's first
+    rule; and the head of ``NAME_eval``'s rule loop. Plain rule bases: no code, rule order."""
+    P = f"{ident}_"
+    n_rules = len(rc.programs)
+    if not rc.degrees:
+        return "", f"    for (r = 0; r < {n_rules}; ++r) {{\n        long top = 0;"
+    stages = rc.stages
+    order = sorted(range(n_rules), key=lambda r: stages[r])
+    # per degree: the position in `order` where its stage starts, its rules, its merge
+    first = {stages[r]: pos for pos, r in reversed(list(enumerate(order)))}
+    at = [first[d.stage] for d in rc.degrees]
+    feeding = [q for d in rc.degrees for q in d.rules]
+    starts = np.cumsum([0] + [len(d.rules) for d in rc.degrees]).tolist()
+    n_deg = len(rc.degrees)
+    code = (
+        f"static const long {P}order[{n_rules}] = {_longs(order)};\n"
+        f"static const long {P}deg_at[{n_deg}] = {_longs(at)};\n"
+        f"static const long {P}deg_column[{n_deg}] = {_longs([d.column for d in rc.degrees])};\n"
+        f"static const unsigned char {P}deg_probor[{n_deg}] = "
+        f"{_longs([int(d.probor) for d in rc.degrees])};\n"
+        f"static const long {P}deg_start[{n_deg + 1}] = {_longs(starts)};\n"
+        f"static const long {P}deg_rules[{max(len(feeding), 1)}] = {_longs(feeding)};\n"
+        "\n/* the degrees read by the stage that starts at position pos of the rule order: each "
+        "the max or\n   probor of the firing strengths of its rules (all of earlier stages) */\n"
+        f"static void {P}degrees(long pos)\n{{\n    long d, q;\n"
+        f"    for (d = 0; d < {n_deg}; ++d) {{\n        double v = 0.0;\n"
+        f"        if ({P}deg_at[d] != pos) {{\n            continue;\n        }}\n"
+        f"        for (q = {P}deg_start[d]; q < {P}deg_start[d + 1]; ++q) {{\n"
+        f"            double f = {P}firing[{P}deg_rules[q]];\n"
+        f"            v = {P}deg_probor[d] ? v + f - v * f : (f > v ? f : v);\n        }}\n"
+        f"        {P}mu[{P}deg_column[d]] = v;\n    }}\n}}\n"
+    )
+    loop = (
+        f"    for (ri = 0; ri < {n_rules}; ++ri) {{\n        long top = 0;\n"
+        f"        r = {P}order[ri];\n        {P}degrees(ri);"
+    )
+    return code, loop
 
 
 def export_c(

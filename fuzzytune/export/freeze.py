@@ -1196,8 +1196,8 @@ def rulebase_content(
                 f"(known: {', '.join(known)}); use a table (evaluator table)"
             )
     for i, r in enumerate(rb.rules):
-        if r.stage or any(r.hedges):
-            what = "a stage (chained rules)" if r.stage else "hedges on its conclusions"
+        if any(r.hedges):
+            what = "hedges on its conclusions"
             raise ExportError(
                 f"rules[{i}] has {what}, which a rule-base artifact cannot carry yet; "
                 "use a table (evaluator table)"
@@ -1220,8 +1220,14 @@ def rulebase_content(
             terms.append({"name": t.name, "kind": t.kind, "params": params})
         lo, hi = ranges[v.name]
         inputs.append({"name": v.name, "unit": v.unit, "range": [lo, hi], "terms": terms})
+    staged, at_stage = _stage_content(rb, len(columns), engine) if rb.chained else ({}, {})
     rules = [
-        {"program": _program(r.antecedent, columns), "weight": float(r.weight)} for r in rb.rules
+        {
+            "program": _program(r.antecedent, {**columns, **at_stage.get(r.stage, {})}),
+            "weight": float(r.weight),
+            **({"stage": r.stage} if r.stage else {}),
+        }
+        for r in rb.rules
     ]
     return {
         "evaluator": "rulebase",
@@ -1231,7 +1237,44 @@ def rulebase_content(
         "and": rb.methods.and_,
         "or": rb.methods.or_,
         "rules": rules,
+        **staged,
     }
+
+
+def _stage_content(
+    rb: RuleBase, n_columns: int, engine: Any
+) -> tuple[dict[str, Any], dict[int, dict[tuple[str, str], int]]]:
+    """The ``degrees`` of a chained rule base's artifact (rules of stage > 0 test outputs),
+    and per stage the membership column of each ``(output, term)`` its rules test.
+
+    Degree ``j`` is membership column ``n_columns + j``: the aggregation (``max``/``probor``,
+    the engine's) of the firing strengths of the rules of stages below its ``stage`` that
+    conclude ``output is term``, which the runtime fills just before the rules of that stage
+    run (the meaning of :mod:`fuzzytune.engines.chain`, whose ``flatten`` makes the same
+    degrees extra inputs, in the same order).
+    """
+    from fuzzytune.engines.chain import flatten
+
+    _, flat_degrees = flatten(rb)
+    aggregations = getattr(engine, "aggregations", None) or {
+        v.name: _output_methods(rb, v.name).aggregation for v in rb.outputs
+    }
+    order = sorted(range(len(rb.rules)), key=lambda r: rb.rules[r].stage)  # stage, then index
+    degrees = []
+    at_stage: dict[int, dict[tuple[str, str], int]] = {}
+    for j, (out, term, stage, _) in enumerate(flat_degrees):
+        at_stage.setdefault(stage, {})[(out, term)] = n_columns + j
+        agg = aggregations[out]
+        if agg not in ("max", "probor"):
+            raise ExportError(
+                f"output {out!r} is tested by a rule but aggregates by {agg!r}; a tested "
+                "output needs max or probor"
+            )
+        feeding = [
+            r for r in order if rb.rules[r].stage < stage and (out, term) in rb.rules[r].consequents
+        ]
+        degrees.append({"stage": stage, "rules": feeding, "aggregation": agg})
+    return {"degrees": degrees}, at_stage
 
 
 def _freeze_rulebase(
@@ -1367,7 +1410,8 @@ def _rule_document(
         "provenance": {
             "fuzzytune_version": __version__,
             "created_utc": _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat(),
-            "engine": "fuzzytune.engines.fast.FastEngine",
+            "engine": "fuzzytune.engines."
+            + ("chain.ChainEngine" if rb.chained else "fast.FastEngine"),
             "source_file": None if source_file is None else source_file.name,
             "source_sha256": source_sha,
             "rulebase_sha256": runtime.content_sha256(description),
@@ -1384,9 +1428,9 @@ def _rule_document(
 
 
 def _engine(rb: RuleBase) -> Any:
-    from fuzzytune.engines.fast import FastEngine
+    from fuzzytune.engines.chain import engine_for
 
-    return FastEngine(rb)
+    return engine_for(rb)  # ChainEngine for a chained rule base (stages), else FastEngine
 
 
 class _Quiet(logging.Filter):

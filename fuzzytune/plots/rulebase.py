@@ -267,9 +267,9 @@ def _grid_inputs(
 def _engine_for(rb: RuleBase, engine: Any) -> Any:
     if engine is not None:
         return engine
-    from fuzzytune.engines.fast import FastEngine
+    from fuzzytune.engines.chain import engine_for
 
-    return FastEngine(rb)
+    return engine_for(rb)  # ChainEngine for a chained rule base, else FastEngine
 
 
 def plot_surface(
@@ -298,7 +298,7 @@ def plot_surface(
         Output plotted; default the first.
     engine : object, optional
         Anything with ``evaluate_array(X (m, k)) -> Y (m, n_outputs)`` in ``rb``'s input and
-        output order; default ``fuzzytune.engines.fast.FastEngine(rb)``.
+        output order; default ``fuzzytune.engines.chain.engine_for(rb)``.
     fixed : mapping, optional
         Values of the other inputs; default the middle of their ranges.
     n : int

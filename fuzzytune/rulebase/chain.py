@@ -17,9 +17,16 @@ import dataclasses
 from collections.abc import Iterable, Sequence
 from typing import TypeVar
 
-from fuzzytune.rulebase.model import Expr, Is, Not, Rule
+from fuzzytune.errors import SpecError
+from fuzzytune.rulebase.model import Expr, Is, Not, Rule, RuleBase
 
-__all__ = ["assign_stages", "in_stage_order", "tested_variables", "unfed_output"]
+__all__ = [
+    "assign_stages",
+    "in_stage_order",
+    "refuse_chained",
+    "tested_variables",
+    "unfed_output",
+]
 
 T = TypeVar("T")
 
@@ -86,3 +93,18 @@ def in_stage_order(items: Sequence[T], stages: Sequence[int]) -> list[T]:
     """``items`` sorted stably by their ``stages`` (for writers whose tools fire in order)."""
     order = sorted(range(len(items)), key=lambda i: stages[i])
     return [items[i] for i in order]
+
+
+def refuse_chained(rb: RuleBase, command: str) -> None:
+    """Raise a one-line :class:`~fuzzytune.errors.SpecError` when ``rb`` is chained, for a
+    ``command`` (``sweep``, ``tune``) that does not evaluate chained rule bases yet."""
+    first = next((k for k, r in enumerate(rb.rules) if r.stage), None)
+    if first is None:
+        return
+    raise SpecError(
+        f"fuzzytune {command} does not run chained rule bases yet (rules of stage 1 or later "
+        f"test outputs; this one is of stage {rb.rules[first].stage}); fuzzytune eval, plot "
+        "and export do, and so does fuzzytune.engines.chain.engine_for",
+        path=f"rules.list[{first}]",
+        source=rb.source or rb.name,
+    )
