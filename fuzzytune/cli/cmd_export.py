@@ -95,7 +95,12 @@ def register(sub: argparse._SubParsersAction) -> None:
             "an artifact against the live engine."
         ),
     )
-    p.add_argument("rulefile", nargs="?", metavar="RULEFILE", help="rule file (TOML) to freeze")
+    p.add_argument(
+        "rulefile",
+        nargs="?",
+        metavar="RULEFILE",
+        help="rule file (TOML) to freeze (chained rule files too: rules with a stage)",
+    )
     p.add_argument("--out", metavar="FILE", help="artifact to write (JSON)")
     p.add_argument("--force", action="store_true", help="replace an existing --out file")
     p.add_argument(
@@ -274,7 +279,12 @@ def _export(args: argparse.Namespace) -> int:
     print(f"wrote {result.path}")
     if result.evaluator == "rulebase":
         modes = ", ".join(f"{k}: {v}" for k, v in result.modes.items())
-        print(f"  rule base    {len(rb.rules)} rules over {', '.join(rb.input_names)} ({modes})")
+        stages = len({r.stage for r in rb.rules})
+        staged = f" in {stages} stages (chained)" if rb.chained else ""
+        print(
+            f"  rule base    {len(rb.rules)} rules{staged} over {', '.join(rb.input_names)} "
+            f"({modes})"
+        )
         print(f"  why          {result.reason}")
     else:
         print(

@@ -703,7 +703,7 @@ static const double {P}hi[{k}] = {_array(np.array(hi))};
 
 int {ident}_eval(const double *inputs, double *outputs)
 {{
-    double x[{k}], y[{m}], stack[{depth_max}];
+    double x[{k}], y[{m}], stack[{depth_max}] = {{0.0}}; /* gcc -O1/-O2 -Werror: initialised */
     int status = {up}_OK;
     long a, c, r, i, j{", ri" if rc.degrees else ""};
     for (a = 0; a < {k}; ++a) {{

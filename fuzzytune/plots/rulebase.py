@@ -381,10 +381,15 @@ def _term_centre(var: Variable, name: str, inputs: tuple[Variable, ...] = ()) ->
     return float(np.clip(peak, *var.range)) if math.isfinite(peak) else float(x.mean())
 
 
-def _table_axes(rb: RuleBase) -> tuple[str, str | None]:
-    """The (rows, columns) layout that shows the most rules (first seen wins a tie)."""
+def _table_axes(rb: RuleBase, output: str | None = None) -> tuple[str, str | None]:
+    """The (rows, columns) layout that shows the most rules (first seen wins a tie); in a
+    chained rule base, of the rules concluding ``output`` (their conditions may test an
+    earlier stage's output: that output is then an axis)."""
     counts: dict[tuple[str, str | None], int] = {}
-    for rule in rb.rules:
+    rules = rb.rules
+    if rb.chained and output is not None:
+        rules = tuple(r for r in rb.rules if any(v == output for v, _ in r.consequents))
+    for rule in rules:
         a = rule.antecedent
         if isinstance(a, Is):
             key: tuple[str, str | None] = (a.variable, None)
@@ -423,10 +428,10 @@ def plot_rule_table(
     -------
     matplotlib.figure.Figure
     """
-    if rows is None:
-        rows, auto_columns = _table_axes(rb)
-        columns = columns if columns is not None else auto_columns
     output = output or rb.output_names[0]
+    if rows is None:
+        rows, auto_columns = _table_axes(rb, output)
+        columns = columns if columns is not None else auto_columns
     row_var = rb.variable(rows)
     col_var = rb.variable(columns) if columns is not None else None
     out_var = rb.variable(output)
