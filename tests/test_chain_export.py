@@ -79,10 +79,13 @@ def dimmers(tmp_path_factory):
 @pytest.fixture(scope="module")
 def artifacts(dimmers, tmp_path_factory):
     """Rule-base artifacts of the two dimmers and a random 3-stage chain (probor, weights,
-    negations), and the C of all four compiled into one library (one compiler run)."""
+    negations; its rules in reverse stage order), and their C compiled into one library (one
+    compiler run)."""
     d = tmp_path_factory.mktemp("chain-c")
     cases = {name: rb for name, (rb, *_rest) in dimmers.items()}
-    cases["random5"] = random_chain(5)  # 3 stages; probor and max degrees, probor or
+    # 3 stages, probor and max degrees, probor or; written stage 2 first (any file order)
+    chain = random_chain(5)
+    cases["random5"] = chain.replace(rules=tuple(reversed(chain.rules)))
     built = {}
     sources = []
     for name, rb in cases.items():
@@ -293,6 +296,29 @@ def test_chained_c_is_self_contained_and_the_plain_c_unchanged(artifacts):
     freeze(plain, path, evaluator="rulebase")
     code = generate_c(path, name="plain")
     assert "degrees" not in code.source and "for (r = 0; r < 3; ++r)" in code.source
+
+
+def test_cli_export_of_a_chained_file_to_fll_and_c(dimmers, tmp_path, capsys):
+    """FLL keeps the chain (rules in stage order, read back into the same stages); --format c
+    freezes the rule base with its stages and writes NAME.h/NAME.c."""
+    rb, toml, X, *_ = dimmers["chained"]
+    fll = tmp_path / "back.fll"
+    assert main(["export", str(toml), "--format", "fll", "--out", str(fll)]) == 0
+    back = load_fll(fll)
+    assert [r.stage for r in back.rules] == [r.stage for r in rb.rules]
+    back = back.replace(outputs=rb.outputs)  # FLL's default is nan: the same defaults
+    np.testing.assert_array_equal(
+        ChainEngine(back).evaluate_array(X), ChainEngine(rb).evaluate_array(X)
+    )
+    out = tmp_path / "c"
+    args = ["export", str(toml), "--format", "c", "--evaluator", "rulebase", "--out", str(out)]
+    assert main([*args, "--name", "dim"]) == 0
+    capsys.readouterr()
+    assert "dim_degrees(ri);" in (out / "dim.c").read_text()
+    assert frozen.load(out / "dim.frozen.json").meta["modes"] == {
+        "Power": "pieces",
+        "InversePower": "sampled",
+    }
 
 
 def _doc(path: Path) -> dict:
