@@ -1655,6 +1655,12 @@ class _RuleContent:
             self.stages.append(stage)
         self.weights = np.array(weights)
         self.degrees = _stage_plan(degrees, self.stages, self.programs, len(self.columns), where)
+        #: the rules in stage order, and per position the degrees to fill before that rule
+        self.order = sorted(range(len(self.programs)), key=self.stages.__getitem__)
+        first = {self.stages[r]: pos for pos, r in reversed(list(enumerate(self.order)))}
+        self.fill_at: dict[int, list[_Degree]] = {}
+        for d in self.degrees:
+            self.fill_at.setdefault(first[d.stage], []).append(d)
         outputs = content["outputs"]
         _require(
             isinstance(outputs, list) and len(outputs) >= 1,
@@ -1884,34 +1890,29 @@ class RuleBaseController(FrozenController):
         columns (``content.degrees``) filled from the firing of the stages before it."""
         rc = self._rules
         n, n_col = m.shape
-        order = sorted(range(len(rc.programs)), key=lambda r: rc.stages[r])
         if n == 1:  # Python floats, as the plain scalar path
             row = m[0].tolist() + [0.0] * len(rc.degrees)
             fired = [0.0] * len(rc.programs)
             weights = rc.weights.tolist()
-            for pos, r in enumerate(order):
-                if pos == 0 or rc.stages[order[pos - 1]] != rc.stages[r]:
-                    for d in rc.degrees:
-                        if d.stage == rc.stages[r]:
-                            v = 0.0
-                            for q in d.rules:
-                                f = fired[q]
-                                v = v + f - v * f if d.probor else (f if f > v else v)
-                            row[d.column] = v
+            for pos, r in enumerate(rc.order):
+                for d in rc.fill_at.get(pos, ()):
+                    v = 0.0
+                    for q in d.rules:
+                        f = fired[q]
+                        v = v + f - v * f if d.probor else (f if f > v else v)
+                    row[d.column] = v
                 fired[r] = rc.programs[r].scalar(row, rc.and_prod, rc.or_probor) * weights[r]
             return np.array([fired])
         full = np.zeros((n, n_col + len(rc.degrees)))
         full[:, :n_col] = m
         firing = np.zeros((n, len(rc.programs)))
-        for pos, r in enumerate(order):
-            if pos == 0 or rc.stages[order[pos - 1]] != rc.stages[r]:
-                for d in rc.degrees:
-                    if d.stage == rc.stages[r]:
-                        acc: np.ndarray = np.zeros(n)
-                        for q in d.rules:
-                            fq = firing[:, q]
-                            acc = acc + fq - acc * fq if d.probor else np.maximum(acc, fq)
-                        full[:, d.column] = acc
+        for pos, r in enumerate(rc.order):
+            for d in rc.fill_at.get(pos, ()):
+                acc: np.ndarray = np.zeros(n)
+                for q in d.rules:
+                    fq = firing[:, q]
+                    acc = acc + fq - acc * fq if d.probor else np.maximum(acc, fq)
+                full[:, d.column] = acc
             firing[:, r] = rc.programs[r](full, rc.and_prod, rc.or_probor) * rc.weights[r]
         return firing
 

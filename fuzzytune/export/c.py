@@ -777,11 +777,10 @@ def _degrees_c(ident: str, rc: Any) -> tuple[str, str]:
     n_rules = len(rc.programs)
     if not rc.degrees:
         return "", f"    for (r = 0; r < {n_rules}; ++r) {{\n        long top = 0;"
-    stages = rc.stages
-    order = sorted(range(n_rules), key=lambda r: stages[r])
+    order = rc.order  # the rules in stage order (frozen._RuleContent)
     # per degree: the position in `order` where its stage starts, its rules, its merge
-    first = {stages[r]: pos for pos, r in reversed(list(enumerate(order)))}
-    at = [first[d.stage] for d in rc.degrees]
+    pos_of = {id(d): pos for pos, ds in rc.fill_at.items() for d in ds}
+    at = [pos_of[id(d)] for d in rc.degrees]
     feeding = [q for d in rc.degrees for q in d.rules]
     starts = np.cumsum([0] + [len(d.rules) for d in rc.degrees]).tolist()
     n_deg = len(rc.degrees)
