@@ -3,6 +3,8 @@
 ``-`` as the rule file reads it from stdin (``validate -``, ``eval - --set ...``,
 ``plot - --out DIR``); ``eval --csv -`` reads the points from stdin (not both at once).
 ``--json`` prints one JSON document on stdout; summaries and notes go to stderr.
+A chained rule file (rules with a ``stage`` test outputs) is evaluated and drawn through
+:func:`fuzzytune.engines.chain.engine_for` (``ChainEngine``), like any other.
 """
 
 from __future__ import annotations
