@@ -3,6 +3,8 @@
 ``-`` as the rule file reads it from stdin (``validate -``, ``eval - --set ...``,
 ``plot - --out DIR``); ``eval --csv -`` reads the points from stdin (not both at once).
 ``--json`` prints one JSON document on stdout; summaries and notes go to stderr.
+A chained rule file (rules with a ``stage`` test outputs) is evaluated and drawn through
+:func:`fuzzytune.engines.chain.engine_for` (``ChainEngine``), like any other.
 """
 
 from __future__ import annotations
@@ -337,7 +339,7 @@ def _explain_rows(rb: RuleBase, firing: np.ndarray, point: int) -> list[tuple[in
 def run_eval(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from fuzzytune.engines.fast import FastEngine
+    from fuzzytune.engines.chain import engine_for
 
     if args.file == STDIN and args.csv == STDIN:
         raise SpecError(
@@ -356,7 +358,8 @@ def run_eval(args: argparse.Namespace) -> int:
                 source=rb.source,
             )
         inputs = {n: np.asarray([fixed[n]]) for n in rb.input_names}
-    engine = FastEngine(rb, aggregation=args.aggregation, defuzzification=args.defuzzification)
+    # a chained rule base (rules of stage > 0 test outputs) runs through ChainEngine
+    engine = engine_for(rb, aggregation=args.aggregation, defuzzification=args.defuzzification)
     explanation = None
     if args.explain:
         outputs, explanation = engine.evaluate(inputs, explain=True)
