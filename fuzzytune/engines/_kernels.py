@@ -70,6 +70,7 @@ __all__ = [
     "NOTICE",
     "cache_is_warm",
     "defuzzify_grouped",
+    "defuzzify_points",
     "ensure_compiled",
     "live_point",
     "run",
@@ -612,11 +613,80 @@ def _defuzz_probor(
 
 
 @njit(cache=True, nogil=True)
-def defuzzify_grouped(
+def _piece_table(
+    px: np.ndarray, py: np.ndarray, npts: np.ndarray, offsets: np.ndarray, knots: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:  # pragma: no cover - compiled
+    """The line of every used term on every static interval (the same for all rows).
+
+    Returns ``iv`` (K,): the entries of interval ``kn`` are ``iv[kn]:iv[kn + 1]``; ``pz``
+    (E, 2): term and zone (``_RISE``, ``_FLAT``, ``_FALL``; a term that is 0 on the interval
+    has no entry); ``pl`` (E, 6): the line's lower end ``x0, y0``, its slope ``s = |dy/dx|``
+    and ``w = 1 / s`` (as ``dx / dy``), and its ``min y, max y`` (the membership is ``y0 +
+    |x - x0| s``; a plateau has ``y0`` only); and the most clip points a row can have (each
+    level of a term crosses each sloped piece at most once).
+    """
+    nt = px.shape[0]
+    nk = knots.shape[0]
+    n_iv = max(nk - 1, 0)
+    iv = np.zeros(n_iv + 1, dtype=np.int64)
+    cap = max(n_iv * nt, 1)
+    pz = np.zeros((cap, 2), dtype=np.int64)
+    pl = np.zeros((cap, 6))
+    events = 0
+    ip = np.full(nt, -1, dtype=np.int64)  # per term: the last point with x <= the interval start
+    for t in range(nt):
+        k = offsets[t + 1] - offsets[t]
+        if k > 0:
+            for i in range(npts[t] - 1):
+                if px[t, i + 1] > px[t, i] and py[t, i + 1] != py[t, i]:
+                    events += k + 1
+    e = 0
+    for kn in range(n_iv):
+        x0 = knots[kn]
+        iv[kn] = e
+        for t in range(nt):
+            if offsets[t + 1] == offsets[t]:
+                continue
+            n = npts[t]
+            i = ip[t]
+            while i + 1 < n and px[t, i + 1] <= x0:
+                i += 1
+            ip[t] = i
+            if i < 0 or i >= n - 1:  # before the first point or after the last: flat
+                y = py[t, 0] if i < 0 else py[t, n - 1]
+                xa = xb = ya = yb = y
+                z = _FLAT
+            else:
+                xa, xb, ya, yb = px[t, i], px[t, i + 1], py[t, i], py[t, i + 1]
+                z = _RISE if yb > ya else (_FALL if yb < ya else _FLAT)
+            if z == _FLAT:
+                if not ya > 0.0:
+                    continue  # 0 here: not visited
+                pz[e, 0], pz[e, 1] = t, z
+                pl[e, 0], pl[e, 1], pl[e, 2], pl[e, 3], pl[e, 4], pl[e, 5] = x0, ya, 0, 0, ya, ya
+            elif z == _RISE:
+                pz[e, 0], pz[e, 1] = t, z
+                pl[e, 0], pl[e, 1] = xa, ya
+                pl[e, 2], pl[e, 3] = (yb - ya) / (xb - xa), (xb - xa) / (yb - ya)
+                pl[e, 4], pl[e, 5] = ya, yb
+            else:
+                pz[e, 0], pz[e, 1] = t, z
+                pl[e, 0], pl[e, 1] = xb, yb
+                pl[e, 2], pl[e, 3] = (ya - yb) / (xb - xa), (xb - xa) / (ya - yb)
+                pl[e, 4], pl[e, 5] = yb, ya
+            e += 1
+    iv[n_iv] = e
+    return iv, pz, pl, events
+
+
+@njit(cache=True, nogil=True)
+def defuzzify_points(
     h: np.ndarray,
     order: np.ndarray,
     offsets: np.ndarray,
-    corners: np.ndarray,
+    px: np.ndarray,
+    py: np.ndarray,
+    npts: np.ndarray,
     knots: np.ndarray,
     lo: float,
     hi: float,
@@ -625,7 +695,11 @@ def defuzzify_grouped(
     prod: bool,
     out: np.ndarray,
 ) -> None:  # pragma: no cover - compiled
-    """Defuzzify trap/tri implied sets, rules grouped per term; NaN where the set is empty.
+    """Defuzzify piecewise-linear implied sets, rules grouped per term; NaN where empty.
+
+    Every term is a point list (trap/tri: their corners ``(a, 0), (b, 1), (c, 1), (d, 0)``;
+    pwl: its points, steps allowed, the first y extended to the left and the last to the
+    right), so inside one static interval its membership is one line.
 
     Parameters
     ----------
@@ -633,10 +707,13 @@ def defuzzify_grouped(
         Strength of each (rule, consequent) pair of this output.
     order, offsets : int64
         ``order[offsets[t]:offsets[t + 1]]`` are the pair columns of term t.
-    corners : (T, 4) float64
-        Corners ``a, b, c, d`` of the T terms (``b == c`` for a triangle).
+    px, py : (T, P) float64
+        The points ``(px[t, i], py[t, i])``, ``i < npts[t]``, of the T terms (x
+        non-decreasing, y in [0, 1]; padding after ``npts[t]`` is not read).
+    npts : (T,) int64
+        Points per term (at least 1).
     knots : (K,) float64
-        The sorted distinct static knots: range ends and every corner inside the range.
+        The sorted distinct static knots: range ends and every point x inside the range.
     lo, hi : float
         The output range.
     agg, method : int
@@ -647,36 +724,28 @@ def defuzzify_grouped(
         Written: the defuzzified values.
     """
     n = h.shape[0]
-    nt = corners.shape[0]
+    nt = px.shape[0]
     span = hi - lo
     total_k = offsets[nt]
     grouped = (agg == 2 or agg == 3) and not prod  # every rule keeps its own level
     # per term (int): levels start, number of levels, zone, pointer, prod strengths (probor)
     ti = np.zeros((nt, 5), dtype=np.int64)
-    # per term (float): a, b, c, d, 1/(b - a), 1/(d - c), weight
+    # per term (float): its line on the current static interval (``_piece_table``), weight
     tf = np.zeros((nt, 7))
     n_used = 0
     for t in range(nt):
-        a, b, c, d = corners[t, 0], corners[t, 1], corners[t, 2], corners[t, 3]
-        tf[t, 0], tf[t, 1], tf[t, 2], tf[t, 3] = a, b, c, d
-        tf[t, 4] = 1.0 / (b - a) if b > a else 0.0
-        tf[t, 5] = 1.0 / (d - c) if d > c else 0.0
         if offsets[t + 1] > offsets[t]:
             n_used += 1
     lev = np.zeros(total_k + nt)
     pre = np.zeros(total_k + 2 * nt)
     nk = knots.shape[0]
-    max_events = nk + 2 * (total_k + nt) + 2
+    iv, pz, pl, events = _piece_table(px, py, npts, offsets, knots)
+    max_events = nk + events + 2
     # the most terms covering one static interval: a segment (inside one) has at most that
     # many shares, envelope pieces or probor factors
     most = 1
     for kn in range(nk - 1):
-        xm = 0.5 * (knots[kn] + knots[kn + 1])
-        cover = 0
-        for t in range(nt):
-            if offsets[t + 1] > offsets[t] and corners[t, 0] < xm < corners[t, 3]:
-                cover += 1
-        most = max(most, cover)
+        most = max(most, iv[kn + 1] - iv[kn])
     # pieces: max/min envelopes split a segment into at most `most` pieces (and their events
     # do not grow with the rules: one level per term); sum has one piece per segment;
     # probor's portions are two per segment
@@ -770,27 +839,28 @@ def defuzzify_grouped(
                 x1 = knots[kn + 1]
                 if not x1 > x0:
                     continue
-                xm = 0.5 * (x0 + x1)
                 na = 0
-                for t in range(nt):
-                    if offsets[t + 1] == offsets[t]:
-                        continue
-                    a, b, c, d = tf[t, 0], tf[t, 1], tf[t, 2], tf[t, 3]
-                    if xm <= a or xm >= d:
-                        continue
+                for p in range(iv[kn], iv[kn + 1]):
+                    # the term's line here: mu = y0 + |x - x0| s from its lower end (x0, y0)
+                    t = pz[p, 0]
+                    z = pz[p, 1]
+                    for col in range(6):
+                        tf[t, col] = pl[p, col]
+                    xl, yl, wl = pl[p, 0], pl[p, 1], pl[p, 3]
                     k = ti[t, 1]
                     b0 = ti[t, 0]
                     j = 0
-                    if xm < b:
-                        z = _RISE  # j = levels whose clip point a + L (b - a) is <= x0
-                        while j < k and a + lev[b0 + j] * (b - a) <= x0:
+                    if z == _RISE:  # j = levels whose clip point xl + (L - yl) w is <= x0
+                        while j < k and xl + (lev[b0 + j] - yl) * wl <= x0:
                             j += 1
-                    elif xm <= c:
-                        z = _FLAT
-                        j = k
-                    else:
-                        z = _FALL  # j = levels whose clip point d - L (d - c) is > x0
-                        while j < k and d - lev[b0 + j] * (d - c) > x0:
+                    elif z == _FLAT:  # j = levels at or below the plateau
+                        if yl >= 1.0:
+                            j = k
+                        else:
+                            while j < k and lev[b0 + j] <= yl:
+                                j += 1
+                    else:  # j = levels whose clip point xl - (L - yl) w is > x0
+                        while j < k and xl - (lev[b0 + j] - yl) * wl > x0:
                             j += 1
                     ti[t, 2] = z
                     ti[t, 3] = j
@@ -808,9 +878,9 @@ def defuzzify_grouped(
                         t = active[q]
                         j = ti[t, 3]
                         if ti[t, 2] == _RISE and j < ti[t, 1]:
-                            e = min(e, tf[t, 0] + lev[ti[t, 0] + j] * (tf[t, 1] - tf[t, 0]))
+                            e = min(e, tf[t, 0] + (lev[ti[t, 0] + j] - tf[t, 1]) * tf[t, 3])
                         elif ti[t, 2] == _FALL and j > 0:
-                            e = min(e, tf[t, 3] - lev[ti[t, 0] + j - 1] * (tf[t, 3] - tf[t, 2]))
+                            e = min(e, tf[t, 0] - (lev[ti[t, 0] + j - 1] - tf[t, 1]) * tf[t, 3])
                     if e > x:
                         # ---- the segment [x, e]: every active share is linear (or a power)
                         if agg == 3:
@@ -829,19 +899,20 @@ def defuzzify_grouped(
                                     for s in range(ti[t, 0], ti[t, 0] + ti[t, 4]):
                                         hv = lev[s]
                                         if z == _FLAT:
+                                            hy = hv * tf[t, 1]
                                             if not direct_row:
-                                                c0 += math.log1p(-hv) if hv < 1.0 else -np.inf
-                                            cp *= 1.0 - hv
+                                                c0 += math.log1p(-hy) if hy < 1.0 else -np.inf
+                                            cp *= 1.0 - hy
                                         elif hv > 0.0:
                                             fac[nf, 0] = 1.0
                                             if z == _RISE:
-                                                fac[nf, 1] = tf[t, 4] * hv
-                                                fac[nf, 2] = tf[t, 0]
+                                                fac[nf, 1] = tf[t, 2] * hv
+                                                fac[nf, 2] = tf[t, 0] - tf[t, 1] * tf[t, 3]
                                             else:
-                                                fac[nf, 1] = -tf[t, 5] * hv
-                                                fac[nf, 2] = tf[t, 3]
-                                            fac[nf, 3] = 0.0
-                                            fac[nf, 4] = hv
+                                                fac[nf, 1] = -tf[t, 2] * hv
+                                                fac[nf, 2] = tf[t, 0] + tf[t, 1] * tf[t, 3]
+                                            fac[nf, 3] = hv * tf[t, 4]
+                                            fac[nf, 4] = hv * tf[t, 5]
                                             nf += 1
                                     continue
                                 if not direct_row:
@@ -849,15 +920,23 @@ def defuzzify_grouped(
                                 cp *= pprod[ti[t, 0] + t + j]
                                 if k > j and z != _FLAT:
                                     fac[nf, 0] = k - j
-                                    if z == _RISE:  # mu = (x - anchor) slope: no cancellation
-                                        fac[nf, 1] = tf[t, 4]
-                                        fac[nf, 2] = tf[t, 0]
+                                    # mu = (x - anchor) slope, the anchor where the line is
+                                    # 0 (the foot itself for trap/tri: no cancellation)
+                                    if z == _RISE:
+                                        fac[nf, 1] = tf[t, 2]
+                                        fac[nf, 2] = tf[t, 0] - tf[t, 1] * tf[t, 3]
                                     else:
-                                        fac[nf, 1] = -tf[t, 5]
-                                        fac[nf, 2] = tf[t, 3]
+                                        fac[nf, 1] = -tf[t, 2]
+                                        fac[nf, 2] = tf[t, 0] + tf[t, 1] * tf[t, 3]
                                     fac[nf, 3] = lev[ti[t, 0] + j - 1] if j > 0 else 0.0
                                     fac[nf, 4] = lev[ti[t, 0] + j] if j < k else 1.0
                                     nf += 1
+                                elif k > j:
+                                    # a plateau below 1: the unclipped rules' constant share
+                                    # (1 - y)^(k - j)
+                                    if not direct_row:
+                                        c0 += (k - j) * math.log1p(-tf[t, 1])
+                                    cp *= _ipow(1.0 - tf[t, 1], k - j)
                             seg[g, 0], seg[g, 1], seg[g, 2] = x, e, c0
                             seg[g, 3], seg[g, 4] = f0, nf - f0
                             seg[g, 6] = cp
@@ -874,14 +953,14 @@ def defuzzify_grouped(
                                 mlo = lev[ti[t, 0] + j - 1] if j > 0 else 0.0
                                 mhi = lev[ti[t, 0] + j] if j < k else 1.0
                                 if z == _RISE:
-                                    mu_u = (x - tf[t, 0]) * tf[t, 4]
-                                    mu_v = (e - tf[t, 0]) * tf[t, 4]
+                                    mu_u = tf[t, 1] + (x - tf[t, 0]) * tf[t, 2]
+                                    mu_v = tf[t, 1] + (e - tf[t, 0]) * tf[t, 2]
                                 elif z == _FALL:
-                                    mu_u = (tf[t, 3] - x) * tf[t, 5]
-                                    mu_v = (tf[t, 3] - e) * tf[t, 5]
+                                    mu_u = tf[t, 1] + (tf[t, 0] - x) * tf[t, 2]
+                                    mu_v = tf[t, 1] + (tf[t, 0] - e) * tf[t, 2]
                                 else:
-                                    mu_u = 1.0
-                                    mu_v = 1.0
+                                    mu_u = tf[t, 1]
+                                    mu_v = tf[t, 1]
                                 mu_u = min(max(mu_u, mlo), mhi)
                                 mu_v = min(max(mu_v, mlo), mhi)
                                 if prod:
@@ -964,13 +1043,14 @@ def defuzzify_grouped(
                     for q in range(na):
                         t = active[q]
                         k = ti[t, 1]
+                        xl, yl, wl = tf[t, 0], tf[t, 1], tf[t, 3]
                         if ti[t, 2] == _RISE:
-                            a, b = tf[t, 0], tf[t, 1]
-                            while ti[t, 3] < k and a + lev[ti[t, 0] + ti[t, 3]] * (b - a) <= x:
+                            while ti[t, 3] < k and xl + (lev[ti[t, 0] + ti[t, 3]] - yl) * wl <= x:
                                 ti[t, 3] += 1
                         elif ti[t, 2] == _FALL:
-                            c, d = tf[t, 2], tf[t, 3]
-                            while ti[t, 3] > 0 and d - lev[ti[t, 0] + ti[t, 3] - 1] * (d - c) <= x:
+                            while (
+                                ti[t, 3] > 0 and xl - (lev[ti[t, 0] + ti[t, 3] - 1] - yl) * wl <= x
+                            ):
                                 ti[t, 3] -= 1
             # ---- defuzzify ---------------------------------------------------------------
             if agg == 3:
@@ -982,6 +1062,34 @@ def defuzzify_grouped(
                 value = _defuzz_pieces(method, pc, g, span, ok, port)
             out[row] = value
             break
+
+
+@njit(cache=True, nogil=True)
+def defuzzify_grouped(
+    h: np.ndarray,
+    order: np.ndarray,
+    offsets: np.ndarray,
+    corners: np.ndarray,
+    knots: np.ndarray,
+    lo: float,
+    hi: float,
+    agg: int,
+    method: int,
+    prod: bool,
+    out: np.ndarray,
+) -> None:  # pragma: no cover - compiled
+    """:func:`defuzzify_points` for trap/tri terms given by their corners ``(T, 4)``
+    (``a, b, c, d``; ``b == c`` for a triangle): the points ``(a, 0), (b, 1), (c, 1),
+    (d, 0)``. The frozen rule-base runtime's entry point (``fuzzytune.frozen``)."""
+    nt = corners.shape[0]
+    px = np.empty((nt, 4))
+    py = np.empty((nt, 4))
+    npts = np.full(nt, 4, dtype=np.int64)
+    for t in range(nt):
+        for i in range(4):
+            px[t, i] = corners[t, i]
+        py[t, 0], py[t, 1], py[t, 2], py[t, 3] = 0.0, 1.0, 1.0, 0.0
+    defuzzify_points(h, order, offsets, px, py, npts, knots, lo, hi, agg, method, prod, out)
 
 
 # kinds of the input terms of live_point: gauss, trap/tri
@@ -999,7 +1107,9 @@ def live_point(
     or_probor: bool,
     order: np.ndarray,
     offsets: np.ndarray,
-    corners: np.ndarray,
+    px: np.ndarray,
+    py: np.ndarray,
+    npts: np.ndarray,
     knots: np.ndarray,
     lo: float,
     hi: float,
@@ -1008,7 +1118,7 @@ def live_point(
     prod: bool,
 ) -> tuple[float, bool]:  # pragma: no cover - compiled
     """One live point of one output in one call: the firing strengths of flat rules over
-    gauss/trap/tri input terms, then :func:`defuzzify_grouped` (the one exact algorithm).
+    gauss/trap/tri input terms, then :func:`defuzzify_points` (the one exact algorithm).
 
     The firing is the engine's (``fuzzytune.engines.firing``: every term once, ``not x =
     1 - x``, ``and`` min | prod, ``or`` max | probor folded left to right, times the weight);
@@ -1030,8 +1140,8 @@ def live_point(
     weights : (R,) float64
     and_prod, or_probor : bool
         The rule base's AND / OR.
-    order, offsets, corners, knots, lo, hi, agg, method, prod
-        :func:`defuzzify_grouped`'s static tables, ``order`` indexing rules (the output's
+    order, offsets, px, py, npts, knots, lo, hi, agg, method, prod
+        :func:`defuzzify_points`' static tables, ``order`` indexing rules (the output's
         pair columns mapped to their rules).
 
     Returns
@@ -1073,7 +1183,7 @@ def live_point(
                 v = v + u - v * u if or_probor else max(v, u)
         h[0, r] = v * weights[r]
     out = np.empty(1)
-    defuzzify_grouped(h, order, offsets, corners, knots, lo, hi, agg, method, prod, out)
+    defuzzify_points(h, order, offsets, px, py, npts, knots, lo, hi, agg, method, prod, out)
     value = out[0]
     none_fired = True
     if value != value:
@@ -1085,14 +1195,16 @@ def live_point(
 
 
 def cache_is_warm() -> bool:
-    """Whether numba's on-disk cache holds fresh compiled :func:`defuzzify_grouped` and
-    :func:`live_point` (their indexes exist and match this source file's stamp), so the
+    """Whether numba's on-disk cache holds fresh compiled :func:`defuzzify_points`,
+    :func:`defuzzify_grouped` and :func:`live_point` (their indexes exist and match this
+    source file's stamp), so the
     first call loads them (~0.5 s) instead of compiling every kernel (~10 s). Always True
     without numba."""
     if not AVAILABLE:
         return True
     try:  # numba's index of overloads, per compiled function
-        indexes = [fn._cache._cache_file._load_index() for fn in (defuzzify_grouped, live_point)]
+        kernels = (defuzzify_points, defuzzify_grouped, live_point)
+        indexes = [fn._cache._cache_file._load_index() for fn in kernels]
     except Exception:  # pragma: no cover - numba internals moved: assume the worst, say so
         return False
     return all(indexes)
@@ -1122,6 +1234,25 @@ def ensure_compiled(stream: Any = None) -> None:
             print(NOTICE, file=stream or sys.stderr, flush=True)
         # one trapezoid, one rule: the same argument types as every real call
         out = np.empty(1)
+        px = np.array([[0.0, 0.25, 0.75, 1.0]])
+        py = np.array([[0.0, 1.0, 1.0, 0.0]])
+        npts = np.full(1, 4, dtype=np.int64)
+        defuzzify_points(
+            np.full((1, 1), 0.5),
+            np.zeros(1, dtype=np.int64),
+            np.array([0, 1], dtype=np.int64),
+            px,
+            py,
+            npts,
+            np.array([0.0, 0.25, 0.75, 1.0]),
+            0.0,
+            1.0,
+            0,
+            0,
+            False,
+            out,
+        )
+        # the frozen rule-base runtime's entry (corners)
         defuzzify_grouped(
             np.full((1, 1), 0.5),
             np.zeros(1, dtype=np.int64),
@@ -1146,7 +1277,9 @@ def ensure_compiled(stream: Any = None) -> None:
             False,
             np.zeros(1, dtype=np.int64),
             np.array([0, 1], dtype=np.int64),
-            np.array([[0.0, 0.25, 0.75, 1.0]]),
+            px,
+            py,
+            npts,
             np.array([0.0, 0.25, 0.75, 1.0]),
             0.0,
             1.0,
@@ -1172,7 +1305,7 @@ def _pool() -> ThreadPoolExecutor:
 
 
 def run(h: np.ndarray, tables: tuple[Any, ...], out: np.ndarray, threads: int = 1) -> None:
-    """``defuzzify_grouped(h, *tables, out)``, split over up to ``threads`` threads.
+    """``defuzzify_points(h, *tables, out)``, split over up to ``threads`` threads.
 
     Rows are independent, so each thread takes a contiguous block and the result is the
     same for any number of threads.
@@ -1180,10 +1313,10 @@ def run(h: np.ndarray, tables: tuple[Any, ...], out: np.ndarray, threads: int = 
     n = h.shape[0]
     parts = min(threads, n // _MIN_ROWS_PER_THREAD)
     if parts <= 1:
-        defuzzify_grouped(h, *tables, out)
+        defuzzify_points(h, *tables, out)
         return
     edges = np.linspace(0, n, parts + 1).astype(int)
     args = [(h[a:b], *tables, out[a:b]) for a, b in zip(edges[:-1], edges[1:])]
-    futures = [_pool().submit(defuzzify_grouped, *block) for block in args]
+    futures = [_pool().submit(defuzzify_points, *block) for block in args]
     for f in futures:
         f.result()

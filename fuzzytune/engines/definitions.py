@@ -6,7 +6,13 @@ here (the compiled kernel, the sampled fallback, the outputs).
 
 from __future__ import annotations
 
-__all__ = ["MAX_RTOL", "TIE_XTOL", "MAX_SAMPLED_RESOLUTION", "PIECEWISE_LINEAR_KINDS"]
+__all__ = [
+    "MAX_RTOL",
+    "TIE_XTOL",
+    "MAX_SAMPLED_RESOLUTION",
+    "PIECEWISE_LINEAR_KINDS",
+    "TRAP_KINDS",
+]
 
 #: Relative tolerance of "maximal" for mom/som/lom: mu >= (1 - MAX_RTOL) * max(mu).
 MAX_RTOL = 1e-12
@@ -16,5 +22,8 @@ MAX_RTOL = 1e-12
 TIE_XTOL = 1e-9
 #: Most samples a sampled output may use when ``max_error`` asks for more than the rule file.
 MAX_SAMPLED_RESOLUTION = 2_000_001
-#: Output-term kinds integrated exactly (their implied sets are piecewise linear).
-PIECEWISE_LINEAR_KINDS = ("trap", "tri")
+#: Output-term kinds integrated exactly (their implied sets are piecewise linear): each is a
+#: point list to the kernel and the additive mode (trap/tri their four corners).
+PIECEWISE_LINEAR_KINDS = ("trap", "tri", "pwl")
+#: The kinds given by four corners ``a <= b <= c <= d`` (vectorised input blocks, live path).
+TRAP_KINDS = ("trap", "tri")

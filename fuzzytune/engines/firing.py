@@ -16,13 +16,21 @@ from typing import Any
 import numpy as np
 
 from fuzzytune._typing import FloatArray
-from fuzzytune.engines.definitions import PIECEWISE_LINEAR_KINDS
+from fuzzytune.engines.definitions import TRAP_KINDS
 from fuzzytune.errors import EngineError
 from fuzzytune.rulebase.mf_kinds import MF_KINDS, evaluate_term
 from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, RuleBase, Term, Variable
 from fuzzytune.rulebase.norms import norm
 
-__all__ = ["MembershipBlocks", "Antecedents", "corners", "inverse_widths", "trap_eval", "atoms"]
+__all__ = [
+    "MembershipBlocks",
+    "Antecedents",
+    "corners",
+    "term_points",
+    "inverse_widths",
+    "trap_eval",
+    "atoms",
+]
 
 
 # --------------------------------------------------------------------------------------
@@ -48,10 +56,21 @@ def trap_eval(
 
 
 def corners(term: Term) -> tuple[float, float, float, float]:
+    """``a, b, c, d`` of a trap/tri term (``b == c`` for a triangle)."""
     p = term.params
     if term.kind == "tri":
         return float(p["a"]), float(p["b"]), float(p["b"]), float(p["c"])
     return float(p["a"]), float(p["b"]), float(p["c"]), float(p["d"])
+
+
+def term_points(term: Term) -> list[tuple[float, float]]:
+    """A piecewise-linear term (``PIECEWISE_LINEAR_KINDS``) as its point list: a pwl term's
+    points, a trap/tri term's corners ``(a, 0), (b, 1), (c, 1), (d, 0)`` (the first y holds
+    to the left of the first point, the last y to the right of the last, as for pwl)."""
+    if term.kind == "pwl":
+        return [(float(x), float(y)) for x, y in term.points]
+    a, b, c, d = corners(term)
+    return [(a, 0.0), (b, 1.0), (c, 1.0), (d, 0.0)]
 
 
 def inverse_widths(
@@ -79,7 +98,7 @@ class MembershipBlocks:
                     )
                 if term.kind == "gauss":
                     gauss.append((i, term))
-                elif term.kind in PIECEWISE_LINEAR_KINDS:
+                elif term.kind in TRAP_KINDS:
                     trap.append((i, term))
                 else:
                     other.append((i, term))

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from fuzzytune._typing import FloatArray
-from fuzzytune.engines.definitions import PIECEWISE_LINEAR_KINDS
+from fuzzytune.engines.definitions import TRAP_KINDS
 from fuzzytune.engines.firing import Antecedents, corners
 from fuzzytune.engines.outputs import Output, kernels
 from fuzzytune.rulebase.model import RuleBase
@@ -123,7 +123,7 @@ class LivePath:
 
         # outputs run by the compiled kernel take the Python firing strengths straight to it
         # (one (1, S) array, a preallocated result): no batch dispatch
-        kernel = kernels().defuzzify_grouped if any(o.kernel for o in outputs) else None
+        kernel = kernels().defuzzify_points if any(o.kernel for o in outputs) else None
         buffers = [np.empty(1) for _ in outputs]
         pair_rules = [None if o.identity_pairs else o.pair_rule.tolist() for o in outputs]
         array = np.array
@@ -293,7 +293,7 @@ class LivePath:
             i = index[var_name]
             if term.kind == "gauss":
                 terms.append((i, "g", (float(term.params["mean"]), 1.0 / term.params["sigma"])))
-            elif term.kind in PIECEWISE_LINEAR_KINDS:
+            elif term.kind in TRAP_KINDS:
                 a, b, c, d = corners(term)
                 up = 1.0 / (b - a) if b > a else 0.0
                 down = 1.0 / (d - c) if d > c else 0.0
@@ -407,7 +407,7 @@ def _firing_tables(
         if term.kind == "gauss":
             mean, sigma = float(term.params["mean"]), float(term.params["sigma"])
             terms[col, :4] = k.LIVE_GAUSS, index[var_name], mean, 1.0 / sigma
-        elif term.kind in PIECEWISE_LINEAR_KINDS:
+        elif term.kind in TRAP_KINDS:
             a, b, c, d = corners(term)
             up = 1.0 / (b - a) if b > a else 0.0
             down = 1.0 / (d - c) if d > c else 0.0

@@ -29,7 +29,7 @@ import numpy as np
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.additive import AdditiveMoments
 from fuzzytune.engines.definitions import MAX_SAMPLED_RESOLUTION, PIECEWISE_LINEAR_KINDS
-from fuzzytune.engines.firing import corners
+from fuzzytune.engines.firing import term_points
 from fuzzytune.engines.sampled import SampledSet
 from fuzzytune.engines.weighted import TSUKAMOTO_METHODS, WEIGHTED_MODES, WeightedOutput
 from fuzzytune.errors import EngineError
@@ -257,21 +257,31 @@ class Output:
         self.resolution = max(self.resolution, needed)
 
     def _kernel_tables(self) -> tuple[Any, ...]:
-        """Static arguments of :func:`_kernels.defuzzify_grouped`: pairs grouped per term."""
+        """Static arguments of :func:`_kernels.defuzzify_points`: pairs grouped per term,
+        each used term as its padded point list (trap/tri: their four corners)."""
         used = np.unique(self.pair_term)
         position = {int(t): i for i, t in enumerate(used)}
         group = np.array([position[int(t)] for t in self.pair_term], dtype=np.int64)
         order = np.argsort(group, kind="stable").astype(np.int64)
         offsets = np.zeros(len(used) + 1, dtype=np.int64)
         np.cumsum(np.bincount(group, minlength=len(used)), out=offsets[1:])
-        table = np.array([corners(self.terms[int(t)]) for t in used]).reshape(-1, 4)
-        knots = np.concatenate([[self.lo, self.hi], table.ravel()])
-        knots = np.unique(knots[(knots >= self.lo) & (knots <= self.hi)])
+        points = [term_points(self.terms[int(t)]) for t in used]
+        width = max(len(p) for p in points)
+        px = np.zeros((len(points), width))
+        py = np.zeros((len(points), width))
+        npts = np.array([len(p) for p in points], dtype=np.int64)
+        for t, pts in enumerate(points):
+            px[t, : len(pts)] = [x for x, _ in pts]
+            py[t, : len(pts)] = [y for _, y in pts]
+        xs = np.concatenate([[self.lo, self.hi], *[px[t, : npts[t]] for t in range(len(used))]])
+        knots = np.unique(xs[(xs >= self.lo) & (xs <= self.hi)])
         k = kernels()
         return (
             order,
             offsets,
-            table,
+            px,
+            py,
+            npts,
             knots,
             self.lo,
             self.hi,
