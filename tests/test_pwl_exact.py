@@ -1,0 +1,324 @@
+"""pwl (point-list) output terms in the exact modes (issue 20): the compiled kernel's exact /
+maxima / quadrature modes and the additive closed form, against hand-computed values, a
+brute force on 2,000,001 samples, scikit-fuzzy's defuzzifiers on a dense universe, and the
+same terms written as trap/tri; the no-numba fallback samples them within its bound; the
+live path returns the batch values.
+
+Tolerances: the brute force reads the aggregate as the polyline through its samples (step
+s = 5e-6 here): centroid/bisector within 1e-4 (jumps cost O(s) each), maxima within 2e-5
+(a maximal set's ends are found to one step); the old sampled mode at the file's resolution
+(step 0.01) would miss both.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from _engine_bound import needs_kernel
+
+from fuzzytune.engines.fast import FastEngine
+from fuzzytune.rulebase.mf_kinds import evaluate_term
+from fuzzytune.rulebase.model import Is, Methods, Rule, RuleBase, Term, Variable
+
+LO, HI = 0.0, 10.0
+AGGREGATIONS = ("max", "sum", "min", "probor")
+DEFUZZ = ("centroid", "bisector", "mom", "som", "lom")
+EXACT_MODES = {"exact", "maxima", "quadrature", "additive"}
+
+
+def pwl(name: str, *points: tuple[float, float]) -> Term:
+    return Term(name, "pwl", {}, points=tuple((float(x), float(y)) for x, y in points))
+
+
+#: degrees below 1 everywhere, the first y held from the range start, steps, a triangle
+#: peaking at 0.6, a point beyond the range end (the last y 0.5 -> 2/3 at x = 10), a trapezoid
+TERMS = (
+    pwl("low", (1, 0.4), (2, 0.9), (3, 0.9), (4, 0)),
+    pwl("step", (3, 0), (3, 0.7), (5, 0.7), (5, 0.3), (6, 0.3), (7, 0)),
+    pwl("peak", (5, 0), (6.5, 0.6), (8, 0)),
+    pwl("high", (7, 0), (8.5, 0.8), (9, 0.5), (12, 1.0)),
+    Term("mid", "trap", {"a": 2.0, "b": 4.0, "c": 6.0, "d": 8.0}),
+)
+#: the consequent of each rule (two rules on three terms: grouped sum/probor levels)
+CONSEQUENTS = ("low", "low", "step", "step", "peak", "high", "high", "mid")
+
+
+def rulebase(terms=TERMS, consequents=CONSEQUENTS, **methods: object) -> RuleBase:
+    """One output over ``terms``; rule r fires with the strength given directly (the firing
+    array is passed to the output, so the input only names the rules)."""
+    names = tuple(
+        Term(f"r{r}", "tri", {"a": 0.0, "b": 0.5, "c": 1.0}) for r in range(len(consequents))
+    )
+    x = Variable("x", (0.0, 1.0), terms=names)
+    out = Variable("y", (LO, HI), terms=tuple(terms))
+    rules = tuple(
+        Rule(Is("x", f"r{r}"), (("y", t),), label=f"rule {r}") for r, t in enumerate(consequents)
+    )
+    return RuleBase("pwl-exact", (x,), (out,), rules, Methods(**methods))  # type: ignore[arg-type]
+
+
+def defuzzify(rb: RuleBase, firing: np.ndarray, compiled: bool = True) -> tuple[str, np.ndarray]:
+    out = FastEngine(rb, compiled=compiled)._outputs[0]
+    value, _ = out.defuzzify(np.ascontiguousarray(firing, dtype=np.float64))
+    return out.mode, value
+
+
+# ---------------------------------------------------------------------------- brute force
+N_SAMPLES = 2_000_001
+_U = np.linspace(LO, HI, N_SAMPLES)
+_MU: dict[str, np.ndarray] = {}
+_DONE: dict[tuple[object, ...], dict[str, float]] = {}
+
+
+def brute_force(rb: RuleBase, firing_row: np.ndarray) -> dict[str, float]:
+    """The aggregate on 2,000,001 samples, each term by ``mf_kinds.evaluate_term`` (the
+    rule files' own evaluation), defuzzified as the polyline through the samples: every
+    defuzzifier's value (NaN where empty)."""
+    m = rb.methods
+    key = (m.aggregation, m.implication, tuple(firing_row), rb.outputs[0].terms)
+    if key not in _DONE:
+        _DONE[key] = _brute_force(rb, firing_row)
+    return _DONE[key]
+
+
+def _brute_force(rb: RuleBase, firing_row: np.ndarray) -> dict[str, float]:
+    m = rb.methods
+    out = rb.outputs[0]
+    agg = None
+    for h, rule in zip(firing_row, rb.rules):
+        name = rule.consequents[0][1]
+        if name not in _MU:
+            _MU[name] = evaluate_term(out.term(name), _U)
+        mu = _MU[name]
+        implied = np.minimum(h, mu) if m.implication == "min" else h * mu
+        if agg is None:
+            agg = implied
+        elif m.aggregation == "max":
+            agg = np.maximum(agg, implied)
+        elif m.aggregation == "min":
+            agg = np.minimum(agg, implied)
+        elif m.aggregation == "sum":
+            agg = agg + implied
+        else:
+            agg = agg + implied - agg * implied
+    assert agg is not None
+    top = agg.max()
+    if not top > 0:
+        return dict.fromkeys(DEFUZZ, math.nan)
+    where = _U[agg >= top * (1 - 1e-12)]
+    area = 0.5 * (agg[:-1] + agg[1:]) * np.diff(_U)
+    total = area.sum()
+    u0, u1 = _U[:-1], _U[1:]
+    moment = np.diff(_U) * (u0 * (2 * agg[:-1] + agg[1:]) + u1 * (agg[:-1] + 2 * agg[1:])) / 6
+    cum = np.concatenate([[0.0], np.cumsum(area)])
+    left = np.interp(0.5 * total, cum, _U)
+    right = np.interp(0.5 * total, (total - cum)[::-1], _U[::-1])
+    return {
+        "centroid": float(moment.sum() / total),
+        "bisector": float(0.5 * (left + right)),
+        "mom": float(where.mean()),
+        "som": float(where[0]),
+        "lom": float(where[-1]),
+    }
+
+
+#: strengths: everything unclipped (the terms' own shapes), mixed, small, and some rules off
+FIRING = np.array(
+    [
+        [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0],
+        [0.55, 0.2, 0.35, 0.8, 0.45, 0.6, 0.15, 0.3],
+        [0.05, 0.0, 0.02, 0.04, 0.0, 0.03, 0.01, 0.0],
+        [0.0, 0.0, 0.65, 0.1, 0.25, 0.0, 0.7, 0.5],
+    ]
+)
+
+
+@needs_kernel
+@pytest.mark.parametrize("implication", ["min", "prod"])
+@pytest.mark.parametrize("aggregation", AGGREGATIONS)
+def test_every_combination_against_the_brute_force(aggregation, implication):
+    """All five defuzzifiers; min aggregation is empty wherever one rule is off (NaN both)."""
+    base = rulebase(aggregation=aggregation, implication=implication)
+    refs = [brute_force(base, row) for row in FIRING]
+    for d in DEFUZZ:
+        rb = rulebase(aggregation=aggregation, defuzzification=d, implication=implication)
+        mode, value = defuzzify(rb, FIRING)
+        assert mode in EXACT_MODES, (aggregation, d, implication, mode)
+        tol = 2e-5 if d in ("mom", "som", "lom") else 1e-4
+        for row, v, by_method in zip(FIRING, value, refs):
+            ref = by_method[d]
+            if math.isnan(ref):
+                assert math.isnan(v), (aggregation, d, implication, row)
+            else:
+                assert abs(v - ref) <= tol, (aggregation, d, implication, row, v, ref)
+
+
+def _as_pwl(term: Term) -> Term:
+    p = term.params
+    a, b, c = float(p["a"]), float(p["b"]), float(p["c"])
+    d = float(p["d"]) if term.kind == "trap" else c
+    c = c if term.kind == "trap" else b
+    return pwl(term.name, (a, 0), (b, 1), (c, 1), (d, 0))
+
+
+def test_a_pwl_equal_to_a_trap_gives_the_trap_result_exactly():
+    """trap/tri terms (vertical edges, corners beyond the range, a shared corner) and the same
+    terms as point lists: identical values in every combination (one code path)."""
+    traps = (
+        Term("a", "trap", {"a": -3.0, "b": -1.0, "c": 1.5, "d": 3.0}),
+        Term("b", "tri", {"a": 1.0, "b": 3.0, "c": 5.5}),
+        Term("c", "trap", {"a": 4.0, "b": 4.0, "c": 6.0, "d": 7.5}),
+        Term("d", "tri", {"a": 6.0, "b": 9.0, "c": 13.0}),
+    )
+    consequents = ("a", "a", "b", "c", "c", "d")
+    rng = np.random.default_rng(20)
+    firing = np.concatenate([rng.uniform(0, 1, (30, 6)), np.ones((1, 6)), np.eye(6)])
+    firing[rng.uniform(size=firing.shape) < 0.15] = 0.0
+    for agg in AGGREGATIONS:
+        for d in DEFUZZ:
+            for imp in ("min", "prod"):
+                methods = {"aggregation": agg, "defuzzification": d, "implication": imp}
+                mode, ours = defuzzify(rulebase(traps, consequents, **methods), firing)
+                mode_p, theirs = defuzzify(
+                    rulebase(tuple(_as_pwl(t) for t in traps), consequents, **methods), firing
+                )
+                assert mode == mode_p
+                np.testing.assert_array_equal(ours, theirs, err_msg=str(methods))
+
+
+#: hand values of mom/som/lom: the maximal set reaches MAX_RTOL * top / slope (~1e-12) down
+#: a slope next to a plateau (docs/engine.md, "maximal")
+BAND = 1e-10
+
+
+def _one(term: Term, h: float, **methods: object) -> float:
+    return float(defuzzify(rulebase((term,), ("t",), **methods), np.array([[h]]))[1][0])
+
+
+@needs_kernel
+def test_hand_computed_triangle_peaking_at_six_tenths():
+    """(1, 0), (2, 0.6), (5, 0): unclipped, clipped at 0.3 (min) and scaled by 0.5 (prod)."""
+    t = pwl("t", (1, 0), (2, 0.6), (5, 0))
+    for agg in AGGREGATIONS:
+        assert _one(t, 1.0, aggregation=agg) == pytest.approx(8 / 3, abs=1e-12)
+        assert _one(t, 1.0, aggregation=agg, defuzzification="bisector") == pytest.approx(
+            5 - math.sqrt(6), abs=1e-12
+        )
+        for d in ("mom", "som", "lom"):  # an isolated peak
+            assert _one(t, 1.0, aggregation=agg, defuzzification=d) == pytest.approx(2.0, abs=BAND)
+    # clipped at 0.3: (1, 0), (1.5, 0.3), (3.5, 0.3), (5, 0)
+    assert _one(t, 0.3) == pytest.approx(25 / 9, abs=1e-12)
+    assert _one(t, 0.3, defuzzification="mom") == pytest.approx(2.5, abs=1e-12)
+    assert _one(t, 0.3, defuzzification="som") == pytest.approx(1.5, abs=BAND)
+    assert _one(t, 0.3, defuzzification="lom") == pytest.approx(3.5, abs=BAND)
+    assert _one(t, 0.3, aggregation="sum") == pytest.approx(25 / 9, abs=1e-12)  # additive
+    for agg in AGGREGATIONS:
+        assert _one(t, 0.5, aggregation=agg, implication="prod") == pytest.approx(8 / 3, abs=1e-12)
+        assert _one(
+            t, 0.5, aggregation=agg, implication="prod", defuzzification="mom"
+        ) == pytest.approx(2.0, abs=BAND)
+
+
+@needs_kernel
+def test_hand_computed_steps_and_held_ends():
+    """A step 0 -> 0.8 -> 0.2 -> 0; the first y (0.5) held from the range start; the last y
+    (0.4) held to the range end; two tied plateaus at 0.5 (mom weighs them by length)."""
+    step = pwl("t", (2, 0), (2, 0.8), (6, 0.8), (6, 0.2), (8, 0.2), (8, 0))
+    expected = {"centroid": 13 / 3, "bisector": 4.25, "mom": 4.0, "som": 2.0, "lom": 6.0}
+    for agg in AGGREGATIONS:
+        for d, v in expected.items():
+            assert _one(step, 1.0, aggregation=agg, defuzzification=d) == pytest.approx(
+                v, abs=1e-12
+            ), (agg, d)
+    for d, v in {"centroid": 5.0, "bisector": 5.0, "mom": 5.0, "som": 2.0, "lom": 8.0}.items():
+        assert _one(step, 0.2, defuzzification=d) == pytest.approx(v, abs=1e-12), d
+    start = pwl("t", (3, 0.5), (5, 0))
+    expected = {"centroid": 49 / 24, "mom": 1.5, "som": 0.0, "lom": 3.0}
+    for d, v in expected.items():
+        assert _one(start, 1.0, defuzzification=d) == pytest.approx(v, abs=BAND), d
+    end = pwl("t", (6, 0), (8, 0.4))
+    expected = {"centroid": 76 / 9, "mom": 9.0, "som": 8.0, "lom": 10.0}
+    for d, v in expected.items():
+        assert _one(end, 1.0, aggregation="sum", defuzzification=d) == pytest.approx(v, abs=BAND), d
+    left = pwl("a", (0, 0.5), (2, 0.5), (3, 0))
+    right = pwl("b", (6, 0), (7, 0.5), (10, 0.5))
+    rb = rulebase((left, right), ("a", "b"), defuzzification="mom")
+    assert defuzzify(rb, np.ones((1, 2)))[1][0] == pytest.approx(5.5, abs=1e-12)
+
+
+@needs_kernel
+def test_against_scikit_fuzzy_defuzzifiers():
+    """scikit-fuzzy's interp_membership (the pwl on a dense universe) and defuzz (max of the
+    clipped sets): its own centroid, bisector and maxima, within its grid's resolution."""
+    skfuzzy = pytest.importorskip("skfuzzy")
+    u = np.linspace(LO, HI, 200_001)
+    mus = {}
+    for t in TERMS:
+        if t.kind == "pwl":
+            xs = np.array([x for x, _ in t.points])
+            ys = np.array([y for _, y in t.points])
+            mus[t.name] = skfuzzy.interp_membership(xs, ys, u, zero_outside_x=False)
+        else:
+            p = t.params
+            mus[t.name] = skfuzzy.trapmf(u, [p["a"], p["b"], p["c"], p["d"]])
+    for d in DEFUZZ:
+        rb = rulebase(aggregation="max", defuzzification=d)
+        _, value = defuzzify(rb, FIRING[:2])
+        for row, v in zip(FIRING[:2], value):
+            agg = np.zeros_like(u)
+            for h, name in zip(row, CONSEQUENTS):
+                agg = np.fmax(agg, np.fmin(h, mus[name]))
+            theirs = skfuzzy.defuzz(u, agg, d)
+            assert abs(v - theirs) <= 2e-4, (d, row, v, theirs)
+
+
+def test_the_fallback_samples_pwl_outputs_within_one_step():
+    """compiled=False (as without numba): the kernel's pwl outputs are sampled at the
+    file's resolution, within one sample step of the exact value; additive stays exact."""
+    for agg in AGGREGATIONS:
+        refs = [brute_force(rulebase(aggregation=agg), row) for row in FIRING]
+        for d in ("centroid", "bisector", "mom"):
+            rb = rulebase(aggregation=agg, defuzzification=d, resolution=2001)
+            mode, fallback = defuzzify(rb, FIRING, compiled=False)
+            step = (HI - LO) / 2000
+            if agg == "sum" and d == "centroid":
+                assert mode == "additive"
+            else:
+                assert mode == "sampled"
+            for v, by_method in zip(fallback, refs):
+                ref = by_method[d]
+                assert (math.isnan(ref) and math.isnan(v)) or abs(v - ref) <= step, (agg, d)
+
+
+@needs_kernel
+def test_live_path_returns_the_batch_values():
+    """step() on pwl outputs: the compiled one-call path (trap/gauss inputs) and the Python
+    firing with one kernel call (pwl inputs) give the batch values."""
+    x = Variable(
+        "x",
+        (0.0, 1.0),
+        terms=(
+            Term("a", "trap", {"a": 0.0, "b": 0.0, "c": 0.3, "d": 0.7}),
+            Term("b", "gauss", {"mean": 0.8, "sigma": 0.2}),
+        ),
+    )
+    px = Variable(
+        "x", (0.0, 1.0), terms=(pwl("a", (0, 1), (0.3, 1), (0.7, 0)), pwl("b", (0.3, 0), (1, 1)))
+    )
+    rules = tuple(
+        Rule(Is("x", "a" if r % 2 else "b"), (("y", t),), label=f"rule {r}")
+        for r, t in enumerate(CONSEQUENTS)
+    )
+    points = np.linspace(0.01, 0.99, 25)
+    for agg in AGGREGATIONS:
+        for d in DEFUZZ:
+            methods = Methods(aggregation=agg, defuzzification=d)  # type: ignore[arg-type]
+            for inp in (x, px):
+                out_d = Variable("y", (LO, HI), terms=TERMS, default=-1.0)
+                rb = RuleBase("live", (inp,), (out_d,), rules, methods)
+                engine = FastEngine(rb)
+                batch = engine.evaluate_array(points[:, None])[:, 0]
+                live = [engine.step(x=float(v)) for v in points]
+                np.testing.assert_allclose(live, batch, rtol=0, atol=1e-12)
