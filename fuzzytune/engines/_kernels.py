@@ -73,6 +73,7 @@ __all__ = [
     "defuzzify_points",
     "ensure_compiled",
     "live_point",
+    "piece_table",
     "run",
 ]
 
@@ -613,7 +614,7 @@ def _defuzz_probor(
 
 
 @njit(cache=True, nogil=True)
-def _piece_table(
+def piece_table(
     px: np.ndarray, py: np.ndarray, npts: np.ndarray, offsets: np.ndarray, knots: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:  # pragma: no cover - compiled
     """The line of every used term on every static interval (the same for all rows).
@@ -684,9 +685,10 @@ def defuzzify_points(
     h: np.ndarray,
     order: np.ndarray,
     offsets: np.ndarray,
-    px: np.ndarray,
-    py: np.ndarray,
-    npts: np.ndarray,
+    iv: np.ndarray,
+    pz: np.ndarray,
+    pl: np.ndarray,
+    events: int,
     knots: np.ndarray,
     lo: float,
     hi: float,
@@ -707,11 +709,9 @@ def defuzzify_points(
         Strength of each (rule, consequent) pair of this output.
     order, offsets : int64
         ``order[offsets[t]:offsets[t + 1]]`` are the pair columns of term t.
-    px, py : (T, P) float64
-        The points ``(px[t, i], py[t, i])``, ``i < npts[t]``, of the T terms (x
-        non-decreasing, y in [0, 1]; padding after ``npts[t]`` is not read).
-    npts : (T,) int64
-        Points per term (at least 1).
+    iv, pz, pl, events
+        The terms' lines on the static intervals: :func:`piece_table` of their point lists
+        (the same for every row, so built once with the tables).
     knots : (K,) float64
         The sorted distinct static knots: range ends and every point x inside the range.
     lo, hi : float
@@ -724,14 +724,15 @@ def defuzzify_points(
         Written: the defuzzified values.
     """
     n = h.shape[0]
-    nt = px.shape[0]
+    nt = offsets.shape[0] - 1
     span = hi - lo
     total_k = offsets[nt]
     grouped = (agg == 2 or agg == 3) and not prod  # every rule keeps its own level
     # per term (int): levels start, number of levels, zone, pointer, prod strengths (probor)
     ti = np.zeros((nt, 5), dtype=np.int64)
-    # per term (float): its line on the current static interval (``_piece_table``), weight
-    tf = np.zeros((nt, 7))
+    # per term: its entry of the piece table on the current static interval, prod weight
+    ent = np.zeros(nt, dtype=np.int64)
+    wt = np.zeros(nt)
     n_used = 0
     for t in range(nt):
         if offsets[t + 1] > offsets[t]:
@@ -739,7 +740,6 @@ def defuzzify_points(
     lev = np.zeros(total_k + nt)
     pre = np.zeros(total_k + 2 * nt)
     nk = knots.shape[0]
-    iv, pz, pl, events = _piece_table(px, py, npts, offsets, knots)
     max_events = nk + events + 2
     # the most terms covering one static interval: a segment (inside one) has at most that
     # many shares, envelope pieces or probor factors
@@ -798,7 +798,7 @@ def defuzzify_points(
                             acc = max(acc, hv)
                         else:
                             acc = min(acc, hv)
-                    tf[t, 6] = acc
+                    wt[t] = acc
                     ti[t, 1] = 0
                     continue
                 if grouped:
@@ -839,13 +839,17 @@ def defuzzify_points(
                 x1 = knots[kn + 1]
                 if not x1 > x0:
                     continue
+                if agg == 1 and iv[kn + 1] - iv[kn] < n_used:
+                    # min over all rules: a term that is 0 here makes the aggregate 0
+                    pc[g, 0], pc[g, 1], pc[g, 2], pc[g, 3] = x0, x1, 0.0, 0.0
+                    g += 1
+                    continue
                 na = 0
                 for p in range(iv[kn], iv[kn + 1]):
                     # the term's line here: mu = y0 + |x - x0| s from its lower end (x0, y0)
                     t = pz[p, 0]
                     z = pz[p, 1]
-                    for col in range(6):
-                        tf[t, col] = pl[p, col]
+                    ent[t] = p
                     xl, yl, wl = pl[p, 0], pl[p, 1], pl[p, 3]
                     k = ti[t, 1]
                     b0 = ti[t, 0]
@@ -866,11 +870,6 @@ def defuzzify_points(
                     ti[t, 3] = j
                     active[na] = t
                     na += 1
-                if agg == 1 and na < n_used:
-                    # min over all rules: a term that is 0 here makes the aggregate 0
-                    pc[g, 0], pc[g, 1], pc[g, 2], pc[g, 3] = x0, x1, 0.0, 0.0
-                    g += 1
-                    continue
                 x = x0
                 while x < x1:
                     e = x1  # the next clip point of any active term
@@ -878,9 +877,16 @@ def defuzzify_points(
                         t = active[q]
                         j = ti[t, 3]
                         if ti[t, 2] == _RISE and j < ti[t, 1]:
-                            e = min(e, tf[t, 0] + (lev[ti[t, 0] + j] - tf[t, 1]) * tf[t, 3])
+                            e = min(
+                                e,
+                                pl[ent[t], 0] + (lev[ti[t, 0] + j] - pl[ent[t], 1]) * pl[ent[t], 3],
+                            )
                         elif ti[t, 2] == _FALL and j > 0:
-                            e = min(e, tf[t, 0] - (lev[ti[t, 0] + j - 1] - tf[t, 1]) * tf[t, 3])
+                            e = min(
+                                e,
+                                pl[ent[t], 0]
+                                - (lev[ti[t, 0] + j - 1] - pl[ent[t], 1]) * pl[ent[t], 3],
+                            )
                     if e > x:
                         # ---- the segment [x, e]: every active share is linear (or a power)
                         if agg == 3:
@@ -899,20 +905,24 @@ def defuzzify_points(
                                     for s in range(ti[t, 0], ti[t, 0] + ti[t, 4]):
                                         hv = lev[s]
                                         if z == _FLAT:
-                                            hy = hv * tf[t, 1]
+                                            hy = hv * pl[ent[t], 1]
                                             if not direct_row:
                                                 c0 += math.log1p(-hy) if hy < 1.0 else -np.inf
                                             cp *= 1.0 - hy
                                         elif hv > 0.0:
                                             fac[nf, 0] = 1.0
                                             if z == _RISE:
-                                                fac[nf, 1] = tf[t, 2] * hv
-                                                fac[nf, 2] = tf[t, 0] - tf[t, 1] * tf[t, 3]
+                                                fac[nf, 1] = pl[ent[t], 2] * hv
+                                                fac[nf, 2] = (
+                                                    pl[ent[t], 0] - pl[ent[t], 1] * pl[ent[t], 3]
+                                                )
                                             else:
-                                                fac[nf, 1] = -tf[t, 2] * hv
-                                                fac[nf, 2] = tf[t, 0] + tf[t, 1] * tf[t, 3]
-                                            fac[nf, 3] = hv * tf[t, 4]
-                                            fac[nf, 4] = hv * tf[t, 5]
+                                                fac[nf, 1] = -pl[ent[t], 2] * hv
+                                                fac[nf, 2] = (
+                                                    pl[ent[t], 0] + pl[ent[t], 1] * pl[ent[t], 3]
+                                                )
+                                            fac[nf, 3] = hv * pl[ent[t], 4]
+                                            fac[nf, 4] = hv * pl[ent[t], 5]
                                             nf += 1
                                     continue
                                 if not direct_row:
@@ -923,11 +933,11 @@ def defuzzify_points(
                                     # mu = (x - anchor) slope, the anchor where the line is
                                     # 0 (the foot itself for trap/tri: no cancellation)
                                     if z == _RISE:
-                                        fac[nf, 1] = tf[t, 2]
-                                        fac[nf, 2] = tf[t, 0] - tf[t, 1] * tf[t, 3]
+                                        fac[nf, 1] = pl[ent[t], 2]
+                                        fac[nf, 2] = pl[ent[t], 0] - pl[ent[t], 1] * pl[ent[t], 3]
                                     else:
-                                        fac[nf, 1] = -tf[t, 2]
-                                        fac[nf, 2] = tf[t, 0] + tf[t, 1] * tf[t, 3]
+                                        fac[nf, 1] = -pl[ent[t], 2]
+                                        fac[nf, 2] = pl[ent[t], 0] + pl[ent[t], 1] * pl[ent[t], 3]
                                     fac[nf, 3] = lev[ti[t, 0] + j - 1] if j > 0 else 0.0
                                     fac[nf, 4] = lev[ti[t, 0] + j] if j < k else 1.0
                                     nf += 1
@@ -935,8 +945,8 @@ def defuzzify_points(
                                     # a plateau below 1: the unclipped rules' constant share
                                     # (1 - y)^(k - j)
                                     if not direct_row:
-                                        c0 += (k - j) * math.log1p(-tf[t, 1])
-                                    cp *= _ipow(1.0 - tf[t, 1], k - j)
+                                        c0 += (k - j) * math.log1p(-pl[ent[t], 1])
+                                    cp *= _ipow(1.0 - pl[ent[t], 1], k - j)
                             seg[g, 0], seg[g, 1], seg[g, 2] = x, e, c0
                             seg[g, 3], seg[g, 4] = f0, nf - f0
                             seg[g, 6] = cp
@@ -953,19 +963,19 @@ def defuzzify_points(
                                 mlo = lev[ti[t, 0] + j - 1] if j > 0 else 0.0
                                 mhi = lev[ti[t, 0] + j] if j < k else 1.0
                                 if z == _RISE:
-                                    mu_u = tf[t, 1] + (x - tf[t, 0]) * tf[t, 2]
-                                    mu_v = tf[t, 1] + (e - tf[t, 0]) * tf[t, 2]
+                                    mu_u = pl[ent[t], 1] + (x - pl[ent[t], 0]) * pl[ent[t], 2]
+                                    mu_v = pl[ent[t], 1] + (e - pl[ent[t], 0]) * pl[ent[t], 2]
                                 elif z == _FALL:
-                                    mu_u = tf[t, 1] + (tf[t, 0] - x) * tf[t, 2]
-                                    mu_v = tf[t, 1] + (tf[t, 0] - e) * tf[t, 2]
+                                    mu_u = pl[ent[t], 1] + (pl[ent[t], 0] - x) * pl[ent[t], 2]
+                                    mu_v = pl[ent[t], 1] + (pl[ent[t], 0] - e) * pl[ent[t], 2]
                                 else:
-                                    mu_u = tf[t, 1]
-                                    mu_v = tf[t, 1]
+                                    mu_u = pl[ent[t], 1]
+                                    mu_v = pl[ent[t], 1]
                                 mu_u = min(max(mu_u, mlo), mhi)
                                 mu_v = min(max(mu_v, mlo), mhi)
                                 if prod:
-                                    fu = tf[t, 6] * mu_u
-                                    fv = tf[t, 6] * mu_v
+                                    fu = wt[t] * mu_u
+                                    fv = wt[t] * mu_v
                                 else:
                                     base = pre[ti[t, 0] + t + j]
                                     fu = base + (k - j) * mu_u
@@ -1043,7 +1053,7 @@ def defuzzify_points(
                     for q in range(na):
                         t = active[q]
                         k = ti[t, 1]
-                        xl, yl, wl = tf[t, 0], tf[t, 1], tf[t, 3]
+                        xl, yl, wl = pl[ent[t], 0], pl[ent[t], 1], pl[ent[t], 3]
                         if ti[t, 2] == _RISE:
                             while ti[t, 3] < k and xl + (lev[ti[t, 0] + ti[t, 3]] - yl) * wl <= x:
                                 ti[t, 3] += 1
@@ -1089,7 +1099,8 @@ def defuzzify_grouped(
         for i in range(4):
             px[t, i] = corners[t, i]
         py[t, 0], py[t, 1], py[t, 2], py[t, 3] = 0.0, 1.0, 1.0, 0.0
-    defuzzify_points(h, order, offsets, px, py, npts, knots, lo, hi, agg, method, prod, out)
+    iv, pz, pl, events = piece_table(px, py, npts, offsets, knots)
+    defuzzify_points(h, order, offsets, iv, pz, pl, events, knots, lo, hi, agg, method, prod, out)
 
 
 # kinds of the input terms of live_point: gauss, trap/tri
@@ -1107,9 +1118,10 @@ def live_point(
     or_probor: bool,
     order: np.ndarray,
     offsets: np.ndarray,
-    px: np.ndarray,
-    py: np.ndarray,
-    npts: np.ndarray,
+    iv: np.ndarray,
+    pz: np.ndarray,
+    pl: np.ndarray,
+    events: int,
     knots: np.ndarray,
     lo: float,
     hi: float,
@@ -1140,7 +1152,7 @@ def live_point(
     weights : (R,) float64
     and_prod, or_probor : bool
         The rule base's AND / OR.
-    order, offsets, px, py, npts, knots, lo, hi, agg, method, prod
+    order, offsets, iv, pz, pl, events, knots, lo, hi, agg, method, prod
         :func:`defuzzify_points`' static tables, ``order`` indexing rules (the output's
         pair columns mapped to their rules).
 
@@ -1183,7 +1195,7 @@ def live_point(
                 v = v + u - v * u if or_probor else max(v, u)
         h[0, r] = v * weights[r]
     out = np.empty(1)
-    defuzzify_points(h, order, offsets, px, py, npts, knots, lo, hi, agg, method, prod, out)
+    defuzzify_points(h, order, offsets, iv, pz, pl, events, knots, lo, hi, agg, method, prod, out)
     value = out[0]
     none_fired = True
     if value != value:
@@ -1195,15 +1207,14 @@ def live_point(
 
 
 def cache_is_warm() -> bool:
-    """Whether numba's on-disk cache holds fresh compiled :func:`defuzzify_points`,
-    :func:`defuzzify_grouped` and :func:`live_point` (their indexes exist and match this
-    source file's stamp), so the
-    first call loads them (~0.5 s) instead of compiling every kernel (~10 s). Always True
-    without numba."""
+    """Whether numba's on-disk cache holds fresh compiled :func:`piece_table`,
+    :func:`defuzzify_points`, :func:`defuzzify_grouped` and :func:`live_point` (their indexes
+    exist and match this source file's stamp), so the first call loads them (~0.5 s) instead
+    of compiling every kernel (~10 s). Always True without numba."""
     if not AVAILABLE:
         return True
     try:  # numba's index of overloads, per compiled function
-        kernels = (defuzzify_points, defuzzify_grouped, live_point)
+        kernels = (piece_table, defuzzify_points, defuzzify_grouped, live_point)
         indexes = [fn._cache._cache_file._load_index() for fn in kernels]
     except Exception:  # pragma: no cover - numba internals moved: assume the worst, say so
         return False
@@ -1237,14 +1248,15 @@ def ensure_compiled(stream: Any = None) -> None:
         px = np.array([[0.0, 0.25, 0.75, 1.0]])
         py = np.array([[0.0, 1.0, 1.0, 0.0]])
         npts = np.full(1, 4, dtype=np.int64)
+        offsets = np.array([0, 1], dtype=np.int64)
+        knots = np.array([0.0, 0.25, 0.75, 1.0])
+        pieces = piece_table(px, py, npts, offsets, knots)
         defuzzify_points(
             np.full((1, 1), 0.5),
             np.zeros(1, dtype=np.int64),
-            np.array([0, 1], dtype=np.int64),
-            px,
-            py,
-            npts,
-            np.array([0.0, 0.25, 0.75, 1.0]),
+            offsets,
+            *pieces,
+            knots,
             0.0,
             1.0,
             0,
@@ -1276,11 +1288,9 @@ def ensure_compiled(stream: Any = None) -> None:
             False,
             False,
             np.zeros(1, dtype=np.int64),
-            np.array([0, 1], dtype=np.int64),
-            px,
-            py,
-            npts,
-            np.array([0.0, 0.25, 0.75, 1.0]),
+            offsets,
+            *pieces,
+            knots,
             0.0,
             1.0,
             0,

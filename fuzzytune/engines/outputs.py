@@ -279,9 +279,7 @@ class Output:
         return (
             order,
             offsets,
-            px,
-            py,
-            npts,
+            *k.piece_table(px, py, npts, offsets, knots),
             knots,
             self.lo,
             self.hi,
