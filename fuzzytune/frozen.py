@@ -1298,6 +1298,41 @@ def _pair(value: Any, where: str) -> tuple[float, float]:
     return lo, hi
 
 
+def _piece_points(term: Any, where: str) -> list[tuple[float, float]]:
+    """A ``pieces`` term's point list: ``corners`` ``[a, b, c, d]`` (trap/tri: the points
+    ``(a, 0), (b, 1), (c, 1), (d, 0)``) or ``points`` ``[[x, y], ...]`` (pwl: x
+    non-decreasing, y in [0, 1]; the first y held to the left, the last to the right)."""
+    _require(isinstance(term, dict), f"{where}: expected an object, got {term!r:.40}")
+    if "points" in term:
+        _keys(term, ("points", "rules"), (), where)
+        pts = term["points"]
+        _require(
+            isinstance(pts, list) and len(pts) >= 1,
+            f"{where}.points: expected a non-empty list of [x, y] pairs",
+        )
+        out: list[tuple[float, float]] = []
+        for i, pt in enumerate(pts):
+            w = f"{where}.points[{i}]"
+            _require(isinstance(pt, list) and len(pt) == 2, f"{w}: expected [x, y]")
+            x, y = _number(pt[0], f"{w}[0]"), _number(pt[1], f"{w}[1]")
+            _require(0.0 <= y <= 1.0, f"{w}[1]: expected a degree in [0, 1], got {y!r}")
+            previous = out[-1][0] if out else x
+            _require(
+                x >= previous, f"{w}[0]: expected x non-decreasing, got {x!r} after {previous!r}"
+            )
+            out.append((x, y))
+        return out
+    _keys(term, ("corners", "rules"), (), where)
+    c = term["corners"]
+    _require(isinstance(c, list) and len(c) == 4, f"{where}.corners: expected [a, b, c, d]")
+    cs = [_number(v, f"{where}.corners[{i}]") for i, v in enumerate(c)]
+    _require(
+        cs[0] <= cs[1] <= cs[2] <= cs[3],
+        f"{where}.corners: expected a <= b <= c <= d, got {cs}",
+    )
+    return [(cs[0], 0.0), (cs[1], 1.0), (cs[2], 1.0), (cs[3], 0.0)]
+
+
 def _keys(obj: Any, required: tuple[str, ...], optional: tuple[str, ...], where: str) -> None:
     _require(isinstance(obj, dict), f"{where}: expected an object, got {obj!r:.40}")
     missing = [k for k in required if k not in obj]
@@ -1454,26 +1489,29 @@ class _RuleOutput:
                 isinstance(terms, list) and len(terms) >= 1,
                 f"{where}.terms: expected a non-empty list",
             )
-            corners = []
+            points = [_piece_points(term, f"{where}.terms[{t}]") for t, term in enumerate(terms)]
             for t, term in enumerate(terms):
-                w = f"{where}.terms[{t}]"
-                _keys(term, ("corners", "rules"), (), w)
-                c = term["corners"]
-                _require(isinstance(c, list) and len(c) == 4, f"{w}.corners: expected [a, b, c, d]")
-                cs = [_number(v, f"{w}.corners[{i}]") for i, v in enumerate(c)]
-                _require(
-                    cs[0] <= cs[1] <= cs[2] <= cs[3],
-                    f"{w}.corners: expected a <= b <= c <= d, got {cs}",
+                self.rules.append(
+                    self._rule_list(term["rules"], n_rules, f"{where}.terms[{t}].rules")
                 )
-                corners.append(cs)
-                self.rules.append(self._rule_list(term["rules"], n_rules, f"{w}.rules"))
-            self.corners = np.array(corners, dtype=np.float64).reshape(-1, 4)
-            knots = np.concatenate([[self.lo, self.hi], self.corners.ravel()])
-            self.knots = np.unique(knots[(knots >= self.lo) & (knots <= self.hi)])
+            # every term a padded point list (trap/tri: their corners), as the engine's kernel
+            width = max(len(p) for p in points)
+            self.px = np.zeros((len(points), width))
+            self.py = np.zeros((len(points), width))
+            self.npts = np.array([len(p) for p in points], dtype=np.int64)
+            for t, pts in enumerate(points):
+                self.px[t, : len(pts)] = [x for x, _ in pts]
+                self.py[t, : len(pts)] = [y for _, y in pts]
+            xs = np.concatenate([[self.lo, self.hi], *[[x for x, _ in p] for p in points]])
+            self.knots = np.unique(xs[(xs >= self.lo) & (xs <= self.hi)])
             sizes = [len(r) for r in self.rules]
             self.offsets = np.zeros(len(sizes) + 1, dtype=np.int64)
             np.cumsum(sizes, out=self.offsets[1:])
             self.order = np.arange(int(self.offsets[-1]), dtype=np.int64)
+            #: the terms' lines per static interval: (iv, pz, pl, events) of the kernel
+            self.pieces = _geometry().piece_table(
+                self.px, self.py, self.npts, self.offsets, self.knots
+            )
         elif self.mode in ("sampled", "moments"):
             sets = spec["sets"]
             _require(
@@ -1838,11 +1876,11 @@ class RuleBaseController(FrozenController):
             return self._weighted(out, h, arr)
         if out.mode == "pieces":
             kern = self._kernel
-            kern.defuzzify_grouped(
+            kern.defuzzify_points(
                 h,
                 out.order,
                 out.offsets,
-                out.corners,
+                *out.pieces,
                 out.knots,
                 out.lo,
                 out.hi,

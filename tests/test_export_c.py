@@ -505,7 +505,7 @@ RULEBASES = Path(__file__).resolve().parent / "data" / "rulebases"
         ("six_inputs", 2_000, {"vent": "sampled"}),  # 10,000 points: SIX_INPUTS above
         ("sugeno3", 10_000, {"power": "sugeno"}),
         ("singleton_cogs", 2_000, {"valve": "singleton"}),
-        ("pwl", 1_000, {"out": "sampled"}),
+        ("pwl", 1_000, {"out": "pieces"}),
         ("per_output_methods", 1_000, {"speed": "pieces", "turn": "pieces"}),
     ],
 )

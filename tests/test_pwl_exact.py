@@ -2,7 +2,7 @@
 maxima / quadrature modes and the additive closed form, against hand-computed values, a
 brute force on 2,000,001 samples, scikit-fuzzy's defuzzifiers on a dense universe, and the
 same terms written as trap/tri; the no-numba fallback samples them within its bound; the
-live path returns the batch values.
+live path returns the batch values; the frozen rule-base artifact carries them exactly.
 
 Tolerances: the brute force reads the aggregate as the polyline through its samples (step
 s = 5e-6 here): centroid/bisector within 1e-4 (jumps cost O(s) each), maxima within 2e-5
@@ -12,15 +12,22 @@ s = 5e-6 here): centroid/bisector within 1e-4 (jumps cost O(s) each), maxima wit
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 from _engine_bound import needs_kernel
 
+from fuzzytune import frozen
 from fuzzytune.engines.fast import FastEngine
+from fuzzytune.errors import ExportError
+from fuzzytune.export.freeze import freeze
+from fuzzytune.formats.toml import load_rulebase
 from fuzzytune.rulebase.mf_kinds import evaluate_term
-from fuzzytune.rulebase.model import Is, Methods, Rule, RuleBase, Term, Variable
+from fuzzytune.rulebase.model import Is, Methods, Or, Rule, RuleBase, Term, Variable
 
 LO, HI = 0.0, 10.0
 AGGREGATIONS = ("max", "sum", "min", "probor")
@@ -46,10 +53,16 @@ CONSEQUENTS = ("low", "low", "step", "step", "peak", "high", "high", "mid")
 
 
 def rulebase(terms=TERMS, consequents=CONSEQUENTS, **methods: object) -> RuleBase:
-    """One output over ``terms``; rule r fires with the strength given directly (the firing
-    array is passed to the output, so the input only names the rules)."""
+    """One output over ``terms``; rule r concludes on ``consequents[r]`` and fires on ``x is
+    r<r>`` (a triangle per rule; most tests pass the firing strengths to the output directly)."""
+    n = len(consequents)
     names = tuple(
-        Term(f"r{r}", "tri", {"a": 0.0, "b": 0.5, "c": 1.0}) for r in range(len(consequents))
+        Term(
+            f"r{r}",
+            "tri",
+            {"a": (r + 0.5) / n - 0.35, "b": (r + 0.5) / n, "c": (r + 0.5) / n + 0.35},
+        )
+        for r in range(n)
     )
     x = Variable("x", (0.0, 1.0), terms=names)
     out = Variable("y", (LO, HI), terms=tuple(terms))
@@ -322,3 +335,103 @@ def test_live_path_returns_the_batch_values():
                 batch = engine.evaluate_array(points[:, None])[:, 0]
                 live = [engine.step(x=float(v)) for v in points]
                 np.testing.assert_allclose(live, batch, rtol=0, atol=1e-12)
+
+
+# ------------------------------------------------------------- the frozen rule-base artifact
+PWL_FIXTURE = Path(__file__).resolve().parent / "data" / "rulebases" / "pwl.toml"
+
+
+@needs_kernel
+@pytest.mark.parametrize(
+    ("aggregation", "defuzzification", "implication"),
+    [
+        ("sum", "bisector", "min"),
+        ("probor", "mom", "min"),
+        ("max", "lom", "prod"),
+        ("sum", "centroid", "min"),
+    ],  # fmt: skip
+)
+def test_the_rule_base_artifact_carries_pwl_outputs_exactly(
+    tmp_path, aggregation, defuzzification, implication
+):
+    """freeze's "pieces" mode takes pwl terms as their points (trap/tri as corners): the
+    frozen runtime reproduces the exact engine to 1e-9 of the range, batch and point."""
+    rb = load_rulebase(PWL_FIXTURE).with_methods(
+        aggregation=aggregation, defuzzification=defuzzification, implication=implication
+    )
+    path = tmp_path / "pwl.json"
+    result = freeze(rb, path, evaluator="rulebase")
+    assert result.modes == {"out": "pieces"}
+    doc = json.loads(path.read_text())
+    kinds = [sorted(t) for t in doc["content"]["outputs"][0]["terms"]]
+    assert kinds.count(["points", "rules"]) == 2 and kinds.count(["corners", "rules"]) == 1
+    ctrl = frozen.load(path)
+    X = np.random.default_rng(3).uniform([0.0, -1.0], [10.0, 1.0], (800, 2))
+    Y = FastEngine(rb).evaluate_array(X)
+    assert np.abs(ctrl.evaluate(X) - Y).max() <= 1e-9 * 4.0
+    pts = np.array([ctrl.evaluate_point(row) for row in X[:100].tolist()])
+    assert np.abs(pts - Y[:100]).max() <= 1e-9 * 4.0
+
+
+@needs_kernel
+@pytest.mark.parametrize(
+    ("points", "expected"),
+    [
+        ([[1.0, 0.5], [0.0, 0.2]], "points[1][0]: expected x non-decreasing, got 0.0 after 1.0"),
+        ([[0.0, 1.5]], "points[0][1]: expected a degree in [0, 1], got 1.5"),
+        ([[0.0]], "points[0]: expected [x, y]"),
+        ([], "points: expected a non-empty list of [x, y] pairs"),
+    ],
+)
+def test_bad_pwl_points_in_an_artifact_are_one_line(tmp_path, points, expected):
+    rb = load_rulebase(PWL_FIXTURE)
+    path = tmp_path / "pwl.json"
+    freeze(rb, path, evaluator="rulebase")
+    doc = json.loads(path.read_text())
+    term = next(t for t in doc["content"]["outputs"][0]["terms"] if "points" in t)
+    term["points"] = points
+    doc["content_sha256"] = frozen.content_sha256(doc["content"])
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(doc))
+    with pytest.raises(ExportError) as err:
+        frozen.load(bad)
+    message = str(err.value)
+    assert "\n" not in message and expected in message and str(bad) in message
+
+
+@needs_kernel
+@pytest.mark.parametrize("implication", ["min", "prod"])
+def test_the_c_export_of_pwl_outputs_agrees_with_the_engine(tmp_path, implication):
+    """The artifact's C (-std=c99 -Wall -Wextra -Werror -pedantic): three outputs over the pwl
+    terms (probor bisector and lom: plateaus below 1, sloped pieces starting above 0; sum mom)
+    agree with FastEngine to 1e-9 of the range on 400 random points."""
+    from test_export_c import _Compiled, _engine_vs_c
+
+    base = rulebase(implication=implication)
+    y = base.outputs[0]
+    outs = (
+        dataclasses.replace(y, name="y1", aggregation="probor", defuzzification="bisector"),
+        dataclasses.replace(y, name="y2", aggregation="probor", defuzzification="lom"),
+        dataclasses.replace(y, name="y3", aggregation="sum", defuzzification="mom", default=0.0),
+    )
+    n = len(base.rules)
+    # two literals per rule (a one-literal program trips gcc's maybe-uninitialized on the
+    # rule stack of depth 1 in the generated NAME_eval: not this test's subject)
+    rules = tuple(
+        dataclasses.replace(
+            r,
+            antecedent=Or((Is("x", f"r{i}"), Is("x", f"r{(i + 3) % n}"))),
+            consequents=tuple((o.name, r.consequents[0][1]) for o in outs),
+        )
+        for i, r in enumerate(base.rules)
+    )
+    rb = dataclasses.replace(base, outputs=outs, rules=rules)
+    outs = tuple(dataclasses.replace(o, default=0.0) for o in outs)
+    rb = dataclasses.replace(rb, outputs=outs)
+    path = tmp_path / "pwl3.json"
+    result = freeze(rb, path, evaluator="rulebase")
+    assert set(result.modes.values()) == {"pieces"}
+    compiled = _Compiled(path, tmp_path, name="pwl3")
+    _, Y, C, _ = _engine_vs_c(rb, compiled, 400, seed=20)
+    assert np.ptp(Y, axis=0).min() > 1.0  # the outputs move (not a default everywhere)
+    assert (np.abs(C - Y) / compiled.span).max() <= 1e-9

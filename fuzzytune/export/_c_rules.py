@@ -698,17 +698,21 @@ static double @P@defuzz_probor(int method, long g, double span, double *seg, con
     return @P@maximal(method, ok, port, 2 * g, span);
 }
 
-/* One output of trap/tri terms, rules grouped per term (the kernel's defuzzify_grouped for
-   one row). h[s] is the strength of pair s; the pairs of term t are offsets[t]..offsets[t+1]. */
+/* One output of piecewise-linear terms (trap/tri/pwl), rules grouped per term (the kernel's
+   defuzzify_points for one row). h[s] is the strength of pair s; the pairs of term t are
+   offsets[t]..offsets[t+1]. The terms' lines on static interval kn are the piece-table entries
+   iv[kn]..iv[kn+1]: pz[2e] = term, pz[2e+1] = zone; pl[6e..6e+5] = the line's lower end x0, y0,
+   its slope |dy/dx|, 1/slope (dx/dy), its min and max y (mu = y0 + |x - x0| slope). */
 typedef struct {
     long nt, nk, total_k;
     const long *offsets;
-    const double *corners;
+    const long *iv, *pz;
+    const double *pl;
     const double *knots;
     double lo, hi;
     int agg, method, prod;
-    long *ti;
-    double *tf, *lev, *pre, *pprod, *pc, *port, *seg, *fac, *ya, *yb;
+    long *ti, *ent;
+    double *wt, *lev, *pre, *pprod, *pc, *port, *seg, *fac, *ya, *yb;
     unsigned char *ok;
     long *active;
 } @P@pieces_t;
@@ -723,23 +727,15 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
     const int agg = P->agg, prod = P->prod;
     const double span = P->hi - P->lo;
     const int grouped = (agg == 2 || agg == 3) && !prod;
-    long *ti = P->ti, *active = P->active;
-    double *tf = P->tf, *lev = P->lev, *pre = P->pre, *pprod = P->pprod;
+    long *ti = P->ti, *active = P->active, *ent = P->ent;
+    const long *iv = P->iv, *pz = P->pz;
+    const double *pl = P->pl;
+    double *wt = P->wt, *lev = P->lev, *pre = P->pre, *pprod = P->pprod;
     double *pc = P->pc, *port = P->port, *seg = P->seg, *fac = P->fac, *ya = P->ya, *yb = P->yb;
     unsigned char *ok = P->ok;
     long t, s, j, k, kn, q, pos, g, nf, na;
     int attempt, direct_row = agg == 3;
     double value = NAN;
-    for (t = 0; t < nt; ++t) {
-        double a = P->corners[4 * t], b = P->corners[4 * t + 1];
-        double c = P->corners[4 * t + 2], d = P->corners[4 * t + 3];
-        tf[7 * t] = a;
-        tf[7 * t + 1] = b;
-        tf[7 * t + 2] = c;
-        tf[7 * t + 3] = d;
-        tf[7 * t + 4] = b > a ? 1.0 / (b - a) : 0.0;
-        tf[7 * t + 5] = d > c ? 1.0 / (d - c) : 0.0;
-    }
     for (attempt = 0; attempt < 2; ++attempt) {
         pos = 0;
         for (t = 0; t < nt; ++t) {
@@ -769,7 +765,7 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                         acc = @P@min2(acc, h[s]);
                     }
                 }
-                tf[7 * t + 6] = acc;
+                wt[t] = acc;
                 ti[5 * t + 1] = 0;
                 continue;
             }
@@ -811,32 +807,43 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
         g = 0;
         nf = 0;
         for (kn = 0; kn < nk - 1; ++kn) {
-            double x0 = P->knots[kn], x1 = P->knots[kn + 1], xm, x;
+            double x0 = P->knots[kn], x1 = P->knots[kn + 1], x;
+            long p;
             if (!(x1 > x0)) {
                 continue;
             }
-            xm = 0.5 * (x0 + x1);
+            if (agg == 1 && iv[kn + 1] - iv[kn] < nt) {
+                /* min over all rules: a term that is 0 here makes the aggregate 0 */
+                pc[4 * g] = x0;
+                pc[4 * g + 1] = x1;
+                pc[4 * g + 2] = 0.0;
+                pc[4 * g + 3] = 0.0;
+                ++g;
+                continue;
+            }
             na = 0;
-            for (t = 0; t < nt; ++t) {
-                double a = tf[7 * t], b = tf[7 * t + 1], c = tf[7 * t + 2], d = tf[7 * t + 3];
-                long b0 = ti[5 * t];
-                int z;
-                if (xm <= a || xm >= d) {
-                    continue;
-                }
+            for (p = iv[kn]; p < iv[kn + 1]; ++p) {
+                double xl = pl[6 * p], yl = pl[6 * p + 1], wl = pl[6 * p + 3];
+                long b0, z = pz[2 * p + 1];
+                t = pz[2 * p];
+                ent[t] = p;
+                b0 = ti[5 * t];
                 k = ti[5 * t + 1];
                 j = 0;
-                if (xm < b) {
-                    z = @P@RISE;
-                    while (j < k && a + lev[b0 + j] * (b - a) <= x0) {
+                if (z == @P@RISE) {
+                    while (j < k && xl + (lev[b0 + j] - yl) * wl <= x0) {
                         ++j;
                     }
-                } else if (xm <= c) {
-                    z = @P@FLAT;
-                    j = k;
+                } else if (z == @P@FLAT) {
+                    if (yl >= 1.0) {
+                        j = k;
+                    } else {
+                        while (j < k && lev[b0 + j] <= yl) {
+                            ++j;
+                        }
+                    }
                 } else {
-                    z = @P@FALL;
-                    while (j < k && d - lev[b0 + j] * (d - c) > x0) {
+                    while (j < k && xl - (lev[b0 + j] - yl) * wl > x0) {
                         ++j;
                     }
                 }
@@ -845,26 +852,18 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                 active[na] = t;
                 ++na;
             }
-            if (agg == 1 && na < nt) {
-                pc[4 * g] = x0;
-                pc[4 * g + 1] = x1;
-                pc[4 * g + 2] = 0.0;
-                pc[4 * g + 3] = 0.0;
-                ++g;
-                continue;
-            }
             x = x0;
             while (x < x1) {
                 double e = x1;
                 for (q = 0; q < na; ++q) {
+                    const double *L;
                     t = active[q];
                     j = ti[5 * t + 3];
+                    L = pl + 6 * ent[t];
                     if (ti[5 * t + 2] == @P@RISE && j < ti[5 * t + 1]) {
-                        e = @P@min2(e, tf[7 * t] +
-                                           lev[ti[5 * t] + j] * (tf[7 * t + 1] - tf[7 * t]));
+                        e = @P@min2(e, L[0] + (lev[ti[5 * t] + j] - L[1]) * L[3]);
                     } else if (ti[5 * t + 2] == @P@FALL && j > 0) {
-                        e = @P@min2(e, tf[7 * t + 3] - lev[ti[5 * t] + j - 1] *
-                                                           (tf[7 * t + 3] - tf[7 * t + 2]));
+                        e = @P@min2(e, L[0] - (lev[ti[5 * t] + j - 1] - L[1]) * L[3]);
                     }
                 }
                 if (e > x) {
@@ -873,7 +872,9 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                         long f0 = nf;
                         for (q = 0; q < na; ++q) {
                             long z;
+                            const double *L;
                             t = active[q];
+                            L = pl + 6 * ent[t];
                             k = ti[5 * t + 1];
                             j = ti[5 * t + 3];
                             z = ti[5 * t + 2];
@@ -883,21 +884,22 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                                 for (s = ti[5 * t]; s < ti[5 * t] + ti[5 * t + 4]; ++s) {
                                     double hv = lev[s];
                                     if (z == @P@FLAT) {
+                                        double hy = hv * L[1];
                                         if (!direct_row) {
-                                            c0 += hv < 1.0 ? log1p(-hv) : -HUGE_VAL;
+                                            c0 += hy < 1.0 ? log1p(-hy) : -HUGE_VAL;
                                         }
-                                        cp *= 1.0 - hv;
+                                        cp *= 1.0 - hy;
                                     } else if (hv > 0.0) {
                                         fac[5 * nf] = 1.0;
                                         if (z == @P@RISE) {
-                                            fac[5 * nf + 1] = tf[7 * t + 4] * hv;
-                                            fac[5 * nf + 2] = tf[7 * t];
+                                            fac[5 * nf + 1] = L[2] * hv;
+                                            fac[5 * nf + 2] = L[0] - L[1] * L[3];
                                         } else {
-                                            fac[5 * nf + 1] = -tf[7 * t + 5] * hv;
-                                            fac[5 * nf + 2] = tf[7 * t + 3];
+                                            fac[5 * nf + 1] = -L[2] * hv;
+                                            fac[5 * nf + 2] = L[0] + L[1] * L[3];
                                         }
-                                        fac[5 * nf + 3] = 0.0;
-                                        fac[5 * nf + 4] = hv;
+                                        fac[5 * nf + 3] = hv * L[4];
+                                        fac[5 * nf + 4] = hv * L[5];
                                         ++nf;
                                     }
                                 }
@@ -910,15 +912,21 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                             if (k > j && z != @P@FLAT) {
                                 fac[5 * nf] = (double)(k - j);
                                 if (z == @P@RISE) {
-                                    fac[5 * nf + 1] = tf[7 * t + 4];
-                                    fac[5 * nf + 2] = tf[7 * t];
+                                    fac[5 * nf + 1] = L[2];
+                                    fac[5 * nf + 2] = L[0] - L[1] * L[3];
                                 } else {
-                                    fac[5 * nf + 1] = -tf[7 * t + 5];
-                                    fac[5 * nf + 2] = tf[7 * t + 3];
+                                    fac[5 * nf + 1] = -L[2];
+                                    fac[5 * nf + 2] = L[0] + L[1] * L[3];
                                 }
                                 fac[5 * nf + 3] = j > 0 ? lev[ti[5 * t] + j - 1] : 0.0;
                                 fac[5 * nf + 4] = j < k ? lev[ti[5 * t] + j] : 1.0;
                                 ++nf;
+                            } else if (k > j) {
+                                /* a plateau below 1: the unclipped rules' constant share */
+                                if (!direct_row) {
+                                    c0 += (double)(k - j) * log1p(-L[1]);
+                                }
+                                cp *= @P@ipow(1.0 - L[1], (double)(k - j));
                             }
                         }
                         seg[8 * g] = x;
@@ -933,28 +941,30 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                         double s_u = 0.0, s_v = 0.0;
                         for (q = 0; q < na; ++q) {
                             double mlo, mhi, mu_u, mu_v, fu, fv;
+                            const double *L;
                             long z;
                             t = active[q];
+                            L = pl + 6 * ent[t];
                             z = ti[5 * t + 2];
                             k = ti[5 * t + 1];
                             j = ti[5 * t + 3];
                             mlo = j > 0 ? lev[ti[5 * t] + j - 1] : 0.0;
                             mhi = j < k ? lev[ti[5 * t] + j] : 1.0;
                             if (z == @P@RISE) {
-                                mu_u = (x - tf[7 * t]) * tf[7 * t + 4];
-                                mu_v = (e - tf[7 * t]) * tf[7 * t + 4];
+                                mu_u = L[1] + (x - L[0]) * L[2];
+                                mu_v = L[1] + (e - L[0]) * L[2];
                             } else if (z == @P@FALL) {
-                                mu_u = (tf[7 * t + 3] - x) * tf[7 * t + 5];
-                                mu_v = (tf[7 * t + 3] - e) * tf[7 * t + 5];
+                                mu_u = L[1] + (L[0] - x) * L[2];
+                                mu_v = L[1] + (L[0] - e) * L[2];
                             } else {
-                                mu_u = 1.0;
-                                mu_v = 1.0;
+                                mu_u = L[1];
+                                mu_v = L[1];
                             }
                             mu_u = @P@min2(@P@max2(mu_u, mlo), mhi);
                             mu_v = @P@min2(@P@max2(mu_v, mlo), mhi);
                             if (prod) {
-                                fu = tf[7 * t + 6] * mu_u;
-                                fv = tf[7 * t + 6] * mu_v;
+                                fu = wt[t] * mu_u;
+                                fv = wt[t] * mu_v;
                             } else {
                                 double base = pre[ti[5 * t] + t + j];
                                 fu = base + (double)(k - j) * mu_u;
@@ -1040,18 +1050,18 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                     x = e;
                 }
                 for (q = 0; q < na; ++q) {
+                    const double *L;
                     t = active[q];
+                    L = pl + 6 * ent[t];
                     k = ti[5 * t + 1];
                     if (ti[5 * t + 2] == @P@RISE) {
-                        double a = tf[7 * t], b = tf[7 * t + 1];
                         while (ti[5 * t + 3] < k &&
-                               a + lev[ti[5 * t] + ti[5 * t + 3]] * (b - a) <= x) {
+                               L[0] + (lev[ti[5 * t] + ti[5 * t + 3]] - L[1]) * L[3] <= x) {
                             ti[5 * t + 3] += 1;
                         }
                     } else if (ti[5 * t + 2] == @P@FALL) {
-                        double c = tf[7 * t + 2], d = tf[7 * t + 3];
                         while (ti[5 * t + 3] > 0 &&
-                               d - lev[ti[5 * t] + ti[5 * t + 3] - 1] * (d - c) <= x) {
+                               L[0] - (lev[ti[5 * t] + ti[5 * t + 3] - 1] - L[1]) * L[3] <= x) {
                             ti[5 * t + 3] -= 1;
                         }
                     }

@@ -389,22 +389,20 @@ def _longs(values: list[int]) -> str:
 
 
 def _pieces_sizes(out: Any) -> dict[str, int]:
-    """Buffer sizes of one ``pieces`` output, as the kernel sizes them (defuzzify_grouped)."""
+    """Buffer sizes of one ``pieces`` output, as the kernel sizes them (defuzzify_points)."""
     nt = len(out.rules)
     total_k = int(out.offsets[-1])
     nk = int(out.knots.size)
-    most = 1
-    for kn in range(nk - 1):
-        xm = 0.5 * (out.knots[kn] + out.knots[kn + 1])
-        cover = int(np.sum((out.corners[:, 0] < xm) & (xm < out.corners[:, 3])))
-        most = max(most, cover)
+    iv, _, _, events = out.pieces
+    most = max([1, *np.diff(iv).tolist()])
     agg = _AGG[out.aggregation]
-    max_events = nk + 2 * (total_k + nt) + 2
+    max_events = nk + int(events) + 2
     cap = max_events * (max(most, 2) if agg <= 1 else 2) + 4
     return {
         "nt": nt,
         "total_k": total_k,
         "nk": nk,
+        "entries": max(int(iv[-1]), 1),
         "max_events": max_events,
         "cap": cap,
         # probor + prod: no clip points, a segment per static interval, a factor per rule
@@ -478,22 +476,28 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
             continue
         if out.mode == "pieces":
             z = _pieces_sizes(out)
+            iv, pz, pl, _ = out.pieces
+            ne = z["entries"]
             parts.append(
                 f"static const long {o}offsets[{z['nt'] + 1}] = {_longs(list(out.offsets))};\n"
-                f"static const double {o}corners[{z['nt'] * 4}] = {_array(out.corners)};\n"
+                f"static const long {o}iv[{iv.size}] = {_longs(iv.tolist())};\n"
+                f"static const long {o}pz[{2 * ne}] = {_longs(pz[:ne].ravel().tolist())};\n"
+                f"static const double {o}pl[{6 * ne}] = {_array(pl[:ne])};\n"
                 f"static const double {o}knots[{z['nk']}] = {_array(out.knots)};\n"
-                f"static long {o}ti[{5 * z['nt']}], {o}active[{z['nt']}];\n"
-                f"static double {o}tf[{7 * z['nt']}], {o}lev[{z['total_k'] + z['nt']}], "
+                f"static long {o}ti[{5 * z['nt']}], {o}ent[{z['nt']}], {o}active[{z['nt']}];\n"
+                f"static double {o}wt[{z['nt']}], {o}lev[{z['total_k'] + z['nt']}], "
                 f"{o}pre[{z['total_k'] + 2 * z['nt']}], {o}pprod[{z['total_k'] + 2 * z['nt']}];\n"
                 f"static double {o}pc[{4 * z['cap']}], {o}port[{2 * z['cap']}], "
                 f"{o}seg[{8 * z['max_events']}], {o}fac[{5 * z['fac']}];\n"
                 f"static double {o}ya[{z['nt']}], {o}yb[{z['nt']}];\n"
                 f"static unsigned char {o}ok[{z['cap']}];\n"
                 f"static const {P}pieces_t {o}def = {{\n"
-                f"    {z['nt']}, {z['nk']}, {z['total_k']}, {o}offsets, {o}corners, {o}knots,\n"
+                f"    {z['nt']}, {z['nk']}, {z['total_k']}, {o}offsets, {o}iv, {o}pz, {o}pl, "
+                f"{o}knots,\n"
                 f"    {_num(out.lo)}, {_num(out.hi)}, {_AGG[out.aggregation]}, "
                 f"{_DEFUZZ[out.defuzzification]}, {int(out.implication == 'prod')},\n"
-                f"    {o}ti, {o}tf, {o}lev, {o}pre, {o}pprod, {o}pc, {o}port, {o}seg, {o}fac, "
+                f"    {o}ti, {o}ent, {o}wt, {o}lev, {o}pre, {o}pprod, {o}pc, {o}port, {o}seg, "
+                f"{o}fac, "
                 f"{o}ya, {o}yb, {o}ok, {o}active\n}};\n"
                 f"static double {o}eval(const double *f, const double *x)\n{{\n"
                 f"    (void)x;\n{gather}"

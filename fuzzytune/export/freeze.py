@@ -1054,7 +1054,7 @@ RULEBASE_RTOL = 1e-9
 #: Random check points of a rule-base artifact (besides the golden vectors).
 RULEBASE_CHECK_POINTS = 4000
 #: Output-term kinds whose implied sets the engine integrates exactly (piecewise linear).
-PIECES_KINDS = ("trap", "tri")
+PIECES_KINDS = ("trap", "tri", "pwl")
 
 
 def _program(expr: Expr, columns: Mapping[tuple[str, str], int]) -> list[list[Any]]:
@@ -1134,10 +1134,16 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
         "aggregation": agg,
         "defuzzification": defuzz,
     }
-    if kinds <= set(PIECES_KINDS):
-        if engine_mode == "sampled":  # pragma: no cover - the engine is exact on trap/tri
-            raise ExportError(f"{where}: the engine samples trap/tri terms; not supported")
-        terms = [{"corners": _corners(var.terms[t]), "rules": by_term[t]} for t in used]
+    if kinds <= set(PIECES_KINDS) and engine_mode != "sampled":
+        # (the engine samples piecewise-linear outputs under mom_first, or without its
+        # compiled kernel: then so does the artifact, below); pwl terms as their points
+        terms = [
+            {"points": [[float(x), float(y)] for x, y in var.terms[t].points]}
+            if var.terms[t].kind == "pwl"
+            else {"corners": _corners(var.terms[t])}
+            for t in used
+        ]
+        terms = [{**term, "rules": by_term[t]} for term, t in zip(terms, used)]
         return {**base, "mode": "pieces", **methods_part, "terms": terms}
     if engine_mode not in ("sampled", "additive", ""):
         raise ExportError(
