@@ -1137,13 +1137,12 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
     if kinds <= set(PIECES_KINDS) and engine_mode != "sampled":
         # (the engine samples piecewise-linear outputs under mom_first, or without its
         # compiled kernel: then so does the artifact, below); pwl terms as their points
-        terms = [
-            {"points": [[float(x), float(y)] for x, y in var.terms[t].points]}
+        terms: list[dict[str, Any]] = [
+            {"points": [[float(x), float(y)] for x, y in var.terms[t].points], "rules": by_term[t]}
             if var.terms[t].kind == "pwl"
-            else {"corners": _corners(var.terms[t])}
+            else {"corners": _corners(var.terms[t]), "rules": by_term[t]}
             for t in used
         ]
-        terms = [{**term, "rules": by_term[t]} for term, t in zip(terms, used)]
         return {**base, "mode": "pieces", **methods_part, "terms": terms}
     if engine_mode not in ("sampled", "additive", ""):
         raise ExportError(
