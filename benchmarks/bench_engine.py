@@ -15,14 +15,18 @@ rule, one point at a time, the aggregate on a uniform grid):
 4. single calls on distinct random points (FastEngine.step / evaluate, the cached one-shot
    ``fuzzytune.evaluate``, pyfuzzylite, scikit-fuzzy);
 5. build times;
-6. the first call of a fresh process, numba's cache cold (as after a fresh install) and warm.
+6. the first call of a fresh process, numba's cache cold (as after a fresh install) and warm;
+7. pwl (point-list) output terms, exact since issue 20: the paper system with its output terms
+   written as the same point lists (the values must equal the trap/tri ones), and as genuinely
+   pwl terms (degrees below 1, a step, ends held to the range ends), kernel time and error next
+   to the sampled mode they ran in before (``compiled=False``: the file's 1001 samples).
 
 "plain numpy" is a straightforward vectorized Mamdani (memberships, rule loop, aggregate on
 a sampled universe, defuzzify on it), the thing one writes without an engine; it is shown at
 the rule file's resolution and 10x that, with its error: fuzzytune's error is smaller in
 every exact mode, so the ratio at equal error is larger than the one printed.
 
-Usage: ``python benchmarks/bench_engine.py [--quick] [--skfuzzy-big]``. scikit-fuzzy is
+Usage: ``python benchmarks/bench_engine.py [--quick] [--skfuzzy-big] [--pwl-only]``. scikit-fuzzy is
 slow: its points are capped and its 400/1,600-rule builds (minutes) are skipped unless
 ``--skfuzzy-big``. Timings are best-of-repeats wall times; on a shared machine they vary.
 """
@@ -50,7 +54,7 @@ import fuzzytune  # noqa: E402
 from fuzzytune.engines.fast import FastEngine  # noqa: E402
 from fuzzytune.engines.reference import SkfuzzyEngine, to_skfuzzy  # noqa: E402
 from fuzzytune.rulebase.mf_kinds import evaluate_mf  # noqa: E402
-from fuzzytune.rulebase.model import And, Is, Not, Or, Term  # noqa: E402
+from fuzzytune.rulebase.model import And, Is, Not, Or, Term, Variable  # noqa: E402
 
 AGGREGATIONS = ("max", "sum", "min", "probor")
 DEFUZZ = ("centroid", "bisector", "mom", "som", "lom")
@@ -423,6 +427,81 @@ def section_build(args) -> None:
     print()
 
 
+def _pwl_outputs(rb, shaped: bool):
+    """The rule base with its output terms as point lists: the trap/tri corners themselves
+    (``shaped=False``), or reshaped (``True``): each inner plateau lowered to 0.8 with a step
+    down to 0.5 at its middle, the shoulders at 0.9 held from their inner corner to the range
+    end (the first / last y of the list)."""
+    out = rb.outputs[0]
+    lo, hi = out.range
+    terms = []
+    for t in out.terms:
+        p = t.params
+        a, b = float(p["a"]), float(p["b"])
+        c, d = (float(p["c"]), float(p["d"])) if t.kind == "trap" else (b, float(p["c"]))
+        if not shaped:
+            pts = ((a, 0.0), (b, 1.0), (c, 1.0), (d, 0.0))
+        elif a <= lo:
+            pts = ((c, 0.9), (d, 0.0))
+        elif d >= hi:
+            pts = ((a, 0.0), (b, 0.9))
+        else:
+            m = 0.5 * (b + c)
+            pts = ((a, 0.0), (b, 0.8), (m, 0.8), (m, 0.5), (c, 0.5), (d, 0.0))
+        terms.append(Term(t.name, "pwl", {}, points=pts))
+    new_out = dataclasses.replace(out, terms=tuple(terms))
+    assert isinstance(new_out, Variable)
+    return dataclasses.replace(rb, outputs=(new_out,))
+
+
+def section_pwl(rb, x, xa, args) -> None:
+    print("7. pwl output terms (issue 20: exact; before, sampled at the file's resolution)")
+    print(f"   reference: own brute force, grid step {args.ref_step:g} deg, {len(xa)} points")
+    print(
+        f"   {'agg/defuzz':16s} {'trap/tri':>10s} {'as pwl':>10s} {'|diff|':>8s} "
+        f"{'mode':>10s} {'pwl shaped':>10s} {'err':>8s} {'sampled':>10s} {'err':>8s}"
+    )
+    same, shaped = _pwl_outputs(rb, False), _pwl_outputs(rb, True)
+    out_name = rb.output_names[0]
+    for agg in AGGREGATIONS:
+        for d in DEFUZZ:
+            methods = {"aggregation": agg, "defuzzification": d}
+            eng = FastEngine(rb.with_methods(**methods))
+            eng_same = FastEngine(same.with_methods(**methods))
+            rbs = shaped.with_methods(**methods)
+            eng_pwl = FastEngine(rbs)
+            eng_old = FastEngine(rbs, compiled=False)  # the sampled mode pwl outputs ran in
+            for e in (eng, eng_same, eng_pwl):
+                e.evaluate_array(x[:10])
+            t_trap = per_point(eng.evaluate_array, x)
+            t_same = per_point(eng_same.evaluate_array, x)
+            t_pwl = per_point(eng_pwl.evaluate_array, x)
+            t_old = per_point(eng_old.evaluate_array, x, budget_s=0.2)
+            diff = np.abs(eng.evaluate_array(xa) - eng_same.evaluate_array(xa))
+            diff_txt = f"{np.nanmax(diff):8.1e}" if np.isfinite(diff).any() else "     nan"
+            ref = reference_values(rbs, xa, args.ref_step)
+            keep = np.ones(len(xa), dtype=bool)
+            if d in MAXIMA:
+                keep = maxima_unambiguous(rbs, xa, atol=1e-3, rtol=1e-4)
+            e_pwl = max_err(eng_pwl.evaluate_array(xa)[:, 0], ref, keep)
+            e_old = max_err(eng_old.evaluate_array(xa)[:, 0], ref, keep)
+            print(
+                f"   {agg + '/' + d:16s} {fmt_us(t_trap)} {fmt_us(t_same)} {diff_txt} "
+                f"{eng_pwl.modes[out_name]:>10s} {fmt_us(t_pwl)} {e_pwl:8.1e} "
+                f"{fmt_us(t_old)} {e_old:8.1e}",
+                flush=True,
+            )
+    print("   (us/point batched, one thread; as pwl = the same shapes as point lists, |diff| its")
+    print("    largest difference from trap/tri; pwl shaped = the reshaped terms, err against the")
+    print("    brute force; sampled = the same engine with compiled=False, the sampled mode pwl")
+    print("    outputs ran in before issue 20 (bound: one sample step, 0.045 deg here); maxima")
+    print("    errors on rows a sampler can decide; sum/mom and sum/lom: at one point Gaussian")
+    print("    tails fire D at 6e-12, so the exact maximum is a bump ~6e-11 wide, 2.7e-12 above")
+    print("    DM's plateau (over MAX_RTOL of it): the kernel reports it, the sampled reference")
+    print("    cannot see it and reports the plateau: err 2.3 / 4.5 deg is that row)")
+    print()
+
+
 _FIRST_CALL = """
 import sys, time
 t0 = time.perf_counter()
@@ -464,6 +543,7 @@ def main() -> int:
     parser.add_argument(
         "--skfuzzy-big", action="store_true", help="also build 400/1,600 rules in scikit-fuzzy"
     )
+    parser.add_argument("--pwl-only", action="store_true", help="only section 7 (pwl outputs)")
     args = parser.parse_args()
     warnings.simplefilter("ignore")
     logging.disable(logging.WARNING)  # the engines' "declared default" notes
@@ -481,6 +561,10 @@ def main() -> int:
         f"{rb.methods.defuzzification}, implication {rb.methods.implication})"
     )
     print()
+    if args.pwl_only:
+        section_pwl(rb, x, xa, args)
+        print(f"(benchmark took {time.perf_counter() - t0:.0f} s)")
+        return 0
     section_combinations(rb, x, xa, args)
     section_growth(args)
     section_resolution(rb, args)
@@ -488,6 +572,7 @@ def main() -> int:
     section_build(args)
     if not args.quick:
         section_first_call(origin)
+    section_pwl(rb, x, xa, args)
     print(f"(benchmark took {time.perf_counter() - t0:.0f} s)")
     return 0
 

@@ -176,9 +176,11 @@ def _as_pwl(term: Term) -> Term:
     return pwl(term.name, (a, 0), (b, 1), (c, 1), (d, 0))
 
 
+@needs_kernel
 def test_a_pwl_equal_to_a_trap_gives_the_trap_result_exactly():
     """trap/tri terms (vertical edges, corners beyond the range, a shared corner) and the same
-    terms as point lists: identical values in every combination (one code path)."""
+    terms as point lists: identical values in every combination (one code path; without the
+    kernel the sampled mode evaluates each kind by its own formula, equal to round-off)."""
     traps = (
         Term("a", "trap", {"a": -3.0, "b": -1.0, "c": 1.5, "d": 3.0}),
         Term("b", "tri", {"a": 1.0, "b": 3.0, "c": 5.5}),

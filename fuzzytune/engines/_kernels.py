@@ -1,4 +1,4 @@
-"""Compiled per-point defuzzification of trap/tri outputs (the only module that imports numba).
+"""Compiled per-point defuzzification of piecewise-linear outputs (the only module importing numba).
 
 **The engine's only exact implementation** of the aggregation sweeps, envelopes, closed forms
 and tie rules: ``max``, ``min``, ``sum`` and ``probor`` under ``min`` and ``prod``
@@ -15,12 +15,16 @@ those outputs instead (:mod:`fuzzytune.engines.sampled`, stated bound one sample
   the largest/smallest strength; ``prod`` a weight W with share ``W m``; ``probor`` under
   ``prod`` keeps one factor ``1 - H_r m`` per rule, H_r folded into the factor's slope and
   clamp).
-* The output range is cut at the term corners (static knots). Inside one static interval
-  every term is in one zone (outside, rising, flat, falling), so only the terms whose
-  support covers it are visited, and each one's level pointer ``j`` moves monotonically: the
-  clip points ``a + H (b - a)`` / ``d - H (d - c)`` of each term arrive already sorted and
-  are merged on the fly. Between two consecutive clip points each share is linear in x
-  (``max``/``min``/``sum``) or ``(1 - mu)^K`` (probor).
+* Every term is a **point list** (pwl: its points, steps allowed, the first y held to the
+  left and the last to the right; trap/tri: ``(a, 0), (b, 1), (c, 1), (d, 0)``). The output
+  range is cut at every point's x (static knots): inside one static interval each term's
+  membership is one line, rising, flat or falling (:func:`piece_table`, once per output:
+  terms that are 0 there have no entry and are not visited), written from its lower end
+  ``(x0, y0)`` as ``mu = y0 + |x - x0| s`` (a trap's foot: no cancellation). Each term's
+  level pointer ``j`` moves monotonically: the clip points ``x0 + (H - y0) / s`` (rising) /
+  ``x0 - (H - y0) / s`` (falling) arrive already sorted and are merged on the fly; a plateau
+  at y clips the levels up to y. Between two consecutive clip points each share is linear in
+  x (``max``/``min``/``sum``) or ``(1 - mu)^K`` (probor).
 * Per segment: ``sum`` adds the linear shares; ``max``/``min`` walk the upper/lower envelope
   of the shares (O(active^2) per segment, active = terms covering it); the result is a list
   of linear pieces, defuzzified exactly (centroid and bisector in closed form, maxima with

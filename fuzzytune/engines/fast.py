@@ -19,7 +19,7 @@ Where each part lives (one implementation each; ``docs/engine.md`` has the desig
 :mod:`~fuzzytune.engines.firing`   memberships and firing strengths (numpy, vectorised)
 :mod:`~fuzzytune.engines.outputs`  per output: the mode, and the dispatch to its code
 :mod:`~fuzzytune.engines.additive` ``sum`` + ``centroid`` in closed form (exact)
-:mod:`~fuzzytune.engines._kernels` every other exact mode over trap/tri terms (numba)
+:mod:`~fuzzytune.engines._kernels` every other exact mode over trap/tri/pwl terms (numba)
 :mod:`~fuzzytune.engines.sampled`  the sampled mode and the no-numba fallback (bound: one
                                    sample step)
 :mod:`~fuzzytune.engines.live`     the lean path of one live point
@@ -232,7 +232,7 @@ class FastEngine:
         Overrides, for every output, of its methods (``rb.methods_for(output)``: the rule
         base's with that output's own overrides); for method sweeps.
     compiled : bool, default True
-        Let the compiled kernel (numba) run the exact modes of trap/tri outputs (see
+        Let the compiled kernel (numba) run the exact modes of trap/tri/pwl outputs (see
         :attr:`backends`); False samples them instead, with the no-numba fallback
         (:mod:`fuzzytune.engines.sampled`: bound one sample step), as happens without numba
         installed or with ``FUZZYTUNE_NO_NUMBA=1``.
@@ -359,7 +359,7 @@ class FastEngine:
     def backends(self) -> dict[str, str]:
         """What runs each output's mode: ``numba`` (the compiled kernel of
         :mod:`fuzzytune.engines._kernels`: the exact, maxima and quadrature modes of
-        trap/tri outputs) or ``numpy`` (every other mode)."""
+        trap/tri/pwl outputs) or ``numpy`` (every other mode)."""
         return {o.name: o.backend for o in self._outputs}
 
     # -- one live point -----------------------------------------------------------------

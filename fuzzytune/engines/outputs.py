@@ -2,12 +2,14 @@
 
 Modes (``docs/engine.md``, "How it integrates"); each has exactly one implementation:
 
-* ``additive`` - ``sum`` + ``centroid`` with trap/tri terms (any implication) or any kind
-  under ``prod``: closed-form moments, :mod:`fuzzytune.engines.additive` (numpy, exact).
-* ``exact`` / ``maxima`` / ``quadrature`` - every other combination over trap/tri terms:
+* ``additive`` - ``sum`` + ``centroid`` with piecewise-linear terms (trap/tri/pwl; any
+  implication) or any kind under ``prod``: closed-form moments,
+  :mod:`fuzzytune.engines.additive` (numpy, exact).
+* ``exact`` / ``maxima`` / ``quadrature`` - every other combination over piecewise-linear
+  terms (trap/tri/pwl, each a point list to the kernel):
   the compiled kernel, :mod:`fuzzytune.engines._kernels` (numba, exact to round-off;
   ``quadrature`` = probor centroid/bisector by Gauss-Legendre, exact up to degree 10).
-* ``sampled`` - outputs with no exact mode, and the trap/tri outputs of the exact modes
+* ``sampled`` - outputs with no exact mode, and the piecewise-linear outputs of the exact modes
   when the kernel cannot run (numba missing, ``FUZZYTUNE_NO_NUMBA=1``, ``compiled=False``):
   :mod:`fuzzytune.engines.sampled` (numpy; stated bound one sample step); also every
   output under fuzzylite's other norms as implication or aggregation (``einstein_product``,
@@ -65,7 +67,7 @@ def _tsukamoto_problem(var: Variable, defuzzification: str) -> str:
 
 
 def _exact_mode(aggregation: str, defuzzification: str) -> str:
-    """The exact mode of a trap/tri output other than ``additive``."""
+    """The exact mode of a piecewise-linear output other than ``additive``."""
     if aggregation in ("max", "min", "sum"):
         return "exact"
     return "maxima" if defuzzification in ("mom", "som", "lom") else "quadrature"

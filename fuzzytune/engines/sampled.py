@@ -2,12 +2,12 @@
 
 It is the engine's only approximate mode, and its fallback: it runs
 
-* every output that has no exact mode (terms other than trap/tri: gauss, gbell, sigmoids,
-  s/z/pi, under ``min`` implication, a non-centroid defuzzifier or ``probor``; any output
+* every output that has no exact mode (terms other than trap/tri/pwl: gauss, gbell,
+  sigmoids, s/z/pi, under ``min`` implication, a non-centroid defuzzifier or ``probor``; any output
   under one of fuzzylite's other T-norms as implication, ``T(h, mu(u))``, or S-norms as
   aggregation, folded over the implied sets from 0 as fuzzylite folds them:
   :mod:`fuzzytune.rulebase.norms`), and
-* every trap/tri output whose exact mode needs the compiled kernel
+* every trap/tri/pwl output whose exact mode needs the compiled kernel
   (:mod:`fuzzytune.engines._kernels`) when numba is not installed, ``FUZZYTUNE_NO_NUMBA=1``
   is set or ``FastEngine(rb, compiled=False)`` asks for it.
 
