@@ -19,11 +19,11 @@ those outputs instead (:mod:`fuzzytune.engines.sampled`, stated bound one sample
   left and the last to the right; trap/tri: ``(a, 0), (b, 1), (c, 1), (d, 0)``). The output
   range is cut at every point's x (static knots): inside one static interval each term's
   membership is one line, rising, flat or falling (:func:`piece_table`, once per output:
-  terms that are 0 there have no entry and are not visited), written from its lower end
-  ``(x0, y0)`` as ``mu = y0 + |x - x0| s`` (a trap's foot: no cancellation). Each term's
-  level pointer ``j`` moves monotonically: the clip points ``x0 + (H - y0) / s`` (rising) /
-  ``x0 - (H - y0) / s`` (falling) arrive already sorted and are merged on the fly; a plateau
-  at y clips the levels up to y. Between two consecutive clip points each share is linear in
+  terms that are 0 there have no entry and are not visited), written from its foot f (where
+  the line is 0) as ``mu = |x - f| s`` (a trap's corner a or d: no cancellation). Each
+  term's level pointer ``j`` moves monotonically: the clip points ``f + H / s`` (rising) /
+  ``f - H / s`` (falling) arrive already sorted and are merged on the fly; a plateau at y
+  clips the levels up to y. Between two consecutive clip points each share is linear in
   x (``max``/``min``/``sum``) or ``(1 - mu)^K`` (probor).
 * Per segment: ``sum`` adds the linear shares; ``max``/``min`` walk the upper/lower envelope
   of the shares (O(active^2) per segment, active = terms covering it); the result is a list
@@ -625,10 +625,12 @@ def piece_table(
 
     Returns ``iv`` (K,): the entries of interval ``kn`` are ``iv[kn]:iv[kn + 1]``; ``pz``
     (E, 2): term and zone (``_RISE``, ``_FLAT``, ``_FALL``; a term that is 0 on the interval
-    has no entry); ``pl`` (E, 6): the line's lower end ``x0, y0``, its slope ``s = |dy/dx|``
-    and ``w = 1 / s`` (as ``dx / dy``), and its ``min y, max y`` (the membership is ``y0 +
-    |x - x0| s``; a plateau has ``y0`` only); and the most clip points a row can have (each
-    level of a term crosses each sloped piece at most once).
+    has no entry); ``pl`` (E, 6): the line's foot ``f`` (where it is 0: ``mu = (x - f) s``
+    rising, ``(f - x) s`` falling, ``f +- L w`` the clip point of a level L; a trap/tri's
+    corner a or d itself, so their arithmetic has no cancellation), the plateau's height (on
+    a plateau), the slope ``s = |dy/dx|`` and ``w = 1 / s`` (as ``dx / dy``), and the line's
+    ``min y, max y`` on the piece; and the most clip points a row can have (each level of a
+    term crosses each sloped piece at most once).
     """
     nt = px.shape[0]
     nk = knots.shape[0]
@@ -671,13 +673,15 @@ def piece_table(
                 pl[e, 0], pl[e, 1], pl[e, 2], pl[e, 3], pl[e, 4], pl[e, 5] = x0, ya, 0, 0, ya, ya
             elif z == _RISE:
                 pz[e, 0], pz[e, 1] = t, z
-                pl[e, 0], pl[e, 1] = xa, ya
-                pl[e, 2], pl[e, 3] = (yb - ya) / (xb - xa), (xb - xa) / (yb - ya)
+                w = (xb - xa) / (yb - ya)
+                pl[e, 0], pl[e, 1] = xa - ya * w, 0.0
+                pl[e, 2], pl[e, 3] = (yb - ya) / (xb - xa), w
                 pl[e, 4], pl[e, 5] = ya, yb
             else:
                 pz[e, 0], pz[e, 1] = t, z
-                pl[e, 0], pl[e, 1] = xb, yb
-                pl[e, 2], pl[e, 3] = (ya - yb) / (xb - xa), (xb - xa) / (ya - yb)
+                w = (xb - xa) / (ya - yb)
+                pl[e, 0], pl[e, 1] = xb + yb * w, 0.0
+                pl[e, 2], pl[e, 3] = (ya - yb) / (xb - xa), w
                 pl[e, 4], pl[e, 5] = yb, ya
             e += 1
     iv[n_iv] = e
@@ -850,7 +854,7 @@ def defuzzify_points(
                     continue
                 na = 0
                 for p in range(iv[kn], iv[kn + 1]):
-                    # the term's line here: mu = y0 + |x - x0| s from its lower end (x0, y0)
+                    # the term's line here: mu = |x - f| s from its foot f (piece_table)
                     t = pz[p, 0]
                     z = pz[p, 1]
                     ent[t] = p
@@ -858,8 +862,8 @@ def defuzzify_points(
                     k = ti[t, 1]
                     b0 = ti[t, 0]
                     j = 0
-                    if z == _RISE:  # j = levels whose clip point xl + (L - yl) w is <= x0
-                        while j < k and xl + (lev[b0 + j] - yl) * wl <= x0:
+                    if z == _RISE:  # j = levels whose clip point f + L w is <= x0
+                        while j < k and xl + lev[b0 + j] * wl <= x0:
                             j += 1
                     elif z == _FLAT:  # j = levels at or below the plateau
                         if yl >= 1.0:
@@ -867,8 +871,8 @@ def defuzzify_points(
                         else:
                             while j < k and lev[b0 + j] <= yl:
                                 j += 1
-                    else:  # j = levels whose clip point xl - (L - yl) w is > x0
-                        while j < k and xl - (lev[b0 + j] - yl) * wl > x0:
+                    else:  # j = levels whose clip point f - L w is > x0
+                        while j < k and xl - lev[b0 + j] * wl > x0:
                             j += 1
                     ti[t, 2] = z
                     ti[t, 3] = j
@@ -883,13 +887,12 @@ def defuzzify_points(
                         if ti[t, 2] == _RISE and j < ti[t, 1]:
                             e = min(
                                 e,
-                                pl[ent[t], 0] + (lev[ti[t, 0] + j] - pl[ent[t], 1]) * pl[ent[t], 3],
+                                pl[ent[t], 0] + lev[ti[t, 0] + j] * pl[ent[t], 3],
                             )
                         elif ti[t, 2] == _FALL and j > 0:
                             e = min(
                                 e,
-                                pl[ent[t], 0]
-                                - (lev[ti[t, 0] + j - 1] - pl[ent[t], 1]) * pl[ent[t], 3],
+                                pl[ent[t], 0] - lev[ti[t, 0] + j - 1] * pl[ent[t], 3],
                             )
                     if e > x:
                         # ---- the segment [x, e]: every active share is linear (or a power)
@@ -917,14 +920,10 @@ def defuzzify_points(
                                             fac[nf, 0] = 1.0
                                             if z == _RISE:
                                                 fac[nf, 1] = pl[ent[t], 2] * hv
-                                                fac[nf, 2] = (
-                                                    pl[ent[t], 0] - pl[ent[t], 1] * pl[ent[t], 3]
-                                                )
+                                                fac[nf, 2] = pl[ent[t], 0]
                                             else:
                                                 fac[nf, 1] = -pl[ent[t], 2] * hv
-                                                fac[nf, 2] = (
-                                                    pl[ent[t], 0] + pl[ent[t], 1] * pl[ent[t], 3]
-                                                )
+                                                fac[nf, 2] = pl[ent[t], 0]
                                             fac[nf, 3] = hv * pl[ent[t], 4]
                                             fac[nf, 4] = hv * pl[ent[t], 5]
                                             nf += 1
@@ -938,10 +937,10 @@ def defuzzify_points(
                                     # 0 (the foot itself for trap/tri: no cancellation)
                                     if z == _RISE:
                                         fac[nf, 1] = pl[ent[t], 2]
-                                        fac[nf, 2] = pl[ent[t], 0] - pl[ent[t], 1] * pl[ent[t], 3]
+                                        fac[nf, 2] = pl[ent[t], 0]
                                     else:
                                         fac[nf, 1] = -pl[ent[t], 2]
-                                        fac[nf, 2] = pl[ent[t], 0] + pl[ent[t], 1] * pl[ent[t], 3]
+                                        fac[nf, 2] = pl[ent[t], 0]
                                     fac[nf, 3] = lev[ti[t, 0] + j - 1] if j > 0 else 0.0
                                     fac[nf, 4] = lev[ti[t, 0] + j] if j < k else 1.0
                                     nf += 1
@@ -967,11 +966,11 @@ def defuzzify_points(
                                 mlo = lev[ti[t, 0] + j - 1] if j > 0 else 0.0
                                 mhi = lev[ti[t, 0] + j] if j < k else 1.0
                                 if z == _RISE:
-                                    mu_u = pl[ent[t], 1] + (x - pl[ent[t], 0]) * pl[ent[t], 2]
-                                    mu_v = pl[ent[t], 1] + (e - pl[ent[t], 0]) * pl[ent[t], 2]
+                                    mu_u = (x - pl[ent[t], 0]) * pl[ent[t], 2]
+                                    mu_v = (e - pl[ent[t], 0]) * pl[ent[t], 2]
                                 elif z == _FALL:
-                                    mu_u = pl[ent[t], 1] + (pl[ent[t], 0] - x) * pl[ent[t], 2]
-                                    mu_v = pl[ent[t], 1] + (pl[ent[t], 0] - e) * pl[ent[t], 2]
+                                    mu_u = (pl[ent[t], 0] - x) * pl[ent[t], 2]
+                                    mu_v = (pl[ent[t], 0] - e) * pl[ent[t], 2]
                                 else:
                                     mu_u = pl[ent[t], 1]
                                     mu_v = pl[ent[t], 1]
@@ -1057,14 +1056,12 @@ def defuzzify_points(
                     for q in range(na):
                         t = active[q]
                         k = ti[t, 1]
-                        xl, yl, wl = pl[ent[t], 0], pl[ent[t], 1], pl[ent[t], 3]
+                        xl, wl = pl[ent[t], 0], pl[ent[t], 3]
                         if ti[t, 2] == _RISE:
-                            while ti[t, 3] < k and xl + (lev[ti[t, 0] + ti[t, 3]] - yl) * wl <= x:
+                            while ti[t, 3] < k and xl + lev[ti[t, 0] + ti[t, 3]] * wl <= x:
                                 ti[t, 3] += 1
                         elif ti[t, 2] == _FALL:
-                            while (
-                                ti[t, 3] > 0 and xl - (lev[ti[t, 0] + ti[t, 3] - 1] - yl) * wl <= x
-                            ):
+                            while ti[t, 3] > 0 and xl - lev[ti[t, 0] + ti[t, 3] - 1] * wl <= x:
                                 ti[t, 3] -= 1
             # ---- defuzzify ---------------------------------------------------------------
             if agg == 3:

@@ -701,8 +701,9 @@ static double @P@defuzz_probor(int method, long g, double span, double *seg, con
 /* One output of piecewise-linear terms (trap/tri/pwl), rules grouped per term (the kernel's
    defuzzify_points for one row). h[s] is the strength of pair s; the pairs of term t are
    offsets[t]..offsets[t+1]. The terms' lines on static interval kn are the piece-table entries
-   iv[kn]..iv[kn+1]: pz[2e] = term, pz[2e+1] = zone; pl[6e..6e+5] = the line's lower end x0, y0,
-   its slope |dy/dx|, 1/slope (dx/dy), its min and max y (mu = y0 + |x - x0| slope). */
+   iv[kn]..iv[kn+1]: pz[2e] = term, pz[2e+1] = zone; pl[6e..6e+5] = the line's foot f (where it
+   is 0: mu = |x - f| slope), a plateau's height, the slope |dy/dx|, 1/slope (dx/dy), the line's
+   min and max y (the kernel's piece_table). */
 typedef struct {
     long nt, nk, total_k;
     const long *offsets;
@@ -831,7 +832,7 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                 k = ti[5 * t + 1];
                 j = 0;
                 if (z == @P@RISE) {
-                    while (j < k && xl + (lev[b0 + j] - yl) * wl <= x0) {
+                    while (j < k && xl + lev[b0 + j] * wl <= x0) {
                         ++j;
                     }
                 } else if (z == @P@FLAT) {
@@ -843,7 +844,7 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                         }
                     }
                 } else {
-                    while (j < k && xl - (lev[b0 + j] - yl) * wl > x0) {
+                    while (j < k && xl - lev[b0 + j] * wl > x0) {
                         ++j;
                     }
                 }
@@ -861,9 +862,9 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                     j = ti[5 * t + 3];
                     L = pl + 6 * ent[t];
                     if (ti[5 * t + 2] == @P@RISE && j < ti[5 * t + 1]) {
-                        e = @P@min2(e, L[0] + (lev[ti[5 * t] + j] - L[1]) * L[3]);
+                        e = @P@min2(e, L[0] + lev[ti[5 * t] + j] * L[3]);
                     } else if (ti[5 * t + 2] == @P@FALL && j > 0) {
-                        e = @P@min2(e, L[0] - (lev[ti[5 * t] + j - 1] - L[1]) * L[3]);
+                        e = @P@min2(e, L[0] - lev[ti[5 * t] + j - 1] * L[3]);
                     }
                 }
                 if (e > x) {
@@ -893,10 +894,10 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                                         fac[5 * nf] = 1.0;
                                         if (z == @P@RISE) {
                                             fac[5 * nf + 1] = L[2] * hv;
-                                            fac[5 * nf + 2] = L[0] - L[1] * L[3];
+                                            fac[5 * nf + 2] = L[0];
                                         } else {
                                             fac[5 * nf + 1] = -L[2] * hv;
-                                            fac[5 * nf + 2] = L[0] + L[1] * L[3];
+                                            fac[5 * nf + 2] = L[0];
                                         }
                                         fac[5 * nf + 3] = hv * L[4];
                                         fac[5 * nf + 4] = hv * L[5];
@@ -913,10 +914,10 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                                 fac[5 * nf] = (double)(k - j);
                                 if (z == @P@RISE) {
                                     fac[5 * nf + 1] = L[2];
-                                    fac[5 * nf + 2] = L[0] - L[1] * L[3];
+                                    fac[5 * nf + 2] = L[0];
                                 } else {
                                     fac[5 * nf + 1] = -L[2];
-                                    fac[5 * nf + 2] = L[0] + L[1] * L[3];
+                                    fac[5 * nf + 2] = L[0];
                                 }
                                 fac[5 * nf + 3] = j > 0 ? lev[ti[5 * t] + j - 1] : 0.0;
                                 fac[5 * nf + 4] = j < k ? lev[ti[5 * t] + j] : 1.0;
@@ -951,11 +952,11 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                             mlo = j > 0 ? lev[ti[5 * t] + j - 1] : 0.0;
                             mhi = j < k ? lev[ti[5 * t] + j] : 1.0;
                             if (z == @P@RISE) {
-                                mu_u = L[1] + (x - L[0]) * L[2];
-                                mu_v = L[1] + (e - L[0]) * L[2];
+                                mu_u = (x - L[0]) * L[2];
+                                mu_v = (e - L[0]) * L[2];
                             } else if (z == @P@FALL) {
-                                mu_u = L[1] + (L[0] - x) * L[2];
-                                mu_v = L[1] + (L[0] - e) * L[2];
+                                mu_u = (L[0] - x) * L[2];
+                                mu_v = (L[0] - e) * L[2];
                             } else {
                                 mu_u = L[1];
                                 mu_v = L[1];
@@ -1056,12 +1057,12 @@ static double @P@pieces(const @P@pieces_t *P, const double *h)
                     k = ti[5 * t + 1];
                     if (ti[5 * t + 2] == @P@RISE) {
                         while (ti[5 * t + 3] < k &&
-                               L[0] + (lev[ti[5 * t] + ti[5 * t + 3]] - L[1]) * L[3] <= x) {
+                               L[0] + lev[ti[5 * t] + ti[5 * t + 3]] * L[3] <= x) {
                             ti[5 * t + 3] += 1;
                         }
                     } else if (ti[5 * t + 2] == @P@FALL) {
                         while (ti[5 * t + 3] > 0 &&
-                               L[0] - (lev[ti[5 * t] + ti[5 * t + 3] - 1] - L[1]) * L[3] <= x) {
+                               L[0] - lev[ti[5 * t] + ti[5 * t + 3] - 1] * L[3] <= x) {
                             ti[5 * t + 3] -= 1;
                         }
                     }
