@@ -2,12 +2,14 @@
 
 Modes (``docs/engine.md``, "How it integrates"); each has exactly one implementation:
 
-* ``additive`` - ``sum`` + ``centroid`` with trap/tri terms (any implication) or any kind
-  under ``prod``: closed-form moments, :mod:`fuzzytune.engines.additive` (numpy, exact).
-* ``exact`` / ``maxima`` / ``quadrature`` - every other combination over trap/tri terms:
+* ``additive`` - ``sum`` + ``centroid`` with piecewise-linear terms (trap/tri/pwl; any
+  implication) or any kind under ``prod``: closed-form moments,
+  :mod:`fuzzytune.engines.additive` (numpy, exact).
+* ``exact`` / ``maxima`` / ``quadrature`` - every other combination over piecewise-linear
+  terms (trap/tri/pwl, each a point list to the kernel):
   the compiled kernel, :mod:`fuzzytune.engines._kernels` (numba, exact to round-off;
   ``quadrature`` = probor centroid/bisector by Gauss-Legendre, exact up to degree 10).
-* ``sampled`` - outputs with no exact mode, and the trap/tri outputs of the exact modes
+* ``sampled`` - outputs with no exact mode, and the piecewise-linear outputs of the exact modes
   when the kernel cannot run (numba missing, ``FUZZYTUNE_NO_NUMBA=1``, ``compiled=False``):
   :mod:`fuzzytune.engines.sampled` (numpy; stated bound one sample step); also every
   output under fuzzylite's other norms as implication or aggregation (``einstein_product``,
@@ -29,7 +31,7 @@ import numpy as np
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.additive import AdditiveMoments
 from fuzzytune.engines.definitions import MAX_SAMPLED_RESOLUTION, PIECEWISE_LINEAR_KINDS
-from fuzzytune.engines.firing import corners
+from fuzzytune.engines.firing import term_points
 from fuzzytune.engines.sampled import SampledSet
 from fuzzytune.engines.weighted import TSUKAMOTO_METHODS, WEIGHTED_MODES, WeightedOutput
 from fuzzytune.errors import EngineError
@@ -65,7 +67,7 @@ def _tsukamoto_problem(var: Variable, defuzzification: str) -> str:
 
 
 def _exact_mode(aggregation: str, defuzzification: str) -> str:
-    """The exact mode of a trap/tri output other than ``additive``."""
+    """The exact mode of a piecewise-linear output other than ``additive``."""
     if aggregation in ("max", "min", "sum"):
         return "exact"
     return "maxima" if defuzzification in ("mom", "som", "lom") else "quadrature"
@@ -257,21 +259,29 @@ class Output:
         self.resolution = max(self.resolution, needed)
 
     def _kernel_tables(self) -> tuple[Any, ...]:
-        """Static arguments of :func:`_kernels.defuzzify_grouped`: pairs grouped per term."""
+        """Static arguments of :func:`_kernels.defuzzify_points`: pairs grouped per term,
+        each used term as its padded point list (trap/tri: their four corners)."""
         used = np.unique(self.pair_term)
         position = {int(t): i for i, t in enumerate(used)}
         group = np.array([position[int(t)] for t in self.pair_term], dtype=np.int64)
         order = np.argsort(group, kind="stable").astype(np.int64)
         offsets = np.zeros(len(used) + 1, dtype=np.int64)
         np.cumsum(np.bincount(group, minlength=len(used)), out=offsets[1:])
-        table = np.array([corners(self.terms[int(t)]) for t in used]).reshape(-1, 4)
-        knots = np.concatenate([[self.lo, self.hi], table.ravel()])
-        knots = np.unique(knots[(knots >= self.lo) & (knots <= self.hi)])
+        points = [term_points(self.terms[int(t)]) for t in used]
+        width = max(len(p) for p in points)
+        px = np.zeros((len(points), width))
+        py = np.zeros((len(points), width))
+        npts = np.array([len(p) for p in points], dtype=np.int64)
+        for t, pts in enumerate(points):
+            px[t, : len(pts)] = [x for x, _ in pts]
+            py[t, : len(pts)] = [y for _, y in pts]
+        xs = np.concatenate([[self.lo, self.hi], *[px[t, : npts[t]] for t in range(len(used))]])
+        knots = np.unique(xs[(xs >= self.lo) & (xs <= self.hi)])
         k = kernels()
         return (
             order,
             offsets,
-            table,
+            *k.piece_table(px, py, npts, offsets, knots),
             knots,
             self.lo,
             self.hi,

@@ -1062,7 +1062,7 @@ RULEBASE_RTOL = 1e-9
 #: Random check points of a rule-base artifact (besides the golden vectors).
 RULEBASE_CHECK_POINTS = 4000
 #: Output-term kinds whose implied sets the engine integrates exactly (piecewise linear).
-PIECES_KINDS = ("trap", "tri")
+PIECES_KINDS = ("trap", "tri", "pwl")
 
 
 def _program(expr: Expr, columns: Mapping[tuple[str, str], int]) -> list[list[Any]]:
@@ -1149,9 +1149,14 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
         "defuzzification": defuzz,
     }
     if kinds <= set(PIECES_KINDS) and engine_mode != "sampled":
-        # (the engine samples trap/tri outputs under fuzzylite's norms, mom_first, or
-        # without its compiled kernel: then so does the artifact, below)
-        terms = [{"corners": _corners(var.terms[t]), "rules": by_term[t]} for t in used]
+        # (the engine samples piecewise-linear outputs under fuzzylite's norms, mom_first, or
+        # without its compiled kernel: then so does the artifact, below); pwl terms as points
+        terms: list[dict[str, Any]] = [
+            {"points": [[float(x), float(y)] for x, y in var.terms[t].points], "rules": by_term[t]}
+            if var.terms[t].kind == "pwl"
+            else {"corners": _corners(var.terms[t]), "rules": by_term[t]}
+            for t in used
+        ]
         return {**base, "mode": "pieces", **methods_part, "terms": terms}
     if engine_mode not in ("sampled", "additive", ""):
         raise ExportError(
