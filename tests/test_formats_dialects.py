@@ -309,6 +309,81 @@ def test_octave_no_default_is_noted_and_matches_fuzzylite_table():
     _matches_fld(rb, CORPUS / "fuzzylite-6.0" / "mamdani" / "octave" / "mamdani_tip_calculator.fld")
 
 
+def _zmf(x, a, b):
+    m = (a + b) / 2
+    return np.where(x <= a, 1.0, np.where(x <= m, 1 - 2 * ((x - a) / (b - a)) ** 2,
+                    np.where(x <= b, 2 * ((x - b) / (b - a)) ** 2, 0.0)))  # fmt: skip
+
+
+def _eprod(a, b):
+    return a * b / (2 - (a + b - a * b))
+
+
+def _esum(a, b):
+    return (a + b) / (1 + a * b)
+
+
+def _octave_power(token: str) -> tuple[int, float]:
+    """Octave's get_mf_index_and_hedge: the index and the power round(100 f) / 10."""
+    v = abs(float(token))
+    return int(v), np.floor(100 * (v - int(v)) + 0.5) / 10
+
+
+def test_octave_power_hedges_are_noted_and_match_octave():
+    """Octave's fractional MF indices (investment_portfolio: '-2.3' = 1 - Old^3; the Sugeno
+    tip calculator: '1.30' on a conclusion = its degree^(1/3)) against Octave's algorithm
+    written out from its source (evalmf: mu^p then 1 - mu for NOT; eval_rules_sugeno:
+    w^(1/p); einstein norms; its centroid trapz over the output range, finely)."""
+    path = CORPUS / "octave" / "investment_portfolio.fis"
+    text = fis_to_toml(path)
+    assert "# dialect: Octave fuzzy-logic-toolkit" in text
+    assert "fractional MF indices read as Octave's fuzzy-logic-toolkit hedges" in _notes(text)
+    rb = loads_rulebase(text)
+    assert rb.inputs[0].term("power_3_Old").hedges == ("power 3",)
+    rng = np.random.default_rng(3)
+    age, risk = rng.uniform(20, 100, 60), rng.uniform(0, 10, 60)
+    got = FastEngine(rb).evaluate_array(np.column_stack([age, risk]))[:, 0]
+    young, old, low, high = _zmf(age, 30, 90), 1 - _zmf(age, 30, 90), _zmf(risk, 2, 8), 1 - _zmf(
+        risk, 2, 8)  # fmt: skip
+    w = [_esum(young, high), _esum(old, low), 0.5 * _eprod(1 - old**3, 1 - low**3),
+         0.5 * _eprod(1 - young**3, 1 - high**3)]  # fmt: skip
+    u = np.linspace(0, 100, 20001)
+    terms = [np.exp(-((u - c) ** 2) / 200) for c in (85, 15, 50, 50)]
+    agg = np.zeros((len(age), len(u)))
+    for wr, mf in zip(w, terms):
+        agg = _esum(agg, _eprod(wr[:, None], mf[None, :]))
+    ref = np.trapezoid(agg * u, u, axis=1) / np.trapezoid(agg, u, axis=1)
+    assert np.abs(got - ref).max() <= 100 / 1000  # fuzzytune samples 1001 points here
+
+    path = CORPUS / "octave" / "sugeno_tip_calculator.fis"
+    text = fis_to_toml(path)
+    assert "one rule per conclusion (Octave hedges each conclusion's degree" in _notes(text)
+    assert "Cheap_Tip is power 0.3333333333333333 Low" in text
+    rb = loads_rulebase(text)
+    food, service = rng.uniform(1, 10, 80), rng.uniform(1, 10, 80)
+    got = FastEngine(rb).evaluate_array(np.column_stack([food, service]))
+
+    def trap(x, a, b, c, d):
+        return np.clip(np.minimum((x - a) / (b - a), (d - x) / (d - c)), 0, 1)
+
+    mus = [[trap(food, 0, 1, 3, 7), trap(food, 3, 7, 10, 11)],
+           [trap(service, 0, 1, 3, 7), trap(service, 3, 7, 10, 11)]]  # fmt: skip
+    num, den = np.zeros((len(food), 3)), np.zeros((len(food), 3))
+    rows = path.read_text().split("[Rules]")[1].split("\n")
+    for row in (r.replace(",", " ").split() for r in rows if "(" in r):
+        degrees = []
+        for j, token in enumerate(row[:2]):
+            i, p = _octave_power(token)
+            degrees.append(mus[j][i - 1] ** p if p else mus[j][i - 1])
+        w = _eprod(*degrees)
+        for o, token in enumerate(row[2:5]):
+            i, p = _octave_power(token)
+            h = np.where(w > 0, w ** (1 / p) if p else w, 0.0)
+            num[:, o] += h * (5 + 5 * i)  # constants 10, 15, 20
+            den[:, o] += h
+    assert np.abs(got - num / den).max() <= 1e-12
+
+
 def test_fuzzylite_rampmf_and_discretemf_from_fis():
     text = (DATA / "tipper.fis").read_text()
     text = text.replace("MF1='rancid':'trapmf',[0 0 1 3]", "MF1='rancid':'rampmf',[3 1]")

@@ -335,7 +335,7 @@ def test_tsukamoto_is_read_as_fuzzylite6s_and_noted(suffix):
     assert "Tsukamoto" in header and "wtaver_fl6" in header
 
 
-def test_any_is_degree_one_and_octave_fractions_are_refused():
+def test_any_is_degree_one_and_octave_fractions_are_powers():
     fll = """Engine: a
 InputVariable: x
   range: 0 2
@@ -358,5 +358,65 @@ RuleBlock:
     octave = "## the fuzzy-logic-toolkit\n" + "\n".join(
         line for line in _FIS.splitlines() if not line.startswith("#Code")
     )
-    with pytest.raises(SpecError, match="Octave's fuzzy-logic-toolkit reads the fraction"):
-        loads_fis(octave)
+    # the same fractions in Octave's dialect are its powers (get_mf_index_and_hedge):
+    # 1.2 -> a^2, -2.3 -> 1 - b^3, 2.4 -> b^4; fuzzylite's reading is very, not extremely, very very
+    oct_rb, fl_rb = loads_fis(octave), loads_fis(_FIS)
+    hedges = {t.name: t.hedges for t in oct_rb.inputs[0].terms if t.kind == "hedge"}
+    assert hedges == {"power_2_a": ("power 2",), "power_3_b": ("power 3",),
+                      "power_4_b": ("power 4",)}  # fmt: skip
+    assert {t.hedges for t in fl_rb.inputs[0].terms if t.kind == "hedge"} == {
+        ("very",), ("extremely",), ("very", "very")}  # fmt: skip
+    x = np.linspace(0.0, 1.0, 11)
+    b3 = evaluate_term(oct_rb.inputs[0].term("power_3_b"), x)
+    assert np.array_equal(b3, x**3)  # b = x on [0, 1]
+    # a hedged Mamdani conclusion: Octave hedges the output's membership function: refused
+    with pytest.raises(SpecError, match="raises a Mamdani conclusion's membership function"):
+        loads_fis(octave.replace("2.400 , 2.000", "2.400 , 2.200"))
+
+
+_POWER = """
+[methods]
+defuzzification = "wtaver"
+
+[inputs.x]
+range = [0, 1]
+terms.lo = { kind = "tri", a = 0, b = 0, c = 1 }
+terms.hi = { kind = "tri", a = 0, b = 1, c = 1 }
+terms.not_cube_hi = { kind = "hedge", hedges = ["not", "power 3"], of = "hi" }
+
+[outputs.y]
+range = [0, 10]
+terms.a = { kind = "constant", value = 2 }
+terms.b = { kind = "constant", value = 8 }
+
+[rules]
+list = [
+    "if x is not_cube_hi then y is power 0.5 a",
+    "if x is hi then y is b",
+]
+"""
+
+
+def test_power_hedges_in_rule_files():
+    """``power P`` (Octave's hedges): y^P on a hedge term (right to left with the others),
+    w^P on a conclusion's degree; validated, and the text round-trips exactly."""
+    rb = loads_rulebase(_POWER, source="p.toml")
+    x = np.linspace(0.0, 1.0, 9)
+    mu = evaluate_term(rb.inputs[0].term("not_cube_hi"), x)
+    assert np.array_equal(mu, 1 - x**3)
+    assert rb.rules[0].hedges == (("power 0.5",),)
+    got = FastEngine(rb).evaluate_array(x[:, None])[:, 0]
+    wa, wb = np.sqrt(1 - x**3), x  # hand-computed: the degrees, then the weighted average
+    assert np.allclose(got, (2 * wa + 8 * wb) / (wa + wb), rtol=0, atol=1e-12)
+    assert loads_rulebase(dumps_rulebase(rb), source="p.toml") == rb
+    for bad, message in (
+        ('"power 0"', "the exponent must be a finite number > 0"),
+        ('"power x"', "expected 'power P' with P a number"),
+        ('"cube"', "unknown hedge 'cube'"),
+    ):
+        with pytest.raises(SpecError, match=message):
+            loads_rulebase(_POWER.replace('"power 3"', bad), source="p.toml")
+    with pytest.raises(SpecError, match="the exponent must be a finite number > 0"):
+        loads_rulebase(_POWER.replace("power 0.5 a", "power -1 a"), source="p.toml")
+    with pytest.raises(SpecError, match="has no fuzzylite hedge"):
+        dumps_fll(rb)

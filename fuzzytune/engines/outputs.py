@@ -33,7 +33,7 @@ from fuzzytune.engines.firing import corners
 from fuzzytune.engines.sampled import SampledSet
 from fuzzytune.engines.weighted import TSUKAMOTO_METHODS, WEIGHTED_MODES, WeightedOutput
 from fuzzytune.errors import EngineError
-from fuzzytune.rulebase.mf_kinds import HEDGES, MF_KINDS
+from fuzzytune.rulebase.mf_kinds import MF_KINDS, hedge_function
 from fuzzytune.rulebase.model import RuleBase, Variable
 from fuzzytune.rulebase.tsukamoto import tsukamoto_problem
 
@@ -300,7 +300,7 @@ class Output:
                     fired = w > 0
                     v = w[fired]
                     for name in acting:
-                        v = np.clip(HEDGES[name](v), 0.0, 1.0)
+                        v = np.clip(hedge_function(name)(v), 0.0, 1.0)
                     w[fired] = v
         return h
 

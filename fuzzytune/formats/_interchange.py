@@ -24,7 +24,7 @@ import numpy as np
 
 from fuzzytune.errors import Issue, SpecError
 from fuzzytune.rulebase.grammar import KEYWORDS, is_name
-from fuzzytune.rulebase.mf_kinds import HEDGES, MF_KINDS
+from fuzzytune.rulebase.mf_kinds import MF_KINDS, hedge_function
 from fuzzytune.rulebase.model import And, Expr, Is, Methods, Not, Or, Rule, RuleBase, Term, Variable
 from fuzzytune.rulebase.validate import check, errors
 
@@ -238,7 +238,7 @@ def hedged_term(
     if "any" in hedges:
         degree = 1.0  # any gives 1; the hedges before it (applied after it) act on 1
         for h in reversed(hedges[: hedges.index("any")]):
-            degree = float(HEDGES[h](np.array([degree]))[0])
+            degree = float(hedge_function(h)(np.array([degree]))[0])
         name = identifier("_".join(hedges[: hedges.index("any") + 1]), taken, [], "")
         lo, hi = dv.range
         derived = Term(name, "pwl", {}, points=((float(lo), degree), (float(hi), degree)))
@@ -250,8 +250,10 @@ def hedged_term(
     else:
         name = identifier("_".join((*hedges, term)), taken, [], "")
         derived = Term(name, "hedge", {}, hedges=hedges, base=base)
+        whose = "power hedges" if any(h.startswith("power ") for h in hedges) else (
+            "fuzzylite's hedges")  # fmt: skip
         notes.append(f"'{dv.name} is {' '.join(hedges)} {term}' read as the hedge term "
-                     f"'{name}' of {dv.name} (fuzzylite's hedges: docs/rulefile.md)")  # fmt: skip
+                     f"'{name}' of {dv.name} ({whose}: docs/rulefile.md)")  # fmt: skip
     dv.terms.append((derived, line))
     return name
 

@@ -33,6 +33,8 @@ De Morgan when exact).
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
 import re
 from typing import NoReturn
@@ -61,7 +63,7 @@ from fuzzytune.formats._interchange import (
     to_toml,
     write_file,
 )
-from fuzzytune.rulebase.mf_kinds import MF_KINDS, formula_problems
+from fuzzytune.rulebase.mf_kinds import MF_KINDS, formula_problems, power_hedge
 from fuzzytune.rulebase.model import AND_METHODS as MODEL_AND_METHODS
 from fuzzytune.rulebase.model import IMPLICATION_METHODS as MODEL_IMPLICATION_METHODS
 from fuzzytune.rulebase.model import NORM_AGGREGATIONS, And, Is, Not, Or, Rule, RuleBase, Term
@@ -137,6 +139,7 @@ class _Reader:
     def __init__(self, text: str, source: str) -> None:
         self.hedge_noted = False
         self.conclusion_hedge_noted = False
+        self.split_noted = False
         self.text = text
         self.source = source
         self.draft = Draft(source, "MATLAB FIS")
@@ -335,7 +338,21 @@ class _Reader:
         if n_rules != len(self.rule_lines):
             self.fail(no, f"NumRules={n_rules} but [Rules] has {len(self.rule_lines)} rule lines")
         for text, no in self.rule_lines:
-            self.draft.rules.append((self.rule(text, no), no))
+            rule = self.rule(text, no)
+            if self.draft.dialect.startswith("Octave") and rule.hedges and len(rule.hedges) > 1:
+                # Octave raises each conclusion's degree on its own (eval_rules_sugeno);
+                # fuzzytune's conclusion hedges act one after the other: a rule per conclusion
+                if not self.split_noted:
+                    self.split_noted = True
+                    self.notes.append(f"line {no}: a rule with hedged conclusions is read "
+                                      "as one rule per conclusion (Octave hedges each "
+                                      "conclusion's degree on its own)")  # fmt: skip
+                for conclusion, hedge in zip(rule.consequents, rule.hedges):
+                    part = dataclasses.replace(rule, consequents=(conclusion,),
+                                               hedges=(hedge,) if hedge else ())  # fmt: skip
+                    self.draft.rules.append((part, no))
+                continue
+            self.draft.rules.append((rule, no))
         return self.draft.build()
 
     def connectives_used(self) -> dict[str, bool]:
@@ -523,6 +540,37 @@ class _Reader:
         params = dict(zip(names, values))
         return Term(name, kind, {p: params[p] for p in MF_KINDS[kind].params})
 
+    def octave_index(self, token: str, no: int, output: bool) -> tuple[int, tuple[str, ...]]:
+        """A fractional MF index in Octave's dialect: its fuzzy-logic-toolkit's power hedge
+        (``get_mf_index_and_hedge``: p = round(100 f) / 10 of the fraction f; ``evalmf``
+        raises an input's degree to p, then takes 1 - it for a negative index;
+        ``eval_rules_sugeno`` raises a Takagi-Sugeno rule's degree to 1/p)."""
+        try:
+            value = float(token)
+        except ValueError:
+            self.fail(no, f"rule: MF index {token!r} is not a number")
+        whole = abs(value)
+        index = math.trunc(whole)
+        p = math.floor(100.0 * (whole - index) + 0.5) / 10.0 if index else 0.0  # Octave round
+        if p in (0.0, 1.0):
+            return int(math.copysign(index, value)), ()  # no hedge (p = 1: the identity)
+        if output and not self.sugeno:
+            self.fail(no, f"rule: MF index {token!r}: Octave's fuzzy-logic-toolkit raises a "
+                      f"Mamdani conclusion's membership function to the power {p:g} before "
+                      "the implication; fuzzytune's conclusion hedges act on the rule's "
+                      "degree (no equivalent)")  # fmt: skip
+        if not self.hedge_noted:
+            self.hedge_noted = True
+            self.notes.append(f"line {no}: fractional MF indices read as Octave's "
+                              "fuzzy-logic-toolkit hedges (its get_mf_index_and_hedge: the "
+                              "power p = round(100 f) / 10 of the fraction f): an input's "
+                              "degree raised to p, then 1 - it for a negative index (evalmf), "
+                              "a Takagi-Sugeno conclusion's degree raised to 1/p "
+                              "(eval_rules_sugeno): hedges 'power P' (docs/rulefile.md); "
+                              "fuzzylite reads the same fractions as its own hedges")  # fmt: skip
+        exponent = 1.0 / p if output else p
+        return int(math.copysign(index, value)), (power_hedge(exponent),)
+
     def hedged_index(self, token: str, no: int, output: bool) -> int:
         """A fractional MF index: fuzzylite's hedges (its FisImporter: .05 somewhat, .2
         very, .3 extremely, .4 very very; negative = not); the whole part is the index."""
@@ -535,10 +583,6 @@ class _Reader:
             self.fail(no, f"rule: MF index {token!r}: the fraction {frac:g} is no hedge "
                       "(fuzzylite reads .05 somewhat, .2 very, .3 extremely, .4 very "
                       "very)")  # fmt: skip
-        if self.draft.dialect.startswith("Octave"):
-            self.fail(no, f"rule: MF index {token!r}: Octave's fuzzy-logic-toolkit reads the "
-                      "fraction as a power of the degree (mu^(10 f)), which fuzzytune has "
-                      "no term for")  # fmt: skip
         if output and not self.conclusion_hedge_noted:  # Rule.hedges: on the rule's degree
             self.conclusion_hedge_noted = True
             self.notes.append(f"line {no}: hedges on conclusions act on the rule's degree, "
@@ -567,6 +611,11 @@ class _Reader:
         for k, token in enumerate(indices):
             # fuzzylite 6 writes indices as decimals (1.000): whole numbers all the same
             m_idx = re.fullmatch(r"(-?\d+)(?:\.0*)?", token)
+            if not m_idx and self.draft.dialect.startswith("Octave"):
+                index, power = self.octave_index(token, no, output=k >= n_in)
+                values.append(index)
+                hedges.append(power)
+                continue
             if not m_idx:
                 values.append(self.hedged_index(token, no, output=k >= n_in))
                 hedges.append(_FIS_HEDGES[round(abs(float(token)) % 1.0, 2)])

@@ -800,6 +800,17 @@ def dumps_fll(rb: RuleBase) -> str:
             if term.kind not in KIND_TO_FL and term.kind != "hedge":
                 refuse(src, None, f"term {var.name}.{term.name}: fuzzylite has no {term.kind} "
                        "term")  # fmt: skip
+            power = [h for h in term.hedges if h.startswith("power ")]
+            if power:
+                refuse(src, None, f"term {var.name}.{term.name}: the hedge '{power[0]}' has no "
+                       "fuzzylite hedge (fuzzylite's: any, extremely, not, seldom, somewhat, "
+                       "very)")  # fmt: skip
+    for rule in rb.rules:
+        power = [h for hs in rule.hedges for h in hs if h.startswith("power ")]
+        if power:
+            refuse(src, None, f"{rule.label or 'a rule'}: the hedge '{power[0]}' on a "
+                   "conclusion has no fuzzylite hedge (fuzzylite's: any, extremely, seldom, "
+                   "somewhat, very)")  # fmt: skip
     m = rb.methods
     lines = [
         f"# written by fuzzytune from {src} (numbers exact; docs/interchange.md)",

@@ -15,6 +15,7 @@ becomes a :class:`~fuzzytune.rulebase.model.Rule` whose antecedent is a tree of
     not_expr    := "not" not_expr | primary
     primary     := "(" expr ")" | NAME "is" ["not"] NAME
     consequent  := NAME "is" HEDGE* NAME
+    HEDGE       := NAME | "power" NUMBER
 
 Precedence is ``not`` > ``and`` > ``or``. A chain ``a and b and c`` becomes one flat
 :class:`And` of three items; parentheses always make their own node, so
@@ -38,7 +39,8 @@ from fuzzytune.errors import SpecError
 from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, Rule
 
 #: hedges a conclusion may carry (fuzzylite's, :data:`fuzzytune.rulebase.mf_kinds.HEDGES`;
-#: ``not`` is not one: a negated conclusion is refused)
+#: ``not`` is not one: a negated conclusion is refused), besides ``power P`` (the degree
+#: raised to ``P``: Octave's hedges, written ``then y is power 0.5 t``)
 CONCLUSION_HEDGES = ("any", "extremely", "seldom", "somewhat", "very")
 
 __all__ = [
@@ -224,7 +226,14 @@ class _Parser:
         self.expect_keyword("is", f" after '{var.text}'")
         hedges: list[str] = []
         term = self.expect_name(f"a term of '{var.text}'")
-        while self.tok.kind == "name":  # a name followed by a name: a hedge
+        while True:
+            if term.text == "power" and self.tok.kind == "number":  # power P: w^P (Octave)
+                hedges.append(f"power {self.tok.text}")
+                self.advance()
+                term = self.expect_name(f"a term of '{var.text}'")
+                continue
+            if self.tok.kind != "name":  # a name followed by a name: a hedge
+                break
             if term.text not in CONCLUSION_HEDGES:
                 raise SpecError(
                     f"column {term.column}: '{term.text}' before '{self.tok.text}' is not a "

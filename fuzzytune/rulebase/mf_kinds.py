@@ -38,8 +38,9 @@ pwl       points [(x, y), ...]        linear interpolation between the points; t
                                       of the first point, the last y right of the last (IEC
                                       61131-7 point lists, fuzzylite Discrete)
 singleton value                       1 at x == value, 0 elsewhere (outputs only)
-hedge     hedges, of                  h_1(h_2(...h_k(mu_of(x)))): fuzzylite's hedges (HEDGES)
-                                      over another term ``of`` of the same input (inputs only)
+hedge     hedges, of                  h_1(h_2(...h_k(mu_of(x)))): fuzzylite's hedges (HEDGES) or
+                                      ``power P`` (y^P, Octave's hedges) over another term
+                                      ``of`` of the same input (inputs only)
 ========  ==========================  ==========================================================
 
 A vertical edge (``a == b`` for trap/tri, ``c == d``, two pwl points with equal x) is allowed:
@@ -73,6 +74,9 @@ __all__ = [
     "MF_KINDS",
     "INPUT_KINDS",
     "HEDGES",
+    "hedge_function",
+    "hedge_problem",
+    "power_hedge",
     "evaluate_mf",
     "evaluate_term",
     "known_kinds",
@@ -359,6 +363,50 @@ HEDGES: dict[str, Callable[[FloatArray], FloatArray]] = {
 }
 
 
+def power_hedge(exponent: float) -> str:
+    """The name of the power hedge ``y^exponent`` (``power 3``; Octave's fuzzy-logic-toolkit
+    reads an MF index's fraction f as the power ``round(100 f) / 10``)."""
+    text = repr(float(exponent))
+    return f"power {text[:-2] if text.endswith('.0') else text}"
+
+
+def _power_exponent(name: str) -> float | None:
+    """The exponent of a ``power P`` hedge name, or None if ``name`` is not one."""
+    word, _, rest = name.partition(" ")
+    if word != "power" or not rest or rest != rest.strip():
+        return None
+    try:
+        return float(rest)
+    except ValueError:
+        return None
+
+
+def hedge_problem(name: str) -> str | None:
+    """Why ``name`` is not a hedge (a message), or None: a word of :data:`HEDGES` or
+    ``power P`` with a finite ``P > 0``."""
+    if name in HEDGES:
+        return None
+    if name.startswith("power"):
+        p = _power_exponent(name)
+        if p is None:
+            return f"hedge {name!r}: expected 'power P' with P a number"
+        if not (math.isfinite(p) and p > 0):
+            return f"hedge {name!r}: the exponent must be a finite number > 0, got {p!r}"
+        return None
+    return f"unknown hedge {name!r}; known: {', '.join(HEDGES)}, power P"
+
+
+def hedge_function(name: str) -> Callable[[FloatArray], FloatArray]:
+    """The function of a degree that the hedge ``name`` is (``power P``: ``y^P``)."""
+    fn = HEDGES.get(name)
+    if fn is not None:
+        return fn
+    p = _power_exponent(name)
+    if p is None or hedge_problem(name) is not None:
+        raise SpecError(hedge_problem(name) or f"unknown hedge {name!r}")
+    return lambda y: np.power(y, p)
+
+
 def _needs_base(x: FloatArray, p: Mapping[str, float]) -> FloatArray:
     raise SpecError("a hedge term is evaluated from its base term: use evaluate_term(term, x)")
 
@@ -634,7 +682,7 @@ MF_KINDS: dict[str, MFKind] = {
         MFKind(
             "hedge",
             (),
-            "fuzzylite hedges (very, somewhat, extremely, seldom, any, not) over a term",
+            "fuzzylite hedges (very, somewhat, extremely, seldom, any, not) or power P over a term",
             lambda p: [],
             _needs_base,
             lambda p: math.nan,
@@ -752,7 +800,7 @@ def evaluate_term(term: Term, x: object) -> FloatArray:
             raise SpecError(f"hedge term {term.name!r} needs a base term that is not a hedge")
         y = evaluate_term(term.base, x)
         for name in reversed(term.hedges):
-            y = np.asarray(HEDGES[name](y), dtype=float)
+            y = np.asarray(hedge_function(name)(y), dtype=float)
         return y
     return evaluate_mf(term.kind, term.params, x, points=term.points)
 
@@ -831,8 +879,9 @@ def term_problems(term: Term) -> list[tuple[str, str]]:
         if not term.hedges:
             out.append((".hedges", "a hedge term needs at least one hedge"))
         for i, h in enumerate(term.hedges):
-            if h not in HEDGES:
-                out.append((f".hedges[{i}]", f"unknown hedge {h!r}; known: {', '.join(HEDGES)}"))
+            problem = hedge_problem(h)
+            if problem is not None:
+                out.append((f".hedges[{i}]", problem))
         if term.base is None or term.base.kind in ("hedge", *(
             k for k, v in MF_KINDS.items() if v.role != "mf"
         )):  # fmt: skip

@@ -64,6 +64,7 @@ from fuzzytune.rulebase.mf_kinds import (
     MF_KINDS,
     evaluate_term,
     formula_values,
+    hedge_problem,
     known_kinds,
     term_peak,
     term_problems,
@@ -787,9 +788,11 @@ class _Checker:
             self.add(path, f"{len(rule.hedges)} hedge lists for {len(rule.consequents)} "
                      "conclusions (one per conclusion)")  # fmt: skip
         for hedge in (h for hs in rule.hedges for h in hs):
-            if hedge not in CONCLUSION_HEDGES:
+            if hedge.startswith("power ") and hedge_problem(hedge) is not None:
+                self.add(path, f"{hedge_problem(hedge)} (on a conclusion)")
+            elif hedge not in CONCLUSION_HEDGES and not hedge.startswith("power "):
                 self.add(path, f"unknown hedge '{hedge}' on a conclusion; known: "
-                         f"{', '.join(CONCLUSION_HEDGES)}")  # fmt: skip
+                         f"{', '.join(CONCLUSION_HEDGES)}, power P")  # fmt: skip
         seen: set[str] = set()
         for var_name, term in rule.consequents:
             if var_name in seen:
