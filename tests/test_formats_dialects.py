@@ -263,6 +263,23 @@ def test_fuzzylite6_fcl_rules_without_semicolons_and_and_conclusions():
     _matches_fld(rb, path.with_suffix(".fld"))
 
 
+def test_fuzzylite5_fcl_without_marker_or_semicolons():
+    """fuzzylite 5's FCL exporter writes no header comment and no ';' after any rule
+    (Laundry.fcl has point-list terms only, no class-name term to tell it by)."""
+    path = CORPUS / "fuzzylite-5.0" / "mamdani" / "Laundry.fcl"
+    text = fcl_to_toml(path)
+    assert "# dialect: fuzzylite 5" in text
+    assert "no rule ends with ';' (only fuzzylite's FCL exporter writes them so)" in _notes(text)
+    rb = loads_rulebase(text)
+    assert rb.methods_for("Detergent").defuzzification == "mom_first"  # fuzzylite 5's MM
+    _matches_fld(rb, path.with_suffix(".fld"))
+    # one rule without ';' among rules with it is a typo, not fuzzylite's writer: refused
+    source = path.read_text()
+    typo = source.replace("then Cycle is long\n", "then Cycle is long;\n")
+    with pytest.raises(Exception, match="expected ';' at the end of the rule"):
+        loads_fcl(typo, source="typo.fcl")
+
+
 def test_fuzzylite3_default_is_read_and_noted():
     text = (
         (DATA / "tipper.fis")

@@ -621,6 +621,13 @@ class _Reader:
             self.dialect = "fuzzylite 5"
             self.notes.append("read as fuzzylite's dialect: class-name terms (its FCL "
                               "extension), no header comment (fuzzylite 5)")  # fmt: skip
+        if not self.dialect and self.no_semicolon == len(self.rules) > 0 and not self.jfl_signs:
+            # rules ending at the line without ';' are written by fuzzylite's FCL exporter
+            # only (every rule so); fuzzylite 6 marks its files with a comment, 5 writes none
+            self.dialect = "fuzzylite 5"
+            self.notes.append("read as fuzzylite's dialect: no rule ends with ';' (only "
+                              "fuzzylite's FCL exporter writes them so), no header comment "
+                              "(fuzzylite 5)")  # fmt: skip
         if not self.dialect:
             self.dialect = "jFuzzyLogic" if self.jfl_signs else "IEC 61131-7"
         self.draft.dialect = self.dialect
