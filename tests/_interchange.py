@@ -12,6 +12,7 @@ from _systems import random_rulebase
 
 from fuzzytune.engines.chain import engine_for
 from fuzzytune.engines.fast import FastEngine
+from fuzzytune.engines.stateful import StatefulEngine, engine_for_rulebase, needs_state
 from fuzzytune.formats.toml import load_rulebase
 from fuzzytune.rulebase.model import And, Is, Not, Or, Rule, RuleBase, Term
 from fuzzytune.rulebase.validate import check, errors
@@ -190,7 +191,7 @@ def engine_supports(rb: RuleBase) -> bool:
     try:
         x = points(rb, 1, 0)
         outs = tuple(dataclasses.replace(v, default=v.range[0]) for v in rb.outputs)
-        engine_for(rb.replace(outputs=outs)).evaluate_array(x)
+        engine_for_rulebase(rb.replace(outputs=outs)).evaluate_array(x)
     except FuzzytuneError:
         return False
     return True
@@ -199,6 +200,10 @@ def engine_supports(rb: RuleBase) -> bool:
 def evaluate_with_defaults(rb: RuleBase, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, str]:
     """Outputs at ``x`` and a mask of rows where no rule fired, by FastEngine when it supports
     ``rb``, else by pyfuzzylite built from ``rb`` (tests/_fuzzylite.py). Returns also which."""
+    if needs_state(rb):  # hold_previous or formulas reading outputs: rows in order
+        outs = tuple(dataclasses.replace(v, default=v.range[0]) for v in rb.outputs)
+        y, empty = StatefulEngine(rb.replace(outputs=outs)).evaluate_rows(x)
+        return y, empty, "fuzzytune"
     if engine_supports(rb):
         outs = tuple(dataclasses.replace(v, default=v.range[0]) for v in rb.outputs)
         engine = engine_for(rb.replace(outputs=outs))

@@ -30,6 +30,7 @@ from _interchange import (
 )
 
 from fuzzytune.engines.fast import FastEngine
+from fuzzytune.engines.stateful import needs_state
 from fuzzytune.errors import FuzzytuneError
 
 FILES = corpus_files()
@@ -128,8 +129,11 @@ def test_most_tables_are_checked():
 def test_imported_file_reproduces_its_fld(path):
     rb = IMPORTED[str(path)]
     fld = path.with_suffix(".fld")
-    header, table = fld_table(fld, every=1 if CORPUS in path.parents else 8)
-    table = table[np.unique(np.linspace(0, len(table) - 1, ROWS).round().astype(int))]
+    if needs_state(rb):  # outputs that hold their previous value: every row, in order
+        header, table = fld_table(fld)
+    else:
+        header, table = fld_table(fld, every=1 if CORPUS in path.parents else 8)
+        table = table[np.unique(np.linspace(0, len(table) - 1, ROWS).round().astype(int))]
     k = len(rb.inputs)
     assert len(header) == k + len(rb.outputs)
     x, ref = table[:, :k], table[:, k:]
@@ -137,7 +141,11 @@ def test_imported_file_reproduces_its_fld(path):
     resolution = fld_resolution(fld)
     for j, var in enumerate(rb.outputs):
         nan = np.isnan(ref[:, j])
-        assert (empty[:, j] == nan).all(), f"{var.name}: rows where no rule fires differ"
+        # nan in the table: no rule fired (and nothing held), or a formula that is nan there
+        # (fuzzylite's approximation: sin(x)/x at x = 0)
+        assert ((empty[:, j] | np.isnan(got[:, j])) == nan).all(), (
+            f"{var.name}: rows where no rule fires differ"
+        )
         tol = (var.range[1] - var.range[0]) / resolution
         # equal infinities agree (pyfuzzylite 8's Tsukamoto sigmoid at degree 1 is inf)
         err = np.where(got[:, j] == ref[:, j], 0.0, np.abs(got[:, j] - ref[:, j]))[~nan]

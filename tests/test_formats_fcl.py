@@ -174,7 +174,7 @@ BAD = [
     (*_bad("ACT : MIN;", "ACT : BSUM;"), "ACT : BSUM has no fuzzytune equivalent"),
     (*_bad("METHOD : COG;", "METHOD : COGS;"), "COGS needs singleton terms only"),
     (*_bad("METHOD : COG;", "METHOD : MEAN;"), "METHOD : MEAN (expected one of"),
-    (*_bad("DEFAULT := 0;", "DEFAULT := NC;"), "stateful"),
+    (*_bad("DEFAULT := 0;", "DEFAULT := 0 | NONE;"), "expected NC after '|'"),
     (*_bad("DEFAULT := 0;", "DEFAULT := 99;"), "default 99 is outside the output range"),
     (
         (

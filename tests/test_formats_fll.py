@@ -30,6 +30,7 @@ from _interchange import (
 from _systems import maxima_unambiguous
 
 from fuzzytune.engines.fast import FastEngine
+from fuzzytune.engines.stateful import needs_state
 from fuzzytune.errors import FuzzytuneError, SpecError
 from fuzzytune.formats.fll import dumps_fll, fll_to_toml, load_fll, loads_fll
 from fuzzytune.formats.toml import loads_rulebase
@@ -38,7 +39,6 @@ from fuzzytune.rulebase.model import And, Is, Not, Rule
 EXAMPLES = fuzzylite_examples()
 #: every example fuzzytune refuses, and why (the reason is in the one-line message)
 REFUSED = {
-    "takagi_sugeno/approximation.fll": "lock-previous: true",
     "takagi_sugeno/matlab/juggler.fll": "pyfuzzylite 8 rules the last",
 }
 ALL_EXAMPLES = sorted(p.relative_to(EXAMPLES).as_posix() for p in EXAMPLES.rglob("*.fll"))
@@ -66,7 +66,8 @@ def test_fuzzylite_examples(example):
         assert message.startswith(f"{path}:") and message.split(":")[1].isdigit()
         return
     rb = loads_rulebase(fll_to_toml(path), source="<imported>")
-    header, table = _fld(path.with_suffix(".fld"))
+    # outputs that hold their previous value: every row, in order (rows are time steps)
+    header, table = _fld(path.with_suffix(".fld"), every=1 if needs_state(rb) else 4)
     k = len(rb.inputs)
     assert header == [*rb.input_names, *rb.output_names]
     x, ref = table[:, :k], table[:, k:]
@@ -76,7 +77,8 @@ def test_fuzzylite_examples(example):
     got, empty, _how = evaluate_with_defaults(rb, x)
     for j, var in enumerate(rb.outputs):
         nan = np.isnan(ref[:, j])
-        assert (empty[:, j] == nan).all(), "no-rule-fired rows differ"
+        # nan: no rule fired (nothing held), or a formula that is nan there (sin(x)/x at 0)
+        assert ((empty[:, j] | np.isnan(got[:, j])) == nan).all(), "no-rule-fired rows differ"
         tol = (var.range[1] - var.range[0]) / FL_RESOLUTION
         # equal infinities agree (pyfuzzylite's Tsukamoto sigmoid at degree 1 is inf)
         err = np.where(got[:, j] == ref[:, j], 0.0, np.abs(got[:, j] - ref[:, j]))[~nan]
@@ -239,7 +241,7 @@ BAD = [
     ),
     (HEAD.replace("range: 0 1\n  term: lo", "range: 0 one\n  term: lo"), 3, "expected a number"),
     (HEAD.replace("  range: 0 1\n  term: lo", "  term: lo"), 2, "no 'range: LOW HIGH'"),
-    (HEAD.replace("default: nan", "default: nan\n  lock-previous: true"), 11, "stateful"),
+    (HEAD.replace("default: nan", "default: nan\n  lock-previous: maybe"), 11, "true or false"),
     (HEAD.replace("default: nan", "default: 2") + RULE, 10, "default 2 is outside the output"),
     (HEAD.replace("activation: General", "activation: Highest 2"), 17, "fires every rule"),
     (HEAD.replace("conjunction: Minimum", "conjunction: Einstein"), 14, "'Einstein' is not"),

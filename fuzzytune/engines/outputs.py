@@ -149,6 +149,7 @@ class Output:
                 len(rb.inputs),
                 aggregation,
                 defuzzification,
+                input_names=rb.input_names,
             )
         elif defuzzification in TSUKAMOTO_METHODS and not (
             problem := _tsukamoto_problem(var, defuzzification)

@@ -6,8 +6,10 @@ Semantics (``docs/rulefile.md``, ``docs/engine.md``; MATLAB and fuzzylite agree)
   ``wtsum``: each rule r concluding on the output has the weight ``w_r`` (its firing strength
   times its rule weight; implication and aggregation do not apply) and the value ``z_r`` of
   its term (``constant``: the value; ``linear``: ``c_1 x_1 + ... + c_k x_k + c_0`` at the
-  point's inputs, after the out-of-range policy). ``wtaver = sum w_r z_r / sum w_r``,
-  ``wtsum = sum w_r z_r``.
+  point's inputs, after the out-of-range policy; ``formula``: its formula of the inputs and
+  of the outputs declared before, by name, fuzzylite's ``Function``; only the rules that fired
+  count, so a formula that is nan or inf where its rule does not fire changes nothing).
+  ``wtaver = sum w_r z_r / sum w_r``, ``wtsum = sum w_r z_r``.
 * **Singleton** output (every term ``singleton``, IEC 61131-7 COGS): ``h_t`` = the output's
   aggregation (max / sum / probor / min) over the ``w_r`` of the rules concluding on term t;
   ``centroid = sum h_t v_t / sum h_t``; ``mom`` / ``som`` / ``lom`` = mean / smallest / largest
@@ -30,6 +32,7 @@ import numpy as np
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.definitions import MAX_RTOL
 from fuzzytune.errors import EngineError
+from fuzzytune.rulebase.mf_kinds import formula_variables, sugeno_formula_value
 from fuzzytune.rulebase.model import Term
 from fuzzytune.rulebase.tsukamoto import FL6_METHODS, tsukamoto_value
 
@@ -57,6 +60,8 @@ class WeightedOutput:
     aggregation, defuzzification : str
     output_range : (float, float), optional
         Tsukamoto only: the output's range (fuzzylite 5/6's sigmoid at degree 1 or 0).
+    input_names : tuple of str, optional
+        The rule base's inputs, in order: the names ``formula`` terms read.
     """
 
     def __init__(
@@ -69,8 +74,14 @@ class WeightedOutput:
         aggregation: str,
         defuzzification: str,
         output_range: tuple[float, float] = (0.0, 0.0),
+        input_names: tuple[str, ...] = (),
     ) -> None:
         self.kind, self.aggregation, self.method = kind, aggregation, defuzzification
+        self.name = name
+        #: (pair, term) of the ``formula`` terms, and the outputs their formulas read
+        self._formulas: list[tuple[int, Term]] = []
+        self.reads_outputs: tuple[str, ...] = ()
+        self._input_names = tuple(input_names)
         self.pair_term = pair_term
         if kind == "tsukamoto":
             self._tsukamoto = [terms[t] for t in pair_term.tolist()]
@@ -92,6 +103,10 @@ class WeightedOutput:
         linear = False
         for p, t in enumerate(pair_term.tolist()):
             term = terms[t]
+            if term.kind == "formula":
+                self._formulas.append((p, term))
+                linear = True  # z varies with the point
+                continue
             if term.kind == "linear":
                 if len(term.coefficients) != n_inputs + 1:
                     raise EngineError(
@@ -104,6 +119,10 @@ class WeightedOutput:
             else:
                 coef[p, -1] = float(term.params["value"])
         self.linear = linear
+        if self._formulas:
+            read = set().union(*(formula_variables(t.formula) for _, t in self._formulas))
+            unknown = sorted(read - set(self._input_names))
+            self.reads_outputs = tuple(unknown)
         self._coef = coef
         self._slopes = coef[:, :-1].T.copy()  # (k, P)
         self._const = coef[:, -1].copy()
@@ -115,16 +134,38 @@ class WeightedOutput:
         self._starts = np.flatnonzero(np.r_[True, sorted_terms[1:] != sorted_terms[:-1]])
         self._values = self._const[order][self._starts] if len(order) else np.zeros(0)
 
-    def _z(self, x: FloatArray | None, n: int) -> FloatArray:
-        """The value of every pair, ``(n, P)``: the constant, plus the inputs' terms."""
+    def _z(
+        self, x: FloatArray | None, n: int, outputs: dict[str, FloatArray] | None = None
+    ) -> FloatArray:
+        """The value of every pair, ``(n, P)``: the constant, plus the inputs' terms, or a
+        formula of the inputs (and of ``outputs``, the earlier outputs' values by name)."""
         if not self.linear:
             return np.broadcast_to(self._const, (n, len(self._const)))
         assert x is not None  # the caller passes the inputs
-        return x @ self._slopes + self._const
+        z = x @ self._slopes + self._const
+        if self._formulas:
+            missing = [o for o in self.reads_outputs if outputs is None or o not in outputs]
+            if missing:
+                raise EngineError(
+                    f"output {self.name!r}: a formula term reads output(s) "
+                    f"{', '.join(missing)}, whose values this engine does not pass; evaluate "
+                    "it with fuzzytune.engines.stateful.StatefulEngine (engine_for_rulebase)"
+                )
+            values: dict[str, FloatArray] = {nm: x[:, i] for i, nm in enumerate(self._input_names)}
+            values.update(outputs or {})
+            for p, term in self._formulas:
+                z[:, p] = sugeno_formula_value(term, values, n)
+        return z
 
-    def defuzzify(self, h: FloatArray, x: FloatArray | None) -> tuple[FloatArray, np.ndarray]:
-        """Pair strengths ``h (n, P)`` (and the inputs ``x (n, k)``) -> value (n,) (NaN where
-        no rule fired) and empty (n,)."""
+    def defuzzify(
+        self,
+        h: FloatArray,
+        x: FloatArray | None,
+        outputs: dict[str, FloatArray] | None = None,
+    ) -> tuple[FloatArray, np.ndarray]:
+        """Pair strengths ``h (n, P)`` (and the inputs ``x (n, k)``; the earlier outputs'
+        values by name when a formula term reads them) -> value (n,) (NaN where no rule
+        fired) and empty (n,)."""
         n = h.shape[0]
         if self.kind == "tsukamoto":
             total = h.sum(axis=1)
@@ -140,7 +181,11 @@ class WeightedOutput:
             return np.where(empty, np.nan, value), empty
         if self.method in ("wtaver", "wtsum"):
             total = h.sum(axis=1)
-            weighted = (h * self._z(x, n)).sum(axis=1)
+            if self._formulas:  # only fired rules count (a formula may be nan elsewhere)
+                with np.errstate(invalid="ignore"):
+                    weighted = np.where(h > 0, h * self._z(x, n, outputs), 0.0).sum(axis=1)
+            else:
+                weighted = (h * self._z(x, n)).sum(axis=1)
             empty = ~(total > 0)
             if self.method == "wtsum":
                 value = weighted
@@ -176,7 +221,7 @@ class WeightedOutput:
         """One live point in Python floats (``wtaver``/``wtsum``, and singleton centroids),
         or None when this method has no plain-Python form here (the caller then takes the
         batch code) or no rule fired."""
-        if self.kind == "tsukamoto":
+        if self.kind == "tsukamoto" or self._formulas:
             return None  # the batch code (one call on a (1, P) array)
         if self.method in ("wtaver", "wtsum"):
             total = 0.0

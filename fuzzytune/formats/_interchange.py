@@ -222,6 +222,21 @@ def identifier(name: str, taken: set[str], notes: list[str], what: str) -> str:
     return new
 
 
+def hold_note(output: str, what: str, tool: str) -> str:
+    """The header note of an output read with ``hold_previous`` (fuzzylite's lock-previous)."""
+    return (f"{output}: {what} read as hold_previous = true: where no rule of {output} fires, "
+            f"its previous finite value (else its default), as {tool}'s OutputVariable::"
+            "defuzzify; rows of a batch are time steps (fuzzytune.engines.stateful; "
+            "docs/rulefile.md)")  # fmt: skip
+
+
+def formula_note(output: str, term: str, formula: str) -> str:
+    """The header note of a fuzzylite Function read as a Takagi-Sugeno ``formula`` term."""
+    return (f"{output}: Function {term!r} ({formula}) is a Takagi-Sugeno rule value: read as "
+            "a formula term (z = the formula of the inputs and of the outputs declared "
+            "before, by name; docs/rulefile.md)")  # fmt: skip
+
+
 def hedged_term(
     dv: DraftVariable, term: str, hedges: Sequence[str], notes: list[str], line: int | None
 ) -> str:
@@ -280,6 +295,8 @@ class DraftVariable:
     #: this output's own methods (``aggregation``, ``defuzzification``, ``resolution``)
     methods: dict[str, object] = field(default_factory=dict)
     method_lines: dict[str, int | None] = field(default_factory=dict)
+    #: outputs only: keep the previous value where no rule fires (fuzzylite's lock-previous)
+    hold_previous: bool = False
 
     def set_method(self, attr: str, value: object, line: int | None, source: str) -> None:
         """Set one of this output's own methods (a different second value is refused)."""
@@ -448,6 +465,7 @@ class Draft:
                         tuple(t for t, _ in dv.terms),
                         dv.description,
                         dv.default,
+                        hold_previous=dv.hold_previous,
                         **dv.methods,  # type: ignore[arg-type]
                     )
                 )
@@ -514,7 +532,7 @@ FL_KINDS: dict[str, tuple[str, tuple[str, ...]]] = {
 #: fuzzytune kind -> fuzzylite class (the inverse of FL_KINDS).
 KIND_TO_FL = {kind: cls for cls, (kind, _) in FL_KINDS.items()}
 KIND_TO_FL.update({"pwl": "Discrete", "constant": "Constant", "linear": "Linear",
-                   "function": "Function"})  # fmt: skip
+                   "function": "Function", "formula": "Function"})  # fmt: skip
 #: fuzzylite classes that exist but have no fuzzytune kind (refused by name).
 FL_UNMAPPED = ("Constant", "Function", "Linear")
 #: fuzzylite hedges (a word after ``is``); only ``not`` has a fuzzytune meaning.

@@ -58,7 +58,9 @@ from fuzzytune.formats._interchange import (
     check_methods,
     fl_term,
     fmt,
+    formula_note,
     hedged_term,
+    hold_note,
     identifier,
     parse_file,
     parse_number,
@@ -140,6 +142,9 @@ _FL_MARK = re.compile(r"generated with fuzzylite\s*([\d.]*\d)")
 class _Tok:
     text: str
     line: int
+    #: offsets in the source text (-1: a token made by the reader)
+    start: int = -1
+    end: int = -1
 
     @property
     def up(self) -> str:
@@ -189,6 +194,7 @@ class _Reader:
         refuse(self.source, line, message)
 
     def lex(self, text: str) -> list[_Tok]:
+        self.lexed = text
         out = []
         line = 1
         last = 0
@@ -204,7 +210,7 @@ class _Reader:
                 # the comment alternatives come first: this one is never closed
                 end = "*)" if tok == "(" else "*/"
                 self.fail(line, f"a comment '{tok}*' is never closed with '{end}'")
-            out.append(_Tok(tok, line))
+            out.append(_Tok(tok, line, m.start(), m.end()))
         return out
 
     # -- token helpers -----------------------------------------------------------------------
@@ -420,24 +426,28 @@ class _Reader:
                 self.take(";", "';'")
             elif is_output and key == "DEFAULT":
                 self.take(":=", "':=' after DEFAULT")
-                if (nxt := self.peek()) is not None and nxt.up == "NC":
-                    self.fail(nxt.line, "DEFAULT := NC (keep the last output) is stateful; "
-                              "fuzzytune outputs are not")  # fmt: skip
+                if (nxt := self.peek()) is not None and nxt.up == "NC":  # no change: hold
+                    self.take()
+                    self.hold(var, nxt.line, "DEFAULT := NC")
+                    self.take(";", "';'")
+                    continue
                 value = self.take(what="the default value")
                 v = parse_number(value.text, self.source, value.line, "DEFAULT", special=True)
                 if v == v:  # fuzzylite writes nan for "no default"
                     var.default, var.default_line = v, value.line
                 if (nxt := self.peek()) is not None and nxt.text == "|":
-                    self.fail(nxt.line, "DEFAULT := ... | NC (keep the last output) is "
-                              "stateful; fuzzytune outputs are not")  # fmt: skip
+                    self.take()
+                    nc = self.take(what="NC after '|'")
+                    if nc.up != "NC":
+                        self.fail(nc.line, f"DEFAULT := ... | {nc.text}: expected NC after '|'")
+                    self.hold(var, nc.line, f"DEFAULT := {value.text} | NC")
                 self.take(";", "';'")
             elif key == "LOCK":
                 self.take(":", "':' after LOCK")
                 while (nxt := self.peek()) is not None and nxt.text != ";":
                     lock = self.take()
                     if lock.up == "PREVIOUS":
-                        self.fail(lock.line, "LOCK : PREVIOUS (keep the last output) is "
-                                  "stateful; fuzzytune outputs are not")  # fmt: skip
+                        self.hold(var, lock.line, "LOCK : PREVIOUS")
                     if lock.up == "RANGE":
                         self.locked.add(low)
                     if lock.up not in ("RANGE", ","):
@@ -490,6 +500,15 @@ class _Reader:
             self.take()
             self.jfl_signs.append("SINGLETONS")
             spec = ("singletons", self.points())
+        elif tok is not None and tok.text == "Function":  # fuzzylite's class (jFuzzyLogic:
+            # FUNCTION, any case, a linear function): the formula as written
+            self.take()
+            first = last = self.peek()
+            while (nxt := self.peek()) is not None and nxt.text != ";":
+                last = self.take()
+            if first is None or last is None or first.text == ";":
+                self.fail(name.line, f"term {name.text!r}: Function needs a formula")
+            spec = ("formula", self.lexed[first.start : last.end].strip())
         elif tok is not None and tok.up == "FUNCTION":
             self.take()
             self.jfl_signs.append("FUNCTION terms")
@@ -518,6 +537,13 @@ class _Reader:
             # legal only in fuzzylite's dialect (decided once the whole file is read)
             self.twice.append((name, var.name))
         self.raw_terms[low].append((name, spec))
+
+    def hold(self, var: DraftVariable, line: int, what: str) -> None:
+        """``NC`` (no change: IEC 61131-7, fuzzylite's lock-previous): hold_previous."""
+        if not var.hold_previous:
+            var.hold_previous = True
+            self.notes.append(hold_note(var.name, f"line {line}: {what}",
+                                        "fuzzylite (IEC 61131-7's NC: no change)"))  # fmt: skip
 
     def points(self) -> list[tuple[float, float]]:
         points = []
@@ -614,7 +640,7 @@ class _Reader:
         tool, and jFuzzyLogic is the reference implementation most FCL files are run with."""
         if not self.dialect and self.fuzzytune:
             self.dialect = "fuzzytune"
-        classes = any(spec[0] == "class" for terms in self.raw_terms.values()
+        classes = any(spec[0] in ("class", "formula") for terms in self.raw_terms.values()
                       for _, spec in terms)  # fmt: skip
         if not self.dialect and classes and not self.jfl_signs:
             # fuzzylite 5 writes no header comment; its class-name terms are its extension
@@ -715,7 +741,7 @@ class _Reader:
             if self.kind[low] != "output":
                 continue
             kinds = {"function" if (spec[0] == "class" and spec[1] in ("Constant", "Linear"))
-                     or (fuzzylite and spec[0] == "singleton") else spec[0]
+                     or (fuzzylite and spec[0] in ("singleton", "formula")) else spec[0]
                      for _, spec in self.raw_terms[low]}  # fmt: skip
             method = var.methods.get("defuzzification")
             if fuzzylite and method in ("cogs", "cogss") and "function" in kinds:
@@ -1116,6 +1142,11 @@ class _Reader:
             if not is_output:
                 self.fail(line, f"{where}: a singleton on an input has no fuzzytune kind")
             return Term(tname, "singleton", {"value": value})
+        if spec[0] == "formula":  # fuzzylite's Function: a Takagi-Sugeno value on an output
+            if not is_output:
+                return Term(tname, "function", {}, formula=spec[1])  # a membership of x
+            self.notes.append(formula_note(var.name, tname, spec[1]))
+            return Term(tname, "formula", {}, formula=spec[1])
         if spec[0] == "function":
             if not is_output:
                 self.fail(line, f"{where}: FUNCTION terms are Takagi-Sugeno outputs")

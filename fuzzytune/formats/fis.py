@@ -51,7 +51,9 @@ from fuzzytune.formats._interchange import (
     fl_term,
     flat_connective,
     fmt,
+    formula_note,
     hedged_term,
+    hold_note,
     identifier,
     parse_file,
     parse_number,
@@ -112,7 +114,8 @@ AGG_METHODS = ("max", "sum", "probor", *NORM_AGGREGATIONS)
 DEFUZZ_METHODS = ("centroid", "bisector", "mom", "som", "lom")
 SUGENO_DEFUZZ = ("wtaver", "wtsum")
 #: fuzzylite's FisImporter: the fraction of an MF index -> hedges (translateProposition)
-_FIS_HEDGES = {0.05: ("somewhat",), 0.2: ("very",), 0.3: ("extremely",), 0.4: ("very", "very")}
+_FIS_HEDGES = {0.05: ("somewhat",), 0.2: ("very",), 0.3: ("extremely",), 0.4: ("very", "very"),
+               0.99: ("any",)}  # fmt: skip
 _SYSTEM_KEYS = (
     "Name",
     "Type",
@@ -140,6 +143,7 @@ class _Reader:
         self.hedge_noted = False
         self.conclusion_hedge_noted = False
         self.split_noted = False
+        self.current_output = ""
         self.text = text
         self.source = source
         self.draft = Draft(source, "MATLAB FIS")
@@ -377,8 +381,9 @@ class _Reader:
             return f"fuzzylite {m.group(1)}"
         if "fuzzy-logic-toolkit" in self.text:
             return "Octave fuzzy-logic-toolkit"
-        if any("Default" in v for k, v in self.vars.items()):
-            return "fuzzylite 3-5"
+        fl_keys = ("Default", "LockPrevious", "LockValid", "LockRange", "Enabled")
+        if any(key in v for v in self.vars.values() for key in fl_keys):
+            return "fuzzylite 3-5"  # keys of fuzzylite 3-5's FisExporter, not MATLAB's
         return "MATLAB"
 
     def defaults(self, dialect: str) -> None:
@@ -421,13 +426,14 @@ class _Reader:
                 f"MATLAB does; {dialect} may evaluate them as they are, so the two agree inside "
                 "the range"
             )
-        for store in stores:
+        for var, store in zip(self.draft.outputs, stores):
             for key in ("LockPrevious", "LockValid"):
                 if key in store:
                     value, no = store[key]
                     if parse_number(value, self.source, no, key) != 0:
-                        self.fail(no, f"{key}={value.strip()} (keep the previous output) is "
-                                  "stateful; fuzzytune outputs are not")  # fmt: skip
+                        var.hold_previous = True
+                        self.notes.append(hold_note(var.name, f"line {no}: {key}="
+                                                    f"{value.strip()}", dialect))  # fmt: skip
         for store in self.vars.values():
             if "Enabled" in store:
                 value, no = store["Enabled"]
@@ -444,6 +450,7 @@ class _Reader:
         if len(rng) != 2:
             self.fail(no, f"Range: expected [low high], got {value.strip()!r}")
         var = DraftVariable(name, (rng[0], rng[1]), line, range_line=no)
+        self.current_output = name
         value, no = self.need(store, "NumMFs", where, line)
         n = self.integer(value, no, "NumMFs")
         mfs = store["mfs"]
@@ -459,12 +466,11 @@ class _Reader:
 
     def function_term(self, name: str, body: str, no: int, output: bool) -> Term:
         """fuzzylite's ``'function',[FORMULA]``: a membership function of x (kind function)."""
-        if output and self.sugeno:
-            self.fail(no, f"MF '{name}': fuzzylite's function (a formula of the inputs) as a "
-                      "Takagi-Sugeno output value is not read: fuzzytune's Sugeno terms are "
-                      "constant or linear")  # fmt: skip
         text = body.strip()
         formula = (text[1:-1] if text.startswith("[") and text.endswith("]") else text).strip()
+        if output and self.sugeno:  # a Takagi-Sugeno value: names checked by the validator
+            self.notes.append(formula_note(self.current_output, name, formula))
+            return Term(name, "formula", {}, formula=formula)
         problems = formula_problems(formula)
         if problems:
             self.fail(no, f"MF '{name}': function: {problems[0][1]}")
@@ -582,7 +588,7 @@ class _Reader:
         if frac not in _FIS_HEDGES:
             self.fail(no, f"rule: MF index {token!r}: the fraction {frac:g} is no hedge "
                       "(fuzzylite reads .05 somewhat, .2 very, .3 extremely, .4 very "
-                      "very)")  # fmt: skip
+                      "very; 0.99 is any)")  # fmt: skip
         if output and not self.conclusion_hedge_noted:  # Rule.hedges: on the rule's degree
             self.conclusion_hedge_noted = True
             self.notes.append(f"line {no}: hedges on conclusions act on the rule's degree, "
@@ -626,8 +632,11 @@ class _Reader:
         connection = int(float(m.group(3)))
         if connection not in (1, 2):
             self.fail(no, f"rule: connection {connection} (expected 1 = AND, 2 = OR)")
-        atoms = []
+        atoms: list[Is | Not] = []
         for j, (var, index) in enumerate(zip(self.draft.inputs, values[:n_in])):
+            if index == 0 and hedges[j] == ("any",):  # fuzzylite 6 writes 'x is any' as 0.99
+                atoms.append(Is(var.name, hedged_term(var, "", ("any",), self.notes, no)))
+                continue
             if index == 0:
                 continue
             if abs(index) > len(var.terms):

@@ -57,7 +57,9 @@ from fuzzytune.formats._interchange import (
     check_nesting,
     fl_term,
     fmt,
+    formula_note,
     hedged_term,
+    hold_note,
     identifier,
     parse_file,
     parse_number,
@@ -292,7 +294,8 @@ class _Reader:
             if "defuzzifier" not in self.var_keys:
                 self.fail(var.line, f"output {var.name!r} has no 'defuzzifier:'")
             sugeno = var.name in self.sugeno_outputs
-            weighted_mfs = [t.name for t, _ in var.terms if t.kind not in ("constant", "linear")]
+            weighted_mfs = [t.name for t, _ in var.terms
+                            if t.kind not in ("constant", "linear", "formula")]  # fmt: skip
             if sugeno and weighted_mfs:
                 self.tsukamoto_output(var, weighted_mfs)
             no_agg = var.methods.pop("_no_aggregation", None)
@@ -343,10 +346,11 @@ class _Reader:
     def function_term(self, fl_name: str, tname: str, var: DraftVariable, no: int) -> Term:
         """fuzzylite ``Function FORMULA`` as a membership function of x (kind ``function``)."""
         where = f"term {fl_name!r}: Function"
-        if self.block == "OutputVariable" and var.name in self.sugeno_outputs:
-            self.fail(no, f"{where} as a Takagi-Sugeno output value (a formula of the inputs) "
-                      "is not read: fuzzytune's Sugeno terms are constant or linear")  # fmt: skip
         formula = self.formulas[no]
+        if self.block == "OutputVariable" and var.name in self.sugeno_outputs:
+            # its syntax and the names it reads are the validator's (file:line errors)
+            self.notes.append(formula_note(var.name, fl_name, formula))
+            return Term(tname, "formula", {}, formula=formula)
         problems = formula_problems(formula)
         if problems:
             self.fail(no, f"{where}: {problems[0][1]}")
@@ -465,11 +469,9 @@ class _Reader:
             if v == v:  # nan means "no default": fuzzylite's output is nan, fuzzytune refuses
                 var.default, var.default_line = v, no
         elif key == "lock-previous" and self.boolean(value, no, key):
-            self.fail(
-                no,
-                "lock-previous: true (keep the previous output when no rule fires) is "
-                "stateful; fuzzytune outputs are not",
-            )
+            var.hold_previous = True
+            self.notes.append(hold_note(var.name, f"line {no}: lock-previous: true",
+                                        "fuzzylite"))  # fmt: skip
 
     def rule_block_entry(self, key: str, value: str, no: int) -> None:
         if key == "description":
@@ -848,7 +850,7 @@ def dumps_fll(rb: RuleBase) -> str:
             "  lock-range: false",
             *method_lines,
             f"  default: {fmt(var.default) if var.default is not None else 'nan'}",
-            "  lock-previous: false",
+            f"  lock-previous: {'true' if var.hold_previous else 'false'}",
         ]
         lines += _terms(var.terms)
     lines += [
@@ -900,7 +902,7 @@ def _terms(terms: tuple) -> list[str]:
             values = " ".join(fmt(c) for c in term.coefficients)
         elif term.kind == "constant":
             values = fmt(term.params["value"])
-        elif term.kind == "function":  # fuzzylite's spelling of a unary minus is .-
+        elif term.kind in ("function", "formula"):  # fuzzylite's spelling of unary minus: .-
             values = parse_formula(term.formula).fuzzylite_text()
         elif term.kind == "binary":  # fuzzylite compares the direction with the start
             side = "inf" if term.params["direction"] > 0 else "-inf"

@@ -104,7 +104,7 @@ METHOD_KEYS = {
     "out_of_range": "out_of_range",
 }
 VARIABLE_KEYS = ("range", "unit", "description", "terms")
-OUTPUT_KEYS = (*VARIABLE_KEYS, "default", *OUTPUT_METHOD_KEYS)
+OUTPUT_KEYS = (*VARIABLE_KEYS, "default", "hold_previous", *OUTPUT_METHOD_KEYS)
 TABLE_KEYS = ("output", "rows", "columns", "header", "cells", "weight", "none")
 LIST_ITEM_KEYS = ("rule", "weight", "stage")
 RULES_KEYS = ("table", "list")
@@ -258,7 +258,7 @@ class _Reader:
         known = OUTPUT_KEYS if is_output else VARIABLE_KEYS
         for key in table:
             if key not in known:
-                only_out = key in ("default", *OUTPUT_METHOD_KEYS)
+                only_out = key in ("default", "hold_previous", *OUTPUT_METHOD_KEYS)
                 hint = f" ('{key}' is for outputs only)" if only_out else ""
                 self.issue(
                     f"{path}.{key}",
@@ -280,6 +280,12 @@ class _Reader:
         if is_output and "default" in table:
             default = self.number(table["default"], f"{path}.default")
         overrides: dict[str, Any] = {}
+        if is_output and "hold_previous" in table:
+            if isinstance(table["hold_previous"], bool):
+                overrides["hold_previous"] = table["hold_previous"]
+            else:
+                self.issue(f"{path}.hold_previous", "expected true or false, got "
+                           f"{_type_name(table['hold_previous'])}")  # fmt: skip
         for key in OUTPUT_METHOD_KEYS if is_output else ():
             if key not in table:
                 continue
@@ -357,7 +363,7 @@ class _Reader:
         for k, v in table.items():
             if k == "kind":
                 continue
-            if kind == "function" and k == "formula":
+            if kind in ("function", "formula") and k == "formula":
                 if isinstance(v, str):
                     formula = v
                 else:
@@ -858,6 +864,8 @@ def _variable_table(var: Variable, is_output: bool, input_names: Sequence[str] =
         t["description"] = var.description
     if is_output and var.default is not None:
         t["default"] = float(var.default)
+    if is_output and var.hold_previous:
+        t["hold_previous"] = True
     for key in OUTPUT_METHOD_KEYS:
         if getattr(var, key) is not None:
             t[key] = getattr(var, key)
@@ -961,6 +969,11 @@ def _update_variables(
                 del vt["default"]
             else:
                 _set_if_different(vt, "default", float(nv.default))
+        if is_output and nv.hold_previous != ov.hold_previous:
+            if nv.hold_previous:
+                vt["hold_previous"] = True
+            elif "hold_previous" in vt:
+                del vt["hold_previous"]
         for key in OUTPUT_METHOD_KEYS if is_output else ():
             value = getattr(nv, key)
             if value == getattr(ov, key):

@@ -77,6 +77,9 @@ __all__ = [
     "hedge_function",
     "hedge_problem",
     "power_hedge",
+    "formula_variables",
+    "sugeno_formula_problems",
+    "sugeno_formula_value",
     "evaluate_mf",
     "evaluate_term",
     "known_kinds",
@@ -429,6 +432,34 @@ def _parsed(formula: str) -> Formula:
     return parse_formula(formula)
 
 
+def sugeno_formula_value(term: Term, values: Mapping[str, object], n: int) -> FloatArray:
+    """The value z of a ``formula`` term (a Takagi-Sugeno rule output) at ``n`` points:
+    ``values`` maps each name the formula reads (inputs, earlier outputs) to ``(n,)``
+    values. Division by zero and the like give inf/nan, as in fuzzylite."""
+    z = _parsed(term.formula).evaluate(values)
+    return np.broadcast_to(z, (n,)).astype(np.float64)
+
+
+def formula_variables(formula: str) -> frozenset[str]:
+    """The names a formula reads (it must parse: :func:`sugeno_formula_problems`)."""
+    return _parsed(formula).variables
+
+
+def sugeno_formula_problems(formula: str, readable: Sequence[str]) -> list[tuple[str, str]]:
+    """A ``formula`` term's formula: it parses and reads only names of ``readable`` (the
+    inputs and the outputs declared before the term's own)."""
+    try:
+        f = _parsed(formula)
+    except ExpressionError as err:
+        return [(".formula", f"formula {formula!r}: {err}")]
+    other = sorted(f.variables - set(readable))
+    if other:
+        return [(".formula", f"formula {formula!r} reads {other[0]!r}: a Takagi-Sugeno "
+                 "formula reads the inputs and the outputs declared before its own ("
+                 f"{', '.join(readable)})")]  # fmt: skip
+    return []
+
+
 def formula_problems(formula: str) -> list[tuple[str, str]]:
     """A ``function`` term's formula: it parses and reads no variable but ``x``."""
     try:
@@ -726,6 +757,16 @@ MF_KINDS: dict[str, MFKind] = {
             role="sugeno",
             fields=("constant", "coefficients"),
         ),
+        MFKind(
+            "formula",
+            (),
+            "z = a formula of the inputs (and earlier outputs) by name (fuzzylite Function)",
+            lambda p: [],
+            _not_a_membership("formula"),
+            lambda p: math.nan,
+            role="sugeno",
+            fields=("formula",),
+        ),
     )
 }
 #: Kinds allowed on input variables (membership functions of role "mf").
@@ -874,6 +915,12 @@ def term_problems(term: Term) -> list[tuple[str, str]]:
     kind = MF_KINDS[term.kind]
     if term.kind == "function":
         return formula_problems(term.formula)
+    if term.kind == "formula":  # the names it reads are checked by validate (it knows them)
+        try:
+            _parsed(term.formula)
+        except ExpressionError as err:
+            return [(".formula", f"formula {term.formula!r}: {err}")]
+        return []
     if term.kind == "hedge":
         out = []
         if not term.hedges:

@@ -74,7 +74,7 @@ FIRST_PLATEAU_MOM = "mom_first"
 MAMDANI_DEFUZZIFICATION = ("centroid", "bisector", "mom", "som", "lom")
 OUT_OF_RANGE_POLICIES = ("clip", "error")
 #: Term kinds of a Takagi-Sugeno output (not membership functions: a rule's output value).
-SUGENO_KINDS = ("constant", "linear")
+SUGENO_KINDS = ("constant", "linear", "formula")
 #: Defuzzification methods of Takagi-Sugeno outputs (weighted average / weighted sum per rule).
 SUGENO_DEFUZZIFICATION = ("wtaver", "wtsum")
 #: :class:`Methods` fields an output :class:`Variable` may override.
@@ -141,8 +141,10 @@ class Term:
         Kind ``linear`` only: one coefficient per input of the rule base, in the order of
         ``RuleBase.inputs``, then the constant (MATLAB's order): ``z = sum(c_i x_i) + c_0``.
     formula : str
-        Kind ``function`` only: an arithmetic formula of ``x`` (fuzzylite's ``Function``;
+        Kind ``function``: an arithmetic formula of ``x`` (fuzzylite's ``Function``;
         grammar and functions: :mod:`fuzzytune.rulebase.expression`), clipped to [0, 1].
+        Kind ``formula``: a Takagi-Sugeno rule output ``z``, a formula of the inputs (and of
+        outputs declared before its own) by name.
     hedges, base : tuple of str, Term
         Kind ``hedge`` only (input terms): the hedges, in the order they are written
         (``very extremely`` = ``("very", "extremely")``, applied right to left, as fuzzylite
@@ -202,6 +204,10 @@ class Variable:
         (``None``: the rule base's). :meth:`RuleBase.methods_for` applies them.
     resolution : int or None
         Outputs only: this output's own number of samples (``None``: the rule base's).
+    hold_previous : bool
+        Outputs only: where no rule of this output fires, keep its previous value (the last
+        finite one) instead of the default (fuzzylite's ``lock-previous``, FCL's ``NC``);
+        rows of a batch are time steps (:mod:`fuzzytune.engines.stateful`).
     """
 
     name: str
@@ -213,6 +219,7 @@ class Variable:
     aggregation: str | None = None
     defuzzification: str | None = None
     resolution: int | None = None
+    hold_previous: bool = False
 
     def __post_init__(self) -> None:
         # a hedge term follows its base: a copy of the variable with a changed base term (a
@@ -243,7 +250,7 @@ class Variable:
 
     @property
     def output_type(self) -> str:
-        """``"sugeno"`` (every term constant/linear), ``"singleton"`` (every term a
+        """``"sugeno"`` (every term constant/linear/formula), ``"singleton"`` (every term a
         singleton) or ``"mamdani"`` (anything else; a mix is refused by validation)."""
         kinds = {t.kind for t in self.terms}
         if kinds and kinds <= set(SUGENO_KINDS):

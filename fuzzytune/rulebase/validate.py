@@ -66,6 +66,7 @@ from fuzzytune.rulebase.mf_kinds import (
     formula_values,
     hedge_problem,
     known_kinds,
+    sugeno_formula_problems,
     term_peak,
     term_problems,
 )
@@ -357,6 +358,12 @@ class _Checker:
                     f"linear coefficients must be finite numbers, got {t.coefficients!r}",
                 )
                 return False
+        if t.kind == "formula":
+            outs = self.rb.output_names
+            readable = self.rb.input_names + outs[: outs.index(var.name)]
+            for suffix, message in sugeno_formula_problems(t.formula, readable):
+                self.add(path + suffix, message)
+                return False
         return True
 
     def output_type(self, var: Variable, path: str, terms: Sequence[Term]) -> None:
@@ -375,7 +382,7 @@ class _Checker:
             self.add(
                 f"{path}.terms",
                 f"output '{var.name}' mixes term types ({listing}): a Takagi-Sugeno output takes "
-                "only constant/linear terms, a singleton output only singletons, any other "
+                "only constant/linear/formula terms, a singleton output only singletons, any other "
                 "output only membership functions",
             )
             return
@@ -504,8 +511,9 @@ class _Checker:
         if t.points and t.kind != "pwl":
             self.add(f"{path}.points", f"points are for pwl terms only, not {kind.name}")
             ok = False
-        if t.formula and t.kind != "function":
-            self.add(f"{path}.formula", f"a formula is for function terms only, not {kind.name}")
+        if t.formula and t.kind not in ("function", "formula"):
+            self.add(f"{path}.formula", f"a formula is for function and formula terms only, "
+                     f"not {kind.name}")  # fmt: skip
             ok = False
         if t.coefficients and t.kind != "linear":
             self.add(
@@ -595,8 +603,8 @@ class _Checker:
                 self.warn(f"{path}.formula", f"formula {t.formula!r} is {_fmt(y[k])} at x = "
                           f"{_fmt(x[k])} {where}: memberships are clipped to [0, 1]")  # fmt: skip
         where = f"[{_fmt(lo)}, {_fmt(hi)}]"
-        if t.kind == "linear":
-            return  # a plane over the inputs: its values are not bounded by the output range
+        if t.kind in ("linear", "formula"):
+            return  # a function of the inputs: its values are not bounded by the output range
         if t.kind in ("constant", "singleton") and not lo <= t.params["value"] <= hi:
             self.warn(
                 path,
