@@ -98,9 +98,9 @@ def test_term_errors_each_reported():
     got = messages(with_x(base(), terms=terms))
     expected = [
         "inputs.x.terms.lo.kind: unknown membership-function kind 'gaus' (did you mean "
-        "'gauss'?); known: arc, binary, concave, constant, cosine, dsigmoid, function, gauss, "
-        "gauss2, gbell, hedge, linear, pi, psigmoid, pwl, s, semiellipse, sigmoid, singleton, "
-        "spike, trap, tri, z",
+        "'gauss'?); known: arc, binary, concave, constant, cosine, dsigmoid, formula, function, "
+        "gauss, gauss2, gbell, hedge, linear, pi, psigmoid, pwl, s, semiellipse, sigmoid, "
+        "singleton, spike, trap, tri, z",
         "inputs.x.terms.hi: gauss needs sigma > 0, got -0.1",
         "inputs.x.terms.mid: trap needs a <= b <= c <= d, got a=0.5, b=0.4, c=0.6, d=0.7",
         "inputs.x.terms.odd.sigmaa: unknown parameter 'sigmaa' for gauss (did you mean "

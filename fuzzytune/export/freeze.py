@@ -1383,6 +1383,24 @@ def _rule_document(
     }
 
 
+def _refuse_stateful(rb: RuleBase) -> None:
+    """Outputs that keep their previous value, and Takagi-Sugeno formula terms, are not
+    carried by artifacts (nor C) yet: one line naming the key (docs/frozen.md)."""
+    for v in rb.outputs:
+        if v.hold_previous:
+            raise ExportError(
+                f"outputs.{v.name}.hold_previous: an artifact (and its C) evaluates each point "
+                "on its own; an output that keeps its previous value is not carried yet "
+                "(evaluate it with fuzzytune.engines.stateful, or set hold_previous = false)"
+            )
+        for t in v.terms:
+            if t.kind == "formula":
+                raise ExportError(
+                    f"outputs.{v.name}.terms.{t.name}: a formula term (a Takagi-Sugeno value "
+                    "that is a formula) is not carried by an artifact yet"
+                )
+
+
 def _engine(rb: RuleBase) -> Any:
     from fuzzytune.engines.fast import FastEngine
 
@@ -1491,6 +1509,7 @@ def freeze(
         raise ExportError(
             f"ranges: unknown input(s) {', '.join(unknown)}; inputs: {', '.join(rb.input_names)}"
         )
+    _refuse_stateful(resolved)
     engine = _engine(resolved)
     axes = [
         Axis(v.name, tuple(float(x) for x in ranges.get(v.name, v.range)), v.unit)  # type: ignore[arg-type]

@@ -1616,6 +1616,10 @@ def dumps_fcl(rb: RuleBase, *, approximate_terms: float | None = None) -> str:
         where = f"{var_path}.terms.{term.name}"
         if term.kind == "singleton":
             return fmt(term.params["value"])
+        if term.kind == "formula":
+            refuse(src, None, f"{where}: a formula term (a Takagi-Sugeno value that is a "
+                   "formula) has no IEC 61131-7 form here (FUNCTION is read and written as a "
+                   "linear function of the inputs); use FLL (Function)")  # fmt: skip
         if term.kind in ("constant", "linear"):
             if rb.methods_for(var.name).defuzzification != "wtaver":
                 refuse(src, None, f"{where}: a Takagi-Sugeno {term.kind} term is written as "
@@ -1663,7 +1667,10 @@ def dumps_fcl(rb: RuleBase, *, approximate_terms: float | None = None) -> str:
         else:
             method = _INV_METHOD[om.defuzzification]
         body.append(f"    METHOD : {method};")
-        if var.default is not None:
+        if var.hold_previous:  # IEC 61131-7's NC (no change): keep the previous value
+            default = "" if var.default is None else f"{fmt(var.default)} | "
+            body.append(f"    DEFAULT := {default}NC;")
+        elif var.default is not None:
             body.append(f"    DEFAULT := {fmt(var.default)};")
         body += [
             f"    RANGE := ({fmt(var.range[0])} .. {fmt(var.range[1])});",

@@ -744,7 +744,7 @@ def dumps_fis(rb: RuleBase) -> str:
     kinds = {t.kind for v in rb.outputs for t in v.terms}
     sugeno = (
         bool(kinds)
-        and kinds <= {"constant", "linear", "singleton"}
+        and kinds <= {"constant", "linear", "formula", "singleton"}
         and (m.defuzzification in SUGENO_DEFUZZ)
     )
     check_methods(
@@ -759,6 +759,10 @@ def dumps_fis(rb: RuleBase) -> str:
             if getattr(var, attr, None) is not None:
                 refuse(src, None, f"outputs.{var.name}.{attr}: FIS has one {attr} method for "
                        "all outputs")  # fmt: skip
+        if var.hold_previous:  # MATLAB has no such key (fuzzylite 3-5's LockPrevious= is not
+            # read by fuzzylite 6 or MATLAB): refused, not silently dropped
+            refuse(src, None, f"outputs.{var.name}.hold_previous: FIS cannot say that an "
+                   "output keeps its previous value (FLL: lock-previous, FCL: NC)")  # fmt: skip
     for section, variables in (("inputs", rb.inputs), ("outputs", rb.outputs)):
         for var in variables:
             for term in var.terms:

@@ -791,7 +791,7 @@ def dumps_fll(rb: RuleBase) -> str:
                    "first maximal plateau in fuzzylite 5/6 (C++) only (use mom)")  # fmt: skip
     check_methods(rb, {"out_of_range": ("clip",)}, "FLL")
     if "x" in rb.input_names + rb.output_names and any(
-        t.kind == "function" for v in rb.inputs + rb.outputs for t in v.terms
+        t.kind in ("function", "formula") for v in rb.inputs + rb.outputs for t in v.terms
     ):
         refuse(src, None, "a variable named 'x' with function terms: fuzzylite reserves x for "
                "the point a Function is evaluated at; rename the variable")  # fmt: skip

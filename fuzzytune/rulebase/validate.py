@@ -184,6 +184,12 @@ def _fmt(x: float) -> str:
     return f"{x:g}"
 
 
+def _sugeno_words(var: Variable) -> str:
+    """The Takagi-Sugeno kinds named in a message (formula only where the output has one)."""
+    kinds = SUGENO_KINDS if any(t.kind == "formula" for t in var.terms) else SUGENO_KINDS[:2]
+    return "/".join(kinds)
+
+
 class _Checker:
     def __init__(self, rb: RuleBase) -> None:
         self.rb = rb
@@ -382,7 +388,7 @@ class _Checker:
             self.add(
                 f"{path}.terms",
                 f"output '{var.name}' mixes term types ({listing}): a Takagi-Sugeno output takes "
-                "only constant/linear/formula terms, a singleton output only singletons, any other "
+                f"only {_sugeno_words(var)} terms, a singleton output only singletons, any other "
                 "output only membership functions",
             )
             return
@@ -401,7 +407,7 @@ class _Checker:
         if group == "sugeno" and d not in SUGENO_DEFUZZIFICATION:
             self.add(
                 where,
-                f"output '{var.name}' is Takagi-Sugeno ({'/'.join(SUGENO_KINDS)} terms): its "
+                f"output '{var.name}' is Takagi-Sugeno ({_sugeno_words(var)} terms): its "
                 f"defuzzification must be wtaver or wtsum, got {d!r} (set "
                 f"outputs.{var.name}.defuzzification or methods.defuzzification)",
             )
