@@ -34,10 +34,10 @@ from fuzzytune.engines.stateful import needs_state
 from fuzzytune.errors import FuzzytuneError
 
 FILES = corpus_files()
-#: measured import rate of this corpus (benchmarks/bench_interchange.py prints the table);
-#: the issue asks for 0.9 on its own corpus: the refusals left here are listed in
-#: docs/interchange.md (kinds and norms fuzzytune has not, chained or stateful systems)
-MIN_RATE = 0.88
+#: measured import rate of this corpus, 316 / 345 = 91.6 % (benchmarks/bench_interchange.py
+#: prints the table); the issue asks for 0.9: the refusals left are listed in
+#: docs/interchange.md (jFuzzyLogic non-controllers, hybrid and chained .fis, ...)
+MIN_RATE = 0.91
 #: at most this many rows per table, spread over all of it (its first rows are often one corner
 #: of the input space, where two disagreements hid): keeps the test fast
 ROWS = 48
