@@ -435,3 +435,34 @@ def test_sugeno_fis_reads_and_evaluates():
     hi = np.exp(-((x[:, 0] - 5) ** 2) / 32)
     ref = (lo * (-x[:, 0] - 1) + hi * (x[:, 0] - 1)) / (lo + hi)
     assert not empty.any() and np.allclose(got[:, 0], ref, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "name",
+    ["fuzzylite-6.0/approximation.fll", "fuzzylite-6.0/approximation.fcl",
+     "fuzzylite-5.0/approximation.fis", "fuzzylite-6.0/approximation.fis"],
+)  # fmt: skip
+def test_fuzzylite_function_values_and_lock_previous_are_noted_and_match(name):
+    """fuzzylite's approximation example: Function terms as Takagi-Sugeno values (one reads two
+    earlier outputs) and lock-previous (FLL), NC (FCL), LockPrevious=1 (fuzzylite 3-5 .fis;
+    6.0's .fis cannot say it): the header notes, and every row of the .fld in order."""
+    from fuzzytune.formats.fll import fll_to_toml
+
+    version, file = name.split("/")
+    path = CORPUS / version / "takagi-sugeno" / file
+    text = {".fll": fll_to_toml, ".fcl": fcl_to_toml, ".fis": fis_to_toml}[path.suffix](path)
+    notes = _notes(text)
+    assert "Function 'diff' (fabs(outputFx-trueFx)) is a Takagi-Sugeno rule value" in notes
+    held = "outputFx: line" in notes and "read as hold_previous = true" in notes
+    assert held == (name != "fuzzylite-6.0/approximation.fis")
+    if path.suffix == ".fis":
+        assert "# dialect: fuzzylite" in text  # 5.0: LockPrevious= is fuzzylite 3-5's key
+    rb = loads_rulebase(text)
+    header, table = fld_table(path.with_suffix(".fld"))
+    k = len(rb.inputs)
+    got, empty, _ = evaluate_with_defaults(rb, table[:, :k])
+    for j in range(len(rb.outputs)):
+        ref = table[:, k + j]
+        nan = np.isnan(ref)  # row 0: nothing fired for outputFx; sin(0)/0 for trueFx
+        assert ((empty[:, j] | np.isnan(got[:, j])) == nan).all()
+        assert np.abs(got[~nan, j] - ref[~nan]).max() <= 1e-8  # the table has 9 decimals
