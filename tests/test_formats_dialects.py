@@ -399,6 +399,9 @@ def test_octave_power_hedges_are_noted_and_match_octave():
             num[:, o] += h * (5 + 5 * i)  # constants 10, 15, 20
             den[:, o] += h
     assert np.abs(got - num / den).max() <= 1e-12
+    # with AggMethod='max' Octave merges the rules that give one value (aggregate_output_sugeno)
+    with pytest.raises(Exception, match="merges the rules whose values share a location"):
+        loads_fis(path.read_text().replace("AggMethod = 'sum'", "AggMethod = 'max'"), "m.fis")
 
 
 def test_fuzzylite_rampmf_and_discretemf_from_fis():

@@ -357,7 +357,38 @@ class _Reader:
                     self.draft.rules.append((part, no))
                 continue
             self.draft.rules.append((rule, no))
+        if self.sugeno and self.draft.dialect.startswith("Octave"):
+            self.octave_sugeno_grouping()
         return self.draft.build()
+
+    def octave_sugeno_grouping(self) -> None:
+        """Octave's aggregate_output_sugeno merges the rules whose values share a location
+        with AggMethod, then takes the weighted average: with 'sum' that is fuzzytune's
+        per-rule weighted average exactly; with another method it differs where two rules
+        give the same value (one term concluded twice, or equal constants): refused there."""
+        agg = str(self.draft.methods.get("aggregation", "sum"))
+        if agg == "sum":
+            return
+        line = self.draft.method_lines.get("aggregation")
+        for var in self.draft.outputs:
+            seen: dict[object, int] = {}
+            for rule, _ in self.draft.rules:
+                for out, term in rule.consequents:
+                    if out != var.name:
+                        continue
+                    t = next(t for t, _ in var.terms if t.name == term)
+                    key: object = t.params["value"] if t.kind == "constant" else term
+                    seen[key] = seen.get(key, 0) + 1
+            shared = [k for k, n in seen.items() if n > 1]
+            if shared:
+                self.fail(line, f"AggMethod='{agg}' with Takagi-Sugeno output {var.name!r}: "
+                          "Octave's fuzzy-logic-toolkit merges the rules whose values share a "
+                          f"location ({shared[0]!r} is given by several rules) with it before "
+                          "the weighted average; fuzzytune weighs every rule (exact for "
+                          "AggMethod='sum' only)")  # fmt: skip
+        self.notes.append(f"AggMethod='{agg}': Octave merges the rules of a Takagi-Sugeno output "
+                          "that give the same value; no two rules here give the same constant "
+                          "or term, so the per-rule weighted average is the same")  # fmt: skip
 
     def connectives_used(self) -> dict[str, bool]:
         """Whether any rule combines two or more inputs with AND (``: 1``) or OR (``: 2``)."""
