@@ -230,9 +230,9 @@ list = ["if x is lo then y is s", "if x is not lo then y is b"]
 def test_fll_function_terms_that_are_not_membership_functions_are_refused(tmp_path):
     path = EXAMPLES / "takagi_sugeno" / "approximation.fll"
     text = path.read_text().replace("lock-previous: true", "lock-previous: false")
-    with pytest.raises(FuzzytuneError) as info:
-        loads_fll(text, source="approximation.fll")
-    assert "Function as a Takagi-Sugeno output value" in str(info.value)
+    # issue 20: a Function as a Takagi-Sugeno output value is a formula term
+    kinds = {t.kind for v in loads_fll(text, source="approximation.fll").outputs for t in v.terms}
+    assert kinds == {"constant", "formula"}
     bad = (
         (EXAMPLES / "terms" / "function.fll").read_text().replace("lt(x, 0.333)", "lt(obstacle, 1)")
     )
@@ -256,7 +256,7 @@ def test_fuzzylite_text_reads_the_same_in_pyfuzzylite(formula):
 
 def test_fis_function_terms_read_as_in_fll(tmp_path):
     """fuzzylite's .fis spelling ``'function',[FORMULA]``: the same term as its .fll; as a
-    Takagi-Sugeno output (fuzzylite's approximation.fis) refused in one line."""
+    Takagi-Sugeno output (fuzzylite's approximation.fis) a formula term."""
     from fuzzytune.formats.fis import load_fis
 
     path = tmp_path / "f.fis"
@@ -274,5 +274,5 @@ def test_fis_function_terms_read_as_in_fll(tmp_path):
     rb = load_fis(path)
     assert [t.formula for v in rb.inputs + rb.outputs for t in v.terms] == ["1 - x", "x ^ 2"]
     approximation = Path(__file__).parent / "data/corpus/fuzzylite-6.0/takagi-sugeno"
-    with pytest.raises(FuzzytuneError, match="as a Takagi-Sugeno output value is not read"):
-        load_fis(approximation / "approximation.fis")
+    sugeno = load_fis(approximation / "approximation.fis")  # issue 20: formula terms
+    assert sugeno.outputs[2].terms[0].formula == "fabs(outputFx-trueFx)"

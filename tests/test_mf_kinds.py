@@ -63,7 +63,7 @@ def test_kind_matches_skfuzzy(kind, params, reference):
 
 #: Kinds without a scikit-fuzzy function: tested below against np.interp / by hand.
 #: (function: tests/test_expression.py)
-NEW_KINDS = {"pwl", "singleton", "constant", "linear", "hedge", "function"}
+NEW_KINDS = {"pwl", "singleton", "constant", "linear", "hedge", "function", "formula"}
 #: fuzzylite's own kinds: tested against pyfuzzylite's Term classes (test_mf_kinds_fuzzylite.py)
 NEW_KINDS |= {"concave", "cosine", "spike", "semiellipse", "binary", "arc"}
 

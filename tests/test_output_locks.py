@@ -84,13 +84,10 @@ def test_lock_range_that_would_clip_is_refused():
         loads_fll(wtsum, source="locks.fll")
 
 
-def test_lock_previous_is_refused_in_one_line():
+def test_lock_previous_is_read_as_hold_previous():
     text = SUGENO.replace("lock-previous: false", "lock-previous: true")
-    with pytest.raises(FuzzytuneError) as info:
-        loads_fll(text, source="locks.fll")
-    assert "locks.fll:15: lock-previous: true (keep the previous output when no rule fires)" in str(
-        info.value
-    )
+    rb = loads_fll(text, source="locks.fll")  # issue 20: fuzzytune.engines.stateful
+    assert [v.hold_previous for v in rb.outputs] == [True]
 
 
 FCL = """FUNCTION_BLOCK locks
@@ -124,5 +121,5 @@ END_FUNCTION_BLOCK
 def test_fcl_lock_range_on_a_mamdani_output_changes_nothing():
     rb = loads_fcl(FCL, source="locks.fcl")
     assert rb.outputs[0].name == "y"
-    with pytest.raises(FuzzytuneError, match="LOCK : PREVIOUS"):
-        loads_fcl(FCL.replace("LOCK : RANGE", "LOCK : PREVIOUS"), source="locks.fcl")
+    held = loads_fcl(FCL.replace("LOCK : RANGE", "LOCK : PREVIOUS"), source="locks.fcl")
+    assert held.outputs[0].hold_previous  # issue 20: read as hold_previous

@@ -450,7 +450,7 @@ class _Reader:
                         self.hold(var, lock.line, "LOCK : PREVIOUS")
                     if lock.up == "RANGE":
                         self.locked.add(low)
-                    if lock.up not in ("RANGE", ","):
+                    if lock.up not in ("RANGE", "PREVIOUS", ","):
                         self.fail(lock.line, f"LOCK : {lock.text} (expected RANGE or PREVIOUS)")
                 self.take(";", "';'")
             elif key == "ENABLED":
