@@ -305,6 +305,15 @@ class _Checker:
             self.output_type(var, path, valid)
         self.term_order([t for t in valid if math.isfinite(term_peak(t))], path)
         self.duplicate_terms(valid, path)
+        if not is_output and var.hold_previous:
+            self.add(f"{path}.hold_previous", "hold_previous is for outputs only")
+        if is_output and var.hold_previous:  # so that the engines that do not hold say so
+            self.warn(
+                f"{path}.hold_previous",
+                "the previous value is kept where no rule fires by fuzzytune.engines.stateful "
+                "(rows are time steps); FastEngine, eval, plots, sweeps and the tuner "
+                "evaluate points independently, and artifacts refuse it",
+            )
         if is_output and var.default is not None:
             d = var.default
             lo, hi = var.range
