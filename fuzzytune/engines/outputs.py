@@ -35,7 +35,7 @@ from fuzzytune.engines.firing import term_points
 from fuzzytune.engines.sampled import SampledSet
 from fuzzytune.engines.weighted import TSUKAMOTO_METHODS, WEIGHTED_MODES, WeightedOutput
 from fuzzytune.errors import EngineError
-from fuzzytune.rulebase.mf_kinds import HEDGES, MF_KINDS
+from fuzzytune.rulebase.mf_kinds import MF_KINDS, hedge_function
 from fuzzytune.rulebase.model import RuleBase, Variable
 from fuzzytune.rulebase.tsukamoto import tsukamoto_problem
 
@@ -151,6 +151,7 @@ class Output:
                 len(rb.inputs),
                 aggregation,
                 defuzzification,
+                input_names=rb.input_names,
             )
         elif defuzzification in TSUKAMOTO_METHODS and not (
             problem := _tsukamoto_problem(var, defuzzification)
@@ -310,7 +311,7 @@ class Output:
                     fired = w > 0
                     v = w[fired]
                     for name in acting:
-                        v = np.clip(HEDGES[name](v), 0.0, 1.0)
+                        v = np.clip(hedge_function(name)(v), 0.0, 1.0)
                     w[fired] = v
         return h
 

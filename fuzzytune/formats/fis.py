@@ -33,6 +33,8 @@ De Morgan when exact).
 
 from __future__ import annotations
 
+import dataclasses
+import math
 import os
 import re
 from typing import NoReturn
@@ -49,7 +51,9 @@ from fuzzytune.formats._interchange import (
     fl_term,
     flat_connective,
     fmt,
+    formula_note,
     hedged_term,
+    hold_note,
     identifier,
     parse_file,
     parse_number,
@@ -61,7 +65,7 @@ from fuzzytune.formats._interchange import (
     to_toml,
     write_file,
 )
-from fuzzytune.rulebase.mf_kinds import MF_KINDS, formula_problems
+from fuzzytune.rulebase.mf_kinds import MF_KINDS, formula_problems, power_hedge
 from fuzzytune.rulebase.model import AND_METHODS as MODEL_AND_METHODS
 from fuzzytune.rulebase.model import IMPLICATION_METHODS as MODEL_IMPLICATION_METHODS
 from fuzzytune.rulebase.model import NORM_AGGREGATIONS, And, Is, Not, Or, Rule, RuleBase, Term
@@ -110,7 +114,8 @@ AGG_METHODS = ("max", "sum", "probor", *NORM_AGGREGATIONS)
 DEFUZZ_METHODS = ("centroid", "bisector", "mom", "som", "lom")
 SUGENO_DEFUZZ = ("wtaver", "wtsum")
 #: fuzzylite's FisImporter: the fraction of an MF index -> hedges (translateProposition)
-_FIS_HEDGES = {0.05: ("somewhat",), 0.2: ("very",), 0.3: ("extremely",), 0.4: ("very", "very")}
+_FIS_HEDGES = {0.05: ("somewhat",), 0.2: ("very",), 0.3: ("extremely",), 0.4: ("very", "very"),
+               0.99: ("any",)}  # fmt: skip
 _SYSTEM_KEYS = (
     "Name",
     "Type",
@@ -137,6 +142,8 @@ class _Reader:
     def __init__(self, text: str, source: str) -> None:
         self.hedge_noted = False
         self.conclusion_hedge_noted = False
+        self.split_noted = False
+        self.current_output = ""
         self.text = text
         self.source = source
         self.draft = Draft(source, "MATLAB FIS")
@@ -335,8 +342,53 @@ class _Reader:
         if n_rules != len(self.rule_lines):
             self.fail(no, f"NumRules={n_rules} but [Rules] has {len(self.rule_lines)} rule lines")
         for text, no in self.rule_lines:
-            self.draft.rules.append((self.rule(text, no), no))
+            rule = self.rule(text, no)
+            if self.draft.dialect.startswith("Octave") and rule.hedges and len(rule.hedges) > 1:
+                # Octave raises each conclusion's degree on its own (eval_rules_sugeno);
+                # fuzzytune's conclusion hedges act one after the other: a rule per conclusion
+                if not self.split_noted:
+                    self.split_noted = True
+                    self.notes.append(f"line {no}: a rule with hedged conclusions is read "
+                                      "as one rule per conclusion (Octave hedges each "
+                                      "conclusion's degree on its own)")  # fmt: skip
+                for conclusion, hedge in zip(rule.consequents, rule.hedges):
+                    part = dataclasses.replace(rule, consequents=(conclusion,),
+                                               hedges=(hedge,) if hedge else ())  # fmt: skip
+                    self.draft.rules.append((part, no))
+                continue
+            self.draft.rules.append((rule, no))
+        if self.sugeno and self.draft.dialect.startswith("Octave"):
+            self.octave_sugeno_grouping()
         return self.draft.build()
+
+    def octave_sugeno_grouping(self) -> None:
+        """Octave's aggregate_output_sugeno merges the rules whose values share a location
+        with AggMethod, then takes the weighted average: with 'sum' that is fuzzytune's
+        per-rule weighted average exactly; with another method it differs where two rules
+        give the same value (one term concluded twice, or equal constants): refused there."""
+        agg = str(self.draft.methods.get("aggregation", "sum"))
+        if agg == "sum":
+            return
+        line = self.draft.method_lines.get("aggregation")
+        for var in self.draft.outputs:
+            seen: dict[object, int] = {}
+            for rule, _ in self.draft.rules:
+                for out, term in rule.consequents:
+                    if out != var.name:
+                        continue
+                    t = next(t for t, _ in var.terms if t.name == term)
+                    key: object = t.params["value"] if t.kind == "constant" else term
+                    seen[key] = seen.get(key, 0) + 1
+            shared = [k for k, n in seen.items() if n > 1]
+            if shared:
+                self.fail(line, f"AggMethod='{agg}' with Takagi-Sugeno output {var.name!r}: "
+                          "Octave's fuzzy-logic-toolkit merges the rules whose values share a "
+                          f"location ({shared[0]!r} is given by several rules) with it before "
+                          "the weighted average; fuzzytune weighs every rule (exact for "
+                          "AggMethod='sum' only)")  # fmt: skip
+        self.notes.append(f"AggMethod='{agg}': Octave merges the rules of a Takagi-Sugeno output "
+                          "that give the same value; no two rules here give the same constant "
+                          "or term, so the per-rule weighted average is the same")  # fmt: skip
 
     def connectives_used(self) -> dict[str, bool]:
         """Whether any rule combines two or more inputs with AND (``: 1``) or OR (``: 2``)."""
@@ -360,8 +412,9 @@ class _Reader:
             return f"fuzzylite {m.group(1)}"
         if "fuzzy-logic-toolkit" in self.text:
             return "Octave fuzzy-logic-toolkit"
-        if any("Default" in v for k, v in self.vars.items()):
-            return "fuzzylite 3-5"
+        fl_keys = ("Default", "LockPrevious", "LockValid", "LockRange", "Enabled")
+        if any(key in v for v in self.vars.values() for key in fl_keys):
+            return "fuzzylite 3-5"  # keys of fuzzylite 3-5's FisExporter, not MATLAB's
         return "MATLAB"
 
     def defaults(self, dialect: str) -> None:
@@ -404,13 +457,14 @@ class _Reader:
                 f"MATLAB does; {dialect} may evaluate them as they are, so the two agree inside "
                 "the range"
             )
-        for store in stores:
+        for var, store in zip(self.draft.outputs, stores):
             for key in ("LockPrevious", "LockValid"):
                 if key in store:
                     value, no = store[key]
                     if parse_number(value, self.source, no, key) != 0:
-                        self.fail(no, f"{key}={value.strip()} (keep the previous output) is "
-                                  "stateful; fuzzytune outputs are not")  # fmt: skip
+                        var.hold_previous = True
+                        self.notes.append(hold_note(var.name, f"line {no}: {key}="
+                                                    f"{value.strip()}", dialect))  # fmt: skip
         for store in self.vars.values():
             if "Enabled" in store:
                 value, no = store["Enabled"]
@@ -427,6 +481,7 @@ class _Reader:
         if len(rng) != 2:
             self.fail(no, f"Range: expected [low high], got {value.strip()!r}")
         var = DraftVariable(name, (rng[0], rng[1]), line, range_line=no)
+        self.current_output = name
         value, no = self.need(store, "NumMFs", where, line)
         n = self.integer(value, no, "NumMFs")
         mfs = store["mfs"]
@@ -442,12 +497,11 @@ class _Reader:
 
     def function_term(self, name: str, body: str, no: int, output: bool) -> Term:
         """fuzzylite's ``'function',[FORMULA]``: a membership function of x (kind function)."""
-        if output and self.sugeno:
-            self.fail(no, f"MF '{name}': fuzzylite's function (a formula of the inputs) as a "
-                      "Takagi-Sugeno output value is not read: fuzzytune's Sugeno terms are "
-                      "constant or linear")  # fmt: skip
         text = body.strip()
         formula = (text[1:-1] if text.startswith("[") and text.endswith("]") else text).strip()
+        if output and self.sugeno:  # a Takagi-Sugeno value: names checked by the validator
+            self.notes.append(formula_note(self.current_output, name, formula))
+            return Term(name, "formula", {}, formula=formula)
         problems = formula_problems(formula)
         if problems:
             self.fail(no, f"MF '{name}': function: {problems[0][1]}")
@@ -523,6 +577,37 @@ class _Reader:
         params = dict(zip(names, values))
         return Term(name, kind, {p: params[p] for p in MF_KINDS[kind].params})
 
+    def octave_index(self, token: str, no: int, output: bool) -> tuple[int, tuple[str, ...]]:
+        """A fractional MF index in Octave's dialect: its fuzzy-logic-toolkit's power hedge
+        (``get_mf_index_and_hedge``: p = round(100 f) / 10 of the fraction f; ``evalmf``
+        raises an input's degree to p, then takes 1 - it for a negative index;
+        ``eval_rules_sugeno`` raises a Takagi-Sugeno rule's degree to 1/p)."""
+        try:
+            value = float(token)
+        except ValueError:
+            self.fail(no, f"rule: MF index {token!r} is not a number")
+        whole = abs(value)
+        index = math.trunc(whole)
+        p = math.floor(100.0 * (whole - index) + 0.5) / 10.0 if index else 0.0  # Octave round
+        if p in (0.0, 1.0):
+            return int(math.copysign(index, value)), ()  # no hedge (p = 1: the identity)
+        if output and not self.sugeno:
+            self.fail(no, f"rule: MF index {token!r}: Octave's fuzzy-logic-toolkit raises a "
+                      f"Mamdani conclusion's membership function to the power {p:g} before "
+                      "the implication; fuzzytune's conclusion hedges act on the rule's "
+                      "degree (no equivalent)")  # fmt: skip
+        if not self.hedge_noted:
+            self.hedge_noted = True
+            self.notes.append(f"line {no}: fractional MF indices read as Octave's "
+                              "fuzzy-logic-toolkit hedges (its get_mf_index_and_hedge: the "
+                              "power p = round(100 f) / 10 of the fraction f): an input's "
+                              "degree raised to p, then 1 - it for a negative index (evalmf), "
+                              "a Takagi-Sugeno conclusion's degree raised to 1/p "
+                              "(eval_rules_sugeno): hedges 'power P' (docs/rulefile.md); "
+                              "fuzzylite reads the same fractions as its own hedges")  # fmt: skip
+        exponent = 1.0 / p if output else p
+        return int(math.copysign(index, value)), (power_hedge(exponent),)
+
     def hedged_index(self, token: str, no: int, output: bool) -> int:
         """A fractional MF index: fuzzylite's hedges (its FisImporter: .05 somewhat, .2
         very, .3 extremely, .4 very very; negative = not); the whole part is the index."""
@@ -534,11 +619,7 @@ class _Reader:
         if frac not in _FIS_HEDGES:
             self.fail(no, f"rule: MF index {token!r}: the fraction {frac:g} is no hedge "
                       "(fuzzylite reads .05 somewhat, .2 very, .3 extremely, .4 very "
-                      "very)")  # fmt: skip
-        if self.draft.dialect.startswith("Octave"):
-            self.fail(no, f"rule: MF index {token!r}: Octave's fuzzy-logic-toolkit reads the "
-                      "fraction as a power of the degree (mu^(10 f)), which fuzzytune has "
-                      "no term for")  # fmt: skip
+                      "very; 0.99 is any)")  # fmt: skip
         if output and not self.conclusion_hedge_noted:  # Rule.hedges: on the rule's degree
             self.conclusion_hedge_noted = True
             self.notes.append(f"line {no}: hedges on conclusions act on the rule's degree, "
@@ -567,6 +648,11 @@ class _Reader:
         for k, token in enumerate(indices):
             # fuzzylite 6 writes indices as decimals (1.000): whole numbers all the same
             m_idx = re.fullmatch(r"(-?\d+)(?:\.0*)?", token)
+            if not m_idx and self.draft.dialect.startswith("Octave"):
+                index, power = self.octave_index(token, no, output=k >= n_in)
+                values.append(index)
+                hedges.append(power)
+                continue
             if not m_idx:
                 values.append(self.hedged_index(token, no, output=k >= n_in))
                 hedges.append(_FIS_HEDGES[round(abs(float(token)) % 1.0, 2)])
@@ -577,8 +663,11 @@ class _Reader:
         connection = int(float(m.group(3)))
         if connection not in (1, 2):
             self.fail(no, f"rule: connection {connection} (expected 1 = AND, 2 = OR)")
-        atoms = []
+        atoms: list[Is | Not] = []
         for j, (var, index) in enumerate(zip(self.draft.inputs, values[:n_in])):
+            if index == 0 and hedges[j] == ("any",):  # fuzzylite 6 writes 'x is any' as 0.99
+                atoms.append(Is(var.name, hedged_term(var, "", ("any",), self.notes, no)))
+                continue
             if index == 0:
                 continue
             if abs(index) > len(var.terms):
@@ -686,7 +775,7 @@ def dumps_fis(rb: RuleBase) -> str:
     kinds = {t.kind for v in rb.outputs for t in v.terms}
     sugeno = (
         bool(kinds)
-        and kinds <= {"constant", "linear", "singleton"}
+        and kinds <= {"constant", "linear", "formula", "singleton"}
         and (m.defuzzification in SUGENO_DEFUZZ)
     )
     check_methods(
@@ -701,6 +790,10 @@ def dumps_fis(rb: RuleBase) -> str:
             if getattr(var, attr, None) is not None:
                 refuse(src, None, f"outputs.{var.name}.{attr}: FIS has one {attr} method for "
                        "all outputs")  # fmt: skip
+        if var.hold_previous:  # MATLAB has no such key (fuzzylite 3-5's LockPrevious= is not
+            # read by fuzzylite 6 or MATLAB): refused, not silently dropped
+            refuse(src, None, f"outputs.{var.name}.hold_previous: FIS cannot say that an "
+                   "output keeps its previous value (FLL: lock-previous, FCL: NC)")  # fmt: skip
     for section, variables in (("inputs", rb.inputs), ("outputs", rb.outputs)):
         for var in variables:
             for term in var.terms:

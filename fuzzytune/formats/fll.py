@@ -57,7 +57,9 @@ from fuzzytune.formats._interchange import (
     check_nesting,
     fl_term,
     fmt,
+    formula_note,
     hedged_term,
+    hold_note,
     identifier,
     parse_file,
     parse_number,
@@ -292,7 +294,8 @@ class _Reader:
             if "defuzzifier" not in self.var_keys:
                 self.fail(var.line, f"output {var.name!r} has no 'defuzzifier:'")
             sugeno = var.name in self.sugeno_outputs
-            weighted_mfs = [t.name for t, _ in var.terms if t.kind not in ("constant", "linear")]
+            weighted_mfs = [t.name for t, _ in var.terms
+                            if t.kind not in ("constant", "linear", "formula")]  # fmt: skip
             if sugeno and weighted_mfs:
                 self.tsukamoto_output(var, weighted_mfs)
             no_agg = var.methods.pop("_no_aggregation", None)
@@ -343,10 +346,11 @@ class _Reader:
     def function_term(self, fl_name: str, tname: str, var: DraftVariable, no: int) -> Term:
         """fuzzylite ``Function FORMULA`` as a membership function of x (kind ``function``)."""
         where = f"term {fl_name!r}: Function"
-        if self.block == "OutputVariable" and var.name in self.sugeno_outputs:
-            self.fail(no, f"{where} as a Takagi-Sugeno output value (a formula of the inputs) "
-                      "is not read: fuzzytune's Sugeno terms are constant or linear")  # fmt: skip
         formula = self.formulas[no]
+        if self.block == "OutputVariable" and var.name in self.sugeno_outputs:
+            # its syntax and the names it reads are the validator's (file:line errors)
+            self.notes.append(formula_note(var.name, fl_name, formula))
+            return Term(tname, "formula", {}, formula=formula)
         problems = formula_problems(formula)
         if problems:
             self.fail(no, f"{where}: {problems[0][1]}")
@@ -465,11 +469,9 @@ class _Reader:
             if v == v:  # nan means "no default": fuzzylite's output is nan, fuzzytune refuses
                 var.default, var.default_line = v, no
         elif key == "lock-previous" and self.boolean(value, no, key):
-            self.fail(
-                no,
-                "lock-previous: true (keep the previous output when no rule fires) is "
-                "stateful; fuzzytune outputs are not",
-            )
+            var.hold_previous = True
+            self.notes.append(hold_note(var.name, f"line {no}: lock-previous: true",
+                                        "fuzzylite"))  # fmt: skip
 
     def rule_block_entry(self, key: str, value: str, no: int) -> None:
         if key == "description":
@@ -789,7 +791,7 @@ def dumps_fll(rb: RuleBase) -> str:
                    "first maximal plateau in fuzzylite 5/6 (C++) only (use mom)")  # fmt: skip
     check_methods(rb, {"out_of_range": ("clip",)}, "FLL")
     if "x" in rb.input_names + rb.output_names and any(
-        t.kind == "function" for v in rb.inputs + rb.outputs for t in v.terms
+        t.kind in ("function", "formula") for v in rb.inputs + rb.outputs for t in v.terms
     ):
         refuse(src, None, "a variable named 'x' with function terms: fuzzylite reserves x for "
                "the point a Function is evaluated at; rename the variable")  # fmt: skip
@@ -800,6 +802,17 @@ def dumps_fll(rb: RuleBase) -> str:
             if term.kind not in KIND_TO_FL and term.kind != "hedge":
                 refuse(src, None, f"term {var.name}.{term.name}: fuzzylite has no {term.kind} "
                        "term")  # fmt: skip
+            power = [h for h in term.hedges if h.startswith("power ")]
+            if power:
+                refuse(src, None, f"term {var.name}.{term.name}: the hedge '{power[0]}' has no "
+                       "fuzzylite hedge (fuzzylite's: any, extremely, not, seldom, somewhat, "
+                       "very)")  # fmt: skip
+    for rule in rb.rules:
+        power = [h for hs in rule.hedges for h in hs if h.startswith("power ")]
+        if power:
+            refuse(src, None, f"{rule.label or 'a rule'}: the hedge '{power[0]}' on a "
+                   "conclusion has no fuzzylite hedge (fuzzylite's: any, extremely, seldom, "
+                   "somewhat, very)")  # fmt: skip
     m = rb.methods
     lines = [
         f"# written by fuzzytune from {src} (numbers exact; docs/interchange.md)",
@@ -837,7 +850,7 @@ def dumps_fll(rb: RuleBase) -> str:
             "  lock-range: false",
             *method_lines,
             f"  default: {fmt(var.default) if var.default is not None else 'nan'}",
-            "  lock-previous: false",
+            f"  lock-previous: {'true' if var.hold_previous else 'false'}",
         ]
         lines += _terms(var.terms)
     lines += [
@@ -889,7 +902,7 @@ def _terms(terms: tuple) -> list[str]:
             values = " ".join(fmt(c) for c in term.coefficients)
         elif term.kind == "constant":
             values = fmt(term.params["value"])
-        elif term.kind == "function":  # fuzzylite's spelling of a unary minus is .-
+        elif term.kind in ("function", "formula"):  # fuzzylite's spelling of unary minus: .-
             values = parse_formula(term.formula).fuzzylite_text()
         elif term.kind == "binary":  # fuzzylite compares the direction with the start
             side = "inf" if term.params["direction"] > 0 else "-inf"

@@ -64,7 +64,9 @@ from fuzzytune.rulebase.mf_kinds import (
     MF_KINDS,
     evaluate_term,
     formula_values,
+    hedge_problem,
     known_kinds,
+    sugeno_formula_problems,
     term_peak,
     term_problems,
 )
@@ -182,6 +184,12 @@ def _fmt(x: float) -> str:
     return f"{x:g}"
 
 
+def _sugeno_words(var: Variable) -> str:
+    """The Takagi-Sugeno kinds named in a message (formula only where the output has one)."""
+    kinds = SUGENO_KINDS if any(t.kind == "formula" for t in var.terms) else SUGENO_KINDS[:2]
+    return "/".join(kinds)
+
+
 class _Checker:
     def __init__(self, rb: RuleBase) -> None:
         self.rb = rb
@@ -297,6 +305,15 @@ class _Checker:
             self.output_type(var, path, valid)
         self.term_order([t for t in valid if math.isfinite(term_peak(t))], path)
         self.duplicate_terms(valid, path)
+        if not is_output and var.hold_previous:
+            self.add(f"{path}.hold_previous", "hold_previous is for outputs only")
+        if is_output and var.hold_previous:  # so that the engines that do not hold say so
+            self.warn(
+                f"{path}.hold_previous",
+                "the previous value is kept where no rule fires by fuzzytune.engines.stateful "
+                "(rows are time steps); FastEngine, eval, plots, sweeps and the tuner "
+                "evaluate points independently, and artifacts refuse it",
+            )
         if is_output and var.default is not None:
             d = var.default
             lo, hi = var.range
@@ -356,6 +373,12 @@ class _Checker:
                     f"linear coefficients must be finite numbers, got {t.coefficients!r}",
                 )
                 return False
+        if t.kind == "formula":
+            outs = self.rb.output_names
+            readable = self.rb.input_names + outs[: outs.index(var.name)]
+            for suffix, message in sugeno_formula_problems(t.formula, readable):
+                self.add(path + suffix, message)
+                return False
         return True
 
     def output_type(self, var: Variable, path: str, terms: Sequence[Term]) -> None:
@@ -374,7 +397,7 @@ class _Checker:
             self.add(
                 f"{path}.terms",
                 f"output '{var.name}' mixes term types ({listing}): a Takagi-Sugeno output takes "
-                "only constant/linear terms, a singleton output only singletons, any other "
+                f"only {_sugeno_words(var)} terms, a singleton output only singletons, any other "
                 "output only membership functions",
             )
             return
@@ -393,7 +416,7 @@ class _Checker:
         if group == "sugeno" and d not in SUGENO_DEFUZZIFICATION:
             self.add(
                 where,
-                f"output '{var.name}' is Takagi-Sugeno ({'/'.join(SUGENO_KINDS)} terms): its "
+                f"output '{var.name}' is Takagi-Sugeno ({_sugeno_words(var)} terms): its "
                 f"defuzzification must be wtaver or wtsum, got {d!r} (set "
                 f"outputs.{var.name}.defuzzification or methods.defuzzification)",
             )
@@ -503,8 +526,9 @@ class _Checker:
         if t.points and t.kind != "pwl":
             self.add(f"{path}.points", f"points are for pwl terms only, not {kind.name}")
             ok = False
-        if t.formula and t.kind != "function":
-            self.add(f"{path}.formula", f"a formula is for function terms only, not {kind.name}")
+        if t.formula and t.kind not in ("function", "formula"):
+            self.add(f"{path}.formula", f"a formula is for function and formula terms only, "
+                     f"not {kind.name}")  # fmt: skip
             ok = False
         if t.coefficients and t.kind != "linear":
             self.add(
@@ -594,8 +618,8 @@ class _Checker:
                 self.warn(f"{path}.formula", f"formula {t.formula!r} is {_fmt(y[k])} at x = "
                           f"{_fmt(x[k])} {where}: memberships are clipped to [0, 1]")  # fmt: skip
         where = f"[{_fmt(lo)}, {_fmt(hi)}]"
-        if t.kind == "linear":
-            return  # a plane over the inputs: its values are not bounded by the output range
+        if t.kind in ("linear", "formula"):
+            return  # a function of the inputs: its values are not bounded by the output range
         if t.kind in ("constant", "singleton") and not lo <= t.params["value"] <= hi:
             self.warn(
                 path,
@@ -787,9 +811,11 @@ class _Checker:
             self.add(path, f"{len(rule.hedges)} hedge lists for {len(rule.consequents)} "
                      "conclusions (one per conclusion)")  # fmt: skip
         for hedge in (h for hs in rule.hedges for h in hs):
-            if hedge not in CONCLUSION_HEDGES:
+            if hedge.startswith("power ") and hedge_problem(hedge) is not None:
+                self.add(path, f"{hedge_problem(hedge)} (on a conclusion)")
+            elif hedge not in CONCLUSION_HEDGES and not hedge.startswith("power "):
                 self.add(path, f"unknown hedge '{hedge}' on a conclusion; known: "
-                         f"{', '.join(CONCLUSION_HEDGES)}")  # fmt: skip
+                         f"{', '.join(CONCLUSION_HEDGES)}, power P")  # fmt: skip
         seen: set[str] = set()
         for var_name, term in rule.consequents:
             if var_name in seen:
