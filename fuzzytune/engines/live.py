@@ -124,7 +124,6 @@ class LivePath:
         # outputs run by the compiled kernel take the Python firing strengths straight to it
         # (one (1, S) array, a preallocated result): no batch dispatch
         kernel = kernels().defuzzify_points if any(o.kernel for o in outputs) else None
-        buffers = [np.empty(1) for _ in outputs]
         pair_rules = [None if o.identity_pairs else o.pair_rule.tolist() for o in outputs]
         array = np.array
 
@@ -136,7 +135,7 @@ class LivePath:
                 if kernel is not None and out.kernel is not None and h is not None:
                     rules_of = pair_rules[out.index]
                     hs = h if rules_of is None else [h[r] for r in rules_of]
-                    buf = buffers[out.index]
+                    buf = np.empty(1)  # per call: one closure may serve several threads
                     kernel(array([hs]), *out.kernel, buf)
                     v = float(buf[0])
                     if v != v:  # NaN: the aggregate is empty
