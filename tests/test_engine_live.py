@@ -337,3 +337,58 @@ def test_compiled_lean_path_equals_the_batch(agg):
             assert single.stats.defaulted == {
                 n: calls * c for n, c in batch.stats.defaulted.items()
             }
+
+
+def test_threads_evaluating_one_engine_get_their_own_values(tmp_path):
+    """Two threads evaluating single points on ONE engine at once each get the values of
+    their own point: a rule base with a kernel output and a sampled one (the live path's
+    Python fallback, whose kernel result buffer was once shared between calls; the race
+    window is a few instructions, so this checks the values, it cannot force the race)."""
+    import threading
+
+    text = (ROOT / "rulebases" / "fan-mixed.toml").read_text()
+    text = text.replace(
+        "[[rules.table]]",
+        """[outputs.noise]
+range = [0.0, 10.0]
+default = 0.0
+
+[outputs.noise.terms]
+quiet = { kind = "gauss", mean = 2.0, sigma = 1.5 }
+loud = { kind = "gauss", mean = 8.0, sigma = 1.5 }
+
+[[rules.table]]""",
+        1,
+    )
+    text = text.replace(
+        "list = [\n",
+        'list = [\n    "if temperature is hot then noise is loud",\n'
+        '    "if temperature is cool then noise is quiet",\n',
+        1,
+    )
+    path = tmp_path / "two.toml"
+    path.write_text(text)
+    rb = load_rulebase(path)
+    engine = FastEngine(rb)
+    modes = set(engine.modes.values()) if isinstance(engine.modes, dict) else set(engine.modes)
+    assert "sampled" in modes and modes & {"exact", "maxima"}, modes
+    rng = np.random.default_rng(7)
+    pts = [_points(rb, rng, 400), _points(rb, rng, 400)]
+    expected = [engine.evaluate_array(p) for p in pts]
+    got = [np.empty((400, 2)), np.empty((400, 2))]
+    names = rb.input_names
+    start = threading.Barrier(2)
+
+    def work(k: int) -> None:
+        start.wait()
+        for i, row in enumerate(pts[k]):
+            res = engine.evaluate({n: float(v) for n, v in zip(names, row)})
+            got[k][i] = [res["fan"], res["noise"]]
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in (0, 1)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for k in (0, 1):
+        assert np.allclose(got[k], expected[k], rtol=1e-12, atol=1e-12)
