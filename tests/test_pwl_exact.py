@@ -81,7 +81,7 @@ def defuzzify(rb: RuleBase, firing: np.ndarray, compiled: bool = True) -> tuple[
 # ---------------------------------------------------------------------------- brute force
 N_SAMPLES = 2_000_001
 _U = np.linspace(LO, HI, N_SAMPLES)
-_MU: dict[str, np.ndarray] = {}
+_MU: dict[tuple[object, ...], np.ndarray] = {}
 _DONE: dict[tuple[object, ...], dict[str, float]] = {}
 
 
@@ -90,10 +90,22 @@ def brute_force(rb: RuleBase, firing_row: np.ndarray) -> dict[str, float]:
     rule files' own evaluation), defuzzified as the polyline through the samples: every
     defuzzifier's value (NaN where empty)."""
     m = rb.methods
-    key = (m.aggregation, m.implication, tuple(firing_row), rb.outputs[0].terms)
+    key = (m.aggregation, m.implication, tuple(firing_row), _term_keys(rb), _rule_keys(rb))
     if key not in _DONE:
         _DONE[key] = _brute_force(rb, firing_row)
     return _DONE[key]
+
+
+def _term_key(term: Term) -> tuple[object, ...]:
+    return (term.name, term.kind, tuple(sorted(term.params.items())), term.points)
+
+
+def _term_keys(rb: RuleBase) -> tuple[object, ...]:
+    return tuple(_term_key(t) for t in rb.outputs[0].terms)
+
+
+def _rule_keys(rb: RuleBase) -> tuple[object, ...]:
+    return tuple(r.consequents for r in rb.rules)
 
 
 def _brute_force(rb: RuleBase, firing_row: np.ndarray) -> dict[str, float]:
@@ -101,10 +113,11 @@ def _brute_force(rb: RuleBase, firing_row: np.ndarray) -> dict[str, float]:
     out = rb.outputs[0]
     agg = None
     for h, rule in zip(firing_row, rb.rules):
-        name = rule.consequents[0][1]
-        if name not in _MU:
-            _MU[name] = evaluate_term(out.term(name), _U)
-        mu = _MU[name]
+        term = out.term(rule.consequents[0][1])
+        key = _term_key(term)
+        if key not in _MU:
+            _MU[key] = evaluate_term(term, _U)
+        mu = _MU[key]
         implied = np.minimum(h, mu) if m.implication == "min" else h * mu
         if agg is None:
             agg = implied
@@ -437,3 +450,42 @@ def test_the_c_export_of_pwl_outputs_agrees_with_the_engine(tmp_path, implicatio
     _, Y, C, _ = _engine_vs_c(rb, compiled, 400, seed=20)
     assert np.ptp(Y, axis=0).min() > 1.0  # the outputs move (not a default everywhere)
     assert (np.abs(C - Y) / compiled.span).max() <= 1e-9
+
+
+def _random_pwl(rng: np.random.Generator, name: str) -> Term:
+    """1-6 points on a 0.5 grid over [-2, 12] (beyond the 0-10 range too), repeated x (steps)
+    allowed, degrees in [0, 1] with exact 0s and 1s among them."""
+    n = int(rng.integers(1, 7))
+    xs = np.sort(rng.choice(np.arange(-2.0, 12.5, 0.5), n))
+    ys = rng.choice([0.0, 0.0, 1.0, *rng.uniform(0, 1, 5).round(3)], n)
+    return pwl(name, *zip(xs.tolist(), ys.tolist()))
+
+
+@needs_kernel
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_random_pwl_outputs_against_the_brute_force(seed):
+    """Random point lists (steps, plateaus at any height, ends held), random strengths: every
+    combination, the implication alternating with the seed, within the brute force's
+    tolerances."""
+    rng = np.random.default_rng(seed)
+    terms = tuple(_random_pwl(rng, f"t{i}") for i in range(4))
+    consequents = tuple(f"t{i}" for i in rng.integers(0, 4, 6))
+    firing = rng.uniform(0.05, 1.0, (2, 6))
+    implication = ("min", "prod")[seed % 2]
+    for agg in AGGREGATIONS:
+        base = rulebase(terms, consequents, aggregation=agg, implication=implication)
+        refs = [brute_force(base, row) for row in firing]
+        for d in DEFUZZ:
+            rb = rulebase(terms, consequents, aggregation=agg, defuzzification=d,
+                          implication=implication)  # fmt: skip
+            mode, value = defuzzify(rb, firing)
+            assert mode in EXACT_MODES
+            # exact 1s tie an isolated peak with a plateau (seed 1, prod): mom weighs by
+            # length (the peak counts 0), the samples' mean counts it once: (x_peak - mom) /
+            # (samples on the plateau) ~ 3e-5
+            tol = {"som": 2e-5, "lom": 2e-5}.get(d, 1e-4)
+            for v, by_method in zip(value, refs):
+                ref = by_method[d]
+                assert (math.isnan(ref) and math.isnan(v)) or abs(v - ref) <= tol, (
+                    seed, agg, d, v, ref, terms, consequents
+                )  # fmt: skip
