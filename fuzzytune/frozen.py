@@ -2007,6 +2007,9 @@ class _RuleOutput:
             )
             points = [_piece_points(term, f"{where}.terms[{t}]") for t, term in enumerate(terms)]
             for t, term in enumerate(terms):
+                if isinstance(term, dict) and "points" in term:
+                    _needs_v3(version, "a pwl term's points", f"{where}.terms[{t}].points")
+            for t, term in enumerate(terms):
                 self.rules.append(
                     self._rule_list(term["rules"], n_rules, f"{where}.terms[{t}].rules")
                 )

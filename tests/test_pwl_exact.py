@@ -380,6 +380,7 @@ def test_the_rule_base_artifact_carries_pwl_outputs_exactly(
     doc = json.loads(path.read_text())
     kinds = [sorted(t) for t in doc["content"]["outputs"][0]["terms"]]
     assert kinds.count(["points", "rules"]) == 2 and kinds.count(["corners", "rules"]) == 1
+    assert doc["version"] == 3  # points are a version-3 field
     ctrl = frozen.load(path)
     X = np.random.default_rng(3).uniform([0.0, -1.0], [10.0, 1.0], (800, 2))
     Y = FastEngine(rb).evaluate_array(X)
@@ -412,6 +413,23 @@ def test_bad_pwl_points_in_an_artifact_are_one_line(tmp_path, points, expected):
         frozen.load(bad)
     message = str(err.value)
     assert "\n" not in message and expected in message and str(bad) in message
+
+
+@needs_kernel
+def test_pwl_points_under_version_2_are_refused_in_one_line(tmp_path):
+    """A document that says version 2 but carries pwl points (an old runtime could not read
+    them) is refused, naming the key."""
+    rb = load_rulebase(PWL_FIXTURE)
+    path = tmp_path / "pwl.json"
+    freeze(rb, path, evaluator="rulebase")
+    doc = json.loads(path.read_text())
+    doc["version"] = 2
+    bad = tmp_path / "v2.json"
+    bad.write_text(json.dumps(doc))
+    with pytest.raises(ExportError) as err:
+        frozen.load(bad)
+    message = str(err.value)
+    assert "\n" not in message and "points" in message and "version-3" in message
 
 
 @needs_kernel

@@ -1503,6 +1503,7 @@ def _content_version(content: Mapping[str, Any]) -> int:
     )
     for out in content["outputs"]:
         v3 = v3 or out["mode"] == "tsukamoto" or "hedges" in out
+        v3 = v3 or any("points" in t for t in out.get("terms", ()) if out["mode"] == "pieces")
         v3 = v3 or out.get("implication", "min") not in runtime.IMPLICATIONS
         v3 = v3 or out.get("aggregation", "max") not in runtime.AGGREGATIONS
         v3 = v3 or out.get("defuzzification", "centroid") not in (
