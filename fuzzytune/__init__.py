@@ -18,7 +18,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "RuleBase": "fuzzytune.rulebase.model:RuleBase",
     "errors": "fuzzytune.errors:",
-    "evaluate": "fuzzytune.engines.fast:evaluate",
+    "evaluate": "fuzzytune.engines.choice:evaluate",
     "freeze": "fuzzytune.export.freeze:freeze",
     "load_rulebase": "fuzzytune.formats.toml:load_rulebase",
     "loads_rulebase": "fuzzytune.formats.toml:loads_rulebase",

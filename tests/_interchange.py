@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 from _systems import random_rulebase
 
-from fuzzytune.engines.chain import engine_for
+from fuzzytune.engines import engine_for
 from fuzzytune.engines.fast import FastEngine
-from fuzzytune.engines.stateful import StatefulEngine, engine_for_rulebase, needs_state
+from fuzzytune.engines.stateful import StatefulEngine, needs_state
 from fuzzytune.formats.toml import load_rulebase
 from fuzzytune.rulebase.model import And, Is, Not, Or, Rule, RuleBase, Term
 from fuzzytune.rulebase.validate import check, errors
@@ -191,7 +191,7 @@ def engine_supports(rb: RuleBase) -> bool:
     try:
         x = points(rb, 1, 0)
         outs = tuple(dataclasses.replace(v, default=v.range[0]) for v in rb.outputs)
-        engine_for_rulebase(rb.replace(outputs=outs)).evaluate_array(x)
+        engine_for(rb.replace(outputs=outs)).evaluate_array(x)
     except FuzzytuneError:
         return False
     return True

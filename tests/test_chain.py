@@ -13,7 +13,8 @@ import pytest
 from _fuzzylite import fuzzylite_evaluate
 from _interchange import CORPUS, fld_resolution, fld_table, fuzzylite_examples
 
-from fuzzytune.engines.chain import ChainEngine, engine_for, flatten
+from fuzzytune.engines import engine_for
+from fuzzytune.engines.chain import ChainEngine, flatten
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.errors import FuzzytuneError, SpecError
 from fuzzytune.formats.fcl import dumps_fcl, fcl_to_toml, load_fcl, loads_fcl

@@ -26,7 +26,8 @@ from test_chain import random_chain
 
 from fuzzytune import frozen
 from fuzzytune.cli.main import main
-from fuzzytune.engines.chain import ChainEngine, engine_for
+from fuzzytune.engines import engine_for
+from fuzzytune.engines.chain import ChainEngine
 from fuzzytune.errors import EngineError, ExportError, SpecError
 from fuzzytune.export.c import export_c
 from fuzzytune.export.freeze import freeze

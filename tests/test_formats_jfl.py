@@ -10,7 +10,7 @@ import pytest
 from _interchange import CORPUS, load_any, points
 
 from fuzzytune.cli.main import main
-from fuzzytune.engines.chain import engine_for
+from fuzzytune.engines import engine_for
 from fuzzytune.errors import FuzzytuneError
 from fuzzytune.formats.fcl import fcl_blocks, fcl_to_toml, load_fcl, loads_fcl
 from fuzzytune.formats.toml import loads_rulebase

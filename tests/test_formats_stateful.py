@@ -15,8 +15,9 @@ import fuzzylite as fl
 import numpy as np
 import pytest
 
+from fuzzytune.engines import engine_for
 from fuzzytune.engines.fast import FastEngine
-from fuzzytune.engines.stateful import StatefulEngine, engine_for_rulebase, hold_fill
+from fuzzytune.engines.stateful import StatefulEngine, hold_fill
 from fuzzytune.errors import EngineError, FuzzytuneError, SpecError
 from fuzzytune.formats.fcl import dumps_fcl, loads_fcl
 from fuzzytune.formats.fis import dumps_fis
@@ -126,7 +127,7 @@ def test_formula_terms_by_hand_and_their_validation():
     rb = _rb()
     rb = rb.replace(outputs=tuple(dataclasses.replace(v, default=-1.0) for v in rb.outputs))
     x = np.array([[1.0], [3.0], [7.0], [9.0]])
-    y = engine_for_rulebase(rb).evaluate_array(x)
+    y = engine_for(rb).evaluate_array(x)
     lo = np.interp(x[:, 0], [0, 2, 4], [1, 1, 0])
     hi = np.interp(x[:, 0], [6, 8, 10], [0, 1, 1])
     a = np.where(lo > 0, -0.5, 0.1 + 0.05 * x[:, 0])  # never both here

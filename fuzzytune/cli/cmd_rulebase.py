@@ -3,8 +3,9 @@
 ``-`` as the rule file reads it from stdin (``validate -``, ``eval - --set ...``,
 ``plot - --out DIR``); ``eval --csv -`` reads the points from stdin (not both at once).
 ``--json`` prints one JSON document on stdout; summaries and notes go to stderr.
-A chained rule file (rules with a ``stage`` test outputs) is evaluated and drawn through
-:func:`fuzzytune.engines.chain.engine_for` (``ChainEngine``), like any other.
+Every rule file is evaluated and drawn through :func:`fuzzytune.engines.engine_for`, the one
+engine choice (``ChainEngine`` for stages, ``StatefulEngine`` for ``hold_previous`` outputs and
+formulas reading outputs: ``eval --csv`` rows in file order are then time steps).
 """
 
 from __future__ import annotations
@@ -339,7 +340,7 @@ def _explain_rows(rb: RuleBase, firing: np.ndarray, point: int) -> list[tuple[in
 def run_eval(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from fuzzytune.engines.chain import engine_for
+    from fuzzytune.engines import engine_for
 
     if args.file == STDIN and args.csv == STDIN:
         raise SpecError(
@@ -358,7 +359,8 @@ def run_eval(args: argparse.Namespace) -> int:
                 source=rb.source,
             )
         inputs = {n: np.asarray([fixed[n]]) for n in rb.input_names}
-    # a chained rule base (rules of stage > 0 test outputs) runs through ChainEngine
+    # the one engine choice: ChainEngine for stages, StatefulEngine for hold_previous or
+    # formulas reading outputs (--csv rows in file order are then time steps)
     engine = engine_for(rb, aggregation=args.aggregation, defuzzification=args.defuzzification)
     explanation = None
     if args.explain:

@@ -4,6 +4,12 @@ The rule base's inputs are fed by named features (:mod:`fuzzytune.control.featur
 output (``step`` by default, deg, minus = verge) is the vergence step. The batch form steps
 ``n`` episodes at once through one :meth:`FastEngine.evaluate_array` call per image, which is
 what the sweep and the tuner use; the scalar form is the same code with ``n = 1``.
+
+The engine is :func:`fuzzytune.engines.engine_for`'s (the one choice for every rule file). An
+output with ``hold_previous`` holds between control steps, per episode: the controller keeps
+each episode's previous outputs (:meth:`StatefulEngine.evaluate_parallel
+<fuzzytune.engines.stateful.StatefulEngine.evaluate_parallel>`), cleared by
+:meth:`FuzzyController.reset_batch`; the step is then no function of the frame alone.
 """
 
 from __future__ import annotations
@@ -15,7 +21,8 @@ import numpy as np
 from fuzzytune._typing import FloatArray
 from fuzzytune.control.base import BatchMixin, EpisodeContext, ObservationBatch
 from fuzzytune.control.features import History, feature_matrix, resolve_features
-from fuzzytune.engines.fast import FastEngine
+from fuzzytune.engines import engine_for
+from fuzzytune.engines.stateful import StatefulEngine, hold_update
 from fuzzytune.errors import SpecError
 from fuzzytune.rulebase.model import RuleBase
 
@@ -71,19 +78,24 @@ class FuzzyController(BatchMixin):
             )
         self.output = output
         self._out = names.index(output)
-        self.engine = FastEngine(
+        self.engine = engine_for(
             rb, aggregation=self.aggregation, defuzzification=self.defuzzification
         )
+        #: each episode's previous outputs (n, m) when an output holds its value, else None
+        self._held = isinstance(self.engine, StatefulEngine) and self.engine.holds
+        self._previous: FloatArray | None = None
         self._history = History(1)
 
     @property
     def frame_cacheable(self) -> bool:
-        """True when every input is a per-frame feature: the step is a function of the frame."""
-        return all(f.per_frame for f in self.features)
+        """True when every input is a per-frame feature and no output holds its previous
+        value: the step is a function of the frame."""
+        return not self._held and all(f.per_frame for f in self.features)
 
     def reset_batch(self, context: EpisodeContext) -> None:
-        """Start ``context.n`` new episodes (clears the history)."""
+        """Start ``context.n`` new episodes (clears the history and the held outputs)."""
         self._history = History(context.n)
+        self._previous = None
 
     def inputs_for(self, batch: ObservationBatch) -> FloatArray:
         """The engine input matrix ``(n, k)`` this batch would be evaluated on."""
@@ -92,7 +104,21 @@ class FuzzyController(BatchMixin):
     def step_batch(self, batch: ObservationBatch) -> FloatArray:
         """Steps ``(n,)`` deg (minus = verge) for the current images."""
         X = self.inputs_for(batch)
-        Y = self.engine.evaluate_array(X)
+        if self._held:  # rows are episodes, each holding its own previous outputs
+            assert isinstance(self.engine, StatefulEngine)
+            previous = self._previous
+            if previous is not None and previous.shape[0] != X.shape[0]:
+                raise SpecError(
+                    f"{self.name}: a batch of {X.shape[0]} episodes after {previous.shape[0]}; "
+                    "call reset_batch to start new episodes",
+                    source=self.rb.source,
+                )
+            Y = self.engine.evaluate_parallel(X, previous)[0]
+            before = np.full_like(Y, np.nan) if previous is None else previous
+            active = np.asarray(batch.active, dtype=bool)[:, None]
+            self._previous = np.where(active, hold_update(before, Y), before)
+        else:
+            Y = self.engine.evaluate_array(X)
         step = np.where(batch.active, np.asarray(Y[:, self._out], dtype=float), 0.0)
         self._history.update(batch, step)
         return step

@@ -16,6 +16,9 @@ rule base is rewritten with one extra input per tested ``(output, term, stage)``
 term is the identity on ``[0, 1]`` (``tri 0 1 2``: ``mu(d) = d`` exactly), the stages fill
 those inputs in order from the engine's own firing strengths, and one last evaluation gives
 the outputs (and the explanation) of the original rules. Each stage costs one firing pass.
+:func:`fuzzytune.engines.engine_for` picks it for a chained rule base (and
+:class:`~fuzzytune.engines.stateful.StatefulEngine` composes it when outputs also hold their
+value or formulas read outputs).
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from fuzzytune.engines.inputs import InputPolicies, as_array, to_matrix
 from fuzzytune.errors import EngineError
 from fuzzytune.rulebase.model import And, Expr, Is, Not, Or, RuleBase, Term, Variable
 
-__all__ = ["ChainEngine", "engine_for", "flatten"]
+__all__ = ["ChainEngine", "flatten"]
 
 #: the one term of a degree input: ``mu(d) = (d - 0) / (1 - 0) = d`` exactly on [0, 1]
 _IDENTITY = Term("degree", "tri", {"a": 0.0, "b": 1.0, "c": 2.0})
@@ -215,9 +218,3 @@ class ChainEngine:
 
             result = pd.DataFrame(result, index=index, columns=list(self.output_names))
         return (result, explanation) if explain else result
-
-
-def engine_for(rb: RuleBase, **options: Any) -> FastEngine | ChainEngine:
-    """The engine that evaluates ``rb``: :class:`ChainEngine` when some rule has a stage
-    above 0, else :class:`~fuzzytune.engines.fast.FastEngine`."""
-    return ChainEngine(rb, **options) if rb.chained else FastEngine(rb, **options)

@@ -18,26 +18,32 @@ Two things fuzzylite files say that a point-by-point engine cannot (``docs/rulef
 
 Nothing here touches the compiled kernels: the firing strengths and every output's
 defuzzification are :class:`~fuzzytune.engines.fast.FastEngine`'s own; only the order, the
-earlier outputs passed to the formulas, and the fill of empty rows are this module's.
+earlier outputs passed to the formulas, and the fill of empty rows are this module's. A
+chained rule base (rules in stages) composes: its degree inputs are filled by
+:meth:`ChainEngine.degree_inputs <fuzzytune.engines.chain.ChainEngine.degree_inputs>` (a held
+value never changes a degree: a degree is the fuzzy output's term activation, not the
+defuzzified value), then the outputs are defuzzified here from the rewritten rule base.
+
+Which engine a rule base needs is :func:`fuzzytune.engines.engine_for`'s choice.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
 
 from fuzzytune._typing import FloatArray
-from fuzzytune.engines.chain import ChainEngine, engine_for
-from fuzzytune.engines.fast import FastEngine
+from fuzzytune.engines.chain import ChainEngine
+from fuzzytune.engines.fast import Explanation, FastEngine
 from fuzzytune.engines.inputs import as_array, to_matrix
 from fuzzytune.errors import EngineError
 from fuzzytune.rulebase.mf_kinds import formula_variables
 from fuzzytune.rulebase.model import RuleBase
 
-__all__ = ["StatefulEngine", "engine_for_rulebase", "needs_state", "hold_fill"]
+__all__ = ["StatefulEngine", "needs_state", "holds", "hold_fill", "hold_update"]
 
 
 def _reads_outputs(rb: RuleBase) -> bool:
@@ -55,10 +61,15 @@ def needs_state(rb: RuleBase) -> bool:
     return any(v.hold_previous for v in rb.outputs) or _reads_outputs(rb)
 
 
-def engine_for_rulebase(rb: RuleBase, **options: Any) -> StatefulEngine | FastEngine | ChainEngine:
-    """The engine that evaluates ``rb`` with every meaning it has: :class:`StatefulEngine`
-    when :func:`needs_state`, else :func:`fuzzytune.engines.chain.engine_for`."""
-    return StatefulEngine(rb, **options) if needs_state(rb) else engine_for(rb, **options)
+def holds(rb: RuleBase) -> bool:
+    """Whether an output of ``rb`` keeps its previous value (its result depends on history)."""
+    return any(v.hold_previous for v in rb.outputs)
+
+
+def hold_update(previous: FloatArray, y: FloatArray) -> FloatArray:
+    """The next previous values of :meth:`StatefulEngine.evaluate_parallel`: ``y`` where it is
+    finite (fuzzylite keeps the last finite value), else ``previous``; both ``(n, m)``."""
+    return np.where(np.isfinite(y), y, previous)
 
 
 def hold_fill(
@@ -91,15 +102,20 @@ def hold_fill(
     return out, rest
 
 
+#: ``fill(o, value, empty) -> (value, still empty)``: how an output's empty rows are held
+_Fill = Callable[[int, FloatArray, np.ndarray], tuple[FloatArray, np.ndarray]]
+
+
 class StatefulEngine:
     """Evaluate a rule base whose outputs hold their previous value or read other outputs.
 
     Parameters
     ----------
     rb : RuleBase
-        The rule base (not chained: a chained rule base with these is refused).
+        The rule base (chained rule bases too: see the module doc).
     **options
-        Passed to :class:`~fuzzytune.engines.fast.FastEngine`.
+        Passed to :class:`~fuzzytune.engines.fast.FastEngine` (through
+        :class:`~fuzzytune.engines.chain.ChainEngine` for a chained rule base).
 
     Examples
     --------
@@ -114,34 +130,62 @@ class StatefulEngine:
     """
 
     def __init__(self, rb: RuleBase, **options: Any) -> None:
-        if rb.chained:
-            raise EngineError(
-                f"rule base {rb.name!r}: chained rules (stages) together with hold_previous "
-                "outputs or formulas reading outputs are not evaluated yet"
-            )
         self.rb = rb
-        self.engine = FastEngine(rb, **options)
+        #: the chained layer (degree inputs filled stage by stage), or None
+        self.chain: ChainEngine | None = ChainEngine(rb, **options) if rb.chained else None
+        #: the engine of the firing strengths and defuzzifications (of the rewritten rule
+        #: base when chained)
+        self.engine: FastEngine = (
+            self.chain.engine if self.chain is not None else FastEngine(rb, **options)
+        )
         self.input_names = rb.input_names
         self.output_names = rb.output_names
         self._hold = [v.hold_previous for v in rb.outputs]
+        #: whether some output keeps its previous value (results depend on the row order)
+        self.holds = any(self._hold)
         self._defaults = [v.default for v in rb.outputs]
         #: the live path's previous value of each output (nan: none yet)
         self.previous: dict[str, float] = dict.fromkeys(rb.output_names, math.nan)
+
+    @property
+    def modes(self) -> dict[str, str]:
+        """Each output's mode (:attr:`FastEngine.modes`)."""
+        return self.engine.modes
+
+    @property
+    def resolutions(self) -> dict[str, int | None]:
+        """Samples per ``sampled`` output (:attr:`FastEngine.resolutions`)."""
+        return self.engine.resolutions
+
+    @property
+    def stats(self) -> Any:
+        """The counters (:class:`~fuzzytune.engines.fast.EngineStats`) of the engine below:
+        points, clipped inputs, defaults returned (a held value is not a default)."""
+        return self.engine.stats
 
     def reset(self) -> None:
         """Forget the previous values (the live path starts afresh)."""
         self.previous = dict.fromkeys(self.output_names, math.nan)
 
-    def evaluate_rows(
-        self, x: FloatArray, previous: Mapping[str, float] | None = None
-    ) -> tuple[FloatArray, np.ndarray]:
-        """Rows in order (time steps) -> ``(Y (n, m), defaulted (n, m))``.
+    def _checked(self, x: FloatArray) -> tuple[FloatArray, dict[str, int]]:
+        """The engine's input policies (and a chained rule base's degree inputs)."""
+        if self.chain is not None:
+            full = self.chain.degree_inputs(x)  # counts the clipped inputs itself
+            return full, dict(self.chain._clipped)
+        x, clipped = self.engine._apply_policies(x)
+        counts = {name: int(c) for name, c in zip(self.input_names, clipped)}
+        stats = self.engine.stats.clipped
+        for name, c in counts.items():
+            stats[name] = stats.get(name, 0) + c
+        return x, counts
 
-        ``previous``: each output's value before the first row (default: none). ``defaulted``
-        marks the rows that took an output's declared default (no rule fired, nothing held).
-        """
+    def _evaluate(
+        self, x: FloatArray, fill: _Fill, gaps: bool = False
+    ) -> tuple[FloatArray, np.ndarray, FloatArray, FloatArray, dict[str, int]]:
+        """``(Y, defaulted, firing, checked inputs, clipped)``; ``fill`` holds empty rows;
+        ``gaps``: a held output with nothing held and no default is nan there."""
         engine = self.engine
-        x, _clipped = engine._apply_policies(x)  # the engine's NaN / range policies
+        x, clipped = self._checked(x)
         n = x.shape[0]
         firing = engine.firing(x)
         y = np.empty((n, len(self.output_names)))
@@ -154,22 +198,72 @@ class StatefulEngine:
             else:
                 value, empty = out.defuzzify(firing, x)
             if self._hold[o]:
-                start = math.nan if previous is None else float(previous.get(out.name, math.nan))
-                value, empty = hold_fill(value, empty, start)
+                value, empty = fill(o, value, empty)
             if empty.any():
                 default = self._defaults[o]
+                if default is None and gaps and self._hold[o]:
+                    default = math.nan
                 if default is None:
                     row = int(np.flatnonzero(empty)[0])
                     raise EngineError(
                         f"output {out.name!r}: no rule fired at row {row} and nothing is held "
-                        f"or declared (set outputs.{out.name}.default)"
+                        f"or declared in rule base {self.rb.name!r} "
+                        f"(set outputs.{out.name}.default)"
                     )
                 value = np.where(empty, float(default), value)
                 defaulted[:, o] = empty
-                engine.stats.defaulted[out.name] += int(empty.sum())
+                engine.stats.defaulted[out.name] = engine.stats.defaulted.get(out.name, 0) + int(
+                    empty.sum()
+                )
             y[:, o] = value
             values[out.name] = value
         engine.stats.points += n
+        return y, defaulted, firing, x, clipped
+
+    def evaluate_rows(
+        self, x: FloatArray, previous: Mapping[str, float] | None = None
+    ) -> tuple[FloatArray, np.ndarray]:
+        """Rows in order (time steps) -> ``(Y (n, m), defaulted (n, m))``.
+
+        ``previous``: each output's value before the first row (default: none). ``defaulted``
+        marks the rows that took an output's declared default (no rule fired, nothing held).
+        """
+        names = self.output_names
+
+        def fill(o: int, value: FloatArray, empty: np.ndarray) -> tuple[FloatArray, np.ndarray]:
+            start = math.nan if previous is None else float(previous.get(names[o], math.nan))
+            return hold_fill(value, empty, start)
+
+        y, defaulted, *_ = self._evaluate(x, fill)
+        return y, defaulted
+
+    def evaluate_parallel(
+        self, x: FloatArray, previous: FloatArray | None = None, *, gaps: bool = False
+    ) -> tuple[FloatArray, np.ndarray]:
+        """Rows are ``n`` independent episodes at one time step -> ``(Y, defaulted)``.
+
+        ``previous (n, m)``: each episode's previous value of each output (nan: none yet;
+        default: none for all). The caller keeps it: ``previous = hold_update(previous, Y)``
+        after each step (see :class:`fuzzytune.control.fuzzy.FuzzyController`). ``gaps``: a
+        held output with nothing held and no default is nan there (fuzzylite's value) instead
+        of an :class:`~fuzzytune.errors.EngineError` (the control surfaces' choice).
+        """
+
+        def fill(o: int, value: FloatArray, empty: np.ndarray) -> tuple[FloatArray, np.ndarray]:
+            if previous is None:
+                return value, empty
+            before = previous[:, o]
+            held = empty & np.isfinite(before)
+            return np.where(held, before, value), empty & ~held
+
+        k = len(self.input_names)
+        arr = as_array(x, self.input_names, f"evaluate_parallel needs an array of shape (n, {k})")
+        if previous is not None and previous.shape != (arr.shape[0], len(self.output_names)):
+            raise EngineError(
+                f"evaluate_parallel: previous has shape {previous.shape}, expected "
+                f"({arr.shape[0]}, {len(self.output_names)}) (rows x outputs)"
+            )
+        y, defaulted, *_ = self._evaluate(arr, fill, gaps)
         return y, defaulted
 
     def evaluate_array(self, x: FloatArray) -> FloatArray:
@@ -181,18 +275,49 @@ class StatefulEngine:
         )
         return self.evaluate_rows(arr)[0]
 
-    def evaluate(self, inputs: object) -> Any:
-        """As :meth:`FastEngine.evaluate` (a mapping, an array or a DataFrame), rows in
-        order as time steps from no previous value."""
+    def firing(self, x: FloatArray) -> FloatArray:
+        """Firing strengths ``(n, n_rules)`` at checked points (chained: stage by stage)."""
+        return self.engine.firing(self._checked(as_array(x, self.input_names, "firing"))[0])
+
+    def evaluate(self, inputs: object, *, explain: bool = False) -> Any:
+        """As :meth:`FastEngine.evaluate` (a mapping, an array or a DataFrame; the same
+        forms out; ``explain``: also an :class:`~fuzzytune.engines.fast.Explanation`), rows
+        in order as time steps from no previous value."""
         x, form, index = to_matrix(inputs, self.input_names, f"rule base {self.rb.name!r}")
-        y = self.evaluate_rows(x)[0]
+        names = self.output_names
+
+        def fill(o: int, value: FloatArray, empty: np.ndarray) -> tuple[FloatArray, np.ndarray]:
+            return hold_fill(value, empty)
+
+        y, defaulted, firing, full, clipped = self._evaluate(x, fill)
+        result: Any
         if form == "scalar":
-            return {name: float(y[0, o]) for o, name in enumerate(self.output_names)}
-        if form == "frame":
+            result = {name: float(y[0, o]) for o, name in enumerate(names)}
+        elif form == "frame":
             import pandas as pd
 
-            return pd.DataFrame(y, index=index, columns=list(self.output_names))
-        return {name: y[:, o] for o, name in enumerate(self.output_names)}
+            result = pd.DataFrame(y, index=index, columns=list(names))
+        else:
+            result = {name: y[:, o] for o, name in enumerate(names)}
+        if not explain:
+            return result
+        universe, aggregate = {}, {}
+        for out in self.engine._outputs:
+            universe[out.name] = out.universe
+            if out.n_pairs:
+                aggregate[out.name] = out.aggregate_on_universe(firing)
+            else:
+                aggregate[out.name] = np.zeros((full.shape[0], out.resolution))
+        explanation = Explanation(
+            rule_labels=self.engine.rule_labels,
+            firing=firing,
+            universe=universe,
+            aggregate=aggregate,
+            no_rule_fired=np.asarray(~(firing > 0).any(axis=1)),
+            defaulted={name: defaulted[:, o] for o, name in enumerate(names)},
+            clipped=dict(clipped),
+        )
+        return result, explanation
 
     def step_all(self, **inputs: float) -> dict[str, float]:
         """One live point -> every output; the previous values are the engine's state."""

@@ -149,7 +149,7 @@ class WeightedOutput:
                 raise EngineError(
                     f"output {self.name!r}: a formula term reads output(s) "
                     f"{', '.join(missing)}, whose values this engine does not pass; evaluate "
-                    "it with fuzzytune.engines.stateful.StatefulEngine (engine_for_rulebase)"
+                    "it with fuzzytune.engines.engine_for (StatefulEngine)"
                 )
             values: dict[str, FloatArray] = {nm: x[:, i] for i, nm in enumerate(self._input_names)}
             values.update(outputs or {})

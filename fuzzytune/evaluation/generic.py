@@ -41,7 +41,9 @@ from typing import Any
 import numpy as np
 
 from fuzzytune._typing import FloatArray
+from fuzzytune.engines import engine_for
 from fuzzytune.engines.fast import FastEngine, folded_default_warnings
+from fuzzytune.engines.stateful import StatefulEngine
 from fuzzytune.errors import EngineError, TuneError
 from fuzzytune.evaluation import replay_plant as _replay_plant  # noqa: F401 (registers replay:)
 from fuzzytune.plants.base import METRICS, check_names, run_episode
@@ -81,17 +83,30 @@ def _combos(rb: RuleBase) -> list[tuple[str, str]]:
 
 
 class FuzzyPolicy:
-    """``policy(observations) -> actions``: a rule base reading observations by input name."""
+    """``policy(observations) -> actions``: a rule base reading observations by input name.
+
+    The engine is :func:`fuzzytune.engines.engine_for`'s; an output with ``hold_previous``
+    holds between steps (the engine's live state), and :meth:`reset` (called by
+    :func:`fuzzytune.plants.base.run_episode` at each episode's start) clears it.
+    """
 
     def __init__(
         self, rb: RuleBase, *, aggregation: str | None = None, defuzzification: str | None = None
     ) -> None:
-        self.engine = FastEngine(rb, aggregation=aggregation, defuzzification=defuzzification)
+        self.engine = engine_for(rb, aggregation=aggregation, defuzzification=defuzzification)
         self.inputs = rb.input_names
         self.outputs = rb.output_names
-        self._one = len(self.outputs) == 1
+        self._live = isinstance(self.engine, StatefulEngine)
+        self._one = len(self.outputs) == 1 and isinstance(self.engine, FastEngine)
+
+    def reset(self) -> None:
+        """A new episode: held outputs start with no previous value."""
+        if isinstance(self.engine, StatefulEngine):
+            self.engine.reset()
 
     def __call__(self, obs: Mapping[str, float]) -> dict[str, float]:
+        if isinstance(self.engine, StatefulEngine):  # live: held outputs keep their value
+            return self.engine.step_all(**{n: obs[n] for n in self.inputs})
         if self._one:  # the engine's live path (one output)
             return {self.outputs[0]: self.engine.step(**{n: obs[n] for n in self.inputs})}
         x = np.array([[obs[n] for n in self.inputs]], dtype=float)
@@ -132,13 +147,19 @@ class DataObjective:
         if not data.targets:
             raise TuneError(f"{data.source}: [targets] names no output to imitate")
         self.X, self.Y = data.X, data.Y
+        #: first row of each episode (held outputs restart there; rows are time steps)
+        starts = np.flatnonzero(data.episode[1:] != data.episode[:-1]) + 1
+        self.starts = np.concatenate([[0], starts, [len(data.episode)]]).astype(int)
         self.targets = data.targets
         self.metric = metric
         self.aggregation, self.defuzzification = aggregation, defuzzification
 
     def predict(self, rb: RuleBase) -> FloatArray:
-        eng = FastEngine(rb, aggregation=self.aggregation, defuzzification=self.defuzzification)
+        eng = engine_for(rb, aggregation=self.aggregation, defuzzification=self.defuzzification)
         cols = [rb.output_names.index(t) for t in self.targets]
+        if isinstance(eng, StatefulEngine) and eng.holds:  # each episode's rows in order
+            parts = [self.X[a:b] for a, b in zip(self.starts[:-1], self.starts[1:])]
+            return np.concatenate([eng.evaluate_array(p) for p in parts])[:, cols]
         return eng.evaluate_array(self.X)[:, cols]
 
     def __call__(self, rb: RuleBase) -> float:

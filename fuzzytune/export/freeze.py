@@ -1530,9 +1530,11 @@ def _refuse_stateful(rb: RuleBase) -> None:
 
 
 def _engine(rb: RuleBase) -> Any:
-    from fuzzytune.engines.chain import engine_for
+    from fuzzytune.engines import engine_for
 
-    return engine_for(rb)  # ChainEngine for a chained rule base (stages), else FastEngine
+    # the one engine choice: ChainEngine (stages), StatefulEngine (hold_previous, formulas
+    # reading outputs: evaluate_array's rows are time steps), else FastEngine
+    return engine_for(rb)
 
 
 class _Quiet(logging.Filter):

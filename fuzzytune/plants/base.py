@@ -128,7 +128,8 @@ def run_episode(
     ----------
     plant : Plant
     controller : callable
-        ``controller(observations) -> actions`` (mappings by name).
+        ``controller(observations) -> actions`` (mappings by name); its ``reset()``, if it
+        has one, is called first (a new episode: e.g. held outputs forget their value).
     seed : int
         Passed to ``plant.reset``.
     max_steps : int, optional
@@ -144,6 +145,9 @@ def run_episode(
         An observation that is not a finite number, or an action the plant does not take.
     """
     n_max = int(plant.max_steps if max_steps is None else max_steps)
+    start = getattr(controller, "reset", None)
+    if callable(start):  # a controller with a state (held outputs) starts each episode afresh
+        start()
     obs = {k: _finite(where, k, v) for k, v in plant.reset(int(seed)).items()}
     dt = float(plant.dt_s)
     errors = [obs.get("error", math.nan)]

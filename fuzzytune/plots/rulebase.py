@@ -8,6 +8,14 @@ Every term kind is drawn as what it is (:func:`draw_term`): membership functions
 a pwl term as its polyline through its points (vertical steps included), singletons as stems
 of height 1, Takagi-Sugeno constants as dashed stems at their value and linear terms as the
 bar of the values ``z`` they take over the input box, with their formula in the legend.
+A ``formula`` term (a Takagi-Sugeno value that is a formula of the inputs and of earlier
+outputs) is no membership function either: it is drawn like a linear term, as the bar of the
+finite values ``z`` it takes on a grid over the ranges of the variables it reads
+(:func:`formula_z_range`), with its formula in the legend.
+
+Control surfaces are batches of independent points: an output with ``hold_previous`` is drawn
+point by point from no previous value (where no rule fires: its default; the figure says so),
+as ``fuzzytune.engines.engine_for(rb)`` evaluates any rule base.
 """
 
 from __future__ import annotations
@@ -24,7 +32,12 @@ import numpy as np
 from fuzzytune.errors import SpecError
 from fuzzytune.plots._save import save_figure_file
 from fuzzytune.rulebase.grammar import format_rule
-from fuzzytune.rulebase.mf_kinds import evaluate_term, term_peak
+from fuzzytune.rulebase.mf_kinds import (
+    evaluate_term,
+    formula_variables,
+    sugeno_formula_value,
+    term_peak,
+)
 from fuzzytune.rulebase.model import And, Is, RuleBase, Term, Variable
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -32,6 +45,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "draw_term",
+    "formula_z_range",
     "linear_formula",
     "linear_z_range",
     "plot_variables",
@@ -91,6 +105,36 @@ def linear_formula(term: Term, inputs: tuple[Variable, ...]) -> str:
     return "z = " + " ".join(parts)
 
 
+#: grid points a formula term is sampled at (over the variables it reads)
+_FORMULA_SAMPLES = 4096
+
+
+def formula_z_range(term: Term, variables: tuple[Variable, ...]) -> tuple[float, float]:
+    """Smallest and largest finite z of a ``formula`` term on a grid over the ranges of the
+    variables it reads (``variables``: the rule base's inputs and outputs; ``nan, nan`` when
+    no grid point gives a finite value).
+
+    Examples
+    --------
+    >>> a = Variable("a", (0.0, 2.0))
+    >>> formula_z_range(Term("f", "formula", {}, formula="3 - a*a"), (a,))
+    (-1.0, 3.0)
+    """
+    ranges = {v.name: v.range for v in variables}
+    read = sorted(formula_variables(term.formula) & set(ranges))
+    per_axis = max(2, int(_FORMULA_SAMPLES ** (1.0 / max(1, len(read)))))
+    axes = [np.linspace(float(ranges[n][0]), float(ranges[n][1]), per_axis) for n in read]
+    mesh = np.meshgrid(*axes, indexing="ij") if axes else []
+    count = int(mesh[0].size) if axes else 1
+    values = {n: m.ravel() for n, m in zip(read, mesh)}
+    with np.errstate(all="ignore"):
+        z = sugeno_formula_value(term, values, count)
+    z = z[np.isfinite(z)]
+    if not z.size:
+        return math.nan, math.nan
+    return float(z.min()), float(z.max())
+
+
 def _pwl_polyline(term: Term, lo: float, hi: float) -> tuple[list[float], list[float]]:
     """The polyline of a pwl term over [lo, hi]: its points inside, and its ends."""
     xs = [lo] + [float(x) for x, _ in term.points if lo < x < hi] + [hi]
@@ -115,6 +159,7 @@ def draw_term(
     *,
     inputs: tuple[Variable, ...] = (),
     slot: int = 0,
+    readable: tuple[Variable, ...] = (),
     **style: Any,
 ) -> tuple[str, float, float]:
     """Draw one term on a membership axis; return ``(colour, x, y)`` of a label spot.
@@ -130,6 +175,8 @@ def draw_term(
         The rule base's inputs (linear terms: their z range and formula).
     slot : int
         Index of the term among its variable's (linear terms: the bar's height).
+    readable : tuple of Variable
+        The outputs a ``formula`` term may read (their ranges bound its sampled z range).
     **style
         Passed to the line (``ls``, ``lw``, ``color``, ``alpha``, ``label``).
     """
@@ -142,12 +189,20 @@ def draw_term(
         color = lines[0].get_color()
         ax.plot([v], [1.0], "o", color=color, ms=4, alpha=style.get("alpha", 1.0))
         return color, v, 1.0
-    if term.kind == "linear":
-        zlo, zhi = linear_z_range(term, inputs)
+    if term.kind in ("linear", "formula"):
+        if term.kind == "linear":
+            zlo, zhi = linear_z_range(term, inputs)
+            text = linear_formula(term, inputs)
+        else:
+            zlo, zhi = formula_z_range(term, inputs + readable)
+            text = f"z = {term.formula}"
+            if not math.isfinite(zlo):  # no finite value on the grid: the legend only
+                zlo = zhi = 0.5 * (lo + hi)
+                text += " (no finite value on the ranges)"
         height = 0.2 + 0.15 * (slot % 6)
         style.setdefault("lw", 4.0)
         if style.get("label") is not None:
-            style["label"] = f"{style['label']}: {linear_formula(term, inputs)}"
+            style["label"] = f"{style['label']}: {text}"
         lines = ax.plot([zlo, zhi], [height, height], solid_capstyle="butt", **style)
         color = lines[0].get_color()
         ax.plot([zlo, zhi], [height, height], "|", color=color, ms=8)
@@ -188,7 +243,7 @@ def plot_variables(rb: RuleBase, *, samples: int = 501) -> Figure:
         lo, hi = var.range
         x = np.linspace(lo, hi, samples)
         sugeno = role == "output" and var.output_type == "sugeno"
-        has_linear = any(t.kind == "linear" for t in var.terms)
+        has_linear = any(t.kind in ("linear", "formula") for t in var.terms)
         for slot, term in enumerate(var.terms):
             color, tx, ty = draw_term(
                 ax,
@@ -197,7 +252,8 @@ def plot_variables(rb: RuleBase, *, samples: int = 501) -> Figure:
                 x,
                 inputs=rb.inputs,
                 slot=slot,
-                label=term.name if term.kind == "linear" else None,
+                readable=rb.outputs,
+                label=term.name if term.kind in ("linear", "formula") else None,
             )
             ax.annotate(
                 term.name,
@@ -267,9 +323,9 @@ def _grid_inputs(
 def _engine_for(rb: RuleBase, engine: Any) -> Any:
     if engine is not None:
         return engine
-    from fuzzytune.engines.chain import engine_for
+    from fuzzytune.engines import engine_for
 
-    return engine_for(rb)  # ChainEngine for a chained rule base, else FastEngine
+    return engine_for(rb)
 
 
 def plot_surface(
@@ -298,7 +354,7 @@ def plot_surface(
         Output plotted; default the first.
     engine : object, optional
         Anything with ``evaluate_array(X (m, k)) -> Y (m, n_outputs)`` in ``rb``'s input and
-        output order; default ``fuzzytune.engines.chain.engine_for(rb)``.
+        output order; default ``fuzzytune.engines.engine_for(rb)``.
     fixed : mapping, optional
         Values of the other inputs; default the middle of their ranges.
     n : int
@@ -324,7 +380,12 @@ def plot_surface(
         )
     out_var = rb.variable(output)
     X, gx, gy = _grid_inputs(rb, x, y, fixed, n)
-    Y = np.asarray(_engine_for(rb, engine).evaluate_array(X))
+    eng = _engine_for(rb, engine)
+    held = bool(getattr(eng, "holds", False)) and hasattr(eng, "evaluate_parallel")
+    if held:  # a surface is a batch of independent points: each from no previous value
+        Y = np.asarray(eng.evaluate_parallel(X, gaps=True)[0])
+    else:
+        Y = np.asarray(eng.evaluate_array(X))
     z = Y[:, rb.output_names.index(output)]
     others = [v for v in rb.inputs if v.name not in (x, y)]
     note = ", ".join(
@@ -339,6 +400,8 @@ def plot_surface(
         title = f"{head}: {output} ({m.aggregation}, {m.defuzzification})"
     if note:
         title += f"\n{note}"
+    if held and out_var.hold_previous:
+        title += "\nhold_previous: each point on its own (no previous value; gaps: no rule fires)"
     if gy is None:
         ax = fig.add_subplot(1, 1, 1)
         ax.plot(gx, z, lw=1.8)
@@ -364,14 +427,20 @@ def plot_surface(
     return fig
 
 
-def _term_centre(var: Variable, name: str, inputs: tuple[Variable, ...] = ()) -> float:
+def _term_centre(
+    var: Variable, name: str, inputs: tuple[Variable, ...] = (), readable: tuple[Variable, ...] = ()
+) -> float:
     """A term's representative output value (for colours): centroid of a membership function,
-    a singleton's or constant's value, a linear term's z at the centre of the input box."""
+    a singleton's or constant's value, a linear term's z at the centre of the input box, a
+    formula term's at the centre of its sampled z range (the range's centre if none)."""
     term = var.term(name)
     if term.kind in ("singleton", "constant"):
         return float(term.params["value"])
     if term.kind == "linear":
         return 0.5 * sum(linear_z_range(term, inputs))
+    if term.kind == "formula":
+        zlo, zhi = formula_z_range(term, inputs + readable)
+        return 0.5 * (zlo + zhi) if math.isfinite(zlo) else 0.5 * (var.range[0] + var.range[1])
     x = np.linspace(var.range[0], var.range[1], 1001)
     mu = evaluate_term(term, x)
     total = float(mu.sum())
@@ -465,7 +534,7 @@ def plot_rule_table(
     if shown < skipped or not cells:
         # mostly sentences (or/not/three inputs): a grid would show a minority; list them all
         return _plot_rule_list(rb, output)
-    centres = {t: _term_centre(out_var, t, rb.inputs) for t in out_var.term_names}
+    centres = {t: _term_centre(out_var, t, rb.inputs, rb.outputs) for t in out_var.term_names}
     lo, hi = out_var.range
     grid = np.full((len(row_names), len(col_names)), np.nan)
     for (r, c), labels in cells.items():
@@ -545,7 +614,7 @@ def _plot_rule_list(rb: RuleBase, output: str) -> Figure:
 
     out_var = rb.variable(output)
     lo, hi = out_var.range
-    centres = {t: _term_centre(out_var, t, rb.inputs) for t in out_var.term_names}
+    centres = {t: _term_centre(out_var, t, rb.inputs, rb.outputs) for t in out_var.term_names}
     listed = [
         (format_rule(rule), next(t for v, t in rule.consequents if v == output))
         for rule in rb.rules

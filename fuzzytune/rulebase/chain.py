@@ -104,7 +104,7 @@ def refuse_chained(rb: RuleBase, command: str) -> None:
     raise SpecError(
         f"fuzzytune {command} does not run chained rule bases yet (rules of stage 1 or later "
         f"test outputs; this one is of stage {rb.rules[first].stage}); fuzzytune eval, plot "
-        "and export do, and so does fuzzytune.engines.chain.engine_for",
+        "and export do, and so does fuzzytune.engines.engine_for",
         path=f"rules.list[{first}]",
         source=rb.source or rb.name,
     )
