@@ -187,17 +187,11 @@ def test_cli_plot_of_a_chained_file(dimmers, tmp_path, capsys):
 
 
 def test_sweep_and_tune_refuse_a_chained_file_in_one_line(dimmers, tmp_path, capsys):
+    """The head's sweep (recordings) refuses a chained file; ``--data``/``--plant`` run it
+    (tests/test_engine_choice.py)."""
     rb, toml, *_ = dimmers["chained"]
-    data = tmp_path / "d.data.toml"
-    (tmp_path / "d.csv").write_text("Ambient,InversePower\n0.2,0.3\n0.4,0.5\n")
-    data.write_text(
-        '[data]\nfiles = ["d.csv"]\n[inputs]\nAmbient = "Ambient"\n'
-        '[targets]\nInversePower = "InversePower"\n'
-    )
     runs = [
-        (["sweep", str(toml), "--data", str(data), "--out", str(tmp_path / "s")], "sweep"),
         (["sweep", str(toml), "--out", str(tmp_path / "h")], "sweep"),
-        (["tune", str(toml), "--data", str(data), "--out", str(tmp_path / "t.toml")], "tune"),
     ]
     for args, command in runs:
         assert main(args) == 2

@@ -270,3 +270,41 @@ def test_plot_formula_terms_and_held_surfaces():
     x, z = ax.lines[0].get_data()
     want = [np.nan, 0.84, 0.45, 0.04, -0.18, -0.19, -0.04, 0.09, 0.12, 0.04, np.nan]
     np.testing.assert_allclose(z, want, rtol=0, atol=1e-12)
+
+
+def test_sweep_and_tune_on_a_log_run_a_chained_file(tmp_path, capsys):
+    """``--data`` runs a chained file through the one engine choice (it used to be refused):
+    the swept methods a tested output cannot take (aggregation sum/min) are their rows' error."""
+    import json
+
+    from fuzzytune.formats.toml import dumps_rulebase, load_rulebase
+
+    src = CORPUS.parent / "mamdani" / "SimpleDimmerChained.fll"
+    rb = load_fll(src)
+    rb = rb.replace(outputs=tuple(dataclasses.replace(v, default=v.range[0]) for v in rb.outputs))
+    toml = tmp_path / "chained.toml"
+    toml.write_text(dumps_rulebase(rb), encoding="utf-8")
+    rb = load_rulebase(toml)
+    x = np.linspace(0.05, 0.95, 24)
+    y = engine_for(rb).evaluate_array(x[:, None])
+    rows = ["episode,Ambient,Power,InversePower"]
+    rows += [f"e{k // 6},{a:.17g},{p:.17g},{q:.17g}" for k, (a, (p, q)) in enumerate(zip(x, y))]
+    (tmp_path / "d.csv").write_text("\n".join(rows) + "\n", encoding="utf-8")
+    data = tmp_path / "d.data.toml"
+    data.write_text(
+        '[data]\nfiles = ["d.csv"]\nepisode = "episode"\n[inputs]\nAmbient = "Ambient"\n'
+        '[targets]\nPower = "Power"\nInversePower = "InversePower"\n'
+        '[split]\nmethod = "fraction"\nfraction = 0.5\nseed = 1\n',
+        encoding="utf-8",
+    )
+    sweep = ["sweep", str(toml), "--data", str(data), "--out", str(tmp_path / "s")]
+    assert main([*sweep, "--json", "--quiet", "--scheduler", "serial"]) == 0
+    table = {r["controller"]: r for r in json.loads(capsys.readouterr().out)["table"]}
+    own = table[f"{rb.name} {rb.methods.aggregation}/{rb.methods.defuzzification}"]
+    assert own["rmse"] == pytest.approx(0.0, abs=1e-12)  # the file's own methods: its data
+    summed = table[f"{rb.name} sum/centroid"]  # a tested output takes no sum: that row's error
+    assert summed["rmse"] is None and "needs max or probor" in summed["error"], summed
+    out = tmp_path / "tuned.toml"
+    tune = ["tune", str(toml), "--data", str(data), "--out", str(out)]
+    assert main([*tune, "--maxiter", "1", "--popsize", "1", "--polish", "none", "--quiet"]) == 0
+    assert load_rulebase(out).chained

@@ -174,9 +174,12 @@ def test_explanation_shapes_and_meaning():
 
 
 def test_convenience_and_package_export():
-    """fuzzytune.evaluate is the one-shot engine, with method overrides."""
+    """fuzzytune.evaluate is the one-shot engine (the one engine choice), with overrides."""
+    from fuzzytune.engines import choice
+
     rb = tri_system()
-    assert fuzzytune.evaluate is evaluate
+    assert fuzzytune.evaluate is choice.evaluate
+    assert choice.evaluate(rb, {"x": 4.0, "y": 0.3}) == evaluate(rb, {"x": 4.0, "y": 0.3})
     a = evaluate(rb, {"x": 4.0, "y": 0.3}, aggregation="sum", defuzzification="bisector")
     b = FastEngine(rb, aggregation="sum", defuzzification="bisector").evaluate({"x": 4.0, "y": 0.3})
     assert a == b

@@ -158,7 +158,7 @@ def test_formula_terms_by_hand_and_their_validation():
     from fuzzytune.rulebase.validate import check
 
     said = [i.message for i in check(_rb(), coverage=False) if i.path == "outputs.a.hold_previous"]
-    assert said and "FastEngine, eval, plots, sweeps and the tuner evaluate points" in said[0]
+    assert said and "rows in order are time steps (eval --csv" in said[0]
     with pytest.raises(SpecError, match="outputs.a.hold_previous: expected true or false"):
         _rb(RULES.replace("hold_previous = true", 'hold_previous = "yes"'))
     with pytest.raises(SpecError, match="'hold_previous' is for outputs only"):

@@ -88,18 +88,25 @@ def _metric_ok(args: argparse.Namespace) -> str | None:
     return str(m)
 
 
-def _load(rulefile: str, command: str) -> Any:
+def _load(rulefile: str, command: str, *, chained: bool = True) -> Any:
+    """The rule file; ``chained=False`` refuses a chained one in one line, before any work.
+
+    ``--data``/``--plant`` run chained rule files (and held outputs) through the one engine
+    choice, :func:`fuzzytune.engines.engine_for`; a swept method a chained file cannot take
+    (an aggregation other than max/probor of a tested output) is that row's error."""
     from fuzzytune.formats.toml import load_rulebase
     from fuzzytune.rulebase.chain import refuse_chained
 
     rb = load_rulebase(rulefile)
-    refuse_chained(rb, command)  # one line, before any work
+    if not chained:
+        refuse_chained(rb, command)
     return rb
 
 
 def _refuse_chained(rulefile: str, command: str) -> None:
-    """The head's ``sweep``/``tune``: a chained rule file is refused in one line up front."""
-    _load(rulefile, command)
+    """The head's ``sweep``/``tune`` (recordings): a chained rule file is refused in one line
+    up front (the vergence objectives and the head's tuning spec are not checked for one)."""
+    _load(rulefile, command, chained=False)
 
 
 def _print_table(df: Any, as_json: bool, extra: dict[str, object]) -> None:

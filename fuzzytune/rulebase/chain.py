@@ -103,8 +103,9 @@ def refuse_chained(rb: RuleBase, command: str) -> None:
         return
     raise SpecError(
         f"fuzzytune {command} does not run chained rule bases yet (rules of stage 1 or later "
-        f"test outputs; this one is of stage {rb.rules[first].stage}); fuzzytune eval, plot "
-        "and export do, and so does fuzzytune.engines.engine_for",
+        f"test outputs; this one is of stage {rb.rules[first].stage}); fuzzytune eval, plot, "
+        "export and sweep/tune with --data or --plant do, and so does "
+        "fuzzytune.engines.engine_for",
         path=f"rules.list[{first}]",
         source=rb.source or rb.name,
     )

@@ -307,12 +307,12 @@ class _Checker:
         self.duplicate_terms(valid, path)
         if not is_output and var.hold_previous:
             self.add(f"{path}.hold_previous", "hold_previous is for outputs only")
-        if is_output and var.hold_previous:  # so that the engines that do not hold say so
+        if is_output and var.hold_previous:  # results depend on the order of the points
             self.warn(
                 f"{path}.hold_previous",
-                "the previous value is kept where no rule fires by fuzzytune.engines.stateful "
-                "(rows are time steps); FastEngine, eval, plots, sweeps and the tuner "
-                "evaluate points independently, and artifacts refuse it",
+                "the previous value is kept where no rule fires (fuzzytune.engines.engine_for, "
+                "everywhere): rows in order are time steps (eval --csv, a log's episodes), "
+                "controllers hold it between steps, control surfaces draw each point on its own",
             )
         if is_output and var.default is not None:
             d = var.default
