@@ -308,3 +308,18 @@ def test_sweep_and_tune_on_a_log_run_a_chained_file(tmp_path, capsys):
     tune = ["tune", str(toml), "--data", str(data), "--out", str(out)]
     assert main([*tune, "--maxiter", "1", "--popsize", "1", "--polish", "none", "--quiet"]) == 0
     assert load_rulebase(out).chained
+
+
+def test_every_engine_gives_the_firing_strengths():
+    """The tuner's coverage check and the least-squares start read ``engine_for(rb).firing``:
+    a chained rule base's strengths, stage by stage, are ChainEngine's explanation's."""
+    rb = _chained()
+    x = np.array([[0.9], [0.2], [0.7]])
+    got = engine_for(rb).firing(x)
+    _, ex = engine_for(rb).evaluate({"x": x[:, 0]}, explain=True)
+    np.testing.assert_array_equal(got, ex.firing)
+    assert got[:, 1].tolist() == got[:, 0].tolist()  # y's degree is the first rule's strength
+    held = loads_rulebase(HELD)
+    np.testing.assert_array_equal(
+        engine_for(held).firing(x), FastEngine(held).firing(x)
+    )  # holding changes no strength

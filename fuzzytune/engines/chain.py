@@ -196,6 +196,13 @@ class ChainEngine:
                     acc[(out, term)] = np.maximum(old, f)
         return full
 
+    def firing(self, x: FloatArray) -> FloatArray:
+        """Firing strengths ``(n, n_rules)`` of the original rules (in their order) at ``X (n,
+        k)``, the degrees filled stage by stage (as :meth:`FastEngine.firing`)."""
+        k = len(self.input_names)
+        x = as_array(x, self.input_names, f"firing needs a numeric array of shape (n, {k})")
+        return self.engine.firing(self.degree_inputs(x))
+
     def evaluate_array(self, x: FloatArray) -> FloatArray:
         """``X (n, k)`` in ``rb.input_names`` order -> ``Y (n, m)`` (as FastEngine's)."""
         k = len(self.input_names)

@@ -434,7 +434,7 @@ def least_squares_consequents(rb: RuleBase, data: LogData) -> RuleBase:
     m = rb.methods
     if (m.aggregation, m.implication, m.defuzzification) != ("sum", "prod", "centroid"):
         return rb
-    eng = FastEngine(rb)
+    eng = engine_for(rb)  # firing strengths of every rule (a chained one's stage by stage)
     F = eng.firing(data.X)
     outputs = list(rb.outputs)
     for j, out in enumerate(rb.outputs):

@@ -341,9 +341,9 @@ class CoverageCheck:
 
     def coverage(self, rb: RuleBase) -> float:
         """Lowest strongest-rule firing strength over :meth:`grid`, in [0, 1]."""
-        from fuzzytune.engines.fast import FastEngine
+        from fuzzytune.engines import engine_for
 
-        firing = FastEngine(rb).firing(self.grid(rb))
+        firing = engine_for(rb).firing(self.grid(rb))
         return float(firing.max(axis=1).min()) if firing.size else 0.0
 
     def penalty(self, rb: RuleBase) -> float | None:
