@@ -487,6 +487,13 @@ class FrozenController:
         for i in range(len(self._counts)):
             self._counts[i] = 0
 
+    #: whether the live path keeps a state (a rule-base artifact with ``hold_previous``
+    #: outputs); a table never does
+    stateful = False
+
+    def reset(self) -> None:
+        """Forget the live path's state (previous values); a table has none: nothing to do."""
+
     @property
     def step(self) -> Callable[..., float]:
         """Evaluate one point given by input name; return the single output.
@@ -1019,10 +1026,12 @@ class FrozenController:
         golden outputs and they are within ``max_error`` of the live ``engine``'s (the
         artifact's counters are left as they were)."""
         saved = list(self._counts)
-        try:
+        try:  # a stateful artifact: each path a sequence of time steps from no previous value
             batch = self.evaluate(X)
+            self.reset()
             scalar = np.array([self.evaluate_point(row) for row in X.tolist()])
             if self.n_outputs == 1:
+                self.reset()
                 single = np.array(
                     [[self.step(**dict(zip(self.input_names, row)))] for row in X.tolist()]
                 )
@@ -1034,6 +1043,7 @@ class FrozenController:
             ) from None
         finally:
             self._counts[:] = saved
+            self.reset()
         tol = GOLDEN_RTOL * np.maximum(spans, 1.0)
         for label, got in (("vectorized", batch), ("scalar", scalar), ("step", single)):
             diff = np.abs(got - stated)
@@ -1389,9 +1399,12 @@ FORMULA_UNARY: dict[str, Callable[[Any], Any]] = {
 }
 
 
-def _formula_tree(node: Any, where: str) -> list[Any]:
+def _formula_tree(node: Any, where: str, readable: Sequence[str] | None = None) -> list[Any]:
     """A validated formula tree (JSON lists): ``["num", v]``, ``["var", "x"]``, ``["un", op,
-    a]``, ``["bin", op, a, b]``, ``["seq", [ops], [items]]``, ``["call", name, [args]]``."""
+    a]``, ``["bin", op, a, b]``, ``["seq", [ops], [items]]``, ``["call", name, [args]]``.
+
+    ``readable``: the names a Takagi-Sugeno formula term may read (the inputs and the outputs
+    declared before its own); None: a membership formula, which reads only ``x``."""
     count = 0
 
     def walk(n: Any, w: str) -> list[Any]:
@@ -1408,7 +1421,16 @@ def _formula_tree(node: Any, where: str) -> list[Any]:
             _require(len(n) == 2, f'{w}: expected ["num", value]')
             return ["num", _number(n[1], f"{w}[1]")]
         if tag == "var":
-            _require(n == ["var", "x"], f"{w}: a membership formula reads only x, got {n!r:.40}")
+            if readable is None:
+                _require(
+                    n == ["var", "x"], f"{w}: a membership formula reads only x, got {n!r:.40}"
+                )
+                return n
+            _require(
+                len(n) == 2 and isinstance(n[1], str) and n[1] in readable,
+                f"{w}: a formula term reads the inputs and the outputs declared before its own "
+                f"({', '.join(readable)}), got {n!r:.40}",
+            )
             return n
         if tag == "un":
             _require(len(n) == 3, f'{w}: expected ["un", op, operand]')
@@ -1434,12 +1456,14 @@ def _formula_tree(node: Any, where: str) -> list[Any]:
     return walk(node, where)
 
 
-def _formula_eval(node: list[Any], x: np.ndarray) -> Any:
+def _formula_eval(node: list[Any], x: np.ndarray | Mapping[str, np.ndarray]) -> Any:
+    """A validated tree at ``x``: an array (a membership formula's ``x``) or, for a formula
+    term, a mapping of each name it reads to its values."""
     tag = node[0]
     if tag == "num":
         return np.float64(node[1])
     if tag == "var":
-        return x
+        return x[node[1]] if isinstance(x, Mapping) else x
     if tag == "un":
         return FORMULA_UNARY[node[1]](_formula_eval(node[2], x))
     if tag == "bin":
@@ -1909,7 +1933,14 @@ class _RuleOutput:
     """One validated output of a rule-base artifact."""
 
     def __init__(
-        self, spec: Any, n_rules: int, n_inputs: int, where: str, *, version: int = 3
+        self,
+        spec: Any,
+        n_rules: int,
+        n_inputs: int,
+        where: str,
+        *,
+        version: int = 3,
+        readable: Sequence[str] = (),
     ) -> None:
         _require(isinstance(spec, dict), f"{where}: expected an object")
         self.mode = _choice(spec.get("mode"), OUTPUT_MODES, f"{where}.mode")
@@ -1932,8 +1963,20 @@ class _RuleOutput:
             "tsukamoto": ("defuzzification", "terms"),
             "none": (),
         }[self.mode]
-        _keys(spec, common + per_mode, ("hedges",) if self.mode != "none" else (), where)
+        optional = ("hedges", "hold_previous") if self.mode != "none" else ("hold_previous",)
+        _keys(spec, common + per_mode, optional, where)
         self.name = _name(spec["name"], f"{where}.name")
+        #: fuzzylite's lock-previous (version 3): where no rule fires, the previous value
+        self.hold = False
+        if "hold_previous" in spec:
+            _needs_v3(version, "hold_previous", f"{where}.hold_previous")
+            _require(
+                spec["hold_previous"] is True or spec["hold_previous"] is False,
+                f"{where}.hold_previous: expected true or false, got {spec['hold_previous']!r:.40}",
+            )
+            self.hold = bool(spec["hold_previous"])
+        #: per term index: the parsed tree of a Takagi-Sugeno formula term (version 3)
+        self.formulas: dict[int, list[Any]] = {}
         self.unit = spec["unit"]
         _require(isinstance(self.unit, str), f"{where}.unit: expected a string")
         self.lo, self.hi = _pair(spec["range"], f"{where}.range")
@@ -1983,7 +2026,12 @@ class _RuleOutput:
             coefficients = []
             for t, term in enumerate(terms):
                 w = f"{where}.terms[{t}]"
-                if self.mode == "sugeno":
+                if self.mode == "sugeno" and isinstance(term, dict) and "formula" in term:
+                    _needs_v3(version, "a formula term", f"{w}.formula")
+                    _keys(term, ("formula", "rules"), (), w)
+                    self.formulas[t] = _formula_tree(term["formula"], f"{w}.formula", readable)
+                    coefficients.append([0.0] * (n_inputs + 1))  # unused: the formula's z
+                elif self.mode == "sugeno":
                     _keys(term, ("coefficients", "rules"), (), w)
                     c = term["coefficients"]
                     _require(
@@ -2286,10 +2334,19 @@ class _RuleContent:
             isinstance(outputs, list) and len(outputs) >= 1,
             f"{where}.outputs: expected a non-empty list of output objects",
         )
-        self.outputs = [
-            _RuleOutput(spec, len(rules), len(inputs), f"{where}.outputs[{j}]", version=version)
-            for j, spec in enumerate(outputs)
-        ]
+        self.outputs: list[_RuleOutput] = []
+        for j, spec in enumerate(outputs):  # a formula term reads the inputs and earlier outputs
+            readable = (*self.input_names, *(o.name for o in self.outputs))
+            self.outputs.append(
+                _RuleOutput(
+                    spec,
+                    len(rules),
+                    len(inputs),
+                    f"{where}.outputs[{j}]",
+                    version=version,
+                    readable=readable,
+                )
+            )
         self.output_names = [o.name for o in self.outputs]
         names = self.input_names + self.output_names
         dup = sorted({n for n in names if names.count(n) > 1})
@@ -2320,6 +2377,26 @@ class _RuleContent:
                 f"{where}.golden.{key}: expected {n} rows (one per golden input), got {len(arr)}",
             )
         _require(isinstance(content["provenance"], dict), f"{where}.provenance: expected an object")
+
+
+def _hold_fill(
+    value: np.ndarray, empty: np.ndarray, previous: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """fuzzylite's lock-previous over rows in order (``engines.stateful.hold_fill``): where
+    ``empty``, the last finite value of an earlier row (``previous`` before the first row;
+    nan: none) -> ``(filled, still empty)``."""
+    n = len(value)
+    known = ~empty & np.isfinite(value)
+    index = np.where(known, np.arange(n), -1)
+    last = np.maximum.accumulate(index) if n else index
+    out = value.copy()
+    fill = empty & (last >= 0)
+    out[fill] = value[last[fill]]
+    rest = empty & (last < 0)
+    if math.isfinite(previous):
+        out[rest] = previous
+        rest = np.zeros(n, dtype=bool)
+    return out, rest
 
 
 class _Degree:
@@ -2414,8 +2491,24 @@ class RuleBaseController(FrozenController):
         )
         if self._kernel is not None and hasattr(self._kernel, "ensure_compiled"):
             self._kernel.ensure_compiled()  # one line on stderr when numba's cache is cold
+        #: whether an output holds its previous value (then ``step`` / ``evaluate_point`` are
+        #: the live path, whose previous values are this object's state)
+        self.stateful = any(o.hold for o in content.outputs)
+        self._previous = [math.nan] * len(content.outputs)
+        self.meta["hold_previous"] = [o.name for o in content.outputs if o.hold]
         self._step = self._make_step()
         self._point = self._make_point()
+
+    @property
+    def previous(self) -> dict[str, float]:
+        """The live path's previous value of each output (nan: none yet); only the outputs
+        with ``hold_previous`` use theirs."""
+        return dict(zip(self.output_names, self._previous))
+
+    def reset(self) -> None:
+        """Forget the previous values: the live path (``step``, ``evaluate_point``) starts
+        afresh, as a batch ``evaluate`` always does."""
+        self._previous[:] = [math.nan] * len(self._previous)
 
     @property
     def table_shape(self) -> tuple[int, ...]:
@@ -2474,6 +2567,8 @@ class RuleBaseController(FrozenController):
         columns = self._rules.columns
         scalar_mf = _membership_scalar
         hedged = self._rules.hedged_columns
+        stateful = self.stateful
+        previous = self._previous
 
         def point(x: Sequence[float]) -> tuple[float, ...]:
             if not hasattr(x, "__len__") or len(x) != k:
@@ -2497,8 +2592,15 @@ class RuleBaseController(FrozenController):
             m = np.array([[scalar_mf(kind, params, row[a]) for a, kind, params in columns]])
             if hedged:
                 m = self._hedge_columns(m)
-            y = self._from_memberships(m.reshape(1, len(columns)), np.array([row]))
-            return tuple(float(v) for v in y[0])
+            if not stateful:
+                y = self._from_memberships(m.reshape(1, len(columns)), np.array([row]))
+                return tuple(float(v) for v in y[0])
+            y = self._from_memberships(m.reshape(1, len(columns)), np.array([row]), previous)
+            out = tuple(float(v) for v in y[0])
+            for j, v in enumerate(out):  # fuzzylite keeps the last finite value
+                if math.isfinite(v):
+                    previous[j] = v
+            return out
 
         return point
 
@@ -2559,7 +2661,13 @@ class RuleBaseController(FrozenController):
             )
         return firing
 
-    def _from_memberships(self, m: np.ndarray, arr: np.ndarray) -> np.ndarray:
+    def _from_memberships(
+        self, m: np.ndarray, arr: np.ndarray, previous: Sequence[float] | None = None
+    ) -> np.ndarray:
+        """Firing strengths, then the outputs in declaration order (a formula term reads
+        the inputs and the earlier outputs' final values; a held output forward-fills the
+        rows, in order, where none of its rules fired, from ``previous`` before the first
+        row: None, no previous value)."""
         rc = self._rules
         n = arr.shape[0]
         if rc.degrees:  # chained rules (stages)
@@ -2577,9 +2685,14 @@ class RuleBaseController(FrozenController):
                 firing[:, r] = prog(m, rc.and_prod, rc.or_probor, rc.and_norm, rc.or_norm)
             firing *= rc.weights
         y = np.empty((n, len(rc.outputs)))
+        env: dict[str, np.ndarray] | None = None
+        if any(o.formulas for o in rc.outputs):
+            env = {name: arr[:, a] for a, name in enumerate(rc.input_names)}
         for j, out in enumerate(rc.outputs):
-            value = self._defuzzify(out, firing, arr)
-            empty = np.isnan(value)
+            value, empty = self._defuzzify(out, firing, arr, env)
+            if out.hold:
+                start = math.nan if previous is None else float(previous[j])
+                value, empty = _hold_fill(value, empty, start)
             if empty.any():
                 if out.default is None:
                     row = int(np.argmax(empty))
@@ -2590,15 +2703,31 @@ class RuleBaseController(FrozenController):
                     )
                 value[empty] = out.default
             y[:, j] = value
+            if env is not None:
+                env[out.name] = y[:, j]
         return y
 
-    def _defuzzify(self, out: _RuleOutput, firing: np.ndarray, arr: np.ndarray) -> np.ndarray:
-        n = firing.shape[0]
-        value = np.full(n, np.nan)
-        if out.mode == "none":
-            return value
-        h = np.ascontiguousarray(firing[:, out.pair_rules])
-        if out.hedges:  # fuzzylite's conclusion hedges, where the rule fired (version 3)
+    def _defuzzify(
+        self,
+        out: _RuleOutput,
+        firing: np.ndarray,
+        arr: np.ndarray,
+        env: Mapping[str, np.ndarray] | None = None,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(value, empty)`` of one output: ``empty`` marks the rows where no rule fired
+        (value NaN; a formula term's value may also be NaN where its rule fired)."""
+        if out.formulas:
+            h = np.ascontiguousarray(firing[:, out.pair_rules])
+            self._conclusion_hedges(out, h)
+            total = h.sum(axis=1)
+            return self._weighted(out, h, arr, env), ~(total > 0)
+        value = self._value(out, firing, arr)
+        return value, np.isnan(value)
+
+    @staticmethod
+    def _conclusion_hedges(out: _RuleOutput, h: np.ndarray) -> None:
+        """fuzzylite's conclusion hedges on the pair strengths ``h``, where the rule fired."""
+        if out.hedges:
             for p, acting in enumerate(out.hedges):
                 if acting:
                     w = h[:, p]
@@ -2607,6 +2736,14 @@ class RuleBaseController(FrozenController):
                     for name in acting:
                         v = np.clip(hedge_function(name)(v), 0.0, 1.0)
                     w[fired] = v
+
+    def _value(self, out: _RuleOutput, firing: np.ndarray, arr: np.ndarray) -> np.ndarray:
+        n = firing.shape[0]
+        value = np.full(n, np.nan)
+        if out.mode == "none":
+            return value
+        h = np.ascontiguousarray(firing[:, out.pair_rules])
+        self._conclusion_hedges(out, h)  # (version 3)
         if out.mode in ("sugeno", "singleton"):
             return self._weighted(out, h, arr)
         if out.mode == "tsukamoto":
@@ -2655,13 +2792,25 @@ class RuleBaseController(FrozenController):
         return value
 
     @staticmethod
-    def _weighted(out: _RuleOutput, h: np.ndarray, arr: np.ndarray) -> np.ndarray:
-        """Sugeno (wtaver/wtsum of each rule's z) and singleton (COGS, maxima) outputs."""
+    def _weighted(
+        out: _RuleOutput,
+        h: np.ndarray,
+        arr: np.ndarray,
+        env: Mapping[str, np.ndarray] | None = None,
+    ) -> np.ndarray:
+        """Sugeno (wtaver/wtsum of each rule's z) and singleton (COGS, maxima) outputs; a
+        formula term's z is its tree at ``env`` (the inputs and the earlier outputs)."""
         n = h.shape[0]
         value = np.full(n, np.nan)
         # each term's z: sum of c_i x_i left to right, then the constant
         z_terms = np.zeros((n, len(out.rules)))
         for t in range(len(out.rules)):
+            if t in out.formulas:
+                assert env is not None  # _from_memberships passes it
+                with np.errstate(all="ignore"):
+                    z_t = np.asarray(_formula_eval(out.formulas[t], env), dtype=np.float64)
+                z_terms[:, t] = np.broadcast_to(z_t, (n,))
+                continue
             c = out.coefficients[t]
             z = np.zeros(n)
             for i in range(c.size - 1):
@@ -2671,7 +2820,11 @@ class RuleBaseController(FrozenController):
         if out.defuzzification in ("wtaver", "wtsum"):
             z = np.repeat(z_terms, sizes, axis=1)  # one column per (rule, term) pair
             total = h.sum(axis=1)
-            moment = (h * z).sum(axis=1)
+            if out.formulas:  # only fired rules count (a formula may be nan elsewhere)
+                with np.errstate(invalid="ignore"):
+                    moment = np.where(h > 0, h * z, 0.0).sum(axis=1)
+            else:
+                moment = (h * z).sum(axis=1)
             fired = total > 0
             if out.defuzzification == "wtaver":
                 value[fired] = moment[fired] / total[fired]

@@ -171,6 +171,7 @@ def generate_c(artifact: str | os.PathLike[str], *, name: str | None = None) -> 
     content = doc["content"]
     ident = c_identifier(content["name"]) if name is None else check_c_name(name)
     rules = isinstance(ctrl, runtime.RuleBaseController)
+    held = list(ctrl.meta.get("hold_previous", [])) if rules else []
     check_c_variables(list(ctrl.input_names), list(ctrl.output_names), where=str(path))
     if rules:
         values = np.zeros((1, 1))
@@ -238,7 +239,26 @@ def generate_c(artifact: str | os.PathLike[str], *, name: str | None = None) -> 
             else ""
         )
         + f"\n/* inputs[{up}_N_INPUTS] -> outputs[{up}_N_OUTPUTS]; returns a status above. */\n"
-        f"int {ident}_eval(const double *inputs, double *outputs);\n"
+        + (
+            f"/* Outputs that hold their previous value ({', '.join(held)}): a caller-owned\n"
+            f"   state, one per controlled system; {ident}_state_init before the first step.\n"
+            f"   {ident}_eval_state reads and updates it (where none of an output's rules\n"
+            f"   fires: the output's last finite value; none yet: its default); a refused\n"
+            f"   call leaves it as it was. {ident}_eval is one point from no previous value\n"
+            f"   (a fresh state each call: it never holds). */\n"
+            f"typedef struct {{\n    double previous[{up}_N_OUTPUTS]; /* NaN: none yet */\n"
+            f"}} {ident}_state;\n"
+            f"void {ident}_state_init({ident}_state *s);\n"
+            f"int {ident}_eval_state({ident}_state *s, const double *inputs, double *outputs);\n"
+            + (
+                f"double {ident}_step_state({ident}_state *s, const double *inputs);\n"
+                if m == 1
+                else ""
+            )
+            if held
+            else ""
+        )
+        + f"int {ident}_eval(const double *inputs, double *outputs);\n"
         f"{step_decl}"
         f"extern const char {ident}_SHA256[];\n"
         f"\n#endif /* {up}_H */\n"
@@ -412,25 +432,26 @@ _C_FORMULA_HELPERS = {
 }
 
 
-def _formula_c(node: Any, P: str, used: set[str]) -> str:
+def _formula_c(node: Any, P: str, used: set[str], names: dict[str, str] | None = None) -> str:
     """C99 expression of a validated formula tree (``frozen._formula_tree``) in ``x``: built
-    from the tree node by node, never from text; every operand evaluated once."""
+    from the tree node by node, never from text; every operand evaluated once. ``names``: a
+    formula term's variables -> their C (``x[i]`` an input, ``y[j]`` an earlier output)."""
     tag = node[0]
     if tag == "num":
         return f"({_num(node[1])})"
     if tag == "var":
-        return "x"
+        return "x" if names is None else names[node[1]]
     if tag == "un":
-        a = _formula_c(node[2], P, used)
+        a = _formula_c(node[2], P, used, names)
         if node[1] == "!":
             used.add("!")
             return f"{P}f_not({a})"
         return f"(-{a})" if node[1] in ("-", ".-", "~") else f"(+{a})"
     if tag in ("bin", "seq"):
         ops, items = ([node[1]], [node[2], node[3]]) if tag == "bin" else (node[1], node[2])
-        acc = _formula_c(items[0], P, used)
+        acc = _formula_c(items[0], P, used, names)
         for op, item in zip(ops, items[1:]):
-            b = _formula_c(item, P, used)
+            b = _formula_c(item, P, used, names)
             if op in ("+", "-", "*", "/"):
                 acc = f"({acc} {op} {b})"
             elif op in ("^", "**"):
@@ -439,7 +460,7 @@ def _formula_c(node: Any, P: str, used: set[str]) -> str:
                 used.add(op)
                 acc = f"{P}f_{ {'%': 'rem', 'and': 'and', 'or': 'or'}[op] }({acc}, {b})"
         return acc
-    name, args = node[1], [_formula_c(a, P, used) for a in node[2]]
+    name, args = node[1], [_formula_c(a, P, used, names) for a in node[2]]
     if name == "pi":
         return f"({_num(np.pi)})"
     if name in _C_COMPARE:
@@ -545,6 +566,7 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
         f"static const double {P}term_par[{len(flat)}] = {_array(np.array(flat))};\n"
     )
     extras: set[str] = set()
+    formula_helpers: set[str] = set()  # the _C_FORMULA_HELPERS emitted so far
     formulas = [(c, p) for c, (_, kind, p) in enumerate(rc.columns) if kind == "function"]
     if formulas:  # fuzzylite Function terms: C generated from each parsed tree
         extras.add("formula")
@@ -554,6 +576,7 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
             for c, tree in formulas
         ]
         cases = "".join(f"    case {c}:\n        return {P}fn{c}(x);\n" for c, _ in formulas[:-1])
+        formula_helpers |= used
         parts.append(
             "".join(_C_FORMULA_HELPERS[h].format(P=P) for h in sorted(used))
             + "".join(funcs)
@@ -620,6 +643,20 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
                 f"    long s;\n    for (s = 0; s < {len(pairs)}; ++s) {{\n"
                 f"        {o}h[s] = f[{o}pairs[s]];\n    }}\n"
             )
+        if out.mode in ("sugeno", "singleton") and out.formulas:
+            names = {n: f"x[{i}]" for i, n in enumerate(ctrl.input_names)}
+            names.update({n: f"y[{q}]" for q, n in enumerate(ctrl.output_names[:j])})
+            used_f: set[str] = set()
+            parts.append(
+                _formula_output_c(o, out, ctrl.n_inputs, names, used_f, P=P if hedged else "")
+            )
+            helpers = "".join(
+                _C_FORMULA_HELPERS[h].format(P=P) for h in sorted(used_f - formula_helpers)
+            )
+            formula_helpers |= used_f
+            parts.insert(0, helpers)  # before the first output function that calls them
+            calls.append(f"{o}eval(@FIRING@, x, y, &fired)")
+            continue
         if out.mode in ("sugeno", "singleton"):
             parts.append(_weighted_c(o, out, k_inputs=ctrl.n_inputs, P=P if hedged else ""))
             calls.append(f"{o}eval")
@@ -781,6 +818,51 @@ def _tsukamoto_c(o: str, out: Any, *, P: str, hedged: bool) -> str:
     )
 
 
+def _formula_output_c(
+    o: str, out: Any, k_inputs: int, names: dict[str, str], used: set[str], *, P: str = ""
+) -> str:
+    """A Sugeno output with formula terms (wtaver/wtsum): ``o_eval(f, x, y, &fired)``, each
+    formula's C generated from its tree, reading the inputs ``x`` and the earlier outputs'
+    final values ``y``; only the rules that fired count (a formula may be nan elsewhere)."""
+    n_t = len(out.rules)
+    sizes = [len(r) for r in out.rules]
+    starts = np.cumsum([0] + sizes).tolist()
+    w_line = _pair_hedged(o, "q", f"f[{o}pairs[q]]", P) if P else f"double w = f[{o}pairs[q]];\n"
+    cases = []
+    for t in range(n_t):
+        if t in out.formulas:
+            z = _formula_c(out.formulas[t], P, used, names)
+        else:  # c_1 x_1 + ... + c_k x_k, left to right, then c_0 (the runtime's order)
+            z = "0.0"
+            for i, c in enumerate(out.coefficients[t][:-1].tolist()):
+                z = f"({z} + {_num(c)} * x[{i}])"
+            z = f"({z} + {_num(float(out.coefficients[t][-1]))})"
+        cases.append(f"    case {t}:\n        return {z};\n")
+    head = f"static double {o}z(long t, const double *x, const double *y)\n{{\n"
+    head += "    (void)x;\n    (void)y;\n"
+    if n_t > 1:
+        head += f"    switch (t) {{\n{''.join(cases[:-1])}    default:\n        break;\n    }}\n"
+    else:
+        head += "    (void)t;\n"
+    zfun = head + cases[-1].split("\n", 1)[1] + "}\n"
+    result = "moment / total" if out.defuzzification == "wtaver" else "moment"
+    return (
+        zfun + f"static const long {o}term_start[{n_t + 1}] = {_longs(starts)};\n"
+        f"static double {o}eval(const double *f, const double *x, const double *y, int *fired)\n"
+        f"{{\n    long t, q;\n    double total = 0.0, moment = 0.0;\n"
+        f"    for (t = 0; t < {n_t}; ++t) {{\n        double z = 0.0;\n        int zdone = 0;\n"
+        f"        for (q = {o}term_start[t]; q < {o}term_start[t + 1]; ++q) {{\n"
+        f"            {w_line}"
+        f"            if (w > 0.0) {{\n"
+        f"                if (!zdone) {{\n                    z = {o}z(t, x, y);\n"
+        f"                    zdone = 1;\n                }}\n"
+        f"                moment += w * z;\n            }}\n"
+        f"            total += w;\n        }}\n    }}\n"
+        f"    *fired = total > 0.0;\n"
+        f"    return total > 0.0 ? {result} : NAN;\n}}\n"
+    )
+
+
 def _weighted_c(o: str, out: Any, *, k_inputs: int, P: str = "") -> str:
     """A Sugeno (wtaver/wtsum) or singleton (COGS, maxima, wtaver/wtsum) output in C."""
     n_t = len(out.rules)
@@ -899,15 +981,31 @@ def _rules_source(ident: str, ctrl: Any, about: str, sha: str) -> str:
     defaults = [o.default for o in rc.outputs]
     error_policy = ctrl.out_of_range == "error"
     out_lines = []
+    stateful = ctrl.stateful
+    any_formula = any(o.formulas for o in rc.outputs)
     for j, call in enumerate(calls):
         d = defaults[j]
         fallback = (
-            f"            y[{j}] = {_num(d)};\n            status |= {up}_DEFAULTED;\n"
+            f"y[{j}] = {_num(d)};\n            status |= {up}_DEFAULTED;\n"
             if d is not None
-            else f"            return {up}_REFUSED_EMPTY;\n"
+            else f"return {up}_REFUSED_EMPTY;\n"
         )
+        if rc.outputs[j].hold:  # lock-previous: the previous value first (NaN: none yet)
+            fallback = (
+                f"if (s->previous[{j}] == s->previous[{j}]) {{\n"
+                f"                y[{j}] = s->previous[{j}];\n            }} else {{\n"
+                f"                {fallback.replace(chr(10) + '    ', chr(10) + '        ')}"
+                "            }\n"
+            )
+        if "@FIRING@" in call:  # a formula output says itself whether a rule fired
+            line = f"    y[{j}] = {call.replace('@FIRING@', P + 'firing')};\n    if (!fired) {{\n"
+        else:
+            line = f"    y[{j}] = {call}({P}firing, x);\n    if (y[{j}] != y[{j}]) {{\n"
+        out_lines.append(f"{line}            {fallback}    }}\n")
+    if stateful:  # the last finite value of each output (fuzzylite's lock-previous)
         out_lines.append(
-            f"    y[{j}] = {call}({P}firing, x);\n    if (y[{j}] != y[{j}]) {{\n{fallback}    }}\n"
+            f"    for (j = 0; j < {m}; ++j) {{\n        if (isfinite(y[j])) {{\n"
+            "            s->previous[j] = y[j];\n        }\n    }\n"
         )
     range_action = (
         f"            return {up}_REFUSED_RANGE;\n"
@@ -941,14 +1039,20 @@ def _rules_source(ident: str, ctrl: Any, about: str, sha: str) -> str:
     else:
         or_c = "v + w - v * w" if rc.or_probor else "v > w ? v : w"
     degrees_code, rule_loop = _degrees_c(ident, rc)
+    signature = (
+        f"int {ident}_eval_state({ident}_state *s, const double *inputs, double *outputs)"
+        if stateful
+        else f"int {ident}_eval(const double *inputs, double *outputs)"
+    )
+    fired_decl = "\n    int fired = 0;" if any_formula else ""
     evaluate = f"""
 static const double {P}lo[{k}] = {_array(np.array(lo))};
 static const double {P}hi[{k}] = {_array(np.array(hi))};
 
-int {ident}_eval(const double *inputs, double *outputs)
+{signature}
 {{
     double x[{k}], y[{m}], stack[{depth_max}] = {{0.0}}; /* gcc -O1/-O2 -Werror: initialised */
-    int status = {up}_OK;
+    int status = {up}_OK;{fired_decl}
     long a, c, r, i, j{", ri" if rc.degrees else ""};
     for (a = 0; a < {k}; ++a) {{
         if (inputs[a] != inputs[a]) {{
@@ -1002,7 +1106,7 @@ int {ident}_eval(const double *inputs, double *outputs)
     parts = [
         about,
         f'#include "{ident}.h"\n'
-        "#include <math.h> /* exp, log1p, expm1, pow, sqrt: link with -lm */\n",
+        "#include <math.h> /* exp, log1p, expm1, pow, sqrt, isfinite: link with -lm */\n",
         f'const char {ident}_SHA256[] = "{sha}";\n',
         consts,
         *runtime_parts,
@@ -1010,7 +1114,45 @@ int {ident}_eval(const double *inputs, double *outputs)
         degrees_code,
         evaluate,
     ]
+    if stateful:
+        parts.append(_state_functions(ident, up, m))
     return "\n".join(parts)
+
+
+def _state_functions(ident: str, up: str, m: int) -> str:
+    """``NAME_state_init``, the stateless ``NAME_eval`` (one point from no previous value:
+    a fresh state) and, for one output, ``NAME_step_state``."""
+    step = (
+        f"""
+double {ident}_step_state({ident}_state *s, const double *inputs)
+{{
+    double out[1];
+    int status = {ident}_eval_state(s, inputs, out);
+    if (status & ({up}_REFUSED_NAN | {up}_REFUSED_RANGE | {up}_REFUSED_EMPTY)) {{
+        return NAN;
+    }}
+    return out[0];
+}}
+"""
+        if m == 1
+        else ""
+    )
+    return f"""
+void {ident}_state_init({ident}_state *s)
+{{
+    long j;
+    for (j = 0; j < {m}; ++j) {{
+        s->previous[j] = NAN;
+    }}
+}}
+
+int {ident}_eval(const double *inputs, double *outputs)
+{{
+    {ident}_state s;
+    {ident}_state_init(&s);
+    return {ident}_eval_state(&s, inputs, outputs);
+}}
+{step}"""
 
 
 def _degrees_c(ident: str, rc: Any) -> tuple[str, str]:

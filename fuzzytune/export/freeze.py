@@ -466,16 +466,24 @@ def _grid_points(coords: Sequence[np.ndarray]) -> np.ndarray:
 class _Counter:
     """Wraps the function: batches rows, checks the output, counts evaluations."""
 
-    def __init__(self, evaluate: Evaluate, m: int, names: Sequence[str]) -> None:
+    def __init__(
+        self, evaluate: Evaluate, m: int, names: Sequence[str], *, finite: bool = True
+    ) -> None:
         self.evaluate = evaluate
         self.m = m
         self.names = names
         self.count = 0
+        #: refuse non-finite outputs (a table must); a rule-base artifact carries a formula
+        #: term's nan or inf as the engine gives it
+        self.finite = finite
+        #: rows per call (a stateful engine's batch is one sequence: pass them all at once)
+        self.batch_rows = BATCH_ROWS
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         out = np.empty((X.shape[0], self.m))
-        for start in range(0, X.shape[0], BATCH_ROWS):
-            chunk = X[start : start + BATCH_ROWS]
+        rows = self.batch_rows
+        for start in range(0, X.shape[0], rows):
+            chunk = X[start : start + rows]
             try:
                 y = np.asarray(self.evaluate(chunk), dtype=np.float64)
             except FuzzytuneError as err:
@@ -487,7 +495,7 @@ class _Counter:
                     f"cannot tabulate: the function returned shape {y.shape} for "
                     f"{chunk.shape[0]} points, expected ({chunk.shape[0]}, {self.m})"
                 )
-            if not np.all(np.isfinite(y)):
+            if self.finite and not np.all(np.isfinite(y)):
                 row = int(np.argwhere(~np.isfinite(y))[0][0])
                 at = ", ".join(f"{n}={v:.6g}" for n, v in zip(self.names, chunk[row]))
                 raise ExportError(f"cannot tabulate: non-finite output at {at}")
@@ -1100,6 +1108,8 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
         "range": [lo, hi],
         "default": None if var.default is None else float(var.default),
     }
+    if var.hold_previous:  # fuzzylite's lock-previous (version 3)
+        base["hold_previous"] = True
     index = {t.name: j for j, t in enumerate(var.terms)}
     pairs, acting = _output_pairs(rb, var.name, index)
     if not pairs:
@@ -1122,10 +1132,16 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
             params = [float(term.params[p]) for p in runtime.MF_PARAMS[term.kind]]
             terms_t.append({"kind": term.kind, "params": params, "rules": by_term[t]})
         return {**base, "mode": "tsukamoto", "defuzzification": defuzz, "terms": terms_t}
-    if kinds <= {"constant", "linear"}:
-        terms_z = []
+    if kinds <= {"constant", "linear", "formula"}:
+        terms_z: list[dict[str, Any]] = []
         for t in used:
             term = var.terms[t]
+            if term.kind == "formula":  # its parsed tree, never the text (version 3)
+                from fuzzytune.rulebase.expression import parse_formula
+
+                tree = _tree_json(parse_formula(term.formula).tree)
+                terms_z.append({"formula": tree, "rules": by_term[t]})
+                continue
             if term.kind == "constant":
                 coefficients = [0.0] * k + [float(term.params["value"])]
             else:
@@ -1364,14 +1380,28 @@ def _freeze_rulebase(
     corners = range(1 << k) if k <= 4 else rng.integers(0, 1 << k, 16)
     rows = [np.where([(int(c) >> (k - 1 - a)) & 1 for a in range(k)], hi, lo) for c in corners]
     rows.append(0.5 * (lo + hi))
+    stateful = _held_output(rb) is not None
+    if stateful:  # a sequence of time steps: start at the centre, where rules most likely fire
+        rows.insert(0, rows.pop())
     while len(rows) < max(n_golden, len(rows)):
         rows.append(lo + (hi - lo) * rng.random(k))
     G = np.array(rows, dtype=np.float64)
     X = lo + (hi - lo) * np.random.default_rng(seed).random((RULEBASE_CHECK_POINTS, k))
     m = len(rb.outputs)
-    counter = _Counter(engine.evaluate_array, m, [a.name for a in axes])
+    counter = _Counter(engine.evaluate_array, m, [a.name for a in axes], finite=False)
+    counter.batch_rows = max(len(G), len(X))
     with _quiet_engine(engine, rb.source or rb.name):
         G_engine = counter(G)
+        # golden vectors are finite JSON: drop the rows where a formula term gives nan or
+        # inf (a stateful sequence is evaluated again without them: its holds may change)
+        for _ in range(len(G)):
+            finite = np.all(np.isfinite(G_engine), axis=1)
+            if finite.all():
+                break
+            G = G[finite]
+            G_engine = counter(G) if len(G) else G_engine[finite]
+        if not len(G):
+            raise ExportError("every golden vector gives a non-finite output")
         Y = counter(X)
     spans = np.array([float(v.range[1]) - float(v.range[0]) for v in rb.outputs])
     bound = float(RULEBASE_RTOL * max(1.0, float(spans.max())))
@@ -1387,7 +1417,7 @@ def _freeze_rulebase(
         raise ExportError(f"refusing to write {path}: the rule-base artifact ({exc})") from None
     G_art = ctrl.evaluate(G)
     T = ctrl.evaluate(X)
-    diff = np.abs(np.vstack([T, G_art]) - np.vstack([Y, G_engine]))
+    diff = _gap(np.vstack([T, G_art]), np.vstack([Y, G_engine]))
     by_output = diff.max(axis=0)
     tol = RULEBASE_RTOL * np.maximum(spans, 1.0)
     if np.any(by_output > tol):
@@ -1417,8 +1447,9 @@ def _freeze_rulebase(
         raise ExportError(
             f"refusing to write {path}: the artifact does not load back ({exc})"
         ) from None
+    ctrl.reset()  # a stateful artifact's scalar path is the live one: X's rows in order
     scalar = np.array([ctrl.evaluate_point(row) for row in X[:200].tolist()])
-    if not np.all(np.abs(scalar - Y[:200]) <= tol):
+    if not np.all(_gap(scalar, Y[:200]) <= tol):
         raise ExportError(
             f"refusing to write {path}: the artifact's scalar path differs from the engine"
         )
@@ -1438,6 +1469,15 @@ def _freeze_rulebase(
         reason=reason,
         modes=dict(ctrl.modes),  # type: ignore[attr-defined]
     )
+
+
+def _gap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``|a - b|``, 0 where both are the same non-finite value (a formula's nan or inf where
+    the engine gives it too), inf where only one is."""
+    with np.errstate(invalid="ignore"):
+        d = np.abs(a - b)
+    same = (np.isnan(a) & np.isnan(b)) | (np.isinf(a) & (a == b))
+    return np.where(same, 0.0, np.where(np.isnan(d), np.inf, d))
 
 
 def _rule_document(
@@ -1502,7 +1542,8 @@ def _content_version(content: Mapping[str, Any]) -> int:
         for t in v["terms"]
     )
     for out in content["outputs"]:
-        v3 = v3 or out["mode"] == "tsukamoto" or "hedges" in out
+        v3 = v3 or out["mode"] == "tsukamoto" or "hedges" in out or "hold_previous" in out
+        v3 = v3 or any("formula" in t for t in out.get("terms", ()))
         v3 = v3 or out.get("implication", "min") not in runtime.IMPLICATIONS
         v3 = v3 or out.get("aggregation", "max") not in runtime.AGGREGATIONS
         v3 = v3 or out.get("defuzzification", "centroid") not in (
@@ -1511,22 +1552,23 @@ def _content_version(content: Mapping[str, Any]) -> int:
     return runtime.RULEBASE_VERSION if v3 else 2
 
 
-def _refuse_stateful(rb: RuleBase) -> None:
-    """Outputs that keep their previous value, and Takagi-Sugeno formula terms, are not
-    carried by artifacts (nor C) yet: one line naming the key (docs/frozen.md)."""
-    for v in rb.outputs:
-        if v.hold_previous:
-            raise ExportError(
-                f"outputs.{v.name}.hold_previous: an artifact (and its C) evaluates each point "
-                "on its own; an output that keeps its previous value is not carried yet "
-                "(evaluate it with fuzzytune.engines.stateful, or set hold_previous = false)"
-            )
-        for t in v.terms:
-            if t.kind == "formula":
-                raise ExportError(
-                    f"outputs.{v.name}.terms.{t.name}: a formula term (a Takagi-Sugeno value "
-                    "that is a formula) is not carried by an artifact yet"
-                )
+def _held_output(rb: RuleBase) -> str | None:
+    """The first output with ``hold_previous`` (None: none): a table cannot carry it, since
+    it does not know where an output's rules fired (docs/frozen.md)."""
+    return next((v.name for v in rb.outputs if v.hold_previous), None)
+
+
+def _state_engine(rb: RuleBase, engine: Any) -> Any:
+    """``engine``, or :class:`~fuzzytune.engines.stateful.StatefulEngine` when ``rb`` needs
+    it (``hold_previous`` outputs, formulas reading outputs) and ``engine`` is not one."""
+    from fuzzytune.engines.stateful import StatefulEngine, needs_state
+
+    if isinstance(engine, StatefulEngine) or not needs_state(rb):
+        return engine
+    try:
+        return StatefulEngine(rb)
+    except FuzzytuneError as err:
+        raise ExportError(f"{rb.source or rb.name}: {err}") from None
 
 
 def _engine(rb: RuleBase) -> Any:
@@ -1637,8 +1679,9 @@ def freeze(
         raise ExportError(
             f"ranges: unknown input(s) {', '.join(unknown)}; inputs: {', '.join(rb.input_names)}"
         )
-    _refuse_stateful(resolved)
     engine = _engine(resolved)
+    engine = _state_engine(resolved, engine)
+    held = _held_output(resolved)
     axes = [
         Axis(v.name, tuple(float(x) for x in ranges.get(v.name, v.range)), v.unit)  # type: ignore[arg-type]
         for v in resolved.inputs
@@ -1662,8 +1705,15 @@ def freeze(
                 f"finite one (ranges={{{a.name!r}: (low, high)}}, or --range {a.name}=LOW:HIGH)"
             )
     reason = ""
+    if held is not None and evaluator == "table":
+        raise ExportError(
+            f"{where}: outputs.{held}.hold_previous: a table cannot hold a value (it does not "
+            "know where the output's rules fired); use evaluator rulebase or auto"
+        )
     if evaluator == "rulebase":
         reason = "asked for (evaluator rulebase)"
+    elif held is not None:
+        reason = f"outputs.{held}.hold_previous: a held output needs the rule base itself"
     elif evaluator == "auto" and len(axes) > MAX_TABLE_INPUTS:
         reason = f"{len(axes)} inputs: more than {MAX_TABLE_INPUTS}, a table would not fit"
     if reason:

@@ -1,0 +1,221 @@
+"""Artifacts and C carry hold_previous outputs and Takagi-Sugeno formula terms (issue 20).
+
+fuzzylite 6's own takagi-sugeno/approximation: ``trueFx`` is the formula ``sin(inputX)/inputX``
+(nan at 0, where its rule fires), ``diffFx`` the formula ``fabs(outputFx-trueFx)`` of two
+earlier outputs; in the .fll ``outputFx`` and ``trueFx`` lock their previous value. The live
+engine (StatefulEngine), the frozen runtime (batch and the live step path) and the generated
+C (compiled once per artifact) agree on a sequence of points, rows where no rule fires
+included, to 1e-9 of the range (nan where the engine gives nan).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import dataclasses
+import json
+import math
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fuzzytune import frozen
+from fuzzytune.engines.stateful import StatefulEngine
+from fuzzytune.errors import ExportError
+from fuzzytune.export.c import export_c
+from fuzzytune.export.freeze import freeze
+from fuzzytune.formats.fis import load_fis
+from fuzzytune.formats.fll import load_fll
+
+CORPUS = Path(__file__).parent / "data" / "corpus" / "fuzzylite-6.0" / "takagi-sugeno"
+CC = shutil.which("cc") or shutil.which("gcc")
+FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1"]
+#: in time order: rows 1-3, 5 and the last fire no rule of outputFx (0 and 10 are outside
+#: every triangle; -1 and 11 are clipped there); 0 makes trueFx nan where its rule fires
+SEQUENCE = [5.0, 0.0, 10.0, -1.0, 3.3, 11.0, 0.5, 9.99, 10.0, 2.0, 7.25, 4.5, 0.0]
+
+
+def _rb_fis():
+    """The .fis has no default for outputFx (no rule fires at 0 and 10): 0 here."""
+    rb = load_fis(CORPUS / "approximation.fis")
+    outs = (dataclasses.replace(rb.outputs[0], default=0.0),) + tuple(rb.outputs[1:])
+    return rb.replace(outputs=outs)
+
+
+def _points() -> np.ndarray:
+    rng = np.random.default_rng(3)
+    return np.array(SEQUENCE + rng.uniform(-0.5, 10.5, 60).tolist())[:, None]
+
+
+def _close(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
+    """Equal within ``tol`` where finite, the same nan/inf where not."""
+    same = (np.isnan(a) & np.isnan(b)) | (a == b)
+    return bool(np.all(same | (np.abs(a - b) <= tol)))
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """Both artifacts frozen, their C compiled into one shared library (once)."""
+    tmp = tmp_path_factory.mktemp("stateful")
+    out = {}
+    sources = []
+    for name, rb in (("fll", load_fll(CORPUS / "approximation.fll")), ("fis", _rb_fis())):
+        path = tmp / f"{name}.json"
+        result = freeze(rb, path)
+        h, c = export_c(path, tmp, name=f"ap_{name}")
+        sources.append(c)
+        out[name] = (rb, path, result, c)
+    lib = None
+    if CC is not None:
+        so = tmp / "libstateful.so"
+        proc = subprocess.run(
+            [CC, *FLAGS, "-shared", "-fPIC", "-o", str(so), *map(str, sources), "-lm"],
+            capture_output=True,
+            text=True,
+        )
+        assert proc.returncode == 0, proc.stderr
+        lib = ctypes.CDLL(str(so))
+    return out, lib
+
+
+def test_fll_freezes_to_a_stateful_rule_base_artifact(built):
+    arts, _ = built
+    rb, path, result, _ = arts["fll"]
+    assert result.evaluator == "rulebase" and "hold_previous" in result.reason
+    doc = json.loads(path.read_text())
+    assert doc["version"] == 3
+    outs = doc["content"]["outputs"]
+    assert [o.get("hold_previous", False) for o in outs] == [True, True, False]
+    assert outs[1]["terms"][0]["formula"] == [
+        "seq", ["/"], [["call", "sin", [["var", "inputX"]]], ["var", "inputX"]]
+    ]  # fmt: skip
+    ctrl = frozen.load(path)
+    assert ctrl.stateful and ctrl.meta["hold_previous"] == ["outputFx", "trueFx"]
+
+
+@pytest.mark.parametrize("which", ["fll", "fis"])
+def test_engine_runtime_and_c_agree_on_a_sequence(built, which):
+    arts, lib = built
+    rb, path, _, _ = arts[which]
+    X = _points()
+    want = StatefulEngine(rb).evaluate_array(X)
+    tol = 1e-9 * 2.0  # every output's range is [-1, 1]
+    assert np.isnan(want[1, 1]) and np.isnan(want[1, 2])  # sin(0)/0 where its rule fired
+    if which == "fll":  # held: no rule of outputFx fires at 0, 10, -1, 11
+        assert want[1:4, 0].tolist() == [want[0, 0]] * 3 and want[5, 0] == want[4, 0]
+        assert want[2, 1] == pytest.approx(math.sin(10.0) / 10.0)
+    else:  # the default, which diffFx then reads
+        assert want[1:4, 0].tolist() == [0.0] * 3
+    assert want[2, 2] == pytest.approx(abs(want[2, 0] - want[2, 1]), abs=1e-15)
+    ctrl = frozen.load(path)
+    assert _close(ctrl.evaluate(X), want, tol)
+    assert _close(ctrl.evaluate(X[4:]), StatefulEngine(rb).evaluate_array(X[4:]), tol)
+    live = StatefulEngine(rb)
+    for _ in range(2):  # the live path, twice: reset() starts it afresh
+        ctrl.reset()
+        got = np.array([ctrl.evaluate_point(row) for row in X.tolist()])
+        assert _close(got, want, tol)
+    steps = np.array([list(live.step_all(inputX=float(v)).values()) for v in X[:, 0]])
+    assert _close(steps, want, tol)
+    if lib is None:
+        pytest.skip("no C compiler (cc/gcc) on PATH")
+    m = 3
+    C = np.empty_like(want)
+    if which == "fll":
+        state = (ctypes.c_double * m)()
+        lib.ap_fll_state_init(state)
+        run = lib.ap_fll_eval_state
+        for i, v in enumerate(X[:, 0].tolist()):
+            inp, out = (ctypes.c_double * 1)(v), (ctypes.c_double * m)()
+            assert run(state, inp, out) in (0, 1)  # ok, or clipped
+            C[i] = out[:]
+        # the stateless entry: one point from no previous value (row 1 alone holds nothing)
+        inp, out = (ctypes.c_double * 1)(0.0), (ctypes.c_double * m)()
+        assert lib.ap_fll_eval(inp, out) == 16  # no rule, no default, no hold
+    else:
+        run = lib.ap_fis_eval
+        for i, v in enumerate(X[:, 0].tolist()):
+            inp, out = (ctypes.c_double * 1)(v), (ctypes.c_double * m)()
+            assert run(inp, out) in (0, 1, 8, 9)  # ok, clipped, defaulted
+            C[i] = out[:]
+    assert _close(C, want, tol)
+
+
+def test_c_state_is_caller_owned(built):
+    arts, _ = built
+    source = arts["fll"][3].read_text()
+    header = arts["fll"][3].with_suffix(".h").read_text()
+    assert "typedef struct {" in header and "} ap_fll_state;" in header
+    assert "int ap_fll_eval_state(ap_fll_state *s, const double *inputs, double *outputs);" in (
+        header
+    )
+    assert "static double previous" not in source and "malloc" not in source
+    assert "ap_fis_state" not in arts["fis"][3].with_suffix(".h").read_text()
+
+
+def test_table_refused_for_hold_and_a_formula_output_tabulates(built, tmp_path):
+    arts, _ = built
+    with pytest.raises(ExportError) as err:
+        freeze(arts["fll"][0], tmp_path / "t.json", evaluator="table")
+    assert "outputs.outputFx.hold_previous: a table cannot hold" in str(err.value)
+    assert "\n" not in str(err.value)
+    rb = _rb_fis()  # no hold: away from 0 (nan) and 10 (the default: a jump), its formulas tabulate
+    result = freeze(rb, tmp_path / "t.json", ranges={"inputX": (0.5, 9.5)})
+    assert result.evaluator == "table"
+    X = np.linspace(0.5, 9.5, 301)[:, None]
+    gap = np.abs(
+        frozen.load(tmp_path / "t.json").evaluate(X) - StatefulEngine(rb).evaluate_array(X)
+    )
+    assert gap.max() <= result.bound
+
+
+def _tampered(path: Path, tmp: Path, edit, version: int | None = None) -> Path:
+    doc = json.loads(path.read_text())
+    edit(doc["content"])
+    if version is not None:
+        doc["version"] = version
+    doc["content_sha256"] = frozen.content_sha256(doc["content"])
+    out = tmp / "bad.json"
+    out.write_text(json.dumps(doc))
+    return out
+
+
+TAMPER = [
+    (
+        lambda c: c["outputs"][0].update(hold_previous="yes"),
+        None,
+        "outputs[0].hold_previous: expected true or false",
+    ),
+    (lambda c: c["outputs"][0].update(hold_previous=True), 2, "hold_previous needs a version-3"),
+    (
+        lambda c: c["outputs"][1]["terms"][0].update(formula=["var", "diffFx"]),
+        None,
+        "outputs[1].terms[0].formula: a formula term reads the inputs and the outputs declared "
+        "before its own (inputX, outputFx)",
+    ),
+    (
+        lambda c: c["outputs"][2]["terms"][0].update(formula=["call", "nosuch", []]),
+        None,
+        "outputs[2].terms[0].formula[1]",
+    ),
+    (
+        lambda c: c["outputs"][2]["terms"][0].update(coefficients=[0.0, 1.0]),
+        None,
+        "outputs[2].terms[0]",
+    ),
+]
+
+
+@pytest.mark.parametrize(("edit", "version", "message"), TAMPER)
+def test_bad_new_fields_are_refused_in_one_line(built, tmp_path, edit, version, message):
+    src = built[0]["fis"][1]  # version 3 (formulas), no hold
+    if version == 2:
+        doc = json.loads(src.read_text())
+        assert doc["version"] == 3
+    bad = _tampered(src, tmp_path, edit, version)
+    with pytest.raises(ExportError) as err:
+        frozen.load(bad)
+    text = str(err.value)
+    assert message in text and "\n" not in text, text
