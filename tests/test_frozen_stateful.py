@@ -28,6 +28,7 @@ from fuzzytune.export.c import export_c
 from fuzzytune.export.freeze import freeze
 from fuzzytune.formats.fis import load_fis
 from fuzzytune.formats.fll import load_fll
+from fuzzytune.formats.toml import loads_rulebase
 
 CORPUS = Path(__file__).parent / "data" / "corpus" / "fuzzylite-6.0" / "takagi-sugeno"
 CC = shutil.which("cc") or shutil.which("gcc")
@@ -35,6 +36,42 @@ FLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O1"]
 #: in time order: rows 1-3, 5 and the last fire no rule of outputFx (0 and 10 are outside
 #: every triangle; -1 and 11 are clipped there); 0 makes trueFx nan where its rule fires
 SEQUENCE = [5.0, 0.0, 10.0, -1.0, 3.3, 11.0, 0.5, 9.99, 10.0, 2.0, 7.25, 4.5, 0.0]
+
+
+#: two held outputs: a Mamdani one (pieces; no rule in 4 < u < 6) and a Sugeno one mixing a
+#: linear term, a constant and a formula of an input and the earlier output (wtsum)
+HAND = """
+[inputs.u]
+range = [0, 10]
+terms.lo = { kind = "tri", a = 0, b = 0, c = 4 }
+terms.hi = { kind = "tri", a = 6, b = 10, c = 10 }
+[inputs.v]
+range = [-1, 1]
+terms.neg = { kind = "trap", a = -1, b = -1, c = -0.5, d = 0.2 }
+terms.pos = { kind = "trap", a = -0.2, b = 0.5, c = 1, d = 1 }
+[outputs.a]
+range = [0, 1]
+hold_previous = true
+default = 0.2
+terms.s = { kind = "tri", a = 0, b = 0, c = 1 }
+terms.b = { kind = "tri", a = 0, b = 1, c = 1 }
+[outputs.b]
+range = [-5, 5]
+hold_previous = true
+default = 0.5
+defuzzification = "wtsum"
+terms.lin = { kind = "linear", constant = 1.0, coefficients = { u = 0.5, v = -2.0 } }
+terms.f = { kind = "formula", formula = "max(a, v) * u % 3 + pow(a, 2) - gt(v, 0.3)" }
+terms.c = { kind = "constant", value = 0.25 }
+[rules]
+list = [
+  "if u is lo then a is s",
+  "if u is hi then a is b",
+  "if u is lo and v is neg then b is lin",
+  "if u is hi and v is pos then b is f",
+  "if u is hi and v is neg then b is c",
+]
+"""
 
 
 def _rb_fis():
@@ -61,7 +98,12 @@ def built(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("stateful")
     out = {}
     sources = []
-    for name, rb in (("fll", load_fll(CORPUS / "approximation.fll")), ("fis", _rb_fis())):
+    cases = (
+        ("fll", load_fll(CORPUS / "approximation.fll")),
+        ("fis", _rb_fis()),
+        ("hand", loads_rulebase(HAND, source="hand.toml")),
+    )
+    for name, rb in cases:
         path = tmp / f"{name}.json"
         result = freeze(rb, path)
         h, c = export_c(path, tmp, name=f"ap_{name}")
@@ -219,3 +261,35 @@ def test_bad_new_fields_are_refused_in_one_line(built, tmp_path, edit, version, 
         frozen.load(bad)
     text = str(err.value)
     assert message in text and "\n" not in text, text
+
+
+def test_mamdani_and_mixed_sugeno_held_outputs_in_runtime_and_c(built):
+    """500 rows in order (80 in the gap of output a, many where no rule of b fires): engine,
+    batch, live path and C's NAME_eval_state agree to 1e-9 of the range."""
+    arts, lib = built
+    rb, path, result, _ = arts["hand"]
+    assert result.modes == {"a": "pieces", "b": "sugeno"}
+    rng = np.random.default_rng(1)
+    X = np.column_stack([rng.uniform(-1, 11, 500), rng.uniform(-1.2, 1.2, 500)])
+    want = StatefulEngine(rb).evaluate_array(X)
+    gap = (X[:, 0] > 4) & (X[:, 0] < 6)
+    assert gap.sum() > 50 and np.all(np.isfinite(want))
+    held = np.flatnonzero(gap[1:]) + 1  # no rule of a fires: a keeps the row before's value
+    assert np.array_equal(want[held, 0], want[held - 1, 0])
+    tol = 1e-9 * 10.0
+    ctrl = frozen.load(path)
+    assert np.abs(ctrl.evaluate(X) - want).max() <= tol
+    ctrl.reset()
+    live = np.array([ctrl.evaluate_point(row) for row in X.tolist()])
+    assert np.abs(live - want).max() <= tol
+    assert ctrl.previous == {"a": live[-1, 0], "b": live[-1, 1]}
+    if lib is None:
+        pytest.skip("no C compiler (cc/gcc) on PATH")
+    state = (ctypes.c_double * 2)()
+    lib.ap_hand_state_init(state)
+    C = np.empty_like(want)
+    for i, row in enumerate(X.tolist()):
+        inp, out = (ctypes.c_double * 2)(*row), (ctypes.c_double * 2)()
+        assert lib.ap_hand_eval_state(state, inp, out) in (0, 1, 8, 9)
+        C[i] = out[:]
+    assert np.abs(C - want).max() <= tol

@@ -647,9 +647,7 @@ def _rules_body(ident: str, ctrl: Any) -> tuple[str, list[str], int, set[str]]:
             names = {n: f"x[{i}]" for i, n in enumerate(ctrl.input_names)}
             names.update({n: f"y[{q}]" for q, n in enumerate(ctrl.output_names[:j])})
             used_f: set[str] = set()
-            parts.append(
-                _formula_output_c(o, out, ctrl.n_inputs, names, used_f, P=P if hedged else "")
-            )
+            parts.append(_formula_output_c(o, out, names, used_f, P=P, hedged=hedged))
             helpers = "".join(
                 _C_FORMULA_HELPERS[h].format(P=P) for h in sorted(used_f - formula_helpers)
             )
@@ -819,7 +817,7 @@ def _tsukamoto_c(o: str, out: Any, *, P: str, hedged: bool) -> str:
 
 
 def _formula_output_c(
-    o: str, out: Any, k_inputs: int, names: dict[str, str], used: set[str], *, P: str = ""
+    o: str, out: Any, names: dict[str, str], used: set[str], *, P: str, hedged: bool
 ) -> str:
     """A Sugeno output with formula terms (wtaver/wtsum): ``o_eval(f, x, y, &fired)``, each
     formula's C generated from its tree, reading the inputs ``x`` and the earlier outputs'
@@ -827,7 +825,9 @@ def _formula_output_c(
     n_t = len(out.rules)
     sizes = [len(r) for r in out.rules]
     starts = np.cumsum([0] + sizes).tolist()
-    w_line = _pair_hedged(o, "q", f"f[{o}pairs[q]]", P) if P else f"double w = f[{o}pairs[q]];\n"
+    w_line = (
+        _pair_hedged(o, "q", f"f[{o}pairs[q]]", P) if hedged else f"double w = f[{o}pairs[q]];\n"
+    )
     cases = []
     for t in range(n_t):
         if t in out.formulas:

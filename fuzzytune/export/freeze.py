@@ -478,6 +478,8 @@ class _Counter:
         self.finite = finite
         #: rows per call (a stateful engine's batch is one sequence: pass them all at once)
         self.batch_rows = BATCH_ROWS
+        #: what a refusal of the engine is called in the message
+        self.refused = "cannot tabulate: the engine refused a grid point"
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         out = np.empty((X.shape[0], self.m))
@@ -487,9 +489,7 @@ class _Counter:
             try:
                 y = np.asarray(self.evaluate(chunk), dtype=np.float64)
             except FuzzytuneError as err:
-                raise ExportError(
-                    f"cannot tabulate: the engine refused a grid point ({err})"
-                ) from None
+                raise ExportError(f"{self.refused} ({err})") from None
             if y.shape != (chunk.shape[0], self.m):
                 raise ExportError(
                     f"cannot tabulate: the function returned shape {y.shape} for "
@@ -1390,6 +1390,9 @@ def _freeze_rulebase(
     m = len(rb.outputs)
     counter = _Counter(engine.evaluate_array, m, [a.name for a in axes], finite=False)
     counter.batch_rows = max(len(G), len(X))
+    counter.refused = "the engine refused a check point" + (
+        " (the golden sequence starts at the centre of the inputs' ranges)" if stateful else ""
+    )
     with _quiet_engine(engine, rb.source or rb.name):
         G_engine = counter(G)
         # golden vectors are finite JSON: drop the rows where a formula term gives nan or
