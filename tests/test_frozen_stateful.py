@@ -293,3 +293,17 @@ def test_mamdani_and_mixed_sugeno_held_outputs_in_runtime_and_c(built):
         assert lib.ap_hand_eval_state(state, inp, out) in (0, 1, 8, 9)
         C[i] = out[:]
     assert np.abs(C - want).max() <= tol
+
+
+def test_check_artifact_replays_the_held_sequence(built):
+    """``export --check``: the embedded description keeps hold_previous, so the live engine
+    rebuilt from it is StatefulEngine and the random points are one sequence."""
+    from fuzzytune.export.freeze import check_artifact
+
+    arts, _ = built
+    path = arts["hand"][1]
+    doc = json.loads(path.read_text())
+    described = {v["name"]: v.get("hold_previous") for v in doc["content"]["rulebase"]["outputs"]}
+    assert described == {"a": True, "b": True}
+    result = check_artifact(path, points=1500)
+    assert result.ok and result.max_error <= 1e-9 * 10 and result.scalar_max_error <= 1e-9 * 10

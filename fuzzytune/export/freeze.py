@@ -309,6 +309,8 @@ def _variable_to_json(v: Variable) -> dict[str, Any]:
         value = getattr(v, key, None)
         if value is not None:
             d[key] = value
+    if v.hold_previous:  # only when set: the description (and hash) of others unchanged
+        d["hold_previous"] = True
     return d
 
 
@@ -352,6 +354,11 @@ def _variable_from_json(d: Any, where: str) -> Variable:
         for key in ("aggregation", "defuzzification"):
             if key in overrides:
                 overrides[key] = str(overrides[key])
+        hold = d.get("hold_previous", False)
+        if not isinstance(hold, bool):
+            raise ExportError(f"{where}.hold_previous: expected true or false, got {hold!r:.40}")
+        if hold:
+            overrides["hold_previous"] = True
         return Variable(
             name=str(d["name"]),
             range=(_unjnum(rng[0], f"{where}.range[0]"), _unjnum(rng[1], f"{where}.range[1]")),
@@ -1881,21 +1888,28 @@ def check_artifact(
         source_match = stored is not None and stored == _file_sha256(Path(rulefile))
     if points < 1:
         raise ExportError(f"points must be >= 1, got {points}")
-    engine = _engine(rb)
+    engine = _state_engine(rb, _engine(rb))
     rng = np.random.default_rng(seed)
     lo = np.array([r[0] for r in ctrl.input_ranges.values()])
     hi = np.array([r[1] for r in ctrl.input_ranges.values()])
     X = lo + (hi - lo) * rng.random((points, ctrl.n_inputs))
+    rules = isinstance(ctrl, runtime.RuleBaseController)
+    counter = _Counter(engine.evaluate_array, ctrl.n_outputs, ctrl.input_names, finite=not rules)
+    if rules:  # held outputs: the random points are one sequence of time steps
+        counter.batch_rows = max(points, 1)
+        counter.refused = "the engine refused a check point"
     try:
         with _quiet_engine(engine, str(path)):
-            Y = _Counter(engine.evaluate_array, ctrl.n_outputs, ctrl.input_names)(X)
+            Y = counter(X)
     except ExportError as exc:
         raise ExportError(f"{path}: {exc}") from None
     T = ctrl.evaluate(X)
-    err = np.abs(T - Y)
+    err = _gap(T, Y)
     flat = int(np.argmax(err.max(axis=1)))
     n_scalar = min(points, 1000)
+    ctrl.reset()  # a stateful artifact's scalar path is the live one, the rows in order
     S = np.array([ctrl.evaluate_point(row) for row in X[:n_scalar]])
+    ctrl.reset()
     # every table knot against the live engine: a single edited cell (with its hash
     # recomputed) is caught, which random points and golden vectors would miss
     if isinstance(ctrl, runtime.RuleBaseController):
@@ -1908,7 +1922,7 @@ def check_artifact(
             worst_point={n: float(v) for n, v in zip(ctrl.input_names, X[flat])},
             stated_max_error=ctrl.max_error,
             bound=float(ctrl.meta["accuracy"]["bound"]),
-            scalar_max_error=float(np.abs(S - Y[:n_scalar]).max()),
+            scalar_max_error=float(_gap(S, Y[:n_scalar]).max()),
             source_match=source_match,
             against=against,
             clip_counts=ctrl.clip_counts,
