@@ -2455,7 +2455,11 @@ class RuleBaseController(FrozenController):
     stored samples; version 3: also under fuzzylite's norms and ``mom_first``), ``moments``
     (``prod`` + ``sum`` + ``centroid``: per-term area and moment), ``sugeno``, ``singleton``,
     ``tsukamoto`` (version 3: each rule's value where its monotonic term takes its degree),
-    ``none`` (no rule concludes on the output: always its default).
+    ``none`` (no rule concludes on the output: always its default). Version 3: a Sugeno
+    term may be a formula (its parsed tree) of the inputs and the earlier outputs, and an
+    output may hold its previous value (``hold_previous``): then ``evaluate`` treats the rows
+    as time steps from no previous value, while ``step`` and ``evaluate_point`` are the live
+    path whose previous values are this object's state (``previous``, ``reset()``).
     """
 
     def __init__(self, content: _RuleContent, *, source: str, sha256: str, version: int) -> None:
