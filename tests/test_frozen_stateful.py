@@ -102,6 +102,8 @@ def built(tmp_path_factory):
         ("fll", load_fll(CORPUS / "approximation.fll")),
         ("fis", _rb_fis()),
         ("hand", loads_rulebase(HAND, source="hand.toml")),
+        # a conclusion hedge on the formula term's rule (fuzzylite's, on the degree)
+        ("hedge", loads_rulebase(HAND.replace("b is f", "b is very f"), source="h.toml")),
     )
     for name, rb in cases:
         path = tmp / f"{name}.json"
@@ -263,11 +265,12 @@ def test_bad_new_fields_are_refused_in_one_line(built, tmp_path, edit, version, 
     assert message in text and "\n" not in text, text
 
 
-def test_mamdani_and_mixed_sugeno_held_outputs_in_runtime_and_c(built):
+@pytest.mark.parametrize("which", ["hand", "hedge"])
+def test_mamdani_and_mixed_sugeno_held_outputs_in_runtime_and_c(built, which):
     """500 rows in order (80 in the gap of output a, many where no rule of b fires): engine,
     batch, live path and C's NAME_eval_state agree to 1e-9 of the range."""
     arts, lib = built
-    rb, path, result, _ = arts["hand"]
+    rb, path, result, _ = arts[which]
     assert result.modes == {"a": "pieces", "b": "sugeno"}
     rng = np.random.default_rng(1)
     X = np.column_stack([rng.uniform(-1, 11, 500), rng.uniform(-1.2, 1.2, 500)])
@@ -286,13 +289,17 @@ def test_mamdani_and_mixed_sugeno_held_outputs_in_runtime_and_c(built):
     if lib is None:
         pytest.skip("no C compiler (cc/gcc) on PATH")
     state = (ctypes.c_double * 2)()
-    lib.ap_hand_state_init(state)
+    getattr(lib, f"ap_{which}_state_init")(state)
+    run = getattr(lib, f"ap_{which}_eval_state")
     C = np.empty_like(want)
     for i, row in enumerate(X.tolist()):
         inp, out = (ctypes.c_double * 2)(*row), (ctypes.c_double * 2)()
-        assert lib.ap_hand_eval_state(state, inp, out) in (0, 1, 8, 9)
+        assert run(state, inp, out) in (0, 1, 8, 9)
         C[i] = out[:]
     assert np.abs(C - want).max() <= tol
+    if which == "hedge":  # the hedge acts (not the unhedged controller)
+        plain = StatefulEngine(arts["hand"][0]).evaluate_array(X)
+        assert np.abs(plain - want).max() > 0.1
 
 
 def test_check_artifact_replays_the_held_sequence(built):
