@@ -135,6 +135,7 @@ def test_fll_freezes_to_a_stateful_rule_base_artifact(built):
     assert outs[1]["terms"][0]["formula"] == [
         "seq", ["/"], [["call", "sin", [["var", "inputX"]]], ["var", "inputX"]]
     ]  # fmt: skip
+    assert doc["content"]["provenance"]["engine"] == "fuzzytune.engines.stateful.StatefulEngine"
     ctrl = frozen.load(path)
     assert ctrl.stateful and ctrl.meta["hold_previous"] == ["outputFx", "trueFx"]
 

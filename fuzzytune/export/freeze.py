@@ -1525,7 +1525,11 @@ def _rule_document(
             "fuzzytune_version": __version__,
             "created_utc": _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat(),
             "engine": "fuzzytune.engines."
-            + ("chain.ChainEngine" if rb.chained else "fast.FastEngine"),
+            + (
+                "chain.ChainEngine"
+                if rb.chained
+                else ("stateful.StatefulEngine" if _needs_state(rb) else "fast.FastEngine")
+            ),
             "source_file": None if source_file is None else source_file.name,
             "source_sha256": source_sha,
             "rulebase_sha256": runtime.content_sha256(description),
@@ -1562,6 +1566,12 @@ def _content_version(content: Mapping[str, Any]) -> int:
     return runtime.RULEBASE_VERSION if v3 else 2
 
 
+def _needs_state(rb: RuleBase) -> bool:
+    from fuzzytune.engines.stateful import needs_state
+
+    return bool(needs_state(rb))
+
+
 def _held_output(rb: RuleBase) -> str | None:
     """The first output with ``hold_previous`` (None: none): a table cannot carry it, since
     it does not know where an output's rules fired (docs/frozen.md)."""
@@ -1596,14 +1606,17 @@ class _Quiet(logging.Filter):
 
 @contextlib.contextmanager
 def _quiet_engine(engine: Any, what: str) -> Iterator[None]:
-    engine_logger = logging.getLogger(type(engine).__module__)
+    inner = getattr(engine, "engine", None)  # StatefulEngine's FastEngine (its stats too)
+    loggers = {logging.getLogger(type(e).__module__) for e in (engine, inner) if e is not None}
     quiet = _Quiet()
-    engine_logger.addFilter(quiet)
+    for engine_logger in loggers:
+        engine_logger.addFilter(quiet)
     try:
         yield
     finally:
-        engine_logger.removeFilter(quiet)
-        stats = getattr(engine, "stats", None)
+        for engine_logger in loggers:
+            engine_logger.removeFilter(quiet)
+        stats = getattr(engine, "stats", None) or getattr(inner, "stats", None)
         points = getattr(stats, "points", 0)
         for name, count in (getattr(stats, "defaulted", None) or {}).items():
             if count:
