@@ -315,3 +315,22 @@ def test_check_artifact_replays_the_held_sequence(built):
     assert described == {"a": True, "b": True}
     result = check_artifact(path, points=1500)
     assert result.ok and result.max_error <= 1e-9 * 10 and result.scalar_max_error <= 1e-9 * 10
+
+
+def test_artifact_and_c_reproduce_fuzzylites_own_table(built):
+    """fuzzylite 6's approximation.fld (its own engine, rows in order, lock-previous on),
+    from the second row (the first, x = 0, is fuzzylite's nan default: fuzzytune has none
+    there and refuses), against the artifact's batch and the C, to the file's 9 decimals."""
+    arts, lib = built
+    table = np.loadtxt(CORPUS / "approximation.fld", skiprows=1)[1:]
+    X, ref = table[:, :1], table[:, 1:]
+    ctrl = frozen.load(arts["fll"][1])
+    assert np.abs(ctrl.evaluate(X) - ref).max() <= 1e-8
+    if lib is None:
+        pytest.skip("no C compiler (cc/gcc) on PATH")
+    state = (ctypes.c_double * 3)()
+    lib.ap_fll_state_init(state)
+    for row, want in zip(X[:, 0].tolist(), ref):
+        inp, out = (ctypes.c_double * 1)(row), (ctypes.c_double * 3)()
+        assert lib.ap_fll_eval_state(state, inp, out) == 0
+        assert np.abs(np.array(out[:]) - want).max() <= 1e-8
