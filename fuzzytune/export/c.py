@@ -985,23 +985,25 @@ def _rules_source(ident: str, ctrl: Any, about: str, sha: str) -> str:
     any_formula = any(o.formulas for o in rc.outputs)
     for j, call in enumerate(calls):
         d = defaults[j]
-        fallback = (
-            f"y[{j}] = {_num(d)};\n            status |= {up}_DEFAULTED;\n"
+        empty = (  # no rule fired (and nothing held): the default, or refused
+            [f"y[{j}] = {_num(d)};", f"status |= {up}_DEFAULTED;"]
             if d is not None
-            else f"return {up}_REFUSED_EMPTY;\n"
+            else [f"return {up}_REFUSED_EMPTY;"]
         )
         if rc.outputs[j].hold:  # lock-previous: the previous value first (NaN: none yet)
-            fallback = (
-                f"if (s->previous[{j}] == s->previous[{j}]) {{\n"
-                f"                y[{j}] = s->previous[{j}];\n            }} else {{\n"
-                f"                {fallback.replace(chr(10) + '    ', chr(10) + '        ')}"
-                "            }\n"
-            )
+            empty = [
+                f"if (s->previous[{j}] == s->previous[{j}]) {{",
+                f"    y[{j}] = s->previous[{j}];",
+                "} else {",
+                *(f"    {line}" for line in empty),
+                "}",
+            ]
         if "@FIRING@" in call:  # a formula output says itself whether a rule fired
-            line = f"    y[{j}] = {call.replace('@FIRING@', P + 'firing')};\n    if (!fired) {{\n"
+            first = f"    y[{j}] = {call.replace('@FIRING@', P + 'firing')};\n    if (!fired) {{\n"
         else:
-            line = f"    y[{j}] = {call}({P}firing, x);\n    if (y[{j}] != y[{j}]) {{\n"
-        out_lines.append(f"{line}            {fallback}    }}\n")
+            first = f"    y[{j}] = {call}({P}firing, x);\n    if (y[{j}] != y[{j}]) {{\n"
+        then = "".join(f"        {line}\n" for line in empty)
+        out_lines.append(f"{first}{then}    }}\n")
     if stateful:  # the last finite value of each output (fuzzylite's lock-previous)
         out_lines.append(
             f"    for (j = 0; j < {m}; ++j) {{\n        if (isfinite(y[j])) {{\n"
