@@ -1556,13 +1556,17 @@ def _content_version(content: Mapping[str, Any]) -> int:
         for t in v["terms"]
     )
     for out in content["outputs"]:
-        v3 = v3 or out["mode"] == "tsukamoto" or "hedges" in out or "hold_previous" in out
-        v3 = v3 or any("formula" in t for t in out.get("terms", ()))
+        v3 = v3 or out["mode"] == "tsukamoto" or "hedges" in out
         v3 = v3 or out.get("implication", "min") not in runtime.IMPLICATIONS
         v3 = v3 or out.get("aggregation", "max") not in runtime.AGGREGATIONS
         v3 = v3 or out.get("defuzzification", "centroid") not in (
             runtime.DEFUZZIFICATIONS + runtime.SUGENO_METHODS + runtime.SINGLETON_METHODS
         )
+    # held outputs and Takagi-Sugeno formula terms
+    v3 = v3 or any(
+        "hold_previous" in out or any("formula" in t for t in out.get("terms", ()))
+        for out in content["outputs"]
+    )
     return runtime.RULEBASE_VERSION if v3 else 2
 
 
