@@ -499,7 +499,9 @@ class FrozenController:
         """Evaluate one point given by input name; return the single output.
 
         ``ctrl.step(zncc=0.6, depth=1.2) -> float``: the hot path, a closure specialised at
-        load time (pure-Python float math, ``bisect`` on non-uniform axes).
+        load time (pure-Python float math, ``bisect`` on non-uniform axes). For a rule-base
+        artifact with ``hold_previous`` outputs (``stateful``) it is the live path: it reads
+        and updates the previous values (``reset()`` forgets them).
 
         Parameters
         ----------
@@ -520,7 +522,8 @@ class FrozenController:
         return self._step
 
     def evaluate_point(self, x: Sequence[float]) -> tuple[float, ...]:
-        """Evaluate one point given in ``input_names`` order; return every output.
+        """Evaluate one point given in ``input_names`` order; return every output (the live
+        path of a ``stateful`` artifact, as :attr:`step`; ``evaluate`` never holds across calls).
 
         Parameters
         ----------
