@@ -167,7 +167,7 @@ def test_formula_terms_by_hand_and_their_validation():
         dumps_fll(_rb(_named_x(RULES)))
 
 
-def test_round_trips_and_refusals():
+def test_round_trips_and_refusals(tmp_path):
     rb = _rb()
     assert loads_rulebase(dumps_rulebase(rb), source="s.toml") == rb
     # FLL says both (lock-previous, Function)
@@ -202,6 +202,10 @@ list = ["if x is lo then y is s"]
         dumps_fis(mamdani)
     from fuzzytune.export.freeze import freeze
 
-    with pytest.raises(FuzzytuneError, match=r"^outputs.y.hold_previous: an artifact"):
-        freeze(mamdani, "never-written.json")
+    # artifacts carry a held output (tests/test_frozen_stateful.py) but a table cannot
+    with pytest.raises(
+        FuzzytuneError, match=r"^m.toml: outputs.y.hold_previous: a table cannot hold"
+    ):
+        freeze(mamdani, tmp_path / "never-written.json", evaluator="table")
+    assert not (tmp_path / "never-written.json").exists()
     assert not math.isnan(FastEngine(mamdani).evaluate_array(np.array([[1.0]]))[0, 0])

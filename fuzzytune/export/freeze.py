@@ -309,6 +309,8 @@ def _variable_to_json(v: Variable) -> dict[str, Any]:
         value = getattr(v, key, None)
         if value is not None:
             d[key] = value
+    if v.hold_previous:  # only when set: the description (and hash) of others unchanged
+        d["hold_previous"] = True
     return d
 
 
@@ -352,6 +354,11 @@ def _variable_from_json(d: Any, where: str) -> Variable:
         for key in ("aggregation", "defuzzification"):
             if key in overrides:
                 overrides[key] = str(overrides[key])
+        hold = d.get("hold_previous", False)
+        if not isinstance(hold, bool):
+            raise ExportError(f"{where}.hold_previous: expected true or false, got {hold!r:.40}")
+        if hold:
+            overrides["hold_previous"] = True
         return Variable(
             name=str(d["name"]),
             range=(_unjnum(rng[0], f"{where}.range[0]"), _unjnum(rng[1], f"{where}.range[1]")),
@@ -466,28 +473,36 @@ def _grid_points(coords: Sequence[np.ndarray]) -> np.ndarray:
 class _Counter:
     """Wraps the function: batches rows, checks the output, counts evaluations."""
 
-    def __init__(self, evaluate: Evaluate, m: int, names: Sequence[str]) -> None:
+    def __init__(
+        self, evaluate: Evaluate, m: int, names: Sequence[str], *, finite: bool = True
+    ) -> None:
         self.evaluate = evaluate
         self.m = m
         self.names = names
         self.count = 0
+        #: refuse non-finite outputs (a table must); a rule-base artifact carries a formula
+        #: term's nan or inf as the engine gives it
+        self.finite = finite
+        #: rows per call (a stateful engine's batch is one sequence: pass them all at once)
+        self.batch_rows = BATCH_ROWS
+        #: what a refusal of the engine is called in the message
+        self.refused = "cannot tabulate: the engine refused a grid point"
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         out = np.empty((X.shape[0], self.m))
-        for start in range(0, X.shape[0], BATCH_ROWS):
-            chunk = X[start : start + BATCH_ROWS]
+        rows = self.batch_rows
+        for start in range(0, X.shape[0], rows):
+            chunk = X[start : start + rows]
             try:
                 y = np.asarray(self.evaluate(chunk), dtype=np.float64)
             except FuzzytuneError as err:
-                raise ExportError(
-                    f"cannot tabulate: the engine refused a grid point ({err})"
-                ) from None
+                raise ExportError(f"{self.refused} ({err})") from None
             if y.shape != (chunk.shape[0], self.m):
                 raise ExportError(
                     f"cannot tabulate: the function returned shape {y.shape} for "
                     f"{chunk.shape[0]} points, expected ({chunk.shape[0]}, {self.m})"
                 )
-            if not np.all(np.isfinite(y)):
+            if self.finite and not np.all(np.isfinite(y)):
                 row = int(np.argwhere(~np.isfinite(y))[0][0])
                 at = ", ".join(f"{n}={v:.6g}" for n, v in zip(self.names, chunk[row]))
                 raise ExportError(f"cannot tabulate: non-finite output at {at}")
@@ -1100,6 +1115,8 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
         "range": [lo, hi],
         "default": None if var.default is None else float(var.default),
     }
+    if var.hold_previous:  # fuzzylite's lock-previous (version 3)
+        base["hold_previous"] = True
     index = {t.name: j for j, t in enumerate(var.terms)}
     pairs, acting = _output_pairs(rb, var.name, index)
     if not pairs:
@@ -1122,10 +1139,16 @@ def _rule_output(rb: RuleBase, var: Variable, engine: Any) -> dict[str, Any]:
             params = [float(term.params[p]) for p in runtime.MF_PARAMS[term.kind]]
             terms_t.append({"kind": term.kind, "params": params, "rules": by_term[t]})
         return {**base, "mode": "tsukamoto", "defuzzification": defuzz, "terms": terms_t}
-    if kinds <= {"constant", "linear"}:
-        terms_z = []
+    if kinds <= {"constant", "linear", "formula"}:
+        terms_z: list[dict[str, Any]] = []
         for t in used:
             term = var.terms[t]
+            if term.kind == "formula":  # its parsed tree, never the text (version 3)
+                from fuzzytune.rulebase.expression import parse_formula
+
+                tree = _tree_json(parse_formula(term.formula).tree)
+                terms_z.append({"formula": tree, "rules": by_term[t]})
+                continue
             if term.kind == "constant":
                 coefficients = [0.0] * k + [float(term.params["value"])]
             else:
@@ -1364,14 +1387,31 @@ def _freeze_rulebase(
     corners = range(1 << k) if k <= 4 else rng.integers(0, 1 << k, 16)
     rows = [np.where([(int(c) >> (k - 1 - a)) & 1 for a in range(k)], hi, lo) for c in corners]
     rows.append(0.5 * (lo + hi))
+    stateful = _held_output(rb) is not None
+    if stateful:  # a sequence of time steps: start at the centre, where rules most likely fire
+        rows.insert(0, rows.pop())
     while len(rows) < max(n_golden, len(rows)):
         rows.append(lo + (hi - lo) * rng.random(k))
     G = np.array(rows, dtype=np.float64)
     X = lo + (hi - lo) * np.random.default_rng(seed).random((RULEBASE_CHECK_POINTS, k))
     m = len(rb.outputs)
-    counter = _Counter(engine.evaluate_array, m, [a.name for a in axes])
+    counter = _Counter(engine.evaluate_array, m, [a.name for a in axes], finite=False)
+    counter.batch_rows = max(len(G), len(X))
+    counter.refused = "the engine refused a check point" + (
+        " (the golden sequence starts at the centre of the inputs' ranges)" if stateful else ""
+    )
     with _quiet_engine(engine, rb.source or rb.name):
         G_engine = counter(G)
+        # golden vectors are finite JSON: drop the rows where a formula term gives nan or
+        # inf (a stateful sequence is evaluated again without them: its holds may change)
+        for _ in range(len(G)):
+            finite = np.all(np.isfinite(G_engine), axis=1)
+            if finite.all():
+                break
+            G = G[finite]
+            G_engine = counter(G) if len(G) else G_engine[finite]
+        if not len(G):
+            raise ExportError("every golden vector gives a non-finite output")
         Y = counter(X)
     spans = np.array([float(v.range[1]) - float(v.range[0]) for v in rb.outputs])
     bound = float(RULEBASE_RTOL * max(1.0, float(spans.max())))
@@ -1387,7 +1427,7 @@ def _freeze_rulebase(
         raise ExportError(f"refusing to write {path}: the rule-base artifact ({exc})") from None
     G_art = ctrl.evaluate(G)
     T = ctrl.evaluate(X)
-    diff = np.abs(np.vstack([T, G_art]) - np.vstack([Y, G_engine]))
+    diff = _gap(np.vstack([T, G_art]), np.vstack([Y, G_engine]))
     by_output = diff.max(axis=0)
     tol = RULEBASE_RTOL * np.maximum(spans, 1.0)
     if np.any(by_output > tol):
@@ -1417,8 +1457,9 @@ def _freeze_rulebase(
         raise ExportError(
             f"refusing to write {path}: the artifact does not load back ({exc})"
         ) from None
+    ctrl.reset()  # a stateful artifact's scalar path is the live one: X's rows in order
     scalar = np.array([ctrl.evaluate_point(row) for row in X[:200].tolist()])
-    if not np.all(np.abs(scalar - Y[:200]) <= tol):
+    if not np.all(_gap(scalar, Y[:200]) <= tol):
         raise ExportError(
             f"refusing to write {path}: the artifact's scalar path differs from the engine"
         )
@@ -1438,6 +1479,15 @@ def _freeze_rulebase(
         reason=reason,
         modes=dict(ctrl.modes),  # type: ignore[attr-defined]
     )
+
+
+def _gap(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``|a - b|``, 0 where both are the same non-finite value (a formula's nan or inf where
+    the engine gives it too), inf where only one is."""
+    with np.errstate(invalid="ignore"):
+        d = np.abs(a - b)
+    same = (np.isnan(a) & np.isnan(b)) | (np.isinf(a) & (a == b))
+    return np.where(same, 0.0, np.where(np.isnan(d), np.inf, d))
 
 
 def _rule_document(
@@ -1475,7 +1525,11 @@ def _rule_document(
             "fuzzytune_version": __version__,
             "created_utc": _dt.datetime.now(_dt.UTC).replace(microsecond=0).isoformat(),
             "engine": "fuzzytune.engines."
-            + ("chain.ChainEngine" if rb.chained else "fast.FastEngine"),
+            + (
+                "chain.ChainEngine"
+                if rb.chained
+                else ("stateful.StatefulEngine" if _needs_state(rb) else "fast.FastEngine")
+            ),
             "source_file": None if source_file is None else source_file.name,
             "source_sha256": source_sha,
             "rulebase_sha256": runtime.content_sha256(description),
@@ -1509,25 +1563,37 @@ def _content_version(content: Mapping[str, Any]) -> int:
         v3 = v3 or out.get("defuzzification", "centroid") not in (
             runtime.DEFUZZIFICATIONS + runtime.SUGENO_METHODS + runtime.SINGLETON_METHODS
         )
+    # held outputs and Takagi-Sugeno formula terms
+    v3 = v3 or any(
+        "hold_previous" in out or any("formula" in t for t in out.get("terms", ()))
+        for out in content["outputs"]
+    )
     return runtime.RULEBASE_VERSION if v3 else 2
 
 
-def _refuse_stateful(rb: RuleBase) -> None:
-    """Outputs that keep their previous value, and Takagi-Sugeno formula terms, are not
-    carried by artifacts (nor C) yet: one line naming the key (docs/frozen.md)."""
-    for v in rb.outputs:
-        if v.hold_previous:
-            raise ExportError(
-                f"outputs.{v.name}.hold_previous: an artifact (and its C) evaluates each point "
-                "on its own; an output that keeps its previous value is not carried yet "
-                "(evaluate it with fuzzytune.engines.stateful, or set hold_previous = false)"
-            )
-        for t in v.terms:
-            if t.kind == "formula":
-                raise ExportError(
-                    f"outputs.{v.name}.terms.{t.name}: a formula term (a Takagi-Sugeno value "
-                    "that is a formula) is not carried by an artifact yet"
-                )
+def _needs_state(rb: RuleBase) -> bool:
+    from fuzzytune.engines.stateful import needs_state
+
+    return bool(needs_state(rb))
+
+
+def _held_output(rb: RuleBase) -> str | None:
+    """The first output with ``hold_previous`` (None: none): a table cannot carry it, since
+    it does not know where an output's rules fired (docs/frozen.md)."""
+    return next((v.name for v in rb.outputs if v.hold_previous), None)
+
+
+def _state_engine(rb: RuleBase, engine: Any) -> Any:
+    """``engine``, or :class:`~fuzzytune.engines.stateful.StatefulEngine` when ``rb`` needs
+    it (``hold_previous`` outputs, formulas reading outputs) and ``engine`` is not one."""
+    from fuzzytune.engines.stateful import StatefulEngine, needs_state
+
+    if isinstance(engine, StatefulEngine) or not needs_state(rb):
+        return engine
+    try:
+        return StatefulEngine(rb)
+    except FuzzytuneError as err:
+        raise ExportError(f"{rb.source or rb.name}: {err}") from None
 
 
 def _engine(rb: RuleBase) -> Any:
@@ -1547,14 +1613,17 @@ class _Quiet(logging.Filter):
 
 @contextlib.contextmanager
 def _quiet_engine(engine: Any, what: str) -> Iterator[None]:
-    engine_logger = logging.getLogger(type(engine).__module__)
+    inner = getattr(engine, "engine", None)  # StatefulEngine's FastEngine (its stats too)
+    loggers = {logging.getLogger(type(e).__module__) for e in (engine, inner) if e is not None}
     quiet = _Quiet()
-    engine_logger.addFilter(quiet)
+    for engine_logger in loggers:
+        engine_logger.addFilter(quiet)
     try:
         yield
     finally:
-        engine_logger.removeFilter(quiet)
-        stats = getattr(engine, "stats", None)
+        for engine_logger in loggers:
+            engine_logger.removeFilter(quiet)
+        stats = getattr(engine, "stats", None) or getattr(inner, "stats", None)
         points = getattr(stats, "points", 0)
         for name, count in (getattr(stats, "defaulted", None) or {}).items():
             if count:
@@ -1640,8 +1709,9 @@ def freeze(
         raise ExportError(
             f"ranges: unknown input(s) {', '.join(unknown)}; inputs: {', '.join(rb.input_names)}"
         )
-    _refuse_stateful(resolved)
     engine = _engine(resolved)
+    engine = _state_engine(resolved, engine)
+    held = _held_output(resolved)
     axes = [
         Axis(v.name, tuple(float(x) for x in ranges.get(v.name, v.range)), v.unit)  # type: ignore[arg-type]
         for v in resolved.inputs
@@ -1665,8 +1735,15 @@ def freeze(
                 f"finite one (ranges={{{a.name!r}: (low, high)}}, or --range {a.name}=LOW:HIGH)"
             )
     reason = ""
+    if held is not None and evaluator == "table":
+        raise ExportError(
+            f"{where}: outputs.{held}.hold_previous: a table cannot hold a value (it does not "
+            "know where the output's rules fired); use evaluator rulebase or auto"
+        )
     if evaluator == "rulebase":
         reason = "asked for (evaluator rulebase)"
+    elif held is not None:
+        reason = f"outputs.{held}.hold_previous: a held output needs the rule base itself"
     elif evaluator == "auto" and len(axes) > MAX_TABLE_INPUTS:
         reason = f"{len(axes)} inputs: more than {MAX_TABLE_INPUTS}, a table would not fit"
     if reason:
@@ -1831,21 +1908,28 @@ def check_artifact(
         source_match = stored is not None and stored == _file_sha256(Path(rulefile))
     if points < 1:
         raise ExportError(f"points must be >= 1, got {points}")
-    engine = _engine(rb)
+    engine = _state_engine(rb, _engine(rb))
     rng = np.random.default_rng(seed)
     lo = np.array([r[0] for r in ctrl.input_ranges.values()])
     hi = np.array([r[1] for r in ctrl.input_ranges.values()])
     X = lo + (hi - lo) * rng.random((points, ctrl.n_inputs))
+    rules = isinstance(ctrl, runtime.RuleBaseController)
+    counter = _Counter(engine.evaluate_array, ctrl.n_outputs, ctrl.input_names, finite=not rules)
+    if rules:  # held outputs: the random points are one sequence of time steps
+        counter.batch_rows = max(points, 1)
+        counter.refused = "the engine refused a check point"
     try:
         with _quiet_engine(engine, str(path)):
-            Y = _Counter(engine.evaluate_array, ctrl.n_outputs, ctrl.input_names)(X)
+            Y = counter(X)
     except ExportError as exc:
         raise ExportError(f"{path}: {exc}") from None
     T = ctrl.evaluate(X)
-    err = np.abs(T - Y)
+    err = _gap(T, Y)
     flat = int(np.argmax(err.max(axis=1)))
     n_scalar = min(points, 1000)
+    ctrl.reset()  # a stateful artifact's scalar path is the live one, the rows in order
     S = np.array([ctrl.evaluate_point(row) for row in X[:n_scalar]])
+    ctrl.reset()
     # every table knot against the live engine: a single edited cell (with its hash
     # recomputed) is caught, which random points and golden vectors would miss
     if isinstance(ctrl, runtime.RuleBaseController):
@@ -1858,7 +1942,7 @@ def check_artifact(
             worst_point={n: float(v) for n, v in zip(ctrl.input_names, X[flat])},
             stated_max_error=ctrl.max_error,
             bound=float(ctrl.meta["accuracy"]["bound"]),
-            scalar_max_error=float(np.abs(S - Y[:n_scalar]).max()),
+            scalar_max_error=float(_gap(S, Y[:n_scalar]).max()),
             source_match=source_match,
             against=against,
             clip_counts=ctrl.clip_counts,
