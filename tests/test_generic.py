@@ -14,7 +14,8 @@ import pytest
 
 from fuzzytune.engines.fast import FastEngine
 from fuzzytune.evaluation import generic
-from fuzzytune.formats.toml import loads_rulebase
+from fuzzytune.formats.toml import load_rulebase, loads_rulebase
+from fuzzytune.rulebase.model import Term
 from fuzzytune.tabular import load_log
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -252,3 +253,60 @@ def test_scaling_gains_change_units_only():
         ParamMap(rb, TuneSpec(free=(FreeParam("inputs.error.scale", (0.0, 2.0)),)))
     with pytest.raises(TuneError, match="no variable matches 'inputs.speed.scale'"):
         ParamMap(rb, TuneSpec(free=(FreeParam("inputs.speed.scale"),)))
+
+
+def test_the_sweep_takes_the_combinations_each_output_type_can_take(tmp_path):
+    """A Takagi-Sugeno rule file is swept over wtaver/wtsum (not the 20 Mamdani combinations,
+    which it cannot take); a singleton file over COGS x aggregations plus wtaver/wtsum; each
+    row's RMSE is the engine's with that defuzzification, computed here directly."""
+    rb = load_rulebase(ROOT / "rulebases" / "tipping-sugeno.toml")
+    rng = np.random.default_rng(3)
+    X = rng.uniform(0.0, 10.0, (60, 2))
+    y = 5.0 + 1.2 * X[:, 0] + 0.4 * X[:, 1]
+    lines = ["episode,quality,service,tip"] + [
+        f"e{i // 6},{float(q)!r},{float(s)!r},{float(t)!r}"
+        for i, (q, s, t) in enumerate(zip(X[:, 0], X[:, 1], y))
+    ]
+    (tmp_path / "tips.csv").write_text("\n".join(lines) + "\n")
+    desc = tmp_path / "tips.data.toml"
+    desc.write_text(
+        '[data]\nfiles = ["tips.csv"]\nepisode = "episode"\n'
+        '[inputs]\nquality = "quality"\nservice = "service"\n[targets]\ntip = "tip"\n'
+        '[split]\nmethod = "fraction"\nfraction = 0.5\nseed = 2\n'
+    )
+    df = generic.sweep_data(rb, desc)
+    fuzzy = df[df["controller"].str.startswith("tipping-sugeno")]
+    assert sorted(fuzzy["defuzzification"]) == ["wtaver", "wtsum"]
+    assert fuzzy["rmse"].notna().all()
+    test = load_log(desc, inputs=rb.input_names).part("test")
+    for d in ("wtaver", "wtsum"):
+        pred = FastEngine(rb, defuzzification=d).evaluate_array(test.X)[:, 0]
+        row = fuzzy[fuzzy["defuzzification"] == d].iloc[0]
+        assert row["rmse"] == pytest.approx(np.sqrt(np.mean((pred - test.Y[:, 0]) ** 2)), 1e-12)
+    singleton = rb.replace(
+        outputs=tuple(
+            replace(
+                v,
+                terms=tuple(
+                    Term(t.name, "singleton", {"value": 5.0 + 5 * i}) for i, t in enumerate(v.terms)
+                ),
+            )  # fmt: skip
+            for v in rb.outputs
+        )
+    )
+    combos = generic._combos(singleton)
+    assert (
+        len(combos) == 18
+        and ("sum", "lom") in combos
+        and combos[-2:]
+        == [
+            (rb.methods.aggregation, "wtaver"),
+            (rb.methods.aggregation, "wtsum"),
+        ]
+    )
+    # a Sugeno output keeps its own methods under a Mamdani combination, takes wtsum
+    assert generic.with_combination(rb, "sum", "mom").outputs == rb.outputs
+    assert generic.with_combination(rb, "max", "wtsum").outputs[0].defuzzification == "wtsum"
+    fan = load_rulebase(ROOT / "rulebases" / "fan-mixed.toml")
+    swept = generic.with_combination(fan, "probor", "lom").outputs[0]
+    assert (swept.aggregation, swept.defuzzification) == ("probor", "lom")

@@ -77,9 +77,50 @@ TEST_SEED0 = 100_000
 MAMDANI = ("centroid", "bisector", "mom", "som", "lom")
 
 
+#: defuzzifications of a singleton output that read the aggregated per-term degrees (COGS
+#: centroid and the maxima); its wtaver/wtsum weigh each rule (no aggregation)
+SINGLETON_AGGREGATED = ("centroid", "mom", "som", "lom")
+#: defuzzifications that weigh each rule's value: Takagi-Sugeno (and singleton) outputs
+WEIGHTED = ("wtaver", "wtsum")
+
+
 def _combos(rb: RuleBase) -> list[tuple[str, str]]:
-    """Every aggregation x defuzzification a rule base's outputs can take (Mamdani outputs)."""
-    return [(a, d) for a in AGGREGATION_METHODS for d in MAMDANI]
+    """Every aggregation x defuzzification that means something for ``rb``'s outputs.
+
+    With a membership-function (Mamdani) output: the 4 aggregations x 5 defuzzifications (20),
+    applied to the Mamdani outputs (:func:`with_combination`). With only singleton outputs:
+    the 4 aggregations x COGS centroid/mom/som/lom, then wtaver and wtsum once each (they
+    weigh each rule: no aggregation). With Takagi-Sugeno outputs only: wtaver and wtsum.
+    """
+    types = {v.output_type for v in rb.outputs}
+    if "mamdani" in types:
+        return [(a, d) for a in AGGREGATION_METHODS for d in MAMDANI]
+    own = rb.methods.aggregation
+    weighted = [(own, d) for d in WEIGHTED]
+    if types == {"singleton"}:
+        return [(a, d) for a in AGGREGATION_METHODS for d in SINGLETON_AGGREGATED] + weighted
+    return weighted
+
+
+def with_combination(rb: RuleBase, aggregation: str, defuzzification: str) -> RuleBase:
+    """``rb`` with one swept combination set on every output that can take it.
+
+    A Mamdani output takes any combination; a singleton output takes an aggregation and a
+    COGS/weighted defuzzification; a Takagi-Sugeno output takes wtaver/wtsum (aggregation does
+    not apply). An output that cannot take the combination keeps its own methods, so a rule
+    file mixing Mamdani and Takagi-Sugeno outputs sweeps its Mamdani outputs only.
+    """
+    outputs = []
+    for v in rb.outputs:
+        kind = v.output_type
+        if kind == "mamdani" and defuzzification in MAMDANI:
+            v = replace(v, aggregation=aggregation, defuzzification=defuzzification)
+        elif kind == "singleton" and defuzzification in SINGLETON_AGGREGATED + WEIGHTED:
+            v = replace(v, aggregation=aggregation, defuzzification=defuzzification)
+        elif kind == "sugeno" and defuzzification in WEIGHTED:
+            v = replace(v, defuzzification=defuzzification)
+        outputs.append(v)
+    return rb.replace(outputs=tuple(outputs))
 
 
 class FuzzyPolicy:
@@ -235,10 +276,10 @@ def sweep_data(
 
 def _data_task(task: tuple[RuleBase, str, str, LogData]) -> dict[str, Any]:
     rb, a, d, part = task
-    obj = DataObjective(part, aggregation=a, defuzzification=d)
+    obj = DataObjective(part)
     try:
         with folded_default_warnings():
-            return data_scores(obj.predict(rb), part.Y)
+            return data_scores(obj.predict(with_combination(rb, a, d)), part.Y)
     except EngineError as err:  # e.g. an empty aggregate where the output declares no default
         return {"rmse": math.nan, "mae": math.nan, "error": str(err)}
 
@@ -391,7 +432,7 @@ def _without_empty(df: Any, keep: Sequence[str] = ()) -> Any:
 def _plant_task(task: tuple[RuleBase, str, str, str, list[int]]) -> dict[str, Any]:
     rb, a, d, spec, seeds = task
     plant = bound_plant(spec, rb)
-    policy = FuzzyPolicy(rb, aggregation=a, defuzzification=d)
+    policy = FuzzyPolicy(with_combination(rb, a, d))
     try:
         with folded_default_warnings():
             return plant_scores([run_episode(plant, policy, s, where=spec) for s in seeds], plant)
