@@ -97,25 +97,59 @@ def _fld_cases() -> list[tuple[str, object]]:
     for group, path in FILES:
         fld = path.with_suffix(".fld")
         if fld.exists() and not isinstance(IMPORTED[str(path)], FuzzytuneError):
-            marks = []
-            known = NOT_REPRODUCED.get(f"{group}/{path.stem}")
-            if known:
-                marks = [pytest.mark.xfail(reason=known, strict=True)]
-            cases.append(pytest.param(path, id=f"{group}/{path.name}", marks=marks))
+            cases.append(pytest.param(group, path, id=f"{group}/{path.name}"))
     return cases
 
 
-#: imported files whose fuzzylite table is NOT reproduced on rows spread over the whole
-#: table (known, counted in docs/interchange.md; strict: the test says when one starts to pass)
-NOT_REPRODUCED = {
-    # Takagi-Sugeno, no sampling: most rows agree to ~2e-3 of the output, rows where every Bell
-    # term is small differ by up to 0.19. The same terms in fuzzylite 6.0's files (identical to
-    # the 3 decimals both write) reproduce 6.0's table to 7.4e-4 on its grid, which stays away
-    # from those corners. The cause is not established; the likeliest is that 5.0's table
-    # was computed from the original MATLAB parameters, not from the rounded file it shipped.
-    "fuzzylite-5.0/invkine1": "fuzzylite 5.0's table is not reproduced from its 3-decimal file",
-    "fuzzylite-5.0/invkine2": "fuzzylite 5.0's table is not reproduced from its 3-decimal file",
-}
+#: imported files whose fuzzylite table was computed from more digits than the file has:
+#: their rows are checked within the table's sampling step OR the first-order effect of the
+#: file's rounding (:func:`_rounding_bound`), whichever is larger (docs/interchange.md).
+#: fuzzylite 5.0's invkine1/invkine2 (Takagi-Sugeno, Bell terms, parameters written with 3
+#: decimals): its .fld lists inputs with 8 decimals (-6.28657404 where the file's range says
+#: -6.287): the table came from the unrounded MATLAB parameters. Most rows agree to ~2e-3;
+#: where every Bell term is small the weighted average is ill-conditioned and moving the
+#: parameters within their rounding (+-5e-4) moves the output by as much as the difference
+#: (up to 0.19). fuzzylite 6.0's table of the same file was computed from the rounded
+#: parameters and reproduces to 7.4e-4 with no such allowance.
+ROUNDED_PARAMETERS = {"fuzzylite-5.0/invkine1": 5e-4, "fuzzylite-5.0/invkine2": 5e-4}
+
+
+def _rounding_bound(rb, x: np.ndarray, half_unit: float) -> np.ndarray:
+    """Per row and output: sum over the file's numbers p (term parameters, Sugeno
+    coefficients) of |y(p + h) - y(p - h)| / 2 with h = ``half_unit``: the first-order worst
+    case of every number being off by up to its rounding."""
+    import dataclasses
+
+    def outputs_with(rb2):
+        return evaluate_with_defaults(rb2, x)[0]
+
+    total = np.zeros((len(x), len(rb.outputs)))
+    for vi, v in enumerate(rb.inputs):
+        for ti, t in enumerate(v.terms):
+            for name in t.params:
+                ys = []
+                for sign in (1.0, -1.0):
+                    params = dict(t.params, **{name: t.params[name] + sign * half_unit})
+                    terms = list(v.terms)
+                    terms[ti] = dataclasses.replace(t, params=params)
+                    inputs = list(rb.inputs)
+                    inputs[vi] = dataclasses.replace(v, terms=tuple(terms))
+                    ys.append(outputs_with(rb.replace(inputs=tuple(inputs))))
+                total += np.abs(ys[0] - ys[1]) / 2.0
+    for oi, v in enumerate(rb.outputs):
+        for ti, t in enumerate(v.terms):
+            for ci in range(len(t.coefficients or ())):
+                ys = []
+                for sign in (1.0, -1.0):
+                    coef = list(t.coefficients)
+                    coef[ci] += sign * half_unit
+                    terms = list(v.terms)
+                    terms[ti] = dataclasses.replace(t, coefficients=tuple(coef))
+                    outputs = list(rb.outputs)
+                    outputs[oi] = dataclasses.replace(v, terms=tuple(terms))
+                    ys.append(outputs_with(rb.replace(outputs=tuple(outputs))))
+                total += np.abs(ys[0] - ys[1]) / 2.0
+    return total
 
 
 FLD_CASES = _fld_cases()
@@ -125,8 +159,8 @@ def test_most_tables_are_checked():
     assert len(FLD_CASES) >= 180
 
 
-@pytest.mark.parametrize("path", FLD_CASES)
-def test_imported_file_reproduces_its_fld(path):
+@pytest.mark.parametrize(("group", "path"), FLD_CASES)
+def test_imported_file_reproduces_its_fld(group, path):
     rb = IMPORTED[str(path)]
     fld = path.with_suffix(".fld")
     if needs_state(rb):  # outputs that hold their previous value: every row, in order
@@ -139,6 +173,8 @@ def test_imported_file_reproduces_its_fld(path):
     x, ref = table[:, :k], table[:, k:]
     got, empty, _how = evaluate_with_defaults(rb, x)
     resolution = fld_resolution(fld)
+    half_unit = ROUNDED_PARAMETERS.get(f"{group}/{path.stem}")
+    rounding = _rounding_bound(rb, x, half_unit) if half_unit else np.zeros_like(got)
     for j, var in enumerate(rb.outputs):
         nan = np.isnan(ref[:, j])
         # nan in the table: no rule fired (and nothing held), or a formula that is nan there
@@ -149,7 +185,9 @@ def test_imported_file_reproduces_its_fld(path):
         tol = (var.range[1] - var.range[0]) / resolution
         # equal infinities agree (pyfuzzylite 8's Tsukamoto sigmoid at degree 1 is inf)
         err = np.where(got[:, j] == ref[:, j], 0.0, np.abs(got[:, j] - ref[:, j]))[~nan]
-        assert err.max(initial=0.0) <= tol, f"{var.name}: {err.max()} > {tol}"
+        allowed = np.maximum(tol, rounding[~nan, j])
+        worst = int(np.argmax(err - allowed)) if err.size else 0
+        assert (err <= allowed).all(), f"{var.name}: {err[worst]} > {allowed[worst]}"
 
 
 JFL = CORPUS / "jfuzzylogic" / "tests"
