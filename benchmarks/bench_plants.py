@@ -2,13 +2,16 @@
 
 Prints, from ONE run on this machine (each part with its wall time):
 
-(a) tank (``--plant tank``, python-control): ``rulebases/tank.toml`` untuned and tuned by
+(a) tank (``--plant tank``, python-control): ``rulebases/tank.toml`` (fuzzylite's import,
+    its rules extended to the 3 x 3 table of a fuzzy PI) untuned and tuned by
     ``fuzzytune.evaluation.generic.tune_on`` (IAE on the train seeds, with tank.tune.toml: the
-    scaling gains of level, rate and valve with the terms) next to a PID tuned on the same
-    train seeds in the same run with the same budget (as many objective evaluations; both
-    see the same valve limits and setpoint sequences); the tank table: train and held-out
-    IAE of the untuned and tuned rule file and the PID, with each one's evaluations and
-    seconds. Issue 22's target: tuned fuzzy held-out IAE <= the PID's.
+    scaling gains of level, rate and valve with the terms, mirrored about the setpoint) next
+    to a PID tuned on the same train seeds in the same run with the same budget (as many
+    objective evaluations as the rule base's tuning made, polish included; both see the same
+    valve limits and setpoint sequences); the tank table: train and held-out IAE of the
+    untuned and tuned rule file and the PID, with each one's evaluations and seconds; then the
+    held-out IAE per setpoint step, by the step's size and sign, of the tuned rule file and
+    the PID. Issue 22's target: tuned fuzzy held-out IAE <= the PID's.
 (b) MountainCarContinuous-v0 (gymnasium): ``rulebases/mountain-car.toml`` untuned and tuned
     for ``return``; mean return over 100 seeded held-out episodes next to gymnasium's "solved"
     threshold (90).
@@ -35,6 +38,7 @@ import logging
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from fuzzytune.evaluation.generic import sweep_data, sweep_plant, tune_on
 from fuzzytune.formats.toml import load_rulebase
@@ -84,11 +88,50 @@ def tank(args: argparse.Namespace) -> None:
     print(f"{'controller':<24}{'train':>10}{'held-out':>10}")
     for name in (f"{rb.name} untuned", f"{rb.name} tuned", pid_name):
         print(f"{name:<24}{iae[(name, 'train')]:>10.3f}{iae[(name, 'test')]:>10.3f}")
+    _by_step(args, res, pid_name)
     fuzzy, pid = float(iae[(f"{rb.name} tuned", "test")]), float(iae[(pid_name, "test")])
     print(
         f"target (issue 22): tuned fuzzy held-out IAE {fuzzy:.3f} <= PID {pid:.3f}: "
         f"{'MET' if fuzzy <= pid else 'NOT MET'} (ratio {fuzzy / pid:.3f})"
     )
+
+
+#: Setpoint-step bins of the per-step table (m; error at the step: > 0 fill, < 0 drain).
+STEP_BINS = ((-2.0, -0.3), (-0.3, -0.1), (-0.1, 0.0), (0.0, 0.1), (0.1, 0.3), (0.3, 2.0))
+
+
+def _by_step(args: argparse.Namespace, res: Any, pid_name: str) -> None:
+    """Held-out IAE per setpoint step, by the step's size and sign (the first step: the
+    start's error), of the tuned rule base and the PID on the same held-out seeds (each hold
+    from its step to the next)."""
+    import numpy as np
+
+    from fuzzytune.evaluation.generic import FuzzyPolicy, plant_seeds
+    from fuzzytune.plants import make_plant, run_episode
+
+    plant = make_plant(args.tank_plant)
+    seeds = plant_seeds(plant, "test", args.tank_test)
+    rows: dict[str, list[tuple[float, float]]] = {"fuzzy": [], "pid": []}
+    for key, make in (
+        ("fuzzy", lambda: FuzzyPolicy(res.rulebase)),
+        ("pid", lambda: plant.baseline(res.baselines[pid_name])),
+    ):
+        for s in seeds:
+            ep = run_episode(plant, make(), s, keep=True)
+            e, sp = ep.observations["error"], ep.observations["setpoint"]
+            cut = [*np.flatnonzero(np.r_[True, np.diff(sp) != 0]).tolist(), e.size - 1]
+            for a, b in zip(cut[:-1], cut[1:]):
+                seg = np.abs(e[a : b + 1])
+                step = float(e[0] if a == 0 else sp[a] - sp[a - 1])  # the same for both
+                rows[key].append((step, float(np.sum(seg[1:] + seg[:-1]) / 2 * plant.dt_s)))
+    print("\nheld-out IAE per setpoint step (m s), by the step (> 0: fill, < 0: drain)")
+    print(f"{'step (m)':<16}{'steps':>6}{'tuned':>9}{'PID':>9}{'ratio':>8}")
+    fz, pd_ = np.array(rows["fuzzy"]), np.array(rows["pid"])
+    for lo, hi in STEP_BINS:
+        m = (fz[:, 0] >= lo) & (fz[:, 0] < hi)
+        if m.any():
+            a, b = fz[m, 1].mean(), pd_[m, 1].mean()
+            print(f"[{lo:+.1f}, {hi:+.1f}){'':<3}{int(m.sum()):>6}{a:>9.3f}{b:>9.3f}{a / b:>8.3f}")
 
 
 def mountain_car(args: argparse.Namespace) -> None:

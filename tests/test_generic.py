@@ -252,3 +252,28 @@ def test_scaling_gains_change_units_only():
         ParamMap(rb, TuneSpec(free=(FreeParam("inputs.error.scale", (0.0, 2.0)),)))
     with pytest.raises(TuneError, match="no variable matches 'inputs.speed.scale'"):
         ParamMap(rb, TuneSpec(free=(FreeParam("inputs.speed.scale"),)))
+
+
+def test_plant_baseline_gets_the_evaluations_the_rule_base_used(monkeypatch):
+    """The tank's PID is tuned after the rule base, with as many objective evaluations as the
+    rule base's tuning made (evolution, polish and untuned score), not only the evolution's."""
+    real, given = generic._tune_baseline, []
+
+    def spy(spec, plant, seeds, metric, evaluations):
+        given.append(evaluations)
+        return real(spec, plant, seeds, metric, evaluations)
+
+    monkeypatch.setattr(generic, "_tune_baseline", spy)
+    rb = loads_rulebase((ROOT / "rulebases" / "tank.toml").read_text())
+    kw = {"plant": "tank?n_steps=1&hold_s=3", "maxiter": 1, "popsize": 1, "patience": 0}
+    kw |= {"train_episodes": 1, "test_episodes": 1, "progress": False}
+    res = generic.tune_on(rb, polish="Nelder-Mead", **kw)
+    n = len(res.result.names)
+    evolution = n * 2 + 1  # popsize 1 x n candidates, 2 generations, the untuned score
+    assert res.result.polish["nfev"] > 0
+    # its evaluations, and the two scores that keep the tuned or the start
+    assert given == [res.result.nfev + 2] and res.result.nfev > evolution
+    # Nelder-Mead from two starts, nfev // 2 (at least 150) each; it may stop sooner or
+    # overrun by one simplex (3 + 1 points) per start
+    assert 0 < res.baseline_evaluations["PID (tuned)"] <= max(res.result.nfev + 2, 300) + 8
+    assert set(res.table.controller) == {"tank untuned", "tank tuned", "PID (tuned)"}

@@ -177,3 +177,95 @@ def test_velocity_pid_by_hand():
     assert PidController(100.0, 0.0, 0.0, dt_s=0.5)({"error": 1.0})["valve"] == 0.0
     pid.reset()
     assert pid({"error": 3.0})["valve"] == 1.0  # the valve's rate limit
+
+
+def test_tank_rule_file_is_fuzzylite_import_with_its_documented_edits():
+    """rulebases/tank.toml is fuzzylite's tank.fll as `fuzzytune import` reads it, but for the
+    two edits its comments name: the output default (0, not nan) and the rules (the 3 x 3
+    table of a fuzzy PI: each rule's output rank is its level rank plus its rate rank), which
+    keep the import's last two rules and its first three with 'rate is none'."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from fuzzytune.formats.fll import fll_to_toml
+    from fuzzytune.formats.toml import load_rulebase, loads_rulebase
+
+    root = Path(__file__).resolve().parents[1]
+    fll = loads_rulebase(
+        fll_to_toml(root / "tests/data/corpus/fuzzylite-6.0/mamdani/matlab/tank.fll")
+    )
+    rb = load_rulebase(root / "rulebases/tank.toml")
+    assert rb.inputs == fll.inputs
+    # the one other difference: 1001 centroid points here, the FLL's "Centroid 200" 201 (a
+    # finer integration of the same centroid; not one of the edits the comments name)
+    assert replace(rb.methods, resolution=fll.methods.resolution) == fll.methods
+    (out,), (out_fll,) = rb.outputs, fll.outputs
+    assert out.terms == out_fll.terms and out.range == out_fll.range
+    assert out.default == 0.0 and (out_fll.default is None or math.isnan(out_fll.default))
+    rank_level = {"high": -1, "okay": 0, "low": 1}
+    rank_rate = {"positive": -1, "none": 0, "negative": 1}  # falling: open more
+    rank_valve = {"close_fast": -2, "close_slow": -1, "no_change": 0, "open_slow": 1}
+    rank_valve["open_fast"] = 2
+
+    def cells(base):
+        got = {}
+        for rule in base.rules:
+            terms = dict(_antecedent_terms(rule.antecedent))
+            got[(terms["level"], terms.get("rate"))] = dict(rule.consequents)["valve"]
+        return got
+
+    table = cells(rb)
+    assert len(table) == len(rb.rules) == 9
+    for (lv, rt), v in table.items():
+        assert rank_valve[v] == rank_level[lv] + rank_rate[rt]
+    imported = cells(fll)
+    assert len(imported) == 5
+    for (lv, rt), v in imported.items():
+        if rt is not None:
+            assert table[(lv, rt)] == v  # kept as imported
+        else:  # "level is X" alone: now "and rate is none"; low/high then move slowly
+            assert (lv, "none") in table
+
+
+def _antecedent_terms(expr):
+    """(variable, term) pairs of an antecedent made of 'and'-ed propositions."""
+    from fuzzytune.rulebase.model import And, Is
+
+    if isinstance(expr, Is):
+        return [(expr.variable, expr.term)]
+    assert isinstance(expr, And)
+    return [pair for item in expr.items for pair in _antecedent_terms(item)]
+
+
+def test_tank_spec_keeps_the_valve_still_at_the_setpoint():
+    """Every candidate of tank.tune.toml is antisymmetric about the setpoint: the valve rate
+    is exactly 0 at (level 0, rate 0) and f(-e, -r) = -f(e, r) (a velocity-form controller
+    with an output at the setpoint would drift to a steady error); checked on random vectors
+    of the spec's box, decoded as the tuner decodes them."""
+    from pathlib import Path
+
+    from fuzzytune.evaluation._params import ParamMap, load_tune_spec
+    from fuzzytune.evaluation.generic import FuzzyPolicy
+    from fuzzytune.formats.toml import load_rulebase
+
+    root = Path(__file__).resolve().parents[1]
+    rb = load_rulebase(root / "rulebases/tank.toml")
+    pmap = ParamMap(rb, load_tune_spec(root / "rulebases/tank.tune.toml"))
+    # the file as imported is not: its slow terms are -0.5 and +0.3 (the spec mirrors them)
+    raw = FuzzyPolicy(rb)
+    assert (
+        abs(
+            raw({"level": 0.3, "rate": -0.04})["valve"]
+            + raw({"level": -0.3, "rate": 0.04})["valve"]
+        )
+        > 0.01
+    )
+    box = np.array(pmap.bounds, dtype=float)
+    rng = np.random.default_rng(0)
+    for x in [pmap.x0, *rng.uniform(box[:, 0], box[:, 1], (6, box.shape[0]))]:
+        policy = FuzzyPolicy(pmap.decode(x))
+        assert policy({"level": 0.0, "rate": 0.0})["valve"] == pytest.approx(0.0, abs=1e-9)
+        for e, r in ((0.05, 0.01), (0.3, -0.04), (-0.02, 0.08)):
+            up = policy({"level": e, "rate": r})["valve"]
+            down = policy({"level": -e, "rate": -r})["valve"]
+            assert down == pytest.approx(-up, abs=1e-9)

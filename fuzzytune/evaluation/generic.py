@@ -19,7 +19,8 @@ the parallelism (local processes or a Dask scheduler).
 Baselines: for data, least-squares linear regression of each target on the inputs (fitted on
 train) and the train mean; for a plant that offers one (``plant.baseline(params)`` with
 ``plant.baseline_bounds``; the tank's PID), that baseline tuned on the same train seeds in the
-same run (Nelder-Mead from every corner's centre, then the best).
+same run, after the rule base, with as many objective evaluations as the rule base's tuning
+made (Nelder-Mead from two starts inside the box, then the best).
 
 Tuning an additive Mamdani output (``sum`` aggregation, ``prod`` implication, ``centroid``,
 every output term a triangle of one width inside the range) on a log starts from least-squares
@@ -558,20 +559,6 @@ def tune_on(
     pmap = ParamMap(start, the_spec)
     gens = int(b["maxiter"] or 0) if maxiter is None else int(maxiter)
     pop = int(b["popsize"] or 1) if popsize is None else int(popsize)
-    if plant is not None and baselines and hasattr(the_plant, "baseline"):
-        # the baseline gets the rule base's budget: as many objective evaluations
-        tb = time.perf_counter()
-        ctl, params, n_eval = _tune_baseline(
-            plant,
-            the_plant,
-            train_seeds,
-            metric,
-            expected_evaluations(pmap.size, maxiter=gens, popsize=pop),
-        )
-        base_ctl[getattr(the_plant, "baseline_name", "baseline")] = (ctl, params)
-        name = getattr(the_plant, "baseline_name", "baseline")
-        baseline_evaluations[name] = n_eval
-        baseline_s[name] = time.perf_counter() - tb
     from fuzzytune.evaluation.tune import _fold_engine_default_warnings
 
     with _fold_engine_default_warnings():
@@ -589,6 +576,23 @@ def tune_on(
             progress=progress,
         )
         tuned = res.rulebase if objective(res.rulebase) <= objective(start) else start
+    if plant is not None and baselines and hasattr(the_plant, "baseline"):
+        # the baseline gets the rule base's budget: as many objective evaluations as its
+        # tuning made (the evolution, the polish, the untuned score and the two scores that
+        # keep the tuned or the start; at least the evolution's planned count, when an early
+        # stop ended it sooner)
+        tb = time.perf_counter()
+        ctl, params, n_eval = _tune_baseline(
+            plant,
+            the_plant,
+            train_seeds,
+            metric,
+            max(int(res.nfev) + 2, expected_evaluations(pmap.size, maxiter=gens, popsize=pop)),
+        )
+        base_ctl[getattr(the_plant, "baseline_name", "baseline")] = (ctl, params)
+        name = getattr(the_plant, "baseline_name", "baseline")
+        baseline_evaluations[name] = n_eval
+        baseline_s[name] = time.perf_counter() - tb
     import pandas as pd
 
     rows = []
