@@ -20,11 +20,13 @@ Prints, from ONE run on this machine (each part with its wall time):
     and on mountain-car test seeds (return); the top rows of each.
 
 The machine this runs on is shared: budgets are options (``--budget``, ``--tank-train``,
-``--mc-train``, ``--sweep-episodes``, ``--tank-plant``); the defaults (budget small, tank
+``--mc-train``, ``--sweep-episodes``, ``--tank-plant``; ``--tank-seed`` another tank problem:
+the optimiser's seed and other train/held-out episodes); the defaults (budget small, tank
 8 train / 50 test seeds, mountain car 4 train seeds, 5 seeds per swept combination) took
 15 min on 2 loaded cores (mountain-car tuning 11 of them).
-The tank rule file declares no output default: its sweep gives ``valve`` the default 0 (hold
-the valve), since ``min`` aggregation of its rules is empty wherever two of them fire.
+The tank rule file declares its output default (0: hold the valve), since ``min`` aggregation
+of its rules is empty wherever two of them fire; the sweep gives 0 to a tank rule file's outputs
+that declare none.
 
 Usage::
 
@@ -64,6 +66,7 @@ def tank(args: argparse.Namespace) -> None:
         budget=args.budget,
         train_episodes=args.tank_train,
         test_episodes=args.tank_test,
+        seed=args.tank_seed,
         progress=False,
     )
     dt = time.perf_counter() - t0
@@ -73,7 +76,8 @@ def tank(args: argparse.Namespace) -> None:
     gains = ", ".join(n for n in r.names if n.endswith(".scale")) or "none"
     print(
         f"\n(a) tank: --plant {args.tank_plant}, budget {args.budget}, {args.tank_train} train / "
-        f"{args.tank_test} test seeds; fuzzy: {len(r.names)} parameters (gains: {gains}), "
+        f"{args.tank_test} test seeds (seed {args.tank_seed}); fuzzy: {len(r.names)} parameters "
+        f"(gains: {gains}), "
         f"{r.nit} generations, {r.nfev} evaluations, "
         f"{dt - pid_s:.1f} s; PID: 3 gains, {res.baseline_evaluations.get(pid_name, 0)} "
         f"evaluations (the same budget), {pid_s:.1f} s, (kp, ki, kd) = "
@@ -110,7 +114,7 @@ def _by_step(args: argparse.Namespace, res: Any, pid_name: str) -> None:
     from fuzzytune.plants import make_plant, run_episode
 
     plant = make_plant(args.tank_plant)
-    seeds = plant_seeds(plant, "test", args.tank_test)
+    seeds = plant_seeds(plant, "test", args.tank_test, args.tank_seed)
     rows: dict[str, list[tuple[float, float]]] = {"fuzzy": [], "pid": []}
     for key, make in (
         ("fuzzy", lambda: FuzzyPolicy(res.rulebase)),
@@ -208,6 +212,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tank-plant", default="tank", help="the tank's plant spec (tune and sweep)")
     ap.add_argument("--tank-train", type=int, default=8, help="tank train seeds")
     ap.add_argument("--tank-test", type=int, default=50, help="tank held-out seeds")
+    ap.add_argument(
+        "--tank-seed",
+        type=int,
+        default=0,
+        help="tank tuning seed: the optimiser's, and the first train (and held-out) episode",
+    )
     ap.add_argument("--mc-train", type=int, default=4, help="mountain-car train seeds")
     ap.add_argument("--sweep-episodes", type=int, default=5, help="plant seeds per combination")
     ap.add_argument("--top", type=int, default=6)
