@@ -21,9 +21,10 @@ Prints, from ONE run on this machine (each part with its wall time):
 
 The machine this runs on is shared: budgets are options (``--budget``, ``--tank-train``,
 ``--mc-train``, ``--sweep-episodes``, ``--tank-plant``; ``--tank-seed`` another tank problem:
-the optimiser's seed and other train/held-out episodes); the defaults (budget small, tank
-8 train / 50 test seeds, mountain car 4 train seeds, 5 seeds per swept combination) took
-15 min on 2 loaded cores (mountain-car tuning 11 of them).
+the optimiser's seed and other train/held-out episodes; ``--tank-patience`` its early stop);
+the defaults (budget small, the tank's 15 generations all run, tank 8 train / 50 test seeds,
+mountain car 4 train seeds, 5 seeds per swept combination) took 15 min on 2 loaded cores
+(mountain-car tuning 11 of them; measured before the tank's early stop was turned off).
 The tank rule file declares its output default (0: hold the valve), since ``min`` aggregation
 of its rules is empty wherever two of them fire; the sweep gives 0 to a tank rule file's outputs
 that declare none.
@@ -67,6 +68,7 @@ def tank(args: argparse.Namespace) -> None:
         train_episodes=args.tank_train,
         test_episodes=args.tank_test,
         seed=args.tank_seed,
+        patience=args.tank_patience,
         progress=False,
     )
     dt = time.perf_counter() - t0
@@ -76,7 +78,8 @@ def tank(args: argparse.Namespace) -> None:
     gains = ", ".join(n for n in r.names if n.endswith(".scale")) or "none"
     print(
         f"\n(a) tank: --plant {args.tank_plant}, budget {args.budget}, {args.tank_train} train / "
-        f"{args.tank_test} test seeds (seed {args.tank_seed}); fuzzy: {len(r.names)} parameters "
+        f"{args.tank_test} test seeds (seed {args.tank_seed}, patience {args.tank_patience}); "
+        f"fuzzy: {len(r.names)} parameters "
         f"(gains: {gains}), "
         f"{r.nit} generations, {r.nfev} evaluations, "
         f"{dt - pid_s:.1f} s; PID: 3 gains, {res.baseline_evaluations.get(pid_name, 0)} "
@@ -217,6 +220,12 @@ def main(argv: list[str] | None = None) -> int:
         type=int,
         default=0,
         help="tank tuning seed: the optimiser's, and the first train (and held-out) episode",
+    )
+    ap.add_argument(
+        "--tank-patience",
+        type=int,
+        default=0,
+        help="tank tuning's early stop (generations without gain; 0: every generation runs)",
     )
     ap.add_argument("--mc-train", type=int, default=4, help="mountain-car train seeds")
     ap.add_argument("--sweep-episodes", type=int, default=5, help="plant seeds per combination")
