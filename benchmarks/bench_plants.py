@@ -22,7 +22,7 @@ Prints, from ONE run on this machine (each part with its wall time):
 The machine this runs on is shared: budgets are options (``--budget``, ``--tank-train``,
 ``--mc-train``, ``--sweep-episodes``, ``--tank-plant``; ``--tank-seed`` another tank problem:
 the optimiser's seed and other train/held-out episodes; ``--tank-patience`` its early stop);
-the defaults (budget small, the tank's 15 generations all run, tank 8 train / 50 test seeds,
+the defaults (budget small, the tank's 15 generations all run, tank 16 train / 50 test seeds,
 mountain car 4 train seeds, 5 seeds per swept combination) took 15 min on 2 loaded cores
 (mountain-car tuning 11 of them; measured before the tank's early stop was turned off).
 The tank rule file declares its output default (0: hold the valve), since ``min`` aggregation
@@ -213,7 +213,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--budget", default="small", choices=("small", "default", "large"))
     ap.add_argument("--tank-plant", default="tank", help="the tank's plant spec (tune and sweep)")
-    ap.add_argument("--tank-train", type=int, default=8, help="tank train seeds")
+    ap.add_argument(
+        "--tank-train", type=int, default=16, help="tank train seeds (both controllers)"
+    )
     ap.add_argument("--tank-test", type=int, default=50, help="tank held-out seeds")
     ap.add_argument(
         "--tank-seed",
