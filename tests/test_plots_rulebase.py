@@ -266,3 +266,22 @@ def test_surface_of_every_output_type_is_the_engines(rb):
     assert np.allclose(np.sort(poly.get_array().ravel()), np.sort(cells.ravel()), atol=1e-9)
     if rb is SUGENO3:
         assert "power (Takagi-Sugeno, wtaver)" in ax.get_title()
+
+
+def test_an_output_without_default_is_drawn_with_gaps_where_no_rule_fires(tmp_path):
+    """fuzzylite's SimpleDimmer (imported as it is: no default) has no rule firing at the ends
+    of its range: the surface is the engine's value where a rule fires and a gap (nan) where
+    none does, said in the title, instead of an error; every picture is written."""
+    from fuzzytune.formats.fll import load_fll
+
+    rb = load_fll(
+        ROOT / "tests" / "data" / "corpus" / "fuzzylite-6.0" / "mamdani" / "SimpleDimmer.fll"
+    )
+    assert rb.outputs[0].default is None
+    fig = plot_surface(rb, n=101)
+    x, y = fig.axes[0].lines[0].get_data()
+    inside = (x > 0.02) & (x < 0.98)
+    assert np.isnan(y[[0, -1]]).all() and not np.isnan(y[inside]).any()
+    assert np.allclose(y[inside], FastEngine(rb).evaluate_array(x[inside][:, None])[:, 0])
+    assert "gaps: no rule fires" in fig.axes[0].get_title()
+    assert len(save_rulebase_plots(rb, tmp_path)) == 3

@@ -20,6 +20,7 @@ as ``fuzzytune.engines.engine_for(rb)`` evaluates any rule base.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -321,10 +322,20 @@ def _grid_inputs(
 
 
 def _engine_for(rb: RuleBase, engine: Any) -> Any:
+    """The caller's engine, else the rule base's (:func:`fuzzytune.engines.engine_for`) with
+    NaN as the default of every output that declares none: a picture shows a gap where no
+    rule fires (fuzzylite's SimpleDimmer at its range ends) instead of failing."""
     if engine is not None:
         return engine
     from fuzzytune.engines import engine_for
 
+    if any(v.default is None for v in rb.outputs):
+        rb = rb.replace(
+            outputs=tuple(
+                dataclasses.replace(v, default=math.nan) if v.default is None else v
+                for v in rb.outputs
+            )
+        )
     return engine_for(rb)
 
 
@@ -402,6 +413,8 @@ def plot_surface(
         title += f"\n{note}"
     if held and out_var.hold_previous:
         title += "\nhold_previous: each point on its own (no previous value; gaps: no rule fires)"
+    elif out_var.default is None and np.isnan(z).any():
+        title += "\ngaps: no rule fires there and the output declares no default"
     if gy is None:
         ax = fig.add_subplot(1, 1, 1)
         ax.plot(gx, z, lw=1.8)
