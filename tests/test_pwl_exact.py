@@ -507,3 +507,23 @@ def test_random_pwl_outputs_against_the_brute_force(seed):
                 assert (math.isnan(ref) and math.isnan(v)) or abs(v - ref) <= tol, (
                     seed, agg, d, v, ref, terms, consequents
                 )  # fmt: skip
+
+
+def test_the_point_list_level_sets_are_the_trap_closed_form():
+    """engines.additive: the point-list layer-cake table of a trap (the pwl path) equals the
+    two-sided closed form trap/tri outputs use, to round-off, for random traps reaching past
+    either end of the range, with vertical edges and zero-width tops."""
+    from fuzzytune.engines.additive import level_set_pieces, trap_level_set_pieces
+
+    rng = np.random.default_rng(11)
+    for _ in range(400):
+        a, b, c, d = np.sort(rng.uniform(-1.0, 11.0, 4))
+        if rng.random() < 0.2:
+            b = a  # a vertical left edge
+        if rng.random() < 0.2:
+            c = b  # a triangle
+        points = [(a, 0.0), (b, 1.0), (c, 1.0), (d, 0.0)]
+        closed = trap_level_set_pieces(a, b, c, d, 0.0, 10.0)[-1]
+        general = level_set_pieces(points, 0.0, 10.0)[-1]
+        assert general[1] == pytest.approx(closed[1], abs=1e-12)  # area of min(1, mu)
+        assert general[2] == pytest.approx(closed[2], abs=1e-10)  # its moment

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from fuzzytune._typing import FloatArray
-from fuzzytune.engines.firing import term_points
+from fuzzytune.engines.firing import corners, term_points
 from fuzzytune.rulebase.mf_kinds import evaluate_term
 from fuzzytune.rulebase.model import Term
 
@@ -107,6 +107,56 @@ def level_set_pieces(
     return table
 
 
+def trap_level_set_pieces(
+    a: float, b: float, c: float, d: float, lo: float, hi: float
+) -> list[tuple[float, ...]]:
+    """:func:`level_set_pieces` of trap(a, b, c, d), the two-sided closed form: the clamped
+    level set is one interval ``L = clip(a + s (b - a), lo, hi)``, ``R = clip(d - s (d - c),
+    lo, hi)``, linear in s between the levels where an edge crosses a range end. The same
+    table as the point-list form to round-off, operation for operation the formulas trap/tri
+    outputs have always used (so their results stay bit for bit what they were)."""
+    wl, wr = b - a, d - c
+    cuts = {0.0, 1.0}
+    for w, start, sign in ((wl, a, 1.0), (wr, d, -1.0)):
+        if w > 0:
+            for bound in (lo, hi):
+                s = (bound - start) / (sign * w)
+                if 0.0 < s < 1.0:
+                    cuts.add(s)
+    edges = sorted(cuts)
+
+    def line(start: float, w: float, sign: float, s0: float, s1: float) -> tuple[float, float]:
+        raw = start + sign * w * (0.5 * (s0 + s1))
+        if raw <= lo:
+            return lo, 0.0
+        if raw >= hi:
+            return hi, 0.0
+        return start, sign * w
+
+    table: list[tuple[float, ...]] = []
+    area = moment = 0.0
+    for s0, s1 in zip(edges[:-1], edges[1:]):
+        l0, l1 = line(a, wl, 1.0, s0, s1)
+        r0, r1 = line(d, wr, -1.0, s0, s1)
+        e0, e1 = r0 - l0, r1 - l1
+        q0 = 0.5 * (r0 * r0 - l0 * l0)
+        q1 = r0 * r1 - l0 * l1
+        q2 = 0.5 * (r1 * r1 - l1 * l1)
+        table.append((s0, area, moment, e0, e1, q0, q1, q2))
+        area += e0 * (s1 - s0) + 0.5 * e1 * (s1 * s1 - s0 * s0)
+        moment += q0 * (s1 - s0) + 0.5 * q1 * (s1 * s1 - s0 * s0) + q2 * (s1**3 - s0**3) / 3.0
+    table.append((1.0, area, moment))
+    return table
+
+
+def term_level_set_pieces(term: Term, lo: float, hi: float) -> list[tuple[float, ...]]:
+    """The level-set table of one trap/tri/pwl term on ``[lo, hi]``: trap/tri by
+    :func:`trap_level_set_pieces`, a pwl by :func:`level_set_pieces` of its points."""
+    if term.kind in ("trap", "tri"):
+        return trap_level_set_pieces(*corners(term), lo, hi)
+    return level_set_pieces(term_points(term), lo, hi)
+
+
 class AdditiveMoments:
     """Total area and first moment of an output's implied sets, ``h (n, S) -> 2 x (n,)``.
 
@@ -166,7 +216,7 @@ class AdditiveMoments:
         if self._static is None:
             if self.piecewise_linear:
                 ends = [
-                    level_set_pieces(term_points(self.terms[j]), self.lo, self.hi)[-1]
+                    term_level_set_pieces(self.terms[j], self.lo, self.hi)[-1]
                     for j in self.set_term
                 ]
                 self._static = np.array([e[1] for e in ends]), np.array([e[2] for e in ends])
@@ -187,7 +237,7 @@ class AdditiveMoments:
         lo, hi = self.lo, self.hi
         # one table per distinct term (rules share terms), gathered per implied set
         unique, inverse = np.unique(self.set_term, return_inverse=True)
-        all_pieces = [level_set_pieces(term_points(self.terms[j]), lo, hi) for j in unique]
+        all_pieces = [term_level_set_pieces(self.terms[j], lo, hi) for j in unique]
         n_breaks = max((len(p) for p in all_pieces), default=2) - 2
         breaks = np.full((len(unique), n_breaks), np.inf)
         coef = np.zeros((len(unique), n_breaks + 1, 7))
