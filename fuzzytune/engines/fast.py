@@ -70,7 +70,7 @@ import os
 import threading
 import weakref
 from collections import OrderedDict
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, cast
 
@@ -84,7 +84,7 @@ from fuzzytune.engines.definitions import (
     TIE_XTOL,
 )
 from fuzzytune.engines.firing import Antecedents, MembershipBlocks
-from fuzzytune.engines.inputs import InputPolicies, as_array, as_count, to_matrix
+from fuzzytune.engines.inputs import InputPolicies, as_array, as_count, from_matrix, to_matrix
 from fuzzytune.engines.live import LivePath
 from fuzzytune.engines.outputs import Output
 from fuzzytune.errors import EngineError
@@ -548,37 +548,48 @@ class FastEngine:
                     return dict(zip(self.output_names, point_y))
         x, form, index = to_matrix(inputs, self.input_names, self._where())
         y, firing, clipped, defaulted = self._run(x, keep_firing=explain)
-        if form == "scalar":
-            result: Any = {name: float(y[0, o]) for o, name in enumerate(self.output_names)}
-        elif form == "frame":
-            import pandas as pd
-
-            result = pd.DataFrame(y, index=index, columns=list(self.output_names))
-        else:
-            result = {name: y[:, o] for o, name in enumerate(self.output_names)}
+        result = from_matrix(y, self.output_names, form, index)
         if not explain:
             return result
         assert firing is not None  # _run(keep_firing=True) returns it
-        universe, aggregate = {}, {}
-        for out in self._outputs:
-            universe[out.name] = out.universe
-            if out.n_pairs:
-                aggregate[out.name] = out.aggregate_on_universe(firing)
-            else:
-                aggregate[out.name] = np.zeros((x.shape[0], out.resolution))
-        explanation = Explanation(
-            rule_labels=self.rule_labels,
-            firing=firing,
-            universe=universe,
-            aggregate=aggregate,
-            no_rule_fired=cast(np.ndarray, ~(firing > 0).any(axis=1)),  # 2-D -> 1-D array
-            defaulted={
-                name: (np.zeros(x.shape[0], dtype=bool) if defaulted is None else defaulted[:, o])
-                for o, name in enumerate(self.output_names)
-            },
-            clipped={name: int(c) for name, c in zip(self.input_names, clipped)},
+        if defaulted is None:
+            defaulted = np.zeros(y.shape, dtype=bool)
+        explanation = explain_firing(
+            self._outputs,
+            self.rule_labels,
+            firing,
+            {name: defaulted[:, o] for o, name in enumerate(self.output_names)},
+            {name: int(c) for name, c in zip(self.input_names, clipped)},
         )
         return result, explanation
+
+
+def explain_firing(
+    outputs: Sequence[Any],
+    rule_labels: tuple[str, ...],
+    firing: FloatArray,
+    defaulted: dict[str, np.ndarray],
+    clipped: dict[str, int],
+) -> Explanation:
+    """The :class:`Explanation` of one evaluation: the firing strengths, each output's
+    aggregate on its universe (zeros for an output no rule concludes), the rows where no rule
+    fired, and the given defaulted rows and clipped-input counts."""
+    universe, aggregate = {}, {}
+    for out in outputs:
+        universe[out.name] = out.universe
+        if out.n_pairs:
+            aggregate[out.name] = out.aggregate_on_universe(firing)
+        else:
+            aggregate[out.name] = np.zeros((firing.shape[0], out.resolution))
+    return Explanation(
+        rule_labels=rule_labels,
+        firing=firing,
+        universe=universe,
+        aggregate=aggregate,
+        no_rule_fired=cast(np.ndarray, ~(firing > 0).any(axis=1)),  # 2-D -> 1-D array
+        defaulted=defaulted,
+        clipped=clipped,
+    )
 
 
 # one-shot evaluate(): built engines by rule-base CONTENT (RuleBase equality), LRU-bounded

@@ -21,7 +21,7 @@ import numpy as np
 from fuzzytune._typing import FloatArray
 from fuzzytune.errors import EngineError
 
-__all__ = ["InputPolicies", "as_count", "to_matrix"]
+__all__ = ["InputPolicies", "as_count", "from_matrix", "to_matrix"]
 
 # dtype kinds of numbers: signed/unsigned integers and floats (no bool, str, object, complex)
 _NUMERIC_KINDS = "iuf"
@@ -56,6 +56,18 @@ def _numeric(name: str, value: object) -> np.ndarray:
             f"got {_describe(value)}"
         )
     return raw.astype(np.float64, copy=False)
+
+
+def from_matrix(y: FloatArray, names: tuple[str, ...], form: str, index: Any) -> Any:
+    """``Y (n, m)`` -> the output form :func:`to_matrix` reported for the inputs: ``scalar``
+    (name -> float), ``frame`` (a DataFrame on ``index``) or ``dict`` (name -> 1-D array)."""
+    if form == "scalar":
+        return {name: float(y[0, o]) for o, name in enumerate(names)}
+    if form == "frame":
+        import pandas as pd
+
+        return pd.DataFrame(y, index=index, columns=list(names))
+    return {name: y[:, o] for o, name in enumerate(names)}
 
 
 def to_matrix(inputs: object, names: tuple[str, ...], where: str) -> tuple[FloatArray, str, Any]:

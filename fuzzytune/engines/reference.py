@@ -31,6 +31,7 @@ from skfuzzy.defuzzify.exceptions import DefuzzifyError
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.fast import FastEngine
+from fuzzytune.engines.inputs import from_matrix
 from fuzzytune.errors import EngineError
 from fuzzytune.rulebase.mf_kinds import evaluate_term
 from fuzzytune.rulebase.model import And, Expr, Is, Not, RuleBase
@@ -252,11 +253,4 @@ class SkfuzzyEngine:
         if explain:
             raise EngineError("SkfuzzyEngine does not explain; use FastEngine(..., explain=True)")
         x, form, index = self._front._to_matrix(inputs)
-        y = self.evaluate_array(x)
-        if form == "scalar":
-            return {name: float(y[0, o]) for o, name in enumerate(self.output_names)}
-        if form == "frame":
-            import pandas as pd
-
-            return pd.DataFrame(y, index=index, columns=list(self.output_names))
-        return {name: y[:, o] for o, name in enumerate(self.output_names)}
+        return from_matrix(self.evaluate_array(x), self.output_names, form, index)

@@ -37,8 +37,8 @@ import numpy as np
 
 from fuzzytune._typing import FloatArray
 from fuzzytune.engines.chain import ChainEngine
-from fuzzytune.engines.fast import Explanation, FastEngine
-from fuzzytune.engines.inputs import as_array, to_matrix
+from fuzzytune.engines.fast import FastEngine, explain_firing
+from fuzzytune.engines.inputs import as_array, from_matrix, to_matrix
 from fuzzytune.errors import EngineError
 from fuzzytune.rulebase.mf_kinds import formula_variables
 from fuzzytune.rulebase.model import RuleBase
@@ -289,33 +289,16 @@ class StatefulEngine:
         def fill(o: int, value: FloatArray, empty: np.ndarray) -> tuple[FloatArray, np.ndarray]:
             return hold_fill(value, empty)
 
-        y, defaulted, firing, full, clipped = self._evaluate(x, fill)
-        result: Any
-        if form == "scalar":
-            result = {name: float(y[0, o]) for o, name in enumerate(names)}
-        elif form == "frame":
-            import pandas as pd
-
-            result = pd.DataFrame(y, index=index, columns=list(names))
-        else:
-            result = {name: y[:, o] for o, name in enumerate(names)}
+        y, defaulted, firing, _full, clipped = self._evaluate(x, fill)
+        result = from_matrix(y, names, form, index)
         if not explain:
             return result
-        universe, aggregate = {}, {}
-        for out in self.engine._outputs:
-            universe[out.name] = out.universe
-            if out.n_pairs:
-                aggregate[out.name] = out.aggregate_on_universe(firing)
-            else:
-                aggregate[out.name] = np.zeros((full.shape[0], out.resolution))
-        explanation = Explanation(
-            rule_labels=self.engine.rule_labels,
-            firing=firing,
-            universe=universe,
-            aggregate=aggregate,
-            no_rule_fired=np.asarray(~(firing > 0).any(axis=1)),
-            defaulted={name: defaulted[:, o] for o, name in enumerate(names)},
-            clipped=dict(clipped),
+        explanation = explain_firing(
+            self.engine._outputs,
+            self.engine.rule_labels,
+            firing,
+            {name: defaulted[:, o] for o, name in enumerate(names)},
+            dict(clipped),
         )
         return result, explanation
 
