@@ -208,10 +208,7 @@ class ReplayPlant:
     def step(self, actions: Mapping[str, float]) -> tuple[dict[str, float], bool]:
         if self._k < 0:
             raise PlantError(f"{self.where}: step before reset")
-        s = self._inputs.step_of(actions, self.where)
-        if not math.isfinite(s):
-            raise PlantError(f"{self.where}: the step is {s}")
-        self._inputs.remember(self._batch, s)
+        s = self._inputs.take_step(actions, self._batch, self.where)
         cur = self._theta[-1]
         lim = self.config.limits
         c = False

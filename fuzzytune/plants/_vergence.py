@@ -18,6 +18,7 @@ file with ``out_of_range = "clip"``).
 
 from __future__ import annotations
 
+import math
 import sys
 from collections.abc import Mapping
 from typing import Any, cast
@@ -97,18 +98,20 @@ class VergenceInputs:
                 out[name] = min(max(v, -_BIG), _BIG)
         return out
 
-    def step_of(self, actions: Mapping[str, float], where: str) -> float:
+    def take_step(self, actions: Mapping[str, float], batch: ObservationBatch, where: str) -> float:
+        """The controller's vergence step (deg) from ``actions``, checked (present, finite),
+        then remembered in the history the next image's features read."""
         try:
-            return float(actions[self.output])
+            step_deg = float(actions[self.output])
         except KeyError:
             raise PlantError(
                 f"{where}: no action {self.output!r} (the vergence step, deg); got "
                 f"{', '.join(actions) or 'none'}"
             ) from None
-
-    def remember(self, batch: ObservationBatch, step_deg: float) -> None:
-        """After the controller's step: the history the next image's features read."""
+        if not math.isfinite(step_deg):
+            raise PlantError(f"{where}: the step is {step_deg}")
         self.history.update(batch, np.array([step_deg]))
+        return step_deg
 
 
 def one_batch(cols: Mapping[str, Any], theta_deg: float) -> ObservationBatch:

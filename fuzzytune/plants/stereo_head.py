@@ -264,10 +264,7 @@ class StereoHeadPlant:
     def step(self, actions: Mapping[str, float]) -> tuple[dict[str, float], bool]:
         if self._t < 0:
             raise PlantError(f"{self.where}: step before reset")
-        s = self._inputs.step_of(actions, self.where)
-        if not math.isfinite(s):
-            raise PlantError(f"{self.where}: the step is {s}")
-        self._inputs.remember(self._batch, s)
+        s = self._inputs.take_step(actions, self._batch, self.where)
         cur = self._theta[-1]
         s = min(max(s, -self.max_step_deg), self.max_step_deg)
         target = min(max(cur - s, 0.0), self.theta_max_deg)
