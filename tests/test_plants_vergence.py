@@ -137,3 +137,15 @@ def test_stereo_head_sweep_and_tune(rb):
     assert {"within_1px", "pursuit_error_px"} <= set(t.columns)
     with pytest.raises(PlantError, match="amplitude_m"):
         make_plant("stereo-head?amplitude_m=2")
+
+
+@pytest.mark.parametrize("spec", [f"replay:{SMALL}", HEAD], ids=["replay", "stereo-head"])
+def test_a_missing_or_non_finite_step_is_one_line(rb, spec):
+    """Both vergence plants take the controller's step through one check: a missing action
+    and a step that is not finite are one PlantError line naming the plant."""
+    plant = generic.bound_plant(spec, rb)
+    plant.reset(plant.episode_seeds("test", 1)[0] if spec.startswith("replay") else 0)
+    with pytest.raises(PlantError, match=r"no action 'step' \(the vergence step, deg\); got u"):
+        plant.step({"u": 0.1})
+    with pytest.raises(PlantError, match=r"the step is nan$"):
+        plant.step({"step": float("nan")})
